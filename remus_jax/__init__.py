@@ -1,0 +1,66 @@
+"""remus_jax: differentiable JAX dynamics of the REMUS 100 AUV in ocean current.
+
+A vehicle is an `equinox.Module` (a pytree), so every function of a vehicle can be
+jit-compiled, vmapped over states or vehicles, and differentiated. Enable float64 once,
+at the start of your program, before creating arrays:
+
+    import jax
+    jax.config.update("jax_enable_x64", True)
+"""
+
+from ._errors import ParameterError, VehicleFileError
+from .analysis import Analysis, analyse
+from .coefficients import Coefficients, reduced_coefficients
+from .dynamics import (
+    Current,
+    body_current,
+    eq11,
+    full_rates,
+    full_rates_from_coefficients,
+    ground_velocity,
+    kinematics,
+    relative_rates,
+    relative_velocity,
+)
+from .simulate import STATUS_NAMES, Trajectory, simulate
+from .stability import (
+    Equilibrium,
+    StabilityCriteria,
+    TurningCircle,
+    classify,
+    default_starts,
+    eigenvalues,
+    find_equilibria,
+    forward_speed,
+    is_straight_line_stable,
+    jacobian,
+    jacobian_x0,
+    stability_criteria,
+    straight_equilibrium,
+    sway_yaw_eigenvalues,
+    thrust_for_speed,
+    turning_circle,
+)
+from .vehicle import (
+    DEFAULT_SPEED,
+    HYDRO_FIELDS,
+    INERTIA_FIELDS,
+    PRESETS,
+    REMUS_LENGTH,
+    RUDDER_FIELDS,
+    Hull,
+    Rudder,
+    Vehicle,
+    cfd,
+    is_float64,
+    nominal_rudder,
+    paper_table_values,
+    preset,
+    prestero,
+    scale_rudder,
+    stack_vehicles,
+    with_rudder,
+)
+from .vehicle_file import FORMAT, load_vehicle, save_vehicle, vehicle_from_toml, vehicle_to_toml
+
+__version__ = "0.1.0"

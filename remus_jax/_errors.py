@@ -1,0 +1,27 @@
+"""Errors raised at the edge of the library, before any tracing."""
+
+from __future__ import annotations
+
+
+class ParameterError(ValueError):
+    """A parameter is invalid. The message names the field and the rule it breaks."""
+
+    def __init__(self, field: str, rule: str, value=None):
+        self.field = field
+        self.rule = rule
+        self.value = value
+        msg = f"{field}: {rule}"
+        if value is not None:
+            msg += f" (got {value!r})"
+        super().__init__(msg)
+
+
+class VehicleFileError(ValueError):
+    """A vehicle TOML file cannot be read: syntax, unknown or missing keys, wrong types."""
+
+    def __init__(self, path, field: str | None, rule: str):
+        self.path = str(path)
+        self.field = field
+        self.rule = rule
+        where = f"{self.path}: {field}" if field else self.path
+        super().__init__(f"{where}: {rule}")

@@ -1,0 +1,103 @@
+"""One call that gathers the stability analysis of a vehicle: what `remus-jax analyse` prints."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ._errors import ParameterError
+from .dynamics import Current
+from .stability import (
+    Equilibrium,
+    eigenvalues,
+    find_equilibria,
+    forward_speed,
+    jacobian_x0,
+    stability_criteria,
+)
+from .vehicle import Vehicle
+
+__all__ = ["Analysis", "analyse"]
+
+
+@dataclasses.dataclass(frozen=True)
+class Analysis:
+    """The stability analysis of one vehicle at one thrust (see [`analyse`][]).
+
+    `U0` (m/s) and `thrust` (N) of x0; `x0_eigenvalues` of Eq. 14 (1/s); `criteria`
+    the two quantities of Eq. 15; `equilibria` every equilibrium found (x0 included);
+    `current` the current the vehicle runs in (or None).
+    """
+
+    U0: float
+    thrust: float
+    x0_eigenvalues: tuple[complex, ...]
+    straight_line_stable: bool
+    G_plus_J: float
+    GJ_minus_HI: float
+    equilibria: tuple[Equilibrium, ...]
+    current: Current | None
+
+    @property
+    def stable_turns(self) -> tuple[Equilibrium, ...]:
+        return tuple(e for e in self.equilibria if e.stable and e.turning_circle is not None)
+
+    @property
+    def turning_radius(self) -> float | None:
+        """Radius (m) of the stable turning circles (the mirror pair shares it), or None."""
+        radii = [e.turning_circle.radius for e in self.stable_turns]
+        return float(np.mean(radii)) if radii else None
+
+    def to_dict(self) -> dict:
+        out = {
+            "U0": self.U0,
+            "thrust": self.thrust,
+            "x0_eigenvalues": [[float(e.real), float(e.imag)] for e in self.x0_eigenvalues],
+            "straight_line_stable": self.straight_line_stable,
+            "criteria": {"G_plus_J": self.G_plus_J, "GJ_minus_HI": self.GJ_minus_HI},
+            "equilibria": [e.to_dict() for e in self.equilibria],
+            "turning_radius": self.turning_radius,
+        }
+        if self.current is not None:
+            uc = float(self.current.speed)
+            beta = float(self.current.direction)
+            cur = {"speed": uc, "direction_deg": math.degrees(beta)}
+            # Steady uniform current (Eq. 18): each stable turning circle drifts with the
+            # water, by Uc times its period per turn.
+            cur["drift_per_turn"] = [uc * e.turning_circle.period for e in self.stable_turns]
+            if self.straight_line_stable:
+                # Heading psi = 0: ground-referenced body velocity (U0 + Uc cos beta_c, Uc sin beta_c).
+                u = self.U0 + uc * math.cos(beta)
+                v = uc * math.sin(beta)
+                cur["straight_run_at_heading_0"] = {
+                    "ground_speed": math.hypot(u, v),
+                    "crab_angle_deg": math.degrees(math.atan2(v, u)),
+                }
+            out["current"] = cur
+        return out
+
+
+def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=None) -> Analysis:
+    """The stability analysis of `vehicle` at `thrust` (N): Eq. 13-15, the equilibria and Eq. 17.
+
+    The relative dynamics do not depend on a steady uniform current, so `current` only
+    adds its consequences for the path (drift per turn, crab angle).
+    """
+    if any(np.ndim(x) != 0 for x in (vehicle.hull.m, vehicle.rudder.area)):
+        raise ParameterError("vehicle", "analyse takes a single vehicle, not a batch")
+    U0 = float(forward_speed(vehicle, thrust))
+    ev = np.asarray(eigenvalues(jacobian_x0(vehicle, thrust)))
+    ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))
+    crit = stability_criteria(vehicle)
+    return Analysis(
+        U0=U0,
+        thrust=float(np.asarray(thrust)),
+        x0_eigenvalues=ev,
+        straight_line_stable=bool(crit.stable),
+        G_plus_J=float(crit.G_plus_J),
+        GJ_minus_HI=float(crit.GJ_minus_HI),
+        equilibria=tuple(find_equilibria(vehicle, thrust, starts=starts)),
+        current=current,
+    )

@@ -1,0 +1,371 @@
+"""Vehicle parameters as pytrees: hull, rudder pair, presets and their validation.
+
+A [`Vehicle`][] is an `equinox.Module` whose leaves are float arrays, so any function of
+a vehicle can be `jax.jit`-compiled, `jax.vmap`-ped over a batch of vehicles (a vehicle
+whose leaves carry a leading axis, see [`stack_vehicles`][]) and differentiated with
+respect to any field.
+
+The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair adds
+(MODEL.md, "Rudders"; Prestero 2001b)
+
+    Yuv_fin = -rho cLa Sfin
+    Yur_fin = Nuv_fin = -rho cLa Sfin xfin
+    Nur_fin = -rho cLa Sfin xfin^2
+
+and the totals used by the equations of motion are hull share + rudder share. The
+presets are built from the paper's totals (Tables 5 and 6) with [`Vehicle.from_totals`][],
+so for the nominal rudder the totals equal the tables exactly.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._errors import ParameterError
+
+__all__ = [
+    "Hull",
+    "Rudder",
+    "Vehicle",
+    "HYDRO_FIELDS",
+    "INERTIA_FIELDS",
+    "RUDDER_FIELDS",
+    "PRESETS",
+    "DEFAULT_SPEED",
+    "preset",
+    "cfd",
+    "prestero",
+    "stack_vehicles",
+    "scale_rudder",
+]
+
+#: REMUS cruise speed used by the paper's CFD runs (m/s); the default U0.
+DEFAULT_SPEED = 1.5
+
+INERTIA_FIELDS = ("m", "Izz", "a11", "a22", "a26", "a66", "xg")
+HYDRO_FIELDS = ("Xuu", "Yvv", "Yrr", "Yuv", "Yur", "Nvv", "Nrr", "Nuv", "Nur")
+RUDDER_FIELDS = ("rho", "cl_alpha", "area", "arm")
+
+#: Plain-text names of the coefficients as the paper writes them.
+PAPER_NAMES = {
+    "Xuu": "Xu|u|",
+    "Yvv": "Yv|v|",
+    "Yrr": "Yr|r|",
+    "Yuv": "Yuv",
+    "Yur": "Yur",
+    "Nvv": "Nv|v|",
+    "Nrr": "Nr|r|",
+    "Nuv": "Nuv",
+    "Nur": "Nur",
+}
+
+
+def _float_array(x):
+    # The default float dtype: float64 once `jax_enable_x64` is on (see docs/usage.md).
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def _concrete(x) -> np.ndarray | None:
+    """The value of `x` as a numpy array, or None while it is being traced."""
+    if isinstance(x, jax.core.Tracer):
+        return None
+    return np.asarray(x)
+
+
+def _check(field: str, value, rule: str, ok) -> None:
+    """Raise a ParameterError for `field` unless `ok(value)` holds for every element."""
+    v = _concrete(value)
+    if v is None:
+        return
+    if not np.all(np.isfinite(v)):
+        raise ParameterError(field, "must be finite", _show(v))
+    if ok is not None and not np.all(ok(v)):
+        raise ParameterError(field, rule, _show(v))
+
+
+def _show(v: np.ndarray):
+    return float(v) if v.ndim == 0 else v.tolist()
+
+
+class Hull(eqx.Module):
+    """Inertia, added masses and the hull's share of the hydrodynamic coefficients.
+
+    Units (Table 6): `m` kg, `Izz` kg m^2, `a11`, `a22` kg, `a26` kg m/rad, `a66`
+    kg m^2/rad, `xg` m (centre of gravity on the x axis, relative to the centre of
+    buoyancy), `length` m (hull length, Table 1; used to make rates non-dimensional).
+    The added masses are positive numbers (a11 = -X_udot, a22 = -Y_vdot, a66 = -N_rdot,
+    a26 = -Y_rdot signed). The hydrodynamic coefficients (Table 5, Table 6) are the hull's
+    share, without the rudder pair: `Xuu` = Xu|u| kg/m, `Yvv` = Yv|v| kg/m, `Yrr` = Yr|r|
+    kg m/rad^2, `Yuv` kg/m, `Yur` kg/rad, `Nvv` = Nv|v| kg, `Nrr` = Nr|r| kg m^2/rad^2,
+    `Nuv` kg, `Nur` kg m/rad.
+    """
+
+    m: Any = eqx.field(converter=_float_array)
+    Izz: Any = eqx.field(converter=_float_array)
+    a11: Any = eqx.field(converter=_float_array)
+    a22: Any = eqx.field(converter=_float_array)
+    a26: Any = eqx.field(converter=_float_array)
+    a66: Any = eqx.field(converter=_float_array)
+    xg: Any = eqx.field(converter=_float_array)
+    Xuu: Any = eqx.field(converter=_float_array)
+    Yvv: Any = eqx.field(converter=_float_array)
+    Yrr: Any = eqx.field(converter=_float_array)
+    Yuv: Any = eqx.field(converter=_float_array)
+    Yur: Any = eqx.field(converter=_float_array)
+    Nvv: Any = eqx.field(converter=_float_array)
+    Nrr: Any = eqx.field(converter=_float_array)
+    Nuv: Any = eqx.field(converter=_float_array)
+    Nur: Any = eqx.field(converter=_float_array)
+    length: Any = eqx.field(converter=_float_array, default=1.33)
+
+    def __check_init__(self):
+        for name in INERTIA_FIELDS + HYDRO_FIELDS:
+            _check(f"hull.{name}", getattr(self, name), "", None)
+        _check("hull.m", self.m, "must be > 0", lambda v: v > 0)
+        _check("hull.length", self.length, "must be > 0", lambda v: v > 0)
+        _check_sum("hull.m + hull.a11", self.m, self.a11)
+        _check_sum("hull.m + hull.a22", self.m, self.a22)
+        _check_sum("hull.Izz + hull.a66", self.Izz, self.a66)
+        parts = [_concrete(getattr(self, k)) for k in ("m", "xg", "a26", "a22", "Izz", "a66")]
+        if all(p is not None for p in parts):
+            m, xg, a26, a22, izz, a66 = parts
+            ef = (m * xg + a26) ** 2 / ((m + a22) * (izz + a66))
+            if np.any(np.abs(1.0 - ef) <= 1e-12):
+                raise ParameterError(
+                    "hull.xg, hull.a26",
+                    "1 - E F = 1 - (m xg + a26)^2 / ((m + a22)(Izz + a66)) must not be 0 "
+                    "(the sway-yaw mass matrix is singular)",
+                    _show(np.asarray(1.0 - ef)),
+                )
+        _check(
+            "hull.Xuu",
+            self.Xuu,
+            "Xu|u| must be < 0 (axial drag; otherwise there is no forward equilibrium)",
+            lambda v: v < 0,
+        )
+
+
+def _check_sum(field: str, a, b) -> None:
+    va, vb = _concrete(a), _concrete(b)
+    if va is None or vb is None:
+        return
+    s = va + vb
+    if not np.all(s > 0):
+        raise ParameterError(field, "must be > 0", _show(np.asarray(s)))
+
+
+class Rudder(eqx.Module):
+    """The vertical rudder pair: the design variables of the paper.
+
+    `rho` water density (kg/m^3), `cl_alpha` slope of the rudder lift coefficient (per
+    rad), `area` planform area Sfin (m^2), `arm` axial position xfin of the rudders
+    relative to the centre of buoyancy (m, negative at the stern).
+    """
+
+    rho: Any = eqx.field(converter=_float_array)
+    cl_alpha: Any = eqx.field(converter=_float_array)
+    area: Any = eqx.field(converter=_float_array)
+    arm: Any = eqx.field(converter=_float_array)
+
+    def __check_init__(self):
+        _check("rudder.rho", self.rho, "must be > 0", lambda v: v > 0)
+        _check("rudder.cl_alpha", self.cl_alpha, "must be >= 0", lambda v: v >= 0)
+        _check("rudder.area", self.area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
+        _check("rudder.arm", self.arm, "", None)
+
+    def share(self) -> dict[str, Any]:
+        """The rudder pair's share of the coefficients (MODEL.md, "Rudders")."""
+        lift = self.rho * self.cl_alpha * self.area
+        return {
+            "Yuv": -lift,
+            "Yur": -lift * self.arm,
+            "Nuv": -lift * self.arm,
+            "Nur": -lift * self.arm**2,
+        }
+
+
+class Vehicle(eqx.Module):
+    """A REMUS-like vehicle: a [`Hull`][] and a [`Rudder`][] pair.
+
+    The total coefficients that enter the equations of motion are available as
+    attributes named as in [`Hull`][] (`vehicle.Yuv`, `vehicle.Nur`, ...): hull share plus
+    rudder share. Inertia is read from `vehicle.hull`.
+    """
+
+    hull: Hull
+    rudder: Rudder
+
+    @classmethod
+    def from_totals(cls, *, rudder: Rudder, length=1.33, **values) -> "Vehicle":
+        """Build a vehicle from total coefficients (hull and rudders together).
+
+        The hull's share is the total minus the rudder share of `rudder`, so the totals
+        of the returned vehicle equal `values` exactly (to rounding).
+
+        **Arguments:** the inertia fields (`m`, `Izz`, `a11`, `a22`, `a26`, `a66`,
+        `xg`), the total hydrodynamic coefficients (`Xuu`, ..., `Nur`), the `rudder`
+        that is part of those totals, and optionally the hull `length`.
+        """
+        missing = [k for k in INERTIA_FIELDS + HYDRO_FIELDS if k not in values]
+        if missing:
+            raise ParameterError(", ".join(missing), "missing")
+        unknown = [k for k in values if k not in INERTIA_FIELDS + HYDRO_FIELDS]
+        if unknown:
+            raise ParameterError(", ".join(unknown), "unknown field")
+        share = rudder.share()
+        hull_values = dict(values)
+        for k, s in share.items():
+            hull_values[k] = _float_array(values[k]) - s
+        return cls(hull=Hull(length=length, **hull_values), rudder=rudder)
+
+    def _total(self, name: str):
+        value = getattr(self.hull, name)
+        share = self.rudder.share()
+        return value + share[name] if name in share else value
+
+    @property
+    def Xuu(self):
+        return self._total("Xuu")
+
+    @property
+    def Yvv(self):
+        return self._total("Yvv")
+
+    @property
+    def Yrr(self):
+        return self._total("Yrr")
+
+    @property
+    def Yuv(self):
+        return self._total("Yuv")
+
+    @property
+    def Yur(self):
+        return self._total("Yur")
+
+    @property
+    def Nvv(self):
+        return self._total("Nvv")
+
+    @property
+    def Nrr(self):
+        return self._total("Nrr")
+
+    @property
+    def Nuv(self):
+        return self._total("Nuv")
+
+    @property
+    def Nur(self):
+        return self._total("Nur")
+
+    def totals(self) -> dict[str, Any]:
+        """Every total hydrodynamic coefficient, by field name."""
+        return {k: self._total(k) for k in HYDRO_FIELDS}
+
+
+# Prestero (2001b) rudder pair of the REMUS 100 (MODEL.md, "Rudders").
+_NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
+
+# Table 6 (a22 corrected from the extracted text's -17.9 to Prestero's 35.5; MODEL.md).
+_TABLE6 = dict(
+    m=30.5, Izz=3.45, a11=0.93, a22=35.5, a26=-1.93, a66=4.88, xg=0.0,
+    Yrr=0.632, Yur=8.62, Nrr=-94.0, Nur=-6.40,
+)
+
+# Table 5: the CFD (Li & Su) and Prestero (2001b) columns.
+_TABLE5 = {
+    "cfd": dict(Xuu=-3.91, Yvv=-100.0, Nvv=7.38, Yuv=-17.9, Nuv=-30.0),
+    "prestero": dict(Xuu=-3.87, Yvv=-131.0, Nvv=-3.18, Yuv=-28.6, Nuv=-16.9),
+}
+
+#: Names of the built-in presets.
+PRESETS = tuple(_TABLE5)
+
+#: Hull length of the REMUS 100 (Table 1), m.
+REMUS_LENGTH = 1.33
+
+
+def preset(name: str) -> Vehicle:
+    """A built-in REMUS 100 vehicle: `"cfd"` (Table 5 CFD column) or `"prestero"`.
+
+    Both use Table 6 for inertia and the remaining coefficients, with a22 = 35.5 kg
+    (the extracted Table 6 prints -17.9, the Yuv value in the wrong row) and
+    Prestero's nominal rudder pair (rho 1030 kg/m^3, cLa 3.12 /rad, Sfin 0.00665 m^2,
+    xfin -0.638 m).
+    """
+    if name not in _TABLE5:
+        raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
+    return Vehicle.from_totals(
+        rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, **_TABLE6, **_TABLE5[name]
+    )
+
+
+def cfd() -> Vehicle:
+    """The `"cfd"` preset: Li & Su's CFD drag and lift (Table 5) with Table 6."""
+    return preset("cfd")
+
+
+def prestero() -> Vehicle:
+    """The `"prestero"` preset: Prestero's (2001b) coefficients (Table 5) with Table 6."""
+    return preset("prestero")
+
+
+def paper_table_values(name: str) -> dict[str, float]:
+    """The paper's total coefficients (Tables 5 and 6, a22 corrected) of a preset."""
+    if name not in _TABLE5:
+        raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
+    return {**_TABLE6, **_TABLE5[name]}
+
+
+def nominal_rudder() -> Rudder:
+    """Prestero's REMUS 100 rudder pair, the nominal design of both presets."""
+    return Rudder(**_NOMINAL_RUDDER)
+
+
+def stack_vehicles(vehicles) -> Vehicle:
+    """A batch of vehicles: one [`Vehicle`][] whose leaves have a leading axis.
+
+    `jax.vmap(f, in_axes=(0, ...))` then maps `f` over the batch.
+    """
+    vehicles = list(vehicles)
+    if not vehicles:
+        raise ParameterError("vehicles", "must contain at least one vehicle")
+    return jax.tree.map(lambda *xs: jnp.stack(xs), *vehicles)
+
+
+def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
+    """The vehicle with its rudder area multiplied by `area_scale` and arm by `arm_scale`.
+
+    The hull's share is kept, so the totals change by the difference of the rudder
+    shares (MODEL.md, "Rudders"). Differentiable in both factors; the factors are
+    checked (finite, area_scale >= 0) when they are concrete.
+    """
+    _check("area_scale", area_scale, "must be >= 0", lambda v: v >= 0)
+    _check("arm_scale", arm_scale, "", None)
+    rudder = vehicle.rudder
+    return eqx.tree_at(
+        lambda v: (v.rudder.area, v.rudder.arm),
+        vehicle,
+        (rudder.area * area_scale, rudder.arm * arm_scale),
+    )
+
+
+def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
+    """The vehicle with an absolute rudder area (m^2) and/or arm (m); hull share kept."""
+    rudder = vehicle.rudder
+    new_area = rudder.area if area is None else _float_array(area)
+    new_arm = rudder.arm if arm is None else _float_array(arm)
+    _check("area", new_area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
+    _check("arm", new_arm, "", None)
+    return eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (new_area, new_arm))
+
+
+def is_float64() -> bool:
+    """Whether JAX computes in float64 (`jax.config.update("jax_enable_x64", True)`)."""
+    return bool(jax.config.jax_enable_x64)

@@ -1,0 +1,34 @@
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
+
+import remus_jax as rj  # noqa: E402
+
+# Property tests call jitted functions whose compilation is shared across examples:
+# keep the example counts moderate and give no deadline (the first example compiles).
+settings.register_profile("remus", max_examples=40, deadline=None, derandomize=True)
+settings.load_profile("remus")
+
+
+@pytest.fixture(scope="session")
+def cfd():
+    return rj.preset("cfd")
+
+
+@pytest.fixture(scope="session")
+def prestero():
+    return rj.preset("prestero")
+
+
+@pytest.fixture(scope="session", params=["cfd", "prestero"])
+def any_preset(request):
+    return request.param, rj.preset(request.param)
+
+
+@pytest.fixture()
+def rng():
+    return np.random.default_rng(20150621)

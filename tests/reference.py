@@ -1,0 +1,74 @@
+"""An independent numpy/scipy calculation of the model, written from MODEL.md.
+
+It imports nothing from remus_jax: it solves Eq. 10 with its 3x3 mass matrix directly
+(numpy.linalg.solve) instead of using the reduced coefficients of Eq. 12.
+"""
+
+import math
+
+import numpy as np
+
+# Table 6 (a22 = 35.5 kg, not the extracted text's -17.9) and Table 5, transcribed again.
+TABLE6 = dict(m=30.5, Izz=3.45, a11=0.93, a22=35.5, a26=-1.93, a66=4.88, xg=0.0,
+              Yrr=0.632, Yur=8.62, Nrr=-94.0, Nur=-6.40)
+TABLE5 = {
+    "cfd": dict(Xuu=-3.91, Yvv=-100.0, Nvv=7.38, Yuv=-17.9, Nuv=-30.0),
+    "prestero": dict(Xuu=-3.87, Yvv=-131.0, Nvv=-3.18, Yuv=-28.6, Nuv=-16.9),
+}
+RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
+
+
+def totals(name):
+    return {**TABLE6, **TABLE5[name]}
+
+
+def rudder_share(rho, cl_alpha, area, arm):
+    lift = rho * cl_alpha * area
+    return {"Yuv": -lift, "Yur": -lift * arm, "Nuv": -lift * arm, "Nur": -lift * arm**2}
+
+
+def scaled_totals(name, area_scale=1.0, arm_scale=1.0):
+    """Totals with the rudder area and arm scaled: hull share kept (MODEL.md)."""
+    p = totals(name)
+    old = rudder_share(**RUDDER)
+    new = rudder_share(RUDDER["rho"], RUDDER["cl_alpha"], RUDDER["area"] * area_scale, RUDDER["arm"] * arm_scale)
+    for k in old:
+        p[k] = p[k] - old[k] + new[k]
+    return p
+
+
+def eq10_rates(nu, p, T):
+    """(u', v', r') from Eq. 10 by solving its mass-matrix system."""
+    u, v, r = nu
+    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
+    M = np.array([
+        [m + p["a11"], 0.0, 0.0],
+        [0.0, m + p["a22"], mxg],
+        [0.0, mxg, p["Izz"] + p["a66"]],
+    ])
+    rhs = np.array([
+        p["Xuu"] * u * abs(u) + T + (m + p["a22"]) * v * r + mxg * r**2,
+        p["Yvv"] * v * abs(v) + p["Yrr"] * r * abs(r) + p["Yuv"] * u * v + p["Yur"] * u * r
+        - (m + p["a11"]) * u * r,
+        p["Nvv"] * v * abs(v) + p["Nrr"] * r * abs(r) + p["Nuv"] * u * v + p["Nur"] * u * r
+        - (p["a22"] - p["a11"]) * u * v - mxg * u * r,
+    ])
+    return np.linalg.solve(M, rhs)
+
+
+def full_rates(y, p, T, current_speed=0.0, current_direction=0.0):
+    """(u_r, v_r, r, x, y, psi)' with Eq. 10 and Eq. 16 plus a steady uniform current."""
+    ur, vr, r, _, _, psi = y
+    du = eq10_rates((ur, vr, r), p, T)
+    c, s = math.cos(psi), math.sin(psi)
+    dx = ur * c - vr * s + current_speed * math.cos(current_direction)
+    dy = ur * s + vr * c + current_speed * math.sin(current_direction)
+    return np.array([*du, dx, dy, r])
+
+
+def random_params(rng, name="cfd", spread=0.3):
+    """A random vehicle near a preset: every total scaled by a factor in [1-spread, 1+spread]."""
+    p = totals(name)
+    p = {k: v * rng.uniform(1 - spread, 1 + spread) for k, v in p.items()}
+    p["xg"] = rng.uniform(-0.05, 0.05)  # Table 6 has xg = 0; a random one couples sway and yaw
+    return p

@@ -1,0 +1,110 @@
+"""The `remus-jax` command: JSON keys, the table, one-line errors with exit status 2."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from remus_jax.cli import main
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_analyse_json_has_the_documented_keys(capsys):
+    rc, out, _ = run(capsys, "analyse", "--preset", "cfd", "--speed", "1.5", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    for key in ("preset", "U0", "thrust", "x0_eigenvalues", "straight_line_stable", "criteria", "equilibria", "turning_radius"):
+        assert key in d
+    assert d["preset"] == "cfd"
+    assert d["U0"] == pytest.approx(1.5)
+    assert d["thrust"] == pytest.approx(3.91 * 1.5**2)
+    assert d["straight_line_stable"] is False
+    assert set(d["criteria"]) == {"G_plus_J", "GJ_minus_HI"}
+    assert d["criteria"]["GJ_minus_HI"] < 0
+    kinds = sorted(e["kind"] for e in d["equilibria"])
+    assert kinds == ["saddle", "stable focus", "stable focus"]
+    for e in d["equilibria"]:
+        assert {"u", "v", "r", "stable", "kind", "eigenvalues"} <= set(e)
+        assert all(len(z) == 2 for z in e["eigenvalues"])
+    assert d["turning_radius"] > 0
+    assert max(z[0] for z in d["x0_eigenvalues"]) > 0
+
+
+def test_analyse_vehicle_file_thrust_and_current(capsys):
+    rc, out, _ = run(
+        capsys, "analyse", "--vehicle", str(EXAMPLE), "--thrust", "8.7975",
+        "--current-speed", "0.5", "--current-direction", "90", "--json",
+    )
+    assert rc == 0
+    d = json.loads(out)
+    assert d["U0"] == pytest.approx(1.5, rel=1e-12)
+    period = [e["turning_circle"]["period"] for e in d["equilibria"] if e["turning_circle"]][0]
+    assert d["current"]["drift_per_turn"] == pytest.approx([0.5 * period] * 2)
+
+
+def test_analyse_stable_design_reports_a_crab_angle(capsys):
+    rc, out, _ = run(capsys, "analyse", "--arm-scale", "2.2", "--current-speed", "0.5", "--current-direction", "90", "--json")
+    d = json.loads(out)
+    assert rc == 0 and d["straight_line_stable"] is True
+    assert d["turning_radius"] is None
+    s = d["current"]["straight_run_at_heading_0"]
+    assert s["crab_angle_deg"] == pytest.approx(18.434948822922, rel=1e-9)  # atan(0.5 / 1.5)
+
+
+def test_analyse_table(capsys):
+    rc, out, _ = run(capsys, "analyse", "--preset", "prestero")
+    assert rc == 0
+    assert "straight-line stable no" in out and "saddle" in out and "stable focus" in out
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["analyse", "--speed", "0"], "--speed: must be > 0"),
+        (["analyse", "--thrust", "-2"], "--thrust: must be > 0"),
+        (["analyse", "--current-speed", "-1"], "--current-speed: must be >= 0"),
+        (["analyse", "--area-scale", "-1"], "area_scale: must be >= 0"),
+        (["analyse", "--vehicle", "/nonexistent.toml"], "cannot read"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2
+    assert needle in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_argparse_errors_exit_2(capsys):
+    for argv in (["analyse", "--speed", "nan"], ["analyse", "--preset", "x"], ["frobnicate"]):
+        with pytest.raises(SystemExit) as e:
+            main(argv)
+        assert e.value.code == 2
+
+
+def test_console_script_bad_file_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("format = ")
+    p = subprocess.run(
+        [sys.executable, "-m", "remus_jax", "analyse", "--vehicle", str(bad)], capture_output=True, text=True
+    )
+    assert p.returncode == 2
+    assert p.stderr.startswith("remus-jax: error:") and "TOML syntax error" in p.stderr
+    assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1
+
+
+def test_help_explains_each_option(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["analyse", "--help"])
+    assert e.value.code == 0
+    out = capsys.readouterr().out
+    for opt in ("--preset", "--vehicle", "--speed", "--thrust", "--current-speed", "--current-direction", "--json", "--arm-scale", "--area-scale"):
+        assert opt in out

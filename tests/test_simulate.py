@@ -1,0 +1,96 @@
+"""Integration: an independent scipy cross-check, per-trajectory status, the current's invariance."""
+
+import math
+
+import diffrax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+from hypothesis import given
+from hypothesis import strategies as st
+
+import remus_jax as rj
+from reference import full_rates as ref_full_rates
+from reference import totals
+
+TS = np.linspace(0.0, 30.0, 7)
+
+
+def test_trajectory_matches_scipy_with_independent_eq10(any_preset):
+    name, v = any_preset
+    p, T = totals(name), float(rj.thrust_for_speed(v, 1.5))
+    y0 = np.array([1.4, 0.05, -0.02, 0.0, 0.0, 0.3])
+    uc, beta = 0.4, 1.1
+    traj = rj.simulate(v, T, y0, TS, current=rj.Current(speed=uc, direction=beta))
+    ref = scipy.integrate.solve_ivp(
+        lambda t, y: ref_full_rates(y, p, T, uc, beta), (TS[0], TS[-1]), y0, t_eval=TS,
+        method="DOP853", rtol=1e-12, atol=1e-12,
+    )
+    assert int(traj.status) == 0
+    np.testing.assert_allclose(np.asarray(traj.ys), ref.y.T, rtol=1e-6, atol=1e-6)
+
+
+def test_uncontrolled_vehicle_settles_into_a_turning_circle(cfd):
+    T = float(rj.thrust_for_speed(cfd, 1.5))
+    traj = rj.simulate(cfd, T, [1.5, 0.01, 0.0], [0.0, 200.0])
+    turns = [e for e in rj.find_equilibria(cfd, T) if e.stable]
+    final = np.asarray(traj.ys[-1])
+    assert min(np.max(np.abs(final - e.state)) for e in turns) < 1e-7
+
+
+def test_batch_reports_per_trajectory_status_and_never_a_silent_nan(cfd):
+    # A large reverse surge makes the stiff-free but fast dynamics need many steps: with a
+    # tiny step budget those trajectories stop with status 1 while the others succeed.
+    y0 = np.array([[1.5, 0.0, 0.0], [1.4, 0.1, 0.1], [50.0, 40.0, 30.0]])
+    traj = rj.simulate(cfd, 8.8, y0, [0.0, 50.0], max_steps=60)
+    status = np.asarray(traj.status)
+    assert status.shape == (3,)
+    assert status[0] == 0
+    assert status[2] != 0
+    assert rj.STATUS_NAMES[int(status[2])] in ("max_steps_reached", "non_finite")
+    # A successful trajectory's states are all finite.
+    assert np.all(np.isfinite(np.asarray(traj.ys[0])))
+
+
+angle = st.floats(-math.pi, math.pi)
+
+
+@given(theta=angle, psi0=angle, beta=angle, uc=st.floats(0.0, 1.0))
+def test_rotating_current_and_heading_together_rotates_the_track(cfd, theta, psi0, beta, uc):
+    y0a = np.array([1.3, 0.1, -0.05, 0.0, 0.0, psi0])
+    y0b = y0a.copy()
+    y0b[5] += theta
+    # The step controller sees x, y and psi too, so the two runs take different steps:
+    # they agree to the integration tolerance, set tight here.
+    tol = dict(rtol=1e-11, atol=1e-12)
+    a = np.asarray(rj.simulate(cfd, 8.8, y0a, TS[:3], current=rj.Current(speed=uc, direction=beta), **tol).ys)
+    b = np.asarray(rj.simulate(cfd, 8.8, y0b, TS[:3], current=rj.Current(speed=uc, direction=beta + theta), **tol).ys)
+    np.testing.assert_allclose(b[:, :3], a[:, :3], rtol=1e-9, atol=1e-9)
+    c, s = math.cos(theta), math.sin(theta)
+    np.testing.assert_allclose(b[:, 3], c * a[:, 3] - s * a[:, 4], atol=1e-8)
+    np.testing.assert_allclose(b[:, 4], s * a[:, 3] + c * a[:, 4], atol=1e-8)
+    np.testing.assert_allclose(b[:, 5] - a[:, 5], theta, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        (dict(y0=[np.nan, 0, 0]), "y0"),
+        (dict(y0=[1.0, 0.0]), "y0"),
+        (dict(ts=[0.0]), "ts"),
+        (dict(ts=[0.0, -1.0]), "ts"),
+        (dict(thrust=-1.0), "thrust"),
+    ],
+)
+def test_bad_simulation_input_is_refused_before_tracing(cfd, kwargs, field):
+    args = dict(vehicle=cfd, thrust=8.8, y0=[1.5, 0.0, 0.0], ts=[0.0, 1.0])
+    args.update(kwargs)
+    with pytest.raises(rj.ParameterError, match=field):
+        rj.simulate(**args)
+
+
+def test_solver_is_selectable(cfd):
+    a = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0])
+    b = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0], solver=diffrax.Dopri8(), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(a.ys), np.asarray(b.ys), atol=1e-7)
