@@ -22,6 +22,20 @@ from .dynamics import (
     relative_rates,
     relative_velocity,
 )
+from .design import (
+    OBJECTIVES,
+    DesignResult,
+    Sweep,
+    critical_scale,
+    eigenvalue_gradients,
+    margin_constraints,
+    optimise_rudder,
+    optimise_rudder_batch,
+    robust_rudder,
+    rudder_sweep,
+    stability_map,
+    stability_margin,
+)
 from .simulate import STATUS_NAMES, Trajectory, simulate
 from .stability import (
     Equilibrium,
@@ -31,6 +45,7 @@ from .stability import (
     default_starts,
     eigenvalues,
     find_equilibria,
+    find_equilibria_batch,
     forward_speed,
     is_straight_line_stable,
     jacobian,
@@ -55,6 +70,7 @@ from .vehicle import (
     is_float64,
     nominal_rudder,
     paper_table_values,
+    perturbed_vehicles,
     preset,
     prestero,
     scale_rudder,

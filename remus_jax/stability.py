@@ -36,6 +36,7 @@ __all__ = [
     "turning_circle",
     "Equilibrium",
     "find_equilibria",
+    "find_equilibria_batch",
     "classify",
 ]
 
@@ -229,8 +230,8 @@ def _scaled_rates(s, args):
     return relative_rates(s * U0, vehicle, thrust) / U0**2
 
 
-@eqx.filter_jit
-def _solve_from_starts(starts, vehicle, thrust, rtol, atol, max_steps):
+def _solve_starts(starts, vehicle, thrust, rtol, atol, max_steps):
+    """Newton from each start (nu/U0) for one vehicle: roots nu, success, residual, eigenvalues."""
     U0 = forward_speed(vehicle, thrust)
     solver = optx.Newton(rtol=rtol, atol=atol)
 
@@ -246,6 +247,15 @@ def _solve_from_starts(starts, vehicle, thrust, rtol, atol, max_steps):
         return nu, ok, residual, jnp.linalg.eigvals(jac)
 
     return jax.vmap(one)(starts)
+
+
+_solve_from_starts = eqx.filter_jit(_solve_starts)
+
+
+@eqx.filter_jit
+def _solve_from_starts_batch(starts, vehicles, thrust, rtol, atol, max_steps):
+    # One jitted call for a batch of vehicles (leaves with a leading axis).
+    return jax.vmap(lambda v: _solve_starts(starts, v, thrust, rtol, atol, max_steps))(vehicles)
 
 
 def default_starts(n_per_axis: int = 9) -> np.ndarray:
@@ -281,14 +291,10 @@ def find_equilibria(
 
     `vehicle` must be a single vehicle (no batch axis); `thrust` > 0.
     """
-    U0 = forward_speed(vehicle, thrust)  # validates the thrust
+    forward_speed(vehicle, thrust)  # validates the thrust
     if any(np.ndim(leaf) != 0 for leaf in jax.tree.leaves(vehicle)):
         raise ParameterError("vehicle", "find_equilibria takes a single vehicle, not a batch")
-    starts = default_starts() if starts is None else np.asarray(starts, dtype=float)
-    if starts.ndim != 2 or starts.shape[1] != 3 or starts.shape[0] < 1:
-        raise ParameterError("starts", "must have shape (n, 3) with n >= 1", starts.shape)
-    if not np.all(np.isfinite(starts)):
-        raise ParameterError("starts", "must be finite")
+    starts = _check_starts(starts)
     dtype = jnp.result_type(float)
     nu, ok, residual, eigs = _solve_from_starts(
         jnp.asarray(starts, dtype=dtype),
@@ -298,10 +304,14 @@ def find_equilibria(
         atol,
         max_steps,
     )
-    nu, ok, residual, eigs = (np.asarray(a) for a in (nu, ok, residual, eigs))
-    U0 = float(U0)
-    # A root must make the vector field vanish relative to its size at the cruise speed.
-    scale = float(np.max(np.abs(np.asarray(relative_rates(jnp.array([0.0, 0.0, 0.0]), vehicle, thrust)))))
+    return _collect(vehicle, thrust, *(np.asarray(a) for a in (nu, ok, residual, eigs)), dedup_tol=dedup_tol)
+
+
+def _collect(vehicle, thrust, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilibrium]:
+    """Deduplicate and classify the roots found from many starts for one vehicle."""
+    U0 = float(forward_speed(vehicle, thrust))
+    # A root must make the vector field vanish relative to its size at rest, T/(m + a11).
+    scale = float(np.asarray(thrust)) / float(vehicle.hull.m + vehicle.hull.a11)
     good = ok & (residual <= 1e-9 * max(scale, 1e-300))
     found: list[tuple[np.ndarray, float, np.ndarray]] = []
     for state, res, ev in zip(nu[good], residual[good], eigs[good]):
@@ -327,4 +337,45 @@ def find_equilibria(
             )
         )
     return result
+
+
+def find_equilibria_batch(
+    vehicles: Vehicle,
+    thrust,
+    *,
+    starts=None,
+    rtol: float = 1e-12,
+    atol: float = 1e-12,
+    max_steps: int = 100,
+    dedup_tol: float = 1e-7,
+) -> list[list[Equilibrium]]:
+    """[`find_equilibria`][] for a batch of vehicles (leaves with one leading axis), in one jitted call.
+
+    Returns one list of equilibria per vehicle.
+    """
+    forward_speed(vehicles, thrust)
+    leaves = jax.tree.leaves(vehicles)
+    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
+        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
+    starts = _check_starts(starts)
+    dtype = jnp.result_type(float)
+    arrays = _solve_from_starts_batch(
+        jnp.asarray(starts, dtype=dtype), vehicles, jnp.asarray(thrust, dtype=dtype), rtol, atol, max_steps
+    )
+    arrays = [np.asarray(a) for a in arrays]
+    n = np.shape(leaves[0])[0]
+    out = []
+    for i in range(n):
+        v_i = jax.tree.map(lambda x: x[i], vehicles)
+        out.append(_collect(v_i, thrust, *(a[i] for a in arrays), dedup_tol=dedup_tol))
+    return out
+
+
+def _check_starts(starts):
+    starts = default_starts() if starts is None else np.asarray(starts, dtype=float)
+    if starts.ndim != 2 or starts.shape[1] != 3 or starts.shape[0] < 1:
+        raise ParameterError("starts", "must have shape (n, 3) with n >= 1", starts.shape)
+    if not np.all(np.isfinite(starts)):
+        raise ParameterError("starts", "must be finite")
+    return starts
 

@@ -42,6 +42,8 @@ __all__ = [
     "prestero",
     "stack_vehicles",
     "scale_rudder",
+    "with_rudder",
+    "perturbed_vehicles",
 ]
 
 #: REMUS cruise speed used by the paper's CFD runs (m/s); the default U0.
@@ -369,3 +371,32 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
 def is_float64() -> bool:
     """Whether JAX computes in float64 (`jax.config.update("jax_enable_x64", True)`)."""
     return bool(jax.config.jax_enable_x64)
+
+
+def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fields=HYDRO_FIELDS) -> Vehicle:
+    """A batch of `n` vehicles whose hull coefficients `fields` are each multiplied by an
+    independent factor uniform in [1 - percent/100, 1 + percent/100] (the rudder is kept).
+
+    `key` is a `jax.random` key. The result is a vehicle with leaves of leading axis `n`
+    (checked: every perturbed vehicle must still be valid, e.g. Xu|u| < 0).
+    """
+    if int(n) < 1:
+        raise ParameterError("n", "must be >= 1", n)
+    p = float(percent)
+    if not (np.isfinite(p) and 0 <= p < 100):
+        raise ParameterError("percent", "must be in [0, 100)", percent)
+    unknown = [f for f in fields if f not in INERTIA_FIELDS + HYDRO_FIELDS]
+    if unknown:
+        raise ParameterError("fields", f"unknown hull field(s): {', '.join(unknown)}")
+    if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
+        raise ParameterError("vehicle", "must be a single vehicle")
+    keys = jax.random.split(key, len(fields))
+    hull = vehicle.hull
+    values = {}
+    for k, name in zip(keys, fields):
+        factor = 1.0 + (p / 100.0) * jax.random.uniform(k, (int(n),), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
+        values[name] = getattr(hull, name) * factor
+    rest = {name: jnp.broadcast_to(getattr(hull, name), (int(n),)) for name in INERTIA_FIELDS + HYDRO_FIELDS + ("length",) if name not in values}
+    new_hull = Hull(**values, **rest)
+    rudder = jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), vehicle.rudder)
+    return Vehicle(hull=new_hull, rudder=rudder)

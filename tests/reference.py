@@ -72,3 +72,23 @@ def random_params(rng, name="cfd", spread=0.3):
     p = {k: v * rng.uniform(1 - spread, 1 + spread) for k, v in p.items()}
     p["xg"] = rng.uniform(-0.05, 0.05)  # Table 6 has xg = 0; a random one couples sway and yaw
     return p
+
+
+def sway_yaw_matrix(p, length=1.33):
+    """L/U0 times the sway-yaw block of the Jacobian at x0, from Eq. 10 linearised directly.
+
+    At x0 = (U0, 0, 0): M [v', r']^T = U0 [[Yuv, Yur - (m + a11)],
+    [Nuv - (a22 - a11), Nur - (m xg + a26)]] [v, r]^T, M the sway-yaw mass matrix.
+    """
+    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
+    M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    F = np.array([
+        [p["Yuv"], p["Yur"] - (m + p["a11"])],
+        [p["Nuv"] - (p["a22"] - p["a11"]), p["Nur"] - mxg],
+    ])
+    return length * np.linalg.solve(M, F)
+
+
+def margin(p, length=1.33):
+    """-max Re(lambda) L/U0 of the sway-yaw eigenvalues (numpy)."""
+    return -np.max(np.linalg.eigvals(sway_yaw_matrix(p, length)).real)

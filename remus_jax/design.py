@@ -1,0 +1,566 @@
+"""Differentiable rudder design: bifurcation sweeps, critical factors, eigenvalue gradients
+and the minimal rudder change that gives straight-line stability with a margin.
+
+The design variables are the factors on the nominal rudder area Sfin and arm xfin
+([`remus_jax.scale_rudder`][]); the hull's share of the coefficients is kept.
+
+## The stability measure
+
+The sway-yaw block of the Jacobian at x0 (Eq. 14) is U0 [[G, H], [I, J]]. Made
+non-dimensional per body length travelled (lambda L / U0, L the hull length) its
+eigenvalues are those of `L [[G, H], [I, J]]`, with trace `t = L (G + J)` and determinant
+`d = L^2 (G J - H I)`; they do not depend on the thrust. The *margin* of a design is
+minus their largest real part, `-max Re(lambda) L / U0`.
+
+A plain eigenvalue has no derivative where the two eigenvalues meet (the real pair
+turning complex), so the optimiser does not constrain the eigenvalues themselves. It uses
+the Routh-Hurwitz conditions of the shifted matrix instead: both eigenvalues have real
+part < -m exactly when
+
+    c1 = -(t + 2 m) > 0     and     c2 = d + m t + m^2 > 0,
+
+two polynomials in the coefficients, smooth everywhere. The equivalence is exact (not a
+smoothing): (lambda + m) are the eigenvalues of the shifted matrix, whose trace is t + 2m
+and determinant d + m t + m^2. For m = 0 these are the two criteria of Eq. 15.
+
+## The optimiser
+
+The constrained problem `min f(factors) s.t. c1 >= eps, c2 >= eps, lo <= factors <= hi`
+is solved by an augmented Lagrangian method, each subproblem by `optax.lbfgs`, with the
+bounds enforced by the smooth change of variables `factor = lo + (hi - lo) sigmoid(z)`.
+Everything is pure JAX, so one design is a jitted call and a batch of design problems is
+a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
+the margin of the returned design is always recomputed from its eigenvalues
+(`jnp.linalg.eigvals`) and reported, never assumed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optax.tree_utils as otu
+import optimistix as optx
+
+from ._errors import ParameterError
+from .coefficients import reduced_coefficients
+from .stability import (
+    Equilibrium,
+    _check_starts,
+    default_starts,
+    find_equilibria_batch,
+    stability_criteria,
+    sway_yaw_eigenvalues,
+)
+from .vehicle import Vehicle, scale_rudder
+
+__all__ = [
+    "OBJECTIVES",
+    "stability_margin",
+    "margin_constraints",
+    "eigenvalue_gradients",
+    "critical_scale",
+    "Sweep",
+    "rudder_sweep",
+    "DesignResult",
+    "optimise_rudder",
+    "optimise_rudder_batch",
+    "robust_rudder",
+    "stability_map",
+]
+
+#: Measures of rudder change: the objective f of the design problem.
+OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
+
+_EPS = 1e-10
+
+
+def _sway_yaw_hat(vehicle: Vehicle):
+    c = reduced_coefficients(vehicle)
+    L = vehicle.hull.length
+    return L * (c.G + c.J), L**2 * (c.G * c.J - c.H * c.I)
+
+
+def stability_margin(vehicle: Vehicle):
+    """-max Re(lambda) L / U0 of the sway-yaw eigenvalues at x0: > 0 means straight-line stable.
+
+    Non-dimensional (per body length travelled), independent of the thrust; computed from
+    the eigenvalues of `L [[G, H], [I, J]]` with `jnp.linalg.eigvals`. Works on a batch.
+    """
+    c = reduced_coefficients(vehicle)
+    L = vehicle.hull.length
+    mat = L[..., None, None] * jnp.stack(
+        [jnp.stack([c.G, c.H], axis=-1), jnp.stack([c.I, c.J], axis=-1)], axis=-2
+    )
+    return -jnp.max(jnp.linalg.eigvals(mat).real, axis=-1)
+
+
+def margin_constraints(vehicle: Vehicle, margin):
+    """The smooth Routh-Hurwitz quantities (c1, c2) of the shifted sway-yaw matrix.
+
+    `margin_constraints(v, m) > 0` (both) exactly when `stability_margin(v) > m`.
+    """
+    t, d = _sway_yaw_hat(vehicle)
+    return jnp.stack([-(t + 2 * margin), d + margin * t + margin**2], axis=-1)
+
+
+def eigenvalue_gradients(vehicle: Vehicle, thrust):
+    """d lambda / d(Sfin, xfin) of the two sway-yaw eigenvalues at x0, by JAX autodiff.
+
+    Returns a complex array of shape (2, 2): row i is eigenvalue i (ordered as
+    [`remus_jax.sway_yaw_eigenvalues`][]), columns are d/d area (1/(s m^2)) and d/d arm
+    (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
+    [`margin_constraints`][], which stays smooth.
+    """
+
+    def eig(p):
+        v = eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (p[0], p[1]))
+        return sway_yaw_eigenvalues(v, thrust)
+
+    p = jnp.stack([vehicle.rudder.area, vehicle.rudder.arm])
+    return jax.jacfwd(eig, holomorphic=False)(p)
+
+
+# --------------------------------------------------------------------------------------
+# Critical factors and sweeps
+
+
+def _scaled(vehicle, which, k):
+    return scale_rudder(vehicle, arm_scale=k) if which == "arm" else scale_rudder(vehicle, area_scale=k)
+
+
+def _check_which(which):
+    if which not in ("arm", "area"):
+        raise ParameterError("which", 'must be "arm" or "area"', which)
+
+
+@eqx.filter_jit
+def _det_on_grid(vehicle, which, ks):
+    return jax.vmap(lambda k: stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI)(ks)
+
+
+@eqx.filter_jit
+def _bisect(vehicle, which, lower, upper):
+    def fn(k, _):
+        return stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI
+
+    solver = optx.Bisection(rtol=1e-14, atol=1e-14)
+    sol = optx.root_find(
+        fn, solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper), max_steps=200, throw=False
+    )
+    return sol.value, sol.result == optx.RESULTS.successful
+
+
+def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
+    """The rudder factor at which G J - H I crosses zero (the pitchfork of Fig. 14).
+
+    `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
+    to the nominal factor 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
+    factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
+    Returns the factor, or None when G J - H I does not change sign within `bounds`.
+    At the returned factor the trace G + J is negative for the REMUS presets, so it is the
+    straight-line stability boundary (check with [`remus_jax.stability_criteria`][]).
+    """
+    _check_which(which)
+    lo, hi = _check_bounds_pair("bounds", bounds)
+    ks = np.linspace(lo, hi, int(n_grid))
+    dtype = jnp.result_type(float)
+    det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))
+    sign_change = np.nonzero(np.sign(det[:-1]) * np.sign(det[1:]) <= 0)[0]
+    if sign_change.size == 0:
+        return None
+    i = sign_change[np.argmin(np.abs(ks[sign_change] - 1.0))]
+    if det[i] == 0.0:
+        return float(ks[i])
+    k, ok = _bisect(vehicle, which, jnp.asarray(ks[i], dtype=dtype), jnp.asarray(ks[i + 1], dtype=dtype))
+    if not bool(ok):
+        return None
+    return float(k)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """Equilibria and stability against a rudder factor (Fig. 14).
+
+    `factors` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
+    ([`stability_margin`][]) per factor; `straight_line_stable` (n,) bool;
+    `equilibria` one list of [`remus_jax.Equilibrium`][] per factor (None when not
+    computed); `critical` the critical factor ([`critical_scale`][]) or None.
+    """
+
+    which: str
+    factors: np.ndarray
+    G_plus_J: np.ndarray
+    GJ_minus_HI: np.ndarray
+    margin: np.ndarray
+    straight_line_stable: np.ndarray
+    equilibria: list[list[Equilibrium]] | None
+    critical: float | None
+
+    def branches(self) -> dict[str, np.ndarray]:
+        """Arrays (n,) for plotting: u, v, r of the stable forward turning equilibria to port
+        and starboard (NaN where the branch does not exist) and the number of equilibria."""
+        if self.equilibria is None:
+            raise ParameterError("equilibria", "were not computed (rudder_sweep(..., equilibria=True))")
+        out = {f"{side}_{c}": np.full(self.factors.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
+        out["count"] = np.array([len(e) for e in self.equilibria])
+        for i, eqs in enumerate(self.equilibria):
+            for e in eqs:
+                if e.turning_circle is None or not e.stable or e.u <= 0:
+                    continue
+                side = e.turning_circle.direction
+                out[f"{side}_u"][i], out[f"{side}_v"][i], out[f"{side}_r"][i] = e.u, e.v, e.r
+        return out
+
+
+@eqx.filter_jit
+def _sweep_arrays(vehicle, which, ks):
+    vs = jax.vmap(lambda k: _scaled(vehicle, which, k))(ks)
+    crit = stability_criteria(vs)
+    return vs, crit.G_plus_J, crit.GJ_minus_HI, stability_margin(vs)
+
+
+def rudder_sweep(
+    vehicle: Vehicle,
+    thrust,
+    factors,
+    which: str = "arm",
+    *,
+    equilibria: bool = True,
+    starts=None,
+) -> Sweep:
+    """Sweep a rudder factor: Eq. 15, the margin and (optionally) every equilibrium per factor.
+
+    All factors are computed in one vmapped call each (criteria, margins, and a batched
+    Newton solve from `starts`, default [`remus_jax.default_starts`][](3), for the
+    equilibria).
+    """
+    _check_which(which)
+    ks = np.asarray(factors, dtype=float)
+    if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
+        raise ParameterError("factors", "must be a non-empty 1-D array of finite numbers")
+    if which == "area" and np.any(ks < 0):
+        raise ParameterError("factors", "an area factor must be >= 0")
+    dtype = jnp.result_type(float)
+    vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
+    eqs = None
+    if equilibria:
+        eqs = find_equilibria_batch(vs, thrust, starts=default_starts(3) if starts is None else _check_starts(starts))
+    gpj, det = np.asarray(gpj), np.asarray(det)
+    return Sweep(
+        which=which,
+        factors=ks,
+        G_plus_J=gpj,
+        GJ_minus_HI=det,
+        margin=np.asarray(margin),
+        straight_line_stable=(gpj < 0) & (det > 0),
+        equilibria=eqs,
+        critical=critical_scale(vehicle, which),
+    )
+
+
+# --------------------------------------------------------------------------------------
+# The optimiser
+
+
+class DesignResult(eqx.Module):
+    """A rudder design from [`optimise_rudder`][] (arrays; a leading axis for a batch).
+
+    `area_scale`, `arm_scale` (factors on the nominal Sfin, xfin); `area` (m^2), `arm`
+    (m); `objective` the value of the measure of change; `margin_achieved` the margin
+    of the returned design, recomputed from its eigenvalues; `feasible`
+    (`margin_achieved >= margin`); `converged` (the augmented Lagrangian met its
+    tolerances and the design is feasible); `iterations` (outer) and
+    `inner_iterations` (L-BFGS, total); `path` the factors after each outer iteration
+    (row 0 the start; rows past `iterations` repeat the last).
+    """
+
+    area_scale: Any
+    arm_scale: Any
+    area: Any
+    arm: Any
+    objective: Any
+    margin: Any
+    margin_achieved: Any
+    feasible: Any
+    converged: Any
+    iterations: Any
+    inner_iterations: Any
+    path: Any
+
+    def to_dict(self) -> dict:
+        if np.ndim(self.area_scale) != 0:
+            raise ParameterError("result", "to_dict takes a single design, not a batch")
+        n = int(self.iterations)
+        return {
+            "area_scale": float(self.area_scale),
+            "arm_scale": float(self.arm_scale),
+            "area": float(self.area),
+            "arm": float(self.arm),
+            "objective": float(self.objective),
+            "margin": float(self.margin),
+            "margin_achieved": float(self.margin_achieved),
+            "feasible": bool(self.feasible),
+            "converged": bool(self.converged),
+            "iterations": n,
+            "inner_iterations": int(self.inner_iterations),
+            "path": np.asarray(self.path)[: n + 1].tolist(),
+        }
+
+
+def _objective_fn(kind: str, weights):
+    w = weights
+
+    def f(x):
+        if kind == "log":
+            return w[0] * jnp.log(x[0]) ** 2 + w[1] * jnp.log(x[1]) ** 2
+        return w[0] * (x[0] - 1.0) ** 2 + w[1] * (x[1] - 1.0) ** 2
+
+    return f
+
+
+def _lbfgs_minimise(fun, z0, max_iter, tol):
+    # The standard optax L-BFGS loop (zoom line search) under lax.while_loop.
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(fun)
+
+    def step(carry):
+        z, state = carry
+        value, grad = value_and_grad(z, state=state)
+        updates, state = opt.update(grad, state, z, value=value, grad=grad, value_fn=fun)
+        return optax.apply_updates(z, updates), state
+
+    def cont(carry):
+        _, state = carry
+        count = otu.tree_get(state, "count")
+        grad = otu.tree_get(state, "grad")
+        return (count == 0) | ((count < max_iter) & (otu.tree_norm(grad) >= tol))
+
+    z, state = jax.lax.while_loop(cont, step, (z0, opt.init(z0)))
+    return z, otu.tree_get(state, "count").astype(jnp.int32)
+
+
+def _augmented_lagrangian(f, cons, lo, hi, free, x_start, *, max_outer, max_inner, feas_tol, xtol):
+    """min f(x) s.t. cons(x) >= 0, lo <= x <= hi, x[~free] fixed at x_start."""
+    span = hi - lo
+
+    def x_of(z):
+        return jnp.where(free, lo + span * jax.nn.sigmoid(z), x_start)
+
+    p0 = jnp.clip((x_start - lo) / span, 1e-3, 1 - 1e-3)
+    z0 = jnp.log(p0) - jnp.log1p(-p0)
+    n_con = cons(x_of(z0)).shape[0]
+
+    def violation(x):
+        return jnp.max(jnp.maximum(0.0, -cons(x)))
+
+    def body(carry):
+        z, mu, rho, k, viol, _, inner, path, x_prev = carry
+
+        def lagrangian(zz):
+            x = x_of(zz)
+            g = cons(x)
+            return f(x) + jnp.sum(jnp.maximum(0.0, mu - rho * g) ** 2 - mu**2) / (2 * rho)
+
+        z, n_inner = _lbfgs_minimise(lagrangian, z, max_inner, 1e-12)
+        x = x_of(z)
+        g = cons(x)
+        mu = jnp.maximum(0.0, mu - rho * g)
+        new_viol = violation(x)
+        rho = jnp.where(new_viol > 0.25 * viol, jnp.minimum(rho * 10.0, 1e12), rho)
+        done = (new_viol <= feas_tol) & (jnp.max(jnp.abs(x - x_prev)) <= xtol)
+        path = path.at[k + 1].set(x)
+        return z, mu, rho, k + 1, new_viol, done, inner + n_inner, path, x
+
+    def cond(carry):
+        k, done = carry[3], carry[5]
+        return (k < max_outer) & ~done
+
+    x0 = x_of(z0)
+    path = jnp.broadcast_to(x0, (max_outer + 1, 2))
+    zero = jnp.asarray(0, dtype=jnp.int32)
+    init = (z0, jnp.zeros(n_con), jnp.asarray(10.0), zero, violation(x0), jnp.asarray(False), zero, path, x0)
+    z, mu, rho, k, viol, done, inner, path, _ = jax.lax.while_loop(cond, body, init)
+    # Rows past the last iteration repeat the final design.
+    rows = jnp.arange(max_outer + 1)[:, None]
+    path = jnp.where(rows <= k, path, x_of(z))
+    return x_of(z), k, done, inner, path
+
+
+def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner):
+    f = _objective_fn(kind, weights)
+
+    def cons(x):
+        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        c = margin_constraints(v, margin) - _EPS
+        return c.reshape(-1)  # (2,) or, for a robust design over a batch, (2 n,)
+
+    x_start = jnp.ones(2)
+    x, k, done, inner, path = _augmented_lagrangian(
+        f, cons, lo, hi, free, x_start, max_outer=max_outer, max_inner=max_inner, feas_tol=1e-12, xtol=1e-10
+    )
+    designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+    achieved = jnp.min(stability_margin(designed)) if robust else stability_margin(designed)
+    feasible = achieved >= margin
+    rudder = designed.rudder
+    area = jnp.reshape(rudder.area, (-1,))[0] if robust else rudder.area
+    arm = jnp.reshape(rudder.arm, (-1,))[0] if robust else rudder.arm
+    return DesignResult(
+        area_scale=x[0],
+        arm_scale=x[1],
+        area=area,
+        arm=arm,
+        objective=f(x),
+        margin=jnp.asarray(margin, dtype=x.dtype),
+        margin_achieved=achieved,
+        feasible=feasible,
+        converged=done & feasible,
+        iterations=k,
+        inner_iterations=inner,
+        path=path,
+    )
+
+
+_design_jit = eqx.filter_jit(_design)
+
+
+@eqx.filter_jit
+def _design_batch(vehicles, margin, lo, hi, free, weights, kind, max_outer, max_inner):
+    return jax.vmap(
+        lambda v: _design(v, margin, lo, hi, free, weights, kind, False, max_outer, max_inner)
+    )(vehicles)
+
+
+def _check_bounds_pair(name, pair):
+    try:
+        lo, hi = (float(x) for x in pair)
+    except (TypeError, ValueError):
+        raise ParameterError(name, "must be a pair (lower, upper) of numbers", pair) from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ParameterError(name, "must be finite", (lo, hi))
+    if lo <= 0:
+        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", (lo, hi))
+    if not lo < hi:
+        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)", (lo, hi))
+    return lo, hi
+
+
+def _prepare(margin, objective, weights, area_bounds, arm_bounds):
+    m = float(margin)
+    if not math.isfinite(m):
+        raise ParameterError("margin", "must be finite", margin)
+    if m < 0:
+        raise ParameterError("margin", "must be >= 0 (0 is the stability boundary)", m)
+    if objective not in OBJECTIVES:
+        raise ParameterError("objective", f"must be one of {', '.join(OBJECTIVES)}", objective)
+    alo, ahi = _check_bounds_pair("area_bounds", area_bounds)
+    klo, khi = _check_bounds_pair("arm_bounds", arm_bounds)
+    if objective == "weighted":
+        if weights is None:
+            raise ParameterError("weights", 'required with objective="weighted": (w_area, w_arm)')
+        w = np.asarray(weights, dtype=float)
+        if w.shape != (2,) or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
+            raise ParameterError("weights", "must be two finite numbers >= 0, not both 0", weights)
+    elif weights is not None:
+        raise ParameterError("weights", 'only with objective="weighted"', weights)
+    else:
+        w = {"relative": (1.0, 1.0), "log": (1.0, 1.0), "area": (1.0, 0.0), "arm": (0.0, 1.0)}[objective]
+        w = np.asarray(w)
+    free = np.array([w[0] > 0, w[1] > 0])
+    for i, (lo, hi, name) in enumerate(((alo, ahi, "area_bounds"), (klo, khi, "arm_bounds"))):
+        if not free[i] and not lo <= 1.0 <= hi:
+            raise ParameterError(name, "must contain 1 (the fixed nominal factor)", (lo, hi))
+    kind = "log" if objective == "log" else "quadratic"
+    dtype = jnp.result_type(float)
+    arr = lambda x: jnp.asarray(x, dtype=dtype)  # noqa: E731
+    return arr(m), arr([alo, klo]), arr([ahi, khi]), jnp.asarray(free), arr(w), kind
+
+
+def optimise_rudder(
+    vehicle: Vehicle,
+    margin: float = 0.0,
+    *,
+    objective: str = "relative",
+    weights=None,
+    area_bounds=(0.25, 4.0),
+    arm_bounds=(0.25, 4.0),
+    max_outer: int = 40,
+    max_inner: int = 200,
+) -> DesignResult:
+    """The minimal rudder change that gives straight-line stability with `margin`.
+
+    **Arguments:**
+
+    - `vehicle`: one vehicle; its rudder is the nominal design (factors 1, 1).
+    - `margin` (>= 0): required `-max Re(lambda) L / U0` of the sway-yaw eigenvalues
+      (0 is the stability boundary itself).
+    - `objective`: the measure of change, of the factors a (area) and k (arm):
+      `"relative"` (a - 1)^2 + (k - 1)^2 (default); `"log"` log(a)^2 + log(k)^2;
+      `"area"` (a - 1)^2 with k = 1; `"arm"` (k - 1)^2 with a = 1; `"weighted"`
+      w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
+    - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
+
+    **Returns:** a [`DesignResult`][]. When no design within the bounds has the margin,
+    the result has `feasible=False` and the margin of the best design found.
+    """
+    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
+        raise ParameterError("vehicle", "optimise_rudder takes a single vehicle; see optimise_rudder_batch")
+    return _design_jit(vehicle, *args, False, int(max_outer), int(max_inner))
+
+
+def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
+                          area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
+                          max_inner: int = 200) -> DesignResult:
+    """[`optimise_rudder`][] for every vehicle of a batch at once (one vmapped, jitted call).
+
+    Each vehicle gets its own design; the result's fields have the batch's leading axis.
+    """
+    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    _check_batch(vehicles)
+    return _design_batch(vehicles, *args, int(max_outer), int(max_inner))
+
+
+def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
+                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
+                  max_inner: int = 200) -> DesignResult:
+    """One rudder change that gives every vehicle of a batch the margin (a robust design).
+
+    The factors apply to each vehicle's own nominal rudder; the constraints of all
+    vehicles are imposed together (evaluated vmapped). `margin_achieved` is the smallest
+    margin over the batch; `area` and `arm` are those of the first vehicle.
+    """
+    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    _check_batch(vehicles)
+    return _design_jit(vehicles, *args, True, int(max_outer), int(max_inner))
+
+
+def _check_batch(vehicles):
+    leaves = jax.tree.leaves(vehicles)
+    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
+        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
+
+
+@eqx.filter_jit
+def _map(vehicle, A, K):
+    return jax.vmap(lambda a, k: stability_margin(scale_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
+
+
+def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
+    """The margin ([`stability_margin`][]) on a grid: shape (len(arm_factors), len(area_factors))."""
+    a = np.asarray(area_factors, dtype=float)
+    k = np.asarray(arm_factors, dtype=float)
+    if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:
+        raise ParameterError("area_factors, arm_factors", "must be 1-D with at least 2 values each")
+    if np.any(a < 0) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(k))):
+        raise ParameterError("area_factors, arm_factors", "must be finite, area factors >= 0")
+    A, K = np.meshgrid(a, k)
+    dtype = jnp.result_type(float)
+    out = _map(vehicle, jnp.asarray(A.ravel(), dtype=dtype), jnp.asarray(K.ravel(), dtype=dtype))
+    return np.asarray(out).reshape(K.shape)
