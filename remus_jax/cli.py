@@ -24,7 +24,7 @@ def _finite_float(text: str) -> float:
     return x
 
 
-def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
+def _add_vehicle_args(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True) -> None:
     g = p.add_argument_group("vehicle")
     src = g.add_mutually_exclusive_group()
     src.add_argument(
@@ -35,6 +35,12 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
         "(Prestero 2001b); both with Table 6 (a22 = 35.5 kg). Default: cfd.",
     )
     src.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle TOML file (format: docs/usage.md)")
+    if rudder_scaling:
+        _add_rudder_scaling(g)
+    _add_operating_point(p, current=current)
+
+
+def _add_rudder_scaling(g) -> None:
     g.add_argument(
         "--area-scale",
         type=_finite_float,
@@ -49,6 +55,9 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
         metavar="K",
         help="multiply the rudder arm xfin by K (the paper's kappa). Default 1.",
     )
+
+
+def _add_operating_point(p, *, current: bool) -> None:
     op = p.add_argument_group("operating point")
     prop = op.add_mutually_exclusive_group()
     prop.add_argument(
@@ -59,6 +68,8 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
         help="straight-running surge speed U0 (m/s, > 0); sets T = -Xu|u| U0^2. Default 1.5.",
     )
     prop.add_argument("--thrust", type=_finite_float, default=None, metavar="T", help="propeller thrust T (N, > 0)")
+    if not current:
+        return
     op.add_argument(
         "--current-speed",
         type=_finite_float,
@@ -97,7 +108,179 @@ def build_parser() -> argparse.ArgumentParser:
     _add_vehicle_args(a)
     a.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     a.set_defaults(func=_cmd_analyse)
+
+    d = sub.add_parser(
+        "design",
+        help="minimal rudder change for straight-line stability; Fig. 14 sweeps",
+        description="The critical rudder arm and area factors (where G J - H I = 0, the pitchfork "
+        "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
+        "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
+        "sway-yaw eigenvalues (L the hull length). Solved by an augmented Lagrangian method with "
+        "optax L-BFGS; the margin of the returned design is recomputed from its eigenvalues.",
+        epilog=_EPILOG,
+    )
+    _add_vehicle_args(d, rudder_scaling=False, current=False)
+    g = d.add_argument_group("design problem")
+    g.add_argument("--margin", type=_finite_float, default=0.0, metavar="M",
+                   help="required non-dimensional margin (>= 0; 0 is the stability boundary). Default 0.")
+    g.add_argument("--objective", choices=("relative", "log", "area", "arm", "weighted"), default="relative",
+                   help="measure of change of the factors a (area), k (arm): relative (a-1)^2+(k-1)^2 "
+                   "(default); log log(a)^2+log(k)^2; area (a-1)^2 with k=1; arm (k-1)^2 with a=1; "
+                   "weighted wa(a-1)^2+wk(k-1)^2 with --weights")
+    g.add_argument("--weights", type=_pair, default=None, metavar="WA,WK", help="weights for --objective weighted")
+    g.add_argument("--area-bounds", type=_pair, default=(0.25, 4.0), metavar="LO,HI",
+                   help="bounds on the area factor (0 < LO < HI). Default 0.25,4")
+    g.add_argument("--arm-bounds", type=_pair, default=(0.25, 4.0), metavar="LO,HI",
+                   help="bounds on the arm factor (0 < LO < HI). Default 0.25,4")
+    r = d.add_argument_group("robust design")
+    r.add_argument("--robust", choices=("none", "presets", "random"), default="none",
+                   help="also find one design stable with the margin for every vehicle of a batch: "
+                   "'presets' (cfd and prestero) or 'random' (--samples perturbations of the vehicle's "
+                   "hydrodynamic coefficients within +-PCT percent). Default none.")
+    r.add_argument("--samples", type=int, default=1000, metavar="N", help="vehicles for --robust random. Default 1000.")
+    r.add_argument("--perturbation", type=_finite_float, default=10.0, metavar="PCT",
+                   help="half-width in percent of the uniform perturbations for --robust random. Default 10.")
+    r.add_argument("--seed", type=int, default=0, help="PRNG seed for --robust random. Default 0.")
+    o = d.add_argument_group("output")
+    o.add_argument("--sweep-points", type=int, default=400, metavar="N",
+                   help="factors per Fig. 14 sweep when --out is given. Default 400.")
+    o.add_argument("--out", metavar="DIR", help="write fig14_arm.png, fig14_area.png and stability_map.png here")
+    o.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
+    d.set_defaults(func=_cmd_design)
     return parser
+
+
+def _pair(text: str):
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers separated by a comma: {text!r}")
+    return tuple(_finite_float(x) for x in parts)
+
+
+def _progress(msg: str) -> None:
+    print(f"remus-jax: {msg}", file=sys.stderr, flush=True)
+
+
+def _out_dir(path):
+    """Create the output folder and check that it is writable, before any computation."""
+    import tempfile
+    from pathlib import Path
+
+    from ._errors import ParameterError
+
+    p = Path(path)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=p):
+            pass
+    except OSError as e:
+        raise ParameterError("--out", f"cannot write to {str(p)!r}: {e.strerror or e}") from None
+    return p
+
+
+def _cmd_design(args) -> int:
+    import numpy as np
+
+    from . import design
+    from ._errors import ParameterError
+    from .vehicle import perturbed_vehicles, preset, stack_vehicles
+
+    vehicle, label = _resolve_vehicle(args)
+    thrust = _resolve_thrust(args, vehicle)
+    kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds, arm_bounds=args.arm_bounds)
+    design._prepare(args.margin, args.objective, args.weights, args.area_bounds, args.arm_bounds)  # validate first
+    if args.robust == "random":
+        if args.samples < 1:
+            raise ParameterError("--samples", "must be >= 1", args.samples)
+        if not 0 <= args.perturbation < 100:
+            raise ParameterError("--perturbation", "must be in [0, 100)", args.perturbation)
+    if args.sweep_points < 2:
+        raise ParameterError("--sweep-points", "must be >= 2", args.sweep_points)
+    out_dir = _out_dir(args.out) if args.out else None
+
+    _progress("critical factors")
+    out = {"preset": label if args.vehicle is None else None, "vehicle": label, "margin": args.margin,
+           "objective": args.objective,
+           "critical_arm_scale": design.critical_scale(vehicle, "arm"),
+           "critical_area_scale": design.critical_scale(vehicle, "area")}
+    _progress("optimising the rudder")
+    result = design.optimise_rudder(vehicle, args.margin, **kwargs)
+    out["optimum"] = result.to_dict()
+    if args.robust != "none":
+        import jax
+
+        if args.robust == "presets":
+            batch, what = stack_vehicles([preset("cfd"), preset("prestero")]), "presets cfd and prestero"
+        else:
+            batch = perturbed_vehicles(vehicle, jax.random.key(args.seed), args.samples, args.perturbation)
+            what = f"{args.samples} perturbations of +-{args.perturbation:g}% (seed {args.seed})"
+        _progress(f"robust design over {what}")
+        robust = design.robust_rudder(batch, args.margin, **kwargs)
+        each = design.optimise_rudder_batch(batch, args.margin, **kwargs)
+        out["robust"] = {
+            "vehicles": what,
+            "n": int(np.shape(batch.hull.m)[0]),
+            "design": robust.to_dict(),
+            "per_vehicle": {
+                "feasible_fraction": float(np.mean(np.asarray(each.feasible))),
+                "area_scale": _stats(each.area_scale),
+                "arm_scale": _stats(each.arm_scale),
+            },
+        }
+    if out_dir is not None:
+        from . import plotting
+
+        figures = []
+        for which in ("arm", "area"):
+            _progress(f"sweeping the {which} factor ({args.sweep_points} factors)")
+            sweep = design.rudder_sweep(vehicle, thrust, np.linspace(0.5, 3.0, args.sweep_points), which)
+            figures += plotting.save(plotting.plot_bifurcation(sweep), out_dir / f"fig14_{which}")
+        _progress("stability map")
+        a = np.linspace(*args.area_bounds, 161)
+        k = np.linspace(*args.arm_bounds, 161)
+        grid = design.stability_map(vehicle, a, k)
+        figures += plotting.save(
+            plotting.plot_stability_map(a, k, grid, margin=args.margin, result=result), out_dir / "stability_map"
+        )
+        out["figures"] = figures
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(_format_design(out))
+    return 0
+
+
+def _stats(x):
+    import numpy as np
+
+    x = np.asarray(x)
+    return {"min": float(np.min(x)), "median": float(np.median(x)), "max": float(np.max(x))}
+
+
+def _format_design(d: dict) -> str:
+    def fmt(x):
+        return "none in bounds" if x is None else f"{x:.6f}"
+
+    o = d["optimum"]
+    lines = [
+        f"vehicle               {d['vehicle']}",
+        f"critical arm factor   {fmt(d['critical_arm_scale'])}  (G J - H I = 0; the paper: about 2)",
+        f"critical area factor  {fmt(d['critical_area_scale'])}",
+        f"objective             {d['objective']}, margin {d['margin']:g}",
+        f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
+        f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
+        f"                      {'feasible' if o['feasible'] else 'INFEASIBLE within the bounds'}, "
+        f"{'converged' if o['converged'] else 'not converged'} in {o['iterations']} outer iterations",
+    ]
+    if "robust" in d:
+        r = d["robust"]["design"]
+        lines.append(
+            f"robust ({d['robust']['vehicles']}): area x{r['area_scale']:.6f}, arm x{r['arm_scale']:.6f}, "
+            f"worst margin {r['margin_achieved']:.6g}, {'feasible' if r['feasible'] else 'INFEASIBLE'}"
+        )
+    for f in d.get("figures", []):
+        lines.append(f"wrote {f}")
+    return "\n".join(lines)
 
 
 def _resolve_vehicle(args):
@@ -109,8 +292,9 @@ def _resolve_vehicle(args):
     else:
         label = args.preset or "cfd"
         vehicle = preset(label)
-    if args.area_scale != 1.0 or args.arm_scale != 1.0:
-        vehicle = scale_rudder(vehicle, area_scale=args.area_scale, arm_scale=args.arm_scale)
+    area_scale, arm_scale = getattr(args, "area_scale", 1.0), getattr(args, "arm_scale", 1.0)
+    if area_scale != 1.0 or arm_scale != 1.0:
+        vehicle = scale_rudder(vehicle, area_scale=area_scale, arm_scale=arm_scale)
     return vehicle, label
 
 
@@ -200,13 +384,26 @@ def _format_analysis(d: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def _configure_jax() -> None:
+    """Float64, and one CPU device per core for the batched commands (see remus_jax.sharding)."""
+    import os
 
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "--xla_cpu_multi_thread_eigen" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    try:
+        jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
+    except RuntimeError:
+        pass  # JAX already started (the CLI called in-process, as the tests do)
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _configure_jax()
     from ._errors import ParameterError, VehicleFileError
 
     try:

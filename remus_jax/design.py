@@ -50,6 +50,7 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
+from .sharding import shard_batch, unpad
 from .stability import (
     Equilibrium,
     _check_starts,
@@ -326,8 +327,13 @@ def _objective_fn(kind: str, weights):
 
 
 def _lbfgs_minimise(fun, z0, max_iter, tol):
-    # The standard optax L-BFGS loop (zoom line search) under lax.while_loop.
-    opt = optax.lbfgs()
+    # The standard optax L-BFGS loop (zoom line search) under lax.while_loop. Under vmap the
+    # line search runs as long as its slowest batch item; capping it at 6 steps (default 20)
+    # halved the time of a batch of 10^4 designs with identical designs (benchmarks/design.py).
+    opt = optax.lbfgs(
+        memory_size=4,
+        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=6, initial_guess_strategy="one"),
+    )
     value_and_grad = optax.value_and_grad_from_state(fun)
 
     def step(carry):
@@ -517,14 +523,17 @@ def optimise_rudder(
 
 def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
                           area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
-                          max_inner: int = 200) -> DesignResult:
+                          max_inner: int = 200, devices=None) -> DesignResult:
     """[`optimise_rudder`][] for every vehicle of a batch at once (one vmapped, jitted call).
 
     Each vehicle gets its own design; the result's fields have the batch's leading axis.
+    The batch is split across `devices` (default: all local devices;
+    [`remus_jax.sharding.shard_batch`][]).
     """
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_batch(vehicles)
-    return _design_batch(vehicles, *args, int(max_outer), int(max_inner))
+    sharded, n = shard_batch(vehicles, devices)  # split across the devices
+    return unpad(_design_batch(sharded, *args, int(max_outer), int(max_inner)), n)
 
 
 def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,

@@ -108,3 +108,44 @@ def test_help_explains_each_option(capsys):
     out = capsys.readouterr().out
     for opt in ("--preset", "--vehicle", "--speed", "--thrust", "--current-speed", "--current-direction", "--json", "--arm-scale", "--area-scale"):
         assert opt in out
+
+
+def test_design_json_has_the_documented_keys(capsys, tmp_path):
+    rc, out, err = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--robust", "presets",
+                       "--sweep-points", "12", "--out", str(tmp_path / "figs"), "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert d["critical_arm_scale"] == pytest.approx(1.9447636, abs=1e-6)
+    assert d["critical_area_scale"] == pytest.approx(1.9654979, abs=1e-6)
+    o = d["optimum"]
+    for key in ("area_scale", "arm_scale", "area", "arm", "objective", "margin_achieved", "converged", "iterations"):
+        assert key in o
+    assert o["converged"] and o["margin_achieved"] >= 0.05
+    assert d["robust"]["design"]["feasible"] and d["robust"]["n"] == 2
+    for name in ("fig14_arm.png", "fig14_area.png", "stability_map.png"):
+        assert (tmp_path / "figs" / name).stat().st_size > 10_000
+    assert "optimising" in err  # progress on stderr
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["design", "--margin", "-1"], "margin: must be >= 0"),
+        (["design", "--area-bounds", "2,1"], "area_bounds: must satisfy lower < upper"),
+        (["design", "--arm-bounds", "0,2"], "arm_bounds: lower bound must be > 0"),
+        (["design", "--objective", "weighted"], "weights: required"),
+        (["design", "--robust", "random", "--samples", "0"], "--samples: must be >= 1"),
+        (["design", "--out", "/proc/forbidden"], "--out: cannot write"),
+    ],
+)
+def test_design_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2
+    assert needle in err and err.count("\n") == 1
+
+
+def test_design_infeasible_is_reported_not_hidden(capsys):
+    rc, out, _ = run(capsys, "design", "--margin", "0.1", "--area-bounds", "0.5,1.2", "--arm-bounds", "0.5,1.2", "--json")
+    assert rc == 0
+    o = json.loads(out)["optimum"]
+    assert o["feasible"] is False and o["converged"] is False and o["margin_achieved"] < 0.1
