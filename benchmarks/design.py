@@ -45,7 +45,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=10_000, help="design problems in the batch")
     ap.add_argument("--scipy-n", type=int, default=300, help="problems solved by the scipy loop")
     ap.add_argument("--margin", type=float, default=0.0)
-    ap.add_argument("--devices", type=int, default=1, help="CPU devices to split the batch across")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="CPU devices to split the batch across (>1 has been seen to hang on CPU; see remus_jax.sharding)")
     ap.add_argument("--json", action="store_true", help="print only the JSON result")
     args = ap.parse_args(argv)
     jax.config.update("jax_num_cpu_devices", args.devices)  # before JAX starts its backend
@@ -64,11 +65,12 @@ def main(argv=None):
     log(f"one design: {one_s * 1e3:.3f} ms after {compile_one:.2f} s compile")
 
     batch = rj.perturbed_vehicles(v, jax.random.key(0), args.n, percent=10.0)
+    devices = jax.devices()[: args.devices] if args.devices > 1 else None
     t0 = time.perf_counter()
-    rj.optimise_rudder_batch(batch, args.margin).area_scale.block_until_ready()
+    rj.optimise_rudder_batch(batch, args.margin, devices=devices).area_scale.block_until_ready()
     compile_batch = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = rj.optimise_rudder_batch(batch, args.margin)
+    res = rj.optimise_rudder_batch(batch, args.margin, devices=devices)
     res.area_scale.block_until_ready()
     batch_s = time.perf_counter() - t0
     log(f"batch of {args.n}: {batch_s:.3f} s ({args.n / batch_s:.0f} designs/s), first call {compile_batch:.2f} s")

@@ -385,19 +385,10 @@ def _format_analysis(d: dict) -> str:
 
 
 def _configure_jax() -> None:
-    """Float64, and one CPU device per core for the batched commands (see remus_jax.sharding)."""
-    import os
-
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "--xla_cpu_multi_thread_eigen" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_cpu_multi_thread_eigen=false").strip()
+    """Float64 for every result."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    try:
-        jax.config.update("jax_num_cpu_devices", max(1, os.cpu_count() or 1))
-    except RuntimeError:
-        pass  # JAX already started (the CLI called in-process, as the tests do)
 
 
 def main(argv=None) -> int:

@@ -527,8 +527,9 @@ def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="
     """[`optimise_rudder`][] for every vehicle of a batch at once (one vmapped, jitted call).
 
     Each vehicle gets its own design; the result's fields have the batch's leading axis.
-    The batch is split across `devices` (default: all local devices;
-    [`remus_jax.sharding.shard_batch`][]).
+    With `devices` (a list of JAX devices) the batch is split across them
+    ([`remus_jax.sharding.shard_batch`][]; see its caution for CPUs); by default it runs on
+    the default device.
     """
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_batch(vehicles)

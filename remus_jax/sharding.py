@@ -1,18 +1,17 @@
-"""Splitting a batch across the local devices (a 1-D mesh with `NamedSharding`).
+"""Splitting a batch across several devices (a 1-D mesh with `NamedSharding`).
 
-On a CPU, JAX shows one device unless asked for more before it starts:
-`jax.config.update("jax_num_cpu_devices", 2)`. Several CPU devices also need
-`XLA_FLAGS=--xla_cpu_multi_thread_eigen=false` in the environment before JAX starts: without
-it, sharded batches of while-loop programs (the design optimiser) were seen to hang here
-(XLA's Eigen thread pool wedging, jaxlib 0.10.2, 2 cores), so [`shard_batch`][] then
-falls back to one device with a warning. The `remus-jax` command sets both, with one
-device per CPU core. Results do not depend on the number of devices: each batch item is
-computed by the same program, wherever it runs.
+Opt-in: pass `devices` explicitly. On a CPU, JAX shows one device unless asked for more
+before it starts (`jax.config.update("jax_num_cpu_devices", 2)`). **Caution on CPU:** with
+two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches of the
+design optimiser (nested `lax.while_loop`s) were seen to hang in XLA, with or without
+`XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`; when they ran, a batch of 10^4 designs
+took 0.62-0.67 s on two devices against 1.0-1.2 s on one. So nothing in the package
+shards by default, and the tests do not run sharded. Results do not depend on the number
+of devices beyond rounding (XLA vectorises different batch sizes differently).
 """
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import jax
@@ -20,14 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["batch_size", "shard_batch", "unpad", "cpu_sharding_is_safe"]
-
-_EIGEN_FLAG = "--xla_cpu_multi_thread_eigen=false"
-
-
-def cpu_sharding_is_safe() -> bool:
-    """Whether XLA_FLAGS holds `--xla_cpu_multi_thread_eigen=false` (see the module docs)."""
-    return _EIGEN_FLAG in os.environ.get("XLA_FLAGS", "")
+__all__ = ["batch_size", "shard_batch", "unpad"]
 
 
 def batch_size(tree) -> int:
@@ -40,21 +32,22 @@ def batch_size(tree) -> int:
 
 def shard_batch(tree, devices=None):
     """Pad the leading axis of every leaf to a multiple of the device count (repeating the
-    last item) and place the batch split across `devices` (default: all local devices).
+    last item) and place the batch split across `devices` (None: no sharding).
 
     Returns `(sharded_tree, n)` with `n` the original batch size; see [`unpad`][].
     With one device the tree is returned as it is.
     """
-    devices = jax.local_devices() if devices is None else list(devices)
     n = batch_size(tree)
-    if len(devices) > 1 and all(d.platform == "cpu" for d in devices) and not cpu_sharding_is_safe():
+    if devices is None:
+        return tree, n
+    devices = list(devices)
+    if len(devices) > 1 and all(d.platform == "cpu" for d in devices):
         warnings.warn(
-            f"{len(devices)} CPU devices but XLA_FLAGS lacks {_EIGEN_FLAG}: running on one device "
-            "(sharded while loops can hang otherwise; see remus_jax.sharding)",
+            f"sharding across {len(devices)} CPU devices: sharded while-loop programs have been "
+            "seen to hang on CPU (see remus_jax.sharding)",
             RuntimeWarning,
             stacklevel=3,
         )
-        devices = devices[:1]
     if len(devices) == 1:
         return tree, n
     k = len(devices)

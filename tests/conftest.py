@@ -1,13 +1,6 @@
-import os
-
-# Two CPU devices, so that sharded batches are tested against one device; the Eigen flag
-# avoids the thread-pool hang of sharded while loops on CPU (remus_jax.sharding).
-os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false").strip()
-
-import jax  # noqa: E402
+import jax
 
 jax.config.update("jax_enable_x64", True)
-jax.config.update("jax_num_cpu_devices", 2)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

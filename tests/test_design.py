@@ -244,16 +244,3 @@ def test_bad_design_input_is_refused(cfd, kwargs, field):
         rj.optimise_rudder(cfd, **kwargs)
     assert e.value.field == field
 
-
-def test_a_batch_split_across_two_devices_is_identical_to_one_device(cfd):
-    assert len(jax.devices()) == 2  # set in conftest.py
-    batch = rj.perturbed_vehicles(cfd, jax.random.key(7), 7, percent=10.0)  # odd: padded
-    two = rj.optimise_rudder_batch(batch, 0.05)
-    one = rj.optimise_rudder_batch(batch, 0.05, devices=jax.devices()[:1])
-    assert two.area_scale.shape == (7,)
-    # Equal to rounding: XLA vectorises a shard of 4 and a batch of 7 differently, so a
-    # stopping test can fall one L-BFGS iteration apart; the designs agree to 1e-12.
-    for field in ("area_scale", "arm_scale", "objective", "margin_achieved"):
-        np.testing.assert_allclose(np.asarray(getattr(two, field)), np.asarray(getattr(one, field)), rtol=1e-12, atol=1e-12)
-    for field in ("feasible", "converged"):
-        np.testing.assert_array_equal(np.asarray(getattr(two, field)), np.asarray(getattr(one, field)))
