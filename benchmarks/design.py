@@ -14,6 +14,7 @@ import argparse
 import json
 import sys
 import time
+from pathlib import Path
 
 import jax
 
@@ -23,7 +24,11 @@ import numpy as np  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 import remus_jax as rj  # noqa: E402
-from _reference import scaled, sway_yaw_matrix  # noqa: E402
+
+# The independent numpy model of the tests (it imports nothing from remus_jax).
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from reference import scale_params as scaled  # noqa: E402
+from reference import sway_yaw_matrix  # noqa: E402
 
 
 def slsqp(p, margin):

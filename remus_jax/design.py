@@ -170,6 +170,8 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     """
     _check_which(which)
     lo, hi = _check_bounds_pair("bounds", bounds)
+    if int(n_grid) < 3:
+        raise ParameterError("n_grid", "must be >= 3", n_grid)
     ks = np.linspace(lo, hi, int(n_grid))
     dtype = jnp.result_type(float)
     det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))

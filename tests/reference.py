@@ -28,8 +28,13 @@ def rudder_share(rho, cl_alpha, area, arm):
 
 
 def scaled_totals(name, area_scale=1.0, arm_scale=1.0):
-    """Totals with the rudder area and arm scaled: hull share kept (MODEL.md)."""
-    p = totals(name)
+    """Totals of a preset with the rudder area and arm scaled: hull share kept (MODEL.md)."""
+    return scale_params(totals(name), area_scale, arm_scale)
+
+
+def scale_params(p, area_scale=1.0, arm_scale=1.0):
+    """Totals `p` (at the nominal rudder) with the rudder area and arm scaled."""
+    p = dict(p)
     old = rudder_share(**RUDDER)
     new = rudder_share(RUDDER["rho"], RUDDER["cl_alpha"], RUDDER["area"] * area_scale, RUDDER["arm"] * arm_scale)
     for k in old:
