@@ -36,6 +36,7 @@ from .design import (
     stability_map,
     stability_margin,
 )
+from .portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
 from .simulate import STATUS_NAMES, Trajectory, simulate
 from .stability import (
     Equilibrium,

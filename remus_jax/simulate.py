@@ -97,8 +97,8 @@ def simulate(
     - `vehicle`, `thrust` (N, > 0): the model.
     - `y0`: initial state(s), shape (..., 3) = (u_r, v_r, r) or (..., 6) =
       (u_r, v_r, r, x, y, psi); leading axes form a batch.
-    - `ts`: increasing save times (s), at least two; the integration runs from
-      `ts[0]` to `ts[-1]`.
+    - `ts`: strictly monotonic save times (s), at least two; the integration runs from
+      `ts[0]` to `ts[-1]` (backwards in time when they decrease).
     - `current`: a steady uniform [`Current`][] (only the 6-state kinematics feel it).
     - `rtol`, `atol`, `max_steps`, `solver`: adaptive step control (default
       `diffrax.Tsit5()` at rtol 1e-8, atol 1e-10).
@@ -112,8 +112,10 @@ def simulate(
     if not np.all(np.isfinite(y0)):
         raise ParameterError("y0", "must be finite")
     ts = np.asarray(ts, dtype=float)
-    if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)) or not np.all(np.diff(ts) > 0):
-        raise ParameterError("ts", "must be finite and strictly increasing, with at least two times")
+    if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)):
+        raise ParameterError("ts", "must be finite, with at least two times")
+    if not (np.all(np.diff(ts) > 0) or np.all(np.diff(ts) < 0)):
+        raise ParameterError("ts", "must be strictly increasing (or strictly decreasing, to integrate backwards)")
     if not (rtol > 0 and atol > 0):
         raise ParameterError("rtol, atol", "must be > 0", (rtol, atol))
     dtype = jnp.result_type(float)

@@ -79,7 +79,8 @@ def test_rotating_current_and_heading_together_rotates_the_track(cfd, theta, psi
         (dict(y0=[np.nan, 0, 0]), "y0"),
         (dict(y0=[1.0, 0.0]), "y0"),
         (dict(ts=[0.0]), "ts"),
-        (dict(ts=[0.0, -1.0]), "ts"),
+        (dict(ts=[0.0, 1.0, 0.5]), "ts"),
+        (dict(ts=[0.0, np.inf]), "ts"),
         (dict(thrust=-1.0), "thrust"),
     ],
 )

@@ -1,0 +1,214 @@
+"""Phase portraits (Fig. 11): the fate of many initial states, basin fractions, and the
+saddle's stable manifold Ws.
+
+The trajectories are integrated by [`remus_jax.simulate`][] (one vmapped, jitted diffrax
+solve per chunk, with a per-trajectory status), so a failing trajectory is counted, never
+hidden and never aborts the batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+
+from ._errors import ParameterError
+from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
+from .simulate import simulate
+from .vehicle import Vehicle
+
+__all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
+
+#: The default box of initial states, non-dimensional (nu / U0): u/U0, v/U0, r/U0 (1/m);
+#: symmetric in v and r.
+DEFAULT_BOX = ((0.1, 1.5), (-0.5, 0.5), (-0.5, 0.5))
+
+
+def _check_box(box):
+    try:
+        b = np.asarray(box, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("box", "must be three (min, max) pairs for u, v, r") from None
+    if b.shape != (3, 2):
+        raise ParameterError("box", "must be three (min, max) pairs for u, v, r", b.shape)
+    if not np.all(np.isfinite(b)):
+        raise ParameterError("box", "must be finite")
+    for name, (lo, hi) in zip("uvr", b):
+        if lo > hi:
+            raise ParameterError(f"box.{name}", "min must be <= max", (float(lo), float(hi)))
+    return b
+
+
+def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool = False) -> np.ndarray:
+    """`n` initial relative states (u, v, r) in `box` (given per unit U0), shape (n, 3).
+
+    Uniform random (numpy, `seed`), or with `grid=True` a regular grid of about `n`
+    points (the largest k^3 <= n).
+    """
+    if int(n) < 1:
+        raise ParameterError("n", "must be >= 1", n)
+    if not (np.isfinite(U0) and U0 > 0):
+        raise ParameterError("U0", "must be > 0", U0)
+    b = _check_box(box) * U0
+    if grid:
+        k = max(1, int(round(int(n) ** (1 / 3))))
+        while k**3 > int(n) and k > 1:
+            k -= 1
+        axes = [np.linspace(lo, hi, k) for lo, hi in b]
+        return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    rng = np.random.default_rng(seed)
+    return rng.uniform(b[:, 0], b[:, 1], size=(int(n), 3))
+
+
+def equilibrium_label(e: Equilibrium) -> str:
+    """A readable name: "x0", "port turn", "starboard turn", or the state and kind."""
+    if e.v == 0 and e.r == 0:
+        return "x0"
+    if e.turning_circle is not None and e.u > 0:
+        return f"{e.turning_circle.direction} turn"
+    return f"({e.u:.3g}, {e.v:.3g}, {e.r:.3g}) {e.kind}"
+
+
+@dataclasses.dataclass(frozen=True)
+class PhasePortrait:
+    """The fates of a batch of initial states (see [`phase_portrait`][]).
+
+    `initial`, `final` (n, 3) relative states; `status` (n,) per trajectory
+    (`remus_jax.STATUS_NAMES`); `fate` (n,) the index into `equilibria` of the
+    equilibrium reached, -1 for none within the horizon, -2 for a failed trajectory;
+    `labels` the names of `equilibria`; `t1` the horizon (s).
+    """
+
+    initial: np.ndarray
+    final: np.ndarray
+    status: np.ndarray
+    fate: np.ndarray
+    equilibria: tuple[Equilibrium, ...]
+    labels: tuple[str, ...]
+    t1: float
+
+    @property
+    def failed(self) -> int:
+        return int(np.sum(self.status != 0))
+
+    @property
+    def basin_fractions(self) -> dict[str, float]:
+        """Fraction of the initial states that reach each equilibrium, "none" and "failed"."""
+        n = len(self.fate)
+        out = {label: float(np.sum(self.fate == i)) / n for i, label in enumerate(self.labels)}
+        out["none"] = float(np.sum(self.fate == -1)) / n
+        out["failed"] = float(np.sum(self.fate == -2)) / n
+        return out
+
+    def summary(self) -> dict:
+        return {
+            "n": int(len(self.fate)),
+            "t1": self.t1,
+            "basin_fractions": self.basin_fractions,
+            "failed": self.failed,
+            "equilibria": [dict(label=lab, **e.to_dict()) for lab, e in zip(self.labels, self.equilibria)],
+        }
+
+
+def phase_portrait(
+    vehicle: Vehicle,
+    thrust,
+    initial,
+    *,
+    t1: float = 100.0,
+    tol: float = 1e-4,
+    chunk: int = 4096,
+    progress: Callable[[int, int], None] | None = None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+) -> PhasePortrait:
+    """Integrate every initial relative state over `t1` s and classify its fate.
+
+    A trajectory has reached an equilibrium when its final state is within `tol` (max
+    norm, per unit U0) of it; every equilibrium found by [`remus_jax.find_equilibria`][]
+    is a candidate. The batch is integrated in chunks of `chunk` states (one compiled
+    function; the last chunk is padded), calling `progress(done, total)` after each.
+    """
+    initial = np.asarray(initial, dtype=float)
+    if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
+        raise ParameterError("initial", "must have shape (n, 3) with n >= 1", initial.shape)
+    if not np.all(np.isfinite(initial)):
+        raise ParameterError("initial", "must be finite")
+    if not (np.isfinite(t1) and t1 > 0):
+        raise ParameterError("t1", "must be > 0 (s)", t1)
+    if int(chunk) < 1:
+        raise ParameterError("chunk", "must be >= 1", chunk)
+    U0 = float(forward_speed(vehicle, thrust))
+    eqs = tuple(find_equilibria(vehicle, thrust))
+    n = initial.shape[0]
+    size = min(int(chunk), n)
+    finals, statuses = [], []
+    for start in range(0, n, size):
+        block = initial[start : start + size]
+        pad = size - block.shape[0]
+        if pad:
+            block = np.concatenate([block, np.repeat(block[-1:], pad, axis=0)])
+        traj = simulate(vehicle, thrust, block, [0.0, float(t1)], rtol=rtol, atol=atol, max_steps=max_steps)
+        finals.append(np.asarray(traj.ys[:, -1])[: size - pad])
+        statuses.append(np.asarray(traj.status)[: size - pad])
+        if progress is not None:
+            progress(min(start + size, n), n)
+    final = np.concatenate(finals)
+    status = np.concatenate(statuses)
+    fate = np.full(n, -1, dtype=int)
+    for i, e in enumerate(eqs):
+        near = np.max(np.abs(final - e.state), axis=1) / U0 < tol
+        fate[near & (status == 0)] = i
+    fate[status != 0] = -2
+    return PhasePortrait(
+        initial=initial,
+        final=final,
+        status=status,
+        fate=fate,
+        equilibria=eqs,
+        labels=tuple(equilibrium_label(e) for e in eqs),
+        t1=float(t1),
+    )
+
+
+def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e-4, t_back: float = 4.0,
+                    n_times: int = 200, box=None):
+    """The stable manifold Ws of the saddle x0 (2-D here), by backward integration.
+
+    Starts on a circle of `radius` (per unit U0) around x0 in its stable eigenspace (the
+    span of the eigenvectors of Eq. 14 with negative eigenvalues) and integrates `t_back`
+    s backwards in time, saving `n_times` states each. Backwards, the surge drag makes u
+    blow up in finite time, so trajectories that fail are kept up to their last finite
+    state; with `box` ((min, max) per u, v, r, in m/s and rad/s) only points inside it are kept.
+
+    **Returns:** `(points, trajectories)`: points on Ws (m, 3) and the raw trajectories
+    (n, n_times, 3), NaN after a trajectory stops.
+    """
+    if int(n) < 3:
+        raise ParameterError("n", "must be >= 3", n)
+    if not (np.isfinite(radius) and radius > 0):
+        raise ParameterError("radius", "must be > 0", radius)
+    if not (np.isfinite(t_back) and t_back > 0):
+        raise ParameterError("t_back", "must be > 0 (s)", t_back)
+    U0 = float(forward_speed(vehicle, thrust))
+    jac = np.asarray(jacobian_x0(vehicle, thrust))
+    w, vecs = np.linalg.eig(jac)
+    stable = np.nonzero(w.real < 0)[0]
+    if stable.size != 2 or np.any(np.abs(w.imag) > 0) or np.sum(w.real > 0) != 1:
+        raise ParameterError("vehicle", "x0 must be a saddle with a 2-D stable manifold (one unstable eigenvalue)")
+    e1, e2 = (np.real(vecs[:, i]) / np.linalg.norm(vecs[:, i]) for i in stable)
+    theta = np.linspace(0.0, 2 * np.pi, int(n), endpoint=False)
+    x0 = np.array([U0, 0.0, 0.0])
+    starts = x0 + radius * U0 * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
+    ts = np.linspace(0.0, -float(t_back), int(n_times))
+    traj = simulate(vehicle, thrust, starts, ts, max_steps=20_000)
+    ys = np.array(traj.ys)
+    ys[~np.isfinite(ys).all(axis=-1)] = np.nan
+    pts = ys.reshape(-1, 3)
+    keep = np.isfinite(pts).all(axis=1)
+    if box is not None:
+        b = _check_box(box)
+        keep &= np.all((pts >= b[:, 0]) & (pts <= b[:, 1]), axis=1)
+    return pts[keep], ys

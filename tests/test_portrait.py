@@ -1,0 +1,126 @@
+"""Phase portraits (Fig. 11), the stable manifold, and the steady state in a current (Fig. 12)."""
+
+import math
+
+import jax
+import numpy as np
+import pytest
+import scipy.integrate
+
+import remus_jax as rj
+from remus_jax import portrait as pp
+from reference import eq10_rates, full_rates as ref_full_rates, totals
+
+T = 3.91 * 1.5**2
+
+
+@pytest.fixture(scope="module")
+def portrait(cfd):
+    return pp.phase_portrait(cfd, T, pp.sample_box(300, 1.5, seed=1), chunk=128)
+
+
+def test_every_state_reaches_one_of_the_two_turns(portrait):
+    f = portrait.basin_fractions
+    assert portrait.failed == 0 and f["none"] == 0 and f["x0"] == 0
+    assert f["port turn"] + f["starboard turn"] == pytest.approx(1.0)
+    # The box is symmetric in (v, r): the basins are of about equal size.
+    assert abs(f["port turn"] - 0.5) < 0.1
+
+
+def test_fates_match_scipy_on_independent_eq10(portrait):
+    p = totals("cfd")
+    for i in range(0, 300, 60):
+        ref = scipy.integrate.solve_ivp(lambda t, y: eq10_rates(y, p, T), (0, 100), portrait.initial[i],
+                                        method="DOP853", rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(portrait.final[i], ref.y[:, -1], atol=1e-6)
+        e = portrait.equilibria[portrait.fate[i]]
+        assert np.max(np.abs(ref.y[:, -1] - e.state)) < 1e-5
+
+
+def test_mirror_states_have_mirror_fates(cfd, portrait):
+    mirrored = portrait.initial * np.array([1.0, -1.0, -1.0])
+    q = pp.phase_portrait(cfd, T, mirrored, chunk=128)
+    labels = np.array(portrait.labels)
+    swap = {"port turn": "starboard turn", "starboard turn": "port turn"}
+    np.testing.assert_array_equal(labels[q.fate], [swap[x] for x in labels[portrait.fate]])
+
+
+def test_stable_manifold_separates_the_basins(cfd):
+    pts, ys = pp.stable_manifold(cfd, T, n=8, t_back=2.0, n_times=20)
+    assert pts.shape[1] == 3 and len(pts) > 50
+    w, vecs = np.linalg.eig(np.asarray(rj.jacobian_x0(cfd, T)))
+    unstable = np.real(vecs[:, np.argmax(w.real)])
+    for traj in ys[[1, 3, 6]]:
+        p = traj[np.isfinite(traj).all(axis=1)][-1]  # a point far from x0 on Ws
+        fates = pp.phase_portrait(cfd, T, np.stack([p + 1e-6 * unstable, p - 1e-6 * unstable]), chunk=2)
+        assert sorted(fates.labels[i] for i in fates.fate) == ["port turn", "starboard turn"]
+
+
+def test_portrait_counts_failed_trajectories_instead_of_aborting(cfd):
+    # A far-out state needs more steps than allowed: it fails alone and is counted.
+    q = pp.phase_portrait(cfd, T, np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]]), t1=50.0, max_steps=60)
+    assert list(q.fate[:1]) == [q.labels.index("x0")] and q.fate[1] == -2
+    assert q.failed == 1 and q.basin_fractions["failed"] == 0.5
+    assert q.summary()["failed"] == 1
+
+
+@pytest.mark.parametrize(
+    "box, field",
+    [(((1.0, 0.5), (-1, 1), (-1, 1)), "box.u"), (((0, 1), (-1, 1)), "box"), (((0, 1), (-1, np.nan), (-1, 1)), "box")],
+)
+def test_bad_box_is_refused(box, field):
+    with pytest.raises(rj.ParameterError) as e:
+        pp.sample_box(10, 1.5, box)
+    assert e.value.field == field
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [(dict(t1=0.0), "t1"), (dict(t1=-5.0), "t1"), (dict(initial=np.full((2, 3), np.nan)), "initial"),
+     (dict(initial=np.zeros((0, 3))), "initial")],
+)
+def test_bad_portrait_input_is_refused(cfd, kwargs, field):
+    args = dict(initial=np.array([[1.5, 0.1, 0.0]]), t1=10.0)
+    args.update(kwargs)
+    with pytest.raises(rj.ParameterError) as e:
+        pp.phase_portrait(cfd, T, args.pop("initial"), **args)
+    assert e.value.field == field
+    with pytest.raises(rj.ParameterError, match="n"):
+        pp.sample_box(0, 1.5)
+
+
+def test_steady_state_in_a_current_matches_eq17_and_eq18(cfd):
+    # Start on the starboard turning equilibrium; after the transients the relative state
+    # is steady, the water-frame path is the Eq. 17 circle and each turn drifts Uc P.
+    eq = [e for e in rj.find_equilibria(cfd, T) if e.turning_circle and e.r > 0][0]
+    R, P = eq.turning_circle.radius, eq.turning_circle.period
+    uc, beta = 0.5, 0.7
+    cur = rj.Current(speed=uc, direction=beta)
+    y0 = np.array([eq.u + 0.05, eq.v - 0.02, eq.r, 0.0, 0.0, 0.0])
+    t_start = 120.0
+    ts = t_start + np.linspace(0.0, P, 65)
+    ts = np.concatenate([[0.0], ts])
+    traj = rj.simulate(cfd, T, y0, ts, current=cur, rtol=1e-12, atol=1e-12)
+    ys = np.asarray(traj.ys)[1:]
+    np.testing.assert_allclose(ys[:, :3], np.tile(eq.state, (65, 1)), rtol=0, atol=1e-9)
+    # Eq. 18: drift per turn = Uc P, towards beta.
+    drift = ys[-1, 3:5] - ys[0, 3:5]
+    np.testing.assert_allclose(drift, uc * P * np.array([math.cos(beta), math.sin(beta)]), rtol=1e-6)
+    assert np.hypot(*drift) == pytest.approx(uc * P, rel=1e-6)
+    # Eq. 17: in the water frame (the drift removed) the path is a circle of radius R.
+    water = ys[:-1, 3:5] - uc * (ts[1:-1, None] - t_start) * np.array([math.cos(beta), math.sin(beta)])
+    centre = water.mean(axis=0)
+    np.testing.assert_allclose(np.hypot(*(water - centre).T), R, rtol=1e-6)
+    # Fig. 12: the ground-referenced (u, v) trace a circle of radius Uc around (us, vs).
+    g = np.asarray(rj.ground_velocity(ys[:, :3], ys[:, 5], cur))
+    np.testing.assert_allclose(np.hypot(g[:, 0] - eq.u, g[:, 1] - eq.v), uc, rtol=1e-6)
+
+
+def test_current_trajectory_matches_scipy(cfd):
+    p = totals("cfd")
+    y0 = np.array([1.2, 0.1, -0.1, 0.0, 0.0, 0.4])
+    ts = np.linspace(0, 40, 5)
+    traj = rj.simulate(cfd, T, y0, ts, current=rj.Current(speed=0.8, direction=2.0))
+    ref = scipy.integrate.solve_ivp(lambda t, y: ref_full_rates(y, p, T, 0.8, 2.0), (0, 40), y0, t_eval=ts,
+                                    method="DOP853", rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(traj.ys), ref.y.T, atol=1e-6)
