@@ -147,6 +147,28 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--out", metavar="DIR", help="write fig14_arm.png, fig14_area.png and stability_map.png here")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     d.set_defaults(func=_cmd_design)
+
+    pp = sub.add_parser(
+        "portrait",
+        help="phase portrait over many initial states: basins, the stable manifold, currents (Fig. 11, 12)",
+        description="Integrates N initial relative states (u, v, r), uniform in a box symmetric in v and "
+        "r (u/U0 in [0.1, 1.5], v/U0 and r/U0 in [-0.5, 0.5]), over T1 seconds, classifies which "
+        "equilibrium each reaches, and reports the basin fractions. With --out, draws the portrait "
+        "in three projections and in 3-D with the saddle's stable manifold Ws, and with a current "
+        "the ground-referenced velocities and the drifting paths (Fig. 12).",
+        epilog=_EPILOG,
+    )
+    _add_vehicle_args(pp)
+    g = pp.add_argument_group("portrait")
+    g.add_argument("--n", type=int, default=10_000, help="number of initial states (>= 1). Default 10000.")
+    g.add_argument("--t1", type=_finite_float, default=100.0, metavar="SECONDS", help="horizon (s, > 0). Default 100.")
+    g.add_argument("--grid", action="store_true", help="a regular grid (about N points) instead of a random sample")
+    g.add_argument("--seed", type=int, default=0, help="seed of the random sample. Default 0.")
+    g.add_argument("--trajectories", type=int, default=120, metavar="K", help="trajectories drawn with --out. Default 120.")
+    o = pp.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
+    o.add_argument("--json", action="store_true", help="print one JSON summary object")
+    pp.set_defaults(func=_cmd_portrait)
     return parser
 
 
@@ -247,6 +269,86 @@ def _cmd_design(args) -> int:
         print(json.dumps(out, indent=2))
     else:
         print(_format_design(out))
+    return 0
+
+
+def _cmd_portrait(args) -> int:
+    import time
+
+    import numpy as np
+
+    from . import portrait as P
+    from ._errors import ParameterError
+    from .simulate import simulate
+    from .stability import forward_speed
+
+    vehicle, label = _resolve_vehicle(args)
+    thrust = _resolve_thrust(args, vehicle)
+    current = _resolve_current(args)
+    if args.n < 1:
+        raise ParameterError("--n", "must be >= 1", args.n)
+    if args.t1 <= 0:
+        raise ParameterError("--t1", "must be > 0", args.t1)
+    if args.trajectories < 0:
+        raise ParameterError("--trajectories", "must be >= 0", args.trajectories)
+    out_dir = _out_dir(args.out) if args.out else None
+    U0 = float(forward_speed(vehicle, thrust))
+    initial = P.sample_box(args.n, U0, seed=args.seed, grid=args.grid)
+    start = time.perf_counter()
+
+    def progress(done, total):
+        _progress(f"integrated {done}/{total} initial states")
+
+    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, chunk=4096)
+    out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
+    out.update(result.summary())
+    out["wall_s"] = time.perf_counter() - start
+    if current is not None:
+        turns = [e for e in result.equilibria if e.stable and e.turning_circle is not None]
+        out["current"] = {
+            "speed": float(current.speed),
+            "direction_deg": float(np.degrees(float(current.direction))),
+            "limit_cycle_radius": float(current.speed),
+            "drift_per_turn": [float(current.speed) * e.turning_circle.period for e in turns],
+        }
+    if out_dir is not None:
+        from . import plotting
+
+        k = min(args.trajectories, args.n)
+        figures = []
+        trajs, manifold = None, None
+        if k:
+            _progress(f"integrating {k} trajectories to draw")
+            trajs = np.asarray(simulate(vehicle, thrust, initial[:k], np.linspace(0, args.t1, 400)).ys)
+        try:
+            _progress("stable manifold of x0")
+            box = np.array(P.DEFAULT_BOX) * U0
+            box[0] = (0.0, 2.0 * U0)
+            manifold, _ = P.stable_manifold(vehicle, thrust, n=96, box=box)
+        except ParameterError:
+            manifold = None  # x0 is not a saddle with a 2-D stable manifold
+        figures += plotting.save(plotting.plot_portrait(result, trajectories=trajs, manifold=manifold), out_dir / "portrait")
+        figures += plotting.save(plotting.plot_portrait_3d(result, trajectories=trajs, manifold=manifold), out_dir / "portrait_3d")
+        if current is not None:
+            _progress("trajectories in the current")
+            m = min(6, args.n)
+            y6 = np.concatenate([initial[:m], np.zeros((m, 3))], axis=1)
+            ts = np.linspace(0, max(args.t1, 3 * max((e.turning_circle.period for e in result.equilibria if e.turning_circle), default=0)), 1500)
+            ys = np.asarray(simulate(vehicle, thrust, y6, ts, current=current).ys)
+            figures += plotting.save(plotting.plot_current(ts, ys, current, result.equilibria), out_dir / "current")
+        out["figures"] = figures
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        lines = [f"vehicle {label}: {out['n']} initial states over {args.t1:g} s in {out['wall_s']:.2f} s"]
+        lines += [f"  -> {k:<16} {v:8.4f}" for k, v in out["basin_fractions"].items() if k != "failed"]
+        lines.append(f"  failed trajectories: {out['failed']}")
+        if "current" in out:
+            c = out["current"]
+            lines.append(f"current {c['speed']:g} m/s: limit cycles of radius {c['speed']:g} m/s; drift per turn "
+                         + ", ".join(f"{d:.4f} m" for d in c["drift_per_turn"]))
+        lines += [f"wrote {f}" for f in out.get("figures", [])]
+        print("\n".join(lines))
     return 0
 
 

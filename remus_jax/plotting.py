@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_bifurcation", "plot_stability_map", "save"]
+__all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_current", "save"]
 
 
 def _plt():
@@ -100,3 +100,107 @@ def save(fig, path, *, formats=("png",)):
         out.append(str(target))
     plt.close(fig)
     return out
+
+
+_FATE_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
+
+
+def _fate_colours(portrait):
+    cols = np.array([_FATE_COLOURS[i % len(_FATE_COLOURS)] for i in range(len(portrait.labels))] + ["0.6", "k"])
+    return cols  # index -1: none (grey), -2: failed (black)
+
+
+def plot_portrait(portrait, *, trajectories=None, manifold=None, title=None):
+    """Fig. 11 in three projections: initial states coloured by the equilibrium they reach.
+
+    `trajectories` (k, n_t, 3) with `portrait`'s first k fates draws their paths;
+    `manifold` (m, 3) draws points of the saddle's stable manifold Ws (grey). Failed
+    trajectories are black crosses; equilibria are filled (stable) or open (unstable).
+    """
+    plt = _plt()
+    cols = _fate_colours(portrait)
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.4), constrained_layout=True)
+    pairs = ((0, 1), (0, 2), (1, 2))
+    names = ("u (m/s)", "v (m/s)", "r (rad/s)")
+    x = portrait.initial
+    ok = portrait.fate != -2
+    for ax, (i, j) in zip(axes, pairs):
+        if manifold is not None and len(manifold):
+            ax.plot(manifold[:, i], manifold[:, j], ".", ms=1, color="0.75", zorder=0)
+        ax.scatter(x[ok, i], x[ok, j], s=3, c=cols[portrait.fate[ok]], alpha=0.6, lw=0, zorder=1)
+        if np.any(~ok):
+            ax.plot(x[~ok, i], x[~ok, j], "kx", ms=5, zorder=3)
+        if trajectories is not None:
+            for k, tr in enumerate(trajectories):
+                ax.plot(tr[:, i], tr[:, j], lw=0.6, color=cols[portrait.fate[k]], alpha=0.8, zorder=2)
+        for e in portrait.equilibria:
+            s = e.state
+            ax.plot(s[i], s[j], "o", ms=8, mec="k", mfc="k" if e.stable else "w", zorder=4)
+        ax.set_xlabel(names[i])
+        ax.set_ylabel(names[j])
+        ax.grid(alpha=0.3)
+    handles = [plt.Line2D([], [], ls="", marker="o", color=cols[i], label=f"-> {lab}") for i, lab in enumerate(portrait.labels)]
+    if manifold is not None:
+        handles.append(plt.Line2D([], [], ls="", marker=".", color="0.6", label="stable manifold Ws of x0"))
+    if np.any(~ok):
+        handles.append(plt.Line2D([], [], ls="", marker="x", color="k", label="failed"))
+    axes[0].legend(handles=handles, fontsize=8, loc="best")
+    frac = ", ".join(f"{k} {v:.1%}" for k, v in portrait.basin_fractions.items() if v > 0)
+    fig.suptitle(title or f"Phase portrait: {len(portrait.fate)} initial states over {portrait.t1:g} s ({frac})")
+    return fig
+
+
+def plot_portrait_3d(portrait, *, trajectories=None, manifold=None, title=None):
+    """Fig. 11 in 3-D: trajectories coloured by fate, the equilibria and Ws."""
+    plt = _plt()
+    cols = _fate_colours(portrait)
+    fig = plt.figure(figsize=(7.5, 6.5), constrained_layout=True)
+    ax = fig.add_subplot(projection="3d")
+    if manifold is not None and len(manifold):
+        ax.scatter(manifold[:, 0], manifold[:, 1], manifold[:, 2], s=1, c="0.7", alpha=0.4)
+    if trajectories is not None:
+        for k, tr in enumerate(trajectories):
+            ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], lw=0.6, color=cols[portrait.fate[k]])
+    for e in portrait.equilibria:
+        ax.scatter([e.u], [e.v], [e.r], s=60, c="k" if e.stable else "w", edgecolors="k", depthshade=False)
+    ax.set_xlabel("u (m/s)")
+    ax.set_ylabel("v (m/s)")
+    ax.set_zlabel("r (rad/s)")
+    ax.set_title(title or "Trajectories, equilibria and the stable manifold Ws of x0")
+    return fig
+
+
+def plot_current(ts, ys, current, equilibria=(), *, title=None):
+    """Fig. 12: ground-referenced body velocities (u, v) and earth-frame paths in a current.
+
+    `ys` (k, n_t, 6) full states on `ts`. In a steady uniform current each stable turning
+    equilibrium becomes a circle of radius Uc in (u, v) (dashed) and the path a turning
+    circle drifting with the current.
+    """
+    from .dynamics import ground_velocity
+
+    plt = _plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)
+    uc = float(current.speed)
+    for tr in ys:
+        g = np.asarray(ground_velocity(tr[:, :3], tr[:, 5], current))
+        a.plot(g[:, 0], g[:, 1], lw=0.7)
+        b.plot(tr[:, 3], tr[:, 4], lw=0.7)
+    th = np.linspace(0, 2 * np.pi, 200)
+    for e in equilibria:
+        a.plot(e.u, e.v, "ko", ms=5)
+        if e.stable and e.turning_circle is not None:
+            a.plot(e.u + uc * np.cos(th), e.v + uc * np.sin(th), "k--", lw=1)
+    a.set_xlabel("u (m/s), ground-referenced")
+    a.set_ylabel("v (m/s), ground-referenced")
+    a.set_aspect("equal", adjustable="datalim")
+    a.grid(alpha=0.3)
+    a.set_title(f"Body velocities over ground (dashed: radius Uc = {uc:g} m/s)")
+    b.set_xlabel("x (m)")
+    b.set_ylabel("y (m)")
+    b.set_aspect("equal", adjustable="datalim")
+    b.grid(alpha=0.3)
+    b.set_title(f"Earth-frame paths, current towards {np.degrees(float(current.direction)):g} deg")
+    if title:
+        fig.suptitle(title)
+    return fig

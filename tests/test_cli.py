@@ -149,3 +149,34 @@ def test_design_infeasible_is_reported_not_hidden(capsys):
     assert rc == 0
     o = json.loads(out)["optimum"]
     assert o["feasible"] is False and o["converged"] is False and o["margin_achieved"] < 0.1
+
+
+def test_portrait_json_summary_and_figures(capsys, tmp_path):
+    rc, out, err = run(capsys, "portrait", "--preset", "cfd", "--n", "64", "--t1", "60", "--current-speed", "0.5",
+                       "--trajectories", "8", "--out", str(tmp_path), "--json")
+    assert rc == 0
+    d = json.loads(out)
+    for key in ("n", "basin_fractions", "failed", "wall_s"):
+        assert key in d
+    assert d["n"] == 64 and d["failed"] == 0
+    assert d["basin_fractions"]["port turn"] + d["basin_fractions"]["starboard turn"] == pytest.approx(1.0)
+    period = [e["turning_circle"]["period"] for e in d["equilibria"] if e["turning_circle"]][0]
+    assert d["current"]["drift_per_turn"] == pytest.approx([0.5 * period] * 2)
+    for name in ("portrait.png", "portrait_3d.png", "current.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    assert "integrated 64/64" in err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["portrait", "--n", "0"], "--n: must be >= 1"),
+        (["portrait", "--t1", "0"], "--t1: must be > 0"),
+        (["portrait", "--t1", "-3"], "--t1: must be > 0"),
+        (["portrait", "--n", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
+    ],
+)
+def test_portrait_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2
+    assert needle in err and err.count("\n") == 1
