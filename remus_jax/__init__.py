@@ -37,7 +37,7 @@ from .design import (
     stability_margin,
 )
 from .portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
-from .simulate import STATUS_NAMES, Trajectory, simulate
+from .simulate import METHODS, STATUS_NAMES, Trajectory, simulate, simulate_final
 from .stability import (
     Equilibrium,
     StabilityCriteria,

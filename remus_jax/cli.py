@@ -299,7 +299,7 @@ def _cmd_portrait(args) -> int:
     def progress(done, total):
         _progress(f"integrated {done}/{total} initial states")
 
-    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, chunk=4096)
+    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress)
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
     out.update(result.summary())
     out["wall_s"] = time.perf_counter() - start

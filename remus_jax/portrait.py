@@ -15,7 +15,7 @@ import numpy as np
 
 from ._errors import ParameterError
 from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
-from .simulate import simulate
+from .simulate import simulate, simulate_final
 from .vehicle import Vehicle
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
@@ -118,17 +118,19 @@ def phase_portrait(
     *,
     t1: float = 100.0,
     tol: float = 1e-4,
-    chunk: int = 4096,
+    chunk: int = 8192,
     progress: Callable[[int, int], None] | None = None,
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 100_000,
+    method: str = "one_system",
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
     A trajectory has reached an equilibrium when its final state is within `tol` (max
     norm, per unit U0) of it; every equilibrium found by [`remus_jax.find_equilibria`][]
-    is a candidate. The batch is integrated in chunks of `chunk` states (one compiled
+    is a candidate. The batch is integrated by [`remus_jax.simulate_final`][] (`method`
+    "one_system" or "vmap") in equal chunks of at most `chunk` states (one compiled
     function; the last chunk is padded), calling `progress(done, total)` after each.
     """
     initial = np.asarray(initial, dtype=float)
@@ -143,16 +145,19 @@ def phase_portrait(
     U0 = float(forward_speed(vehicle, thrust))
     eqs = tuple(find_equilibria(vehicle, thrust))
     n = initial.shape[0]
-    size = min(int(chunk), n)
+    n_chunks = -(-n // int(chunk))
+    size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     finals, statuses = [], []
     for start in range(0, n, size):
         block = initial[start : start + size]
         pad = size - block.shape[0]
         if pad:
             block = np.concatenate([block, np.repeat(block[-1:], pad, axis=0)])
-        traj = simulate(vehicle, thrust, block, [0.0, float(t1)], rtol=rtol, atol=atol, max_steps=max_steps)
-        finals.append(np.asarray(traj.ys[:, -1])[: size - pad])
-        statuses.append(np.asarray(traj.status)[: size - pad])
+        final, status = simulate_final(
+            vehicle, thrust, block, float(t1), rtol=rtol, atol=atol, max_steps=max_steps, method=method
+        )
+        finals.append(final[: size - pad])
+        statuses.append(status[: size - pad])
         if progress is not None:
             progress(min(start + size, n), n)
     final = np.concatenate(finals)

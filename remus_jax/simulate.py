@@ -20,10 +20,13 @@ from .coefficients import reduced_coefficients
 from .dynamics import Current, eq11, full_rates_from_coefficients
 from .vehicle import Vehicle, _check
 
-__all__ = ["Trajectory", "simulate", "STATUS_NAMES"]
+__all__ = ["Trajectory", "simulate", "simulate_final", "METHODS", "STATUS_NAMES"]
 
 #: Per-trajectory status codes.
-STATUS_NAMES = {0: "success", 1: "max_steps_reached", 2: "non_finite", 3: "solver_failed"}
+STATUS_NAMES = {0: "success", 1: "max_steps_reached", 2: "non_finite", 3: "solver_failed", 4: "left_bounds"}
+
+#: Ways of integrating a batch: see [`simulate_final`][].
+METHODS = ("one_system", "vmap")
 
 
 class Trajectory(eqx.Module):
@@ -131,3 +134,114 @@ def simulate(
         diffrax.Tsit5() if solver is None else solver,
     )
     return Trajectory(ts=jnp.asarray(ts, dtype=dtype), ys=ys, status=status)
+
+
+def _soa_field(t, y, args):
+    coeffs, thrust, current, bound = args
+    state = jnp.stack(y, axis=-1)
+    if len(y) == 3:
+        d = eq11(state, coeffs, thrust)
+    else:
+        d = full_rates_from_coefficients(state, coeffs, thrust, current)
+    # A trajectory that leaves the velocity bound (or stops being finite) is frozen, so it
+    # cannot drive the shared step size to zero; it is reported as status 4.
+    nu = state[..., :3]
+    outside = jnp.any(~jnp.isfinite(nu) | (jnp.abs(nu) > bound), axis=-1, keepdims=True)
+    d = jnp.where(outside, 0.0, d)
+    return tuple(d[..., i] for i in range(d.shape[-1]))
+
+
+def _max_norm(y):
+    return jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in jax.tree.leaves(y)]))
+
+
+@eqx.filter_jit
+def _one_system(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps, solver):
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_soa_field),
+        solver,
+        t0=t0,
+        t1=t1,
+        dt0=None,
+        y0=tuple(y0[:, i] for i in range(y0.shape[1])),
+        args=(coeffs, thrust, current, bound),
+        saveat=diffrax.SaveAt(t1=True),
+        # One step size for the whole batch, set by the worst component of any trajectory
+        # (max norm), so every trajectory meets the tolerance.
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_max_norm),
+        max_steps=max_steps,
+        throw=False,
+    )
+    return jnp.stack([leaf[-1] for leaf in sol.ys], axis=-1), sol.result == diffrax.RESULTS.successful
+
+
+def simulate_final(
+    vehicle: Vehicle,
+    thrust,
+    y0,
+    t1: float,
+    *,
+    t0: float = 0.0,
+    current: Current | None = None,
+    method: str = "one_system",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 1_000_000,
+    solver=None,
+    bound: float | None = None,
+):
+    """The final states of a batch of trajectories, `y0` (n, 3) or (n, 6), from `t0` to `t1`.
+
+    `method="one_system"` (default) integrates the batch as **one** diffrax system in a
+    structure-of-arrays layout, with one step size set by the max norm over every
+    trajectory's components: no per-trajectory control flow, about 4-5 times the speed of
+    a vmapped solver here (docs/performance.md). Trajectories that leave `bound` (default
+    100 U0, on the velocities) or stop being finite are frozen and get status 4 or 2; if
+    the shared solve fails (for example too many steps), the batch is integrated again
+    with `method="vmap"`, which gives each trajectory its own step control and status.
+
+    **Returns:** `(final, status)`: (n, n_state) states at `t1` and (n,) status codes
+    (`STATUS_NAMES`).
+    """
+    from .stability import forward_speed
+
+    if method not in METHODS:
+        raise ParameterError("method", f"must be one of {', '.join(METHODS)}", method)
+    _check("thrust", thrust, "must be > 0", lambda v: v > 0)
+    y0 = np.asarray(y0, dtype=float)
+    if y0.ndim != 2 or y0.shape[1] not in (3, 6) or y0.shape[0] < 1:
+        raise ParameterError("y0", "must have shape (n, 3) or (n, 6) with n >= 1", y0.shape)
+    if not np.all(np.isfinite(y0)):
+        raise ParameterError("y0", "must be finite")
+    if not (np.isfinite(t0) and np.isfinite(t1)) or t1 == t0:
+        raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
+    if not (rtol > 0 and atol > 0):
+        raise ParameterError("rtol, atol", "must be > 0", (rtol, atol))
+    if method == "one_system":
+        U0 = float(forward_speed(vehicle, thrust))
+        b = 100.0 * U0 if bound is None else float(bound)
+        dtype = jnp.result_type(float)
+        final, ok = _one_system(
+            jnp.asarray(y0, dtype=dtype),
+            reduced_coefficients(vehicle),
+            jnp.asarray(thrust, dtype=dtype),
+            current,
+            jnp.asarray(b, dtype=dtype),
+            float(t0),
+            float(t1),
+            rtol,
+            atol,
+            int(max_steps),
+            diffrax.Tsit5() if solver is None else solver,
+        )
+        if bool(ok):
+            final = np.asarray(final)
+            status = np.zeros(y0.shape[0], dtype=np.int32)
+            status[~np.all(np.isfinite(final), axis=1)] = 2
+            status[(status == 0) & np.any(np.abs(final[:, :3]) > b, axis=1)] = 4
+            return final, status
+    traj = simulate(
+        vehicle, thrust, y0, [float(t0), float(t1)], current=current, rtol=rtol, atol=atol,
+        max_steps=min(int(max_steps), 100_000), solver=solver,
+    )
+    return np.asarray(traj.ys[:, -1]), np.asarray(traj.status)

@@ -95,3 +95,43 @@ def test_solver_is_selectable(cfd):
     a = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0])
     b = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0], solver=diffrax.Dopri8(), rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(np.asarray(a.ys), np.asarray(b.ys), atol=1e-7)
+
+
+def test_one_system_final_states_match_vmap_and_scipy(cfd):
+    rng = np.random.default_rng(5)
+    y0 = rng.uniform([0.3, -0.7, -0.7], [2.2, 0.7, 0.7], size=(40, 3))
+    one, s1 = rj.simulate_final(cfd, 8.8, y0, 30.0)
+    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 30.0, method="vmap")
+    assert np.all(s1 == 0) and np.all(s2 == 0)
+    np.testing.assert_allclose(one, vm, atol=1e-7)
+    p = totals("cfd")
+    from reference import eq10_rates
+
+    for i in (0, 17, 39):
+        ref = scipy.integrate.solve_ivp(lambda t, y: eq10_rates(y, p, 8.8), (0, 30), y0[i], method="DOP853", rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(one[i], ref.y[:, -1], atol=1e-7)
+
+
+def test_one_system_freezes_a_trajectory_that_blows_up_without_stopping_the_others(cfd):
+    # Backwards in time the surge drag blows up u in finite time (about 3.6 s from u = 2.2).
+    y0 = np.array([[1.5, 0.0, 0.0], [2.2, 0.0, 0.0], [1.5, 0.0, 0.0]])
+    T = 3.91 * 1.5**2
+    final, status = rj.simulate_final(cfd, T, y0, -6.0)
+    assert list(status) == [0, 4, 0]
+    np.testing.assert_allclose(final[[0, 2]], [[1.5, 0, 0]] * 2, atol=1e-12)
+
+
+def test_one_system_falls_back_to_per_trajectory_status(cfd):
+    y0 = np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]])
+    final, status = rj.simulate_final(cfd, 8.8, y0, 50.0, max_steps=60)
+    assert status[0] == 0 and status[1] == 1
+    assert np.all(np.isfinite(final[0]))
+
+
+def test_simulate_final_refuses_bad_input(cfd):
+    with pytest.raises(rj.ParameterError, match="method"):
+        rj.simulate_final(cfd, 8.8, np.ones((2, 3)), 1.0, method="euler")
+    with pytest.raises(rj.ParameterError, match="t1"):
+        rj.simulate_final(cfd, 8.8, np.ones((2, 3)), 0.0)
+    with pytest.raises(rj.ParameterError, match="y0"):
+        rj.simulate_final(cfd, 8.8, np.full((2, 3), np.nan), 1.0)
