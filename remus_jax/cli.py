@@ -169,7 +169,38 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
     pp.set_defaults(func=_cmd_portrait)
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="reproduce the paper's results: figures, results.json and a report",
+        description="Runs every result of the paper (Table 5 verdicts, Eq. 15, Fig. 11, Fig. 12 with "
+        "Eq. 17 and 18, Fig. 14) and the results beyond it (the minimal combined rudder change, a "
+        "robust design) on the built-in REMUS presets, and writes the figures (PNG and SVG), "
+        "results.json and report.md, which sets each statement of the paper beside the computed "
+        "value. Results already in DIR/results/ are reused: a rerun redoes only what is missing.",
+        epilog=_EPILOG,
+    )
+    rp.add_argument("--out", metavar="DIR", required=True, help="output folder (created if needed)")
+    rp.add_argument("--only", nargs="+", metavar="NAME", help="run only these results (see the report for names)")
+    rp.add_argument("--force", action="store_true", help="recompute results already in DIR")
+    rp.add_argument("--json", action="store_true", help="print results.json to stdout")
+    rp.set_defaults(func=_cmd_reproduce)
     return parser
+
+
+def _cmd_reproduce(args) -> int:
+    from . import reproduce
+
+    out = _out_dir(args.out)
+    results = reproduce.run_all(out, only=args.only, progress=_progress, force=args.force)
+    if args.json:
+        print(json.dumps(results, indent=2))
+    else:
+        rows = [s for r in results.values() for s in r.get("statements", [])]
+        for s in rows:
+            print(f"[{s['verdict']:>10}] {s['paper']}\n             -> {s['computed']}")
+        print(f"wrote {out / 'report.md'} and {out / 'results.json'}")
+    return 0
 
 
 def _pair(text: str):
