@@ -1,23 +1,9 @@
-"""Beyond the paper: one rudder change stable for both coefficient sets.
+"""Beyond the paper: one rudder change stable for both coefficient sets. (remus_jax.reproduce.robust_design)
 
     python experiments/robust_design.py [--out DIR]
-
-A thin script over the public API: it runs the result "robust_design" of
-remus_jax.reproduce (always recomputed) and updates DIR/report.md and DIR/results.json.
 """
 
-import argparse
-
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from remus_jax.reproduce import run_all  # noqa: E402
+from remus_jax.reproduce import experiment_main
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="reproduce_out", help="output folder (default: reproduce_out)")
-    args = ap.parse_args()
-    results = run_all(args.out, only=["robust_design"], progress=print, force=True)
-    for s in results["robust_design"]["statements"]:
-        print(f"[{s['verdict']}] {s['paper']} -> {s['computed']}")
+    experiment_main("robust_design")

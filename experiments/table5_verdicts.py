@@ -1,23 +1,9 @@
-"""Both presets: x0 is a saddle; two mirror stable turning equilibria.
+"""Both presets: x0 is a saddle; two mirror stable turning equilibria. (remus_jax.reproduce.table5_verdicts)
 
     python experiments/table5_verdicts.py [--out DIR]
-
-A thin script over the public API: it runs the result "table5_verdicts" of
-remus_jax.reproduce (always recomputed) and updates DIR/report.md and DIR/results.json.
 """
 
-import argparse
-
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from remus_jax.reproduce import run_all  # noqa: E402
+from remus_jax.reproduce import experiment_main
 
 if __name__ == "__main__":
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--out", default="reproduce_out", help="output folder (default: reproduce_out)")
-    args = ap.parse_args()
-    results = run_all(args.out, only=["table5_verdicts"], progress=print, force=True)
-    for s in results["table5_verdicts"]["statements"]:
-        print(f"[{s['verdict']}] {s['paper']} -> {s['computed']}")
+    experiment_main("table5_verdicts")

@@ -258,3 +258,23 @@ def write_report(results: dict, path) -> Path:
     p = Path(path)
     p.write_text("\n".join(lines) + "\n")
     return p
+
+
+def experiment_main(name: str, argv=None) -> None:
+    """The command line of one script in experiments/: `python experiments/NAME.py [--out DIR]`.
+
+    Enables float64, recomputes result `name` into DIR (default `reproduce_out`) and
+    updates DIR/report.md and DIR/results.json.
+    """
+    import argparse
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    doc = (RESULTS[name].__doc__ or name).strip().splitlines()[0]
+    ap = argparse.ArgumentParser(prog=f"experiments/{name}.py", description=doc)
+    ap.add_argument("--out", default="reproduce_out", help="output folder (default: reproduce_out)")
+    args = ap.parse_args(argv)
+    results = run_all(args.out, only=[name], progress=print, force=True)
+    for s in results[name]["statements"]:
+        print(f"[{s['verdict']}] {s['paper']} -> {s['computed']}")

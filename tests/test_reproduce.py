@@ -41,3 +41,15 @@ def test_cli_reproduce_only_and_bad_out(capsys, tmp_path):
     assert main(["reproduce", "--out", "/proc/forbidden"]) == 2
     err = capsys.readouterr().err
     assert "--out: cannot write" in err and err.count("\n") == 1
+
+
+def test_an_experiment_script_runs_on_its_own(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "experiments" / "eq15_criteria.py"
+    p = subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "[agree] cfd: Eq. 15 fails" in p.stdout
+    assert (tmp_path / "results" / "eq15_criteria.json").exists()
