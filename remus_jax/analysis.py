@@ -24,7 +24,7 @@ __all__ = ["Analysis", "analyse"]
 
 @dataclasses.dataclass(frozen=True)
 class Analysis:
-    """The stability analysis of one vehicle at one thrust (see [`analyse`][]).
+    """The stability analysis of one vehicle at one thrust (see `analyse`).
 
     `U0` (m/s) and `thrust` (N) of x0; `x0_eigenvalues` of Eq. 14 (1/s); `criteria`
     the two quantities of Eq. 15; `equilibria` every equilibrium found (x0 included);

@@ -2,7 +2,7 @@
 and the minimal rudder change that gives straight-line stability with a margin.
 
 The design variables are the factors on the nominal rudder area Sfin and arm xfin
-([`remus_jax.scale_rudder`][]); the hull's share of the coefficients is kept.
+(`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
 
 ## The stability measure
 
@@ -115,9 +115,9 @@ def eigenvalue_gradients(vehicle: Vehicle, thrust):
     """d lambda / d(Sfin, xfin) of the two sway-yaw eigenvalues at x0, by JAX autodiff.
 
     Returns a complex array of shape (2, 2): row i is eigenvalue i (ordered as
-    [`remus_jax.sway_yaw_eigenvalues`][]), columns are d/d area (1/(s m^2)) and d/d arm
+    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
     (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
-    [`margin_constraints`][], which stays smooth.
+    `margin_constraints`, which stays smooth.
     """
 
     def eig(p):
@@ -166,7 +166,7 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
     Returns the factor, or None when G J - H I does not change sign within `bounds`.
     At the returned factor the trace G + J is negative for the REMUS presets, so it is the
-    straight-line stability boundary (check with [`remus_jax.stability_criteria`][]).
+    straight-line stability boundary (check with `remus_jax.stability_criteria`).
     """
     _check_which(which)
     lo, hi = _check_bounds_pair("bounds", bounds)
@@ -192,9 +192,9 @@ class Sweep:
     """Equilibria and stability against a rudder factor (Fig. 14).
 
     `factors` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
-    ([`stability_margin`][]) per factor; `straight_line_stable` (n,) bool;
-    `equilibria` one list of [`remus_jax.Equilibrium`][] per factor (None when not
-    computed); `critical` the critical factor ([`critical_scale`][]) or None.
+    (`stability_margin`) per factor; `straight_line_stable` (n,) bool;
+    `equilibria` one list of `remus_jax.Equilibrium` per factor (None when not
+    computed); `critical` the critical factor (`critical_scale`) or None.
     """
 
     which: str
@@ -241,7 +241,7 @@ def rudder_sweep(
     """Sweep a rudder factor: Eq. 15, the margin and (optionally) every equilibrium per factor.
 
     All factors are computed in one vmapped call each (criteria, margins, and a batched
-    Newton solve from `starts`, default [`remus_jax.default_starts`][](3), for the
+    Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
     equilibria).
     """
     _check_which(which)
@@ -273,7 +273,7 @@ def rudder_sweep(
 
 
 class DesignResult(eqx.Module):
-    """A rudder design from [`optimise_rudder`][] (arrays; a leading axis for a batch).
+    """A rudder design from `optimise_rudder` (arrays; a leading axis for a batch).
 
     `area_scale`, `arm_scale` (factors on the nominal Sfin, xfin); `area` (m^2), `arm`
     (m); `objective` the value of the measure of change; `margin_achieved` the margin
@@ -514,7 +514,7 @@ def optimise_rudder(
       w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
 
-    **Returns:** a [`DesignResult`][]. When no design within the bounds has the margin,
+    **Returns:** a `DesignResult`. When no design within the bounds has the margin,
     the result has `feasible=False` and the margin of the best design found.
     """
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
@@ -526,11 +526,11 @@ def optimise_rudder(
 def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
                           area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
                           max_inner: int = 200, devices=None) -> DesignResult:
-    """[`optimise_rudder`][] for every vehicle of a batch at once (one vmapped, jitted call).
+    """`optimise_rudder` for every vehicle of a batch at once (one vmapped, jitted call).
 
     Each vehicle gets its own design; the result's fields have the batch's leading axis.
     With `devices` (a list of JAX devices) the batch is split across them
-    ([`remus_jax.sharding.shard_batch`][]; see its caution for CPUs); by default it runs on
+    (`remus_jax.sharding.shard_batch`; see its caution for CPUs); by default it runs on
     the default device.
     """
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
@@ -565,7 +565,7 @@ def _map(vehicle, A, K):
 
 
 def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
-    """The margin ([`stability_margin`][]) on a grid: shape (len(arm_factors), len(area_factors))."""
+    """The margin (`stability_margin`) on a grid: shape (len(arm_factors), len(area_factors))."""
     a = np.asarray(area_factors, dtype=float)
     k = np.asarray(arm_factors, dtype=float)
     if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:

@@ -41,7 +41,7 @@ class Current(eqx.Module):
 
     `speed` Uc (m/s, >= 0) and `direction` beta_c (rad): the earth-frame direction the
     water flows *towards*, measured like the heading psi from the earth x axis.
-    Use [`Current.from_degrees`][] for a direction in degrees.
+    Use `Current.from_degrees` for a direction in degrees.
     """
 
     speed: Any = eqx.field(converter=lambda x: jnp.asarray(x, dtype=jnp.result_type(float)))

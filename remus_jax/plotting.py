@@ -21,7 +21,7 @@ def _plt():
 
 
 def plot_bifurcation(sweep, *, title: str | None = None):
-    """Fig. 14: the equilibria (u, v, r) against the rudder factor of a [`remus_jax.Sweep`][].
+    """Fig. 14: the equilibria (u, v, r) against the rudder factor of a `remus_jax.Sweep`.
 
     Stable equilibria are drawn blue, unstable red; only forward (u > 0) equilibria are
     drawn. The dotted line marks the critical factor where G J - H I = 0.
@@ -59,9 +59,9 @@ def plot_bifurcation(sweep, *, title: str | None = None):
 def plot_stability_map(area_factors, arm_factors, margins, *, margin=None, result=None, title=None):
     """The stability margin over (area factor, arm factor), with the boundary and a design.
 
-    `margins` from [`remus_jax.stability_map`][] (shape (len(arm), len(area))); the solid
+    `margins` from `remus_jax.stability_map` (shape (len(arm), len(area))); the solid
     black line is the stability boundary (margin 0), the dashed one the required `margin`;
-    `result` (a single [`remus_jax.DesignResult`][]) adds the optimiser's path and optimum.
+    `result` (a single `remus_jax.DesignResult`) adds the optimiser's path and optimum.
     """
     plt = _plt()
     a = np.asarray(area_factors)

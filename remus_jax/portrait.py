@@ -1,7 +1,7 @@
 """Phase portraits (Fig. 11): the fate of many initial states, basin fractions, and the
 saddle's stable manifold Ws.
 
-The trajectories are integrated by [`remus_jax.simulate`][] (one vmapped, jitted diffrax
+The trajectories are integrated by `remus_jax.simulate` (one vmapped, jitted diffrax
 solve per chunk, with a per-trajectory status), so a failing trajectory is counted, never
 hidden and never aborts the batch.
 """
@@ -72,7 +72,7 @@ def equilibrium_label(e: Equilibrium) -> str:
 
 @dataclasses.dataclass(frozen=True)
 class PhasePortrait:
-    """The fates of a batch of initial states (see [`phase_portrait`][]).
+    """The fates of a batch of initial states (see `phase_portrait`).
 
     `initial`, `final` (n, 3) relative states; `status` (n,) per trajectory
     (`remus_jax.STATUS_NAMES`); `fate` (n,) the index into `equilibria` of the
@@ -128,8 +128,8 @@ def phase_portrait(
     """Integrate every initial relative state over `t1` s and classify its fate.
 
     A trajectory has reached an equilibrium when its final state is within `tol` (max
-    norm, per unit U0) of it; every equilibrium found by [`remus_jax.find_equilibria`][]
-    is a candidate. The batch is integrated by [`remus_jax.simulate_final`][] (`method`
+    norm, per unit U0) of it; every equilibrium found by `remus_jax.find_equilibria`
+    is a candidate. The batch is integrated by `remus_jax.simulate_final` (`method`
     "one_system" or "vmap") in equal chunks of at most `chunk` states (one compiled
     function; the last chunk is padded), calling `progress(done, total)` after each.
     """

@@ -189,7 +189,7 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
     """Run every result (or those named in `only`) into folder `out`; cached results are reused.
 
     Writes `out/results/NAME.json` per result (atomically), then `out/results.json` and
-    `out/report.md` ([`write_report`][]) over every result in the folder. Returns them.
+    `out/report.md` (`write_report`) over every result in the folder. Returns them.
     """
     out = Path(out)
     names = list(RESULTS) if only is None else list(only)

@@ -34,7 +34,7 @@ def shard_batch(tree, devices=None):
     """Pad the leading axis of every leaf to a multiple of the device count (repeating the
     last item) and place the batch split across `devices` (None: no sharding).
 
-    Returns `(sharded_tree, n)` with `n` the original batch size; see [`unpad`][].
+    Returns `(sharded_tree, n)` with `n` the original batch size; see `unpad`.
     With one device the tree is returned as it is.
     """
     n = batch_size(tree)
@@ -65,5 +65,5 @@ def shard_batch(tree, devices=None):
 
 
 def unpad(tree, n: int):
-    """The first `n` items of every leaf (undoes the padding of [`shard_batch`][])."""
+    """The first `n` items of every leaf (undoes the padding of `shard_batch`)."""
     return jax.tree.map(lambda x: x[:n], tree)

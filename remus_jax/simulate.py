@@ -1,6 +1,6 @@
 """Integration of the model with diffrax.
 
-[`simulate`][] integrates one initial state (3 relative states, or 6 with position and
+`simulate` integrates one initial state (3 relative states, or 6 with position and
 heading) or a batch of them (leading axes) and reports a per-trajectory status instead
 of raising, so one failing trajectory never aborts a batch.
 """
@@ -25,12 +25,12 @@ __all__ = ["Trajectory", "simulate", "simulate_final", "METHODS", "STATUS_NAMES"
 #: Per-trajectory status codes.
 STATUS_NAMES = {0: "success", 1: "max_steps_reached", 2: "non_finite", 3: "solver_failed", 4: "left_bounds"}
 
-#: Ways of integrating a batch: see [`simulate_final`][].
+#: Ways of integrating a batch: see `simulate_final`.
 METHODS = ("one_system", "vmap")
 
 
 class Trajectory(eqx.Module):
-    """The result of [`simulate`][]: times `ts` (n_t,), states `ys` (..., n_t, n_state)
+    """The result of `simulate`: times `ts` (n_t,), states `ys` (..., n_t, n_state)
     and an integer `status` (...) per trajectory (see `STATUS_NAMES`)."""
 
     ts: Any
@@ -102,11 +102,11 @@ def simulate(
       (u_r, v_r, r, x, y, psi); leading axes form a batch.
     - `ts`: strictly monotonic save times (s), at least two; the integration runs from
       `ts[0]` to `ts[-1]` (backwards in time when they decrease).
-    - `current`: a steady uniform [`Current`][] (only the 6-state kinematics feel it).
+    - `current`: a steady uniform `Current` (only the 6-state kinematics feel it).
     - `rtol`, `atol`, `max_steps`, `solver`: adaptive step control (default
       `diffrax.Tsit5()` at rtol 1e-8, atol 1e-10).
 
-    **Returns:** a [`Trajectory`][].
+    **Returns:** a `Trajectory`.
     """
     _check("thrust", thrust, "must be > 0", lambda v: v > 0)
     y0 = np.asarray(y0, dtype=float)

@@ -1,7 +1,7 @@
 """Equilibria, Jacobians and straight-line stability (Eq. 13-15), turning circles (Eq. 17).
 
-Every function here calls the one vector field of [`remus_jax.dynamics`][] or the
-coefficients of [`remus_jax.coefficients`][]; none restates the equations of motion.
+Every function here calls the one vector field of `remus_jax.dynamics` or the
+coefficients of `remus_jax.coefficients`; none restates the equations of motion.
 """
 
 from __future__ import annotations
@@ -193,7 +193,7 @@ class Equilibrium:
     """An equilibrium (u, v, r) of the relative dynamics, with its linearisation.
 
     `eigenvalues` of the Jacobian (complex, 1/s); `kind` and `stable` from
-    [`classify`][]; `turning_circle` (Eq. 17) when r != 0; `residual` the max-norm of
+    `classify`; `turning_circle` (Eq. 17) when r != 0; `residual` the max-norm of
     the vector field there (m/s^2, rad/s^2).
     """
 
@@ -285,7 +285,7 @@ def find_equilibria(
     """Every equilibrium of the 3-state relative dynamics reached from many starting points.
 
     Newton's method (`optimistix.Newton`) runs from each of `starts` (non-dimensional
-    states nu/U0, shape (n, 3); default [`default_starts`][]) as one vmapped, jitted
+    states nu/U0, shape (n, 3); default `default_starts`) as one vmapped, jitted
     solve. Converged roots are deduplicated (max-norm distance in nu/U0 below
     `dedup_tol`), linearised and classified. Sorted by r, so mirror pairs sit either side of x0.
 
@@ -349,7 +349,7 @@ def find_equilibria_batch(
     max_steps: int = 100,
     dedup_tol: float = 1e-7,
 ) -> list[list[Equilibrium]]:
-    """[`find_equilibria`][] for a batch of vehicles (leaves with one leading axis), in one jitted call.
+    """`find_equilibria` for a batch of vehicles (leaves with one leading axis), in one jitted call.
 
     Returns one list of equilibria per vehicle.
     """

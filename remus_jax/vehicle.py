@@ -1,8 +1,8 @@
 """Vehicle parameters as pytrees: hull, rudder pair, presets and their validation.
 
-A [`Vehicle`][] is an `equinox.Module` whose leaves are float arrays, so any function of
+A `Vehicle` is an `equinox.Module` whose leaves are float arrays, so any function of
 a vehicle can be `jax.jit`-compiled, `jax.vmap`-ped over a batch of vehicles (a vehicle
-whose leaves carry a leading axis, see [`stack_vehicles`][]) and differentiated with
+whose leaves carry a leading axis, see `stack_vehicles`) and differentiated with
 respect to any field.
 
 The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair adds
@@ -13,7 +13,7 @@ The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair 
     Nur_fin = -rho cLa Sfin xfin^2
 
 and the totals used by the equations of motion are hull share + rudder share. The
-presets are built from the paper's totals (Tables 5 and 6) with [`Vehicle.from_totals`][],
+presets are built from the paper's totals (Tables 5 and 6) with `Vehicle.from_totals`,
 so for the nominal rudder the totals equal the tables exactly.
 """
 
@@ -192,10 +192,10 @@ class Rudder(eqx.Module):
 
 
 class Vehicle(eqx.Module):
-    """A REMUS-like vehicle: a [`Hull`][] and a [`Rudder`][] pair.
+    """A REMUS-like vehicle: a `Hull` and a `Rudder` pair.
 
     The total coefficients that enter the equations of motion are available as
-    attributes named as in [`Hull`][] (`vehicle.Yuv`, `vehicle.Nur`, ...): hull share plus
+    attributes named as in `Hull` (`vehicle.Yuv`, `vehicle.Nur`, ...): hull share plus
     rudder share. Inertia is read from `vehicle.hull`.
     """
 
@@ -331,7 +331,7 @@ def nominal_rudder() -> Rudder:
 
 
 def stack_vehicles(vehicles) -> Vehicle:
-    """A batch of vehicles: one [`Vehicle`][] whose leaves have a leading axis.
+    """A batch of vehicles: one `Vehicle` whose leaves have a leading axis.
 
     `jax.vmap(f, in_axes=(0, ...))` then maps `f` over the batch.
     """

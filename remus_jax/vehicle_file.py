@@ -1,4 +1,4 @@
-"""Vehicles in TOML files: [`load_vehicle`][] and [`save_vehicle`][].
+"""Vehicles in TOML files: `load_vehicle` and `save_vehicle`.
 
 The format (see `examples/remus100_cfd.toml` and docs/usage.md):
 

@@ -1,0 +1,32 @@
+site_name: remus_jax
+site_description: Differentiable JAX dynamics of the REMUS 100 AUV in ocean current
+repo_name: remus_jax
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+nav:
+  - Home: index.md
+  - Theory: theory.md
+  - Usage: usage.md
+  - Rudder design: design.md
+  - Phase portraits and currents: portraits.md
+  - Reproducing the paper: reproduce.md
+  - Validation report: validation.md
+  - Performance: performance.md
+  - API reference: api.md
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            members_order: source
+markdown_extensions:
+  - admonition
+  - pymdownx.superfences
+  - tables
