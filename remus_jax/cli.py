@@ -163,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--n", type=int, default=10_000, help="number of initial states (>= 1). Default 10000.")
     g.add_argument("--t1", type=_finite_float, default=100.0, metavar="SECONDS", help="horizon (s, > 0). Default 100.")
     g.add_argument("--grid", action="store_true", help="a regular grid (about N points) instead of a random sample")
+    g.add_argument("--box", type=_box, default=None, metavar="UMIN,UMAX,VMIN,VMAX,RMIN,RMAX",
+                   help="box of initial states per unit U0 (r in 1/m). Default 0.1,1.5,-0.5,0.5,-0.5,0.5")
     g.add_argument("--seed", type=int, default=0, help="seed of the random sample. Default 0.")
     g.add_argument("--trajectories", type=int, default=120, metavar="K", help="trajectories drawn with --out. Default 120.")
     o = pp.add_argument_group("output")
@@ -208,6 +210,14 @@ def _pair(text: str):
     if len(parts) != 2:
         raise argparse.ArgumentTypeError(f"expected two numbers separated by a comma: {text!r}")
     return tuple(_finite_float(x) for x in parts)
+
+
+def _box(text: str):
+    parts = text.split(",")
+    if len(parts) != 6:
+        raise argparse.ArgumentTypeError(f"expected six numbers umin,umax,vmin,vmax,rmin,rmax: {text!r}")
+    x = [_finite_float(p) for p in parts]
+    return ((x[0], x[1]), (x[2], x[3]), (x[4], x[5]))
 
 
 def _progress(msg: str) -> None:
@@ -324,7 +334,8 @@ def _cmd_portrait(args) -> int:
         raise ParameterError("--trajectories", "must be >= 0", args.trajectories)
     out_dir = _out_dir(args.out) if args.out else None
     U0 = float(forward_speed(vehicle, thrust))
-    initial = P.sample_box(args.n, U0, seed=args.seed, grid=args.grid)
+    box = P.DEFAULT_BOX if args.box is None else args.box
+    initial = P.sample_box(args.n, U0, box, seed=args.seed, grid=args.grid)
     start = time.perf_counter()
 
     def progress(done, total):

@@ -50,7 +50,7 @@ def _field(t, y, args):
 
 
 @eqx.filter_jit
-def _integrate(y0, coeffs, thrust, current, ts, rtol, atol, max_steps, solver):
+def _integrate(y0, coeffs, thrust, current, ts, rtol, atol, max_steps, solver, save_fn):
     term = diffrax.ODETerm(_field)
     controller = diffrax.PIDController(rtol=rtol, atol=atol)
 
@@ -63,12 +63,12 @@ def _integrate(y0, coeffs, thrust, current, ts, rtol, atol, max_steps, solver):
             dt0=None,
             y0=y,
             args=(coeffs, thrust, current),
-            saveat=diffrax.SaveAt(ts=ts),
+            saveat=diffrax.SaveAt(ts=ts) if save_fn is None else diffrax.SaveAt(ts=ts, fn=lambda t, y, a: save_fn(t, y)),
             stepsize_controller=controller,
             max_steps=max_steps,
             throw=False,
         )
-        finite = jnp.all(jnp.isfinite(sol.ys))
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(sol.ys)]))
         status = jnp.where(
             sol.result == diffrax.RESULTS.successful,
             jnp.where(finite, 0, 2),
@@ -78,7 +78,8 @@ def _integrate(y0, coeffs, thrust, current, ts, rtol, atol, max_steps, solver):
 
     flat = y0.reshape(-1, y0.shape[-1])
     ys, status = jax.vmap(one)(flat)
-    return ys.reshape(y0.shape[:-1] + ys.shape[1:]), status.reshape(y0.shape[:-1])
+    lead = y0.shape[:-1]
+    return jax.tree.map(lambda a: a.reshape(lead + a.shape[1:]), ys), status.reshape(lead)
 
 
 def simulate(
@@ -92,6 +93,7 @@ def simulate(
     atol: float = 1e-10,
     max_steps: int = 100_000,
     solver=None,
+    save_fn=None,
 ) -> Trajectory:
     """Integrate the relative dynamics (3 states) or the full system (6 states).
 
@@ -105,6 +107,9 @@ def simulate(
     - `current`: a steady uniform `Current` (only the 6-state kinematics feel it).
     - `rtol`, `atol`, `max_steps`, `solver`: adaptive step control (default
       `diffrax.Tsit5()` at rtol 1e-8, atol 1e-10).
+    - `save_fn(t, y)`: save this reduction of the state instead of the state (any
+      pytree of arrays; for example the earth-frame position `y[..., 3:5]`), so memory
+      holds only what is needed. `ys` then has its structure.
 
     **Returns:** a `Trajectory`.
     """
@@ -132,6 +137,7 @@ def simulate(
         atol,
         int(max_steps),
         diffrax.Tsit5() if solver is None else solver,
+        save_fn,
     )
     return Trajectory(ts=jnp.asarray(ts, dtype=dtype), ys=ys, status=status)
 

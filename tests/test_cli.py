@@ -174,6 +174,7 @@ def test_portrait_json_summary_and_figures(capsys, tmp_path):
         (["portrait", "--t1", "0"], "--t1: must be > 0"),
         (["portrait", "--t1", "-3"], "--t1: must be > 0"),
         (["portrait", "--n", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
+        (["portrait", "--n", "4", "--box", "1,0.5,-1,1,-1,1"], "box.u: min must be <= max"),
     ],
 )
 def test_portrait_bad_input_exits_2_with_one_line(capsys, argv, needle):

@@ -135,3 +135,15 @@ def test_simulate_final_refuses_bad_input(cfd):
         rj.simulate_final(cfd, 8.8, np.ones((2, 3)), 0.0)
     with pytest.raises(rj.ParameterError, match="y0"):
         rj.simulate_final(cfd, 8.8, np.full((2, 3), np.nan), 1.0)
+
+
+def test_a_reduced_quantity_is_saved_instead_of_the_state(cfd):
+    y0 = np.array([[1.3, 0.1, 0.0, 0.0, 0.0, 0.0], [1.0, -0.2, 0.3, 5.0, 1.0, 1.0]])
+    ts = np.linspace(0.0, 20.0, 5)
+    cur = rj.Current(speed=0.3, direction=1.0)
+    full = rj.simulate(cfd, 8.8, y0, ts, current=cur)
+    red = rj.simulate(cfd, 8.8, y0, ts, current=cur, save_fn=lambda t, y: {"xy": y[3:5], "speed": jnp.hypot(y[0], y[1])})
+    assert red.ys["xy"].shape == (2, 5, 2) and red.ys["speed"].shape == (2, 5)
+    np.testing.assert_allclose(np.asarray(red.ys["xy"]), np.asarray(full.ys[..., 3:5]), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(red.ys["speed"]), np.hypot(full.ys[..., 0], full.ys[..., 1]), atol=1e-12)
+    np.testing.assert_array_equal(np.asarray(red.status), 0)
