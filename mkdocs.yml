@@ -12,6 +12,7 @@ nav:
   - Usage: usage.md
   - Rudder design: design.md
   - Phase portraits and currents: portraits.md
+  - Monte Carlo of currents: montecarlo.md
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md

@@ -36,6 +36,7 @@ from .design import (
     stability_map,
     stability_margin,
 )
+from .montecarlo import MonteCarloResult, parse_distribution, run_montecarlo, sample_currents, sample_disturbances
 from .portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
 from .simulate import METHODS, STATUS_NAMES, Trajectory, simulate, simulate_final
 from .stability import (
