@@ -172,6 +172,38 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
     pp.set_defaults(func=_cmd_portrait)
 
+    mcp = sub.add_parser(
+        "montecarlo",
+        help="Monte Carlo of currents: path keeping of the nominal rudder and of a changed one",
+        description="Samples steady uniform currents and initial disturbances of (v_r, r, psi) around x0, "
+        "integrates each sample (6 states) from the origin heading along the earth x axis, and "
+        "reports path-keeping statistics with 95 %% confidence intervals. With --arm-scale or "
+        "--area-scale the changed rudder is run on the same samples as the nominal one. "
+        "(Chunked storage with resume is not implemented yet.)",
+        epilog=_EPILOG,
+    )
+    src = mcp.add_argument_group("vehicle")
+    grp = src.add_mutually_exclusive_group()
+    grp.add_argument("--preset", choices=("cfd", "prestero"), default=None, help="built-in coefficients (default cfd)")
+    grp.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle TOML file")
+    _add_rudder_scaling(src)
+    _add_operating_point(mcp, current=False)
+    g = mcp.add_argument_group("samples")
+    g.add_argument("--samples", type=int, default=10_000, help="number of samples (>= 1). Default 10000.")
+    g.add_argument("--current-speed-dist", default="rayleigh:0.5", metavar="DIST",
+                   help="fixed:S, uniform:A,B, rayleigh:MEAN or lognormal:MEDIAN,SIGMA (m/s). Default rayleigh:0.5")
+    g.add_argument("--current-direction-dist", default="uniform:0,360", metavar="DIST",
+                   help="fixed:D, uniform:A,B or vonmises:MEAN,KAPPA (degrees towards). Default uniform:0,360")
+    g.add_argument("--disturbance", choices=("default", "none"), default="default",
+                   help="initial disturbance of (v_r, r, psi) around x0. Default: default")
+    g.add_argument("--horizon", type=_finite_float, default=300.0, metavar="SECONDS", help="(s, > 0). Default 300.")
+    g.add_argument("--corridor", type=_finite_float, default=10.0, metavar="M", help="corridor half-width (m). Default 10.")
+    g.add_argument("--seed", type=int, default=0, help="PRNG seed. Default 0.")
+    o = mcp.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write summary.json, tracks.png and histograms.png here")
+    o.add_argument("--json", action="store_true", help="print one JSON summary object")
+    mcp.set_defaults(func=_cmd_montecarlo)
+
     rp = sub.add_parser(
         "reproduce",
         help="reproduce the paper's results: figures, results.json and a report",
@@ -188,6 +220,64 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", action="store_true", help="print results.json to stdout")
     rp.set_defaults(func=_cmd_reproduce)
     return parser
+
+
+def _cmd_montecarlo(args) -> int:
+    import time
+
+    from . import montecarlo as mc
+    from ._errors import ParameterError
+    from .vehicle import preset as _preset
+    from .vehicle import scale_rudder
+    from .vehicle_file import load_vehicle
+
+    base = load_vehicle(args.vehicle) if args.vehicle else _preset(args.preset or "cfd")
+    label = args.vehicle or args.preset or "cfd"
+    thrust = _resolve_thrust(args, base)
+    speed = mc.parse_distribution(args.current_speed_dist, "speed")
+    direction = mc.parse_distribution(args.current_direction_dist, "direction")
+    if args.samples < 1:
+        raise ParameterError("--samples", "must be >= 1", args.samples)
+    if args.horizon <= 0:
+        raise ParameterError("--horizon", "must be > 0", args.horizon)
+    if args.corridor <= 0:
+        raise ParameterError("--corridor", "must be > 0", args.corridor)
+    changed = args.area_scale != 1.0 or args.arm_scale != 1.0
+    designs = {"nominal": base}
+    if changed:
+        designs[f"area x{args.area_scale:g}, arm x{args.arm_scale:g}"] = scale_rudder(
+            base, area_scale=args.area_scale, arm_scale=args.arm_scale)
+    out_dir = _out_dir(args.out) if args.out else None
+    results, summaries = {}, {}
+    for name, vehicle in designs.items():
+        start = time.perf_counter()
+        r = mc.run_montecarlo(
+            vehicle, thrust, args.samples, speed=speed, direction=direction, disturbance=args.disturbance,
+            horizon=args.horizon, corridor=args.corridor, seed=args.seed, keep_tracks=100 if out_dir else 0,
+            progress=lambda done, total, name=name: _progress(f"{name}: {done}/{total} samples"),
+        )
+        results[name] = r
+        summaries[name] = dict(r.summary(), wall_s=time.perf_counter() - start)
+    last = list(summaries)[-1]
+    out = {"vehicle": label, "design": last, "seed": args.seed,
+           "current_speed_dist": args.current_speed_dist, "current_direction_dist": args.current_direction_dist,
+           "disturbance": args.disturbance, **summaries[last], "designs": summaries}
+    if out_dir is not None:
+        from . import plotting
+
+        figs = plotting.save(plotting.plot_track_fans(results), out_dir / "tracks")
+        figs += plotting.save(plotting.plot_montecarlo_histograms(results), out_dir / "histograms")
+        out["figures"] = figs
+        (out_dir / "summary.json").write_text(json.dumps(out, indent=2))
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for name, s in summaries.items():
+            fx, fy = s["mean_final_position"]
+            print(f"{name}: {s['samples']} samples ({s['failed']} failed) in {s['wall_s']:.1f} s; "
+                  f"mean final position ({fx:.2f}, {fy:.2f}) m; inside the +-{args.corridor:g} m corridor "
+                  f"{s['corridor_fraction']['mean']:.1%}; deviation from a straight line {s['line_deviation']['mean']:.2f} m")
+    return 0
 
 
 def _cmd_reproduce(args) -> int:

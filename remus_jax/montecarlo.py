@@ -155,7 +155,8 @@ class MonteCarloResult:
     the largest |y| (m), the drift from the intended track (the earth x axis); both
     taken over the `n_times` save times of the run;
     `in_corridor` whether |y| stayed within the corridor half-width; `status`; and the
-    samples `current_speed` (m/s), `current_direction` (rad).
+    samples `current_speed` (m/s), `current_direction` (rad); with `keep_tracks=K`,
+    `tracks` (K, n_times, 2) the earth-frame positions of the first K samples on `ts`.
     """
 
     final_x: np.ndarray
@@ -169,6 +170,8 @@ class MonteCarloResult:
     current_direction: np.ndarray
     corridor: float
     horizon: float
+    ts: np.ndarray | None = None
+    tracks: np.ndarray | None = None
 
     def summary(self) -> dict:
         """Means with 95 % confidence intervals (normal approximation) over successful samples."""
@@ -222,6 +225,7 @@ def run_montecarlo(
     n_times: int = 301,
     chunk: int = 4096,
     progress=None,
+    keep_tracks: int = 0,
 ) -> MonteCarloResult:
     """Integrate `samples` vehicles in sampled currents and measure how they keep the track.
 
@@ -237,6 +241,8 @@ def run_montecarlo(
         raise ParameterError("corridor", "half-width must be > 0 (m)", corridor)
     if int(n_times) < 3:
         raise ParameterError("n_times", "must be >= 3", n_times)
+    if int(keep_tracks) < 0:
+        raise ParameterError("keep_tracks", "must be >= 0", keep_tracks)
     speed = parse_distribution(speed, "speed") if isinstance(speed, str) else speed
     direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction
     U0 = float(forward_speed(vehicle, thrust))
@@ -252,6 +258,7 @@ def run_montecarlo(
     ts = np.linspace(0.0, float(horizon), int(n_times))
     cs, cd = np.asarray(currents.speed), np.asarray(currents.direction)
     stats = {k: [] for k in ("fx", "fy", "dpsi", "dev", "xt", "status")}
+    tracks = []
     size = min(int(chunk), n)
     for start in range(0, n, size):
         stop = min(start + size, n)
@@ -265,6 +272,8 @@ def run_montecarlo(
         stats["dev"].append(np.asarray(dev))
         stats["xt"].append(np.asarray(xt))
         stats["status"].append(np.asarray(status))
+        if start < int(keep_tracks):
+            tracks.append(np.asarray(xy[: int(keep_tracks) - start]))
         if progress is not None:
             progress(stop, n)
     cat = {k: np.concatenate(v) for k, v in stats.items()}
@@ -272,6 +281,7 @@ def run_montecarlo(
         final_x=cat["fx"], final_y=cat["fy"], heading_change=cat["dpsi"], line_deviation=cat["dev"],
         cross_track=cat["xt"], in_corridor=cat["xt"] <= corridor, status=cat["status"],
         current_speed=cs, current_direction=cd, corridor=float(corridor), horizon=float(horizon),
+        ts=ts, tracks=np.concatenate(tracks) if tracks else None,
     )
 
 

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_current", "save"]
+__all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_current",
+           "plot_track_fans", "plot_montecarlo_histograms", "save"]
 
 
 def _plt():
@@ -203,4 +204,47 @@ def plot_current(ts, ys, current, equilibria=(), *, title=None):
     b.set_title(f"Earth-frame paths, current towards {np.degrees(float(current.direction)):g} deg")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_track_fans(results: dict, *, title=None):
+    """Earth-frame tracks of Monte Carlo runs side by side, one panel per design.
+
+    `results` maps a name to a `remus_jax.MonteCarloResult` run with `keep_tracks`.
+    The dashed lines are the corridor around the intended track (the x axis).
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(results), figsize=(6.2 * len(results), 5.2), constrained_layout=True, squeeze=False)
+    for ax, (name, r) in zip(axes[0], results.items()):
+        if r.tracks is None:
+            raise ValueError(f"{name}: run_montecarlo(..., keep_tracks=K) keeps no tracks")
+        for tr in r.tracks:
+            ax.plot(tr[:, 0], tr[:, 1], lw=0.5, alpha=0.6)
+        ax.axhline(r.corridor, color="k", ls="--", lw=1)
+        ax.axhline(-r.corridor, color="k", ls="--", lw=1)
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m), the intended track")
+        ax.set_ylabel("y (m)")
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{name}: {len(r.tracks)} of {len(r.status)} tracks over {r.horizon:g} s")
+    if title:
+        fig.suptitle(title)
+    return fig
+
+
+def plot_montecarlo_histograms(results: dict):
+    """Histograms of the path-keeping statistics of Monte Carlo runs, designs overlaid."""
+    plt = _plt()
+    fields = (("line_deviation", "largest distance from the best straight line (m)"),
+              ("cross_track", "largest cross-track distance |y| (m)"),
+              ("final_x", "final x (m)"))
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    for ax, (field, label) in zip(axes, fields):
+        for name, r in results.items():
+            x = np.asarray(getattr(r, field))[r.status == 0]
+            ax.hist(x, bins=40, alpha=0.55, label=name)
+        ax.set_xlabel(label)
+        ax.set_ylabel("samples")
+        ax.grid(alpha=0.3)
+    axes[0].legend()
     return fig

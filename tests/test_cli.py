@@ -181,3 +181,35 @@ def test_portrait_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
     assert rc == 2
     assert needle in err and err.count("\n") == 1
+
+
+def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
+    rc, out, err = run(capsys, "montecarlo", "--samples", "8", "--horizon", "60", "--arm-scale", "2.2",
+                       "--current-speed-dist", "fixed:0.5", "--current-direction-dist", "fixed:90",
+                       "--disturbance", "none", "--out", str(tmp_path), "--json")
+    assert rc == 0
+    d = json.loads(out)
+    for key in ("samples", "failed", "mean_final_position", "corridor_fraction", "wall_s"):
+        assert key in d
+    assert d["samples"] == 8 and d["failed"] == 0
+    assert d["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
+    assert set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
+    for name in ("tracks.png", "histograms.png", "summary.json"):
+        assert (tmp_path / name).stat().st_size > 500
+    assert "8/8 samples" in err
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["montecarlo", "--samples", "0"], "--samples: must be >= 1"),
+        (["montecarlo", "--horizon", "0"], "--horizon: must be > 0"),
+        (["montecarlo", "--current-speed-dist", "rayleigh:-1"], "current speed distribution"),
+        (["montecarlo", "--current-direction-dist", "vonmises:90"], "current direction distribution"),
+        (["montecarlo", "--samples", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
+    ],
+)
+def test_montecarlo_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, out, err = run(capsys, *argv)
+    assert rc == 2
+    assert needle in err and err.count("\n") == 1
