@@ -24,7 +24,7 @@ import diffrax
 from .coefficients import reduced_coefficients
 from .simulate import _integrate
 from .stability import forward_speed
-from .vehicle import Vehicle
+from .vehicle import Vehicle, check_single
 
 __all__ = ["Distribution", "parse_distribution", "sample_currents", "sample_disturbances", "MonteCarloResult",
            "run_montecarlo"]
@@ -233,6 +233,7 @@ def run_montecarlo(
     origin, heading 0 (the intended track is the earth x axis). The same `seed` gives
     the same samples and results.
     """
+    check_single(vehicle, "run_montecarlo")
     if int(samples) < 1:
         raise ParameterError("samples", "must be >= 1", samples)
     if not (math.isfinite(horizon) and horizon > 0):

@@ -18,7 +18,7 @@ import numpy as np
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
 from .dynamics import Current, eq11, full_rates_from_coefficients
-from .vehicle import Vehicle, _check
+from .vehicle import Vehicle, _check, check_single
 
 __all__ = ["Trajectory", "simulate", "simulate_final", "METHODS", "STATUS_NAMES"]
 
@@ -113,6 +113,7 @@ def simulate(
 
     **Returns:** a `Trajectory`.
     """
+    check_single(vehicle, "simulate")
     _check("thrust", thrust, "must be > 0", lambda v: v > 0)
     y0 = np.asarray(y0, dtype=float)
     if y0.ndim < 1 or y0.shape[-1] not in (3, 6):
@@ -211,6 +212,7 @@ def simulate_final(
     """
     from .stability import forward_speed
 
+    check_single(vehicle, "simulate_final")
     if method not in METHODS:
         raise ParameterError("method", f"must be one of {', '.join(METHODS)}", method)
     _check("thrust", thrust, "must be > 0", lambda v: v > 0)

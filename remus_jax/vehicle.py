@@ -373,6 +373,14 @@ def is_float64() -> bool:
     return bool(jax.config.jax_enable_x64)
 
 
+def check_single(vehicle: Vehicle, where: str) -> None:
+    """Raise a ParameterError unless `vehicle` is one vehicle (every leaf a scalar)."""
+    if not isinstance(vehicle, Vehicle):
+        raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
+    if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
+        raise ParameterError("vehicle", f"{where} takes a single vehicle, not a batch")
+
+
 def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fields=HYDRO_FIELDS) -> Vehicle:
     """A batch of `n` vehicles whose hull coefficients `fields` are each multiplied by an
     independent factor uniform in [1 - percent/100, 1 + percent/100] (the rudder is kept).

@@ -147,3 +147,13 @@ def test_a_reduced_quantity_is_saved_instead_of_the_state(cfd):
     np.testing.assert_allclose(np.asarray(red.ys["xy"]), np.asarray(full.ys[..., 3:5]), atol=1e-12)
     np.testing.assert_allclose(np.asarray(red.ys["speed"]), np.hypot(full.ys[..., 0], full.ys[..., 1]), atol=1e-12)
     np.testing.assert_array_equal(np.asarray(red.status), 0)
+
+
+def test_a_batch_of_vehicles_is_refused_by_the_integrators(cfd, prestero):
+    batch = rj.stack_vehicles([cfd, prestero])
+    with pytest.raises(rj.ParameterError, match="single vehicle"):
+        rj.simulate(batch, 8.8, [1.5, 0.0, 0.0], [0.0, 1.0])
+    with pytest.raises(rj.ParameterError, match="single vehicle"):
+        rj.simulate_final(batch, 8.8, np.ones((2, 3)), 1.0)
+    with pytest.raises(rj.ParameterError, match="single vehicle"):
+        rj.run_montecarlo(batch, 8.8, 4, horizon=1.0)
