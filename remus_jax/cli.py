@@ -182,12 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(Chunked storage with resume is not implemented yet.)",
         epilog=_EPILOG,
     )
-    src = mcp.add_argument_group("vehicle")
-    grp = src.add_mutually_exclusive_group()
-    grp.add_argument("--preset", choices=("cfd", "prestero"), default=None, help="built-in coefficients (default cfd)")
-    grp.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle TOML file")
-    _add_rudder_scaling(src)
-    _add_operating_point(mcp, current=False)
+    _add_vehicle_args(mcp, current=False)
     g = mcp.add_argument_group("samples")
     g.add_argument("--samples", type=int, default=10_000, help="number of samples (>= 1). Default 10000.")
     g.add_argument("--current-speed-dist", default="rayleigh:0.5", metavar="DIST",
@@ -227,12 +222,9 @@ def _cmd_montecarlo(args) -> int:
 
     from . import montecarlo as mc
     from ._errors import ParameterError
-    from .vehicle import preset as _preset
     from .vehicle import scale_rudder
-    from .vehicle_file import load_vehicle
 
-    base = load_vehicle(args.vehicle) if args.vehicle else _preset(args.preset or "cfd")
-    label = args.vehicle or args.preset or "cfd"
+    base, label = _base_vehicle(args)
     thrust = _resolve_thrust(args, base)
     speed = mc.parse_distribution(args.current_speed_dist, "speed")
     direction = mc.parse_distribution(args.current_direction_dist, "direction")
@@ -517,15 +509,21 @@ def _format_design(d: dict) -> str:
     return "\n".join(lines)
 
 
-def _resolve_vehicle(args):
-    from .vehicle import preset, scale_rudder
+def _base_vehicle(args):
+    """The vehicle of --preset or --vehicle, before any rudder scaling, and its label."""
+    from .vehicle import preset
     from .vehicle_file import load_vehicle
 
     if args.vehicle is not None:
-        vehicle, label = load_vehicle(args.vehicle), args.vehicle
-    else:
-        label = args.preset or "cfd"
-        vehicle = preset(label)
+        return load_vehicle(args.vehicle), args.vehicle
+    label = args.preset or "cfd"
+    return preset(label), label
+
+
+def _resolve_vehicle(args):
+    from .vehicle import scale_rudder
+
+    vehicle, label = _base_vehicle(args)
     area_scale, arm_scale = getattr(args, "area_scale", 1.0), getattr(args, "arm_scale", 1.0)
     if area_scale != 1.0 or arm_scale != 1.0:
         vehicle = scale_rudder(vehicle, area_scale=area_scale, arm_scale=arm_scale)

@@ -59,7 +59,7 @@ from .stability import (
     stability_criteria,
     sway_yaw_eigenvalues,
 )
-from .vehicle import Vehicle, scale_rudder
+from .vehicle import Vehicle, check_single, scale_rudder
 
 __all__ = [
     "OBJECTIVES",
@@ -168,6 +168,7 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     At the returned factor the trace G + J is negative for the REMUS presets, so it is the
     straight-line stability boundary (check with `remus_jax.stability_criteria`).
     """
+    check_single(vehicle, "critical_scale")
     _check_which(which)
     lo, hi = _check_bounds_pair("bounds", bounds)
     if int(n_grid) < 3:
@@ -244,6 +245,7 @@ def rudder_sweep(
     Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
     equilibria).
     """
+    check_single(vehicle, "rudder_sweep")
     _check_which(which)
     ks = np.asarray(factors, dtype=float)
     if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
@@ -566,6 +568,7 @@ def _map(vehicle, A, K):
 
 def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
     """The margin (`stability_margin`) on a grid: shape (len(arm_factors), len(area_factors))."""
+    check_single(vehicle, "stability_map")
     a = np.asarray(area_factors, dtype=float)
     k = np.asarray(arm_factors, dtype=float)
     if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:

@@ -244,3 +244,11 @@ def test_bad_design_input_is_refused(cfd, kwargs, field):
         rj.optimise_rudder(cfd, **kwargs)
     assert e.value.field == field
 
+
+
+def test_sweeps_and_maps_refuse_a_batch_of_vehicles(cfd, prestero):
+    batch = rj.stack_vehicles([cfd, prestero])
+    for call in (lambda: rj.critical_scale(batch, "arm"), lambda: rj.rudder_sweep(batch, 8.8, [1.0, 2.0]),
+                 lambda: rj.stability_map(batch, [1.0, 2.0], [1.0, 2.0])):
+        with pytest.raises(rj.ParameterError, match="single vehicle"):
+            call()
