@@ -8,12 +8,14 @@ at the start of your program, before creating arrays:
     jax.config.update("jax_enable_x64", True)
 """
 
-from ._errors import ParameterError, VehicleFileError
+from ._errors import ParameterError, StoreError, VehicleFileError
 from .analysis import Analysis, analyse
 from .coefficients import Coefficients, reduced_coefficients
 from .dynamics import (
     Current,
+    CurrentPath,
     body_current,
+    current_velocity,
     eq11,
     full_rates,
     full_rates_from_coefficients,
@@ -36,7 +38,16 @@ from .design import (
     stability_map,
     stability_margin,
 )
-from .montecarlo import MonteCarloResult, parse_distribution, run_montecarlo, sample_currents, sample_disturbances
+from .montecarlo import (
+    GaussMarkov,
+    MonteCarloResult,
+    parse_current_variation,
+    parse_distribution,
+    run_montecarlo,
+    sample_currents,
+    sample_disturbances,
+    sample_inputs,
+)
 from .portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
 from .simulate import METHODS, STATUS_NAMES, Trajectory, simulate, simulate_final
 from .stability import (

@@ -25,3 +25,13 @@ class VehicleFileError(ValueError):
         self.rule = rule
         where = f"{self.path}: {field}" if field else self.path
         super().__init__(f"{where}: {rule}")
+
+
+class StoreError(ValueError):
+    """A result store cannot be used: a folder of another configuration or of foreign
+    files (refused, never overwritten), or a write that failed part-way."""
+
+    def __init__(self, path, rule: str):
+        self.path = str(path)
+        self.rule = rule
+        super().__init__(f"{self.path}: {rule}")

@@ -175,11 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
     mcp = sub.add_parser(
         "montecarlo",
         help="Monte Carlo of currents: path keeping of the nominal rudder and of a changed one",
-        description="Samples steady uniform currents and initial disturbances of (v_r, r, psi) around x0, "
-        "integrates each sample (6 states) from the origin heading along the earth x axis, and "
-        "reports path-keeping statistics with 95 %% confidence intervals. With --arm-scale or "
-        "--area-scale the changed rudder is run on the same samples as the nominal one. "
-        "(Chunked storage with resume is not implemented yet.)",
+        description="Samples currents (steady, or slowly varying by a Gauss-Markov process) and initial "
+        "disturbances of (v_r, r, psi) around x0, integrates each sample (6 states) from the origin heading "
+        "along the earth x axis, and reports path-keeping statistics with 95 %% confidence intervals. With "
+        "--arm-scale or --area-scale the changed rudder is run on the same samples as the nominal one. "
+        "Chunks are split across all local devices (on a CPU, one device per core: --devices). With --out "
+        "the results are stored chunk by chunk (Zarr) and a rerun of the same command resumes; a folder "
+        "holding a run of another configuration is refused.",
         epilog=_EPILOG,
     )
     _add_vehicle_args(mcp, current=False)
@@ -193,9 +195,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial disturbance of (v_r, r, psi) around x0. Default: default")
     g.add_argument("--horizon", type=_finite_float, default=300.0, metavar="SECONDS", help="(s, > 0). Default 300.")
     g.add_argument("--corridor", type=_finite_float, default=10.0, metavar="M", help="corridor half-width (m). Default 10.")
+    g.add_argument("--current-variation", default="steady", metavar="MODEL",
+                   help="steady, or gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG (a slowly varying current; "
+                   "see docs/montecarlo.md for what it neglects). Default steady.")
     g.add_argument("--seed", type=int, default=0, help="PRNG seed. Default 0.")
+    r = mcp.add_argument_group("run")
+    r.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="on a CPU, the number of CPU devices to split the batch across. Default: one per core.")
+    r.add_argument("--group", type=int, default=2048, metavar="G",
+                   help="samples integrated as one system (one shared step size). Default 2048.")
+    r.add_argument("--chunk", type=int, default=8192, metavar="C",
+                   help="samples per chunk (a multiple of G; the unit of storage and resume). Default 8192.")
+    r.add_argument("--distributed", action="store_true",
+                   help="call jax.distributed.initialize() first (several hosts: run the same command on each)")
     o = mcp.add_argument_group("output")
-    o.add_argument("--out", metavar="DIR", help="write summary.json, tracks.png and histograms.png here")
+    o.add_argument("--out", metavar="DIR", help="store the samples (DIR/<design>.zarr, resumable) and write "
+                   "summary.json, tracks.png, histograms.png and deviation.png here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
     mcp.set_defaults(func=_cmd_montecarlo)
 
@@ -218,7 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_montecarlo(args) -> int:
+    import re
     import time
+
+    import jax
 
     from . import montecarlo as mc
     from ._errors import ParameterError
@@ -228,12 +246,22 @@ def _cmd_montecarlo(args) -> int:
     thrust = _resolve_thrust(args, base)
     speed = mc.parse_distribution(args.current_speed_dist, "speed")
     direction = mc.parse_distribution(args.current_direction_dist, "direction")
+    variation = mc.parse_current_variation(args.current_variation)
     if args.samples < 1:
         raise ParameterError("--samples", "must be >= 1", args.samples)
     if args.horizon <= 0:
         raise ParameterError("--horizon", "must be > 0", args.horizon)
     if args.corridor <= 0:
         raise ParameterError("--corridor", "must be > 0", args.corridor)
+    if args.group < 1:
+        raise ParameterError("--group", "must be >= 1", args.group)
+    if args.chunk < 1 or args.chunk % args.group:
+        raise ParameterError("--chunk", "must be a positive multiple of --group", args.chunk)
+    devices = jax.local_devices()
+    if args.devices is not None:
+        if len(devices) < args.devices:
+            raise ParameterError("--devices", f"only {len(devices)} device(s) in this process", args.devices)
+        devices = devices[: args.devices]
     changed = args.area_scale != 1.0 or args.arm_scale != 1.0
     designs = {"nominal": base}
     if changed:
@@ -241,24 +269,37 @@ def _cmd_montecarlo(args) -> int:
             base, area_scale=args.area_scale, arm_scale=args.arm_scale)
     out_dir = _out_dir(args.out) if args.out else None
     results, summaries = {}, {}
+    _progress(f"{args.samples} samples per design on {len(devices)} {devices[0].platform} device(s)")
     for name, vehicle in designs.items():
         start = time.perf_counter()
+        store = None if out_dir is None else out_dir / (re.sub(r"[^A-Za-z0-9.]+", "_", name).strip("_") + ".zarr")
+
+        def report(done, total, samples_done, name=name, start=start):
+            _progress(f"{name}: chunk {done}/{total} ({samples_done}/{args.samples} samples, "
+                      f"{time.perf_counter() - start:.1f} s)")
+
         r = mc.run_montecarlo(
             vehicle, thrust, args.samples, speed=speed, direction=direction, disturbance=args.disturbance,
-            horizon=args.horizon, corridor=args.corridor, seed=args.seed, keep_tracks=100 if out_dir else 0,
-            progress=lambda done, total, name=name: _progress(f"{name}: {done}/{total} samples"),
+            variation=variation, horizon=args.horizon, corridor=args.corridor, seed=args.seed, group=args.group,
+            chunk=args.chunk, devices=devices, store=store, keep_tracks=min(100, args.samples, args.group) if out_dir else 0,
+            progress=report,
         )
+        if r.resumed_chunks:
+            _progress(f"{name}: {len(r.resumed_chunks)} finished chunk(s) read back from {store}")
         results[name] = r
-        summaries[name] = dict(r.summary(), wall_s=time.perf_counter() - start)
+        summaries[name] = dict(r.summary(), wall_s=time.perf_counter() - start, resumed_chunks=len(r.resumed_chunks),
+                               store=None if store is None else str(store))
     last = list(summaries)[-1]
     out = {"vehicle": label, "design": last, "seed": args.seed,
            "current_speed_dist": args.current_speed_dist, "current_direction_dist": args.current_direction_dist,
-           "disturbance": args.disturbance, **summaries[last], "designs": summaries}
+           "current_variation": args.current_variation, "disturbance": args.disturbance,
+           "devices": len(devices), **summaries[last], "designs": summaries}
     if out_dir is not None:
         from . import plotting
 
         figs = plotting.save(plotting.plot_track_fans(results), out_dir / "tracks")
         figs += plotting.save(plotting.plot_montecarlo_histograms(results), out_dir / "histograms")
+        figs += plotting.save(plotting.plot_deviation_profile(results), out_dir / "deviation")
         out["figures"] = figs
         (out_dir / "summary.json").write_text(json.dumps(out, indent=2))
     if args.json:
@@ -616,22 +657,39 @@ def _format_analysis(d: dict) -> str:
     return "\n".join(lines)
 
 
-def _configure_jax() -> None:
-    """Float64 for every result."""
+def _configure_jax(args) -> None:
+    """Float64 for every result; for `montecarlo` on a CPU, one CPU device per core (or
+    --devices), and jax.distributed with --distributed. Device settings take effect only
+    before JAX starts its backends (as in a fresh `remus-jax` process)."""
+    import os
+
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if getattr(args, "func", None) is _cmd_montecarlo:
+        if args.distributed:
+            from ._errors import ParameterError
+
+            try:
+                jax.distributed.initialize()
+            except Exception as e:  # a cluster set-up problem: one line, not a traceback
+                raise ParameterError("--distributed", f"jax.distributed.initialize() failed: {e}") from None
+        want = args.devices if args.devices is not None else (os.cpu_count() or 1)
+        try:
+            jax.config.update("jax_num_cpu_devices", max(int(want), 1))
+        except RuntimeError:  # the backends already started (remus-jax called in-process)
+            pass
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    _configure_jax()
-    from ._errors import ParameterError, VehicleFileError
+    from ._errors import ParameterError, StoreError, VehicleFileError
 
     try:
+        _configure_jax(args)
         return args.func(args)
-    except (ParameterError, VehicleFileError) as e:
+    except (ParameterError, VehicleFileError, StoreError) as e:
         print(f"remus-jax: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -25,6 +25,8 @@ from .vehicle import Vehicle, _check
 
 __all__ = [
     "Current",
+    "CurrentPath",
+    "current_velocity",
     "kinematics",
     "full_rates_from_coefficients",
     "eq11",
@@ -62,6 +64,42 @@ class Current(eqx.Module):
         return jnp.stack(
             [self.speed * jnp.cos(self.direction), self.speed * jnp.sin(self.direction)], axis=-1
         )
+
+
+class CurrentPath(eqx.Module):
+    """A spatially uniform current that varies in time: earth-frame velocity components
+    `cx`, `cy` (m/s) on the uniform time grid `t0 + k dt` (last axis), linearly
+    interpolated between the nodes and held constant outside the grid.
+
+    Used for a slowly varying current (`remus_jax.montecarlo.GaussMarkov`) under the
+    relative-velocity formulation: the relative dynamics stay those of calm water and the
+    current enters the kinematics only. That neglects the terms of Eq. 2 for an unsteady
+    current (docs/montecarlo.md says when this is a fair approximation).
+    """
+
+    t0: Any
+    dt: Any
+    cx: Any
+    cy: Any
+
+    def velocity_at(self, t):
+        """(cx, cy) at time `t` (m/s), each with the leading shape of the path."""
+        n = self.cx.shape[-1]
+        s = jnp.clip((t - self.t0) / self.dt, 0.0, n - 1.0)
+        i = jnp.clip(jnp.floor(s), 0, n - 2).astype(jnp.int32)
+        w = s - i
+        take = lambda a: jnp.take(a, i, axis=-1) * (1.0 - w) + jnp.take(a, i + 1, axis=-1) * w  # noqa: E731
+        return take(self.cx), take(self.cy)
+
+
+def current_velocity(current, t=None):
+    """Earth-frame current velocity (m/s) as a pair (cx, cy): `Uc cos beta_c, Uc sin beta_c`
+    for a steady `Current`, the interpolated value at `t` for a `CurrentPath`."""
+    if isinstance(current, CurrentPath):
+        if t is None:
+            raise ValueError("a CurrentPath needs the time t")
+        return current.velocity_at(t)
+    return current.speed * jnp.cos(current.direction), current.speed * jnp.sin(current.direction)
 
 
 def eq11(nu, c: Coefficients, thrust):
@@ -105,23 +143,26 @@ def relative_velocity(nu, psi, current: Current | None):
     return jnp.stack([nu[..., 0] - uc, nu[..., 1] - vc, nu[..., 2]], axis=-1)
 
 
-def kinematics(nu_r, psi, current: Current | None):
-    """Eq. 16 with a current: (x', y', psi') from the relative state and heading."""
+def kinematics(nu_r, psi, current: Current | CurrentPath | None, t=None):
+    """Eq. 16 with a current: (x', y', psi') from the relative state and heading
+    (`t`, the time, is needed only for a `CurrentPath`)."""
     u, v, r = nu_r[..., 0], nu_r[..., 1], nu_r[..., 2]
     c, s = jnp.cos(psi), jnp.sin(psi)
     dx = u * c - v * s
     dy = u * s + v * c
     if current is not None:
-        dx = dx + current.speed * jnp.cos(current.direction)
-        dy = dy + current.speed * jnp.sin(current.direction)
+        cx, cy = current_velocity(current, t)
+        dx = dx + cx
+        dy = dy + cy
     return jnp.stack([dx, dy, r], axis=-1)
 
 
-def full_rates_from_coefficients(state, c: Coefficients, thrust, current: Current | None):
-    """Time derivative of the full state (u_r, v_r, r, x, y, psi) for coefficients `c`."""
+def full_rates_from_coefficients(state, c: Coefficients, thrust, current: Current | CurrentPath | None, t=None):
+    """Time derivative of the full state (u_r, v_r, r, x, y, psi) for coefficients `c`
+    (`t`, the time, is needed only for a `CurrentPath`)."""
     nu_r = state[..., :3]
     return jnp.concatenate(
-        [eq11(nu_r, c, thrust), kinematics(nu_r, state[..., 5], current)], axis=-1
+        [eq11(nu_r, c, thrust), kinematics(nu_r, state[..., 5], current, t)], axis=-1
     )
 
 

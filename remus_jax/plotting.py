@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_current",
-           "plot_track_fans", "plot_montecarlo_histograms", "save"]
+           "plot_track_fans", "plot_montecarlo_histograms", "plot_deviation_profile", "save"]
 
 
 def _plt():
@@ -229,6 +229,27 @@ def plot_track_fans(results: dict, *, title=None):
         ax.set_title(f"{name}: {len(r.tracks)} of {len(r.status)} tracks over {r.horizon:g} s")
     if title:
         fig.suptitle(title)
+    return fig
+
+
+def plot_deviation_profile(results: dict, *, title=None):
+    """Distance from the intended track |y(t)| against time for Monte Carlo runs: the
+    median and the 5-95 % band over the successful samples, one colour per design
+    (`results` maps a name to a `remus_jax.MonteCarloResult`)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.6), constrained_layout=True)
+    for name, r in results.items():
+        p = r.deviation_profile((0.05, 0.5, 0.95))
+        t, q = np.asarray(p["t"]), {k: np.asarray(v) for k, v in p["quantiles"].items()}
+        (line,) = ax.plot(t, q["0.5"], lw=2, label=f"{name}: median")
+        ax.fill_between(t, q["0.05"], q["0.95"], color=line.get_color(), alpha=0.2, label=f"{name}: 5-95 %")
+    r0 = next(iter(results.values()))
+    ax.axhline(r0.corridor, color="k", ls="--", lw=1, label="corridor half-width")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("distance from the intended track |y| (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or f"Deviation against time over {len(r0.status)} samples")
     return fig
 
 

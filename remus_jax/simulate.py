@@ -46,7 +46,7 @@ def _field(t, y, args):
     coeffs, thrust, current = args
     if y.shape[-1] == 3:
         return eq11(y, coeffs, thrust)
-    return full_rates_from_coefficients(y, coeffs, thrust, current)
+    return full_rates_from_coefficients(y, coeffs, thrust, current, t)
 
 
 @eqx.filter_jit
@@ -149,7 +149,7 @@ def _soa_field(t, y, args):
     if len(y) == 3:
         d = eq11(state, coeffs, thrust)
     else:
-        d = full_rates_from_coefficients(state, coeffs, thrust, current)
+        d = full_rates_from_coefficients(state, coeffs, thrust, current, t)
     # A trajectory that leaves the velocity bound (or stops being finite) is frozen, so it
     # cannot drive the shared step size to zero; it is reported as status 4.
     nu = state[..., :3]

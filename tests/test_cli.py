@@ -194,9 +194,23 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
     assert d["samples"] == 8 and d["failed"] == 0
     assert d["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
     assert set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
-    for name in ("tracks.png", "histograms.png", "summary.json"):
+    for name in ("tracks.png", "histograms.png", "deviation.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 500
     assert "8/8 samples" in err
+    assert (tmp_path / "nominal.zarr").is_dir() and d["resumed_chunks"] == 0
+
+
+def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(capsys, tmp_path):
+    argv = ["montecarlo", "--samples", "8", "--horizon", "30", "--group", "4", "--chunk", "4", "--out", str(tmp_path)]
+    rc, out, err = run(capsys, *argv, "--json")
+    assert rc == 0 and json.loads(out)["resumed_chunks"] == 0
+    first = json.loads(out)
+    rc, out, err = run(capsys, *argv, "--json")
+    assert rc == 0 and json.loads(out)["resumed_chunks"] == 2 and "read back" in err
+    assert json.loads(out)["mean_final_position"] == first["mean_final_position"]
+    rc, out, err = run(capsys, *argv, "--seed", "1")
+    assert rc == 2 and "another configuration (differs in: seed)" in err and err.count("remus-jax: error") == 1
+    assert "Traceback" not in err
 
 
 @pytest.mark.parametrize(
@@ -207,6 +221,9 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
         (["montecarlo", "--current-speed-dist", "rayleigh:-1"], "current speed distribution"),
         (["montecarlo", "--current-direction-dist", "vonmises:90"], "current direction distribution"),
         (["montecarlo", "--samples", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
+        (["montecarlo", "--current-variation", "gauss-markov:0,1,1"], "current variation: TAU"),
+        (["montecarlo", "--group", "3", "--chunk", "4"], "--chunk: must be a positive multiple of --group"),
+        (["montecarlo", "--devices", "99"], "--devices: only"),
     ],
 )
 def test_montecarlo_bad_input_exits_2_with_one_line(capsys, argv, needle):

@@ -101,3 +101,194 @@ def test_von_mises_samples_match_scipy():
 
     x = np.asarray(mc.parse_distribution("vonmises:0,4", "direction").sample(jax.random.key(2), 20_000))
     assert scipy.stats.kstest(x, scipy.stats.vonmises(4.0).cdf).pvalue > 0.01
+
+
+# ---- slowly varying current, storage, resume, devices ---------------------------------
+
+from remus_jax.store import MonteCarloStore  # noqa: E402
+
+import reference  # noqa: E402
+
+
+@pytest.mark.parametrize(
+    "text, rule",
+    [("gauss", "steady"), ("gauss-markov:1,2", "3 parameters"), ("gauss-markov:0,0.1,5", "TAU"),
+     ("gauss-markov:100,-0.1,5", "standard deviations"), ("gauss-markov:100,x,5", "numbers"),
+     ("gauss-markov:inf,0.1,5", "finite")],
+)
+def test_malformed_current_variation_is_refused(text, rule):
+    with pytest.raises(rj.ParameterError, match=rule) as e:
+        mc.parse_current_variation(text)
+    assert e.value.field == "current variation"
+
+
+def test_gauss_markov_paths_have_the_stated_statistics():
+    gm = mc.parse_current_variation("gauss-markov:50,0.1,10")
+    assert mc.parse_current_variation("steady") is None and mc.parse_current_variation(gm.to_text()) == gm
+    ts = np.linspace(0.0, 400.0, 401)
+    x = mc.sample_inputs(4, 0, 4000, speed=mc.parse_distribution("fixed:1.0", "speed"),
+                         direction=mc.parse_distribution("fixed:0", "direction"), U0=1.5, variation=gm, ts=ts)
+    speed = np.hypot(x["path_cx"], x["path_cy"])
+    direction = np.arctan2(x["path_cy"], x["path_cx"])
+    np.testing.assert_allclose(speed[:, 0], 1.0, rtol=1e-12)  # starts at the sample's own current
+    # Stationary spread after several correlation times, and the exact lag-dt correlation.
+    assert np.std(speed[:, -1]) == pytest.approx(0.1, rel=0.05)
+    assert np.degrees(np.std(direction[:, -1])) == pytest.approx(10.0, rel=0.05)
+    dev = speed[:, 200:] - 1.0
+    lag = np.sum(dev[:, 1:] * dev[:, :-1]) / np.sum(dev[:, :-1] ** 2)
+    assert lag == pytest.approx(math.exp(-1.0 / 50.0), abs=0.01)
+
+
+def test_sample_i_depends_on_the_seed_and_i_only():
+    kw = dict(speed=mc.parse_distribution("rayleigh:0.5", "speed"),
+              direction=mc.parse_distribution("vonmises:90,4", "direction"), U0=1.5)
+    whole = mc.sample_inputs(7, 0, 10, **kw)
+    part = mc.sample_inputs(7, 6, 10, **kw)
+    for k in whole:
+        np.testing.assert_array_equal(whole[k][6:], part[k])
+    assert not np.array_equal(mc.sample_inputs(8, 0, 10, **kw)["current_speed"], whole["current_speed"])
+
+
+def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
+    # Independent check: scipy's RK45 on the reference model (Eq. 10 + Eq. 16) with the
+    # same piecewise linear current velocity.
+    import scipy.integrate
+
+    kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9,
+              variation="gauss-markov:20,0.2,30")
+    r = mc.run_montecarlo(cfd, T, 8, **kw)
+    ts = r.ts
+    x = mc.sample_inputs(9, 0, 8, speed=mc.parse_distribution("fixed:0.4", "speed"),
+                         direction=mc.parse_distribution("fixed:60", "direction"), U0=1.5,
+                         variation=mc.parse_current_variation("gauss-markov:20,0.2,30"), ts=ts)
+    p = reference.totals("cfd")
+    for i in (0, 5):
+        cx = lambda t: np.interp(t, ts, x["path_cx"][i])  # noqa: E731
+        cy = lambda t: np.interp(t, ts, x["path_cy"][i])  # noqa: E731
+
+        def f(t, y):
+            d = reference.full_rates(y, p, T)
+            return d + np.array([0, 0, 0, cx(t), cy(t), 0])
+
+        dv, dr, dpsi = x["disturbance"][i]
+        sol = scipy.integrate.solve_ivp(f, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi], rtol=1e-11, atol=1e-12,
+                                        t_eval=[60.0], max_step=0.5)
+        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-5)
+
+
+def test_no_variation_and_a_zero_sigma_variation_agree(cfd):
+    kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9)
+    a = mc.run_montecarlo(cfd, T, 8, **kw)
+    b = mc.run_montecarlo(cfd, T, 8, variation="gauss-markov:20,0,0", **kw)
+    np.testing.assert_allclose(b.final_x, a.final_x, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(b.final_y, a.final_y, rtol=1e-9, atol=1e-9)
+
+
+def test_deviation_profile_of_a_straight_runner_is_the_drift(cfd):
+    stable = rj.scale_rudder(cfd, arm_scale=2.2)
+    r = mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
+                          horizon=100.0, n_times=31, n_profile=11)
+    p = r.deviation_profile()
+    np.testing.assert_allclose(p["t"], np.linspace(0, 100, 11))
+    np.testing.assert_allclose(p["mean"], 0.5 * np.linspace(0, 100, 11), rtol=1e-9, atol=1e-9)
+    assert r.profile_xy.shape == (8, 11, 2)
+
+
+def test_a_failing_group_is_redone_per_trajectory_and_reported(cfd):
+    r = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, max_steps=20)
+    assert np.all(r.status == 1)  # max_steps_reached, per sample; nothing raised, no NaN hidden
+    s = r.summary()
+    assert s["failed"] == 8 and s["status_counts"] == {"max_steps_reached": 8}
+
+
+STORE_KW = dict(horizon=30.0, n_times=31, seed=5, group=4, chunk=4, keep_tracks=2)
+
+
+def test_store_resumes_after_a_failed_write_and_loses_nothing(cfd, tmp_path, monkeypatch):
+    fresh = mc.run_montecarlo(cfd, T, 12, **STORE_KW)
+    real = MonteCarloStore._write_arrays
+    calls = []
+
+    def flaky(self, a, b, results, tracks):
+        calls.append(a)
+        if a == 4:  # the second chunk fails part-way: one array written, then an error
+            self.root["final_x"][a:b] = results["final_x"]
+            raise OSError("disk full")
+        real(self, a, b, results, tracks)
+
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", flaky)
+    with pytest.raises(rj.StoreError, match="writing chunk 1 failed.*rerun"):
+        mc.run_montecarlo(cfd, T, 12, store=tmp_path / "run", **STORE_KW)
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
+    seen = []
+    again = mc.run_montecarlo(cfd, T, 12, store=tmp_path / "run", progress=lambda *a: seen.append(a), **STORE_KW)
+    assert again.resumed_chunks == (0,)  # chunk 0 was kept; chunk 1 (written part-way) was redone
+    assert seen == [(1, 3, 4), (2, 3, 8), (3, 3, 12)]
+    for name in ("final_x", "final_y", "line_deviation", "status", "current_speed", "disturbance", "profile_xy"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name))  # bitwise
+    np.testing.assert_array_equal(again.tracks, fresh.tracks)
+    third = mc.run_montecarlo(cfd, T, 12, store=tmp_path / "run", **STORE_KW)
+    assert third.resumed_chunks == (0, 1, 2)
+    np.testing.assert_array_equal(third.final_x, fresh.final_x)
+
+
+def test_store_of_another_configuration_or_foreign_files_is_refused(cfd, tmp_path):
+    mc.run_montecarlo(cfd, T, 8, store=tmp_path / "run", **STORE_KW)
+    before = sorted(p.name for p in (tmp_path / "run").iterdir())
+    with pytest.raises(rj.StoreError, match="another configuration.*seed"):
+        mc.run_montecarlo(cfd, T, 8, store=tmp_path / "run", **dict(STORE_KW, seed=6))
+    with pytest.raises(rj.StoreError, match="another configuration.*hull.Yvv"):
+        other = rj.Vehicle(hull=cfd.hull.__class__(**{**{f: getattr(cfd.hull, f) for f in cfd.hull.__dataclass_fields__},
+                                                       "Yvv": cfd.hull.Yvv * 1.01}), rudder=cfd.rudder)
+        mc.run_montecarlo(other, T, 8, store=tmp_path / "run", **STORE_KW)
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == before
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "todo.txt").write_text("mine")
+    with pytest.raises(rj.StoreError, match="not a remus_jax Monte Carlo store"):
+        mc.run_montecarlo(cfd, T, 8, store=tmp_path / "notes", **STORE_KW)
+    assert (tmp_path / "notes" / "todo.txt").read_text() == "mine"
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(rj.StoreError, match="is a file"):
+        mc.run_montecarlo(cfd, T, 8, store=tmp_path / "file", **STORE_KW)
+
+
+def test_unwritable_store_is_refused_before_computing(cfd):
+    with pytest.raises(rj.StoreError, match="cannot write"):
+        mc.run_montecarlo(cfd, T, 8, store="/proc/remus_jax_store", **STORE_KW)
+
+
+@pytest.mark.parametrize("kwargs, field", [(dict(group=0), "group"), (dict(group=4, chunk=6), "chunk"),
+                                           (dict(keep_tracks=9), "keep_tracks"), (dict(n_profile=1), "n_profile"),
+                                           (dict(variation="gauss-markov:0,1,1"), "current variation")])
+def test_bad_run_settings_are_refused(cfd, kwargs, field):
+    with pytest.raises(rj.ParameterError) as e:
+        mc.run_montecarlo(cfd, T, 8, horizon=10.0, **kwargs)
+    assert e.value.field == field
+
+
+_TWO_DEVICES = r"""
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import remus_jax as rj
+from remus_jax import montecarlo as mc
+v = rj.preset("cfd")
+assert len(jax.devices()) == 2
+kw = dict(horizon=30.0, n_times=31, seed=11, group=4, chunk=8)
+one = mc.run_montecarlo(v, 8.7975, 14, devices=jax.devices()[:1], **kw)
+two = mc.run_montecarlo(v, 8.7975, 14, devices=jax.devices(), **kw)
+for f in ("final_x", "final_y", "heading_change", "line_deviation", "cross_track", "status", "profile_xy"):
+    assert np.array_equal(getattr(one, f), getattr(two, f)), f
+print("identical", one.summary()["failed"], float(one.final_x[3]))
+"""
+
+
+def test_two_cpu_devices_give_bitwise_the_results_of_one():
+    # A fresh process: the CPU device count is fixed when JAX starts its backend.
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.startswith("identical 0")
