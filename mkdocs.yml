@@ -10,6 +10,7 @@ nav:
   - Home: index.md
   - Theory: theory.md
   - Usage: usage.md
+  - Tutorial: tutorial.md
   - Rudder design: design.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md

@@ -539,12 +539,23 @@ def run_montecarlo(
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
     }
     n_chunks = -(-n // C)
-    st = None
+    st, done = None, np.zeros(n_chunks, dtype=bool)
+    # Several processes (jax.distributed): every process runs every chunk of the global
+    # mesh; process 0 alone opens and writes the store (on a filesystem all hosts share)
+    # and tells the others which chunks are already done.
+    writer = jax.process_index() == 0
     if store is not None:
         from .store import MonteCarloStore
 
-        st = MonteCarloStore.open(store, config, n=n, chunk=C, n_chunks=n_chunks, n_profile=len(profile_idx),
-                                  n_times=len(ts), keep=keep)
+        open_store = functools.partial(MonteCarloStore.open, store, config, n=n, chunk=C, n_chunks=n_chunks,
+                                       n_profile=len(profile_idx), n_times=len(ts), keep=keep)
+        if writer:
+            st = open_store()
+            done = st._done.copy()
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            done = np.asarray(multihost_utils.broadcast_one_to_all(done))
 
     dtype = jnp.result_type(float)
     coeffs = reduced_coefficients(vehicle)
@@ -556,7 +567,7 @@ def run_montecarlo(
     chunks, resumed, tracks = [], [], None
     for j in range(n_chunks):
         a, b = j * C, min((j + 1) * C, n)
-        if st is not None and st.is_done(j):
+        if done[j]:
             resumed.append(j)
             if progress is not None:
                 progress(j + 1, n_chunks, b)
@@ -597,7 +608,12 @@ def run_montecarlo(
             chunks.append(res)
         if progress is not None:
             progress(j + 1, n_chunks, b)
-    if st is not None:
+    if store is not None:
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            multihost_utils.sync_global_devices("remus_jax.montecarlo: store written")
+            st = st or open_store()
         cat, tracks = st.read()
     else:
         cat = {k: np.concatenate([c[k] for c in chunks]) for k in _FIELDS}

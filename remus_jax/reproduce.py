@@ -173,6 +173,52 @@ def robust_design(out: Path) -> dict:
         "new result" if r["feasible"] else "infeasible")]}
 
 
+def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
+    """Beyond the paper: Monte Carlo of currents, the nominal rudder against straight-line-stable ones."""
+    from .montecarlo import run_montecarlo
+    from .vehicle import scale_rudder
+
+    v = preset("cfd")
+    T = thrust_for_speed(v, DEFAULT_SPEED)
+    best = design.optimise_rudder(v, 0.05)
+    opt = f"area x{best.area_scale:.3f}, arm x{best.arm_scale:.3f}"
+    vehicles = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
+                opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}
+    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", disturbance="default", horizon=300.0, seed=0,
+              group=2048, chunk=4096, keep_tracks=100)
+    runs = {k: run_montecarlo(veh, T, samples, **kw) for k, veh in vehicles.items()}
+    figs = plotting.save(plotting.plot_track_fans(runs), out / "montecarlo_tracks", formats=_FORMATS)
+    figs += plotting.save(plotting.plot_montecarlo_histograms(runs), out / "montecarlo_histograms", formats=_FORMATS)
+    figs += plotting.save(plotting.plot_deviation_profile(runs), out / "montecarlo_deviation", formats=_FORMATS)
+    summaries = {k: r.summary() for k, r in runs.items()}
+
+    def frac(name, test):
+        r = runs[name]
+        return float(np.mean(test(np.abs(r.heading_change[r.status == 0]))))
+
+    turning = frac("nominal", lambda a: a > 2 * math.pi)
+    never_around = {k: frac(k, lambda a: a < math.pi / 2) for k in ("arm x2.2", opt)}
+    median_turn = {k: math.degrees(float(np.median(np.abs(runs[k].heading_change)))) for k in runs}
+    sn = summaries["nominal"]
+    statements = [_statement(
+        "the uncontrolled nominal vehicle settles into a (drifting) turning circle",
+        f"{turning:.1%} of {samples} samples in Rayleigh(0.5 m/s) currents of any direction turn more than a "
+        f"full circle in 300 s; mean final position ({sn['final_x']['mean']:.1f}, {sn['final_y']['mean']:.1f}) m",
+        "agree" if turning > 0.95 else "differ")]
+    for k in ("arm x2.2", opt):
+        s = summaries[k]
+        statements.append(_statement(
+            f"{k}: a straight-line-stable rudder runs straight (at a crab angle in a current)",
+            f"{never_around[k]:.1%} never turn by 90 deg (median heading change {median_turn[k]:.1f} deg); "
+            f"mean final x {s['final_x']['mean']:.1f} m of 450 m run; distance from the best straight line "
+            f"{s['line_deviation']['mean']:.2f} m (nominal {sn['line_deviation']['mean']:.2f} m)",
+            "agree" if never_around[k] > 0.95 else "differ",
+            "" if k == "arm x2.2" else "a margin of 0.05 per body length lets the disturbance turn the vehicle "
+            "by tens of degrees before the yaw rate dies out: stable, but slow to settle"))
+    return {"samples": samples, "optimised_design": best.to_dict(), "summaries": summaries,
+            "median_heading_change_deg": median_turn, "figures": figs, "statements": statements}
+
+
 #: The results in the order they run: name -> function(out_dir) -> dict.
 RESULTS: dict[str, Callable[[Path], dict]] = {
     "table5_verdicts": table5_verdicts,
@@ -182,6 +228,7 @@ RESULTS: dict[str, Callable[[Path], dict]] = {
     "fig14": fig14,
     "minimal_change": minimal_change,
     "robust_design": robust_design,
+    "montecarlo_designs": montecarlo_designs,
 }
 
 

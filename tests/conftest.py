@@ -1,6 +1,10 @@
 import jax
 
 jax.config.update("jax_enable_x64", True)
+# Start the backend now, with its one CPU device: `remus-jax montecarlo` called in-process
+# by the CLI tests would otherwise ask for one CPU device per core for the whole session.
+# (Two devices are tested in a fresh process, tests/test_montecarlo.py.)
+jax.devices()
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

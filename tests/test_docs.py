@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -18,3 +20,24 @@ def test_mkdocs_build_strict(tmp_path):
     assert p.returncode == 0, p.stdout + p.stderr
     api = (tmp_path / "site" / "api" / "index.html").read_text()
     assert "reduced_coefficients" in api and "optimise_rudder" in api
+
+
+def test_the_tutorial_runs_as_written(tmp_path, monkeypatch, capsys):
+    """Every Python block of docs/tutorial.md, in order, in one namespace; then the Monte
+    Carlo block once more, which must read both runs back from their stores."""
+    import re
+
+    text = (ROOT / "docs" / "tutorial.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) >= 6
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    for block in blocks:
+        exec(compile(block, "docs/tutorial.md", "exec"), ns)  # noqa: S102 - our own documentation
+    runs = ns["runs"]
+    assert 350 < runs["optimised"].summary()["final_x"]["mean"] < 450  # "about 400 m along the track"
+    assert np.hypot(*runs["nominal"].summary()["mean_final_position"]) < 20  # "ends near its start"
+    mc_block = next(b for b in blocks if "run_montecarlo" in b)
+    exec(compile(mc_block, "docs/tutorial.md", "exec"), ns)
+    assert all(r.resumed_chunks == (0,) for r in ns["runs"].values())
+    assert (tmp_path / "mc" / "tracks.png").stat().st_size > 1000
