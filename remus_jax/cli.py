@@ -207,7 +207,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--chunk", type=int, default=8192, metavar="C",
                    help="samples per chunk (a multiple of G; the unit of storage and resume). Default 8192.")
     r.add_argument("--distributed", action="store_true",
-                   help="call jax.distributed.initialize() first (several hosts: run the same command on each)")
+                   help="several processes (hosts): call jax.distributed.initialize() first; run the same command "
+                   "in every process. The settings below default to the cluster's (SLURM, ...) or JAX_* variables.")
+    r.add_argument("--coordinator", metavar="HOST:PORT", default=None, help="with --distributed: process 0's address")
+    r.add_argument("--num-processes", type=int, default=None, metavar="N", help="with --distributed")
+    r.add_argument("--process-id", type=int, default=None, metavar="I", help="with --distributed")
     o = mcp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="store the samples (DIR/<design>.zarr, resumable) and write "
                    "summary.json, tracks.png, histograms.png and deviation.png here")
@@ -257,8 +261,8 @@ def _cmd_montecarlo(args) -> int:
         raise ParameterError("--group", "must be >= 1", args.group)
     if args.chunk < 1 or args.chunk % args.group:
         raise ParameterError("--chunk", "must be a positive multiple of --group", args.chunk)
-    devices = jax.local_devices()
-    if args.devices is not None:
+    devices = jax.devices()  # every process's devices (the same as the local ones in one process)
+    if args.devices is not None and jax.process_count() == 1:
         if len(devices) < args.devices:
             raise ParameterError("--devices", f"only {len(devices)} device(s) in this process", args.devices)
         devices = devices[: args.devices]
@@ -293,8 +297,8 @@ def _cmd_montecarlo(args) -> int:
     out = {"vehicle": label, "design": last, "seed": args.seed,
            "current_speed_dist": args.current_speed_dist, "current_direction_dist": args.current_direction_dist,
            "current_variation": args.current_variation, "disturbance": args.disturbance,
-           "devices": len(devices), **summaries[last], "designs": summaries}
-    if out_dir is not None:
+           "devices": len(devices), "processes": jax.process_count(), **summaries[last], "designs": summaries}
+    if out_dir is not None and jax.process_index() == 0:  # several processes: process 0 writes
         from . import plotting
 
         figs = plotting.save(plotting.plot_track_fans(results), out_dir / "tracks")
@@ -671,7 +675,10 @@ def _configure_jax(args) -> None:
             from ._errors import ParameterError
 
             try:
-                jax.distributed.initialize()
+                # CPU devices of several processes talk through gloo (harmless on GPUs).
+                jax.config.update("jax_cpu_collectives_implementation", "gloo")
+                jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                                           process_id=args.process_id)
             except Exception as e:  # a cluster set-up problem: one line, not a traceback
                 raise ParameterError("--distributed", f"jax.distributed.initialize() failed: {e}") from None
         want = args.devices if args.devices is not None else (os.cpu_count() or 1)

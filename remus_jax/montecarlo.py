@@ -486,8 +486,8 @@ def run_montecarlo(
     slowly varying current, None for a steady one; `group` the samples integrated as one
     system (one shared step size; results depend on it at the level of the tolerance);
     `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
-    progress); `devices` the devices to split each chunk across (default: all local
-    devices); `store` a folder for a Zarr store (see `remus_jax.store`): finished chunks
+    progress); `devices` the devices to split each chunk across (default: all devices,
+    those of every process after `jax.distributed.initialize`); `store` a folder for a Zarr store (see `remus_jax.store`): finished chunks
     are written as they finish and a rerun resumes; `progress(chunks_done, chunks,
     samples_done)` is called after each chunk; `keep_tracks=K` (K <= group) keeps the full
     tracks of the first K samples.
@@ -519,7 +519,7 @@ def run_montecarlo(
     direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction
     variation = parse_current_variation(variation) if isinstance(variation, str) else variation
     _disturbance_sigma(1.0, disturbance)
-    devices = tuple(jax.local_devices() if devices is None else devices)
+    devices = tuple(jax.devices() if devices is None else devices)
     if not devices:
         raise ParameterError("devices", "must name at least one device", devices)
 

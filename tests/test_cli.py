@@ -230,3 +230,45 @@ def test_montecarlo_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
     assert rc == 2
     assert needle in err and err.count("\n") == 1
+
+
+def _free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
+    # Two processes on this machine stand in for two hosts: the same command in each,
+    # one CPU device each; process 0 writes the store; the numbers equal one process's.
+    import subprocess
+    import sys
+
+    common = ["montecarlo", "--samples", "14", "--horizon", "30", "--group", "4", "--chunk", "8", "--seed", "2",
+              "--json"]
+
+    def launch():
+        port = str(_free_port())
+        procs = [subprocess.Popen([sys.executable, "-m", "remus_jax", *common, "--out", str(tmp_path / "two"),
+                                   "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                                   "--process-id", str(i), "--devices", "1"],
+                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+        outs = []
+        for p in procs:
+            out, err = p.communicate(timeout=240)
+            assert p.returncode == 0, err[-2000:]
+            outs.append(json.loads(out[out.index("\n{") + 1 if not out.startswith("{") else 0:]))  # gloo prints a line
+        return outs
+
+    a, b = launch()
+    assert a["processes"] == 2 and a["devices"] == 2 and a["resumed_chunks"] == 0
+    assert a["mean_final_position"] == b["mean_final_position"]
+    rc, out, err = run(capsys, *common, "--out", str(tmp_path / "one"))
+    assert rc == 0
+    one = json.loads(out)
+    assert one["processes"] == 1 and one["mean_final_position"] == a["mean_final_position"]  # bitwise
+    assert (tmp_path / "two" / "summary.json").exists() and (tmp_path / "two" / "nominal.zarr").is_dir()
+    a, b = launch()
+    assert a["resumed_chunks"] == b["resumed_chunks"] == 2
