@@ -279,7 +279,8 @@ def _cmd_montecarlo(args) -> int:
         store = None if out_dir is None else out_dir / (re.sub(r"[^A-Za-z0-9.]+", "_", name).strip("_") + ".zarr")
 
         def report(done, total, samples_done, name=name, start=start):
-            _progress(f"{name}: chunk {done}/{total} ({samples_done}/{args.samples} samples, "
+            bar = "#" * round(20 * done / total)
+            _progress(f"{name}: [{bar:<20}] chunk {done}/{total} ({samples_done}/{args.samples} samples, "
                       f"{time.perf_counter() - start:.1f} s)")
 
         r = mc.run_montecarlo(
