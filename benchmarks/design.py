@@ -4,7 +4,8 @@
 
 The batch is 10^4 design problems (minimal relative change, margin 0) over random +-10%
 perturbations of the CFD preset's hydrodynamic coefficients. remus_jax solves them in one
-vmapped, jitted call; scipy SLSQP (on an independent numpy model) solves a subset one by
+vmapped, jitted call (its default KKT Newton solver, and for comparison the augmented
+Lagrangian alone); scipy SLSQP (on an independent numpy model) solves a subset one by
 one and its rate is extrapolated. The designs are compared on that subset.
 """
 
@@ -79,6 +80,16 @@ def main(argv=None):
     res.area_scale.block_until_ready()
     batch_s = time.perf_counter() - t0
     log(f"batch of {args.n}: {batch_s:.3f} s ({args.n / batch_s:.0f} designs/s), first call {compile_batch:.2f} s")
+    fallbacks = int(np.sum(np.asarray(res.method)))
+    # The general solver alone (the fallback of the default), for comparison.
+    rj.optimise_rudder_batch(batch, args.margin, devices=devices, method="augmented_lagrangian").area_scale.block_until_ready()
+    t0 = time.perf_counter()
+    res_al = rj.optimise_rudder_batch(batch, args.margin, devices=devices, method="augmented_lagrangian")
+    res_al.area_scale.block_until_ready()
+    al_s = time.perf_counter() - t0
+    al_diff = float(max(np.max(np.abs(np.asarray(res.area_scale - res_al.area_scale))),
+                        np.max(np.abs(np.asarray(res.arm_scale - res_al.arm_scale)))))
+    log(f"augmented Lagrangian alone: {al_s:.3f} s ({args.n / al_s:.0f} designs/s); max |diff| {al_diff:.1e}")
 
     # scipy loop over the first scipy_n problems, on the same perturbed coefficients.
     hull_fields = rj.INERTIA_FIELDS + rj.HYDRO_FIELDS
@@ -104,7 +115,10 @@ def main(argv=None):
         "one_design_compile_s": compile_one,
         "batch_s": batch_s,
         "batch_first_call_s": compile_batch,
-        "designs_per_s": {"remus_jax_batch": args.n / batch_s, "remus_jax_one": 1 / one_s, "scipy_slsqp_loop": 1 / scipy_each},
+        "designs_per_s": {"remus_jax_batch": args.n / batch_s, "remus_jax_one": 1 / one_s, "scipy_slsqp_loop": 1 / scipy_each,
+                          "remus_jax_batch_augmented_lagrangian": args.n / al_s},
+        "batch_fallbacks_to_augmented_lagrangian": fallbacks,
+        "max_abs_diff_kkt_vs_augmented_lagrangian": al_diff,
         "speedup_batch_vs_scipy": (args.n / batch_s) * scipy_each,
         "scipy_solved": n_s,
         "scipy_success_fraction": float(np.mean(ok)),

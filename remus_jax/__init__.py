@@ -25,6 +25,8 @@ from .dynamics import (
     relative_velocity,
 )
 from .design import (
+    DESIGN_METHODS,
+    METHOD_NAMES,
     OBJECTIVES,
     DesignResult,
     Sweep,

@@ -115,8 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="The critical rudder arm and area factors (where G J - H I = 0, the pitchfork "
         "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
         "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
-        "sway-yaw eigenvalues (L the hull length). Solved by an augmented Lagrangian method with "
-        "optax L-BFGS; the margin of the returned design is recomputed from its eigenvalues.",
+        "sway-yaw eigenvalues (L the hull length). Solved by Newton's method (optimistix) on the "
+        "KKT conditions, verified, with an augmented Lagrangian (optax L-BFGS) where a Newton design "
+        "cannot be verified; the margin of the returned design is recomputed from its eigenvalues.",
         epilog=_EPILOG,
     )
     _add_vehicle_args(d, rudder_scaling=False, current=False)
@@ -542,7 +543,9 @@ def _format_design(d: dict) -> str:
         f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
         f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
         f"                      {'feasible' if o['feasible'] else 'INFEASIBLE within the bounds'}, "
-        f"{'converged' if o['converged'] else 'not converged'} in {o['iterations']} outer iterations",
+        f"{'converged' if o['converged'] else 'not converged'}: "
+        + (f"KKT Newton, {o['iterations']} steps" if o.get("method") == "kkt_newton"
+           else f"augmented Lagrangian, {o['iterations']} outer iterations"),
     ]
     if "robust" in d:
         r = d["robust"]["design"]

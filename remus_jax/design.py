@@ -26,10 +26,19 @@ and determinant d + m t + m^2. For m = 0 these are the two criteria of Eq. 15.
 ## The optimiser
 
 The constrained problem `min f(factors) s.t. c1 >= eps, c2 >= eps, lo <= factors <= hi`
-is solved by an augmented Lagrangian method, each subproblem by `optax.lbfgs`, with the
-bounds enforced by the smooth change of variables `factor = lo + (hi - lo) sigmoid(z)`.
-Everything is pure JAX, so one design is a jitted call and a batch of design problems is
-a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
+has two variables and two smooth constraints, so its solution is one of a few KKT
+points: the nominal design (if it already has the margin), a point where c1 or c2 alone
+is active, or one where both are. The default solver (`method="kkt_newton"`) solves each
+of these KKT systems, `grad f = mu grad c_j, c_j = 0`, by `optimistix.Newton` from the
+projection of the start onto `c_j = 0`, keeps the candidates it can verify (converged,
+multipliers >= 0, feasible, inside the bounds, positive curvature of the Lagrangian along
+the constraint) and returns the one of least objective. Where no candidate passes (an
+optimum on a bound, or no feasible design), the problem is solved again by the general
+method: an augmented Lagrangian, each subproblem by `optax.lbfgs`, with the bounds
+enforced by the smooth change of variables `factor = lo + (hi - lo) sigmoid(z)`. The
+Newton path is about 15 times faster per design in a batch (docs/performance.md); both
+agree to 1e-12 (tested). Everything is pure JAX, so one design is a jitted call and a
+batch of design problems is a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
 the margin of the returned design is always recomputed from its eigenvalues
 (`jnp.linalg.eigvals`) and reported, never assumed.
 """
@@ -63,6 +72,8 @@ from .vehicle import Vehicle, check_single, scale_rudder
 
 __all__ = [
     "OBJECTIVES",
+    "DESIGN_METHODS",
+    "METHOD_NAMES",
     "stability_margin",
     "margin_constraints",
     "eigenvalue_gradients",
@@ -78,6 +89,12 @@ __all__ = [
 
 #: Measures of rudder change: the objective f of the design problem.
 OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
+
+#: How a design was found (`DesignResult.method`).
+METHOD_NAMES = {0: "kkt_newton", 1: "augmented_lagrangian"}
+#: Solvers of `optimise_rudder`: "kkt_newton" (the default; it falls back to the augmented
+#: Lagrangian wherever it cannot verify its design) or "augmented_lagrangian".
+DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 
 _EPS = 1e-10
 
@@ -280,10 +297,14 @@ class DesignResult(eqx.Module):
     `area_scale`, `arm_scale` (factors on the nominal Sfin, xfin); `area` (m^2), `arm`
     (m); `objective` the value of the measure of change; `margin_achieved` the margin
     of the returned design, recomputed from its eigenvalues; `feasible`
-    (`margin_achieved >= margin`); `converged` (the augmented Lagrangian met its
-    tolerances and the design is feasible); `iterations` (outer) and
-    `inner_iterations` (L-BFGS, total); `path` the factors after each outer iteration
-    (row 0 the start; rows past `iterations` repeat the last).
+    (`margin_achieved >= margin`); `converged` (the solver met its tolerances, the
+    design was verified, and it is feasible); `method` 0 where the KKT Newton solve gave
+    the design, 1 where the augmented Lagrangian did (`METHOD_NAMES`); `iterations`
+    (Newton steps, or outer iterations of the augmented Lagrangian) and
+    `inner_iterations` (L-BFGS, total; 0 for Newton); `path` the factors along the way
+    (row 0 the start; for Newton row 1 its starting point and then the design; for the
+    augmented Lagrangian one row per outer iteration; rows past `iterations` repeat the
+    last).
     """
 
     area_scale: Any
@@ -298,6 +319,7 @@ class DesignResult(eqx.Module):
     iterations: Any
     inner_iterations: Any
     path: Any
+    method: Any = 1
 
     def to_dict(self) -> dict:
         if np.ndim(self.area_scale) != 0:
@@ -315,6 +337,7 @@ class DesignResult(eqx.Module):
             "converged": bool(self.converged),
             "iterations": n,
             "inner_iterations": int(self.inner_iterations),
+            "method": METHOD_NAMES[int(self.method)],
             "path": np.asarray(self.path)[: n + 1].tolist(),
         }
 
@@ -434,6 +457,7 @@ def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max
         iterations=k,
         inner_iterations=inner,
         path=path,
+        method=jnp.asarray(1, jnp.int32),
     )
 
 
@@ -445,6 +469,98 @@ def _design_batch(vehicles, margin, lo, hi, free, weights, kind, max_outer, max_
     return jax.vmap(
         lambda v: _design(v, margin, lo, hi, free, weights, kind, False, max_outer, max_inner)
     )(vehicles)
+
+
+def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer):
+    """The KKT Newton solve (see the module docstring). Returns (result, verified)."""
+    f = _objective_fn(kind, weights)
+    x_start = jnp.ones(2, dtype=lo.dtype)
+    mask = free.astype(lo.dtype)
+
+    def cons(x):
+        return margin_constraints(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
+
+    def one_active(j):
+        cj = lambda x: cons(x)[j]  # noqa: E731
+        x = x_start
+        for _ in range(3):  # Gauss-Newton projection of the start onto c_j = 0 (free components)
+            g = jax.grad(cj)(x) * mask
+            x = x - cj(x) * g / jnp.maximum(jnp.dot(g, g), 1e-300)
+        x_init = x
+        g = jax.grad(cj)(x) * mask
+        mu0 = jnp.dot(jax.grad(f)(x) * mask, g) / jnp.maximum(jnp.dot(g, g), 1e-300)
+
+        def residual(y, _):
+            xx, mu = y[:2], y[2]
+            stationarity = jnp.where(free, jax.grad(f)(xx) - mu * jax.grad(cj)(xx), xx - x_start)
+            return jnp.concatenate([stationarity, cj(xx)[None]])
+
+        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), jnp.concatenate([x_init, mu0[None]]),
+                             max_steps=50, throw=False)
+        xx, mu = sol.value[:2], sol.value[2]
+        # Second-order check: curvature of the Lagrangian along the constraint (both free).
+        tangent = jnp.array([-1.0, 1.0]) * jax.grad(cj)(xx)[::-1]
+        hess = jax.hessian(f)(xx) - mu * jax.hessian(cj)(xx)
+        curved = jnp.where(jnp.all(free), tangent @ hess @ tangent > 0, True)
+        ok = (sol.result == optx.RESULTS.successful) & (mu >= 0) & curved
+        return xx, ok, sol.stats["num_steps"], x_init
+
+    def both_active(x_init):
+        def residual(xx, _):
+            return cons(xx)
+
+        # Few steps: the corner (a double eigenvalue at -margin) usually does not exist, and
+        # under vmap every problem waits for the slowest. A corner missed here is still
+        # found when neither one-active candidate verifies: the augmented Lagrangian runs.
+        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), x_init, max_steps=10, throw=False)
+        xx = sol.value
+        jac = jax.jacobian(cons)(xx)  # rows: grad c1, grad c2
+        mu = jnp.linalg.solve(jac.T, jax.grad(f)(xx))  # singular: NaN, so not verified
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
+        return xx, ok, sol.stats["num_steps"], x_init
+
+    a = one_active(0)
+    b = one_active(1)
+    c = both_active(0.5 * (a[0] + b[0]))
+    start_ok = jnp.all(cons(x_start) >= 0)
+    xs = jnp.stack([x_start, a[0], b[0], c[0]])
+    ok = jnp.stack([start_ok, a[1], b[1], c[1]])
+    steps = jnp.stack([0, a[2], b[2], c[2]]).astype(jnp.int32)
+    inits = jnp.stack([x_start, a[3], b[3], c[3]])
+
+    def verified(x):
+        inside = jnp.all(jnp.where(free, (x >= lo) & (x <= hi), x == x_start))
+        return inside & jnp.all(cons(x) >= -1e-12) & jnp.all(jnp.isfinite(x))
+
+    valid = ok & jax.vmap(verified)(xs)
+    fs = jnp.where(valid, jax.vmap(f)(xs), jnp.inf)
+    i = jnp.argmin(fs)
+    x, n = xs[i], steps[i]
+    rows = jnp.arange(max_outer + 1)[:, None]
+    path = jnp.where(rows == 0, x_start, jnp.where(rows == 1, inits[i], x))
+    designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+    achieved = stability_margin(designed)
+    feasible = achieved >= margin
+    result = DesignResult(
+        area_scale=x[0], arm_scale=x[1], area=designed.rudder.area, arm=designed.rudder.arm, objective=f(x),
+        margin=jnp.asarray(margin, dtype=x.dtype), margin_achieved=achieved, feasible=feasible,
+        converged=valid[i] & feasible, iterations=jnp.maximum(n, 1), inner_iterations=jnp.asarray(0, jnp.int32),
+        path=path, method=jnp.asarray(0, jnp.int32),
+    )
+    return result, valid[i] & feasible
+
+
+_design_kkt_jit = eqx.filter_jit(_design_kkt)
+
+
+@eqx.filter_jit
+def _design_kkt_batch(vehicles, margin, lo, hi, free, weights, kind, max_outer):
+    return jax.vmap(lambda v: _design_kkt(v, margin, lo, hi, free, weights, kind, max_outer))(vehicles)
+
+
+def _check_method(method):
+    if method not in DESIGN_METHODS:
+        raise ParameterError("method", f"must be one of {', '.join(DESIGN_METHODS)}", method)
 
 
 def _check_bounds_pair(name, pair):
@@ -502,6 +618,7 @@ def optimise_rudder(
     arm_bounds=(0.25, 4.0),
     max_outer: int = 40,
     max_inner: int = 200,
+    method: str = "kkt_newton",
 ) -> DesignResult:
     """The minimal rudder change that gives straight-line stability with `margin`.
 
@@ -515,6 +632,9 @@ def optimise_rudder(
       `"area"` (a - 1)^2 with k = 1; `"arm"` (k - 1)^2 with a = 1; `"weighted"`
       w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
+    - `method`: `"kkt_newton"` (default: Newton on the KKT systems, with the augmented
+      Lagrangian where it cannot verify a design) or `"augmented_lagrangian"`; see the
+      module docstring. `max_outer`, `max_inner` bound the augmented Lagrangian.
 
     **Returns:** a `DesignResult`. When no design within the bounds has the margin,
     the result has `feasible=False` and the margin of the best design found.
@@ -522,23 +642,43 @@ def optimise_rudder(
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
         raise ParameterError("vehicle", "optimise_rudder takes a single vehicle; see optimise_rudder_batch")
+    _check_method(method)
+    if method == "kkt_newton":
+        result, verified = _design_kkt_jit(vehicle, *args, int(max_outer))
+        if bool(verified):
+            return result
     return _design_jit(vehicle, *args, False, int(max_outer), int(max_inner))
 
 
 def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
                           area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
-                          max_inner: int = 200, devices=None) -> DesignResult:
+                          max_inner: int = 200, devices=None, method: str = "kkt_newton") -> DesignResult:
     """`optimise_rudder` for every vehicle of a batch at once (one vmapped, jitted call).
 
     Each vehicle gets its own design; the result's fields have the batch's leading axis.
-    With `devices` (a list of JAX devices) the batch is split across them
+    With `method="kkt_newton"` (default) the problems whose Newton design cannot be
+    verified are solved again, together, by the augmented Lagrangian (`result.method`
+    tells which). With `devices` (a list of JAX devices) the batch is split across them
     (`remus_jax.sharding.shard_batch`; see its caution for CPUs); by default it runs on
     the default device.
     """
     args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_batch(vehicles)
+    _check_method(method)
     sharded, n = shard_batch(vehicles, devices)  # split across the devices
-    return unpad(_design_batch(sharded, *args, int(max_outer), int(max_inner)), n)
+    if method == "augmented_lagrangian":
+        return unpad(_design_batch(sharded, *args, int(max_outer), int(max_inner)), n)
+    result, verified = _design_kkt_batch(sharded, *args, int(max_outer))
+    result = unpad(result, n)
+    redo = np.flatnonzero(~np.asarray(verified)[:n])
+    if redo.size:
+        # Pad to a power of two (repeating the last) so that few batch shapes compile.
+        size = 1 << int(redo.size - 1).bit_length()
+        idx = np.concatenate([redo, np.repeat(redo[-1:], size - redo.size)])
+        sub = jax.tree.map(lambda x: jnp.asarray(x)[idx], vehicles)
+        again = _design_batch(sub, *args, int(max_outer), int(max_inner))
+        result = jax.tree.map(lambda a, b: a.at[redo].set(b[: redo.size]), result, again)
+    return result
 
 
 def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,

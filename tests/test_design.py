@@ -181,6 +181,43 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
     assert np.all(np.asarray(batch.feasible))
 
 
+@pytest.mark.parametrize("name", ["cfd", "prestero"])
+@pytest.mark.parametrize("objective, m", [("relative", 0.0), ("relative", 0.2), ("log", 0.1), ("area", 0.05),
+                                          ("arm", 0.3)])
+def test_kkt_newton_and_augmented_lagrangian_agree(name, objective, m):
+    v = rj.preset(name)
+    a = rj.optimise_rudder(v, m, objective=objective)
+    b = rj.optimise_rudder(v, m, objective=objective, method="augmented_lagrangian")
+    assert int(a.method) == 0 and int(b.method) == 1  # the Newton design was verified
+    np.testing.assert_allclose([float(a.area_scale), float(a.arm_scale)], [float(b.area_scale), float(b.arm_scale)],
+                               atol=1e-10)
+    assert bool(a.converged) and float(a.margin_achieved) >= m
+    assert a.to_dict()["method"] == "kkt_newton" and b.to_dict()["method"] == "augmented_lagrangian"
+
+
+def test_an_optimum_on_a_bound_falls_back_to_the_augmented_lagrangian(cfd):
+    # With the arm capped at 1.2 the optimum sits on that bound: no KKT point of the
+    # constraints alone is inside the box, so the general solver answers, and SLSQP agrees.
+    r = rj.optimise_rudder(cfd, 0.0, arm_bounds=(0.5, 1.2))
+    assert int(r.method) == 1 and bool(r.converged)
+    assert float(r.arm_scale) == pytest.approx(1.2, abs=1e-6)
+    np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)],
+                               _slsqp(["cfd"], 0.0, bounds=((0.25, 4.0), (0.5, 1.2))), atol=1e-4)
+
+
+def test_a_batch_mixing_newton_and_fallback_designs_equals_one_at_a_time(cfd, prestero):
+    # At margin 0.3 the CFD optimum needs the arm at 1.470, Prestero's at 1.400: a cap of 1.45
+    # puts the CFD optimum on the bound (the fallback) and leaves Prestero's to Newton.
+    vs = rj.stack_vehicles([cfd, prestero, cfd])
+    batch = rj.optimise_rudder_batch(vs, 0.3, arm_bounds=(0.25, 1.45))
+    for i, v in enumerate((cfd, prestero, cfd)):
+        one = rj.optimise_rudder(v, 0.3, arm_bounds=(0.25, 1.45))
+        assert int(batch.method[i]) == int(one.method)
+        assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
+        assert float(batch.arm_scale[i]) == pytest.approx(float(one.arm_scale), abs=1e-8)
+    assert set(np.asarray(batch.method).tolist()) == {0, 1}
+
+
 def test_robust_design_satisfies_every_vehicle_and_matches_slsqp(cfd, prestero):
     r = rj.robust_rudder(rj.stack_vehicles([cfd, prestero]), 0.05)
     np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)], _slsqp(["cfd", "prestero"], 0.05), atol=1e-4)
@@ -237,6 +274,7 @@ def test_stability_map_matches_numpy(cfd):
         (dict(objective="weighted"), "weights"),
         (dict(objective="weighted", weights=(-1.0, 1.0)), "weights"),
         (dict(objective="area", arm_bounds=(1.5, 2.0)), "arm_bounds"),
+        (dict(method="newton"), "method"),
     ],
 )
 def test_bad_design_input_is_refused(cfd, kwargs, field):
