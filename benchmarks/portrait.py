@@ -1,10 +1,11 @@
 """Benchmark: a phase portrait of 10^4 initial states over 100 s, four ways.
 
-    python benchmarks/portrait.py [--n 10000] [--t1 100] [--rtol 1e-6] [--scipy-n 40] [--json]
+    python benchmarks/portrait.py [--n 10000] [--t1 100] [--rtol 1e-6] [--scipy-n 40] [--devices 2] [--json]
     python benchmarks/portrait.py --memory 100000      # peak memory of remus_jax for N = 10^5
 
 (a) remus_jax.phase_portrait (its default method "one_system": the batch as one diffrax
-Tsit5 system, structure of arrays, max-norm step control, chunks of 8192); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
+Tsit5 system, structure of arrays, max-norm step control, chunks of 8192, split across
+--devices CPU devices; also timed on one device); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
 plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
 diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
 (rtol, atol = rtol / 100) everywhere. Prints one JSON line.
@@ -22,6 +23,8 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
+if "--devices" in sys.argv:  # before JAX starts its backend
+    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
 
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -48,6 +51,7 @@ def main(argv=None):
     ap.add_argument("--rtol", type=float, default=1e-6)
     ap.add_argument("--scipy-n", type=int, default=40)
     ap.add_argument("--memory", type=int, default=0, help="only measure peak memory of remus_jax for this N")
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices for remus_jax (also timed on one)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
@@ -74,7 +78,13 @@ def main(argv=None):
     pa = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
     wall_a = time.perf_counter() - t0
     compile_a = first_a - wall_a  # the first call compiles, then runs
-    log(f"remus_jax: {args.n / wall_a:.0f} trajectories/s (first call {compile_a:.2f} s)")
+    log(f"remus_jax on {len(jax.devices())} device(s): {args.n / wall_a:.0f} trajectories/s (first call {compile_a:.2f} s)")
+    one = jax.devices()[:1]
+    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
+    t0 = time.perf_counter()
+    p1 = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
+    wall_a1 = time.perf_counter() - t0
+    log(f"remus_jax on 1 device: {args.n / wall_a1:.0f} trajectories/s")
 
     # (c) plain vmap over diffeqsolve
     term = diffrax.ODETerm(lambda t, y, a: rj.relative_rates(y, v, T))
@@ -126,14 +136,15 @@ def main(argv=None):
     out = {
         "n": args.n, "t1": args.t1, "rtol": rtol, "atol": atol,
         "trajectories_per_s": {
-            "remus_jax": args.n / wall_a, "scipy_loop": args.n / wall_b,
+            "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1, "scipy_loop": args.n / wall_b,
             "jax_vmap_naive": args.n / wall_c, "one_system_max_norm": args.n / wall_d,
         },
         "compile_s": compile_a, "compile_naive_s": compile_c,
         "max_abs_diff": float(np.max(np.abs(pa.final - np.asarray(yc)))),
         "max_abs_diff_one_system": float(np.max(np.abs(pa.final - yd))),
         "max_abs_diff_scipy": float(np.max(np.abs(pa.final[:n_s] - np.array(ys)))),
-        "failed": pa.failed,
+        "failed": pa.failed, "devices": len(jax.devices()),
+        "identical_on_1_device": bool(np.array_equal(pa.final, p1.final)),
         "basin_fractions": pa.basin_fractions,
     }
     print(json.dumps(out))

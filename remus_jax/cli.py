@@ -168,6 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="box of initial states per unit U0 (r in 1/m). Default 0.1,1.5,-0.5,0.5,-0.5,0.5")
     g.add_argument("--seed", type=int, default=0, help="seed of the random sample. Default 0.")
     g.add_argument("--trajectories", type=int, default=120, metavar="K", help="trajectories drawn with --out. Default 120.")
+    g.add_argument("--devices", type=int, default=None, metavar="N",
+                   help="on a CPU, the number of CPU devices to split the chunks across. Default: one per core.")
     o = pp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -264,7 +266,7 @@ def _cmd_montecarlo(args) -> int:
         raise ParameterError("--chunk", "must be a positive multiple of --group", args.chunk)
     devices = jax.devices()  # every process's devices (the same as the local ones in one process)
     if args.devices is not None and jax.process_count() == 1:
-        if len(devices) < args.devices:
+        if args.devices < 1 or len(devices) < args.devices:
             raise ParameterError("--devices", f"only {len(devices)} device(s) in this process", args.devices)
         devices = devices[: args.devices]
     changed = args.area_scale != 1.0 or args.arm_scale != 1.0
@@ -470,7 +472,15 @@ def _cmd_portrait(args) -> int:
     def progress(done, total):
         _progress(f"integrated {done}/{total} initial states")
 
-    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress)
+    import jax
+
+    devices = jax.devices()
+    if args.devices is not None:
+        if args.devices < 1 or len(devices) < args.devices:
+            raise ParameterError("--devices", f"must be between 1 and {len(devices)} (the devices in this process)",
+                                 args.devices)
+        devices = devices[: args.devices]
+    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices)
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
     out.update(result.summary())
     out["wall_s"] = time.perf_counter() - start
@@ -666,16 +676,16 @@ def _format_analysis(d: dict) -> str:
 
 
 def _configure_jax(args) -> None:
-    """Float64 for every result; for `montecarlo` on a CPU, one CPU device per core (or
-    --devices), and jax.distributed with --distributed. Device settings take effect only
+    """Float64 for every result; for `montecarlo` and `portrait` on a CPU, one CPU device
+    per core (or --devices), and jax.distributed with `montecarlo --distributed`. Device settings take effect only
     before JAX starts its backends (as in a fresh `remus-jax` process)."""
     import os
 
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    if getattr(args, "func", None) is _cmd_montecarlo:
-        if args.distributed:
+    if getattr(args, "func", None) in (_cmd_montecarlo, _cmd_portrait):
+        if getattr(args, "distributed", False):
             from ._errors import ParameterError
 
             try:

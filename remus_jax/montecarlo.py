@@ -35,11 +35,10 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
 from .dynamics import Current, CurrentPath
+from .sharding import device_map, gather, put
 from .simulate import STATUS_NAMES, _integrate, _max_norm, _soa_field
 from .stability import forward_speed
 from .vehicle import Vehicle, check_single
@@ -376,44 +375,34 @@ def _current(path, cs, cd, cx, cy, ts):
     return Current(speed=cs, direction=cd)
 
 
-def _solve_groups(consts, batch, *, rtol, atol, max_steps, keep, path):
-    """Each group of the local batch (groups, G, ...) as one system, one group after another."""
+def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
+    """One group (G samples) as one system; `remus_jax.sharding.device_map` maps it over the groups."""
     coeffs, thrust, bound, ts, profile_idx = consts
-
-    def one_group(b):
-        y0, cs, cd, cx, cy = b
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(_soa_field),
-            diffrax.Tsit5(),
-            t0=ts[0],
-            t1=ts[-1],
-            dt0=None,
-            y0=tuple(y0[:, i] for i in range(6)),
-            args=(coeffs, thrust, _current(path, cs, cd, cx, cy, ts), bound),
-            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: (y[3], y[4], y[5])),
-                                        diffrax.SubSaveAt(t1=True)]),
-            # One step size for the group, set by the worst component of any of its samples.
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_max_norm),
-            max_steps=max_steps,
-            throw=False,
-        )
-        (x, y, psi), final = sol.ys
-        final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
-        out = _stats(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep)
-        return out, sol.result == diffrax.RESULTS.successful
-
-    return jax.lax.map(one_group, batch)
+    y0, cs, cd, cx, cy = b
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(_soa_field),
+        diffrax.Tsit5(),
+        t0=ts[0],
+        t1=ts[-1],
+        dt0=None,
+        y0=tuple(y0[:, i] for i in range(6)),
+        args=(coeffs, thrust, _current(path, cs, cd, cx, cy, ts), bound),
+        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: (y[3], y[4], y[5])),
+                                    diffrax.SubSaveAt(t1=True)]),
+        # One step size for the group, set by the worst component of any of its samples.
+        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_max_norm),
+        max_steps=max_steps,
+        throw=False,
+    )
+    (x, y, psi), final = sol.ys
+    final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
+    out = _stats(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep)
+    return out, sol.result == diffrax.RESULTS.successful
 
 
 @functools.lru_cache(maxsize=None)
-def _sharded_solver(devices: tuple, rtol: float, atol: float, max_steps: int, keep: int, path: bool):
-    mesh = Mesh(np.array(devices, dtype=object), ("samples",))
-    fn = functools.partial(_solve_groups, rtol=rtol, atol=atol, max_steps=max_steps, keep=keep, path=path)
-    spec = PartitionSpec("samples")
-    # check_vma=False: diffrax's loop carries mix replicated constants and per-device
-    # values; nothing inside communicates between devices.
-    sm = jax.shard_map(fn, mesh=mesh, in_specs=(PartitionSpec(), spec), out_specs=spec, check_vma=False)
-    return jax.jit(sm), mesh
+def _group_solver(rtol: float, atol: float, max_steps: int, keep: int, path: bool):
+    return functools.partial(_solve_group, rtol=rtol, atol=atol, max_steps=max_steps, keep=keep, path=path)
 
 
 @functools.partial(jax.jit, static_argnames=("rtol", "atol", "max_steps", "keep", "path"))
@@ -433,19 +422,6 @@ def _per_trajectory(consts, batch, *, rtol, atol, max_steps, keep, path):
     out = _stats(ts, x[:, 0], y[:, 0], psi[:, 0], final, bound, profile_idx, keep)
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
     return out
-
-
-def _put(x, sharding):
-    x = np.asarray(x)
-    return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
-
-
-def _gather(tree):
-    if jax.process_count() > 1:
-        from jax.experimental import multihost_utils
-
-        return jax.tree.map(np.array, multihost_utils.process_allgather(tree, tiled=True))
-    return jax.tree.map(np.array, tree)  # writable copies
 
 
 _FIELDS = ("final_x", "final_y", "heading_change", "line_deviation", "cross_track", "status", "current_speed",
@@ -561,9 +537,9 @@ def run_montecarlo(
     coeffs = reduced_coefficients(vehicle)
     consts = (coeffs, jnp.asarray(thrust, dtype=dtype), jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype),
               jnp.asarray(profile_idx))
-    solver, mesh = _sharded_solver(devices, float(rtol), float(atol), int(max_steps), keep, variation is not None)
-    rep, split = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("samples"))
-    consts_rep = jax.tree.map(lambda x: _put(x, rep), consts)
+    solver, mesh = device_map(_group_solver(float(rtol), float(atol), int(max_steps), keep, variation is not None),
+                              devices)
+    consts_rep = put(consts, mesh, split=False)
     chunks, resumed, tracks = [], [], None
     for j in range(n_chunks):
         a, b = j * C, min((j + 1) * C, n)
@@ -590,9 +566,9 @@ def run_montecarlo(
         n_groups += (-n_groups) % len(devices)
         pad = n_groups * G - m
         cols = [np.concatenate([c, np.repeat(c[-1:], pad, axis=0)]).reshape((n_groups, G) + c.shape[1:]) for c in cols]
-        out, ok = _gather(solver(consts_rep, tuple(_put(c, split) for c in cols)))
+        out, ok = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
         for g in np.flatnonzero(~ok):
-            redo = _gather(_per_trajectory(consts, tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
+            redo = gather(_per_trajectory(consts, tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
                                            atol=float(atol), max_steps=int(max_steps), keep=keep,
                                            path=variation is not None))
             for k in out:

@@ -9,13 +9,19 @@ hidden and never aborts the batch.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Callable
 
+import diffrax
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError
+from .coefficients import reduced_coefficients
+from .sharding import device_map, gather, put
+from .simulate import _final_status, _one_system_solve, simulate, simulate_final
 from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
-from .simulate import simulate, simulate_final
 from .vehicle import Vehicle
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
@@ -124,6 +130,7 @@ def phase_portrait(
     atol: float = 1e-10,
     max_steps: int = 100_000,
     method: str = "one_system",
+    devices=None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
@@ -132,6 +139,12 @@ def phase_portrait(
     is a candidate. The batch is integrated by `remus_jax.simulate_final` (`method`
     "one_system" or "vmap") in equal chunks of at most `chunk` states (one compiled
     function; the last chunk is padded), calling `progress(done, total)` after each.
+
+    With "one_system" the chunks are split across `devices` (default: all devices; on a
+    CPU one unless `jax_num_cpu_devices` is set, as `remus-jax portrait` does), each
+    device integrating its chunks one after another (`remus_jax.sharding.device_map`):
+    the result does not depend on the number of devices. Progress is then reported per
+    round of one chunk per device.
     """
     initial = np.asarray(initial, dtype=float)
     if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
@@ -148,6 +161,11 @@ def phase_portrait(
     n_chunks = -(-n // int(chunk))
     size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     finals, statuses = [], []
+    devices = tuple(jax.devices() if devices is None else devices)
+    if method == "one_system" and len(devices) > 1:
+        final, status = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol, int(max_steps),
+                                        devices, progress, U0)
+        return _classify(initial, final, status, eqs, U0, tol, float(t1))
     for start in range(0, n, size):
         block = initial[start : start + size]
         pad = size - block.shape[0]
@@ -160,8 +178,48 @@ def phase_portrait(
         statuses.append(status[: size - pad])
         if progress is not None:
             progress(min(start + size, n), n)
-    final = np.concatenate(finals)
-    status = np.concatenate(statuses)
+    return _classify(initial, np.concatenate(finals), np.concatenate(statuses), eqs, U0, tol, float(t1))
+
+
+@functools.lru_cache(maxsize=None)
+def _chunk_solver(t1: float, rtol: float, atol: float, max_steps: int):
+    return functools.partial(_solve_chunk, t1=t1, rtol=rtol, atol=atol, max_steps=max_steps)
+
+
+def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps):
+    coeffs, thrust, bound = consts
+    return _one_system_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps, diffrax.Tsit5())
+
+
+def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0):
+    """The one-system chunks split across devices, `len(devices)` chunks per round."""
+    n = initial.shape[0]
+    k = len(devices)
+    n_chunks = -(-n // size)
+    rounds = -(-n_chunks // k)
+    padded = np.concatenate([initial, np.repeat(initial[-1:], rounds * k * size - n, axis=0)])
+    blocks = padded.reshape(rounds, k, size, 3)
+    bound = 100.0 * U0
+    dtype = jnp.result_type(float)
+    consts = (reduced_coefficients(vehicle), jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype))
+    solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps), devices)
+    consts = put(consts, mesh, split=False)
+    finals, statuses = [], []
+    for i in range(rounds):
+        final, ok = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        status = np.stack([_final_status(f, bound) for f in final])
+        for j in np.flatnonzero(~ok):  # a failed shared solve: every trajectory on its own
+            final[j], status[j] = simulate_final(vehicle, thrust, blocks[i, j], t1, rtol=rtol, atol=atol,
+                                                 max_steps=max_steps, method="vmap")
+        finals.append(final.reshape(-1, 3))
+        statuses.append(status.reshape(-1))
+        if progress is not None:
+            progress(min((i + 1) * k * size, n), n)
+    return np.concatenate(finals)[:n], np.concatenate(statuses)[:n]
+
+
+def _classify(initial, final, status, eqs, U0, tol, t1):
+    n = initial.shape[0]
     fate = np.full(n, -1, dtype=int)
     for i, e in enumerate(eqs):
         near = np.max(np.abs(final - e.state), axis=1) / U0 < tol
@@ -174,7 +232,7 @@ def phase_portrait(
         fate=fate,
         equilibria=eqs,
         labels=tuple(equilibrium_label(e) for e in eqs),
-        t1=float(t1),
+        t1=t1,
     )
 
 

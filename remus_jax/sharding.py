@@ -1,17 +1,27 @@
 """Splitting a batch across several devices (a 1-D mesh with `NamedSharding`).
 
-Opt-in: pass `devices` explicitly. On a CPU, JAX shows one device unless asked for more
-before it starts (`jax.config.update("jax_num_cpu_devices", 2)`). **Caution on CPU:** with
-two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches of the
-design optimiser (nested `lax.while_loop`s) were seen to hang in XLA, with or without
-`XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`; when they ran, a batch of 10^4 designs
-took 0.62-0.67 s on two devices against 1.0-1.2 s on one. So nothing in the package
-shards by default, and the tests do not run sharded. Results do not depend on the number
-of devices beyond rounding (XLA vectorises different batch sizes differently).
+Two ways, for two kinds of batch:
+
+- `device_map(fn, devices)`: the batch is a stack of independent *items* (groups of
+  Monte Carlo samples, chunks of a phase portrait); `jax.shard_map` gives each device
+  its share of the items, and each device runs `fn` on them one after another
+  (`lax.map`). Nothing is communicated between devices, and an item's result does not
+  depend on the device count: one device and two give bitwise the same numbers (tested).
+  This is what `remus_jax.run_montecarlo` and `remus_jax.phase_portrait` use.
+- `shard_batch(tree, devices)`: pad and place a vmapped batch across devices, letting
+  XLA partition the vmapped program (opt-in for the design batch). **Caution on CPU:**
+  with two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches
+  of the design optimiser (nested vmapped `lax.while_loop`s, whose loop condition then
+  needs all devices) were seen to hang in XLA, with or without
+  `XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`. So it is never used by default.
+
+On a CPU, JAX shows one device unless asked for more before it starts
+(`jax.config.update("jax_num_cpu_devices", 2)`).
 """
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import jax
@@ -19,7 +29,48 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-__all__ = ["batch_size", "shard_batch", "unpad"]
+__all__ = ["batch_size", "device_map", "put", "gather", "shard_batch", "unpad"]
+
+
+@functools.lru_cache(maxsize=None)
+def device_map(fn, devices: tuple):
+    """`(jitted, mesh)`: `jitted(consts, batch)` applies `fn(consts, item)` to every item
+    of `batch` (leading axis, a multiple of `len(devices)`), the items split across
+    `devices` by `jax.shard_map` over a 1-D mesh, each device mapping its items one
+    after another. `consts` is replicated. `fn` must be hashable and stable (a
+    module-level function, or a partial made once), so the compiled program is reused."""
+    mesh = Mesh(np.array(devices, dtype=object), ("batch",))
+
+    def local(consts, batch):
+        return jax.lax.map(lambda item: fn(consts, item), batch)
+
+    # check_vma=False: the loops inside (diffrax) carry replicated constants and
+    # per-device values together; nothing in them communicates between devices.
+    sm = jax.shard_map(local, mesh=mesh, in_specs=(PartitionSpec(), PartitionSpec("batch")),
+                       out_specs=PartitionSpec("batch"), check_vma=False)
+    return jax.jit(sm), mesh
+
+
+def put(tree, mesh, split: bool):
+    """Place a pytree of host arrays on `mesh`: split along the leading axis, or replicated.
+    Built from each process's own copy (`make_array_from_callback`), so it also works
+    with several processes (`jax.distributed`)."""
+    sharding = NamedSharding(mesh, PartitionSpec("batch") if split else PartitionSpec())
+
+    def one(x):
+        x = np.asarray(x)
+        return jax.make_array_from_callback(x.shape, sharding, lambda idx: x[idx])
+
+    return jax.tree.map(one, tree)
+
+
+def gather(tree):
+    """Every process's results as writable numpy arrays."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        return jax.tree.map(np.array, multihost_utils.process_allgather(tree, tiled=True))
+    return jax.tree.map(np.array, tree)
 
 
 def batch_size(tree) -> int:

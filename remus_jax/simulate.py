@@ -162,8 +162,7 @@ def _max_norm(y):
     return jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in jax.tree.leaves(y)]))
 
 
-@eqx.filter_jit
-def _one_system(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps, solver):
+def _one_system_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps, solver):
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_soa_field),
         solver,
@@ -180,6 +179,18 @@ def _one_system(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_step
         throw=False,
     )
     return jnp.stack([leaf[-1] for leaf in sol.ys], axis=-1), sol.result == diffrax.RESULTS.successful
+
+
+_one_system = eqx.filter_jit(_one_system_solve)
+
+
+def _final_status(final, bound):
+    """Status codes of one-system final states: 2 non-finite, 4 beyond the velocity bound."""
+    final = np.asarray(final)
+    status = np.zeros(final.shape[0], dtype=np.int32)
+    status[~np.all(np.isfinite(final), axis=1)] = 2
+    status[(status == 0) & np.any(np.abs(final[:, :3]) > bound, axis=1)] = 4
+    return status
 
 
 def simulate_final(
@@ -243,11 +254,7 @@ def simulate_final(
             diffrax.Tsit5() if solver is None else solver,
         )
         if bool(ok):
-            final = np.asarray(final)
-            status = np.zeros(y0.shape[0], dtype=np.int32)
-            status[~np.all(np.isfinite(final), axis=1)] = 2
-            status[(status == 0) & np.any(np.abs(final[:, :3]) > b, axis=1)] = 4
-            return final, status
+            return np.asarray(final), _final_status(final, b)
     traj = simulate(
         vehicle, thrust, y0, [float(t0), float(t1)], current=current, rtol=rtol, atol=atol,
         max_steps=min(int(max_steps), 100_000), solver=solver,

@@ -124,3 +124,29 @@ def test_current_trajectory_matches_scipy(cfd):
     ref = scipy.integrate.solve_ivp(lambda t, y: ref_full_rates(y, p, T, 0.8, 2.0), (0, 40), y0, t_eval=ts,
                                     method="DOP853", rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(np.asarray(traj.ys), ref.y.T, atol=1e-6)
+
+
+_TWO_DEVICES = r"""
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import remus_jax as rj
+v = rj.preset("cfd")
+y0 = rj.sample_box(300, 1.5, seed=4)
+seen = []
+one = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices()[:1])
+two = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices(), progress=lambda *a: seen.append(a))
+assert np.array_equal(one.final, two.final) and np.array_equal(one.status, two.status)
+assert seen == [(120, 300), (240, 300), (300, 300)], seen
+print("identical", one.basin_fractions["failed"])
+"""
+
+
+def test_chunks_split_across_two_cpu_devices_give_bitwise_the_same_portrait():
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert p.stdout.startswith("identical 0")
