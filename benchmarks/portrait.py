@@ -3,9 +3,10 @@
     python benchmarks/portrait.py [--n 10000] [--t1 100] [--rtol 1e-6] [--scipy-n 40] [--devices 2] [--json]
     python benchmarks/portrait.py --memory 100000      # peak memory of remus_jax for N = 10^5
 
-(a) remus_jax.phase_portrait (its default method "one_system": the batch as one diffrax
-Tsit5 system, structure of arrays, max-norm step control, chunks of 8192, split across
---devices CPU devices; also timed on one device); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
+(a) remus_jax.phase_portrait (its default method "lanes": Tsit5 with a step size per
+trajectory, all trajectories advanced together in a structure-of-arrays layout, chunks of
+8192 split across --devices CPU devices; also timed on one device, and with
+method="one_system", the chunk as one diffrax system with max-norm step control); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
 plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
 diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
 (rtol, atol = rtol / 100) everywhere. Prints one JSON line.
@@ -85,6 +86,11 @@ def main(argv=None):
     p1 = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
     wall_a1 = time.perf_counter() - t0
     log(f"remus_jax on 1 device: {args.n / wall_a1:.0f} trajectories/s")
+    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
+    t0 = time.perf_counter()
+    pos = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
+    wall_os = time.perf_counter() - t0
+    log(f"remus_jax method=one_system on {len(jax.devices())} device(s): {args.n / wall_os:.0f} trajectories/s")
 
     # (c) plain vmap over diffeqsolve
     term = diffrax.ODETerm(lambda t, y, a: rj.relative_rates(y, v, T))
@@ -136,7 +142,8 @@ def main(argv=None):
     out = {
         "n": args.n, "t1": args.t1, "rtol": rtol, "atol": atol,
         "trajectories_per_s": {
-            "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1, "scipy_loop": args.n / wall_b,
+            "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1,
+            "remus_jax_one_system": args.n / wall_os, "scipy_loop": args.n / wall_b,
             "jax_vmap_naive": args.n / wall_c, "one_system_max_norm": args.n / wall_d,
         },
         "compile_s": compile_a, "compile_naive_s": compile_c,
@@ -144,7 +151,8 @@ def main(argv=None):
         "max_abs_diff_one_system": float(np.max(np.abs(pa.final - yd))),
         "max_abs_diff_scipy": float(np.max(np.abs(pa.final[:n_s] - np.array(ys)))),
         "failed": pa.failed, "devices": len(jax.devices()),
-        "identical_on_1_device": bool(np.array_equal(pa.final, p1.final)),
+        "max_abs_diff_1_device": float(np.max(np.abs(pa.final - p1.final))),
+        "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - pos.final))),
         "basin_fractions": pa.basin_fractions,
     }
     print(json.dumps(out))

@@ -20,7 +20,7 @@ import numpy as np
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
 from .sharding import device_map, gather, put
-from .simulate import _final_status, _one_system_solve, simulate, simulate_final
+from .simulate import _final_status, _lanes_solve, _one_system_solve, simulate, simulate_final
 from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
 from .vehicle import Vehicle
 
@@ -129,22 +129,25 @@ def phase_portrait(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 100_000,
-    method: str = "one_system",
+    method: str = "lanes",
     devices=None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
     A trajectory has reached an equilibrium when its final state is within `tol` (max
     norm, per unit U0) of it; every equilibrium found by `remus_jax.find_equilibria`
-    is a candidate. The batch is integrated by `remus_jax.simulate_final` (`method`
-    "one_system" or "vmap") in equal chunks of at most `chunk` states (one compiled
-    function; the last chunk is padded), calling `progress(done, total)` after each.
+    is a candidate. The batch is integrated as `remus_jax.simulate_final` does
+    (`method` "lanes", the default, "one_system" or "vmap") in equal chunks of at most
+    `chunk` states (one compiled function; the last chunk is padded), calling
+    `progress(done, total)` after each.
 
-    With "one_system" the chunks are split across `devices` (default: all devices; on a
-    CPU one unless `jax_num_cpu_devices` is set, as `remus-jax portrait` does), each
-    device integrating its chunks one after another (`remus_jax.sharding.device_map`):
-    the result does not depend on the number of devices. Progress is then reported per
-    round of one chunk per device.
+    With "lanes" and "one_system" the chunks are split across `devices` (default: all
+    devices; on a CPU one unless `jax_num_cpu_devices` is set, as `remus-jax portrait`
+    does), each device integrating its chunks one after another
+    (`remus_jax.sharding.device_map`): the result does not depend on the number of
+    devices (bitwise for "one_system"; to rounding, 1e-11 here, for "lanes", whose
+    compiled programs XLA may round differently). Progress is reported per round of
+    one chunk per device.
     """
     initial = np.asarray(initial, dtype=float)
     if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
@@ -162,9 +165,9 @@ def phase_portrait(
     size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     finals, statuses = [], []
     devices = tuple(jax.devices() if devices is None else devices)
-    if method == "one_system" and len(devices) > 1:
+    if method in ("lanes", "one_system"):
         final, status = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol, int(max_steps),
-                                        devices, progress, U0)
+                                        devices, progress, U0, method)
         return _classify(initial, final, status, eqs, U0, tol, float(t1))
     for start in range(0, n, size):
         block = initial[start : start + size]
@@ -182,16 +185,18 @@ def phase_portrait(
 
 
 @functools.lru_cache(maxsize=None)
-def _chunk_solver(t1: float, rtol: float, atol: float, max_steps: int):
-    return functools.partial(_solve_chunk, t1=t1, rtol=rtol, atol=atol, max_steps=max_steps)
+def _chunk_solver(t1: float, rtol: float, atol: float, max_steps: int, method: str):
+    return functools.partial(_solve_chunk, t1=t1, rtol=rtol, atol=atol, max_steps=max_steps, method=method)
 
 
-def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps):
+def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps, method):
     coeffs, thrust, bound = consts
+    if method == "lanes":
+        return _lanes_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps)
     return _one_system_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps, diffrax.Tsit5())
 
 
-def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0):
+def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0, method):
     """The one-system chunks split across devices, `len(devices)` chunks per round."""
     n = initial.shape[0]
     k = len(devices)
@@ -202,11 +207,18 @@ def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, d
     bound = 100.0 * U0
     dtype = jnp.result_type(float)
     consts = (reduced_coefficients(vehicle), jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype))
-    solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps), devices)
+    solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps, method), devices)
     consts = put(consts, mesh, split=False)
     finals, statuses = [], []
     for i in range(rounds):
-        final, ok = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        final, second = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        if method == "lanes":  # a status per trajectory, no shared solve to redo
+            finals.append(final.reshape(-1, 3))
+            statuses.append(second.reshape(-1))
+            if progress is not None:
+                progress(min((i + 1) * k * size, n), n)
+            continue
+        ok = second
         status = np.stack([_final_status(f, bound) for f in final])
         for j in np.flatnonzero(~ok):  # a failed shared solve: every trajectory on its own
             final[j], status[j] = simulate_final(vehicle, thrust, blocks[i, j], t1, rtol=rtol, atol=atol,

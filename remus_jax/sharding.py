@@ -6,8 +6,9 @@ Two ways, for two kinds of batch:
   Monte Carlo samples, chunks of a phase portrait); `jax.shard_map` gives each device
   its share of the items, and each device runs `fn` on them one after another
   (`lax.map`). Nothing is communicated between devices, and an item's result does not
-  depend on the device count: one device and two give bitwise the same numbers (tested).
-  This is what `remus_jax.run_montecarlo` and `remus_jax.phase_portrait` use.
+  depend on the device count: the Monte Carlo runner gives bitwise the same numbers on
+  one device and two, portraits the same to rounding (tested). This is what
+  `remus_jax.run_montecarlo` and `remus_jax.phase_portrait` use.
 - `shard_batch(tree, devices)`: pad and place a vmapped batch across devices, letting
   XLA partition the vmapped program (opt-in for the design batch). **Caution on CPU:**
   with two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches

@@ -26,7 +26,7 @@ __all__ = ["Trajectory", "simulate", "simulate_final", "METHODS", "STATUS_NAMES"
 STATUS_NAMES = {0: "success", 1: "max_steps_reached", 2: "non_finite", 3: "solver_failed", 4: "left_bounds"}
 
 #: Ways of integrating a batch: see `simulate_final`.
-METHODS = ("one_system", "vmap")
+METHODS = ("lanes", "one_system", "vmap")
 
 
 class Trajectory(eqx.Module):
@@ -184,6 +184,102 @@ def _one_system_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, ma
 _one_system = eqx.filter_jit(_one_system_solve)
 
 
+# Tsit5's Butcher tableau, from diffrax (the coefficients are the library's, not copied).
+_TSIT5 = diffrax.Tsit5.tableau
+_A = tuple(tuple(float(x) for x in row) for row in _TSIT5.a_lower)
+_B_ERR = tuple(float(x) for x in _TSIT5.b_error)
+_C = tuple(float(x) for x in _TSIT5.c)
+
+
+def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps):
+    """Final states of a batch, each trajectory with its *own* adaptive step (Tsit5, the
+    I-controller of `diffrax.PIDController`: safety 0.9, factors clipped to [0.2, 10],
+    the RMS norm of the error estimate over the trajectory's components), all trajectories
+    advanced together in a structure-of-arrays layout ("lanes").
+
+    Written here rather than taken from diffrax because it was measured to serve this
+    batch shape better (docs/performance.md, 5,000 states of the portrait benchmark, one
+    CPU device): a vmapped `diffrax.diffeqsolve` (per-trajectory steps) ran about 3,800
+    trajectories/s, and the batch as one diffrax system (one shared step, set by the
+    hardest trajectory at every instant, so about 500 shared steps against 285 per
+    trajectory) about 17,000/s; this loop about 54,000/s. The tableau is diffrax's, and
+    the tests compare the results with diffrax and scipy.
+
+    Returns (final (n, n_state), status (n,)): 0 success, 1 max steps, 2 non-finite,
+    3 step size underflow, 4 left the velocity bound (frozen, as with "one_system").
+    """
+    n_state = y0.shape[1]
+    dtype = y0.dtype
+    direction = 1.0 if t1 >= t0 else -1.0  # t0, t1 are static (Python floats)
+    span = abs(t1 - t0)
+
+    def field(s, y):  # s = time elapsed along the direction of integration
+        state = jnp.stack(y, axis=-1)
+        if n_state == 3:
+            d = eq11(state, coeffs, thrust)
+        else:
+            d = full_rates_from_coefficients(state, coeffs, thrust, current, t0 + direction * s)
+        return tuple(d[..., i] if direction > 0 else -d[..., i] for i in range(n_state))
+
+    y = tuple(y0[:, i] for i in range(n_state))
+    k1 = field(jnp.zeros(y0.shape[0], dtype), y)
+    # The starting step of Hairer, Norsett and Wanner (as diffrax's dt0=None, first part).
+    scale = [atol + rtol * jnp.abs(c) for c in y]
+    d0 = jnp.sqrt(sum((c / sc) ** 2 for c, sc in zip(y, scale)) / n_state)
+    d1 = jnp.sqrt(sum((k / sc) ** 2 for k, sc in zip(k1, scale)) / n_state)
+    h = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.maximum(d1, 1e-300))
+    h = jnp.minimum(h, span)
+    s = jnp.zeros(y0.shape[0], dtype)
+    span = jnp.asarray(span, dtype)
+    status = jnp.zeros(y0.shape[0], jnp.int32)
+
+    def running(s, status):
+        return (s < span) & (status == 0)
+
+    def cond(carry):
+        s, _, _, _, status, _ = carry
+        return jnp.any(running(s, status))
+
+    def body(carry):
+        s, h, y, k1, status, steps = carry
+        active = running(s, status)
+        h = jnp.minimum(h, span - s)
+        ks = [k1]
+        for i in range(6):
+            yi = tuple(y[d] + h * sum(_A[i][j] * ks[j][d] for j in range(i + 1)) for d in range(n_state))
+            ks.append(field(s + _C[i] * h, yi))
+        # FSAL: the last stage is evaluated at the new state (a_lower[5] are the weights).
+        y_new = tuple(y[d] + h * sum(_A[5][j] * ks[j][d] for j in range(6)) for d in range(n_state))
+        y_err = tuple(h * sum(_B_ERR[j] * ks[j][d] for j in range(7)) for d in range(n_state))
+        scale = [atol + rtol * jnp.maximum(jnp.abs(y[d]), jnp.abs(y_new[d])) for d in range(n_state)]
+        err = jnp.sqrt(sum((y_err[d] / scale[d]) ** 2 for d in range(n_state)) / n_state)
+        finite = jnp.isfinite(err)
+        accept = active & finite & (err <= 1.0)
+        factor = jnp.clip(0.9 * jnp.where(err > 0, err, 1e-10) ** (-1.0 / 5.0), 0.2, 10.0)
+        factor = jnp.where(finite, jnp.where(err <= 1.0, factor, jnp.minimum(factor, 1.0)), 0.2)
+        s = jnp.where(accept, s + h, s)
+        y = tuple(jnp.where(accept, y_new[d], y[d]) for d in range(n_state))
+        k1 = tuple(jnp.where(accept, ks[6][d], k1[d]) for d in range(n_state))
+        h = jnp.where(active, h * factor, h)
+        # A trajectory that leaves the velocity bound stops there (status 4); its lane
+        # keeps being evaluated but never updated.
+        outside = (jnp.abs(y[0]) > bound) | (jnp.abs(y[1]) > bound) | (jnp.abs(y[2]) > bound)
+        underflow = active & ~accept & (h < 1e-14 * jnp.maximum(span, 1.0))
+        steps = steps + active  # steps tried (accepted or rejected), per trajectory, as diffrax counts
+        exhausted = active & (steps >= max_steps) & (s < span)
+        status = jnp.where(active & outside, 4, jnp.where(underflow, 3, jnp.where(exhausted, 1, status)))
+        return s, h, y, k1, status, steps
+
+    steps = jnp.zeros(y0.shape[0], jnp.int32)
+    s, h, y, k1, status, steps = jax.lax.while_loop(cond, body, (s, h, y, k1, status, steps))
+    final = jnp.stack(y, axis=-1)
+    status = jnp.where(jnp.all(jnp.isfinite(final), axis=-1), status, 2)
+    return final, status.astype(jnp.int32)
+
+
+_lanes = eqx.filter_jit(_lanes_solve)
+
+
 def _final_status(final, bound):
     """Status codes of one-system final states: 2 non-finite, 4 beyond the velocity bound."""
     final = np.asarray(final)
@@ -201,7 +297,7 @@ def simulate_final(
     *,
     t0: float = 0.0,
     current: Current | None = None,
-    method: str = "one_system",
+    method: str = "lanes",
     rtol: float = 1e-8,
     atol: float = 1e-10,
     max_steps: int = 1_000_000,
@@ -210,7 +306,13 @@ def simulate_final(
 ):
     """The final states of a batch of trajectories, `y0` (n, 3) or (n, 6), from `t0` to `t1`.
 
-    `method="one_system"` (default) integrates the batch as **one** diffrax system in a
+    `method="lanes"` (default) advances every trajectory with its own adaptive Tsit5
+    step (diffrax's tableau and step-size rule), all of them together in a
+    structure-of-arrays layout, and gives each its own status; about 3 times the speed of
+    "one_system" and 14 times a vmapped diffrax solve here (docs/performance.md). It
+    supports Tsit5 only (`solver` must be None).
+
+    `method="one_system"` integrates the batch as **one** diffrax system in a
     structure-of-arrays layout, with one step size set by the max norm over every
     trajectory's components: no per-trajectory control flow, about 4-5 times the speed of
     a vmapped solver here (docs/performance.md). Trajectories that leave `bound` (default
@@ -236,6 +338,17 @@ def simulate_final(
         raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
     if not (rtol > 0 and atol > 0):
         raise ParameterError("rtol, atol", "must be > 0", (rtol, atol))
+    if method == "lanes":
+        if solver is not None:
+            raise ParameterError("solver", 'method="lanes" integrates with Tsit5 only; use method="vmap" for another solver')
+        U0 = float(forward_speed(vehicle, thrust))
+        b = 100.0 * U0 if bound is None else float(bound)
+        dtype = jnp.result_type(float)
+        final, status = _lanes(
+            jnp.asarray(y0, dtype=dtype), reduced_coefficients(vehicle), jnp.asarray(thrust, dtype=dtype), current,
+            jnp.asarray(b, dtype=dtype), float(t0), float(t1), rtol, atol, int(max_steps),
+        )
+        return np.asarray(final), np.asarray(status)
     if method == "one_system":
         U0 = float(forward_speed(vehicle, thrust))
         b = 100.0 * U0 if bound is None else float(bound)

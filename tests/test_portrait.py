@@ -137,13 +137,16 @@ y0 = rj.sample_box(300, 1.5, seed=4)
 seen = []
 one = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices()[:1])
 two = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices(), progress=lambda *a: seen.append(a))
-assert np.array_equal(one.final, two.final) and np.array_equal(one.status, two.status)
+# Each chunk is its own solve wherever it runs; XLA may round the two programs
+# differently (fused multiply-adds), so the match is to rounding, not bitwise.
+assert np.allclose(one.final, two.final, rtol=0, atol=1e-10) and np.array_equal(one.status, two.status)
+assert np.array_equal(one.fate, two.fate)
 assert seen == [(120, 300), (240, 300), (300, 300)], seen
 print("identical", one.basin_fractions["failed"])
 """
 
 
-def test_chunks_split_across_two_cpu_devices_give_bitwise_the_same_portrait():
+def test_chunks_split_across_two_cpu_devices_give_the_same_portrait():
     import subprocess
     import sys
 

@@ -97,10 +97,11 @@ def test_solver_is_selectable(cfd):
     np.testing.assert_allclose(np.asarray(a.ys), np.asarray(b.ys), atol=1e-7)
 
 
-def test_one_system_final_states_match_vmap_and_scipy(cfd):
+@pytest.mark.parametrize("method", ["lanes", "one_system"])
+def test_batched_final_states_match_vmap_and_scipy(cfd, method):
     rng = np.random.default_rng(5)
     y0 = rng.uniform([0.3, -0.7, -0.7], [2.2, 0.7, 0.7], size=(40, 3))
-    one, s1 = rj.simulate_final(cfd, 8.8, y0, 30.0)
+    one, s1 = rj.simulate_final(cfd, 8.8, y0, 30.0, method=method)
     vm, s2 = rj.simulate_final(cfd, 8.8, y0, 30.0, method="vmap")
     assert np.all(s1 == 0) and np.all(s2 == 0)
     np.testing.assert_allclose(one, vm, atol=1e-7)
@@ -112,20 +113,41 @@ def test_one_system_final_states_match_vmap_and_scipy(cfd):
         np.testing.assert_allclose(one[i], ref.y[:, -1], atol=1e-7)
 
 
-def test_one_system_freezes_a_trajectory_that_blows_up_without_stopping_the_others(cfd):
+@pytest.mark.parametrize("method", ["lanes", "one_system"])
+def test_a_trajectory_that_blows_up_is_stopped_without_stopping_the_others(cfd, method):
     # Backwards in time the surge drag blows up u in finite time (about 3.6 s from u = 2.2).
     y0 = np.array([[1.5, 0.0, 0.0], [2.2, 0.0, 0.0], [1.5, 0.0, 0.0]])
     T = 3.91 * 1.5**2
-    final, status = rj.simulate_final(cfd, T, y0, -6.0)
+    final, status = rj.simulate_final(cfd, T, y0, -6.0, method=method)
     assert list(status) == [0, 4, 0]
     np.testing.assert_allclose(final[[0, 2]], [[1.5, 0, 0]] * 2, atol=1e-12)
 
 
-def test_one_system_falls_back_to_per_trajectory_status(cfd):
+@pytest.mark.parametrize("method", ["lanes", "one_system"])
+def test_too_many_steps_is_reported_per_trajectory(cfd, method):
+    # "one_system" fails as a whole and falls back to the vmapped solver; "lanes" counts
+    # each trajectory's own steps.
     y0 = np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]])
-    final, status = rj.simulate_final(cfd, 8.8, y0, 50.0, max_steps=60)
+    final, status = rj.simulate_final(cfd, 8.8, y0, 50.0, max_steps=60, method=method)
     assert status[0] == 0 and status[1] == 1
     assert np.all(np.isfinite(final[0]))
+
+
+def test_lanes_with_a_current_match_vmap_and_do_not_depend_on_the_batch(cfd):
+    rng = np.random.default_rng(8)
+    y0 = np.zeros((12, 6))
+    y0[:, :3] = rng.uniform([1.0, -0.3, -0.3], [1.8, 0.3, 0.3], size=(12, 3))
+    y0[:, 5] = rng.uniform(-1, 1, 12)
+    cur = rj.Current.from_degrees(0.4, 70.0)
+    lanes, s1 = rj.simulate_final(cfd, 8.8, y0, 40.0, current=cur)
+    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 40.0, current=cur, method="vmap")
+    assert np.all(s1 == 0) and np.all(s2 == 0)
+    np.testing.assert_allclose(lanes, vm, atol=1e-6)
+    # Each trajectory has its own steps: alone it ends where it ends in the batch.
+    alone, _ = rj.simulate_final(cfd, 8.8, y0[3:4], 40.0, current=cur)
+    np.testing.assert_allclose(alone[0], lanes[3], rtol=1e-12, atol=1e-12)
+    with pytest.raises(rj.ParameterError, match="solver"):
+        rj.simulate_final(cfd, 8.8, y0, 1.0, solver=diffrax.Dopri5())
 
 
 def test_simulate_final_refuses_bad_input(cfd):
