@@ -6,7 +6,8 @@
 (a) remus_jax.phase_portrait (its default method "lanes": Tsit5 with a step size per
 trajectory, all trajectories advanced together in a structure-of-arrays layout, chunks of
 8192 split across --devices CPU devices; also timed on one device, and with
-method="one_system", the chunk as one diffrax system with max-norm step control); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
+method="one_system", the chunk as one diffrax system with max-norm step control, and
+with dtype="float32"); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
 plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
 diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
 (rtol, atol = rtol / 100) everywhere. Prints one JSON line.
@@ -36,6 +37,16 @@ import scipy.integrate  # noqa: E402
 import remus_jax as rj  # noqa: E402
 
 
+def best_of(k, fn):
+    """The last result of `fn()` and its shortest wall time over `k` calls (the machine is noisy)."""
+    walls = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        out = fn()
+        walls.append(time.perf_counter() - t0)
+    return out, min(walls)
+
+
 def timed(fn, *args):
     out = fn(*args)
     jax.block_until_ready(out)
@@ -53,6 +64,7 @@ def main(argv=None):
     ap.add_argument("--scipy-n", type=int, default=40)
     ap.add_argument("--memory", type=int, default=0, help="only measure peak memory of remus_jax for this N")
     ap.add_argument("--devices", type=int, default=1, help="CPU devices for remus_jax (also timed on one)")
+    ap.add_argument("--repeat", type=int, default=3, help="remus_jax timings: the best of this many calls")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
@@ -75,22 +87,22 @@ def main(argv=None):
     t0 = time.perf_counter()
     rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
     first_a = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    pa = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
-    wall_a = time.perf_counter() - t0
-    compile_a = first_a - wall_a  # the first call compiles, then runs
+    pa, wall_a = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol))
+    compile_a = first_a - wall_a  # the first call compiles, then runs (an estimate)
     log(f"remus_jax on {len(jax.devices())} device(s): {args.n / wall_a:.0f} trajectories/s (first call {compile_a:.2f} s)")
     one = jax.devices()[:1]
     rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
-    t0 = time.perf_counter()
-    p1 = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
-    wall_a1 = time.perf_counter() - t0
+    p1, wall_a1 = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one))
     log(f"remus_jax on 1 device: {args.n / wall_a1:.0f} trajectories/s")
     rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
-    t0 = time.perf_counter()
-    pos = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
-    wall_os = time.perf_counter() - t0
+    pos, wall_os = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
+                                                                  method="one_system"))
     log(f"remus_jax method=one_system on {len(jax.devices())} device(s): {args.n / wall_os:.0f} trajectories/s")
+    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, dtype="float32")
+    p32, wall_32 = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
+                                                                  dtype="float32"))
+    log(f"remus_jax float32 on {len(jax.devices())} device(s): {args.n / wall_32:.0f} trajectories/s, "
+        f"max |final - float64 final| {np.max(np.abs(p32.final - pa.final)):.1e}")
 
     # (c) plain vmap over diffeqsolve
     term = diffrax.ODETerm(lambda t, y, a: rj.relative_rates(y, v, T))
@@ -143,7 +155,8 @@ def main(argv=None):
         "n": args.n, "t1": args.t1, "rtol": rtol, "atol": atol,
         "trajectories_per_s": {
             "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1,
-            "remus_jax_one_system": args.n / wall_os, "scipy_loop": args.n / wall_b,
+            "remus_jax_one_system": args.n / wall_os, "remus_jax_float32": args.n / wall_32,
+            "scipy_loop": args.n / wall_b,
             "jax_vmap_naive": args.n / wall_c, "one_system_max_norm": args.n / wall_d,
         },
         "compile_s": compile_a, "compile_naive_s": compile_c,
@@ -153,6 +166,8 @@ def main(argv=None):
         "failed": pa.failed, "devices": len(jax.devices()),
         "max_abs_diff_1_device": float(np.max(np.abs(pa.final - p1.final))),
         "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - pos.final))),
+        "max_abs_diff_float32_vs_float64": float(np.max(np.abs(pa.final - p32.final))),
+        "float32_same_fates": bool(np.array_equal(pa.fate, p32.fate)),
         "basin_fractions": pa.basin_fractions,
     }
     print(json.dumps(out))

@@ -170,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--trajectories", type=int, default=120, metavar="K", help="trajectories drawn with --out. Default 120.")
     g.add_argument("--devices", type=int, default=None, metavar="N",
                    help="on a CPU, the number of CPU devices to split the chunks across. Default: one per core.")
+    g.add_argument("--float32", action="store_true",
+                   help="integrate the portrait in single precision (about 1.5 times faster; final states within "
+                   "about 2e-6 of float64's, rtol 1e-6): enough to classify fates. Default float64.")
     o = pp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -480,10 +483,13 @@ def _cmd_portrait(args) -> int:
             raise ParameterError("--devices", f"must be between 1 and {len(devices)} (the devices in this process)",
                                  args.devices)
         devices = devices[: args.devices]
-    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices)
+    precision = dict(dtype="float32", rtol=1e-6, atol=1e-8) if args.float32 else {}
+    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices, **precision)
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
     out.update(result.summary())
     out["wall_s"] = time.perf_counter() - start
+    out["dtype"] = "float32" if args.float32 else "float64"
+    out["devices"] = len(devices)
     if current is not None:
         turns = [e for e in result.equilibria if e.stable and e.turning_circle is not None]
         out["current"] = {

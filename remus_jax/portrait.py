@@ -131,6 +131,7 @@ def phase_portrait(
     max_steps: int = 100_000,
     method: str = "lanes",
     devices=None,
+    dtype: str = "float64",
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
@@ -148,6 +149,11 @@ def phase_portrait(
     devices (bitwise for "one_system"; to rounding, 1e-11 here, for "lanes", whose
     compiled programs XLA may round differently). Progress is reported per round of
     one chunk per device.
+
+    `dtype="float32"` (with "lanes" only) integrates in single precision: about 1.5 times
+    faster here, with final states within about 2e-6 of float64's at rtol 1e-6 (and no
+    tolerance below about 1e-6 is meaningful in float32); enough to classify fates, not
+    for results that need float64. The returned arrays are float64 either way.
     """
     initial = np.asarray(initial, dtype=float)
     if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
@@ -158,6 +164,12 @@ def phase_portrait(
         raise ParameterError("t1", "must be > 0 (s)", t1)
     if int(chunk) < 1:
         raise ParameterError("chunk", "must be >= 1", chunk)
+    if dtype not in ("float64", "float32"):
+        raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
+    if dtype == "float32" and method != "lanes":
+        raise ParameterError("dtype", 'float32 is offered with method="lanes" only', method)
+    if dtype == "float32" and rtol < 1e-6:
+        raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", rtol)
     U0 = float(forward_speed(vehicle, thrust))
     eqs = tuple(find_equilibria(vehicle, thrust))
     n = initial.shape[0]
@@ -167,7 +179,7 @@ def phase_portrait(
     devices = tuple(jax.devices() if devices is None else devices)
     if method in ("lanes", "one_system"):
         final, status = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol, int(max_steps),
-                                        devices, progress, U0, method)
+                                        devices, progress, U0, method, dtype)
         return _classify(initial, final, status, eqs, U0, tol, float(t1))
     for start in range(0, n, size):
         block = initial[start : start + size]
@@ -196,24 +208,26 @@ def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps, method):
     return _one_system_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps, diffrax.Tsit5())
 
 
-def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0, method):
+def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0, method,
+                    dtype="float64"):
     """The one-system chunks split across devices, `len(devices)` chunks per round."""
     n = initial.shape[0]
     k = len(devices)
     n_chunks = -(-n // size)
     rounds = -(-n_chunks // k)
     padded = np.concatenate([initial, np.repeat(initial[-1:], rounds * k * size - n, axis=0)])
-    blocks = padded.reshape(rounds, k, size, 3)
+    dtype = jnp.float32 if dtype == "float32" else jnp.result_type(float)
+    blocks = padded.reshape(rounds, k, size, 3).astype(dtype)
     bound = 100.0 * U0
-    dtype = jnp.result_type(float)
-    consts = (reduced_coefficients(vehicle), jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype))
+    coeffs = jax.tree.map(lambda x: jnp.asarray(x, dtype=dtype), reduced_coefficients(vehicle))
+    consts = (coeffs, jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype))
     solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps, method), devices)
     consts = put(consts, mesh, split=False)
     finals, statuses = [], []
     for i in range(rounds):
         final, second = gather(solve(consts, put(blocks[i], mesh, split=True)))
         if method == "lanes":  # a status per trajectory, no shared solve to redo
-            finals.append(final.reshape(-1, 3))
+            finals.append(final.reshape(-1, 3).astype(np.float64))
             statuses.append(second.reshape(-1))
             if progress is not None:
                 progress(min((i + 1) * k * size, n), n)

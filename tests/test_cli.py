@@ -151,6 +151,16 @@ def test_design_infeasible_is_reported_not_hidden(capsys):
     assert o["feasible"] is False and o["converged"] is False and o["margin_achieved"] < 0.1
 
 
+def test_portrait_float32_gives_the_same_basins(capsys):
+    argv = ["portrait", "--preset", "cfd", "--n", "64", "--t1", "60", "--json"]
+    rc, out, _ = run(capsys, *argv)
+    rc32, out32, _ = run(capsys, *argv, "--float32")
+    assert rc == rc32 == 0
+    a, b = json.loads(out), json.loads(out32)
+    assert (a["dtype"], b["dtype"]) == ("float64", "float32")
+    assert a["basin_fractions"] == b["basin_fractions"]
+
+
 def test_portrait_json_summary_and_figures(capsys, tmp_path):
     rc, out, err = run(capsys, "portrait", "--preset", "cfd", "--n", "64", "--t1", "60", "--current-speed", "0.5",
                        "--trajectories", "8", "--out", str(tmp_path), "--json")

@@ -153,3 +153,18 @@ def test_chunks_split_across_two_cpu_devices_give_the_same_portrait():
     p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert p.stdout.startswith("identical 0")
+
+
+def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
+    y0 = rj.sample_box(400, 1.5, seed=6)
+    T = 3.91 * 1.5**2
+    a = rj.phase_portrait(cfd, T, y0, t1=60.0, rtol=1e-6, atol=1e-8)
+    b = rj.phase_portrait(cfd, T, y0, t1=60.0, rtol=1e-6, atol=1e-8, dtype="float32")
+    assert b.final.dtype == np.float64
+    np.testing.assert_array_equal(a.fate, b.fate)
+    assert np.max(np.abs(a.final - b.final)) < 1e-5  # docs: about 2e-6
+    for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method="vmap"), "dtype"),
+                          (dict(dtype="float32"), "rtol")]:
+        with pytest.raises(rj.ParameterError) as e:
+            rj.phase_portrait(cfd, T, y0[:4], **kwargs)
+        assert e.value.field == field
