@@ -4,13 +4,16 @@
     python benchmarks/portrait.py --memory 100000      # peak memory of remus_jax for N = 10^5
 
 (a) remus_jax.phase_portrait (its default method "lanes": Tsit5 with a step size per
-trajectory, all trajectories advanced together in a structure-of-arrays layout, chunks of
-8192 split across --devices CPU devices; also timed on one device, and with
+trajectory, all trajectories advanced together in a structure-of-arrays layout, each
+finished in closed form once inside the linear ball of a stable equilibrium, chunks of
+8192 split across --devices CPU devices; also timed on one device, without the linear
+tails, and with
 method="one_system", the chunk as one diffrax system with max-norm step control, and
 with dtype="float32"); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
 plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
 diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
-(rtol, atol = rtol / 100) everywhere. Prints one JSON line.
+(rtol, atol = rtol / 100) everywhere. Every method's error is measured against a tight
+reference (scipy DOP853, rtol 1e-13) on the scipy subset. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -94,6 +97,10 @@ def main(argv=None):
     rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
     p1, wall_a1 = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one))
     log(f"remus_jax on 1 device: {args.n / wall_a1:.0f} trajectories/s")
+    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, linear_tail=False)
+    pnt, wall_nt = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
+                                                                  linear_tail=False))
+    log(f"remus_jax without linear tails on {len(jax.devices())} device(s): {args.n / wall_nt:.0f} trajectories/s")
     rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
     pos, wall_os = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
                                                                   method="one_system"))
@@ -150,11 +157,19 @@ def main(argv=None):
         ys.append(sol.y[:, -1])
     wall_b = (time.perf_counter() - t0) * args.n / n_s
     log(f"scipy loop: {args.n / wall_b:.0f} trajectories/s (extrapolated from {n_s})")
+    # A tight reference on the same subset (DOP853, rtol 1e-13): the error of each method.
+    ref = np.array([scipy.integrate.solve_ivp(lambda t, x: _rates_np(x, cf, T), (0.0, args.t1), y,
+                                              method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1] for y in y0[:n_s]])
+    err = {name: float(np.max(np.abs(np.asarray(f)[:n_s] - ref))) for name, f in [
+        ("remus_jax", pa.final), ("remus_jax_no_tail", pnt.final), ("remus_jax_float32", p32.final),
+        ("jax_vmap_naive", yc), ("scipy_loop", np.array(ys))]}
+    log("max |final - reference| on the scipy subset: " + ", ".join(f"{k} {e:.1e}" for k, e in err.items()))
 
     out = {
         "n": args.n, "t1": args.t1, "rtol": rtol, "atol": atol,
         "trajectories_per_s": {
             "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1,
+            "remus_jax_no_tail": args.n / wall_nt,
             "remus_jax_one_system": args.n / wall_os, "remus_jax_float32": args.n / wall_32,
             "scipy_loop": args.n / wall_b,
             "jax_vmap_naive": args.n / wall_c, "one_system_max_norm": args.n / wall_d,
@@ -168,6 +183,8 @@ def main(argv=None):
         "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - pos.final))),
         "max_abs_diff_float32_vs_float64": float(np.max(np.abs(pa.final - p32.final))),
         "float32_same_fates": bool(np.array_equal(pa.fate, p32.fate)),
+        "max_abs_err_vs_reference": err, "reference": f"scipy DOP853 rtol 1e-13 on the first {n_s} states",
+        "settling_s": pa.settling,
         "basin_fractions": pa.basin_fractions,
     }
     print(json.dumps(out))

@@ -51,7 +51,7 @@ from .montecarlo import (
     sample_inputs,
 )
 from .portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
-from .simulate import METHODS, STATUS_NAMES, Trajectory, simulate, simulate_final
+from .simulate import METHODS, STATUS_NAMES, LinearTails, Trajectory, linear_tails, simulate, simulate_final
 from .stability import (
     Equilibrium,
     StabilityCriteria,

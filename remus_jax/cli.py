@@ -173,6 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--float32", action="store_true",
                    help="integrate the portrait in single precision (about 1.5 times faster; final states within "
                    "about 2e-6 of float64's, rtol 1e-6): enough to classify fates. Default float64.")
+    g.add_argument("--no-linear-tail", dest="linear_tail", action="store_false",
+                   help="step every trajectory to T1 instead of finishing it in closed form once it is inside the "
+                   "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "
+                   "accurate: docs/portraits.md)")
     o = pp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
@@ -484,12 +488,14 @@ def _cmd_portrait(args) -> int:
                                  args.devices)
         devices = devices[: args.devices]
     precision = dict(dtype="float32", rtol=1e-6, atol=1e-8) if args.float32 else {}
-    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices, **precision)
+    result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
+                              linear_tail=args.linear_tail, **precision)
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
     out.update(result.summary())
     out["wall_s"] = time.perf_counter() - start
     out["dtype"] = "float32" if args.float32 else "float64"
     out["devices"] = len(devices)
+    out["linear_tail"] = bool(args.linear_tail)
     if current is not None:
         turns = [e for e in result.equilibria if e.stable and e.turning_circle is not None]
         out["current"] = {
@@ -530,6 +536,10 @@ def _cmd_portrait(args) -> int:
         lines = [f"vehicle {label}: {out['n']} initial states over {args.t1:g} s in {out['wall_s']:.2f} s"]
         lines += [f"  -> {k:<16} {v:8.4f}" for k, v in out["basin_fractions"].items() if k != "failed"]
         lines.append(f"  failed trajectories: {out['failed']}")
+        settled = {k: v for k, v in out["settling_s"].items() if v is not None}
+        if settled:
+            lines.append("  settled (linear tail) after " + ", ".join(
+                f"{k}: median {v['median']:.1f} s, max {v['max']:.1f} s" for k, v in settled.items()))
         if "current" in out:
             c = out["current"]
             lines.append(f"current {c['speed']:g} m/s: limit cycles of radius {c['speed']:g} m/s; drift per turn "

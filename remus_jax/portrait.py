@@ -20,7 +20,7 @@ import numpy as np
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
 from .sharding import device_map, gather, put
-from .simulate import _final_status, _lanes_solve, _one_system_solve, simulate, simulate_final
+from .simulate import _final_status, _lanes_solve, _one_system_solve, linear_tails, simulate, simulate_final
 from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
 from .vehicle import Vehicle
 
@@ -83,7 +83,9 @@ class PhasePortrait:
     `initial`, `final` (n, 3) relative states; `status` (n,) per trajectory
     (`remus_jax.STATUS_NAMES`); `fate` (n,) the index into `equilibria` of the
     equilibrium reached, -1 for none within the horizon, -2 for a failed trajectory;
-    `labels` the names of `equilibria`; `t1` the horizon (s).
+    `labels` the names of `equilibria`; `t1` the horizon (s); `t_settled` (n,) the time
+    (s) at which a trajectory came close enough to its stable equilibrium for the linear
+    tail to finish it (NaN where it did not: no linear tail, or not within the horizon).
     """
 
     initial: np.ndarray
@@ -93,6 +95,7 @@ class PhasePortrait:
     equilibria: tuple[Equilibrium, ...]
     labels: tuple[str, ...]
     t1: float
+    t_settled: np.ndarray | None = None
 
     @property
     def failed(self) -> int:
@@ -107,12 +110,26 @@ class PhasePortrait:
         out["failed"] = float(np.sum(self.fate == -2)) / n
         return out
 
+    @property
+    def settling(self) -> dict[str, dict | None]:
+        """Per equilibrium label: the median, 90th percentile and largest `t_settled` (s) of
+        the trajectories that reached it, None where none settled (or no linear tail)."""
+        out = {}
+        for i, label in enumerate(self.labels):
+            t = np.array([]) if self.t_settled is None else self.t_settled[(self.fate == i) & np.isfinite(self.t_settled)]
+            out[label] = None if t.size == 0 else {
+                "median": float(np.median(t)), "p90": float(np.percentile(t, 90)), "max": float(np.max(t)),
+                "count": int(t.size),
+            }
+        return out
+
     def summary(self) -> dict:
         return {
             "n": int(len(self.fate)),
             "t1": self.t1,
             "basin_fractions": self.basin_fractions,
             "failed": self.failed,
+            "settling_s": self.settling,
             "equilibria": [dict(label=lab, **e.to_dict()) for lab, e in zip(self.labels, self.equilibria)],
         }
 
@@ -132,6 +149,7 @@ def phase_portrait(
     method: str = "lanes",
     devices=None,
     dtype: str = "float64",
+    linear_tail: bool | None = None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
@@ -154,6 +172,12 @@ def phase_portrait(
     faster here, with final states within about 2e-6 of float64's at rtol 1e-6 (and no
     tolerance below about 1e-6 is meaningful in float32); enough to classify fates, not
     for results that need float64. The returned arrays are float64 either way.
+
+    `linear_tail` (default: on with "lanes", which alone offers it): a trajectory that
+    comes within `remus_jax.linear_tails`' radius of a stable equilibrium is finished in
+    closed form by the linearisation there, within 1 % of the tolerance of the exact flow
+    (`remus_jax.simulate_final`); `t_settled` records when. Off, every trajectory is
+    stepped to `t1`.
     """
     initial = np.asarray(initial, dtype=float)
     if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
@@ -170,17 +194,22 @@ def phase_portrait(
         raise ParameterError("dtype", 'float32 is offered with method="lanes" only', method)
     if dtype == "float32" and rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", rtol)
+    if linear_tail is None:
+        linear_tail = method == "lanes"
+    if linear_tail and method != "lanes":
+        raise ParameterError("linear_tail", 'is offered with method="lanes" only', method)
     U0 = float(forward_speed(vehicle, thrust))
     eqs = tuple(find_equilibria(vehicle, thrust))
+    tails = linear_tails(vehicle, thrust, eqs, rtol=rtol, atol=atol) if linear_tail else None
     n = initial.shape[0]
     n_chunks = -(-n // int(chunk))
     size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     finals, statuses = [], []
     devices = tuple(jax.devices() if devices is None else devices)
     if method in ("lanes", "one_system"):
-        final, status = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol, int(max_steps),
-                                        devices, progress, U0, method, dtype)
-        return _classify(initial, final, status, eqs, U0, tol, float(t1))
+        final, status, t_settled = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol,
+                                                   int(max_steps), devices, progress, U0, method, dtype, tails)
+        return _classify(initial, final, status, eqs, U0, tol, float(t1), t_settled)
     for start in range(0, n, size):
         block = initial[start : start + size]
         pad = size - block.shape[0]
@@ -202,14 +231,16 @@ def _chunk_solver(t1: float, rtol: float, atol: float, max_steps: int, method: s
 
 
 def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps, method):
-    coeffs, thrust, bound = consts
+    coeffs, thrust, bound, tails = consts
     if method == "lanes":
-        return _lanes_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps)
+        final, status, which, t_settled = _lanes_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol,
+                                                       max_steps, tails)
+        return final, status, jnp.where(which >= 0, t_settled, jnp.nan)
     return _one_system_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps, diffrax.Tsit5())
 
 
 def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0, method,
-                    dtype="float64"):
+                    dtype="float64", tails=None):
     """The one-system chunks split across devices, `len(devices)` chunks per round."""
     n = initial.shape[0]
     k = len(devices)
@@ -220,15 +251,18 @@ def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, d
     blocks = padded.reshape(rounds, k, size, 3).astype(dtype)
     bound = 100.0 * U0
     coeffs = jax.tree.map(lambda x: jnp.asarray(x, dtype=dtype), reduced_coefficients(vehicle))
-    consts = (coeffs, jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype))
+    consts = (coeffs, jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype),
+              None if tails is None else tails.astuple(dtype))
     solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps, method), devices)
     consts = put(consts, mesh, split=False)
-    finals, statuses = [], []
+    finals, statuses, settled = [], [], []
     for i in range(rounds):
-        final, second = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        out = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        final, second = out[0], out[1]
         if method == "lanes":  # a status per trajectory, no shared solve to redo
             finals.append(final.reshape(-1, 3).astype(np.float64))
             statuses.append(second.reshape(-1))
+            settled.append(out[2].reshape(-1).astype(np.float64))
             if progress is not None:
                 progress(min((i + 1) * k * size, n), n)
             continue
@@ -241,10 +275,11 @@ def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, d
         statuses.append(status.reshape(-1))
         if progress is not None:
             progress(min((i + 1) * k * size, n), n)
-    return np.concatenate(finals)[:n], np.concatenate(statuses)[:n]
+    t_settled = np.concatenate(settled)[:n] if settled else None
+    return np.concatenate(finals)[:n], np.concatenate(statuses)[:n], t_settled
 
 
-def _classify(initial, final, status, eqs, U0, tol, t1):
+def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None):
     n = initial.shape[0]
     fate = np.full(n, -1, dtype=int)
     for i, e in enumerate(eqs):
@@ -259,6 +294,7 @@ def _classify(initial, final, status, eqs, U0, tol, t1):
         equilibria=eqs,
         labels=tuple(equilibrium_label(e) for e in eqs),
         t1=t1,
+        t_settled=t_settled,
     )
 
 

@@ -20,7 +20,7 @@ from .coefficients import reduced_coefficients
 from .dynamics import Current, eq11, full_rates_from_coefficients
 from .vehicle import Vehicle, _check, check_single
 
-__all__ = ["Trajectory", "simulate", "simulate_final", "METHODS", "STATUS_NAMES"]
+__all__ = ["Trajectory", "simulate", "simulate_final", "LinearTails", "linear_tails", "METHODS", "STATUS_NAMES"]
 
 #: Per-trajectory status codes.
 STATUS_NAMES = {0: "success", 1: "max_steps_reached", 2: "non_finite", 3: "solver_failed", 4: "left_bounds"}
@@ -191,7 +191,7 @@ _B_ERR = tuple(float(x) for x in _TSIT5.b_error)
 _C = tuple(float(x) for x in _TSIT5.c)
 
 
-def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps):
+def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_steps, attractors=None):
     """Final states of a batch, each trajectory with its *own* adaptive step (Tsit5, the
     I-controller of `diffrax.PIDController`: safety 0.9, factors clipped to [0.2, 10],
     the RMS norm of the error estimate over the trajectory's components), all trajectories
@@ -205,8 +205,15 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
     trajectory) about 17,000/s; this loop about 54,000/s. The tableau is diffrax's, and
     the tests compare the results with diffrax and scipy.
 
-    Returns (final (n, n_state), status (n,)): 0 success, 1 max steps, 2 non-finite,
-    3 step size underflow, 4 left the velocity bound (frozen, as with "one_system").
+    With `attractors` (see `linear_tails`; forward integration of the 3 relative states
+    only), a trajectory that comes within an attractor's radius of a stable equilibrium
+    stops there, and the rest of its way to `t1` is the linearisation's, in closed form
+    (exact to far below the tolerance inside that radius).
+
+    Returns (final (n, n_state), status (n,), settled (n,)): status 0 success, 1 max
+    steps, 2 non-finite, 3 step size underflow, 4 left the velocity bound (frozen, as with
+    "one_system"); settled the index of the attractor whose tail finished the trajectory,
+    -1 for none, and the time it was reached is returned as `t_settled` (n,) (t1 for none).
     """
     n_state = y0.shape[1]
     dtype = y0.dtype
@@ -233,16 +240,16 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
     span = jnp.asarray(span, dtype)
     status = jnp.zeros(y0.shape[0], jnp.int32)
 
-    def running(s, status):
-        return (s < span) & (status == 0)
+    def running(s, status, which):
+        return (s < span) & (status == 0) & (which < 0)
 
     def cond(carry):
-        s, _, _, _, status, _ = carry
-        return jnp.any(running(s, status))
+        s, _, _, _, status, _, which = carry
+        return jnp.any(running(s, status, which))
 
     def body(carry):
-        s, h, y, k1, status, steps = carry
-        active = running(s, status)
+        s, h, y, k1, status, steps, which = carry
+        active = running(s, status, which)
         h = jnp.minimum(h, span - s)
         ks = [k1]
         for i in range(6):
@@ -268,13 +275,119 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
         steps = steps + active  # steps tried (accepted or rejected), per trajectory, as diffrax counts
         exhausted = active & (steps >= max_steps) & (s < span)
         status = jnp.where(active & outside, 4, jnp.where(underflow, 3, jnp.where(exhausted, 1, status)))
-        return s, h, y, k1, status, steps
+        if attractors is not None:  # the first attractor whose ball the new state is in
+            centre, radius = attractors[0], attractors[1]
+            for k in range(centre.shape[0] - 1, -1, -1):
+                dist2 = sum((y[d] - centre[k, d]) ** 2 for d in range(n_state))
+                which = jnp.where(accept & (status == 0) & (dist2 <= radius[k] ** 2), k, which)
+        return s, h, y, k1, status, steps, which
 
     steps = jnp.zeros(y0.shape[0], jnp.int32)
-    s, h, y, k1, status, steps = jax.lax.while_loop(cond, body, (s, h, y, k1, status, steps))
+    which = jnp.full(y0.shape[0], -1, jnp.int32)
+    s, h, y, k1, status, steps, which = jax.lax.while_loop(cond, body, (s, h, y, k1, status, steps, which))
     final = jnp.stack(y, axis=-1)
+    if attractors is not None:
+        final = jnp.where((which >= 0)[:, None], _linear_tail(attractors, which, final, span - s), final)
     status = jnp.where(jnp.all(jnp.isfinite(final), axis=-1), status, 2)
-    return final, status.astype(jnp.int32)
+    t_settled = jnp.where(which >= 0, t0 + direction * s, t1)
+    return final, status.astype(jnp.int32), which, t_settled
+
+
+class LinearTails(eqx.Module):
+    """The stable equilibria of the relative dynamics as attractors for `simulate_final`'s
+    linear tails (build with `linear_tails`). Leading axis: attractors.
+
+    `state` (K, 3) the equilibria; `radius` (K,) the ball (2-norm, m/s and rad/s)
+    inside which the linearisation finishes a trajectory; `eigenvalues` (K, 3) and
+    `eigenvectors` (K, 3, 3) and their inverse `inverse` (K, 3, 3) of the Jacobian there
+    (complex).
+    """
+
+    state: Any
+    radius: Any
+    eigenvalues: Any
+    eigenvectors: Any
+    inverse: Any
+
+    def astuple(self, dtype):
+        cdtype = jnp.complex64 if jnp.dtype(dtype) == jnp.float32 else jnp.complex128
+        return (
+            jnp.asarray(self.state, dtype),
+            jnp.asarray(self.radius, dtype),
+            jnp.asarray(self.eigenvalues, cdtype),
+            jnp.asarray(self.eigenvectors, cdtype),
+            jnp.asarray(self.inverse, cdtype),
+        )
+
+
+#: The linear tail's error budget, as a fraction of the smallest component of the error
+#: scale atol + rtol |y*| at the equilibrium.
+TAIL_FRACTION = 0.01
+
+
+@jax.jit
+def _derivatives(points, coeffs, thrust):
+    """Jacobians and Hessians of Eq. 11 at each of `points` (m, 3)."""
+    one = lambda y: (jax.jacfwd(eq11)(y, coeffs, thrust), jax.hessian(eq11)(y, coeffs, thrust))  # noqa: E731
+    return jax.vmap(one)(points)
+
+
+def linear_tails(vehicle: Vehicle, thrust, equilibria, *, rtol: float, atol: float,
+                 fraction: float = TAIL_FRACTION) -> LinearTails | None:
+    """Attractors for linear tails: every stable equilibrium of `equilibria` (from
+    `remus_jax.find_equilibria`) with the radius of the ball inside which the rest of a
+    trajectory, to any horizon, is its linearisation's to within `fraction` of the
+    error scale `atol + rtol |y*|` (smallest component).
+
+    The bound. Write y = y* + delta, delta' = J delta + g(delta), with |g(delta)| <=
+    C |delta|^2 (C from the second derivatives of Eq. 11 near y*, taken at y* and at
+    y* +- 1e-6 U0 along each axis, so the kink of the |v| v terms is covered, then
+    doubled), and |exp(J t)| <= kappa exp(sigma t) (kappa the condition number of the
+    eigenvectors, sigma < 0 the largest real part of the eigenvalues). From a state with
+    |delta| <= rho, the variation-of-constants formula bounds the gap between the true and
+    the linearised trajectory by kappa^3 C rho^2 / |sigma| for every later time; the
+    radius is the rho that makes this `fraction` of the error scale, and no more than
+    0.01 |sigma| / (kappa C), where the nonlinearity changes the decay by under 1 %.
+    Equilibria that are not stable (a real part >= 0) or whose eigenvectors are
+    degenerate are left out. Returns None when none is left.
+    """
+    from .stability import forward_speed
+
+    coeffs = reduced_coefficients(vehicle)
+    T = jnp.asarray(thrust, dtype=jnp.result_type(float))
+    U0 = float(forward_speed(vehicle, thrust))
+    rows = []
+    for e in equilibria:
+        y = np.asarray(e.state, dtype=float)
+        probes = np.stack([y] + [y + sgn * 1e-6 * U0 * np.eye(3)[j] for j in range(3) for sgn in (1.0, -1.0)])
+        J, H = _derivatives(jnp.asarray(probes), coeffs, T)
+        J, H = np.asarray(J)[0], np.asarray(H)  # H: (probe, i, j, k)
+        lam, V = np.linalg.eig(J)
+        sigma = float(np.max(lam.real))
+        if not sigma < 0:
+            continue
+        V = V / np.linalg.norm(V, axis=0)
+        kappa = float(np.linalg.cond(V))
+        if not (np.isfinite(kappa) and kappa < 1e8):
+            continue
+        C = 2.0 * 0.5 * np.sqrt(np.sum(np.max(np.linalg.norm(H, ord=2, axis=(2, 3)), axis=0) ** 2))
+        if not (np.isfinite(C) and C > 0):
+            continue
+        eps = fraction * float(np.min(atol + rtol * np.abs(y)))
+        rho = min(np.sqrt(eps * abs(sigma) / (kappa**3 * C)), 0.01 * abs(sigma) / (kappa * C))
+        rows.append((y, rho, lam, V, np.linalg.inv(V)))
+    if not rows:
+        return None
+    return LinearTails(*(np.stack([r[i] for r in rows]) for i in range(5)))
+
+
+def _linear_tail(attractors, which, y, tau):
+    """y* + V exp(Lambda tau) V^-1 (y - y*), per lane, for the attractor `which`."""
+    centre, _, lam, vec, vinv = attractors
+    k = jnp.maximum(which, 0)
+    delta = (y - centre[k]).astype(vec.dtype)
+    modal = jnp.einsum("nij,nj->ni", vinv[k], delta) * jnp.exp(lam[k] * tau[:, None].astype(lam.dtype))
+    return centre[k] + jnp.real(jnp.einsum("nij,nj->ni", vec[k], modal)).astype(y.dtype)
 
 
 _lanes = eqx.filter_jit(_lanes_solve)
@@ -303,6 +416,7 @@ def simulate_final(
     max_steps: int = 1_000_000,
     solver=None,
     bound: float | None = None,
+    tails: LinearTails | None = None,
 ):
     """The final states of a batch of trajectories, `y0` (n, 3) or (n, 6), from `t0` to `t1`.
 
@@ -311,6 +425,16 @@ def simulate_final(
     structure-of-arrays layout, and gives each its own status; about 3 times the speed of
     "one_system" and 14 times a vmapped diffrax solve here (docs/performance.md). It
     supports Tsit5 only (`solver` must be None).
+
+    `tails` (a `LinearTails` from `linear_tails`; "lanes", 3 relative states, forward in
+    time): a trajectory that enters the ball of radius `tails.radius` around one of its
+    stable equilibria is finished there in closed form, y* + V exp(Lambda (t1 - t))
+    V^-1 (y - y*), within 1 % of the tolerance of the exact flow (the bound is
+    `linear_tails`'). Besides the time saved (a portrait's trajectories settle in 30-40
+    s of a 100 s horizon), this is *more* accurate than stepping on: near the turning
+    equilibria an eigenvalue of -9 1/s holds an explicit method at its stability limit,
+    where the step-size controller keeps the error near the tolerance (about 1e-6 at
+    rtol 1e-6) instead of letting the state settle (docs/portraits.md).
 
     `method="one_system"` integrates the batch as **one** diffrax system in a
     structure-of-arrays layout, with one step size set by the max norm over every
@@ -338,15 +462,21 @@ def simulate_final(
         raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
     if not (rtol > 0 and atol > 0):
         raise ParameterError("rtol, atol", "must be > 0", (rtol, atol))
+    if tails is not None:
+        if not isinstance(tails, LinearTails):
+            raise ParameterError("tails", "must be a LinearTails (remus_jax.linear_tails) or None", type(tails).__name__)
+        if method != "lanes" or y0.shape[1] != 3 or t1 < t0:
+            raise ParameterError("tails", 'apply to method="lanes", 3 relative states and forward time only')
     if method == "lanes":
         if solver is not None:
             raise ParameterError("solver", 'method="lanes" integrates with Tsit5 only; use method="vmap" for another solver')
         U0 = float(forward_speed(vehicle, thrust))
         b = 100.0 * U0 if bound is None else float(bound)
         dtype = jnp.result_type(float)
-        final, status = _lanes(
+        final, status, _, _ = _lanes(
             jnp.asarray(y0, dtype=dtype), reduced_coefficients(vehicle), jnp.asarray(thrust, dtype=dtype), current,
             jnp.asarray(b, dtype=dtype), float(t0), float(t1), rtol, atol, int(max_steps),
+            None if tails is None else tails.astuple(dtype),
         )
         return np.asarray(final), np.asarray(status)
     if method == "one_system":

@@ -159,6 +159,12 @@ def test_portrait_float32_gives_the_same_basins(capsys):
     a, b = json.loads(out), json.loads(out32)
     assert (a["dtype"], b["dtype"]) == ("float64", "float32")
     assert a["basin_fractions"] == b["basin_fractions"]
+    # Without the linear tails: the same basins, and no settling times.
+    rcn, outn, _ = run(capsys, *argv, "--no-linear-tail")
+    c = json.loads(outn)
+    assert rcn == 0 and (a["linear_tail"], c["linear_tail"]) == (True, False)
+    assert c["basin_fractions"] == a["basin_fractions"]
+    assert a["settling_s"]["port turn"]["max"] < 60 and c["settling_s"]["port turn"] is None
 
 
 def test_portrait_json_summary_and_figures(capsys, tmp_path):
