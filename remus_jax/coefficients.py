@@ -47,11 +47,14 @@ class Coefficients(eqx.Module):
     N: Any
 
 
+@eqx.filter_jit
 def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     """Eq. 12: the reduced coefficients of the horizontal-plane equations from a vehicle.
 
     Pure and differentiable in every field of `vehicle`; works on a batched vehicle
-    (leaves with a leading axis) elementwise.
+    (leaves with a leading axis) elementwise. Jitted (inside a traced function it is
+    inlined): called eagerly, its few dozen scalar operations would each be dispatched on
+    their own (about 4 ms against 0.1 ms).
     """
     h = vehicle.hull
     m11 = h.m + h.a11

@@ -39,7 +39,7 @@ from ._errors import ParameterError
 from .coefficients import reduced_coefficients
 from .dynamics import Current, CurrentPath
 from .sharding import device_map, gather, put
-from .simulate import STATUS_NAMES, _integrate, _max_norm, _soa_field
+from .simulate import STATUS_NAMES, _integrate, _max_norm, _soa_field, step_controller
 from .stability import forward_speed
 from .vehicle import Vehicle, check_single
 
@@ -379,6 +379,7 @@ def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
     """One group (G samples) as one system; `remus_jax.sharding.device_map` maps it over the groups."""
     coeffs, thrust, bound, ts, profile_idx = consts
     y0, cs, cd, cx, cy = b
+    current = _current(path, cs, cd, cx, cy, ts)
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(_soa_field),
         diffrax.Tsit5(),
@@ -386,11 +387,11 @@ def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
         t1=ts[-1],
         dt0=None,
         y0=tuple(y0[:, i] for i in range(6)),
-        args=(coeffs, thrust, _current(path, cs, cd, cx, cy, ts), bound),
+        args=(coeffs, thrust, current, bound),
         saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: (y[3], y[4], y[5])),
                                     diffrax.SubSaveAt(t1=True)]),
         # One step size for the group, set by the worst component of any of its samples.
-        stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=_max_norm),
+        stepsize_controller=step_controller(rtol, atol, current, norm=_max_norm),
         max_steps=max_steps,
         throw=False,
     )

@@ -17,7 +17,7 @@ import numpy as np
 
 from ._errors import ParameterError
 from .coefficients import reduced_coefficients
-from .dynamics import Current, eq11, full_rates_from_coefficients
+from .dynamics import Current, CurrentPath, eq11, full_rates_from_coefficients
 from .vehicle import Vehicle, _check, check_single
 
 __all__ = ["Trajectory", "simulate", "simulate_final", "LinearTails", "linear_tails", "METHODS", "STATUS_NAMES"]
@@ -49,10 +49,22 @@ def _field(t, y, args):
     return full_rates_from_coefficients(y, coeffs, thrust, current, t)
 
 
+def step_controller(rtol, atol, current=None, norm=None):
+    """diffrax's PID controller at `rtol`, `atol` (RMS norm unless `norm`); for a
+    `CurrentPath` it also steps exactly onto the path's nodes, where the linearly
+    interpolated current has kinks (stepped across, a kink costs accuracy: about 1e-5 m
+    in 60 s at rtol 1e-8 in tests/test_montecarlo.py, against 1e-7 stepping onto them)."""
+    pid = diffrax.PIDController(rtol=rtol, atol=atol, **({} if norm is None else {"norm": norm}))
+    if isinstance(current, CurrentPath):
+        nodes = current.t0 + current.dt * jnp.arange(current.cx.shape[-1], dtype=jnp.result_type(current.dt))
+        return diffrax.ClipStepSizeController(pid, step_ts=nodes)
+    return pid
+
+
 @eqx.filter_jit
 def _integrate(y0, coeffs, thrust, current, ts, rtol, atol, max_steps, solver, save_fn):
     term = diffrax.ODETerm(_field)
-    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    controller = step_controller(rtol, atol, current)
 
     def one(y):
         sol = diffrax.diffeqsolve(

@@ -60,7 +60,12 @@ def forward_speed(vehicle: Vehicle, thrust):
     `thrust` must be > 0 (and Xu|u| < 0, checked by the vehicle).
     """
     _check_positive("thrust", thrust)
-    return jnp.sqrt(-jnp.asarray(thrust, dtype=jnp.result_type(float)) / vehicle.Xuu)
+    return _forward_speed(vehicle, jnp.asarray(thrust, dtype=jnp.result_type(float)))
+
+
+@eqx.filter_jit
+def _forward_speed(vehicle, thrust):  # jitted: eagerly, the total Xu|u| is several dispatches
+    return jnp.sqrt(-thrust / vehicle.Xuu)
 
 
 def straight_equilibrium(vehicle: Vehicle, thrust):
@@ -314,10 +319,12 @@ def _collect(vehicle, thrust, nu, ok, residual, eigs, *, dedup_tol) -> list[Equi
     scale = float(np.asarray(thrust)) / float(vehicle.hull.m + vehicle.hull.a11)
     good = ok & (residual <= 1e-9 * max(scale, 1e-300))
     found: list[tuple[np.ndarray, float, np.ndarray]] = []
-    for state, res, ev in zip(nu[good], residual[good], eigs[good]):
-        if any(np.max(np.abs(state - f[0])) / U0 < dedup_tol for f in found):
-            continue
-        found.append((state, float(res), ev))
+    nu, residual, eigs = nu[good], residual[good], eigs[good]
+    left = np.ones(len(nu), dtype=bool)
+    while np.any(left):  # the first root left stands for every root within dedup_tol of it
+        i = int(np.argmax(left))
+        found.append((nu[i], float(residual[i]), eigs[i]))
+        left &= np.max(np.abs(nu - nu[i]), axis=1) / U0 >= dedup_tol
     result = []
     for state, res, ev in sorted(found, key=lambda f: (f[0][2], f[0][1], f[0][0])):
         ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))

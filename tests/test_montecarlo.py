@@ -173,7 +173,8 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
         dv, dr, dpsi = x["disturbance"][i]
         sol = scipy.integrate.solve_ivp(f, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi], rtol=1e-11, atol=1e-12,
                                         t_eval=[60.0], max_step=0.5)
-        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-5)
+        # The solver steps onto the nodes of the interpolated current (its kinks): 1e-7 m.
+        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-6)
 
 
 def test_no_variation_and_a_zero_sigma_variation_agree(cfd):
