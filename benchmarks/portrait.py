@@ -81,7 +81,12 @@ def main(argv=None):
         p = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
         wall = time.perf_counter() - t0
         peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        print(json.dumps({"n": args.memory, "peak_rss_mib": peak_mib, "wall_s": wall, "failed": p.failed}))
+        t0 = time.perf_counter()
+        rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
+        again = time.perf_counter() - t0
+        print(json.dumps({"n": args.memory, "devices": len(jax.devices()), "peak_rss_mib": peak_mib,
+                          "wall_s": wall, "wall_s_compiled": again, "trajectories_per_s_compiled": args.memory / again,
+                          "failed": p.failed}))
         return
 
     y0 = rj.sample_box(args.n, 1.5, seed=0)

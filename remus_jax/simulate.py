@@ -227,6 +227,12 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
     "one_system"); settled the index of the attractor whose tail finished the trajectory,
     -1 for none, and the time it was reached is returned as `t_settled` (n,) (t1 for none).
     """
+    # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
+    # odd count XLA's CPU code for the loop ran 2-3 times slower per lane (7,693 lanes:
+    # 21,000 trajectories/s against 67,000/s for 7,696; docs/performance.md).
+    n_in = y0.shape[0]
+    if n_in % 8:
+        y0 = jnp.concatenate([y0, jnp.repeat(y0[-1:], 8 - n_in % 8, axis=0)])
     n_state = y0.shape[1]
     dtype = y0.dtype
     direction = 1.0 if t1 >= t0 else -1.0  # t0, t1 are static (Python floats)
@@ -302,7 +308,7 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
         final = jnp.where((which >= 0)[:, None], _linear_tail(attractors, which, final, span - s), final)
     status = jnp.where(jnp.all(jnp.isfinite(final), axis=-1), status, 2)
     t_settled = jnp.where(which >= 0, t0 + direction * s, t1)
-    return final, status.astype(jnp.int32), which, t_settled
+    return final[:n_in], status.astype(jnp.int32)[:n_in], which[:n_in], t_settled[:n_in]
 
 
 class LinearTails(eqx.Module):
