@@ -294,10 +294,11 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
         exhausted = active & (steps >= max_steps) & (s < span)
         status = jnp.where(active & outside, 4, jnp.where(underflow, 3, jnp.where(exhausted, 1, status)))
         if attractors is not None:  # the first attractor whose ball the new state is in
-            centre, radius = attractors[0], attractors[1]
+            centre, rho_max, rho0, decay = attractors[:4]
             for k in range(centre.shape[0] - 1, -1, -1):
                 dist2 = sum((y[d] - centre[k, d]) ** 2 for d in range(n_state))
-                which = jnp.where(accept & (status == 0) & (dist2 <= radius[k] ** 2), k, which)
+                ball2 = jnp.minimum(rho_max[k] ** 2, rho0[k] ** 2 * jnp.exp(decay[k] * (span - s)))
+                which = jnp.where(accept & (status == 0) & (dist2 <= ball2), k, which)
         return s, h, y, k1, status, steps, which
 
     steps = jnp.zeros(y0.shape[0], jnp.int32)
@@ -315,32 +316,40 @@ class LinearTails(eqx.Module):
     """The stable equilibria of the relative dynamics as attractors for `simulate_final`'s
     linear tails (build with `linear_tails`). Leading axis: attractors.
 
-    `state` (K, 3) the equilibria; `radius` (K,) the ball (2-norm, m/s and rad/s)
-    inside which the linearisation finishes a trajectory; `eigenvalues` (K, 3) and
-    `eigenvectors` (K, 3, 3) and their inverse `inverse` (K, 3, 3) of the Jacobian there
-    (complex).
+    `state` (K, 3) the equilibria. A trajectory is finished by the linearisation once it
+    is within `radius(t1 - t) = min(radius, radius0 exp(decay (t1 - t) / 2))` (2-norm,
+    m/s and rad/s) of one of them, t1 - t being the time left. `eigenvalues` (K, 3),
+    `eigenvectors` (K, 3, 3) and their `inverse` (K, 3, 3): of the Jacobian there
+    (complex); `decay` (K,) = -max Re(eigenvalues).
     """
 
     state: Any
     radius: Any
+    radius0: Any
+    decay: Any
     eigenvalues: Any
     eigenvectors: Any
     inverse: Any
 
+    def ball(self, time_left):
+        """The radius (K,) for `time_left` (s) to go."""
+        return np.minimum(self.radius, self.radius0 * np.exp(0.5 * self.decay * np.asarray(time_left, dtype=float)))
+
     def astuple(self, dtype):
         cdtype = jnp.complex64 if jnp.dtype(dtype) == jnp.float32 else jnp.complex128
-        return (
-            jnp.asarray(self.state, dtype),
-            jnp.asarray(self.radius, dtype),
-            jnp.asarray(self.eigenvalues, cdtype),
-            jnp.asarray(self.eigenvectors, cdtype),
-            jnp.asarray(self.inverse, cdtype),
-        )
+        real = [jnp.asarray(x, dtype) for x in (self.state, self.radius, self.radius0, self.decay)]
+        return tuple(real) + tuple(jnp.asarray(x, cdtype) for x in (self.eigenvalues, self.eigenvectors, self.inverse))
 
 
 #: The linear tail's error budget, as a fraction of the smallest component of the error
 #: scale atol + rtol |y*| at the equilibrium.
 TAIL_FRACTION = 0.01
+
+#: How much the nonlinearity may slow the decay inside the ball (a fraction of sigma).
+_SLOWING = 0.1
+
+# The eight sign patterns: the Hessian of Eq. 11 is constant where u, v, r keep their signs.
+_SIGNS = np.array([[a, b, c] for a in (1.0, -1.0) for b in (1.0, -1.0) for c in (1.0, -1.0)])
 
 
 @jax.jit
@@ -353,20 +362,29 @@ def _derivatives(points, coeffs, thrust):
 def linear_tails(vehicle: Vehicle, thrust, equilibria, *, rtol: float, atol: float,
                  fraction: float = TAIL_FRACTION) -> LinearTails | None:
     """Attractors for linear tails: every stable equilibrium of `equilibria` (from
-    `remus_jax.find_equilibria`) with the radius of the ball inside which the rest of a
-    trajectory, to any horizon, is its linearisation's to within `fraction` of the
-    error scale `atol + rtol |y*|` (smallest component).
+    `remus_jax.find_equilibria`) with the ball inside which the rest of a trajectory is
+    its linearisation's to within `fraction` of the error scale `atol + rtol |y*|`
+    (smallest component) at the end of the horizon.
 
-    The bound. Write y = y* + delta, delta' = J delta + g(delta), with |g(delta)| <=
-    C |delta|^2 (C from the second derivatives of Eq. 11 near y*, taken at y* and at
-    y* +- 1e-6 U0 along each axis, so the kink of the |v| v terms is covered, then
-    doubled), and |exp(J t)| <= kappa exp(sigma t) (kappa the condition number of the
-    eigenvectors, sigma < 0 the largest real part of the eigenvalues). From a state with
-    |delta| <= rho, the variation-of-constants formula bounds the gap between the true and
-    the linearised trajectory by kappa^3 C rho^2 / |sigma| for every later time; the
-    radius is the rho that makes this `fraction` of the error scale, and no more than
-    0.01 |sigma| / (kappa C), where the nonlinearity changes the decay by under 1 %.
-    Equilibria that are not stable (a real part >= 0) or whose eigenvectors are
+    The bound. Write y = y* + delta, delta' = J delta + g(delta). Eq. 11 is quadratic
+    wherever u, v and r keep their signs, so there g(delta) is exactly the quadratic form
+    of its (constant) Hessians: |g(delta)| <= C |delta|^2 with C = sqrt(sum_i |H_i|^2) / 2,
+    H_i taken in each of the eight sign patterns around y* (which covers the kinks of the
+    |v| v and |r| r terms at an x0 attractor, where v = r = 0), as long as the ball does
+    not reach a plane where a non-zero component of y* changes sign. With |exp(J t)| <=
+    kappa exp(-a t) (kappa the condition number of the eigenvectors, a = -max Re lambda
+    > 0), a state with |delta| <= rho decays at a rate of at least (1 - 0.1) a when
+    kappa^2 C rho <= 0.1 a, and the variation-of-constants formula bounds the gap between
+    the true and the linearised trajectory, a time tau later, by
+    kappa^3 C rho^2 exp(-a tau) / ((1 - 0.2) a). So a trajectory with tau left to go
+    is finished inside
+
+        rho(tau) = min(rho_max, rho_0 exp(a tau / 2)),
+        rho_0 = sqrt(fraction * scale * a / (2 kappa^3 C)),
+        rho_max = min(0.1 a / (kappa^2 C), d / (2 kappa)),
+
+    d the distance from y* to the nearest such sign-change plane; the factor 2 in rho_0
+    covers the 1 / (1 - 0.2). Equilibria that are not stable or whose eigenvectors are
     degenerate are left out. Returns None when none is left.
     """
     from .stability import forward_speed
@@ -377,31 +395,34 @@ def linear_tails(vehicle: Vehicle, thrust, equilibria, *, rtol: float, atol: flo
     rows = []
     for e in equilibria:
         y = np.asarray(e.state, dtype=float)
-        probes = np.stack([y] + [y + sgn * 1e-6 * U0 * np.eye(3)[j] for j in range(3) for sgn in (1.0, -1.0)])
+        probes = np.concatenate([y[None], y + 1e-9 * U0 * _SIGNS])
         J, H = _derivatives(jnp.asarray(probes), coeffs, T)
-        J, H = np.asarray(J)[0], np.asarray(H)  # H: (probe, i, j, k)
+        J, H = np.asarray(J)[0], np.asarray(H)[1:]  # H: (pattern, i, j, k)
         lam, V = np.linalg.eig(J)
-        sigma = float(np.max(lam.real))
-        if not sigma < 0:
+        a = -float(np.max(lam.real))
+        if not a > 0:
             continue
         V = V / np.linalg.norm(V, axis=0)
         kappa = float(np.linalg.cond(V))
         if not (np.isfinite(kappa) and kappa < 1e8):
             continue
-        C = 2.0 * 0.5 * np.sqrt(np.sum(np.max(np.linalg.norm(H, ord=2, axis=(2, 3)), axis=0) ** 2))
+        C = 0.5 * np.sqrt(np.sum(np.max(np.linalg.norm(H, ord=2, axis=(2, 3)), axis=0) ** 2))
         if not (np.isfinite(C) and C > 0):
             continue
-        eps = fraction * float(np.min(atol + rtol * np.abs(y)))
-        rho = min(np.sqrt(eps * abs(sigma) / (kappa**3 * C)), 0.01 * abs(sigma) / (kappa * C))
-        rows.append((y, rho, lam, V, np.linalg.inv(V)))
+        nonzero = np.abs(y)[np.abs(y) > 1e-12 * U0]
+        d = float(np.min(nonzero)) if nonzero.size else np.inf
+        scale = float(np.min(atol + rtol * np.abs(y)))
+        rho0 = np.sqrt(fraction * scale * a / (2.0 * kappa**3 * C))
+        rho_max = min(_SLOWING * a / (kappa**2 * C), d / (2.0 * kappa))
+        rows.append((y, rho_max, min(rho0, rho_max), a, lam, V, np.linalg.inv(V)))
     if not rows:
         return None
-    return LinearTails(*(np.stack([r[i] for r in rows]) for i in range(5)))
+    return LinearTails(*(np.stack([r[i] for r in rows]) for i in range(7)))
 
 
 def _linear_tail(attractors, which, y, tau):
     """y* + V exp(Lambda tau) V^-1 (y - y*), per lane, for the attractor `which`."""
-    centre, _, lam, vec, vinv = attractors
+    centre, _, _, _, lam, vec, vinv = attractors
     k = jnp.maximum(which, 0)
     delta = (y - centre[k]).astype(vec.dtype)
     modal = jnp.einsum("nij,nj->ni", vinv[k], delta) * jnp.exp(lam[k] * tau[:, None].astype(lam.dtype))

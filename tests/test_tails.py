@@ -50,17 +50,20 @@ def test_the_linear_tail_is_within_its_bound_of_the_true_flow(cfd, arm_scale):
     if arm_scale > 2:
         assert any(np.allclose(s, [1.5, 0.0, 0.0]) for s in tails.state)
     rng = np.random.default_rng(3)
-    for ystar, rho in zip(tails.state, tails.radius):
+    for k, ystar in enumerate(tails.state):
         f = lambda y: eq10_rates(y, p, T)  # noqa: E731
         assert np.max(np.abs(f(ystar))) < 1e-12
         J = fd_jacobian(f, ystar)
         budget = TAIL_FRACTION * np.min(ATOL + RTOL * np.abs(ystar))
-        for _ in range(4):
-            d = rng.normal(size=3)
-            delta = rho * d / np.linalg.norm(d)
-            for t in (2.0, 10.0, 40.0):
-                linear = ystar + scipy.linalg.expm(J * t) @ delta
-                assert np.max(np.abs(flow(p, ystar + delta, t) - linear)) <= budget
+        # The ball grows with the time left, up to its largest radius.
+        assert tails.ball(0.0)[k] == tails.radius0[k] < tails.ball(10.0)[k] < tails.ball(200.0)[k] == tails.radius[k]
+        for tau in (0.5, 5.0, 20.0, 60.0):
+            rho = tails.ball(tau)[k]
+            for _ in range(3):
+                d = rng.normal(size=3)
+                delta = rho * d / np.linalg.norm(d)
+                linear = ystar + scipy.linalg.expm(J * tau) @ delta
+                assert np.max(np.abs(flow(p, ystar + delta, tau) - linear)) <= budget
 
 
 @pytest.fixture(scope="module")
