@@ -12,8 +12,9 @@ method="one_system", the chunk as one diffrax system with max-norm step control,
 with dtype="float32"); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
 plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
 diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
-(rtol, atol = rtol / 100) everywhere. Every method's error is measured against a tight
-reference (scipy DOP853, rtol 1e-13) on the scipy subset. Prints one JSON line.
+(rtol, atol = rtol / 100) everywhere. Every method's error is measured against tight
+references: scipy DOP853 (rtol 1e-13) on the scipy subset, and diffrax Dopri8 (rtol 1e-12)
+on every state. Prints one JSON line.
 """
 
 from __future__ import annotations
@@ -132,6 +133,21 @@ def main(argv=None):
     yc, wall_c = timed(naive, jnp.asarray(y0))
     log(f"plain vmap: {args.n / wall_c:.0f} trajectories/s")
 
+    # A tight reference for every state (Dopri8, rtol 1e-12, atol 1e-14, vmapped): the
+    # error of each method over the whole batch, not only the scipy subset.
+    @jax.jit
+    def tight(y0):
+        return jax.vmap(lambda y: diffrax.diffeqsolve(
+            term, diffrax.Dopri8(), 0.0, args.t1, None, y,
+            stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-14), max_steps=100_000,
+        ).ys[-1])(y0)
+
+    yt = np.asarray(tight(jnp.asarray(y0)))
+    err_all = {name: float(np.max(np.abs(np.asarray(f) - yt))) for name, f in [
+        ("remus_jax", pa.final), ("remus_jax_no_tail", pnt.final), ("remus_jax_float32", p32.final),
+        ("jax_vmap_naive", yc)]}
+    log("max |final - tight reference| over all states: " + ", ".join(f"{k} {e:.1e}" for k, e in err_all.items()))
+
     # (d) one system, structure of arrays, max-norm step control
     c = rj.reduced_coefficients(v)
 
@@ -189,6 +205,7 @@ def main(argv=None):
         "max_abs_diff_float32_vs_float64": float(np.max(np.abs(pa.final - p32.final))),
         "float32_same_fates": bool(np.array_equal(pa.fate, p32.fate)),
         "max_abs_err_vs_reference": err, "reference": f"scipy DOP853 rtol 1e-13 on the first {n_s} states",
+        "max_abs_err_vs_tight": err_all, "tight": "diffrax Dopri8 rtol 1e-12, atol 1e-14, every state",
         "settling_s": pa.settling,
         "basin_fractions": pa.basin_fractions,
     }
