@@ -178,7 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "
                    "accurate: docs/portraits.md)")
     o = pp.add_argument_group("output")
-    o.add_argument("--out", metavar="DIR", help="write portrait.png, portrait_3d.png (and current.png) here")
+    o.add_argument("--out", metavar="DIR",
+                   help="write portrait.png, portrait_3d.png, settling.png (and current.png) here")
     o.add_argument("--json", action="store_true", help="print one JSON summary object")
     pp.set_defaults(func=_cmd_portrait)
 
@@ -522,6 +523,8 @@ def _cmd_portrait(args) -> int:
             manifold = None  # x0 is not a saddle with a 2-D stable manifold
         figures += plotting.save(plotting.plot_portrait(result, trajectories=trajs, manifold=manifold), out_dir / "portrait")
         figures += plotting.save(plotting.plot_portrait_3d(result, trajectories=trajs, manifold=manifold), out_dir / "portrait_3d")
+        if result.t_settled is not None and np.any(np.isfinite(result.t_settled)):
+            figures += plotting.save(plotting.plot_settling(result), out_dir / "settling")
         if current is not None:
             _progress("trajectories in the current")
             m = min(6, args.n)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_current",
+__all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_settling", "plot_current",
            "plot_track_fans", "plot_montecarlo_histograms", "plot_deviation_profile", "save"]
 
 
@@ -168,6 +168,44 @@ def plot_portrait_3d(portrait, *, trajectories=None, manifold=None, title=None):
     ax.set_ylabel("v (m/s)")
     ax.set_zlabel("r (rad/s)")
     ax.set_title(title or "Trajectories, equilibria and the stable manifold Ws of x0")
+    return fig
+
+
+def plot_settling(portrait, *, title=None):
+    """When each trajectory settled (`PhasePortrait.t_settled`, from the linear tails):
+    the initial states in the (u, v) and (v, r) projections coloured by settling time,
+    and the distribution of settling times per basin. States that did not settle are
+    grey crosses."""
+    plt = _plt()
+    t = portrait.t_settled
+    if t is None or not np.any(np.isfinite(t)):
+        raise ValueError("the portrait has no settling times: phase_portrait(..., linear_tail=True)")
+    done = np.isfinite(t)
+    x = portrait.initial
+    fig, axes = plt.subplots(1, 3, figsize=(13.5, 4.2), constrained_layout=True)
+    names = ("u (m/s)", "v (m/s)", "r (rad/s)")
+    for ax, (i, j) in zip(axes[:2], ((0, 1), (1, 2))):
+        sc = ax.scatter(x[done, i], x[done, j], s=4, c=t[done], cmap="viridis", lw=0)
+        if np.any(~done):
+            ax.plot(x[~done, i], x[~done, j], "x", color="0.5", ms=4)
+        for e in portrait.equilibria:
+            ax.plot(e.state[i], e.state[j], "o", ms=8, mec="k", mfc="k" if e.stable else "w")
+        ax.set_xlabel(names[i])
+        ax.set_ylabel(names[j])
+        ax.grid(alpha=0.3)
+    fig.colorbar(sc, ax=axes[1], label="settling time (s)")
+    cols = _fate_colours(portrait)
+    bins = np.linspace(0.0, float(np.max(t[done])) * 1.02, 40)
+    for k, label in enumerate(portrait.labels):
+        sel = done & (portrait.fate == k)
+        if np.any(sel):
+            axes[2].hist(t[sel], bins=bins, histtype="step", lw=1.5, color=cols[k], label=label)
+    axes[2].set_xlabel("settling time (s)")
+    axes[2].set_ylabel("initial states")
+    axes[2].legend(fontsize=8)
+    axes[2].grid(alpha=0.3)
+    med = float(np.median(t[done]))
+    fig.suptitle(title or f"Time to settle into the linear neighbourhood of a stable equilibrium (median {med:.1f} s)")
     return fig
 
 

@@ -178,7 +178,7 @@ def test_portrait_json_summary_and_figures(capsys, tmp_path):
     assert d["basin_fractions"]["port turn"] + d["basin_fractions"]["starboard turn"] == pytest.approx(1.0)
     period = [e["turning_circle"]["period"] for e in d["equilibria"] if e["turning_circle"]][0]
     assert d["current"]["drift_per_turn"] == pytest.approx([0.5 * period] * 2)
-    for name in ("portrait.png", "portrait_3d.png", "current.png"):
+    for name in ("portrait.png", "portrait_3d.png", "settling.png", "current.png"):
         assert (tmp_path / name).stat().st_size > 10_000
     assert "integrated 64/64" in err
 

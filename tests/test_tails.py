@@ -123,3 +123,14 @@ def test_tails_are_refused_where_they_do_not_apply(cfd, cfd_tails):
 def test_no_stable_equilibrium_means_no_tails(cfd):
     x0 = [e for e in rj.find_equilibria(cfd, T) if e.kind == "saddle"]
     assert rj.linear_tails(cfd, T, x0, rtol=RTOL, atol=ATOL) is None
+
+
+def test_settling_figure_needs_settling_times(cfd, states):
+    from remus_jax import plotting
+
+    p = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32)
+    fig = plotting.plot_settling(p)
+    assert len(fig.axes) == 4  # two projections, the colour bar, the histogram
+    q = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32, linear_tail=False)
+    with pytest.raises(ValueError, match="settling"):
+        plotting.plot_settling(q)
