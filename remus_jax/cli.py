@@ -171,8 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--devices", type=int, default=None, metavar="N",
                    help="on a CPU, the number of CPU devices to split the chunks across. Default: one per core.")
     g.add_argument("--float32", action="store_true",
-                   help="integrate the portrait in single precision (about 1.5 times faster; final states within "
-                   "about 2e-6 of float64's, rtol 1e-6): enough to classify fates. Default float64.")
+                   help="integrate the portrait in single precision at rtol 1e-6 (1.5 times faster without the "
+                   "linear tails, about as fast with them; final states within 2e-6 of float64's): enough to "
+                   "classify fates. Default float64.")
     g.add_argument("--no-linear-tail", dest="linear_tail", action="store_false",
                    help="step every trajectory to T1 instead of finishing it in closed form once it is inside the "
                    "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "

@@ -169,7 +169,8 @@ def phase_portrait(
     one chunk per device.
 
     `dtype="float32"` (with "lanes" only) integrates in single precision: about 1.5 times
-    faster here, with final states within about 2e-6 of float64's at rtol 1e-6 (and no
+    faster here without the linear tails, about as fast with them; final states within
+    about 2e-6 of float64's at rtol 1e-6 without the tails, 1.2e-8 with them (and no
     tolerance below about 1e-6 is meaningful in float32); enough to classify fates, not
     for results that need float64. The returned arrays are float64 either way.
 

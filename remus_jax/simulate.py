@@ -461,8 +461,8 @@ def simulate_final(
 
     `method="lanes"` (default) advances every trajectory with its own adaptive Tsit5
     step (diffrax's tableau and step-size rule), all of them together in a
-    structure-of-arrays layout, and gives each its own status; about 3 times the speed of
-    "one_system" and 14 times a vmapped diffrax solve here (docs/performance.md). It
+    structure-of-arrays layout, and gives each its own status; about 2.5 times the speed of
+    "one_system" and 15-20 times a vmapped diffrax solve here (docs/performance.md). It
     supports Tsit5 only (`solver` must be None).
 
     `tails` (a `LinearTails` from `linear_tails`; "lanes", 3 relative states, forward in
