@@ -54,7 +54,7 @@ def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     Pure and differentiable in every field of `vehicle`; works on a batched vehicle
     (leaves with a leading axis) elementwise. Jitted (inside a traced function it is
     inlined): called eagerly, its few dozen scalar operations would each be dispatched on
-    their own (about 4 ms against 0.1 ms).
+    their own (2.3 ms against 0.18 ms a call here).
     """
     h = vehicle.hull
     m11 = h.m + h.a11

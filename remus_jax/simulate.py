@@ -222,10 +222,10 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
     stops there, and the rest of its way to `t1` is the linearisation's, in closed form
     (exact to far below the tolerance inside that radius).
 
-    Returns (final (n, n_state), status (n,), settled (n,)): status 0 success, 1 max
-    steps, 2 non-finite, 3 step size underflow, 4 left the velocity bound (frozen, as with
-    "one_system"); settled the index of the attractor whose tail finished the trajectory,
-    -1 for none, and the time it was reached is returned as `t_settled` (n,) (t1 for none).
+    Returns (final (n, n_state), status (n,), which (n,), t_settled (n,)): status 0
+    success, 1 max steps, 2 non-finite, 3 step size underflow, 4 left the velocity bound
+    (frozen, as with "one_system"); which the index of the attractor whose tail finished
+    the trajectory, -1 for none; t_settled the time that happened (t1 for none).
     """
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
     # odd count XLA's CPU code for the loop ran 2-3 times slower per lane (7,693 lanes:
@@ -297,8 +297,8 @@ def _lanes_solve(y0, coeffs, thrust, current, bound, t0, t1, rtol, atol, max_ste
             centre, rho_max, rho0, decay = attractors[:4]
             for k in range(centre.shape[0] - 1, -1, -1):
                 dist2 = sum((y[d] - centre[k, d]) ** 2 for d in range(n_state))
-                ball2 = jnp.minimum(rho_max[k] ** 2, rho0[k] ** 2 * jnp.exp(decay[k] * (span - s)))
-                which = jnp.where(accept & (status == 0) & (dist2 <= ball2), k, which)
+                ball = _ball(rho_max[k], rho0[k], decay[k], span - s)
+                which = jnp.where(accept & (status == 0) & (dist2 <= ball**2), k, which)
         return s, h, y, k1, status, steps, which
 
     steps = jnp.zeros(y0.shape[0], jnp.int32)
@@ -333,12 +333,18 @@ class LinearTails(eqx.Module):
 
     def ball(self, time_left):
         """The radius (K,) for `time_left` (s) to go."""
-        return np.minimum(self.radius, self.radius0 * np.exp(0.5 * self.decay * np.asarray(time_left, dtype=float)))
+        return np.asarray(_ball(jnp.asarray(self.radius), jnp.asarray(self.radius0), jnp.asarray(self.decay),
+                                jnp.asarray(time_left, dtype=jnp.result_type(float))))
 
     def astuple(self, dtype):
         cdtype = jnp.complex64 if jnp.dtype(dtype) == jnp.float32 else jnp.complex128
         real = [jnp.asarray(x, dtype) for x in (self.state, self.radius, self.radius0, self.decay)]
         return tuple(real) + tuple(jnp.asarray(x, cdtype) for x in (self.eigenvalues, self.eigenvectors, self.inverse))
+
+
+def _ball(rho_max, rho0, decay, time_left):
+    """The tail's radius with `time_left` to go: min(rho_max, rho0 exp(decay time_left / 2))."""
+    return jnp.minimum(rho_max, rho0 * jnp.exp(0.5 * decay * time_left))
 
 
 #: The linear tail's error budget, as a fraction of the smallest component of the error
@@ -387,8 +393,17 @@ def linear_tails(vehicle: Vehicle, thrust, equilibria, *, rtol: float, atol: flo
     covers the 1 / (1 - 0.2). Equilibria that are not stable or whose eigenvectors are
     degenerate are left out. Returns None when none is left.
     """
-    from .stability import forward_speed
+    from .stability import Equilibrium, forward_speed
 
+    check_single(vehicle, "linear_tails")
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if not (np.isfinite(value) and value > 0):
+            raise ParameterError(name, "must be > 0", value)
+    if not (np.isfinite(fraction) and 0 < fraction <= 1):
+        raise ParameterError("fraction", "must be in (0, 1]", fraction)
+    equilibria = tuple(equilibria)
+    if not all(isinstance(e, Equilibrium) for e in equilibria):
+        raise ParameterError("equilibria", "must be Equilibrium objects (remus_jax.find_equilibria)")
     coeffs = reduced_coefficients(vehicle)
     T = jnp.asarray(thrust, dtype=jnp.result_type(float))
     U0 = float(forward_speed(vehicle, thrust))
@@ -466,11 +481,11 @@ def simulate_final(
     supports Tsit5 only (`solver` must be None).
 
     `tails` (a `LinearTails` from `linear_tails`; "lanes", 3 relative states, forward in
-    time): a trajectory that enters the ball of radius `tails.radius` around one of its
+    time): a trajectory that enters the ball `tails.ball(t1 - t)` around one of its
     stable equilibria is finished there in closed form, y* + V exp(Lambda (t1 - t))
     V^-1 (y - y*), within 1 % of the tolerance of the exact flow (the bound is
-    `linear_tails`'). Besides the time saved (a portrait's trajectories settle in 30-40
-    s of a 100 s horizon), this is *more* accurate than stepping on: near the turning
+    `linear_tails`'). Besides the time saved (a portrait's trajectories settle after a
+    median 18 s of a 100 s horizon), this is *more* accurate than stepping on: near the turning
     equilibria an eigenvalue of -9 1/s holds an explicit method at its stability limit,
     where the step-size controller keeps the error near the tolerance (about 1e-6 at
     rtol 1e-6) instead of letting the state settle (docs/portraits.md).

@@ -134,3 +134,20 @@ def test_settling_figure_needs_settling_times(cfd, states):
     q = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32, linear_tail=False)
     with pytest.raises(ValueError, match="settling"):
         plotting.plot_settling(q)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(rtol=0.0, atol=ATOL), "rtol"), (dict(rtol=RTOL, atol=-1.0), "atol"),
+    (dict(rtol=RTOL, atol=ATOL, fraction=0.0), "fraction"), (dict(rtol=RTOL, atol=np.nan), "atol"),
+])
+def test_linear_tails_refuse_bad_tolerances(cfd, kwargs, field):
+    with pytest.raises(rj.ParameterError) as e:
+        rj.linear_tails(cfd, T, rj.find_equilibria(cfd, T), **kwargs)
+    assert e.value.field == field
+
+
+def test_linear_tails_refuse_what_is_not_an_equilibrium(cfd):
+    with pytest.raises(rj.ParameterError, match="equilibria"):
+        rj.linear_tails(cfd, T, [np.array([1.0, 0.2, -0.3])], rtol=RTOL, atol=ATOL)
+    with pytest.raises(rj.ParameterError, match="thrust"):
+        rj.linear_tails(cfd, -1.0, [], rtol=RTOL, atol=ATOL)
