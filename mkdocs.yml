@@ -17,7 +17,17 @@ nav:
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md
-  - API reference: api.md
+  - API reference:
+      - Vehicles and vehicle files: api/vehicles.md
+      - The compiled model and the vector fields: api/model.md
+      - Currents: api/currents.md
+      - Stability and equilibria: api/stability.md
+      - Integration: api/integration.md
+      - Phase portraits: api/portraits.md
+      - Rudder design: api/design.md
+      - Monte Carlo of currents: api/montecarlo.md
+      - Errors and settings: api/errors.md
+      - Figures and reproduction: api/figures.md
 plugins:
   - search
   - mkdocstrings:

@@ -216,7 +216,7 @@ def plot_current(ts, ys, current, equilibria=(), *, title=None):
     equilibrium becomes a circle of radius Uc in (u, v) (dashed) and the path a turning
     circle drifting with the current.
     """
-    from .dynamics import ground_velocity
+    from . import ground_velocity
 
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5.2), constrained_layout=True)

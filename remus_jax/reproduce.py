@@ -18,13 +18,22 @@ from typing import Callable
 
 import numpy as np
 
-from . import design, plotting
-from ._errors import ParameterError
-from .dynamics import Current
-from .portrait import phase_portrait, sample_box, stable_manifold
-from .simulate import simulate
-from .stability import find_equilibria, stability_criteria, thrust_for_speed
-from .vehicle import DEFAULT_SPEED, preset, stack_vehicles
+from . import (
+    DEFAULT_SPEED,
+    Current,
+    ParameterError,
+    find_equilibria,
+    phase_portrait,
+    plotting,
+    preset,
+    sample_box,
+    simulate,
+    stability_criteria,
+    stable_manifold,
+    stack_vehicles,
+    thrust_for_speed,
+)
+from . import critical_scale, optimise_rudder, robust_rudder, rudder_sweep, stability_map
 
 __all__ = ["RESULTS", "run_all", "write_report"]
 
@@ -101,7 +110,7 @@ def fig12_eq17_eq18(out: Path) -> dict:
     drift = float(np.hypot(*(ys[-1, 3:5] - ys[0, 3:5])))
     water = ys[:-1, 3:5] - _CURRENT_SPEED * (ts[:-1, None] - ts[0]) * np.array([1.0, 0.0])
     radius = float(np.mean(np.hypot(*(water - water.mean(axis=0)).T)))
-    from .dynamics import ground_velocity
+    from . import ground_velocity
 
     g = np.asarray(ground_velocity(ys[:, :3], ys[:, 5], cur))
     cycle = float(np.mean(np.hypot(g[:, 0] - eq.u, g[:, 1] - eq.v)))
@@ -135,7 +144,7 @@ def fig14(out: Path, points: int = 300) -> dict:
     T = thrust_for_speed(v, DEFAULT_SPEED)
     res, figs = {}, []
     for which in ("arm", "area"):
-        s = design.rudder_sweep(v, T, np.linspace(0.5, 3.0, points), which)
+        s = rudder_sweep(v, T, np.linspace(0.5, 3.0, points), which)
         res[which] = s.critical
         figs += plotting.save(plotting.plot_bifurcation(s), out / f"fig14_{which}", formats=_FORMATS)
     return {"critical_arm_scale": res["arm"], "critical_area_scale": res["area"], "figures": figs, "statements": [
@@ -151,22 +160,22 @@ def fig14(out: Path, points: int = 300) -> dict:
 def minimal_change(out: Path) -> dict:
     """Beyond the paper: the smallest combined change of area and arm, at two margins."""
     v = preset("cfd")
-    designs = {str(m): design.optimise_rudder(v, m).to_dict() for m in (0.0, 0.05)}
+    designs = {str(m): optimise_rudder(v, m).to_dict() for m in (0.0, 0.05)}
     a = np.linspace(0.25, 4.0, 121)
-    grid = design.stability_map(v, a, a)
-    best = design.optimise_rudder(v, 0.05)
+    grid = stability_map(v, a, a)
+    best = optimise_rudder(v, 0.05)
     figs = plotting.save(plotting.plot_stability_map(a, a, grid, margin=0.05, result=best), out / "stability_map", formats=_FORMATS)
     d0 = designs["0.0"]
     return {"designs": designs, "figures": figs, "statements": [_statement(
         "(beyond the paper) the paper sweeps one factor at a time",
         f"changing both: area x{d0['area_scale']:.4f} and arm x{d0['arm_scale']:.4f} reach the boundary "
-        f"(objective {d0['objective']:.4f}, vs {(design.critical_scale(v, 'arm') - 1) ** 2:.4f} for the arm alone)",
+        f"(objective {d0['objective']:.4f}, vs {(critical_scale(v, 'arm') - 1) ** 2:.4f} for the arm alone)",
         "new result")]}
 
 
 def robust_design(out: Path) -> dict:
     """Beyond the paper: one rudder change stable for both coefficient sets."""
-    r = design.robust_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05).to_dict()
+    r = robust_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05).to_dict()
     return {"design": r, "statements": [_statement(
         "(beyond the paper) one design for both the CFD and the Prestero coefficients",
         f"area x{r['area_scale']:.4f}, arm x{r['arm_scale']:.4f}, worst margin {r['margin_achieved']:.4f}",
@@ -175,12 +184,11 @@ def robust_design(out: Path) -> dict:
 
 def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
     """Beyond the paper: Monte Carlo of currents, the nominal rudder against straight-line-stable ones."""
-    from .montecarlo import run_montecarlo
-    from .vehicle import scale_rudder
+    from . import run_montecarlo, scale_rudder
 
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
-    best = design.optimise_rudder(v, 0.05)
+    best = optimise_rudder(v, 0.05)
     opt = f"area x{best.area_scale:.3f}, arm x{best.arm_scale:.3f}"
     vehicles = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
                 opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}

@@ -18,8 +18,10 @@ def test_mkdocs_build_strict(tmp_path):
         capture_output=True, text=True, cwd=ROOT, env=env,
     )
     assert p.returncode == 0, p.stdout + p.stderr
-    api = (tmp_path / "site" / "api" / "index.html").read_text()
-    assert "reduced_coefficients" in api and "optimise_rudder" in api
+    # One API page per concept, each rendering its docstrings.
+    model = (tmp_path / "site" / "api" / "model" / "index.html").read_text()
+    design = (tmp_path / "site" / "api" / "design" / "index.html").read_text()
+    assert "reduced_coefficients" in model and "optimise_rudder" in design
 
 
 def test_the_tutorial_runs_as_written(tmp_path, monkeypatch, capsys):

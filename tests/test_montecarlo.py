@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import remus_jax as rj
-from remus_jax import montecarlo as mc
+mc = rj  # the Monte Carlo API is flat in remus_jax
 
 T = 3.91 * 1.5**2
 
@@ -105,7 +105,7 @@ def test_von_mises_samples_match_scipy():
 
 # ---- slowly varying current, storage, resume, devices ---------------------------------
 
-from remus_jax.store import MonteCarloStore  # noqa: E402
+from remus_jax._montecarlo._store import MonteCarloStore  # noqa: E402
 
 import reference  # noqa: E402
 
@@ -273,7 +273,7 @@ jax.config.update("jax_num_cpu_devices", 2)
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import remus_jax as rj
-from remus_jax import montecarlo as mc
+mc = rj  # the Monte Carlo API is flat in remus_jax
 v = rj.preset("cfd")
 assert len(jax.devices()) == 2
 kw = dict(horizon=30.0, n_times=31, seed=11, group=4, chunk=8)

@@ -8,7 +8,7 @@ import pytest
 import scipy.integrate
 
 import remus_jax as rj
-from remus_jax import portrait as pp
+pp = rj  # the portrait API is flat in remus_jax
 from reference import eq10_rates, full_rates as ref_full_rates, totals
 
 T = 3.91 * 1.5**2
@@ -58,7 +58,7 @@ def test_stable_manifold_separates_the_basins(cfd):
 
 def test_portrait_counts_failed_trajectories_instead_of_aborting(cfd):
     # A far-out state needs more steps than allowed: it fails alone and is counted.
-    q = pp.phase_portrait(cfd, T, np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]]), t1=50.0, max_steps=60)
+    q = pp.phase_portrait(cfd, T, np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]]), t1=50.0, method=rj.Lanes(max_steps=60))
     assert list(q.fate[:1]) == [q.labels.index("x0")] and q.fate[1] == -2
     assert q.failed == 1 and q.basin_fractions["failed"] == 0.5
     assert q.summary()["failed"] == 1
@@ -158,12 +158,12 @@ def test_chunks_split_across_two_cpu_devices_give_the_same_portrait():
 def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
     y0 = rj.sample_box(400, 1.5, seed=6)
     T = 3.91 * 1.5**2
-    a = rj.phase_portrait(cfd, T, y0, t1=60.0, rtol=1e-6, atol=1e-8)
-    b = rj.phase_portrait(cfd, T, y0, t1=60.0, rtol=1e-6, atol=1e-8, dtype="float32")
+    a = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8))
+    b = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32")
     assert b.final.dtype == np.float64
     np.testing.assert_array_equal(a.fate, b.fate)
     assert np.max(np.abs(a.final - b.final)) < 1e-5  # docs: about 2e-6
-    for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method="vmap"), "dtype"),
+    for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method=rj.Vmap()), "dtype"),
                           (dict(dtype="float32"), "rtol")]:
         with pytest.raises(rj.ParameterError) as e:
             rj.phase_portrait(cfd, T, y0[:4], **kwargs)

@@ -91,18 +91,25 @@ def test_bad_simulation_input_is_refused_before_tracing(cfd, kwargs, field):
         rj.simulate(**args)
 
 
-def test_solver_is_selectable(cfd):
-    a = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0])
-    b = rj.simulate(cfd, 8.8, [1.4, 0.1, 0.0], [0.0, 5.0], solver=diffrax.Dopri8(), rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(np.asarray(a.ys), np.asarray(b.ys), atol=1e-7)
+def test_the_chosen_solver_is_the_one_that_integrates(cfd):
+    # At a loose tolerance Tsit5 and Dopri8 end measurably apart, and the package's Dopri8
+    # run is exactly diffrax's own Dopri8 solve of the same equations.
+    y0, ts = np.array([1.4, 0.1, 0.05]), np.array([0.0, 5.0])
+    a = np.asarray(rj.simulate(cfd, 8.8, y0, ts, rtol=1e-4, atol=1e-6).ys[-1])
+    b = np.asarray(rj.simulate(cfd, 8.8, y0, ts, solver=diffrax.Dopri8(), rtol=1e-4, atol=1e-6).ys[-1])
+    model = rj.compile_model(cfd, 8.8)
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, _: rj.rates(model, y)), diffrax.Dopri8(), 0.0, 5.0, None,
+                              jnp.asarray(y0), stepsize_controller=diffrax.PIDController(rtol=1e-4, atol=1e-6))
+    np.testing.assert_allclose(b, np.asarray(sol.ys[-1]), rtol=1e-14, atol=1e-14)
+    assert np.max(np.abs(a - b)) > 1e-7
 
 
-@pytest.mark.parametrize("method", ["lanes", "one_system"])
+@pytest.mark.parametrize("method", [rj.Lanes(), rj.OneSystem()])
 def test_batched_final_states_match_vmap_and_scipy(cfd, method):
     rng = np.random.default_rng(5)
     y0 = rng.uniform([0.3, -0.7, -0.7], [2.2, 0.7, 0.7], size=(40, 3))
     one, s1 = rj.simulate_final(cfd, 8.8, y0, 30.0, method=method)
-    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 30.0, method="vmap")
+    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 30.0, method=rj.Vmap())
     assert np.all(s1 == 0) and np.all(s2 == 0)
     np.testing.assert_allclose(one, vm, atol=1e-7)
     p = totals("cfd")
@@ -113,7 +120,7 @@ def test_batched_final_states_match_vmap_and_scipy(cfd, method):
         np.testing.assert_allclose(one[i], ref.y[:, -1], atol=1e-7)
 
 
-@pytest.mark.parametrize("method", ["lanes", "one_system"])
+@pytest.mark.parametrize("method", [rj.Lanes(), rj.OneSystem()])
 def test_a_trajectory_that_blows_up_is_stopped_without_stopping_the_others(cfd, method):
     # Backwards in time the surge drag blows up u in finite time (about 3.6 s from u = 2.2).
     y0 = np.array([[1.5, 0.0, 0.0], [2.2, 0.0, 0.0], [1.5, 0.0, 0.0]])
@@ -123,12 +130,12 @@ def test_a_trajectory_that_blows_up_is_stopped_without_stopping_the_others(cfd, 
     np.testing.assert_allclose(final[[0, 2]], [[1.5, 0, 0]] * 2, atol=1e-12)
 
 
-@pytest.mark.parametrize("method", ["lanes", "one_system"])
+@pytest.mark.parametrize("method", [rj.Lanes(max_steps=60), rj.OneSystem(max_steps=60)])
 def test_too_many_steps_is_reported_per_trajectory(cfd, method):
-    # "one_system" fails as a whole and falls back to the vmapped solver; "lanes" counts
-    # each trajectory's own steps.
+    # OneSystem fails as a whole and falls back to the vmapped solver; Lanes counts each
+    # trajectory's own steps.
     y0 = np.array([[1.5, 0.0, 0.0], [50.0, 40.0, 30.0]])
-    final, status = rj.simulate_final(cfd, 8.8, y0, 50.0, max_steps=60, method=method)
+    final, status = rj.simulate_final(cfd, 8.8, y0, 50.0, method=method)
     assert status[0] == 0 and status[1] == 1
     assert np.all(np.isfinite(final[0]))
 
@@ -140,14 +147,14 @@ def test_lanes_with_a_current_match_vmap_and_do_not_depend_on_the_batch(cfd):
     y0[:, 5] = rng.uniform(-1, 1, 12)
     cur = rj.Current.from_degrees(0.4, 70.0)
     lanes, s1 = rj.simulate_final(cfd, 8.8, y0, 40.0, current=cur)
-    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 40.0, current=cur, method="vmap")
+    vm, s2 = rj.simulate_final(cfd, 8.8, y0, 40.0, current=cur, method=rj.Vmap())
     assert np.all(s1 == 0) and np.all(s2 == 0)
     np.testing.assert_allclose(lanes, vm, atol=1e-6)
     # Each trajectory has its own steps: alone it ends where it ends in the batch.
     alone, _ = rj.simulate_final(cfd, 8.8, y0[3:4], 40.0, current=cur)
     np.testing.assert_allclose(alone[0], lanes[3], rtol=1e-12, atol=1e-12)
-    with pytest.raises(rj.ParameterError, match="solver"):
-        rj.simulate_final(cfd, 8.8, y0, 1.0, solver=diffrax.Dopri5())
+    with pytest.raises(TypeError):  # Lanes is Tsit5 only: it has no solver to choose
+        rj.Lanes(solver=diffrax.Dopri5())
 
 
 def test_simulate_final_refuses_bad_input(cfd):

@@ -12,7 +12,7 @@ import scipy.linalg
 
 import remus_jax as rj
 from reference import eq10_rates, scaled_totals, totals
-from remus_jax.simulate import TAIL_FRACTION
+from remus_jax._integrate._tails import TAIL_FRACTION
 
 T = 3.91 * 1.5**2
 RTOL, ATOL = 1e-6, 1e-8
@@ -72,8 +72,8 @@ def states():
 
 
 def test_tails_are_more_accurate_than_stepping_to_the_horizon(cfd, cfd_tails, states):
-    tail, s1 = rj.simulate_final(cfd, T, states, 100.0, rtol=RTOL, atol=ATOL, tails=cfd_tails)
-    plain, s2 = rj.simulate_final(cfd, T, states, 100.0, rtol=RTOL, atol=ATOL)
+    tail, s1 = rj.simulate_final(cfd, T, states, 100.0, method=rj.Lanes(rtol=RTOL, atol=ATOL), tails=cfd_tails)
+    plain, s2 = rj.simulate_final(cfd, T, states, 100.0, method=rj.Lanes(rtol=RTOL, atol=ATOL))
     assert np.all(s1 == 0) and np.all(s2 == 0)
     p = totals("cfd")
     ref = np.array([flow(p, y, 100.0) for y in states[:8]])
@@ -85,8 +85,8 @@ def test_tails_are_more_accurate_than_stepping_to_the_horizon(cfd, cfd_tails, st
 
 
 def test_portrait_records_when_each_trajectory_settled(cfd, states):
-    p = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32)
-    q = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32, linear_tail=False)
+    p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, linear_tail=False)
     np.testing.assert_array_equal(p.fate, q.fate)
     assert np.all(np.isfinite(p.t_settled)) and np.all((p.t_settled > 0) & (p.t_settled < 100.0))
     assert q.t_settled is not None and np.all(np.isnan(q.t_settled))
@@ -94,14 +94,14 @@ def test_portrait_records_when_each_trajectory_settled(cfd, states):
     assert s["x0"] is None and s["port turn"]["count"] + s["starboard turn"]["count"] == len(states)
     assert q.summary()["settling_s"]["port turn"] is None
     # Mirror images settle at the same time, into the mirror turn.
-    m = rj.phase_portrait(cfd, T, states * [1, -1, -1], rtol=RTOL, atol=ATOL, chunk=32)
+    m = rj.phase_portrait(cfd, T, states * [1, -1, -1], method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
     np.testing.assert_allclose(m.t_settled, p.t_settled, rtol=1e-9)
     np.testing.assert_allclose(m.final, p.final * [1, -1, -1], atol=1e-12)
 
 
 def test_float32_portrait_with_tails_keeps_the_fates(cfd, states):
-    p = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32)
-    q = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32, dtype="float32")
+    p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, dtype="float32")
     np.testing.assert_array_equal(p.fate, q.fate)
     assert np.max(np.abs(p.final - q.final)) < 2e-6
 
@@ -109,7 +109,7 @@ def test_float32_portrait_with_tails_keeps_the_fates(cfd, states):
 def test_tails_are_refused_where_they_do_not_apply(cfd, cfd_tails):
     y3, y6 = np.ones((2, 3)), np.ones((2, 6))
     with pytest.raises(rj.ParameterError, match="tails"):
-        rj.simulate_final(cfd, T, y3, 10.0, method="one_system", tails=cfd_tails)
+        rj.simulate_final(cfd, T, y3, 10.0, method=rj.OneSystem(), tails=cfd_tails)
     with pytest.raises(rj.ParameterError, match="tails"):
         rj.simulate_final(cfd, T, y6, 10.0, tails=cfd_tails)
     with pytest.raises(rj.ParameterError, match="tails"):
@@ -117,7 +117,7 @@ def test_tails_are_refused_where_they_do_not_apply(cfd, cfd_tails):
     with pytest.raises(rj.ParameterError, match="tails"):
         rj.simulate_final(cfd, T, y3, 10.0, tails="linear")
     with pytest.raises(rj.ParameterError, match="linear_tail"):
-        rj.phase_portrait(cfd, T, y3, method="vmap", linear_tail=True)
+        rj.phase_portrait(cfd, T, y3, method=rj.Vmap(), linear_tail=True)
 
 
 def test_no_stable_equilibrium_means_no_tails(cfd):
@@ -128,10 +128,10 @@ def test_no_stable_equilibrium_means_no_tails(cfd):
 def test_settling_figure_needs_settling_times(cfd, states):
     from remus_jax import plotting
 
-    p = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32)
+    p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
     fig = plotting.plot_settling(p)
     assert len(fig.axes) == 4  # two projections, the colour bar, the histogram
-    q = rj.phase_portrait(cfd, T, states, rtol=RTOL, atol=ATOL, chunk=32, linear_tail=False)
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, linear_tail=False)
     with pytest.raises(ValueError, match="settling"):
         plotting.plot_settling(q)
 

@@ -45,7 +45,6 @@ the margin of the returned design is always recomputed from its eigenvalues
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -53,242 +52,26 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
-import optax.tree_utils as otu
 import optimistix as optx
 
-from ._errors import ParameterError
-from .coefficients import reduced_coefficients
-from .sharding import shard_batch, unpad
-from .stability import (
-    Equilibrium,
-    _check_starts,
-    default_starts,
-    find_equilibria_batch,
-    stability_criteria,
-    sway_yaw_eigenvalues,
-)
-from .vehicle import Vehicle, check_single, scale_rudder
+from .._errors import ParameterError
+from .._sharding import shard_batch, unpad
+from .._stability import margin_constraints, stability_margin
+from .._vehicle import Vehicle, scale_rudder
+from ._critical import check_bounds_pair
+from ._optimiser import augmented_lagrangian
 
-__all__ = [
-    "OBJECTIVES",
-    "DESIGN_METHODS",
-    "METHOD_NAMES",
-    "stability_margin",
-    "margin_constraints",
-    "eigenvalue_gradients",
-    "critical_scale",
-    "Sweep",
-    "rudder_sweep",
-    "DesignResult",
-    "optimise_rudder",
-    "optimise_rudder_batch",
-    "robust_rudder",
-    "stability_map",
-]
+__all__ = ["OBJECTIVES", "DESIGN_METHODS", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder"]
 
 #: Measures of rudder change: the objective f of the design problem.
 OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
 
-#: How a design was found (`DesignResult.method`).
-METHOD_NAMES = {0: "kkt_newton", 1: "augmented_lagrangian"}
-#: Solvers of `optimise_rudder`: "kkt_newton" (the default; it falls back to the augmented
-#: Lagrangian wherever it cannot verify its design) or "augmented_lagrangian".
+#: Solvers of `optimise_rudder`, by the code in `DesignResult.method`: "kkt_newton" (the
+#: default; it falls back to the augmented Lagrangian wherever it cannot verify its
+#: design) or "augmented_lagrangian".
 DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 
 _EPS = 1e-10
-
-
-def _sway_yaw_hat(vehicle: Vehicle):
-    c = reduced_coefficients(vehicle)
-    L = vehicle.hull.length
-    return L * (c.G + c.J), L**2 * (c.G * c.J - c.H * c.I)
-
-
-def stability_margin(vehicle: Vehicle):
-    """-max Re(lambda) L / U0 of the sway-yaw eigenvalues at x0: > 0 means straight-line stable.
-
-    Non-dimensional (per body length travelled), independent of the thrust; computed from
-    the eigenvalues of `L [[G, H], [I, J]]` with `jnp.linalg.eigvals`. Works on a batch.
-    """
-    c = reduced_coefficients(vehicle)
-    L = vehicle.hull.length
-    mat = L[..., None, None] * jnp.stack(
-        [jnp.stack([c.G, c.H], axis=-1), jnp.stack([c.I, c.J], axis=-1)], axis=-2
-    )
-    return -jnp.max(jnp.linalg.eigvals(mat).real, axis=-1)
-
-
-def margin_constraints(vehicle: Vehicle, margin):
-    """The smooth Routh-Hurwitz quantities (c1, c2) of the shifted sway-yaw matrix.
-
-    `margin_constraints(v, m) > 0` (both) exactly when `stability_margin(v) > m`.
-    """
-    t, d = _sway_yaw_hat(vehicle)
-    return jnp.stack([-(t + 2 * margin), d + margin * t + margin**2], axis=-1)
-
-
-def eigenvalue_gradients(vehicle: Vehicle, thrust):
-    """d lambda / d(Sfin, xfin) of the two sway-yaw eigenvalues at x0, by JAX autodiff.
-
-    Returns a complex array of shape (2, 2): row i is eigenvalue i (ordered as
-    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
-    (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
-    `margin_constraints`, which stays smooth.
-    """
-
-    def eig(p):
-        v = eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (p[0], p[1]))
-        return sway_yaw_eigenvalues(v, thrust)
-
-    p = jnp.stack([vehicle.rudder.area, vehicle.rudder.arm])
-    return jax.jacfwd(eig, holomorphic=False)(p)
-
-
-# --------------------------------------------------------------------------------------
-# Critical factors and sweeps
-
-
-def _scaled(vehicle, which, k):
-    return scale_rudder(vehicle, arm_scale=k) if which == "arm" else scale_rudder(vehicle, area_scale=k)
-
-
-def _check_which(which):
-    if which not in ("arm", "area"):
-        raise ParameterError("which", 'must be "arm" or "area"', which)
-
-
-@eqx.filter_jit
-def _det_on_grid(vehicle, which, ks):
-    return jax.vmap(lambda k: stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI)(ks)
-
-
-@eqx.filter_jit
-def _bisect(vehicle, which, lower, upper):
-    def fn(k, _):
-        return stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI
-
-    solver = optx.Bisection(rtol=1e-14, atol=1e-14)
-    sol = optx.root_find(
-        fn, solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper), max_steps=200, throw=False
-    )
-    return sol.value, sol.result == optx.RESULTS.successful
-
-
-def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
-    """The rudder factor at which G J - H I crosses zero (the pitchfork of Fig. 14).
-
-    `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
-    to the nominal factor 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
-    factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
-    Returns the factor, or None when G J - H I does not change sign within `bounds`.
-    At the returned factor the trace G + J is negative for the REMUS presets, so it is the
-    straight-line stability boundary (check with `remus_jax.stability_criteria`).
-    """
-    check_single(vehicle, "critical_scale")
-    _check_which(which)
-    lo, hi = _check_bounds_pair("bounds", bounds)
-    if int(n_grid) < 3:
-        raise ParameterError("n_grid", "must be >= 3", n_grid)
-    ks = np.linspace(lo, hi, int(n_grid))
-    dtype = jnp.result_type(float)
-    det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))
-    sign_change = np.nonzero(np.sign(det[:-1]) * np.sign(det[1:]) <= 0)[0]
-    if sign_change.size == 0:
-        return None
-    i = sign_change[np.argmin(np.abs(ks[sign_change] - 1.0))]
-    if det[i] == 0.0:
-        return float(ks[i])
-    k, ok = _bisect(vehicle, which, jnp.asarray(ks[i], dtype=dtype), jnp.asarray(ks[i + 1], dtype=dtype))
-    if not bool(ok):
-        return None
-    return float(k)
-
-
-@dataclasses.dataclass(frozen=True)
-class Sweep:
-    """Equilibria and stability against a rudder factor (Fig. 14).
-
-    `factors` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
-    (`stability_margin`) per factor; `straight_line_stable` (n,) bool;
-    `equilibria` one list of `remus_jax.Equilibrium` per factor (None when not
-    computed); `critical` the critical factor (`critical_scale`) or None.
-    """
-
-    which: str
-    factors: np.ndarray
-    G_plus_J: np.ndarray
-    GJ_minus_HI: np.ndarray
-    margin: np.ndarray
-    straight_line_stable: np.ndarray
-    equilibria: list[list[Equilibrium]] | None
-    critical: float | None
-
-    def branches(self) -> dict[str, np.ndarray]:
-        """Arrays (n,) for plotting: u, v, r of the stable forward turning equilibria to port
-        and starboard (NaN where the branch does not exist) and the number of equilibria."""
-        if self.equilibria is None:
-            raise ParameterError("equilibria", "were not computed (rudder_sweep(..., equilibria=True))")
-        out = {f"{side}_{c}": np.full(self.factors.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
-        out["count"] = np.array([len(e) for e in self.equilibria])
-        for i, eqs in enumerate(self.equilibria):
-            for e in eqs:
-                if e.turning_circle is None or not e.stable or e.u <= 0:
-                    continue
-                side = e.turning_circle.direction
-                out[f"{side}_u"][i], out[f"{side}_v"][i], out[f"{side}_r"][i] = e.u, e.v, e.r
-        return out
-
-
-@eqx.filter_jit
-def _sweep_arrays(vehicle, which, ks):
-    vs = jax.vmap(lambda k: _scaled(vehicle, which, k))(ks)
-    crit = stability_criteria(vs)
-    return vs, crit.G_plus_J, crit.GJ_minus_HI, stability_margin(vs)
-
-
-def rudder_sweep(
-    vehicle: Vehicle,
-    thrust,
-    factors,
-    which: str = "arm",
-    *,
-    equilibria: bool = True,
-    starts=None,
-) -> Sweep:
-    """Sweep a rudder factor: Eq. 15, the margin and (optionally) every equilibrium per factor.
-
-    All factors are computed in one vmapped call each (criteria, margins, and a batched
-    Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
-    equilibria).
-    """
-    check_single(vehicle, "rudder_sweep")
-    _check_which(which)
-    ks = np.asarray(factors, dtype=float)
-    if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
-        raise ParameterError("factors", "must be a non-empty 1-D array of finite numbers")
-    if which == "area" and np.any(ks < 0):
-        raise ParameterError("factors", "an area factor must be >= 0")
-    dtype = jnp.result_type(float)
-    vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
-    eqs = None
-    if equilibria:
-        eqs = find_equilibria_batch(vs, thrust, starts=default_starts(3) if starts is None else _check_starts(starts))
-    gpj, det = np.asarray(gpj), np.asarray(det)
-    return Sweep(
-        which=which,
-        factors=ks,
-        G_plus_J=gpj,
-        GJ_minus_HI=det,
-        margin=np.asarray(margin),
-        straight_line_stable=(gpj < 0) & (det > 0),
-        equilibria=eqs,
-        critical=critical_scale(vehicle, which),
-    )
-
-
-# --------------------------------------------------------------------------------------
-# The optimiser
 
 
 class DesignResult(eqx.Module):
@@ -299,7 +82,7 @@ class DesignResult(eqx.Module):
     of the returned design, recomputed from its eigenvalues; `feasible`
     (`margin_achieved >= margin`); `converged` (the solver met its tolerances, the
     design was verified, and it is feasible); `method` 0 where the KKT Newton solve gave
-    the design, 1 where the augmented Lagrangian did (`METHOD_NAMES`); `iterations`
+    the design, 1 where the augmented Lagrangian did (`DESIGN_METHODS[method]`); `iterations`
     (Newton steps, or outer iterations of the augmented Lagrangian) and
     `inner_iterations` (L-BFGS, total; 0 for Newton); `path` the factors along the way
     (row 0 the start; for Newton row 1 its starting point and then the design; for the
@@ -337,7 +120,7 @@ class DesignResult(eqx.Module):
             "converged": bool(self.converged),
             "iterations": n,
             "inner_iterations": int(self.inner_iterations),
-            "method": METHOD_NAMES[int(self.method)],
+            "method": DESIGN_METHODS[int(self.method)],
             "path": np.asarray(self.path)[: n + 1].tolist(),
         }
 
@@ -353,79 +136,6 @@ def _objective_fn(kind: str, weights):
     return f
 
 
-def _lbfgs_minimise(fun, z0, max_iter, tol):
-    # The standard optax L-BFGS loop (zoom line search) under lax.while_loop. Under vmap the
-    # line search runs as long as its slowest batch item; capping it at 6 steps (default 20)
-    # halved the time of a batch of 10^4 designs with identical designs (benchmarks/design.py).
-    opt = optax.lbfgs(
-        memory_size=4,
-        linesearch=optax.scale_by_zoom_linesearch(max_linesearch_steps=6, initial_guess_strategy="one"),
-    )
-    value_and_grad = optax.value_and_grad_from_state(fun)
-
-    def step(carry):
-        z, state = carry
-        value, grad = value_and_grad(z, state=state)
-        updates, state = opt.update(grad, state, z, value=value, grad=grad, value_fn=fun)
-        return optax.apply_updates(z, updates), state
-
-    def cont(carry):
-        _, state = carry
-        count = otu.tree_get(state, "count")
-        grad = otu.tree_get(state, "grad")
-        return (count == 0) | ((count < max_iter) & (otu.tree_norm(grad) >= tol))
-
-    z, state = jax.lax.while_loop(cont, step, (z0, opt.init(z0)))
-    return z, otu.tree_get(state, "count").astype(jnp.int32)
-
-
-def _augmented_lagrangian(f, cons, lo, hi, free, x_start, *, max_outer, max_inner, feas_tol, xtol):
-    """min f(x) s.t. cons(x) >= 0, lo <= x <= hi, x[~free] fixed at x_start."""
-    span = hi - lo
-
-    def x_of(z):
-        return jnp.where(free, lo + span * jax.nn.sigmoid(z), x_start)
-
-    p0 = jnp.clip((x_start - lo) / span, 1e-3, 1 - 1e-3)
-    z0 = jnp.log(p0) - jnp.log1p(-p0)
-    n_con = cons(x_of(z0)).shape[0]
-
-    def violation(x):
-        return jnp.max(jnp.maximum(0.0, -cons(x)))
-
-    def body(carry):
-        z, mu, rho, k, viol, _, inner, path, x_prev = carry
-
-        def lagrangian(zz):
-            x = x_of(zz)
-            g = cons(x)
-            return f(x) + jnp.sum(jnp.maximum(0.0, mu - rho * g) ** 2 - mu**2) / (2 * rho)
-
-        z, n_inner = _lbfgs_minimise(lagrangian, z, max_inner, 1e-12)
-        x = x_of(z)
-        g = cons(x)
-        mu = jnp.maximum(0.0, mu - rho * g)
-        new_viol = violation(x)
-        rho = jnp.where(new_viol > 0.25 * viol, jnp.minimum(rho * 10.0, 1e12), rho)
-        done = (new_viol <= feas_tol) & (jnp.max(jnp.abs(x - x_prev)) <= xtol)
-        path = path.at[k + 1].set(x)
-        return z, mu, rho, k + 1, new_viol, done, inner + n_inner, path, x
-
-    def cond(carry):
-        k, done = carry[3], carry[5]
-        return (k < max_outer) & ~done
-
-    x0 = x_of(z0)
-    path = jnp.broadcast_to(x0, (max_outer + 1, 2))
-    zero = jnp.asarray(0, dtype=jnp.int32)
-    init = (z0, jnp.zeros(n_con), jnp.asarray(10.0), zero, violation(x0), jnp.asarray(False), zero, path, x0)
-    z, mu, rho, k, viol, done, inner, path, _ = jax.lax.while_loop(cond, body, init)
-    # Rows past the last iteration repeat the final design.
-    rows = jnp.arange(max_outer + 1)[:, None]
-    path = jnp.where(rows <= k, path, x_of(z))
-    return x_of(z), k, done, inner, path
-
-
 def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner):
     f = _objective_fn(kind, weights)
 
@@ -435,30 +145,30 @@ def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max
         return c.reshape(-1)  # (2,) or, for a robust design over a batch, (2 n,)
 
     x_start = jnp.ones(2)
-    x, k, done, inner, path = _augmented_lagrangian(
+    x, k, done, inner, path = augmented_lagrangian(
         f, cons, lo, hi, free, x_start, max_outer=max_outer, max_inner=max_inner, feas_tol=1e-12, xtol=1e-10
     )
+    result, _ = _result(vehicle, x, f, margin, done, k, inner, path, 1, robust)
+    return result
+
+
+def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, robust=False):
+    """The one construction of a `DesignResult`: the design's margin recomputed from its
+    eigenvalues (the smallest over a robust batch), feasibility and convergence.
+    Returns (result, converged)."""
     designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
     achieved = jnp.min(stability_margin(designed)) if robust else stability_margin(designed)
     feasible = achieved >= margin
     rudder = designed.rudder
-    area = jnp.reshape(rudder.area, (-1,))[0] if robust else rudder.area
-    arm = jnp.reshape(rudder.arm, (-1,))[0] if robust else rudder.arm
+    converged = verified & feasible
     return DesignResult(
-        area_scale=x[0],
-        arm_scale=x[1],
-        area=area,
-        arm=arm,
-        objective=f(x),
-        margin=jnp.asarray(margin, dtype=x.dtype),
-        margin_achieved=achieved,
-        feasible=feasible,
-        converged=done & feasible,
-        iterations=k,
-        inner_iterations=inner,
-        path=path,
-        method=jnp.asarray(1, jnp.int32),
-    )
+        area_scale=x[0], arm_scale=x[1],
+        area=jnp.reshape(rudder.area, (-1,))[0] if robust else rudder.area,
+        arm=jnp.reshape(rudder.arm, (-1,))[0] if robust else rudder.arm,
+        objective=f(x), margin=jnp.asarray(margin, dtype=x.dtype), margin_achieved=achieved, feasible=feasible,
+        converged=converged, iterations=jnp.asarray(iterations, jnp.int32),
+        inner_iterations=jnp.asarray(inner, jnp.int32), path=path, method=jnp.asarray(method, jnp.int32),
+    ), converged
 
 
 _design_jit = eqx.filter_jit(_design)
@@ -538,16 +248,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer):
     x, n = xs[i], steps[i]
     rows = jnp.arange(max_outer + 1)[:, None]
     path = jnp.where(rows == 0, x_start, jnp.where(rows == 1, inits[i], x))
-    designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-    achieved = stability_margin(designed)
-    feasible = achieved >= margin
-    result = DesignResult(
-        area_scale=x[0], arm_scale=x[1], area=designed.rudder.area, arm=designed.rudder.arm, objective=f(x),
-        margin=jnp.asarray(margin, dtype=x.dtype), margin_achieved=achieved, feasible=feasible,
-        converged=valid[i] & feasible, iterations=jnp.maximum(n, 1), inner_iterations=jnp.asarray(0, jnp.int32),
-        path=path, method=jnp.asarray(0, jnp.int32),
-    )
-    return result, valid[i] & feasible
+    return _result(vehicle, x, f, margin, valid[i], jnp.maximum(n, 1), 0, path, 0)
 
 
 _design_kkt_jit = eqx.filter_jit(_design_kkt)
@@ -563,20 +264,6 @@ def _check_method(method):
         raise ParameterError("method", f"must be one of {', '.join(DESIGN_METHODS)}", method)
 
 
-def _check_bounds_pair(name, pair):
-    try:
-        lo, hi = (float(x) for x in pair)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "must be a pair (lower, upper) of numbers", pair) from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ParameterError(name, "must be finite", (lo, hi))
-    if lo <= 0:
-        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", (lo, hi))
-    if not lo < hi:
-        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)", (lo, hi))
-    return lo, hi
-
-
 def _prepare(margin, objective, weights, area_bounds, arm_bounds):
     m = float(margin)
     if not math.isfinite(m):
@@ -585,8 +272,8 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
         raise ParameterError("margin", "must be >= 0 (0 is the stability boundary)", m)
     if objective not in OBJECTIVES:
         raise ParameterError("objective", f"must be one of {', '.join(OBJECTIVES)}", objective)
-    alo, ahi = _check_bounds_pair("area_bounds", area_bounds)
-    klo, khi = _check_bounds_pair("arm_bounds", arm_bounds)
+    alo, ahi = check_bounds_pair("area_bounds", area_bounds)
+    klo, khi = check_bounds_pair("arm_bounds", arm_bounds)
     if objective == "weighted":
         if weights is None:
             raise ParameterError("weights", 'required with objective="weighted": (w_area, w_arm)')
@@ -701,21 +388,3 @@ def _check_batch(vehicles):
         raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
 
 
-@eqx.filter_jit
-def _map(vehicle, A, K):
-    return jax.vmap(lambda a, k: stability_margin(scale_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
-
-
-def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
-    """The margin (`stability_margin`) on a grid: shape (len(arm_factors), len(area_factors))."""
-    check_single(vehicle, "stability_map")
-    a = np.asarray(area_factors, dtype=float)
-    k = np.asarray(arm_factors, dtype=float)
-    if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:
-        raise ParameterError("area_factors, arm_factors", "must be 1-D with at least 2 values each")
-    if np.any(a < 0) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(k))):
-        raise ParameterError("area_factors, arm_factors", "must be finite, area factors >= 0")
-    A, K = np.meshgrid(a, k)
-    dtype = jnp.result_type(float)
-    out = _map(vehicle, jnp.asarray(A.ravel(), dtype=dtype), jnp.asarray(K.ravel(), dtype=dtype))
-    return np.asarray(out).reshape(K.shape)

@@ -7,17 +7,11 @@ import math
 
 import numpy as np
 
-from ._errors import ParameterError
-from .dynamics import Current
-from .stability import (
-    Equilibrium,
-    eigenvalues,
-    find_equilibria,
-    forward_speed,
-    jacobian_x0,
-    stability_criteria,
-)
-from .vehicle import Vehicle
+from ._current import Current
+from ._equilibria import Equilibrium, equilibria_of
+from ._model import compile_model
+from ._stability import criteria_of, eigenvalues, jacobian_x0_of
+from ._vehicle import Vehicle, check_single
 
 __all__ = ["Analysis", "analyse"]
 
@@ -85,19 +79,18 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
     The relative dynamics do not depend on a steady uniform current, so `current` only
     adds its consequences for the path (drift per turn, crab angle).
     """
-    if any(np.ndim(x) != 0 for x in (vehicle.hull.m, vehicle.rudder.area)):
-        raise ParameterError("vehicle", "analyse takes a single vehicle, not a batch")
-    U0 = float(forward_speed(vehicle, thrust))
-    ev = np.asarray(eigenvalues(jacobian_x0(vehicle, thrust)))
+    check_single(vehicle, "analyse")
+    model = compile_model(vehicle, thrust)
+    ev = np.asarray(eigenvalues(jacobian_x0_of(model)))
     ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))
-    crit = stability_criteria(vehicle)
+    crit = criteria_of(model.coefficients)
     return Analysis(
-        U0=U0,
-        thrust=float(np.asarray(thrust)),
+        U0=float(model.U0),
+        thrust=float(model.thrust),
         x0_eigenvalues=ev,
         straight_line_stable=bool(crit.stable),
         G_plus_J=float(crit.G_plus_J),
         GJ_minus_HI=float(crit.GJ_minus_HI),
-        equilibria=tuple(find_equilibria(vehicle, thrust, starts=starts)),
+        equilibria=tuple(equilibria_of(model, starts=starts)),
         current=current,
     )

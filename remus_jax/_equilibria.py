@@ -1,14 +1,14 @@
-"""Equilibria, Jacobians and straight-line stability (Eq. 13-15), turning circles (Eq. 17).
+"""Equilibria of the relative dynamics: Newton's method from many starts, their
+linearisation and classification, and the steady turning circles (Eq. 17).
 
-Every function here calls the one vector field of `remus_jax.dynamics` or the
-coefficients of `remus_jax.coefficients`; none restates the equations of motion.
+Every function here calls the one vector field (`remus_jax._fields.rates`) over a
+compiled `Model`; none restates the equations of motion.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any
 
 import equinox as eqx
 import jax
@@ -17,128 +17,14 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import ParameterError
-from .coefficients import reduced_coefficients
-from .dynamics import relative_rates
-from .vehicle import Vehicle, _check
+from ._fields import rates
+from ._misc import check
+from ._model import Model, compile_model
+from ._stability import jacobian_of
+from ._vehicle import Vehicle, check_single
 
-__all__ = [
-    "thrust_for_speed",
-    "forward_speed",
-    "straight_equilibrium",
-    "jacobian",
-    "jacobian_x0",
-    "eigenvalues",
-    "StabilityCriteria",
-    "stability_criteria",
-    "is_straight_line_stable",
-    "sway_yaw_eigenvalues",
-    "TurningCircle",
-    "turning_circle",
-    "Equilibrium",
-    "find_equilibria",
-    "find_equilibria_batch",
-    "classify",
-]
-
-
-def _check_positive(name: str, value) -> None:
-    _check(name, value, "must be > 0", lambda v: v > 0)
-
-
-def thrust_for_speed(vehicle: Vehicle, speed):
-    """The thrust T (N) whose straight-running equilibrium has surge speed `speed` (Eq. 13).
-
-    T = -Xu|u| U0^2. `speed` must be > 0.
-    """
-    _check_positive("speed", speed)
-    return -vehicle.Xuu * jnp.asarray(speed, dtype=jnp.result_type(float)) ** 2
-
-
-def forward_speed(vehicle: Vehicle, thrust):
-    """U0 = sqrt(-T / Xu|u|), the surge speed of the straight-running equilibrium (Eq. 13).
-
-    `thrust` must be > 0 (and Xu|u| < 0, checked by the vehicle).
-    """
-    _check_positive("thrust", thrust)
-    return _forward_speed(vehicle, jnp.asarray(thrust, dtype=jnp.result_type(float)))
-
-
-@eqx.filter_jit
-def _forward_speed(vehicle, thrust):  # jitted: eagerly, the total Xu|u| is several dispatches
-    return jnp.sqrt(-thrust / vehicle.Xuu)
-
-
-def straight_equilibrium(vehicle: Vehicle, thrust):
-    """x0 = (U0, 0, 0), the straight-running equilibrium (Eq. 13)."""
-    U0 = forward_speed(vehicle, thrust)
-    z = jnp.zeros_like(U0)
-    return jnp.stack([U0, z, z], axis=-1)
-
-
-def jacobian(vehicle: Vehicle, thrust, nu=None):
-    """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`."""
-    if nu is None:
-        nu = straight_equilibrium(vehicle, thrust)
-    return jax.jacfwd(relative_rates)(nu, vehicle, thrust)
-
-
-def jacobian_x0(vehicle: Vehicle, thrust):
-    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]]."""
-    c = reduced_coefficients(vehicle)
-    U0 = forward_speed(vehicle, thrust)
-    z = jnp.zeros_like(U0)
-    return jnp.stack(
-        [
-            jnp.stack([2 * c.alpha * U0, z, z], axis=-1),
-            jnp.stack([z, c.G * U0, c.H * U0], axis=-1),
-            jnp.stack([z, c.I * U0, c.J * U0], axis=-1),
-        ],
-        axis=-2,
-    )
-
-
-def eigenvalues(matrix):
-    """Eigenvalues of a real square matrix (complex), by `jnp.linalg.eigvals`."""
-    return jnp.linalg.eigvals(matrix)
-
-
-class StabilityCriteria(eqx.Module):
-    """The two quantities of Eq. 15: x0 is stable exactly when `G_plus_J < 0` and `GJ_minus_HI > 0`.
-
-    They are the (non-dimensional, per unit U0) trace and determinant of the sway-yaw
-    block of Eq. 14, so the verdict does not depend on the thrust.
-    """
-
-    G_plus_J: Any
-    GJ_minus_HI: Any
-
-    @property
-    def stable(self):
-        return (self.G_plus_J < 0) & (self.GJ_minus_HI > 0)
-
-
-def stability_criteria(vehicle: Vehicle) -> StabilityCriteria:
-    """Eq. 15 for a vehicle (any batch shape)."""
-    c = reduced_coefficients(vehicle)
-    return StabilityCriteria(G_plus_J=c.G + c.J, GJ_minus_HI=c.G * c.J - c.H * c.I)
-
-
-def is_straight_line_stable(vehicle: Vehicle):
-    """Whether x0 is asymptotically stable (Eq. 15); a boolean array for a batch."""
-    return stability_criteria(vehicle).stable
-
-
-def sway_yaw_eigenvalues(vehicle: Vehicle, thrust):
-    """The two eigenvalues of the sway-yaw block of Eq. 14, in closed form (complex, 1/s).
-
-    U0 times the roots of s^2 - (G + J) s + (G J - H I). The surge eigenvalue is
-    2 alpha U0 < 0. Ordered so that the first has the larger real part.
-    """
-    crit = stability_criteria(vehicle)
-    U0 = forward_speed(vehicle, thrust)
-    tr = crit.G_plus_J + 0j
-    disc = jnp.sqrt(tr**2 - 4 * crit.GJ_minus_HI)
-    return jnp.stack([U0 * (tr + disc) / 2, U0 * (tr - disc) / 2], axis=-1)
+__all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria",
+           "find_equilibria_batch"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -230,26 +116,23 @@ class Equilibrium:
 
 def _scaled_rates(s, args):
     # Non-dimensional states s = nu / U0: Eq. 11 is homogeneous of degree 2 in (u, v, r)
-    # and T, so the roots in s do not depend on the thrust and tolerances are relative.
-    vehicle, thrust, U0 = args
-    return relative_rates(s * U0, vehicle, thrust) / U0**2
+    # and T (and the rudder term u|u| dr), so the roots in s do not depend on the thrust
+    # and the tolerances are relative.
+    model, rudder = args
+    return rates(model, s * model.U0, rudder=rudder) / model.U0**2
 
 
-def _solve_starts(starts, vehicle, thrust, rtol, atol, max_steps):
-    """Newton from each start (nu/U0) for one vehicle: roots nu, success, residual, eigenvalues."""
-    U0 = forward_speed(vehicle, thrust)
+def _solve_starts(model: Model, starts, rudder, rtol, atol, max_steps):
+    """Newton from each start (nu/U0) for one model: roots nu, success, residual, eigenvalues."""
     solver = optx.Newton(rtol=rtol, atol=atol)
 
     def one(s0):
-        sol = optx.root_find(
-            _scaled_rates, solver, s0, args=(vehicle, thrust, U0), max_steps=max_steps, throw=False
-        )
+        sol = optx.root_find(_scaled_rates, solver, s0, args=(model, rudder), max_steps=max_steps, throw=False)
         s = sol.value
-        nu = s * U0
+        nu = s * model.U0
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(s))
-        residual = jnp.max(jnp.abs(relative_rates(nu, vehicle, thrust)))
-        jac = jax.jacfwd(relative_rates)(nu, vehicle, thrust)
-        return nu, ok, residual, jnp.linalg.eigvals(jac)
+        residual = jnp.max(jnp.abs(rates(model, nu, rudder=rudder)))
+        return nu, ok, residual, jnp.linalg.eigvals(jacobian_of(model, nu, rudder))
 
     return jax.vmap(one)(starts)
 
@@ -258,9 +141,9 @@ _solve_from_starts = eqx.filter_jit(_solve_starts)
 
 
 @eqx.filter_jit
-def _solve_from_starts_batch(starts, vehicles, thrust, rtol, atol, max_steps):
-    # One jitted call for a batch of vehicles (leaves with a leading axis).
-    return jax.vmap(lambda v: _solve_starts(starts, v, thrust, rtol, atol, max_steps))(vehicles)
+def _solve_from_starts_batch(models, starts, rudder, rtol, atol, max_steps):
+    # One jitted call for a batch of models (leaves with a leading axis).
+    return jax.vmap(lambda m: _solve_starts(m, starts, rudder, rtol, atol, max_steps))(models)
 
 
 def default_starts(n_per_axis: int = 9) -> np.ndarray:
@@ -281,6 +164,7 @@ def find_equilibria(
     vehicle: Vehicle,
     thrust,
     *,
+    rudder=None,
     starts=None,
     rtol: float = 1e-12,
     atol: float = 1e-12,
@@ -294,29 +178,39 @@ def find_equilibria(
     solve. Converged roots are deduplicated (max-norm distance in nu/U0 below
     `dedup_tol`), linearised and classified. Sorted by r, so mirror pairs sit either side of x0.
 
-    `vehicle` must be a single vehicle (no batch axis); `thrust` > 0.
+    `vehicle` must be a single vehicle (no batch axis); `thrust` > 0; `rudder` a fixed
+    rudder deflection (rad), default none (the paper's fixed rudders).
     """
-    forward_speed(vehicle, thrust)  # validates the thrust
-    if any(np.ndim(leaf) != 0 for leaf in jax.tree.leaves(vehicle)):
-        raise ParameterError("vehicle", "find_equilibria takes a single vehicle, not a batch")
-    starts = _check_starts(starts)
+    check_single(vehicle, "find_equilibria")
+    model = compile_model(vehicle, thrust)
+    return equilibria_of(model, rudder=rudder, starts=starts, rtol=rtol, atol=atol, max_steps=max_steps,
+                         dedup_tol=dedup_tol)
+
+
+def equilibria_of(model: Model, *, rudder=None, starts=None, rtol=1e-12, atol=1e-12, max_steps=100,
+                  dedup_tol=1e-7) -> list[Equilibrium]:
+    """`find_equilibria` for a compiled single model."""
+    starts = check_starts(starts)
+    rudder = _check_rudder(rudder)
     dtype = jnp.result_type(float)
-    nu, ok, residual, eigs = _solve_from_starts(
-        jnp.asarray(starts, dtype=dtype),
-        vehicle,
-        jnp.asarray(thrust, dtype=dtype),
-        rtol,
-        atol,
-        max_steps,
-    )
-    return _collect(vehicle, thrust, *(np.asarray(a) for a in (nu, ok, residual, eigs)), dedup_tol=dedup_tol)
+    arrays = _solve_from_starts(model, jnp.asarray(starts, dtype=dtype), rudder, rtol, atol, int(max_steps))
+    return _collect(model, *(np.asarray(a) for a in arrays), dedup_tol=dedup_tol)
 
 
-def _collect(vehicle, thrust, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilibrium]:
-    """Deduplicate and classify the roots found from many starts for one vehicle."""
-    U0 = float(forward_speed(vehicle, thrust))
+def _check_rudder(rudder):
+    if rudder is None:
+        return None
+    check("rudder", rudder, "must be a rudder deflection in rad", None)
+    if np.ndim(rudder) != 0:
+        raise ParameterError("rudder", "must be one deflection (rad), a number", np.shape(rudder))
+    return jnp.asarray(rudder, dtype=jnp.result_type(float))
+
+
+def _collect(model: Model, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilibrium]:
+    """Deduplicate and classify the roots found from many starts for one model."""
+    U0 = float(model.U0)
     # A root must make the vector field vanish relative to its size at rest, T/(m + a11).
-    scale = float(np.asarray(thrust)) / float(vehicle.hull.m + vehicle.hull.a11)
+    scale = float(model.residual_scale)
     good = ok & (residual <= 1e-9 * max(scale, 1e-300))
     found: list[tuple[np.ndarray, float, np.ndarray]] = []
     nu, residual, eigs = nu[good], residual[good], eigs[good]
@@ -350,6 +244,7 @@ def find_equilibria_batch(
     vehicles: Vehicle,
     thrust,
     *,
+    rudder=None,
     starts=None,
     rtol: float = 1e-12,
     atol: float = 1e-12,
@@ -360,25 +255,24 @@ def find_equilibria_batch(
 
     Returns one list of equilibria per vehicle.
     """
-    forward_speed(vehicles, thrust)
     leaves = jax.tree.leaves(vehicles)
     if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
         raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
-    starts = _check_starts(starts)
+    models = compile_model(vehicles, jnp.broadcast_to(jnp.asarray(thrust, dtype=jnp.result_type(float)),
+                                                      np.shape(leaves[0])))
+    starts = check_starts(starts)
+    rudder = _check_rudder(rudder)
     dtype = jnp.result_type(float)
-    arrays = _solve_from_starts_batch(
-        jnp.asarray(starts, dtype=dtype), vehicles, jnp.asarray(thrust, dtype=dtype), rtol, atol, max_steps
-    )
-    arrays = [np.asarray(a) for a in arrays]
-    n = np.shape(leaves[0])[0]
+    arrays = [np.asarray(a) for a in _solve_from_starts_batch(models, jnp.asarray(starts, dtype=dtype), rudder,
+                                                               rtol, atol, int(max_steps))]
     out = []
-    for i in range(n):
-        v_i = jax.tree.map(lambda x: x[i], vehicles)
-        out.append(_collect(v_i, thrust, *(a[i] for a in arrays), dedup_tol=dedup_tol))
+    for i in range(np.shape(leaves[0])[0]):
+        m_i = jax.tree.map(lambda x: x[i], models)
+        out.append(_collect(m_i, *(a[i] for a in arrays), dedup_tol=dedup_tol))
     return out
 
 
-def _check_starts(starts):
+def check_starts(starts):
     starts = default_starts() if starts is None else np.asarray(starts, dtype=float)
     if starts.ndim != 2 or starts.shape[1] != 3 or starts.shape[0] < 1:
         raise ParameterError("starts", "must have shape (n, 3) with n >= 1", starts.shape)

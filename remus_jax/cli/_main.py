@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Differentiable dynamics of the REMUS 100 AUV in ocean current (Li & Su, ISOPE 2015).",
         epilog=_EPILOG,
     )
-    from . import __version__
+    from .. import __version__
 
     parser.add_argument("--version", action="version", version=f"remus-jax {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -254,9 +254,8 @@ def _cmd_montecarlo(args) -> int:
 
     import jax
 
-    from . import montecarlo as mc
-    from ._errors import ParameterError
-    from .vehicle import scale_rudder
+    import remus_jax as mc
+    from remus_jax import ParameterError, scale_rudder
 
     base, label = _base_vehicle(args)
     thrust = _resolve_thrust(args, base)
@@ -312,7 +311,7 @@ def _cmd_montecarlo(args) -> int:
            "current_variation": args.current_variation, "disturbance": args.disturbance,
            "devices": len(devices), "processes": jax.process_count(), **summaries[last], "designs": summaries}
     if out_dir is not None and jax.process_index() == 0:  # several processes: process 0 writes
-        from . import plotting
+        from remus_jax import plotting
 
         figs = plotting.save(plotting.plot_track_fans(results), out_dir / "tracks")
         figs += plotting.save(plotting.plot_montecarlo_histograms(results), out_dir / "histograms")
@@ -331,7 +330,7 @@ def _cmd_montecarlo(args) -> int:
 
 
 def _cmd_reproduce(args) -> int:
-    from . import reproduce
+    from remus_jax import reproduce
 
     out = _out_dir(args.out)
     results = reproduce.run_all(out, only=args.only, progress=_progress, force=args.force)
@@ -369,7 +368,7 @@ def _out_dir(path):
     import tempfile
     from pathlib import Path
 
-    from ._errors import ParameterError
+    from remus_jax import ParameterError
 
     p = Path(path)
     try:
@@ -384,14 +383,12 @@ def _out_dir(path):
 def _cmd_design(args) -> int:
     import numpy as np
 
-    from . import design
-    from ._errors import ParameterError
-    from .vehicle import perturbed_vehicles, preset, stack_vehicles
+    import remus_jax as design
+    from remus_jax import ParameterError, perturbed_vehicles, preset, stack_vehicles
 
     vehicle, label = _resolve_vehicle(args)
     thrust = _resolve_thrust(args, vehicle)
     kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds, arm_bounds=args.arm_bounds)
-    design._prepare(args.margin, args.objective, args.weights, args.area_bounds, args.arm_bounds)  # validate first
     if args.robust == "random":
         if args.samples < 1:
             raise ParameterError("--samples", "must be >= 1", args.samples)
@@ -401,13 +398,13 @@ def _cmd_design(args) -> int:
         raise ParameterError("--sweep-points", "must be >= 2", args.sweep_points)
     out_dir = _out_dir(args.out) if args.out else None
 
+    # The optimiser validates the design problem (a bad one fails here, before any work).
+    result = design.optimise_rudder(vehicle, args.margin, **kwargs)
     _progress("critical factors")
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "margin": args.margin,
            "objective": args.objective,
            "critical_arm_scale": design.critical_scale(vehicle, "arm"),
            "critical_area_scale": design.critical_scale(vehicle, "area")}
-    _progress("optimising the rudder")
-    result = design.optimise_rudder(vehicle, args.margin, **kwargs)
     out["optimum"] = result.to_dict()
     if args.robust != "none":
         import jax
@@ -431,7 +428,7 @@ def _cmd_design(args) -> int:
             },
         }
     if out_dir is not None:
-        from . import plotting
+        from remus_jax import plotting
 
         figures = []
         for which in ("arm", "area"):
@@ -458,10 +455,8 @@ def _cmd_portrait(args) -> int:
 
     import numpy as np
 
-    from . import portrait as P
-    from ._errors import ParameterError
-    from .simulate import simulate
-    from .stability import forward_speed
+    import remus_jax as P
+    from remus_jax import ParameterError, forward_speed, simulate
 
     vehicle, label = _resolve_vehicle(args)
     thrust = _resolve_thrust(args, vehicle)
@@ -489,7 +484,7 @@ def _cmd_portrait(args) -> int:
             raise ParameterError("--devices", f"must be between 1 and {len(devices)} (the devices in this process)",
                                  args.devices)
         devices = devices[: args.devices]
-    precision = dict(dtype="float32", rtol=1e-6, atol=1e-8) if args.float32 else {}
+    precision = dict(dtype="float32", method=P.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
     result = P.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
                               linear_tail=args.linear_tail, **precision)
     out = {"preset": label if args.vehicle is None else None, "vehicle": label, "U0": U0, "thrust": float(thrust)}
@@ -507,7 +502,7 @@ def _cmd_portrait(args) -> int:
             "drift_per_turn": [float(current.speed) * e.turning_circle.period for e in turns],
         }
     if out_dir is not None:
-        from . import plotting
+        from remus_jax import plotting
 
         k = min(args.trajectories, args.n)
         figures = []
@@ -590,8 +585,7 @@ def _format_design(d: dict) -> str:
 
 def _base_vehicle(args):
     """The vehicle of --preset or --vehicle, before any rudder scaling, and its label."""
-    from .vehicle import preset
-    from .vehicle_file import load_vehicle
+    from remus_jax import load_vehicle, preset
 
     if args.vehicle is not None:
         return load_vehicle(args.vehicle), args.vehicle
@@ -600,7 +594,7 @@ def _base_vehicle(args):
 
 
 def _resolve_vehicle(args):
-    from .vehicle import scale_rudder
+    from remus_jax import scale_rudder
 
     vehicle, label = _base_vehicle(args)
     area_scale, arm_scale = getattr(args, "area_scale", 1.0), getattr(args, "arm_scale", 1.0)
@@ -610,26 +604,24 @@ def _resolve_vehicle(args):
 
 
 def _resolve_thrust(args, vehicle):
-    from .stability import thrust_for_speed
-    from .vehicle import DEFAULT_SPEED
+    from remus_jax import DEFAULT_SPEED, thrust_for_speed
 
     if args.thrust is not None:
         if args.thrust <= 0:
-            from ._errors import ParameterError
+            from remus_jax import ParameterError
 
             raise ParameterError("--thrust", "must be > 0", args.thrust)
         return args.thrust
     speed = DEFAULT_SPEED if args.speed is None else args.speed
     if speed <= 0:
-        from ._errors import ParameterError
+        from remus_jax import ParameterError
 
         raise ParameterError("--speed", "must be > 0", speed)
     return float(thrust_for_speed(vehicle, speed))
 
 
 def _resolve_current(args):
-    from ._errors import ParameterError
-    from .dynamics import Current
+    from remus_jax import Current, ParameterError
 
     if args.current_speed < 0:
         raise ParameterError("--current-speed", "must be >= 0", args.current_speed)
@@ -639,7 +631,7 @@ def _resolve_current(args):
 
 
 def _cmd_analyse(args) -> int:
-    from .analysis import analyse
+    from remus_jax import analyse
 
     vehicle, label = _resolve_vehicle(args)
     thrust = _resolve_thrust(args, vehicle)
@@ -706,7 +698,7 @@ def _configure_jax(args) -> None:
     jax.config.update("jax_enable_x64", True)
     if getattr(args, "func", None) in (_cmd_montecarlo, _cmd_portrait):
         if getattr(args, "distributed", False):
-            from ._errors import ParameterError
+            from remus_jax import ParameterError
 
             try:
                 # CPU devices of several processes talk through gloo (harmless on GPUs).
@@ -725,7 +717,7 @@ def _configure_jax(args) -> None:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from ._errors import ParameterError, StoreError, VehicleFileError
+    from remus_jax import ParameterError, StoreError, VehicleFileError
 
     try:
         _configure_jax(args)

@@ -1,9 +1,10 @@
 """Phase portraits (Fig. 11): the fate of many initial states, basin fractions, and the
 saddle's stable manifold Ws.
 
-The trajectories are integrated by `remus_jax.simulate` (one vmapped, jitted diffrax
-solve per chunk, with a per-trajectory status), so a failing trajectory is counted, never
-hidden and never aborts the batch.
+The trajectories are integrated by an integration method given as a value
+(`remus_jax.Lanes` by default, with linear tails), chunk by chunk, the chunks split
+across devices, each trajectory with its own status: a failing trajectory is counted,
+never hidden and never aborts the batch.
 """
 
 from __future__ import annotations
@@ -17,12 +18,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._current import CalmWater
+from ._equilibria import Equilibrium, equilibria_of
 from ._errors import ParameterError
-from .coefficients import reduced_coefficients
-from .sharding import device_map, gather, put
-from .simulate import _final_status, _lanes_solve, _one_system_solve, linear_tails, simulate, simulate_final
-from .stability import Equilibrium, find_equilibria, forward_speed, jacobian_x0
-from .vehicle import Vehicle
+from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
+from ._integrate._simulate import integrate_trajectories
+from ._integrate._tails import tails_of
+from ._misc import as_states, pad_to_multiple
+from ._model import Model, compile_model
+from ._sharding import device_map, gather, put
+from ._stability import jacobian_x0_of
+from ._vehicle import Vehicle, check_single
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
 
@@ -143,141 +149,99 @@ def phase_portrait(
     tol: float = 1e-4,
     chunk: int = 8192,
     progress: Callable[[int, int], None] | None = None,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = 100_000,
-    method: str = "lanes",
+    method: AbstractBatchMethod | str | None = None,
     devices=None,
     dtype: str = "float64",
     linear_tail: bool | None = None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
-    A trajectory has reached an equilibrium when its final state is within `tol` (max
-    norm, per unit U0) of it; every equilibrium found by `remus_jax.find_equilibria`
-    is a candidate. The batch is integrated as `remus_jax.simulate_final` does
-    (`method` "lanes", the default, "one_system" or "vmap") in equal chunks of at most
-    `chunk` states (one compiled function; the last chunk is padded), calling
-    `progress(done, total)` after each.
+    **Arguments:**
 
-    With "lanes" and "one_system" the chunks are split across `devices` (default: all
-    devices; on a CPU one unless `jax_num_cpu_devices` is set, as `remus-jax portrait`
-    does), each device integrating its chunks one after another
-    (`remus_jax.sharding.device_map`): the result does not depend on the number of
-    devices (bitwise for "one_system"; to rounding, 1e-11 here, for "lanes", whose
-    compiled programs XLA may round differently). Progress is reported per round of
-    one chunk per device.
+    - `vehicle`, `thrust`: the model; `initial` (n, 3) relative states (`sample_box`).
+    - `t1`: the horizon (s).
+    - `tol`: a trajectory has reached an equilibrium when its final state is within `tol`
+      (max norm, per unit U0) of it; every equilibrium found by
+      `remus_jax.find_equilibria` is a candidate.
+    - `method`: the integration method, a value (`remus_jax.Lanes()`, the default,
+      `OneSystem()`, `Vmap()`, each with its tolerances; default rtol 1e-8, atol 1e-10)
+      or its name.
+    - `chunk`: the batch is integrated in equal chunks of at most `chunk` states (one
+      compiled function; the last chunk is padded), split across `devices` (default: all
+      devices; on a CPU one unless `jax_num_cpu_devices` is set, as `remus-jax portrait`
+      does), each device integrating its chunks one after another
+      (`remus_jax._sharding.device_map`); `progress(done, total)` is called after each
+      round of one chunk per device. The result does not depend on the number of
+      devices (bitwise for `OneSystem` and `Vmap`; to rounding, 1e-11 here, for `Lanes`,
+      whose compiled programs XLA may round differently).
+    - `dtype`: `"float32"` (with `Lanes` only, rtol >= 1e-6) integrates in single
+      precision: enough to classify fates, not for results that need float64. The
+      returned arrays are float64 either way.
+    - `linear_tail` (default: on with `Lanes`, which alone offers it): a trajectory that
+      comes within `remus_jax.linear_tails`' radius of a stable equilibrium is finished
+      in closed form by the linearisation there, within 1 % of the tolerance of the
+      exact flow; `t_settled` records when. Off, every trajectory is stepped to `t1`.
 
-    `dtype="float32"` (with "lanes" only) integrates in single precision: about 1.5 times
-    faster here without the linear tails, about as fast with them; final states within
-    about 2e-6 of float64's at rtol 1e-6 without the tails, 1.2e-8 with them (and no
-    tolerance below about 1e-6 is meaningful in float32); enough to classify fates, not
-    for results that need float64. The returned arrays are float64 either way.
-
-    `linear_tail` (default: on with "lanes", which alone offers it): a trajectory that
-    comes within `remus_jax.linear_tails`' radius of a stable equilibrium is finished in
-    closed form by the linearisation there, within 1 % of the tolerance of the exact flow
-    (`remus_jax.simulate_final`); `t_settled` records when. Off, every trajectory is
-    stepped to `t1`.
+    **Returns:** a `PhasePortrait`.
     """
-    initial = np.asarray(initial, dtype=float)
-    if initial.ndim != 2 or initial.shape[1] != 3 or initial.shape[0] < 1:
-        raise ParameterError("initial", "must have shape (n, 3) with n >= 1", initial.shape)
-    if not np.all(np.isfinite(initial)):
-        raise ParameterError("initial", "must be finite")
+    check_single(vehicle, "phase_portrait")
+    model = compile_model(vehicle, thrust)
+    initial = as_states(initial, "initial", (3,), batch=True)
     if not (np.isfinite(t1) and t1 > 0):
         raise ParameterError("t1", "must be > 0 (s)", t1)
     if int(chunk) < 1:
         raise ParameterError("chunk", "must be >= 1", chunk)
     if dtype not in ("float64", "float32"):
         raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
-    if dtype == "float32" and method != "lanes":
-        raise ParameterError("dtype", 'float32 is offered with method="lanes" only', method)
-    if dtype == "float32" and rtol < 1e-6:
-        raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", rtol)
+    method = check_method(Lanes() if method is None else method, float32=dtype == "float32")
     if linear_tail is None:
-        linear_tail = method == "lanes"
-    if linear_tail and method != "lanes":
-        raise ParameterError("linear_tail", 'is offered with method="lanes" only', method)
-    U0 = float(forward_speed(vehicle, thrust))
-    eqs = tuple(find_equilibria(vehicle, thrust))
-    tails = linear_tails(vehicle, thrust, eqs, rtol=rtol, atol=atol) if linear_tail else None
-    n = initial.shape[0]
-    n_chunks = -(-n // int(chunk))
-    size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
-    finals, statuses = [], []
+        linear_tail = method.supports_tails
+    check_method(method, tails=bool(linear_tail), tails_field="linear_tail")
+    if dtype == "float32" and method.rtol < 1e-6:
+        raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = tuple(jax.devices() if devices is None else devices)
-    if method in ("lanes", "one_system"):
-        final, status, t_settled = _sharded_chunks(vehicle, thrust, initial, size, float(t1), rtol, atol,
-                                                   int(max_steps), devices, progress, U0, method, dtype, tails)
-        return _classify(initial, final, status, eqs, U0, tol, float(t1), t_settled)
-    for start in range(0, n, size):
-        block = initial[start : start + size]
-        pad = size - block.shape[0]
-        if pad:
-            block = np.concatenate([block, np.repeat(block[-1:], pad, axis=0)])
-        final, status = simulate_final(
-            vehicle, thrust, block, float(t1), rtol=rtol, atol=atol, max_steps=max_steps, method=method
-        )
-        finals.append(final[: size - pad])
-        statuses.append(status[: size - pad])
-        if progress is not None:
-            progress(min(start + size, n), n)
-    return _classify(initial, np.concatenate(finals), np.concatenate(statuses), eqs, U0, tol, float(t1))
+    if not devices:
+        raise ParameterError("devices", "must name at least one device")
+    eqs = tuple(equilibria_of(model))
+    tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if linear_tail else None
+    final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,
+                                               dtype, tails)
+    return _classify(initial, final, status, eqs, float(model.U0), tol, float(t1), t_settled)
+
+
+def _solve_chunk(consts, y0, *, method, t1):
+    model, bound, tails = consts
+    return method.final_states(model, y0, 0.0, t1, CalmWater(), None, bound, tails)
 
 
 @functools.lru_cache(maxsize=None)
-def _chunk_solver(t1: float, rtol: float, atol: float, max_steps: int, method: str):
-    return functools.partial(_solve_chunk, t1=t1, rtol=rtol, atol=atol, max_steps=max_steps, method=method)
+def _chunk_solver(method: AbstractBatchMethod, t1: float):
+    return functools.partial(_solve_chunk, method=method, t1=t1)
 
 
-def _solve_chunk(consts, y0, *, t1, rtol, atol, max_steps, method):
-    coeffs, thrust, bound, tails = consts
-    if method == "lanes":
-        final, status, which, t_settled = _lanes_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol,
-                                                       max_steps, tails)
-        return final, status, jnp.where(which >= 0, t_settled, jnp.nan)
-    return _one_system_solve(y0, coeffs, thrust, None, bound, 0.0, t1, rtol, atol, max_steps, diffrax.Tsit5())
-
-
-def _sharded_chunks(vehicle, thrust, initial, size, t1, rtol, atol, max_steps, devices, progress, U0, method,
-                    dtype="float64", tails=None):
-    """The one-system chunks split across devices, `len(devices)` chunks per round."""
+def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress, dtype="float64", tails=None):
+    """The chunks of `initial` split across `devices`, `len(devices)` chunks per round."""
     n = initial.shape[0]
+    n_chunks = -(-n // chunk)
+    size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     k = len(devices)
-    n_chunks = -(-n // size)
     rounds = -(-n_chunks // k)
-    padded = np.concatenate([initial, np.repeat(initial[-1:], rounds * k * size - n, axis=0)])
-    dtype = jnp.float32 if dtype == "float32" else jnp.result_type(float)
-    blocks = padded.reshape(rounds, k, size, 3).astype(dtype)
-    bound = 100.0 * U0
-    coeffs = jax.tree.map(lambda x: jnp.asarray(x, dtype=dtype), reduced_coefficients(vehicle))
-    consts = (coeffs, jnp.asarray(thrust, dtype=dtype), jnp.asarray(bound, dtype=dtype),
-              None if tails is None else tails.astuple(dtype))
-    solve, mesh = device_map(_chunk_solver(t1, float(rtol), float(atol), max_steps, method), devices)
+    dt = jnp.float32 if dtype == "float32" else jnp.result_type(float)
+    padded = pad_to_multiple(initial, rounds * k * size)
+    blocks = padded.reshape(rounds, k, size, 3).astype(dt)
+    cast = lambda x: jnp.asarray(x, dtype=dt)  # noqa: E731
+    consts = (jax.tree.map(cast, model), cast(100.0 * model.U0), None if tails is None else tails.astuple(dt))
+    solve, mesh = device_map(_chunk_solver(method, t1), devices)
     consts = put(consts, mesh, split=False)
     finals, statuses, settled = [], [], []
     for i in range(rounds):
-        out = gather(solve(consts, put(blocks[i], mesh, split=True)))
-        final, second = out[0], out[1]
-        if method == "lanes":  # a status per trajectory, no shared solve to redo
-            finals.append(final.reshape(-1, 3).astype(np.float64))
-            statuses.append(second.reshape(-1))
-            settled.append(out[2].reshape(-1).astype(np.float64))
-            if progress is not None:
-                progress(min((i + 1) * k * size, n), n)
-            continue
-        ok = second
-        status = np.stack([_final_status(f, bound) for f in final])
-        for j in np.flatnonzero(~ok):  # a failed shared solve: every trajectory on its own
-            final[j], status[j] = simulate_final(vehicle, thrust, blocks[i, j], t1, rtol=rtol, atol=atol,
-                                                 max_steps=max_steps, method="vmap")
-        finals.append(final.reshape(-1, 3))
+        final, status, t_settled = gather(solve(consts, put(blocks[i], mesh, split=True)))
+        finals.append(final.reshape(-1, 3).astype(np.float64))
         statuses.append(status.reshape(-1))
+        settled.append(t_settled.reshape(-1).astype(np.float64))
         if progress is not None:
             progress(min((i + 1) * k * size, n), n)
-    t_settled = np.concatenate(settled)[:n] if settled else None
-    return np.concatenate(finals)[:n], np.concatenate(statuses)[:n], t_settled
+    return np.concatenate(finals)[:n], np.concatenate(statuses)[:n], np.concatenate(settled)[:n]
 
 
 def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None):
@@ -318,8 +282,10 @@ def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e
         raise ParameterError("radius", "must be > 0", radius)
     if not (np.isfinite(t_back) and t_back > 0):
         raise ParameterError("t_back", "must be > 0 (s)", t_back)
-    U0 = float(forward_speed(vehicle, thrust))
-    jac = np.asarray(jacobian_x0(vehicle, thrust))
+    check_single(vehicle, "stable_manifold")
+    model = compile_model(vehicle, thrust)
+    U0 = float(model.U0)
+    jac = np.asarray(jacobian_x0_of(model))
     w, vecs = np.linalg.eig(jac)
     stable = np.nonzero(w.real < 0)[0]
     if stable.size != 2 or np.any(np.abs(w.imag) > 0) or np.sum(w.real > 0) != 1:
@@ -329,8 +295,10 @@ def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e
     x0 = np.array([U0, 0.0, 0.0])
     starts = x0 + radius * U0 * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
     ts = np.linspace(0.0, -float(t_back), int(n_times))
-    traj = simulate(vehicle, thrust, starts, ts, max_steps=20_000)
-    ys = np.array(traj.ys)
+    dtype = jnp.result_type(float)
+    ys, _ = integrate_trajectories(model, jnp.asarray(starts, dtype=dtype), jnp.asarray(ts, dtype=dtype), CalmWater(),
+                                   None, diffrax.Tsit5(), 1e-8, 1e-10, 20_000, None)
+    ys = np.array(ys)
     ys[~np.isfinite(ys).all(axis=-1)] = np.nan
     pts = ys.reshape(-1, 3)
     keep = np.isfinite(pts).all(axis=1)

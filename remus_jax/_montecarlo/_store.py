@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import StoreError
+from .._errors import StoreError
 
-__all__ = ["MonteCarloStore", "FORMAT"]
+__all__ = ["MonteCarloStore", "STORE_FORMAT"]
 
-FORMAT = "remus_jax.montecarlo-store/1"
+STORE_FORMAT = "remus_jax.montecarlo-store/1"
 
 
 def _layout(n, n_profile, n_times, keep):
@@ -73,7 +73,7 @@ class MonteCarloStore:
         configuration, create it when `path` is missing or empty, refuse anything else."""
         import zarr
 
-        from . import __version__
+        from .. import __version__
 
         path = Path(path)
         config = json.loads(json.dumps(config))
@@ -85,7 +85,7 @@ class MonteCarloStore:
                 fmt = root.attrs.get("format")
             except Exception:
                 fmt = None
-            if fmt != FORMAT:
+            if fmt != STORE_FORMAT:
                 raise StoreError(path, "holds files that are not a remus_jax Monte Carlo store; "
                                        "refusing to overwrite them (choose another folder)")
             stored = root.attrs.get("config")
@@ -97,7 +97,7 @@ class MonteCarloStore:
             try:
                 path.mkdir(parents=True, exist_ok=True)
                 root = zarr.open_group(str(path), mode="w-")
-                root.attrs.update({"format": FORMAT, "config": config, "package_version": __version__})
+                root.attrs.update({"format": STORE_FORMAT, "config": config, "package_version": __version__})
             except OSError as e:
                 raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
         try:

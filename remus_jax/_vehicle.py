@@ -6,7 +6,7 @@ whose leaves carry a leading axis, see `stack_vehicles`) and differentiated with
 respect to any field.
 
 The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair adds
-(MODEL.md, "Rudders"; Prestero 2001b)
+(docs/theory.md, "Rudders"; Prestero 2001b)
 
     Yuv_fin = -rho cLa Sfin
     Yur_fin = Nuv_fin = -rho cLa Sfin xfin
@@ -27,6 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError
+from ._misc import check as _check
+from ._misc import concrete as _concrete
+from ._misc import float_array as _float_array
+from ._misc import show as _show
 
 __all__ = [
     "Hull",
@@ -65,33 +69,6 @@ PAPER_NAMES = {
     "Nuv": "Nuv",
     "Nur": "Nur",
 }
-
-
-def _float_array(x):
-    # The default float dtype: float64 once `jax_enable_x64` is on (see docs/usage.md).
-    return jnp.asarray(x, dtype=jnp.result_type(float))
-
-
-def _concrete(x) -> np.ndarray | None:
-    """The value of `x` as a numpy array, or None while it is being traced."""
-    if isinstance(x, jax.core.Tracer):
-        return None
-    return np.asarray(x)
-
-
-def _check(field: str, value, rule: str, ok) -> None:
-    """Raise a ParameterError for `field` unless `ok(value)` holds for every element."""
-    v = _concrete(value)
-    if v is None:
-        return
-    if not np.all(np.isfinite(v)):
-        raise ParameterError(field, "must be finite", _show(v))
-    if ok is not None and not np.all(ok(v)):
-        raise ParameterError(field, rule, _show(v))
-
-
-def _show(v: np.ndarray):
-    return float(v) if v.ndim == 0 else v.tolist()
 
 
 class Hull(eqx.Module):
@@ -181,7 +158,7 @@ class Rudder(eqx.Module):
         _check("rudder.arm", self.arm, "", None)
 
     def share(self) -> dict[str, Any]:
-        """The rudder pair's share of the coefficients (MODEL.md, "Rudders")."""
+        """The rudder pair's share of the coefficients (docs/theory.md, "Rudders")."""
         lift = self.rho * self.cl_alpha * self.area
         return {
             "Yuv": -lift,
@@ -271,10 +248,10 @@ class Vehicle(eqx.Module):
         return {k: self._total(k) for k in HYDRO_FIELDS}
 
 
-# Prestero (2001b) rudder pair of the REMUS 100 (MODEL.md, "Rudders").
+# Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "Rudders").
 _NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
 
-# Table 6 (a22 corrected from the extracted text's -17.9 to Prestero's 35.5; MODEL.md).
+# Table 6 (a22 corrected from the extracted text's -17.9 to Prestero's 35.5; docs/theory.md).
 _TABLE6 = dict(
     m=30.5, Izz=3.45, a11=0.93, a22=35.5, a26=-1.93, a66=4.88, xg=0.0,
     Yrr=0.632, Yur=8.62, Nrr=-94.0, Nur=-6.40,
@@ -345,7 +322,7 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     """The vehicle with its rudder area multiplied by `area_scale` and arm by `arm_scale`.
 
     The hull's share is kept, so the totals change by the difference of the rudder
-    shares (MODEL.md, "Rudders"). Differentiable in both factors; the factors are
+    shares (docs/theory.md, "Rudders"). Differentiable in both factors; the factors are
     checked (finite, area_scale >= 0) when they are concrete.
     """
     _check("area_scale", area_scale, "must be >= 0", lambda v: v >= 0)
@@ -366,11 +343,6 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
     _check("area", new_area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
     _check("arm", new_arm, "", None)
     return eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (new_area, new_arm))
-
-
-def is_float64() -> bool:
-    """Whether JAX computes in float64 (`jax.config.update("jax_enable_x64", True)`)."""
-    return bool(jax.config.jax_enable_x64)
 
 
 def check_single(vehicle: Vehicle, where: str) -> None:

@@ -26,11 +26,11 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import ParameterError, VehicleFileError
-from .vehicle import HYDRO_FIELDS, INERTIA_FIELDS, RUDDER_FIELDS, Hull, Rudder, Vehicle
+from ._vehicle import HYDRO_FIELDS, INERTIA_FIELDS, RUDDER_FIELDS, Hull, Rudder, Vehicle
 
-__all__ = ["FORMAT", "load_vehicle", "save_vehicle", "vehicle_to_toml", "vehicle_from_toml"]
+__all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "vehicle_to_toml", "vehicle_from_toml"]
 
-FORMAT = "remus_jax.vehicle/1"
+VEHICLE_FORMAT = "remus_jax.vehicle/1"
 _SECTIONS = {
     "inertia": INERTIA_FIELDS,
     "geometry": ("length",),
@@ -52,9 +52,9 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
         raise VehicleFileError(source, unknown[0], f"unknown key (expected {', '.join(_TOP + tuple(_SECTIONS))})")
     fmt = doc.get("format")
     if fmt is None:
-        raise VehicleFileError(source, "format", f'missing (expected "{FORMAT}")')
-    if fmt != FORMAT:
-        raise VehicleFileError(source, "format", f'must be "{FORMAT}" (got {fmt!r})')
+        raise VehicleFileError(source, "format", f'missing (expected "{VEHICLE_FORMAT}")')
+    if fmt != VEHICLE_FORMAT:
+        raise VehicleFileError(source, "format", f'must be "{VEHICLE_FORMAT}" (got {fmt!r})')
     if "name" in doc and not isinstance(doc["name"], str):
         raise VehicleFileError(source, "name", f"must be a string (got {type(doc['name']).__name__})")
     basis = doc.get("basis")
@@ -123,7 +123,7 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
     if basis not in _BASES:
         raise ParameterError("basis", 'must be "totals" or "hull"', basis)
     hydro = vehicle.totals() if basis == "totals" else {k: getattr(vehicle.hull, k) for k in HYDRO_FIELDS}
-    lines = [f'format = "{FORMAT}"']
+    lines = [f'format = "{VEHICLE_FORMAT}"']
     if name:
         escaped = name.replace("\\", "\\\\").replace('"', '\\"')
         lines.append(f'name = "{escaped}"')

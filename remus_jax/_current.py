@@ -1,0 +1,127 @@
+"""Currents: spatially uniform and irrotational (Eq. 8), steady or varying in time.
+
+`AbstractCurrent` is the one interface the vector fields use: the earth-frame velocity
+at a time, and the times at which it has kinks (where a step-size controller should
+step exactly). Under the relative-velocity formulation (docs/theory.md, "Current") the
+relative dynamics are those of calm water and the current enters the kinematics only.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._misc import check, float_array
+
+__all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
+
+
+class AbstractCurrent(eqx.Module):
+    """A spatially uniform, irrotational current: subclasses give its earth-frame
+    velocity as a function of time."""
+
+    @abc.abstractmethod
+    def velocity_at(self, t) -> tuple[Any, Any]:
+        """Earth-frame velocity (cx, cy) (m/s) at time `t` (s)."""
+
+    def step_ts(self):
+        """Times (s) where the velocity has kinks, for the step-size controller to step
+        onto exactly (None: none)."""
+        return None
+
+    def body(self, psi, t=None):
+        """Body-frame current (u_c, v_c) at heading `psi` (Eq. 8): the earth-frame
+        velocity rotated into the body frame."""
+        cx, cy = self.velocity_at(t)
+        c, s = jnp.cos(psi), jnp.sin(psi)
+        return cx * c + cy * s, -cx * s + cy * c
+
+
+class CalmWater(AbstractCurrent):
+    """No current (what `current=None` means)."""
+
+    def velocity_at(self, t):
+        z = jnp.zeros((), dtype=jnp.result_type(float))
+        return z, z
+
+
+class Current(AbstractCurrent):
+    """A steady, spatially uniform, irrotational current (Eq. 8).
+
+    `speed` Uc (m/s, >= 0) and `direction` beta_c (rad): the earth-frame direction the
+    water flows *towards*, measured like the heading psi from the earth x axis.
+    Use `Current.from_degrees` for a direction in degrees. A batch of currents is a
+    `Current` whose leaves have a leading axis.
+    """
+
+    speed: Any = eqx.field(converter=float_array)
+    direction: Any = eqx.field(converter=float_array)
+
+    def __check_init__(self):
+        check("current.speed", self.speed, "must be >= 0 (m/s)", lambda v: v >= 0)
+        check("current.direction", self.direction, "", None)
+
+    @classmethod
+    def from_degrees(cls, speed, direction_deg) -> "Current":
+        """A current of `speed` m/s flowing towards `direction_deg` degrees."""
+        return cls(speed=speed, direction=jnp.deg2rad(float_array(direction_deg)))
+
+    @property
+    def velocity(self):
+        """Earth-frame current velocity (Uc cos beta_c, Uc sin beta_c), m/s, stacked."""
+        return jnp.stack(self.velocity_at(None), axis=-1)
+
+    def velocity_at(self, t):
+        return self.speed * jnp.cos(self.direction), self.speed * jnp.sin(self.direction)
+
+    def body(self, psi, t=None):
+        # Uc cos(beta_c - psi), Uc sin(beta_c - psi): Eq. 8 as the paper writes it.
+        rel = self.direction - psi
+        return self.speed * jnp.cos(rel), self.speed * jnp.sin(rel)
+
+
+class CurrentPath(AbstractCurrent):
+    """A spatially uniform current that varies in time: earth-frame velocity components
+    `cx`, `cy` (m/s) on the uniform time grid `t0 + k dt` (last axis), linearly
+    interpolated between the nodes and held constant outside the grid.
+
+    Used for a slowly varying current (`remus_jax.GaussMarkov`) under the
+    relative-velocity formulation: the relative dynamics stay those of calm water and the
+    current enters the kinematics only. That neglects the terms of Eq. 2 for an unsteady
+    current (docs/montecarlo.md says when this is a fair approximation).
+    """
+
+    t0: Any
+    dt: Any
+    cx: Any
+    cy: Any
+
+    def velocity_at(self, t):
+        n = self.cx.shape[-1]
+        s = jnp.clip((t - self.t0) / self.dt, 0.0, n - 1.0)
+        i = jnp.clip(jnp.floor(s), 0, n - 2).astype(jnp.int32)
+        w = s - i
+
+        def take(a):
+            return jnp.take(a, i, axis=-1) * (1.0 - w) + jnp.take(a, i + 1, axis=-1) * w
+
+        return take(self.cx), take(self.cy)
+
+    def step_ts(self):
+        # The interpolated velocity has kinks at the nodes: stepped across, each costs
+        # accuracy (about 1e-5 m in 60 s at rtol 1e-8, against 1e-7 stepping onto them).
+        return self.t0 + self.dt * jnp.arange(self.cx.shape[-1], dtype=jnp.result_type(self.dt))
+
+
+def as_current(current) -> AbstractCurrent:
+    """`None` is calm water; any `AbstractCurrent` is returned as it is."""
+    if current is None:
+        return CalmWater()
+    if not isinstance(current, AbstractCurrent):
+        from ._errors import ParameterError
+
+        raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
+    return current

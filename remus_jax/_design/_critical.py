@@ -1,0 +1,218 @@
+"""Critical rudder factors, sweeps of a rudder factor (Fig. 14), stability maps and
+eigenvalue gradients: the design measure as a function of the rudder.
+
+The design variables are the factors on the nominal rudder area Sfin and arm xfin
+(`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .._equilibria import Equilibrium, check_starts, default_starts, find_equilibria_batch
+from .._errors import ParameterError
+from .._stability import stability_criteria, stability_margin, sway_yaw_eigenvalues
+from .._vehicle import Vehicle, check_single, scale_rudder
+
+__all__ = ["eigenvalue_gradients", "critical_scale", "Sweep", "rudder_sweep", "stability_map", "check_bounds_pair"]
+
+
+def check_bounds_pair(name, pair):
+    """(lower, upper) of positive factors: finite, 0 < lower < upper."""
+    try:
+        lo, hi = (float(x) for x in pair)
+    except (TypeError, ValueError):
+        raise ParameterError(name, "must be a pair (lower, upper) of numbers", pair) from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ParameterError(name, "must be finite", (lo, hi))
+    if lo <= 0:
+        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", (lo, hi))
+    if not lo < hi:
+        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)", (lo, hi))
+    return lo, hi
+
+
+def eigenvalue_gradients(vehicle: Vehicle, thrust):
+    """d lambda / d(Sfin, xfin) of the two sway-yaw eigenvalues at x0, by JAX autodiff.
+
+    Returns a complex array of shape (2, 2): row i is eigenvalue i (ordered as
+    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
+    (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
+    `margin_constraints`, which stays smooth.
+    """
+
+    def eig(p):
+        v = eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (p[0], p[1]))
+        return sway_yaw_eigenvalues(v, thrust)
+
+    p = jnp.stack([vehicle.rudder.area, vehicle.rudder.arm])
+    return jax.jacfwd(eig, holomorphic=False)(p)
+
+
+# --------------------------------------------------------------------------------------
+# Critical factors and sweeps
+
+
+def _scaled(vehicle, which, k):
+    return scale_rudder(vehicle, arm_scale=k) if which == "arm" else scale_rudder(vehicle, area_scale=k)
+
+
+def _check_which(which):
+    if which not in ("arm", "area"):
+        raise ParameterError("which", 'must be "arm" or "area"', which)
+
+
+@eqx.filter_jit
+def _det_on_grid(vehicle, which, ks):
+    return jax.vmap(lambda k: stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI)(ks)
+
+
+@eqx.filter_jit
+def _bisect(vehicle, which, lower, upper):
+    def fn(k, _):
+        return stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI
+
+    solver = optx.Bisection(rtol=1e-14, atol=1e-14)
+    sol = optx.root_find(
+        fn, solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper), max_steps=200, throw=False
+    )
+    return sol.value, sol.result == optx.RESULTS.successful
+
+
+def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
+    """The rudder factor at which G J - H I crosses zero (the pitchfork of Fig. 14).
+
+    `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
+    to the nominal factor 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
+    factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
+    Returns the factor, or None when G J - H I does not change sign within `bounds`.
+    At the returned factor the trace G + J is negative for the REMUS presets, so it is the
+    straight-line stability boundary (check with `remus_jax.stability_criteria`).
+    """
+    check_single(vehicle, "critical_scale")
+    _check_which(which)
+    lo, hi = check_bounds_pair("bounds", bounds)
+    if int(n_grid) < 3:
+        raise ParameterError("n_grid", "must be >= 3", n_grid)
+    ks = np.linspace(lo, hi, int(n_grid))
+    dtype = jnp.result_type(float)
+    det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))
+    sign_change = np.nonzero(np.sign(det[:-1]) * np.sign(det[1:]) <= 0)[0]
+    if sign_change.size == 0:
+        return None
+    i = sign_change[np.argmin(np.abs(ks[sign_change] - 1.0))]
+    if det[i] == 0.0:
+        return float(ks[i])
+    k, ok = _bisect(vehicle, which, jnp.asarray(ks[i], dtype=dtype), jnp.asarray(ks[i + 1], dtype=dtype))
+    if not bool(ok):
+        return None
+    return float(k)
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """Equilibria and stability against a rudder factor (Fig. 14).
+
+    `factors` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
+    (`stability_margin`) per factor; `straight_line_stable` (n,) bool;
+    `equilibria` one list of `remus_jax.Equilibrium` per factor (None when not
+    computed); `critical` the critical factor (`critical_scale`) or None.
+    """
+
+    which: str
+    factors: np.ndarray
+    G_plus_J: np.ndarray
+    GJ_minus_HI: np.ndarray
+    margin: np.ndarray
+    straight_line_stable: np.ndarray
+    equilibria: list[list[Equilibrium]] | None
+    critical: float | None
+
+    def branches(self) -> dict[str, np.ndarray]:
+        """Arrays (n,) for plotting: u, v, r of the stable forward turning equilibria to port
+        and starboard (NaN where the branch does not exist) and the number of equilibria."""
+        if self.equilibria is None:
+            raise ParameterError("equilibria", "were not computed (rudder_sweep(..., equilibria=True))")
+        out = {f"{side}_{c}": np.full(self.factors.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
+        out["count"] = np.array([len(e) for e in self.equilibria])
+        for i, eqs in enumerate(self.equilibria):
+            for e in eqs:
+                if e.turning_circle is None or not e.stable or e.u <= 0:
+                    continue
+                side = e.turning_circle.direction
+                out[f"{side}_u"][i], out[f"{side}_v"][i], out[f"{side}_r"][i] = e.u, e.v, e.r
+        return out
+
+
+@eqx.filter_jit
+def _sweep_arrays(vehicle, which, ks):
+    vs = jax.vmap(lambda k: _scaled(vehicle, which, k))(ks)
+    crit = stability_criteria(vs)
+    return vs, crit.G_plus_J, crit.GJ_minus_HI, stability_margin(vs)
+
+
+def rudder_sweep(
+    vehicle: Vehicle,
+    thrust,
+    factors,
+    which: str = "arm",
+    *,
+    equilibria: bool = True,
+    starts=None,
+) -> Sweep:
+    """Sweep a rudder factor: Eq. 15, the margin and (optionally) every equilibrium per factor.
+
+    All factors are computed in one vmapped call each (criteria, margins, and a batched
+    Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
+    equilibria).
+    """
+    check_single(vehicle, "rudder_sweep")
+    _check_which(which)
+    ks = np.asarray(factors, dtype=float)
+    if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
+        raise ParameterError("factors", "must be a non-empty 1-D array of finite numbers")
+    if which == "area" and np.any(ks < 0):
+        raise ParameterError("factors", "an area factor must be >= 0")
+    dtype = jnp.result_type(float)
+    vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
+    eqs = None
+    if equilibria:
+        eqs = find_equilibria_batch(vs, thrust, starts=default_starts(3) if starts is None else check_starts(starts))
+    gpj, det = np.asarray(gpj), np.asarray(det)
+    return Sweep(
+        which=which,
+        factors=ks,
+        G_plus_J=gpj,
+        GJ_minus_HI=det,
+        margin=np.asarray(margin),
+        straight_line_stable=(gpj < 0) & (det > 0),
+        equilibria=eqs,
+        critical=critical_scale(vehicle, which),
+    )
+
+
+@eqx.filter_jit
+def _map(vehicle, A, K):
+    return jax.vmap(lambda a, k: stability_margin(scale_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
+
+
+def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
+    """The margin (`stability_margin`) on a grid: shape (len(arm_factors), len(area_factors))."""
+    check_single(vehicle, "stability_map")
+    a = np.asarray(area_factors, dtype=float)
+    k = np.asarray(arm_factors, dtype=float)
+    if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:
+        raise ParameterError("area_factors, arm_factors", "must be 1-D with at least 2 values each")
+    if np.any(a < 0) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(k))):
+        raise ParameterError("area_factors, arm_factors", "must be finite, area factors >= 0")
+    A, K = np.meshgrid(a, k)
+    dtype = jnp.result_type(float)
+    out = _map(vehicle, jnp.asarray(A.ravel(), dtype=dtype), jnp.asarray(K.ravel(), dtype=dtype))
+    return np.asarray(out).reshape(K.shape)

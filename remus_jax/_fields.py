@@ -1,0 +1,180 @@
+"""The vector fields of the model, written once: Eq. 11 (with the rudder deflection),
+Eq. 16 and the current (Eq. 8).
+
+States have their components on the last axis (arrays), or are tuples of components
+(the structure-of-arrays form of the batched integrators):
+
+- relative state `nu_r = (u_r, v_r, r)`: surge and sway velocity relative to the water
+  (m/s) and yaw rate (rad/s);
+- full state `(u_r, v_r, r, x, y, psi)`: the relative state, then the earth-frame
+  position (m) and heading (rad).
+
+Under the paper's assumptions (steady, spatially uniform, irrotational current) the
+relative dynamics are those of calm water (Eq. 11 with u, v replaced by u_r, v_r), and
+the current enters the kinematics only. `current=None` means calm water.
+
+The rudder deflection dr (rad; positive dr turns the vehicle to port, docs/theory.md)
+enters through `rudder`: None (the rudders at zero), a number, or a function
+`rudder(t, y) -> dr` of the time and the state of one trajectory (for example an
+autopilot or a manoeuvre's rudder schedule). `eq11_components` is the one place the
+equations of motion are written; every other function here, and every other module,
+calls it.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax.numpy as jnp
+
+from ._current import AbstractCurrent, as_current
+from ._errors import ParameterError
+from ._model import Coefficients, Model, compile_model
+from ._vehicle import Vehicle
+
+__all__ = [
+    "eq11",
+    "kinematics",
+    "rates",
+    "relative_rates",
+    "full_rates",
+    "body_current",
+    "ground_velocity",
+    "relative_velocity",
+]
+
+Rudder = Callable[[Any, Any], Any] | Any | None
+
+
+def eq11_components(u, v, r, c: Coefficients, thrust, dr=None):
+    """Eq. 11 (with Eq. 12's coefficients `c`) on components: (u', v', r').
+
+    `dr` the rudder deflection (rad) or None; it adds `P u|u| dr` to v' and `Q u|u| dr`
+    to r' (docs/theory.md, "Rudder deflection"; rudder drag in surge is neglected).
+    """
+    du = c.A * v * r + c.D * r**2 + c.alpha * u * jnp.abs(u) + thrust * c.inv_m11
+    dv = c.G * u * v + c.H * u * r + c.K * v * jnp.abs(v) + c.M * r * jnp.abs(r)
+    dr_ = c.I * u * v + c.J * u * r + c.L * v * jnp.abs(v) + c.N * r * jnp.abs(r)
+    if dr is not None:
+        uu = u * jnp.abs(u) * dr
+        dv = dv + c.P * uu
+        dr_ = dr_ + c.Q * uu
+    return du, dv, dr_
+
+
+def kinematics_components(u, v, r, psi, current: AbstractCurrent, t=None):
+    """Eq. 16 with a current on components: (x', y', psi') from the relative state."""
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    cx, cy = current.velocity_at(t)
+    return u * c - v * s + cx, u * s + v * c + cy, r
+
+
+def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=None) -> tuple:
+    """The time derivative of a state given as a tuple of 3 or 6 components."""
+    u, v, r = y[0], y[1], y[2]
+    d = eq11_components(u, v, r, model.coefficients, model.thrust, dr)
+    if len(y) == 3:
+        return d
+    return d + kinematics_components(u, v, r, y[5], current, t)
+
+
+def rudder_angle(rudder: Rudder, t, y):
+    """The deflection `rudder` asks for at (t, y): None, a number, or `rudder(t, y)`."""
+    if rudder is None:
+        return None
+    if callable(rudder):
+        return rudder(t, y)
+    return rudder
+
+
+def rates(model: Model, y, t=0.0, current: AbstractCurrent | None = None, rudder: Rudder = None):
+    """The time derivative of the state `y` (..., 3) or (..., 6) under `model`.
+
+    **Arguments:**
+
+    - `model`: a `remus_jax.Model` (`remus_jax.compile_model`).
+    - `y`: relative state(s) (u_r, v_r, r) or full state(s) (u_r, v_r, r, x, y, psi).
+    - `t`: the time (s), for a time-varying current or rudder.
+    - `current`: a `Current`, `CurrentPath` or None (calm water); only the kinematics feel it.
+    - `rudder`: the rudder deflection dr (rad): None, a number, or `rudder(t, y) -> dr`.
+
+    **Returns:** an array shaped like `y`.
+    """
+    n = y.shape[-1]
+    if n not in (3, 6):
+        raise ParameterError("y", "last axis must have 3 (u_r, v_r, r) or 6 (u_r, v_r, r, x, y, psi) components",
+                             tuple(y.shape))
+    comps = tuple(y[..., i] for i in range(n))
+    return jnp.stack(rates_components(model, t, comps, as_current(current), rudder_angle(rudder, t, y)), axis=-1)
+
+
+def vector_field(t, y, args):
+    """`rates` as a diffrax vector field: `args = (model, current, rudder)`; `y` an
+    array (n_state,) or a tuple of components (the structure-of-arrays form)."""
+    model, current, rudder = args
+    if isinstance(y, tuple):
+        dr = None if rudder is None else rudder_angle(rudder, t, jnp.stack(y, axis=-1))
+        return rates_components(model, t, y, current, dr)
+    return rates(model, y, t, current, rudder)
+
+
+def eq11(nu, c: Coefficients, thrust, dr=None):
+    """Eq. 11: (u', v', r') of the relative state `nu` (..., 3) for reduced coefficients
+    `c` (`remus_jax.reduced_coefficients`), thrust T (N) and rudder deflection `dr` (rad)."""
+    _check_last_axis("nu", nu, 3)
+    return jnp.stack(eq11_components(nu[..., 0], nu[..., 1], nu[..., 2], c, thrust, dr), axis=-1)
+
+
+def _check_last_axis(field, y, n):
+    if jnp.ndim(y) < 1 or jnp.shape(y)[-1] != n:
+        raise ParameterError(field, f"last axis must have {n} components", tuple(jnp.shape(y)))
+
+
+def relative_rates(nu_r, vehicle: Vehicle, thrust, rudder: Rudder = None):
+    """Time derivative of the relative state (u_r, v_r, r) (..., 3): Eq. 11 with Eq. 12,
+    for a vehicle at thrust T (N); `rudder` as in `rates`. Independent of the current
+    (steady uniform current, docs/theory.md)."""
+    nu_r = jnp.asarray(nu_r)
+    _check_last_axis("nu_r", nu_r, 3)
+    return rates(compile_model(vehicle, thrust), nu_r, rudder=rudder)
+
+
+def full_rates(state, vehicle: Vehicle, thrust, current: AbstractCurrent | None = None, t=0.0, rudder: Rudder = None):
+    """Time derivative of the full state (u_r, v_r, r, x, y, psi) (..., 6).
+
+    Relative dynamics of Eq. 11 and the kinematics of Eq. 16 plus the current's drift.
+    """
+    state = jnp.asarray(state)
+    _check_last_axis("state", state, 6)
+    return rates(compile_model(vehicle, thrust), state, t, current, rudder)
+
+
+def kinematics(nu_r, psi, current: AbstractCurrent | None = None, t=None):
+    """Eq. 16 with a current: (x', y', psi') from the relative state (..., 3) and heading
+    (`t`, the time, matters only for a `CurrentPath`)."""
+    nu_r = jnp.asarray(nu_r)
+    _check_last_axis("nu_r", nu_r, 3)
+    return jnp.stack(kinematics_components(nu_r[..., 0], nu_r[..., 1], nu_r[..., 2], psi, as_current(current), t),
+                     axis=-1)
+
+
+def body_current(psi, current: AbstractCurrent | None, t=None):
+    """Body-frame current (u_c, v_c) at heading `psi` (Eq. 8): Uc cos(beta_c - psi), Uc sin(beta_c - psi)."""
+    return as_current(current).body(jnp.asarray(psi), t)
+
+
+def ground_velocity(nu_r, psi, current: AbstractCurrent | None, t=None):
+    """Ground-referenced body velocities (u, v, r) = nu_r + nu_c at heading `psi`."""
+    nu_r = jnp.asarray(nu_r)
+    _check_last_axis("nu_r", nu_r, 3)
+    uc, vc = body_current(psi, current, t)
+    return jnp.stack([nu_r[..., 0] + uc, nu_r[..., 1] + vc, nu_r[..., 2]], axis=-1)
+
+
+def relative_velocity(nu, psi, current: AbstractCurrent | None, t=None):
+    """Relative body velocities (u_r, v_r, r) = nu - nu_c at heading `psi`."""
+    nu = jnp.asarray(nu)
+    _check_last_axis("nu", nu, 3)
+    uc, vc = body_current(psi, current, t)
+    return jnp.stack([nu[..., 0] - uc, nu[..., 1] - vc, nu[..., 2]], axis=-1)
+

@@ -1,0 +1,224 @@
+"""The "lanes" integrator: every trajectory of a batch with its own adaptive Tsit5 step,
+all advanced together in a structure-of-arrays layout.
+
+Built from diffrax's pieces and made step for step identical to
+`diffrax.diffeqsolve(ODETerm(f), Tsit5(), stepsize_controller=PIDController(rtol, atol),
+dt0=None)` for each trajectory:
+
+- the Runge-Kutta step is Tsit5 with diffrax's own tableau (`diffrax.Tsit5.tableau`),
+  first-same-as-last, written out over the components so that each stage is a handful of
+  elementwise operations on arrays of one component of every trajectory;
+- the first step is the one `diffeqsolve(..., dt0=None)` takes (0.01 s: diffeqsolve
+  wraps the term for the direction of time, and `PIDController.init` then skips its
+  Hairer-Norsett-Wanner selection, which applies to a plain `ODETerm` only);
+- the step-size rule is `PIDController.adapt_step_size`'s integral controller, restated
+  elementwise (safety 0.9; a step is kept when the RMS norm of `y_error / (atol + rtol
+  max(|y0|, |y1|))` is < 1; the factor `0.9 err^(-1/5)` is clipped to [1, 10] for a kept
+  step and to [0.2, 0.9] for a rejected one; a NaN error counts as infinite), with
+  diffrax's clipping of the last step onto t1 (within 100 ULP).
+
+Measured here (docs/performance.md): calling the vmapped `Tsit5().step` (its stages in
+an inner `while_loop`) ran at a third of this loop's speed, and the vmapped
+`PIDController.adapt_step_size` at two thirds; so both are restated, and
+tests/test_lanes.py checks that the accepted step times equal diffrax's to 1e-12.
+
+Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4), one
+whose vector field stops being finite is stopped (status 2), one whose step size
+underflows (no progress possible) is stopped (status 3), and with linear tails a
+trajectory that enters the ball of a stable equilibrium is finished in closed form.
+"""
+
+from __future__ import annotations
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._fields import rates_components, rudder_angle
+from .._misc import pad_to_multiple
+from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
+from ._tails import ball, linear_tail
+
+__all__ = ["lanes_final"]
+
+_TABLEAU = diffrax.Tsit5.tableau
+_A = tuple(tuple(float(x) for x in row) for row in _TABLEAU.a_lower)
+_B_ERR = tuple(float(x) for x in _TABLEAU.b_error)
+_C = tuple(float(x) for x in _TABLEAU.c)
+_SOLVER = diffrax.Tsit5()
+# diffrax.PIDController's defaults (pcoeff 0, icoeff 1, dcoeff 0: an integral controller).
+_SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
+# 1 / error order: diffrax's exponent (icoeff + pcoeff + dcoeff) / error_order.
+_INV_ORDER = 1.0 / 5
+
+
+class _NotAnODETerm(diffrax.AbstractTerm):
+    # Stands for diffeqsolve's WrapTerm when asking PIDController.init for the first step.
+    def vf(self, t, y, args):
+        raise NotImplementedError
+
+    def contr(self, t0, t1, **kwargs):
+        raise NotImplementedError
+
+    def prod(self, vf, control):
+        raise NotImplementedError
+
+
+def _dot(weights, terms):
+    """sum_j w_j x_j in order, as a sequential dot product (skipping zero weights)."""
+    total = None
+    for w, x in zip(weights, terms):
+        if w != 0.0:
+            total = w * x if total is None else total + w * x
+    return total
+
+
+def tsit5_step(field, t0, h, y, f0):
+    """One Tsit5 step of the structure-of-arrays state `y` (a tuple of components) from
+    `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: stage increments
+    k_j = h f_j combined in stage order; first same as last. `f0` = field(t0, y).
+
+    **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1).
+    """
+    n = len(y)
+    ks = [tuple(h * c for c in f0)]
+    for i in range(6):
+        yi = tuple(y[d] + _dot(_A[i], [kk[d] for kk in ks]) for d in range(n))
+        f = field(t0 + _C[i] * h, yi)
+        ks.append(tuple(h * c for c in f))
+    # The last stage is at the new state (a_lower[5] are the solution's weights).
+    y_err = tuple(_dot(_B_ERR, [kk[d] for kk in ks]) for d in range(n))
+    return yi, y_err, f
+
+
+def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
+    """`diffrax.PIDController(rtol, atol).adapt_step_size` with its defaults (an integral
+    controller, RMS norm, no dtmin/dtmax), elementwise over trajectories: `(keep,
+    next_t0, next_t1)` (tests/test_lanes.py checks it against diffrax's)."""
+    y_error = tuple(jnp.where(jnp.isnan(e), jnp.inf, e) for e in y_error)
+    # diffrax on an array state: a NaN anywhere in y1 takes y0's size for every component.
+    nan = sum(jnp.isnan(a) for a in y1) > 0
+    y1c = tuple(jnp.where(nan, b, a) for a, b in zip(y1, y0))
+    scaled = [e / (atol + jnp.maximum(jnp.abs(a), jnp.abs(b)) * rtol) for e, a, b in zip(y_error, y0, y1c)]
+    err = jnp.sqrt(sum(x * x for x in scaled) / len(scaled))
+    keep = err < 1
+    factor = jnp.clip(_SAFETY * (1 / err) ** _INV_ORDER, jnp.where(keep, 1.0, _FACTORMIN),
+                      jnp.where(keep, _FACTORMAX, _SAFETY))
+    next_t0 = jnp.where(keep, t1, t0)
+    return keep, next_t0, next_t0 + (t1 - t0) * factor
+
+
+def _clip_floor(t1: float) -> float:
+    # diffrax rounds a step ending within 100 ULP of t1 onto t1.
+    x = np.float64(t1)
+    for _ in range(100):
+        x = np.nextafter(x, -np.inf)
+    return float(x)
+
+
+def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
+                attractors=None, record: int = 0):
+    """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
+    trajectory with its own step (see the module docstring).
+
+    `attractors`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
+    `record`: keep the first `record` accepted step end times of each trajectory (for
+    tests), NaN-padded.
+
+    **Returns:** `(final (n, k), status (n,), which (n,), t_settled (n,))`, plus the
+    recorded times (n, record) when `record` > 0: `which` the index of the attractor
+    whose tail finished the trajectory (-1 for none), `t_settled` when (t1 for none).
+    """
+    n_in = y0.shape[0]
+    # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
+    # odd count XLA's CPU code for the loop ran 2-3 times slower per lane.
+    y0 = pad_to_multiple(y0, 8)
+    n, k = y0.shape
+    dtype = y0.dtype
+    direction = 1.0 if t1 >= t0 else -1.0
+    # diffrax integrates backwards by flipping time: s = direction * t, f -> direction * f.
+    s0, s1 = direction * t0, direction * t1
+    floor = _clip_floor(s1)
+
+    def field(s, y):
+        t = direction * s
+        dr = None
+        if rudder is not None:
+            dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
+                rudder) else rudder
+        d = rates_components(model, t, y, current, dr)
+        return d if direction > 0 else tuple(-x for x in d)
+
+    y = tuple(y0[:, i] for i in range(k))
+    args = None
+
+    # The first step: what `diffeqsolve(..., dt0=None)` takes. diffeqsolve wraps the term
+    # (a `WrapTerm`, for the direction of time) before asking `PIDController.init`, whose
+    # Hairer-Norsett-Wanner selection applies to an `ODETerm` only, so in diffrax the
+    # first step is always `PIDController.init`'s fallback of 0.01 (tests/test_lanes.py).
+    term = _NotAnODETerm()
+    tnext, _ = diffrax.PIDController(rtol=rtol, atol=atol).init(term, s0, s1, y0[0, 0], None, args, None,
+                                                                  _SOLVER.error_order(term))
+    sstart = jnp.full((n,), s0, dtype)
+    tnext = jnp.full((n,), tnext, dtype)
+    tnext = jnp.minimum(tnext, s1)
+    k1 = field(sstart, y)
+    status = jnp.where(jnp.all(jnp.stack([jnp.isfinite(c) for c in k1]), axis=0), SUCCESS, NON_FINITE)
+    status = status.astype(jnp.int32)
+    steps = jnp.zeros((n,), jnp.int32)
+    which = jnp.full((n,), -1, jnp.int32)
+    times = jnp.full((n, max(record, 1)), jnp.nan, dtype)
+
+    def running(tprev, status, which):
+        return (tprev < s1) & (status == SUCCESS) & (which < 0)
+
+    def cond(carry):
+        tprev, _, _, _, status, _, which, _ = carry
+        return jnp.any(running(tprev, status, which))
+
+    def body(carry):
+        tprev, tnext, y, k1, status, steps, which, times = carry
+        active = running(tprev, status, which)
+        h = tnext - tprev
+        y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
+        keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
+        # diffeqsolve's loop: clip onto t1.
+        next_t0 = jnp.minimum(next_t0, s1)
+        next_t1 = jnp.where(next_t1 > floor, jnp.where(keep, s1, next_t0 + 0.5 * (s1 - next_t0)), next_t1)
+        accept = active & keep
+        new_y = tuple(jnp.where(accept, a, b) for a, b in zip(y1, y))
+        new_k1 = tuple(jnp.where(accept, a, b) for a, b in zip(f1, k1))
+        tprev_n = jnp.where(active, next_t0, tprev)
+        tnext_n = jnp.where(active, next_t1, tnext)
+        steps = steps + active
+        outside = (jnp.abs(new_y[0]) > bound) | (jnp.abs(new_y[1]) > bound) | (jnp.abs(new_y[2]) > bound)
+        not_finite = accept & ~jnp.all(jnp.stack([jnp.isfinite(c) for c in new_k1]), axis=0)
+        stuck = active & ~keep & (tnext_n <= tprev_n)
+        exhausted = active & (steps >= max_steps) & (tprev_n < s1)
+        status = jnp.where(
+            active & outside, LEFT_BOUNDS,
+            jnp.where(not_finite, NON_FINITE,
+                      jnp.where(stuck, SOLVER_FAILED, jnp.where(exhausted, MAX_STEPS, status)))).astype(jnp.int32)
+        if record:
+            n_acc = jnp.sum(~jnp.isnan(times), axis=1)
+            idx = jnp.minimum(n_acc, record - 1)
+            slot = jnp.arange(record)[None, :] == idx[:, None]
+            times = jnp.where(slot & (accept & (n_acc < record))[:, None], (direction * tprev_n)[:, None], times)
+        if attractors is not None:  # the first attractor whose ball the new state is in
+            centre, rho_max, rho0, decay = attractors[:4]
+            for a in range(centre.shape[0] - 1, -1, -1):
+                dist2 = sum((new_y[d] - centre[a, d]) ** 2 for d in range(k))
+                radius = ball(rho_max[a], rho0[a], decay[a], s1 - tprev_n)
+                which = jnp.where(accept & (status == SUCCESS) & (dist2 <= radius**2), a, which)
+        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times
+
+    carry = (sstart, tnext, y, k1, status, steps, which, times)
+    tprev, _, y, _, status, _, which, times = jax.lax.while_loop(cond, body, carry)
+    final = jnp.stack(y, axis=-1)
+    if attractors is not None:
+        final = jnp.where((which >= 0)[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
+    status = jnp.where(jnp.all(jnp.isfinite(final), axis=-1), status, NON_FINITE).astype(jnp.int32)
+    t_settled = jnp.where(which >= 0, direction * tprev, t1)
+    out = (final[:n_in], status[:n_in], which[:n_in], t_settled[:n_in])
+    return out + (times[:n_in],) if record else out

@@ -1,0 +1,195 @@
+"""Integration of the model with diffrax: trajectories (`simulate`) and final states of a
+batch (`simulate_final`), each with a per-trajectory status instead of raising, so one
+failing trajectory never aborts a batch.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._current import as_current
+from .._errors import ParameterError
+from .._fields import vector_field
+from .._misc import as_states, check_tolerances
+from .._model import Model, compile_model
+from .._vehicle import Vehicle, check_single
+from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
+from ._status import from_diffrax
+from ._tails import LinearTails
+
+__all__ = ["Trajectory", "simulate", "simulate_final", "integrate_trajectories", "final_states_of"]
+
+
+class Trajectory(eqx.Module):
+    """The result of `simulate` (jax arrays): times `ts` (n_t,), states `ys`
+    (..., n_t, n_state) (or the structure of `save_fn`'s result) and an integer `status`
+    (...) per trajectory (see `remus_jax.STATUS_NAMES`)."""
+
+    ts: Any
+    ys: Any
+    status: Any
+
+    @property
+    def ok(self):
+        return self.status == 0
+
+
+@eqx.filter_jit
+def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, atol, max_steps, save_fn):
+    """`simulate`'s compiled core: a vmapped `diffrax.diffeqsolve` over the leading axes of
+    `y0`, saving at `ts` (optionally the reduction `save_fn(t, y)`)."""
+    controller = step_controller(rtol, atol, current)
+    saveat = diffrax.SaveAt(ts=ts) if save_fn is None else diffrax.SaveAt(ts=ts, fn=lambda t, y, a: save_fn(t, y))
+
+    def one(y):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field), solver, t0=ts[0], t1=ts[-1], dt0=None, y0=y,
+            args=(model, current, rudder), saveat=saveat,
+            stepsize_controller=controller, max_steps=max_steps, throw=False,
+        )
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(sol.ys)]))
+        start = jnp.all(jnp.isfinite(vector_field(ts[0], y, (model, current, rudder))))
+        return sol.ys, from_diffrax(sol.result, finite, start)
+
+    flat = y0.reshape(-1, y0.shape[-1])
+    ys, status = jax.vmap(one)(flat)
+    lead = y0.shape[:-1]
+    return jax.tree.map(lambda a: a.reshape(lead + a.shape[1:]), ys), status.reshape(lead)
+
+
+def _check_rudder_input(rudder):
+    if rudder is None or callable(rudder):
+        return rudder
+    try:
+        x = float(rudder)
+    except (TypeError, ValueError):
+        raise ParameterError("rudder", "must be None, a deflection in rad, or a function rudder(t, y)",
+                             type(rudder).__name__) from None
+    if not np.isfinite(x):
+        raise ParameterError("rudder", "must be finite (rad)", x)
+    return jnp.asarray(x, dtype=jnp.result_type(float))
+
+
+def simulate(
+    vehicle: Vehicle,
+    thrust,
+    y0,
+    ts,
+    *,
+    current=None,
+    rudder=None,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+    solver=None,
+    save_fn=None,
+) -> Trajectory:
+    """Integrate the relative dynamics (3 states) or the full system (6 states).
+
+    **Arguments:**
+
+    - `vehicle`, `thrust` (N, > 0): the model.
+    - `y0`: initial state(s), shape (..., 3) = (u_r, v_r, r) or (..., 6) =
+      (u_r, v_r, r, x, y, psi); leading axes form a batch.
+    - `ts`: strictly monotonic save times (s), at least two; the integration runs from
+      `ts[0]` to `ts[-1]` (backwards in time when they decrease).
+    - `current`: a `Current` or `CurrentPath` (only the 6-state kinematics feel it).
+    - `rudder`: the rudder deflection (rad): None (zero), a number, or `rudder(t, y)`.
+    - `rtol`, `atol`, `max_steps`, `solver`: adaptive step control (default
+      `diffrax.Tsit5()` at rtol 1e-8, atol 1e-10).
+    - `save_fn(t, y)`: save this reduction of the state instead of the state (any
+      pytree of arrays; for example the earth-frame position `y[..., 3:5]`), so memory
+      holds only what is needed. `ys` then has its structure.
+
+    **Returns:** a `Trajectory` of jax arrays.
+    """
+    check_single(vehicle, "simulate")
+    model = compile_model(vehicle, thrust)
+    y0 = as_states(y0, "y0")
+    ts = np.asarray(ts, dtype=float)
+    if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)):
+        raise ParameterError("ts", "must be finite, with at least two times")
+    if not (np.all(np.diff(ts) > 0) or np.all(np.diff(ts) < 0)):
+        raise ParameterError("ts", "must be strictly increasing (or strictly decreasing, to integrate backwards)")
+    check_tolerances(rtol, atol)
+    if int(max_steps) < 1:
+        raise ParameterError("max_steps", "must be >= 1", max_steps)
+    current = as_current(current)
+    dtype = jnp.result_type(float)
+    ys, status = integrate_trajectories(model, jnp.asarray(y0, dtype=dtype), jnp.asarray(ts, dtype=dtype), current,
+                                        _check_rudder_input(rudder), diffrax.Tsit5() if solver is None else solver,
+                                        float(rtol), float(atol), int(max_steps), save_fn)
+    return Trajectory(ts=jnp.asarray(ts, dtype=dtype), ys=ys, status=status)
+
+
+@eqx.filter_jit
+def final_states_of(method: AbstractBatchMethod, model: Model, y0, t0: float, t1: float, current, rudder, bound,
+                    tails):
+    """`simulate_final`'s compiled core (traceable; `t0`, `t1` static)."""
+    return method.final_states(model, y0, t0, t1, current, rudder, bound, tails)
+
+
+def simulate_final(
+    vehicle: Vehicle,
+    thrust,
+    y0,
+    t1: float,
+    *,
+    t0: float = 0.0,
+    current=None,
+    rudder=None,
+    method: AbstractBatchMethod | str | None = None,
+    bound: float | None = None,
+    tails: LinearTails | None = None,
+):
+    """The final states of a batch of trajectories, `y0` (n, 3) or (n, 6), from `t0` to `t1`.
+
+    **Arguments:**
+
+    - `vehicle`, `thrust`: the model; `current`, `rudder` as for `simulate`.
+    - `method`: how the batch is integrated, a value: `remus_jax.Lanes(rtol, atol)`
+      (default: each trajectory with its own adaptive Tsit5 step, step for step
+      diffrax's, all advanced together), `remus_jax.OneSystem(...)` (the batch as one
+      diffrax system with one max-norm step) or `remus_jax.Vmap(...)` (a vmapped
+      `diffrax.diffeqsolve`, any solver). The tolerances are the method's (default
+      rtol 1e-8, atol 1e-10).
+    - `bound`: trajectories whose velocities leave it (m/s, rad/s; default 100 U0) are
+      stopped with status 4.
+    - `tails` (a `LinearTails` from `linear_tails`; `Lanes`, 3 relative states, forward
+      in time): a trajectory that enters the ball `tails.ball(t1 - t)` around one of its
+      stable equilibria is finished there in closed form, y* + V exp(Lambda (t1 - t))
+      V^-1 (y - y*), within 1 % of the tolerance of the exact flow (docs/portraits.md).
+
+    **Returns:** `(final, status)` as numpy arrays: (n, n_state) states at `t1` and (n,)
+    status codes (`remus_jax.STATUS_NAMES`).
+    """
+    check_single(vehicle, "simulate_final")
+    model = compile_model(vehicle, thrust)
+    y0 = as_states(y0, "y0", batch=True)
+    try:
+        t0, t1 = float(t0), float(t1)
+    except (TypeError, ValueError):
+        raise ParameterError("t1", "t0 and t1 must be numbers (s)", (t0, t1)) from None
+    if not (np.isfinite(t0) and np.isfinite(t1)) or t1 == t0:
+        raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
+    current = as_current(current)
+    method = check_method(Lanes() if method is None else method, tails=tails is not None, current=current)
+    if tails is not None:
+        if not isinstance(tails, LinearTails):
+            raise ParameterError("tails", "must be a LinearTails (remus_jax.linear_tails) or None", type(tails).__name__)
+        if y0.shape[1] != 3 or t1 < t0:
+            raise ParameterError("tails", "apply to 3 relative states and forward time only")
+    dtype = jnp.result_type(float)
+    b = 100.0 * float(model.U0) if bound is None else float(bound)
+    if not (np.isfinite(b) and b > 0):
+        raise ParameterError("bound", "must be > 0", bound)
+    final, status, _ = final_states_of(method, model, jnp.asarray(y0, dtype=dtype), t0, t1, current,
+                                       _check_rudder_input(rudder), jnp.asarray(b, dtype=dtype),
+                                       None if tails is None else tails.astuple(dtype))
+    return np.asarray(final), np.asarray(status)

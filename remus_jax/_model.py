@@ -1,0 +1,172 @@
+"""The compiled model: the reduced coefficients of Eq. 12 and the operating point,
+computed once from a vehicle and a thrust (or speed).
+
+Eq. 10 is linear in the accelerations (u', v', r'). Its surge row decouples; its sway
+and yaw rows form the 2x2 system
+
+    [[1, E], [F, 1]] [v', r']^T = [sway forces/(m + a22), yaw moments/(Izz + a66)]^T
+
+whose solution, with the Coriolis, Munk and drag terms collected, is Eq. 11 with the
+coefficients below. `1 - E F` is the determinant of that system. The rudder deflection
+dr adds `Yuudr u|u| dr` and `Nuudr u|u| dr` to the sway and yaw rows (docs/theory.md,
+"Rudder deflection"), which the same solution turns into `P u|u| dr` in v' and
+`Q u|u| dr` in r'.
+
+Every public entry point builds one `Model` (`compile_model`), validating the vehicle
+and the thrust there; the vector fields, equilibria, integrators, linear tails, design
+measure and Monte Carlo take the model and never reduce a vehicle again.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax.numpy as jnp
+
+from ._errors import ParameterError
+from ._misc import check, check_float64_leaves, float_array, require_float64
+from ._vehicle import Vehicle
+
+__all__ = ["Coefficients", "reduced_coefficients", "Model", "compile_model"]
+
+
+class Coefficients(eqx.Module):
+    """The coefficients of Eq. 11 (Eq. 12 names), with the thrust's divisor.
+
+    `u' = A v r + D r^2 + alpha u|u| + T'`, `v' = G u v + H u r + K v|v| + M r|r|`,
+    `r' = I u v + J u r + L v|v| + N r|r|`, with `T' = T * inv_m11`,
+    `inv_m11 = 1/(m + a11)`; the rudder deflection dr adds `P u|u| dr` to v' and
+    `Q u|u| dr` to r'. The intermediate `B`, `C`, `E`, `F` are kept for inspection.
+    """
+
+    A: Any
+    D: Any
+    alpha: Any
+    inv_m11: Any
+    B: Any
+    C: Any
+    E: Any
+    F: Any
+    G: Any
+    H: Any
+    I: Any  # noqa: E741 - the paper's name
+    J: Any
+    K: Any
+    L: Any
+    M: Any
+    N: Any
+    P: Any
+    Q: Any
+
+
+@eqx.filter_jit
+def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
+    """Eq. 12: the reduced coefficients of the horizontal-plane equations from a vehicle.
+
+    Pure and differentiable in every field of `vehicle`; works on a batched vehicle
+    (leaves with a leading axis) elementwise. Jitted (inside a traced function it is
+    inlined): called eagerly, its few dozen scalar operations would each be dispatched on
+    their own.
+
+    The rudder-deflection coefficients (docs/theory.md, "Rudder deflection"):
+    `Yuudr = rho cLa Sfin`, `Nuudr = rho cLa Sfin xfin`, `b5 = Yuudr/(m + a22)`,
+    `g5 = Nuudr/(Izz + a66)`, `P = (b5 - E g5)/(1 - E F)`, `Q = (g5 - F b5)/(1 - E F)`.
+    """
+    h = vehicle.hull
+    m11 = h.m + h.a11
+    m22 = h.m + h.a22
+    i66 = h.Izz + h.a66
+    mxg = h.m * h.xg + h.a26
+
+    A = m22 / m11
+    D = mxg / m11
+    alpha = vehicle.Xuu / m11
+    B = -1.0 / A
+    C = -(h.a22 - h.a11) / i66
+    E = mxg / m22
+    F = mxg / i66
+    b1, b2, b3, b4 = (vehicle.Yvv / m22, vehicle.Yrr / m22, vehicle.Yuv / m22, vehicle.Yur / m22)
+    g1, g2, g3, g4 = (vehicle.Nvv / i66, vehicle.Nrr / i66, vehicle.Nuv / i66, vehicle.Nur / i66)
+    lift = vehicle.rudder.rho * vehicle.rudder.cl_alpha * vehicle.rudder.area
+    b5 = lift / m22
+    g5 = lift * vehicle.rudder.arm / i66
+    det = 1.0 - E * F
+    return Coefficients(
+        A=A,
+        D=D,
+        alpha=alpha,
+        inv_m11=1.0 / m11,
+        B=B,
+        C=C,
+        E=E,
+        F=F,
+        G=(b3 - E * (C + g3)) / det,
+        H=(b4 + B - E * (g4 - F)) / det,
+        I=(C + g3 - F * b3) / det,
+        J=(g4 - F - F * (B + b4)) / det,
+        K=(b1 - E * g1) / det,
+        M=(b2 - E * g2) / det,
+        L=(g1 - F * b1) / det,
+        N=(g2 - F * b2) / det,
+        P=(b5 - E * g5) / det,
+        Q=(g5 - F * b5) / det,
+    )
+
+
+class Model(eqx.Module):
+    """A vehicle compiled at an operating point: what every computation takes.
+
+    `coefficients` the reduced coefficients of Eq. 12 (`Coefficients`); `thrust` T (N);
+    `U0` = sqrt(-T / Xu|u|) the surge speed of the straight-running equilibrium x0
+    (Eq. 13, m/s); `length` the hull length L (m), which makes rates non-dimensional.
+    A batch of vehicles gives a model whose leaves carry the batch's leading axis.
+    Build with `compile_model`; the fields are arrays, so a model is a pytree that `jit`,
+    `vmap` and `grad` see through.
+    """
+
+    coefficients: Coefficients
+    thrust: Any
+    U0: Any
+    length: Any
+
+    @property
+    def residual_scale(self):
+        """T/(m + a11) (m/s^2): the size of the vector field at rest, the scale against
+        which an equilibrium's residual is judged."""
+        return self.thrust * self.coefficients.inv_m11
+
+
+@eqx.filter_jit
+def _compile(vehicle: Vehicle, thrust) -> Model:
+    return Model(
+        coefficients=reduced_coefficients(vehicle),
+        thrust=thrust,
+        U0=jnp.sqrt(-thrust / vehicle.Xuu),
+        length=vehicle.hull.length,
+    )
+
+
+def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
+    """The `Model` of `vehicle` at thrust `thrust` (N, > 0) or at straight-running speed
+    `speed` (U0, m/s, > 0; then T = -Xu|u| U0^2, Eq. 13). Exactly one of the two.
+
+    Validates at the edge, before any tracing: float64 must be on, the vehicle must be a
+    `Vehicle` built in float64, the thrust or speed finite and positive. Inside a traced
+    function (for example under `jax.grad` with respect to a rudder factor) the checks
+    on traced values are skipped and the model is built from the tracers.
+    """
+    require_float64("remus_jax")
+    if not isinstance(vehicle, Vehicle):
+        raise ParameterError("vehicle", "must be a remus_jax.Vehicle", type(vehicle).__name__)
+    check_float64_leaves(vehicle, "vehicle")
+    if (thrust is None) == (speed is None):
+        raise ParameterError("thrust, speed", "give exactly one of the two")
+    if speed is not None:
+        check("speed", speed, "must be > 0 (m/s)", lambda v: v > 0)
+        thrust = -vehicle.Xuu * float_array(speed) ** 2
+        check("thrust", thrust, "must be > 0 (the speed is too small to give a representable thrust)",
+              lambda v: v > 0)
+    else:
+        check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)
+    return _compile(vehicle, float_array(thrust))

@@ -1,0 +1,271 @@
+"""Monte Carlo of ocean currents: sampling, a sharded runner with path-keeping statistics,
+and chunked storage that resumes.
+
+Each sample is a current (speed, direction; steady, or slowly varying by a first-order
+Gauss-Markov process) and a disturbance of (v_r, r, psi) around x0. The vehicle starts at
+the origin heading along the earth x axis (the intended track) and the full 6-state
+system is integrated over the horizon.
+
+**How a batch is integrated.** Samples are taken in *groups* of `group` consecutive
+samples; each group is integrated as one diffrax system in a structure-of-arrays layout
+(Tsit5, one step size per group set by the max norm over its samples, as
+`remus_jax.simulate_final` does), and the groups of a chunk are split across the local
+devices with `jax.shard_map` over a 1-D mesh (`NamedSharding`), each device running its
+groups one after another. The step sizes therefore depend on the group, never on the
+number of devices: one device and two give bitwise the same numbers. A group whose shared
+solve fails is integrated again trajectory by trajectory (vmapped, each with its own step
+control and status).
+
+**Storage.** With `store=PATH` the results are written chunk by chunk into a Zarr store
+(`remus_jax.store`), with the full configuration; a rerun with the same configuration
+skips finished chunks, and a store of another configuration is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._current import Current, CurrentPath
+from .._errors import ParameterError
+from .._integrate._methods import one_system_solve
+from .._integrate._simulate import integrate_trajectories
+from .._misc import check_tolerances
+from .._model import Model, compile_model
+from .._sharding import device_map, gather, put
+from .._vehicle import Vehicle, check_single
+from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
+from ._statistics import FIELDS, MonteCarloResult, track_statistics
+
+__all__ = ["run_montecarlo"]
+
+
+def _current(path, cs, cd, cx, cy, ts):
+    if path:
+        return CurrentPath(t0=ts[0], dt=ts[1] - ts[0], cx=cx, cy=cy)
+    return Current(speed=cs, direction=cd)
+
+
+def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
+    """One group (G samples) as one system; `remus_jax._sharding.device_map` maps it over the groups."""
+    model, bound, ts, profile_idx = consts
+    y0, cs, cd, cx, cy = b
+    current = _current(path, cs, cd, cx, cy, ts)
+    # One step size for the group, set by the worst component of any of its samples.
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: (y[3], y[4], y[5])),
+                                  diffrax.SubSaveAt(t1=True)])
+    sol = one_system_solve(diffrax.Tsit5(), rtol, atol, max_steps, model, y0, ts[0], ts[-1], current, None, bound,
+                           saveat=saveat)
+    (x, y, psi), final = sol.ys
+    final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
+    out = track_statistics(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep)
+    return out, sol.result == diffrax.RESULTS.successful
+
+
+@functools.lru_cache(maxsize=None)
+def _group_solver(rtol: float, atol: float, max_steps: int, keep: int, path: bool):
+    return functools.partial(_solve_group, rtol=rtol, atol=atol, max_steps=max_steps, keep=keep, path=path)
+
+
+@functools.partial(jax.jit, static_argnames=("rtol", "atol", "max_steps", "keep", "path"))
+def _per_trajectory(consts, batch, *, rtol, atol, max_steps, keep, path):
+    """The fallback for a group whose shared solve failed: each sample with its own step
+    control and diffrax status (`remus_jax.simulate`'s integrator), vmapped."""
+    model, bound, ts, profile_idx = consts
+    y0, cs, cd, cx, cy = batch
+
+    def one(y, s, d, a, b):
+        ys, status = integrate_trajectories(model, y[None], ts, _current(path, s, d, a, b, ts), None, diffrax.Tsit5(),
+                                            rtol, atol, max_steps, lambda t, yy: (yy[3], yy[4], yy[5], yy[0:3]))
+        return ys, status[0]
+
+    (x, y, psi, nu), status = jax.vmap(one)(y0, cs, cd, cx, cy)
+    final = jnp.concatenate([nu[:, 0, -1], x[:, :, -1], y[:, :, -1], psi[:, :, -1]], axis=-1)
+    out = track_statistics(ts, x[:, 0], y[:, 0], psi[:, 0], final, bound, profile_idx, keep)
+    out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
+    return out
+
+
+def run_montecarlo(
+    vehicle: Vehicle,
+    thrust,
+    samples: int,
+    *,
+    speed: Distribution | str = "rayleigh:0.5",
+    direction: Distribution | str = "uniform:0,360",
+    disturbance: str = "default",
+    variation: GaussMarkov | str | None = None,
+    horizon: float = 300.0,
+    corridor: float = 10.0,
+    seed: int = 0,
+    n_times: int = 301,
+    n_profile: int = 31,
+    group: int = 2048,
+    chunk: int = 8192,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    max_steps: int = 100_000,
+    devices=None,
+    store=None,
+    progress=None,
+    keep_tracks: int = 0,
+) -> MonteCarloResult:
+    """Integrate `samples` vehicles in sampled currents and measure how they keep the track.
+
+    Every sample starts at x0 (relative state (U0, 0, 0)) plus its disturbance, at the
+    origin, heading 0 (the intended track is the earth x axis), and is integrated (6
+    states, Tsit5 at `rtol`, `atol`) over `horizon` seconds, saved at `n_times` times.
+
+    **Arguments** beyond the obvious: `variation` a `GaussMarkov` (or its text) for a
+    slowly varying current, None for a steady one; `group` the samples integrated as one
+    system (one shared step size; results depend on it at the level of the tolerance);
+    `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
+    progress); `devices` the devices to split each chunk across (default: all devices,
+    those of every process after `jax.distributed.initialize`); `store` a folder for a Zarr store (see `remus_jax.store`): finished chunks
+    are written as they finish and a rerun resumes; `progress(chunks_done, chunks,
+    samples_done)` is called after each chunk; `keep_tracks=K` (K <= group) keeps the full
+    tracks of the first K samples.
+
+    The same configuration and `seed` give bitwise the same results, on any number of
+    devices, fresh or resumed.
+    """
+    check_single(vehicle, "run_montecarlo")
+    model = compile_model(vehicle, thrust)
+    n = int(samples)
+    if n < 1:
+        raise ParameterError("samples", "must be >= 1", samples)
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ParameterError("horizon", "must be > 0 (s)", horizon)
+    if not (math.isfinite(corridor) and corridor > 0):
+        raise ParameterError("corridor", "half-width must be > 0 (m)", corridor)
+    if int(n_times) < 3:
+        raise ParameterError("n_times", "must be >= 3", n_times)
+    if not 2 <= int(n_profile) <= int(n_times):
+        raise ParameterError("n_profile", "must be between 2 and n_times", n_profile)
+    if int(group) < 1:
+        raise ParameterError("group", "must be >= 1", group)
+    if int(chunk) < 1 or int(chunk) % int(group):
+        raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
+    check_tolerances(rtol, atol)
+    if int(keep_tracks) < 0 or int(keep_tracks) > min(int(group), n):
+        raise ParameterError("keep_tracks", "must be between 0 and min(group, samples)", keep_tracks)
+    speed = parse_distribution(speed, "speed") if isinstance(speed, str) else speed
+    direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction
+    variation = parse_current_variation(variation) if isinstance(variation, str) else variation
+    disturbance_sigma(1.0, disturbance)
+    devices = tuple(jax.devices() if devices is None else devices)
+    if not devices:
+        raise ParameterError("devices", "must name at least one device", devices)
+
+    U0 = float(model.U0)
+    G = min(int(group), n)
+    C = min(int(chunk), -(-n // G) * G)
+    keep = int(keep_tracks)
+    ts = np.linspace(0.0, float(horizon), int(n_times))
+    profile_idx = np.unique(np.round(np.linspace(0, len(ts) - 1, int(n_profile))).astype(np.int32))
+    config = {
+        "format": "remus_jax.montecarlo/1",
+        "vehicle": _vehicle_config(vehicle), "thrust": float(model.thrust), "samples": n, "seed": int(seed),
+        "current_speed_dist": speed.to_text(), "current_direction_dist": direction.to_text(),
+        "current_variation": "steady" if variation is None else variation.to_text(),
+        "disturbance": disturbance, "horizon": float(horizon), "corridor": float(corridor),
+        "n_times": int(n_times), "n_profile": int(n_profile), "group": G, "chunk": C, "rtol": float(rtol),
+        "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
+    }
+    n_chunks = -(-n // C)
+    st, done = None, np.zeros(n_chunks, dtype=bool)
+    # Several processes (jax.distributed): every process runs every chunk of the global
+    # mesh; process 0 alone opens and writes the store (on a filesystem all hosts share)
+    # and tells the others which chunks are already done.
+    writer = jax.process_index() == 0
+    if store is not None:
+        from ._store import MonteCarloStore
+
+        open_store = functools.partial(MonteCarloStore.open, store, config, n=n, chunk=C, n_chunks=n_chunks,
+                                       n_profile=len(profile_idx), n_times=len(ts), keep=keep)
+        if writer:
+            st = open_store()
+            done = np.array([st.is_done(j) for j in range(n_chunks)], dtype=bool)
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            done = np.asarray(multihost_utils.broadcast_one_to_all(done))
+
+    dtype = jnp.result_type(float)
+    consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx))
+    solver, mesh = device_map(_group_solver(float(rtol), float(atol), int(max_steps), keep, variation is not None),
+                              devices)
+    consts_rep = put(consts, mesh, split=False)
+    chunks, resumed, tracks = [], [], None
+    for j in range(n_chunks):
+        a, b = j * C, min((j + 1) * C, n)
+        if done[j]:
+            resumed.append(j)
+            if progress is not None:
+                progress(j + 1, n_chunks, b)
+            continue
+        inp = sample_inputs(seed, a, b, speed=speed, direction=direction, U0=U0, disturbance=disturbance,
+                            variation=variation, ts=ts)
+        m = b - a
+        y0 = np.zeros((m, 6))
+        y0[:, 0] = U0
+        y0[:, 1:3] = inp["disturbance"][:, :2]
+        y0[:, 5] = inp["disturbance"][:, 2]
+        if variation is None:
+            cx = cy = np.zeros((m, 1))
+        else:
+            cx, cy = inp["path_cx"], inp["path_cy"]
+        cols = [y0, inp["current_speed"], inp["current_direction"], cx, cy]
+        # Pad to whole groups, and to a whole number of groups per device, by repeating the
+        # last sample: a repeated sample leaves its group's max norm, so its steps, unchanged.
+        n_groups = -(-m // G)
+        n_groups += (-n_groups) % len(devices)
+        pad = n_groups * G - m
+        cols = [np.concatenate([c, np.repeat(c[-1:], pad, axis=0)]).reshape((n_groups, G) + c.shape[1:]) for c in cols]
+        out, ok = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
+        for g in np.flatnonzero(~ok):
+            redo = gather(_per_trajectory(consts, tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
+                                           atol=float(atol), max_steps=int(max_steps), keep=keep,
+                                           path=variation is not None))
+            for k in out:
+                out[k][g] = redo[k]
+        res = {k: v.reshape((-1,) + v.shape[2:])[:m] for k, v in out.items() if k != "tracks"}
+        res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
+        res["disturbance"] = inp["disturbance"]
+        if j == 0 and keep:
+            tracks = out["tracks"][0]
+        if st is not None:
+            st.write(j, a, b, res, tracks=tracks if j == 0 else None)
+        else:
+            chunks.append(res)
+        if progress is not None:
+            progress(j + 1, n_chunks, b)
+    if store is not None:
+        if jax.process_count() > 1:
+            from jax.experimental import multihost_utils
+
+            multihost_utils.sync_global_devices("remus_jax.montecarlo: store written")
+            st = st or open_store()
+        cat, tracks = st.read()
+    else:
+        cat = {k: np.concatenate([c[k] for c in chunks]) for k in FIELDS}
+    return MonteCarloResult(
+        final_x=cat["final_x"], final_y=cat["final_y"], heading_change=cat["heading_change"],
+        line_deviation=cat["line_deviation"], cross_track=cat["cross_track"],
+        in_corridor=cat["cross_track"] <= corridor, status=cat["status"], current_speed=cat["current_speed"],
+        current_direction=cat["current_direction"], disturbance=cat["disturbance"], corridor=float(corridor),
+        horizon=float(horizon), profile_ts=ts[profile_idx], profile_xy=cat["profile_xy"], ts=ts,
+        tracks=tracks if keep else None, config=config, resumed_chunks=tuple(resumed),
+    )
+
+
+def _vehicle_config(vehicle: Vehicle) -> dict:
+    """The vehicle as plain floats (hull and rudder fields), for the run's configuration."""
+    return {part: {f.name: float(getattr(getattr(vehicle, part), f.name))
+                   for f in dataclasses.fields(getattr(vehicle, part))} for part in ("hull", "rudder")}

@@ -1,0 +1,253 @@
+"""Sampling the inputs of a Monte Carlo run: current speed and direction distributions,
+the Gauss-Markov variation of a current, and the initial disturbances.
+
+**Randomness.** Sample `i` draws from `fold_in(key(seed), i)`: its current and
+disturbance depend on the seed and on `i` only, not on the chunking or the devices.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._current import Current
+from .._errors import ParameterError
+
+__all__ = ["Distribution", "GaussMarkov", "parse_distribution", "parse_current_variation", "sample_currents",
+           "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma"]
+
+
+_SPEED_KINDS = {"fixed": 1, "uniform": 2, "rayleigh": 1, "lognormal": 2}
+_DIRECTION_KINDS = {"fixed": 1, "uniform": 2, "vonmises": 2}
+
+
+@dataclasses.dataclass(frozen=True)
+class Distribution:
+    """A distribution of current speed (m/s) or direction (degrees), parsed from text.
+
+    Speeds: `fixed:S`, `uniform:A,B` (0 <= A <= B), `rayleigh:MEAN` (MEAN > 0),
+    `lognormal:MEDIAN,SIGMA` (of log speed; MEDIAN > 0, SIGMA >= 0). Directions (the
+    direction the water flows towards, degrees from the earth x axis): `fixed:D`,
+    `uniform:A,B` (A <= B), `vonmises:MEAN,KAPPA` (KAPPA >= 0, the concentration).
+    """
+
+    quantity: str
+    kind: str
+    params: tuple[float, ...]
+
+    def to_text(self) -> str:
+        """The `KIND:P1[,P2]` text this distribution parses from (exact floats)."""
+        return f"{self.kind}:{','.join(repr(float(p)) for p in self.params)}"
+
+    def sample(self, key, n: int):
+        """`n` samples; directions in radians, speeds in m/s."""
+        p = self.params
+        dtype = jnp.result_type(float)
+        if self.kind == "fixed":
+            x = jnp.full((n,), p[0], dtype=dtype)
+        elif self.kind == "uniform":
+            x = jax.random.uniform(key, (n,), minval=p[0], maxval=p[1], dtype=dtype)
+        elif self.kind == "rayleigh":
+            sigma = p[0] / math.sqrt(math.pi / 2)  # the Rayleigh mean is sigma sqrt(pi/2)
+            x = sigma * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, (n,), dtype=dtype)))
+        elif self.kind == "lognormal":
+            x = p[0] * jnp.exp(p[1] * jax.random.normal(key, (n,), dtype=dtype))
+        else:  # vonmises about the mean direction; concentration 0 is uniform on the circle
+            if p[1] == 0:
+                return jax.random.uniform(key, (n,), minval=-math.pi, maxval=math.pi, dtype=dtype)
+            return math.radians(p[0]) + _von_mises(key, p[1], n, dtype)
+        return jnp.deg2rad(x) if self.quantity == "direction" else x
+
+
+def _von_mises(key, kappa: float, n: int, dtype, rounds: int = 40):
+    """Von Mises samples about 0 by Best and Fisher's (1979) rejection method, vectorised:
+    `rounds` proposals per sample, the first accepted kept. Each proposal is accepted with
+    probability >= 0.65 for every kappa, so all 40 fail with probability < 1e-18 (such a
+    sample would take the last proposal)."""
+    tau = 1.0 + math.sqrt(1.0 + 4.0 * kappa**2)
+    rho = (tau - math.sqrt(2.0 * tau)) / (2.0 * kappa)
+    r = (1.0 + rho**2) / (2.0 * rho)
+    u = jax.random.uniform(key, (3, rounds, n), dtype=dtype, minval=1e-300)
+    z = jnp.cos(math.pi * u[0])
+    f = (1.0 + r * z) / (r + z)
+    c = kappa * (r - f)
+    accept = (c * (2.0 - c) - u[1] > 0) | (jnp.log(c / u[1]) + 1.0 - c >= 0)
+    theta = jnp.sign(u[2] - 0.5) * jnp.arccos(jnp.clip(f, -1.0, 1.0))
+    first = jnp.argmax(accept, axis=0)
+    return jnp.take_along_axis(theta, first[None], axis=0)[0]
+
+
+def parse_distribution(text: str, quantity: str) -> Distribution:
+    """Parse `KIND:P1[,P2]` for `quantity` "speed" or "direction"; errors name the rule."""
+    if quantity not in ("speed", "direction"):
+        raise ParameterError("quantity", 'must be "speed" or "direction"', quantity)
+    field = f"current {quantity} distribution"
+    kinds = _SPEED_KINDS if quantity == "speed" else _DIRECTION_KINDS
+    if not isinstance(text, str) or ":" not in text:
+        raise ParameterError(field, f"must look like KIND:PARAMS with KIND one of {', '.join(kinds)}", text)
+    kind, _, rest = text.partition(":")
+    kind = kind.strip().lower()
+    if kind not in kinds:
+        raise ParameterError(field, f"unknown kind {kind!r} (expected one of {', '.join(kinds)})", text)
+    try:
+        params = tuple(float(x) for x in rest.split(","))
+    except ValueError:
+        raise ParameterError(field, "parameters must be numbers", text) from None
+    if len(params) != kinds[kind]:
+        raise ParameterError(field, f"{kind} takes {kinds[kind]} parameter(s)", text)
+    if not all(math.isfinite(x) for x in params):
+        raise ParameterError(field, "parameters must be finite", text)
+    ok = {
+        ("speed", "fixed"): params[0] >= 0,
+        ("speed", "uniform"): 0 <= params[0] <= params[-1],
+        ("speed", "rayleigh"): params[0] > 0,
+        ("speed", "lognormal"): params[0] > 0 and params[-1] >= 0,
+        ("direction", "fixed"): True,
+        ("direction", "uniform"): params[0] <= params[-1],
+        ("direction", "vonmises"): params[-1] >= 0,
+    }[(quantity, kind)]
+    if not ok:
+        rules = {
+            "fixed": "speed must be >= 0", "uniform": "needs A <= B (and A >= 0 for a speed)",
+            "rayleigh": "mean must be > 0", "lognormal": "needs MEDIAN > 0 and SIGMA >= 0",
+            "vonmises": "concentration must be >= 0",
+        }
+        raise ParameterError(field, rules[kind], text)
+    return Distribution(quantity=quantity, kind=kind, params=params)
+
+
+
+
+@dataclasses.dataclass(frozen=True)
+class GaussMarkov:
+    """A slowly varying current: speed and direction each follow a first-order
+    Gauss-Markov (Ornstein-Uhlenbeck) process about the sample's own values.
+
+    `tau` (s, > 0) the correlation time; `speed_sigma` (m/s, >= 0) and
+    `direction_sigma_deg` (degrees, >= 0) the stationary standard deviations. The
+    process is sampled exactly on the run's save grid (step dt):
+    `x[k+1] = m + (x[k] - m) a + sigma sqrt(1 - a^2) xi`, `a = exp(-dt / tau)`,
+    starting at the mean `m`; the speed is reflected at 0. Between the nodes the
+    earth-frame current velocity is interpolated linearly (`remus_jax.CurrentPath`).
+    Text form: `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`.
+    """
+
+    tau: float
+    speed_sigma: float
+    direction_sigma_deg: float
+
+    def to_text(self) -> str:
+        return f"gauss-markov:{self.tau!r},{self.speed_sigma!r},{self.direction_sigma_deg!r}"
+
+
+def parse_current_variation(text: str) -> GaussMarkov | None:
+    """`steady` (None) or `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`."""
+    field = "current variation"
+    if not isinstance(text, str):
+        raise ParameterError(field, 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', text)
+    if text.strip().lower() == "steady":
+        return None
+    kind, _, rest = text.partition(":")
+    if kind.strip().lower() != "gauss-markov":
+        raise ParameterError(field, 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', text)
+    try:
+        params = tuple(float(x) for x in rest.split(","))
+    except ValueError:
+        raise ParameterError(field, "parameters must be numbers", text) from None
+    if len(params) != 3:
+        raise ParameterError(field, "gauss-markov takes 3 parameters: TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG", text)
+    tau, ss, ds = params
+    if not all(math.isfinite(x) for x in params):
+        raise ParameterError(field, "parameters must be finite", text)
+    if not tau > 0:
+        raise ParameterError(field, "TAU (the correlation time, s) must be > 0", text)
+    if ss < 0 or ds < 0:
+        raise ParameterError(field, "the standard deviations must be >= 0", text)
+    return GaussMarkov(tau=tau, speed_sigma=ss, direction_sigma_deg=ds)
+
+
+#: Standard deviations of the default disturbance: v_r and r per unit U0 (r in 1/m), psi in degrees.
+DEFAULT_DISTURBANCE = {"v": 0.02, "r": 0.02, "psi_deg": 2.0}
+
+
+def disturbance_sigma(U0: float, disturbance: str) -> np.ndarray:
+    if disturbance == "none":
+        return np.zeros(3)
+    if disturbance != "default":
+        raise ParameterError("disturbance", 'must be "default" or "none"', disturbance)
+    return np.array([DEFAULT_DISTURBANCE["v"] * U0, DEFAULT_DISTURBANCE["r"] * U0,
+                     math.radians(DEFAULT_DISTURBANCE["psi_deg"])])
+
+
+@functools.partial(jax.jit, static_argnames=("speed", "direction", "gm", "n_grid"))
+def _draw(key, index, sigma, dt, *, speed, direction, gm, n_grid):
+    def one(i):
+        ks, kd, kn, kg = jax.random.split(jax.random.fold_in(key, i), 4)
+        s = speed.sample(ks, 1)[0]
+        d = direction.sample(kd, 1)[0]
+        dist = jax.random.normal(kn, (3,), dtype=sigma.dtype) * sigma
+        if gm is None:
+            return s, d, dist, None, None
+        a = jnp.exp(-dt / gm.tau)
+        xi = jax.random.normal(kg, (2, n_grid - 1), dtype=sigma.dtype) * jnp.sqrt(1.0 - a**2)
+
+        def step(dev, x):
+            dev = dev * a + x
+            return dev, dev
+
+        scale = jnp.array([gm.speed_sigma, math.radians(gm.direction_sigma_deg)], dtype=sigma.dtype)
+        _, devs = jax.lax.scan(step, jnp.zeros(2, dtype=sigma.dtype), xi.T * scale)
+        devs = jnp.concatenate([jnp.zeros((1, 2), dtype=sigma.dtype), devs])
+        sp = jnp.abs(s + devs[:, 0])  # reflected at zero
+        di = d + devs[:, 1]
+        return s, d, dist, sp * jnp.cos(di), sp * jnp.sin(di)
+
+    return jax.vmap(one)(index)
+
+
+def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, direction: Distribution, U0: float,
+                  disturbance: str = "default", variation: GaussMarkov | None = None, ts=None) -> dict:
+    """The random inputs of samples `start <= i < stop` of a run with `seed` (numpy arrays):
+    `current_speed` (m/s), `current_direction` (rad), `disturbance` (n, 3) = (dv_r, dr,
+    dpsi), and with a `variation`, the current velocity `path_cx`, `path_cy` (n, len(ts))
+    on the uniform grid `ts`. Sample `i` depends on (seed, i) only."""
+    sigma = jnp.asarray(disturbance_sigma(U0, disturbance), dtype=jnp.result_type(float))
+    index = jnp.arange(int(start), int(stop))
+    n_grid = 0 if variation is None else len(ts)
+    dt = 0.0 if variation is None else float(ts[1] - ts[0])
+    s, d, dist, cx, cy = _draw(jax.random.key(int(seed)), index, sigma, dt, speed=speed, direction=direction,
+                               gm=variation, n_grid=n_grid)
+    out = {"current_speed": np.asarray(s), "current_direction": np.asarray(d), "disturbance": np.asarray(dist)}
+    if variation is not None:
+        out["path_cx"], out["path_cy"] = np.asarray(cx), np.asarray(cy)
+    return out
+
+
+def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distribution) -> Current:
+    """The steady currents of samples 0..n-1 of a run with this seed (a `Current` with
+    leaves of shape (n,)); the same draws as `run_montecarlo` makes."""
+    x = sample_inputs(_seed(key_or_seed), 0, n, speed=speed, direction=direction, U0=1.0, disturbance="none")
+    return Current(speed=x["current_speed"], direction=x["current_direction"])
+
+
+def sample_disturbances(key_or_seed, n: int, U0: float, disturbance: str = "default"):
+    """The initial disturbances (dv_r, dr, dpsi), shape (n, 3), of samples 0..n-1 of a run
+    with this seed: normal with the `DEFAULT_DISTURBANCE` standard deviations, or zeros
+    for "none"."""
+    fixed = Distribution("speed", "fixed", (0.0,))
+    x = sample_inputs(_seed(key_or_seed), 0, n, speed=fixed, direction=Distribution("direction", "fixed", (0.0,)),
+                      U0=U0, disturbance=disturbance)
+    return x["disturbance"]
+
+
+def _seed(key_or_seed) -> int:
+    if isinstance(key_or_seed, (int, np.integer)):
+        return int(key_or_seed)
+    raise ParameterError("seed", "must be an integer (the run's seed)", key_or_seed)
+
+

@@ -1,0 +1,199 @@
+"""Straight-line stability: x0 and its Jacobian (Eq. 13-14), the criteria of Eq. 15 and
+the stability margin. Each formula is written once here.
+
+The sway-yaw block of the Jacobian at x0 (Eq. 14) is U0 [[G, H], [I, J]]: its trace and
+determinant per unit U0 are G + J and G J - H I (`sway_yaw_trace_det`), the two
+quantities of Eq. 15. Per body length travelled (lambda L / U0) the eigenvalues are the
+roots of s^2 - t s + d with t = L (G + J), d = L^2 (G J - H I), independent of the
+thrust; the *margin* is minus their largest real part. Both eigenvalue functions and the
+margin call `_quadratic_roots`, and the smooth margin constraints of the design use the
+same t and d.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._fields import rates
+from ._misc import check
+from ._model import Coefficients, Model, compile_model, reduced_coefficients
+from ._vehicle import Vehicle
+
+__all__ = [
+    "thrust_for_speed",
+    "forward_speed",
+    "straight_equilibrium",
+    "jacobian",
+    "jacobian_x0",
+    "eigenvalues",
+    "StabilityCriteria",
+    "stability_criteria",
+    "is_straight_line_stable",
+    "sway_yaw_eigenvalues",
+    "stability_margin",
+    "margin_constraints",
+]
+
+
+def thrust_for_speed(vehicle: Vehicle, speed):
+    """The thrust T (N) whose straight-running equilibrium has surge speed `speed` (Eq. 13).
+
+    T = -Xu|u| U0^2. `speed` must be > 0.
+    """
+    return compile_model(vehicle, speed=speed).thrust
+
+
+def forward_speed(vehicle: Vehicle, thrust):
+    """U0 = sqrt(-T / Xu|u|), the surge speed of the straight-running equilibrium (Eq. 13).
+
+    `thrust` must be > 0 (and Xu|u| < 0, checked by the vehicle).
+    """
+    return compile_model(vehicle, thrust).U0
+
+
+def x0_of(model: Model):
+    """x0 = (U0, 0, 0) of a model (Eq. 13)."""
+    z = jnp.zeros_like(model.U0)
+    return jnp.stack([model.U0, z, z], axis=-1)
+
+
+def straight_equilibrium(vehicle: Vehicle, thrust):
+    """x0 = (U0, 0, 0), the straight-running equilibrium (Eq. 13)."""
+    return x0_of(compile_model(vehicle, thrust))
+
+
+def jacobian_of(model: Model, nu, rudder=None):
+    """The 3x3 Jacobian of the relative dynamics of `model` at `nu`, by `jax.jacfwd`."""
+    return jax.jacfwd(lambda y: rates(model, y, rudder=rudder))(nu)
+
+
+def jacobian(vehicle: Vehicle, thrust, nu=None):
+    """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`."""
+    model = compile_model(vehicle, thrust)
+    return jacobian_of(model, x0_of(model) if nu is None else jnp.asarray(nu))
+
+
+def jacobian_x0_of(model: Model):
+    """Eq. 14 for a model: [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]]."""
+    c, U0 = model.coefficients, model.U0
+    z = jnp.zeros_like(U0)
+    return jnp.stack(
+        [
+            jnp.stack([2 * c.alpha * U0, z, z], axis=-1),
+            jnp.stack([z, c.G * U0, c.H * U0], axis=-1),
+            jnp.stack([z, c.I * U0, c.J * U0], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def jacobian_x0(vehicle: Vehicle, thrust):
+    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]]."""
+    return jacobian_x0_of(compile_model(vehicle, thrust))
+
+
+def eigenvalues(matrix):
+    """Eigenvalues of a real square matrix (complex), by `jnp.linalg.eigvals`."""
+    return jnp.linalg.eigvals(matrix)
+
+
+def sway_yaw_trace_det(c: Coefficients):
+    """(G + J, G J - H I): trace and determinant of the sway-yaw block of Eq. 14 per unit
+    U0, the two quantities of Eq. 15. The one place they are written."""
+    return c.G + c.J, c.G * c.J - c.H * c.I
+
+
+def _quadratic_roots(t, d):
+    """The roots of s^2 - t s + d (complex), the one with the larger real part first."""
+    t = t + 0j
+    disc = jnp.sqrt(t**2 - 4 * d)
+    return jnp.stack([(t + disc) / 2, (t - disc) / 2], axis=-1)
+
+
+class StabilityCriteria(eqx.Module):
+    """The two quantities of Eq. 15: x0 is stable exactly when `G_plus_J < 0` and `GJ_minus_HI > 0`.
+
+    They are the (non-dimensional, per unit U0) trace and determinant of the sway-yaw
+    block of Eq. 14, so the verdict does not depend on the thrust.
+    """
+
+    G_plus_J: Any
+    GJ_minus_HI: Any
+
+    @property
+    def stable(self):
+        return (self.G_plus_J < 0) & (self.GJ_minus_HI > 0)
+
+
+def criteria_of(c: Coefficients) -> StabilityCriteria:
+    """Eq. 15 from reduced coefficients."""
+    t, d = sway_yaw_trace_det(c)
+    return StabilityCriteria(G_plus_J=t, GJ_minus_HI=d)
+
+
+def stability_criteria(vehicle: Vehicle) -> StabilityCriteria:
+    """Eq. 15 for a vehicle (any batch shape)."""
+    return criteria_of(reduced_coefficients(vehicle))
+
+
+def is_straight_line_stable(vehicle: Vehicle):
+    """Whether x0 is asymptotically stable (Eq. 15); a boolean array for a batch."""
+    return stability_criteria(vehicle).stable
+
+
+def sway_yaw_eigenvalues_of(model: Model):
+    """The two sway-yaw eigenvalues at x0 of a model (complex, 1/s): U0 times the roots
+    of s^2 - (G + J) s + (G J - H I)."""
+    t, d = sway_yaw_trace_det(model.coefficients)
+    return model.U0[..., None] * _quadratic_roots(t, d)
+
+
+def sway_yaw_eigenvalues(vehicle: Vehicle, thrust):
+    """The two eigenvalues of the sway-yaw block of Eq. 14, in closed form (complex, 1/s).
+
+    U0 times the roots of s^2 - (G + J) s + (G J - H I). The surge eigenvalue is
+    2 alpha U0 < 0. Ordered so that the first has the larger real part.
+    """
+    return sway_yaw_eigenvalues_of(compile_model(vehicle, thrust))
+
+
+def per_length_trace_det(c: Coefficients, length):
+    """(t, d) = (L (G + J), L^2 (G J - H I)): the sway-yaw block per body length travelled."""
+    t, d = sway_yaw_trace_det(c)
+    return length * t, length**2 * d
+
+
+def margin_of(c: Coefficients, length):
+    """-max Re(lambda) L / U0 of the sway-yaw eigenvalues at x0 from reduced coefficients."""
+    return -jnp.max(_quadratic_roots(*per_length_trace_det(c, length)).real, axis=-1)
+
+
+def stability_margin(vehicle: Vehicle):
+    """-max Re(lambda) L / U0 of the sway-yaw eigenvalues at x0: > 0 means straight-line stable.
+
+    Non-dimensional (per body length travelled), independent of the thrust; the roots of
+    s^2 - t s + d with t = L (G + J), d = L^2 (G J - H I). Works on a batch.
+    """
+    return margin_of(reduced_coefficients(vehicle), vehicle.hull.length)
+
+
+def margin_constraints_of(c: Coefficients, length, margin):
+    """(c1, c2) = (-(t + 2 m), d + m t + m^2) from reduced coefficients (see `margin_constraints`)."""
+    t, d = per_length_trace_det(c, length)
+    return jnp.stack([-(t + 2 * margin), d + margin * t + margin**2], axis=-1)
+
+
+def margin_constraints(vehicle: Vehicle, margin):
+    """The smooth Routh-Hurwitz quantities (c1, c2) of the shifted sway-yaw matrix.
+
+    Both eigenvalues of `L [[G, H], [I, J]]` have real part < -m exactly when
+    `c1 = -(t + 2 m) > 0` and `c2 = d + m t + m^2 > 0` (the trace and determinant of the
+    matrix shifted by m); so `margin_constraints(v, m) > 0` (both) exactly when
+    `stability_margin(v) > m`. Smooth everywhere, unlike the eigenvalues.
+    """
+    check("margin", margin, "", None)
+    return margin_constraints_of(reduced_coefficients(vehicle), vehicle.hull.length, margin)

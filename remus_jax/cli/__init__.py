@@ -1,0 +1,3 @@
+from ._main import build_parser, main
+
+__all__ = ["main", "build_parser"]

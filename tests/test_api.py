@@ -1,0 +1,25 @@
+"""The public surface: `__all__` is exactly what remus_jax exports, and the method values."""
+
+import types
+
+import remus_jax as rj
+
+
+def test_all_equals_the_exported_names():
+    exported = {name for name, value in vars(rj).items()
+                if not name.startswith("_") and not isinstance(value, types.ModuleType)}
+    assert sorted(set(rj.__all__)) == sorted(rj.__all__), "duplicates in __all__"
+    assert set(rj.__all__) == exported
+
+
+def test_every_public_name_has_a_docstring():
+    missing = [n for n in rj.__all__ if callable(getattr(rj, n)) and not (getattr(rj, n).__doc__ or "").strip()]
+    assert not missing, missing
+
+
+def test_methods_are_values_with_their_tolerances():
+    m = rj.Lanes(rtol=1e-6, atol=1e-8)
+    assert (m.rtol, m.atol) == (1e-6, 1e-8) and isinstance(m, rj.AbstractBatchMethod)
+    assert set(rj.METHODS) == {"lanes", "one_system", "vmap"}
+    assert all(issubclass(c, rj.AbstractBatchMethod) for c in rj.METHODS.values())
+    assert hash(rj.Lanes()) == hash(rj.Lanes())  # usable as a cache key of compiled functions

@@ -1,0 +1,136 @@
+"""The lanes integrator is diffrax's Tsit5 with diffrax's PIDController, step for step.
+
+Bitwise equality of whole trajectories is not to be had between two compiled programs:
+XLA fuses (and contracts to multiply-adds) the two programs' arithmetic differently, and
+the error estimate, a small difference of stage increments, turns a rounding of 1e-16
+into a relative change of about 1e-9 of the next step. So the rule is checked exactly
+where it is one: the step-size decision on the same inputs is diffrax's to 1e-15, the
+Tsit5 step is diffrax's to rounding, and whole trajectories take the same number of
+accepted and rejected steps, at the same times to the amplified rounding.
+"""
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import remus_jax as rj
+from remus_jax._current import CalmWater, Current
+from remus_jax._fields import rates_components
+from remus_jax._integrate._lanes import adapt_step, lanes_final, tsit5_step
+
+T = 3.91 * 1.5**2
+
+
+def _diffrax_steps(model, y0, t0, t1, rtol, atol, current):
+    term = diffrax.ODETerm(lambda t, y, _: rj.rates(model, y, t, current))
+    sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0, t1, None, jnp.asarray(y0),
+                              stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+                              saveat=diffrax.SaveAt(steps=True), max_steps=4096)
+    ts = np.asarray(sol.ts)
+    return ts[np.isfinite(ts)], np.asarray(sol.ys)[np.isfinite(ts)]
+
+
+@pytest.mark.parametrize("rtol, atol", [(1e-6, 1e-8), (1e-9, 1e-11)])
+def test_accepted_step_times_equal_diffraxs_for_single_trajectories(cfd, rtol, atol):
+    model = rj.compile_model(cfd, T)
+    rng = np.random.default_rng(11)
+    y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(5, 3))
+    record = 2048
+    _, status, _, _, times = lanes_final(model, jnp.asarray(y0), 0.0, 40.0, CalmWater(), None, jnp.asarray(150.0),
+                                         rtol, atol, 100_000, None, record)
+    assert np.all(np.asarray(status) == 0)
+    for i in range(5):
+        want, _ = _diffrax_steps(model, y0[i], 0.0, 40.0, rtol, atol, CalmWater())
+        got = np.asarray(times[i])
+        got = got[np.isfinite(got)]
+        assert got.size == want.size, (got.size, want.size)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)  # rounding, amplified (module docstring)
+
+
+def test_the_step_size_decision_is_diffraxs_on_the_same_inputs():
+    rng = np.random.default_rng(3)
+    n = 4000
+    y0 = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-3, 1, size=(n, 3))
+    y1 = y0 + rng.normal(size=(n, 3)) * 1e-2
+    err = rng.normal(size=(n, 3)) * 10.0 ** rng.uniform(-12, -4, size=(n, 3))
+    err[:10] = 0.0  # a zero error: the largest factor
+    err[10:20, 1] = np.nan  # a failed stage: rejected, smallest factor
+    y1[20:30, 2] = np.nan
+    t0 = rng.uniform(0, 50, n)
+    t1 = t0 + 10.0 ** rng.uniform(-4, 0, n)
+    rtol, atol = 1e-7, 1e-9
+    ctrl = diffrax.PIDController(rtol=rtol, atol=atol)
+    state = (jnp.array(1.0), jnp.array(1.0), False)
+
+    def theirs(a, b, y, z, e):
+        e = jnp.where(jnp.isnan(e), jnp.inf, e)  # as diffeqsolve's loop does before asking the controller
+        keep, nt0, nt1, _, _, _ = ctrl.adapt_step_size(a, b, y, z, None, e, 5, state)
+        return keep, nt0, nt1
+
+    want = jax.vmap(theirs)(jnp.asarray(t0), jnp.asarray(t1), jnp.asarray(y0), jnp.asarray(y1), jnp.asarray(err))
+    cols = lambda a: tuple(jnp.asarray(a[:, i]) for i in range(3))  # noqa: E731
+    got = adapt_step(jnp.asarray(t0), jnp.asarray(t1), cols(y0), cols(y1), cols(err), rtol, atol)
+    np.testing.assert_array_equal(np.asarray(got[0]), np.asarray(want[0]))
+    for g, w in zip(got[1:], want[1:]):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-15, atol=0)
+
+
+def test_the_tsit5_step_is_diffraxs_to_rounding(cfd):
+    model = rj.compile_model(cfd, T)
+    rng = np.random.default_rng(4)
+    y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(64, 3))
+    h = 10.0 ** rng.uniform(-3, -0.5, 64)
+    term = diffrax.ODETerm(lambda t, y, _: rj.rates(model, y))
+    solver = diffrax.Tsit5()
+
+    def theirs(y, dt):
+        f0 = rj.rates(model, y)
+        y1, err, _, _, _ = solver.step(term, 0.0, dt, y, None, (False, f0), False)
+        return y1, err
+
+    w1, werr = jax.vmap(theirs)(jnp.asarray(y0), jnp.asarray(h))
+    field = lambda t, y: rates_components(model, t, y, CalmWater())  # noqa: E731
+    cols = tuple(jnp.asarray(y0[:, i]) for i in range(3))
+    g1, gerr, _ = tsit5_step(field, jnp.zeros(64), jnp.asarray(h), cols, field(0.0, cols))
+    scale = np.abs(h)[:, None] * np.max(np.abs(np.asarray(jax.vmap(lambda y: rj.rates(model, y))(jnp.asarray(y0)))))
+    np.testing.assert_allclose(np.stack(g1, -1), np.asarray(w1), rtol=1e-14, atol=1e-13)
+    np.testing.assert_allclose(np.stack(gerr, -1), np.asarray(werr), rtol=1e-13, atol=float(np.max(scale)) * 1e-14)
+
+
+def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
+    model = rj.compile_model(cfd, T)
+    cur = Current.from_degrees(0.4, 30.0)
+    y0 = np.array([[1.3, 0.1, -0.05, 0.0, 0.0, 0.2], [0.9, -0.2, 0.3, 5.0, -1.0, 1.0]])
+    for t1 in (30.0, -0.3):  # backwards the fast sway-yaw mode blows up within about 0.5 s
+        _, status, _, _, times = lanes_final(model, jnp.asarray(y0), 0.0, t1, cur, None, jnp.asarray(150.0),
+                                             1e-8, 1e-10, 100_000, None, 2048)
+        assert np.all(np.asarray(status) == 0)
+        for i in range(2):
+            want, _ = _diffrax_steps(model, y0[i], 0.0, t1, 1e-8, 1e-10, cur)
+            got = np.asarray(times[i])
+            got = got[np.isfinite(got)]
+            assert got.size == want.size
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)  # rounding, amplified (module docstring)
+
+
+def test_final_states_equal_diffraxs_to_rounding(cfd):
+    model = rj.compile_model(cfd, T)
+    rng = np.random.default_rng(12)
+    y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(16, 3))
+    final, status = rj.simulate_final(cfd, T, y0, 25.0, method=rj.Lanes(rtol=1e-7, atol=1e-9))
+    ref, _ = rj.simulate_final(cfd, T, y0, 25.0, method=rj.Vmap(rtol=1e-7, atol=1e-9))
+    assert np.all(status == 0)
+    np.testing.assert_allclose(final, ref, rtol=0, atol=1e-12)
+
+
+def test_a_rudder_function_is_evaluated_per_trajectory(cfd):
+    # A constant rudder given as a function and as a number: the same final states.
+    y0 = np.array([[1.5, 0.0, 0.0], [1.2, 0.1, -0.1]])
+    a, _ = rj.simulate_final(cfd, T, y0, 20.0, rudder=0.1)
+    b, _ = rj.simulate_final(cfd, T, y0, 20.0, rudder=lambda t, y: 0.1 + 0.0 * y[0])
+    c, _ = rj.simulate_final(cfd, T, y0, 20.0, rudder=0.1, method=rj.Vmap())
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(a, c, rtol=0, atol=1e-7)
+    assert np.max(np.abs(a - rj.simulate_final(cfd, T, y0, 20.0)[0])) > 1e-3
