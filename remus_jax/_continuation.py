@@ -1,0 +1,859 @@
+"""Pseudo-arclength continuation of equilibria in one parameter, written once with JAX autodiff.
+
+For a residual `F(x, p, args)` (x a 1-D array of n states, p a scalar parameter; the
+caller writes F, every derivative comes from `jax.jacfwd`) the solution set of
+`F(x, p) = 0` is, away from singular points, a curve in the (n+1)-dimensional space of
+`y = (x, p)`. It is followed by the pseudo-arclength method of Keller (1977):
+
+- **tangent**: the null vector `t` of the n x (n+1) augmented Jacobian `A = [F_x | F_p]`,
+  from the bordered system `[A; t_prev^T] t = e_(n+1)`, normalised, so that its
+  orientation stays continuous (`t . t_prev > 0`);
+- **predictor**: `y_pred = y + ds t`;
+- **corrector**: Newton (`optimistix.Newton`) on `[F(y); t . (y - y_pred)] = 0`;
+- **step control**: a step is accepted when the corrector converged and the tangent turned
+  by less than `max_angle`; then `ds` grows (by 1.5, up to `ds_max`) if Newton needed at
+  most `fast_steps` iterations. A rejected step halves `ds`; below `ds_min` the march stops.
+
+The whole march is one `jax.lax.while_loop` over a preallocated (max_points, n+1) buffer:
+a curve is one compiled call, and `continuation_batch` vmaps it over a batch of `args`.
+
+Each point carries the eigenvalues of `F_x` (stable iff every real part is < 0) and two
+test functions (Allgower & Georg 1990, ch. 8; Kuznetsov 2004, ch. 10):
+
+- **fold** (limit point): the p-component of the oriented tangent, `t_p`, changes sign. A
+  fold is located by Newton on the minimally augmented system of Govaerts (2000),
+  `[F(x, p); g(x, p)] = 0`, where `g` is the last component of the solution of the
+  bordered system `[[F_x, b], [c^T, 0]] [v; g] = [0; 1]` (b, c approximate left and right
+  null vectors of F_x); `g = 0` exactly where F_x is singular, and `g` is differentiated
+  by JAX through the linear solve.
+- **branch point** (simple bifurcation): `tau = det [A; t^T]` changes sign. It is located
+  along the branch, by bisection on the pseudo-arclength between the two points (each
+  evaluation a corrector solve), which needs only first derivatives of F. At the branch
+  point the null space of A is two-dimensional; the second branch starts in the null
+  direction orthogonal to the branch's own tangent (`switch_branch`).
+
+The default tolerances need float64 (`jax.config.update("jax_enable_x64", True)`); the
+functions refuse to run in float32.
+
+Where F is only once differentiable (the REMUS drag `v|v|` at v = 0, docs/continuation.md)
+the corrector, the tangent and the branch-point test still work (they use F_x only); the
+fold locator needs F_xx and is accurate only where F is smooth.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from ._errors import ParameterError
+
+__all__ = [
+    "STATUS_NAMES",
+    "Fold",
+    "BranchPoint",
+    "Branch",
+    "continuation",
+    "continuation_batch",
+    "switch_branch",
+]
+
+#: How a march ended (`Branch.status`; the codes are `Branch.status_code`).
+STATUS_NAMES = {
+    0: "p_bound",  # reached a bound of p; the last point lies on it
+    1: "max_points",  # the buffer of `max_points` points is full
+    2: "x_bound",  # the next point left the box `x_bounds` (it is not stored)
+    3: "step_too_small",  # the corrector failed (or the tangent turned too far) at ds_min
+    4: "start_failed",  # no equilibrium found at the start (or no tangent there)
+    5: "max_steps",  # `max_steps` step attempts, accepted or rejected, were used
+    6: "closed",  # the curve came back to its first point (a closed branch)
+}
+_RUNNING = -1
+
+Residual = Callable[[jax.Array, jax.Array, Any], jax.Array]
+
+
+# --------------------------------------------------------------------------------------
+# Results
+
+
+def _fmt(a) -> str:
+    return np.array2string(np.asarray(a), precision=10, separator=", ", max_line_width=200)
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Fold:
+    """A fold (limit point, saddle-node) of a branch: F(x, p) = 0 with F_x singular.
+
+    `x` (n,), `p`: the located point; `residual` the max-norm of F there; `sigma_min` the
+    smallest singular value of F_x there (0 at an exact fold); `converged` whether the
+    Newton solve of the minimally augmented system converged; `index` i: the fold lies
+    between points i and i+1 of its branch.
+    """
+
+    x: np.ndarray
+    p: float
+    residual: float
+    sigma_min: float
+    converged: bool
+    index: int
+
+    def __repr__(self) -> str:
+        return (
+            f"Fold(p={self.p:.12g}, x={_fmt(self.x)}, residual={self.residual:.2e}, "
+            f"sigma_min={self.sigma_min:.2e}, converged={self.converged}, index={self.index})"
+        )
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class BranchPoint:
+    """A simple branch point: F(x, p) = 0 with the augmented Jacobian [F_x | F_p] of rank n-1.
+
+    `x` (n,), `p`: the located point; `residual` the max-norm of F there; `sigma_min` the
+    smallest singular value of [F_x | F_p] there (0 at an exact branch point); `tangent`
+    (n+1,) the tangent of the branch it was found on; `direction` (n+1,) the unit vector of
+    the two-dimensional null space orthogonal to `tangent`, along which `switch_branch`
+    starts the other branch; `converged` whether every corrector solve of the bisection
+    converged; `index` i: it lies between points i and i+1 of its branch.
+    """
+
+    x: np.ndarray
+    p: float
+    residual: float
+    sigma_min: float
+    tangent: np.ndarray
+    direction: np.ndarray
+    converged: bool
+    index: int
+
+    def __repr__(self) -> str:
+        return (
+            f"BranchPoint(p={self.p:.12g}, x={_fmt(self.x)}, residual={self.residual:.2e}, "
+            f"sigma_min={self.sigma_min:.2e}, direction={_fmt(self.direction)}, "
+            f"converged={self.converged}, index={self.index})"
+        )
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Branch:
+    """A continued branch of equilibria: m points (x_i, p_i), in the order of the march.
+
+    `x` (m, n), `p` (m,); `tangent` (m, n+1) the unit tangents (oriented along the march);
+    `eigenvalues` (m, n) of F_x (complex); `stable` (m,) whether every real part is < 0;
+    `fold_test` (m,) the p-component of the tangent and `bp_test` (m,) det [F_x F_p; t^T]
+    (the test functions whose sign changes mark folds and branch points); `folds` and
+    `branch_points` the located singular points; `status` how the march ended (a name of
+    `STATUS_NAMES`, code `status_code`); `n_attempts` the number of steps tried;
+    `events_truncated` whether more folds or branch points were detected than
+    `max_events` and only the first were located.
+    """
+
+    x: np.ndarray
+    p: np.ndarray
+    tangent: np.ndarray
+    eigenvalues: np.ndarray
+    stable: np.ndarray
+    fold_test: np.ndarray
+    bp_test: np.ndarray
+    folds: tuple[Fold, ...]
+    branch_points: tuple[BranchPoint, ...]
+    status: str
+    status_code: int
+    n_attempts: int
+    events_truncated: bool
+
+    def __len__(self) -> int:
+        return int(self.p.shape[0])
+
+    @property
+    def ok(self) -> bool:
+        """Whether the march ended normally: on a p bound, a full buffer or a closed curve."""
+        return self.status in ("p_bound", "max_points", "closed")
+
+    def __repr__(self) -> str:
+        m = len(self)
+        lines = [f"Branch(status={self.status!r}, points={m}, attempts={self.n_attempts}"]
+        if m:
+            lines.append(
+                f"  p: {self.p[0]:.10g} -> {self.p[-1]:.10g} (range {self.p.min():.10g} .. {self.p.max():.10g})"
+            )
+            lines.append(f"  x[0]={_fmt(self.x[0])}  x[-1]={_fmt(self.x[-1])}")
+            lines.append(f"  stable points: {int(self.stable.sum())} of {m}")
+        for f in self.folds:
+            lines.append(f"  {f!r}")
+        for b in self.branch_points:
+            lines.append(f"  {b!r}")
+        if self.events_truncated:
+            lines.append("  (more events detected than max_events; only the first were located)")
+        return "\n".join(lines) + ")"
+
+
+# --------------------------------------------------------------------------------------
+# Static configuration and the pieces of the method
+
+
+class _Config(NamedTuple):
+    # Static (hashable) settings: a change recompiles. Everything else is a traced array.
+    max_points: int
+    max_steps: int
+    corrector_steps: int
+    fast_steps: int
+    tol: float
+    cos_max_angle: float
+    max_events: int
+
+
+class _Dyn(eqx.Module):
+    # Traced settings: changing them reuses the compiled march.
+    ds: jax.Array
+    ds_min: jax.Array
+    ds_max: jax.Array
+    p_lo: jax.Array
+    p_hi: jax.Array
+    x_lo: jax.Array
+    x_hi: jax.Array
+
+
+def _split(F, args):
+    return lambda y: F(y[:-1], y[-1], args)
+
+
+def _augmented_jacobian(F, y, args):
+    """A = [F_x | F_p] at y = (x, p), n x (n+1), by forward-mode autodiff."""
+    return jax.jacfwd(_split(F, args))(y)
+
+
+def _tangent(F, y, t_ref, args):
+    """The unit null vector of A at y oriented along t_ref: [A; t_ref^T] t = e_(n+1)."""
+    A = _augmented_jacobian(F, y, args)
+    rhs = jnp.zeros(y.shape[0], y.dtype).at[-1].set(1.0)
+    t = jnp.linalg.solve(jnp.concatenate([A, t_ref[None]], axis=0), rhs)
+    return t / jnp.linalg.norm(t), A
+
+
+def _bp_test(A, t):
+    """tau = det [A; t^T]: non-zero on a regular branch, changes sign at a simple branch point."""
+    return jnp.linalg.det(jnp.concatenate([A, t[None]], axis=0))
+
+
+def _ok(sol, y):
+    return (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(y))
+
+
+def _solve_on_plane(F, anchor, normal, guess, args, cfg: _Config):
+    """Newton on [F(y); normal . (y - anchor)] = 0 from `guess` (the pseudo-arclength corrector)."""
+
+    def G(y, _):
+        return jnp.concatenate([_split(F, args)(y), (normal @ (y - anchor))[None]])
+
+    sol = optx.root_find(
+        G, optx.Newton(rtol=cfg.tol, atol=cfg.tol), guess, max_steps=cfg.corrector_steps, throw=False
+    )
+    return sol.value, _ok(sol, sol.value), sol.stats["num_steps"]
+
+
+def _null_vector(A, d):
+    """The last right singular vector of A (its null vector on a regular branch), oriented along d."""
+    v = jnp.linalg.svd(A, full_matrices=True)[2][-1]
+    return jnp.where(v @ d >= 0, v, -v)
+
+
+# --------------------------------------------------------------------------------------
+# The march
+
+
+class _Raw(eqx.Module):
+    # Everything the jitted march returns (arrays only, so it vmaps).
+    ys: jax.Array  # (max_points, n+1)
+    ts: jax.Array  # (max_points, n+1)
+    count: jax.Array
+    status: jax.Array
+    attempts: jax.Array
+    eigenvalues: jax.Array  # (max_points, n)
+    fold_test: jax.Array
+    bp_test: jax.Array
+    fold_y: jax.Array  # (max_events, n+1)
+    fold_ok: jax.Array
+    fold_valid: jax.Array
+    fold_index: jax.Array
+    fold_res: jax.Array
+    fold_sigma: jax.Array
+    bp_y: jax.Array
+    bp_ok: jax.Array
+    bp_valid: jax.Array
+    bp_index: jax.Array
+    bp_res: jax.Array
+    bp_sigma: jax.Array
+    bp_tangent: jax.Array
+    bp_direction: jax.Array
+    truncated: jax.Array
+
+
+def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
+    """Solve for the first point on the hyperplane plane . (y - guess) = 0, then continue.
+
+    A plain start has plane = e_p (x0 corrected at fixed p0) and orient = direction * e_p;
+    a branch switch has plane = orient = +-the second null direction.
+    """
+    n1 = guess.shape[0]
+    y0, ok0, _ = _solve_on_plane(F, guess, plane, guess, args, cfg)
+    t0 = _null_vector(_augmented_jacobian(F, y0, args), orient)
+    ok0 = ok0 & jnp.all(jnp.isfinite(t0))
+    inside0 = jnp.all((y0[:-1] >= dyn.x_lo) & (y0[:-1] <= dyn.x_hi)) & (y0[-1] >= dyn.p_lo) & (y0[-1] <= dyn.p_hi)
+    ys = jnp.broadcast_to(y0, (cfg.max_points, n1))
+    ts = jnp.broadcast_to(t0, (cfg.max_points, n1))
+    start_status = jnp.where(ok0 & inside0, _RUNNING, 4)
+    carry0 = (jnp.array(1), y0, t0, dyn.ds, start_status, jnp.array(0), ys, ts)
+
+    def cond(c):
+        return c[4] == _RUNNING
+
+    def body(c):
+        i, y, t, ds, _, attempts, ys, ts = c
+        y_pred = y + ds * t
+        y_new, ok, nsteps = _solve_on_plane(F, y_pred, t, y_pred, args, cfg)
+        t_new, _ = _tangent(F, y_new, t, args)
+        ok = ok & jnp.all(jnp.isfinite(t_new)) & (t_new @ t >= cfg.cos_max_angle)
+
+        # Beyond a p bound: put the last point on the bound (Newton at fixed p from the
+        # chord's crossing of the bound); if that fails, the step counts as rejected.
+        p_new = y_new[-1]
+        beyond = (p_new > dyn.p_hi) | (p_new < dyn.p_lo)
+        bound = jnp.where(p_new > dyn.p_hi, dyn.p_hi, dyn.p_lo)
+        w = jnp.clip((bound - y[-1]) / jnp.where(p_new == y[-1], 1.0, p_new - y[-1]), 0.0, 1.0)
+        chord = y + w * (y_new - y)
+        e_p = jnp.zeros(n1, y.dtype).at[-1].set(1.0)
+        y_b, ok_b, _ = _solve_on_plane(F, chord.at[-1].set(bound), e_p, chord.at[-1].set(bound), args, cfg)
+        t_b, _ = _tangent(F, y_b, t, args)
+        ok_b = ok_b & jnp.all(jnp.isfinite(t_b))
+        accepted = ok & (~beyond | ok_b)
+        y_acc = jnp.where(beyond, y_b, y_new)
+        t_acc = jnp.where(beyond, t_b, t_new)
+
+        # A closed curve: the step crossed the hyperplane through the first point, near it.
+        y_first, t_first = ys[0], ts[0]
+        closed = (
+            accepted
+            & ~beyond
+            & (i >= 3)
+            & ((y - y_first) @ t_first < 0)
+            & ((y_acc - y_first) @ t_first >= 0)
+            & (jnp.linalg.norm(y_acc - y_first) <= 2 * ds)
+        )
+        y_acc = jnp.where(closed, y_first, y_acc)
+        t_acc = jnp.where(closed, t_first, t_acc)
+
+        outside_x = jnp.any((y_acc[:-1] < dyn.x_lo) | (y_acc[:-1] > dyn.x_hi))
+        store = accepted & ~outside_x
+        ys = jnp.where(store, ys.at[i].set(y_acc), ys)
+        ts = jnp.where(store, ts.at[i].set(t_acc), ts)
+        i_next = jnp.where(store, i + 1, i)
+        grow = jnp.where(nsteps <= cfg.fast_steps, 1.5, 1.0)
+        ds_next = jnp.where(accepted, jnp.minimum(ds * grow, dyn.ds_max), ds / 2)
+        attempts = attempts + 1
+        status = jnp.select(
+            [
+                accepted & outside_x,
+                closed,
+                accepted & beyond,
+                store & (i_next >= cfg.max_points),
+                ~accepted & (ds_next < dyn.ds_min),
+                attempts >= cfg.max_steps,
+            ],
+            [2, 6, 0, 1, 3, 5],
+            _RUNNING,
+        )
+        return (i_next, jnp.where(store, y_acc, y), jnp.where(store, t_acc, t), ds_next, status, attempts, ys, ts)
+
+    count, _, _, _, status, attempts, ys, ts = jax.lax.while_loop(cond, body, carry0)
+    count = jnp.where(status == 4, 0, count)
+
+    # Per point: eigenvalues of F_x and the two test functions.
+    def per_point(y, t):
+        A = _augmented_jacobian(F, y, args)
+        return jnp.linalg.eigvals(A[:, :-1]), t[-1], _bp_test(A, t)
+
+    eigs, fold_test, bp_test = jax.vmap(per_point)(ys, ts)
+
+    # Sign changes between consecutive points; a branch point takes precedence (at a
+    # pitchfork the branch through it also turns in p).
+    valid_pair = jnp.arange(cfg.max_points - 1) + 1 < count
+    bp_pair = valid_pair & (jnp.sign(bp_test[:-1]) * jnp.sign(bp_test[1:]) < 0)
+    fold_pair = valid_pair & ~bp_pair & (jnp.sign(fold_test[:-1]) * jnp.sign(fold_test[1:]) < 0)
+    fold_idx = jnp.nonzero(fold_pair, size=cfg.max_events, fill_value=0)[0]
+    bp_idx = jnp.nonzero(bp_pair, size=cfg.max_events, fill_value=0)[0]
+    slots = jnp.arange(cfg.max_events)
+    fold_valid = slots < jnp.sum(fold_pair)
+    bp_valid = slots < jnp.sum(bp_pair)
+    truncated = (jnp.sum(fold_pair) > cfg.max_events) | (jnp.sum(bp_pair) > cfg.max_events)
+
+    def fold_at(j):
+        return _locate_fold(F, ys[j], ys[j + 1], ts[j], ts[j + 1], args, cfg)
+
+    def bp_at(j):
+        return _locate_branch_point(F, ys[j], ys[j + 1], ts[j], bp_test[j], args, cfg)
+
+    fold_y, fold_ok, fold_res, fold_sigma = jax.vmap(fold_at)(fold_idx)
+    bp_y, bp_ok, bp_res, bp_sigma, bp_t, bp_dir = jax.vmap(bp_at)(bp_idx)
+    return _Raw(
+        ys=ys, ts=ts, count=count, status=status, attempts=attempts,
+        eigenvalues=eigs, fold_test=fold_test, bp_test=bp_test,
+        fold_y=fold_y, fold_ok=fold_ok, fold_valid=fold_valid, fold_index=fold_idx,
+        fold_res=fold_res, fold_sigma=fold_sigma,
+        bp_y=bp_y, bp_ok=bp_ok, bp_valid=bp_valid, bp_index=bp_idx, bp_res=bp_res,
+        bp_sigma=bp_sigma, bp_tangent=bp_t, bp_direction=bp_dir, truncated=truncated,
+    )  # fmt: skip
+
+
+def _locate_fold(F, y_a, y_b, t_a, t_b, args, cfg: _Config):
+    """Newton on the minimally augmented system [F; g] = 0 (Govaerts 2000, sec. 4.1).
+
+    Starts where the chord's p-tangent interpolates to zero; the borders b, c are the left
+    and right singular vectors of F_x there for its smallest singular value.
+    """
+    w = t_a[-1] / (t_a[-1] - t_b[-1])
+    y0 = y_a + w * (y_b - y_a)
+    n = y0.shape[0] - 1
+    U, _, Vh = jnp.linalg.svd(jax.jacfwd(_split(F, args))(y0)[:, :-1])
+    b, c = U[:, -1], Vh[-1]
+    border = jnp.concatenate(
+        [jnp.concatenate([jnp.zeros((n, n), y0.dtype), b[:, None]], axis=1), jnp.append(c, 0.0)[None]], axis=0
+    )
+    rhs = jnp.zeros(n + 1, y0.dtype).at[-1].set(1.0)
+
+    def H(y, _):
+        Fx = jax.jacfwd(_split(F, args))(y)[:, :-1]
+        M = border.at[:n, :n].set(Fx)
+        g = jnp.linalg.solve(M, rhs)[-1]
+        return jnp.append(_split(F, args)(y), g)
+
+    sol = optx.root_find(H, optx.Newton(rtol=cfg.tol, atol=cfg.tol), y0, max_steps=4 * cfg.corrector_steps, throw=False)
+    y = sol.value
+    Fx = jax.jacfwd(_split(F, args))(y)[:, :-1]
+    residual = jnp.max(jnp.abs(_split(F, args)(y)))
+    sigma = jnp.linalg.svd(Fx, compute_uv=False)[-1]
+    return y, _ok(sol, y), residual, sigma
+
+
+_BISECTIONS = 56  # halvings of the step between the two points: below rounding for ds <= 1
+
+
+def _locate_branch_point(F, y_a, y_b, t_a, tau_a, args, cfg: _Config):
+    """Bisection of tau along the branch between y_a and y_b (pseudo-arclength s in [0, s_b]).
+
+    The point at s is the corrector's solution on the hyperplane t_a . (y - y_a - s t_a) = 0,
+    from the chord as the first guess; y_b itself is the point at s_b = t_a . (y_b - y_a).
+    """
+    s_b = t_a @ (y_b - y_a)
+
+    def point(s):
+        guess = y_a + (s / s_b) * (y_b - y_a)
+        y, ok, _ = _solve_on_plane(F, y_a + s * t_a, t_a, guess, args, cfg)
+        t, A = _tangent(F, y, t_a, args)
+        return y, ok, _bp_test(A, t)
+
+    def halve(_, c):
+        lo, hi, all_ok = c
+        mid = 0.5 * (lo + hi)
+        _, ok, tau = point(mid)
+        same = jnp.sign(tau) == jnp.sign(tau_a)
+        return jnp.where(same, mid, lo), jnp.where(same, hi, mid), all_ok & ok
+
+    lo, hi, all_ok = jax.lax.fori_loop(0, _BISECTIONS, halve, (jnp.zeros_like(s_b), s_b, jnp.array(True)))
+    y, ok, _ = point(0.5 * (lo + hi))
+    A = _augmented_jacobian(F, y, args)
+    _, sv, Vh = jnp.linalg.svd(A, full_matrices=True)
+    N = Vh[-2:]  # the two-dimensional null space at a simple branch point
+    coef = N @ t_a
+    t1 = coef @ N
+    t1 = t1 / jnp.linalg.norm(t1)
+    t2 = jnp.array([-coef[1], coef[0]]) @ N
+    t2 = t2 / jnp.linalg.norm(t2)
+    residual = jnp.max(jnp.abs(_split(F, args)(y)))
+    return y, all_ok & ok, residual, sv[-1], t1, t2
+
+
+_march_jit = eqx.filter_jit(_march)
+
+
+@eqx.filter_jit
+def _march_batch(F, guess, plane, orient, args, dyn, cfg):
+    return jax.vmap(lambda g, pl, o, a: _march(F, g, pl, o, a, dyn, cfg))(guess, plane, orient, args)
+
+
+# --------------------------------------------------------------------------------------
+# Validation at the edge and conversion of results
+
+
+def _require_x64():
+    if not jax.config.jax_enable_x64:
+        raise ParameterError(
+            "jax_enable_x64",
+            "continuation needs float64: call jax.config.update('jax_enable_x64', True) at the "
+            "start of the program (tolerances of 1e-10 are out of reach in float32)",
+            False,
+        )
+
+
+def _finite_scalar(field, value, rule="must be a finite number"):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(field, rule, value) from None
+    if not np.isfinite(v):
+        raise ParameterError(field, rule, value)
+    return v
+
+
+def _positive_int(field, value, minimum):
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
+        raise ParameterError(field, f"must be an integer >= {minimum}", value)
+    return int(value)
+
+
+def _options(
+    n, x0, *, p_bounds, ds, ds_min, ds_max, max_points, max_steps, tol, max_angle, corrector_steps,
+    fast_steps, max_events, x_bounds,
+):  # fmt: skip
+    """Check every option, name the first bad one, and split them into static and traced."""
+    if not isinstance(p_bounds, (tuple, list, np.ndarray)) or len(p_bounds) != 2:
+        raise ParameterError("p_bounds", "must be a pair (lo, hi)", p_bounds)
+    lo = _finite_scalar("p_bounds", p_bounds[0], "must be two finite numbers (lo, hi)")
+    hi = _finite_scalar("p_bounds", p_bounds[1], "must be two finite numbers (lo, hi)")
+    if not lo < hi:
+        raise ParameterError("p_bounds", "must have lo < hi", (lo, hi))
+    ds = _finite_scalar("ds", ds)
+    if not ds > 0:
+        raise ParameterError("ds", "must be > 0", ds)
+    ds_min = _finite_scalar("ds_min", ds_min)
+    if not 0 < ds_min <= ds:
+        raise ParameterError("ds_min", "must be > 0 and <= ds", ds_min)
+    ds_max = _finite_scalar("ds_max", ds_max)
+    if not ds_max >= ds:
+        raise ParameterError("ds_max", "must be >= ds", ds_max)
+    max_points = _positive_int("max_points", max_points, 2)
+    max_steps = max_points * 20 if max_steps is None else _positive_int("max_steps", max_steps, max_points)
+    tol = _finite_scalar("tol", tol)
+    if not 0 < tol < 1:
+        raise ParameterError("tol", "must be in (0, 1)", tol)
+    max_angle = _finite_scalar("max_angle", max_angle)
+    if not 0 < max_angle <= math.pi / 2:
+        raise ParameterError("max_angle", "must be in (0, pi/2] (radians)", max_angle)
+    corrector_steps = _positive_int("corrector_steps", corrector_steps, 2)
+    fast_steps = _positive_int("fast_steps", fast_steps, 1)
+    max_events = _positive_int("max_events", max_events, 1)
+    if x_bounds is None:
+        x_lo, x_hi = np.full(n, -np.inf), np.full(n, np.inf)
+    else:
+        if not isinstance(x_bounds, (tuple, list)) or len(x_bounds) != 2:
+            raise ParameterError("x_bounds", "must be a pair (lo, hi) of numbers or arrays of shape (n,)", x_bounds)
+        try:
+            x_lo = np.broadcast_to(np.asarray(x_bounds[0], dtype=float), (n,)).copy()
+            x_hi = np.broadcast_to(np.asarray(x_bounds[1], dtype=float), (n,)).copy()
+        except (TypeError, ValueError):
+            raise ParameterError("x_bounds", f"must be a pair of numbers or arrays of shape ({n},)", x_bounds) from None
+        if np.any(np.isnan(x_lo)) or np.any(np.isnan(x_hi)) or not np.all(x_lo < x_hi):
+            raise ParameterError("x_bounds", "must have lo < hi in every component", x_bounds)
+        if x0 is not None and not np.all((x0 >= x_lo) & (x0 <= x_hi)):
+            raise ParameterError("x0", "must lie within x_bounds", x0.tolist())
+    cfg = _Config(
+        max_points=max_points, max_steps=max_steps, corrector_steps=corrector_steps, fast_steps=fast_steps,
+        tol=tol, cos_max_angle=math.cos(max_angle), max_events=max_events,
+    )  # fmt: skip
+    f = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
+    dyn = _Dyn(ds=f(ds), ds_min=f(ds_min), ds_max=f(ds_max), p_lo=f(lo), p_hi=f(hi), x_lo=f(x_lo), x_hi=f(x_hi))
+    return cfg, dyn, (lo, hi)
+
+
+def _check_state(x0):
+    try:
+        x0 = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("x0", "must be a 1-D array of numbers", x0) from None
+    if x0.ndim != 1 or x0.shape[0] < 1:
+        raise ParameterError("x0", "must be a 1-D array with at least one state", x0.shape)
+    if not np.all(np.isfinite(x0)):
+        raise ParameterError("x0", "must be finite", x0.tolist())
+    return x0
+
+
+def _check_residual(F, x0, p0, args):
+    if not callable(F):
+        raise ParameterError("F", "must be a function F(x, p, args) -> array like x", type(F).__name__)
+    try:
+        out = jax.eval_shape(F, jnp.asarray(x0), jnp.asarray(p0, dtype=jnp.float64), args)
+    except Exception as e:  # noqa: BLE001 - report any failure to trace F as a bad F
+        raise ParameterError("F", f"cannot be evaluated as F(x, p, args): {type(e).__name__}: {e}") from None
+    shape = getattr(out, "shape", None)
+    if shape != x0.shape or not jnp.issubdtype(out.dtype, jnp.floating):
+        raise ParameterError(
+            "F", f"must return a float array of shape {x0.shape} (like x)", None if shape is None else (shape, str(out.dtype))
+        )
+
+
+def _check_direction(direction):
+    if direction not in (1, -1) or isinstance(direction, bool):
+        raise ParameterError("direction", "must be +1 (increasing p) or -1", direction)
+    return int(direction)
+
+
+def _to_branch(raw: _Raw) -> Branch:
+    r = jax.tree.map(np.asarray, raw)
+    m = int(r.count)
+    eigs = r.eigenvalues[:m]
+    folds = tuple(
+        Fold(
+            x=r.fold_y[k, :-1].copy(), p=float(r.fold_y[k, -1]), residual=float(r.fold_res[k]),
+            sigma_min=float(r.fold_sigma[k]), converged=bool(r.fold_ok[k]), index=int(r.fold_index[k]),
+        )
+        for k in range(r.fold_valid.shape[0]) if r.fold_valid[k]
+    )  # fmt: skip
+    bps = tuple(
+        BranchPoint(
+            x=r.bp_y[k, :-1].copy(), p=float(r.bp_y[k, -1]), residual=float(r.bp_res[k]),
+            sigma_min=float(r.bp_sigma[k]), tangent=r.bp_tangent[k].copy(), direction=r.bp_direction[k].copy(),
+            converged=bool(r.bp_ok[k]), index=int(r.bp_index[k]),
+        )
+        for k in range(r.bp_valid.shape[0]) if r.bp_valid[k]
+    )  # fmt: skip
+    code = int(r.status)
+    return Branch(
+        x=r.ys[:m, :-1].copy(), p=r.ys[:m, -1].copy(), tangent=r.ts[:m].copy(), eigenvalues=eigs.copy(),
+        stable=np.all(eigs.real < 0, axis=-1), fold_test=r.fold_test[:m].copy(), bp_test=r.bp_test[:m].copy(),
+        folds=folds, branch_points=bps, status=STATUS_NAMES[code], status_code=code,
+        n_attempts=int(r.attempts), events_truncated=bool(r.truncated),
+    )  # fmt: skip
+
+
+def _e_p(n):
+    return np.eye(n + 1)[-1]
+
+
+# --------------------------------------------------------------------------------------
+# Public functions
+
+
+_OPTION_DOC = """
+- `p_bounds`: `(lo, hi)`, the range of p; a march that crosses a bound puts its last
+    point on the bound (status `"p_bound"`).
+- `ds`: the first pseudo-arclength step, in the norm of y = (x, p); `ds_min`, `ds_max` its
+    range under step control.
+- `max_points`: the size of the buffer, first point included (>= 2).
+- `max_steps`: the most step attempts, accepted or not (default 20 `max_points`).
+- `tol`: the Newton tolerance (`rtol` and `atol` of `optimistix.Newton`) of the corrector
+    and of the fold locator: points are equilibria with max |F| < tol.
+- `max_angle`: the largest angle (rad) the tangent may turn in one step; a larger turn
+    rejects the step (it guards against jumping to another branch).
+- `corrector_steps`: the most Newton iterations per corrector solve; `fast_steps`: a
+    step that converged in at most this many grows `ds` by 1.5.
+- `max_events`: how many folds and how many branch points per branch are located.
+- `x_bounds`: None or `(lo, hi)` (numbers or arrays of shape (n,)): a box for x; the
+    march stops before the first point outside it (status `"x_bound"`).
+"""
+
+
+def continuation(
+    F: Residual,
+    x0,
+    p0,
+    args: Any = None,
+    *,
+    p_bounds,
+    direction: int = 1,
+    ds: float = 0.01,
+    ds_min: float = 1e-8,
+    ds_max: float = 0.1,
+    max_points: int = 400,
+    max_steps: int | None = None,
+    tol: float = 1e-10,
+    max_angle: float = 0.3,
+    corrector_steps: int = 12,
+    fast_steps: int = 3,
+    max_events: int = 8,
+    x_bounds=None,
+) -> Branch:
+    """Follow the branch of equilibria F(x, p, args) = 0 through (x0, p0) by pseudo-arclength
+    continuation, with the stability of each point, its folds and its branch points.
+
+    `x0` is first corrected at fixed p0 by `optimistix.Newton`; the march leaves it in the
+    direction of increasing p (`direction=+1`) or decreasing p (`-1`). The march is one
+    jitted `lax.while_loop`: a second call with the same F, static options (`max_points`,
+    `max_steps`, `tol`, `max_angle`, `corrector_steps`, `fast_steps`, `max_events`) and
+    shapes reuses the compiled code, whatever x0, p0, args, bounds and steps. A failure
+    inside the march is a status (`Branch.status`), never an exception.
+
+    **Arguments:**
+
+    - `F`: the residual, `F(x, p, args) -> array like x`, written with `jax.numpy`; it
+        must be differentiable once (twice for the fold locator).
+    - `x0`: (n,) a state at or near an equilibrium at p0.
+    - `p0`: the parameter at the start, within `p_bounds`.
+    - `args`: any pytree passed to F (e.g. a vehicle).
+    - `direction`: +1 or -1, the sign of dp at the start.
+    """ + _OPTION_DOC + """
+    **Returns:** a `Branch`.
+
+    **Raises:** `remus_jax.ParameterError` naming the field, for a bad input (before any
+    tracing), and when float64 is not enabled.
+
+    !!! cite "References"
+
+        H. B. Keller (1977), "Numerical solution of bifurcation and nonlinear eigenvalue
+        problems", in *Applications of Bifurcation Theory*, Academic Press, 359-384.
+        E. L. Allgower and K. Georg (1990), *Numerical Continuation Methods*, Springer.
+        W. Govaerts (2000), *Numerical Methods for Bifurcations of Dynamical Equilibria*,
+        SIAM. Yu. A. Kuznetsov (2004), *Elements of Applied Bifurcation Theory*, 3rd ed.,
+        Springer, ch. 10.
+    """
+    _require_x64()
+    x0 = _check_state(x0)
+    p0 = _finite_scalar("p0", p0)
+    direction = _check_direction(direction)
+    cfg, dyn, (lo, hi) = _options(
+        x0.shape[0], x0, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
+        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
+        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
+    )  # fmt: skip
+    if not lo <= p0 <= hi:
+        raise ParameterError("p0", f"must lie within p_bounds [{lo}, {hi}]", p0)
+    _check_residual(F, x0, p0, args)
+    n = x0.shape[0]
+    guess = jnp.asarray(np.append(x0, p0))
+    e_p = jnp.asarray(_e_p(n))
+    raw = _march_jit(F, guess, e_p, direction * e_p, args, dyn, cfg)
+    return _to_branch(raw)
+
+
+def continuation_batch(
+    F: Residual,
+    x0,
+    p0,
+    args: Any = None,
+    *,
+    p_bounds,
+    direction: int = 1,
+    ds: float = 0.01,
+    ds_min: float = 1e-8,
+    ds_max: float = 0.1,
+    max_points: int = 400,
+    max_steps: int | None = None,
+    tol: float = 1e-10,
+    max_angle: float = 0.3,
+    corrector_steps: int = 12,
+    fast_steps: int = 3,
+    max_events: int = 8,
+    x_bounds=None,
+) -> list[Branch]:
+    """`continuation` for a batch of problems in one jitted, vmapped call.
+
+    `x0` is (b, n), `p0` a number or (b,), and every array leaf of `args` has the leading
+    axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`). The options are shared.
+    Each problem has its own step control and status; the result equals b separate
+    `continuation` calls (to rounding).
+
+    **Returns:** a list of b `Branch`es.
+    """
+    _require_x64()
+    try:
+        x0 = np.asarray(x0, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("x0", "must be an array of shape (b, n)", x0) from None
+    if x0.ndim != 2 or x0.shape[0] < 1 or x0.shape[1] < 1:
+        raise ParameterError("x0", "must have shape (b, n) with b, n >= 1", x0.shape)
+    if not np.all(np.isfinite(x0)):
+        raise ParameterError("x0", "must be finite")
+    b, n = x0.shape
+    try:
+        p0 = np.broadcast_to(np.asarray(p0, dtype=float), (b,)).copy()
+    except (TypeError, ValueError):
+        raise ParameterError("p0", f"must be a number or an array of shape ({b},)", p0) from None
+    if not np.all(np.isfinite(p0)):
+        raise ParameterError("p0", "must be finite", p0.tolist())
+    direction = _check_direction(direction)
+    leaves = [x for x in jax.tree.leaves(args) if eqx.is_array_like(x)]
+    if any(np.ndim(x) < 1 or np.shape(x)[0] != b for x in leaves):
+        raise ParameterError("args", f"every array leaf must have the leading batch axis of size {b}")
+    cfg, dyn, (lo, hi) = _options(
+        n, None, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
+        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
+        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
+    )  # fmt: skip
+    if not np.all((p0 >= lo) & (p0 <= hi)):
+        raise ParameterError("p0", f"must lie within p_bounds [{lo}, {hi}]", p0.tolist())
+    if x_bounds is not None and not np.all((x0 >= np.asarray(dyn.x_lo)) & (x0 <= np.asarray(dyn.x_hi))):
+        raise ParameterError("x0", "must lie within x_bounds")
+    _check_residual(F, x0[0], p0[0], jax.tree.map(lambda a: a[0] if eqx.is_array_like(a) else a, args))
+    guess = jnp.asarray(np.concatenate([x0, p0[:, None]], axis=1))
+    e_p = jnp.broadcast_to(jnp.asarray(_e_p(n)), (b, n + 1))
+    raw = _march_batch(F, guess, e_p, direction * e_p, args, dyn, cfg)
+    return [_to_branch(jax.tree.map(lambda a: a[k], raw)) for k in range(b)]
+
+
+def switch_branch(
+    F: Residual,
+    bp: BranchPoint,
+    args: Any = None,
+    *,
+    p_bounds,
+    eps: float = 1e-3,
+    ds: float = 0.01,
+    ds_min: float = 1e-8,
+    ds_max: float = 0.1,
+    max_points: int = 400,
+    max_steps: int | None = None,
+    tol: float = 1e-10,
+    max_angle: float = 0.3,
+    corrector_steps: int = 12,
+    fast_steps: int = 3,
+    max_events: int = 8,
+    x_bounds=None,
+) -> tuple[Branch, Branch]:
+    """The other branch through a branch point, followed away from it in both directions.
+
+    At a simple branch point the null space of [F_x | F_p] is two-dimensional, spanned by
+    the tangent t1 of the branch it was found on and `bp.direction` t2 orthogonal to it.
+    Each new branch starts at the corrector's solution on the hyperplane
+    t2 . (y - y_bp - s eps t2) = 0 (s = +1, -1) and is continued along s t2. This needs no
+    second derivatives (unlike the algebraic branching equation, Keller 1977), and finds
+    the second branch whenever its tangent is not t1: for a pitchfork it is t2 itself, and
+    at the REMUS pitchfork, where F is only once differentiable, it is oblique to both.
+
+    **Arguments:**
+
+    - `F`, `args`: as for `continuation`, the same as for the branch `bp` came from.
+    - `bp`: a `BranchPoint` of a `Branch`.
+    - `eps`: the distance from the branch point along t2 of the first point (> 0).
+    - the remaining options as for `continuation`; `p_bounds` must contain `bp.p`.
+
+    **Returns:** `(plus, minus)`, the branches started along +t2 and -t2.
+    """
+    _require_x64()
+    if not isinstance(bp, BranchPoint):
+        raise ParameterError("bp", "must be a BranchPoint (from Branch.branch_points)", type(bp).__name__)
+    eps = _finite_scalar("eps", eps)
+    if not eps > 0:
+        raise ParameterError("eps", "must be > 0", eps)
+    x_bp = _check_state(bp.x)
+    cfg, dyn, (lo, hi) = _options(
+        x_bp.shape[0], None, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
+        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
+        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
+    )  # fmt: skip
+    if not lo <= bp.p <= hi:
+        raise ParameterError("p_bounds", f"must contain the branch point's p = {bp.p}", (lo, hi))
+    _check_residual(F, x_bp, bp.p, args)
+    y_bp = np.append(x_bp, bp.p)
+    t2 = np.asarray(bp.direction, dtype=float)
+    out = []
+    for s in (1.0, -1.0):
+        guess = jnp.asarray(y_bp + s * eps * t2)
+        d = jnp.asarray(s * t2)
+        out.append(_to_branch(_march_jit(F, guess, d, d, args, dyn, cfg)))
+    return out[0], out[1]
