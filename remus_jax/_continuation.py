@@ -132,10 +132,11 @@ class BranchPoint:
     direction: np.ndarray
     converged: bool
     index: int
+    kind: str = "simple"
 
     def __repr__(self) -> str:
         return (
-            f"BranchPoint(p={self.p:.12g}, x={_fmt(self.x)}, residual={self.residual:.2e}, "
+            f"BranchPoint(kind={self.kind!r}, p={self.p:.12g}, x={_fmt(self.x)}, residual={self.residual:.2e}, "
             f"sigma_min={self.sigma_min:.2e}, direction={_fmt(self.direction)}, "
             f"converged={self.converged}, index={self.index})"
         )
@@ -293,7 +294,34 @@ class _Raw(eqx.Module):
     bp_sigma: jax.Array
     bp_tangent: jax.Array
     bp_direction: jax.Array
+    corner_y: jax.Array
+    corner_valid: jax.Array
+    corner_index: jax.Array
+    corner_res: jax.Array
+    corner_sigma: jax.Array
+    corner_tangent: jax.Array
+    corner_direction: jax.Array
     truncated: jax.Array
+
+
+class _Corners(eqx.Module):
+    # Non-smooth points crossed by the march (filled inside the loop).
+    y: jax.Array  # (max_events, n+1) located points
+    t_in: jax.Array  # (max_events, n+1) the tangent before the corner
+    index: jax.Array  # (max_events,) the corner lies between points index and index+1
+    count: jax.Array
+    after: jax.Array  # (max_points,) point i was reached across a corner
+
+
+def _corner_point(y_a, t_a, y_c, t_c):
+    """Where the tangent lines y_a + s t_a and y_c + r t_c come closest (least squares).
+
+    Both points lie within ~2 ds_min of the corner, so the error is of order ds_min^2 times
+    the curvature of the two smooth pieces.
+    """
+    M = jnp.stack([t_a, -t_c], axis=1)
+    s, r = jnp.linalg.solve(M.T @ M, M.T @ (y_c - y_a))
+    return 0.5 * (y_a + s * t_a + y_c + r * t_c)
 
 
 def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
@@ -310,17 +338,35 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
     ys = jnp.broadcast_to(y0, (cfg.max_points, n1))
     ts = jnp.broadcast_to(t0, (cfg.max_points, n1))
     start_status = jnp.where(ok0 & inside0, _RUNNING, 4)
-    carry0 = (jnp.array(1), y0, t0, dyn.ds, start_status, jnp.array(0), ys, ts)
+    corners = _Corners(
+        y=jnp.zeros((cfg.max_events, n1), guess.dtype),
+        t_in=jnp.zeros((cfg.max_events, n1), guess.dtype),
+        index=jnp.zeros(cfg.max_events, jnp.int32),
+        count=jnp.array(0, jnp.int32),
+        after=jnp.zeros(cfg.max_points, bool),
+    )
+    kappa0 = jnp.array(jnp.inf, guess.dtype)  # the turn per unit step of the last accepted step
+    carry0 = (jnp.array(1), y0, t0, dyn.ds, start_status, jnp.array(0), ys, ts, corners, kappa0)
 
     def cond(c):
         return c[4] == _RUNNING
 
     def body(c):
-        i, y, t, ds, _, attempts, ys, ts = c
+        i, y, t, ds, _, attempts, ys, ts, corners, kappa = c
         y_pred = y + ds * t
         y_new, ok, nsteps = _solve_on_plane(F, y_pred, t, y_pred, args, cfg)
         t_new, _ = _tangent(F, y_new, t, args)
-        ok = ok & jnp.all(jnp.isfinite(t_new)) & (t_new @ t >= cfg.cos_max_angle)
+        ok = ok & jnp.all(jnp.isfinite(t_new))
+        turned = t_new @ t < cfg.cos_max_angle
+        angle = 2 * jnp.arcsin(jnp.minimum(jnp.linalg.norm(t_new - t) / 2, 1.0))
+        # A corner: the corrector converges but the tangent still jumps when the step is
+        # already at ds_min, by far more than the last accepted step's turn per unit step
+        # predicts. On a smooth branch the turn is about curvature * ds and shrinks with
+        # the step; only a non-smooth point keeps it. Cross it and record it.
+        corner = (
+            ok & turned & (ds / 2 < dyn.ds_min) & (angle > 4 * kappa * ds) & (corners.count < cfg.max_events)
+        )
+        ok = ok & (~turned | corner)
 
         # Beyond a p bound: put the last point on the bound (Newton at fixed p from the
         # chord's crossing of the bound); if that fails, the step counts as rejected.
@@ -354,9 +400,23 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
         store = accepted & ~outside_x
         ys = jnp.where(store, ys.at[i].set(y_acc), ys)
         ts = jnp.where(store, ts.at[i].set(t_acc), ts)
+        record = store & corner
+        k = corners.count
+        corners = jax.tree.map(
+            lambda new, old: jnp.where(record, new, old),
+            _Corners(
+                y=corners.y.at[k].set(_corner_point(y, t, y_new, t_new)),
+                t_in=corners.t_in.at[k].set(t),
+                index=corners.index.at[k].set(i - 1),
+                count=k + 1,
+                after=corners.after.at[i].set(True),
+            ),
+            corners,
+        )
         i_next = jnp.where(store, i + 1, i)
         grow = jnp.where(nsteps <= cfg.fast_steps, 1.5, 1.0)
         ds_next = jnp.where(accepted, jnp.minimum(ds * grow, dyn.ds_max), ds / 2)
+        ds_next = jnp.where(record, dyn.ds, ds_next)  # past a corner, start again from ds
         attempts = attempts + 1
         status = jnp.select(
             [
@@ -370,9 +430,11 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
             [2, 6, 0, 1, 3, 5],
             _RUNNING,
         )
-        return (i_next, jnp.where(store, y_acc, y), jnp.where(store, t_acc, t), ds_next, status, attempts, ys, ts)
+        kappa = jnp.where(store & ~corner, angle / ds, kappa)
+        y_next, t_next = jnp.where(store, y_acc, y), jnp.where(store, t_acc, t)
+        return (i_next, y_next, t_next, ds_next, status, attempts, ys, ts, corners, kappa)
 
-    count, _, _, _, status, attempts, ys, ts = jax.lax.while_loop(cond, body, carry0)
+    count, _, _, _, status, attempts, ys, ts, corners, _ = jax.lax.while_loop(cond, body, carry0)
     count = jnp.where(status == 4, 0, count)
 
     # Per point: eigenvalues of F_x and the two test functions.
@@ -384,7 +446,7 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
 
     # Sign changes between consecutive points; a branch point takes precedence (at a
     # pitchfork the branch through it also turns in p).
-    valid_pair = jnp.arange(cfg.max_points - 1) + 1 < count
+    valid_pair = (jnp.arange(cfg.max_points - 1) + 1 < count) & ~corners.after[1:]
     bp_pair = valid_pair & (jnp.sign(bp_test[:-1]) * jnp.sign(bp_test[1:]) < 0)
     fold_pair = valid_pair & ~bp_pair & (jnp.sign(fold_test[:-1]) * jnp.sign(fold_test[1:]) < 0)
     fold_idx = jnp.nonzero(fold_pair, size=cfg.max_events, fill_value=0)[0]
@@ -402,13 +464,19 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
 
     fold_y, fold_ok, fold_res, fold_sigma = jax.vmap(fold_at)(fold_idx)
     bp_y, bp_ok, bp_res, bp_sigma, bp_t, bp_dir = jax.vmap(bp_at)(bp_idx)
+    corner_res, corner_sigma, corner_t, corner_dir = jax.vmap(lambda y, t: _null_space_info(F, y, t, args))(
+        corners.y, corners.t_in
+    )
     return _Raw(
         ys=ys, ts=ts, count=count, status=status, attempts=attempts,
         eigenvalues=eigs, fold_test=fold_test, bp_test=bp_test,
         fold_y=fold_y, fold_ok=fold_ok, fold_valid=fold_valid, fold_index=fold_idx,
         fold_res=fold_res, fold_sigma=fold_sigma,
         bp_y=bp_y, bp_ok=bp_ok, bp_valid=bp_valid, bp_index=bp_idx, bp_res=bp_res,
-        bp_sigma=bp_sigma, bp_tangent=bp_t, bp_direction=bp_dir, truncated=truncated,
+        bp_sigma=bp_sigma, bp_tangent=bp_t, bp_direction=bp_dir,
+        corner_y=corners.y, corner_valid=jnp.arange(cfg.max_events) < corners.count, corner_index=corners.index,
+        corner_res=corner_res, corner_sigma=corner_sigma, corner_tangent=corner_t, corner_direction=corner_dir,
+        truncated=truncated,
     )  # fmt: skip
 
 
@@ -449,25 +517,65 @@ def _locate_branch_point(F, y_a, y_b, t_a, tau_a, args, cfg: _Config):
     """Bisection of tau along the branch between y_a and y_b (pseudo-arclength s in [0, s_b]).
 
     The point at s is the corrector's solution on the hyperplane t_a . (y - y_a - s t_a) = 0,
-    from the chord as the first guess; y_b itself is the point at s_b = t_a . (y_b - y_a).
+    from the chord between the two current bracket points as the first guess (the
+    corrector's Jacobian is singular at the branch point itself, so its Newton basin
+    shrinks with the distance to it, and the guess must improve faster: the chord's error
+    is of the order of the bracket squared). y_b is the point at s_b = t_a . (y_b - y_a).
     """
     s_b = t_a @ (y_b - y_a)
 
-    def point(s):
-        guess = y_a + (s / s_b) * (y_b - y_a)
-        y, ok, _ = _solve_on_plane(F, y_a + s * t_a, t_a, guess, args, cfg)
+    def point(s, guess):
+        anchor = y_a + s * t_a
+        y, ok, _ = _solve_on_plane(F, anchor, t_a, guess, args, cfg)
+        # A guess that already solves the system is kept: on a branch known exactly (a
+        # trivial branch) it can sit on the branch point, where Newton's matrix is singular.
+        solved = (jnp.max(jnp.abs(_split(F, args)(guess))) < cfg.tol) & (jnp.abs(t_a @ (guess - anchor)) < cfg.tol)
+        y = jnp.where(solved, guess, y)
         t, A = _tangent(F, y, t_a, args)
-        return y, ok, _bp_test(A, t)
+        return y, ok | solved, _bp_test(A, t)
 
     def halve(_, c):
-        lo, hi, all_ok = c
-        mid = 0.5 * (lo + hi)
-        _, ok, tau = point(mid)
+        s_lo, y_lo, s_hi, y_hi, all_ok = c
+        s = 0.5 * (s_lo + s_hi)
+        y, ok, tau = point(s, 0.5 * (y_lo + y_hi))
         same = jnp.sign(tau) == jnp.sign(tau_a)
-        return jnp.where(same, mid, lo), jnp.where(same, hi, mid), all_ok & ok
+        return (
+            jnp.where(same, s, s_lo), jnp.where(same, y, y_lo),
+            jnp.where(same, s_hi, s), jnp.where(same, y_hi, y), all_ok & ok,
+        )  # fmt: skip
 
-    lo, hi, all_ok = jax.lax.fori_loop(0, _BISECTIONS, halve, (jnp.zeros_like(s_b), s_b, jnp.array(True)))
-    y, ok, _ = point(0.5 * (lo + hi))
+    c0 = (jnp.zeros_like(s_b), y_a, s_b, y_b, jnp.array(True))
+    s_lo, y_lo, s_hi, y_hi, all_ok = jax.lax.fori_loop(0, _BISECTIONS, halve, c0)
+    y, ok, _ = point(0.5 * (s_lo + s_hi), 0.5 * (y_lo + y_hi))
+    # Near a branch point |F| is small off the branch too (the corrector's matrix is nearly
+    # singular), so the bisection ends within about sqrt(tol) of it. Newton on the regular
+    # extended system then pins it down; its answer is kept when it converges nearby.
+    y_ref, ok_ref = _refine_branch_point(F, y, args, cfg)
+    use = ok_ref & (jnp.linalg.norm(y_ref - y) <= jnp.linalg.norm(y_b - y_a))
+    y = jnp.where(use, y_ref, y)
+    return (y, use | (all_ok & ok), *_null_space_info(F, y, t_a, args))
+
+
+def _refine_branch_point(F, y0, args, cfg: _Config):
+    """Newton on [F + beta psi; A^T psi; psi . psi - 1] = 0 for (y, psi, beta), regular at a
+    simple branch point, where psi is the left null vector of A = [F_x | F_p] and beta = 0
+    (Kuznetsov 2004, sec. 10.2.2; Allgower & Georg 1990, sec. 8.3). Needs F_xx."""
+    n1 = y0.shape[0]
+    psi0 = jnp.linalg.svd(_augmented_jacobian(F, y0, args))[0][:, -1]
+
+    def E(z, _):
+        y, psi, beta = z[:n1], z[n1:-1], z[-1]
+        A = _augmented_jacobian(F, y, args)
+        return jnp.concatenate([_split(F, args)(y) + beta * psi, A.T @ psi, (psi @ psi - 1.0)[None]])
+
+    z0 = jnp.concatenate([y0, psi0, jnp.zeros(1, y0.dtype)])
+    sol = optx.root_find(E, optx.Newton(rtol=cfg.tol, atol=cfg.tol), z0, max_steps=4 * cfg.corrector_steps, throw=False)
+    return sol.value[:n1], _ok(sol, sol.value)
+
+
+def _null_space_info(F, y, t_a, args):
+    """At a branch point y: max |F|, the smallest singular value of A, and the orthonormal
+    pair (t1, t2) of its two-dimensional null space with t1 the projection of t_a."""
     A = _augmented_jacobian(F, y, args)
     _, sv, Vh = jnp.linalg.svd(A, full_matrices=True)
     N = Vh[-2:]  # the two-dimensional null space at a simple branch point
@@ -477,7 +585,7 @@ def _locate_branch_point(F, y_a, y_b, t_a, tau_a, args, cfg: _Config):
     t2 = jnp.array([-coef[1], coef[0]]) @ N
     t2 = t2 / jnp.linalg.norm(t2)
     residual = jnp.max(jnp.abs(_split(F, args)(y)))
-    return y, all_ok & ok, residual, sv[-1], t1, t2
+    return residual, sv[-1], t1, t2
 
 
 _march_jit = eqx.filter_jit(_march)
@@ -485,7 +593,7 @@ _march_jit = eqx.filter_jit(_march)
 
 @eqx.filter_jit
 def _march_batch(F, guess, plane, orient, args, dyn, cfg):
-    return jax.vmap(lambda g, pl, o, a: _march(F, g, pl, o, a, dyn, cfg))(guess, plane, orient, args)
+    return eqx.filter_vmap(lambda g, pl, o, a: _march(F, g, pl, o, a, dyn, cfg))(guess, plane, orient, args)
 
 
 # --------------------------------------------------------------------------------------
@@ -623,6 +731,15 @@ def _to_branch(raw: _Raw) -> Branch:
         )
         for k in range(r.bp_valid.shape[0]) if r.bp_valid[k]
     )  # fmt: skip
+    corners = tuple(
+        BranchPoint(
+            x=r.corner_y[k, :-1].copy(), p=float(r.corner_y[k, -1]), residual=float(r.corner_res[k]),
+            sigma_min=float(r.corner_sigma[k]), tangent=r.corner_tangent[k].copy(),
+            direction=r.corner_direction[k].copy(), converged=True, index=int(r.corner_index[k]), kind="corner",
+        )
+        for k in range(r.corner_valid.shape[0]) if r.corner_valid[k]
+    )  # fmt: skip
+    bps = tuple(sorted(bps + corners, key=lambda b: b.index))
     code = int(r.status)
     return Branch(
         x=r.ys[:m, :-1].copy(), p=r.ys[:m, -1].copy(), tangent=r.ts[:m].copy(), eigenvalues=eigs.copy(),
