@@ -260,12 +260,6 @@ def _solve_on_plane(F, anchor, normal, guess, args, cfg: _Config):
     return sol.value, _ok(sol, sol.value), sol.stats["num_steps"]
 
 
-def _null_vector(A, d):
-    """The last right singular vector of A (its null vector on a regular branch), oriented along d."""
-    v = jnp.linalg.svd(A, full_matrices=True)[2][-1]
-    return jnp.where(v @ d >= 0, v, -v)
-
-
 # --------------------------------------------------------------------------------------
 # The march
 
@@ -324,20 +318,20 @@ def _corner_point(y_a, t_a, y_c, t_c):
     return 0.5 * (y_a + s * t_a + y_c + r * t_c)
 
 
+_START, _STEP, _CLIP = 0, 1, 2  # what an iteration of the march solves for
+
+
 def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
     """Solve for the first point on the hyperplane plane . (y - guess) = 0, then continue.
 
     A plain start has plane = e_p (x0 corrected at fixed p0) and orient = direction * e_p;
-    a branch switch has plane = orient = +-the second null direction.
+    a branch switch has plane = orient = +-the second null direction. Every iteration
+    solves one system [F(y); normal . (y - anchor)] = 0, so the corrector is traced once:
+    the start, a pseudo-arclength step (anchor y + ds t, normal t), or the last point put
+    on a crossed p bound (anchor the chord's crossing of the bound, normal e_p).
     """
     n1 = guess.shape[0]
-    y0, ok0, _ = _solve_on_plane(F, guess, plane, guess, args, cfg)
-    t0 = _null_vector(_augmented_jacobian(F, y0, args), orient)
-    ok0 = ok0 & jnp.all(jnp.isfinite(t0))
-    inside0 = jnp.all((y0[:-1] >= dyn.x_lo) & (y0[:-1] <= dyn.x_hi)) & (y0[-1] >= dyn.p_lo) & (y0[-1] <= dyn.p_hi)
-    ys = jnp.broadcast_to(y0, (cfg.max_points, n1))
-    ts = jnp.broadcast_to(t0, (cfg.max_points, n1))
-    start_status = jnp.where(ok0 & inside0, _RUNNING, 4)
+    e_p = jnp.zeros(n1, guess.dtype).at[-1].set(1.0)
     corners = _Corners(
         y=jnp.zeros((cfg.max_events, n1), guess.dtype),
         t_in=jnp.zeros((cfg.max_events, n1), guess.dtype),
@@ -345,56 +339,53 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
         count=jnp.array(0, jnp.int32),
         after=jnp.zeros(cfg.max_points, bool),
     )
+    buffer = jnp.broadcast_to(guess, (cfg.max_points, n1))
     kappa0 = jnp.array(jnp.inf, guess.dtype)  # the turn per unit step of the last accepted step
-    carry0 = (jnp.array(1), y0, t0, dyn.ds, start_status, jnp.array(0), ys, ts, corners, kappa0)
+    # (i, y, t, ds, status, attempts, ys, ts, corners, kappa, mode, chord); t is the
+    # reference for the orientation of the next tangent.
+    carry0 = (jnp.array(0), guess, orient, dyn.ds, jnp.array(_RUNNING), jnp.array(0), buffer, buffer, corners,
+              kappa0, jnp.array(_START), guess)  # fmt: skip
 
     def cond(c):
         return c[4] == _RUNNING
 
     def body(c):
-        i, y, t, ds, _, attempts, ys, ts, corners, kappa = c
-        y_pred = y + ds * t
-        y_new, ok, nsteps = _solve_on_plane(F, y_pred, t, y_pred, args, cfg)
+        i, y, t, ds, _, attempts, ys, ts, corners, kappa, mode, chord = c
+        start, step, clip = mode == _START, mode == _STEP, mode == _CLIP
+        anchor = jnp.where(start, y, jnp.where(clip, chord, y + ds * t))
+        normal = jnp.where(start, plane, jnp.where(clip, e_p, t))
+        y_new, ok, nsteps = _solve_on_plane(F, anchor, normal, anchor, args, cfg)
         t_new, _ = _tangent(F, y_new, t, args)
         ok = ok & jnp.all(jnp.isfinite(t_new))
-        turned = t_new @ t < cfg.cos_max_angle
+        turned = step & (t_new @ t < cfg.cos_max_angle)
         angle = 2 * jnp.arcsin(jnp.minimum(jnp.linalg.norm(t_new - t) / 2, 1.0))
         # A corner: the corrector converges but the tangent still jumps when the step is
         # already at ds_min, by far more than the last accepted step's turn per unit step
         # predicts. On a smooth branch the turn is about curvature * ds and shrinks with
         # the step; only a non-smooth point keeps it. Cross it and record it.
-        corner = (
-            ok & turned & (ds / 2 < dyn.ds_min) & (angle > 4 * kappa * ds) & (corners.count < cfg.max_events)
-        )
+        corner = ok & turned & (ds / 2 < dyn.ds_min) & (angle > 4 * kappa * ds) & (corners.count < cfg.max_events)
         ok = ok & (~turned | corner)
 
-        # Beyond a p bound: put the last point on the bound (Newton at fixed p from the
-        # chord's crossing of the bound); if that fails, the step counts as rejected.
+        # A step beyond a p bound is not stored: the next iteration puts the point on the
+        # bound, by Newton at fixed p from the chord's crossing of it.
         p_new = y_new[-1]
-        beyond = (p_new > dyn.p_hi) | (p_new < dyn.p_lo)
+        outside_p = (p_new > dyn.p_hi) | (p_new < dyn.p_lo)
+        beyond = ok & step & outside_p
         bound = jnp.where(p_new > dyn.p_hi, dyn.p_hi, dyn.p_lo)
         w = jnp.clip((bound - y[-1]) / jnp.where(p_new == y[-1], 1.0, p_new - y[-1]), 0.0, 1.0)
-        chord = y + w * (y_new - y)
-        e_p = jnp.zeros(n1, y.dtype).at[-1].set(1.0)
-        y_b, ok_b, _ = _solve_on_plane(F, chord.at[-1].set(bound), e_p, chord.at[-1].set(bound), args, cfg)
-        t_b, _ = _tangent(F, y_b, t, args)
-        ok_b = ok_b & jnp.all(jnp.isfinite(t_b))
-        accepted = ok & (~beyond | ok_b)
-        y_acc = jnp.where(beyond, y_b, y_new)
-        t_acc = jnp.where(beyond, t_b, t_new)
+        chord_next = (y + w * (y_new - y)).at[-1].set(bound)
+        accepted = ok & ~beyond & ~(start & outside_p)
 
         # A closed curve: the step crossed the hyperplane through the first point, near it.
         y_first, t_first = ys[0], ts[0]
         closed = (
-            accepted
-            & ~beyond
-            & (i >= 3)
+            accepted & step & (i >= 3)
             & ((y - y_first) @ t_first < 0)
-            & ((y_acc - y_first) @ t_first >= 0)
-            & (jnp.linalg.norm(y_acc - y_first) <= 2 * ds)
-        )
-        y_acc = jnp.where(closed, y_first, y_acc)
-        t_acc = jnp.where(closed, t_first, t_acc)
+            & ((y_new - y_first) @ t_first >= 0)
+            & (jnp.linalg.norm(y_new - y_first) <= 2 * ds)
+        )  # fmt: skip
+        y_acc = jnp.where(closed, y_first, y_new)
+        t_acc = jnp.where(closed, t_first, t_new)
 
         outside_x = jnp.any((y_acc[:-1] < dyn.x_lo) | (y_acc[:-1] > dyn.x_hi))
         store = accepted & ~outside_x
@@ -414,28 +405,30 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
             corners,
         )
         i_next = jnp.where(store, i + 1, i)
-        grow = jnp.where(nsteps <= cfg.fast_steps, 1.5, 1.0)
-        ds_next = jnp.where(accepted, jnp.minimum(ds * grow, dyn.ds_max), ds / 2)
+        rejected = ~start & ~ok
+        grow = jnp.where(step & accepted & (nsteps <= cfg.fast_steps), 1.5, 1.0)
+        ds_next = jnp.where(rejected, ds / 2, jnp.minimum(ds * grow, dyn.ds_max))
         ds_next = jnp.where(record, dyn.ds, ds_next)  # past a corner, start again from ds
         attempts = attempts + 1
         status = jnp.select(
             [
+                start & ~store,
                 accepted & outside_x,
                 closed,
-                accepted & beyond,
+                clip & store,
                 store & (i_next >= cfg.max_points),
-                ~accepted & (ds_next < dyn.ds_min),
+                rejected & (ds_next < dyn.ds_min),
                 attempts >= cfg.max_steps,
             ],
-            [2, 6, 0, 1, 3, 5],
+            [4, 2, 6, 0, 1, 3, 5],
             _RUNNING,
         )
-        kappa = jnp.where(store & ~corner, angle / ds, kappa)
+        kappa = jnp.where(step & store & ~corner, angle / ds, kappa)
+        mode_next = jnp.where(beyond, _CLIP, _STEP)
         y_next, t_next = jnp.where(store, y_acc, y), jnp.where(store, t_acc, t)
-        return (i_next, y_next, t_next, ds_next, status, attempts, ys, ts, corners, kappa)
+        return (i_next, y_next, t_next, ds_next, status, attempts, ys, ts, corners, kappa, mode_next, chord_next)
 
-    count, _, _, _, status, attempts, ys, ts, corners, _ = jax.lax.while_loop(cond, body, carry0)
-    count = jnp.where(status == 4, 0, count)
+    count, _, _, _, status, attempts, ys, ts, corners, *_ = jax.lax.while_loop(cond, body, carry0)
 
     # Per point: eigenvalues of F_x and the two test functions.
     def per_point(y, t):
@@ -545,15 +538,15 @@ def _locate_branch_point(F, y_a, y_b, t_a, tau_a, args, cfg: _Config):
         )  # fmt: skip
 
     c0 = (jnp.zeros_like(s_b), y_a, s_b, y_b, jnp.array(True))
-    s_lo, y_lo, s_hi, y_hi, all_ok = jax.lax.fori_loop(0, _BISECTIONS, halve, c0)
-    y, ok, _ = point(0.5 * (s_lo + s_hi), 0.5 * (y_lo + y_hi))
+    _, y_lo, _, y_hi, ok = jax.lax.fori_loop(0, _BISECTIONS, halve, c0)
+    y = 0.5 * (y_lo + y_hi)  # the bracket is below rounding: its chord is on the branch
     # Near a branch point |F| is small off the branch too (the corrector's matrix is nearly
     # singular), so the bisection ends within about sqrt(tol) of it. Newton on the regular
     # extended system then pins it down; its answer is kept when it converges nearby.
     y_ref, ok_ref = _refine_branch_point(F, y, args, cfg)
     use = ok_ref & (jnp.linalg.norm(y_ref - y) <= jnp.linalg.norm(y_b - y_a))
     y = jnp.where(use, y_ref, y)
-    return (y, use | (all_ok & ok), *_null_space_info(F, y, t_a, args))
+    return (y, use | ok, *_null_space_info(F, y, t_a, args))
 
 
 def _refine_branch_point(F, y0, args, cfg: _Config):
