@@ -472,3 +472,19 @@ def test_a_vmapped_batch_equals_separate_runs(fold_branch, parabola):
         assert [f.p for f in got.folds] == pytest.approx([f.p for f in want.folds], abs=1e-13)
         assert [b.p for b in got.branch_points] == pytest.approx([b.p for b in want.branch_points], abs=1e-13)
     assert len(batch[0].folds) == 1 and isinstance(batch[1].branch_points[0], BranchPoint)
+
+
+# --------------------------------------------------------------------------------------
+# 6. The documentation's example runs as written
+
+
+def test_the_docs_example_runs_as_written():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "continuation.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 1
+    ns: dict = {}
+    exec(compile(blocks[0], "docs/continuation.md", "exec"), ns)  # noqa: S102 - our own documentation
+    assert ns["turn"].branch_points[0].kind == "corner" and ns["turn"].stable.all()
