@@ -27,17 +27,23 @@ test functions (Allgower & Georg 1990, ch. 8; Kuznetsov 2004, ch. 10):
   null vectors of F_x); `g = 0` exactly where F_x is singular, and `g` is differentiated
   by JAX through the linear solve.
 - **branch point** (simple bifurcation): `tau = det [A; t^T]` changes sign. It is located
-  along the branch, by bisection on the pseudo-arclength between the two points (each
-  evaluation a corrector solve), which needs only first derivatives of F. At the branch
-  point the null space of A is two-dimensional; the second branch starts in the null
-  direction orthogonal to the branch's own tangent (`switch_branch`).
+  by bisection of tau along the branch (pseudo-arclength between the two points, each
+  evaluation a corrector solve; first derivatives only), then refined by Newton on the
+  regular extended system `[F + beta psi; A^T psi; psi . psi - 1] = 0` when that
+  converges nearby. At the branch point the null space of A is two-dimensional; the
+  second branch starts in the null direction orthogonal to the branch's own tangent
+  (`switch_branch`).
+- **corner** (a non-smooth branch point): the corrector converges but the tangent still
+  jumps by more than `max_angle` at the smallest step. The march crosses it and records
+  it (`BranchPoint.kind == "corner"`) where the tangent lines before and after meet.
 
 The default tolerances need float64 (`jax.config.update("jax_enable_x64", True)`); the
 functions refuse to run in float32.
 
 Where F is only once differentiable (the REMUS drag `v|v|` at v = 0, docs/continuation.md)
-the corrector, the tangent and the branch-point test still work (they use F_x only); the
-fold locator needs F_xx and is accurate only where F is smooth.
+the corrector, the tangent, both test functions and the corners use F_x only; the fold
+locator and the branch-point refinement use F_xx, with JAX's one-sided convention
+(d|v|/dv = 0 at v = 0), and are exact only where F is smooth.
 """
 
 from __future__ import annotations
@@ -114,14 +120,19 @@ class Fold:
 
 @dataclasses.dataclass(frozen=True, repr=False)
 class BranchPoint:
-    """A simple branch point: F(x, p) = 0 with the augmented Jacobian [F_x | F_p] of rank n-1.
+    """A branch point: F(x, p) = 0 with the augmented Jacobian [F_x | F_p] of rank n-1.
 
-    `x` (n,), `p`: the located point; `residual` the max-norm of F there; `sigma_min` the
-    smallest singular value of [F_x | F_p] there (0 at an exact branch point); `tangent`
-    (n+1,) the tangent of the branch it was found on; `direction` (n+1,) the unit vector of
-    the two-dimensional null space orthogonal to `tangent`, along which `switch_branch`
-    starts the other branch; `converged` whether every corrector solve of the bisection
-    converged; `index` i: it lies between points i and i+1 of its branch.
+    `kind` is "simple" (found by a sign change of det [A; t^T], located by bisection along
+    the branch and Newton on the regular extended system) or "corner" (the branch has a
+    corner there, as where the REMUS turns meet x0; located where the tangent lines before
+    and after the corner meet). `x` (n,), `p`: the located point; `residual` the max-norm
+    of F there; `sigma_min` the smallest singular value of [F_x | F_p] there (0 at an exact
+    branch point); `tangent` (n+1,) the tangent of the branch it was found on, projected
+    onto the two smallest right singular vectors; `direction` (n+1,) the unit vector in
+    their span orthogonal to `tangent`, along which `switch_branch` starts the other
+    branch; `converged` whether the location converged (the extended system's Newton, or
+    every corrector solve of the bisection); `index` i: it lies between points i and i+1
+    of its branch.
     """
 
     x: np.ndarray
@@ -474,7 +485,7 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
 
 
 def _locate_fold(F, y_a, y_b, t_a, t_b, args, cfg: _Config):
-    """Newton on the minimally augmented system [F; g] = 0 (Govaerts 2000, sec. 4.1).
+    """Newton on the minimally augmented system [F; g] = 0 (Govaerts 2000).
 
     Starts where the chord's p-tangent interpolates to zero; the borders b, c are the left
     and right singular vectors of F_x there for its smallest singular value.
@@ -552,7 +563,7 @@ def _locate_branch_point(F, y_a, y_b, t_a, tau_a, args, cfg: _Config):
 def _refine_branch_point(F, y0, args, cfg: _Config):
     """Newton on [F + beta psi; A^T psi; psi . psi - 1] = 0 for (y, psi, beta), regular at a
     simple branch point, where psi is the left null vector of A = [F_x | F_p] and beta = 0
-    (Kuznetsov 2004, sec. 10.2.2; Allgower & Georg 1990, sec. 8.3). Needs F_xx."""
+    (Kuznetsov 2004, ch. 10; Allgower & Georg 1990, ch. 8). Needs F_xx."""
     n1 = y0.shape[0]
     psi0 = jnp.linalg.svd(_augmented_jacobian(F, y0, args))[0][:, -1]
 
@@ -695,7 +706,9 @@ def _check_residual(F, x0, p0, args):
     shape = getattr(out, "shape", None)
     if shape != x0.shape or not jnp.issubdtype(out.dtype, jnp.floating):
         raise ParameterError(
-            "F", f"must return a float array of shape {x0.shape} (like x)", None if shape is None else (shape, str(out.dtype))
+            "F",
+            f"must return a float array of shape {x0.shape} (like x)",
+            None if shape is None else (shape, str(out.dtype)),
         )
 
 
@@ -796,7 +809,9 @@ def continuation(
     direction of increasing p (`direction=+1`) or decreasing p (`-1`). The march is one
     jitted `lax.while_loop`: a second call with the same F, static options (`max_points`,
     `max_steps`, `tol`, `max_angle`, `corrector_steps`, `fast_steps`, `max_events`) and
-    shapes reuses the compiled code, whatever x0, p0, args, bounds and steps. A failure
+    shapes reuses the compiled code, whatever x0, p0, the arrays in args, bounds and steps
+    (define F once, not as a new lambda per call, and pass numbers in `args` as arrays:
+    a Python number or bool there is static and recompiles when it changes). A failure
     inside the march is a status (`Branch.status`), never an exception.
 
     **Arguments:**

@@ -206,7 +206,7 @@ def test_transcritical_exchange_of_stability_and_switching_finds_x_equal_p():
 def test_a_circle_is_followed_round_to_its_start_with_two_folds():
     b = continuation(poly, [1.0], 0.0, CIRCLE, p_bounds=(-2.0, 2.0), ds_max=0.05)
     assert b.status == "closed"
-    np.testing.assert_allclose(b.x[-1], b.x[0]) and b.p[-1] == b.p[0]
+    assert b.x[-1, 0] == b.x[0, 0] and b.p[-1] == b.p[0]  # the first point, stored again
     np.testing.assert_allclose(b.x[:, 0] ** 2 + b.p**2, 1.0, atol=1e-10)
     assert sorted(round(f.p, 12) for f in b.folds) == [-1.0, 1.0]
     assert all(abs(f.x[0]) < 1e-10 for f in b.folds)
@@ -429,7 +429,9 @@ def test_a_minimum_step_too_large_for_the_fold_is_status_step_too_small():
 def test_a_full_buffer_is_status_max_points(s_branch):
     # The S-curve's march again (same compiled code, 600 points), with steps too short to
     # reach p = -2.
-    b = continuation(s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1, ds=0.005, ds_max=0.005, max_points=600)
+    b = continuation(
+        s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1, ds=0.005, ds_max=0.005, max_points=600
+    )
     assert b.status == "max_points" and len(b) == 600 and b.ok and b.p[-1] > -2.0
     np.testing.assert_allclose(b.x[:, 0] ** 3 / 3 - b.x[:, 0], b.p, atol=1e-10)
 
