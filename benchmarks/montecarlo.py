@@ -1,14 +1,17 @@
 """Benchmark: a Monte Carlo of 10^5 samples over a 300 s horizon, and its device scaling.
 
-    python benchmarks/montecarlo.py [--samples 100000] [--horizon 300] [--devices 1 2] [--scipy-n 20] [--json]
+    python benchmarks/montecarlo.py [--samples 100000] [--horizon 300] [--devices 1 2] [--scipy-n 20] [--repeat 3]
 
 For each device count (a fresh process each: the CPU device count is fixed when JAX
 starts) `remus_jax.run_montecarlo` runs the nominal CFD vehicle in Rayleigh(0.5 m/s)
 currents of uniform direction with the default disturbance (rtol 1e-8, atol 1e-10,
-groups of 2048, chunks of 8192), after one chunk to compile. Then a loop of
-scipy.integrate.solve_ivp (RK45, same tolerances) on the reference model of the tests
-integrates the first `--scipy-n` samples, extrapolated, and its final positions are
-compared with remus_jax's. Prints one JSON line with samples per second.
+groups of `--group`, chunks of `--chunk`), after one chunk to compile, `--repeat` times,
+every wall time kept. Then a loop of scipy.integrate.solve_ivp (RK45, same tolerances)
+on the reference model of the tests integrates the first `--scipy-n` samples, in one
+process, `--repeat` times, and its final positions are compared with remus_jax's.
+
+Writes docs/benchmarks/montecarlo.json (`--out DIR`), with `--json` also prints it.
+`python benchmarks/render.py` puts it in the docs.
 """
 
 from __future__ import annotations
@@ -21,7 +24,11 @@ import sys
 import time
 from pathlib import Path
 
+from _common import add_output_args, emit, metadata, payload, repeat_timing, summarise
+
 HERE = Path(__file__).resolve().parent
+# The run's settings, in one place (remus_jax.run_montecarlo's keywords).
+SETTINGS = {"speed": "rayleigh:0.5", "direction": "uniform:0,360", "rtol": 1e-8, "atol": 1e-10}
 
 
 def worker(args) -> dict:
@@ -32,27 +39,25 @@ def worker(args) -> dict:
     import numpy as np
 
     import remus_jax as rj
+    from _common import device_info
 
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
-    kw = dict(horizon=args.horizon, group=2048, chunk=8192, seed=0)
+    kw = dict(SETTINGS, horizon=args.horizon, group=args.group, chunk=args.chunk)
     t0 = time.perf_counter()
-    rj.run_montecarlo(v, T, 8192, **dict(kw, seed=99))  # compile (and warm) on one chunk
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    r = rj.run_montecarlo(v, T, args.samples, **kw)
-    wall = time.perf_counter() - t0
+    rj.run_montecarlo(v, T, min(args.samples, args.chunk), **kw, seed=99)  # compile (and warm) on one chunk
+    first = time.perf_counter() - t0
+    r, timing = repeat_timing(lambda: rj.run_montecarlo(v, T, args.samples, **kw, seed=0), args.repeat,
+                              items=args.samples, devices=len(jax.devices()), warm=False)
+    timing["first_call_s"] = first
     n = args.scipy_n
-    return {"devices": len(jax.devices()), "samples": args.samples, "wall_s": wall, "samples_per_s": args.samples / wall,
-            "first_call_s": compile_s, "failed": int(np.sum(r.status != 0)),
+    return {"device_info": device_info(), "timing": timing, "failed": int(np.sum(r.status != 0)),
             "head": {"final_x": r.final_x[:n].tolist(), "final_y": r.final_y[:n].tolist(),
                      "disturbance": r.disturbance[:n].tolist(), "current_speed": r.current_speed[:n].tolist(),
                      "current_direction": r.current_direction[:n].tolist()}}
 
 
-def scipy_loop(head, horizon, n):
-    import math
-
+def scipy_loop(head, horizon, n, repeat):
     import numpy as np
     import scipy.integrate
 
@@ -61,19 +66,20 @@ def scipy_loop(head, horizon, n):
 
     p = reference.totals("cfd")
     T = 3.91 * 1.5**2
-    finals = []
-    t0 = time.perf_counter()
-    for i in range(n):
-        dv, dr, dpsi = head["disturbance"][i]
-        s, d = head["current_speed"][i], head["current_direction"][i]
-        sol = scipy.integrate.solve_ivp(lambda t, y: reference.full_rates(y, p, T, s, d), (0.0, horizon),
-                                        [1.5, dv, dr, 0.0, 0.0, dpsi], method="RK45", rtol=1e-8, atol=1e-10)
-        finals.append(sol.y[3:5, -1])
-    wall = time.perf_counter() - t0
-    finals = np.array(finals)
-    diff = np.max(np.abs(finals - np.array([head["final_x"][:n], head["final_y"][:n]]).T))
-    return {"samples": n, "wall_s": wall, "samples_per_s": n / wall, "max_abs_diff_m": float(diff),
-            "note": "" if math.isfinite(diff) else "non-finite"}
+    walls = []
+    for _ in range(repeat):
+        finals = []
+        t0 = time.perf_counter()
+        for i in range(n):
+            dv, dr, dpsi = head["disturbance"][i]
+            s, d = head["current_speed"][i], head["current_direction"][i]
+            sol = scipy.integrate.solve_ivp(lambda t, y: reference.full_rates(y, p, T, s, d), (0.0, horizon),
+                                            [1.5, dv, dr, 0.0, 0.0, dpsi], method="RK45",
+                                            rtol=SETTINGS["rtol"], atol=SETTINGS["atol"])
+            finals.append(sol.y[3:5, -1])
+        walls.append(time.perf_counter() - t0)
+    diff = np.max(np.abs(np.array(finals) - np.array([head["final_x"][:n], head["final_y"][:n]]).T))
+    return summarise(walls, items=n, devices=1), float(diff)
 
 
 def main(argv=None):
@@ -81,8 +87,11 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--horizon", type=float, default=300.0)
     ap.add_argument("--devices", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--group", type=int, default=2048, help="samples integrated as one system")
+    ap.add_argument("--chunk", type=int, default=8192, help="samples per chunk (a multiple of --group)")
     ap.add_argument("--scipy-n", type=int, default=20)
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3, help="timed runs for each device count and of the scipy loop")
+    add_output_args(ap)
     ap.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
@@ -91,30 +100,39 @@ def main(argv=None):
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     runs = {}
     for k in args.devices:
-        log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s ...")
+        log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s, {args.repeat} runs ...")
         p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
-                            "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n)],
+                            "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
+                            "--group", str(args.group), "--chunk", str(args.chunk)],
                            capture_output=True, text=True, env=dict(os.environ))
         if p.returncode:
             raise SystemExit(p.stderr[-3000:])
         runs[k] = json.loads(p.stdout.strip().splitlines()[-1])
-        log(f"  {runs[k]['wall_s']:.1f} s, {runs[k]['samples_per_s']:.0f} samples/s (first call {runs[k]['first_call_s']:.1f} s)")
+        t = runs[k]["timing"]
+        log(f"  median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} samples/s "
+            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}] (first call {t['first_call_s']:.1f} s)")
     head = runs[args.devices[0]]["head"]
     log(f"scipy solve_ivp loop over {args.scipy_n} samples ...")
-    sp = scipy_loop(head, args.horizon, args.scipy_n)
-    log(f"  {sp['samples_per_s']:.1f} samples/s; max |final position difference| {sp['max_abs_diff_m']:.2e} m")
-    base = runs[args.devices[0]]["samples_per_s"]
-    out = {
-        "samples": args.samples, "horizon": args.horizon,
-        "samples_per_s": {f"remus_jax_{k}_devices": runs[k]["samples_per_s"] for k in args.devices} | {"scipy_loop": sp["samples_per_s"]},
-        "wall_s": {f"remus_jax_{k}_devices": runs[k]["wall_s"] for k in args.devices},
-        "first_call_s": {f"remus_jax_{k}_devices": runs[k]["first_call_s"] for k in args.devices},
-        "scaling": {f"{k}_devices": runs[k]["samples_per_s"] / base for k in args.devices},
+    sp, diff = scipy_loop(head, args.horizon, args.scipy_n, args.repeat)
+    log(f"  {sp['per_s']['median']:.1f} samples/s; max |final position difference| {diff:.2e} m")
+
+    timings = {f"remus_jax_{k}_devices": runs[k]["timing"] for k in args.devices}
+    timings["scipy_loop"] = sp
+    rate = {k: runs[k]["timing"]["per_s"]["median"] for k in args.devices}
+    ratios = {f"remus_jax_{k}_devices_vs_1_device": rate[k] / rate[1] for k in args.devices if 1 in rate and k != 1}
+    if 1 in rate:  # scipy runs in one process: compared with remus_jax on one device only
+        ratios["remus_jax_1_devices_vs_scipy_loop"] = rate[1] / sp["per_s"]["median"]
+    info = runs[max(args.devices)]["device_info"]
+    meta = metadata(devices=dict(info, counts_run=list(args.devices)))
+    results = {
+        "ratios": ratios,
         "failed": {f"remus_jax_{k}_devices": runs[k]["failed"] for k in args.devices},
         "identical_across_devices": all(runs[k]["head"] == head for k in args.devices),
-        "max_abs_diff_vs_scipy_m": sp["max_abs_diff_m"], "cpu_count": os.cpu_count(),
+        "max_abs_diff_vs_scipy_m": diff,
     }
-    print(json.dumps(out))
+    sizes = {"samples": args.samples, "horizon": args.horizon, "devices": list(args.devices), "group": args.group,
+             "chunk": args.chunk, "scipy_n": args.scipy_n, "repeat": args.repeat} | SETTINGS
+    emit("montecarlo", payload("montecarlo", sizes=sizes, timings=timings, results=results, meta=meta), args, log)
 
 
 if __name__ == "__main__":

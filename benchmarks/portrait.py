@@ -1,28 +1,30 @@
-"""Benchmark: a phase portrait of 10^4 initial states over 100 s, four ways.
+"""Benchmark: a phase portrait of 10^4 initial states over 100 s, several ways, in one run
+on the same devices.
 
-    python benchmarks/portrait.py [--n 10000] [--t1 100] [--rtol 1e-6] [--scipy-n 40] [--devices 2] [--json]
-    python benchmarks/portrait.py --memory 100000      # peak memory of remus_jax for N = 10^5
+    python benchmarks/portrait.py --devices 2 [--n 10000] [--t1 100] [--rtol 1e-6] [--scipy-n 40] [--repeat 5]
+    python benchmarks/portrait.py --devices 2 --memory 100000   # peak memory of remus_jax for N = 10^5
 
-(a) remus_jax.phase_portrait (its default method "lanes": Tsit5 with a step size per
-trajectory, all trajectories advanced together in a structure-of-arrays layout, each
-finished in closed form once inside the linear ball of a stable equilibrium, chunks of
-8192 split across --devices CPU devices; also timed on one device, without the linear
-tails, and with
-method="one_system", the chunk as one diffrax system with max-norm step control, and
-with dtype="float32"); (b) a loop of scipy.integrate.solve_ivp (RK45) over a subset, extrapolated; (c) a
-plain jax.jit(jax.vmap(lambda y0: diffrax.diffeqsolve(...))); (d) the whole batch as one
-diffrax system written out in the benchmark (what (a) does, without its checks). Same tolerances
-(rtol, atol = rtol / 100) everywhere. Every method's error is measured against tight
-references: scipy DOP853 (rtol 1e-13) on the scipy subset, and diffrax Dopri8 (rtol 1e-12)
-on every state. Prints one JSON line.
+(a) `remus_jax.phase_portrait` (its defaults: "lanes", linear tails, float64), its chunks
+split across `--devices` CPU devices, and the same on one device; on all devices also
+without the linear tails, with method="one_system" and with dtype="float32" (the
+variants are in VARIANTS below); (b) a loop of scipy.integrate.solve_ivp (RK45) over the
+first `--scipy-n` states, one process; (c) a plain
+`jax.vmap(lambda y0: diffrax.diffeqsolve(...))`, sharded with `jax.shard_map` over the
+same devices (each device vmaps its share) and on one device; (d) the whole batch as one
+diffrax system written out here (what "one_system" does, without its checks), one device.
+Same tolerances (rtol, atol = rtol / 100) everywhere. Every timing is a first call
+(compilation and a run) and then `--repeat` calls, all kept. Every method's error is
+measured against tight references: scipy DOP853 (rtol 1e-13) on the scipy subset, and
+diffrax Dopri8 (rtol 1e-12) on every state.
+
+Writes docs/benchmarks/portrait.json (portrait_memory.json with --memory; `--out DIR`),
+with `--json` also prints it. `python benchmarks/render.py` puts it in the docs.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import resource
-import subprocess
 import sys
 import time
 
@@ -37,27 +39,54 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 import optimistix as optx  # noqa: E402
 import scipy.integrate  # noqa: E402
+from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 import remus_jax as rj  # noqa: E402
+from _common import add_output_args, emit, payload, repeat_timing, summarise  # noqa: E402
+
+# How each remus_jax variant is selected: the one place to change when the integration
+# API takes method objects instead of strings.
+DEFAULT = {}
+VARIANTS = {
+    "remus_jax_no_tail": {"linear_tail": False},
+    "remus_jax_one_system": {"method": "one_system"},
+    "remus_jax_float32": {"dtype": "float32"},
+}
 
 
-def best_of(k, fn):
-    """The last result of `fn()` and its shortest wall time over `k` calls (the machine is noisy)."""
-    walls = []
-    for _ in range(k):
-        t0 = time.perf_counter()
-        out = fn()
-        walls.append(time.perf_counter() - t0)
-    return out, min(walls)
+def sharded_vmap(solve_one, devices):
+    """`jit(shard_map(vmap(solve_one)))` over a 1-D mesh of `devices`: each device vmaps
+    its share of the batch (padded to a multiple of the device count); numpy out."""
+    mesh = Mesh(np.array(devices), ("batch",))
+    spec = PartitionSpec("batch")
+    # check_vma=False: diffrax's loops mix replicated constants and per-device values.
+    f = jax.jit(jax.shard_map(jax.vmap(solve_one), mesh=mesh, in_specs=spec, out_specs=spec, check_vma=False))
+    sharding = NamedSharding(mesh, spec)
+
+    def run(y0):
+        n, pad = len(y0), (-len(y0)) % len(devices)
+        y = np.concatenate([y0, np.repeat(y0[-1:], pad, axis=0)]) if pad else y0
+        return np.asarray(f(jax.device_put(jnp.asarray(y), sharding)))[:n]
+
+    return run
 
 
-def timed(fn, *args):
-    out = fn(*args)
-    jax.block_until_ready(out)
+def memory(args, v, T, rtol, atol):
+    y0 = rj.sample_box(args.memory, 1.5, seed=0)
+    run = lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **DEFAULT)  # noqa: E731
     t0 = time.perf_counter()
-    out = fn(*args)
-    jax.block_until_ready(out)
-    return out, time.perf_counter() - t0
+    p = run()
+    first = time.perf_counter() - t0
+    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    _, t = repeat_timing(run, args.repeat, items=args.memory, devices=len(jax.devices()), warm=False)
+    t["first_call_s"] = first
+    return payload("portrait_memory",
+                   sizes={"n": args.memory, "t1": args.t1, "rtol": rtol, "atol": atol, "repeat": args.repeat,
+                          "devices": len(jax.devices())},
+                   timings={"remus_jax": t},
+                   results={"peak_rss_mib_after_first_call": peak_mib,
+                            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                            "failed": int(p.failed)})
 
 
 def main(argv=None):
@@ -66,94 +95,69 @@ def main(argv=None):
     ap.add_argument("--t1", type=float, default=100.0)
     ap.add_argument("--rtol", type=float, default=1e-6)
     ap.add_argument("--scipy-n", type=int, default=40)
-    ap.add_argument("--memory", type=int, default=0, help="only measure peak memory of remus_jax for this N")
-    ap.add_argument("--devices", type=int, default=1, help="CPU devices for remus_jax (also timed on one)")
-    ap.add_argument("--repeat", type=int, default=3, help="remus_jax timings: the best of this many calls")
-    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--memory", type=int, default=0, help="only measure peak memory and time of remus_jax for this N")
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices for every method that can use them")
+    ap.add_argument("--repeat", type=int, default=5, help="timed calls of each method after its first call")
+    add_output_args(ap)
     args = ap.parse_args(argv)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     rtol, atol = args.rtol, args.rtol / 100
-
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
     if args.memory:
-        y0 = rj.sample_box(args.memory, 1.5, seed=0)
-        t0 = time.perf_counter()
-        p = rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
-        wall = time.perf_counter() - t0
-        peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-        t0 = time.perf_counter()
-        rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
-        again = time.perf_counter() - t0
-        print(json.dumps({"n": args.memory, "devices": len(jax.devices()), "peak_rss_mib": peak_mib,
-                          "wall_s": wall, "wall_s_compiled": again, "trajectories_per_s_compiled": args.memory / again,
-                          "failed": p.failed}))
+        doc = memory(args, v, T, rtol, atol)
+        log(f"N = {args.memory}: peak RSS {doc['results']['peak_rss_mib']:.0f} MiB, "
+            f"{doc['timings']['remus_jax']['per_s']['median']:.0f} trajectories/s (median)")
+        emit("portrait_memory", doc, args, log)
         return
 
-    y0 = rj.sample_box(args.n, 1.5, seed=0)
+    n, k = args.n, args.repeat
+    y0 = rj.sample_box(n, 1.5, seed=0)
+    devs = jax.devices()
+    D = len(devs)
+    timings, finals = {}, {}
+
+    def record(name, fn, devices):
+        out, timings[name] = repeat_timing(fn, k, items=n, devices=devices)
+        t = timings[name]
+        log(f"{name} on {devices} device(s): median {t['per_s']['median']:.0f} trajectories/s "
+            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}], first call {t['first_call_s']:.2f} s")
+        return out
+
+    def portrait(**kw):
+        return lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **kw)
 
     # (a) the package
-    t0 = time.perf_counter()
-    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol)
-    first_a = time.perf_counter() - t0
-    pa, wall_a = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol))
-    compile_a = first_a - wall_a  # the first call compiles, then runs (an estimate)
-    log(f"remus_jax on {len(jax.devices())} device(s): {args.n / wall_a:.0f} trajectories/s (first call {compile_a:.2f} s)")
-    one = jax.devices()[:1]
-    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one)
-    p1, wall_a1 = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, devices=one))
-    log(f"remus_jax on 1 device: {args.n / wall_a1:.0f} trajectories/s")
-    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, linear_tail=False)
-    pnt, wall_nt = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
-                                                                  linear_tail=False))
-    log(f"remus_jax without linear tails on {len(jax.devices())} device(s): {args.n / wall_nt:.0f} trajectories/s")
-    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, method="one_system")
-    pos, wall_os = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
-                                                                  method="one_system"))
-    log(f"remus_jax method=one_system on {len(jax.devices())} device(s): {args.n / wall_os:.0f} trajectories/s")
-    rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, dtype="float32")
-    p32, wall_32 = best_of(args.repeat, lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol,
-                                                                  dtype="float32"))
-    log(f"remus_jax float32 on {len(jax.devices())} device(s): {args.n / wall_32:.0f} trajectories/s, "
-        f"max |final - float64 final| {np.max(np.abs(p32.final - pa.final)):.1e}")
+    pa = record("remus_jax", portrait(**DEFAULT), D)
+    if D > 1:
+        p1 = record("remus_jax_1_device", portrait(**DEFAULT, devices=devs[:1]), 1)
+    ports = {name: record(name, portrait(**kw), D) for name, kw in VARIANTS.items()}
+    finals["remus_jax"] = pa.final
+    finals.update({name: p.final for name, p in ports.items()})
 
-    # (c) plain vmap over diffeqsolve
+    # (c) plain vmap over diffeqsolve, sharded over the same devices, and on one
     term = diffrax.ODETerm(lambda t, y, a: rj.relative_rates(y, v, T))
 
-    @jax.jit
-    def naive(y0):
-        return jax.vmap(lambda y: diffrax.diffeqsolve(
-            term, diffrax.Tsit5(), 0.0, args.t1, None, y,
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), max_steps=100_000,
-        ).ys[-1])(y0)
+    def solve(solver, rt, at):
+        return lambda y: diffrax.diffeqsolve(
+            term, solver, 0.0, args.t1, None, y,
+            stepsize_controller=diffrax.PIDController(rtol=rt, atol=at), max_steps=100_000).ys[-1]
 
-    t0 = time.perf_counter()
-    jax.block_until_ready(naive(jnp.asarray(y0)))
-    compile_c = time.perf_counter() - t0
-    yc, wall_c = timed(naive, jnp.asarray(y0))
-    log(f"plain vmap: {args.n / wall_c:.0f} trajectories/s")
+    plain = sharded_vmap(solve(diffrax.Tsit5(), rtol, atol), devs)
+    finals["plain_vmap"] = record("plain_vmap", lambda: plain(y0), D)
+    if D > 1:
+        plain1 = sharded_vmap(solve(diffrax.Tsit5(), rtol, atol), devs[:1])
+        yc1 = record("plain_vmap_1_device", lambda: plain1(y0), 1)
 
-    # A tight reference for every state (Dopri8, rtol 1e-12, atol 1e-14, vmapped): the
-    # error of each method over the whole batch, not only the scipy subset.
-    @jax.jit
-    def tight(y0):
-        return jax.vmap(lambda y: diffrax.diffeqsolve(
-            term, diffrax.Dopri8(), 0.0, args.t1, None, y,
-            stepsize_controller=diffrax.PIDController(rtol=1e-12, atol=1e-14), max_steps=100_000,
-        ).ys[-1])(y0)
+    # A tight reference for every state (Dopri8, rtol 1e-12, atol 1e-14): the error of
+    # each method over the whole batch, not only the scipy subset.
+    yt = sharded_vmap(solve(diffrax.Dopri8(), 1e-12, 1e-14), devs)(y0)
 
-    yt = np.asarray(tight(jnp.asarray(y0)))
-    err_all = {name: float(np.max(np.abs(np.asarray(f) - yt))) for name, f in [
-        ("remus_jax", pa.final), ("remus_jax_no_tail", pnt.final), ("remus_jax_float32", p32.final),
-        ("jax_vmap_naive", yc)]}
-    log("max |final - tight reference| over all states: " + ", ".join(f"{k} {e:.1e}" for k, e in err_all.items()))
-
-    # (d) one system, structure of arrays, max-norm step control
+    # (d) one system, structure of arrays, max-norm step control, one device
     c = rj.reduced_coefficients(v)
 
     def soa(t, y, a):
-        nu = jnp.stack(y, axis=-1)
-        d = rj.eq11(nu, c, T)
+        d = rj.eq11(jnp.stack(y, axis=-1), c, T)
         return (d[:, 0], d[:, 1], d[:, 2])
 
     @jax.jit
@@ -163,53 +167,69 @@ def main(argv=None):
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol, norm=optx.max_norm), max_steps=1_000_000,
         ).ys
 
-    yd, wall_d = timed(one_system, jnp.asarray(y0))
+    yd = record("one_system_written_out", lambda: one_system(jnp.asarray(y0)), 1)
     yd = np.stack([np.asarray(x)[-1] for x in yd], axis=-1)
-    log(f"one system: {args.n / wall_d:.0f} trajectories/s")
 
-    # (b) scipy loop over a subset
-    n_s = min(args.scipy_n, args.n)
-    t0 = time.perf_counter()
-    ys = []
-    cf = {k: float(getattr(c, k)) for k in ("A", "D", "alpha", "inv_m11", "G", "H", "K", "M", "I", "J", "L", "N")}
-    for y in y0[:n_s]:
-        sol = scipy.integrate.solve_ivp(lambda t, x: _rates_np(x, cf, T), (0.0, args.t1), y,
-                                        method="RK45", rtol=rtol, atol=atol)
-        ys.append(sol.y[:, -1])
-    wall_b = (time.perf_counter() - t0) * args.n / n_s
-    log(f"scipy loop: {args.n / wall_b:.0f} trajectories/s (extrapolated from {n_s})")
-    # A tight reference on the same subset (DOP853, rtol 1e-13): the error of each method.
-    ref = np.array([scipy.integrate.solve_ivp(lambda t, x: _rates_np(x, cf, T), (0.0, args.t1), y,
-                                              method="DOP853", rtol=1e-13, atol=1e-14).y[:, -1] for y in y0[:n_s]])
-    err = {name: float(np.max(np.abs(np.asarray(f)[:n_s] - ref))) for name, f in [
-        ("remus_jax", pa.final), ("remus_jax_no_tail", pnt.final), ("remus_jax_float32", p32.final),
-        ("jax_vmap_naive", yc), ("scipy_loop", np.array(ys))]}
-    log("max |final - reference| on the scipy subset: " + ", ".join(f"{k} {e:.1e}" for k, e in err.items()))
+    # (b) scipy loop over a subset, one process
+    n_s = min(args.scipy_n, n)
+    cf = {key: float(getattr(c, key)) for key in ("A", "D", "alpha", "inv_m11", "G", "H", "K", "M", "I", "J", "L", "N")}
 
-    out = {
-        "n": args.n, "t1": args.t1, "rtol": rtol, "atol": atol,
-        "trajectories_per_s": {
-            "remus_jax": args.n / wall_a, "remus_jax_1_device": args.n / wall_a1,
-            "remus_jax_no_tail": args.n / wall_nt,
-            "remus_jax_one_system": args.n / wall_os, "remus_jax_float32": args.n / wall_32,
-            "scipy_loop": args.n / wall_b,
-            "jax_vmap_naive": args.n / wall_c, "one_system_max_norm": args.n / wall_d,
-        },
-        "compile_s": compile_a, "compile_naive_s": compile_c,
-        "max_abs_diff": float(np.max(np.abs(pa.final - np.asarray(yc)))),
-        "max_abs_diff_one_system": float(np.max(np.abs(pa.final - yd))),
-        "max_abs_diff_scipy": float(np.max(np.abs(pa.final[:n_s] - np.array(ys)))),
-        "failed": pa.failed, "devices": len(jax.devices()),
-        "max_abs_diff_1_device": float(np.max(np.abs(pa.final - p1.final))),
-        "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - pos.final))),
+    def scipy_loop(method="RK45", rt=rtol, at=atol):
+        return np.array([scipy.integrate.solve_ivp(lambda t, x: _rates_np(x, cf, T), (0.0, args.t1), y,
+                                                   method=method, rtol=rt, atol=at).y[:, -1] for y in y0[:n_s]])
+
+    walls = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        ys = scipy_loop()
+        walls.append(time.perf_counter() - t0)
+    timings["scipy_loop"] = summarise(walls, items=n_s, devices=1)
+    log(f"scipy_loop: median {timings['scipy_loop']['per_s']['median']:.1f} trajectories/s ({n_s} states)")
+    finals["scipy_loop"] = ys
+    ref = scipy_loop("DOP853", 1e-13, 1e-14)  # a tight reference on the subset
+
+    err_all = {name: float(np.max(np.abs(np.asarray(f) - yt))) for name, f in finals.items() if name != "scipy_loop"}
+    err_sub = {name: float(np.max(np.abs(np.asarray(f)[:n_s] - ref))) for name, f in finals.items()}
+    log("max |final - tight reference| over all states: " + ", ".join(f"{a} {e:.1e}" for a, e in err_all.items()))
+
+    def ratio(a, b):
+        assert timings[a]["devices"] == timings[b]["devices"], (a, b)  # like with like
+        return timings[a]["per_s"]["median"] / timings[b]["per_s"]["median"]
+
+    one = "_1_device" if D > 1 else ""
+    ratios = {
+        "remus_jax_vs_plain_vmap": ratio("remus_jax", "plain_vmap"),
+        "remus_jax_vs_plain_vmap_1_device": ratio("remus_jax" + one, "plain_vmap" + one),
+        "remus_jax_1_device_vs_scipy_loop": ratio("remus_jax" + one, "scipy_loop"),
+        "remus_jax_vs_no_tail": ratio("remus_jax", "remus_jax_no_tail"),
+        "remus_jax_vs_one_system": ratio("remus_jax", "remus_jax_one_system"),
+        "remus_jax_float32_vs_float64": ratio("remus_jax_float32", "remus_jax"),
+    }
+    if D > 1:
+        ratios["remus_jax_devices_vs_1_device"] = timings["remus_jax"]["per_s"]["median"] / timings[
+            "remus_jax_1_device"]["per_s"]["median"]
+        ratios["plain_vmap_devices_vs_1_device"] = timings["plain_vmap"]["per_s"]["median"] / timings[
+            "plain_vmap_1_device"]["per_s"]["median"]
+    p32 = ports["remus_jax_float32"]
+    results = {
+        "ratios": ratios,
+        "max_abs_err_vs_tight": err_all, "tight": "diffrax Dopri8 rtol 1e-12, atol 1e-14, every state",
+        "max_abs_err_vs_reference": err_sub, "reference": f"scipy DOP853 rtol 1e-13 on the first {n_s} states",
+        "max_abs_diff_plain_vmap": float(np.max(np.abs(pa.final - finals["plain_vmap"]))),
+        "max_abs_diff_one_system_written_out": float(np.max(np.abs(pa.final - yd))),
+        "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - ports["remus_jax_one_system"].final))),
         "max_abs_diff_float32_vs_float64": float(np.max(np.abs(pa.final - p32.final))),
         "float32_same_fates": bool(np.array_equal(pa.fate, p32.fate)),
-        "max_abs_err_vs_reference": err, "reference": f"scipy DOP853 rtol 1e-13 on the first {n_s} states",
-        "max_abs_err_vs_tight": err_all, "tight": "diffrax Dopri8 rtol 1e-12, atol 1e-14, every state",
+        "failed": int(pa.failed),
         "settling_s": pa.settling,
         "basin_fractions": pa.basin_fractions,
     }
-    print(json.dumps(out))
+    if D > 1:
+        results["max_abs_diff_1_device"] = float(np.max(np.abs(pa.final - p1.final)))
+        results["max_abs_diff_plain_vmap_1_device"] = float(np.max(np.abs(finals["plain_vmap"] - yc1)))
+    doc = payload("portrait", sizes={"n": n, "t1": args.t1, "rtol": rtol, "atol": atol, "scipy_n": n_s,
+                                     "repeat": k, "devices": D}, timings=timings, results=results)
+    emit("portrait", doc, args, log)
 
 
 def _rates_np(x, c, T):
