@@ -1,0 +1,419 @@
+"""Regenerate the benchmark numbers in the Markdown from docs/benchmarks/*.json.
+
+    python benchmarks/render.py            # rewrite README.md and docs/**/*.md in place
+    python benchmarks/render.py --check    # exit 1, listing the differences, if they are stale
+
+Two kinds of marker, in README.md and any page under docs/:
+
+    <!-- BEGIN bench:portrait -->            a table (with its caption: date, CPU, cores,
+    ...                                       devices, versions, sizes, command), rewritten
+    <!-- END bench:portrait -->              whole; names in BLOCKS below
+
+    <!-- bench:portrait.rate -->...<!-- /bench -->   a number quoted in a sentence; names
+                                                      in INLINE below
+
+Everything between the markers is generated; the prose around them is not. Timings are
+quoted as the median of the repeats, with the min-max range in brackets in the tables.
+Imports nothing but the standard library (tests/test_benchmark_docs.py runs it in
+check mode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import math
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH_DIR = ROOT / "docs" / "benchmarks"
+
+BLOCK_RE = re.compile(r"(<!-- BEGIN bench:([\w.]+) -->\n)(.*?)(<!-- END bench:([\w.]+) -->)", re.S)
+INLINE_RE = re.compile(r"(<!-- bench:([\w.]+) -->)(.*?)(<!-- /bench -->)")
+PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "optax", "numpy", "scipy")
+
+
+class RenderError(Exception):
+    pass
+
+
+# ---------------------------------------------------------------------------- formats
+
+
+def sig(x: float, digits: int = 3) -> str:
+    """`x` to `digits` significant figures, thousands separated: 107512 -> '108,000'."""
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    decimals = digits - 1 - math.floor(math.log10(abs(x)))
+    x = round(x, decimals)
+    return f"{x:,.{max(decimals, 0)}f}"
+
+
+def per_s(x):
+    return sig(x, 3)
+
+
+def secs(s: float) -> str:
+    return f"{sig(s * 1e3, 3)} ms" if s < 0.1 else f"{sig(s, 3)} s"
+
+
+def times(r: float) -> str:
+    return f"{sig(r, 2)}x"
+
+
+def err(e: float) -> str:
+    return f"{e:.1e}"
+
+
+def pct(x: float) -> str:
+    return f"{x * 100:.0f} %"
+
+
+def bracket(lo, hi, fmt=per_s) -> str:
+    return f"[{fmt(lo)}-{fmt(hi)}]"
+
+
+def timing(doc, name):
+    try:
+        return doc["timings"][name]
+    except KeyError:
+        raise RenderError(f"{doc['benchmark']}.json has no timing {name!r}") from None
+
+
+def rate_cell(t, scale=1.0) -> str:
+    r = t["per_s"]
+    return f"**{per_s(r['median'] * scale)}** {bracket(r['min'] * scale, r['max'] * scale)}"
+
+
+def spread(doc) -> float:
+    """The largest (slowest / fastest - 1) over the file's timings."""
+    return max(t["max_s"] / t["min_s"] - 1 for t in doc["timings"].values())
+
+
+def caption(doc) -> str:
+    m = doc["meta"]
+    dev = m["devices"]
+    counts = dev.get("counts_run")
+    ndev = (" and ".join(map(str, counts)) if counts else str(dev["count"]))
+    v = m["versions"]
+    vers = ", ".join(f"{p} {v.get(p)}" for p in PACKAGES)
+    g = m["git"]
+    commit = "unknown commit" if not g.get("commit") else \
+        f"commit {g['commit'][:7]}{' with uncommitted changes' if g.get('dirty') else ''}"
+    sizes = ", ".join(f"{k} {_size(val)}" for k, val in doc["sizes"].items())
+    reps = sorted({t["repeats"] for t in doc["timings"].values()})
+    k = "/".join(map(str, reps))
+    return (f"*`{doc['benchmark']}.json`, {m['date']}: {m['cpu']}, {m['cpu_count']} cores, {ndev} "
+            f"{dev['platform'].upper()} device(s); Python {m['python']}, {vers}, remus_jax {v.get('remus_jax')} "
+            f"({commit}). Sizes: {sizes}. Command: `{doc['command']}`. "
+            f"Median of {k} runs; min-max in brackets (largest spread within this run: "
+            f"{pct(spread(doc))}).*")
+
+
+def _size(val):
+    if isinstance(val, list):
+        return " and ".join(map(str, val))
+    if isinstance(val, float) and val.is_integer():
+        return f"{int(val):,}"
+    if isinstance(val, int):
+        return f"{val:,}"
+    return str(val)
+
+
+def table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- tables
+
+PORTRAIT_ROWS = {
+    "remus_jax": 'remus_jax `phase_portrait` (defaults: "lanes", linear tails, float64)',
+    "remus_jax_1_device": "the same, on one device",
+    "remus_jax_no_tail": "remus_jax, linear tails off (`linear_tail=False`)",
+    "remus_jax_float32": 'remus_jax, `dtype="float32"`',
+    "remus_jax_one_system": 'remus_jax, `method="one_system"`',
+    "plain_vmap": "plain `jax.vmap(diffeqsolve)` (Tsit5), sharded with `jax.shard_map` over the devices",
+    "plain_vmap_1_device": "the same, on one device",
+    "one_system_written_out": "the batch as one diffrax system, written out in the benchmark (no checks)",
+    "scipy_loop": "scipy `solve_ivp` RK45 loop, one process",
+}
+
+PORTRAIT_RATIOS = {
+    "remus_jax_vs_plain_vmap": "remus_jax / plain vmap, both on all devices",
+    "remus_jax_vs_plain_vmap_1_device": "remus_jax / plain vmap, both on one device",
+    "remus_jax_1_device_vs_scipy_loop": "remus_jax on one device / scipy loop in one process",
+    "remus_jax_devices_vs_1_device": "remus_jax, all devices / one device",
+    "plain_vmap_devices_vs_1_device": "plain vmap, all devices / one device",
+    "remus_jax_vs_no_tail": "remus_jax, linear tails on / off",
+    "remus_jax_float32_vs_float64": "remus_jax, float32 / float64",
+    "remus_jax_vs_one_system": 'remus_jax, "lanes" / "one_system"',
+}
+
+
+def block_portrait(docs) -> str:
+    d = _doc(docs, "portrait")
+    errs = d["results"]["max_abs_err_vs_tight"]
+    rows = []
+    for name, label in PORTRAIT_ROWS.items():
+        if name not in d["timings"]:
+            continue
+        t = d["timings"][name]
+        if name == "scipy_loop":
+            label += f" ({t['items']} states)"
+            e = f"{err(d['results']['max_abs_err_vs_reference']['scipy_loop'])} (its states)"
+        else:
+            e = err(errs[name]) if name in errs else ""
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        rows.append([label, str(t["devices"]), rate_cell(t), per_s(t["per_s_per_device"]["median"]), first, e])
+    main = table(["method", "devices", "trajectories/s, all devices", "per device", "first call", "max error, all states"],
+                 rows)
+    ratios = table(["ratio of median rates (same device count)", ""],
+                   [[label, times(d["results"]["ratios"][k])] for k, label in PORTRAIT_RATIOS.items()
+                    if k in d["results"]["ratios"]])
+    return f"{caption(d)}\n\n{main}\n\n{ratios}"
+
+
+def block_portrait_memory(docs) -> str:
+    d = _doc(docs, "portrait_memory")
+    t = timing(d, "remus_jax")
+    rows = [[f"{t['items']:,}", str(t["devices"]), secs(t["first_call_s"]),
+             f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+             f"{d['results']['peak_rss_mib']:.0f} MiB"]]
+    return caption(d) + "\n\n" + table(
+        ["states", "devices", "first call", "compiled call", "trajectories/s", "peak resident memory (process)"], rows)
+
+
+def block_design(docs) -> str:
+    d = _doc(docs, "design")
+    rows = []
+    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder_batch` (default: KKT Newton)"),
+                        ("remus_jax_batch_augmented_lagrangian", 'the same, `method="augmented_lagrangian"` alone'),
+                        ("scipy_slsqp_loop", "scipy SLSQP loop, one process"),
+                        ("remus_jax_one", "remus_jax `optimise_rudder`, one problem")]:
+        t = timing(d, name)
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        each = f"{secs(t['median_s'] / t['items'])} {bracket(t['min_s'] / t['items'], t['max_s'] / t['items'], secs)}"
+        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), each, first])
+    main = table(["method", "devices", "problems a call", "designs/s", "time a problem", "first call"], rows)
+    r = d["results"]
+    labels = {"remus_jax_batch_vs_scipy_slsqp_loop": "remus_jax batch / scipy loop (one device, one process)",
+              "remus_jax_batch_vs_augmented_lagrangian": "KKT Newton / augmented Lagrangian alone"}
+    ratios = table(["ratio of median rates (same device count)", ""],
+                   [[labels[k], times(v)] for k, v in r["ratios"].items() if k in labels])
+    facts = (f"Designs handed to the fallback: {r['batch_fallbacks_to_augmented_lagrangian']} of "
+             f"{timing(d, 'remus_jax_batch')['items']:,}; largest design difference from scipy "
+             f"{err(r['max_abs_design_diff'])}, from the augmented Lagrangian "
+             f"{err(r['max_abs_diff_kkt_vs_augmented_lagrangian'])}.")
+    return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
+
+
+def block_montecarlo(docs) -> str:
+    d = _doc(docs, "montecarlo")
+    rows = []
+    for k in d["sizes"]["devices"]:
+        t = timing(d, f"remus_jax_{k}_devices")
+        rows.append([f"remus_jax `run_montecarlo`, {k} device(s)", str(k),
+                     f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+                     per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
+    t = timing(d, "scipy_loop")
+    rows.append([f"scipy `solve_ivp` RK45 loop, one process ({t['items']} samples)", "1",
+                 f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+                 per_s(t["per_s_per_device"]["median"]), ""])
+    main = table(["method", "devices", "wall time", "samples/s", "per device", "first call"], rows)
+    r = d["results"]
+    ratio_rows = [[f"remus_jax, {k.split('_')[2]} devices / one device", times(v)]
+                  for k, v in r["ratios"].items() if k.endswith("_vs_1_device")]
+    if "remus_jax_1_devices_vs_scipy_loop" in r["ratios"]:
+        ratio_rows.append(["remus_jax on one device / scipy loop in one process",
+                           times(r["ratios"]["remus_jax_1_devices_vs_scipy_loop"])])
+    facts = (f"Results identical across device counts: {'yes' if r['identical_across_devices'] else 'NO'}; "
+             f"final positions agree with scipy's to {err(r['max_abs_diff_vs_scipy_m'])} m.")
+    return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
+
+
+BLOCKS = {
+    "portrait": block_portrait,
+    "portrait_memory": block_portrait_memory,
+    "design": block_design,
+    "montecarlo": block_montecarlo,
+}
+
+# ---------------------------------------------------------------------------- inline
+
+
+def _doc(docs, name):
+    if name not in docs:
+        raise RenderError(f"docs/benchmarks/{name}.json is missing")
+    return docs[name]
+
+
+def _source(docs, name) -> str:
+    d = _doc(docs, name)
+    m = d["meta"]
+    reps = "/".join(map(str, sorted({t["repeats"] for t in d["timings"].values()})))
+    return f"median of {reps} runs, {m['date'][:10]}, {m['cpu_count']} cores"
+
+
+def _ratio(docs, name, key):
+    return times(_doc(docs, name)["results"]["ratios"][key])
+
+
+def _pt(docs, key):
+    return timing(_doc(docs, "portrait"), key)
+
+
+def _mc_rate(docs):
+    d = _doc(docs, "montecarlo")
+    ks = d["sizes"]["devices"]
+    hi = timing(d, f"remus_jax_{max(ks)}_devices")
+    text = f"{per_s(hi['per_s']['median'])} samples/s on {max(ks)} CPU device(s)"
+    if min(ks) != max(ks):
+        lo = timing(d, f"remus_jax_{min(ks)}_devices")
+        text += f" ({per_s(lo['per_s']['median'])} on {min(ks)})"
+    return text
+
+
+INLINE = {
+    "portrait.rate": lambda docs: (
+        f"{per_s(_pt(docs, 'remus_jax')['per_s']['median'])} trajectories/s on {_pt(docs, 'remus_jax')['devices']} "
+        f"CPU device(s) ({per_s(_pt(docs, 'remus_jax')['per_s_per_device']['median'])} per device)"),
+    "portrait.rate_1_device": lambda docs: per_s(
+        _pt(docs, "remus_jax_1_device" if "remus_jax_1_device" in docs["portrait"]["timings"] else "remus_jax")[
+            "per_s"]["median"]),
+    "portrait.no_tail_rate": lambda docs: per_s(_pt(docs, "remus_jax_no_tail")["per_s"]["median"]),
+    "portrait.devices": lambda docs: str(_pt(docs, "remus_jax")["devices"]),
+    "portrait.vs_plain_vmap": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_plain_vmap"),
+    "portrait.vs_plain_vmap_1_device": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_plain_vmap_1_device"),
+    "portrait.vs_scipy": lambda docs: _ratio(docs, "portrait", "remus_jax_1_device_vs_scipy_loop"),
+    "portrait.vs_no_tail": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_no_tail"),
+    "portrait.vs_one_system": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_one_system"),
+    "portrait.float32": lambda docs: _ratio(docs, "portrait", "remus_jax_float32_vs_float64"),
+    "portrait.devices_vs_1_device": lambda docs: _ratio(docs, "portrait", "remus_jax_devices_vs_1_device"),
+    "portrait.plain_vmap_rate": lambda docs: per_s(_pt(docs, "plain_vmap")["per_s"]["median"]),
+    "portrait.first_call": lambda docs: secs(_pt(docs, "remus_jax")["first_call_s"]),
+    "portrait.err": lambda docs: err(_doc(docs, "portrait")["results"]["max_abs_err_vs_tight"]["remus_jax"]),
+    "portrait.err_plain_vmap": lambda docs: err(_doc(docs, "portrait")["results"]["max_abs_err_vs_tight"]["plain_vmap"]),
+    "portrait.n": lambda docs: f"{_doc(docs, 'portrait')['sizes']['n']:,}",
+    "portrait.source": lambda docs: _source(docs, "portrait"),
+    "portrait_memory.peak": lambda docs: f"{_doc(docs, 'portrait_memory')['results']['peak_rss_mib']:.0f} MiB",
+    "portrait_memory.n": lambda docs: f"{_doc(docs, 'portrait_memory')['sizes']['n']:,}",
+    "design.batch": lambda docs: (
+        f"{secs(timing(_doc(docs, 'design'), 'remus_jax_batch')['median_s'])} for "
+        f"{timing(_doc(docs, 'design'), 'remus_jax_batch')['items']:,} problems "
+        f"({per_s(timing(_doc(docs, 'design'), 'remus_jax_batch')['per_s']['median'])} designs/s)"),
+    "design.vs_scipy": lambda docs: _ratio(docs, "design", "remus_jax_batch_vs_scipy_slsqp_loop"),
+    "design.vs_augmented_lagrangian": lambda docs: _ratio(docs, "design", "remus_jax_batch_vs_augmented_lagrangian"),
+    "design.rates": lambda docs: (
+        f"{per_s(timing(_doc(docs, 'design'), 'remus_jax_batch')['per_s']['median'])} against "
+        f"{per_s(timing(_doc(docs, 'design'), 'remus_jax_batch_augmented_lagrangian')['per_s']['median'])} designs/s"),
+    "design.one": lambda docs: secs(timing(_doc(docs, "design"), "remus_jax_one")["median_s"]),
+    "design.source": lambda docs: _source(docs, "design"),
+    "montecarlo.rate": _mc_rate,
+    "montecarlo.rate_1_device": lambda docs: per_s(timing(_doc(docs, "montecarlo"), "remus_jax_1_devices")[
+        "per_s"]["median"]),
+    "montecarlo.vs_scipy": lambda docs: _ratio(docs, "montecarlo", "remus_jax_1_devices_vs_scipy_loop"),
+    "montecarlo.source": lambda docs: _source(docs, "montecarlo"),
+}
+
+# ---------------------------------------------------------------------------- driver
+
+
+def load(bench_dir=BENCH_DIR) -> dict:
+    docs = {}
+    for path in sorted(Path(bench_dir).glob("*.json")):
+        try:
+            d = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise RenderError(f"{path}: not JSON ({e})") from None
+        if d.get("benchmark") != path.stem:
+            raise RenderError(f"{path}: 'benchmark' is {d.get('benchmark')!r}, not {path.stem!r}")
+        docs[path.stem] = d
+    return docs
+
+
+def markdown_files(root=ROOT) -> list[Path]:
+    root = Path(root)
+    return [root / "README.md", *sorted((root / "docs").rglob("*.md"))]
+
+
+def render_text(text: str, docs: dict, where: str = "") -> str:
+    """`text` with every marker's content regenerated from `docs`."""
+    ends = [m.group(1) for m in re.finditer(r"<!-- (BEGIN|END) bench:", text)]
+    if ends.count("BEGIN") != ends.count("END"):
+        raise RenderError(f"{where}: unbalanced BEGIN/END bench markers")
+
+    def block(m):
+        name, end = m.group(2), m.group(5)
+        if name != end:
+            raise RenderError(f"{where}: BEGIN bench:{name} closed by END bench:{end}")
+        if name not in BLOCKS:
+            raise RenderError(f"{where}: unknown table bench:{name} (known: {', '.join(BLOCKS)})")
+        return f"{m.group(1)}{BLOCKS[name](docs)}\n{m.group(4)}"
+
+    def inline(m):
+        name = m.group(2)
+        if name not in INLINE:
+            raise RenderError(f"{where}: unknown number bench:{name}")
+        try:
+            value = INLINE[name](docs)
+        except KeyError as e:
+            raise RenderError(f"{where}: bench:{name} needs {e} in the JSON") from None
+        return f"{m.group(1)}{value}{m.group(4)}"
+
+    return INLINE_RE.sub(inline, BLOCK_RE.sub(block, text))
+
+
+def render(root=ROOT, bench_dir=None, check: bool = False) -> list[str]:
+    """Regenerate every Markdown file under `root` (README.md, docs/**/*.md) from the JSON
+    files; with `check`, write nothing. Returns the differences, one string per file
+    that is (or was) stale."""
+    root = Path(root)
+    docs = load(root / "docs" / "benchmarks" if bench_dir is None else bench_dir)
+    problems = []
+    for path in markdown_files(root):
+        if not path.exists():
+            continue
+        old = path.read_text()
+        where = str(path.relative_to(root))
+        new = render_text(old, docs, where)
+        if new != old:
+            diff = "".join(difflib.unified_diff(old.splitlines(True), new.splitlines(True),
+                                                f"{where} (in the repository)", f"{where} (from the JSON)", n=0))
+            problems.append(diff)
+            if not check:
+                path.write_text(new)
+    return problems
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true", help="write nothing; exit 1 if any Markdown is stale")
+    ap.add_argument("--root", default=str(ROOT), help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    try:
+        problems = render(args.root, check=args.check)
+    except RenderError as e:
+        print(f"render.py: {e}", file=sys.stderr)
+        return 1 if args.check else 2
+    if args.check:
+        if problems:
+            print("The benchmark numbers in the Markdown differ from docs/benchmarks/*.json "
+                  "(run `python benchmarks/render.py`):\n", file=sys.stderr)
+            print("\n".join(problems), file=sys.stderr)
+            return 1
+        print("Markdown matches docs/benchmarks/*.json")
+        return 0
+    for p in problems:
+        print(p.splitlines()[0].removeprefix("--- ").removesuffix(" (in the repository)"), "updated")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
