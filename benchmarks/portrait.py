@@ -6,8 +6,8 @@ on the same devices.
 
 (a) `remus_jax.phase_portrait` (its defaults: "lanes", linear tails, float64), its chunks
 split across `--devices` CPU devices, and the same on one device; on all devices also
-without the linear tails, with method="one_system" and with dtype="float32" (the
-variants are in VARIANTS below); (b) a loop of scipy.integrate.solve_ivp (RK45) over the
+without the linear tails, with method="one_system", with dtype="float32" and with
+float32 and no tails (the variants are in VARIANTS below); (b) a loop of scipy.integrate.solve_ivp (RK45) over the
 first `--scipy-n` states, one process; (c) a plain
 `jax.vmap(lambda y0: diffrax.diffeqsolve(...))`, sharded with `jax.shard_map` over the
 same devices (each device vmaps its share) and on one device; (d) the whole batch as one
@@ -51,6 +51,7 @@ VARIANTS = {
     "remus_jax_no_tail": {"linear_tail": False},
     "remus_jax_one_system": {"method": "one_system"},
     "remus_jax_float32": {"dtype": "float32"},
+    "remus_jax_float32_no_tail": {"dtype": "float32", "linear_tail": False},
 }
 
 
@@ -204,6 +205,7 @@ def main(argv=None):
         "remus_jax_vs_no_tail": ratio("remus_jax", "remus_jax_no_tail"),
         "remus_jax_vs_one_system": ratio("remus_jax", "remus_jax_one_system"),
         "remus_jax_float32_vs_float64": ratio("remus_jax_float32", "remus_jax"),
+        "remus_jax_float32_vs_float64_no_tail": ratio("remus_jax_float32_no_tail", "remus_jax_no_tail"),
     }
     if D > 1:
         ratios["remus_jax_devices_vs_1_device"] = timings["remus_jax"]["per_s"]["median"] / timings[

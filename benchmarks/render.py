@@ -138,6 +138,7 @@ PORTRAIT_ROWS = {
     "remus_jax_1_device": "the same, on one device",
     "remus_jax_no_tail": "remus_jax, linear tails off (`linear_tail=False`)",
     "remus_jax_float32": 'remus_jax, `dtype="float32"`',
+    "remus_jax_float32_no_tail": 'remus_jax, `dtype="float32"`, linear tails off',
     "remus_jax_one_system": 'remus_jax, `method="one_system"`',
     "plain_vmap": "plain `jax.vmap(diffeqsolve)` (Tsit5), sharded with `jax.shard_map` over the devices",
     "plain_vmap_1_device": "the same, on one device",
@@ -153,6 +154,7 @@ PORTRAIT_RATIOS = {
     "plain_vmap_devices_vs_1_device": "plain vmap, all devices / one device",
     "remus_jax_vs_no_tail": "remus_jax, linear tails on / off",
     "remus_jax_float32_vs_float64": "remus_jax, float32 / float64",
+    "remus_jax_float32_vs_float64_no_tail": "remus_jax, float32 / float64, linear tails off",
     "remus_jax_vs_one_system": 'remus_jax, "lanes" / "one_system"',
 }
 
@@ -269,6 +271,12 @@ def _pt(docs, key):
     return timing(_doc(docs, "portrait"), key)
 
 
+def _mc_most(docs):
+    """The Monte Carlo timing on the most devices."""
+    d = _doc(docs, "montecarlo")
+    return timing(d, f"remus_jax_{max(d['sizes']['devices'])}_devices")
+
+
 def _mc_rate(docs):
     d = _doc(docs, "montecarlo")
     ks = d["sizes"]["devices"]
@@ -295,6 +303,7 @@ INLINE = {
     "portrait.vs_no_tail": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_no_tail"),
     "portrait.vs_one_system": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_one_system"),
     "portrait.float32": lambda docs: _ratio(docs, "portrait", "remus_jax_float32_vs_float64"),
+    "portrait.float32_no_tail": lambda docs: _ratio(docs, "portrait", "remus_jax_float32_vs_float64_no_tail"),
     "portrait.devices_vs_1_device": lambda docs: _ratio(docs, "portrait", "remus_jax_devices_vs_1_device"),
     "portrait.plain_vmap_rate": lambda docs: per_s(_pt(docs, "plain_vmap")["per_s"]["median"]),
     "portrait.first_call": lambda docs: secs(_pt(docs, "remus_jax")["first_call_s"]),
@@ -319,6 +328,9 @@ INLINE = {
     "montecarlo.rate_1_device": lambda docs: per_s(timing(_doc(docs, "montecarlo"), "remus_jax_1_devices")[
         "per_s"]["median"]),
     "montecarlo.vs_scipy": lambda docs: _ratio(docs, "montecarlo", "remus_jax_1_devices_vs_scipy_loop"),
+    "montecarlo.wall": lambda docs: (
+        f"{secs(_mc_most(docs)['median_s'])} for {_mc_most(docs)['items']:,} samples over "
+        f"{_size(docs['montecarlo']['sizes']['horizon'])} s on {_mc_most(docs)['devices']} CPU device(s)"),
     "montecarlo.source": lambda docs: _source(docs, "montecarlo"),
 }
 
