@@ -45,7 +45,8 @@ import remus_jax as rj  # noqa: E402
 from _common import add_output_args, emit, payload, repeat_timing, summarise  # noqa: E402
 
 # How each remus_jax variant is selected: the one place to change when the integration
-# API takes method objects instead of strings.
+# API takes method objects instead of strings. DEFAULT: phase_portrait's defaults; each
+# variant is applied on top of it (and of --chunk).
 DEFAULT = {}
 VARIANTS = {
     "remus_jax_no_tail": {"linear_tail": False},
@@ -72,9 +73,9 @@ def sharded_vmap(solve_one, devices):
     return run
 
 
-def memory(args, v, T, rtol, atol):
+def memory(args, v, T, rtol, atol, base):
     y0 = rj.sample_box(args.memory, 1.5, seed=0)
-    run = lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **DEFAULT)  # noqa: E731
+    run = lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **base)  # noqa: E731
     t0 = time.perf_counter()
     p = run()
     first = time.perf_counter() - t0
@@ -83,7 +84,7 @@ def memory(args, v, T, rtol, atol):
     t["first_call_s"] = first
     return payload("portrait_memory",
                    sizes={"n": args.memory, "t1": args.t1, "rtol": rtol, "atol": atol, "repeat": args.repeat,
-                          "devices": len(jax.devices())},
+                          "devices": len(jax.devices()), "chunk": args.chunk or "default"},
                    timings={"remus_jax": t},
                    results={"peak_rss_mib_after_first_call": peak_mib,
                             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -98,15 +99,18 @@ def main(argv=None):
     ap.add_argument("--scipy-n", type=int, default=40)
     ap.add_argument("--memory", type=int, default=0, help="only measure peak memory and time of remus_jax for this N")
     ap.add_argument("--devices", type=int, default=1, help="CPU devices for every method that can use them")
+    ap.add_argument("--chunk", type=int, default=None,
+                    help="states per chunk of remus_jax (default: phase_portrait's); chunks are what is split across devices")
     ap.add_argument("--repeat", type=int, default=5, help="timed calls of each method after its first call")
     add_output_args(ap)
     args = ap.parse_args(argv)
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     rtol, atol = args.rtol, args.rtol / 100
+    base = DEFAULT | ({} if args.chunk is None else {"chunk": args.chunk})
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
     if args.memory:
-        doc = memory(args, v, T, rtol, atol)
+        doc = memory(args, v, T, rtol, atol, base)
         log(f"N = {args.memory}: peak RSS {doc['results']['peak_rss_mib']:.0f} MiB, "
             f"{doc['timings']['remus_jax']['per_s']['median']:.0f} trajectories/s (median)")
         emit("portrait_memory", doc, args, log)
@@ -126,12 +130,12 @@ def main(argv=None):
         return out
 
     def portrait(**kw):
-        return lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **kw)
+        return lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **(base | kw))
 
     # (a) the package
-    pa = record("remus_jax", portrait(**DEFAULT), D)
+    pa = record("remus_jax", portrait(), D)
     if D > 1:
-        p1 = record("remus_jax_1_device", portrait(**DEFAULT, devices=devs[:1]), 1)
+        p1 = record("remus_jax_1_device", portrait(devices=devs[:1]), 1)
     ports = {name: record(name, portrait(**kw), D) for name, kw in VARIANTS.items()}
     finals["remus_jax"] = pa.final
     finals.update({name: p.final for name, p in ports.items()})
@@ -230,7 +234,8 @@ def main(argv=None):
         results["max_abs_diff_1_device"] = float(np.max(np.abs(pa.final - p1.final)))
         results["max_abs_diff_plain_vmap_1_device"] = float(np.max(np.abs(finals["plain_vmap"] - yc1)))
     doc = payload("portrait", sizes={"n": n, "t1": args.t1, "rtol": rtol, "atol": atol, "scipy_n": n_s,
-                                     "repeat": k, "devices": D}, timings=timings, results=results)
+                                     "repeat": k, "devices": D, "chunk": args.chunk or "default"},
+                  timings=timings, results=results)
     emit("portrait", doc, args, log)
 
 

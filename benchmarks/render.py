@@ -58,8 +58,19 @@ def per_s(x):
     return sig(x, 3)
 
 
+def _unit(s: float):
+    return (1e6, "µs") if s < 1e-3 else (1e3, "ms") if s < 0.1 else (1.0, "s")
+
+
 def secs(s: float) -> str:
-    return f"{sig(s * 1e3, 3)} ms" if s < 0.1 else f"{sig(s, 3)} s"
+    scale, unit = _unit(s)
+    return f"{sig(s * scale, 3)} {unit}"
+
+
+def secs_range(med: float, lo: float, hi: float) -> str:
+    """'0.444 s [0.432-0.483]': the range in the median's unit."""
+    scale, unit = _unit(med)
+    return f"{sig(med * scale, 3)} {unit} [{sig(lo * scale, 3)}-{sig(hi * scale, 3)}]"
 
 
 def times(r: float) -> str:
@@ -106,13 +117,22 @@ def caption(doc) -> str:
     commit = "unknown commit" if not g.get("commit") else \
         f"commit {g['commit'][:7]}{' with uncommitted changes' if g.get('dirty') else ''}"
     sizes = ", ".join(f"{k} {_size(val)}" for k, val in doc["sizes"].items())
-    reps = sorted({t["repeats"] for t in doc["timings"].values()})
-    k = "/".join(map(str, reps))
+    k = repeats(doc)
     return (f"*`{doc['benchmark']}.json`, {m['date']}: {m['cpu']}, {m['cpu_count']} cores, {ndev} "
             f"{dev['platform'].upper()} device(s); Python {m['python']}, {vers}, remus_jax {v.get('remus_jax')} "
             f"({commit}). Sizes: {sizes}. Command: `{doc['command']}`. "
-            f"Median of {k} runs; min-max in brackets (largest spread within this run: "
+            f"Median of {k}; min-max in brackets (largest spread within this run: "
             f"{pct(spread(doc))}).*")
+
+
+def repeats(doc) -> str:
+    """'3 runs', or '3 runs (20 for remus_jax_one)' where a timing differs."""
+    counts = {}
+    for name, t in doc["timings"].items():
+        counts.setdefault(t["repeats"], []).append(name)
+    common = max(counts, key=lambda c: len(counts[c]))
+    others = "; ".join(f"{c} for {', '.join(names)}" for c, names in counts.items() if c != common)
+    return f"{common} runs" + (f" ({others})" if others else "")
 
 
 def _size(val):
@@ -186,7 +206,7 @@ def block_portrait_memory(docs) -> str:
     d = _doc(docs, "portrait_memory")
     t = timing(d, "remus_jax")
     rows = [[f"{t['items']:,}", str(t["devices"]), secs(t["first_call_s"]),
-             f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+             secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
              f"{d['results']['peak_rss_mib']:.0f} MiB"]]
     return caption(d) + "\n\n" + table(
         ["states", "devices", "first call", "compiled call", "trajectories/s", "peak resident memory (process)"], rows)
@@ -201,7 +221,7 @@ def block_design(docs) -> str:
                         ("remus_jax_one", "remus_jax `optimise_rudder`, one problem")]:
         t = timing(d, name)
         first = secs(t["first_call_s"]) if "first_call_s" in t else ""
-        each = f"{secs(t['median_s'] / t['items'])} {bracket(t['min_s'] / t['items'], t['max_s'] / t['items'], secs)}"
+        each = secs_range(t["median_s"] / t["items"], t["min_s"] / t["items"], t["max_s"] / t["items"])
         rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), each, first])
     main = table(["method", "devices", "problems a call", "designs/s", "time a problem", "first call"], rows)
     r = d["results"]
@@ -222,11 +242,11 @@ def block_montecarlo(docs) -> str:
     for k in d["sizes"]["devices"]:
         t = timing(d, f"remus_jax_{k}_devices")
         rows.append([f"remus_jax `run_montecarlo`, {k} device(s)", str(k),
-                     f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+                     secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
                      per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
     t = timing(d, "scipy_loop")
     rows.append([f"scipy `solve_ivp` RK45 loop, one process ({t['items']} samples)", "1",
-                 f"{secs(t['median_s'])} {bracket(t['min_s'], t['max_s'], secs)}", rate_cell(t),
+                 secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
                  per_s(t["per_s_per_device"]["median"]), ""])
     main = table(["method", "devices", "wall time", "samples/s", "per device", "first call"], rows)
     r = d["results"]
@@ -256,11 +276,20 @@ def _doc(docs, name):
     return docs[name]
 
 
+SOURCE_SIZES = {
+    "portrait": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
+    "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
+    "design": lambda s: f"{s['n']:,} problems",
+    "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
+}
+
+
 def _source(docs, name) -> str:
+    """Where a quoted number comes from: size, runs, date, cores."""
     d = _doc(docs, name)
     m = d["meta"]
-    reps = "/".join(map(str, sorted({t["repeats"] for t in d["timings"].values()})))
-    return f"median of {reps} runs, {m['date'][:10]}, {m['cpu_count']} cores"
+    return (f"{SOURCE_SIZES[name](d['sizes'])}, median of {repeats(d)}, {m['date'][:10]}, "
+            f"{m['cpu_count']} cores")
 
 
 def _ratio(docs, name, key):
