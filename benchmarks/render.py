@@ -33,6 +33,9 @@ BENCH_DIR = ROOT / "docs" / "benchmarks"
 
 BLOCK_RE = re.compile(r"(<!-- BEGIN bench:([\w.]+) -->\n)(.*?)(<!-- END bench:([\w.]+) -->)", re.S)
 INLINE_RE = re.compile(r"(<!-- bench:([\w.]+) -->)(.*?)(<!-- /bench -->)")
+# A line that starts with an HTML comment is an HTML block to CommonMark: it would break
+# the paragraph, so an inline marker must never start a line.
+LINE_START_RE = re.compile(r"^ {0,3}<!-- bench:", re.M)
 PACKAGES = ("jax", "jaxlib", "diffrax", "equinox", "optimistix", "optax", "numpy", "scipy")
 
 
@@ -51,6 +54,7 @@ def sig(x: float, digits: int = 3) -> str:
         return "0"
     decimals = digits - 1 - math.floor(math.log10(abs(x)))
     x = round(x, decimals)
+    decimals = digits - 1 - math.floor(math.log10(abs(x)))  # 9.98 -> 10, not 10.0
     return f"{x:,.{max(decimals, 0)}f}"
 
 
@@ -125,14 +129,14 @@ def caption(doc) -> str:
             f"{pct(spread(doc))}).*")
 
 
-def repeats(doc) -> str:
+def repeats(doc, detail: bool = True) -> str:
     """'3 runs', or '3 runs (20 for remus_jax_one)' where a timing differs."""
     counts = {}
     for name, t in doc["timings"].items():
         counts.setdefault(t["repeats"], []).append(name)
     common = max(counts, key=lambda c: len(counts[c]))
     others = "; ".join(f"{c} for {', '.join(names)}" for c, names in counts.items() if c != common)
-    return f"{common} runs" + (f" ({others})" if others else "")
+    return f"{common} runs" + (f" ({others})" if others and detail else "")
 
 
 def _size(val):
@@ -288,7 +292,7 @@ def _source(docs, name) -> str:
     """Where a quoted number comes from: size, runs, date, cores."""
     d = _doc(docs, name)
     m = d["meta"]
-    return (f"{SOURCE_SIZES[name](d['sizes'])}, median of {repeats(d)}, {m['date'][:10]}, "
+    return (f"{SOURCE_SIZES[name](d['sizes'])}, median of {repeats(d, detail=False)}, {m['date'][:10]}, "
             f"{m['cpu_count']} cores")
 
 
@@ -389,6 +393,10 @@ def render_text(text: str, docs: dict, where: str = "") -> str:
     ends = [m.group(1) for m in re.finditer(r"<!-- (BEGIN|END) bench:", text)]
     if ends.count("BEGIN") != ends.count("END"):
         raise RenderError(f"{where}: unbalanced BEGIN/END bench markers")
+    for m in LINE_START_RE.finditer(text):
+        line = text.count("\n", 0, m.start()) + 1
+        raise RenderError(f"{where}:{line}: an inline bench marker starts the line (Markdown would end the "
+                          "paragraph there); move a word in front of it")
 
     def block(m):
         name, end = m.group(2), m.group(5)

@@ -99,9 +99,11 @@ def test_check_mode_finds_a_changed_number(tmp_path):
 
 def test_unknown_markers_are_refused():
     with pytest.raises(render.RenderError, match="unknown number"):
-        render.render_text("<!-- bench:portrait.nonsense -->1<!-- /bench -->", render.load())
+        render.render_text("a <!-- bench:portrait.nonsense -->1<!-- /bench -->", render.load())
     with pytest.raises(render.RenderError, match="unbalanced"):
         render.render_text("<!-- BEGIN bench:portrait -->\n", render.load())
+    with pytest.raises(render.RenderError, match="starts the line"):  # it would split the paragraph
+        render.render_text("a sentence with\n<!-- bench:portrait.err -->1<!-- /bench --> in it", render.load())
 
 
 RATE = re.compile(r"\d[\d,.]*\s*(trajectories|designs|samples)/s")
