@@ -12,6 +12,7 @@ nav:
   - Usage: usage.md
   - Tutorial: tutorial.md
   - Rudder design: design.md
+  - Continuation: continuation.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md
   - Reproducing the paper: reproduce.md
@@ -25,6 +26,7 @@ nav:
       - Integration: api/integration.md
       - Phase portraits: api/portraits.md
       - Rudder design: api/design.md
+      - Continuation: api/continuation.md
       - Monte Carlo of currents: api/montecarlo.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md

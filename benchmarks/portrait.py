@@ -44,16 +44,24 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 import remus_jax as rj  # noqa: E402
 from _common import add_output_args, emit, payload, repeat_timing, summarise  # noqa: E402
 
-# How each remus_jax variant is selected: the one place to change when the integration
-# API takes method objects instead of strings. DEFAULT: phase_portrait's defaults; each
-# variant is applied on top of it (and of --chunk).
+# How each remus_jax variant is selected: the integration method is a value holding its
+# tolerances (`rj.Lanes`, `rj.OneSystem`, `rj.Vmap`), named here by `METHODS`' keys.
+# DEFAULT: phase_portrait's defaults; each variant is applied on top of it (and of --chunk).
 DEFAULT = {}
 VARIANTS = {
     "remus_jax_no_tail": {"linear_tail": False},
     "remus_jax_one_system": {"method": "one_system"},
+    "remus_jax_vmap_method": {"method": "vmap"},
     "remus_jax_float32": {"dtype": "float32"},
     "remus_jax_float32_no_tail": {"dtype": "float32", "linear_tail": False},
 }
+
+
+def with_method(kw, rtol, atol):
+    """`kw` with its method name (default "lanes") made a method value at rtol, atol."""
+    kw = dict(kw)
+    kw["method"] = rj.METHODS[kw.get("method", "lanes")](rtol=rtol, atol=atol)
+    return kw
 
 
 def sharded_vmap(solve_one, devices):
@@ -75,7 +83,7 @@ def sharded_vmap(solve_one, devices):
 
 def memory(args, v, T, rtol, atol, base):
     y0 = rj.sample_box(args.memory, 1.5, seed=0)
-    run = lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **base)  # noqa: E731
+    run = lambda: rj.phase_portrait(v, T, y0, t1=args.t1, **with_method(base, rtol, atol))  # noqa: E731
     t0 = time.perf_counter()
     p = run()
     first = time.perf_counter() - t0
@@ -130,7 +138,7 @@ def main(argv=None):
         return out
 
     def portrait(**kw):
-        return lambda: rj.phase_portrait(v, T, y0, t1=args.t1, rtol=rtol, atol=atol, **(base | kw))
+        return lambda: rj.phase_portrait(v, T, y0, t1=args.t1, **with_method(base | kw, rtol, atol))
 
     # (a) the package
     pa = record("remus_jax", portrait(), D)

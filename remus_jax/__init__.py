@@ -14,6 +14,8 @@ and `remus_jax.reproduce` (the paper's results) are public too, everything else
 """
 
 from ._analysis import Analysis, analyse
+from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
+from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
 from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
 from ._design import (
     DESIGN_METHODS,
@@ -119,6 +121,9 @@ __all__ = [
     "simulate_final", "LinearTails", "linear_tails",
     # portraits
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
+    # continuation
+    "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
+    "CONTINUATION_STATUS_NAMES",
     # design
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "Sweep", "critical_scale", "eigenvalue_gradients",
     "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",

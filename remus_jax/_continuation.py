@@ -822,7 +822,7 @@ def continuation(
     - `p0`: the parameter at the start, within `p_bounds`.
     - `args`: any pytree passed to F (e.g. a vehicle).
     - `direction`: +1 or -1, the sign of dp at the start.
-    """ + _OPTION_DOC + """
+    {options}
     **Returns:** a `Branch`.
 
     **Raises:** `remus_jax.ParameterError` naming the field, for a bad input (before any
@@ -982,3 +982,8 @@ def switch_branch(
         d = jnp.asarray(s * t2)
         out.append(_to_branch(_march_jit(F, guess, d, d, args, dyn, cfg)))
     return out[0], out[1]
+
+
+for _f in (continuation, continuation_batch, switch_branch):
+    _f.__doc__ = _f.__doc__.replace("{options}", _OPTION_DOC)
+del _f
