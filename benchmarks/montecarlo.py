@@ -29,6 +29,8 @@ from _common import add_output_args, emit, metadata, payload, repeat_timing, sum
 HERE = Path(__file__).resolve().parent
 # The run's settings, in one place (remus_jax.run_montecarlo's keywords).
 SETTINGS = {"speed": "rayleigh:0.5", "direction": "uniform:0,360", "rtol": 1e-8, "atol": 1e-10}
+# The integration method by name (remus_jax.METHODS), at SETTINGS' tolerances.
+METHOD = "lanes"
 
 
 def worker(args) -> dict:
@@ -43,7 +45,9 @@ def worker(args) -> dict:
 
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
-    kw = dict(SETTINGS, horizon=args.horizon, group=args.group, chunk=args.chunk)
+    kw = dict(speed=SETTINGS["speed"], direction=SETTINGS["direction"], horizon=args.horizon, group=args.group,
+              chunk=args.chunk, method=rj.METHODS[args.method](rtol=SETTINGS["rtol"], atol=SETTINGS["atol"],
+                                                               max_steps=100_000))
     t0 = time.perf_counter()
     rj.run_montecarlo(v, T, min(args.samples, args.chunk), **kw, seed=99)  # compile (and warm) on one chunk
     first = time.perf_counter() - t0
@@ -91,6 +95,8 @@ def main(argv=None):
     ap.add_argument("--chunk", type=int, default=8192, help="samples per chunk (a multiple of --group)")
     ap.add_argument("--scipy-n", type=int, default=20)
     ap.add_argument("--repeat", type=int, default=3, help="timed runs for each device count and of the scipy loop")
+    ap.add_argument("--method", choices=("lanes", "one_system"), default=METHOD,
+                    help="remus_jax's integration method (lanes: per-sample steps and closed-form tails)")
     add_output_args(ap)
     ap.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -103,7 +109,7 @@ def main(argv=None):
         log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s, {args.repeat} runs ...")
         p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
                             "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
-                            "--group", str(args.group), "--chunk", str(args.chunk)],
+                            "--group", str(args.group), "--chunk", str(args.chunk), "--method", args.method],
                            capture_output=True, text=True, env=dict(os.environ))
         if p.returncode:
             raise SystemExit(p.stderr[-3000:])
@@ -131,7 +137,7 @@ def main(argv=None):
         "max_abs_diff_vs_scipy_m": diff,
     }
     sizes = {"samples": args.samples, "horizon": args.horizon, "devices": list(args.devices), "group": args.group,
-             "chunk": args.chunk, "scipy_n": args.scipy_n, "repeat": args.repeat} | SETTINGS
+             "chunk": args.chunk, "scipy_n": args.scipy_n, "repeat": args.repeat, "method": args.method} | SETTINGS
     emit("montecarlo", payload("montecarlo", sizes=sizes, timings=timings, results=results, meta=meta), args, log)
 
 

@@ -27,6 +27,13 @@ class AbstractCurrent(eqx.Module):
     def velocity_at(self, t) -> tuple[Any, Any]:
         """Earth-frame velocity (cx, cy) (m/s) at time `t` (s)."""
 
+    @abc.abstractmethod
+    def displacement(self, t_a, t_b) -> tuple[Any, Any]:
+        """The water's displacement (m) from `t_a` to `t_b`: the integral of the velocity,
+        exact (for the drift of a path, and for the closed-form tails of a path). The
+        times have the current's batch shape, optionally followed by more axes (several
+        times per current)."""
+
     def step_ts(self):
         """Times (s) where the velocity has kinks, for the step-size controller to step
         onto exactly (None: none)."""
@@ -45,6 +52,10 @@ class CalmWater(AbstractCurrent):
 
     def velocity_at(self, t):
         z = jnp.zeros((), dtype=jnp.result_type(float))
+        return z, z
+
+    def displacement(self, t_a, t_b):
+        z = jnp.zeros_like(jnp.asarray(t_b) - jnp.asarray(t_a))
         return z, z
 
 
@@ -77,6 +88,11 @@ class Current(AbstractCurrent):
     def velocity_at(self, t):
         return self.speed * jnp.cos(self.direction), self.speed * jnp.sin(self.direction)
 
+    def displacement(self, t_a, t_b):
+        dt = jnp.asarray(t_b) - jnp.asarray(t_a)
+        cx, cy = self.velocity_at(None)
+        return _trailing(cx, dt) * dt, _trailing(cy, dt) * dt
+
     def body(self, psi, t=None):
         # Uc cos(beta_c - psi), Uc sin(beta_c - psi): Eq. 8 as the paper writes it.
         rel = self.direction - psi
@@ -100,15 +116,56 @@ class CurrentPath(AbstractCurrent):
     cy: Any
 
     def velocity_at(self, t):
+        """(cx, cy) at time `t`: a scalar time for every path, or one time per path (the
+        per-trajectory times of the lanes integrator)."""
         n = self.cx.shape[-1]
         s = jnp.clip((t - self.t0) / self.dt, 0.0, n - 1.0)
         i = jnp.clip(jnp.floor(s), 0, n - 2).astype(jnp.int32)
         w = s - i
 
         def take(a):
-            return jnp.take(a, i, axis=-1) * (1.0 - w) + jnp.take(a, i + 1, axis=-1) * w
+            if a.ndim == 1:
+                return a[i] * (1.0 - w) + a[i + 1] * w
+            ib = jnp.broadcast_to(i, a.shape[:-1])[..., None]
+            at = lambda j: jnp.take_along_axis(a, j, axis=-1)[..., 0]  # noqa: E731
+            return at(ib) * (1.0 - w) + at(ib + 1) * w
 
         return take(self.cx), take(self.cy)
+
+    def displacement(self, t_a, t_b):
+        """Exact for the piecewise-linear velocity: the trapezoid rule node to node, and the
+        quadratic within the interval of each end (held constant outside the grid)."""
+        return self._integral(self.cx, t_b) - self._integral(self.cx, t_a), \
+            self._integral(self.cy, t_b) - self._integral(self.cy, t_a)
+
+    def _integral(self, a, t):
+        # F(t) = the integral of the interpolated component from t0 to t; `t` has the
+        # path's batch shape, optionally followed by more axes.
+        n = a.shape[-1]
+        dt = self.dt
+        cum = jnp.concatenate([jnp.zeros(a.shape[:-1] + (1,), a.dtype),
+                               jnp.cumsum(0.5 * (a[..., 1:] + a[..., :-1]) * dt, axis=-1)], axis=-1)
+        lead = a.shape[:-1]
+        t = jnp.asarray(t)
+        if t.ndim < len(lead):  # one time for every path
+            t = jnp.broadcast_to(t, lead)
+        s = (t - self.t0) / dt
+        before = jnp.minimum(s, 0.0) * dt  # held at the first value before the grid
+        after = jnp.maximum(s - (n - 1.0), 0.0) * dt  # and at the last after it
+        sc = jnp.clip(s, 0.0, n - 1.0)
+        i = jnp.clip(jnp.floor(sc), 0, n - 2).astype(jnp.int32)
+        w = (sc - i) * dt
+
+        def at(x, j):
+            if not lead:
+                return x[j]
+            j = jnp.broadcast_to(j, lead + j.shape[len(lead):]) if j.ndim >= len(lead) else jnp.broadcast_to(j, lead)
+            flat = j.reshape(lead + (-1,))
+            return jnp.take_along_axis(x, flat, axis=-1).reshape(j.shape)
+
+        a_i, a_j = at(a, i), at(a, i + 1)
+        inside = at(cum, i) + a_i * w + (a_j - a_i) * w**2 / (2.0 * dt)
+        return inside + _trailing(a[..., 0], t) * before + _trailing(a[..., -1], t) * after
 
     def step_ts(self):
         # The interpolated velocity has kinks at the nodes: stepped across, each costs
@@ -125,3 +182,10 @@ def as_current(current) -> AbstractCurrent:
 
         raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
     return current
+
+
+def _trailing(a, t):
+    """`a` with trailing axes added to match the extra trailing axes of `t`."""
+    a = jnp.asarray(a)
+    extra = jnp.ndim(t) - a.ndim
+    return a.reshape(a.shape + (1,) * extra) if extra > 0 else a

@@ -177,6 +177,21 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
         assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-6)
 
 
+@pytest.mark.parametrize("arm", [1.0, 2.2])
+def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
+    # Nominal: the samples settle into their turns; x2.2: onto straight running at x0.
+    # After settling the path is computed in closed form; stepping on gives the same
+    # positions, headings and statistics to far below the tolerance.
+    v = rj.scale_rudder(cfd, arm_scale=arm)
+    kw = dict(horizon=150.0, n_times=31, seed=2, variation="gauss-markov:30,0.1,20")
+    a = mc.run_montecarlo(v, T, 8, **kw)
+    b = mc.run_montecarlo(v, T, 8, linear_tail=False, **kw)
+    assert np.all(a.status == 0) and np.all(b.status == 0)
+    for name in ("final_x", "final_y", "heading_change", "cross_track", "line_deviation"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-8)
+    np.testing.assert_allclose(a.profile_xy, b.profile_xy, rtol=0, atol=1e-8)
+
+
 def test_no_variation_and_a_zero_sigma_variation_agree(cfd):
     kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9)
     a = mc.run_montecarlo(cfd, T, 8, **kw)
@@ -195,8 +210,11 @@ def test_deviation_profile_of_a_straight_runner_is_the_drift(cfd):
     assert r.profile_xy.shape == (8, 11, 2)
 
 
-def test_a_failing_group_is_redone_per_trajectory_and_reported(cfd):
-    r = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, max_steps=20)
+@pytest.mark.parametrize("method", [rj.Lanes(max_steps=20), rj.OneSystem(max_steps=20)])
+def test_a_failing_group_is_redone_per_trajectory_and_reported(cfd, method):
+    # Lanes counts each sample's steps; a OneSystem group fails as a whole and is redone
+    # sample by sample. Either way every sample reports its own status.
+    r = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, method=method)
     assert np.all(r.status == 1)  # max_steps_reached, per sample; nothing raised, no NaN hidden
     s = r.summary()
     assert s["failed"] == 8 and s["status_counts"] == {"max_steps_reached": 8}

@@ -38,7 +38,7 @@ import numpy as np
 from .._fields import rates_components, rudder_angle
 from .._misc import pad_to_multiple
 from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
-from ._tails import ball, linear_tail
+from ._tails import ball, linear_tail, path_tail
 
 __all__ = ["lanes_final"]
 
@@ -109,6 +109,10 @@ def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
     return keep, next_t0, next_t0 + (t1 - t0) * factor
 
 
+def _clip_floor_traced(t1):
+    return jax.lax.fori_loop(0, 100, lambda _, x: jnp.nextafter(x, -jnp.inf), t1)
+
+
 def _clip_floor(t1: float) -> float:
     # diffrax rounds a step ending within 100 ULP of t1 onto t1.
     x = np.float64(t1)
@@ -118,17 +122,24 @@ def _clip_floor(t1: float) -> float:
 
 
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
-                attractors=None, record: int = 0):
+                attractors=None, record: int = 0, save_ts=None, save_components=None):
     """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
     trajectory with its own step (see the module docstring).
 
     `attractors`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
     `record`: keep the first `record` accepted step end times of each trajectory (for
     tests), NaN-padded.
+    `save_ts` (m,), increasing, from `t0` to `t1` (forward in time only), with
+    `save_components` (a tuple of component indices): every trajectory steps exactly
+    onto each save time (its step is clipped there, as diffrax's
+    `ClipStepSizeController(step_ts=save_ts)` does) and those components are saved.
+    Save times are where a time-varying current has its kinks, too.
 
     **Returns:** `(final (n, k), status (n,), which (n,), t_settled (n,))`, plus the
-    recorded times (n, record) when `record` > 0: `which` the index of the attractor
-    whose tail finished the trajectory (-1 for none), `t_settled` when (t1 for none).
+    recorded times (n, record) when `record` > 0, plus the saved components
+    (n, m, len(save_components)) (NaN where not reached) when `save_ts` is given:
+    `which` the index of the attractor whose tail finished the trajectory (-1 for none),
+    `t_settled` when (t1 for none).
     """
     n_in = y0.shape[0]
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
@@ -136,10 +147,13 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype
-    direction = 1.0 if t1 >= t0 else -1.0
+    # t0, t1: Python floats, or (forward in time only) t1 a traced scalar, so one compiled
+    # program serves every horizon.
+    traced = isinstance(t1, jax.Array)
+    direction = 1.0 if traced or t1 >= t0 else -1.0
     # diffrax integrates backwards by flipping time: s = direction * t, f -> direction * f.
     s0, s1 = direction * t0, direction * t1
-    floor = _clip_floor(s1)
+    floor = _clip_floor_traced(s1) if traced else _clip_floor(s1)
 
     def field(s, y):
         t = direction * s
@@ -169,16 +183,31 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     steps = jnp.zeros((n,), jnp.int32)
     which = jnp.full((n,), -1, jnp.int32)
     times = jnp.full((n, max(record, 1)), jnp.nan, dtype)
+    saving = save_ts is not None
+    if saving:
+        if direction < 0:
+            raise ValueError("lanes_final saves forward in time only")
+        m = save_ts.shape[0]
+        comps = tuple(save_components)
+        lanes = jnp.arange(n)
+        saved = jnp.full((n, m, len(comps)), jnp.nan, dtype)
+        at_start = save_ts[0] <= s0
+        saved = saved.at[:, 0].set(jnp.where(at_start, jnp.stack([y[c] for c in comps], axis=-1), jnp.nan))
+        k_next = jnp.full((n,), jnp.where(at_start, 1, 0), jnp.int32)
+        # Never step across the next save time.
+        tnext = jnp.minimum(tnext, save_ts[jnp.minimum(k_next, m - 1)])
+    else:
+        saved, k_next = jnp.zeros((n, 1, 1), dtype), jnp.zeros((n,), jnp.int32)
 
     def running(tprev, status, which):
         return (tprev < s1) & (status == SUCCESS) & (which < 0)
 
     def cond(carry):
-        tprev, _, _, _, status, _, which, _ = carry
+        tprev, _, _, _, status, _, which, _, _, _ = carry
         return jnp.any(running(tprev, status, which))
 
     def body(carry):
-        tprev, tnext, y, k1, status, steps, which, times = carry
+        tprev, tnext, y, k1, status, steps, which, times, saved, k_next = carry
         active = running(tprev, status, which)
         h = tnext - tprev
         y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
@@ -205,20 +234,44 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
             idx = jnp.minimum(n_acc, record - 1)
             slot = jnp.arange(record)[None, :] == idx[:, None]
             times = jnp.where(slot & (accept & (n_acc < record))[:, None], (direction * tprev_n)[:, None], times)
-        if attractors is not None:  # the first attractor whose ball the new state is in
-            centre, rho_max, rho0, decay = attractors[:4]
+        if saving:
+            landed = accept & (k_next < m) & (tnext == save_ts[jnp.minimum(k_next, m - 1)])
+            vals = jnp.stack([new_y[c] for c in comps], axis=-1)
+            saved = saved.at[lanes, jnp.where(landed, k_next, m)].set(vals, mode="drop")
+            k_next = k_next + landed
+            tnext_n = jnp.where(active, jnp.minimum(tnext_n, save_ts[jnp.minimum(k_next, m - 1)]), tnext_n)
+        if attractors is not None:  # the first attractor whose ball the relative state is in
+            centre, rho_max, rho0, decay, path_radius = attractors[:5]
             for a in range(centre.shape[0] - 1, -1, -1):
-                dist2 = sum((new_y[d] - centre[a, d]) ** 2 for d in range(k))
+                dist2 = sum((new_y[d] - centre[a, d]) ** 2 for d in range(3))
                 radius = ball(rho_max[a], rho0[a], decay[a], s1 - tprev_n)
+                if k == 6:  # the path too must be its closed form (path_tail)
+                    radius = jnp.minimum(radius, path_radius[a])
                 which = jnp.where(accept & (status == SUCCESS) & (dist2 <= radius**2), a, which)
-        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times
+        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next
 
-    carry = (sstart, tnext, y, k1, status, steps, which, times)
-    tprev, _, y, _, status, _, which, times = jax.lax.while_loop(cond, body, carry)
+    carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next)
+    tprev, _, y, _, status, _, which, times, saved, k_left = jax.lax.while_loop(cond, body, carry)
     final = jnp.stack(y, axis=-1)
-    if attractors is not None:
-        final = jnp.where((which >= 0)[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
+    settled = which >= 0
+    if attractors is not None and k == 3:
+        final = jnp.where(settled[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
+    elif attractors is not None:
+        # The rest of the path in closed form: the final state, and every save time left.
+        when = jnp.full((n, 1), s1, dtype) if not saving else jnp.concatenate(
+            [jnp.broadcast_to(save_ts, (n, m)), jnp.full((n, 1), s1, dtype)], axis=1)
+        when = jnp.maximum(when, tprev[:, None])
+        rel, px, py, ppsi = path_tail(attractors, which, final, tprev, when, current)
+        tail = jnp.concatenate([rel, px[..., None], py[..., None], ppsi[..., None]], axis=-1)  # (n, m[+1], 6)
+        final = jnp.where(settled[:, None], tail[:, -1], final)
+        if saving:
+            later = settled[:, None] & (jnp.arange(m)[None, :] >= k_left[:, None])
+            saved = jnp.where(later[..., None], tail[:, :m][..., jnp.asarray(comps)], saved)
     status = jnp.where(jnp.all(jnp.isfinite(final), axis=-1), status, NON_FINITE).astype(jnp.int32)
     t_settled = jnp.where(which >= 0, direction * tprev, t1)
     out = (final[:n_in], status[:n_in], which[:n_in], t_settled[:n_in])
-    return out + (times[:n_in],) if record else out
+    if record:
+        out = out + (times[:n_in],)
+    if saving:
+        out = out + (saved[:n_in],)
+    return out

@@ -7,18 +7,22 @@ the origin heading along the earth x axis (the intended track) and the full 6-st
 system is integrated over the horizon.
 
 **How a batch is integrated.** Samples are taken in *groups* of `group` consecutive
-samples; each group is integrated as one diffrax system in a structure-of-arrays layout
-(Tsit5, one step size per group set by the max norm over its samples, as
-`remus_jax.simulate_final` does), and the groups of a chunk are split across the local
-devices with `jax.shard_map` over a 1-D mesh (`NamedSharding`), each device running its
-groups one after another. The step sizes therefore depend on the group, never on the
-number of devices: one device and two give bitwise the same numbers. A group whose shared
-solve fails is integrated again trajectory by trajectory (vmapped, each with its own step
-control and status).
+samples, and the groups of a chunk are split across the local devices with
+`jax.shard_map` over a 1-D mesh (`NamedSharding`), each device running its groups one
+after another, so one device and two give bitwise the same numbers. With the default
+method, `Lanes`, every sample of a group has its own Tsit5 step (the lanes integrator),
+steps exactly onto every save time, and once its relative state is within the path
+radius of a stable equilibrium (a turning circle, or x0 for a straight-line-stable
+design) the rest of its path is computed in closed form (`path_tail`: the linearised
+relative motion, its heading and position integrated exactly to first order, the
+water's displacement added), within 1 % of the position tolerance. With `OneSystem`
+each group is one diffrax system with one max-norm step size (its results depend on the
+grouping at the level of the tolerance); a group whose shared solve fails is integrated
+again trajectory by trajectory (vmapped, each with its own step control and status).
 
 **Storage.** With `store=PATH` the results are written chunk by chunk into a Zarr store
-(`remus_jax.store`), with the full configuration; a rerun with the same configuration
-skips finished chunks, and a store of another configuration is refused.
+(`remus_jax._montecarlo._store`), with the full configuration; a rerun with the same
+configuration skips finished chunks, and a store of another configuration is refused.
 """
 
 from __future__ import annotations
@@ -28,15 +32,19 @@ import functools
 import math
 
 import diffrax
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._current import Current, CurrentPath
+from .._equilibria import equilibria_of
 from .._errors import ParameterError
-from .._integrate._methods import one_system_solve
+from .._integrate._lanes import lanes_final
+from .._integrate._methods import AbstractBatchMethod, Lanes, Vmap, check_method, one_system_solve
 from .._integrate._simulate import integrate_trajectories
-from .._misc import check_tolerances
+from .._integrate._tails import tails_of
+from .._misc import pad_to_multiple
 from .._model import Model, compile_model
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle, check_single
@@ -68,9 +76,36 @@ def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
     return out, sol.result == diffrax.RESULTS.successful
 
 
+def _solve_group_lanes(consts, b, *, method, keep, path):
+    """One group of samples, each with its own step (the lanes integrator), stepping onto
+    every save time; a sample whose relative state has settled within the path radius of
+    a stable equilibrium is finished in closed form (`remus_jax._integrate._tails.path_tail`)."""
+    model, bound, ts, profile_idx, tails = consts
+    g = b[0].shape[0]
+    # Lanes come in multiples of 8 (lanes_final's padding); the per-sample currents too.
+    y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
+    current = _current(path, cs, cd, cx, cy, ts)
+    final, status, _, _, saved = lanes_final(model, y0, 0.0, ts[-1], current, None, bound, method.rtol,
+                                             method.atol, method.max_steps, tails, 0, ts, (3, 4, 5))
+    final, status, saved = final[:g], status[:g], saved[:g]
+    out = track_statistics(ts, saved[..., 0], saved[..., 1], saved[..., 2], final, bound, profile_idx, keep)
+    out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
+    return out, jnp.asarray(True)
+
+
 @functools.lru_cache(maxsize=None)
-def _group_solver(rtol: float, atol: float, max_steps: int, keep: int, path: bool):
-    return functools.partial(_solve_group, rtol=rtol, atol=atol, max_steps=max_steps, keep=keep, path=path)
+def _group_solver(method, keep: int, path: bool):
+    if isinstance(method, _LanesRun):
+        return functools.partial(_solve_group_lanes, method=method, keep=keep, path=path)
+    return functools.partial(_solve_group, rtol=method.rtol, atol=method.atol, max_steps=method.max_steps, keep=keep,
+                             path=path)
+
+
+class _LanesRun(eqx.Module):
+    # The lanes method of a run (its tolerances static; the horizon is ts[-1], traced).
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
 
 
 @functools.partial(jax.jit, static_argnames=("rtol", "atol", "max_steps", "keep", "path"))
@@ -108,9 +143,8 @@ def run_montecarlo(
     n_profile: int = 31,
     group: int = 2048,
     chunk: int = 8192,
-    rtol: float = 1e-8,
-    atol: float = 1e-10,
-    max_steps: int = 100_000,
+    method: AbstractBatchMethod | None = None,
+    linear_tail: bool | None = None,
     devices=None,
     store=None,
     progress=None,
@@ -123,8 +157,14 @@ def run_montecarlo(
     states, Tsit5 at `rtol`, `atol`) over `horizon` seconds, saved at `n_times` times.
 
     **Arguments** beyond the obvious: `variation` a `GaussMarkov` (or its text) for a
-    slowly varying current, None for a steady one; `group` the samples integrated as one
-    system (one shared step size; results depend on it at the level of the tolerance);
+    slowly varying current, None for a steady one; `method` the integration method, a
+    value: `remus_jax.Lanes(rtol=1e-8, atol=1e-10, max_steps=100_000)` (the default: each
+    sample with its own step, stepping onto every save time) or `remus_jax.OneSystem(...)`
+    (each group as one system with one max-norm step); `linear_tail` (default: on with
+    `Lanes`): a sample whose relative state has settled close enough to a stable
+    equilibrium is finished in closed form, its path too (docs/montecarlo.md); `group` the
+    samples integrated together (with `OneSystem` they share one step size, and results
+    depend on the grouping at the level of the tolerance; with `Lanes` they do not);
     `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
     progress); `devices` the devices to split each chunk across (default: all devices,
     those of every process after `jax.distributed.initialize`); `store` a folder for a Zarr store (see `remus_jax.store`): finished chunks
@@ -152,7 +192,13 @@ def run_montecarlo(
         raise ParameterError("group", "must be >= 1", group)
     if int(chunk) < 1 or int(chunk) % int(group):
         raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
-    check_tolerances(rtol, atol)
+    method = check_method(Lanes(max_steps=100_000) if method is None else method)
+    if isinstance(method, Vmap):
+        raise ParameterError("method", "run_montecarlo integrates with Lanes() or OneSystem()", type(method).__name__)
+    if linear_tail is None:
+        linear_tail = isinstance(method, Lanes)
+    check_method(method, tails=bool(linear_tail), tails_field="linear_tail")
+    rtol, atol, max_steps = method.rtol, method.atol, method.max_steps
     if int(keep_tracks) < 0 or int(keep_tracks) > min(int(group), n):
         raise ParameterError("keep_tracks", "must be between 0 and min(group, samples)", keep_tracks)
     speed = parse_distribution(speed, "speed") if isinstance(speed, str) else speed
@@ -177,6 +223,7 @@ def run_montecarlo(
         "disturbance": disturbance, "horizon": float(horizon), "corridor": float(corridor),
         "n_times": int(n_times), "n_profile": int(n_profile), "group": G, "chunk": C, "rtol": float(rtol),
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
+        "method": type(method).__name__, "linear_tail": bool(linear_tail),
     }
     n_chunks = -(-n // C)
     st, done = None, np.zeros(n_chunks, dtype=bool)
@@ -199,8 +246,15 @@ def run_montecarlo(
 
     dtype = jnp.result_type(float)
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx))
-    solver, mesh = device_map(_group_solver(float(rtol), float(atol), int(max_steps), keep, variation is not None),
-                              devices)
+    if isinstance(method, Lanes):
+        tails = None
+        if linear_tail:
+            tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon))
+        consts = consts + (None if tails is None else tails.astuple(dtype),)
+        run_method = _LanesRun(rtol=float(rtol), atol=float(atol), max_steps=int(max_steps))
+    else:
+        run_method = method
+    solver, mesh = device_map(_group_solver(run_method, keep, variation is not None), devices)
     consts_rep = put(consts, mesh, split=False)
     chunks, resumed, tracks = [], [], None
     for j in range(n_chunks):
@@ -230,7 +284,7 @@ def run_montecarlo(
         cols = [np.concatenate([c, np.repeat(c[-1:], pad, axis=0)]).reshape((n_groups, G) + c.shape[1:]) for c in cols]
         out, ok = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
         for g in np.flatnonzero(~ok):
-            redo = gather(_per_trajectory(consts, tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
+            redo = gather(_per_trajectory(consts[:4], tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
                                            atol=float(atol), max_steps=int(max_steps), keep=keep,
                                            path=variation is not None))
             for k in out:
