@@ -54,6 +54,7 @@ from ._montecarlo import (
     Distribution,
     GaussMarkov,
     MonteCarloResult,
+    load_montecarlo,
     parse_current_variation,
     parse_distribution,
     run_montecarlo,
@@ -130,7 +131,7 @@ __all__ = [
     # Monte Carlo
     "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",
-    "STORE_FORMAT",
+    "STORE_FORMAT", "load_montecarlo",
     # errors and settings
     "ParameterError", "StoreError", "VehicleFileError", "is_float64",
 ]

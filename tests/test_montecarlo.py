@@ -60,8 +60,40 @@ def test_a_stable_vehicle_runs_straight_and_drifts_with_the_current(cfd):
     np.testing.assert_allclose(r.line_deviation, 0.0, atol=1e-9)
     np.testing.assert_allclose(r.cross_track, 50.0, rtol=1e-9)
     assert not np.any(r.in_corridor)
+    # Relative to the water it ran U0 t straight ahead: the drift (0, Uc t) removed.
+    np.testing.assert_allclose(r.water_x, 150.0, rtol=1e-9)
+    np.testing.assert_allclose(r.water_y, 0.0, atol=1e-9)
     s = r.summary()
     assert s["samples"] == 8 and s["failed"] == 0 and s["mean_final_position"] == pytest.approx([150.0, 50.0])
+    assert s["distance_from_start"]["mean"] == pytest.approx(math.hypot(150.0, 50.0), rel=1e-9)
+    assert s["distance_from_start"]["quantiles"]["0.95"] == pytest.approx(math.hypot(150.0, 50.0), rel=1e-9)
+    assert s["water_distance"]["mean"] == pytest.approx(150.0, rel=1e-9)
+    assert s["mean_water_position"] == pytest.approx([150.0, 0.0], abs=1e-7)
+
+
+def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
+    # Currents in every direction: the endpoints scatter around the start, so the vector
+    # mean of the final positions is short, while each sample ends about Uc T away. The
+    # water-relative position removes the drift Uc T (cos beta, sin beta), here in numpy.
+    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0.5", direction="uniform:0,360", horizon=100.0, n_times=31,
+                          seed=4)
+    drift = 0.5 * 100.0 * np.stack([np.cos(r.current_direction), np.sin(r.current_direction)])
+    np.testing.assert_allclose(r.water_x, r.final_x - drift[0], rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(r.water_y, r.final_y - drift[1], rtol=1e-12, atol=1e-9)
+    # The nominal vehicle circles (radius 2.94 m) near its start in the water: within 15 m
+    # (the transient), while the current carries it 50 m.
+    assert np.all(r.water_distance < 15.0) and np.all(np.abs(r.distance_from_start - 50.0) < 15.0)
+    s = r.summary()
+    d = np.hypot(r.final_x, r.final_y)
+    half = 1.96 * np.std(d, ddof=1) / math.sqrt(8)
+    assert s["distance_from_start"]["mean"] == pytest.approx(np.mean(d), rel=1e-12)
+    assert s["distance_from_start"]["ci95"] == pytest.approx([np.mean(d) - half, np.mean(d) + half], rel=1e-12)
+    assert s["distance_from_start"]["quantiles"] == pytest.approx(
+        {str(q): np.quantile(d, q) for q in (0.05, 0.5, 0.95)}, rel=1e-12)
+    assert np.hypot(*s["mean_final_position"]) < 0.6 * s["distance_from_start"]["mean"]
+    for key in ("samples", "failed", "status_counts", "horizon", "corridor_half_width", "mean_final_position",
+                "final_x", "final_y", "heading_change", "line_deviation", "cross_track", "corridor_fraction"):
+        assert key in s  # the keys scripts read are kept
 
 
 def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
@@ -170,11 +202,15 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
             d = reference.full_rates(y, p, T)
             return d + np.array([0, 0, 0, cx(t), cy(t), 0])
 
+        def g(t, y):  # and the position relative to the water: the relative velocity, rotated
+            return np.concatenate([f(t, y[:6]), reference.full_rates(y[:6], p, T)[3:5]])
+
         dv, dr, dpsi = x["disturbance"][i]
-        sol = scipy.integrate.solve_ivp(f, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi], rtol=1e-11, atol=1e-12,
+        sol = scipy.integrate.solve_ivp(g, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi, 0, 0], rtol=1e-11, atol=1e-12,
                                         t_eval=[60.0], max_step=0.5)
         # The solver steps onto the nodes of the interpolated current (its kinks): 1e-7 m.
         assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-6)
+        assert [r.water_x[i], r.water_y[i]] == pytest.approx(sol.y[6:8, -1], abs=1e-6)
 
 
 def test_no_variation_and_a_zero_sigma_variation_agree(cfd):

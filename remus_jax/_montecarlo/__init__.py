@@ -13,8 +13,8 @@ from ._sampling import (
     sample_inputs,
 )
 from ._statistics import MonteCarloResult
-from ._store import STORE_FORMAT, MonteCarloStore
+from ._store import STORE_FORMAT, MonteCarloStore, load_montecarlo
 
 __all__ = ["run_montecarlo", "DEFAULT_DISTURBANCE", "Distribution", "GaussMarkov", "parse_current_variation",
            "parse_distribution", "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult",
-           "STORE_FORMAT", "MonteCarloStore"]
+           "STORE_FORMAT", "MonteCarloStore", "load_montecarlo"]

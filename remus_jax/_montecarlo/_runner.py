@@ -17,8 +17,10 @@ solve fails is integrated again trajectory by trajectory (vmapped, each with its
 control and status).
 
 **Storage.** With `store=PATH` the results are written chunk by chunk into a Zarr store
-(`remus_jax.store`), with the full configuration; a rerun with the same configuration
-skips finished chunks, and a store of another configuration is refused.
+(`remus_jax._montecarlo._store`), with the full configuration and a checksum per chunk;
+a rerun with the same configuration verifies the finished chunks, skips the intact ones
+and computes the damaged ones again (saying so), and a store of another configuration
+is refused.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import warnings
 
 import diffrax
 import jax
@@ -33,7 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._current import Current, CurrentPath
-from .._errors import ParameterError
+from .._errors import ParameterError, StoreError
 from .._integrate._methods import one_system_solve
 from .._integrate._simulate import integrate_trajectories
 from .._misc import check_tolerances
@@ -41,7 +44,7 @@ from .._model import Model, compile_model
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle, check_single
 from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
-from ._statistics import FIELDS, MonteCarloResult, track_statistics
+from ._statistics import FIELDS, MonteCarloResult, result_from_arrays, save_grid, track_statistics
 
 __all__ = ["run_montecarlo"]
 
@@ -50,6 +53,17 @@ def _current(path, cs, cd, cx, cy, ts):
     if path:
         return CurrentPath(t0=ts[0], dt=ts[1] - ts[0], cx=cx, cy=cy)
     return Current(speed=cs, direction=cd)
+
+
+def _drift(path, cs, cd, cx, cy, ts):
+    """The current's displacement (dx, dy) over the horizon, the integral of its velocity:
+    the steady velocity times the horizon, or for a path (nodes on `ts`) the trapezoid rule
+    over its nodes, exact for the linear interpolation between them."""
+    if path:
+        dt = ts[1] - ts[0]
+        return jnp.trapezoid(cx, dx=dt, axis=-1), jnp.trapezoid(cy, dx=dt, axis=-1)
+    vx, vy = _current(path, cs, cd, cx, cy, ts).velocity_at(None)
+    return vx * (ts[-1] - ts[0]), vy * (ts[-1] - ts[0])
 
 
 def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
@@ -64,7 +78,7 @@ def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
                            saveat=saveat)
     (x, y, psi), final = sol.ys
     final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
-    out = track_statistics(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep)
+    out = track_statistics(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep, _drift(path, cs, cd, cx, cy, ts))
     return out, sol.result == diffrax.RESULTS.successful
 
 
@@ -87,7 +101,8 @@ def _per_trajectory(consts, batch, *, rtol, atol, max_steps, keep, path):
 
     (x, y, psi, nu), status = jax.vmap(one)(y0, cs, cd, cx, cy)
     final = jnp.concatenate([nu[:, 0, -1], x[:, :, -1], y[:, :, -1], psi[:, :, -1]], axis=-1)
-    out = track_statistics(ts, x[:, 0], y[:, 0], psi[:, 0], final, bound, profile_idx, keep)
+    out = track_statistics(ts, x[:, 0], y[:, 0], psi[:, 0], final, bound, profile_idx, keep,
+                           _drift(path, cs, cd, cx, cy, ts))
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
     return out
 
@@ -127,8 +142,11 @@ def run_montecarlo(
     system (one shared step size; results depend on it at the level of the tolerance);
     `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
     progress); `devices` the devices to split each chunk across (default: all devices,
-    those of every process after `jax.distributed.initialize`); `store` a folder for a Zarr store (see `remus_jax.store`): finished chunks
-    are written as they finish and a rerun resumes; `progress(chunks_done, chunks,
+    those of every process after `jax.distributed.initialize`); `store` a folder for a
+    Zarr store (`remus_jax.load_montecarlo` reads it back): finished chunks are written
+    as they finish, with their checksums, and a rerun resumes, computing again (with a
+    warning, and listed in `recomputed_chunks`) any finished chunk whose data are missing,
+    unreadable or altered; `progress(chunks_done, chunks,
     samples_done)` is called after each chunk; `keep_tracks=K` (K <= group) keeps the full
     tracks of the first K samples.
 
@@ -167,8 +185,7 @@ def run_montecarlo(
     G = min(int(group), n)
     C = min(int(chunk), -(-n // G) * G)
     keep = int(keep_tracks)
-    ts = np.linspace(0.0, float(horizon), int(n_times))
-    profile_idx = np.unique(np.round(np.linspace(0, len(ts) - 1, int(n_profile))).astype(np.int32))
+    ts, profile_idx = save_grid(horizon, n_times, n_profile)
     config = {
         "format": "remus_jax.montecarlo/1",
         "vehicle": _vehicle_config(vehicle), "thrust": float(model.thrust), "samples": n, "seed": int(seed),
@@ -179,23 +196,27 @@ def run_montecarlo(
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
     }
     n_chunks = -(-n // C)
-    st, done = None, np.zeros(n_chunks, dtype=bool)
+    st, done, damaged = None, np.zeros(n_chunks, dtype=bool), np.zeros(n_chunks, dtype=bool)
     # Several processes (jax.distributed): every process runs every chunk of the global
-    # mesh; process 0 alone opens and writes the store (on a filesystem all hosts share)
-    # and tells the others which chunks are already done.
+    # mesh; process 0 alone opens, verifies and writes the store (on a filesystem all hosts
+    # share) and tells the others which chunks are done and which were damaged.
     writer = jax.process_index() == 0
     if store is not None:
-        from ._store import MonteCarloStore
+        from ._store import MonteCarloStore, _describe
 
-        open_store = functools.partial(MonteCarloStore.open, store, config, n=n, chunk=C, n_chunks=n_chunks,
-                                       n_profile=len(profile_idx), n_times=len(ts), keep=keep)
         if writer:
-            st = open_store()
+            st = MonteCarloStore.open(store, config)
+            damage = st.check()
+            if damage:
+                warnings.warn(f"{st.path}: {len(damage)} finished chunk(s) damaged, computed again: "
+                              f"{_describe(damage)}", stacklevel=2)
+                st.forget(damage)
+            damaged[list(damage)] = True
             done = np.array([st.is_done(j) for j in range(n_chunks)], dtype=bool)
         if jax.process_count() > 1:
             from jax.experimental import multihost_utils
 
-            done = np.asarray(multihost_utils.broadcast_one_to_all(done))
+            done, damaged = map(np.asarray, multihost_utils.broadcast_one_to_all((done, damaged)))
 
     dtype = jnp.result_type(float)
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx))
@@ -251,18 +272,15 @@ def run_montecarlo(
             from jax.experimental import multihost_utils
 
             multihost_utils.sync_global_devices("remus_jax.montecarlo: store written")
-            st = st or open_store()
-        cat, tracks = st.read()
+            st = st or MonteCarloStore.open_readonly(store)
+        cat, tracks, problems = st.read()
+        if problems:  # the store changed under this run (another writer, or the disk)
+            raise StoreError(st.path, f"chunk(s) changed while this run wrote them: {_describe(problems)}; "
+                                      "rerun the same command to recompute them")
     else:
         cat = {k: np.concatenate([c[k] for c in chunks]) for k in FIELDS}
-    return MonteCarloResult(
-        final_x=cat["final_x"], final_y=cat["final_y"], heading_change=cat["heading_change"],
-        line_deviation=cat["line_deviation"], cross_track=cat["cross_track"],
-        in_corridor=cat["cross_track"] <= corridor, status=cat["status"], current_speed=cat["current_speed"],
-        current_direction=cat["current_direction"], disturbance=cat["disturbance"], corridor=float(corridor),
-        horizon=float(horizon), profile_ts=ts[profile_idx], profile_xy=cat["profile_xy"], ts=ts,
-        tracks=tracks if keep else None, config=config, resumed_chunks=tuple(resumed),
-    )
+    return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
+                              recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
 
 
 def _vehicle_config(vehicle: Vehicle) -> dict:

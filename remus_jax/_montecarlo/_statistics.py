@@ -11,32 +11,64 @@ import numpy as np
 
 from .._integrate._status import LEFT_BOUNDS, NON_FINITE, STATUS_NAMES, SUCCESS
 
-__all__ = ["MonteCarloResult", "track_statistics", "FIELDS"]
+__all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
+           "result_from_arrays"]
 
 #: The per-sample arrays of a run (and of its store).
-FIELDS = ("final_x", "final_y", "heading_change", "line_deviation", "cross_track", "status", "current_speed",
-          "current_direction", "disturbance", "profile_xy")
+FIELDS = ("final_x", "final_y", "water_x", "water_y", "heading_change", "line_deviation", "cross_track", "status",
+          "current_speed", "current_direction", "disturbance", "profile_xy")
+
+#: Each per-sample array's dimensions, units and long name: the store's metadata and
+#: `MonteCarloResult.to_xarray`'s, from this one table. Angles are stored in radians.
+FIELD_INFO = {
+    "final_x": (("sample",), "m", "final position x (earth frame, along the intended track)"),
+    "final_y": (("sample",), "m", "final position y (earth frame, across the intended track)"),
+    "water_x": (("sample",), "m", "final position x relative to the water (the current's drift removed)"),
+    "water_y": (("sample",), "m", "final position y relative to the water (the current's drift removed)"),
+    "heading_change": (("sample",), "rad", "heading change over the horizon"),
+    "line_deviation": (("sample",), "m", "largest distance of the track from its best straight line"),
+    "cross_track": (("sample",), "m", "largest distance |y| from the intended track"),
+    "status": (("sample",), "1", "solver status (0 success; remus_jax.STATUS_NAMES)"),
+    "current_speed": (("sample",), "m/s", "current speed (the initial value for a varying current)"),
+    "current_direction": (("sample",), "rad",
+                          "current direction, towards which the water flows, from the earth x axis"),
+    "disturbance": (("sample", "disturbance_component"), "m/s, rad/s, rad",
+                    "initial disturbance (dv_r m/s, dr rad/s, dpsi rad) around x0"),
+    "profile_xy": (("sample", "profile_time", "position_component"), "m", "earth-frame position at the profile times"),
+}
+TRACKS_INFO = (("tracked_sample", "time", "position_component"), "m", "earth-frame track of the first samples")
+#: The coordinates: values of a dimension (labels where they are names).
+COORD_INFO = {"time": ("s", "save time"), "profile_time": ("s", "profile time"),
+              "disturbance_component": ("v_r", "r", "psi"), "position_component": ("x", "y")}
+QUANTILES = (0.05, 0.5, 0.95)
 
 
 @dataclasses.dataclass(frozen=True)
 class MonteCarloResult:
     """Per-sample statistics of a Monte Carlo run (arrays of shape (n,)) and their summary.
 
-    `final_x`, `final_y` (m); `heading_change` (rad); `line_deviation` the largest
-    distance (m) of the track from its best straight line (least squares); `cross_track`
-    the largest |y| (m), the drift from the intended track (the earth x axis); both
-    taken over the `n_times` save times of the run; `in_corridor` whether |y| stayed
-    within the corridor half-width; `status` (`remus_jax.STATUS_NAMES`); the samples
-    `current_speed` (m/s, the initial value for a varying current), `current_direction`
-    (rad) and `disturbance` (n, 3); `profile_ts` (P,) and `profile_xy` (n, P, 2), the
-    earth-frame position of every sample at P times (for deviation against time); with
-    `keep_tracks=K`, `tracks` (K, n_times, 2) the positions of the first K samples on
-    `ts`. `config` is the run's full configuration; `resumed_chunks` the chunks read back
-    from the store instead of computed.
+    `final_x`, `final_y` (m) the final earth-frame position (every sample starts at the
+    origin); `water_x`, `water_y` (m) the final position relative to the water: the final
+    position less the current's drift over the horizon (the integral of its velocity),
+    where the vehicle would be in still water; `heading_change` (rad); `line_deviation`
+    the largest distance (m) of the track from its best straight line (least squares);
+    `cross_track` the largest |y| (m), the drift from the intended track (the earth x
+    axis); both taken over the `n_times` save times of the run; `in_corridor` whether |y|
+    stayed within the corridor half-width; `status` (`remus_jax.STATUS_NAMES`); the
+    samples `current_speed` (m/s, the initial value for a varying current),
+    `current_direction` (rad) and `disturbance` (n, 3); `profile_ts` (P,) and
+    `profile_xy` (n, P, 2), the earth-frame position of every sample at P times (for
+    deviation against time); with `keep_tracks=K`, `tracks` (K, n_times, 2) the positions
+    of the first K samples on `ts`. `config` is the run's full configuration;
+    `resumed_chunks` the chunks read back from the store instead of computed;
+    `recomputed_chunks` those a store held finished but damaged (missing, unreadable or
+    altered data), computed again.
     """
 
     final_x: np.ndarray
     final_y: np.ndarray
+    water_x: np.ndarray
+    water_y: np.ndarray
     heading_change: np.ndarray
     line_deviation: np.ndarray
     cross_track: np.ndarray
@@ -53,19 +85,45 @@ class MonteCarloResult:
     tracks: np.ndarray | None = None
     config: dict | None = None
     resumed_chunks: tuple = ()
+    recomputed_chunks: tuple = ()
+
+    @property
+    def distance_from_start(self) -> np.ndarray:
+        """The final distance (m) from the start (the origin), per sample."""
+        return np.hypot(self.final_x, self.final_y)
+
+    @property
+    def water_distance(self) -> np.ndarray:
+        """The final distance (m) from the start relative to the water (the current's
+        drift removed), per sample."""
+        return np.hypot(self.water_x, self.water_y)
 
     def summary(self) -> dict:
-        """Means with 95 % confidence intervals (normal approximation) over successful samples."""
+        """Means with 95 % confidence intervals (normal approximation) over successful samples.
+
+        **Returns:** a JSON-able dict: `samples`, `failed`, `status_counts`, `horizon`,
+        `corridor_half_width`; `mean_final_position` [x, y] (m), the vector mean of the
+        final positions (endpoints in every direction cancel in it: it is not a typical
+        distance); `distance_from_start` and `water_distance` (the distance from the
+        start relative to the water), each `{"mean", "ci95", "quantiles"}` with the 5, 50
+        and 95 % quantiles; `mean_water_position` [x, y]; and `{"mean", "ci95"}` of
+        `final_x`, `final_y`, `heading_change`, `line_deviation`, `cross_track` and
+        `corridor_fraction` (the fraction of samples that stayed within the corridor).
+        """
         ok = self.status == 0
         n = int(np.sum(ok))
 
-        def stat(x):
+        def stat(x, quantiles=()):
             x = np.asarray(x, dtype=float)[ok]
             if n == 0:
-                return {"mean": None, "ci95": None}
+                out = {"mean": None, "ci95": None}
+                return {**out, "quantiles": {str(q): None for q in quantiles}} if quantiles else out
             half = 1.96 * float(np.std(x, ddof=1)) / math.sqrt(n) if n > 1 else float("inf")
             m = float(np.mean(x))
-            return {"mean": m, "ci95": [m - half, m + half]}
+            out = {"mean": m, "ci95": [m - half, m + half]}
+            if quantiles:
+                out["quantiles"] = {str(q): float(np.quantile(x, q)) for q in quantiles}
+            return out
 
         return {
             "samples": int(len(self.status)),
@@ -74,6 +132,9 @@ class MonteCarloResult:
             "horizon": self.horizon,
             "corridor_half_width": self.corridor,
             "mean_final_position": [stat(self.final_x)["mean"], stat(self.final_y)["mean"]],
+            "distance_from_start": stat(self.distance_from_start, QUANTILES),
+            "water_distance": stat(self.water_distance, QUANTILES),
+            "mean_water_position": [stat(self.water_x)["mean"], stat(self.water_y)["mean"]],
             "final_x": stat(self.final_x),
             "final_y": stat(self.final_y),
             "heading_change": stat(self.heading_change),
@@ -90,9 +151,114 @@ class MonteCarloResult:
         return {"t": self.profile_ts.tolist(), "mean": np.mean(y, axis=0).tolist(),
                 "quantiles": {str(q): np.quantile(y, q, axis=0).tolist() for q in quantiles}}
 
+    def _columns(self) -> dict:
+        """The scalar per-sample fields, the derived distances and the disturbance's components."""
+        cols = {k: getattr(self, k) for k in FIELDS if getattr(self, k) is not None and np.ndim(getattr(self, k)) == 1}
+        cols["distance_from_start"], cols["water_distance"] = self.distance_from_start, self.water_distance
+        cols["in_corridor"] = np.asarray(self.in_corridor, dtype=bool)
+        if self.disturbance is not None:
+            for i, c in enumerate(COORD_INFO["disturbance_component"]):
+                cols[f"disturbance_{c}"] = self.disturbance[:, i]
+        return cols
 
-def track_statistics(ts, x, y, psi, final, bound, profile_idx, keep):
-    """Per-sample statistics from the saved positions x, y and headings psi (G, n_t)."""
+    def _units(self) -> dict:
+        units = {k: (u, name) for k, (_, u, name) in FIELD_INFO.items()}
+        units["distance_from_start"] = ("m", "final distance from the start")
+        units["water_distance"] = ("m", "final distance from the start relative to the water (drift removed)")
+        units["in_corridor"] = ("1", "whether |y| stayed within the corridor half-width")
+        for c, u in zip(COORD_INFO["disturbance_component"], ("m/s", "rad/s", "rad")):
+            units[f"disturbance_{c}"] = (u, f"initial disturbance d{c}")
+        return units
+
+    def to_dataframe(self):
+        """One row per sample (index `sample`) of the scalar fields: the final position,
+        relative to the earth and to the water, the distances from the start, the
+        deviations, `in_corridor`, `status`, the sampled current and the disturbance's
+        components (`disturbance_v_r`, `disturbance_r`, `disturbance_psi`). Units and
+        long names are in `df.attrs["units"]`, the run's configuration in
+        `df.attrs["config"]`. Needs pandas.
+
+        **Returns:** a `pandas.DataFrame`.
+        """
+        import pandas as pd
+
+        cols = self._columns()
+        df = pd.DataFrame(cols, index=pd.RangeIndex(len(self.status), name="sample"))
+        df.attrs["units"] = {k: u for k, (u, _) in self._units().items() if k in cols}
+        df.attrs["config"] = self.config
+        return df
+
+    def to_xarray(self):
+        """The run as a labelled `xarray.Dataset`: dimensions `sample`, `time`,
+        `profile_time`, `tracked_sample`, `disturbance_component` (v_r, r, psi) and
+        `position_component` (x, y), with coordinates; every variable with `units` and
+        `long_name` (angles in radians); the derived distances and `in_corridor`; the
+        run's configuration as attributes (flat: `seed`, `vehicle.hull.Yvv` and so on;
+        its `format` as `config_format`). Needs xarray.
+
+        **Returns:** an `xarray.Dataset`.
+        """
+        import xarray as xr
+
+        units = self._units()
+        data = {}
+        for k, v in self._columns().items():
+            if not k.startswith("disturbance_"):
+                data[k] = (("sample",), np.asarray(v), {"units": units[k][0], "long_name": units[k][1]})
+        for k in ("disturbance", "profile_xy"):
+            if getattr(self, k) is not None:
+                dims, u, name = FIELD_INFO[k]
+                data[k] = (dims, np.asarray(getattr(self, k)), {"units": u, "long_name": name})
+        if self.tracks is not None:
+            dims, u, name = TRACKS_INFO
+            data["tracks"] = (dims, np.asarray(self.tracks), {"units": u, "long_name": name})
+        data["status"][2].update(flag_values=list(STATUS_NAMES), flag_meanings=" ".join(STATUS_NAMES.values()))
+        coords = {"sample": np.arange(len(self.status)),
+                  "disturbance_component": list(COORD_INFO["disturbance_component"]),
+                  "position_component": list(COORD_INFO["position_component"])}
+        for k, values in (("time", self.ts), ("profile_time", self.profile_ts)):
+            if values is not None:
+                coords[k] = ((k,), np.asarray(values), {"units": COORD_INFO[k][0], "long_name": COORD_INFO[k][1]})
+        if self.tracks is not None:
+            coords["tracked_sample"] = np.arange(len(self.tracks))
+        attrs = {"title": "remus_jax Monte Carlo of ocean currents", "corridor": self.corridor, "horizon": self.horizon}
+        attrs.update({("config_format" if k == "format" else k): v for k, v in _flatten(self.config or {}).items()})
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def save_grid(horizon: float, n_times: int, n_profile: int):
+    """The save times `ts` of a run and the indices of its profile times in them."""
+    ts = np.linspace(0.0, float(horizon), int(n_times))
+    profile_idx = np.unique(np.round(np.linspace(0, len(ts) - 1, int(n_profile))).astype(np.int32))
+    return ts, profile_idx
+
+
+def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks=(), recomputed_chunks=()) -> MonteCarloResult:
+    """A `MonteCarloResult` from the per-sample arrays `cat` (`FIELDS`) of a run of `config`."""
+    ts, profile_idx = save_grid(config["horizon"], config["n_times"], config["n_profile"])
+    corridor = float(config["corridor"])
+    return MonteCarloResult(
+        **{k: cat[k] for k in FIELDS if k not in ("disturbance", "profile_xy")},
+        in_corridor=cat["cross_track"] <= corridor, corridor=corridor, horizon=float(config["horizon"]),
+        disturbance=cat["disturbance"], profile_ts=ts[profile_idx], profile_xy=cat["profile_xy"], ts=ts,
+        tracks=tracks if config["keep_tracks"] else None, config=config, resumed_chunks=tuple(resumed_chunks),
+        recomputed_chunks=tuple(recomputed_chunks),
+    )
+
+
+def track_statistics(ts, x, y, psi, final, bound, profile_idx, keep, drift):
+    """Per-sample statistics from the saved positions x, y and headings psi (G, n_t) and
+    the current's drift (dx, dy) (each (G,)) over the horizon."""
     xy = jnp.stack([x, y], axis=-1)
     centred = xy - jnp.mean(xy, axis=1, keepdims=True)
     cov = jnp.einsum("gti,gtj->gij", centred, centred)
@@ -103,7 +269,8 @@ def track_statistics(ts, x, y, psi, final, bound, profile_idx, keep):
     outside = jnp.any(jnp.abs(final[:, :3]) > bound, axis=1)
     status = jnp.where(finite, jnp.where(outside, LEFT_BOUNDS, SUCCESS), NON_FINITE).astype(jnp.int32)
     return {
-        "final_x": x[:, -1], "final_y": y[:, -1], "heading_change": psi[:, -1] - psi[:, 0],
+        "final_x": x[:, -1], "final_y": y[:, -1], "water_x": x[:, -1] - drift[0], "water_y": y[:, -1] - drift[1],
+        "heading_change": psi[:, -1] - psi[:, 0],
         "line_deviation": line_dev, "cross_track": jnp.max(jnp.abs(y), axis=1), "status": status,
         "profile_xy": xy[:, profile_idx], "tracks": xy[:keep],
     }

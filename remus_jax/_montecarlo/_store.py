@@ -1,49 +1,87 @@
-"""Chunked, resumable storage of Monte Carlo results in a Zarr store.
+"""Chunked, resumable, verified storage of Monte Carlo results in a Zarr store.
 
 **Why Zarr** (rather than NetCDF through xarray): a Zarr array is a folder with one file
 per chunk, so a chunk of samples is written on its own, as soon as it is finished, with
 no file-wide header to rewrite and no library lock; a run killed part-way leaves every
 finished chunk intact on disk. NetCDF/HDF5 keeps one file whose metadata a crash can
-corrupt, and appends need the whole file open for writing. Zarr is also what xarray
-opens directly (`xarray.open_zarr`) for users who want labelled arrays.
+corrupt, and appends need the whole file open for writing. `xarray.open_zarr` opens the
+store directly (every array names its dimensions and has `units` and `long_name`).
 
-Layout of a store (a Zarr group):
+Layout of a store (a Zarr v3 group, metadata consolidated):
 
-- attributes `format` ("remus_jax.montecarlo-store/1"), `config` (the run's full
+- attributes `format` (`STORE_FORMAT`), `title`, `config` (the run's full
   configuration: vehicle, thrust, distributions, seed, horizon, tolerances, chunking),
   `package_version`;
-- one array per per-sample result (`final_x`, `final_y`, `heading_change`,
-  `line_deviation`, `cross_track`, `status`, `current_speed`, `current_direction`,
-  `disturbance` (n, 3), `profile_xy` (n, P, 2)), chunked like the run;
-- `tracks` (K, n_times, 2), the kept tracks;
-- `done` (one flag per chunk), set only after every array of that chunk is written.
+- one array per per-sample result (`remus_jax._montecarlo._statistics.FIELD_INFO`:
+  `final_x`, `final_y`, `water_x`, `water_y`, `heading_change`, `line_deviation`,
+  `cross_track`, `status`, `current_speed`, `current_direction`, `disturbance` (n, 3),
+  `profile_xy` (n, P, 2)), chunked like the run, dimension `sample`;
+- `tracks` (K, n_times, 2), the kept tracks (part of chunk 0); the coordinates `time`
+  and `profile_time` (s);
+- `checksum` (chunks, arrays, 32): per finished chunk, the SHA-256 of its slice of each
+  array (`checksum.attrs["arrays"]` gives the order);
+- `done` (one flag per chunk), set only after every array of the chunk and its
+  checksums are written.
 
-A chunk whose flag is not set (never written, or written part-way) is computed again
-on resume. A folder that holds anything else, or a store of another configuration, is
-refused, never overwritten.
+A chunk whose flag is not set (never written, or written part-way) is computed again on
+resume. A chunk flagged done whose data are missing, unreadable or do not match its
+checksums is *damaged*: a run recomputes it (and says so: a warning and
+`MonteCarloResult.recomputed_chunks`); `load_montecarlo` refuses the store, naming the
+chunks. A folder that holds anything else, a store of an older format or of another
+configuration is refused, never overwritten.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import StoreError
+from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
 
-__all__ = ["MonteCarloStore", "STORE_FORMAT"]
+__all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo"]
 
-STORE_FORMAT = "remus_jax.montecarlo-store/1"
+#: The format of a Monte Carlo store; a store of another format is refused, not misread.
+#: (/1 had no checksums, no water-relative positions and no dimension names.)
+STORE_FORMAT = "remus_jax.montecarlo-store/2"
+_FORMAT_FAMILY = "remus_jax.montecarlo-store/"
+#: The arrays each chunk's checksums cover, in order (`tracks` belongs to chunk 0).
+CHECKED = FIELDS + ("tracks",)
+_DTYPES = {"status": "int32"}
 
 
-def _layout(n, n_profile, n_times, keep):
-    return {
-        "final_x": ((n,), "float64"), "final_y": ((n,), "float64"), "heading_change": ((n,), "float64"),
-        "line_deviation": ((n,), "float64"), "cross_track": ((n,), "float64"), "status": ((n,), "int32"),
-        "current_speed": ((n,), "float64"), "current_direction": ((n,), "float64"),
-        "disturbance": ((n, 3), "float64"), "profile_xy": ((n, n_profile, 2), "float64"),
-    }
+def _geometry(config: dict) -> dict:
+    """Shapes of a store of this configuration."""
+    n, chunk = int(config["samples"]), int(config["chunk"])
+    ts, profile_idx = save_grid(config["horizon"], config["n_times"], config["n_profile"])
+    return {"n": n, "chunk": chunk, "n_chunks": -(-n // chunk), "ts": ts, "profile_ts": ts[profile_idx],
+            "keep": int(config["keep_tracks"])}
+
+
+def _layout(g: dict) -> dict:
+    """name: (shape, chunks, dtype, dims, units, long_name) of every checked array."""
+    n, chunk, P, nt = g["n"], g["chunk"], len(g["profile_ts"]), len(g["ts"])
+    sizes = {"sample": n, "disturbance_component": 3, "position_component": 2, "profile_time": P, "time": nt,
+             "tracked_sample": g["keep"]}
+    out = {}
+    for name, (dims, units, long_name) in {**FIELD_INFO, "tracks": TRACKS_INFO}.items():
+        shape = tuple(sizes[d] for d in dims)
+        chunks = (max(g["keep"], 1),) + shape[1:] if name == "tracks" else (chunk,) + shape[1:]
+        out[name] = (shape, chunks, _DTYPES.get(name, "float64"), dims, units, long_name)
+    return out
+
+
+def _digest(a) -> bytes:
+    """SHA-256 of an array's shape and bytes (C order, little-endian)."""
+    a = np.ascontiguousarray(a)
+    a = a.astype(a.dtype.newbyteorder("<"), copy=False)
+    h = hashlib.sha256(repr(a.shape).encode())
+    h.update(a.tobytes())
+    return h.digest()
 
 
 def _differences(a: dict, b: dict, prefix="") -> list[str]:
@@ -57,18 +95,57 @@ def _differences(a: dict, b: dict, prefix="") -> list[str]:
     return out
 
 
+def _describe(damage: dict) -> str:
+    """`{chunk: [problem, ...]}` as one line."""
+    return "; ".join(f"chunk {j} ({', '.join(p)})" for j, p in sorted(damage.items()))
+
+
+def _consolidate(path: Path) -> None:
+    import zarr
+
+    with warnings.catch_warnings():  # consolidated metadata is a zarr v3 extension; xarray reads it
+        warnings.simplefilter("ignore")
+        zarr.consolidate_metadata(str(path))
+
+
+def _open_existing(path: Path, mode: str):
+    """The group at `path` if it is a store of this format; `StoreError` otherwise."""
+    import zarr
+
+    try:
+        root = zarr.open_group(str(path), mode=mode, use_consolidated=False)
+        fmt = root.attrs.get("format")
+    except Exception:
+        fmt = None
+    if isinstance(fmt, str) and fmt.startswith(_FORMAT_FAMILY) and fmt != STORE_FORMAT:
+        raise StoreError(path, f"is a Monte Carlo store of an older format ({fmt}; this version reads "
+                               f"{STORE_FORMAT} only, with checksums and water-relative positions); "
+                               "refusing to misread it: rerun into another folder (or remove this one)")
+    if fmt != STORE_FORMAT:
+        raise StoreError(path, "holds files that are not a remus_jax Monte Carlo store; "
+                               "refusing to overwrite them (choose another folder)")
+    return root
+
+
 class MonteCarloStore:
     """A Zarr store of one Monte Carlo run; see the module docstring."""
 
-    def __init__(self, root, path: Path, n_chunks: int):
+    def __init__(self, root, path: Path, config: dict):
         self.root = root
         self.path = path
-        self.n_chunks = n_chunks
-        self._done = np.asarray(root["done"][:], dtype=bool)
+        self.config = config
+        self.geometry = _geometry(config)
+        self.layout = _layout(self.geometry)
+        self.n_chunks = self.geometry["n_chunks"]
+        self._done = np.zeros(self.n_chunks, dtype=bool)
+        for j in range(self.n_chunks):
+            try:
+                self._done[j] = bool(root["done"][j])
+            except Exception:  # an unreadable flag: the chunk is treated as damaged by `check`
+                self._done[j] = True
 
     @classmethod
-    def open(cls, path, config: dict, *, n: int, chunk: int, n_chunks: int, n_profile: int, n_times: int,
-             keep: int) -> "MonteCarloStore":
+    def open(cls, path, config: dict) -> "MonteCarloStore":
         """Open the store at `path` for a run of `config`: resume it when it holds the same
         configuration, create it when `path` is missing or empty, refuse anything else."""
         import zarr
@@ -80,14 +157,7 @@ class MonteCarloStore:
         if path.exists() and not path.is_dir():
             raise StoreError(path, "is a file, not a folder for a Monte Carlo store")
         if path.exists() and any(path.iterdir()):
-            try:
-                root = zarr.open_group(str(path), mode="r+")
-                fmt = root.attrs.get("format")
-            except Exception:
-                fmt = None
-            if fmt != STORE_FORMAT:
-                raise StoreError(path, "holds files that are not a remus_jax Monte Carlo store; "
-                                       "refusing to overwrite them (choose another folder)")
+            root = _open_existing(path, "r+")
             stored = root.attrs.get("config")
             if stored != config:
                 diff = ", ".join(_differences(stored or {}, config)) or "format"
@@ -97,26 +167,111 @@ class MonteCarloStore:
             try:
                 path.mkdir(parents=True, exist_ok=True)
                 root = zarr.open_group(str(path), mode="w-")
-                root.attrs.update({"format": STORE_FORMAT, "config": config, "package_version": __version__})
+                root.attrs.update({"format": STORE_FORMAT, "title": "remus_jax Monte Carlo of ocean currents",
+                                   "config": config, "package_version": __version__})
             except OSError as e:
                 raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
+        g = _geometry(config)
         try:
-            for name, (shape, dtype) in _layout(n, n_profile, n_times, keep).items():
+            created = False
+            # An array missing from an existing store (its folder removed) is created again:
+            # its fill values then fail every chunk's checksum, so those chunks are recomputed.
+            for name, (shape, chunks, dtype, dims, units, long_name) in _layout(g).items():
                 if name not in root:
-                    root.create_array(name, shape=shape, chunks=(chunk,) + shape[1:], dtype=dtype,
-                                      fill_value=-1 if dtype == "int32" else np.nan)
-            if "tracks" not in root:
-                root.create_array("tracks", shape=(keep, n_times, 2), chunks=(max(keep, 1), n_times, 2),
-                                  dtype="float64", fill_value=np.nan)
+                    root.create_array(name, shape=shape, chunks=chunks, dtype=dtype, dimension_names=dims,
+                                      fill_value=-1 if dtype == "int32" else np.nan, overwrite=True,
+                                      attributes={"units": units, "long_name": long_name})
+                    created = True
+            for name in ("time", "profile_time"):
+                values = g["ts"] if name == "time" else g["profile_ts"]
+                if name not in root:
+                    root.create_array(name, shape=values.shape, dtype="float64", dimension_names=(name,),
+                                      overwrite=True, attributes={"units": COORD_INFO[name][0],
+                                                                  "long_name": COORD_INFO[name][1]})
+                    created = True
+                root[name][...] = values  # derived from the configuration: rewritten, never trusted
+            if "checksum" not in root:
+                root.create_array("checksum", shape=(g["n_chunks"], len(CHECKED), 32), chunks=(1, len(CHECKED), 32),
+                                  dtype="uint8", fill_value=0, dimension_names=("chunk", "checked_array", "sha256_byte"),
+                                  overwrite=True, attributes={
+                                      "arrays": list(CHECKED), "long_name": "SHA-256 of each array's slice of a chunk "
+                                      "(its shape's repr, then its bytes, C order, little-endian)"})
+                created = True
             if "done" not in root:
-                root.create_array("done", shape=(n_chunks,), chunks=(1,), dtype="bool", fill_value=False)
+                root.create_array("done", shape=(g["n_chunks"],), chunks=(1,), dtype="bool", fill_value=False,
+                                  dimension_names=("chunk",), overwrite=True,
+                                  attributes={"long_name": "chunk finished (written and checksummed)"})
+                created = True
+            if created:
+                _consolidate(path)
         except OSError as e:
             raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
-        return cls(root, path, n_chunks)
+        return cls(root, path, config)
+
+    @classmethod
+    def open_readonly(cls, path) -> "MonteCarloStore":
+        """Open the store at `path` for reading; `StoreError` if it is not one of this format."""
+        path = Path(path)
+        if not path.is_dir():
+            raise StoreError(path, "no Monte Carlo store here (not a folder)")
+        root = _open_existing(path, "r")
+        missing = [name for name in (*CHECKED, "checksum", "done") if name not in root]
+        if missing:
+            raise StoreError(path, f"a damaged Monte Carlo store: array(s) {', '.join(missing)} missing; "
+                                   "rerun the same command (run_montecarlo with this store) to recompute them")
+        return cls(root, path, root.attrs["config"])
 
     def is_done(self, j: int) -> bool:
-        """Whether chunk `j` was written completely."""
+        """Whether chunk `j` is flagged finished (`check` says whether its data are intact)."""
         return bool(self._done[j])
+
+    def _bounds(self, j: int) -> tuple[int, int]:
+        C = self.geometry["chunk"]
+        return j * C, min((j + 1) * C, self.geometry["n"])
+
+    def _chunk_file(self, name: str, j: int) -> Path:
+        arr = self.root[name]
+        return self.path / name / arr.metadata.encode_chunk_key((j,) + (0,) * (arr.ndim - 1))
+
+    def _read_chunk(self, j: int):
+        """Chunk `j`'s slice of every checked array and its problems (empty when intact)."""
+        a, b = self._bounds(j)
+        problems, data = [], {}
+        try:
+            flag = bool(self.root["done"][j])
+            stored = np.asarray(self.root["checksum"][j])
+        except Exception as e:  # a codec error: the bookkeeping of this chunk is damaged
+            return data, [f"done flag or checksum unreadable ({type(e).__name__})"]
+        if not flag:
+            return data, ["not finished"]
+        for i, name in enumerate(CHECKED):
+            if name == "tracks" and j != 0:
+                continue
+            try:
+                data[name] = np.asarray(self.root[name][...] if name == "tracks" else self.root[name][a:b])
+            except Exception as e:
+                problems.append(f"{name} unreadable ({type(e).__name__}: {e})")
+                continue
+            if _digest(data[name]) != stored[i].tobytes():
+                written = name == "tracks" and self.geometry["keep"] == 0 or self._chunk_file(name, j).exists()
+                problems.append(f"{name} {'altered' if written else 'missing'}")
+        return data, problems
+
+    def check(self) -> dict:
+        """The damaged chunks: `{chunk: [problem, ...]}` for every chunk flagged done whose
+        data are missing, unreadable or do not match their checksums."""
+        damage = {}
+        for j in range(self.n_chunks):
+            if self._done[j]:
+                _, problems = self._read_chunk(j)
+                if problems:
+                    damage[j] = problems
+        return damage
+
+    def forget(self, chunks) -> None:
+        """Treat these chunks as not finished (they are computed again and rewritten)."""
+        for j in chunks:
+            self._done[j] = False
 
     def _write_arrays(self, a: int, b: int, results: dict, tracks) -> None:
         for name, value in results.items():
@@ -125,9 +280,22 @@ class MonteCarloStore:
             self.root["tracks"][...] = tracks
 
     def write(self, j: int, a: int, b: int, results: dict, tracks=None) -> None:
-        """Write chunk `j` (samples a..b-1), then mark it done. A failure leaves it not done."""
+        """Write chunk `j` (samples a..b-1) and its checksums, then mark it done. A failure
+        leaves it not done. For chunk 0, `tracks` are the kept tracks."""
+        cast = {name: np.asarray(results[name], dtype=self.layout[name][2]) for name in FIELDS}
+        if j == 0:
+            shape = self.layout["tracks"][0]
+            tracks = np.asarray(tracks, dtype="float64") if self.geometry["keep"] else np.empty(shape)
+        digests = np.zeros((len(CHECKED), 32), dtype=np.uint8)
+        for i, name in enumerate(CHECKED):
+            if name != "tracks":
+                digests[i] = np.frombuffer(_digest(cast[name]), dtype=np.uint8)
+            elif j == 0:
+                digests[i] = np.frombuffer(_digest(tracks), dtype=np.uint8)
         try:
-            self._write_arrays(a, b, results, tracks)
+            self.root["done"][j] = False  # a rewritten (damaged) chunk is unfinished until all of it is written
+            self._write_arrays(a, b, cast, tracks if j == 0 and self.geometry["keep"] else None)
+            self.root["checksum"][j] = digests
             self.root["done"][j] = True
         except Exception as e:  # any failure of the store: the chunk stays not done
             raise StoreError(self.path, f"writing chunk {j} failed ({type(e).__name__}: {e}); the finished "
@@ -135,7 +303,44 @@ class MonteCarloStore:
         self._done[j] = True
 
     def read(self):
-        """Every per-sample array (numpy) and the kept tracks."""
-        out = {name: np.asarray(self.root[name][...]) for name in _layout(0, 0, 0, 0)}
-        tracks = np.asarray(self.root["tracks"][...])
-        return out, tracks
+        """Every chunk, verified: the per-sample arrays (numpy; `None` when a chunk is not
+        intact), the kept tracks and the problems `{chunk: [problem, ...]}` of every chunk
+        not finished or damaged."""
+        parts, problems, tracks = {name: [] for name in FIELDS}, {}, None
+        for j in range(self.n_chunks):
+            data, p = self._read_chunk(j)
+            if p:
+                problems[j] = p
+                continue
+            for name in FIELDS:
+                parts[name].append(data[name])
+            if j == 0:
+                tracks = data["tracks"]
+        if problems:
+            return None, None, problems
+        return {name: np.concatenate(v) for name, v in parts.items()}, tracks, {}
+
+
+def load_montecarlo(path) -> MonteCarloResult:
+    """Read a Monte Carlo run back from its store (`run_montecarlo(..., store=path)`, or
+    `remus-jax montecarlo --out DIR`: `DIR/nominal.zarr` and so on), verifying every chunk
+    against its checksums.
+
+    **Arguments:** `path` the store's folder.
+
+    **Returns:** the run's `MonteCarloResult`, with its `config`; `resumed_chunks` every
+    chunk (all were read back).
+
+    **Raises:** `StoreError` naming the path when it holds no store of this format, and the
+    chunks that are not finished or are damaged (missing, unreadable or altered data):
+    loading cannot recompute them (that needs the vehicle and the rest of the run); rerun
+    the same command, which verifies the store, recomputes those chunks and keeps the rest.
+    """
+    st = MonteCarloStore.open_readonly(path)
+    cat, tracks, problems = st.read()
+    if problems:
+        raise StoreError(st.path, f"{len(problems)} of {st.n_chunks} chunk(s) cannot be read back: "
+                                  f"{_describe(problems)}; loading cannot recompute them (that needs the vehicle): "
+                                  "rerun the same command (run_montecarlo with the same configuration and this "
+                                  "store), which recomputes them and keeps the rest")
+    return result_from_arrays(cat, tracks, st.config, resumed_chunks=tuple(range(st.n_chunks)))

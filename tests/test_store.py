@@ -1,0 +1,167 @@
+"""The Monte Carlo store: read back with xarray, pandas and `load_montecarlo`; a damaged
+chunk (deleted, corrupted, altered) is detected by its checksums, recomputed and
+reported, giving bitwise the numbers of a fresh run; an old store is refused."""
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+import remus_jax as rj
+from remus_jax._montecarlo._statistics import FIELD_INFO, FIELDS
+
+T = 3.91 * 1.5**2
+# The settings of tests/test_montecarlo.py's store tests (one compilation for all): 8
+# samples in 2 chunks of 4.
+KW = dict(horizon=30.0, n_times=31, seed=5, group=4, chunk=4, keep_tracks=2)
+N = 8
+
+
+@pytest.fixture(scope="module")
+def fresh(cfd):
+    return rj.run_montecarlo(cfd, T, N, **KW)
+
+
+@pytest.fixture()
+def stored(cfd, tmp_path):
+    path = tmp_path / "run.zarr"
+    return path, rj.run_montecarlo(cfd, T, N, store=path, **KW)
+
+
+def assert_same_run(a, b):
+    for name in FIELDS + ("tracks",):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)  # bitwise
+
+
+def test_a_stored_run_equals_a_fresh_one_and_loads_back(fresh, stored):
+    path, r = stored
+    assert_same_run(r, fresh)
+    loaded = rj.load_montecarlo(path)
+    assert_same_run(loaded, fresh)
+    assert loaded.config == r.config and loaded.resumed_chunks == (0, 1) and loaded.recomputed_chunks == ()
+    np.testing.assert_array_equal(loaded.ts, r.ts)
+    np.testing.assert_array_equal(loaded.profile_ts, r.profile_ts)
+    assert loaded.summary() == r.summary()
+
+
+def test_xarray_opens_the_store_with_dimensions_units_and_the_configuration(fresh, stored):
+    xr = pytest.importorskip("xarray")
+    path, r = stored
+    ds = xr.open_zarr(path)
+    for name, (dims, units, long_name) in FIELD_INFO.items():
+        assert ds[name].dims == dims and ds[name].attrs["units"] == units and ds[name].attrs["long_name"] == long_name
+        np.testing.assert_array_equal(ds[name].values, getattr(fresh, name))
+    assert ds["current_direction"].attrs["units"] == "rad" and ds["heading_change"].attrs["units"] == "rad"
+    np.testing.assert_array_equal(ds["tracks"].values, fresh.tracks)
+    np.testing.assert_array_equal(ds["time"].values, fresh.ts)
+    assert ds["time"].attrs["units"] == "s"
+    assert ds.attrs["format"] == rj.STORE_FORMAT and ds.attrs["config"] == r.config
+    assert ds.attrs["config"]["seed"] == 5 and ds.attrs["config"]["vehicle"]["hull"]["Yvv"] == float(rj.preset("cfd").hull.Yvv)
+
+
+def test_to_xarray_and_to_dataframe_label_every_sample(fresh):
+    xr = pytest.importorskip("xarray")
+    pd = pytest.importorskip("pandas")
+    ds = fresh.to_xarray()
+    assert isinstance(ds, xr.Dataset)
+    assert dict(ds.sizes) == {"sample": N, "time": 31, "profile_time": 31, "tracked_sample": 2,
+                              "disturbance_component": 3, "position_component": 2}
+    assert list(ds["disturbance_component"].values) == ["v_r", "r", "psi"]
+    np.testing.assert_array_equal(ds["final_y"].values, fresh.final_y)
+    np.testing.assert_array_equal(ds["profile_xy"].sel(position_component="y").values, fresh.profile_xy[:, :, 1])
+    np.testing.assert_array_equal(ds["disturbance"].sel(disturbance_component="psi").values, fresh.disturbance[:, 2])
+    np.testing.assert_allclose(ds["distance_from_start"].values, np.hypot(fresh.final_x, fresh.final_y), rtol=0)
+    assert ds["water_x"].attrs["units"] == "m" and ds["time"].attrs["units"] == "s"
+    assert ds.attrs["seed"] == 5 and ds.attrs["vehicle.hull.Yvv"] == fresh.config["vehicle"]["hull"]["Yvv"]
+    assert ds.attrs["corridor"] == 10.0 and ds.attrs["horizon"] == 30.0
+    df = fresh.to_dataframe()
+    assert isinstance(df, pd.DataFrame) and len(df) == N and df.index.name == "sample"
+    np.testing.assert_array_equal(df["final_x"].to_numpy(), fresh.final_x)
+    np.testing.assert_array_equal(df["status"].to_numpy(), fresh.status)
+    np.testing.assert_array_equal(df["disturbance_v_r"].to_numpy(), fresh.disturbance[:, 0])
+    np.testing.assert_array_equal(df["in_corridor"].to_numpy(), fresh.cross_track <= 10.0)
+    np.testing.assert_allclose(df["water_distance"].to_numpy(), np.hypot(fresh.water_x, fresh.water_y), rtol=0)
+    assert df.attrs["units"]["current_direction"] == "rad" and df.attrs["config"]["seed"] == 5
+
+
+def _chunk_file(path, name, j):
+    f = path / name / "c" / str(j)  # Zarr v3's default chunk keys: c/j for (n,), c/j/0/0 for (n, P, 2)
+    while f.is_dir():
+        f = f / "0"
+    return f
+
+
+def _delete(path, name, j):
+    _chunk_file(path, name, j).unlink()
+
+
+def _corrupt(path, name, j):
+    _chunk_file(path, name, j).write_bytes(np.random.default_rng(j).bytes(100))
+
+
+def _alter(path, name, j):
+    import zarr
+
+    arr = zarr.open_group(str(path), mode="r+")[name]
+    arr[4 * j] = arr[4 * j] + 1.0  # a valid chunk with one value changed
+
+
+@pytest.mark.parametrize(
+    "damage, name, chunk, problem",
+    [(_delete, "final_x", 1, "final_x missing"), (_corrupt, "final_y", 0, "final_y unreadable"),
+     (_alter, "water_x", 1, "water_x altered"), (_delete, "profile_xy", 0, "profile_xy missing")],
+)
+def test_a_damaged_chunk_is_refused_by_load_and_recomputed_by_a_rerun(cfd, fresh, stored, damage, name, chunk,
+                                                                     problem):
+    path, _ = stored
+    damage(path, name, chunk)
+    with pytest.raises(rj.StoreError, match=rf"chunk {chunk} \({problem}.*cannot recompute.*rerun the same command"):
+        rj.load_montecarlo(path)
+    with pytest.warns(UserWarning, match=rf"damaged, computed again: chunk {chunk} \({problem}"):
+        again = rj.run_montecarlo(cfd, T, N, store=path, **KW)
+    assert again.recomputed_chunks == (chunk,) and again.resumed_chunks == (1 - chunk,)
+    assert_same_run(again, fresh)
+    s = again.summary()
+    assert s == fresh.summary() and s["failed"] == 0 and np.all(np.isfinite(s["mean_final_position"]))
+    healed = rj.load_montecarlo(path)  # the store is whole again
+    assert_same_run(healed, fresh)
+
+
+def test_a_removed_array_is_recreated_and_every_chunk_recomputed(cfd, fresh, stored):
+    path, _ = stored
+    shutil.rmtree(path / "water_y")
+    with pytest.raises(rj.StoreError, match="water_y missing"):
+        rj.load_montecarlo(path)
+    with pytest.warns(UserWarning, match="2 finished chunk"):
+        again = rj.run_montecarlo(cfd, T, N, store=path, **KW)
+    assert again.recomputed_chunks == (0, 1) and again.resumed_chunks == ()
+    assert_same_run(again, fresh)
+
+
+def test_an_unfinished_chunk_is_named_by_load(stored):
+    import zarr
+
+    path, _ = stored
+    zarr.open_group(str(path), mode="r+")["done"][1] = False
+    with pytest.raises(rj.StoreError, match=r"1 of 2 chunk\(s\).*chunk 1 \(not finished\)"):
+        rj.load_montecarlo(path)
+
+
+def test_a_store_of_the_old_format_is_refused_not_misread(cfd, stored):
+    import zarr
+
+    path, _ = stored
+    zarr.open_group(str(path), mode="r+").attrs["format"] = "remus_jax.montecarlo-store/1"
+    for call in (lambda: rj.run_montecarlo(cfd, T, N, store=path, **KW), lambda: rj.load_montecarlo(path)):
+        with pytest.raises(rj.StoreError, match=r"older format \(remus_jax.montecarlo-store/1.*refusing"):
+            call()
+
+
+def test_load_refuses_what_is_not_a_store(tmp_path):
+    with pytest.raises(rj.StoreError, match="no Monte Carlo store here"):
+        rj.load_montecarlo(tmp_path / "nothing")
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "todo.txt").write_text("mine")
+    with pytest.raises(rj.StoreError, match="not a remus_jax Monte Carlo store"):
+        rj.load_montecarlo(tmp_path / "notes")
