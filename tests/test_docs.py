@@ -38,7 +38,11 @@ def test_the_tutorial_runs_as_written(tmp_path, monkeypatch, capsys):
         exec(compile(block, "docs/tutorial.md", "exec"), ns)  # noqa: S102 - our own documentation
     runs = ns["runs"]
     assert 350 < runs["optimised"].summary()["final_x"]["mean"] < 450  # "about 400 m along the track"
-    assert np.hypot(*runs["nominal"].summary()["mean_final_position"]) < 20  # "ends near its start"
+    nominal = runs["nominal"].summary()
+    assert 130 < nominal["distance_from_start"]["mean"] < 170  # "about 150 m from its start"
+    assert nominal["water_distance"]["quantiles"]["0.95"] < 10  # "in the water within about 10 m"
+    assert np.hypot(*nominal["mean_final_position"]) < 20  # "a few metres"
+    assert 440 < runs["optimised"].summary()["water_distance"]["mean"] < 450  # "about 449 m"
     mc_block = next(b for b in blocks if "run_montecarlo" in b)
     exec(compile(mc_block, "docs/tutorial.md", "exec"), ns)
     assert all(r.resumed_chunks == (0,) for r in ns["runs"].values())

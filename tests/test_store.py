@@ -2,7 +2,6 @@
 chunk (deleted, corrupted, altered) is detected by its checksums, recomputed and
 reported, giving bitwise the numbers of a fresh run; an old store is refused."""
 
-import os
 import shutil
 
 import numpy as np
@@ -46,7 +45,7 @@ def test_a_stored_run_equals_a_fresh_one_and_loads_back(fresh, stored):
 
 
 def test_xarray_opens_the_store_with_dimensions_units_and_the_configuration(fresh, stored):
-    xr = pytest.importorskip("xarray")
+    import xarray as xr
     path, r = stored
     ds = xr.open_zarr(path)
     for name, (dims, units, long_name) in FIELD_INFO.items():
@@ -61,8 +60,8 @@ def test_xarray_opens_the_store_with_dimensions_units_and_the_configuration(fres
 
 
 def test_to_xarray_and_to_dataframe_label_every_sample(fresh):
-    xr = pytest.importorskip("xarray")
-    pd = pytest.importorskip("pandas")
+    import xarray as xr
+    import pandas as pd
     ds = fresh.to_xarray()
     assert isinstance(ds, xr.Dataset)
     assert dict(ds.sizes) == {"sample": N, "time": 31, "profile_time": 31, "tracked_sample": 2,
