@@ -1,4 +1,5 @@
-"""The `remus-jax` command: JSON keys, the table, one-line errors with exit status 2."""
+"""The `remus-jax` command: JSON keys, the tables, one-line errors with exit status 2, the
+--out folder rule, a closed pipe, and a --help that does not import JAX."""
 
 import json
 import subprocess
@@ -7,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from remus_jax.cli import main
+import remus_jax as rj
+from remus_jax.cli import _common, build_parser, main, portrait
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 
@@ -16,6 +18,12 @@ def run(capsys, *argv):
     rc = main(list(argv))
     out = capsys.readouterr()
     return rc, out.out, out.err
+
+
+def assert_one_line_error(rc, err, needle):
+    assert rc == 2
+    assert err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
+    assert needle in err and "Traceback" not in err
 
 
 def test_analyse_json_has_the_documented_keys(capsys):
@@ -72,22 +80,65 @@ def test_analyse_table(capsys):
         (["analyse", "--speed", "0"], "--speed: must be > 0"),
         (["analyse", "--thrust", "-2"], "--thrust: must be > 0"),
         (["analyse", "--current-speed", "-1"], "--current-speed: must be >= 0"),
-        (["analyse", "--area-scale", "-1"], "area_scale: must be >= 0"),
+        (["analyse", "--area-scale", "-1"], "--area-scale: must be > 0"),
+        (["analyse", "--area-scale", "0"], "--area-scale: must be > 0"),
+        (["analyse", "--arm-scale", "-1"], "--arm-scale: must be > 0"),
+        (["analyse", "--arm-scale", "inf"], "--arm-scale: must be finite"),
         (["analyse", "--vehicle", "/nonexistent.toml"], "cannot read"),
+        (["analyse", "--speed", "nan"], "--speed: must be finite"),
+        (["analyse", "--speed", "fast"], "--speed: not a number"),
+        (["analyse", "--preset", "x"], "preset: must be one of cfd, prestero"),
+        (["analyse", "--preset", "cfd", "--vehicle", "v.toml"], "--vehicle: not allowed with argument --preset"),
+        (["analyse", "--speed", "1", "--thrust", "2"], "--thrust: not allowed with argument --speed"),
+        (["analyse", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+        (["frobnicate"], "invalid choice: 'frobnicate'"),
+        ([], "required: COMMAND"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
-    assert rc == 2
-    assert needle in err
-    assert err.count("\n") == 1 and "Traceback" not in err
+    assert_one_line_error(rc, err, needle)
+    assert out == ""
 
 
-def test_argparse_errors_exit_2(capsys):
-    for argv in (["analyse", "--speed", "nan"], ["analyse", "--preset", "x"], ["frobnicate"]):
-        with pytest.raises(SystemExit) as e:
-            main(argv)
-        assert e.value.code == 2
+def test_version_is_the_package_version(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out == f"remus-jax {rj.__version__}\n"
+
+
+def test_build_parser_errors_exit_2_as_argparse_does(capsys):
+    with pytest.raises(SystemExit) as e:
+        build_parser().parse_args(["analyse", "--speed", "-1"])
+    assert e.value.code == 2 and capsys.readouterr().err == "remus-jax: error: --speed: must be > 0 (got -1.0)\n"
+
+
+def test_analyse_table_names_the_turn_that_drifts(capsys):
+    rc, out, _ = run(capsys, "analyse", "--current-speed", "0.5", "--current-direction", "90")
+    assert rc == 0
+    drifts = [line.split() for line in out.splitlines() if "drifts" in line]
+    assert sorted(words[1] for words in drifts) == ["port", "starboard"]  # "the port turning circle drifts ..."
+    eqs = rj.analyse(rj.preset("cfd"), rj.thrust_for_speed(rj.preset("cfd"), 1.5)).equilibria
+    period = {e.turning_circle.direction: e.turning_circle.period for e in eqs if e.stable and e.turning_circle}
+    for words in drifts:
+        assert words[5] == f"{0.5 * period[words[1]]:.4f}"
+
+
+class _ClosedPipe:
+    """A stdout whose reader has gone (`remus-jax ... | head`)."""
+
+    def write(self, text):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def flush(self):
+        raise BrokenPipeError(32, "Broken pipe")
+
+
+def test_a_closed_pipe_ends_quietly(capsys, monkeypatch):
+    monkeypatch.setattr(sys, "stdout", _ClosedPipe())
+    rc = main(["analyse", "--json"])
+    assert rc == 141  # 128 + SIGPIPE, as a shell reports a pipe's writer ended by it
+    assert capsys.readouterr().err == ""
 
 
 def test_console_script_bad_file_has_no_traceback(tmp_path):
@@ -101,13 +152,79 @@ def test_console_script_bad_file_has_no_traceback(tmp_path):
     assert "Traceback" not in p.stderr and p.stderr.count("\n") == 1
 
 
-def test_help_explains_each_option(capsys):
+def help_of(capsys, *argv):
     with pytest.raises(SystemExit) as e:
-        main(["analyse", "--help"])
+        main([*argv, "--help"])
     assert e.value.code == 0
-    out = capsys.readouterr().out
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_help_explains_each_option(capsys):
+    out = help_of(capsys, "analyse")
     for opt in ("--preset", "--vehicle", "--speed", "--thrust", "--current-speed", "--current-direction", "--json", "--arm-scale", "--area-scale"):
         assert opt in out
+
+
+def test_montecarlo_help_explains_horizon_disturbance_and_devices(capsys):
+    out = help_of(capsys, "montecarlo")
+    assert "95 % confidence" in out and "%%" not in out
+    horizon = out[out.index("--horizon SECONDS") :]
+    assert "how long each sample is integrated" in horizon and "Default 300." in horizon
+    disturbance = out[out.index("--disturbance KIND") :]
+    d = rj.DEFAULT_DISTURBANCE  # the help states the library's standard deviations
+    assert f"{d['v']:g} U0 (v_r), {d['r']:g} U0 (r, 1/m) and {d['psi_deg']:g} degrees (psi)" in disturbance
+    assert "'none', every sample starts exactly at x0" in disturbance
+    assert "On a CPU any N: JAX starts with N CPU devices" in out[out.index("--devices N") :]
+    assert "'designs'" in out  # the JSON shape
+
+
+def test_negative_leading_lists_parse_with_or_without_equals():
+    for argv in (["portrait", "--box", "-1,1,-2,2,-3e-1,3"], ["portrait", "--box=-1,1,-2,2,-3e-1,3"]):
+        args = build_parser().parse_args(_common.join_negative_values(argv))
+        assert args.box == ((-1.0, 1.0), (-2.0, 2.0), (-0.3, 3.0))
+    args = build_parser().parse_args(_common.join_negative_values(["design", "--margin", "-1e-3", "--json"]))
+    assert args.margin == -1e-3 and args.json
+    # Nothing after "--" is joined; plain values and flags are left alone.
+    assert _common.join_negative_values(["--box", "-1,1", "--", "--x", "-1,2"]) == ["--box=-1,1", "--", "--x", "-1,2"]
+    assert _common.join_negative_values(["--json", "--speed", "1.5"]) == ["--json", "--speed", "1.5"]
+
+
+def test_lazy_help_imports_neither_jax_nor_the_library():
+    # `remus_jax/__init__.py` imports the whole library (and JAX); the CLI package must add
+    # nothing: load it under a bare parent package and ask for every --help.
+    code = (
+        "import sys, types\n"
+        f"pkg = types.ModuleType('remus_jax'); pkg.__path__ = [{str(EXAMPLE.parents[1] / 'remus_jax')!r}]\n"
+        "sys.modules['remus_jax'] = pkg\n"
+        "from remus_jax.cli import main\n"
+        "for argv in ([], ['analyse'], ['design'], ['portrait'], ['montecarlo'], ['reproduce']):\n"
+        "    try:\n"
+        "        main(argv + ['--help'])\n"
+        "    except SystemExit as e:\n"
+        "        assert e.code == 0\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'numpy', 'equinox')\n"
+        "               or m.startswith('remus_jax._') and not m.startswith('remus_jax.cli'))\n"
+        "print('HEAVY', heavy)\n"
+        # The same process, with the real package, then starts JAX with 3 CPU devices
+        # (more than this machine's cores): any count is used, as --devices says.
+        "for m in [m for m in sys.modules if m.split('.')[0] == 'remus_jax']:\n"
+        "    del sys.modules[m]\n"
+        "from remus_jax.cli import _common\n"
+        "_common.start_jax(cpu_devices=3)\n"
+        "print('DEVICES', len(_common.devices(3)))\n"
+    )
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert "HEAVY []" in p.stdout
+    assert "DEVICES 3" in p.stdout
+
+
+@pytest.mark.xfail(strict=True, reason="remus_jax/__init__.py imports the library (and JAX) eagerly: a library change")
+def test_console_help_does_not_import_jax():
+    code = ("import sys\nfrom remus_jax.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            "print('jax' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.stdout.strip().endswith("False")
 
 
 def test_design_json_has_the_documented_keys(capsys, tmp_path):
@@ -134,14 +251,24 @@ def test_design_json_has_the_documented_keys(capsys, tmp_path):
         (["design", "--area-bounds", "2,1"], "area_bounds: must satisfy lower < upper"),
         (["design", "--arm-bounds", "0,2"], "arm_bounds: lower bound must be > 0"),
         (["design", "--objective", "weighted"], "weights: required"),
+        (["design", "--area-bounds", "-1,2"], "area_bounds: lower bound must be > 0"),
+        (["design", "--objective", "smallest"], "objective: must be one of relative"),
         (["design", "--robust", "random", "--samples", "0"], "--samples: must be >= 1"),
+        (["design", "--robust", "random", "--perturbation", "100"], "percent: must be in [0, 100)"),
+        (["design", "--sweep-points", "1"], "--sweep-points: must be >= 2"),
         (["design", "--out", "/proc/forbidden"], "--out: cannot write"),
     ],
 )
 def test_design_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
-    assert rc == 2
-    assert needle in err and err.count("\n") == 1
+    assert_one_line_error(rc, err, needle)
+
+
+def test_design_quotes_the_paper_for_the_presets_only(capsys):
+    rc, out, _ = run(capsys, "design", "--preset", "cfd")
+    assert rc == 0 and "(G J - H I = 0; the paper: about 2)" in out
+    rc, out, _ = run(capsys, "design", "--vehicle", str(EXAMPLE))
+    assert rc == 0 and "(G J - H I = 0)" in out and "the paper" not in out
 
 
 def test_design_infeasible_is_reported_not_hidden(capsys):
@@ -178,9 +305,27 @@ def test_portrait_json_summary_and_figures(capsys, tmp_path):
     assert d["basin_fractions"]["port turn"] + d["basin_fractions"]["starboard turn"] == pytest.approx(1.0)
     period = [e["turning_circle"]["period"] for e in d["equilibria"] if e["turning_circle"]][0]
     assert d["current"]["drift_per_turn"] == pytest.approx([0.5 * period] * 2)
+    assert d["current"]["limit_cycle_radius"] == 0.5
     for name in ("portrait.png", "portrait_3d.png", "settling.png", "current.png"):
         assert (tmp_path / name).stat().st_size > 10_000
     assert "integrated 64/64" in err
+    # The folder now holds a previous output of `portrait`: reused; `design` refuses it.
+    assert _common.output_folder(tmp_path, "portrait", portrait.OUTPUTS) == tmp_path
+    rc, _, err = run(capsys, "design", "--out", str(tmp_path))
+    assert_one_line_error(rc, err, "holds files that remus-jax design does not write (current.png, portrait.png")
+
+
+def test_out_refuses_a_folder_of_other_files(capsys, tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    (tmp_path / ".hidden").write_text("ignored")
+    for argv in (["portrait", "--n", "4"], ["montecarlo", "--samples", "4"], ["design"], ["reproduce"]):
+        rc, out, err = run(capsys, *argv, "--out", str(tmp_path))
+        assert_one_line_error(rc, err, f"--out: '{tmp_path}' holds files that remus-jax {argv[0]} does not write (notes.txt)")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".hidden", "notes.txt"]  # nothing written
+    rc, out, err = run(capsys, "design", "--out", str(tmp_path / "notes.txt"))
+    assert_one_line_error(rc, err, "is a file, not a folder")
+    (tmp_path / "notes.txt").unlink()
+    assert _common.output_folder(tmp_path, "design", ()) == tmp_path  # only hidden entries: empty
 
 
 @pytest.mark.parametrize(
@@ -191,12 +336,18 @@ def test_portrait_json_summary_and_figures(capsys, tmp_path):
         (["portrait", "--t1", "-3"], "--t1: must be > 0"),
         (["portrait", "--n", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
         (["portrait", "--n", "4", "--box", "1,0.5,-1,1,-1,1"], "box.u: min must be <= max"),
+        (["portrait", "--n", "4", "--box", "-1,-2,-1,1,-1,1"], "box.u: min must be <= max"),  # parsed, then refused
+        (["portrait", "--n", "4", "--box", "1,2,3"], "--box: expected six numbers"),
+        (["portrait", "--trajectories", "-1"], "--trajectories: must be >= 0"),
+        (["portrait", "--devices", "0"], "--devices: must be >= 1 (got 0)"),
+        (["portrait", "--devices", "-2"], "--devices: must be >= 1 (got -2)"),
+        # In-process JAX has started with one CPU device: a count needs a fresh process.
+        (["portrait", "--n", "4", "--devices", "3"], "--devices: JAX had started in this process with 1 CPU device"),
     ],
 )
 def test_portrait_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
-    assert rc == 2
-    assert needle in err and err.count("\n") == 1
+    assert_one_line_error(rc, err, needle)
 
 
 def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
@@ -205,25 +356,35 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
                        "--disturbance", "none", "--out", str(tmp_path), "--json")
     assert rc == 0
     d = json.loads(out)
-    for key in ("samples", "failed", "mean_final_position", "corridor_fraction", "wall_s"):
-        assert key in d
-    assert d["samples"] == 8 and d["failed"] == 0
-    assert d["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
+    # Top level: the run's settings; each design's summary under `designs`.
+    assert set(d) == {"preset", "vehicle", "thrust", "samples", "seed", "current_speed_dist", "current_direction_dist",
+                      "current_variation", "disturbance", "horizon", "corridor", "group", "chunk", "devices",
+                      "processes", "designs", "figures"}
+    assert (d["samples"], d["horizon"], d["disturbance"], d["processes"]) == (8, 60.0, "none", 1)
     assert set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
+    s = d["designs"]["area x1, arm x2.2"]
+    for key in ("samples", "failed", "mean_final_position", "corridor_fraction", "wall_s", "resumed_chunks", "store"):
+        assert key in s
+    assert s["samples"] == 8 and s["failed"] == 0
+    assert s["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
     for name in ("tracks.png", "histograms.png", "deviation.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 500
+    assert json.loads((tmp_path / "summary.json").read_text()) == d
     assert "8/8 samples" in err
-    assert (tmp_path / "nominal.zarr").is_dir() and d["resumed_chunks"] == 0
+    assert (tmp_path / "nominal.zarr").is_dir() and d["designs"]["nominal"]["resumed_chunks"] == 0
 
 
 def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(capsys, tmp_path):
     argv = ["montecarlo", "--samples", "8", "--horizon", "30", "--group", "4", "--chunk", "4", "--out", str(tmp_path)]
     rc, out, err = run(capsys, *argv, "--json")
-    assert rc == 0 and json.loads(out)["resumed_chunks"] == 0
-    first = json.loads(out)
+    first = json.loads(out)["designs"]["nominal"]
+    assert rc == 0 and first["resumed_chunks"] == 0
+    rc, out, err = run(capsys, *argv)  # the table, this time
+    assert rc == 0 and "read back" in err and out.startswith("nominal: 8 samples (0 failed)")
     rc, out, err = run(capsys, *argv, "--json")
-    assert rc == 0 and json.loads(out)["resumed_chunks"] == 2 and "read back" in err
-    assert json.loads(out)["mean_final_position"] == first["mean_final_position"]
+    again = json.loads(out)["designs"]["nominal"]
+    assert rc == 0 and again["resumed_chunks"] == 2
+    assert again["mean_final_position"] == first["mean_final_position"]
     rc, out, err = run(capsys, *argv, "--seed", "1")
     assert rc == 2 and "another configuration (differs in: seed)" in err and err.count("remus-jax: error") == 1
     assert "Traceback" not in err
@@ -234,18 +395,22 @@ def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(cap
     [
         (["montecarlo", "--samples", "0"], "--samples: must be >= 1"),
         (["montecarlo", "--horizon", "0"], "--horizon: must be > 0"),
+        (["montecarlo", "--corridor", "-1"], "--corridor: must be > 0"),
+        (["montecarlo", "--arm-scale", "0"], "--arm-scale: must be > 0"),
+        (["montecarlo", "--disturbance", "large"], "disturbance: must be \"default\" or \"none\""),
         (["montecarlo", "--current-speed-dist", "rayleigh:-1"], "current speed distribution"),
         (["montecarlo", "--current-direction-dist", "vonmises:90"], "current direction distribution"),
         (["montecarlo", "--samples", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
         (["montecarlo", "--current-variation", "gauss-markov:0,1,1"], "current variation: TAU"),
-        (["montecarlo", "--group", "3", "--chunk", "4"], "--chunk: must be a positive multiple of --group"),
-        (["montecarlo", "--devices", "99"], "--devices: only"),
+        (["montecarlo", "--group", "3", "--chunk", "4"], "chunk: must be a positive multiple of group"),
+        (["montecarlo", "--group", "0"], "--group: must be >= 1"),
+        (["montecarlo", "--devices", "0"], "--devices: must be >= 1 (got 0)"),
+        (["montecarlo", "--devices", "99"], "--devices: JAX had started in this process with 1 CPU device"),
     ],
 )
 def test_montecarlo_bad_input_exits_2_with_one_line(capsys, argv, needle):
     rc, out, err = run(capsys, *argv)
-    assert rc == 2
-    assert needle in err and err.count("\n") == 1
+    assert_one_line_error(rc, err, needle)
 
 
 def _free_port():
@@ -279,12 +444,13 @@ def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
         return outs
 
     a, b = launch()
-    assert a["processes"] == 2 and a["devices"] == 2 and a["resumed_chunks"] == 0
-    assert a["mean_final_position"] == b["mean_final_position"]
+    assert a["processes"] == 2 and a["devices"] == 2 and a["designs"]["nominal"]["resumed_chunks"] == 0
+    assert a["designs"]["nominal"]["mean_final_position"] == b["designs"]["nominal"]["mean_final_position"]
     rc, out, err = run(capsys, *common, "--out", str(tmp_path / "one"))
     assert rc == 0
     one = json.loads(out)
-    assert one["processes"] == 1 and one["mean_final_position"] == a["mean_final_position"]  # bitwise
+    assert one["processes"] == 1
+    assert one["designs"]["nominal"]["mean_final_position"] == a["designs"]["nominal"]["mean_final_position"]  # bitwise
     assert (tmp_path / "two" / "summary.json").exists() and (tmp_path / "two" / "nominal.zarr").is_dir()
     a, b = launch()
-    assert a["resumed_chunks"] == b["resumed_chunks"] == 2
+    assert a["designs"]["nominal"]["resumed_chunks"] == b["designs"]["nominal"]["resumed_chunks"] == 2

@@ -1,3 +1,62 @@
-from ._main import build_parser, main
+"""The `remus-jax` command: `main` and `build_parser`, one module per subcommand.
+
+Each subcommand module (`analyse`, `design`, `portrait`, `montecarlo`, `reproduce`) has
+`add_parser(subparsers)` and `run(args) -> int`, and calls only the public API
+(`remus_jax`, `remus_jax.plotting`, `remus_jax.reproduce`); `_common` holds the shared
+options, argparse types, output folder, progress and printing. Building the parser
+imports nothing but the standard library, so `--help` does not import JAX.
+
+Errors in the input end the command with exit status 2 and one line on stderr
+(`remus-jax: error: ...`), never a traceback: argparse's own (a flag's type or domain)
+and the library's `ParameterError`, `VehicleFileError` and `StoreError`.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from . import _common, analyse, design, montecarlo, portrait, reproduce
 
 __all__ = ["main", "build_parser"]
+
+#: The subcommands, in the order of `remus-jax --help`.
+COMMANDS = (analyse, design, portrait, montecarlo, reproduce)
+
+
+def build_parser() -> _common.Parser:
+    """The argument parser of `remus-jax` (an `argparse.ArgumentParser` whose errors are one line)."""
+    parser = _common.Parser(
+        prog="remus-jax",
+        description="Differentiable dynamics of the REMUS 100 AUV in ocean current (Li & Su, ISOPE 2015).",
+        epilog=_common.EPILOG,
+    )
+    parser.add_argument("--version", action=_common.Version, help="print the version and exit")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for command in COMMANDS:
+        command.add_parser(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run `remus-jax` with `argv` (default `sys.argv[1:]`); returns the exit status.
+
+    `--help` and `--version` end with `SystemExit(0)`, as argparse does.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        args = build_parser().parse_args(_common.join_negative_values(argv))
+    except _common.UsageError as e:  # already reported in one line
+        return e.code
+    from remus_jax import ParameterError, StoreError, VehicleFileError
+
+    try:
+        return args.run(args)
+    except (ParameterError, VehicleFileError, StoreError) as e:
+        print(f"remus-jax: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # `remus-jax ... | head`: the reader has gone; end quietly
+        _common.silence_stdout()
+        return 141
+    except KeyboardInterrupt:
+        print("remus-jax: interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,354 @@
+"""What the subcommands share: the parser (one-line errors), argparse types, the vehicle
+and operating-point options, the output folder, progress on stderr, output on stdout,
+and starting JAX.
+
+Nothing here imports JAX, numpy or the library at module level: `remus-jax --help` and
+`remus-jax COMMAND --help` build the whole parser from the standard library alone. The
+library is imported inside the functions a command runs (`import remus_jax as rj`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import math
+import os
+import re
+import sys
+from pathlib import Path
+
+EPILOG = (
+    "Float64 is enabled for every computation. Exit status: 0 success, 2 invalid input "
+    "(one line on stderr: 'remus-jax: error: ...'), 130 interrupted, 141 output closed early (a broken pipe)."
+)
+
+
+class UsageError(SystemExit):
+    """A bad command line, already reported on stderr in one line (exit status 2)."""
+
+    def __init__(self):
+        super().__init__(2)
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with the library's error format: one line `remus-jax: error: --flag: rule`,
+    no usage block (subparsers are made of this class too)."""
+
+    def error(self, message):
+        m = re.fullmatch(r"argument ([^:]+): (.*)", message, flags=re.S)
+        if m:  # "--speed: must be > 0", as the library's errors name their field
+            message = f"{m[1]}: {m[2]}"
+        print(f"remus-jax: error: {' '.join(message.split())}", file=sys.stderr)
+        raise UsageError()
+
+
+class Version(argparse.Action):
+    """`--version`, importing the package (and so JAX) only when asked."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from remus_jax import __version__
+
+        print(f"remus-jax {__version__}")
+        parser.exit()
+
+
+# ---------------------------------------------------------------- argparse types
+# The domain of a flag (a number, finite, positive, ...); rules between flags or about
+# the physics are the library's, whose ParameterError reaches the same one-line error.
+
+
+def finite_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number (got {text!r})") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be finite (got {text!r})")
+    return x
+
+
+def positive_float(text: str) -> float:
+    x = finite_float(text)
+    if not x > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (got {x!r})")
+    return x
+
+
+def nonnegative_float(text: str) -> float:
+    x = finite_float(text)
+    if not x >= 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (got {x!r})")
+    return x
+
+
+def integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer (got {text!r})") from None
+
+
+def at_least(minimum: int):
+    """An integer type refusing values below `minimum`."""
+
+    def parse(text: str) -> int:
+        n = integer(text)
+        if n < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum} (got {n})")
+        return n
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def pair(text: str) -> tuple[float, float]:
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers separated by a comma (got {text!r})")
+    return tuple(finite_float(x) for x in parts)
+
+
+def box(text: str):
+    parts = text.split(",")
+    if len(parts) != 6:
+        raise argparse.ArgumentTypeError(f"expected six numbers umin,umax,vmin,vmax,rmin,rmax (got {text!r})")
+    x = [finite_float(p) for p in parts]
+    return ((x[0], x[1]), (x[2], x[3]), (x[4], x[5]))
+
+
+_UNSIGNED = r"(?:(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?|inf|infinity|nan)"
+_NEGATIVE_VALUE = re.compile(rf"-{_UNSIGNED}(?:,[-+]?{_UNSIGNED})*", flags=re.I)
+
+
+def join_negative_values(argv: list[str]) -> list[str]:
+    """`--box -1,1,...` as `--box=-1,1,...`: argparse takes a value starting with '-'
+    for an option unless it is a plain negative number, so a negative-leading list (or
+    -1e-3, -inf) after an option is joined to it. Nothing after `--` is touched."""
+    out: list[str] = []
+    for i, tok in enumerate(argv):
+        if tok == "--":
+            return out + list(argv[i:])
+        prev = out[-1] if out else ""
+        if _NEGATIVE_VALUE.fullmatch(tok) and prev.startswith("--") and "=" not in prev and len(prev) > 2:
+            out[-1] = f"{prev}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+# ---------------------------------------------------------------- vehicle and operating point
+
+
+def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True) -> None:
+    g = p.add_argument_group("vehicle")
+    src = g.add_mutually_exclusive_group()
+    src.add_argument(
+        "--preset",
+        default=None,
+        metavar="NAME",
+        help="built-in REMUS 100 coefficients: 'cfd' (Li & Su CFD, Table 5) or 'prestero' "
+        "(Prestero 2001b); both with Table 6 (a22 = 35.5 kg). Default: cfd.",
+    )
+    src.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle TOML file (format: docs/usage.md)")
+    if rudder_scaling:
+        g.add_argument("--area-scale", type=positive_float, default=1.0, metavar="K",
+                       help="multiply the rudder planform area Sfin by K (> 0; hull share kept). Default 1.")
+        g.add_argument("--arm-scale", type=positive_float, default=1.0, metavar="K",
+                       help="multiply the rudder arm xfin by K (> 0; the paper's kappa). Default 1.")
+    op = p.add_argument_group("operating point")
+    prop = op.add_mutually_exclusive_group()
+    prop.add_argument("--speed", type=positive_float, default=None, metavar="U0",
+                      help="straight-running surge speed U0 (m/s, > 0); sets T = -Xu|u| U0^2. Default 1.5.")
+    prop.add_argument("--thrust", type=positive_float, default=None, metavar="T", help="propeller thrust T (N, > 0)")
+    if current:
+        op.add_argument("--current-speed", type=nonnegative_float, default=0.0, metavar="UC",
+                        help="speed of a steady uniform current (m/s, >= 0). Default 0 (calm water).")
+        op.add_argument("--current-direction", type=finite_float, default=0.0, metavar="DEG",
+                        help="direction the current flows towards, degrees from the earth x axis. Default 0.")
+
+
+def base_vehicle(args):
+    """The vehicle of --preset or --vehicle, before any rudder scaling, and its label."""
+    import remus_jax as rj
+
+    if args.vehicle is not None:
+        return rj.load_vehicle(args.vehicle), args.vehicle
+    label = args.preset or "cfd"
+    return rj.preset(label), label
+
+
+def scaled(vehicle, args):
+    """`vehicle` with the rudder of --area-scale and --arm-scale."""
+    import remus_jax as rj
+
+    if args.area_scale == 1.0 and args.arm_scale == 1.0:
+        return vehicle
+    return rj.scale_rudder(vehicle, area_scale=args.area_scale, arm_scale=args.arm_scale)
+
+
+def vehicle(args):
+    """The vehicle of the options (rudder scaled where the command has those options), and its label."""
+    v, label = base_vehicle(args)
+    return (scaled(v, args) if hasattr(args, "arm_scale") else v), label
+
+
+def thrust(args, vehicle) -> float:
+    """--thrust, or the thrust of --speed (default `rj.DEFAULT_SPEED`)."""
+    import remus_jax as rj
+
+    if args.thrust is not None:
+        return args.thrust
+    return float(rj.thrust_for_speed(vehicle, rj.DEFAULT_SPEED if args.speed is None else args.speed))
+
+
+def current(args):
+    """The steady current of --current-speed and --current-direction; None in calm water."""
+    import remus_jax as rj
+
+    if args.current_speed == 0:
+        return None
+    return rj.Current.from_degrees(args.current_speed, args.current_direction)
+
+
+def identity(args, label: str) -> dict:
+    """The `preset` (null for a vehicle file) and `vehicle` keys of every JSON object."""
+    return {"preset": label if args.vehicle is None else None, "vehicle": label}
+
+
+# ---------------------------------------------------------------- output
+
+
+def output_folder(path, command: str, outputs: tuple[str, ...]) -> Path:
+    """The --out folder: created if needed, or reused when it holds only what `command`
+    writes (`outputs`, glob patterns of the names at its top level: a previous output is
+    overwritten). A folder holding anything else, or one that cannot be written, is
+    refused before any computation. Hidden entries (.name) are ignored."""
+    from remus_jax import ParameterError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ParameterError("--out", f"{str(p)!r} is a file, not a folder")
+    try:
+        foreign = sorted(e.name for e in p.iterdir() if not e.name.startswith(".")
+                         and not any(fnmatch.fnmatchcase(e.name, pat) for pat in outputs)) if p.is_dir() else []
+    except OSError as e:
+        raise ParameterError("--out", f"cannot read {str(p)!r}: {e.strerror or e}") from None
+    if foreign:
+        shown = ", ".join(foreign[:3]) + (f", ... ({len(foreign)} in all)" if len(foreign) > 3 else "")
+        raise ParameterError("--out", f"{str(p)!r} holds files that remus-jax {command} does not write ({shown}): "
+                             f"give a new or empty folder, or a previous output of remus-jax {command}")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        probe = p / f".remus-jax-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError("--out", f"cannot write to {str(p)!r}: {e.strerror or e}") from None
+    return p
+
+
+def progress(msg: str) -> None:
+    """A progress line on stderr (stdout holds only the result)."""
+    print(f"remus-jax: {msg}", file=sys.stderr, flush=True)
+
+
+def emit(text: str) -> None:
+    """The result on stdout, flushed now so that a closed pipe is seen inside `main`."""
+    sys.stdout.write(text + "\n")
+    sys.stdout.flush()
+
+
+def emit_json(obj) -> None:
+    emit(json.dumps(obj, indent=2))
+
+
+# ---------------------------------------------------------------- JAX
+
+
+def default_cpu_devices() -> int:
+    return os.cpu_count() or 1
+
+
+def start_jax(*, cpu_devices: int | None = None) -> None:
+    """Float64 on; with `cpu_devices`, JAX's CPU backend gets that many devices. The count
+    takes effect only before JAX starts its backends (as in a fresh `remus-jax` process);
+    `devices` reports when it could not."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    if cpu_devices is not None:
+        try:
+            jax.config.update("jax_num_cpu_devices", int(cpu_devices))
+        except RuntimeError:  # the backends already started (remus-jax called in-process)
+            pass
+
+
+def start_distributed(args) -> None:
+    """`jax.distributed.initialize` for --distributed (before any other JAX call)."""
+    import jax
+
+    from remus_jax import ParameterError
+
+    try:
+        # CPU devices of several processes talk through gloo (harmless on GPUs).
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
+                                   process_id=args.process_id)
+    except Exception as e:  # a cluster set-up problem: one line, not a traceback
+        raise ParameterError("--distributed", f"jax.distributed.initialize() failed: {e}") from None
+
+
+def devices(n: int | None, *, every_process: bool = False) -> list:
+    """The devices to split work across: all of them, or the first `n` (--devices).
+
+    On a CPU `start_jax(cpu_devices=n)` made `n` devices, unless JAX had started before
+    (in-process); on a GPU `n` cannot exceed the GPUs present. With several processes
+    (`every_process`) --devices counts each process's CPU devices and all are used."""
+    import jax
+
+    from remus_jax import ParameterError
+
+    found = jax.devices()
+    if n is None or (every_process and jax.process_count() > 1):
+        return found
+    if n > len(found):
+        platform = found[0].platform
+        if platform == "cpu":
+            raise ParameterError("--devices", f"JAX had started in this process with {len(found)} CPU device(s) "
+                                 "before this command; another count needs a fresh remus-jax process", n)
+        raise ParameterError("--devices", f"only {len(found)} {platform} device(s) here", n)
+    return found[:n]
+
+
+def devices_help(what: str) -> str:
+    return (f"the number of devices to split {what} across (>= 1). On a CPU any N: JAX starts with N CPU "
+            "devices (more than the cores gives no speed-up); on a GPU at most the GPUs present. "
+            "Default: one CPU device per core, or every GPU.")
+
+
+def prng_key(seed: int):
+    """A `jax.random` key (for the library functions that take one)."""
+    import jax
+
+    return jax.random.key(seed)
+
+
+def process() -> tuple[int, int]:
+    """(this process's index, the number of processes): 0, 1 without jax.distributed."""
+    import jax
+
+    return jax.process_index(), jax.process_count()
+
+
+def silence_stdout() -> None:
+    """Point stdout at /dev/null after a broken pipe, so that the interpreter's last flush
+    at exit does not report the closed pipe again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (AttributeError, OSError, ValueError):  # stdout is no file (e.g. captured in-process)
+        pass

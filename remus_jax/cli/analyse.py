@@ -1,0 +1,83 @@
+"""`remus-jax analyse`: what `rj.analyse` returns, as JSON or a table."""
+
+from __future__ import annotations
+
+from . import _common
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "analyse",
+        help="equilibria and straight-line stability of a vehicle (Eq. 13-17)",
+        description="Straight-running equilibrium x0, its Jacobian eigenvalues (Eq. 14), the criteria "
+        "of Eq. 15, every equilibrium of the horizontal-plane system found by Newton's method from "
+        "many starting points, and the steady turning circles (Eq. 17); with a current, how far each "
+        "stable turning circle drifts per turn and the crab angle of a stable straight run.",
+        epilog=_common.EPILOG,
+    )
+    _common.add_vehicle_options(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import remus_jax as rj
+
+    _common.start_jax()
+    vehicle, label = _common.vehicle(args)
+    result = rj.analyse(vehicle, _common.thrust(args, vehicle), current=_common.current(args))
+    out = _common.identity(args, label)
+    out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale}
+    out.update(result.to_dict())
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(format_table(out))
+    return 0
+
+
+def _c(z) -> str:
+    re, im = z
+    return f"{re:+.6f}" if im == 0 else f"{re:+.6f}{im:+.6f}j"
+
+
+def stable_turns(d: dict) -> list[str]:
+    """The direction ("port", "starboard") of each stable turning circle of an analysis
+    dict, in the order of its `current.drift_per_turn`."""
+    return [e["turning_circle"]["direction"] for e in d["equilibria"] if e["stable"] and e["turning_circle"]]
+
+
+def format_table(d: dict) -> str:
+    lines = [
+        f"vehicle              {d['vehicle']}  (rudder area x{d['rudder']['area_scale']:g}, arm x{d['rudder']['arm_scale']:g})",
+        f"U0                   {d['U0']:.6f} m/s",
+        f"thrust T             {d['thrust']:.6f} N",
+        f"x0 eigenvalues       {', '.join(_c(z) for z in d['x0_eigenvalues'])}  (1/s)",
+        f"G + J                {d['criteria']['G_plus_J']:+.6e}  (stable needs < 0)",
+        f"G J - H I            {d['criteria']['GJ_minus_HI']:+.6e}  (stable needs > 0)",
+        f"straight-line stable {'yes' if d['straight_line_stable'] else 'no'}",
+        "",
+        f"{'u (m/s)':>10} {'v (m/s)':>10} {'r (rad/s)':>10}  {'kind':<14} {'radius (m)':>10} {'period (s)':>10}  eigenvalues (1/s)",
+    ]
+    for e in d["equilibria"]:
+        tc = e["turning_circle"]
+        rad = f"{tc['radius']:10.4f}" if tc else f"{'-':>10}"
+        per = f"{tc['period']:10.4f}" if tc else f"{'-':>10}"
+        lines.append(
+            f"{e['u']:10.6f} {e['v']:+10.6f} {e['r']:+10.6f}  {e['kind']:<14} {rad} {per}  "
+            + ", ".join(_c(z) for z in e["eigenvalues"])
+        )
+    if d["turning_radius"] is not None:
+        lines += ["", f"stable turning circles: radius {d['turning_radius']:.4f} m (to port and to starboard)"]
+    cur = d.get("current")
+    if cur:
+        lines.append(f"current {cur['speed']:g} m/s towards {cur['direction_deg']:g} deg:")
+        for side, drift in zip(stable_turns(d), cur["drift_per_turn"]):
+            lines.append(f"  the {side} turning circle drifts {drift:.4f} m per turn")
+        if "straight_run_at_heading_0" in cur:
+            s = cur["straight_run_at_heading_0"]
+            lines.append(
+                f"  straight run at heading 0: ground speed {s['ground_speed']:.4f} m/s, crab angle {s['crab_angle_deg']:+.4f} deg"
+            )
+    # More of the analysis (e.g. where the rudder sits against the tail) prints here as the library reports it.
+    return "\n".join(lines)

@@ -1,0 +1,155 @@
+"""`remus-jax design`: the critical rudder factors, the minimal rudder change, robust
+designs and the Fig. 14 sweeps, from `rj.critical_scale`, `rj.optimise_rudder`,
+`rj.robust_rudder` and `rj.rudder_sweep`."""
+
+from __future__ import annotations
+
+from . import _common
+
+#: What `--out` receives (a folder holding only these is a previous output, reused).
+OUTPUTS = ("fig14_arm.png", "fig14_area.png", "stability_map.png")
+
+
+def add_parser(subparsers) -> None:
+    d = subparsers.add_parser(
+        "design",
+        help="minimal rudder change for straight-line stability; Fig. 14 sweeps",
+        description="The critical rudder arm and area factors (where G J - H I = 0, the pitchfork "
+        "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
+        "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
+        "sway-yaw eigenvalues (L the hull length). Solved by Newton's method (optimistix) on the "
+        "KKT conditions, verified, with an augmented Lagrangian (optax L-BFGS) where a Newton design "
+        "cannot be verified; the margin of the returned design is recomputed from its eigenvalues.",
+        epilog=_common.EPILOG,
+    )
+    _common.add_vehicle_options(d, rudder_scaling=False, current=False)
+    g = d.add_argument_group("design problem")
+    g.add_argument("--margin", type=_common.finite_float, default=0.0, metavar="M",
+                   help="required non-dimensional margin (>= 0; 0 is the stability boundary). Default 0.")
+    g.add_argument("--objective", default="relative", metavar="NAME",
+                   help="measure of change of the factors a (area), k (arm): relative (a-1)^2+(k-1)^2 "
+                   "(default); log log(a)^2+log(k)^2; area (a-1)^2 with k=1; arm (k-1)^2 with a=1; "
+                   "weighted wa(a-1)^2+wk(k-1)^2 with --weights")
+    g.add_argument("--weights", type=_common.pair, default=None, metavar="WA,WK",
+                   help="weights for --objective weighted")
+    g.add_argument("--area-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
+                   help="bounds on the area factor (0 < LO < HI). Default 0.25,4")
+    g.add_argument("--arm-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
+                   help="bounds on the arm factor (0 < LO < HI). Default 0.25,4")
+    r = d.add_argument_group("robust design")
+    r.add_argument("--robust", choices=("none", "presets", "random"), default="none",
+                   help="also find one design stable with the margin for every vehicle of a batch: "
+                   "'presets' (every built-in preset) or 'random' (--samples perturbations of the vehicle's "
+                   "hydrodynamic coefficients within +-PCT percent). Default none.")
+    r.add_argument("--samples", type=_common.at_least(1), default=1000, metavar="N",
+                   help="vehicles for --robust random (>= 1). Default 1000.")
+    r.add_argument("--perturbation", type=_common.finite_float, default=10.0, metavar="PCT",
+                   help="half-width in percent (0 <= PCT < 100) of the uniform perturbations for --robust "
+                   "random. Default 10.")
+    r.add_argument("--seed", type=_common.integer, default=0, help="PRNG seed for --robust random. Default 0.")
+    o = d.add_argument_group("output")
+    o.add_argument("--sweep-points", type=_common.at_least(2), default=400, metavar="N",
+                   help="factors per Fig. 14 sweep when --out is given (>= 2). Default 400.")
+    o.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS) + " here (a new or empty folder, "
+                   "or a previous output of remus-jax design)")
+    o.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
+    d.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    import remus_jax as rj
+
+    _common.start_jax()
+    vehicle, label = _common.vehicle(args)
+    thrust = _common.thrust(args, vehicle)
+    kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
+                  arm_bounds=args.arm_bounds)
+    # The robust batch first: the library checks --samples and --perturbation before any optimisation.
+    batch = None
+    if args.robust == "presets":
+        batch, what = rj.stack_vehicles([rj.preset(n) for n in rj.PRESETS]), "presets " + " and ".join(rj.PRESETS)
+    elif args.robust == "random":
+        batch = rj.perturbed_vehicles(vehicle, _common.prng_key(args.seed), args.samples, args.perturbation)
+        what = f"{args.samples} perturbations of +-{args.perturbation:g}% (seed {args.seed})"
+    out_dir = _common.output_folder(args.out, "design", OUTPUTS) if args.out else None
+
+    result = rj.optimise_rudder(vehicle, args.margin, **kwargs)  # validates the design problem first
+    _common.progress("critical factors")
+    out = _common.identity(args, label)
+    out.update(margin=args.margin, objective=args.objective,
+               critical_arm_scale=rj.critical_scale(vehicle, "arm"),
+               critical_area_scale=rj.critical_scale(vehicle, "area"),
+               optimum=result.to_dict())
+    if batch is not None:
+        _common.progress(f"robust design over {what}")
+        robust = rj.robust_rudder(batch, args.margin, **kwargs)
+        each = rj.optimise_rudder_batch(batch, args.margin, **kwargs)
+        out["robust"] = {
+            "vehicles": what,
+            "n": int(np.shape(batch.hull.m)[0]),
+            "design": robust.to_dict(),
+            "per_vehicle": {
+                "feasible_fraction": float(np.mean(np.asarray(each.feasible))),
+                "area_scale": _spread(each.area_scale),
+                "arm_scale": _spread(each.arm_scale),
+            },
+        }
+    if out_dir is not None:
+        from remus_jax import plotting
+
+        figures = []
+        for which in ("arm", "area"):
+            _common.progress(f"sweeping the {which} factor ({args.sweep_points} factors)")
+            sweep = rj.rudder_sweep(vehicle, thrust, np.linspace(0.5, 3.0, args.sweep_points), which)
+            figures += plotting.save(plotting.plot_bifurcation(sweep), out_dir / f"fig14_{which}")
+        _common.progress("stability map")
+        a = np.linspace(*args.area_bounds, 161)
+        k = np.linspace(*args.arm_bounds, 161)
+        grid = rj.stability_map(vehicle, a, k)
+        figures += plotting.save(plotting.plot_stability_map(a, k, grid, margin=args.margin, result=result),
+                                 out_dir / "stability_map")
+        out["figures"] = figures
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(format_summary(out))
+    return 0
+
+
+def _spread(x) -> dict:
+    import numpy as np
+
+    x = np.asarray(x)
+    return {"min": float(np.min(x)), "median": float(np.median(x)), "max": float(np.max(x))}
+
+
+def format_summary(d: dict) -> str:
+    def fmt(x):
+        return "none in bounds" if x is None else f"{x:.6f}"
+
+    o = d["optimum"]
+    # The paper's statement is about its REMUS (the presets), not about a user's vehicle.
+    paper = "; the paper: about 2" if d["preset"] is not None else ""
+    lines = [
+        f"vehicle               {d['vehicle']}",
+        f"critical arm factor   {fmt(d['critical_arm_scale'])}  (G J - H I = 0{paper})",
+        f"critical area factor  {fmt(d['critical_area_scale'])}",
+        f"objective             {d['objective']}, margin {d['margin']:g}",
+        f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
+        f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
+        f"                      {'feasible' if o['feasible'] else 'INFEASIBLE within the bounds'}, "
+        f"{'converged' if o['converged'] else 'not converged'}: "
+        + (f"KKT Newton, {o['iterations']} steps" if o.get("method") == "kkt_newton"
+           else f"augmented Lagrangian, {o['iterations']} outer iterations"),
+    ]
+    # More of the design (e.g. whether the rudder lies aft of the tail) prints here as the library reports it.
+    if "robust" in d:
+        r = d["robust"]["design"]
+        lines.append(
+            f"robust ({d['robust']['vehicles']}): area x{r['area_scale']:.6f}, arm x{r['arm_scale']:.6f}, "
+            f"worst margin {r['margin_achieved']:.6g}, {'feasible' if r['feasible'] else 'INFEASIBLE'}"
+        )
+    lines += [f"wrote {f}" for f in d.get("figures", [])]
+    return "\n".join(lines)

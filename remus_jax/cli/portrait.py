@@ -1,0 +1,143 @@
+"""`remus-jax portrait`: `rj.phase_portrait` over sampled initial states, its summary, and
+the figures of Fig. 11 and Fig. 12."""
+
+from __future__ import annotations
+
+from . import _common, analyse
+
+#: What `--out` receives (a folder holding only these is a previous output, reused).
+OUTPUTS = ("portrait.png", "portrait_3d.png", "settling.png", "current.png")
+
+
+def add_parser(subparsers) -> None:
+    pp = subparsers.add_parser(
+        "portrait",
+        help="phase portrait over many initial states: basins, the stable manifold, currents (Fig. 11, 12)",
+        description="Integrates N initial relative states (u, v, r), uniform in a box symmetric in v and "
+        "r (u/U0 in [0.1, 1.5], v/U0 and r/U0 in [-0.5, 0.5]), over T1 seconds, classifies which "
+        "equilibrium each reaches, and reports the basin fractions. With --out, draws the portrait "
+        "in three projections and in 3-D with the saddle's stable manifold Ws, and with a current "
+        "the ground-referenced velocities and the drifting paths (Fig. 12).",
+        epilog=_common.EPILOG,
+    )
+    _common.add_vehicle_options(pp)
+    g = pp.add_argument_group("portrait")
+    g.add_argument("--n", type=_common.at_least(1), default=10_000, help="number of initial states (>= 1). Default 10000.")
+    g.add_argument("--t1", type=_common.positive_float, default=100.0, metavar="SECONDS",
+                   help="horizon (s, > 0). Default 100.")
+    g.add_argument("--grid", action="store_true", help="a regular grid (about N points) instead of a random sample")
+    g.add_argument("--box", type=_common.box, default=None, metavar="UMIN,UMAX,VMIN,VMAX,RMIN,RMAX",
+                   help="box of initial states per unit U0 (r in 1/m); a negative first value works as "
+                   "'--box -0.2,...' or '--box=-0.2,...'. Default 0.1,1.5,-0.5,0.5,-0.5,0.5")
+    g.add_argument("--seed", type=_common.integer, default=0, help="seed of the random sample. Default 0.")
+    g.add_argument("--trajectories", type=_common.at_least(0), default=120, metavar="K",
+                   help="trajectories drawn with --out (>= 0). Default 120.")
+    g.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
+                   help=_common.devices_help("the chunks"))
+    g.add_argument("--float32", action="store_true",
+                   help="integrate the portrait in single precision at rtol 1e-6 (1.5 times faster without the "
+                   "linear tails, about as fast with them; final states within 2e-6 of float64's): enough to "
+                   "classify fates. Default float64.")
+    g.add_argument("--no-linear-tail", dest="linear_tail", action="store_false",
+                   help="step every trajectory to T1 instead of finishing it in closed form once it is inside the "
+                   "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "
+                   "accurate: docs/portraits.md)")
+    o = pp.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS[:3]) + " (and " + OUTPUTS[3] +
+                   " with a current) here (a new or empty folder, or a previous output of remus-jax portrait)")
+    o.add_argument("--json", action="store_true", help="print one JSON summary object")
+    pp.set_defaults(run=run)
+
+
+def run(args) -> int:
+    import time
+
+    import remus_jax as rj
+
+    _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
+    vehicle, label = _common.vehicle(args)
+    thrust = _common.thrust(args, vehicle)
+    current = _common.current(args)
+    U0 = float(rj.forward_speed(vehicle, thrust))
+    initial = rj.sample_box(args.n, U0, rj.DEFAULT_BOX if args.box is None else args.box, seed=args.seed,
+                            grid=args.grid)
+    devices = _common.devices(args.devices)
+    out_dir = _common.output_folder(args.out, "portrait", OUTPUTS) if args.out else None
+    start = time.perf_counter()
+
+    def progress(done, total):
+        _common.progress(f"integrated {done}/{total} initial states")
+
+    precision = dict(dtype="float32", method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
+    result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
+                               linear_tail=args.linear_tail, **precision)
+    out = _common.identity(args, label)
+    out.update(U0=U0, thrust=float(thrust))
+    out.update(result.summary())
+    out.update(wall_s=time.perf_counter() - start, dtype="float32" if args.float32 else "float64",
+               devices=len(devices), linear_tail=bool(args.linear_tail))
+    turns = []
+    if current is not None:
+        # What a current does to the turning circles is the analysis's (drift per turn, Eq. 18).
+        analysis = rj.analyse(vehicle, thrust, current=current).to_dict()
+        turns = analyse.stable_turns(analysis)
+        # The key scripts read: the ground-referenced velocities circle at radius Uc (docs/theory.md, Eq. 18).
+        out["current"] = dict(analysis["current"], limit_cycle_radius=analysis["current"]["speed"])
+    if out_dir is not None:
+        out["figures"] = _figures(args, vehicle, thrust, current, initial, result, U0, out_dir)
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(format_summary(out, args.t1, turns))
+    return 0
+
+
+def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir) -> list[str]:
+    import numpy as np
+
+    import remus_jax as rj
+    from remus_jax import plotting
+
+    k = min(args.trajectories, args.n)
+    figures = []
+    trajs = None
+    if k:
+        _common.progress(f"integrating {k} trajectories to draw")
+        trajs = np.asarray(rj.simulate(vehicle, thrust, initial[:k], np.linspace(0, args.t1, 400)).ys)
+    try:
+        _common.progress("stable manifold of x0")
+        box = np.array(rj.DEFAULT_BOX) * U0
+        box[0] = (0.0, 2.0 * U0)
+        manifold, _ = rj.stable_manifold(vehicle, thrust, n=96, box=box)
+    except rj.ParameterError:
+        manifold = None  # x0 is not a saddle with a 2-D stable manifold
+    figures += plotting.save(plotting.plot_portrait(result, trajectories=trajs, manifold=manifold), out_dir / "portrait")
+    figures += plotting.save(plotting.plot_portrait_3d(result, trajectories=trajs, manifold=manifold),
+                             out_dir / "portrait_3d")
+    if result.t_settled is not None and np.any(np.isfinite(result.t_settled)):
+        figures += plotting.save(plotting.plot_settling(result), out_dir / "settling")
+    if current is not None:
+        _common.progress("trajectories in the current")
+        m = min(6, args.n)
+        y6 = np.concatenate([initial[:m], np.zeros((m, 3))], axis=1)
+        periods = [e.turning_circle.period for e in result.equilibria if e.turning_circle]
+        ts = np.linspace(0, max(args.t1, 3 * max(periods, default=0)), 1500)
+        ys = np.asarray(rj.simulate(vehicle, thrust, y6, ts, current=current).ys)
+        figures += plotting.save(plotting.plot_current(ts, ys, current, result.equilibria), out_dir / "current")
+    return figures
+
+
+def format_summary(out: dict, t1: float, turns: list[str]) -> str:
+    lines = [f"vehicle {out['vehicle']}: {out['n']} initial states over {t1:g} s in {out['wall_s']:.2f} s"]
+    lines += [f"  -> {k:<16} {v:8.4f}" for k, v in out["basin_fractions"].items() if k != "failed"]
+    lines.append(f"  failed trajectories: {out['failed']}")
+    settled = {k: v for k, v in out["settling_s"].items() if v is not None}
+    if settled:
+        lines.append("  settled (linear tail) after " + ", ".join(
+            f"{k}: median {v['median']:.1f} s, max {v['max']:.1f} s" for k, v in settled.items()))
+    if "current" in out:
+        c = out["current"]
+        lines.append(f"current {c['speed']:g} m/s: limit cycles of radius {c['limit_cycle_radius']:g} m/s; drift per turn "
+                     + ", ".join(f"{d:.4f} m ({side})" for side, d in zip(turns, c["drift_per_turn"])))
+    lines += [f"wrote {f}" for f in out.get("figures", [])]
+    return "\n".join(lines)
