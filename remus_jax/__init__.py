@@ -13,91 +13,232 @@ and `remus_jax.reproduce` (the paper's results) are public too, everything else
 (`remus_jax._*`) is private. docs/architecture.md maps the modules onto the paper.
 """
 
-from ._analysis import Analysis, analyse
-from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
-from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
-from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
-from ._design import (
-    DESIGN_METHODS,
-    OBJECTIVES,
-    DesignResult,
-    Sweep,
-    critical_scale,
-    eigenvalue_gradients,
-    optimise_rudder,
-    optimise_rudder_batch,
-    robust_rudder,
-    rudder_sweep,
-    stability_map,
-)
-from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
-from ._errors import ParameterError, StoreError, VehicleFileError
-from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
-from ._integrate import (
-    METHODS,
-    STATUS_NAMES,
-    AbstractBatchMethod,
-    Lanes,
-    LinearTails,
-    OneSystem,
-    Trajectory,
-    Vmap,
-    linear_tails,
-    simulate,
-    simulate_final,
-)
-from ._misc import is_float64
-from ._model import Coefficients, Model, compile_model, reduced_coefficients
-from ._montecarlo import (
-    DEFAULT_DISTURBANCE,
-    STORE_FORMAT,
-    Distribution,
-    GaussMarkov,
-    MonteCarloResult,
-    load_montecarlo,
-    parse_current_variation,
-    parse_distribution,
-    run_montecarlo,
-    sample_currents,
-    sample_disturbances,
-    sample_inputs,
-)
-from ._portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
-from ._stability import (
-    StabilityCriteria,
-    eigenvalues,
-    forward_speed,
-    is_straight_line_stable,
-    jacobian,
-    jacobian_x0,
-    margin_constraints,
-    stability_criteria,
-    stability_margin,
-    straight_equilibrium,
-    sway_yaw_eigenvalues,
-    thrust_for_speed,
-)
-from ._vehicle import (
-    DEFAULT_SPEED,
-    HYDRO_FIELDS,
-    INERTIA_FIELDS,
-    PRESETS,
-    REMUS_LENGTH,
-    RUDDER_FIELDS,
-    Hull,
-    Rudder,
-    Vehicle,
-    cfd,
-    nominal_rudder,
-    paper_table_values,
-    perturbed_vehicles,
-    preset,
-    prestero,
-    scale_rudder,
-    stack_vehicles,
-    with_rudder,
-)
-from ._vehicle_file import VEHICLE_FORMAT, load_vehicle, save_vehicle, vehicle_from_toml, vehicle_to_toml
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
+# The public names and where they live. They are imported on first use (PEP 562), so
+# `import remus_jax` (and `remus-jax --help`) does not start JAX; every name behaves as
+# if imported eagerly.
+_EXPORTS = {
+    "Analysis": ("._analysis", "Analysis"),
+    "analyse": ("._analysis", "analyse"),
+    "CONTINUATION_STATUS_NAMES": ("._continuation", "STATUS_NAMES"),
+    "Branch": ("._continuation", "Branch"),
+    "BranchPoint": ("._continuation", "BranchPoint"),
+    "Fold": ("._continuation", "Fold"),
+    "continuation": ("._continuation", "continuation"),
+    "continuation_batch": ("._continuation", "continuation_batch"),
+    "switch_branch": ("._continuation", "switch_branch"),
+    "AbstractCurrent": ("._current", "AbstractCurrent"),
+    "CalmWater": ("._current", "CalmWater"),
+    "Current": ("._current", "Current"),
+    "CurrentPath": ("._current", "CurrentPath"),
+    "DESIGN_METHODS": ("._design", "DESIGN_METHODS"),
+    "OBJECTIVES": ("._design", "OBJECTIVES"),
+    "DesignResult": ("._design", "DesignResult"),
+    "Sweep": ("._design", "Sweep"),
+    "critical_scale": ("._design", "critical_scale"),
+    "eigenvalue_gradients": ("._design", "eigenvalue_gradients"),
+    "optimise_rudder": ("._design", "optimise_rudder"),
+    "optimise_rudder_batch": ("._design", "optimise_rudder_batch"),
+    "robust_rudder": ("._design", "robust_rudder"),
+    "rudder_sweep": ("._design", "rudder_sweep"),
+    "stability_map": ("._design", "stability_map"),
+    "Equilibrium": ("._equilibria", "Equilibrium"),
+    "TurningCircle": ("._equilibria", "TurningCircle"),
+    "classify": ("._equilibria", "classify"),
+    "default_starts": ("._equilibria", "default_starts"),
+    "find_equilibria": ("._equilibria", "find_equilibria"),
+    "find_equilibria_batch": ("._equilibria", "find_equilibria_batch"),
+    "turning_circle": ("._equilibria", "turning_circle"),
+    "ParameterError": ("._errors", "ParameterError"),
+    "StoreError": ("._errors", "StoreError"),
+    "VehicleFileError": ("._errors", "VehicleFileError"),
+    "body_current": ("._fields", "body_current"),
+    "eq11": ("._fields", "eq11"),
+    "full_rates": ("._fields", "full_rates"),
+    "ground_velocity": ("._fields", "ground_velocity"),
+    "kinematics": ("._fields", "kinematics"),
+    "rates": ("._fields", "rates"),
+    "relative_rates": ("._fields", "relative_rates"),
+    "relative_velocity": ("._fields", "relative_velocity"),
+    "METHODS": ("._integrate", "METHODS"),
+    "STATUS_NAMES": ("._integrate", "STATUS_NAMES"),
+    "AbstractBatchMethod": ("._integrate", "AbstractBatchMethod"),
+    "Lanes": ("._integrate", "Lanes"),
+    "LinearTails": ("._integrate", "LinearTails"),
+    "OneSystem": ("._integrate", "OneSystem"),
+    "Trajectory": ("._integrate", "Trajectory"),
+    "Vmap": ("._integrate", "Vmap"),
+    "linear_tails": ("._integrate", "linear_tails"),
+    "simulate": ("._integrate", "simulate"),
+    "simulate_final": ("._integrate", "simulate_final"),
+    "is_float64": ("._misc", "is_float64"),
+    "Coefficients": ("._model", "Coefficients"),
+    "Model": ("._model", "Model"),
+    "compile_model": ("._model", "compile_model"),
+    "reduced_coefficients": ("._model", "reduced_coefficients"),
+    "DEFAULT_DISTURBANCE": ("._montecarlo", "DEFAULT_DISTURBANCE"),
+    "STORE_FORMAT": ("._montecarlo", "STORE_FORMAT"),
+    "Distribution": ("._montecarlo", "Distribution"),
+    "GaussMarkov": ("._montecarlo", "GaussMarkov"),
+    "MonteCarloResult": ("._montecarlo", "MonteCarloResult"),
+    "load_montecarlo": ("._montecarlo", "load_montecarlo"),
+    "parse_current_variation": ("._montecarlo", "parse_current_variation"),
+    "parse_distribution": ("._montecarlo", "parse_distribution"),
+    "run_montecarlo": ("._montecarlo", "run_montecarlo"),
+    "sample_currents": ("._montecarlo", "sample_currents"),
+    "sample_disturbances": ("._montecarlo", "sample_disturbances"),
+    "sample_inputs": ("._montecarlo", "sample_inputs"),
+    "DEFAULT_BOX": ("._portrait", "DEFAULT_BOX"),
+    "PhasePortrait": ("._portrait", "PhasePortrait"),
+    "equilibrium_label": ("._portrait", "equilibrium_label"),
+    "phase_portrait": ("._portrait", "phase_portrait"),
+    "sample_box": ("._portrait", "sample_box"),
+    "stable_manifold": ("._portrait", "stable_manifold"),
+    "StabilityCriteria": ("._stability", "StabilityCriteria"),
+    "eigenvalues": ("._stability", "eigenvalues"),
+    "forward_speed": ("._stability", "forward_speed"),
+    "is_straight_line_stable": ("._stability", "is_straight_line_stable"),
+    "jacobian": ("._stability", "jacobian"),
+    "jacobian_x0": ("._stability", "jacobian_x0"),
+    "margin_constraints": ("._stability", "margin_constraints"),
+    "stability_criteria": ("._stability", "stability_criteria"),
+    "stability_margin": ("._stability", "stability_margin"),
+    "straight_equilibrium": ("._stability", "straight_equilibrium"),
+    "sway_yaw_eigenvalues": ("._stability", "sway_yaw_eigenvalues"),
+    "thrust_for_speed": ("._stability", "thrust_for_speed"),
+    "DEFAULT_SPEED": ("._vehicle", "DEFAULT_SPEED"),
+    "HYDRO_FIELDS": ("._vehicle", "HYDRO_FIELDS"),
+    "INERTIA_FIELDS": ("._vehicle", "INERTIA_FIELDS"),
+    "PRESETS": ("._vehicle", "PRESETS"),
+    "REMUS_LENGTH": ("._vehicle", "REMUS_LENGTH"),
+    "RUDDER_FIELDS": ("._vehicle", "RUDDER_FIELDS"),
+    "Hull": ("._vehicle", "Hull"),
+    "Rudder": ("._vehicle", "Rudder"),
+    "Vehicle": ("._vehicle", "Vehicle"),
+    "cfd": ("._vehicle", "cfd"),
+    "nominal_rudder": ("._vehicle", "nominal_rudder"),
+    "paper_table_values": ("._vehicle", "paper_table_values"),
+    "perturbed_vehicles": ("._vehicle", "perturbed_vehicles"),
+    "preset": ("._vehicle", "preset"),
+    "prestero": ("._vehicle", "prestero"),
+    "scale_rudder": ("._vehicle", "scale_rudder"),
+    "stack_vehicles": ("._vehicle", "stack_vehicles"),
+    "with_rudder": ("._vehicle", "with_rudder"),
+    "VEHICLE_FORMAT": ("._vehicle_file", "VEHICLE_FORMAT"),
+    "load_vehicle": ("._vehicle_file", "load_vehicle"),
+    "save_vehicle": ("._vehicle_file", "save_vehicle"),
+    "vehicle_from_toml": ("._vehicle_file", "vehicle_from_toml"),
+    "vehicle_to_toml": ("._vehicle_file", "vehicle_to_toml"),
+}
+# Public submodules, also loaded on first use.
+_SUBMODULES = ("plotting", "reproduce", "cli")
+
+if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
+    from ._analysis import Analysis, analyse
+    from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
+    from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
+    from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
+    from ._design import (
+        DESIGN_METHODS,
+        OBJECTIVES,
+        DesignResult,
+        Sweep,
+        critical_scale,
+        eigenvalue_gradients,
+        optimise_rudder,
+        optimise_rudder_batch,
+        robust_rudder,
+        rudder_sweep,
+        stability_map,
+    )
+    from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
+    from ._errors import ParameterError, StoreError, VehicleFileError
+    from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
+    from ._integrate import (
+        METHODS,
+        STATUS_NAMES,
+        AbstractBatchMethod,
+        Lanes,
+        LinearTails,
+        OneSystem,
+        Trajectory,
+        Vmap,
+        linear_tails,
+        simulate,
+        simulate_final,
+    )
+    from ._misc import is_float64
+    from ._model import Coefficients, Model, compile_model, reduced_coefficients
+    from ._montecarlo import (
+        DEFAULT_DISTURBANCE,
+        STORE_FORMAT,
+        Distribution,
+        GaussMarkov,
+        MonteCarloResult,
+        load_montecarlo,
+        parse_current_variation,
+        parse_distribution,
+        run_montecarlo,
+        sample_currents,
+        sample_disturbances,
+        sample_inputs,
+    )
+    from ._portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
+    from ._stability import (
+        StabilityCriteria,
+        eigenvalues,
+        forward_speed,
+        is_straight_line_stable,
+        jacobian,
+        jacobian_x0,
+        margin_constraints,
+        stability_criteria,
+        stability_margin,
+        straight_equilibrium,
+        sway_yaw_eigenvalues,
+        thrust_for_speed,
+    )
+    from ._vehicle import (
+        DEFAULT_SPEED,
+        HYDRO_FIELDS,
+        INERTIA_FIELDS,
+        PRESETS,
+        REMUS_LENGTH,
+        RUDDER_FIELDS,
+        Hull,
+        Rudder,
+        Vehicle,
+        cfd,
+        nominal_rudder,
+        paper_table_values,
+        perturbed_vehicles,
+        preset,
+        prestero,
+        scale_rudder,
+        stack_vehicles,
+        with_rudder,
+    )
+    from ._vehicle_file import VEHICLE_FORMAT, load_vehicle, save_vehicle, vehicle_from_toml, vehicle_to_toml
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        module, attr = _EXPORTS[name]
+        value = getattr(importlib.import_module(module, __name__), attr)
+        globals()[name] = value
+        return value
+    if name in _SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'remus_jax' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
+
 
 __version__ = "0.2.0"
 

@@ -2,14 +2,23 @@
 
 import types
 
+import pytest
+
 import remus_jax as rj
 
 
 def test_all_equals_the_exported_names():
-    exported = {name for name, value in vars(rj).items()
-                if not name.startswith("_") and not isinstance(value, types.ModuleType)}
+    # The names are loaded on first use: touch every one, then compare.
     assert sorted(set(rj.__all__)) == sorted(rj.__all__), "duplicates in __all__"
+    for name in rj.__all__:
+        getattr(rj, name)
+    exported = {name for name, value in vars(rj).items()
+                if not name.startswith("_") and not isinstance(value, types.ModuleType)
+                and name not in ("annotations", "importlib", "TYPE_CHECKING")}
     assert set(rj.__all__) == exported
+    assert set(dir(rj)) >= set(rj.__all__)
+    with pytest.raises(AttributeError):
+        rj.no_such_name  # noqa: B018
 
 
 def test_every_public_name_has_a_docstring():

@@ -219,7 +219,6 @@ def test_lazy_help_imports_neither_jax_nor_the_library():
     assert "DEVICES 3" in p.stdout
 
 
-@pytest.mark.xfail(strict=True, reason="remus_jax/__init__.py imports the library (and JAX) eagerly: a library change")
 def test_console_help_does_not_import_jax():
     code = ("import sys\nfrom remus_jax.cli import main\ntry:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
             "print('jax' in sys.modules)")
