@@ -53,6 +53,9 @@ __all__ = [
 #: REMUS cruise speed used by the paper's CFD runs (m/s); the default U0.
 DEFAULT_SPEED = 1.5
 
+#: Prestero's (2001b) maximum rudder deflection of the REMUS 100: 13.6 deg, in rad.
+DEFAULT_MAX_DEFLECTION = float(np.deg2rad(13.6))
+
 INERTIA_FIELDS = ("m", "Izz", "a11", "a22", "a26", "a66", "xg")
 HYDRO_FIELDS = ("Xuu", "Yvv", "Yrr", "Yuv", "Yur", "Nvv", "Nrr", "Nuv", "Nur")
 RUDDER_FIELDS = ("rho", "cl_alpha", "area", "arm")
@@ -144,18 +147,30 @@ class Rudder(eqx.Module):
     `rho` water density (kg/m^3), `cl_alpha` slope of the rudder lift coefficient (per
     rad), `area` planform area Sfin (m^2), `arm` axial position xfin of the rudders
     relative to the centre of buoyancy (m, negative at the stern).
+
+    As a control surface (docs/theory.md, "Rudder deflection"): `max_deflection` the
+    largest rudder angle |dr| (rad; default 13.6 deg, Prestero's REMUS value) and
+    `rate_limit` the largest rudder rate |dr'| (rad/s; default infinite: the rudder moves
+    instantaneously unless a rate is set).
     """
 
     rho: Any = eqx.field(converter=_float_array)
     cl_alpha: Any = eqx.field(converter=_float_array)
     area: Any = eqx.field(converter=_float_array)
     arm: Any = eqx.field(converter=_float_array)
+    max_deflection: Any = eqx.field(converter=_float_array, default=DEFAULT_MAX_DEFLECTION)
+    rate_limit: Any = eqx.field(converter=_float_array, default=float("inf"))
 
     def __check_init__(self):
         _check("rudder.rho", self.rho, "must be > 0", lambda v: v > 0)
         _check("rudder.cl_alpha", self.cl_alpha, "must be >= 0", lambda v: v >= 0)
         _check("rudder.area", self.area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
         _check("rudder.arm", self.arm, "", None)
+        _check("rudder.max_deflection", self.max_deflection, "must be in (0, pi/2) rad",
+               lambda v: (v > 0) & (v < np.pi / 2))
+        v = _concrete(self.rate_limit)
+        if v is not None and not np.all((v > 0) & ~np.isnan(v)):
+            raise ParameterError("rudder.rate_limit", "must be > 0 (rad/s; inf: no limit)", _show(v))
 
     def share(self) -> dict[str, Any]:
         """The rudder pair's share of the coefficients (docs/theory.md, "Rudders")."""

@@ -55,7 +55,7 @@ def test_with_rudder_sets_absolute_values(cfd):
 
 def test_leaves_are_float64_arrays(cfd):
     leaves = jax.tree.leaves(cfd)
-    assert len(leaves) == 17 + 4
+    assert len(leaves) == 17 + 6  # hull, rudder (with its deflection and rate limits)
     assert all(isinstance(x, jax.Array) and x.dtype == jnp.float64 for x in leaves)
 
 
