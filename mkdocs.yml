@@ -9,6 +9,7 @@ theme:
 nav:
   - Home: index.md
   - Theory: theory.md
+  - Architecture: architecture.md
   - Usage: usage.md
   - Tutorial: tutorial.md
   - Rudder design: design.md
