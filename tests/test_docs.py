@@ -81,6 +81,16 @@ def test_each_block_begins_with_its_imports_and_float64(page):
         assert "import jax" in setup and X64 in setup, f"{rel(page)}, block {i + 1}: begins {setup}"
 
 
+@pytest.mark.parametrize("page", PAGES, ids=rel)
+def test_no_python_store_is_in_a_folder_the_page_gives_the_cli(page):
+    """A store written by the page's Python would make its `remus-jax ... --out DIR`
+    refuse the folder (a store of another configuration), so the two never share one."""
+    text = page.read_text()
+    stores = {Path(s).parts[0] for b in python_blocks(page) for s in re.findall(r"store=\"([^\"]+)\"", b)}
+    outs = set(re.findall(r"--out (\S+)", text))
+    assert not stores & outs, f"{rel(page)}: {sorted(stores & outs)}"
+
+
 def run_block(block: str, name: str, ns: dict):
     if "jax_num_cpu_devices" in block:
         # Configures the devices, so it must be the start of a program: a fresh interpreter.
