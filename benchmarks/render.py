@@ -158,12 +158,13 @@ def table(header, rows) -> str:
 # ---------------------------------------------------------------------------- tables
 
 PORTRAIT_ROWS = {
-    "remus_jax": 'remus_jax `phase_portrait` (defaults: "lanes", linear tails, float64)',
+    "remus_jax": 'remus_jax `phase_portrait` (defaults: `rj.Lanes()`, linear tails, float64)',
     "remus_jax_1_device": "the same, on one device",
     "remus_jax_no_tail": "remus_jax, linear tails off (`linear_tail=False`)",
     "remus_jax_float32": 'remus_jax, `dtype="float32"`',
     "remus_jax_float32_no_tail": 'remus_jax, `dtype="float32"`, linear tails off',
-    "remus_jax_one_system": 'remus_jax, `method="one_system"`',
+    "remus_jax_one_system": 'remus_jax, `rj.OneSystem()`',
+    "remus_jax_vmap_method": "remus_jax, `rj.Vmap()` (a vmapped `diffeqsolve` per chunk, chunks split over the devices)",
     "plain_vmap": "plain `jax.vmap(diffeqsolve)` (Tsit5), sharded with `jax.shard_map` over the devices",
     "plain_vmap_1_device": "the same, on one device",
     "one_system_written_out": "the batch as one diffrax system, written out in the benchmark (no checks)",
@@ -179,7 +180,7 @@ PORTRAIT_RATIOS = {
     "remus_jax_vs_no_tail": "remus_jax, linear tails on / off",
     "remus_jax_float32_vs_float64": "remus_jax, float32 / float64",
     "remus_jax_float32_vs_float64_no_tail": "remus_jax, float32 / float64, linear tails off",
-    "remus_jax_vs_one_system": 'remus_jax, "lanes" / "one_system"',
+    "remus_jax_vs_one_system": 'remus_jax, `Lanes` / `OneSystem`',
 }
 
 

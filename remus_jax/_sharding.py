@@ -96,7 +96,7 @@ def shard_batch(tree, devices=None):
     if len(devices) > 1 and all(d.platform == "cpu" for d in devices):
         warnings.warn(
             f"sharding across {len(devices)} CPU devices: sharded while-loop programs have been "
-            "seen to hang on CPU (see remus_jax.sharding)",
+            "seen to hang on CPU (see remus_jax._sharding)",
             RuntimeWarning,
             stacklevel=3,
         )

@@ -17,10 +17,14 @@ dt0=None)` for each trajectory:
   step and to [0.2, 0.9] for a rejected one; a NaN error counts as infinite), with
   diffrax's clipping of the last step onto t1 (within 100 ULP).
 
-Measured here (docs/performance.md): calling the vmapped `Tsit5().step` (its stages in
-an inner `while_loop`) ran at a third of this loop's speed, and the vmapped
-`PIDController.adapt_step_size` at two thirds; so both are restated, and
-tests/test_lanes.py checks that the accepted step times equal diffrax's to 1e-12.
+Why restated rather than called: the vmapped `Tsit5().step` (its stages in an inner
+`while_loop`) and the vmapped `PIDController.adapt_step_size` were both measured to be
+markedly slower in this loop (docs/performance.md, "Lanes"). tests/test_lanes.py checks
+that the step-size decision equals diffrax's on the same inputs (to 1e-15), that the
+Tsit5 step equals diffrax's to rounding, and that whole trajectories take the same
+accepted and rejected steps as `diffeqsolve` (their times agree to the rounding that the
+error estimate amplifies; bitwise equality between two compiled programs is not to be
+had, XLA fuses them differently).
 
 Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4), one
 whose vector field stops being finite is stopped (status 2), one whose step size
