@@ -3,15 +3,16 @@ and by the scripts in experiments/).
 
 Each result function takes an output folder, computes with the public API only, writes
 its figures (PNG and SVG) and returns a JSON-able dict with `statements`: the paper's
-claim beside the computed value and a verdict (agree / differ, with the reason). The
-runner caches each result in `DIR/results/NAME.json`, so a rerun redoes only what is
-missing.
+claim beside the computed value and a verdict (agree / differ, with the reason), and
+`captions`: one line per figure saying what it shows. The runner caches each result in
+`DIR/cache/NAME.json`, so a rerun redoes only what is missing.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Callable
@@ -22,23 +23,27 @@ from . import (
     DEFAULT_SPEED,
     Current,
     ParameterError,
+    DEFAULT_BOX,
     find_equilibria,
+    jacobian_x0,
     phase_portrait,
     plotting,
     preset,
     sample_box,
     simulate,
     stability_criteria,
-    stable_manifold,
     stack_vehicles,
+    straight_equilibrium,
     thrust_for_speed,
 )
 from . import critical_scale, optimise_rudder, robust_rudder, rudder_sweep, stability_map
 
-__all__ = ["RESULTS", "run_all", "write_report"]
+__all__ = ["RESULTS", "CACHE", "run_all", "write_report", "portrait_times", "stable_manifold_sheet"]
 
 _FORMATS = ("png", "svg")
 _CURRENT_SPEED = 0.5  # m/s; the paper does not state the speed used for Fig. 12
+#: The folder (inside the output folder) of the per-result JSON files a rerun reuses.
+CACHE = "cache"
 
 
 def _statement(claim, computed, verdict, reason=""):
@@ -80,21 +85,149 @@ def eq15_criteria(out: Path) -> dict:
     return {"criteria": values, "statements": statements}
 
 
-def fig11(out: Path, n: int = 2000) -> dict:
-    """The calm-water phase portrait (CFD preset)."""
+def portrait_times(t1: float, n: int = 600) -> np.ndarray:
+    """Save times for drawing trajectories over [0, t1]: geometric from 0.01 s (the fast
+    sway-yaw transients last about a second) merged with a uniform grid (the slow spirals
+    into the turning equilibria), about `n` times in all, strictly increasing from 0."""
+    if not (np.isfinite(t1) and t1 > 0):
+        raise ParameterError("t1", "must be > 0 (s)", t1)
+    if int(n) < 4:
+        raise ParameterError("n", "must be >= 4", n)
+    early = np.geomspace(min(0.01, t1 / 10), t1, int(n) // 2)
+    return np.unique(np.concatenate([[0.0], early, np.linspace(0.0, t1, int(n) - int(n) // 2)]))
+
+
+def stable_manifold_sheet(vehicle, thrust, box, *, seeds: int = 31, eps: float = 1e-5, t_back: float = 8.0,
+                          n_s: int = 48) -> np.ndarray:
+    """Points spread over the stable manifold Ws of the saddle x0 inside `box`, to draw it as
+    a surface.
+
+    `remus_jax.stable_manifold` starts on a small circle around x0, so its backward
+    trajectories, stretched far more along the fast stable direction e1 than along the
+    slow one (the surge), cover only a strip of Ws near u = U0. Ws also holds the
+    straight-running line v = r = 0 (every straight run settles to U0), and along that
+    line its tangent is e1 of x0 (the sway-yaw block of the Jacobian at (u, 0, 0) is u/U0
+    times that of Eq. 14, so it has the same eigenvectors). Starting at
+    (U0 + d, 0, 0) +- eps e1 for `seeds` offsets d in [-0.2, 0.19] U0 and integrating
+    backwards (`simulate`, which contracts any error across Ws) traces Ws over the box;
+    each path is resampled at `n_s` even steps of its distance along e1.
+
+    **Arguments:** `vehicle`, `thrust` (one vehicle whose x0 is a saddle); `box`
+    ((min, max) of u, v, r in m/s and rad/s).
+
+    **Returns:** points (m, 3) on Ws inside `box`.
+    """
+    b = np.asarray(box, dtype=float)
+    jac = np.asarray(jacobian_x0(vehicle, thrust))
+    w, vecs = np.linalg.eig(jac)
+    if np.sum(w.real > 0) != 1 or np.sum(w.real < 0) != 2 or np.any(np.abs(w.imag) > 0):
+        raise ParameterError("vehicle", "x0 must be a saddle with a 2-D stable manifold (one unstable eigenvalue)")
+    e1 = np.real(vecs[:, int(np.argmin(w.real))])
+    e1 = e1 / np.linalg.norm(e1)
+    U0 = float(np.asarray(straight_equilibrium(vehicle, thrust))[0])
+    d = np.linspace(-0.2, 0.19, int(seeds)) * U0
+    axis = np.stack([U0 + d, np.zeros_like(d), np.zeros_like(d)], axis=1)
+    starts = np.concatenate([axis + eps * e1, axis - eps * e1])
+    ts = np.linspace(0.0, -float(t_back), 400)
+    ys = np.array(simulate(vehicle, thrust, starts, ts, max_steps=4096).ys)
+    inside = np.isfinite(ys).all(axis=-1) & np.all((ys >= b[:, 0]) & (ys <= b[:, 1]), axis=-1)
+    sign = np.repeat([1.0, -1.0], len(d))
+    along = np.einsum("ktj,j->kt", ys[..., 1:], e1[1:]) / np.dot(e1[1:], e1[1:]) * sign[:, None]
+    reach = float(np.min(np.abs(b[1:]).max(axis=1) / np.maximum(np.abs(e1[1:]), 1e-12)))  # leaves the box there
+    grid = np.linspace(0.0, reach, int(n_s))
+    points = []
+    for k in range(len(starts)):
+        # The path until it first leaves the box, where its distance along e1 grows.
+        stop = np.argmin(inside[k]) if not inside[k].all() else len(ts)
+        s, y = along[k, :stop], ys[k, :stop]
+        if len(s) < 2:
+            continue
+        keep = np.r_[True, np.diff(np.maximum.accumulate(s)) > 0]
+        s, y = s[keep], y[keep]
+        g = grid[(grid >= s[0]) & (grid <= s[-1])]
+        points.append(np.stack([np.interp(g, s, y[:, i]) for i in range(3)], axis=1))
+    return np.concatenate(points) if points else np.zeros((0, 3))
+
+
+def _divides_basins(vehicle, thrust, points, delta):
+    """The fraction of `points` whose neighbours `delta` (m/s) either side along the
+    unstable eigenvector of x0 reach different equilibria: 1 if the points lie on the
+    basin boundary to within `delta`."""
+    w, vecs = np.linalg.eig(np.asarray(jacobian_x0(vehicle, thrust)))
+    wu = np.real(vecs[:, int(np.argmax(w.real))])
+    plus = phase_portrait(vehicle, thrust, points + delta * wu)
+    minus = phase_portrait(vehicle, thrust, points - delta * wu)
+    split = (plus.fate != minus.fate) & (plus.fate >= 0) & (minus.fate >= 0)
+    return float(np.mean(split))
+
+
+def _copy_figures(paths, stem):
+    """Copies of figure files under another stem (the README's names for the same figure)."""
+    out = []
+    for p in map(Path, paths):
+        target = p.with_name(stem + p.suffix)
+        shutil.copyfile(p, target)
+        out.append(str(target))
+    return out
+
+
+def fig11(out: Path, n: int = 10_000, drawn: int = 100) -> dict:
+    """The calm-water phase portrait (CFD preset), its stable manifold Ws and settling times."""
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
     p = phase_portrait(v, T, sample_box(n, DEFAULT_SPEED, seed=0))
-    box = np.array([[0.0, 2.0], [-0.5, 0.5], [-0.5, 0.5]]) * DEFAULT_SPEED
-    manifold, _ = stable_manifold(v, T, n=96, box=box)
-    trajs = np.asarray(simulate(v, T, p.initial[:100], np.linspace(0, p.t1, 300)).ys)
-    figs = plotting.save(plotting.plot_portrait(p, trajectories=trajs, manifold=manifold), out / "fig11_portrait", formats=_FORMATS)
-    figs += plotting.save(plotting.plot_portrait_3d(p, trajectories=trajs, manifold=manifold), out / "fig11_portrait_3d", formats=_FORMATS)
+    box = np.array(DEFAULT_BOX) * DEFAULT_SPEED
+    sheet = stable_manifold_sheet(v, T, box)
+    check = sheet[:: max(1, len(sheet) // 400)]
+    delta = 0.005 * DEFAULT_SPEED
+    divides = _divides_basins(v, T, check, delta)
+    drawn = min(int(drawn), n)
+    ts = portrait_times(p.t1)
+    trajs = np.asarray(simulate(v, T, p.initial[:drawn], ts).ys)
+    flat = plotting.save(plotting.plot_portrait(p, trajectories=trajs, manifold=sheet), out / "fig11_portrait",
+                         formats=_FORMATS)
+    solid = plotting.save(plotting.plot_portrait_3d(p, trajectories=trajs, manifold=sheet), out / "fig11_portrait_3d",
+                          formats=_FORMATS)
+    settle = plotting.save(plotting.plot_settling(p), out / "settling", formats=_FORMATS)
+    figs = flat + solid + _copy_figures(flat, "portrait") + _copy_figures(solid, "portrait_3d") + settle
     f = p.basin_fractions
-    return {"basin_fractions": f, "failed": p.failed, "figures": figs, "statements": [_statement(
-        "without control every initial state ends in one of the two turning circles; Ws of the saddle divides the basins",
-        f"{n} random states over {p.t1:g} s: port {f['port turn']:.1%}, starboard {f['starboard turn']:.1%}, none {f['none']:.1%}",
-        "agree" if f["none"] == 0 and p.failed == 0 else "differ")]}
+    sets = {k: s for k, s in p.settling.items() if s is not None}
+    t_done = p.t_settled[np.isfinite(p.t_settled)] if p.t_settled is not None else np.array([])
+    fates = ", ".join(f"{k} {f[k]:.1%}" for k in p.labels if f[k] > 0)
+    captions = {
+        "fig11_portrait": (
+            f"Fig. 11, three projections: {n} random initial states, coloured by the turning circle they reach "
+            f"within {p.t1:g} s ({fates}); {drawn} of their trajectories, saved densely early; the saddle x0 (open) "
+            "and the two stable turning equilibria (filled). Seen edge-on in the v-r panel, Ws of x0 is the line "
+            "dividing the two basins."),
+        "fig11_portrait_3d": (
+            f"Fig. 11 in 3-D: the same {drawn} trajectories and the stable manifold Ws of x0 as a surface, traced "
+            "backwards from the straight-running line; it divides the two basins."),
+        "settling": (
+            f"When the {n} trajectories of Fig. 11 came close enough to their turning equilibrium for the linear "
+            f"tail to finish them: median {np.median(t_done):.1f} s, at most {np.max(t_done):.1f} s of the "
+            f"{p.t1:g} s horizon." if t_done.size else "No trajectory settled."),
+    }
+    statements = [
+        _statement(
+            "without control every initial state ends in one of the two turning circles",
+            f"{n} random states over {p.t1:g} s: port {f['port turn']:.1%}, starboard {f['starboard turn']:.1%}, "
+            f"none {f['none']:.1%}, failed {f['failed']:.1%}",
+            "agree" if f["none"] == 0 and p.failed == 0 else "differ"),
+        _statement(
+            "Ws of the saddle divides the basins",
+            f"{len(check)} points of Ws: the states {delta:g} m/s either side of it (along x0's unstable direction) "
+            f"reach opposite turning circles for {divides:.1%}",
+            "agree" if divides == 1.0 else "differ"),
+    ]
+    if t_done.size:
+        statements.append(_statement(
+            "(beyond the paper) how long the transients last",
+            f"{t_done.size} of {n} trajectories settle near their turning equilibrium after a median "
+            f"{np.median(t_done):.1f} s (at most {np.max(t_done):.1f} s)",
+            "new result"))
+    return {"basin_fractions": f, "failed": p.failed, "settling": sets, "ws_divides_basins": divides,
+            "figures": figs, "captions": captions, "statements": statements}
 
 
 def fig12_eq17_eq18(out: Path) -> dict:
@@ -114,15 +247,20 @@ def fig12_eq17_eq18(out: Path) -> dict:
 
     g = np.asarray(ground_velocity(ys[:, :3], ys[:, 5], cur))
     cycle = float(np.mean(np.hypot(g[:, 0] - eq.u, g[:, 1] - eq.v)))
-    show_ts = np.linspace(0, 90, 1500)
+    show_ts = portrait_times(60.0, 1500)  # three turns after the transient: the path panel stays readable
     starts = sample_box(6, DEFAULT_SPEED, seed=3)
     traj = np.asarray(simulate(v, T, np.concatenate([starts, np.zeros((6, 3))], axis=1), show_ts, current=cur).ys)
     figs = plotting.save(plotting.plot_current(show_ts, traj, cur, find_equilibria(v, T)), out / "fig12_current", formats=_FORMATS)
     rel = lambda a, b: abs(a - b) / abs(b)  # noqa: E731
+    captions = {"fig12_current": (
+        f"Fig. 12: six trajectories in a steady uniform current of {_CURRENT_SPEED} m/s towards +x. Left: the body "
+        f"velocities over ground circle each stable turning equilibrium at radius Uc (dashed), the limit cycles of "
+        f"Eq. 18. Right: the paths, turning circles of radius {R:.2f} m (Eq. 17) that drift {_CURRENT_SPEED * P:.2f} m "
+        f"per turn of {P:.1f} s.")}
     return {
         "current_speed": _CURRENT_SPEED, "radius_eq17": R, "radius_simulated": radius, "period": P,
         "drift_per_turn_simulated": drift, "drift_per_turn_eq18": _CURRENT_SPEED * P,
-        "limit_cycle_radius_simulated": cycle, "figures": figs,
+        "limit_cycle_radius_simulated": cycle, "figures": figs, "captions": captions,
         "statements": [
             _statement("Eq. 17: the steady path is a circle of radius sqrt(us^2 + vs^2)/|rs|",
                        f"simulated {radius:.6f} m vs Eq. 17 {R:.6f} m (rel. diff {rel(radius, R):.1e})",
@@ -142,18 +280,39 @@ def fig14(out: Path, points: int = 300) -> dict:
     """Bifurcation against the rudder arm factor and the area factor (CFD preset)."""
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
-    res, figs = {}, []
+    res, figs, pitchfork = {}, [], {}
     for which in ("arm", "area"):
         s = rudder_sweep(v, T, np.linspace(0.5, 3.0, points), which)
         res[which] = s.critical
+        # Straight-line stable exactly beyond the critical factor; two turns merge into x0 there.
+        beyond = s.factors > s.critical
+        counts = np.array([len([e for e in eqs if e.u > 0]) for eqs in s.equilibria])
+        pitchfork[which] = bool(np.all(s.straight_line_stable == beyond) and np.all(counts[beyond] == 1)
+                                and np.all(counts[~beyond] == 3))
         figs += plotting.save(plotting.plot_bifurcation(s), out / f"fig14_{which}", formats=_FORMATS)
-    return {"critical_arm_scale": res["arm"], "critical_area_scale": res["area"], "figures": figs, "statements": [
+
+    def verdict(which):
+        # The paper says "about 2"; it rounds the factor to one significant figure.
+        return "agree" if pitchfork[which] and round(res[which]) == 2 else "differ"
+
+    def reason(which):
+        if verdict(which) == "differ":
+            return "no pitchfork at a factor that rounds to 2"
+        return (f"agrees (the paper rounds): {res[which]:.4f} is its 'about 2' with its own Table 5/6 values; "
+                "stable exactly beyond it")
+
+    captions = {
+        "fig14_arm": (f"Fig. 14: the forward equilibria against the rudder arm factor. Below the critical factor "
+                      f"{res['arm']:.4f} (dotted) x0 is unstable between two stable turns; beyond it they merge into "
+                      "x0, now stable: a pitchfork. The dashed line is the nominal rudder."),
+        "fig14_area": (f"As fig14_arm against the rudder area factor: critical factor {res['area']:.4f}."),
+    }
+    return {"critical_arm_scale": res["arm"], "critical_area_scale": res["area"], "figures": figs,
+            "captions": captions, "statements": [
         _statement("moving the rudders aft by a factor kappa larger than about 2 gives straight-line stability (pitchfork)",
-                   f"critical arm factor {res['arm']:.4f}", "differ",
-                   "a little under 2 with the paper's own Table 5/6 values: the paper rounds; the claim holds"),
+                   f"critical arm factor {res['arm']:.4f}", verdict("arm"), reason("arm")),
         _statement("enlarging the rudders needs at least about twice the area",
-                   f"critical area factor {res['area']:.4f}", "differ",
-                   "a little under 2 with the paper's own Table 5/6 values: the paper rounds; the claim holds"),
+                   f"critical area factor {res['area']:.4f}", verdict("area"), reason("area")),
     ]}
 
 
@@ -164,9 +323,18 @@ def minimal_change(out: Path) -> dict:
     a = np.linspace(0.25, 4.0, 121)
     grid = stability_map(v, a, a)
     best = optimise_rudder(v, 0.05)
-    figs = plotting.save(plotting.plot_stability_map(a, a, grid, margin=0.05, result=best), out / "stability_map", formats=_FORMATS)
+    near = np.linspace(-0.045, 0.045, 61)  # the inset's map around the design
+    na, nk = float(best.area_scale) + near, float(best.arm_scale) + near
+    detail = (na, nk, stability_map(v, na, nk))
+    figs = plotting.save(plotting.plot_stability_map(a, a, grid, margin=0.05, result=best, detail=detail),
+                         out / "stability_map", formats=_FORMATS)
     d0 = designs["0.0"]
-    return {"designs": designs, "figures": figs, "statements": [_statement(
+    captions = {"stability_map": (
+        f"The straight-line stability margin over the rudder area and arm factors (blue: stable). The least change "
+        f"with margin 0.05 is area x{float(best.area_scale):.3f}, arm x{float(best.arm_scale):.3f} (star), where the "
+        "smallest circle of change around the nominal rudder touches the dashed margin contour; the inset shows "
+        "the KKT Newton path: the start's projection onto that contour, then the Newton solution.")}
+    return {"designs": designs, "figures": figs, "captions": captions, "statements": [_statement(
         "(beyond the paper) the paper sweeps one factor at a time",
         f"changing both: area x{d0['area_scale']:.4f} and arm x{d0['arm_scale']:.4f} reach the boundary "
         f"(objective {d0['objective']:.4f}, vs {(critical_scale(v, 'arm') - 1) ** 2:.4f} for the arm alone)",
@@ -223,8 +391,32 @@ def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
             "agree" if never_around[k] > 0.95 else "differ",
             "" if k == "arm x2.2" else "a margin of 0.05 per body length lets the disturbance turn the vehicle "
             "by tens of degrees before the yaw rate dies out: stable, but slow to settle"))
+    # Position over ground = the path through the water + the current times t, so the
+    # current alone carries a sample |Uc sin(beta)| t sideways; the rest is the heading.
+    drift, own = {}, {}
+    for k, r in runs.items():
+        ok = r.status == 0
+        by_current = np.asarray(r.current_speed) * np.sin(np.asarray(r.current_direction)) * r.horizon
+        drift[k] = float(np.median(np.abs(by_current[ok])))
+        own[k] = float(np.median(np.abs(np.asarray(r.final_y) - by_current)[ok]))
+    share = "; ".join(f"{k}: {drift[k]:.0f} m and {own[k]:.0f} m (mostly the "
+                      f"{'current' if drift[k] > own[k] else 'heading'})" for k in ("arm x2.2", opt))
+    note = ("No heading control acts (the rudder stays at zero): a stable rudder stops the turning but does not "
+            "steer back, so each track runs on at the heading the disturbance left it while the current carries it "
+            "sideways. Medians of the final sideways offset the current alone gives (|Uc sin(beta)| t) and of the "
+            f"rest (the path through the water): {share}.")
+    captions = {
+        "montecarlo_tracks": (f"The first 100 of {samples} tracks per design over 300 s, coloured by the direction "
+                              f"the current flows towards (Rayleigh(0.5 m/s) speed), all panels on one scale. The "
+                              f"nominal rudder circles and drifts with the current. {note}"),
+        "montecarlo_histograms": ("Per design, over all samples: the largest distance from the best straight line "
+                                  "(small for a track that runs straight), the largest |y|, and the final x. " + note),
+        "montecarlo_deviation": ("|y(t)| per design: the median and 5-95 % band, the other designs' medians in "
+                                 "grey. " + note),
+    }
     return {"samples": samples, "optimised_design": best.to_dict(), "summaries": summaries,
-            "median_heading_change_deg": median_turn, "figures": figs, "statements": statements}
+            "median_heading_change_deg": median_turn, "median_final_y_by_current_m": drift,
+            "median_final_y_through_water_m": own, "figures": figs, "captions": captions, "statements": statements}
 
 
 #: The results in the order they run: name -> function(out_dir) -> dict.
@@ -243,15 +435,16 @@ RESULTS: dict[str, Callable[[Path], dict]] = {
 def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, force: bool = False) -> dict:
     """Run every result (or those named in `only`) into folder `out`; cached results are reused.
 
-    Writes `out/results/NAME.json` per result (atomically), then `out/results.json` and
-    `out/report.md` (`write_report`) over every result in the folder. Returns them.
+    Writes `out/cache/NAME.json` per result (atomically; `CACHE` names the folder), then
+    `out/results.json` and `out/report.md` (`write_report`) over every result in the
+    folder. Returns them.
     """
     out = Path(out)
     names = list(RESULTS) if only is None else list(only)
     unknown = [n for n in names if n not in RESULTS]
     if unknown:
         raise ParameterError("only", f"unknown result(s) {', '.join(unknown)}; known: {', '.join(RESULTS)}")
-    cache = out / "results"
+    cache = out / CACHE
     cache.mkdir(parents=True, exist_ok=True)
     combined = {}
     for i, name in enumerate(names, 1):
@@ -287,10 +480,28 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
     return combined
 
 
+def _summary(results: dict) -> str:
+    """One line: how many statements agree (and how many of those the paper rounds), differ, are new."""
+    rows = [s for res in results.values() for s in res.get("statements", [])]
+    count = {}
+    for s in rows:
+        count[s["verdict"]] = count.get(s["verdict"], 0) + 1
+    rounded = sum(1 for s in rows if s["verdict"] == "agree" and s["reason"].startswith("agrees (the paper rounds)"))
+    parts = [f"{count.pop('agree', 0)} agree" + (f" ({rounded} where the paper rounds)" if rounded else ""),
+             f"{count.pop('differ', 0)} differ"]
+    if "new result" in count:
+        parts.append(f"{count.pop('new result')} new results beyond the paper")
+    parts += [f"{n} {verdict}" for verdict, n in count.items()]
+    return f"**Summary:** {len(rows)} statements over {len(results)} results: " + ", ".join(parts) + "."
+
+
 def write_report(results: dict, path) -> Path:
-    """A Markdown report: each statement of the paper beside the computed value and a verdict."""
+    """A Markdown report: a summary line, then each statement of the paper beside the
+    computed value and a verdict, then the figures, each with its caption."""
     lines = [
         "# Li & Su (ISOPE 2015), reproduced with remus_jax",
+        "",
+        _summary(results),
         "",
         "Each row sets a statement of the paper beside what remus_jax computes. Coefficients:",
         "Table 5 (CFD or Prestero column) with Table 6 and a22 = 35.5 kg (the extracted",
@@ -299,6 +510,7 @@ def write_report(results: dict, path) -> Path:
         "| result | the paper | computed | verdict | why they differ / note |",
         "| --- | --- | --- | --- | --- |",
     ]
+
     def cell(text):
         return str(text).replace("|", "\\|")  # a bar inside a cell would split the column
 
@@ -306,10 +518,20 @@ def write_report(results: dict, path) -> Path:
         for s in res.get("statements", []):
             row = (name, s["paper"], s["computed"], s["verdict"], s["reason"])
             lines.append("| " + " | ".join(cell(x) for x in row) + " |")
-    figs = [f for res in results.values() for f in res.get("figures", []) if f.endswith(".png")]
-    if figs:
-        lines += ["", "## Figures", ""]
-        lines += [f"![{Path(f).stem}]({Path(f).name})" for f in figs]
+    shown = []
+    for res in results.values():
+        pngs = {Path(f).stem: Path(f).name for f in res.get("figures", []) if f.endswith(".png")}
+        captions = res.get("captions")
+        if captions is None:
+            shown += [(stem, name, None) for stem, name in pngs.items()]
+        else:  # the captioned figures; copies under other names are not shown twice
+            shown += [(stem, pngs[stem], text) for stem, text in captions.items() if stem in pngs]
+    if shown:
+        lines += ["", "## Figures"]
+        for stem, name, text in shown:
+            lines += ["", f"![{stem}]({name})"]
+            if text:
+                lines += ["", f"*{stem}:* {text}"]
     p = Path(path)
     p.write_text("\n".join(lines) + "\n")
     return p

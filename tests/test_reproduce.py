@@ -20,7 +20,7 @@ def test_results_report_and_cache(tmp_path):
     assert "| table5_verdicts |" in report and "saddle" in report and "a22 = 35.5" in report
     assert json.loads((tmp_path / "results.json").read_text())["eq15_criteria"]["criteria"]["cfd"]["GJ_minus_HI"] < 0
     # A rerun reuses what is there; a result cut short (bad JSON) is redone.
-    (tmp_path / "results" / "eq15_criteria.json").write_text("{ truncated")
+    (tmp_path / "cache" / "eq15_criteria.json").write_text("{ truncated")
     messages.clear()
     reproduce.run_all(tmp_path, only=CHEAP, progress=messages.append)
     assert messages == ["[1/3] table5_verdicts: cached", "[2/3] eq15_criteria ...", "[3/3] robust_design: cached"]
@@ -52,4 +52,4 @@ def test_an_experiment_script_runs_on_its_own(tmp_path):
     p = subprocess.run([sys.executable, str(script), "--out", str(tmp_path)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "[agree] cfd: Eq. 15 fails" in p.stdout
-    assert (tmp_path / "results" / "eq15_criteria.json").exists()
+    assert (tmp_path / "cache" / "eq15_criteria.json").exists()
