@@ -19,6 +19,8 @@ def test_results_report_and_cache(tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "| table5_verdicts |" in report and "saddle" in report and "a22 = 35.5" in report
     assert json.loads((tmp_path / "results.json").read_text())["eq15_criteria"]["criteria"]["cfd"]["GJ_minus_HI"] < 0
+    # The per-result files live in DIR/cache/, not in a results/ folder inside the results folder.
+    assert (tmp_path / reproduce.CACHE / "table5_verdicts.json").exists() and not (tmp_path / "results").exists()
     # A rerun reuses what is there; a result cut short (bad JSON) is redone.
     (tmp_path / "cache" / "eq15_criteria.json").write_text("{ truncated")
     messages.clear()
@@ -53,3 +55,33 @@ def test_an_experiment_script_runs_on_its_own(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "[agree] cfd: Eq. 15 fails" in p.stdout
     assert (tmp_path / "cache" / "eq15_criteria.json").exists()
+
+
+def test_report_has_a_summary_line_captions_and_each_figure_once(tmp_path):
+    results = {
+        "fig14": {"figures": ["o/fig14_arm.png", "o/fig14_arm.svg"], "captions": {"fig14_arm": "The pitchfork."},
+                  "statements": [reproduce._statement("about 2", "1.9448", "agree", "agrees (the paper rounds): ..."),
+                                 reproduce._statement("a claim", "a value", "differ", "a reason")]},
+        "fig11": {"figures": ["o/fig11_portrait.png", "o/portrait.png"],  # a copy under the README's name
+                  "captions": {"fig11_portrait": "Fig. 11."},
+                  "statements": [reproduce._statement("x", "y", "agree"), reproduce._statement("z", "w", "new result")]},
+        "old": {"figures": ["o/legacy.png"], "statements": []},  # a cached result from before captions
+    }
+    text = reproduce.write_report(results, tmp_path / "report.md").read_text()
+    assert ("**Summary:** 4 statements over 3 results: 2 agree (1 where the paper rounds), 1 differ, "
+            "1 new results beyond the paper.") in text
+    lines = text.splitlines()
+    at = lines.index("![fig14_arm](fig14_arm.png)")
+    assert lines[at + 2] == "*fig14_arm:* The pitchfork."
+    assert "![fig11_portrait](fig11_portrait.png)" in lines and "![portrait](portrait.png)" not in lines
+    assert "![legacy](legacy.png)" in lines
+
+
+def test_fig14_verdicts_are_computed_and_agree_where_the_paper_rounds(tmp_path):
+    res = reproduce.fig14(tmp_path, points=16)
+    assert [s["verdict"] for s in res["statements"]] == ["agree", "agree"]
+    for s, key in zip(res["statements"], ("critical_arm_scale", "critical_area_scale")):
+        assert s["reason"].startswith("agrees (the paper rounds)") and f"{res[key]:.4f}" in s["reason"]
+        assert round(res[key]) == 2 and res[key] != 2.0
+    assert set(res["captions"]) == {"fig14_arm", "fig14_area"}
+    assert all((tmp_path / f"{stem}.png").stat().st_size > 10_000 for stem in res["captions"])

@@ -1,0 +1,216 @@
+"""Figures as a reader sees them: every mark drawn has a legend entry that looks like it,
+and nothing in a legend is missing from the plot."""
+
+import math
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.colors import to_rgba  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+import remus_jax as rj  # noqa: E402
+from remus_jax import plotting, reproduce  # noqa: E402
+
+import reference as ref  # noqa: E402
+
+U0 = 1.5
+
+
+@pytest.fixture(scope="module")
+def T(cfd):
+    return rj.thrust_for_speed(cfd, U0)
+
+
+@pytest.fixture(scope="module")
+def portrait(cfd, T):
+    return rj.phase_portrait(cfd, T, rj.sample_box(48, U0, seed=1), t1=60.0)
+
+
+@pytest.fixture(scope="module")
+def sheet(cfd, T):
+    return reproduce.stable_manifold_sheet(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+
+
+@pytest.fixture(scope="module")
+def trajectories(cfd, T, portrait):
+    return np.asarray(rj.simulate(cfd, T, portrait.initial[:6], reproduce.portrait_times(20.0, 80)).ys)
+
+
+def is_at(line, x, y):
+    xy = line.get_xydata()
+    return len(xy) == 1 and np.allclose(xy[0], [x, y], atol=1e-9)
+
+
+def legend_entries(legend):
+    return dict(zip((t.get_text() for t in legend.get_texts()), legend.legend_handles))
+
+
+def test_portrait_times_resolve_the_fastest_transient(cfd, T):
+    fastest = max(abs(z.real) for e in rj.find_equilibria(cfd, T) for z in e.eigenvalues)
+    ts = reproduce.portrait_times(100.0)
+    assert ts[0] == 0.0 and ts[-1] == 100.0 and np.all(np.diff(ts) > 0)
+    early = ts[ts <= 3.0 / fastest]  # three time constants of the fastest mode
+    assert np.max(np.diff(early)) <= 0.1 / fastest
+    assert np.max(np.diff(ts)) <= 100.0 / 250  # and the slow spirals are not cut into chords
+    with pytest.raises(rj.ParameterError, match="t1"):
+        reproduce.portrait_times(0.0)
+
+
+def _final_yaw_rate(y0, p, thrust, t1=60.0):
+    sol = solve_ivp(lambda t, y: ref.eq10_rates(y, p, thrust), (0.0, t1), y0, rtol=1e-9, atol=1e-11)
+    return sol.y[2, -1]
+
+
+def test_ws_sheet_is_the_basin_boundary_by_an_independent_scipy_model(sheet):
+    # Ws spans the sampled box, not only a strip at u = U0 ...
+    assert np.ptp(sheet[:, 0]) > 1.0 * U0 and np.max(np.abs(sheet[:, 2])) > 0.4 * U0
+    # ... and states just either side of it (along x0's unstable eigenvector, from a
+    # finite-difference Jacobian of the numpy model) turn opposite ways.
+    p = ref.totals("cfd")
+    thrust = -p["Xuu"] * U0**2
+    x0 = np.array([U0, 0.0, 0.0])
+    jac = np.stack([(ref.eq10_rates(x0 + h, p, thrust) - ref.eq10_rates(x0 - h, p, thrust)) / 2e-6
+                    for h in np.eye(3) * 1e-6], axis=1)
+    w, vecs = np.linalg.eig(jac)
+    unstable = np.real(vecs[:, np.argmax(w.real)])
+    rng = np.random.default_rng(0)
+    for point in sheet[rng.choice(len(sheet), 10, replace=False)]:
+        a = _final_yaw_rate(point + 0.01 * unstable, p, thrust)
+        b = _final_yaw_rate(point - 0.01 * unstable, p, thrust)
+        assert abs(a) > 0.3 and abs(b) > 0.3 and math.copysign(1, a) != math.copysign(1, b), point
+
+
+def test_portrait_legend_lists_what_is_drawn(portrait, trajectories, sheet):
+    assert portrait.basin_fractions["x0"] == 0.0  # no state goes to x0 ...
+    fig = plotting.plot_portrait(portrait, trajectories=trajectories, manifold=sheet)
+    entries = legend_entries(fig.legends[0])
+    assert not any("-> x0" in t for t in entries)  # ... so the legend does not offer it
+    assert any("-> port turn" in t for t in entries) and any("-> starboard turn" in t for t in entries)
+    # Ws is drawn as dots, in the v-r panel only, and its entry is a dot of its colour.
+    ws = [t for t in entries if "Ws" in t]
+    assert len(ws) == 1
+    drawn = [ln for ax in fig.axes for ln in ax.lines if len(ln.get_xdata()) == len(sheet)]
+    assert len(drawn) == 1 and drawn[0].axes is fig.axes[2]
+    assert entries[ws[0]].get_marker() == drawn[0].get_marker() == "."
+    assert entries[ws[0]].get_linestyle() == drawn[0].get_linestyle() == "None"
+    assert to_rgba(entries[ws[0]].get_color()) == to_rgba(drawn[0].get_color())
+    # The equilibria: filled when stable, open (the saddle x0), each kind in the legend.
+    assert entries["equilibrium: stable focus"].get_markerfacecolor() == "k"
+    assert entries["equilibrium: saddle (unstable)"].get_markerfacecolor() == "w"
+    x0 = [ln for ln in fig.axes[0].lines if is_at(ln, U0, 0.0)]
+    assert len(x0) == 1 and x0[0].get_markerfacecolor() == "w"
+    # Each drawn trajectory starts at a ring.
+    starts = [ln for ln in fig.axes[0].lines if ln.get_marker() == "o" and ln.get_markersize() < 5]
+    np.testing.assert_allclose([ln.get_xydata()[0] for ln in starts], trajectories[:, 0, :2])
+    plt.close(fig)
+
+
+def test_3d_portrait_draws_ws_as_a_surface_with_a_legend(portrait, trajectories, sheet):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    fig = plotting.plot_portrait_3d(portrait, trajectories=trajectories, manifold=sheet)
+    ax = fig.axes[0]
+    fig.canvas.draw()  # a 3-D collection has its polygons once projected
+    surfaces = [c for c in ax.collections if isinstance(c, Poly3DCollection)]
+    assert len(surfaces) == 1 and len(surfaces[0].get_paths()) > len(sheet)  # triangles over the points
+    entries = legend_entries(ax.get_legend())
+    assert "stable manifold Ws of x0 (surface)" in entries and "equilibrium: saddle (unstable)" in entries
+    assert any("-> port turn" in t for t in entries)
+    plt.close(fig)
+
+
+def test_current_figure_starts_markers_and_a_full_path_panel(cfd, T):
+    cur = rj.Current(speed=0.5, direction=0.0)
+    ts = reproduce.portrait_times(60.0, 600)
+    y0 = np.concatenate([rj.sample_box(6, U0, seed=3), np.zeros((6, 3))], axis=1)  # as fig12_eq17_eq18
+    ys = np.asarray(rj.simulate(cfd, T, y0, ts, current=cur).ys)
+    fig = plotting.plot_current(ts, ys, cur, rj.find_equilibria(cfd, T))
+    left, right = fig.axes[:2]
+    rings = [ln for ln in left.lines if ln.get_marker() == "o" and ln.get_markerfacecolor() == "w"
+             and ln.get_markeredgecolor() != "k"]
+    assert len(rings) == 6  # one start per trajectory
+    x0 = [ln for ln in left.lines if is_at(ln, U0, 0.0)]
+    assert len(x0) == 1 and x0[0].get_markerfacecolor() == "w"  # the saddle is open, unlike the stable foci
+    # The paths fill most of the path panel's height.
+    fig.canvas.draw()
+    lo, hi = right.get_ylim()
+    assert np.ptp(ys[:, :, 4]) > 0.5 * (hi - lo)
+    plt.close(fig)
+
+
+def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
+    sweep = rj.rudder_sweep(cfd, T, np.linspace(0.5, 3.0, 12), "arm")
+    fig = plotting.plot_bifurcation(sweep)
+    for ax in fig.axes:
+        xs = {round(float(ln.get_xdata()[0]), 6) for ln in ax.lines if len(set(ln.get_xdata())) == 1}
+        assert {1.0, round(sweep.critical, 6)} <= xs
+    entries = legend_entries(fig.axes[0].get_legend())
+    assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
+    assert entries[f"critical factor {sweep.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("method, step", [("kkt_newton", "projection of the start onto the constraint"),
+                                          ("augmented_lagrangian", "one point per outer iteration")])
+def test_stability_map_legend_and_path(cfd, method, step):
+    a = np.linspace(0.5, 3.0, 12)
+    grid = rj.stability_map(cfd, a, a)
+    best = rj.optimise_rudder(cfd, 0.05, method=method)
+    fig = plotting.plot_stability_map(a, a, grid, margin=0.05, result=best)
+    ax = fig.axes[0]
+    assert "$" in fig.axes[1].get_ylabel()  # the colour bar's label is mathtext
+    entries = legend_entries(ax.get_legend())
+    assert entries["required margin 0.05"].get_linestyle() == "--"
+    assert any(step in t for t in entries)
+    # The path drawn is the optimiser's distinct points, ending at the design.
+    path = np.asarray(best.path)[: int(best.iterations) + 1]
+    distinct = path[np.r_[True, np.any(np.diff(path, axis=0) != 0, axis=1)]]
+    drawn = [ln for ln in ax.lines if ln.get_color() == "tab:orange" and ln.get_linestyle() == "-"]
+    assert len(drawn) == 1 and len(drawn[0].get_xdata()) == len(distinct) >= 3
+    np.testing.assert_allclose(drawn[0].get_xydata()[-1], [float(best.area_scale), float(best.arm_scale)])
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def runs(cfd, T):
+    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", horizon=30.0, seed=0, group=8, chunk=8,
+              keep_tracks=8)
+    return {"nominal": rj.run_montecarlo(cfd, T, 8, **kw),
+            "arm x2.2": rj.run_montecarlo(rj.scale_rudder(cfd, arm_scale=2.2), T, 8, **kw)}
+
+
+def test_track_fans_colour_by_current_direction_on_one_scale(runs):
+    fig = plotting.plot_track_fans(runs)
+    panels = fig.axes[: len(runs)]
+    assert len({ax.get_xlim() for ax in panels}) == 1 and len({ax.get_ylim() for ax in panels}) == 1
+    cmap, (name, r) = plt.get_cmap("twilight_shifted"), next(iter(runs.items()))
+    tracks = [ln for ln in panels[0].lines if len(ln.get_xdata()) == r.tracks.shape[1]]
+    expected = [cmap((np.degrees(d) % 360.0) / 360.0) for d in r.current_direction[: len(r.tracks)]]
+    np.testing.assert_allclose([to_rgba(ln.get_color())[:3] for ln in tracks], [c[:3] for c in expected])
+    assert "current flows towards" in fig.axes[-1].get_ylabel()
+    assert plotting.NO_CONTROL in fig._suptitle.get_text()
+    plt.close(fig)
+
+
+def test_histograms_are_step_outlines_on_common_bins(runs):
+    fig = plotting.plot_montecarlo_histograms(runs)
+    for ax in fig.axes:
+        outlines = ax.patches
+        assert len(outlines) == len(runs) and not any(p.get_fill() for p in outlines)
+        edges = [np.unique(np.round(p.get_xy()[:, 0], 9)) for p in outlines]
+        assert all(np.array_equal(edges[0], e) for e in edges)
+    assert plotting.NO_CONTROL in fig._suptitle.get_text()
+    plt.close(fig)
+
+
+def test_deviation_panels_one_per_design_on_one_scale(runs):
+    fig = plotting.plot_deviation_profile(runs)
+    assert len(fig.axes) == len(runs) and len({ax.get_ylim() for ax in fig.axes}) == 1
+    assert [ax.get_title() for ax in fig.axes] == list(runs)
+    assert plotting.NO_CONTROL in fig._suptitle.get_text()
+    plt.close(fig)
