@@ -85,3 +85,18 @@ def test_fig14_verdicts_are_computed_and_agree_where_the_paper_rounds(tmp_path):
         assert round(res[key]) == 2 and res[key] != 2.0
     assert set(res["captions"]) == {"fig14_arm", "fig14_area"}
     assert all((tmp_path / f"{stem}.png").stat().st_size > 10_000 for stem in res["captions"])
+
+
+def test_publish_copies_the_figures_and_links_them_from_validation_md(tmp_path):
+    out, docs = tmp_path / "results", tmp_path / "docs"
+    out.mkdir()
+    (out / "fig14_arm.png").write_bytes(b"png")
+    (out / "fig14_arm.svg").write_bytes(b"svg")
+    result = {"figures": [str(out / "fig14_arm.png"), str(out / "fig14_arm.svg")], "captions": {"fig14_arm": "Text."},
+              "statements": [reproduce._statement("a", "b", "agree")]}
+    (out / "results.json").write_text(json.dumps({"fig14": result}))
+    written = reproduce.publish(out, docs)
+    assert (docs / "figures" / "fig14_arm.png").read_bytes() == b"png" and not (docs / "figures" / "fig14_arm.svg").exists()
+    text = (docs / "validation.md").read_text()
+    assert text.startswith("# Validation report\n") and "![fig14_arm](figures/fig14_arm.png)" in text
+    assert str(docs / "validation.md") in written
