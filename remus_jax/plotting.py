@@ -180,7 +180,7 @@ def plot_portrait_3d(portrait, *, trajectories=None, manifold=None, title=None):
         tri = _sheet_triangles(manifold)
         ax.plot_trisurf(manifold[:, 0], manifold[:, 1], manifold[:, 2], triangles=tri, color="0.55", alpha=0.3,
                         lw=0.15, edgecolor=(0.3, 0.3, 0.3, 0.15), shade=True)
-        u = manifold[:, 0]
+        u = np.concatenate([manifold[:, 0], portrait.initial[:, 0]])  # all of it lies on Ws, over the drawn range
         ax.plot([u.min(), u.max()], [0, 0], [0, 0], "k--", lw=1)
         handles.append(Patch(fc="0.55", alpha=0.45, label="stable manifold Ws of x0 (surface)"))
         handles.append(Line2D([], [], color="k", ls="--", lw=1, label="straight running v = r = 0 (on Ws)"))
