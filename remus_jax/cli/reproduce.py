@@ -16,7 +16,7 @@ def add_parser(subparsers) -> None:
         "Eq. 17 and 18, Fig. 14) and the results beyond it (the minimal combined rudder change, a "
         "robust design) on the built-in REMUS presets, and writes the figures (PNG and SVG), "
         "results.json and report.md, which sets each statement of the paper beside the computed "
-        "value. Results already in DIR/results/ are reused: a rerun redoes only what is missing.",
+        "value. Results already in DIR/cache/ are reused: a rerun redoes only what is missing.",
         epilog=_common.EPILOG,
     )
     rp.add_argument("--out", metavar="DIR", required=True,
