@@ -30,12 +30,35 @@ def test_presets_at_random_states(any_preset, rng):
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
 
 
-def test_coefficient_B_is_minus_one_over_A_and_det_is_1_minus_EF(cfd):
-    c = rj.reduced_coefficients(cfd)
-    assert float(c.B) == pytest.approx(-1 / float(c.A), rel=1e-15)
-    # With xg = 0 the coupling is through a26 alone.
-    assert float(c.E) == pytest.approx(-1.93 / (30.5 + 35.5), rel=1e-14)
-    assert float(c.F) == pytest.approx(-1.93 / (3.45 + 4.88), rel=1e-14)
+def test_1_minus_EF_is_the_scaled_determinant_of_the_sway_yaw_mass_matrix(any_preset):
+    # Eq. 12 divides by 1 - E F: the determinant of Eq. 10's sway-yaw mass matrix
+    # [[m + a22, m xg + a26], [m xg + a26, Izz + a66]] over the product of its diagonal.
+    name, v = any_preset
+    p = totals(name)
+    mxg = p["m"] * p["xg"] + p["a26"]
+    mass = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    c = rj.reduced_coefficients(v)
+    det = np.linalg.det(mass) / (mass[0, 0] * mass[1, 1])
+    assert 1.0 - float(c.E) * float(c.F) == pytest.approx(det, rel=1e-14)
+    assert float(c.B) == pytest.approx(-(p["m"] + p["a11"]) / (p["m"] + p["a22"]), rel=1e-15)
+
+
+def test_rudder_input_coefficients_P_Q_solve_eq10_with_the_fin_force(any_preset, rng):
+    # The rudder deflection adds Yuudr u|u| dr and Nuudr u|u| dr to Eq. 10 (docs/theory.md);
+    # solved with the 3x3 mass matrix in numpy, the accelerations it adds are P u|u| dr and
+    # Q u|u| dr, with Q < 0 for the stern rudders (a positive dr turns to port).
+    name, v = any_preset
+    p = totals(name)
+    rho, cla, area, arm = (float(getattr(v.rudder, k)) for k in ("rho", "cl_alpha", "area", "arm"))
+    mxg = p["m"] * p["xg"] + p["a26"]
+    mass = np.array([[p["m"] + p["a11"], 0, 0], [0, p["m"] + p["a22"], mxg], [0, mxg, p["Izz"] + p["a66"]]])
+    for u, dr in rng.uniform([-2, -0.3], [2, 0.3], size=(5, 2)):
+        force = rho * cla * area * u * abs(u) * dr * np.array([0.0, 1.0, arm])
+        want = np.linalg.solve(mass, force)
+        nu = np.array([u, 0.1, -0.05])
+        got = np.asarray(rj.relative_rates(nu, v, 8.8, rudder=dr) - rj.relative_rates(nu, v, 8.8))
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
+    assert float(rj.reduced_coefficients(v).Q) < 0
 
 
 def test_coefficients_of_a_batch_of_vehicles_are_elementwise(cfd, prestero):

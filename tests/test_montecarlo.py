@@ -97,11 +97,16 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
 
 
 def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
-    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0", direction="fixed:0", horizon=150.0, n_times=31, seed=3)
+    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0", direction="fixed:0", horizon=150.0, n_times=31, seed=3,
+                          keep_tracks=8, corridor=6.5)
     R = 2.9374
     assert np.all(np.hypot(r.final_x, r.final_y) < 2 * R + 15)  # the transient, then a circle
     assert np.all(np.abs(r.heading_change) > 2 * math.pi)  # several turns
-    assert np.all(r.in_corridor == (r.cross_track <= 10.0))
+    # The corridor verdict and the cross-track extreme, recomputed from the kept tracks.
+    side = np.max(np.abs(r.tracks[:, :, 1]), axis=1)
+    np.testing.assert_allclose(r.cross_track, side, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(r.in_corridor, side <= 6.5)
+    assert 0 < np.sum(r.in_corridor) < 8  # both verdicts occur
 
 
 def test_same_seed_same_results_other_seed_other_results(cfd):
@@ -208,9 +213,10 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
         dv, dr, dpsi = x["disturbance"][i]
         sol = scipy.integrate.solve_ivp(g, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi, 0, 0], rtol=1e-11, atol=1e-12,
                                         t_eval=[60.0], max_step=0.5)
-        # The solver steps onto the nodes of the interpolated current (its kinks): 1e-7 m.
-        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-6)
-        assert [r.water_x[i], r.water_y[i]] == pytest.approx(sol.y[6:8, -1], abs=1e-6)
+        # The solver steps onto the nodes of the interpolated current (its kinks): within
+        # 1e-7 m (4e-8 measured; stepping across them cost about 1e-5 m).
+        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-7)
+        assert [r.water_x[i], r.water_y[i]] == pytest.approx(sol.y[6:8, -1], abs=1e-7)
 
 
 @pytest.mark.parametrize("arm", [1.0, 2.2])
