@@ -82,6 +82,7 @@ from ._vehicle import (
     INERTIA_FIELDS,
     PRESETS,
     REMUS_LENGTH,
+    REMUS_TAIL,
     RUDDER_FIELDS,
     Hull,
     Rudder,
@@ -104,7 +105,7 @@ __all__ = [
     # vehicles and files
     "Hull", "Rudder", "Vehicle", "preset", "cfd", "prestero", "nominal_rudder", "paper_table_values",
     "stack_vehicles", "scale_rudder", "with_rudder", "perturbed_vehicles", "PRESETS", "DEFAULT_SPEED",
-    "REMUS_LENGTH", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
+    "REMUS_LENGTH", "REMUS_TAIL", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
     "save_vehicle", "vehicle_from_toml", "vehicle_to_toml",
     # the compiled model and the vector fields
     "Model", "compile_model", "Coefficients", "reduced_coefficients", "rates", "eq11", "relative_rates",

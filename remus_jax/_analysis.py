@@ -22,7 +22,8 @@ class Analysis:
 
     `U0` (m/s) and `thrust` (N) of x0; `x0_eigenvalues` of Eq. 14 (1/s); `criteria`
     the two quantities of Eq. 15; `equilibria` every equilibrium found (x0 included);
-    `current` the current the vehicle runs in (or None).
+    `current` the current the vehicle runs in (or None); the rudder geometry:
+    `rudder_area` (m^2), `rudder_arm` (m), `tail` (m, the hull's tail, `Hull.tail`).
     """
 
     U0: float
@@ -33,6 +34,15 @@ class Analysis:
     GJ_minus_HI: float
     equilibria: tuple[Equilibrium, ...]
     current: Current | None
+    rudder_area: float
+    rudder_arm: float
+    tail: float
+
+    @property
+    def aft_of_tail(self) -> float:
+        """How far aft of the tail the rudders sit (m, `tail - rudder_arm`); > 0 means on
+        an extension beyond the hull."""
+        return self.tail - self.rudder_arm
 
     @property
     def stable_turns(self) -> tuple[Equilibrium, ...]:
@@ -53,6 +63,8 @@ class Analysis:
             "criteria": {"G_plus_J": self.G_plus_J, "GJ_minus_HI": self.GJ_minus_HI},
             "equilibria": [e.to_dict() for e in self.equilibria],
             "turning_radius": self.turning_radius,
+            "rudder": {"area": self.rudder_area, "arm": self.rudder_arm, "tail": self.tail,
+                       "aft_of_tail": self.aft_of_tail},
         }
         if self.current is not None:
             uc = float(self.current.speed)
@@ -93,4 +105,7 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
         GJ_minus_HI=float(crit.GJ_minus_HI),
         equilibria=tuple(equilibria_of(model, starts=starts)),
         current=current,
+        rudder_area=float(vehicle.rudder.area),
+        rudder_arm=float(vehicle.rudder.arm),
+        tail=float(vehicle.hull.tail),
     )

@@ -14,7 +14,7 @@ from typing import Any
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._misc import check, float_array
+from ._misc import check, float_array, module_repr
 
 __all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
 
@@ -31,6 +31,9 @@ class AbstractCurrent(eqx.Module):
         """Times (s) where the velocity has kinks, for the step-size controller to step
         onto exactly (None: none)."""
         return None
+
+    def __repr__(self):
+        return module_repr(self)  # the numbers, not only dtypes and shapes
 
     def body(self, psi, t=None):
         """Body-frame current (u_c, v_c) at heading `psi` (Eq. 8): the earth-frame

@@ -21,7 +21,7 @@ from ._fields import rates
 from ._misc import check
 from ._model import Model, compile_model
 from ._stability import jacobian_of
-from ._vehicle import Vehicle, check_single
+from ._vehicle import Vehicle, check_single, check_vehicle
 
 __all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria",
            "find_equilibria_batch"]
@@ -255,6 +255,7 @@ def find_equilibria_batch(
 
     Returns one list of equilibria per vehicle.
     """
+    check_vehicle(vehicles, "find_equilibria_batch")
     leaves = jax.tree.leaves(vehicles)
     if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
         raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")

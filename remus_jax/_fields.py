@@ -100,7 +100,10 @@ def rates(model: Model, y, t=0.0, current: AbstractCurrent | None = None, rudder
 
     **Returns:** an array shaped like `y`.
     """
-    n = y.shape[-1]
+    if not isinstance(model, Model):
+        raise ParameterError("model", "must be a remus_jax.Model (remus_jax.compile_model)", type(model).__name__)
+    y = jnp.asarray(y)
+    n = y.shape[-1] if y.ndim else 0
     if n not in (3, 6):
         raise ParameterError("y", "last axis must have 3 (u_r, v_r, r) or 6 (u_r, v_r, r, x, y, psi) components",
                              tuple(y.shape))
@@ -121,13 +124,25 @@ def vector_field(t, y, args):
 def eq11(nu, c: Coefficients, thrust, dr=None):
     """Eq. 11: (u', v', r') of the relative state `nu` (..., 3) for reduced coefficients
     `c` (`remus_jax.reduced_coefficients`), thrust T (N) and rudder deflection `dr` (rad)."""
+    nu = jnp.asarray(nu)
     _check_last_axis("nu", nu, 3)
+    if not isinstance(c, Coefficients):
+        raise ParameterError("c", "must be remus_jax.Coefficients (remus_jax.reduced_coefficients)", type(c).__name__)
     return jnp.stack(eq11_components(nu[..., 0], nu[..., 1], nu[..., 2], c, thrust, dr), axis=-1)
 
 
 def _check_last_axis(field, y, n):
     if jnp.ndim(y) < 1 or jnp.shape(y)[-1] != n:
         raise ParameterError(field, f"last axis must have {n} components", tuple(jnp.shape(y)))
+
+
+def _check_heading(psi, nu):
+    """The heading(s) must broadcast against the states' leading axes."""
+    try:
+        jnp.broadcast_shapes(jnp.shape(psi), jnp.shape(nu)[:-1])
+    except ValueError:
+        raise ParameterError("psi", f"shape must broadcast with the states' leading axes {tuple(jnp.shape(nu)[:-1])}",
+                             tuple(jnp.shape(psi))) from None
 
 
 def relative_rates(nu_r, vehicle: Vehicle, thrust, rudder: Rudder = None):
@@ -154,6 +169,7 @@ def kinematics(nu_r, psi, current: AbstractCurrent | None = None, t=None):
     (`t`, the time, matters only for a `CurrentPath`)."""
     nu_r = jnp.asarray(nu_r)
     _check_last_axis("nu_r", nu_r, 3)
+    _check_heading(psi, nu_r)
     return jnp.stack(kinematics_components(nu_r[..., 0], nu_r[..., 1], nu_r[..., 2], psi, as_current(current), t),
                      axis=-1)
 
@@ -167,6 +183,7 @@ def ground_velocity(nu_r, psi, current: AbstractCurrent | None, t=None):
     """Ground-referenced body velocities (u, v, r) = nu_r + nu_c at heading `psi`."""
     nu_r = jnp.asarray(nu_r)
     _check_last_axis("nu_r", nu_r, 3)
+    _check_heading(psi, nu_r)
     uc, vc = body_current(psi, current, t)
     return jnp.stack([nu_r[..., 0] + uc, nu_r[..., 1] + vc, nu_r[..., 2]], axis=-1)
 
@@ -175,6 +192,7 @@ def relative_velocity(nu, psi, current: AbstractCurrent | None, t=None):
     """Relative body velocities (u_r, v_r, r) = nu - nu_c at heading `psi`."""
     nu = jnp.asarray(nu)
     _check_last_axis("nu", nu, 3)
+    _check_heading(psi, nu)
     uc, vc = body_current(psi, current, t)
     return jnp.stack([nu[..., 0] - uc, nu[..., 1] - vc, nu[..., 2]], axis=-1)
 

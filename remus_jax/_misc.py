@@ -7,6 +7,9 @@ validated at the edge.
 
 from __future__ import annotations
 
+import dataclasses
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -132,3 +135,67 @@ def as_states(y, field: str, n_components=(3, 6), *, batch: bool | None = None) 
     if not np.all(np.isfinite(a)):
         raise ParameterError(field, "must be finite")
     return a
+
+
+# --------------------------------------------------------------------------------------
+# Representations that show the numbers (equinox's default shows only dtypes and shapes)
+
+_REPR_WIDTH = 88
+
+
+def _number(x) -> str:
+    if isinstance(x, (bool, np.bool_)):
+        return str(bool(x))
+    if isinstance(x, (int, np.integer)):
+        return str(int(x))
+    if isinstance(x, (complex, np.complexfloating)):
+        return f"{complex(x):.10g}"
+    return f"{float(x):.10g}"
+
+
+def value_repr(x) -> str:
+    """A value for a `__repr__`: a number as a number, a batch as its dtype, shape and
+    first values (`f64[1000](30.5, 30.6, 30.4, ...)`), a traced value as its dtype and
+    shape, a module by its own repr."""
+    if isinstance(x, eqx.Module):
+        return repr(x)
+    if isinstance(x, jax.core.Tracer):
+        return f"{_dtype_tag(x.dtype)}[{','.join(map(str, x.shape))}](traced)"
+    if isinstance(x, (jax.Array, np.ndarray, np.generic)):
+        a = np.asarray(x)
+        if a.ndim == 0:
+            return _number(a[()])
+        flat = a.reshape(-1)
+        shown = ", ".join(_number(e) for e in flat[:3]) + (", ..." if flat.size > 3 else "")
+        return f"{_dtype_tag(a.dtype)}[{','.join(map(str, a.shape))}]({shown})"
+    if isinstance(x, (bool, int, float, complex)):
+        return _number(x)
+    return repr(x)
+
+
+def _dtype_tag(dt) -> str:
+    dt = np.dtype(dt)
+    kind = {"f": "f", "i": "i", "u": "u", "b": "bool", "c": "c"}.get(dt.kind, dt.name)
+    return kind if kind == "bool" else f"{kind}{dt.itemsize * 8}"
+
+
+def module_repr(obj, extra: dict | None = None) -> str:
+    """`Name(field=value, ...)` with the values shown (`value_repr`): on one line when it
+    fits, else wrapped, a nested module on lines of its own; `extra` adds derived values
+    (a verdict)."""
+    items = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.repr]
+    items += list((extra or {}).items())
+    parts = [f"{name}={value_repr(value)}" for name, value in items]
+    name = type(obj).__name__
+    line = f"{name}({', '.join(parts)})"
+    if len(line) <= _REPR_WIDTH and "\n" not in line:
+        return line
+    rows: list[str] = []
+    for p in parts:
+        if "\n" in p or len(p) > _REPR_WIDTH - 4:
+            rows.append(p.replace("\n", "\n  "))
+        elif rows and "\n" not in rows[-1] and len(rows[-1]) + len(p) + 2 <= _REPR_WIDTH - 4:
+            rows[-1] += ", " + p
+        else:
+            rows.append(p)
+    return f"{name}(\n" + ",\n".join("  " + r for r in rows) + "\n)"

@@ -23,10 +23,11 @@ from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from ._errors import ParameterError
-from ._misc import check, check_float64_leaves, float_array, require_float64
-from ._vehicle import Vehicle
+from ._misc import check, concrete, float_array, module_repr, show
+from ._vehicle import Vehicle, check_vehicle
 
 __all__ = ["Coefficients", "reduced_coefficients", "Model", "compile_model"]
 
@@ -59,20 +60,28 @@ class Coefficients(eqx.Module):
     P: Any
     Q: Any
 
+    def __repr__(self):
+        return module_repr(self)
 
-@eqx.filter_jit
+
 def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     """Eq. 12: the reduced coefficients of the horizontal-plane equations from a vehicle.
 
     Pure and differentiable in every field of `vehicle`; works on a batched vehicle
     (leaves with a leading axis) elementwise. Jitted (inside a traced function it is
     inlined): called eagerly, its few dozen scalar operations would each be dispatched on
-    their own.
+    their own. Refuses float32 (`jax_enable_x64` off, or a vehicle of float32 leaves).
 
     The rudder-deflection coefficients (docs/theory.md, "Rudder deflection"):
     `Yuudr = rho cLa Sfin`, `Nuudr = rho cLa Sfin xfin`, `b5 = Yuudr/(m + a22)`,
     `g5 = Nuudr/(Izz + a66)`, `P = (b5 - E g5)/(1 - E F)`, `Q = (g5 - F b5)/(1 - E F)`.
     """
+    check_vehicle(vehicle, "reduced_coefficients")
+    return _reduced_coefficients(vehicle)
+
+
+@eqx.filter_jit
+def _reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     h = vehicle.hull
     m11 = h.m + h.a11
     m22 = h.m + h.a22
@@ -130,6 +139,9 @@ class Model(eqx.Module):
     U0: Any
     length: Any
 
+    def __repr__(self):
+        return module_repr(self)
+
     @property
     def residual_scale(self):
         """T/(m + a11) (m/s^2): the size of the vector field at rest, the scale against
@@ -140,11 +152,24 @@ class Model(eqx.Module):
 @eqx.filter_jit
 def _compile(vehicle: Vehicle, thrust) -> Model:
     return Model(
-        coefficients=reduced_coefficients(vehicle),
+        coefficients=_reduced_coefficients(vehicle),
         thrust=thrust,
         U0=jnp.sqrt(-thrust / vehicle.Xuu),
         length=vehicle.hull.length,
     )
+
+
+def _check_thrust_of_speed(thrust, speed) -> None:
+    # T = -Xu|u| U0^2 must be a normal float64: a tiny speed underflows (to 0 or to a
+    # subnormal of few digits), a huge one overflows.
+    t = concrete(thrust)
+    if t is None:
+        return
+    if not np.all(np.isfinite(t)):
+        raise ParameterError("speed", "is too large: the thrust -Xu|u| U0^2 overflows float64", show(speed))
+    if not np.all(t >= np.finfo(np.float64).tiny):
+        raise ParameterError("speed", "is too small: the thrust -Xu|u| U0^2 underflows float64 "
+                             f"(below {np.finfo(np.float64).tiny:.3g} N)", show(speed))
 
 
 def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
@@ -156,17 +181,13 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
     function (for example under `jax.grad` with respect to a rudder factor) the checks
     on traced values are skipped and the model is built from the tracers.
     """
-    require_float64("remus_jax")
-    if not isinstance(vehicle, Vehicle):
-        raise ParameterError("vehicle", "must be a remus_jax.Vehicle", type(vehicle).__name__)
-    check_float64_leaves(vehicle, "vehicle")
+    check_vehicle(vehicle, "compile_model")
     if (thrust is None) == (speed is None):
         raise ParameterError("thrust, speed", "give exactly one of the two")
     if speed is not None:
         check("speed", speed, "must be > 0 (m/s)", lambda v: v > 0)
         thrust = -vehicle.Xuu * float_array(speed) ** 2
-        check("thrust", thrust, "must be > 0 (the speed is too small to give a representable thrust)",
-              lambda v: v > 0)
+        _check_thrust_of_speed(thrust, speed)
     else:
         check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)
     return _compile(vehicle, float_array(thrust))

@@ -18,10 +18,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ._errors import ParameterError
 from ._fields import rates
-from ._misc import check
+from ._misc import check, module_repr
 from ._model import Coefficients, Model, compile_model, reduced_coefficients
-from ._vehicle import Vehicle
+from ._vehicle import Vehicle, check_vehicle
 
 __all__ = [
     "thrust_for_speed",
@@ -44,6 +45,7 @@ def thrust_for_speed(vehicle: Vehicle, speed):
 
     T = -Xu|u| U0^2. `speed` must be > 0.
     """
+    check_vehicle(vehicle, "thrust_for_speed")
     return compile_model(vehicle, speed=speed).thrust
 
 
@@ -72,9 +74,18 @@ def jacobian_of(model: Model, nu, rudder=None):
 
 
 def jacobian(vehicle: Vehicle, thrust, nu=None):
-    """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`."""
+    """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`.
+
+    `nu` a relative state (u_r, v_r, r), or states (..., 3): then (..., 3, 3).
+    """
     model = compile_model(vehicle, thrust)
-    return jacobian_of(model, x0_of(model) if nu is None else jnp.asarray(nu))
+    if nu is None:
+        return jacobian_of(model, x0_of(model))
+    nu = jnp.asarray(nu)
+    if nu.ndim < 1 or nu.shape[-1] != 3:
+        raise ParameterError("nu", "must be a relative state (u_r, v_r, r): last axis of 3 components",
+                             tuple(nu.shape))
+    return jnp.vectorize(lambda y: jacobian_of(model, y), signature="(3)->(3,3)")(nu)
 
 
 def jacobian_x0_of(model: Model):
@@ -128,6 +139,9 @@ class StabilityCriteria(eqx.Module):
     def stable(self):
         return (self.G_plus_J < 0) & (self.GJ_minus_HI > 0)
 
+    def __repr__(self):
+        return module_repr(self, {"stable": self.stable})
+
 
 def criteria_of(c: Coefficients) -> StabilityCriteria:
     """Eq. 15 from reduced coefficients."""
@@ -137,11 +151,13 @@ def criteria_of(c: Coefficients) -> StabilityCriteria:
 
 def stability_criteria(vehicle: Vehicle) -> StabilityCriteria:
     """Eq. 15 for a vehicle (any batch shape)."""
+    check_vehicle(vehicle, "stability_criteria")
     return criteria_of(reduced_coefficients(vehicle))
 
 
 def is_straight_line_stable(vehicle: Vehicle):
     """Whether x0 is asymptotically stable (Eq. 15); a boolean array for a batch."""
+    check_vehicle(vehicle, "is_straight_line_stable")
     return stability_criteria(vehicle).stable
 
 
@@ -178,6 +194,7 @@ def stability_margin(vehicle: Vehicle):
     Non-dimensional (per body length travelled), independent of the thrust; the roots of
     s^2 - t s + d with t = L (G + J), d = L^2 (G J - H I). Works on a batch.
     """
+    check_vehicle(vehicle, "stability_margin")
     return margin_of(reduced_coefficients(vehicle), vehicle.hull.length)
 
 
@@ -195,5 +212,6 @@ def margin_constraints(vehicle: Vehicle, margin):
     matrix shifted by m); so `margin_constraints(v, m) > 0` (both) exactly when
     `stability_margin(v) > m`. Smooth everywhere, unlike the eigenvalues.
     """
+    check_vehicle(vehicle, "margin_constraints")
     check("margin", margin, "", None)
     return margin_constraints_of(reduced_coefficients(vehicle), vehicle.hull.length, margin)

@@ -15,6 +15,9 @@ The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair 
 and the totals used by the equations of motion are hull share + rudder share. The
 presets are built from the paper's totals (Tables 5 and 6) with `Vehicle.from_totals`,
 so for the nominal rudder the totals equal the tables exactly.
+
+Vehicles are float64 (the package refuses to compute in float32): building a `Hull` or a
+`Rudder` without `jax_enable_x64` raises a `ParameterError` naming the fix.
 """
 
 from __future__ import annotations
@@ -28,8 +31,11 @@ import numpy as np
 
 from ._errors import ParameterError
 from ._misc import check as _check
+from ._misc import check_float64_leaves as _check_float64_leaves
 from ._misc import concrete as _concrete
 from ._misc import float_array as _float_array
+from ._misc import module_repr as _module_repr
+from ._misc import require_float64 as _require_float64
 from ._misc import show as _show
 
 __all__ = [
@@ -41,6 +47,8 @@ __all__ = [
     "RUDDER_FIELDS",
     "PRESETS",
     "DEFAULT_SPEED",
+    "REMUS_LENGTH",
+    "REMUS_TAIL",
     "preset",
     "cfd",
     "prestero",
@@ -56,6 +64,17 @@ DEFAULT_SPEED = 1.5
 INERTIA_FIELDS = ("m", "Izz", "a11", "a22", "a26", "a66", "xg")
 HYDRO_FIELDS = ("Xuu", "Yvv", "Yrr", "Yuv", "Yur", "Nvv", "Nrr", "Nuv", "Nur")
 RUDDER_FIELDS = ("rho", "cl_alpha", "area", "arm")
+GEOMETRY_FIELDS = ("length", "tail")
+
+#: Hull length of the REMUS 100 (Table 1), m.
+REMUS_LENGTH = 1.33
+
+#: Axial position of the REMUS 100's tail relative to the centre of buoyancy (m, negative:
+#: aft). The hull is 1.33 m long (Table 1) and its centre of buoyancy lies about 0.611 m
+#: aft of the nose (Prestero 2001b, hull profile), so the tail is at -(1.33 - 0.611) m.
+#: The nominal rudders (xfin = -0.638 m) then sit 0.081 m forward of the tail, on the
+#: tail cone; an arm beyond the tail puts them on an extension (a boom).
+REMUS_TAIL = -0.719  # -(1.33 - 0.611)
 
 #: Plain-text names of the coefficients as the paper writes them.
 PAPER_NAMES = {
@@ -76,12 +95,19 @@ class Hull(eqx.Module):
 
     Units (Table 6): `m` kg, `Izz` kg m^2, `a11`, `a22` kg, `a26` kg m/rad, `a66`
     kg m^2/rad, `xg` m (centre of gravity on the x axis, relative to the centre of
-    buoyancy), `length` m (hull length, Table 1; used to make rates non-dimensional).
+    buoyancy), `length` m (hull length, Table 1; used to make rates non-dimensional),
+    `tail` m (axial position of the tail relative to the centre of buoyancy, negative,
+    between -length and 0; default the REMUS 100's, `REMUS_TAIL`: it tells how far aft
+    of the hull a rudder sits).
     The added masses are positive numbers (a11 = -X_udot, a22 = -Y_vdot, a66 = -N_rdot,
     a26 = -Y_rdot signed). The hydrodynamic coefficients (Table 5, Table 6) are the hull's
     share, without the rudder pair: `Xuu` = Xu|u| kg/m, `Yvv` = Yv|v| kg/m, `Yrr` = Yr|r|
     kg m/rad^2, `Yuv` kg/m, `Yur` kg/rad, `Nvv` = Nv|v| kg, `Nrr` = Nr|r| kg m^2/rad^2,
     `Nuv` kg, `Nur` kg m/rad.
+
+    Checked when built: every value finite; `m > 0`, `Izz > 0`; the added masses a11,
+    a22, a66 >= 0 (a26 is signed); `1 - E F != 0`; `Xu|u| < 0`; `length > 0`,
+    `-length < tail < 0`.
     """
 
     m: Any = eqx.field(converter=_float_array)
@@ -100,16 +126,24 @@ class Hull(eqx.Module):
     Nrr: Any = eqx.field(converter=_float_array)
     Nuv: Any = eqx.field(converter=_float_array)
     Nur: Any = eqx.field(converter=_float_array)
-    length: Any = eqx.field(converter=_float_array, default=1.33)
+    length: Any = eqx.field(converter=_float_array, default=REMUS_LENGTH)
+    tail: Any = eqx.field(converter=_float_array, default=REMUS_TAIL)
 
     def __check_init__(self):
+        _require_float64("a Hull")
         for name in INERTIA_FIELDS + HYDRO_FIELDS:
             _check(f"hull.{name}", getattr(self, name), "", None)
         _check("hull.m", self.m, "must be > 0", lambda v: v > 0)
+        _check("hull.Izz", self.Izz, "must be > 0 (a moment of inertia)", lambda v: v > 0)
+        for name in ("a11", "a22", "a66"):
+            _check(f"hull.{name}", getattr(self, name), "must be >= 0 (an added mass of a body in water)",
+                   lambda v: v >= 0)
         _check("hull.length", self.length, "must be > 0", lambda v: v > 0)
-        _check_sum("hull.m + hull.a11", self.m, self.a11)
-        _check_sum("hull.m + hull.a22", self.m, self.a22)
-        _check_sum("hull.Izz + hull.a66", self.Izz, self.a66)
+        _check("hull.tail", self.tail, "must be < 0 (the tail is aft of the centre of buoyancy)", lambda v: v < 0)
+        tail, length = _concrete(self.tail), _concrete(self.length)
+        if tail is not None and length is not None and np.any(tail <= -length):
+            raise ParameterError("hull.tail", "must be > -length (the centre of buoyancy lies within the hull)",
+                                 _show(tail))
         parts = [_concrete(getattr(self, k)) for k in ("m", "xg", "a26", "a22", "Izz", "a66")]
         if all(p is not None for p in parts):
             m, xg, a26, a22, izz, a66 = parts
@@ -128,14 +162,8 @@ class Hull(eqx.Module):
             lambda v: v < 0,
         )
 
-
-def _check_sum(field: str, a, b) -> None:
-    va, vb = _concrete(a), _concrete(b)
-    if va is None or vb is None:
-        return
-    s = va + vb
-    if not np.all(s > 0):
-        raise ParameterError(field, "must be > 0", _show(np.asarray(s)))
+    def __repr__(self):
+        return _module_repr(self)
 
 
 class Rudder(eqx.Module):
@@ -152,6 +180,7 @@ class Rudder(eqx.Module):
     arm: Any = eqx.field(converter=_float_array)
 
     def __check_init__(self):
+        _require_float64("a Rudder")
         _check("rudder.rho", self.rho, "must be > 0", lambda v: v > 0)
         _check("rudder.cl_alpha", self.cl_alpha, "must be >= 0", lambda v: v >= 0)
         _check("rudder.area", self.area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
@@ -167,6 +196,9 @@ class Rudder(eqx.Module):
             "Nur": -lift * self.arm**2,
         }
 
+    def __repr__(self):
+        return _module_repr(self)
+
 
 class Vehicle(eqx.Module):
     """A REMUS-like vehicle: a `Hull` and a `Rudder` pair.
@@ -179,8 +211,17 @@ class Vehicle(eqx.Module):
     hull: Hull
     rudder: Rudder
 
+    def __repr__(self):
+        return _module_repr(self)
+
+    @property
+    def aft_of_tail(self):
+        """How far aft of the hull's tail the rudders sit (m): `hull.tail - rudder.arm`;
+        > 0 means they are on an extension beyond the hull (a boom)."""
+        return self.hull.tail - self.rudder.arm
+
     @classmethod
-    def from_totals(cls, *, rudder: Rudder, length=1.33, **values) -> "Vehicle":
+    def from_totals(cls, *, rudder: Rudder, length=REMUS_LENGTH, tail=REMUS_TAIL, **values) -> "Vehicle":
         """Build a vehicle from total coefficients (hull and rudders together).
 
         The hull's share is the total minus the rudder share of `rudder`, so the totals
@@ -188,7 +229,9 @@ class Vehicle(eqx.Module):
 
         **Arguments:** the inertia fields (`m`, `Izz`, `a11`, `a22`, `a26`, `a66`,
         `xg`), the total hydrodynamic coefficients (`Xuu`, ..., `Nur`), the `rudder`
-        that is part of those totals, and optionally the hull `length`.
+        that is part of those totals, and optionally the hull `length` and `tail` (m).
+        To give the vehicle another rudder than the one the totals contain, build it and
+        then change the rudder (`with_rudder`, `scale_rudder`): the hull share is kept.
         """
         missing = [k for k in INERTIA_FIELDS + HYDRO_FIELDS if k not in values]
         if missing:
@@ -200,7 +243,7 @@ class Vehicle(eqx.Module):
         hull_values = dict(values)
         for k, s in share.items():
             hull_values[k] = _float_array(values[k]) - s
-        return cls(hull=Hull(length=length, **hull_values), rudder=rudder)
+        return cls(hull=Hull(length=length, tail=tail, **hull_values), rudder=rudder)
 
     def _total(self, name: str):
         value = getattr(self.hull, name)
@@ -266,9 +309,6 @@ _TABLE5 = {
 #: Names of the built-in presets.
 PRESETS = tuple(_TABLE5)
 
-#: Hull length of the REMUS 100 (Table 1), m.
-REMUS_LENGTH = 1.33
-
 
 def preset(name: str) -> Vehicle:
     """A built-in REMUS 100 vehicle: `"cfd"` (Table 5 CFD column) or `"prestero"`.
@@ -276,12 +316,13 @@ def preset(name: str) -> Vehicle:
     Both use Table 6 for inertia and the remaining coefficients, with a22 = 35.5 kg
     (the extracted Table 6 prints -17.9, the Yuv value in the wrong row) and
     Prestero's nominal rudder pair (rho 1030 kg/m^3, cLa 3.12 /rad, Sfin 0.00665 m^2,
-    xfin -0.638 m).
+    xfin -0.638 m); hull length 1.33 m (Table 1), tail at `REMUS_TAIL` (-0.719 m).
     """
+    _require_float64("preset")
     if name not in _TABLE5:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
     return Vehicle.from_totals(
-        rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, **_TABLE6, **_TABLE5[name]
+        rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name]
     )
 
 
@@ -304,6 +345,7 @@ def paper_table_values(name: str) -> dict[str, float]:
 
 def nominal_rudder() -> Rudder:
     """Prestero's REMUS 100 rudder pair, the nominal design of both presets."""
+    _require_float64("nominal_rudder")
     return Rudder(**_NOMINAL_RUDDER)
 
 
@@ -315,6 +357,8 @@ def stack_vehicles(vehicles) -> Vehicle:
     vehicles = list(vehicles)
     if not vehicles:
         raise ParameterError("vehicles", "must contain at least one vehicle")
+    for v in vehicles:
+        check_vehicle(v, "stack_vehicles")
     return jax.tree.map(lambda *xs: jnp.stack(xs), *vehicles)
 
 
@@ -325,6 +369,7 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     shares (docs/theory.md, "Rudders"). Differentiable in both factors; the factors are
     checked (finite, area_scale >= 0) when they are concrete.
     """
+    check_vehicle(vehicle, "scale_rudder")
     _check("area_scale", area_scale, "must be >= 0", lambda v: v >= 0)
     _check("arm_scale", arm_scale, "", None)
     rudder = vehicle.rudder
@@ -337,6 +382,7 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
 
 def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
     """The vehicle with an absolute rudder area (m^2) and/or arm (m); hull share kept."""
+    check_vehicle(vehicle, "with_rudder")
     rudder = vehicle.rudder
     new_area = rudder.area if area is None else _float_array(area)
     new_arm = rudder.arm if arm is None else _float_array(arm)
@@ -345,10 +391,19 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
     return eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (new_area, new_arm))
 
 
-def check_single(vehicle: Vehicle, where: str) -> None:
-    """Raise a ParameterError unless `vehicle` is one vehicle (every leaf a scalar)."""
+def check_vehicle(vehicle: Vehicle, where: str) -> None:
+    """The edge check of every public function of a vehicle: float64 on, a `Vehicle`,
+    its leaves float64 (not built before float64 was switched on)."""
+    _require_float64(where)
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
+    _check_float64_leaves(vehicle, "vehicle")
+
+
+def check_single(vehicle: Vehicle, where: str) -> None:
+    """`check_vehicle`, and raise a ParameterError unless `vehicle` is one vehicle (every
+    leaf a scalar)."""
+    check_vehicle(vehicle, where)
     if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
         raise ParameterError("vehicle", f"{where} takes a single vehicle, not a batch")
 
@@ -360,6 +415,7 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     `key` is a `jax.random` key. The result is a vehicle with leaves of leading axis `n`
     (checked: every perturbed vehicle must still be valid, e.g. Xu|u| < 0).
     """
+    check_vehicle(vehicle, "perturbed_vehicles")
     if int(n) < 1:
         raise ParameterError("n", "must be >= 1", n)
     p = float(percent)
@@ -376,7 +432,8 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     for k, name in zip(keys, fields):
         factor = 1.0 + (p / 100.0) * jax.random.uniform(k, (int(n),), minval=-1.0, maxval=1.0, dtype=jnp.result_type(float))
         values[name] = getattr(hull, name) * factor
-    rest = {name: jnp.broadcast_to(getattr(hull, name), (int(n),)) for name in INERTIA_FIELDS + HYDRO_FIELDS + ("length",) if name not in values}
+    kept = [name for name in INERTIA_FIELDS + HYDRO_FIELDS + GEOMETRY_FIELDS if name not in values]
+    rest = {name: jnp.broadcast_to(getattr(hull, name), (int(n),)) for name in kept}
     new_hull = Hull(**values, **rest)
     rudder = jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), vehicle.rudder)
     return Vehicle(hull=new_hull, rudder=rudder)

@@ -55,7 +55,7 @@ def test_with_rudder_sets_absolute_values(cfd):
 
 def test_leaves_are_float64_arrays(cfd):
     leaves = jax.tree.leaves(cfd)
-    assert len(leaves) == 17 + 4
+    assert len(leaves) == 18 + 4  # 16 hull coefficients, length, tail; 4 rudder fields
     assert all(isinstance(x, jax.Array) and x.dtype == jnp.float64 for x in leaves)
 
 
@@ -78,9 +78,9 @@ def _hull_kwargs(**over):
         (dict(Yvv=float("inf")), "hull.Yvv"),
         (dict(m=0.0), "hull.m"),
         (dict(m=-1.0), "hull.m"),
-        (dict(Izz=-3.0, a66=-2.0), "hull.Izz + hull.a66"),
-        (dict(a11=-31.0), "hull.m + hull.a11"),
-        (dict(a22=-31.0), "hull.m + hull.a22"),
+        (dict(Izz=-3.0, a66=-2.0), "hull.Izz"),
+        (dict(a11=-31.0), "hull.a11"),
+        (dict(a22=-31.0), "hull.a22"),
         (dict(Xuu=0.0), "hull.Xuu"),
         (dict(Xuu=1.0), "hull.Xuu"),
     ],

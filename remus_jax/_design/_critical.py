@@ -47,6 +47,7 @@ def eigenvalue_gradients(vehicle: Vehicle, thrust):
     (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
     `margin_constraints`, which stays smooth.
     """
+    check_single(vehicle, "eigenvalue_gradients")
 
     def eig(p):
         v = eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (p[0], p[1]))

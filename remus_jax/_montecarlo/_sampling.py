@@ -113,7 +113,9 @@ def parse_distribution(text: str, quantity: str) -> Distribution:
     }[(quantity, kind)]
     if not ok:
         rules = {
-            "fixed": "speed must be >= 0", "uniform": "needs A <= B (and A >= 0 for a speed)",
+            "fixed": "speed must be >= 0",
+            "uniform": "needs 0 <= A <= B (m/s)" if quantity == "speed"
+            else "needs A <= B (degrees; an interval across 0 is written like uniform:-10,10)",
             "rayleigh": "mean must be > 0", "lognormal": "needs MEDIAN > 0 and SIGMA >= 0",
             "vonmises": "concentration must be >= 0",
         }
