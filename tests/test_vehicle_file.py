@@ -48,7 +48,7 @@ GOOD = EXAMPLE.read_text()
         (GOOD.replace("m = 30.5", 'm = "heavy"'), "inertia.m", "must be a number"),
         (GOOD.replace("m = 30.5", "m = true"), "inertia.m", "must be a number"),
         (GOOD.replace('basis = "totals"', 'basis = "both"'), "basis", "must be"),
-        (GOOD.replace('format = "remus_jax.vehicle/1"', 'format = "v0"'), "format", "must be"),
+        (GOOD.replace('format = "remus_jax.vehicle/2"', 'format = "v0"'), "format", "must be"),
         (GOOD + "\n[propeller]\nT = 1.0\n", "propeller", "unknown key"),
         (GOOD.replace("m = 30.5", "m = -1.0"), "hull.m", "must be > 0"),
         (GOOD.replace("m = 30.5", "m = nan"), "hull.m", "must be finite"),
