@@ -41,6 +41,21 @@ agree to 1e-12 (tested). Everything is pure JAX, so one design is a jitted call 
 batch of design problems is a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
 the margin of the returned design is always recomputed from its eigenvalues
 (`jnp.linalg.eigvals`) and reported, never assumed.
+
+## Infeasible problems
+
+When no design within the bounds has the margin, the problem that is solved instead is
+the one of largest margin within the bounds (`remus_jax._design._max_margin`: a grid over
+the box, Nelder-Mead, then Newton on the optimality conditions), and its design is
+returned with `feasible=False` and `method` "max_margin" (it is solved wherever the
+solvers return no design with the margin; should its design have the margin after all,
+it is returned as it is, `feasible=True`, `converged=False`).
+
+## Geometry
+
+`max_boom` (m) bounds how far aft of the hull's tail (`Hull.tail`) the rudders may go:
+the arm factor's upper bound becomes `min(hi, (tail - max_boom) / arm)`. Each result
+reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`).
 """
 
 from __future__ import annotations
@@ -56,9 +71,11 @@ import optimistix as optx
 
 from .._errors import ParameterError
 from .._sharding import shard_batch, unpad
+from .._misc import module_repr
 from .._stability import margin_constraints, stability_margin
-from .._vehicle import Vehicle, scale_rudder
+from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
+from ._max_margin import max_margin_factors
 from ._optimiser import augmented_lagrangian
 
 __all__ = ["OBJECTIVES", "DESIGN_METHODS", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder"]
@@ -71,6 +88,10 @@ OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
 #: design) or "augmented_lagrangian".
 DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 
+# What `DesignResult.method` can say: a solver, or "max_margin" (an infeasible problem's
+# design of largest margin within the bounds; never a `method=` argument).
+_RESULT_METHODS = DESIGN_METHODS + ("max_margin",)
+
 _EPS = 1e-10
 
 
@@ -82,12 +103,20 @@ class DesignResult(eqx.Module):
     of the returned design, recomputed from its eigenvalues; `feasible`
     (`margin_achieved >= margin`); `converged` (the solver met its tolerances, the
     design was verified, and it is feasible); `method` 0 where the KKT Newton solve gave
-    the design, 1 where the augmented Lagrangian did (`DESIGN_METHODS[method]`); `iterations`
-    (Newton steps, or outer iterations of the augmented Lagrangian) and
-    `inner_iterations` (L-BFGS, total; 0 for Newton); `path` the factors along the way
-    (row 0 the start; for Newton row 1 its starting point and then the design; for the
-    augmented Lagrangian one row per outer iteration; rows past `iterations` repeat the
-    last).
+    the design, 1 where the augmented Lagrangian did (`DESIGN_METHODS[method]`), 2
+    ("max_margin") where no design in the bounds has the margin and the design is the one
+    of largest margin there (then `feasible` is False and `converged` False);
+    `iterations` (Newton steps, outer iterations of the augmented Lagrangian, or
+    Nelder-Mead steps) and `inner_iterations` (L-BFGS, total; 0 otherwise); `path` the
+    factors along the way (row 0 the start; for Newton row 1 its starting point and then
+    the design; for the augmented Lagrangian one row per outer iteration; for
+    "max_margin" row 1 the best grid point; rows past `iterations` repeat the last).
+
+    Geometry: `tail` (m) the hull's tail (`Hull.tail`), `aft_of_tail` (m) how far aft of
+    it the designed rudders sit (`tail - arm`; > 0: on an extension beyond the hull),
+    `arm_scale_upper` the upper bound the arm factor had (the `arm_bounds` upper bound,
+    or the geometric bound of `max_boom` where smaller), `max_boom` (m; inf when there
+    was no geometric bound). For a robust design the geometry is the first vehicle's.
     """
 
     area_scale: Any
@@ -102,12 +131,21 @@ class DesignResult(eqx.Module):
     iterations: Any
     inner_iterations: Any
     path: Any
+    tail: Any
+    aft_of_tail: Any
+    arm_scale_upper: Any
+    max_boom: Any
     method: Any = 1
+
+    def __repr__(self):
+        return module_repr(self)
 
     def to_dict(self) -> dict:
         if np.ndim(self.area_scale) != 0:
             raise ParameterError("result", "to_dict takes a single design, not a batch")
         n = int(self.iterations)
+        # A max-margin design's path has three rows: the start, the best grid point, the design.
+        rows = 3 if int(self.method) == 2 else n + 1
         return {
             "area_scale": float(self.area_scale),
             "arm_scale": float(self.arm_scale),
@@ -120,8 +158,12 @@ class DesignResult(eqx.Module):
             "converged": bool(self.converged),
             "iterations": n,
             "inner_iterations": int(self.inner_iterations),
-            "method": DESIGN_METHODS[int(self.method)],
-            "path": np.asarray(self.path)[: n + 1].tolist(),
+            "method": _RESULT_METHODS[int(self.method)],
+            "path": np.asarray(self.path)[:rows].tolist(),
+            "tail": float(self.tail),
+            "aft_of_tail": float(self.aft_of_tail),
+            "arm_scale_upper": float(self.arm_scale_upper),
+            "max_boom": None if math.isinf(float(self.max_boom)) else float(self.max_boom),
         }
 
 
@@ -136,7 +178,7 @@ def _objective_fn(kind: str, weights):
     return f
 
 
-def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner):
+def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner, max_boom):
     f = _objective_fn(kind, weights)
 
     def cons(x):
@@ -148,40 +190,62 @@ def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max
     x, k, done, inner, path = augmented_lagrangian(
         f, cons, lo, hi, free, x_start, max_outer=max_outer, max_inner=max_inner, feas_tol=1e-12, xtol=1e-10
     )
-    result, _ = _result(vehicle, x, f, margin, done, k, inner, path, 1, robust)
+    result, _ = _result(vehicle, x, f, margin, done, k, inner, path, 1, robust, hi, max_boom)
     return result
 
 
-def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, robust=False):
+def _max_margin(vehicle, margin, lo, hi, free_static, weights, kind, robust, max_outer, max_boom):
+    """The design of largest margin within the bounds (an infeasible problem's answer)."""
+    f = _objective_fn(kind, weights)
+    x, steps, x_grid = max_margin_factors(vehicle, lo, hi, free_static, robust)
+    rows = jnp.arange(max_outer + 1)[:, None]
+    path = jnp.where(rows == 0, jnp.ones(2, dtype=lo.dtype), jnp.where(rows == 1, x_grid, x))
+    result, _ = _result(vehicle, x, f, margin, False, jnp.maximum(steps, 1), 0, path, 2, robust, hi, max_boom)
+    return result
+
+
+def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, robust, hi, max_boom):
     """The one construction of a `DesignResult`: the design's margin recomputed from its
-    eigenvalues (the smallest over a robust batch), feasibility and convergence.
-    Returns (result, converged)."""
+    eigenvalues (the smallest over a robust batch), feasibility, convergence and where
+    the rudders sit. Returns (result, converged)."""
     designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
     achieved = jnp.min(stability_margin(designed)) if robust else stability_margin(designed)
     feasible = achieved >= margin
     rudder = designed.rudder
+
+    def first(a):  # a robust design reports the first vehicle's rudder and geometry
+        return jnp.reshape(a, (-1,))[0] if robust else a
+
     converged = verified & feasible
     return DesignResult(
-        area_scale=x[0], arm_scale=x[1],
-        area=jnp.reshape(rudder.area, (-1,))[0] if robust else rudder.area,
-        arm=jnp.reshape(rudder.arm, (-1,))[0] if robust else rudder.arm,
+        area_scale=x[0], arm_scale=x[1], area=first(rudder.area), arm=first(rudder.arm),
         objective=f(x), margin=jnp.asarray(margin, dtype=x.dtype), margin_achieved=achieved, feasible=feasible,
         converged=converged, iterations=jnp.asarray(iterations, jnp.int32),
-        inner_iterations=jnp.asarray(inner, jnp.int32), path=path, method=jnp.asarray(method, jnp.int32),
+        inner_iterations=jnp.asarray(inner, jnp.int32), path=path,
+        tail=first(designed.hull.tail), aft_of_tail=first(designed.aft_of_tail), arm_scale_upper=hi[1],
+        max_boom=jnp.asarray(max_boom, dtype=x.dtype), method=jnp.asarray(method, jnp.int32),
     ), converged
 
 
 _design_jit = eqx.filter_jit(_design)
+_max_margin_jit = eqx.filter_jit(_max_margin)
 
 
 @eqx.filter_jit
-def _design_batch(vehicles, margin, lo, hi, free, weights, kind, max_outer, max_inner):
+def _design_batch(vehicles, margin, lo, his, free, weights, kind, max_outer, max_inner, max_boom):
     return jax.vmap(
-        lambda v: _design(v, margin, lo, hi, free, weights, kind, False, max_outer, max_inner)
-    )(vehicles)
+        lambda v, hi: _design(v, margin, lo, hi, free, weights, kind, False, max_outer, max_inner, max_boom)
+    )(vehicles, his)
 
 
-def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer):
+@eqx.filter_jit
+def _max_margin_batch(vehicles, margin, lo, his, free_static, weights, kind, max_outer, max_boom):
+    return jax.vmap(
+        lambda v, hi: _max_margin(v, margin, lo, hi, free_static, weights, kind, False, max_outer, max_boom)
+    )(vehicles, his)
+
+
+def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boom):
     """The KKT Newton solve (see the module docstring). Returns (result, verified)."""
     f = _objective_fn(kind, weights)
     x_start = jnp.ones(2, dtype=lo.dtype)
@@ -248,15 +312,16 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer):
     x, n = xs[i], steps[i]
     rows = jnp.arange(max_outer + 1)[:, None]
     path = jnp.where(rows == 0, x_start, jnp.where(rows == 1, inits[i], x))
-    return _result(vehicle, x, f, margin, valid[i], jnp.maximum(n, 1), 0, path, 0)
+    return _result(vehicle, x, f, margin, valid[i], jnp.maximum(n, 1), 0, path, 0, False, hi, max_boom)
 
 
 _design_kkt_jit = eqx.filter_jit(_design_kkt)
 
 
 @eqx.filter_jit
-def _design_kkt_batch(vehicles, margin, lo, hi, free, weights, kind, max_outer):
-    return jax.vmap(lambda v: _design_kkt(v, margin, lo, hi, free, weights, kind, max_outer))(vehicles)
+def _design_kkt_batch(vehicles, margin, lo, his, free, weights, kind, max_outer, max_boom):
+    return jax.vmap(lambda v, hi: _design_kkt(v, margin, lo, hi, free, weights, kind, max_outer, max_boom))(
+        vehicles, his)
 
 
 def _check_method(method):
@@ -295,6 +360,42 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
     return arr(m), arr([alo, klo]), arr([ahi, khi]), jnp.asarray(free), arr(w), kind
 
 
+def _arm_upper(vehicles, lo, hi, free, max_boom):
+    """The upper bound on the arm factor per vehicle (numpy, the batch's shape): the
+    `arm_bounds` upper bound, or where `max_boom` (m) is given the factor that puts the
+    rudders `max_boom` aft of the tail, `(tail - max_boom) / arm`, if smaller. Also the
+    boom as a number (inf: no geometric bound)."""
+    klo, khi = float(lo[1]), float(hi[1])
+    arm = np.asarray(vehicles.rudder.arm, dtype=float)
+    dtype = jnp.result_type(float)
+    if max_boom is None:
+        return np.full(arm.shape, khi), jnp.asarray(math.inf, dtype=dtype)
+    try:
+        boom = float(max_boom)
+    except (TypeError, ValueError):
+        raise ParameterError("max_boom", "must be a length in m (or None)", max_boom) from None
+    if not (math.isfinite(boom) and boom >= 0):
+        raise ParameterError("max_boom", "must be finite and >= 0 (m beyond the tail; None for no bound)", max_boom)
+    if np.any(arm >= 0):
+        raise ParameterError("max_boom", "bounds rudders aft of the centre of buoyancy only (rudder.arm < 0)",
+                             arm.tolist())
+    tail = np.asarray(vehicles.hull.tail, dtype=float)
+    upper = np.minimum(khi, (tail - boom) / arm)
+    if np.any(upper <= klo):
+        raise ParameterError(
+            "max_boom", f"leaves no arm factor above the lower bound {klo:g}: at x{klo:g} the rudders are already "
+            f"more than {boom:g} m aft of the tail", boom)
+    if not bool(free[1]) and np.any(upper < 1.0):
+        raise ParameterError("max_boom", "puts the fixed nominal arm (factor 1) out of bounds", boom)
+    return upper, jnp.asarray(boom, dtype=dtype)  # an array: a new boom compiles nothing new
+
+
+def _with_arm_upper(hi, upper):
+    """`hi` (2,) with its arm entry replaced: (2,) for one vehicle, (n, 2) for a batch."""
+    upper = jnp.asarray(upper, dtype=hi.dtype)
+    return jnp.stack([jnp.broadcast_to(hi[0], upper.shape), upper], axis=-1)
+
+
 def optimise_rudder(
     vehicle: Vehicle,
     margin: float = 0.0,
@@ -303,6 +404,7 @@ def optimise_rudder(
     weights=None,
     area_bounds=(0.25, 4.0),
     arm_bounds=(0.25, 4.0),
+    max_boom: float | None = None,
     max_outer: int = 40,
     max_inner: int = 200,
     method: str = "kkt_newton",
@@ -319,72 +421,111 @@ def optimise_rudder(
       `"area"` (a - 1)^2 with k = 1; `"arm"` (k - 1)^2 with a = 1; `"weighted"`
       w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
+    - `max_boom` (m, >= 0, or None): how far aft of the hull's tail (`Hull.tail`) the
+      rudders may sit (on a boom); the arm factor's upper bound becomes
+      `min(upper, (tail - max_boom) / arm)`. None (default): no geometric bound.
     - `method`: `"kkt_newton"` (default: Newton on the KKT systems, with the augmented
       Lagrangian where it cannot verify a design) or `"augmented_lagrangian"`; see the
       module docstring. `max_outer`, `max_inner` bound the augmented Lagrangian.
 
-    **Returns:** a `DesignResult`. When no design within the bounds has the margin,
-    the result has `feasible=False` and the margin of the best design found.
+    **Returns:** a `DesignResult`. When no design within the bounds has the margin, the
+    design of largest margin within the bounds, with `feasible=False` and `method`
+    "max_margin".
     """
-    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
-        raise ParameterError("vehicle", "optimise_rudder takes a single vehicle; see optimise_rudder_batch")
+    check_single(vehicle, "optimise_rudder")
+    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_method(method)
+    upper, boom = _arm_upper(vehicle, lo, hi, free, max_boom)
+    hi = _with_arm_upper(hi, upper)
+    free_static = tuple(bool(b) for b in np.asarray(free))
     if method == "kkt_newton":
-        result, verified = _design_kkt_jit(vehicle, *args, int(max_outer))
+        result, verified = _design_kkt_jit(vehicle, m, lo, hi, free, w, kind, int(max_outer), boom)
         if bool(verified):
             return result
-    return _design_jit(vehicle, *args, False, int(max_outer), int(max_inner))
+    result = _design_jit(vehicle, m, lo, hi, free, w, kind, False, int(max_outer), int(max_inner), boom)
+    if bool(result.feasible):
+        return result
+    # No design found with the margin: the design of largest margin in the bounds.
+    return _max_margin_jit(vehicle, m, lo, hi, free_static, w, kind, False, int(max_outer), boom)
+
+
+def _take(tree, idx):
+    """Items `idx` of a batch, padded to a power of two (repeating the last) so that few
+    batch shapes compile."""
+    size = 1 << int(idx.size - 1).bit_length()
+    full = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
+    return jax.tree.map(lambda x: jnp.asarray(x)[full], tree)
+
+
+def _put(result, idx, sub):
+    """`result` with items `idx` replaced by the first `len(idx)` items of `sub`."""
+    return jax.tree.map(lambda a, b: a.at[idx].set(b[: idx.size]), result, sub)
 
 
 def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
-                          area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
-                          max_inner: int = 200, devices=None, method: str = "kkt_newton") -> DesignResult:
+                          area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
+                          max_outer: int = 40, max_inner: int = 200, devices=None,
+                          method: str = "kkt_newton") -> DesignResult:
     """`optimise_rudder` for every vehicle of a batch at once (one vmapped, jitted call).
 
-    Each vehicle gets its own design; the result's fields have the batch's leading axis.
-    With `method="kkt_newton"` (default) the problems whose Newton design cannot be
-    verified are solved again, together, by the augmented Lagrangian (`result.method`
-    tells which). With `devices` (a list of JAX devices) the batch is split across them
-    (`remus_jax.sharding.shard_batch`; see its caution for CPUs); by default it runs on
-    the default device.
+    Each vehicle gets its own design (and its own geometric arm bound with `max_boom`);
+    the result's fields have the batch's leading axis. With `method="kkt_newton"`
+    (default) the problems whose Newton design cannot be verified are solved again,
+    together, by the augmented Lagrangian, and those still without the margin get their
+    design of largest margin (`result.method` tells which). With `devices` (a list of JAX
+    devices) the batch is split across them (`remus_jax.sharding.shard_batch`; see its
+    caution for CPUs); by default it runs on the default device.
     """
-    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    _check_batch(vehicles)
+    _check_batch(vehicles, "optimise_rudder_batch")
+    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_method(method)
-    sharded, n = shard_batch(vehicles, devices)  # split across the devices
+    upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
+    his = _with_arm_upper(hi, upper)
+    free_static = tuple(bool(b) for b in np.asarray(free))
+    common = (m, lo)
+    (sharded, sh_his), n = shard_batch((vehicles, his), devices)
     if method == "augmented_lagrangian":
-        return unpad(_design_batch(sharded, *args, int(max_outer), int(max_inner)), n)
-    result, verified = _design_kkt_batch(sharded, *args, int(max_outer))
-    result = unpad(result, n)
-    redo = np.flatnonzero(~np.asarray(verified)[:n])
-    if redo.size:
-        # Pad to a power of two (repeating the last) so that few batch shapes compile.
-        size = 1 << int(redo.size - 1).bit_length()
-        idx = np.concatenate([redo, np.repeat(redo[-1:], size - redo.size)])
-        sub = jax.tree.map(lambda x: jnp.asarray(x)[idx], vehicles)
-        again = _design_batch(sub, *args, int(max_outer), int(max_inner))
-        result = jax.tree.map(lambda a, b: a.at[redo].set(b[: redo.size]), result, again)
+        result = unpad(_design_batch(sharded, *common, sh_his, free, w, kind, int(max_outer), int(max_inner), boom), n)
+    else:
+        result, verified = _design_kkt_batch(sharded, *common, sh_his, free, w, kind, int(max_outer), boom)
+        result = unpad(result, n)
+        redo = np.flatnonzero(~np.asarray(verified)[:n])
+        if redo.size:  # solved again, together, by the augmented Lagrangian
+            sub_v, sub_h = _take((vehicles, his), redo)
+            again = _design_batch(sub_v, *common, sub_h, free, w, kind, int(max_outer), int(max_inner), boom)
+            result = _put(result, redo, again)
+    bad = np.flatnonzero(~np.asarray(result.feasible))
+    if bad.size:  # no design found with the margin: the design of largest margin in the bounds
+        sub_v, sub_h = _take((vehicles, his), bad)
+        result = _put(result, bad, _max_margin_batch(sub_v, *common, sub_h, free_static, w, kind, int(max_outer), boom))
     return result
 
 
 def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
-                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_outer: int = 40,
-                  max_inner: int = 200) -> DesignResult:
+                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
+                  max_outer: int = 40, max_inner: int = 200) -> DesignResult:
     """One rudder change that gives every vehicle of a batch the margin (a robust design).
 
     The factors apply to each vehicle's own nominal rudder; the constraints of all
     vehicles are imposed together (evaluated vmapped). `margin_achieved` is the smallest
-    margin over the batch; `area` and `arm` are those of the first vehicle.
+    margin over the batch; `area` and `arm` are those of the first vehicle. With
+    `max_boom` the arm bound is the smallest over the batch. When no factors within the
+    bounds give every vehicle the margin, the factors of largest smallest margin, with
+    `feasible=False` and `method` "max_margin".
     """
-    args = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    _check_batch(vehicles)
-    return _design_jit(vehicles, *args, True, int(max_outer), int(max_inner))
+    _check_batch(vehicles, "robust_rudder")
+    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
+    hi = _with_arm_upper(hi, np.min(upper))
+    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, int(max_outer), int(max_inner), boom)
+    if bool(result.feasible):
+        return result
+    free_static = tuple(bool(b) for b in np.asarray(free))
+    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, int(max_outer), boom)
 
 
-def _check_batch(vehicles):
+def _check_batch(vehicles, where):
+    check_vehicle(vehicles, where)
     leaves = jax.tree.leaves(vehicles)
     if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
         raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
-
-
