@@ -560,7 +560,11 @@ def plot_montecarlo_histograms(results: dict, *, title=None):
     for ax, (field, label) in zip(axes, fields):
         data = {name: np.asarray(getattr(r, field))[r.status == 0] for name, r in results.items()}
         every = np.concatenate(list(data.values()))
-        bins = np.histogram_bin_edges(every, bins=50)
+        lo, hi = (float(np.min(every)), float(np.max(every))) if every.size else (0.0, 1.0)
+        if hi - lo <= 1e-9 * max(1.0, abs(hi)):  # (nearly) one value: a bin around it
+            half = 0.5 * max(1e-3 * abs(hi), 1e-3)
+            lo, hi = lo - half, hi + half
+        bins = np.linspace(lo, hi, 51)
         for m, (name, x) in enumerate(data.items()):
             ax.hist(x, bins=bins, histtype="step", lw=1.6, color=colours[m % len(colours)], label=name)
         ax.set_xlabel(label)

@@ -27,8 +27,9 @@ def run(args) -> int:
     vehicle, label = _common.vehicle(args)
     result = rj.analyse(vehicle, _common.thrust(args, vehicle), current=_common.current(args))
     out = _common.identity(args, label)
-    out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale}
     out.update(result.to_dict())
+    # The library's rudder block (area, arm, tail, aft_of_tail) with the command's factors.
+    out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, **out.get("rudder", {})}
     if args.json:
         _common.emit_json(out)
     else:
@@ -79,5 +80,9 @@ def format_table(d: dict) -> str:
             lines.append(
                 f"  straight run at heading 0: ground speed {s['ground_speed']:.4f} m/s, crab angle {s['crab_angle_deg']:+.4f} deg"
             )
-    # More of the analysis (e.g. where the rudder sits against the tail) prints here as the library reports it.
+    r = d.get("rudder", {})
+    if "aft_of_tail" in r:
+        where = (f"{r['aft_of_tail']:.3f} m aft of the tail (on an extension)" if r["aft_of_tail"] > 0
+                 else f"{-r['aft_of_tail']:.3f} m forward of the tail")
+        lines.append(f"rudders at xfin = {r['arm']:.4f} m, {where} (tail at {r['tail']:.3f} m)")
     return "\n".join(lines)

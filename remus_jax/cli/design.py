@@ -141,10 +141,15 @@ def format_summary(d: dict) -> str:
         f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
         f"                      {'feasible' if o['feasible'] else 'INFEASIBLE within the bounds'}, "
         f"{'converged' if o['converged'] else 'not converged'}: "
-        + (f"KKT Newton, {o['iterations']} steps" if o.get("method") == "kkt_newton"
-           else f"augmented Lagrangian, {o['iterations']} outer iterations"),
+        + {"kkt_newton": f"KKT Newton, {o['iterations']} steps",
+           "augmented_lagrangian": f"augmented Lagrangian, {o['iterations']} outer iterations",
+           "max_margin": "no design in the bounds has the margin: the design of largest margin"}.get(
+               o.get("method"), str(o.get("method"))),
     ]
-    # More of the design (e.g. whether the rudder lies aft of the tail) prints here as the library reports it.
+    if "aft_of_tail" in o:
+        where = (f"{o['aft_of_tail']:.3f} m aft of the tail (on an extension)" if o["aft_of_tail"] > 0
+                 else f"{-o['aft_of_tail']:.3f} m forward of the tail")
+        lines.append(f"                      rudders {where}")
     if "robust" in d:
         r = d["robust"]["design"]
         lines.append(
