@@ -1,4 +1,4 @@
-"""Bifurcation against the rudder arm factor and the area factor (CFD preset). (remus_jax.reproduce.fig14)
+"""Bifurcation against the rudder arm scale and the area scale (CFD preset). (remus_jax.reproduce.fig14)
 
     python experiments/fig14.py [--out DIR]
 """

@@ -178,7 +178,7 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
 
     Validates at the edge, before any tracing: float64 must be on, the vehicle must be a
     `Vehicle` built in float64, the thrust or speed finite and positive. Inside a traced
-    function (for example under `jax.grad` with respect to a rudder factor) the checks
+    function (for example under `jax.grad` with respect to a rudder scale) the checks
     on traced values are skipped and the model is built from the tracers.
     """
     check_vehicle(vehicle, "compile_model")

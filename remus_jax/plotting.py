@@ -319,11 +319,11 @@ def plot_current(ts, ys, current, equilibria=(), *, title=None):
 # --- Fig. 14 and the design map --------------------------------------------------------------
 
 def plot_bifurcation(sweep, *, title: str | None = None):
-    """Fig. 14: the equilibria (u, v, r) against the rudder factor of a `remus_jax.Sweep`.
+    """Fig. 14: the equilibria (u, v, r) against the rudder scale of a `remus_jax.Sweep`.
 
     Stable equilibria are drawn blue, unstable red; only forward (u > 0) equilibria are
     drawn. The grey dashed line marks the nominal rudder (factor 1), the black dotted
-    one the critical factor where G J - H I = 0 (Eq. 15): the pitchfork.
+    one the critical scale where G J - H I = 0 (Eq. 15): the pitchfork.
     **Returns:** the figure.
     """
     plt = _plt()
@@ -336,7 +336,7 @@ def plot_bifurcation(sweep, *, title: str | None = None):
     for stable, colour, label in ((True, "tab:blue", "stable equilibrium"), (False, "tab:red", "unstable equilibrium")):
         pts = [
             (k, e.u, e.v, e.r)
-            for k, eqs in zip(sweep.factors, sweep.equilibria)
+            for k, eqs in zip(sweep.scales, sweep.equilibria)
             for e in eqs
             if e.stable == stable and e.u > 0
         ]
@@ -348,8 +348,8 @@ def plot_bifurcation(sweep, *, title: str | None = None):
         handles.append(Line2D([], [], ls="", marker=".", ms=8, color=colour, label=label))
     from . import equilibrium_label
 
-    lo, hi = float(np.min(sweep.factors)), float(np.max(sweep.factors))
-    for e in sweep.equilibria[int(np.argmin(sweep.factors))]:
+    lo, hi = float(np.min(sweep.scales)), float(np.max(sweep.scales))
+    for e in sweep.equilibria[int(np.argmin(sweep.scales))]:
         if e.u > 0:  # name each branch once, at the left end of the sway panel
             axes[1].annotate(_short(equilibrium_label(e)), (lo, e.v), xytext=(4, -11 if e.v > 0 else 5),
                              textcoords="offset points", fontsize=8)
@@ -363,8 +363,8 @@ def plot_bifurcation(sweep, *, title: str | None = None):
     if lo <= 1.0 <= hi:
         handles.append(Line2D([], [], color="0.4", ls="--", lw=1, label="nominal rudder (factor 1)"))
     if sweep.critical is not None:
-        handles.append(Line2D([], [], color="k", ls=":", lw=1.2, label=f"critical factor {sweep.critical:.4f} (G J - H I = 0)"))
-    which = "rudder arm factor kappa (xfin / xfin0)" if sweep.which == "arm" else "rudder area factor (Sfin / Sfin0)"
+        handles.append(Line2D([], [], color="k", ls=":", lw=1.2, label=f"critical scale {sweep.critical:.4f} (G J - H I = 0)"))
+    which = "rudder arm scale kappa (xfin / xfin0)" if sweep.which == "arm" else "rudder area scale (Sfin / Sfin0)"
     axes[-1].set_xlabel(which)
     axes[0].legend(handles=handles, loc="lower right", fontsize=8, framealpha=0.9)
     axes[0].set_title(title or f"Fig. 14: equilibria against the {sweep.which} factor (calm water, rudder at zero)",
@@ -372,12 +372,12 @@ def plot_bifurcation(sweep, *, title: str | None = None):
     return fig
 
 
-def plot_stability_map(area_factors, arm_factors, margins, *, margin=None, result=None, detail=None, title=None):
-    """The stability margin over (area factor, arm factor), with the boundary and a design.
+def plot_stability_map(area_scales, arm_scales, margins, *, margin=None, result=None, detail=None, title=None):
+    """The stability margin over (area scale, arm scale), with the boundary and a design.
 
     **Arguments:**
 
-    - `area_factors` (na,), `arm_factors` (nk,), `margins` (nk, na) from
+    - `area_scales` (na,), `arm_scales` (nk,), `margins` (nk, na) from
       `remus_jax.stability_map`.
     - `margin`: the required margin, drawn as the dashed contour.
     - `result`: a single `remus_jax.DesignResult`; draws how the optimiser got there,
@@ -386,7 +386,7 @@ def plot_stability_map(area_factors, arm_factors, margins, *, margin=None, resul
       solution; for the augmented Lagrangian one point per outer iteration. The dotted
       circle is the objective's level through the optimum ("relative" objective), which
       touches the margin contour there; an inset enlarges that corner.
-    - `detail`: optional `(area_factors, arm_factors, margins)`, a finer map around the
+    - `detail`: optional `(area_scales, arm_scales, margins)`, a finer map around the
       design for the inset (its contours are then accurate at the inset's scale).
 
     **Returns:** the figure.
@@ -394,8 +394,8 @@ def plot_stability_map(area_factors, arm_factors, margins, *, margin=None, resul
     plt = _plt()
     from matplotlib.lines import Line2D
 
-    a = np.asarray(area_factors)
-    k = np.asarray(arm_factors)
+    a = np.asarray(area_scales)
+    k = np.asarray(arm_scales)
     z = np.asarray(margins)
     fig, ax = plt.subplots(figsize=(7.2, 5.8), constrained_layout=True)
     lim = np.nanmax(np.abs(z))
@@ -441,10 +441,10 @@ def plot_stability_map(area_factors, arm_factors, margins, *, margin=None, resul
         inset.tick_params(labelsize=7)
         inset.set_aspect("equal")
         ax.indicate_inset_zoom(inset, edgecolor="0.3")
-    ax.set_xlabel("rudder area factor (Sfin / Sfin0)")
-    ax.set_ylabel("rudder arm factor (xfin / xfin0)")
+    ax.set_xlabel("rudder area scale (Sfin / Sfin0)")
+    ax.set_ylabel("rudder arm scale (xfin / xfin0)")
     ax.set_aspect("equal", adjustable="box")
-    ax.set_title(title or "Straight-line stability margin over the two rudder factors", fontsize=10)
+    ax.set_title(title or "Straight-line stability margin over the two rudder scales", fontsize=10)
     ax.legend(handles=handles, loc="lower left", fontsize=7, framealpha=0.9)
     return fig
 

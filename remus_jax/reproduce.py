@@ -277,15 +277,15 @@ def fig12_eq17_eq18(out: Path) -> dict:
 
 
 def fig14(out: Path, points: int = 300) -> dict:
-    """Bifurcation against the rudder arm factor and the area factor (CFD preset)."""
+    """Bifurcation against the rudder arm scale and the area scale (CFD preset)."""
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
     res, figs, pitchfork = {}, [], {}
     for which in ("arm", "area"):
         s = rudder_sweep(v, T, np.linspace(0.5, 3.0, points), which)
         res[which] = s.critical
-        # Straight-line stable exactly beyond the critical factor; two turns merge into x0 there.
-        beyond = s.factors > s.critical
+        # Straight-line stable exactly beyond the critical scale; two turns merge into x0 there.
+        beyond = s.scales > s.critical
         counts = np.array([len([e for e in eqs if e.u > 0]) for eqs in s.equilibria])
         pitchfork[which] = bool(np.all(s.straight_line_stable == beyond) and np.all(counts[beyond] == 1)
                                 and np.all(counts[~beyond] == 3))
@@ -302,17 +302,17 @@ def fig14(out: Path, points: int = 300) -> dict:
                 "stable exactly beyond it")
 
     captions = {
-        "fig14_arm": (f"Fig. 14: the forward equilibria against the rudder arm factor. Below the critical factor "
+        "fig14_arm": (f"Fig. 14: the forward equilibria against the rudder arm scale. Below the critical scale "
                       f"{res['arm']:.4f} (dotted) x0 is unstable between two stable turns; beyond it they merge into "
                       "x0, now stable: a pitchfork. The dashed line is the nominal rudder."),
-        "fig14_area": (f"As fig14_arm against the rudder area factor: critical factor {res['area']:.4f}."),
+        "fig14_area": (f"As fig14_arm against the rudder area scale: critical scale {res['area']:.4f}."),
     }
     return {"critical_arm_scale": res["arm"], "critical_area_scale": res["area"], "figures": figs,
             "captions": captions, "statements": [
         _statement("moving the rudders aft by a factor kappa larger than about 2 gives straight-line stability (pitchfork)",
-                   f"critical arm factor {res['arm']:.4f}", verdict("arm"), reason("arm")),
+                   f"critical arm scale {res['arm']:.4f}", verdict("arm"), reason("arm")),
         _statement("enlarging the rudders needs at least about twice the area",
-                   f"critical area factor {res['area']:.4f}", verdict("area"), reason("area")),
+                   f"critical area scale {res['area']:.4f}", verdict("area"), reason("area")),
     ]}
 
 
@@ -330,7 +330,7 @@ def minimal_change(out: Path) -> dict:
                          out / "stability_map", formats=_FORMATS)
     d0 = designs["0.0"]
     captions = {"stability_map": (
-        f"The straight-line stability margin over the rudder area and arm factors (blue: stable). The least change "
+        f"The straight-line stability margin over the rudder area and arm scales (blue: stable). The least change "
         f"with margin 0.05 is area x{float(best.area_scale):.3f}, arm x{float(best.arm_scale):.3f} (star), where the "
         "smallest circle of change around the nominal rudder touches the dashed margin contour; the inset shows "
         "the KKT Newton path: the start's projection onto that contour, then the Newton solution.")}

@@ -240,7 +240,7 @@ def test_design_json_has_the_documented_keys(capsys, tmp_path):
     assert d["robust"]["design"]["feasible"] and d["robust"]["n"] == 2
     for name in ("fig14_arm.png", "fig14_area.png", "stability_map.png"):
         assert (tmp_path / "figs" / name).stat().st_size > 10_000
-    assert "critical factors" in err  # progress on stderr
+    assert "critical scales" in err  # progress on stderr
 
 
 @pytest.mark.parametrize(

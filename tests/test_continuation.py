@@ -1,5 +1,5 @@
 """Pseudo-arclength continuation: normal forms, independent scipy root finds, the REMUS
-pitchfork of Fig. 14 (arm and area factor), bad input, statuses, jit and vmap."""
+pitchfork of Fig. 14 (arm and area scale), bad input, statuses, jit and vmap."""
 
 import jax
 import jax.numpy as jnp
@@ -128,21 +128,21 @@ R_OPTS = dict(p_bounds=(1.0, 3.0), ds_max=0.02)
 
 @pytest.fixture(scope="module")
 def remus_turn(cfd_problem):
-    """The stable starboard turn at k = 1, continued in the arm factor up to 3."""
+    """The stable starboard turn at k = 1, continued in the arm scale up to 3."""
     v, T, x1 = cfd_problem
     return continuation(remus, x1, 1.0, (v, T, ARM), **R_OPTS)
 
 
 @pytest.fixture(scope="module")
 def remus_x0(cfd_problem):
-    """x0 = (U0, 0, 0) at k = 1, continued in the arm factor up to 3."""
+    """x0 = (U0, 0, 0) at k = 1, continued in the arm scale up to 3."""
     v, T, _ = cfd_problem
     return continuation(remus, [1.0, 0.0, 0.0], 1.0, (v, T, ARM), **R_OPTS)
 
 
 @pytest.fixture(scope="module")
 def k_arm_numpy():
-    """The critical arm factor from the independent numpy model: det of the sway-yaw block = 0."""
+    """The critical arm scale from the independent numpy model: det of the sway-yaw block = 0."""
     f = lambda k: np.linalg.det(sway_yaw_matrix(scaled_totals("cfd", arm_scale=k)))  # noqa: E731
     return scipy.optimize.brentq(f, 1.0, 3.0, xtol=1e-15, rtol=1e-15)
 
@@ -306,7 +306,7 @@ def test_switching_at_the_arm_pitchfork_gives_the_two_mirror_turns_of_find_equil
     plus, minus = switch_branch(remus, bp, (v, T, ARM), **R_OPTS)
     for side in (plus, minus):
         assert side.status == "p_bound" and side.p[-1] == 1.0 and side.stable.all() and not side.folds
-        assert np.all(side.p < bp.p)  # the turns exist only below the critical factor
+        assert np.all(side.p < bp.p)  # the turns exist only below the critical scale
     np.testing.assert_allclose(plus.x[:, 1:], -minus.x[:, 1:], atol=1e-12)  # mirror pairs (v, r) -> -(v, r)
     np.testing.assert_allclose(plus.x[:, 0], minus.x[:, 0], atol=1e-12)
     turns = sorted((e.state / U0 for e in rj.find_equilibria(v, T) if e.stable), key=lambda s: s[2])

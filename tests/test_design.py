@@ -1,4 +1,4 @@
-"""Rudder design: critical factors, eigenvalue gradients, the optimiser against scipy SLSQP."""
+"""Rudder design: critical scales, eigenvalue gradients, the optimiser against scipy SLSQP."""
 
 import math
 

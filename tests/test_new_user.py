@@ -281,7 +281,7 @@ def test_bad_booms_are_refused(cfd, boom, rule):
 
 
 def test_a_boom_shorter_than_the_lowest_arm_needs_is_refused(cfd):
-    with pytest.raises(rj.ParameterError, match="leaves no arm factor"):
+    with pytest.raises(rj.ParameterError, match="leaves no arm scale"):
         rj.optimise_rudder(cfd, 0.05, arm_bounds=(1.5, 4.0), max_boom=0.0)
 
 

@@ -151,7 +151,7 @@ def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
         assert {1.0, round(sweep.critical, 6)} <= xs
     entries = legend_entries(fig.axes[0].get_legend())
     assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
-    assert entries[f"critical factor {sweep.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
+    assert entries[f"critical scale {sweep.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
     plt.close(fig)
 
 

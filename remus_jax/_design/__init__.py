@@ -1,4 +1,4 @@
-"""Rudder design: the measure of stability as a function of the rudder (critical factors,
+"""Rudder design: the measure of stability as a function of the rudder (critical scales,
 sweeps, maps, eigenvalue gradients), a generic constrained optimiser, and the minimal
 rudder change for straight-line stability."""
 

@@ -1,7 +1,7 @@
-"""Critical rudder factors, sweeps of a rudder factor (Fig. 14), stability maps and
+"""Critical rudder scales, sweeps of a rudder scale (Fig. 14), stability maps and
 eigenvalue gradients: the design measure as a function of the rudder.
 
-The design variables are the factors on the nominal rudder area Sfin and arm xfin
+The design variables are the scales on the nominal rudder area Sfin and arm xfin
 (`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
 """
 
@@ -88,10 +88,10 @@ def _bisect(vehicle, which, lower, upper):
 
 
 def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
-    """The rudder factor at which G J - H I crosses zero (the pitchfork of Fig. 14).
+    """The rudder scale at which G J - H I crosses zero (the pitchfork of Fig. 14).
 
     `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
-    to the nominal factor 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
+    to the nominal scale 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
     factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
     Returns the factor, or None when G J - H I does not change sign within `bounds`.
     At the returned factor the trace G + J is negative for the REMUS presets, so it is the
@@ -119,16 +119,16 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
 
 @dataclasses.dataclass(frozen=True)
 class Sweep:
-    """Equilibria and stability against a rudder factor (Fig. 14).
+    """Equilibria and stability against a rudder scale (Fig. 14).
 
-    `factors` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
-    (`stability_margin`) per factor; `straight_line_stable` (n,) bool;
-    `equilibria` one list of `remus_jax.Equilibrium` per factor (None when not
-    computed); `critical` the critical factor (`critical_scale`) or None.
+    `scales` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
+    (`stability_margin`) per scale; `straight_line_stable` (n,) bool;
+    `equilibria` one list of `remus_jax.Equilibrium` per scale (None when not
+    computed); `critical` the critical scale (`critical_scale`) or None.
     """
 
     which: str
-    factors: np.ndarray
+    scales: np.ndarray
     G_plus_J: np.ndarray
     GJ_minus_HI: np.ndarray
     margin: np.ndarray
@@ -141,7 +141,7 @@ class Sweep:
         and starboard (NaN where the branch does not exist) and the number of equilibria."""
         if self.equilibria is None:
             raise ParameterError("equilibria", "were not computed (rudder_sweep(..., equilibria=True))")
-        out = {f"{side}_{c}": np.full(self.factors.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
+        out = {f"{side}_{c}": np.full(self.scales.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
         out["count"] = np.array([len(e) for e in self.equilibria])
         for i, eqs in enumerate(self.equilibria):
             for e in eqs:
@@ -162,13 +162,13 @@ def _sweep_arrays(vehicle, which, ks):
 def rudder_sweep(
     vehicle: Vehicle,
     thrust,
-    factors,
+    scales,
     which: str = "arm",
     *,
     equilibria: bool = True,
     starts=None,
 ) -> Sweep:
-    """Sweep a rudder factor: Eq. 15, the margin and (optionally) every equilibrium per factor.
+    """Sweep a rudder scale: Eq. 15, the margin and (optionally) every equilibrium per factor.
 
     All factors are computed in one vmapped call each (criteria, margins, and a batched
     Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
@@ -176,11 +176,11 @@ def rudder_sweep(
     """
     check_single(vehicle, "rudder_sweep")
     _check_which(which)
-    ks = np.asarray(factors, dtype=float)
+    ks = np.asarray(scales, dtype=float)
     if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
-        raise ParameterError("factors", "must be a non-empty 1-D array of finite numbers")
+        raise ParameterError("scales", "must be a non-empty 1-D array of finite numbers")
     if which == "area" and np.any(ks < 0):
-        raise ParameterError("factors", "an area factor must be >= 0")
+        raise ParameterError("scales", "an area scale must be >= 0")
     dtype = jnp.result_type(float)
     vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
     eqs = None
@@ -189,7 +189,7 @@ def rudder_sweep(
     gpj, det = np.asarray(gpj), np.asarray(det)
     return Sweep(
         which=which,
-        factors=ks,
+        scales=ks,
         G_plus_J=gpj,
         GJ_minus_HI=det,
         margin=np.asarray(margin),
@@ -204,15 +204,15 @@ def _map(vehicle, A, K):
     return jax.vmap(lambda a, k: stability_margin(scale_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
 
 
-def stability_map(vehicle: Vehicle, area_factors, arm_factors) -> np.ndarray:
-    """The margin (`stability_margin`) on a grid: shape (len(arm_factors), len(area_factors))."""
+def stability_map(vehicle: Vehicle, area_scales, arm_scales) -> np.ndarray:
+    """The margin (`stability_margin`) on a grid: shape (len(arm_scales), len(area_scales))."""
     check_single(vehicle, "stability_map")
-    a = np.asarray(area_factors, dtype=float)
-    k = np.asarray(arm_factors, dtype=float)
+    a = np.asarray(area_scales, dtype=float)
+    k = np.asarray(arm_scales, dtype=float)
     if a.ndim != 1 or k.ndim != 1 or a.size < 2 or k.size < 2:
-        raise ParameterError("area_factors, arm_factors", "must be 1-D with at least 2 values each")
+        raise ParameterError("area_scales, arm_scales", "must be 1-D with at least 2 values each")
     if np.any(a < 0) or not (np.all(np.isfinite(a)) and np.all(np.isfinite(k))):
-        raise ParameterError("area_factors, arm_factors", "must be finite, area factors >= 0")
+        raise ParameterError("area_scales, arm_scales", "must be finite, area scales >= 0")
     A, K = np.meshgrid(a, k)
     dtype = jnp.result_type(float)
     out = _map(vehicle, jnp.asarray(A.ravel(), dtype=dtype), jnp.asarray(K.ravel(), dtype=dtype))

@@ -2,7 +2,7 @@
 returns (no design in the bounds has the required margin).
 
 The margin `-max Re(lambda) L / U0` is a continuous, piecewise smooth function of the
-rudder factors: it has a kink where the two sway-yaw eigenvalues meet (the ridge where
+rudder scales: it has a kink where the two sway-yaw eigenvalues meet (the ridge where
 the real pair turns complex), and its maximum over a box often lies on that ridge or on
 a bound. So it is maximised without derivatives: on a grid over the box (the free
 factors only), then by Nelder-Mead (`optimistix.NelderMead`) from the best grid point,

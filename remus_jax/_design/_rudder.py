@@ -1,7 +1,7 @@
-"""Differentiable rudder design: bifurcation sweeps, critical factors, eigenvalue gradients
+"""Differentiable rudder design: bifurcation sweeps, critical scales, eigenvalue gradients
 and the minimal rudder change that gives straight-line stability with a margin.
 
-The design variables are the factors on the nominal rudder area Sfin and arm xfin
+The design variables are the scales on the nominal rudder area Sfin and arm xfin
 (`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
 
 ## The stability measure
@@ -54,7 +54,7 @@ it is returned as it is, `feasible=True`, `converged=False`).
 ## Geometry
 
 `max_boom` (m) bounds how far aft of the hull's tail (`Hull.tail`) the rudders may go:
-the arm factor's upper bound becomes `min(hi, (tail - max_boom) / arm)`. Each result
+the arm scale's upper bound becomes `min(hi, (tail - max_boom) / arm)`. Each result
 reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`).
 """
 
@@ -98,7 +98,7 @@ _EPS = 1e-10
 class DesignResult(eqx.Module):
     """A rudder design from `optimise_rudder` (arrays; a leading axis for a batch).
 
-    `area_scale`, `arm_scale` (factors on the nominal Sfin, xfin); `area` (m^2), `arm`
+    `area_scale`, `arm_scale` (scales on the nominal Sfin, xfin); `area` (m^2), `arm`
     (m); `objective` the value of the measure of change; `margin_achieved` the margin
     of the returned design, recomputed from its eigenvalues; `feasible`
     (`margin_achieved >= margin`); `converged` (the solver met its tolerances, the
@@ -114,7 +114,7 @@ class DesignResult(eqx.Module):
 
     Geometry: `tail` (m) the hull's tail (`Hull.tail`), `aft_of_tail` (m) how far aft of
     it the designed rudders sit (`tail - arm`; > 0: on an extension beyond the hull),
-    `arm_scale_upper` the upper bound the arm factor had (the `arm_bounds` upper bound,
+    `arm_scale_upper` the upper bound the arm scale had (the `arm_bounds` upper bound,
     or the geometric bound of `max_boom` where smaller), `max_boom` (m; inf when there
     was no geometric bound). For a robust design the geometry is the first vehicle's.
     """
@@ -353,7 +353,7 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
     free = np.array([w[0] > 0, w[1] > 0])
     for i, (lo, hi, name) in enumerate(((alo, ahi, "area_bounds"), (klo, khi, "arm_bounds"))):
         if not free[i] and not lo <= 1.0 <= hi:
-            raise ParameterError(name, "must contain 1 (the fixed nominal factor)", (lo, hi))
+            raise ParameterError(name, "must contain 1 (the fixed nominal scale)", (lo, hi))
     kind = "log" if objective == "log" else "quadratic"
     dtype = jnp.result_type(float)
     arr = lambda x: jnp.asarray(x, dtype=dtype)  # noqa: E731
@@ -361,7 +361,7 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
 
 
 def _arm_upper(vehicles, lo, hi, free, max_boom):
-    """The upper bound on the arm factor per vehicle (numpy, the batch's shape): the
+    """The upper bound on the arm scale per vehicle (numpy, the batch's shape): the
     `arm_bounds` upper bound, or where `max_boom` (m) is given the factor that puts the
     rudders `max_boom` aft of the tail, `(tail - max_boom) / arm`, if smaller. Also the
     boom as a number (inf: no geometric bound)."""
@@ -383,7 +383,7 @@ def _arm_upper(vehicles, lo, hi, free, max_boom):
     upper = np.minimum(khi, (tail - boom) / arm)
     if np.any(upper <= klo):
         raise ParameterError(
-            "max_boom", f"leaves no arm factor above the lower bound {klo:g}: at x{klo:g} the rudders are already "
+            "max_boom", f"leaves no arm scale above the lower bound {klo:g}: at x{klo:g} the rudders are already "
             f"more than {boom:g} m aft of the tail", boom)
     if not bool(free[1]) and np.any(upper < 1.0):
         raise ParameterError("max_boom", "puts the fixed nominal arm (factor 1) out of bounds", boom)
@@ -422,7 +422,7 @@ def optimise_rudder(
       w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
     - `max_boom` (m, >= 0, or None): how far aft of the hull's tail (`Hull.tail`) the
-      rudders may sit (on a boom); the arm factor's upper bound becomes
+      rudders may sit (on a boom); the arm scale's upper bound becomes
       `min(upper, (tail - max_boom) / arm)`. None (default): no geometric bound.
     - `method`: `"kkt_newton"` (default: Newton on the KKT systems, with the augmented
       Lagrangian where it cannot verify a design) or `"augmented_lagrangian"`; see the

@@ -1,4 +1,4 @@
-"""`remus-jax design`: the critical rudder factors, the minimal rudder change, robust
+"""`remus-jax design`: the critical rudder scales, the minimal rudder change, robust
 designs and the Fig. 14 sweeps, from `rj.critical_scale`, `rj.optimise_rudder`,
 `rj.robust_rudder` and `rj.rudder_sweep`."""
 
@@ -14,7 +14,7 @@ def add_parser(subparsers) -> None:
     d = subparsers.add_parser(
         "design",
         help="minimal rudder change for straight-line stability; Fig. 14 sweeps",
-        description="The critical rudder arm and area factors (where G J - H I = 0, the pitchfork "
+        description="The critical rudder arm and area scales (where G J - H I = 0, the pitchfork "
         "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
         "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
         "sway-yaw eigenvalues (L the hull length). Solved by Newton's method (optimistix) on the "
@@ -33,9 +33,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--weights", type=_common.pair, default=None, metavar="WA,WK",
                    help="weights for --objective weighted")
     g.add_argument("--area-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
-                   help="bounds on the area factor (0 < LO < HI). Default 0.25,4")
+                   help="bounds on the area scale (0 < LO < HI). Default 0.25,4")
     g.add_argument("--arm-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
-                   help="bounds on the arm factor (0 < LO < HI). Default 0.25,4")
+                   help="bounds on the arm scale (0 < LO < HI). Default 0.25,4")
     r = d.add_argument_group("robust design")
     r.add_argument("--robust", choices=("none", "presets", "random"), default="none",
                    help="also find one design stable with the margin for every vehicle of a batch: "
@@ -76,7 +76,7 @@ def run(args) -> int:
     out_dir = _common.output_folder(args.out, "design", OUTPUTS) if args.out else None
 
     result = rj.optimise_rudder(vehicle, args.margin, **kwargs)  # validates the design problem first
-    _common.progress("critical factors")
+    _common.progress("critical scales")
     out = _common.identity(args, label)
     out.update(margin=args.margin, objective=args.objective,
                critical_arm_scale=rj.critical_scale(vehicle, "arm"),
@@ -134,8 +134,8 @@ def format_summary(d: dict) -> str:
     paper = "; the paper: about 2" if d["preset"] is not None else ""
     lines = [
         f"vehicle               {d['vehicle']}",
-        f"critical arm factor   {fmt(d['critical_arm_scale'])}  (G J - H I = 0{paper})",
-        f"critical area factor  {fmt(d['critical_area_scale'])}",
+        f"critical arm scale   {fmt(d['critical_arm_scale'])}  (G J - H I = 0{paper})",
+        f"critical area scale  {fmt(d['critical_area_scale'])}",
         f"objective             {d['objective']}, margin {d['margin']:g}",
         f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
         f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
