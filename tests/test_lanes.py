@@ -1,12 +1,14 @@
 """The lanes integrator is diffrax's Tsit5 with diffrax's PIDController, step for step.
 
-Bitwise equality of whole trajectories is not to be had between two compiled programs:
-XLA fuses (and contracts to multiply-adds) the two programs' arithmetic differently, and
-the error estimate, a small difference of stage increments, turns a rounding of 1e-16
-into a relative change of about 1e-9 of the next step. So the rule is checked exactly
-where it is one: the step-size decision on the same inputs is diffrax's to 1e-15, the
-Tsit5 step is diffrax's to rounding, and whole trajectories take the same number of
-accepted and rejected steps, at the same times to the amplified rounding.
+Checked exactly where it can be: on the same inputs, the lanes' Tsit5 step and its
+step-size decision are bitwise those of diffrax's `Tsit5().step` and
+`PIDController.adapt_step_size` (both jitted and vmapped). Whole trajectories take the
+same number of accepted and of rejected steps as `diffeqsolve`; their step times agree
+bitwise for some trajectories and differ from the second step on for others (8e-12 s
+there, at rtol 1e-6): inside the lanes' while loop XLA compiles the same arithmetic in
+another context (fusions, multiply-adds), and the error estimate, a small difference of
+stage increments, turns a rounding of 1e-16 into a relative change of about 1e-9 of the
+next step, which then accumulates (1e-6 s over 40 s at rtol 1e-9).
 """
 
 import diffrax
@@ -29,7 +31,7 @@ def _diffrax_steps(model, y0, t0, t1, rtol, atol, current):
                               stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
                               saveat=diffrax.SaveAt(steps=True), max_steps=4096)
     ts = np.asarray(sol.ts)
-    return ts[np.isfinite(ts)], np.asarray(sol.ys)[np.isfinite(ts)]
+    return ts[np.isfinite(ts)], int(sol.stats["num_steps"])
 
 
 @pytest.mark.parametrize("rtol, atol", [(1e-6, 1e-8), (1e-9, 1e-11)])
@@ -38,11 +40,12 @@ def test_accepted_step_times_equal_diffraxs_for_single_trajectories(cfd, rtol, a
     rng = np.random.default_rng(11)
     y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(5, 3))
     record = 2048
-    _, status, _, _, times = lanes_final(model, jnp.asarray(y0), 0.0, 40.0, CalmWater(), None, jnp.asarray(150.0),
-                                         rtol, atol, 100_000, None, record)
+    _, status, _, _, (times, steps) = lanes_final(model, jnp.asarray(y0), 0.0, 40.0, CalmWater(), None,
+                                                  jnp.asarray(150.0), rtol, atol, 100_000, None, record)
     assert np.all(np.asarray(status) == 0)
     for i in range(5):
-        want, _ = _diffrax_steps(model, y0[i], 0.0, 40.0, rtol, atol, CalmWater())
+        want, tried = _diffrax_steps(model, y0[i], 0.0, 40.0, rtol, atol, CalmWater())
+        assert int(steps[i]) == tried  # accepted and rejected alike
         got = np.asarray(times[i])
         got = got[np.isfinite(got)]
         assert got.size == want.size, (got.size, want.size)
@@ -69,12 +72,13 @@ def test_the_step_size_decision_is_diffraxs_on_the_same_inputs():
         keep, nt0, nt1, _, _, _ = ctrl.adapt_step_size(a, b, y, z, None, e, 5, state)
         return keep, nt0, nt1
 
-    want = jax.vmap(theirs)(jnp.asarray(t0), jnp.asarray(t1), jnp.asarray(y0), jnp.asarray(y1), jnp.asarray(err))
+    want = jax.jit(jax.vmap(theirs))(jnp.asarray(t0), jnp.asarray(t1), jnp.asarray(y0), jnp.asarray(y1),
+                                     jnp.asarray(err))
     cols = lambda a: tuple(jnp.asarray(a[:, i]) for i in range(3))  # noqa: E731
-    got = adapt_step(jnp.asarray(t0), jnp.asarray(t1), cols(y0), cols(y1), cols(err), rtol, atol)
-    np.testing.assert_array_equal(np.asarray(got[0]), np.asarray(want[0]))
-    for g, w in zip(got[1:], want[1:]):
-        np.testing.assert_allclose(np.asarray(g), np.asarray(w), rtol=1e-15, atol=0)
+    got = jax.jit(lambda *a: adapt_step(*a, rtol, atol))(jnp.asarray(t0), jnp.asarray(t1), cols(y0), cols(y1),
+                                                          cols(err))
+    for g, w in zip(got, want):  # bitwise
+        np.testing.assert_array_equal(np.asarray(g), np.asarray(w))
 
 
 def test_the_tsit5_step_is_diffraxs_to_rounding(cfd):
@@ -90,13 +94,14 @@ def test_the_tsit5_step_is_diffraxs_to_rounding(cfd):
         y1, err, _, _, _ = solver.step(term, 0.0, dt, y, None, (False, f0), False)
         return y1, err
 
-    w1, werr = jax.vmap(theirs)(jnp.asarray(y0), jnp.asarray(h))
+    w1, werr = jax.jit(jax.vmap(theirs))(jnp.asarray(y0), jnp.asarray(h))
     field = lambda t, y: rates_components(model, t, y, CalmWater())  # noqa: E731
     cols = tuple(jnp.asarray(y0[:, i]) for i in range(3))
-    g1, gerr, _ = tsit5_step(field, jnp.zeros(64), jnp.asarray(h), cols, field(0.0, cols))
+    g1, gerr, _ = jax.jit(lambda c, hh: tsit5_step(field, jnp.zeros(64), hh, c, field(0.0, c)))(cols, jnp.asarray(h))
     scale = np.abs(h)[:, None] * np.max(np.abs(np.asarray(jax.vmap(lambda y: rj.rates(model, y))(jnp.asarray(y0)))))
-    np.testing.assert_allclose(np.stack(g1, -1), np.asarray(w1), rtol=1e-14, atol=1e-13)
-    np.testing.assert_allclose(np.stack(gerr, -1), np.asarray(werr), rtol=1e-13, atol=float(np.max(scale)) * 1e-14)
+    np.testing.assert_array_equal(np.stack(g1, -1), np.asarray(w1))  # bitwise
+    np.testing.assert_array_equal(np.stack(gerr, -1), np.asarray(werr))
+    assert np.all(np.isfinite(scale))
 
 
 def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
@@ -104,11 +109,12 @@ def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
     cur = Current.from_degrees(0.4, 30.0)
     y0 = np.array([[1.3, 0.1, -0.05, 0.0, 0.0, 0.2], [0.9, -0.2, 0.3, 5.0, -1.0, 1.0]])
     for t1 in (30.0, -0.3):  # backwards the fast sway-yaw mode blows up within about 0.5 s
-        _, status, _, _, times = lanes_final(model, jnp.asarray(y0), 0.0, t1, cur, None, jnp.asarray(150.0),
+        _, status, _, _, (times, steps) = lanes_final(model, jnp.asarray(y0), 0.0, t1, cur, None, jnp.asarray(150.0),
                                              1e-8, 1e-10, 100_000, None, 2048)
         assert np.all(np.asarray(status) == 0)
         for i in range(2):
-            want, _ = _diffrax_steps(model, y0[i], 0.0, t1, 1e-8, 1e-10, cur)
+            want, tried = _diffrax_steps(model, y0[i], 0.0, t1, 1e-8, 1e-10, cur)
+            assert int(steps[i]) == tried
             got = np.asarray(times[i])
             got = got[np.isfinite(got)]
             assert got.size == want.size

@@ -34,6 +34,8 @@ trajectory that enters the ball of a stable equilibrium is finished in closed fo
 
 from __future__ import annotations
 
+import math
+
 import diffrax
 import jax
 import jax.numpy as jnp
@@ -50,6 +52,10 @@ _TABLEAU = diffrax.Tsit5.tableau
 _A = tuple(tuple(float(x) for x in row) for row in _TABLEAU.a_lower)
 _B_ERR = tuple(float(x) for x in _TABLEAU.b_error)
 _C = tuple(float(x) for x in _TABLEAU.c)
+# The tableau's rows embedded in a 7 x 7 lower-triangular matrix, as diffrax embeds them.
+_A_FULL = np.zeros((7, 7))
+for _i, _row in enumerate(_TABLEAU.a_lower):
+    _A_FULL[_i + 1, : _i + 1] = _row
 _SOLVER = diffrax.Tsit5()
 # diffrax.PIDController's defaults (pcoeff 0, icoeff 1, dcoeff 0: an integral controller).
 _SAFETY, _FACTORMIN, _FACTORMAX = 0.9, 0.2, 10.0
@@ -80,19 +86,23 @@ def _dot(weights, terms):
 
 def tsit5_step(field, t0, h, y, f0):
     """One Tsit5 step of the structure-of-arrays state `y` (a tuple of components) from
-    `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: stage increments
-    k_j = h f_j combined in stage order; first same as last. `f0` = field(t0, y).
+    `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: the stage increments
+    k_j = f_j h kept in a buffer of all seven stages (zeros where not yet computed) and
+    combined by a dot product with the tableau's rows (the same operations, in the same
+    order, as diffrax's `vector_tree_dot`); first same as last. `f0` = field(t0, y).
 
     **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1).
     """
     n = len(y)
-    ks = [tuple(h * c for c in f0)]
+    dot = lambda w, k: jnp.tensordot(w, k, axes=1, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
+    ks = [jnp.zeros((7,) + jnp.shape(c), jnp.result_type(c)).at[0].set(c * h) for c in f0]
     for i in range(6):
-        yi = tuple(y[d] + _dot(_A[i], [kk[d] for kk in ks]) for d in range(n))
+        row = jnp.asarray(_A_FULL[i + 1], ks[0].dtype)
+        yi = tuple(y[d] + dot(row, ks[d]) for d in range(n))
         f = field(t0 + _C[i] * h, yi)
-        ks.append(tuple(h * c for c in f))
+        ks = [ks[d].at[i + 1].set(f[d] * h) for d in range(n)]
     # The last stage is at the new state (a_lower[5] are the solution's weights).
-    y_err = tuple(_dot(_B_ERR, [kk[d] for kk in ks]) for d in range(n))
+    y_err = tuple(dot(jnp.asarray(_B_ERR, ks[0].dtype), ks[d]) for d in range(n))
     return yi, y_err, f
 
 
@@ -105,7 +115,9 @@ def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
     nan = sum(jnp.isnan(a) for a in y1) > 0
     y1c = tuple(jnp.where(nan, b, a) for a, b in zip(y1, y0))
     scaled = [e / (atol + jnp.maximum(jnp.abs(a), jnp.abs(b)) * rtol) for e, a, b in zip(y_error, y0, y1c)]
-    err = jnp.sqrt(sum(x * x for x in scaled) / len(scaled))
+    # lineax's rms_norm, as diffrax's PIDController takes it: sqrt(sum of squares) / sqrt(n).
+    sc = jnp.stack(scaled, axis=-1)
+    err = jnp.sqrt(jnp.einsum("...i,...i->...", sc, sc, precision=jax.lax.Precision.HIGHEST)) / math.sqrt(len(scaled))
     keep = err < 1
     factor = jnp.clip(_SAFETY * (1 / err) ** _INV_ORDER, jnp.where(keep, 1.0, _FACTORMIN),
                       jnp.where(keep, _FACTORMAX, _SAFETY))
@@ -139,8 +151,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     `ClipStepSizeController(step_ts=save_ts)` does) and those components are saved.
     Save times are where a time-varying current has its kinks, too.
 
-    **Returns:** `(final (n, k), status (n,), which (n,), t_settled (n,))`, plus the
-    recorded times (n, record) when `record` > 0, plus the saved components
+    **Returns:** `(final (n, k), status (n,), which (n,), t_settled (n,))`, plus
+    `(times (n, record), steps (n,))` when `record` > 0 (the accepted step end times and
+    the steps tried, accepted or rejected), plus the saved components
     (n, m, len(save_components)) (NaN where not reached) when `save_ts` is given:
     `which` the index of the attractor whose tail finished the trajectory (-1 for none),
     `t_settled` when (t1 for none).
@@ -255,7 +268,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next
 
     carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next)
-    tprev, _, y, _, status, _, which, times, saved, k_left = jax.lax.while_loop(cond, body, carry)
+    tprev, _, y, _, status, steps, which, times, saved, k_left = jax.lax.while_loop(cond, body, carry)
     final = jnp.stack(y, axis=-1)
     settled = which >= 0
     if attractors is not None and k == 3:
@@ -275,7 +288,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     t_settled = jnp.where(which >= 0, direction * tprev, t1)
     out = (final[:n_in], status[:n_in], which[:n_in], t_settled[:n_in])
     if record:
-        out = out + (times[:n_in],)
+        out = out + ((times[:n_in], steps[:n_in]),)
     if saving:
         out = out + (saved[:n_in],)
     return out
