@@ -12,6 +12,7 @@ import abc
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from ._misc import check, float_array, module_repr
@@ -38,6 +39,11 @@ class AbstractCurrent(eqx.Module):
         """Times (s) where the velocity has kinks, for the step-size controller to step
         onto exactly (None: none)."""
         return None
+
+    def batch_axes(self):
+        """`jax.vmap` axes of this current over a batch of trajectories: 0 for leaves that
+        hold one value per trajectory, None for shared ones (a pytree like the current)."""
+        return jax.tree.map(lambda _: None, self)
 
     def __repr__(self):
         return module_repr(self)  # the numbers, not only dtypes and shapes
@@ -77,6 +83,10 @@ class Current(AbstractCurrent):
     def __check_init__(self):
         check("current.speed", self.speed, "must be >= 0 (m/s)", lambda v: v >= 0)
         check("current.direction", self.direction, "", None)
+
+    def batch_axes(self):
+        axis = 0 if jnp.ndim(self.speed) >= 1 else None
+        return jax.tree.map(lambda _: axis, self)
 
     @classmethod
     def from_degrees(cls, speed, direction_deg) -> "Current":
@@ -135,6 +145,10 @@ class CurrentPath(AbstractCurrent):
 
         return take(self.cx), take(self.cy)
 
+    def batch_axes(self):
+        axis = 0 if jnp.ndim(self.cx) >= 2 else None
+        return jax.tree.map(lambda _: None, self) if axis is None else _axes_path(self, axis)
+
     def displacement(self, t_a, t_b):
         """Exact for the piecewise-linear velocity: the trapezoid rule node to node, and the
         quadratic within the interval of each end (held constant outside the grid)."""
@@ -192,3 +206,9 @@ def _trailing(a, t):
     a = jnp.asarray(a)
     extra = jnp.ndim(t) - a.ndim
     return a.reshape(a.shape + (1,) * extra) if extra > 0 else a
+
+
+def _axes_path(path, axis):
+    # A CurrentPath of per-trajectory velocities: t0 and dt shared, cx and cy mapped.
+    return eqx.tree_at(lambda p: (p.t0, p.dt, p.cx, p.cy), path, (None, None, axis, axis),
+                       is_leaf=lambda x: x is None)

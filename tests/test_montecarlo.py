@@ -252,7 +252,7 @@ def test_deviation_profile_of_a_straight_runner_is_the_drift(cfd):
     assert r.profile_xy.shape == (8, 11, 2)
 
 
-@pytest.mark.parametrize("method", [rj.Lanes(max_steps=20), rj.OneSystem(max_steps=20)])
+@pytest.mark.parametrize("method", [rj.Lanes(max_steps=20), rj.OneSystem(max_steps=20), rj.Vmap(max_steps=20)])
 def test_a_failing_group_is_redone_per_trajectory_and_reported(cfd, method):
     # Lanes counts each sample's steps; a OneSystem group fails as a whole and is redone
     # sample by sample. Either way every sample reports its own status.

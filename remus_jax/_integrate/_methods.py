@@ -71,6 +71,15 @@ class AbstractBatchMethod(eqx.Module):
         no linear tail finished the trajectory.
         """
 
+    @abc.abstractmethod
+    def saved_states(self, model: Model, y0, ts, current: AbstractCurrent, rudder, bound, tails=None,
+                     components=(3, 4, 5)):
+        """The batch `y0` (n, k) integrated from `ts[0]` to `ts[-1]` (forward in time;
+        `ts` a traced array is fine) with the `components` of every state saved at `ts`.
+
+        **Returns:** `(final (n, k), saved (n, len(ts), len(components)), status (n,))`.
+        """
+
 
 class Lanes(AbstractBatchMethod):
     """Each trajectory with its own adaptive Tsit5 step (step for step diffrax's
@@ -91,19 +100,46 @@ class Lanes(AbstractBatchMethod):
                                                       self.atol, self.max_steps, tails)
         return final, status, jnp.where(which >= 0, t_settled, jnp.nan)
 
+    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
+        # Every trajectory steps onto every save time (and so onto a CurrentPath's nodes,
+        # when they are the save times); with tails, a settled trajectory's path is
+        # finished in closed form (`path_tail`).
+        final, status, _, _, saved = lanes_final(model, y0, ts[0], ts[-1], current, rudder, bound, self.rtol,
+                                                 self.atol, self.max_steps, tails, 0, ts, tuple(components))
+        return final, saved, status
+
+
+def _vmap_saved(solver, rtol, atol, max_steps, model, y0, ts, current, rudder, bound, components):
+    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: y[jnp.asarray(components)]),
+                                  diffrax.SubSaveAt(t1=True)])
+
+    def one(y, cur):
+        ctrl = step_controller(rtol, atol, cur)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), solver, t0=ts[0], t1=ts[-1], dt0=None, y0=y,
+                                  args=(model, cur, rudder), saveat=saveat, stepsize_controller=ctrl,
+                                  max_steps=max_steps, throw=False)
+        saved, final = sol.ys
+        final = final[-1]
+        start = jnp.all(jnp.isfinite(vector_field(ts[0], y, (model, cur, rudder))))
+        return final, saved, from_diffrax(sol.result, jnp.all(jnp.isfinite(final)), start)
+
+    # A batch of currents (one per trajectory) is mapped with the trajectories.
+    final, saved, status = jax.vmap(one, in_axes=(0, current.batch_axes()))(y0, current)
+    return final, saved, jnp.where(status == 0, final_status(final, bound), status)
+
 
 def _vmap_final(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudder, bound):
-    controller = step_controller(rtol, atol, current)
-
-    def one(y):
+    def one(y, cur):
         sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), solver, t0=t0, t1=t1, dt0=None, y0=y,
-                                  args=(model, current, rudder), saveat=diffrax.SaveAt(t1=True),
-                                  stepsize_controller=controller, max_steps=max_steps, throw=False)
+                                  args=(model, cur, rudder), saveat=diffrax.SaveAt(t1=True),
+                                  stepsize_controller=step_controller(rtol, atol, cur), max_steps=max_steps,
+                                  throw=False)
         final = sol.ys[-1]
-        start = jnp.all(jnp.isfinite(vector_field(t0, y, (model, current, rudder))))
+        start = jnp.all(jnp.isfinite(vector_field(t0, y, (model, cur, rudder))))
         return final, from_diffrax(sol.result, jnp.all(jnp.isfinite(final)), start)
 
-    final, status = jax.vmap(one)(y0)
+    # A batch of currents (one per trajectory) is mapped with the trajectories.
+    final, status = jax.vmap(one, in_axes=(0, current.batch_axes()))(y0, current)
     status = jnp.where(status == 0, final_status(final, bound), status)
     return final, status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
 
@@ -120,6 +156,10 @@ class Vmap(AbstractBatchMethod):
     def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
         return _vmap_final(self.solver, self.rtol, self.atol, self.max_steps, model, y0, t0, t1, current, rudder,
                            bound)
+
+    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
+        return _vmap_saved(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts, current, rudder, bound,
+                           tuple(components))
 
 
 class OneSystem(AbstractBatchMethod):
@@ -145,6 +185,23 @@ class OneSystem(AbstractBatchMethod):
 
         final, status = jax.lax.cond(ok, lambda _: (final, final_status(final, bound)), fallback, None)
         return final, status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
+
+    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
+        comps = tuple(components)
+        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: tuple(y[c] for c in comps)),
+                                      diffrax.SubSaveAt(t1=True)])
+        sol = one_system_solve(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts[0], ts[-1], current,
+                               rudder, bound, saveat=saveat)
+        saved, final = sol.ys
+        saved = jnp.stack(saved, axis=-1).transpose(1, 0, 2)  # (n, m, c)
+        final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
+
+        def fallback(_):  # the shared solve failed: every trajectory on its own
+            return _vmap_saved(self.solver, self.rtol, self.atol, min(self.max_steps, 100_000), model, y0, ts, current,
+                               rudder, bound, comps)
+
+        ok = sol.result == diffrax.RESULTS.successful
+        return jax.lax.cond(ok, lambda _: (final, saved, final_status(final, bound)), fallback, None)
 
 
 def frozen_field(t, y, args):

@@ -34,8 +34,6 @@ import functools
 import math
 import warnings
 
-import diffrax
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,9 +41,7 @@ import numpy as np
 from .._current import Current, CurrentPath
 from .._equilibria import equilibria_of
 from .._errors import ParameterError, StoreError
-from .._integrate._lanes import lanes_final
-from .._integrate._methods import AbstractBatchMethod, Lanes, Vmap, check_method, one_system_solve
-from .._integrate._simulate import integrate_trajectories
+from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
 from .._misc import pad_to_multiple
 from .._model import Model, compile_model
@@ -69,73 +65,29 @@ def _drift(path, cs, cd, cx, cy, ts):
     return _current(path, cs, cd, cx, cy, ts).displacement(ts[0], ts[-1])
 
 
-def _solve_group(consts, b, *, rtol, atol, max_steps, keep, path):
-    """One group (G samples) as one system; `remus_jax._sharding.device_map` maps it over the groups."""
-    model, bound, ts, profile_idx = consts
-    y0, cs, cd, cx, cy = b
-    current = _current(path, cs, cd, cx, cy, ts)
-    # One step size for the group, set by the worst component of any of its samples.
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: (y[3], y[4], y[5])),
-                                  diffrax.SubSaveAt(t1=True)])
-    sol = one_system_solve(diffrax.Tsit5(), rtol, atol, max_steps, model, y0, ts[0], ts[-1], current, None, bound,
-                           saveat=saveat)
-    (x, y, psi), final = sol.ys
-    final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
-    out = track_statistics(ts, x.T, y.T, psi.T, final, bound, profile_idx, keep, _drift(path, cs, cd, cx, cy, ts))
-    return out, sol.result == diffrax.RESULTS.successful
-
-
-def _solve_group_lanes(consts, b, *, method, keep, path):
-    """One group of samples, each with its own step (the lanes integrator), stepping onto
-    every save time; a sample whose relative state has settled within the path radius of
-    a stable equilibrium is finished in closed form (`remus_jax._integrate._tails.path_tail`)."""
+def _solve_group(consts, b, *, method, keep, path):
+    """One group of samples by the run's method (`AbstractBatchMethod.saved_states`): with
+    `Lanes` each sample steps onto every save time and a settled sample's path is
+    finished in closed form; with `OneSystem` the group shares one step (redone sample by
+    sample, inside the same call, if the shared solve fails). `remus_jax._sharding.device_map`
+    maps it over the groups."""
     model, bound, ts, profile_idx, tails = consts
     g = b[0].shape[0]
-    # Lanes come in multiples of 8 (lanes_final's padding); the per-sample currents too.
+    # Groups in multiples of 8 lanes (the lanes integrator's padding), the per-sample
+    # currents with them; a repeated sample changes no other sample's steps.
     y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
     current = _current(path, cs, cd, cx, cy, ts)
-    final, status, _, _, saved = lanes_final(model, y0, 0.0, ts[-1], current, None, bound, method.rtol,
-                                             method.atol, method.max_steps, tails, 0, ts, (3, 4, 5))
-    final, status, saved = final[:g], status[:g], saved[:g]
+    final, saved, status = method.saved_states(model, y0, ts, current, None, bound, tails, (3, 4, 5))
+    final, saved, status = final[:g], saved[:g], status[:g]
     out = track_statistics(ts, saved[..., 0], saved[..., 1], saved[..., 2], final, bound, profile_idx, keep,
                            _drift(path, *b[1:], ts))
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
-    return out, jnp.asarray(True)
+    return out
 
 
 @functools.lru_cache(maxsize=None)
 def _group_solver(method, keep: int, path: bool):
-    if isinstance(method, _LanesRun):
-        return functools.partial(_solve_group_lanes, method=method, keep=keep, path=path)
-    return functools.partial(_solve_group, rtol=method.rtol, atol=method.atol, max_steps=method.max_steps, keep=keep,
-                             path=path)
-
-
-class _LanesRun(eqx.Module):
-    # The lanes method of a run (its tolerances static; the horizon is ts[-1], traced).
-    rtol: float = eqx.field(static=True)
-    atol: float = eqx.field(static=True)
-    max_steps: int = eqx.field(static=True)
-
-
-@functools.partial(jax.jit, static_argnames=("rtol", "atol", "max_steps", "keep", "path"))
-def _per_trajectory(consts, batch, *, rtol, atol, max_steps, keep, path):
-    """The fallback for a group whose shared solve failed: each sample with its own step
-    control and diffrax status (`remus_jax.simulate`'s integrator), vmapped."""
-    model, bound, ts, profile_idx = consts
-    y0, cs, cd, cx, cy = batch
-
-    def one(y, s, d, a, b):
-        ys, status = integrate_trajectories(model, y[None], ts, _current(path, s, d, a, b, ts), None, diffrax.Tsit5(),
-                                            rtol, atol, max_steps, lambda t, yy: (yy[3], yy[4], yy[5], yy[0:3]))
-        return ys, status[0]
-
-    (x, y, psi, nu), status = jax.vmap(one)(y0, cs, cd, cx, cy)
-    final = jnp.concatenate([nu[:, 0, -1], x[:, :, -1], y[:, :, -1], psi[:, :, -1]], axis=-1)
-    out = track_statistics(ts, x[:, 0], y[:, 0], psi[:, 0], final, bound, profile_idx, keep,
-                           _drift(path, cs, cd, cx, cy, ts))
-    out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
-    return out
+    return functools.partial(_solve_group, method=method, keep=keep, path=path)
 
 
 def run_montecarlo(
@@ -154,7 +106,7 @@ def run_montecarlo(
     n_profile: int = 31,
     group: int = 2048,
     chunk: int = 8192,
-    method: AbstractBatchMethod | None = None,
+    method: AbstractBatchMethod | str | None = None,
     linear_tail: bool | None = None,
     devices=None,
     store=None,
@@ -207,11 +159,9 @@ def run_montecarlo(
     if int(chunk) < 1 or int(chunk) % int(group):
         raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
-    if isinstance(method, Vmap):
-        raise ParameterError("method", "run_montecarlo integrates with Lanes() or OneSystem()", type(method).__name__)
-    if linear_tail is None:
-        linear_tail = isinstance(method, Lanes)
-    check_method(method, tails=bool(linear_tail), tails_field="linear_tail")
+    linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
+    if linear_tail and not method.supports_tails:
+        raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     rtol, atol, max_steps = method.rtol, method.atol, method.max_steps
     if int(keep_tracks) < 0 or int(keep_tracks) > min(int(group), n):
         raise ParameterError("keep_tracks", "must be between 0 and min(group, samples)", keep_tracks)
@@ -245,14 +195,14 @@ def run_montecarlo(
     # share) and tells the others which chunks are done and which were damaged.
     writer = jax.process_index() == 0
     if store is not None:
-        from ._store import MonteCarloStore, _describe
+        from ._store import MonteCarloStore, describe_damage
 
         if writer:
             st = MonteCarloStore.open(store, config)
             damage = st.check()
             if damage:
                 warnings.warn(f"{st.path}: {len(damage)} finished chunk(s) damaged, computed again: "
-                              f"{_describe(damage)}", stacklevel=2)
+                              f"{describe_damage(damage)}", stacklevel=2)
                 st.forget(damage)
             damaged[list(damage)] = True
             done = np.array([st.is_done(j) for j in range(n_chunks)], dtype=bool)
@@ -262,16 +212,10 @@ def run_montecarlo(
             done, damaged = map(np.asarray, multihost_utils.broadcast_one_to_all((done, damaged)))
 
     dtype = jnp.result_type(float)
-    consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx))
-    if isinstance(method, Lanes):
-        tails = None
-        if linear_tail:
-            tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon))
-        consts = consts + (None if tails is None else tails.astuple(dtype),)
-        run_method = _LanesRun(rtol=float(rtol), atol=float(atol), max_steps=int(max_steps))
-    else:
-        run_method = method
-    solver, mesh = device_map(_group_solver(run_method, keep, variation is not None), devices)
+    tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
+    consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
+              None if tails is None else tails.astuple(dtype))
+    solver, mesh = device_map(_group_solver(method, keep, variation is not None), devices)
     consts_rep = put(consts, mesh, split=False)
     chunks, resumed, tracks = [], [], None
     for j in range(n_chunks):
@@ -297,15 +241,8 @@ def run_montecarlo(
         # last sample: a repeated sample leaves its group's max norm, so its steps, unchanged.
         n_groups = -(-m // G)
         n_groups += (-n_groups) % len(devices)
-        pad = n_groups * G - m
-        cols = [np.concatenate([c, np.repeat(c[-1:], pad, axis=0)]).reshape((n_groups, G) + c.shape[1:]) for c in cols]
-        out, ok = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
-        for g in np.flatnonzero(~ok):
-            redo = gather(_per_trajectory(consts[:4], tuple(jnp.asarray(c[g]) for c in cols), rtol=float(rtol),
-                                           atol=float(atol), max_steps=int(max_steps), keep=keep,
-                                           path=variation is not None))
-            for k in out:
-                out[k][g] = redo[k]
+        cols = [pad_to_multiple(c, n_groups * G).reshape((n_groups, G) + c.shape[1:]) for c in cols]
+        out = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
         res = {k: v.reshape((-1,) + v.shape[2:])[:m] for k, v in out.items() if k != "tracks"}
         res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
         res["disturbance"] = inp["disturbance"]
@@ -325,7 +262,7 @@ def run_montecarlo(
             st = st or MonteCarloStore.open_readonly(store)
         cat, tracks, problems = st.read()
         if problems:  # the store changed under this run (another writer, or the disk)
-            raise StoreError(st.path, f"chunk(s) changed while this run wrote them: {_describe(problems)}; "
+            raise StoreError(st.path, f"chunk(s) changed while this run wrote them: {describe_damage(problems)}; "
                                       "rerun the same command to recompute them")
     else:
         cat = {k: np.concatenate([c[k] for c in chunks]) for k in FIELDS}

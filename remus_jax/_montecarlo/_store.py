@@ -95,7 +95,7 @@ def _differences(a: dict, b: dict, prefix="") -> list[str]:
     return out
 
 
-def _describe(damage: dict) -> str:
+def describe_damage(damage: dict) -> str:
     """`{chunk: [problem, ...]}` as one line."""
     return "; ".join(f"chunk {j} ({', '.join(p)})" for j, p in sorted(damage.items()))
 
@@ -340,7 +340,7 @@ def load_montecarlo(path) -> MonteCarloResult:
     cat, tracks, problems = st.read()
     if problems:
         raise StoreError(st.path, f"{len(problems)} of {st.n_chunks} chunk(s) cannot be read back: "
-                                  f"{_describe(problems)}; loading cannot recompute them (that needs the vehicle): "
+                                  f"{describe_damage(problems)}; loading cannot recompute them (that needs the vehicle): "
                                   "rerun the same command (run_montecarlo with the same configuration and this "
                                   "store), which recomputes them and keeps the rest")
     return result_from_arrays(cat, tracks, st.config, resumed_chunks=tuple(range(st.n_chunks)))
