@@ -356,9 +356,18 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
     assert rc == 0
     d = json.loads(out)
     # Top level: the run's settings; each design's summary under `designs`.
-    assert set(d) == {"preset", "vehicle", "thrust", "samples", "seed", "current_speed_dist", "current_direction_dist",
-                      "current_variation", "disturbance", "horizon", "corridor", "group", "chunk", "devices",
-                      "processes", "designs", "figures"}
+    settings = {"preset", "vehicle", "thrust", "samples", "seed", "current_speed_dist", "current_direction_dist",
+                "current_variation", "disturbance", "horizon", "corridor", "group", "chunk", "devices",
+                "processes", "designs", "figures", "design"}
+    # The top level: the settings, plus (for older scripts) the statistics of the design
+    # named by `design`, the last one run, exactly as in its own summary.
+    assert d["design"] == "area x1, arm x2.2"
+    last = d["designs"][d["design"]]
+    assert set(d) == settings | set(last)
+    for key in ("final_x", "final_y", "cross_track", "corridor_fraction", "line_deviation", "heading_change",
+                "mean_final_position", "failed", "status_counts", "wall_s", "store", "resumed_chunks",
+                "corridor_half_width"):
+        assert d[key] == last[key]
     assert (d["samples"], d["horizon"], d["disturbance"], d["processes"]) == (8, 60.0, "none", 1)
     assert set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
     s = d["designs"]["area x1, arm x2.2"]

@@ -2,7 +2,8 @@
 the same samples, their summaries and figures.
 
 `--json` prints the run's settings at the top level and each design's summary under
-`designs` ({name: summary}); docs/usage.md lists the keys.
+`designs` ({name: summary}); the top level also keeps, for scripts written before, the
+statistics of the design named by `design` (the last one run). docs/usage.md lists the keys.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ def add_parser(subparsers) -> None:
         "Chunks are split across all local devices (on a CPU, one device per core: --devices). With --out "
         "the results are stored chunk by chunk (Zarr) and a rerun of the same command resumes; a folder "
         "holding a run of another configuration is refused. --json prints the run's settings and, under "
-        "'designs', one summary per design ({name: summary}).",
+        "'designs', one summary per design ({name: summary}); the top level also keeps the statistics of the "
+        "design named by 'design' (the last one run), as earlier versions printed them.",
         epilog=_common.EPILOG,
     )
     _common.add_vehicle_options(mcp, current=False)
@@ -120,7 +122,11 @@ def run(args) -> int:
                current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
                current_variation=args.current_variation, disturbance=args.disturbance, horizon=args.horizon,
                corridor=args.corridor, group=args.group, chunk=args.chunk, devices=len(devices),
-               processes=processes, designs=summaries)
+               processes=processes)
+    # Kept for the scripts that read them: the statistics of the design named by `design`
+    # (the last one run: the changed rudder when one is given) at the top level, as before.
+    last = list(summaries)[-1]
+    out.update({k: v for k, v in summaries[last].items() if k not in out}, design=last, designs=summaries)
     if out_dir is not None and index == 0:  # several processes: process 0 writes
         import json
 
