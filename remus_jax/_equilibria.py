@@ -21,7 +21,7 @@ from ._fields import rates
 from ._misc import check
 from ._model import Model, compile_model
 from ._stability import jacobian_of
-from ._vehicle import Vehicle, check_single, check_vehicle
+from ._vehicle import Vehicle, check_deflection, check_single, check_vehicle
 
 __all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria",
            "find_equilibria_batch"]
@@ -182,6 +182,7 @@ def find_equilibria(
     rudder deflection (rad), default none (the paper's fixed rudders).
     """
     check_single(vehicle, "find_equilibria")
+    check_deflection(rudder, vehicle)
     model = compile_model(vehicle, thrust)
     return equilibria_of(model, rudder=rudder, starts=starts, rtol=rtol, atol=atol, max_steps=max_steps,
                          dedup_tol=dedup_tol)
@@ -259,6 +260,7 @@ def find_equilibria_batch(
     leaves = jax.tree.leaves(vehicles)
     if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
         raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
+    check_deflection(rudder, vehicles)
     models = compile_model(vehicles, jnp.broadcast_to(jnp.asarray(thrust, dtype=jnp.result_type(float)),
                                                       np.shape(leaves[0])))
     starts = check_starts(starts)

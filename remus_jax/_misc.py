@@ -91,14 +91,6 @@ def is_float64() -> bool:
     return bool(jax.config.jax_enable_x64)
 
 
-def batch_shape(tree) -> tuple:
-    """The common shape of the leaves of a pytree of scalars-or-batches ((): one item)."""
-    shapes = {np.shape(x) for x in jax.tree.leaves(tree)}
-    if len(shapes) != 1:
-        raise ParameterError("vehicle", "leaves disagree on the batch shape", sorted(shapes))
-    return shapes.pop()
-
-
 def pad_to_multiple(x, k: int, axis: int = 0):
     """`x` (numpy or jax) padded along `axis` to a multiple of `k` by repeating its last
     item; the one padding helper of the package (a repeated item changes no shared step
@@ -110,11 +102,6 @@ def pad_to_multiple(x, k: int, axis: int = 0):
     xp = jnp if isinstance(x, jax.Array) else np
     last = xp.take(x, xp.asarray([n - 1]), axis=axis)
     return xp.concatenate([x, xp.repeat(last, pad, axis=axis)], axis=axis)
-
-
-def pad_tree_to_multiple(tree, k: int):
-    """Every leaf of `tree` padded along its leading axis to a multiple of `k`."""
-    return jax.tree.map(lambda x: pad_to_multiple(x, k), tree)
 
 
 def as_states(y, field: str, n_components=(3, 6), *, batch: bool | None = None) -> np.ndarray:

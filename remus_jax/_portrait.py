@@ -172,7 +172,7 @@ def phase_portrait(
       does), each device integrating its chunks one after another
       (`remus_jax._sharding.device_map`); `progress(done, total)` is called after each
       round of one chunk per device. The result does not depend on the number of
-      devices (bitwise for `OneSystem` and `Vmap`; to rounding, 1e-11 here, for `Lanes`,
+      devices (bitwise for `OneSystem` and `Vmap`; to rounding for `Lanes`,
       whose compiled programs XLA may round differently).
     - `dtype`: `"float32"` (with `Lanes` only, rtol >= 1e-6) integrates in single
       precision: enough to classify fates, not for results that need float64. The
@@ -194,9 +194,9 @@ def phase_portrait(
     if dtype not in ("float64", "float32"):
         raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
     method = check_method(Lanes() if method is None else method, float32=dtype == "float32")
-    if linear_tail is None:
-        linear_tail = method.supports_tails
-    check_method(method, tails=bool(linear_tail), tails_field="linear_tail")
+    linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
+    if linear_tail and not method.supports_tails:
+        raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if dtype == "float32" and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = tuple(jax.devices() if devices is None else devices)

@@ -30,6 +30,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from ._misc import pad_to_multiple
+
 __all__ = ["batch_size", "device_map", "put", "gather", "shard_batch", "unpad"]
 
 
@@ -103,13 +105,9 @@ def shard_batch(tree, devices=None):
     if len(devices) == 1:
         return tree, n
     k = len(devices)
-    pad = (-n) % k
 
     def prep(x):
-        x = jnp.asarray(x)
-        if pad:
-            x = jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)], axis=0)
-        return x
+        return pad_to_multiple(jnp.asarray(x), k)
 
     mesh = Mesh(np.array(devices), ("batch",))
     sharding = NamedSharding(mesh, PartitionSpec("batch"))

@@ -452,3 +452,18 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     new_hull = Hull(**values, **rest)
     rudder = jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), vehicle.rudder)
     return Vehicle(hull=new_hull, rudder=rudder)
+
+
+def check_deflection(angle, vehicle: "Vehicle", field: str = "rudder") -> None:
+    """Refuse a fixed rudder deflection (rad) beyond the vehicle's maximum deflection
+    (`Rudder.max_deflection`; the smallest over a batch). Skipped for traced values and
+    for a rudder given as a function (which must saturate itself)."""
+    if angle is None or callable(angle):
+        return
+    v = _concrete(angle)
+    if v is None:
+        return
+    limit = float(np.min(np.asarray(vehicle.rudder.max_deflection)))
+    if np.any(np.isfinite(v)) and np.any(np.abs(v) > limit * (1 + 1e-12)):
+        raise ParameterError(field, f"must be within the rudder's maximum deflection of +-{np.degrees(limit):.4g} deg "
+                             f"(+-{limit:.6g} rad; Rudder.max_deflection)", _show(v))

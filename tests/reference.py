@@ -1,4 +1,4 @@
-"""An independent numpy/scipy calculation of the model, written from MODEL.md.
+"""An independent numpy/scipy calculation of the model, written from the model as docs/theory.md states it.
 
 It imports nothing from remus_jax: it solves Eq. 10 with its 3x3 mass matrix directly
 (numpy.linalg.solve) instead of using the reduced coefficients of Eq. 12.
@@ -28,7 +28,7 @@ def rudder_share(rho, cl_alpha, area, arm):
 
 
 def scaled_totals(name, area_scale=1.0, arm_scale=1.0):
-    """Totals of a preset with the rudder area and arm scaled: hull share kept (MODEL.md)."""
+    """Totals of a preset with the rudder area and arm scaled: hull share kept (docs/theory.md)."""
     return scale_params(totals(name), area_scale, arm_scale)
 
 

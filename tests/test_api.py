@@ -17,6 +17,15 @@ def test_all_equals_the_exported_names():
                 and name not in ("annotations", "importlib", "TYPE_CHECKING")}
     assert set(rj.__all__) == exported
     assert set(dir(rj)) >= set(rj.__all__)
+    # The lazy table, the names imported for tools under TYPE_CHECKING and __all__ agree.
+    import ast
+    import inspect
+
+    assert set(rj._EXPORTS) == set(rj.__all__)
+    tree = ast.parse(inspect.getsource(rj))
+    guarded = next(n for n in tree.body if isinstance(n, ast.If) and getattr(n.test, "id", "") == "TYPE_CHECKING")
+    names = {a.asname or a.name for node in guarded.body for a in node.names}
+    assert names == set(rj.__all__)
     with pytest.raises(AttributeError):
         rj.no_such_name  # noqa: B018
 

@@ -32,7 +32,7 @@ def test_critical_factor_matches_brentq_on_independent_numpy(name, which):
 
 
 def test_cfd_thresholds_are_a_little_under_the_papers_about_2(cfd):
-    # MODEL.md: near 1.94 for the arm and 1.97 for the area; the paper says "about 2".
+    # docs/theory.md: near 1.94 for the arm and 1.97 for the area; the paper says "about 2".
     assert rj.critical_scale(cfd, "arm") == pytest.approx(1.9448, abs=1e-4)
     assert rj.critical_scale(cfd, "area") == pytest.approx(1.9655, abs=1e-4)
 

@@ -140,3 +140,14 @@ def test_a_rudder_function_is_evaluated_per_trajectory(cfd):
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-13)
     np.testing.assert_allclose(a, c, rtol=0, atol=1e-7)
     assert np.max(np.abs(a - rj.simulate_final(cfd, T, y0, 20.0)[0])) > 1e-3
+
+
+def test_a_fixed_rudder_beyond_the_maximum_deflection_is_refused(cfd):
+    limit = float(cfd.rudder.max_deflection)
+    for call in (lambda: rj.simulate_final(cfd, T, np.ones((2, 3)), 5.0, rudder=1.01 * limit),
+                 lambda: rj.simulate(cfd, T, [1.5, 0.0, 0.0], [0.0, 1.0], rudder=-1.01 * limit),
+                 lambda: rj.find_equilibria(cfd, T, rudder=1.01 * limit)):
+        with pytest.raises(rj.ParameterError) as e:
+            call()
+        assert e.value.field == "rudder"
+    rj.simulate_final(cfd, T, np.ones((2, 3)), 1.0, rudder=limit)  # at the limit: accepted

@@ -120,7 +120,7 @@ def test_criteria_match_the_independent_jacobian(any_preset):
 
 
 def test_a_larger_rudder_arm_gives_straight_line_stability(cfd):
-    # Paper: an arm scale of about 2 (about 1.94 with MODEL.md's numbers) stabilises x0.
+    # Paper: an arm scale of about 2 (about 1.94 with docs/theory.md's numbers) stabilises x0.
     assert not rj.is_straight_line_stable(rj.scale_rudder(cfd, arm_scale=1.9))
     stable = rj.scale_rudder(cfd, arm_scale=2.1)
     assert rj.is_straight_line_stable(stable)

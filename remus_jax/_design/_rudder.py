@@ -36,8 +36,8 @@ the constraint) and returns the one of least objective. Where no candidate passe
 optimum on a bound, or no feasible design), the problem is solved again by the general
 method: an augmented Lagrangian, each subproblem by `optax.lbfgs`, with the bounds
 enforced by the smooth change of variables `factor = lo + (hi - lo) sigmoid(z)`. The
-Newton path is about 15 times faster per design in a batch (docs/performance.md); both
-agree to 1e-12 (tested). Everything is pure JAX, so one design is a jitted call and a
+Newton path is much the faster in a batch (docs/performance.md); both agree to 1e-12
+(tested). Everything is pure JAX, so one design is a jitted call and a
 batch of design problems is a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
 the margin of the returned design is always recomputed from its eigenvalues
 (`jnp.linalg.eigvals`) and reported, never assumed.
@@ -70,8 +70,8 @@ import numpy as np
 import optimistix as optx
 
 from .._errors import ParameterError
+from .._misc import module_repr, pad_to_multiple
 from .._sharding import shard_batch, unpad
-from .._misc import module_repr
 from .._stability import margin_constraints, stability_margin
 from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
@@ -452,8 +452,7 @@ def optimise_rudder(
 def _take(tree, idx):
     """Items `idx` of a batch, padded to a power of two (repeating the last) so that few
     batch shapes compile."""
-    size = 1 << int(idx.size - 1).bit_length()
-    full = np.concatenate([idx, np.repeat(idx[-1:], size - idx.size)])
+    full = pad_to_multiple(np.asarray(idx), 1 << int(idx.size - 1).bit_length())
     return jax.tree.map(lambda x: jnp.asarray(x)[full], tree)
 
 
@@ -473,7 +472,7 @@ def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="
     (default) the problems whose Newton design cannot be verified are solved again,
     together, by the augmented Lagrangian, and those still without the margin get their
     design of largest margin (`result.method` tells which). With `devices` (a list of JAX
-    devices) the batch is split across them (`remus_jax.sharding.shard_batch`; see its
+    devices) the batch is split across them (`remus_jax._sharding.shard_batch`; see its
     caution for CPUs); by default it runs on the default device.
     """
     _check_batch(vehicles, "optimise_rudder_batch")

@@ -18,7 +18,7 @@ from .._errors import ParameterError
 from .._fields import vector_field
 from .._misc import as_states, check_tolerances
 from .._model import Model, compile_model
-from .._vehicle import Vehicle, check_single
+from .._vehicle import Vehicle, check_deflection, check_single
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
 from ._status import from_diffrax
 from ._tails import LinearTails
@@ -63,7 +63,7 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
     return jax.tree.map(lambda a: a.reshape(lead + a.shape[1:]), ys), status.reshape(lead)
 
 
-def _check_rudder_input(rudder):
+def _check_rudder_input(rudder, vehicle):
     if rudder is None or callable(rudder):
         return rudder
     try:
@@ -73,6 +73,7 @@ def _check_rudder_input(rudder):
                              type(rudder).__name__) from None
     if not np.isfinite(x):
         raise ParameterError("rudder", "must be finite (rad)", x)
+    check_deflection(x, vehicle)
     return jnp.asarray(x, dtype=jnp.result_type(float))
 
 
@@ -123,7 +124,7 @@ def simulate(
     current = as_current(current)
     dtype = jnp.result_type(float)
     ys, status = integrate_trajectories(model, jnp.asarray(y0, dtype=dtype), jnp.asarray(ts, dtype=dtype), current,
-                                        _check_rudder_input(rudder), diffrax.Tsit5() if solver is None else solver,
+                                        _check_rudder_input(rudder, vehicle), diffrax.Tsit5() if solver is None else solver,
                                         float(rtol), float(atol), int(max_steps), save_fn)
     return Trajectory(ts=jnp.asarray(ts, dtype=dtype), ys=ys, status=status)
 
@@ -190,6 +191,6 @@ def simulate_final(
     if not (np.isfinite(b) and b > 0):
         raise ParameterError("bound", "must be > 0", bound)
     final, status, _ = final_states_of(method, model, jnp.asarray(y0, dtype=dtype), t0, t1, current,
-                                       _check_rudder_input(rudder), jnp.asarray(b, dtype=dtype),
+                                       _check_rudder_input(rudder, vehicle), jnp.asarray(b, dtype=dtype),
                                        None if tails is None else tails.astuple(dtype))
     return np.asarray(final), np.asarray(status)

@@ -117,7 +117,7 @@ def run_montecarlo(
 
     Every sample starts at x0 (relative state (U0, 0, 0)) plus its disturbance, at the
     origin, heading 0 (the intended track is the earth x axis), and is integrated (6
-    states, Tsit5 at `rtol`, `atol`) over `horizon` seconds, saved at `n_times` times.
+    states, by `method`) over `horizon` seconds, saved at `n_times` times.
 
     **Arguments** beyond the obvious: `variation` a `GaussMarkov` (or its text) for a
     slowly varying current, None for a steady one; `method` the integration method, a

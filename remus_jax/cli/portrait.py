@@ -35,7 +35,7 @@ def add_parser(subparsers) -> None:
     g.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
                    help=_common.devices_help("the chunks"))
     g.add_argument("--float32", action="store_true",
-                   help="integrate the portrait in single precision at rtol 1e-6 (1.5 times faster without the "
+                   help="integrate the portrait in single precision at rtol 1e-6 (faster without the "
                    "linear tails, about as fast with them; final states within 2e-6 of float64's): enough to "
                    "classify fates. Default float64.")
     g.add_argument("--no-linear-tail", dest="linear_tail", action="store_false",
