@@ -90,6 +90,12 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
 
     The relative dynamics do not depend on a steady uniform current, so `current` only
     adds its consequences for the path (drift per turn, crab angle).
+
+    **Arguments:** `vehicle` a single vehicle; `thrust` T (N); `current` a steady
+    `Current` or None; `starts` the equilibrium search's starts (`find_equilibria`).
+
+    **Returns:** an `Analysis` (`to_dict()` gives what `remus-jax analyse --json` prints,
+    less the command's own keys).
     """
     check_single(vehicle, "analyse")
     model = compile_model(vehicle, thrust)

@@ -178,8 +178,16 @@ def find_equilibria(
     solve. Converged roots are deduplicated (max-norm distance in nu/U0 below
     `dedup_tol`), linearised and classified. Sorted by r, so mirror pairs sit either side of x0.
 
-    `vehicle` must be a single vehicle (no batch axis); `thrust` > 0; `rudder` a fixed
-    rudder deflection (rad), default none (the paper's fixed rudders).
+    **Arguments:**
+
+    - `vehicle`: a single vehicle (no batch axis); `thrust`: T (N, > 0).
+    - `rudder`: a fixed rudder deflection (rad, within `Rudder.max_deflection`); default
+      none, the paper's fixed rudders.
+    - `starts`: (n, 3) starting points nu/U0 (default `default_starts()`).
+    - `rtol`, `atol`, `max_steps`: Newton's tolerances and step budget.
+    - `dedup_tol`: roots closer than this (max norm, per unit U0) are one equilibrium.
+
+    **Returns:** a list of `Equilibrium`, sorted by r.
     """
     check_single(vehicle, "find_equilibria")
     check_deflection(rudder, vehicle)

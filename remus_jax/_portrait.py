@@ -271,7 +271,15 @@ def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e
     span of the eigenvectors of Eq. 14 with negative eigenvalues) and integrates `t_back`
     s backwards in time, saving `n_times` states each. Backwards, the surge drag makes u
     blow up in finite time, so trajectories that fail are kept up to their last finite
-    state; with `box` ((min, max) per u, v, r, in m/s and rad/s) only points inside it are kept.
+    state. (This covers Ws near x0; `remus_jax.reproduce.stable_manifold_sheet` traces the
+    whole sheet from the straight-running line, which lies on Ws.)
+
+    **Arguments:**
+
+    - `vehicle`, `thrust`: the model; x0 must be a saddle with a 2-D stable manifold.
+    - `n`: starting points on the circle (>= 3); `radius`: its radius per unit U0.
+    - `t_back`: how far back in time (s); `n_times`: states saved per trajectory.
+    - `box`: ((min, max) per u, v, r, in m/s and rad/s): keep only the points inside it.
 
     **Returns:** `(points, trajectories)`: points on Ws (m, 3) and the raw trajectories
     (n, n_times, 3), NaN after a trajectory stops.

@@ -93,9 +93,14 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
     to the nominal scale 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
     factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
-    Returns the factor, or None when G J - H I does not change sign within `bounds`.
-    At the returned factor the trace G + J is negative for the REMUS presets, so it is the
+    At the returned scale the trace G + J is negative for the REMUS presets, so it is the
     straight-line stability boundary (check with `remus_jax.stability_criteria`).
+
+    **Arguments:** `vehicle` a single vehicle; `which` "arm" or "area"; `bounds` the
+    (lower, upper) scales searched; `n_grid` the bracketing grid's size (>= 3).
+
+    **Returns:** the critical scale (a float), or None when G J - H I does not change sign
+    within `bounds`.
     """
     check_single(vehicle, "critical_scale")
     _check_which(which)

@@ -474,6 +474,11 @@ def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="
     design of largest margin (`result.method` tells which). With `devices` (a list of JAX
     devices) the batch is split across them (`remus_jax._sharding.shard_batch`; see its
     caution for CPUs); by default it runs on the default device.
+
+    **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
+    `optimise_rudder`, and `devices`.
+
+    **Returns:** a `DesignResult` whose fields have the batch's leading axis.
     """
     _check_batch(vehicles, "optimise_rudder_batch")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
@@ -511,6 +516,11 @@ def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative
     `max_boom` the arm bound is the smallest over the batch. When no factors within the
     bounds give every vehicle the margin, the factors of largest smallest margin, with
     `feasible=False` and `method` "max_margin".
+
+    **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
+    `optimise_rudder`.
+
+    **Returns:** one `DesignResult` (scalar fields) for the whole batch.
     """
     _check_batch(vehicles, "robust_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)

@@ -94,6 +94,14 @@ def linear_tails(vehicle, thrust, equilibria, *, rtol: float, atol: float,
     its linearisation's to within `fraction` of the error scale `atol + rtol |y*|`
     (smallest component) at the end of the horizon.
 
+    **Arguments:**
+
+    - `vehicle`, `thrust`: the model; `equilibria`: from `remus_jax.find_equilibria`.
+    - `rtol`, `atol`: the tolerances of the integration the tails finish.
+    - `fraction`: the tails' share of the error scale (default 1 %).
+
+    **Returns:** a `LinearTails`, or None when no equilibrium is a usable attractor.
+
     The bound. Write y = y* + delta, delta' = J delta + g(delta). Eq. 11 is quadratic
     wherever u, v and r keep their signs, so there g(delta) is exactly the quadratic form
     of its (constant) Hessians: |g(delta)| <= C |delta|^2 with C = sqrt(sum_i |H_i|^2) / 2,

@@ -214,10 +214,18 @@ def _draw(key, index, sigma, dt, *, speed, direction, gm, n_grid):
 
 def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, direction: Distribution, U0: float,
                   disturbance: str = "default", variation: GaussMarkov | None = None, ts=None) -> dict:
-    """The random inputs of samples `start <= i < stop` of a run with `seed` (numpy arrays):
-    `current_speed` (m/s), `current_direction` (rad), `disturbance` (n, 3) = (dv_r, dr,
-    dpsi), and with a `variation`, the current velocity `path_cx`, `path_cy` (n, len(ts))
-    on the uniform grid `ts`. Sample `i` depends on (seed, i) only."""
+    """The random inputs of samples `start <= i < stop` of a run with `seed`. Sample `i`
+    depends on (seed, i) only.
+
+    **Arguments:** `seed` the run's seed; `start`, `stop` the sample indices; `speed`,
+    `direction` the current's `Distribution`s; `U0` (m/s) scales the disturbance;
+    `disturbance` "default" or "none"; `variation` a `GaussMarkov` or None; `ts` the
+    uniform save grid (s) the Gauss-Markov path is sampled on.
+
+    **Returns:** a dict of numpy arrays: `current_speed` (m/s), `current_direction` (rad),
+    `disturbance` (n, 3) = (dv_r, dr, dpsi), and with a `variation`, the current velocity
+    `path_cx`, `path_cy` (n, len(ts)) on `ts`.
+    """
     sigma = jnp.asarray(disturbance_sigma(U0, disturbance), dtype=jnp.result_type(float))
     index = jnp.arange(int(start), int(stop))
     n_grid = 0 if variation is None else len(ts)
