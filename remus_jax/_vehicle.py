@@ -151,7 +151,9 @@ class Rudder(eqx.Module):
     As a control surface (docs/theory.md, "Rudder deflection"): `max_deflection` the
     largest rudder angle |dr| (rad; default 13.6 deg, Prestero's REMUS value) and
     `rate_limit` the largest rudder rate |dr'| (rad/s; default infinite: the rudder moves
-    instantaneously unless a rate is set).
+    instantaneously unless a rate is set); `stall_angle` the fin's stall angle (rad;
+    default infinite: no stall): beyond it the fin's effective angle of attack
+    dr - (v + xfin r)/u gives no more lift (docs/manoeuvres.md, "Fin stall").
     """
 
     rho: Any = eqx.field(converter=_float_array)
@@ -160,6 +162,7 @@ class Rudder(eqx.Module):
     arm: Any = eqx.field(converter=_float_array)
     max_deflection: Any = eqx.field(converter=_float_array, default=DEFAULT_MAX_DEFLECTION)
     rate_limit: Any = eqx.field(converter=_float_array, default=float("inf"))
+    stall_angle: Any = eqx.field(converter=_float_array, default=float("inf"))
 
     def __check_init__(self):
         _check("rudder.rho", self.rho, "must be > 0", lambda v: v > 0)
@@ -171,6 +174,9 @@ class Rudder(eqx.Module):
         v = _concrete(self.rate_limit)
         if v is not None and not np.all((v > 0) & ~np.isnan(v)):
             raise ParameterError("rudder.rate_limit", "must be > 0 (rad/s; inf: no limit)", _show(v))
+        v = _concrete(self.stall_angle)
+        if v is not None and not np.all((v > 0) & ~np.isnan(v)):
+            raise ParameterError("rudder.stall_angle", "must be > 0 (rad; inf: no stall)", _show(v))
 
     def share(self) -> dict[str, Any]:
         """The rudder pair's share of the coefficients (docs/theory.md, "Rudders")."""

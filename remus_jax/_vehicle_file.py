@@ -10,17 +10,23 @@ The format (see `examples/remus100_cfd.toml` and docs/usage.md):
     [geometry]       length
     [hydrodynamics]  Xuu, Yvv, Yrr, Yuv, Yur, Nvv, Nrr, Nuv, Nur
     [rudder]         rho, cl_alpha, area, arm
+                     optional: max_deflection_deg, rate_limit_deg_s, stall_angle_deg
 
 With `basis = "totals"` the hydrodynamic values include the rudder pair's share (as the
 paper's tables do) and the hull's share is derived from `[rudder]`; with
-`basis = "hull"` they are the hull's share alone. Every key is required and no other
-key is accepted; values are numbers (integers or floats).
+`basis = "hull"` they are the hull's share alone. Every key is required, except the
+rudder's control-surface keys (degrees and degrees per second; absent: the `Rudder`
+defaults, 13.6 deg, no rate limit, no stall; `inf` allowed for the last two), and no
+other key is accepted; values are numbers (integers or floats). Degrees are converted
+to radians correctly rounded from the decimal text, and written as the shortest decimal
+that converts back to the same radians, so a file round trip is exact.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from decimal import Decimal, localcontext
 from pathlib import Path
 
 import numpy as np
@@ -39,12 +45,45 @@ _SECTIONS = {
 }
 _TOP = ("format", "name", "basis")
 _BASES = ("totals", "hull")
+# The rudder as a control surface: optional keys in degrees, and the Rudder field each sets.
+_RUDDER_DEGREES = {"max_deflection_deg": "max_deflection", "rate_limit_deg_s": "rate_limit",
+                   "stall_angle_deg": "stall_angle"}
+_RUDDER_DEGREE_RULES = {
+    "max_deflection_deg": ("must be in (0, 90) degrees", lambda d: 0 < d < 90),
+    "rate_limit_deg_s": ("must be > 0 (degrees per second; inf: no limit)", lambda d: d > 0),
+    "stall_angle_deg": ("must be > 0 (degrees; inf: no stall)", lambda d: d > 0),
+}
+_PI = Decimal("3.14159265358979323846264338327950288419716939937510582097494459")
+
+
+def _deg_to_rad(value) -> float:
+    """Degrees (a number or its decimal text) to radians, correctly rounded."""
+    with localcontext() as ctx:
+        ctx.prec = 60
+        return float(Decimal(value) * _PI / 180)
+
+
+def _rad_to_deg_text(x: float) -> str:
+    """The shortest decimal of degrees that `_deg_to_rad` turns back into `x` exactly."""
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    with localcontext() as ctx:
+        ctx.prec = 60
+        exact = Decimal(x) * 180 / _PI
+    for digits in range(1, 40):
+        text = f"{exact:.{digits}g}".replace("E", "e")
+        if "." not in text and "e" not in text:
+            text += ".0"
+        if _deg_to_rad(text) == x:
+            return text
+    raise AssertionError(f"no decimal of degrees converts back to {x!r}")  # 40 digits always do
 
 
 def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
     """Parse a vehicle from TOML text; errors name `source` and the offending key."""
     try:
-        doc = tomllib.loads(text)
+        # Floats as Decimal, so that degrees convert to radians from their decimal text.
+        doc = tomllib.loads(text, parse_float=Decimal)
     except tomllib.TOMLDecodeError as e:
         raise VehicleFileError(source, None, f"TOML syntax error: {e}") from None
     unknown = [k for k in doc if k not in _TOP and k not in _SECTIONS]
@@ -69,15 +108,20 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
             raise VehicleFileError(source, f"[{section}]", "missing table")
         if not isinstance(table, dict):
             raise VehicleFileError(source, section, "must be a table")
-        extra = [k for k in table if k not in keys]
+        optional = tuple(_RUDDER_DEGREES) if section == "rudder" else ()
+        extra = [k for k in table if k not in keys + optional]
         if extra:
-            raise VehicleFileError(source, f"{section}.{extra[0]}", f"unknown key (expected {', '.join(keys)})")
+            raise VehicleFileError(source, f"{section}.{extra[0]}",
+                                   f"unknown key (expected {', '.join(keys + optional)})")
         values[section] = {}
+        for k in optional:
+            if k in table:
+                values[section][_RUDDER_DEGREES[k]] = _rudder_degrees(source, k, table[k])
         for k in keys:
             if k not in table:
                 raise VehicleFileError(source, f"{section}.{k}", "missing")
             x = table[k]
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
+            if isinstance(x, bool) or not isinstance(x, (int, Decimal)):
                 raise VehicleFileError(source, f"{section}.{k}", f"must be a number (got {type(x).__name__})")
             values[section][k] = float(x)
     try:
@@ -90,6 +134,21 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
         return Vehicle(hull=hull, rudder=rudder)
     except ParameterError as e:
         raise VehicleFileError(source, e.field, e.rule + (f" (got {e.value!r})" if e.value is not None else "")) from None
+
+
+def _rudder_degrees(source, key: str, x) -> float:
+    """An optional [rudder] key in degrees, checked, as radians."""
+    field = f"rudder.{key}"
+    if isinstance(x, bool) or not isinstance(x, (int, Decimal)):
+        raise VehicleFileError(source, field, f"must be a number (got {type(x).__name__})")
+    rule, ok = _RUDDER_DEGREE_RULES[key]
+    d = float(x)
+    if math.isnan(d) or (key == "max_deflection_deg" and math.isinf(d)) or not ok(d):
+        raise VehicleFileError(source, field, f"{rule} (got {d!r})")
+    rad = _deg_to_rad(x)
+    if key == "max_deflection_deg" and not rad < math.pi / 2:  # 90 deg to rounding
+        raise VehicleFileError(source, field, f"{rule} (got {d!r})")
+    return rad
 
 
 def load_vehicle(path) -> Vehicle:
@@ -112,6 +171,17 @@ def _fmt(x) -> str:
     if not math.isfinite(x):
         raise ParameterError("value", "must be finite to be written", x)
     return repr(x)
+
+
+def _rudder_degree_lines(rudder: Rudder) -> list[str]:
+    """The rudder's control-surface keys, in degrees (exact: `_rad_to_deg_text`)."""
+    lines = []
+    for key, attr in _RUDDER_DEGREES.items():
+        a = np.asarray(getattr(rudder, attr))
+        if a.ndim != 0:
+            raise ParameterError("vehicle", "must be a single vehicle (not a batch) to be written", a.shape)
+        lines.append(f"{key} = {_rad_to_deg_text(float(a))}")  # inf (no limit, no stall) is valid TOML
+    return lines
 
 
 def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
@@ -138,6 +208,8 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
         lines.append("")
         lines.append(f"[{section}]")
         lines.extend(f"{k} = {_fmt(v)}" for k, v in table.items())
+        if section == "rudder":
+            lines.extend(_rudder_degree_lines(vehicle.rudder))
     return "\n".join(lines) + "\n"
 
 

@@ -55,7 +55,7 @@ def test_with_rudder_sets_absolute_values(cfd):
 
 def test_leaves_are_float64_arrays(cfd):
     leaves = jax.tree.leaves(cfd)
-    assert len(leaves) == 17 + 6  # hull, rudder (with its deflection and rate limits)
+    assert len(leaves) == 17 + 7  # hull, rudder (with its deflection, rate limit and stall angle)
     assert all(isinstance(x, jax.Array) and x.dtype == jnp.float64 for x in leaves)
 
 
@@ -107,6 +107,12 @@ def test_singular_sway_yaw_mass_matrix_is_refused():
         (dict(rho=0.0), "rudder.rho"),
         (dict(arm=float("nan")), "rudder.arm"),
         (dict(cl_alpha=-1.0), "rudder.cl_alpha"),
+        (dict(max_deflection=0.0), "rudder.max_deflection"),
+        (dict(max_deflection=math.pi / 2), "rudder.max_deflection"),
+        (dict(rate_limit=0.0), "rudder.rate_limit"),
+        (dict(rate_limit=float("nan")), "rudder.rate_limit"),
+        (dict(stall_angle=-0.1), "rudder.stall_angle"),
+        (dict(stall_angle=float("nan")), "rudder.stall_angle"),
     ],
 )
 def test_invalid_rudder_is_refused(over, field):

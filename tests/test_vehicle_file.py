@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import remus_jax as rj
+from reference import RUDDER as REF_RUDDER
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 
@@ -77,3 +78,60 @@ def test_missing_table_and_missing_file(tmp_path):
 def test_a_batch_cannot_be_written():
     with pytest.raises(rj.ParameterError, match="single vehicle"):
         rj.vehicle_to_toml(rj.stack_vehicles([rj.cfd(), rj.prestero()]))
+
+
+# The rudder as a control surface: optional [rudder] keys in degrees.
+
+
+def test_control_surface_keys_are_optional_and_default_to_the_rudder_defaults():
+    back = rj.load_vehicle(EXAMPLE)  # the example file has none of them
+    assert float(back.rudder.max_deflection) == float(np.deg2rad(13.6))
+    assert np.isinf(float(back.rudder.rate_limit)) and np.isinf(float(back.rudder.stall_angle))
+
+
+def test_control_surface_keys_are_written_in_degrees_and_read_back_to_the_last_bit(tmp_path):
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        md, rate, stall = rng.uniform(1e-3, 1.5), rng.uniform(1e-3, 5.0), rng.uniform(1e-3, 1.5)
+        rudder = rj.Rudder(**REF_RUDDER, max_deflection=md, rate_limit=rate, stall_angle=stall)
+        v = rj.Vehicle(hull=rj.preset("cfd").hull, rudder=rudder)
+        back = rj.vehicle_from_toml(rj.vehicle_to_toml(v, basis="hull"))
+        assert float(back.rudder.max_deflection) == md
+        assert float(back.rudder.rate_limit) == rate
+        assert float(back.rudder.stall_angle) == stall
+    text = rj.vehicle_to_toml(rj.preset("cfd"))
+    assert "max_deflection_deg = 13.6\n" in text and "rate_limit_deg_s = inf\n" in text
+    assert "stall_angle_deg = inf\n" in text
+    path = rj.save_vehicle(v, tmp_path / "v.toml")
+    assert float(rj.load_vehicle(path).rudder.stall_angle) == stall
+
+
+def test_degrees_convert_to_radians_as_numpy_does_for_plain_values():
+    text = GOOD.replace("arm = -0.638", "arm = -0.638\nmax_deflection_deg = 20\nrate_limit_deg_s = 30.0\n"
+                        "stall_angle_deg = 15.5")
+    r = rj.vehicle_from_toml(text).rudder
+    assert float(r.max_deflection) == float(np.deg2rad(20.0))
+    assert float(r.rate_limit) == pytest.approx(np.deg2rad(30.0), rel=1e-16)
+    assert float(r.stall_angle) == float(np.deg2rad(15.5))
+
+
+@pytest.mark.parametrize(
+    "line, rule",
+    [
+        ("max_deflection_deg = 0", "must be in (0, 90) degrees"),
+        ("max_deflection_deg = 90", "must be in (0, 90) degrees"),
+        ("max_deflection_deg = inf", "must be in (0, 90) degrees"),
+        ("max_deflection_deg = nan", "must be in (0, 90) degrees"),
+        ('max_deflection_deg = "13.6"', "must be a number"),
+        ("rate_limit_deg_s = 0.0", "must be > 0"),
+        ("rate_limit_deg_s = -5", "must be > 0"),
+        ("rate_limit_deg_s = nan", "must be > 0"),
+        ("stall_angle_deg = -1.0", "must be > 0"),
+        ("stall_angle_deg = true", "must be a number"),
+    ],
+)
+def test_bad_control_surface_keys_name_the_key(line, rule):
+    with pytest.raises(rj.VehicleFileError) as e:
+        rj.vehicle_from_toml(GOOD.replace("arm = -0.638", f"arm = -0.638\n{line}"), source="f.toml")
+    assert e.value.field == "rudder." + line.split(" =")[0]
+    assert rule in str(e.value) and "f.toml" in str(e.value)
