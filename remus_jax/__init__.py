@@ -77,6 +77,7 @@ _EXPORTS = {
     "simulate_final": ("._integrate", "simulate_final"),
     "is_float64": ("._misc", "is_float64"),
     "Coefficients": ("._model", "Coefficients"),
+    "FinStall": ("._model", "FinStall"),
     "Model": ("._model", "Model"),
     "compile_model": ("._model", "compile_model"),
     "reduced_coefficients": ("._model", "reduced_coefficients"),
@@ -98,6 +99,14 @@ _EXPORTS = {
     "phase_portrait": ("._portrait", "phase_portrait"),
     "sample_box": ("._portrait", "sample_box"),
     "stable_manifold": ("._portrait", "stable_manifold"),
+    "BifurcationDiagram": ("._spiral", "BifurcationDiagram"),
+    "DiagramBranch": ("._spiral", "DiagramBranch"),
+    "SpiralBranch": ("._spiral", "SpiralBranch"),
+    "SpiralCurve": ("._spiral", "SpiralCurve"),
+    "SpiralFold": ("._spiral", "SpiralFold"),
+    "bifurcation_diagram": ("._spiral", "bifurcation_diagram"),
+    "spiral_curve": ("._spiral", "spiral_curve"),
+    "spiral_curve_batch": ("._spiral", "spiral_curve_batch"),
     "StabilityCriteria": ("._stability", "StabilityCriteria"),
     "eigenvalues": ("._stability", "eigenvalues"),
     "forward_speed": ("._stability", "forward_speed"),
@@ -172,7 +181,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         simulate_final,
     )
     from ._misc import is_float64
-    from ._model import Coefficients, Model, compile_model, reduced_coefficients
+    from ._model import Coefficients, FinStall, Model, compile_model, reduced_coefficients
     from ._montecarlo import (
         DEFAULT_DISTURBANCE,
         STORE_FORMAT,
@@ -188,6 +197,16 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         sample_inputs,
     )
     from ._portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
+    from ._spiral import (
+        BifurcationDiagram,
+        DiagramBranch,
+        SpiralBranch,
+        SpiralCurve,
+        SpiralFold,
+        bifurcation_diagram,
+        spiral_curve,
+        spiral_curve_batch,
+    )
     from ._stability import (
         StabilityCriteria,
         eigenvalues,
@@ -249,7 +268,7 @@ __all__ = [
     "REMUS_LENGTH", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
     "save_vehicle", "vehicle_from_toml", "vehicle_to_toml",
     # the compiled model and the vector fields
-    "Model", "compile_model", "Coefficients", "reduced_coefficients", "rates", "eq11", "relative_rates",
+    "Model", "compile_model", "Coefficients", "FinStall", "reduced_coefficients", "rates", "eq11", "relative_rates",
     "full_rates", "kinematics", "body_current", "ground_velocity", "relative_velocity",
     # currents
     "AbstractCurrent", "CalmWater", "Current", "CurrentPath",
@@ -266,6 +285,9 @@ __all__ = [
     # continuation
     "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
     "CONTINUATION_STATUS_NAMES",
+    # manoeuvres: the spiral curve and Fig. 14 by continuation
+    "spiral_curve", "spiral_curve_batch", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",
+    "BifurcationDiagram", "DiagramBranch",
     # design
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "Sweep", "critical_scale", "eigenvalue_gradients",
     "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",

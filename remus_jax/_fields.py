@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from ._current import AbstractCurrent, as_current
 from ._errors import ParameterError
-from ._model import Coefficients, Model, compile_model
+from ._model import Coefficients, FinStall, Model, compile_model
 from ._vehicle import Vehicle
 
 __all__ = [
@@ -46,11 +46,20 @@ __all__ = [
 Rudder = Callable[[Any, Any], Any] | Any | None
 
 
-def eq11_components(u, v, r, c: Coefficients, thrust, dr=None):
+def eq11_components(u, v, r, c: Coefficients, thrust, dr=None, stall: FinStall | None = None):
     """Eq. 11 (with Eq. 12's coefficients `c`) on components: (u', v', r').
 
     `dr` the rudder deflection (rad) or None; it adds `P u|u| dr` to v' and `Q u|u| dr`
     to r' (docs/theory.md, "Rudder deflection"; rudder drag in surge is neglected).
+
+    `stall` (a `FinStall`, or None: no stall) caps the fin's lift where its effective
+    angle of attack alpha = dr - (v + xfin r)/u exceeds the stall angle s in size
+    (docs/manoeuvres.md, "Fin stall"). The linear fin force rho cLa Sfin u (|u| dr - v -
+    xfin r) = rho cLa Sfin u^2 alpha (u > 0) is spread over the dr term above and the
+    rudder's share inside the totals of G ... N (docs/theory.md, "Rudders"), so the cap is
+    added as a correction of the whole: rho cLa Sfin w at the rudder, w = u (clip(a, -s|u|,
+    s|u|) - a) with a = |u| dr - (v + xfin r), which Eq. 12 turns into `P w` in v' and
+    `Q w` in r'. Where the fin is not stalled w = 0 and nothing changes (bit for bit).
     """
     du = c.A * v * r + c.D * r**2 + c.alpha * u * jnp.abs(u) + thrust * c.inv_m11
     dv = c.G * u * v + c.H * u * r + c.K * v * jnp.abs(v) + c.M * r * jnp.abs(r)
@@ -59,6 +68,13 @@ def eq11_components(u, v, r, c: Coefficients, thrust, dr=None):
         uu = u * jnp.abs(u) * dr
         dv = dv + c.P * uu
         dr_ = dr_ + c.Q * uu
+    if stall is not None:
+        a = (0.0 if dr is None else jnp.abs(u) * dr) - (v + stall.arm * r)  # |u| alpha
+        cap = jnp.where(stall.angle < jnp.inf, stall.angle * jnp.abs(u), jnp.inf)  # inf * 0 would be nan
+        w = u * (jnp.clip(a, -cap, cap) - a)
+        stalled = w != 0
+        dv = jnp.where(stalled, dv + c.P * w, dv)
+        dr_ = jnp.where(stalled, dr_ + c.Q * w, dr_)
     return du, dv, dr_
 
 
@@ -72,7 +88,7 @@ def kinematics_components(u, v, r, psi, current: AbstractCurrent, t=None):
 def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=None) -> tuple:
     """The time derivative of a state given as a tuple of 3 or 6 components."""
     u, v, r = y[0], y[1], y[2]
-    d = eq11_components(u, v, r, model.coefficients, model.thrust, dr)
+    d = eq11_components(u, v, r, model.coefficients, model.thrust, dr, model.stall)
     if len(y) == 3:
         return d
     return d + kinematics_components(u, v, r, y[5], current, t)

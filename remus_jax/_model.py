@@ -23,12 +23,13 @@ from typing import Any
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 
 from ._errors import ParameterError
-from ._misc import check, check_float64_leaves, float_array, require_float64
+from ._misc import check, check_float64_leaves, concrete, float_array, require_float64
 from ._vehicle import Vehicle
 
-__all__ = ["Coefficients", "reduced_coefficients", "Model", "compile_model"]
+__all__ = ["Coefficients", "reduced_coefficients", "FinStall", "Model", "compile_model"]
 
 
 class Coefficients(eqx.Module):
@@ -114,13 +115,23 @@ def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     )
 
 
+class FinStall(eqx.Module):
+    """The rudder's stall, for the vector field (docs/manoeuvres.md, "Fin stall"): `arm`
+    the rudder's axial position xfin (m) and `angle` the stall angle (rad) of the fin's
+    effective angle of attack dr - (v + xfin r)/u."""
+
+    arm: Any
+    angle: Any
+
+
 class Model(eqx.Module):
     """A vehicle compiled at an operating point: what every computation takes.
 
     `coefficients` the reduced coefficients of Eq. 12 (`Coefficients`); `thrust` T (N);
     `U0` = sqrt(-T / Xu|u|) the surge speed of the straight-running equilibrium x0
-    (Eq. 13, m/s); `length` the hull length L (m), which makes rates non-dimensional.
-    A batch of vehicles gives a model whose leaves carry the batch's leading axis.
+    (Eq. 13, m/s); `length` the hull length L (m), which makes rates non-dimensional;
+    `stall` a `FinStall`, or None when the rudder does not stall (`Rudder.stall_angle`
+    infinite: the vector field is then exactly the linear fin model's). A batch of vehicles gives a model whose leaves carry the batch's leading axis.
     Build with `compile_model`; the fields are arrays, so a model is a pytree that `jit`,
     `vmap` and `grad` see through.
     """
@@ -129,6 +140,7 @@ class Model(eqx.Module):
     thrust: Any
     U0: Any
     length: Any
+    stall: FinStall | None = None
 
     @property
     def residual_scale(self):
@@ -138,12 +150,13 @@ class Model(eqx.Module):
 
 
 @eqx.filter_jit
-def _compile(vehicle: Vehicle, thrust) -> Model:
+def _compile(vehicle: Vehicle, thrust, stall: bool) -> Model:
     return Model(
         coefficients=reduced_coefficients(vehicle),
         thrust=thrust,
         U0=jnp.sqrt(-thrust / vehicle.Xuu),
         length=vehicle.hull.length,
+        stall=FinStall(arm=vehicle.rudder.arm, angle=vehicle.rudder.stall_angle) if stall else None,
     )
 
 
@@ -169,4 +182,8 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
               lambda v: v > 0)
     else:
         check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)
-    return _compile(vehicle, float_array(thrust))
+    # A rudder that cannot stall keeps the linear fin model's vector field, op for op; a
+    # traced stall angle may be finite, so it keeps the stall (which is exact at inf too).
+    angle = concrete(vehicle.rudder.stall_angle)
+    stall = angle is None or not bool(np.all(np.isinf(angle)))
+    return _compile(vehicle, float_array(thrust), stall)

@@ -97,3 +97,47 @@ def sway_yaw_matrix(p, length=1.33):
 def margin(p, length=1.33):
     """-max Re(lambda) L/U0 of the sway-yaw eigenvalues (numpy)."""
     return -np.max(np.linalg.eigvals(sway_yaw_matrix(p, length)).real)
+
+
+def fin_rates(nu, p, T, dr, rudder=RUDDER, stall_angle=math.inf):
+    """Eq. 10 with the rudder deflected by dr (MODEL.md, "Rudder deflection"), written as
+    the hull's share of the totals `p` (whose rudder is `rudder`) plus the fin force
+    rho cLa Sfin u^2 alpha at xfin, alpha = dr - (v + xfin r)/u the fin's effective angle
+    of attack, held within +-stall_angle (its lift stays flat beyond: stall). u > 0.
+    With no stall this is Eq. 10's totals plus Y = rho cLa Sfin u|u| dr,
+    N = rho cLa Sfin xfin u|u| dr, solved with Eq. 10's mass matrix."""
+    u, v, r = nu
+    assert u > 0
+    share = rudder_share(**rudder)
+    hull = {k: (x - share[k] if k in share else x) for k, x in p.items()}
+    lift = rudder["rho"] * rudder["cl_alpha"] * rudder["area"]
+    alpha = dr - (v + rudder["arm"] * r) / u
+    force = lift * u * u * min(max(alpha, -stall_angle), stall_angle)
+    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
+    M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    dv, dr_ = np.linalg.solve(M, [force, rudder["arm"] * force])
+    return eq10_rates(nu, hull, T) + np.array([0.0, dv, dr_])
+
+
+def fin_jacobian(nu, p, T, dr, rudder=RUDDER):
+    """The Jacobian d(u', v', r')/d(u, v, r) of `fin_rates` without stall (u > 0): Eq. 10's
+    right-hand side with the rudder term, differentiated by hand, solved with its mass matrix."""
+    u, v, r = nu
+    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
+    lift = rudder["rho"] * rudder["cl_alpha"] * rudder["area"]
+    yd, nd = lift, lift * rudder["arm"]
+    M = np.array([
+        [m + p["a11"], 0.0, 0.0],
+        [0.0, m + p["a22"], mxg],
+        [0.0, mxg, p["Izz"] + p["a66"]],
+    ])
+    D = np.array([
+        [2 * p["Xuu"] * abs(u), (m + p["a22"]) * r, (m + p["a22"]) * v + 2 * mxg * r],
+        [p["Yuv"] * v + (p["Yur"] - (m + p["a11"])) * r + 2 * yd * abs(u) * dr,
+         2 * p["Yvv"] * abs(v) + p["Yuv"] * u,
+         2 * p["Yrr"] * abs(r) + (p["Yur"] - (m + p["a11"])) * u],
+        [(p["Nuv"] - (p["a22"] - p["a11"])) * v + (p["Nur"] - mxg) * r + 2 * nd * abs(u) * dr,
+         2 * p["Nvv"] * abs(v) + (p["Nuv"] - (p["a22"] - p["a11"])) * u,
+         2 * p["Nrr"] * abs(r) + (p["Nur"] - mxg) * u],
+    ])
+    return np.linalg.solve(M, D)

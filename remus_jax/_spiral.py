@@ -1,0 +1,627 @@
+"""Steady turns against the rudder angle (the spiral test) and against the rudder factor
+(Fig. 14), by continuation of equilibria: one residual, one routine, no grid of root finds.
+
+The equilibria of the relative dynamics with the rudder deflected by dr (docs/theory.md,
+"Rudder deflection") form, for a vehicle at a thrust, curves in (u, v, r, dr). The
+*spiral curve* is the one through straight running x0 = (U0, 0, 0) at dr = 0: the steady
+yaw rate r against the rudder angle, which the Dieudonne spiral test measures in sea
+trials. A straight-line-unstable vehicle's curve folds back: between its two folds three
+steady turns coexist (two stable, one saddle), and a spiral test run down and then up in
+dr jumps from one stable turn to the other at the folds, tracing a hysteresis loop whose
+width in dr is the gap between the folds. A straight-line-stable vehicle's curve is
+single-valued.
+
+Both curves here come from `remus_jax.continuation` (docs/continuation.md) on one
+residual, Eq. 11 in the non-dimensional state x = nu/U0 divided by U0^2 (as
+`find_equilibria` solves it), whose parameter p is the rudder angle dr (rad), the rudder
+arm factor or the rudder area factor (docs/theory.md, "Rudders"): the same compiled
+march serves the spiral curve and Fig. 14.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._continuation import Branch, continuation, continuation_batch, switch_branch
+from ._equilibria import _scaled_rates, equilibria_of, find_equilibria, find_equilibria_batch, turning_circle
+from ._errors import ParameterError
+from ._model import _compile, compile_model
+from ._vehicle import Vehicle, check_single, scale_rudder
+
+__all__ = [
+    "SpiralFold",
+    "SpiralBranch",
+    "SpiralCurve",
+    "spiral_curve",
+    "spiral_curve_batch",
+    "DiagramBranch",
+    "BifurcationDiagram",
+    "bifurcation_diagram",
+]
+
+# What the continuation parameter p is (an array in args, so one compiled march serves all).
+_RUDDER, _ARM, _AREA = 0, 1, 2
+_FACTORS = {"arm": _ARM, "area": _AREA}
+# The box of non-dimensional states x = nu/U0 a curve may not leave: forward running
+# (u > 0; the fin model and the rudder term are for forward speed), |v|/U0 <= 5 and
+# |r| / U0 <= 5 1/m (a turning radius of at least about 0.2 m). Beyond: status "x_bound".
+_X_BOUNDS = ((0.0, -5.0, -5.0), (5.0, 5.0, 5.0))
+
+
+def _make_residual(stall: bool):
+    def residual(x, p, args):
+        """Eq. 11 at x = nu/U0, over U0^2, with p the rudder angle, arm or area factor."""
+        vehicle, thrust, which = args
+        arm = jnp.where(which == _ARM, p, 1.0)
+        area = jnp.where(which == _AREA, p, 1.0)
+        dr = jnp.where(which == _RUDDER, p, 0.0)
+        # The model as compile_model builds it (validated at the edge, here traced).
+        model = _compile(scale_rudder(vehicle, area_scale=area, arm_scale=arm), thrust, stall)
+        return _scaled_rates(x, (model, dr))
+
+    return residual
+
+
+# One residual per kind of fin model, defined once, so each march is compiled once.
+_RESIDUALS = {False: _make_residual(False), True: _make_residual(True)}
+
+
+def _deg(x):
+    return np.rad2deg(x)
+
+
+# --------------------------------------------------------------------------------------
+# Results
+
+
+def _fmt(a) -> str:
+    return np.array2string(np.asarray(a), precision=6, separator=", ")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class SpiralFold:
+    """A fold of the spiral curve: a steady turn where dr(r) turns back (a saddle-node).
+
+    `rudder` the rudder angle (rad; `rudder_deg` in degrees); `state` (u, v, r) there
+    (m/s, m/s, rad/s); `residual` the max-norm of the scaled residual (Eq. 11 over U0^2,
+    1/m) there and `sigma_min` the smallest singular value of its Jacobian (0 at an exact
+    fold); `converged` whether the fold locator's Newton solve converged (tolerance
+    1e-10, docs/continuation.md).
+    """
+
+    rudder: float
+    state: np.ndarray
+    residual: float
+    sigma_min: float
+    converged: bool
+
+    @property
+    def rudder_deg(self) -> float:
+        return float(_deg(self.rudder))
+
+    @property
+    def u(self) -> float:
+        return float(self.state[0])
+
+    @property
+    def v(self) -> float:
+        return float(self.state[1])
+
+    @property
+    def r(self) -> float:
+        return float(self.state[2])
+
+    def to_dict(self) -> dict:
+        return {"rudder_deg": self.rudder_deg, "r": self.r, "u": self.u, "v": self.v,
+                "converged": self.converged}
+
+    def __repr__(self) -> str:
+        return (f"SpiralFold(rudder_deg={self.rudder_deg:.10g}, u={self.u:.10g}, v={self.v:.10g}, "
+                f"r={self.r:.10g}, residual={self.residual:.1e}, converged={self.converged})")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class SpiralBranch:
+    """A part of the spiral curve of one stability: `rudder` (m,) rad, `state` (m, 3)
+    (u, v, r), `stable` whether its steady turns are stable. A part that ends at a fold
+    ends on the located fold point, which the next part starts from."""
+
+    rudder: np.ndarray
+    state: np.ndarray
+    stable: bool
+
+    @property
+    def rudder_deg(self) -> np.ndarray:
+        return _deg(self.rudder)
+
+    @property
+    def r(self) -> np.ndarray:
+        return self.state[:, 2]
+
+    def __len__(self) -> int:
+        return int(self.rudder.shape[0])
+
+    def __repr__(self) -> str:
+        return (f"SpiralBranch(stable={self.stable}, points={len(self)}, rudder_deg {self.rudder_deg[0]:.6g} -> "
+                f"{self.rudder_deg[-1]:.6g}, r {self.r[0]:.6g} -> {self.r[-1]:.6g})")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class SpiralCurve:
+    """The spiral curve of a vehicle at a thrust: its steady turns against the rudder angle.
+
+    The points: `rudder` (m,) the rudder angle dr (rad; `rudder_deg`), `state` (m, 3) the
+    steady (u, v, r) (m/s, m/s, rad/s), `stable` (m,) whether each is stable (every
+    eigenvalue of the Jacobian in the left half-plane), `radius` (m,) the turning radius
+    of Eq. 17 (m; inf on straight running), `piece` (m,) which connected piece of the
+    curve within the rudder bounds each point is on. Piece 0 passes through straight
+    running x0 at dr = 0; others (only with bounds narrower than the curve's own range,
+    e.g. the stable turns of an unstable vehicle beyond +-3 deg) start at a bound. Each
+    piece runs in order along the curve, from its end with the smaller yaw rate.
+
+    `folds` the located folds, by rudder angle; `loop_width_deg` the width in rudder angle
+    of the hysteresis loop (the largest minus the smallest fold angle within the bounds,
+    degrees; 0 with fewer than two folds: a single-valued curve); `branches()` the parts
+    of one stability.
+
+    `rudder_bounds` (lo, hi) the range continued over (rad); `thrust` (N) and `U0` (m/s)
+    the operating point; `marches` the continuation `Branch`es, in the continuation's
+    variables (x = nu/U0, p = dr): first the two from x0 towards increasing and
+    decreasing dr (None where a bound is 0), then one per further piece; `status` their
+    statuses (`remus_jax.CONTINUATION_STATUS_NAMES`; "skipped" for None). `ok` is true
+    when every march ended on a rudder bound, so the curve spans the bounds.
+    """
+
+    rudder: np.ndarray
+    state: np.ndarray
+    stable: np.ndarray
+    radius: np.ndarray
+    piece: np.ndarray
+    folds: tuple[SpiralFold, ...]
+    rudder_bounds: tuple[float, float]
+    thrust: float
+    U0: float
+    marches: tuple[Branch | None, ...]
+    status: tuple[str, ...]
+
+    @property
+    def rudder_deg(self) -> np.ndarray:
+        return _deg(self.rudder)
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.state[:, 0]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.state[:, 1]
+
+    @property
+    def r(self) -> np.ndarray:
+        return self.state[:, 2]
+
+    @property
+    def ok(self) -> bool:
+        return all(s in ("p_bound", "skipped") for s in self.status)
+
+    @property
+    def loop_width_deg(self) -> float:
+        if len(self.folds) < 2:
+            return 0.0
+        angles = [f.rudder_deg for f in self.folds]
+        return float(max(angles) - min(angles))
+
+    def __len__(self) -> int:
+        return int(self.rudder.shape[0])
+
+    def branches(self) -> tuple[SpiralBranch, ...]:
+        """The curve cut into its pieces and where its stability changes; at a fold both
+        parts share the located fold point (stability changing without a fold between two
+        points, at a Hopf point, say, leaves a gap between them)."""
+        if len(self) == 0:
+            return ()
+        y = np.column_stack([self.state / self.U0, self.rudder])  # the continuation's variables
+        same_piece = self.piece[1:] == self.piece[:-1]
+        fold_at = {}
+        for f in self.folds:  # the interval of the curve each fold lies in (it bulges in dr)
+            yf = np.append(f.state / self.U0, f.rudder)
+            d = np.linalg.norm(y[:-1] - yf, axis=1) + np.linalg.norm(y[1:] - yf, axis=1)
+            d = d - np.linalg.norm(y[1:] - y[:-1], axis=1)
+            fold_at[int(np.argmin(np.where(same_piece, d, np.inf)))] = f
+        parts, start = [], 0
+        head: list = []
+        for i in range(len(self)):
+            last = i == len(self) - 1
+            if not last and same_piece[i] and self.stable[i + 1] == self.stable[i]:
+                continue
+            rud, st = list(self.rudder[start:i + 1]), list(self.state[start:i + 1])
+            nxt: list = []
+            if not last and same_piece[i] and i in fold_at:
+                f = fold_at[i]
+                rud.append(f.rudder)
+                st.append(f.state)
+                nxt = [(f.rudder, f.state)]
+            rud = [h[0] for h in head] + rud
+            st = [h[1] for h in head] + st
+            parts.append(SpiralBranch(rudder=np.array(rud), state=np.array(st), stable=bool(self.stable[i])))
+            head, start = nxt, i + 1
+        return tuple(parts)
+
+    def to_dict(self, points: bool = False) -> dict:
+        """JSON-ready: the folds, the loop width, the bounds (degrees) and the statuses;
+        with `points`, also the curve (rudder_deg, u, v, r, stable, piece)."""
+        out = {
+            "folds": [f.to_dict() for f in self.folds],
+            "loop_width_deg": self.loop_width_deg,
+            "rudder_bounds_deg": [float(_deg(b)) for b in self.rudder_bounds],
+            "U0": self.U0,
+            "status": list(self.status),
+            "ok": self.ok,
+        }
+        if points:
+            out["curve"] = {"rudder_deg": self.rudder_deg.tolist(), "u": self.u.tolist(), "v": self.v.tolist(),
+                            "r": self.r.tolist(), "stable": self.stable.tolist(), "piece": self.piece.tolist()}
+        return out
+
+    def __repr__(self) -> str:
+        lines = [f"SpiralCurve(points={len(self)}, pieces={len(set(self.piece.tolist()))}, "
+                 f"loop_width_deg={self.loop_width_deg:.10g}, status={self.status}, U0={self.U0:.6g}"]
+        if len(self):
+            lines.append(f"  rudder_deg {self.rudder_deg.min():.6g} .. {self.rudder_deg.max():.6g}, "
+                         f"r {self.r.min():.6g} .. {self.r.max():.6g} rad/s, stable points {int(self.stable.sum())}")
+        lines += [f"  {f!r}" for f in self.folds]
+        return "\n".join(lines) + ")"
+
+
+# --------------------------------------------------------------------------------------
+# The spiral curve
+
+
+_SPIRAL_DOC = """
+- `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
+    lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
+    REMUS; for a batch, the smallest one of the batch).
+- `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
+    [1e-6, 1]; the first step is the smaller of it and 0.01); the points lie closer where
+    the curve bends.
+- `max_points`: the most points of each march (>= 2).
+"""
+
+
+def _check_bounds(rudder_bounds, max_deflection: float):
+    md = float(max_deflection)
+    if rudder_bounds is None:
+        return -md, md
+    if not isinstance(rudder_bounds, (tuple, list, np.ndarray)) or len(rudder_bounds) != 2:
+        raise ParameterError("rudder_bounds", "must be a pair (lo, hi) of rudder angles in rad", rudder_bounds)
+    try:
+        lo, hi = float(rudder_bounds[0]), float(rudder_bounds[1])
+    except (TypeError, ValueError):
+        raise ParameterError("rudder_bounds", "must be two numbers (rad)", rudder_bounds) from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ParameterError("rudder_bounds", "must be finite", (lo, hi))
+    if not (lo < hi and lo <= 0.0 <= hi):
+        raise ParameterError("rudder_bounds", "must have lo <= 0 <= hi and lo < hi (the curve is continued from "
+                             "straight running at dr = 0)", (lo, hi))
+    if lo < -md or hi > md:
+        raise ParameterError(
+            "rudder_bounds",
+            f"must lie within the maximum deflection, +-rudder.max_deflection = +-{md:.10g} rad "
+            f"({np.rad2deg(md):.6g} deg)",
+            (lo, hi),
+        )
+    return lo, hi
+
+
+def _check_steps(ds_max):
+    try:
+        ds_max = float(ds_max)
+    except (TypeError, ValueError):
+        raise ParameterError("ds_max", "must be a number in [1e-6, 1]", ds_max) from None
+    if not 1e-6 <= ds_max <= 1.0:
+        raise ParameterError("ds_max", "must be in [1e-6, 1]", ds_max)
+    return dict(ds=min(0.01, ds_max), ds_max=ds_max)  # traced: any value reuses the compiled march
+
+
+def _model_and_stall(vehicle, thrust):
+    model = compile_model(vehicle, thrust)  # validates the vehicle, the thrust and float64
+    return model, model.stall is not None
+
+
+def spiral_curve(
+    vehicle: Vehicle,
+    thrust,
+    *,
+    rudder_bounds=None,
+    ds_max: float = 0.02,
+    max_points: int = 400,
+) -> SpiralCurve:
+    """The spiral curve of `vehicle` at `thrust`: every steady turn connected to straight
+    running, against the rudder angle, with its stability and folds, by pseudo-arclength
+    continuation (`remus_jax.continuation`) from x0 at dr = 0 in both directions.
+
+    The residual is Eq. 11 with the rudder term (docs/theory.md, "Rudder deflection") in
+    x = nu/U0 over U0^2, as for `find_equilibria(vehicle, thrust, rudder=dr)`; the folds
+    are located by the continuation's minimally augmented system to 1e-10. A piece of
+    the curve can leave the rudder bounds and come back (past a fold): the forward
+    equilibria at each bound (`find_equilibria`) that are not on a piece already followed
+    start further marches, so every steady turn within the bounds on the curve through
+    x0 is found. Steady turns on curves that never pass through x0 within the maximum
+    deflection (isolas) are found only where they cross a bound. The first call compiles
+    the march (several seconds); later calls, for any vehicle, thrust and bounds, reuse it
+    (as does `bifurcation_diagram`).
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`.
+    - `thrust`: T (N), > 0 (`remus_jax.thrust_for_speed` for a speed).
+    {options}
+    **Returns:** a `SpiralCurve`. A march that fails or leaves the forward-running box
+    (u > 0, |v|, |r| / U0 <= 5 per metre) is a status of the curve (`SpiralCurve.status`,
+    `SpiralCurve.ok`), not an exception.
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
+    `rudder_bounds`, `ds_max`, `max_points`, `jax_enable_x64`).
+    """
+    check_single(vehicle, "spiral_curve")
+    model, stall = _model_and_stall(vehicle, thrust)
+    lo, hi = _check_bounds(rudder_bounds, vehicle.rudder.max_deflection)
+    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    F = _RESIDUALS[stall]
+    args = (vehicle, model.thrust, jnp.asarray(_RUDDER))
+    halves = [continuation(F, np.array([1.0, 0.0, 0.0]), 0.0, args, direction=d, **opts) if live else None
+              for d, live in ((1, hi > 0), (-1, lo < 0))]
+    at_bounds = {b: equilibria_of(model, rudder=b) for b in (lo, hi)}
+    return _curve(F, args, opts, halves, at_bounds, float(model.thrust), float(model.U0))
+
+
+def spiral_curve_batch(
+    vehicles: Vehicle,
+    thrust,
+    *,
+    rudder_bounds=None,
+    ds_max: float = 0.02,
+    max_points: int = 400,
+) -> list[SpiralCurve]:
+    """`spiral_curve` for a batch of vehicles (leaves with one leading axis, e.g.
+    `remus_jax.stack_vehicles`): the marches from x0 in two vmapped compiled calls
+    (`continuation_batch`), one per direction, each vehicle with its own step control and
+    status, and the equilibria at the bounds in one call per bound
+    (`find_equilibria_batch`); a further piece of a curve, where one starts at a bound,
+    is one more (unbatched) march.
+
+    `thrust` a number or one per vehicle (N, > 0). The rudder bounds are shared (default
+    +- the smallest `rudder.max_deflection` of the batch).
+    {options}
+    **Returns:** one `SpiralCurve` per vehicle.
+    """
+    if not isinstance(vehicles, Vehicle):
+        raise ParameterError("vehicles", "must be a remus_jax.Vehicle batch", type(vehicles).__name__)
+    leaves = jax.tree.leaves(vehicles)
+    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
+        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
+    b = int(np.shape(leaves[0])[0])
+    try:
+        thrusts = np.broadcast_to(np.asarray(thrust, dtype=float), (b,))
+    except (TypeError, ValueError):
+        raise ParameterError("thrust", f"must be a number or one per vehicle ({b},)", thrust) from None
+    models, stall = _model_and_stall(vehicles, jnp.asarray(thrusts))
+    lo, hi = _check_bounds(rudder_bounds, float(np.min(np.asarray(vehicles.rudder.max_deflection))))
+    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    F = _RESIDUALS[stall]
+    args = (vehicles, models.thrust, jnp.full(b, _RUDDER))
+    x0 = np.tile([1.0, 0.0, 0.0], (b, 1))
+    runs = [continuation_batch(F, x0, 0.0, args, direction=d, **opts) if live else [None] * b
+            for d, live in ((1, hi > 0), (-1, lo < 0))]
+    at_bounds = {bd: find_equilibria_batch(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
+    T, U0 = np.asarray(models.thrust), np.asarray(models.U0)
+    out = []
+    for k in range(b):
+        args_k = jax.tree.map(lambda a: a[k], args)
+        out.append(_curve(F, args_k, opts, [runs[0][k], runs[1][k]], {bd: e[k] for bd, e in at_bounds.items()},
+                          float(T[k]), float(U0[k])))
+    return out
+
+
+for _f in (spiral_curve, spiral_curve_batch):
+    _f.__doc__ = _f.__doc__.replace("{options}", _SPIRAL_DOC)
+del _f
+
+
+def _on(x, p, marches) -> bool:
+    """Whether the point (x, p) is a point of one of the marches (to 1e-7)."""
+    return any(m is not None and len(m) and np.min(np.max(np.abs(m.x - x), axis=1) + np.abs(m.p - p)) < 1e-7
+               for m in marches)
+
+
+def _curve(F, args, opts, halves, at_bounds, thrust: float, U0: float) -> SpiralCurve:
+    """The pieces of the curve: the two halves from x0 joined, then a march from every
+    forward equilibrium at a bound that no march has reached, into the bounds."""
+    marches = list(halves)
+    (lo, hi), box = opts["p_bounds"], np.asarray(_X_BOUNDS)
+    for bound, eqs in at_bounds.items():
+        for e in eqs:
+            x = e.state / U0
+            if np.all((x > box[0]) & (x < box[1])) and not _on(x, bound, marches):
+                marches.append(continuation(F, x, bound, args, direction=1 if bound == lo else -1, **opts))
+    up, down = halves
+    pieces = []  # (p, x, stable) of each piece, the halves joined at x0
+    if down is not None and len(down):
+        skip = 1 if (up is not None and len(up)) else 0  # both start at x0
+        join = [(down.p[::-1], down.x[::-1], down.stable[::-1])]
+        if up is not None:
+            join.append((up.p[skip:], up.x[skip:], up.stable[skip:]))
+        pieces.append(tuple(np.concatenate(a) for a in zip(*join)))
+    elif up is not None:
+        pieces.append((up.p, up.x, up.stable))
+    pieces += [(m.p, m.x, m.stable) for m in marches[2:]]
+    pieces = [pc if len(pc[0]) < 2 or pc[1][0, 2] <= pc[1][-1, 2] else tuple(a[::-1] for a in pc) for pc in pieces]
+    if pieces:
+        p, x, stable = (np.concatenate(a) for a in zip(*pieces))
+        piece = np.concatenate([np.full(len(pc[0]), k) for k, pc in enumerate(pieces)])
+    else:
+        p, x, stable, piece = np.zeros(0), np.zeros((0, 3)), np.zeros(0, bool), np.zeros(0, int)
+    state = x * U0
+    folds = sorted(
+        (SpiralFold(rudder=f.p, state=f.x * U0, residual=f.residual, sigma_min=f.sigma_min, converged=f.converged)
+         for m in marches if m is not None for f in m.folds),
+        key=lambda f: f.rudder,
+    )
+    status = tuple("skipped" if m is None else m.status for m in marches)
+    return SpiralCurve(rudder=p.copy(), state=state, stable=stable.copy(), radius=np.array([_radius(s) for s in state]),
+                       piece=piece, folds=tuple(folds), rudder_bounds=(lo, hi), thrust=thrust, U0=U0,
+                       marches=tuple(marches), status=status)
+
+
+def _radius(state) -> float:
+    tc = turning_circle(state)
+    return math.inf if tc is None else tc.radius
+
+
+# --------------------------------------------------------------------------------------
+# Fig. 14: equilibria against the rudder arm or area factor
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class DiagramBranch:
+    """A branch of a `BifurcationDiagram`: `factor` (m,) the rudder factor, `state` (m, 3)
+    the equilibria (u, v, r) (m/s, m/s, rad/s), `stable` (m,), `label` "straight" (x0),
+    "starboard" (r > 0), "port" (r < 0) or "turn" (both), `status` the continuation's
+    status and `branch` its `Branch` (x = nu/U0, p the factor). A branch switched onto
+    at a branch point starts at that point (marked not stable: F_x is singular there),
+    then follows `branch`, which starts a step `eps` away from it."""
+
+    factor: np.ndarray
+    state: np.ndarray
+    stable: np.ndarray
+    label: str
+    status: str
+    branch: Branch
+
+    def __len__(self) -> int:
+        return int(self.factor.shape[0])
+
+    def __repr__(self) -> str:
+        return (f"DiagramBranch({self.label!r}, points={len(self)}, factor {self.factor.min():.6g} .. "
+                f"{self.factor.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class BifurcationDiagram:
+    """Fig. 14: the forward equilibria against the rudder arm or area factor, by
+    continuation through the pitchfork.
+
+    `which` "arm" or "area"; `bounds` (lo, hi) the factors continued over; `branches`
+    the `DiagramBranch`es: x0's ("straight") first, then the turns switched onto at its
+    branch points (and any other forward equilibrium found at the lower bound);
+    `critical` the factor of the first branch point on x0's branch (the pitchfork, where
+    G J - H I = 0, `remus_jax.critical_scale`), or None; `critical_state` the equilibrium
+    there. `ok` is true when every branch ended on a bound of the factor.
+    """
+
+    which: str
+    bounds: tuple[float, float]
+    branches: tuple[DiagramBranch, ...]
+    critical: float | None
+    critical_state: np.ndarray | None
+    U0: float
+
+    @property
+    def ok(self) -> bool:
+        return all(b.status == "p_bound" for b in self.branches)
+
+    def to_dict(self) -> dict:
+        return {"which": self.which, "bounds": list(self.bounds), "critical": self.critical,
+                "branches": [{"label": b.label, "status": b.status, "points": len(b),
+                              "stable_points": int(b.stable.sum())} for b in self.branches], "ok": self.ok}
+
+    def __repr__(self) -> str:
+        crit = "None" if self.critical is None else f"{self.critical:.12g}"
+        return "\n".join([f"BifurcationDiagram(which={self.which!r}, critical={crit}, ok={self.ok}"]
+                         + [f"  {b!r}" for b in self.branches]) + ")"
+
+
+def bifurcation_diagram(
+    vehicle: Vehicle,
+    thrust,
+    which: str = "arm",
+    bounds=(0.5, 3.0),
+    *,
+    ds_max: float = 0.02,
+    max_points: int = 400,
+) -> BifurcationDiagram:
+    """Fig. 14 by continuation: the forward equilibria of `vehicle` (rudders fixed at
+    dr = 0) against the rudder arm factor (`which="arm"`: xfin scaled) or area factor
+    (`"area"`: Sfin scaled), hull share kept (docs/theory.md, "Rudders").
+
+    x0 = (U0, 0, 0) is an equilibrium at every factor; its branch is continued from the
+    lower bound, its branch points located (the pitchfork where the turns meet x0), and
+    the turning branches followed from each by `remus_jax.switch_branch`, which needs no
+    second derivative: the REMUS pitchfork is not smooth (the |v|v and |r|r kink at
+    v = r = 0, docs/continuation.md, "The REMUS pitchfork is not smooth"). Forward
+    equilibria at the lower bound not on those branches (turns whose pitchfork lies
+    outside the bounds) are found by `find_equilibria` and continued too. The march is the
+    one `spiral_curve` uses.
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), > 0.
+    - `which`: "arm" or "area".
+    - `bounds`: `(lo, hi)`, the factors, 0 < lo < hi (finite).
+    - `ds_max`, `max_points`: as for `spiral_curve`.
+
+    **Returns:** a `BifurcationDiagram`; a branch that fails or leaves the forward-running
+    box is a status (`DiagramBranch.status`), not an exception.
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`, `which`,
+    `bounds`, ...).
+    """
+    check_single(vehicle, "bifurcation_diagram")
+    if which not in _FACTORS:
+        raise ParameterError("which", 'must be "arm" or "area"', which)
+    if not isinstance(bounds, (tuple, list, np.ndarray)) or len(bounds) != 2:
+        raise ParameterError("bounds", "must be a pair (lo, hi) of rudder factors", bounds)
+    try:
+        lo, hi = float(bounds[0]), float(bounds[1])
+    except (TypeError, ValueError):
+        raise ParameterError("bounds", "must be two numbers", bounds) from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise ParameterError("bounds", "must be finite with 0 < lo < hi", (lo, hi))
+    model, stall = _model_and_stall(vehicle, thrust)
+    F = _RESIDUALS[stall]
+    args = (vehicle, model.thrust, jnp.asarray(_FACTORS[which]))
+    U0 = float(model.U0)
+    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    straight = continuation(F, np.array([1.0, 0.0, 0.0]), lo, args, **opts)
+    found = [("straight", straight, None)]
+    simple = [bp for bp in straight.branch_points if bp.kind == "simple"]
+    for bp in simple:
+        found += [(None, b, bp) for b in switch_branch(F, bp, args, **opts)]
+    # Turns whose pitchfork is outside the bounds: start from the equilibria at lo.
+    others = [e for e in find_equilibria(scale_rudder(vehicle, **{f"{which}_scale": lo}), model.thrust)
+              if e.u > 0 and e.turning_circle is not None]
+    for e in others:
+        x = e.state / U0
+        if not any(len(b) and np.min(np.max(np.abs(b.x - x), axis=1) + np.abs(b.p - lo)) < 1e-6 for _, b, _ in found):
+            found.append((None, continuation(F, x, lo, args, **opts), None))
+    branches = []
+    for label, b, bp in found:
+        factor, state, stable = b.p, b.x * U0, b.stable
+        if bp is not None:  # a switched branch starts eps away: begin it at its branch point (not stable: F_x singular)
+            factor, state, stable = np.append(bp.p, factor), np.vstack([bp.x * U0, state]), np.append(False, stable)
+        if label is None:
+            r = b.x[:, 2]  # the march's own points (the branch point has r = 0 to rounding)
+            label = "starboard" if np.all(r >= 0) else "port" if np.all(r <= 0) else "turn"
+        branches.append(DiagramBranch(factor=factor.copy(), state=state, stable=stable.copy(), label=label,
+                                      status=b.status, branch=b))
+    crit = simple[0] if simple else None
+    return BifurcationDiagram(
+        which=which, bounds=(lo, hi), branches=tuple(branches),
+        critical=None if crit is None else float(crit.p),
+        critical_state=None if crit is None else crit.x * U0, U0=U0,
+    )
