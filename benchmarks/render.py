@@ -264,11 +264,36 @@ def block_montecarlo(docs) -> str:
     return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
 
 
+def block_spiral(docs) -> str:
+    d = _doc(docs, "spiral")
+    s, r = d["sizes"], d["results"]
+    rows = []
+    for name, label in [("remus_jax_spiral_curve", "remus_jax `spiral_curve` (continuation, folds located)"),
+                        ("remus_jax_spiral_curve_batch", f"remus_jax `spiral_curve_batch`, {s['batch']} designs a call"),
+                        ("scipy_grid", f"scipy `fsolve` grid: {s['grid']} rudder angles x {s['starts_per_angle']} "
+                                       "starts, one process")]:
+        t = timing(d, name)
+        each = secs_range(t["median_s"] / t["items"], t["min_s"] / t["items"], t["max_s"] / t["items"])
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        rows.append([label, each, first])
+    main = table(["method", "time a curve", "first call (compilation)"], rows)
+    facts = (f"One curve by continuation / the scipy grid: {times(r['ratios']['remus_jax_spiral_curve_vs_scipy_grid'])} "
+             f"(median rates). The continuation's folds: {', '.join(f'{x:.10f}' for x in r['folds_deg'])} deg "
+             f"(smallest singular value of the Jacobian there at most {err(r['fold_sigma_min'])}); the grid "
+             f"brackets them only to its spacing, {r['grid_spacing_deg']:.3g} deg (its last angle with three "
+             f"turns is {r['grid_fold_bracket_error_deg']:.3g} deg short of the fold). The grid's "
+             f"{r['grid_roots']} roots lie on the curve's cubic Hermite interpolation to "
+             f"{err(r['max_abs_diff_grid_vs_curve'])}; roots the curve misses or has in excess: "
+             f"{r['grid_roots_not_matched']}.")
+    return f"{caption(d)}\n\n{main}\n\n{facts}"
+
+
 BLOCKS = {
     "portrait": block_portrait,
     "portrait_memory": block_portrait_memory,
     "design": block_design,
     "montecarlo": block_montecarlo,
+    "spiral": block_spiral,
 }
 
 # ---------------------------------------------------------------------------- inline
@@ -285,6 +310,7 @@ SOURCE_SIZES = {
     "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
     "design": lambda s: f"{s['n']:,} problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
+    "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
 }
 
 

@@ -79,10 +79,6 @@ def _deg(x):
 # Results
 
 
-def _fmt(a) -> str:
-    return np.array2string(np.asarray(a), precision=6, separator=", ")
-
-
 @dataclasses.dataclass(frozen=True, repr=False)
 class SpiralFold:
     """A fold of the spiral curve: a steady turn where dr(r) turns back (a saddle-node).
@@ -164,9 +160,12 @@ class SpiralCurve:
     e.g. the stable turns of an unstable vehicle beyond +-3 deg) start at a bound. Each
     piece runs in order along the curve, from its end with the smaller yaw rate.
 
-    `folds` the located folds, by rudder angle; `loop_width_deg` the width in rudder angle
-    of the hysteresis loop (the largest minus the smallest fold angle within the bounds,
-    degrees; 0 with fewer than two folds: a single-valued curve); `branches()` the parts
+    `folds` the located folds, by rudder angle (smooth ones: where the fin begins to
+    stall, `Rudder.stall_angle`, the curve has corners instead, which the marches record
+    as `Branch.branch_points` of kind "corner"); `bistable()` the rudder intervals where
+    two stable turns coexist and `loop_width_deg` their width, the width of the spiral
+    test's hysteresis loop (the gap between the two folds of a straight-line-unstable
+    vehicle; 0 for a single-valued curve; clipped to the bounds); `branches()` the parts
     of one stability.
 
     `rudder_bounds` (lo, hi) the range continued over (rad); `thrust` (N) and `U0` (m/s)
@@ -211,10 +210,17 @@ class SpiralCurve:
 
     @property
     def loop_width_deg(self) -> float:
-        if len(self.folds) < 2:
-            return 0.0
-        angles = [f.rudder_deg for f in self.folds]
-        return float(max(angles) - min(angles))
+        """The width (degrees) of the rudder range within the bounds over which two stable
+        steady turns coexist: the spiral test's hysteresis loop, between the two folds of
+        an unstable vehicle's curve; 0 for a single-valued curve."""
+        return float(_deg(_measure(self.bistable())))
+
+    def bistable(self) -> list[tuple[float, float]]:
+        """The rudder intervals (rad) where two stable steady turns coexist: the union of the
+        overlaps, in rudder angle, of the curve's stable parts (`branches()`)."""
+        spans = [(float(b.rudder.min()), float(b.rudder.max())) for b in self.branches() if b.stable]
+        overlaps = [(max(a[0], b[0]), min(a[1], b[1])) for i, a in enumerate(spans) for b in spans[i + 1:]]
+        return _union([o for o in overlaps if o[1] > o[0]])
 
     def __len__(self) -> int:
         return int(self.rudder.shape[0])
@@ -476,6 +482,20 @@ def _curve(F, args, opts, halves, at_bounds, thrust: float, U0: float) -> Spiral
     return SpiralCurve(rudder=p.copy(), state=state, stable=stable.copy(), radius=np.array([_radius(s) for s in state]),
                        piece=piece, folds=tuple(folds), rudder_bounds=(lo, hi), thrust=thrust, U0=U0,
                        marches=tuple(marches), status=status)
+
+
+def _union(intervals):
+    out: list[tuple[float, float]] = []
+    for lo, hi in sorted(intervals):
+        if out and lo <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], hi))
+        else:
+            out.append((lo, hi))
+    return out
+
+
+def _measure(intervals) -> float:
+    return sum(hi - lo for lo, hi in intervals)
 
 
 def _radius(state) -> float:

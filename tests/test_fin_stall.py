@@ -108,3 +108,24 @@ def test_equilibria_of_a_stalling_vehicle_are_roots_of_the_independent_model():
     assert eqs
     for e in eqs:
         assert np.max(np.abs(fin_rates(e.state, totals("cfd"), T, np.deg2rad(10.0), stall_angle=s))) < 1e-12
+
+
+def test_the_spiral_curve_of_a_stalling_vehicle():
+    # Stalled at 15 deg, the fins of the paper's turns (angle of attack about 24 deg) give
+    # no more lift, whatever the rudder angle within +-13.6 deg: both stable turns persist
+    # at every rudder angle, and the loop spans the whole range.
+    s = np.deg2rad(15.0)
+    v = with_stall(rj.preset("cfd"), s)
+    T = float(rj.thrust_for_speed(v, U0))
+    c = rj.spiral_curve(v, T)
+    assert c.ok and not c.folds
+    md = float(v.rudder.max_deflection)
+    assert c.bistable() == [(-md, md)] and c.loop_width_deg == pytest.approx(2 * 13.6, abs=1e-12)
+    worst = max(np.max(np.abs(fin_rates(x, totals("cfd"), T, dr, stall_angle=s))) for x, dr in zip(c.state, c.rudder))
+    assert worst < 1e-10 * U0**2
+    # Where the saddles' fin begins to stall the curve has a corner, not a fold.
+    corners = [b for m in c.marches for b in m.branch_points if b.kind == "corner"]
+    assert len(corners) == 2
+    for b in corners:
+        x = b.x * U0
+        assert abs(abs(b.p - (x[1] + RUDDER["arm"] * x[2]) / x[0]) - s) < 1e-7

@@ -304,7 +304,8 @@ def test_narrow_bounds_keep_every_steady_turn_within_them(thrust):
     # and the two stable turns, which leave the bounds past the folds and come back.
     v = rj.preset("cfd")
     c = rj.spiral_curve(v, thrust, rudder_bounds=(-3 * DEG, 3 * DEG))
-    assert c.ok and len(c.status) == 4 and not c.folds and c.loop_width_deg == 0.0
+    assert c.ok and len(c.status) == 4 and not c.folds
+    assert c.loop_width_deg == pytest.approx(6.0, abs=1e-12)  # the two stable turns coexist throughout
     assert sorted(set(c.piece.tolist())) == [0, 1, 2]
     assert not c.stable[c.piece == 0].any() and c.stable[c.piece > 0].all()
     assert [b.stable for b in c.branches()] == [False, True, True]
