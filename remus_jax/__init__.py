@@ -124,6 +124,7 @@ _EXPORTS = {
     "INERTIA_FIELDS": ("._vehicle", "INERTIA_FIELDS"),
     "PRESETS": ("._vehicle", "PRESETS"),
     "REMUS_LENGTH": ("._vehicle", "REMUS_LENGTH"),
+    "REMUS_TAIL": ("._vehicle", "REMUS_TAIL"),
     "RUDDER_FIELDS": ("._vehicle", "RUDDER_FIELDS"),
     "Hull": ("._vehicle", "Hull"),
     "Rudder": ("._vehicle", "Rudder"),
@@ -227,6 +228,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         INERTIA_FIELDS,
         PRESETS,
         REMUS_LENGTH,
+        REMUS_TAIL,
         RUDDER_FIELDS,
         Hull,
         Rudder,
@@ -265,7 +267,7 @@ __all__ = [
     # vehicles and files
     "Hull", "Rudder", "Vehicle", "preset", "cfd", "prestero", "nominal_rudder", "paper_table_values",
     "stack_vehicles", "scale_rudder", "with_rudder", "perturbed_vehicles", "PRESETS", "DEFAULT_SPEED",
-    "REMUS_LENGTH", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
+    "REMUS_LENGTH", "REMUS_TAIL", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
     "save_vehicle", "vehicle_from_toml", "vehicle_to_toml",
     # the compiled model and the vector fields
     "Model", "compile_model", "Coefficients", "FinStall", "reduced_coefficients", "rates", "eq11", "relative_rates",

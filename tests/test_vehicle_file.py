@@ -49,7 +49,7 @@ GOOD = EXAMPLE.read_text()
         (GOOD.replace("m = 30.5", 'm = "heavy"'), "inertia.m", "must be a number"),
         (GOOD.replace("m = 30.5", "m = true"), "inertia.m", "must be a number"),
         (GOOD.replace('basis = "totals"', 'basis = "both"'), "basis", "must be"),
-        (GOOD.replace('format = "remus_jax.vehicle/1"', 'format = "v0"'), "format", "must be"),
+        (GOOD.replace('format = "remus_jax.vehicle/2"', 'format = "v0"'), "format", "must be"),
         (GOOD + "\n[propeller]\nT = 1.0\n", "propeller", "unknown key"),
         (GOOD.replace("m = 30.5", "m = -1.0"), "hull.m", "must be > 0"),
         (GOOD.replace("m = 30.5", "m = nan"), "hull.m", "must be finite"),
@@ -108,7 +108,7 @@ def test_control_surface_keys_are_written_in_degrees_and_read_back_to_the_last_b
 
 def test_degrees_convert_to_radians_as_numpy_does_for_plain_values():
     text = GOOD.replace("arm = -0.638", "arm = -0.638\nmax_deflection_deg = 20\nrate_limit_deg_s = 30.0\n"
-                        "stall_angle_deg = 15.5")
+                        "stall_angle_deg = 15.5", 1)  # [rudder], not [totals_rudder]
     r = rj.vehicle_from_toml(text).rudder
     assert float(r.max_deflection) == float(np.deg2rad(20.0))
     assert float(r.rate_limit) == pytest.approx(np.deg2rad(30.0), rel=1e-16)
@@ -132,6 +132,12 @@ def test_degrees_convert_to_radians_as_numpy_does_for_plain_values():
 )
 def test_bad_control_surface_keys_name_the_key(line, rule):
     with pytest.raises(rj.VehicleFileError) as e:
-        rj.vehicle_from_toml(GOOD.replace("arm = -0.638", f"arm = -0.638\n{line}"), source="f.toml")
+        rj.vehicle_from_toml(GOOD.replace("arm = -0.638", f"arm = -0.638\n{line}", 1), source="f.toml")
     assert e.value.field == "rudder." + line.split(" =")[0]
     assert rule in str(e.value) and "f.toml" in str(e.value)
+
+
+def test_control_surface_keys_belong_to_rudder_not_to_totals_rudder():
+    with pytest.raises(rj.VehicleFileError) as e:
+        rj.vehicle_from_toml(GOOD.rstrip("\n") + "\nmax_deflection_deg = 10\n")  # the last table: [totals_rudder]
+    assert e.value.field == "totals_rudder.max_deflection_deg" and "unknown key" in str(e.value)
