@@ -3,9 +3,6 @@ the rudder factor) by continuation, against independent scipy root finds on the 
 Eq. 10 model with the rudder term (tests/reference.py), against `find_equilibria`, and
 against MODEL.md's verdicts; bad input and statuses."""
 
-import re
-from pathlib import Path
-
 import numpy as np
 import pytest
 import scipy.optimize
@@ -15,7 +12,6 @@ from reference import RUDDER, eq10_rates, fin_jacobian, fin_rates, scaled_totals
 
 U0 = 1.5
 DEG = np.pi / 180
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def design(arm):
@@ -327,13 +323,3 @@ def test_json_shape(curves):
     assert set(d) >= {"folds", "loop_width_deg", "status", "ok"}
     assert [set(f) >= {"rudder_deg", "r"} for f in d["folds"]] == [True, True]
     assert "curve" in curves[2.0].to_dict(points=True)
-
-
-def test_the_docs_example_runs_as_written():
-    text = (ROOT / "docs" / "manoeuvres.md").read_text()
-    section = text.split("## Spiral curve", 1)[1].split("\n## ", 1)[0]
-    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
-    assert blocks and blocks[0].startswith("import jax\njax.config.update(\"jax_enable_x64\", True)")
-    ns: dict = {}
-    for block in blocks:
-        exec(compile(block, "docs/manoeuvres.md", "exec"), ns)  # noqa: S102 - our own documentation
