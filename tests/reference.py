@@ -100,7 +100,7 @@ def margin(p, length=1.33):
 
 
 def fin_rates(nu, p, T, dr, rudder=RUDDER, stall_angle=math.inf):
-    """Eq. 10 with the rudder deflected by dr (MODEL.md, "Rudder deflection"), written as
+    """Eq. 10 with the rudder deflected by dr (docs/theory.md, "Rudder deflection"), written as
     the hull's share of the totals `p` (whose rudder is `rudder`) plus the fin force
     rho cLa Sfin u^2 alpha at xfin, alpha = dr - (v + xfin r)/u the fin's effective angle
     of attack, held within +-stall_angle (its lift stays flat beyond: stall). u > 0.

@@ -1,7 +1,9 @@
 """The spiral curve (steady turns against the rudder angle) and Fig. 14 (equilibria against
 the rudder factor) by continuation, against independent scipy root finds on the numpy
 Eq. 10 model with the rudder term (tests/reference.py), against `find_equilibria`, and
-against MODEL.md's verdicts; bad input and statuses."""
+against the verdicts of docs/theory.md ("Rudder deflection"); bad input and statuses."""
+
+import json
 
 import numpy as np
 import pytest
@@ -81,7 +83,7 @@ def diagrams(thrust):
 
 
 # --------------------------------------------------------------------------------------
-# MODEL.md's verdicts
+# The verdicts of docs/theory.md, "Rudder deflection"
 
 
 def test_the_nominal_cfd_curve_folds_near_5_degrees_and_three_turns_coexist_between(curves):
@@ -323,3 +325,5 @@ def test_json_shape(curves):
     assert set(d) >= {"folds", "loop_width_deg", "status", "ok"}
     assert [set(f) >= {"rudder_deg", "r"} for f in d["folds"]] == [True, True]
     assert "curve" in curves[2.0].to_dict(points=True)
+    json.dumps(curves[2.0].to_dict(points=True))  # plain numbers only
+    json.dumps(rj.bifurcation_diagram(rj.preset("cfd"), 8.7975, "arm", (2.2, 3.0)).to_dict())
