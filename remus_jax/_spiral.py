@@ -1,4 +1,4 @@
-"""Steady turns against the rudder angle (the spiral test) and against the rudder factor
+"""Steady turns against the rudder angle (the spiral test) and against the rudder scale
 (Fig. 14), by continuation of equilibria: one residual, one routine, no grid of root finds.
 
 The equilibria of the relative dynamics with the rudder deflected by dr (docs/theory.md,
@@ -14,7 +14,7 @@ single-valued.
 Both curves here come from `remus_jax.continuation` (docs/continuation.md) on one
 residual, Eq. 11 in the non-dimensional state x = nu/U0 divided by U0^2 (as
 `find_equilibria` solves it), whose parameter p is the rudder angle dr (rad), the rudder
-arm factor or the rudder area factor (docs/theory.md, "Rudders"): the same compiled
+arm scale or the rudder area scale (docs/theory.md, "Rudders"): the same compiled
 march serves the spiral curve and Fig. 14.
 """
 
@@ -55,7 +55,7 @@ _X_BOUNDS = ((0.0, -5.0, -5.0), (5.0, 5.0, 5.0))
 
 def _make_residual(stall: bool):
     def residual(x, p, args):
-        """Eq. 11 at x = nu/U0, over U0^2, with p the rudder angle, arm or area factor."""
+        """Eq. 11 at x = nu/U0, over U0^2, with p the rudder angle, arm or area scale."""
         vehicle, thrust, which = args
         arm = jnp.where(which == _ARM, p, 1.0)
         area = jnp.where(which == _AREA, p, 1.0)
@@ -504,19 +504,19 @@ def _radius(state) -> float:
 
 
 # --------------------------------------------------------------------------------------
-# Fig. 14: equilibria against the rudder arm or area factor
+# Fig. 14: equilibria against the rudder arm or area scale
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
 class DiagramBranch:
-    """A branch of a `BifurcationDiagram`: `factor` (m,) the rudder factor, `state` (m, 3)
+    """A branch of a `BifurcationDiagram`: `scale` (m,) the rudder scale, `state` (m, 3)
     the equilibria (u, v, r) (m/s, m/s, rad/s), `stable` (m,), `label` "straight" (x0),
     "starboard" (r > 0), "port" (r < 0) or "turn" (both), `status` the continuation's
-    status and `branch` its `Branch` (x = nu/U0, p the factor). A branch switched onto
+    status and `branch` its `Branch` (x = nu/U0, p the scale). A branch switched onto
     at a branch point starts at that point (marked not stable: F_x is singular there),
     then follows `branch`, which starts a step `eps` away from it."""
 
-    factor: np.ndarray
+    scale: np.ndarray
     state: np.ndarray
     stable: np.ndarray
     label: str
@@ -524,24 +524,24 @@ class DiagramBranch:
     branch: Branch
 
     def __len__(self) -> int:
-        return int(self.factor.shape[0])
+        return int(self.scale.shape[0])
 
     def __repr__(self) -> str:
-        return (f"DiagramBranch({self.label!r}, points={len(self)}, factor {self.factor.min():.6g} .. "
-                f"{self.factor.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
+        return (f"DiagramBranch({self.label!r}, points={len(self)}, scale {self.scale.min():.6g} .. "
+                f"{self.scale.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
 class BifurcationDiagram:
-    """Fig. 14: the forward equilibria against the rudder arm or area factor, by
+    """Fig. 14: the forward equilibria against the rudder arm or area scale, by
     continuation through the pitchfork.
 
-    `which` "arm" or "area"; `bounds` (lo, hi) the factors continued over; `branches`
+    `which` "arm" or "area"; `bounds` (lo, hi) the scales continued over; `branches`
     the `DiagramBranch`es: x0's ("straight") first, then the turns switched onto at its
     branch points (and any other forward equilibrium found at the lower bound);
-    `critical` the factor of the first branch point on x0's branch (the pitchfork, where
+    `critical` the scale of the first branch point on x0's branch (the pitchfork, where
     G J - H I = 0, `remus_jax.critical_scale`), or None; `critical_state` the equilibrium
-    there. `ok` is true when every branch ended on a bound of the factor.
+    there. `ok` is true when every branch ended on a bound of the scale.
     """
 
     which: str
@@ -576,10 +576,10 @@ def bifurcation_diagram(
     max_points: int = 400,
 ) -> BifurcationDiagram:
     """Fig. 14 by continuation: the forward equilibria of `vehicle` (rudders fixed at
-    dr = 0) against the rudder arm factor (`which="arm"`: xfin scaled) or area factor
+    dr = 0) against the rudder arm scale (`which="arm"`: xfin scaled) or area scale
     (`"area"`: Sfin scaled), hull share kept (docs/theory.md, "Rudders").
 
-    x0 = (U0, 0, 0) is an equilibrium at every factor; its branch is continued from the
+    x0 = (U0, 0, 0) is an equilibrium at every scale; its branch is continued from the
     lower bound, its branch points located (the pitchfork where the turns meet x0), and
     the turning branches followed from each by `remus_jax.switch_branch`, which needs no
     second derivative: the REMUS pitchfork is not smooth (the |v|v and |r|r kink at
@@ -592,7 +592,7 @@ def bifurcation_diagram(
 
     - `vehicle`: one `Vehicle`; `thrust`: T (N), > 0.
     - `which`: "arm" or "area".
-    - `bounds`: `(lo, hi)`, the factors, 0 < lo < hi (finite).
+    - `bounds`: `(lo, hi)`, the scales, 0 < lo < hi (finite).
     - `ds_max`, `max_points`: as for `spiral_curve`.
 
     **Returns:** a `BifurcationDiagram`; a branch that fails or leaves the forward-running
@@ -605,7 +605,7 @@ def bifurcation_diagram(
     if which not in _FACTORS:
         raise ParameterError("which", 'must be "arm" or "area"', which)
     if not isinstance(bounds, (tuple, list, np.ndarray)) or len(bounds) != 2:
-        raise ParameterError("bounds", "must be a pair (lo, hi) of rudder factors", bounds)
+        raise ParameterError("bounds", "must be a pair (lo, hi) of rudder scales", bounds)
     try:
         lo, hi = float(bounds[0]), float(bounds[1])
     except (TypeError, ValueError):
@@ -631,13 +631,13 @@ def bifurcation_diagram(
             found.append((None, continuation(F, x, lo, args, **opts), None))
     branches = []
     for label, b, bp in found:
-        factor, state, stable = b.p, b.x * U0, b.stable
+        scale, state, stable = b.p, b.x * U0, b.stable
         if bp is not None:  # a switched branch starts eps away: begin it at its branch point (not stable: F_x singular)
-            factor, state, stable = np.append(bp.p, factor), np.vstack([bp.x * U0, state]), np.append(False, stable)
+            scale, state, stable = np.append(bp.p, scale), np.vstack([bp.x * U0, state]), np.append(False, stable)
         if label is None:
             r = b.x[:, 2]  # the march's own points (the branch point has r = 0 to rounding)
             label = "starboard" if np.all(r >= 0) else "port" if np.all(r <= 0) else "turn"
-        branches.append(DiagramBranch(factor=factor.copy(), state=state, stable=stable.copy(), label=label,
+        branches.append(DiagramBranch(scale=scale.copy(), state=state, stable=stable.copy(), label=label,
                                       status=b.status, branch=b))
     crit = simple[0] if simple else None
     return BifurcationDiagram(

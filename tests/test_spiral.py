@@ -1,5 +1,5 @@
 """The spiral curve (steady turns against the rudder angle) and Fig. 14 (equilibria against
-the rudder factor) by continuation, against independent scipy root finds on the numpy
+the rudder scale) by continuation, against independent scipy root finds on the numpy
 Eq. 10 model with the rudder term (tests/reference.py), against `find_equilibria`, and
 against the verdicts of docs/theory.md ("Rudder deflection"); bad input and statuses."""
 
@@ -212,15 +212,15 @@ def test_fig14_pitchfork_by_continuation_and_branch_switching(diagrams, thrust, 
     straight, *turns = d.branches
     assert straight.label == "straight" and sorted(b.label for b in turns) == ["port", "starboard"]
     np.testing.assert_allclose(straight.state, np.broadcast_to([U0, 0, 0], straight.state.shape), atol=1e-14)
-    assert np.array_equal(straight.stable, straight.factor > d.critical)  # a saddle, then straight-line stable
+    assert np.array_equal(straight.stable, straight.scale > d.critical)  # a saddle, then straight-line stable
     for b in d.branches:  # every point an equilibrium of the independent Eq. 10
-        for s, k in zip(b.state, b.factor):
+        for s, k in zip(b.state, b.scale):
             assert np.max(np.abs(eq10_rates(s, scaled_totals("cfd", **{f"{which}_scale": k}), thrust))) < 1e-10 * U0**2
     ends = sorted((e.state for e in rj.find_equilibria(rj.scale_rudder(rj.preset("cfd"), **{f"{which}_scale": 0.5}),
                                                        thrust) if e.stable), key=lambda s: s[2])
     for b in turns:  # from the branch point down to the lower bound, stable turns
-        assert b.factor[0] == d.critical and b.factor[-1] == 0.5 and b.stable[1:].all()
-        assert np.all(b.factor[1:] < d.critical)
+        assert b.scale[0] == d.critical and b.scale[-1] == 0.5 and b.stable[1:].all()
+        assert np.all(b.scale[1:] < d.critical)
     np.testing.assert_allclose(sorted((b.state[-1] for b in turns), key=lambda s: s[2]), ends, atol=1e-9)
 
 
