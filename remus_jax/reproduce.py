@@ -379,7 +379,9 @@ def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
     statements = [_statement(
         "the uncontrolled nominal vehicle settles into a (drifting) turning circle",
         f"{turning:.1%} of {samples} samples in Rayleigh(0.5 m/s) currents of any direction turn more than a "
-        f"full circle in 300 s; mean final position ({sn['final_x']['mean']:.1f}, {sn['final_y']['mean']:.1f}) m",
+        f"full circle in 300 s; they end on average {sn['distance_from_start']['mean']:.0f} m from the start, "
+        f"carried by the current, but within {sn['water_distance']['mean']:.1f} m (mean) of it relative to the "
+        f"water (vector mean of the final positions ({sn['final_x']['mean']:.1f}, {sn['final_y']['mean']:.1f}) m)",
         "agree" if turning > 0.95 else "differ")]
     for k in ("arm x2.2", opt):
         s = summaries[k]

@@ -49,6 +49,12 @@ def main(argv=None) -> int:
         return e.code
     from remus_jax import ParameterError, StoreError, VehicleFileError
 
+    import warnings
+
+    # The library's warnings (a damaged store chunk recomputed, an old vehicle file) in one
+    # line each, like the errors, not as source locations.
+    warnings.showwarning = lambda message, *a, **k: print(f"remus-jax: warning: {' '.join(str(message).split())}",
+                                                          file=sys.stderr)
     try:
         return args.run(args)
     except (ParameterError, VehicleFileError, StoreError) as e:

@@ -82,7 +82,8 @@ def format_table(d: dict) -> str:
             )
     r = d.get("rudder", {})
     if "aft_of_tail" in r:
-        where = (f"{r['aft_of_tail']:.3f} m aft of the tail (on an extension)" if r["aft_of_tail"] > 0
+        where = ("at the tail" if abs(r["aft_of_tail"]) < 5e-4
+                 else f"{r['aft_of_tail']:.3f} m aft of the tail (on an extension)" if r["aft_of_tail"] > 0
                  else f"{-r['aft_of_tail']:.3f} m forward of the tail")
         lines.append(f"rudders at xfin = {r['arm']:.4f} m, {where} (tail at {r['tail']:.3f} m)")
     return "\n".join(lines)

@@ -34,6 +34,9 @@ def add_parser(subparsers) -> None:
                    help="weights for --objective weighted")
     g.add_argument("--area-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
                    help="bounds on the area scale (0 < LO < HI). Default 0.25,4")
+    g.add_argument("--max-boom", type=float, default=None, metavar="M",
+                   help="bound the rudder arm by geometry: the rudders at most M metres aft of the hull's tail "
+                   "(0: no extension). Default: no geometric bound")
     g.add_argument("--arm-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
                    help="bounds on the arm scale (0 < LO < HI). Default 0.25,4")
     r = d.add_argument_group("robust design")
@@ -65,7 +68,7 @@ def run(args) -> int:
     vehicle, label = _common.vehicle(args)
     thrust = _common.thrust(args, vehicle)
     kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
-                  arm_bounds=args.arm_bounds)
+                  arm_bounds=args.arm_bounds, max_boom=args.max_boom)
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
     batch = None
     if args.robust == "presets":
@@ -131,7 +134,7 @@ def format_summary(d: dict) -> str:
 
     o = d["optimum"]
     # The paper's statement is about its REMUS (the presets), not about a user's vehicle.
-    paper = "; the paper: about 2" if d["preset"] is not None else ""
+    paper = "; the paper: about 2" if d["preset"] == "cfd" else ""  # the paper's claim is about its CFD REMUS
     lines = [
         f"vehicle               {d['vehicle']}",
         f"critical arm scale   {fmt(d['critical_arm_scale'])}  (G J - H I = 0{paper})",
@@ -147,7 +150,8 @@ def format_summary(d: dict) -> str:
                o.get("method"), str(o.get("method"))),
     ]
     if "aft_of_tail" in o:
-        where = (f"{o['aft_of_tail']:.3f} m aft of the tail (on an extension)" if o["aft_of_tail"] > 0
+        where = ("at the tail" if abs(o["aft_of_tail"]) < 5e-4
+                 else f"{o['aft_of_tail']:.3f} m aft of the tail (on an extension)" if o["aft_of_tail"] > 0
                  else f"{-o['aft_of_tail']:.3f} m forward of the tail")
         lines.append(f"                      rudders {where}")
     if "robust" in d:
