@@ -26,6 +26,13 @@ Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4
 whose vector field stops being finite is stopped (status 2), one whose step size
 underflows (no progress possible) is stopped (status 3), and with linear tails a
 trajectory that enters the ball of a stable equilibrium is finished in closed form.
+
+For manoeuvres (remus_jax._manoeuvre): each trajectory may carry its own arguments
+(`lane_args`, for example its rudder program), its own end time `t1`, and a terminal
+event, a function of the state whose first sign change stops the trajectory there; the
+crossing is located after the loop by bisection (`optimistix.Bisection`) on the step's
+own dense output (diffrax's `Tsit5` interpolation of the stages), as diffrax's `Event`
+with a root finder does.
 """
 
 from __future__ import annotations
@@ -34,9 +41,10 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from .._fields import rates_components, rudder_angle
-from .._misc import pad_to_multiple
+from .._misc import pad_to_multiple, pad_tree_to_multiple
 from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._tails import ball, linear_tail, path_tail
 
@@ -74,12 +82,14 @@ def _dot(weights, terms):
     return total
 
 
-def tsit5_step(field, t0, h, y, f0):
+def tsit5_step(field, t0, h, y, f0, *, stages=False):
     """One Tsit5 step of the structure-of-arrays state `y` (a tuple of components) from
     `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: stage increments
     k_j = h f_j combined in stage order; first same as last. `f0` = field(t0, y).
 
-    **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1).
+    **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1); with `stages`, also the
+    seven stage increments (a tuple over stages of tuples over components), what
+    diffrax's Tsit5 interpolation of the step takes.
     """
     n = len(y)
     ks = [tuple(h * c for c in f0)]
@@ -89,7 +99,37 @@ def tsit5_step(field, t0, h, y, f0):
         ks.append(tuple(h * c for c in f))
     # The last stage is at the new state (a_lower[5] are the solution's weights).
     y_err = tuple(_dot(_B_ERR, [kk[d] for kk in ks]) for d in range(n))
+    if stages:
+        return yi, y_err, f, tuple(ks)
     return yi, y_err, f
+
+
+def dense_state(t_a, h, y_a, ks, t):
+    """The state at `t` inside the step from `t_a` by `h` (one trajectory: scalars), by
+    diffrax's own Tsit5 interpolation of the step's stage increments `ks`."""
+    k = tuple(jnp.stack([kk[d] for kk in ks]) for d in range(len(y_a)))
+    interp = diffrax.Tsit5.interpolation_cls(t0=t_a, t1=t_a + h, y0=tuple(y_a), y1=None, k=k)
+    return interp.evaluate(t)
+
+
+def locate_event(event, t_a, h, y_a, ks, args):
+    """The time and state of the event's root inside one trajectory's step (scalars):
+    bisection on the dense output (the step brackets a sign change of `event`)."""
+
+    def g(theta):
+        t = t_a + theta * h
+        return event(t, dense_state(t_a, h, y_a, ks, t), args)
+
+    # Oriented so that it rises through the root (bisection without its runtime check,
+    # which would fire on the lanes that saw no event).
+    g1 = g(jnp.asarray(1.0, h.dtype))
+    side = jnp.where(g1 == 0, -jnp.sign(g(jnp.asarray(0.0, h.dtype))), jnp.sign(g1))
+    # The interval in theta shrinks to 1e-14 of the step: the root to rounding.
+    sol = optx.root_find(lambda theta, _: side * g(theta), optx.Bisection(rtol=0.0, atol=1e-14, flip=False),
+                         jnp.asarray(0.5, h.dtype), options=dict(lower=0.0, upper=1.0), throw=False, max_steps=200)
+    theta = jnp.clip(sol.value, 0.0, 1.0)
+    t = t_a + theta * h
+    return t, dense_state(t_a, h, y_a, ks, t)
 
 
 def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
@@ -122,7 +162,8 @@ def _clip_floor(t1: float) -> float:
 
 
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
-                attractors=None, record: int = 0, save_ts=None, save_components=None):
+                attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
+                event=None):
     """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
     trajectory with its own step (see the module docstring).
 
@@ -140,6 +181,16 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     (n, m, len(save_components)) (NaN where not reached) when `save_ts` is given:
     `which` the index of the attractor whose tail finished the trajectory (-1 for none),
     `t_settled` when (t1 for none).
+
+    Per trajectory (forward in time only; not with `attractors` or `save_ts`):
+    `lane_args` a pytree whose leaves have the batch's leading axis; a callable `rudder`
+    is then called as `rudder(t, y, lane_args)` on the whole batch at once (`t` (n,), `y`
+    a tuple of (n,) components; elementwise). `t1` may be an (n,) array, each
+    trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
+    also takes one trajectory's scalars): a trajectory stops at the first sign change of
+    its event along an accepted step, located on the step's dense output
+    (`locate_event`); the returns then end with `t_event` (n,) (NaN where none), and
+    `final` holds the state there.
     """
     n_in = y0.shape[0]
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
@@ -147,6 +198,10 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype
+    if lane_args is not None:
+        lane_args = pad_tree_to_multiple(lane_args, 8)
+    if jnp.ndim(t1) == 1:  # each trajectory its own end
+        t1 = pad_to_multiple(jnp.asarray(t1, dtype), 8)
     # t0, t1: Python floats, or (forward in time only) t1 a traced scalar, so one compiled
     # program serves every horizon.
     traced = isinstance(t1, jax.Array)
@@ -158,7 +213,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     def field(s, y):
         t = direction * s
         dr = None
-        if rudder is not None:
+        if rudder is not None and lane_args is not None and callable(rudder):
+            dr = rudder(t, y, lane_args)
+        elif rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
         d = rates_components(model, t, y, current, dr)
@@ -172,7 +229,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     # Hairer-Norsett-Wanner selection applies to an `ODETerm` only, so in diffrax the
     # first step is always `PIDController.init`'s fallback of 0.01 (tests/test_lanes.py).
     term = _NotAnODETerm()
-    tnext, _ = diffrax.PIDController(rtol=rtol, atol=atol).init(term, s0, s1, y0[0, 0], None, args, None,
+    tnext, _ = diffrax.PIDController(rtol=rtol, atol=atol).init(term, s0, s0 + 1.0, y0[0, 0], None, args, None,
                                                                   _SOLVER.error_order(term))
     sstart = jnp.full((n,), s0, dtype)
     tnext = jnp.full((n,), tnext, dtype)
@@ -198,19 +255,31 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         tnext = jnp.minimum(tnext, save_ts[jnp.minimum(k_next, m - 1)])
     else:
         saved, k_next = jnp.zeros((n, 1, 1), dtype), jnp.zeros((n,), jnp.int32)
+    if event is not None:
+        if direction < 0 or attractors is not None or saving:
+            raise ValueError("lanes_final locates events forward in time only, without tails or saves")
+        # (event value at the last accepted step, hit, and the hit step: t_a, h, y_a, stages)
+        ev = (event(sstart, y, lane_args), jnp.zeros((n,), bool), sstart, jnp.zeros((n,), dtype), y,
+              tuple(tuple(jnp.zeros((n,), dtype) for _ in range(k)) for _ in range(7)))
+    else:
+        ev = None
 
-    def running(tprev, status, which):
-        return (tprev < s1) & (status == SUCCESS) & (which < 0)
+    def running(tprev, status, which, ev):
+        go = (tprev < s1) & (status == SUCCESS) & (which < 0)
+        return go if ev is None else go & ~ev[1]
 
     def cond(carry):
-        tprev, _, _, _, status, _, which, _, _, _ = carry
-        return jnp.any(running(tprev, status, which))
+        tprev, _, _, _, status, _, which, _, _, _, ev = carry
+        return jnp.any(running(tprev, status, which, ev))
 
     def body(carry):
-        tprev, tnext, y, k1, status, steps, which, times, saved, k_next = carry
-        active = running(tprev, status, which)
+        tprev, tnext, y, k1, status, steps, which, times, saved, k_next, ev = carry
+        active = running(tprev, status, which, ev)
         h = tnext - tprev
-        y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
+        if ev is None:
+            y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
+        else:
+            y1, y_err, f1, ks = tsit5_step(field, tprev, h, y, k1, stages=True)
         keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
         # diffeqsolve's loop: clip onto t1.
         next_t0 = jnp.minimum(next_t0, s1)
@@ -225,6 +294,14 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         not_finite = accept & ~jnp.all(jnp.stack([jnp.isfinite(c) for c in new_k1]), axis=0)
         stuck = active & ~keep & (tnext_n <= tprev_n)
         exhausted = active & (steps >= max_steps) & (tprev_n < s1)
+        if ev is not None:  # a sign change of the event along this accepted step ends the trajectory
+            g_prev, hit, ev_ta, ev_h, ev_y, ev_k = ev
+            g_new = event(tprev + h, new_y, lane_args)
+            cross = accept & (g_prev != 0) & (jnp.sign(g_new) != jnp.sign(g_prev)) & ~jnp.isnan(g_new)
+            ev = (jnp.where(accept, g_new, g_prev), hit | cross, jnp.where(cross, tprev, ev_ta),
+                  jnp.where(cross, h, ev_h), tuple(jnp.where(cross, a, b) for a, b in zip(y, ev_y)),
+                  tuple(tuple(jnp.where(cross, a, b) for a, b in zip(ka, kb)) for ka, kb in zip(ks, ev_k)))
+            exhausted = exhausted & ~cross
         status = jnp.where(
             active & outside, LEFT_BOUNDS,
             jnp.where(not_finite, NON_FINITE,
@@ -248,11 +325,16 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
                 if k == 6:  # the path too must be its closed form (path_tail)
                     radius = jnp.minimum(radius, path_radius[a])
                 which = jnp.where(accept & (status == SUCCESS) & (dist2 <= radius**2), a, which)
-        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next
+        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next, ev
 
-    carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next)
-    tprev, _, y, _, status, _, which, times, saved, k_left = jax.lax.while_loop(cond, body, carry)
+    carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next, ev)
+    tprev, _, y, _, status, _, which, times, saved, k_left, ev = jax.lax.while_loop(cond, body, carry)
     final = jnp.stack(y, axis=-1)
+    if ev is not None:
+        _, hit, ev_ta, ev_h, ev_y, ev_k = ev
+        t_hit, y_hit = jax.vmap(lambda *a: locate_event(event, *a))(ev_ta, ev_h, ev_y, ev_k, lane_args)
+        final = jnp.where(hit[:, None], jnp.stack(y_hit, axis=-1), final)
+        t_event = jnp.where(hit, t_hit, jnp.nan)
     settled = which >= 0
     if attractors is not None and k == 3:
         final = jnp.where(settled[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
@@ -274,4 +356,6 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         out = out + (times[:n_in],)
     if saving:
         out = out + (saved[:n_in],)
+    if ev is not None:
+        out = out + (t_event[:n_in],)
     return out
