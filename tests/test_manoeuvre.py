@@ -1,0 +1,437 @@
+"""Manoeuvres by simulation (turning circle, zig-zag, spirals, pull-out), the Nomoto model
+and the IMO table, each against an independent scipy simulation of the same equations.
+
+The reference here is written from MODEL.md: Eq. 10 of tests/reference.py (its mass
+matrix solved by numpy) plus the rudder forces Y = rho cLa Sfin u|u| dr and
+N = rho cLa Sfin xfin u|u| dr, integrated by scipy's DOP853 at rtol 1e-12; the rudder is
+a state of the scipy system (moving at the rate limit until a terminal event says it has
+reached its command), and every switching, heading and extremum is a terminal
+`solve_ivp` event, located by scipy on its own dense output.
+"""
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import scipy.integrate
+import scipy.optimize
+import scipy.signal
+
+import remus_jax as rj
+from reference import RUDDER, eq10_rates, scaled_totals
+from remus_jax._manoeuvre import fit_first_order, overshoot_limits
+
+U0 = 1.5
+L = 1.33
+MAX = math.radians(13.6)
+TIGHT = rj.Lanes(rtol=1e-10, atol=1e-12)
+
+
+# --------------------------------------------------------------------------------------
+# The independent reference
+
+
+def rudder_forces_rates(nu, p, dr, arm_scale=1.0, area_scale=1.0):
+    """(0, v', r') of the rudder forces alone: M^-1 (0, Yuudr, Nuudr) u|u| dr (MODEL.md)."""
+    u = nu[0]
+    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"] * area_scale
+    mxg = p["m"] * p["xg"] + p["a26"]
+    M = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    dv, dr_ = np.linalg.solve(M, np.array([lift, lift * RUDDER["arm"] * arm_scale]) * u * abs(u) * dr)
+    return np.array([0.0, dv, dr_])
+
+
+class Reference:
+    """The model of a preset with its rudder scaled, in numpy."""
+
+    def __init__(self, name="cfd", arm_scale=1.0, area_scale=1.0):
+        self.p = scaled_totals(name, area_scale=area_scale, arm_scale=arm_scale)
+        self.T = -self.p["Xuu"] * U0**2
+        self.scales = (arm_scale, area_scale)
+
+    def nu_rates(self, nu, dr):
+        return eq10_rates(nu, self.p, self.T) + rudder_forces_rates(nu, self.p, dr, *self.scales)
+
+    def full(self, y, dr):
+        u, v, r, _, _, psi = y
+        c, s = math.cos(psi), math.sin(psi)
+        return np.concatenate([self.nu_rates(y[:3], dr), [u * c - v * s, u * s + v * c, r]])
+
+    def steady(self, nu, dr):
+        x, info, ier, msg = scipy.optimize.fsolve(lambda x: self.nu_rates(x, dr), nu, xtol=1e-13, full_output=True)
+        assert np.max(np.abs(info["fvec"])) < 1e-13, msg  # converged to rounding
+        return x
+
+    def program(self, command0, rate, targets, max_time=400.0):
+        """Run a rudder program: `targets` a list of (kind, level, new command or None),
+        kind "abs_heading" (|psi| reaches level), "heading" (psi crosses level),
+        "extremum" (r crosses 0) or "hold" (level seconds). Returns the (t, state, rudder)
+        at the end of each target."""
+        y = np.array([U0, 0, 0, 0, 0, 0, command0 if math.isinf(rate) else 0.0])
+        t, c, out = 0.0, command0, []
+        for kind, level, new in targets:
+            t_start = t
+            while True:
+                moving = y[6] != c
+                speed = math.copysign(rate, c - y[6]) if moving else 0.0
+
+                def f(_, z, speed=speed):
+                    return np.append(self.full(z[:6], z[6]), speed)
+
+                events = []
+                if kind != "hold":
+                    g = {"abs_heading": lambda _, z: abs(z[5]) - level, "heading": lambda _, z: z[5] - level,
+                         "extremum": lambda _, z: z[2]}[kind]
+                    g.terminal = True
+                    events.append(g)
+                if moving:
+                    ramp = lambda _, z, c=c: z[6] - c  # noqa: E731
+                    ramp.terminal = True
+                    events.append(ramp)
+                t_end = t_start + level if kind == "hold" else t_start + max_time
+                sol = scipy.integrate.solve_ivp(f, (t, t_end), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                                                events=events)
+                assert sol.status >= 0
+                hit = [i for i, te in enumerate(sol.t_events) if te.size]
+                if moving and len(events) - 1 in hit and not (kind != "hold" and 0 in hit):
+                    t, y = sol.t_events[-1][0], sol.y_events[-1][0].copy()
+                    y[6] = c  # the rudder has reached its command
+                    continue
+                if kind == "hold":
+                    t, y = sol.t[-1], sol.y[:, -1].copy()
+                else:
+                    assert 0 in hit, f"{kind} {level} not reached"
+                    t, y = sol.t_events[0][0], sol.y_events[0][0].copy()
+                break
+            out.append((t, y[:6].copy(), y[6]))
+            if new is not None:
+                c = new
+                if math.isinf(rate):
+                    y[6] = c
+        return out
+
+
+@pytest.fixture(scope="module")
+def ref():
+    return Reference()
+
+
+@pytest.fixture(scope="module")
+def stable_ref():
+    return Reference(arm_scale=2.2)
+
+
+@pytest.fixture(scope="module")
+def stable(cfd):
+    return rj.scale_rudder(cfd, arm_scale=2.2)
+
+
+@pytest.fixture(scope="module")
+def T(cfd):
+    return float(rj.thrust_for_speed(cfd, U0))
+
+
+# --------------------------------------------------------------------------------------
+# 1. Turning circle
+
+
+def scipy_turning(ref, dr, rate=math.inf, settle=100 * L / U0):
+    (t90, y90, _), (t180, y180, _), (_, yend, _) = ref.program(
+        dr, rate, [("abs_heading", math.pi / 2, None), ("abs_heading", math.pi, None), ("hold", settle, None)])
+    eq = ref.steady(yend[:3], dr)
+    speed = math.hypot(eq[0], eq[1])
+    return dict(advance=y90[3], transfer=abs(y90[4]), tactical_diameter=abs(y180[4]),
+                steady_diameter=2 * speed / abs(eq[2]), drift_angle=math.atan2(eq[1], eq[0]),
+                speed_loss=1 - speed / U0, steady_r=eq[2], time_90=t90, time_180=t180)
+
+
+@pytest.fixture(scope="module")
+def nominal_turn(cfd, T):
+    return rj.turning_test(cfd, T, method=TIGHT)
+
+
+@pytest.mark.parametrize("rate_deg", [math.inf, 10.0])
+def test_turning_circle_equals_an_independent_scipy_simulation(cfd, T, ref, rate_deg, nominal_turn):
+    rate = math.radians(rate_deg)
+    tc = nominal_turn if math.isinf(rate) else rj.turning_test(cfd, T, MAX, rudder_rate=rate, method=TIGHT)
+    want = scipy_turning(ref, MAX, rate)
+    assert tc.status == "success" and tc.direction == "port" and tc.rudder_rate == rate
+    for key, value in want.items():
+        assert getattr(tc, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
+
+
+def test_turning_circle_at_default_tolerances_within_1e6_of_scipy(cfd, T, ref):
+    tc = rj.turning_test(cfd, T, math.radians(7.0))
+    want = scipy_turning(ref, math.radians(7.0))
+    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180"):
+        assert getattr(tc, key) == pytest.approx(want[key], rel=1e-6), key
+
+
+def test_the_nominal_tactical_diameter_is_about_4_4_m_and_8_m_with_the_arm_doubled(nominal_turn, stable, T):
+    # MODEL.md: "about 4.4 m (3.3 L); with the arm x2.2 about 8 m: stability costs turning".
+    assert nominal_turn.tactical_diameter == pytest.approx(4.4, abs=0.05)
+    assert nominal_turn.tactical_diameter_L == pytest.approx(3.3, abs=0.02)
+    wide = rj.turning_test(stable, T)
+    assert wide.tactical_diameter == pytest.approx(8.0, abs=0.1)
+    assert wide.tactical_diameter > 1.8 * nominal_turn.tactical_diameter
+
+
+def test_the_steady_turn_is_the_stable_equilibrium_at_that_rudder_angle(cfd, T, nominal_turn):
+    (turn,) = [e for e in rj.find_equilibria(cfd, T, rudder=MAX) if e.stable]
+    assert nominal_turn.steady_r == pytest.approx(turn.r, rel=1e-12)
+    assert nominal_turn.steady_diameter == pytest.approx(2 * turn.turning_circle.radius, rel=1e-12)
+    assert nominal_turn.drift_angle == pytest.approx(turn.turning_circle.drift_angle, rel=1e-12)
+
+
+def test_a_negative_rudder_turns_to_starboard_the_mirror_image(cfd, T, nominal_turn):
+    mirror = rj.turning_test(cfd, T, -MAX, method=TIGHT)
+    assert mirror.direction == "starboard" and mirror.steady_r > 0
+    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_90", "time_180"):
+        assert getattr(mirror, key) == pytest.approx(getattr(nominal_turn, key), rel=1e-9), key
+
+
+def test_a_batch_of_designs_and_angles_is_one_call_equal_to_single_runs(cfd, T):
+    designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=1.5)])
+    angles = [math.radians(4.0), math.radians(9.0), -MAX]
+    batch = rj.turning_tests(designs, T, angles)
+    assert batch.advance.shape == (2, 3) and np.all(batch.ok)
+    for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=1.5)]):
+        for j, a in enumerate(angles):
+            one = rj.turning_test(v, T, a)
+            item = batch.item(i, j)
+            for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "speed_loss"):
+                assert getattr(item, key) == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
+
+
+def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable, T):
+    tc = rj.turning_test(stable, T, math.radians(0.5), max_time=5.0)
+    assert tc.status == "not_reached" and math.isnan(tc.tactical_diameter)
+    # 1 s after 180 deg the nominal vehicle is still a few per cent from its steady turn.
+    short = rj.turning_test(cfd, T, settle_time=1.0)
+    assert short.status == "not_settled" and math.isnan(short.steady_diameter)
+
+
+# --------------------------------------------------------------------------------------
+# 2. Zig-zag
+
+
+def scipy_zigzag(ref, dr, heading, rate=math.inf, side=-1.0):
+    out = ref.program(dr, rate, [("heading", side * heading, -dr), ("extremum", 0.0, None),
+                                 ("heading", -side * heading, dr), ("extremum", 0.0, None),
+                                 ("heading", side * heading, -dr)])
+    (t1, _, _), (_, e1, _), (_, _, _), (_, e2, _), (t3, _, _) = out
+    return dict(first_overshoot=side * e1[5] - heading, second_overshoot=-side * e2[5] - heading, period=t3 - t1,
+                time_to_first_switch=t1)
+
+
+@pytest.mark.parametrize("case", ["10/10", "8/10 rate 10", "stable 10/10 rate 5"])
+def test_zigzag_equals_an_independent_scipy_simulation(cfd, stable, T, ref, stable_ref, case):
+    dr, hd, rate, v, r = {
+        "10/10": (10.0, 10.0, math.inf, cfd, ref),
+        "8/10 rate 10": (8.0, 10.0, 10.0, cfd, ref),
+        "stable 10/10 rate 5": (10.0, 10.0, 5.0, stable, stable_ref),
+    }[case]
+    dr, hd, rate = math.radians(dr), math.radians(hd), math.radians(rate)
+    z = rj.zigzag_test(v, T, dr, hd, rudder_rate=rate, method=TIGHT)
+    assert z.status == "success"
+    for key, value in scipy_zigzag(r, dr, hd, rate).items():
+        assert getattr(z, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
+
+
+def test_the_unstable_vehicle_overshoots_far_more_than_the_stable_one(cfd, stable, T):
+    nominal, wide = rj.zigzag_test(cfd, T), rj.zigzag_test(stable, T)
+    assert nominal.first_overshoot > 2 * wide.first_overshoot > 0
+    assert nominal.second_overshoot > nominal.first_overshoot  # growing: no straight-line stability
+
+
+def test_a_rudder_below_the_fold_cannot_check_the_unstable_vehicles_yaw(cfd, T):
+    # At 1 deg of reversed rudder the nominal vehicle keeps its turn (the hysteresis loop
+    # spans about +-5 deg): the yaw is never checked, and the test says so.
+    z = rj.zigzag_test(cfd, T, math.radians(1.0), max_time=30.0)
+    assert z.status == "not_reached" and math.isnan(z.first_overshoot)
+
+
+def test_the_zigzag_history_passes_through_its_switching_headings(cfd, T):
+    z = rj.zigzag_test(cfd, T, rudder_rate=math.radians(10.0))
+    t, y, dr = rj.manoeuvre_history(z)
+    assert np.all(np.diff(t) >= 0) and np.max(np.abs(dr)) == pytest.approx(math.radians(10.0), rel=1e-12)
+    for ts, level in zip(z.switch_times, (-1, 1, -1)):
+        k = np.argmin(np.abs(t - ts))
+        assert t[k] == pytest.approx(ts, abs=1e-12) and y[k, 5] == pytest.approx(level * z.heading, abs=1e-7)
+
+
+# --------------------------------------------------------------------------------------
+# 3. Spirals and pull-out
+
+
+def test_the_direct_spiral_traces_the_hysteresis_loop_as_scipy_does(cfd, T, ref):
+    deg = [13.6, 8, 3, 0, -3, -8, -13.6, -8, -3, 0, 3, 8, 13.6]
+    angles = np.radians(deg)
+    hold = 50.0
+    s = rj.spiral_test(cfd, T, angles, hold_time=hold)
+    out = ref.program(angles[0], math.inf, [("hold", hold, a) for a in angles[1:]] + [("hold", hold, None)])
+    want = np.array([ref.steady(y[:3], a)[2] for (_, y, _), a in zip(out, angles)])
+    assert s.settled.all()
+    np.testing.assert_allclose(s.r, want, rtol=1e-9)
+    # Down the port branch through 0 and 3 deg of opposite rudder, the jump at -8 deg, and
+    # back up the starboard branch through 0 and 3 deg: the loop.
+    assert np.all(s.r[:5] < 0) and np.all(s.r[5:11] > 0) and np.all(s.r[11:] < 0)
+    assert s.r[3] == pytest.approx(-s.r[9], rel=1e-9)  # the loop at zero rudder: two turns
+
+
+def test_the_reverse_spiral_holds_each_yaw_rate_with_the_steady_rudder_angle(cfd, T, ref):
+    targets = np.array([-0.33, -0.2, -1e-4, 0.0, 0.1, 0.3])
+    s = rj.reverse_spiral_test(cfd, T, targets)
+    assert s.settled.all()
+    for r, dr, u, v in zip(targets, s.rudder, s.u, s.v):
+        # Independent: (u, v, dr) with the yaw rate fixed, from Eq. 10 with the rudder.
+        x = scipy.optimize.fsolve(lambda x: ref.nu_rates([x[0], x[1], r], x[2]), [u, v, dr], xtol=1e-14)
+        assert np.allclose([u, v, dr], x, rtol=1e-9, atol=1e-12)
+    # The unstable middle branch: through the origin with the slope of the linear Nomoto K.
+    nm = rj.nomoto(cfd, T)
+    assert s.rudder[3] == 0 and s.rudder[2] * nm.K == pytest.approx(-1e-4, rel=1e-3)
+
+
+@pytest.mark.parametrize("arm, side", [(1.0, -1), (2.2, 0)])
+def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, side):
+    v = rj.scale_rudder(cfd, arm_scale=arm)
+    p = rj.pullout_test(v, T)
+    assert p.status == "success" and p.turn_r < 0
+    turns = [e.r for e in rj.find_equilibria(v, T) if e.stable and e.r != 0]
+    if side:
+        assert p.residual_r == pytest.approx(min(turns), rel=1e-12) and not p.straight
+    else:
+        assert turns == [] and p.residual_r == 0 and p.straight
+
+
+def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
+    hold = 100 * L / U0
+    p = rj.pullout_test(cfd, T, math.radians(8.0), rudder_rate=math.radians(5.0))
+    out = ref.program(math.radians(8.0), math.radians(5.0), [("hold", hold, 0.0), ("hold", hold, None)])
+    assert p.residual_r == pytest.approx(ref.steady(out[1][1][:3], 0.0)[2], rel=1e-10)
+
+
+# --------------------------------------------------------------------------------------
+# 4. Nomoto
+
+
+def numpy_linearisation(ref):
+    """Eq. 10 with the rudder, linearised at x0 directly: (A, b) of [v, r]' = A [v, r] + b dr."""
+    p = ref.p
+    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
+    M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    F = U0 * np.array([[p["Yuv"], p["Yur"] - (m + p["a11"])], [p["Nuv"] - (p["a22"] - p["a11"]), p["Nur"] - mxg]])
+    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"]
+    arm = RUDDER["arm"] * ref.scales[0]
+    return np.linalg.solve(M, F), np.linalg.solve(M, np.array([lift, lift * arm])) * U0**2
+
+
+@pytest.mark.parametrize("which", ["nominal", "stable"])
+def test_nomoto_from_the_linearisation_equals_scipy_signal(cfd, stable, T, ref, stable_ref, which):
+    v, r = (cfd, ref) if which == "nominal" else (stable, stable_ref)
+    A, b = numpy_linearisation(r)
+    num, den = scipy.signal.ss2tf(A, b[:, None], np.array([[0.0, 1.0]]), np.zeros((1, 1)))
+    num = num[0][-2:]  # b2 s + (a21 b1 - a11 b2)
+    K = num[1] / den[2]
+    T1, T2 = -1 / np.roots(den)
+    T3 = num[0] / num[1]
+    nm = rj.nomoto(v, T)
+    assert nm.K == pytest.approx(K, rel=1e-10)
+    assert nm.T == pytest.approx((T1 + T2 - T3).real, rel=1e-10)
+    assert sorted([nm.T1.real, nm.T2.real]) == pytest.approx(sorted([T1.real, T2.real]), rel=1e-10)
+    assert (nm.T < 0) == (which == "nominal")  # negative T: no straight-line stability
+
+
+def test_the_first_order_fit_recovers_an_exact_nomoto_response():
+    K, Tn = -2.5, 3.0
+    t = np.linspace(0, 20, 400)
+    dr = 0.1 * np.sign(np.sin(0.7 * t))
+    r = np.sin(0.3 * t) * 0.05
+    r_dot = (K * dr - r) / Tn
+    got = fit_first_order(dr, r, r_dot)
+    assert got[0] == pytest.approx(K, rel=1e-12) and got[1] == pytest.approx(Tn, rel=1e-12) and got[2] < 1e-15
+
+
+def test_a_small_zigzag_fit_is_the_linearised_models_fit(stable, T, stable_ref):
+    # At 0.2 deg the stable vehicle is linear: fitting its zig-zag gives what fitting the
+    # linearised second-order model, driven by the same rudder history, gives (scipy).
+    z = rj.zigzag_test(stable, T, math.radians(0.2), method=TIGHT)
+    fit = rj.fit_nomoto(z)
+    A, b = numpy_linearisation(stable_ref)
+    t, y, dr = rj.manoeuvre_history(z, 200)  # 200 samples per piece, the rudder fixed on each
+    xs, x = [], np.zeros(2)
+    for k in range(0, len(t), 200):
+        ts, d = t[k:k + 200], dr[k]
+        sol = scipy.integrate.solve_ivp(lambda _, x: A @ x + b * d, (ts[0], ts[-1]), x, t_eval=ts, rtol=1e-12,
+                                        atol=1e-14, method="DOP853")
+        xs.append(sol.y.T)
+        x = sol.y[:, -1]
+    xs = np.concatenate(xs)
+    r_dot = (xs @ A.T + np.outer(dr, b))[:, 1]
+    K, Tn, _ = fit_first_order(dr, xs[:, 1], r_dot)
+    assert fit.K == pytest.approx(K, rel=0.02) and fit.T == pytest.approx(Tn, rel=0.02)
+    # ... and both differ from the low-frequency reduction T1 + T2 - T3 (docs).
+    assert abs(fit.T) < 0.5 * rj.nomoto(stable, T).T
+
+
+# --------------------------------------------------------------------------------------
+# 5. IMO MSC.137(76), by analogy
+
+
+def test_overshoot_limits_follow_msc137_by_length_over_speed():
+    assert overshoot_limits(0.89) == (10.0, 25.0)
+    assert overshoot_limits(10.0) == (10.0, 25.0)  # 5 + 10/2, 17.5 + 7.5: continuous
+    assert overshoot_limits(20.0) == (15.0, 32.5)
+    assert overshoot_limits(30.0) == (20.0, 40.0)
+
+
+def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, nominal_turn):
+    lines = {c.name: c for c in rj.imo_criteria(nominal_turn, rj.zigzag_test(cfd, T))}
+    assert lines["advance"].passed and lines["advance"].value == pytest.approx(nominal_turn.advance / L)
+    assert lines["tactical diameter"].passed
+    assert lines["10/10 zig-zag first overshoot"].passed is False  # about 21 deg > 10 deg
+    assert lines["20/20 zig-zag first overshoot"].passed is None  # 20 deg exceeds 13.6 deg
+    wide = {c.name: c for c in rj.imo_criteria(rj.turning_test(stable, T), rj.zigzag_test(stable, T))}
+    assert wide["tactical diameter"].passed is False  # about 6 L: the price of stability
+    assert wide["10/10 zig-zag first overshoot"].passed
+
+
+# --------------------------------------------------------------------------------------
+# 6. Bad input: one clear error naming the field
+
+
+@pytest.mark.parametrize("call, field", [
+    (lambda v, T: rj.turning_test(v, T, math.radians(14.0)), "rudder"),
+    (lambda v, T: rj.turning_test(v, T, 0.0), "rudder"),
+    (lambda v, T: rj.turning_test(v, T, rudder_rate=0.0), "rudder_rate"),
+    (lambda v, T: rj.turning_test(v, T, rudder_rate=-1.0), "rudder_rate"),
+    (lambda v, T: rj.turning_test(v, T, rudder_rate=float("nan")), "rudder_rate"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.3]), "rudders"),
+    (lambda v, T: rj.zigzag_test(v, T, 0.0), "rudders"),
+    (lambda v, T: rj.zigzag_test(v, T, math.radians(20.0)), "rudders"),
+    (lambda v, T: rj.zigzag_test(v, T, 0.1, 0.0), "headings"),
+    (lambda v, T: rj.zigzag_test(v, T, rudder_rate=0.0), "rudder_rate"),
+    (lambda v, T: rj.turning_test(v, T, method=rj.Vmap()), "method"),
+    (lambda v, T: rj.turning_test(rj.stack_vehicles([v, v]), T), "vehicle"),
+    (lambda v, T: rj.turning_test(v, -1.0), "thrust"),
+    (lambda v, T: rj.pullout_test(v, T, 1.0), "rudder"),
+    (lambda v, T: rj.spiral_test(v, T, hold_time=0.0), "hold_time"),
+])
+def test_bad_input_is_a_parameter_error_naming_the_field(cfd, T, call, field):
+    with pytest.raises(rj.ParameterError) as e:
+        call(cfd, T)
+    assert e.value.field == field
+
+
+def test_the_status_names_extend_the_integrators():
+    assert {k: rj.MANOEUVRE_STATUS_NAMES[k] for k in rj.STATUS_NAMES} == rj.STATUS_NAMES
+    assert rj.MANOEUVRE_STATUS_NAMES[5] == "not_reached" and rj.MANOEUVRE_STATUS_NAMES[6] == "not_settled"
+
+
+def test_rudder_ramp_is_a_rudder_for_the_vector_field(cfd, T):
+    ramp = rj.RudderRamp(t0=1.0, angle=0.1, rate=-0.2)
+    model = rj.compile_model(cfd, T)
+    y = jnp.array([1.5, 0.0, 0.0])
+    np.testing.assert_allclose(np.asarray(rj.rates(model, y, 2.0, rudder=ramp)),
+                               np.asarray(rj.rates(model, y, rudder=-0.1)), rtol=1e-15)
