@@ -50,7 +50,7 @@ import optimistix as optx
 from ._current import CalmWater
 from ._equilibria import _scaled_rates
 from ._errors import ParameterError
-from ._fields import rates, vector_field
+from ._fields import rates, rates_components, vector_field
 from ._integrate._lanes import lanes_final
 from ._integrate._methods import Lanes
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
@@ -99,8 +99,10 @@ MANOEUVRE_STATUS_NAMES = {
     NOT_SETTLED: "not_settled",
 }
 
-# The kinds of target of a program.
-ABS_HEADING, HEADING, YAW_EXTREMUM, HOLD = 0, 1, 2, 3
+# The kinds of target of a program. SETTLE: a hold in which only the relative state is
+# integrated (the position and heading are left where they were), for steady states: a
+# third of the work of a step of the full state, which also computes the kinematics.
+ABS_HEADING, HEADING, YAW_EXTREMUM, HOLD, SETTLE = 0, 1, 2, 3, 4
 
 
 # ======================================================================================
@@ -121,9 +123,14 @@ class RudderRamp(eqx.Module):
         return self.angle + self.rate * (t - self.t0)
 
 
-def _piece_rudder(t, y, a):
-    # The lanes integrator's per-lane rudder: each piece starts at local time 0.
-    return a["angle"] + a["rate"] * t
+def _piece_field(model):
+    """The lanes integrator's per-lane vector field of a piece (local time from 0): the
+    one vector field (3 or 6 states) with the piece's rudder, linear in time."""
+
+    def field(t, y, a):
+        return rates_components(model, t, y, CalmWater(), a["angle"] + a["rate"] * t)
+
+    return field
 
 
 def _condition(t, y, a):
@@ -131,7 +138,7 @@ def _condition(t, y, a):
     kind, level = a["kind"], a["level"]
     return jnp.where(kind == ABS_HEADING, jnp.abs(y[5]) - level,
                      jnp.where(kind == HEADING, y[5] - level,
-                               jnp.where(kind == YAW_EXTREMUM, y[2], jnp.ones_like(level))))
+                               jnp.where(kind == YAW_EXTREMUM, y[2], jnp.ones_like(level))))  # holds: none
 
 
 class Run(NamedTuple):
@@ -164,7 +171,9 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     initial states; `command0` (n,) the first rudder command (the rudder starts at 0 and
     moves to it at `rudder_rate` (n,), rad/s, `inf` for a step); `kinds` (J,) the kind
     of each target (`ABS_HEADING`: |psi| reaches `level`; `HEADING`: psi crosses
-    `level`; `YAW_EXTREMUM`: r crosses 0; `HOLD`: `level` seconds pass); `levels`,
+    `level`; `YAW_EXTREMUM`: r crosses 0; `HOLD`: `level` seconds pass; `SETTLE`: the
+    same, the relative state alone integrated, the position and heading left as they
+    were); `levels`,
     `commands` (n, J): the level of each target and the command given when it is met
     (NaN: none); `max_time` the seconds each condition may take; `bound` the velocity
     bound; `rtol`, `atol`, `max_steps` the lanes integrator's; `n_iter` (static) the
@@ -196,12 +205,22 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         ramping = (c["angle"] != c["command"]) & ~done
         rate = jnp.where(ramping, jnp.sign(c["command"] - c["angle"]) * rudder_rate, 0.0)
         ramp_left = jnp.where(ramping, jnp.abs(c["command"] - c["angle"]) / rudder_rate, jnp.inf)
-        hold_left = jnp.where(kind == HOLD, level - (c["t"] - c["t_active"]), jnp.inf)
-        budget_left = jnp.where(kind == HOLD, jnp.inf, max_time - (c["t"] - c["t_active"]))
+        timed = (kind == HOLD) | (kind == SETTLE)
+        hold_left = jnp.where(timed, level - (c["t"] - c["t_active"]), jnp.inf)
+        budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
         length = jnp.where(done, 0.0, jnp.minimum(jnp.minimum(ramp_left, hold_left), budget_left))
         args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate)
-        y1, status, _, _, t_hit = lanes_final(model, c["y"], 0.0, length, CalmWater(), _piece_rudder, bound, rtol,
-                                              atol, max_steps, lane_args=args, event=_condition)
+        # Two lanes calls, each idle (length 0) for the lanes of the other: the full state
+        # with the events, and the relative state alone while settling.
+        settle = (kind == SETTLE) & ~done
+        y6, status6, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(), None,
+                                               bound, rtol, atol, max_steps, lane_args=args, event=_condition,
+                                               field=_piece_field(model))
+        y3, status3, _, _ = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0), CalmWater(), None,
+                                        bound, rtol, atol, max_steps, lane_args=args, field=_piece_field(model))
+        y1 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y6)
+        status = jnp.where(settle, status3, status6)
+        t_hit = jnp.where(settle, jnp.nan, t_hit)
         hit = jnp.isfinite(t_hit) & ~done
         dt = jnp.where(hit, t_hit, length)
         t = c["t"] + dt
@@ -233,6 +252,17 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
                c["piece_rate"])
 
 
+def _hurwitz_stable(A):
+    """Whether every eigenvalue of the 3x3 matrix `A` has a negative real part: the
+    Routh-Hurwitz conditions on its characteristic polynomial s^3 + a2 s^2 + a1 s + a0
+    (a2 > 0, a0 > 0, a2 a1 > a0), in closed form (no eigenvalue solver in a batch)."""
+    a2 = -jnp.trace(A)
+    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) + (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) + (
+        A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    a0 = -jnp.linalg.det(A)
+    return (a2 > 0) & (a0 > 0) & (a2 * a1 > a0)
+
+
 def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, max_steps=50):
     """The equilibrium at rudder angle `rudder` that the held state `nu` has settled to
     (one lane; vmapped by the callers): Newton's method from `nu` (in nu/U0, as
@@ -241,7 +271,7 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     sol = optx.root_find(_scaled_rates, optx.Newton(rtol=rtol, atol=atol), nu / model.U0, args=(model, rudder),
                          max_steps=max_steps, throw=False)
     eq = sol.value * model.U0
-    stable = jnp.all(jnp.real(jnp.linalg.eigvals(jacobian_of(model, eq, rudder))) < 0)
+    stable = _hurwitz_stable(jacobian_of(model, eq, rudder))
     close = jnp.max(jnp.abs(nu - eq)) <= settle_tol * model.U0
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(eq)) & stable & close
     return eq, ok
@@ -535,14 +565,50 @@ def _lane(shape, index) -> int:
     return int(np.ravel_multi_index(tuple(int(i) for i in index), shape))
 
 
+@eqx.filter_jit
+def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
+                   ramps: bool, chunk: int):
+    """Every turning circle of a batch in one compiled call: the relative state settled
+    from x0 (3 states) and polished to the steady turn; then the heading change to 90 and
+    180 deg (6 states, with events), in chunks of lanes sorted by the time the steady
+    turn takes for half a circle (the lanes of a chunk advance together until its
+    slowest is done, so a chunk of like turns wastes little)."""
+    n = rudders.shape[0]
+    dtype = rudders.dtype
+    start = _start_states(model)
+    none = jnp.full((n, 1), jnp.nan, dtype)
+    held = run_program(model, start, rudders, rates, jnp.asarray([SETTLE]), jnp.full((n, 1), settle_time, dtype), none,
+                       max_time, bound, rtol, atol, max_steps, n_pieces(1, 0, ramps))
+    eq, settled = jax.vmap(steady_state, in_axes=(0, 0, 0, None))(model, held.at_y[:, 0, :3], held.at_rudder[:, 0],
+                                                                   settle_tol)
+    order = jnp.argsort(jnp.where(settled, 1.0 / jnp.abs(eq[:, 2]), jnp.inf))
+    inverse = jnp.argsort(order)
+    k = n // chunk
+    take = lambda a: a[order].reshape((k, chunk) + a.shape[1:])  # noqa: E731
+    levels = jnp.stack([jnp.full(n, jnp.pi / 2, dtype), jnp.full(n, jnp.pi, dtype)], axis=-1)
+
+    def events(a):
+        m, dr, rate, lv = a
+        return run_program(m, _start_states(m), dr, rate, jnp.asarray([ABS_HEADING, ABS_HEADING]), lv,
+                           jnp.full((chunk, 2), jnp.nan, dtype), max_time, bound, rtol, atol, max_steps,
+                           n_pieces(2, 0, ramps))
+
+    runs = jax.lax.map(events, (jax.tree.map(take, model), take(rudders), take(rates), take(levels)))
+    run = jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:])[inverse], runs)
+    status = jnp.where(held.status != SUCCESS, held.status, run.status)
+    status = jnp.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
+    return run, eq, status
+
+
 def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle_time=None, max_time=None,
-                  settle_tol: float = 1e-6, method: Lanes | None = None) -> TurningTests:
+                  settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024) -> TurningTests:
     """Turning circles for a batch of designs and rudder angles, in one compiled call.
 
     Each item starts from straight running at x0 = (U0, 0, 0), heading 0 at the origin,
     with the rudder at 0, which then moves to its angle (a step, or at the rate limit);
     the heading change is followed to 90 and 180 deg (each located on the integrator's
-    dense output), then the rudder is held for `settle_time` and the steady turn is
+    dense output). The steady turn is the relative state after `settle_time` from the
+    rudder step (integrated on its own: the relative dynamics do not depend on position),
     polished by Newton's method to the equilibrium at that angle.
 
     **Arguments:**
@@ -553,10 +619,12 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
       (`rudder.max_deflection`); positive turns to port for stern rudders.
     - `rudder_rate`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
       design's `rudder.rate_limit`.
-    - `settle_time`: how long the rudder is held after 180 deg (s; default 100 L/U0).
+    - `settle_time`: the time from the rudder step to the steady turn (s; default 100 L/U0).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
     - `settle_tol`: the held state must be within `settle_tol` U0 of the steady turn.
     - `method`: a `remus_jax.Lanes` (its rtol, atol and max_steps per piece).
+    - `chunk`: lanes advanced together (a multiple of 8); larger batches are run in
+      chunks of like turns, inside the same compiled call.
 
     **Returns:** a `TurningTests` (arrays (n_designs, n_rudders), or (n_rudders,) for one
     vehicle), with a status per item instead of raising.
@@ -565,21 +633,24 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     rudders = _check_angles("rudders", rudders, setup)
     settle_time, max_time = _times(setup, settle_time, max_time)
     settle_tol = _positive("settle_tol", settle_tol)
+    if int(chunk) < 8 or int(chunk) % 8:
+        raise ParameterError("chunk", "must be a positive multiple of 8", chunk)
     m = rudders.size
-    model, idx, n, padded = _lanes_of(setup, m)
+    idx = np.repeat(np.arange(setup.n_designs), m)
+    n = idx.size
+    chunk = min(int(chunk), -(-n // 8) * 8)
+    padded = pad_to_multiple(idx, chunk)
+    model = jax.tree.map(lambda a: a[jnp.asarray(padded)], setup.model)
     dtype = jnp.result_type(float)
-    dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), 8), dtype)
+    dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), chunk), dtype)
     rates = jnp.asarray(setup.rate[padded], dtype)
-    k = dr.shape[0]
-    levels = jnp.stack([jnp.full(k, jnp.pi / 2, dtype), jnp.full(k, jnp.pi, dtype), jnp.full(k, settle_time, dtype)],
-                       axis=-1)
-    run = _short_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, HOLD), levels,
-                         jnp.full((k, 3), jnp.nan, dtype), max_time)
-    eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
+    meth = setup.method
+    run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype), jnp.asarray(max_time, dtype),
+                                     _bound(setup), settle_tol, meth.rtol, meth.atol, meth.max_steps,
+                                     bool(np.any(np.isfinite(setup.rate))), chunk)
     at_y = np.asarray(run.at_y)[:n]
-    eq = np.asarray(eq)[:n, 2]
-    status = np.asarray(run.status)[:n]
-    status = np.where((status == SUCCESS) & ~np.asarray(settled)[:n, 2], NOT_SETTLED, status)
+    eq = np.asarray(eq)[:n]
+    status = np.asarray(status)[:n]
     speed = np.hypot(eq[:, 0], eq[:, 1])
     ok = status == SUCCESS
     U0 = setup.U0[idx]
@@ -874,7 +945,8 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     levels = jnp.full((n, 2), settle_time, dtype)
     commands = jnp.stack([jnp.zeros(n, dtype), jnp.full(n, jnp.nan, dtype)], axis=-1)
     rates = jnp.asarray(setup.rate[padded], dtype)
-    run = _short_program(setup, model, jnp.full(n, rudder, dtype), rates, (HOLD, HOLD), levels, commands, jnp.inf)
+    run = _short_program(setup, model, jnp.full(n, rudder, dtype), rates, (SETTLE, SETTLE), levels, commands,
+                         jnp.inf)
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
     status = int(np.asarray(run.status)[0])
     eq, settled = np.asarray(eq)[0, :2], np.asarray(settled)[0, :2]
@@ -941,7 +1013,7 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
     commands = jnp.broadcast_to(jnp.asarray(np.append(rudders[1:], np.nan), dtype), (n, J))
     rates = jnp.asarray(setup.rate[padded], dtype)
     meth = setup.method
-    run = _program(model, jnp.full(n, rudders[0], dtype), rates, jnp.full(J, HOLD, jnp.int32), levels, commands,
+    run = _program(model, jnp.full(n, rudders[0], dtype), rates, jnp.full(J, SETTLE, jnp.int32), levels, commands,
                    jnp.asarray(jnp.inf, dtype), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
                    n_pieces(J, J - 1, bool(np.isfinite(setup.rate[0]))))
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)

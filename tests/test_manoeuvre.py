@@ -138,7 +138,8 @@ def T(cfd):
 
 def scipy_turning(ref, dr, rate=math.inf, settle=100 * L / U0):
     (t90, y90, _), (t180, y180, _), (_, yend, _) = ref.program(
-        dr, rate, [("abs_heading", math.pi / 2, None), ("abs_heading", math.pi, None), ("hold", settle, None)])
+        dr, rate, [("abs_heading", math.pi / 2, None), ("abs_heading", math.pi, None),
+                   ("hold", settle, None)])
     eq = ref.steady(yend[:3], dr)
     speed = math.hypot(eq[0], eq[1])
     return dict(advance=y90[3], transfer=abs(y90[4]), tactical_diameter=abs(y180[4]),
@@ -204,11 +205,23 @@ def test_a_batch_of_designs_and_angles_is_one_call_equal_to_single_runs(cfd, T):
                 assert getattr(item, key) == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
 
 
+def test_a_large_batch_runs_in_chunks_of_like_turns_with_the_same_results(cfd, T):
+    designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
+    angles = np.radians([2.0, 4.0, 6.0, 8.0, 10.0, 12.0, -3.0, -7.0, -13.6])
+    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 18 items: three chunks, sorted by turn
+    assert np.all(chunks.ok)
+    for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=2.0)]):
+        for j in (0, 4, 8):
+            one = rj.turning_test(v, T, angles[j])
+            for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180"):
+                assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
+
+
 def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable, T):
     tc = rj.turning_test(stable, T, math.radians(0.5), max_time=5.0)
     assert tc.status == "not_reached" and math.isnan(tc.tactical_diameter)
-    # 1 s after 180 deg the nominal vehicle is still a few per cent from its steady turn.
-    short = rj.turning_test(cfd, T, settle_time=1.0)
+    # 3 s after the rudder step the nominal vehicle is still far from its steady turn.
+    short = rj.turning_test(cfd, T, settle_time=3.0)
     assert short.status == "not_settled" and math.isnan(short.steady_diameter)
 
 

@@ -28,11 +28,12 @@ underflows (no progress possible) is stopped (status 3), and with linear tails a
 trajectory that enters the ball of a stable equilibrium is finished in closed form.
 
 For manoeuvres (remus_jax._manoeuvre): each trajectory may carry its own arguments
-(`lane_args`, for example its rudder program), its own end time `t1`, and a terminal
-event, a function of the state whose first sign change stops the trajectory there; the
-crossing is located after the loop by bisection (`optimistix.Bisection`) on the step's
-own dense output (diffrax's `Tsit5` interpolation of the stages), as diffrax's `Event`
-with a root finder does.
+(`lane_args`, for example its rudder program) and vector field, its own end time `t1`,
+and a terminal event, a function of the state whose first sign change stops the
+trajectory there; the crossing is located after the loop by Newton's method
+(bisection where it fails) on the step's own dense output
+(diffrax's `Tsit5` interpolation of the stages), as diffrax's `Event` with a root
+finder does.
 """
 
 from __future__ import annotations
@@ -104,32 +105,69 @@ def tsit5_step(field, t0, h, y, f0, *, stages=False):
     return yi, y_err, f
 
 
+def tsit5_weights(theta):
+    """The weights b_1..b_7(theta) of diffrax's Tsit5 interpolation at the fractions
+    `theta` of a step, shape (7,) + theta.shape: diffrax's own polynomials, read off by
+    interpolating the unit stages (so y(theta) = y0 + sum_j b_j k_j)."""
+    unit = diffrax.Tsit5.interpolation_cls(t0=0.0, t1=1.0, y0=jnp.zeros(7, jnp.result_type(theta)), y1=None,
+                                           k=jnp.eye(7, dtype=jnp.result_type(theta)))
+    flat = jnp.ravel(theta)
+    return jax.vmap(unit.evaluate)(flat).T.reshape((7,) + jnp.shape(theta))
+
+
 def dense_state(t_a, h, y_a, ks, t):
-    """The state at `t` inside the step from `t_a` by `h` (one trajectory: scalars), by
-    diffrax's own Tsit5 interpolation of the step's stage increments `ks`."""
-    k = tuple(jnp.stack([kk[d] for kk in ks]) for d in range(len(y_a)))
-    interp = diffrax.Tsit5.interpolation_cls(t0=t_a, t1=t_a + h, y0=tuple(y_a), y1=None, k=k)
-    return interp.evaluate(t)
+    """The state at `t` inside the step from `t_a` by `h` (elementwise: one trajectory's
+    scalars or a batch's (n,) components), by diffrax's Tsit5 interpolation of the
+    step's stage increments `ks` (a tuple over stages of tuples over components)."""
+    w = tsit5_weights((t - t_a) / jnp.where(h == 0, 1.0, h))  # h = 0: a lane that took no step
+    return tuple(y_a[d] + sum(w[j] * kk[d] for j, kk in enumerate(ks)) for d in range(len(y_a)))
 
 
-def locate_event(event, t_a, h, y_a, ks, args):
-    """The time and state of the event's root inside one trajectory's step (scalars):
-    bisection on the dense output (the step brackets a sign change of `event`)."""
+def _event_in_step(event, t_a, h, y_a, ks, args):
+    """The event as a function of the fraction theta of one trajectory's step."""
 
     def g(theta):
         t = t_a + theta * h
         return event(t, dense_state(t_a, h, y_a, ks, t), args)
 
-    # Oriented so that it rises through the root (bisection without its runtime check,
-    # which would fire on the lanes that saw no event).
-    g1 = g(jnp.asarray(1.0, h.dtype))
-    side = jnp.where(g1 == 0, -jnp.sign(g(jnp.asarray(0.0, h.dtype))), jnp.sign(g1))
-    # The interval in theta shrinks to 1e-14 of the step: the root to rounding.
-    sol = optx.root_find(lambda theta, _: side * g(theta), optx.Bisection(rtol=0.0, atol=1e-14, flip=False),
-                         jnp.asarray(0.5, h.dtype), options=dict(lower=0.0, upper=1.0), throw=False, max_steps=200)
-    theta = jnp.clip(sol.value, 0.0, 1.0)
-    t = t_a + theta * h
-    return t, dense_state(t_a, h, y_a, ks, t)
+    return g
+
+
+def locate_event(event, t_a, h, y_a, ks, args, iterations: int = 8):
+    """The root theta in [0, 1] of the event inside one trajectory's step (scalars) on the
+    step's dense output: Newton's method (the derivative by `jax.jvp` through the
+    interpolation) from the secant of the step's end values, `iterations` steps (it
+    converges quadratically: the event is smooth inside a step). **Returns:** `(theta,
+    ok)`; `ok` False where Newton left the step or did not converge (then
+    `bisect_event`)."""
+    g = _event_in_step(event, t_a, h, y_a, ks, args)
+    g0, g1 = g(jnp.zeros_like(h)), g(jnp.ones_like(h))
+    guess = jnp.where(g0 != g1, jnp.clip(g0 / (g0 - g1), 0.0, 1.0), 1.0)
+
+    def newton(_, theta):
+        value, slope = jax.jvp(g, (theta,), (jnp.ones_like(theta),))
+        return jnp.clip(theta - jnp.where(slope != 0, value / slope, 0.0), 0.0, 1.0)
+
+    theta = jax.lax.fori_loop(0, iterations, newton, guess)
+    scale = jnp.maximum(jnp.abs(g0), jnp.abs(g1))
+    ok = jnp.isfinite(theta) & (jnp.abs(g(theta)) <= 1e-12 * scale)
+    return theta, ok
+
+
+def bisect_event(event, t_a, h, y_a, ks, args, iterations: int = 60):
+    """The root theta by bisection on the dense output (one trajectory; the step brackets
+    a sign change): 60 halvings, the root to rounding."""
+    g = _event_in_step(event, t_a, h, y_a, ks, args)
+    low_negative = g(jnp.zeros_like(h)) < 0
+
+    def halve(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        left = (g(mid) < 0) == low_negative  # the root is above mid
+        return jnp.where(left, mid, lo), jnp.where(left, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, halve, (jnp.zeros_like(h), jnp.ones_like(h)))
+    return 0.5 * (lo + hi)
 
 
 def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
@@ -163,7 +201,7 @@ def _clip_floor(t1: float) -> float:
 
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
                 attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
-                event=None):
+                event=None, field=None):
     """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
     trajectory with its own step (see the module docstring).
 
@@ -185,7 +223,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     Per trajectory (forward in time only; not with `attractors` or `save_ts`):
     `lane_args` a pytree whose leaves have the batch's leading axis; a callable `rudder`
     is then called as `rudder(t, y, lane_args)` on the whole batch at once (`t` (n,), `y`
-    a tuple of (n,) components; elementwise). `t1` may be an (n,) array, each
+    a tuple of (n,) components; elementwise), and so is `field(t, y, lane_args)`, a
+    structure-of-arrays vector field that replaces the model's when given (its caller
+    builds it from `remus_jax._fields.rates_components`). `t1` may be an (n,) array, each
     trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
     also takes one trajectory's scalars): a trajectory stops at the first sign change of
     its event along an accepted step, located on the step's dense output
@@ -210,8 +250,13 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     s0, s1 = direction * t0, direction * t1
     floor = _clip_floor_traced(s1) if traced else _clip_floor(s1)
 
+    custom = field
+
     def field(s, y):
         t = direction * s
+        if custom is not None:
+            d = custom(t, y, lane_args)
+            return d if direction > 0 else tuple(-x for x in d)
         dr = None
         if rudder is not None and lane_args is not None and callable(rudder):
             dr = rudder(t, y, lane_args)
@@ -258,9 +303,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     if event is not None:
         if direction < 0 or attractors is not None or saving:
             raise ValueError("lanes_final locates events forward in time only, without tails or saves")
-        # (event value at the last accepted step, hit, and the hit step: t_a, h, y_a, stages)
-        ev = (event(sstart, y, lane_args), jnp.zeros((n,), bool), sstart, jnp.zeros((n,), dtype), y,
-              tuple(tuple(jnp.zeros((n,), dtype) for _ in range(k)) for _ in range(7)))
+        # (event value at the last accepted step, hit, and the hit step: t_a, h, y_a; its
+        # stages are recomputed after the loop, the same arithmetic as in it)
+        ev = (event(sstart, y, lane_args), jnp.zeros((n,), bool), sstart, jnp.zeros((n,), dtype), y)
     else:
         ev = None
 
@@ -276,10 +321,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         tprev, tnext, y, k1, status, steps, which, times, saved, k_next, ev = carry
         active = running(tprev, status, which, ev)
         h = tnext - tprev
-        if ev is None:
-            y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
-        else:
-            y1, y_err, f1, ks = tsit5_step(field, tprev, h, y, k1, stages=True)
+        y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
         keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
         # diffeqsolve's loop: clip onto t1.
         next_t0 = jnp.minimum(next_t0, s1)
@@ -295,12 +337,11 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         stuck = active & ~keep & (tnext_n <= tprev_n)
         exhausted = active & (steps >= max_steps) & (tprev_n < s1)
         if ev is not None:  # a sign change of the event along this accepted step ends the trajectory
-            g_prev, hit, ev_ta, ev_h, ev_y, ev_k = ev
+            g_prev, hit, ev_ta, ev_h, ev_y = ev
             g_new = event(tprev + h, new_y, lane_args)
             cross = accept & (g_prev != 0) & (jnp.sign(g_new) != jnp.sign(g_prev)) & ~jnp.isnan(g_new)
             ev = (jnp.where(accept, g_new, g_prev), hit | cross, jnp.where(cross, tprev, ev_ta),
-                  jnp.where(cross, h, ev_h), tuple(jnp.where(cross, a, b) for a, b in zip(y, ev_y)),
-                  tuple(tuple(jnp.where(cross, a, b) for a, b in zip(ka, kb)) for ka, kb in zip(ks, ev_k)))
+                  jnp.where(cross, h, ev_h), tuple(jnp.where(cross, a, b) for a, b in zip(y, ev_y)))
             exhausted = exhausted & ~cross
         status = jnp.where(
             active & outside, LEFT_BOUNDS,
@@ -331,8 +372,20 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     tprev, _, y, _, status, _, which, times, saved, k_left, ev = jax.lax.while_loop(cond, body, carry)
     final = jnp.stack(y, axis=-1)
     if ev is not None:
-        _, hit, ev_ta, ev_h, ev_y, ev_k = ev
-        t_hit, y_hit = jax.vmap(lambda *a: locate_event(event, *a))(ev_ta, ev_h, ev_y, ev_k, lane_args)
+        _, hit, ev_ta, ev_h, ev_y = ev
+        # The hit step once more (every lane at once): its stages for the dense output.
+        _, _, _, ev_k = tsit5_step(field, ev_ta, ev_h, ev_y, field(ev_ta, ev_y), stages=True)
+        data = (ev_ta, ev_h, ev_y, ev_k, lane_args)
+
+        def locate():
+            theta, ok = jax.vmap(lambda *a: locate_event(event, *a))(*data)
+            return jax.lax.cond(jnp.any(hit & ~ok), lambda: jnp.where(hit & ~ok, jax.vmap(
+                lambda *a: bisect_event(event, *a))(*data), theta), lambda: theta)
+
+        # Only when some trajectory saw its event (a program's pieces often end otherwise).
+        theta = jax.lax.cond(jnp.any(hit), locate, lambda: jnp.ones_like(ev_h))
+        t_hit = ev_ta + theta * ev_h
+        y_hit = dense_state(ev_ta, ev_h, ev_y, ev_k, t_hit)
         final = jnp.where(hit[:, None], jnp.stack(y_hit, axis=-1), final)
         t_event = jnp.where(hit, t_hit, jnp.nan)
     settled = which >= 0
