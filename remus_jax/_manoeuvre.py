@@ -873,23 +873,29 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
     """The time history of a turning circle or zig-zag test (`turning_test`,
     `zigzag_test`): each piece of the run integrated again from its recorded start
     (diffrax Tsit5, the rudder linear in time on a piece) and saved at `n_per_piece`
-    times, up to `t1` (s; default the whole run). **Returns:** `(t (m,), states (m, 6),
-    rudder (m,))` as numpy arrays, in time order."""
+    times, up to `t1` (s; default the whole run; beyond its end, the rudder held at its
+    last angle). **Returns:** `(t (m,), states (m, 6), rudder (m,))` as numpy arrays, in
+    time order (a time where the rudder steps appears twice, before and after)."""
     if not isinstance(test, (TurningTest, ZigZagTest)) or test.pieces is None:
         raise ParameterError("test", "must be a TurningTest or ZigZagTest from remus_jax.turning_test or "
                              "remus_jax.zigzag_test", type(test).__name__)
     if int(n_per_piece) < 2:
         raise ParameterError("n_per_piece", "must be >= 2", n_per_piece)
     p = test.pieces
-    pt = p.t[0].copy()
+    pt, py, pr, prate = p.t[0].copy(), p.y[0].copy(), p.rudder[0].copy(), p.rate[0].copy()
     if t1 is not None:
         t1 = _positive_time("t1", t1, None)
+        end = int(np.max(np.nonzero(np.isfinite(pt))[0]))
+        if t1 > pt[end]:  # beyond the run: one more piece from its end, the rudder held where it was
+            if end == pt.size - 1:
+                pt, py, pr = (np.concatenate([a, np.full_like(a[:1], np.nan)]) for a in (pt, py, pr))
+                prate = np.append(prate, 0.0)
+            pt[end + 1], prate[end] = t1, 0.0
         pt = np.where(pt > t1, t1, pt)
     model = jax.tree.map(lambda a: a[0], p.model)
     dtype = jnp.result_type(float)
-    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(p.y[0], dtype),
-                                  jnp.asarray(p.rudder[0], dtype), jnp.asarray(p.rate[0], dtype), int(n_per_piece),
-                                  float(rtol), float(atol))
+    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
+                                  jnp.asarray(prate, dtype), int(n_per_piece), float(rtol), float(atol))
     ts, ys, drs = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs))
     keep = np.isfinite(ts)
     return ts[keep], ys[keep], drs[keep]
@@ -1112,8 +1118,9 @@ class NomotoModel:
     without straight-line stability). From the linearisation (`nomoto`) also the
     second-order model's `T1`, `T2` (complex for a complex pair of sway-yaw
     eigenvalues; T1 T2 = 1/det, T1 + T2 = -trace/det) and `T3` (its zero), with
-    T = T1 + T2 - T3; from a fit (`fit_nomoto`) the `rms_residual` of r' (rad/s^2) and
-    the number of samples. Sign convention of the package: positive dr turns to port, so
+    T = T1 + T2 - T3; from a fit (`fit_nomoto`) the `rms_residual` of r' (rad/s^2), the
+    `r_squared` (the fraction of the variance of r' the model explains: near 1 where the
+    first-order model describes the response) and the number of samples. Sign convention of the package: positive dr turns to port, so
     K < 0 for a stable vehicle with stern rudders (and K > 0 on the unstable branch
     through x0 of an unstable one).
     """
@@ -1125,6 +1132,7 @@ class NomotoModel:
     T2: complex | None = None
     T3: float | None = None
     rms_residual: float | None = None
+    r_squared: float | None = None
     samples: int | None = None
 
     def to_dict(self) -> dict:
@@ -1133,7 +1141,7 @@ class NomotoModel:
         if self.source == "linearisation":
             d.update(T1=c(self.T1), T2=c(self.T2), T3=self.T3)
         else:
-            d.update(rms_residual=self.rms_residual, samples=self.samples)
+            d.update(rms_residual=self.rms_residual, r_squared=self.r_squared, samples=self.samples)
         return d
 
 
@@ -1180,8 +1188,10 @@ def fit_nomoto(test: ZigZagTest, n_per_piece: int = 200) -> NomotoModel:
     t, y, dr = manoeuvre_history(test, n_per_piece)
     dtype = jnp.result_type(float)
     r_dot = _yaw_acceleration(model, jnp.asarray(y, dtype), jnp.asarray(dr, dtype))
-    K, T, rms = fit_first_order(dr, y[:, 2], np.asarray(r_dot))
-    return NomotoModel(K=K, T=T, source=f"zig-zag {test.name} fit", rms_residual=rms, samples=int(t.size))
+    r_dot = np.asarray(r_dot)
+    K, T, rms = fit_first_order(dr, y[:, 2], r_dot)
+    return NomotoModel(K=K, T=T, source=f"zig-zag {test.name} fit", rms_residual=rms,
+                       r_squared=float(1 - rms**2 / np.var(r_dot)), samples=int(t.size))
 
 
 @eqx.filter_jit

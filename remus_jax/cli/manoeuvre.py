@@ -1,0 +1,214 @@
+"""`remus-jax manoeuvre`: the standard manoeuvres of ship practice, by simulation (turning
+circle, zig-zag, pull-out), the steady-turn (spiral) curve's folds, the Nomoto model and
+the IMO MSC.137(76) table (ship criteria, used by analogy)."""
+
+from __future__ import annotations
+
+import math
+
+from . import _common
+
+#: What `--out` receives (a folder holding only these is a previous output, reused).
+OUTPUTS = ("turning_circle.png", "zigzag.png")
+
+CRITERIA_NOTE = ("IMO MSC.137(76) manoeuvring standards for ships, applied to the AUV by analogy "
+                 "(turning circle at the maximum deflection; overshoot limits by L/U)")
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "manoeuvre",
+        help="turning circle, zig-zag, pull-out, spiral folds, Nomoto model and the IMO table",
+        description="Simulates the standard manoeuvres from straight running at x0: a turning circle with "
+        "a rudder step (advance and transfer at 90 deg of heading change, tactical diameter at 180 deg, "
+        "steady diameter, drift angle, speed loss, in metres and body lengths), a zig-zag test, a pull-out "
+        "(the residual yaw rate after the rudder returns to zero), the folds of the steady-turn curve, the "
+        "first-order Nomoto model (from the linearisation at x0, and fitted to the zig-zag) and the IMO "
+        "MSC.137(76) standards (ship criteria, used by analogy). Calm water; positive rudder angles turn "
+        "the vehicle to port.",
+        epilog=_common.EPILOG,
+    )
+    _common.add_vehicle_options(p, current=False)
+    g = p.add_argument_group("manoeuvres")
+    g.add_argument("--rudder", type=_common.finite_float, default=None, metavar="DEG",
+                   help="rudder angle of the turning circle and the pull-out (deg, nonzero, within the maximum "
+                   "deflection; negative turns to starboard). Default: the maximum deflection.")
+    g.add_argument("--zigzag", type=_common.positive_float, default=10.0, metavar="DEG",
+                   help="the zig-zag test DEG/DEG: the rudder angle and the heading change at which it is reversed "
+                   "(deg, > 0, within the maximum deflection). Default 10 (the 10/10 test).")
+    g.add_argument("--rudder-rate", type=_common.positive_float, default=None, metavar="DEG_PER_S",
+                   help="the rudder's rate limit (deg/s, > 0). The turning circle and the pull-out step the rudder "
+                   "instantaneously unless it is given; the zig-zag uses it, or the vehicle's rudder.rate_limit "
+                   "(none for the presets).")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write " + " and ".join(OUTPUTS) + " here (a new or empty folder, "
+                   "or a previous output of remus-jax manoeuvre)")
+    o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(run=run)
+
+
+def _finite(x):
+    """A number for JSON: None for inf or NaN."""
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def spiral_summary(vehicle, thrust, max_deflection: float, step_deg: float = 0.25, bisections: int = 36) -> dict:
+    """The folds of the steady-turn (spiral) curve and the width of its hysteresis loop,
+    from `rj.find_equilibria` at fixed rudder angles: the forward equilibria on a grid of
+    `step_deg` across +-`max_deflection`; where their number changes between two
+    neighbours (three steady turns inside the loop, one outside) a fold lies between,
+    located by bisection on that number to 2^-`bisections` of the step, its yaw rate
+    the mean of the two turns that merge there."""
+    import numpy as np
+
+    import remus_jax as rj
+
+    starts = rj.default_starts(5)
+
+    def turns(dr):
+        return sorted(e.r for e in rj.find_equilibria(vehicle, thrust, rudder=dr, starts=starts) if e.u > 0)
+
+    grid = np.radians(np.arange(-math.degrees(max_deflection), math.degrees(max_deflection) + 1e-9, step_deg))
+    counts = [len(turns(float(a))) for a in grid]
+    folds = []
+    for a, b, ca, cb in zip(grid[:-1], grid[1:], counts[:-1], counts[1:]):
+        if ca == cb:
+            continue
+        inside, outside = (a, b) if ca > cb else (b, a)
+        n_inside = max(ca, cb)
+        for _ in range(bisections):
+            mid = 0.5 * (inside + outside)
+            if len(turns(mid)) == n_inside:
+                inside = mid
+            else:
+                outside = mid
+        r = turns(inside)
+        gaps = np.diff(r)
+        k = int(np.argmin(gaps))  # the two turns about to merge
+        folds.append({"rudder_deg": math.degrees(0.5 * (inside + outside)), "r": 0.5 * (r[k] + r[k + 1])})
+    width = (max(f["rudder_deg"] for f in folds) - min(f["rudder_deg"] for f in folds)) if len(folds) >= 2 else 0.0
+    return {"folds": folds, "loop_width_deg": width,
+            "method": f"rj.find_equilibria on a {step_deg:g} deg grid, folds bisected"}
+
+
+def run(args) -> int:
+    import numpy as np
+
+    import remus_jax as rj
+
+    _common.start_jax()
+    vehicle, label = _common.vehicle(args)
+    thrust = _common.thrust(args, vehicle)
+    max_dr = float(vehicle.rudder.max_deflection)
+    max_deg = math.degrees(max_dr)
+    rudder = max_dr if args.rudder is None else math.radians(args.rudder)
+    if args.rudder is not None and (args.rudder == 0 or abs(rudder) > max_dr * (1 + 1e-12)):
+        raise rj.ParameterError("--rudder", f"must be nonzero and within the maximum deflection +-{max_deg:g} deg",
+                                args.rudder)
+    if math.radians(args.zigzag) > max_dr * (1 + 1e-12):
+        raise rj.ParameterError("--zigzag", f"must be within the maximum deflection {max_deg:g} deg", args.zigzag)
+    step_rate = math.inf if args.rudder_rate is None else math.radians(args.rudder_rate)
+    zz_rate = None if args.rudder_rate is None else math.radians(args.rudder_rate)
+    out_dir = _common.output_folder(args.out, "manoeuvre", OUTPUTS) if args.out else None
+
+    _common.progress("turning circles")
+    angles = [rudder] if rudder == max_dr else [rudder, max_dr]
+    circles = rj.turning_tests(vehicle, thrust, angles, rudder_rate=step_rate)
+    turn, at_max = circles.item(0), circles.item(len(angles) - 1)
+    _common.progress("zig-zag")
+    zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rudder_rate=zz_rate)
+    zz10 = zz if args.zigzag == 10.0 else (
+        rj.zigzag_test(vehicle, thrust, math.radians(10.0), rudder_rate=zz_rate) if max_deg >= 10 else None)
+    zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rudder_rate=zz_rate) if max_deg >= 20 else None
+    _common.progress("pull-out")
+    pull = rj.pullout_test(vehicle, thrust, rudder, rudder_rate=step_rate)
+    _common.progress("steady-turn curve")
+    spiral = spiral_summary(vehicle, thrust, max_dr)
+    linear = rj.nomoto(vehicle, thrust)
+    fit = rj.fit_nomoto(zz) if zz.status == "success" else None
+
+    out = _common.identity(args, label)
+    out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg,
+                     "rudder_rate_deg_per_s": _finite(args.rudder_rate)}
+    out.update(U0=float(rj.forward_speed(vehicle, thrust)), thrust=float(thrust), length=turn.length)
+    out["spiral"] = spiral
+    t = turn.to_dict()
+    out["turning_circle"] = {
+        "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": _finite(math.degrees(turn.rudder_rate)),
+        **{k: _finite(t[k]) for k in ("advance", "transfer", "tactical_diameter", "steady_diameter", "advance_L",
+                                      "transfer_L", "tactical_diameter_L", "steady_diameter_L", "drift_angle_deg",
+                                      "speed_loss", "steady_r", "time_90", "time_180")},
+        "direction": turn.direction, "status": turn.status,
+    }
+    z = zz.to_dict()
+    out["zigzag"] = {"name": zz.name, **{k: (_finite(v) if isinstance(v, float) else v) for k, v in z.items()
+                                         if k not in ("rudder_rate", "length", "speed")}}
+    out["zigzag"]["rudder_rate_deg_per_s"] = _finite(z["rudder_rate_deg_per_s"])
+    out["pullout"] = {k: v for k, v in pull.to_dict().items() if k != "rudder_rate"}
+    out["nomoto"] = linear.to_dict()
+    out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status}
+    out["criteria"] = {"note": CRITERIA_NOTE,
+                       "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
+    if out_dir is not None:
+        out["figures"] = _figures(vehicle, turn, zz, out_dir)
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(format_table(out))
+    return 0
+
+
+def _figures(vehicle, turn, zz, out_dir) -> list[str]:
+    import remus_jax as rj
+    from remus_jax import plotting_manoeuvres as pm
+
+    figures = []
+    if turn.status == "success":
+        # One full circle and a bit: twice the time to 180 deg.
+        track = rj.manoeuvre_history(turn, 400, t1=2.2 * turn.time_180)
+        fig = pm.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
+        figures += pm.save(fig, out_dir / "turning_circle")
+    if zz.status == "success":
+        figures += pm.save(pm.plot_zigzag(zz, rj.manoeuvre_history(zz, 200)), out_dir / "zigzag")
+    return figures
+
+
+def _num(x, fmt="{:.4f}"):
+    return "-" if x is None else fmt.format(x)
+
+
+def format_table(d: dict) -> str:
+    tc, zz, po, nm = d["turning_circle"], d["zigzag"], d["pullout"], d["nomoto"]
+    L = d["length"]
+    lines = [
+        f"vehicle              {d['vehicle']}  (rudder area x{d['rudder']['area_scale']:g}, arm x{d['rudder']['arm_scale']:g},"
+        f" max deflection {d['rudder']['max_deflection_deg']:g} deg)",
+        f"U0                   {d['U0']:.6f} m/s   L = {L:g} m",
+        "",
+        f"turning circle       rudder {tc['rudder_deg']:g} deg ({tc['direction']}), "
+        f"{'step' if tc['rudder_rate_deg_per_s'] is None else str(tc['rudder_rate_deg_per_s']) + ' deg/s'}: "
+        f"{tc['status']}",
+        f"  advance            {_num(tc['advance'])} m  ({_num(tc['advance_L'], '{:.3f}')} L)",
+        f"  transfer           {_num(tc['transfer'])} m  ({_num(tc['transfer_L'], '{:.3f}')} L)",
+        f"  tactical diameter  {_num(tc['tactical_diameter'])} m  ({_num(tc['tactical_diameter_L'], '{:.3f}')} L)",
+        f"  steady diameter    {_num(tc['steady_diameter'])} m  ({_num(tc['steady_diameter_L'], '{:.3f}')} L)",
+        f"  drift angle        {_num(tc['drift_angle_deg'], '{:.3f}')} deg;  speed loss {_num(tc['speed_loss'], '{:.3f}')}",
+        f"zig-zag {zz['name']:<12} {zz['status']}: first overshoot {_num(zz['first_overshoot_deg'], '{:.3f}')} deg, "
+        f"second {_num(zz['second_overshoot_deg'], '{:.3f}')} deg, period {_num(zz['period_s'], '{:.3f}')} s",
+        f"pull-out             residual yaw rate {po['residual_r']:+.6f} rad/s "
+        f"({'runs straight' if po['straight'] else 'keeps turning'}): {po['status']}",
+        f"spiral               {len(d['spiral']['folds'])} fold(s), loop width {d['spiral']['loop_width_deg']:.4f} deg",
+    ]
+    for f in d["spiral"]["folds"]:
+        lines.append(f"  fold at            {f['rudder_deg']:+.4f} deg, r = {f['r']:+.6f} rad/s")
+    lines.append(f"Nomoto (linear, x0)  K = {nm['K']:+.5f} 1/s, T = {nm['T']:+.5f} s")
+    fit = d["nomoto_zigzag_fit"]
+    if "K" in fit:
+        lines.append(f"Nomoto (zig-zag fit) K = {fit['K']:+.5f} 1/s, T = {fit['T']:+.5f} s "
+                     f"(R^2 of r' {fit['r_squared']:.3f})")
+    lines += ["", d["criteria"]["note"] + ":"]
+    for c in d["criteria"]["table"]:
+        verdict = {True: "pass", False: "FAIL", None: "n/a"}[c["passed"]]
+        value = "-" if c["value"] is None else f"{c['value']:.3f}"
+        lines.append(f"  {c['name']:<32} {value:>8} <= {c['limit']:g} {c['unit']:<4} {verdict:<5} {c['note']}")
+    return "\n".join(lines)

@@ -1,0 +1,126 @@
+"""`remus-jax manoeuvre`: the JSON keys and their values against the library and an
+independent scipy calculation of the steady-turn curve's folds, the table, the figures,
+and one-line errors for bad input."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import scipy.optimize
+
+import remus_jax as rj
+from reference import RUDDER, eq10_rates, scaled_totals
+from remus_jax.cli import main
+from remus_jax.cli.manoeuvre import OUTPUTS
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.fixture(scope="module")
+def nominal_json():
+    import io
+    from contextlib import redirect_stderr, redirect_stdout
+
+    buf = io.StringIO()
+    with redirect_stdout(buf), redirect_stderr(io.StringIO()):
+        assert main(["manoeuvre", "--preset", "cfd", "--json"]) == 0
+    return json.loads(buf.getvalue())
+
+
+def numpy_fold(area_scale=1.0, arm_scale=1.0, U0=1.5):
+    """The fold of the port branch: the largest |dr| of a steady turn (u, v, dr) at fixed
+    r < 0, Eq. 10 with the rudder forces (MODEL.md), by fsolve on a fine grid of r and a
+    parabola through the extreme."""
+    p = scaled_totals("cfd", area_scale=area_scale, arm_scale=arm_scale)
+    T = -p["Xuu"] * U0**2
+    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"] * area_scale
+    mxg = p["m"] * p["xg"] + p["a26"]
+    M = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+
+    def rates(x, r):
+        u, v, dr = x
+        rudder = np.linalg.solve(M, np.array([lift, lift * RUDDER["arm"] * arm_scale]) * u * abs(u) * dr)
+        return eq10_rates([u, v, r], p, T) + np.array([0.0, *rudder])
+
+    rs = np.linspace(-0.3, -0.2, 201)
+    x, drs = np.array([1.1, 0.2, -0.08]), []
+    for r in rs:
+        x, info, _, msg = scipy.optimize.fsolve(rates, x, args=(r,), xtol=1e-13, full_output=True)
+        assert np.max(np.abs(info["fvec"])) < 1e-13, msg
+        drs.append(x[2])
+    k = int(np.argmin(drs))
+    a, b, c = np.polyfit(rs[k - 2:k + 3], drs[k - 2:k + 3], 2)
+    r_fold = -b / (2 * a)
+    return math.degrees(np.polyval([a, b, c], r_fold)), r_fold
+
+
+def test_json_has_the_documented_keys_and_the_librarys_values(nominal_json):
+    d = nominal_json
+    assert {"spiral", "turning_circle", "zigzag", "pullout", "nomoto", "nomoto_zigzag_fit", "criteria"} <= set(d)
+    tc = d["turning_circle"]
+    want = rj.turning_test(rj.preset("cfd"), rj.thrust_for_speed(rj.preset("cfd"), 1.5))
+    assert tc["rudder_deg"] == pytest.approx(13.6) and tc["rudder_rate_deg_per_s"] is None
+    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter"):
+        assert tc[key] == pytest.approx(getattr(want, key), rel=1e-12)
+    assert tc["tactical_diameter_L"] == pytest.approx(tc["tactical_diameter"] / 1.33)
+    assert {"first_overshoot_deg", "second_overshoot_deg", "period_s"} <= set(d["zigzag"])
+    assert d["zigzag"]["name"] == "10/10" and d["zigzag"]["first_overshoot_deg"] > 10
+    assert d["pullout"]["residual_r"] < 0 and not d["pullout"]["straight"]
+    assert d["nomoto"]["T"] < 0 and d["nomoto"]["source"] == "linearisation"
+    names = [c["name"] for c in d["criteria"]["table"]]
+    assert names[:2] == ["advance", "tactical diameter"] and "by analogy" in d["criteria"]["note"]
+
+
+def test_spiral_folds_match_an_independent_scipy_calculation(nominal_json):
+    s = nominal_json["spiral"]
+    assert len(s["folds"]) == 2
+    port = min(s["folds"], key=lambda f: f["rudder_deg"])
+    dr, r = numpy_fold()
+    assert port["rudder_deg"] == pytest.approx(dr, abs=1e-5)
+    assert port["r"] == pytest.approx(r, abs=1e-3)  # the yaw rate is flat in dr at a fold
+    assert s["loop_width_deg"] == pytest.approx(-2 * dr, abs=2e-5)  # the mirror image
+
+
+def test_a_straight_line_stable_design_has_no_loop_and_a_wider_circle(capsys, nominal_json):
+    rc, out, _ = run(capsys, "manoeuvre", "--preset", "cfd", "--arm-scale", "2.2", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert d["spiral"]["folds"] == [] and d["spiral"]["loop_width_deg"] == 0.0
+    assert d["pullout"]["residual_r"] == 0 and d["pullout"]["straight"]
+    assert d["turning_circle"]["tactical_diameter"] > 1.8 * nominal_json["turning_circle"]["tactical_diameter"]
+    assert d["nomoto"]["T"] > 0
+
+
+def test_rudder_rate_table_and_figures(capsys, tmp_path):
+    rc, out, _ = run(capsys, "manoeuvre", "--preset", "cfd", "--rudder", "-8", "--zigzag", "8", "--rudder-rate", "10",
+                     "--out", str(tmp_path / "m"))
+    assert rc == 0
+    assert "turning circle       rudder -8 deg (starboard), 10.0 deg/s: success" in out
+    assert "zig-zag 8/8" in out and "IMO MSC.137(76)" in out and "by analogy" in out
+    for name in OUTPUTS:
+        assert (tmp_path / "m" / name).stat().st_size > 10_000
+    # A previous output is reused; a folder of other files is refused.
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("x")
+    rc, _, err = run(capsys, "manoeuvre", "--out", str(tmp_path / "other"))
+    assert rc == 2 and "--out" in err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--rudder", "14"], "--rudder: must be nonzero and within the maximum deflection +-13.6 deg"),
+    (["--rudder", "0"], "--rudder: must be nonzero"),
+    (["--zigzag", "0"], "--zigzag: must be > 0"),
+    (["--zigzag", "20"], "--zigzag: must be within the maximum deflection 13.6 deg"),
+    (["--rudder-rate", "0"], "--rudder-rate: must be > 0"),
+    (["--rudder-rate", "-5"], "--rudder-rate: must be > 0"),
+    (["--rudder", "nan"], "--rudder: must be finite"),
+])
+def test_bad_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, _, err = run(capsys, "manoeuvre", *argv)
+    assert rc == 2 and err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
+    assert needle in err and "Traceback" not in err
