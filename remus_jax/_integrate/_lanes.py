@@ -30,6 +30,14 @@ Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4
 whose vector field stops being finite is stopped (status 2), one whose step size
 underflows (no progress possible) is stopped (status 3), and with linear tails a
 trajectory that enters the ball of a stable equilibrium is finished in closed form.
+
+For manoeuvres (remus_jax._manoeuvre): each trajectory may carry its own arguments
+(`lane_args`, for example its rudder program) and vector field, its own end time `t1`,
+and a terminal event, a function of the state whose first sign change stops the
+trajectory there; the crossing is located after the loop by Newton's method
+(bisection where it fails) on the step's own dense output
+(diffrax's `Tsit5` interpolation of the stages), as diffrax's `Event` with a root
+finder does.
 """
 
 from __future__ import annotations
@@ -40,9 +48,10 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optimistix as optx
 
 from .._fields import rates_components, rudder_angle
-from .._misc import pad_to_multiple
+from .._misc import pad_to_multiple, pad_tree_to_multiple
 from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._tails import ball, linear_tail, path_tail
 
@@ -84,14 +93,16 @@ def _dot(weights, terms):
     return total
 
 
-def tsit5_step(field, t0, h, y, f0):
+def tsit5_step(field, t0, h, y, f0, *, stages=False):
     """One Tsit5 step of the structure-of-arrays state `y` (a tuple of components) from
     `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: the stage increments
     k_j = f_j h kept in a buffer of all seven stages (zeros where not yet computed) and
     combined by a dot product with the tableau's rows (the same operations, in the same
     order, as diffrax's `vector_tree_dot`); first same as last. `f0` = field(t0, y).
 
-    **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1).
+    **Returns:** `(y1, y_error, f1)`, f1 = field(t0 + h, y1); with `stages`, also the
+    seven stage increments (a tuple over stages of tuples over components), what
+    diffrax's Tsit5 interpolation of the step takes.
     """
     n = len(y)
     dot = lambda w, k: jnp.tensordot(w, k, axes=1, precision=jax.lax.Precision.HIGHEST)  # noqa: E731
@@ -103,7 +114,74 @@ def tsit5_step(field, t0, h, y, f0):
         ks = [ks[d].at[i + 1].set(f[d] * h) for d in range(n)]
     # The last stage is at the new state (a_lower[5] are the solution's weights).
     y_err = tuple(dot(jnp.asarray(_B_ERR, ks[0].dtype), ks[d]) for d in range(n))
+    if stages:  # per stage, per component: the increments diffrax's interpolation takes
+        return yi, y_err, f, tuple(tuple(ks[d][j] for d in range(n)) for j in range(7))
     return yi, y_err, f
+
+
+def tsit5_weights(theta):
+    """The weights b_1..b_7(theta) of diffrax's Tsit5 interpolation at the fractions
+    `theta` of a step, shape (7,) + theta.shape: diffrax's own polynomials, read off by
+    interpolating the unit stages (so y(theta) = y0 + sum_j b_j k_j)."""
+    unit = diffrax.Tsit5.interpolation_cls(t0=0.0, t1=1.0, y0=jnp.zeros(7, jnp.result_type(theta)), y1=None,
+                                           k=jnp.eye(7, dtype=jnp.result_type(theta)))
+    flat = jnp.ravel(theta)
+    return jax.vmap(unit.evaluate)(flat).T.reshape((7,) + jnp.shape(theta))
+
+
+def dense_state(t_a, h, y_a, ks, t):
+    """The state at `t` inside the step from `t_a` by `h` (elementwise: one trajectory's
+    scalars or a batch's (n,) components), by diffrax's Tsit5 interpolation of the
+    step's stage increments `ks` (a tuple over stages of tuples over components)."""
+    w = tsit5_weights((t - t_a) / jnp.where(h == 0, 1.0, h))  # h = 0: a lane that took no step
+    return tuple(y_a[d] + sum(w[j] * kk[d] for j, kk in enumerate(ks)) for d in range(len(y_a)))
+
+
+def _event_in_step(event, t_a, h, y_a, ks, args):
+    """The event as a function of the fraction theta of one trajectory's step."""
+
+    def g(theta):
+        t = t_a + theta * h
+        return event(t, dense_state(t_a, h, y_a, ks, t), args)
+
+    return g
+
+
+def locate_event(event, t_a, h, y_a, ks, args, iterations: int = 8):
+    """The root theta in [0, 1] of the event inside one trajectory's step (scalars) on the
+    step's dense output: Newton's method (the derivative by `jax.jvp` through the
+    interpolation) from the secant of the step's end values, `iterations` steps (it
+    converges quadratically: the event is smooth inside a step). **Returns:** `(theta,
+    ok)`; `ok` False where Newton left the step or did not converge (then
+    `bisect_event`)."""
+    g = _event_in_step(event, t_a, h, y_a, ks, args)
+    g0, g1 = g(jnp.zeros_like(h)), g(jnp.ones_like(h))
+    guess = jnp.where(g0 != g1, jnp.clip(g0 / (g0 - g1), 0.0, 1.0), 1.0)
+
+    def newton(_, theta):
+        value, slope = jax.jvp(g, (theta,), (jnp.ones_like(theta),))
+        return jnp.clip(theta - jnp.where(slope != 0, value / slope, 0.0), 0.0, 1.0)
+
+    theta = jax.lax.fori_loop(0, iterations, newton, guess)
+    scale = jnp.maximum(jnp.abs(g0), jnp.abs(g1))
+    ok = jnp.isfinite(theta) & (jnp.abs(g(theta)) <= 1e-12 * scale)
+    return theta, ok
+
+
+def bisect_event(event, t_a, h, y_a, ks, args, iterations: int = 60):
+    """The root theta by bisection on the dense output (one trajectory; the step brackets
+    a sign change): 60 halvings, the root to rounding."""
+    g = _event_in_step(event, t_a, h, y_a, ks, args)
+    low_negative = g(jnp.zeros_like(h)) < 0
+
+    def halve(_, bracket):
+        lo, hi = bracket
+        mid = 0.5 * (lo + hi)
+        left = (g(mid) < 0) == low_negative  # the root is above mid
+        return jnp.where(left, mid, lo), jnp.where(left, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, halve, (jnp.zeros_like(h), jnp.ones_like(h)))
+    return 0.5 * (lo + hi)
 
 
 def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
@@ -138,7 +216,8 @@ def _clip_floor(t1: float) -> float:
 
 
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
-                attractors=None, record: int = 0, save_ts=None, save_components=None):
+                attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
+                event=None, field=None):
     """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
     trajectory with its own step (see the module docstring).
 
@@ -157,6 +236,18 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     (n, m, len(save_components)) (NaN where not reached) when `save_ts` is given:
     `which` the index of the attractor whose tail finished the trajectory (-1 for none),
     `t_settled` when (t1 for none).
+
+    Per trajectory (forward in time only; not with `attractors` or `save_ts`):
+    `lane_args` a pytree whose leaves have the batch's leading axis; a callable `rudder`
+    is then called as `rudder(t, y, lane_args)` on the whole batch at once (`t` (n,), `y`
+    a tuple of (n,) components; elementwise), and so is `field(t, y, lane_args)`, a
+    structure-of-arrays vector field that replaces the model's when given (its caller
+    builds it from `remus_jax._fields.rates_components`). `t1` may be an (n,) array, each
+    trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
+    also takes one trajectory's scalars): a trajectory stops at the first sign change of
+    its event along an accepted step, located on the step's dense output
+    (`locate_event`); the returns then end with `t_event` (n,) (NaN where none), and
+    `final` holds the state there.
     """
     n_in = y0.shape[0]
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
@@ -164,6 +255,10 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype
+    if lane_args is not None:
+        lane_args = pad_tree_to_multiple(lane_args, 8)
+    if jnp.ndim(t1) == 1:  # each trajectory its own end
+        t1 = pad_to_multiple(jnp.asarray(t1, dtype), 8)
     # t0, t1: Python floats, or (forward in time only) t1 a traced scalar, so one compiled
     # program serves every horizon.
     traced = isinstance(t1, jax.Array)
@@ -172,10 +267,17 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     s0, s1 = direction * t0, direction * t1
     floor = _clip_floor_traced(s1) if traced else _clip_floor(s1)
 
+    custom = field
+
     def field(s, y):
         t = direction * s
+        if custom is not None:
+            d = custom(t, y, lane_args)
+            return d if direction > 0 else tuple(-x for x in d)
         dr = None
-        if rudder is not None:
+        if rudder is not None and lane_args is not None and callable(rudder):
+            dr = rudder(t, y, lane_args)
+        elif rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
         d = rates_components(model, t, y, current, dr)
@@ -189,7 +291,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     # Hairer-Norsett-Wanner selection applies to an `ODETerm` only, so in diffrax the
     # first step is always `PIDController.init`'s fallback of 0.01 (tests/test_lanes.py).
     term = _NotAnODETerm()
-    tnext, _ = diffrax.PIDController(rtol=rtol, atol=atol).init(term, s0, s1, y0[0, 0], None, args, None,
+    tnext, _ = diffrax.PIDController(rtol=rtol, atol=atol).init(term, s0, s0 + 1.0, y0[0, 0], None, args, None,
                                                                   _SOLVER.error_order(term))
     sstart = jnp.full((n,), s0, dtype)
     tnext = jnp.full((n,), tnext, dtype)
@@ -215,17 +317,26 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         tnext = jnp.minimum(tnext, save_ts[jnp.minimum(k_next, m - 1)])
     else:
         saved, k_next = jnp.zeros((n, 1, 1), dtype), jnp.zeros((n,), jnp.int32)
+    if event is not None:
+        if direction < 0 or attractors is not None or saving:
+            raise ValueError("lanes_final locates events forward in time only, without tails or saves")
+        # (event value at the last accepted step, hit, and the hit step: t_a, h, y_a; its
+        # stages are recomputed after the loop, the same arithmetic as in it)
+        ev = (event(sstart, y, lane_args), jnp.zeros((n,), bool), sstart, jnp.zeros((n,), dtype), y)
+    else:
+        ev = None
 
-    def running(tprev, status, which):
-        return (tprev < s1) & (status == SUCCESS) & (which < 0)
+    def running(tprev, status, which, ev):
+        go = (tprev < s1) & (status == SUCCESS) & (which < 0)
+        return go if ev is None else go & ~ev[1]
 
     def cond(carry):
-        tprev, _, _, _, status, _, which, _, _, _ = carry
-        return jnp.any(running(tprev, status, which))
+        tprev, _, _, _, status, _, which, _, _, _, ev = carry
+        return jnp.any(running(tprev, status, which, ev))
 
     def body(carry):
-        tprev, tnext, y, k1, status, steps, which, times, saved, k_next = carry
-        active = running(tprev, status, which)
+        tprev, tnext, y, k1, status, steps, which, times, saved, k_next, ev = carry
+        active = running(tprev, status, which, ev)
         h = tnext - tprev
         y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
         keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
@@ -242,6 +353,13 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         not_finite = accept & ~jnp.all(jnp.stack([jnp.isfinite(c) for c in new_k1]), axis=0)
         stuck = active & ~keep & (tnext_n <= tprev_n)
         exhausted = active & (steps >= max_steps) & (tprev_n < s1)
+        if ev is not None:  # a sign change of the event along this accepted step ends the trajectory
+            g_prev, hit, ev_ta, ev_h, ev_y = ev
+            g_new = event(tprev + h, new_y, lane_args)
+            cross = accept & (g_prev != 0) & (jnp.sign(g_new) != jnp.sign(g_prev)) & ~jnp.isnan(g_new)
+            ev = (jnp.where(accept, g_new, g_prev), hit | cross, jnp.where(cross, tprev, ev_ta),
+                  jnp.where(cross, h, ev_h), tuple(jnp.where(cross, a, b) for a, b in zip(y, ev_y)))
+            exhausted = exhausted & ~cross
         status = jnp.where(
             active & outside, LEFT_BOUNDS,
             jnp.where(not_finite, NON_FINITE,
@@ -265,11 +383,28 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
                 if k == 6:  # the path too must be its closed form (path_tail)
                     radius = jnp.minimum(radius, path_radius[a])
                 which = jnp.where(accept & (status == SUCCESS) & (dist2 <= radius**2), a, which)
-        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next
+        return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next, ev
 
-    carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next)
-    tprev, _, y, _, status, steps, which, times, saved, k_left = jax.lax.while_loop(cond, body, carry)
+    carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next, ev)
+    tprev, _, y, _, status, steps, which, times, saved, k_left, ev = jax.lax.while_loop(cond, body, carry)
     final = jnp.stack(y, axis=-1)
+    if ev is not None:
+        _, hit, ev_ta, ev_h, ev_y = ev
+        # The hit step once more (every lane at once): its stages for the dense output.
+        _, _, _, ev_k = tsit5_step(field, ev_ta, ev_h, ev_y, field(ev_ta, ev_y), stages=True)
+        data = (ev_ta, ev_h, ev_y, ev_k, lane_args)
+
+        def locate():
+            theta, ok = jax.vmap(lambda *a: locate_event(event, *a))(*data)
+            return jax.lax.cond(jnp.any(hit & ~ok), lambda: jnp.where(hit & ~ok, jax.vmap(
+                lambda *a: bisect_event(event, *a))(*data), theta), lambda: theta)
+
+        # Only when some trajectory saw its event (a program's pieces often end otherwise).
+        theta = jax.lax.cond(jnp.any(hit), locate, lambda: jnp.ones_like(ev_h))
+        t_hit = ev_ta + theta * ev_h
+        y_hit = dense_state(ev_ta, ev_h, ev_y, ev_k, t_hit)
+        final = jnp.where(hit[:, None], jnp.stack(y_hit, axis=-1), final)
+        t_event = jnp.where(hit, t_hit, jnp.nan)
     settled = which >= 0
     if attractors is not None and k == 3:
         final = jnp.where(settled[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
@@ -291,4 +426,6 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         out = out + ((times[:n_in], steps[:n_in]),)
     if saving:
         out = out + (saved[:n_in],)
+    if ev is not None:
+        out = out + (t_event[:n_in],)
     return out
