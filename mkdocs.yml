@@ -13,6 +13,7 @@ nav:
   - Tutorial: tutorial.md
   - Rudder design: design.md
   - Continuation: continuation.md
+  - Manoeuvres by simulation: manoeuvres_simulated.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md
   - Reproducing the paper: reproduce.md
@@ -27,6 +28,7 @@ nav:
       - Phase portraits: api/portraits.md
       - Rudder design: api/design.md
       - Continuation: api/continuation.md
+      - Manoeuvres by simulation: api/manoeuvres_simulated.md
       - Monte Carlo of currents: api/montecarlo.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md

@@ -264,11 +264,37 @@ def block_montecarlo(docs) -> str:
     return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
 
 
+def block_manoeuvre(docs) -> str:
+    d = _doc(docs, "manoeuvre")
+    r = d["results"]
+    errs = r["max_rel_err_vs_reference"]
+    rows = []
+    for name, label in [("remus_jax", "remus_jax `turning_tests`, one compiled call (lanes, events on the dense output)"),
+                        ("plain_vmap_events", "plain `jax.vmap` of `diffeqsolve` with `diffrax.Event` (no polish)"),
+                        ("scipy_loop", "scipy `solve_ivp` RK45 loop with terminal events, one process")]:
+        if name not in d["timings"]:
+            continue
+        t = d["timings"][name]
+        if name == "scipy_loop":
+            label += f" ({t['items']} items)"
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), first, err(errs[name])])
+    main = table(["method", "devices", "turning circles a call", "turning circles/s", "first call",
+                  "max relative error"], rows)
+    labels = {"remus_jax_vs_scipy_loop": "remus_jax / scipy loop (one device, one process)",
+              "remus_jax_vs_plain_vmap_events": "remus_jax / plain vmap with events (one device)"}
+    ratios = table(["ratio of median rates", ""], [[labels[k], times(v)] for k, v in r["ratios"].items() if k in labels])
+    facts = (f"Errors of {', '.join(r['quantities'])} against {r['reference']}; items that did not finish: "
+             f"{r['failed']} of {d['sizes']['n']:,}.")
+    return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
+
+
 BLOCKS = {
     "portrait": block_portrait,
     "portrait_memory": block_portrait_memory,
     "design": block_design,
     "montecarlo": block_montecarlo,
+    "manoeuvre": block_manoeuvre,
 }
 
 # ---------------------------------------------------------------------------- inline
@@ -285,6 +311,7 @@ SOURCE_SIZES = {
     "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
     "design": lambda s: f"{s['n']:,} problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
+    "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
 }
 
 
@@ -365,6 +392,12 @@ INLINE = {
         f"{secs(_mc_most(docs)['median_s'])} for {_mc_most(docs)['items']:,} samples over "
         f"{_size(docs['montecarlo']['sizes']['horizon'])} s on {_mc_most(docs)['devices']} CPU device(s)"),
     "montecarlo.source": lambda docs: _source(docs, "montecarlo"),
+    "manoeuvre.rate": lambda docs: (
+        f"{per_s(timing(_doc(docs, 'manoeuvre'), 'remus_jax')['per_s']['median'])} turning circles/s on one CPU "
+        f"device"),
+    "manoeuvre.vs_scipy": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_scipy_loop"),
+    "manoeuvre.vs_plain_vmap": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_plain_vmap_events"),
+    "manoeuvre.source": lambda docs: _source(docs, "manoeuvre"),
 }
 
 # ---------------------------------------------------------------------------- driver

@@ -64,9 +64,15 @@ def eq11_components(u, v, r, c: Coefficients, thrust, dr=None):
 
 def kinematics_components(u, v, r, psi, current: AbstractCurrent, t=None):
     """Eq. 16 with a current on components: (x', y', psi') from the relative state."""
-    c, s = jnp.cos(psi), jnp.sin(psi)
+    return heading_kinematics(u, v, r, jnp.cos(psi), jnp.sin(psi), current, t)
+
+
+def heading_kinematics(u, v, r, cos_psi, sin_psi, current: AbstractCurrent, t=None):
+    """Eq. 16 with a current on components, the heading given by its cosine and sine (an
+    integrator may carry them as states, c' = -r s, s' = r c, instead of evaluating them):
+    (x', y', psi')."""
     cx, cy = current.velocity_at(t)
-    return u * c - v * s + cx, u * s + v * c + cy, r
+    return u * cos_psi - v * sin_psi + cx, u * sin_psi + v * cos_psi + cy, r
 
 
 def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=None) -> tuple:

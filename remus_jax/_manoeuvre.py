@@ -50,7 +50,7 @@ import optimistix as optx
 from ._current import CalmWater
 from ._equilibria import _scaled_rates
 from ._errors import ParameterError
-from ._fields import rates, rates_components, vector_field
+from ._fields import eq11_components, heading_kinematics, rates, vector_field
 from ._integrate._lanes import lanes_final
 from ._integrate._methods import Lanes
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
@@ -84,6 +84,10 @@ __all__ = [
 ]
 
 NOT_REACHED, NOT_SETTLED = 5, 6
+# A hold for a steady state ends once the relative state changes by less than this
+# fraction of settle_tol per L/U0 (so that, for decay rates above a tenth of U0/L, it
+# is then within settle_tol U0 of the equilibrium; the polished state is checked).
+SETTLE_RATE = 0.1
 
 #: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
 #: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
@@ -124,13 +128,37 @@ class RudderRamp(eqx.Module):
 
 
 def _piece_field(model):
-    """The lanes integrator's per-lane vector field of a piece (local time from 0): the
-    one vector field (3 or 6 states) with the piece's rudder, linear in time."""
+    """The lanes integrator's per-lane vector field of a piece (local time from 0), with
+    the piece's rudder, linear in time: Eq. 11 (`eq11_components`) on the relative state
+    (3 states), and with Eq. 16 (`heading_kinematics`) on (u, v, r, x, y, psi, cos psi,
+    sin psi) (8 states): the heading's cosine and sine carried as states, c' = -r s,
+    s' = r c, so that no step evaluates a cosine or sine (they were most of its work)."""
 
     def field(t, y, a):
-        return rates_components(model, t, y, CalmWater(), a["angle"] + a["rate"] * t)
+        dr = a["angle"] + a["rate"] * t
+        d = eq11_components(y[0], y[1], y[2], model.coefficients, model.thrust, dr)
+        if len(y) == 3:
+            return d
+        c, s = y[6], y[7]
+        return d + heading_kinematics(y[0], y[1], y[2], c, s, CalmWater(), t) + (-y[2] * s, y[2] * c)
 
     return field
+
+
+def _settled(t, y, a):
+    """Negative once the relative state has stopped changing: |(u', v', r' L)| L/U0^2
+    below `settle_rate`, the rudder at rest (elementwise; the lane's model rides in its
+    arguments)."""
+    m = a["model"]
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    scale = m.length / m.U0**2
+    g = (d[0] ** 2 + d[1] ** 2 + (d[2] * m.length) ** 2) * scale**2 - a["settle_rate"] ** 2
+    return jnp.where(a["rate"] == 0, g, 1.0)
+
+
+def _with_heading_vector(y):
+    """(n, 6) states with cos psi and sin psi appended: the lanes' 8 states."""
+    return jnp.concatenate([y, jnp.cos(y[:, 5:6]), jnp.sin(y[:, 5:6])], axis=1)
 
 
 def _condition(t, y, a):
@@ -164,7 +192,7 @@ def n_pieces(n_targets: int, n_commands: int, ramps: bool) -> int:
 
 
 def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol,
-                max_steps, n_iter: int) -> Run:
+                max_steps, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
     """Run a rudder program for a batch of lanes (traceable).
 
     **Arguments:** `model` with leaves of shape (n,) (one model per lane); `y0` (n, 6)
@@ -172,12 +200,15 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     moves to it at `rudder_rate` (n,), rad/s, `inf` for a step); `kinds` (J,) the kind
     of each target (`ABS_HEADING`: |psi| reaches `level`; `HEADING`: psi crosses
     `level`; `YAW_EXTREMUM`: r crosses 0; `HOLD`: `level` seconds pass; `SETTLE`: the
-    same, the relative state alone integrated, the position and heading left as they
-    were); `levels`,
+    relative state alone integrated, the position and heading left as they were, for
+    `level` seconds or until it has stopped changing, |(u', v', r' L)| L/U0^2 <
+    `settle_rate`, whichever comes first); `levels`,
     `commands` (n, J): the level of each target and the command given when it is met
     (NaN: none); `max_time` the seconds each condition may take; `bound` the velocity
     bound; `rtol`, `atol`, `max_steps` the lanes integrator's; `n_iter` (static) the
-    number of pieces (`n_pieces`). `n` must be a multiple of 8 (the lanes' padding).
+    number of pieces (`n_pieces`); `settle_rate` (see `SETTLE`); `uses` (static): whether
+    the program has targets other than `SETTLE`, and `SETTLE` targets (the lanes loop of
+    each is compiled only where used). `n` must be a multiple of 8 (the lanes' padding).
 
     **Returns:** a `Run`.
     """
@@ -189,7 +220,7 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     start = jnp.where(instant, command0, jnp.zeros_like(command0))
     nan = jnp.nan
     carry = dict(
-        t=jnp.zeros(n, dtype), y=y0, angle=start, command=command0, j=jnp.zeros(n, jnp.int32),
+        t=jnp.zeros(n, dtype), y=_with_heading_vector(y0), angle=start, command=command0, j=jnp.zeros(n, jnp.int32),
         t_active=jnp.zeros(n, dtype), status=jnp.zeros(n, jnp.int32),
         at_t=jnp.full((n, J), nan, dtype), at_y=jnp.full((n, J, 6), nan, dtype), at_rudder=jnp.full((n, J), nan, dtype),
         piece_t=jnp.full((n, n_iter + 1), nan, dtype).at[:, 0].set(0.0),
@@ -210,17 +241,28 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
         length = jnp.where(done, 0.0, jnp.minimum(jnp.minimum(ramp_left, hold_left), budget_left))
         args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate)
+        rest = dict(args, model=model, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
+        # A state already at rest needs no settling (its event could not change sign).
+        at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, i] for i in range(3)), rest) <= 0)
+        length = jnp.where(at_rest, 0.0, length)
+        hold_left = jnp.where(at_rest, 0.0, hold_left)
         # Two lanes calls, each idle (length 0) for the lanes of the other: the full state
-        # with the events, and the relative state alone while settling.
+        # with the events, and the relative state alone while settling (each only where
+        # the program has targets for it: `uses`, static).
         settle = (kind == SETTLE) & ~done
-        y6, status6, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(), None,
-                                               bound, rtol, atol, max_steps, lane_args=args, event=_condition,
-                                               field=_piece_field(model))
-        y3, status3, _, _ = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0), CalmWater(), None,
-                                        bound, rtol, atol, max_steps, lane_args=args, field=_piece_field(model))
-        y1 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y6)
-        status = jnp.where(settle, status3, status6)
-        t_hit = jnp.where(settle, jnp.nan, t_hit)
+        y8, status, t_hit = c["y"], jnp.zeros(n, jnp.int32), jnp.full(n, jnp.nan, dtype)
+        if uses[0]:
+            y8, status, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(),
+                                                  None, bound, rtol, atol, max_steps, lane_args=args, event=_condition,
+                                                  field=_piece_field(model))
+        if uses[1]:
+            y3, status3, _, _, t_rest = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0),
+                                                    CalmWater(), None, bound, rtol, atol, max_steps, lane_args=rest,
+                                                    event=_settled, field=_piece_field(model))
+            y8 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y8)
+            status = jnp.where(settle, status3, status)
+            t_hit = jnp.where(settle, t_rest, t_hit)
+        y1 = y8[:, :6]
         hit = jnp.isfinite(t_hit) & ~done
         dt = jnp.where(hit, t_hit, length)
         t = c["t"] + dt
@@ -238,7 +280,7 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         status_new = jnp.where(done, c["status"], jnp.where(status != SUCCESS, status,
                                                             jnp.where(out_of_time, NOT_REACHED, SUCCESS)))
         return dict(
-            t=t, y=y1, angle=angle, command=command, j=c["j"] + met, t_active=jnp.where(met, t, c["t_active"]),
+            t=t, y=y8, angle=angle, command=command, j=c["j"] + met, t_active=jnp.where(met, t, c["t_active"]),
             status=status_new.astype(jnp.int32), at_t=at_t, at_y=at_y, at_rudder=at_rudder,
             piece_t=c["piece_t"].at[:, i + 1].set(jnp.where(done, nan, t)),
             piece_y=c["piece_y"].at[:, i + 1].set(jnp.where(done[:, None], nan, y1)),
@@ -278,15 +320,16 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
 
 
 # The short programs (turning circle, zig-zag, pull-out) share one compiled runner: each
-# is padded to _SHORT targets with holds of length 0, which are met at once.
+# is padded to _SHORT targets with holds (or settles) of length 0, which are met at once.
 _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
 
 @eqx.filter_jit
-def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter):
+def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
+             settle_rate, uses):
     return run_program(model, _start_states(model), command0, rudder_rate, kinds, levels, commands, max_time, bound,
-                       rtol, atol, max_steps, n_iter)
+                       rtol, atol, max_steps, n_iter, settle_rate, uses)
 
 
 @eqx.filter_jit
@@ -296,17 +339,18 @@ def _polish(model, at_y, at_rudder, settle_tol):
     return jax.vmap(one, in_axes=(0, 0, 0, None))(model, at_y[..., :3], at_rudder, settle_tol)
 
 
-def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time):
+def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
     """Run a program of at most _SHORT targets (padded with zero holds) on the lanes."""
     n, J = levels.shape
     dtype = levels.dtype
     pad = _SHORT - J
-    kinds = jnp.asarray(tuple(kinds) + (HOLD,) * pad, jnp.int32)
+    uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
+    kinds = jnp.asarray(tuple(kinds) + ((SETTLE if not uses[0] else HOLD),) * pad, jnp.int32)
     levels = jnp.concatenate([levels, jnp.zeros((n, pad), dtype)], axis=1)
     commands = jnp.concatenate([commands, jnp.full((n, pad), jnp.nan, dtype)], axis=1)
     meth = setup.method
     return _program(model, command0, rates, kinds, levels, commands, jnp.asarray(max_time, dtype), _bound(setup),
-                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES)
+                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), uses)
 
 
 # ======================================================================================
@@ -567,18 +611,21 @@ def _lane(shape, index) -> int:
 
 @eqx.filter_jit
 def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
-                   ramps: bool, chunk: int):
+                   chunk: int):
     """Every turning circle of a batch in one compiled call: the relative state settled
     from x0 (3 states) and polished to the steady turn; then the heading change to 90 and
     180 deg (6 states, with events), in chunks of lanes sorted by the time the steady
     turn takes for half a circle (the lanes of a chunk advance together until its
-    slowest is done, so a chunk of like turns wastes little)."""
+    slowest is done, so a chunk of like turns wastes little). Room is left for the piece
+    a rate-limited rudder needs (an idle piece costs nothing), so steps and ramps share
+    one compiled program."""
     n = rudders.shape[0]
     dtype = rudders.dtype
     start = _start_states(model)
     none = jnp.full((n, 1), jnp.nan, dtype)
     held = run_program(model, start, rudders, rates, jnp.asarray([SETTLE]), jnp.full((n, 1), settle_time, dtype), none,
-                       max_time, bound, rtol, atol, max_steps, n_pieces(1, 0, ramps))
+                       max_time, bound, rtol, atol, max_steps, n_pieces(1, 0, True), SETTLE_RATE * settle_tol,
+                       (False, True))
     eq, settled = jax.vmap(steady_state, in_axes=(0, 0, 0, None))(model, held.at_y[:, 0, :3], held.at_rudder[:, 0],
                                                                    settle_tol)
     order = jnp.argsort(jnp.where(settled, 1.0 / jnp.abs(eq[:, 2]), jnp.inf))
@@ -591,7 +638,7 @@ def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_t
         m, dr, rate, lv = a
         return run_program(m, _start_states(m), dr, rate, jnp.asarray([ABS_HEADING, ABS_HEADING]), lv,
                            jnp.full((chunk, 2), jnp.nan, dtype), max_time, bound, rtol, atol, max_steps,
-                           n_pieces(2, 0, ramps))
+                           n_pieces(2, 0, True), uses=(True, False))
 
     runs = jax.lax.map(events, (jax.tree.map(take, model), take(rudders), take(rates), take(levels)))
     run = jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:])[inverse], runs)
@@ -646,8 +693,7 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     rates = jnp.asarray(setup.rate[padded], dtype)
     meth = setup.method
     run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype), jnp.asarray(max_time, dtype),
-                                     _bound(setup), settle_tol, meth.rtol, meth.atol, meth.max_steps,
-                                     bool(np.any(np.isfinite(setup.rate))), chunk)
+                                     _bound(setup), settle_tol, meth.rtol, meth.atol, meth.max_steps, chunk)
     at_y = np.asarray(run.at_y)[:n]
     eq = np.asarray(eq)[:n]
     status = np.asarray(status)[:n]
@@ -952,7 +998,7 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     commands = jnp.stack([jnp.zeros(n, dtype), jnp.full(n, jnp.nan, dtype)], axis=-1)
     rates = jnp.asarray(setup.rate[padded], dtype)
     run = _short_program(setup, model, jnp.full(n, rudder, dtype), rates, (SETTLE, SETTLE), levels, commands,
-                         jnp.inf)
+                         jnp.inf, SETTLE_RATE * settle_tol)
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
     status = int(np.asarray(run.status)[0])
     eq, settled = np.asarray(eq)[0, :2], np.asarray(settled)[0, :2]
@@ -1021,7 +1067,8 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
     meth = setup.method
     run = _program(model, jnp.full(n, rudders[0], dtype), rates, jnp.full(J, SETTLE, jnp.int32), levels, commands,
                    jnp.asarray(jnp.inf, dtype), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
-                   n_pieces(J, J - 1, bool(np.isfinite(setup.rate[0]))))
+                   n_pieces(J, J - 1, bool(np.isfinite(setup.rate[0]))), jnp.asarray(SETTLE_RATE * settle_tol, dtype),
+                   (False, True))
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
     eq = np.asarray(eq)[0]
     ok = np.asarray(settled)[0] & (np.asarray(run.status)[0] == SUCCESS)

@@ -46,7 +46,7 @@ def plot_turning_circles(runs, *, title: str | None = None):
     ax.set_xlabel("y, across the original heading (m, starboard positive)")
     ax.set_ylabel("x, along the original heading (m)")
     ax.set_title(title or "Turning circles from straight running (rudder step at t = 0)")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=7, ncol=2)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=7)
     return fig
 
 

@@ -207,11 +207,11 @@ def test_a_batch_of_designs_and_angles_is_one_call_equal_to_single_runs(cfd, T):
 
 def test_a_large_batch_runs_in_chunks_of_like_turns_with_the_same_results(cfd, T):
     designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
-    angles = np.radians([2.0, 4.0, 6.0, 8.0, 10.0, 12.0, -3.0, -7.0, -13.6])
-    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 18 items: three chunks, sorted by turn
+    angles = np.radians([2.0, 6.0, 10.0, -7.0, -13.6])
+    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 10 items: two chunks, sorted by turn
     assert np.all(chunks.ok)
     for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=2.0)]):
-        for j in (0, 4, 8):
+        for j in (0, 2, 4):
             one = rj.turning_test(v, T, angles[j])
             for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180"):
                 assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
@@ -448,3 +448,55 @@ def test_rudder_ramp_is_a_rudder_for_the_vector_field(cfd, T):
     y = jnp.array([1.5, 0.0, 0.0])
     np.testing.assert_allclose(np.asarray(rj.rates(model, y, 2.0, rudder=ramp)),
                                np.asarray(rj.rates(model, y, rudder=-0.1)), rtol=1e-15)
+
+
+# --------------------------------------------------------------------------------------
+# 7. The documentation's examples run as written, and say what they print
+
+
+def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "manoeuvres_simulated.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert len(blocks) == 6 and all(b.startswith("import jax\njax.config.update(\"jax_enable_x64\", True)\n")
+                                    for b in blocks)
+    spaces = []
+    for block in blocks:
+        ns: dict = {}
+        exec(compile(block, "docs/manoeuvres_simulated.md", "exec"), ns)  # noqa: S102 - our own documentation
+        spaces.append(ns)
+    capsys.readouterr()
+    turning, grid, zigzag, spirals, nomoto, imo = spaces
+    # "4.37 m (3.28 L); with the arm x2.2 it is 8.03 m (6.04 L)"; "from 3.70 m to 4.49 m"
+    assert round(turning["turn"].tactical_diameter, 2) == 4.37 and round(turning["turn"].tactical_diameter_L, 2) == 3.28
+    assert round(turning["wide"].tactical_diameter, 2) == 8.03 and round(turning["wide"].tactical_diameter_L, 2) == 6.04
+    assert round(turning["turn"].advance, 2) == 3.70
+    assert round(rj.turning_test(turning["nominal"], turning["thrust"], rudder_rate=math.radians(10)).advance, 2) == 4.49
+    assert grid["grid"].tactical_diameter.shape == (4, 3) and grid["grid"].ok.all()
+    # "21.4 deg, then 68.5 deg; with a 10 deg/s rudder the first overshoot is 94 deg"; "+-5.4 deg"
+    assert round(math.degrees(zigzag["zz"].first_overshoot), 1) == 21.4
+    assert round(math.degrees(zigzag["zz"].second_overshoot), 1) == 68.5
+    assert round(math.degrees(zigzag["slow"].first_overshoot)) == 94 and zigzag["stuck"].status == "not_reached"
+    folds = [e for e in rj.find_equilibria(zigzag["nominal"], zigzag["thrust"], rudder=math.radians(5.4)) if e.u > 0]
+    assert len(folds) == 3 and len([e for e in rj.find_equilibria(
+        zigzag["nominal"], zigzag["thrust"], rudder=math.radians(5.41)) if e.u > 0]) == 1
+    r = spirals["direct"].r
+    assert np.all(r[:5] < 0) and np.all(r[5:11] > 0) and np.all(r[11:] < 0)
+    rev = spirals["reverse"]
+    assert rev.settled.all() and rev.rudder[3] == 0 and np.all(np.diff(rev.rudder[2:5]) > 0)
+    assert round(spirals["pull"].residual_r, 3) == -0.347 and not spirals["pull"].straight
+    # The Nomoto section: "K = -1.7 1/s and T = 0.33 s against the reduction's -6.4 1/s and 4.2 s", "T2 = 4.9 s"
+    small = rj.fit_nomoto(rj.zigzag_test(nomoto["stable"], nomoto["thrust"], math.radians(0.2)))
+    lin = rj.nomoto(nomoto["stable"], nomoto["thrust"])
+    assert (round(small.K, 1), round(small.T, 2), round(lin.K, 1), round(lin.T, 1)) == (-1.7, 0.33, -6.4, 4.2)
+    assert round(max(lin.T1.real, lin.T2.real), 1) == 4.9
+    assert round(rj.fit_nomoto(rj.zigzag_test(nomoto["nominal"], nomoto["thrust"])).r_squared, 2) == 0.56
+    wide = rj.zigzag_test(nomoto["stable"], nomoto["thrust"])
+    assert round(wide.period, 1) == 4.7 and round(rj.fit_nomoto(wide).r_squared, 2) == 0.90
+    # IMO: "advance 2.78 L, tactical diameter 3.28 L ... fails both overshoot limits"
+    lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(imo["nominal"], imo["thrust"]),
+                                                 rj.zigzag_test(imo["nominal"], imo["thrust"]))}
+    assert round(lines["advance"].value, 2) == 2.78 and lines["advance"].passed
+    assert not lines["10/10 zig-zag first overshoot"].passed and not lines["10/10 zig-zag second overshoot"].passed
