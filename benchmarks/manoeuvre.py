@@ -6,19 +6,20 @@ compiled call, against a loop of scipy.
 The batch is `--designs` rudder arms (factors 1 to 3 of the CFD preset's) times
 `--angles` rudder angles (2 deg to the maximum deflection), each a turning circle from
 straight running at 1.5 m/s: the heading change followed to 90 and 180 deg (located on
-the dense output), and the steady turn: the relative state after 100 L/U0, polished by
-Newton's method.
+the dense output), and the steady turn: the relative state settled (until it stops
+changing, at most 100 L/U0), polished by Newton's method.
 
 (a) `remus_jax.turning_tests` (lanes integrator, its defaults but rtol `--rtol`, atol
 rtol/100), one device; (b) the same written as a plain `jax.vmap` of three
-`diffrax.diffeqsolve` (two with a `diffrax.Event` and a Newton root finder, one for the
-settling of the relative state; no polish), one device; (c) a loop of
+`diffrax.diffeqsolve` (two with a `diffrax.Event` and a Newton root finder, one settling
+the relative state for the whole 100 L/U0; no polish), one device; (c) a loop of
 `scipy.integrate.solve_ivp` (RK45, same tolerances; terminal events for 90 and 180 deg;
-the relative state settled on its own, until it stops changing, and
-`scipy.optimize.fsolve` for the steady turn, as remus_jax does) over `--scipy-n` items spread evenly over the grid, one process, on Eq. 11 in plain
-Python floats with the package's Eq. 12 coefficients. Every result is compared with a tight scipy
-reference (DOP853, rtol 1e-12) on the scipy items. Every timing is a first call
-(compilation and a run) and then `--repeat` calls, all kept.
+the relative state settled on its own until it stops changing, a terminal event, then
+`scipy.optimize.fsolve`, as remus_jax does) over `--scipy-n` items spread evenly over
+the grid, one process, on Eq. 11 in plain Python floats with the package's Eq. 12
+coefficients. Every result is compared with a tight scipy reference (DOP853, rtol 1e-12)
+on the scipy items. Every timing is a first call (compilation and a run) and then
+`--repeat` calls, all kept.
 
 Writes docs/benchmarks/manoeuvre.json (`--out DIR`), with `--json` also prints it.
 `python benchmarks/render.py` puts it in the docs.

@@ -1167,7 +1167,8 @@ class NomotoModel:
     eigenvalues; T1 T2 = 1/det, T1 + T2 = -trace/det) and `T3` (its zero), with
     T = T1 + T2 - T3; from a fit (`fit_nomoto`) the `rms_residual` of r' (rad/s^2), the
     `r_squared` (the fraction of the variance of r' the model explains: near 1 where the
-    first-order model describes the response) and the number of samples. Sign convention of the package: positive dr turns to port, so
+    first-order model describes the response) and the number of samples. Sign
+    convention of the package: positive dr turns to port, so
     K < 0 for a stable vehicle with stern rudders (and K > 0 on the unstable branch
     through x0 of an unstable one).
     """

@@ -11,6 +11,7 @@ reached its command), and every switching, heading and extremum is a terminal
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -223,6 +224,42 @@ def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable
     # 3 s after the rudder step the nominal vehicle is still far from its steady turn.
     short = rj.turning_test(cfd, T, settle_time=3.0)
     assert short.status == "not_settled" and math.isnan(short.steady_diameter)
+
+
+def test_lanes_events_are_diffraxs_event_with_a_root_finder(cfd, T):
+    # Each lane its own rudder (lane_args), end time and event level; the crossing located
+    # on the dense output, as diffrax.Event(..., root_finder=Newton) locates it.
+    import diffrax
+    import optimistix as optx
+
+    from remus_jax._current import CalmWater
+    from remus_jax._fields import vector_field
+    from remus_jax._integrate._lanes import lanes_final
+
+    model = rj.compile_model(cfd, T)
+    n = 8
+    dr = jnp.linspace(0.05, 0.2, n)
+    level = jnp.linspace(0.3, 2.5, n)
+    t1 = jnp.where(jnp.arange(n) == 3, 0.5, 200.0)  # lane 3 ends before its event
+    y0 = jnp.tile(jnp.array([U0, 0.0, 0.0, 0.0, 0.0, 0.0]), (n, 1))
+    final, status, _, _, t_event = lanes_final(
+        model, y0, 0.0, t1, CalmWater(), lambda t, y, a: a[0], jnp.asarray(150.0), 1e-10, 1e-12, 100_000,
+        lane_args=(dr, level), event=lambda t, y, a: jnp.abs(y[5]) - a[1])
+    assert np.all(np.asarray(status) == 0) and np.isnan(t_event[3])
+    @jax.jit
+    @jax.vmap
+    def diffrax_event(d, lv):
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field), diffrax.Tsit5(), 0.0, 200.0, None, y0[0], args=(model, CalmWater(), d),
+            stepsize_controller=diffrax.PIDController(rtol=1e-10, atol=1e-12), max_steps=100_000,
+            event=diffrax.Event(lambda t, y, args, **kw: jnp.abs(y[5]) - lv,
+                                root_finder=optx.Newton(rtol=1e-13, atol=1e-13)))
+        return sol.ts[-1], sol.ys[-1]
+
+    pick = np.array([0, 5, 7])
+    ts, ys = diffrax_event(dr[pick], level[pick])
+    np.testing.assert_allclose(np.asarray(t_event)[pick], np.asarray(ts), rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(final)[pick], np.asarray(ys), rtol=1e-8, atol=1e-10)
 
 
 # --------------------------------------------------------------------------------------
@@ -473,7 +510,8 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     assert round(turning["turn"].tactical_diameter, 2) == 4.37 and round(turning["turn"].tactical_diameter_L, 2) == 3.28
     assert round(turning["wide"].tactical_diameter, 2) == 8.03 and round(turning["wide"].tactical_diameter_L, 2) == 6.04
     assert round(turning["turn"].advance, 2) == 3.70
-    assert round(rj.turning_test(turning["nominal"], turning["thrust"], rudder_rate=math.radians(10)).advance, 2) == 4.49
+    slow = rj.turning_test(turning["nominal"], turning["thrust"], rudder_rate=math.radians(10))
+    assert round(slow.advance, 2) == 4.49
     assert grid["grid"].tactical_diameter.shape == (4, 3) and grid["grid"].ok.all()
     # "21.4 deg, then 68.5 deg; with a 10 deg/s rudder the first overshoot is 94 deg"; "+-5.4 deg"
     assert round(math.degrees(zigzag["zz"].first_overshoot), 1) == 21.4

@@ -42,7 +42,6 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from .._fields import rates_components, rudder_angle
 from .._misc import pad_to_multiple, pad_tree_to_multiple

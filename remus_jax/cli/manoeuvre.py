@@ -92,8 +92,6 @@ def spiral_summary(vehicle, thrust, max_deflection: float, step_deg: float = 0.2
 
 
 def run(args) -> int:
-    import numpy as np
-
     import remus_jax as rj
 
     _common.start_jax()
@@ -181,7 +179,8 @@ def format_table(d: dict) -> str:
     tc, zz, po, nm = d["turning_circle"], d["zigzag"], d["pullout"], d["nomoto"]
     L = d["length"]
     lines = [
-        f"vehicle              {d['vehicle']}  (rudder area x{d['rudder']['area_scale']:g}, arm x{d['rudder']['arm_scale']:g},"
+        f"vehicle              {d['vehicle']}  (rudder area x{d['rudder']['area_scale']:g}, "
+        f"arm x{d['rudder']['arm_scale']:g},"
         f" max deflection {d['rudder']['max_deflection_deg']:g} deg)",
         f"U0                   {d['U0']:.6f} m/s   L = {L:g} m",
         "",
@@ -192,7 +191,8 @@ def format_table(d: dict) -> str:
         f"  transfer           {_num(tc['transfer'])} m  ({_num(tc['transfer_L'], '{:.3f}')} L)",
         f"  tactical diameter  {_num(tc['tactical_diameter'])} m  ({_num(tc['tactical_diameter_L'], '{:.3f}')} L)",
         f"  steady diameter    {_num(tc['steady_diameter'])} m  ({_num(tc['steady_diameter_L'], '{:.3f}')} L)",
-        f"  drift angle        {_num(tc['drift_angle_deg'], '{:.3f}')} deg;  speed loss {_num(tc['speed_loss'], '{:.3f}')}",
+        f"  drift angle        {_num(tc['drift_angle_deg'], '{:.3f}')} deg;  "
+        f"speed loss {_num(tc['speed_loss'], '{:.3f}')}",
         f"zig-zag {zz['name']:<12} {zz['status']}: first overshoot {_num(zz['first_overshoot_deg'], '{:.3f}')} deg, "
         f"second {_num(zz['second_overshoot_deg'], '{:.3f}')} deg, period {_num(zz['period_s'], '{:.3f}')} s",
         f"pull-out             residual yaw rate {po['residual_r']:+.6f} rad/s "
