@@ -13,16 +13,18 @@ docs/theory.md, "Rudder deflection") in calm water; what this module adds is the
 - **The program.** A manoeuvre is a short program, the same for every item of a batch:
   a list of targets, each ending when a condition is met (the heading change |psi|
   reaching a level, the heading psi crossing a level, the yaw rate r crossing zero, or a
-  hold time elapsed) and then optionally giving the rudder a new command. The zig-zag's
+  hold time elapsed, or the relative state settled) and then optionally giving the
+  rudder a new command. The zig-zag's
   switching memory is this program's position. `run_program` runs it for a batch of
   trajectories on the lanes integrator (each trajectory with its own step), one piece
   per iteration of a `fori_loop`, and locates each condition on the step's dense output
   by root finding (`remus_jax._integrate._lanes.locate_event`), not at a save point.
 - **Steady states** (the steady turn of a turning circle, each step of a spiral, the end
-  of a pull-out) are the state after a hold time, polished by Newton's method to the
-  equilibrium at that rudder angle (as `remus_jax.find_equilibria` does); the item's
-  status is "not_settled" unless the held state is within `settle_tol` U0 of that
-  equilibrium and the equilibrium is stable.
+  of a pull-out) are the relative state (integrated alone: it does not depend on the
+  position) held until it stops changing, or for at most a hold time, then polished by
+  Newton's method to the equilibrium at that rudder angle (as
+  `remus_jax.find_equilibria` does); the item's status is "not_settled" unless the held
+  state is within `settle_tol` U0 of that equilibrium and the equilibrium is stable.
 
 A later autopilot reuses the same pieces: a sampled autopilot gives a command per
 sample, which the actuator follows as a `RudderRamp` per piece (see
@@ -243,7 +245,7 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate)
         rest = dict(args, model=model, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
         # A state already at rest needs no settling (its event could not change sign).
-        at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, i] for i in range(3)), rest) <= 0)
+        at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, k] for k in range(3)), rest) <= 0)
         length = jnp.where(at_rest, 0.0, length)
         hold_left = jnp.where(at_rest, 0.0, hold_left)
         # Two lanes calls, each idle (length 0) for the lanes of the other: the full state
@@ -319,8 +321,8 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     return eq, ok
 
 
-# The short programs (turning circle, zig-zag, pull-out) share one compiled runner: each
-# is padded to _SHORT targets with holds (or settles) of length 0, which are met at once.
+# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds (or
+# settles) of length 0, which are met at once, so that each shape compiles once.
 _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 

@@ -289,6 +289,16 @@ def test_zigzag_equals_an_independent_scipy_simulation(cfd, stable, T, ref, stab
         assert getattr(z, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
 
 
+def test_a_batch_of_zigzags_equals_single_runs(cfd, stable, T):
+    z = rj.zigzag_tests(rj.stack_vehicles([cfd, stable]), T, np.radians([10.0, -8.0]))
+    assert z.first_overshoot.shape == (2, 2) and np.all(z.ok)
+    for i, v in enumerate([cfd, stable]):
+        for j, a in enumerate(np.radians([10.0, -8.0])):
+            one = rj.zigzag_test(v, T, a)
+            assert z.first_overshoot[i, j] == pytest.approx(one.first_overshoot, rel=1e-10)
+            assert z.period[i, j] == pytest.approx(one.period, rel=1e-10)
+
+
 def test_the_unstable_vehicle_overshoots_far_more_than_the_stable_one(cfd, stable, T):
     nominal, wide = rj.zigzag_test(cfd, T), rj.zigzag_test(stable, T)
     assert nominal.first_overshoot > 2 * wide.first_overshoot > 0
