@@ -2,6 +2,7 @@
 chunk (deleted, corrupted, altered) is detected by its checksums, recomputed and
 reported, giving bitwise the numbers of a fresh run; an old store is refused."""
 
+import json
 import shutil
 
 import numpy as np
@@ -55,8 +56,45 @@ def test_xarray_opens_the_store_with_dimensions_units_and_the_configuration(fres
     np.testing.assert_array_equal(ds["tracks"].values, fresh.tracks)
     np.testing.assert_array_equal(ds["time"].values, fresh.ts)
     assert ds["time"].attrs["units"] == "s"
-    assert ds.attrs["format"] == rj.STORE_FORMAT and ds.attrs["config"] == r.config
-    assert ds.attrs["config"]["seed"] == 5 and ds.attrs["config"]["vehicle"]["hull"]["Yvv"] == float(rj.preset("cfd").hull.Yvv)
+    assert ds.attrs["format"] == rj.STORE_FORMAT and json.loads(ds.attrs["config"]) == r.config
+    config = json.loads(ds.attrs["config"])
+    assert config["seed"] == 5 and config["vehicle"]["hull"]["Yvv"] == float(rj.preset("cfd").hull.Yvv)
+
+
+def test_the_store_opened_by_xarray_writes_to_netcdf_and_reads_back_the_same(fresh, stored, tmp_path):
+    import xarray as xr
+    path, r = stored
+    nc = tmp_path / "run.nc"
+    xr.open_zarr(path).to_netcdf(nc)  # every attribute a string or a number (netCDF has no nested ones)
+    with xr.open_dataset(nc) as ds:
+        assert json.loads(ds.attrs["config"]) == r.config
+        for name in FIELDS:
+            np.testing.assert_array_equal(ds[name].values, getattr(fresh, name), err_msg=name)
+    fresh.to_xarray().to_netcdf(tmp_path / "result.nc")
+
+
+def test_an_altered_configuration_attribute_is_refused(cfd, stored):
+    import zarr
+    path, r = stored
+    root = zarr.open_group(str(path), mode="r+")
+    root.attrs["config"] = root.attrs["config"].replace('"horizon":30.0', '"horizon":60.0')
+    for call in (lambda: rj.load_montecarlo(path), lambda: rj.run_montecarlo(cfd, T, N, store=path, **KW)):
+        with pytest.raises(rj.StoreError, match="config attribute does not match config_sha256"):
+            call()
+
+
+def test_a_store_of_format_2_is_still_read_but_not_resumed(cfd, fresh, stored):
+    import zarr
+    path, r = stored
+    root = zarr.open_group(str(path), mode="r+")  # format /2: the same arrays, the configuration nested
+    root.attrs.update({"format": "remus_jax.montecarlo-store/2", "config": r.config})
+    del root.attrs["config_sha256"]
+    loaded = rj.load_montecarlo(path)
+    assert_same_run(loaded, fresh)
+    assert loaded.config == r.config
+    with pytest.raises(rj.StoreError, match=r"older format \(remus_jax.montecarlo-store/2.*refusing to resume.*"
+                                            r"load_montecarlo still reads it"):
+        rj.run_montecarlo(cfd, T, N, store=path, **KW)
 
 
 def test_to_xarray_and_to_dataframe_label_every_sample(fresh):

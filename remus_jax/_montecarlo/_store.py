@@ -9,9 +9,11 @@ store directly (every array names its dimensions and has `units` and `long_name`
 
 Layout of a store (a Zarr v3 group, metadata consolidated):
 
-- attributes `format` (`STORE_FORMAT`), `title`, `config` (the run's full
-  configuration: vehicle, thrust, distributions, seed, horizon, tolerances, chunking),
-  `package_version`;
+- attributes `format` (`STORE_FORMAT`), `title`, `package_version`, `config` (the run's
+  full configuration: vehicle, thrust, distributions, seed, horizon, tolerances, chunking,
+  as JSON text: every attribute is a string or a number, so that
+  `xarray.open_zarr(store).to_netcdf(path)` works; `json.loads(ds.attrs["config"])`
+  gives it back) and `config_sha256` (the SHA-256 of that text, checked on every open);
 - one array per per-sample result (`remus_jax._montecarlo._statistics.FIELD_INFO`:
   `final_x`, `final_y`, `water_x`, `water_y`, `heading_change`, `line_deviation`,
   `cross_track`, `status`, `current_speed`, `current_direction`, `disturbance` (n, 3),
@@ -19,7 +21,8 @@ Layout of a store (a Zarr v3 group, metadata consolidated):
 - `tracks` (K, n_times, 2), the kept tracks (part of chunk 0); the coordinates `time`
   and `profile_time` (s);
 - `checksum` (chunks, arrays, 32): per finished chunk, the SHA-256 of its slice of each
-  array (`checksum.attrs["arrays"]` gives the order);
+  array (`checksum.attrs["arrays"]`, the names separated by spaces, gives the order), its
+  bytes as int8 (netCDF-3 has no unsigned type, nor lists of strings as attributes);
 - `done` (one flag per chunk), set only after every array of the chunk and its
   checksums are written.
 
@@ -28,7 +31,9 @@ resume. A chunk flagged done whose data are missing, unreadable or do not match 
 checksums is *damaged*: a run recomputes it (and says so: a warning and
 `MonteCarloResult.recomputed_chunks`); `load_montecarlo` refuses the store, naming the
 chunks. A folder that holds anything else, a store of an older format or of another
-configuration is refused, never overwritten.
+configuration is refused, never overwritten. A store of format /2 (the same arrays, its
+configuration a nested attribute that netCDF cannot hold) is still read by
+`load_montecarlo`; a run refuses to resume into it.
 """
 
 from __future__ import annotations
@@ -46,9 +51,12 @@ from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarlo
 __all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo"]
 
 #: The format of a Monte Carlo store; a store of another format is refused, not misread.
-#: (/1 had no checksums, no water-relative positions and no dimension names.)
-STORE_FORMAT = "remus_jax.montecarlo-store/2"
+#: (/1 had no checksums, no water-relative positions and no dimension names; /2 held its
+#: configuration as a nested attribute, which netCDF cannot hold.)
+STORE_FORMAT = "remus_jax.montecarlo-store/3"
 _FORMAT_FAMILY = "remus_jax.montecarlo-store/"
+#: Formats `load_montecarlo` still reads (a run writes `STORE_FORMAT` only).
+_READABLE = (STORE_FORMAT, "remus_jax.montecarlo-store/2")
 #: The arrays each chunk's checksums cover, in order (`tracks` belongs to chunk 0).
 CHECKED = FIELDS + ("tracks",)
 _DTYPES = {"status": "int32"}
@@ -84,6 +92,46 @@ def _digest(a) -> bytes:
     return h.digest()
 
 
+def _config_text(config: dict) -> str:
+    """The configuration as canonical JSON text (sorted keys: its digest does not depend on
+    the order it was built in; floats are written exactly; an unlimited rudder rate or
+    stall angle as Python's `Infinity`)."""
+    return json.dumps(config, sort_keys=True, separators=(",", ":"))
+
+
+def _config_attrs(config: dict) -> dict:
+    text = _config_text(config)
+    return {"config": text, "config_sha256": hashlib.sha256(text.encode()).hexdigest()}
+
+
+def _read_config(root, path: Path, fmt: str) -> dict:
+    """The configuration stored in `root`'s attributes, verified; `StoreError` if it is
+    missing, altered or not a configuration of a run."""
+    attrs = root.attrs
+    if fmt == STORE_FORMAT:
+        text, digest = attrs.get("config"), attrs.get("config_sha256")
+        if not isinstance(text, str) or not isinstance(digest, str):
+            raise StoreError(path, "a damaged Monte Carlo store: its attributes config and config_sha256 (text) are "
+                                   "missing; the run's configuration cannot be read back")
+        if hashlib.sha256(text.encode()).hexdigest() != digest:
+            raise StoreError(path, "a damaged Monte Carlo store: its config attribute does not match config_sha256 "
+                                   "(altered); refusing to read results against a configuration that is not theirs")
+        try:
+            config = json.loads(text)
+        except ValueError:
+            config = None
+    else:  # format /2: the configuration as a nested attribute
+        config = attrs.get("config")
+    missing = [k for k in _CONFIG_KEYS if not isinstance(config, dict) or k not in config]
+    if missing:
+        raise StoreError(path, f"a damaged Monte Carlo store: its configuration lacks {', '.join(missing)}")
+    return config
+
+
+#: The configuration's entries a store's layout and `result_from_arrays` need.
+_CONFIG_KEYS = ("samples", "chunk", "horizon", "n_times", "n_profile", "keep_tracks", "corridor")
+
+
 def _differences(a: dict, b: dict, prefix="") -> list[str]:
     keys = sorted(set(a) | set(b))
     out = []
@@ -109,7 +157,8 @@ def _consolidate(path: Path) -> None:
 
 
 def _open_existing(path: Path, mode: str):
-    """The group at `path` if it is a store of this format; `StoreError` otherwise."""
+    """The group at `path` and its format if it is a store this version reads (`mode="r"`)
+    or resumes (`"r+"`, this format only); `StoreError` otherwise."""
     import zarr
 
     try:
@@ -117,14 +166,19 @@ def _open_existing(path: Path, mode: str):
         fmt = root.attrs.get("format")
     except Exception:
         fmt = None
-    if isinstance(fmt, str) and fmt.startswith(_FORMAT_FAMILY) and fmt != STORE_FORMAT:
+    if isinstance(fmt, str) and fmt.startswith(_FORMAT_FAMILY) and fmt in _READABLE and mode != "r" \
+            and fmt != STORE_FORMAT:
+        raise StoreError(path, f"is a Monte Carlo store of an older format ({fmt}; runs write {STORE_FORMAT}, "
+                               "whose attributes netCDF can hold); refusing to resume into it: load_montecarlo "
+                               "still reads it; rerun into another folder (or remove this one)")
+    if isinstance(fmt, str) and fmt.startswith(_FORMAT_FAMILY) and fmt not in _READABLE:
         raise StoreError(path, f"is a Monte Carlo store of an older format ({fmt}; this version reads "
-                               f"{STORE_FORMAT} only, with checksums and water-relative positions); "
+                               f"{', '.join(_READABLE)}, with checksums and water-relative positions); "
                                "refusing to misread it: rerun into another folder (or remove this one)")
-    if fmt != STORE_FORMAT:
+    if fmt not in _READABLE:
         raise StoreError(path, "holds files that are not a remus_jax Monte Carlo store; "
                                "refusing to overwrite them (choose another folder)")
-    return root
+    return root, fmt
 
 
 class MonteCarloStore:
@@ -157,8 +211,8 @@ class MonteCarloStore:
         if path.exists() and not path.is_dir():
             raise StoreError(path, "is a file, not a folder for a Monte Carlo store")
         if path.exists() and any(path.iterdir()):
-            root = _open_existing(path, "r+")
-            stored = root.attrs.get("config")
+            root, fmt = _open_existing(path, "r+")
+            stored = _read_config(root, path, fmt)
             if stored != config:
                 diff = ", ".join(_differences(stored or {}, config)) or "format"
                 raise StoreError(path, f"holds a Monte Carlo run of another configuration (differs in: {diff}); "
@@ -168,7 +222,7 @@ class MonteCarloStore:
                 path.mkdir(parents=True, exist_ok=True)
                 root = zarr.open_group(str(path), mode="w-")
                 root.attrs.update({"format": STORE_FORMAT, "title": "remus_jax Monte Carlo of ocean currents",
-                                   "config": config, "package_version": __version__})
+                                   **_config_attrs(config), "package_version": __version__})
             except OSError as e:
                 raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
         g = _geometry(config)
@@ -192,9 +246,9 @@ class MonteCarloStore:
                 root[name][...] = values  # derived from the configuration: rewritten, never trusted
             if "checksum" not in root:
                 root.create_array("checksum", shape=(g["n_chunks"], len(CHECKED), 32), chunks=(1, len(CHECKED), 32),
-                                  dtype="uint8", fill_value=0, dimension_names=("chunk", "checked_array", "sha256_byte"),
+                                  dtype="int8", fill_value=0, dimension_names=("chunk", "checked_array", "sha256_byte"),
                                   overwrite=True, attributes={
-                                      "arrays": list(CHECKED), "long_name": "SHA-256 of each array's slice of a chunk "
+                                      "arrays": " ".join(CHECKED), "long_name": "SHA-256 of each array's slice of a chunk "
                                       "(its shape's repr, then its bytes, C order, little-endian)"})
                 created = True
             if "done" not in root:
@@ -214,12 +268,13 @@ class MonteCarloStore:
         path = Path(path)
         if not path.is_dir():
             raise StoreError(path, "no Monte Carlo store here (not a folder)")
-        root = _open_existing(path, "r")
+        root, fmt = _open_existing(path, "r")
+        config = _read_config(root, path, fmt)
         missing = [name for name in (*CHECKED, "checksum", "done") if name not in root]
         if missing:
             raise StoreError(path, f"a damaged Monte Carlo store: array(s) {', '.join(missing)} missing; "
                                    "rerun the same command (run_montecarlo with this store) to recompute them")
-        return cls(root, path, root.attrs["config"])
+        return cls(root, path, config)
 
     def is_done(self, j: int) -> bool:
         """Whether chunk `j` is flagged finished (`check` says whether its data are intact)."""
@@ -286,12 +341,12 @@ class MonteCarloStore:
         if j == 0:
             shape = self.layout["tracks"][0]
             tracks = np.asarray(tracks, dtype="float64") if self.geometry["keep"] else np.empty(shape)
-        digests = np.zeros((len(CHECKED), 32), dtype=np.uint8)
+        digests = np.zeros((len(CHECKED), 32), dtype=np.int8)
         for i, name in enumerate(CHECKED):
             if name != "tracks":
-                digests[i] = np.frombuffer(_digest(cast[name]), dtype=np.uint8)
+                digests[i] = np.frombuffer(_digest(cast[name]), dtype=np.int8)
             elif j == 0:
-                digests[i] = np.frombuffer(_digest(tracks), dtype=np.uint8)
+                digests[i] = np.frombuffer(_digest(tracks), dtype=np.int8)
         try:
             self.root["done"][j] = False  # a rewritten (damaged) chunk is unfinished until all of it is written
             self._write_arrays(a, b, cast, tracks if j == 0 and self.geometry["keep"] else None)
@@ -331,7 +386,9 @@ def load_montecarlo(path) -> MonteCarloResult:
     **Returns:** the run's `MonteCarloResult`, with its `config`; `resumed_chunks` every
     chunk (all were read back).
 
-    **Raises:** `StoreError` naming the path when it holds no store of this format, and the
+    **Raises:** `StoreError` naming the path when it holds no store of a format this
+    version reads (`STORE_FORMAT`, or /2), when its configuration does not match its
+    checksum, and the
     chunks that are not finished or are damaged (missing, unreadable or altered data):
     loading cannot recompute them (that needs the vehicle and the rest of the run); rerun
     the same command, which verifies the store, recomputes those chunks and keeps the rest.
