@@ -9,6 +9,7 @@ import numpy as np
 
 from ._current import Current
 from ._equilibria import Equilibrium, equilibria_of
+from ._misc import module_repr
 from ._model import compile_model
 from ._stability import criteria_of, eigenvalues, jacobian_x0_of
 from ._vehicle import Vehicle, check_single
@@ -37,6 +38,9 @@ class Analysis:
     rudder_area: float
     rudder_arm: float
     tail: float
+
+    def __repr__(self):
+        return module_repr(self)  # 10 significant digits (U0=1.5); to_dict keeps every digit
 
     @property
     def aft_of_tail(self) -> float:

@@ -18,7 +18,7 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import check
+from ._misc import check, module_repr
 from ._model import Model, compile_model
 from ._stability import jacobian_of
 from ._vehicle import Vehicle, check_deflection, check_single, check_vehicle
@@ -40,6 +40,9 @@ class TurningCircle:
     period: float
     drift_angle: float
     direction: str
+
+    def __repr__(self):
+        return module_repr(self)  # 10 significant digits; to_dict keeps them all
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -96,6 +99,9 @@ class Equilibrium:
     stable: bool
     turning_circle: TurningCircle | None
     residual: float
+
+    def __repr__(self):
+        return module_repr(self)
 
     @property
     def state(self) -> np.ndarray:

@@ -154,9 +154,10 @@ def _number(x) -> str:
 
 
 def value_repr(x) -> str:
-    """A value for a `__repr__`: a number as a number, a batch as its dtype, shape and
-    first values (`f64[1000](30.5, 30.6, 30.4, ...)`), a traced value as its dtype and
-    shape, a module by its own repr."""
+    """A value for a `__repr__`: a number as a number with 10 significant digits (U0 shows
+    as 1.5, not 1.4999999999999998; `to_dict` and the JSON keep every digit), a batch as
+    its dtype, shape and first values (`f64[1000](30.5, 30.6, 30.4, ...)`), a traced value
+    as its dtype and shape, a tuple item by item, a module by its own repr."""
     if isinstance(x, eqx.Module):
         return repr(x)
     if isinstance(x, jax.core.Tracer):
@@ -170,6 +171,11 @@ def value_repr(x) -> str:
         return f"{_dtype_tag(a.dtype)}[{','.join(map(str, a.shape))}]({shown})"
     if isinstance(x, (bool, int, float, complex)):
         return _number(x)
+    if isinstance(x, tuple):  # eigenvalues, equilibria: each item shown the same way
+        parts = [value_repr(e) for e in x]
+        if any("\n" in p for p in parts):
+            return "(\n" + ",\n".join("  " + p.replace("\n", "\n  ") for p in parts) + "\n)"
+        return "(" + ", ".join(parts) + ("," if len(x) == 1 else "") + ")"
     return repr(x)
 
 
@@ -180,7 +186,7 @@ def _dtype_tag(dt) -> str:
 
 
 def module_repr(obj, extra: dict | None = None) -> str:
-    """`Name(field=value, ...)` with the values shown (`value_repr`): on one line when it
+    """`Name(field=value, ...)` of a module or dataclass, with the values shown (`value_repr`): on one line when it
     fits, else wrapped, a nested module on lines of its own; `extra` adds derived values
     (a verdict)."""
     items = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.repr]

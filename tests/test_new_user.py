@@ -136,6 +136,20 @@ def test_reprs_show_the_values(cfd):
     assert repr(rj.Current.from_degrees(0.5, 90.0)).startswith("Current(speed=0.5, direction=1.570796327")
 
 
+def test_results_print_with_ten_digits_while_their_json_keeps_every_digit(cfd):
+    model = rj.compile_model(cfd, 3.91 * 1.5**2)
+    assert float(model.U0) != 1.5  # sqrt(T / -Xu|u|) rounds to 1.4999999999999998
+    a = rj.analyse(cfd, 3.91 * 1.5**2)
+    text = repr(a)
+    assert "U0=1.5," in text and "1.4999999999999998" not in text
+    turn = next(e for e in a.equilibria if e.turning_circle is not None)
+    assert _numbers(text, "radius") == pytest.approx(turn.turning_circle.radius, rel=1e-9)
+    assert _numbers(repr(turn), "u") == pytest.approx(turn.u, rel=1e-9)
+    assert "radius=2.937425818, period=18.12118803," in repr(turn.turning_circle)
+    assert a.to_dict()["U0"] == float(model.U0)  # what `remus-jax analyse --json` prints: every digit
+    assert json.loads(json.dumps(a.to_dict()))["U0"] == float(model.U0)
+
+
 def test_a_batch_is_shown_by_shape_and_first_values(cfd, prestero):
     batch = rj.stack_vehicles([cfd, prestero, cfd, prestero])
     text = repr(batch.rudder)
