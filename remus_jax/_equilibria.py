@@ -18,7 +18,7 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import check, module_repr
+from ._misc import check, check_count, module_repr
 from ._model import Model, compile_model
 from ._stability import jacobian_of
 from ._vehicle import Vehicle, check_deflection, check_single, check_vehicle
@@ -158,8 +158,7 @@ def default_starts(n_per_axis: int = 9) -> np.ndarray:
     A grid over u/U0 in [-1.5, 1.5], v/U0 in [-1.5, 1.5], r/U0 in [-3, 3] (1/m) with
     `n_per_axis` points per axis, plus x0 itself.
     """
-    if int(n_per_axis) < 2:
-        raise ParameterError("n_per_axis", "must be >= 2", n_per_axis)
+    n_per_axis = check_count("n_per_axis", n_per_axis, 2)
     g = np.linspace(-1.5, 1.5, n_per_axis)
     gr = np.linspace(-3.0, 3.0, n_per_axis)
     grid = np.stack(np.meshgrid(g, g, gr, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -208,7 +207,8 @@ def equilibria_of(model: Model, *, rudder=None, starts=None, rtol=1e-12, atol=1e
     starts = check_starts(starts)
     rudder = _check_rudder(rudder)
     dtype = jnp.result_type(float)
-    arrays = _solve_from_starts(model, jnp.asarray(starts, dtype=dtype), rudder, rtol, atol, int(max_steps))
+    arrays = _solve_from_starts(model, jnp.asarray(starts, dtype=dtype), rudder, rtol, atol,
+                                check_count("max_steps", max_steps))
     return _collect(model, *(np.asarray(a) for a in arrays), dedup_tol=dedup_tol)
 
 
@@ -281,7 +281,7 @@ def find_equilibria_batch(
     rudder = _check_rudder(rudder)
     dtype = jnp.result_type(float)
     arrays = [np.asarray(a) for a in _solve_from_starts_batch(models, jnp.asarray(starts, dtype=dtype), rudder,
-                                                               rtol, atol, int(max_steps))]
+                                                               rtol, atol, check_count("max_steps", max_steps))]
     out = []
     for i in range(np.shape(leaves[0])[0]):
         m_i = jax.tree.map(lambda x: x[i], models)

@@ -51,6 +51,22 @@ def check_positive(field: str, value) -> None:
     check(field, value, "must be > 0", lambda v: v > 0)
 
 
+def check_count(field: str, value, minimum: int | None = 1, rule: str | None = None) -> int:
+    """`value` as an int, checked: a whole number (an int, a numpy integer, or a float
+    with no fraction such as `1e5`), >= `minimum` (None: any). A fraction (`1.5`), a
+    bool, text or NaN raise a ParameterError naming `field`: a count is never rounded
+    silently. `rule` replaces the default rule for a value below `minimum`."""
+    x = value.item() if isinstance(value, (np.ndarray, np.generic, jax.Array)) and np.ndim(value) == 0 else value
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        raise ParameterError(field, "must be a whole number", value)
+    if isinstance(x, (float, np.floating)) and not (np.isfinite(x) and float(x).is_integer()):
+        raise ParameterError(field, "must be a whole number (a count is not rounded)", value)
+    n = int(x)
+    if minimum is not None and n < minimum:
+        raise ParameterError(field, rule or f"must be >= {minimum}", value)
+    return n
+
+
 def check_tolerances(rtol, atol) -> None:
     """rtol and atol: finite and > 0."""
     for name, value in (("rtol", rtol), ("atol", atol)):

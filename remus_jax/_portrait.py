@@ -24,7 +24,7 @@ from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import integrate_trajectories
 from ._integrate._tails import tails_of
-from ._misc import as_states, pad_to_multiple
+from ._misc import as_states, check_count, pad_to_multiple
 from ._model import Model, compile_model
 from ._sharding import device_map, gather, put
 from ._stability import jacobian_x0_of
@@ -58,8 +58,8 @@ def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool 
     Uniform random (numpy, `seed`), or with `grid=True` a regular grid of about `n`
     points (the largest k^3 <= n).
     """
-    if int(n) < 1:
-        raise ParameterError("n", "must be >= 1", n)
+    n = check_count("n", n)
+    seed = check_count("seed", seed, None)
     if not (np.isfinite(U0) and U0 > 0):
         raise ParameterError("U0", "must be > 0", U0)
     b = _check_box(box) * U0
@@ -189,8 +189,7 @@ def phase_portrait(
     initial = as_states(initial, "initial", (3,), batch=True)
     if not (np.isfinite(t1) and t1 > 0):
         raise ParameterError("t1", "must be > 0 (s)", t1)
-    if int(chunk) < 1:
-        raise ParameterError("chunk", "must be >= 1", chunk)
+    chunk = check_count("chunk", chunk)
     if dtype not in ("float64", "float32"):
         raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
     method = check_method(Lanes() if method is None else method, float32=dtype == "float32")
@@ -284,8 +283,8 @@ def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e
     **Returns:** `(points, trajectories)`: points on Ws (m, 3) and the raw trajectories
     (n, n_times, 3), NaN after a trajectory stops.
     """
-    if int(n) < 3:
-        raise ParameterError("n", "must be >= 3", n)
+    n = check_count("n", n, 3)
+    n_times = check_count("n_times", n_times, 2)
     if not (np.isfinite(radius) and radius > 0):
         raise ParameterError("radius", "must be > 0", radius)
     if not (np.isfinite(t_back) and t_back > 0):

@@ -31,6 +31,7 @@ import numpy as np
 
 from ._errors import ParameterError
 from ._misc import check as _check
+from ._misc import check_count as _check_count
 from ._misc import check_float64_leaves as _check_float64_leaves
 from ._misc import concrete as _concrete
 from ._misc import float_array as _float_array
@@ -437,8 +438,7 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     (checked: every perturbed vehicle must still be valid, e.g. Xu|u| < 0).
     """
     check_vehicle(vehicle, "perturbed_vehicles")
-    if int(n) < 1:
-        raise ParameterError("n", "must be >= 1", n)
+    n = _check_count("n", n)
     p = float(percent)
     if not (np.isfinite(p) and 0 <= p < 100):
         raise ParameterError("percent", "must be in [0, 100)", percent)

@@ -453,3 +453,53 @@ def test_negative_inertia_is_refused_even_when_the_sum_is_positive():
     with pytest.raises(rj.ParameterError) as e:
         rj.Vehicle.from_totals(rudder=rj.nominal_rudder(), **kw)
     assert e.value.field == "hull.Izz"
+
+
+_FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
+
+
+@pytest.mark.parametrize(
+    "call, field",
+    [
+        (lambda v, T: rj.simulate(v, T, [1.5, 0.0, 0.0], [0.0, 1.0], max_steps=1.5), "max_steps"),
+        (lambda v, T: rj.simulate_final(v, T, [[1.5, 0.0, 0.0]], 1.0, method=rj.Lanes(max_steps=1.5)),
+         "method.max_steps"),
+        (lambda v, T: rj.phase_portrait(v, T, [[1.5, 0.0, 0.0]], method=rj.OneSystem(max_steps=2.5)),
+         "method.max_steps"),
+        (lambda v, T: rj.phase_portrait(v, T, [[1.5, 0.0, 0.0]], chunk=8.5), "chunk"),
+        (lambda v, T: rj.run_montecarlo(v, T, 1.5, **_FAST), "samples"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, **{**_FAST, "group": 2.5}), "group"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, **{**_FAST, "chunk": 4.5}), "chunk"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, **{**_FAST, "n_times": 11.5}), "n_times"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, **{**_FAST, "n_profile": 3.5}), "n_profile"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, keep_tracks=1.5, **_FAST), "keep_tracks"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, seed=0.5, **_FAST), "seed"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, seed=True, **_FAST), "seed"),
+        (lambda v, T: rj.run_montecarlo(v, T, 8, method=rj.Lanes(max_steps=1e3 + 0.5), **_FAST), "method.max_steps"),
+        (lambda v, T: rj.sample_box(10.5, 1.5), "n"),
+        (lambda v, T: rj.sample_box(10, 1.5, seed=0.5), "seed"),
+        (lambda v, T: rj.stable_manifold(v, T, n=8.5), "n"),
+        (lambda v, T: rj.stable_manifold(v, T, n_times=20.5), "n_times"),
+        (lambda v, T: rj.default_starts(3.5), "n_per_axis"),
+        (lambda v, T: rj.find_equilibria(v, T, max_steps=1.5), "max_steps"),
+        (lambda v, T: rj.critical_scale(v, "arm", n_grid=100.5), "n_grid"),
+        (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), 2.5), "n"),
+        (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), "2"), "n"),
+        (lambda v, T: rj.optimise_rudder(v, 0.05, max_outer=1.5), "max_outer"),
+        (lambda v, T: rj.optimise_rudder(v, 0.05, method="augmented_lagrangian", max_inner=10.5), "max_inner"),
+        (lambda v, T: rj.sample_currents(0, 2.5, rj.parse_distribution("rayleigh:0.5", "speed"),
+                                         rj.parse_distribution("uniform:0,360", "direction")), "n"),
+        (lambda v, T: rj.sample_disturbances(0, float("nan"), 1.5), "n"),
+    ],
+)
+def test_a_count_with_a_fraction_is_refused_naming_the_field(setup, call, field):
+    v, T, _, _ = setup
+    with pytest.raises(rj.ParameterError, match="whole number") as e:
+        call(v, T)
+    assert e.value.field == field
+
+
+def test_a_count_written_as_a_whole_float_is_taken(setup):
+    v, T, _, _ = setup
+    assert rj.sample_box(1e2, 1.5).shape == (100, 3)  # 1e2 is a whole number: no rounding happens
+    assert rj.default_starts(np.int32(3)).shape == rj.default_starts(3).shape

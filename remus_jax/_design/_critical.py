@@ -17,6 +17,7 @@ import numpy as np
 import optimistix as optx
 
 from .._equilibria import Equilibrium, check_starts, default_starts, find_equilibria_batch
+from .._misc import check_count
 from .._errors import ParameterError
 from .._stability import stability_criteria, stability_margin, sway_yaw_eigenvalues
 from .._vehicle import Vehicle, check_single, scale_rudder
@@ -105,9 +106,7 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     check_single(vehicle, "critical_scale")
     _check_which(which)
     lo, hi = check_bounds_pair("bounds", bounds)
-    if int(n_grid) < 3:
-        raise ParameterError("n_grid", "must be >= 3", n_grid)
-    ks = np.linspace(lo, hi, int(n_grid))
+    ks = np.linspace(lo, hi, check_count("n_grid", n_grid, 3))
     dtype = jnp.result_type(float)
     det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))
     sign_change = np.nonzero(np.sign(det[:-1]) * np.sign(det[1:]) <= 0)[0]

@@ -70,7 +70,7 @@ import numpy as np
 import optimistix as optx
 
 from .._errors import ParameterError
-from .._misc import module_repr, pad_to_multiple
+from .._misc import check_count, module_repr, pad_to_multiple
 from .._sharding import shard_batch, unpad
 from .._stability import margin_constraints, stability_margin
 from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
@@ -434,6 +434,7 @@ def optimise_rudder(
     """
     check_single(vehicle, "optimise_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
     _check_method(method)
     upper, boom = _arm_upper(vehicle, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, upper)
@@ -482,6 +483,7 @@ def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="
     """
     _check_batch(vehicles, "optimise_rudder_batch")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
     _check_method(method)
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     his = _with_arm_upper(hi, upper)
@@ -524,6 +526,7 @@ def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative
     """
     _check_batch(vehicles, "robust_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, np.min(upper))
     result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, int(max_outer), int(max_inner), boom)

@@ -243,11 +243,10 @@ def check_method(method, *, tails=False, current=None, float32=False, tails_fiel
     if not isinstance(method, AbstractBatchMethod):
         raise ParameterError("method", "must be remus_jax.Lanes(), OneSystem() or Vmap() (or its name)",
                              type(method).__name__)
-    from .._misc import check_tolerances
+    from .._misc import check_count, check_tolerances
 
     check_tolerances(method.rtol, method.atol)
-    if int(method.max_steps) < 1:
-        raise ParameterError("method.max_steps", "must be >= 1", method.max_steps)
+    check_count("method.max_steps", method.max_steps)
     if tails and not method.supports_tails:
         raise ParameterError(tails_field, f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if current is not None and current.step_ts() is not None and not method.supports_current_path:

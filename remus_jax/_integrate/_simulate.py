@@ -16,7 +16,7 @@ import numpy as np
 from .._current import as_current
 from .._errors import ParameterError
 from .._fields import vector_field
-from .._misc import as_states, check_tolerances
+from .._misc import as_states, check_count, check_tolerances
 from .._model import Model, compile_model
 from .._vehicle import Vehicle, check_deflection, check_single
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
@@ -119,8 +119,7 @@ def simulate(
     if not (np.all(np.diff(ts) > 0) or np.all(np.diff(ts) < 0)):
         raise ParameterError("ts", "must be strictly increasing (or strictly decreasing, to integrate backwards)")
     check_tolerances(rtol, atol)
-    if int(max_steps) < 1:
-        raise ParameterError("max_steps", "must be >= 1", max_steps)
+    max_steps = check_count("max_steps", max_steps)
     current = as_current(current)
     dtype = jnp.result_type(float)
     ys, status = integrate_trajectories(model, jnp.asarray(y0, dtype=dtype), jnp.asarray(ts, dtype=dtype), current,

@@ -43,7 +43,7 @@ from .._equilibria import equilibria_of
 from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
-from .._misc import pad_to_multiple
+from .._misc import check_count, pad_to_multiple
 from .._model import Model, compile_model
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle, check_single
@@ -143,27 +143,27 @@ def run_montecarlo(
     """
     check_single(vehicle, "run_montecarlo")
     model = compile_model(vehicle, thrust)
-    n = int(samples)
-    if n < 1:
-        raise ParameterError("samples", "must be >= 1", samples)
+    n = check_count("samples", samples)
+    seed = check_count("seed", seed, None)
     if not (math.isfinite(horizon) and horizon > 0):
         raise ParameterError("horizon", "must be > 0 (s)", horizon)
     if not (math.isfinite(corridor) and corridor > 0):
         raise ParameterError("corridor", "half-width must be > 0 (m)", corridor)
-    if int(n_times) < 3:
-        raise ParameterError("n_times", "must be >= 3", n_times)
-    if not 2 <= int(n_profile) <= int(n_times):
+    n_times = check_count("n_times", n_times, 3)
+    n_profile = check_count("n_profile", n_profile, 2)
+    if n_profile > n_times:
         raise ParameterError("n_profile", "must be between 2 and n_times", n_profile)
-    if int(group) < 1:
-        raise ParameterError("group", "must be >= 1", group)
-    if int(chunk) < 1 or int(chunk) % int(group):
+    group = check_count("group", group)
+    chunk = check_count("chunk", chunk, 1, "must be a positive multiple of group")
+    if chunk % group:
         raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
     if linear_tail and not method.supports_tails:
         raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     rtol, atol, max_steps = method.rtol, method.atol, method.max_steps
-    if int(keep_tracks) < 0 or int(keep_tracks) > min(int(group), n):
+    keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and min(group, samples)")
+    if keep_tracks > min(group, n):
         raise ParameterError("keep_tracks", "must be between 0 and min(group, samples)", keep_tracks)
     speed = parse_distribution(speed, "speed") if isinstance(speed, str) else speed
     direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction

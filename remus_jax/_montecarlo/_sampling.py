@@ -17,6 +17,7 @@ import numpy as np
 
 from .._current import Current
 from .._errors import ParameterError
+from .._misc import check_count
 
 __all__ = ["Distribution", "GaussMarkov", "parse_distribution", "parse_current_variation", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma"]
@@ -227,10 +228,10 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     `path_cx`, `path_cy` (n, len(ts)) on `ts`.
     """
     sigma = jnp.asarray(disturbance_sigma(U0, disturbance), dtype=jnp.result_type(float))
-    index = jnp.arange(int(start), int(stop))
+    index = jnp.arange(check_count("start", start, 0), check_count("stop", stop, 0))
     n_grid = 0 if variation is None else len(ts)
     dt = 0.0 if variation is None else float(ts[1] - ts[0])
-    s, d, dist, cx, cy = _draw(jax.random.key(int(seed)), index, sigma, dt, speed=speed, direction=direction,
+    s, d, dist, cx, cy = _draw(jax.random.key(check_count("seed", seed, None)), index, sigma, dt, speed=speed, direction=direction,
                                gm=variation, n_grid=n_grid)
     out = {"current_speed": np.asarray(s), "current_direction": np.asarray(d), "disturbance": np.asarray(dist)}
     if variation is not None:
@@ -241,7 +242,8 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
 def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distribution) -> Current:
     """The steady currents of samples 0..n-1 of a run with this seed (a `Current` with
     leaves of shape (n,)); the same draws as `run_montecarlo` makes."""
-    x = sample_inputs(_seed(key_or_seed), 0, n, speed=speed, direction=direction, U0=1.0, disturbance="none")
+    x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=speed, direction=direction, U0=1.0,
+                      disturbance="none")
     return Current(speed=x["current_speed"], direction=x["current_direction"])
 
 
@@ -250,7 +252,7 @@ def sample_disturbances(key_or_seed, n: int, U0: float, disturbance: str = "defa
     with this seed: normal with the `DEFAULT_DISTURBANCE` standard deviations, or zeros
     for "none"."""
     fixed = Distribution("speed", "fixed", (0.0,))
-    x = sample_inputs(_seed(key_or_seed), 0, n, speed=fixed, direction=Distribution("direction", "fixed", (0.0,)),
+    x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=fixed, direction=Distribution("direction", "fixed", (0.0,)),
                       U0=U0, disturbance=disturbance)
     return x["disturbance"]
 
