@@ -23,7 +23,8 @@ the totals written. With `basis = "hull"` the hydrodynamic values are the hull's
 alone and there is no `[totals_rudder]`. Every key is required, except the rudder's
 control-surface keys in `[rudder]` (degrees and degrees per second; absent: the `Rudder`
 defaults, 13.6 deg, no rate limit, no stall; `inf` allowed for the last two), and no
-other key is accepted; values are numbers (integers or floats). Degrees are converted to
+other key is accepted; values are numbers (integers or floats). An error names the key
+as the file spells it (`inertia.Izz`, not the `Hull` field `hull.Izz`). Degrees are converted to
 radians correctly rounded from the decimal text, and written as the shortest decimal
 that converts back to the same radians, so a file round trip is exact.
 
@@ -221,16 +222,34 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
     return Vehicle(hull=hull, rudder=rudder)
 
 
+# The table of the file that holds each Hull field: errors name the key as the file spells it.
+_HULL_TABLE = {**{k: "inertia" for k in INERTIA_FIELDS}, **{k: "geometry" for k in GEOMETRY_FIELDS},
+               **{k: "hydrodynamics" for k in HYDRO_FIELDS}}
+
+
+def _file_field(field: str, section: str | None = "rudder") -> str:
+    """A field of `Hull`/`Rudder` (`hull.Izz`, `rudder.area`, or several joined by ", ")
+    as the file spells it (`inertia.Izz`, `<section>.area`)."""
+    out = []
+    for part in field.split(", "):
+        head, _, name = part.partition(".")
+        if head == "hull" and name in _HULL_TABLE:
+            part = f"{_HULL_TABLE[name]}.{name}"
+        elif head == "rudder" and section is not None:
+            part = f"{section}.{name}"
+        out.append(part)
+    return ", ".join(out)
+
+
 def _built(source, section, build):
     """`build()`, its ParameterError turned into a VehicleFileError naming the file and
-    the key (`rudder.area` in `[totals_rudder]` becomes `totals_rudder.area`)."""
+    the key as the file spells it (`hull.Izz` becomes `inertia.Izz`, `rudder.area` in
+    `[totals_rudder]` becomes `totals_rudder.area`)."""
     try:
         return build()
     except ParameterError as e:
-        field = e.field
-        if section is not None and field.startswith("rudder."):
-            field = section + field[len("rudder"):]
-        raise VehicleFileError(source, field, e.rule + (f" (got {e.value!r})" if e.value is not None else "")) from None
+        raise VehicleFileError(source, _file_field(e.field, section),
+                               e.rule + (f" (got {e.value!r})" if e.value is not None else "")) from None
 
 
 def load_vehicle(path) -> Vehicle:

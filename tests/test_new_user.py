@@ -213,10 +213,10 @@ def test_saved_totals_files_say_which_rudder_the_totals_contain(tmp_path):
         (GOOD.replace("[totals_rudder]\nrho = 1030.0", "[totals_rudder]\nrho = -1.0"), "totals_rudder.rho",
          "must be > 0"),
         (GOOD.replace("tail = -0.719\n", ""), "geometry.tail", "missing"),
-        (GOOD.replace("tail = -0.719", "tail = 0.2"), "hull.tail", "must be < 0"),
-        (GOOD.replace("tail = -0.719", "tail = -1.5"), "hull.tail", "must be > -length"),
-        (GOOD.replace("Izz = 3.45", "Izz = -4"), "hull.Izz", "must be > 0"),
-        (GOOD.replace("a11 = 0.93", "a11 = -0.5"), "hull.a11", "must be >= 0"),
+        (GOOD.replace("tail = -0.719", "tail = 0.2"), "geometry.tail", "must be < 0"),
+        (GOOD.replace("tail = -0.719", "tail = -1.5"), "geometry.tail", "must be > -length"),
+        (GOOD.replace("Izz = 3.45", "Izz = -4"), "inertia.Izz", "must be > 0"),
+        (GOOD.replace("a11 = 0.93", "a11 = -0.5"), "inertia.a11", "must be >= 0"),
     ],
 )
 def test_bad_rudder_and_geometry_entries_name_the_key(text, field, rule):

@@ -51,9 +51,14 @@ GOOD = EXAMPLE.read_text()
         (GOOD.replace('basis = "totals"', 'basis = "both"'), "basis", "must be"),
         (GOOD.replace('format = "remus_jax.vehicle/2"', 'format = "v0"'), "format", "must be"),
         (GOOD + "\n[propeller]\nT = 1.0\n", "propeller", "unknown key"),
-        (GOOD.replace("m = 30.5", "m = -1.0"), "hull.m", "must be > 0"),
-        (GOOD.replace("m = 30.5", "m = nan"), "hull.m", "must be finite"),
-        (GOOD.replace("Xuu = -3.91", "Xuu = 0.5"), "hull.Xuu", "must be < 0"),
+        # A value the vehicle refuses is named as the file spells it: [table].key.
+        (GOOD.replace("m = 30.5", "m = -1.0"), "inertia.m", "must be > 0"),
+        (GOOD.replace("m = 30.5", "m = nan"), "inertia.m", "must be finite"),
+        (GOOD.replace("Xuu = -3.91", "Xuu = 0.5"), "hydrodynamics.Xuu", "must be < 0"),
+        (GOOD.replace("Yvv = -100.0", "Yvv = inf"), "hydrodynamics.Yvv", "must be finite"),
+        (GOOD.replace("length = 1.33", "length = 0.0"), "geometry.length", "must be > 0"),
+        (GOOD.replace("Izz = 3.45", "Izz = 61.12").replace("a26 = -1.93", "a26 = 66.0"), "inertia.xg, inertia.a26",
+         "must not be 0"),
         (GOOD.replace("area = 0.00665", "area = -0.00665"), "rudder.area", "must be >= 0"),
     ],
 )
@@ -65,6 +70,13 @@ def test_bad_files_name_the_field_and_the_rule(tmp_path, text, field, rule):
     assert e.value.field == field
     assert rule in str(e.value)
     assert str(path) in str(e.value)
+
+
+def test_a_hull_basis_file_names_its_keys_as_written():
+    text = rj.vehicle_to_toml(rj.preset("cfd"), basis="hull").replace("Izz = 3.45", "Izz = -4.0")
+    with pytest.raises(rj.VehicleFileError) as e:
+        rj.vehicle_from_toml(text, source="h.toml")
+    assert e.value.field == "inertia.Izz" and "hull.Izz" not in str(e.value)
 
 
 def test_missing_table_and_missing_file(tmp_path):
