@@ -273,7 +273,7 @@ def plot_current(ts, ys, current, equilibria=(), *, title=None):
     from . import ground_velocity
 
     plt = _plt()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(13.5, 5.0), constrained_layout=True, width_ratios=(1.0, 1.9))
+    fig, (a, b) = plt.subplots(1, 2, figsize=(13.5, 5.0), constrained_layout=True)
     uc = float(current.speed)
     deg = float(np.degrees(float(current.direction)))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -296,24 +296,42 @@ def plot_current(ts, ys, current, equilibria=(), *, title=None):
     handles += _equilibrium_handles(equilibria)
     if cycles:
         handles.append(Line2D([], [], color="k", ls="--", lw=1, label=f"limit cycle: radius Uc = {uc:g} m/s"))
-    a.legend(handles=handles, fontsize=8, loc="upper right", framealpha=0.9)
+    # Both panels to scale (circles stay round) and each as large as its data: the limits
+    # hug the data and the panels' widths follow their data's aspect ratios, so neither
+    # panel pads an axis to keep its aspect.
+    aspects = [_fit_to_data(ax) for ax in (a, b)]
+    a.get_gridspec().set_width_ratios(aspects)
+    width = 15.0
+    fig.set_size_inches(width, 2.0 + (width - 1.8) / sum(aspects))  # panel height from the width left
+    a.legend(handles=handles, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2, framealpha=0.9)
     a.set_xlabel("u over ground (m/s)")
     a.set_ylabel("v over ground (m/s)")
-    a.set_aspect("equal", adjustable="datalim")
     a.grid(alpha=0.3)
     a.set_title("Body velocities over ground; equilibria of calm water", fontsize=10)
     b.set_xlabel("x (m)")
     b.set_ylabel("y (m)")
-    b.set_aspect("equal", adjustable="datalim")
     b.grid(alpha=0.3)
-    b.set_title(f"Earth-frame paths over {float(ts[-1] - ts[0]):g} s from (0, 0); "
-                f"current {uc:g} m/s towards {deg:g} deg", fontsize=10)
-    b.annotate("", xy=(0.97, 0.9), xytext=(0.97 - 0.09 * np.cos(np.radians(deg)), 0.9 - 0.09 * np.sin(np.radians(deg))),
-               xycoords="axes fraction", arrowprops=dict(arrowstyle="-|>", color="tab:cyan", lw=2))
-    b.text(0.86, 0.93, "current", transform=b.transAxes, fontsize=8, color="tab:cyan", ha="right")
+    b.set_title(f"Earth-frame paths over {float(ts[-1] - ts[0]):g} s from (0, 0) (ring); "
+                f"current {uc:g} m/s towards {deg:g} deg (arrow)", fontsize=10, loc="left")
+    # The current's arrow above the panel's top right corner, off the paths.
+    u = np.array([np.cos(np.radians(deg)), np.sin(np.radians(deg))])
+    b.annotate("", xy=(0.985 + 0.012 * u[0], 1.04 + 0.03 * u[1]), xytext=(0.985 - 0.012 * u[0] * 3, 1.04 - 0.03 * u[1]),
+               xycoords="axes fraction", annotation_clip=False,
+               arrowprops=dict(arrowstyle="-|>", color="tab:cyan", lw=2))
     fig.suptitle(title or f"Fig. 12: a steady uniform current of {uc:g} m/s turns each stable equilibrium into a "
                  "limit cycle and the turning circle into a drifting loop")
     return fig
+
+
+def _fit_to_data(ax, pad: float = 0.04) -> float:
+    """Set `ax` to equal scales with limits that hug its data (`pad` of the span each
+    side); its width / height ratio, for the figure's layout."""
+    (x0, y0), (x1, y1) = ax.dataLim.get_points()
+    dx, dy = max(x1 - x0, 1e-9), max(y1 - y0, 1e-9)
+    ax.set_xlim(x0 - pad * dx, x1 + pad * dx)
+    ax.set_ylim(y0 - pad * dy, y1 + pad * dy)
+    ax.set_aspect("equal", adjustable="box")
+    return float(np.clip(dx / dy, 0.5, 4.0))
 
 
 # --- Fig. 14 and the design map --------------------------------------------------------------
@@ -397,7 +415,7 @@ def plot_stability_map(area_scales, arm_scales, margins, *, margin=None, result=
     a = np.asarray(area_scales)
     k = np.asarray(arm_scales)
     z = np.asarray(margins)
-    fig, ax = plt.subplots(figsize=(7.2, 5.8), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7.6, 6.8), constrained_layout=True)
     lim = np.nanmax(np.abs(z))
 
     def draw(axis, a, k, z):
@@ -445,7 +463,8 @@ def plot_stability_map(area_scales, arm_scales, margins, *, margin=None, result=
     ax.set_ylabel("rudder arm scale (xfin / xfin0)")
     ax.set_aspect("equal", adjustable="box")
     ax.set_title(title or "Straight-line stability margin over the two rudder scales", fontsize=10)
-    ax.legend(handles=handles, loc="lower left", fontsize=7, framealpha=0.9)
+    # Below the map, off the data (inside, it would hide the unstable corner and the circle).
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=7, framealpha=0.9)
     return fig
 
 

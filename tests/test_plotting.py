@@ -136,11 +136,23 @@ def test_current_figure_starts_markers_and_a_full_path_panel(cfd, T):
     assert len(rings) == 6  # one start per trajectory
     x0 = [ln for ln in left.lines if is_at(ln, U0, 0.0)]
     assert len(x0) == 1 and x0[0].get_markerfacecolor() == "w"  # the saddle is open, unlike the stable foci
-    # The paths fill most of the path panel's height.
+    # Each panel is as large as its data: to scale, the data span at least 90 % of both
+    # axes' ranges (no axis padded to keep the aspect), and no legend lies over the data.
     fig.canvas.draw()
-    lo, hi = right.get_ylim()
-    assert np.ptp(ys[:, :, 4]) > 0.5 * (hi - lo)
+    spans = {left: (np.ptp(left.dataLim.get_points(), axis=0)),  # trajectories, equilibria, limit cycles
+             right: (np.ptp(ys[:, :, 3]), np.ptp(ys[:, :, 4]))}  # the paths
+    for ax, (wx, wy) in spans.items():
+        assert ax.get_aspect() == 1.0
+        (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+        assert wx >= 0.9 * (x1 - x0) and wy >= 0.9 * (y1 - y0)
+    assert not _overlaps(left.get_legend(), left) and right.get_legend() is None
     plt.close(fig)
+
+
+def _overlaps(legend, ax) -> bool:
+    """Whether the legend's box overlaps the axes' data area (in display units)."""
+    a, b = legend.get_window_extent(), ax.get_window_extent()
+    return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
 def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
@@ -173,6 +185,8 @@ def test_stability_map_legend_and_path(cfd, method, step):
     drawn = [ln for ln in ax.lines if ln.get_color() == "tab:orange" and ln.get_linestyle() == "-"]
     assert len(drawn) == 1 and len(drawn[0].get_xdata()) == len(distinct) >= 3
     np.testing.assert_allclose(drawn[0].get_xydata()[-1], [float(best.area_scale), float(best.arm_scale)])
+    fig.canvas.draw()
+    assert not _overlaps(ax.get_legend(), ax)  # the legend hides none of the map
     plt.close(fig)
 
 
