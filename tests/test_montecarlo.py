@@ -68,6 +68,10 @@ def test_a_stable_vehicle_runs_straight_and_drifts_with_the_current(cfd):
     assert s["distance_from_start"]["mean"] == pytest.approx(math.hypot(150.0, 50.0), rel=1e-9)
     assert s["distance_from_start"]["quantiles"]["0.95"] == pytest.approx(math.hypot(150.0, 50.0), rel=1e-9)
     assert s["water_distance"]["mean"] == pytest.approx(150.0, rel=1e-9)
+    # A straight run does not circle: its line deviation is the whole story.
+    assert not np.any(r.circling) and s["circling_fraction"]["mean"] == 0.0 and s["turns"]["mean"] < 1e-12
+    assert s["line_deviation_not_circling"]["samples"] == 8
+    assert s["line_deviation_not_circling"]["mean"] == s["line_deviation"]["mean"]
     assert s["mean_water_position"] == pytest.approx([150.0, 0.0], abs=1e-7)
 
 
@@ -102,6 +106,17 @@ def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
     R = 2.9374
     assert np.all(np.hypot(r.final_x, r.final_y) < 2 * R + 15)  # the transient, then a circle
     assert np.all(np.abs(r.heading_change) > 2 * math.pi)  # several turns
+    # Every sample circles, so its line deviation is the loops' size, not a course's error:
+    # the summary flags it and has no straight runs to report a line deviation of.
+    np.testing.assert_allclose(r.turns, np.abs(r.heading_change) / (2 * math.pi), rtol=1e-15)
+    assert np.all(r.circling) and np.all(r.turns > 150.0 / 18.2 - 1.5)  # about one turn per period 18.1 s
+    s = r.summary()
+    assert s["circling_fraction"]["mean"] == 1.0 and s["turns"]["mean"] == pytest.approx(np.mean(r.turns), rel=1e-12)
+    assert s["line_deviation_not_circling"] == {"mean": None, "ci95": None, "samples": 0}
+    assert np.all(r.line_deviation > 0.9 * R)  # the loops: at least about a turning radius off any line
+    df = r.to_dataframe()
+    np.testing.assert_array_equal(df["circling"].to_numpy(), r.circling)
+    assert df.attrs["units"]["turns"] == "1"
     # The corridor verdict and the cross-track extreme, recomputed from the kept tracks.
     side = np.max(np.abs(r.tracks[:, :, 1]), axis=1)
     np.testing.assert_allclose(r.cross_track, side, rtol=0, atol=1e-12)

@@ -26,7 +26,8 @@ FIELD_INFO = {
     "water_x": (("sample",), "m", "final position x relative to the water (the current's drift removed)"),
     "water_y": (("sample",), "m", "final position y relative to the water (the current's drift removed)"),
     "heading_change": (("sample",), "rad", "heading change over the horizon"),
-    "line_deviation": (("sample",), "m", "largest distance of the track from its best straight line"),
+    "line_deviation": (("sample",), "m", "largest distance of the track from its best straight line "
+                       "(for a circling track: the loops' size, not a departure from a course)"),
     "cross_track": (("sample",), "m", "largest distance |y| from the intended track"),
     "status": (("sample",), "1", "solver status (0 success; remus_jax.STATUS_NAMES)"),
     "current_speed": (("sample",), "m/s", "current speed (the initial value for a varying current)"),
@@ -41,6 +42,9 @@ TRACKS_INFO = (("tracked_sample", "time", "position_component"), "m", "earth-fra
 COORD_INFO = {"time": ("s", "save time"), "profile_time": ("s", "profile time"),
               "disturbance_component": ("v_r", "r", "psi"), "position_component": ("x", "y")}
 QUANTILES = (0.05, 0.5, 0.95)
+#: A sample *circles* when its heading turned through at least this many full turns over
+#: the horizon: its track is a train of loops (a turning circle, drifting with the water).
+CIRCLING_TURNS = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +55,11 @@ class MonteCarloResult:
     origin); `water_x`, `water_y` (m) the final position relative to the water: the final
     position less the current's drift over the horizon (the integral of its velocity),
     where the vehicle would be in still water; `heading_change` (rad); `line_deviation`
-    the largest distance (m) of the track from its best straight line (least squares);
+    the largest distance (m) of the track from its best straight line (total least
+    squares): small for a track that runs straight; for a *circling* track (`circling`:
+    it turned through a full turn or more, `turns` of them) it is the size of its loops
+    (about the turning radius, the loops strung along the current's drift), not a
+    departure from a course;
     `cross_track` the largest |y| (m), the drift from the intended track (the earth x
     axis); both taken over the `n_times` save times of the run; `in_corridor` whether |y|
     stayed within the corridor half-width; `status` (`remus_jax.STATUS_NAMES`); the
@@ -93,6 +101,17 @@ class MonteCarloResult:
         return np.hypot(self.final_x, self.final_y)
 
     @property
+    def turns(self) -> np.ndarray:
+        """The full turns of the heading over the horizon, |heading_change| / 2 pi, per sample."""
+        return np.abs(np.asarray(self.heading_change, dtype=float)) / (2.0 * math.pi)
+
+    @property
+    def circling(self) -> np.ndarray:
+        """Whether each sample circled: its heading turned through `CIRCLING_TURNS` (one)
+        full turn or more over the horizon (its `line_deviation` is then the loops' size)."""
+        return self.turns >= CIRCLING_TURNS
+
+    @property
     def water_distance(self) -> np.ndarray:
         """The final distance (m) from the start relative to the water (the current's
         drift removed), per sample."""
@@ -109,12 +128,18 @@ class MonteCarloResult:
         and 95 % quantiles; `mean_water_position` [x, y]; and `{"mean", "ci95"}` of
         `final_x`, `final_y`, `heading_change`, `line_deviation`, `cross_track` and
         `corridor_fraction` (the fraction of samples that stayed within the corridor).
+        Circling: `circling_fraction` `{"mean", "ci95"}` (the fraction of samples that
+        turned through a full turn or more), `turns` `{"mean", "ci95", "quantiles"}` (full
+        turns of the heading), and `line_deviation_not_circling` `{"mean", "ci95",
+        "samples"}` over the samples that did not circle (None where every sample
+        circled): `line_deviation` over all samples mixes straight runs with the loops'
+        size of circling ones.
         """
         ok = self.status == 0
-        n = int(np.sum(ok))
 
-        def stat(x, quantiles=()):
-            x = np.asarray(x, dtype=float)[ok]
+        def stat(x, quantiles=(), keep=ok):
+            x = np.asarray(x, dtype=float)[keep]
+            n = int(np.sum(keep))
             if n == 0:
                 out = {"mean": None, "ci95": None}
                 return {**out, "quantiles": {str(q): None for q in quantiles}} if quantiles else out
@@ -141,6 +166,10 @@ class MonteCarloResult:
             "line_deviation": stat(self.line_deviation),
             "cross_track": stat(self.cross_track),
             "corridor_fraction": stat(self.in_corridor),
+            "circling_fraction": stat(self.circling),
+            "turns": stat(self.turns, QUANTILES),
+            "line_deviation_not_circling": {**stat(self.line_deviation, keep=ok & ~self.circling),
+                                            "samples": int(np.sum(ok & ~self.circling))},
         }
 
     def deviation_profile(self, quantiles=(0.05, 0.5, 0.95)) -> dict:
@@ -155,6 +184,7 @@ class MonteCarloResult:
         """The scalar per-sample fields, the derived distances and the disturbance's components."""
         cols = {k: getattr(self, k) for k in FIELDS if getattr(self, k) is not None and np.ndim(getattr(self, k)) == 1}
         cols["distance_from_start"], cols["water_distance"] = self.distance_from_start, self.water_distance
+        cols["turns"], cols["circling"] = self.turns, self.circling
         cols["in_corridor"] = np.asarray(self.in_corridor, dtype=bool)
         if self.disturbance is not None:
             for i, c in enumerate(COORD_INFO["disturbance_component"]):
@@ -166,6 +196,8 @@ class MonteCarloResult:
         units["distance_from_start"] = ("m", "final distance from the start")
         units["water_distance"] = ("m", "final distance from the start relative to the water (drift removed)")
         units["in_corridor"] = ("1", "whether |y| stayed within the corridor half-width")
+        units["turns"] = ("1", "full turns of the heading over the horizon, |heading_change| / 2 pi")
+        units["circling"] = ("1", "whether the heading turned through a full turn or more (a track of loops)")
         for c, u in zip(COORD_INFO["disturbance_component"], ("m/s", "rad/s", "rad")):
             units[f"disturbance_{c}"] = (u, f"initial disturbance d{c}")
         return units

@@ -152,7 +152,10 @@ def format_design(name: str, s: dict) -> str:
     fx, fy = s["mean_final_position"]
     line = (f"{name}: {s['samples']} samples ({s['failed']} failed) in {s['wall_s']:.1f} s; "
             f"mean final position ({num(fx, '.2f')}, {num(fy, '.2f')}) m; inside the +-{s['corridor_half_width']:g} m "
-            f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; deviation from a straight line "
-            f"{num(s['line_deviation']['mean'], '.2f')} m")
+            f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; circling (a full turn or more) "
+            f"{num(s['circling_fraction']['mean'], '.1%')}, {num(s['turns']['mean'], '.1f')} turns on average; "
+            f"deviation from a straight line {num(s['line_deviation']['mean'], '.2f')} m "
+            f"(of the {s['line_deviation_not_circling']['samples']} not circling: "
+            f"{num(s['line_deviation_not_circling']['mean'], '.2f')} m; a circling track's is its loops' size)")
     # Further statistics of the summary (e.g. distances) print here as the library reports them.
     return line
