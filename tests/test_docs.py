@@ -33,6 +33,16 @@ def continued(page: Path) -> bool:
     return CONTINUED in " ".join(page.read_text().split())
 
 
+@pytest.mark.parametrize("page", [p for p in PAGES if continued(p)], ids=rel)
+def test_a_page_whose_blocks_continue_each_other_says_so_first(page):
+    """The statement is the first thing under the title (a note), not inside a paragraph
+    a reader may skip before copying a block."""
+    lines = page.read_text().splitlines()
+    assert lines[0].startswith("# ")
+    first = next(line for line in lines[1:] if line.strip())
+    assert first.startswith("!!! note") and CONTINUED in first, f"{rel(page)}: {first!r}"
+
+
 def python_blocks(page: Path) -> list[str]:
     return [body for lang, body in FENCE.findall(page.read_text()) if lang == "python"]
 
