@@ -878,10 +878,13 @@ def continuation_batch(
 ) -> list[Branch]:
     """`continuation` for a batch of problems in one jitted, vmapped call.
 
-    `x0` is (b, n), `p0` a number or (b,), and every array leaf of `args` has the leading
-    axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`). The options are shared.
     Each problem has its own step control and status; the result equals b separate
     `continuation` calls (to rounding).
+
+    **Arguments:** `F`, `p_bounds` and the options (`direction` ... `x_bounds`) as for
+    `continuation`, shared by the batch; `x0` the b starting points, shape (b, n); `p0`
+    the starting parameter, a number or shape (b,); `args` a pytree whose every array
+    leaf has the leading axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`).
 
     **Returns:** a list of b `Branch`es.
     """

@@ -71,10 +71,10 @@ class CalmWater(AbstractCurrent):
 class Current(AbstractCurrent):
     """A steady, spatially uniform, irrotational current (Eq. 8).
 
-    `speed` Uc (m/s, >= 0) and `direction` beta_c (rad): the earth-frame direction the
-    water flows *towards*, measured like the heading psi from the earth x axis.
-    Use `Current.from_degrees` for a direction in degrees. A batch of currents is a
-    `Current` whose leaves have a leading axis.
+    **Arguments:** `speed` Uc (m/s, >= 0) and `direction` beta_c (rad): the earth-frame
+    direction the water flows *towards*, measured like the heading psi from the earth x
+    axis. Use `Current.from_degrees` for a direction in degrees. A batch of currents is a
+    `Current` whose leaves have a leading axis (arrays of one shape).
     """
 
     speed: Any = eqx.field(converter=float_array)
@@ -113,9 +113,12 @@ class Current(AbstractCurrent):
 
 
 class CurrentPath(AbstractCurrent):
-    """A spatially uniform current that varies in time: earth-frame velocity components
-    `cx`, `cy` (m/s) on the uniform time grid `t0 + k dt` (last axis), linearly
-    interpolated between the nodes and held constant outside the grid.
+    """A spatially uniform current that varies in time, linearly interpolated between the
+    nodes of a uniform time grid and held constant outside it.
+
+    **Arguments:** `t0` the first node's time (s); `dt` the node spacing (s, > 0); `cx`,
+    `cy` the earth-frame velocity components (m/s) at the nodes `t0 + k dt`, on their
+    last axis: shape (n_nodes,) for one path, (n, n_nodes) for one path per trajectory.
 
     Used for a slowly varying current (`remus_jax.GaussMarkov`) under the
     relative-velocity formulation: the relative dynamics stay those of calm water and the

@@ -49,7 +49,14 @@ class TurningCircle:
 
 
 def turning_circle(state) -> TurningCircle | None:
-    """Eq. 17 for an equilibrium `state` = (us, vs, rs); None when rs = 0 (a straight path)."""
+    """Eq. 17 for an equilibrium.
+
+    **Arguments:** `state` the equilibrium (us, vs, rs) (m/s, m/s, rad/s; further
+    components are ignored).
+
+    **Returns:** its `TurningCircle` (radius m, period s, drift angle rad, direction), or
+    None when rs = 0 (a straight path).
+    """
     u, v, r = (float(x) for x in np.asarray(state)[:3])
     if r == 0.0 or abs(r) < 1e-14 * max(1.0, math.hypot(u, v)):
         return None
@@ -67,6 +74,11 @@ def classify(eigs) -> tuple[str, bool]:
     Kinds: "stable node", "stable focus" (a complex pair), "saddle", "saddle-focus",
     "unstable node", "unstable focus", "non-hyperbolic" (a real part within 1e-9 of
     the spectral radius of zero: linearisation decides nothing).
+
+    **Arguments:** `eigs` the three eigenvalues (complex, 1/s) of its Jacobian.
+
+    **Returns:** `(kind, stable)`: one of the kinds above and whether it is asymptotically
+    stable (every real part < 0).
     """
     eigs = np.asarray(eigs, dtype=complex)
     scale = max(float(np.max(np.abs(eigs))), 1e-300)
@@ -157,6 +169,10 @@ def default_starts(n_per_axis: int = 9) -> np.ndarray:
 
     A grid over u/U0 in [-1.5, 1.5], v/U0 in [-1.5, 1.5], r/U0 in [-3, 3] (1/m) with
     `n_per_axis` points per axis, plus x0 itself.
+
+    **Arguments:** `n_per_axis` the grid's points per axis (a whole number >= 2; default 9).
+
+    **Returns:** a numpy array of shape (n_per_axis^3 + 1, 3), x0 = (1, 0, 0) first.
     """
     n_per_axis = check_count("n_per_axis", n_per_axis, 2)
     g = np.linspace(-1.5, 1.5, n_per_axis)
@@ -266,9 +282,14 @@ def find_equilibria_batch(
     max_steps: int = 100,
     dedup_tol: float = 1e-7,
 ) -> list[list[Equilibrium]]:
-    """`find_equilibria` for a batch of vehicles (leaves with one leading axis), in one jitted call.
+    """`find_equilibria` for a batch of vehicles, in one jitted, vmapped call.
 
-    Returns one list of equilibria per vehicle.
+    **Arguments:** `vehicles` a batch (every leaf with the same single leading axis n);
+    `thrust` T (N, > 0; one value, or one per vehicle, shape (n,)); `rudder`, `starts`,
+    `rtol`, `atol`, `max_steps`, `dedup_tol` as for `find_equilibria` (shared by the
+    batch).
+
+    **Returns:** one list of `Equilibrium` per vehicle (n lists), each sorted by r.
     """
     check_vehicle(vehicles, "find_equilibria_batch")
     leaves = jax.tree.leaves(vehicles)

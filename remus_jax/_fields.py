@@ -144,8 +144,14 @@ def vector_field(t, y, args):
 
 
 def eq11(nu, c: Coefficients, thrust, dr=None):
-    """Eq. 11: (u', v', r') of the relative state `nu` (..., 3) for reduced coefficients
-    `c` (`remus_jax.reduced_coefficients`), thrust T (N) and rudder deflection `dr` (rad)."""
+    """Eq. 11: (u', v', r') of the relative state for reduced coefficients.
+
+    **Arguments:** `nu` relative state(s) (u_r, v_r, r) (m/s, m/s, rad/s), shape (..., 3);
+    `c` the `Coefficients` (`remus_jax.reduced_coefficients`); `thrust` T (N); `dr` the
+    rudder deflection (rad; default None, no deflection).
+
+    **Returns:** (u', v', r') (m/s^2, m/s^2, rad/s^2), a jax array shaped like `nu`.
+    """
     nu = jnp.asarray(nu)
     _check_last_axis("nu", nu, 3)
     if not isinstance(c, Coefficients):
@@ -168,18 +174,30 @@ def _check_heading(psi, nu):
 
 
 def relative_rates(nu_r, vehicle: Vehicle, thrust, rudder: Rudder = None):
-    """Time derivative of the relative state (u_r, v_r, r) (..., 3): Eq. 11 with Eq. 12,
-    for a vehicle at thrust T (N); `rudder` as in `rates`. Independent of the current
-    (steady uniform current, docs/theory.md)."""
+    """Time derivative of the relative state: Eq. 11 with Eq. 12. Independent of the
+    current (steady uniform current, docs/theory.md).
+
+    **Arguments:** `nu_r` relative state(s) (u_r, v_r, r) (m/s, m/s, rad/s), shape
+    (..., 3); `vehicle` one vehicle or a batch; `thrust` T (N, > 0); `rudder` the
+    deflection (rad) as in `rates` (None, a number, or `rudder(t, y)`).
+
+    **Returns:** (u_r', v_r', r'), a jax array shaped like `nu_r`.
+    """
     nu_r = jnp.asarray(nu_r)
     _check_last_axis("nu_r", nu_r, 3)
     return rates(compile_model(vehicle, thrust), nu_r, rudder=rudder)
 
 
 def full_rates(state, vehicle: Vehicle, thrust, current: AbstractCurrent | None = None, t=0.0, rudder: Rudder = None):
-    """Time derivative of the full state (u_r, v_r, r, x, y, psi) (..., 6).
+    """Time derivative of the full state: the relative dynamics of Eq. 11 and the
+    kinematics of Eq. 16 plus the current's drift.
 
-    Relative dynamics of Eq. 11 and the kinematics of Eq. 16 plus the current's drift.
+    **Arguments:** `state` full state(s) (u_r, v_r, r, x, y, psi) (m/s, m/s, rad/s, m, m,
+    rad), shape (..., 6); `vehicle`, `thrust` T (N); `current` a `Current`, `CurrentPath`
+    or None (calm water, default); `t` the time (s, default 0; matters for a
+    `CurrentPath` or a rudder function); `rudder` the deflection (rad) as in `rates`.
+
+    **Returns:** the six rates, a jax array shaped like `state`.
     """
     state = jnp.asarray(state)
     _check_last_axis("state", state, 6)
@@ -187,8 +205,14 @@ def full_rates(state, vehicle: Vehicle, thrust, current: AbstractCurrent | None 
 
 
 def kinematics(nu_r, psi, current: AbstractCurrent | None = None, t=None):
-    """Eq. 16 with a current: (x', y', psi') from the relative state (..., 3) and heading
-    (`t`, the time, matters only for a `CurrentPath`)."""
+    """Eq. 16 with a current: the earth-frame rates from the relative state and heading.
+
+    **Arguments:** `nu_r` relative state(s) (u_r, v_r, r), shape (..., 3); `psi` the
+    heading(s) (rad), broadcasting against `nu_r`'s leading axes; `current` a current or
+    None (calm water, default); `t` the time (s; matters only for a `CurrentPath`).
+
+    **Returns:** (x', y', psi') (m/s, m/s, rad/s), a jax array of shape (..., 3).
+    """
     nu_r = jnp.asarray(nu_r)
     _check_last_axis("nu_r", nu_r, 3)
     _check_heading(psi, nu_r)
@@ -197,12 +221,26 @@ def kinematics(nu_r, psi, current: AbstractCurrent | None = None, t=None):
 
 
 def body_current(psi, current: AbstractCurrent | None, t=None):
-    """Body-frame current (u_c, v_c) at heading `psi` (Eq. 8): Uc cos(beta_c - psi), Uc sin(beta_c - psi)."""
+    """Body-frame current at heading `psi` (Eq. 8): Uc cos(beta_c - psi), Uc sin(beta_c - psi).
+
+    **Arguments:** `psi` heading(s) (rad, any shape); `current` a current or None (calm
+    water: zeros); `t` the time (s; for a `CurrentPath`).
+
+    **Returns:** the pair `(u_c, v_c)` (m/s), jax arrays of `psi`'s shape (broadcast with
+    a batch of currents).
+    """
     return as_current(current).body(jnp.asarray(psi), t)
 
 
 def ground_velocity(nu_r, psi, current: AbstractCurrent | None, t=None):
-    """Ground-referenced body velocities (u, v, r) = nu_r + nu_c at heading `psi`."""
+    """Ground-referenced body velocities (u, v, r) = nu_r + nu_c at heading `psi`.
+
+    **Arguments:** `nu_r` relative velocities (u_r, v_r, r), shape (..., 3); `psi` the
+    heading(s) (rad), broadcasting against `nu_r`'s leading axes; `current` a current or
+    None; `t` the time (s; for a `CurrentPath`).
+
+    **Returns:** (u, v, r) over ground (m/s, m/s, rad/s), a jax array shaped like `nu_r`.
+    """
     nu_r = jnp.asarray(nu_r)
     _check_last_axis("nu_r", nu_r, 3)
     _check_heading(psi, nu_r)
@@ -211,7 +249,14 @@ def ground_velocity(nu_r, psi, current: AbstractCurrent | None, t=None):
 
 
 def relative_velocity(nu, psi, current: AbstractCurrent | None, t=None):
-    """Relative body velocities (u_r, v_r, r) = nu - nu_c at heading `psi`."""
+    """Relative body velocities (u_r, v_r, r) = nu - nu_c at heading `psi` (the inverse of
+    `ground_velocity`).
+
+    **Arguments:** `nu` ground-referenced velocities (u, v, r), shape (..., 3); `psi`,
+    `current`, `t` as for `ground_velocity`.
+
+    **Returns:** (u_r, v_r, r) (m/s, m/s, rad/s), a jax array shaped like `nu`.
+    """
     nu = jnp.asarray(nu)
     _check_last_axis("nu", nu, 3)
     _check_heading(psi, nu)

@@ -75,6 +75,11 @@ def reduced_coefficients(vehicle: Vehicle) -> Coefficients:
     The rudder-deflection coefficients (docs/theory.md, "Rudder deflection"):
     `Yuudr = rho cLa Sfin`, `Nuudr = rho cLa Sfin xfin`, `b5 = Yuudr/(m + a22)`,
     `g5 = Nuudr/(Izz + a66)`, `P = (b5 - E g5)/(1 - E F)`, `Q = (g5 - F b5)/(1 - E F)`.
+
+    **Arguments:** `vehicle` one vehicle or a batch.
+
+    **Returns:** the `Coefficients` (jax arrays of the vehicle's batch shape): A ... N of
+    Eq. 12, `inv_m11` = 1/(m + a11) (1/kg, the thrust's divisor) and P, Q.
     """
     check_vehicle(vehicle, "reduced_coefficients")
     return _reduced_coefficients(vehicle)
@@ -196,6 +201,12 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
     `Vehicle` built in float64, the thrust or speed finite and positive. Inside a traced
     function (for example under `jax.grad` with respect to a rudder scale) the checks
     on traced values are skipped and the model is built from the tracers.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0; a scalar or an
+    array broadcasting against the batch) or, by keyword, `speed` U0 (m/s, > 0).
+
+    **Returns:** a `Model` (a pytree of jax arrays of the vehicle's batch shape): the
+    reduced coefficients, `thrust`, `U0`, `length` and the rudder's `stall`.
     """
     check_vehicle(vehicle, "compile_model")
     if (thrust is None) == (speed is None):

@@ -53,10 +53,18 @@ def _check_box(box):
 
 
 def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool = False) -> np.ndarray:
-    """`n` initial relative states (u, v, r) in `box` (given per unit U0), shape (n, 3).
+    """Initial relative states (u, v, r) in a box given per unit U0.
 
     Uniform random (numpy, `seed`), or with `grid=True` a regular grid of about `n`
     points (the largest k^3 <= n).
+
+    **Arguments:** `n` the number of states (a whole number >= 1); `U0` the speed (m/s,
+    > 0) the box is scaled by; `box` ((min, max) of u/U0, v/U0, r/U0 (1/m)), default
+    `DEFAULT_BOX`; `seed` the numpy seed (default 0); `grid` a regular grid instead of
+    random points (default False).
+
+    **Returns:** a numpy array of shape (n, 3) (k^3 rows with `grid=True`), in m/s, m/s,
+    rad/s.
     """
     n = check_count("n", n)
     seed = check_count("seed", seed, None)
@@ -74,7 +82,13 @@ def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool 
 
 
 def equilibrium_label(e: Equilibrium) -> str:
-    """A readable name: "x0", "port turn", "starboard turn", or the state and kind."""
+    """A readable name for an equilibrium, as the portraits and their figures label it.
+
+    **Arguments:** `e` an `Equilibrium`.
+
+    **Returns:** "x0" (v = r = 0), "port turn" or "starboard turn" (a forward turning
+    equilibrium), or else its state (3 significant digits) and kind.
+    """
     if e.v == 0 and e.r == 0:
         return "x0"
     if e.turning_circle is not None and e.u > 0:

@@ -43,7 +43,11 @@ __all__ = [
 def thrust_for_speed(vehicle: Vehicle, speed):
     """The thrust T (N) whose straight-running equilibrium has surge speed `speed` (Eq. 13).
 
-    T = -Xu|u| U0^2. `speed` must be > 0.
+    T = -Xu|u| U0^2.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `speed` U0 (m/s, > 0; an array broadcasts against the batch).
+
+    **Returns:** T (N), a jax array of the batch shape.
     """
     check_vehicle(vehicle, "thrust_for_speed")
     return compile_model(vehicle, speed=speed).thrust
@@ -52,7 +56,9 @@ def thrust_for_speed(vehicle: Vehicle, speed):
 def forward_speed(vehicle: Vehicle, thrust):
     """U0 = sqrt(-T / Xu|u|), the surge speed of the straight-running equilibrium (Eq. 13).
 
-    `thrust` must be > 0 (and Xu|u| < 0, checked by the vehicle).
+    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0; Xu|u| < 0 is checked by the vehicle).
+
+    **Returns:** U0 (m/s), a jax array of the batch shape.
     """
     return compile_model(vehicle, thrust).U0
 
@@ -64,7 +70,12 @@ def x0_of(model: Model):
 
 
 def straight_equilibrium(vehicle: Vehicle, thrust):
-    """x0 = (U0, 0, 0), the straight-running equilibrium (Eq. 13)."""
+    """x0 = (U0, 0, 0), the straight-running equilibrium (Eq. 13).
+
+    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
+
+    **Returns:** x0 (m/s, m/s, rad/s), a jax array of shape (..., 3).
+    """
     return x0_of(compile_model(vehicle, thrust))
 
 
@@ -76,7 +87,11 @@ def jacobian_of(model: Model, nu, rudder=None):
 def jacobian(vehicle: Vehicle, thrust, nu=None):
     """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`.
 
-    `nu` a relative state (u_r, v_r, r), or states (..., 3): then (..., 3, 3).
+    **Arguments:** `vehicle` a single vehicle; `thrust` T (N, > 0); `nu` a relative
+    state (u_r, v_r, r) (m/s, m/s, rad/s), or states (..., 3); None (default): x0.
+
+    **Returns:** d(u', v', r')/d(u_r, v_r, r) (1/s and the mixed units of the state), a
+    jax array of shape (3, 3), or (..., 3, 3) for states (..., 3).
     """
     model = compile_model(vehicle, thrust)
     if nu is None:
@@ -103,12 +118,22 @@ def jacobian_x0_of(model: Model):
 
 
 def jacobian_x0(vehicle: Vehicle, thrust):
-    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]]."""
+    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]].
+
+    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
+
+    **Returns:** a jax array of shape (..., 3, 3) (equal to `jacobian(vehicle, thrust)`).
+    """
     return jacobian_x0_of(compile_model(vehicle, thrust))
 
 
 def eigenvalues(matrix):
-    """Eigenvalues of a real square matrix (complex), by `jnp.linalg.eigvals`."""
+    """Eigenvalues of a real square matrix (complex), by `jnp.linalg.eigvals`.
+
+    **Arguments:** `matrix` of shape (..., n, n), for example a `jacobian`.
+
+    **Returns:** the n eigenvalues (complex, in `eigvals`'s order), shape (..., n).
+    """
     return jnp.linalg.eigvals(matrix)
 
 
@@ -129,7 +154,8 @@ class StabilityCriteria(eqx.Module):
     """The two quantities of Eq. 15: x0 is stable exactly when `G_plus_J < 0` and `GJ_minus_HI > 0`.
 
     They are the (non-dimensional, per unit U0) trace and determinant of the sway-yaw
-    block of Eq. 14, so the verdict does not depend on the thrust.
+    block of Eq. 14, so the verdict does not depend on the thrust. `stable` gives the
+    verdict (a boolean array of the vehicles' batch shape). Built by `stability_criteria`.
     """
 
     G_plus_J: Any
@@ -150,13 +176,24 @@ def criteria_of(c: Coefficients) -> StabilityCriteria:
 
 
 def stability_criteria(vehicle: Vehicle) -> StabilityCriteria:
-    """Eq. 15 for a vehicle (any batch shape)."""
+    """Eq. 15 for a vehicle.
+
+    **Arguments:** `vehicle` one vehicle or a batch (any batch shape).
+
+    **Returns:** `StabilityCriteria` (`G_plus_J`, `GJ_minus_HI` in 1/m, jax arrays of the
+    batch shape, and the verdict `stable`).
+    """
     check_vehicle(vehicle, "stability_criteria")
     return criteria_of(reduced_coefficients(vehicle))
 
 
 def is_straight_line_stable(vehicle: Vehicle):
-    """Whether x0 is asymptotically stable (Eq. 15); a boolean array for a batch."""
+    """Whether x0 is asymptotically stable (Eq. 15).
+
+    **Arguments:** `vehicle` one vehicle or a batch.
+
+    **Returns:** a boolean jax array of the batch shape (() for one vehicle).
+    """
     check_vehicle(vehicle, "is_straight_line_stable")
     return stability_criteria(vehicle).stable
 
@@ -173,6 +210,10 @@ def sway_yaw_eigenvalues(vehicle: Vehicle, thrust):
 
     U0 times the roots of s^2 - (G + J) s + (G J - H I). The surge eigenvalue is
     2 alpha U0 < 0. Ordered so that the first has the larger real part.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
+
+    **Returns:** a complex jax array of shape (..., 2).
     """
     return sway_yaw_eigenvalues_of(compile_model(vehicle, thrust))
 
@@ -192,7 +233,11 @@ def stability_margin(vehicle: Vehicle):
     """-max Re(lambda) L / U0 of the sway-yaw eigenvalues at x0: > 0 means straight-line stable.
 
     Non-dimensional (per body length travelled), independent of the thrust; the roots of
-    s^2 - t s + d with t = L (G + J), d = L^2 (G J - H I). Works on a batch.
+    s^2 - t s + d with t = L (G + J), d = L^2 (G J - H I).
+
+    **Arguments:** `vehicle` one vehicle or a batch.
+
+    **Returns:** the margin (dimensionless), a jax array of the batch shape.
     """
     check_vehicle(vehicle, "stability_margin")
     return margin_of(reduced_coefficients(vehicle), vehicle.hull.length)
@@ -211,6 +256,11 @@ def margin_constraints(vehicle: Vehicle, margin):
     `c1 = -(t + 2 m) > 0` and `c2 = d + m t + m^2 > 0` (the trace and determinant of the
     matrix shifted by m); so `margin_constraints(v, m) > 0` (both) exactly when
     `stability_margin(v) > m`. Smooth everywhere, unlike the eigenvalues.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `margin` m (dimensionless, per body length; finite; 0 gives the
+    two criteria of Eq. 15 scaled by L and L^2).
+
+    **Returns:** (c1, c2), a jax array of shape (..., 2).
     """
     check_vehicle(vehicle, "margin_constraints")
     check("margin", margin, "", None)

@@ -97,12 +97,13 @@ PAPER_NAMES = {
 class Hull(eqx.Module):
     """Inertia, added masses and the hull's share of the hydrodynamic coefficients.
 
-    Units (Table 6): `m` kg, `Izz` kg m^2, `a11`, `a22` kg, `a26` kg m/rad, `a66`
+    **Arguments** (the fields; floats, or arrays of one batch shape for a batch of hulls;
+    units as Table 6): `m` kg, `Izz` kg m^2, `a11`, `a22` kg, `a26` kg m/rad, `a66`
     kg m^2/rad, `xg` m (centre of gravity on the x axis, relative to the centre of
-    buoyancy), `length` m (hull length, Table 1; used to make rates non-dimensional),
-    `tail` m (axial position of the tail relative to the centre of buoyancy, negative,
-    between -length and 0; default the REMUS 100's, `REMUS_TAIL`: it tells how far aft
-    of the hull a rudder sits).
+    buoyancy), `length` m (hull length, Table 1; used to make rates non-dimensional;
+    default the REMUS 100's 1.33 m, `REMUS_LENGTH`), `tail` m (axial position of the tail
+    relative to the centre of buoyancy, negative, between -length and 0; default the
+    REMUS 100's, `REMUS_TAIL`: it tells how far aft of the hull a rudder sits).
     The added masses are positive numbers (a11 = -X_udot, a22 = -Y_vdot, a66 = -N_rdot,
     a26 = -Y_rdot signed). The hydrodynamic coefficients (Table 5, Table 6) are the hull's
     share, without the rudder pair: `Xuu` = Xu|u| kg/m, `Yvv` = Yv|v| kg/m, `Yrr` = Yr|r|
@@ -173,9 +174,10 @@ class Hull(eqx.Module):
 class Rudder(eqx.Module):
     """The vertical rudder pair: the design variables of the paper.
 
-    `rho` water density (kg/m^3), `cl_alpha` slope of the rudder lift coefficient (per
-    rad), `area` planform area Sfin (m^2), `arm` axial position xfin of the rudders
-    relative to the centre of buoyancy (m, negative at the stern).
+    **Arguments** (the fields; floats, or arrays of one batch shape): `rho` water density
+    (kg/m^3), `cl_alpha` slope of the rudder lift coefficient (per rad), `area` planform
+    area Sfin (m^2, >= 0), `arm` axial position xfin of the rudders relative to the centre
+    of buoyancy (m, negative at the stern); `nominal_rudder()` is Prestero's REMUS pair.
 
     As a control surface (docs/theory.md, "Rudder deflection"): `max_deflection` the
     largest rudder angle |dr| (rad; default 13.6 deg, Prestero's REMUS value) and
@@ -225,6 +227,11 @@ class Rudder(eqx.Module):
 class Vehicle(eqx.Module):
     """A REMUS-like vehicle: a `Hull` and a `Rudder` pair.
 
+    **Arguments:** `hull` a `Hull` (inertia, geometry and the hull's share of the
+    coefficients), `rudder` a `Rudder`; their leaves share one batch shape (() for one
+    vehicle; a batch of vehicles is a vehicle with a leading axis, `stack_vehicles`). From
+    the paper's total coefficients, `Vehicle.from_totals`.
+
     The total coefficients that enter the equations of motion are available as
     attributes named as in `Hull` (`vehicle.Yuv`, `vehicle.Nur`, ...): hull share plus
     rudder share. Inertia is read from `vehicle.hull`.
@@ -254,6 +261,8 @@ class Vehicle(eqx.Module):
         that is part of those totals, and optionally the hull `length` and `tail` (m).
         To give the vehicle another rudder than the one the totals contain, build it and
         then change the rudder (`with_rudder`, `scale_rudder`): the hull share is kept.
+
+        **Returns:** a `Vehicle` whose hull holds the totals less the rudder's share.
         """
         missing = [k for k in INERTIA_FIELDS + HYDRO_FIELDS if k not in values]
         if missing:
@@ -339,6 +348,10 @@ def preset(name: str) -> Vehicle:
     (the extracted Table 6 prints -17.9, the Yuv value in the wrong row) and
     Prestero's nominal rudder pair (rho 1030 kg/m^3, cLa 3.12 /rad, Sfin 0.00665 m^2,
     xfin -0.638 m); hull length 1.33 m (Table 1), tail at `REMUS_TAIL` (-0.719 m).
+
+    **Arguments:** `name` one of `PRESETS` ("cfd", "prestero").
+
+    **Returns:** a single `Vehicle` (float64 scalars; needs `jax_enable_x64`).
     """
     _require_float64("preset")
     if name not in _TABLE5:
@@ -349,24 +362,41 @@ def preset(name: str) -> Vehicle:
 
 
 def cfd() -> Vehicle:
-    """The `"cfd"` preset: Li & Su's CFD drag and lift (Table 5) with Table 6."""
+    """The `"cfd"` preset: Li & Su's CFD drag and lift (Table 5) with Table 6.
+
+    **Returns:** `preset("cfd")`, a single `Vehicle`.
+    """
     return preset("cfd")
 
 
 def prestero() -> Vehicle:
-    """The `"prestero"` preset: Prestero's (2001b) coefficients (Table 5) with Table 6."""
+    """The `"prestero"` preset: Prestero's (2001b) coefficients (Table 5) with Table 6.
+
+    **Returns:** `preset("prestero")`, a single `Vehicle`.
+    """
     return preset("prestero")
 
 
 def paper_table_values(name: str) -> dict[str, float]:
-    """The paper's total coefficients (Tables 5 and 6, a22 corrected) of a preset."""
+    """The paper's total coefficients (Tables 5 and 6, a22 corrected) of a preset.
+
+    **Arguments:** `name` one of `PRESETS`.
+
+    **Returns:** a dict of floats by field name: the inertia fields (`m` kg, `Izz`
+    kg m^2, `a11`, `a22`, `a26`, `a66`, `xg`) and the nine total hydrodynamic
+    coefficients, the keyword arguments of `Vehicle.from_totals` with the nominal rudder.
+    """
     if name not in _TABLE5:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
     return {**_TABLE6, **_TABLE5[name]}
 
 
 def nominal_rudder() -> Rudder:
-    """Prestero's REMUS 100 rudder pair, the nominal design of both presets."""
+    """Prestero's REMUS 100 rudder pair, the nominal design of both presets.
+
+    **Returns:** a `Rudder`: rho 1030 kg/m^3, cl_alpha 3.12 /rad, area 0.00665 m^2, arm
+    -0.638 m, the default maximum deflection (13.6 deg), no rate limit, no stall.
+    """
     _require_float64("nominal_rudder")
     return Rudder(**_NOMINAL_RUDDER)
 
@@ -375,6 +405,12 @@ def stack_vehicles(vehicles) -> Vehicle:
     """A batch of vehicles: one `Vehicle` whose leaves have a leading axis.
 
     `jax.vmap(f, in_axes=(0, ...))` then maps `f` over the batch.
+
+    **Arguments:** `vehicles` an iterable of at least one vehicle, all of one batch shape
+    (usually single vehicles).
+
+    **Returns:** a `Vehicle` whose leaves have a new leading axis of length
+    `len(vehicles)`.
     """
     vehicles = list(vehicles)
     if not vehicles:
@@ -390,6 +426,13 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     The hull's share is kept, so the totals change by the difference of the rudder
     shares (docs/theory.md, "Rudders"). Differentiable in both factors; the factors are
     checked (finite, area_scale >= 0) when they are concrete.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `area_scale` the factor on Sfin
+    (>= 0, default 1); `arm_scale` the factor on xfin (default 1; 2 moves the rudders
+    twice as far aft of the centre of buoyancy). Either may be an array that broadcasts
+    against the batch, or a traced value.
+
+    **Returns:** the `Vehicle` with the scaled rudder.
     """
     check_vehicle(vehicle, "scale_rudder")
     _check("area_scale", area_scale, "must be >= 0", lambda v: v >= 0)
@@ -403,7 +446,14 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
 
 
 def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
-    """The vehicle with an absolute rudder area (m^2) and/or arm (m); hull share kept."""
+    """The vehicle with an absolute rudder area and/or arm; hull share kept.
+
+    **Arguments:** `vehicle` one vehicle or a batch; `area` Sfin (m^2, >= 0) and `arm`
+    xfin (m, relative to the centre of buoyancy, negative aft); None (default) keeps the
+    vehicle's value.
+
+    **Returns:** the `Vehicle` with that rudder.
+    """
     check_vehicle(vehicle, "with_rudder")
     rudder = vehicle.rudder
     new_area = rudder.area if area is None else _float_array(area)
@@ -434,8 +484,13 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     """A batch of `n` vehicles whose hull coefficients `fields` are each multiplied by an
     independent factor uniform in [1 - percent/100, 1 + percent/100] (the rudder is kept).
 
-    `key` is a `jax.random` key. The result is a vehicle with leaves of leading axis `n`
-    (checked: every perturbed vehicle must still be valid, e.g. Xu|u| < 0).
+    **Arguments:** `vehicle` a single vehicle; `key` a `jax.random` key; `n` the number
+    of vehicles (>= 1); `percent` the factors' half-width in percent, in [0, 100)
+    (default 10); `fields` the hull fields perturbed (default `HYDRO_FIELDS`, the hull's
+    share of the hydrodynamic coefficients; inertia fields are allowed).
+
+    **Returns:** a batch `Vehicle` with leaves of shape (n,) (checked: every perturbed
+    vehicle must still be valid, e.g. Xu|u| < 0).
     """
     check_vehicle(vehicle, "perturbed_vehicles")
     n = _check_count("n", n)

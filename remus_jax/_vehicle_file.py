@@ -161,7 +161,17 @@ def _table(doc, source, section, keys, *, required=True, degrees=False):
 
 
 def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
-    """Parse a vehicle from TOML text; errors name `source` and the offending key."""
+    """Parse a vehicle from TOML text (the format of this module's docstring).
+
+    **Arguments:** `text` the TOML text; `source` the name errors give for it (default
+    "<string>"; `load_vehicle` passes the path).
+
+    **Returns:** a single `Vehicle`.
+
+    **Raises:** `VehicleFileError` naming `source` and the key as the file spells it
+    (`inertia.Izz`) for a syntax error, an unknown or missing key or table, a value that
+    is not a number, or a value the vehicle refuses.
+    """
     require_float64("vehicle_from_toml")
     try:
         # Floats as Decimal, so that degrees convert to radians from their decimal text.
@@ -253,7 +263,13 @@ def _built(source, section, build):
 
 
 def load_vehicle(path) -> Vehicle:
-    """Read a vehicle from a TOML file (format in this module's docstring)."""
+    """Read a vehicle from a TOML file (format in this module's docstring).
+
+    **Arguments:** `path` the file (str or `Path`, UTF-8 text).
+
+    **Returns:** a single `Vehicle`; `VehicleFileError` naming the path and the key as
+    for `vehicle_from_toml`, or when the file cannot be read.
+    """
     require_float64("load_vehicle")
     p = Path(path)
     try:
@@ -283,6 +299,12 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
     change the rudder on the same hull). Floats are written with `repr`, so reading the
     text back gives the same vehicle to the last bit (hull values for "hull"; totals to
     rounding for "totals").
+
+    **Arguments:** `vehicle` a single vehicle (finite values); `name` an optional
+    description written as `name = "..."` (default none); `basis` "totals" (default) or
+    "hull".
+
+    **Returns:** the text (str), format `VEHICLE_FORMAT`.
     """
     check_vehicle(vehicle, "vehicle_to_toml")
     if basis not in _BASES:
@@ -311,8 +333,14 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
 
 
 def save_vehicle(vehicle: Vehicle, path, *, name: str = "", basis: str = "totals") -> Path:
-    """Write a vehicle to a TOML file (`vehicle_to_toml`); returns the path. A path that
-    cannot be written raises a `VehicleFileError` naming it."""
+    """Write a vehicle to a TOML file (`vehicle_to_toml`).
+
+    **Arguments:** `vehicle` a single vehicle; `path` the file to write (str or `Path`;
+    an existing file is replaced); `name`, `basis` as for `vehicle_to_toml`.
+
+    **Returns:** the `Path` written. A path that cannot be written raises a
+    `VehicleFileError` naming it.
+    """
     p = Path(path)
     text = vehicle_to_toml(vehicle, name=name, basis=basis)
     try:

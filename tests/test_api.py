@@ -35,6 +35,37 @@ def test_every_public_name_has_a_docstring():
     assert not missing, missing
 
 
+# Results the library builds (their docstrings list their fields), abstract bases, and
+# the names of modules other work owns (manoeuvres, spiral tests), whose sections are
+# theirs to add.
+_NOT_ENTRY_POINTS = {
+    "Model", "Coefficients", "FinStall", "StabilityCriteria", "Equilibrium", "TurningCircle", "Analysis",
+    "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
+    "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
+}
+_OWNED_ELSEWHERE = ("remus_jax._manoeuvre", "remus_jax._spiral")
+
+
+def test_public_entry_points_document_their_arguments_and_returns():
+    """diffrax style: a function with arguments says what each is (**Arguments:**) and
+    what it returns (**Returns:**); a class a user builds says what its fields are."""
+    import inspect
+
+    missing = []
+    for name in rj.__all__:
+        obj = getattr(rj, name)
+        if not (inspect.isfunction(obj) or inspect.isclass(obj)) or name in _NOT_ENTRY_POINTS:
+            continue
+        if (inspect.isclass(obj) and issubclass(obj, Exception)) or obj.__module__.startswith(_OWNED_ELSEWHERE):
+            continue
+        doc = inspect.getdoc(obj) or ""
+        wanted = ["**Arguments"] if inspect.isclass(obj) else ["**Returns"]
+        if not inspect.isclass(obj) and inspect.signature(obj).parameters:
+            wanted.append("**Arguments")
+        missing += [f"{name}: {w}" for w in wanted if w not in doc]
+    assert not missing, missing
+
+
 def test_methods_are_values_with_their_tolerances():
     m = rj.Lanes(rtol=1e-6, atol=1e-8)
     assert (m.rtol, m.atol) == (1e-6, 1e-8) and isinstance(m, rj.AbstractBatchMethod)

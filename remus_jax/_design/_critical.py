@@ -43,10 +43,15 @@ def check_bounds_pair(name, pair):
 def eigenvalue_gradients(vehicle: Vehicle, thrust):
     """d lambda / d(Sfin, xfin) of the two sway-yaw eigenvalues at x0, by JAX autodiff.
 
-    Returns a complex array of shape (2, 2): row i is eigenvalue i (ordered as
-    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
-    (1/(s m)). Defined where the eigenvalues are distinct; where they meet use
+    Defined where the eigenvalues are distinct; where they meet use
     `margin_constraints`, which stays smooth.
+
+    **Arguments:** `vehicle` a single vehicle (its rudder is where the derivative is
+    taken); `thrust` T (N, > 0).
+
+    **Returns:** a complex jax array of shape (2, 2): row i is eigenvalue i (ordered as
+    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
+    (1/(s m)).
     """
     check_single(vehicle, "eigenvalue_gradients")
 
@@ -175,8 +180,16 @@ def rudder_sweep(
     """Sweep a rudder scale: Eq. 15, the margin and (optionally) every equilibrium per factor.
 
     All factors are computed in one vmapped call each (criteria, margins, and a batched
-    Newton solve from `starts`, default `remus_jax.default_starts`(3), for the
-    equilibria).
+    Newton solve from `starts` for the equilibria).
+
+    **Arguments:** `vehicle` a single vehicle (its rudder is scale 1); `thrust` T (N,
+    > 0); `scales` the factors, a non-empty 1-D array (>= 0 for the area); `which`
+    "arm" (default) or "area", the factor swept; `equilibria` whether to find every
+    equilibrium per factor (default True; the slow part); `starts` their Newton starts
+    (nu/U0, shape (n, 3); default `remus_jax.default_starts(3)`).
+
+    **Returns:** a `Sweep` (numpy arrays of shape (len(scales),), the equilibria per
+    factor, and the critical scale within the default bounds).
     """
     check_single(vehicle, "rudder_sweep")
     _check_which(which)
@@ -209,7 +222,14 @@ def _map(vehicle, A, K):
 
 
 def stability_map(vehicle: Vehicle, area_scales, arm_scales) -> np.ndarray:
-    """The margin (`stability_margin`) on a grid: shape (len(arm_scales), len(area_scales))."""
+    """The margin (`stability_margin`) on a grid of rudder scales, in one vmapped call.
+
+    **Arguments:** `vehicle` a single vehicle; `area_scales` (na,) factors on Sfin (>= 0)
+    and `arm_scales` (nk,) factors on xfin, 1-D with at least 2 finite values each.
+
+    **Returns:** a numpy array of shape (nk, na) (rows: arm scales), the margin
+    -max Re(lambda) L / U0 at each (area, arm) pair; > 0 is straight-line stable.
+    """
     check_single(vehicle, "stability_map")
     a = np.asarray(area_scales, dtype=float)
     k = np.asarray(arm_scales, dtype=float)

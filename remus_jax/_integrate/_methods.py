@@ -86,7 +86,12 @@ class Lanes(AbstractBatchMethod):
     `PIDController`), all trajectories advanced together in a structure-of-arrays loop;
     optionally finished by linear tails (the default of `remus_jax.phase_portrait`).
     The fastest method here for portraits (docs/performance.md). Tsit5 only; it does not
-    step onto a `CurrentPath`'s nodes (use `OneSystem` or `Vmap` for one)."""
+    step onto a `CurrentPath`'s nodes (use `OneSystem` or `Vmap` for one).
+
+    **Arguments:** `rtol`, `atol` the step controller's tolerances (default 1e-8, 1e-10;
+    error measured in the RMS norm per trajectory, as diffrax's); `max_steps` each
+    trajectory's step budget (a whole number >= 1, default 1,000,000; beyond it status 1).
+    """
 
     rtol: float = eqx.field(default=1e-8, static=True)
     atol: float = eqx.field(default=1e-10, static=True)
@@ -146,7 +151,12 @@ def _vmap_final(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudde
 
 class Vmap(AbstractBatchMethod):
     """A plain `jax.vmap` of `diffrax.diffeqsolve`: each trajectory with its own step and
-    diffrax's status. Any diffrax `solver` (default Tsit5)."""
+    diffrax's status.
+
+    **Arguments:** `solver` any diffrax solver (default `diffrax.Tsit5()`); `rtol`, `atol`
+    the `PIDController`'s tolerances (default 1e-8, 1e-10); `max_steps` each
+    trajectory's step budget (a whole number >= 1, default 100,000).
+    """
 
     solver: diffrax.AbstractSolver = eqx.field(default_factory=diffrax.Tsit5, static=True)
     rtol: float = eqx.field(default=1e-8, static=True)
@@ -167,7 +177,13 @@ class OneSystem(AbstractBatchMethod):
     set by the max norm over every trajectory's components (so every trajectory meets
     the tolerance). Trajectories that leave `bound` or stop being finite are frozen
     (status 4 or 2). If the shared solve fails (for example too many steps), the batch is
-    integrated again by `Vmap` with the same solver, in the same compiled call."""
+    integrated again by `Vmap` with the same solver, in the same compiled call.
+
+    **Arguments:** `solver` a diffrax solver (default `diffrax.Tsit5()`); `rtol`, `atol`
+    the tolerances (default 1e-8, 1e-10; the error norm is the max over every
+    trajectory's components); `max_steps` the shared solve's step budget (default
+    1,000,000; the `Vmap` fallback takes at most 100,000 per trajectory).
+    """
 
     solver: diffrax.AbstractSolver = eqx.field(default_factory=diffrax.Tsit5, static=True)
     rtol: float = eqx.field(default=1e-8, static=True)

@@ -119,24 +119,42 @@ def run_montecarlo(
     origin, heading 0 (the intended track is the earth x axis), and is integrated (6
     states, by `method`) over `horizon` seconds, saved at `n_times` times.
 
-    **Arguments** beyond the obvious: `variation` a `GaussMarkov` (or its text) for a
-    slowly varying current, None for a steady one; `method` the integration method, a
-    value: `remus_jax.Lanes(rtol=1e-8, atol=1e-10, max_steps=100_000)` (the default: each
-    sample with its own step, stepping onto every save time) or `remus_jax.OneSystem(...)`
-    (each group as one system with one max-norm step); `linear_tail` (default: on with
-    `Lanes`): a sample whose relative state has settled close enough to a stable
-    equilibrium is finished in closed form, its path too (docs/montecarlo.md); `group` the
-    samples integrated together (with `OneSystem` they share one step size, and results
-    depend on the grouping at the level of the tolerance; with `Lanes` they do not);
-    `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
-    progress); `devices` the devices to split each chunk across (default: all devices,
-    those of every process after `jax.distributed.initialize`); `store` a folder for a
-    Zarr store (`remus_jax.load_montecarlo` reads it back): finished chunks are written
-    as they finish, with their checksums, and a rerun resumes, computing again (with a
-    warning, and listed in `recomputed_chunks`) any finished chunk whose data are missing,
-    unreadable or altered; `progress(chunks_done, chunks,
-    samples_done)` is called after each chunk; `keep_tracks=K` (K <= group) keeps the full
-    tracks of the first K samples.
+    **Arguments:**
+
+    - `vehicle` a single vehicle; `thrust` T (N, > 0); `samples` the number of samples
+      (a whole number >= 1).
+    - `speed`, `direction` the current's distributions (`Distribution` or its text;
+      default `"rayleigh:0.5"` m/s towards `"uniform:0,360"` degrees); `variation` a
+      `GaussMarkov` (or its text) for a slowly varying current, None (default) for a
+      steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`) or "none".
+    - `horizon` (s, > 0, default 300) the time integrated; `corridor` (m, > 0, default
+      10) the half-width of the corridor about the intended track; `seed` (default 0).
+    - `n_times` (>= 3, default 301) save times over the horizon, on which the path
+      statistics are taken; `n_profile` (2 .. n_times, default 31) of them kept per
+      sample for the deviation profile.
+    - `method` the integration method, a value: `remus_jax.Lanes(rtol=1e-8,
+      atol=1e-10, max_steps=100_000)` (the default: each sample with its own step,
+      stepping onto every save time) or `remus_jax.OneSystem(...)` (each group as one
+      system with one max-norm step); `linear_tail` (default: on with `Lanes`): a sample
+      whose relative state has settled close enough to a stable equilibrium is finished
+      in closed form, its path too (docs/montecarlo.md).
+    - `group` (default 2048) the samples integrated together (with `OneSystem` they
+      share one step size, and results depend on the grouping at the level of the
+      tolerance; with `Lanes` they do not); `chunk` (default 8192) the samples per chunk
+      (a multiple of `group`; the unit of storage, resume and progress).
+    - `devices` the devices to split each chunk across (default: all devices, those of
+      every process after `jax.distributed.initialize`).
+    - `store` a folder for a Zarr store (`remus_jax.load_montecarlo` reads it back;
+      default None, nothing stored): finished chunks are written as they finish, with
+      their checksums, and a rerun resumes, computing again (with a warning, and listed
+      in `recomputed_chunks`) any finished chunk whose data are missing, unreadable or
+      altered.
+    - `progress(chunks_done, chunks, samples_done)` is called after each chunk;
+      `keep_tracks=K` (0 <= K <= min(group, samples), default 0) keeps the full tracks of
+      the first K samples.
+
+    **Returns:** a `MonteCarloResult`: per-sample numpy arrays of shape (samples,), the
+    configuration, and `summary()`, `to_xarray()`, `to_dataframe()`.
 
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.

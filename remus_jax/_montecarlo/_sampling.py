@@ -35,6 +35,11 @@ class Distribution:
     `lognormal:MEDIAN,SIGMA` (of log speed; MEDIAN > 0, SIGMA >= 0). Directions (the
     direction the water flows towards, degrees from the earth x axis): `fixed:D`,
     `uniform:A,B` (A <= B), `vonmises:MEAN,KAPPA` (KAPPA >= 0, the concentration).
+
+    **Arguments:** `quantity` "speed" or "direction"; `kind` one of the kinds above;
+    `params` its parameters (m/s or degrees). Build it from text with
+    `parse_distribution`, which checks them; `sample(key, n)` draws n values (m/s, or
+    rad for a direction).
     """
 
     quantity: str
@@ -84,7 +89,13 @@ def _von_mises(key, kappa: float, n: int, dtype, rounds: int = 40):
 
 
 def parse_distribution(text: str, quantity: str) -> Distribution:
-    """Parse `KIND:P1[,P2]` for `quantity` "speed" or "direction"; errors name the rule."""
+    """Parse a distribution's text, `KIND:P1[,P2]` (kinds and rules in `Distribution`).
+
+    **Arguments:** `text` for example "rayleigh:0.5" (m/s) or "uniform:0,360" (degrees);
+    `quantity` "speed" or "direction".
+
+    **Returns:** a `Distribution`; a `ParameterError` naming the rule broken otherwise.
+    """
     if quantity not in ("speed", "direction"):
         raise ParameterError("quantity", 'must be "speed" or "direction"', quantity)
     field = f"current {quantity} distribution"
@@ -131,8 +142,9 @@ class GaussMarkov:
     """A slowly varying current: speed and direction each follow a first-order
     Gauss-Markov (Ornstein-Uhlenbeck) process about the sample's own values.
 
-    `tau` (s, > 0) the correlation time; `speed_sigma` (m/s, >= 0) and
-    `direction_sigma_deg` (degrees, >= 0) the stationary standard deviations. The
+    **Arguments:** `tau` (s, > 0) the correlation time; `speed_sigma` (m/s, >= 0) and
+    `direction_sigma_deg` (degrees, >= 0) the stationary standard deviations (checked by
+    `parse_current_variation`, which builds it from its text). The
     process is sampled exactly on the run's save grid (step dt):
     `x[k+1] = m + (x[k] - m) a + sigma sqrt(1 - a^2) xi`, `a = exp(-dt / tau)`,
     starting at the mean `m`; the speed is reflected at 0. Between the nodes the
@@ -149,7 +161,14 @@ class GaussMarkov:
 
 
 def parse_current_variation(text: str) -> GaussMarkov | None:
-    """`steady` (None) or `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`."""
+    """Parse the text of a current's variation in time.
+
+    **Arguments:** `text` "steady" or `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`
+    (TAU s > 0; the standard deviations in m/s and degrees, >= 0).
+
+    **Returns:** None for "steady", else a `GaussMarkov`; a `ParameterError` naming the
+    rule for any other text.
+    """
     field = "current variation"
     if not isinstance(text, str):
         raise ParameterError(field, 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', text)
@@ -240,8 +259,14 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
 
 
 def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distribution) -> Current:
-    """The steady currents of samples 0..n-1 of a run with this seed (a `Current` with
-    leaves of shape (n,)); the same draws as `run_montecarlo` makes."""
+    """The steady currents of samples 0..n-1 of a run with this seed: the same draws as
+    `run_montecarlo` makes.
+
+    **Arguments:** `key_or_seed` the run's seed (an integer); `n` the number of samples
+    (>= 1); `speed`, `direction` the `Distribution`s.
+
+    **Returns:** a `Current` with leaves of shape (n,) (m/s, rad).
+    """
     x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=speed, direction=direction, U0=1.0,
                       disturbance="none")
     return Current(speed=x["current_speed"], direction=x["current_direction"])
@@ -250,7 +275,14 @@ def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distrib
 def sample_disturbances(key_or_seed, n: int, U0: float, disturbance: str = "default"):
     """The initial disturbances (dv_r, dr, dpsi), shape (n, 3), of samples 0..n-1 of a run
     with this seed: normal with the `DEFAULT_DISTURBANCE` standard deviations, or zeros
-    for "none"."""
+    for "none"; the same draws as `run_montecarlo` makes.
+
+    **Arguments:** `key_or_seed` the run's seed (an integer); `n` the number of samples
+    (>= 1); `U0` (m/s) scales the sway and yaw-rate deviations; `disturbance` "default"
+    or "none".
+
+    **Returns:** a numpy array of shape (n, 3): (dv_r m/s, dr rad/s, dpsi rad).
+    """
     fixed = Distribution("speed", "fixed", (0.0,))
     x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=fixed, direction=Distribution("direction", "fixed", (0.0,)),
                       U0=U0, disturbance=disturbance)
