@@ -431,34 +431,39 @@ def _free_port():
 
 def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
     # Two processes on this machine stand in for two hosts: the same command in each,
-    # one CPU device each; process 0 writes the store; the numbers equal one process's.
+    # one CPU device each. One launch checks it all: the store of a one-process run, its
+    # chunk 1 marked unfinished, is resumed by the two processes (both read that chunk 0
+    # is done), which compute chunk 1 together; process 0 writes the store and the
+    # summary; the numbers equal the one process's, bitwise.
     import subprocess
     import sys
 
+    import zarr
+
     common = ["montecarlo", "--samples", "14", "--horizon", "30", "--group", "4", "--chunk", "8", "--seed", "2",
               "--json"]
-
-    def launch():
-        port = str(_free_port())
-        procs = [subprocess.Popen([sys.executable, "-m", "remus_jax", *common, "--out", str(tmp_path / "two"),
-                                   "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
-                                   "--process-id", str(i), "--devices", "1"],
-                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
-        outs = []
-        for p in procs:
-            out, err = p.communicate(timeout=240)
-            assert p.returncode == 0, err[-2000:]
-            outs.append(json.loads(out[out.index("\n{") + 1 if not out.startswith("{") else 0:]))  # gloo prints a line
-        return outs
-
-    a, b = launch()
-    assert a["processes"] == 2 and a["devices"] == 2 and a["designs"]["nominal"]["resumed_chunks"] == 0
-    assert a["designs"]["nominal"]["mean_final_position"] == b["designs"]["nominal"]["mean_final_position"]
-    rc, out, err = run(capsys, *common, "--out", str(tmp_path / "one"))
+    folder = tmp_path / "run"
+    rc, out, err = run(capsys, *common, "--out", str(folder))
     assert rc == 0
     one = json.loads(out)
     assert one["processes"] == 1
+    zarr.open_group(str(folder / "nominal.zarr"), mode="r+")["done"][1] = False
+    (folder / "summary.json").unlink()
+    port = str(_free_port())
+    procs = [subprocess.Popen([sys.executable, "-m", "remus_jax", *common, "--out", str(folder),
+                               "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                               "--process-id", str(i), "--devices", "1"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in (0, 1)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=240)
+        assert p.returncode == 0, err[-2000:]
+        outs.append(json.loads(out[out.index("\n{") + 1 if not out.startswith("{") else 0:]))  # gloo prints a line
+    a, b = outs
+    assert a["processes"] == 2 and a["devices"] == 2
+    assert a["designs"]["nominal"]["resumed_chunks"] == b["designs"]["nominal"]["resumed_chunks"] == 1
+    assert a["designs"]["nominal"]["mean_final_position"] == b["designs"]["nominal"]["mean_final_position"]
     assert one["designs"]["nominal"]["mean_final_position"] == a["designs"]["nominal"]["mean_final_position"]  # bitwise
-    assert (tmp_path / "two" / "summary.json").exists() and (tmp_path / "two" / "nominal.zarr").is_dir()
-    a, b = launch()
-    assert a["designs"]["nominal"]["resumed_chunks"] == b["designs"]["nominal"]["resumed_chunks"] == 2
+    assert json.loads((folder / "summary.json").read_text())["processes"] == 2  # written again, by process 0
+    assert rj.load_montecarlo(folder / "nominal.zarr").summary()["mean_final_position"] == \
+        one["designs"]["nominal"]["mean_final_position"]
