@@ -25,9 +25,16 @@ from remus_jax._integrate._lanes import adapt_step, lanes_final, tsit5_step
 T = 3.91 * 1.5**2
 
 
+def _field(t, y, args):
+    model, current = args
+    return rj.rates(model, y, t, current)
+
+
 def _diffrax_steps(model, y0, t0, t1, rtol, atol, current):
-    term = diffrax.ODETerm(lambda t, y, _: rj.rates(model, y, t, current))
-    sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0, t1, None, jnp.asarray(y0),
+    # One vector field and array arguments: diffeqsolve compiles once per tolerance and
+    # kind of current, not once per trajectory.
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(_field), diffrax.Tsit5(), jnp.asarray(float(t0)), jnp.asarray(float(t1)),
+                              None, jnp.asarray(y0), args=(model, current),
                               stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
                               saveat=diffrax.SaveAt(steps=True), max_steps=4096)
     ts = np.asarray(sol.ts)

@@ -49,10 +49,22 @@ def test_samples_have_the_stated_statistics():
     np.testing.assert_allclose(fixed, math.radians(45.0))
 
 
-def test_a_stable_vehicle_runs_straight_and_drifts_with_the_current(cfd):
+# The runner tests share their compiled group solvers: 8 samples, 31 save times, and
+# keep_tracks=8 for the nominal vehicle in a steady current (tracks cost nothing).
+KEEP = dict(n_times=31, keep_tracks=8)
+
+
+@pytest.fixture(scope="module")
+def straight_runner(cfd):
+    """A straight-line-stable vehicle (arm x2.2), undisturbed, in a 0.5 m/s current
+    across its track, for 100 s (11 profile times)."""
     stable = rj.scale_rudder(cfd, arm_scale=2.2)
-    r = mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
-                          horizon=100.0, n_times=31)
+    return mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
+                             horizon=100.0, n_times=31, n_profile=11)
+
+
+def test_a_stable_vehicle_runs_straight_and_drifts_with_the_current(straight_runner):
+    r = straight_runner
     # Heading stays 0; the relative motion is x0; the ground track is (U0 t, Uc t).
     np.testing.assert_allclose(r.final_x, 150.0, rtol=1e-9)
     np.testing.assert_allclose(r.final_y, 50.0, rtol=1e-9)
@@ -79,8 +91,7 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
     # Currents in every direction: the endpoints scatter around the start, so the vector
     # mean of the final positions is short, while each sample ends about Uc T away. The
     # water-relative position removes the drift Uc T (cos beta, sin beta), here in numpy.
-    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0.5", direction="uniform:0,360", horizon=100.0, n_times=31,
-                          seed=4)
+    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0.5", direction="uniform:0,360", horizon=100.0, seed=4, **KEEP)
     drift = 0.5 * 100.0 * np.stack([np.cos(r.current_direction), np.sin(r.current_direction)])
     np.testing.assert_allclose(r.water_x, r.final_x - drift[0], rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(r.water_y, r.final_y - drift[1], rtol=1e-12, atol=1e-9)
@@ -101,8 +112,8 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
 
 
 def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
-    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0", direction="fixed:0", horizon=150.0, n_times=31, seed=3,
-                          keep_tracks=8, corridor=6.5)
+    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0", direction="fixed:0", horizon=150.0, seed=3, corridor=6.5,
+                          **KEEP)
     R = 2.9374
     assert np.all(np.hypot(r.final_x, r.final_y) < 2 * R + 15)  # the transient, then a circle
     assert np.all(np.abs(r.heading_change) > 2 * math.pi)  # several turns
@@ -125,10 +136,9 @@ def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
 
 
 def test_same_seed_same_results_other_seed_other_results(cfd):
-    # (8 samples and 31 save times in every runner test: one compilation for all of them.)
-    a = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, seed=5)
-    b = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, seed=5)
-    c = mc.run_montecarlo(cfd, T, 8, horizon=30.0, n_times=31, seed=6)
+    a = mc.run_montecarlo(cfd, T, 8, horizon=30.0, seed=5, **KEEP)
+    b = mc.run_montecarlo(cfd, T, 8, horizon=30.0, seed=5, **KEEP)
+    c = mc.run_montecarlo(cfd, T, 8, horizon=30.0, seed=6, **KEEP)
     np.testing.assert_array_equal(a.final_x, b.final_x)
     np.testing.assert_array_equal(a.current_speed, b.current_speed)
     assert not np.array_equal(a.final_x, c.final_x)
@@ -251,16 +261,14 @@ def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
 
 def test_no_variation_and_a_zero_sigma_variation_agree(cfd):
     kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9)
-    a = mc.run_montecarlo(cfd, T, 8, **kw)
+    a = mc.run_montecarlo(cfd, T, 8, keep_tracks=8, **kw)
     b = mc.run_montecarlo(cfd, T, 8, variation="gauss-markov:20,0,0", **kw)
     np.testing.assert_allclose(b.final_x, a.final_x, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(b.final_y, a.final_y, rtol=1e-9, atol=1e-9)
 
 
-def test_deviation_profile_of_a_straight_runner_is_the_drift(cfd):
-    stable = rj.scale_rudder(cfd, arm_scale=2.2)
-    r = mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
-                          horizon=100.0, n_times=31, n_profile=11)
+def test_deviation_profile_of_a_straight_runner_is_the_drift(straight_runner):
+    r = straight_runner
     p = r.deviation_profile()
     np.testing.assert_allclose(p["t"], np.linspace(0, 100, 11))
     np.testing.assert_allclose(p["mean"], 0.5 * np.linspace(0, 100, 11), rtol=1e-9, atol=1e-9)
@@ -342,29 +350,34 @@ def test_bad_run_settings_are_refused(cfd, kwargs, field):
     assert e.value.field == field
 
 
+# The store tests' run (STORE_KW, 14 samples) on two CPU devices in chunks of 8 (two
+# groups of 4: one on each device), in a fresh process (the CPU device count is fixed
+# when JAX starts its backend), against this process's run on one device in chunks of
+# one group: neither the devices nor the chunking changes a bit.
+_FIELDS = ("final_x", "final_y", "heading_change", "line_deviation", "cross_track", "status", "profile_xy", "tracks")
 _TWO_DEVICES = r"""
+import sys
 import jax
 jax.config.update("jax_num_cpu_devices", 2)
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import remus_jax as rj
-mc = rj  # the Monte Carlo API is flat in remus_jax
-v = rj.preset("cfd")
 assert len(jax.devices()) == 2
-kw = dict(horizon=30.0, n_times=31, seed=11, group=4, chunk=8)
-one = mc.run_montecarlo(v, 8.7975, 14, devices=jax.devices()[:1], **kw)
-two = mc.run_montecarlo(v, 8.7975, 14, devices=jax.devices(), **kw)
-for f in ("final_x", "final_y", "heading_change", "line_deviation", "cross_track", "status", "profile_xy"):
-    assert np.array_equal(getattr(one, f), getattr(two, f)), f
-print("identical", one.summary()["failed"], float(one.final_x[3]))
-"""
+kw = dict(horizon=30.0, n_times=31, seed=5, group=4, chunk=8, keep_tracks=2)
+two = rj.run_montecarlo(rj.preset("cfd"), 3.91 * 1.5**2, 14, **kw)
+np.savez(sys.argv[1], **{f: getattr(two, f) for f in %r})
+""" % (_FIELDS,)
 
 
-def test_two_cpu_devices_give_bitwise_the_results_of_one():
-    # A fresh process: the CPU device count is fixed when JAX starts its backend.
+def test_two_cpu_devices_give_bitwise_the_results_of_one(cfd, tmp_path):
     import subprocess
     import sys
 
-    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=300)
+    out = tmp_path / "two.npz"
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
-    assert p.stdout.startswith("identical 0")
+    two = np.load(out)
+    one = mc.run_montecarlo(cfd, T, 14, **STORE_KW)  # this process: one CPU device, chunks of one group
+    assert one.summary()["failed"] == 0
+    for f in _FIELDS:
+        np.testing.assert_array_equal(two[f], getattr(one, f), err_msg=f)  # bitwise

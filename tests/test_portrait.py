@@ -126,33 +126,37 @@ def test_current_trajectory_matches_scipy(cfd):
     np.testing.assert_allclose(np.asarray(traj.ys), ref.y.T, atol=1e-6)
 
 
+# The module's portrait (300 states in chunks of 100) again, in a fresh process with two
+# CPU devices: two chunks per round, one on each device.
 _TWO_DEVICES = r"""
+import sys
 import jax
 jax.config.update("jax_num_cpu_devices", 2)
 jax.config.update("jax_enable_x64", True)
 import numpy as np
 import remus_jax as rj
-v = rj.preset("cfd")
-y0 = rj.sample_box(300, 1.5, seed=4)
+assert len(jax.devices()) == 2
 seen = []
-one = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices()[:1])
-two = rj.phase_portrait(v, 8.7975, y0, t1=30.0, chunk=64, devices=jax.devices(), progress=lambda *a: seen.append(a))
-# Each chunk is its own solve wherever it runs; XLA may round the two programs
-# differently (fused multiply-adds), so the match is to rounding, not bitwise.
-assert np.allclose(one.final, two.final, rtol=0, atol=1e-10) and np.array_equal(one.status, two.status)
-assert np.array_equal(one.fate, two.fate)
-assert seen == [(120, 300), (240, 300), (300, 300)], seen
-print("identical", one.basin_fractions["failed"])
+two = rj.phase_portrait(rj.preset("cfd"), 3.91 * 1.5**2, rj.sample_box(300, 1.5, seed=1), chunk=128,
+                        progress=lambda *a: seen.append(a))
+np.savez(sys.argv[1], final=two.final, status=two.status, fate=two.fate, seen=np.array(seen))
 """
 
 
-def test_chunks_split_across_two_cpu_devices_give_the_same_portrait():
+def test_chunks_split_across_two_cpu_devices_give_the_same_portrait(portrait, tmp_path):
     import subprocess
     import sys
 
-    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES], capture_output=True, text=True, timeout=300)
+    out = tmp_path / "two.npz"
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
-    assert p.stdout.startswith("identical 0")
+    two = np.load(out)
+    # Each chunk is its own solve wherever it runs; XLA may round the two programs
+    # differently (fused multiply-adds), so the match is to rounding, not bitwise.
+    np.testing.assert_allclose(two["final"], portrait.final, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(two["status"], portrait.status)
+    np.testing.assert_array_equal(two["fate"], portrait.fate)
+    assert two["seen"].tolist() == [[200, 300], [300, 300]]  # rounds of one chunk on each device
 
 
 def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
