@@ -28,6 +28,13 @@ def prestero():
     return rj.preset("prestero")
 
 
+@pytest.fixture(scope="session")
+def cfd_portrait(cfd):
+    """The CFD vehicle's phase portrait of 300 random states (seed 1) over 100 s, in chunks
+    of 128: tests/test_portrait.py checks it, tests/test_plotting.py draws it."""
+    return rj.phase_portrait(cfd, 3.91 * 1.5**2, rj.sample_box(300, 1.5, seed=1), chunk=128)
+
+
 @pytest.fixture(scope="session", params=["cfd", "prestero"])
 def any_preset(request):
     return request.param, rj.preset(request.param)

@@ -49,8 +49,8 @@ def test_samples_have_the_stated_statistics():
     np.testing.assert_allclose(fixed, math.radians(45.0))
 
 
-# The runner tests share their compiled group solvers: 8 samples, 31 save times, and
-# keep_tracks=8 for the nominal vehicle in a steady current (tracks cost nothing).
+# The runner tests share their compiled group solvers (and tests/test_plotting.py's):
+# 8 samples, 31 save times, and keep_tracks=8 in a steady current (tracks cost nothing).
 KEEP = dict(n_times=31, keep_tracks=8)
 
 
@@ -60,7 +60,7 @@ def straight_runner(cfd):
     across its track, for 100 s (11 profile times)."""
     stable = rj.scale_rudder(cfd, arm_scale=2.2)
     return mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
-                             horizon=100.0, n_times=31, n_profile=11)
+                             horizon=100.0, n_profile=11, **KEEP)
 
 
 def test_a_stable_vehicle_runs_straight_and_drifts_with_the_current(straight_runner):

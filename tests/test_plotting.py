@@ -27,8 +27,8 @@ def T(cfd):
 
 
 @pytest.fixture(scope="module")
-def portrait(cfd, T):
-    return rj.phase_portrait(cfd, T, rj.sample_box(48, U0, seed=1), t1=60.0)
+def portrait(cfd_portrait):
+    return cfd_portrait  # 300 states, tests/conftest.py
 
 
 @pytest.fixture(scope="module")
@@ -192,10 +192,11 @@ def test_stability_map_legend_and_path(cfd, method, step):
 
 @pytest.fixture(scope="module")
 def runs(cfd, T):
-    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", horizon=30.0, seed=0, group=8, chunk=8,
-              keep_tracks=8)
+    # The settings of tests/test_montecarlo.py's runs (8 samples, 31 save times, 8 tracks;
+    # 11 profile times for the stable rudder): their compiled solvers serve these too.
+    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", horizon=30.0, seed=0, n_times=31, keep_tracks=8)
     return {"nominal": rj.run_montecarlo(cfd, T, 8, **kw),
-            "arm x2.2": rj.run_montecarlo(rj.scale_rudder(cfd, arm_scale=2.2), T, 8, **kw)}
+            "arm x2.2": rj.run_montecarlo(rj.scale_rudder(cfd, arm_scale=2.2), T, 8, n_profile=11, **kw)}
 
 
 def test_track_fans_colour_by_current_direction_on_one_scale(runs):

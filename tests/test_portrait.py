@@ -15,8 +15,8 @@ T = 3.91 * 1.5**2
 
 
 @pytest.fixture(scope="module")
-def portrait(cfd):
-    return pp.phase_portrait(cfd, T, pp.sample_box(300, 1.5, seed=1), chunk=128)
+def portrait(cfd_portrait):
+    return cfd_portrait  # 300 states sampled with seed 1 (tests/conftest.py)
 
 
 def test_every_state_reaches_one_of_the_two_turns(portrait):
