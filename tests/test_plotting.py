@@ -38,7 +38,8 @@ def sheet(cfd, T):
 
 @pytest.fixture(scope="module")
 def trajectories(cfd, T, portrait):
-    return np.asarray(rj.simulate(cfd, T, portrait.initial[:6], reproduce.portrait_times(20.0, 80)).ys)
+    # What `remus-jax portrait --t1 60 --trajectories 8` draws (tests/test_cli.py): one compiled solve.
+    return np.asarray(rj.simulate(cfd, T, portrait.initial[:8], np.linspace(0.0, 60.0, 400)).ys)
 
 
 def is_at(line, x, y):
@@ -126,7 +127,7 @@ def test_3d_portrait_draws_ws_as_a_surface_with_a_legend(portrait, trajectories,
 
 def test_current_figure_starts_markers_and_a_full_path_panel(cfd, T):
     cur = rj.Current(speed=0.5, direction=0.0)
-    ts = reproduce.portrait_times(60.0, 600)
+    ts = np.linspace(0.0, 60.0, 1500)  # the times of `remus-jax portrait --t1 60 --current-speed 0.5`'s figure
     y0 = np.concatenate([rj.sample_box(6, U0, seed=3), np.zeros((6, 3))], axis=1)  # as fig12_eq17_eq18
     ys = np.asarray(rj.simulate(cfd, T, y0, ts, current=cur).ys)
     fig = plotting.plot_current(ts, ys, cur, rj.find_equilibria(cfd, T))

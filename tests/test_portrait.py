@@ -46,12 +46,15 @@ def test_mirror_states_have_mirror_fates(cfd, portrait):
 
 
 def test_stable_manifold_separates_the_basins(cfd):
-    pts, ys = pp.stable_manifold(cfd, T, n=8, t_back=2.0, n_times=20)
+    # As `remus-jax portrait` draws it (96 trajectories, 4 s back, 200 times): one compiled solve.
+    pts, ys = pp.stable_manifold(cfd, T, n=96)
     assert pts.shape[1] == 3 and len(pts) > 50
     w, vecs = np.linalg.eig(np.asarray(rj.jacobian_x0(cfd, T)))
     unstable = np.real(vecs[:, np.argmax(w.real)])
-    for traj in ys[[1, 3, 6]]:
-        p = traj[np.isfinite(traj).all(axis=1)][-1]  # a point far from x0 on Ws
+    two_s_back = int(np.argmin(np.abs(np.linspace(0.0, -4.0, 200) + 2.0)))
+    for traj in ys[[12, 36, 72]]:
+        p = traj[two_s_back]  # a point far from x0 on Ws
+        assert np.all(np.isfinite(p))
         fates = pp.phase_portrait(cfd, T, np.stack([p + 1e-6 * unstable, p - 1e-6 * unstable]), chunk=2)
         assert sorted(fates.labels[i] for i in fates.fate) == ["port turn", "starboard turn"]
 
