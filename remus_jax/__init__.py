@@ -32,6 +32,11 @@ _EXPORTS = {
     "continuation": ("._continuation", "continuation"),
     "continuation_batch": ("._continuation", "continuation_batch"),
     "switch_branch": ("._continuation", "switch_branch"),
+    "AbstractController": ("._control", "AbstractController"),
+    "ClosedLoopResult": ("._control", "ClosedLoopResult"),
+    "HeadingAutopilot": ("._control", "HeadingAutopilot"),
+    "LineOfSight": ("._control", "LineOfSight"),
+    "simulate_closed_loop": ("._control", "simulate_closed_loop"),
     "AbstractCurrent": ("._current", "AbstractCurrent"),
     "CalmWater": ("._current", "CalmWater"),
     "Current": ("._current", "Current"),
@@ -173,6 +178,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     from ._analysis import Analysis, analyse
     from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
     from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
+    from ._control import AbstractController, ClosedLoopResult, HeadingAutopilot, LineOfSight, simulate_closed_loop
     from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
     from ._design import (
         DESIGN_METHODS,
@@ -343,6 +349,8 @@ __all__ = [
     "ZigZagTest", "ZigZagTests", "zigzag_test", "zigzag_tests", "manoeuvre_history", "PullOutTest", "pullout_test",
     "SpiralTest", "spiral_test", "reverse_spiral_test", "NomotoModel", "nomoto", "fit_nomoto", "Criterion",
     "imo_criteria",
+    # control: autopilots, path following, the closed loop
+    "AbstractController", "HeadingAutopilot", "LineOfSight", "ClosedLoopResult", "simulate_closed_loop",
     # Monte Carlo
     "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",

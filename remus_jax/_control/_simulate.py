@@ -1,0 +1,293 @@
+"""The closed loop integrated for a batch: `simulate_closed_loop`.
+
+The batch (leading axis n) may vary the initial states, the currents, the vehicles and
+the controllers' gains together; what is shared is broadcast. Two of the package's
+methods integrate it (`remus_jax.Lanes`, the default: every trajectory with its own
+adaptive Tsit5 step in one structure-of-arrays loop; `remus_jax.Vmap`: a vmapped
+`diffrax.diffeqsolve`, any solver, differentiable in reverse mode through diffrax's
+checkpointed adjoint), each with a status per trajectory from the one status table
+(`remus_jax.STATUS_NAMES`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._current import Current, CurrentPath, as_current
+from .._errors import ParameterError
+from .._integrate._lanes import lanes_final
+from .._integrate._methods import Lanes, OneSystem, Vmap, check_method, step_controller
+from .._integrate._status import final_status, from_diffrax
+from .._misc import batch_shape, concrete, float_array, pad_to_multiple, pad_tree_to_multiple, show
+from .._model import compile_model
+from .._vehicle import Vehicle, check_vehicle
+from ._controllers import (
+    INTEGRAL,
+    LOS_INTEGRAL,
+    N_CLOSED_LOOP,
+    RUDDER,
+    AbstractController,
+    closed_loop_components,
+    controller_batch_shape,
+    controller_outputs,
+)
+
+__all__ = ["ClosedLoopResult", "simulate_closed_loop", "closed_loop_solve"]
+
+
+class ClosedLoopResult(eqx.Module):
+    """What `simulate_closed_loop` returns (jax arrays; n trajectories, m save times).
+
+    - `ts` (m,): the save times (s).
+    - `states` (n, m, 6): the vehicle's states (u_r, v_r, r, x, y, psi).
+    - `rudder` (n, m): the rudder angle delta (rad), the actuator's state.
+    - `command` (n, m): the rudder command saturated at the maximum deflection (rad).
+    - `integral` (n, m): the heading PID's integral term (rad of rudder).
+    - `los_integral` (n, m): the integral LOS state (s; 0 for other controllers).
+    - `heading_error` (n, m): wrap(psi - psi_d) (rad), psi_d the autopilot's set heading
+      or the line of sight's.
+    - `cross_track` (n, m): the cross-track error (m, positive to starboard) from the
+      LOS path, or for a heading autopilot from the line through the start along the
+      set heading.
+    - `final` (n, 9): the closed loop's state at t1 (`remus_jax._control` order).
+    - `status` (n,): per trajectory, `remus_jax.STATUS_NAMES`.
+    """
+
+    ts: Any
+    states: Any
+    rudder: Any
+    command: Any
+    integral: Any
+    los_integral: Any
+    heading_error: Any
+    cross_track: Any
+    final: Any
+    status: Any
+
+    @property
+    def ok(self):
+        return self.status == 0
+
+
+def _lanes_solve(method: Lanes, model, controller, y0, grid, current, limit, rate, start, bound):
+    def field(t, y, a):
+        return closed_loop_components(a["model"], a["controller"], t, y, a["current"], a["limit"], a["rate"],
+                                      a["start"][:, 0], a["start"][:, 1])
+
+    cur = current  # one per lane (simulate_closed_loop broadcasts a shared one)
+    lane_args = {"model": model, "controller": controller, "current": cur, "limit": limit, "rate": rate,
+                 "start": start}
+    # t1 traced (grid[-1]): one compiled program serves every horizon.
+    final, status, _, _, saved = lanes_final(model, y0, 0.0, grid[-1], cur, None, bound, method.rtol, method.atol,
+                                             method.max_steps, None, 0, grid, tuple(range(N_CLOSED_LOOP)),
+                                             lane_args=lane_args, field=field)
+    return saved, final, status
+
+
+def _vmap_solve(method: Vmap, model, controller, y0, grid, current, limit, rate, start, bound):
+    def vf(t, y, a):
+        d = closed_loop_components(a["model"], a["controller"], t, tuple(y[i] for i in range(N_CLOSED_LOOP)),
+                                   a["current"], a["limit"], a["rate"], a["start"][0], a["start"][1])
+        return jnp.stack(d)
+
+    def one(y, a):
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), method.solver, t0=grid[0], t1=grid[-1], dt0=None, y0=y,
+                                  args=a, saveat=diffrax.SaveAt(ts=grid),
+                                  stepsize_controller=step_controller(method.rtol, method.atol, a["current"]),
+                                  max_steps=method.max_steps, throw=False)
+        saved = sol.ys
+        start_ok = jnp.all(jnp.isfinite(vf(grid[0], y, a)))
+        return saved, saved[-1], from_diffrax(sol.result, jnp.all(jnp.isfinite(saved)), start_ok)
+
+    args = {"model": model, "controller": controller, "current": current, "limit": limit, "rate": rate,
+            "start": start}
+    axes = {"model": 0, "controller": 0, "current": current.batch_axes(), "limit": 0, "rate": 0, "start": 0}
+    saved, final, status = jax.vmap(one, in_axes=(0, axes))(y0, args)
+    return saved, final, jnp.where(status == 0, final_status(final, bound), status)
+
+
+def closed_loop_solve(method, model, controller, y0, grid, current, limit, rate, start, bound):
+    """The traceable core of `simulate_closed_loop`: the batch `y0` (n, 9) integrated from
+    `grid[0]` = 0 to `grid[-1]` = t1, saved at the times `grid` (m,), every leaf of
+    `model`, `controller`, `limit`, `rate` (n,) and `start` (n, 2) per trajectory,
+    `current` shared or batched with leading axis n.
+
+    **Returns:** `(saved (n, m, 9), final (n, 9), status (n,))`. With `Vmap` it is
+    differentiable (reverse mode) in every floating leaf of `model`, `controller`, `y0`
+    and `current`, through diffrax's `RecursiveCheckpointAdjoint`.
+    """
+    if isinstance(method, Lanes):
+        return _lanes_solve(method, model, controller, y0, grid, current, limit, rate, start, bound)
+    return _vmap_solve(method, model, controller, y0, grid, current, limit, rate, start, bound)
+
+
+_solve_jit = eqx.filter_jit(closed_loop_solve)
+
+
+def _size(shape, field, n):
+    """Merge a leading batch size: shape () or (k,)."""
+    if len(shape) == 0:
+        return n
+    if len(shape) != 1:
+        raise ParameterError(field, "a batch has one leading axis", tuple(shape))
+    k = int(shape[0])
+    if n is not None and k != n and n != 1 and k != 1:
+        raise ParameterError(field, f"its batch of {k} does not match the batch of {n} of the other inputs",
+                             tuple(shape))
+    return k if n is None or n == 1 else n
+
+
+def _current_shape(current):
+    if isinstance(current, Current):
+        return tuple(np.shape(current.speed))
+    if isinstance(current, CurrentPath):
+        return tuple(np.shape(current.cx))[:-1]
+    return ()
+
+
+def _broadcast_tree(tree, n):
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), tree)
+
+
+def _save_grid(t1, ts):
+    try:
+        t1 = float(t1)
+    except (TypeError, ValueError):
+        raise ParameterError("t1", "must be a number of seconds > 0", type(t1).__name__) from None
+    if not (np.isfinite(t1) and t1 > 0):
+        raise ParameterError("t1", "must be > 0 (s) and finite", t1)
+    if ts is None:
+        ts = np.linspace(0.0, t1, 201)
+    try:
+        ts = np.asarray(ts, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("ts", "must be save times in s") from None
+    if ts.ndim != 1 or ts.size < 1 or not np.all(np.isfinite(ts)):
+        raise ParameterError("ts", "must be a finite 1-D array of save times (s)", ts.shape)
+    if np.any(np.diff(ts) <= 0):
+        raise ParameterError("ts", "must be strictly increasing")
+    if ts[0] < 0 or ts[-1] > t1:
+        raise ParameterError("ts", f"must lie within [0, t1] = [0, {t1:g}] s", (float(ts[0]), float(ts[-1])))
+    # The integration runs from 0 to t1, saving on the grid; the result keeps `ts`.
+    grid = np.unique(np.concatenate([[0.0], ts, [t1]]))
+    keep = np.searchsorted(grid, ts)
+    return t1, ts, grid, keep
+
+
+def simulate_closed_loop(
+    vehicle: Vehicle,
+    thrust,
+    controller: AbstractController,
+    y0,
+    t1,
+    *,
+    ts=None,
+    current=None,
+    method: Lanes | Vmap | str | None = None,
+    bound=None,
+) -> ClosedLoopResult:
+    """A batch of closed-loop trajectories: the vehicle under a heading autopilot or line
+    of sight (docs/control.md), from 0 to `t1`.
+
+    **Arguments:**
+
+    - `vehicle`, `thrust` (N, > 0): the model; the vehicle's `rudder.max_deflection` and
+      `rudder.rate_limit` bound the rudder.
+    - `controller`: a `remus_jax.HeadingAutopilot` or `remus_jax.LineOfSight`.
+    - `y0`: initial vehicle state(s) (6,) or (n, 6) = (u_r, v_r, r, x, y, psi); the rudder
+      and the controller's integrals start at 0.
+    - `t1` (s, > 0): the end time.
+    - `ts`: save times (s), increasing, within [0, t1] (default 201 times from 0 to t1).
+    - `current`: a `Current` or `CurrentPath` (with `Vmap` only), shared or one per
+      trajectory (leading axis n); None: calm water.
+    - `method`: `remus_jax.Lanes()` (default) or `remus_jax.Vmap()` (diffrax; the one to
+      differentiate through), or their names; the tolerances are the method's.
+    - `bound`: trajectories whose velocities leave it (m/s, rad/s; default 100 U0) are
+      stopped with status 4.
+
+    The batch size n is the common leading size of `y0`, the vehicle (a batch from
+    `remus_jax.stack_vehicles`), `thrust`, the controller's fields and the current;
+    inputs without a batch axis are shared.
+
+    **Returns:** a `ClosedLoopResult` (jax arrays).
+
+    Traceable: inside `jax.grad` (with `Vmap`) the checks on traced values are skipped,
+    so a cost of the result can be differentiated with respect to the vehicle (for
+    example `remus_jax.scale_rudder`'s factors), the gains and the initial states.
+    """
+    check_vehicle(vehicle, "simulate_closed_loop")
+    if not isinstance(controller, AbstractController):
+        raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
+                             type(controller).__name__)
+    current = as_current(current)
+    method = check_method(Lanes() if method is None else method, current=current)
+    if isinstance(method, OneSystem):
+        raise ParameterError("method", "the closed loop is integrated by Lanes() or Vmap(), not OneSystem()")
+    _, ts, grid, keep = _save_grid(t1, ts)
+
+    y = concrete(y0)
+    if y is not None:
+        try:
+            y = np.asarray(y, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("y0", "must be an array of numbers") from None
+        if y.ndim not in (1, 2) or y.shape[-1] != 6:
+            raise ParameterError("y0", "must have shape (6,) or (n, 6): (u_r, v_r, r, x, y, psi)", y.shape)
+        if not np.all(np.isfinite(y)):
+            raise ParameterError("y0", "must be finite")
+    y0 = float_array(y0)
+    if y0.ndim not in (1, 2) or y0.shape[-1] != 6:
+        raise ParameterError("y0", "must have shape (6,) or (n, 6): (u_r, v_r, r, x, y, psi)", tuple(y0.shape))
+
+    n = None
+    n = _size(y0.shape[:-1], "y0", n)
+    n = _size(batch_shape(vehicle), "vehicle", n)
+    n = _size(np.shape(thrust), "thrust", n)
+    n = _size(controller_batch_shape(controller), "controller", n)
+    cshape = _current_shape(current)
+    n = _size(cshape, "current", n)
+    n = 1 if n is None else n
+    if cshape and cshape[0] != n:
+        raise ParameterError("current", f"a batch of currents must have one per trajectory ({n})", cshape)
+
+    model = compile_model(vehicle, thrust)
+    b = 100.0 * jnp.max(model.U0) if bound is None else float_array(bound)
+    bv = concrete(b)
+    if bv is not None and not (np.isfinite(bv) and bv > 0):
+        raise ParameterError("bound", "must be > 0", show(bv))
+    # Every input one per trajectory; for the lanes the batch is padded to a multiple of 8
+    # (copies of the last trajectory, dropped at the end), so batches of 1 to 8 share a
+    # compiled program (lanes_final pads so anyway; Vmap is not padded: a gradient would
+    # pay for the copies).
+    k = 8 if isinstance(method, Lanes) else 1
+    pad = lambda tree: pad_tree_to_multiple(_broadcast_tree(tree, n), k)  # noqa: E731
+    model, controller = pad(model), pad(controller)
+    limit, rate = pad(vehicle.rudder.max_deflection), pad(vehicle.rudder.rate_limit)
+    if cshape:
+        current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
+    elif isinstance(method, Lanes):  # the lanes take the current's leaves one per lane
+        current = jax.tree.map(lambda a: jnp.broadcast_to(a, (model.U0.shape[0],)), current)
+    y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
+    y0_full = jnp.concatenate([y0, jnp.zeros((y0.shape[0], N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
+    start = y0[:, 3:5]
+
+    saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
+                                      start, b)
+    saved = saved[:n, keep]
+    controller, limit, start = jax.tree.map(lambda a: a[:n], (controller, limit, start))
+    e, cross, command = jax.vmap(lambda c, s, lim, st: controller_outputs(c, s, lim, st[0], st[1]))(
+        controller, saved, limit, start)
+    return ClosedLoopResult(ts=float_array(ts), states=saved[..., :6], rudder=saved[..., RUDDER], command=command,
+                            integral=saved[..., INTEGRAL], los_integral=saved[..., LOS_INTEGRAL], heading_error=e,
+                            cross_track=cross, final=final[:n], status=status[:n])
+
+
+def _pad_path(path: CurrentPath, k: int) -> CurrentPath:
+    """A CurrentPath of one path per trajectory, padded with its own last path."""
+    return eqx.tree_at(lambda p: (p.cx, p.cy), path, (pad_to_multiple(path.cx, k), pad_to_multiple(path.cy, k)))
