@@ -37,6 +37,14 @@ _EXPORTS = {
     "HeadingAutopilot": ("._control", "HeadingAutopilot"),
     "LineOfSight": ("._control", "LineOfSight"),
     "simulate_closed_loop": ("._control", "simulate_closed_loop"),
+    "HeadingMargins": ("._control", "HeadingMargins"),
+    "LinearClosedLoop": ("._control", "LinearClosedLoop"),
+    "closed_loop_eigenvalues": ("._control", "closed_loop_eigenvalues"),
+    "closed_loop_linearisation": ("._control", "closed_loop_linearisation"),
+    "heading_design_model": ("._control", "heading_design_model"),
+    "heading_loop_margins": ("._control", "heading_loop_margins"),
+    "tune_heading_lqr": ("._control", "tune_heading_lqr"),
+    "tune_heading_pole_placement": ("._control", "tune_heading_pole_placement"),
     "AbstractCurrent": ("._current", "AbstractCurrent"),
     "CalmWater": ("._current", "CalmWater"),
     "Current": ("._current", "Current"),
@@ -178,7 +186,21 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     from ._analysis import Analysis, analyse
     from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
     from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
-    from ._control import AbstractController, ClosedLoopResult, HeadingAutopilot, LineOfSight, simulate_closed_loop
+    from ._control import (
+        AbstractController,
+        ClosedLoopResult,
+        HeadingAutopilot,
+        HeadingMargins,
+        LineOfSight,
+        LinearClosedLoop,
+        closed_loop_eigenvalues,
+        closed_loop_linearisation,
+        heading_design_model,
+        heading_loop_margins,
+        simulate_closed_loop,
+        tune_heading_lqr,
+        tune_heading_pole_placement,
+    )
     from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
     from ._design import (
         DESIGN_METHODS,
@@ -351,6 +373,8 @@ __all__ = [
     "imo_criteria",
     # control: autopilots, path following, the closed loop
     "AbstractController", "HeadingAutopilot", "LineOfSight", "ClosedLoopResult", "simulate_closed_loop",
+    "LinearClosedLoop", "closed_loop_linearisation", "closed_loop_eigenvalues", "HeadingMargins",
+    "heading_loop_margins", "heading_design_model", "tune_heading_pole_placement", "tune_heading_lqr",
     # Monte Carlo
     "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",

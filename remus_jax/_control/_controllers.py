@@ -232,17 +232,19 @@ class LineOfSight(AbstractController):
 
 
 def closed_loop_components(model, controller: AbstractController, t, y: tuple, current, max_deflection,
-                           rate_limit, start_x=0.0, start_y=0.0) -> tuple:
+                           rate_limit, start_x=0.0, start_y=0.0, command=None) -> tuple:
     """The time derivative of the closed loop's 9 components `y` (a tuple of scalars or
     of (n,) arrays, elementwise): the vehicle by `rates_components` (Eq. 11 with the
     rudder angle `y[6]` as the deflection, Eq. 16 with the current), then the actuator,
-    the heading integral and the LOS integral (module docstring)."""
+    the heading integral and the LOS integral (module docstring). `command` (rad), when
+    given, replaces the controller's rudder command: the loop broken there (the linear
+    analysis' open loop)."""
     u, v, r, x, yy, psi, delta, integral, z = y
     vehicle = rates_components(model, t, (u, v, r, x, yy, psi), current, delta)
     psi_d, _, dz = controller.guidance(x, yy, z, start_x, start_y)
     pilot = controller.pilot
     e = wrap_angle(psi - psi_d)
-    c = pilot.command(e, v, r, integral)
+    c = pilot.command(e, v, r, integral) if command is None else command
     c_sat = jnp.clip(c, -max_deflection, max_deflection)
     d_delta = jnp.clip((c_sat - delta) / pilot.actuator_time, -rate_limit, rate_limit)
     d_integral = pilot.ki * e + (c_sat - c) / pilot.tracking_time
@@ -256,6 +258,13 @@ def controller_outputs(controller: AbstractController, y, max_deflection, start_
     e = wrap_angle(y[..., 5] - psi_d)
     c = controller.pilot.command(e, y[..., 1], y[..., 2], y[..., INTEGRAL])
     return e, e_cross, jnp.clip(c, -max_deflection, max_deflection)
+
+
+def rudder_command(controller: AbstractController, y):
+    """The unsaturated rudder command c (rad) of one closed-loop state `y` (9,)."""
+    psi_d, _, _ = controller.guidance(y[3], y[4], y[LOS_INTEGRAL])
+    e = wrap_angle(y[5] - psi_d)
+    return controller.pilot.command(e, y[1], y[2], y[INTEGRAL])
 
 
 def controller_batch_shape(controller: AbstractController) -> tuple:
