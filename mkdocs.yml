@@ -18,6 +18,7 @@ nav:
   - Manoeuvres by simulation: manoeuvres_simulated.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md
+  - Autopilot and path following: control.md
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md
@@ -33,6 +34,7 @@ nav:
       - Manoeuvres: api/manoeuvres.md
       - Manoeuvres by simulation: api/manoeuvres_simulated.md
       - Monte Carlo of currents: api/montecarlo.md
+      - Autopilot and path following: api/control.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md
 plugins:
