@@ -258,26 +258,29 @@ def test_each_trajectory_has_its_own_status(vehicle, thrust):
     assert [rj.STATUS_NAMES[int(s)] for s in r.status] == ["success", "left_bounds"]
 
 
-def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(vehicle, thrust):
+def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(heading_runs, thrust):
     # A closed-loop cost through diffrax's checkpointed adjoint against central differences,
-    # 0.2 m off the path in the cross current: the command stays below saturation (through
-    # the kinks of saturation the discrete gradient is only as good as the tolerance lets
-    # the kinks be stepped over: 2e-4 relative at rtol 1e-10, docs/control.md).
-    y0 = np.array([U0, 0.0, 0.0, 0.0, 0.2, 0.0])
-    ts = np.linspace(0.0, 10.0, 21)
+    # for a 0.5 deg heading change: the rudder stays below its saturation and its rate
+    # limit (through those kinks the discrete gradient is only as good as the tolerance
+    # lets them be stepped over: 2e-4 relative at rtol 1e-10, docs/control.md). Same shapes as
+    # heading_runs, so the forward runs reuse its compiled program.
+    v, y0, _, ts, _ = heading_runs
 
     def run(x):
-        v = rj.scale_rudder(vehicle, x[0], 1.0)
-        los = LineOfSight(autopilot=HeadingAutopilot(kp=x[1]))
-        return simulate_closed_loop(v, thrust, los, y0, 10.0, ts=ts, current=CROSS, method=VMAP)
+        ap = HeadingAutopilot(kp=2.0, kd=x[1], heading=math.radians(0.5))
+        return simulate_closed_loop(rj.scale_rudder(v, x[0], 1.0), thrust, ap, y0[:1].repeat(2, 0), 60.0, ts=ts,
+                                    method=VMAP)
 
     def cost(x):
         r = run(x)
-        return jnp.mean(r.cross_track**2) + jnp.mean(r.rudder**2)
+        return jnp.mean(r.heading_error**2) + 0.1 * jnp.mean(r.rudder**2)
 
-    x = jnp.array([1.0, 2.0])
-    assert float(jnp.max(jnp.abs(run(x).command))) < 0.5 * float(vehicle.rudder.max_deflection)
+    x = jnp.array([1.0, 1.5])
+    # The rudder's largest rate is its first, kp e0 / T_a = 0.17 rad/s, within 20 deg/s.
+    assert float(jnp.max(jnp.abs(run(x).command))) < 0.5 * float(v.rudder.max_deflection)
     g = jax.grad(cost)(x)
     h = 1e-4
     fd = [(cost(x + h * e) - cost(x - h * e)) / (2 * h) for e in jnp.eye(2)]
-    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-7)
+    # The adjoint differentiates the discrete solution at its step sizes; the differences
+    # also see the steps move: agreement to the tolerance's order over the 60 s.
+    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-6)

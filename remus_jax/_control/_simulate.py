@@ -261,29 +261,41 @@ def simulate_closed_loop(
     bv = concrete(b)
     if bv is not None and not (np.isfinite(bv) and bv > 0):
         raise ParameterError("bound", "must be > 0", show(bv))
-    # Every input one per trajectory; for the lanes the batch is padded to a multiple of 8
-    # (copies of the last trajectory, dropped at the end), so batches of 1 to 8 share a
-    # compiled program (lanes_final pads so anyway; Vmap is not padded: a gradient would
-    # pay for the copies).
-    k = 8 if isinstance(method, Lanes) else 1
+    lanes = isinstance(method, Lanes)
+    model, controller, current, limit, rate, y0_full, start = _prepare(
+        model, controller, vehicle.rudder.max_deflection, vehicle.rudder.rate_limit, current, y0, n,
+        8 if lanes else 1, bool(cshape), lanes)
+    saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
+                                      start, b)
+    return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), jnp.asarray(keep), n)
+
+
+@eqx.filter_jit
+def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batched_current: bool, lanes: bool):
+    """Every input one per trajectory (n), padded to a multiple of `k` (copies of the last
+    trajectory, dropped at the end): for the lanes k = 8, so that batches of 1 to 8 share a
+    compiled program (lanes_final pads so anyway); Vmap is not padded (a gradient would pay
+    for the copies). One compiled call instead of dozens of eager ones.
+    **Returns:** `(model, controller, current, limit, rate, y0 (n_pad, 9), start (n_pad, 2))`."""
     pad = lambda tree: pad_tree_to_multiple(_broadcast_tree(tree, n), k)  # noqa: E731
-    model, controller = pad(model), pad(controller)
-    limit, rate = pad(vehicle.rudder.max_deflection), pad(vehicle.rudder.rate_limit)
-    if cshape:
+    model, controller, limit, rate = pad(model), pad(controller), pad(limit), pad(rate)
+    if batched_current:
         current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
-    elif isinstance(method, Lanes):  # the lanes take the current's leaves one per lane
+    elif lanes:  # the lanes take the current's leaves one per lane
         current = jax.tree.map(lambda a: jnp.broadcast_to(a, (model.U0.shape[0],)), current)
     y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
     y0_full = jnp.concatenate([y0, jnp.zeros((y0.shape[0], N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
-    start = y0[:, 3:5]
+    return model, controller, current, limit, rate, y0_full, y0[:, 3:5]
 
-    saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
-                                      start, b)
-    saved = saved[:n, keep]
-    controller, limit, start = jax.tree.map(lambda a: a[:n], (controller, limit, start))
+
+@eqx.filter_jit
+def _finish(controller, limit, y0, saved, final, status, ts, keep, n: int) -> ClosedLoopResult:
+    """The padding dropped, the saves at `ts` kept, the controller's outputs computed."""
+    saved = saved[:n][:, keep]
+    controller, limit, start = jax.tree.map(lambda a: a[:n], (controller, limit, y0[:, 3:5]))
     e, cross, command = jax.vmap(lambda c, s, lim, st: controller_outputs(c, s, lim, st[0], st[1]))(
         controller, saved, limit, start)
-    return ClosedLoopResult(ts=float_array(ts), states=saved[..., :6], rudder=saved[..., RUDDER], command=command,
+    return ClosedLoopResult(ts=ts, states=saved[..., :6], rudder=saved[..., RUDDER], command=command,
                             integral=saved[..., INTEGRAL], los_integral=saved[..., LOS_INTEGRAL], heading_error=e,
                             cross_track=cross, final=final[:n], status=status[:n])
 
