@@ -35,17 +35,20 @@ def scipy_closed_loop(y0, t_eval, *, kp, ki, kd, kv=0.0, heading=0.0, ta=0.1, tt
                       rate_limit=math.inf, lookahead=None, sigma=0.0, current=(0.0, 0.0)):
     """The closed loop written again from docs/control.md: the reference model's fin forces
     (Eq. 10 with the rudder, solved with its mass matrix), Eq. 16 with the current, a
-    first-order rate-limited actuator, PID with back-calculation, (integral) LOS along x."""
+    first-order rate-limited actuator, PID with back-calculation, (integral) LOS along x,
+    and the running costs (the integrals of e_cross^2, e^2, delta^2 and |delta'|)."""
     p = ref.totals("cfd")
     T = -p["Xuu"] * U0**2
     cs, cd = current
 
     def f(t, s):
-        u, v, r, x, y, psi, d, integ, z = s
+        u, v, r, x, y, psi, d, integ, z = s[:9]
         du = ref.fin_rates((u, v, r), p, T, d)
         if lookahead is None:
             psi_d, dz = heading, 0.0
+            cross = -(x - y0[3]) * math.sin(heading) + (y - y0[4]) * math.cos(heading)
         else:
+            cross = y
             w = y + sigma * z
             psi_d = -math.atan(w / lookahead)
             dz = lookahead * y / (lookahead**2 + w**2) if sigma else 0.0
@@ -54,9 +57,10 @@ def scipy_closed_loop(y0, t_eval, *, kp, ki, kd, kv=0.0, heading=0.0, ta=0.1, tt
         cs_ = min(max(c, -max_deflection), max_deflection)
         dd = min(max((cs_ - d) / ta, -rate_limit), rate_limit)
         return [*du, u * math.cos(psi) - v * math.sin(psi) + cs * math.cos(cd),
-                u * math.sin(psi) + v * math.cos(psi) + cs * math.sin(cd), r, dd, ki * e + (cs_ - c) / tt, dz]
+                u * math.sin(psi) + v * math.cos(psi) + cs * math.sin(cd), r, dd, ki * e + (cs_ - c) / tt, dz,
+                cross**2, e**2, d**2, abs(dd)]
 
-    sol = solve_ivp(f, (0.0, t_eval[-1]), list(y0) + [0.0, 0.0, 0.0], t_eval=t_eval, method="DOP853", rtol=1e-11,
+    sol = solve_ivp(f, (0.0, t_eval[-1]), list(y0) + [0.0] * 7, t_eval=t_eval, method="DOP853", rtol=1e-11,
                     atol=1e-12)
     assert sol.success
     return sol.y.T
@@ -163,6 +167,8 @@ def test_the_heading_autopilot_matches_an_independent_scipy_closed_loop(heading_
         np.testing.assert_allclose(np.asarray(r.states[i]), want[:, :6], rtol=1e-8, atol=1e-7)
         np.testing.assert_allclose(np.asarray(r.rudder[i]), want[:, 6], rtol=0, atol=1e-7)
         np.testing.assert_allclose(np.asarray(r.integral[i]), want[:, 7], rtol=0, atol=1e-7)
+        got = [r.cross_track_sq[i], r.heading_error_sq[i], r.rudder_sq[i], r.rudder_variation[i]]
+        np.testing.assert_allclose(np.asarray(got), want[-1, 9:], rtol=1e-6, atol=1e-9)
 
 
 def test_the_rudder_moves_at_its_rate_limit_as_the_ideal_actuator_does(vehicle, thrust):
@@ -224,6 +230,11 @@ def test_los_matches_an_independent_scipy_closed_loop(vehicle, los_runs):
                                  lookahead=6.0, sigma=sigma, current=(0.3, math.pi / 2))
         np.testing.assert_allclose(np.asarray(r.states[i]), want[:, :6], rtol=1e-8, atol=1e-7)
         np.testing.assert_allclose(np.asarray(r.los_integral[i]), want[:, 8], rtol=1e-8, atol=1e-7)
+        got = [r.cross_track_sq[i], r.heading_error_sq[i], r.rudder_sq[i], r.rudder_variation[i]]
+        np.testing.assert_allclose(np.asarray(got), want[-1, 9:], rtol=1e-6, atol=1e-9)
+    # The RMS cross-track error over 200 s: integral LOS's is the smaller.
+    rms = np.asarray(r.cross_track_rms)
+    assert rms[1] < rms[0] and rms[0] == pytest.approx(math.sqrt(float(r.cross_track_sq[0]) / 200.0))
 
 
 def item(tree, i):
@@ -258,29 +269,30 @@ def test_each_trajectory_has_its_own_status(vehicle, thrust):
     assert [rj.STATUS_NAMES[int(s)] for s in r.status] == ["success", "left_bounds"]
 
 
-def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(heading_runs, thrust):
-    # A closed-loop cost through diffrax's checkpointed adjoint against central differences,
-    # for a 0.5 deg heading change: the rudder stays below its saturation and its rate
-    # limit (through those kinks the discrete gradient is only as good as the tolerance
-    # lets them be stepped over: 2e-4 relative at rtol 1e-10, docs/control.md). Same shapes as
-    # heading_runs, so the forward runs reuse its compiled program.
-    v, y0, _, ts, _ = heading_runs
+def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(vehicle, heading_runs, thrust):
+    # A closed-loop cost, the running costs over 60 s, through diffrax's checkpointed
+    # adjoint against central differences, for a 5 deg heading change: the command stays
+    # below saturation and the rudder has no rate limit (through those kinks the discrete
+    # gradient is only as good as the tolerance lets them be stepped over: 2e-4 relative
+    # at rtol 1e-10, docs/control.md). Same shapes as heading_runs, so the forward runs
+    # reuse its compiled program.
+    _, y0, _, ts, _ = heading_runs
 
     def run(x):
-        ap = HeadingAutopilot(kp=2.0, kd=x[1], heading=math.radians(0.5))
-        return simulate_closed_loop(rj.scale_rudder(v, x[0], 1.0), thrust, ap, y0[:1].repeat(2, 0), 60.0, ts=ts,
-                                    method=VMAP)
+        ap = HeadingAutopilot(kp=2.0, kd=x[1], heading=math.radians(5.0))
+        return simulate_closed_loop(rj.scale_rudder(vehicle, x[0], 1.0), thrust, ap, y0[:1].repeat(2, 0), 60.0,
+                                    ts=ts, method=VMAP)
 
     def cost(x):
         r = run(x)
-        return jnp.mean(r.heading_error**2) + 0.1 * jnp.mean(r.rudder**2)
+        return jnp.mean(r.heading_error_sq + 0.1 * r.rudder_sq)
 
     x = jnp.array([1.0, 1.5])
-    # The rudder's largest rate is its first, kp e0 / T_a = 0.17 rad/s, within 20 deg/s.
-    assert float(jnp.max(jnp.abs(run(x).command))) < 0.5 * float(v.rudder.max_deflection)
+    assert float(jnp.max(jnp.abs(run(x).command))) < float(vehicle.rudder.max_deflection)
     g = jax.grad(cost)(x)
-    h = 1e-4
-    fd = [(cost(x + h * e) - cost(x - h * e)) / (2 * h) for e in jnp.eye(2)]
-    # The adjoint differentiates the discrete solution at its step sizes; the differences
-    # also see the steps move: agreement to the tolerance's order over the 60 s.
-    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-6)
+    # Fourth-order central differences, h = 1e-3: truncation ~1e-11, and the step sizes'
+    # noise at rtol 1e-10 divided by a step ten times larger than a second-order one needs.
+    h = 1e-3
+    fd = [(-cost(x + 2 * h * e) + 8 * cost(x + h * e) - 8 * cost(x - h * e) + cost(x - 2 * h * e)) / (12 * h)
+          for e in jnp.eye(2)]
+    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-7)

@@ -1,10 +1,10 @@
 """Controllers as pytrees, and the closed-loop vector field (docs/control.md).
 
 A controller turns the vehicle's state into the rudder command; the rudder itself is an
-actuator state. The closed loop's state, for one trajectory, is the vehicle's full state
-followed by three controller states (`N_CLOSED_LOOP` = 9 components):
+actuator state. The closed loop's state, for one trajectory, is the vehicle's full state,
+three controller states and four running costs (`N_CLOSED_LOOP` = 13 components):
 
-    (u_r, v_r, r, x, y, psi,  delta, integral, los_integral)
+    (u_r, v_r, r, x, y, psi,  delta, integral, los_integral,  J_e, J_psi, J_delta, J_tv)
 
 - `delta` (rad): the rudder angle, the actuator's state. It follows the saturated command
   as a first-order lag of time constant `actuator_time` whose rate is held within the
@@ -19,6 +19,10 @@ followed by three controller states (`N_CLOSED_LOOP` = 9 components):
   value that just saturates, at the tracking time constant T_t (`tracking_time`).
 - `los_integral` (s): the integral state of integral line of sight (zero and unchanged
   under a plain heading autopilot).
+- the running costs, integrated with the trajectory (exact to the tolerance, with no
+  dense saves, and differentiable): J_e' = e_cross^2 (m^2), J_psi' = e^2 (rad^2),
+  J_delta' = delta^2 (rad^2) and J_tv' = |delta'| (rad: the rudder's total variation).
+  Nothing feeds back from them.
 
 The heading law: c = kp e + kd r + kv v_r + integral, e = wrap(psi - psi_d) the heading
 error in (-pi, pi]. With the rudders at the stern (xfin < 0) a positive rudder angle
@@ -54,13 +58,20 @@ __all__ = [
     "RUDDER",
     "INTEGRAL",
     "LOS_INTEGRAL",
+    "COST_CROSS_TRACK",
+    "COST_HEADING",
+    "COST_RUDDER",
+    "COST_VARIATION",
     "closed_loop_components",
 ]
 
 #: The closed loop's state: the vehicle's 6, the rudder angle, the heading integral and
 #: the line-of-sight integral.
-N_CLOSED_LOOP = 9
+N_CLOSED_LOOP = 13
 RUDDER, INTEGRAL, LOS_INTEGRAL = 6, 7, 8
+#: The running costs' components: integrals of the cross-track error squared, the heading
+#: error squared, the rudder angle squared and the rudder's rate in size.
+COST_CROSS_TRACK, COST_HEADING, COST_RUDDER, COST_VARIATION = 9, 10, 11, 12
 
 # Defaults that keep the nominal CFD vehicle (straight-line unstable, a sway-yaw
 # eigenvalue of +1.70 /s at 1.5 m/s) on its heading: closed-loop eigenvalues about
@@ -233,27 +244,28 @@ class LineOfSight(AbstractController):
 
 def closed_loop_components(model, controller: AbstractController, t, y: tuple, current, max_deflection,
                            rate_limit, start_x=0.0, start_y=0.0, command=None) -> tuple:
-    """The time derivative of the closed loop's 9 components `y` (a tuple of scalars or
+    """The time derivative of the closed loop's 13 components `y` (a tuple of scalars or
     of (n,) arrays, elementwise): the vehicle by `rates_components` (Eq. 11 with the
     rudder angle `y[6]` as the deflection, Eq. 16 with the current), then the actuator,
-    the heading integral and the LOS integral (module docstring). `command` (rad), when
-    given, replaces the controller's rudder command: the loop broken there (the linear
-    analysis' open loop)."""
-    u, v, r, x, yy, psi, delta, integral, z = y
+    the heading integral, the LOS integral and the running costs (module docstring).
+    `command` (rad), when given, replaces the controller's rudder command: the loop
+    broken there (the linear analysis' open loop)."""
+    u, v, r, x, yy, psi, delta, integral, z = y[:9]
     vehicle = rates_components(model, t, (u, v, r, x, yy, psi), current, delta)
-    psi_d, _, dz = controller.guidance(x, yy, z, start_x, start_y)
+    psi_d, e_cross, dz = controller.guidance(x, yy, z, start_x, start_y)
     pilot = controller.pilot
     e = wrap_angle(psi - psi_d)
     c = pilot.command(e, v, r, integral) if command is None else command
     c_sat = jnp.clip(c, -max_deflection, max_deflection)
     d_delta = jnp.clip((c_sat - delta) / pilot.actuator_time, -rate_limit, rate_limit)
     d_integral = pilot.ki * e + (c_sat - c) / pilot.tracking_time
-    return tuple(vehicle) + (d_delta, d_integral, dz)
+    costs = (e_cross**2, e**2, delta**2, jnp.abs(d_delta))
+    return tuple(vehicle) + (d_delta, d_integral, dz) + costs
 
 
 def controller_outputs(controller: AbstractController, y, max_deflection, start_x=0.0, start_y=0.0):
     """(heading error, cross-track error, saturated command) of closed-loop states `y`
-    (..., 9), elementwise."""
+    (..., 13), elementwise."""
     psi_d, e_cross, _ = controller.guidance(y[..., 3], y[..., 4], y[..., LOS_INTEGRAL], start_x, start_y)
     e = wrap_angle(y[..., 5] - psi_d)
     c = controller.pilot.command(e, y[..., 1], y[..., 2], y[..., INTEGRAL])
@@ -261,7 +273,7 @@ def controller_outputs(controller: AbstractController, y, max_deflection, start_
 
 
 def rudder_command(controller: AbstractController, y):
-    """The unsaturated rudder command c (rad) of one closed-loop state `y` (9,)."""
+    """The unsaturated rudder command c (rad) of one closed-loop state `y` (13,)."""
     psi_d, _, _ = controller.guidance(y[3], y[4], y[LOS_INTEGRAL])
     e = wrap_angle(y[5] - psi_d)
     return controller.pilot.command(e, y[1], y[2], y[INTEGRAL])
@@ -269,7 +281,7 @@ def rudder_command(controller: AbstractController, y):
 
 def controller_batch_shape(controller: AbstractController) -> tuple:
     """The common leading shape of a controller's leaves: () or (n,)."""
-    shapes = {np.shape(x) for x in _leaves(controller)}
+    shapes = {np.shape(x) for x in jax.tree.leaves(controller)}
     shapes.discard(())
     if len(shapes) > 1:
         raise ParameterError("controller", "its fields disagree on the batch shape", sorted(shapes))
@@ -277,10 +289,6 @@ def controller_batch_shape(controller: AbstractController) -> tuple:
     if len(shape) > 1:
         raise ParameterError("controller", "a batch of controllers has one leading axis", shape)
     return shape
-
-
-def _leaves(tree):
-    return jax.tree.leaves(tree)
 
 
 def is_plain(controller: AbstractController) -> bool | None:

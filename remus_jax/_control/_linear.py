@@ -54,7 +54,7 @@ __all__ = [
 ]
 
 # The names of the closed loop's states in the frame of the straight run (the position as
-# along-track s and cross-track e).
+# along-track s and cross-track e); the running costs never feed back and are left out.
 _NAMES = ("u_r", "v_r", "r", "s", "e", "psi", "delta", "integral", "los_integral")
 
 
@@ -78,14 +78,14 @@ class LinearClosedLoop(eqx.Module):
 
 
 def _straight_state(model: Model, controller: AbstractController):
-    """The closed loop's 9 components at straight running, and the rotation of (x, y)
+    """The closed loop's components at straight running, and the rotation of (x, y)
     into (along, cross) of the run's direction."""
     if isinstance(controller, LineOfSight):
         psi, px, py = controller.course, controller.x0, controller.y0
     else:
         psi, px, py = controller.heading, jnp.zeros(()), jnp.zeros(())
     z = jnp.zeros_like(model.U0)
-    y = jnp.stack([model.U0, z, z, px + z, py + z, psi + z, z, z, z])
+    y = jnp.stack([model.U0, z, z, px + z, py + z, psi + z] + [z] * (N_CLOSED_LOOP - 6))
     return y, psi
 
 

@@ -28,6 +28,10 @@ from .._misc import batch_shape, concrete, float_array, pad_to_multiple, pad_tre
 from .._model import compile_model
 from .._vehicle import Vehicle, check_vehicle
 from ._controllers import (
+    COST_CROSS_TRACK,
+    COST_HEADING,
+    COST_RUDDER,
+    COST_VARIATION,
     INTEGRAL,
     LOS_INTEGRAL,
     N_CLOSED_LOOP,
@@ -55,7 +59,14 @@ class ClosedLoopResult(eqx.Module):
     - `cross_track` (n, m): the cross-track error (m, positive to starboard) from the
       LOS path, or for a heading autopilot from the line through the start along the
       set heading.
-    - `final` (n, 9): the closed loop's state at t1 (`remus_jax._control` order).
+    - `cross_track_sq`, `heading_error_sq`, `rudder_sq` (n,): the integrals from 0 to t1
+      of the cross-track error squared (m^2 s), the heading error squared and the rudder
+      angle squared (rad^2 s), and `rudder_variation` (n,) the rudder's total variation,
+      the integral of |delta'| (rad): integrated with the trajectory, so exact to the
+      tolerance whatever the save times, and differentiable (`cross_track_rms`,
+      `heading_error_rms`, `rudder_rms` divide by `t1`).
+    - `t1` (s): the end time.
+    - `final` (n, 13): the closed loop's state at t1 (`remus_jax._control` order).
     - `status` (n,): per trajectory, `remus_jax.STATUS_NAMES`.
     """
 
@@ -67,12 +78,32 @@ class ClosedLoopResult(eqx.Module):
     los_integral: Any
     heading_error: Any
     cross_track: Any
+    cross_track_sq: Any
+    heading_error_sq: Any
+    rudder_sq: Any
+    rudder_variation: Any
+    t1: Any
     final: Any
     status: Any
 
     @property
     def ok(self):
         return self.status == 0
+
+    @property
+    def cross_track_rms(self):
+        """The root mean square cross-track error over [0, t1] (m), (n,)."""
+        return jnp.sqrt(self.cross_track_sq / self.t1)
+
+    @property
+    def heading_error_rms(self):
+        """The root mean square heading error over [0, t1] (rad), (n,)."""
+        return jnp.sqrt(self.heading_error_sq / self.t1)
+
+    @property
+    def rudder_rms(self):
+        """The root mean square rudder angle over [0, t1] (rad), (n,)."""
+        return jnp.sqrt(self.rudder_sq / self.t1)
 
 
 def _lanes_solve(method: Lanes, model, controller, y0, grid, current, limit, rate, start, bound):
@@ -113,12 +144,12 @@ def _vmap_solve(method: Vmap, model, controller, y0, grid, current, limit, rate,
 
 
 def closed_loop_solve(method, model, controller, y0, grid, current, limit, rate, start, bound):
-    """The traceable core of `simulate_closed_loop`: the batch `y0` (n, 9) integrated from
+    """The traceable core of `simulate_closed_loop`: the batch `y0` (n, 13) integrated from
     `grid[0]` = 0 to `grid[-1]` = t1, saved at the times `grid` (m,), every leaf of
     `model`, `controller`, `limit`, `rate` (n,) and `start` (n, 2) per trajectory,
     `current` shared or batched with leading axis n.
 
-    **Returns:** `(saved (n, m, 9), final (n, 9), status (n,))`. With `Vmap` it is
+    **Returns:** `(saved (n, m, 13), final (n, 13), status (n,))`. With `Vmap` it is
     differentiable (reverse mode) in every floating leaf of `model`, `controller`, `y0`
     and `current`, through diffrax's `RecursiveCheckpointAdjoint`.
     """
@@ -267,7 +298,8 @@ def simulate_closed_loop(
         8 if lanes else 1, bool(cshape), lanes)
     saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
                                       start, b)
-    return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), jnp.asarray(keep), n)
+    return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), float_array(grid[-1]),
+                   jnp.asarray(keep), n)
 
 
 @eqx.filter_jit
@@ -276,7 +308,7 @@ def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batche
     trajectory, dropped at the end): for the lanes k = 8, so that batches of 1 to 8 share a
     compiled program (lanes_final pads so anyway); Vmap is not padded (a gradient would pay
     for the copies). One compiled call instead of dozens of eager ones.
-    **Returns:** `(model, controller, current, limit, rate, y0 (n_pad, 9), start (n_pad, 2))`."""
+    **Returns:** `(model, controller, current, limit, rate, y0 (n_pad, 13), start (n_pad, 2))`."""
     pad = lambda tree: pad_tree_to_multiple(_broadcast_tree(tree, n), k)  # noqa: E731
     model, controller, limit, rate = pad(model), pad(controller), pad(limit), pad(rate)
     if batched_current:
@@ -289,15 +321,18 @@ def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batche
 
 
 @eqx.filter_jit
-def _finish(controller, limit, y0, saved, final, status, ts, keep, n: int) -> ClosedLoopResult:
+def _finish(controller, limit, y0, saved, final, status, ts, t1, keep, n: int) -> ClosedLoopResult:
     """The padding dropped, the saves at `ts` kept, the controller's outputs computed."""
     saved = saved[:n][:, keep]
     controller, limit, start = jax.tree.map(lambda a: a[:n], (controller, limit, y0[:, 3:5]))
     e, cross, command = jax.vmap(lambda c, s, lim, st: controller_outputs(c, s, lim, st[0], st[1]))(
         controller, saved, limit, start)
+    final = final[:n]
     return ClosedLoopResult(ts=ts, states=saved[..., :6], rudder=saved[..., RUDDER], command=command,
                             integral=saved[..., INTEGRAL], los_integral=saved[..., LOS_INTEGRAL], heading_error=e,
-                            cross_track=cross, final=final[:n], status=status[:n])
+                            cross_track=cross, cross_track_sq=final[:, COST_CROSS_TRACK],
+                            heading_error_sq=final[:, COST_HEADING], rudder_sq=final[:, COST_RUDDER],
+                            rudder_variation=final[:, COST_VARIATION], t1=t1, final=final, status=status[:n])
 
 
 def _pad_path(path: CurrentPath, k: int) -> CurrentPath:
