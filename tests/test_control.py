@@ -237,6 +237,23 @@ def test_los_matches_an_independent_scipy_closed_loop(vehicle, los_runs):
     assert rms[1] < rms[0] and rms[0] == pytest.approx(math.sqrt(float(r.cross_track_sq[0]) / 200.0))
 
 
+def test_lanes_step_onto_a_current_paths_nodes_and_agree_with_vmap(vehicle, thrust):
+    # A batch of time-varying currents (one CurrentPath per trajectory, as the Monte Carlo
+    # samples them): the lanes take the path's nodes into their grid, as Vmap's step-size
+    # controller does; the two agree to the tolerance.
+    rng = np.random.default_rng(3)
+    cx = 0.05 * rng.standard_normal((3, 11))
+    cy = 0.3 + 0.05 * rng.standard_normal((3, 11))
+    path = rj.CurrentPath(t0=0.0, dt=10.0, cx=jnp.asarray(cx), cy=jnp.asarray(cy))
+    y0 = np.tile([U0, 0.0, 0.0, 0.0, 2.0, 0.0], (3, 1))
+    los = LineOfSight(ki=0.4)
+    a = simulate_closed_loop(vehicle, thrust, los, y0, 100.0, ts=[100.0], current=path, method=LANES)
+    b = simulate_closed_loop(vehicle, thrust, los, y0, 100.0, ts=[100.0], current=path, method=VMAP)
+    assert np.all(np.asarray(a.status) == 0) and np.all(np.asarray(b.status) == 0)
+    # (the total variation, whose integrand |delta'| has kinks, agrees to 5e-8)
+    np.testing.assert_allclose(np.asarray(a.final), np.asarray(b.final), rtol=1e-7, atol=1e-8)
+
+
 def item(tree, i):
     """The i-th item of a batch whose shared leaves are scalars."""
     return jax.tree.map(lambda a: a[i] if jnp.ndim(a) else a, tree)

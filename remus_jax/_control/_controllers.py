@@ -48,7 +48,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._fields import rates_components
-from .._misc import check, concrete, float_array, module_repr, show
+from .._misc import check, concrete, float_array, module_repr, require_float64, show
 
 __all__ = [
     "AbstractController",
@@ -142,6 +142,7 @@ class HeadingAutopilot(AbstractController):
     tracking_time: Any = eqx.field(default=DEFAULT_TRACKING_TIME, converter=float_array)
 
     def __check_init__(self):
+        require_float64("a HeadingAutopilot")
         for name in ("kp", "ki", "kd", "kv", "heading"):
             check(f"autopilot.{name}", getattr(self, name), "", None)
         check("autopilot.actuator_time", self.actuator_time, "must be > 0 (s)", lambda v: v > 0)
@@ -192,6 +193,7 @@ class LineOfSight(AbstractController):
     autopilot: HeadingAutopilot = eqx.field(default_factory=HeadingAutopilot)
 
     def __check_init__(self):
+        require_float64("a LineOfSight")
         check("los.lookahead", self.lookahead, "must be > 0 (m)", lambda v: v > 0)
         check("los.ki", self.ki, "must be >= 0 (m/s; 0: plain line of sight)", lambda v: v >= 0)
         for name in ("x0", "y0", "course"):

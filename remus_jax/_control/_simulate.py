@@ -186,7 +186,18 @@ def _broadcast_tree(tree, n):
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), tree)
 
 
-def _save_grid(t1, ts):
+def _nodes(current):
+    """A CurrentPath's nodes (where its velocity has kinks), concrete, or None."""
+    nodes = current.step_ts()
+    if nodes is None:
+        return None
+    v = concrete(nodes)
+    if v is None:
+        raise ParameterError("current", "a traced CurrentPath needs Vmap(), which steps onto its nodes itself")
+    return np.asarray(v, dtype=float).reshape(-1)
+
+
+def _save_grid(t1, ts, nodes=None):
     try:
         t1 = float(t1)
     except (TypeError, ValueError):
@@ -206,7 +217,8 @@ def _save_grid(t1, ts):
     if ts[0] < 0 or ts[-1] > t1:
         raise ParameterError("ts", f"must lie within [0, t1] = [0, {t1:g}] s", (float(ts[0]), float(ts[-1])))
     # The integration runs from 0 to t1, saving on the grid; the result keeps `ts`.
-    grid = np.unique(np.concatenate([[0.0], ts, [t1]]))
+    extra = [] if nodes is None else nodes[(nodes > 0) & (nodes < t1)]
+    grid = np.unique(np.concatenate([[0.0], ts, extra, [t1]]))
     keep = np.searchsorted(grid, ts)
     return t1, ts, grid, keep
 
@@ -235,8 +247,9 @@ def simulate_closed_loop(
       and the controller's integrals start at 0.
     - `t1` (s, > 0): the end time.
     - `ts`: save times (s), increasing, within [0, t1] (default 201 times from 0 to t1).
-    - `current`: a `Current` or `CurrentPath` (with `Vmap` only), shared or one per
-      trajectory (leading axis n); None: calm water.
+    - `current`: a `Current` or `CurrentPath`, shared or one per trajectory (leading axis
+      n); None: calm water. (The lanes step onto a `CurrentPath`'s nodes: they join the
+      integration's grid.)
     - `method`: `remus_jax.Lanes()` (default) or `remus_jax.Vmap()` (diffrax; the one to
       differentiate through), or their names; the tolerances are the method's.
     - `bound`: trajectories whose velocities leave it (m/s, rad/s; default 100 U0) are
@@ -257,10 +270,11 @@ def simulate_closed_loop(
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
                              type(controller).__name__)
     current = as_current(current)
-    method = check_method(Lanes() if method is None else method, current=current)
+    # The lanes step onto a CurrentPath's nodes as onto save times (they join the grid).
+    method = check_method(Lanes() if method is None else method)
     if isinstance(method, OneSystem):
         raise ParameterError("method", "the closed loop is integrated by Lanes() or Vmap(), not OneSystem()")
-    _, ts, grid, keep = _save_grid(t1, ts)
+    _, ts, grid, keep = _save_grid(t1, ts, _nodes(current) if isinstance(method, Lanes) else None)
 
     y = concrete(y0)
     if y is not None:
@@ -313,8 +327,15 @@ def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batche
     model, controller, limit, rate = pad(model), pad(controller), pad(limit), pad(rate)
     if batched_current:
         current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
-    elif lanes:  # the lanes take the current's leaves one per lane
-        current = jax.tree.map(lambda a: jnp.broadcast_to(a, (model.U0.shape[0],)), current)
+    if lanes:  # the lanes take every leaf of the current one per lane
+        m = model.U0.shape[0]
+        if isinstance(current, CurrentPath):
+            k_nodes = current.cx.shape[-1]
+            current = CurrentPath(t0=jnp.broadcast_to(current.t0, (m,)), dt=jnp.broadcast_to(current.dt, (m,)),
+                                  cx=jnp.broadcast_to(current.cx, (m, k_nodes)),
+                                  cy=jnp.broadcast_to(current.cy, (m, k_nodes)))
+        else:
+            current = jax.tree.map(lambda a: jnp.broadcast_to(a, (m,)), current)
     y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
     y0_full = jnp.concatenate([y0, jnp.zeros((y0.shape[0], N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
     return model, controller, current, limit, rate, y0_full, y0[:, 3:5]
