@@ -42,6 +42,7 @@ _NOT_ENTRY_POINTS = {
     "Model", "Coefficients", "FinStall", "StabilityCriteria", "Equilibrium", "TurningCircle", "Analysis",
     "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
     "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
+    "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins",
 }
 _OWNED_ELSEWHERE = ("remus_jax._manoeuvre", "remus_jax._spiral")
 

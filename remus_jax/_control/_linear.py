@@ -136,7 +136,14 @@ def _setup(vehicle, thrust, controller, where):
 def closed_loop_linearisation(vehicle: Vehicle, thrust, controller: AbstractController) -> LinearClosedLoop:
     """The closed loop of `vehicle` at thrust `thrust` (N) under `controller`, linearised
     at straight running: the Jacobian of the closed-loop vector field (module docstring).
-    **Returns:** a `LinearClosedLoop`."""
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle` (its rudder's limits are the actuator's).
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+    - `controller`: a `remus_jax.HeadingAutopilot` or `remus_jax.LineOfSight` (unbatched).
+
+    **Returns:** a `LinearClosedLoop` (`A`, `A_open`, `b`, `k_gain`, `states`)."""
     model = _setup(vehicle, thrust, controller, "closed_loop_linearisation")
     return _linearise_jit(model, controller, vehicle.rudder.max_deflection, vehicle.rudder.rate_limit,
                           bool(is_plain(controller)))
@@ -150,7 +157,16 @@ def closed_loop_eigenvalues(vehicle: Vehicle, thrust, controller: AbstractContro
     5 for a heading autopilot (sway, yaw, heading, rudder, integral), 7 for integral LOS
     (and cross-track, LOS integral), 6 for plain LOS; the one with the largest real part
     first. All real parts < 0: the controlled vehicle is stable at straight running,
-    whatever its own (open-loop) stability. Differentiable (`jnp.linalg.eigvals`)."""
+    whatever its own (open-loop) stability. Differentiable (`jnp.linalg.eigvals`).
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle` (its rudder's limits are the actuator's).
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+    - `controller`: a `remus_jax.HeadingAutopilot` or `remus_jax.LineOfSight` (unbatched).
+
+    **Returns:** a complex jax array of shape (5,), (6,) or (7,), sorted by decreasing
+    real part."""
     lin = closed_loop_linearisation(vehicle, thrust, controller)
     return _sorted_eigenvalues(lin.A)
 
@@ -289,7 +305,16 @@ def heading_loop_margins(vehicle: Vehicle, thrust, controller: AbstractControlle
     The crossovers are the positive real roots of |N(j w)|^2 - |D(j w)|^2 (gain) and of
     Im N(j w) D(-j w) (phase), L = N/D; the gain margins bound the interval of loop gains
     around 1 for which the closed loop stays stable (exact: a root crosses the imaginary
-    axis only where L(j w) is real). **Returns:** a `HeadingMargins`.
+    axis only where L(j w) is real).
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle` (its rudder's limits are the actuator's).
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+    - `controller`: a `remus_jax.HeadingAutopilot` or `remus_jax.LineOfSight` (unbatched).
+
+    **Returns:** a `HeadingMargins` (gain margins, phase margin in degrees, crossover
+    frequencies in rad/s, `stable`).
     """
     return _margins_jit(closed_loop_linearisation(vehicle, thrust, controller))
 
@@ -320,9 +345,16 @@ def design_model_of(model: Model):
 
 
 def heading_design_model(vehicle: Vehicle, thrust):
-    """`(A (4, 4), B (4,))`: the design model of the heading autopilot's tuning, x =
-    (v_r, r, e, z) with e the heading error and z = its integral, x' = A x + B dr, the
-    rudder an ideal actuator (`design_model_of`)."""
+    """The design model of the heading autopilot's tuning: x = (v_r, r, e, z) with e the
+    heading error and z its integral, x' = A x + B dr, the rudder an ideal actuator
+    (`design_model_of`).
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle`.
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+
+    **Returns:** `(A, B)`, jax arrays of shapes (4, 4) and (4,)."""
     check_single(vehicle, "heading_design_model")
     return design_model_of(compile_model(vehicle, thrust))
 
@@ -365,6 +397,15 @@ def tune_heading_pole_placement(vehicle: Vehicle, thrust, poles, *, heading=0.0,
     1/s, negative real parts, complex ones in conjugate pairs), by Ackermann's formula.
     Four poles need four gains: kp, ki, kd and the sway feedback kv. The actuator lag
     moves them a little (`closed_loop_eigenvalues` tells by how much).
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle`.
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+    - `poles`: the four closed-loop poles (1/s).
+    - the remaining keywords as for `remus_jax.HeadingAutopilot` (set heading, actuator
+      and anti-windup time constants).
+
     **Returns:** a `HeadingAutopilot`."""
     check_single(vehicle, "tune_heading_pole_placement")
     p = _check_poles(poles)
@@ -405,7 +446,18 @@ def tune_heading_lqr(vehicle: Vehicle, thrust, *, sway_weight=0.0, yaw_weight=0.
     that minimises the integral of x^T Q x + rudder_weight dr^2, Q = diag(sway_weight,
     yaw_weight, heading_weight, integral_weight) on x = (v_r (m/s), r (rad/s), e (rad),
     z (rad s)); the Riccati equation solved by `care` (differentiable). The gains are
-    kp, ki, kd and the sway feedback kv. **Returns:** a `HeadingAutopilot`."""
+    kp, ki, kd and the sway feedback kv.
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle`.
+    - `thrust`: the propeller thrust (N, > 0; `remus_jax.thrust_for_speed`).
+    - `sway_weight`, `yaw_weight`, `heading_weight`, `integral_weight`: the diagonal of Q
+      (>= 0), in the units of x above.
+    - `rudder_weight`: the weight of dr^2 (> 0, per rad^2).
+    - the remaining keywords as for `remus_jax.HeadingAutopilot`.
+
+    **Returns:** a `HeadingAutopilot`."""
     check_single(vehicle, "tune_heading_lqr")
     weights = [sway_weight, yaw_weight, heading_weight, integral_weight]
     for name, w in zip(("sway_weight", "yaw_weight", "heading_weight", "integral_weight"), weights):
