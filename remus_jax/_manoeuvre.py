@@ -87,9 +87,12 @@ __all__ = [
 
 NOT_REACHED, NOT_SETTLED = 5, 6
 # A hold for a steady state ends once the relative state changes by less than this
-# fraction of settle_tol per L/U0 (so that, for decay rates above a tenth of U0/L, it
-# is then within settle_tol U0 of the equilibrium; the polished state is checked).
-SETTLE_RATE = 0.1
+# fraction of settle_tol per L/U0, so that, for decay rates above SETTLE_RATE U0/L, it is
+# then within settle_tol U0 of the equilibrium (the polished state is checked). At x0 of
+# a straight-line-stable design the slowest decay rate is its stability margin per L/U0:
+# 0.02 lets the designs of margin 0.05 (`optimise_rudder`'s) settle; a design of margin
+# below about 0.02 is reported "not_settled" at x0.
+SETTLE_RATE = 0.02
 
 #: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
 #: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
@@ -321,8 +324,9 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     return eq, ok
 
 
-# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds (or
-# settles) of length 0, which are met at once, so that each shape compiles once.
+# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds of
+# length 0, which are met at once, and compile both lanes loops, so that the zig-zag and
+# the pull-out share one compiled program (an idle loop costs nothing at run time).
 _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
@@ -346,13 +350,12 @@ def _short_program(setup, model, command0, rates, kinds, levels, commands, max_t
     n, J = levels.shape
     dtype = levels.dtype
     pad = _SHORT - J
-    uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
-    kinds = jnp.asarray(tuple(kinds) + ((SETTLE if not uses[0] else HOLD),) * pad, jnp.int32)
+    kinds = jnp.asarray(tuple(kinds) + (HOLD,) * pad, jnp.int32)
     levels = jnp.concatenate([levels, jnp.zeros((n, pad), dtype)], axis=1)
     commands = jnp.concatenate([commands, jnp.full((n, pad), jnp.nan, dtype)], axis=1)
     meth = setup.method
     return _program(model, command0, rates, kinds, levels, commands, jnp.asarray(max_time, dtype), _bound(setup),
-                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), uses)
+                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), (True, True))
 
 
 # ======================================================================================
@@ -454,10 +457,12 @@ def _positive(field, value, rule="must be > 0 and finite"):
     return x
 
 
-def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time"):
-    # Time scales with L/U0 (Eq. 11 is homogeneous of degree 2 in the speeds).
+def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", settle_default=400.0):
+    # Time scales with L/U0 (Eq. 11 is homogeneous of degree 2 in the speeds). A hold for
+    # a steady state ends once settled, so a long default costs only where none is reached:
+    # 400 L/U0 lets a steady state of decay rate down to about 0.03 U0/L settle.
     scale = float(np.max(setup.length / setup.U0))
-    return (_positive_time(settle_field, settle_time, 100.0 * scale),
+    return (_positive_time(settle_field, settle_time, settle_default * scale),
             _positive_time("max_time", max_time, 400.0 * scale))
 
 
@@ -649,6 +654,18 @@ def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_t
     return run, eq, status
 
 
+def _until_180(run: Run) -> Run:
+    """The run's pieces up to 180 deg of heading change (its second target): the settling
+    after it integrates the relative state alone, positions frozen, so a history
+    (`manoeuvre_history`) goes on from 180 deg with the full state instead."""
+    end = np.asarray(run.at_t)[:, 1:2]
+    t = np.asarray(run.piece_t)
+    keep = t <= end  # the boundaries up to 180 deg (not NaN)
+    return run._replace(piece_t=np.where(keep, t, np.nan), piece_y=np.where(keep[..., None], run.piece_y, np.nan),
+                        piece_rudder=np.where(keep, run.piece_rudder, np.nan),
+                        piece_rate=np.where(keep[:, 1:], run.piece_rate, 0.0))
+
+
 def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle_time=None, max_time=None,
                   settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024) -> TurningTests:
     """Turning circles for a batch of designs and rudder angles, in one compiled call.
@@ -668,7 +685,8 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
       (`rudder.max_deflection`); positive turns to port for stern rudders.
     - `rudder_rate`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
       design's `rudder.rate_limit`.
-    - `settle_time`: the time from the rudder step to the steady turn (s; default 100 L/U0).
+    - `settle_time`: the longest time from the rudder step to the steady turn (s; default
+      400 L/U0; the hold ends once the turn has settled).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
     - `settle_tol`: the held state must be within `settle_tol` U0 of the steady turn.
     - `method`: a `remus_jax.Lanes` (its rtol, atol and max_steps per piece).
@@ -694,11 +712,24 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), chunk), dtype)
     rates = jnp.asarray(setup.rate[padded], dtype)
     meth = setup.method
-    run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype), jnp.asarray(max_time, dtype),
-                                     _bound(setup), settle_tol, meth.rtol, meth.atol, meth.max_steps, chunk)
+    if padded.size == chunk:
+        # One chunk: 90 and 180 deg, then the steady turn settled from there, as a short
+        # program (the zig-zag's and the pull-out's compiled program serves it too).
+        nan = jnp.full(chunk, jnp.nan, dtype)
+        levels = jnp.stack([jnp.full(chunk, jnp.pi / 2, dtype), jnp.full(chunk, jnp.pi, dtype),
+                            jnp.full(chunk, settle_time, dtype)], axis=-1)
+        run = _short_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels,
+                             jnp.stack([nan, nan, nan], axis=-1), max_time, SETTLE_RATE * settle_tol)
+        eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)  # every target: the pull-out's shape
+        eq, settled, status = np.asarray(eq)[:n, 2], np.asarray(settled)[:n, 2], np.asarray(run.status)[:n]
+        status = np.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
+        run = _until_180(run)
+    else:
+        run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype),
+                                         jnp.asarray(max_time, dtype), _bound(setup), settle_tol, meth.rtol, meth.atol,
+                                         meth.max_steps, chunk)
+        eq, status = np.asarray(eq)[:n], np.asarray(status)[:n]
     at_y = np.asarray(run.at_y)[:n]
-    eq = np.asarray(eq)[:n]
-    status = np.asarray(status)[:n]
     speed = np.hypot(eq[:, 0], eq[:, 1])
     ok = status == SUCCESS
     U0 = setup.U0[idx]
@@ -898,13 +929,18 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     )
 
 
+# The most pieces a history has: a short program's, and one more past its end (t1).
+_HISTORY_PIECES = _SHORT_PIECES + 1
+
+
 @eqx.filter_jit
 def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_piece, rtol, atol):
     # Each piece again, on its own, from its recorded start: a smooth problem (the rudder
     # linear in time), saved at n_per_piece times.
     def one(t0, t1, y0, angle, rate):
-        ok = jnp.isfinite(t1) & (t1 > t0)
-        t1s = jnp.where(ok, t1, t0 + 1.0)
+        ok = jnp.isfinite(t0) & jnp.isfinite(t1) & (t1 > t0)
+        t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
+        t1s = jnp.where(ok, t1, 1.0)
         ts = jnp.linspace(t0, t1s, n_per_piece)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
@@ -940,6 +976,10 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
                 prate = np.append(prate, 0.0)
             pt[end + 1], prate[end] = t1, 0.0
         pt = np.where(pt > t1, t1, pt)
+    # Every history padded to the same number of pieces: one compiled function for all.
+    extra = _HISTORY_PIECES + 1 - pt.size
+    pt, py, pr = (np.concatenate([a, np.full((extra,) + a.shape[1:], np.nan)]) for a in (pt, py, pr))
+    prate = np.concatenate([prate, np.zeros(extra)])
     model = jax.tree.map(lambda a: a[0], p.model)
     dtype = jnp.result_type(float)
     ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
@@ -982,9 +1022,10 @@ class PullOutTest:
 def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
     """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` (rad, default
-    the maximum deflection) and is held for `settle_time` (default 100 L/U0), then goes
-    back to 0 (a step, or at the rate limit) and is held as long again; both held states
-    are polished to their equilibria. **Returns:** a `PullOutTest`."""
+    the maximum deflection) and is held for up to `settle_time` (default 400 L/U0; until
+    the turn has settled), then goes back to 0 (a step, or at the rate limit) and is held
+    as long again; both held states are polished to their equilibria.
+    **Returns:** a `PullOutTest`."""
     _single(vehicle, "pullout_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
     if rudder is None:
@@ -1048,7 +1089,7 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
                 settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
     """The direct (Dieudonne) spiral test of one vehicle: from x0 the rudder is put to
     each angle of `rudders` in turn (default `default_spiral_rudders`: down from the
-    maximum deflection to minus it and back) and held for `hold_time` (default 100
+    maximum deflection to minus it and back) and held for up to `hold_time` (default 400
     L/U0); the steady yaw rate at each step is the held state polished to its
     equilibrium. Each step starts from where the last one ended, so for a vehicle
     without straight-line stability the steps trace the hysteresis loop of the
@@ -1127,7 +1168,7 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, bandwidth=N
     """
     _single(vehicle, "reverse_spiral_test")
     setup = _setup(vehicle, thrust, None, None, "reverse_spiral_test")
-    hold, _ = _times(setup, hold_time, None, "hold_time")
+    hold, _ = _times(setup, hold_time, None, "hold_time", 100.0)
     U0, L = float(setup.U0[0]), float(setup.length[0])
     nm = nomoto(vehicle, thrust)
     limit = float(setup.max_deflection[0])
@@ -1291,14 +1332,38 @@ def overshoot_limits(length_over_speed: float) -> tuple[float, float]:
     return 5.0 + 0.5 * lu, 17.5 + 0.75 * lu
 
 
+def distance_travelled(test, t1: float, n_per_piece: int = 201) -> float:
+    """The distance (m) a manoeuvre's vehicle has travelled along its track from t = 0 to
+    `t1` (s): the integral of its speed sqrt(u^2 + v^2) (calm water: through the water and
+    over ground alike) over its history (`manoeuvre_history`), by Simpson's rule on each
+    piece, where the motion is smooth (`n_per_piece` odd)."""
+    n = int(n_per_piece) | 1
+    t, y, _ = manoeuvre_history(test, n, t1=t1)
+    t, speed = t.reshape(-1, n), np.hypot(y[:, 0], y[:, 1]).reshape(-1, n)
+    h = (t[:, -1] - t[:, 0]) / (n - 1)
+    w = np.ones(n)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return float(np.sum(h / 3 * (speed @ w)))
+
+
 def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
                  zigzag20: ZigZagTest | None = None) -> list[Criterion]:
     """The IMO MSC.137(76) manoeuvring standards for ships, used by analogy for an AUV:
-    advance <= 4.5 L and tactical diameter <= 5 L (turning circle at the maximum
-    deflection), the 10/10 zig-zag's first and second overshoot within the limits for
-    L/U (`overshoot_limits`) and the 20/20's first overshoot <= 25 deg (not computed
-    when 20 deg exceeds the maximum deflection: pass None). Initial turning ability and
-    stopping are not assessed. **Returns:** a list of `Criterion`."""
+
+    - turning ability: advance <= 4.5 L and tactical diameter <= 5 L (`turning`, the
+      turning circle at the maximum deflection);
+    - initial turning ability: with 10 deg of rudder, no more than 2.5 L travelled
+      (along the track, `distance_travelled`) by the time the heading has changed by 10
+      deg: the first leg of the 10/10 zig-zag, up to its first reversal (`zigzag10`);
+    - yaw checking and course keeping: the 10/10 zig-zag's first and second overshoot
+      within the limits for L/U (`overshoot_limits`) and the 20/20's first overshoot
+      <= 25 deg (`zigzag20`; pass None when 20 deg exceeds the maximum deflection);
+    - stopping ability (track reach of a full astern stop <= 15 L): not modelled. The
+      thrust T is a constant of the model, with no propeller dynamics and no reversed
+      propeller, so a crash stop cannot be simulated; its line is always "not computed".
+
+    **Returns:** a list of `Criterion` (`passed` None where not computed, with the reason
+    in `note`)."""
     L, U = turning.length, turning.speed
     out = []
 
@@ -1314,6 +1379,11 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
          f"turning circle at {math.degrees(turning.rudder):g} deg")
     first, second = overshoot_limits(L / U)
     z_ok = zigzag10 is not None and zigzag10.status == "success"
+    ten = z_ok and all(abs(abs(math.degrees(a)) - 10.0) < 1e-9 for a in (zigzag10.rudder, zigzag10.heading))
+    reach = distance_travelled(zigzag10, zigzag10.time_to_first_switch) / L if ten else None
+    line("initial turning (10 deg rudder)", reach, 2.5, "L", ten,
+         "distance travelled until the heading has changed by 10 deg" if ten else
+         "not computed (needs a completed 10/10 zig-zag)")
     f1 = None if zigzag10 is None else math.degrees(zigzag10.first_overshoot)
     f2 = None if zigzag10 is None else math.degrees(zigzag10.second_overshoot)
     line("10/10 zig-zag first overshoot", f1, first, "deg", z_ok, f"L/U = {L / U:.3g} s")
@@ -1321,4 +1391,6 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
     z2 = zigzag20 is not None and zigzag20.status == "success"
     line("20/20 zig-zag first overshoot", None if zigzag20 is None else math.degrees(zigzag20.first_overshoot),
          25.0, "deg", z2, "" if zigzag20 is not None else "not computed (20 deg exceeds the maximum deflection)")
+    line("stopping (track reach)", None, 15.0, "L", False,
+         "not modelled: constant thrust, no propeller dynamics (no crash stop)")
     return out

@@ -365,6 +365,15 @@ def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, 
         assert turns == [] and p.residual_r == 0 and p.straight
 
 
+def test_a_design_of_margin_005_settles_to_straight_running_in_the_pullout(cfd, T):
+    # Its slowest decay at x0 is 0.05 U0/L: the hold ends on the rate criterion only once
+    # the state is within settle_tol U0 of x0 (SETTLE_RATE below the margin), in time.
+    v = rj.scale_rudder(cfd, area_scale=1.4108, arm_scale=1.4101)
+    assert 0.045 < float(rj.stability_margin(v)) < 0.055
+    p = rj.pullout_test(v, T)
+    assert p.status == "success" and p.straight and p.residual_r == 0.0 and p.turn_r < 0
+
+
 def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
     hold = 100 * L / U0
     p = rj.pullout_test(cfd, T, math.radians(8.0), rudder_rate=math.radians(5.0))
@@ -444,6 +453,38 @@ def test_overshoot_limits_follow_msc137_by_length_over_speed():
     assert overshoot_limits(10.0) == (10.0, 25.0)  # 5 + 10/2, 17.5 + 7.5: continuous
     assert overshoot_limits(20.0) == (15.0, 32.5)
     assert overshoot_limits(30.0) == (20.0, 40.0)
+
+
+def scipy_initial_turning(ref, dr=math.radians(10.0), heading=math.radians(10.0)):
+    """The distance travelled along the track until |psi| = heading, with the rudder stepped
+    to dr at t = 0: the path length as an eighth state of the scipy system."""
+    def f(_, z):
+        return np.append(ref.full(z[:6], dr), math.hypot(z[0], z[1]))
+
+    hit = lambda _, z: abs(z[5]) - heading  # noqa: E731
+    hit.terminal = True
+    sol = scipy.integrate.solve_ivp(f, (0.0, 100.0), [U0, 0, 0, 0, 0, 0, 0], method="DOP853", rtol=1e-12,
+                                    atol=1e-12, events=hit)
+    return sol.y_events[0][0][6]
+
+
+@pytest.mark.parametrize("which", ["nominal", "stable"])
+def test_initial_turning_is_the_distance_travelled_to_10_deg_as_scipy_integrates_it(cfd, stable, T, ref, stable_ref,
+                                                                                    which):
+    v, r = (cfd, ref) if which == "nominal" else (stable, stable_ref)
+    lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(v, T), rj.zigzag_test(v, T, method=TIGHT))}
+    c = lines["initial turning (10 deg rudder)"]
+    assert c.unit == "L" and c.limit == 2.5
+    assert c.value * L == pytest.approx(scipy_initial_turning(r), rel=1e-8)
+    assert c.passed is (c.value <= 2.5)
+
+
+def test_initial_turning_needs_a_10_10_zigzag_and_stopping_is_never_computed(cfd, T, nominal_turn):
+    lines = {c.name: c for c in rj.imo_criteria(nominal_turn, rj.zigzag_test(cfd, T, math.radians(8.0)))}
+    assert lines["initial turning (10 deg rudder)"].passed is None
+    stop = lines["stopping (track reach)"]
+    assert stop.value is None and stop.passed is None and "no propeller dynamics" in stop.note
+    assert {c.name: c for c in rj.imo_criteria(nominal_turn)}["stopping (track reach)"].passed is None
 
 
 def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, nominal_turn):
