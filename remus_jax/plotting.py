@@ -622,7 +622,7 @@ def plot_spiral_curves(curves, *, tests=None, title: str | None = None):
     from matplotlib.patches import Patch
 
     items = list(curves.items()) if isinstance(curves, dict) else list(curves)
-    fig, ax = plt.subplots(figsize=(7.0, 4.8), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7.0, 6.0), constrained_layout=True)
     handles = []
     for i, (label, c) in enumerate(items):
         colour = _DESIGN_COLOURS[i % len(_DESIGN_COLOURS)]
@@ -654,7 +654,7 @@ def plot_spiral_curves(curves, *, tests=None, title: str | None = None):
     ax.set_ylabel("steady yaw rate r (rad/s, positive: to starboard)")
     ax.grid(alpha=0.3)
     ax.set_title(title or "Spiral curves by continuation: steady turns against the rudder angle", fontsize=10)
-    ax.legend(handles=handles, loc="upper right", fontsize=7, framealpha=0.9)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7)
     return fig
 
 
@@ -674,18 +674,19 @@ def plot_turning_circles(runs, *, title: str | None = None):
         ax.plot(y[:, 4], y[:, 3], color=colour, lw=1.6,
                 label=f"{label}: tactical {test.tactical_diameter:.2f} m ({test.tactical_diameter_L:.2f} L), "
                 f"steady {test.steady_diameter:.2f} m")
-        for when, marker, name in ((test.time_90, "o", "90 deg"), (test.time_180, "s", "180 deg")):
+        for when, marker in ((test.time_90, "o"), (test.time_180, "s")):
             if np.isfinite(when):
                 k = int(np.argmin(np.abs(t - when)))
-                ax.plot(y[k, 4], y[k, 3], marker, color=colour, ms=6,
-                        label=f"heading change {name}" if i == 0 else None, mfc="none" if marker == "s" else colour)
-    ax.plot(0.0, 0.0, "k^", ms=7, label="rudder step (x0, heading 0)")
+                ax.plot(y[k, 4], y[k, 3], marker, color=colour, ms=6, mfc="none" if marker == "s" else colour)
+    ax.plot(0.0, 0.0, "k^", ms=7, label="rudder order (x0, heading 0)")
+    for marker, name in (("o", "90 deg: advance, transfer"), ("s", "180 deg: tactical diameter")):
+        ax.plot([], [], marker, color="k", ms=6, mfc="none" if marker == "s" else "k", label=f"heading change {name}")
     ax.axhline(0.0, color="0.7", lw=0.8)
     ax.axvline(0.0, color="0.7", lw=0.8)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("y, across the original heading (m, starboard positive)")
     ax.set_ylabel("x, along the original heading (m)")
-    ax.set_title(title or "Turning circles from straight running (rudder step at t = 0)")
+    ax.set_title(title or "Turning circles from straight running (rudder order at t = 0)")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=7)
     return fig
 
@@ -705,18 +706,21 @@ def plot_zigzag(test, history, *, title: str | None = None):
     ax.plot(t, np.degrees(dr), color="tab:orange", lw=1.4, ls="--", label="rudder angle dr (positive: to port)")
     level = math.degrees(test.heading)
     for s in (-1, 1):
-        ax.axhline(s * level, color="0.5", lw=0.8, ls=":")
+        ax.axhline(s * level, color="0.5", lw=0.8, ls=":", label=f"+-{level:g} deg: the rudder is reversed" if s > 0
+                   else None)
     names = ("first", "second")
     for name, when, over in zip(names, test.extremum_times, (test.first_overshoot, test.second_overshoot)):
         if np.isfinite(when):
             k = int(np.argmin(np.abs(t - when)))
-            ax.plot(t[k], math.degrees(y[k, 5]), "o", color="tab:red")
+            ax.plot(t[k], math.degrees(y[k, 5]), "o", color="tab:red", label="overshoot (heading extremum)"
+                    if name == "first" else None)
             ax.annotate(f"{name} overshoot {math.degrees(over):.1f} deg", (t[k], math.degrees(y[k, 5])),
                         textcoords="offset points", xytext=(6, 4), fontsize=8, color="tab:red")
     ax.set_xlabel("time since the first rudder order (s)")
     ax.set_ylabel("angle (deg)")
-    rate = "a step" if math.isinf(test.rudder_rate) else f"{math.degrees(test.rudder_rate):g} deg/s"
-    ax.set_title(title or f"Zig-zag {test.name} (rudder rate {rate}; period {test.period:.2f} s)")
+    rate = "the rudder as a step" if math.isinf(test.rudder_rate) else \
+        f"rudder rate {math.degrees(test.rudder_rate):g} deg/s"
+    ax.set_title(title or f"Zig-zag {test.name} ({rate}; period {test.period:.2f} s)")
     ax.legend(loc="best", fontsize=8)
     return fig
 

@@ -36,7 +36,16 @@ from . import (
     straight_equilibrium,
     thrust_for_speed,
 )
-from . import critical_scale, optimise_rudder, robust_rudder, rudder_sweep, stability_map
+from . import bifurcation_diagram, critical_scale, optimise_rudder, robust_rudder, stability_map
+from . import (
+    imo_criteria,
+    manoeuvre_history,
+    pullout_test,
+    scale_rudder,
+    spiral_curve,
+    turning_test,
+    zigzag_test,
+)
 
 __all__ = ["RESULTS", "CACHE", "run_all", "write_report", "publish", "portrait_times", "stable_manifold_sheet"]
 
@@ -276,20 +285,25 @@ def fig12_eq17_eq18(out: Path) -> dict:
     }
 
 
-def fig14(out: Path, points: int = 300) -> dict:
-    """Bifurcation against the rudder arm scale and the area scale (CFD preset)."""
+def fig14(out: Path) -> dict:
+    """Bifurcation against the rudder arm scale and the area scale (CFD preset), by continuation."""
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
     res, figs, pitchfork = {}, [], {}
     for which in ("arm", "area"):
-        s = rudder_sweep(v, T, np.linspace(0.5, 3.0, points), which)
-        res[which] = s.critical
-        # Straight-line stable exactly beyond the critical scale; two turns merge into x0 there.
-        beyond = s.scales > s.critical
-        counts = np.array([len([e for e in eqs if e.u > 0]) for eqs in s.equilibria])
-        pitchfork[which] = bool(np.all(s.straight_line_stable == beyond) and np.all(counts[beyond] == 1)
-                                and np.all(counts[~beyond] == 3))
-        figs += plotting.save(plotting.plot_bifurcation(s), out / f"fig14_{which}", formats=_FORMATS)
+        d = bifurcation_diagram(v, T, which, (0.5, 3.0))
+        res[which] = d.critical
+        # A pitchfork: x0 stable exactly beyond the critical scale, and below it two mirror
+        # stable turns over the whole range, which merge into x0 there (each starts at that
+        # branch point, where F_x is singular: not counted as stable).
+        straight, *turns = d.branches
+        beyond = straight.scale > d.critical
+        mirror = len(turns) == 2 and np.allclose(turns[0].state[:, 1:], -turns[1].state[:, 1:], atol=1e-9)
+        pitchfork[which] = bool(
+            d.ok and d.critical is not None and np.all(straight.stable == beyond) and mirror
+            and all(np.all(b.scale <= d.critical + 1e-9) and np.all(b.stable[1:]) and b.scale.min() == 0.5 for b in turns)
+            and abs(d.critical - critical_scale(v, which)) < 1e-8)
+        figs += plotting.save(plotting.plot_bifurcation(d), out / f"fig14_{which}", formats=_FORMATS)
 
     def verdict(which):
         # The paper says "about 2"; it rounds the factor to one significant figure.
@@ -302,9 +316,10 @@ def fig14(out: Path, points: int = 300) -> dict:
                 "stable exactly beyond it")
 
     captions = {
-        "fig14_arm": (f"Fig. 14: the forward equilibria against the rudder arm scale. Below the critical scale "
-                      f"{res['arm']:.4f} (dotted) x0 is unstable between two stable turns; beyond it they merge into "
-                      "x0, now stable: a pitchfork. The dashed line is the nominal rudder."),
+        "fig14_arm": (f"Fig. 14: the forward equilibria against the rudder arm scale, by continuation "
+                      f"(rj.bifurcation_diagram). Below the critical scale {res['arm']:.4f} (dotted) x0 is unstable "
+                      "between two stable turns; beyond it they merge into x0, now stable: a pitchfork. The dashed "
+                      "line is the nominal rudder."),
         "fig14_area": (f"As fig14_arm against the rudder area scale: critical scale {res['area']:.4f}."),
     }
     return {"critical_arm_scale": res["arm"], "critical_area_scale": res["area"], "figures": figs,
@@ -421,6 +436,117 @@ def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
             "median_final_y_through_water_m": own, "figures": figs, "captions": captions, "statements": statements}
 
 
+def manoeuvres(out: Path) -> dict:
+    """Beyond the paper: what straight-line stability costs in turning. The spiral curve (by
+    continuation), the turning circle, the 10/10 zig-zag, the pull-out and the IMO criteria of
+    the nominal rudder beside the arm x2.2 and the minimal change at margin 0.05."""
+    v = preset("cfd")
+    T = thrust_for_speed(v, DEFAULT_SPEED)
+    best = optimise_rudder(v, 0.05)
+    opt = f"area x{best.area_scale:.3f}, arm x{best.arm_scale:.3f}"
+    designs = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
+               opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}
+    md = float(v.rudder.max_deflection)
+    # One design at a time: each compiled program serves all three (and the spiral
+    # curve's march is the one fig14's bifurcation diagrams compiled).
+    curves = {k: spiral_curve(d, T) for k, d in designs.items()}
+    turns = {k: turning_test(d, T, md) for k, d in designs.items()}
+    zigzags = {k: zigzag_test(d, T, math.radians(10.0)) for k, d in designs.items()}
+    pulls = {k: pullout_test(d, T, md) for k, d in designs.items()}
+    imo = {k: imo_criteria(turns[k], zigzags[k]) for k in designs}
+    tracks = [(k, tc, manoeuvre_history(tc, 201, t1=2.2 * tc.time_180)[:2]) for k, tc in turns.items()]
+    figs = plotting.save(plotting.plot_spiral_curves(curves), out / "manoeuvre_spiral", formats=_FORMATS)
+    figs += plotting.save(plotting.plot_turning_circles(tracks), out / "manoeuvre_turning", formats=_FORMATS)
+    figs += plotting.save(plotting.plot_zigzag(zigzags["nominal"], manoeuvre_history(zigzags["nominal"], 201)),
+                          out / "manoeuvre_zigzag", formats=_FORMATS)
+
+    nominal, stable = curves["nominal"], [curves["arm x2.2"], curves[opt]]
+    folds = nominal.folds
+    mirror = len(folds) == 2 and abs(folds[0].rudder + folds[1].rudder) < 1e-12
+    loop_ok = (nominal.ok and mirror and all(f.converged for f in folds)
+               and abs(nominal.loop_width_deg - (folds[1].rudder_deg - folds[0].rudder_deg)) < 1e-9)
+    single = all(c.ok and not c.folds and c.loop_width_deg == 0.0 and c.stable.all() for c in stable)
+    # The pull-out's residual turn against the stable turning equilibria at zero rudder.
+    zero_turns = {k: [e.r for e in find_equilibria(d, T) if e.stable and e.turning_circle is not None]
+                  for k, d in designs.items()}
+    pull_ok = all(p.status == "success" for p in pulls.values()) and all(
+        (not zero_turns[k] and p.residual_r == 0.0) or any(abs(p.residual_r - r) < 1e-9 for r in zero_turns[k])
+        for k, p in pulls.items())
+    all_ok = all(t.status == "success" for t in turns.values()) and all(z.status == "success" for z in zigzags.values())
+
+    def metres(x, L):
+        return f"{x:.2f} m ({x / L:.2f} L)"
+
+    def imo_text(lines):
+        verdict = {True: "pass", False: "FAIL"}
+        return "; ".join(f"{c.name} {c.value:.2f} {c.unit} {verdict[c.passed]}" if c.passed is not None
+                         else f"{c.name}: {c.note}" for c in lines)
+
+    turning_text = "; ".join(
+        f"{k}: advance {metres(t.advance, t.length)}, transfer {metres(t.transfer, t.length)}, tactical diameter "
+        f"{metres(t.tactical_diameter, t.length)}" for k, t in turns.items())
+    zigzag_text = "; ".join(
+        f"{k}: overshoots {math.degrees(z.first_overshoot):.1f} and {math.degrees(z.second_overshoot):.1f} deg, "
+        f"period {z.period:.2f} s" for k, z in zigzags.items())
+    statements = [
+        _statement(
+            "(a consequence of the saddle x0 between two stable turns) the nominal vehicle's steady-turn curve folds: "
+            "a spiral test traces a hysteresis loop",
+            f"spiral curve by continuation: folds at {folds[0].rudder_deg:+.4f} and {folds[-1].rudder_deg:+.4f} deg "
+            f"(r = {folds[0].r:+.4f}, {folds[-1].r:+.4f} rad/s), loop width {nominal.loop_width_deg:.4f} deg; "
+            "three steady turns between them (two stable)" if folds else "no fold",
+            "agree" if loop_ok else "differ", "the paper's rudders are fixed: the rudder term is docs/theory.md's"),
+        _statement(
+            "(a consequence of Fig. 14) beyond the pitchfork the vehicle is straight-line stable: one steady turn "
+            "per rudder angle, no loop",
+            "; ".join(f"{k}: {len(c.folds)} folds, loop {c.loop_width_deg:g} deg, "
+                      f"{'every' if c.stable.all() else 'not every'} steady turn stable"
+                      for k, c in curves.items() if k != "nominal"),
+            "agree" if single else "differ"),
+        _statement(
+            "the uncontrolled vehicle settles into a turning circle (pull-out: a steady turn at 13.6 deg, then the "
+            "rudder back to 0)",
+            "; ".join(f"{k}: residual yaw rate {p.residual_r:+.6f} rad/s "
+                      f"({'runs straight' if p.straight else 'keeps turning'})" for k, p in pulls.items())
+            + f" (the stable turns at zero rudder: {', '.join(f'{r:+.6f}' for r in zero_turns['nominal'])} rad/s)",
+            "agree" if pull_ok else "differ"),
+        _statement("(beyond the paper) what stability costs in turning: turning circles at 13.6 deg from x0",
+                   turning_text, "new result" if all_ok else "differ"),
+        _statement("(beyond the paper) the 10/10 zig-zag", zigzag_text, "new result" if all_ok else "differ"),
+    ]
+    statements += [_statement(f"(ship standards, by analogy) IMO MSC.137(76): {k}", imo_text(lines), "new result")
+                   for k, lines in imo.items()]
+    tc, zz = turns["nominal"], zigzags["nominal"]
+    captions = {
+        "manoeuvre_spiral": (
+            f"Spiral curves by continuation (rj.spiral_curve): the steady yaw rate against the rudder angle over "
+            f"+-{math.degrees(md):g} deg for the nominal rudder and two straight-line-stable designs. The nominal "
+            f"curve folds at {folds[0].rudder_deg:+.2f} and {folds[-1].rudder_deg:+.2f} deg (crosses): between them "
+            f"two stable turns coexist (shaded, the spiral test's hysteresis loop of {nominal.loop_width_deg:.2f} deg) "
+            "beside the saddles through x0 (dashed). The stable designs' curves are single-valued, and flatter: less "
+            "yaw rate for the same rudder."),
+        "manoeuvre_turning": (
+            f"Turning circles from straight running at x0 ({DEFAULT_SPEED} m/s), rudder {math.degrees(md):g} deg as a "
+            f"step at t = 0 (rj.turning_test): tracks (m), x along the original heading, y across it; circles at 90 "
+            f"deg of heading change (advance, transfer), squares at 180 deg (tactical diameter). The nominal tactical "
+            f"diameter is {tc.tactical_diameter:.2f} m ({tc.tactical_diameter_L:.2f} L), against "
+            f"{turns['arm x2.2'].tactical_diameter:.2f} m with the arm x2.2: stability costs turning."),
+        "manoeuvre_zigzag": (
+            f"The 10/10 zig-zag of the nominal vehicle (rj.zigzag_test, the rudder as a step): heading (solid) and "
+            f"rudder angle (dashed, positive to port) in degrees against time (s); dotted: the +-10 deg reversal "
+            f"levels. The overshoots grow, {math.degrees(zz.first_overshoot):.1f} then "
+            f"{math.degrees(zz.second_overshoot):.1f} deg: no straight-line stability."),
+    }
+    return {"designs": {k: {"area_scale": float(d.rudder.area / v.rudder.area), "arm_scale": float(d.rudder.arm / v.rudder.arm)}
+                        for k, d in designs.items()},
+            "spiral": {k: c.to_dict() for k, c in curves.items()},
+            "turning_circle": {k: t.to_dict() for k, t in turns.items()},
+            "zigzag": {k: z.to_dict() for k, z in zigzags.items()},
+            "pullout": {k: p.to_dict() for k, p in pulls.items()},
+            "criteria": {k: [c.to_dict() for c in lines] for k, lines in imo.items()},
+            "figures": figs, "captions": captions, "statements": statements}
+
+
 #: The results in the order they run: name -> function(out_dir) -> dict.
 RESULTS: dict[str, Callable[[Path], dict]] = {
     "table5_verdicts": table5_verdicts,
@@ -429,6 +555,7 @@ RESULTS: dict[str, Callable[[Path], dict]] = {
     "fig12_eq17_eq18": fig12_eq17_eq18,
     "fig14": fig14,
     "minimal_change": minimal_change,
+    "manoeuvres": manoeuvres,
     "robust_design": robust_design,
     "montecarlo_designs": montecarlo_designs,
 }

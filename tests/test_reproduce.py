@@ -78,7 +78,7 @@ def test_report_has_a_summary_line_captions_and_each_figure_once(tmp_path):
 
 
 def test_fig14_verdicts_are_computed_and_agree_where_the_paper_rounds(tmp_path):
-    res = reproduce.fig14(tmp_path, points=16)
+    res = reproduce.fig14(tmp_path)
     assert [s["verdict"] for s in res["statements"]] == ["agree", "agree"]
     for s, key in zip(res["statements"], ("critical_arm_scale", "critical_area_scale")):
         assert s["reason"].startswith("agrees (the paper rounds)") and f"{res[key]:.4f}" in s["reason"]
@@ -100,3 +100,29 @@ def test_publish_copies_the_figures_and_links_them_from_validation_md(tmp_path):
     text = (docs / "validation.md").read_text()
     assert text.startswith("# Validation report\n") and "![fig14_arm](figures/fig14_arm.png)" in text
     assert str(docs / "validation.md") in written
+
+
+def test_the_manoeuvring_section_sets_the_nominal_loop_and_circle_beside_the_stable_designs(tmp_path):
+    import remus_jax as rj
+
+    res = reproduce.manoeuvres(tmp_path)
+    verdicts = [s["verdict"] for s in res["statements"]]
+    assert verdicts[:3] == ["agree"] * 3 and set(verdicts[3:]) == {"new result"}
+    nominal, *stable = res["spiral"].values()
+    # docs/manoeuvres.md (tests/test_spiral.py checks them against scipy): folds at
+    # +-5.4036527 deg, the loop twice that; no loop beyond the pitchfork.
+    assert [round(f["rudder_deg"], 6) for f in nominal["folds"]] == [-5.403653, 5.403653]
+    assert nominal["loop_width_deg"] == pytest.approx(2 * 5.4036527, abs=1e-6)
+    assert all(s["folds"] == [] and s["loop_width_deg"] == 0.0 for s in stable)
+    # What stability costs in turning, and the pull-out's residual turn.
+    tc = {k: t["tactical_diameter"] for k, t in res["turning_circle"].items()}
+    assert tc["arm x2.2"] > 1.8 * tc["nominal"] and set(res["designs"]) == set(tc)
+    v = rj.preset("cfd")
+    (turn,) = [e for e in rj.find_equilibria(v, rj.thrust_for_speed(v, 1.5)) if e.stable and e.r < 0]
+    pulls = list(res["pullout"].values())
+    assert pulls[0]["residual_r"] == pytest.approx(turn.r, rel=1e-9) and all(p["straight"] for p in pulls[1:])
+    names = [c["name"] for c in res["criteria"]["nominal"]]
+    assert "initial turning (10 deg rudder)" in names and "stopping (track reach)" in names
+    assert set(res["captions"]) == {"manoeuvre_spiral", "manoeuvre_turning", "manoeuvre_zigzag"}
+    assert all((tmp_path / f"{stem}.png").stat().st_size > 10_000 for stem in res["captions"])
+    json.dumps(res)  # cacheable
