@@ -76,14 +76,17 @@ def test_json_has_the_documented_keys_and_the_librarys_values(nominal_json):
     assert names[:2] == ["advance", "tactical diameter"] and "by analogy" in d["criteria"]["note"]
 
 
-def test_spiral_folds_match_an_independent_scipy_calculation(nominal_json):
+def test_spiral_folds_are_the_continuations_and_match_an_independent_scipy_calculation(nominal_json):
     s = nominal_json["spiral"]
-    assert len(s["folds"]) == 2
+    v = rj.preset("cfd")
+    curve = rj.spiral_curve(v, rj.thrust_for_speed(v, 1.5))
+    assert {k: s[k] for k in curve.to_dict()} == json.loads(json.dumps(curve.to_dict()))  # rj.spiral_curve's
+    assert s["ok"] and s["method"].startswith("rj.spiral_curve") and len(s["folds"]) == 2
     port = min(s["folds"], key=lambda f: f["rudder_deg"])
     dr, r = numpy_fold()
-    assert port["rudder_deg"] == pytest.approx(dr, abs=1e-5)
-    assert port["r"] == pytest.approx(r, abs=1e-3)  # the yaw rate is flat in dr at a fold
-    assert s["loop_width_deg"] == pytest.approx(-2 * dr, abs=2e-5)  # the mirror image
+    assert port["converged"] and port["rudder_deg"] == pytest.approx(dr, abs=1e-7)
+    assert port["r"] == pytest.approx(r, abs=1e-5)  # the yaw rate is flat in dr at a fold
+    assert s["loop_width_deg"] == pytest.approx(-2 * dr, abs=2e-7)  # the mirror image
 
 
 def test_a_straight_line_stable_design_has_no_loop_and_a_wider_circle(capsys, nominal_json):

@@ -1,6 +1,7 @@
 """`remus-jax manoeuvre`: the standard manoeuvres of ship practice, by simulation (turning
-circle, zig-zag, pull-out), the steady-turn (spiral) curve's folds, the Nomoto model and
-the IMO MSC.137(76) table (ship criteria, used by analogy)."""
+circle, zig-zag, pull-out), the steady-turn (spiral) curve's folds and loop by continuation
+(`rj.spiral_curve`), the Nomoto model and the IMO MSC.137(76) table (ship criteria, used by
+analogy)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import math
 from . import _common
 
 #: What `--out` receives (a folder holding only these is a previous output, reused).
-OUTPUTS = ("turning_circle.png", "zigzag.png")
+OUTPUTS = ("turning_circle.png", "zigzag.png", "spiral.png")
 
 CRITERIA_NOTE = ("IMO MSC.137(76) manoeuvring standards for ships, applied to the AUV by analogy "
                  "(turning circle at the maximum deflection; overshoot limits by L/U)")
@@ -52,45 +53,6 @@ def _finite(x):
     return None if x is None or not math.isfinite(x) else float(x)
 
 
-def spiral_summary(vehicle, thrust, max_deflection: float, step_deg: float = 0.25, bisections: int = 36) -> dict:
-    """The folds of the steady-turn (spiral) curve and the width of its hysteresis loop,
-    from `rj.find_equilibria` at fixed rudder angles: the forward equilibria on a grid of
-    `step_deg` across +-`max_deflection`; where their number changes between two
-    neighbours (three steady turns inside the loop, one outside) a fold lies between,
-    located by bisection on that number to 2^-`bisections` of the step, its yaw rate
-    the mean of the two turns that merge there."""
-    import numpy as np
-
-    import remus_jax as rj
-
-    starts = rj.default_starts(5)
-
-    def turns(dr):
-        return sorted(e.r for e in rj.find_equilibria(vehicle, thrust, rudder=dr, starts=starts) if e.u > 0)
-
-    grid = np.radians(np.arange(-math.degrees(max_deflection), math.degrees(max_deflection) + 1e-9, step_deg))
-    counts = [len(turns(float(a))) for a in grid]
-    folds = []
-    for a, b, ca, cb in zip(grid[:-1], grid[1:], counts[:-1], counts[1:]):
-        if ca == cb:
-            continue
-        inside, outside = (a, b) if ca > cb else (b, a)
-        n_inside = max(ca, cb)
-        for _ in range(bisections):
-            mid = 0.5 * (inside + outside)
-            if len(turns(mid)) == n_inside:
-                inside = mid
-            else:
-                outside = mid
-        r = turns(inside)
-        gaps = np.diff(r)
-        k = int(np.argmin(gaps))  # the two turns about to merge
-        folds.append({"rudder_deg": math.degrees(0.5 * (inside + outside)), "r": 0.5 * (r[k] + r[k + 1])})
-    width = (max(f["rudder_deg"] for f in folds) - min(f["rudder_deg"] for f in folds)) if len(folds) >= 2 else 0.0
-    return {"folds": folds, "loop_width_deg": width,
-            "method": f"rj.find_equilibria on a {step_deg:g} deg grid, folds bisected"}
-
-
 def run(args) -> int:
     import remus_jax as rj
 
@@ -120,8 +82,8 @@ def run(args) -> int:
     zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rudder_rate=zz_rate) if max_deg >= 20 else None
     _common.progress("pull-out")
     pull = rj.pullout_test(vehicle, thrust, rudder, rudder_rate=step_rate)
-    _common.progress("steady-turn curve")
-    spiral = spiral_summary(vehicle, thrust, max_dr)
+    _common.progress("spiral curve (continuation)")
+    curve = rj.spiral_curve(vehicle, thrust)
     linear = rj.nomoto(vehicle, thrust)
     fit = rj.fit_nomoto(zz) if zz.status == "success" else None
 
@@ -129,7 +91,8 @@ def run(args) -> int:
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg,
                      "rudder_rate_deg_per_s": _finite(args.rudder_rate)}
     out.update(U0=float(rj.forward_speed(vehicle, thrust)), thrust=float(thrust), length=turn.length)
-    out["spiral"] = spiral
+    out["spiral"] = {**curve.to_dict(), "method": "rj.spiral_curve: pseudo-arclength continuation from x0 over "
+                     "+-the maximum deflection, folds located to 1e-10"}
     t = turn.to_dict()
     out["turning_circle"] = {
         "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": _finite(math.degrees(turn.rudder_rate)),
@@ -148,7 +111,7 @@ def run(args) -> int:
     out["criteria"] = {"note": CRITERIA_NOTE,
                        "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
     if out_dir is not None:
-        out["figures"] = _figures(vehicle, turn, zz, out_dir)
+        out["figures"] = _figures(vehicle, thrust, label, turn, zz, curve, out_dir)
     if args.json:
         _common.emit_json(out)
     else:
@@ -156,18 +119,22 @@ def run(args) -> int:
     return 0
 
 
-def _figures(vehicle, turn, zz, out_dir) -> list[str]:
+def _figures(vehicle, thrust, label, turn, zz, curve, out_dir) -> list[str]:
     import remus_jax as rj
-    from remus_jax import plotting_manoeuvres as pm
+    from remus_jax import plotting
 
     figures = []
     if turn.status == "success":
         # One full circle and a bit: twice the time to 180 deg.
-        track = rj.manoeuvre_history(turn, 400, t1=2.2 * turn.time_180)
-        fig = pm.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
-        figures += pm.save(fig, out_dir / "turning_circle")
+        track = rj.manoeuvre_history(turn, 201, t1=2.2 * turn.time_180)
+        fig = plotting.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
+        figures += plotting.save(fig, out_dir / "turning_circle")
     if zz.status == "success":
-        figures += pm.save(pm.plot_zigzag(zz, rj.manoeuvre_history(zz, 200)), out_dir / "zigzag")
+        figures += plotting.save(plotting.plot_zigzag(zz, rj.manoeuvre_history(zz, 201)), out_dir / "zigzag")
+    _common.progress("direct spiral test (for the figure)")
+    direct = rj.spiral_test(vehicle, thrust)
+    figures += plotting.save(plotting.plot_spiral_curves([(label, curve)], tests=[(label, direct)]),
+                             out_dir / "spiral")
     return figures
 
 
@@ -197,10 +164,12 @@ def format_table(d: dict) -> str:
         f"second {_num(zz['second_overshoot_deg'], '{:.3f}')} deg, period {_num(zz['period_s'], '{:.3f}')} s",
         f"pull-out             residual yaw rate {po['residual_r']:+.6f} rad/s "
         f"({'runs straight' if po['straight'] else 'keeps turning'}): {po['status']}",
-        f"spiral               {len(d['spiral']['folds'])} fold(s), loop width {d['spiral']['loop_width_deg']:.4f} deg",
+        f"spiral curve         {len(d['spiral']['folds'])} fold(s), loop width {d['spiral']['loop_width_deg']:.6f} deg "
+        f"({'spans' if d['spiral']['ok'] else 'does NOT span'} +-{d['rudder']['max_deflection_deg']:g} deg: "
+        f"{', '.join(d['spiral']['status'])})",
     ]
     for f in d["spiral"]["folds"]:
-        lines.append(f"  fold at            {f['rudder_deg']:+.4f} deg, r = {f['r']:+.6f} rad/s")
+        lines.append(f"  fold at            {f['rudder_deg']:+.6f} deg, r = {f['r']:+.6f} rad/s")
     lines.append(f"Nomoto (linear, x0)  K = {nm['K']:+.5f} 1/s, T = {nm['T']:+.5f} s")
     fit = d["nomoto_zigzag_fit"]
     if "K" in fit:
