@@ -15,7 +15,6 @@ nav:
   - Rudder design: design.md
   - Continuation: continuation.md
   - Manoeuvres: manoeuvres.md
-  - Manoeuvres by simulation: manoeuvres_simulated.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md
   - Reproducing the paper: reproduce.md
@@ -31,7 +30,6 @@ nav:
       - Rudder design: api/design.md
       - Continuation: api/continuation.md
       - Manoeuvres: api/manoeuvres.md
-      - Manoeuvres by simulation: api/manoeuvres_simulated.md
       - Monte Carlo of currents: api/montecarlo.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md

@@ -28,7 +28,7 @@ docs/theory.md, "Rudder deflection") in calm water; what this module adds is the
 
 A later autopilot reuses the same pieces: a sampled autopilot gives a command per
 sample, which the actuator follows as a `RudderRamp` per piece (see
-docs/manoeuvres_simulated.md); the reverse spiral's yaw-rate controller here is such a
+docs/manoeuvres.md); the reverse spiral's yaw-rate controller here is such a
 closed loop in continuous time (a PI law whose integral is one extra state).
 
 Currents are left out (the standard tests are defined in calm water); rudder drag in
@@ -1120,23 +1120,30 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
 
 
 @eqx.filter_jit
-def _reverse_run(model, targets, kp, ki, limit, hold, rtol, atol):
-    # A PI yaw-rate controller, rudder = clip(kp (r - r_c) + ki z), z' = r - r_c: the
-    # relative state and the integral as one system (the physics: `rates`).
+def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
+    # A PI yaw-rate controller, command = clip(kp (r - r_c) + ki z), z' = r - r_c, and the
+    # rudder following it (rate-limited: dr' = clip(gain (command - dr), +-rate); a step:
+    # dr = command): the relative state, the integral and the rudder as one system.
+    instant = jnp.isinf(rate)
+
     def field(t, y, args):
         r_c = args
-        dr = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
-        return jnp.append(rates(model, y[:3], t, None, dr), y[2] - r_c)
+        command = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
+        dr = jnp.where(instant, command, y[4])
+        follow = jnp.where(instant, 0.0, jnp.clip(gain * (command - y[4]), -rate, rate))
+        return jnp.concatenate([rates(model, y[:3], t, None, dr), jnp.stack([y[2] - r_c, follow])])
 
     def one(r_c):
-        y0 = jnp.stack([model.U0, 0.0, 0.0, 0.0])
+        z = jnp.zeros_like(model.U0)
+        y0 = jnp.stack([model.U0, z, z, z, z])
         sol = diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, hold, None, y0, args=r_c,
                                   saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(
                                       rtol=rtol, atol=atol), max_steps=200_000, throw=False)
         y = sol.ys[-1]
-        dr = kp * (y[2] - r_c) + ki * y[3]
-        held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(dr) < limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (
-            jnp.abs(r_c) + model.U0 / model.length))
+        command = kp * (y[2] - r_c) + ki * y[3]
+        dr = jnp.where(instant, command, y[4])
+        held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(command) < limit) & (
+            jnp.abs(dr - command) <= 1e-6 * limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (jnp.abs(r_c) + model.U0 / model.length))
 
         # Polish: (u, v, dr) with the yaw rate fixed at r_c, from the held state.
         def residual(x, _):
@@ -1151,23 +1158,30 @@ def _reverse_run(model, targets, kp, ki, limit, hold, rtol, atol):
     return jax.vmap(one)(targets)
 
 
-def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, bandwidth=None, hold_time=None) -> SpiralTest:
+def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate=None, bandwidth=None,
+                        hold_time=None) -> SpiralTest:
     """The reverse (Bech) spiral test of one vehicle: a yaw-rate controller holds each
     yaw rate of `yaw_rates` (rad/s; default 25 rates across the steady turns the
     maximum deflection gives), and the steady rudder angle is read off. Unlike the
     direct spiral it traces the steady-turn curve as a single-valued function of r,
     through its unstable middle branch.
 
-    The controller is PI on the yaw rate, rudder = clip(kp (r - r_c) + ki z, +-max
+    The controller is PI on the yaw rate, command = clip(kp (r - r_c) + ki z, +-max
     deflection), z' = r - r_c, its gains set from the linear Nomoto model at x0 (`nomoto`)
-    for a closed loop of natural frequency `bandwidth` (rad/s; default 2 U0/L) and
-    damping 1. The rudder's rate limit is not modelled here (it does not change the
-    steady angles). Each run lasts `hold_time` (s; default 100 L/U0); the held state is
-    polished to the steady turn at that yaw rate (Newton on (u, v, rudder)).
+    for a closed loop of natural frequency `bandwidth` w (rad/s; default 2 U0/L) and
+    damping 1. The rudder follows the command at its rate limit `rudder_rate` (rad/s;
+    default the vehicle's `rudder.rate_limit`; `inf`: at once): dr' = clip(10 w (command -
+    dr), +-rudder_rate), the ideal rate-limited actuator of the other manoeuvres with a
+    linear zone ten times faster than the loop. At a steady state dr equals the command,
+    so the rate limit leaves the steady angles as they are; what it changes is whether
+    the loop reaches them: a rudder too slow for the loop (on the unstable branch of a
+    vehicle without straight-line stability) leaves it oscillating, and those yaw rates
+    are reported not settled. Each run lasts `hold_time` (s; default 100 L/U0); the held
+    state is polished to the steady turn at that yaw rate (Newton on (u, v, rudder)).
     **Returns:** a `SpiralTest` of kind "reverse".
     """
     _single(vehicle, "reverse_spiral_test")
-    setup = _setup(vehicle, thrust, None, None, "reverse_spiral_test")
+    setup = _setup(vehicle, thrust, rudder_rate, None, "reverse_spiral_test")
     hold, _ = _times(setup, hold_time, None, "hold_time", 100.0)
     U0, L = float(setup.U0[0]), float(setup.length[0])
     nm = nomoto(vehicle, thrust)
@@ -1189,8 +1203,9 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, bandwidth=N
     kp = (1 - 2 * w * nm.T) / nm.K
     ki = -w**2 * nm.T / nm.K
     dtype = jnp.result_type(float)
-    x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), kp, ki, limit,
-                         hold, 1e-10, 1e-12)
+    arrays = (jnp.asarray(a, dtype) for a in (kp, ki, limit, setup.rate[0], 10 * w, hold))  # traced: compiled once
+    x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), *arrays, 1e-10,
+                         1e-12)
     x, ok = np.asarray(x), np.asarray(ok)
     return SpiralTest(kind="reverse", rudder=np.where(ok, x[:, 2], np.nan), r=yaw_rates,
                       u=np.where(ok, x[:, 0], np.nan), v=np.where(ok, x[:, 1], np.nan), settled=ok)

@@ -353,6 +353,41 @@ def test_the_reverse_spiral_holds_each_yaw_rate_with_the_steady_rudder_angle(cfd
     assert s.rudder[3] == 0 and s.rudder[2] * nm.K == pytest.approx(-1e-4, rel=1e-3)
 
 
+def scipy_reverse_loop(ref, nm, r_c, rate, hold=100 * L / U0, limit=MAX):
+    """The reverse spiral's loop in scipy: the numpy model, the PI law on the yaw rate (gains
+    for natural frequency w = 2 U0/L, damping 1, from the Nomoto K and T) and the rudder
+    following its command, dr' = clip(10 w (command - dr), +-rate). Returns the final
+    (u, v, r, z, dr) and the command there."""
+    w = 2 * U0 / L
+    kp, ki = (1 - 2 * w * nm.T) / nm.K, -w**2 * nm.T / nm.K
+
+    def f(_, y):
+        command = min(max(kp * (y[2] - r_c) + ki * y[3], -limit), limit)
+        return np.concatenate([ref.nu_rates(y[:3], y[4]), [y[2] - r_c, min(max(10 * w * (command - y[4]), -rate), rate)]])
+
+    sol = scipy.integrate.solve_ivp(f, (0.0, hold), [U0, 0, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-12)
+    y = sol.y[:, -1]
+    return y, kp * (y[2] - r_c) + ki * y[3]
+
+
+def test_a_rate_limited_rudder_keeps_the_reverse_spirals_steady_angles_and_may_lose_the_loop(cfd, T, ref):
+    targets = np.array([-0.33, -0.2, -1e-4, 0.0, 0.1, 0.3])
+    step = rj.reverse_spiral_test(cfd, T, targets)
+    fast = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(20.0))
+    assert step.settled.all() and fast.settled.all()
+    np.testing.assert_allclose(fast.rudder, step.rudder, rtol=0, atol=1e-12)  # dr = command at a steady state
+    # At 5 deg/s the rudder is too slow for the loop on the unstable branch near the folds:
+    # those yaw rates are not held (an oscillation), as scipy's loop shows.
+    slow = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(5.0))
+    nm = rj.nomoto(cfd, T)
+    held = []
+    for r_c in targets:
+        y, command = scipy_reverse_loop(ref, nm, r_c, math.radians(5.0))
+        held.append(abs(y[2] - r_c) <= 1e-6 * (abs(r_c) + U0 / L) and abs(y[4] - command) <= 1e-6 * MAX)
+    assert slow.settled.tolist() == held and not all(held)
+    np.testing.assert_allclose(slow.rudder[slow.settled], step.rudder[slow.settled], rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("arm, side", [(1.0, -1), (2.2, 0)])
 def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, side):
     v = rj.scale_rudder(cfd, arm_scale=arm)
@@ -546,14 +581,15 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "docs" / "manoeuvres_simulated.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "manoeuvres.md").read_text()
+    text = text.split("\n## Manoeuvres by simulation\n", 1)[1].split("\n## On the command line\n", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(blocks) == 6 and all(b.startswith("import jax\njax.config.update(\"jax_enable_x64\", True)\n")
                                     for b in blocks)
     spaces = []
     for block in blocks:
         ns: dict = {}
-        exec(compile(block, "docs/manoeuvres_simulated.md", "exec"), ns)  # noqa: S102 - our own documentation
+        exec(compile(block, "docs/manoeuvres.md", "exec"), ns)  # noqa: S102 - our own documentation
         spaces.append(ns)
     capsys.readouterr()
     turning, grid, zigzag, spirals, nomoto, imo = spaces
@@ -588,4 +624,8 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(imo["nominal"], imo["thrust"]),
                                                  rj.zigzag_test(imo["nominal"], imo["thrust"]))}
     assert round(lines["advance"].value, 2) == 2.78 and lines["advance"].passed
+    # "initial turning 0.89 L"; "the arm x2.2 design ... the initial turning (1.09 L)"
+    assert round(lines["initial turning (10 deg rudder)"].value, 2) == 0.89
+    wide = {c.name: c for c in rj.imo_criteria(turning["wide"], rj.zigzag_test(nomoto["stable"], nomoto["thrust"]))}
+    assert round(wide["initial turning (10 deg rudder)"].value, 2) == 1.09 and wide["tactical diameter"].passed is False
     assert not lines["10/10 zig-zag first overshoot"].passed and not lines["10/10 zig-zag second overshoot"].passed
