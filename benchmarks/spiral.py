@@ -34,9 +34,10 @@ import scipy.optimize  # noqa: E402
 import remus_jax as rj  # noqa: E402
 from _common import add_output_args, emit, payload, repeat_timing, summarise  # noqa: E402
 
-# The independent numpy model of the tests (it imports nothing from remus_jax).
+# The independent numpy model of the tests (it imports nothing from remus_jax), and its
+# reading of a branch between points: one definition, in tests/reference.py.
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from reference import RUDDER, fin_rates, totals  # noqa: E402
+from reference import RUDDER, fin_rates, hermite_at, totals  # noqa: E402
 
 U0 = 1.5
 STARTS = np.stack(np.meshgrid([0.8, 1.4], [-0.2, 0.0, 0.2], [-0.35, -0.1, 0.1, 0.35]), -1).reshape(-1, 3)
@@ -55,27 +56,6 @@ def scipy_grid(p, T, angles):
                 if not any(np.max(np.abs(nu - f)) < 1e-7 for f in found):
                     found.append(nu)
         out.append(found)
-    return out
-
-
-def hermite_at(branch, p_target):
-    """The states nu/U0 where a march's cubic Hermite interpolation crosses p = p_target."""
-    y = np.concatenate([branch.x, branch.p[:, None]], axis=1)
-    out = []
-    for i in range(len(branch) - 1):
-        a, b = y[i], y[i + 1]
-        h = np.linalg.norm(b - a)
-        ta, tb = branch.tangent[i] * h, branch.tangent[i + 1] * h
-
-        def curve(s):
-            return ((2 * s**3 - 3 * s**2 + 1) * a + (s**3 - 2 * s**2 + s) * ta + (-2 * s**3 + 3 * s**2) * b
-                    + (s**3 - s**2) * tb)
-
-        g = lambda s: curve(s)[-1] - p_target  # noqa: E731
-        if g(0.0) == 0.0:
-            out.append(a[:-1])
-        elif g(0.0) * g(1.0) < 0:
-            out.append(curve(scipy.optimize.brentq(g, 0.0, 1.0, xtol=1e-15))[:-1])
     return out
 
 

@@ -1,12 +1,15 @@
 """An independent numpy/scipy calculation of the model, written from the model as docs/theory.md states it.
 
 It imports nothing from remus_jax: it solves Eq. 10 with its 3x3 mass matrix directly
-(numpy.linalg.solve) instead of using the reduced coefficients of Eq. 12.
+(numpy.linalg.solve) instead of using the reduced coefficients of Eq. 12. `fin_rates` is
+the one numpy model with the rudder deflected (the tests and benchmarks/spiral.py use it);
+`hermite_at` reads a continuation branch between its points.
 """
 
 import math
 
 import numpy as np
+import scipy.optimize
 
 # Table 6 (a22 = 35.5 kg, not the extracted text's -17.9) and Table 5, transcribed again.
 TABLE6 = dict(m=30.5, Izz=3.45, a11=0.93, a22=35.5, a26=-1.93, a66=4.88, xg=0.0,
@@ -103,16 +106,18 @@ def fin_rates(nu, p, T, dr, rudder=RUDDER, stall_angle=math.inf):
     """Eq. 10 with the rudder deflected by dr (docs/theory.md, "Rudder deflection"), written as
     the hull's share of the totals `p` (whose rudder is `rudder`) plus the fin force
     rho cLa Sfin u^2 alpha at xfin, alpha = dr - (v + xfin r)/u the fin's effective angle
-    of attack, held within +-stall_angle (its lift stays flat beyond: stall). u > 0.
+    of attack, held within +-stall_angle (its lift stays flat beyond: stall). The force is
+    written rho cLa Sfin u clip(|u| dr - (v + xfin r), +-stall_angle |u|), the same for
+    u > 0 and defined for any u (a trial stage of an integrator may step past u = 0).
     With no stall this is Eq. 10's totals plus Y = rho cLa Sfin u|u| dr,
     N = rho cLa Sfin xfin u|u| dr, solved with Eq. 10's mass matrix."""
     u, v, r = nu
-    assert u > 0
     share = rudder_share(**rudder)
     hull = {k: (x - share[k] if k in share else x) for k, x in p.items()}
     lift = rudder["rho"] * rudder["cl_alpha"] * rudder["area"]
-    alpha = dr - (v + rudder["arm"] * r) / u
-    force = lift * u * u * min(max(alpha, -stall_angle), stall_angle)
+    a = abs(u) * dr - (v + rudder["arm"] * r)  # u alpha for u > 0
+    cap = stall_angle * abs(u)
+    force = lift * u * min(max(a, -cap), cap)
     m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
     M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
     dv, dr_ = np.linalg.solve(M, [force, rudder["arm"] * force])
@@ -141,3 +146,27 @@ def fin_jacobian(nu, p, T, dr, rudder=RUDDER):
          2 * p["Nrr"] * abs(r) + (p["Nur"] - mxg) * u],
     ])
     return np.linalg.solve(M, D)
+
+
+def hermite_at(branch, p_target):
+    """The states x where a continuation branch's piecewise cubic Hermite curve (its points
+    and unit tangents, in the chord length of each step) crosses p = p_target: one x per
+    crossing, by scipy's brentq on each step (a point exactly at p_target counts once).
+    `branch` has `x` (m, n), `p` (m,) and `tangent` (m, n + 1), as `remus_jax.Branch`."""
+    y = np.concatenate([branch.x, branch.p[:, None]], axis=1)
+    out = []
+    for i in range(len(branch) - 1):
+        a, b = y[i], y[i + 1]
+        h = np.linalg.norm(b - a)
+        ta, tb = branch.tangent[i] * h, branch.tangent[i + 1] * h
+
+        def curve(s):
+            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+            return h00 * a + h10 * ta + h01 * b + h11 * tb
+
+        g = lambda s: curve(s)[-1] - p_target  # noqa: E731
+        if g(0.0) == 0.0:
+            out.append(a[:-1])
+        elif g(0.0) * g(1.0) < 0:
+            out.append(curve(scipy.optimize.brentq(g, 0.0, 1.0, xtol=1e-15))[:-1])
+    return out

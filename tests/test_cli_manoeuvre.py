@@ -10,7 +10,7 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
-from reference import RUDDER, eq10_rates, scaled_totals
+from reference import RUDDER, fin_rates, scaled_totals
 from remus_jax.cli import main
 from remus_jax.cli.manoeuvre import OUTPUTS
 
@@ -34,18 +34,15 @@ def nominal_json():
 
 def numpy_fold(area_scale=1.0, arm_scale=1.0, U0=1.5):
     """The fold of the port branch: the largest |dr| of a steady turn (u, v, dr) at fixed
-    r < 0, Eq. 10 with the rudder forces (MODEL.md), by fsolve on a fine grid of r and a
+    r < 0, Eq. 10 with the rudder (`fin_rates`), by fsolve on a fine grid of r and a
     parabola through the extreme."""
     p = scaled_totals("cfd", area_scale=area_scale, arm_scale=arm_scale)
     T = -p["Xuu"] * U0**2
-    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"] * area_scale
-    mxg = p["m"] * p["xg"] + p["a26"]
-    M = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
+    rudder = dict(RUDDER, area=RUDDER["area"] * area_scale, arm=RUDDER["arm"] * arm_scale)
 
     def rates(x, r):
         u, v, dr = x
-        rudder = np.linalg.solve(M, np.array([lift, lift * RUDDER["arm"] * arm_scale]) * u * abs(u) * dr)
-        return eq10_rates([u, v, r], p, T) + np.array([0.0, *rudder])
+        return fin_rates([u, v, r], p, T, dr, rudder)
 
     rs = np.linspace(-0.3, -0.2, 201)
     x, drs = np.array([1.1, 0.2, -0.08]), []

@@ -16,7 +16,7 @@ from remus_jax._continuation import (
     continuation_batch,
     switch_branch,
 )
-from reference import eq10_rates, scaled_totals, sway_yaw_matrix
+from reference import eq10_rates, hermite_at, scaled_totals, sway_yaw_matrix
 
 # --------------------------------------------------------------------------------------
 # Residuals. One compiled march serves every 1-D normal form: F is a polynomial
@@ -64,28 +64,6 @@ def remus(x, k, args):
     vehicle, thrust, on_arm = args
     scaled = rj.scale_rudder(vehicle, area_scale=jnp.where(on_arm, 1.0, k), arm_scale=jnp.where(on_arm, k, 1.0))
     return rj.relative_rates(x * U0, scaled, thrust) / U0**2
-
-
-def hermite_at(branch, p_target):
-    """x where the branch's piecewise cubic Hermite curve (its points and unit tangents,
-    in the chord length of each step) crosses p = p_target: one x per crossing."""
-    y = np.concatenate([branch.x, branch.p[:, None]], axis=1)
-    out = []
-    for i in range(len(branch) - 1):
-        a, b = y[i], y[i + 1]
-        h = np.linalg.norm(b - a)
-        ta, tb = branch.tangent[i] * h, branch.tangent[i + 1] * h
-
-        def curve(s):
-            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-            return h00 * a + h10 * ta + h01 * b + h11 * tb
-
-        g = lambda s: curve(s)[-1] - p_target  # noqa: E731
-        if g(0.0) == 0.0:
-            out.append(a[:-1])
-        elif g(0.0) * g(1.0) < 0:
-            out.append(curve(scipy.optimize.brentq(g, 0.0, 1.0, xtol=1e-15))[:-1])
-    return out
 
 
 # --------------------------------------------------------------------------------------

@@ -1,9 +1,10 @@
 """Manoeuvres by simulation (turning circle, zig-zag, spirals, pull-out), the Nomoto model
 and the IMO table, each against an independent scipy simulation of the same equations.
 
-The reference here is written from MODEL.md: Eq. 10 of tests/reference.py (its mass
-matrix solved by numpy) plus the rudder forces Y = rho cLa Sfin u|u| dr and
-N = rho cLa Sfin xfin u|u| dr, integrated by scipy's DOP853 at rtol 1e-12; the rudder is
+The reference here is `fin_rates` of tests/reference.py: Eq. 10 (its mass matrix solved
+by numpy) on the hull's share of the totals plus the fin force, which for u > 0 is the
+totals plus the rudder forces Y = rho cLa Sfin u|u| dr and N = rho cLa Sfin xfin u|u| dr,
+integrated by scipy's DOP853 at rtol 1e-12; the rudder is
 a state of the scipy system (moving at the rate limit until a terminal event says it has
 reached its command), and every switching, heading and extremum is a terminal
 `solve_ivp` event, located by scipy on its own dense output.
@@ -20,7 +21,7 @@ import scipy.optimize
 import scipy.signal
 
 import remus_jax as rj
-from reference import RUDDER, eq10_rates, scaled_totals
+from reference import RUDDER, fin_jacobian, fin_rates, scaled_totals
 from remus_jax._manoeuvre import fit_first_order, overshoot_limits
 
 U0 = 1.5
@@ -33,26 +34,16 @@ TIGHT = rj.Lanes(rtol=1e-10, atol=1e-12)
 # The independent reference
 
 
-def rudder_forces_rates(nu, p, dr, arm_scale=1.0, area_scale=1.0):
-    """(0, v', r') of the rudder forces alone: M^-1 (0, Yuudr, Nuudr) u|u| dr (MODEL.md)."""
-    u = nu[0]
-    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"] * area_scale
-    mxg = p["m"] * p["xg"] + p["a26"]
-    M = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
-    dv, dr_ = np.linalg.solve(M, np.array([lift, lift * RUDDER["arm"] * arm_scale]) * u * abs(u) * dr)
-    return np.array([0.0, dv, dr_])
-
-
 class Reference:
     """The model of a preset with its rudder scaled, in numpy."""
 
     def __init__(self, name="cfd", arm_scale=1.0, area_scale=1.0):
         self.p = scaled_totals(name, area_scale=area_scale, arm_scale=arm_scale)
+        self.rudder = dict(RUDDER, area=RUDDER["area"] * area_scale, arm=RUDDER["arm"] * arm_scale)
         self.T = -self.p["Xuu"] * U0**2
-        self.scales = (arm_scale, area_scale)
 
     def nu_rates(self, nu, dr):
-        return eq10_rates(nu, self.p, self.T) + rudder_forces_rates(nu, self.p, dr, *self.scales)
+        return fin_rates(nu, self.p, self.T, dr, self.rudder)
 
     def full(self, y, dr):
         u, v, r, _, _, psi = y
@@ -421,14 +412,13 @@ def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
 
 
 def numpy_linearisation(ref):
-    """Eq. 10 with the rudder, linearised at x0 directly: (A, b) of [v, r]' = A [v, r] + b dr."""
-    p = ref.p
-    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
-    M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
-    F = U0 * np.array([[p["Yuv"], p["Yur"] - (m + p["a11"])], [p["Nuv"] - (p["a22"] - p["a11"]), p["Nur"] - mxg]])
-    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"]
-    arm = RUDDER["arm"] * ref.scales[0]
-    return np.linalg.solve(M, F), np.linalg.solve(M, np.array([lift, lift * arm])) * U0**2
+    """Eq. 10 with the rudder, linearised at x0: (A, b) of [v, r]' = A [v, r] + b dr, A the
+    sway-yaw block of the numpy model's Jacobian (written by hand) and b its response to a
+    unit rudder angle (the rudder term is linear in dr)."""
+    x0 = np.array([U0, 0.0, 0.0])
+    A = fin_jacobian(x0, ref.p, ref.T, 0.0, ref.rudder)[1:, 1:]
+    b = (fin_rates(x0, ref.p, ref.T, 1.0, ref.rudder) - fin_rates(x0, ref.p, ref.T, 0.0, ref.rudder))[1:]
+    return A, b
 
 
 @pytest.mark.parametrize("which", ["nominal", "stable"])

@@ -10,7 +10,7 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
-from reference import RUDDER, eq10_rates, fin_jacobian, fin_rates, scaled_totals, sway_yaw_matrix
+from reference import RUDDER, eq10_rates, fin_jacobian, fin_rates, hermite_at, scaled_totals, sway_yaw_matrix
 
 U0 = 1.5
 DEG = np.pi / 180
@@ -20,26 +20,6 @@ def design(arm):
     """The CFD vehicle with its rudder arm scaled, and the same for the numpy model."""
     v = rj.scale_rudder(rj.preset("cfd"), arm_scale=arm)
     return v, scaled_totals("cfd", arm_scale=arm), dict(RUDDER, arm=RUDDER["arm"] * arm)
-
-
-def hermite_at(branch, p_target):
-    """x where the branch's piecewise cubic Hermite curve (its points and unit tangents, in
-    the chord length of each step) crosses p = p_target: one x per crossing."""
-    y = np.concatenate([branch.x, branch.p[:, None]], axis=1)
-    out = []
-    for i in range(len(branch) - 1):
-        a, b = y[i], y[i + 1]
-        h = np.linalg.norm(b - a)
-        ta, tb = branch.tangent[i] * h, branch.tangent[i + 1] * h
-
-        def curve(s):
-            h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-            return h00 * a + h10 * ta + h01 * b + h11 * tb
-
-        g = lambda s: curve(s)[-1] - p_target  # noqa: E731
-        if g(0.0) * g(1.0) < 0:
-            out.append(curve(scipy.optimize.brentq(g, 0.0, 1.0, xtol=1e-15))[:-1])
-    return out
 
 
 def crossings(curve, dr):
