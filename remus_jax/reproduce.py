@@ -365,16 +365,22 @@ def robust_design(out: Path) -> dict:
         "new result" if r["feasible"] else "infeasible")]}
 
 
-def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
-    """Beyond the paper: Monte Carlo of currents, the nominal rudder against straight-line-stable ones."""
-    from . import run_montecarlo, scale_rudder
-
+def _designs():
+    """The CFD preset, its thrust for U0, the least change at margin 0.05 (`optimise_rudder`)
+    and the three designs set side by side: the nominal rudder, the arm x2.2 and that change."""
     v = preset("cfd")
-    T = thrust_for_speed(v, DEFAULT_SPEED)
     best = optimise_rudder(v, 0.05)
     opt = f"area x{best.area_scale:.3f}, arm x{best.arm_scale:.3f}"
-    vehicles = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
-                opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}
+    designs = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
+               opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}
+    return v, thrust_for_speed(v, DEFAULT_SPEED), best, opt, designs
+
+
+def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
+    """Beyond the paper: Monte Carlo of currents, the nominal rudder against straight-line-stable ones."""
+    from . import run_montecarlo
+
+    v, T, best, opt, vehicles = _designs()
     kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", disturbance="default", horizon=300.0, seed=0,
               group=2048, chunk=4096, keep_tracks=100)
     runs = {k: run_montecarlo(veh, T, samples, **kw) for k, veh in vehicles.items()}
@@ -440,12 +446,7 @@ def manoeuvres(out: Path) -> dict:
     """Beyond the paper: what straight-line stability costs in turning. The spiral curve (by
     continuation), the turning circle, the 10/10 zig-zag, the pull-out and the IMO criteria of
     the nominal rudder beside the arm x2.2 and the minimal change at margin 0.05."""
-    v = preset("cfd")
-    T = thrust_for_speed(v, DEFAULT_SPEED)
-    best = optimise_rudder(v, 0.05)
-    opt = f"area x{best.area_scale:.3f}, arm x{best.arm_scale:.3f}"
-    designs = {"nominal": v, "arm x2.2": scale_rudder(v, arm_scale=2.2),
-               opt: scale_rudder(v, area_scale=best.area_scale, arm_scale=best.arm_scale)}
+    v, T, _, opt, designs = _designs()
     md = float(v.rudder.max_deflection)
     # One design at a time: each compiled program serves all three (and the spiral
     # curve's march is the one fig14's bifurcation diagrams compiled).
