@@ -6,15 +6,16 @@ compiled call, against a loop of scipy.
 The batch is `--designs` rudder arms (factors 1 to 3 of the CFD preset's) times
 `--angles` rudder angles (2 deg to the maximum deflection), each a turning circle from
 straight running at 1.5 m/s: the heading change followed to 90 and 180 deg (located on
-the dense output), and the steady turn: the relative state settled (until it stops
-changing, at most 100 L/U0), polished by Newton's method.
+the dense output), and the steady turn: the relative state settled on from 180 deg (until
+it stops changing), polished by Newton's method.
 
 (a) `remus_jax.turning_tests` (lanes integrator, its defaults but rtol `--rtol`, atol
 rtol/100), one device; (b) the same written as a plain `jax.vmap` of three
 `diffrax.diffeqsolve` (two with a `diffrax.Event` and a Newton root finder, one settling
 the relative state for the whole 100 L/U0; no polish), one device; (c) a loop of
 `scipy.integrate.solve_ivp` (RK45, same tolerances; terminal events for 90 and 180 deg;
-the relative state settled on its own until it stops changing, a terminal event, then
+the relative state settled on its own from there until it stops changing (at most 100
+L/U0), a terminal event, then
 `scipy.optimize.fsolve`, as remus_jax does) over `--scipy-n` items spread evenly over
 the grid, one process, on Eq. 11 in plain Python floats with the package's Eq. 12
 coefficients. Every result is compared with a tight scipy reference (DOP853, rtol 1e-12)
@@ -72,8 +73,8 @@ def _rates_np(y, c, T, dr):
 
 def scipy_turning(c, T, dr, settle, method="RK45", rtol=1e-8, atol=1e-10, L=1.33, settle_rate=1e-7):
     """One turning circle with scipy, as remus_jax computes it: the heading change to 90
-    and 180 deg (6 states, terminal events), the relative state settled from x0 (3
-    states) and polished by fsolve. Returns (advance, transfer, tactical diameter,
+    and 180 deg (6 states, terminal events), then the relative state settled on from there
+    (3 states) and polished by fsolve. Returns (advance, transfer, tactical diameter,
     steady diameter)."""
     f = lambda t, y: _rates_np(y, c, T, dr)  # noqa: E731
     y0 = [math.sqrt(T * c["inv_m11"] / -c["alpha"]), 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -92,7 +93,7 @@ def scipy_turning(c, T, dr, settle, method="RK45", rtol=1e-8, atol=1e-10, L=1.33
         return (d[0] ** 2 + d[1] ** 2 + (d[2] * L) ** 2) * (L / U0**2) ** 2 - settle_rate**2
 
     rest.terminal, rest.direction = True, -1
-    s = scipy.integrate.solve_ivp(lambda t, y: _nu_rates_np(y, c, T, dr), (0.0, settle), y0[:3], method=method,
+    s = scipy.integrate.solve_ivp(lambda t, y: _nu_rates_np(y, c, T, dr), (0.0, settle), at[1][:3], method=method,
                                   rtol=rtol, atol=atol, events=rest)
     nu, *_ = scipy.optimize.fsolve(lambda x: _nu_rates_np(x, c, T, dr), s.y[:, -1], xtol=1e-13, full_output=True)
     return at[0][3], abs(at[0][4]), abs(at[1][4]), 2 * math.hypot(nu[0], nu[1]) / abs(nu[2])

@@ -24,7 +24,7 @@ docs/theory.md, "Rudder deflection") in calm water; what this module adds is the
   position) held until it stops changing, or for at most a hold time, then polished by
   Newton's method to the equilibrium at that rudder angle (as
   `remus_jax.find_equilibria` does); the item's status is "not_settled" unless the held
-  state is within `settle_tol` U0 of that equilibrium and the equilibrium is stable.
+  state is within 10 `settle_tol` U0 of that equilibrium and the equilibrium is stable.
 
 A later autopilot reuses the same pieces: a sampled autopilot gives a command per
 sample, which the actuator follows as a `RudderRamp` per piece (see
@@ -86,13 +86,15 @@ __all__ = [
 ]
 
 NOT_REACHED, NOT_SETTLED = 5, 6
-# A hold for a steady state ends once the relative state changes by less than this
-# fraction of settle_tol per L/U0, so that, for decay rates above SETTLE_RATE U0/L, it is
-# then within settle_tol U0 of the equilibrium (the polished state is checked). At x0 of
-# a straight-line-stable design the slowest decay rate is its stability margin per L/U0:
-# 0.02 lets the designs of margin 0.05 (`optimise_rudder`'s) settle; a design of margin
-# below about 0.02 is reported "not_settled" at x0.
-SETTLE_RATE = 0.02
+# A hold for a steady state ends once the relative state changes by less than
+# SETTLE_RATE settle_tol U0 per L/U0: it is then within SETTLE_RATE / lambda settle_tol U0
+# of the equilibrium, lambda the slowest decay rate in U0/L (at x0 of a straight-line-stable
+# design, its stability margin). It counts as settled if it is within SETTLE_REACH
+# settle_tol U0 of the polished equilibrium: decay rates down to 0.01 U0/L (margins of
+# 0.05, `optimise_rudder`'s, settle). A smaller SETTLE_RATE would hold longer for every
+# item and, at rtol 1e-8, come near the integrator's own noise in the rates.
+SETTLE_RATE = 0.1
+SETTLE_REACH = 10.0
 
 #: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
 #: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
@@ -314,12 +316,12 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     """The equilibrium at rudder angle `rudder` that the held state `nu` has settled to
     (one lane; vmapped by the callers): Newton's method from `nu` (in nu/U0, as
     `remus_jax.find_equilibria`). **Returns:** `(equilibrium (3,), settled)`, settled
-    when Newton converged, `nu` is within `settle_tol` U0 of it and it is stable."""
+    when Newton converged, `nu` is within `SETTLE_REACH` settle_tol U0 of it and it is stable."""
     sol = optx.root_find(_scaled_rates, optx.Newton(rtol=rtol, atol=atol), nu / model.U0, args=(model, rudder),
                          max_steps=max_steps, throw=False)
     eq = sol.value * model.U0
     stable = _hurwitz_stable(jacobian_of(model, eq, rudder))
-    close = jnp.max(jnp.abs(nu - eq)) <= settle_tol * model.U0
+    close = jnp.max(jnp.abs(nu - eq)) <= SETTLE_REACH * settle_tol * model.U0
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(eq)) & stable & close
     return eq, ok
 
@@ -340,9 +342,15 @@ def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bo
 
 @eqx.filter_jit
 def _polish(model, at_y, at_rudder, settle_tol):
-    # Every target's state (n, J) polished to the equilibrium at its rudder angle.
+    # Every target's state (n, J) polished to the equilibrium at its rudder angle. A target
+    # not reached (NaN) starts from x0 at zero rudder, converged at once: Newton's loop,
+    # vmapped, would otherwise run all its steps for every lane.
+    missing = jnp.isnan(at_rudder) | jnp.any(jnp.isnan(at_y[..., :3]), axis=-1)
+    x0 = jnp.stack([model.U0, jnp.zeros_like(model.U0), jnp.zeros_like(model.U0)], axis=-1)[:, None, :]
+    nu = jnp.where(missing[..., None], x0, at_y[..., :3])
     one = jax.vmap(steady_state, in_axes=(None, 0, 0, None))
-    return jax.vmap(one, in_axes=(0, 0, 0, None))(model, at_y[..., :3], at_rudder, settle_tol)
+    eq, ok = jax.vmap(one, in_axes=(0, 0, 0, None))(model, nu, jnp.where(missing, 0.0, at_rudder), settle_tol)
+    return jnp.where(missing[..., None], jnp.nan, eq), ok & ~missing
 
 
 def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
@@ -688,7 +696,8 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     - `settle_time`: the longest time from the rudder step to the steady turn (s; default
       400 L/U0; the hold ends once the turn has settled).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
-    - `settle_tol`: the held state must be within `settle_tol` U0 of the steady turn.
+    - `settle_tol`: the hold ends once the relative state changes by less than 0.1
+      `settle_tol` U0 per L/U0; it must then be within 10 `settle_tol` U0 of the steady turn.
     - `method`: a `remus_jax.Lanes` (its rtol, atol and max_steps per piece).
     - `chunk`: lanes advanced together (a multiple of 8); larger batches are run in
       chunks of like turns, inside the same compiled call.

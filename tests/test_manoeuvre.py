@@ -392,8 +392,8 @@ def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, 
 
 
 def test_a_design_of_margin_005_settles_to_straight_running_in_the_pullout(cfd, T):
-    # Its slowest decay at x0 is 0.05 U0/L: the hold ends on the rate criterion only once
-    # the state is within settle_tol U0 of x0 (SETTLE_RATE below the margin), in time.
+    # Its slowest decay at x0 is 0.05 U0/L: when the hold ends on the rate criterion the
+    # state is 2 settle_tol U0 from x0, within the reach that counts as settled, in time.
     v = rj.scale_rudder(cfd, area_scale=1.4108, arm_scale=1.4101)
     assert 0.045 < float(rj.stability_margin(v)) < 0.055
     p = rj.pullout_test(v, T)
