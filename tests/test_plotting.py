@@ -155,6 +155,34 @@ def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
     plt.close(fig)
 
 
+def test_bifurcation_diagram_draws_its_branches_as_lines_through_the_pitchfork(cfd, T):
+    d = rj.bifurcation_diagram(cfd, T, "arm", (0.5, 3.0))
+    fig = plotting.plot_bifurcation(d)
+    entries = legend_entries(fig.axes[0].get_legend())
+    assert entries["stable equilibrium"].get_linestyle() == "-" and entries["unstable equilibrium"].get_linestyle() == "-"
+    for ax in fig.axes:  # every branch point drawn, in the right colour, and the critical scale marked
+        drawn = [ln for ln in ax.lines if len(set(ln.get_xdata())) > 1]
+        assert sum(len(ln.get_xdata()) for ln in drawn) >= sum(len(b) for b in d.branches)
+        assert {to_rgba(ln.get_color()) for ln in drawn} == {to_rgba("tab:blue"), to_rgba("tab:red")}
+        assert any(len(set(ln.get_xdata())) == 1 and ln.get_xdata()[0] == d.critical for ln in ax.lines)
+    plt.close(fig)
+
+
+def test_spiral_curves_legend_names_each_design_loop_and_mark(cfd, T):
+    curves = [("nominal", rj.spiral_curve(cfd, T)), ("arm x2.2", rj.spiral_curve(rj.scale_rudder(cfd, arm_scale=2.2), T))]
+    fig = plotting.plot_spiral_curves(curves)
+    ax = fig.axes[0]
+    entries = legend_entries(ax.get_legend())
+    assert {"nominal: loop 10.81 deg", "arm x2.2: single-valued", "stable steady turn",
+            "unstable steady turn (saddle)", "fold (saddle-node)", "hysteresis loop: two stable turns"} <= set(entries)
+    assert entries["unstable steady turn (saddle)"].get_linestyle() == "--"
+    folds = [ln for ln in ax.lines if ln.get_marker() == "x"]
+    assert sorted(float(ln.get_xdata()[0]) for ln in folds) == pytest.approx(
+        [f.rudder_deg for f in curves[0][1].folds], abs=1e-12)
+    assert len(ax.patches) == 1  # one loop shaded: the nominal curve's
+    plt.close(fig)
+
+
 @pytest.mark.parametrize("method, step", [("kkt_newton", "projection of the start onto the constraint"),
                                           ("augmented_lagrangian", "one point per outer iteration")])
 def test_stability_map_legend_and_path(cfd, method, step):
