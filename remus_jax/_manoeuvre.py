@@ -24,11 +24,11 @@ docs/theory.md, "Rudder deflection") in calm water; what this module adds is the
   position) held until it stops changing, or for at most a hold time, then polished by
   Newton's method to the equilibrium at that rudder angle (as
   `remus_jax.find_equilibria` does); the item's status is "not_settled" unless the held
-  state is within `settle_tol` U0 of that equilibrium and the equilibrium is stable.
+  state is within 10 `settle_tol` U0 of that equilibrium and the equilibrium is stable.
 
 A later autopilot reuses the same pieces: a sampled autopilot gives a command per
 sample, which the actuator follows as a `RudderRamp` per piece (see
-docs/manoeuvres_simulated.md); the reverse spiral's yaw-rate controller here is such a
+docs/manoeuvres.md); the reverse spiral's yaw-rate controller here is such a
 closed loop in continuous time (a PI law whose integral is one extra state).
 
 Currents are left out (the standard tests are defined in calm water); rudder drag in
@@ -86,10 +86,15 @@ __all__ = [
 ]
 
 NOT_REACHED, NOT_SETTLED = 5, 6
-# A hold for a steady state ends once the relative state changes by less than this
-# fraction of settle_tol per L/U0 (so that, for decay rates above a tenth of U0/L, it
-# is then within settle_tol U0 of the equilibrium; the polished state is checked).
+# A hold for a steady state ends once the relative state changes by less than
+# SETTLE_RATE settle_tol U0 per L/U0: it is then within SETTLE_RATE / lambda settle_tol U0
+# of the equilibrium, lambda the slowest decay rate in U0/L (at x0 of a straight-line-stable
+# design, its stability margin). It counts as settled if it is within SETTLE_REACH
+# settle_tol U0 of the polished equilibrium: decay rates down to 0.01 U0/L (margins of
+# 0.05, `optimise_rudder`'s, settle). A smaller SETTLE_RATE would hold longer for every
+# item and, at rtol 1e-8, come near the integrator's own noise in the rates.
 SETTLE_RATE = 0.1
+SETTLE_REACH = 10.0
 
 #: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
 #: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
@@ -311,18 +316,19 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     """The equilibrium at rudder angle `rudder` that the held state `nu` has settled to
     (one lane; vmapped by the callers): Newton's method from `nu` (in nu/U0, as
     `remus_jax.find_equilibria`). **Returns:** `(equilibrium (3,), settled)`, settled
-    when Newton converged, `nu` is within `settle_tol` U0 of it and it is stable."""
+    when Newton converged, `nu` is within `SETTLE_REACH` settle_tol U0 of it and it is stable."""
     sol = optx.root_find(_scaled_rates, optx.Newton(rtol=rtol, atol=atol), nu / model.U0, args=(model, rudder),
                          max_steps=max_steps, throw=False)
     eq = sol.value * model.U0
     stable = _hurwitz_stable(jacobian_of(model, eq, rudder))
-    close = jnp.max(jnp.abs(nu - eq)) <= settle_tol * model.U0
+    close = jnp.max(jnp.abs(nu - eq)) <= SETTLE_REACH * settle_tol * model.U0
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(eq)) & stable & close
     return eq, ok
 
 
-# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds (or
-# settles) of length 0, which are met at once, so that each shape compiles once.
+# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds of
+# length 0, which are met at once, and compile both lanes loops, so that the zig-zag and
+# the pull-out share one compiled program (an idle loop costs nothing at run time).
 _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
@@ -336,9 +342,15 @@ def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bo
 
 @eqx.filter_jit
 def _polish(model, at_y, at_rudder, settle_tol):
-    # Every target's state (n, J) polished to the equilibrium at its rudder angle.
+    # Every target's state (n, J) polished to the equilibrium at its rudder angle. A target
+    # not reached (NaN) starts from x0 at zero rudder, converged at once: Newton's loop,
+    # vmapped, would otherwise run all its steps for every lane.
+    missing = jnp.isnan(at_rudder) | jnp.any(jnp.isnan(at_y[..., :3]), axis=-1)
+    x0 = jnp.stack([model.U0, jnp.zeros_like(model.U0), jnp.zeros_like(model.U0)], axis=-1)[:, None, :]
+    nu = jnp.where(missing[..., None], x0, at_y[..., :3])
     one = jax.vmap(steady_state, in_axes=(None, 0, 0, None))
-    return jax.vmap(one, in_axes=(0, 0, 0, None))(model, at_y[..., :3], at_rudder, settle_tol)
+    eq, ok = jax.vmap(one, in_axes=(0, 0, 0, None))(model, nu, jnp.where(missing, 0.0, at_rudder), settle_tol)
+    return jnp.where(missing[..., None], jnp.nan, eq), ok & ~missing
 
 
 def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
@@ -346,13 +358,12 @@ def _short_program(setup, model, command0, rates, kinds, levels, commands, max_t
     n, J = levels.shape
     dtype = levels.dtype
     pad = _SHORT - J
-    uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
-    kinds = jnp.asarray(tuple(kinds) + ((SETTLE if not uses[0] else HOLD),) * pad, jnp.int32)
+    kinds = jnp.asarray(tuple(kinds) + (HOLD,) * pad, jnp.int32)
     levels = jnp.concatenate([levels, jnp.zeros((n, pad), dtype)], axis=1)
     commands = jnp.concatenate([commands, jnp.full((n, pad), jnp.nan, dtype)], axis=1)
     meth = setup.method
     return _program(model, command0, rates, kinds, levels, commands, jnp.asarray(max_time, dtype), _bound(setup),
-                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), uses)
+                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), (True, True))
 
 
 # ======================================================================================
@@ -454,10 +465,12 @@ def _positive(field, value, rule="must be > 0 and finite"):
     return x
 
 
-def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time"):
-    # Time scales with L/U0 (Eq. 11 is homogeneous of degree 2 in the speeds).
+def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", settle_default=400.0):
+    # Time scales with L/U0 (Eq. 11 is homogeneous of degree 2 in the speeds). A hold for
+    # a steady state ends once settled, so a long default costs only where none is reached:
+    # 400 L/U0 lets a steady state of decay rate down to about 0.03 U0/L settle.
     scale = float(np.max(setup.length / setup.U0))
-    return (_positive_time(settle_field, settle_time, 100.0 * scale),
+    return (_positive_time(settle_field, settle_time, settle_default * scale),
             _positive_time("max_time", max_time, 400.0 * scale))
 
 
@@ -649,6 +662,18 @@ def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_t
     return run, eq, status
 
 
+def _until_180(run: Run) -> Run:
+    """The run's pieces up to 180 deg of heading change (its second target): the settling
+    after it integrates the relative state alone, positions frozen, so a history
+    (`manoeuvre_history`) goes on from 180 deg with the full state instead."""
+    end = np.asarray(run.at_t)[:, 1:2]
+    t = np.asarray(run.piece_t)
+    keep = t <= end  # the boundaries up to 180 deg (not NaN)
+    return run._replace(piece_t=np.where(keep, t, np.nan), piece_y=np.where(keep[..., None], run.piece_y, np.nan),
+                        piece_rudder=np.where(keep, run.piece_rudder, np.nan),
+                        piece_rate=np.where(keep[:, 1:], run.piece_rate, 0.0))
+
+
 def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle_time=None, max_time=None,
                   settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024) -> TurningTests:
     """Turning circles for a batch of designs and rudder angles, in one compiled call.
@@ -668,9 +693,11 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
       (`rudder.max_deflection`); positive turns to port for stern rudders.
     - `rudder_rate`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
       design's `rudder.rate_limit`.
-    - `settle_time`: the time from the rudder step to the steady turn (s; default 100 L/U0).
+    - `settle_time`: the longest time from the rudder step to the steady turn (s; default
+      400 L/U0; the hold ends once the turn has settled).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
-    - `settle_tol`: the held state must be within `settle_tol` U0 of the steady turn.
+    - `settle_tol`: the hold ends once the relative state changes by less than 0.1
+      `settle_tol` U0 per L/U0; it must then be within 10 `settle_tol` U0 of the steady turn.
     - `method`: a `remus_jax.Lanes` (its rtol, atol and max_steps per piece).
     - `chunk`: lanes advanced together (a multiple of 8); larger batches are run in
       chunks of like turns, inside the same compiled call.
@@ -694,11 +721,24 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), chunk), dtype)
     rates = jnp.asarray(setup.rate[padded], dtype)
     meth = setup.method
-    run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype), jnp.asarray(max_time, dtype),
-                                     _bound(setup), settle_tol, meth.rtol, meth.atol, meth.max_steps, chunk)
+    if padded.size == chunk:
+        # One chunk: 90 and 180 deg, then the steady turn settled from there, as a short
+        # program (the zig-zag's and the pull-out's compiled program serves it too).
+        nan = jnp.full(chunk, jnp.nan, dtype)
+        levels = jnp.stack([jnp.full(chunk, jnp.pi / 2, dtype), jnp.full(chunk, jnp.pi, dtype),
+                            jnp.full(chunk, settle_time, dtype)], axis=-1)
+        run = _short_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels,
+                             jnp.stack([nan, nan, nan], axis=-1), max_time, SETTLE_RATE * settle_tol)
+        eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)  # every target: the pull-out's shape
+        eq, settled, status = np.asarray(eq)[:n, 2], np.asarray(settled)[:n, 2], np.asarray(run.status)[:n]
+        status = np.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
+        run = _until_180(run)
+    else:
+        run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype),
+                                         jnp.asarray(max_time, dtype), _bound(setup), settle_tol, meth.rtol, meth.atol,
+                                         meth.max_steps, chunk)
+        eq, status = np.asarray(eq)[:n], np.asarray(status)[:n]
     at_y = np.asarray(run.at_y)[:n]
-    eq = np.asarray(eq)[:n]
-    status = np.asarray(status)[:n]
     speed = np.hypot(eq[:, 0], eq[:, 1])
     ok = status == SUCCESS
     U0 = setup.U0[idx]
@@ -898,13 +938,18 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     )
 
 
+# The most pieces a history has: a short program's, and one more past its end (t1).
+_HISTORY_PIECES = _SHORT_PIECES + 1
+
+
 @eqx.filter_jit
 def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_piece, rtol, atol):
     # Each piece again, on its own, from its recorded start: a smooth problem (the rudder
     # linear in time), saved at n_per_piece times.
     def one(t0, t1, y0, angle, rate):
-        ok = jnp.isfinite(t1) & (t1 > t0)
-        t1s = jnp.where(ok, t1, t0 + 1.0)
+        ok = jnp.isfinite(t0) & jnp.isfinite(t1) & (t1 > t0)
+        t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
+        t1s = jnp.where(ok, t1, 1.0)
         ts = jnp.linspace(t0, t1s, n_per_piece)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
@@ -940,6 +985,10 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
                 prate = np.append(prate, 0.0)
             pt[end + 1], prate[end] = t1, 0.0
         pt = np.where(pt > t1, t1, pt)
+    # Every history padded to the same number of pieces: one compiled function for all.
+    extra = _HISTORY_PIECES + 1 - pt.size
+    pt, py, pr = (np.concatenate([a, np.full((extra,) + a.shape[1:], np.nan)]) for a in (pt, py, pr))
+    prate = np.concatenate([prate, np.zeros(extra)])
     model = jax.tree.map(lambda a: a[0], p.model)
     dtype = jnp.result_type(float)
     ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
@@ -982,9 +1031,10 @@ class PullOutTest:
 def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
     """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` (rad, default
-    the maximum deflection) and is held for `settle_time` (default 100 L/U0), then goes
-    back to 0 (a step, or at the rate limit) and is held as long again; both held states
-    are polished to their equilibria. **Returns:** a `PullOutTest`."""
+    the maximum deflection) and is held for up to `settle_time` (default 400 L/U0; until
+    the turn has settled), then goes back to 0 (a step, or at the rate limit) and is held
+    as long again; both held states are polished to their equilibria.
+    **Returns:** a `PullOutTest`."""
     _single(vehicle, "pullout_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
     if rudder is None:
@@ -1048,7 +1098,7 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
                 settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
     """The direct (Dieudonne) spiral test of one vehicle: from x0 the rudder is put to
     each angle of `rudders` in turn (default `default_spiral_rudders`: down from the
-    maximum deflection to minus it and back) and held for `hold_time` (default 100
+    maximum deflection to minus it and back) and held for up to `hold_time` (default 400
     L/U0); the steady yaw rate at each step is the held state polished to its
     equilibrium. Each step starts from where the last one ended, so for a vehicle
     without straight-line stability the steps trace the hysteresis loop of the
@@ -1079,23 +1129,30 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
 
 
 @eqx.filter_jit
-def _reverse_run(model, targets, kp, ki, limit, hold, rtol, atol):
-    # A PI yaw-rate controller, rudder = clip(kp (r - r_c) + ki z), z' = r - r_c: the
-    # relative state and the integral as one system (the physics: `rates`).
+def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
+    # A PI yaw-rate controller, command = clip(kp (r - r_c) + ki z), z' = r - r_c, and the
+    # rudder following it (rate-limited: dr' = clip(gain (command - dr), +-rate); a step:
+    # dr = command): the relative state, the integral and the rudder as one system.
+    instant = jnp.isinf(rate)
+
     def field(t, y, args):
         r_c = args
-        dr = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
-        return jnp.append(rates(model, y[:3], t, None, dr), y[2] - r_c)
+        command = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
+        dr = jnp.where(instant, command, y[4])
+        follow = jnp.where(instant, 0.0, jnp.clip(gain * (command - y[4]), -rate, rate))
+        return jnp.concatenate([rates(model, y[:3], t, None, dr), jnp.stack([y[2] - r_c, follow])])
 
     def one(r_c):
-        y0 = jnp.stack([model.U0, 0.0, 0.0, 0.0])
+        z = jnp.zeros_like(model.U0)
+        y0 = jnp.stack([model.U0, z, z, z, z])
         sol = diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, hold, None, y0, args=r_c,
                                   saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(
                                       rtol=rtol, atol=atol), max_steps=200_000, throw=False)
         y = sol.ys[-1]
-        dr = kp * (y[2] - r_c) + ki * y[3]
-        held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(dr) < limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (
-            jnp.abs(r_c) + model.U0 / model.length))
+        command = kp * (y[2] - r_c) + ki * y[3]
+        dr = jnp.where(instant, command, y[4])
+        held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(command) < limit) & (
+            jnp.abs(dr - command) <= 1e-6 * limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (jnp.abs(r_c) + model.U0 / model.length))
 
         # Polish: (u, v, dr) with the yaw rate fixed at r_c, from the held state.
         def residual(x, _):
@@ -1110,24 +1167,31 @@ def _reverse_run(model, targets, kp, ki, limit, hold, rtol, atol):
     return jax.vmap(one)(targets)
 
 
-def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, bandwidth=None, hold_time=None) -> SpiralTest:
+def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate=None, bandwidth=None,
+                        hold_time=None) -> SpiralTest:
     """The reverse (Bech) spiral test of one vehicle: a yaw-rate controller holds each
     yaw rate of `yaw_rates` (rad/s; default 25 rates across the steady turns the
     maximum deflection gives), and the steady rudder angle is read off. Unlike the
     direct spiral it traces the steady-turn curve as a single-valued function of r,
     through its unstable middle branch.
 
-    The controller is PI on the yaw rate, rudder = clip(kp (r - r_c) + ki z, +-max
+    The controller is PI on the yaw rate, command = clip(kp (r - r_c) + ki z, +-max
     deflection), z' = r - r_c, its gains set from the linear Nomoto model at x0 (`nomoto`)
-    for a closed loop of natural frequency `bandwidth` (rad/s; default 2 U0/L) and
-    damping 1. The rudder's rate limit is not modelled here (it does not change the
-    steady angles). Each run lasts `hold_time` (s; default 100 L/U0); the held state is
-    polished to the steady turn at that yaw rate (Newton on (u, v, rudder)).
+    for a closed loop of natural frequency `bandwidth` w (rad/s; default 2 U0/L) and
+    damping 1. The rudder follows the command at its rate limit `rudder_rate` (rad/s;
+    default the vehicle's `rudder.rate_limit`; `inf`: at once): dr' = clip(10 w (command -
+    dr), +-rudder_rate), the ideal rate-limited actuator of the other manoeuvres with a
+    linear zone ten times faster than the loop. At a steady state dr equals the command,
+    so the rate limit leaves the steady angles as they are; what it changes is whether
+    the loop reaches them: a rudder too slow for the loop (on the unstable branch of a
+    vehicle without straight-line stability) leaves it oscillating, and those yaw rates
+    are reported not settled. Each run lasts `hold_time` (s; default 100 L/U0); the held
+    state is polished to the steady turn at that yaw rate (Newton on (u, v, rudder)).
     **Returns:** a `SpiralTest` of kind "reverse".
     """
     _single(vehicle, "reverse_spiral_test")
-    setup = _setup(vehicle, thrust, None, None, "reverse_spiral_test")
-    hold, _ = _times(setup, hold_time, None, "hold_time")
+    setup = _setup(vehicle, thrust, rudder_rate, None, "reverse_spiral_test")
+    hold, _ = _times(setup, hold_time, None, "hold_time", 100.0)
     U0, L = float(setup.U0[0]), float(setup.length[0])
     nm = nomoto(vehicle, thrust)
     limit = float(setup.max_deflection[0])
@@ -1148,8 +1212,9 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, bandwidth=N
     kp = (1 - 2 * w * nm.T) / nm.K
     ki = -w**2 * nm.T / nm.K
     dtype = jnp.result_type(float)
-    x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), kp, ki, limit,
-                         hold, 1e-10, 1e-12)
+    arrays = (jnp.asarray(a, dtype) for a in (kp, ki, limit, setup.rate[0], 10 * w, hold))  # traced: compiled once
+    x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), *arrays, 1e-10,
+                         1e-12)
     x, ok = np.asarray(x), np.asarray(ok)
     return SpiralTest(kind="reverse", rudder=np.where(ok, x[:, 2], np.nan), r=yaw_rates,
                       u=np.where(ok, x[:, 0], np.nan), v=np.where(ok, x[:, 1], np.nan), settled=ok)
@@ -1291,14 +1356,38 @@ def overshoot_limits(length_over_speed: float) -> tuple[float, float]:
     return 5.0 + 0.5 * lu, 17.5 + 0.75 * lu
 
 
+def distance_travelled(test, t1: float, n_per_piece: int = 201) -> float:
+    """The distance (m) a manoeuvre's vehicle has travelled along its track from t = 0 to
+    `t1` (s): the integral of its speed sqrt(u^2 + v^2) (calm water: through the water and
+    over ground alike) over its history (`manoeuvre_history`), by Simpson's rule on each
+    piece, where the motion is smooth (`n_per_piece` odd)."""
+    n = int(n_per_piece) | 1
+    t, y, _ = manoeuvre_history(test, n, t1=t1)
+    t, speed = t.reshape(-1, n), np.hypot(y[:, 0], y[:, 1]).reshape(-1, n)
+    h = (t[:, -1] - t[:, 0]) / (n - 1)
+    w = np.ones(n)
+    w[1:-1:2], w[2:-1:2] = 4.0, 2.0
+    return float(np.sum(h / 3 * (speed @ w)))
+
+
 def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
                  zigzag20: ZigZagTest | None = None) -> list[Criterion]:
     """The IMO MSC.137(76) manoeuvring standards for ships, used by analogy for an AUV:
-    advance <= 4.5 L and tactical diameter <= 5 L (turning circle at the maximum
-    deflection), the 10/10 zig-zag's first and second overshoot within the limits for
-    L/U (`overshoot_limits`) and the 20/20's first overshoot <= 25 deg (not computed
-    when 20 deg exceeds the maximum deflection: pass None). Initial turning ability and
-    stopping are not assessed. **Returns:** a list of `Criterion`."""
+
+    - turning ability: advance <= 4.5 L and tactical diameter <= 5 L (`turning`, the
+      turning circle at the maximum deflection);
+    - initial turning ability: with 10 deg of rudder, no more than 2.5 L travelled
+      (along the track, `distance_travelled`) by the time the heading has changed by 10
+      deg: the first leg of the 10/10 zig-zag, up to its first reversal (`zigzag10`);
+    - yaw checking and course keeping: the 10/10 zig-zag's first and second overshoot
+      within the limits for L/U (`overshoot_limits`) and the 20/20's first overshoot
+      <= 25 deg (`zigzag20`; pass None when 20 deg exceeds the maximum deflection);
+    - stopping ability (track reach of a full astern stop <= 15 L): not modelled. The
+      thrust T is a constant of the model, with no propeller dynamics and no reversed
+      propeller, so a crash stop cannot be simulated; its line is always "not computed".
+
+    **Returns:** a list of `Criterion` (`passed` None where not computed, with the reason
+    in `note`)."""
     L, U = turning.length, turning.speed
     out = []
 
@@ -1314,6 +1403,11 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
          f"turning circle at {math.degrees(turning.rudder):g} deg")
     first, second = overshoot_limits(L / U)
     z_ok = zigzag10 is not None and zigzag10.status == "success"
+    ten = z_ok and all(abs(abs(math.degrees(a)) - 10.0) < 1e-9 for a in (zigzag10.rudder, zigzag10.heading))
+    reach = distance_travelled(zigzag10, zigzag10.time_to_first_switch) / L if ten else None
+    line("initial turning (10 deg rudder)", reach, 2.5, "L", ten,
+         "distance travelled until the heading has changed by 10 deg" if ten else
+         "not computed (needs a completed 10/10 zig-zag)")
     f1 = None if zigzag10 is None else math.degrees(zigzag10.first_overshoot)
     f2 = None if zigzag10 is None else math.degrees(zigzag10.second_overshoot)
     line("10/10 zig-zag first overshoot", f1, first, "deg", z_ok, f"L/U = {L / U:.3g} s")
@@ -1321,4 +1415,6 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
     z2 = zigzag20 is not None and zigzag20.status == "success"
     line("20/20 zig-zag first overshoot", None if zigzag20 is None else math.degrees(zigzag20.first_overshoot),
          25.0, "deg", z2, "" if zigzag20 is not None else "not computed (20 deg exceeds the maximum deflection)")
+    line("stopping (track reach)", None, 15.0, "L", False,
+         "not modelled: constant thrust, no propeller dynamics (no crash stop)")
     return out

@@ -1,9 +1,10 @@
 """Manoeuvres by simulation (turning circle, zig-zag, spirals, pull-out), the Nomoto model
 and the IMO table, each against an independent scipy simulation of the same equations.
 
-The reference here is written from MODEL.md: Eq. 10 of tests/reference.py (its mass
-matrix solved by numpy) plus the rudder forces Y = rho cLa Sfin u|u| dr and
-N = rho cLa Sfin xfin u|u| dr, integrated by scipy's DOP853 at rtol 1e-12; the rudder is
+The reference here is `fin_rates` of tests/reference.py: Eq. 10 (its mass matrix solved
+by numpy) on the hull's share of the totals plus the fin force, which for u > 0 is the
+totals plus the rudder forces Y = rho cLa Sfin u|u| dr and N = rho cLa Sfin xfin u|u| dr,
+integrated by scipy's DOP853 at rtol 1e-12; the rudder is
 a state of the scipy system (moving at the rate limit until a terminal event says it has
 reached its command), and every switching, heading and extremum is a terminal
 `solve_ivp` event, located by scipy on its own dense output.
@@ -20,7 +21,7 @@ import scipy.optimize
 import scipy.signal
 
 import remus_jax as rj
-from reference import RUDDER, eq10_rates, scaled_totals
+from reference import RUDDER, fin_jacobian, fin_rates, scaled_totals
 from remus_jax._manoeuvre import fit_first_order, overshoot_limits
 
 U0 = 1.5
@@ -33,26 +34,16 @@ TIGHT = rj.Lanes(rtol=1e-10, atol=1e-12)
 # The independent reference
 
 
-def rudder_forces_rates(nu, p, dr, arm_scale=1.0, area_scale=1.0):
-    """(0, v', r') of the rudder forces alone: M^-1 (0, Yuudr, Nuudr) u|u| dr (MODEL.md)."""
-    u = nu[0]
-    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"] * area_scale
-    mxg = p["m"] * p["xg"] + p["a26"]
-    M = np.array([[p["m"] + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
-    dv, dr_ = np.linalg.solve(M, np.array([lift, lift * RUDDER["arm"] * arm_scale]) * u * abs(u) * dr)
-    return np.array([0.0, dv, dr_])
-
-
 class Reference:
     """The model of a preset with its rudder scaled, in numpy."""
 
     def __init__(self, name="cfd", arm_scale=1.0, area_scale=1.0):
         self.p = scaled_totals(name, area_scale=area_scale, arm_scale=arm_scale)
+        self.rudder = dict(RUDDER, area=RUDDER["area"] * area_scale, arm=RUDDER["arm"] * arm_scale)
         self.T = -self.p["Xuu"] * U0**2
-        self.scales = (arm_scale, area_scale)
 
     def nu_rates(self, nu, dr):
-        return eq10_rates(nu, self.p, self.T) + rudder_forces_rates(nu, self.p, dr, *self.scales)
+        return fin_rates(nu, self.p, self.T, dr, self.rudder)
 
     def full(self, y, dr):
         u, v, r, _, _, psi = y
@@ -353,6 +344,41 @@ def test_the_reverse_spiral_holds_each_yaw_rate_with_the_steady_rudder_angle(cfd
     assert s.rudder[3] == 0 and s.rudder[2] * nm.K == pytest.approx(-1e-4, rel=1e-3)
 
 
+def scipy_reverse_loop(ref, nm, r_c, rate, hold=100 * L / U0, limit=MAX):
+    """The reverse spiral's loop in scipy: the numpy model, the PI law on the yaw rate (gains
+    for natural frequency w = 2 U0/L, damping 1, from the Nomoto K and T) and the rudder
+    following its command, dr' = clip(10 w (command - dr), +-rate). Returns the final
+    (u, v, r, z, dr) and the command there."""
+    w = 2 * U0 / L
+    kp, ki = (1 - 2 * w * nm.T) / nm.K, -w**2 * nm.T / nm.K
+
+    def f(_, y):
+        command = min(max(kp * (y[2] - r_c) + ki * y[3], -limit), limit)
+        return np.concatenate([ref.nu_rates(y[:3], y[4]), [y[2] - r_c, min(max(10 * w * (command - y[4]), -rate), rate)]])
+
+    sol = scipy.integrate.solve_ivp(f, (0.0, hold), [U0, 0, 0, 0, 0], method="DOP853", rtol=1e-10, atol=1e-12)
+    y = sol.y[:, -1]
+    return y, kp * (y[2] - r_c) + ki * y[3]
+
+
+def test_a_rate_limited_rudder_keeps_the_reverse_spirals_steady_angles_and_may_lose_the_loop(cfd, T, ref):
+    targets = np.array([-0.33, -0.2, -1e-4, 0.0, 0.1, 0.3])
+    step = rj.reverse_spiral_test(cfd, T, targets)
+    fast = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(20.0))
+    assert step.settled.all() and fast.settled.all()
+    np.testing.assert_allclose(fast.rudder, step.rudder, rtol=0, atol=1e-12)  # dr = command at a steady state
+    # At 5 deg/s the rudder is too slow for the loop on the unstable branch near the folds:
+    # those yaw rates are not held (an oscillation), as scipy's loop shows.
+    slow = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(5.0))
+    nm = rj.nomoto(cfd, T)
+    held = []
+    for r_c in targets:
+        y, command = scipy_reverse_loop(ref, nm, r_c, math.radians(5.0))
+        held.append(abs(y[2] - r_c) <= 1e-6 * (abs(r_c) + U0 / L) and abs(y[4] - command) <= 1e-6 * MAX)
+    assert slow.settled.tolist() == held and not all(held)
+    np.testing.assert_allclose(slow.rudder[slow.settled], step.rudder[slow.settled], rtol=0, atol=1e-12)
+
+
 @pytest.mark.parametrize("arm, side", [(1.0, -1), (2.2, 0)])
 def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, side):
     v = rj.scale_rudder(cfd, arm_scale=arm)
@@ -363,6 +389,15 @@ def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, 
         assert p.residual_r == pytest.approx(min(turns), rel=1e-12) and not p.straight
     else:
         assert turns == [] and p.residual_r == 0 and p.straight
+
+
+def test_a_design_of_margin_005_settles_to_straight_running_in_the_pullout(cfd, T):
+    # Its slowest decay at x0 is 0.05 U0/L: when the hold ends on the rate criterion the
+    # state is 2 settle_tol U0 from x0, within the reach that counts as settled, in time.
+    v = rj.scale_rudder(cfd, area_scale=1.4108, arm_scale=1.4101)
+    assert 0.045 < float(rj.stability_margin(v)) < 0.055
+    p = rj.pullout_test(v, T)
+    assert p.status == "success" and p.straight and p.residual_r == 0.0 and p.turn_r < 0
 
 
 def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
@@ -377,14 +412,13 @@ def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
 
 
 def numpy_linearisation(ref):
-    """Eq. 10 with the rudder, linearised at x0 directly: (A, b) of [v, r]' = A [v, r] + b dr."""
-    p = ref.p
-    m, mxg = p["m"], p["m"] * p["xg"] + p["a26"]
-    M = np.array([[m + p["a22"], mxg], [mxg, p["Izz"] + p["a66"]]])
-    F = U0 * np.array([[p["Yuv"], p["Yur"] - (m + p["a11"])], [p["Nuv"] - (p["a22"] - p["a11"]), p["Nur"] - mxg]])
-    lift = RUDDER["rho"] * RUDDER["cl_alpha"] * RUDDER["area"]
-    arm = RUDDER["arm"] * ref.scales[0]
-    return np.linalg.solve(M, F), np.linalg.solve(M, np.array([lift, lift * arm])) * U0**2
+    """Eq. 10 with the rudder, linearised at x0: (A, b) of [v, r]' = A [v, r] + b dr, A the
+    sway-yaw block of the numpy model's Jacobian (written by hand) and b its response to a
+    unit rudder angle (the rudder term is linear in dr)."""
+    x0 = np.array([U0, 0.0, 0.0])
+    A = fin_jacobian(x0, ref.p, ref.T, 0.0, ref.rudder)[1:, 1:]
+    b = (fin_rates(x0, ref.p, ref.T, 1.0, ref.rudder) - fin_rates(x0, ref.p, ref.T, 0.0, ref.rudder))[1:]
+    return A, b
 
 
 @pytest.mark.parametrize("which", ["nominal", "stable"])
@@ -446,6 +480,38 @@ def test_overshoot_limits_follow_msc137_by_length_over_speed():
     assert overshoot_limits(30.0) == (20.0, 40.0)
 
 
+def scipy_initial_turning(ref, dr=math.radians(10.0), heading=math.radians(10.0)):
+    """The distance travelled along the track until |psi| = heading, with the rudder stepped
+    to dr at t = 0: the path length as an eighth state of the scipy system."""
+    def f(_, z):
+        return np.append(ref.full(z[:6], dr), math.hypot(z[0], z[1]))
+
+    hit = lambda _, z: abs(z[5]) - heading  # noqa: E731
+    hit.terminal = True
+    sol = scipy.integrate.solve_ivp(f, (0.0, 100.0), [U0, 0, 0, 0, 0, 0, 0], method="DOP853", rtol=1e-12,
+                                    atol=1e-12, events=hit)
+    return sol.y_events[0][0][6]
+
+
+@pytest.mark.parametrize("which", ["nominal", "stable"])
+def test_initial_turning_is_the_distance_travelled_to_10_deg_as_scipy_integrates_it(cfd, stable, T, ref, stable_ref,
+                                                                                    which):
+    v, r = (cfd, ref) if which == "nominal" else (stable, stable_ref)
+    lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(v, T), rj.zigzag_test(v, T, method=TIGHT))}
+    c = lines["initial turning (10 deg rudder)"]
+    assert c.unit == "L" and c.limit == 2.5
+    assert c.value * L == pytest.approx(scipy_initial_turning(r), rel=1e-8)
+    assert c.passed is (c.value <= 2.5)
+
+
+def test_initial_turning_needs_a_10_10_zigzag_and_stopping_is_never_computed(cfd, T, nominal_turn):
+    lines = {c.name: c for c in rj.imo_criteria(nominal_turn, rj.zigzag_test(cfd, T, math.radians(8.0)))}
+    assert lines["initial turning (10 deg rudder)"].passed is None
+    stop = lines["stopping (track reach)"]
+    assert stop.value is None and stop.passed is None and "no propeller dynamics" in stop.note
+    assert {c.name: c for c in rj.imo_criteria(nominal_turn)}["stopping (track reach)"].passed is None
+
+
 def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, nominal_turn):
     lines = {c.name: c for c in rj.imo_criteria(nominal_turn, rj.zigzag_test(cfd, T))}
     assert lines["advance"].passed and lines["advance"].value == pytest.approx(nominal_turn.advance / L)
@@ -505,14 +571,15 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     import re
     from pathlib import Path
 
-    text = (Path(__file__).resolve().parents[1] / "docs" / "manoeuvres_simulated.md").read_text()
+    text = (Path(__file__).resolve().parents[1] / "docs" / "manoeuvres.md").read_text()
+    text = text.split("\n## Manoeuvres by simulation\n", 1)[1].split("\n## On the command line\n", 1)[0]
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert len(blocks) == 6 and all(b.startswith("import jax\njax.config.update(\"jax_enable_x64\", True)\n")
                                     for b in blocks)
     spaces = []
     for block in blocks:
         ns: dict = {}
-        exec(compile(block, "docs/manoeuvres_simulated.md", "exec"), ns)  # noqa: S102 - our own documentation
+        exec(compile(block, "docs/manoeuvres.md", "exec"), ns)  # noqa: S102 - our own documentation
         spaces.append(ns)
     capsys.readouterr()
     turning, grid, zigzag, spirals, nomoto, imo = spaces
@@ -547,4 +614,8 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(imo["nominal"], imo["thrust"]),
                                                  rj.zigzag_test(imo["nominal"], imo["thrust"]))}
     assert round(lines["advance"].value, 2) == 2.78 and lines["advance"].passed
+    # "initial turning 0.89 L"; "the arm x2.2 design ... the initial turning (1.09 L)"
+    assert round(lines["initial turning (10 deg rudder)"].value, 2) == 0.89
+    wide = {c.name: c for c in rj.imo_criteria(turning["wide"], rj.zigzag_test(nomoto["stable"], nomoto["thrust"]))}
+    assert round(wide["initial turning (10 deg rudder)"].value, 2) == 1.09 and wide["tactical diameter"].passed is False
     assert not lines["10/10 zig-zag first overshoot"].passed and not lines["10/10 zig-zag second overshoot"].passed
