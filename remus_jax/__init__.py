@@ -36,6 +36,7 @@ _EXPORTS = {
     "CalmWater": ("._current", "CalmWater"),
     "Current": ("._current", "Current"),
     "CurrentPath": ("._current", "CurrentPath"),
+    "DESIGN_CONSTRAINTS": ("._design", "DESIGN_CONSTRAINTS"),
     "DESIGN_METHODS": ("._design", "DESIGN_METHODS"),
     "OBJECTIVES": ("._design", "OBJECTIVES"),
     "DesignResult": ("._design", "DesignResult"),
@@ -141,6 +142,9 @@ _EXPORTS = {
     "straight_equilibrium": ("._stability", "straight_equilibrium"),
     "sway_yaw_eigenvalues": ("._stability", "sway_yaw_eigenvalues"),
     "thrust_for_speed": ("._stability", "thrust_for_speed"),
+    "STEADY_TURN_STATUS_NAMES": ("._turning", "STEADY_TURN_STATUS_NAMES"),
+    "SteadyTurn": ("._turning", "SteadyTurn"),
+    "steady_turning_diameter": ("._turning", "steady_turning_diameter"),
     "DEFAULT_SPEED": ("._vehicle", "DEFAULT_SPEED"),
     "HYDRO_FIELDS": ("._vehicle", "HYDRO_FIELDS"),
     "INERTIA_FIELDS": ("._vehicle", "INERTIA_FIELDS"),
@@ -175,6 +179,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
     from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
     from ._design import (
+        DESIGN_CONSTRAINTS,
         DESIGN_METHODS,
         OBJECTIVES,
         DesignResult,
@@ -267,6 +272,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         sway_yaw_eigenvalues,
         thrust_for_speed,
     )
+    from ._turning import STEADY_TURN_STATUS_NAMES, SteadyTurn, steady_turning_diameter
     from ._vehicle import (
         DEFAULT_SPEED,
         HYDRO_FIELDS,
@@ -338,6 +344,8 @@ __all__ = [
     # design
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "Sweep", "critical_scale", "eigenvalue_gradients",
     "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+    # design for turning: the steady turn at a rudder angle, the design's constraints
+    "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
     # manoeuvres (simulated)
     "MANOEUVRE_STATUS_NAMES", "RudderRamp", "TurningTest", "TurningTests", "turning_test", "turning_tests",
     "ZigZagTest", "ZigZagTests", "zigzag_test", "zigzag_tests", "manoeuvre_history", "PullOutTest", "pullout_test",

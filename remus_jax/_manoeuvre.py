@@ -58,6 +58,7 @@ from ._integrate._methods import Lanes
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._misc import batch_shape, check_float64_leaves, pad_to_multiple, require_float64
 from ._model import Model, compile_model
+from ._stability import hurwitz_stable as _hurwitz_stable
 from ._stability import jacobian_of
 from ._vehicle import Vehicle
 
@@ -294,17 +295,6 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     status = jnp.where((c["status"] == SUCCESS) & (c["j"] < J), NOT_REACHED, c["status"]).astype(jnp.int32)
     return Run(status, c["at_t"], c["at_y"], c["at_rudder"], c["piece_t"], c["piece_y"], c["piece_rudder"],
                c["piece_rate"])
-
-
-def _hurwitz_stable(A):
-    """Whether every eigenvalue of the 3x3 matrix `A` has a negative real part: the
-    Routh-Hurwitz conditions on its characteristic polynomial s^3 + a2 s^2 + a1 s + a0
-    (a2 > 0, a0 > 0, a2 a1 > a0), in closed form (no eigenvalue solver in a batch)."""
-    a2 = -jnp.trace(A)
-    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) + (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) + (
-        A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-    a0 = -jnp.linalg.det(A)
-    return (a2 > 0) & (a0 > 0) & (a2 * a1 > a0)
 
 
 def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, max_steps=50):

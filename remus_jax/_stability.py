@@ -73,6 +73,17 @@ def jacobian_of(model: Model, nu, rudder=None):
     return jax.jacfwd(lambda y: rates(model, y, rudder=rudder))(nu)
 
 
+def hurwitz_stable(A):
+    """Whether every eigenvalue of the 3x3 matrix `A` has a negative real part: the
+    Routh-Hurwitz conditions on its characteristic polynomial s^3 + a2 s^2 + a1 s + a0
+    (a2 > 0, a0 > 0, a2 a1 > a0), in closed form (no eigenvalue solver in a batch)."""
+    a2 = -jnp.trace(A)
+    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) + (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) + (
+        A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    a0 = -jnp.linalg.det(A)
+    return (a2 > 0) & (a0 > 0) & (a2 * a1 > a0)
+
+
 def jacobian(vehicle: Vehicle, thrust, nu=None):
     """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`.
 

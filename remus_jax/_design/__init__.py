@@ -3,7 +3,9 @@ sweeps, maps, eigenvalue gradients), a generic constrained optimiser, and the mi
 rudder change for straight-line stability."""
 
 from ._critical import Sweep, critical_scale, eigenvalue_gradients, rudder_sweep, stability_map
-from ._rudder import DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder, optimise_rudder_batch, robust_rudder
+from ._rudder import (DESIGN_CONSTRAINTS, DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder,
+                      optimise_rudder_batch, robust_rudder)
 
-__all__ = ["Sweep", "critical_scale", "eigenvalue_gradients", "rudder_sweep", "stability_map", "DESIGN_METHODS",
+__all__ = ["Sweep", "critical_scale", "eigenvalue_gradients", "rudder_sweep", "stability_map", "DESIGN_CONSTRAINTS",
+           "DESIGN_METHODS",
            "OBJECTIVES", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder"]

@@ -62,13 +62,18 @@ def augmented_lagrangian(f, cons, lo, hi, free, x_start, *, max_outer, max_inner
             g = cons(x)
             return f(x) + jnp.sum(jnp.maximum(0.0, mu - rho * g) ** 2 - mu**2) / (2 * rho)
 
-        z, n_inner = _lbfgs_minimise(lagrangian, z, max_inner, 1e-12)
+        z_new, n_inner = _lbfgs_minimise(lagrangian, z, max_inner, 1e-12)
+        # L-BFGS never ends above its start unless a line search ran away (seen with the
+        # turning constraint once the penalty is large): keep the start then.
+        value_new, value = lagrangian(z_new), lagrangian(z)
+        kept = jnp.isfinite(value_new) & (value_new <= value + 1e-8 * (1 + jnp.abs(value)))
+        z = jnp.where(kept, z_new, z)
         x = x_of(z)
         g = cons(x)
         mu = jnp.maximum(0.0, mu - rho * g)
         new_viol = violation(x)
         rho = jnp.where(new_viol > 0.25 * viol, jnp.minimum(rho * 10.0, 1e12), rho)
-        done = (new_viol <= feas_tol) & (jnp.max(jnp.abs(x - x_prev)) <= xtol)
+        done = kept & (new_viol <= feas_tol) & (jnp.max(jnp.abs(x - x_prev)) <= xtol)
         path = path.at[k + 1].set(x)
         return z, mu, rho, k + 1, new_viol, done, inner + n_inner, path, x
 

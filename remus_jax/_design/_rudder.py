@@ -60,6 +60,7 @@ reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`)
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -73,12 +74,15 @@ from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
 from .._sharding import shard_batch, unpad
 from .._stability import margin_constraints, stability_margin
+from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, has_stall, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
 from ._max_margin import max_margin_factors
 from ._optimiser import augmented_lagrangian
+from ._turn import TurnConstraint
 
-__all__ = ["OBJECTIVES", "DESIGN_METHODS", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder"]
+__all__ = ["OBJECTIVES", "DESIGN_METHODS", "DESIGN_CONSTRAINTS", "DesignResult", "optimise_rudder",
+           "optimise_rudder_batch", "robust_rudder"]
 
 #: Measures of rudder change: the objective f of the design problem.
 OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
@@ -88,11 +92,19 @@ OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
 #: design) or "augmented_lagrangian".
 DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 
+#: The constraints of a design problem, in the order of `DesignResult.active`: the
+#: margin, the steady turning diameter, and the bounds on the factors ("arm_upper" is
+#: `arm_scale_upper`, the geometric bound of `max_boom` where that is smaller).
+DESIGN_CONSTRAINTS = ("margin", "turning_diameter", "area_lower", "area_upper", "arm_lower", "arm_upper")
+
 # What `DesignResult.method` can say: a solver, or "max_margin" (an infeasible problem's
 # design of largest margin within the bounds; never a `method=` argument).
 _RESULT_METHODS = DESIGN_METHODS + ("max_margin",)
 
 _EPS = 1e-10
+# A constraint is active where the design meets it within these (the solvers keep it
+# 1e-10 inside); the diameter's and the bounds' relative to their size.
+_ACTIVE_MARGIN, _ACTIVE_DIAMETER, _ACTIVE_BOUND = 1e-7, 1e-7, 1e-8
 
 
 class DesignResult(eqx.Module):
@@ -101,16 +113,27 @@ class DesignResult(eqx.Module):
     `area_scale`, `arm_scale` (scales on the nominal Sfin, xfin); `area` (m^2), `arm`
     (m); `objective` the value of the measure of change; `margin_achieved` the margin
     of the returned design, recomputed from its eigenvalues; `feasible`
-    (`margin_achieved >= margin`); `converged` (the solver met its tolerances, the
-    design was verified, and it is feasible); `method` 0 where the KKT Newton solve gave
-    the design, 1 where the augmented Lagrangian did (`DESIGN_METHODS[method]`), 2
-    ("max_margin") where no design in the bounds has the margin and the design is the one
-    of largest margin there (then `feasible` is False and `converged` False);
-    `iterations` (Newton steps, outer iterations of the augmented Lagrangian, or
+    (`margin_achieved >= margin`, and with a turning constraint the recomputed steady
+    turning diameter solved and at most `max_turning_diameter`); `converged` (the solver
+    met its tolerances, the design was verified, and it is feasible); `method` 0 where
+    the KKT Newton solve gave the design, 1 where the augmented Lagrangian did
+    (`DESIGN_METHODS[method]`), 2 ("max_margin") where no design in the bounds meets the
+    constraints and the design is the one of largest margin there (among those that turn
+    within the diameter, where there are any; then `feasible` is False and `converged`
+    False); `iterations` (Newton steps, outer iterations of the augmented Lagrangian, or
     Nelder-Mead steps) and `inner_iterations` (L-BFGS, total; 0 otherwise); `path` the
     factors along the way (row 0 the start; for Newton row 1 its starting point and then
     the design; for the augmented Lagrangian one row per outer iteration; for
     "max_margin" row 1 the best grid point; rows past `iterations` repeat the last).
+
+    Turning: `turning_diameter` the steady turning diameter of the returned design at
+    `turning_rudder` (rad; `remus_jax.steady_turning_diameter`), in body lengths,
+    recomputed (for a robust design the largest over the batch), whether or not it was
+    constrained; `turning_status` its `STEADY_TURN_STATUS_NAMES` code (the worst over a
+    robust batch; the diameter means nothing unless 0); `max_turning_diameter` (body
+    lengths; inf when the diameter was not constrained). `active` (..., 6) which of
+    `DESIGN_CONSTRAINTS` the design meets with equality (to 1e-7; bounds to 1e-8 of the
+    span).
 
     Geometry: `tail` (m) the hull's tail (`Hull.tail`), `aft_of_tail` (m) how far aft of
     it the designed rudders sit (`tail - arm`; > 0: on an extension beyond the hull),
@@ -135,6 +158,11 @@ class DesignResult(eqx.Module):
     aft_of_tail: Any
     arm_scale_upper: Any
     max_boom: Any
+    turning_diameter: Any
+    turning_status: Any
+    turning_rudder: Any
+    max_turning_diameter: Any
+    active: Any
     method: Any = 1
 
     def __repr__(self):
@@ -146,6 +174,12 @@ class DesignResult(eqx.Module):
         n = int(self.iterations)
         # A max-margin design's path has three rows: the start, the best grid point, the design.
         rows = 3 if int(self.method) == 2 else n + 1
+        turned = int(self.turning_status) == 0
+        dmax = float(self.max_turning_diameter)
+        diameter = float(self.turning_diameter)
+        violated = [] if float(self.margin_achieved) >= float(self.margin) else ["margin"]
+        if math.isfinite(dmax) and not (turned and diameter <= dmax * (1 + _ACTIVE_DIAMETER)):
+            violated.append("turning_diameter")
         return {
             "area_scale": float(self.area_scale),
             "arm_scale": float(self.arm_scale),
@@ -164,6 +198,12 @@ class DesignResult(eqx.Module):
             "aft_of_tail": float(self.aft_of_tail),
             "arm_scale_upper": float(self.arm_scale_upper),
             "max_boom": None if math.isinf(float(self.max_boom)) else float(self.max_boom),
+            "turning_diameter": diameter if turned else None,
+            "turning_status": STEADY_TURN_STATUS_NAMES[int(self.turning_status)],
+            "turning_rudder_deg": math.degrees(float(self.turning_rudder)),
+            "max_turning_diameter": dmax if math.isfinite(dmax) else None,
+            "active_constraints": [c for c, a in zip(DESIGN_CONSTRAINTS, np.asarray(self.active)) if a],
+            "violated_constraints": violated,
         }
 
 
@@ -178,52 +218,95 @@ def _objective_fn(kind: str, weights):
     return f
 
 
-def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner, max_boom):
-    f = _objective_fn(kind, weights)
+def _constraints(vehicle, margin, turn: TurnConstraint, robust: bool):
+    """cons(x) >= 0: the shifted Routh-Hurwitz pair (c1, c2) of each vehicle, then with a
+    turning constraint `max_diameter - diameter` of each (its Newton solve differentiated
+    by the implicit function theorem), each less `_EPS`."""
 
     def cons(x):
         v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-        c = margin_constraints(v, margin) - _EPS
-        return c.reshape(-1)  # (2,) or, for a robust design over a batch, (2 n,)
+        c = (margin_constraints(v, margin) - _EPS).reshape(-1)  # (2,) or, robust over n vehicles, (2 n,)
+        if turn.constrained:
+            c = jnp.concatenate([c, jnp.reshape(turn.max_diameter - turn.values(v, robust), (-1,)) - _EPS])
+        return c
 
+    return cons
+
+
+def _turns(vehicle, turn: TurnConstraint, robust: bool):
+    """Whether every steady turn of the design `x` was solved (always where unconstrained)."""
+
+    def ok(x):
+        if not turn.constrained:
+            return jnp.asarray(True)
+        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        return turn.worst(v, robust)[1] == 0
+
+    return ok
+
+
+def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner, max_boom, turn):
+    f = _objective_fn(kind, weights)
+    cons = _constraints(vehicle, margin, turn, robust)
     x_start = jnp.ones(2)
     x, k, done, inner, path = augmented_lagrangian(
         f, cons, lo, hi, free, x_start, max_outer=max_outer, max_inner=max_inner, feas_tol=1e-12, xtol=1e-10
     )
-    result, _ = _result(vehicle, x, f, margin, done, k, inner, path, 1, robust, hi, max_boom)
+    verified = done & _turns(vehicle, turn, robust)(x)
+    result, _ = _result(vehicle, x, f, margin, verified, k, inner, path, 1, robust, lo, hi, free, max_boom, turn)
     return result
 
 
-def _max_margin(vehicle, margin, lo, hi, free_static, weights, kind, robust, max_outer, max_boom):
-    """The design of largest margin within the bounds (an infeasible problem's answer)."""
+def _max_margin(vehicle, margin, lo, hi, free_static, weights, kind, robust, max_outer, max_boom, turn):
+    """The design of largest margin within the bounds, among those that turn within the
+    diameter where there are any (an infeasible problem's answer)."""
     f = _objective_fn(kind, weights)
-    x, steps, x_grid = max_margin_factors(vehicle, lo, hi, free_static, robust)
+    x, steps, x_grid = max_margin_factors(vehicle, lo, hi, free_static, robust, turn)
     rows = jnp.arange(max_outer + 1)[:, None]
     path = jnp.where(rows == 0, jnp.ones(2, dtype=lo.dtype), jnp.where(rows == 1, x_grid, x))
-    result, _ = _result(vehicle, x, f, margin, False, jnp.maximum(steps, 1), 0, path, 2, robust, hi, max_boom)
+    free = jnp.asarray(free_static)
+    result, _ = _result(vehicle, x, f, margin, False, jnp.maximum(steps, 1), 0, path, 2, robust, lo, hi, free,
+                        max_boom, turn)
     return result
 
 
-def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, robust, hi, max_boom):
+def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, robust, lo, hi, free, max_boom,
+            turn):
     """The one construction of a `DesignResult`: the design's margin recomputed from its
-    eigenvalues (the smallest over a robust batch), feasibility, convergence and where
-    the rudders sit. Returns (result, converged)."""
+    eigenvalues (the smallest over a robust batch) and its steady turning diameter (the
+    largest), feasibility, convergence, the active constraints and where the rudders sit.
+    Returns (result, converged)."""
     designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
     achieved = jnp.min(stability_margin(designed)) if robust else stability_margin(designed)
+    diameter, status = turn.worst(designed, robust)
     feasible = achieved >= margin
+    if turn.constrained:
+        feasible = feasible & (status == 0) & (diameter <= turn.max_diameter)
     rudder = designed.rudder
 
     def first(a):  # a robust design reports the first vehicle's rudder and geometry
         return jnp.reshape(a, (-1,))[0] if robust else a
 
+    span = hi - lo
+    on_bound = lambda b: free & (jnp.abs(x - b) <= _ACTIVE_BOUND * span)  # noqa: E731
+    at_lo, at_hi = on_bound(lo), on_bound(hi)
+    active = jnp.stack([
+        jnp.abs(achieved - margin) <= _ACTIVE_MARGIN,
+        turn.constrained & (status == 0) & (jnp.abs(diameter - turn.max_diameter) <= _ACTIVE_DIAMETER * turn.max_diameter),
+        at_lo[0], at_hi[0], at_lo[1], at_hi[1],
+    ])
     converged = verified & feasible
+    dtype = x.dtype
     return DesignResult(
         area_scale=x[0], arm_scale=x[1], area=first(rudder.area), arm=first(rudder.arm),
-        objective=f(x), margin=jnp.asarray(margin, dtype=x.dtype), margin_achieved=achieved, feasible=feasible,
+        objective=f(x), margin=jnp.asarray(margin, dtype=dtype), margin_achieved=achieved, feasible=feasible,
         converged=converged, iterations=jnp.asarray(iterations, jnp.int32),
         inner_iterations=jnp.asarray(inner, jnp.int32), path=path,
         tail=first(designed.hull.tail), aft_of_tail=first(designed.aft_of_tail), arm_scale_upper=hi[1],
-        max_boom=jnp.asarray(max_boom, dtype=x.dtype), method=jnp.asarray(method, jnp.int32),
+        max_boom=jnp.asarray(max_boom, dtype=dtype), turning_diameter=diameter, turning_status=status,
+        turning_rudder=first(jnp.broadcast_to(turn.rudder, jnp.shape(designed.hull.m))),
+        max_turning_diameter=jnp.asarray(turn.max_diameter, dtype=dtype), active=active,
+        method=jnp.asarray(method, jnp.int32),
     ), converged
 
 
@@ -232,30 +315,39 @@ _max_margin_jit = eqx.filter_jit(_max_margin)
 
 
 @eqx.filter_jit
-def _design_batch(vehicles, margin, lo, his, free, weights, kind, max_outer, max_inner, max_boom):
+def _design_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_inner, max_boom, turns):
     return jax.vmap(
-        lambda v, hi: _design(v, margin, lo, hi, free, weights, kind, False, max_outer, max_inner, max_boom)
-    )(vehicles, his)
+        lambda v, m, hi, t: _design(v, m, lo, hi, free, weights, kind, False, max_outer, max_inner, max_boom, t)
+    )(vehicles, margins, his, turns)
 
 
 @eqx.filter_jit
-def _max_margin_batch(vehicles, margin, lo, his, free_static, weights, kind, max_outer, max_boom):
+def _max_margin_batch(vehicles, margins, lo, his, free_static, weights, kind, max_outer, max_boom, turns):
     return jax.vmap(
-        lambda v, hi: _max_margin(v, margin, lo, hi, free_static, weights, kind, False, max_outer, max_boom)
-    )(vehicles, his)
+        lambda v, m, hi, t: _max_margin(v, m, lo, hi, free_static, weights, kind, False, max_outer, max_boom, t)
+    )(vehicles, margins, his, turns)
 
 
-def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boom):
+# Newton steps for a corner where two constraints are active. The margin's own corner (a
+# double eigenvalue at -margin) usually does not exist, and under vmap every problem
+# waits for the slowest: few steps; a corner missed is still found by the augmented
+# Lagrangian, which runs where no candidate verifies. A corner with the turning diameter
+# is the usual answer of a turning-constrained problem: more steps.
+_CORNER_STEPS = {False: 10, True: 30}
+
+
+def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boom, turn):
     """The KKT Newton solve (see the module docstring). Returns (result, verified)."""
     f = _objective_fn(kind, weights)
     x_start = jnp.ones(2, dtype=lo.dtype)
     mask = free.astype(lo.dtype)
+    newton = optx.Newton(rtol=1e-13, atol=1e-13)
 
-    def cons(x):
+    def margin_c(x):
         return margin_constraints(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
 
     def one_active(j):
-        cj = lambda x: cons(x)[j]  # noqa: E731
+        cj = lambda x: margin_c(x)[j]  # noqa: E731
         x = x_start
         for _ in range(3):  # Gauss-Newton projection of the start onto c_j = 0 (free components)
             g = jax.grad(cj)(x) * mask
@@ -269,8 +361,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
             stationarity = jnp.where(free, jax.grad(f)(xx) - mu * jax.grad(cj)(xx), xx - x_start)
             return jnp.concatenate([stationarity, cj(xx)[None]])
 
-        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), jnp.concatenate([x_init, mu0[None]]),
-                             max_steps=50, throw=False)
+        sol = optx.root_find(residual, newton, jnp.concatenate([x_init, mu0[None]]), max_steps=50, throw=False)
         xx, mu = sol.value[:2], sol.value[2]
         # Second-order check: curvature of the Lagrangian along the constraint (both free).
         tangent = jnp.array([-1.0, 1.0]) * jax.grad(cj)(xx)[::-1]
@@ -280,48 +371,134 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
         return xx, ok, sol.stats["num_steps"], x_init
 
     def both_active(x_init):
-        def residual(xx, _):
-            return cons(xx)
-
-        # Few steps: the corner (a double eigenvalue at -margin) usually does not exist, and
-        # under vmap every problem waits for the slowest. A corner missed here is still
-        # found when neither one-active candidate verifies: the augmented Lagrangian runs.
-        sol = optx.root_find(residual, optx.Newton(rtol=1e-13, atol=1e-13), x_init, max_steps=10, throw=False)
+        sol = optx.root_find(lambda xx, _: margin_c(xx), newton, x_init, max_steps=_CORNER_STEPS[False], throw=False)
         xx = sol.value
-        jac = jax.jacobian(cons)(xx)  # rows: grad c1, grad c2
+        jac = jax.jacobian(margin_c)(xx)  # rows: grad c1, grad c2
         mu = jnp.linalg.solve(jac.T, jax.grad(f)(xx))  # singular: NaN, so not verified
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
         return xx, ok, sol.stats["num_steps"], x_init
 
-    a = one_active(0)
-    b = one_active(1)
-    c = both_active(0.5 * (a[0] + b[0]))
-    start_ok = jnp.all(cons(x_start) >= 0)
-    xs = jnp.stack([x_start, a[0], b[0], c[0]])
-    ok = jnp.stack([start_ok, a[1], b[1], c[1]])
-    steps = jnp.stack([0, a[2], b[2], c[2]]).astype(jnp.int32)
-    inits = jnp.stack([x_start, a[3], b[3], c[3]])
+    ones = [one_active(0), one_active(1)]
+    candidates = ones + [both_active(0.5 * (ones[0][0] + ones[1][0]))]
+    turning = ()  # the full-space candidates' steady turns (beta, rho), checked against the nested solve
+    if turn.constrained:
+        turning = _turning_candidates(vehicle, f, margin_c, free, x_start, [o[0] for o in ones], newton, turn)
+        candidates += [c[:4] for c in turning]
+    xs = jnp.stack([x_start] + [c[0] for c in candidates])
+    ok = jnp.stack([jnp.all(margin_c(x_start) >= 0)] + [c[1] for c in candidates])
+    steps = jnp.stack([0] + [c[2] for c in candidates]).astype(jnp.int32)
+    inits = jnp.stack([x_start] + [c[3] for c in candidates])
+    n_plain = xs.shape[0] - len(turning)
+    nan = jnp.full((n_plain, 2), jnp.nan, dtype=lo.dtype)
+    ys = jnp.concatenate([nan] + [c[4][None] for c in turning]) if turning else nan
+    checked = _checked_constraints(vehicle, margin, turn)
 
-    def verified(x):
+    def verified(x, y):
         inside = jnp.all(jnp.where(free, (x >= lo) & (x <= hi), x == x_start))
-        return inside & jnp.all(cons(x) >= -1e-12) & jnp.all(jnp.isfinite(x))
+        c, d, status = checked(x)
+        ok = inside & jnp.all(c >= -1e-12) & jnp.all(jnp.isfinite(x))
+        if turn.constrained:
+            # The nested solve's turn is the one the full-space Newton solved for (where it did).
+            same = jnp.isnan(y[0]) | (jnp.abs(diameter_of_ratios(y) - d) <= 1e-8 * (1 + d))
+            ok = ok & (status == 0) & same
+        return ok
 
-    valid = ok & jax.vmap(verified)(xs)
+    valid = ok & jax.vmap(verified)(xs, ys)
     fs = jnp.where(valid, jax.vmap(f)(xs), jnp.inf)
     i = jnp.argmin(fs)
     x, n = xs[i], steps[i]
     rows = jnp.arange(max_outer + 1)[:, None]
     path = jnp.where(rows == 0, x_start, jnp.where(rows == 1, inits[i], x))
-    return _result(vehicle, x, f, margin, valid[i], jnp.maximum(n, 1), 0, path, 0, False, hi, max_boom)
+    return _result(vehicle, x, f, margin, valid[i], jnp.maximum(n, 1), 0, path, 0, False, lo, hi, free, max_boom,
+                   turn)
+
+
+def _checked_constraints(vehicle, margin, turn: TurnConstraint):
+    """(cons(x), diameter, status) of one vehicle, the diameter by the nested solve with
+    its checks of branch and stability: what a candidate is verified with."""
+
+    def fn(x):
+        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        c = margin_constraints(v, margin) - _EPS
+        d, status = turn.diameters(v, False)
+        if turn.constrained:
+            c = jnp.concatenate([c, (turn.max_diameter - d - _EPS)[None]])
+        return c, d, status
+
+    return fn
+
+
+def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newton, turn: TurnConstraint):
+    """The KKT points where the turning diameter is active, solved in the full space of the
+    factors x and the steady turn's ratios y = (beta, rho) (`remus_jax._turning`): the
+    steady-turn equations F(x, y) = 0 join the KKT system, so no solve is nested in a
+    Newton step (the implicit function theorem is in the Jacobian of the joint system).
+
+    - the diameter alone: `grad f + lambda F_x = 0`, `-mu grad c3 + F_y^T lambda = 0`,
+      `F = 0`, `c3 = 0` (7 unknowns x, y, mu, lambda), with the curvature of the
+      Lagrangian along the one-dimensional tangent of {F = 0, c3 = 0};
+    - the diameter with c1 or c2: `c_i = 0`, `F = 0`, `c3 = 0` (4 unknowns x, y) from that
+      margin constraint's own KKT point, the multipliers from `grad f = mu_i grad c_i +
+      mu_3 grad c3`, grad c3 = -F_x^T F_y^-T d c3/dy the total derivative.
+
+    c3 = max_diameter - diameter(y) - eps. **Returns:** a list of (x, ok, steps, x_init, y).
+    """
+    def rows(x, y):
+        return turn_rows(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), y, turn.rudder, turn.stall)
+
+    def c3(y):
+        return turn.max_diameter - diameter_of_ratios(y) - _EPS
+
+    y_start = turn_ratios(vehicle, turn.rudder, turn.stall)  # the nominal vehicle's turn: x = (1, 1)
+    dtype = x_start.dtype
+
+    def alone():
+        def lagrangian(x, y, mu, lam):
+            return f(x) - mu * c3(y) + lam @ rows(x, y)
+
+        def residual(z, _):
+            x, y, mu, lam = z[:2], z[2:4], z[4], z[5:]
+            gx, gy = jax.grad(lagrangian, argnums=(0, 1))(x, y, mu, lam)
+            return jnp.concatenate([jnp.where(free, gx, x - x_start), gy, rows(x, y), c3(y)[None]])
+
+        z0 = jnp.concatenate([x_start, y_start, jnp.zeros(3, dtype=dtype)])
+        sol = optx.root_find(residual, newton, z0, max_steps=50, throw=False)
+        x, y, mu, lam = sol.value[:2], sol.value[2:4], sol.value[4], sol.value[5:]
+        # The constraints' Jacobian in (x, y), 3 x 4: its null vector is the tangent.
+        Fx, Fy = jax.jacobian(rows, argnums=(0, 1))(x, y)
+        jc = jnp.concatenate([jnp.concatenate([Fx, Fy], axis=1),
+                              jnp.concatenate([jnp.zeros(2, dtype=dtype), jax.grad(c3)(y)])[None]])
+        tangent = jnp.linalg.svd(jc)[2][-1]
+        hess = jax.hessian(lambda w: lagrangian(w[:2], w[2:], mu, lam))(jnp.concatenate([x, y]))
+        curved = jnp.where(jnp.all(free), tangent @ hess @ tangent > 0, True)
+        ok = (sol.result == optx.RESULTS.successful) & (mu >= 0) & curved
+        return x, ok, sol.stats["num_steps"], x_start, y
+
+    def with_margin(i, x_init):
+        def residual(z, _):
+            x, y = z[:2], z[2:]
+            return jnp.concatenate([margin_c(x)[i][None], rows(x, y), c3(y)[None]])
+
+        sol = optx.root_find(residual, newton, jnp.concatenate([x_init, y_start]), max_steps=_CORNER_STEPS[True],
+                             throw=False)
+        x, y = sol.value[:2], sol.value[2:]
+        Fx, Fy = jax.jacobian(rows, argnums=(0, 1))(x, y)
+        grad_c3 = -Fx.T @ jnp.linalg.solve(Fy.T, jax.grad(c3)(y))
+        jac = jnp.stack([jax.grad(lambda xx: margin_c(xx)[i])(x), grad_c3])
+        mu = jnp.linalg.solve(jac.T, jax.grad(f)(x))  # singular: NaN, so not verified
+        ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
+        return x, ok, sol.stats["num_steps"], x_init, y
+
+    return [alone()] + [with_margin(i, margin_optima[i]) for i in range(2)]
 
 
 _design_kkt_jit = eqx.filter_jit(_design_kkt)
 
 
 @eqx.filter_jit
-def _design_kkt_batch(vehicles, margin, lo, his, free, weights, kind, max_outer, max_boom):
-    return jax.vmap(lambda v, hi: _design_kkt(v, margin, lo, hi, free, weights, kind, max_outer, max_boom))(
-        vehicles, his)
+def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_boom, turns):
+    return jax.vmap(lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, weights, kind, max_outer, max_boom, t))(
+        vehicles, margins, his, turns)
 
 
 def _check_method(method):
@@ -329,12 +506,21 @@ def _check_method(method):
         raise ParameterError("method", f"must be one of {', '.join(DESIGN_METHODS)}", method)
 
 
-def _prepare(margin, objective, weights, area_bounds, arm_bounds):
-    m = float(margin)
-    if not math.isfinite(m):
+def _check_margin(margin):
+    """The margin(s): finite and >= 0; a float, or for a batch an array (numpy)."""
+    try:
+        m = np.asarray(margin, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError("margin", "must be a number (or, for a batch, an array of numbers)", margin) from None
+    if not np.all(np.isfinite(m)):
         raise ParameterError("margin", "must be finite", margin)
-    if m < 0:
-        raise ParameterError("margin", "must be >= 0 (0 is the stability boundary)", m)
+    if np.any(m < 0):
+        raise ParameterError("margin", "must be >= 0 (0 is the stability boundary)", m.tolist())
+    return m
+
+
+def _prepare(margin, objective, weights, area_bounds, arm_bounds):
+    m = _check_margin(margin)
     if objective not in OBJECTIVES:
         raise ParameterError("objective", f"must be one of {', '.join(OBJECTIVES)}", objective)
     alo, ahi = check_bounds_pair("area_bounds", area_bounds)
@@ -358,6 +544,47 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
     dtype = jnp.result_type(float)
     arr = lambda x: jnp.asarray(x, dtype=dtype)  # noqa: E731
     return arr(m), arr([alo, klo]), arr([ahi, khi]), jnp.asarray(free), arr(w), kind
+
+
+def _turn(vehicles, max_turning_diameter, turning_rudder, shape=()):
+    """The turning part of the problem, checked: `max_turning_diameter` (body lengths,
+    > 0, or None: the diameter only reported) and `turning_rudder` (rad, in (0, the
+    smallest maximum deflection]; None: each vehicle's maximum deflection), broadcast to
+    the problems' `shape`. For a robust design `shape` is () and the rudder one per
+    vehicle."""
+    dtype = jnp.result_type(float)
+    constrained = max_turning_diameter is not None
+    if constrained:
+        try:
+            dmax = np.asarray(max_turning_diameter, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("max_turning_diameter", "must be a number of body lengths (or None)",
+                                 max_turning_diameter) from None
+        if not np.all(np.isfinite(dmax)) or np.any(dmax <= 0):
+            raise ParameterError("max_turning_diameter", "must be finite and > 0 (body lengths)", dmax.tolist())
+    else:
+        dmax = np.asarray(math.inf)
+    max_deflection = np.asarray(vehicles.rudder.max_deflection, dtype=float)
+    if turning_rudder is None:
+        rudder = max_deflection
+    else:
+        try:
+            rudder = np.asarray(turning_rudder, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("turning_rudder", "must be a rudder angle in rad", turning_rudder) from None
+        limit = float(np.min(max_deflection))
+        if not np.all(np.isfinite(rudder)) or np.any(rudder <= 0) or np.any(rudder > limit * (1 + 1e-12)):
+            raise ParameterError(
+                "turning_rudder", f"must be > 0 and within the rudder's maximum deflection {math.degrees(limit):.4g} "
+                f"deg ({limit:.6g} rad; Rudder.max_deflection; rad, not degrees)", rudder.tolist())
+    try:
+        dmax = np.broadcast_to(dmax, shape)
+        rudder = np.broadcast_to(rudder, shape if shape else np.shape(max_deflection))
+    except ValueError:
+        raise ParameterError("max_turning_diameter, turning_rudder", f"must be one number or one per problem {shape}",
+                             (np.shape(dmax), np.shape(rudder))) from None
+    return TurnConstraint(max_diameter=jnp.asarray(dmax, dtype=dtype), rudder=jnp.asarray(rudder, dtype=dtype),
+                          constrained=constrained, stall=has_stall(vehicles))
 
 
 def _arm_upper(vehicles, lo, hi, free, max_boom):
@@ -405,11 +632,14 @@ def optimise_rudder(
     area_bounds=(0.25, 4.0),
     arm_bounds=(0.25, 4.0),
     max_boom: float | None = None,
+    max_turning_diameter: float | None = None,
+    turning_rudder: float | None = None,
     max_outer: int = 40,
     max_inner: int = 200,
     method: str = "kkt_newton",
 ) -> DesignResult:
-    """The minimal rudder change that gives straight-line stability with `margin`.
+    """The minimal rudder change that gives straight-line stability with `margin` (and,
+    optionally, still turns within a given steady diameter).
 
     **Arguments:**
 
@@ -424,29 +654,44 @@ def optimise_rudder(
     - `max_boom` (m, >= 0, or None): how far aft of the hull's tail (`Hull.tail`) the
       rudders may sit (on a boom); the arm scale's upper bound becomes
       `min(upper, (tail - max_boom) / arm)`. None (default): no geometric bound.
+    - `max_turning_diameter` (body lengths, > 0, or None): the largest steady turning
+      diameter allowed at `turning_rudder` (`remus_jax.steady_turning_diameter`,
+      differentiated by the implicit function theorem). None (default): no turning
+      constraint (the design's diameter is still reported).
+    - `turning_rudder` (rad, in (0, `Rudder.max_deflection`]): the rudder angle of that
+      turn; default the maximum deflection (full rudder).
     - `method`: `"kkt_newton"` (default: Newton on the KKT systems, with the augmented
       Lagrangian where it cannot verify a design) or `"augmented_lagrangian"`; see the
-      module docstring. `max_outer`, `max_inner` bound the augmented Lagrangian.
+      module docstring. Both take the turning constraint. `max_outer`, `max_inner`
+      bound the augmented Lagrangian.
 
-    **Returns:** a `DesignResult`. When no design within the bounds has the margin, the
-    design of largest margin within the bounds, with `feasible=False` and `method`
-    "max_margin".
+    **Returns:** a `DesignResult`. When no design within the bounds meets the
+    constraints, the design of largest margin within the bounds (with a turning
+    constraint: among those that turn within the diameter; if none does, the one of
+    smallest diameter), with `feasible=False` and `method` "max_margin".
     """
     check_single(vehicle, "optimise_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    if m.ndim != 0:
+        raise ParameterError("margin", "must be one number (optimise_rudder_batch takes one per problem)",
+                             np.shape(m))
     _check_method(method)
+    turn = _turn(vehicle, max_turning_diameter, turning_rudder)
+    if turn.max_diameter.ndim != 0:
+        raise ParameterError("max_turning_diameter", "must be one number (optimise_rudder_batch takes one per problem)",
+                             tuple(turn.max_diameter.shape))
     upper, boom = _arm_upper(vehicle, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, upper)
     free_static = tuple(bool(b) for b in np.asarray(free))
     if method == "kkt_newton":
-        result, verified = _design_kkt_jit(vehicle, m, lo, hi, free, w, kind, int(max_outer), boom)
+        result, verified = _design_kkt_jit(vehicle, m, lo, hi, free, w, kind, int(max_outer), boom, turn)
         if bool(verified):
             return result
-    result = _design_jit(vehicle, m, lo, hi, free, w, kind, False, int(max_outer), int(max_inner), boom)
+    result = _design_jit(vehicle, m, lo, hi, free, w, kind, False, int(max_outer), int(max_inner), boom, turn)
     if bool(result.feasible):
         return result
-    # No design found with the margin: the design of largest margin in the bounds.
-    return _max_margin_jit(vehicle, m, lo, hi, free_static, w, kind, False, int(max_outer), boom)
+    # No design found that meets the constraints: the design of largest margin in the bounds.
+    return _max_margin_jit(vehicle, m, lo, hi, free_static, w, kind, False, int(max_outer), boom, turn)
 
 
 def _take(tree, idx):
@@ -461,76 +706,126 @@ def _put(result, idx, sub):
     return jax.tree.map(lambda a, b: a.at[idx].set(b[: idx.size]), result, sub)
 
 
-def optimise_rudder_batch(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
+def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
+    """The batch of problems: the vehicles (one vehicle broadcast when only the margins
+    or diameters vary) and the number of problems."""
+    check_vehicle(vehicles, where)
+    shapes = [np.shape(x) for x in jax.tree.leaves(vehicles)]
+    single = all(s == () for s in shapes)
+    if not single and (any(len(s) != 1 for s in shapes) or len(set(shapes)) != 1):
+        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis "
+                             "(or one vehicle, with one margin or diameter per problem)")
+    sizes = {} if single else {"vehicles": shapes[0][0]}
+    for name, value in (("margin", margins), ("max_turning_diameter", max_turning_diameter),
+                        ("turning_rudder", turning_rudder)):
+        nd = np.ndim(value) if value is not None else 0
+        if nd > 1:
+            raise ParameterError(name, "must be one number or a 1-D array of one per problem", np.shape(value))
+        if nd == 1:
+            sizes[name] = np.shape(value)[0]
+    if len(set(sizes.values())) > 1:
+        raise ParameterError(", ".join(sizes), "must agree on the number of problems", sizes)
+    if not sizes:
+        raise ParameterError("vehicles", "must be a batch (or give one margin or diameter per problem)")
+    n = next(iter(sizes.values()))
+    if n < 1:
+        raise ParameterError(next(iter(sizes)), "must hold at least one problem", n)
+    if single:
+        vehicles = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), vehicles)
+    return vehicles, n
+
+
+def optimise_rudder_batch(vehicles: Vehicle, margin=0.0, *, objective="relative", weights=None,
                           area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
-                          max_outer: int = 40, max_inner: int = 200, devices=None,
-                          method: str = "kkt_newton") -> DesignResult:
-    """`optimise_rudder` for every vehicle of a batch at once (one vmapped, jitted call).
+                          max_turning_diameter=None, turning_rudder=None, max_outer: int = 40,
+                          max_inner: int = 200, devices=None, method: str = "kkt_newton") -> DesignResult:
+    """`optimise_rudder` for a batch of design problems at once (one vmapped, jitted call).
 
-    Each vehicle gets its own design (and its own geometric arm bound with `max_boom`);
-    the result's fields have the batch's leading axis. With `method="kkt_newton"`
-    (default) the problems whose Newton design cannot be verified are solved again,
-    together, by the augmented Lagrangian, and those still without the margin get their
-    design of largest margin (`result.method` tells which). With `devices` (a list of JAX
-    devices) the batch is split across them (`remus_jax._sharding.shard_batch`; see its
-    caution for CPUs); by default it runs on the default device.
+    A problem per vehicle of a batch, or per item of `margin`, `max_turning_diameter`
+    or `turning_rudder` given as 1-D arrays (one vehicle is then shared by every problem:
+    a grid of margins or diameters is one call); arrays and the batch must agree in
+    length. Each problem gets its own design (and its own geometric arm bound with
+    `max_boom`); the result's fields have the batch's leading axis. With
+    `method="kkt_newton"` (default) the problems whose Newton design cannot be verified
+    are solved again, together, by the augmented Lagrangian, and those still without a
+    design that meets the constraints get their design of largest margin (`result.method`
+    tells which). With `devices` (a list of JAX devices) the batch is split across them
+    (`remus_jax._sharding.shard_batch`; see its caution for CPUs); by default it runs on
+    the default device.
 
-    **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
-    `optimise_rudder`, and `devices`.
+    **Arguments:** `vehicles`, a batch (every leaf with one leading axis) or one vehicle;
+    `margin`, `max_turning_diameter`, `turning_rudder` one number or one per problem;
+    the rest as for `optimise_rudder`, and `devices`.
 
     **Returns:** a `DesignResult` whose fields have the batch's leading axis.
     """
-    _check_batch(vehicles, "optimise_rudder_batch")
+    vehicles, n = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder_batch")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_method(method)
+    margins = jnp.broadcast_to(m, (n,))
+    turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     his = _with_arm_upper(hi, upper)
     free_static = tuple(bool(b) for b in np.asarray(free))
-    common = (m, lo)
-    (sharded, sh_his), n = shard_batch((vehicles, his), devices)
+    (sharded, sh_margins, sh_his, sh_turns), n = shard_batch((vehicles, margins, his, turns), devices)
+    statics = (free, w, kind, int(max_outer))
     if method == "augmented_lagrangian":
-        result = unpad(_design_batch(sharded, *common, sh_his, free, w, kind, int(max_outer), int(max_inner), boom), n)
+        result = unpad(_design_batch(sharded, sh_margins, lo, sh_his, *statics, int(max_inner), boom, sh_turns), n)
     else:
-        result, verified = _design_kkt_batch(sharded, *common, sh_his, free, w, kind, int(max_outer), boom)
+        result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
         result = unpad(result, n)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
         if redo.size:  # solved again, together, by the augmented Lagrangian
-            sub_v, sub_h = _take((vehicles, his), redo)
-            again = _design_batch(sub_v, *common, sub_h, free, w, kind, int(max_outer), int(max_inner), boom)
+            sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), redo)
+            again = _design_batch(sub_v, sub_m, lo, sub_h, *statics, int(max_inner), boom, sub_t)
             result = _put(result, redo, again)
     bad = np.flatnonzero(~np.asarray(result.feasible))
-    if bad.size:  # no design found with the margin: the design of largest margin in the bounds
-        sub_v, sub_h = _take((vehicles, his), bad)
-        result = _put(result, bad, _max_margin_batch(sub_v, *common, sub_h, free_static, w, kind, int(max_outer), boom))
+    if bad.size:  # no design found that meets the constraints: the design of largest margin in the bounds
+        sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), bad)
+        result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, int(max_outer),
+                                                     boom, sub_t))
     return result
 
 
 def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
                   area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
+                  max_turning_diameter: float | None = None, turning_rudder: float | None = None,
                   max_outer: int = 40, max_inner: int = 200) -> DesignResult:
-    """One rudder change that gives every vehicle of a batch the margin (a robust design).
+    """One rudder change that gives every vehicle of a batch the margin (a robust design),
+    and with `max_turning_diameter` a steady turning diameter within it for every one.
 
     The factors apply to each vehicle's own nominal rudder; the constraints of all
-    vehicles are imposed together (evaluated vmapped). `margin_achieved` is the smallest
-    margin over the batch; `area` and `arm` are those of the first vehicle. With
-    `max_boom` the arm bound is the smallest over the batch. When no factors within the
-    bounds give every vehicle the margin, the factors of largest smallest margin, with
+    vehicles are imposed together (evaluated vmapped), by the augmented Lagrangian.
+    `margin_achieved` is the smallest margin over the batch, `turning_diameter` the
+    largest diameter; `area` and `arm` are those of the first vehicle. With `max_boom`
+    the arm bound is the smallest over the batch. When no factors within the bounds meet
+    every vehicle's constraints, the factors of largest smallest margin (among those
+    that turn every vehicle within the diameter, where there are any), with
     `feasible=False` and `method` "max_margin".
 
     **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
-    `optimise_rudder`.
+    `optimise_rudder` (`turning_rudder` one angle for every vehicle; default each
+    vehicle's maximum deflection).
 
     **Returns:** one `DesignResult` (scalar fields) for the whole batch.
     """
     _check_batch(vehicles, "robust_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    if m.ndim != 0:
+        raise ParameterError("margin", "must be one number for a robust design", np.shape(m))
+    if max_turning_diameter is not None and np.ndim(max_turning_diameter) != 0:
+        raise ParameterError("max_turning_diameter", "must be one number for a robust design",
+                             np.shape(max_turning_diameter))
+    if turning_rudder is not None and np.ndim(turning_rudder) != 0:
+        raise ParameterError("turning_rudder", "must be one angle for a robust design", np.shape(turning_rudder))
+    turn = _turn(vehicles, max_turning_diameter, turning_rudder)
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, np.min(upper))
-    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, int(max_outer), int(max_inner), boom)
+    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, int(max_outer), int(max_inner), boom, turn)
     if bool(result.feasible):
         return result
     free_static = tuple(bool(b) for b in np.asarray(free))
-    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, int(max_outer), boom)
+    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, int(max_outer), boom, turn)
 
 
 def _check_batch(vehicles, where):
