@@ -26,7 +26,12 @@ straight-line-unstable vehicle at a rudder angle inside its hysteresis loop, bel
 5 deg for the nominal CFD vehicle), three forward steady turns coexist: one turning with
 the rudder (the outer, stable branch of the spiral curve), and a saddle and a stable turn
 both turning against it; the one taken is the turn *with* the rudder, and a solve that
-ends on another is reported as "wrong_branch".
+ends on another is reported as "not_with_rudder". The design's turning constraint is on
+that turn, the one a turning circle from straight running settles to at full rudder.
+
+The design's Newton solver does not nest this solve in its steps: it solves the KKT
+conditions and the steady-turn equations together (`remus_jax._design._rudder`), and
+uses `turn_rows` and `diameter_of_ratios` from here for that.
 """
 
 from __future__ import annotations
@@ -52,10 +57,11 @@ __all__ = ["STEADY_TURN_STATUS_NAMES", "SteadyTurn", "steady_turning_diameter", 
 
 #: What `SteadyTurn.status` can say, by code: "successful" (a stable steady turn with the
 #: rudder), "not_converged" (Newton did not converge, or gave no finite forward turn:
-#: no steady forward speed, q >= 0), "wrong_branch" (Newton converged on a turn against
-#: the rudder), "unstable" (the turn with the rudder is not stable: it is not run).
-STEADY_TURN_STATUS_NAMES = ("successful", "not_converged", "wrong_branch", "unstable")
-_SUCCESS, _NOT_CONVERGED, _WRONG_BRANCH, _UNSTABLE = range(4)
+#: no steady forward speed, q >= 0), "not_with_rudder" (Newton converged on a steady
+#: state that does not turn with the rudder: a turn against it, or none, as for a rudder
+#: without authority), "unstable" (the turn with the rudder is not stable: it is not run).
+STEADY_TURN_STATUS_NAMES = ("successful", "not_converged", "not_with_rudder", "unstable")
+_SUCCESS, _NOT_CONVERGED, _NOT_WITH_RUDDER, _UNSTABLE = range(4)
 
 _START = (-0.3, 0.6)  # (beta, rho) times s = sign(Q dr): see the module docstring
 _NEWTON = optx.Newton(rtol=1e-13, atol=1e-13)
@@ -104,7 +110,7 @@ def steady_turn_of(model: Model, rudder):
     with_rudder = (jnp.sign(y[1]) == s) & (s != 0)
     stable = hurwitz_stable(jacobian_of(model, jax.lax.stop_gradient(nu), rudder))
     status = jnp.where(~converged, _NOT_CONVERGED,
-                       jnp.where(~with_rudder, _WRONG_BRANCH, jnp.where(stable, _SUCCESS, _UNSTABLE)))
+                       jnp.where(~with_rudder, _NOT_WITH_RUDDER, jnp.where(stable, _SUCCESS, _UNSTABLE)))
     return nu, status.astype(jnp.int32)
 
 

@@ -30,9 +30,10 @@ With a turning constraint (`remus_jax._design._turn.TurnConstraint`) the answer 
 design of largest margin among those that turn within the diameter, where the grid holds
 any; the maximised score is then the margin less 1e3 times the excess diameter (body
 lengths; an exact penalty: far above the margin's rate of change along the diameter's
-limit), and two more polishing systems hold the diameter at its limit: `grad margin +
-mu grad s = 0, s = 0` (s the diameter's slack) and the ridge with `s = 0`; a polished
-point must turn within the diameter to 1e-9 of it. Where no grid point turns within the
+limit), and two more polishing systems hold the diameter at its limit: the smooth margin
+stationary along `s = 0` (s the diameter's slack) and the ridge where it meets `s = 0`,
+both solved jointly with the steady-turn equations (as the KKT Newton solver's); a
+polished point must turn within the diameter to 1e-9 of it. Where no grid point turns within the
 diameter, the design of smallest diameter (the largest slack) is returned, from the grid
 and Nelder-Mead alone.
 """
@@ -45,6 +46,7 @@ import optimistix as optx
 
 from .._model import reduced_coefficients
 from .._stability import per_length_trace_det, stability_margin
+from .._turning import diameter_of_ratios, turn_ratios, turn_rows
 from .._vehicle import scale_rudder
 
 __all__ = ["max_margin_factors"]
@@ -64,17 +66,18 @@ def _slack(vehicle, x, robust, turn):
     return jnp.min(turn.slack(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), robust))
 
 
-def _scorer(vehicle, robust, turn, within):
-    """The function maximised: the margin; with a turning constraint the margin less the
-    penalty on the excess diameter where some design turns `within` it, else the slack."""
+def _judge(vehicle, robust, turn, within):
+    """`judge(x) -> (score, slack)`: the score maximised, the margin, or with a turning
+    constraint the margin less the penalty on the excess diameter where some design turns
+    `within` it, else the slack; and the diameter's slack (0 without a turning constraint)."""
     if turn is None or not turn.constrained:
-        return lambda x: _margin(vehicle, x, robust)
+        return lambda x: (_margin(vehicle, x, robust), jnp.zeros((), x.dtype))
 
-    def score(x):
+    def judge(x):
         s = _slack(vehicle, x, robust, turn)
-        return jnp.where(within, _margin(vehicle, x, robust) - _PENALTY * jnp.maximum(0.0, -s), s)
+        return jnp.where(within, _margin(vehicle, x, robust) - _PENALTY * jnp.maximum(0.0, -s), s), s
 
-    return score
+    return judge
 
 
 def max_margin_factors(vehicle, lo, hi, free: tuple[bool, bool], robust: bool, turn=None, max_steps: int = 2000):
@@ -101,7 +104,8 @@ def max_margin_factors(vehicle, lo, hi, free: tuple[bool, bool], robust: bool, t
         rows = jnp.where(within, jnp.where(grid[..., 1] >= 0, grid[..., 0], -jnp.inf), grid[..., 1])
     else:
         within, rows = jnp.asarray(True), grid[..., 0]
-    score = _scorer(vehicle, robust, turn, within)
+    judge = _judge(vehicle, robust, turn, within)
+    score = lambda x: judge(x)[0]  # noqa: E731
     best = jnp.unravel_index(jnp.argmax(rows), rows.shape)
     x_grid = jnp.stack([axes[0][best[0]], axes[1][best[1]]])
 
@@ -117,14 +121,17 @@ def max_margin_factors(vehicle, lo, hi, free: tuple[bool, bool], robust: bool, t
     solver = optx.NelderMead(rtol=1e-8, atol=1e-8, rdelta=0.1, adelta=1e-2)
     sol = optx.minimise(loss, solver, x_grid[jnp.asarray(idx)], max_steps=max_steps, throw=False)
     x = jnp.clip(full(sol.value), lo, hi)
+    scores = jax.vmap(score)  # one evaluation site per comparison (each holds a nested solve when turning)
     # Nelder-Mead never returns worse than its start; keep the grid point if rounding says otherwise.
-    x = jnp.where(score(x) >= score(x_grid), x, x_grid)
+    pair = scores(jnp.stack([x, x_grid]))
+    x = jnp.where(pair[0] >= pair[1], x, x_grid)
     # A factor within the simplex's tolerance of a bound goes onto it if that is no worse.
     for bound in (lo, hi):
         near = jnp.asarray(free) & (jnp.abs(x - bound) <= 1e-6 * (hi - lo))
         snapped = jnp.where(near, bound, x)
-        x = jnp.where(score(snapped) >= score(x), snapped, x)
-    return _polish(vehicle, x, lo, hi, jnp.asarray(free), robust, turn if turning else None, within, score), \
+        pair = scores(jnp.stack([snapped, x]))
+        x = jnp.where(pair[0] >= pair[1], snapped, x)
+    return _polish(vehicle, x, lo, hi, jnp.asarray(free), robust, turn if turning else None, within, judge), \
         sol.stats["num_steps"], x_grid
 
 
@@ -133,13 +140,13 @@ def _trace_det(vehicle, x):
     return per_length_trace_det(reduced_coefficients(v), v.hull.length)
 
 
-def _polish(batch, x0, lo, hi, free, robust, turn, within, score):
+def _polish(batch, x0, lo, hi, free, robust, turn, within, judge):
     """Newton on the optimality conditions of the piece of the margin at `x0` (module
     docstring); for a robust design, of the vehicle whose margin is the smallest there,
     and of the crossing of the two smallest margins; with a `turn`, also with the
     diameter held at its limit. A candidate is kept where it is in the box, no worse by
-    `score` and (with a turn, where some design turns `within` the diameter) turns within
-    the diameter to 1e-9 of it."""
+    `judge`'s score and (with a turn, where some design turns `within` the diameter) turns
+    within the diameter to 1e-9 of it."""
     if robust:
         order = jnp.argsort(stability_margin(scale_rudder(batch, area_scale=x0[0], arm_scale=x0[1])))
         vehicle = jax.tree.map(lambda a: a[order[0]], batch)
@@ -185,30 +192,74 @@ def _polish(batch, x0, lo, hi, free, robust, turn, within, score):
         c = optx.root_find(crossing, newton, jnp.concatenate([x0, jnp.zeros(1, dtype=x0.dtype)]), max_steps=30,
                            throw=False)
         candidates.append((c.value[:2], c.result))
+    xs = [jnp.where(off_bounds, x, x0) for x, _ in candidates]  # the held factors exactly
     if turn is not None:
-        def s(x):  # the diameter's slack over the whole batch (body lengths)
-            return _slack(batch, x, robust, turn)
+        limit = _at_the_diameter_limit(batch, vehicle, x0, lo, hi, off_bounds, robust, turn, disc, delta, newton)
+        candidates += limit
+        xs += [jnp.where(free, x, x0) for x, _ in limit]  # these hold their factors themselves
+    xs = jnp.stack([x0] + xs)
+    oks = jnp.stack([jnp.asarray(True)] + [result == optx.RESULTS.successful for _, result in candidates])
 
-        def along(y, _):  # the smooth margin with the diameter at its limit
-            x, mu = y[:2], y[2]
-            stationary = jax.grad(lambda z: _margin(vehicle, z, False))(x) + mu * jax.grad(s)(x)
-            return jnp.concatenate([jnp.where(off_bounds, stationary, x - x0), s(x)[None]])
-
-        def ridge_at_limit(x, _):  # the ridge where it crosses the diameter's limit
-            return jnp.stack([disc(x) + delta, s(x)])
-
-        d = optx.root_find(along, newton, jnp.concatenate([x0, jnp.zeros(1, dtype=x0.dtype)]), max_steps=30,
-                           throw=False)
-        e = optx.root_find(ridge_at_limit, newton, x0, max_steps=30, throw=False)
-        candidates.append((d.value[:2], d.result))
-        candidates.append((e.value, optx.RESULTS.where(jnp.all(off_bounds), e.result, optx.RESULTS.nonlinear_divergence)))
-    best, best_score = x0, score(x0)
-    for x, result in candidates:
-        ok = result == optx.RESULTS.successful
-        x = jnp.where(off_bounds, x, x0)  # the held factors exactly (Newton leaves them to rounding)
-        m = score(x)
-        good = ok & jnp.all(jnp.isfinite(x)) & jnp.all((x >= lo) & (x <= hi)) & (m >= best_score)
+    values, slacks = jax.vmap(judge)(xs)  # one evaluation site for every candidate
+    best, best_score = xs[0], values[0]
+    for i in range(1, xs.shape[0]):
+        x = xs[i]
+        good = oks[i] & jnp.all(jnp.isfinite(x)) & jnp.all((x >= lo) & (x <= hi)) & (values[i] >= best_score)
         if turn is not None:
-            good = good & (~within | (s(x) >= -1e-9 * turn.max_diameter))
-        best, best_score = jnp.where(good, x, best), jnp.where(good, m, best_score)
+            good = good & (~within | (slacks[i] >= -1e-9 * turn.max_diameter))
+        best, best_score = jnp.where(good, x, best), jnp.where(good, values[i], best_score)
     return best
+
+
+def _at_the_diameter_limit(batch, vehicle, x0, lo, hi, off_bounds, robust, turn, disc, delta, newton):
+    """The polishing systems with the diameter at its limit, in the full space of the
+    factors x and the steady turn's ratios y = (beta, rho) (as the KKT Newton solver's,
+    `remus_jax._design._rudder`), for the vehicle of least slack at `x0`: the smooth margin
+    of `vehicle` stationary along {F(x, y) = 0, s(y) = 0} (unknowns x, y, mu, lambda); the
+    ridge where it meets the limit (unknowns x, y); and one factor held (at either bound,
+    or where it is) with the other where the limit is (unknowns x, y: a maximum along the
+    limit that lies on a bound). s = max_diameter - diameter(y)."""
+    if robust:
+        worst = jnp.argmax(turn.diameters(scale_rudder(batch, area_scale=x0[0], arm_scale=x0[1]), True)[0])
+        turner = jax.tree.map(lambda a: a[worst], batch)
+        rudder = jnp.broadcast_to(turn.rudder, jnp.shape(batch.hull.m))[worst]
+    else:
+        turner, rudder = batch, turn.rudder
+
+    def rows(x, y):
+        return turn_rows(scale_rudder(turner, area_scale=x[0], arm_scale=x[1]), y, rudder, turn.stall)
+
+    def s(y):
+        return turn.max_diameter - diameter_of_ratios(y)
+
+    y0 = turn_ratios(scale_rudder(turner, area_scale=x0[0], arm_scale=x0[1]), rudder, turn.stall)
+    dtype = x0.dtype
+
+    def lagrangian(x, y, mu, lam):
+        return _margin(vehicle, x, False) + mu * s(y) + lam @ rows(x, y)
+
+    def along(z, _):
+        x, y, mu, lam = z[:2], z[2:4], z[4], z[5:]
+        gx, gy = jax.grad(lagrangian, argnums=(0, 1))(x, y, mu, lam)
+        return jnp.concatenate([jnp.where(off_bounds, gx, x - x0), gy, rows(x, y), s(y)[None]])
+
+    def ridge_at_limit(z, _):
+        x, y = z[:2], z[2:]
+        return jnp.concatenate([(disc(x) + delta)[None], rows(x, y), s(y)[None]])
+
+    d = optx.root_find(along, newton, jnp.concatenate([x0, y0, jnp.zeros(3, dtype=dtype)]), max_steps=30,
+                       throw=False)
+    e = optx.root_find(ridge_at_limit, newton, jnp.concatenate([x0, y0]), max_steps=30, throw=False)
+    # The ridge with the limit is a point only with both factors off their bounds.
+    e_result = optx.RESULTS.where(jnp.all(off_bounds), e.result, optx.RESULTS.nonlinear_divergence)
+    out = [(d.value[:2], d.result), (e.value[:2], e_result)]
+    for i in range(2):
+        for held in (lo[i], hi[i], x0[i]):
+            def on_limit(z, _, i=i, held=held):
+                x, y = z[:2], z[2:]
+                return jnp.concatenate([(x[i] - held)[None], rows(x, y), s(y)[None]])
+
+            start = jnp.concatenate([x0.at[i].set(held), y0])
+            h = optx.root_find(on_limit, newton, start, max_steps=30, throw=False)
+            out.append((h.value[:2], h.result))
+    return out

@@ -492,9 +492,6 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
     return [alone()] + [with_margin(i, margin_optima[i]) for i in range(2)]
 
 
-_design_kkt_jit = eqx.filter_jit(_design_kkt)
-
-
 @eqx.filter_jit
 def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_boom, turns):
     return jax.vmap(lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, weights, kind, max_outer, max_boom, t))(
@@ -676,28 +673,28 @@ def optimise_rudder(
         raise ParameterError("margin", "must be one number (optimise_rudder_batch takes one per problem)",
                              np.shape(m))
     _check_method(method)
-    turn = _turn(vehicle, max_turning_diameter, turning_rudder)
-    if turn.max_diameter.ndim != 0:
-        raise ParameterError("max_turning_diameter", "must be one number (optimise_rudder_batch takes one per problem)",
-                             tuple(turn.max_diameter.shape))
-    upper, boom = _arm_upper(vehicle, lo, hi, free, max_boom)
-    hi = _with_arm_upper(hi, upper)
-    free_static = tuple(bool(b) for b in np.asarray(free))
-    if method == "kkt_newton":
-        result, verified = _design_kkt_jit(vehicle, m, lo, hi, free, w, kind, int(max_outer), boom, turn)
-        if bool(verified):
-            return result
-    result = _design_jit(vehicle, m, lo, hi, free, w, kind, False, int(max_outer), int(max_inner), boom, turn)
-    if bool(result.feasible):
-        return result
-    # No design found that meets the constraints: the design of largest margin in the bounds.
-    return _max_margin_jit(vehicle, m, lo, hi, free_static, w, kind, False, int(max_outer), boom, turn)
+    for name, value in (("max_turning_diameter", max_turning_diameter), ("turning_rudder", turning_rudder)):
+        if value is not None and np.ndim(value) != 0:
+            raise ParameterError(name, "must be one number (optimise_rudder_batch takes one per problem)",
+                                 np.shape(value))
+    # One problem is a batch of one: the same compiled programs as optimise_rudder_batch.
+    one = jax.tree.map(lambda a: jnp.reshape(a, (1,)), vehicle)
+    turns = _turn(one, max_turning_diameter, turning_rudder, (1,))
+    upper, boom = _arm_upper(one, lo, hi, free, max_boom)
+    result = _solve(one, jnp.reshape(m, (1,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, int(max_outer),
+                    int(max_inner), boom, None, method)
+    return jax.tree.map(lambda a: a[0], result)
+
+
+# Batches are padded to at least this many problems (repeating the last): one problem
+# and a small batch run the same compiled programs (each compiles for a while).
+_MIN_BATCH = 8
 
 
 def _take(tree, idx):
-    """Items `idx` of a batch, padded to a power of two (repeating the last) so that few
-    batch shapes compile."""
-    full = pad_to_multiple(np.asarray(idx), 1 << int(idx.size - 1).bit_length())
+    """Items `idx` of a batch, padded to a power of two of at least `_MIN_BATCH`
+    (repeating the last) so that few batch shapes compile."""
+    full = pad_to_multiple(np.asarray(idx), max(_MIN_BATCH, 1 << int(idx.size - 1).bit_length()))
     return jax.tree.map(lambda x: jnp.asarray(x)[full], tree)
 
 
@@ -762,27 +759,36 @@ def optimise_rudder_batch(vehicles: Vehicle, margin=0.0, *, objective="relative"
     vehicles, n = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder_batch")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
     _check_method(method)
-    margins = jnp.broadcast_to(m, (n,))
     turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
-    his = _with_arm_upper(hi, upper)
+    return _solve(vehicles, jnp.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind,
+                  int(max_outer), int(max_inner), boom, devices, method)
+
+
+def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inner, boom, devices, method):
+    """A batch of checked problems: KKT Newton (or the augmented Lagrangian) for all, the
+    augmented Lagrangian for those Newton cannot verify, the design of largest margin for
+    those still without a design that meets the constraints."""
     free_static = tuple(bool(b) for b in np.asarray(free))
-    (sharded, sh_margins, sh_his, sh_turns), n = shard_batch((vehicles, margins, his, turns), devices)
-    statics = (free, w, kind, int(max_outer))
+    n = int(margins.shape[0])
+    if n % _MIN_BATCH:  # a multiple of _MIN_BATCH: one problem compiles what a small batch does
+        vehicles, margins, his, turns = _take((vehicles, margins, his, turns), np.arange(n))
+    (sharded, sh_margins, sh_his, sh_turns), _ = shard_batch((vehicles, margins, his, turns), devices)
+    statics = (free, w, kind, max_outer)
     if method == "augmented_lagrangian":
-        result = unpad(_design_batch(sharded, sh_margins, lo, sh_his, *statics, int(max_inner), boom, sh_turns), n)
+        result = unpad(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
         result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
         result = unpad(result, n)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
         if redo.size:  # solved again, together, by the augmented Lagrangian
             sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), redo)
-            again = _design_batch(sub_v, sub_m, lo, sub_h, *statics, int(max_inner), boom, sub_t)
+            again = _design_batch(sub_v, sub_m, lo, sub_h, *statics, max_inner, boom, sub_t)
             result = _put(result, redo, again)
     bad = np.flatnonzero(~np.asarray(result.feasible))
     if bad.size:  # no design found that meets the constraints: the design of largest margin in the bounds
         sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), bad)
-        result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, int(max_outer),
+        result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, max_outer,
                                                      boom, sub_t))
     return result
 

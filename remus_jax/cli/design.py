@@ -19,7 +19,9 @@ def add_parser(subparsers) -> None:
         "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
         "sway-yaw eigenvalues (L the hull length). Solved by Newton's method (optimistix) on the "
         "KKT conditions, verified, with an augmented Lagrangian (optax L-BFGS) where a Newton design "
-        "cannot be verified; the margin of the returned design is recomputed from its eigenvalues.",
+        "cannot be verified; the margin of the returned design is recomputed from its eigenvalues. With "
+        "--max-turning-diameter the design must also turn within that steady diameter (body lengths) at "
+        "--rudder (default full rudder); the diameter is recomputed and reported with the active constraints.",
         epilog=_common.EPILOG,
     )
     _common.add_vehicle_options(d, rudder_scaling=False, current=False)
@@ -39,6 +41,12 @@ def add_parser(subparsers) -> None:
                    "(0: no extension). Default: no geometric bound")
     g.add_argument("--arm-bounds", type=_common.pair, default=(0.25, 4.0), metavar="LO,HI",
                    help="bounds on the arm scale (0 < LO < HI). Default 0.25,4")
+    g.add_argument("--max-turning-diameter", type=_common.positive_float, default=None, metavar="D_OVER_L",
+                   help="also require the steady turning diameter at --rudder to be at most D_OVER_L body "
+                   "lengths (> 0). Default: no turning constraint (the design's diameter is still reported)")
+    g.add_argument("--rudder", type=_common.positive_float, default=None, metavar="DEG",
+                   help="the rudder angle of that steady turn (deg, > 0, at most the rudder's maximum "
+                   "deflection). Default: the maximum deflection (full rudder)")
     r = d.add_argument_group("robust design")
     r.add_argument("--robust", choices=("none", "presets", "random"), default="none",
                    help="also find one design stable with the margin for every vehicle of a batch: "
@@ -60,6 +68,8 @@ def add_parser(subparsers) -> None:
 
 
 def run(args) -> int:
+    import math
+
     import numpy as np
 
     import remus_jax as rj
@@ -67,8 +77,14 @@ def run(args) -> int:
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
     thrust = _common.thrust(args, vehicle)
+    max_dr = float(vehicle.rudder.max_deflection)
+    if args.rudder is not None and math.radians(args.rudder) > max_dr * (1 + 1e-12):
+        raise rj.ParameterError("--rudder", f"must be at most the rudder's maximum deflection "
+                                f"{math.degrees(max_dr):g} deg", args.rudder)
+    turning_rudder = None if args.rudder is None else math.radians(args.rudder)
     kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
-                  arm_bounds=args.arm_bounds, max_boom=args.max_boom)
+                  arm_bounds=args.arm_bounds, max_boom=args.max_boom,
+                  max_turning_diameter=args.max_turning_diameter, turning_rudder=turning_rudder)
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
     batch = None
     if args.robust == "presets":
@@ -81,7 +97,8 @@ def run(args) -> int:
     result = rj.optimise_rudder(vehicle, args.margin, **kwargs)  # validates the design problem first
     _common.progress("critical scales")
     out = _common.identity(args, label)
-    out.update(margin=args.margin, objective=args.objective,
+    out.update(margin=args.margin, objective=args.objective, max_turning_diameter=args.max_turning_diameter,
+               turning_rudder_deg=math.degrees(max_dr if turning_rudder is None else turning_rudder),
                critical_arm_scale=rj.critical_scale(vehicle, "arm"),
                critical_area_scale=rj.critical_scale(vehicle, "area"),
                optimum=result.to_dict())
@@ -149,6 +166,14 @@ def format_summary(d: dict) -> str:
            "max_margin": "no design in the bounds has the margin: the design of largest margin"}.get(
                o.get("method"), str(o.get("method"))),
     ]
+    if o.get("turning_status") is not None:
+        limit = "" if d.get("max_turning_diameter") is None else f" (at most {d['max_turning_diameter']:g} L)"
+        turn = ("not solved: " + o["turning_status"] if o["turning_diameter"] is None
+                else f"{o['turning_diameter']:.4f} L")
+        lines.append(f"                      steady turning diameter at {o['turning_rudder_deg']:g} deg "
+                     f"rudder {turn}{limit}")
+        lines.append(f"                      active constraints: {', '.join(o['active_constraints']) or 'none'}"
+                     + (f"; violated: {', '.join(o['violated_constraints'])}" if o["violated_constraints"] else ""))
     if "aft_of_tail" in o:
         where = ("at the tail" if abs(o["aft_of_tail"]) < 5e-4
                  else f"{o['aft_of_tail']:.3f} m aft of the tail (on an extension)" if o["aft_of_tail"] > 0

@@ -1,0 +1,72 @@
+"""`remus-jax design --max-turning-diameter D_OVER_L [--rudder DEG]`: the JSON keys against the
+library, the summary, infeasible problems reported, and one-line errors naming the flag."""
+
+import json
+import math
+
+import pytest
+
+import remus_jax as rj
+from remus_jax.cli import main
+
+
+def run(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def assert_one_line_error(rc, err, needle):
+    assert rc == 2
+    assert err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
+    assert needle in err and "Traceback" not in err
+
+
+def test_design_json_reports_the_turning_diameter_and_active_constraints(capsys, cfd):
+    rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--max-turning-diameter", "4.5", "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert d["max_turning_diameter"] == 4.5 and d["turning_rudder_deg"] == pytest.approx(13.6)
+    o = d["optimum"]
+    lib = rj.optimise_rudder(cfd, 0.05, max_turning_diameter=4.5).to_dict()
+    for key in ("area_scale", "arm_scale", "margin_achieved", "turning_diameter", "active_constraints",
+                "violated_constraints", "turning_rudder_deg", "max_turning_diameter", "aft_of_tail", "arm_scale_upper"):
+        assert o[key] == lib[key], key
+    assert o["turning_diameter"] == pytest.approx(4.5, abs=1e-9) and o["margin_achieved"] >= 0.05
+    assert o["active_constraints"] == ["margin", "turning_diameter"] and o["feasible"] and o["converged"]
+
+
+def test_design_at_a_smaller_rudder_angle_and_its_summary(capsys, cfd):
+    rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--max-turning-diameter", "6",
+                     "--rudder", "10")
+    assert rc == 0
+    lib = rj.optimise_rudder(cfd, 0.05, max_turning_diameter=6.0, turning_rudder=math.radians(10.0)).to_dict()
+    assert f"steady turning diameter at 10 deg rudder {lib['turning_diameter']:.4f} L (at most 6 L)" in out
+    assert "active constraints: margin, turning_diameter" in out
+
+
+def test_design_infeasible_turning_problem_is_reported_not_hidden(capsys):
+    rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.3", "--max-turning-diameter", "3", "--json")
+    assert rc == 0
+    o = json.loads(out)["optimum"]
+    assert o["feasible"] is False and o["method"] == "max_margin" and o["violated_constraints"] == ["margin"]
+    assert o["margin_achieved"] < 0.3 and o["turning_diameter"] <= 3.0 * (1 + 1e-9)
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--max-turning-diameter", "-1"], "--max-turning-diameter: must be > 0"),
+        (["--max-turning-diameter", "0"], "--max-turning-diameter: must be > 0"),
+        (["--max-turning-diameter", "nan"], "--max-turning-diameter: must be finite"),
+        (["--max-turning-diameter", "wide"], "--max-turning-diameter: not a number"),
+        (["--max-turning-diameter", "4", "--rudder", "-5"], "--rudder: must be > 0"),
+        (["--max-turning-diameter", "4", "--rudder", "0"], "--rudder: must be > 0"),
+        (["--max-turning-diameter", "4", "--rudder", "20"], "--rudder: must be at most the rudder's maximum "
+                                                            "deflection 13.6 deg"),
+        (["--max-turning-diameter", "4", "--rudder", "full"], "--rudder: not a number"),
+    ],
+)
+def test_design_bad_turning_flags_exit_2_with_one_line(capsys, argv, needle):
+    rc, _, err = run(capsys, "design", "--preset", "cfd", *argv)
+    assert_one_line_error(rc, err, needle)
