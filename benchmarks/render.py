@@ -314,10 +314,33 @@ def block_manoeuvre(docs) -> str:
     return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
 
 
+def block_design_turning(docs) -> str:
+    d = _doc(docs, "design_turning")
+    s, r = d["sizes"], d["results"]
+    rows = []
+    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder_batch` with `max_turning_diameter` (KKT Newton)"),
+                        ("scipy_slsqp_loop", "scipy SLSQP loop (fsolve for the turn, central differences), one process")]:
+        t = timing(d, name)
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        each = secs_range(t["median_s"] / t["items"], t["min_s"] / t["items"], t["max_s"] / t["items"])
+        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), each, first])
+    main = table(["method", "devices", "problems a call", "designs/s", "time a problem", "first call"], rows)
+    ratios = table(["ratio of median rates", ""],
+                   [["remus_jax batch / scipy loop (one device, one process)",
+                     times(r["ratios"]["remus_jax_batch_vs_scipy_slsqp_loop"])]])
+    methods = ", ".join(f"{k} {v:,}" for k, v in r["batch_methods"].items())
+    facts = (f"Margin {s['margin']:g}, steady turning diameter at full rudder at most {s['max_turning_diameter']:g} L. "
+             f"Designs by method: {methods}; the diameter active in {r['batch_turning_active_fraction']:.0%} of them; "
+             f"converged {r['batch_converged_fraction']:.1%}. Largest design difference from scipy "
+             f"{err(r['max_abs_design_diff'])} (scipy successful in {r['scipy_success_fraction']:.0%}).")
+    return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
+
+
 BLOCKS = {
     "portrait": block_portrait,
     "portrait_memory": block_portrait_memory,
     "design": block_design,
+    "design_turning": block_design_turning,
     "montecarlo": block_montecarlo,
     "spiral": block_spiral,
     "manoeuvre": block_manoeuvre,
@@ -336,6 +359,7 @@ SOURCE_SIZES = {
     "portrait": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
     "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
     "design": lambda s: f"{s['n']:,} problems",
+    "design_turning": lambda s: f"{s['n']:,} turning-constrained problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
     "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
@@ -411,6 +435,12 @@ INLINE = {
         f"{per_s(timing(_doc(docs, 'design'), 'remus_jax_batch_augmented_lagrangian')['per_s']['median'])} designs/s"),
     "design.one": lambda docs: secs(timing(_doc(docs, "design"), "remus_jax_one")["median_s"]),
     "design.source": lambda docs: _source(docs, "design"),
+    "design_turning.batch": lambda docs: (
+        f"{secs(timing(_doc(docs, 'design_turning'), 'remus_jax_batch')['median_s'])} for "
+        f"{timing(_doc(docs, 'design_turning'), 'remus_jax_batch')['items']:,} problems "
+        f"({per_s(timing(_doc(docs, 'design_turning'), 'remus_jax_batch')['per_s']['median'])} designs/s)"),
+    "design_turning.vs_scipy": lambda docs: _ratio(docs, "design_turning", "remus_jax_batch_vs_scipy_slsqp_loop"),
+    "design_turning.source": lambda docs: _source(docs, "design_turning"),
     "montecarlo.rate": _mc_rate,
     "montecarlo.rate_1_device": lambda docs: per_s(timing(_doc(docs, "montecarlo"), "remus_jax_1_devices")[
         "per_s"]["median"]),

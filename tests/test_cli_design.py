@@ -37,11 +37,13 @@ def test_design_json_reports_the_turning_diameter_and_active_constraints(capsys,
 
 
 def test_design_at_a_smaller_rudder_angle_and_its_summary(capsys, cfd):
-    rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--max-turning-diameter", "6",
+    # At 10 deg the stability-only design turns in 5.31 L: asked for 5 L, the turn binds.
+    rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--max-turning-diameter", "5",
                      "--rudder", "10")
     assert rc == 0
-    lib = rj.optimise_rudder(cfd, 0.05, max_turning_diameter=6.0, turning_rudder=math.radians(10.0)).to_dict()
-    assert f"steady turning diameter at 10 deg rudder {lib['turning_diameter']:.4f} L (at most 6 L)" in out
+    lib = rj.optimise_rudder(cfd, 0.05, max_turning_diameter=5.0, turning_rudder=math.radians(10.0)).to_dict()
+    assert lib["turning_rudder_deg"] == pytest.approx(10.0)
+    assert f"steady turning diameter at 10 deg rudder {lib['turning_diameter']:.4f} L (at most 5 L)" in out
     assert "active constraints: margin, turning_diameter" in out
 
 

@@ -156,10 +156,10 @@ def _slsqp(names, m, D, dr=FULL, bounds=((0.25, 4.0), (0.25, 4.0))):
     return res.x
 
 
-# (margin, D, rudder): the diameter active (with c2 at margin 0 and 0.05, with c1 at 0.2?
-# whichever the margin needs), inactive (D = 5), and at a smaller rudder angle.
+# (margin, D, rudder): the diameter active with the margin, inactive (D = 5 L at full rudder:
+# the margin-only design turns in 4.65 L), and at 10 deg of rudder (where it turns in 5.31 L).
 _CASES = [(0.0, 4.5, FULL), (0.05, 4.5, FULL), (0.2, 4.5, FULL), (0.05, 4.0, FULL), (0.05, 5.0, FULL),
-          (0.05, 6.0, math.radians(10.0))]
+          (0.05, 5.0, math.radians(10.0))]
 
 
 @pytest.fixture(scope="module")
@@ -183,7 +183,7 @@ def test_turning_constrained_design_matches_slsqp(grid, i):
 
 def test_active_constraints_say_what_binds(grid):
     names = [[c for c, a in zip(rj.DESIGN_CONSTRAINTS, row) if a] for row in np.asarray(grid.active)]
-    assert names[:4] == [["margin", "turning_diameter"]] * 4
+    assert names[:4] + names[5:] == [["margin", "turning_diameter"]] * 5
     assert names[4] == ["margin"]  # D = 5 L: the margin-only design turns in 4.65 L
     one = rj.optimise_rudder(rj.preset("cfd"), 0.05, max_turning_diameter=4.5).to_dict()
     assert one["active_constraints"] == ["margin", "turning_diameter"] and one["violated_constraints"] == []

@@ -253,13 +253,21 @@ def _at_the_diameter_limit(batch, vehicle, x0, lo, hi, off_bounds, robust, turn,
     # The ridge with the limit is a point only with both factors off their bounds.
     e_result = optx.RESULTS.where(jnp.all(off_bounds), e.result, optx.RESULTS.nonlinear_divergence)
     out = [(d.value[:2], d.result), (e.value[:2], e_result)]
-    for i in range(2):
-        for held in (lo[i], hi[i], x0[i]):
-            def on_limit(z, _, i=i, held=held):
-                x, y = z[:2], z[2:]
-                return jnp.concatenate([(x[i] - held)[None], rows(x, y), s(y)[None]])
+    # Factor i held at `held`: one Newton solve vmapped over the six choices (one compiled loop).
+    index = jnp.asarray([0, 0, 0, 1, 1, 1])
+    held = jnp.stack([lo[0], hi[0], x0[0], lo[1], hi[1], x0[1]])
 
-            start = jnp.concatenate([x0.at[i].set(held), y0])
-            h = optx.root_find(on_limit, newton, start, max_steps=30, throw=False)
-            out.append((h.value[:2], h.result))
+    def on_limit(z, args):
+        i, h = args
+        x, y = z[:2], z[2:]
+        return jnp.concatenate([(jnp.take(x, i) - h)[None], rows(x, y), s(y)[None]])
+
+    def hold(i, h):
+        sol = optx.root_find(on_limit, newton, jnp.concatenate([x0.at[i].set(h), y0]), args=(i, h), max_steps=30,
+                             throw=False)
+        return sol.value[:2], sol.result == optx.RESULTS.successful
+
+    xs, oks = jax.vmap(hold)(index, held)
+    success = optx.RESULTS.successful
+    out += [(xs[j], optx.RESULTS.where(oks[j], success, optx.RESULTS.nonlinear_divergence)) for j in range(6)]
     return out

@@ -474,22 +474,23 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
         ok = (sol.result == optx.RESULTS.successful) & (mu >= 0) & curved
         return x, ok, sol.stats["num_steps"], x_start, y
 
-    def with_margin(i, x_init):
+    def with_margin(i, x_init):  # i traced: both margin constraints in one vmapped (compiled) solve
         def residual(z, _):
             x, y = z[:2], z[2:]
-            return jnp.concatenate([margin_c(x)[i][None], rows(x, y), c3(y)[None]])
+            return jnp.concatenate([jnp.take(margin_c(x), i)[None], rows(x, y), c3(y)[None]])
 
         sol = optx.root_find(residual, newton, jnp.concatenate([x_init, y_start]), max_steps=_CORNER_STEPS[True],
                              throw=False)
         x, y = sol.value[:2], sol.value[2:]
         Fx, Fy = jax.jacobian(rows, argnums=(0, 1))(x, y)
         grad_c3 = -Fx.T @ jnp.linalg.solve(Fy.T, jax.grad(c3)(y))
-        jac = jnp.stack([jax.grad(lambda xx: margin_c(xx)[i])(x), grad_c3])
+        jac = jnp.stack([jax.grad(lambda xx: jnp.take(margin_c(xx), i))(x), grad_c3])
         mu = jnp.linalg.solve(jac.T, jax.grad(f)(x))  # singular: NaN, so not verified
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
         return x, ok, sol.stats["num_steps"], x_init, y
 
-    return [alone()] + [with_margin(i, margin_optima[i]) for i in range(2)]
+    pair = jax.vmap(with_margin)(jnp.arange(2), jnp.stack(margin_optima))
+    return [alone()] + [tuple(a[j] for a in pair) for j in range(2)]
 
 
 @eqx.filter_jit
