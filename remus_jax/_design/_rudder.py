@@ -333,7 +333,7 @@ def _max_margin_batch(vehicles, margins, lo, his, free_static, weights, kind, ma
 # waits for the slowest: few steps; a corner missed is still found by the augmented
 # Lagrangian, which runs where no candidate verifies. A corner with the turning diameter
 # is the usual answer of a turning-constrained problem: more steps.
-_CORNER_STEPS = {False: 10, True: 30}
+_CORNER_STEPS = {False: 10, True: 15}
 
 
 def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boom, turn):
@@ -438,7 +438,7 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
       `F = 0`, `c3 = 0` (7 unknowns x, y, mu, lambda), with the curvature of the
       Lagrangian along the one-dimensional tangent of {F = 0, c3 = 0};
     - the diameter with c1 or c2: `c_i = 0`, `F = 0`, `c3 = 0` (4 unknowns x, y) from that
-      margin constraint's own KKT point, the multipliers from `grad f = mu_i grad c_i +
+      margin constraint's own KKT point and its steady turn, the multipliers from `grad f = mu_i grad c_i +
       mu_3 grad c3`, grad c3 = -F_x^T F_y^-T d c3/dy the total derivative.
 
     c3 = max_diameter - diameter(y) - eps. **Returns:** a list of (x, ok, steps, x_init, y).
@@ -479,7 +479,10 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
             x, y = z[:2], z[2:]
             return jnp.concatenate([jnp.take(margin_c(x), i)[None], rows(x, y), c3(y)[None]])
 
-        sol = optx.root_find(residual, newton, jnp.concatenate([x_init, y_start]), max_steps=_CORNER_STEPS[True],
+        # The start's own steady turn: from the nominal one, Newton can leave for a spurious
+        # root (negative factors) when the corner is near the start.
+        y_init = turn_ratios(scale_rudder(vehicle, area_scale=x_init[0], arm_scale=x_init[1]), turn.rudder, turn.stall)
+        sol = optx.root_find(residual, newton, jnp.concatenate([x_init, y_init]), max_steps=_CORNER_STEPS[True],
                              throw=False)
         x, y = sol.value[:2], sol.value[2:]
         Fx, Fy = jax.jacobian(rows, argnums=(0, 1))(x, y)
