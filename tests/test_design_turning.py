@@ -191,14 +191,14 @@ def test_active_constraints_say_what_binds(grid):
     assert one["turning_rudder_deg"] == pytest.approx(13.6)
 
 
-def test_the_turning_constraint_trades_arm_for_area(grid, cfd):
-    # At margin 0.05 the stability-only design (area x1.41, arm x1.41) turns in 4.65 L; asked
-    # for 4.5 L the design moves from the arm to the area, and for 4 L further still.
-    free = rj.optimise_rudder(cfd, 0.05)
-    assert float(free.turning_diameter) == pytest.approx(reference_diameter("cfd", float(free.area_scale),
-                                                                            float(free.arm_scale)), rel=1e-9)
-    assert float(free.turning_diameter) > 4.6
-    assert float(grid.arm_scale[1]) < float(free.arm_scale) < float(grid.area_scale[1])
+def test_the_turning_constraint_trades_arm_for_area(grid):
+    # At margin 0.05 the stability-only design (area x1.41, arm x1.41; the D = 5 L case, where
+    # the diameter is not active) turns in 4.65 L; asked for 4.5 L the design moves from the
+    # arm to the area, and for 4 L further still.
+    free = (float(grid.area_scale[4]), float(grid.arm_scale[4]))
+    np.testing.assert_allclose(free, _slsqp(["cfd"], 0.05, 1e3), atol=1e-6)  # the margin alone
+    assert float(grid.turning_diameter[4]) == pytest.approx(4.6487, abs=1e-4)
+    assert float(grid.arm_scale[1]) < free[1] < free[0] < float(grid.area_scale[1])
     assert float(grid.arm_scale[3]) < 1.0 < 2.5 < float(grid.area_scale[3])
 
 
