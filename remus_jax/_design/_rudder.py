@@ -72,7 +72,7 @@ import optimistix as optx
 
 from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
-from .._sharding import shard_batch, unpad
+from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
 from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, has_stall, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
@@ -682,12 +682,12 @@ def optimise_rudder(
             raise ParameterError(name, "must be one number (optimise_rudder_batch takes one per problem)",
                                  np.shape(value))
     # One problem is a batch of one: the same compiled programs as optimise_rudder_batch.
-    one = jax.tree.map(lambda a: jnp.reshape(a, (1,)), vehicle)
+    one = _batch_of_one(vehicle)
     turns = _turn(one, max_turning_diameter, turning_rudder, (1,))
     upper, boom = _arm_upper(one, lo, hi, free, max_boom)
     result = _solve(one, jnp.reshape(m, (1,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, int(max_outer),
                     int(max_inner), boom, None, method)
-    return jax.tree.map(lambda a: a[0], result)
+    return _gather(result, 0)
 
 
 # Batches are padded to at least this many problems (repeating the last): one problem
@@ -695,16 +695,37 @@ def optimise_rudder(
 _MIN_BATCH = 8
 
 
+@eqx.filter_jit
+def _gather(tree, idx):
+    # One compiled gather: item by item, eagerly, it would cost a dispatch per leaf.
+    return jax.tree.map(lambda x: jnp.asarray(x)[idx], tree)
+
+
+@eqx.filter_jit
+def _batch_of_one(tree):
+    return jax.tree.map(lambda x: jnp.reshape(x, (1,)), tree)
+
+
+def _first(result, n: int):
+    """The first `n` items of a padded batch result (one compiled gather)."""
+    return result if int(result.area_scale.shape[0]) == n else _gather(result, jnp.arange(n))
+
+
+@eqx.filter_jit
+def _scatter(result, idx, sub):
+    return jax.tree.map(lambda a, b: a.at[idx].set(b[: idx.shape[0]]), result, sub)
+
+
 def _take(tree, idx):
     """Items `idx` of a batch, padded to a power of two of at least `_MIN_BATCH`
     (repeating the last) so that few batch shapes compile."""
     full = pad_to_multiple(np.asarray(idx), max(_MIN_BATCH, 1 << int(idx.size - 1).bit_length()))
-    return jax.tree.map(lambda x: jnp.asarray(x)[full], tree)
+    return _gather(tree, jnp.asarray(full))
 
 
 def _put(result, idx, sub):
     """`result` with items `idx` replaced by the first `len(idx)` items of `sub`."""
-    return jax.tree.map(lambda a, b: a.at[idx].set(b[: idx.size]), result, sub)
+    return _scatter(result, jnp.asarray(idx), sub)
 
 
 def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
@@ -780,10 +801,10 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inne
     (sharded, sh_margins, sh_his, sh_turns), _ = shard_batch((vehicles, margins, his, turns), devices)
     statics = (free, w, kind, max_outer)
     if method == "augmented_lagrangian":
-        result = unpad(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
+        result = _first(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
         result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
-        result = unpad(result, n)
+        result = _first(result, n)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
         if redo.size:  # solved again, together, by the augmented Lagrangian
             sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), redo)
