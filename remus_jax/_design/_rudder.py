@@ -42,11 +42,27 @@ batch of design problems is a vmapped call. `eps` (1e-10) keeps the returned des
 the margin of the returned design is always recomputed from its eigenvalues
 (`jnp.linalg.eigvals`) and reported, never assumed.
 
+## The turning constraint
+
+With `max_turning_diameter=D` the design must also turn within D body lengths in the
+steady turn at `turning_rudder` (default full rudder; `remus_jax._turning`): a third
+constraint `c3 = D - diameter - eps >= 0`. The KKT Newton solver adds the KKT points where
+c3 is active, alone or with c1 or c2, solved in the full space of the factors and the
+steady turn's ratios (v/u, r L/u): the steady-turn equations join each KKT system, so no
+solve is nested in a Newton step (`_turning_candidates`). Every candidate is verified
+with the nested steady-turn solve (its branch, stability and diameter, and that it is the
+turn the joint solve found). The augmented Lagrangian takes c3 through the nested solve,
+differentiated by the implicit function theorem (optimistix's implicit adjoint). A
+problem of one vehicle runs as a batch of 8 (`_MIN_BATCH`): one problem and small batches
+share their compiled programs.
+
 ## Infeasible problems
 
-When no design within the bounds has the margin, the problem that is solved instead is
-the one of largest margin within the bounds (`remus_jax._design._max_margin`: a grid over
-the box, Nelder-Mead, then Newton on the optimality conditions), and its design is
+When no design within the bounds has the margin (with a turning constraint: and turns
+within the diameter), the problem that is solved instead is the one of largest margin
+within the bounds, among the designs that turn within the diameter where any does
+(`remus_jax._design._max_margin`: a grid over the box, Nelder-Mead, then Newton on the
+optimality conditions), and its design is
 returned with `feasible=False` and `method` "max_margin" (it is solved wherever the
 solvers return no design with the margin; should its design have the margin after all,
 it is returned as it is, `feasible=True`, `converged=False`).
@@ -55,7 +71,8 @@ it is returned as it is, `feasible=True`, `converged=False`).
 
 `max_boom` (m) bounds how far aft of the hull's tail (`Hull.tail`) the rudders may go:
 the arm scale's upper bound becomes `min(hi, (tail - max_boom) / arm)`. Each result
-reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`).
+reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`), with
+or without the turning constraint (for a robust design, the first vehicle's).
 """
 
 from __future__ import annotations
