@@ -48,6 +48,12 @@ _EXPORTS = {
     "robust_rudder": ("._design", "robust_rudder"),
     "rudder_sweep": ("._design", "rudder_sweep"),
     "stability_map": ("._design", "stability_map"),
+    "FRONT_FAMILIES": ("._design", "FRONT_FAMILIES"),
+    "DesignFront": ("._design", "DesignFront"),
+    "design_front": ("._design", "design_front"),
+    "MOVABLE_CONSTRAINTS": ("._design", "MOVABLE_CONSTRAINTS"),
+    "MovableDesign": ("._design", "MovableDesign"),
+    "movable_rudder": ("._design", "movable_rudder"),
     "Equilibrium": ("._equilibria", "Equilibrium"),
     "TurningCircle": ("._equilibria", "TurningCircle"),
     "classify": ("._equilibria", "classify"),
@@ -192,6 +198,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         rudder_sweep,
         stability_map,
     )
+    from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
     from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
     from ._errors import ParameterError, StoreError, VehicleFileError
     from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
@@ -346,6 +353,8 @@ __all__ = [
     "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
     # design for turning: the steady turn at a rudder angle, the design's constraints
     "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
+    # the trade-off front of stability against turning; movable rudders (Fig. 13)
+    "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder",
     # manoeuvres (simulated)
     "MANOEUVRE_STATUS_NAMES", "RudderRamp", "TurningTest", "TurningTests", "turning_test", "turning_tests",
     "ZigZagTest", "ZigZagTests", "zigzag_test", "zigzag_tests", "manoeuvre_history", "PullOutTest", "pullout_test",

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["plot_bifurcation", "plot_stability_map", "plot_portrait", "plot_portrait_3d", "plot_settling", "plot_current",
-           "plot_track_fans", "plot_montecarlo_histograms", "plot_deviation_profile", "save", "NO_CONTROL"]
+           "plot_track_fans", "plot_montecarlo_histograms", "plot_deviation_profile", "save", "NO_CONTROL",
+           "plot_design_front", "plot_movable_rudder"]
 
 #: The note every Monte Carlo figure carries: the runs have no autopilot.
 NO_CONTROL = "no heading control acts (rudder at zero): a stable rudder stops the turning, it does not steer back"
@@ -573,4 +574,138 @@ def plot_montecarlo_histograms(results: dict, *, title=None):
     axes[0].legend(fontsize=8)
     r0 = next(iter(results.values()))
     fig.suptitle(_mc_title(title, f"Path keeping over {r0.horizon:g} s, {len(r0.status)} samples per design"), fontsize=11)
+    return fig
+
+
+# --- the trade-off front and movable rudders (remus_jax._design._front, _movable) ----------
+
+_FAMILY_STYLE = {  # marker and label of each design family of a front
+    "area": ("s", "area only (arm kept)"),
+    "arm": ("^", "arm only (area kept; the paper's kappa)"),
+    "combined": ("o", "area and arm together"),
+}
+
+
+def plot_design_front(front, *, nominal_diameter=None, nominal_margin=None, title=None):
+    """The trade-off front: the straight-line stability margin against the steady turning
+    diameter at full rudder (body lengths), one curve per design family of a
+    `remus_jax.DesignFront`, each design coloured by its change from the nominal rudder.
+
+    **Arguments:** `front` a `DesignFront`; `nominal_diameter` (body lengths) and
+    `nominal_margin` of the nominal rudder, drawn as a dotted line when given. Infeasible
+    points (no design in the bounds) are grey crosses; points whose steady turn was not
+    solved are left out. **Returns:** the figure.
+    """
+    plt = _plt()
+    from matplotlib.colors import Normalize
+    from matplotlib.lines import Line2D
+
+    d = np.asarray(front.turning_diameter, dtype=float)
+    m = np.asarray(front.margin_achieved, dtype=float)
+    c = np.asarray(front.change, dtype=float)
+    ok = np.asarray(front.feasible) & (np.asarray(front.turning_status) == 0)
+    turned = np.asarray(front.turning_status) == 0
+    fig, ax = plt.subplots(figsize=(7.4, 5.4), constrained_layout=True)
+    shown = c[ok] if np.any(ok) else np.array([0.0, 1.0])
+    lo = float(np.min(shown))
+    norm = Normalize(vmin=lo, vmax=float(np.max(shown)) if np.ptp(shown) > 0 else lo + 1)
+    cmap = plt.get_cmap("viridis")
+    handles = []
+    for f, name in enumerate(front.families):
+        marker, label = _FAMILY_STYLE[name]
+        order = np.argsort(d[f][ok[f]])
+        ax.plot(d[f][ok[f]][order], m[f][ok[f]][order], "-", color="0.55", lw=1.0, zorder=2)
+        ax.scatter(d[f][ok[f]], m[f][ok[f]], c=c[f][ok[f]], cmap=cmap, norm=norm, marker=marker, s=56,
+                   edgecolors="k", linewidths=0.6, zorder=3)
+        bad = ~np.asarray(front.feasible)[f] & turned[f]
+        ax.plot(d[f][bad], m[f][bad], "x", color="0.5", ms=7, zorder=3)
+        if np.any(ok[f]):  # name the curve at its far end
+            last = np.flatnonzero(ok[f])[np.argmax(m[f][ok[f]])]
+            ax.annotate({"area": "area only", "arm": "arm only"}.get(name, "area and arm"), (d[f][last], m[f][last]),
+                        xytext=(6, 4), textcoords="offset points", fontsize=8)
+        handles.append(Line2D([], [], color="0.55", lw=1.0, marker=marker, mfc="w", mec="k", ms=7, label=label))
+    if np.any(~np.asarray(front.feasible) & turned):
+        handles.append(Line2D([], [], ls="", marker="x", color="0.5", ms=7,
+                              label="infeasible: no design in the bounds"))
+    if nominal_diameter is not None:
+        text = f"nominal rudder: {float(nominal_diameter):.2f} L"
+        if nominal_margin is not None:
+            text += f" (margin {float(nominal_margin):.2f}, unstable)" if nominal_margin < 0 else \
+                f" (margin {float(nominal_margin):.2f})"
+        ax.axvline(float(nominal_diameter), color="0.3", ls=":", lw=1.2)
+        handles.append(Line2D([], [], color="0.3", ls=":", lw=1.2, label=text))
+    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+    measure = {"relative": "(a - 1)^2 + (k - 1)^2", "log": "log(a)^2 + log(k)^2"}.get(front.objective,
+                                                                                      "weighted change")
+    fig.colorbar(sm, ax=ax, label=f"change from the nominal rudder, {measure}")
+    ax.margins(x=0.1, y=0.08)  # room for the curves' names
+    dr = float(np.degrees(float(np.reshape(np.asarray(front.turning_rudder), (-1,))[0])))
+    ax.set_xlabel(f"steady turning diameter at {dr:.1f} deg of rudder (body lengths L)")
+    ax.set_ylabel(r"margin $-\max\,\mathrm{Re}\,\lambda\;L/U_0$ (per body length)")
+    ax.grid(alpha=0.3)
+    swept = "margin" if front.swept == "margin" else "turning-diameter limit"
+    ax.set_title(title or f"Stability against turning: the least rudder change for each {swept}", fontsize=10)
+    ax.legend(handles=handles, loc="best", fontsize=7, framealpha=0.9)
+    return fig
+
+
+def plot_movable_rudder(design, curves, circles, *, title=None):
+    """Movable rudders: the spiral curves (steady yaw rate against the rudder angle) and
+    the turning circles of the cruise and the manoeuvring position of a
+    `remus_jax.MovableDesign`.
+
+    **Arguments:** `design` a `MovableDesign`; `curves` the pair of `SpiralCurve`s
+    (`remus_jax.spiral_curve` of `design.vehicles(v)`), cruise first; `circles` the pair
+    of `(TurningTest, history)` (`remus_jax.turning_test` at `design.turning_rudder`
+    and `remus_jax.manoeuvre_history`, with `t1` past 360 deg of turn for a whole
+    circle). Stable steady turns are solid, unstable dashed; the dotted lines mark the
+    rudder angle of the turn. The tracks are in body lengths, each marked where its
+    heading has turned by 180 deg. **Returns:** the figure.
+    """
+    plt = _plt()
+    from matplotlib.lines import Line2D
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12.4, 5.4), constrained_layout=True)
+    colours = ("tab:blue", "tab:orange")
+    margins = (float(design.cruise_margin), float(design.manoeuvre_margin))
+    arms = (float(design.cruise_arm_scale), float(design.manoeuvre_arm_scale))
+    names = ("cruise", "manoeuvre")
+    handles = []
+    for name, colour, curve, mar, arm in zip(names, colours, curves, margins, arms):
+        for b in curve.branches():
+            left.plot(b.rudder_deg, b.r, "-" if b.stable else "--", color=colour, lw=1.6 if b.stable else 1.2)
+        state = "straight-line stable" if mar > 0 else "straight-line unstable"
+        handles.append(Line2D([], [], color=colour, lw=1.6,
+                              label=f"{name}: arm x{arm:.3f}, margin {mar:+.3f} ({state})"))
+    handles += [Line2D([], [], color="0.3", lw=1.6, label="stable steady turn"),
+                Line2D([], [], color="0.3", lw=1.2, ls="--", label="unstable steady turn")]
+    dr = float(np.degrees(float(design.turning_rudder)))
+    for s in (-1, 1):
+        left.axvline(s * dr, color="0.4", ls=":", lw=1)
+    handles.append(Line2D([], [], color="0.4", ls=":", lw=1, label=f"rudder angle of the turn, +-{dr:.1f} deg"))
+    left.axhline(0.0, color="0.8", lw=0.8)
+    left.set_xlabel("rudder angle dr (deg, positive: to port)")
+    left.set_ylabel("steady yaw rate r (rad/s)")
+    left.set_title("Spiral curves of the two positions", fontsize=10)
+    left.grid(alpha=0.3)
+    left.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=7)
+    for name, colour, (test, (t, y, *_)) in zip(names, colours, circles):
+        L = test.length
+        right.plot(y[:, 4] / L, y[:, 3] / L, color=colour, lw=1.6,
+                   label=f"{name}: steady diameter {test.steady_diameter_L:.2f} L, tactical "
+                   f"{test.tactical_diameter_L:.2f} L")
+        if np.isfinite(test.time_180):
+            k = int(np.argmin(np.abs(t - test.time_180)))
+            right.plot(y[k, 4] / L, y[k, 3] / L, "s", mfc="none", mec=colour, ms=7)
+    right.plot([], [], "s", mfc="none", mec="0.3", ms=7, label="heading changed by 180 deg")
+    right.plot(0.0, 0.0, "k^", ms=7, label="rudder step (heading 0)")
+    right.set_aspect("equal", adjustable="datalim")
+    right.set_xlabel("y / L, across the original heading (starboard positive)")
+    right.set_ylabel("x / L, along the original heading")
+    right.set_title(f"Turning circles at {dr:.1f} deg of rudder", fontsize=10)
+    right.grid(alpha=0.3)
+    right.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=7)
+    limit = float(design.max_turning_diameter)
+    fig.suptitle(title or (f"Movable rudders: area x{float(design.area_scale):.3f}, cruise margin >= "
+                           f"{float(design.margin):g}, manoeuvring diameter <= {limit:g} L"), fontsize=11)
     return fig

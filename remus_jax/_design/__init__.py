@@ -1,11 +1,15 @@
 """Rudder design: the measure of stability as a function of the rudder (critical scales,
 sweeps, maps, eigenvalue gradients), a generic constrained optimiser, and the minimal
-rudder change for straight-line stability."""
+rudder change for straight-line stability; the trade-off front against turning and
+movable rudders."""
 
 from ._critical import Sweep, critical_scale, eigenvalue_gradients, rudder_sweep, stability_map
 from ._rudder import (DESIGN_CONSTRAINTS, DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder,
                       optimise_rudder_batch, robust_rudder)
+from ._front import FRONT_FAMILIES, DesignFront, design_front
+from ._movable import MOVABLE_CONSTRAINTS, MovableDesign, movable_rudder
 
 __all__ = ["Sweep", "critical_scale", "eigenvalue_gradients", "rudder_sweep", "stability_map", "DESIGN_CONSTRAINTS",
            "DESIGN_METHODS",
-           "OBJECTIVES", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder"]
+           "OBJECTIVES", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+           "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder"]

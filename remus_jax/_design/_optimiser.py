@@ -82,7 +82,7 @@ def augmented_lagrangian(f, cons, lo, hi, free, x_start, *, max_outer, max_inner
         return (k < max_outer) & ~done
 
     x0 = x_of(z0)
-    path = jnp.broadcast_to(x0, (max_outer + 1, 2))
+    path = jnp.broadcast_to(x0, (max_outer + 1,) + x0.shape)
     zero = jnp.asarray(0, dtype=jnp.int32)
     init = (z0, jnp.zeros(n_con), jnp.asarray(10.0), zero, violation(x0), jnp.asarray(False), zero, path, x0)
     z, mu, rho, k, viol, done, inner, path, _ = jax.lax.while_loop(cond, body, init)

@@ -4,10 +4,10 @@ designs and the Fig. 14 sweeps, from `rj.critical_scale`, `rj.optimise_rudder`,
 
 from __future__ import annotations
 
-from . import _common
+from . import _common, _design_modes
 
 #: What `--out` receives (a folder holding only these is a previous output, reused).
-OUTPUTS = ("fig14_arm.png", "fig14_area.png", "stability_map.png")
+OUTPUTS = ("fig14_arm.png", "fig14_area.png", "stability_map.png") + _design_modes.OUTPUTS
 
 
 def add_parser(subparsers) -> None:
@@ -50,6 +50,7 @@ def add_parser(subparsers) -> None:
                    help="half-width in percent (0 <= PCT < 100) of the uniform perturbations for --robust "
                    "random. Default 10.")
     r.add_argument("--seed", type=_common.integer, default=0, help="PRNG seed for --robust random. Default 0.")
+    _design_modes.add_options(d)  # --max-turning-diameter, --rudder, --pareto, --margins, --movable
     o = d.add_argument_group("output")
     o.add_argument("--sweep-points", type=_common.at_least(2), default=400, metavar="N",
                    help="factors per Fig. 14 sweep when --out is given (>= 2). Default 400.")
@@ -67,8 +68,11 @@ def run(args) -> int:
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
     thrust = _common.thrust(args, vehicle)
+    if args.pareto or args.movable:
+        return _design_modes.run(args, vehicle, label, thrust, OUTPUTS)
     kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
-                  arm_bounds=args.arm_bounds, max_boom=args.max_boom)
+                  arm_bounds=args.arm_bounds, max_boom=args.max_boom,
+                  max_turning_diameter=args.max_turning_diameter, turning_rudder=_design_modes.turning_rudder(args))
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
     batch = None
     if args.robust == "presets":

@@ -1,0 +1,222 @@
+"""The trade-off front between straight-line stability and turning: the least rudder
+change over a grid of margins (or of turning-diameter limits), for three design
+families on the same grid, each family one vmapped batch (`optimise_rudder_batch`).
+
+## What is swept, and why that is the front
+
+A design has three numbers a designer weighs: its margin (stability), its steady
+turning diameter at full rudder (manoeuvrability) and its change from the nominal rudder
+(cost). More margin and a smaller diameter pull against each other: the rudder's yaw
+damping, which gives the margin, also resists the turn.
+
+- **Margins swept** (`margins=`, the default way): each point is the least change that
+  has the margin m (and, with `max_turning_diameter`, turns within it); its turning
+  diameter is the outcome. Read along a family, margin against diameter is the price in
+  turning of each step in stability when the rudder is changed as little as possible.
+  For the minimal designs of the REMUS presets the diameter does not decrease as the
+  margin increases (tested): a front, not a scatter.
+- **Diameters swept** (`max_turning_diameters=`, at one `margin`): each point is the
+  least change that has the margin and turns within the diameter D. As D shrinks the
+  least change cannot decrease (a smaller D only removes designs), so change against D
+  is the front of cost against turning at that margin; below the smallest diameter a
+  family can reach at that margin the point is infeasible (`feasible` False, the design
+  `optimise_rudder`'s answer to an infeasible problem).
+
+## The families
+
+`"area"` scales the rudder area only (the arm kept), `"arm"` the arm only (the paper's
+kappa), `"combined"` both, with the measure `objective` (default "relative",
+(a - 1)^2 + (k - 1)^2). `change` is that one measure at every family's design, so the
+colours of a figure compare like with like (for one free factor the least change is the
+same design under any of the measures).
+
+The front does not depend on the thrust: the margin is per body length travelled and the
+diameter comes from the ratios v/u and r L/u (`remus_jax._turning`), so there is no
+`thrust` argument.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ParameterError
+from .._misc import module_repr
+from .._turning import STEADY_TURN_STATUS_NAMES
+from .._vehicle import Vehicle, check_single
+from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder_batch
+
+__all__ = ["FRONT_FAMILIES", "DesignFront", "design_front"]
+
+#: The design families of a front: the area alone, the arm alone, both.
+FRONT_FAMILIES = ("area", "arm", "combined")
+_SWEPT = ("margin", "max_turning_diameter")
+_COMBINED_OBJECTIVES = ("relative", "log", "weighted")
+
+
+class DesignFront(eqx.Module):
+    """The least-change designs of `design_front` on one grid, per family.
+
+    `designs` one batched `DesignResult` per family (`families`, in that order), each
+    with the grid's leading axis; `swept` "margin" or "max_turning_diameter" (which
+    input is the grid); `objective` the measure of `change`. The arrays below stack the
+    families: shape (n_families, n_points).
+
+    - `margin` (n,) the required margins; `max_turning_diameter` (n,) the diameter limits
+      (body lengths; inf where the diameter was not constrained).
+    - `area_scale`, `arm_scale`, `change` (the measure `objective` at each design),
+      `margin_achieved` (recomputed from the eigenvalues), `turning_diameter` (steady, at
+      `turning_rudder`, body lengths, recomputed; meaningful where `turning_status` is
+      0), `feasible`, `converged`.
+    """
+
+    designs: tuple
+    change: Any
+    families: tuple = eqx.field(static=True)
+    swept: str = eqx.field(static=True)
+    objective: str = eqx.field(static=True)
+
+    def __repr__(self):
+        return module_repr(self)
+
+    def family(self, name: str) -> DesignResult:
+        """The batched `DesignResult` of family `name`."""
+        if name not in self.families:
+            raise ParameterError("name", f"must be one of this front's families {', '.join(self.families)}", name)
+        return self.designs[self.families.index(name)]
+
+    def _stack(self, field):
+        return jnp.stack([getattr(d, field) for d in self.designs])
+
+    margin = property(lambda self: self.designs[0].margin)
+    max_turning_diameter = property(lambda self: self.designs[0].max_turning_diameter)
+    turning_rudder = property(lambda self: self.designs[0].turning_rudder)
+    area_scale = property(lambda self: self._stack("area_scale"))
+    arm_scale = property(lambda self: self._stack("arm_scale"))
+    margin_achieved = property(lambda self: self._stack("margin_achieved"))
+    turning_diameter = property(lambda self: self._stack("turning_diameter"))
+    turning_status = property(lambda self: self._stack("turning_status"))
+    feasible = property(lambda self: self._stack("feasible"))
+    converged = property(lambda self: self._stack("converged"))
+
+    def to_dict(self) -> dict:
+        """JSON-ready: per family, one entry per point (margins and diameters in body
+        lengths; a diameter whose steady turn was not solved, or an unconstrained
+        limit, is null)."""
+
+        def number(x):
+            x = float(x)
+            return x if math.isfinite(x) else None
+
+        out = {"swept": self.swept, "objective": self.objective,
+               "turning_rudder_deg": math.degrees(float(np.reshape(np.asarray(self.turning_rudder), (-1,))[0])),
+               "families": {}}
+        for f, (name, d) in enumerate(zip(self.families, self.designs)):
+            a = {k: np.asarray(getattr(d, k)) for k in ("margin", "max_turning_diameter", "area_scale", "arm_scale",
+                                                         "margin_achieved", "turning_diameter", "turning_status",
+                                                         "feasible", "converged", "method", "active")}
+            change = np.asarray(self.change[f])
+            out["families"][name] = [{
+                "margin": float(a["margin"][i]),
+                "max_turning_diameter": number(a["max_turning_diameter"][i]),
+                "area_scale": float(a["area_scale"][i]),
+                "arm_scale": float(a["arm_scale"][i]),
+                "change": float(change[i]),
+                "margin_achieved": float(a["margin_achieved"][i]),
+                "turning_diameter": float(a["turning_diameter"][i]) if int(a["turning_status"][i]) == 0 else None,
+                "turning_status": STEADY_TURN_STATUS_NAMES[int(a["turning_status"][i])],
+                "feasible": bool(a["feasible"][i]),
+                "converged": bool(a["converged"][i]),
+                "method": _RESULT_METHODS[int(a["method"][i])],
+                "active_constraints": [c for c, on in zip(DESIGN_CONSTRAINTS, a["active"][i]) if on],
+            } for i in range(a["margin"].shape[0])]
+        return out
+
+
+def _grid(name, values):
+    try:
+        g = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(name, "must be a 1-D array of numbers", values) from None
+    if g.ndim != 1 or g.size < 1:
+        raise ParameterError(name, "must be a 1-D array of at least one number (the grid)", np.shape(g))
+    if not np.all(np.isfinite(g)):
+        raise ParameterError(name, "must be finite", g.tolist())
+    return g
+
+
+def _scalar(name, value):
+    if value is not None and np.ndim(value) != 0:
+        raise ParameterError(name, "must be one number here (the other input is the grid)", np.shape(value))
+
+
+def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, margin=None,
+                 max_turning_diameter=None, turning_rudder=None, families=FRONT_FAMILIES, objective="relative",
+                 weights=None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom=None, max_outer: int = 40,
+                 max_inner: int = 200) -> DesignFront:
+    """The trade-off front of stability against turning: the least rudder change at each
+    point of a grid, for the area alone, the arm alone and both (the module docstring
+    says what is swept and why it is a front). Each family is one
+    `optimise_rudder_batch` call over the grid (one vmapped, jitted call; the families
+    share its compiled program).
+
+    **Arguments:**
+
+    - `vehicle`: one vehicle; its rudder is the nominal design.
+    - `margins`: the grid of required margins (1-D, each >= 0); or
+    - `max_turning_diameters`: the grid of steady-turning-diameter limits (body lengths,
+      1-D, each > 0), with `margin` (one number >= 0; default 0) required at every point.
+      Give exactly one of the two grids.
+    - `max_turning_diameter`: with `margins`, one limit for every point (default: the
+      diameter is only reported).
+    - `turning_rudder` (rad): the rudder angle of the turn; default the maximum deflection.
+    - `families`: a non-empty subset of `FRONT_FAMILIES` ("area", "arm", "combined").
+    - `objective` ("relative", "log" or "weighted" with `weights=(w_area, w_arm)`): the
+      measure of change of the combined family, and of `change` for every family.
+    - `area_bounds`, `arm_bounds`, `max_boom`, `max_outer`, `max_inner`: as for
+      `optimise_rudder`.
+
+    **Returns:** a `DesignFront`.
+    """
+    check_single(vehicle, "design_front")
+    if (margins is None) == (max_turning_diameters is None):
+        raise ParameterError("margins, max_turning_diameters", "give exactly one of the two grids")
+    try:
+        fams = tuple(families)
+    except TypeError:
+        raise ParameterError("families", f"must be a sequence of {', '.join(FRONT_FAMILIES)}", families) from None
+    if not fams or len(set(fams)) != len(fams) or any(f not in FRONT_FAMILIES for f in fams):
+        raise ParameterError("families", f"must be distinct names among {', '.join(FRONT_FAMILIES)}, at least one",
+                             families)
+    if objective not in _COMBINED_OBJECTIVES:
+        raise ParameterError("objective", f"must be one of {', '.join(_COMBINED_OBJECTIVES)} (the combined "
+                             "family's measure; the single-factor families are 'area' and 'arm')", objective)
+    _scalar("margin", margin)
+    _scalar("max_turning_diameter", max_turning_diameter)
+    _scalar("turning_rudder", turning_rudder)
+    if margins is not None:
+        if margin is not None:
+            raise ParameterError("margin", "is the grid `margins` here (margin goes with max_turning_diameters)")
+        swept, grid = "margin", _grid("margins", margins)
+        problem = dict(margin=grid, max_turning_diameter=max_turning_diameter)
+    else:
+        if max_turning_diameter is not None:
+            raise ParameterError("max_turning_diameter", "is the grid `max_turning_diameters` here")
+        swept, grid = "max_turning_diameter", _grid("max_turning_diameters", max_turning_diameters)
+        problem = dict(margin=0.0 if margin is None else margin, max_turning_diameter=grid)
+    # The measure of change, checked as optimise_rudder checks it (its kind and weights).
+    _, _, _, _, w, kind = _prepare(problem["margin"], objective, weights, area_bounds, arm_bounds)
+    common = dict(turning_rudder=turning_rudder, area_bounds=area_bounds, arm_bounds=arm_bounds, max_boom=max_boom,
+                  max_outer=max_outer, max_inner=max_inner, **problem)
+    designs = []
+    for f in fams:
+        kw = dict(objective=objective, weights=weights) if f == "combined" else dict(objective=f)
+        designs.append(optimise_rudder_batch(vehicle, **kw, **common))
+    measure = jax.vmap(_objective_fn(kind, w))
+    change = jnp.stack([measure(jnp.stack([d.area_scale, d.arm_scale], axis=-1)) for d in designs])
+    return DesignFront(designs=tuple(designs), change=change, families=fams, swept=swept, objective=objective)

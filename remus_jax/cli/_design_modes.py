@@ -1,0 +1,184 @@
+"""`remus-jax design --pareto` (the trade-off front, `rj.design_front`) and `remus-jax
+design --movable` (movable rudders, `rj.movable_rudder`): their options and runs, kept
+apart from the plain design of `remus_jax.cli.design`, which hands over to `run` when
+either flag is given. Public API only."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from . import _common
+
+#: What these modes write into --out.
+OUTPUTS = ("front.png", "movable.png")
+
+
+def grid(text: str):
+    """`A:B:N` (N evenly spaced values from A to B, N >= 1) or a comma-separated list."""
+    if ":" in text:
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise argparse.ArgumentTypeError(f"expected A:B:N or a comma-separated list (got {text!r})")
+        a, b = _common.finite_float(parts[0]), _common.finite_float(parts[1])
+        n = _common.at_least(1)(parts[2])
+        if n > 1 and not a < b:
+            raise argparse.ArgumentTypeError(f"A:B:N needs A < B (got {text!r})")
+        return [a + (b - a) * i / (n - 1) for i in range(n)] if n > 1 else [a]
+    return [_common.finite_float(x) for x in text.split(",")]
+
+
+def add_options(d) -> None:
+    """The options of both modes, in a group of their own."""
+    g = d.add_argument_group("turning, the trade-off front and movable rudders")
+    g.add_argument("--max-turning-diameter", type=_common.finite_float, default=None, metavar="D_OVER_L",
+                   help="the largest steady turning diameter at --rudder allowed (body lengths, > 0). With "
+                   "--movable: the manoeuvring position's limit (required); with --pareto: a limit at every point; "
+                   "otherwise a constraint of the design. Default: the diameter is only reported")
+    g.add_argument("--rudder", type=_common.finite_float, default=None, metavar="DEG",
+                   help="rudder angle of that turn (deg, > 0, within the maximum deflection). Default: full rudder")
+    g.add_argument("--pareto", action="store_true",
+                   help="the trade-off front: the least change for each margin of --margins (or each limit of "
+                   "--max-turning-diameters at --margin), for the area alone, the arm alone and both; --out "
+                   "writes front.png")
+    g.add_argument("--margins", type=grid, default=None, metavar="A:B:N",
+                   help="the margins of --pareto (A:B:N or a comma-separated list). Default 0:0.3:7")
+    g.add_argument("--max-turning-diameters", type=grid, default=None, metavar="A:B:N",
+                   help="sweep the turning-diameter limit instead, at --margin (body lengths)")
+    g.add_argument("--movable", action="store_true",
+                   help="movable rudders (the paper's Fig. 13): one area, a cruise arm stable with --margin and a "
+                   "manoeuvring arm that turns within --max-turning-diameter, least total change; --out writes "
+                   "movable.png (spiral curves and turning circles of both positions)")
+
+
+def turning_rudder(args):
+    """--rudder in rad (None: full rudder)."""
+    return None if args.rudder is None else math.radians(args.rudder)
+
+
+def run(args, vehicle, label, thrust, outputs) -> int:
+    """The run of --pareto or --movable (the library checks the values); `outputs` what
+    `remus-jax design` writes into --out."""
+    from remus_jax import ParameterError
+
+    if args.pareto and args.movable:
+        raise ParameterError("--pareto, --movable", "give one of the two")
+    if args.robust != "none":
+        raise ParameterError("--robust", "is for the plain design, not with --pareto or --movable")
+    if args.movable:
+        if args.margins is not None or args.max_turning_diameters is not None:
+            raise ParameterError("--margins, --max-turning-diameters", "go with --pareto, not --movable")
+    out_dir = _common.output_folder(args.out, "design", outputs) if args.out else None
+    if args.movable:
+        return _movable(args, vehicle, label, thrust, out_dir)
+    return _front(args, vehicle, label, out_dir)
+
+
+def _front(args, vehicle, label, out_dir) -> int:
+    import numpy as np
+
+    import remus_jax as rj
+
+    if args.margins is not None and args.max_turning_diameters is not None:
+        raise rj.ParameterError("--margins, --max-turning-diameters", "give one of the two grids")
+    common = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
+                  arm_bounds=args.arm_bounds, max_boom=args.max_boom, turning_rudder=turning_rudder(args))
+    if args.max_turning_diameters is not None:
+        if args.max_turning_diameter is not None:
+            raise rj.ParameterError("--max-turning-diameter", "is swept by --max-turning-diameters here")
+        what = f"{len(args.max_turning_diameters)} turning-diameter limits at margin {args.margin:g}"
+        kw = dict(max_turning_diameters=args.max_turning_diameters, margin=args.margin)
+    else:
+        margins = args.margins if args.margins is not None else list(np.linspace(0.0, 0.3, 7))
+        what = f"{len(margins)} margins"
+        kw = dict(margins=margins, max_turning_diameter=args.max_turning_diameter)
+    _common.progress(f"the trade-off front over {what} (three families)")
+    front = rj.design_front(vehicle, **kw, **common)
+    nominal = rj.steady_turning_diameter(vehicle, turning_rudder(args))
+    nominal_d = float(nominal.diameter_over_length) if bool(nominal.ok) else None
+    nominal_m = float(rj.stability_margin(vehicle))
+    out = _common.identity(args, label)
+    out.update(mode="pareto", nominal={"turning_diameter": nominal_d, "margin": nominal_m}, front=front.to_dict())
+    if out_dir is not None:
+        from remus_jax import plotting
+
+        fig = plotting.plot_design_front(front, nominal_diameter=nominal_d, nominal_margin=nominal_m)
+        out["figures"] = plotting.save(fig, out_dir / "front")
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(_front_summary(out))
+    return 0
+
+
+def _front_summary(d: dict) -> str:
+    def num(x, fmt=".4f"):
+        return "-" if x is None else format(x, fmt)
+
+    f = d["front"]
+    lines = [f"vehicle     {d['vehicle']}",
+             f"nominal     turning diameter {num(d['nominal']['turning_diameter'], '.3f')} L, "
+             f"margin {d['nominal']['margin']:.4f}",
+             f"front       the least change ({f['objective']}) for each {f['swept'].replace('_', ' ')}, "
+             f"turning at {f['turning_rudder_deg']:.4g} deg",
+             f"{'family':<10} {'margin':>8} {'D max':>7} {'area x':>8} {'arm x':>8} {'change':>8} {'diameter L':>10}"]
+    for name, points in f["families"].items():
+        for p in points:
+            note = "" if p["feasible"] else "  infeasible"
+            lines.append(f"{name:<10} {p['margin']:>8.4f} {num(p['max_turning_diameter'], '.3f'):>7} "
+                         f"{p['area_scale']:>8.4f} {p['arm_scale']:>8.4f} {p['change']:>8.4f} "
+                         f"{num(p['turning_diameter'], '.4f'):>10}{note}")
+    lines += [f"wrote {x}" for x in d.get("figures", [])]
+    return "\n".join(lines)
+
+
+def _movable(args, vehicle, label, thrust, out_dir) -> int:
+    import remus_jax as rj
+
+    if args.objective != "relative" or args.weights is not None:
+        raise rj.ParameterError("--objective", "movable rudders minimise the total relative change "
+                              "(a-1)^2 + (kc-1)^2 + (km-1)^2; no other measure")
+    if args.max_turning_diameter is None:
+        raise rj.ParameterError("--max-turning-diameter", "required with --movable (the manoeuvring position's limit)")
+    _common.progress("movable rudders")
+    r = rj.movable_rudder(vehicle, args.margin, max_turning_diameter=args.max_turning_diameter,
+                          turning_rudder=turning_rudder(args), area_bounds=args.area_bounds,
+                          arm_bounds=args.arm_bounds, max_boom=args.max_boom)
+    out = _common.identity(args, label)
+    out.update(mode="movable", movable=r.to_dict())
+    if out_dir is not None:
+        from remus_jax import plotting
+
+        curves, circles = [], []
+        for name, v in zip(("cruise", "manoeuvre"), r.vehicles(vehicle)):
+            _common.progress(f"{name}: spiral curve and turning circle")
+            curve = rj.spiral_curve(v, thrust)
+            test = rj.turning_test(v, thrust, float(r.turning_rudder))
+            curves.append(curve)
+            # Twice the time to 180 deg: the whole circle (the rudder held beyond the test's end).
+            t1 = 2.2 * test.time_180 if math.isfinite(test.time_180) else None
+            circles.append((test, rj.manoeuvre_history(test, t1=t1)))
+            out["movable"][name].update(spiral=curve.to_dict(), turning_circle=test.to_dict())
+        out["figures"] = plotting.save(plotting.plot_movable_rudder(r, curves, circles), out_dir / "movable")
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(_movable_summary(out))
+    return 0
+
+
+def _movable_summary(d: dict) -> str:
+    r = d["movable"]
+    lines = [f"vehicle     {d['vehicle']}",
+             f"movable     area x{r['area_scale']:.6f} ({r['area']:.6g} m^2), total change {r['change']:.6g}; "
+             f"{'feasible' if r['feasible'] else 'INFEASIBLE within the bounds'}, "
+             f"{'converged' if r['converged'] else 'not converged'} ({r['method']})"]
+    for name, need in (("cruise", f"margin >= {r['margin']:g}"),
+                       ("manoeuvre", f"diameter <= {r['max_turning_diameter']:g} L")):
+        m = r[name]
+        diameter = "not solved" if m["turning_diameter"] is None else f"{m['turning_diameter']:.4f} L"
+        lines.append(f"{name:<11} arm x{m['arm_scale']:.6f} ({m['arm']:.4g} m): margin {m['margin']:+.4f} "
+                     f"({'stable' if m['straight_line_stable'] else 'unstable'}), turning diameter {diameter} "
+                     f"at {r['turning_rudder_deg']:.4g} deg  [{need}]")
+    lines += [f"wrote {x}" for x in d.get("figures", [])]
+    return "\n".join(lines)
