@@ -605,7 +605,7 @@ def plot_design_front(front, *, nominal_diameter=None, nominal_margin=None, titl
     c = np.asarray(front.change, dtype=float)
     ok = np.asarray(front.feasible) & (np.asarray(front.turning_status) == 0)
     turned = np.asarray(front.turning_status) == 0
-    fig, ax = plt.subplots(figsize=(7.4, 5.4), constrained_layout=True)
+    fig, ax = plt.subplots(figsize=(7.4, 6.0), constrained_layout=True)
     shown = c[ok] if np.any(ok) else np.array([0.0, 1.0])
     lo = float(np.min(shown))
     norm = Normalize(vmin=lo, vmax=float(np.max(shown)) if np.ptp(shown) > 0 else lo + 1)
@@ -645,7 +645,7 @@ def plot_design_front(front, *, nominal_diameter=None, nominal_margin=None, titl
     ax.grid(alpha=0.3)
     swept = "margin" if front.swept == "margin" else "turning-diameter limit"
     ax.set_title(title or f"Stability against turning: the least rudder change for each {swept}", fontsize=10)
-    ax.legend(handles=handles, loc="best", fontsize=7, framealpha=0.9)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=7)
     return fig
 
 

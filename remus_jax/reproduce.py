@@ -421,6 +421,53 @@ def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
             "median_final_y_through_water_m": own, "figures": figs, "captions": captions, "statements": statements}
 
 
+def trade_off_front(out: Path, n: int = 4) -> dict:
+    """Beyond the paper: the trade-off of stability against turning (CFD preset), the least
+    change at `n` margins from 0 to 0.3 for the area alone, the arm alone and both."""
+    from . import design_front, stability_margin, steady_turning_diameter
+
+    v = preset("cfd")
+    margins = np.linspace(0.0, 0.3, int(n))
+    front = design_front(v, margins)
+    nominal = float(steady_turning_diameter(v).diameter_over_length)
+    nominal_margin = float(stability_margin(v))
+    figs = plotting.save(plotting.plot_design_front(front, nominal_diameter=nominal, nominal_margin=nominal_margin),
+                         out / "trade_off_front", formats=_FORMATS)
+    d = np.asarray(front.turning_diameter)
+    ok = bool(np.all(np.asarray(front.feasible)) and np.all(np.asarray(front.turning_status) == 0))
+    area, arm, both = (front.families.index(f) for f in ("area", "arm", "combined"))
+
+    def span(f):
+        return f"{d[f, 0]:.2f}-{d[f, -1]:.2f} L"
+
+    tighter = ok and bool(np.all(d[area] < d[arm]))
+    where = "" if tighter else f"not at margins {margins[~(d[area] < d[arm])].tolist()}"
+    front_ok = ok and bool(np.all(np.diff(d, axis=1) >= 0))
+    dc = front.to_dict()
+    captions = {"trade_off_front": (
+        f"Stability against turning (CFD preset): for each margin from 0 to {margins[-1]:g} the least rudder change, "
+        f"enlarging the rudders alone (squares), moving them aft alone (triangles) or both (circles), against the "
+        f"steady turning diameter at full rudder ({dc['turning_rudder_deg']:.1f} deg); colour: the change "
+        f"(a - 1)^2 + (k - 1)^2. The dotted line is the nominal rudder's diameter, {nominal:.2f} L (margin "
+        f"{nominal_margin:.2f}, unstable).")}
+    statements = [
+        _statement("moving the rudders aft for straight-line stability costs manoeuvrability (so they would move back "
+                   "when it is preferred: Fig. 13)",
+                   f"the arm alone at margin 0 (x{float(front.arm_scale[arm, 0]):.4f}) turns at {d[arm, 0]:.2f} L "
+                   f"against {nominal:.2f} L nominal at full rudder",
+                   "agree" if ok and d[arm, 0] > nominal else "differ"),
+        _statement("(beyond the paper) at the same margin, enlarging the rudders keeps the turning diameter smaller "
+                   "than moving them aft",
+                   f"margins 0-{margins[-1]:g}: area alone {span(area)}, arm alone {span(arm)}, both (least change) "
+                   f"{span(both)}", "new result" if tighter else "differ", where),
+        _statement("(beyond the paper) along each family of least-change designs the diameter grows with the margin",
+                   "diameters non-decreasing along all three families" if front_ok else "not monotone",
+                   "new result" if front_ok else "differ"),
+    ]
+    return {"front": dc, "nominal_turning_diameter": nominal, "nominal_margin": nominal_margin, "figures": figs,
+            "captions": captions, "statements": statements}
+
+
 #: The results in the order they run: name -> function(out_dir) -> dict.
 RESULTS: dict[str, Callable[[Path], dict]] = {
     "table5_verdicts": table5_verdicts,
@@ -430,6 +477,7 @@ RESULTS: dict[str, Callable[[Path], dict]] = {
     "fig14": fig14,
     "minimal_change": minimal_change,
     "robust_design": robust_design,
+    "trade_off_front": trade_off_front,
     "montecarlo_designs": montecarlo_designs,
 }
 

@@ -223,3 +223,119 @@ def test_bad_movable_input_is_refused(cfd, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
         rj.movable_rudder(cfd, **kwargs)
     assert e.value.field == field
+
+
+# ---------------------------------------------------------------- figures
+
+
+def _legend(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_the_front_figure_marks_each_family_and_colours_by_change(front):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_jax import plotting
+
+    fig = plotting.plot_design_front(front, nominal_diameter=3.35, nominal_margin=-1.5)
+    ax = fig.axes[0]
+    texts = _legend(ax)
+    assert [t.split(" ")[0] for t in texts[:3]] == ["area", "arm", "area"] and texts[3].startswith("nominal rudder")
+    points = [c for c in ax.collections if c.get_offsets().shape[0] == MARGINS.size]
+    assert len(points) == 3  # one scatter per family, coloured by the change on one scale
+    for f, c in enumerate(points):
+        np.testing.assert_allclose(c.get_array(), np.asarray(front.change[f]))
+        np.testing.assert_allclose(c.get_offsets()[:, 0], np.asarray(front.turning_diameter[f]))
+    assert len({c.norm.vmin for c in points}) == 1 and len(fig.axes) == 2  # the colour bar
+    assert "body lengths" in ax.get_xlabel() and "margin" in ax.get_ylabel()
+    plotting._plt().close(fig)
+
+
+def test_the_movable_figure_draws_both_modes(cfd):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from remus_jax import plotting
+
+    r = rj.movable_rudder(cfd, 0.05, max_turning_diameter=3.5)
+    T = float(rj.thrust_for_speed(cfd, 1.5))
+    curves, circles = [], []
+    for v in r.vehicles(cfd):
+        curves.append(rj.spiral_curve(v, T))
+        test = rj.turning_test(v, T, float(r.turning_rudder))
+        circles.append((test, rj.manoeuvre_history(test, t1=2.2 * test.time_180)))
+    # The cruise position's spiral curve is single-valued, the manoeuvring one has a loop.
+    assert curves[0].loop_width_deg == 0 and curves[1].loop_width_deg > 0
+    # The simulated steady turn of the manoeuvring position is the designed one.
+    assert circles[1][0].steady_diameter_L == pytest.approx(float(r.manoeuvre_turning_diameter), rel=1e-5)
+    fig = plotting.plot_movable_rudder(r, curves, circles)
+    left, right = fig.axes
+    texts = _legend(left)
+    assert texts[0].startswith("cruise: arm x1.432") and "straight-line stable" in texts[0]
+    assert texts[1].startswith("manoeuvre: arm x0.876") and "unstable" in texts[1]
+    assert [t.split(":")[0] for t in _legend(right)[:2]] == ["cruise", "manoeuvre"]
+    # The tracks close the circle: each spans its steady diameter across (body lengths).
+    for line, (test, _) in zip(right.get_lines()[::2], circles):
+        assert np.ptp(line.get_xdata()) == pytest.approx(test.steady_diameter_L, rel=0.05)
+    plotting._plt().close(fig)
+
+
+# ---------------------------------------------------------------- remus-jax design --pareto / --movable
+
+
+def _cli(capsys, *argv):
+    from remus_jax.cli import main
+
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_pareto_prints_the_front_and_draws_it(capsys, tmp_path, front):
+    import json
+
+    rc, out, err = _cli(capsys, "design", "--preset", "cfd", "--pareto", "--margins", "0,0.1,0.25", "--json",
+                        "--out", str(tmp_path))
+    assert rc == 0 and "trade-off front over 3 margins" in err
+    d = json.loads(out)
+    assert d["mode"] == "pareto" and d["front"] == json.loads(json.dumps(front.to_dict()))
+    assert d["nominal"]["turning_diameter"] == pytest.approx(turn_diameter(1.0, 1.0)[0], rel=1e-9)
+    assert d["nominal"]["margin"] < 0 and (tmp_path / "front.png").stat().st_size > 10_000
+    rc, out, _ = _cli(capsys, "design", "--preset", "cfd", "--pareto", "--margins", "0:0.25:2")
+    assert rc == 0 and out.count("\narea ") == 2 and "infeasible" not in out
+
+
+def test_cli_movable_reports_both_modes(capsys, tmp_path):
+    import json
+
+    rc, out, _ = _cli(capsys, "design", "--preset", "cfd", "--movable", "--margin", "0.05",
+                      "--max-turning-diameter", "3.5", "--json", "--out", str(tmp_path))
+    assert rc == 0
+    d = json.loads(out)["movable"]
+    assert d["feasible"] and d["cruise"]["margin"] >= 0.05 and d["manoeuvre"]["turning_diameter"] <= 3.5
+    assert d["cruise"]["spiral"]["loop_width_deg"] == 0 and d["manoeuvre"]["spiral"]["loop_width_deg"] > 0
+    assert d["manoeuvre"]["turning_circle"]["steady_diameter_L"] == pytest.approx(3.5, rel=1e-5)
+    assert (tmp_path / "movable.png").stat().st_size > 10_000
+    rc, out, _ = _cli(capsys, "design", "--preset", "cfd", "--movable", "--margin", "0.05",
+                      "--max-turning-diameter", "3.5")
+    assert rc == 0 and "manoeuvre   arm x0.875891" in out and "(unstable)" in out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--pareto", "--margins", "0:1"], "--margins: expected A:B:N"),
+    (["--pareto", "--margins", "0.3:0:4"], "--margins: A:B:N needs A < B"),
+    (["--pareto", "--margins", "0,-0.1"], "margin: must be >= 0"),
+    (["--pareto", "--margins", "0,0.1", "--max-turning-diameters", "4,5"], "give one of the two grids"),
+    (["--pareto", "--objective", "arm"], "objective: must be one of relative, log, weighted"),
+    (["--pareto", "--movable"], "--pareto, --movable: give one of the two"),
+    (["--pareto", "--robust", "presets"], "--robust: is for the plain design"),
+    (["--movable", "--margin", "0.05"], "--max-turning-diameter: required with --movable"),
+    (["--movable", "--max-turning-diameter", "0"], "max_turning_diameter: must be finite and > 0"),
+    (["--movable", "--max-turning-diameter", "3.5", "--rudder", "20"], "--rudder: must be > 0 and at most the maximum deflection 13.6 deg"),
+    (["--movable", "--max-turning-diameter", "3.5", "--objective", "log"], "--objective: movable rudders"),
+])
+def test_cli_bad_front_or_movable_input_exits_2_with_one_line(capsys, argv, needle):
+    rc, out, err = _cli(capsys, "design", "--preset", "cfd", *argv)
+    assert rc == 2 and err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
+    assert needle in err and "Traceback" not in err

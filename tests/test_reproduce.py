@@ -100,3 +100,14 @@ def test_publish_copies_the_figures_and_links_them_from_validation_md(tmp_path):
     text = (docs / "validation.md").read_text()
     assert text.startswith("# Validation report\n") and "![fig14_arm](figures/fig14_arm.png)" in text
     assert str(docs / "validation.md") in written
+
+
+def test_trade_off_front_verdicts_are_computed(tmp_path):
+    res = reproduce.trade_off_front(tmp_path, n=3)
+    assert [s["verdict"] for s in res["statements"]] == ["agree", "new result", "new result"]
+    arm = res["front"]["families"]["arm"]
+    # Moving the rudders aft alone turns wider than the nominal rudder, and the more margin the wider.
+    assert arm[0]["turning_diameter"] > res["nominal_turning_diameter"] and res["nominal_margin"] < 0
+    assert arm[0]["turning_diameter"] < arm[-1]["turning_diameter"]
+    assert f"{arm[0]['turning_diameter']:.2f} L" in res["statements"][0]["computed"]
+    assert set(res["captions"]) == {"trade_off_front"} and (tmp_path / "trade_off_front.png").stat().st_size > 10_000

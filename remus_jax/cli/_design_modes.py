@@ -51,9 +51,19 @@ def add_options(d) -> None:
                    "movable.png (spiral curves and turning circles of both positions)")
 
 
-def turning_rudder(args):
-    """--rudder in rad (None: full rudder)."""
-    return None if args.rudder is None else math.radians(args.rudder)
+def turning_rudder(args, vehicle=None):
+    """--rudder in rad (None: full rudder), checked in degrees against `vehicle`'s
+    maximum deflection where one is given."""
+    if args.rudder is None:
+        return None
+    if vehicle is not None:
+        from remus_jax import ParameterError
+
+        limit = math.degrees(float(vehicle.rudder.max_deflection))
+        if not 0 < args.rudder <= limit:
+            raise ParameterError("--rudder", f"must be > 0 and at most the maximum deflection {limit:.4g} deg",
+                                 args.rudder)
+    return math.radians(args.rudder)
 
 
 def run(args, vehicle, label, thrust, outputs) -> int:
@@ -82,7 +92,7 @@ def _front(args, vehicle, label, out_dir) -> int:
     if args.margins is not None and args.max_turning_diameters is not None:
         raise rj.ParameterError("--margins, --max-turning-diameters", "give one of the two grids")
     common = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
-                  arm_bounds=args.arm_bounds, max_boom=args.max_boom, turning_rudder=turning_rudder(args))
+                  arm_bounds=args.arm_bounds, max_boom=args.max_boom, turning_rudder=turning_rudder(args, vehicle))
     if args.max_turning_diameters is not None:
         if args.max_turning_diameter is not None:
             raise rj.ParameterError("--max-turning-diameter", "is swept by --max-turning-diameters here")
@@ -92,8 +102,8 @@ def _front(args, vehicle, label, out_dir) -> int:
         margins = args.margins if args.margins is not None else list(np.linspace(0.0, 0.3, 7))
         what = f"{len(margins)} margins"
         kw = dict(margins=margins, max_turning_diameter=args.max_turning_diameter)
-    _common.progress(f"the trade-off front over {what} (three families)")
-    front = rj.design_front(vehicle, **kw, **common)
+    front = rj.design_front(vehicle, **kw, **common)  # validates the grid and the problem first
+    _common.progress(f"the trade-off front over {what}: three families")
     nominal = rj.steady_turning_diameter(vehicle, turning_rudder(args))
     nominal_d = float(nominal.diameter_over_length) if bool(nominal.ok) else None
     nominal_m = float(rj.stability_margin(vehicle))
@@ -140,9 +150,8 @@ def _movable(args, vehicle, label, thrust, out_dir) -> int:
                               "(a-1)^2 + (kc-1)^2 + (km-1)^2; no other measure")
     if args.max_turning_diameter is None:
         raise rj.ParameterError("--max-turning-diameter", "required with --movable (the manoeuvring position's limit)")
-    _common.progress("movable rudders")
     r = rj.movable_rudder(vehicle, args.margin, max_turning_diameter=args.max_turning_diameter,
-                          turning_rudder=turning_rudder(args), area_bounds=args.area_bounds,
+                          turning_rudder=turning_rudder(args, vehicle), area_bounds=args.area_bounds,
                           arm_bounds=args.arm_bounds, max_boom=args.max_boom)
     out = _common.identity(args, label)
     out.update(mode="movable", movable=r.to_dict())
