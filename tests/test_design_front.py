@@ -332,7 +332,8 @@ def test_cli_movable_reports_both_modes(capsys, tmp_path):
     (["--pareto", "--robust", "presets"], "--robust: is for the plain design"),
     (["--movable", "--margin", "0.05"], "--max-turning-diameter: required with --movable"),
     (["--movable", "--max-turning-diameter", "0"], "max_turning_diameter: must be finite and > 0"),
-    (["--movable", "--max-turning-diameter", "3.5", "--rudder", "20"], "--rudder: must be > 0 and at most the maximum deflection 13.6 deg"),
+    (["--movable", "--max-turning-diameter", "3.5", "--rudder", "20"],
+     "--rudder: must be > 0 and at most the maximum deflection 13.6 deg"),
     (["--movable", "--max-turning-diameter", "3.5", "--objective", "log"], "--objective: movable rudders"),
 ])
 def test_cli_bad_front_or_movable_input_exits_2_with_one_line(capsys, argv, needle):
