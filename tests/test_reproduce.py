@@ -126,3 +126,14 @@ def test_the_manoeuvring_section_sets_the_nominal_loop_and_circle_beside_the_sta
     assert set(res["captions"]) == {"manoeuvre_spiral", "manoeuvre_turning", "manoeuvre_zigzag"}
     assert all((tmp_path / f"{stem}.png").stat().st_size > 10_000 for stem in res["captions"])
     json.dumps(res)  # cacheable
+
+
+def test_trade_off_front_verdicts_are_computed(tmp_path):
+    res = reproduce.trade_off_front(tmp_path, n=3)
+    assert [s["verdict"] for s in res["statements"]] == ["agree", "new result", "new result"]
+    arm = res["front"]["families"]["arm"]
+    # Moving the rudders aft alone turns wider than the nominal rudder, and the more margin the wider.
+    assert arm[0]["turning_diameter"] > res["nominal_turning_diameter"] and res["nominal_margin"] < 0
+    assert arm[0]["turning_diameter"] < arm[-1]["turning_diameter"]
+    assert f"{arm[0]['turning_diameter']:.2f} L" in res["statements"][0]["computed"]
+    assert set(res["captions"]) == {"trade_off_front"} and (tmp_path / "trade_off_front.png").stat().st_size > 10_000
