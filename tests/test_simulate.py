@@ -92,13 +92,14 @@ def test_bad_simulation_input_is_refused_before_tracing(cfd, kwargs, field):
 
 
 def test_the_chosen_solver_is_the_one_that_integrates(cfd):
-    # At a loose tolerance Tsit5 and Dopri8 end measurably apart, and the package's Dopri8
-    # run is exactly diffrax's own Dopri8 solve of the same equations.
+    # At a loose tolerance Tsit5 and Heun (second order; cheap to compile) end measurably
+    # apart, and the package's Heun run is exactly diffrax's own Heun solve of the same
+    # equations.
     y0, ts = np.array([1.4, 0.1, 0.05]), np.array([0.0, 5.0])
     a = np.asarray(rj.simulate(cfd, 8.8, y0, ts, rtol=1e-4, atol=1e-6).ys[-1])
-    b = np.asarray(rj.simulate(cfd, 8.8, y0, ts, solver=diffrax.Dopri8(), rtol=1e-4, atol=1e-6).ys[-1])
+    b = np.asarray(rj.simulate(cfd, 8.8, y0, ts, solver=diffrax.Heun(), rtol=1e-4, atol=1e-6).ys[-1])
     model = rj.compile_model(cfd, 8.8)
-    sol = diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, _: rj.rates(model, y)), diffrax.Dopri8(), 0.0, 5.0, None,
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(lambda t, y, _: rj.rates(model, y)), diffrax.Heun(), 0.0, 5.0, None,
                               jnp.asarray(y0), stepsize_controller=diffrax.PIDController(rtol=1e-4, atol=1e-6))
     np.testing.assert_allclose(b, np.asarray(sol.ys[-1]), rtol=1e-14, atol=1e-14)
     assert np.max(np.abs(a - b)) > 1e-7
