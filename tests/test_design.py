@@ -207,10 +207,11 @@ def test_an_optimum_on_a_bound_falls_back_to_the_augmented_lagrangian(cfd):
 
 def test_a_batch_mixing_newton_and_fallback_designs_equals_one_at_a_time(cfd, prestero):
     # At margin 0.3 the CFD optimum needs the arm at 1.470, Prestero's at 1.400: a cap of 1.45
-    # puts the CFD optimum on the bound (the fallback) and leaves Prestero's to Newton.
-    vs = rj.stack_vehicles([cfd, prestero, cfd])
+    # puts the CFD optimum on the bound (the fallback) and leaves Prestero's to Newton. (A
+    # batch of the two presets, as in the other batch tests: one compiled Newton batch.)
+    vs = rj.stack_vehicles([cfd, prestero])
     batch = rj.optimise_rudder_batch(vs, 0.3, arm_bounds=(0.25, 1.45))
-    for i, v in enumerate((cfd, prestero, cfd)):
+    for i, v in enumerate((cfd, prestero)):
         one = rj.optimise_rudder(v, 0.3, arm_bounds=(0.25, 1.45))
         assert int(batch.method[i]) == int(one.method)
         assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
