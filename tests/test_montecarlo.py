@@ -158,6 +158,22 @@ def test_bad_montecarlo_input_is_refused(cfd, kwargs, field):
     assert e.value.field == field
 
 
+def test_other_parameters_of_the_same_distributions_reuse_the_compiled_draw():
+    # The distributions' kinds are compiled, their parameters are values: a sweep over
+    # current speeds or directions compiles its draws once.
+    from remus_jax._montecarlo._sampling import _draw
+
+    def draw(speed, direction):
+        return mc.sample_inputs(3, 0, 5, speed=mc.parse_distribution(speed, "speed"),
+                                direction=mc.parse_distribution(direction, "direction"), U0=1.5)
+
+    a = draw("rayleigh:0.3", "vonmises:10,2")
+    compiled = _draw._cache_size()
+    b = draw("rayleigh:0.9", "vonmises:250,7")
+    assert _draw._cache_size() == compiled
+    np.testing.assert_allclose(b["current_speed"], 3.0 * a["current_speed"], rtol=1e-15)  # sigma scales the draw
+
+
 def test_von_mises_samples_match_scipy():
     import scipy.stats
 

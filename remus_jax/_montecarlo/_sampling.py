@@ -50,34 +50,59 @@ class Distribution:
         """The `KIND:P1[,P2]` text this distribution parses from (exact floats)."""
         return f"{self.kind}:{','.join(repr(float(p)) for p in self.params)}"
 
+    @property
+    def form(self) -> tuple:
+        """What a compiled draw depends on: the quantity, the kind, and for von Mises
+        whether the concentration is 0 (uniform on the circle). The parameters are not:
+        they enter as values (`constants`), so one compilation serves them all."""
+        return self.quantity, self.kind, self.kind == "vonmises" and self.params[1] == 0
+
+    def constants(self) -> np.ndarray:
+        """The sampler's constants, computed on the host from the parameters: the values
+        `sample` uses (the Rayleigh sigma, the von Mises mean in radians, kappa and Best and
+        Fisher's r; otherwise the parameters themselves)."""
+        p = self.params
+        if self.kind == "rayleigh":
+            return np.array([p[0] / math.sqrt(math.pi / 2)])  # the Rayleigh mean is sigma sqrt(pi/2)
+        if self.kind == "vonmises":
+            kappa = p[1]
+            if kappa == 0:
+                return np.zeros(3)
+            tau = 1.0 + math.sqrt(1.0 + 4.0 * kappa**2)
+            rho = (tau - math.sqrt(2.0 * tau)) / (2.0 * kappa)
+            return np.array([math.radians(p[0]), kappa, (1.0 + rho**2) / (2.0 * rho)])
+        return np.array(p, dtype=float)
+
     def sample(self, key, n: int):
         """`n` samples; directions in radians, speeds in m/s."""
-        p = self.params
-        dtype = jnp.result_type(float)
-        if self.kind == "fixed":
-            x = jnp.full((n,), p[0], dtype=dtype)
-        elif self.kind == "uniform":
-            x = jax.random.uniform(key, (n,), minval=p[0], maxval=p[1], dtype=dtype)
-        elif self.kind == "rayleigh":
-            sigma = p[0] / math.sqrt(math.pi / 2)  # the Rayleigh mean is sigma sqrt(pi/2)
-            x = sigma * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, (n,), dtype=dtype)))
-        elif self.kind == "lognormal":
-            x = p[0] * jnp.exp(p[1] * jax.random.normal(key, (n,), dtype=dtype))
-        else:  # vonmises about the mean direction; concentration 0 is uniform on the circle
-            if p[1] == 0:
-                return jax.random.uniform(key, (n,), minval=-math.pi, maxval=math.pi, dtype=dtype)
-            return math.radians(p[0]) + _von_mises(key, p[1], n, dtype)
-        return jnp.deg2rad(x) if self.quantity == "direction" else x
+        return _sample(self.form, jnp.asarray(self.constants(), dtype=jnp.result_type(float)), key, n)
 
 
-def _von_mises(key, kappa: float, n: int, dtype, rounds: int = 40):
+def _sample(form, c, key, n: int):
+    """`n` samples of a distribution of this `form` and `constants` `c` (traced)."""
+    quantity, kind, circle = form
+    dtype = jnp.result_type(float)
+    if kind == "fixed":
+        x = jnp.full((n,), c[0], dtype=dtype)
+    elif kind == "uniform":
+        x = jax.random.uniform(key, (n,), minval=c[0], maxval=c[1], dtype=dtype)
+    elif kind == "rayleigh":
+        x = c[0] * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, (n,), dtype=dtype)))
+    elif kind == "lognormal":
+        x = c[0] * jnp.exp(c[1] * jax.random.normal(key, (n,), dtype=dtype))
+    else:  # vonmises about the mean direction; concentration 0 is uniform on the circle
+        if circle:
+            return jax.random.uniform(key, (n,), minval=-math.pi, maxval=math.pi, dtype=dtype)
+        return c[0] + _von_mises(key, c[1], c[2], n, dtype)
+    return jnp.deg2rad(x) if quantity == "direction" else x
+
+
+def _von_mises(key, kappa, r, n: int, dtype, rounds: int = 40):
     """Von Mises samples about 0 by Best and Fisher's (1979) rejection method, vectorised:
-    `rounds` proposals per sample, the first accepted kept. Each proposal is accepted with
-    probability >= 0.65 for every kappa, so all 40 fail with probability < 1e-18 (such a
-    sample would take the last proposal)."""
-    tau = 1.0 + math.sqrt(1.0 + 4.0 * kappa**2)
-    rho = (tau - math.sqrt(2.0 * tau)) / (2.0 * kappa)
-    r = (1.0 + rho**2) / (2.0 * rho)
+    `rounds` proposals per sample, the first accepted kept (`r` from kappa as in
+    `Distribution.constants`). Each proposal is accepted with probability >= 0.65 for
+    every kappa, so all 40 fail with probability < 1e-18 (such a sample would take the
+    last proposal)."""
     u = jax.random.uniform(key, (3, rounds, n), dtype=dtype, minval=1e-300)
     z = jnp.cos(math.pi * u[0])
     f = (1.0 + r * z) / (r + z)
@@ -206,23 +231,25 @@ def disturbance_sigma(U0: float, disturbance: str) -> np.ndarray:
                      math.radians(DEFAULT_DISTURBANCE["psi_deg"])])
 
 
-@functools.partial(jax.jit, static_argnames=("speed", "direction", "gm", "n_grid"))
-def _draw(key, index, sigma, dt, *, speed, direction, gm, n_grid):
+# The distributions' forms are static and their constants traced: one compilation per
+# form (and number of samples), whatever the parameters.
+@functools.partial(jax.jit, static_argnames=("speed", "direction", "varying", "n_grid"))
+def _draw(key, index, sigma, dt, speed_c, direction_c, gm_c, *, speed, direction, varying, n_grid):
     def one(i):
         ks, kd, kn, kg = jax.random.split(jax.random.fold_in(key, i), 4)
-        s = speed.sample(ks, 1)[0]
-        d = direction.sample(kd, 1)[0]
+        s = _sample(speed, speed_c, ks, 1)[0]
+        d = _sample(direction, direction_c, kd, 1)[0]
         dist = jax.random.normal(kn, (3,), dtype=sigma.dtype) * sigma
-        if gm is None:
+        if not varying:
             return s, d, dist, None, None
-        a = jnp.exp(-dt / gm.tau)
+        a = jnp.exp(-dt / gm_c[0])
         xi = jax.random.normal(kg, (2, n_grid - 1), dtype=sigma.dtype) * jnp.sqrt(1.0 - a**2)
 
         def step(dev, x):
             dev = dev * a + x
             return dev, dev
 
-        scale = jnp.array([gm.speed_sigma, math.radians(gm.direction_sigma_deg)], dtype=sigma.dtype)
+        scale = gm_c[1:]  # the speed's (m/s) and the direction's (rad) standard deviations
         _, devs = jax.lax.scan(step, jnp.zeros(2, dtype=sigma.dtype), xi.T * scale)
         devs = jnp.concatenate([jnp.zeros((1, 2), dtype=sigma.dtype), devs])
         sp = jnp.abs(s + devs[:, 0])  # reflected at zero
@@ -250,8 +277,13 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     index = jnp.arange(check_count("start", start, 0), check_count("stop", stop, 0))
     n_grid = 0 if variation is None else len(ts)
     dt = 0.0 if variation is None else float(ts[1] - ts[0])
-    s, d, dist, cx, cy = _draw(jax.random.key(check_count("seed", seed, None)), index, sigma, dt, speed=speed, direction=direction,
-                               gm=variation, n_grid=n_grid)
+    dtype = jnp.result_type(float)
+    gm_c = np.zeros(3) if variation is None else np.array([variation.tau, variation.speed_sigma,
+                                                           math.radians(variation.direction_sigma_deg)])
+    s, d, dist, cx, cy = _draw(jax.random.key(check_count("seed", seed, None)), index, sigma, dt,
+                               jnp.asarray(speed.constants(), dtype=dtype), jnp.asarray(direction.constants(), dtype=dtype),
+                               jnp.asarray(gm_c, dtype=dtype), speed=speed.form, direction=direction.form,
+                               varying=variation is not None, n_grid=n_grid)
     out = {"current_speed": np.asarray(s), "current_direction": np.asarray(d), "disturbance": np.asarray(dist)}
     if variation is not None:
         out["path_cx"], out["path_cy"] = np.asarray(cx), np.asarray(cy)
