@@ -349,8 +349,13 @@ def test_portrait_bad_input_exits_2_with_one_line(capsys, argv, needle):
     assert_one_line_error(rc, err, needle)
 
 
+# The Monte Carlo commands below run 14 samples in chunks of 8, groups of 4 (two chunks):
+# one compiled group solver for all of them (the nominal rudder's).
+MC = ["--samples", "14", "--group", "4", "--chunk", "8"]
+
+
 def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
-    rc, out, err = run(capsys, "montecarlo", "--samples", "8", "--horizon", "60", "--arm-scale", "2.2",
+    rc, out, err = run(capsys, "montecarlo", *MC, "--horizon", "60", "--arm-scale", "2.2",
                        "--current-speed-dist", "fixed:0.5", "--current-direction-dist", "fixed:90",
                        "--disturbance", "none", "--out", str(tmp_path), "--json")
     assert rc == 0
@@ -368,27 +373,27 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
                 "mean_final_position", "failed", "status_counts", "wall_s", "store", "resumed_chunks",
                 "corridor_half_width"):
         assert d[key] == last[key]
-    assert (d["samples"], d["horizon"], d["disturbance"], d["processes"]) == (8, 60.0, "none", 1)
+    assert (d["samples"], d["horizon"], d["disturbance"], d["processes"]) == (14, 60.0, "none", 1)
     assert set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
     s = d["designs"]["area x1, arm x2.2"]
     for key in ("samples", "failed", "mean_final_position", "corridor_fraction", "wall_s", "resumed_chunks", "store"):
         assert key in s
-    assert s["samples"] == 8 and s["failed"] == 0
+    assert s["samples"] == 14 and s["failed"] == 0
     assert s["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
     for name in ("tracks.png", "histograms.png", "deviation.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 500
     assert json.loads((tmp_path / "summary.json").read_text()) == d
-    assert "8/8 samples" in err
+    assert "14/14 samples" in err
     assert (tmp_path / "nominal.zarr").is_dir() and d["designs"]["nominal"]["resumed_chunks"] == 0
 
 
 def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(capsys, tmp_path):
-    argv = ["montecarlo", "--samples", "8", "--horizon", "30", "--group", "4", "--chunk", "4", "--out", str(tmp_path)]
+    argv = ["montecarlo", *MC, "--horizon", "30", "--out", str(tmp_path)]
     rc, out, err = run(capsys, *argv, "--json")
     first = json.loads(out)["designs"]["nominal"]
     assert rc == 0 and first["resumed_chunks"] == 0
     rc, out, err = run(capsys, *argv)  # the table, this time
-    assert rc == 0 and "read back" in err and out.startswith("nominal: 8 samples (0 failed)")
+    assert rc == 0 and "read back" in err and out.startswith("nominal: 14 samples (0 failed)")
     rc, out, err = run(capsys, *argv, "--json")
     again = json.loads(out)["designs"]["nominal"]
     assert rc == 0 and again["resumed_chunks"] == 2
@@ -440,8 +445,7 @@ def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
 
     import zarr
 
-    common = ["montecarlo", "--samples", "14", "--horizon", "30", "--group", "4", "--chunk", "8", "--seed", "2",
-              "--json"]
+    common = ["montecarlo", *MC, "--horizon", "30", "--seed", "2", "--json"]
     folder = tmp_path / "run"
     rc, out, err = run(capsys, *common, "--out", str(folder))
     assert rc == 0
