@@ -42,7 +42,8 @@ _NOT_ENTRY_POINTS = {
     "Model", "Coefficients", "FinStall", "StabilityCriteria", "Equilibrium", "TurningCircle", "Analysis",
     "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
     "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
-    "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins",
+    "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins", "SteadyTurn", "DesignFront",
+    "MovableDesign",
 }
 _OWNED_ELSEWHERE = ("remus_jax._manoeuvre", "remus_jax._spiral")
 
