@@ -25,6 +25,11 @@ again trajectory by trajectory (vmapped, each with its own step control and stat
 a rerun with the same configuration verifies the finished chunks, skips the intact ones
 and computes the damaged ones again (saying so), and a store of another configuration
 is refused.
+
+**Under control** (`controller=`): each sample is the closed loop of the vehicle and a
+heading autopilot or line of sight (`remus_jax._montecarlo._closed_loop`), its statistics
+those of the open-loop run and the closed loop's (cross-track error, heading error,
+rudder activity and saturation), stored, resumed and verified the same way.
 """
 
 from __future__ import annotations
@@ -47,8 +52,9 @@ from .._misc import pad_to_multiple
 from .._model import Model, compile_model
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle, check_single
+from ._closed_loop import balanced_order, check_controller, closed_loop_group_solver, controller_config
 from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
-from ._statistics import FIELDS, MonteCarloResult, result_from_arrays, save_grid, track_statistics
+from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 
 __all__ = ["run_montecarlo"]
 
@@ -112,6 +118,7 @@ def run_montecarlo(
     store=None,
     progress=None,
     keep_tracks: int = 0,
+    controller=None,
 ) -> MonteCarloResult:
     """Integrate `samples` vehicles in sampled currents and measure how they keep the track.
 
@@ -138,6 +145,16 @@ def run_montecarlo(
     samples_done)` is called after each chunk; `keep_tracks=K` (K <= group) keeps the full
     tracks of the first K samples.
 
+    `controller` (default None: no control, the rudder at zero): a
+    `remus_jax.HeadingAutopilot` (heading 0) or `remus_jax.LineOfSight` (the path along
+    the earth x axis, `LineOfSight()`), the same for every sample, steering each sample's
+    rudder (its `max_deflection` and `rate_limit` bound it): the closed loop (9 states)
+    is integrated by `Lanes` (the default; no linear tails) or `Vmap`, and the result
+    adds the closed-loop statistics (`cross_track_rms`, `rudder_rms`, ...; `summary()`'s
+    keys `cross_track_rms`, `cross_track_max`, `rudder_rms_deg`,
+    `rudder_total_variation_deg`, `saturation_time_fraction`, `heading_error_rms_deg`,
+    `heading_error_max_deg`; docs/montecarlo.md, "Monte Carlo under control").
+
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.
     """
@@ -159,6 +176,12 @@ def run_montecarlo(
     if int(chunk) < 1 or int(chunk) % int(group):
         raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
+    if controller is not None:
+        controller = check_controller(controller)
+        closed_loop_group_solver(method, 0, False)  # refuses a method the closed loop is not integrated by
+        if linear_tail:
+            raise ParameterError("linear_tail", "the linear tails are the open loop's attractors: not under control")
+        linear_tail = False
     linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
     if linear_tail and not method.supports_tails:
         raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
@@ -188,6 +211,8 @@ def run_montecarlo(
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
         "method": type(method).__name__, "linear_tail": bool(linear_tail),
     }
+    if controller is not None:
+        config["controller"] = controller_config(controller)
     n_chunks = -(-n // C)
     st, done, damaged = None, np.zeros(n_chunks, dtype=bool), np.zeros(n_chunks, dtype=bool)
     # Several processes (jax.distributed): every process runs every chunk of the global
@@ -215,7 +240,12 @@ def run_montecarlo(
     tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
-    solver, mesh = device_map(_group_solver(method, keep, variation is not None), devices)
+    if controller is None:
+        solver, mesh = device_map(_group_solver(method, keep, variation is not None), devices)
+    else:  # the controller and the rudder's limits join the replicated constants
+        consts = consts + (controller, jnp.asarray(vehicle.rudder.max_deflection, dtype=dtype),
+                           jnp.asarray(vehicle.rudder.rate_limit, dtype=dtype))
+        solver, mesh = device_map(closed_loop_group_solver(method, keep, variation is not None), devices)
     consts_rep = put(consts, mesh, split=False)
     chunks, resumed, tracks = [], [], None
     for j in range(n_chunks):
@@ -237,6 +267,10 @@ def run_montecarlo(
         else:
             cx, cy = inp["path_cx"], inp["path_cy"]
         cols = [y0, inp["current_speed"], inp["current_direction"], cx, cy]
+        # Under control the groups take samples of similar cross currents (`balanced_order`).
+        order = None if controller is None else balanced_order(inp, keep if j == 0 else 0)
+        if order is not None:
+            cols = [c[order] for c in cols]
         # Pad to whole groups, and to a whole number of groups per device, by repeating the
         # last sample: a repeated sample leaves its group's max norm, so its steps, unchanged.
         n_groups = -(-m // G)
@@ -244,6 +278,8 @@ def run_montecarlo(
         cols = [pad_to_multiple(c, n_groups * G).reshape((n_groups, G) + c.shape[1:]) for c in cols]
         out = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
         res = {k: v.reshape((-1,) + v.shape[2:])[:m] for k, v in out.items() if k != "tracks"}
+        if order is not None:  # back into the order of the samples
+            res = {k: v[np.argsort(order)] for k, v in res.items()}
         res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
         res["disturbance"] = inp["disturbance"]
         if j == 0 and keep:
@@ -265,7 +301,7 @@ def run_montecarlo(
             raise StoreError(st.path, f"chunk(s) changed while this run wrote them: {describe_damage(problems)}; "
                                       "rerun the same command to recompute them")
     else:
-        cat = {k: np.concatenate([c[k] for c in chunks]) for k in FIELDS}
+        cat = {k: np.concatenate([c[k] for c in chunks]) for k in fields_of(config)}
     return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
                               recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
 

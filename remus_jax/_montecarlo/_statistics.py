@@ -12,7 +12,7 @@ import numpy as np
 from .._integrate._status import LEFT_BOUNDS, NON_FINITE, STATUS_NAMES, SUCCESS
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
-           "result_from_arrays"]
+           "result_from_arrays", "CONTROL_FIELDS", "CONTROL_FIELD_INFO", "fields_of"]
 
 #: The per-sample arrays of a run (and of its store).
 FIELDS = ("final_x", "final_y", "water_x", "water_y", "heading_change", "line_deviation", "cross_track", "status",
@@ -42,6 +42,26 @@ COORD_INFO = {"time": ("s", "save time"), "profile_time": ("s", "profile time"),
               "disturbance_component": ("v_r", "r", "psi"), "position_component": ("x", "y")}
 QUANTILES = (0.05, 0.5, 0.95)
 
+#: The per-sample arrays a run under control adds (`run_montecarlo(..., controller=...)`;
+#: `remus_jax._montecarlo._closed_loop`), each over the run's save times; angles in radians.
+CONTROL_FIELD_INFO = {
+    "cross_track_rms": (("sample",), "m", "RMS cross-track error over the horizon (trapezoid rule on the save times)"),
+    "heading_error_rms": (("sample",), "rad", "RMS heading error wrap(psi - psi_d) over the horizon"),
+    "heading_error_max": (("sample",), "rad", "largest |heading error| at the save times"),
+    "rudder_rms": (("sample",), "rad", "RMS rudder angle over the horizon"),
+    "rudder_total_variation": (("sample",), "rad", "total variation of the rudder angle over the save times"),
+    "saturation_fraction": (("sample",), "1", "fraction of the horizon with the rudder command at the maximum "
+                            "deflection"),
+    "profile_rudder": (("sample", "profile_time"), "rad", "rudder angle at the profile times"),
+}
+CONTROL_FIELDS = tuple(CONTROL_FIELD_INFO)
+
+
+def fields_of(config: dict) -> tuple:
+    """The per-sample arrays of a run of `config` (and of its store): `FIELDS`, and
+    `CONTROL_FIELDS` for a run under control."""
+    return FIELDS + CONTROL_FIELDS if config.get("controller") else FIELDS
+
 
 @dataclasses.dataclass(frozen=True)
 class MonteCarloResult:
@@ -63,6 +83,13 @@ class MonteCarloResult:
     `resumed_chunks` the chunks read back from the store instead of computed;
     `recomputed_chunks` those a store held finished but damaged (missing, unreadable or
     altered data), computed again.
+
+    Under control (`run_montecarlo(..., controller=...)`; else None): `controller` the
+    controller's configuration (a dict), `cross_track_rms` (m), `heading_error_rms` and
+    `heading_error_max` (rad), `rudder_rms` and `rudder_total_variation` (rad),
+    `saturation_fraction` (the fraction of the horizon with the rudder command at the
+    maximum deflection), each over the save times (`CONTROL_FIELD_INFO`), and
+    `profile_rudder` (n, P) the rudder angle at the profile times.
     """
 
     final_x: np.ndarray
@@ -86,6 +113,14 @@ class MonteCarloResult:
     config: dict | None = None
     resumed_chunks: tuple = ()
     recomputed_chunks: tuple = ()
+    controller: dict | None = None
+    cross_track_rms: np.ndarray | None = None
+    heading_error_rms: np.ndarray | None = None
+    heading_error_max: np.ndarray | None = None
+    rudder_rms: np.ndarray | None = None
+    rudder_total_variation: np.ndarray | None = None
+    saturation_fraction: np.ndarray | None = None
+    profile_rudder: np.ndarray | None = None
 
     @property
     def distance_from_start(self) -> np.ndarray:
@@ -109,6 +144,11 @@ class MonteCarloResult:
         and 95 % quantiles; `mean_water_position` [x, y]; and `{"mean", "ci95"}` of
         `final_x`, `final_y`, `heading_change`, `line_deviation`, `cross_track` and
         `corridor_fraction` (the fraction of samples that stayed within the corridor).
+        Under control also `controller`, `cross_track_rms` and `cross_track_max` (m; the
+        latter the same numbers as `cross_track`, with its largest value over the samples,
+        `max`), `rudder_rms_deg`, `rudder_total_variation_deg`, `saturation_time_fraction`,
+        `heading_error_rms_deg` and `heading_error_max_deg`, each `{"mean", "ci95",
+        "quantiles"}` (docs/montecarlo.md, "Monte Carlo under control").
         """
         ok = self.status == 0
         n = int(np.sum(ok))
@@ -125,7 +165,7 @@ class MonteCarloResult:
                 out["quantiles"] = {str(q): float(np.quantile(x, q)) for q in quantiles}
             return out
 
-        return {
+        out = {
             "samples": int(len(self.status)),
             "failed": int(np.sum(~ok)),
             "status_counts": {STATUS_NAMES[int(k)]: int(c) for k, c in zip(*np.unique(self.status, return_counts=True))},
@@ -142,6 +182,33 @@ class MonteCarloResult:
             "cross_track": stat(self.cross_track),
             "corridor_fraction": stat(self.in_corridor),
         }
+        if self.controller is not None:
+            out.update(self._control_summary(stat, ok))
+        return out
+
+    def _control_summary(self, stat, ok) -> dict:
+        """The closed-loop statistics of `summary` (degrees where the key says so)."""
+        deg = np.degrees
+        worst = np.asarray(self.cross_track, dtype=float)[ok]
+        return {
+            "controller": self.controller,
+            "cross_track_rms": stat(self.cross_track_rms, QUANTILES),
+            "cross_track_max": {**stat(self.cross_track, QUANTILES), "max": float(np.max(worst)) if worst.size else None},
+            "rudder_rms_deg": stat(deg(self.rudder_rms), QUANTILES),
+            "rudder_total_variation_deg": stat(deg(self.rudder_total_variation), QUANTILES),
+            "saturation_time_fraction": stat(self.saturation_fraction, QUANTILES),
+            "heading_error_rms_deg": stat(deg(self.heading_error_rms), QUANTILES),
+            "heading_error_max_deg": stat(deg(self.heading_error_max), QUANTILES),
+        }
+
+    def rudder_profile(self, quantiles=(0.05, 0.5, 0.95)) -> dict:
+        """|rudder angle(t)| (degrees) over the successful samples of a run under control,
+        at `profile_ts`: its mean, the given quantiles and the largest value at each time."""
+        if self.profile_rudder is None:
+            raise ValueError("rudder_profile: a run under control only (run_montecarlo(..., controller=...))")
+        d = np.degrees(np.abs(self.profile_rudder[self.status == 0]))
+        return {"t": self.profile_ts.tolist(), "mean": np.mean(d, axis=0).tolist(), "max": np.max(d, axis=0).tolist(),
+                "quantiles": {str(q): np.quantile(d, q, axis=0).tolist() for q in quantiles}}
 
     def deviation_profile(self, quantiles=(0.05, 0.5, 0.95)) -> dict:
         """|y(t)|, the distance from the intended track, over the successful samples at
@@ -153,7 +220,8 @@ class MonteCarloResult:
 
     def _columns(self) -> dict:
         """The scalar per-sample fields, the derived distances and the disturbance's components."""
-        cols = {k: getattr(self, k) for k in FIELDS if getattr(self, k) is not None and np.ndim(getattr(self, k)) == 1}
+        cols = {k: getattr(self, k) for k in FIELDS + CONTROL_FIELDS
+                if getattr(self, k) is not None and np.ndim(getattr(self, k)) == 1}
         cols["distance_from_start"], cols["water_distance"] = self.distance_from_start, self.water_distance
         cols["in_corridor"] = np.asarray(self.in_corridor, dtype=bool)
         if self.disturbance is not None:
@@ -162,7 +230,7 @@ class MonteCarloResult:
         return cols
 
     def _units(self) -> dict:
-        units = {k: (u, name) for k, (_, u, name) in FIELD_INFO.items()}
+        units = {k: (u, name) for k, (_, u, name) in {**FIELD_INFO, **CONTROL_FIELD_INFO}.items()}
         units["distance_from_start"] = ("m", "final distance from the start")
         units["water_distance"] = ("m", "final distance from the start relative to the water (drift removed)")
         units["in_corridor"] = ("1", "whether |y| stayed within the corridor half-width")
@@ -205,9 +273,9 @@ class MonteCarloResult:
         for k, v in self._columns().items():
             if not k.startswith("disturbance_"):
                 data[k] = (("sample",), np.asarray(v), {"units": units[k][0], "long_name": units[k][1]})
-        for k in ("disturbance", "profile_xy"):
+        for k in ("disturbance", "profile_xy", "profile_rudder"):
             if getattr(self, k) is not None:
-                dims, u, name = FIELD_INFO[k]
+                dims, u, name = {**FIELD_INFO, **CONTROL_FIELD_INFO}[k]
                 data[k] = (dims, np.asarray(getattr(self, k)), {"units": u, "long_name": name})
         if self.tracks is not None:
             dims, u, name = TRACKS_INFO
@@ -253,6 +321,8 @@ def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks=(), re
         disturbance=cat["disturbance"], profile_ts=ts[profile_idx], profile_xy=cat["profile_xy"], ts=ts,
         tracks=tracks if config["keep_tracks"] else None, config=config, resumed_chunks=tuple(resumed_chunks),
         recomputed_chunks=tuple(recomputed_chunks),
+        **({"controller": config["controller"], **{k: cat[k] for k in CONTROL_FIELDS}} if config.get("controller")
+           else {}),
     )
 
 

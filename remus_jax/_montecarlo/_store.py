@@ -15,7 +15,9 @@ Layout of a store (a Zarr v3 group, metadata consolidated):
 - one array per per-sample result (`remus_jax._montecarlo._statistics.FIELD_INFO`:
   `final_x`, `final_y`, `water_x`, `water_y`, `heading_change`, `line_deviation`,
   `cross_track`, `status`, `current_speed`, `current_direction`, `disturbance` (n, 3),
-  `profile_xy` (n, P, 2)), chunked like the run, dimension `sample`;
+  `profile_xy` (n, P, 2)), chunked like the run, dimension `sample`; a run under control
+  adds the closed-loop arrays (`CONTROL_FIELD_INFO`), named by its configuration's
+  `controller`;
 - `tracks` (K, n_times, 2), the kept tracks (part of chunk 0); the coordinates `time`
   and `profile_time` (s);
 - `checksum` (chunks, arrays, 32): per finished chunk, the SHA-256 of its slice of each
@@ -42,6 +44,7 @@ import numpy as np
 
 from .._errors import StoreError
 from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
+from ._statistics import CONTROL_FIELD_INFO, fields_of
 
 __all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo"]
 
@@ -54,12 +57,17 @@ CHECKED = FIELDS + ("tracks",)
 _DTYPES = {"status": "int32"}
 
 
+def _checked(config: dict) -> tuple:
+    """The arrays the checksums of a store of `config` cover (a run under control has more)."""
+    return fields_of(config) + ("tracks",)
+
+
 def _geometry(config: dict) -> dict:
     """Shapes of a store of this configuration."""
     n, chunk = int(config["samples"]), int(config["chunk"])
     ts, profile_idx = save_grid(config["horizon"], config["n_times"], config["n_profile"])
     return {"n": n, "chunk": chunk, "n_chunks": -(-n // chunk), "ts": ts, "profile_ts": ts[profile_idx],
-            "keep": int(config["keep_tracks"])}
+            "keep": int(config["keep_tracks"]), "checked": _checked(config)}
 
 
 def _layout(g: dict) -> dict:
@@ -68,7 +76,9 @@ def _layout(g: dict) -> dict:
     sizes = {"sample": n, "disturbance_component": 3, "position_component": 2, "profile_time": P, "time": nt,
              "tracked_sample": g["keep"]}
     out = {}
-    for name, (dims, units, long_name) in {**FIELD_INFO, "tracks": TRACKS_INFO}.items():
+    for name, (dims, units, long_name) in {**FIELD_INFO, **CONTROL_FIELD_INFO, "tracks": TRACKS_INFO}.items():
+        if name not in g["checked"]:
+            continue
         shape = tuple(sizes[d] for d in dims)
         chunks = (max(g["keep"], 1),) + shape[1:] if name == "tracks" else (chunk,) + shape[1:]
         out[name] = (shape, chunks, _DTYPES.get(name, "float64"), dims, units, long_name)
@@ -172,6 +182,7 @@ class MonteCarloStore:
             except OSError as e:
                 raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
         g = _geometry(config)
+        CHECKED = g["checked"]  # noqa: N806 - this store's arrays, in place of the module's
         try:
             created = False
             # An array missing from an existing store (its folder removed) is created again:
@@ -215,6 +226,7 @@ class MonteCarloStore:
         if not path.is_dir():
             raise StoreError(path, "no Monte Carlo store here (not a folder)")
         root = _open_existing(path, "r")
+        CHECKED = _checked(root.attrs.get("config") or {})  # noqa: N806 - this store's arrays
         missing = [name for name in (*CHECKED, "checksum", "done") if name not in root]
         if missing:
             raise StoreError(path, f"a damaged Monte Carlo store: array(s) {', '.join(missing)} missing; "
@@ -236,6 +248,7 @@ class MonteCarloStore:
     def _read_chunk(self, j: int):
         """Chunk `j`'s slice of every checked array and its problems (empty when intact)."""
         a, b = self._bounds(j)
+        CHECKED = self.geometry["checked"]  # noqa: N806 - this store's arrays, in place of the module's
         problems, data = [], {}
         try:
             flag = bool(self.root["done"][j])
@@ -282,6 +295,8 @@ class MonteCarloStore:
     def write(self, j: int, a: int, b: int, results: dict, tracks=None) -> None:
         """Write chunk `j` (samples a..b-1) and its checksums, then mark it done. A failure
         leaves it not done. For chunk 0, `tracks` are the kept tracks."""
+        CHECKED = self.geometry["checked"]  # noqa: N806 - this store's arrays, in place of the module's
+        FIELDS = CHECKED[:-1]  # noqa: N806
         cast = {name: np.asarray(results[name], dtype=self.layout[name][2]) for name in FIELDS}
         if j == 0:
             shape = self.layout["tracks"][0]
@@ -306,6 +321,7 @@ class MonteCarloStore:
         """Every chunk, verified: the per-sample arrays (numpy; `None` when a chunk is not
         intact), the kept tracks and the problems `{chunk: [problem, ...]}` of every chunk
         not finished or damaged."""
+        FIELDS = self.geometry["checked"][:-1]  # noqa: N806 - this store's arrays, in place of the module's
         parts, problems, tracks = {name: [] for name in FIELDS}, {}, None
         for j in range(self.n_chunks):
             data, p = self._read_chunk(j)

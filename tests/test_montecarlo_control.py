@@ -1,0 +1,223 @@
+"""Monte Carlo under control: the closed-loop statistics against numpy on the saved
+trajectories, the closed loop against an independent scipy one (tests/reference.py),
+steady and Gauss-Markov currents, the store's resume, bad input."""
+
+import math
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import remus_jax as rj
+from remus_jax._montecarlo._closed_loop import closed_loop_statistics
+from remus_jax._montecarlo._store import MonteCarloStore
+
+import reference as ref
+
+U0 = 1.5
+# A rudder that saturates and is rate limited, so every statistic is exercised.
+LIMIT, RATE = math.radians(5.0), math.radians(20.0)
+LOS = rj.LineOfSight(ki=0.4)
+# One compiled run serves every test below (group of 8, 61 save times, 8 kept tracks).
+KW = dict(horizon=60.0, n_times=61, n_profile=7, group=8, chunk=8, keep_tracks=8, controller=LOS)
+STATS = ("cross_track_rms", "heading_error_rms", "heading_error_max", "rudder_rms", "rudder_total_variation",
+         "saturation_fraction", "cross_track")
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    v = rj.preset("cfd")
+    return eqx.tree_at(lambda v: (v.rudder.max_deflection, v.rudder.rate_limit), v, (jnp.asarray(LIMIT),
+                                                                                     jnp.asarray(RATE)))
+
+
+@pytest.fixture(scope="module")
+def thrust(vehicle):
+    return float(rj.thrust_for_speed(vehicle, U0))
+
+
+@pytest.fixture(scope="module")
+def steady(vehicle, thrust):
+    return rj.run_montecarlo(vehicle, thrust, 8, seed=3, **KW)
+
+
+def numpy_statistics(ts, cross, heading_error, rudder, command, limit):
+    """The closed-loop statistics written again in numpy (docs/montecarlo.md)."""
+    T = ts[-1] - ts[0]
+    rms = lambda a: np.sqrt(np.trapezoid(a**2, ts, axis=-1) / T)  # noqa: E731
+    return {"cross_track_rms": rms(cross), "heading_error_rms": rms(heading_error),
+            "heading_error_max": np.max(np.abs(heading_error), axis=-1), "rudder_rms": rms(rudder),
+            "rudder_total_variation": np.sum(np.abs(np.diff(rudder, axis=-1)), axis=-1),
+            "saturation_fraction": np.trapezoid((np.abs(command) >= limit).astype(float), ts, axis=-1) / T,
+            "cross_track": np.max(np.abs(cross), axis=-1)}
+
+
+def sample_inputs(seed, n, ts, variation=None):
+    return rj.sample_inputs(seed, 0, n, speed=rj.parse_distribution("rayleigh:0.5", "speed"),
+                            direction=rj.parse_distribution("uniform:0,360", "direction"), U0=U0,
+                            variation=None if variation is None else rj.parse_current_variation(variation), ts=ts)
+
+
+def initial_states(x):
+    y0 = np.zeros((len(x["current_speed"]), 6))
+    y0[:, 0] = U0
+    y0[:, 1:3], y0[:, 5] = x["disturbance"][:, :2], x["disturbance"][:, 2]
+    return y0
+
+
+def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1, tt=1.0, lookahead=6.0, sigma=0.4):
+    """The closed loop under integral LOS along the x axis, written again from
+    docs/control.md on the reference model (Eq. 10 with the rudder, Eq. 16), `current(t)`
+    the earth-frame current velocity. **Returns:** the 9 states at `ts`."""
+    p = ref.totals("cfd")
+
+    def f(t, s):
+        u, v, r, x, y, psi, d, integ, z = s
+        w = y + sigma * z
+        psi_d = -math.atan(w / lookahead)
+        e = math.atan2(math.sin(psi - psi_d), math.cos(psi - psi_d))
+        c = kp * e + kd * r + integ
+        c_sat = min(max(c, -LIMIT), LIMIT)
+        cx, cy = current(t)
+        return [*ref.fin_rates((u, v, r), p, thrust, d), u * math.cos(psi) - v * math.sin(psi) + cx,
+                u * math.sin(psi) + v * math.cos(psi) + cy, r, min(max((c_sat - d) / ta, -RATE), RATE),
+                ki * e + (c_sat - c) / tt, lookahead * y / (lookahead**2 + w**2)]
+
+    # max_step: the saturation and rate limit's kinks, and a current path's nodes (1 s).
+    sol = solve_ivp(f, (0.0, ts[-1]), list(y0) + [0.0, 0.0, 0.0], t_eval=ts, method="DOP853", rtol=1e-11,
+                    atol=1e-12, max_step=0.5)
+    assert sol.success
+    return sol.y.T
+
+
+def scipy_statistics(s, ts, sigma=0.4, lookahead=6.0, kp=2.0, kd=1.5):
+    psi_d = -np.arctan((s[:, 4] + sigma * s[:, 8]) / lookahead)
+    e = np.arctan2(np.sin(s[:, 5] - psi_d), np.cos(s[:, 5] - psi_d))
+    c = np.clip(kp * e + kd * s[:, 2] + s[:, 7], -LIMIT, LIMIT)
+    return numpy_statistics(ts, s[:, 4], e, s[:, 6], c, LIMIT)
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def test_closed_loop_statistics_are_numpys_on_the_saved_trajectories(vehicle, thrust, steady):
+    # The run's samples by rj.simulate_closed_loop (the same lanes integrator at the run's
+    # tolerances); its saved trajectories reduced by the run's statistics and in numpy.
+    r = steady
+    assert np.all(r.status == 0)
+    x = sample_inputs(3, 8, r.ts)
+    current = rj.Current(speed=x["current_speed"], direction=x["current_direction"])
+    c = rj.simulate_closed_loop(vehicle, thrust, LOS, initial_states(x), 60.0, ts=r.ts, current=current,
+                                method=rj.Lanes(max_steps=100_000))
+    want = numpy_statistics(r.ts, np.asarray(c.cross_track), np.asarray(c.heading_error), np.asarray(c.rudder),
+                            np.asarray(c.command), LIMIT)
+    saved = jnp.concatenate([c.states, c.rudder[..., None], c.integral[..., None], c.los_integral[..., None]], -1)
+    got = closed_loop_statistics(jnp.asarray(r.ts), saved, LOS, LIMIT, jnp.arange(0, 61, 10))
+    for name in STATS[:-1]:  # the same trajectories: to rounding
+        np.testing.assert_allclose(np.asarray(got[name]), want[name], rtol=1e-12, atol=1e-15, err_msg=name)
+    np.testing.assert_array_equal(np.asarray(got["profile_rudder"]), np.asarray(c.rudder)[:, ::10])
+    # The run integrated the same samples: its numbers are these, to the tolerance (the
+    # kinks of saturation and the rate limit amplify rounding between two programs).
+    for name in STATS:
+        np.testing.assert_allclose(getattr(r, name), want[name], rtol=1e-6, atol=1e-8, err_msg=name)
+    np.testing.assert_allclose(r.tracks, np.asarray(c.states[:, :, 3:5]), rtol=0, atol=1e-6)
+    # Every statistic is exercised: some samples saturate the rudder, none stays saturated.
+    assert np.any(r.saturation_fraction > 0) and np.all(r.saturation_fraction < 0.5)
+    assert np.all(np.abs(r.profile_rudder) <= LIMIT * (1 + 1e-12))
+
+
+def test_the_summary_reports_the_closed_loop_statistics_next_to_todays(steady):
+    r, s = steady, steady.summary()
+    for key in ("samples", "failed", "mean_final_position", "distance_from_start", "water_distance", "final_x",
+                "line_deviation", "cross_track", "corridor_fraction"):
+        assert key in s  # today's keys stay
+    assert s["controller"]["type"] == "LineOfSight" and s["controller"]["ki"] == 0.4
+    assert s["controller"]["autopilot"]["kp"] == 2.0
+    d = np.degrees(r.rudder_rms)
+    half = 1.96 * np.std(d, ddof=1) / math.sqrt(8)
+    assert s["rudder_rms_deg"]["mean"] == pytest.approx(np.mean(d), rel=1e-12)
+    assert s["rudder_rms_deg"]["ci95"] == pytest.approx([np.mean(d) - half, np.mean(d) + half], rel=1e-12)
+    assert s["rudder_total_variation_deg"]["quantiles"]["0.5"] == pytest.approx(
+        np.median(np.degrees(r.rudder_total_variation)), rel=1e-12)
+    assert s["cross_track_max"]["max"] == pytest.approx(np.max(r.cross_track), rel=1e-15)
+    assert s["cross_track_max"]["mean"] == s["cross_track"]["mean"]
+    assert s["saturation_time_fraction"]["mean"] == pytest.approx(np.mean(r.saturation_fraction), rel=1e-12)
+    assert s["corridor_fraction"]["mean"] == np.mean(r.cross_track <= 10.0)
+    p = r.rudder_profile()
+    np.testing.assert_allclose(p["max"], np.max(np.degrees(np.abs(r.profile_rudder)), axis=0), rtol=1e-15)
+    df = r.to_dataframe()
+    np.testing.assert_array_equal(df["rudder_rms"].to_numpy(), r.rudder_rms)
+    assert df.attrs["units"]["rudder_rms"] == "rad"
+
+
+def test_the_closed_loop_matches_an_independent_scipy_one_in_steady_currents(thrust, steady):
+    r = steady
+    x = sample_inputs(3, 8, r.ts)
+    for i in (0, 5):
+        cs, cd = x["current_speed"][i], x["current_direction"][i]
+        s = scipy_closed_loop(initial_states(x)[i], r.ts, lambda t: (cs * math.cos(cd), cs * math.sin(cd)), thrust)
+        # rtol 1e-8 against DOP853 at 1e-11, across the kinks of saturation and rate limit.
+        np.testing.assert_allclose(r.tracks[i], s[:, 3:5], rtol=0, atol=1e-6)
+        want = scipy_statistics(s, r.ts)
+        for name in STATS:
+            np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-8, err_msg=name)
+
+
+def test_a_gauss_markov_current_is_followed_by_the_lanes_as_scipy_integrates_it(vehicle, thrust):
+    # The lanes step onto the path's nodes (the save times), where its interpolation kinks.
+    variation = "gauss-markov:20,0.2,30"
+    r = rj.run_montecarlo(vehicle, thrust, 8, seed=4, variation=variation, **KW)
+    assert np.all(r.status == 0)
+    x = sample_inputs(4, 8, r.ts, variation)
+    for i in (1, 6):
+        def current(t, i=i):
+            return np.interp(t, r.ts, x["path_cx"][i]), np.interp(t, r.ts, x["path_cy"][i])
+
+        s = scipy_closed_loop(initial_states(x)[i], r.ts, current, thrust)
+        np.testing.assert_allclose(r.tracks[i], s[:, 3:5], rtol=0, atol=1e-6)
+        want = scipy_statistics(s, r.ts)
+        for name in ("cross_track_rms", "rudder_rms", "rudder_total_variation", "heading_error_max"):
+            np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-8, err_msg=name)
+
+
+def test_a_resumed_store_holds_bitwise_the_fresh_run(vehicle, thrust, tmp_path, monkeypatch):
+    fresh = rj.run_montecarlo(vehicle, thrust, 16, seed=7, **KW)
+    real = MonteCarloStore._write_arrays
+
+    def flaky(self, a, b, results, tracks):
+        if a == 8:  # the second chunk fails part-way
+            self.root["rudder_rms"][a:b] = results["rudder_rms"]
+            raise OSError("disk full")
+        real(self, a, b, results, tracks)
+
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", flaky)
+    with pytest.raises(rj.StoreError, match="writing chunk 1 failed"):
+        rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run", **KW)
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
+    again = rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run", **KW)
+    assert again.resumed_chunks == (0,)
+    loaded = rj.load_montecarlo(tmp_path / "run")
+    assert loaded.controller == fresh.controller
+    for r in (again, loaded):
+        for name in STATS + ("final_x", "status", "profile_rudder", "profile_xy", "tracks"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(fresh, name), err_msg=name)  # bitwise
+    # Other gains are another run: refused, never mixed into this store.
+    with pytest.raises(rj.StoreError, match="another configuration.*controller"):
+        rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run",
+                          **dict(KW, controller=rj.LineOfSight(ki=0.3)))
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(controller="los"), "controller"),
+    (dict(controller=rj.HeadingAutopilot(heading=0.3)), "controller.heading"),
+    (dict(controller=rj.LineOfSight(course=0.5)), "controller"),
+    (dict(controller=rj.HeadingAutopilot(kp=jnp.array([1.0, 2.0]))), "controller"),
+    (dict(controller=LOS, method=rj.OneSystem()), "method"),
+    (dict(controller=LOS, linear_tail=True), "linear_tail"),
+])
+def test_bad_control_input_is_refused_by_name(kwargs, field):
+    with pytest.raises(rj.ParameterError) as e:
+        rj.run_montecarlo(rj.preset("cfd"), 7.0, 4, horizon=10.0, **kwargs)
+    assert e.value.field == field
