@@ -2,6 +2,7 @@
 trajectories, the closed loop against an independent scipy one (tests/reference.py),
 steady and Gauss-Markov currents, the store's resume, bad input."""
 
+import json
 import math
 
 import equinox as eqx
@@ -221,3 +222,60 @@ def test_bad_control_input_is_refused_by_name(kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
         rj.run_montecarlo(rj.preset("cfd"), 7.0, 4, horizon=10.0, **kwargs)
     assert e.value.field == field
+
+
+# ---------------------------------------------------------------------------------------
+# The command line
+
+
+def run_cli(capsys, *argv):
+    from remus_jax.cli import main
+
+    rc = main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_currents(capsys, tmp_path):
+    # The default currents (Rayleigh 0.5 m/s, every direction), disturbance and horizon
+    # (300 s); `--autopilot los` with the documented defaults (integral LOS, sigma 0.4 m/s,
+    # lookahead 6 m; PID kp 2, ki 0.2 /s, kd 1.5 s); two designs on the same samples.
+    rc, out, err = run_cli(capsys, "montecarlo", "--autopilot", "los", "--samples", "16", "--arm-scale", "2.2",
+                           "--out", str(tmp_path), "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["autopilot"] == "los" and set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
+    nominal = d["designs"]["nominal"]
+    assert nominal["failed"] == 0 and nominal["corridor_fraction"]["mean"] == 1.0
+    # How far from the edge: the worst of the 16 samples stays more than 4 m inside the
+    # 10 m corridor (docs/montecarlo.md gives the margin over 10^5 samples).
+    assert nominal["cross_track_max"]["max"] < d["corridor"] - 4.0
+    assert nominal["controller"] == {"type": "LineOfSight", "lookahead": 6.0, "ki": 0.4, "x0": 0.0, "y0": 0.0,
+                                     "course": 0.0, "autopilot": {"type": "HeadingAutopilot", "kp": 2.0, "ki": 0.2,
+                                                                  "kd": 1.5, "kv": 0.0, "heading": 0.0,
+                                                                  "actuator_time": 0.1, "tracking_time": 1.0}}
+    for key in ("cross_track_rms", "cross_track_max", "rudder_rms_deg", "rudder_total_variation_deg",
+                "saturation_time_fraction", "heading_error_rms_deg", "heading_error_max_deg",
+                "final_x", "distance_from_start", "water_distance", "corridor_fraction"):
+        assert key in nominal and key in d  # next to today's keys; the last design's at the top level too
+    # The same samples: the same currents, so the same drift off the water.
+    stable = d["designs"]["area x1, arm x2.2"]
+    assert stable["rudder_rms_deg"]["mean"] < nominal["rudder_rms_deg"]["mean"]
+    for name in ("tracks.png", "histograms.png", "deviation.png", "control.png", "summary.json"):
+        assert (tmp_path / name).stat().st_size > 500
+    assert json.loads((tmp_path / "summary.json").read_text()) == d
+    again = rj.load_montecarlo(tmp_path / "nominal.zarr")
+    assert again.controller == nominal["controller"] and again.profile_rudder.shape == (16, 151)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--autopilot", "pid"], "--autopilot: invalid choice"),
+    (["--autopilot", "los", "--kp", "nan"], "--kp: must be finite"),
+    (["--autopilot", "los", "--lookahead", "0"], "--lookahead: must be > 0"),
+    (["--autopilot", "los", "--los-ki", "-0.1"], "--los-ki: must be >= 0"),
+    (["--kd", "1.0"], "--kd: sets a gain of the autopilot: give --autopilot"),
+    (["--autopilot", "heading", "--lookahead", "5"], "--lookahead: applies to --autopilot los only"),
+])
+def test_bad_control_options_exit_2_with_one_line_naming_the_flag(capsys, argv, needle):
+    rc, out, err = run_cli(capsys, "montecarlo", "--samples", "4", *argv)
+    assert rc == 2 and needle in err and err.count("\n") == 1 and "Traceback" not in err

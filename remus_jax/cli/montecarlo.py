@@ -4,6 +4,11 @@ the same samples, their summaries and figures.
 `--json` prints the run's settings at the top level and each design's summary under
 `designs` ({name: summary}); the top level also keeps, for scripts written before, the
 statistics of the design named by `design` (the last one run). docs/usage.md lists the keys.
+
+`--autopilot heading|los` runs every design under control (`rj.HeadingAutopilot`, or
+`rj.LineOfSight` with it), with the gains of `--kp`, `--ki`, `--kd`, `--lookahead` and
+`--los-ki`; each summary then adds the closed-loop statistics, and `--out` adds
+control.png (docs/montecarlo.md, "Monte Carlo under control").
 """
 
 from __future__ import annotations
@@ -12,7 +17,14 @@ from . import _common
 
 #: What `--out` receives (a folder holding only these is a previous output, reused;
 #: the library's store check refuses a store of another configuration).
-OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png")
+OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png")
+#: The integral gain of `--autopilot los` (m/s): integral line of sight, which removes the
+#: steady cross-track offset a cross current leaves; near U0/4, the critically damped
+#: value at 1.5 m/s (docs/control.md). The library's `LineOfSight` defaults to plain LOS.
+LOS_KI = 0.4
+#: Profile times of a run under control (every 2 s over the default 300 s): the rudder's
+#: transients show in control.png.
+CONTROL_PROFILE = 151
 
 
 def add_parser(subparsers) -> None:
@@ -63,6 +75,23 @@ def add_parser(subparsers) -> None:
     r.add_argument("--coordinator", metavar="HOST:PORT", default=None, help="with --distributed: process 0's address")
     r.add_argument("--num-processes", type=_common.at_least(1), default=None, metavar="N", help="with --distributed")
     r.add_argument("--process-id", type=_common.at_least(0), default=None, metavar="I", help="with --distributed")
+    c = mcp.add_argument_group("control (docs/montecarlo.md, 'Monte Carlo under control')")
+    c.add_argument("--autopilot", choices=("heading", "los"), default=None,
+                   help="steer every sample's rudder: 'heading', a heading autopilot holding heading 0 (PID on "
+                   "the heading with yaw-rate feedback, anti-windup; a current carries the vehicle off the track); "
+                   "'los', line of sight along the intended track (the earth x axis) with that autopilot, integral "
+                   "LOS by default. Default: none (the rudder at zero)")
+    c.add_argument("--kp", type=_common.finite_float, default=None, metavar="K",
+                   help="the autopilot's proportional gain (rad of rudder per rad of heading error). Default 2.")
+    c.add_argument("--ki", type=_common.finite_float, default=None, metavar="K",
+                   help="the autopilot's integral gain (1/s). Default 0.2.")
+    c.add_argument("--kd", type=_common.finite_float, default=None, metavar="K",
+                   help="the autopilot's yaw-rate gain (s). Default 1.5.")
+    c.add_argument("--lookahead", type=_common.positive_float, default=None, metavar="M",
+                   help="with --autopilot los: the lookahead distance (m, > 0). Default 6.")
+    c.add_argument("--los-ki", type=_common.nonnegative_float, default=None, metavar="SIGMA",
+                   help=f"with --autopilot los: the integral LOS gain (m/s, >= 0; 0 is plain LOS, which keeps a "
+                   f"steady offset in a cross current). Default {LOS_KI:g}.")
     o = mcp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="store the samples (DIR/<design>.zarr, resumable) and write "
                    "summary.json (what --json prints), tracks.png, histograms.png and deviation.png here (a new or "
@@ -86,6 +115,7 @@ def run(args) -> int:
     speed = rj.parse_distribution(args.current_speed_dist, "speed")
     direction = rj.parse_distribution(args.current_direction_dist, "direction")
     variation = rj.parse_current_variation(args.current_variation)
+    controller = _controller(args)
     devices = _common.devices(args.devices, every_process=True)
     designs = {"nominal": base}
     if args.area_scale != 1.0 or args.arm_scale != 1.0:
@@ -111,6 +141,7 @@ def run(args) -> int:
             variation=variation, horizon=args.horizon, corridor=args.corridor, seed=args.seed, group=args.group,
             chunk=args.chunk, devices=devices, store=store, progress=report,
             keep_tracks=min(100, args.samples, args.group) if out_dir else 0,
+            **({} if controller is None else {"controller": controller, "n_profile": CONTROL_PROFILE}),
         )
         if r.resumed_chunks:
             _common.progress(f"{name}: {len(r.resumed_chunks)} finished chunk(s) read back from {store}")
@@ -123,6 +154,8 @@ def run(args) -> int:
                current_variation=args.current_variation, disturbance=args.disturbance, horizon=args.horizon,
                corridor=args.corridor, group=args.group, chunk=args.chunk, devices=len(devices),
                processes=processes)
+    if controller is not None:
+        out["autopilot"] = args.autopilot
     # Kept for the scripts that read them: the statistics of the design named by `design`
     # (the last one run: the changed rudder when one is given) at the top level, as before.
     last = list(summaries)[-1]
@@ -132,9 +165,20 @@ def run(args) -> int:
 
         from remus_jax import plotting
 
-        figs = plotting.save(plotting.plot_track_fans(results), out_dir / "tracks")
-        figs += plotting.save(plotting.plot_montecarlo_histograms(results), out_dir / "histograms")
-        figs += plotting.save(plotting.plot_deviation_profile(results), out_dir / "deviation")
+        # Under control the figures say which controller acted (not the open loop's note).
+        under = None if controller is None else plotting.controller_label(next(iter(results.values())).controller)
+        titled = (lambda text: None) if under is None else (lambda text: f"{text}; under {under}")  # noqa: E731
+        r0 = next(iter(results.values()))
+        # Under control the tracks run along a narrow corridor: a stretched cross-track axis.
+        fans = plotting.plot_track_fans if controller is None else plotting.plot_closed_loop_tracks
+        figs = plotting.save(fans(results, title=titled(f"Tracks over {r0.horizon:g} s in sampled currents")),
+                             out_dir / "tracks")
+        figs += plotting.save(plotting.plot_montecarlo_histograms(results, title=titled(
+            f"Path keeping over {r0.horizon:g} s, {len(r0.status)} samples per design")), out_dir / "histograms")
+        figs += plotting.save(plotting.plot_deviation_profile(results, title=titled(
+            f"Deviation against time, {len(r0.status)} samples")), out_dir / "deviation")
+        if controller is not None:
+            figs += plotting.save(plotting.plot_closed_loop_profiles(results), out_dir / "control")
         out["figures"] = figs
         (out_dir / "summary.json").write_text(json.dumps(out, indent=2))
     if args.json:
@@ -155,4 +199,32 @@ def format_design(name: str, s: dict) -> str:
             f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; deviation from a straight line "
             f"{num(s['line_deviation']['mean'], '.2f')} m")
     # Further statistics of the summary (e.g. distances) print here as the library reports them.
+    if "rudder_rms_deg" in s:  # under control
+        line += (f"\n  under control: cross-track error RMS {num(s['cross_track_rms']['mean'], '.2f')} m, largest "
+                 f"{num(s['cross_track_max']['max'], '.2f')} m; rudder RMS {num(s['rudder_rms_deg']['mean'], '.2f')} "
+                 f"deg, total variation {num(s['rudder_total_variation_deg']['mean'], '.1f')} deg; command at the "
+                 f"maximum deflection {num(s['saturation_time_fraction']['mean'], '.2%')} of the time")
     return line
+
+
+def _controller(args):
+    """The controller of --autopilot and the gain options (None without --autopilot);
+    a gain option that does not apply is refused, naming it."""
+    import remus_jax as rj
+
+    given = {flag: getattr(args, name) for flag, name in (("--kp", "kp"), ("--ki", "ki"), ("--kd", "kd"),
+                                                         ("--lookahead", "lookahead"), ("--los-ki", "los_ki"))
+             if getattr(args, name) is not None}
+    if args.autopilot is None:
+        if given:
+            raise rj.ParameterError(next(iter(given)), "sets a gain of the autopilot: give --autopilot heading or los")
+        return None
+    gains = {k: given[f"--{k}"] for k in ("kp", "ki", "kd") if f"--{k}" in given}
+    pilot = rj.HeadingAutopilot(**gains)
+    if args.autopilot == "heading":
+        for flag in ("--lookahead", "--los-ki"):
+            if flag in given:
+                raise rj.ParameterError(flag, "applies to --autopilot los only", given[flag])
+        return pilot
+    extra = {"lookahead": given["--lookahead"]} if "--lookahead" in given else {}  # else the library's 6 m
+    return rj.LineOfSight(ki=given.get("--los-ki", LOS_KI), autopilot=pilot, **extra)
