@@ -265,6 +265,43 @@ def block_montecarlo(docs) -> str:
     return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
 
 
+def block_montecarlo_control(docs) -> str:
+    d = _doc(docs, "montecarlo_control")
+    rows = []
+    for k in d["sizes"]["devices"]:
+        t = timing(d, f"remus_jax_{k}_devices")
+        rows.append([f"remus_jax `run_montecarlo(..., controller=...)`, {k} device(s)", str(k),
+                     secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
+                     per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
+    t = timing(d, "scipy_loop")
+    rows.append([f"scipy `solve_ivp` DOP853 closed loop, one process ({t['items']} samples)", "1",
+                 secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
+                 per_s(t["per_s_per_device"]["median"]), ""])
+    main = table(["method", "devices", "wall time", "samples/s", "per device", "first call"], rows)
+    r = d["results"]
+    ratio_rows = [[f"remus_jax, {k.split('_')[2]} devices / one device", times(v)]
+                  for k, v in r["ratios"].items() if k.endswith("_vs_1_device")]
+    if "remus_jax_1_devices_vs_scipy_loop" in r["ratios"]:
+        ratio_rows.append(["remus_jax on one device / scipy loop in one process",
+                           times(r["ratios"]["remus_jax_1_devices_vs_scipy_loop"])])
+    c = r["control"]
+    load = d["meta"].get("load_average_at_start")
+    facts = (f"Results identical across device counts: {'yes' if r['identical_across_devices'] else 'NO'}; "
+             f"final positions agree with scipy's to {err(r['max_abs_diff_vs_scipy_m'])} m. Under control: "
+             f"{_mc_control_corridor(docs)}; mean cross-track RMS {c['cross_track_rms_mean_m']:.3g} m, mean rudder "
+             f"RMS {c['rudder_rms_deg_mean']:.3g} deg."
+             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else ""))
+    return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
+
+
+def _mc_control_corridor(docs) -> str:
+    d = _doc(docs, "montecarlo_control")
+    c, n = d["results"]["control"], d["sizes"]["samples"]
+    return (f"{c['corridor_fraction'] * 100:.3f} % of {n:,} samples within the {c['corridor_half_width']:g} m corridor "
+            f"({c['outside_corridor']} outside), the largest cross-track error {c['cross_track_max_largest_m']:.2f} m "
+            f"(95 % of the samples below {c['cross_track_max_q95_m']:.2f} m)")
+
+
 def block_spiral(docs) -> str:
     d = _doc(docs, "spiral")
     s, r = d["sizes"], d["results"]
@@ -319,6 +356,7 @@ BLOCKS = {
     "portrait_memory": block_portrait_memory,
     "design": block_design,
     "montecarlo": block_montecarlo,
+    "montecarlo_control": block_montecarlo_control,
     "spiral": block_spiral,
     "manoeuvre": block_manoeuvre,
 }
@@ -337,6 +375,7 @@ SOURCE_SIZES = {
     "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
     "design": lambda s: f"{s['n']:,} problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
+    "montecarlo_control": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s under control",
     "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
 }
@@ -361,6 +400,12 @@ def _pt(docs, key):
 def _mc_most(docs):
     """The Monte Carlo timing on the most devices."""
     d = _doc(docs, "montecarlo")
+    return timing(d, f"remus_jax_{max(d['sizes']['devices'])}_devices")
+
+
+def _mcc_most(docs):
+    """The Monte Carlo under control's timing on the most devices."""
+    d = _doc(docs, "montecarlo_control")
     return timing(d, f"remus_jax_{max(d['sizes']['devices'])}_devices")
 
 
@@ -419,6 +464,13 @@ INLINE = {
         f"{secs(_mc_most(docs)['median_s'])} for {_mc_most(docs)['items']:,} samples over "
         f"{_size(docs['montecarlo']['sizes']['horizon'])} s on {_mc_most(docs)['devices']} CPU device(s)"),
     "montecarlo.source": lambda docs: _source(docs, "montecarlo"),
+    "montecarlo_control.wall": lambda docs: (
+        f"{secs(_mcc_most(docs)['median_s'])} for {_mcc_most(docs)['items']:,} samples over "
+        f"{_size(docs['montecarlo_control']['sizes']['horizon'])} s on {_mcc_most(docs)['devices']} CPU device(s)"),
+    "montecarlo_control.rate": lambda docs: (
+        f"{per_s(_mcc_most(docs)['per_s']['median'])} samples/s on {_mcc_most(docs)['devices']} CPU device(s)"),
+    "montecarlo_control.corridor": _mc_control_corridor,
+    "montecarlo_control.source": lambda docs: _source(docs, "montecarlo_control"),
     "manoeuvre.rate": lambda docs: (
         f"{per_s(timing(_doc(docs, 'manoeuvre'), 'remus_jax')['per_s']['median'])} turning circles/s on one CPU "
         f"device"),

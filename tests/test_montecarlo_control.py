@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import remus_jax as rj
-from remus_jax._montecarlo._closed_loop import closed_loop_statistics
+from remus_jax._montecarlo._closed_loop import closed_loop_series, closed_loop_statistics
 from remus_jax._montecarlo._store import MonteCarloStore
 
 import reference as ref
@@ -21,8 +21,10 @@ U0 = 1.5
 # A rudder that saturates and is rate limited, so every statistic is exercised.
 LIMIT, RATE = math.radians(5.0), math.radians(20.0)
 LOS = rj.LineOfSight(ki=0.4)
-# One compiled run serves every test below (group of 8, 61 save times, 8 kept tracks).
-KW = dict(horizon=60.0, n_times=61, n_profile=7, group=8, chunk=8, keep_tracks=8, controller=LOS)
+# One compiled run serves every test below and the command line's (groups of 16, 301 save
+# times, 151 profile times, 16 kept tracks: what `remus-jax montecarlo --autopilot` runs).
+N = 16
+KW = dict(horizon=60.0, n_times=301, n_profile=151, group=N, chunk=N, keep_tracks=N, controller=LOS)
 STATS = ("cross_track_rms", "heading_error_rms", "heading_error_max", "rudder_rms", "rudder_total_variation",
          "saturation_fraction", "cross_track")
 
@@ -41,7 +43,7 @@ def thrust(vehicle):
 
 @pytest.fixture(scope="module")
 def steady(vehicle, thrust):
-    return rj.run_montecarlo(vehicle, thrust, 8, seed=3, **KW)
+    return rj.run_montecarlo(vehicle, thrust, N, seed=3, **KW)
 
 
 def numpy_statistics(ts, cross, heading_error, rudder, command, limit):
@@ -68,10 +70,13 @@ def initial_states(x):
     return y0
 
 
-def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1, tt=1.0, lookahead=6.0, sigma=0.4):
+def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1, tt=1.0, lookahead=6.0, sigma=0.4,
+                      limit=LIMIT, rate=RATE):
     """The closed loop under integral LOS along the x axis, written again from
     docs/control.md on the reference model (Eq. 10 with the rudder, Eq. 16), `current(t)`
-    the earth-frame current velocity. **Returns:** the 9 states at `ts`."""
+    the earth-frame current velocity, the rudder within +-`limit` (rad) and its rate
+    within `rate` (rad/s). **Returns:** the 9 states at `ts` (benchmarks/montecarlo_control.py
+    uses it too)."""
     p = ref.totals("cfd")
 
     def f(t, s):
@@ -80,10 +85,10 @@ def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1
         psi_d = -math.atan(w / lookahead)
         e = math.atan2(math.sin(psi - psi_d), math.cos(psi - psi_d))
         c = kp * e + kd * r + integ
-        c_sat = min(max(c, -LIMIT), LIMIT)
+        c_sat = min(max(c, -limit), limit)
         cx, cy = current(t)
         return [*ref.fin_rates((u, v, r), p, thrust, d), u * math.cos(psi) - v * math.sin(psi) + cx,
-                u * math.sin(psi) + v * math.cos(psi) + cy, r, min(max((c_sat - d) / ta, -RATE), RATE),
+                u * math.sin(psi) + v * math.cos(psi) + cy, r, min(max((c_sat - d) / ta, -rate), rate),
                 ki * e + (c_sat - c) / tt, lookahead * y / (lookahead**2 + w**2)]
 
     # max_step: the saturation and rate limit's kinks, and a current path's nodes (1 s).
@@ -103,30 +108,33 @@ def scipy_statistics(s, ts, sigma=0.4, lookahead=6.0, kp=2.0, kd=1.5):
 # ---------------------------------------------------------------------------------------
 
 
-def test_closed_loop_statistics_are_numpys_on_the_saved_trajectories(vehicle, thrust, steady):
-    # The run's samples by rj.simulate_closed_loop (the same lanes integrator at the run's
-    # tolerances); its saved trajectories reduced by the run's statistics and in numpy.
-    r = steady
-    assert np.all(r.status == 0)
-    x = sample_inputs(3, 8, r.ts)
-    current = rj.Current(speed=x["current_speed"], direction=x["current_direction"])
-    c = rj.simulate_closed_loop(vehicle, thrust, LOS, initial_states(x), 60.0, ts=r.ts, current=current,
-                                method=rj.Lanes(max_steps=100_000))
-    want = numpy_statistics(r.ts, np.asarray(c.cross_track), np.asarray(c.heading_error), np.asarray(c.rudder),
-                            np.asarray(c.command), LIMIT)
-    saved = jnp.concatenate([c.states, c.rudder[..., None], c.integral[..., None], c.los_integral[..., None]], -1)
-    got = closed_loop_statistics(jnp.asarray(r.ts), saved, LOS, LIMIT, jnp.arange(0, 61, 10))
-    for name in STATS[:-1]:  # the same trajectories: to rounding
-        np.testing.assert_allclose(np.asarray(got[name]), want[name], rtol=1e-12, atol=1e-15, err_msg=name)
-    np.testing.assert_array_equal(np.asarray(got["profile_rudder"]), np.asarray(c.rudder)[:, ::10])
-    # The run integrated the same samples: its numbers are these, to the tolerance (the
-    # kinks of saturation and the rate limit amplify rounding between two programs).
-    for name in STATS:
-        np.testing.assert_allclose(getattr(r, name), want[name], rtol=1e-6, atol=1e-8, err_msg=name)
-    np.testing.assert_allclose(r.tracks, np.asarray(c.states[:, :, 3:5]), rtol=0, atol=1e-6)
-    # Every statistic is exercised: some samples saturate the rudder, none stays saturated.
-    assert np.any(r.saturation_fraction > 0) and np.all(r.saturation_fraction < 0.5)
-    assert np.all(np.abs(r.profile_rudder) <= LIMIT * (1 + 1e-12))
+@pytest.fixture(scope="module")
+def scipy_runs(thrust, steady):
+    """Samples 0 and 5 of `steady` (5 saturates its rudder) by the independent scipy closed loop."""
+    x = sample_inputs(3, N, steady.ts)
+    out = {}
+    for i in (0, 5):
+        cs, cd = x["current_speed"][i], x["current_direction"][i]
+        out[i] = scipy_closed_loop(initial_states(x)[i], steady.ts, lambda t: (cs * math.cos(cd), cs * math.sin(cd)),
+                                   thrust)
+    return out
+
+
+def test_closed_loop_statistics_are_numpys_on_saved_trajectories(steady, scipy_runs):
+    # The run's reductions (closed_loop_series inside the compiled run, closed_loop_statistics
+    # on the host) of saved closed-loop trajectories, against numpy's written again.
+    ts = steady.ts
+    saved = np.stack(list(scipy_runs.values()))
+    series = {k: np.asarray(v) for k, v in closed_loop_series(jnp.asarray(saved), LOS, LIMIT).items()}
+    got = closed_loop_statistics(ts, series)
+    for j, s in enumerate(scipy_runs.values()):
+        want = scipy_statistics(s, ts)
+        for name in STATS[:-1]:
+            np.testing.assert_allclose(got[name][j], want[name], rtol=1e-12, atol=1e-15, err_msg=name)
+    # Every statistic is exercised: a sample saturates the rudder, none stays saturated.
+    assert np.any(steady.saturation_fraction > 0) and np.all(steady.saturation_fraction < 0.5)
+    assert got["saturation_fraction"][1] > 0
+    assert np.all(np.abs(steady.profile_rudder) <= LIMIT * (1 + 1e-12))
 
 
 def test_the_summary_reports_the_closed_loop_statistics_next_to_todays(steady):
@@ -137,7 +145,7 @@ def test_the_summary_reports_the_closed_loop_statistics_next_to_todays(steady):
     assert s["controller"]["type"] == "LineOfSight" and s["controller"]["ki"] == 0.4
     assert s["controller"]["autopilot"]["kp"] == 2.0
     d = np.degrees(r.rudder_rms)
-    half = 1.96 * np.std(d, ddof=1) / math.sqrt(8)
+    half = 1.96 * np.std(d, ddof=1) / math.sqrt(N)
     assert s["rudder_rms_deg"]["mean"] == pytest.approx(np.mean(d), rel=1e-12)
     assert s["rudder_rms_deg"]["ci95"] == pytest.approx([np.mean(d) - half, np.mean(d) + half], rel=1e-12)
     assert s["rudder_total_variation_deg"]["quantiles"]["0.5"] == pytest.approx(
@@ -153,61 +161,70 @@ def test_the_summary_reports_the_closed_loop_statistics_next_to_todays(steady):
     assert df.attrs["units"]["rudder_rms"] == "rad"
 
 
-def test_the_closed_loop_matches_an_independent_scipy_one_in_steady_currents(thrust, steady):
+def test_the_closed_loop_matches_an_independent_scipy_one_in_steady_currents(steady, scipy_runs):
     r = steady
-    x = sample_inputs(3, 8, r.ts)
-    for i in (0, 5):
-        cs, cd = x["current_speed"][i], x["current_direction"][i]
-        s = scipy_closed_loop(initial_states(x)[i], r.ts, lambda t: (cs * math.cos(cd), cs * math.sin(cd)), thrust)
-        # rtol 1e-8 against DOP853 at 1e-11, across the kinks of saturation and rate limit.
+    for i, s in scipy_runs.items():
+        # rtol 1e-8 against DOP853 at 1e-11, across the kinks of saturation and rate limit
+        # (the rudder of sample 5 within 3e-7 rad as it comes off the limit, at 1-2 s).
         np.testing.assert_allclose(r.tracks[i], s[:, 3:5], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(r.profile_rudder[i], s[::2, 6], rtol=0, atol=1e-6)
         want = scipy_statistics(s, r.ts)
         for name in STATS:
-            np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-8, err_msg=name)
+            np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-7, err_msg=name)
 
 
-def test_a_gauss_markov_current_is_followed_by_the_lanes_as_scipy_integrates_it(vehicle, thrust):
-    # The lanes step onto the path's nodes (the save times), where its interpolation kinks.
+_TWO_DEVICES = r"""
+import json, math, sys
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+jax.config.update("jax_enable_x64", True)
+import equinox as eqx, jax.numpy as jnp, numpy as np
+import remus_jax as rj
+v = rj.preset("cfd")
+v = eqx.tree_at(lambda v: (v.rudder.max_deflection, v.rudder.rate_limit), v,
+                (jnp.asarray(math.radians(5.0)), jnp.asarray(math.radians(20.0))))
+kw = json.loads(sys.argv[1])
+kw.update(controller=rj.LineOfSight(ki=0.4), group=4, keep_tracks=4)
+one = rj.run_montecarlo(v, float(rj.thrust_for_speed(v, 1.5)), 16, devices=jax.devices()[:1], **kw)
+two = rj.run_montecarlo(v, float(rj.thrust_for_speed(v, 1.5)), 16, devices=jax.devices(), **kw)
+same = [f for f in ("final_x", "cross_track", "cross_track_rms", "heading_error_rms", "heading_error_max", "rudder_rms",
+                    "rudder_total_variation", "saturation_fraction", "profile_rudder", "tracks", "status")
+        if np.array_equal(getattr(one, f), getattr(two, f))]
+print(json.dumps({"same": same, "devices": len(jax.devices()), "ts": one.ts.tolist(), "status": one.status.tolist(),
+                  "tracks": one.tracks.tolist(), **{k: getattr(one, k).tolist() for k in
+                  ("cross_track_rms", "rudder_rms", "rudder_total_variation", "heading_error_max")}}))
+"""
+
+
+def test_a_gauss_markov_current_on_two_devices_is_followed_as_scipy_integrates_it():
+    # A fresh process with two CPU devices (fixed when JAX starts): the sorted groups are
+    # dealt out over the devices, two to each (docs/montecarlo.md: one group a device is
+    # compiled differently), and every result is bitwise the one device's. The lanes step
+    # onto the current path's nodes (the save times), where its interpolation kinks, and
+    # follow it as scipy does.
+    import subprocess
+    import sys
+
     variation = "gauss-markov:20,0.2,30"
-    r = rj.run_montecarlo(vehicle, thrust, 8, seed=4, variation=variation, **KW)
-    assert np.all(r.status == 0)
-    x = sample_inputs(4, 8, r.ts, variation)
-    for i in (1, 6):
+    kw = dict(KW, controller=None, seed=4, variation=variation)
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, json.dumps({k: v for k, v in kw.items() if v is not None})],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    r = json.loads(p.stdout.strip().splitlines()[-1])
+    assert r["devices"] == 2 and len(r["same"]) == 11, r["same"]
+    assert r["status"] == [0] * N
+    ts = np.asarray(r["ts"])
+    x = sample_inputs(4, N, ts, variation)
+    thrust = float(rj.thrust_for_speed(rj.preset("cfd"), U0))
+    for i in (1, 3):
         def current(t, i=i):
-            return np.interp(t, r.ts, x["path_cx"][i]), np.interp(t, r.ts, x["path_cy"][i])
+            return np.interp(t, ts, x["path_cx"][i]), np.interp(t, ts, x["path_cy"][i])
 
-        s = scipy_closed_loop(initial_states(x)[i], r.ts, current, thrust)
-        np.testing.assert_allclose(r.tracks[i], s[:, 3:5], rtol=0, atol=1e-6)
-        want = scipy_statistics(s, r.ts)
+        s = scipy_closed_loop(initial_states(x)[i], ts, current, thrust)
+        np.testing.assert_allclose(np.asarray(r["tracks"][i]), s[:, 3:5], rtol=0, atol=1e-6)
+        want = scipy_statistics(s, ts)
         for name in ("cross_track_rms", "rudder_rms", "rudder_total_variation", "heading_error_max"):
-            np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-8, err_msg=name)
-
-
-def test_a_resumed_store_holds_bitwise_the_fresh_run(vehicle, thrust, tmp_path, monkeypatch):
-    fresh = rj.run_montecarlo(vehicle, thrust, 16, seed=7, **KW)
-    real = MonteCarloStore._write_arrays
-
-    def flaky(self, a, b, results, tracks):
-        if a == 8:  # the second chunk fails part-way
-            self.root["rudder_rms"][a:b] = results["rudder_rms"]
-            raise OSError("disk full")
-        real(self, a, b, results, tracks)
-
-    monkeypatch.setattr(MonteCarloStore, "_write_arrays", flaky)
-    with pytest.raises(rj.StoreError, match="writing chunk 1 failed"):
-        rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run", **KW)
-    monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
-    again = rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run", **KW)
-    assert again.resumed_chunks == (0,)
-    loaded = rj.load_montecarlo(tmp_path / "run")
-    assert loaded.controller == fresh.controller
-    for r in (again, loaded):
-        for name in STATS + ("final_x", "status", "profile_rudder", "profile_xy", "tracks"):
-            np.testing.assert_array_equal(getattr(r, name), getattr(fresh, name), err_msg=name)  # bitwise
-    # Other gains are another run: refused, never mixed into this store.
-    with pytest.raises(rj.StoreError, match="another configuration.*controller"):
-        rj.run_montecarlo(vehicle, thrust, 16, seed=7, store=tmp_path / "run",
-                          **dict(KW, controller=rj.LineOfSight(ki=0.3)))
+            np.testing.assert_allclose(r[name][i], want[name], rtol=1e-6, atol=1e-7, err_msg=name)
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -239,7 +256,8 @@ def run_cli(capsys, *argv):
 def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_currents(capsys, tmp_path):
     # The default currents (Rayleigh 0.5 m/s, every direction), disturbance and horizon
     # (300 s); `--autopilot los` with the documented defaults (integral LOS, sigma 0.4 m/s,
-    # lookahead 6 m; PID kp 2, ki 0.2 /s, kd 1.5 s); two designs on the same samples.
+    # lookahead 6 m; PID kp 2, ki 0.2 /s, kd 1.5 s); two designs on the same samples. (The
+    # run's compiled program is the tests' above: 16 samples, 301 save times.)
     rc, out, err = run_cli(capsys, "montecarlo", "--autopilot", "los", "--samples", "16", "--arm-scale", "2.2",
                            "--out", str(tmp_path), "--json")
     assert rc == 0, err

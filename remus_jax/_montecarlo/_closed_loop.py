@@ -1,13 +1,14 @@
 """Monte Carlo under control: each sample's closed loop (`remus_jax._control`) integrated
-in a group, reduced to its statistics inside the compiled run.
+in a group and reduced to its statistics.
 
 A group of samples is integrated by `remus_jax._control._simulate.closed_loop_solve`
 (the closed-loop vector field `closed_loop_components`, never restated here), every
 sample with its own step (`Lanes`, stepping onto every save time) or a vmapped diffrax
 solve (`Vmap`). The saved states of the group (G, n_times, 9) live only inside the
-compiled call: what leaves it is the statistics per sample (`track_statistics`, the
-open-loop run's, and `closed_loop_statistics`), the profiles and the kept tracks, so 10^5
-samples fit in memory.
+compiled call: what leaves it is the open-loop run's statistics (`track_statistics`),
+the profiles, the kept tracks and four signals at the save times (`closed_loop_series`),
+which the runner reduces chunk by chunk on the host (`closed_loop_statistics`) and drops,
+so 10^5 samples fit in memory.
 
 A slowly varying current (`GaussMarkov`) is a `CurrentPath` whose nodes are the run's
 save times: the lanes step onto each, so `Lanes` takes it as `Vmap` does (the lanes
@@ -31,8 +32,8 @@ from .._integrate._methods import Lanes, OneSystem, Vmap
 from .._misc import concrete, pad_to_multiple
 from ._statistics import track_statistics
 
-__all__ = ["check_controller", "controller_config", "closed_loop_statistics", "closed_loop_group_solver",
-           "balanced_order"]
+__all__ = ["check_controller", "controller_config", "closed_loop_series", "closed_loop_statistics",
+           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES"]
 
 
 def check_controller(controller) -> AbstractController:
@@ -91,33 +92,54 @@ def balanced_order(inputs: dict, first: int = 0) -> np.ndarray:
     return np.argsort(key, kind="stable")
 
 
-def _trapezoid_weights(ts):
-    """Weights w with sum(w f) the trapezoid rule of f over the save times `ts`."""
-    dt = jnp.diff(ts)
-    return jnp.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0
+def device_order(n_groups: int, n_devices: int) -> np.ndarray:
+    """The order of a chunk's groups, sorted from the quickest to the slowest, that gives
+    every device (a contiguous block of `n_groups / n_devices` groups under `shard_map`)
+    a fair share: dealt round by round, every other round backwards (0 1 | 3 2 | 4 5 ...
+    for two devices). `n_groups` is a multiple of `n_devices`."""
+    rounds = np.arange(n_groups).reshape(-1, n_devices)
+    rounds[1::2] = rounds[1::2, ::-1]
+    return rounds.T.reshape(-1)
 
 
-def closed_loop_statistics(ts, saved, controller: AbstractController, max_deflection, profile_idx) -> dict:
-    """Per-sample closed-loop statistics from the saved closed-loop states `saved`
-    (G, m, 9) at the save times `ts` (m,) (docs/montecarlo.md, "Monte Carlo under
-    control"): RMS values by the trapezoid rule over the horizon, extremes and the total
-    variation over the save times, the fraction of the horizon (trapezoid rule of the
-    indicator) with the rudder command at +-`max_deflection`, the rudder at the profile
-    times."""
+#: What a group under control returns per sample and save time, reduced on the host by
+#: `closed_loop_statistics`.
+SERIES = ("series_cross_track", "series_heading_error", "series_rudder", "series_saturated")
+
+
+def closed_loop_series(saved, controller: AbstractController, max_deflection) -> dict:
+    """The closed loop's signals at the save times, from its saved states `saved` (G, m, 9)
+    (inside the compiled run): the cross-track error (m), the heading error (rad), the
+    rudder angle (rad) and whether the command is at +-`max_deflection` (`SERIES`)."""
     heading_error, cross_track, command = controller_outputs(controller, saved, max_deflection)
-    w = _trapezoid_weights(ts)
+    return {"series_cross_track": cross_track, "series_heading_error": heading_error,
+            "series_rudder": saved[..., RUDDER], "series_saturated": jnp.abs(command) >= max_deflection}
+
+
+def closed_loop_statistics(ts, series: dict) -> dict:
+    """Per-sample closed-loop statistics from a chunk's `closed_loop_series` (numpy, (n, m)
+    each) at the save times `ts` (docs/montecarlo.md, "Monte Carlo under control"): RMS
+    values by the trapezoid rule over the horizon, the largest heading error and the
+    rudder's total variation over the save times, the fraction of the horizon (the
+    trapezoid rule of the indicator) with the command at the maximum deflection.
+
+    On the host, in numpy, because XLA may add a reduction's terms (or contract its
+    multiply-adds) differently in different programs, and these numbers must be bitwise
+    those of any device count, as the trajectories are.
+    """
+    ts = np.asarray(ts, dtype=float)
+    dt = np.diff(ts)
+    w = np.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0  # the trapezoid rule's weights
     horizon = ts[-1] - ts[0]
-    rms = lambda a: jnp.sqrt(jnp.sum(w * a**2, axis=1) / horizon)  # noqa: E731
-    rudder = saved[..., RUDDER]
-    saturated = (jnp.abs(command) >= max_deflection).astype(ts.dtype)
+    mean = lambda a: np.sum(w * a, axis=1) / horizon  # noqa: E731
+    e, he, d = (np.asarray(series[k], dtype=float) for k in SERIES[:3])
     return {
-        "cross_track_rms": rms(cross_track),
-        "heading_error_rms": rms(heading_error),
-        "heading_error_max": jnp.max(jnp.abs(heading_error), axis=1),
-        "rudder_rms": rms(rudder),
-        "rudder_total_variation": jnp.sum(jnp.abs(jnp.diff(rudder, axis=1)), axis=1),
-        "saturation_fraction": jnp.sum(w * saturated, axis=1) / horizon,
-        "profile_rudder": rudder[:, profile_idx],
+        "cross_track_rms": np.sqrt(mean(e**2)),
+        "heading_error_rms": np.sqrt(mean(he**2)),
+        "heading_error_max": np.max(np.abs(he), axis=1),
+        "rudder_rms": np.sqrt(mean(d**2)),
+        "rudder_total_variation": np.sum(np.abs(np.diff(d, axis=1)), axis=1),
+        "saturation_fraction": mean(np.asarray(series[SERIES[3]], dtype=float)),
     }
 
 
@@ -150,7 +172,8 @@ def _solve_group(consts, b, *, method, keep, path):
     drift = _currents(path, False, *b[1:], ts).displacement(ts[0], ts[-1])
     out = track_statistics(ts, saved[..., 3], saved[..., 4], saved[..., 5], final[:, :6], bound, profile_idx, keep,
                            drift)
-    out.update(closed_loop_statistics(ts, saved, controller, limit, profile_idx))
+    out.update(closed_loop_series(saved, controller, limit))
+    out["profile_rudder"] = saved[:, profile_idx, RUDDER]
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
     return out
 

@@ -52,7 +52,15 @@ from .._misc import pad_to_multiple
 from .._model import Model, compile_model
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle, check_single
-from ._closed_loop import balanced_order, check_controller, closed_loop_group_solver, controller_config
+from ._closed_loop import (
+    SERIES,
+    balanced_order,
+    check_controller,
+    closed_loop_group_solver,
+    closed_loop_statistics,
+    controller_config,
+    device_order,
+)
 from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 
@@ -276,10 +284,16 @@ def run_montecarlo(
         n_groups = -(-m // G)
         n_groups += (-n_groups) % len(devices)
         cols = [pad_to_multiple(c, n_groups * G).reshape((n_groups, G) + c.shape[1:]) for c in cols]
+        if order is not None:  # and the sorted groups dealt out evenly over the devices
+            deal = device_order(n_groups, len(devices))
+            cols = [c[deal] for c in cols]
         out = gather(solver(consts_rep, put(tuple(cols), mesh, split=True)))
+        if order is not None:
+            out = {k: v[np.argsort(deal)] for k, v in out.items()}
         res = {k: v.reshape((-1,) + v.shape[2:])[:m] for k, v in out.items() if k != "tracks"}
-        if order is not None:  # back into the order of the samples
+        if order is not None:  # back into the order of the samples, the signals reduced
             res = {k: v[np.argsort(order)] for k, v in res.items()}
+            res.update(closed_loop_statistics(ts, {k: res.pop(k) for k in SERIES}))
         res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
         res["disturbance"] = inp["disturbance"]
         if j == 0 and keep:

@@ -1,0 +1,162 @@
+"""Benchmark: a Monte Carlo under control of 10^5 samples over a 300 s horizon, and its
+device scaling.
+
+    python benchmarks/montecarlo_control.py [--samples 100000] [--horizon 300] [--devices 1 2] [--scipy-n 5] [--repeat 2]
+
+For each device count (a fresh process each: the CPU device count is fixed when JAX
+starts) `remus_jax.run_montecarlo(..., controller=...)` runs the nominal CFD vehicle
+under `remus-jax montecarlo --autopilot los`'s defaults (integral line of sight, sigma
+0.4 m/s, lookahead 6 m, with the PID heading autopilot kp 2, ki 0.2 /s, kd 1.5 s) in
+Rayleigh(0.5 m/s) currents of uniform direction with the default disturbance (Lanes,
+rtol 1e-8, atol 1e-10, groups of `--group`, chunks of `--chunk`), after one chunk to
+compile, `--repeat` times, every wall time kept. Then scipy.integrate.solve_ivp (DOP853,
+rtol 1e-11) integrates the first `--scipy-n` samples' closed loop, written again on the
+tests' reference model (tests/test_montecarlo_control.py), in one process, `--repeat`
+times, and its final positions are compared with remus_jax's.
+
+Writes docs/benchmarks/montecarlo_control.json (`--out DIR`), with `--json` also prints
+it. `python benchmarks/render.py` puts it in the docs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from _common import add_output_args, emit, metadata, payload, repeat_timing, summarise
+
+HERE = Path(__file__).resolve().parent
+# The run's settings, in one place (remus_jax.run_montecarlo's keywords; the controller
+# is the CLI's default for --autopilot los).
+SETTINGS = {"speed": "rayleigh:0.5", "direction": "uniform:0,360", "rtol": 1e-8, "atol": 1e-10,
+            "controller": "LineOfSight(ki=0.4) with HeadingAutopilot()"}
+
+
+def worker(args) -> dict:
+    import jax
+
+    jax.config.update("jax_num_cpu_devices", args.worker)
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    import remus_jax as rj
+    from _common import device_info
+
+    v = rj.preset("cfd")
+    T = float(rj.thrust_for_speed(v, 1.5))
+    kw = dict(speed=SETTINGS["speed"], direction=SETTINGS["direction"], horizon=args.horizon, group=args.group,
+              chunk=args.chunk, controller=rj.LineOfSight(ki=0.4),
+              method=rj.Lanes(rtol=SETTINGS["rtol"], atol=SETTINGS["atol"], max_steps=100_000))
+    t0 = time.perf_counter()
+    rj.run_montecarlo(v, T, min(args.samples, args.chunk), **kw, seed=99)  # compile (and warm) on one chunk
+    first = time.perf_counter() - t0
+    r, timing = repeat_timing(lambda: rj.run_montecarlo(v, T, args.samples, **kw, seed=0), args.repeat,
+                              items=args.samples, devices=len(jax.devices()), warm=False)
+    timing["first_call_s"] = first
+    s = r.summary()
+    n = args.scipy_n
+    return {"device_info": device_info(), "timing": timing, "failed": s["failed"], "thrust": T,
+            "control": {"corridor_half_width": s["corridor_half_width"],
+                        "corridor_fraction": s["corridor_fraction"]["mean"],
+                        "cross_track_max_largest_m": s["cross_track_max"]["max"],
+                        "cross_track_max_q95_m": s["cross_track_max"]["quantiles"]["0.95"],
+                        "cross_track_rms_mean_m": s["cross_track_rms"]["mean"],
+                        "rudder_rms_deg_mean": s["rudder_rms_deg"]["mean"],
+                        "saturation_time_fraction_mean": s["saturation_time_fraction"]["mean"],
+                        "outside_corridor": int(np.sum(~r.in_corridor & (r.status == 0))),
+                        "fastest_current_m_s": float(np.max(r.current_speed))},
+            "head": {"final_x": r.final_x[:n].tolist(), "final_y": r.final_y[:n].tolist(),
+                     "disturbance": r.disturbance[:n].tolist(), "current_speed": r.current_speed[:n].tolist(),
+                     "current_direction": r.current_direction[:n].tolist()}}
+
+
+def scipy_loop(head, horizon, n, repeat, thrust):
+    import numpy as np
+
+    sys.path.insert(0, str(HERE.parent / "tests"))
+    from test_montecarlo_control import scipy_closed_loop
+
+    limit, ts = math.radians(13.6), np.array([0.0, horizon])  # the CFD preset's rudder; no rate limit
+    walls = []
+    for _ in range(repeat):
+        finals = []
+        t0 = time.perf_counter()
+        for i in range(n):
+            dv, dr, dpsi = head["disturbance"][i]
+            s, d = head["current_speed"][i], head["current_direction"][i]
+            sol = scipy_closed_loop([1.5, dv, dr, 0.0, 0.0, dpsi], ts, lambda t, s=s, d=d: (s * math.cos(d),
+                                                                                           s * math.sin(d)),
+                                    thrust, limit=limit, rate=math.inf)
+            finals.append(sol[-1, 3:5])
+        walls.append(time.perf_counter() - t0)
+    diff = np.max(np.abs(np.array(finals) - np.array([head["final_x"][:n], head["final_y"][:n]]).T))
+    return summarise(walls, items=n, devices=1), float(diff)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--samples", type=int, default=100_000)
+    ap.add_argument("--horizon", type=float, default=300.0)
+    ap.add_argument("--devices", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--group", type=int, default=2048, help="samples integrated together (lanes)")
+    ap.add_argument("--chunk", type=int, default=8192, help="samples per chunk (a multiple of --group)")
+    ap.add_argument("--scipy-n", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=2, help="timed runs for each device count and of the scipy loop")
+    add_output_args(ap)
+    ap.add_argument("--worker", type=int, default=0, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        print(json.dumps(worker(args)))
+        return
+    log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
+    load = os.getloadavg()
+    runs = {}
+    for k in args.devices:
+        log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s under control, "
+            f"{args.repeat} runs ...")
+        p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
+                            "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
+                            "--group", str(args.group), "--chunk", str(args.chunk)],
+                           capture_output=True, text=True, env=dict(os.environ))
+        if p.returncode:
+            raise SystemExit(p.stderr[-3000:])
+        runs[k] = json.loads(p.stdout.strip().splitlines()[-1])
+        t = runs[k]["timing"]
+        log(f"  median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} samples/s "
+            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}] (first call {t['first_call_s']:.1f} s)")
+    first = runs[args.devices[0]]
+    head = first["head"]
+    log(f"scipy solve_ivp closed loop over {args.scipy_n} samples ...")
+    sp, diff = scipy_loop(head, args.horizon, args.scipy_n, args.repeat, first["thrust"])
+    log(f"  {sp['per_s']['median']:.2f} samples/s; max |final position difference| {diff:.2e} m")
+
+    timings = {f"remus_jax_{k}_devices": runs[k]["timing"] for k in args.devices}
+    timings["scipy_loop"] = sp
+    rate = {k: runs[k]["timing"]["per_s"]["median"] for k in args.devices}
+    ratios = {f"remus_jax_{k}_devices_vs_1_device": rate[k] / rate[1] for k in args.devices if 1 in rate and k != 1}
+    if 1 in rate:  # scipy runs in one process: compared with remus_jax on one device only
+        ratios["remus_jax_1_devices_vs_scipy_loop"] = rate[1] / sp["per_s"]["median"]
+    info = runs[max(args.devices)]["device_info"]
+    meta = metadata(devices=dict(info, counts_run=list(args.devices)))
+    meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then
+    results = {
+        "ratios": ratios,
+        "failed": {f"remus_jax_{k}_devices": runs[k]["failed"] for k in args.devices},
+        "identical_across_devices": all(runs[k]["head"] == head for k in args.devices),
+        "max_abs_diff_vs_scipy_m": diff,
+        "control": first["control"],
+    }
+    sizes = {"samples": args.samples, "horizon": args.horizon, "devices": list(args.devices), "group": args.group,
+             "chunk": args.chunk, "scipy_n": args.scipy_n, "repeat": args.repeat} | SETTINGS
+    emit("montecarlo_control", payload("montecarlo_control", sizes=sizes, timings=timings, results=results, meta=meta),
+         args, log)
+
+
+if __name__ == "__main__":
+    main()
