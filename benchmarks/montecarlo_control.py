@@ -61,7 +61,14 @@ def worker(args) -> dict:
     timing["first_call_s"] = first
     s = r.summary()
     n = args.scipy_n
+    ok = r.status == 0
+    # The current across the track: no controller holds a track across a current as fast
+    # as the vehicle (1.5 m/s), so the corridor's verdict is also given below 0.9 U0.
+    across = np.abs(r.current_speed * np.sin(r.current_direction))
+    outside = ok & ~r.in_corridor
+    holdable = ok & (across < 0.9 * 1.5)
     return {"device_info": device_info(), "timing": timing, "failed": s["failed"], "thrust": T,
+            "group": r.config["group"],
             "control": {"corridor_half_width": s["corridor_half_width"],
                         "corridor_fraction": s["corridor_fraction"]["mean"],
                         "cross_track_max_largest_m": s["cross_track_max"]["max"],
@@ -69,7 +76,11 @@ def worker(args) -> dict:
                         "cross_track_rms_mean_m": s["cross_track_rms"]["mean"],
                         "rudder_rms_deg_mean": s["rudder_rms_deg"]["mean"],
                         "saturation_time_fraction_mean": s["saturation_time_fraction"]["mean"],
-                        "outside_corridor": int(np.sum(~r.in_corridor & (r.status == 0))),
+                        "outside_corridor": int(np.sum(outside)),
+                        "outside_corridor_least_cross_current_m_s": float(np.min(across[outside]))
+                        if np.any(outside) else None,
+                        "cross_current_below_0_9_U0_fraction": float(np.mean(holdable[ok])),
+                        "cross_current_below_0_9_U0_cross_track_max_largest_m": float(np.max(r.cross_track[holdable])),
                         "fastest_current_m_s": float(np.max(r.current_speed))},
             "head": {"final_x": r.final_x[:n].tolist(), "final_y": r.final_y[:n].tolist(),
                      "disturbance": r.disturbance[:n].tolist(), "current_speed": r.current_speed[:n].tolist(),
@@ -104,7 +115,8 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=100_000)
     ap.add_argument("--horizon", type=float, default=300.0)
     ap.add_argument("--devices", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--group", type=int, default=2048, help="samples integrated together (lanes)")
+    ap.add_argument("--group", type=int, default=None,
+                    help="samples integrated together (default: run_montecarlo's under control, 512)")
     ap.add_argument("--chunk", type=int, default=8192, help="samples per chunk (a multiple of --group)")
     ap.add_argument("--scipy-n", type=int, default=5)
     ap.add_argument("--repeat", type=int, default=2, help="timed runs for each device count and of the scipy loop")
@@ -122,7 +134,7 @@ def main(argv=None):
             f"{args.repeat} runs ...")
         p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
                             "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
-                            "--group", str(args.group), "--chunk", str(args.chunk)],
+                            "--chunk", str(args.chunk)] + ([] if args.group is None else ["--group", str(args.group)]),
                            capture_output=True, text=True, env=dict(os.environ))
         if p.returncode:
             raise SystemExit(p.stderr[-3000:])
@@ -152,7 +164,8 @@ def main(argv=None):
         "max_abs_diff_vs_scipy_m": diff,
         "control": first["control"],
     }
-    sizes = {"samples": args.samples, "horizon": args.horizon, "devices": list(args.devices), "group": args.group,
+    sizes = {"samples": args.samples, "horizon": args.horizon, "devices": list(args.devices),
+             "group": first["group"],
              "chunk": args.chunk, "scipy_n": args.scipy_n, "repeat": args.repeat} | SETTINGS
     emit("montecarlo_control", payload("montecarlo_control", sizes=sizes, timings=timings, results=results, meta=meta),
          args, log)

@@ -297,9 +297,15 @@ def block_montecarlo_control(docs) -> str:
 def _mc_control_corridor(docs) -> str:
     d = _doc(docs, "montecarlo_control")
     c, n = d["results"]["control"], d["sizes"]["samples"]
-    return (f"{c['corridor_fraction'] * 100:.3f} % of {n:,} samples within the {c['corridor_half_width']:g} m corridor "
-            f"({c['outside_corridor']} outside), the largest cross-track error {c['cross_track_max_largest_m']:.2f} m "
-            f"(95 % of the samples below {c['cross_track_max_q95_m']:.2f} m)")
+    text = (f"{c['corridor_fraction'] * 100:.3f} % of {n:,} samples stayed within the {c['corridor_half_width']:g} m "
+            f"corridor ({c['outside_corridor']} outside), the largest cross-track error "
+            f"{c['cross_track_max_largest_m']:.2f} m, 95 % of the samples below {c['cross_track_max_q95_m']:.2f} m")
+    if c.get("outside_corridor"):
+        text += (f"; those outside had currents across the track of {c['outside_corridor_least_cross_current_m_s']:.2f} "
+                 f"m/s or more, near the vehicle's 1.5 m/s; below 0.9 U0 across "
+                 f"({c['cross_current_below_0_9_U0_fraction'] * 100:.2f} % of the samples) the largest error was "
+                 f"{c['cross_current_below_0_9_U0_cross_track_max_largest_m']:.2f} m")
+    return text
 
 
 def block_spiral(docs) -> str:

@@ -64,7 +64,12 @@ from ._closed_loop import (
 from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 
-__all__ = ["run_montecarlo"]
+__all__ = ["run_montecarlo", "CONTROL_GROUP"]
+
+#: The default group size of a run under control: with the groups sorted by cross current
+#: (`balanced_order`), groups of 512 ran 1.4x faster than of 2048 (development runs,
+#: 16,384 samples on 2 devices: 1,935 against 1,392 samples per CPU second).
+CONTROL_GROUP = 512
 
 
 def _current(path, cs, cd, cx, cy, ts):
@@ -118,7 +123,7 @@ def run_montecarlo(
     seed: int = 0,
     n_times: int = 301,
     n_profile: int = 31,
-    group: int = 2048,
+    group: int | None = None,
     chunk: int = 8192,
     method: AbstractBatchMethod | str | None = None,
     linear_tail: bool | None = None,
@@ -142,7 +147,9 @@ def run_montecarlo(
     `Lanes`): a sample whose relative state has settled close enough to a stable
     equilibrium is finished in closed form, its path too (docs/montecarlo.md); `group` the
     samples integrated together (with `OneSystem` they share one step size, and results
-    depend on the grouping at the level of the tolerance; with `Lanes` they do not);
+    depend on the grouping at the level of the tolerance; with `Lanes` they do not;
+    default 2048, and `CONTROL_GROUP` = 512 under control, where the groups are sorted by
+    cross current and smaller ones finish sooner: docs/montecarlo.md);
     `chunk` the samples per chunk (a multiple of `group`; the unit of storage, resume and
     progress); `devices` the devices to split each chunk across (default: all devices,
     those of every process after `jax.distributed.initialize`); `store` a folder for a
@@ -166,6 +173,8 @@ def run_montecarlo(
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.
     """
+    if group is None:
+        group = 2048 if controller is None else CONTROL_GROUP
     check_single(vehicle, "run_montecarlo")
     model = compile_model(vehicle, thrust)
     n = int(samples)

@@ -65,8 +65,9 @@ def add_parser(subparsers) -> None:
     r = mcp.add_argument_group("run")
     r.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
                    help=_common.devices_help("each chunk") + " With --distributed: per process.")
-    r.add_argument("--group", type=_common.at_least(1), default=2048, metavar="G",
-                   help="samples integrated as one system (one shared step size; >= 1). Default 2048.")
+    r.add_argument("--group", type=_common.at_least(1), default=None, metavar="G",
+                   help="samples integrated as one system (one shared step size; >= 1). Default 2048 (512 with "
+                   "--autopilot).")
     r.add_argument("--chunk", type=_common.at_least(1), default=8192, metavar="C",
                    help="samples per chunk (a multiple of G; the unit of storage and resume). Default 8192.")
     r.add_argument("--distributed", action="store_true",
@@ -140,7 +141,7 @@ def run(args) -> int:
             vehicle, thrust, args.samples, speed=speed, direction=direction, disturbance=args.disturbance,
             variation=variation, horizon=args.horizon, corridor=args.corridor, seed=args.seed, group=args.group,
             chunk=args.chunk, devices=devices, store=store, progress=report,
-            keep_tracks=min(100, args.samples, args.group) if out_dir else 0,
+            keep_tracks=min(100, args.samples, args.group or 100) if out_dir else 0,  # (the default groups hold 100)
             **({} if controller is None else {"controller": controller, "n_profile": CONTROL_PROFILE}),
         )
         if r.resumed_chunks:
@@ -152,7 +153,8 @@ def run(args) -> int:
     out.update(thrust=float(thrust), samples=args.samples, seed=args.seed,
                current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
                current_variation=args.current_variation, disturbance=args.disturbance, horizon=args.horizon,
-               corridor=args.corridor, group=args.group, chunk=args.chunk, devices=len(devices),
+               corridor=args.corridor, group=next(iter(results.values())).config["group"], chunk=args.chunk,
+               devices=len(devices),
                processes=processes)
     if controller is not None:
         out["autopilot"] = args.autopilot
