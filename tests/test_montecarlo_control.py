@@ -173,6 +173,40 @@ def test_the_closed_loop_matches_an_independent_scipy_one_in_steady_currents(ste
             np.testing.assert_allclose(getattr(r, name)[i], want[name], rtol=1e-6, atol=1e-7, err_msg=name)
 
 
+def test_a_resumed_store_holds_bitwise_the_fresh_run(vehicle, thrust, tmp_path, monkeypatch):
+    import zarr
+
+    fresh = rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "fresh", **KW)
+    real = MonteCarloStore._write_arrays
+
+    def flaky(self, a, b, results, tracks):
+        if a == N:  # the second chunk fails part-way
+            self.root["rudder_rms"][a:b] = results["rudder_rms"]
+            raise OSError("disk full")
+        real(self, a, b, results, tracks)
+
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", flaky)
+    with pytest.raises(rj.StoreError, match="writing chunk 1 failed"):
+        rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run", **KW)
+    monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
+    again = rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run", **KW)
+    assert again.resumed_chunks == (0,)
+    loaded = rj.load_montecarlo(tmp_path / "run")
+    assert loaded.controller == fresh.controller
+    for r in (again, loaded):
+        for name in STATS + ("final_x", "status", "profile_rudder", "profile_xy", "tracks"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(fresh, name), err_msg=name)  # bitwise
+    # The resumed store is the uninterrupted one: every array, the checksums included.
+    a, b = zarr.open_group(str(tmp_path / "fresh"), mode="r"), zarr.open_group(str(tmp_path / "run"), mode="r")
+    assert sorted(a.array_keys()) == sorted(b.array_keys()) and "rudder_rms" in a
+    for name in a.array_keys():
+        np.testing.assert_array_equal(np.asarray(a[name][...]), np.asarray(b[name][...]), err_msg=name)
+    # Other gains are another run: refused, never mixed into this store.
+    with pytest.raises(rj.StoreError, match="another configuration.*controller"):
+        rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run",
+                          **dict(KW, controller=rj.LineOfSight(ki=0.3)))
+
+
 _TWO_DEVICES = r"""
 import json, math, sys
 import jax
