@@ -168,7 +168,10 @@ def run_montecarlo(
     adds the closed-loop statistics (`cross_track_rms`, `rudder_rms`, ...; `summary()`'s
     keys `cross_track_rms`, `cross_track_max`, `rudder_rms_deg`,
     `rudder_total_variation_deg`, `saturation_time_fraction`, `heading_error_rms_deg`,
-    `heading_error_max_deg`; docs/montecarlo.md, "Monte Carlo under control").
+    `heading_error_max_deg`; docs/montecarlo.md, "Monte Carlo under control"). Its
+    results are bitwise those of one device when every device integrates two groups or
+    more a chunk (the default does, on up to 8 devices): a device given a single group
+    is compiled differently by XLA and differs in the last bits.
 
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.
