@@ -24,7 +24,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._control._controllers import RUDDER, AbstractController, HeadingAutopilot, LineOfSight, controller_outputs
+from .._control._controllers import (
+    N_CLOSED_LOOP,
+    RUDDER,
+    AbstractController,
+    HeadingAutopilot,
+    LineOfSight,
+    controller_outputs,
+)
 from .._control._simulate import closed_loop_solve
 from .._current import Current, CurrentPath
 from .._errors import ParameterError
@@ -165,7 +172,8 @@ def _solve_group(consts, b, *, method, keep, path):
     n = y0.shape[0]
     per_lane = lambda tree: jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)  # noqa: E731
     current = _currents(path, isinstance(method, Lanes), cs, cd, cx, cy, ts)
-    y0 = jnp.concatenate([y0, jnp.zeros((n, 3), y0.dtype)], axis=1)
+    # The controller's states and the running costs start at 0.
+    y0 = jnp.concatenate([y0, jnp.zeros((n, N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
     saved, final, status = closed_loop_solve(method, per_lane(model), per_lane(controller), y0, ts, current,
                                              per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound)
     saved, final, status = saved[:g], final[:g], status[:g]

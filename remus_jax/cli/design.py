@@ -80,9 +80,11 @@ def run(args) -> int:
     thrust = _common.thrust(args, vehicle)
     if args.pareto or args.movable:
         return _design_modes.run(args, vehicle, label, thrust, OUTPUTS)
+    max_dr = float(vehicle.rudder.max_deflection)
+    turning_rudder = _design_modes.turning_rudder(args, vehicle)  # rad; None: full rudder
     kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
                   arm_bounds=args.arm_bounds, max_boom=args.max_boom, max_turning_diameter=args.max_turning_diameter,
-                  turning_rudder=_design_modes.turning_rudder(args, vehicle))
+                  turning_rudder=turning_rudder)
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
     batch = None
     if args.robust == "presets":
