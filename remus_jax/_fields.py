@@ -70,7 +70,9 @@ def eq11_components(u, v, r, c: Coefficients, thrust, dr=None, stall: FinStall |
         dr_ = dr_ + c.Q * uu
     if stall is not None:
         a = (0.0 if dr is None else jnp.abs(u) * dr) - (v + stall.arm * r)  # |u| alpha
-        cap = jnp.where(stall.angle < jnp.inf, stall.angle * jnp.abs(u), jnp.inf)  # inf * 0 would be nan
+        finite = stall.angle < jnp.inf
+        # inf * 0 would be nan, and so would its gradient in the branch not taken: both wheres
+        cap = jnp.where(finite, jnp.where(finite, stall.angle, 0.0) * jnp.abs(u), jnp.inf)
         w = u * (jnp.clip(a, -cap, cap) - a)
         stalled = w != 0
         dv = jnp.where(stalled, dv + c.P * w, dv)
