@@ -9,7 +9,8 @@ float32):
     jax.config.update("jax_enable_x64", True)
 
 This module re-exports the public API; the submodules `remus_jax.plotting` (figures),
-`remus_jax.plotting_manoeuvres` (the manoeuvres' figures) and `remus_jax.reproduce`
+`remus_jax.plotting_manoeuvres` (the manoeuvres' figures), `remus_jax.plotting_codesign`
+(the co-design's figures) and `remus_jax.reproduce`
 (the paper's results) are public too, everything else
 (`remus_jax._*`) is private. docs/architecture.md maps the modules onto the paper.
 """
@@ -37,6 +38,15 @@ _EXPORTS = {
     "HeadingAutopilot": ("._control", "HeadingAutopilot"),
     "LineOfSight": ("._control", "LineOfSight"),
     "simulate_closed_loop": ("._control", "simulate_closed_loop"),
+    "CODESIGN_PARAMETERS": ("._control", "CODESIGN_PARAMETERS"),
+    "DEFAULT_CODESIGN_BOUNDS": ("._control", "DEFAULT_CODESIGN_BOUNDS"),
+    "ClosedLoopCost": ("._control", "ClosedLoopCost"),
+    "CodesignResult": ("._control", "CodesignResult"),
+    "CodesignRun": ("._control", "CodesignRun"),
+    "closed_loop_cost": ("._control", "closed_loop_cost"),
+    "codesign": ("._control", "codesign"),
+    "codesign_parameters": ("._control", "codesign_parameters"),
+    "apply_codesign": ("._control", "apply_codesign"),
     "AbstractCurrent": ("._current", "AbstractCurrent"),
     "CalmWater": ("._current", "CalmWater"),
     "Current": ("._current", "Current"),
@@ -172,13 +182,24 @@ _EXPORTS = {
     "vehicle_to_toml": ("._vehicle_file", "vehicle_to_toml"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("plotting", "plotting_manoeuvres", "reproduce", "cli")
+_SUBMODULES = ("plotting", "plotting_manoeuvres", "plotting_codesign", "reproduce", "cli")
 
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse
     from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
     from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
     from ._control import AbstractController, ClosedLoopResult, HeadingAutopilot, LineOfSight, simulate_closed_loop
+    from ._control import (
+        CODESIGN_PARAMETERS,
+        DEFAULT_CODESIGN_BOUNDS,
+        ClosedLoopCost,
+        CodesignResult,
+        CodesignRun,
+        apply_codesign,
+        closed_loop_cost,
+        codesign,
+        codesign_parameters,
+    )
     from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
     from ._design import (
         DESIGN_METHODS,
@@ -351,6 +372,9 @@ __all__ = [
     "imo_criteria",
     # control: autopilots, path following, the closed loop
     "AbstractController", "HeadingAutopilot", "LineOfSight", "ClosedLoopResult", "simulate_closed_loop",
+    # co-design of the rudder and the gains
+    "CODESIGN_PARAMETERS", "DEFAULT_CODESIGN_BOUNDS", "closed_loop_cost", "ClosedLoopCost", "codesign",
+    "codesign_parameters", "apply_codesign", "CodesignRun", "CodesignResult",
     # Monte Carlo
     "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",

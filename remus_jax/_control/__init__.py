@@ -3,5 +3,19 @@ integrated for a batch, and its linear analysis (docs/control.md)."""
 
 from ._controllers import AbstractController, HeadingAutopilot, LineOfSight
 from ._simulate import ClosedLoopResult, simulate_closed_loop
+from ._codesign import (
+    CODESIGN_PARAMETERS,
+    DEFAULT_CODESIGN_BOUNDS,
+    ClosedLoopCost,
+    CodesignResult,
+    CodesignRun,
+    apply_codesign,
+    closed_loop_cost,
+    codesign,
+    codesign_parameters,
+)
 
 __all__ = ["AbstractController", "HeadingAutopilot", "LineOfSight", "ClosedLoopResult", "simulate_closed_loop"]
+# Co-design of the rudder and the gains (docs/codesign.md).
+__all__ += ["CODESIGN_PARAMETERS", "DEFAULT_CODESIGN_BOUNDS", "ClosedLoopCost", "CodesignResult", "CodesignRun",
+            "closed_loop_cost", "codesign", "codesign_parameters", "apply_codesign"]
