@@ -1,6 +1,6 @@
 """The `remus-jax` command: `main` and `build_parser`, one module per subcommand.
 
-Each subcommand module (`analyse`, `design`, `portrait`, `montecarlo`, `manoeuvre`, `reproduce`) has
+Each subcommand module (`analyse`, `design`, `portrait`, `montecarlo`, `manoeuvre`, `codesign`, `reproduce`) has
 `add_parser(subparsers)` and `run(args) -> int`, and calls only the public API
 (`remus_jax`, `remus_jax.plotting`, `remus_jax.reproduce`); `_common` holds the shared
 options, argparse types, output folder, progress and printing. Building the parser
@@ -15,12 +15,12 @@ from __future__ import annotations
 
 import sys
 
-from . import _common, analyse, design, manoeuvre, montecarlo, portrait, reproduce
+from . import _common, analyse, codesign, design, manoeuvre, montecarlo, portrait, reproduce
 
 __all__ = ["main", "build_parser"]
 
 #: The subcommands, in the order of `remus-jax --help`.
-COMMANDS = (analyse, design, portrait, montecarlo, manoeuvre, reproduce)
+COMMANDS = (analyse, design, portrait, montecarlo, manoeuvre, codesign, reproduce)
 
 
 def build_parser() -> _common.Parser:
