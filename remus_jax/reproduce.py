@@ -421,6 +421,64 @@ def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
             "median_final_y_through_water_m": own, "figures": figs, "captions": captions, "statements": statements}
 
 
+def codesign_stability(out: Path, samples: int = 16, steps: int = 20, horizon: float = 40.0) -> dict:
+    """Beyond the paper: does straight-line stability pay under an autopilot, and how much?
+
+    Integral line-of-sight path following of the CFD vehicle in `samples` Rayleigh(0.3
+    m/s) currents of any direction (with the Monte Carlo's initial disturbances) over
+    `horizon` s; the cost J = mean <e^2> + 100 m^2/rad^2 mean <delta^2> (docs/codesign.md)
+    minimised by `remus_jax.codesign` in `steps` Adam steps per run: the gains alone for the
+    nominal rudder, the gains alone for the passive-stable rudder of margin 0.05, and the
+    rudder and gains together. Small sizes (reproduce runs in CI): `remus-jax codesign`
+    runs the same at larger ones.
+    """
+    import optax
+
+    from . import LineOfSight, codesign, parse_distribution, plotting_codesign, sample_currents, sample_disturbances
+
+    v = preset("cfd")
+    T = thrust_for_speed(v, DEFAULT_SPEED)
+    currents = sample_currents(0, samples, parse_distribution("rayleigh:0.3", "speed"),
+                               parse_distribution("uniform:0,360", "direction"))
+    disturbances = sample_disturbances(0, samples, DEFAULT_SPEED)
+    r = codesign(v, T, LineOfSight(ki=0.3), currents, t1=horizon, weight=100.0, steps=steps,
+                 optimiser=optax.adam(0.15), disturbances=disturbances)
+    d = r.to_dict()
+    figs = plotting_codesign.save(plotting_codesign.plot_codesign_history(r), out / "codesign_history",
+                                  formats=_FORMATS)
+    g, p, c = (d["runs"][k] for k in ("gains_only", "passive_stable", "codesign"))
+
+    def parts(run):
+        x = run["cost"]
+        return (f"J = {x['cost']:.4g} (mean squared cross-track {x['tracking']:.4g} m^2, rudder "
+                f"{math.degrees(math.sqrt(x['effort'])):.2f} deg RMS)")
+
+    saving = d["answer"]["saving_passive_vs_gains_only"]
+    setting = (f"{samples} currents, {horizon:g} s, {steps} Adam steps per run; every failed sample "
+               f"left out and counted: {g['cost']['failed']}, {p['cost']['failed']}, {c['cost']['failed']}")
+    statements = [
+        _statement(
+            "(beyond the paper) does straight-line stability pay under an autopilot, and how much?",
+            f"with the gains tuned for each: the nominal rudder (margin {g['stability_margin']:+.2f}) {parts(g)}; "
+            f"the passive-stable rudder (area x{p['params']['area_scale']:.3f}, arm x{p['params']['arm_scale']:.3f}, "
+            f"margin {p['stability_margin']:+.2f}) {parts(p)}: {abs(saving):.0%} "
+            f"{'less' if saving > 0 else 'more'} ({setting})",
+            "new result", "the cost prices the rudder angle, not the rudder's size: the model has no rudder drag"),
+        _statement(
+            "(beyond the paper) the rudder and the gains designed together",
+            f"area x{c['params']['area_scale']:.3f}, arm x{c['params']['arm_scale']:.3f}, {parts(c)}, "
+            f"{d['answer']['codesign_vs_gains_only']:.0%} below the nominal rudder's tuned gains; stability margin "
+            f"{c['stability_margin']:+.3f}: straight-line {'stable' if c['straight_line_stable'] else 'unstable'}",
+            "new result"),
+    ]
+    captions = {"codesign_history": (
+        f"The expected closed-loop cost at each Adam step ({samples} sampled currents, {horizon:g} s of integral "
+        "line-of-sight path following): the gains alone for the nominal rudder, the gains alone for the "
+        "passive-stable rudder (margin 0.05), and the rudder and the gains together; dots mark the designs "
+        "returned.")}
+    return {"result": d, "figures": figs, "captions": captions, "statements": statements}
+
+
 #: The results in the order they run: name -> function(out_dir) -> dict.
 RESULTS: dict[str, Callable[[Path], dict]] = {
     "table5_verdicts": table5_verdicts,
@@ -431,6 +489,7 @@ RESULTS: dict[str, Callable[[Path], dict]] = {
     "minimal_change": minimal_change,
     "robust_design": robust_design,
     "montecarlo_designs": montecarlo_designs,
+    "codesign_stability": codesign_stability,
 }
 
 
