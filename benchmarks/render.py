@@ -314,6 +314,25 @@ def block_manoeuvre(docs) -> str:
     return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
 
 
+def block_codesign(docs) -> str:
+    d = _doc(docs, "codesign")
+    s, r = d["sizes"], d["results"]
+    rows = []
+    for name, label in [("value_and_grad", f"`jax.jit(jax.value_and_grad(...))` of `closed_loop_cost`, "
+                                           f"{s['parameters']} parameters"),
+                        ("cost_only", "the cost alone (`jax.jit`)")]:
+        t = timing(d, name)
+        rows.append([label, f"{t['items']:,}", secs_range(t["median_s"], t["min_s"], t["max_s"]),
+                     secs(t["first_call_s"])])
+    main = table(["call", "sampled currents", "wall time", "first call (compilation)"], rows)
+    load = ", ".join(f"{x:.1f}" for x in r["load_average_before"])
+    facts = (f"Goal {r['goal_s']:g} s for the gradient: {'met' if r['meets_goal'] else 'NOT met'}. The gradient "
+             f"costs {r['gradient_over_cost_time']:.1f} times the cost alone; failed samples "
+             f"{r['failed_samples']}. Load average of the machine before the run (1, 5, 15 min): {load}, on "
+             f"{d['meta']['cpu_count']} cores: the machine was shared, so these are upper bounds.")
+    return f"{caption(d)}\n\n{main}\n\n{facts}"
+
+
 BLOCKS = {
     "portrait": block_portrait,
     "portrait_memory": block_portrait_memory,
@@ -321,6 +340,7 @@ BLOCKS = {
     "montecarlo": block_montecarlo,
     "spiral": block_spiral,
     "manoeuvre": block_manoeuvre,
+    "codesign": block_codesign,
 }
 
 # ---------------------------------------------------------------------------- inline
@@ -339,6 +359,7 @@ SOURCE_SIZES = {
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
     "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
+    "codesign": lambda s: f"{s['n']:,} sampled currents over {_size(s['t1'])} s",
 }
 
 
@@ -425,6 +446,10 @@ INLINE = {
     "manoeuvre.vs_scipy": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_scipy_loop"),
     "manoeuvre.vs_plain_vmap": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_plain_vmap_events"),
     "manoeuvre.source": lambda docs: _source(docs, "manoeuvre"),
+    "codesign.gradient": lambda docs: (
+        f"{secs(timing(_doc(docs, 'codesign'), 'value_and_grad')['median_s'])} for "
+        f"{timing(_doc(docs, 'codesign'), 'value_and_grad')['items']:,} sampled currents"),
+    "codesign.source": lambda docs: _source(docs, "codesign"),
 }
 
 # ---------------------------------------------------------------------------- driver
