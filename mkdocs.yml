@@ -18,6 +18,7 @@ nav:
   - Manoeuvres by simulation: manoeuvres_simulated.md
   - Phase portraits and currents: portraits.md
   - Monte Carlo of currents: montecarlo.md
+  - Co-design of rudder and autopilot: codesign.md
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md
@@ -33,6 +34,7 @@ nav:
       - Manoeuvres: api/manoeuvres.md
       - Manoeuvres by simulation: api/manoeuvres_simulated.md
       - Monte Carlo of currents: api/montecarlo.md
+      - Co-design of rudder and autopilot: api/codesign.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md
 plugins:
