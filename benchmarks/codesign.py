@@ -77,8 +77,9 @@ def main(argv=None):
         "load_average_after": list(load_after),
     }
     log(f"load average (1, 5, 15 min) before {load_before}, after {load_after}")
-    doc = payload("codesign", sizes={"n": args.n, "t1": args.t1, "parameters": len(params), "repeat": args.repeat,
-                                     "rtol": method.rtol, "atol": method.atol, "devices": 1}, timings=timings, results=results)
+    sizes = {"n": args.n, "t1": args.t1, "parameters": len(params), "repeat": args.repeat, "rtol": method.rtol,
+             "atol": method.atol, "devices": 1}
+    doc = payload("codesign", sizes=sizes, timings=timings, results=results)
     emit("codesign", doc, args, log)
     return 0 if np.isfinite(float(J)) else 1
 

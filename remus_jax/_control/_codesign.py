@@ -140,7 +140,7 @@ def apply_codesign(params: dict, vehicle: Vehicle, controller: AbstractControlle
 
 
 def _names_for(controller) -> tuple:
-    return CODESIGN_PARAMETERS if isinstance(controller, LineOfSight) else _RUDDER + _GAINS
+    return _RUDDER + _GAINS + (_LOS if isinstance(controller, LineOfSight) else ())
 
 
 def _apply(params: dict, vehicle: Vehicle, controller: AbstractController):
@@ -284,7 +284,7 @@ def _masked_bwd(residuals, grad_obj, perturbed, theta, *args):
     status_ct = np.zeros(ok.shape, jax.dtypes.float0)
     (g,) = vjp((masked(ct_track), masked(ct_effort), status_ct))
     # Each sample's own gradient: a failed sample's NaN (0 * inf in its adjoint) is dropped here.
-    return jax.tree.map(lambda leaf: jnp.where(ok, jnp.nan_to_num(leaf), 0.0) if leaf is not None else None, g)
+    return jax.tree.map(lambda leaf: None if leaf is None else jnp.where(ok, leaf, 0.0), g)
 
 
 def _cost_of_samples(track, effort, status, params, weight, size_weight):
@@ -386,7 +386,9 @@ def closed_loop_cost(
       `area_scale` and `arm_scale` on `vehicle`'s rudder, the autopilot's `kp`, `ki`,
       `kd`, and a line of sight's `lookahead` and `los_ki`. Missing names keep the
       vehicle's and the controller's values (`codesign_parameters`). The cost is
-      differentiable in these values (`jax.grad`, through diffrax's checkpointed adjoint).
+      differentiable in these values (`jax.grad`, through diffrax's checkpointed adjoint),
+      and in them only: the other inputs get a zero gradient here (differentiate
+      `remus_jax.simulate_closed_loop` for those).
     - `vehicle`, `thrust` (N, > 0): one vehicle and its thrust.
     - `controller`: one `remus_jax.LineOfSight` (tracking error: cross-track, m) or
       `remus_jax.HeadingAutopilot` (tracking error: heading error, rad).

@@ -38,7 +38,8 @@ def add_parser(subparsers) -> None:
                    help="price of the rudder change (a-1)^2 + (k-1)^2 (the model has no rudder drag). Default 0.")
     g.add_argument("--horizon", type=_common.positive_float, default=60.0, metavar="SECONDS",
                    help="closed-loop run from straight running, on the path (s). Default 60.")
-    g.add_argument("--kp", type=_common.finite_float, default=None, help="start value of kp (default the autopilot's, 2)")
+    g.add_argument("--kp", type=_common.finite_float, default=None,
+                   help="start value of kp (default the autopilot's, 2)")
     g.add_argument("--ki", type=_common.finite_float, default=None, help="start value of ki (1/s; default 0.2)")
     g.add_argument("--kd", type=_common.finite_float, default=None, help="start value of kd (s; default 1.5)")
     g.add_argument("--lookahead", type=_common.positive_float, default=6.0, metavar="M",
@@ -134,8 +135,8 @@ def run(args) -> int:
             v, c = rj.apply_codesign(params, vehicle, controller)
             y0 = _starts(rj, v, thrust, c, disturbances[:k])
             runs[name] = rj.simulate_closed_loop(v, thrust, c, y0, args.horizon, current=first)
-        figures += plotting_codesign.save(plotting_codesign.plot_codesign_tracks(runs, cross_track=args.autopilot == "los"),
-                                          out_dir / "codesign_tracks")
+        fig = plotting_codesign.plot_codesign_tracks(runs, cross_track=args.autopilot == "los")
+        figures += plotting_codesign.save(fig, out_dir / "codesign_tracks")
         out["figures"] = figures
         path = out_dir / "codesign.json"
         path.write_text(json.dumps(out, indent=2))
