@@ -197,7 +197,7 @@ def test_lazy_help_imports_neither_jax_nor_the_library():
         f"pkg = types.ModuleType('remus_jax'); pkg.__path__ = [{str(EXAMPLE.parents[1] / 'remus_jax')!r}]\n"
         "sys.modules['remus_jax'] = pkg\n"
         "from remus_jax.cli import main\n"
-        "for argv in ([], ['analyse'], ['design'], ['portrait'], ['montecarlo'], ['reproduce']):\n"
+        "for argv in ([], ['analyse'], ['design'], ['portrait'], ['montecarlo'], ['codesign'], ['reproduce']):\n"
         "    try:\n"
         "        main(argv + ['--help'])\n"
         "    except SystemExit as e:\n"

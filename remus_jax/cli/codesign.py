@@ -138,9 +138,8 @@ def run(args) -> int:
         fig = plotting_codesign.plot_codesign_tracks(runs, cross_track=args.autopilot == "los")
         figures += plotting_codesign.save(fig, out_dir / "codesign_tracks")
         out["figures"] = figures
-        path = out_dir / "codesign.json"
-        path.write_text(json.dumps(out, indent=2))
-        out["figures"].append(str(path))
+        out["json_file"] = str(out_dir / "codesign.json")
+        (out_dir / "codesign.json").write_text(json.dumps(out, indent=2))
     if args.json:
         _common.emit_json(out)
     else:
@@ -192,5 +191,5 @@ def format_summary(d: dict) -> str:
                  f"than the nominal rudder with tuned gains; the co-design {a['codesign_vs_gains_only']:.1%} less, "
                  f"and is {'straight-line stable' if a['codesign_straight_line_stable'] else 'straight-line unstable'} "
                  f"(margin {a['codesign_stability_margin']:+.4f})")
-    lines += [f"wrote {f}" for f in d.get("figures", [])]
+    lines += [f"wrote {f}" for f in d.get("figures", []) + ([d["json_file"]] if "json_file" in d else [])]
     return "\n".join(lines)
