@@ -150,6 +150,25 @@ def test_a_failed_sample_is_left_out_of_the_cost_and_its_gradient_and_counted():
     assert_matches(g, central_differences(PARAMS, d))
 
 
+def test_a_steady_current_does_not_disturb_a_heading_autopilot():
+    # In a steady uniform current the relative dynamics are those of calm water
+    # (docs/theory.md): the heading autopilot's cost, from the disturbances alone, is the
+    # same in the sampled currents as in calm water.
+    calm = rj.Current(speed=np.zeros(N), direction=np.zeros(N))
+    params = {"kp": 2.0, "ki": 0.2, "kd": 1.5}
+
+    def c(currents):
+        return rj.closed_loop_cost(params, VEHICLE, THRUST, rj.HeadingAutopilot(), currents, t1=T1, weight=1.0,
+                                   disturbances=DISTURBANCES, method=TIGHT)
+
+    a, b = c(CURRENTS), c(calm)
+    assert int(a.failed) == 0 and float(a.tracking) > 0
+    # The positions differ, and enter the step-size control: equal to the solver's rtol 1e-10
+    # over 20 s, about 1e-8.
+    np.testing.assert_allclose(np.asarray(a.sample_tracking), np.asarray(b.sample_tracking), rtol=1e-8)
+    np.testing.assert_allclose(np.asarray(a.sample_effort), np.asarray(b.sample_effort), rtol=1e-8)
+
+
 def test_a_rudder_that_cannot_stall_has_a_finite_gradient_when_traced(cfd):
     # Traced inside jit, an infinite stall angle keeps the stall's where in the field
     # (it cannot be told from a finite one); its branch not taken must not make a NaN.
