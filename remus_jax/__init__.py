@@ -8,8 +8,9 @@ float32):
     import jax
     jax.config.update("jax_enable_x64", True)
 
-This module re-exports the public API; the submodules `remus_jax.plotting` (figures)
-and `remus_jax.reproduce` (the paper's results) are public too, everything else
+This module re-exports the public API; the submodules `remus_jax.plotting` (figures),
+`remus_jax.plotting_codesign` (the co-design's figures) and `remus_jax.reproduce` (the paper's
+results) are public too, everything else
 (`remus_jax._*`) is private. docs/architecture.md maps the modules onto the paper.
 """
 
@@ -44,6 +45,15 @@ _EXPORTS = {
     "heading_loop_margins": ("._control", "heading_loop_margins"),
     "tune_heading_lqr": ("._control", "tune_heading_lqr"),
     "tune_heading_pole_placement": ("._control", "tune_heading_pole_placement"),
+    "CODESIGN_PARAMETERS": ("._control", "CODESIGN_PARAMETERS"),
+    "DEFAULT_CODESIGN_BOUNDS": ("._control", "DEFAULT_CODESIGN_BOUNDS"),
+    "ClosedLoopCost": ("._control", "ClosedLoopCost"),
+    "CodesignResult": ("._control", "CodesignResult"),
+    "CodesignRun": ("._control", "CodesignRun"),
+    "closed_loop_cost": ("._control", "closed_loop_cost"),
+    "codesign": ("._control", "codesign"),
+    "codesign_parameters": ("._control", "codesign_parameters"),
+    "apply_codesign": ("._control", "apply_codesign"),
     "AbstractCurrent": ("._current", "AbstractCurrent"),
     "CalmWater": ("._current", "CalmWater"),
     "Current": ("._current", "Current"),
@@ -189,7 +199,7 @@ _EXPORTS = {
     "vehicle_to_toml": ("._vehicle_file", "vehicle_to_toml"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("plotting", "reproduce", "cli")
+_SUBMODULES = ("plotting", "plotting_codesign", "reproduce", "cli")
 
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse
@@ -209,6 +219,17 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         simulate_closed_loop,
         tune_heading_lqr,
         tune_heading_pole_placement,
+    )
+    from ._control import (
+        CODESIGN_PARAMETERS,
+        DEFAULT_CODESIGN_BOUNDS,
+        ClosedLoopCost,
+        CodesignResult,
+        CodesignRun,
+        apply_codesign,
+        closed_loop_cost,
+        codesign,
+        codesign_parameters,
     )
     from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
     from ._design import (
@@ -391,6 +412,9 @@ __all__ = [
     "AbstractController", "HeadingAutopilot", "LineOfSight", "ClosedLoopResult", "simulate_closed_loop",
     "LinearClosedLoop", "closed_loop_linearisation", "closed_loop_eigenvalues", "HeadingMargins",
     "heading_loop_margins", "heading_design_model", "tune_heading_pole_placement", "tune_heading_lqr",
+    # co-design of the rudder and the gains
+    "CODESIGN_PARAMETERS", "DEFAULT_CODESIGN_BOUNDS", "closed_loop_cost", "ClosedLoopCost", "codesign",
+    "codesign_parameters", "apply_codesign", "CodesignRun", "CodesignResult",
     # Monte Carlo
     "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",

@@ -64,7 +64,7 @@ def test_design_infeasible_turning_problem_is_reported_not_hidden(capsys):
         (["--max-turning-diameter", "wide"], "--max-turning-diameter: not a number"),
         (["--max-turning-diameter", "4", "--rudder", "-5"], "--rudder: must be > 0"),
         (["--max-turning-diameter", "4", "--rudder", "0"], "--rudder: must be > 0"),
-        (["--max-turning-diameter", "4", "--rudder", "20"], "--rudder: must be at most the rudder's maximum "
+        (["--max-turning-diameter", "4", "--rudder", "20"], "--rudder: must be > 0 and at most the maximum "
                                                             "deflection 13.6 deg"),
         (["--max-turning-diameter", "4", "--rudder", "full"], "--rudder: not a number"),
     ],
