@@ -43,7 +43,7 @@ _NOT_ENTRY_POINTS = {
     "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
     "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
     "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins", "SteadyTurn", "DesignFront",
-    "MovableDesign",
+    "MovableDesign", "ClosedLoopCost", "CodesignRun", "CodesignResult",
 }
 _OWNED_ELSEWHERE = ("remus_jax._manoeuvre", "remus_jax._spiral")
 

@@ -115,7 +115,15 @@ _DEFAULT_METHOD = Vmap(rtol=1e-6, atol=1e-8, max_steps=4096)
 def codesign_parameters(vehicle: Vehicle, controller: AbstractController) -> dict:
     """The parameters of `closed_loop_cost` as `vehicle` and `controller` have them: the
     rudder scales 1 (the vehicle's own rudder), the autopilot's gains and, for a
-    `LineOfSight`, its lookahead and integral gain (floats)."""
+    `LineOfSight`, its lookahead and integral gain (floats).
+
+    **Arguments:**
+
+    - `vehicle`: one `remus_jax.Vehicle`.
+    - `controller`: a `remus_jax.HeadingAutopilot` or `remus_jax.LineOfSight`.
+
+    **Returns:** a dict of parameter name (`CODESIGN_PARAMETERS`) -> float, the start of
+    `remus_jax.codesign`."""
     _check_controller(controller)
     pilot = controller.pilot
     out = {"area_scale": 1.0, "arm_scale": 1.0}
@@ -130,6 +138,12 @@ def apply_codesign(params: dict, vehicle: Vehicle, controller: AbstractControlle
     `area_scale` and `arm_scale` of `params` (`remus_jax.scale_rudder`) and `controller`
     with its gains (names as `CODESIGN_PARAMETERS`; missing names are kept), e.g. a
     `CodesignRun.params`.
+
+    **Arguments:**
+
+    - `params`: a dict of parameter name -> number (`codesign_parameters` gives the
+      current ones).
+    - `vehicle`: one `remus_jax.Vehicle`; `controller`: the controller to set the gains of.
 
     **Returns:** `(vehicle, controller)`.
     """
