@@ -197,13 +197,14 @@ def format_design(name: str, s: dict) -> str:
 
     fx, fy = s["mean_final_position"]
     line = (f"{name}: {s['samples']} samples ({s['failed']} failed) in {s['wall_s']:.1f} s; "
-            f"mean final position ({num(fx, '.2f')}, {num(fy, '.2f')}) m; inside the +-{s['corridor_half_width']:g} m "
+            f"distance from the start {num(s['distance_from_start']['mean'], '.2f')} m on average, "
+            f"{num(s['water_distance']['mean'], '.2f')} m through the water (mean final position "
+            f"({num(fx, '.2f')}, {num(fy, '.2f')}) m: directions cancel in it); inside the +-{s['corridor_half_width']:g} m "
             f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; circling (a full turn or more) "
             f"{num(s['circling_fraction']['mean'], '.1%')}, {num(s['turns']['mean'], '.1f')} turns on average; "
             f"deviation from a straight line {num(s['line_deviation']['mean'], '.2f')} m "
             f"(of the {s['line_deviation_not_circling']['samples']} not circling: "
             f"{num(s['line_deviation_not_circling']['mean'], '.2f')} m; a circling track's is its loops' size)")
-    # Further statistics of the summary (e.g. distances) print here as the library reports them.
     if "rudder_rms_deg" in s:  # under control
         line += (f"\n  under control: cross-track error RMS {num(s['cross_track_rms']['mean'], '.2f')} m, largest "
                  f"{num(s['cross_track_max']['max'], '.2f')} m; rudder RMS {num(s['rudder_rms_deg']['mean'], '.2f')} "
