@@ -331,7 +331,7 @@ def test_cli_movable_reports_both_modes(capsys, tmp_path):
     (["--pareto", "--movable"], "--pareto, --movable: give one of the two"),
     (["--pareto", "--robust", "presets"], "--robust: is for the plain design"),
     (["--movable", "--margin", "0.05"], "--max-turning-diameter: required with --movable"),
-    (["--movable", "--max-turning-diameter", "0"], "max_turning_diameter: must be finite and > 0"),
+    (["--movable", "--max-turning-diameter", "0"], "--max-turning-diameter: must be > 0"),
     (["--movable", "--max-turning-diameter", "3.5", "--rudder", "20"],
      "--rudder: must be > 0 and at most the maximum deflection 13.6 deg"),
     (["--movable", "--max-turning-diameter", "3.5", "--objective", "log"], "--objective: movable rudders"),

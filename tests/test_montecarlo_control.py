@@ -323,6 +323,7 @@ def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_c
 @pytest.mark.parametrize("argv, needle", [
     (["--autopilot", "pid"], "--autopilot: invalid choice"),
     (["--autopilot", "los", "--kp", "nan"], "--kp: must be finite"),
+    (["--autopilot", "los", "--kp", "-1"], "--kp: must be >= 0"),
     (["--autopilot", "los", "--lookahead", "0"], "--lookahead: must be > 0"),
     (["--autopilot", "los", "--los-ki", "-0.1"], "--los-ki: must be >= 0"),
     (["--kd", "1.0"], "--kd: sets a gain of the autopilot: give --autopilot"),

@@ -82,12 +82,13 @@ def add_parser(subparsers) -> None:
                    "the heading with yaw-rate feedback, anti-windup; a current carries the vehicle off the track); "
                    "'los', line of sight along the intended track (the earth x axis) with that autopilot, integral "
                    "LOS by default. Default: none (the rudder at zero)")
-    c.add_argument("--kp", type=_common.finite_float, default=None, metavar="K",
-                   help="the autopilot's proportional gain (rad of rudder per rad of heading error). Default 2.")
-    c.add_argument("--ki", type=_common.finite_float, default=None, metavar="K",
-                   help="the autopilot's integral gain (1/s). Default 0.2.")
-    c.add_argument("--kd", type=_common.finite_float, default=None, metavar="K",
-                   help="the autopilot's yaw-rate gain (s). Default 1.5.")
+    c.add_argument("--kp", type=_common.nonnegative_float, default=None, metavar="K",
+                   help="the autopilot's proportional gain (rad of rudder per rad of heading error, >= 0: a "
+                   "positive rudder turns to port). Default 2.")
+    c.add_argument("--ki", type=_common.nonnegative_float, default=None, metavar="K",
+                   help="the autopilot's integral gain (1/s, >= 0: a positive rudder turns to port). Default 0.2.")
+    c.add_argument("--kd", type=_common.nonnegative_float, default=None, metavar="K",
+                   help="the autopilot's yaw-rate gain (s, >= 0: a positive rudder turns to port). Default 1.5.")
     c.add_argument("--lookahead", type=_common.positive_float, default=None, metavar="M",
                    help="with --autopilot los: the lookahead distance (m, > 0). Default 6.")
     c.add_argument("--los-ki", type=_common.nonnegative_float, default=None, metavar="SIGMA",
@@ -95,7 +96,8 @@ def add_parser(subparsers) -> None:
                    f"steady offset in a cross current). Default {LOS_KI:g}.")
     o = mcp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="store the samples (DIR/<design>.zarr, resumable) and write "
-                   "summary.json (what --json prints), tracks.png, histograms.png and deviation.png here (a new or "
+                   "summary.json (what --json prints), tracks.png, histograms.png, deviation.png and, with --autopilot, "
+                   "control.png here (a new or "
                    "empty folder, or a previous output of remus-jax montecarlo)")
     o.add_argument("--json", action="store_true", help="print one JSON object: the settings, and 'designs' "
                    "with each design's summary")
