@@ -1,15 +1,14 @@
 """The lanes integrator is diffrax's Tsit5 with diffrax's PIDController, step for step.
 
-Checked exactly where it can be: on the same inputs, the lanes' Tsit5 step and its
-step-size decision are bitwise those of diffrax's `Tsit5().step` and
-`PIDController.adapt_step_size` (both jitted and vmapped). Whole trajectories take the
-same number of accepted and of rejected steps as `diffeqsolve`; their step times agree
-bitwise for some trajectories and differ from the second step on for others (8e-12 s
-there, at rtol 1e-6): inside the lanes' while loop XLA compiles the same arithmetic in
-another context (fusions, multiply-adds), and the error estimate, a small difference of
-stage increments, turns a rounding of 1e-16 into a relative change of about 1e-9 of the
-next step, which then accumulates (1e-6 s over 40 s at rtol 1e-9).
-"""
+On the same inputs, the lanes' Tsit5 step and its step-size decision are bitwise those
+of diffrax's `Tsit5().step` and `PIDController.adapt_step_size` (both jitted and
+vmapped). Whole trajectories, integrated one at a time by `diffeqsolve` and together by
+the compiled lanes loop, take the same accepted and rejected steps, at accepted step
+times equal to 1e-12 (bitwise in the runs here), forwards, backwards and in a current.
+The lanes are compiled as one program, as every caller compiles them: run eagerly, the
+first vector-field evaluation executes op by op, rounds differently from the fused
+program, and the error estimate (a small difference of stage increments) turns that
+rounding into a relative 1e-9 of the next step."""
 
 import diffrax
 import jax
@@ -30,6 +29,15 @@ def _field(t, y, args):
     return rj.rates(model, y, t, current)
 
 
+def _lanes_jitted(model, y0, t0, t1, current, rtol, atol, record):
+    # Compiled as one program, as every caller of lanes_final compiles it. (Called
+    # eagerly, its first vector-field evaluation runs op by op outside the loop, rounds
+    # differently from a fused program, and the error estimate amplifies that.)
+    run = jax.jit(lambda m, y, c: lanes_final(m, y, t0, t1, c, None, jnp.asarray(150.0), rtol, atol, 100_000, None,
+                                              record))
+    return run(model, y0, current)
+
+
 def _diffrax_steps(model, y0, t0, t1, rtol, atol, current):
     # One vector field and array arguments: diffeqsolve compiles once per tolerance and
     # kind of current, not once per trajectory.
@@ -47,8 +55,8 @@ def test_accepted_step_times_equal_diffraxs_for_single_trajectories(cfd, rtol, a
     rng = np.random.default_rng(11)
     y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(5, 3))
     record = 2048
-    _, status, _, _, (times, steps) = lanes_final(model, jnp.asarray(y0), 0.0, 40.0, CalmWater(), None,
-                                                  jnp.asarray(150.0), rtol, atol, 100_000, None, record)
+    _, status, _, _, (times, steps) = _lanes_jitted(model, jnp.asarray(y0), 0.0, 40.0, CalmWater(), rtol, atol,
+                                                    record)
     assert np.all(np.asarray(status) == 0)
     for i in range(5):
         want, tried = _diffrax_steps(model, y0[i], 0.0, 40.0, rtol, atol, CalmWater())
@@ -56,7 +64,7 @@ def test_accepted_step_times_equal_diffraxs_for_single_trajectories(cfd, rtol, a
         got = np.asarray(times[i])
         got = got[np.isfinite(got)]
         assert got.size == want.size, (got.size, want.size)
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)  # rounding, amplified (module docstring)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
 def test_the_step_size_decision_is_diffraxs_on_the_same_inputs():
@@ -116,8 +124,7 @@ def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
     cur = Current.from_degrees(0.4, 30.0)
     y0 = np.array([[1.3, 0.1, -0.05, 0.0, 0.0, 0.2], [0.9, -0.2, 0.3, 5.0, -1.0, 1.0]])
     for t1 in (30.0, -0.3):  # backwards the fast sway-yaw mode blows up within about 0.5 s
-        _, status, _, _, (times, steps) = lanes_final(model, jnp.asarray(y0), 0.0, t1, cur, None, jnp.asarray(150.0),
-                                             1e-8, 1e-10, 100_000, None, 2048)
+        _, status, _, _, (times, steps) = _lanes_jitted(model, jnp.asarray(y0), 0.0, t1, cur, 1e-8, 1e-10, 2048)
         assert np.all(np.asarray(status) == 0)
         for i in range(2):
             want, tried = _diffrax_steps(model, y0[i], 0.0, t1, 1e-8, 1e-10, cur)
@@ -125,7 +132,7 @@ def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
             got = np.asarray(times[i])
             got = got[np.isfinite(got)]
             assert got.size == want.size
-            np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)  # rounding, amplified (module docstring)
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
 def test_final_states_equal_diffraxs_to_rounding(cfd):

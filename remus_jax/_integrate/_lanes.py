@@ -20,11 +20,13 @@ dt0=None)` for each trajectory:
 Why restated rather than called: the vmapped `Tsit5().step` (its stages in an inner
 `while_loop`) and the vmapped `PIDController.adapt_step_size` were both measured to be
 markedly slower in this loop (docs/performance.md, "Lanes"). tests/test_lanes.py checks
-that the step-size decision equals diffrax's on the same inputs (to 1e-15), that the
-Tsit5 step equals diffrax's to rounding, and that whole trajectories take the same
-accepted and rejected steps as `diffeqsolve` (their times agree to the rounding that the
-error estimate amplifies; bitwise equality between two compiled programs is not to be
-had, XLA fuses them differently).
+that the step-size decision and the Tsit5 step are bitwise diffrax's on the same inputs,
+and that whole trajectories (forwards, backwards, in a current) take the same accepted
+and rejected steps as `diffeqsolve`, their accepted step times equal to 1e-12 (bitwise in
+practice) when `lanes_final` is compiled as one program, as every caller here compiles
+it. (Run eagerly, its first vector-field evaluation executes op by op outside the loop,
+rounds differently from a fused program, and the error estimate, a small difference of
+stage increments, amplifies that rounding into a relative 1e-9 of the next step.)
 
 Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4), one
 whose vector field stops being finite is stopped (status 2), one whose step size
