@@ -19,7 +19,10 @@ import pytest
 import remus_jax as rj
 from remus_jax._current import CalmWater, Current
 from remus_jax._fields import rates_components
+from remus_jax._equilibria import equilibria_of
+from remus_jax._integrate import _lanes
 from remus_jax._integrate._lanes import adapt_step, lanes_final, tsit5_step
+from remus_jax._integrate._tails import tails_of
 
 T = 3.91 * 1.5**2
 
@@ -165,3 +168,64 @@ def test_a_fixed_rudder_beyond_the_maximum_deflection_is_refused(cfd):
             call()
         assert e.value.field == "rudder"
     rj.simulate_final(cfd, T, np.ones((2, 3)), 1.0, rudder=limit)  # at the limit: accepted
+
+
+def _compiled(fn, monkeypatch, compact_min):
+    # compact_widths is read when the program is traced: a fresh function, traced anew
+    # (jax.jit(fn) twice would reuse the first trace).
+    monkeypatch.setattr(_lanes, "COMPACT_MIN", compact_min)
+    out = jax.jit(lambda: fn())()
+    jax.block_until_ready(out)
+    return jax.tree.map(np.asarray, out)
+
+
+@pytest.mark.parametrize("case", ["linear_tails", "events_and_lane_args", "saves_and_path_tails"])
+def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, monkeypatch, case):
+    # With COMPACT_MIN 8 a batch of 200 runs at widths 200, 56 and 16: the lanes still
+    # running are gathered twice, those done are written back in their place. Every case
+    # ends its trajectories at very different times, so the gathers do move lanes.
+    model = rj.compile_model(cfd, T)
+    rng = np.random.default_rng(21)
+    n = 200
+    assert _lanes.compact_widths(n) == (200,)
+    monkeypatch.setattr(_lanes, "COMPACT_MIN", 8)
+    assert _lanes.compact_widths(n) == (200, 56, 16)
+    rtol, atol = 1e-7, 1e-9
+    bound = jnp.asarray(150.0)
+    if case == "linear_tails":
+        y0 = jnp.asarray(rj.sample_box(n, 1.5, seed=3))
+        tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol).astuple(jnp.float64)
+
+        def fn():
+            return lanes_final(model, y0, 0.0, 60.0, CalmWater(), None, bound, rtol, atol, 100_000, tails, 64)
+    elif case == "events_and_lane_args":
+        # Each trajectory its own rudder, end time and heading to reach (an event).
+        y0 = jnp.asarray(np.column_stack([np.full(n, 1.5), np.zeros((n, 5))]))
+        la = {"dr": jnp.asarray(rng.uniform(-0.2, 0.2, n)), "target": jnp.asarray(rng.uniform(0.3, 3.0, n))}
+        t1 = jnp.asarray(rng.uniform(5.0, 40.0, n))
+        event = lambda t, y, a: jnp.abs(y[5]) - a["target"]  # noqa: E731
+        rudder = lambda t, y, a: a["dr"]  # noqa: E731
+
+        def fn():
+            return lanes_final(model, y0, 0.0, t1, CalmWater(), rudder, bound, rtol, atol, 100_000, lane_args=la,
+                               event=event)
+    else:
+        y0 = jnp.asarray(np.column_stack([rj.sample_box(n, 1.5, seed=4), rng.normal(size=(n, 3))]))
+        cur = Current.from_degrees(0.3, 40.0)
+        ts = jnp.linspace(0.0, 80.0, 9)
+        tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
+
+        def fn():
+            return lanes_final(model, y0, 0.0, 80.0, cur, None, bound, rtol, atol, 100_000, tails, 0, ts, (3, 4, 5))
+    compacted = _compiled(fn, monkeypatch, 8)
+    one_loop = _compiled(fn, monkeypatch, 10**9)
+    for a, b in zip(jax.tree.leaves(compacted), jax.tree.leaves(one_loop)):
+        np.testing.assert_array_equal(a, b)
+    status = compacted[1]
+    assert np.all(status == 0)
+    if case == "events_and_lane_args":  # most stop at their heading, the rest at their t1
+        hit = np.isfinite(compacted[-1])
+        assert 0.3 * n < hit.sum() < n
+    else:  # finished by their tails at different times
+        which = compacted[2]
+        assert np.mean(which >= 0) > 0.5

@@ -28,6 +28,14 @@ it. (Run eagerly, its first vector-field evaluation executes op by op outside th
 rounds differently from a fused program, and the error estimate, a small difference of
 stage increments, amplifies that rounding into a relative 1e-9 of the next step.)
 
+Compaction: trajectories end at very different times (tails, events, their own t1),
+and a lane that is done is still computed while the loop runs. So the loop runs at the
+batch's width until at most a quarter of its lanes are still running, gathers those into
+a loop a quarter as wide, and so on down to `COMPACT_MIN` lanes (`compact_widths`); the
+finished lanes are written back in their places. Each lane's arithmetic does not depend
+on its neighbours, so the results are bitwise those of one loop over all lanes
+(tests/test_lanes.py).
+
 Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4), one
 whose vector field stops being finite is stopped (status 2), one whose step size
 underflows (no progress possible) is stopped (status 3), and with linear tails a
@@ -216,6 +224,61 @@ def _clip_floor(t1: float) -> float:
     return float(x)
 
 
+# Compaction: the loop runs at the batch's width until at most a quarter of its lanes are
+# still running, then those are gathered into a loop a quarter as wide, and so on, down to
+# COMPACT_MIN lanes. Trajectories settle (tails) or end (events, their own t1) at very
+# different times; without it every lane is computed until the slowest is done.
+COMPACT_FACTOR, COMPACT_MIN = 4, 256
+
+
+def compact_widths(n: int) -> tuple[int, ...]:
+    """The loop widths for a batch of `n` (a multiple of 8) lanes: n, then each a quarter
+    of the last (rounded up to a multiple of 8) while at least `COMPACT_MIN`."""
+    widths = [n]
+    while widths[-1] // COMPACT_FACTOR >= COMPACT_MIN:
+        nxt = -(-(widths[-1] // COMPACT_FACTOR) // 8) * 8
+        if nxt >= widths[-1]:
+            break
+        widths.append(nxt)
+    return tuple(widths)
+
+
+def _compacting_loop(running, body, carry, lane, n):
+    """`while any(running): carry = body(carry, lane)` over lanes whose every leaf has the
+    leading axis `n` (`lane`: the lanes' own fixed data, scalars shared), run at the
+    widths `compact_widths(n)`: each stage ends when the running lanes fit the next
+    width, and these are gathered into it (the others, finished, are written back and no
+    longer computed). A lane's arithmetic is the same at any width (elementwise), so the
+    results are those of one loop over all lanes."""
+    widths = compact_widths(n)
+    per_lane = lambda tree: jax.tree.map(lambda x: jnp.ndim(x) > 0 and jnp.shape(x)[0] == n, tree)  # noqa: E731
+    lane_mask = per_lane(lane)
+    s1_of = lambda ln: ln[1]  # noqa: E731
+    results, origin = None, None
+    for j, width in enumerate(widths):
+        last = j + 1 == len(widths)
+        limit = 0 if last else widths[j + 1]
+
+        def cond(c, limit=limit, ln=lane):
+            go = running(c, s1_of(ln))
+            return jnp.any(go) & (jnp.sum(go) > limit)
+
+        carry = jax.lax.while_loop(cond, lambda c, ln=lane: body(c, ln), carry)
+        if results is None:
+            results = carry
+        else:  # every lane of this stage back to its place (duplicates: identical values)
+            results = jax.tree.map(lambda r, c: r.at[origin].set(c), results, carry)
+        if last:
+            break
+        go = running(carry, s1_of(lane))
+        # The running lanes, then copies of a finished one (which no body step changes).
+        idx = jnp.nonzero(go, size=widths[j + 1], fill_value=jnp.argmin(go))[0]
+        origin = idx if origin is None else origin[idx]
+        carry = jax.tree.map(lambda x: x[idx], carry)
+        lane = jax.tree.map(lambda x, m: x[idx] if m else x, lane, lane_mask)
+    return results
+
+
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
                 attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
                 event=None, field=None):
@@ -270,14 +333,14 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
 
     custom = field
 
-    def field(s, y):
+    def field(s, y, la):
         t = direction * s
         if custom is not None:
-            d = custom(t, y, lane_args)
+            d = custom(t, y, la)
             return d if direction > 0 else tuple(-x for x in d)
         dr = None
-        if rudder is not None and lane_args is not None and callable(rudder):
-            dr = rudder(t, y, lane_args)
+        if rudder is not None and la is not None and callable(rudder):
+            dr = rudder(t, y, la)
         elif rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
@@ -297,7 +360,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     sstart = jnp.full((n,), s0, dtype)
     tnext = jnp.full((n,), tnext, dtype)
     tnext = jnp.minimum(tnext, s1)
-    k1 = field(sstart, y)
+    k1 = field(sstart, y, lane_args)
     status = jnp.where(jnp.all(jnp.stack([jnp.isfinite(c) for c in k1]), axis=0), SUCCESS, NON_FINITE)
     status = status.astype(jnp.int32)
     steps = jnp.zeros((n,), jnp.int32)
@@ -309,7 +372,6 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
             raise ValueError("lanes_final saves forward in time only")
         m = save_ts.shape[0]
         comps = tuple(save_components)
-        lanes = jnp.arange(n)
         saved = jnp.full((n, m, len(comps)), jnp.nan, dtype)
         at_start = save_ts[0] <= s0
         saved = saved.at[:, 0].set(jnp.where(at_start, jnp.stack([y[c] for c in comps], axis=-1), jnp.nan))
@@ -327,19 +389,17 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     else:
         ev = None
 
-    def running(tprev, status, which, ev):
+    def running(carry, s1):
+        tprev, _, _, _, status, _, which, _, _, _, ev = carry
         go = (tprev < s1) & (status == SUCCESS) & (which < 0)
         return go if ev is None else go & ~ev[1]
 
-    def cond(carry):
-        tprev, _, _, _, status, _, which, _, _, _, ev = carry
-        return jnp.any(running(tprev, status, which, ev))
-
-    def body(carry):
+    def body(carry, lane):
         tprev, tnext, y, k1, status, steps, which, times, saved, k_next, ev = carry
-        active = running(tprev, status, which, ev)
+        la, s1, floor = lane
+        active = running(carry, s1)
         h = tnext - tprev
-        y1, y_err, f1 = tsit5_step(field, tprev, h, y, k1)
+        y1, y_err, f1 = tsit5_step(lambda ss, yy: field(ss, yy, la), tprev, h, y, k1)
         keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
         # diffeqsolve's loop: clip onto t1.
         next_t0 = jnp.minimum(next_t0, s1)
@@ -356,7 +416,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         exhausted = active & (steps >= max_steps) & (tprev_n < s1)
         if ev is not None:  # a sign change of the event along this accepted step ends the trajectory
             g_prev, hit, ev_ta, ev_h, ev_y = ev
-            g_new = event(tprev + h, new_y, lane_args)
+            g_new = event(tprev + h, new_y, la)
             cross = accept & (g_prev != 0) & (jnp.sign(g_new) != jnp.sign(g_prev)) & ~jnp.isnan(g_new)
             ev = (jnp.where(accept, g_new, g_prev), hit | cross, jnp.where(cross, tprev, ev_ta),
                   jnp.where(cross, h, ev_h), tuple(jnp.where(cross, a, b) for a, b in zip(y, ev_y)))
@@ -373,7 +433,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         if saving:
             landed = accept & (k_next < m) & (tnext == save_ts[jnp.minimum(k_next, m - 1)])
             vals = jnp.stack([new_y[c] for c in comps], axis=-1)
-            saved = saved.at[lanes, jnp.where(landed, k_next, m)].set(vals, mode="drop")
+            saved = saved.at[jnp.arange(tprev.shape[0]), jnp.where(landed, k_next, m)].set(vals, mode="drop")
             k_next = k_next + landed
             tnext_n = jnp.where(active, jnp.minimum(tnext_n, save_ts[jnp.minimum(k_next, m - 1)]), tnext_n)
         if attractors is not None:  # the first attractor whose ball the relative state is in
@@ -387,12 +447,15 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next, ev
 
     carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next, ev)
-    tprev, _, y, _, status, steps, which, times, saved, k_left, ev = jax.lax.while_loop(cond, body, carry)
+    lane = (lane_args, s1, floor)
+    carry = _compacting_loop(running, body, carry, lane, n)
+    tprev, _, y, _, status, steps, which, times, saved, k_left, ev = carry
     final = jnp.stack(y, axis=-1)
     if ev is not None:
         _, hit, ev_ta, ev_h, ev_y = ev
         # The hit step once more (every lane at once): its stages for the dense output.
-        _, _, _, ev_k = tsit5_step(field, ev_ta, ev_h, ev_y, field(ev_ta, ev_y), stages=True)
+        at_hit = lambda ss, yy: field(ss, yy, lane_args)  # noqa: E731
+        _, _, _, ev_k = tsit5_step(at_hit, ev_ta, ev_h, ev_y, at_hit(ev_ta, ev_y), stages=True)
         data = (ev_ta, ev_h, ev_y, ev_k, lane_args)
 
         def locate():
