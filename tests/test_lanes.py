@@ -170,11 +170,9 @@ def test_a_fixed_rudder_beyond_the_maximum_deflection_is_refused(cfd):
     rj.simulate_final(cfd, T, np.ones((2, 3)), 1.0, rudder=limit)  # at the limit: accepted
 
 
-def _compiled(fn, monkeypatch, compact_min):
-    # compact_widths is read when the program is traced: a fresh function, traced anew
-    # (jax.jit(fn) twice would reuse the first trace).
-    monkeypatch.setattr(_lanes, "COMPACT_MIN", compact_min)
-    out = jax.jit(lambda: fn())()
+def _compiled(fn, compaction):
+    # A fresh function, traced anew (compact_widths is read when a program is traced).
+    out = jax.jit(lambda: fn(compaction))()
     jax.block_until_ready(out)
     return jax.tree.map(np.asarray, out)
 
@@ -196,8 +194,9 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         y0 = jnp.asarray(rj.sample_box(n, 1.5, seed=3))
         tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol).astuple(jnp.float64)
 
-        def fn():
-            return lanes_final(model, y0, 0.0, 60.0, CalmWater(), None, bound, rtol, atol, 100_000, tails, 64)
+        def fn(compaction):
+            return lanes_final(model, y0, 0.0, 60.0, CalmWater(), None, bound, rtol, atol, 100_000, tails, 64,
+                               compaction=compaction)
     elif case == "events_and_lane_args":
         # Each trajectory its own rudder, end time and heading to reach (an event).
         y0 = jnp.asarray(np.column_stack([np.full(n, 1.5), np.zeros((n, 5))]))
@@ -206,19 +205,20 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         event = lambda t, y, a: jnp.abs(y[5]) - a["target"]  # noqa: E731
         rudder = lambda t, y, a: a["dr"]  # noqa: E731
 
-        def fn():
+        def fn(compaction):
             return lanes_final(model, y0, 0.0, t1, CalmWater(), rudder, bound, rtol, atol, 100_000, lane_args=la,
-                               event=event)
+                               event=event, compaction=compaction)
     else:
         y0 = jnp.asarray(np.column_stack([rj.sample_box(n, 1.5, seed=4), rng.normal(size=(n, 3))]))
         cur = Current.from_degrees(0.3, 40.0)
         ts = jnp.linspace(0.0, 80.0, 9)
         tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
 
-        def fn():
-            return lanes_final(model, y0, 0.0, 80.0, cur, None, bound, rtol, atol, 100_000, tails, 0, ts, (3, 4, 5))
-    compacted = _compiled(fn, monkeypatch, 8)
-    one_loop = _compiled(fn, monkeypatch, 10**9)
+        def fn(compaction):
+            return lanes_final(model, y0, 0.0, 80.0, cur, None, bound, rtol, atol, 100_000, tails, 0, ts, (3, 4, 5),
+                               compaction=compaction)
+    compacted = _compiled(fn, True)
+    one_loop = _compiled(fn, False)
     for a, b in zip(jax.tree.leaves(compacted), jax.tree.leaves(one_loop)):
         np.testing.assert_array_equal(a, b)
     status = compacted[1]
@@ -229,3 +229,8 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
     else:  # finished by their tails at different times
         which = compacted[2]
         assert np.mean(which >= 0) > 0.5
+
+
+def test_compaction_must_be_a_bool(cfd):
+    with pytest.raises(rj.ParameterError, match="method.compaction"):
+        rj.simulate_final(cfd, T, np.array([[1.5, 0.0, 0.0]]), 1.0, method=rj.Lanes(compaction="yes"))

@@ -117,7 +117,7 @@ def _lanes_solve(method: Lanes, model, controller, y0, grid, current, limit, rat
     # t1 traced (grid[-1]): one compiled program serves every horizon.
     final, status, _, _, saved = lanes_final(model, y0, 0.0, grid[-1], cur, None, bound, method.rtol, method.atol,
                                              method.max_steps, None, 0, grid, tuple(range(N_CLOSED_LOOP)),
-                                             lane_args=lane_args, field=field)
+                                             lane_args=lane_args, field=field, compaction=method.compaction)
     return saved, final, status
 
 

@@ -243,16 +243,15 @@ def compact_widths(n: int) -> tuple[int, ...]:
     return tuple(widths)
 
 
-def _compacting_loop(running, body, carry, lane, n):
-    """`while any(running): carry = body(carry, lane)` over lanes whose every leaf has the
-    leading axis `n` (`lane`: the lanes' own fixed data, scalars shared), run at the
+def _compacting_loop(running, body, carry, lane, lane_mask, n, compaction=True):
+    """`while any(running): carry = body(carry, lane)` over lanes: every leaf of `carry`
+    has the leading axis `n`, and so have the leaves of `lane` (the lanes' own fixed data)
+    that `lane_mask` marks True (the others are shared), run at the
     widths `compact_widths(n)`: each stage ends when the running lanes fit the next
     width, and these are gathered into it (the others, finished, are written back and no
     longer computed). A lane's arithmetic is the same at any width (elementwise), so the
-    results are those of one loop over all lanes."""
-    widths = compact_widths(n)
-    per_lane = lambda tree: jax.tree.map(lambda x: jnp.ndim(x) > 0 and jnp.shape(x)[0] == n, tree)  # noqa: E731
-    lane_mask = per_lane(lane)
+    results are those of one loop over all lanes (`compaction` False: that one loop)."""
+    widths = compact_widths(n) if compaction else (n,)
     s1_of = lambda ln: ln[1]  # noqa: E731
     results, origin = None, None
     for j, width in enumerate(widths):
@@ -281,7 +280,7 @@ def _compacting_loop(running, body, carry, lane, n):
 
 def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
                 attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
-                event=None, field=None):
+                event=None, field=None, compaction: bool = True):
     """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
     trajectory with its own step (see the module docstring).
 
@@ -311,7 +310,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     also takes one trajectory's scalars): a trajectory stops at the first sign change of
     its event along an accepted step, located on the step's dense output
     (`locate_event`); the returns then end with `t_event` (n,) (NaN where none), and
-    `final` holds the state there.
+    `final` holds the state there. `compaction` (default True): gather the lanes still
+    running into narrower loops (module docstring); False runs one loop over all lanes
+    (the same results, bitwise).
     """
     n_in = y0.shape[0]
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
@@ -448,7 +449,9 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
 
     carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next, ev)
     lane = (lane_args, s1, floor)
-    carry = _compacting_loop(running, body, carry, lane, n)
+    # Every leaf of lane_args is per lane; s1 and floor where each lane has its own t1.
+    lane_mask = (jax.tree.map(lambda _: True, lane_args), jnp.ndim(s1) == 1, jnp.ndim(floor) == 1)
+    carry = _compacting_loop(running, body, carry, lane, lane_mask, n, compaction)
     tprev, _, y, _, status, steps, which, times, saved, k_left, ev = carry
     final = jnp.stack(y, axis=-1)
     if ev is not None:

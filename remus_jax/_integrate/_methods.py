@@ -90,19 +90,23 @@ class Lanes(AbstractBatchMethod):
 
     **Arguments:** `rtol`, `atol` the step controller's tolerances (default 1e-8, 1e-10;
     error measured in the RMS norm per trajectory, as diffrax's); `max_steps` each
-    trajectory's step budget (a whole number >= 1, default 1,000,000; beyond it status 1).
+    trajectory's step budget (a whole number >= 1, default 1,000,000; beyond it status 1);
+    `compaction` (default True): once at most a quarter of a batch's trajectories are still
+    running, they are gathered into a narrower loop (and so on, down to 256), so the
+    finished ones cost nothing; the results are bitwise the same either way.
     """
 
     rtol: float = eqx.field(default=1e-8, static=True)
     atol: float = eqx.field(default=1e-10, static=True)
     max_steps: int = eqx.field(default=1_000_000, static=True)
+    compaction: bool = eqx.field(default=True, static=True)
     supports_tails: ClassVar[bool] = True
     supports_current_path: ClassVar[bool] = False
     supports_float32: ClassVar[bool] = True
 
     def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
         final, status, which, t_settled = lanes_final(model, y0, t0, t1, current, rudder, bound, self.rtol,
-                                                      self.atol, self.max_steps, tails)
+                                                      self.atol, self.max_steps, tails, compaction=self.compaction)
         return final, status, jnp.where(which >= 0, t_settled, jnp.nan)
 
     def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
@@ -110,7 +114,8 @@ class Lanes(AbstractBatchMethod):
         # when they are the save times); with tails, a settled trajectory's path is
         # finished in closed form (`path_tail`).
         final, status, _, _, saved = lanes_final(model, y0, ts[0], ts[-1], current, rudder, bound, self.rtol,
-                                                 self.atol, self.max_steps, tails, 0, ts, tuple(components))
+                                                 self.atol, self.max_steps, tails, 0, ts, tuple(components),
+                                                 compaction=self.compaction)
         return final, saved, status
 
 
@@ -263,6 +268,8 @@ def check_method(method, *, tails=False, current=None, float32=False, tails_fiel
 
     check_tolerances(method.rtol, method.atol)
     check_count("method.max_steps", method.max_steps)
+    if not isinstance(getattr(method, "compaction", True), bool):
+        raise ParameterError("method.compaction", "must be True or False", method.compaction)
     if tails and not method.supports_tails:
         raise ParameterError(tails_field, f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if current is not None and current.step_ts() is not None and not method.supports_current_path:
