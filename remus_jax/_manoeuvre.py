@@ -122,10 +122,25 @@ ABS_HEADING, HEADING, YAW_EXTREMUM, HOLD, SETTLE = 0, 1, 2, 3, 4
 
 
 class RudderRamp(eqx.Module):
-    """The rudder angle of an ideal rate-limited actuator on one piece of a manoeuvre:
-    `angle + rate (t - t0)` (rad), `rate` = +-rudder_rate while the rudder moves towards
-    its command and 0 while it holds it. A `rudder(t, y)` for `remus_jax.rates` and
-    `remus_jax.simulate`; its fields may carry a batch axis (one piece per item)."""
+    """The rudder angle of an ideal rate-limited actuator on one piece of a manoeuvre,
+    linear in time: `angle + rate (t - t0)` (rad). A `rudder(t, y)` for
+    `remus_jax.rates` and `remus_jax.simulate` (docs/manoeuvres.md, "The rudder: an
+    actuator and a program"); calling it ignores `y`.
+
+    **Arguments:**
+
+    - `t0`: the time the piece starts (s).
+    - `angle`: the rudder angle at `t0` (rad; positive turns a vehicle with stern
+      rudders to port).
+    - `rate`: the rudder's rate on the piece (rad/s): +-`rudder_rate` while the rudder
+      moves towards its command, 0 while it holds it.
+
+    Each may be a number or a (numpy or jax) array; arrays with a leading batch axis
+    give one piece per item, broadcast against `t`.
+
+    **Returns:** (calling it, `ramp(t, y=None)`) the rudder angle at `t` (rad),
+    broadcast over the fields and `t` (a jax array under `jit`).
+    """
 
     t0: Any
     angle: Any
@@ -514,17 +529,24 @@ class Pieces:
 
 @dataclasses.dataclass(frozen=True)
 class TurningTest:
-    """A turning circle from straight running at x0 with a rudder step (ship practice).
+    """A turning circle from straight running at x0 with a rudder step or ramp (ship
+    practice; docs/manoeuvres.md, "Turning circle"), as `turning_test` returns it: plain
+    Python floats and strings.
 
     Distances in m (and, as the `_L` properties, in body lengths L): `advance` the
     distance along the original heading and `transfer` the distance across it when the
     heading has changed by 90 deg; `tactical_diameter` the distance across the original
     heading at 180 deg of heading change; `steady_diameter` 2 R of the steady turn (Eq.
     17). `drift_angle` atan2(v, u) of the steady turn (rad, positive to starboard);
-    `speed_loss` 1 - sqrt(u^2 + v^2)/U0 of the steady turn; `steady_r` its yaw rate
-    (rad/s); `time_90`, `time_180` (s). `rudder` (rad) and `rudder_rate` (rad/s, `inf`: a
-    step) as run; `length` L (m) and `speed` U0 (m/s); `direction` "port" or
-    "starboard"; `status` a `MANOEUVRE_STATUS_NAMES` name.
+    `speed_loss` 1 - sqrt(u^2 + v^2)/U0 of the steady turn (a fraction); `steady_r` its
+    yaw rate (rad/s); `time_90`, `time_180` the times the heading change reaches 90 and
+    180 deg (s, from the start of the rudder's motion). `rudder` (rad) and `rudder_rate`
+    (rad/s, `inf`: a step) as run; `length` L (m) and `speed` U0 (m/s); `direction`
+    "port" or "starboard", the side of the steady turn; `status` a
+    `MANOEUVRE_STATUS_NAMES` name: the steady-turn numbers are NaN unless it is
+    "success", a heading-change number NaN where that heading change was not reached.
+    `pieces` the run's pieces up to 180 deg, for `manoeuvre_history`. `to_dict()` gives
+    the fields (without `pieces`), the `_L` numbers and the angles in degrees.
     """
 
     rudder: float
@@ -572,8 +594,12 @@ class TurningTest:
 @dataclasses.dataclass(frozen=True)
 class TurningTests:
     """A batch of turning circles (`turning_tests`): numpy arrays of shape (n_designs,
-    n_rudders) (or (n_rudders,) for one vehicle), fields as in `TurningTest`, with
-    integer `status` codes (`MANOEUVRE_STATUS_NAMES`); `rudders` (n_rudders,) rad."""
+    n_rudders) (or (n_rudders,) for one vehicle), fields and units as in `TurningTest`
+    (NaN where that item's status says they were not reached), with integer `status`
+    codes (`MANOEUVRE_STATUS_NAMES`) and without `direction` (the sign of `steady_r`
+    says it); `rudders` (n_rudders,) rad. `ok` is `status == 0` ("success") per item;
+    `item(design, rudder)` (or `item(rudder)` for one vehicle) one item as a
+    `TurningTest`, with its pieces for `manoeuvre_history`."""
 
     rudders: np.ndarray
     rudder_rate: np.ndarray
@@ -748,8 +774,25 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
 
 def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None, max_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> TurningTest:
-    """The turning circle of one vehicle at one rudder angle (default: its maximum
-    deflection): `turning_tests` for one item. **Returns:** a `TurningTest`."""
+    """The turning circle of one vehicle at one rudder angle: `turning_tests` for one
+    item (docs/manoeuvres.md, "Turning circle").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle` (not a batch: use `turning_tests`).
+    - `thrust`: T (N), a number (`remus_jax.thrust_for_speed` for a speed).
+    - `rudder`: the rudder angle (rad), one nonzero number within the maximum deflection;
+      default `vehicle.rudder.max_deflection`. Positive turns to port for stern rudders.
+    - `rudder_rate`, `settle_time`, `max_time`, `settle_tol`, `method`: as for
+      `turning_tests` (defaults: the vehicle's `rudder.rate_limit`, 400 L/U0, 400 L/U0,
+      1e-6 and `remus_jax.Lanes()`).
+
+    **Returns:** a `TurningTest`: a status instead of an exception where the turn is not
+    completed or not settled.
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
+    `rudder`, `rudder_rate`, ...).
+    """
     _single(vehicle, "turning_test")
     if rudder is None:
         rudder = float(vehicle.rudder.max_deflection)
@@ -775,17 +818,21 @@ def _scalar(field, value):
 
 @dataclasses.dataclass(frozen=True)
 class ZigZagTest:
-    """A zig-zag test (ship practice: a `rudder`/`heading` test, 10/10 by default).
+    """A zig-zag test (ship practice: a `rudder`/`heading` test, 10/10 by default;
+    docs/manoeuvres.md, "Zig-zag"), as `zigzag_test` returns it: plain Python numbers.
 
-    From straight running the rudder is put to `rudder` (positive: to port for stern
-    rudders); each time the heading change reaches `heading` on the side the rudder
-    turns the vehicle to, the rudder is reversed. `first_overshoot`,
+    From straight running the rudder is put to `rudder` (rad; positive: to port for
+    stern rudders); each time the heading change reaches `heading` (rad) on the side the
+    rudder turns the vehicle to, the rudder is reversed. `first_overshoot`,
     `second_overshoot` (rad): how far the heading goes beyond `heading` after the first
     and second reversal (at its extremum, r = 0); `period` (s): from the first reversal
     to the third (one full cycle); `switch_times` (s) the three reversals;
     `extremum_times` (s) the two extrema; `time_to_first_switch` (s). `rudder_rate`
-    (rad/s) as run; `length` L (m), `speed` U0 (m/s); `status` a
-    `MANOEUVRE_STATUS_NAMES` name. `pieces` holds the run's pieces (`manoeuvre_history`).
+    (rad/s, `inf`: a step) as run; `length` L (m), `speed` U0 (m/s); `status` a
+    `MANOEUVRE_STATUS_NAMES` name (the numbers are NaN unless it is "success").
+    `pieces` holds the run's pieces (`manoeuvre_history`, `fit_nomoto`). `name` is
+    "rudder/heading" in degrees ("10/10"); `to_dict()` the numbers with the angles in
+    degrees.
     """
 
     rudder: float
@@ -820,10 +867,14 @@ class ZigZagTest:
 
 @dataclasses.dataclass(frozen=True)
 class ZigZagTests:
-    """A batch of zig-zag tests (`zigzag_tests`): arrays of shape (n_designs, n_angles)
-    (or (n_angles,) for one vehicle) of `first_overshoot`, `second_overshoot` (rad),
-    `period`, `time_to_first_switch` (s), the integer `status`; `rudders`, `headings`
-    (n_angles,) rad."""
+    """A batch of zig-zag tests (`zigzag_tests`): numpy arrays of shape (n_designs,
+    n_angles) (or (n_angles,) for one vehicle) of `first_overshoot`, `second_overshoot`
+    (rad), `period`, `time_to_first_switch` (s), `rudder_rate` (rad/s), `length` L (m),
+    `speed` U0 (m/s) and the integer `status` (`MANOEUVRE_STATUS_NAMES`), with
+    `switch_times` (..., 3) and `extremum_times` (..., 2) (s); the overshoots, the
+    period and the times of an item are NaN unless its status is 0 ("success", `ok`).
+    `rudders`, `headings`
+    (n_angles,) rad, as run. Fields as in `ZigZagTest`."""
 
     rudders: np.ndarray
     headings: np.ndarray
@@ -908,9 +959,27 @@ def zigzag_tests(vehicle: Vehicle, thrust, rudders, headings=None, *, rudder_rat
 
 def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=None, *, rudder_rate=None,
                 max_time=None, method: Lanes | None = None) -> ZigZagTest:
-    """One zig-zag test: `rudder` (rad, default 10 deg) and `heading` (rad, default
-    |rudder|), so 10/10 by default. **Returns:** a `ZigZagTest` (its `pieces` feed
-    `manoeuvre_history` and `fit_nomoto`)."""
+    """One zig-zag test of one vehicle: `zigzag_tests` for one item (docs/manoeuvres.md,
+    "Zig-zag").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle` (not a batch: use `zigzag_tests`).
+    - `thrust`: T (N), a number.
+    - `rudder`: the rudder angle (rad), one nonzero number within the maximum deflection;
+      default 10 deg.
+    - `heading`: the heading change at which the rudder is reversed (rad, in (0, 90 deg));
+      default |`rudder`|, so 10/10 by default.
+    - `rudder_rate`, `max_time`, `method`: as for `zigzag_tests` (defaults: the vehicle's
+      `rudder.rate_limit`, 400 L/U0 per reversal and per extremum, `remus_jax.Lanes()`).
+
+    **Returns:** a `ZigZagTest` (its `pieces` feed `manoeuvre_history` and
+    `fit_nomoto`); status "not_reached" where the vehicle never reaches the heading or
+    never checks its yaw, instead of an exception.
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
+    `rudder`, `heading`, ...).
+    """
     _single(vehicle, "zigzag_test")
     _scalar("rudder", rudder)
     if heading is not None:
@@ -953,12 +1022,26 @@ def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_pie
 
 
 def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e-10, atol: float = 1e-12):
-    """The time history of a turning circle or zig-zag test (`turning_test`,
-    `zigzag_test`): each piece of the run integrated again from its recorded start
-    (diffrax Tsit5, the rudder linear in time on a piece) and saved at `n_per_piece`
-    times, up to `t1` (s; default the whole run; beyond its end, the rudder held at its
-    last angle). **Returns:** `(t (m,), states (m, 6), rudder (m,))` as numpy arrays, in
-    time order (a time where the rudder steps appears twice, before and after)."""
+    """The time history of a turning circle or zig-zag test: each piece of the run
+    integrated again from its recorded start (diffrax Tsit5, the rudder linear in time
+    on a piece, a `RudderRamp`) and saved at `n_per_piece` evenly spaced times.
+
+    **Arguments:**
+
+    - `test`: a `TurningTest` or `ZigZagTest` with its pieces (`turning_test`,
+      `zigzag_test`, `TurningTests.item`). A turning circle's run is recorded up to 180
+      deg of heading change.
+    - `n_per_piece`: samples per piece (>= 2; default 200).
+    - `t1`: the end time (s, > 0); default the end of the run. Beyond it the history
+      goes on with the rudder held at its last angle.
+    - `rtol`, `atol`: the tolerances of the re-integration (defaults 1e-10, 1e-12).
+
+    **Returns:** `(t, states, rudder)`, numpy arrays in time order: `t` (m,) s,
+    `states` (m, 6) (u, v, r, x, y, psi) in m/s, m/s, rad/s, m, m, rad, `rudder` (m,)
+    rad. A time where the rudder steps appears twice, before and after.
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`test`, `n_per_piece`, `t1`).
+    """
     if not isinstance(test, (TurningTest, ZigZagTest)) or test.pieces is None:
         raise ParameterError("test", "must be a TurningTest or ZigZagTest from remus_jax.turning_test or "
                              "remus_jax.zigzag_test", type(test).__name__)
@@ -994,11 +1077,16 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
 
 @dataclasses.dataclass(frozen=True)
 class PullOutTest:
-    """A pull-out test: a steady turn at `rudder` (rad), then the rudder back to 0 and
-    held. `turn_r` the yaw rate of the steady turn (rad/s); `residual_r` the yaw rate
-    the vehicle settles to with the rudder at 0: 0 for a straight-line-stable vehicle,
-    otherwise that of the turning equilibrium at zero rudder (the same side as the
-    turn); `residual_state` that equilibrium (u, v, r); `status`."""
+    """A pull-out test (`pullout_test`; docs/manoeuvres.md, "Spiral tests and
+    pull-out"): a steady turn at `rudder` (rad), then the rudder back to 0 (at
+    `rudder_rate`, rad/s; `inf`: a step) and held. `turn_r` the yaw rate of the steady
+    turn (rad/s); `residual_r` the yaw rate the vehicle settles to with the rudder at 0:
+    0 for a straight-line-stable vehicle, otherwise that of the turning equilibrium at
+    zero rudder (the same side as the turn); `residual_state` that equilibrium (u, v, r)
+    (m/s, m/s, rad/s; components below 1e-13 U0 set to 0); `status` a
+    `MANOEUVRE_STATUS_NAMES` name ("not_settled" where either hold did not reach a
+    stable equilibrium). `straight` says whether it succeeded with no residual yaw rate
+    (|r| <= 1e-9 rad/s)."""
 
     rudder: float
     rudder_rate: float
@@ -1020,11 +1108,26 @@ class PullOutTest:
 
 def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
-    """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` (rad, default
-    the maximum deflection) and is held for up to `settle_time` (default 400 L/U0; until
-    the turn has settled), then goes back to 0 (a step, or at the rate limit) and is held
-    as long again; both held states are polished to their equilibria.
-    **Returns:** a `PullOutTest`."""
+    """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` and is held
+    until the turn has settled, then goes back to 0 (a step, or at the rate limit) and is
+    held again; both held states are polished by Newton's method to their equilibria
+    (docs/manoeuvres.md, "Spiral tests and pull-out").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `rudder`: the rudder angle of the turn (rad), one nonzero number within the maximum
+      deflection; default `vehicle.rudder.max_deflection`.
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
+      `rudder.rate_limit`.
+    - `settle_time`: the longest each hold lasts (s; default 400 L/U0; a hold ends once
+      settled).
+    - `settle_tol`, `method`: as for `turning_tests` (defaults 1e-6, `remus_jax.Lanes()`).
+
+    **Returns:** a `PullOutTest`, with a status instead of an exception.
+
+    **Raises:** `remus_jax.ParameterError` naming the field.
+    """
     _single(vehicle, "pullout_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
     if rudder is None:
@@ -1054,14 +1157,17 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
 
 @dataclasses.dataclass(frozen=True)
 class SpiralTest:
-    """A spiral test (numpy arrays, one entry per step, in the order run).
+    """A spiral test (`spiral_test`, `reverse_spiral_test`; docs/manoeuvres.md, "Spiral
+    tests and pull-out"): numpy arrays, one entry per step, in the order run.
 
     Direct (`spiral_test`): `rudder` (rad) the angle of each step and `r` (rad/s) the
     steady yaw rate the vehicle settled to; reverse (`reverse_spiral_test`): `r` the
     commanded yaw rate and `rudder` the mean (steady) rudder angle that holds it. `u`,
     `v` (m/s) of the steady state; `settled` whether the step reached a steady state
     (direct: within the hold time, a stable equilibrium; reverse: the controller held
-    the yaw rate within the rudder's deflection); `kind` "direct" or "reverse"."""
+    the yaw rate within the rudder's deflection); where a step did not settle its `u`,
+    `v` and the value read off (direct: `r`; reverse: `rudder`) are NaN; `kind`
+    "direct" or "reverse"."""
 
     kind: str
     rudder: np.ndarray
@@ -1087,12 +1193,29 @@ def default_spiral_rudders(max_deflection: float, n: int = 12) -> np.ndarray:
 def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hold_time=None,
                 settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
     """The direct (Dieudonne) spiral test of one vehicle: from x0 the rudder is put to
-    each angle of `rudders` in turn (default `default_spiral_rudders`: down from the
-    maximum deflection to minus it and back) and held for up to `hold_time` (default 400
-    L/U0); the steady yaw rate at each step is the held state polished to its
-    equilibrium. Each step starts from where the last one ended, so for a vehicle
-    without straight-line stability the steps trace the hysteresis loop of the
-    steady-turn curve. **Returns:** a `SpiralTest` of kind "direct"."""
+    each angle of `rudders` in turn and held until the turn is steady; the steady yaw
+    rate at each step is the held state polished by Newton's method to its equilibrium.
+    Each step starts from where the last one ended, so for a vehicle without
+    straight-line stability the steps trace the hysteresis loop of the steady-turn curve
+    (docs/manoeuvres.md, "Spiral tests and pull-out"; the curve itself: `spiral_curve`).
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `rudders`: the rudder angles (rad), a 1-D sequence within the maximum deflection (0
+      allowed), in the order run; default 49 angles from the maximum deflection down to
+      minus it and back, finer near 0 (where the loop of an unstable vehicle sits).
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
+      `rudder.rate_limit`.
+    - `hold_time`: the longest each step is held (s; default 400 L/U0; a step ends once
+      settled).
+    - `settle_tol`, `method`: as for `turning_tests` (defaults 1e-6, `remus_jax.Lanes()`).
+
+    **Returns:** a `SpiralTest` of kind "direct" (a step that did not settle: `settled`
+    False, its numbers NaN).
+
+    **Raises:** `remus_jax.ParameterError` naming the field.
+    """
     _single(vehicle, "spiral_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "spiral_test")
     if rudders is None:
@@ -1175,9 +1298,27 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
     so the rate limit leaves the steady angles as they are; what it changes is whether
     the loop reaches them: a rudder too slow for the loop (on the unstable branch of a
     vehicle without straight-line stability) leaves it oscillating, and those yaw rates
-    are reported not settled. Each run lasts `hold_time` (s; default 100 L/U0); the held
-    state is polished to the steady turn at that yaw rate (Newton on (u, v, rudder)).
-    **Returns:** a `SpiralTest` of kind "reverse".
+    are reported not settled. Each run lasts `hold_time`; the held state is polished to
+    the steady turn at that yaw rate (Newton on (u, v, rudder)). The runs are integrated
+    by diffrax Tsit5 at rtol 1e-10, atol 1e-12, vmapped over the yaw rates
+    (docs/manoeuvres.md, "Spiral tests and pull-out").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `yaw_rates`: the commanded yaw rates (rad/s), a finite 1-D sequence; default 25
+      evenly spaced over +-0.95 |r| of the steady turn at the maximum deflection
+      (`turning_test`).
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf`: the rudder follows the command at
+      once); default the vehicle's `rudder.rate_limit`.
+    - `bandwidth`: the closed loop's natural frequency w (rad/s, > 0); default 2 U0/L.
+    - `hold_time`: how long each yaw rate is held (s, > 0); default 100 L/U0.
+
+    **Returns:** a `SpiralTest` of kind "reverse" (`r` the yaw rates as given; a yaw
+    rate not held: `settled` False, its numbers NaN).
+
+    **Raises:** `remus_jax.ParameterError` naming the field, or `vehicle` when its
+    Nomoto model at x0 has no finite time constant.
     """
     _single(vehicle, "reverse_spiral_test")
     setup = _setup(vehicle, thrust, rudder_rate, None, "reverse_spiral_test")
@@ -1216,8 +1357,10 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
 
 @dataclasses.dataclass(frozen=True)
 class NomotoModel:
-    """The first-order Nomoto model of the yaw response, T r' + r = K dr.
+    """The first-order Nomoto model of the yaw response, T r' + r = K dr (docs/manoeuvres.md,
+    "The Nomoto model"), as `nomoto` and `fit_nomoto` return it.
 
+    `source` says where it comes from ("linearisation", or "zig-zag 10/10 fit", say);
     `K` (1/s: steady yaw rate per rad of rudder) and `T` (s; negative for a vehicle
     without straight-line stability). From the linearisation (`nomoto`) also the
     second-order model's `T1`, `T2` (complex for a complex pair of sway-yaw
@@ -1227,7 +1370,8 @@ class NomotoModel:
     first-order model describes the response) and the number of samples. Sign
     convention of the package: positive dr turns to port, so
     K < 0 for a stable vehicle with stern rudders (and K > 0 on the unstable branch
-    through x0 of an unstable one).
+    through x0 of an unstable one). The fields a source does not give are None;
+    `to_dict()` gives those it does (a complex time constant as [real, imag]).
     """
 
     K: float
@@ -1258,7 +1402,18 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     deflection"), so r/dr = (b2 s + a21 b1 - a11 b2)/(s^2 - tr(A) s + det(A)) =
     K (1 + T3 s)/((1 + T1 s)(1 + T2 s)): K = (a21 b1 - a11 b2)/det A, T1 T2 = 1/det A,
     T1 + T2 = -tr A/det A, T3 = b2/(a21 b1 - a11 b2). Reduced to first order as in ship
-    practice (Nomoto 1957): T = T1 + T2 - T3. **Returns:** a `NomotoModel`.
+    practice (Nomoto 1957): T = T1 + T2 - T3 (docs/manoeuvres.md, "The Nomoto model").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`.
+    - `thrust`: T (N), a number.
+
+    **Returns:** a `NomotoModel` of source "linearisation", with `T1`, `T2` (complex) and
+    `T3`.
+
+    **Raises:** `remus_jax.ParameterError` naming `vehicle` where det A = 0 or the rudder
+    has no steady effect.
     """
     _single(vehicle, "nomoto")
     setup = _setup(vehicle, thrust, None, None, "nomoto")
@@ -1280,11 +1435,23 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
 
 
 def fit_nomoto(test: ZigZagTest, n_per_piece: int = 200) -> NomotoModel:
-    """The Nomoto model fitted to a simulated zig-zag (`zigzag_test`): least squares on
-    r' = (K dr - r)/T over the samples of `zigzag_history` (r' from the vector field at
-    each sample). Written r' = a dr + b r, the problem is linear in (a, b) = (K/T, -1/T),
-    with the same residuals, so it is solved exactly (`jnp.linalg.lstsq`).
-    **Returns:** a `NomotoModel` with its rms residual."""
+    """The Nomoto model fitted to a simulated zig-zag: least squares on
+    r' = (K dr - r)/T over the samples of `manoeuvre_history` (r' from the vector field
+    at each sample). Written r' = a dr + b r, the problem is linear in (a, b) =
+    (K/T, -1/T), with the same residuals, so it is solved exactly (`jnp.linalg.lstsq`;
+    docs/manoeuvres.md, "The Nomoto model").
+
+    **Arguments:**
+
+    - `test`: a completed `ZigZagTest` (status "success") from `zigzag_test`.
+    - `n_per_piece`: samples per piece of its history (default 200).
+
+    **Returns:** a `NomotoModel` of source "zig-zag rudder/heading fit" ("zig-zag 10/10
+    fit"), with its `rms_residual` (rad/s^2), `r_squared` and number of `samples`.
+
+    **Raises:** `remus_jax.ParameterError` naming `test` where it is not a zig-zag from
+    `zigzag_test` or did not complete.
+    """
     if not isinstance(test, ZigZagTest) or test.pieces is None:
         raise ParameterError("test", "must be a ZigZagTest from remus_jax.zigzag_test")
     if test.status != "success":
@@ -1320,8 +1487,10 @@ def fit_first_order(dr, r, r_dot):
 
 @dataclasses.dataclass(frozen=True)
 class Criterion:
-    """One line of the manoeuvring standards: `name`, the `value` and its `limit` (in
-    `unit`), whether it `passed` (None: not computed, with the reason in `note`)."""
+    """One line of the manoeuvring standards (`imo_criteria`): `name`, the `value` and
+    its `limit` (in `unit`: "L" body lengths or "deg"), whether it `passed` (value <=
+    limit; None, with `value` None: not computed, with the reason in `note`); `note`
+    says what the line was computed from. `to_dict()` gives the fields."""
 
     name: str
     value: float | None
@@ -1376,8 +1545,21 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
       thrust T is a constant of the model, with no propeller dynamics and no reversed
       propeller, so a crash stop cannot be simulated; its line is always "not computed".
 
-    **Returns:** a list of `Criterion` (`passed` None where not computed, with the reason
-    in `note`)."""
+    See docs/manoeuvres.md, "IMO MSC.137(76), by analogy".
+
+    **Arguments:**
+
+    - `turning`: a `TurningTest` (`turning_test`; at the maximum deflection, its
+      default). Its lines are not computed unless its status is "success".
+    - `zigzag10`: the 10/10 zig-zag, a `ZigZagTest` (`zigzag_test`'s default), or None:
+      its three lines not computed. The initial-turning line needs exactly 10/10 (and the
+      test's pieces); the overshoot lines take the zig-zag given.
+    - `zigzag20`: the 20/20 zig-zag, or None (default): its line not computed.
+
+    **Returns:** a list of seven `Criterion`, in the order above (advance, tactical
+    diameter, initial turning, the 10/10 first and second overshoots, the 20/20 first
+    overshoot, stopping); `passed` None where not computed, with the reason in `note`.
+    """
     L, U = turning.length, turning.speed
     out = []
 

@@ -87,7 +87,8 @@ class SpiralFold:
     (m/s, m/s, rad/s); `residual` the max-norm of the scaled residual (Eq. 11 over U0^2,
     1/m) there and `sigma_min` the smallest singular value of its Jacobian (0 at an exact
     fold); `converged` whether the fold locator's Newton solve converged (tolerance
-    1e-10, docs/continuation.md).
+    1e-10, docs/continuation.md). `u`, `v`, `r` are the state's components;
+    `to_dict()` the fold with its angle in degrees.
     """
 
     rudder: float
@@ -288,15 +289,15 @@ class SpiralCurve:
 # The spiral curve
 
 
-_SPIRAL_DOC = """
-- `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
-    lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
-    REMUS; for a batch, the smallest one of the batch).
-- `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
-    [1e-6, 1]; the first step is the smaller of it and 0.01); the points lie closer where
-    the curve bends.
-- `max_points`: the most points of each march (>= 2).
-"""
+# The options both spiral functions take, written once; indented as their docstrings
+# are, so that the docstring dedents as one block (a list at column 0 would not).
+_SPIRAL_DOC = """- `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
+      lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
+      REMUS; for a batch, the smallest one of the batch).
+    - `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
+      [1e-6, 1]; default 0.02; the first step is the smaller of it and 0.01); the points
+      lie closer where the curve bends.
+    - `max_points`: the most points of each march (>= 2; default 400)."""
 
 
 def _check_bounds(rudder_bounds, max_deflection: float):
@@ -359,7 +360,7 @@ def spiral_curve(
     start further marches, so every steady turn within the bounds on the curve through
     x0 is found. Steady turns on curves that never pass through x0 within the maximum
     deflection (isolas) are found only where they cross a bound. The first call compiles
-    the march (several seconds); later calls, for any vehicle, thrust and bounds, reuse it
+    the march once; later calls, for any vehicle, thrust and bounds, reuse it
     (as does `bifurcation_diagram`).
 
     **Arguments:**
@@ -367,6 +368,7 @@ def spiral_curve(
     - `vehicle`: one `Vehicle`.
     - `thrust`: T (N), > 0 (`remus_jax.thrust_for_speed` for a speed).
     {options}
+
     **Returns:** a `SpiralCurve`. A march that fails or leaves the forward-running box
     (u > 0, |v|, |r| / U0 <= 5 per metre) is a status of the curve (`SpiralCurve.status`,
     `SpiralCurve.ok`), not an exception.
@@ -399,12 +401,20 @@ def spiral_curve_batch(
     (`continuation_batch`), one per direction, each vehicle with its own step control and
     status, and the equilibria at the bounds in one call per bound
     (`find_equilibria_batch`); a further piece of a curve, where one starts at a bound,
-    is one more (unbatched) march.
+    is one more (unbatched) march. The curves are those `spiral_curve` gives each
+    vehicle alone, at shared rudder bounds.
 
-    `thrust` a number or one per vehicle (N, > 0). The rudder bounds are shared (default
-    +- the smallest `rudder.max_deflection` of the batch).
+    **Arguments:**
+
+    - `vehicles`: a batch of `Vehicle`s (every leaf with the same single leading axis).
+    - `thrust`: T (N, > 0), a number or one per vehicle.
     {options}
-    **Returns:** one `SpiralCurve` per vehicle.
+
+    **Returns:** a list of one `SpiralCurve` per vehicle, in the batch's order, each with
+    its own statuses (a failed march is a status, not an exception).
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicles`, `thrust`,
+    `rudder_bounds`, `ds_max`, `max_points`).
     """
     if not isinstance(vehicles, Vehicle):
         raise ParameterError("vehicles", "must be a remus_jax.Vehicle batch", type(vehicles).__name__)
@@ -541,7 +551,8 @@ class BifurcationDiagram:
     branch points (and any other forward equilibrium found at the lower bound);
     `critical` the scale of the first branch point on x0's branch (the pitchfork, where
     G J - H I = 0, `remus_jax.critical_scale`), or None; `critical_state` the equilibrium
-    there. `ok` is true when every branch ended on a bound of the scale.
+    there; `U0` the straight-running speed (m/s). `ok` is true when every branch ended
+    on a bound of the scale.
     """
 
     which: str

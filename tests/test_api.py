@@ -35,17 +35,17 @@ def test_every_public_name_has_a_docstring():
     assert not missing, missing
 
 
-# Results the library builds (their docstrings list their fields), abstract bases, and
-# the names of modules other work owns (manoeuvres, spiral tests), whose sections are
-# theirs to add.
+# Results the library builds (their docstrings list their fields) and abstract bases.
 _NOT_ENTRY_POINTS = {
     "Model", "Coefficients", "FinStall", "StabilityCriteria", "Equilibrium", "TurningCircle", "Analysis",
     "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
     "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
     "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins", "SteadyTurn", "DesignFront",
     "MovableDesign", "ClosedLoopCost", "CodesignRun", "CodesignResult",
+    "SpiralCurve", "SpiralBranch", "SpiralFold", "BifurcationDiagram", "DiagramBranch",
+    "TurningTest", "TurningTests", "ZigZagTest", "ZigZagTests", "PullOutTest", "SpiralTest", "NomotoModel",
+    "Criterion",
 }
-_OWNED_ELSEWHERE = ("remus_jax._manoeuvre", "remus_jax._spiral")
 
 
 def test_public_entry_points_document_their_arguments_and_returns():
@@ -58,7 +58,7 @@ def test_public_entry_points_document_their_arguments_and_returns():
         obj = getattr(rj, name)
         if not (inspect.isfunction(obj) or inspect.isclass(obj)) or name in _NOT_ENTRY_POINTS:
             continue
-        if (inspect.isclass(obj) and issubclass(obj, Exception)) or obj.__module__.startswith(_OWNED_ELSEWHERE):
+        if inspect.isclass(obj) and issubclass(obj, Exception):
             continue
         doc = inspect.getdoc(obj) or ""
         wanted = ["**Arguments"] if inspect.isclass(obj) else ["**Returns"]
