@@ -8,10 +8,9 @@ float32):
     import jax
     jax.config.update("jax_enable_x64", True)
 
-This module re-exports the public API; the submodules `remus_jax.plotting` (figures),
-`remus_jax.plotting_codesign` (the co-design's figures) and `remus_jax.reproduce` (the paper's
-results) are public too, everything else
-(`remus_jax._*`) is private. docs/architecture.md maps the modules onto the paper.
+This module re-exports the public API; the submodules `remus_jax.plotting` (figures) and
+`remus_jax.reproduce` (the paper's results) are public too, everything else (`remus_jax._*`)
+is private. docs/architecture.md maps the modules onto the paper.
 """
 
 from __future__ import annotations
@@ -199,7 +198,7 @@ _EXPORTS = {
     "vehicle_to_toml": ("._vehicle_file", "vehicle_to_toml"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("plotting", "plotting_codesign", "reproduce", "cli")
+_SUBMODULES = ("plotting", "reproduce", "cli")
 
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse

@@ -609,7 +609,7 @@ def codesign_stability(out: Path, samples: int = 16, steps: int = 20, horizon: f
     """
     import optax
 
-    from . import LineOfSight, codesign, parse_distribution, plotting_codesign, sample_currents, sample_disturbances
+    from . import LineOfSight, codesign, parse_distribution, sample_currents, sample_disturbances
 
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
@@ -619,8 +619,7 @@ def codesign_stability(out: Path, samples: int = 16, steps: int = 20, horizon: f
     r = codesign(v, T, LineOfSight(ki=0.3), currents, t1=horizon, weight=100.0, steps=steps,
                  optimiser=optax.adam(0.15), disturbances=disturbances)
     d = r.to_dict()
-    figs = plotting_codesign.save(plotting_codesign.plot_codesign_history(r), out / "codesign_history",
-                                  formats=_FORMATS)
+    figs = plotting.save(plotting.plot_codesign_history(r), out / "codesign_history", formats=_FORMATS)
     g, p, c = (d["runs"][k] for k in ("gains_only", "passive_stable", "codesign"))
 
     def parts(run):

@@ -122,10 +122,9 @@ def run(args) -> int:
                current_direction_dist=direction.to_text(), disturbance=args.disturbance, seed=args.seed,
                learning_rate=args.learning_rate, **result.to_dict())
     if out_dir is not None:
-        from remus_jax import plotting_codesign
+        from remus_jax import plotting
 
-        figures = plotting_codesign.save(plotting_codesign.plot_codesign_history(result),
-                                         out_dir / "codesign_history")
+        figures = plotting.save(plotting.plot_codesign_history(result), out_dir / "codesign_history")
         _common.progress("tracks before and after")
         k = min(args.samples, 20)
         first = rj.Current(speed=currents.speed[:k], direction=currents.direction[:k])
@@ -135,8 +134,8 @@ def run(args) -> int:
             v, c = rj.apply_codesign(params, vehicle, controller)
             y0 = _starts(rj, v, thrust, c, disturbances[:k])
             runs[name] = rj.simulate_closed_loop(v, thrust, c, y0, args.horizon, current=first)
-        fig = plotting_codesign.plot_codesign_tracks(runs, cross_track=args.autopilot == "los")
-        figures += plotting_codesign.save(fig, out_dir / "codesign_tracks")
+        fig = plotting.plot_codesign_tracks(runs, cross_track=args.autopilot == "los")
+        figures += plotting.save(fig, out_dir / "codesign_tracks")
         out["figures"] = figures
         out["json_file"] = str(out_dir / "codesign.json")
         (out_dir / "codesign.json").write_text(json.dumps(out, indent=2))
