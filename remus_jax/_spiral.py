@@ -289,17 +289,6 @@ class SpiralCurve:
 # The spiral curve
 
 
-# The options both spiral functions take, written once; indented as their docstrings
-# are, so that the docstring dedents as one block (a list at column 0 would not).
-_SPIRAL_DOC = """- `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
-      lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
-      REMUS; for a batch, the smallest one of the batch).
-    - `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
-      [1e-6, 1]; default 0.02; the first step is the smaller of it and 0.01); the points
-      lie closer where the curve bends.
-    - `max_points`: the most points of each march (>= 2; default 400)."""
-
-
 def _check_bounds(rudder_bounds, max_deflection: float):
     md = float(max_deflection)
     if rudder_bounds is None:
@@ -367,7 +356,13 @@ def spiral_curve(
 
     - `vehicle`: one `Vehicle`.
     - `thrust`: T (N), > 0 (`remus_jax.thrust_for_speed` for a speed).
-    {options}
+    - `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
+      lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
+      REMUS).
+    - `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
+      [1e-6, 1]; default 0.02; the first step is the smaller of it and 0.01); the points
+      lie closer where the curve bends.
+    - `max_points`: the most points of each march (>= 2; default 400).
 
     **Returns:** a `SpiralCurve`. A march that fails or leaves the forward-running box
     (u > 0, |v|, |r| / U0 <= 5 per metre) is a status of the curve (`SpiralCurve.status`,
@@ -408,7 +403,9 @@ def spiral_curve_batch(
 
     - `vehicles`: a batch of `Vehicle`s (every leaf with the same single leading axis).
     - `thrust`: T (N, > 0), a number or one per vehicle.
-    {options}
+    - `rudder_bounds`: as for `spiral_curve`, shared by the batch; default +- the smallest
+      `rudder.max_deflection` of the batch.
+    - `ds_max`, `max_points`: as for `spiral_curve` (defaults 0.02 and 400).
 
     **Returns:** a list of one `SpiralCurve` per vehicle, in the batch's order, each with
     its own statuses (a failed march is a status, not an exception).
@@ -442,11 +439,6 @@ def spiral_curve_batch(
         out.append(_curve(F, args_k, opts, [runs[0][k], runs[1][k]], {bd: e[k] for bd, e in at_bounds.items()},
                           float(T[k]), float(U0[k])))
     return out
-
-
-for _f in (spiral_curve, spiral_curve_batch):
-    _f.__doc__ = _f.__doc__.replace("{options}", _SPIRAL_DOC)
-del _f
 
 
 def _on(x, p, marches) -> bool:
