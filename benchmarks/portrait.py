@@ -50,6 +50,7 @@ from _common import add_output_args, emit, payload, repeat_timing, summarise  # 
 DEFAULT = {}
 VARIANTS = {
     "remus_jax_no_tail": {"linear_tail": False},
+    "remus_jax_no_compaction": {"compaction": False},
     "remus_jax_one_system": {"method": "one_system"},
     "remus_jax_vmap_method": {"method": "vmap"},
     "remus_jax_float32": {"dtype": "float32"},
@@ -60,7 +61,8 @@ VARIANTS = {
 def with_method(kw, rtol, atol):
     """`kw` with its method name (default "lanes") made a method value at rtol, atol."""
     kw = dict(kw)
-    kw["method"] = rj.METHODS[kw.get("method", "lanes")](rtol=rtol, atol=atol)
+    extra = {"compaction": kw.pop("compaction")} if "compaction" in kw else {}
+    kw["method"] = rj.METHODS[kw.get("method", "lanes")](rtol=rtol, atol=atol, **extra)
     return kw
 
 
@@ -215,6 +217,7 @@ def main(argv=None):
         "remus_jax_vs_plain_vmap_1_device": ratio("remus_jax" + one, "plain_vmap" + one),
         "remus_jax_1_device_vs_scipy_loop": ratio("remus_jax" + one, "scipy_loop"),
         "remus_jax_vs_no_tail": ratio("remus_jax", "remus_jax_no_tail"),
+        "remus_jax_vs_no_compaction": ratio("remus_jax", "remus_jax_no_compaction"),
         "remus_jax_vs_one_system": ratio("remus_jax", "remus_jax_one_system"),
         "remus_jax_float32_vs_float64": ratio("remus_jax_float32", "remus_jax"),
         "remus_jax_float32_vs_float64_no_tail": ratio("remus_jax_float32_no_tail", "remus_jax_no_tail"),
@@ -233,6 +236,7 @@ def main(argv=None):
         "max_abs_diff_one_system_written_out": float(np.max(np.abs(pa.final - yd))),
         "max_abs_diff_lanes_vs_one_system": float(np.max(np.abs(pa.final - ports["remus_jax_one_system"].final))),
         "max_abs_diff_float32_vs_float64": float(np.max(np.abs(pa.final - p32.final))),
+        "max_abs_diff_no_compaction": float(np.max(np.abs(pa.final - ports["remus_jax_no_compaction"].final))),
         "float32_same_fates": bool(np.array_equal(pa.fate, p32.fate)),
         "failed": int(pa.failed),
         "settling_s": pa.settling,

@@ -93,7 +93,8 @@ class Lanes(AbstractBatchMethod):
     trajectory's step budget (a whole number >= 1, default 1,000,000; beyond it status 1);
     `compaction` (default True): once at most a quarter of a batch's trajectories are still
     running, they are gathered into a narrower loop (and so on, down to 256), so the
-    finished ones cost nothing; the results are bitwise the same either way.
+    finished ones cost nothing; the results are bitwise the same either way (manoeuvres,
+    whose lanes end at their own events, always compact).
     """
 
     rtol: float = eqx.field(default=1e-8, static=True)
