@@ -150,22 +150,20 @@ class RudderRamp(eqx.Module):
         return self.angle + self.rate * (t - self.t0)
 
 
-def _piece_field(model):
+def _piece_field(t, y, a):
     """The lanes integrator's per-lane vector field of a piece (local time from 0), with
     the piece's rudder, linear in time: Eq. 11 (`eq11_components`) on the relative state
     (3 states), and with Eq. 16 (`heading_kinematics`) on (u, v, r, x, y, psi, cos psi,
     sin psi) (8 states): the heading's cosine and sine carried as states, c' = -r s,
-    s' = r c, so that no step evaluates a cosine or sine (they were most of its work)."""
-
-    def field(t, y, a):
-        dr = a["angle"] + a["rate"] * t
-        d = eq11_components(y[0], y[1], y[2], model.coefficients, model.thrust, dr)
-        if len(y) == 3:
-            return d
-        c, s = y[6], y[7]
-        return d + heading_kinematics(y[0], y[1], y[2], c, s, CalmWater(), t) + (-y[2] * s, y[2] * c)
-
-    return field
+    s' = r c, so that no step evaluates a cosine or sine (they were most of its work).
+    Each lane's model rides in its arguments `a` (with the lanes, which the integrator
+    gathers when it compacts them)."""
+    m = a["model"]
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    if len(y) == 3:
+        return d
+    c, s = y[6], y[7]
+    return d + heading_kinematics(y[0], y[1], y[2], c, s, CalmWater(), t) + (-y[2] * s, y[2] * c)
 
 
 def _settled(t, y, a):
@@ -263,8 +261,8 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         hold_left = jnp.where(timed, level - (c["t"] - c["t_active"]), jnp.inf)
         budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
         length = jnp.where(done, 0.0, jnp.minimum(jnp.minimum(ramp_left, hold_left), budget_left))
-        args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate)
-        rest = dict(args, model=model, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
+        args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate, model=model)
+        rest = dict(args, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
         # A state already at rest needs no settling (its event could not change sign).
         at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, k] for k in range(3)), rest) <= 0)
         length = jnp.where(at_rest, 0.0, length)
@@ -277,11 +275,11 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         if uses[0]:
             y8, status, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(),
                                                   None, bound, rtol, atol, max_steps, lane_args=args, event=_condition,
-                                                  field=_piece_field(model))
+                                                  field=_piece_field)
         if uses[1]:
             y3, status3, _, _, t_rest = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0),
                                                     CalmWater(), None, bound, rtol, atol, max_steps, lane_args=rest,
-                                                    event=_settled, field=_piece_field(model))
+                                                    event=_settled, field=_piece_field)
             y8 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y8)
             status = jnp.where(settle, status3, status)
             t_hit = jnp.where(settle, t_rest, t_hit)

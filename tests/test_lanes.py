@@ -177,7 +177,7 @@ def _compiled(fn, compaction):
     return jax.tree.map(np.asarray, out)
 
 
-@pytest.mark.parametrize("case", ["linear_tails", "events_and_lane_args", "saves_and_path_tails"])
+@pytest.mark.parametrize("case", ["linear_tails", "events_and_lane_args", "saves_path_tails_own_currents"])
 def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, monkeypatch, case):
     # With COMPACT_MIN 8 a batch of 200 runs at widths 200, 56 and 16: the lanes still
     # running are gathered twice, those done are written back in their place. Every case
@@ -210,7 +210,8 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
                                event=event, compaction=compaction)
     else:
         y0 = jnp.asarray(np.column_stack([rj.sample_box(n, 1.5, seed=4), rng.normal(size=(n, 3))]))
-        cur = Current.from_degrees(0.3, 40.0)
+        # Each trajectory in its own current (the current's leaves go with the lanes).
+        cur = Current.from_degrees(jnp.asarray(rng.uniform(0.0, 0.5, n)), jnp.asarray(rng.uniform(0, 360, n)))
         ts = jnp.linspace(0.0, 80.0, 9)
         tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
 

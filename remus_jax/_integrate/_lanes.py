@@ -334,7 +334,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
 
     custom = field
 
-    def field(s, y, la):
+    def field(s, y, la, cur=current):
         t = direction * s
         if custom is not None:
             d = custom(t, y, la)
@@ -345,7 +345,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         elif rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
-        d = rates_components(model, t, y, current, dr)
+        d = rates_components(model, t, y, cur, dr)
         return d if direction > 0 else tuple(-x for x in d)
 
     y = tuple(y0[:, i] for i in range(k))
@@ -397,10 +397,10 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
 
     def body(carry, lane):
         tprev, tnext, y, k1, status, steps, which, times, saved, k_next, ev = carry
-        la, s1, floor = lane
+        la, s1, floor, cur = lane
         active = running(carry, s1)
         h = tnext - tprev
-        y1, y_err, f1 = tsit5_step(lambda ss, yy: field(ss, yy, la), tprev, h, y, k1)
+        y1, y_err, f1 = tsit5_step(lambda ss, yy: field(ss, yy, la, cur), tprev, h, y, k1)
         keep, next_t0, next_t1 = adapt_step(tprev, tnext, y, y1, y_err, rtol, atol)
         # diffeqsolve's loop: clip onto t1.
         next_t0 = jnp.minimum(next_t0, s1)
@@ -448,9 +448,12 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         return tprev_n, tnext_n, new_y, new_k1, status, steps, which, times, saved, k_next, ev
 
     carry = (sstart, tnext, y, k1, status, steps, which, times, saved, k_next, ev)
-    lane = (lane_args, s1, floor)
-    # Every leaf of lane_args is per lane; s1 and floor where each lane has its own t1.
-    lane_mask = (jax.tree.map(lambda _: True, lane_args), jnp.ndim(s1) == 1, jnp.ndim(floor) == 1)
+    # What each lane carries of its own, gathered with it when the lanes are compacted:
+    # every leaf of lane_args, s1 and floor where each lane has its own t1, and the
+    # current's leaves that hold one value per trajectory (its batch axes).
+    lane = (lane_args, s1, floor, current)
+    lane_mask = (jax.tree.map(lambda _: True, lane_args), jnp.ndim(s1) == 1, jnp.ndim(floor) == 1,
+                 jax.tree.map(lambda a: a == 0, current.batch_axes(), is_leaf=lambda a: a is None))
     carry = _compacting_loop(running, body, carry, lane, lane_mask, n, compaction)
     tprev, _, y, _, status, steps, which, times, saved, k_left, ev = carry
     final = jnp.stack(y, axis=-1)
