@@ -763,23 +763,6 @@ def _e_p(n):
 # Public functions
 
 
-_OPTION_DOC = """
-- `p_bounds`: `(lo, hi)`, the range of p; a march that crosses a bound puts its last
-    point on the bound (status `"p_bound"`).
-- `ds`: the first pseudo-arclength step, in the norm of y = (x, p); `ds_min`, `ds_max` its
-    range under step control.
-- `max_points`: the size of the buffer, first point included (>= 2).
-- `max_steps`: the most step attempts, accepted or not (default 20 `max_points`).
-- `tol`: the Newton tolerance (`rtol` and `atol` of `optimistix.Newton`) of the corrector
-    and of the fold locator: points are equilibria with max |F| < tol.
-- `max_angle`: the largest angle (rad) the tangent may turn in one step; a larger turn
-    rejects the step (it guards against jumping to another branch).
-- `corrector_steps`: the most Newton iterations per corrector solve; `fast_steps`: a
-    step that converged in at most this many grows `ds` by 1.5.
-- `max_events`: how many folds and how many branch points per branch are located.
-- `x_bounds`: None or `(lo, hi)` (numbers or arrays of shape (n,)): a box for x; the
-    march stops before the first point outside it (status `"x_bound"`).
-"""
 
 
 def continuation(
@@ -822,7 +805,22 @@ def continuation(
     - `p0`: the parameter at the start, within `p_bounds`.
     - `args`: any pytree passed to F (e.g. a vehicle).
     - `direction`: +1 or -1, the sign of dp at the start.
-    {options}
+    - `p_bounds`: `(lo, hi)`, the range of p; a march that crosses a bound puts its last
+        point on the bound (status `"p_bound"`).
+    - `ds`: the first pseudo-arclength step, in the norm of y = (x, p); `ds_min`, `ds_max` its
+        range under step control.
+    - `max_points`: the size of the buffer, first point included (>= 2).
+    - `max_steps`: the most step attempts, accepted or not (default 20 `max_points`).
+    - `tol`: the Newton tolerance (`rtol` and `atol` of `optimistix.Newton`) of the corrector
+        and of the fold locator: points are equilibria with max |F| < tol.
+    - `max_angle`: the largest angle (rad) the tangent may turn in one step; a larger turn
+        rejects the step (it guards against jumping to another branch).
+    - `corrector_steps`: the most Newton iterations per corrector solve; `fast_steps`: a
+        step that converged in at most this many grows `ds` by 1.5.
+    - `max_events`: how many folds and how many branch points per branch are located.
+    - `x_bounds`: None or `(lo, hi)` (numbers or arrays of shape (n,)): a box for x; the
+        march stops before the first point outside it (status `"x_bound"`).
+
     **Returns:** a `Branch`.
 
     **Raises:** `remus_jax.ParameterError` naming the field, for a bad input (before any
@@ -987,6 +985,3 @@ def switch_branch(
     return out[0], out[1]
 
 
-for _f in (continuation, continuation_batch, switch_branch):
-    _f.__doc__ = _f.__doc__.replace("{options}", _OPTION_DOC)
-del _f
