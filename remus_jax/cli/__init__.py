@@ -37,6 +37,17 @@ def build_parser() -> _common.Parser:
     return parser
 
 
+def _as_flag(error, args) -> str:
+    """The library's message, naming the command's flag where the field is one of its
+    options (`chunk: ...` -> `--chunk: ...`), so the user reads what to change."""
+    from remus_jax import ParameterError
+
+    field = getattr(error, "field", None)
+    if isinstance(error, ParameterError) and field in vars(args) and field not in ("run", "command"):
+        return f"--{field.replace('_', '-')}: " + str(error)[len(field) + 2:]
+    return str(error)
+
+
 def main(argv=None) -> int:
     """Run `remus-jax` with `argv` (default `sys.argv[1:]`); returns the exit status.
 
@@ -58,7 +69,7 @@ def main(argv=None) -> int:
     try:
         return args.run(args)
     except (ParameterError, VehicleFileError, StoreError) as e:
-        print(f"remus-jax: error: {' '.join(str(e).split())}", file=sys.stderr)
+        print(f"remus-jax: error: {' '.join(_as_flag(e, args).split())}", file=sys.stderr)
         return 2
     except BrokenPipeError:  # `remus-jax ... | head`: the reader has gone; end quietly
         _common.silence_stdout()
