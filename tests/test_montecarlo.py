@@ -106,6 +106,12 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
     assert s["distance_from_start"]["quantiles"] == pytest.approx(
         {str(q): np.quantile(d, q) for q in (0.05, 0.5, 0.95)}, rel=1e-12)
     assert np.hypot(*s["mean_final_position"]) < 0.6 * s["distance_from_start"]["mean"]
+    for key, x in (("corridor_fraction", r.in_corridor), ("circling_fraction", r.circling)):
+        # A fraction's normal interval, clipped to [0, 1].
+        x = np.asarray(x, float)
+        half = 1.96 * np.std(x, ddof=1) / math.sqrt(8)
+        want = [max(np.mean(x) - half, 0.0), min(np.mean(x) + half, 1.0)]
+        assert s[key]["ci95"] == pytest.approx(want, rel=1e-12, abs=1e-15), key
     for key in ("samples", "failed", "status_counts", "horizon", "corridor_half_width", "mean_final_position",
                 "final_x", "final_y", "heading_change", "line_deviation", "cross_track", "corridor_fraction"):
         assert key in s  # the keys scripts read are kept

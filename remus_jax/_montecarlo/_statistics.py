@@ -173,11 +173,12 @@ class MonteCarloResult:
         latter the same numbers as `cross_track`, with its largest value over the samples,
         `max`), `rudder_rms_deg`, `rudder_total_variation_deg`, `saturation_time_fraction`,
         `heading_error_rms_deg` and `heading_error_max_deg`, each `{"mean", "ci95",
-        "quantiles"}` (docs/montecarlo.md, "Monte Carlo under control").
+        "quantiles"}` (docs/montecarlo.md, "Monte Carlo under control"). The intervals of
+        the three fractions are clipped to [0, 1].
         """
         ok = self.status == 0
 
-        def stat(x, quantiles=(), keep=ok):
+        def stat(x, quantiles=(), keep=ok, fraction=False):
             x = np.asarray(x, dtype=float)[keep]
             n = int(np.sum(keep))
             if n == 0:
@@ -185,7 +186,10 @@ class MonteCarloResult:
                 return {**out, "quantiles": {str(q): None for q in quantiles}} if quantiles else out
             half = 1.96 * float(np.std(x, ddof=1)) / math.sqrt(n) if n > 1 else float("inf")
             m = float(np.mean(x))
-            out = {"mean": m, "ci95": [m - half, m + half]}
+            lo, hi = m - half, m + half
+            if fraction:  # a fraction's interval within [0, 1]
+                lo, hi = max(lo, 0.0), min(hi, 1.0)
+            out = {"mean": m, "ci95": [lo, hi]}
             if quantiles:
                 out["quantiles"] = {str(q): float(np.quantile(x, q)) for q in quantiles}
             return out
@@ -205,8 +209,8 @@ class MonteCarloResult:
             "heading_change": stat(self.heading_change),
             "line_deviation": stat(self.line_deviation),
             "cross_track": stat(self.cross_track),
-            "corridor_fraction": stat(self.in_corridor),
-            "circling_fraction": stat(self.circling),
+            "corridor_fraction": stat(self.in_corridor, fraction=True),
+            "circling_fraction": stat(self.circling, fraction=True),
             "turns": stat(self.turns, QUANTILES),
             "line_deviation_not_circling": {**stat(self.line_deviation, keep=ok & ~self.circling),
                                             "samples": int(np.sum(ok & ~self.circling))},
@@ -225,7 +229,7 @@ class MonteCarloResult:
             "cross_track_max": {**stat(self.cross_track, QUANTILES), "max": float(np.max(worst)) if worst.size else None},
             "rudder_rms_deg": stat(deg(self.rudder_rms), QUANTILES),
             "rudder_total_variation_deg": stat(deg(self.rudder_total_variation), QUANTILES),
-            "saturation_time_fraction": stat(self.saturation_fraction, QUANTILES),
+            "saturation_time_fraction": stat(self.saturation_fraction, QUANTILES, fraction=True),
             "heading_error_rms_deg": stat(deg(self.heading_error_rms), QUANTILES),
             "heading_error_max_deg": stat(deg(self.heading_error_max), QUANTILES),
         }
