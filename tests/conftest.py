@@ -1,6 +1,25 @@
-import jax
+import os
+import shutil
+import tempfile
+
+# One persistent XLA compilation cache for the run, shared by the pytest-xdist workers
+# (`-n 2 --dist loadfile`) and the fresh Python processes some tests start: a program that
+# one process has compiled (in over 0.2 s) is read back by the others instead of compiled
+# again. The controlling process makes the folder before the workers start (they, and
+# their subprocesses, inherit the environment; JAX reads it when imported) and removes it
+# at the end; a folder given in JAX_COMPILATION_CACHE_DIR already is used and left alone.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ and "PYTEST_XDIST_WORKER" not in os.environ:
+    _XLA_CACHE = tempfile.mkdtemp(prefix="remus_jax_xla_cache_")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _XLA_CACHE
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+else:
+    _XLA_CACHE = None
+
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+if "JAX_COMPILATION_CACHE_DIR" in os.environ:  # (should JAX have been imported before the folder was made)
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
 # Start the backend now, with its one CPU device: `remus-jax montecarlo` called in-process
 # by the CLI tests would otherwise ask for one CPU device per core for the whole session.
 # (Two devices are tested in a fresh process, tests/test_montecarlo.py.)
@@ -43,3 +62,8 @@ def any_preset(request):
 @pytest.fixture()
 def rng():
     return np.random.default_rng(20150621)
+
+
+def pytest_unconfigure(config):
+    if _XLA_CACHE is not None:
+        shutil.rmtree(_XLA_CACHE, ignore_errors=True)
