@@ -130,14 +130,32 @@ def check_tutorial(ns: dict, blocks: list[str], tmp_path: Path):
 CHECKS = {"docs/tutorial.md": check_tutorial}
 
 
+# Sections whose blocks another test runs, checking the numbers the text states: run
+# there only (each compiles several manoeuvre programs): page -> (the section's heading, the
+# next one). docs/manoeuvres.md: tests/test_manoeuvre.py.
+RUN_ELSEWHERE = {"docs/manoeuvres.md": ("\n## Manoeuvres by simulation\n", "\n## On the command line\n")}
+
+
+def run_elsewhere(page) -> set[str]:
+    if rel(page) not in RUN_ELSEWHERE:
+        return set()
+    first, nxt = RUN_ELSEWHERE[rel(page)]
+    text = page.read_text()
+    assert first in text and nxt in text, f"{rel(page)}: the section run by another test moved"
+    return set(re.findall(r"```python\n(.*?)```", text.split(first, 1)[1].split(nxt, 1)[0], flags=re.S))
+
+
 @pytest.mark.parametrize("page", PYTHON_PAGES, ids=rel)
 def test_the_python_blocks_run_as_written(page, tmp_path, monkeypatch):
     """A page whose blocks continue each other runs them in order in one namespace, in
     one folder; on any other page each block runs in a fresh namespace and its own empty
-    folder."""
+    folder (except the blocks of a section in RUN_ELSEWHERE)."""
     blocks = python_blocks(page)
     name = rel(page)
+    elsewhere = run_elsewhere(page)
+    assert elsewhere <= set(blocks)
     if continued(page):
+        assert not elsewhere
         monkeypatch.chdir(tmp_path)
         ns: dict = {"__name__": "__main__"}
         for block in blocks:
@@ -147,6 +165,8 @@ def test_the_python_blocks_run_as_written(page, tmp_path, monkeypatch):
     else:
         assert name not in CHECKS
         for i, block in enumerate(blocks):
+            if block in elsewhere:
+                continue
             folder = tmp_path / f"block{i + 1}"
             folder.mkdir()
             monkeypatch.chdir(folder)
