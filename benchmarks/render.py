@@ -450,6 +450,23 @@ def _pt(docs, key):
     return timing(_doc(docs, "portrait"), key)
 
 
+# The redesign issue's goals for `benchmarks/portrait.py --devices 2` (medians).
+PORTRAIT_TARGETS = (("with the linear tails", "remus_jax", 200_000), ("without them", "remus_jax_no_tail", 60_000))
+PORTRAIT_TARGET_VS_PLAIN_VMAP = 30.0
+
+
+def _portrait_targets(docs) -> str:
+    """Each goal, met or not in the file, from its medians (so the verdict cannot go stale)."""
+    parts = []
+    for what, key, goal in PORTRAIT_TARGETS:
+        got = _pt(docs, key)["per_s"]["median"]
+        parts.append(f"{per_s(goal)}/s {what}: {'met' if got >= goal else 'not met'} ({per_s(got)}/s)")
+    r = _doc(docs, "portrait")["results"]["ratios"]["remus_jax_vs_plain_vmap"]
+    parts.append(f"{times(PORTRAIT_TARGET_VS_PLAIN_VMAP)} the plain vmap on the same devices: "
+                 f"{'met' if r >= PORTRAIT_TARGET_VS_PLAIN_VMAP else 'not met'} ({times(r)})")
+    return "; ".join(parts)
+
+
 def _mc_most(docs):
     """The Monte Carlo timing on the most devices."""
     d = _doc(docs, "montecarlo")
@@ -480,6 +497,7 @@ INLINE = {
     "portrait.rate_1_device": lambda docs: per_s(
         _pt(docs, "remus_jax_1_device" if "remus_jax_1_device" in docs["portrait"]["timings"] else "remus_jax")[
             "per_s"]["median"]),
+    "portrait.targets": _portrait_targets,
     "portrait.no_tail_rate": lambda docs: per_s(_pt(docs, "remus_jax_no_tail")["per_s"]["median"]),
     "portrait.devices": lambda docs: str(_pt(docs, "remus_jax")["devices"]),
     "portrait.vs_plain_vmap": lambda docs: _ratio(docs, "portrait", "remus_jax_vs_plain_vmap"),
