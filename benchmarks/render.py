@@ -510,6 +510,8 @@ INLINE = {
     "portrait.devices_vs_1_device": lambda docs: _ratio(docs, "portrait", "remus_jax_devices_vs_1_device"),
     "portrait.plain_vmap_rate": lambda docs: per_s(_pt(docs, "plain_vmap")["per_s"]["median"]),
     "portrait.first_call": lambda docs: secs(_pt(docs, "remus_jax")["first_call_s"]),
+    "portrait.first_call_no_tail": lambda docs: secs(_pt(docs, "remus_jax_no_tail")["first_call_s"]),
+    "portrait.first_call_no_compaction": lambda docs: secs(_pt(docs, "remus_jax_no_compaction")["first_call_s"]),
     "portrait.err": lambda docs: err(_doc(docs, "portrait")["results"]["max_abs_err_vs_tight"]["remus_jax"]),
     "portrait.err_plain_vmap": lambda docs: err(_doc(docs, "portrait")["results"]["max_abs_err_vs_tight"]["plain_vmap"]),
     "portrait.n": lambda docs: f"{_doc(docs, 'portrait')['sizes']['n']:,}",
