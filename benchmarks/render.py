@@ -158,7 +158,7 @@ def table(header, rows) -> str:
 # ---------------------------------------------------------------------------- tables
 
 PORTRAIT_ROWS = {
-    "remus_jax": 'remus_jax `phase_portrait` (defaults: `rj.Lanes()`, linear tails, float64)',
+    "remus_jax": 'remus_jax `phase_portrait` (`rj.Lanes` at the tolerances above, its other defaults: linear tails, compaction, float64)',
     "remus_jax_1_device": "the same, on one device",
     "remus_jax_no_tail": "remus_jax, linear tails off (`linear_tail=False`)",
     "remus_jax_no_compaction": "remus_jax, compaction off (`rj.Lanes(compaction=False)`)",
@@ -422,8 +422,8 @@ def _doc(docs, name):
 
 
 SOURCE_SIZES = {
-    "portrait": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
-    "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s",
+    "portrait": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s at rtol {s['rtol']:g}",
+    "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s at rtol {s['rtol']:g}",
     "design": lambda s: f"{s['n']:,} problems",
     "design_turning": lambda s: f"{s['n']:,} turning-constrained problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",

@@ -420,6 +420,11 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
     from ._misc import check_tolerances
 
     check_tolerances(method.rtol, method.atol)
+    if not isinstance(method.compaction, (bool, np.bool_)):
+        raise ParameterError("method.compaction", "must be True or False", method.compaction)
+    if not method.compaction:
+        raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
+                             "event); leave it True", method.compaction)
     return _Setup(model=model, n_designs=n, batched=batched,
                   max_deflection=np.broadcast_to(np.asarray(vehicle.rudder.max_deflection, float), (n,)),
                   rate=rate, length=np.broadcast_to(np.asarray(vehicle.hull.length, float), (n,)),
@@ -982,8 +987,14 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     _scalar("rudder", rudder)
     if heading is not None:
         _scalar("heading", heading)
-    z = zigzag_tests(vehicle, thrust, [rudder], None if heading is None else [heading], rudder_rate=rudder_rate,
-                     max_time=max_time, method=method)
+    try:
+        z = zigzag_tests(vehicle, thrust, [rudder], None if heading is None else [heading], rudder_rate=rudder_rate,
+                         max_time=max_time, method=method)
+    except ParameterError as e:  # this function's own names for the batch's fields
+        single = {"rudders": "rudder", "headings": "heading"}.get(e.field)
+        if single is None:
+            raise
+        raise ParameterError(single, e.rule, None if e.value is None else np.ravel(e.value)[0].item()) from None
     return ZigZagTest(
         rudder=float(z.rudders[0]), heading=float(z.headings[0]), rudder_rate=float(z.rudder_rate[0]),
         first_overshoot=float(z.first_overshoot[0]), second_overshoot=float(z.second_overshoot[0]),

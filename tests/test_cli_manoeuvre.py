@@ -109,6 +109,13 @@ def test_rudder_rate_table_and_figures(capsys, tmp_path):
     (tmp_path / "other" / "notes.txt").write_text("x")
     rc, _, err = run(capsys, "manoeuvre", "--out", str(tmp_path / "other"))
     assert rc == 2 and "--out" in err
+    # A zig-zag inside the spiral loop's width (+-5.4 deg) is not reached: no figure of it,
+    # and a warning line says so.
+    rc, out, err = run(capsys, "manoeuvre", "--preset", "cfd", "--rudder", "-8", "--zigzag", "5", "--rudder-rate", "10",
+                       "--out", str(tmp_path / "m5"))
+    assert rc == 0 and "zig-zag 5/5" in out and "not_reached" in out
+    assert "remus-jax: warning: zig-zag 5/5 not_reached: zigzag.png not written" in err
+    assert not (tmp_path / "m5" / "zigzag.png").exists() and (tmp_path / "m5" / "spiral.png").exists()
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -233,5 +233,29 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
 
 
 def test_compaction_must_be_a_bool(cfd):
-    with pytest.raises(rj.ParameterError, match="method.compaction"):
+    with pytest.raises(rj.ParameterError, match="method.compaction: must be True or False"):
         rj.simulate_final(cfd, T, np.array([[1.5, 0.0, 0.0]]), 1.0, method=rj.Lanes(compaction="yes"))
+    for bad, rule in (("no", "must be True or False"), (False, "manoeuvres always compact")):
+        with pytest.raises(rj.ParameterError, match=f"method.compaction: {rule}"):
+            rj.turning_test(cfd, T, method=rj.Lanes(compaction=bad))
+
+
+def test_compaction_at_the_real_widths_changes_no_settling_time(cfd):
+    # A portrait's chunk of 2,048 at the default widths (2,048 then 512): the settling
+    # times, the most rounding-sensitive output (a step decided on a rounding), are
+    # bitwise those of one loop. (The RMS norm as a dot over the components rounded
+    # differently at the two widths and moved 4 of these settling times by up to 3e-8 s.)
+    assert _lanes.compact_widths(2048) == (2048, 512)
+    model = rj.compile_model(cfd, T)
+    y0 = jnp.asarray(rj.sample_box(2048, 1.5, seed=3))
+    rtol, atol = 1e-8, 1e-10
+    tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol).astuple(jnp.float64)
+
+    def fn(compaction):
+        return lanes_final(model, y0, 0.0, 100.0, CalmWater(), None, jnp.asarray(150.0), rtol, atol, 100_000, tails,
+                           compaction=compaction)
+
+    compacted, one_loop = _compiled(fn, True), _compiled(fn, False)
+    for a, b in zip(compacted, one_loop):
+        np.testing.assert_array_equal(a, b)
+    assert np.all(compacted[1] == 0) and np.mean(compacted[2] >= 0) > 0.9  # settled by their tails

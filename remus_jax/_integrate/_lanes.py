@@ -33,8 +33,12 @@ and a lane that is done is still computed while the loop runs. So the loop runs 
 batch's width until at most a quarter of its lanes are still running, gathers those into
 a loop a quarter as wide, and so on down to `COMPACT_MIN` lanes (`compact_widths`); the
 finished lanes are written back in their places. Each lane's arithmetic does not depend
-on its neighbours, so the results are bitwise those of one loop over all lanes
-(tests/test_lanes.py).
+on its neighbours, so the results are those of one loop over all lanes: bitwise in the
+tests (tests/test_lanes.py: tails, events, saves, at small and at a portrait's widths),
+otherwise to rounding, since XLA may compile an elementwise operation of a narrower loop
+differently (the RMS norm as a dot over the components did: it is a sum in order now;
+a Monte Carlo of 1,024 samples in per-sample currents still differs in a few final
+positions by 1e-14 m).
 
 Beyond diffrax: a trajectory whose velocities leave `bound` is stopped (status 4), one
 whose vector field stops being finite is stopped (status 2), one whose step size
@@ -202,9 +206,13 @@ def adapt_step(t0, t1, y0, y1, y_error, rtol, atol):
     nan = sum(jnp.isnan(a) for a in y1) > 0
     y1c = tuple(jnp.where(nan, b, a) for a, b in zip(y1, y0))
     scaled = [e / (atol + jnp.maximum(jnp.abs(a), jnp.abs(b)) * rtol) for e, a, b in zip(y_error, y0, y1c)]
-    # lineax's rms_norm, as diffrax's PIDController takes it: sqrt(sum of squares) / sqrt(n).
-    sc = jnp.stack(scaled, axis=-1)
-    err = jnp.sqrt(jnp.einsum("...i,...i->...", sc, sc, precision=jax.lax.Precision.HIGHEST)) / math.sqrt(len(scaled))
+    # lineax's rms_norm, as diffrax's PIDController takes it: sqrt(sum of squares) / sqrt(n),
+    # the sum in order, elementwise (a dot over the components rounded differently at
+    # different loop widths, so compaction changed results).
+    ss = scaled[0] * scaled[0]
+    for x in scaled[1:]:
+        ss = ss + x * x
+    err = jnp.sqrt(ss) / math.sqrt(len(scaled))
     keep = err < 1
     factor = jnp.clip(_SAFETY * (1 / err) ** _INV_ORDER, jnp.where(keep, 1.0, _FACTORMIN),
                       jnp.where(keep, _FACTORMAX, _SAFETY))
@@ -312,7 +320,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     (`locate_event`); the returns then end with `t_event` (n,) (NaN where none), and
     `final` holds the state there. `compaction` (default True): gather the lanes still
     running into narrower loops (module docstring); False runs one loop over all lanes
-    (the same results, bitwise).
+    (the same results, to rounding: module docstring).
     """
     n_in = y0.shape[0]
     # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an

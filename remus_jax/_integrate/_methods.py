@@ -16,6 +16,7 @@ import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .._current import AbstractCurrent
 from .._errors import ParameterError
@@ -93,8 +94,9 @@ class Lanes(AbstractBatchMethod):
     trajectory's step budget (a whole number >= 1, default 1,000,000; beyond it status 1);
     `compaction` (default True): once at most a quarter of a batch's trajectories are still
     running, they are gathered into a narrower loop (and so on, down to 256), so the
-    finished ones cost nothing; the results are bitwise the same either way (manoeuvres,
-    whose lanes end at their own events, always compact).
+    finished ones cost nothing; the results are the same either way (bitwise in the tests,
+    to rounding in general: docs/portraits.md). Manoeuvres, whose lanes end at their own
+    events, always compact and refuse `compaction=False`.
     """
 
     rtol: float = eqx.field(default=1e-8, static=True)
@@ -269,7 +271,7 @@ def check_method(method, *, tails=False, current=None, float32=False, tails_fiel
 
     check_tolerances(method.rtol, method.atol)
     check_count("method.max_steps", method.max_steps)
-    if not isinstance(getattr(method, "compaction", True), bool):
+    if not isinstance(getattr(method, "compaction", True), (bool, np.bool_)):
         raise ParameterError("method.compaction", "must be True or False", method.compaction)
     if tails and not method.supports_tails:
         raise ParameterError(tails_field, f"linear tails are offered by Lanes only, not {type(method).__name__}")

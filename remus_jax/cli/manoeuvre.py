@@ -6,6 +6,7 @@ analogy)."""
 from __future__ import annotations
 
 import math
+import warnings
 
 from . import _common
 
@@ -129,8 +130,12 @@ def _figures(vehicle, thrust, label, turn, zz, curve, out_dir) -> list[str]:
         track = rj.manoeuvre_history(turn, 201, t1=2.2 * turn.time_180)
         fig = plotting.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
         figures += plotting.save(fig, out_dir / "turning_circle")
+    else:
+        warnings.warn(f"turning circle {turn.status}: turning_circle.png not written")
     if zz.status == "success":
         figures += plotting.save(plotting.plot_zigzag(zz, rj.manoeuvre_history(zz, 201)), out_dir / "zigzag")
+    else:  # e.g. a rudder inside the spiral loop's width cannot check the yaw (docs/manoeuvres.md)
+        warnings.warn(f"zig-zag {zz.name} {zz.status}: zigzag.png not written")
     _common.progress("direct spiral test (for the figure)")
     direct = rj.spiral_test(vehicle, thrust)
     figures += plotting.save(plotting.plot_spiral_curves([(label, curve)], tests=[(label, direct)]),
