@@ -415,7 +415,7 @@ def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(cap
         (["montecarlo", "--current-direction-dist", "vonmises:90"], "current direction distribution"),
         (["montecarlo", "--samples", "4", "--out", "/proc/forbidden"], "--out: cannot write"),
         (["montecarlo", "--current-variation", "gauss-markov:0,1,1"], "current variation: TAU"),
-        (["montecarlo", "--group", "3", "--chunk", "4"], "--chunk: must be a positive multiple of group"),
+        (["montecarlo", "--group", "3", "--chunk", "4"], "--chunk: must be a positive multiple of group (3) (got 4)"),
         (["montecarlo", "--group", "0"], "--group: must be >= 1"),
         (["montecarlo", "--devices", "0"], "--devices: must be >= 1 (got 0)"),
         (["montecarlo", "--devices", "99"], "--devices: JAX had started in this process with 1 CPU device"),

@@ -210,7 +210,7 @@ def run_montecarlo(
     group = check_count("group", group)
     chunk = check_count("chunk", chunk, 1, "must be a positive multiple of group")
     if chunk % group:
-        raise ParameterError("chunk", "must be a positive multiple of group", (chunk, group))
+        raise ParameterError("chunk", f"must be a positive multiple of group ({group})", chunk)
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
