@@ -84,7 +84,7 @@ def test_analyse_table(capsys):
         (["analyse", "--area-scale", "0"], "--area-scale: must be > 0"),
         (["analyse", "--arm-scale", "-1"], "--arm-scale: must be > 0"),
         (["analyse", "--arm-scale", "inf"], "--arm-scale: must be finite"),
-        (["analyse", "--vehicle", "/nonexistent.toml"], "cannot read"),
+        (["analyse", "--vehicle", "/nonexistent.toml"], "--vehicle /nonexistent.toml: cannot read"),
         (["analyse", "--speed", "nan"], "--speed: must be finite"),
         (["analyse", "--speed", "fast"], "--speed: not a number"),
         (["analyse", "--preset", "x"], "preset: must be one of cfd, prestero"),

@@ -40,11 +40,13 @@ def build_parser() -> _common.Parser:
 def _as_flag(error, args) -> str:
     """The library's message, naming the command's flag where the field is one of its
     options (`chunk: ...` -> `--chunk: ...`), so the user reads what to change."""
-    from remus_jax import ParameterError
+    from remus_jax import ParameterError, VehicleFileError
 
     field = getattr(error, "field", None)
     if isinstance(error, ParameterError) and field in vars(args) and field not in ("run", "command"):
         return f"--{field.replace('_', '-')}: " + str(error)[len(field) + 2:]
+    if isinstance(error, VehicleFileError) and getattr(args, "vehicle", None) is not None:
+        return f"--vehicle {error}"  # the file the flag named, then where in it and what is wrong
     return str(error)
 
 
