@@ -9,21 +9,10 @@ from pathlib import Path
 import pytest
 
 import remus_jax as rj
+from helpers import assert_one_line_error, run_cli as run
 from remus_jax.cli import _common, build_parser, main, portrait
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
-
-
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def assert_one_line_error(rc, err, needle):
-    assert rc == 2
-    assert err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
-    assert needle in err and "Traceback" not in err
 
 
 def test_analyse_json_has_the_documented_keys(capsys):

@@ -7,19 +7,7 @@ import math
 import pytest
 
 import remus_jax as rj
-from remus_jax.cli import main
-
-
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out = capsys.readouterr()
-    return rc, out.out, out.err
-
-
-def assert_one_line_error(rc, err, needle):
-    assert rc == 2
-    assert err.startswith("remus-jax: error: ") and err.count("\n") == 1, err
-    assert needle in err and "Traceback" not in err
+from helpers import assert_one_line_error, run_cli as run
 
 
 def test_design_json_reports_the_turning_diameter_and_active_constraints(capsys, cfd):

@@ -10,15 +10,10 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
+from helpers import run_cli as run
 from reference import RUDDER, fin_rates, scaled_totals
 from remus_jax.cli import main
 from remus_jax.cli.manoeuvre import OUTPUTS
-
-
-def run(capsys, *argv):
-    rc = main(list(argv))
-    out = capsys.readouterr()
-    return rc, out.out, out.err
 
 
 @pytest.fixture(scope="module")

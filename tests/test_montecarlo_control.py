@@ -15,6 +15,8 @@ import remus_jax as rj
 from remus_jax._montecarlo._closed_loop import closed_loop_series, closed_loop_statistics
 from remus_jax._montecarlo._store import MonteCarloStore
 
+from helpers import run_cli
+
 import reference as ref
 
 U0 = 1.5
@@ -277,14 +279,6 @@ def test_bad_control_input_is_refused_by_name(kwargs, field):
 
 # ---------------------------------------------------------------------------------------
 # The command line
-
-
-def run_cli(capsys, *argv):
-    from remus_jax.cli import main
-
-    rc = main(list(argv))
-    out, err = capsys.readouterr()
-    return rc, out, err
 
 
 def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_currents(capsys, tmp_path):
