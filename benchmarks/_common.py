@@ -174,3 +174,46 @@ def add_output_args(ap) -> None:
     ap.add_argument("--out", default=str(OUT_DIR),
                     help="folder for <name>.json (default docs/benchmarks; '' writes nothing)")
     ap.add_argument("--json", action="store_true", help="also print the JSON document on stdout")
+
+
+# ----------------------------------------------------------------- Monte Carlo benchmarks
+# benchmarks/montecarlo.py and montecarlo_control.py: one fresh process per device count
+# (the CPU device count is fixed when JAX starts), the same timing and the same ratios.
+
+
+def time_montecarlo(run, samples: int, chunk: int, repeat: int, devices: int):
+    """`run(n, seed)` once on one chunk (compilation, warm-up), then `repeat` timed calls on
+    all `samples`. **Returns:** (the last result, its timing with `first_call_s`)."""
+    t0 = time.perf_counter()
+    run(min(samples, chunk), 99)
+    first = time.perf_counter() - t0
+    r, timing = repeat_timing(lambda: run(samples, 0), repeat, items=samples, devices=devices, warm=False)
+    timing["first_call_s"] = first
+    return r, timing
+
+
+def run_device_workers(script, devices, worker_argv, log, what: str) -> dict:
+    """`python SCRIPT --worker K *worker_argv` for each device count K, each printing its
+    JSON last; logs each median. **Returns:** {K: that JSON}."""
+    runs = {}
+    for k in devices:
+        log(f"remus_jax on {k} CPU device(s): {what} ...")
+        p = subprocess.run([sys.executable, str(script), "--worker", str(k), *worker_argv], capture_output=True,
+                           text=True, env=dict(os.environ))
+        if p.returncode:
+            raise SystemExit(p.stderr[-3000:])
+        runs[k] = json.loads(p.stdout.strip().splitlines()[-1])
+        t = runs[k]["timing"]
+        log(f"  median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} samples/s "
+            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}] (first call {t['first_call_s']:.1f} s)")
+    return runs
+
+
+def device_ratios(runs: dict, scipy_timing: dict) -> dict:
+    """Each device count's median rate over one device's, and one device's over the scipy
+    loop (which runs in one process, so it is compared with one device only)."""
+    rate = {k: r["timing"]["per_s"]["median"] for k, r in runs.items()}
+    ratios = {f"remus_jax_{k}_devices_vs_1_device": rate[k] / rate[1] for k in rate if 1 in rate and k != 1}
+    if 1 in rate:
+        ratios["remus_jax_1_devices_vs_scipy_loop"] = rate[1] / scipy_timing["per_s"]["median"]
+    return ratios

@@ -18,13 +18,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from _common import add_output_args, emit, metadata, payload, repeat_timing, summarise
+from _common import (add_output_args, device_ratios, emit, metadata, payload, run_device_workers, summarise,
+                     time_montecarlo)
 
 HERE = Path(__file__).resolve().parent
 # The run's settings, in one place (remus_jax.run_montecarlo's keywords).
@@ -48,12 +47,8 @@ def worker(args) -> dict:
     kw = dict(speed=SETTINGS["speed"], direction=SETTINGS["direction"], horizon=args.horizon, group=args.group,
               chunk=args.chunk, method=rj.METHODS[args.method](rtol=SETTINGS["rtol"], atol=SETTINGS["atol"],
                                                                max_steps=100_000))
-    t0 = time.perf_counter()
-    rj.run_montecarlo(v, T, min(args.samples, args.chunk), **kw, seed=99)  # compile (and warm) on one chunk
-    first = time.perf_counter() - t0
-    r, timing = repeat_timing(lambda: rj.run_montecarlo(v, T, args.samples, **kw, seed=0), args.repeat,
-                              items=args.samples, devices=len(jax.devices()), warm=False)
-    timing["first_call_s"] = first
+    r, timing = time_montecarlo(lambda n, seed: rj.run_montecarlo(v, T, n, **kw, seed=seed), args.samples,
+                                args.chunk, args.repeat, len(jax.devices()))
     n = args.scipy_n
     return {"device_info": device_info(), "timing": timing, "failed": int(np.sum(r.status != 0)),
             "head": {"final_x": r.final_x[:n].tolist(), "final_y": r.final_y[:n].tolist(),
@@ -104,19 +99,11 @@ def main(argv=None):
         print(json.dumps(worker(args)))
         return
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
-    runs = {}
-    for k in args.devices:
-        log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s, {args.repeat} runs ...")
-        p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
-                            "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
-                            "--group", str(args.group), "--chunk", str(args.chunk), "--method", args.method],
-                           capture_output=True, text=True, env=dict(os.environ))
-        if p.returncode:
-            raise SystemExit(p.stderr[-3000:])
-        runs[k] = json.loads(p.stdout.strip().splitlines()[-1])
-        t = runs[k]["timing"]
-        log(f"  median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} samples/s "
-            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}] (first call {t['first_call_s']:.1f} s)")
+    runs = run_device_workers(__file__, args.devices,
+                              ["--samples", str(args.samples), "--horizon", str(args.horizon), "--scipy-n",
+                               str(args.scipy_n), "--repeat", str(args.repeat), "--group", str(args.group), "--chunk",
+                               str(args.chunk), "--method", args.method], log,
+                              f"{args.samples} samples over {args.horizon:g} s, {args.repeat} runs")
     head = runs[args.devices[0]]["head"]
     log(f"scipy solve_ivp loop over {args.scipy_n} samples ...")
     sp, diff = scipy_loop(head, args.horizon, args.scipy_n, args.repeat)
@@ -124,10 +111,7 @@ def main(argv=None):
 
     timings = {f"remus_jax_{k}_devices": runs[k]["timing"] for k in args.devices}
     timings["scipy_loop"] = sp
-    rate = {k: runs[k]["timing"]["per_s"]["median"] for k in args.devices}
-    ratios = {f"remus_jax_{k}_devices_vs_1_device": rate[k] / rate[1] for k in args.devices if 1 in rate and k != 1}
-    if 1 in rate:  # scipy runs in one process: compared with remus_jax on one device only
-        ratios["remus_jax_1_devices_vs_scipy_loop"] = rate[1] / sp["per_s"]["median"]
+    ratios = device_ratios(runs, sp)
     info = runs[max(args.devices)]["device_info"]
     meta = metadata(devices=dict(info, counts_run=list(args.devices)))
     results = {

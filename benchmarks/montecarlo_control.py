@@ -24,12 +24,12 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
 
-from _common import add_output_args, emit, metadata, payload, repeat_timing, summarise
+from _common import (add_output_args, device_ratios, emit, metadata, payload, run_device_workers, summarise,
+                     time_montecarlo)
 
 HERE = Path(__file__).resolve().parent
 # The run's settings, in one place (remus_jax.run_montecarlo's keywords; the controller
@@ -53,12 +53,8 @@ def worker(args) -> dict:
     kw = dict(speed=SETTINGS["speed"], direction=SETTINGS["direction"], horizon=args.horizon, group=args.group,
               chunk=args.chunk, controller=rj.LineOfSight(ki=0.4),
               method=rj.Lanes(rtol=SETTINGS["rtol"], atol=SETTINGS["atol"], max_steps=100_000))
-    t0 = time.perf_counter()
-    rj.run_montecarlo(v, T, min(args.samples, args.chunk), **kw, seed=99)  # compile (and warm) on one chunk
-    first = time.perf_counter() - t0
-    r, timing = repeat_timing(lambda: rj.run_montecarlo(v, T, args.samples, **kw, seed=0), args.repeat,
-                              items=args.samples, devices=len(jax.devices()), warm=False)
-    timing["first_call_s"] = first
+    r, timing = time_montecarlo(lambda n, seed: rj.run_montecarlo(v, T, n, **kw, seed=seed), args.samples,
+                                args.chunk, args.repeat, len(jax.devices()))
     s = r.summary()
     n = args.scipy_n
     ok = r.status == 0
@@ -90,6 +86,9 @@ def worker(args) -> dict:
 def scipy_loop(head, horizon, n, repeat, thrust):
     import numpy as np
 
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the test module builds an autopilot when imported
     sys.path.insert(0, str(HERE.parent / "tests"))
     from test_montecarlo_control import scipy_closed_loop
 
@@ -128,20 +127,11 @@ def main(argv=None):
         return
     log = (lambda *a: print(*a, file=sys.stderr)) if args.json else print
     load = os.getloadavg()
-    runs = {}
-    for k in args.devices:
-        log(f"remus_jax on {k} CPU device(s): {args.samples} samples over {args.horizon:g} s under control, "
-            f"{args.repeat} runs ...")
-        p = subprocess.run([sys.executable, __file__, "--worker", str(k), "--samples", str(args.samples),
-                            "--horizon", str(args.horizon), "--scipy-n", str(args.scipy_n), "--repeat", str(args.repeat),
-                            "--chunk", str(args.chunk)] + ([] if args.group is None else ["--group", str(args.group)]),
-                           capture_output=True, text=True, env=dict(os.environ))
-        if p.returncode:
-            raise SystemExit(p.stderr[-3000:])
-        runs[k] = json.loads(p.stdout.strip().splitlines()[-1])
-        t = runs[k]["timing"]
-        log(f"  median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} samples/s "
-            f"[{t['per_s']['min']:.0f}-{t['per_s']['max']:.0f}] (first call {t['first_call_s']:.1f} s)")
+    runs = run_device_workers(__file__, args.devices,
+                              ["--samples", str(args.samples), "--horizon", str(args.horizon), "--scipy-n",
+                               str(args.scipy_n), "--repeat", str(args.repeat), "--chunk", str(args.chunk)]
+                              + ([] if args.group is None else ["--group", str(args.group)]), log,
+                              f"{args.samples} samples over {args.horizon:g} s under control, {args.repeat} runs")
     first = runs[args.devices[0]]
     head = first["head"]
     log(f"scipy solve_ivp closed loop over {args.scipy_n} samples ...")
@@ -150,10 +140,7 @@ def main(argv=None):
 
     timings = {f"remus_jax_{k}_devices": runs[k]["timing"] for k in args.devices}
     timings["scipy_loop"] = sp
-    rate = {k: runs[k]["timing"]["per_s"]["median"] for k in args.devices}
-    ratios = {f"remus_jax_{k}_devices_vs_1_device": rate[k] / rate[1] for k in args.devices if 1 in rate and k != 1}
-    if 1 in rate:  # scipy runs in one process: compared with remus_jax on one device only
-        ratios["remus_jax_1_devices_vs_scipy_loop"] = rate[1] / sp["per_s"]["median"]
+    ratios = device_ratios(runs, sp)
     info = runs[max(args.devices)]["device_info"]
     meta = metadata(devices=dict(info, counts_run=list(args.devices)))
     meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then

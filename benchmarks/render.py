@@ -243,57 +243,51 @@ def block_design(docs) -> str:
     return f"{caption(d)}\n\n{main}\n\n{ratios}\n\n{facts}"
 
 
-def block_montecarlo(docs) -> str:
-    d = _doc(docs, "montecarlo")
+def _mc_tables(d, package_label: str, scipy_label: str) -> str:
+    """A Monte Carlo benchmark's timing table (each device count, then the scipy loop) and
+    its ratio table: the shape both Monte Carlo benchmarks share."""
     rows = []
     for k in d["sizes"]["devices"]:
         t = timing(d, f"remus_jax_{k}_devices")
-        rows.append([f"remus_jax `run_montecarlo`, {k} device(s)", str(k),
-                     secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
-                     per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
+        rows.append([f"{package_label}, {k} device(s)", str(k), secs_range(t["median_s"], t["min_s"], t["max_s"]),
+                     rate_cell(t), per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
     t = timing(d, "scipy_loop")
-    rows.append([f"scipy `solve_ivp` RK45 loop, one process ({t['items']} samples)", "1",
+    rows.append([f"{scipy_label}, one process ({t['items']} samples)", "1",
                  secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
                  per_s(t["per_s_per_device"]["median"]), ""])
     main = table(["method", "devices", "wall time", "samples/s", "per device", "first call"], rows)
-    r = d["results"]
+    ratios = d["results"]["ratios"]
     ratio_rows = [[f"remus_jax, {k.split('_')[2]} devices / one device", times(v)]
-                  for k, v in r["ratios"].items() if k.endswith("_vs_1_device")]
-    if "remus_jax_1_devices_vs_scipy_loop" in r["ratios"]:
+                  for k, v in ratios.items() if k.endswith("_vs_1_device")]
+    if "remus_jax_1_devices_vs_scipy_loop" in ratios:
         ratio_rows.append(["remus_jax on one device / scipy loop in one process",
-                           times(r["ratios"]["remus_jax_1_devices_vs_scipy_loop"])])
-    facts = (f"Results identical across device counts: {'yes' if r['identical_across_devices'] else 'NO'}; "
-             f"final positions agree with scipy's to {err(r['max_abs_diff_vs_scipy_m'])} m.")
-    return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
+                           times(ratios["remus_jax_1_devices_vs_scipy_loop"])])
+    return f"{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}"
+
+
+def _mc_agreement(r) -> str:
+    return (f"Results identical across device counts: {'yes' if r['identical_across_devices'] else 'NO'}; "
+            f"final positions agree with scipy's to {err(r['max_abs_diff_vs_scipy_m'])} m.")
+
+
+def block_montecarlo(docs) -> str:
+    d = _doc(docs, "montecarlo")
+    tables = _mc_tables(d, "remus_jax `run_montecarlo`", "scipy `solve_ivp` RK45 loop")
+    return f"{caption(d)}\n\n{tables}\n\n{_mc_agreement(d['results'])}"
 
 
 def block_montecarlo_control(docs) -> str:
     d = _doc(docs, "montecarlo_control")
-    rows = []
-    for k in d["sizes"]["devices"]:
-        t = timing(d, f"remus_jax_{k}_devices")
-        rows.append([f"remus_jax `run_montecarlo(..., controller=...)`, {k} device(s)", str(k),
-                     secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
-                     per_s(t["per_s_per_device"]["median"]), secs(t["first_call_s"])])
-    t = timing(d, "scipy_loop")
-    rows.append([f"scipy `solve_ivp` DOP853 closed loop, one process ({t['items']} samples)", "1",
-                 secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
-                 per_s(t["per_s_per_device"]["median"]), ""])
-    main = table(["method", "devices", "wall time", "samples/s", "per device", "first call"], rows)
+    tables = _mc_tables(d, "remus_jax `run_montecarlo(..., controller=...)`",
+                        "scipy `solve_ivp` DOP853 closed loop")
     r = d["results"]
-    ratio_rows = [[f"remus_jax, {k.split('_')[2]} devices / one device", times(v)]
-                  for k, v in r["ratios"].items() if k.endswith("_vs_1_device")]
-    if "remus_jax_1_devices_vs_scipy_loop" in r["ratios"]:
-        ratio_rows.append(["remus_jax on one device / scipy loop in one process",
-                           times(r["ratios"]["remus_jax_1_devices_vs_scipy_loop"])])
     c = r["control"]
     load = d["meta"].get("load_average_at_start")
-    facts = (f"Results identical across device counts: {'yes' if r['identical_across_devices'] else 'NO'}; "
-             f"final positions agree with scipy's to {err(r['max_abs_diff_vs_scipy_m'])} m. Under control: "
+    facts = (f"{_mc_agreement(r)} Under control: "
              f"{_mc_control_corridor(docs)}; mean cross-track RMS {c['cross_track_rms_mean_m']:.3g} m, mean rudder "
              f"RMS {c['rudder_rms_deg_mean']:.3g} deg."
              + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else ""))
-    return (f"{caption(d)}\n\n{main}\n\n{table(['ratio of median rates', ''], ratio_rows)}\n\n{facts}")
+    return f"{caption(d)}\n\n{tables}\n\n{facts}"
 
 
 def _mc_control_corridor(docs) -> str:
