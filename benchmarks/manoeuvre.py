@@ -1,7 +1,7 @@
 """Benchmark: a batch of turning circles over a grid of designs and rudder angles, in one
 compiled call, against a loop of scipy.
 
-    python benchmarks/manoeuvre.py [--designs 100] [--angles 100] [--scipy-n 20] [--repeat 3] [--rtol 1e-8]
+    python benchmarks/manoeuvre.py [--devices 2] [--designs 100] [--angles 100] [--scipy-n 20] [--repeat 3] [--rtol 1e-8]
 
 The batch is `--designs` rudder arms (factors 1 to 3 of the CFD preset's) times
 `--angles` rudder angles (2 deg to the maximum deflection), each a turning circle from
@@ -10,7 +10,8 @@ the dense output), and the steady turn: the relative state settled on from 180 d
 it stops changing), polished by Newton's method.
 
 (a) `remus_jax.turning_tests` (lanes integrator, its defaults but rtol `--rtol`, atol
-rtol/100), one device; (b) the same written as a plain `jax.vmap` of three
+rtol/100), on one device, and with `--devices` D > 1 also on all D CPU devices (its
+chunks split across them); (b) the same written as a plain `jax.vmap` of three
 `diffrax.diffeqsolve` (two with a `diffrax.Event` and a Newton root finder, one settling
 the relative state for the whole 100 L/U0; no polish), one device; (c) a loop of
 `scipy.integrate.solve_ivp` (RK45, same tolerances; terminal events for 90 and 180 deg;
@@ -36,6 +37,8 @@ import time
 import jax
 
 jax.config.update("jax_enable_x64", True)
+if "--devices" in sys.argv:  # before JAX starts its backend
+    jax.config.update("jax_num_cpu_devices", int(sys.argv[sys.argv.index("--devices") + 1]))
 
 import diffrax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -130,6 +133,7 @@ def main(argv=None):
     ap.add_argument("--scipy-n", type=int, default=20,
                     help="items of the batch run by the scipy loop (spread evenly over the grid)")
     ap.add_argument("--rtol", type=float, default=1e-8)
+    ap.add_argument("--devices", type=int, default=1, help="CPU devices: remus_jax also runs on all of them when > 1")
     ap.add_argument("--repeat", type=int, default=3, help="timed calls of each method after its first call")
     ap.add_argument("--no-plain-vmap", action="store_true", help="skip (b)")
     add_output_args(ap)
@@ -147,16 +151,21 @@ def main(argv=None):
     settle = 100 * base.hull.length / 1.5
     timings = {}
 
-    def record(name, fn, items):
-        out, timings[name] = repeat_timing(fn, k, items=items, devices=1)
+    def record(name, fn, items, devices=1):
+        out, timings[name] = repeat_timing(fn, k, items=items, devices=devices)
         t = timings[name]
-        log(f"{name}: median {t['per_s']['median']:.1f} turning circles/s "
+        log(f"{name} on {devices} device(s): median {t['per_s']['median']:.1f} turning circles/s "
             f"[{t['per_s']['min']:.1f}-{t['per_s']['max']:.1f}], first call {t['first_call_s']:.2f} s")
         return out
 
     # (a) the package, one compiled call for the whole grid
     method = rj.Lanes(rtol=rtol, atol=atol)
-    res = record("remus_jax", lambda: rj.turning_tests(batch, T, angles, method=method), n)
+    devs = jax.devices()
+    res = record("remus_jax", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs[:1]), n)
+    if len(devs) > 1:
+        every = record("remus_jax_all_devices", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs),
+                       n, len(devs))
+        assert all(np.array_equal(getattr(every, q), getattr(res, q), equal_nan=True) for q in QUANTITIES)
     got = np.stack([getattr(res, q) for q in QUANTITIES], axis=-1).reshape(n, 4)
 
     # (b) a plain vmap of diffeqsolve with events
@@ -195,6 +204,9 @@ def main(argv=None):
         return timings[a]["per_s"]["median"] / timings[b]["per_s"]["median"]
 
     ratios = {"remus_jax_vs_scipy_loop": ratio("remus_jax", "scipy_loop")}
+    if len(devs) > 1:
+        ratios["remus_jax_all_devices_vs_scipy_loop"] = ratio("remus_jax_all_devices", "scipy_loop")
+        ratios["remus_jax_all_devices_vs_one"] = ratio("remus_jax_all_devices", "remus_jax")
     if not args.no_plain_vmap:
         ratios["remus_jax_vs_plain_vmap_events"] = ratio("remus_jax", "plain_vmap_events")
     log(", ".join(f"{a} {r:.1f}x" for a, r in ratios.items()))
@@ -209,7 +221,7 @@ def main(argv=None):
         "tactical_diameter_m_range": [float(np.nanmin(res.tactical_diameter)), float(np.nanmax(res.tactical_diameter))],
     }
     doc = payload("manoeuvre", sizes={"designs": args.designs, "angles": args.angles, "n": n, "rtol": rtol,
-                                      "atol": atol, "scipy_n": m, "repeat": k, "devices": 1},
+                                      "atol": atol, "scipy_n": m, "repeat": k, "devices": len(devs)},
                   timings=timings, results=results)
     emit("manoeuvre", doc, args, log)
 

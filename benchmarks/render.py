@@ -334,6 +334,7 @@ def block_manoeuvre(docs) -> str:
     errs = r["max_rel_err_vs_reference"]
     rows = []
     for name, label in [("remus_jax", "remus_jax `turning_tests`, one compiled call (lanes, events on the dense output)"),
+                        ("remus_jax_all_devices", "the same, its chunks split across all devices"),
                         ("plain_vmap_events", "plain `jax.vmap` of `diffeqsolve` with `diffrax.Event` (no polish)"),
                         ("scipy_loop", "scipy `solve_ivp` RK45 loop with terminal events, one process")]:
         if name not in d["timings"]:
@@ -346,6 +347,9 @@ def block_manoeuvre(docs) -> str:
     main = table(["method", "devices", "turning circles a call", "turning circles/s", "first call",
                   "max relative error"], rows)
     labels = {"remus_jax_vs_scipy_loop": "remus_jax / scipy loop (one device, one process)",
+              "remus_jax_all_devices_vs_scipy_loop": (f"remus_jax on {d['sizes']['devices']} devices / scipy loop in one "
+                                                      f"process ({d['sizes']['devices']} cores against one)"),
+              "remus_jax_all_devices_vs_one": f"remus_jax, {d['sizes']['devices']} devices / one",
               "remus_jax_vs_plain_vmap_events": "remus_jax / plain vmap with events (one device)"}
     ratios = table(["ratio of median rates", ""], [[labels[k], times(v)] for k, v in r["ratios"].items() if k in labels])
     facts = (f"Errors of {', '.join(r['quantities'])} against {r['reference']}; items that did not finish: "
@@ -548,6 +552,10 @@ INLINE = {
         f"{per_s(timing(_doc(docs, 'manoeuvre'), 'remus_jax')['per_s']['median'])} turning circles/s on one CPU "
         f"device"),
     "manoeuvre.vs_scipy": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_scipy_loop"),
+    "manoeuvre.vs_scipy_all_devices": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_all_devices_vs_scipy_loop"),
+    "manoeuvre.rate_all_devices": lambda docs: (
+        f"{per_s(timing(_doc(docs, 'manoeuvre'), 'remus_jax_all_devices')['per_s']['median'])} turning circles/s on "
+        f"{_doc(docs, 'manoeuvre')['sizes']['devices']} CPU devices"),
     "manoeuvre.vs_plain_vmap": lambda docs: _ratio(docs, "manoeuvre", "remus_jax_vs_plain_vmap_events"),
     "manoeuvre.source": lambda docs: _source(docs, "manoeuvre"),
     "codesign.gradient": lambda docs: (

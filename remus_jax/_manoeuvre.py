@@ -39,6 +39,7 @@ surge is neglected (docs/theory.md). Sign convention: with the rudders at the st
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -58,6 +59,7 @@ from ._integrate._methods import Lanes
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._misc import batch_shape, check_float64_leaves, pad_to_multiple, require_float64
 from ._model import Model, compile_model
+from ._sharding import device_map, gather, put
 from ._stability import hurwitz_stable as _hurwitz_stable
 from ._stability import jacobian_of
 from ._vehicle import Vehicle
@@ -643,42 +645,49 @@ def _lane(shape, index) -> int:
     return int(np.ravel_multi_index(tuple(int(i) for i in index), shape))
 
 
-@eqx.filter_jit
-def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
-                   chunk: int):
-    """Every turning circle of a batch in one compiled call: the relative state settled
-    from x0 (3 states) and polished to the steady turn; then the heading change to 90 and
-    180 deg (6 states, with events), in chunks of lanes sorted by the time the steady
-    turn takes for half a circle (the lanes of a chunk advance together until its
-    slowest is done, so a chunk of like turns wastes little). Room is left for the piece
-    a rate-limited rudder needs (an idle piece costs nothing), so steps and ramps share
-    one compiled program."""
+def _turning_chunk(consts, item, *, rtol, atol, max_steps):
+    """The turning circles of one chunk of lanes: the heading change to 90 and 180 deg (6
+    states, with events), then the relative state alone settled from there (3 states; it
+    does not depend on position). `consts` = (max_time, bound, settle_time, settle_rate),
+    `item` = (model, rudders, rates), one lane each. **Returns:** a `Run`."""
+    max_time, bound, settle_time, settle_rate = consts
+    model, rudders, rates = item
     n = rudders.shape[0]
     dtype = rudders.dtype
-    start = _start_states(model)
-    none = jnp.full((n, 1), jnp.nan, dtype)
-    held = run_program(model, start, rudders, rates, jnp.asarray([SETTLE]), jnp.full((n, 1), settle_time, dtype), none,
-                       max_time, bound, rtol, atol, max_steps, n_pieces(1, 0, True), SETTLE_RATE * settle_tol,
-                       (False, True))
-    eq, settled = jax.vmap(steady_state, in_axes=(0, 0, 0, None))(model, held.at_y[:, 0, :3], held.at_rudder[:, 0],
-                                                                   settle_tol)
-    order = jnp.argsort(jnp.where(settled, 1.0 / jnp.abs(eq[:, 2]), jnp.inf))
-    inverse = jnp.argsort(order)
-    k = n // chunk
-    take = lambda a: a[order].reshape((k, chunk) + a.shape[1:])  # noqa: E731
-    levels = jnp.stack([jnp.full(n, jnp.pi / 2, dtype), jnp.full(n, jnp.pi, dtype)], axis=-1)
+    levels = jnp.stack([jnp.full(n, jnp.pi / 2, dtype), jnp.full(n, jnp.pi, dtype), jnp.full(n, settle_time, dtype)],
+                       axis=-1)
+    return run_program(model, _start_states(model), rudders, rates, jnp.asarray([ABS_HEADING, ABS_HEADING, SETTLE]),
+                       levels, jnp.full((n, 3), jnp.nan, dtype), max_time, bound, rtol, atol, max_steps,
+                       n_pieces(3, 0, True), settle_rate, (True, True))
 
-    def events(a):
-        m, dr, rate, lv = a
-        return run_program(m, _start_states(m), dr, rate, jnp.asarray([ABS_HEADING, ABS_HEADING]), lv,
-                           jnp.full((chunk, 2), jnp.nan, dtype), max_time, bound, rtol, atol, max_steps,
-                           n_pieces(2, 0, True), uses=(True, False))
 
-    runs = jax.lax.map(events, (jax.tree.map(take, model), take(rudders), take(rates), take(levels)))
-    run = jax.tree.map(lambda a: a.reshape((n,) + a.shape[2:])[inverse], runs)
-    status = jnp.where(held.status != SUCCESS, held.status, run.status)
-    status = jnp.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
-    return run, eq, status
+@functools.lru_cache(maxsize=None)
+def _turning_solver(rtol: float, atol: float, max_steps: int):
+    return functools.partial(_turning_chunk, rtol=rtol, atol=atol, max_steps=max_steps)
+
+
+def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
+                   chunk: int, devices: tuple):
+    """Every turning circle of a batch in one compiled call: chunks of `chunk` lanes
+    (`_turning_chunk`), split across `devices`, each device running its chunks one after
+    another (`remus_jax._sharding.device_map`). A rate-limited rudder's ramp is a piece
+    of its own (an idle piece costs nothing), so steps and ramps share one program."""
+    n = rudders.shape[0]
+    k = len(devices)
+    per = -(-n // (chunk * k)) * chunk * k  # whole chunks, a multiple of the device count
+    lanes = (jax.tree.map(lambda a: pad_to_multiple(a, per), model), pad_to_multiple(rudders, per),
+             pad_to_multiple(rates, per))
+    items = jax.tree.map(lambda a: a.reshape((per // chunk, chunk) + a.shape[1:]), lanes)
+    dtype = rudders.dtype
+    consts = (jnp.asarray(max_time, dtype), bound, jnp.asarray(settle_time, dtype),
+              jnp.asarray(SETTLE_RATE * settle_tol, dtype))
+    solve, mesh = device_map(_turning_solver(float(rtol), float(atol), int(max_steps)), devices)
+    run = gather(solve(put(consts, mesh, split=False), put(items, mesh, split=True)))
+    run = jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:]), run)
+    # The steady turn: the settled state (the third target) polished by Newton's method.
+    eq, settled = _polish(lanes[0], run.at_y[:, 2:3], run.at_rudder[:, 2:3], settle_tol)
+    status = np.where((run.status == SUCCESS) & ~np.asarray(settled)[:, 0], NOT_SETTLED, run.status)
+    return jax.tree.map(lambda a: a[:n], run), np.asarray(eq)[:n, 0], status[:n]
 
 
 def _until_180(run: Run) -> Run:
@@ -694,7 +703,8 @@ def _until_180(run: Run) -> Run:
 
 
 def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle_time=None, max_time=None,
-                  settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024) -> TurningTests:
+                  settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024,
+                  devices=None) -> TurningTests:
     """Turning circles for a batch of designs and rudder angles, in one compiled call.
 
     Each item starts from straight running at x0 = (U0, 0, 0), heading 0 at the origin,
@@ -718,8 +728,11 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     - `settle_tol`: the hold ends once the relative state changes by less than 0.1
       `settle_tol` U0 per L/U0; it must then be within 10 `settle_tol` U0 of the steady turn.
     - `method`: a `remus_jax.Lanes` (its rtol, atol and max_steps per piece).
-    - `chunk`: lanes advanced together (a multiple of 8); larger batches are run in
-      chunks of like turns, inside the same compiled call.
+    - `chunk`: lanes advanced together (a multiple of 8); a larger batch is run in
+      chunks, inside the same compiled call, split across `devices` (default: all
+      devices; on a CPU one unless `jax_num_cpu_devices` is set), each device running
+      its chunks one after another. The results do not depend on the chunk or the
+      device count (to rounding: tested to 1e-12).
 
     **Returns:** a `TurningTests` (arrays (n_designs, n_rudders), or (n_rudders,) for one
     vehicle), with a status per item instead of raising.
@@ -730,6 +743,9 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     settle_tol = _positive("settle_tol", settle_tol)
     if int(chunk) < 8 or int(chunk) % 8:
         raise ParameterError("chunk", "must be a positive multiple of 8", chunk)
+    devices = tuple(jax.devices() if devices is None else devices)
+    if not devices:
+        raise ParameterError("devices", "must name at least one device")
     m = rudders.size
     idx = np.repeat(np.arange(setup.n_designs), m)
     n = idx.size
@@ -753,10 +769,10 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
         status = np.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
         run = _until_180(run)
     else:
-        run, eq, status = _turning_batch(model, dr, rates, jnp.asarray(settle_time, dtype),
-                                         jnp.asarray(max_time, dtype), _bound(setup), settle_tol, meth.rtol, meth.atol,
-                                         meth.max_steps, chunk)
-        eq, status = np.asarray(eq)[:n], np.asarray(status)[:n]
+        run, eq, status = _turning_batch(model, dr, rates, settle_time, max_time, _bound(setup), settle_tol, meth.rtol,
+                                         meth.atol, meth.max_steps, chunk, devices)
+        eq, status = eq[:n], status[:n]
+        run = _until_180(run)
     at_y = np.asarray(run.at_y)[:n]
     speed = np.hypot(eq[:, 0], eq[:, 1])
     ok = status == SUCCESS

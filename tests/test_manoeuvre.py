@@ -197,16 +197,48 @@ def test_a_batch_of_designs_and_angles_is_one_call_equal_to_single_runs(cfd, T):
                 assert getattr(item, key) == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
 
 
-def test_a_large_batch_runs_in_chunks_of_like_turns_with_the_same_results(cfd, T):
+def test_a_large_batch_runs_in_chunks_with_the_same_results(cfd, T):
     designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
     angles = np.radians([2.0, 6.0, 10.0, -7.0, -13.6])
-    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 10 items: two chunks, sorted by turn
+    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 10 items: two chunks
     assert np.all(chunks.ok)
     for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=2.0)]):
         for j in (0, 2, 4):
             one = rj.turning_test(v, T, angles[j])
             for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180"):
                 assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
+
+
+# A batch of two chunks again, in a fresh process with two CPU devices: one chunk on each.
+_TWO_DEVICES = r"""
+import sys
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+jax.config.update("jax_enable_x64", True)
+import numpy as np
+import remus_jax as rj
+assert len(jax.devices()) == 2
+cfd = rj.preset("cfd")
+designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
+one, two = (rj.turning_tests(designs, 3.91 * 1.5**2, np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8,
+                             devices=jax.devices()[:k]) for k in (1, 2))
+keys = ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status")
+np.savez(sys.argv[1], **{f"one_{k}": getattr(one, k) for k in keys}, **{f"two_{k}": getattr(two, k) for k in keys})
+"""
+
+
+def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "two.npz"
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    got = np.load(out)
+    assert np.all(got["one_status"] == 0)
+    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status"):
+        # Each chunk is the same program wherever it runs: bitwise in practice.
+        np.testing.assert_allclose(got[f"two_{key}"], got[f"one_{key}"], rtol=1e-12, atol=0, err_msg=key)
 
 
 def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable, T):
@@ -534,6 +566,7 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.turning_test(v, T, rudder_rate=-1.0), "rudder_rate"),
     (lambda v, T: rj.turning_test(v, T, rudder_rate=float("nan")), "rudder_rate"),
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.3]), "rudders"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=()), "devices"),
     (lambda v, T: rj.zigzag_test(v, T, 0.0), "rudder"),
     (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.0]), "rudders"),
     (lambda v, T: rj.zigzag_test(v, T, math.radians(20.0)), "rudder"),
