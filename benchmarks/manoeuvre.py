@@ -165,6 +165,7 @@ def main(argv=None):
     if len(devs) > 1:
         every = record("remus_jax_all_devices", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs),
                        n, len(devs))
+        # The render says "the same circles, bitwise" for this row: checked here.
         assert all(np.array_equal(getattr(every, q), getattr(res, q), equal_nan=True) for q in QUANTITIES)
     got = np.stack([getattr(res, q) for q in QUANTITIES], axis=-1).reshape(n, 4)
 

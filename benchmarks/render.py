@@ -343,7 +343,8 @@ def block_manoeuvre(docs) -> str:
         if name == "scipy_loop":
             label += f" ({t['items']} items)"
         first = secs(t["first_call_s"]) if "first_call_s" in t else ""
-        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), first, err(errs[name])])
+        error = "the same circles, bitwise" if name == "remus_jax_all_devices" else err(errs[name])
+        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), first, error])
     main = table(["method", "devices", "turning circles a call", "turning circles/s", "first call",
                   "max relative error"], rows)
     labels = {"remus_jax_vs_scipy_loop": "remus_jax / scipy loop (one device, one process)",
