@@ -668,10 +668,11 @@ def _turning_solver(rtol: float, atol: float, max_steps: int):
 
 def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
                    chunk: int, devices: tuple):
-    """Every turning circle of a batch in one compiled call: chunks of `chunk` lanes
+    """Every turning circle of a batch: one compiled call integrates chunks of `chunk` lanes
     (`_turning_chunk`), split across `devices`, each device running its chunks one after
     another (`remus_jax._sharding.device_map`). A rate-limited rudder's ramp is a piece
-    of its own (an idle piece costs nothing), so steps and ramps share one program."""
+    of its own (an idle piece costs nothing), so steps and ramps share one program; a
+    second call polishes the steady turns (Newton's method, vmapped)."""
     n = rudders.shape[0]
     k = len(devices)
     per = -(-n // (chunk * k)) * chunk * k  # whole chunks, a multiple of the device count
@@ -705,14 +706,15 @@ def _until_180(run: Run) -> Run:
 def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle_time=None, max_time=None,
                   settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024,
                   devices=None) -> TurningTests:
-    """Turning circles for a batch of designs and rudder angles, in one compiled call.
+    """Turning circles for a batch of designs and rudder angles: one compiled call
+    integrates them all (split across devices), a second polishes the steady turns.
 
     Each item starts from straight running at x0 = (U0, 0, 0), heading 0 at the origin,
     with the rudder at 0, which then moves to its angle (a step, or at the rate limit);
     the heading change is followed to 90 and 180 deg (each located on the integrator's
-    dense output). The steady turn is the relative state after `settle_time` from the
-    rudder step (integrated on its own: the relative dynamics do not depend on position),
-    polished by Newton's method to the equilibrium at that angle.
+    dense output). The steady turn is the relative state settled from there (integrated
+    on its own: the relative dynamics do not depend on position), polished by Newton's
+    method to the equilibrium at that angle.
 
     **Arguments:**
 
@@ -722,8 +724,8 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
       (`rudder.max_deflection`); positive turns to port for stern rudders.
     - `rudder_rate`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
       design's `rudder.rate_limit`.
-    - `settle_time`: the longest time from the rudder step to the steady turn (s; default
-      400 L/U0; the hold ends once the turn has settled).
+    - `settle_time`: the longest time from 180 deg of heading change to the steady turn
+      (s; default 400 L/U0; the hold ends once the turn has settled).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
     - `settle_tol`: the hold ends once the relative state changes by less than 0.1
       `settle_tol` U0 per L/U0; it must then be within 10 `settle_tol` U0 of the steady turn.
