@@ -162,6 +162,9 @@ def main(argv=None):
     method = rj.Lanes(rtol=rtol, atol=atol)
     devs = jax.devices()
     res = record("remus_jax", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs[:1]), n)
+    if len(devs) > 1 and n <= 1024 * len(devs) // 2:
+        log(f"{n} circles are fewer than one chunk of 1,024 per device: not run on all devices")
+        devs = devs[:1]
     if len(devs) > 1:
         every = record("remus_jax_all_devices", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs),
                        n, len(devs))

@@ -57,9 +57,9 @@ from ._fields import eq11_components, heading_kinematics, rates, vector_field
 from ._integrate._lanes import lanes_final
 from ._integrate._methods import Lanes
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
-from ._misc import batch_shape, check_float64_leaves, pad_to_multiple, require_float64
+from ._misc import batch_shape, check_count, check_float64_leaves, pad_to_multiple, require_float64
 from ._model import Model, compile_model
-from ._sharding import device_map, gather, put
+from ._sharding import check_devices, device_map, gather, put
 from ._stability import hurwitz_stable as _hurwitz_stable
 from ._stability import jacobian_of
 from ._vehicle import Vehicle
@@ -645,50 +645,52 @@ def _lane(shape, index) -> int:
     return int(np.ravel_multi_index(tuple(int(i) for i in index), shape))
 
 
-def _turning_chunk(consts, item, *, rtol, atol, max_steps):
-    """The turning circles of one chunk of lanes: the heading change to 90 and 180 deg (6
-    states, with events), then the relative state alone settled from there (3 states; it
-    does not depend on position). `consts` = (max_time, bound, settle_time, settle_rate),
-    `item` = (model, rudders, rates), one lane each. **Returns:** a `Run`."""
-    max_time, bound, settle_time, settle_rate = consts
-    model, rudders, rates = item
-    n = rudders.shape[0]
-    dtype = rudders.dtype
-    levels = jnp.stack([jnp.full(n, jnp.pi / 2, dtype), jnp.full(n, jnp.pi, dtype), jnp.full(n, settle_time, dtype)],
-                       axis=-1)
-    return run_program(model, _start_states(model), rudders, rates, jnp.asarray([ABS_HEADING, ABS_HEADING, SETTLE]),
-                       levels, jnp.full((n, 3), jnp.nan, dtype), max_time, bound, rtol, atol, max_steps,
-                       n_pieces(3, 0, True), settle_rate, (True, True))
+def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):
+    """`run_program` on one chunk of lanes, from straight running at x0: `consts` =
+    (max_time, bound, settle_rate), `item` = (model, command0, rates, levels, commands),
+    one lane each; `kinds` (a tuple) and `n_iter` as for `run_program`."""
+    max_time, bound, settle_rate = consts
+    model, command0, rates, levels, commands = item
+    uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
+    return run_program(model, _start_states(model), command0, rates, jnp.asarray(kinds, jnp.int32), levels, commands,
+                       max_time, bound, rtol, atol, max_steps, n_iter, settle_rate, uses)
 
 
 @functools.lru_cache(maxsize=None)
-def _turning_solver(rtol: float, atol: float, max_steps: int):
-    return functools.partial(_turning_chunk, rtol=rtol, atol=atol, max_steps=max_steps)
+def _chunk_solver(kinds: tuple, n_iter: int, rtol: float, atol: float, max_steps: int):
+    return functools.partial(_program_chunk, kinds=kinds, n_iter=n_iter, rtol=rtol, atol=atol, max_steps=max_steps)
 
 
-def _turning_batch(model, rudders, rates, settle_time, max_time, bound, settle_tol, rtol, atol, max_steps,
-                   chunk: int, devices: tuple):
-    """Every turning circle of a batch: one compiled call integrates chunks of `chunk` lanes
-    (`_turning_chunk`), split across `devices`, each device running its chunks one after
+def _chunked_program(setup: _Setup, model, command0, rates, kinds, levels, commands, max_time, n_iter: int,
+                     chunk: int, devices: tuple, settle_rate=0.0) -> Run:
+    """A program for a batch of lanes larger than one chunk, in one compiled call: chunks
+    of `chunk` lanes split across `devices`, each device running its chunks one after
     another (`remus_jax._sharding.device_map`). A rate-limited rudder's ramp is a piece
-    of its own (an idle piece costs nothing), so steps and ramps share one program; a
-    second call polishes the steady turns (Newton's method, vmapped)."""
-    n = rudders.shape[0]
+    of its own (an idle piece costs nothing), so steps and ramps share one program. Each
+    chunk's arithmetic does not depend on the others, so the results are those of one
+    loop over all lanes; a loop of 1,024 lanes runs each lane's step faster than one over
+    a whole large batch (docs/performance.md, "Manoeuvres"). **Returns:** the `Run`
+    (numpy) of the lanes given (padded to whole chunks and back)."""
+    n = command0.shape[0]
     k = len(devices)
     per = -(-n // (chunk * k)) * chunk * k  # whole chunks, a multiple of the device count
-    lanes = (jax.tree.map(lambda a: pad_to_multiple(a, per), model), pad_to_multiple(rudders, per),
-             pad_to_multiple(rates, per))
+    lanes = jax.tree.map(lambda a: pad_to_multiple(a, per), (model, command0, rates, levels, commands))
     items = jax.tree.map(lambda a: a.reshape((per // chunk, chunk) + a.shape[1:]), lanes)
-    dtype = rudders.dtype
-    consts = (jnp.asarray(max_time, dtype), bound, jnp.asarray(settle_time, dtype),
-              jnp.asarray(SETTLE_RATE * settle_tol, dtype))
-    solve, mesh = device_map(_turning_solver(float(rtol), float(atol), int(max_steps)), devices)
+    dtype = command0.dtype
+    consts = (jnp.asarray(max_time, dtype), _bound(setup), jnp.asarray(settle_rate, dtype))
+    meth = setup.method
+    solve, mesh = device_map(_chunk_solver(tuple(int(x) for x in kinds), int(n_iter), float(meth.rtol),
+                                           float(meth.atol), int(meth.max_steps)), devices)
     run = gather(solve(put(consts, mesh, split=False), put(items, mesh, split=True)))
-    run = jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:]), run)
-    # The steady turn: the settled state (the third target) polished by Newton's method.
-    eq, settled = _polish(lanes[0], run.at_y[:, 2:3], run.at_rudder[:, 2:3], settle_tol)
-    status = np.where((run.status == SUCCESS) & ~np.asarray(settled)[:, 0], NOT_SETTLED, run.status)
-    return jax.tree.map(lambda a: a[:n], run), np.asarray(eq)[:n, 0], status[:n]
+    return jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:])[:n], run)
+
+
+def _check_chunking(chunk, devices):
+    rule = "must be a positive multiple of 8"
+    n = check_count("chunk", chunk, 8, rule)
+    if n % 8:
+        raise ParameterError("chunk", rule, chunk)
+    return n, check_devices(devices)
 
 
 def _until_180(run: Run) -> Run:
@@ -743,11 +745,7 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     rudders = _check_angles("rudders", rudders, setup)
     settle_time, max_time = _times(setup, settle_time, max_time)
     settle_tol = _positive("settle_tol", settle_tol)
-    if int(chunk) < 8 or int(chunk) % 8:
-        raise ParameterError("chunk", "must be a positive multiple of 8", chunk)
-    devices = tuple(jax.devices() if devices is None else devices)
-    if not devices:
-        raise ParameterError("devices", "must name at least one device")
+    chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     idx = np.repeat(np.arange(setup.n_designs), m)
     n = idx.size
@@ -757,7 +755,6 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     dtype = jnp.result_type(float)
     dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), chunk), dtype)
     rates = jnp.asarray(setup.rate[padded], dtype)
-    meth = setup.method
     if padded.size == chunk:
         # One chunk: 90 and 180 deg, then the steady turn settled from there, as a short
         # program (the zig-zag's and the pull-out's compiled program serves it too).
@@ -771,9 +768,15 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
         status = np.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
         run = _until_180(run)
     else:
-        run, eq, status = _turning_batch(model, dr, rates, settle_time, max_time, _bound(setup), settle_tol, meth.rtol,
-                                         meth.atol, meth.max_steps, chunk, devices)
-        eq, status = eq[:n], status[:n]
+        levels = jnp.stack([jnp.full(dr.shape, jnp.pi / 2, dtype), jnp.full(dr.shape, jnp.pi, dtype),
+                            jnp.full(dr.shape, settle_time, dtype)], axis=-1)
+        run = _chunked_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels,
+                               jnp.full(levels.shape, jnp.nan, dtype), max_time, n_pieces(3, 0, True), chunk, devices,
+                               SETTLE_RATE * settle_tol)
+        # The steady turn: the settled state (the third target) polished by Newton's method.
+        eq, settled = _polish(model, run.at_y[:, 2:3], run.at_rudder[:, 2:3], settle_tol)
+        eq, settled, status = np.asarray(eq)[:n, 0], np.asarray(settled)[:n, 0], run.status[:n]
+        status = np.where((status == SUCCESS) & ~settled, NOT_SETTLED, status)
         run = _until_180(run)
     at_y = np.asarray(run.at_y)[:n]
     speed = np.hypot(eq[:, 0], eq[:, 1])
@@ -915,9 +918,23 @@ class ZigZagTests:
     def ok(self):
         return self.status == SUCCESS
 
+    def item(self, *index) -> ZigZagTest:
+        """One zig-zag test of the batch as a `ZigZagTest` (index: design, rudder)."""
+        g = lambda a: float(np.asarray(a)[index])  # noqa: E731
+        times = lambda a: tuple(float(x) for x in np.asarray(a)[index])  # noqa: E731
+        return ZigZagTest(
+            rudder=float(np.asarray(self.rudders)[index[-1]]), heading=float(np.asarray(self.headings)[index[-1]]),
+            rudder_rate=g(self.rudder_rate), first_overshoot=g(self.first_overshoot),
+            second_overshoot=g(self.second_overshoot), period=g(self.period),
+            time_to_first_switch=g(self.time_to_first_switch), switch_times=times(self.switch_times),
+            extremum_times=times(self.extremum_times), length=g(self.length), speed=g(self.speed),
+            status=MANOEUVRE_STATUS_NAMES[int(np.asarray(self.status)[index])],
+            pieces=None if self.pieces is None else self.pieces.lane(_lane(self.status.shape, index)),
+        )
+
 
 def zigzag_tests(vehicle: Vehicle, thrust, rudders, headings=None, *, rudder_rate=None, max_time=None,
-                 method: Lanes | None = None) -> ZigZagTests:
+                 method: Lanes | None = None, chunk: int = 1024, devices=None) -> ZigZagTests:
     """Zig-zag tests for a batch of designs and (rudder, heading) pairs, in one compiled call.
 
     **Arguments:**
@@ -929,6 +946,8 @@ def zigzag_tests(vehicle: Vehicle, thrust, rudders, headings=None, *, rudder_rat
     - `rudder_rate`: the rate limit (rad/s, > 0); default each design's `rudder.rate_limit`.
     - `max_time`: the time allowed for each reversal and each extremum (s; default 400 L/U0).
     - `method`: a `remus_jax.Lanes`.
+    - `chunk`, `devices`: as for `turning_tests` (a batch larger than one chunk runs in
+      chunks split across the devices; the same numbers).
 
     **Returns:** a `ZigZagTests`, with a status per item ("not_reached" where the vehicle
     never reaches the heading or never checks its yaw).
@@ -946,6 +965,7 @@ def zigzag_tests(vehicle: Vehicle, thrust, rudders, headings=None, *, rudder_rat
     if np.any(setup.Q == 0):
         raise ParameterError("vehicle", "the rudder exerts no yaw moment (Q = 0: no rudder area, or no arm)")
     _, max_time = _times(setup, None, max_time)
+    chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     model, idx, n, padded = _lanes_of(setup, m)
     dtype = jnp.result_type(float)
@@ -959,8 +979,12 @@ def zigzag_tests(vehicle: Vehicle, thrust, rudders, headings=None, *, rudder_rat
     # other) the rudder is reversed; between reversals the heading's extremum (r = 0).
     levels = jnp.stack([sides * hd, zero, -sides * hd, zero, sides * hd], axis=-1)
     commands = jnp.stack([-dr, nan, dr, nan, -dr], axis=-1)
-    run = _short_program(setup, model, dr, rates, (HEADING, YAW_EXTREMUM, HEADING, YAW_EXTREMUM, HEADING), levels,
-                         commands, max_time)
+    kinds = (HEADING, YAW_EXTREMUM, HEADING, YAW_EXTREMUM, HEADING)
+    if padded.size <= chunk:  # the short program, compiled once for the zig-zag and the pull-out
+        run = _short_program(setup, model, dr, rates, kinds, levels, commands, max_time)
+    else:
+        run = _chunked_program(setup, model, dr, rates, kinds, levels, commands, max_time, _SHORT_PIECES, chunk,
+                               devices)
     at_t, at_y = np.asarray(run.at_t)[:n], np.asarray(run.at_y)[:n]
     side, hdn = np.asarray(sides)[:n], np.asarray(hd)[:n]
     status = np.asarray(run.status)[:n]
@@ -1013,15 +1037,7 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
         if single is None:
             raise
         raise ParameterError(single, e.rule, None if e.value is None else np.ravel(e.value)[0].item()) from None
-    return ZigZagTest(
-        rudder=float(z.rudders[0]), heading=float(z.headings[0]), rudder_rate=float(z.rudder_rate[0]),
-        first_overshoot=float(z.first_overshoot[0]), second_overshoot=float(z.second_overshoot[0]),
-        period=float(z.period[0]), time_to_first_switch=float(z.time_to_first_switch[0]),
-        switch_times=tuple(float(x) for x in z.switch_times[0]),
-        extremum_times=tuple(float(x) for x in z.extremum_times[0]), length=float(z.length[0]),
-        speed=float(z.speed[0]), status=MANOEUVRE_STATUS_NAMES[int(z.status[0])],
-        pieces=z.pieces.lane(0),
-    )
+    return z.item(0)
 
 
 # The most pieces a history has: a short program's, and one more past its end (t1).

@@ -26,7 +26,7 @@ from ._integrate._simulate import integrate_trajectories
 from ._integrate._tails import tails_of
 from ._misc import as_states, check_count, pad_to_multiple
 from ._model import Model, compile_model
-from ._sharding import device_map, gather, put
+from ._sharding import check_devices, device_map, gather, put
 from ._stability import jacobian_x0_of
 from ._vehicle import Vehicle, check_single
 
@@ -212,9 +212,7 @@ def phase_portrait(
         raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if dtype == "float32" and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
-    devices = tuple(jax.devices() if devices is None else devices)
-    if not devices:
-        raise ParameterError("devices", "must name at least one device")
+    devices = check_devices(devices)
     eqs = tuple(equilibria_of(model))
     tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if linear_tail else None
     final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,

@@ -209,7 +209,8 @@ def test_a_large_batch_runs_in_chunks_with_the_same_results(cfd, T):
                 assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
 
 
-# A batch of two chunks again, in a fresh process with two CPU devices: one chunk on each.
+# Batches of two chunks (turning circles, zig-zags) again, in a fresh process with two CPU
+# devices: one chunk on each.
 _TWO_DEVICES = r"""
 import sys
 import jax
@@ -220,14 +221,18 @@ import remus_jax as rj
 assert len(jax.devices()) == 2
 cfd = rj.preset("cfd")
 designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
-one, two = (rj.turning_tests(designs, 3.91 * 1.5**2, np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8,
-                             devices=jax.devices()[:k]) for k in (1, 2))
+angles = np.radians([2.0, 6.0, 10.0, -7.0, -13.6])
+one, two = (rj.turning_tests(designs, 3.91 * 1.5**2, angles, chunk=8, devices=jax.devices()[:k]) for k in (1, 2))
+zig = [rj.zigzag_tests(designs, 3.91 * 1.5**2, angles[1:], chunk=8, devices=jax.devices()[:k]) for k in (1, 2)]
 keys = ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status")
-np.savez(sys.argv[1], **{f"one_{k}": getattr(one, k) for k in keys}, **{f"two_{k}": getattr(two, k) for k in keys})
+zkeys = ("first_overshoot", "second_overshoot", "period")
+np.savez(sys.argv[1], **{f"one_{k}": getattr(one, k) for k in keys}, **{f"two_{k}": getattr(two, k) for k in keys},
+         **{f"one_{k}": getattr(zig[0], k) for k in zkeys}, **{f"two_{k}": getattr(zig[1], k) for k in zkeys},
+         zig_ok=np.all(zig[0].ok))
 """
 
 
-def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(tmp_path):
+def test_a_batch_split_across_two_cpu_devices_gives_the_same_manoeuvres(tmp_path):
     import subprocess
     import sys
 
@@ -236,7 +241,9 @@ def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(tmp_path):
     assert p.returncode == 0, p.stderr[-2000:]
     got = np.load(out)
     assert np.all(got["one_status"] == 0)
-    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status"):
+    assert got["zig_ok"]
+    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status",
+                "first_overshoot", "second_overshoot", "period"):
         # Each chunk is the same program wherever it runs: bitwise in practice.
         np.testing.assert_allclose(got[f"two_{key}"], got[f"one_{key}"], rtol=1e-12, atol=0, err_msg=key)
 
@@ -312,14 +319,20 @@ def test_zigzag_equals_an_independent_scipy_simulation(cfd, stable, T, ref, stab
         assert getattr(z, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
 
 
-def test_a_batch_of_zigzags_equals_single_runs(cfd, stable, T):
-    z = rj.zigzag_tests(rj.stack_vehicles([cfd, stable]), T, np.radians([10.0, -8.0]))
-    assert z.first_overshoot.shape == (2, 2) and np.all(z.ok)
+def test_a_batch_of_zigzags_in_chunks_equals_single_runs(cfd, stable, T):
+    angles = np.radians([10.0, -8.0, 6.0, 13.0, -12.0])
+    # 10 items in chunks of 8: two chunks (the singles run as one short program each),
+    # with a rate-limited rudder.
+    z = rj.zigzag_tests(rj.stack_vehicles([cfd, stable]), T, angles, chunk=8, rudder_rate=math.radians(10.0))
+    assert z.first_overshoot.shape == (2, 5) and np.all(z.ok)
     for i, v in enumerate([cfd, stable]):
-        for j, a in enumerate(np.radians([10.0, -8.0])):
-            one = rj.zigzag_test(v, T, a)
-            assert z.first_overshoot[i, j] == pytest.approx(one.first_overshoot, rel=1e-10)
-            assert z.period[i, j] == pytest.approx(one.period, rel=1e-10)
+        for j, a in enumerate(angles):
+            one = rj.zigzag_test(v, T, a, rudder_rate=math.radians(10.0))
+            for key in ("first_overshoot", "second_overshoot", "period", "time_to_first_switch"):
+                assert getattr(z, key)[i, j] == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
+    t, y, _ = rj.manoeuvre_history(z.item(1, 4))  # the batch's pieces give the item's history
+    t1, y1, _ = rj.manoeuvre_history(rj.zigzag_test(stable, T, angles[4], rudder_rate=math.radians(10.0)))
+    np.testing.assert_allclose(y, y1, rtol=0, atol=1e-9)
 
 
 def test_the_unstable_vehicle_overshoots_far_more_than_the_stable_one(cfd, stable, T):
@@ -567,6 +580,15 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.turning_test(v, T, rudder_rate=float("nan")), "rudder_rate"),
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.3]), "rudders"),
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=()), "devices"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=["cpu"]), "devices"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=12), "chunk"),
+    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], chunk=0), "chunk"),
+    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=3), "devices"),
+    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=jax.devices()[0]), "devices"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=jax.devices()[:1] * 2), "devices"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk="abc"), "chunk"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=8.5), "chunk"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=float("nan")), "chunk"),
     (lambda v, T: rj.zigzag_test(v, T, 0.0), "rudder"),
     (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.0]), "rudders"),
     (lambda v, T: rj.zigzag_test(v, T, math.radians(20.0)), "rudder"),

@@ -77,7 +77,6 @@ or without the turning constraint (for a robust design, the first vehicle's).
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any
 

@@ -49,8 +49,8 @@ from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
 from .._misc import check_count, pad_to_multiple
-from .._model import Model, compile_model
-from .._sharding import device_map, gather, put
+from .._model import compile_model
+from .._sharding import check_devices, device_map, gather, put
 from .._vehicle import Vehicle, check_single
 from ._closed_loop import (
     SERIES,
@@ -229,9 +229,7 @@ def run_montecarlo(
     direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction
     variation = parse_current_variation(variation) if isinstance(variation, str) else variation
     disturbance_sigma(1.0, disturbance)
-    devices = tuple(jax.devices() if devices is None else devices)
-    if not devices:
-        raise ParameterError("devices", "must name at least one device", devices)
+    devices = check_devices(devices)
 
     U0 = float(model.U0)
     G = min(int(group), n)
