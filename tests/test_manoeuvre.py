@@ -209,8 +209,9 @@ def test_a_large_batch_runs_in_chunks_with_the_same_results(cfd, T):
                 assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
 
 
-# Batches of two chunks (turning circles, zig-zags) again, in a fresh process with two CPU
-# devices: one chunk on each.
+# The batch of test_a_large_batch_runs_in_chunks_with_the_same_results again, in a fresh
+# process with two CPU devices: one chunk on each. (The zig-zag batches run the same
+# chunked program, `_chunked_program`.)
 _TWO_DEVICES = r"""
 import sys
 import jax
@@ -221,31 +222,27 @@ import remus_jax as rj
 assert len(jax.devices()) == 2
 cfd = rj.preset("cfd")
 designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
-angles = np.radians([2.0, 6.0, 10.0, -7.0, -13.6])
-one, two = (rj.turning_tests(designs, 3.91 * 1.5**2, angles, chunk=8, devices=jax.devices()[:k]) for k in (1, 2))
-zig = [rj.zigzag_tests(designs, 3.91 * 1.5**2, angles[1:], chunk=8, devices=jax.devices()[:k]) for k in (1, 2)]
-keys = ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status")
-zkeys = ("first_overshoot", "second_overshoot", "period")
-np.savez(sys.argv[1], **{f"one_{k}": getattr(one, k) for k in keys}, **{f"two_{k}": getattr(two, k) for k in keys},
-         **{f"one_{k}": getattr(zig[0], k) for k in zkeys}, **{f"two_{k}": getattr(zig[1], k) for k in zkeys},
-         zig_ok=np.all(zig[0].ok))
+two = rj.turning_tests(designs, float(sys.argv[2]), np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
+np.savez(sys.argv[1], **{k: getattr(two, k) for k in sys.argv[3:]})
 """
 
 
-def test_a_batch_split_across_two_cpu_devices_gives_the_same_manoeuvres(tmp_path):
+def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(cfd, T, tmp_path):
     import subprocess
     import sys
 
+    keys = ["advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status"]
     out = tmp_path / "two.npz"
-    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out)], capture_output=True, text=True, timeout=300)
+    p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(out), repr(T), *keys], capture_output=True,
+                       text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
-    got = np.load(out)
-    assert np.all(got["one_status"] == 0)
-    assert got["zig_ok"]
-    for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180", "status",
-                "first_overshoot", "second_overshoot", "period"):
+    two = np.load(out)
+    designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
+    one = rj.turning_tests(designs, T, np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
+    assert np.all(one.ok)
+    for key in keys:
         # Each chunk is the same program wherever it runs: bitwise in practice.
-        np.testing.assert_allclose(got[f"two_{key}"], got[f"one_{key}"], rtol=1e-12, atol=0, err_msg=key)
+        np.testing.assert_allclose(two[key], getattr(one, key), rtol=1e-12, atol=0, err_msg=key)
 
 
 def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable, T):
