@@ -735,8 +735,9 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
     - `chunk`: lanes advanced together (a multiple of 8); a larger batch is run in
       chunks, inside the same compiled call, split across `devices` (default: all
       devices; on a CPU one unless `jax_num_cpu_devices` is set), each device running
-      its chunks one after another. The results do not depend on the chunk or the
-      device count (to rounding: tested to 1e-12).
+      its chunks one after another; a batch of one chunk runs on JAX's default device.
+      The results do not depend on the chunk or the device count (to rounding: tested
+      to 1e-12).
 
     **Returns:** a `TurningTests` (arrays (n_designs, n_rudders), or (n_rudders,) for one
     vehicle), with a status per item instead of raising.
