@@ -628,6 +628,7 @@ class TurningTests:
 
     def item(self, *index) -> TurningTest:
         """One turning circle of the batch as a `TurningTest` (index: design, rudder)."""
+        lane = _lane(self.status.shape, index)
         g = lambda a: float(np.asarray(a)[index])  # noqa: E731
         r = g(self.steady_r)
         return TurningTest(
@@ -637,12 +638,20 @@ class TurningTests:
             steady_r=r, time_90=g(self.time_90), time_180=g(self.time_180),
             direction="starboard" if r > 0 else "port", length=g(self.length), speed=g(self.speed),
             status=MANOEUVRE_STATUS_NAMES[int(np.asarray(self.status)[index])],
-            pieces=None if self.pieces is None else self.pieces.lane(_lane(self.status.shape, index)),
+            pieces=None if self.pieces is None else self.pieces.lane(lane),
         )
 
 
 def _lane(shape, index) -> int:
-    return int(np.ravel_multi_index(tuple(int(i) for i in index), shape))
+    """The lane of item `index` of a batch of `shape` (design, rudder), checked: one
+    integer per axis, within it."""
+    names = "(design, rudder)" if len(shape) == 2 else "(rudder,)"
+    if len(index) != len(shape) or not all(isinstance(i, (int, np.integer)) and not isinstance(i, bool)
+                                           for i in index):
+        raise ParameterError("index", f"item takes one integer per axis of the batch: {names}", index)
+    if not all(-k <= i < k for i, k in zip(index, shape)):
+        raise ParameterError("index", f"must be within the batch's shape {shape} {names}", index)
+    return int(np.ravel_multi_index(tuple(int(i) % k for i, k in zip(index, shape)), shape))
 
 
 def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):
@@ -736,8 +745,8 @@ def turning_tests(vehicle: Vehicle, thrust, rudders, *, rudder_rate=None, settle
       chunks, inside the same compiled call, split across `devices` (default: all
       devices; on a CPU one unless `jax_num_cpu_devices` is set), each device running
       its chunks one after another; a batch of one chunk runs on JAX's default device.
-      The results do not depend on the chunk or the device count (to rounding: tested
-      to 1e-12).
+      The results do not depend on the chunk or the device count (to rounding; the
+      tests compare to 1e-12).
 
     **Returns:** a `TurningTests` (arrays (n_designs, n_rudders), or (n_rudders,) for one
     vehicle), with a status per item instead of raising.
@@ -921,6 +930,7 @@ class ZigZagTests:
 
     def item(self, *index) -> ZigZagTest:
         """One zig-zag test of the batch as a `ZigZagTest` (index: design, rudder)."""
+        lane = _lane(self.status.shape, index)
         g = lambda a: float(np.asarray(a)[index])  # noqa: E731
         times = lambda a: tuple(float(x) for x in np.asarray(a)[index])  # noqa: E731
         return ZigZagTest(
@@ -930,7 +940,7 @@ class ZigZagTests:
             time_to_first_switch=g(self.time_to_first_switch), switch_times=times(self.switch_times),
             extremum_times=times(self.extremum_times), length=g(self.length), speed=g(self.speed),
             status=MANOEUVRE_STATUS_NAMES[int(np.asarray(self.status)[index])],
-            pieces=None if self.pieces is None else self.pieces.lane(_lane(self.status.shape, index)),
+            pieces=None if self.pieces is None else self.pieces.lane(lane),
         )
 
 

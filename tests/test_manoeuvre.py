@@ -581,6 +581,8 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=12), "chunk"),
     (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], chunk=0), "chunk"),
     (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=3), "devices"),
+    (lambda v, T: rj.turning_tests(v, T, [0.1]).item(0, 0), "index"),
+    (lambda v, T: rj.zigzag_tests(v, T, [0.1]).item(1), "index"),
     (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=jax.devices()[0]), "devices"),
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=jax.devices()[:1] * 2), "devices"),
     (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk="abc"), "chunk"),

@@ -208,9 +208,10 @@ def run_montecarlo(
     if n_profile > n_times:
         raise ParameterError("n_profile", "must be between 2 and n_times", n_profile)
     group = check_count("group", group)
-    chunk = check_count("chunk", chunk, 1, "must be a positive multiple of group")
+    rule = f"must be a positive multiple of group ({group})"
+    chunk = check_count("chunk", chunk, 1, rule)
     if chunk % group:
-        raise ParameterError("chunk", f"must be a positive multiple of group ({group})", chunk)
+        raise ParameterError("chunk", rule, chunk)
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
