@@ -55,7 +55,7 @@ from ._equilibria import _scaled_rates
 from ._errors import ParameterError
 from ._fields import eq11_components, heading_kinematics, rates, vector_field
 from ._integrate._lanes import lanes_final
-from ._integrate._methods import Lanes
+from ._integrate._methods import Lanes, check_method
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._misc import batch_shape, check_count, check_float64_leaves, pad_to_multiple, require_float64
 from ._model import Model, compile_model
@@ -419,11 +419,7 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
     if not isinstance(method, Lanes):
         raise ParameterError("method", "manoeuvres locate their events on the lanes integrator: give "
                              "remus_jax.Lanes(rtol, atol, max_steps)", type(method).__name__)
-    from ._misc import check_tolerances
-
-    check_tolerances(method.rtol, method.atol)
-    if not isinstance(method.compaction, (bool, np.bool_)):
-        raise ParameterError("method.compaction", "must be True or False", method.compaction)
+    check_method(method)  # tolerances, max_steps, compaction a bool
     if not method.compaction:
         raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
                              "event); leave it True", method.compaction)

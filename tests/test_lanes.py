@@ -139,7 +139,6 @@ def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
 
 
 def test_final_states_equal_diffraxs_to_rounding(cfd):
-    model = rj.compile_model(cfd, T)
     rng = np.random.default_rng(12)
     y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(16, 3))
     final, status = rj.simulate_final(cfd, T, y0, 25.0, method=rj.Lanes(rtol=1e-7, atol=1e-9))

@@ -594,6 +594,7 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.zigzag_test(v, T, 0.1, 0.0), "heading"),
     (lambda v, T: rj.zigzag_test(v, T, rudder_rate=0.0), "rudder_rate"),
     (lambda v, T: rj.turning_test(v, T, method=rj.Vmap()), "method"),
+    (lambda v, T: rj.turning_test(v, T, method=rj.Lanes(max_steps=0)), "method.max_steps"),
     (lambda v, T: rj.turning_test(rj.stack_vehicles([v, v]), T), "vehicle"),
     (lambda v, T: rj.turning_test(v, -1.0), "thrust"),
     (lambda v, T: rj.pullout_test(v, T, 1.0), "rudder"),

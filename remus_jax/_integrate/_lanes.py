@@ -97,15 +97,6 @@ class _NotAnODETerm(diffrax.AbstractTerm):
         raise NotImplementedError
 
 
-def _dot(weights, terms):
-    """sum_j w_j x_j in order, as a sequential dot product (skipping zero weights)."""
-    total = None
-    for w, x in zip(weights, terms):
-        if w != 0.0:
-            total = w * x if total is None else total + w * x
-    return total
-
-
 def tsit5_step(field, t0, h, y, f0, *, stages=False):
     """One Tsit5 step of the structure-of-arrays state `y` (a tuple of components) from
     `t0` by `h`, as diffrax's `AbstractRungeKutta.step` computes it: the stage increments
