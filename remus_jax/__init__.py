@@ -83,6 +83,7 @@ _EXPORTS = {
     "find_equilibria_batch": ("._equilibria", "find_equilibria_batch"),
     "turning_circle": ("._equilibria", "turning_circle"),
     "ParameterError": ("._errors", "ParameterError"),
+    "PhysicsWarning": ("._errors", "PhysicsWarning"),
     "StoreError": ("._errors", "StoreError"),
     "VehicleFileError": ("._errors", "VehicleFileError"),
     "body_current": ("._fields", "body_current"),
@@ -247,7 +248,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
     from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
-    from ._errors import ParameterError, StoreError, VehicleFileError
+    from ._errors import ParameterError, PhysicsWarning, StoreError, VehicleFileError
     from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
     from ._integrate import (
         METHODS,
@@ -419,5 +420,5 @@ __all__ = [
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",
     "STORE_FORMAT", "load_montecarlo",
     # errors and settings
-    "ParameterError", "StoreError", "VehicleFileError", "is_float64",
+    "ParameterError", "PhysicsWarning", "StoreError", "VehicleFileError", "is_float64",
 ]

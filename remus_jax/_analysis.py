@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from ._current import Current
+from ._current import Current, check_steady_current
 from ._equilibria import Equilibrium, equilibria_of
 from ._misc import module_repr
 from ._model import compile_model
@@ -102,6 +102,7 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
     less the command's own keys).
     """
     check_single(vehicle, "analyse")
+    check_steady_current(current)
     model = compile_model(vehicle, thrust)
     ev = np.asarray(eigenvalues(jacobian_x0_of(model)))
     ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))

@@ -15,7 +15,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
-from ._misc import check, float_array, module_repr
+from ._misc import check, float_array, float_field, module_repr, require_float64
 
 __all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
 
@@ -77,10 +77,12 @@ class Current(AbstractCurrent):
     `Current` whose leaves have a leading axis (arrays of one shape).
     """
 
-    speed: Any = eqx.field(converter=float_array)
-    direction: Any = eqx.field(converter=float_array)
+    speed: Any = float_field("current.speed")
+    direction: Any = float_field("current.direction")
 
     def __check_init__(self):
+        # Built before float64 is on, its leaves would stay float32 when used later.
+        require_float64("a Current")
         check("current.speed", self.speed, "must be >= 0 (m/s)", lambda v: v >= 0)
         check("current.direction", self.direction, "", None)
 
@@ -91,7 +93,8 @@ class Current(AbstractCurrent):
     @classmethod
     def from_degrees(cls, speed, direction_deg) -> "Current":
         """A current of `speed` m/s flowing towards `direction_deg` degrees."""
-        return cls(speed=speed, direction=jnp.deg2rad(float_array(direction_deg)))
+        require_float64("a Current")
+        return cls(speed=speed, direction=jnp.deg2rad(float_array(direction_deg, "direction_deg")))
 
     @property
     def velocity(self):
@@ -202,6 +205,22 @@ def as_current(current) -> AbstractCurrent:
 
         raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
     return current
+
+
+def check_steady_current(current, field: str = "current") -> None:
+    """None or one steady uniform `Current` (not a batch, built in float64), else a
+    ParameterError naming `field`."""
+    from ._errors import ParameterError
+    from ._misc import check_float64_leaves
+
+    if current is None:
+        return
+    if not isinstance(current, Current):
+        raise ParameterError(field, "must be a steady uniform remus_jax.Current (e.g. "
+                             "rj.Current.from_degrees(0.5, 90)) or None", type(current).__name__)
+    check_float64_leaves(current, field)
+    if jnp.ndim(current.speed) != 0 or jnp.ndim(current.direction) != 0:
+        raise ParameterError(field, "must be one current, not a batch", tuple(jnp.shape(current.speed)))
 
 
 def _trailing(a, t):

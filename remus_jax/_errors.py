@@ -35,3 +35,9 @@ class StoreError(ValueError):
         self.path = str(path)
         self.rule = rule
         super().__init__(f"{self.path}: {rule}")
+
+
+class PhysicsWarning(UserWarning):
+    """A value is legal but physically odd for a REMUS-like vehicle (a cross-flow drag that
+    pushes, rudders ahead of the centre of buoyancy, a speed far beyond the coefficients'
+    range). The message names the field; the computation goes on."""

@@ -8,6 +8,7 @@ validated at the edge.
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import equinox as eqx
 import jax
@@ -17,9 +18,35 @@ import numpy as np
 from ._errors import ParameterError
 
 
-def float_array(x):
-    """`x` as an array of the default float dtype (float64 once `jax_enable_x64` is on)."""
-    return jnp.asarray(x, dtype=jnp.result_type(float))
+def float_array(x, field: str | None = None):
+    """`x` as an array of the default float dtype (float64 once `jax_enable_x64` is on).
+
+    Refused with a ParameterError naming `field`: text and bools (a number was meant, and
+    `True` would silently be 1.0), and floats of less than double precision (a float32
+    value has lost its digits already: `np.float32(3.12)` is 3.119999886)."""
+    name = field or "value"
+    if isinstance(x, (str, bytes, bool, np.bool_)):
+        raise ParameterError(name, "must be a number", x)
+    dt = getattr(x, "dtype", None)
+    if dt is not None:
+        dt = np.dtype(dt)
+        if dt.kind == "b":
+            raise ParameterError(name, "must be a number, not a bool", show(x) if concrete(x) is not None else None)
+        if dt.kind == "f" and dt.itemsize < 8:
+            raise ParameterError(name, f"holds {dt.name} values, which have lost digits already: give Python floats "
+                                 "or float64 arrays (and enable float64 before building any array)")
+        if dt.kind not in "fiuc":
+            raise ParameterError(name, "must be a number", type(x).__name__)
+    try:
+        return jnp.asarray(x, dtype=jnp.result_type(float))
+    except (TypeError, ValueError):
+        raise ParameterError(name, "must be a number or an array of numbers", type(x).__name__) from None
+
+
+def float_field(name: str, **kwargs):
+    """An equinox field of floats converted by `float_array` (refusing text, bools and
+    float32 with a ParameterError naming `name`)."""
+    return eqx.field(converter=functools.partial(float_array, field=name), **kwargs)
 
 
 def concrete(x) -> np.ndarray | None:
@@ -27,6 +54,21 @@ def concrete(x) -> np.ndarray | None:
     if isinstance(x, jax.core.Tracer):
         return None
     return np.asarray(x)
+
+
+def number_array(field: str, value) -> np.ndarray | None:
+    """The concrete value of `value` as a float numpy array (None while traced); text, a
+    bool, None or anything else that is not a number is a ParameterError naming `field`."""
+    if isinstance(value, jax.core.Tracer):
+        return None
+    if isinstance(value, (str, bytes, bool, np.bool_)) or value is None:
+        raise ParameterError(field, "must be a number", value)
+    a = np.asarray(value)
+    if a.dtype.kind == "b":
+        raise ParameterError(field, "must be a number, not a bool", show(a))
+    if a.dtype.kind not in "fiuc":
+        raise ParameterError(field, "must be a number", value if a.ndim == 0 else type(value).__name__)
+    return a.astype(float) if a.dtype.kind != "c" else a
 
 
 def show(v: np.ndarray):
@@ -38,7 +80,7 @@ def show(v: np.ndarray):
 def check(field: str, value, rule: str, ok) -> None:
     """Raise a ParameterError for `field` unless every element of `value` is finite and
     `ok(value)` holds (`ok=None`: finiteness alone). Skipped for traced values."""
-    v = concrete(value)
+    v = number_array(field, value)
     if v is None:
         return
     if not np.all(np.isfinite(v)):
@@ -67,13 +109,15 @@ def check_count(field: str, value, minimum: int | None = 1, rule: str | None = N
     return n
 
 
-def check_tolerances(rtol, atol) -> None:
-    """rtol and atol: finite and > 0."""
-    for name, value in (("rtol", rtol), ("atol", atol)):
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise ParameterError(name, "must be a number > 0", value) from None
+def check_tolerances(rtol, atol, prefix: str = "") -> None:
+    """rtol and atol: numbers, finite and > 0 (the fields named `prefix + "rtol"`, ...)."""
+    for name, value in ((prefix + "rtol", rtol), (prefix + "atol", atol)):
+        a = number_array(name, value)
+        if a is None:
+            continue
+        if a.ndim != 0:
+            raise ParameterError(name, "must be a number > 0, not an array", show(a))
+        x = float(a)
         if not (np.isfinite(x) and x > 0):
             raise ParameterError(name, "must be > 0", value)
 

@@ -19,6 +19,7 @@ measure and Monte Carlo take the model and never reduce a vehicle again.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import equinox as eqx
@@ -221,4 +222,42 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
     # traced stall angle may be finite, so it keeps the stall (which is exact at inf too).
     angle = concrete(vehicle.rudder.stall_angle)
     stall = angle is None or not bool(np.all(np.isinf(angle)))
-    return _compile(vehicle, float_array(thrust), stall)
+    model = _compile(vehicle, float_array(thrust, "thrust"), stall)
+    _check_model(model, "speed" if speed is not None else "thrust")
+    return model
+
+
+#: The speed of sound in sea water (m/s): a straight-running speed beyond it is refused.
+SOUND_SPEED = 1500.0
+
+_COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(Coefficients))
+
+#: The straight-running speed (m/s) beyond which `compile_model` warns: the REMUS 100's
+#: coefficients were identified near 1.5 m/s, and it tops out at about 2.6 m/s.
+PLAUSIBLE_SPEED = 5.0
+
+
+def _check_model(model: Model, field: str) -> None:
+    """The reduced coefficients and U0 finite (a coefficient or rudder scale beyond
+    float64's range overflows here, and every result would be NaN); a `PhysicsWarning`
+    for a speed far beyond the coefficients' range. Skipped for traced values."""
+    import warnings
+
+    from ._errors import PhysicsWarning
+
+    leaves = {name: concrete(getattr(model.coefficients, name)) for name in _COEFFICIENT_NAMES}
+    if any(v is None for v in leaves.values()):
+        return
+    bad = [name for name, v in leaves.items() if not np.all(np.isfinite(v))]
+    if bad:
+        raise ParameterError("coefficients", f"the reduced coefficients of Eq. 12 are not finite ({', '.join(bad)}): a "
+                             "coefficient or rudder scale is beyond float64's range")
+    u0 = concrete(model.U0)
+    if u0 is not None and np.any(u0 > SOUND_SPEED):
+        raise ParameterError(field, f"gives a straight-running speed U0 = {float(np.max(u0)):.4g} m/s, beyond the "
+                             f"speed of sound in sea water ({SOUND_SPEED:g} m/s), where a model of incompressible "
+                             "flow means nothing", show(concrete(model.thrust) if field == "thrust" else u0))
+    if u0 is not None and np.any(u0 > PLAUSIBLE_SPEED):
+        warnings.warn(f"{field}: the straight-running speed U0 = {float(np.max(u0)):.4g} m/s is beyond "
+                      f"{PLAUSIBLE_SPEED:g} m/s, far outside the range the coefficients describe (the REMUS 100 "
+                      "runs at up to about 2.6 m/s); computing on", PhysicsWarning, stacklevel=1)

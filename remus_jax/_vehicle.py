@@ -22,6 +22,7 @@ Vehicles are float64 (the package refuses to compute in float32): building a `Hu
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import equinox as eqx
@@ -29,12 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import ParameterError
+from ._errors import ParameterError, PhysicsWarning
 from ._misc import check as _check
 from ._misc import check_count as _check_count
 from ._misc import check_float64_leaves as _check_float64_leaves
 from ._misc import concrete as _concrete
 from ._misc import float_array as _float_array
+from ._misc import float_field as _float_field
 from ._misc import module_repr as _module_repr
 from ._misc import require_float64 as _require_float64
 from ._misc import show as _show
@@ -115,24 +117,24 @@ class Hull(eqx.Module):
     `-length < tail < 0`.
     """
 
-    m: Any = eqx.field(converter=_float_array)
-    Izz: Any = eqx.field(converter=_float_array)
-    a11: Any = eqx.field(converter=_float_array)
-    a22: Any = eqx.field(converter=_float_array)
-    a26: Any = eqx.field(converter=_float_array)
-    a66: Any = eqx.field(converter=_float_array)
-    xg: Any = eqx.field(converter=_float_array)
-    Xuu: Any = eqx.field(converter=_float_array)
-    Yvv: Any = eqx.field(converter=_float_array)
-    Yrr: Any = eqx.field(converter=_float_array)
-    Yuv: Any = eqx.field(converter=_float_array)
-    Yur: Any = eqx.field(converter=_float_array)
-    Nvv: Any = eqx.field(converter=_float_array)
-    Nrr: Any = eqx.field(converter=_float_array)
-    Nuv: Any = eqx.field(converter=_float_array)
-    Nur: Any = eqx.field(converter=_float_array)
-    length: Any = eqx.field(converter=_float_array, default=REMUS_LENGTH)
-    tail: Any = eqx.field(converter=_float_array, default=REMUS_TAIL)
+    m: Any = _float_field("hull.m")
+    Izz: Any = _float_field("hull.Izz")
+    a11: Any = _float_field("hull.a11")
+    a22: Any = _float_field("hull.a22")
+    a26: Any = _float_field("hull.a26")
+    a66: Any = _float_field("hull.a66")
+    xg: Any = _float_field("hull.xg")
+    Xuu: Any = _float_field("hull.Xuu")
+    Yvv: Any = _float_field("hull.Yvv")
+    Yrr: Any = _float_field("hull.Yrr")
+    Yuv: Any = _float_field("hull.Yuv")
+    Yur: Any = _float_field("hull.Yur")
+    Nvv: Any = _float_field("hull.Nvv")
+    Nrr: Any = _float_field("hull.Nrr")
+    Nuv: Any = _float_field("hull.Nuv")
+    Nur: Any = _float_field("hull.Nur")
+    length: Any = _float_field("hull.length", default=REMUS_LENGTH)
+    tail: Any = _float_field("hull.tail", default=REMUS_TAIL)
 
     def __check_init__(self):
         _require_float64("a Hull")
@@ -166,6 +168,10 @@ class Hull(eqx.Module):
             "Xu|u| must be < 0 (axial drag; otherwise there is no forward equilibrium)",
             lambda v: v < 0,
         )
+        _warn_if("hull.Yvv", self.Yvv, lambda v: v > 0,
+                 "Yv|v| > 0 is a cross-flow drag that pushes the hull sideways (a drag is < 0)")
+        _warn_if("hull.Nrr", self.Nrr, lambda v: v > 0,
+                 "Nr|r| > 0 is a yaw drag that drives the rotation instead of damping it (a drag is < 0)")
 
     def __repr__(self):
         return _module_repr(self)
@@ -187,13 +193,13 @@ class Rudder(eqx.Module):
     dr - (v + xfin r)/u gives no more lift (docs/manoeuvres.md, "Fin stall").
     """
 
-    rho: Any = eqx.field(converter=_float_array)
-    cl_alpha: Any = eqx.field(converter=_float_array)
-    area: Any = eqx.field(converter=_float_array)
-    arm: Any = eqx.field(converter=_float_array)
-    max_deflection: Any = eqx.field(converter=_float_array, default=DEFAULT_MAX_DEFLECTION)
-    rate_limit: Any = eqx.field(converter=_float_array, default=float("inf"))
-    stall_angle: Any = eqx.field(converter=_float_array, default=float("inf"))
+    rho: Any = _float_field("rudder.rho")
+    cl_alpha: Any = _float_field("rudder.cl_alpha")
+    area: Any = _float_field("rudder.area")
+    arm: Any = _float_field("rudder.arm")
+    max_deflection: Any = _float_field("rudder.max_deflection", default=DEFAULT_MAX_DEFLECTION)
+    rate_limit: Any = _float_field("rudder.rate_limit", default=float("inf"))
+    stall_angle: Any = _float_field("rudder.stall_angle", default=float("inf"))
 
     def __check_init__(self):
         _require_float64("a Rudder")
@@ -209,6 +215,7 @@ class Rudder(eqx.Module):
         v = _concrete(self.stall_angle)
         if v is not None and not np.all((v > 0) & ~np.isnan(v)):
             raise ParameterError("rudder.stall_angle", "must be > 0 (rad; inf: no stall)", _show(v))
+        _warn_arm(self.arm)
 
     def share(self) -> dict[str, Any]:
         """The rudder pair's share of the coefficients (docs/theory.md, "Rudders")."""
@@ -273,7 +280,7 @@ class Vehicle(eqx.Module):
         share = rudder.share()
         hull_values = dict(values)
         for k, s in share.items():
-            hull_values[k] = _float_array(values[k]) - s
+            hull_values[k] = _float_array(values[k], k) - s
         return cls(hull=Hull(length=length, tail=tail, **hull_values), rudder=rudder)
 
     def _total(self, name: str):
@@ -435,8 +442,9 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     **Returns:** the `Vehicle` with the scaled rudder.
     """
     check_vehicle(vehicle, "scale_rudder")
-    _check("area_scale", area_scale, "must be >= 0", lambda v: v >= 0)
-    _check("arm_scale", arm_scale, "", None)
+    _check("area_scale", area_scale, "must be >= 0 (0: no rudder area)", lambda v: v >= 0)
+    _check("arm_scale", arm_scale, "must be > 0 (a factor on the rudders' distance aft; "
+           "with_rudder(arm=...) sets an absolute position)", lambda v: v > 0)
     rudder = vehicle.rudder
     return eqx.tree_at(
         lambda v: (v.rudder.area, v.rudder.arm),
@@ -456,11 +464,27 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
     """
     check_vehicle(vehicle, "with_rudder")
     rudder = vehicle.rudder
-    new_area = rudder.area if area is None else _float_array(area)
-    new_arm = rudder.arm if arm is None else _float_array(arm)
+    new_area = rudder.area if area is None else _float_array(area, "area")
+    new_arm = rudder.arm if arm is None else _float_array(arm, "arm")
     _check("area", new_area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
     _check("arm", new_arm, "", None)
+    if arm is not None:
+        _warn_arm(new_arm, "arm")
     return eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (new_area, new_arm))
+
+
+def _warn_if(field: str, value, odd, why: str) -> None:
+    """A `PhysicsWarning` naming `field` where the concrete `value` is `odd` (legal, but not
+    what a REMUS-like vehicle has); nothing for a traced value."""
+    v = _concrete(value)
+    if v is not None and np.any(odd(v)):
+        warnings.warn(f"{field} = {_show(v)}: {why}; computing on", PhysicsWarning, stacklevel=1)
+
+
+def _warn_arm(arm, field: str = "rudder.arm") -> None:
+    _warn_if(field, arm, lambda v: v > 0,
+             "the rudders sit ahead of the centre of buoyancy (xfin > 0; a tail rudder has xfin < 0), "
+             "where they destabilise instead of damping")
 
 
 def check_vehicle(vehicle: Vehicle, where: str) -> None:
@@ -470,6 +494,14 @@ def check_vehicle(vehicle: Vehicle, where: str) -> None:
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
     _check_float64_leaves(vehicle, "vehicle")
+    arm, length = _concrete(vehicle.rudder.arm), _concrete(vehicle.hull.length)
+    if arm is not None and length is not None and np.any(np.abs(arm) > ARM_LENGTHS * length):
+        warnings.warn(f"rudder.arm = {_show(arm)} m: the rudders sit more than {ARM_LENGTHS:g} hull lengths from "
+                      "the centre of buoyancy, far beyond any tail; computing on", PhysicsWarning, stacklevel=1)
+
+
+#: How many hull lengths from the centre of buoyancy a rudder may sit before a warning.
+ARM_LENGTHS = 5.0
 
 
 def check_single(vehicle: Vehicle, where: str) -> None:

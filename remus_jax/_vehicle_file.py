@@ -36,6 +36,7 @@ edited `[rudder]` does not change the totals) and the tail is the REMUS 100's.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 import warnings
 from decimal import Decimal, localcontext
@@ -271,6 +272,8 @@ def load_vehicle(path) -> Vehicle:
     for `vehicle_from_toml`, or when the file cannot be read.
     """
     require_float64("load_vehicle")
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError("path", "must be a file path (a str or a pathlib.Path)", type(path).__name__)
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")

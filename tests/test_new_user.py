@@ -46,6 +46,11 @@ attempt("preset", lambda: rj.preset("cfd"))
 attempt("nominal_rudder", lambda: rj.nominal_rudder())
 attempt("Rudder", lambda: rj.Rudder(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638))
 attempt("load_vehicle", lambda: rj.load_vehicle(EXAMPLE))
+# A current or controller built before float64 would keep float32 leaves when used later.
+attempt("Current.from_degrees", lambda: rj.Current.from_degrees(0.5, 90))
+attempt("Current", lambda: rj.Current(speed=0.5, direction=1.0))
+attempt("HeadingAutopilot", lambda: rj.HeadingAutopilot())
+attempt("LineOfSight", lambda: rj.LineOfSight())
 
 # A vehicle built in float64, then float64 switched off: every function refuses.
 jax.config.update("jax_enable_x64", True)
@@ -88,12 +93,15 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert len(out) == 23
+    assert len(out) == 27
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)
         assert field == "jax_enable_x64", (name, message)
         assert 'jax.config.update("jax_enable_x64", True)' in message, (name, message)
-        where = "a Rudder" if name == "Rudder" else name  # the message names what was called
+        # The message names what was called (a LineOfSight, not the autopilot it builds).
+        classes = {"Rudder": "a Rudder", "Current.from_degrees": "a Current", "Current": "a Current",
+                   "HeadingAutopilot": "a HeadingAutopilot", "LineOfSight": "a LineOfSight"}
+        where = classes.get(name, name)
         assert message.startswith(f"jax_enable_x64: {where} needs float64"), message
 
 

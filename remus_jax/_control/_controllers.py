@@ -48,7 +48,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._fields import rates_components
-from .._misc import check, concrete, float_array, module_repr, require_float64, show
+from .._misc import check, concrete, float_array, float_field, module_repr, require_float64, show
 
 __all__ = [
     "AbstractController",
@@ -110,6 +110,12 @@ def _number_field(field, value, rule, ok):
     return float_array(value)
 
 
+def _default_autopilot(where: str) -> "HeadingAutopilot":
+    # The default autopilot of `where`: float64 checked first, so the error names `where`.
+    require_float64(where)
+    return HeadingAutopilot()
+
+
 class HeadingAutopilot(AbstractController):
     """A heading autopilot: PID on the heading with yaw-rate feedback, the rudder
     saturated at its maximum deflection and rate limit, anti-windup by back-calculation
@@ -133,18 +139,21 @@ class HeadingAutopilot(AbstractController):
     carry a leading batch axis (gains per trajectory).
     """
 
-    kp: Any = eqx.field(default=DEFAULT_KP, converter=float_array)
-    ki: Any = eqx.field(default=DEFAULT_KI, converter=float_array)
-    kd: Any = eqx.field(default=DEFAULT_KD, converter=float_array)
-    kv: Any = eqx.field(default=0.0, converter=float_array)
-    heading: Any = eqx.field(default=0.0, converter=float_array)
-    actuator_time: Any = eqx.field(default=DEFAULT_ACTUATOR_TIME, converter=float_array)
-    tracking_time: Any = eqx.field(default=DEFAULT_TRACKING_TIME, converter=float_array)
+    kp: Any = float_field("autopilot.kp", default=DEFAULT_KP)
+    ki: Any = float_field("autopilot.ki", default=DEFAULT_KI)
+    kd: Any = float_field("autopilot.kd", default=DEFAULT_KD)
+    kv: Any = float_field("autopilot.kv", default=0.0)
+    heading: Any = float_field("autopilot.heading", default=0.0)
+    actuator_time: Any = float_field("autopilot.actuator_time", default=DEFAULT_ACTUATOR_TIME)
+    tracking_time: Any = float_field("autopilot.tracking_time", default=DEFAULT_TRACKING_TIME)
 
     def __check_init__(self):
         require_float64("a HeadingAutopilot")
-        for name in ("kp", "ki", "kd", "kv", "heading"):
+        for name in ("kv", "heading"):
             check(f"autopilot.{name}", getattr(self, name), "", None)
+        for name in ("kp", "ki", "kd"):  # as the CLI's --kp, --ki, --kd
+            check(f"autopilot.{name}", getattr(self, name), "must be >= 0 (with the rudders aft, a negative gain "
+                  "turns the vehicle away from its heading)", lambda v: v >= 0)
         check("autopilot.actuator_time", self.actuator_time, "must be > 0 (s)", lambda v: v > 0)
         check("autopilot.tracking_time", self.tracking_time, "must be > 0 (s)", lambda v: v > 0)
 
@@ -185,12 +194,12 @@ class LineOfSight(AbstractController):
     waypoints with `LineOfSight.from_waypoints`.
     """
 
-    lookahead: Any = eqx.field(default=DEFAULT_LOOKAHEAD, converter=float_array)
-    ki: Any = eqx.field(default=0.0, converter=float_array)
-    x0: Any = eqx.field(default=0.0, converter=float_array)
-    y0: Any = eqx.field(default=0.0, converter=float_array)
-    course: Any = eqx.field(default=0.0, converter=float_array)
-    autopilot: HeadingAutopilot = eqx.field(default_factory=HeadingAutopilot)
+    lookahead: Any = float_field("los.lookahead", default=DEFAULT_LOOKAHEAD)
+    ki: Any = float_field("los.ki", default=0.0)
+    x0: Any = float_field("los.x0", default=0.0)
+    y0: Any = float_field("los.y0", default=0.0)
+    course: Any = float_field("los.course", default=0.0)
+    autopilot: HeadingAutopilot = eqx.field(default_factory=lambda: _default_autopilot("a LineOfSight"))
 
     def __check_init__(self):
         require_float64("a LineOfSight")

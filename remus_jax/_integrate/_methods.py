@@ -58,6 +58,15 @@ class AbstractBatchMethod(eqx.Module):
     #: Whether the method integrates in single precision when given float32 states.
     supports_float32: ClassVar[bool] = False
 
+    def __check_init__(self):
+        # Checked when the value is built (`Lanes(rtol="1e-6")` is refused here, not when used).
+        from .._misc import check_count, check_tolerances
+
+        check_tolerances(self.rtol, self.atol, "method.")
+        check_count("method.max_steps", self.max_steps)
+        if not isinstance(getattr(self, "compaction", True), (bool, np.bool_)):
+            raise ParameterError("method.compaction", "must be True or False", self.compaction)
+
     @abc.abstractmethod
     def final_states(self, model: Model, y0, t0: float, t1: float, current: AbstractCurrent, rudder, bound,
                      tails=None):

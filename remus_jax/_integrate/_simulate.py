@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import as_current
+from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._misc import as_states, check_count, check_tolerances
@@ -111,6 +111,9 @@ def simulate(
     **Returns:** a `Trajectory` of jax arrays.
     """
     check_single(vehicle, "simulate")
+    if np.ndim(thrust) != 0:
+        raise ParameterError("thrust", "simulate takes one thrust (a number); for one per trajectory use "
+                             "jax.vmap over simulate's arguments, or simulate_final", np.shape(thrust))
     model = compile_model(vehicle, thrust)
     y0 = as_states(y0, "y0")
     ts = np.asarray(ts, dtype=float)
@@ -121,6 +124,11 @@ def simulate(
     check_tolerances(rtol, atol)
     max_steps = check_count("max_steps", max_steps)
     current = as_current(current)
+    batched = (np.ndim(current.speed) != 0 or np.ndim(current.direction) != 0) if isinstance(current, Current) else \
+        (np.ndim(current.cx) != 1 or np.ndim(current.cy) != 1) if isinstance(current, CurrentPath) else False
+    if batched:
+        raise ParameterError("current", "simulate takes one current for every trajectory, not a batch of currents "
+                             "(run_montecarlo and simulate_final take one per trajectory)")
     dtype = jnp.result_type(float)
     ys, status = integrate_trajectories(model, jnp.asarray(y0, dtype=dtype), jnp.asarray(ts, dtype=dtype), current,
                                         _check_rudder_input(rudder, vehicle), diffrax.Tsit5() if solver is None else solver,
