@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 
 import equinox as eqx
 import jax
@@ -107,6 +108,35 @@ def check_count(field: str, value, minimum: int | None = 1, rule: str | None = N
     if minimum is not None and n < minimum:
         raise ParameterError(field, rule or f"must be >= {minimum}", value)
     return n
+
+
+def available_memory() -> int | None:
+    """The bytes of memory available to a new allocation (Linux's MemAvailable; else the
+    free physical pages), or None where neither can be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, OSError, ValueError):
+        return None
+
+
+def check_memory(field: str, n: int, bytes_per_item: float, what: str) -> None:
+    """Refuse, before allocating, a request of `n` items of about `bytes_per_item` bytes
+    each (the peak, copies included) that would not fit in the memory available now: a
+    ParameterError naming `field`, the estimate and the largest `n` that fits."""
+    need = float(n) * float(bytes_per_item)
+    have = available_memory()
+    if have is None or need <= have:
+        return
+    fits = max(1, int(have // bytes_per_item))
+    raise ParameterError(field, f"{n:,} {what} need about {need / 2**30:,.1f} GiB of memory, and "
+                         f"{have / 2**30:,.1f} GiB is available: ask for at most about {fits:,} at once", n)
 
 
 def check_tolerances(rtol, atol, prefix: str = "") -> None:

@@ -24,7 +24,7 @@ from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import integrate_trajectories
 from ._integrate._tails import tails_of
-from ._misc import as_states, check_count, pad_to_multiple
+from ._misc import as_states, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import jacobian_x0_of
@@ -52,6 +52,13 @@ def _check_box(box):
     return b
 
 
+#: Peak bytes per state (float64): sample_box's three coordinates and numpy's draw; the
+#: portrait's padded, cast and gathered copies of initial and final states, statuses,
+#: settling times and the classification's arrays.
+SAMPLE_BYTES = 2 * 3 * 8
+PORTRAIT_BYTES = 4 * 3 * 8 + 3 * 3 * 8 + 6 * 8
+
+
 def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool = False) -> np.ndarray:
     """Initial relative states (u, v, r) in a box given per unit U0.
 
@@ -67,6 +74,7 @@ def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool 
     rad/s.
     """
     n = check_count("n", n)
+    check_memory("n", n, SAMPLE_BYTES, "initial states")
     seed = check_count("seed", seed, None)
     if not (np.isfinite(U0) and U0 > 0):
         raise ParameterError("U0", "must be > 0", U0)
@@ -201,6 +209,7 @@ def phase_portrait(
     check_single(vehicle, "phase_portrait")
     model = compile_model(vehicle, thrust)
     initial = as_states(initial, "initial", (3,), batch=True)
+    check_memory("initial", initial.shape[0], PORTRAIT_BYTES, "states")
     if not (np.isfinite(t1) and t1 > 0):
         raise ParameterError("t1", "must be > 0 (s)", t1)
     chunk = check_count("chunk", chunk)

@@ -142,3 +142,20 @@ def test_the_cli_refuses_an_overflowing_arm_in_one_line(capsys):
     assert len(warned) == 1 and "rudder.arm" in warned[0]  # once, however often the vehicle is checked
     err = "\n".join(line for line in err.splitlines() if line not in warned) + "\n"
     assert_one_line_error(rc, err, "coefficients: the reduced coefficients of Eq. 12 are not finite")
+
+
+# ---------------------------------------------------------------- huge requests: refused with the figure, before allocating
+
+def test_a_portrait_too_large_for_memory_is_refused_before_allocating(monkeypatch, cfd, capsys):
+    import remus_jax._misc as misc
+
+    monkeypatch.setattr(misc, "available_memory", lambda: 2**30)  # 1 GiB left
+    with pytest.raises(rj.ParameterError, match=r"need about .* GiB of memory, and 1.0 GiB is available") as e:
+        rj.sample_box(10**9, 1.5)
+    assert e.value.field == "n"
+    with pytest.raises(rj.ParameterError, match="states need about") as e:
+        rj.phase_portrait(cfd, T, np.broadcast_to([1.5, 0.0, 0.0], (10**7, 3)))
+    assert e.value.field == "initial"
+    rc, _, err = run_cli(capsys, "portrait", "--n", "1000000000")
+    assert_one_line_error(rc, err, "--n: 1,000,000,000 initial states need about")
+    assert rj.sample_box(1000, 1.5).shape == (1000, 3)  # what fits is unaffected
