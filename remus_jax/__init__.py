@@ -84,6 +84,7 @@ _EXPORTS = {
     "turning_circle": ("._equilibria", "turning_circle"),
     "ParameterError": ("._errors", "ParameterError"),
     "PhysicsWarning": ("._errors", "PhysicsWarning"),
+    "enable_compilation_cache": ("._compilation_cache", "enable_compilation_cache"),
     "StoreError": ("._errors", "StoreError"),
     "VehicleFileError": ("._errors", "VehicleFileError"),
     "body_current": ("._fields", "body_current"),
@@ -248,6 +249,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
     from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
+    from ._compilation_cache import enable_compilation_cache
     from ._errors import ParameterError, PhysicsWarning, StoreError, VehicleFileError
     from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
     from ._integrate import (
@@ -420,5 +422,5 @@ __all__ = [
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",
     "STORE_FORMAT", "load_montecarlo",
     # errors and settings
-    "ParameterError", "PhysicsWarning", "StoreError", "VehicleFileError", "is_float64",
+    "ParameterError", "PhysicsWarning", "StoreError", "VehicleFileError", "is_float64", "enable_compilation_cache",
 ]

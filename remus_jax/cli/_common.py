@@ -155,8 +155,9 @@ def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = Tr
     )
     src.add_argument("--vehicle", metavar="FILE.toml", help="a vehicle TOML file (format: docs/usage.md)")
     if rudder_scaling:
-        g.add_argument("--area-scale", type=positive_float, default=1.0, metavar="K",
-                       help="multiply the rudder planform area Sfin by K (> 0; hull share kept). Default 1.")
+        g.add_argument("--area-scale", type=nonnegative_float, default=1.0, metavar="K",
+                       help="multiply the rudder planform area Sfin by K (>= 0; 0: no rudder; hull share kept). "
+                       "Default 1.")
         g.add_argument("--arm-scale", type=positive_float, default=1.0, metavar="K",
                        help="multiply the rudder arm xfin by K (> 0; the paper's kappa). Default 1.")
     op = p.add_argument_group("operating point")
@@ -274,10 +275,13 @@ def default_cpu_devices() -> int:
 
 
 def start_jax(*, cpu_devices: int | None = None) -> None:
-    """Float64 on; with `cpu_devices`, JAX's CPU backend gets that many devices. The count
+    """Float64 on, the persistent compilation cache on (`_compile.enable_cache`) and long
+    compilations announced on stderr; with `cpu_devices`, JAX's CPU backend gets that many devices. The count
     takes effect only before JAX starts its backends (as in a fresh `remus-jax` process);
     `devices` reports when it could not."""
     import jax
+
+    from . import _compile
 
     jax.config.update("jax_enable_x64", True)
     if cpu_devices is not None:
@@ -285,6 +289,10 @@ def start_jax(*, cpu_devices: int | None = None) -> None:
             jax.config.update("jax_num_cpu_devices", int(cpu_devices))
         except RuntimeError:  # the backends already started (remus-jax called in-process)
             pass
+    # JAX's persistent compilation cache (REMUS_JAX_CACHE_DIR; remus_jax/cli/_compile.py),
+    # and a line on stderr while a program compiles for long.
+    _compile.enable_cache(progress)
+    _compile.watch_compilations(progress)
 
 
 def start_distributed(args) -> None:

@@ -1,0 +1,86 @@
+"""The command line's compilation: JAX's persistent compilation cache on by default
+(`REMUS_JAX_CACHE_DIR` moves it or switches it off), and a line on stderr while a program
+compiles for long (remus_jax/cli/_compile.py)."""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from remus_jax.cli import _compile
+
+
+def test_the_cache_folder_is_the_users_cache_unless_moved_or_switched_off(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    if sys.platform not in ("darwin", "win32"):
+        assert _compile.cache_dir({}) == tmp_path / "xdg" / "remus_jax" / "xla"
+    assert _compile.cache_dir({"REMUS_JAX_CACHE_DIR": str(tmp_path / "here")}) == tmp_path / "here"
+    for off in ("", "off", "OFF", "0", "none", "false", "no", " off "):
+        assert _compile.cache_dir({"REMUS_JAX_CACHE_DIR": off}) is None, off
+
+
+def _env(**extra):
+    # The suite's own shared cache (tests/conftest.py) would take precedence: a user has none.
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("JAX_COMPILATION_CACHE", "JAX_PERSISTENT"))}
+    return {**env, **extra}
+
+
+def _analyse(env):
+    return subprocess.run([sys.executable, "-m", "remus_jax", "analyse", "--preset", "cfd"], env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def test_a_command_fills_the_cache_and_a_second_run_reads_it_back(tmp_path):
+    cache = tmp_path / "xla"
+    first = _analyse(_env(REMUS_JAX_CACHE_DIR=str(cache)))
+    assert first.returncode == 0, first.stderr
+    entries = sorted(p.name for p in cache.iterdir())
+    assert entries, "nothing cached"
+    # The second run compiles nothing new (every program read back): the folder is unchanged,
+    # and the answer is the same.
+    second = _analyse(_env(REMUS_JAX_CACHE_DIR=str(cache)))
+    assert second.returncode == 0 and second.stdout == first.stdout
+    assert sorted(p.name for p in cache.iterdir()) == entries
+
+
+def test_the_cache_switched_off_or_unwritable_leaves_the_command_working(tmp_path):
+    off = _analyse(_env(REMUS_JAX_CACHE_DIR="off", HOME=str(tmp_path / "home"), XDG_CACHE_HOME=str(tmp_path / "x")))
+    assert off.returncode == 0
+    assert not (tmp_path / "x").exists()  # nothing written anywhere
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    p = _analyse(_env(REMUS_JAX_CACHE_DIR=str(blocked / "sub")))
+    assert p.returncode == 0 and p.stdout == off.stdout
+    lines = [line for line in p.stderr.splitlines() if "compilation cache off" in line]
+    assert len(lines) == 1 and "REMUS_JAX_CACHE_DIR" in lines[0], p.stderr
+
+
+def test_a_long_compilation_is_announced_once_and_a_short_one_not():
+    said = []
+    notice = _compile.CompileNotice(said.append, after=0.2)
+    event = "/jax/core/compile/backend_compile_duration"
+    notice.start(event, 0.0, fun_name="jit(quick)")
+    notice.finish(event, 0.01, fun_name="jit(quick)")
+    notice.start(event, 0.0, fun_name="jit(slow)")
+    time.sleep(0.6)
+    notice.finish(event, 0.6, fun_name="jit(slow)")
+    notice.start(event, 0.0, fun_name="jit(slow)")  # the same program again: said already
+    time.sleep(0.4)
+    notice.finish(event, 0.4, fun_name="jit(slow)")
+    notice.start("/jax/some/other/event", 0.0, fun_name="jit(other)")  # not a compilation
+    assert len(said) == 1 and said[0].startswith("compiling jit(slow)"), said
+    assert notice.count == 3
+
+
+def test_the_library_keeps_a_cache_folder_jax_has_already():
+    import jax
+
+    import remus_jax as rj
+
+    before = jax.config.jax_compilation_cache_dir  # the suite's own (tests/conftest.py)
+    assert before
+    assert rj.enable_compilation_cache("/nonexistent/elsewhere") == before
+    assert jax.config.jax_compilation_cache_dir == before
