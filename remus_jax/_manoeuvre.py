@@ -62,7 +62,7 @@ from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import hurwitz_stable as _hurwitz_stable
 from ._stability import jacobian_of
-from ._vehicle import Vehicle
+from ._vehicle import Vehicle, check_vehicle
 
 __all__ = [
     "MANOEUVRE_STATUS_NAMES",
@@ -1052,14 +1052,18 @@ _HISTORY_PIECES = _SHORT_PIECES + 1
 
 
 @eqx.filter_jit
-def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_piece, rtol, atol):
+def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_piece, rtol, atol, nodes=None):
     # Each piece again, on its own, from its recorded start: a smooth problem (the rudder
-    # linear in time), saved at n_per_piece times.
+    # linear in time), saved at n_per_piece evenly spaced times, or with `nodes` (fractions
+    # of the piece in (0, 1)) at those.
     def one(t0, t1, y0, angle, rate):
         ok = jnp.isfinite(t0) & jnp.isfinite(t1) & (t1 > t0)
         t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
         t1s = jnp.where(ok, t1, 1.0)
-        ts = jnp.linspace(t0, t1s, n_per_piece)
+        if nodes is None:
+            ts = jnp.linspace(t0, t1s, n_per_piece)
+        else:
+            ts = jnp.minimum(t0 + (t1s - t0) * nodes, t1s)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
             args=(model, CalmWater(), RudderRamp(t0, angle, rate)), saveat=diffrax.SaveAt(ts=ts),
@@ -1097,6 +1101,18 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
                              "remus_jax.zigzag_test", type(test).__name__)
     if int(n_per_piece) < 2:
         raise ParameterError("n_per_piece", "must be >= 2", n_per_piece)
+    model, pt, py, pr, prate = _padded_pieces(test, t1)
+    dtype = jnp.result_type(float)
+    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
+                                  jnp.asarray(prate, dtype), int(n_per_piece), float(rtol), float(atol))
+    ts, ys, drs = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs))
+    keep = np.isfinite(ts)
+    return ts[keep], ys[keep], drs[keep]
+
+
+def _padded_pieces(test, t1=None):
+    """(model, piece times, start states, start angles, rates) of a test's run, extended
+    to `t1` (the rudder held) and padded to `_HISTORY_PIECES` pieces."""
     p = test.pieces
     pt, py, pr, prate = p.t[0].copy(), p.y[0].copy(), p.rudder[0].copy(), p.rate[0].copy()
     if t1 is not None:
@@ -1112,13 +1128,7 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
     extra = _HISTORY_PIECES + 1 - pt.size
     pt, py, pr = (np.concatenate([a, np.full((extra,) + a.shape[1:], np.nan)]) for a in (pt, py, pr))
     prate = np.concatenate([prate, np.zeros(extra)])
-    model = jax.tree.map(lambda a: a[0], p.model)
-    dtype = jnp.result_type(float)
-    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
-                                  jnp.asarray(prate, dtype), int(n_per_piece), float(rtol), float(atol))
-    ts, ys, drs = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs))
-    keep = np.isfinite(ts)
-    return ts[keep], ys[keep], drs[keep]
+    return jax.tree.map(lambda a: a[0], p.model), pt, py, pr, prate
 
 
 # ======================================================================================
@@ -1421,7 +1431,8 @@ class NomotoModel:
     convention of the package: positive dr turns to port, so
     K < 0 for a stable vehicle with stern rudders (and K > 0 on the unstable branch
     through x0 of an unstable one). The fields a source does not give are None;
-    `to_dict()` gives those it does (a complex time constant as [real, imag]).
+    `to_dict()` gives those it does (a complex time constant as [real, imag]). A pytree
+    (`source` and `samples` static), so `jax.jit` and `jax.vmap` of `nomoto` return one.
     """
 
     K: float
@@ -1444,6 +1455,26 @@ class NomotoModel:
         return d
 
 
+jax.tree_util.register_dataclass(NomotoModel, data_fields=["K", "T", "T1", "T2", "T3", "rms_residual", "r_squared"],
+                                 meta_fields=["source", "samples"])
+
+
+def _nomoto_terms(model: Model):
+    """(K, T, T1, T2, T3, det A, a21 b1 - a11 b2) of the linearisation at x0, in jnp
+    (differentiable; see `nomoto`)."""
+    c, U0 = model.coefficients, model.U0
+    a11, a12, a21, a22 = U0 * c.G, U0 * c.H, U0 * c.I, U0 * c.J
+    b1, b2 = U0**2 * c.P, U0**2 * c.Q
+    tr, det = a11 + a22, a11 * a22 - a12 * a21
+    num0 = a21 * b1 - a11 * b2
+    K, T3 = num0 / det, b2 / num0
+    # The eigenvalues of A without cancellation: the larger in modulus, big, then det/big;
+    # T_i = -1/lambda_i (T1 the faster).
+    s = jnp.sqrt(tr**2 - 4 * det + 0j)
+    big = (tr + jnp.where(tr >= 0, 1.0, -1.0) * s) / 2
+    return K, -tr / det - T3, -1 / big, -big / det, T3, det, num0
+
+
 def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     """The Nomoto model from the linearisation at x0 (Eq. 14 with the rudder input).
 
@@ -1454,10 +1485,16 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     T1 + T2 = -tr A/det A, T3 = b2/(a21 b1 - a11 b2). Reduced to first order as in ship
     practice (Nomoto 1957): T = T1 + T2 - T3 (docs/manoeuvres.md, "The Nomoto model").
 
+    Differentiable with respect to the vehicle's fields and the thrust (`jax.grad`,
+    `jax.jit`, `jax.vmap` over vehicles; `NomotoModel` is a pytree): K and T are rational
+    functions of the reduced coefficients and U0 = sqrt(-T/Xu|u|). Inside a traced
+    function the fields are jax arrays and the singularity check below is skipped (K, T
+    are then inf or NaN where it would raise).
+
     **Arguments:**
 
     - `vehicle`: one `Vehicle`.
-    - `thrust`: T (N), a number.
+    - `thrust`: T (N, > 0), a number.
 
     **Returns:** a `NomotoModel` of source "linearisation", with `T1`, `T2` (complex) and
     `T3`.
@@ -1465,55 +1502,78 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     **Raises:** `remus_jax.ParameterError` naming `vehicle` where det A = 0 or the rudder
     has no steady effect.
     """
+    check_vehicle(vehicle, "nomoto")
     _single(vehicle, "nomoto")
-    setup = _setup(vehicle, thrust, None, None, "nomoto")
-    c = setup.model.coefficients
-    U0 = float(setup.U0[0])
-    G, H, I, J, P, Q = (float(np.asarray(getattr(c, k))[0]) for k in "GHIJPQ")  # noqa: E741
-    a11, a12, a21, a22 = U0 * G, U0 * H, U0 * I, U0 * J
-    b1, b2 = U0**2 * P, U0**2 * Q
-    tr, det = a11 + a22, a11 * a22 - a12 * a21
-    num0 = a21 * b1 - a11 * b2
-    if det == 0 or num0 == 0:
+    if np.ndim(thrust) != 0:
+        raise ParameterError("thrust", "must be a number (N)", np.shape(thrust))
+    K, T, T1, T2, T3, det, num0 = _nomoto_terms(compile_model(vehicle, thrust))
+    if any(isinstance(x, jax.core.Tracer) for x in (K, T, T1, T2, T3)):
+        return NomotoModel(K=K, T=T, source="linearisation", T1=T1, T2=T2, T3=T3)
+    if float(det) == 0 or float(num0) == 0:
         raise ParameterError("vehicle", "the linearisation at x0 is singular (det A = 0) or the rudder has no "
                              "steady effect: no Nomoto model")
-    K, T3 = num0 / det, b2 / num0
-    lam = np.roots([1.0, -tr, det]).astype(complex)
-    T1, T2 = (-1 / lam).tolist()
-    return NomotoModel(K=K, T=float(-tr / det - T3), source="linearisation", T1=complex(T1), T2=complex(T2),
+    return NomotoModel(K=float(K), T=float(T), source="linearisation", T1=complex(T1), T2=complex(T2),
                        T3=float(T3))
 
 
 def fit_nomoto(test: ZigZagTest, n_per_piece: int = 200) -> NomotoModel:
-    """The Nomoto model fitted to a simulated zig-zag: least squares on
-    r' = (K dr - r)/T over the samples of `manoeuvre_history` (r' from the vector field
-    at each sample). Written r' = a dr + b r, the problem is linear in (a, b) =
-    (K/T, -1/T), with the same residuals, so it is solved exactly (`jnp.linalg.lstsq`;
-    docs/manoeuvres.md, "The Nomoto model").
+    """The Nomoto model fitted to a simulated zig-zag by integral least squares: K and T
+    minimise the integral over the whole run, from t = 0 (the rudder's first command, at
+    x0) to the third reversal (the end of the zig-zag), of (r' - (K dr - r)/T)^2 dt,
+    every instant weighted equally (r' from the vector field). Written r' = a dr + b r,
+    the problem is linear in (a, b) = (K/T, -1/T), with the same residuals, so it is
+    solved exactly. The integral is taken piece by piece (each piece of the run, between
+    two events, the rudder linear in time on it): `n_per_piece`-point Gauss-Legendre
+    quadrature on each, the piece integrated again from its recorded start (as
+    `manoeuvre_history` does), so the fit does not depend on how the run is sampled
+    (docs/manoeuvres.md, "The Nomoto model").
 
     **Arguments:**
 
     - `test`: a completed `ZigZagTest` (status "success") from `zigzag_test`.
-    - `n_per_piece`: samples per piece of its history (default 200).
+    - `n_per_piece`: quadrature nodes per piece (>= 2; default 200, where K and T have
+      converged to 1e-9 relative: the integrand is C^1 on a piece, v|v| and r|r| having a
+      jump in their second derivative where v or r changes sign, so the error falls as
+      n^-3).
 
     **Returns:** a `NomotoModel` of source "zig-zag rudder/heading fit" ("zig-zag 10/10
-    fit"), with its `rms_residual` (rad/s^2), `r_squared` and number of `samples`.
+    fit"), with its `rms_residual` (rad/s^2, the root mean square over time of the
+    residual of r'), `r_squared` (1 - the residual's integral over that of the variance
+    of r', time-weighted) and number of `samples` (nodes).
 
     **Raises:** `remus_jax.ParameterError` naming `test` where it is not a zig-zag from
-    `zigzag_test` or did not complete.
+    `zigzag_test` or did not complete, `n_per_piece` where it is below 2.
     """
     if not isinstance(test, ZigZagTest) or test.pieces is None:
         raise ParameterError("test", "must be a ZigZagTest from remus_jax.zigzag_test")
     if test.status != "success":
         raise ParameterError("test", "the zig-zag did not complete", test.status)
+    t, y, dr, w = _quadrature_samples(test, n_per_piece)
     model = jax.tree.map(lambda a: a[0], test.pieces.model)
-    t, y, dr = manoeuvre_history(test, n_per_piece)
     dtype = jnp.result_type(float)
-    r_dot = _yaw_acceleration(model, jnp.asarray(y, dtype), jnp.asarray(dr, dtype))
-    r_dot = np.asarray(r_dot)
-    K, T, rms = fit_first_order(dr, y[:, 2], r_dot)
+    r_dot = np.asarray(_yaw_acceleration(model, jnp.asarray(y, dtype), jnp.asarray(dr, dtype)))
+    K, T, rms = fit_first_order(dr, y[:, 2], r_dot, w)
+    mean = np.sum(w * r_dot) / np.sum(w)
     return NomotoModel(K=K, T=T, source=f"zig-zag {test.name} fit", rms_residual=rms,
-                       r_squared=float(1 - rms**2 / np.var(r_dot)), samples=int(t.size))
+                       r_squared=float(1 - rms**2 * np.sum(w) / np.sum(w * (r_dot - mean) ** 2)), samples=int(t.size))
+
+
+def _quadrature_samples(test, n_per_piece: int):
+    """`(t, states, rudder, weights)` at the `n_per_piece` Gauss-Legendre nodes of each
+    piece of a test's run, with the quadrature weights (s): sum(weights f) is the integral
+    of f over the run, to the quadrature's accuracy."""
+    if int(n_per_piece) < 2:
+        raise ParameterError("n_per_piece", "must be >= 2", n_per_piece)
+    x, wx = np.polynomial.legendre.leggauss(int(n_per_piece))
+    model, pt, py, pr, prate = _padded_pieces(test)
+    dtype = jnp.result_type(float)
+    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
+                                  jnp.asarray(prate, dtype), int(n_per_piece), 1e-10, 1e-12,
+                                  nodes=jnp.asarray((x + 1) / 2, dtype))
+    w = np.diff(pt)[:, None] * (wx / 2)
+    ts, ys, drs, w = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs, w))
+    keep = np.isfinite(ts)
+    return ts[keep], ys[keep], drs[keep], w[keep]
 
 
 @eqx.filter_jit
@@ -1521,14 +1581,19 @@ def _yaw_acceleration(model, y, dr):
     return jax.vmap(lambda yy, d: rates(model, yy, rudder=d)[2])(y, dr)
 
 
-def fit_first_order(dr, r, r_dot):
-    """Least squares of r' = (K dr - r)/T over samples: `(K, T, rms residual of r')`.
-    Linear in (a, b) = (K/T, -1/T) with the same residuals, so solved exactly."""
-    X = jnp.stack([jnp.asarray(dr), jnp.asarray(r)], axis=-1)
-    (a, b), *_ = jnp.linalg.lstsq(X, jnp.asarray(r_dot))
+def fit_first_order(dr, r, r_dot, weights=None):
+    """Weighted least squares of r' = (K dr - r)/T over samples, minimising
+    sum(weights residual^2) (equal weights by default): `(K, T, rms residual of r')`, the
+    rms weighted the same way. Linear in (a, b) = (K/T, -1/T) with the same residuals,
+    so solved exactly."""
+    dr, r, r_dot = (np.asarray(a, float) for a in (dr, r, r_dot))
+    w = np.ones_like(r_dot) if weights is None else np.asarray(weights, float)
+    sw = np.sqrt(w)
+    X = jnp.stack([jnp.asarray(sw * dr), jnp.asarray(sw * r)], axis=-1)
+    (a, b), *_ = jnp.linalg.lstsq(X, jnp.asarray(sw * r_dot))
     a, b = float(a), float(b)
-    res = np.asarray(r_dot) - (a * np.asarray(dr) + b * np.asarray(r))
-    return -a / b, -1 / b, float(np.sqrt(np.mean(res**2)))
+    res = r_dot - (a * dr + b * r)
+    return -a / b, -1 / b, float(np.sqrt(np.sum(w * res**2) / np.sum(w)))
 
 
 # ======================================================================================

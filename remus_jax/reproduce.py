@@ -700,7 +700,9 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
         result = RESULTS[name](out)
         result["wall_s"] = time.perf_counter() - start
         tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(result, indent=2))
+        # Strict JSON: NaN and +-inf (an inf rudder rate: a step) as null, read back by json.loads.
+        tmp.write_text(json.dumps(json.loads(json.dumps(result), parse_constant=lambda _: None), indent=2,
+                                  allow_nan=False))
         tmp.replace(path)  # atomic: an interrupted run never leaves a half-written result
         combined[name] = result
     # The report and results.json cover every result in the folder, not only this run's.
@@ -712,7 +714,8 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
             except json.JSONDecodeError:
                 continue
     combined = {name: combined[name] for name in RESULTS if name in combined}
-    (out / "results.json").write_text(json.dumps(combined, indent=2))
+    (out / "results.json").write_text(json.dumps(json.loads(json.dumps(combined), parse_constant=lambda _: None),
+                                                 indent=2, allow_nan=False))
     write_report(combined, out / "report.md")
     return combined
 

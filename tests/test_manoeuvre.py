@@ -22,7 +22,7 @@ import scipy.signal
 
 import remus_jax as rj
 from reference import RUDDER, fin_jacobian, fin_rates, scaled_totals
-from remus_jax._manoeuvre import fit_first_order, overshoot_limits
+from remus_jax._manoeuvre import _quadrature_samples, fit_first_order, overshoot_limits
 
 U0 = 1.5
 L = 1.33
@@ -479,6 +479,58 @@ def test_nomoto_from_the_linearisation_equals_scipy_signal(cfd, stable, T, ref, 
     assert (nm.T < 0) == (which == "nominal")  # negative T: no straight-line stability
 
 
+def test_nomoto_is_differentiable_in_every_field_and_the_thrust_as_central_differences_say(stable, T):
+    # K and T are rational in the reduced coefficients and U0 = sqrt(-T/Xu|u|), smooth but
+    # curved near the pitchfork (det A -> 0 at arm x1.94; this design is at x2.2), so a
+    # central difference D(h) has truncation error c h^2 and rounding about eps |f| / h:
+    # h = 1e-5 |x| (1e-5 for a zero field) keeps both near 1e-9 relative. The truncation
+    # error is measured, not guessed: D(2h) - D(h) = 3 c h^2, so D(h) is within
+    # |D(2h) - D(h)| / 3 of the derivative (twice that, and the rounding, the tolerance).
+    from jax import tree_util
+
+    f = jax.jit(lambda v, t: jnp.stack([rj.nomoto(v, t).K, rj.nomoto(v, t).T]))
+    grad = jax.jacrev(lambda v, t: jnp.stack([rj.nomoto(v, t).K, rj.nomoto(v, t).T]), argnums=(0, 1))
+    gv, gt = grad(stable, T)
+    jv, jt = jax.jit(grad)(stable, T)  # the same under jit
+    np.testing.assert_allclose(np.asarray(jt), np.asarray(gt), rtol=1e-12)
+    for a, b in zip(jax.tree.leaves(jv), jax.tree.leaves(gv)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(f(stable, T)), [rj.nomoto(stable, T).K, rj.nomoto(stable, T).T],
+                               rtol=1e-14)  # XLA may fuse the operations differently: to rounding
+    leaves, tree = tree_util.tree_flatten(stable)
+    names = [tree_util.keystr(k) for k, _ in tree_util.tree_leaves_with_path(stable)]
+    x = np.array([float(a) for a in leaves])
+    h = 1e-5 * np.where(x == 0, 1.0, np.abs(x))
+    moves = np.array([-2, -1, 1, 2])
+    finite = np.isfinite(x)
+    # Every field moved by -2h, -h, h, 2h in turn: one vmapped, compiled call.
+    steps = np.zeros((x.size, moves.size, x.size))
+    for i in np.flatnonzero(finite):
+        steps[i, :, i] = moves * h[i]
+    batch = tree_util.tree_unflatten(tree, [jnp.asarray(np.where(finite[i], x[i] + steps[:, :, i].ravel(), x[i]))
+                                            for i in range(x.size)])
+    fs = np.asarray(jax.vmap(f, in_axes=(0, None))(batch, T)).reshape(x.size, moves.size, 2)
+    fx = np.asarray(f(stable, T))
+    eps = np.finfo(float).eps
+    checked = 0
+    for i, (name, g) in enumerate(zip(names, jax.tree.leaves(gv))):
+        g = np.asarray(g)
+        if not finite[i] or name.endswith("max_deflection"):  # rate, stall, deflection: no effect at x0
+            assert np.all(g == 0), name
+            continue
+        d1, d2 = (fs[i, 2] - fs[i, 1]) / (2 * h[i]), (fs[i, 3] - fs[i, 0]) / (4 * h[i])
+        tol = abs(d1 - d2) / 3 * 2 + 10 * eps * np.abs(fx) / h[i]
+        assert np.all(np.abs(g - d1) <= tol), (name, g, d1, tol)
+        scale = h[i] / 1e-5  # |x|, or 1 for a zero field
+        assert np.all(tol <= 1e-7 * (np.abs(g) + np.abs(fx) / scale)), (name, tol)  # not vacuous
+        checked += bool(np.any(g != 0))
+    assert checked >= 10  # the hull's linear coefficients, masses, the rudder's design variables
+    d1 = (np.asarray(f(stable, T * (1 + 1e-5))) - np.asarray(f(stable, T * (1 - 1e-5)))) / (2e-5 * T)
+    np.testing.assert_allclose(np.asarray(gt), d1, rtol=1e-8)
+    # K is U0 (I P - G Q)/(G J - H I) and T carries 1/U0: d log K / d log T = 1/2, d log T / d log T = -1/2.
+    np.testing.assert_allclose(np.asarray(gt) * T / fx, [0.5, -0.5], rtol=1e-12)
+
+
 def test_the_first_order_fit_recovers_an_exact_nomoto_response():
     K, Tn = -2.5, 3.0
     t = np.linspace(0, 20, 400)
@@ -489,23 +541,58 @@ def test_the_first_order_fit_recovers_an_exact_nomoto_response():
     assert got[0] == pytest.approx(K, rel=1e-12) and got[1] == pytest.approx(Tn, rel=1e-12) and got[2] < 1e-15
 
 
-def test_a_small_zigzag_fit_is_the_linearised_models_fit(stable, T, stable_ref):
+@pytest.fixture(scope="module")
+def small_zigzag(stable, T):
+    return rj.zigzag_test(stable, T, math.radians(0.2), method=TIGHT)
+
+
+def test_the_zigzag_fit_is_the_integral_least_squares_whatever_the_sampling(small_zigzag):
+    # The fit minimises the time integral of the squared residual of r' over the run, by
+    # Gauss-Legendre quadrature on each piece. The integrand is C^1 on a piece (v|v| and
+    # r|r| have a jump in their second derivative where v or r changes sign), so the
+    # quadrature converges as n^-3: from 200 to 800 nodes a piece K and T move by less than
+    # 1e-9 relative (the 10/10 zig-zags; 1e-12 here), near the re-integration's rtol 1e-10.
+    z = small_zigzag
+    fit, fine = rj.fit_nomoto(z, 200), rj.fit_nomoto(z, 800)
+    assert fit.samples == 5 * 200 and fine.samples == 5 * 800  # five pieces: three reversals, two extrema
+    assert fine.K == pytest.approx(fit.K, rel=1e-8) and fine.T == pytest.approx(fit.T, rel=1e-8)
+    assert fine.r_squared == pytest.approx(fit.r_squared, rel=1e-8)
+    # The same integral by the trapezoidal rule on the evenly spaced history of each piece
+    # (a step of the rudder is a repeated time, dt = 0: the rule sees the jump): error
+    # O(dt^2), 2.4e-5 in T at dt <= 0.0094 s (1e-6 at five times the samples).
+    t, y, dr = rj.manoeuvre_history(z, 200)
+    dt = np.diff(t)
+    w = np.concatenate([[0.0], dt]) / 2 + np.concatenate([dt, [0.0]]) / 2
+    model = jax.tree.map(lambda a: a[0], z.pieces.model)  # the run's
+    r_dot = np.asarray(jax.vmap(lambda yy, d: rj.rates(model, yy[:3], rudder=d)[2])(jnp.asarray(y), jnp.asarray(dr)))
+    K, Tn, _ = fit_first_order(dr, y[:, 2], r_dot, w)
+    assert K == pytest.approx(fit.K, rel=1e-4) and Tn == pytest.approx(fit.T, rel=1e-4)
+    # The plain mean over those samples, 200 a piece whatever its length, weights the
+    # short pieces more: it moves K and T by 10-25 % (what fit_nomoto did before).
+    K0, T0, _ = fit_first_order(dr, y[:, 2], r_dot)
+    assert abs(K0 / fit.K - 1) > 0.05 and abs(T0 / fit.T - 1) > 0.2
+
+
+def test_a_small_zigzag_fit_is_the_linearised_models_fit(small_zigzag, stable, T, stable_ref):
     # At 0.2 deg the stable vehicle is linear: fitting its zig-zag gives what fitting the
-    # linearised second-order model, driven by the same rudder history, gives (scipy).
-    z = rj.zigzag_test(stable, T, math.radians(0.2), method=TIGHT)
+    # linearised second-order model, driven by the same rudder history, gives (scipy),
+    # with the same integral least squares (the fit's own quadrature nodes and weights).
+    z = small_zigzag
     fit = rj.fit_nomoto(z)
     A, b = numpy_linearisation(stable_ref)
-    t, y, dr = rj.manoeuvre_history(z, 200)  # 200 samples per piece, the rudder fixed on each
+    t, _, dr, w = _quadrature_samples(z, 200)
+    edges = z.pieces.t[0][np.isfinite(z.pieces.t[0])]
     xs, x = [], np.zeros(2)
-    for k in range(0, len(t), 200):
-        ts, d = t[k:k + 200], dr[k]
-        sol = scipy.integrate.solve_ivp(lambda _, x: A @ x + b * d, (ts[0], ts[-1]), x, t_eval=ts, rtol=1e-12,
-                                        atol=1e-14, method="DOP853")
-        xs.append(sol.y.T)
+    for t0, t1 in zip(edges[:-1], edges[1:]):
+        on = (t > t0) & (t < t1)
+        d = dr[on][0]  # the rudder as a step: fixed on each piece
+        sol = scipy.integrate.solve_ivp(lambda _, x: A @ x + b * d, (t0, t1), x, t_eval=np.append(t[on], t1),
+                                        rtol=1e-12, atol=1e-14, method="DOP853")
+        xs.append(sol.y.T[:-1])
         x = sol.y[:, -1]
     xs = np.concatenate(xs)
     r_dot = (xs @ A.T + np.outer(dr, b))[:, 1]
-    K, Tn, _ = fit_first_order(dr, xs[:, 1], r_dot)
+    K, Tn, _ = fit_first_order(dr, xs[:, 1], r_dot, w)
     assert fit.K == pytest.approx(K, rel=0.02) and fit.T == pytest.approx(Tn, rel=0.02)
     # ... and both differ from the low-frequency reduction T1 + T2 - T3 (docs).
     assert abs(fit.T) < 0.5 * rj.nomoto(stable, T).T
@@ -658,14 +745,21 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     rev = spirals["reverse"]
     assert rev.settled.all() and rev.rudder[3] == 0 and np.all(np.diff(rev.rudder[2:5]) > 0)
     assert round(spirals["pull"].residual_r, 3) == -0.347 and not spirals["pull"].straight
-    # The Nomoto section: "K = -1.7 1/s and T = 0.33 s against the reduction's -6.4 1/s and 4.2 s", "T2 = 4.9 s"
+    # The Nomoto section: "K = -1.9 1/s and T = 0.43 s against the reduction's -6.4 1/s and 4.2 s", "T2 = 4.9 s"
     small = rj.fit_nomoto(rj.zigzag_test(nomoto["stable"], nomoto["thrust"], math.radians(0.2)))
     lin = rj.nomoto(nomoto["stable"], nomoto["thrust"])
-    assert (round(small.K, 1), round(small.T, 2), round(lin.K, 1), round(lin.T, 1)) == (-1.7, 0.33, -6.4, 4.2)
+    assert (round(small.K, 1), round(small.T, 2), round(lin.K, 1), round(lin.T, 1)) == (-1.9, 0.43, -6.4, 4.2)
     assert round(max(lin.T1.real, lin.T2.real), 1) == 4.9
-    assert round(rj.fit_nomoto(rj.zigzag_test(nomoto["nominal"], nomoto["thrust"])).r_squared, 2) == 0.56
+    # "R^2 0.48, against 0.80 for the arm x2.2 design's 10/10"; "fits K = -1.3 1/s, T = 0.34 s"
+    assert round(rj.fit_nomoto(rj.zigzag_test(nomoto["nominal"], nomoto["thrust"])).r_squared, 2) == 0.48
     wide = rj.zigzag_test(nomoto["stable"], nomoto["thrust"])
-    assert round(wide.period, 1) == 4.7 and round(rj.fit_nomoto(wide).r_squared, 2) == 0.90
+    wide_fit = rj.fit_nomoto(wide)
+    assert round(wide.period, 1) == 4.7 and round(wide_fit.r_squared, 2) == 0.80
+    assert (round(wide_fit.K, 1), round(wide_fit.T, 2)) == (-1.3, 0.34)
+    # "dK/d(arm scale) at x2.2: +25.15", a central difference of K in the arm scale
+    k_of = lambda k: rj.nomoto(rj.scale_rudder(nomoto["nominal"], arm_scale=k), nomoto["thrust"]).K  # noqa: E731
+    assert round(float(nomoto["dK"]), 2) == 25.15
+    assert float(nomoto["dK"]) == pytest.approx((k_of(2.2 + 1e-5) - k_of(2.2 - 1e-5)) / 2e-5, rel=1e-8)
     # IMO: "advance 2.78 L, tactical diameter 3.28 L ... fails both overshoot limits"
     lines = {c.name: c for c in rj.imo_criteria(rj.turning_test(imo["nominal"], imo["thrust"]),
                                                  rj.zigzag_test(imo["nominal"], imo["thrust"]))}

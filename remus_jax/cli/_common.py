@@ -264,7 +264,24 @@ def emit(text: str) -> None:
 
 
 def emit_json(obj) -> None:
-    emit(json.dumps(obj, indent=2))
+    """`obj` on stdout as strict JSON (RFC 8259): NaN and +-inf, which JSON has no number
+    for, become null (a value not computed, or none: an inf rudder rate is a step),
+    recursively through dicts, lists and tuples; numpy (and jax) scalars and arrays become
+    numbers and lists first. Anything else non-finite left over is an error, not bare
+    `NaN` (`allow_nan=False`)."""
+
+    def strict(x):
+        if isinstance(x, dict):
+            return {k: strict(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [strict(v) for v in x]
+        if hasattr(x, "tolist") and hasattr(x, "dtype"):  # numpy / jax scalar or array
+            return strict(x.tolist())
+        if isinstance(x, float):
+            return float(x) if math.isfinite(x) else None
+        return x
+
+    emit(json.dumps(strict(obj), indent=2, allow_nan=False))
 
 
 # ---------------------------------------------------------------- JAX

@@ -39,19 +39,13 @@ def add_parser(subparsers) -> None:
                    help="the zig-zag test DEG/DEG: the rudder angle and the heading change at which it is reversed "
                    "(deg, > 0, within the maximum deflection). Default 10 (the 10/10 test).")
     g.add_argument("--rudder-rate", type=_common.positive_float, default=None, metavar="DEG_PER_S",
-                   help="the rudder's rate limit (deg/s, > 0). The turning circle and the pull-out step the rudder "
-                   "instantaneously unless it is given; the zig-zag uses it, or the vehicle's rudder.rate_limit "
-                   "(none for the presets).")
+                   help="the rudder's rate limit (deg/s, > 0) for every manoeuvre. Default: the vehicle's "
+                   "rudder.rate_limit (inf for the presets: the rudder steps instantaneously).")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write " + " and ".join(OUTPUTS) + " here (a new or empty folder, "
                    "or a previous output of remus-jax manoeuvre)")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(run=run)
-
-
-def _finite(x):
-    """A number for JSON: None for inf or NaN."""
-    return None if x is None or not math.isfinite(x) else float(x)
 
 
 def run(args) -> int:
@@ -68,45 +62,50 @@ def run(args) -> int:
                                 args.rudder)
     if math.radians(args.zigzag) > max_dr * (1 + 1e-12):
         raise rj.ParameterError("--zigzag", f"must be within the maximum deflection {max_deg:g} deg", args.zigzag)
-    step_rate = math.inf if args.rudder_rate is None else math.radians(args.rudder_rate)
-    zz_rate = None if args.rudder_rate is None else math.radians(args.rudder_rate)
+    # Every manoeuvre at the same rate: --rudder-rate, or the vehicle's (None: the library's default).
+    rate = None if args.rudder_rate is None else math.radians(args.rudder_rate)
+    rate_used = float(vehicle.rudder.rate_limit) if rate is None else rate
     out_dir = _common.output_folder(args.out, "manoeuvre", OUTPUTS) if args.out else None
 
     _common.progress("turning circles")
     angles = [rudder] if rudder == max_dr else [rudder, max_dr]
-    circles = rj.turning_tests(vehicle, thrust, angles, rudder_rate=step_rate)
+    circles = rj.turning_tests(vehicle, thrust, angles, rudder_rate=rate)
     turn, at_max = circles.item(0), circles.item(len(angles) - 1)
     _common.progress("zig-zag")
-    zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rudder_rate=zz_rate)
+    zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rudder_rate=rate)
     zz10 = zz if args.zigzag == 10.0 else (
-        rj.zigzag_test(vehicle, thrust, math.radians(10.0), rudder_rate=zz_rate) if max_deg >= 10 else None)
-    zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rudder_rate=zz_rate) if max_deg >= 20 else None
+        rj.zigzag_test(vehicle, thrust, math.radians(10.0), rudder_rate=rate) if max_deg >= 10 else None)
+    zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rudder_rate=rate) if max_deg >= 20 else None
     _common.progress("pull-out")
-    pull = rj.pullout_test(vehicle, thrust, rudder, rudder_rate=step_rate)
+    pull = rj.pullout_test(vehicle, thrust, rudder, rudder_rate=rate)
     _common.progress("spiral curve (continuation)")
     curve = rj.spiral_curve(vehicle, thrust)
     linear = rj.nomoto(vehicle, thrust)
     fit = rj.fit_nomoto(zz) if zz.status == "success" else None
 
+    # U0: the speed asked for (--speed, default 1.5 m/s), of which the thrust is T = -Xu|u| U0^2;
+    # the model's sqrt(-T/Xu|u|) returns it only to rounding (1.4999999999999998). With
+    # --thrust, the straight-running speed of that thrust. (NaN and inf: null, by emit_json.)
+    U0 = (float(rj.forward_speed(vehicle, thrust)) if args.thrust is not None
+          else float(rj.DEFAULT_SPEED if args.speed is None else args.speed))
     out = _common.identity(args, label)
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg,
-                     "rudder_rate_deg_per_s": _finite(args.rudder_rate)}
-    out.update(U0=float(rj.forward_speed(vehicle, thrust)), thrust=float(thrust), length=turn.length)
-    out["spiral"] = {**curve.to_dict(), "method": "rj.spiral_curve: pseudo-arclength continuation from x0 over "
-                     "+-the maximum deflection, folds located to 1e-10"}
+                     "rudder_rate_deg_per_s": math.degrees(rate_used)}
+    out.update(U0=U0, thrust=float(thrust), length=turn.length)
+    out["spiral"] = {**curve.to_dict(), "U0": U0, "method": "rj.spiral_curve: pseudo-arclength continuation from "
+                     "x0 over +-the maximum deflection, folds located to 1e-10"}
     t = turn.to_dict()
     out["turning_circle"] = {
-        "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": _finite(math.degrees(turn.rudder_rate)),
-        **{k: _finite(t[k]) for k in ("advance", "transfer", "tactical_diameter", "steady_diameter", "advance_L",
-                                      "transfer_L", "tactical_diameter_L", "steady_diameter_L", "drift_angle_deg",
-                                      "speed_loss", "steady_r", "time_90", "time_180")},
+        "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": math.degrees(turn.rudder_rate),
+        **{k: t[k] for k in ("advance", "transfer", "tactical_diameter", "steady_diameter", "advance_L", "transfer_L",
+                             "tactical_diameter_L", "steady_diameter_L", "drift_angle_deg", "speed_loss", "steady_r",
+                             "time_90", "time_180")},
         "direction": turn.direction, "status": turn.status,
     }
-    z = zz.to_dict()
-    out["zigzag"] = {"name": zz.name, **{k: (_finite(v) if isinstance(v, float) else v) for k, v in z.items()
+    out["zigzag"] = {"name": zz.name, **{k: v for k, v in zz.to_dict().items()
                                          if k not in ("rudder_rate", "length", "speed")}}
-    out["zigzag"]["rudder_rate_deg_per_s"] = _finite(z["rudder_rate_deg_per_s"])
     out["pullout"] = {k: v for k, v in pull.to_dict().items() if k != "rudder_rate"}
+    out["pullout"]["rudder_rate_deg_per_s"] = math.degrees(pull.rudder_rate)
     out["nomoto"] = linear.to_dict()
     out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status}
     out["criteria"] = {"note": CRITERIA_NOTE,
@@ -144,7 +143,12 @@ def _figures(vehicle, thrust, label, turn, zz, curve, out_dir) -> list[str]:
 
 
 def _num(x, fmt="{:.4f}"):
-    return "-" if x is None else fmt.format(x)
+    return "-" if x is None or not math.isfinite(x) else fmt.format(x)
+
+
+def _rate(deg_per_s) -> str:
+    """A rudder rate for the table: "step" for none (null or inf)."""
+    return "step" if deg_per_s is None or math.isinf(deg_per_s) else f"{deg_per_s:g} deg/s"
 
 
 def format_table(d: dict) -> str:
@@ -157,7 +161,7 @@ def format_table(d: dict) -> str:
         f"U0                   {d['U0']:.6f} m/s   L = {L:g} m",
         "",
         f"turning circle       rudder {tc['rudder_deg']:g} deg ({tc['direction']}), "
-        f"{'step' if tc['rudder_rate_deg_per_s'] is None else str(tc['rudder_rate_deg_per_s']) + ' deg/s'}: "
+        f"{_rate(tc['rudder_rate_deg_per_s'])}: "
         f"{tc['status']}",
         f"  advance            {_num(tc['advance'])} m  ({_num(tc['advance_L'], '{:.3f}')} L)",
         f"  transfer           {_num(tc['transfer'])} m  ({_num(tc['transfer_L'], '{:.3f}')} L)",
