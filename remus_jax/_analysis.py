@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import equinox as eqx
+import jax
 import numpy as np
 
 from ._current import Current, check_steady_current
@@ -89,6 +91,12 @@ class Analysis:
         return out
 
 
+@eqx.filter_jit
+def _x0_verdict(model):
+    # Eq. 14's eigenvalues and Eq. 15 in one compiled program (not one per operation).
+    return eigenvalues(jacobian_x0_of(model)), criteria_of(model.coefficients)
+
+
 def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=None) -> Analysis:
     """The stability analysis of `vehicle` at `thrust` (N): Eq. 13-15, the equilibria and Eq. 17.
 
@@ -104,9 +112,8 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
     check_single(vehicle, "analyse")
     check_steady_current(current)
     model = compile_model(vehicle, thrust)
-    ev = np.asarray(eigenvalues(jacobian_x0_of(model)))
+    ev, crit = jax.device_get(_x0_verdict(model))
     ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))
-    crit = criteria_of(model.coefficients)
     return Analysis(
         U0=float(model.U0),
         thrust=float(model.thrust),

@@ -241,7 +241,7 @@ def _collect(model: Model, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilib
     """Deduplicate and classify the roots found from many starts for one model."""
     U0 = float(model.U0)
     # A root must make the vector field vanish relative to its size at rest, T/(m + a11).
-    scale = float(model.residual_scale)
+    scale = float(model.thrust) * float(model.coefficients.inv_m11)  # model.residual_scale, in Python floats
     good = ok & (residual <= 1e-9 * max(scale, 1e-300))
     found: list[tuple[np.ndarray, float, np.ndarray]] = []
     nu, residual, eigs = nu[good], residual[good], eigs[good]

@@ -39,6 +39,8 @@ def float_array(x, field: str | None = None):
         if dt.kind not in "fiuc":
             raise ParameterError(name, "must be a number", type(x).__name__)
     try:
+        if not isinstance(x, jax.Array):  # numbers through numpy: no XLA program for the conversion
+            x = np.asarray(x, dtype=jnp.result_type(float))
         return jnp.asarray(x, dtype=jnp.result_type(float))
     except (TypeError, ValueError):
         raise ParameterError(name, "must be a number or an array of numbers", type(x).__name__) from None

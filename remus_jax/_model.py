@@ -214,7 +214,10 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
         raise ParameterError("thrust, speed", "give exactly one of the two")
     if speed is not None:
         check("speed", speed, "must be > 0 (m/s)", lambda v: v > 0)
-        thrust = -vehicle.Xuu * float_array(speed) ** 2
+        xuu, u0 = concrete(vehicle.Xuu), concrete(speed)
+        # Concrete values in numpy (the same float64 arithmetic, no XLA program per operation).
+        thrust = (-xuu * np.asarray(u0, dtype=np.float64) ** 2 if xuu is not None and u0 is not None
+                  else -vehicle.Xuu * float_array(speed, "speed") ** 2)
         _check_thrust_of_speed(thrust, speed)
     else:
         check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)

@@ -231,6 +231,10 @@ class Rudder(eqx.Module):
         return _module_repr(self)
 
 
+#: The coefficients that hold a rudder share (`Rudder.share`).
+RUDDER_SHARE_FIELDS = ("Yuv", "Yur", "Nuv", "Nur")
+
+
 class Vehicle(eqx.Module):
     """A REMUS-like vehicle: a `Hull` and a `Rudder` pair.
 
@@ -277,16 +281,21 @@ class Vehicle(eqx.Module):
         unknown = [k for k in values if k not in INERTIA_FIELDS + HYDRO_FIELDS]
         if unknown:
             raise ParameterError(", ".join(unknown), "unknown field")
-        share = rudder.share()
+        # Concrete values in numpy (the same IEEE float64 arithmetic, without compiling an XLA
+        # program per operation); traced ones in jax.
+        concrete = all(_concrete(x) is not None for x in jax.tree.leaves(rudder))
+        share = (jax.tree.map(np.asarray, rudder) if concrete else rudder).share()
         hull_values = dict(values)
         for k, s in share.items():
-            hull_values[k] = _float_array(values[k], k) - s
+            total = _float_array(values[k], k)
+            hull_values[k] = np.asarray(total) - s if concrete and _concrete(total) is not None else total - s
         return cls(hull=Hull(length=length, tail=tail, **hull_values), rudder=rudder)
 
     def _total(self, name: str):
         value = getattr(self.hull, name)
-        share = self.rudder.share()
-        return value + share[name] if name in share else value
+        if name not in RUDDER_SHARE_FIELDS:  # no rudder share: nothing to compute
+            return value
+        return value + self.rudder.share()[name]
 
     @property
     def Xuu(self):

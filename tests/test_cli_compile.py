@@ -84,3 +84,17 @@ def test_the_library_keeps_a_cache_folder_jax_has_already():
     assert before
     assert rj.enable_compilation_cache("/nonexistent/elsewhere") == before
     assert jax.config.jax_compilation_cache_dir == before
+
+
+def test_analyse_traces_and_compiles_a_few_programs_not_one_per_operation():
+    # Counted, not timed: every program JAX lowers (compiled, or read back from a cache)
+    # is logged once with JAX_LOG_COMPILES. Eager operations on concrete values (each an
+    # XLA program of its own) are done in numpy; the analysis is a few programs: the
+    # model, Eq. 14-15 at x0, the equilibrium search (and what optimistix's Newton
+    # traces inside it).
+    p = subprocess.run([sys.executable, "-m", "remus_jax", "analyse", "--preset", "cfd"], capture_output=True,
+                       text=True, timeout=600, env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+    assert p.returncode == 0, p.stderr
+    compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
+    assert "jit(_solve_starts)" in compiled
+    assert len(compiled) <= 8, compiled
