@@ -35,10 +35,16 @@ class Parser(argparse.ArgumentParser):
     """argparse with the library's error format: one line `remus-jax: error: --flag: rule`,
     no usage block (subparsers are made of this class too)."""
 
+    def parse_known_args(self, args=None, namespace=None):
+        self._argv = list(sys.argv[1:] if args is None else args)  # (for `error`: the flag as typed)
+        return super().parse_known_args(args, namespace)
+
     def error(self, message):
         m = re.fullmatch(r"argument ([^:]+): (.*)", message, flags=re.S)
         if m:  # "--speed: must be > 0", as the library's errors name their field
-            message = f"{m[1]}: {m[2]}"
+            names = m[1].split("/")  # a flag with an alias ("--n/--samples"): the one typed
+            typed = [n for n in names if any(t == n or t.startswith(n + "=") for t in getattr(self, "_argv", ()))]
+            message = f"{(typed or names)[0]}: {m[2]}"
         print(f"remus-jax: error: {' '.join(message.split())}", file=sys.stderr)
         raise UsageError()
 
@@ -143,7 +149,11 @@ def join_negative_values(argv: list[str]) -> list[str]:
 # ---------------------------------------------------------------- vehicle and operating point
 
 
-def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True) -> None:
+def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True,
+                        operating_point: bool = True) -> None:
+    """--preset or --vehicle; with `rudder_scaling` --area-scale and --arm-scale; with
+    `operating_point` --speed or --thrust and, with `current`, --current-speed and
+    --current-direction."""
     g = p.add_argument_group("vehicle")
     src = g.add_mutually_exclusive_group()
     src.add_argument(
@@ -160,6 +170,8 @@ def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = Tr
                        "Default 1.")
         g.add_argument("--arm-scale", type=positive_float, default=1.0, metavar="K",
                        help="multiply the rudder arm xfin by K (> 0; the paper's kappa). Default 1.")
+    if not operating_point:
+        return
     op = p.add_argument_group("operating point")
     prop = op.add_mutually_exclusive_group()
     prop.add_argument("--speed", type=positive_float, default=None, metavar="U0",
@@ -226,20 +238,24 @@ def identity(args, label: str) -> dict:
 def output_folder(path, command: str, outputs: tuple[str, ...]) -> Path:
     """The --out folder: created if needed, or reused when it holds only what `command`
     writes (`outputs`, glob patterns of the names at its top level: a previous output is
-    overwritten). A folder holding anything else, or one that cannot be written, is
-    refused before any computation. Hidden entries (.name) are ignored."""
+    overwritten; a figure `NAME.png` stands for its SVG twin `NAME.svg` too, as
+    `save_figure` writes both). A folder holding anything else, or one that cannot be
+    written, is refused before any computation. Hidden entries (.name) are ignored."""
     from remus_jax import ParameterError
 
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ParameterError("--out", f"{str(p)!r} is a file, not a folder")
+    patterns = tuple(outputs) + tuple(pat[:-4] + ".svg" for pat in outputs if pat.endswith(".png"))
     try:
         foreign = sorted(e.name for e in p.iterdir() if not e.name.startswith(".")
-                         and not any(fnmatch.fnmatchcase(e.name, pat) for pat in outputs)) if p.is_dir() else []
+                         and not any(fnmatch.fnmatchcase(e.name, pat) for pat in patterns)) if p.is_dir() else []
     except OSError as e:
         raise ParameterError("--out", f"cannot read {str(p)!r}: {e.strerror or e}") from None
     if foreign:
-        shown = ", ".join(foreign[:3]) + (f", ... ({len(foreign)} in all)" if len(foreign) > 3 else "")
+        # A figure's SVG twin is not named beside its PNG (the count is of every file).
+        named = [f for f in foreign if not (f.endswith(".svg") and f[:-4] + ".png" in foreign)]
+        shown = ", ".join(named[:3]) + (f", ... ({len(foreign)} in all)" if len(foreign) > 3 else "")
         raise ParameterError("--out", f"{str(p)!r} holds files that remus-jax {command} does not write ({shown}): "
                              f"give a new or empty folder, or a previous output of remus-jax {command}")
     try:
@@ -250,6 +266,79 @@ def output_folder(path, command: str, outputs: tuple[str, ...]) -> Path:
     except OSError as e:
         raise ParameterError("--out", f"cannot write to {str(p)!r}: {e.strerror or e}") from None
     return p
+
+
+def output_file(path, *, force: bool, suffix: str) -> Path:
+    """The --out file of a command that writes one file (`simulate`, `template`),
+    checked before any computation: not a folder, its folder present and writable, and
+    not an existing file unless `force` (--force). `suffix` (".csv") is only suggested."""
+    from remus_jax import ParameterError
+
+    p = Path(path)
+    if p.is_dir():
+        raise ParameterError("--out", f"{str(p)!r} is a folder: give a file name (such as {str(p / ('run' + suffix))!r})")
+    if p.exists() and not force:
+        raise ParameterError("--out", f"{str(p)!r} exists: give --force to replace it, or another file name")
+    folder = p.parent
+    if not folder.is_dir():
+        raise ParameterError("--out", f"the folder {str(folder)!r} does not exist")
+    try:
+        probe = folder / f".remus-jax-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ParameterError("--out", f"cannot write to {str(folder)!r}: {e.strerror or e}") from None
+    return p
+
+
+def write_file(path: Path, chunks) -> None:
+    """Write the text `chunks` (an iterable of str) to `path` through a hidden temporary
+    file in its folder, renamed over `path` at the end: an interrupted write leaves no
+    half file."""
+    from remus_jax import ParameterError
+
+    tmp = path.parent / f".{path.name}.remus-jax-{os.getpid()}.tmp"
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            for chunk in chunks:
+                f.write(chunk)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise ParameterError("--out", f"cannot write {str(path)!r}: {e.strerror or e}") from None
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+# ---------------------------------------------------------------- figures
+
+#: The formats of every figure a command writes into --out (as remus-jax reproduce).
+FIGURE_FORMATS = ("png", "svg")
+
+
+def save_figure(fig, path, caption: str, captions: dict) -> list[str]:
+    """Save the matplotlib figure `fig` as PATH.png and PATH.svg
+    (`remus_jax.plotting.save`) and record its one-line `caption` in `captions` under
+    the figure's name (PATH's stem), as `remus-jax reproduce` records its figures; returns
+    the paths written (for the JSON's `figures`)."""
+    from remus_jax import plotting
+
+    files = plotting.save(fig, path, formats=FIGURE_FORMATS)
+    captions[Path(path).name] = " ".join(caption.split())
+    return files
+
+
+def figure_lines(out: dict) -> list[str]:
+    """One line per figure of `out` (its `figures` and `captions`): `wrote A.png, A.svg: caption`."""
+    stems: dict[str, list[str]] = {}
+    for f in out.get("figures", []):
+        stems.setdefault(str(Path(f).with_suffix("")), []).append(f)
+    captions = out.get("captions", {})
+    lines = []
+    for stem, files in stems.items():
+        caption = captions.get(Path(stem).name)
+        lines.append(f"wrote {', '.join(files)}" + (f": {caption}" if caption else ""))
+    return lines
 
 
 def progress(msg: str) -> None:

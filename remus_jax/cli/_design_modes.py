@@ -108,7 +108,13 @@ def _front(args, vehicle, label, out_dir) -> int:
         from remus_jax import plotting
 
         fig = plotting.plot_design_front(front, nominal_diameter=nominal_d, nominal_margin=nominal_m)
-        out["figures"] = plotting.save(fig, out_dir / "front")
+        captions = {}
+        out["figures"] = _common.save_figure(
+            fig, out_dir / "front",
+            f"The trade-off front over {what}: the straight-line stability margin against the steady turning "
+            f"diameter (body lengths), one curve per family of designs (the area alone, the arm alone, both), each "
+            f"design coloured by its change from the nominal rudder; the nominal rudder dotted.", captions)
+        out["captions"] = captions
     if args.json:
         _common.emit_json(out)
     else:
@@ -133,7 +139,7 @@ def _front_summary(d: dict) -> str:
             lines.append(f"{name:<10} {p['margin']:>8.4f} {num(p['max_turning_diameter'], '.3f'):>7} "
                          f"{p['area_scale']:>8.4f} {p['arm_scale']:>8.4f} {p['change']:>8.4f} "
                          f"{num(p['turning_diameter'], '.4f'):>10}{note}")
-    lines += [f"wrote {x}" for x in d.get("figures", [])]
+    lines += _common.figure_lines(d)
     return "\n".join(lines)
 
 
@@ -163,7 +169,14 @@ def _movable(args, vehicle, label, thrust, out_dir) -> int:
             t1 = 2.2 * test.time_180 if math.isfinite(test.time_180) else None
             circles.append((test, rj.manoeuvre_history(test, t1=t1)))
             out["movable"][name].update(spiral=curve.to_dict(), turning_circle=test.to_dict())
-        out["figures"] = plotting.save(plotting.plot_movable_rudder(r, curves, circles), out_dir / "movable")
+        captions = {}
+        out["figures"] = _common.save_figure(
+            plotting.plot_movable_rudder(r, curves, circles), out_dir / "movable",
+            f"Movable rudders: the spiral curves and the turning circles (body lengths) of the cruise position (arm "
+            f"x{float(r.cruise_arm_scale):.4f}) and the manoeuvring position (arm x{float(r.manoeuvre_arm_scale):.4f}), "
+            f"area x{float(r.area_scale):.4f}, turning at {math.degrees(float(r.turning_rudder)):.4g} deg.",
+            captions)
+        out["captions"] = captions
     if args.json:
         _common.emit_json(out)
     else:
@@ -184,5 +197,5 @@ def _movable_summary(d: dict) -> str:
         lines.append(f"{name:<11} arm x{m['arm_scale']:.6f} ({m['arm']:.4g} m): margin {m['margin']:+.4f} "
                      f"({'stable' if m['straight_line_stable'] else 'unstable'}), turning diameter {diameter} "
                      f"at {r['turning_rudder_deg']:.4g} deg  [{need}]")
-    lines += [f"wrote {x}" for x in d.get("figures", [])]
+    lines += _common.figure_lines(d)
     return "\n".join(lines)

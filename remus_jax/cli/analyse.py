@@ -1,4 +1,4 @@
-"""`remus-jax analyse`: what `rj.analyse` returns, as JSON or a table."""
+"""`remus-jax analyse` (or `remus-jax analyze`): what `rj.analyse` returns, as JSON or a table."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from . import _common
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "analyse",
+        aliases=["analyze"],  # the American spelling runs the same command
         help="equilibria and straight-line stability of a vehicle (Eq. 13-17)",
         description="Straight-running equilibrium x0, its Jacobian eigenvalues (Eq. 14), the criteria "
         "of Eq. 15, every equilibrium of the horizontal-plane system found by Newton's method from "

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from . import _common
 
-#: What `--out` receives (a folder holding only these is a previous output, reused).
+#: What `--out` receives (a folder holding only these is a previous output, reused;
+#: each figure as PNG and SVG).
 OUTPUTS = ("codesign.json", "codesign_history.png", "codesign_tracks.png")
 
 #: The default price of the rudder effort, per autopilot: m^2/rad^2 against a line of
@@ -68,8 +69,8 @@ def add_parser(subparsers) -> None:
     o.add_argument("--margin", type=_common.nonnegative_float, default=0.05, metavar="M",
                    help="stability margin of the passive-stability design. Default 0.05.")
     out = d.add_argument_group("output")
-    out.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS) + " here (a new or empty folder, "
-                     "or a previous output of remus-jax codesign)")
+    out.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS) + " (each figure also as SVG) here "
+                     "(a new or empty folder, or a previous output of remus-jax codesign)")
     out.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
     d.set_defaults(run=run)
 
@@ -124,7 +125,12 @@ def run(args) -> int:
     if out_dir is not None:
         from remus_jax import plotting
 
-        figures = plotting.save(plotting.plot_codesign_history(result), out_dir / "codesign_history")
+        captions = {}
+        figures = _common.save_figure(
+            plotting.plot_codesign_history(result), out_dir / "codesign_history",
+            f"The closed-loop cost J of every Adam step ({args.steps} per run) of the three runs: the gains alone for "
+            f"the nominal rudder, the gains alone for the passive-stable rudder (margin {args.margin:g}), and the "
+            f"rudder and the gains together; each run's returned iterate marked.", captions)
         _common.progress("tracks before and after")
         k = min(args.samples, 20)
         first = rj.Current(speed=currents.speed[:k], direction=currents.direction[:k])
@@ -135,8 +141,13 @@ def run(args) -> int:
             y0 = _starts(rj, v, thrust, c, disturbances[:k])
             runs[name] = rj.simulate_closed_loop(v, thrust, c, y0, args.horizon, current=first)
         fig = plotting.plot_codesign_tracks(runs, cross_track=args.autopilot == "los")
-        figures += plotting.save(fig, out_dir / "codesign_tracks")
-        out["figures"] = figures
+        error = "cross-track error" if args.autopilot == "los" else "heading error"
+        figures += _common.save_figure(
+            fig, out_dir / "codesign_tracks",
+            f"The first {k} sampled currents, closed loop over {args.horizon:g} s, before (the nominal rudder, the "
+            f"start gains) and after the co-design: the tracks, the {error} and the rudder angle against time.",
+            captions)
+        out.update(figures=figures, captions=captions)
         out["json_file"] = str(out_dir / "codesign.json")
         (out_dir / "codesign.json").write_text(json.dumps(out, indent=2))
     if args.json:
@@ -190,5 +201,5 @@ def format_summary(d: dict) -> str:
                  f"than the nominal rudder with tuned gains; the co-design {a['codesign_vs_gains_only']:.1%} less, "
                  f"and is {'straight-line stable' if a['codesign_straight_line_stable'] else 'straight-line unstable'} "
                  f"(margin {a['codesign_stability_margin']:+.4f})")
-    lines += [f"wrote {f}" for f in d.get("figures", []) + ([d["json_file"]] if "json_file" in d else [])]
+    lines += _common.figure_lines(d) + ([f"wrote {d['json_file']}"] if "json_file" in d else [])
     return "\n".join(lines)

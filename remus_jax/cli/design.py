@@ -119,18 +119,29 @@ def run(args) -> int:
     if out_dir is not None:
         from remus_jax import plotting
 
-        figures = []
+        figures, captions = [], {}
         for which in ("arm", "area"):
             _common.progress(f"sweeping the {which} factor ({args.sweep_points} factors)")
             sweep = rj.rudder_sweep(vehicle, thrust, np.linspace(0.5, 3.0, args.sweep_points), which)
-            figures += plotting.save(plotting.plot_bifurcation(sweep), out_dir / f"fig14_{which}")
+            critical = out[f"critical_{which}_scale"]
+            figures += _common.save_figure(
+                plotting.plot_bifurcation(sweep), out_dir / f"fig14_{which}",
+                f"Fig. 14, the rudder {which} scale: the equilibria (u, v, r) at {args.sweep_points} {which} factors "
+                f"from 0.5 to 3 (stable blue, unstable red); "
+                + ("no critical scale in that range." if critical is None else
+                   f"the turning circles merge into x0 at the critical scale {critical:.4f} (G J - H I = 0), "
+                   "the pitchfork."), captions)
         _common.progress("stability map")
         a = np.linspace(*args.area_bounds, 161)
         k = np.linspace(*args.arm_bounds, 161)
         grid = rj.stability_map(vehicle, a, k)
-        figures += plotting.save(plotting.plot_stability_map(a, k, grid, margin=args.margin, result=result),
-                                 out_dir / "stability_map")
-        out["figures"] = figures
+        o = out["optimum"]
+        figures += _common.save_figure(
+            plotting.plot_stability_map(a, k, grid, margin=args.margin, result=result), out_dir / "stability_map",
+            f"The stability margin -max Re(lambda) L/U0 over the area and arm scales, the stability boundary and the "
+            f"margin {args.margin:g} (dashed), with the least change that reaches it: area x{o['area_scale']:.4f}, "
+            f"arm x{o['arm_scale']:.4f} ({'feasible' if o['feasible'] else 'infeasible'}).", captions)
+        out.update(figures=figures, captions=captions)
     if args.json:
         _common.emit_json(out)
     else:
@@ -185,5 +196,5 @@ def format_summary(d: dict) -> str:
             f"robust ({d['robust']['vehicles']}): area x{r['area_scale']:.6f}, arm x{r['arm_scale']:.6f}, "
             f"worst margin {r['margin_achieved']:.6g}, {'feasible' if r['feasible'] else 'INFEASIBLE'}"
         )
-    lines += [f"wrote {f}" for f in d.get("figures", [])]
+    lines += _common.figure_lines(d)
     return "\n".join(lines)

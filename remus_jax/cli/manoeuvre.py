@@ -111,15 +111,16 @@ def run(args) -> int:
     out["criteria"] = {"note": CRITERIA_NOTE,
                        "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
     if out_dir is not None:
-        out["figures"] = _figures(vehicle, thrust, label, turn, zz, curve, out_dir)
+        out["captions"] = {}
+        out["figures"] = _figures(vehicle, thrust, label, turn, zz, curve, out_dir, out["captions"])
     if args.json:
         _common.emit_json(out)
     else:
-        _common.emit(format_table(out))
+        _common.emit("\n".join([format_table(out)] + _common.figure_lines(out)))
     return 0
 
 
-def _figures(vehicle, thrust, label, turn, zz, curve, out_dir) -> list[str]:
+def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list[str]:
     import remus_jax as rj
     from remus_jax import plotting
 
@@ -128,17 +129,25 @@ def _figures(vehicle, thrust, label, turn, zz, curve, out_dir) -> list[str]:
         # One full circle and a bit: twice the time to 180 deg.
         track = rj.manoeuvre_history(turn, 201, t1=2.2 * turn.time_180)
         fig = plotting.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
-        figures += plotting.save(fig, out_dir / "turning_circle")
+        figures += _common.save_figure(fig, out_dir / "turning_circle", f"The turning circle at "
+                                       f"{math.degrees(turn.rudder):g} deg rudder from straight running: the track, "
+                                       f"marked at 90 deg (advance, transfer) and 180 deg (tactical diameter "
+                                       f"{turn.tactical_diameter_L:.3f} L) of heading change.", captions)
     else:
         warnings.warn(f"turning circle {turn.status}: turning_circle.png not written")
     if zz.status == "success":
-        figures += plotting.save(plotting.plot_zigzag(zz, rj.manoeuvre_history(zz, 201)), out_dir / "zigzag")
+        figures += _common.save_figure(plotting.plot_zigzag(zz, rj.manoeuvre_history(zz, 201)), out_dir / "zigzag",
+                                       f"The {zz.name} zig-zag: the heading and the rudder angle against time, the "
+                                       "overshoots marked.", captions)
     else:  # e.g. a rudder inside the spiral loop's width cannot check the yaw (docs/manoeuvres.md)
         warnings.warn(f"zig-zag {zz.name} {zz.status}: zigzag.png not written")
     _common.progress("direct spiral test (for the figure)")
     direct = rj.spiral_test(vehicle, thrust)
-    figures += plotting.save(plotting.plot_spiral_curves([(label, curve)], tests=[(label, direct)]),
-                             out_dir / "spiral")
+    figures += _common.save_figure(plotting.plot_spiral_curves([(label, curve)], tests=[(label, direct)]),
+                                   out_dir / "spiral", "The spiral curve: the steady yaw rate against the rudder "
+                                   "angle by continuation (stable solid, unstable dashed, folds crossed, the "
+                                   "hysteresis loop shaded), with the direct spiral test's steps (triangles).",
+                                   captions)
     return figures
 
 

@@ -175,20 +175,29 @@ def run(args) -> int:
         r0 = next(iter(results.values()))
         # Under control the tracks run along a narrow corridor: a stretched cross-track axis.
         fans = plotting.plot_track_fans if controller is None else plotting.plot_closed_loop_tracks
-        figs = plotting.save(fans(results, title=titled(f"Tracks over {r0.horizon:g} s in sampled currents")),
-                             out_dir / "tracks")
-        figs += plotting.save(plotting.plot_montecarlo_histograms(results, title=titled(
-            f"Path keeping over {r0.horizon:g} s, {len(r0.status)} samples per design")), out_dir / "histograms")
-        figs += plotting.save(plotting.plot_deviation_profile(results, title=titled(
-            f"Deviation against time, {len(r0.status)} samples")), out_dir / "deviation")
+        captions, each = {}, f"{len(r0.status)} samples per design ({', '.join(results)})"
+        figs = _common.save_figure(fans(results, title=titled(f"Tracks over {r0.horizon:g} s in sampled currents")),
+                                   out_dir / "tracks", f"Earth-frame tracks over {r0.horizon:g} s of the kept samples "
+                                   f"of {each}, each coloured by the direction its current flows towards; the corridor "
+                                   "about the intended track (the x axis) dashed.", captions)
+        figs += _common.save_figure(plotting.plot_montecarlo_histograms(results, title=titled(
+            f"Path keeping over {r0.horizon:g} s, {len(r0.status)} samples per design")), out_dir / "histograms",
+            f"Histograms of {each}: the largest distance from the best straight line, the largest cross-track "
+            "distance and the final x, designs overlaid.", captions)
+        figs += _common.save_figure(plotting.plot_deviation_profile(results, title=titled(
+            f"Deviation against time, {len(r0.status)} samples")), out_dir / "deviation",
+            f"The distance from the intended track |y(t)| against time, {each}: the median and the 5-95 % band.",
+            captions)
         if controller is not None:
-            figs += plotting.save(plotting.plot_closed_loop_profiles(results), out_dir / "control")
-        out["figures"] = figs
+            figs += _common.save_figure(plotting.plot_closed_loop_profiles(results), out_dir / "control",
+                                        f"Under {under}: the cross-track error and the rudder angle against time, "
+                                        f"{each}: median, 5-95 % band, largest value.", captions)
+        out.update(figures=figs, captions=captions)
         (out_dir / "summary.json").write_text(json.dumps(out, indent=2))
     if args.json:
         _common.emit_json(out)
     else:
-        _common.emit("\n".join(format_design(name, s) for name, s in summaries.items()))
+        _common.emit("\n".join([format_design(name, s) for name, s in summaries.items()] + _common.figure_lines(out)))
     return 0
 
 

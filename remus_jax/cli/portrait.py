@@ -5,8 +5,19 @@ from __future__ import annotations
 
 from . import _common, analyse
 
+#: The figures `--out` receives, each as PNG and SVG (`_common.save_figure`).
+FIGURES = ("portrait", "portrait_3d", "settling", "current")
+#: The per-state results `--out` receives (`STATE_COLUMNS`).
+STATES_FILE = "states.csv"
 #: What `--out` receives (a folder holding only these is a previous output, reused).
-OUTPUTS = ("portrait.png", "portrait_3d.png", "settling.png", "current.png")
+OUTPUTS = tuple(f"{name}.{ext}" for name in FIGURES for ext in _common.FIGURE_FORMATS) + (STATES_FILE,)
+#: The columns of states.csv, one row per initial state in the order sampled, and their units.
+STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/s"),
+                 ("u_final", "m/s"), ("v_final", "m/s"), ("r_final", "rad/s"),
+                 ("fate", "index into the JSON's equilibria; -1 none, -2 failed"),
+                 ("label", "the equilibrium's label, none or failed"),
+                 ("t_settled", "s; nan where the trajectory did not settle"),
+                 ("status", "remus_jax.STATUS_NAMES code"), ("status_name", "its name"))
 
 
 def add_parser(subparsers) -> None:
@@ -22,9 +33,11 @@ def add_parser(subparsers) -> None:
     )
     _common.add_vehicle_options(pp)
     g = pp.add_argument_group("portrait")
-    g.add_argument("--n", type=_common.at_least(1), default=10_000, help="number of initial states (>= 1). Default 10000.")
-    g.add_argument("--t1", type=_common.positive_float, default=100.0, metavar="SECONDS",
-                   help="horizon (s, > 0). Default 100.")
+    g.add_argument("--n", "--samples", dest="n", type=_common.at_least(1), default=10_000, metavar="N",
+                   help="number of initial states (>= 1; --samples is the same, as in remus-jax montecarlo). "
+                   "Default 10000.")
+    g.add_argument("--t1", "--horizon", dest="t1", type=_common.positive_float, default=100.0, metavar="SECONDS",
+                   help="horizon (s, > 0; --horizon is the same, as in remus-jax montecarlo). Default 100.")
     g.add_argument("--grid", action="store_true", help="a regular grid (about N points) instead of a random sample")
     g.add_argument("--box", type=_common.box, default=None, metavar="UMIN,UMAX,VMIN,VMAX,RMIN,RMAX",
                    help="box of initial states per unit U0 (r in 1/m); a negative first value works as "
@@ -43,9 +56,12 @@ def add_parser(subparsers) -> None:
                    "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "
                    "accurate: docs/portraits.md)")
     o = pp.add_argument_group("output")
-    o.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS[:3]) + " (and " + OUTPUTS[3] +
-                   " with a current) here (a new or empty folder, or a previous output of remus-jax portrait)")
-    o.add_argument("--json", action="store_true", help="print one JSON summary object")
+    o.add_argument("--out", metavar="DIR", help="write the figures " + ", ".join(FIGURES[:3]) + " (and " + FIGURES[3] +
+                   " with a current), each as PNG and SVG, and " + STATES_FILE + " (one row per initial state: "
+                   "initial and final state, fate, settling time, status) here (a new or empty folder, or a previous "
+                   "output of remus-jax portrait)")
+    o.add_argument("--json", action="store_true", help="print one JSON summary object (the per-state results are "
+                   "in DIR/" + STATES_FILE + ")")
     pp.set_defaults(run=run)
 
 
@@ -84,7 +100,10 @@ def run(args) -> int:
         # The key scripts read: the ground-referenced velocities circle at radius Uc (docs/theory.md, Eq. 18).
         out["current"] = dict(analysis["current"], limit_cycle_radius=analysis["current"]["speed"])
     if out_dir is not None:
-        out["figures"] = _figures(args, vehicle, thrust, current, initial, result, U0, out_dir)
+        out["states_file"] = str(write_states(result, out_dir / STATES_FILE))
+        captions = {}
+        out["figures"] = _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions)
+        out["captions"] = captions
     if args.json:
         _common.emit_json(out)
     else:
@@ -92,7 +111,43 @@ def run(args) -> int:
     return 0
 
 
-def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir) -> list[str]:
+def write_states(result, path):
+    """The per-state results of a `PhasePortrait` as CSV (`STATE_COLUMNS`, a header line
+    first); floats with all their digits, so the file reads back to the same numbers."""
+    import csv
+    import io
+
+    import numpy as np
+
+    import remus_jax as rj
+
+    names = list(result.labels) + ["failed", "none"]  # fate -2: failed, -1: none
+    settled = np.full(len(result.fate), np.nan) if result.t_settled is None else np.asarray(result.t_settled)
+
+    def rows():
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow([c for c, _ in STATE_COLUMNS])
+        for a, b, fate, t, status in zip(np.asarray(result.initial).tolist(), np.asarray(result.final).tolist(),
+                                         np.asarray(result.fate).tolist(), settled.tolist(),
+                                         np.asarray(result.status).tolist()):
+            w.writerow([*map(repr, a), *map(repr, b), fate, names[fate], repr(t), status,
+                        rj.STATUS_NAMES.get(status, str(status))])
+            if buf.tell() > 1 << 16:
+                yield buf.getvalue()
+                buf.seek(0)
+                buf.truncate()
+        yield buf.getvalue()
+
+    _common.write_file(path, rows())
+    return path
+
+
+def _fractions(result) -> str:
+    return ", ".join(f"{k} {v:.1%}" for k, v in result.basin_fractions.items() if v > 0)
+
+
+def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions) -> list[str]:
     import numpy as np
 
     import remus_jax as rj
@@ -111,11 +166,23 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir) -> li
         manifold, _ = rj.stable_manifold(vehicle, thrust, n=96, box=box)
     except rj.ParameterError:
         manifold = None  # x0 is not a saddle with a 2-D stable manifold
-    figures += plotting.save(plotting.plot_portrait(result, trajectories=trajs, manifold=manifold), out_dir / "portrait")
-    figures += plotting.save(plotting.plot_portrait_3d(result, trajectories=trajs, manifold=manifold),
-                             out_dir / "portrait_3d")
+    n = len(result.fate)
+    ws = "; the stable manifold Ws of x0 divides the basins" if manifold is not None else ""
+    figures += _common.save_figure(
+        plotting.plot_portrait(result, trajectories=trajs, manifold=manifold), out_dir / "portrait",
+        f"Phase portrait in three projections (u-v, u-r, v-r): {n} initial states coloured by the equilibrium they "
+        f"reach within {args.t1:g} s ({_fractions(result)}), {k} of their trajectories, the saddle x0 (open) and "
+        f"the stable turning equilibria (filled){ws} (seen edge-on in the v-r panel).", captions)
+    figures += _common.save_figure(
+        plotting.plot_portrait_3d(result, trajectories=trajs, manifold=manifold), out_dir / "portrait_3d",
+        f"The phase portrait in 3-D: {k} trajectories coloured by fate and the equilibria"
+        + (", with the stable manifold Ws of x0 as a surface." if manifold is not None else "."), captions)
     if result.t_settled is not None and np.any(np.isfinite(result.t_settled)):
-        figures += plotting.save(plotting.plot_settling(result), out_dir / "settling")
+        t = np.asarray(result.t_settled)[np.isfinite(result.t_settled)]
+        figures += _common.save_figure(
+            plotting.plot_settling(result), out_dir / "settling",
+            f"When each trajectory came close enough to its stable equilibrium for the linear tail to finish it: "
+            f"{t.size} of {n} settled, after a median {np.median(t):.1f} s (at most {np.max(t):.1f} s).", captions)
     if current is not None:
         _common.progress("trajectories in the current")
         m = min(6, args.n)
@@ -123,7 +190,12 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir) -> li
         periods = [e.turning_circle.period for e in result.equilibria if e.turning_circle]
         ts = np.linspace(0, max(args.t1, 3 * max(periods, default=0)), 1500)
         ys = np.asarray(rj.simulate(vehicle, thrust, y6, ts, current=current).ys)
-        figures += plotting.save(plotting.plot_current(ts, ys, current, result.equilibria), out_dir / "current")
+        figures += _common.save_figure(
+            plotting.plot_current(ts, ys, current, result.equilibria), out_dir / "current",
+            f"In the current of {args.current_speed:g} m/s towards {args.current_direction:g} deg: the "
+            f"ground-referenced body velocities (u, v) of {m} trajectories over {ts[-1]:.0f} s, which circle at radius "
+            f"Uc about the calm-water turning equilibria (dashed), and their earth-frame paths, turning circles "
+            f"drifting with the current (Fig. 12).", captions)
     return figures
 
 
@@ -139,5 +211,7 @@ def format_summary(out: dict, t1: float, turns: list[str]) -> str:
         c = out["current"]
         lines.append(f"current {c['speed']:g} m/s: limit cycles of radius {c['limit_cycle_radius']:g} m/s; drift per turn "
                      + ", ".join(f"{d:.4f} m ({side})" for side, d in zip(turns, c["drift_per_turn"])))
-    lines += [f"wrote {f}" for f in out.get("figures", [])]
+    if "states_file" in out:
+        lines.append(f"wrote {out['states_file']}: the fate of each initial state (columns: docs/usage.md)")
+    lines += _common.figure_lines(out)
     return "\n".join(lines)
