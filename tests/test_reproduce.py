@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from helpers import assert_one_line_error, run_cli
 from remus_jax import reproduce
 from remus_jax.cli import main
 
@@ -43,6 +44,47 @@ def test_cli_reproduce_only_and_bad_out(capsys, tmp_path):
     assert main(["reproduce", "--out", "/proc/forbidden"]) == 2
     err = capsys.readouterr().err
     assert "--out: cannot write" in err and err.count("\n") == 1
+
+
+def test_cli_reruns_into_its_own_folder(capsys, tmp_path):
+    """`remus-jax reproduce` run again into the folder it wrote: the cache is reused, a
+    run cut short resumes, --only adds a result, --force recomputes."""
+    from remus_jax.cli import reproduce as command
+
+    assert reproduce.CACHE in command.OUTPUTS  # the folder it writes is one it accepts
+    out = tmp_path / "results"
+    argv = ["reproduce", "--out", str(out), "--only", "eq15_criteria"]
+    rc, stdout, err = run_cli(capsys, *argv)
+    assert rc == 0, err
+    assert "[1/1] eq15_criteria ..." in err and "[     agree] cfd: Eq. 15 fails" in stdout
+    cached = out / reproduce.CACHE / "eq15_criteria.json"
+    first = json.loads(cached.read_text())
+    # What else a reproduce folder holds: figures, and a result cut short by Ctrl-C between
+    # its temporary file and the rename.
+    for name in ("fig14_arm.png", "fig14_arm.svg"):
+        (out / name).write_bytes(b"figure")
+    (out / reproduce.CACHE / "table5_verdicts.json.tmp").write_text("{ cut short")
+    rc, rerun, err = run_cli(capsys, *argv)
+    assert rc == 0, err
+    assert "[1/1] eq15_criteria: cached" in err and "eq15_criteria ..." not in err
+    assert json.loads(cached.read_text()) == first and rerun == stdout  # reused, not recomputed
+    # Another result into the same folder: computed (its half-written file ignored), both reported.
+    rc, _, err = run_cli(capsys, "reproduce", "--out", str(out), "--only", "table5_verdicts", "eq15_criteria")
+    assert rc == 0, err
+    assert "[1/2] table5_verdicts ..." in err and "[2/2] eq15_criteria: cached" in err
+    assert set(json.loads((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
+    assert "| table5_verdicts |" in (out / "report.md").read_text()
+    # --force recomputes what --only names, and leaves the rest.
+    rc, _, err = run_cli(capsys, *argv, "--force")
+    assert rc == 0, err
+    assert "[1/1] eq15_criteria ..." in err
+    again = json.loads(cached.read_text())
+    assert again["wall_s"] != first["wall_s"] and again["statements"] == first["statements"]
+    assert set(json.loads((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
+    # A file reproduce does not write still makes the folder foreign.
+    (out / "notes.txt").write_text("mine")
+    rc, _, err = run_cli(capsys, *argv)
+    assert_one_line_error(rc, err, "holds files that remus-jax reproduce does not write (notes.txt)")
 
 
 def test_an_experiment_script_runs_on_its_own(tmp_path):

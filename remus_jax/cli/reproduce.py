@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from . import _common
 
-#: What `--out` receives (`run_all` reuses the results already there).
-OUTPUTS = ("results", "results.json", "report.md", "*.png", "*.svg")
+#: What `--out` receives: the per-result cache (`remus_jax.reproduce.CACHE`, which `run_all`
+#: reuses on a rerun), results.json, report.md and the figures.
+OUTPUTS = ("cache", "results.json", "report.md", "*.png", "*.svg")
 
 
 def add_parser(subparsers) -> None:
