@@ -54,9 +54,42 @@ def _as_flag(error, args) -> str:
 def main(argv=None) -> int:
     """Run `remus-jax` with `argv` (default `sys.argv[1:]`); returns the exit status.
 
-    `--help` and `--version` end with `SystemExit(0)`, as argparse does.
+    `--help` and `--version` end with `SystemExit(0)`, as argparse does. Ctrl-C prints
+    `remus-jax: interrupted` and returns 130. Run as the program (`argv` None: the
+    `remus-jax` console script, `python -m remus_jax`), an interrupted command then ends
+    the process at once (`os._exit(130)`, stdout and stderr flushed): XLA may still be
+    compiling or running in its own threads, and the interpreter's shutdown would free
+    JAX's client under them (a segmentation fault). The files a command writes are
+    finished or left for a rerun to redo by then (docs/usage.md, "Exit statuses").
     """
-    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv is not None:  # called from a program (the tests): return, never end the process
+        return _run_command(list(argv))
+    try:
+        status = _run_command(sys.argv[1:])
+    except KeyboardInterrupt:  # a second Ctrl-C while the first was being reported
+        status = _INTERRUPTED
+    if status == _INTERRUPTED:
+        import os
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # no third Ctrl-C half-way through the exit
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (AttributeError, OSError, ValueError):  # closed, or a reader that has gone
+                pass
+        # By now the command's frames are gone (its open files closed and flushed); skip
+        # the interpreter's shutdown, which would destroy JAX's client under XLA's threads.
+        os._exit(_INTERRUPTED)
+    return status
+
+
+#: The exit status of a command interrupted by Ctrl-C (128 + SIGINT, as a shell reports it).
+_INTERRUPTED = 130
+
+
+def _run_command(argv: list[str]) -> int:
+    """`main`'s work: parse `argv`, run the subcommand, turn its errors into exit statuses."""
     try:
         args = build_parser().parse_args(_common.join_negative_values(argv))
     except _common.UsageError as e:  # already reported in one line
@@ -79,4 +112,4 @@ def main(argv=None) -> int:
         return 141
     except KeyboardInterrupt:
         print("remus-jax: interrupted", file=sys.stderr)
-        return 130
+        return _INTERRUPTED

@@ -1,0 +1,93 @@
+"""Ctrl-C ends `remus-jax` with exit status 130 and one line, `remus-jax: interrupted`.
+
+Interrupted while XLA compiled a program in its own threads, `remus-jax design` and
+`remus-jax manoeuvre` used to print that line and then die of a segmentation fault: the
+interpreter's shutdown freed JAX's client under the compiling thread. `remus_jax.cli.main`,
+run as the program, now ends the process at once with status 130 after the interrupt has
+been reported. These tests start the real command in a fresh process and send SIGINT while
+its main thread waits and another thread works (a compilation or a run in flight, read
+from /proc: Linux only), the moment that crashed it: with `main(sys.argv[1:])`, which
+returns 130 and lets the interpreter shut down as before the fix, each of the two tests
+failed 3 times out of 3 (exit status -11).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from remus_jax.cli import main
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads thread states from /proc")
+
+# The console script's `sys.exit(main())`. Ctrl-C reaches a program run from a shell with
+# Python's handler of SIGINT installed, which a child of a process that ignores SIGINT (as
+# a pytest-xdist worker may) would not get: installed here.
+COMMAND = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+           "from remus_jax.cli import main; sys.exit(main())")
+
+
+def _thread_states(pid):
+    """{thread id: state letter} of process `pid` (R running, S sleeping, ...)."""
+    states = {}
+    try:
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                stat = f.read()
+            states[int(tid)] = stat[stat.rindex(")") + 2]
+    except OSError:  # the process (or a thread) has ended
+        pass
+    return states
+
+
+def _interrupt_while_xla_works(argv, timeout=120.0):
+    """Run `remus-jax ARGV` in a fresh process (as the console script does, `main()` with
+    no arguments), send SIGINT once its main thread has waited for 0.1 s while another
+    thread runs (XLA compiling or running, after JAX has started its thread pools), and
+    return (exit status, stderr)."""
+    # A real compilation: neither the test session's cache of compiled programs nor the
+    # one remus-jax keeps for its user (REMUS_JAX_CACHE_DIR=off).
+    env = dict(os.environ, REMUS_JAX_CACHE_DIR="off")
+    env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    p = subprocess.Popen([sys.executable, "-c", COMMAND, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    try:
+        start, streak = time.monotonic(), 0
+        while p.poll() is None and time.monotonic() - start < timeout:
+            states = _thread_states(p.pid)
+            waiting = states.get(p.pid) == "S" and any(s == "R" for t, s in states.items() if t != p.pid)
+            streak = streak + 1 if waiting and len(states) > 8 else 0
+            if streak >= 5:
+                break
+            time.sleep(0.02)
+        assert p.poll() is None, "the command ended before it could be interrupted"
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    return p.returncode, err
+
+
+@pytest.mark.parametrize("argv", [["design", "--preset", "cfd", "--margin", "0.05"],
+                                  ["manoeuvre", "--preset", "cfd"]], ids=["design", "manoeuvre"])
+def test_ctrl_c_while_xla_compiles_exits_130_with_one_line(argv):
+    rc, err = _interrupt_while_xla_works(argv)
+    assert rc == 130, f"exit status {rc} (-11: a segmentation fault)\n{err}"
+    assert err.rstrip("\n").splitlines()[-1] == "remus-jax: interrupted", err
+    assert "Traceback" not in err and "Fatal Python error" not in err, err
+
+
+def test_main_called_in_process_returns_130_and_does_not_end_the_process(capsys, monkeypatch):
+    from remus_jax.cli import analyse
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(analyse, "run", interrupted)
+    assert main(["analyse", "--preset", "cfd"]) == 130  # this process goes on
+    assert capsys.readouterr().err == "remus-jax: interrupted\n"
