@@ -164,6 +164,50 @@ def test_bad_montecarlo_input_is_refused(cfd, kwargs, field):
     assert e.value.field == field
 
 
+def test_a_plain_number_is_a_fixed_distribution(straight_runner, cfd):
+    # speed=0.5 used to fail with "'float' object has no attribute 'to_text'".
+    r = mc.run_montecarlo(rj.scale_rudder(cfd, arm_scale=2.2), T, 8, speed=0.5, direction=90, disturbance="none",
+                          horizon=100.0, n_profile=11, **KEEP)
+    assert r.config["current_speed_dist"] == "fixed:0.5" and r.config["current_direction_dist"] == "fixed:90.0"
+    np.testing.assert_array_equal(r.final_y, straight_runner.final_y)
+
+
+@pytest.mark.parametrize("kwargs, field, rule", [
+    (dict(speed=True), "current speed distribution", "a remus_jax.Distribution, its text"),
+    (dict(speed=None), "current speed distribution", "or a number (a fixed value, m/s)"),
+    (dict(speed=[0.5]), "current speed distribution", "a remus_jax.Distribution, its text"),
+    (dict(speed=-0.5), "current speed distribution", "speed must be >= 0"),
+    (dict(speed=float("nan")), "current speed distribution", "finite"),
+    (dict(direction=None), "current direction distribution", "degrees towards"),
+    (dict(speed=rj.Distribution("direction", "fixed", (0.0,))), "current speed distribution", "not of speed"),
+    (dict(speed=rj.Distribution("speed", "rayleigh", (-1.0,))), "current speed distribution", "mean must be > 0"),
+    (dict(variation=5.0), "current variation", "a remus_jax.GaussMarkov or its text"),
+    (dict(variation=rj.GaussMarkov(-1.0, 0.1, 1.0)), "current variation", "TAU"),
+    (dict(variation=rj.GaussMarkov("20", 0.1, 1.0)), "current variation", "fields must be numbers"),
+    (dict(disturbance=None), "disturbance", '"default" or "none"'),
+    (dict(horizon="300"), "horizon", "must be a number > 0 (s), not str"),
+    (dict(horizon=True), "horizon", "not bool"),
+    (dict(horizon=None), "horizon", "not NoneType"),
+    (dict(horizon=np.array([1.0, 2.0])), "horizon", "not ndarray"),
+    (dict(corridor="10"), "corridor", "half-width must be a number > 0 (m)"),
+    (dict(corridor=True), "corridor", "not bool"),
+    (dict(samples="4"), "samples", "whole number"), (dict(samples=True), "samples", "whole number"),
+    (dict(samples=-1), "samples", ">= 1"), (dict(seed=True), "seed", "whole number"),
+    (dict(seed="0"), "seed", "whole number"), (dict(n_times=31.5), "n_times", "not rounded"),
+    (dict(keep_tracks=-1), "keep_tracks", "between 0"), (dict(chunk=-8), "chunk", "positive multiple"),
+    (dict(group=True), "group", "whole number"), (dict(linear_tail="no"), "linear_tail", "True, False or None"),
+    (dict(store=5), "store", "a folder's path"), (dict(progress=5), "progress", "callable"),
+    (dict(thrust=[7.0, 8.0]), "thrust", "not a batch"), (dict(thrust="7"), "thrust", "number"),
+    (dict(devices=1), "devices", "sequence of jax devices"), (dict(method=5), "method", "Lanes"),
+])
+def test_arguments_of_the_wrong_type_are_refused_by_name(cfd, kwargs, field, rule):
+    args = dict(thrust=T, samples=4, horizon=10.0)
+    args.update(kwargs)
+    with pytest.raises(rj.ParameterError) as e:
+        mc.run_montecarlo(cfd, args.pop("thrust"), args.pop("samples"), **args)
+    assert e.value.field == field and rule in str(e.value), str(e.value)
+
+
 def test_other_parameters_of_the_same_distributions_reuse_the_compiled_draw():
     # The distributions' kinds are compiled, their parameters are values: a sweep over
     # current speeds or directions compiles its draws once.
@@ -258,12 +302,15 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
             return np.concatenate([f(t, y[:6]), reference.full_rates(y[:6], p, T)[3:5]])
 
         dv, dr, dpsi = x["disturbance"][i]
-        sol = scipy.integrate.solve_ivp(g, (0, 60.0), [1.5, dv, dr, 0, 0, dpsi, 0, 0], rtol=1e-11, atol=1e-12,
-                                        t_eval=[60.0], max_step=0.5)
-        # The solver steps onto the nodes of the interpolated current (its kinks): within
-        # 1e-7 m (4e-8 measured; stepping across them cost about 1e-5 m).
-        assert [r.final_x[i], r.final_y[i]] == pytest.approx(sol.y[3:5, -1], abs=1e-7)
-        assert [r.water_x[i], r.water_y[i]] == pytest.approx(sol.y[6:8, -1], abs=1e-7)
+        # scipy too from node to node of the interpolated current (its kinks): stepped
+        # across them, scipy's own error reached 1.8e-7 m at rtol 1e-11.
+        y = np.array([1.5, dv, dr, 0, 0, dpsi, 0, 0])
+        for a, b in zip(ts[:-1], ts[1:]):
+            y = scipy.integrate.solve_ivp(g, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+        # The solver steps onto the nodes too: within 1e-7 m (3.5e-8 measured; stepping
+        # across them cost about 1e-5 m).
+        assert np.max(np.abs([r.final_x[i] - y[3], r.final_y[i] - y[4]])) < 1e-7
+        assert np.max(np.abs([r.water_x[i] - y[6], r.water_y[i] - y[7]])) < 1e-7
 
 
 @pytest.mark.parametrize("arm", [1.0, 2.2])
@@ -328,13 +375,13 @@ def test_store_resumes_after_a_failed_write_and_loses_nothing(cfd, tmp_path, mon
     monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
     seen = []
     again = mc.run_montecarlo(cfd, T, 12, store=tmp_path / "run", progress=lambda *a: seen.append(a), **STORE_KW)
-    assert again.resumed_chunks == (0,)  # chunk 0 was kept; chunk 1 (written part-way) was redone
-    assert seen == [(1, 3, 4), (2, 3, 8), (3, 3, 12)]
+    assert again.resumed_chunks == 1  # chunk 0 was kept; chunk 1 (written part-way) was redone
+    assert seen == [(0, 3, 0), (1, 3, 4), (2, 3, 8), (3, 3, 12)]  # the first before any chunk
     for name in ("final_x", "final_y", "line_deviation", "status", "current_speed", "disturbance", "profile_xy"):
         np.testing.assert_array_equal(getattr(again, name), getattr(fresh, name))  # bitwise
     np.testing.assert_array_equal(again.tracks, fresh.tracks)
     third = mc.run_montecarlo(cfd, T, 12, store=tmp_path / "run", **STORE_KW)
-    assert third.resumed_chunks == (0, 1, 2)
+    assert third.resumed_chunks == 3
     np.testing.assert_array_equal(third.final_x, fresh.final_x)
 
 

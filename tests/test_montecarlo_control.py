@@ -192,7 +192,7 @@ def test_a_resumed_store_holds_bitwise_the_fresh_run(vehicle, thrust, tmp_path, 
         rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run", **KW)
     monkeypatch.setattr(MonteCarloStore, "_write_arrays", real)
     again = rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run", **KW)
-    assert again.resumed_chunks == (0,)
+    assert again.resumed_chunks == 1
     loaded = rj.load_montecarlo(tmp_path / "run")
     assert loaded.controller == fresh.controller
     for r in (again, loaded):
@@ -206,6 +206,21 @@ def test_a_resumed_store_holds_bitwise_the_fresh_run(vehicle, thrust, tmp_path, 
     # Other gains are another run: refused, never mixed into this store.
     with pytest.raises(rj.StoreError, match="another configuration.*controller"):
         rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run",
+                          **dict(KW, controller=rj.LineOfSight(ki=0.3)))
+
+
+def test_a_store_under_control_is_extended_to_bitwise_a_fresh_run(vehicle, thrust, tmp_path):
+    # N samples, then 2N into the same store: the first N kept, the rest computed as a
+    # fresh run of 2N computes them (the groups sorted by cross current within each chunk).
+    small = rj.run_montecarlo(vehicle, thrust, N, seed=7, store=tmp_path / "run", **KW)
+    grown = rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, store=tmp_path / "run", **KW)
+    fresh = rj.run_montecarlo(vehicle, thrust, 2 * N, seed=7, **KW)
+    assert grown.resumed_chunks == 1 and grown.config["extended_from"][0]["samples"] == N
+    for name in STATS + ("final_x", "status", "profile_rudder", "profile_xy", "tracks"):
+        np.testing.assert_array_equal(getattr(grown, name), getattr(fresh, name), err_msg=name)  # bitwise
+        np.testing.assert_array_equal(getattr(grown, name)[:N], getattr(small, name), err_msg=name)
+    with pytest.raises(rj.StoreError, match=r"another configuration \(differs in: controller.ki\)"):
+        rj.run_montecarlo(vehicle, thrust, 3 * N, seed=7, store=tmp_path / "run",
                           **dict(KW, controller=rj.LineOfSight(ki=0.3)))
 
 

@@ -39,7 +39,7 @@ def test_a_stored_run_equals_a_fresh_one_and_loads_back(fresh, stored):
     assert_same_run(r, fresh)
     loaded = rj.load_montecarlo(path)
     assert_same_run(loaded, fresh)
-    assert loaded.config == r.config and loaded.resumed_chunks == (0, 1) and loaded.recomputed_chunks == ()
+    assert loaded.config == r.config and loaded.resumed_chunks == 2 and loaded.recomputed_chunks == ()
     np.testing.assert_array_equal(loaded.ts, r.ts)
     np.testing.assert_array_equal(loaded.profile_ts, r.profile_ts)
     assert loaded.summary() == r.summary()
@@ -157,7 +157,7 @@ def test_a_damaged_chunk_is_refused_by_load_and_recomputed_by_a_rerun(cfd, fresh
         rj.load_montecarlo(path)
     with pytest.warns(UserWarning, match=rf"damaged, computed again: chunk {chunk} \({problem}"):
         again = rj.run_montecarlo(cfd, T, N, store=path, **KW)
-    assert again.recomputed_chunks == (chunk,) and again.resumed_chunks == (1 - chunk,)
+    assert again.recomputed_chunks == (chunk,) and again.resumed_chunks == 1
     assert_same_run(again, fresh)
     s = again.summary()
     assert s == fresh.summary() and s["failed"] == 0 and np.all(np.isfinite(s["mean_final_position"]))
@@ -172,7 +172,7 @@ def test_a_removed_array_is_recreated_and_every_chunk_recomputed(cfd, fresh, sto
         rj.load_montecarlo(path)
     with pytest.warns(UserWarning, match="2 finished chunk"):
         again = rj.run_montecarlo(cfd, T, N, store=path, **KW)
-    assert again.recomputed_chunks == (0, 1) and again.resumed_chunks == ()
+    assert again.recomputed_chunks == (0, 1) and again.resumed_chunks == 0
     assert_same_run(again, fresh)
 
 
@@ -202,3 +202,50 @@ def test_load_refuses_what_is_not_a_store(tmp_path):
     (tmp_path / "notes" / "todo.txt").write_text("mine")
     with pytest.raises(rj.StoreError, match="not a remus_jax Monte Carlo store"):
         rj.load_montecarlo(tmp_path / "notes")
+
+
+def test_unreadable_done_flags_leave_the_checksums_to_decide(cfd, fresh, stored):
+    # The flags of every chunk share a file: corrupted, it loses no chunk whose data match
+    # their checksums (before, every chunk was recomputed as damaged).
+    import warnings
+
+    path, _ = stored
+    _chunk_file(path, "done", 0).write_bytes(b"not a zarr chunk")
+    assert_same_run(rj.load_montecarlo(path), fresh)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nothing damaged, nothing recomputed
+        again = rj.run_montecarlo(cfd, T, N, store=path, **KW)
+    assert again.resumed_chunks == 2 and again.recomputed_chunks == ()
+    assert_same_run(again, fresh)
+    import zarr
+
+    assert zarr.open_group(str(path), mode="r")["done"][...].tolist() == [True, True]  # written again
+
+
+def test_xarray_and_pandas_are_installed_with_the_package():
+    import tomllib
+    from pathlib import Path
+
+    project = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]
+    names = {d.split(">")[0].split("=")[0].split("[")[0].strip() for d in project["dependencies"]}
+    assert {"xarray", "pandas"} <= names
+    assert {"xarray", "pandas"} <= {d.split(">")[0] for d in project["optional-dependencies"]["labelled"]}  # kept
+
+
+@pytest.mark.parametrize("module, method", [("xarray", "to_xarray"), ("pandas", "to_dataframe")])
+def test_a_missing_xarray_or_pandas_says_what_to_install(fresh, monkeypatch, module, method):
+    import sys
+
+    monkeypatch.setitem(sys.modules, module, None)  # `import xarray` now fails as if it were not installed
+    with pytest.raises(ImportError, match=rf'{method}\(\) needs {module}.*pip install "remus_jax\[labelled\]" '
+                                          rf"\(or pip install {module}\)"):
+        getattr(fresh, method)()
+
+
+def test_import_remus_jax_imports_neither_xarray_nor_pandas():
+    import subprocess
+    import sys
+
+    code = "import sys, remus_jax; print(sorted(m for m in ('xarray', 'pandas') if m in sys.modules))"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "[]", p.stderr

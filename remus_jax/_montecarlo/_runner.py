@@ -37,6 +37,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import os
+import shutil
 import warnings
 
 import jax
@@ -48,7 +50,7 @@ from .._equilibria import equilibria_of
 from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
-from .._misc import check_count, pad_to_multiple
+from .._misc import check_count, check_memory, pad_to_multiple
 from .._model import compile_model
 from .._sharding import check_devices, device_map, gather, put
 from .._vehicle import Vehicle, check_single
@@ -61,8 +63,17 @@ from ._closed_loop import (
     controller_config,
     device_order,
 )
-from ._sampling import Distribution, GaussMarkov, disturbance_sigma, parse_current_variation, parse_distribution, sample_inputs
+from ._sampling import Distribution, GaussMarkov, as_distribution, as_variation, disturbance_sigma, sample_inputs
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
+from ._store import (
+    MonteCarloStore,
+    describe_damage,
+    format_bytes,
+    run_layout,
+    sample_bytes,
+    segments,
+    stored_config,
+)
 
 __all__ = ["run_montecarlo", "CONTROL_GROUP"]
 
@@ -144,9 +155,11 @@ def run_montecarlo(
     - `vehicle` a single vehicle; `thrust` T (N, > 0); `samples` the number of samples
       (a whole number >= 1).
     - `speed`, `direction` the current's distributions (`Distribution` or its text;
-      default `"rayleigh:0.5"` m/s towards `"uniform:0,360"` degrees); `variation` a
-      `GaussMarkov` (or its text) for a slowly varying current, None (default) for a
-      steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`) or "none".
+      default `"rayleigh:0.5"` m/s towards `"uniform:0,360"` degrees), or a plain number
+      meaning that fixed value (`speed=0.5` is `"fixed:0.5"`); `variation` a
+      `GaussMarkov` (or its text) for a slowly varying current, None (default) or
+      "steady" for a steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`)
+      or "none".
     - `horizon` (s, > 0, default 300) the time integrated; `corridor` (m, > 0, default
       10) the half-width of the corridor about the intended track; `seed` (default 0).
     - `n_times` (>= 3, default 301) save times over the horizon, on which the path
@@ -169,13 +182,24 @@ def run_montecarlo(
       default None, nothing stored): finished chunks are written as they finish, with
       their checksums, and a rerun resumes, computing again (with a warning, and listed
       in `recomputed_chunks`) any finished chunk whose data are missing, unreadable or
-      altered.
-    - `progress(chunks_done, chunks, samples_done)` is called after each chunk;
+      altered. A store of the same configuration with fewer samples is **extended**: its
+      samples are kept (bitwise) and the rest computed, in the groups a fresh run of
+      `samples` uses (the store's `extended_from` records the earlier counts); a store
+      with more samples, or of another configuration, is refused.
+    - `progress(chunks_done, chunks, samples_done)` is called once before the store is
+      verified and the first chunk computed, with `(0, chunks, 0)`, then after each chunk
+      (a chunk read back from the store counts as done);
       `keep_tracks=K` (0 <= K <= min(group, samples), default 0) keeps the full tracks of
       the first K samples.
 
     **Returns:** a `MonteCarloResult`: per-sample numpy arrays of shape (samples,), the
-    configuration, and `summary()`, `to_xarray()`, `to_dataframe()`.
+    configuration, `resumed_chunks` (how many chunks were read back from the store),
+    and `summary()`, `to_xarray()`, `to_dataframe()`.
+
+    **Raises:** `ParameterError` naming the argument for a value of the wrong type or
+    out of its domain, and for `samples` whose results would not fit in the memory
+    available (every sample's results are held in memory: `sample_bytes` a sample);
+    `StoreError` for a store that cannot be used (module `_store`).
 
     `controller` (default None: no control, the rudder at zero): a
     `remus_jax.HeadingAutopilot` (heading 0) or `remus_jax.LineOfSight` (the path along
@@ -196,13 +220,13 @@ def run_montecarlo(
     if group is None:
         group = 2048 if controller is None else CONTROL_GROUP
     check_single(vehicle, "run_montecarlo")
-    model = compile_model(vehicle, thrust)
+    if not isinstance(thrust, (str, bytes)) and np.ndim(thrust) != 0:
+        raise ParameterError("thrust", "run_montecarlo takes one thrust (N), not a batch", np.shape(thrust))
+    model = compile_model(vehicle, _real("thrust", thrust, "", "N"))
     n = check_count("samples", samples)
     seed = check_count("seed", seed, None)
-    if not (math.isfinite(horizon) and horizon > 0):
-        raise ParameterError("horizon", "must be > 0 (s)", horizon)
-    if not (math.isfinite(corridor) and corridor > 0):
-        raise ParameterError("corridor", "half-width must be > 0 (m)", corridor)
+    horizon = _real("horizon", horizon, "", "s")
+    corridor = _real("corridor", corridor, "half-width ", "m")
     n_times = check_count("n_times", n_times, 3)
     n_profile = check_count("n_profile", n_profile, 2)
     if n_profile > n_times:
@@ -212,6 +236,8 @@ def run_montecarlo(
     chunk = check_count("chunk", chunk, 1, rule)
     if chunk % group:
         raise ParameterError("chunk", rule, chunk)
+    if linear_tail is not None and not isinstance(linear_tail, (bool, np.bool_)):
+        raise ParameterError("linear_tail", "must be True, False or None (the method's default)", linear_tail)
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
@@ -226,15 +252,19 @@ def run_montecarlo(
     keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and min(group, samples)")
     if keep_tracks > min(group, n):
         raise ParameterError("keep_tracks", "must be between 0 and min(group, samples)", keep_tracks)
-    speed = parse_distribution(speed, "speed") if isinstance(speed, str) else speed
-    direction = parse_distribution(direction, "direction") if isinstance(direction, str) else direction
-    variation = parse_current_variation(variation) if isinstance(variation, str) else variation
+    speed = as_distribution(speed, "speed")
+    direction = as_distribution(direction, "direction")
+    variation = as_variation(variation)
     disturbance_sigma(1.0, disturbance)
     devices = check_devices(devices)
+    if store is not None and not isinstance(store, (str, os.PathLike)):
+        raise ParameterError("store", "must be a folder's path (str or pathlib.Path), or None", type(store).__name__)
+    if progress is not None and not callable(progress):
+        raise ParameterError("progress", "must be callable as progress(chunks_done, chunks, samples_done), or None",
+                             type(progress).__name__)
 
     U0 = float(model.U0)
-    G = min(int(group), n)
-    C = min(int(chunk), -(-n // G) * G)
+    G, C = run_layout(group, chunk, n)
     keep = int(keep_tracks)
     ts, profile_idx = save_grid(horizon, n_times, n_profile)
     config = {
@@ -249,28 +279,41 @@ def run_montecarlo(
     }
     if controller is not None:
         config["controller"] = controller_config(controller)
+    # Before anything is allocated: the results of every sample are held in memory (once:
+    # each array is allocated whole and filled chunk by chunk).
+    per_sample = sample_bytes(config)
+    check_memory("samples", n, per_sample, "samples' results (a MonteCarloResult holds them all)")
     n_chunks = -(-n // C)
-    st, done, damaged = None, np.zeros(n_chunks, dtype=bool), np.zeros(n_chunks, dtype=bool)
+    st, done, damaged, kept = None, np.zeros(n_chunks, dtype=bool), np.zeros(n_chunks, dtype=bool), {}
     # Several processes (jax.distributed): every process runs every chunk of the global
     # mesh; process 0 alone opens, verifies and writes the store (on a filesystem all hosts
-    # share) and tells the others which chunks are done and which were damaged.
+    # share) and tells the others which chunks are done, which were damaged and which an
+    # extension left partly filled.
     writer = jax.process_index() == 0
+    if store is not None and writer:
+        st = MonteCarloStore.open(store, config, requested=(group, chunk))
+        config = st.config  # the stored one: an extended store's history included
+    if progress is not None:  # before the store is verified and the first chunk compiled
+        progress(0, n_chunks, 0)
     if store is not None:
-        from ._store import MonteCarloStore, describe_damage
-
         if writer:
-            st = MonteCarloStore.open(store, config)
             damage = st.check()
             if damage:
                 warnings.warn(f"{st.path}: {len(damage)} finished chunk(s) damaged, computed again: "
                               f"{describe_damage(damage)}", stacklevel=2)
                 st.forget(damage)
             damaged[list(damage)] = True
-            done = np.array([st.is_done(j) for j in range(n_chunks)], dtype=bool)
+            done = st._done.copy()
+            kept = {j: stop for j, (stop, _) in st.kept.items()}
+            _check_disk(st, per_sample)
         if jax.process_count() > 1:
             from jax.experimental import multihost_utils
 
-            done, damaged = map(np.asarray, multihost_utils.broadcast_one_to_all((done, damaged)))
+            part = np.array(next(iter(kept.items()), (-1, -1)), dtype=np.int64)
+            done, damaged, part = map(np.asarray, multihost_utils.broadcast_one_to_all((done, damaged, part)))
+            kept = {int(part[0]): int(part[1])} if part[0] >= 0 else {}
+            if not writer:  # the history of an extended store, as process 0 wrote it
+                config = stored_config(store) or config
 
     dtype = jnp.result_type(float)
     tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
@@ -283,14 +326,9 @@ def run_montecarlo(
                            jnp.asarray(vehicle.rudder.rate_limit, dtype=dtype))
         solver, mesh = device_map(closed_loop_group_solver(method, keep, variation is not None), devices)
     consts_rep = put(consts, mesh, split=False)
-    chunks, resumed, tracks = [], [], None
-    for j in range(n_chunks):
-        a, b = j * C, min((j + 1) * C, n)
-        if done[j]:
-            resumed.append(j)
-            if progress is not None:
-                progress(j + 1, n_chunks, b)
-            continue
+
+    def compute(a, b, g):
+        """Samples a..b-1 in groups of g from a: their per-sample results and (from 0) the kept tracks."""
         inp = sample_inputs(seed, a, b, speed=speed, direction=direction, U0=U0, disturbance=disturbance,
                             variation=variation, ts=ts)
         m = b - a
@@ -304,14 +342,14 @@ def run_montecarlo(
             cx, cy = inp["path_cx"], inp["path_cy"]
         cols = [y0, inp["current_speed"], inp["current_direction"], cx, cy]
         # Under control the groups take samples of similar cross currents (`balanced_order`).
-        order = None if controller is None else balanced_order(inp, keep if j == 0 else 0)
+        order = None if controller is None else balanced_order(inp, keep if a == 0 else 0)
         if order is not None:
             cols = [c[order] for c in cols]
         # Pad to whole groups, and to a whole number of groups per device, by repeating the
         # last sample: a repeated sample leaves its group's max norm, so its steps, unchanged.
-        n_groups = -(-m // G)
+        n_groups = -(-m // g)
         n_groups += (-n_groups) % len(devices)
-        cols = [pad_to_multiple(c, n_groups * G).reshape((n_groups, G) + c.shape[1:]) for c in cols]
+        cols = [pad_to_multiple(c, n_groups * g).reshape((n_groups, g) + c.shape[1:]) for c in cols]
         if order is not None:  # and the sorted groups dealt out evenly over the devices
             deal = device_order(n_groups, len(devices))
             cols = [c[deal] for c in cols]
@@ -324,12 +362,40 @@ def run_montecarlo(
             res.update(closed_loop_statistics(ts, {k: res.pop(k) for k in SERIES}))
         res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
         res["disturbance"] = inp["disturbance"]
-        if j == 0 and keep:
-            tracks = out["tracks"][0]
+        return res, (out["tracks"][0] if a == 0 and keep else None)
+
+    history = segments(config)
+    cat, resumed, tracks = None, 0, None
+    for j in range(n_chunks):
+        a, b = j * C, min((j + 1) * C, n)
+        if done[j]:
+            resumed += 1
+            if progress is not None:
+                progress(j + 1, n_chunks, b)
+            continue
+        # The chunk's samples in the groups of the run that first computed them (an
+        # extended store's history), after the samples an extension kept.
+        parts, start = [], a
+        if j in kept:
+            data = st.kept[j][1] if st is not None else None
+            if data is not None:
+                parts.append({k: v for k, v in data.items() if k != "tracks"})
+                tracks = data.get("tracks") if j == 0 else tracks
+            start = kept[j]
+        for lo, hi, g in history:
+            lo, hi = max(lo, start), min(hi, b)
+            if lo < hi:
+                res, t = compute(lo, hi, g)
+                parts.append(res)
+                tracks = t if t is not None else tracks
+        res = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
         if st is not None:
             st.write(j, a, b, res, tracks=tracks if j == 0 else None)
-        else:
-            chunks.append(res)
+        elif store is None:
+            if cat is None:  # allocated once (the memory was checked above), filled chunk by chunk
+                cat = {k: np.empty((n,) + np.shape(v)[1:], dtype=np.asarray(v).dtype) for k, v in res.items()}
+            for k, v in res.items():
+                cat[k][a:b] = v
         if progress is not None:
             progress(j + 1, n_chunks, b)
     if store is not None:
@@ -343,9 +409,35 @@ def run_montecarlo(
             raise StoreError(st.path, f"chunk(s) changed while this run wrote them: {describe_damage(problems)}; "
                                       "rerun the same command to recompute them")
     else:
-        cat = {k: np.concatenate([c[k] for c in chunks]) for k in fields_of(config)}
+        cat = {k: cat[k] for k in fields_of(config)}
     return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
                               recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
+
+
+def _real(field: str, value, what: str, unit: str) -> float:
+    """A positive, finite real number (not a bool, text or an array): a `ParameterError`
+    naming `field` and the rule (`what` must be a number > 0 `unit`) otherwise."""
+    x = value.item() if isinstance(value, (np.ndarray, np.generic, jax.Array)) and np.ndim(value) == 0 else value
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
+        shown = x if isinstance(x, (str, bool, np.bool_)) else None
+        raise ParameterError(field, f"{what}must be a number > 0 ({unit}), not {type(x).__name__}", shown)
+    if not (math.isfinite(x) and x > 0):
+        raise ParameterError(field, f"{what}must be > 0 ({unit})", value)
+    return float(x)
+
+
+def _check_disk(st, per_sample: int) -> None:
+    """Warn when the chunks still to write may not fit on the store's disk (their size
+    uncompressed: compression saves a little on these numbers)."""
+    need = (st.geometry["n"] - st.done_samples) * per_sample
+    try:
+        free = shutil.disk_usage(st.path).free
+    except OSError:
+        return
+    if need > free:
+        warnings.warn(f"{st.path}: the samples still to compute may need up to {format_bytes(need)} of disk "
+                      f"(uncompressed), more than the {format_bytes(free)} free there; a write that fails stops the "
+                      "run with the finished chunks kept (a rerun resumes)", stacklevel=3)
 
 
 def _vehicle_config(vehicle: Vehicle) -> dict:

@@ -20,7 +20,8 @@ from .._errors import ParameterError
 from .._misc import check_count
 
 __all__ = ["Distribution", "GaussMarkov", "parse_distribution", "parse_current_variation", "sample_currents",
-           "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma"]
+           "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
+           "as_variation"]
 
 
 _SPEED_KINDS = {"fixed": 1, "uniform": 2, "rayleigh": 1, "lognormal": 2}
@@ -160,6 +161,52 @@ def parse_distribution(text: str, quantity: str) -> Distribution:
     return Distribution(quantity=quantity, kind=kind, params=params)
 
 
+def _is_number(value) -> bool:
+    """A real number (an int, a float, a numpy scalar or 0-d array), not a bool."""
+    if isinstance(value, (np.ndarray, jax.Array)) and np.ndim(value) == 0:
+        value = value.item()
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def as_distribution(value, quantity: str) -> Distribution:
+    """A run's `speed` or `direction` argument as a checked `Distribution`: a
+    `Distribution` (its quantity and parameters checked as `parse_distribution` checks
+    text), its text (`parse_distribution`), or a plain number, meaning that fixed value
+    (m/s, or degrees towards: `fixed:VALUE`). Anything else (a bool, None, a list, ...)
+    raises a `ParameterError` naming the distribution and the types accepted."""
+    field = f"current {quantity} distribution"
+    unit = "m/s" if quantity == "speed" else "degrees towards"
+    if isinstance(value, Distribution):
+        if value.quantity != quantity:
+            raise ParameterError(field, f"is a distribution of current {value.quantity}, not of {quantity}", value)
+        params = value.params if isinstance(value.params, (tuple, list)) else (value.params,)
+        if not all(_is_number(p) for p in params):
+            raise ParameterError(field, "a Distribution's params must be numbers", value.params)
+        return parse_distribution(f"{value.kind}:{','.join(repr(float(p)) for p in params)}", quantity)
+    if isinstance(value, str):
+        return parse_distribution(value, quantity)
+    if _is_number(value):
+        return parse_distribution(f"fixed:{float(value)!r}", quantity)
+    raise ParameterError(field, f"must be a remus_jax.Distribution, its text (for example "
+                         f"{'rayleigh:0.5' if quantity == 'speed' else 'uniform:0,360'!r}) or a number (a fixed "
+                         f"value, {unit})", type(value).__name__)
+
+
+def as_variation(value) -> GaussMarkov | None:
+    """A run's `variation` argument as a checked `GaussMarkov`, or None for a steady
+    current: None, "steady", a `GaussMarkov` (its fields checked as its text is) or its
+    text; anything else raises a `ParameterError` naming `current variation`."""
+    if value is None:
+        return None
+    if isinstance(value, GaussMarkov):
+        fields = (value.tau, value.speed_sigma, value.direction_sigma_deg)
+        if not all(_is_number(x) for x in fields):
+            raise ParameterError("current variation", "a GaussMarkov's fields must be numbers", fields)
+        return parse_current_variation("gauss-markov:" + ",".join(repr(float(x)) for x in fields))
+    if isinstance(value, str):
+        return parse_current_variation(value)
+    raise ParameterError("current variation", 'must be None, "steady", a remus_jax.GaussMarkov or its text '
+                         '"gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', type(value).__name__)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -223,6 +270,8 @@ DEFAULT_DISTURBANCE = {"v": 0.02, "r": 0.02, "psi_deg": 2.0}
 
 
 def disturbance_sigma(U0: float, disturbance: str) -> np.ndarray:
+    if not isinstance(disturbance, str):
+        raise ParameterError("disturbance", 'must be "default" or "none" (text)', disturbance)
     if disturbance == "none":
         return np.zeros(3)
     if disturbance != "default":

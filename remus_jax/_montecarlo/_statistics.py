@@ -4,6 +4,7 @@ track (computed inside the compiled run) and the run's summary with confidence i
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 
 import jax.numpy as jnp
@@ -87,10 +88,12 @@ class MonteCarloResult:
     `current_direction` (rad) and `disturbance` (n, 3); `profile_ts` (P,) and
     `profile_xy` (n, P, 2), the earth-frame position of every sample at P times (for
     deviation against time); with `keep_tracks=K`, `tracks` (K, n_times, 2) the positions
-    of the first K samples on `ts`. `config` is the run's full configuration;
-    `resumed_chunks` the chunks read back from the store instead of computed;
-    `recomputed_chunks` those a store held finished but damaged (missing, unreadable or
-    altered data), computed again.
+    of the first K samples on `ts`. `config` is the run's full configuration (an
+    extended store's adds `extended_from`, the sample counts it held before);
+    `resumed_chunks` the *number* of chunks read back from the store instead of computed
+    (an int, as the CLI's JSON key `resumed_chunks`; every chunk for `load_montecarlo`);
+    `recomputed_chunks` the indices of the chunks a store held finished but damaged
+    (missing, unreadable or altered data), computed again.
 
     Under control (`run_montecarlo(..., controller=...)`; else None): `controller` the
     controller's configuration (a dict), `cross_track_rms` (m), `heading_error_rms` and
@@ -119,7 +122,7 @@ class MonteCarloResult:
     ts: np.ndarray | None = None
     tracks: np.ndarray | None = None
     config: dict | None = None
-    resumed_chunks: tuple = ()
+    resumed_chunks: int = 0
     recomputed_chunks: tuple = ()
     controller: dict | None = None
     cross_track_rms: np.ndarray | None = None
@@ -280,11 +283,12 @@ class MonteCarloResult:
         deviations, `in_corridor`, `status`, the sampled current and the disturbance's
         components (`disturbance_v_r`, `disturbance_r`, `disturbance_psi`). Units and
         long names are in `df.attrs["units"]`, the run's configuration in
-        `df.attrs["config"]`. Needs pandas.
+        `df.attrs["config"]`. Needs pandas (a dependency of remus_jax).
 
-        **Returns:** a `pandas.DataFrame`.
+        **Returns:** a `pandas.DataFrame`; an `ImportError` saying what to install when
+        pandas is missing.
         """
-        import pandas as pd
+        pd = _labelled("pandas", "to_dataframe")
 
         cols = self._columns()
         df = pd.DataFrame(cols, index=pd.RangeIndex(len(self.status), name="sample"))
@@ -298,11 +302,12 @@ class MonteCarloResult:
         `position_component` (x, y), with coordinates; every variable with `units` and
         `long_name` (angles in radians); the derived distances and `in_corridor`; the
         run's configuration as attributes (flat: `seed`, `vehicle.hull.Yvv` and so on;
-        its `format` as `config_format`). Needs xarray.
+        its `format` as `config_format`). Needs xarray (a dependency of remus_jax).
 
-        **Returns:** an `xarray.Dataset`.
+        **Returns:** an `xarray.Dataset`; an `ImportError` saying what to install when
+        xarray is missing.
         """
-        import xarray as xr
+        xr = _labelled("xarray", "to_xarray")
 
         units = self._units()
         data = {}
@@ -330,11 +335,26 @@ class MonteCarloResult:
         return xr.Dataset(data, coords=coords, attrs=attrs)
 
 
+def _labelled(module: str, method: str):
+    """`module` (xarray or pandas), imported now (never by `import remus_jax`: they take
+    a second to import); a clear `ImportError` saying what to install if it is missing."""
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as e:
+        raise ImportError(f"MonteCarloResult.{method}() needs {module}, which is not installed here ({e}): "
+                          f'pip install "remus_jax[labelled]" (or pip install {module}); remus_jax installs it '
+                          "by default, so it was left out (pip --no-deps?) or removed") from e
+
+
 def _flatten(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
         if isinstance(v, dict):
             out.update(_flatten(v, f"{prefix}{k}."))
+        elif isinstance(v, (list, tuple)):  # (an extended store's history): JSON text, which netCDF holds
+            out[f"{prefix}{k}"] = json.dumps(v)
         else:
             out[f"{prefix}{k}"] = v
     return out
@@ -347,7 +367,8 @@ def save_grid(horizon: float, n_times: int, n_profile: int):
     return ts, profile_idx
 
 
-def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks=(), recomputed_chunks=()) -> MonteCarloResult:
+def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks: int = 0,
+                       recomputed_chunks=()) -> MonteCarloResult:
     """A `MonteCarloResult` from the per-sample arrays `cat` (`FIELDS`) of a run of `config`."""
     ts, profile_idx = save_grid(config["horizon"], config["n_times"], config["n_profile"])
     corridor = float(config["corridor"])
@@ -355,7 +376,7 @@ def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks=(), re
         **{k: cat[k] for k in FIELDS if k not in ("disturbance", "profile_xy")},
         in_corridor=cat["cross_track"] <= corridor, corridor=corridor, horizon=float(config["horizon"]),
         disturbance=cat["disturbance"], profile_ts=ts[profile_idx], profile_xy=cat["profile_xy"], ts=ts,
-        tracks=tracks if config["keep_tracks"] else None, config=config, resumed_chunks=tuple(resumed_chunks),
+        tracks=tracks if config["keep_tracks"] else None, config=config, resumed_chunks=int(resumed_chunks),
         recomputed_chunks=tuple(recomputed_chunks),
         **({"controller": config["controller"], **{k: cat[k] for k in CONTROL_FIELDS}} if config.get("controller")
            else {}),

@@ -26,7 +26,19 @@ Layout of a store (a Zarr v3 group, metadata consolidated):
   array (`checksum.attrs["arrays"]`, the names separated by spaces, gives the order), its
   bytes as int8 (netCDF-3 has no unsigned type, nor lists of strings as attributes);
 - `done` (one flag per chunk), set only after every array of the chunk and its
-  checksums are written.
+  checksums are written; stored in blocks of `DONE_BLOCK` flags (one file for up to
+  65,536 chunks, written atomically by zarr's local store), so that opening a store reads
+  one or two files whatever its size (stores written before kept one file per flag: they
+  are read in one call). Should the flags be unreadable, each chunk's checksums decide:
+  a chunk whose data match them is finished, one without checksums is not.
+
+**Extending a store.** A run of the same configuration with more samples extends the
+store (`MonteCarloStore.open`): the arrays grow, the configuration's `samples` (and, for
+a store smaller than one group or chunk, `group` and `chunk`, its arrays then rewritten
+in the new chunking) is updated, and `extended_from` lists the sample counts (with their
+`group` and `chunk`) the store held before, so that every sample is always computed in the
+groups it was first computed in. The stored samples are kept bitwise; a chunk the old
+run left partly filled keeps its samples and gets the new ones after them.
 
 A chunk whose flag is not set (never written, or written part-way) is computed again on
 resume. A chunk flagged done whose data are missing, unreadable or do not match its
@@ -51,7 +63,8 @@ from .._errors import StoreError
 from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
 from ._statistics import CONTROL_FIELD_INFO, fields_of
 
-__all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo"]
+__all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo", "run_layout", "sample_bytes", "stored_config",
+           "segments", "format_bytes"]
 
 #: The format of a Monte Carlo store; a store of another format is refused, not misread.
 #: (/1 had no checksums, no water-relative positions and no dimension names; /2 held its
@@ -63,6 +76,49 @@ _READABLE = (STORE_FORMAT, "remus_jax.montecarlo-store/2")
 #: The arrays each chunk's checksums cover, in order (`tracks` belongs to chunk 0).
 CHECKED = FIELDS + ("tracks",)
 _DTYPES = {"status": "int32"}
+#: The `done` flags of this many chunks share one file (a store of 10^9 samples in chunks
+#: of 8,192 has 122,071 chunks: two files).
+DONE_BLOCK = 65536
+#: The configuration's entries an extended store changes: the sample count, the layout
+#: that follows from it (`run_layout`) and the record of the counts before.
+_GROWN = ("samples", "group", "chunk", "extended_from")
+
+
+def run_layout(group: int, chunk: int, n: int) -> tuple[int, int]:
+    """The group and chunk sizes a run of `n` samples uses for the `group` and `chunk` it is
+    given: groups no larger than the run, chunks no larger than its whole groups."""
+    G = min(int(group), int(n))
+    return G, min(int(chunk), -(-int(n) // G) * G)
+
+
+def segments(config: dict) -> list[tuple[int, int, int]]:
+    """`(start, stop, group)` of each range of samples computed by one run of this
+    store's history: an extended store's earlier samples keep the groups they were
+    computed in (`extended_from`), the rest are in the configuration's `group`."""
+    history = config.get("extended_from") or []
+    starts = [0] + [int(h["samples"]) for h in history]
+    stops = starts[1:] + [int(config["samples"])]
+    groups = [int(h["group"]) for h in history] + [int(config["group"])]
+    return [(a, b, g) for a, b, g in zip(starts, stops, groups) if a < b]
+
+
+def sample_bytes(config: dict) -> int:
+    """The bytes of one sample's results in a run of `config` (every per-sample array:
+    what a `MonteCarloResult` holds, and about what its store holds uncompressed)."""
+    out = 0
+    for name, (shape, _, dtype, *_) in _layout(_geometry(config)).items():
+        if name != "tracks":
+            out += int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
+    return out
+
+
+def format_bytes(n: float) -> str:
+    """A byte count for a message, in binary units as the package's other memory checks
+    (`remus_jax._misc.check_memory`): '555.1 GiB', '3.1 MiB'."""
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:,.1f} {unit}"
+    return f"{int(n)} bytes"
 
 
 def _checked(config: dict) -> tuple:
@@ -191,27 +247,110 @@ def _open_existing(path: Path, mode: str):
     return root, fmt
 
 
-class MonteCarloStore:
-    """A Zarr store of one Monte Carlo run; see the module docstring."""
+def _reconcile(path: Path, stored: dict, config: dict, requested) -> tuple[dict, bool]:
+    """The configuration a run of `config` continues in a store holding `stored`: the
+    same run (resumed: the stored configuration, its history included) or the same run
+    with more samples (extended: `config` with the history). Anything else is refused,
+    naming what differs. `requested` (group, chunk) are the sizes the run was given, of
+    which `config`'s are the ones its sample count allows (`run_layout`)."""
+    n_s, n = int(stored["samples"]), int(config["samples"])
+    diff = _differences({k: v for k, v in stored.items() if k not in _GROWN},
+                        {k: v for k, v in config.items() if k not in _GROWN})
+    # The layout the request would have given the stored run: a store extended earlier
+    # holds the layout of its latest count, which the same request gives too.
+    group, chunk = requested if requested is not None else (config["group"], config["chunk"])
+    G, C = run_layout(group, chunk, n_s)
+    diff += [k for k, want in (("group", G), ("chunk", C)) if int(stored.get(k, -1)) != want]
+    if diff:
+        raise StoreError(path, f"holds a Monte Carlo run of another configuration (differs in: {', '.join(diff)}); "
+                               "refusing to overwrite it (choose another folder or remove it)")
+    if n < n_s:
+        raise StoreError(path, f"holds a Monte Carlo run of {n_s} samples, more than the {n} asked for: a run extends "
+                               f"a store, never shrinks it; ask for {n_s} samples or more (the same configuration), "
+                               "read it with load_montecarlo, or choose another folder")
+    if n == n_s:
+        return stored, False
+    history = list(stored.get("extended_from") or [])
+    history.append({"samples": n_s, "group": int(stored["group"]), "chunk": int(stored["chunk"])})
+    return {**config, "extended_from": history}, True
 
-    def __init__(self, root, path: Path, config: dict):
+
+def _read_flags(root, n_chunks: int) -> np.ndarray | None:
+    """Every chunk's `done` flag in one read (None when unreadable); a flag beyond the
+    array (a store whose growth was interrupted) is not set."""
+    try:
+        flags = np.asarray(root["done"][...], dtype=bool).reshape(-1)
+    except Exception:  # a codec error or a missing array: the checksums decide (`_read_chunk`)
+        return None
+    out = np.zeros(n_chunks, dtype=bool)
+    out[:min(n_chunks, len(flags))] = flags[:n_chunks]
+    return out
+
+
+def _create_done(root, n_chunks: int, flags=None) -> None:
+    root.create_array("done", shape=(n_chunks,), chunks=(min(DONE_BLOCK, max(n_chunks, 1)),), dtype="bool",
+                      fill_value=False, dimension_names=("chunk",), overwrite=True,
+                      attributes={"long_name": "chunk finished (written and checksummed)"})
+    if flags is not None and np.any(flags):
+        root["done"][...] = flags
+
+
+def _create_checksum(root, n_chunks: int, checked: tuple) -> None:
+    root.create_array("checksum", shape=(n_chunks, len(checked), 32), chunks=(1, len(checked), 32), dtype="int8",
+                      fill_value=0, dimension_names=("chunk", "checked_array", "sha256_byte"), overwrite=True,
+                      attributes={"arrays": " ".join(checked), "long_name": "SHA-256 of each array's slice of a "
+                                  "chunk (its shape's repr, then its bytes, C order, little-endian)"})
+
+
+def _create_sample_array(root, name: str, spec) -> None:
+    shape, chunks, dtype, dims, units, long_name = spec
+    root.create_array(name, shape=shape, chunks=chunks, dtype=dtype, dimension_names=dims,
+                      fill_value=-1 if dtype == "int32" else np.nan, overwrite=True,
+                      attributes={"units": units, "long_name": long_name})
+
+
+def stored_config(path) -> dict | None:
+    """The configuration of the store at `path` (verified against its checksum), or None
+    when there is none readable there. For callers choosing settings to match a store
+    (the CLI's kept tracks); `MonteCarloStore.open` decides whether a run may use it."""
+    try:
+        path = Path(path)
+        if not path.is_dir():
+            return None
+        root, fmt = _open_existing(path, "r")
+        return _read_config(root, path, fmt)
+    except (StoreError, OSError):
+        return None
+
+
+class MonteCarloStore:
+    """A Zarr store of one Monte Carlo run; see the module docstring.
+
+    `kept` maps a chunk that an extension left partly filled to `(stop, data)`: its
+    stored samples up to `stop`, verified, which the run keeps and completes."""
+
+    def __init__(self, root, path: Path, config: dict, *, fresh: bool = False):
         self.root = root
         self.path = path
         self.config = config
         self.geometry = _geometry(config)
         self.layout = _layout(self.geometry)
         self.n_chunks = self.geometry["n_chunks"]
-        self._done = np.zeros(self.n_chunks, dtype=bool)
-        for j in range(self.n_chunks):
-            try:
-                self._done[j] = bool(root["done"][j])
-            except Exception:  # an unreadable flag: the chunk is treated as damaged by `check`
-                self._done[j] = True
+        self.kept = {}
+        # A new store has no flags to read; an existing one is read in one call (one
+        # file per DONE_BLOCK chunks). Unreadable flags: every chunk's checksums decide.
+        flags = np.zeros(self.n_chunks, dtype=bool) if fresh else _read_flags(root, self.n_chunks)
+        self._flags_unreadable = flags is None
+        self._done = np.ones(self.n_chunks, dtype=bool) if flags is None else flags
 
     @classmethod
-    def open(cls, path, config: dict) -> "MonteCarloStore":
+    def open(cls, path, config: dict, requested=None) -> "MonteCarloStore":
         """Open the store at `path` for a run of `config`: resume it when it holds the same
-        configuration, create it when `path` is missing or empty, refuse anything else."""
+        configuration, extend it when it holds the same configuration with fewer samples
+        (`requested`: the (group, chunk) the run was given, whose layout for the stored
+        count must be the stored one), create it when `path` is missing or empty, refuse
+        anything else. Opening reads the configuration and the `done` flags only (one or
+        two files), whatever the store's size; `check` verifies the finished chunks."""
         import zarr
 
         from .. import __version__
@@ -220,13 +359,13 @@ class MonteCarloStore:
         config = json.loads(json.dumps(config))
         if path.exists() and not path.is_dir():
             raise StoreError(path, "is a file, not a folder for a Monte Carlo store")
-        if path.exists() and any(path.iterdir()):
+        fresh, old = not (path.exists() and any(path.iterdir())), None
+        if not fresh:
             root, fmt = _open_existing(path, "r+")
             stored = _read_config(root, path, fmt)
-            if stored != config:
-                diff = ", ".join(_differences(stored or {}, config)) or "format"
-                raise StoreError(path, f"holds a Monte Carlo run of another configuration (differs in: {diff}); "
-                                       "refusing to overwrite it (choose another folder or remove it)")
+            config, extend = _reconcile(path, stored, config, requested)
+            if extend:
+                old = cls(root, path, stored)
         else:
             try:
                 path.mkdir(parents=True, exist_ok=True)
@@ -237,15 +376,17 @@ class MonteCarloStore:
                 raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
         g = _geometry(config)
         CHECKED = g["checked"]  # noqa: N806 - this store's arrays, in place of the module's
+        kept = {}
         try:
             created = False
+            if old is not None:
+                kept = old._extend(config, g)
+                created = True
             # An array missing from an existing store (its folder removed) is created again:
             # its fill values then fail every chunk's checksum, so those chunks are recomputed.
-            for name, (shape, chunks, dtype, dims, units, long_name) in _layout(g).items():
+            for name, spec in _layout(g).items():
                 if name not in root:
-                    root.create_array(name, shape=shape, chunks=chunks, dtype=dtype, dimension_names=dims,
-                                      fill_value=-1 if dtype == "int32" else np.nan, overwrite=True,
-                                      attributes={"units": units, "long_name": long_name})
+                    _create_sample_array(root, name, spec)
                     created = True
             for name in ("time", "profile_time"):
                 values = g["ts"] if name == "time" else g["profile_ts"]
@@ -256,22 +397,56 @@ class MonteCarloStore:
                     created = True
                 root[name][...] = values  # derived from the configuration: rewritten, never trusted
             if "checksum" not in root:
-                root.create_array("checksum", shape=(g["n_chunks"], len(CHECKED), 32), chunks=(1, len(CHECKED), 32),
-                                  dtype="int8", fill_value=0, dimension_names=("chunk", "checked_array", "sha256_byte"),
-                                  overwrite=True, attributes={
-                                      "arrays": " ".join(CHECKED), "long_name": "SHA-256 of each array's slice of a chunk "
-                                      "(its shape's repr, then its bytes, C order, little-endian)"})
+                _create_checksum(root, g["n_chunks"], CHECKED)
                 created = True
             if "done" not in root:
-                root.create_array("done", shape=(g["n_chunks"],), chunks=(1,), dtype="bool", fill_value=False,
-                                  dimension_names=("chunk",), overwrite=True,
-                                  attributes={"long_name": "chunk finished (written and checksummed)"})
+                _create_done(root, g["n_chunks"])
                 created = True
             if created:
                 _consolidate(path)
         except OSError as e:
             raise StoreError(path, f"cannot write here ({e.strerror or e})") from None
-        return cls(root, path, config)
+        st = cls(root, path, config, fresh=fresh)
+        st.kept = kept
+        return st
+
+    def _extend(self, config: dict, g: dict) -> dict:
+        """Grow this store (of the stored, smaller run) to the run of `config` (geometry
+        `g`): the arrays grow, or are rewritten in the new chunking when the layout changes
+        (a store of one chunk smaller than a group or chunk of the new run); the flags of
+        the finished chunks stay; then the configuration is written. Returns `kept`: the
+        chunk the old run left partly filled, `{chunk: (stop, data)}` with its samples, when
+        they are intact (else that chunk is computed again)."""
+        if self._flags_unreadable:
+            self.check()  # the checksums decide which chunks are finished; the flags are written again
+        root, n_s, C = self.root, self.geometry["n"], g["chunk"]
+        relayout = (self.config["group"], self.config["chunk"]) != (config["group"], config["chunk"])
+        kept = {}
+        if n_s % C:
+            j = n_s // C  # the chunk holding the last stored samples (chunk 0 when relaid out)
+            flag = None if self._flags_unreadable else bool(self._done[j])
+            data, problems = self._read_chunk(j, flag)
+            if not problems:
+                kept[j] = (n_s, data)
+        flags = np.zeros(g["n_chunks"], dtype=bool)
+        if not relayout:
+            flags[:self.n_chunks] = self._done
+            for j in kept:
+                flags[j] = False  # to be completed
+        for name, spec in _layout(g).items():
+            if name == "tracks" or name not in root:
+                continue
+            if relayout:
+                _create_sample_array(root, name, spec)
+            else:
+                root[name].resize(spec[0])
+        if relayout or "checksum" not in root:
+            _create_checksum(root, g["n_chunks"], g["checked"])
+        else:
+            root["checksum"].resize((g["n_chunks"],) + root["checksum"].shape[1:])
+        _create_done(root, g["n_chunks"], flags)  # (in blocks, whatever the old store used)
+        root.attrs.update({**_config_attrs(config), "package_version": _version()})
+        return kept
 
     @classmethod
     def open_readonly(cls, path) -> "MonteCarloStore":
@@ -292,6 +467,13 @@ class MonteCarloStore:
         """Whether chunk `j` is flagged finished (`check` says whether its data are intact)."""
         return bool(self._done[j])
 
+    @property
+    def done_samples(self) -> int:
+        """The samples of the chunks flagged finished."""
+        C, n = self.geometry["chunk"], self.geometry["n"]
+        idx = np.flatnonzero(self._done)
+        return int(np.sum(np.minimum((idx + 1) * C, n) - idx * C)) if len(idx) else 0
+
     def _bounds(self, j: int) -> tuple[int, int]:
         C = self.geometry["chunk"]
         return j * C, min((j + 1) * C, self.geometry["n"])
@@ -300,17 +482,20 @@ class MonteCarloStore:
         arr = self.root[name]
         return self.path / name / arr.metadata.encode_chunk_key((j,) + (0,) * (arr.ndim - 1))
 
-    def _read_chunk(self, j: int):
-        """Chunk `j`'s slice of every checked array and its problems (empty when intact)."""
+    def _read_chunk(self, j: int, flag):
+        """Chunk `j`'s slice of every checked array and its problems (empty when intact).
+        `flag` is its `done` flag, None when the flags were unreadable: then a chunk
+        without checksums is not finished and one whose data match them is intact."""
         a, b = self._bounds(j)
         CHECKED = self.geometry["checked"]  # noqa: N806 - this store's arrays, in place of the module's
         problems, data = [], {}
+        if flag is False:
+            return data, ["not finished"]
         try:
-            flag = bool(self.root["done"][j])
             stored = np.asarray(self.root["checksum"][j])
         except Exception as e:  # a codec error: the bookkeeping of this chunk is damaged
-            return data, [f"done flag or checksum unreadable ({type(e).__name__})"]
-        if not flag:
+            return data, [f"checksum unreadable ({type(e).__name__})"]
+        if flag is None and not np.any(stored):
             return data, ["not finished"]
         for i, name in enumerate(CHECKED):
             if name == "tracks" and j != 0:
@@ -325,15 +510,28 @@ class MonteCarloStore:
                 problems.append(f"{name} {'altered' if written else 'missing'}")
         return data, problems
 
-    def check(self) -> dict:
+    def check(self, progress=None) -> dict:
         """The damaged chunks: `{chunk: [problem, ...]}` for every chunk flagged done whose
-        data are missing, unreadable or do not match their checksums."""
+        data are missing, unreadable or do not match their checksums. With unreadable
+        flags, every chunk's checksums decide, and the flags are written again."""
         damage = {}
-        for j in range(self.n_chunks):
-            if self._done[j]:
-                _, problems = self._read_chunk(j)
-                if problems:
-                    damage[j] = problems
+        todo = range(self.n_chunks) if self._flags_unreadable else np.flatnonzero(self._done)
+        for j in todo:
+            j = int(j)
+            _, problems = self._read_chunk(j, None if self._flags_unreadable else True)
+            if problems == ["not finished"]:
+                self._done[j] = False
+            elif problems:
+                damage[j] = problems
+        if self._flags_unreadable:
+            try:
+                # (a damaged chunk keeps its flag, as it would have: the run recomputes it, saying so)
+                _create_done(self.root, self.n_chunks, self._done)
+                _consolidate(self.path)
+            except Exception as e:
+                raise StoreError(self.path, f"its done flags were unreadable and cannot be written again "
+                                            f"({type(e).__name__}: {e})") from e
+            self._flags_unreadable = False
         return damage
 
     def forget(self, chunks) -> None:
@@ -371,25 +569,39 @@ class MonteCarloStore:
             raise StoreError(self.path, f"writing chunk {j} failed ({type(e).__name__}: {e}); the finished "
                                         "chunks are kept and a rerun of the same command redoes this one") from e
         self._done[j] = True
+        self.kept.pop(j, None)
 
     def read(self):
-        """Every chunk, verified: the per-sample arrays (numpy; `None` when a chunk is not
-        intact), the kept tracks and the problems `{chunk: [problem, ...]}` of every chunk
-        not finished or damaged."""
+        """Every chunk, verified: the per-sample arrays (numpy, allocated once and filled
+        chunk by chunk; `None` when a chunk is not intact), the kept tracks and the problems
+        `{chunk: [problem, ...]}` of every chunk not finished or damaged. The flags are
+        read from the store again (in one read), not taken from this object."""
         FIELDS = self.geometry["checked"][:-1]  # noqa: N806 - this store's arrays, in place of the module's
-        parts, problems, tracks = {name: [] for name in FIELDS}, {}, None
+        flags = _read_flags(self.root, self.n_chunks)
+        problems, tracks, out = {}, None, None
         for j in range(self.n_chunks):
-            data, p = self._read_chunk(j)
+            data, p = self._read_chunk(j, None if flags is None else bool(flags[j]))
             if p:
                 problems[j] = p
                 continue
+            if problems:
+                continue  # (the rest is verified, to name every problem, but not kept)
+            if out is None:
+                out = {name: np.empty(self.layout[name][0], dtype=data[name].dtype) for name in FIELDS}
+            a, b = self._bounds(j)
             for name in FIELDS:
-                parts[name].append(data[name])
+                out[name][a:b] = data[name]
             if j == 0:
                 tracks = data["tracks"]
         if problems:
             return None, None, problems
-        return {name: np.concatenate(v) for name, v in parts.items()}, tracks, {}
+        return out, tracks, {}
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
 
 
 def load_montecarlo(path) -> MonteCarloResult:
@@ -399,21 +611,27 @@ def load_montecarlo(path) -> MonteCarloResult:
 
     **Arguments:** `path` the store's folder.
 
-    **Returns:** the run's `MonteCarloResult`, with its `config`; `resumed_chunks` every
-    chunk (all were read back).
+    **Returns:** the run's `MonteCarloResult`, with its `config`; `resumed_chunks` the
+    number of chunks (all were read back).
 
     **Raises:** `StoreError` naming the path when it holds no store of a format this
     version reads (`STORE_FORMAT`, or /2), when its configuration does not match its
-    checksum, and the
+    checksum, when its samples would not fit in the memory available, and the
     chunks that are not finished or are damaged (missing, unreadable or altered data):
     loading cannot recompute them (that needs the vehicle and the rest of the run); rerun
     the same command, which verifies the store, recomputes those chunks and keeps the rest.
     """
+    from .._misc import available_memory
+
     st = MonteCarloStore.open_readonly(path)
+    need, free = st.geometry["n"] * sample_bytes(st.config), available_memory()
+    if free is not None and need > free:
+        raise StoreError(st.path, f"holds {st.geometry['n']:,} samples, whose results need about "
+                                  f"{format_bytes(need)} of memory, more than the {format_bytes(free)} available here")
     cat, tracks, problems = st.read()
     if problems:
         raise StoreError(st.path, f"{len(problems)} of {st.n_chunks} chunk(s) cannot be read back: "
                                   f"{describe_damage(problems)}; loading cannot recompute them (that needs the vehicle): "
                                   "rerun the same command (run_montecarlo with the same configuration and this "
                                   "store), which recomputes them and keeps the rest")
-    return result_from_arrays(cat, tracks, st.config, resumed_chunks=tuple(range(st.n_chunks)))
+    return result_from_arrays(cat, tracks, st.config, resumed_chunks=st.n_chunks)

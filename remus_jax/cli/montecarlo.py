@@ -44,7 +44,9 @@ def add_parser(subparsers) -> None:
     )
     _common.add_vehicle_options(mcp, current=False)
     g = mcp.add_argument_group("samples")
-    g.add_argument("--samples", type=_common.at_least(1), default=10_000, help="number of samples (>= 1). Default 10000.")
+    g.add_argument("--samples", type=_common.at_least(1), default=10_000,
+                   help="number of samples (>= 1; more than the run stored in --out holds extend it: its samples "
+                   "are kept). Default 10000.")
     g.add_argument("--current-speed-dist", default="rayleigh:0.5", metavar="DIST",
                    help="fixed:S, uniform:A,B, rayleigh:MEAN or lognormal:MEDIAN,SIGMA (m/s). Default rayleigh:0.5")
     g.add_argument("--current-direction-dist", default="uniform:0,360", metavar="DIST",
@@ -109,6 +111,7 @@ def run(args) -> int:
     import time
 
     import remus_jax as rj
+    from remus_jax._montecarlo import stored_config
 
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
@@ -132,10 +135,24 @@ def run(args) -> int:
         start = time.perf_counter()
         store = None if out_dir is None else out_dir / (re.sub(r"[^A-Za-z0-9.]+", "_", name).strip("_") + ".zarr")
 
-        def report(done, total, samples_done, name=name, start=start):
-            if done == 1 and name == "nominal":  # after run_montecarlo has checked its input: errors stay one line
-                _common.progress(f"{args.samples} samples per design on {where}")
-            bar = "#" * round(20 * done / total)
+        # A store of this run with fewer samples is extended: its kept tracks stay those it has.
+        before = None if store is None else stored_config(store)
+        grows = before is not None and int(before.get("samples", 0)) < args.samples
+        keep = min(100, args.samples, args.group or 100) if out_dir else 0  # (the default groups hold 100)
+        if grows and isinstance(before.get("keep_tracks"), int):
+            keep = min(keep, before["keep_tracks"])
+
+        def report(done, total, samples_done, name=name, start=start, store=store):
+            if done == 0:  # before the first chunk, after run_montecarlo has checked its input (one-line errors)
+                if name == "nominal":
+                    _common.progress(f"{args.samples} samples per design on {where}")
+                what = ("" if store is None else f"a new store {store}, " if before is None else
+                        f"extending {store} from {before['samples']} samples, " if grows else
+                        f"{store}: verifying its finished chunks, ")
+                _common.progress(f"{name}: starting: {total} chunk(s); {what}compiling, then integrating chunk by "
+                                 "chunk")
+                return
+            bar = "#" * round(20 * samples_done / args.samples)  # by samples: the last chunk may be a short one
             _common.progress(f"{name}: [{bar:<20}] chunk {done}/{total} ({samples_done}/{args.samples} samples, "
                              f"{time.perf_counter() - start:.1f} s)")
 
@@ -143,13 +160,14 @@ def run(args) -> int:
             vehicle, thrust, args.samples, speed=speed, direction=direction, disturbance=args.disturbance,
             variation=variation, horizon=args.horizon, corridor=args.corridor, seed=args.seed, group=args.group,
             chunk=args.chunk, devices=devices, store=store, progress=report,
-            keep_tracks=min(100, args.samples, args.group or 100) if out_dir else 0,  # (the default groups hold 100)
+            keep_tracks=keep,
             **({} if controller is None else {"controller": controller, "n_profile": CONTROL_PROFILE}),
         )
         if r.resumed_chunks:
-            _common.progress(f"{name}: {len(r.resumed_chunks)} finished chunk(s) read back from {store}")
+            _common.progress(f"{name}: {r.resumed_chunks} finished chunk(s) read back from {store}")
         results[name] = r
-        summaries[name] = dict(r.summary(), wall_s=time.perf_counter() - start, resumed_chunks=len(r.resumed_chunks),
+        # resumed_chunks: how many chunks were read back from the store (r.resumed_chunks, an int).
+        summaries[name] = dict(r.summary(), wall_s=time.perf_counter() - start, resumed_chunks=r.resumed_chunks,
                                store=None if store is None else str(store))
     out = _common.identity(args, label)
     out.update(thrust=float(thrust), samples=args.samples, seed=args.seed,
