@@ -349,11 +349,11 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
                        "--current-speed-dist", "fixed:0.5", "--current-direction-dist", "fixed:90",
                        "--disturbance", "none", "--out", str(tmp_path), "--json")
     assert rc == 0
-    d = json.loads(out)
+    d = json.loads(out, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))  # strict JSON
     # Top level: the run's settings; each design's summary under `designs`.
     settings = {"preset", "vehicle", "thrust", "samples", "seed", "current_speed_dist", "current_direction_dist",
                 "current_variation", "disturbance", "horizon", "corridor", "group", "chunk", "devices",
-                "processes", "designs", "figures", "design"}
+                "processes", "designs", "figures", "captions", "design"}
     # The top level: the settings, plus (for older scripts) the statistics of the design
     # named by `design`, the last one run, exactly as in its own summary.
     assert d["design"] == "area x1, arm x2.2"

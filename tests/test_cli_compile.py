@@ -6,20 +6,18 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
-import pytest
-
+from remus_jax import _compilation_cache
 from remus_jax.cli import _compile
 
 
 def test_the_cache_folder_is_the_users_cache_unless_moved_or_switched_off(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     if sys.platform not in ("darwin", "win32"):
-        assert _compile.cache_dir({}) == tmp_path / "xdg" / "remus_jax" / "xla"
-    assert _compile.cache_dir({"REMUS_JAX_CACHE_DIR": str(tmp_path / "here")}) == tmp_path / "here"
+        assert _compilation_cache.cache_dir({}) == tmp_path / "xdg" / "remus_jax" / "xla"
+    assert _compilation_cache.cache_dir({"REMUS_JAX_CACHE_DIR": str(tmp_path / "here")}) == tmp_path / "here"
     for off in ("", "off", "OFF", "0", "none", "false", "no", " off "):
-        assert _compile.cache_dir({"REMUS_JAX_CACHE_DIR": off}) is None, off
+        assert _compilation_cache.cache_dir({"REMUS_JAX_CACHE_DIR": off}) is None, off
 
 
 def _env(**extra):

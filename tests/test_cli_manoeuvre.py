@@ -11,6 +11,7 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
+from helpers import check_figures, check_wrote_lines
 from helpers import run_cli as run
 from reference import RUDDER, fin_rates, scaled_totals
 from remus_jax.cli import main
@@ -110,6 +111,14 @@ def test_rudder_rate_table_and_figures(capsys, tmp_path):
     assert "zig-zag 8/8" in out and "IMO MSC.137(76)" in out and "by analogy" in out
     for name in OUTPUTS:
         assert (tmp_path / "m" / name).stat().st_size > 10_000
+    # Run again into the same folder (its previous output is reused): every figure as PNG
+    # and SVG with its caption, in the JSON and as the first run's `wrote` lines.
+    rc, again, _ = run(capsys, "manoeuvre", "--preset", "cfd", "--rudder", "-8", "--zigzag", "8", "--rudder-rate",
+                       "10", "--out", str(tmp_path / "m"), "--json")
+    assert rc == 0
+    captions = check_figures(strict_loads(again), tmp_path / "m")
+    assert set(captions) == {"turning_circle", "zigzag", "spiral"}
+    check_wrote_lines(out, tmp_path / "m", captions)
     # A previous output is reused; a folder of other files is refused.
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("x")

@@ -12,6 +12,7 @@ import pytest
 
 import remus_jax as rj
 from remus_jax import reproduce
+from helpers import check_figures, check_wrote_lines, strict_json
 from remus_jax.cli import main
 
 U0 = 1.5
@@ -261,12 +262,16 @@ def test_cli_codesign_json_and_figures(capsys, tmp_path):
     # The reproduce entry's sizes: the compiled value and gradient are reused.
     out = tmp_path / "cd"
     assert main(["codesign", "--samples", "16", "--horizon", "40", "--steps", "2", "--json", "--out", str(out)]) == 0
-    d = json.loads(capsys.readouterr().out)
+    d = strict_json(capsys.readouterr().out)
     assert d["preset"] == "cfd" and d["autopilot"] == "los" and d["settings"]["samples"] == 16
     assert set(d["runs"]) == {"codesign", "gains_only", "passive_stable"}
     assert json.loads((out / "codesign.json").read_text())["answer"] == d["answer"]
-    for f in ("codesign_history.png", "codesign_tracks.png"):
-        assert (out / f).stat().st_size > 1000
+    captions = check_figures(d, out)  # PNG and SVG, each with its caption
+    assert set(captions) == {"codesign_history", "codesign_tracks"}
+    assert strict_json((out / "codesign.json").read_text())["captions"] == captions
+    # Again into the same folder (its previous output is reused), as a table.
+    assert main(["codesign", "--samples", "16", "--horizon", "40", "--steps", "2", "--out", str(out)]) == 0
+    check_wrote_lines(capsys.readouterr().out, out, captions)
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -4,40 +4,21 @@ figure in the text output), `portrait`'s per-state results (states.csv) against
 `rj.phase_portrait`, each command run twice into the same folder, and the aliases
 `analyze`, `portrait --samples` and `portrait --horizon`.
 
-The sizes are those of the commands' own tests (tests/test_cli.py, tests/test_codesign.py,
-tests/test_design_front.py, tests/test_cli_manoeuvre.py), and this file's name sorts after
-theirs, so that their compiled programs come from the shared cache (tests/conftest.py)."""
+The sizes are those of the commands' own tests (tests/test_cli.py, tests/test_design_front.py),
+and this file's name sorts after theirs, so that their compiled programs come from the
+shared cache (tests/conftest.py). `manoeuvre` and `codesign`, whose first runs compile the
+most, are run twice into one folder by their own tests (tests/test_cli_manoeuvre.py,
+tests/test_codesign.py), with the same checks."""
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import remus_jax as rj
-from helpers import run_cli
+from helpers import check_figures, check_wrote_lines, run_cli, strict_json
 from remus_jax.cli import build_parser
-
-
-def strict_json(text):
-    return json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
-
-
-def check_figures(d: dict, folder: Path) -> dict:
-    """Every figure of the JSON `d` as PNG and SVG in `folder`, each with a caption;
-    returns the captions."""
-    figures, captions = d["figures"], d["captions"]
-    stems = sorted({Path(f).stem for f in figures})
-    assert sorted(captions) == stems and stems
-    assert len(figures) == 2 * len(stems)
-    for stem in stems:
-        for ext in ("png", "svg"):
-            f = folder / f"{stem}.{ext}"
-            assert str(f) in figures and f.stat().st_size > 1000, f
-        assert (folder / f"{stem}.svg").read_text().lstrip().startswith("<?xml")
-        assert len(captions[stem]) > 40 and "\n" not in captions[stem]
-    return captions
 
 
 def twice(capsys, folder: Path, *argv, **expect):
@@ -52,8 +33,7 @@ def twice(capsys, folder: Path, *argv, **expect):
         assert stem in captions
     rc, out, err = run_cli(capsys, *argv, "--out", str(folder))
     assert rc == 0, err  # the folder holds a previous output of the same command: reused
-    for stem, caption in captions.items():
-        assert f"wrote {folder / stem}.png, {folder / stem}.svg: {caption}\n" in out + "\n", stem
+    check_wrote_lines(out, folder, captions)
     return d
 
 
@@ -112,17 +92,7 @@ def test_design_pareto_twice(capsys, tmp_path):
 def test_montecarlo_twice(capsys, tmp_path):
     d = twice(capsys, tmp_path, "montecarlo", "--samples", "14", "--group", "4", "--chunk", "8", "--horizon", "30",
               stems=("tracks", "histograms", "deviation"))
-    assert json.loads((tmp_path / "summary.json").read_text())["captions"] == d["captions"]
-
-
-def test_manoeuvre_twice(capsys, tmp_path):
-    twice(capsys, tmp_path, "manoeuvre", "--preset", "cfd", stems=("turning_circle", "zigzag", "spiral"))
-
-
-def test_codesign_twice(capsys, tmp_path):
-    d = twice(capsys, tmp_path, "codesign", "--samples", "16", "--horizon", "40", "--steps", "2",
-              stems=("codesign_history", "codesign_tracks"))
-    assert strict_json((tmp_path / "codesign.json").read_text())["captions"] == d["captions"]
+    assert strict_json((tmp_path / "summary.json").read_text())["captions"] == d["captions"]
 
 
 def test_out_folder_accepts_svg_twins_only_of_its_figures(tmp_path):

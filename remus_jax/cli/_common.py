@@ -353,7 +353,12 @@ def emit(text: str) -> None:
 
 
 def emit_json(obj) -> None:
-    """`obj` on stdout as strict JSON (RFC 8259): NaN and +-inf, which JSON has no number
+    """`obj` on stdout as strict JSON (`json_text`)."""
+    emit(json_text(obj))
+
+
+def json_text(obj) -> str:
+    """`obj` as strict JSON (RFC 8259), for stdout and for every JSON file a command writes: NaN and +-inf, which JSON has no number
     for, become null (a value not computed, or none: an inf rudder rate is a step),
     recursively through dicts, lists and tuples; numpy (and jax) scalars and arrays become
     numbers and lists first. Anything else non-finite left over is an error, not bare
@@ -370,7 +375,7 @@ def emit_json(obj) -> None:
             return float(x) if math.isfinite(x) else None
         return x
 
-    emit(json.dumps(strict(obj), indent=2, allow_nan=False))
+    return json.dumps(strict(obj), indent=2, allow_nan=False)
 
 
 # ---------------------------------------------------------------- JAX

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import threading
 
-from .._compilation_cache import CACHE_ENV, cache_dir, default_cache_dir, enable_compilation_cache  # noqa: F401
+from .._compilation_cache import enable_compilation_cache
 
 #: Seconds a program may compile before the command says what it is compiling.
 NOTICE_AFTER = 3.0

@@ -88,8 +88,6 @@ def _progress_every(steps: int, start: str):
 
 
 def run(args) -> int:
-    import json
-
     import optax
 
     import remus_jax as rj
@@ -149,7 +147,7 @@ def run(args) -> int:
             captions)
         out.update(figures=figures, captions=captions)
         out["json_file"] = str(out_dir / "codesign.json")
-        (out_dir / "codesign.json").write_text(json.dumps(out, indent=2))
+        (out_dir / "codesign.json").write_text(_common.json_text(out))
     if args.json:
         _common.emit_json(out)
     else:
