@@ -249,3 +249,21 @@ def test_import_remus_jax_imports_neither_xarray_nor_pandas():
     code = "import sys, remus_jax; print(sorted(m for m in ('xarray', 'pandas') if m in sys.modules))"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip() == "[]", p.stderr
+
+
+def test_memory_and_disk_are_checked_before_a_store_is_read_or_filled(cfd, stored, monkeypatch, tmp_path):
+    import collections
+
+    from remus_jax import _misc
+    from remus_jax._montecarlo import _runner
+
+    path, _ = stored
+    monkeypatch.setattr(_misc, "available_memory", lambda: 1000)  # bytes: not one chunk's results
+    with pytest.raises(rj.StoreError, match=r"holds 8 samples, whose results need about 4.7 KiB of memory, more "
+                                            r"than the 1000 bytes available here"):
+        rj.load_montecarlo(path)
+    monkeypatch.undo()
+    usage = collections.namedtuple("usage", "total used free")
+    monkeypatch.setattr(_runner.shutil, "disk_usage", lambda p: usage(10**6, 10**6 - 100, 100))
+    with pytest.warns(UserWarning, match=r"may need up to 4.7 KiB of disk \(uncompressed\), more than the 100 bytes"):
+        rj.run_montecarlo(cfd, T, N, store=tmp_path / "other.zarr", **KW)
