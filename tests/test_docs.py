@@ -123,7 +123,7 @@ def check_tutorial(ns: dict, blocks: list[str], tmp_path: Path):
     assert 440 < runs["optimised"].summary()["water_distance"]["mean"] < 450  # "about 449 m"
     mc_block = next(b for b in blocks if "run_montecarlo" in b)
     exec(compile(mc_block, "docs/tutorial.md", "exec"), ns)  # noqa: S102
-    assert all(r.resumed_chunks == (0,) for r in ns["runs"].values())
+    assert all(r.resumed_chunks == 1 for r in ns["runs"].values())  # its one chunk read back
     assert (tmp_path / "mc" / "tracks.png").stat().st_size > 1000
 
 

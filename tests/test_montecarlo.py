@@ -307,10 +307,15 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
         y = np.array([1.5, dv, dr, 0, 0, dpsi, 0, 0])
         for a, b in zip(ts[:-1], ts[1:]):
             y = scipy.integrate.solve_ivp(g, (a, b), y, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
-        # The solver steps onto the nodes too: within 1e-7 m (3.5e-8 measured; stepping
-        # across them cost about 1e-5 m).
-        assert np.max(np.abs([r.final_x[i] - y[3], r.final_y[i] - y[4]])) < 1e-7
-        assert np.max(np.abs([r.water_x[i] - y[6], r.water_y[i] - y[7]])) < 1e-7
+        # The solver steps onto the nodes too (stepping across them cost about 1e-5 m). Its
+        # local error per step is within rtol (1e-8, the default Lanes) of the state; over
+        # the run the global error may reach a multiple of that at the positions' scale:
+        # allowed 10 rtol |position|, scipy's own error at rtol 1e-12 negligible beside it.
+        # (Measured 3.5e-8 m on one machine; XLA's code, and so the rounding, differs
+        # between CPUs, and a measured bound would not hold on another.)
+        tol = 10 * rj.Lanes().rtol * max(1.0, float(np.max(np.abs(y[3:8]))))
+        assert np.max(np.abs([r.final_x[i] - y[3], r.final_y[i] - y[4]])) < tol
+        assert np.max(np.abs([r.water_x[i] - y[6], r.water_y[i] - y[7]])) < tol
 
 
 @pytest.mark.parametrize("arm", [1.0, 2.2])

@@ -183,8 +183,6 @@ def run(args) -> int:
     last = list(summaries)[-1]
     out.update({k: v for k, v in summaries[last].items() if k not in out}, design=last, designs=summaries)
     if out_dir is not None and index == 0:  # several processes: process 0 writes
-        import json
-
         from remus_jax import plotting
 
         # Under control the figures say which controller acted (not the open loop's note).
@@ -211,7 +209,7 @@ def run(args) -> int:
                                         f"Under {under}: the cross-track error and the rudder angle against time, "
                                         f"{each}: median, 5-95 % band, largest value.", captions)
         out.update(figures=figs, captions=captions)
-        (out_dir / "summary.json").write_text(json.dumps(out, indent=2))
+        (out_dir / "summary.json").write_text(_common.json_text(out))
     if args.json:
         _common.emit_json(out)
     else:
