@@ -1,5 +1,6 @@
 """The design of largest margin within the bounds: what an infeasible design problem
-returns (no design in the bounds has the required margin).
+returns (no design in the bounds has the required margin; with a turning constraint that
+no design in the bounds meets, the design of smallest diameter instead, below).
 
 The margin `-max Re(lambda) L / U0` is a continuous, piecewise smooth function of the
 rudder scales: it has a kink where the two sway-yaw eigenvalues meet (the ridge where

@@ -63,9 +63,11 @@ within the diameter), the problem that is solved instead is the one of largest m
 within the bounds, among the designs that turn within the diameter where any does
 (`remus_jax._design._max_margin`: a grid over the box, Nelder-Mead, then Newton on the
 optimality conditions), and its design is
-returned with `feasible=False` and `method` "max_margin" (it is solved wherever the
-solvers return no design with the margin; should its design have the margin after all,
-it is returned as it is, `feasible=True`, `converged=False`).
+returned with `feasible=False` and `method` "max_margin"; where no design in the bounds
+turns within the diameter, the design returned is the one of smallest diameter there, not
+of largest margin (its `violated_constraints` then name the diameter). It is solved
+wherever the solvers return no design with the margin; should its design have the margin
+after all, it is returned as it is, `feasible=True`, `converged=False`.
 
 ## Geometry
 
@@ -114,7 +116,8 @@ DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 DESIGN_CONSTRAINTS = ("margin", "turning_diameter", "area_lower", "area_upper", "arm_lower", "arm_upper")
 
 # What `DesignResult.method` can say: a solver, or "max_margin" (an infeasible problem's
-# design of largest margin within the bounds; never a `method=` argument).
+# design of largest margin within the bounds, or with a turning constraint that no design
+# meets, of smallest diameter; never a `method=` argument).
 _RESULT_METHODS = DESIGN_METHODS + ("max_margin",)
 
 _EPS = 1e-10
@@ -135,8 +138,8 @@ class DesignResult(eqx.Module):
     the KKT Newton solve gave the design, 1 where the augmented Lagrangian did
     (`DESIGN_METHODS[method]`), 2 ("max_margin") where no design in the bounds meets the
     constraints and the design is the one of largest margin there (among those that turn
-    within the diameter, where there are any; then `feasible` is False and `converged`
-    False); `iterations` (Newton steps, outer iterations of the augmented Lagrangian, or
+    within the diameter, where there are any; where none does, the one of smallest
+    diameter, whatever its margin), with `feasible` and `converged` False; `iterations` (Newton steps, outer iterations of the augmented Lagrangian, or
     Nelder-Mead steps) and `inner_iterations` (L-BFGS, total; 0 otherwise); `path` the
     factors along the way (row 0 the start; for Newton row 1 its starting point and then
     the design; for the augmented Lagrangian one row per outer iteration; for
@@ -275,7 +278,8 @@ def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max
 
 def _max_margin(vehicle, margin, lo, hi, free_static, weights, kind, robust, max_outer, max_boom, turn):
     """The design of largest margin within the bounds, among those that turn within the
-    diameter where there are any (an infeasible problem's answer)."""
+    diameter where there are any, else the one of smallest diameter (an infeasible
+    problem's answer)."""
     f = _objective_fn(kind, weights)
     x, steps, x_grid = max_margin_factors(vehicle, lo, hi, free_static, robust, turn)
     rows = jnp.arange(max_outer + 1)[:, None]
@@ -787,8 +791,8 @@ def optimise_rudder_batch(vehicles: Vehicle, margin=0.0, *, objective="relative"
     `max_boom`); the result's fields have the batch's leading axis. With
     `method="kkt_newton"` (default) the problems whose Newton design cannot be verified
     are solved again, together, by the augmented Lagrangian, and those still without a
-    design that meets the constraints get their design of largest margin (`result.method`
-    tells which). With `devices` (a list of JAX devices) the batch is split across them
+    design that meets the constraints get their design of largest margin (of smallest
+    diameter where no design turns within it; `result.method` tells which). With `devices` (a list of JAX devices) the batch is split across them
     (`remus_jax._sharding.shard_batch`; see its caution for CPUs); by default it runs on
     the default device.
 
@@ -810,8 +814,8 @@ def optimise_rudder_batch(vehicles: Vehicle, margin=0.0, *, objective="relative"
 
 def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inner, boom, devices, method):
     """A batch of checked problems: KKT Newton (or the augmented Lagrangian) for all, the
-    augmented Lagrangian for those Newton cannot verify, the design of largest margin for
-    those still without a design that meets the constraints."""
+    augmented Lagrangian for those Newton cannot verify, the design of largest margin (or
+    of smallest diameter) for those still without a design that meets the constraints."""
     free_static = tuple(bool(b) for b in np.asarray(free))
     n = int(margins.shape[0])
     if n % _MIN_BATCH:  # a multiple of _MIN_BATCH: one problem compiles what a small batch does
@@ -829,7 +833,7 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inne
             again = _design_batch(sub_v, sub_m, lo, sub_h, *statics, max_inner, boom, sub_t)
             result = _put(result, redo, again)
     bad = np.flatnonzero(~np.asarray(result.feasible))
-    if bad.size:  # no design found that meets the constraints: the design of largest margin in the bounds
+    if bad.size:  # no design found that meets the constraints: the design of largest margin (or smallest diameter)
         sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), bad)
         result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, max_outer,
                                                      boom, sub_t))
@@ -849,8 +853,9 @@ def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative
     largest diameter; `area` and `arm` are those of the first vehicle. With `max_boom`
     the arm bound is the smallest over the batch. When no factors within the bounds meet
     every vehicle's constraints, the factors of largest smallest margin (among those
-    that turn every vehicle within the diameter, where there are any), with
-    `feasible=False` and `method` "max_margin".
+    that turn every vehicle within the diameter, where there are any; where none do, the
+    factors of smallest largest diameter), with `feasible=False` and `method`
+    "max_margin".
 
     **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
     `optimise_rudder` (`turning_rudder` one angle for every vehicle; default each

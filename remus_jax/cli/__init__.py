@@ -40,12 +40,20 @@ def build_parser() -> _common.Parser:
 
 def _as_flag(error, args) -> str:
     """The library's message, naming the command's flag where the field is one of its
-    options (`chunk: ...` -> `--chunk: ...`), so the user reads what to change."""
+    options (`chunk: ...` -> `--chunk: ...`) or where the command's module maps the
+    library's name of the field to the flag that sets it (a dict `FIELD_FLAGS` in the
+    subcommand's module, such as design's `"percent": "--perturbation"`), so the user
+    reads what to change."""
     from remus_jax import ParameterError, VehicleFileError
 
     field = getattr(error, "field", None)
-    if isinstance(error, ParameterError) and field in vars(args) and field not in ("run", "command"):
-        return f"--{field.replace('_', '-')}: " + str(error)[len(field) + 2:]
+    if isinstance(error, ParameterError) and isinstance(field, str):
+        command = sys.modules.get(getattr(getattr(args, "run", None), "__module__", None) or "")
+        flag = getattr(command, "FIELD_FLAGS", {}).get(field)
+        if flag is None and field in vars(args) and field not in ("run", "command"):
+            flag = f"--{field.replace('_', '-')}"
+        if flag is not None and str(error).startswith(f"{field}: "):
+            return f"{flag}: " + str(error)[len(field) + 2:]
     if isinstance(error, VehicleFileError) and getattr(args, "vehicle", None) is not None:
         return f"--vehicle {error}"  # the file the flag named, then where in it and what is wrong
     return str(error)

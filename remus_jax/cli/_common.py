@@ -19,8 +19,10 @@ import sys
 from pathlib import Path
 
 EPILOG = (
-    "Float64 is enabled for every computation. Exit status: 0 success, 2 invalid input "
-    "(one line on stderr: 'remus-jax: error: ...'), 130 interrupted, 141 output closed early (a broken pipe)."
+    "Float64 is enabled for every computation. Exit status: 0 success, 1 a result that is not what was asked, "
+    "still written (remus-jax design: infeasible, the closest design reported as what it is, its JSON with "
+    "feasible false; remus-jax simulate: the integration stopped, the rows before it written), 2 invalid input "
+    "(one line on stderr: 'remus-jax: error: ...'), 130 interrupted (Ctrl-C), 141 output closed early (a broken pipe)."
 )
 
 

@@ -13,6 +13,11 @@ from . import _common
 #: What these modes write into --out.
 OUTPUTS = ("front.png", "movable.png")
 
+#: The exit status of `remus-jax design` when the design asked for is infeasible (no design
+#: in the bounds meets the constraints): the closest one is still printed (and the JSON,
+#: with `"feasible": false`, written). 2 is bad input; --pareto, a survey, exits 0.
+INFEASIBLE = 1
+
 
 def grid(text: str):
     """`A:B:N` (N evenly spaced values from A to B, N >= 1) or a comma-separated list."""
@@ -177,19 +182,42 @@ def _movable(args, vehicle, label, thrust, out_dir) -> int:
             f"area x{float(r.area_scale):.4f}, turning at {math.degrees(float(r.turning_rudder)):.4g} deg.",
             captions)
         out["captions"] = captions
+    out["feasible"] = out["movable"]["feasible"]
     if args.json:
         _common.emit_json(out)
     else:
         _common.emit(_movable_summary(out))
+    if not out["feasible"]:
+        _common.progress("infeasible: no movable rudder in the bounds was found that has the cruise margin and "
+                         "the manoeuvring diameter; the design reported is the solver's last iterate: "
+                         + "; ".join(_movable_violations(out["movable"])))
+        return INFEASIBLE
     return 0
+
+
+def _movable_violations(r: dict) -> list[str]:
+    """What the movable design `r` (`MovableDesign.to_dict()`) misses, and by how much."""
+    lines = []
+    c, m = r["cruise"], r["manoeuvre"]
+    if c["margin"] < r["margin"]:
+        lines.append(f"cruise margin {c['margin']:.6g}, needs >= {r['margin']:g} "
+                     f"({r['margin'] - c['margin']:.6g} short)")
+    dmax = r["max_turning_diameter"]
+    if m["turning_diameter"] is None:
+        lines.append(f"manoeuvring turn not solved, needs a diameter <= {dmax:g} L")
+    elif m["turning_diameter"] > dmax:
+        lines.append(f"manoeuvring diameter {m['turning_diameter']:.4f} L, needs <= {dmax:g} L "
+                     f"({m['turning_diameter'] - dmax:.4f} L over)")
+    return lines or ["within both requirements to rounding, but not verified"]
 
 
 def _movable_summary(d: dict) -> str:
     r = d["movable"]
     lines = [f"vehicle     {d['vehicle']}",
              f"movable     area x{r['area_scale']:.6f} ({r['area']:.6g} m^2), total change {r['change']:.6g}; "
-             f"{'feasible' if r['feasible'] else 'INFEASIBLE within the bounds'}, "
-             f"{'converged' if r['converged'] else 'not converged'} ({r['method']})"]
+             + (f"feasible, {'converged' if r['converged'] else 'not converged'} ({r['method']})" if r["feasible"] else
+                f"INFEASIBLE: no design found in the bounds meets both requirements; the design reported is the "
+                f"solver's last iterate ({r['method']})")]
     for name, need in (("cruise", f"margin >= {r['margin']:g}"),
                        ("manoeuvre", f"diameter <= {r['max_turning_diameter']:g} L")):
         m = r[name]
@@ -197,5 +225,7 @@ def _movable_summary(d: dict) -> str:
         lines.append(f"{name:<11} arm x{m['arm_scale']:.6f} ({m['arm']:.4g} m): margin {m['margin']:+.4f} "
                      f"({'stable' if m['straight_line_stable'] else 'unstable'}), turning diameter {diameter} "
                      f"at {r['turning_rudder_deg']:.4g} deg  [{need}]")
+    if not r["feasible"]:
+        lines.append(f"violated    {'; '.join(_movable_violations(r))}")
     lines += _common.figure_lines(d)
     return "\n".join(lines)

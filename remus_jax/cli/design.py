@@ -9,6 +9,11 @@ from . import _common, _design_modes
 #: What `--out` receives (a folder holding only these is a previous output, reused).
 OUTPUTS = ("fig14_arm.png", "fig14_area.png", "stability_map.png") + _design_modes.OUTPUTS
 
+#: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`
+#: names the flag in a ParameterError): `rj.perturbed_vehicles(..., n, percent)` and the
+#: design functions' `turning_rudder`.
+FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": "--rudder"}
+
 
 def add_parser(subparsers) -> None:
     d = subparsers.add_parser(
@@ -142,11 +147,53 @@ def run(args) -> int:
             f"margin {args.margin:g} (dashed), with the least change that reaches it: area x{o['area_scale']:.4f}, "
             f"arm x{o['arm_scale']:.4f} ({'feasible' if o['feasible'] else 'infeasible'}).", captions)
         out.update(figures=figures, captions=captions)
+    # Infeasible: the closest design is still the answer, printed as it is, and the exit
+    # status says that it is not what was asked for.
+    designs = [out["optimum"]] + ([out["robust"]["design"]] if "robust" in out else [])
+    out["feasible"] = all(o["feasible"] for o in designs)
     if args.json:
         _common.emit_json(out)
     else:
         _common.emit(format_summary(out))
+    if not out["feasible"]:
+        bad = next(o for o in designs if not o["feasible"])
+        _common.progress(f"infeasible: {infeasible_what(bad, robust=bad is not out['optimum'])}; "
+                         + "; ".join(violations(bad)))
+        return _design_modes.INFEASIBLE
     return 0
+
+
+def infeasible_what(o: dict, robust: bool = False) -> str:
+    """What an infeasible problem's design (`DesignResult.to_dict()`, `feasible` False) is:
+    the library's answer when no design in the bounds meets the constraints."""
+    need = f"margin {o['margin']:g}" if not robust else f"margin {o['margin']:g} for every vehicle"
+    largest = "largest worst margin" if robust else "largest margin"
+    dmax = o.get("max_turning_diameter")
+    if o.get("method") != "max_margin":
+        return f"the design found does not meet the constraints ({o.get('method')})"
+    if dmax is None:
+        return f"no design in the bounds has {need}; the design reported is the one of {largest} there"
+    if "turning_diameter" in o["violated_constraints"]:
+        return (f"no design in the bounds turns within {dmax:g} L; the design reported is the one of "
+                "smallest turning diameter there")
+    return (f"no design in the bounds that turns within {dmax:g} L has {need}; the design reported is the one of "
+            f"{largest} of those")
+
+
+def violations(o: dict) -> list[str]:
+    """Each constraint the design `o` misses, with its value, the requirement and by how much."""
+    lines = []
+    if "margin" in o["violated_constraints"]:
+        lines.append(f"margin {o['margin_achieved']:.6g}, needs >= {o['margin']:g} "
+                     f"({o['margin'] - o['margin_achieved']:.6g} short)")
+    if "turning_diameter" in o["violated_constraints"]:
+        dmax = o["max_turning_diameter"]
+        if o["turning_diameter"] is None:
+            lines.append(f"steady turn not solved ({o['turning_status']}), needs a diameter <= {dmax:g} L")
+        else:
+            lines.append(f"turning diameter {o['turning_diameter']:.4f} L, needs <= {dmax:g} L "
+                         f"({o['turning_diameter'] - dmax:.4f} L over)")
+    return lines
 
 
 def _spread(x) -> dict:
@@ -154,6 +201,13 @@ def _spread(x) -> dict:
 
     x = np.asarray(x)
     return {"min": float(np.min(x)), "median": float(np.median(x)), "max": float(np.max(x))}
+
+
+def _how(o: dict) -> str:
+    """How the design `o` was found."""
+    return {"kkt_newton": f"KKT Newton, {o['iterations']} steps",
+            "augmented_lagrangian": f"augmented Lagrangian, {o['iterations']} outer iterations",
+            "max_margin": f"a grid and Nelder-Mead, {o['iterations']} steps"}.get(o.get("method"), str(o.get("method")))
 
 
 def format_summary(d: dict) -> str:
@@ -170,12 +224,8 @@ def format_summary(d: dict) -> str:
         f"objective             {d['objective']}, margin {d['margin']:g}",
         f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
         f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
-        f"                      {'feasible' if o['feasible'] else 'INFEASIBLE within the bounds'}, "
-        f"{'converged' if o['converged'] else 'not converged'}: "
-        + {"kkt_newton": f"KKT Newton, {o['iterations']} steps",
-           "augmented_lagrangian": f"augmented Lagrangian, {o['iterations']} outer iterations",
-           "max_margin": "no design in the bounds has the margin: the design of largest margin"}.get(
-               o.get("method"), str(o.get("method"))),
+        f"                      " + (f"feasible, {'converged' if o['converged'] else 'not converged'}: {_how(o)}"
+                                     if o["feasible"] else f"INFEASIBLE: {infeasible_what(o)} ({_how(o)})"),
     ]
     if o.get("turning_status") is not None:
         limit = "" if d.get("max_turning_diameter") is None else f" (at most {d['max_turning_diameter']:g} L)"
@@ -183,8 +233,9 @@ def format_summary(d: dict) -> str:
                 else f"{o['turning_diameter']:.4f} L")
         lines.append(f"                      steady turning diameter at {o['turning_rudder_deg']:g} deg "
                      f"rudder {turn}{limit}")
-        lines.append(f"                      active constraints: {', '.join(o['active_constraints']) or 'none'}"
-                     + (f"; violated: {', '.join(o['violated_constraints'])}" if o["violated_constraints"] else ""))
+        lines.append(f"                      active constraints: {', '.join(o['active_constraints']) or 'none'}")
+    if not o["feasible"]:
+        lines.append(f"                      violated: {'; '.join(violations(o))}")
     if "aft_of_tail" in o:
         where = ("at the tail" if abs(o["aft_of_tail"]) < 5e-4
                  else f"{o['aft_of_tail']:.3f} m aft of the tail (on an extension)" if o["aft_of_tail"] > 0
@@ -194,7 +245,9 @@ def format_summary(d: dict) -> str:
         r = d["robust"]["design"]
         lines.append(
             f"robust ({d['robust']['vehicles']}): area x{r['area_scale']:.6f}, arm x{r['arm_scale']:.6f}, "
-            f"worst margin {r['margin_achieved']:.6g}, {'feasible' if r['feasible'] else 'INFEASIBLE'}"
+            f"worst margin {r['margin_achieved']:.6g}, "
+            + ("feasible" if r["feasible"] else
+               f"INFEASIBLE: {infeasible_what(r, robust=True)}; violated: {'; '.join(violations(r))}")
         )
     lines += _common.figure_lines(d)
     return "\n".join(lines)
