@@ -312,4 +312,10 @@ def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(vehicle, he
     h = 1e-3
     fd = [(-cost(x + 2 * h * e) + 8 * cost(x + h * e) - 8 * cost(x - h * e) + cost(x - 2 * h * e)) / (12 * h)
           for e in jnp.eye(2)]
-    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-7)
+    # The tolerance from the method: each cost carries an integration error of order
+    # rtol |cost|, and the stencil's weights (1 + 8 + 8 + 1)/(12 h) amplify it; a margin
+    # of 10. (The rounding, and so the error actually made, differs between CPUs: 9e-11
+    # on one, 1.2e-7 relative on another.)
+    noise = 10 * 18 * VMAP.rtol * abs(float(cost(x))) / (12 * h)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=0, atol=noise)
+    assert noise < 1e-2 * float(jnp.min(jnp.abs(g)))  # still a test of the gradient
