@@ -82,6 +82,33 @@ def test_ctrl_c_while_xla_compiles_exits_130_with_one_line(argv):
     assert "Traceback" not in err and "Fatal Python error" not in err, err
 
 
+def test_ctrl_c_while_jax_is_imported_exits_130_with_one_line():
+    # Interrupted in the middle of their import, numpy and jaxlib raised an ImportError with a
+    # traceback (or lost the interrupt, or crashed); `main` now holds Ctrl-C back until JAX
+    # is imported. The moment: numpy's extension mapped into the process, JAX not yet.
+    env = dict(os.environ, REMUS_JAX_CACHE_DIR="off")
+    p = subprocess.Popen([sys.executable, "-c", COMMAND, "analyse", "--preset", "cfd"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        start = time.monotonic()
+        while p.poll() is None and time.monotonic() - start < 60:
+            try:
+                with open(f"/proc/{p.pid}/maps") as f:
+                    if "_multiarray_umath" in f.read():
+                        break
+            except OSError:
+                pass
+            time.sleep(0.005)
+        assert p.poll() is None, "the command ended before it could be interrupted"
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    assert p.returncode == 130 and err == "remus-jax: interrupted\n", (p.returncode, err)
+
+
 def test_main_called_in_process_returns_130_and_does_not_end_the_process(capsys, monkeypatch):
     from remus_jax.cli import analyse
 

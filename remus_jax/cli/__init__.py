@@ -74,7 +74,8 @@ def main(argv=None) -> int:
         return _run_command(list(argv))
     try:
         status = _run_command(sys.argv[1:])
-    except KeyboardInterrupt:  # a second Ctrl-C while the first was being reported
+    except KeyboardInterrupt:  # before the command ran (importing JAX), or while the first was reported
+        print("remus-jax: interrupted", file=sys.stderr)
         status = _INTERRUPTED
     if status == _INTERRUPTED:
         import os
@@ -96,13 +97,48 @@ def main(argv=None) -> int:
 _INTERRUPTED = 130
 
 
+class _interrupt_deferred:
+    """Ctrl-C held back while the block runs, then raised as KeyboardInterrupt at its end:
+    for JAX's import, which a Ctrl-C interrupts badly (numpy and jaxlib report it as an
+    ImportError with a traceback, one in a garbage-collection callback is lost, and one
+    inside jaxlib's initialisation has crashed the process). Only in the main thread with
+    Python's own SIGINT handler in place; elsewhere a no-op."""
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        self.caught, self.previous = False, None
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+            self.previous = signal.signal(signal.SIGINT, self._note)
+        return self
+
+    def _note(self, signum, frame):
+        self.caught = True
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+            if self.caught and exc[0] is None:
+                raise KeyboardInterrupt
+        return False
+
+
 def _run_command(argv: list[str]) -> int:
     """`main`'s work: parse `argv`, run the subcommand, turn its errors into exit statuses."""
     try:
         args = build_parser().parse_args(_common.join_negative_values(argv))
     except _common.UsageError as e:  # already reported in one line
         return e.code
-    from remus_jax import ParameterError, StoreError, VehicleFileError
+    # Every command starts JAX: imported here with Ctrl-C held back to its end (see
+    # `_interrupt_deferred`); its backends start later, in the command (`_common.start_jax`).
+    with _interrupt_deferred():
+        import jax  # noqa: F401
+
+        from remus_jax import ParameterError, StoreError, VehicleFileError
 
     import warnings
 
