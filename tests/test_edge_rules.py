@@ -159,3 +159,17 @@ def test_a_portrait_too_large_for_memory_is_refused_before_allocating(monkeypatc
     rc, _, err = run_cli(capsys, "portrait", "--n", "1000000000")
     assert_one_line_error(rc, err, "--n: 1,000,000,000 initial states need about")
     assert rj.sample_box(1000, 1.5).shape == (1000, 3)  # what fits is unaffected
+
+
+# ---------------------------------------------------------------- the speed asked for, as asked
+
+@pytest.mark.parametrize("argv", [["analyse"], ["analyse", "--speed", "1.2"],
+                                  ["portrait", "--n", "8", "--t1", "5", "--trajectories", "0"]])
+def test_the_json_reports_the_speed_asked_for_not_its_rounded_round_trip(capsys, argv):
+    # T = -Xu|u| U0^2 from the speed; sqrt(-T/Xu|u|) gives it back only to rounding.
+    from helpers import strict_json
+
+    rc, out, err = run_cli(capsys, *argv, "--json")
+    assert rc == 0, err
+    want = float(argv[argv.index("--speed") + 1]) if "--speed" in argv else 1.5
+    assert strict_json(out)["U0"] == want

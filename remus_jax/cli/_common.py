@@ -220,6 +220,18 @@ def thrust(args, vehicle) -> float:
     return float(rj.thrust_for_speed(vehicle, rj.DEFAULT_SPEED if args.speed is None else args.speed))
 
 
+def speed(args, vehicle, thrust) -> float:
+    """The straight-running speed U0 to report: the speed asked for (--speed, default
+    `rj.DEFAULT_SPEED`), of which the thrust is T = -Xu|u| U0^2 (the model's
+    sqrt(-T/Xu|u|) returns it only to rounding: 1.4999999999999998); with --thrust, the
+    straight-running speed of that thrust."""
+    import remus_jax as rj
+
+    if args.thrust is not None:
+        return float(rj.forward_speed(vehicle, thrust))
+    return float(rj.DEFAULT_SPEED if args.speed is None else args.speed)
+
+
 def current(args):
     """The steady current of --current-speed and --current-direction; None in calm water."""
     import remus_jax as rj

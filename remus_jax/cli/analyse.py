@@ -26,9 +26,11 @@ def run(args) -> int:
 
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
-    result = rj.analyse(vehicle, _common.thrust(args, vehicle), current=_common.current(args))
+    thrust = _common.thrust(args, vehicle)
+    result = rj.analyse(vehicle, thrust, current=_common.current(args))
     out = _common.identity(args, label)
     out.update(result.to_dict())
+    out["U0"] = _common.speed(args, vehicle, thrust)  # the speed asked for (1.5, not 1.4999999999999998)
     # The library's rudder block (area, arm, tail, aft_of_tail) with the command's factors.
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, **out.get("rudder", {})}
     if args.json:

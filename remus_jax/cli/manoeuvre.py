@@ -83,11 +83,7 @@ def run(args) -> int:
     linear = rj.nomoto(vehicle, thrust)
     fit = rj.fit_nomoto(zz) if zz.status == "success" else None
 
-    # U0: the speed asked for (--speed, default 1.5 m/s), of which the thrust is T = -Xu|u| U0^2;
-    # the model's sqrt(-T/Xu|u|) returns it only to rounding (1.4999999999999998). With
-    # --thrust, the straight-running speed of that thrust. (NaN and inf: null, by emit_json.)
-    U0 = (float(rj.forward_speed(vehicle, thrust)) if args.thrust is not None
-          else float(rj.DEFAULT_SPEED if args.speed is None else args.speed))
+    U0 = _common.speed(args, vehicle, thrust)  # the speed asked for (1.5, not 1.4999999999999998)
     out = _common.identity(args, label)
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg,
                      "rudder_rate_deg_per_s": math.degrees(rate_used)}

@@ -88,7 +88,7 @@ def run(args) -> int:
     result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
                                linear_tail=args.linear_tail, **precision)
     out = _common.identity(args, label)
-    out.update(U0=U0, thrust=float(thrust))
+    out.update(U0=_common.speed(args, vehicle, thrust), thrust=float(thrust))  # the speed asked for
     out.update(result.summary())
     out.update(wall_s=time.perf_counter() - start, dtype="float32" if args.float32 else "float64",
                devices=len(devices), linear_tail=bool(args.linear_tail))
