@@ -109,6 +109,37 @@ def test_ctrl_c_while_jax_is_imported_exits_130_with_one_line():
     assert p.returncode == 130 and err == "remus-jax: interrupted\n", (p.returncode, err)
 
 
+def test_a_ctrl_c_inside_a_gc_callback_is_not_lost():
+    # JAX runs a Python callback at every garbage collection; a KeyboardInterrupt raised in
+    # one is printed as ignored, and the command went on. The program's handler delivers it
+    # again just after, outside the callback.
+    import gc
+    import threading
+
+    from remus_jax import cli
+
+    calls = []
+
+    def slow_callback(phase, info):  # the first collection's callback takes 0.3 s: the signal lands in it
+        if phase == "start" and not calls:
+            calls.append(time.monotonic())
+            while time.monotonic() - calls[0] < 0.3:
+                pass
+
+    previous = signal.signal(signal.SIGINT, cli._interrupt)
+    gc.callbacks.append(slow_callback)
+    try:
+        threading.Timer(0.1, os.kill, (os.getpid(), signal.SIGINT)).start()
+        with pytest.raises(KeyboardInterrupt):
+            deadline = time.monotonic() + 5
+            while time.monotonic() < deadline:
+                gc.collect(0)
+    finally:
+        gc.callbacks.remove(slow_callback)
+        signal.signal(signal.SIGINT, previous)
+    assert calls, "the callback never ran"
+
+
 def test_main_called_in_process_returns_130_and_does_not_end_the_process(capsys, monkeypatch):
     from remus_jax.cli import analyse
 

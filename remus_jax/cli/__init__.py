@@ -68,10 +68,18 @@ def main(argv=None) -> int:
     the process at once (`os._exit(130)`, stdout and stderr flushed): XLA may still be
     compiling or running in its own threads, and the interpreter's shutdown would free
     JAX's client under them (a segmentation fault). The files a command writes are
-    finished or left for a rerun to redo by then (docs/usage.md, "Exit statuses").
+    finished or left for a rerun to redo by then (docs/usage.md, "Exit statuses"). As the
+    program it also takes SIGINT with `_interrupt` (a Ctrl-C inside a garbage-collection
+    callback is not lost) and holds it back while JAX is imported (`_interrupt_deferred`).
     """
     if argv is not None:  # called from a program (the tests): return, never end the process
         return _run_command(list(argv))
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _interrupt)
     try:
         status = _run_command(sys.argv[1:])
     except KeyboardInterrupt:  # before the command ran (importing JAX), or while the first was reported
@@ -79,7 +87,6 @@ def main(argv=None) -> int:
         status = _INTERRUPTED
     if status == _INTERRUPTED:
         import os
-        import signal
 
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # no third Ctrl-C half-way through the exit
         for stream in (sys.stdout, sys.stderr):
@@ -97,12 +104,34 @@ def main(argv=None) -> int:
 _INTERRUPTED = 130
 
 
+def _interrupt(signum, frame):
+    """The program's SIGINT handler: KeyboardInterrupt, as Python's own raises, except inside
+    a garbage-collection callback (JAX has one, run at every collection), where Python would
+    print the exception as ignored and the command would go on as if no Ctrl-C had come:
+    there the signal is delivered again a moment later, outside the callback."""
+    import gc
+
+    callbacks = {getattr(cb, "__code__", None) for cb in gc.callbacks}
+    f = frame
+    while f is not None:
+        if f.f_code in callbacks:
+            import _thread
+            import threading
+
+            again = threading.Timer(0.01, _thread.interrupt_main)
+            again.daemon = True
+            again.start()
+            return
+        f = f.f_back
+    raise KeyboardInterrupt
+
+
 class _interrupt_deferred:
     """Ctrl-C held back while the block runs, then raised as KeyboardInterrupt at its end:
     for JAX's import, which a Ctrl-C interrupts badly (numpy and jaxlib report it as an
     ImportError with a traceback, one in a garbage-collection callback is lost, and one
     inside jaxlib's initialisation has crashed the process). Only in the main thread with
-    Python's own SIGINT handler in place; elsewhere a no-op."""
+    Python's SIGINT handler or `_interrupt` in place; elsewhere a no-op."""
 
     def __enter__(self):
         import signal
@@ -110,7 +139,7 @@ class _interrupt_deferred:
 
         self.caught, self.previous = False, None
         if threading.current_thread() is threading.main_thread() and \
-                signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+                signal.getsignal(signal.SIGINT) in (signal.default_int_handler, _interrupt):
             self.previous = signal.signal(signal.SIGINT, self._note)
         return self
 
