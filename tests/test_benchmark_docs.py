@@ -13,6 +13,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from helpers import strict_json
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "docs" / "benchmarks"
@@ -47,7 +48,7 @@ def test_every_table_is_on_the_performance_page():
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in FILES])
 def test_each_json_says_when_where_and_with_what_it_was_measured(path):
-    doc = json.loads(path.read_text())
+    doc = strict_json(path.read_text())
     assert set(common.TOP_KEYS) <= set(doc)
     assert doc["benchmark"] == path.stem and doc["schema"] == common.SCHEMA
     meta = doc["meta"]
@@ -68,7 +69,7 @@ def test_each_json_says_when_where_and_with_what_it_was_measured(path):
 
 def test_ratios_compare_timings_on_the_same_devices():
     """Each ratio of portrait.json is the ratio of its two medians, on equal device counts."""
-    doc = json.loads((BENCH / "portrait.json").read_text())
+    doc = strict_json((BENCH / "portrait.json").read_text())
     t = doc["timings"]
     pairs = {"remus_jax_vs_plain_vmap": ("remus_jax", "plain_vmap"),
              "remus_jax_vs_no_tail": ("remus_jax", "remus_jax_no_tail")}
@@ -87,7 +88,7 @@ def test_check_mode_finds_a_changed_number(tmp_path):
     shutil.copy(ROOT / "docs" / "performance.md", tmp_path / "docs" / "performance.md")
     assert render.main(["--check", "--root", str(tmp_path)]) == 0
     path = tmp_path / "docs" / "benchmarks" / "portrait.json"
-    doc = json.loads(path.read_text())
+    doc = strict_json(path.read_text())
     doc["timings"]["remus_jax"]["per_s"]["median"] *= 2
     path.write_text(json.dumps(doc))
     problems = render.render(tmp_path, check=True)

@@ -10,6 +10,7 @@ import pytest
 
 import remus_jax as rj
 from helpers import assert_one_line_error, run_cli as run
+from helpers import strict_json
 from remus_jax.cli import _common, build_parser, main, portrait
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
@@ -18,7 +19,7 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 def test_analyse_json_has_the_documented_keys(capsys):
     rc, out, _ = run(capsys, "analyse", "--preset", "cfd", "--speed", "1.5", "--json")
     assert rc == 0
-    d = json.loads(out)
+    d = strict_json(out)
     for key in ("preset", "U0", "thrust", "x0_eigenvalues", "straight_line_stable", "criteria", "equilibria", "turning_radius"):
         assert key in d
     assert d["preset"] == "cfd"
@@ -42,7 +43,7 @@ def test_analyse_vehicle_file_thrust_and_current(capsys):
         "--current-speed", "0.5", "--current-direction", "90", "--json",
     )
     assert rc == 0
-    d = json.loads(out)
+    d = strict_json(out)
     assert d["U0"] == pytest.approx(1.5, rel=1e-12)
     period = [e["turning_circle"]["period"] for e in d["equilibria"] if e["turning_circle"]][0]
     assert d["current"]["drift_per_turn"] == pytest.approx([0.5 * period] * 2)
@@ -50,7 +51,7 @@ def test_analyse_vehicle_file_thrust_and_current(capsys):
 
 def test_analyse_stable_design_reports_a_crab_angle(capsys):
     rc, out, _ = run(capsys, "analyse", "--arm-scale", "2.2", "--current-speed", "0.5", "--current-direction", "90", "--json")
-    d = json.loads(out)
+    d = strict_json(out)
     assert rc == 0 and d["straight_line_stable"] is True
     assert d["turning_radius"] is None
     s = d["current"]["straight_run_at_heading_0"]
@@ -220,7 +221,7 @@ def test_design_json_has_the_documented_keys(capsys, tmp_path):
     rc, out, err = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--robust", "presets",
                        "--sweep-points", "12", "--out", str(tmp_path / "figs"), "--json")
     assert rc == 0
-    d = json.loads(out)
+    d = strict_json(out)
     assert d["critical_arm_scale"] == pytest.approx(1.9447636, abs=1e-6)
     assert d["critical_area_scale"] == pytest.approx(1.9654979, abs=1e-6)
     o = d["optimum"]
@@ -243,7 +244,7 @@ def test_design_json_has_the_documented_keys(capsys, tmp_path):
         (["design", "--area-bounds", "-1,2"], "--area-bounds: lower bound must be > 0"),
         (["design", "--objective", "smallest"], "objective: must be one of relative"),
         (["design", "--robust", "random", "--samples", "0"], "--samples: must be >= 1"),
-        (["design", "--robust", "random", "--perturbation", "100"], "percent: must be in [0, 100)"),
+        (["design", "--robust", "random", "--perturbation", "100"], "--perturbation: must be in [0, 100)"),
         (["design", "--sweep-points", "1"], "--sweep-points: must be >= 2"),
         (["design", "--out", "/proc/forbidden"], "--out: cannot write"),
     ],
@@ -261,9 +262,10 @@ def test_design_quotes_the_paper_for_the_presets_only(capsys):
 
 
 def test_design_infeasible_is_reported_not_hidden(capsys):
-    rc, out, _ = run(capsys, "design", "--margin", "0.1", "--area-bounds", "0.5,1.2", "--arm-bounds", "0.5,1.2", "--json")
-    assert rc == 0
-    o = json.loads(out)["optimum"]
+    rc, out, err = run(capsys, "design", "--margin", "0.1", "--area-bounds", "0.5,1.2", "--arm-bounds", "0.5,1.2", "--json")
+    assert rc == 1 and err.startswith("remus-jax: infeasible: ")  # the best compromise printed, exit 1
+    assert strict_json(out)["feasible"] is False
+    o = strict_json(out)["optimum"]
     assert o["feasible"] is False and o["converged"] is False and o["margin_achieved"] < 0.1
 
 
@@ -272,12 +274,12 @@ def test_portrait_float32_gives_the_same_basins(capsys):
     rc, out, _ = run(capsys, *argv)
     rc32, out32, _ = run(capsys, *argv, "--float32")
     assert rc == rc32 == 0
-    a, b = json.loads(out), json.loads(out32)
+    a, b = strict_json(out), strict_json(out32)
     assert (a["dtype"], b["dtype"]) == ("float64", "float32")
     assert a["basin_fractions"] == b["basin_fractions"]
     # Without the linear tails: the same basins, and no settling times.
     rcn, outn, _ = run(capsys, *argv, "--no-linear-tail")
-    c = json.loads(outn)
+    c = strict_json(outn)
     assert rcn == 0 and (a["linear_tail"], c["linear_tail"]) == (True, False)
     assert c["basin_fractions"] == a["basin_fractions"]
     assert a["settling_s"]["port turn"]["max"] < 60 and c["settling_s"]["port turn"] is None
@@ -287,7 +289,7 @@ def test_portrait_json_summary_and_figures(capsys, tmp_path):
     rc, out, err = run(capsys, "portrait", "--preset", "cfd", "--n", "64", "--t1", "60", "--current-speed", "0.5",
                        "--trajectories", "8", "--out", str(tmp_path), "--json")
     assert rc == 0
-    d = json.loads(out)
+    d = strict_json(out)
     for key in ("n", "basin_fractions", "failed", "wall_s"):
         assert key in d
     assert d["n"] == 64 and d["failed"] == 0
@@ -372,7 +374,7 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
     assert s["mean_final_position"] == pytest.approx([90.0, 30.0], rel=1e-9)  # (U0 t, Uc t): straight, crabbing
     for name in ("tracks.png", "histograms.png", "deviation.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 500
-    assert json.loads((tmp_path / "summary.json").read_text()) == d
+    assert strict_json((tmp_path / "summary.json").read_text()) == d
     assert "14/14 samples" in err
     assert (tmp_path / "nominal.zarr").is_dir() and d["designs"]["nominal"]["resumed_chunks"] == 0
 
@@ -380,12 +382,12 @@ def test_montecarlo_json_compares_designs_on_the_same_samples(capsys, tmp_path):
 def test_montecarlo_resumes_from_its_store_and_refuses_another_configuration(capsys, tmp_path):
     argv = ["montecarlo", *MC, "--horizon", "30", "--out", str(tmp_path)]
     rc, out, err = run(capsys, *argv, "--json")
-    first = json.loads(out)["designs"]["nominal"]
+    first = strict_json(out)["designs"]["nominal"]
     assert rc == 0 and first["resumed_chunks"] == 0
     rc, out, err = run(capsys, *argv)  # the table, this time
     assert rc == 0 and "read back" in err and out.startswith("nominal: 14 samples (0 failed)")
     rc, out, err = run(capsys, *argv, "--json")
-    again = json.loads(out)["designs"]["nominal"]
+    again = strict_json(out)["designs"]["nominal"]
     assert rc == 0 and again["resumed_chunks"] == 2
     assert again["mean_final_position"] == first["mean_final_position"]
     rc, out, err = run(capsys, *argv, "--seed", "1")
@@ -439,7 +441,7 @@ def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
     folder = tmp_path / "run"
     rc, out, err = run(capsys, *common, "--out", str(folder))
     assert rc == 0
-    one = json.loads(out)
+    one = strict_json(out)
     assert one["processes"] == 1
     zarr.open_group(str(folder / "nominal.zarr"), mode="r+")["done"][1] = False
     (folder / "summary.json").unlink()
@@ -452,12 +454,12 @@ def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
     for p in procs:
         out, err = p.communicate(timeout=240)
         assert p.returncode == 0, err[-2000:]
-        outs.append(json.loads(out[out.index("\n{") + 1 if not out.startswith("{") else 0:]))  # gloo prints a line
+        outs.append(strict_json(out[out.index("\n{") + 1 if not out.startswith("{") else 0:]))  # gloo prints a line
     a, b = outs
     assert a["processes"] == 2 and a["devices"] == 2
     assert a["designs"]["nominal"]["resumed_chunks"] == b["designs"]["nominal"]["resumed_chunks"] == 1
     assert a["designs"]["nominal"]["mean_final_position"] == b["designs"]["nominal"]["mean_final_position"]
     assert one["designs"]["nominal"]["mean_final_position"] == a["designs"]["nominal"]["mean_final_position"]  # bitwise
-    assert json.loads((folder / "summary.json").read_text())["processes"] == 2  # written again, by process 0
+    assert strict_json((folder / "summary.json").read_text())["processes"] == 2  # written again, by process 0
     assert rj.load_montecarlo(folder / "nominal.zarr").summary()["mean_final_position"] == \
         one["designs"]["nominal"]["mean_final_position"]

@@ -2,19 +2,19 @@
 library, the summary, infeasible problems reported as what they are (exit status 1), and
 one-line errors naming the flag."""
 
-import json
 import math
 
 import pytest
 
 import remus_jax as rj
 from helpers import assert_one_line_error, run_cli as run
+from helpers import strict_json
 
 
 def test_design_json_reports_the_turning_diameter_and_active_constraints(capsys, cfd):
     rc, out, _ = run(capsys, "design", "--preset", "cfd", "--margin", "0.05", "--max-turning-diameter", "4.5", "--json")
     assert rc == 0
-    d = json.loads(out)
+    d = strict_json(out)
     assert d["max_turning_diameter"] == 4.5 and d["turning_rudder_deg"] == pytest.approx(13.6)
     o = d["optimum"]
     lib = rj.optimise_rudder(cfd, 0.05, max_turning_diameter=4.5).to_dict()
@@ -40,7 +40,7 @@ def test_design_at_a_smaller_rudder_angle_and_its_summary(capsys, cfd):
 def test_design_infeasible_turning_problem_is_reported_not_hidden(capsys):
     rc, out, err = run(capsys, "design", "--preset", "cfd", "--margin", "0.3", "--max-turning-diameter", "3", "--json")
     assert rc == 1  # infeasible: the JSON is still written, and says so
-    d = json.loads(out)
+    d = strict_json(out)
     o = d["optimum"]
     assert d["feasible"] is False and o["feasible"] is False and o["method"] == "max_margin"
     assert o["violated_constraints"] == ["margin"]

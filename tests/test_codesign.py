@@ -265,7 +265,7 @@ def test_cli_codesign_json_and_figures(capsys, tmp_path):
     d = strict_json(capsys.readouterr().out)
     assert d["preset"] == "cfd" and d["autopilot"] == "los" and d["settings"]["samples"] == 16
     assert set(d["runs"]) == {"codesign", "gains_only", "passive_stable"}
-    assert json.loads((out / "codesign.json").read_text())["answer"] == d["answer"]
+    assert strict_json((out / "codesign.json").read_text())["answer"] == d["answer"]
     captions = check_figures(d, out)  # PNG and SVG, each with its caption
     assert set(captions) == {"codesign_history", "codesign_tracks"}
     assert strict_json((out / "codesign.json").read_text())["captions"] == captions

@@ -10,6 +10,7 @@ import scipy.optimize
 
 import remus_jax as rj
 from reference import RUDDER, fin_rates, margin, scaled_totals, sway_yaw_matrix
+from helpers import strict_json
 
 L = 1.33
 FULL = math.radians(13.6)  # the REMUS rudder's maximum deflection (rad)
@@ -298,7 +299,7 @@ def test_cli_pareto_prints_the_front_and_draws_it(capsys, tmp_path, front):
     rc, out, err = _cli(capsys, "design", "--preset", "cfd", "--pareto", "--margins", "0,0.1,0.25", "--json",
                         "--out", str(tmp_path))
     assert rc == 0 and "trade-off front over 3 margins" in err
-    d = json.loads(out)
+    d = strict_json(out)
     assert d["mode"] == "pareto" and d["front"] == json.loads(json.dumps(front.to_dict()))
     assert d["nominal"]["turning_diameter"] == pytest.approx(turn_diameter(1.0, 1.0)[0], rel=1e-9)
     assert d["nominal"]["margin"] < 0 and (tmp_path / "front.png").stat().st_size > 10_000
@@ -307,12 +308,11 @@ def test_cli_pareto_prints_the_front_and_draws_it(capsys, tmp_path, front):
 
 
 def test_cli_movable_reports_both_modes(capsys, tmp_path):
-    import json
 
     rc, out, _ = _cli(capsys, "design", "--preset", "cfd", "--movable", "--margin", "0.05",
                       "--max-turning-diameter", "3.5", "--json", "--out", str(tmp_path))
     assert rc == 0
-    d = json.loads(out)["movable"]
+    d = strict_json(out)["movable"]
     assert d["feasible"] and d["cruise"]["margin"] >= 0.05 and d["manoeuvre"]["turning_diameter"] <= 3.5
     assert d["cruise"]["spiral"]["loop_width_deg"] == 0 and d["manoeuvre"]["spiral"]["loop_width_deg"] > 0
     assert d["manoeuvre"]["turning_circle"]["steady_diameter_L"] == pytest.approx(3.5, rel=1e-5)

@@ -16,6 +16,7 @@ from remus_jax._montecarlo._closed_loop import closed_loop_series, closed_loop_s
 from remus_jax._montecarlo._store import MonteCarloStore
 
 from helpers import run_cli
+from helpers import strict_json
 
 import reference as ref
 
@@ -261,7 +262,7 @@ def test_a_gauss_markov_current_on_two_devices_is_followed_as_scipy_integrates_i
     p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, json.dumps({k: v for k, v in kw.items() if v is not None})],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
-    r = json.loads(p.stdout.strip().splitlines()[-1])
+    r = strict_json(p.stdout.strip().splitlines()[-1])
     assert r["devices"] == 2 and len(r["same"]) == 11, r["same"]
     assert r["status"] == [0] * N
     ts = np.asarray(r["ts"])
@@ -304,7 +305,7 @@ def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_c
     rc, out, err = run_cli(capsys, "montecarlo", "--autopilot", "los", "--samples", "16", "--arm-scale", "2.2",
                            "--out", str(tmp_path), "--json")
     assert rc == 0, err
-    d = json.loads(out)
+    d = strict_json(out)
     assert d["autopilot"] == "los" and set(d["designs"]) == {"nominal", "area x1, arm x2.2"}
     nominal = d["designs"]["nominal"]
     assert nominal["failed"] == 0 and nominal["corridor_fraction"]["mean"] == 1.0
@@ -324,7 +325,7 @@ def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_c
     assert stable["rudder_rms_deg"]["mean"] < nominal["rudder_rms_deg"]["mean"]
     for name in ("tracks.png", "histograms.png", "deviation.png", "control.png", "summary.json"):
         assert (tmp_path / name).stat().st_size > 500
-    assert json.loads((tmp_path / "summary.json").read_text()) == d
+    assert strict_json((tmp_path / "summary.json").read_text()) == d
     again = rj.load_montecarlo(tmp_path / "nominal.zarr")
     assert again.controller == nominal["controller"] and again.profile_rudder.shape == (16, 151)
 

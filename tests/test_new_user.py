@@ -17,6 +17,7 @@ import scipy.optimize
 
 import remus_jax as rj
 from reference import RUDDER, margin, scaled_totals, sway_yaw_matrix
+from helpers import strict_json
 from test_vehicle_file import EXAMPLE, GOOD
 
 # --------------------------------------------------------------------------------------
@@ -92,7 +93,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     script = f"EXAMPLE = {str(EXAMPLE)!r}\n" + _WITHOUT_X64
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
-    out = json.loads(p.stdout.strip().splitlines()[-1])
+    out = strict_json(p.stdout.strip().splitlines()[-1])
     assert len(out) == 27
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)

@@ -5,6 +5,7 @@ import json
 import pytest
 
 from helpers import assert_one_line_error, run_cli
+from helpers import strict_json
 from remus_jax import reproduce
 from remus_jax.cli import main
 
@@ -19,7 +20,7 @@ def test_results_report_and_cache(tmp_path):
     assert verdicts.count("agree") == 4 + 2 and "differ" not in verdicts
     report = (tmp_path / "report.md").read_text()
     assert "| table5_verdicts |" in report and "saddle" in report and "a22 = 35.5" in report
-    assert json.loads((tmp_path / "results.json").read_text())["eq15_criteria"]["criteria"]["cfd"]["GJ_minus_HI"] < 0
+    assert strict_json((tmp_path / "results.json").read_text())["eq15_criteria"]["criteria"]["cfd"]["GJ_minus_HI"] < 0
     # The per-result files live in DIR/cache/, not in a results/ folder inside the results folder.
     assert (tmp_path / reproduce.CACHE / "table5_verdicts.json").exists() and not (tmp_path / "results").exists()
     # A rerun reuses what is there; a result cut short (bad JSON) is redone.
@@ -29,7 +30,7 @@ def test_results_report_and_cache(tmp_path):
     assert messages == ["[1/3] table5_verdicts: cached", "[2/3] eq15_criteria ...", "[3/3] robust_design: cached"]
     # Running one result keeps the others in the report.
     reproduce.run_all(tmp_path, only=["eq15_criteria"], force=True)
-    assert set(json.loads((tmp_path / "results.json").read_text())) == set(CHEAP)
+    assert set(strict_json((tmp_path / "results.json").read_text())) == set(CHEAP)
 
 
 def test_unknown_result_is_refused(tmp_path):
@@ -58,7 +59,7 @@ def test_cli_reruns_into_its_own_folder(capsys, tmp_path):
     assert rc == 0, err
     assert "[1/1] eq15_criteria ..." in err and "[     agree] cfd: Eq. 15 fails" in stdout
     cached = out / reproduce.CACHE / "eq15_criteria.json"
-    first = json.loads(cached.read_text())
+    first = strict_json(cached.read_text())
     # What else a reproduce folder holds: figures, and a result cut short by Ctrl-C between
     # its temporary file and the rename.
     for name in ("fig14_arm.png", "fig14_arm.svg"):
@@ -67,20 +68,20 @@ def test_cli_reruns_into_its_own_folder(capsys, tmp_path):
     rc, rerun, err = run_cli(capsys, *argv)
     assert rc == 0, err
     assert "[1/1] eq15_criteria: cached" in err and "eq15_criteria ..." not in err
-    assert json.loads(cached.read_text()) == first and rerun == stdout  # reused, not recomputed
+    assert strict_json(cached.read_text()) == first and rerun == stdout  # reused, not recomputed
     # Another result into the same folder: computed (its half-written file ignored), both reported.
     rc, _, err = run_cli(capsys, "reproduce", "--out", str(out), "--only", "table5_verdicts", "eq15_criteria")
     assert rc == 0, err
     assert "[1/2] table5_verdicts ..." in err and "[2/2] eq15_criteria: cached" in err
-    assert set(json.loads((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
+    assert set(strict_json((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
     assert "| table5_verdicts |" in (out / "report.md").read_text()
     # --force recomputes what --only names, and leaves the rest.
     rc, _, err = run_cli(capsys, *argv, "--force")
     assert rc == 0, err
     assert "[1/1] eq15_criteria ..." in err
-    again = json.loads(cached.read_text())
+    again = strict_json(cached.read_text())
     assert again["wall_s"] != first["wall_s"] and again["statements"] == first["statements"]
-    assert set(json.loads((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
+    assert set(strict_json((out / "results.json").read_text())) == {"table5_verdicts", "eq15_criteria"}
     # A file reproduce does not write still makes the folder foreign.
     (out / "notes.txt").write_text("mine")
     rc, _, err = run_cli(capsys, *argv)
