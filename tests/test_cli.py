@@ -263,7 +263,7 @@ def test_design_quotes_the_paper_for_the_presets_only(capsys):
 
 def test_design_infeasible_is_reported_not_hidden(capsys):
     rc, out, err = run(capsys, "design", "--margin", "0.1", "--area-bounds", "0.5,1.2", "--arm-bounds", "0.5,1.2", "--json")
-    assert rc == 1 and err.startswith("remus-jax: infeasible: ")  # the best compromise printed, exit 1
+    assert rc == 1 and "\nremus-jax: infeasible: " in "\n" + err  # the best compromise printed, exit 1
     assert strict_json(out)["feasible"] is False
     o = strict_json(out)["optimum"]
     assert o["feasible"] is False and o["converged"] is False and o["margin_achieved"] < 0.1

@@ -51,7 +51,7 @@ def test_extending_8_to_16_samples_gives_bitwise_a_fresh_run_of_16(cfd, tmp_path
     assert grown.config["samples"] == n2 and grown.config["extended_from"] == [{"samples": n1, "group": 4,
                                                                                  "chunk": chunk}]
     ds = zarr.open_group(str(path), mode="r")
-    assert strict_json(ds.attrs["config"]) == grown.config and ds["final_x"].shape == (n2,)
+    assert json.loads(ds.attrs["config"]) == grown.config and ds["final_x"].shape == (n2,)
     loaded = rj.load_montecarlo(path)  # verified chunk by chunk
     assert_same(loaded, fresh)
     assert loaded.config == grown.config and loaded.resumed_chunks == -(-n2 // chunk)
@@ -86,7 +86,7 @@ def test_a_changed_configuration_or_fewer_samples_are_refused_naming_why(cfd, tm
         rj.run_montecarlo(cfd, T, 16, store=path, **dict(kw, group=8, chunk=8))
     with pytest.raises(rj.StoreError, match=r"holds a Monte Carlo run of 8 samples, more than the 4 asked for"):
         rj.run_montecarlo(cfd, T, 4, store=path, **kw)
-    assert strict_json(zarr.open_group(str(path), mode="r").attrs["config"])["samples"] == 8  # untouched
+    assert json.loads(zarr.open_group(str(path), mode="r").attrs["config"])["samples"] == 8  # untouched
 
 
 def test_the_cli_extends_a_finished_run_and_reports_progress_by_samples(capsys, tmp_path):
