@@ -399,7 +399,37 @@ def block_codesign(docs) -> str:
     return f"{caption(d)}\n\n{main}\n\n{facts}"
 
 
+# Issue 21's latency goals, as ratios to the floor: (warm, cold); None where none is set.
+LATENCY_GOALS = {"analyse": (1.5, 2.0), "design": (2.0, 4.0), "manoeuvre": (3.0, 10.0), "reproduce": (None, 50.0)}
+
+
+def block_latency(docs) -> str:
+    d = _doc(docs, "latency")
+    f = timing(d, "floor")
+    rows = [["the floor, `python -c \"import jax; jax.numpy.zeros(1)\"`",
+             secs_range(f["median_s"], f["min_s"], f["max_s"]), "1x", "", "", "", ""]]
+    for name, r in d["results"].items():
+        cold = timing(d, f"{name}_cold")
+        warm = d["timings"].get(f"{name}_warm")
+        goal_warm, goal_cold = LATENCY_GOALS.get(name, (None, None))
+
+        def verdict(ratio, goal):
+            return "" if goal is None else f"<= {goal:g}x: {'met' if ratio <= goal else '**not met**'}"
+
+        goals = "; ".join(g for g in (verdict(r.get("warm_vs_floor", 0.0), goal_warm) if warm else "",
+                                     verdict(r["cold_vs_floor"], goal_cold)) if g)
+        rows.append([f"`{r['command']}`", secs_range(cold["median_s"], cold["min_s"], cold["max_s"]),
+                     f"{r['cold_vs_floor']:.1f}x",
+                     secs_range(warm["median_s"], warm["min_s"], warm["max_s"]) if warm else "-",
+                     f"{r['warm_vs_floor']:.1f}x" if warm else "-",
+                     str(r["compilations"]["count"]) if "compilations" in r else "-", goals or "-"])
+    main = table(["command", "cold (empty cache)", "x floor", "warm (cache filled)", "x floor",
+                  "programs compiled", "goal (warm; cold)"], rows)
+    return f"{caption(d)}\n\n{main}"
+
+
 BLOCKS = {
+    "latency": block_latency,
     "portrait": block_portrait,
     "portrait_memory": block_portrait_memory,
     "design": block_design,
@@ -421,6 +451,7 @@ def _doc(docs, name):
 
 
 SOURCE_SIZES = {
+    "latency": lambda s: f"{s['repeat']} cold and warm runs of each command",
     "portrait": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s at rtol {s['rtol']:g}",
     "portrait_memory": lambda s: f"{s['n']:,} states over {_size(s['t1'])} s at rtol {s['rtol']:g}",
     "design": lambda s: f"{s['n']:,} problems",
