@@ -14,10 +14,15 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ._misc import check, float_array, float_field, module_repr, require_float64
+from ._misc import check, concrete, float_array, float_field, module_repr, require_float64, show
 
 __all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
+
+
+#: The current speed (m/s) beyond which a `Current` warns: the fastest tidal races.
+PLAUSIBLE_CURRENT = 5.0
 
 
 class AbstractCurrent(eqx.Module):
@@ -85,6 +90,12 @@ class Current(AbstractCurrent):
         require_float64("a Current")
         check("current.speed", self.speed, "must be >= 0 (m/s)", lambda v: v >= 0)
         check("current.direction", self.direction, "", None)
+        speed = concrete(self.speed)
+        if speed is not None and np.any(speed > PLAUSIBLE_CURRENT):
+            from ._errors import physics_warning
+
+            physics_warning(f"current.speed = {show(speed)} m/s: faster than any ocean current (the strongest, in "
+                            f"tidal races, reach about {PLAUSIBLE_CURRENT:g} m/s); computing on")
 
     def batch_axes(self):
         axis = 0 if jnp.ndim(self.speed) >= 1 else None

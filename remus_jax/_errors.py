@@ -41,3 +41,17 @@ class PhysicsWarning(UserWarning):
     """A value is legal but physically odd for a REMUS-like vehicle (a cross-flow drag that
     pushes, rudders ahead of the centre of buoyancy, a speed far beyond the coefficients'
     range). The message names the field; the computation goes on."""
+
+
+_warned: set[str] = set()
+
+
+def physics_warning(message: str) -> None:
+    """A `PhysicsWarning` with `message`, once per process (a vehicle is checked at every
+    entry point it passes; the user needs to read it once)."""
+    import warnings
+
+    if message in _warned:
+        return
+    _warned.add(message)
+    warnings.warn(message, PhysicsWarning, stacklevel=3)

@@ -57,7 +57,7 @@ from ._fields import eq11_components, heading_kinematics, rates, vector_field
 from ._integrate._lanes import lanes_final
 from ._integrate._methods import Lanes, check_method
 from ._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
-from ._misc import batch_shape, check_count, check_float64_leaves, pad_to_multiple, require_float64
+from ._misc import batch_shape, check_count, check_float64_leaves, number_array, pad_to_multiple, require_float64
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import hurwitz_stable as _hurwitz_stable
@@ -406,6 +406,7 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
     model = jax.tree.map(lambda a: jnp.broadcast_to(a, (n,)), model)
     rate = np.broadcast_to(np.asarray(vehicle.rudder.rate_limit, float), (n,))
     if rudder_rate is not None:
+        number_array("rudder_rate", rudder_rate)  # a number: not text or a bool
         try:
             r = float(rudder_rate)
         except (TypeError, ValueError):
@@ -432,6 +433,7 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
 def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudder angle"):
     """Rudder angles (rad): finite, within every design's maximum deflection, nonzero
     unless `allow_zero`. Returns a 1-D numpy array."""
+    number_array(field, angles)  # numbers: not text, bools or float32
     try:
         a = np.asarray(angles, dtype=float)
     except (TypeError, ValueError):

@@ -71,6 +71,9 @@ def number_array(field: str, value) -> np.ndarray | None:
         raise ParameterError(field, "must be a number, not a bool", show(a))
     if a.dtype.kind not in "fiuc":
         raise ParameterError(field, "must be a number", value if a.ndim == 0 else type(value).__name__)
+    if a.dtype.kind in "fc" and a.dtype.itemsize < (8 if a.dtype.kind == "f" else 16):
+        raise ParameterError(field, f"holds {a.dtype.name} values, which have lost digits already: give Python "
+                             "floats or float64 arrays")
     return a.astype(float) if a.dtype.kind != "c" else a
 
 
@@ -216,6 +219,11 @@ def as_states(y, field: str, n_components=(3, 6), *, batch: bool | None = None) 
     """A state or a batch of states as a float numpy array, checked: finite, last axis of
     one of `n_components` lengths; `batch=True` requires shape (n, k) with n >= 1,
     `batch=False` shape (k,)."""
+    raw = np.asarray(y) if not isinstance(y, jax.core.Tracer) else y
+    if getattr(raw, "dtype", None) is not None and raw.dtype.kind in "bUSO" and raw.dtype.kind != "O":
+        raise ParameterError(field, "must be an array of numbers", raw.dtype.name)
+    if getattr(raw, "dtype", None) is not None and raw.dtype.kind == "f" and raw.dtype.itemsize < 8:
+        raise ParameterError(field, f"holds {raw.dtype.name} values, which have lost digits already: give float64")
     try:
         a = np.asarray(y, dtype=float)
     except (TypeError, ValueError):

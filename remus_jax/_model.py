@@ -244,9 +244,7 @@ def _check_model(model: Model, field: str) -> None:
     """The reduced coefficients and U0 finite (a coefficient or rudder scale beyond
     float64's range overflows here, and every result would be NaN); a `PhysicsWarning`
     for a speed far beyond the coefficients' range. Skipped for traced values."""
-    import warnings
-
-    from ._errors import PhysicsWarning
+    from ._errors import physics_warning
 
     leaves = {name: concrete(getattr(model.coefficients, name)) for name in _COEFFICIENT_NAMES}
     if any(v is None for v in leaves.values()):
@@ -261,6 +259,6 @@ def _check_model(model: Model, field: str) -> None:
                              f"speed of sound in sea water ({SOUND_SPEED:g} m/s), where a model of incompressible "
                              "flow means nothing", show(concrete(model.thrust) if field == "thrust" else u0))
     if u0 is not None and np.any(u0 > PLAUSIBLE_SPEED):
-        warnings.warn(f"{field}: the straight-running speed U0 = {float(np.max(u0)):.4g} m/s is beyond "
-                      f"{PLAUSIBLE_SPEED:g} m/s, far outside the range the coefficients describe (the REMUS 100 "
-                      "runs at up to about 2.6 m/s); computing on", PhysicsWarning, stacklevel=1)
+        physics_warning(f"U0 = {float(np.max(u0)):.4g} m/s: the straight-running speed is beyond {PLAUSIBLE_SPEED:g} "
+                        "m/s, far outside the range the coefficients describe (the REMUS 100 runs at up to about "
+                        "2.6 m/s); computing on")

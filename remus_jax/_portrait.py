@@ -24,7 +24,7 @@ from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import integrate_trajectories
 from ._integrate._tails import tails_of
-from ._misc import as_states, check_count, check_memory, pad_to_multiple
+from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import jacobian_x0_of
@@ -74,10 +74,11 @@ def sample_box(n: int, U0: float, box=DEFAULT_BOX, *, seed: int = 0, grid: bool 
     rad/s.
     """
     n = check_count("n", n)
-    check_memory("n", n, SAMPLE_BYTES, "initial states")
+    # The states and a portrait of them: a box too large for the portrait is refused here,
+    # before it is drawn.
+    check_memory("n", n, SAMPLE_BYTES + PORTRAIT_BYTES, "initial states (and their portrait)")
     seed = check_count("seed", seed, None)
-    if not (np.isfinite(U0) and U0 > 0):
-        raise ParameterError("U0", "must be > 0", U0)
+    check("U0", U0, "must be > 0 (m/s)", lambda v: v > 0)
     b = _check_box(box) * U0
     if grid:
         k = max(1, int(round(int(n) ** (1 / 3))))
@@ -210,8 +211,7 @@ def phase_portrait(
     model = compile_model(vehicle, thrust)
     initial = as_states(initial, "initial", (3,), batch=True)
     check_memory("initial", initial.shape[0], PORTRAIT_BYTES, "states")
-    if not (np.isfinite(t1) and t1 > 0):
-        raise ParameterError("t1", "must be > 0 (s)", t1)
+    check("t1", t1, "must be > 0 (s)", lambda v: v > 0)
     chunk = check_count("chunk", chunk)
     if dtype not in ("float64", "float32"):
         raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)

@@ -22,7 +22,6 @@ Vehicles are float64 (the package refuses to compute in float32): building a `Hu
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 import equinox as eqx
@@ -30,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._errors import ParameterError, PhysicsWarning
+from ._errors import ParameterError, physics_warning
 from ._misc import check as _check
 from ._misc import check_count as _check_count
 from ._misc import check_float64_leaves as _check_float64_leaves
@@ -478,7 +477,7 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
     _check("area", new_area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
     _check("arm", new_arm, "", None)
     if arm is not None:
-        _warn_arm(new_arm, "arm")
+        _warn_arm(new_arm)
     return eqx.tree_at(lambda v: (v.rudder.area, v.rudder.arm), vehicle, (new_area, new_arm))
 
 
@@ -487,7 +486,7 @@ def _warn_if(field: str, value, odd, why: str) -> None:
     what a REMUS-like vehicle has); nothing for a traced value."""
     v = _concrete(value)
     if v is not None and np.any(odd(v)):
-        warnings.warn(f"{field} = {_show(v)}: {why}; computing on", PhysicsWarning, stacklevel=1)
+        physics_warning(f"{field} = {_show(v)}: {why}; computing on")
 
 
 def _warn_arm(arm, field: str = "rudder.arm") -> None:
@@ -505,8 +504,8 @@ def check_vehicle(vehicle: Vehicle, where: str) -> None:
     _check_float64_leaves(vehicle, "vehicle")
     arm, length = _concrete(vehicle.rudder.arm), _concrete(vehicle.hull.length)
     if arm is not None and length is not None and np.any(np.abs(arm) > ARM_LENGTHS * length):
-        warnings.warn(f"rudder.arm = {_show(arm)} m: the rudders sit more than {ARM_LENGTHS:g} hull lengths from "
-                      "the centre of buoyancy, far beyond any tail; computing on", PhysicsWarning, stacklevel=1)
+        physics_warning(f"rudder.arm = {_show(arm)} m: the rudders sit more than {ARM_LENGTHS:g} hull lengths from "
+                        "the centre of buoyancy, far beyond any tail; computing on")
 
 
 #: How many hull lengths from the centre of buoyancy a rudder may sit before a warning.

@@ -344,6 +344,8 @@ def save_vehicle(vehicle: Vehicle, path, *, name: str = "", basis: str = "totals
     **Returns:** the `Path` written. A path that cannot be written raises a
     `VehicleFileError` naming it.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError("path", "must be a file path (a str or a pathlib.Path)", type(path).__name__)
     p = Path(path)
     text = vehicle_to_toml(vehicle, name=name, basis=basis)
     try:

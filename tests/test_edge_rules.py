@@ -16,6 +16,17 @@ T = 3.91 * 1.5**2
 RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
 
 
+@pytest.fixture(autouse=True)
+def _fresh_warnings():
+    # A PhysicsWarning is given once per process (remus_jax._errors._warned); each test
+    # here sees its own.
+    from remus_jax import _errors
+
+    _errors._warned.clear()
+    yield
+    _errors._warned.clear()
+
+
 # ---------------------------------------------------------------- float32 never leaks in
 
 @pytest.mark.parametrize("make, field", [
@@ -60,6 +71,17 @@ def test_float64_and_integer_inputs_are_accepted_exactly():
     (lambda v: rj.Rudder(**{**RUDDER, "area": "0.1"}), "rudder.area"),
     (lambda v: rj.Rudder(**{**RUDDER, "arm": True}), "rudder.arm"),
     (lambda v: rj.HeadingAutopilot(kp="2"), "autopilot.kp"),
+    (lambda v: rj.phase_portrait(v, T, [[1.5, 0.0, 0.0]], t1="100"), "t1"),
+    (lambda v: rj.phase_portrait(v, T, [[1.5, 0.0, 0.0]], t1=True), "t1"),
+    (lambda v: rj.sample_box(10, "1.5"), "U0"),
+    (lambda v: rj.simulate(v, T, [1.5, 0.0, 0.0], "abc"), "ts"),
+    (lambda v: rj.simulate_final(v, T, [[1.5, 0.0, 0.0]], "60"), "t1"),
+    (lambda v: rj.turning_test(v, T, "0.1"), "rudder"),
+    (lambda v: rj.turning_test(v, T, True), "rudder"),
+    (lambda v: rj.turning_test(v, T, 0.1, rudder_rate="10"), "rudder_rate"),
+    (lambda v: rj.zigzag_test(v, T, "0.1"), "rudder"),
+    (lambda v: rj.load_montecarlo(5), "path"),
+    (lambda v: rj.save_vehicle(v, 5), "path"),
 ])
 def test_a_value_of_the_wrong_type_is_a_parameter_error_naming_the_field(cfd, call, field):
     with pytest.raises(rj.ParameterError) as e:
@@ -106,14 +128,16 @@ def _hull(cfd, **change):
     (lambda v: _hull(v, Yvv=100.0), "hull.Yvv"),
     (lambda v: _hull(v, Nrr=9.4), "hull.Nrr"),
     (lambda v: rj.Rudder(**{**RUDDER, "arm": 0.638}), "rudder.arm"),
-    (lambda v: rj.with_rudder(v, arm=0.638), "arm"),
+    (lambda v: rj.with_rudder(v, arm=0.638), "rudder.arm"),
     (lambda v: rj.scale_rudder(v, arm_scale=20.0) and rj.analyse(rj.scale_rudder(v, arm_scale=20.0), T),
      "rudder.arm"),
-    (lambda v: rj.analyse(v, rj.thrust_for_speed(v, 8.0)), "thrust"),
+    (lambda v: rj.analyse(v, rj.thrust_for_speed(v, 8.0)), "U0"),
+    (lambda v: rj.Current.from_degrees(1e6, 90.0), "current.speed"),
 ])
 def test_a_physically_odd_value_warns_naming_the_field(cfd, make, field):
     with pytest.warns(rj.PhysicsWarning) as record:
         make(cfd)
+    assert len(record) == len({str(w.message) for w in record})  # each once
     assert any(str(w.message).startswith(f"{field} ") or str(w.message).startswith(f"{field}:")
                for w in record), [str(w.message) for w in record]
 
@@ -157,7 +181,7 @@ def test_a_portrait_too_large_for_memory_is_refused_before_allocating(monkeypatc
         rj.phase_portrait(cfd, T, np.broadcast_to([1.5, 0.0, 0.0], (10**7, 3)))
     assert e.value.field == "initial"
     rc, _, err = run_cli(capsys, "portrait", "--n", "1000000000")
-    assert_one_line_error(rc, err, "--n: 1,000,000,000 initial states need about")
+    assert_one_line_error(rc, err, "--n: 1,000,000,000 initial states (and their portrait) need about")
     assert rj.sample_box(1000, 1.5).shape == (1000, 3)  # what fits is unaffected
 
 
@@ -173,3 +197,12 @@ def test_the_json_reports_the_speed_asked_for_not_its_rounded_round_trip(capsys,
     assert rc == 0, err
     want = float(argv[argv.index("--speed") + 1]) if "--speed" in argv else 1.5
     assert strict_json(out)["U0"] == want
+
+
+def test_a_warning_is_said_once_however_often_the_value_is_checked(capsys):
+    # --speed 10: the thrust of the speed, then the model of the thrust, both see U0 = 10.
+    rc, _, err = run_cli(capsys, "analyse", "--speed", "10")
+    assert rc == 0
+    assert [line for line in err.splitlines() if "warning" in line] == [
+        "remus-jax: warning: U0 = 10 m/s: the straight-running speed is beyond 5 m/s, far outside the range the "
+        "coefficients describe (the REMUS 100 runs at up to about 2.6 m/s); computing on"]

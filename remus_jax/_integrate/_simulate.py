@@ -16,7 +16,7 @@ import numpy as np
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
-from .._misc import as_states, check_count, check_tolerances
+from .._misc import as_states, check, check_count, check_tolerances
 from .._model import Model, compile_model
 from .._vehicle import Vehicle, check_deflection, check_single
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
@@ -116,6 +116,7 @@ def simulate(
                              "jax.vmap over simulate's arguments, or simulate_final", np.shape(thrust))
     model = compile_model(vehicle, thrust)
     y0 = as_states(y0, "y0")
+    check("ts", ts, "must be finite", None)  # numbers, not text or bools
     ts = np.asarray(ts, dtype=float)
     if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)):
         raise ParameterError("ts", "must be finite, with at least two times")
@@ -180,6 +181,8 @@ def simulate_final(
     check_single(vehicle, "simulate_final")
     model = compile_model(vehicle, thrust)
     y0 = as_states(y0, "y0", batch=True)
+    check("t0", t0, "must be finite (s)", None)
+    check("t1", t1, "must be finite (s)", None)
     try:
         t0, t1 = float(t0), float(t1)
     except (TypeError, ValueError):

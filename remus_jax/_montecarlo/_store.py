@@ -54,12 +54,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .._errors import StoreError
+from .._errors import ParameterError, StoreError
 from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
 from ._statistics import CONTROL_FIELD_INFO, fields_of
 
@@ -623,6 +624,8 @@ def load_montecarlo(path) -> MonteCarloResult:
     """
     from .._misc import available_memory
 
+    if not isinstance(path, (str, os.PathLike)):
+        raise ParameterError("path", "must be a store's folder (a str or a pathlib.Path)", type(path).__name__)
     st = MonteCarloStore.open_readonly(path)
     need, free = st.geometry["n"] * sample_bytes(st.config), available_memory()
     if free is not None and need > free:

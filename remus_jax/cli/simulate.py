@@ -176,7 +176,7 @@ def run(args) -> int:
     if out_path is not None:
         out = _common.identity(args, label)
         out.update(
-            file=str(out_path), U0=U0, thrust=float(thrust),
+            file=str(out_path), U0=_common.speed(args, vehicle, thrust), thrust=float(thrust),
             rudder={"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg},
             rudder_deg=args.rudder, rudder_step_s=step,
             current=None if current is None else {"speed": args.current_speed, "direction_deg": args.current_direction},

@@ -4,7 +4,7 @@ edit, every key with a comment giving its unit and meaning.
 The text is the library's `rj.vehicle_to_toml` (so it reads back with `rj.load_vehicle`
 as the same vehicle, leaf for leaf) with comments added: a header saying how the file
 works, one line above each table and one after each key. `remus-jax template --preset
-cfd` writes what the repository's examples/remus100_cfd.toml holds, so a pip-installed
+cfd` writes the vehicle the repository's examples/remus100_cfd.toml holds, so a pip-installed
 package needs no examples folder.
 """
 
@@ -101,7 +101,7 @@ def add_parser(subparsers) -> None:
         description="Writes the vehicle of --preset (or --vehicle, with --area-scale and --arm-scale applied) "
         "as a vehicle TOML file, every key with a comment giving its unit and meaning; edit it and give it to "
         "any command as --vehicle FILE.toml. It reads back as the same vehicle. `remus-jax template --preset "
-        "cfd` is the repository's examples/remus100_cfd.toml. Without --out the text goes to stdout.",
+        "cfd` holds the vehicle of the repository's examples/remus100_cfd.toml. Without --out the text goes to stdout.",
         epilog=_common.EPILOG,
     )
     _common.add_vehicle_options(p, operating_point=False)
