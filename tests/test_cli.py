@@ -245,6 +245,7 @@ def test_design_json_has_the_documented_keys(capsys, tmp_path):
         (["design", "--objective", "smallest"], "objective: must be one of relative"),
         (["design", "--robust", "random", "--samples", "0"], "--samples: must be >= 1"),
         (["design", "--robust", "random", "--perturbation", "100"], "--perturbation: must be in [0, 100)"),
+        (["design", "--perturbation", "-5"], "--perturbation: must be in [0, 100)"),  # without --robust too
         (["design", "--sweep-points", "1"], "--sweep-points: must be >= 2"),
         (["design", "--out", "/proc/forbidden"], "--out: cannot write"),
     ],

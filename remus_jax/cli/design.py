@@ -12,6 +12,16 @@ OUTPUTS = ("fig14_arm.png", "fig14_area.png", "stability_map.png") + _design_mod
 #: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`
 #: names the flag in a ParameterError): `rj.perturbed_vehicles(..., n, percent)` and the
 #: design functions' `turning_rudder`.
+def _percent(text: str) -> float:
+    """--perturbation's own domain, checked as the command line is read (with or without --robust)."""
+    import argparse
+
+    x = _common.finite_float(text)
+    if not 0 <= x < 100:
+        raise argparse.ArgumentTypeError(f"must be in [0, 100) (got {x!r})")
+    return x
+
+
 FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": "--rudder"}
 
 
@@ -59,7 +69,7 @@ def add_parser(subparsers) -> None:
                    "hydrodynamic coefficients within +-PCT percent). Default none.")
     r.add_argument("--samples", type=_common.at_least(1), default=1000, metavar="N",
                    help="vehicles for --robust random (>= 1). Default 1000.")
-    r.add_argument("--perturbation", type=_common.finite_float, default=10.0, metavar="PCT",
+    r.add_argument("--perturbation", type=_percent, default=10.0, metavar="PCT",
                    help="half-width in percent (0 <= PCT < 100) of the uniform perturbations for --robust "
                    "random. Default 10.")
     r.add_argument("--seed", type=_common.integer, default=0, help="PRNG seed for --robust random. Default 0.")
