@@ -274,12 +274,23 @@ def output_folder(path, command: str, outputs: tuple[str, ...]) -> Path:
                              f"give a new or empty folder, or a previous output of remus-jax {command}")
     try:
         p.mkdir(parents=True, exist_ok=True)
-        probe = p / f".remus-jax-write-test-{os.getpid()}"
+    except OSError as e:
+        raise ParameterError("--out", f"cannot write to {str(p)!r}: {e.strerror or e}") from None
+    _check_writable(p)
+    return p
+
+
+def _check_writable(folder: Path) -> None:
+    """A ParameterError for --out unless a file can be written into `folder` (a probe,
+    removed again)."""
+    from remus_jax import ParameterError
+
+    try:
+        probe = folder / f".remus-jax-write-test-{os.getpid()}"
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:
-        raise ParameterError("--out", f"cannot write to {str(p)!r}: {e.strerror or e}") from None
-    return p
+        raise ParameterError("--out", f"cannot write to {str(folder)!r}: {e.strerror or e}") from None
 
 
 def output_file(path, *, force: bool, suffix: str) -> Path:
@@ -296,12 +307,7 @@ def output_file(path, *, force: bool, suffix: str) -> Path:
     folder = p.parent
     if not folder.is_dir():
         raise ParameterError("--out", f"the folder {str(folder)!r} does not exist")
-    try:
-        probe = folder / f".remus-jax-write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as e:
-        raise ParameterError("--out", f"cannot write to {str(folder)!r}: {e.strerror or e}") from None
+    _check_writable(folder)
     return p
 
 
