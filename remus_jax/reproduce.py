@@ -699,11 +699,7 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
         start = time.perf_counter()
         result = RESULTS[name](out)
         result["wall_s"] = time.perf_counter() - start
-        tmp = path.with_suffix(".json.tmp")
-        # Strict JSON: NaN and +-inf (an inf rudder rate: a step) as null, read back by json.loads.
-        tmp.write_text(json.dumps(json.loads(json.dumps(result), parse_constant=lambda _: None), indent=2,
-                                  allow_nan=False))
-        tmp.replace(path)  # atomic: an interrupted run never leaves a half-written result
+        _write_json(path, result)
         combined[name] = result
     # The report and results.json cover every result in the folder, not only this run's.
     for name in RESULTS:
@@ -714,10 +710,23 @@ def run_all(out, *, only=None, progress: Callable[[str], None] | None = None, fo
             except json.JSONDecodeError:
                 continue
     combined = {name: combined[name] for name in RESULTS if name in combined}
-    (out / "results.json").write_text(json.dumps(json.loads(json.dumps(combined), parse_constant=lambda _: None),
-                                                 indent=2, allow_nan=False))
+    _write_json(out / "results.json", combined)
     write_report(combined, out / "report.md")
     return combined
+
+
+def _write_text(path: Path, text: str) -> None:
+    """`text` into `path` through a temporary file renamed at the end: an interrupted run
+    never leaves a half-written file."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+def _write_json(path: Path, obj) -> None:
+    """`obj` as strict JSON (NaN and +-inf, such as an inf rudder rate, as null), atomically."""
+    _write_text(path, json.dumps(json.loads(json.dumps(obj), parse_constant=lambda _: None), indent=2,
+                                 allow_nan=False))
 
 
 def _summary(results: dict) -> str:
@@ -782,7 +791,7 @@ def write_report(results: dict, path, *, figure_dir: str = "", title: str | None
             if text:
                 lines += ["", f"*{stem}:* {text}"]
     p = Path(path)
-    p.write_text("\n".join(lines) + "\n")
+    _write_text(p, "\n".join(lines) + "\n")
     return p
 
 

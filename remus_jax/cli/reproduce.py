@@ -6,7 +6,7 @@ from . import _common
 
 #: What `--out` receives: the per-result cache (`remus_jax.reproduce.CACHE`, which `run_all`
 #: reuses on a rerun), results.json, report.md and the figures.
-OUTPUTS = ("cache", "results.json", "report.md", "*.png", "*.svg")
+OUTPUTS = ("cache", "results.json", "report.md", "results.json.tmp", "report.md.tmp", "*.png", "*.svg")
 
 
 def add_parser(subparsers) -> None:
