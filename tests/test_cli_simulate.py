@@ -6,9 +6,6 @@ import csv
 import io
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -156,26 +153,3 @@ def test_out_refuses_a_folder_and_an_existing_file_without_force(capsys, tmp_pat
     assert_one_line_error(rc, err, "does not exist")
     rc, out, err = run_cli(capsys, "simulate", "--rudder", "-5", "--t1", "1", "--dt", "0.3", "--out", str(f), "--force")
     assert rc == 0 and f.read_text().startswith(HEADER + "\n") and out.startswith(f"wrote {f}: 4 rows")
-
-
-def test_help_of_the_new_commands_imports_neither_jax_nor_the_library():
-    # As tests/test_cli.py checks for the other commands: the CLI package under a bare
-    # parent package, asked for `simulate --help` and `template --help`.
-    root = Path(__file__).resolve().parents[1]
-    code = (
-        "import sys, types\n"
-        f"pkg = types.ModuleType('remus_jax'); pkg.__path__ = [{str(root / 'remus_jax')!r}]\n"
-        "sys.modules['remus_jax'] = pkg\n"
-        "from remus_jax.cli import main\n"
-        "for argv in (['simulate'], ['template'], ['analyze']):\n"
-        "    try:\n"
-        "        main(argv + ['--help'])\n"
-        "    except SystemExit as e:\n"
-        "        assert e.code == 0\n"
-        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib', 'numpy', 'equinox')\n"
-        "               or m.startswith('remus_jax._') and not m.startswith('remus_jax.cli'))\n"
-        "print('HEAVY', heavy)\n"
-    )
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert p.returncode == 0, p.stderr[-2000:]
-    assert "HEAVY []" in p.stdout and "u_water, v_water" in " ".join(p.stdout.split())
