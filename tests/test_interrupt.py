@@ -52,17 +52,28 @@ def _interrupt_while_xla_works(argv, timeout=120.0):
     # one remus-jax keeps for its user (REMUS_JAX_CACHE_DIR=off).
     env = dict(os.environ, REMUS_JAX_CACHE_DIR="off")
     env.pop("JAX_COMPILATION_CACHE_DIR", None)
+    streak = [0]
+
+    def ready(pid):
+        states = _thread_states(pid)
+        waiting = states.get(pid) == "S" and any(s == "R" for t, s in states.items() if t != pid)
+        streak[0] = streak[0] + 1 if waiting and len(states) > 8 else 0
+        return streak[0] >= 5
+
+    return _interrupt_when(argv, env, ready, timeout, poll=0.02)
+
+
+def _interrupt_when(argv, env, ready, timeout, poll):
+    """`remus-jax ARGV` in a fresh process, SIGINT sent once `ready(pid)` holds (checked
+    every `poll` s, for at most `timeout` s); returns (exit status, stderr)."""
     p = subprocess.Popen([sys.executable, "-c", COMMAND, *argv], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                          text=True, env=env)
     try:
-        start, streak = time.monotonic(), 0
+        start = time.monotonic()
         while p.poll() is None and time.monotonic() - start < timeout:
-            states = _thread_states(p.pid)
-            waiting = states.get(p.pid) == "S" and any(s == "R" for t, s in states.items() if t != p.pid)
-            streak = streak + 1 if waiting and len(states) > 8 else 0
-            if streak >= 5:
+            if ready(p.pid):
                 break
-            time.sleep(0.02)
+            time.sleep(poll)
         assert p.poll() is None, "the command ended before it could be interrupted"
         p.send_signal(signal.SIGINT)
         _, err = p.communicate(timeout=60)
@@ -87,26 +98,15 @@ def test_ctrl_c_while_jax_is_imported_exits_130_with_one_line():
     # traceback (or lost the interrupt, or crashed); `main` now holds Ctrl-C back until JAX
     # is imported. The moment: numpy's extension mapped into the process, JAX not yet.
     env = dict(os.environ, REMUS_JAX_CACHE_DIR="off")
-    p = subprocess.Popen([sys.executable, "-c", COMMAND, "analyse", "--preset", "cfd"], stdout=subprocess.DEVNULL,
-                         stderr=subprocess.PIPE, text=True, env=env)
-    try:
-        start = time.monotonic()
-        while p.poll() is None and time.monotonic() - start < 60:
-            try:
-                with open(f"/proc/{p.pid}/maps") as f:
-                    if "_multiarray_umath" in f.read():
-                        break
-            except OSError:
-                pass
-            time.sleep(0.005)
-        assert p.poll() is None, "the command ended before it could be interrupted"
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.wait()
-    assert p.returncode == 130 and err == "remus-jax: interrupted\n", (p.returncode, err)
+    def ready(pid):
+        try:
+            with open(f"/proc/{pid}/maps") as f:
+                return "_multiarray_umath" in f.read()
+        except OSError:
+            return False
+
+    rc, err = _interrupt_when(["analyse", "--preset", "cfd"], env, ready, 60.0, poll=0.005)
+    assert rc == 130 and err == "remus-jax: interrupted\n", (rc, err)
 
 
 def test_a_ctrl_c_inside_a_gc_callback_is_not_lost():
