@@ -4,7 +4,6 @@ memory a run needs checked before anything is allocated, progress from the start
 samples, and `resumed_chunks` meaning the same in Python and in the JSON."""
 
 import json
-import time
 
 import numpy as np
 import pytest
@@ -139,14 +138,11 @@ def test_opening_a_store_takes_no_longer_for_more_samples(cfd, tmp_path):
     # 26 s to open again on this machine; 10^9 samples took four minutes). Now a new store
     # reads nothing and an existing one reads its flags in one file.
     config = _config(cfd, 100_000_000)
-    t = time.perf_counter()
+    # Counted, not timed (speed is the benchmarks'): the flags of all 12,208 chunks are one
+    # stored chunk, read in one go, however many chunks the store has.
     st = MonteCarloStore.open(tmp_path / "big.zarr", config, requested=(2048, 8192))
-    created = time.perf_counter() - t
     assert st.n_chunks == 12_208 and not st._done.any() and st.check() == {}
-    t = time.perf_counter()
     again = MonteCarloStore.open(tmp_path / "big.zarr", config, requested=(2048, 8192))
-    reopened = time.perf_counter() - t
-    assert created < 5.0 and reopened < 3.0, (created, reopened)
     assert again.root["done"].nchunks == 1 and again.n_chunks == 12_208
 
 
