@@ -1,6 +1,9 @@
 import json
 from pathlib import Path
 
+import jax
+import numpy as np
+
 import remus_jax as rj
 from remus_jax.cli import main
 
@@ -8,6 +11,15 @@ from remus_jax.cli import main
 def vehicle_from_params(p, rudder=None):
     """A package vehicle with the totals `p` (a dict as in tests/reference.py)."""
     return rj.Vehicle.from_totals(rudder=rudder or rj.nominal_rudder(), **p)
+
+
+def assert_trees_close(a, b, *, rtol=0.0, atol=0.0):
+    """`a` and `b` are the same pytree (the same structure, static fields included, so a
+    leaf missing from either fails) with every leaf equal within `rtol`, `atol`."""
+    assert jax.tree.structure(a) == jax.tree.structure(b), (jax.tree.structure(a), jax.tree.structure(b))
+    for (path, x), y in zip(jax.tree_util.tree_leaves_with_path(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=atol,
+                                   err_msg=jax.tree_util.keystr(path))
 
 
 def run_cli(capsys, *argv):

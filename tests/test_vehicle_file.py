@@ -2,23 +2,18 @@
 
 from pathlib import Path
 
-import jax
 import numpy as np
 import pytest
 
 import remus_jax as rj
+from helpers import assert_trees_close
 from reference import RUDDER as REF_RUDDER
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 
 
-def _leaves_equal(a, b, rtol=0.0):
-    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
-        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=0)
-
-
 def test_example_file_is_the_cfd_preset():
-    _leaves_equal(rj.load_vehicle(EXAMPLE), rj.preset("cfd"), rtol=1e-15)
+    assert_trees_close(rj.load_vehicle(EXAMPLE), rj.preset("cfd"), rtol=1e-15)
 
 
 @pytest.mark.parametrize("basis", ["totals", "hull"])
@@ -26,7 +21,7 @@ def test_round_trip(tmp_path, basis):
     v = rj.scale_rudder(rj.preset("prestero"), area_scale=1.37, arm_scale=2.11)
     path = rj.save_vehicle(v, tmp_path / "v.toml", name='my "AUV"', basis=basis)
     back = rj.load_vehicle(path)
-    _leaves_equal(back, v, rtol=0.0 if basis == "hull" else 1e-13)
+    assert_trees_close(back, v, rtol=0.0 if basis == "hull" else 1e-13)
 
 
 def test_hull_basis_takes_values_as_the_hull_share(tmp_path):
