@@ -1,9 +1,12 @@
 """remus_jax: differentiable JAX dynamics of the REMUS 100 AUV in ocean current.
 
 A vehicle is an `equinox.Module` (a pytree), so every function of a vehicle can be
-jit-compiled, vmapped over states or vehicles, and differentiated. Enable float64 once,
-at the start of your program, before creating arrays (remus_jax refuses to compute in
-float32):
+jit-compiled, vmapped over states or vehicles, and differentiated. Without float64
+every public function raises `ParameterError`, and float32 input is refused too
+(docs/usage.md, "Float64"); the one single precision on offer is asked for by name, with
+float64 on: `phase_portrait(..., dtype="float32")` integrates a portrait's trajectories
+in float32 (with `Lanes`, rtol >= 1e-6) and returns float64 arrays. So enable float64
+once, at the start of your program, before creating arrays:
 
     import jax
     jax.config.update("jax_enable_x64", True)

@@ -2,7 +2,7 @@
 
 `AbstractCurrent` is the one interface the vector fields use: the earth-frame velocity
 at a time, and the times at which it has kinks (where a step-size controller should
-step exactly). Under the relative-velocity formulation (docs/theory.md, "Current") the
+step exactly). Under the relative-velocity formulation (docs/theory.md, "Steady uniform current") the
 relative dynamics are those of calm water and the current enters the kinematics only.
 """
 

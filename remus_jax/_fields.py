@@ -56,7 +56,7 @@ def eq11_components(u, v, r, c: Coefficients, thrust, dr=None, stall: FinStall |
     angle of attack alpha = dr - (v + xfin r)/u exceeds the stall angle s in size
     (docs/manoeuvres.md, "Fin stall"). The linear fin force rho cLa Sfin u (|u| dr - v -
     xfin r) = rho cLa Sfin u^2 alpha (u > 0) is spread over the dr term above and the
-    rudder's share inside the totals of G ... N (docs/theory.md, "Rudders"), so the cap is
+    rudder's share inside the totals of G ... N (docs/theory.md, "The rudder split"), so the cap is
     added as a correction of the whole: rho cLa Sfin w at the rudder, w = u (clip(a, -s|u|,
     s|u|) - a) with a = |u| dr - (v + xfin r), which Eq. 12 turns into `P w` in v' and
     `Q w` in r'. Where the fin is not stalled w = 0 and nothing changes (bit for bit).

@@ -12,10 +12,9 @@ Two ways, for two kinds of batch:
   (`turning_tests`, `zigzag_tests`) use.
 - `shard_batch(tree, devices)`: pad and place a vmapped batch across devices, letting
   XLA partition the vmapped program (opt-in for the design batch). **Caution on CPU:**
-  with two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches
-  of the design optimiser (nested vmapped `lax.while_loop`s, whose loop condition then
-  needs all devices) were seen to hang in XLA, with or without
-  `XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`. So it is never used by default.
+  sharded batches of the design optimiser (nested vmapped `lax.while_loop`s, whose loop
+  condition then needs all devices) can hang in XLA with several CPU devices
+  (docs/performance.md, "Phase portraits"). So it is never used by default.
 
 On a CPU, JAX shows one device unless asked for more before it starts
 (`jax.config.update("jax_num_cpu_devices", 2)`).

@@ -6,7 +6,7 @@ whose leaves carry a leading axis, see `stack_vehicles`) and differentiated with
 respect to any field.
 
 The hydrodynamic coefficients are stored as the *hull's share*. The rudder pair adds
-(docs/theory.md, "Rudders"; Prestero 2001b)
+(docs/theory.md, "The rudder split"; Prestero 2001b)
 
     Yuv_fin = -rho cLa Sfin
     Yur_fin = Nuv_fin = -rho cLa Sfin xfin
@@ -217,7 +217,7 @@ class Rudder(eqx.Module):
         _warn_arm(self.arm)
 
     def share(self) -> dict[str, Any]:
-        """The rudder pair's share of the coefficients (docs/theory.md, "Rudders")."""
+        """The rudder pair's share of the coefficients (docs/theory.md, "The rudder split")."""
         lift = self.rho * self.cl_alpha * self.area
         return {
             "Yuv": -lift,
@@ -337,7 +337,7 @@ class Vehicle(eqx.Module):
         return {k: self._total(k) for k in HYDRO_FIELDS}
 
 
-# Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "Rudders").
+# Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "The rudder split").
 _NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
 
 # Table 6 (a22 corrected from the extracted text's -17.9 to Prestero's 35.5; docs/theory.md).
@@ -439,7 +439,7 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     """The vehicle with its rudder area multiplied by `area_scale` and arm by `arm_scale`.
 
     The hull's share is kept, so the totals change by the difference of the rudder
-    shares (docs/theory.md, "Rudders"). Differentiable in both factors; the factors are
+    shares (docs/theory.md, "The rudder split"). Differentiable in both factors; the factors are
     checked (finite, area_scale >= 0) when they are concrete.
 
     **Arguments:** `vehicle` one vehicle or a batch; `area_scale` the factor on Sfin

@@ -64,8 +64,8 @@ def test_steady_turn_matches_fsolve_on_the_independent_model(turns):
 
 def test_stability_costs_turning_more_by_the_arm_than_by_the_area(turns):
     # The issue: "about 3.4 L nominal, about 6 L with the rudders at twice the arm". With the
-    # model of docs/theory.md the nominal 3.35 L holds; 6 L is the arm x2.2 (MODEL.md's
-    # tactical-diameter example), x2 gives 5.37 L. Doubling the area instead costs 0.9 L.
+    # model of docs/theory.md the nominal 3.35 L holds; 6 L is the arm x2.2 (the stable design
+    # of docs/manoeuvres.md, "Turning circle"), x2 gives 5.37 L. Doubling the area costs 0.9 L.
     _, t = turns
     d = np.asarray(t.diameter_over_length)
     assert d[0] == pytest.approx(3.35, abs=0.005)

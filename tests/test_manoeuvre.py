@@ -162,7 +162,7 @@ def test_turning_circle_at_default_tolerances_within_1e6_of_scipy(cfd, T, ref):
 
 
 def test_the_nominal_tactical_diameter_is_about_4_4_m_and_8_m_with_the_arm_doubled(nominal_turn, stable, T):
-    # MODEL.md: "about 4.4 m (3.3 L); with the arm x2.2 about 8 m: stability costs turning".
+    # docs/manoeuvres.md, "Turning circle": 4.37 m (3.28 L); with the arm x2.2 8.03 m.
     assert nominal_turn.tactical_diameter == pytest.approx(4.4, abs=0.05)
     assert nominal_turn.tactical_diameter_L == pytest.approx(3.3, abs=0.02)
     wide = rj.turning_test(stable, T)

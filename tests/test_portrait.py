@@ -141,7 +141,15 @@ assert len(jax.devices()) == 2
 seen = []
 two = rj.phase_portrait(rj.preset("cfd"), 3.91 * 1.5**2, rj.sample_box(300, 1.5, seed=1), chunk=128,
                         progress=lambda *a: seen.append(a))
-np.savez(sys.argv[1], final=two.final, status=two.status, fate=two.fate, seen=np.array(seen))
+# OneSystem and Vmap on one device and on both (16 states in chunks of 4: two rounds).
+small = rj.sample_box(16, 1.5, seed=2)
+per_method = {}
+for name, method in (("one_system", rj.OneSystem()), ("vmap", rj.Vmap())):
+    for k, devices in (("one", jax.devices()[:1]), ("two", jax.devices())):
+        r = rj.phase_portrait(rj.preset("cfd"), 3.91 * 1.5**2, small, t1=20.0, chunk=4, method=method,
+                              devices=devices)
+        per_method[f"{name}_{k}_final"], per_method[f"{name}_{k}_status"] = r.final, r.status
+np.savez(sys.argv[1], final=two.final, status=two.status, fate=two.fate, seen=np.array(seen), **per_method)
 """
 
 
@@ -159,6 +167,10 @@ def test_chunks_split_across_two_cpu_devices_give_the_same_portrait(portrait, tm
     np.testing.assert_array_equal(two["status"], portrait.status)
     np.testing.assert_array_equal(two["fate"], portrait.fate)
     assert two["seen"].tolist() == [[200, 300], [300, 300]]  # rounds of one chunk on each device
+    # OneSystem and Vmap: bitwise the same on one device and on two (phase_portrait's docstring).
+    for name in ("one_system", "vmap"):
+        np.testing.assert_array_equal(two[f"{name}_two_final"], two[f"{name}_one_final"], err_msg=name)
+        np.testing.assert_array_equal(two[f"{name}_two_status"], two[f"{name}_one_status"], err_msg=name)
 
 
 def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
@@ -168,12 +180,12 @@ def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
     b = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32")
     assert b.final.dtype == np.float64
     np.testing.assert_array_equal(a.fate, b.fate)
-    assert np.max(np.abs(a.final - b.final)) < 2e-8  # docs/portraits.md: within 1.2e-8 with the linear tails
+    assert np.max(np.abs(a.final - b.final)) < 2e-8  # docs/portraits.md: within 2e-8 with the linear tails
     c = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), linear_tail=False)
     d = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32",
                           linear_tail=False)
     np.testing.assert_array_equal(c.fate, d.fate)
-    assert np.max(np.abs(c.final - d.final)) < 2e-6  # docs/portraits.md: about 2e-6 without them
+    assert np.max(np.abs(c.final - d.final)) < 2e-6  # docs/portraits.md: within 2e-6 without them
     for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method=rj.Vmap()), "dtype"),
                           (dict(dtype="float32"), "rtol")]:
         with pytest.raises(rj.ParameterError) as e:

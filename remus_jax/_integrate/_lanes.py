@@ -19,7 +19,7 @@ dt0=None)` for each trajectory:
 
 Why restated rather than called: the vmapped `Tsit5().step` (its stages in an inner
 `while_loop`) and the vmapped `PIDController.adapt_step_size` were both measured to be
-markedly slower in this loop (docs/performance.md, "Lanes"). tests/test_lanes.py checks
+markedly slower in this loop (docs/performance.md, "Phase portraits"). tests/test_lanes.py checks
 that the step-size decision and the Tsit5 step are bitwise diffrax's on the same inputs,
 and that whole trajectories (forwards, backwards, in a current) take the same accepted
 and rejected steps as `diffeqsolve`, their accepted step times equal to 1e-12 (bitwise in
@@ -314,8 +314,8 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     (the same results, to rounding: module docstring).
     """
     n_in = y0.shape[0]
-    # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
-    # odd count XLA's CPU code for the loop ran 2-3 times slower per lane.
+    # Lanes in multiples of 8 (copies of the last state, dropped at the end): an odd
+    # count makes the loop slower per lane (docs/performance.md, "Phase portraits").
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype

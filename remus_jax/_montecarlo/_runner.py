@@ -78,8 +78,8 @@ from ._store import (
 __all__ = ["run_montecarlo", "CONTROL_GROUP"]
 
 #: The default group size of a run under control: with the groups sorted by cross current
-#: (`balanced_order`), groups of 512 ran 1.4x faster than of 2048 (development runs,
-#: 16,384 samples on 2 devices: 1,935 against 1,392 samples per CPU second).
+#: (`balanced_order`), smaller groups finish sooner (docs/montecarlo.md, "Monte Carlo
+#: under control", says what was measured).
 CONTROL_GROUP = 512
 
 
