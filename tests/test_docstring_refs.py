@@ -30,12 +30,6 @@ REFERENCE = re.compile(
 )
 FENCE = re.compile(r"^```.*?^```[ \t]*$", flags=re.S | re.M)
 
-#: References the files other work is rewriting still carry, each with the fix it needs:
-#: (file, reference as cited) -> what to cite. Only references still broken may stand here
-#: (the test fails on an entry that resolves), so the list empties as they are fixed.
-PENDING = {}
-
-
 def rel(path: Path) -> str:
     return path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
 
@@ -150,15 +144,8 @@ def test_sections_and_anchors():
 
 @pytest.mark.parametrize("path", CODE + TEXT, ids=rel)
 def test_every_docs_reference_resolves(path):
-    broken = [f"{where}: {cited!r}: {why}" for where, cited, why in references(path)
-              if why and (rel(path), cited) not in PENDING]
+    broken = [f"{where}: {cited!r}: {why}" for where, cited, why in references(path) if why]
     assert not broken, "\n".join(broken)
-
-
-def test_the_pending_references_are_still_broken():
-    """An entry of PENDING whose reference now resolves (or is gone) is removed from it."""
-    found = {(where.split(":")[0], cited) for path in CODE for where, cited, why in references(path) if why}
-    assert set(PENDING) <= found, sorted(set(PENDING) - found)
 
 
 def test_the_references_are_found():

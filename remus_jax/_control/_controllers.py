@@ -75,7 +75,8 @@ COST_CROSS_TRACK, COST_HEADING, COST_RUDDER, COST_VARIATION = 9, 10, 11, 12
 
 # Defaults that keep the nominal CFD vehicle (straight-line unstable, a sway-yaw
 # eigenvalue of +1.70 /s at 1.5 m/s) on its heading: closed-loop eigenvalues about
-# -3.8 +- 3.3j, -2.0 +- 1.9j and -0.10 /s (docs/control.md, "Defaults"; tested).
+# -3.8 +- 3.3j, -2.0 +- 1.9j and -0.10 /s (docs/control.md, "Defaults";
+# tests/test_docstring_claims.py).
 DEFAULT_KP, DEFAULT_KI, DEFAULT_KD = 2.0, 0.2, 1.5
 DEFAULT_ACTUATOR_TIME, DEFAULT_TRACKING_TIME = 0.1, 1.0
 DEFAULT_LOOKAHEAD = 6.0

@@ -22,8 +22,8 @@ Why restated rather than called: the vmapped `Tsit5().step` (its stages in an in
 markedly slower in this loop (docs/performance.md, "Phase portraits"). tests/test_lanes.py checks
 that the step-size decision and the Tsit5 step are bitwise diffrax's on the same inputs,
 and that whole trajectories (forwards, backwards, in a current) take the same accepted
-and rejected steps as `diffeqsolve`, their accepted step times equal to 1e-12 (bitwise in
-practice) when `lanes_final` is compiled as one program, as every caller here compiles
+and rejected steps as `diffeqsolve`, their accepted step times equal to 1e-12 when
+`lanes_final` is compiled as one program, as every caller here compiles
 it. (Run eagerly, its first vector-field evaluation executes op by op outside the loop,
 rounds differently from a fused program, and the error estimate, a small difference of
 stage increments, amplifies that rounding into a relative 1e-9 of the next step.)
