@@ -48,7 +48,13 @@ def prestero():
 
 
 @pytest.fixture(scope="session")
-def cfd_portrait(cfd):
+def cfd_thrust(cfd):
+    """The CFD vehicle's thrust for 1.5 m/s (`rj.thrust_for_speed`)."""
+    return rj.thrust_for_speed(cfd, 1.5)
+
+
+@pytest.fixture(scope="session")
+def portrait(cfd):
     """The CFD vehicle's phase portrait of 300 random states (seed 1) over 100 s, in chunks
     of 128: tests/test_portrait.py checks it, tests/test_plotting.py draws it."""
     return rj.phase_portrait(cfd, 3.91 * 1.5**2, rj.sample_box(300, 1.5, seed=1), chunk=128)

@@ -82,18 +82,8 @@ def close(a, b, tol):
                                       rtol=0, atol=tol)
 
 
-@pytest.fixture(scope="module")
-def vehicle():
-    return rj.preset("cfd")
-
-
-@pytest.fixture(scope="module")
-def thrust(vehicle):
-    return rj.thrust_for_speed(vehicle, U0)
-
-
-def test_the_linearisation_is_the_open_loop_closed_by_its_gain(vehicle, thrust):
-    lin = rj.closed_loop_linearisation(vehicle, thrust, rj.LineOfSight(ki=0.4))
+def test_the_linearisation_is_the_open_loop_closed_by_its_gain(cfd, cfd_thrust):
+    lin = rj.closed_loop_linearisation(cfd, cfd_thrust, rj.LineOfSight(ki=0.4))
     np.testing.assert_allclose(np.asarray(lin.A), np.asarray(lin.A_open + jnp.outer(lin.b, lin.k_gain)), atol=1e-14)
     assert lin.states == ("v_r", "r", "e", "psi", "delta", "integral", "los_integral")
 
@@ -108,18 +98,18 @@ def test_heading_autopilot_eigenvalues_match_numpy(seed):
     close(ev, sorted_eig(heading_matrices(p, **gains)[0]), 1e-10)
 
 
-def test_los_eigenvalues_match_numpy(vehicle, thrust):
+def test_los_eigenvalues_match_numpy(cfd, cfd_thrust):
     p = ref.totals("cfd")
     for sigma in (0.0, 0.4):
         los = rj.LineOfSight(ki=sigma, course=0.7, x0=3.0, y0=-2.0)  # any straight path
-        close(rj.closed_loop_eigenvalues(vehicle, thrust, los),
+        close(rj.closed_loop_eigenvalues(cfd, cfd_thrust, los),
               sorted_eig(los_matrices(p, 2.0, 0.2, 1.5, 6.0, sigma)[0]), 1e-10)
 
 
-def test_the_defaults_stabilise_the_unstable_nominal_vehicle(vehicle, thrust):
-    assert not bool(rj.is_straight_line_stable(vehicle))
+def test_the_defaults_stabilise_the_unstable_nominal_vehicle(cfd, cfd_thrust):
+    assert not bool(rj.is_straight_line_stable(cfd))
     for c in (rj.HeadingAutopilot(), rj.LineOfSight(), rj.LineOfSight(ki=0.4)):
-        assert float(jnp.max(rj.closed_loop_eigenvalues(vehicle, thrust, c).real)) < -0.05
+        assert float(jnp.max(rj.closed_loop_eigenvalues(cfd, cfd_thrust, c).real)) < -0.05
 
 
 def scipy_margins(A, b, k):
@@ -143,7 +133,7 @@ def scipy_margins(A, b, k):
 
 
 @pytest.mark.parametrize("which", ["heading", "los"])
-def test_margins_match_scipy_and_bound_the_stable_gains(vehicle, thrust, which):
+def test_margins_match_scipy_and_bound_the_stable_gains(cfd, cfd_thrust, which):
     p = ref.totals("cfd")
     if which == "heading":
         c = rj.HeadingAutopilot(kd=2.5)
@@ -151,7 +141,7 @@ def test_margins_match_scipy_and_bound_the_stable_gains(vehicle, thrust, which):
     else:
         c = rj.LineOfSight(ki=0.4)
         _, A, b, k = los_matrices(p, 2.0, 0.2, 1.5, 6.0, 0.4)
-    m = rj.heading_loop_margins(vehicle, thrust, c)
+    m = rj.heading_loop_margins(cfd, cfd_thrust, c)
     pm, wc, upper, lower = scipy_margins(A, b, k)
     assert bool(m.stable)
     assert float(m.phase_margin) == pytest.approx(pm, abs=1e-7)
@@ -168,9 +158,9 @@ def test_margins_match_scipy_and_bound_the_stable_gains(vehicle, thrust, which):
             assert stable(g * (1 + 1e-6)) != stable(g * (1 - 1e-6))
 
 
-def test_pole_placement_places_the_design_models_poles_as_scipy_does(vehicle, thrust):
+def test_pole_placement_places_the_design_models_poles_as_scipy_does(cfd, cfd_thrust):
     poles = np.array([-1.0, -1.5, -2.0 + 1.0j, -2.0 - 1.0j])
-    ap = rj.tune_heading_pole_placement(vehicle, thrust, poles)
+    ap = rj.tune_heading_pole_placement(cfd, cfd_thrust, poles)
     J, bu = plant(ref.totals("cfd"))
     A = np.zeros((4, 4))
     A[:2, :2] = J
@@ -178,17 +168,17 @@ def test_pole_placement_places_the_design_models_poles_as_scipy_does(vehicle, th
     B = np.array([[bu[0]], [bu[1]], [0.0], [0.0]])
     K = scipy.signal.place_poles(A, B, poles).gain_matrix[0]
     np.testing.assert_allclose([-float(ap.kv), -float(ap.kd), -float(ap.kp), -float(ap.ki)], K, rtol=1e-9)
-    A_j, B_j = rj.heading_design_model(vehicle, thrust)
+    A_j, B_j = rj.heading_design_model(cfd, cfd_thrust)
     np.testing.assert_allclose(np.asarray(A_j), A, atol=1e-12)
     np.testing.assert_allclose(np.asarray(B_j), B[:, 0], atol=1e-12)
     # The actuator lag (T_a) moves the poles by O(T_a): all four come back as it vanishes.
-    fast = rj.tune_heading_pole_placement(vehicle, thrust, poles, actuator_time=1e-5)
-    ev = np.asarray(rj.closed_loop_eigenvalues(vehicle, thrust, fast))
+    fast = rj.tune_heading_pole_placement(cfd, cfd_thrust, poles, actuator_time=1e-5)
+    ev = np.asarray(rj.closed_loop_eigenvalues(cfd, cfd_thrust, fast))
     close(ev[:-1], poles, 1e-3)  # the fifth is the actuator's, near -1/T_a
     assert ev[-1].real < -0.9e5
 
 
-def test_lqr_gains_equal_scipys_riccati_solution(vehicle, thrust):
+def test_lqr_gains_equal_scipys_riccati_solution(cfd, cfd_thrust):
     J, bu = plant(ref.totals("cfd"))
     A = np.zeros((4, 4))
     A[:2, :2] = J
@@ -197,21 +187,21 @@ def test_lqr_gains_equal_scipys_riccati_solution(vehicle, thrust):
     Q, R = np.diag([0.5, 0.2, 1.0, 0.1]), np.array([[4.0]])
     P = scipy.linalg.solve_continuous_are(A, B, Q, R)
     K = np.linalg.solve(R, B.T @ P)[0]
-    ap = rj.tune_heading_lqr(vehicle, thrust, sway_weight=0.5, yaw_weight=0.2, heading_weight=1.0,
+    ap = rj.tune_heading_lqr(cfd, cfd_thrust, sway_weight=0.5, yaw_weight=0.2, heading_weight=1.0,
                              integral_weight=0.1, rudder_weight=4.0)
     np.testing.assert_allclose([-float(ap.kv), -float(ap.kd), -float(ap.kp), -float(ap.ki)], K, rtol=1e-9)
-    assert float(jnp.max(rj.closed_loop_eigenvalues(vehicle, thrust, ap).real)) < 0
+    assert float(jnp.max(rj.closed_loop_eigenvalues(cfd, cfd_thrust, ap).real)) < 0
 
 
-def test_the_linear_analysis_is_differentiable(vehicle, thrust):
+def test_the_linear_analysis_is_differentiable(cfd, cfd_thrust):
     # d/d(area scale, kd) of the slowest closed-loop decay rate, the phase margin and the
     # LQR gain kp, against central differences.
     def f(x):
-        v = rj.scale_rudder(vehicle, x[0], 1.0)
+        v = rj.scale_rudder(cfd, x[0], 1.0)
         ap = rj.HeadingAutopilot(kp=1.0, ki=0.1, kd=x[1])
-        m = rj.heading_loop_margins(v, thrust, ap)
-        lqr = rj.tune_heading_lqr(v, thrust)
-        return jnp.stack([jnp.max(rj.closed_loop_eigenvalues(v, thrust, ap).real), m.phase_margin, lqr.kp])
+        m = rj.heading_loop_margins(v, cfd_thrust, ap)
+        lqr = rj.tune_heading_lqr(v, cfd_thrust)
+        return jnp.stack([jnp.max(rj.closed_loop_eigenvalues(v, cfd_thrust, ap).real), m.phase_margin, lqr.kp])
 
     x = jnp.array([1.2, 0.6])
     g = jax.jit(jax.jacrev(f))(x)  # reverse mode, as a co-design's gradient takes it
@@ -220,16 +210,16 @@ def test_the_linear_analysis_is_differentiable(vehicle, thrust):
     np.testing.assert_allclose(np.asarray(g), np.asarray(fd), rtol=1e-6)
 
 
-def test_the_tuners_refuse_bad_inputs(vehicle, thrust):
+def test_the_tuners_refuse_bad_inputs(cfd, cfd_thrust):
     with pytest.raises(rj.ParameterError) as e:
-        rj.tune_heading_pole_placement(vehicle, thrust, [-1.0, -2.0, 0.5, -3.0])
+        rj.tune_heading_pole_placement(cfd, cfd_thrust, [-1.0, -2.0, 0.5, -3.0])
     assert e.value.field == "poles"
     with pytest.raises(rj.ParameterError) as e:
-        rj.tune_heading_pole_placement(vehicle, thrust, [-1.0, -2.0, -1 + 1j, -1 + 2j])
+        rj.tune_heading_pole_placement(cfd, cfd_thrust, [-1.0, -2.0, -1 + 1j, -1 + 2j])
     assert e.value.field == "poles"
     with pytest.raises(rj.ParameterError) as e:
-        rj.tune_heading_lqr(vehicle, thrust, rudder_weight=0.0)
+        rj.tune_heading_lqr(cfd, cfd_thrust, rudder_weight=0.0)
     assert e.value.field == "rudder_weight"
     with pytest.raises(rj.ParameterError) as e:
-        rj.closed_loop_eigenvalues(vehicle, thrust, rj.HeadingAutopilot(kp=jnp.ones(3)))
+        rj.closed_loop_eigenvalues(cfd, cfd_thrust, rj.HeadingAutopilot(kp=jnp.ones(3)))
     assert e.value.field == "controller"

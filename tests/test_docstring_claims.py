@@ -7,15 +7,14 @@ import pytest
 import remus_jax as rj
 
 
-def test_the_default_autopilot_poles_are_those_the_controllers_module_states(cfd):
+def test_the_default_autopilot_poles_are_those_the_controllers_module_states(cfd, cfd_thrust):
     # remus_jax/_control/_controllers.py (and docs/control.md, "Defaults"): the nominal CFD
     # vehicle has a sway-yaw eigenvalue of +1.70 /s at 1.5 m/s; under the default heading
     # autopilot its closed loop has eigenvalues about -3.8 +- 3.3j, -2.0 +- 1.9j, -0.10 /s.
     autopilot = rj.HeadingAutopilot()
     assert (float(autopilot.kp), float(autopilot.ki), float(autopilot.kd)) == (2.0, 0.2, 1.5)
-    thrust = rj.thrust_for_speed(cfd, 1.5)
-    assert float(np.max(np.asarray(rj.sway_yaw_eigenvalues(cfd, thrust)).real)) == pytest.approx(1.70, abs=0.005)
-    ev = np.sort_complex(np.asarray(rj.closed_loop_eigenvalues(cfd, thrust, autopilot)))
+    assert float(np.max(np.asarray(rj.sway_yaw_eigenvalues(cfd, cfd_thrust)).real)) == pytest.approx(1.70, abs=0.005)
+    ev = np.sort_complex(np.asarray(rj.closed_loop_eigenvalues(cfd, cfd_thrust, autopilot)))
     stated = np.array([-3.8 - 3.3j, -3.8 + 3.3j, -2.0 - 1.9j, -2.0 + 1.9j])
     assert ev.shape == (5,)
     np.testing.assert_allclose(ev[:4].real, stated.real, rtol=0, atol=0.05)

@@ -27,11 +27,6 @@ def T(cfd):
 
 
 @pytest.fixture(scope="module")
-def portrait(cfd_portrait):
-    return cfd_portrait  # 300 states, tests/conftest.py
-
-
-@pytest.fixture(scope="module")
 def sheet(cfd, T):
     return reproduce.stable_manifold_sheet(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
 

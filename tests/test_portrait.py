@@ -13,11 +13,6 @@ from reference import eq10_rates, full_rates as ref_full_rates, totals
 T = 3.91 * 1.5**2
 
 
-@pytest.fixture(scope="module")
-def portrait(cfd_portrait):
-    return cfd_portrait  # 300 states sampled with seed 1 (tests/conftest.py)
-
-
 def test_every_state_reaches_one_of_the_two_turns(portrait):
     f = portrait.basin_fractions
     assert portrait.failed == 0 and f["none"] == 0 and f["x0"] == 0
