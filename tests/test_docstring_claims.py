@@ -20,3 +20,22 @@ def test_the_default_autopilot_poles_are_those_the_controllers_module_states(cfd
     np.testing.assert_allclose(ev[:4].real, stated.real, rtol=0, atol=0.05)
     np.testing.assert_allclose(ev[:4].imag, stated.imag, rtol=0, atol=0.05)
     assert ev[4].imag == 0 and ev[4].real == pytest.approx(-0.10, abs=0.005)
+
+
+def test_from_totals_gives_back_the_totals_to_rounding(cfd):
+    # remus_jax/_vehicle.py, `Vehicle.from_totals`: "the totals of the returned vehicle
+    # equal `values` exactly (to rounding)". The hull share is one subtraction and the
+    # total one addition, each rounded once: within 2 ulp of the larger of the value and
+    # the rudder share; the fields without a rudder share are the values themselves.
+    values = rj.paper_table_values("cfd")
+    rudder = rj.scale_rudder(cfd, area_scale=1.37, arm_scale=2.11).rudder
+    v = rj.Vehicle.from_totals(rudder=rudder, **values)
+    share = {k: float(s) for k, s in rudder.share().items()}
+    totals = v.totals()
+    assert set(share) < set(totals) < set(values)
+    for k, total in totals.items():
+        s = share.get(k, 0.0)
+        bound = 2 * np.spacing(max(abs(values[k]), abs(s))) if s else 0.0
+        assert abs(float(total) - values[k]) <= bound, k
+    for k in set(values) - set(totals):  # the inertia fields: as given
+        assert float(getattr(v.hull, k)) == values[k], k

@@ -98,7 +98,8 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
 
     `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
     to the nominal scale 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
-    factors and located by bisection (`optimistix.Bisection`) to 1e-12 or better.
+    factors and located by bisection (`optimistix.Bisection`, tolerances 1e-14; within
+    1e-10 of scipy's root of the numpy model in tests/test_design.py).
     At the returned scale the trace G + J is negative for the REMUS presets, so it is the
     straight-line stability boundary (check with `remus_jax.stability_criteria`).
 

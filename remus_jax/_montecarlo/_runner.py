@@ -15,7 +15,9 @@ steps exactly onto every save time, and once its relative state is within the pa
 radius of a stable equilibrium (a turning circle, or x0 for a straight-line-stable
 design) the rest of its path is computed in closed form (`path_tail`: the linearised
 relative motion, its heading and position integrated exactly to first order, the
-water's displacement added), within 1 % of the position tolerance. With `OneSystem`
+water's displacement added; the path radius keeps what the closed form neglects within
+1 % of the position error scale, and tests/test_montecarlo.py finds it within 1e-8 of
+stepping on to the horizon). With `OneSystem`
 each group is one diffrax system with one max-norm step size (its results depend on the
 grouping at the level of the tolerance); a group whose shared solve fails is integrated
 again trajectory by trajectory (vmapped, each with its own step control and status).
