@@ -2,8 +2,9 @@
 --help texts, and comments) of remus_jax/, tests/, benchmarks/ and experiments/, and in
 the text of README.md and docs/*.md, names a page that exists and, where it names a
 section (`docs/theory.md, "The rudder split"`, `docs/usage.md#exit-statuses`) or an
-equation (`docs/theory.md, Eq. 18`), one the page has. Read from the source (ast and
-tokenize), nothing imported."""
+equation (`docs/theory.md, Eq. 18`), one the page has; the files of the repository the
+code cites (`tests/test_lanes.py`, `benchmarks/portrait.py::main`) exist. Read from the
+source (ast and tokenize), nothing imported."""
 
 import ast
 import io
@@ -28,6 +29,9 @@ REFERENCE = re.compile(
     r"""(?<![\w/.])docs/(?P<page>[\w/]+\.md)(?:\#(?P<anchor>[\w-]+))?"""
     r"""(?:\s*[,;:]?\s*\(?\s*(?<=[\s,;:(])(?:"(?P<dq>[^"]{1,120})"|'(?P<sq>[^']{1,120})'|(?P<eq>Eq\.\s*\d+)))?"""
 )
+#: A file of the repository, optionally with a function of it: `tests/test_lanes.py`,
+#: `tests/test_x.py::test_y`. (A name in capitals is a placeholder: `experiments/NAME.py`.)
+FILE = re.compile(r"(?<![\w/.])((?:tests|benchmarks|experiments|examples)/[\w/]+\.(?:py|toml|json))(?:::(\w+))?")
 FENCE = re.compile(r"^```.*?^```[ \t]*$", flags=re.S | re.M)
 
 def rel(path: Path) -> str:
@@ -153,6 +157,25 @@ def test_the_references_are_found():
     cited = {(where.split(":")[0], cited) for path in CODE for where, cited, _ in references(path)}
     assert ("remus_jax/cli/__init__.py", 'docs/usage.md, "Exit statuses"') in cited
     assert sum(1 for f, c in cited if f.startswith("remus_jax/") and '"' in c) > 20
+
+
+@pytest.mark.parametrize("path", CODE, ids=rel)
+def test_every_cited_file_exists(path):
+    missing = []
+    for line, text in code_texts(path):
+        for m in FILE.finditer(text):
+            f = ROOT / m[1]
+            if Path(m[1]).stem.isupper():
+                continue
+            if not f.is_file() or (m[2] and f"def {m[2]}(" not in f.read_text()):
+                missing.append(f"{rel(path)}:{line + text.count(chr(10), 0, m.start())}: {m[0]}")
+    assert not missing, "\n".join(missing)
+
+
+def test_the_file_pattern_reads_a_function_and_skips_a_placeholder():
+    found = [(m[1], m[2]) for m in FILE.finditer("tests/test_lanes.py::test_x, experiments/NAME.py, "
+                                                 "remus_jax/tests/a.py, benchmarks/portrait.py")]
+    assert found == [("tests/test_lanes.py", "test_x"), ("experiments/NAME.py", None), ("benchmarks/portrait.py", None)]
 
 
 @pytest.mark.parametrize("path", CODE, ids=rel)
