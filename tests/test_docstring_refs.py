@@ -3,7 +3,7 @@
 the text of README.md and docs/*.md, names a page that exists and, where it names a
 section (`docs/theory.md, "The rudder split"`, `docs/usage.md#exit-statuses`) or an
 equation (`docs/theory.md, Eq. 18`), one the page has; the files of the repository the
-code cites (`tests/test_lanes.py`, `benchmarks/portrait.py::main`) exist. Read from the
+code cites (`tests/test_lanes.py`, `tests/test_x.py::test_y`) exist. Read from the
 source (ast and tokenize), nothing imported."""
 
 import ast
@@ -33,6 +33,7 @@ REFERENCE = re.compile(
 #: `tests/test_x.py::test_y`. (A name in capitals is a placeholder: `experiments/NAME.py`.)
 FILE = re.compile(r"(?<![\w/.])((?:tests|benchmarks|experiments|examples)/[\w/]+\.(?:py|toml|json))(?:::(\w+))?")
 FENCE = re.compile(r"^```.*?^```[ \t]*$", flags=re.S | re.M)
+
 
 def rel(path: Path) -> str:
     return path.relative_to(ROOT).as_posix() if path.is_relative_to(ROOT) else str(path)
@@ -154,9 +155,9 @@ def test_every_docs_reference_resolves(path):
 
 def test_the_references_are_found():
     """The search sees the code's references (so a pattern that matched nothing would fail)."""
-    cited = {(where.split(":")[0], cited) for path in CODE for where, cited, _ in references(path)}
-    assert ("remus_jax/cli/__init__.py", 'docs/usage.md, "Exit statuses"') in cited
-    assert sum(1 for f, c in cited if f.startswith("remus_jax/") and '"' in c) > 20
+    cited = [(where, cited) for path in CODE if rel(path).startswith("remus_jax/")
+             for where, cited, _ in references(path)]
+    assert sum(1 for _, c in cited if '"' in c) > 20 and sum(1 for _, c in cited if "Eq." in c) >= 1
 
 
 @pytest.mark.parametrize("path", CODE, ids=rel)
