@@ -9,7 +9,7 @@ straight running at 1.5 m/s: the heading change followed to 90 and 180 deg (loca
 the dense output), and the steady turn: the relative state settled on from 180 deg (until
 it stops changing), polished by Newton's method.
 
-(a) `remus_jax.turning_tests` (lanes integrator, its defaults but rtol `--rtol`, atol
+(a) `remus_jax.turning_test` (lanes integrator, its defaults but rtol `--rtol`, atol
 rtol/100), on one device, and with `--devices` D > 1 also on all D CPU devices (its
 chunks split across them); (b) the same written as a plain `jax.vmap` of three
 `diffrax.diffeqsolve` (two with a `diffrax.Event` and a Newton root finder, one settling
@@ -161,12 +161,12 @@ def main(argv=None):
     # (a) the package, one compiled call for the whole grid
     method = rj.Lanes(rtol=rtol, atol=atol)
     devs = jax.devices()
-    res = record("remus_jax", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs[:1]), n)
+    res = record("remus_jax", lambda: rj.turning_test(batch, T, angles, method=method, devices=devs[:1]), n)
     if len(devs) > 1 and n <= 1024 * len(devs) // 2:
         log(f"{n} circles are fewer than one chunk of 1,024 per device: not run on all devices")
         devs = devs[:1]
     if len(devs) > 1:
-        every = record("remus_jax_all_devices", lambda: rj.turning_tests(batch, T, angles, method=method, devices=devs),
+        every = record("remus_jax_all_devices", lambda: rj.turning_test(batch, T, angles, method=method, devices=devs),
                        n, len(devs))
         # The render says "the same circles, bitwise" for this row: checked here.
         assert all(np.array_equal(getattr(every, q), getattr(res, q), equal_nan=True) for q in QUANTITIES)

@@ -333,7 +333,7 @@ def block_manoeuvre(docs) -> str:
     r = d["results"]
     errs = r["max_rel_err_vs_reference"]
     rows = []
-    for name, label in [("remus_jax", "remus_jax `turning_tests` (one compiled integration; lanes, events on the dense output)"),
+    for name, label in [("remus_jax", "remus_jax `turning_test` (one compiled integration; lanes, events on the dense output)"),
                         ("remus_jax_all_devices", "the same, its chunks split across all devices"),
                         ("plain_vmap_events", "plain `jax.vmap` of `diffeqsolve` with `diffrax.Event` (no polish)"),
                         ("scipy_loop", "scipy `solve_ivp` RK45 loop with terminal events, one process")]:

@@ -109,13 +109,9 @@ _EXPORTS = {
     "MANOEUVRE_STATUS_NAMES": ("._manoeuvre", "MANOEUVRE_STATUS_NAMES"),
     "RudderRamp": ("._manoeuvre", "RudderRamp"),
     "TurningTest": ("._manoeuvre", "TurningTest"),
-    "TurningTests": ("._manoeuvre", "TurningTests"),
     "turning_test": ("._manoeuvre", "turning_test"),
-    "turning_tests": ("._manoeuvre", "turning_tests"),
     "ZigZagTest": ("._manoeuvre", "ZigZagTest"),
-    "ZigZagTests": ("._manoeuvre", "ZigZagTests"),
     "zigzag_test": ("._manoeuvre", "zigzag_test"),
-    "zigzag_tests": ("._manoeuvre", "zigzag_tests"),
     "manoeuvre_history": ("._manoeuvre", "manoeuvre_history"),
     "PullOutTest": ("._manoeuvre", "PullOutTest"),
     "pullout_test": ("._manoeuvre", "pullout_test"),
@@ -273,9 +269,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         RudderRamp,
         SpiralTest,
         TurningTest,
-        TurningTests,
         ZigZagTest,
-        ZigZagTests,
         fit_nomoto,
         imo_criteria,
         manoeuvre_history,
@@ -284,9 +278,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         reverse_spiral_test,
         spiral_test,
         turning_test,
-        turning_tests,
         zigzag_test,
-        zigzag_tests,
     )
     from ._misc import is_float64
     from ._model import Coefficients, FinStall, Model, compile_model, reduced_coefficients
@@ -406,8 +398,8 @@ __all__ = [
     # the trade-off front of stability against turning; movable rudders (Fig. 13)
     "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder",
     # manoeuvres (simulated)
-    "MANOEUVRE_STATUS_NAMES", "RudderRamp", "TurningTest", "TurningTests", "turning_test", "turning_tests",
-    "ZigZagTest", "ZigZagTests", "zigzag_test", "zigzag_tests", "manoeuvre_history", "PullOutTest", "pullout_test",
+    "MANOEUVRE_STATUS_NAMES", "RudderRamp", "TurningTest", "turning_test",
+    "ZigZagTest", "zigzag_test", "manoeuvre_history", "PullOutTest", "pullout_test",
     "SpiralTest", "spiral_test", "reverse_spiral_test", "NomotoModel", "nomoto", "fit_nomoto", "Criterion",
     "imo_criteria",
     # control: autopilots, path following, the closed loop

@@ -140,15 +140,33 @@ def _scaled_rates(s, args):
     return rates(model, s * model.U0, rudder=rudder) / model.U0**2
 
 
+def newton_root(fn, y0, args, rtol, atol, max_steps):
+    """`fn(y, args) = 0` by Newton's method (`optimistix.Newton`, not raising) from `y0`:
+    the one Newton solve of the package's steady states (`equilibrium_from`, the steady
+    turn's ratios of `remus_jax._turning`, the reverse spiral's polish), differentiable by
+    the implicit function theorem (optimistix's default adjoint). Traceable.
+
+    **Returns:** `(root, converged)`, converged when Newton succeeded with a finite root.
+    """
+    sol = optx.root_find(fn, optx.Newton(rtol=rtol, atol=atol), y0, args=args, max_steps=max_steps, throw=False)
+    return sol.value, (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
+
+
+def equilibrium_from(model: Model, s0, rudder, rtol, atol, max_steps):
+    """The equilibrium of one model at rudder angle `rudder` that Newton's method reaches
+    from `s0` (non-dimensional, nu/U0: `_scaled_rates`). Traceable, vmappable.
+
+    **Returns:** `(nu, converged)`: the root in m/s, m/s, rad/s and whether Newton converged to it.
+    """
+    s, ok = newton_root(_scaled_rates, s0, (model, rudder), rtol, atol, max_steps)
+    return s * model.U0, ok
+
+
 def _solve_starts(model: Model, starts, rudder, rtol, atol, max_steps):
     """Newton from each start (nu/U0) for one model: roots nu, success, residual, eigenvalues."""
-    solver = optx.Newton(rtol=rtol, atol=atol)
 
     def one(s0):
-        sol = optx.root_find(_scaled_rates, solver, s0, args=(model, rudder), max_steps=max_steps, throw=False)
-        s = sol.value
-        nu = s * model.U0
-        ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(s))
+        nu, ok = equilibrium_from(model, s0, rudder, rtol, atol, max_steps)
         residual = jnp.max(jnp.abs(rates(model, nu, rudder=rudder)))
         return nu, ok, residual, jnp.linalg.eigvals(jacobian_of(model, nu, rudder))
 

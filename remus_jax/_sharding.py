@@ -9,7 +9,7 @@ Two ways, for two kinds of batch:
   depend on the device count: the Monte Carlo runner gives bitwise the same numbers on
   one device and two, portraits the same to rounding (tested). This is what
   `remus_jax.run_montecarlo`, `remus_jax.phase_portrait` and the manoeuvre batches
-  (`turning_tests`, `zigzag_tests`) use.
+  (`turning_test`, `zigzag_test`) use.
 - `shard_batch(tree, devices)`: pad and place a vmapped batch across devices, letting
   XLA partition the vmapped program (opt-in for the design batch). **Caution on CPU:**
   with two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches

@@ -13,9 +13,9 @@ surge row then gives the speed, u^2 = -T'/q with q the surge row's quadratic par
 (Eq. 17) therefore does not depend on the thrust either. The rows are evaluated by the
 one vector field (`remus_jax._fields.rates`) at u = 1 m/s, never restated.
 
-The two equations are solved by `optimistix.Newton`, whose default adjoint
-(`optimistix.ImplicitAdjoint`) differentiates the solution by the implicit function
-theorem, to any order (the design's Newton solver uses the Hessian).
+The two equations are solved by `optimistix.Newton` (`remus_jax._equilibria.newton_root`),
+whose default adjoint (`optimistix.ImplicitAdjoint`) differentiates the solution by the
+implicit function theorem, to any order (the design's Newton solver uses the Hessian).
 
 **Which branch.** Newton starts on the side where the rudder turns the vehicle:
 rho of the sign of Q dr (the yaw acceleration the rudder gives, Eq. 12's Q; positive dr
@@ -43,8 +43,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
+from ._equilibria import newton_root
 from ._errors import ParameterError
 from ._fields import rates
 from ._misc import batch_shape, check, concrete, float_array, module_repr, show
@@ -64,7 +64,7 @@ STEADY_TURN_STATUS_NAMES = ("successful", "not_converged", "not_with_rudder", "u
 _SUCCESS, _NOT_CONVERGED, _NOT_WITH_RUDDER, _UNSTABLE = range(4)
 
 _START = (-0.3, 0.6)  # (beta, rho) times s = sign(Q dr): see the module docstring
-_NEWTON = optx.Newton(rtol=1e-13, atol=1e-13)
+_TOL = 1e-13  # Newton's rtol and atol
 _MAX_STEPS = 50
 
 
@@ -80,9 +80,8 @@ def _solve_ratios(model: Model, rudder):
     converged)`, s = sign(Q dr) the side the rudder turns to."""
     s = jnp.sign(model.coefficients.Q * rudder)
     y0 = jnp.asarray(_START, dtype=jnp.result_type(float)) * s
-    sol = optx.root_find(_rows, _NEWTON, y0, args=(model, rudder), max_steps=_MAX_STEPS, throw=False)
-    converged = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
-    return sol.value, s, converged
+    y, converged = newton_root(_rows, y0, (model, rudder), _TOL, _TOL, _MAX_STEPS)
+    return y, s, converged
 
 
 def _state(model: Model, y):

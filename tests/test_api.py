@@ -43,7 +43,7 @@ _NOT_ENTRY_POINTS = {
     "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins", "SteadyTurn", "DesignFront",
     "MovableDesign", "ClosedLoopCost", "CodesignRun", "CodesignResult",
     "SpiralCurve", "SpiralBranch", "SpiralFold", "BifurcationDiagram", "DiagramBranch",
-    "TurningTest", "TurningTests", "ZigZagTest", "ZigZagTests", "PullOutTest", "SpiralTest", "NomotoModel",
+    "TurningTest", "ZigZagTest", "PullOutTest", "SpiralTest", "NomotoModel",
     "Criterion",
 }
 

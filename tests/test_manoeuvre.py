@@ -149,7 +149,7 @@ def test_turning_circle_equals_an_independent_scipy_simulation(cfd, T, ref, rate
     rate = math.radians(rate_deg)
     tc = nominal_turn if math.isinf(rate) else rj.turning_test(cfd, T, MAX, rudder_rate=rate, method=TIGHT)
     want = scipy_turning(ref, MAX, rate)
-    assert tc.status == "success" and tc.direction == "port" and tc.rudder_rate == rate
+    assert tc.status_name == "success" and tc.direction == "port" and tc.rudder_rate == rate
     for key, value in want.items():
         assert getattr(tc, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
 
@@ -187,26 +187,35 @@ def test_a_negative_rudder_turns_to_starboard_the_mirror_image(cfd, T, nominal_t
 def test_a_batch_of_designs_and_angles_is_one_call_equal_to_single_runs(cfd, T):
     designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=1.5)])
     angles = [math.radians(4.0), math.radians(9.0), -MAX]
-    batch = rj.turning_tests(designs, T, angles)
-    assert batch.advance.shape == (2, 3) and np.all(batch.ok)
+    batch = rj.turning_test(designs, T, angles)
+    assert batch.advance.shape == (2, 3) and batch.shape == (2, 3) and np.all(batch.ok)
     for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=1.5)]):
         for j, a in enumerate(angles):
             one = rj.turning_test(v, T, a)
-            item = batch.item(i, j)
+            item = batch[i, j]  # every field's item (a tree map), the pieces too
+            assert item.shape == () and item.rudder == a and item.direction == one.direction
             for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "speed_loss"):
                 assert getattr(item, key) == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
+            np.testing.assert_allclose(rj.manoeuvre_history(item)[1], rj.manoeuvre_history(one)[1], rtol=0, atol=1e-9)
+    row = batch[1]  # one design's rudders
+    assert row.shape == (3,) and row.pieces.t.shape[0] == 3 and row.status_name == ["success"] * 3
+    np.testing.assert_array_equal(row.advance, batch.advance[1])
+    d = batch.to_dict()  # every field as lists, the status as names, the degrees and the derived values
+    assert np.shape(d["advance_L"]) == (2, 3) and d["status"] == [["success"] * 3] * 2
+    assert d["rudder_deg"][1] == pytest.approx([4.0, 9.0, -13.6], rel=1e-14)
+    assert d["direction"] == [["port", "port", "starboard"]] * 2
 
 
 def test_a_large_batch_runs_in_chunks_with_the_same_results(cfd, T):
     designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
     angles = np.radians([2.0, 6.0, 10.0, -7.0, -13.6])
-    chunks = rj.turning_tests(designs, T, angles, chunk=8)  # 10 items: two chunks
+    chunks = rj.turning_test(designs, T, angles, chunk=8)  # 10 items: two chunks
     assert np.all(chunks.ok)
     for i, v in enumerate([cfd, rj.scale_rudder(cfd, arm_scale=2.0)]):
         for j in (0, 2, 4):
             one = rj.turning_test(v, T, angles[j])
             for key in ("advance", "transfer", "tactical_diameter", "steady_diameter", "time_180"):
-                assert chunks.item(i, j).__getattribute__(key) == pytest.approx(getattr(one, key), rel=1e-12), key
+                assert getattr(chunks[i, j], key) == pytest.approx(getattr(one, key), rel=1e-12), key
 
 
 # The batch of test_a_large_batch_runs_in_chunks_with_the_same_results again, in a fresh
@@ -222,7 +231,7 @@ import remus_jax as rj
 assert len(jax.devices()) == 2
 cfd = rj.preset("cfd")
 designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
-two = rj.turning_tests(designs, float(sys.argv[2]), np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
+two = rj.turning_test(designs, float(sys.argv[2]), np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
 np.savez(sys.argv[1], **{k: getattr(two, k) for k in sys.argv[3:]})
 """
 
@@ -238,7 +247,7 @@ def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(cfd, T, tmp
     assert p.returncode == 0, p.stderr[-2000:]
     two = np.load(out)
     designs = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=2.0)])
-    one = rj.turning_tests(designs, T, np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
+    one = rj.turning_test(designs, T, np.radians([2.0, 6.0, 10.0, -7.0, -13.6]), chunk=8)
     assert np.all(one.ok)
     for key in keys:
         # Each chunk is the same program wherever it runs: bitwise in practice.
@@ -247,10 +256,10 @@ def test_a_batch_split_across_two_cpu_devices_gives_the_same_circles(cfd, T, tmp
 
 def test_a_turn_too_slow_for_the_time_allowed_is_reported_not_raised(cfd, stable, T):
     tc = rj.turning_test(stable, T, math.radians(0.5), max_time=5.0)
-    assert tc.status == "not_reached" and math.isnan(tc.tactical_diameter)
+    assert tc.status_name == "not_reached" and math.isnan(tc.tactical_diameter)
     # 3 s after the rudder step the nominal vehicle is still far from its steady turn.
     short = rj.turning_test(cfd, T, settle_time=3.0)
-    assert short.status == "not_settled" and math.isnan(short.steady_diameter)
+    assert short.status_name == "not_settled" and math.isnan(short.steady_diameter)
 
 
 def test_lanes_events_are_diffraxs_event_with_a_root_finder(cfd, T):
@@ -311,7 +320,7 @@ def test_zigzag_equals_an_independent_scipy_simulation(cfd, stable, T, ref, stab
     }[case]
     dr, hd, rate = math.radians(dr), math.radians(hd), math.radians(rate)
     z = rj.zigzag_test(v, T, dr, hd, rudder_rate=rate, method=TIGHT)
-    assert z.status == "success"
+    assert z.ok and z.status_name == "success"
     for key, value in scipy_zigzag(r, dr, hd, rate).items():
         assert getattr(z, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
 
@@ -320,14 +329,15 @@ def test_a_batch_of_zigzags_in_chunks_equals_single_runs(cfd, stable, T):
     angles = np.radians([10.0, -8.0, 6.0, 13.0, -12.0])
     # 10 items in chunks of 8: two chunks (the singles run as one short program each),
     # with a rate-limited rudder.
-    z = rj.zigzag_tests(rj.stack_vehicles([cfd, stable]), T, angles, chunk=8, rudder_rate=math.radians(10.0))
+    z = rj.zigzag_test(rj.stack_vehicles([cfd, stable]), T, angles, chunk=8, rudder_rate=math.radians(10.0))
     assert z.first_overshoot.shape == (2, 5) and np.all(z.ok)
     for i, v in enumerate([cfd, stable]):
         for j, a in enumerate(angles):
             one = rj.zigzag_test(v, T, a, rudder_rate=math.radians(10.0))
             for key in ("first_overshoot", "second_overshoot", "period", "time_to_first_switch"):
                 assert getattr(z, key)[i, j] == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
-    t, y, _ = rj.manoeuvre_history(z.item(1, 4))  # the batch's pieces give the item's history
+    assert z[1, 4].name == "-12/12" and z.name[0][:2] == ["10/10", "-8/8"]
+    t, y, _ = rj.manoeuvre_history(z[1, 4])  # the batch's pieces give the item's history
     t1, y1, _ = rj.manoeuvre_history(rj.zigzag_test(stable, T, angles[4], rudder_rate=math.radians(10.0)))
     np.testing.assert_allclose(y, y1, rtol=0, atol=1e-9)
 
@@ -342,7 +352,7 @@ def test_a_rudder_below_the_fold_cannot_check_the_unstable_vehicles_yaw(cfd, T):
     # At 1 deg of reversed rudder the nominal vehicle keeps its turn (the hysteresis loop
     # spans about +-5 deg): the yaw is never checked, and the test says so.
     z = rj.zigzag_test(cfd, T, math.radians(1.0), max_time=30.0)
-    assert z.status == "not_reached" and math.isnan(z.first_overshoot)
+    assert z.status_name == "not_reached" and math.isnan(z.first_overshoot)
 
 
 def test_the_zigzag_history_passes_through_its_switching_headings(cfd, T):
@@ -563,7 +573,7 @@ def test_the_zigzag_fit_is_the_integral_least_squares_whatever_the_sampling(smal
     t, y, dr = rj.manoeuvre_history(z, 200)
     dt = np.diff(t)
     w = np.concatenate([[0.0], dt]) / 2 + np.concatenate([dt, [0.0]]) / 2
-    model = jax.tree.map(lambda a: a[0], z.pieces.model)  # the run's
+    model = z.pieces.model  # the run's
     r_dot = np.asarray(jax.vmap(lambda yy, d: rj.rates(model, yy[:3], rudder=d)[2])(jnp.asarray(y), jnp.asarray(dr)))
     K, Tn, _ = fit_first_order(dr, y[:, 2], r_dot, w)
     assert K == pytest.approx(fit.K, rel=1e-4) and Tn == pytest.approx(fit.T, rel=1e-4)
@@ -581,7 +591,7 @@ def test_a_small_zigzag_fit_is_the_linearised_models_fit(small_zigzag, stable, T
     fit = rj.fit_nomoto(z)
     A, b = numpy_linearisation(stable_ref)
     t, _, dr, w = _quadrature_samples(z, 200)
-    edges = z.pieces.t[0][np.isfinite(z.pieces.t[0])]
+    edges = z.pieces.t[np.isfinite(z.pieces.t)]
     xs, x = [], np.zeros(2)
     for t0, t1 in zip(edges[:-1], edges[1:]):
         on = (t > t0) & (t < t1)
@@ -662,27 +672,34 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.turning_test(v, T, rudder_rate=0.0), "rudder_rate"),
     (lambda v, T: rj.turning_test(v, T, rudder_rate=-1.0), "rudder_rate"),
     (lambda v, T: rj.turning_test(v, T, rudder_rate=float("nan")), "rudder_rate"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.3]), "rudders"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=()), "devices"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=["cpu"]), "devices"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=12), "chunk"),
-    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], chunk=0), "chunk"),
-    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=3), "devices"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1]).item(0, 0), "index"),
-    (lambda v, T: rj.zigzag_tests(v, T, [0.1]).item(1), "index"),
-    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.2], devices=jax.devices()[0]), "devices"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], devices=jax.devices()[:1] * 2), "devices"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk="abc"), "chunk"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=8.5), "chunk"),
-    (lambda v, T: rj.turning_tests(v, T, [0.1, 0.2], chunk=float("nan")), "chunk"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.3]), "rudder"),
+    (lambda v, T: rj.turning_test(v, T, [[0.1, 0.2]]), "rudder"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], devices=()), "devices"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], devices=["cpu"]), "devices"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], chunk=12), "chunk"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.2], chunk=0), "chunk"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.2], devices=3), "devices"),
+    (lambda v, T: rj.turning_test(v, T, [0.1])[0, 0], "index"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1])[1], "index"),
+    (lambda v, T: rj.zigzag_test(v, T, 0.1)[0], "index"),
+    (lambda v, T: rj.manoeuvre_history(rj.zigzag_test(v, T, [0.1, 0.2])), "test"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.2], devices=jax.devices()[0]), "devices"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], devices=jax.devices()[:1] * 2), "devices"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], chunk="abc"), "chunk"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], chunk=8.5), "chunk"),
+    (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], chunk=float("nan")), "chunk"),
     (lambda v, T: rj.zigzag_test(v, T, 0.0), "rudder"),
-    (lambda v, T: rj.zigzag_tests(v, T, [0.1, 0.0]), "rudders"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.0]), "rudder"),
+    (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.2], [0.1, 0.2, 0.3]), "heading"),
     (lambda v, T: rj.zigzag_test(v, T, math.radians(20.0)), "rudder"),
     (lambda v, T: rj.zigzag_test(v, T, 0.1, 0.0), "heading"),
     (lambda v, T: rj.zigzag_test(v, T, rudder_rate=0.0), "rudder_rate"),
     (lambda v, T: rj.turning_test(v, T, method=rj.Vmap()), "method"),
     (lambda v, T: rj.turning_test(v, T, method=rj.Lanes(max_steps=0)), "method.max_steps"),
-    (lambda v, T: rj.turning_test(rj.stack_vehicles([v, v]), T), "vehicle"),
+    (lambda v, T: rj.turning_test(rj.stack_vehicles([rj.stack_vehicles([v, v])] * 2), T), "vehicle"),
+    (lambda v, T: rj.turning_test(v, T, settle_tol=float("nan")), "settle_tol"),
+    (lambda v, T: rj.manoeuvre_history(rj.zigzag_test(v, T), n_per_piece=1.5), "n_per_piece"),
+    (lambda v, T: rj.manoeuvre_history(rj.zigzag_test(v, T), t1=-1.0), "t1"),
     (lambda v, T: rj.turning_test(v, -1.0), "thrust"),
     (lambda v, T: rj.pullout_test(v, T, 1.0), "rudder"),
     (lambda v, T: rj.spiral_test(v, T, hold_time=0.0), "hold_time"),
@@ -736,7 +753,7 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     # "21.4 deg, then 68.5 deg; with a 10 deg/s rudder the first overshoot is 94 deg"; "+-5.4 deg"
     assert round(math.degrees(zigzag["zz"].first_overshoot), 1) == 21.4
     assert round(math.degrees(zigzag["zz"].second_overshoot), 1) == 68.5
-    assert round(math.degrees(zigzag["slow"].first_overshoot)) == 94 and zigzag["stuck"].status == "not_reached"
+    assert round(math.degrees(zigzag["slow"].first_overshoot)) == 94 and zigzag["stuck"].status_name == "not_reached"
     folds = [e for e in rj.find_equilibria(zigzag["nominal"], zigzag["thrust"], rudder=math.radians(5.4)) if e.u > 0]
     assert len(folds) == 3 and len([e for e in rj.find_equilibria(
         zigzag["nominal"], zigzag["thrust"], rudder=math.radians(5.41)) if e.u > 0]) == 1

@@ -13,6 +13,13 @@ from . import _common
 #: What `--out` receives (a folder holding only these is a previous output, reused).
 OUTPUTS = ("turning_circle.png", "zigzag.png", "spiral.png")
 
+#: The JSON's zig-zag keys, each from its `rj.ZigZagTest.to_dict()` key.
+ZIGZAG_KEYS = {"name": "name", "rudder_deg": "rudder_deg", "heading_deg": "heading_deg",
+               "rudder_rate_deg_per_s": "rudder_rate_deg_per_s", "first_overshoot_deg": "first_overshoot_deg",
+               "second_overshoot_deg": "second_overshoot_deg", "period_s": "period",
+               "time_to_first_switch_s": "time_to_first_switch", "switch_times_s": "switch_times",
+               "extremum_times_s": "extremum_times", "status": "status"}
+
 CRITERIA_NOTE = ("IMO MSC.137(76) manoeuvring standards for ships, applied to the AUV by analogy "
                  "(turning circle at the maximum deflection; overshoot limits by L/U)")
 
@@ -69,8 +76,8 @@ def run(args) -> int:
 
     _common.progress("turning circles")
     angles = [rudder] if rudder == max_dr else [rudder, max_dr]
-    circles = rj.turning_tests(vehicle, thrust, angles, rudder_rate=rate)
-    turn, at_max = circles.item(0), circles.item(len(angles) - 1)
+    circles = rj.turning_test(vehicle, thrust, angles, rudder_rate=rate)
+    turn, at_max = circles[0], circles[len(angles) - 1]
     _common.progress("zig-zag")
     zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rudder_rate=rate)
     zz10 = zz if args.zigzag == 10.0 else (
@@ -81,29 +88,28 @@ def run(args) -> int:
     _common.progress("spiral curve (continuation)")
     curve = rj.spiral_curve(vehicle, thrust)
     linear = rj.nomoto(vehicle, thrust)
-    fit = rj.fit_nomoto(zz) if zz.status == "success" else None
+    fit = rj.fit_nomoto(zz) if zz.ok else None
 
     U0 = _common.speed(args, vehicle, thrust)  # the speed asked for (1.5, not 1.4999999999999998)
     out = _common.identity(args, label)
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, "max_deflection_deg": max_deg,
                      "rudder_rate_deg_per_s": math.degrees(rate_used)}
-    out.update(U0=U0, thrust=float(thrust), length=turn.length)
+    t = turn.to_dict()
+    out.update(U0=U0, thrust=float(thrust), length=t["length"])
     out["spiral"] = {**curve.to_dict(), "U0": U0, "method": "rj.spiral_curve: pseudo-arclength continuation from "
                      "x0 over +-the maximum deflection, folds located to 1e-10"}
-    t = turn.to_dict()
     out["turning_circle"] = {
-        "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": math.degrees(turn.rudder_rate),
+        "rudder_deg": t["rudder_deg"], "rudder_rate_deg_per_s": math.degrees(t["rudder_rate"]),
         **{k: t[k] for k in ("advance", "transfer", "tactical_diameter", "steady_diameter", "advance_L", "transfer_L",
                              "tactical_diameter_L", "steady_diameter_L", "drift_angle_deg", "speed_loss", "steady_r",
-                             "time_90", "time_180")},
-        "direction": turn.direction, "status": turn.status,
+                             "time_90", "time_180", "direction", "status")},
     }
-    out["zigzag"] = {"name": zz.name, **{k: v for k, v in zz.to_dict().items()
-                                         if k not in ("rudder_rate", "length", "speed")}}
+    z = zz.to_dict()
+    out["zigzag"] = {key: z[field] for key, field in ZIGZAG_KEYS.items()}
     out["pullout"] = {k: v for k, v in pull.to_dict().items() if k != "rudder_rate"}
     out["pullout"]["rudder_rate_deg_per_s"] = math.degrees(pull.rudder_rate)
     out["nomoto"] = linear.to_dict()
-    out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status}
+    out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status_name}
     out["criteria"] = {"note": CRITERIA_NOTE,
                        "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
     if out_dir is not None:
@@ -121,7 +127,7 @@ def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list
     from remus_jax import plotting
 
     figures = []
-    if turn.status == "success":
+    if turn.ok:
         # One full circle and a bit: twice the time to 180 deg.
         track = rj.manoeuvre_history(turn, 201, t1=2.2 * turn.time_180)
         fig = plotting.plot_turning_circles([(f"rudder {math.degrees(turn.rudder):g} deg", turn, track[:2])])
@@ -130,13 +136,13 @@ def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list
                                        f"marked at 90 deg (advance, transfer) and 180 deg (tactical diameter "
                                        f"{turn.tactical_diameter_L:.3f} L) of heading change.", captions)
     else:
-        warnings.warn(f"turning circle {turn.status}: turning_circle.png not written")
-    if zz.status == "success":
+        warnings.warn(f"turning circle {turn.status_name}: turning_circle.png not written")
+    if zz.ok:
         figures += _common.save_figure(plotting.plot_zigzag(zz, rj.manoeuvre_history(zz, 201)), out_dir / "zigzag",
                                        f"The {zz.name} zig-zag: the heading and the rudder angle against time, the "
                                        "overshoots marked.", captions)
     else:  # e.g. a rudder inside the spiral loop's width cannot check the yaw (docs/manoeuvres.md)
-        warnings.warn(f"zig-zag {zz.name} {zz.status}: zigzag.png not written")
+        warnings.warn(f"zig-zag {zz.name} {zz.status_name}: zigzag.png not written")
     _common.progress("direct spiral test (for the figure)")
     direct = rj.spiral_test(vehicle, thrust)
     figures += _common.save_figure(plotting.plot_spiral_curves([(label, curve)], tests=[(label, direct)]),

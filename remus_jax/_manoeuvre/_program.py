@@ -1,0 +1,320 @@
+"""The program runner: a manoeuvre as a short rudder program run for a batch of lanes on
+the lanes integrator, its conditions located on the dense output, and the steady states
+polished by Newton's method (the package docstring, `remus_jax._manoeuvre`)."""
+
+from __future__ import annotations
+
+import functools
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._current import CalmWater
+from .._equilibria import equilibrium_from
+from .._fields import eq11_components, heading_kinematics
+from .._integrate._lanes import lanes_final
+from .._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
+from .._misc import pad_to_multiple
+from .._model import Model
+from .._sharding import device_map, gather, put
+from .._stability import hurwitz_stable, jacobian_of
+from ._setup import _Setup
+
+NOT_REACHED, NOT_SETTLED = 5, 6
+# A hold for a steady state ends once the relative state changes by less than
+# SETTLE_RATE settle_tol U0 per L/U0: it is then within SETTLE_RATE / lambda settle_tol U0
+# of the equilibrium, lambda the slowest decay rate in U0/L (at x0 of a straight-line-stable
+# design, its stability margin). It counts as settled if it is within SETTLE_REACH
+# settle_tol U0 of the polished equilibrium: decay rates down to 0.01 U0/L (margins of
+# 0.05, `optimise_rudder`'s, settle). A smaller SETTLE_RATE would hold longer for every
+# item and, at rtol 1e-8, come near the integrator's own noise in the rates.
+SETTLE_RATE = 0.1
+SETTLE_REACH = 10.0
+
+#: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
+#: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
+#: check) was not met within `max_time` of the previous one; 6 a steady state was not
+#: reached within the hold time (or the state reached is not a stable equilibrium).
+MANOEUVRE_STATUS_NAMES = {
+    SUCCESS: "success",
+    MAX_STEPS: "max_steps_reached",
+    NON_FINITE: "non_finite",
+    SOLVER_FAILED: "solver_failed",
+    LEFT_BOUNDS: "left_bounds",
+    NOT_REACHED: "not_reached",
+    NOT_SETTLED: "not_settled",
+}
+
+# The kinds of target of a program. SETTLE: a hold in which only the relative state is
+# integrated (the position and heading are left where they were), for steady states: a
+# third of the work of a step of the full state, which also computes the kinematics.
+ABS_HEADING, HEADING, YAW_EXTREMUM, HOLD, SETTLE = 0, 1, 2, 3, 4
+
+
+
+def _piece_field(t, y, a):
+    """The lanes integrator's per-lane vector field of a piece (local time from 0), with
+    the piece's rudder, linear in time: Eq. 11 (`eq11_components`) on the relative state
+    (3 states), and with Eq. 16 (`heading_kinematics`) on (u, v, r, x, y, psi, cos psi,
+    sin psi) (8 states): the heading's cosine and sine carried as states, c' = -r s,
+    s' = r c, so that no step evaluates a cosine or sine (they were most of its work).
+    Each lane's model rides in its arguments `a` (with the lanes, which the integrator
+    gathers when it compacts them)."""
+    m = a["model"]
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    if len(y) == 3:
+        return d
+    c, s = y[6], y[7]
+    return d + heading_kinematics(y[0], y[1], y[2], c, s, CalmWater(), t) + (-y[2] * s, y[2] * c)
+
+
+def _settled(t, y, a):
+    """Negative once the relative state has stopped changing: |(u', v', r' L)| L/U0^2
+    below `settle_rate`, the rudder at rest (elementwise; the lane's model rides in its
+    arguments)."""
+    m = a["model"]
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    scale = m.length / m.U0**2
+    g = (d[0] ** 2 + d[1] ** 2 + (d[2] * m.length) ** 2) * scale**2 - a["settle_rate"] ** 2
+    return jnp.where(a["rate"] == 0, g, 1.0)
+
+
+def _with_heading_vector(y):
+    """(n, 6) states with cos psi and sin psi appended: the lanes' 8 states."""
+    return jnp.concatenate([y, jnp.cos(y[:, 5:6]), jnp.sin(y[:, 5:6])], axis=1)
+
+
+def _condition(t, y, a):
+    """The value whose sign change ends the current target (elementwise over lanes)."""
+    kind, level = a["kind"], a["level"]
+    return jnp.where(kind == ABS_HEADING, jnp.abs(y[5]) - level,
+                     jnp.where(kind == HEADING, y[5] - level,
+                               jnp.where(kind == YAW_EXTREMUM, y[2], jnp.ones_like(level))))  # holds: none
+
+
+class Run(NamedTuple):
+    """What `run_program` returns (per lane): the status, the time, state and rudder
+    angle at the end of each target (`at_t` (n, J), `at_y` (n, J, 6), `at_rudder`), and
+    every piece (`piece_t` (n, S + 1) its start and end times, `piece_y` (n, S + 1, 6),
+    `piece_rudder` (n, S + 1) the state and angle at its start, `piece_rate` (n, S))."""
+
+    status: Any
+    at_t: Any
+    at_y: Any
+    at_rudder: Any
+    piece_t: Any
+    piece_y: Any
+    piece_rudder: Any
+    piece_rate: Any
+
+
+def n_pieces(n_targets: int, n_commands: int, ramps: bool) -> int:
+    """How many pieces (lanes calls) a program needs at most: one per target, plus one per
+    ramp end (the first command and each new one) with a finite rudder rate."""
+    return n_targets + (n_commands + 1 if ramps else 0)
+
+
+def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol,
+                max_steps, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
+    """Run a rudder program for a batch of lanes (traceable).
+
+    **Arguments:** `model` with leaves of shape (n,) (one model per lane); `y0` (n, 6)
+    initial states; `command0` (n,) the first rudder command (the rudder starts at 0 and
+    moves to it at `rudder_rate` (n,), rad/s, `inf` for a step); `kinds` (J,) the kind
+    of each target (`ABS_HEADING`: |psi| reaches `level`; `HEADING`: psi crosses
+    `level`; `YAW_EXTREMUM`: r crosses 0; `HOLD`: `level` seconds pass; `SETTLE`: the
+    relative state alone integrated, the position and heading left as they were, for
+    `level` seconds or until it has stopped changing, |(u', v', r' L)| L/U0^2 <
+    `settle_rate`, whichever comes first); `levels`,
+    `commands` (n, J): the level of each target and the command given when it is met
+    (NaN: none); `max_time` the seconds each condition may take; `bound` the velocity
+    bound; `rtol`, `atol`, `max_steps` the lanes integrator's; `n_iter` (static) the
+    number of pieces (`n_pieces`); `settle_rate` (see `SETTLE`); `uses` (static): whether
+    the program has targets other than `SETTLE`, and `SETTLE` targets (the lanes loop of
+    each is compiled only where used). `n` must be a multiple of 8 (the lanes' padding).
+
+    **Returns:** a `Run`.
+    """
+    n, J = levels.shape
+    dtype = y0.dtype
+    lanes = jnp.arange(n)
+    kinds = jnp.asarray(kinds, jnp.int32)
+    instant = jnp.isinf(rudder_rate)
+    start = jnp.where(instant, command0, jnp.zeros_like(command0))
+    nan = jnp.nan
+    carry = dict(
+        t=jnp.zeros(n, dtype), y=_with_heading_vector(y0), angle=start, command=command0, j=jnp.zeros(n, jnp.int32),
+        t_active=jnp.zeros(n, dtype), status=jnp.zeros(n, jnp.int32),
+        at_t=jnp.full((n, J), nan, dtype), at_y=jnp.full((n, J, 6), nan, dtype), at_rudder=jnp.full((n, J), nan, dtype),
+        piece_t=jnp.full((n, n_iter + 1), nan, dtype).at[:, 0].set(0.0),
+        piece_y=jnp.full((n, n_iter + 1, 6), nan, dtype).at[:, 0].set(y0),
+        piece_rudder=jnp.full((n, n_iter + 1), nan, dtype).at[:, 0].set(start),
+        piece_rate=jnp.zeros((n, n_iter), dtype),
+    )
+
+    def piece(i, c):
+        done = (c["j"] >= J) | (c["status"] != SUCCESS)
+        jj = jnp.minimum(c["j"], J - 1)
+        kind, level, new_command = kinds[jj], levels[lanes, jj], commands[lanes, jj]
+        ramping = (c["angle"] != c["command"]) & ~done
+        rate = jnp.where(ramping, jnp.sign(c["command"] - c["angle"]) * rudder_rate, 0.0)
+        ramp_left = jnp.where(ramping, jnp.abs(c["command"] - c["angle"]) / rudder_rate, jnp.inf)
+        timed = (kind == HOLD) | (kind == SETTLE)
+        hold_left = jnp.where(timed, level - (c["t"] - c["t_active"]), jnp.inf)
+        budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
+        length = jnp.where(done, 0.0, jnp.minimum(jnp.minimum(ramp_left, hold_left), budget_left))
+        args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate, model=model)
+        rest = dict(args, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
+        # A state already at rest needs no settling (its event could not change sign).
+        at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, k] for k in range(3)), rest) <= 0)
+        length = jnp.where(at_rest, 0.0, length)
+        hold_left = jnp.where(at_rest, 0.0, hold_left)
+        # Two lanes calls, each idle (length 0) for the lanes of the other: the full state
+        # with the events, and the relative state alone while settling (each only where
+        # the program has targets for it: `uses`, static).
+        settle = (kind == SETTLE) & ~done
+        y8, status, t_hit = c["y"], jnp.zeros(n, jnp.int32), jnp.full(n, jnp.nan, dtype)
+        if uses[0]:
+            y8, status, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(),
+                                                  None, bound, rtol, atol, max_steps, lane_args=args, event=_condition,
+                                                  field=_piece_field)
+        if uses[1]:
+            y3, status3, _, _, t_rest = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0),
+                                                    CalmWater(), None, bound, rtol, atol, max_steps, lane_args=rest,
+                                                    event=_settled, field=_piece_field)
+            y8 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y8)
+            status = jnp.where(settle, status3, status)
+            t_hit = jnp.where(settle, t_rest, t_hit)
+        y1 = y8[:, :6]
+        hit = jnp.isfinite(t_hit) & ~done
+        dt = jnp.where(hit, t_hit, length)
+        t = c["t"] + dt
+        ramp_end = ~hit & ~done & (length == ramp_left)
+        angle = jnp.where(ramp_end, c["command"], c["angle"] + rate * dt)
+        met = ~done & (status == SUCCESS) & (hit | (~hit & (length == hold_left)))
+        out_of_time = ~done & (status == SUCCESS) & ~hit & (length == budget_left) & ~(length == ramp_left)
+        at = (lanes, jnp.where(met, jj, J))  # index J: dropped
+        at_t = c["at_t"].at[at].set(t, mode="drop")
+        at_y = c["at_y"].at[at].set(y1, mode="drop")
+        at_rudder = c["at_rudder"].at[at].set(angle, mode="drop")
+        give = met & ~jnp.isnan(new_command)
+        command = jnp.where(give, new_command, c["command"])
+        angle = jnp.where(give & instant, new_command, angle)
+        status_new = jnp.where(done, c["status"], jnp.where(status != SUCCESS, status,
+                                                            jnp.where(out_of_time, NOT_REACHED, SUCCESS)))
+        return dict(
+            t=t, y=y8, angle=angle, command=command, j=c["j"] + met, t_active=jnp.where(met, t, c["t_active"]),
+            status=status_new.astype(jnp.int32), at_t=at_t, at_y=at_y, at_rudder=at_rudder,
+            piece_t=c["piece_t"].at[:, i + 1].set(jnp.where(done, nan, t)),
+            piece_y=c["piece_y"].at[:, i + 1].set(jnp.where(done[:, None], nan, y1)),
+            piece_rudder=c["piece_rudder"].at[:, i + 1].set(jnp.where(done, nan, angle)),
+            piece_rate=c["piece_rate"].at[:, i].set(rate),
+        )
+
+    c = jax.lax.fori_loop(0, n_iter, piece, carry)
+    status = jnp.where((c["status"] == SUCCESS) & (c["j"] < J), NOT_REACHED, c["status"]).astype(jnp.int32)
+    return Run(status, c["at_t"], c["at_y"], c["at_rudder"], c["piece_t"], c["piece_y"], c["piece_rudder"],
+               c["piece_rate"])
+
+
+def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, max_steps=50):
+    """The equilibrium at rudder angle `rudder` that the held state `nu` has settled to
+    (one lane; vmapped by the callers): Newton's method from `nu`
+    (`remus_jax._equilibria.equilibrium_from`, as `remus_jax.find_equilibria`). **Returns:** `(equilibrium (3,), settled)`, settled
+    when Newton converged, `nu` is within `SETTLE_REACH` settle_tol U0 of it and it is stable."""
+    eq, converged = equilibrium_from(model, nu / model.U0, rudder, rtol, atol, max_steps)
+    stable = hurwitz_stable(jacobian_of(model, eq, rudder))
+    close = jnp.max(jnp.abs(nu - eq)) <= SETTLE_REACH * settle_tol * model.U0
+    return eq, converged & stable & close
+
+
+# The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds of
+# length 0, which are met at once, and compile both lanes loops, so that the zig-zag and
+# the pull-out share one compiled program (an idle loop costs nothing at run time).
+_SHORT = 5
+_SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
+
+
+@eqx.filter_jit
+def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
+             settle_rate, uses):
+    return run_program(model, _start_states(model), command0, rudder_rate, kinds, levels, commands, max_time, bound,
+                       rtol, atol, max_steps, n_iter, settle_rate, uses)
+
+
+@eqx.filter_jit
+def _polish(model, at_y, at_rudder, settle_tol):
+    # Every target's state (n, J) polished to the equilibrium at its rudder angle. A target
+    # not reached (NaN) starts from x0 at zero rudder, converged at once: Newton's loop,
+    # vmapped, would otherwise run all its steps for every lane.
+    missing = jnp.isnan(at_rudder) | jnp.any(jnp.isnan(at_y[..., :3]), axis=-1)
+    x0 = jnp.stack([model.U0, jnp.zeros_like(model.U0), jnp.zeros_like(model.U0)], axis=-1)[:, None, :]
+    nu = jnp.where(missing[..., None], x0, at_y[..., :3])
+    one = jax.vmap(steady_state, in_axes=(None, 0, 0, None))
+    eq, ok = jax.vmap(one, in_axes=(0, 0, 0, None))(model, nu, jnp.where(missing, 0.0, at_rudder), settle_tol)
+    return jnp.where(missing[..., None], jnp.nan, eq), ok & ~missing
+
+
+def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
+    """Run a program of at most _SHORT targets (padded with zero holds) on the lanes."""
+    n, J = levels.shape
+    dtype = levels.dtype
+    pad = _SHORT - J
+    kinds = jnp.asarray(tuple(kinds) + (HOLD,) * pad, jnp.int32)
+    levels = jnp.concatenate([levels, jnp.zeros((n, pad), dtype)], axis=1)
+    commands = jnp.concatenate([commands, jnp.full((n, pad), jnp.nan, dtype)], axis=1)
+    meth = setup.method
+    return _program(model, command0, rates, kinds, levels, commands, jnp.asarray(max_time, dtype), _bound(setup),
+                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), (True, True))
+
+
+def _start_states(model: Model):
+    z = jnp.zeros_like(model.U0)
+    return jnp.stack([model.U0, z, z, z, z, z], axis=-1)
+
+
+def _bound(setup: _Setup):
+    return jnp.asarray(100.0 * float(np.max(setup.U0)), jnp.result_type(float))
+
+
+def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):
+    """`run_program` on one chunk of lanes, from straight running at x0: `consts` =
+    (max_time, bound, settle_rate), `item` = (model, command0, rates, levels, commands),
+    one lane each; `kinds` (a tuple) and `n_iter` as for `run_program`."""
+    max_time, bound, settle_rate = consts
+    model, command0, rates, levels, commands = item
+    uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
+    return run_program(model, _start_states(model), command0, rates, jnp.asarray(kinds, jnp.int32), levels, commands,
+                       max_time, bound, rtol, atol, max_steps, n_iter, settle_rate, uses)
+
+
+@functools.lru_cache(maxsize=None)
+def _chunk_solver(kinds: tuple, n_iter: int, rtol: float, atol: float, max_steps: int):
+    return functools.partial(_program_chunk, kinds=kinds, n_iter=n_iter, rtol=rtol, atol=atol, max_steps=max_steps)
+
+
+def _chunked_program(setup: _Setup, model, command0, rates, kinds, levels, commands, max_time, n_iter: int,
+                     chunk: int, devices: tuple, settle_rate=0.0) -> Run:
+    """A program for a batch of lanes larger than one chunk, in one compiled call: chunks
+    of `chunk` lanes split across `devices`, each device running its chunks one after
+    another (`remus_jax._sharding.device_map`). A rate-limited rudder's ramp is a piece
+    of its own (an idle piece costs nothing), so steps and ramps share one program. Each
+    chunk's arithmetic does not depend on the others, so the results are those of one
+    loop over all lanes; a loop of 1,024 lanes runs each lane's step faster than one over
+    a whole large batch (docs/performance.md, "Manoeuvres"). **Returns:** the `Run`
+    (numpy) of the lanes given (padded to whole chunks and back)."""
+    n = command0.shape[0]
+    k = len(devices)
+    per = -(-n // (chunk * k)) * chunk * k  # whole chunks, a multiple of the device count
+    lanes = jax.tree.map(lambda a: pad_to_multiple(a, per), (model, command0, rates, levels, commands))
+    items = jax.tree.map(lambda a: a.reshape((per // chunk, chunk) + a.shape[1:]), lanes)
+    dtype = command0.dtype
+    consts = (jnp.asarray(max_time, dtype), _bound(setup), jnp.asarray(settle_rate, dtype))
+    meth = setup.method
+    solve, mesh = device_map(_chunk_solver(tuple(int(x) for x in kinds), int(n_iter), float(meth.rtol),
+                                           float(meth.atol), int(meth.max_steps)), devices)
+    run = gather(solve(put(consts, mesh, split=False), put(items, mesh, split=True)))
+    return jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:])[:n], run)

@@ -1,0 +1,301 @@
+"""The pull-out and the direct and reverse spiral tests (docs/manoeuvres.md, "Spiral tests
+and pull-out")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._equilibria import newton_root
+from .._errors import ParameterError
+from .._fields import rates
+from .._integrate._methods import Lanes
+from .._integrate._status import SUCCESS
+from .._vehicle import Vehicle
+from ._nomoto import nomoto
+from ._program import (MANOEUVRE_STATUS_NAMES, NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
+                       _short_program, n_pieces)
+from ._setup import _check_angles, _lanes_of, _positive, _scalar, _setup, _single, _times
+from ._turning_circle import turning_test
+
+__all__ = ["PullOutTest", "pullout_test", "SpiralTest", "spiral_test", "reverse_spiral_test", "default_spiral_rudders"]
+
+
+@dataclasses.dataclass(frozen=True)
+class PullOutTest:
+    """A pull-out test (`pullout_test`; docs/manoeuvres.md, "Spiral tests and
+    pull-out"): a steady turn at `rudder` (rad), then the rudder back to 0 (at
+    `rudder_rate`, rad/s; `inf`: a step) and held. `turn_r` the yaw rate of the steady
+    turn (rad/s); `residual_r` the yaw rate the vehicle settles to with the rudder at 0:
+    0 for a straight-line-stable vehicle, otherwise that of the turning equilibrium at
+    zero rudder (the same side as the turn); `residual_state` that equilibrium (u, v, r)
+    (m/s, m/s, rad/s; components below 1e-13 U0 set to 0); `status` a
+    `MANOEUVRE_STATUS_NAMES` name ("not_settled" where either hold did not reach a
+    stable equilibrium). `straight` says whether it succeeded with no residual yaw rate
+    (|r| <= 1e-9 rad/s)."""
+
+    rudder: float
+    rudder_rate: float
+    turn_r: float
+    residual_r: float
+    residual_state: tuple
+    status: str
+
+    @property
+    def straight(self) -> bool:
+        """Whether the vehicle ends running straight (no residual yaw rate)."""
+        return self.status == "success" and abs(self.residual_r) <= 1e-9
+
+    def to_dict(self) -> dict:
+        return {"rudder_deg": math.degrees(self.rudder), "rudder_rate": self.rudder_rate, "turn_r": self.turn_r,
+                "residual_r": self.residual_r, "residual_state": list(self.residual_state),
+                "straight": self.straight, "status": self.status}
+
+
+def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
+                 settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
+    """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` and is held
+    until the turn has settled, then goes back to 0 (a step, or at the rate limit) and is
+    held again; both held states are polished by Newton's method to their equilibria
+    (docs/manoeuvres.md, "Spiral tests and pull-out").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `rudder`: the rudder angle of the turn (rad), one nonzero number within the maximum
+      deflection; default `vehicle.rudder.max_deflection`.
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
+      `rudder.rate_limit`.
+    - `settle_time`: the longest each hold lasts (s; default 400 L/U0; a hold ends once
+      settled).
+    - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
+
+    **Returns:** a `PullOutTest`, with a status instead of an exception.
+
+    **Raises:** `remus_jax.ParameterError` naming the field.
+    """
+    _single(vehicle, "pullout_test")
+    setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
+    if rudder is None:
+        rudder = float(setup.max_deflection[0])
+    _scalar("rudder", rudder)
+    rudder = float(_check_angles("rudder", rudder, setup)[0])
+    settle_time, _ = _times(setup, settle_time, None)
+    settle_tol = _positive("settle_tol", settle_tol)
+    model, _, _, padded = _lanes_of(setup, 1)
+    dtype = jnp.result_type(float)
+    n = padded.size
+    levels = jnp.full((n, 2), settle_time, dtype)
+    commands = jnp.stack([jnp.zeros(n, dtype), jnp.full(n, jnp.nan, dtype)], axis=-1)
+    rates = jnp.asarray(setup.rate[padded], dtype)
+    run = _short_program(setup, model, jnp.full(n, rudder, dtype), rates, (SETTLE, SETTLE), levels, commands,
+                         jnp.inf, SETTLE_RATE * settle_tol)
+    eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
+    status = int(np.asarray(run.status)[0])
+    eq, settled = np.asarray(eq)[0, :2], np.asarray(settled)[0, :2]
+    if status == SUCCESS and not np.all(settled):
+        status = NOT_SETTLED
+    residual = np.where(np.abs(eq[1]) < 1e-13 * setup.U0[0], 0.0, eq[1])
+    return PullOutTest(rudder=rudder, rudder_rate=float(setup.rate[0]), turn_r=float(eq[0, 2]),
+                       residual_r=float(residual[2]), residual_state=tuple(float(x) for x in residual),
+                       status=MANOEUVRE_STATUS_NAMES[status])
+
+
+@dataclasses.dataclass(frozen=True)
+class SpiralTest:
+    """A spiral test (`spiral_test`, `reverse_spiral_test`; docs/manoeuvres.md, "Spiral
+    tests and pull-out"): numpy arrays, one entry per step, in the order run.
+
+    Direct (`spiral_test`): `rudder` (rad) the angle of each step and `r` (rad/s) the
+    steady yaw rate the vehicle settled to; reverse (`reverse_spiral_test`): `r` the
+    commanded yaw rate and `rudder` the mean (steady) rudder angle that holds it. `u`,
+    `v` (m/s) of the steady state; `settled` whether the step reached a steady state
+    (direct: within the hold time, a stable equilibrium; reverse: the controller held
+    the yaw rate within the rudder's deflection); where a step did not settle its `u`,
+    `v` and the value read off (direct: `r`; reverse: `rudder`) are NaN; `kind`
+    "direct" or "reverse"."""
+
+    kind: str
+    rudder: np.ndarray
+    r: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    settled: np.ndarray
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind,
+                "points": [{"rudder_deg": math.degrees(float(a)), "r": float(b), "settled": bool(s)}
+                           for a, b, s in zip(self.rudder, self.r, self.settled)]}
+
+
+def default_spiral_rudders(max_deflection: float, n: int = 12) -> np.ndarray:
+    """The direct spiral's rudder sequence: from +max down to -max and back up, in
+    steps that are finer near 0 (where the hysteresis loop of an unstable vehicle sits)."""
+    half = max_deflection * np.sin(np.linspace(0, np.pi / 2, n + 1)) ** 2
+    down = np.concatenate([half[::-1], -half[1:]])
+    return np.concatenate([down, down[::-1][1:]])
+
+
+def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hold_time=None,
+                settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
+    """The direct (Dieudonne) spiral test of one vehicle: from x0 the rudder is put to
+    each angle of `rudders` in turn and held until the turn is steady; the steady yaw
+    rate at each step is the held state polished by Newton's method to its equilibrium.
+    Each step starts from where the last one ended, so for a vehicle without
+    straight-line stability the steps trace the hysteresis loop of the steady-turn curve
+    (docs/manoeuvres.md, "Spiral tests and pull-out"; the curve itself: `spiral_curve`).
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `rudders`: the rudder angles (rad), a 1-D sequence within the maximum deflection (0
+      allowed), in the order run; default 49 angles from the maximum deflection down to
+      minus it and back, finer near 0 (where the loop of an unstable vehicle sits).
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
+      `rudder.rate_limit`.
+    - `hold_time`: the longest each step is held (s; default 400 L/U0; a step ends once
+      settled).
+    - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
+
+    **Returns:** a `SpiralTest` of kind "direct" (a step that did not settle: `settled`
+    False, its numbers NaN).
+
+    **Raises:** `remus_jax.ParameterError` naming the field.
+    """
+    _single(vehicle, "spiral_test")
+    setup = _setup(vehicle, thrust, rudder_rate, method, "spiral_test")
+    if rudders is None:
+        rudders = default_spiral_rudders(float(setup.max_deflection[0]))
+    rudders = _check_angles("rudders", rudders, setup, allow_zero=True)
+    hold, _ = _times(setup, hold_time, None, "hold_time")
+    settle_tol = _positive("settle_tol", settle_tol)
+    model, _, _, padded = _lanes_of(setup, 1)
+    dtype = jnp.result_type(float)
+    n, J = padded.size, rudders.size
+    levels = jnp.full((n, J), hold, dtype)
+    commands = jnp.broadcast_to(jnp.asarray(np.append(rudders[1:], np.nan), dtype), (n, J))
+    rates = jnp.asarray(setup.rate[padded], dtype)
+    meth = setup.method
+    run = _program(model, jnp.full(n, rudders[0], dtype), rates, jnp.full(J, SETTLE, jnp.int32), levels, commands,
+                   jnp.asarray(jnp.inf, dtype), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
+                   n_pieces(J, J - 1, bool(np.isfinite(setup.rate[0]))), jnp.asarray(SETTLE_RATE * settle_tol, dtype),
+                   (False, True))
+    eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
+    eq = np.asarray(eq)[0]
+    ok = np.asarray(settled)[0] & (np.asarray(run.status)[0] == SUCCESS)
+    return SpiralTest(kind="direct", rudder=rudders, r=np.where(ok, eq[:, 2], np.nan), u=np.where(ok, eq[:, 0], np.nan),
+                      v=np.where(ok, eq[:, 1], np.nan), settled=ok)
+
+
+@eqx.filter_jit
+def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
+    # A PI yaw-rate controller, command = clip(kp (r - r_c) + ki z), z' = r - r_c, and the
+    # rudder following it (rate-limited: dr' = clip(gain (command - dr), +-rate); a step:
+    # dr = command): the relative state, the integral and the rudder as one system.
+    instant = jnp.isinf(rate)
+
+    def field(t, y, args):
+        r_c = args
+        command = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
+        dr = jnp.where(instant, command, y[4])
+        follow = jnp.where(instant, 0.0, jnp.clip(gain * (command - y[4]), -rate, rate))
+        return jnp.concatenate([rates(model, y[:3], t, None, dr), jnp.stack([y[2] - r_c, follow])])
+
+    def one(r_c):
+        z = jnp.zeros_like(model.U0)
+        y0 = jnp.stack([model.U0, z, z, z, z])
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), 0.0, hold, None, y0, args=r_c,
+                                  saveat=diffrax.SaveAt(t1=True), stepsize_controller=diffrax.PIDController(
+                                      rtol=rtol, atol=atol), max_steps=200_000, throw=False)
+        y = sol.ys[-1]
+        command = kp * (y[2] - r_c) + ki * y[3]
+        dr = jnp.where(instant, command, y[4])
+        held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(command) < limit) & (
+            jnp.abs(dr - command) <= 1e-6 * limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (jnp.abs(r_c) + model.U0 / model.length))
+
+        # Polish: (u, v, dr) with the yaw rate fixed at r_c, from the held state.
+        def residual(x, _):
+            return rates(model, jnp.stack([x[0], x[1], r_c]), rudder=x[2]) / model.U0**2
+
+        x, converged = newton_root(residual, jnp.stack([y[0], y[1], dr]), None, 1e-12, 1e-12, 50)
+        ok = held & converged & (jnp.abs(x[2] - dr) <= 1e-4 * limit)
+        return x, ok
+
+    return jax.vmap(one)(targets)
+
+
+def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate=None, bandwidth=None,
+                        hold_time=None) -> SpiralTest:
+    """The reverse (Bech) spiral test of one vehicle: a yaw-rate controller holds each
+    yaw rate of `yaw_rates` (rad/s; default 25 rates across the steady turns the
+    maximum deflection gives), and the steady rudder angle is read off. Unlike the
+    direct spiral it traces the steady-turn curve as a single-valued function of r,
+    through its unstable middle branch.
+
+    The controller is PI on the yaw rate, command = clip(kp (r - r_c) + ki z, +-max
+    deflection), z' = r - r_c, its gains set from the linear Nomoto model at x0 (`nomoto`)
+    for a closed loop of natural frequency `bandwidth` w (rad/s; default 2 U0/L) and
+    damping 1. The rudder follows the command at its rate limit `rudder_rate` (rad/s;
+    default the vehicle's `rudder.rate_limit`; `inf`: at once): dr' = clip(10 w (command -
+    dr), +-rudder_rate), the ideal rate-limited actuator of the other manoeuvres with a
+    linear zone ten times faster than the loop. At a steady state dr equals the command,
+    so the rate limit leaves the steady angles as they are; what it changes is whether
+    the loop reaches them: a rudder too slow for the loop (on the unstable branch of a
+    vehicle without straight-line stability) leaves it oscillating, and those yaw rates
+    are reported not settled. Each run lasts `hold_time`; the held state is polished to
+    the steady turn at that yaw rate (Newton on (u, v, rudder)). The runs are integrated
+    by diffrax Tsit5 at rtol 1e-10, atol 1e-12, vmapped over the yaw rates
+    (docs/manoeuvres.md, "Spiral tests and pull-out").
+
+    **Arguments:**
+
+    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `yaw_rates`: the commanded yaw rates (rad/s), a finite 1-D sequence; default 25
+      evenly spaced over +-0.95 |r| of the steady turn at the maximum deflection
+      (`turning_test`).
+    - `rudder_rate`: the rate limit (rad/s, > 0; `inf`: the rudder follows the command at
+      once); default the vehicle's `rudder.rate_limit`.
+    - `bandwidth`: the closed loop's natural frequency w (rad/s, > 0); default 2 U0/L.
+    - `hold_time`: how long each yaw rate is held (s, > 0); default 100 L/U0.
+
+    **Returns:** a `SpiralTest` of kind "reverse" (`r` the yaw rates as given; a yaw
+    rate not held: `settled` False, its numbers NaN).
+
+    **Raises:** `remus_jax.ParameterError` naming the field, or `vehicle` when its
+    Nomoto model at x0 has no finite time constant.
+    """
+    _single(vehicle, "reverse_spiral_test")
+    setup = _setup(vehicle, thrust, rudder_rate, None, "reverse_spiral_test")
+    hold, _ = _times(setup, hold_time, None, "hold_time", 100.0)
+    U0, L = float(setup.U0[0]), float(setup.length[0])
+    nm = nomoto(vehicle, thrust)
+    limit = float(setup.max_deflection[0])
+    if yaw_rates is None:
+        r_max = abs(turning_test(vehicle, thrust, limit).steady_r)
+        yaw_rates = np.linspace(-0.95 * r_max, 0.95 * r_max, 25)
+    try:
+        yaw_rates = np.atleast_1d(np.asarray(yaw_rates, dtype=float))
+    except (TypeError, ValueError):
+        raise ParameterError("yaw_rates", "must be yaw rates in rad/s") from None
+    if yaw_rates.ndim != 1 or not np.all(np.isfinite(yaw_rates)):
+        raise ParameterError("yaw_rates", "must be a finite 1-D array (rad/s)", yaw_rates.shape)
+    w = 2 * U0 / L if bandwidth is None else _positive("bandwidth", bandwidth)
+    if not np.isfinite(nm.T) or nm.K == 0:
+        raise ParameterError("vehicle", "its Nomoto model at x0 has no finite time constant; give a vehicle whose "
+                             "rudder turns it")
+    # Closed loop T e'' + (1 - K kp) e' - K ki e = 0 with natural frequency w, damping 1.
+    kp = (1 - 2 * w * nm.T) / nm.K
+    ki = -w**2 * nm.T / nm.K
+    dtype = jnp.result_type(float)
+    arrays = (jnp.asarray(a, dtype) for a in (kp, ki, limit, setup.rate[0], 10 * w, hold))  # traced: compiled once
+    x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), *arrays, 1e-10,
+                         1e-12)
+    x, ok = np.asarray(x), np.asarray(ok)
+    return SpiralTest(kind="reverse", rudder=np.where(ok, x[:, 2], np.nan), r=yaw_rates,
+                      u=np.where(ok, x[:, 0], np.nan), v=np.where(ok, x[:, 1], np.nan), settled=ok)

@@ -1,0 +1,145 @@
+"""Validation at the edge: a vehicle (or a batch), its thrust, the rudder's rate, the
+integration method, rudder angles and times, checked once before anything is traced."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ParameterError
+from .._integrate._methods import Lanes, check_method
+from .._misc import batch_shape, check, check_count, check_float64_leaves, number_array, pad_to_multiple, \
+    require_float64
+from .._model import Model, compile_model
+from .._sharding import check_devices
+from .._vehicle import Vehicle
+
+
+@dataclasses.dataclass(frozen=True)
+class _Setup:
+    model: Model  # leaves (n_designs,)
+    n_designs: int
+    batched: bool
+    max_deflection: np.ndarray  # (n_designs,)
+    rate: np.ndarray  # (n_designs,)
+    length: np.ndarray
+    U0: np.ndarray
+    Q: np.ndarray
+    method: Lanes
+
+
+def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
+    require_float64("remus_jax")
+    if not isinstance(vehicle, Vehicle):
+        raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
+    check_float64_leaves(vehicle, "vehicle")
+    shape = batch_shape(vehicle)
+    if len(shape) > 1:
+        raise ParameterError("vehicle", "must be one vehicle or a batch with one leading axis", shape)
+    batched = len(shape) == 1
+    n = shape[0] if batched else 1
+    thrust = np.asarray(thrust, dtype=float)
+    if thrust.ndim > 1 or (thrust.ndim == 1 and thrust.shape != (n,)):
+        raise ParameterError("thrust", f"must be a number or one per vehicle ({n})", thrust.shape)
+    dtype = jnp.result_type(float)
+    model = compile_model(vehicle, jnp.broadcast_to(jnp.asarray(thrust, dtype), shape))
+    model = jax.tree.map(lambda a: jnp.broadcast_to(a, (n,)), model)
+    rate = np.broadcast_to(np.asarray(vehicle.rudder.rate_limit, float), (n,))
+    if rudder_rate is not None:
+        number_array("rudder_rate", rudder_rate)  # a number: not text or a bool
+        try:
+            r = float(rudder_rate)
+        except (TypeError, ValueError):
+            raise ParameterError("rudder_rate", "must be a number (rad/s) or None", type(rudder_rate).__name__) \
+                from None
+        if not r > 0:  # NaN too
+            raise ParameterError("rudder_rate", "must be > 0 (rad/s; inf: the rudder steps instantaneously)", r)
+        rate = np.full((n,), r)
+    if method is None:
+        method = Lanes()
+    if not isinstance(method, Lanes):
+        raise ParameterError("method", "manoeuvres locate their events on the lanes integrator: give "
+                             "remus_jax.Lanes(rtol, atol, max_steps)", type(method).__name__)
+    check_method(method)  # tolerances, max_steps, compaction a bool
+    if not method.compaction:
+        raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
+                             "event); leave it True", method.compaction)
+    return _Setup(model=model, n_designs=n, batched=batched,
+                  max_deflection=np.broadcast_to(np.asarray(vehicle.rudder.max_deflection, float), (n,)),
+                  rate=rate, length=np.broadcast_to(np.asarray(vehicle.hull.length, float), (n,)),
+                  U0=np.asarray(model.U0), Q=np.asarray(model.coefficients.Q), method=method)
+
+
+def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudder angle"):
+    """Rudder angles (rad): finite, within every design's maximum deflection, nonzero
+    unless `allow_zero`. Returns a 1-D numpy array."""
+    number_array(field, angles)  # numbers: not text, bools or float32
+    try:
+        a = np.asarray(angles, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(field, f"must be a {what} in rad, or an array of them") from None
+    scalar = a.ndim == 0
+    a = np.atleast_1d(a)
+    if a.ndim != 1 or a.size < 1:
+        raise ParameterError(field, f"must be a {what} in rad or a 1-D array of them", a.shape)
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(field, "must be finite (rad)", a.tolist() if not scalar else float(a[0]))
+    limit = float(np.min(setup.max_deflection))
+    bad = np.abs(a) > limit * (1 + 1e-12)
+    if np.any(bad):
+        raise ParameterError(field, f"must be within the maximum deflection +-{math.degrees(limit):g} deg "
+                             f"(rudder.max_deflection = {limit:g} rad)", float(a[np.argmax(bad)]))
+    if not allow_zero and np.any(a == 0):
+        raise ParameterError(field, f"must be nonzero (a {what} of 0 gives no manoeuvre)", 0.0)
+    return a
+
+
+def _positive(field, value) -> float:
+    """A number > 0 and finite (`remus_jax._misc.check`), as a float."""
+    check(field, value, "must be a number > 0", lambda v: (np.ndim(v) == 0) & (v > 0))
+    return float(value)
+
+
+def _seconds(field, value, default) -> float:
+    """A time (s): a number > 0 and finite, or `default` for None."""
+    return default if value is None else _positive(field, value)
+
+
+def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", settle_default=400.0):
+    # Time scales with L/U0 (Eq. 11 is homogeneous of degree 2 in the speeds). A hold for
+    # a steady state ends once settled, so a long default costs only where none is reached:
+    # 400 L/U0 lets a steady state of decay rate down to about 0.03 U0/L settle.
+    scale = float(np.max(setup.length / setup.U0))
+    return (_seconds(settle_field, settle_time, settle_default * scale),
+            _seconds("max_time", max_time, 400.0 * scale))
+
+
+def _lanes_of(setup: _Setup, n_per_design: int):
+    """(model with one leaf per lane, design index per lane, lane count padded to 8)."""
+    idx = np.repeat(np.arange(setup.n_designs), n_per_design)
+    n = idx.size
+    padded = pad_to_multiple(idx, 8)
+    model = jax.tree.map(lambda a: a[jnp.asarray(padded)], setup.model)
+    return model, idx, n, padded
+
+
+def _check_chunking(chunk, devices):
+    rule = "must be a positive multiple of 8"
+    n = check_count("chunk", chunk, 8, rule)
+    if n % 8:
+        raise ParameterError("chunk", rule, chunk)
+    return n, check_devices(devices)
+
+
+def _single(vehicle, where):
+    if isinstance(vehicle, Vehicle) and batch_shape(vehicle) != ():
+        raise ParameterError("vehicle", f"{where} takes a single vehicle, not a batch")
+
+
+def _scalar(field, value):
+    if np.ndim(value) != 0:
+        raise ParameterError(field, "must be one angle (rad), a number", np.shape(value))
