@@ -2,11 +2,11 @@
 the batch's leading axes (none for one item), indexed `result[i]` by a tree map, with
 `to_dict()` written once, generically, from the fields.
 
-A field's metadata says how `to_dict` writes it: `dict=False` leaves it out (the pieces
-of a run, say); `names=` a code-to-name table (a status code becomes its name);
-`unit="rad"` (`"rad/s"`) adds the value in degrees as `<name>_deg` (`<name>_deg_per_s`)
-after it. A class lists in
-`_DERIVED` the properties `to_dict` writes after the fields.
+A field's metadata (`result_field`) says how `to_dict` writes it: under which keys
+(default its name), each the value as it is or in degrees; none (`result_field(None)`)
+leaves it out (the pieces of a run, say); `names=` a code-to-name table (a status code
+becomes its name). A class lists in `_DERIVED` the properties `to_dict` writes after
+the fields.
 """
 
 from __future__ import annotations
@@ -23,7 +23,13 @@ from ._errors import ParameterError
 from ._misc import module_repr
 
 
-_DEGREES = {"rad": "deg", "rad/s": "deg_per_s"}  # a unit's value in degrees: the key's suffix
+def result_field(*keys, names=None, **kwargs):
+    """A field of a `Result` that `to_dict` writes under `keys` (none given: its name),
+    each a key (the value as it is) or `(key, "deg")` (the value, in rad or rad/s, in
+    degrees); `result_field(None)` leaves it out. `names` a code-to-name table for the
+    value (a status code written as its name); `kwargs` go to `equinox.field`."""
+    keys = () if keys == (None,) else (keys or None)
+    return eqx.field(metadata=dict(keys=keys, names=names), **kwargs)
 
 
 def _plain(x):
@@ -67,14 +73,18 @@ class Result(eqx.Module):
     def to_dict(self) -> dict:
         d = {}
         for f in dataclasses.fields(self):
-            if not f.metadata.get("dict", True):
+            keys = f.metadata.get("keys")
+            if keys == ():
                 continue
             value = _plain(getattr(self, f.name))
             names = f.metadata.get("names")
-            d[f.name] = value if names is None else _map(lambda c: names[int(c)], value)
-            suffix = _DEGREES.get(f.metadata.get("unit"))
-            if suffix is not None:
-                d[f"{f.name}_{suffix}"] = _map(math.degrees, value)
+            if names is not None:
+                value = _map(lambda c: names[int(c)], value)
+            for key in (f.name,) if keys is None else keys:
+                if isinstance(key, str):
+                    d[key] = value
+                else:  # (key, "deg")
+                    d[key[0]] = _map(math.degrees, value)
         for name in self._DERIVED:
             d[name] = _plain(getattr(self, name))
         return d

@@ -473,7 +473,7 @@ def manoeuvres(out: Path) -> dict:
     pull_ok = all(p.status == "success" for p in pulls.values()) and all(
         (not zero_turns[k] and p.residual_r == 0.0) or any(abs(p.residual_r - r) < 1e-9 for r in zero_turns[k])
         for k, p in pulls.items())
-    all_ok = all(t.status == "success" for t in turns.values()) and all(z.status == "success" for z in zigzags.values())
+    all_ok = all(t.ok for t in turns.values()) and all(z.ok for z in zigzags.values())
 
     def metres(x, L):
         return f"{x:.2f} m ({x / L:.2f} L)"

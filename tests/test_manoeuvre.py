@@ -702,6 +702,8 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.manoeuvre_history(rj.zigzag_test(v, T), t1=-1.0), "t1"),
     (lambda v, T: rj.turning_test(v, -1.0), "thrust"),
     (lambda v, T: rj.pullout_test(v, T, 1.0), "rudder"),
+    (lambda v, T: rj.imo_criteria(rj.turning_test(v, T, [0.1, 0.2])), "turning"),
+    (lambda v, T: rj.imo_criteria(rj.turning_test(v, T), rj.turning_test(v, T)), "zigzag10"),
     (lambda v, T: rj.spiral_test(v, T, hold_time=0.0), "hold_time"),
 ])
 def test_bad_input_is_a_parameter_error_naming_the_field(cfd, T, call, field):

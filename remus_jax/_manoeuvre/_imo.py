@@ -8,7 +8,8 @@ import math
 
 import numpy as np
 
-from ._history import manoeuvre_history
+from .._errors import ParameterError
+from ._history import check_single_test, manoeuvre_history
 from ._turning_circle import TurningTest
 from ._zigzag import ZigZagTest
 
@@ -89,7 +90,16 @@ def imo_criteria(turning: TurningTest, zigzag10: ZigZagTest | None = None,
     **Returns:** a list of seven `Criterion`, in the order above (advance, tactical
     diameter, initial turning, the 10/10 first and second overshoots, the 20/20 first
     overshoot, stopping); `passed` None where not computed, with the reason in `note`.
+
+    **Raises:** `remus_jax.ParameterError` naming `turning`, `zigzag10` or `zigzag20`
+    where it is not one item of its kind (a batch: index it, `result[i]`).
     """
+    for field, test, kind in (("turning", turning, TurningTest), ("zigzag10", zigzag10, ZigZagTest),
+                              ("zigzag20", zigzag20, ZigZagTest)):
+        if test is not None or field == "turning":
+            if not isinstance(test, kind):
+                raise ParameterError(field, f"must be a {kind.__name__}", type(test).__name__)
+            check_single_test(test, field, f"a {kind.__name__}")
     L, U = turning.length, turning.speed
     out = []
 

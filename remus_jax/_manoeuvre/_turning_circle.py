@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -13,7 +12,7 @@ import numpy as np
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
-from .._results import _map, _plain
+from .._results import _map, _plain, result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
 from ._program import (ABS_HEADING, MANOEUVRE_STATUS_NAMES, NOT_SETTLED, SETTLE, SETTLE_RATE, Run, _chunked_program,
@@ -48,21 +47,21 @@ class TurningTest(ManoeuvreResult):
     `drift_angle_deg`), the direction and the `_L` numbers.
     """
 
-    rudder: Any = eqx.field(metadata=dict(unit="rad"))
+    rudder: Any = result_field("rudder", ("rudder_deg", "deg"))
     rudder_rate: Any
     advance: Any
     transfer: Any
     tactical_diameter: Any
     steady_diameter: Any
-    drift_angle: Any = eqx.field(metadata=dict(unit="rad"))
+    drift_angle: Any = result_field("drift_angle", ("drift_angle_deg", "deg"))
     speed_loss: Any
     steady_r: Any
     time_90: Any
     time_180: Any
     length: Any
     speed: Any
-    status: Any = eqx.field(metadata=dict(names=MANOEUVRE_STATUS_NAMES))
-    pieces: Any = eqx.field(default=None, repr=False, metadata=dict(dict=False))
+    status: Any = result_field(names=MANOEUVRE_STATUS_NAMES)
+    pieces: Any = result_field(None, default=None, repr=False)
 
     _DERIVED = ("direction", "advance_L", "transfer_L", "tactical_diameter_L", "steady_diameter_L")
 

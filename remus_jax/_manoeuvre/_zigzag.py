@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -15,6 +14,7 @@ from .._errors import ParameterError
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
 from .._misc import check, pad_to_multiple
+from .._results import result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
 from ._program import (_SHORT_PIECES, HEADING, MANOEUVRE_STATUS_NAMES, YAW_EXTREMUM, _chunked_program,
@@ -43,24 +43,25 @@ class ZigZagTest(ManoeuvreResult):
     0, "success"; the numbers are NaN unless it is). `pieces` holds the run's pieces
     (`manoeuvre_history`, `fit_nomoto`). `name` is "rudder/heading" in degrees
     ("10/10"); `to_dict()` the fields (without `pieces`; the status as its name), the
-    angles also in degrees (`_deg`, `rudder_rate_deg_per_s`) and the name.
+    angles in degrees (`rudder_deg`, `heading_deg`, `first_overshoot_deg`,
+    `second_overshoot_deg`; the rate in rad/s and `rudder_rate_deg_per_s`), the times in
+    s with `_s` (`period_s`, `time_to_first_switch_s`, `switch_times_s`,
+    `extremum_times_s`), then `length`, `speed` and `status`.
     """
 
-    rudder: Any = eqx.field(metadata=dict(unit="rad"))
-    heading: Any = eqx.field(metadata=dict(unit="rad"))
-    rudder_rate: Any = eqx.field(metadata=dict(unit="rad/s"))
-    first_overshoot: Any = eqx.field(metadata=dict(unit="rad"))
-    second_overshoot: Any = eqx.field(metadata=dict(unit="rad"))
-    period: Any
-    time_to_first_switch: Any
-    switch_times: Any
-    extremum_times: Any
+    rudder: Any = result_field(("rudder_deg", "deg"))
+    heading: Any = result_field(("heading_deg", "deg"))
+    rudder_rate: Any = result_field("rudder_rate", ("rudder_rate_deg_per_s", "deg"))
+    first_overshoot: Any = result_field(("first_overshoot_deg", "deg"))
+    second_overshoot: Any = result_field(("second_overshoot_deg", "deg"))
+    period: Any = result_field("period_s")
+    time_to_first_switch: Any = result_field("time_to_first_switch_s")
+    switch_times: Any = result_field("switch_times_s")
+    extremum_times: Any = result_field("extremum_times_s")
     length: Any
     speed: Any
-    status: Any = eqx.field(metadata=dict(names=MANOEUVRE_STATUS_NAMES))
-    pieces: Any = eqx.field(default=None, repr=False, metadata=dict(dict=False))
-
-    _DERIVED = ("name",)
+    status: Any = result_field(names=MANOEUVRE_STATUS_NAMES)
+    pieces: Any = result_field(None, default=None, repr=False)
 
     @property
     def name(self):

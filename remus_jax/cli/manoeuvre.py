@@ -13,13 +13,6 @@ from . import _common
 #: What `--out` receives (a folder holding only these is a previous output, reused).
 OUTPUTS = ("turning_circle.png", "zigzag.png", "spiral.png")
 
-#: The JSON's zig-zag keys, each from its `rj.ZigZagTest.to_dict()` key.
-ZIGZAG_KEYS = {"name": "name", "rudder_deg": "rudder_deg", "heading_deg": "heading_deg",
-               "rudder_rate_deg_per_s": "rudder_rate_deg_per_s", "first_overshoot_deg": "first_overshoot_deg",
-               "second_overshoot_deg": "second_overshoot_deg", "period_s": "period",
-               "time_to_first_switch_s": "time_to_first_switch", "switch_times_s": "switch_times",
-               "extremum_times_s": "extremum_times", "status": "status"}
-
 CRITERIA_NOTE = ("IMO MSC.137(76) manoeuvring standards for ships, applied to the AUV by analogy "
                  "(turning circle at the maximum deflection; overshoot limits by L/U)")
 
@@ -104,8 +97,8 @@ def run(args) -> int:
                              "tactical_diameter_L", "steady_diameter_L", "drift_angle_deg", "speed_loss", "steady_r",
                              "time_90", "time_180", "direction", "status")},
     }
-    z = zz.to_dict()
-    out["zigzag"] = {key: z[field] for key, field in ZIGZAG_KEYS.items()}
+    out["zigzag"] = {"name": zz.name, **{k: v for k, v in zz.to_dict().items()
+                                         if k not in ("rudder_rate", "length", "speed")}}
     out["pullout"] = {k: v for k, v in pull.to_dict().items() if k != "rudder_rate"}
     out["pullout"]["rudder_rate_deg_per_s"] = math.degrees(pull.rudder_rate)
     out["nomoto"] = linear.to_dict()
