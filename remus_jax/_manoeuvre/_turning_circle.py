@@ -22,6 +22,12 @@ from ._setup import _check_angles, _check_chunking, _positive, _setup, _times
 __all__ = ["TurningTest", "turning_test"]
 
 
+def _in_lengths(field: str) -> property:
+    """A distance field in body lengths L, as a property."""
+    return property(lambda self: getattr(self, field) / self.length,
+                    doc=f"`{field}` in body lengths L (`{field} / length`).")
+
+
 class TurningTest(ManoeuvreResult):
     """Turning circles from straight running at x0 with a rudder step or ramp (ship
     practice; docs/manoeuvres.md, "Turning circle"), as `turning_test` returns them: one
@@ -70,21 +76,10 @@ class TurningTest(ManoeuvreResult):
         """"port" or "starboard" (a nested list for a batch): the side of the steady turn."""
         return _map(lambda r: "starboard" if r > 0 else "port", _plain(self.steady_r))
 
-    @property
-    def advance_L(self):
-        return self.advance / self.length
-
-    @property
-    def transfer_L(self):
-        return self.transfer / self.length
-
-    @property
-    def tactical_diameter_L(self):
-        return self.tactical_diameter / self.length
-
-    @property
-    def steady_diameter_L(self):
-        return self.steady_diameter / self.length
+    advance_L = _in_lengths("advance")
+    transfer_L = _in_lengths("transfer")
+    tactical_diameter_L = _in_lengths("tactical_diameter")
+    steady_diameter_L = _in_lengths("steady_diameter")
 
 
 def _until_180(run: Run) -> Run:
