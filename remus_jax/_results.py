@@ -1,0 +1,90 @@
+"""Results that hold one item or a batch: an equinox Module whose fields are arrays with
+the batch's leading axes (none for one item), indexed `result[i]` by a tree map, with
+`to_dict()` written once, generically, from the fields.
+
+A field's metadata (`result_field`) says how `to_dict` writes it: under which keys
+(default its name), each the value as it is or in degrees; none (`result_field(None)`)
+leaves it out (the pieces of a run, say); `names=` a code-to-name table (a status code
+becomes its name). A class lists in `_DERIVED` the properties `to_dict` writes after
+the fields.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import ClassVar
+
+import equinox as eqx
+import jax
+import numpy as np
+
+from ._errors import ParameterError
+from ._misc import module_repr
+
+
+def result_field(*keys, names=None, **kwargs):
+    """A field of a `Result` that `to_dict` writes under `keys` (none given: its name),
+    each a key (the value as it is) or `(key, "deg")` (the value, in rad or rad/s, in
+    degrees); `result_field(None)` leaves it out. `names` a code-to-name table for the
+    value (a status code written as its name); `kwargs` go to `equinox.field`."""
+    keys = () if keys == (None,) else (keys or None)
+    return eqx.field(metadata=dict(keys=keys, names=names), **kwargs)
+
+
+def _plain(x):
+    """A value as JSON-ready Python: numbers as float/int/bool, arrays as (nested) lists."""
+    if isinstance(x, (np.ndarray, np.generic, jax.Array)):
+        return np.asarray(x).tolist()
+    if isinstance(x, tuple):
+        return [_plain(v) for v in x]
+    return x
+
+
+def _map(f, x):
+    """`f` on every number of `x` (a number or a nested list)."""
+    return [_map(f, v) for v in x] if isinstance(x, list) else f(x)
+
+
+class Result(eqx.Module):
+    """The base of the batched results: `shape` the batch's shape (() for one item, the
+    shape of the field named by `_SHAPE_FIELD`), `result[i]` item `i` (or a sub-batch) of
+    every field by a tree map, `to_dict()` the fields as JSON-ready Python (module
+    docstring)."""
+
+    _SHAPE_FIELD: ClassVar[str] = "status"
+    _DERIVED: ClassVar[tuple] = ()
+
+    def __repr__(self):
+        return module_repr(self)
+
+    @property
+    def shape(self) -> tuple:
+        return np.shape(getattr(self, self._SHAPE_FIELD))
+
+    def __getitem__(self, index):
+        shape = self.shape
+        try:
+            np.empty(shape)[index]
+        except (IndexError, TypeError, ValueError):
+            raise ParameterError("index", f"must index the batch's shape {shape}", index) from None
+        return jax.tree.map(lambda a: a[index], self)
+
+    def to_dict(self) -> dict:
+        d = {}
+        for f in dataclasses.fields(self):
+            keys = f.metadata.get("keys")
+            if keys == ():
+                continue
+            value = _plain(getattr(self, f.name))
+            names = f.metadata.get("names")
+            if names is not None:
+                value = _map(lambda c: names[int(c)], value)
+            for key in (f.name,) if keys is None else keys:
+                if isinstance(key, str):
+                    d[key] = value
+                else:  # (key, "deg")
+                    d[key[0]] = _map(math.degrees, value)
+        for name in self._DERIVED:
+            d[name] = _plain(getattr(self, name))
+        return d
