@@ -1,5 +1,5 @@
 """The pieces of a manoeuvre's run and its time history: each piece integrated again from
-its recorded start (docs/manoeuvres.md, "Time histories")."""
+its recorded start (docs/manoeuvres.md, "Manoeuvres by simulation")."""
 
 from __future__ import annotations
 
