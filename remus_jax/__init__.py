@@ -151,6 +151,7 @@ _EXPORTS = {
     "phase_portrait": ("._portrait", "phase_portrait"),
     "sample_box": ("._portrait", "sample_box"),
     "stable_manifold": ("._portrait", "stable_manifold"),
+    "portrait_times": ("._portrait", "portrait_times"),
     "BifurcationDiagram": ("._spiral", "BifurcationDiagram"),
     "DiagramBranch": ("._spiral", "DiagramBranch"),
     "SpiralBranch": ("._spiral", "SpiralBranch"),
@@ -304,7 +305,15 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         sample_disturbances,
         sample_inputs,
     )
-    from ._portrait import DEFAULT_BOX, PhasePortrait, equilibrium_label, phase_portrait, sample_box, stable_manifold
+    from ._portrait import (
+        DEFAULT_BOX,
+        PhasePortrait,
+        equilibrium_label,
+        phase_portrait,
+        portrait_times,
+        sample_box,
+        stable_manifold,
+    )
     from ._spiral import (
         BifurcationDiagram,
         DiagramBranch,
@@ -392,6 +401,7 @@ __all__ = [
     "simulate_final", "LinearTails", "linear_tails",
     # portraits
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
+    "portrait_times",
     # continuation
     "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
     "CONTINUATION_STATUS_NAMES",

@@ -1,5 +1,5 @@
-"""Phase portraits (Fig. 11): the fate of many initial states, basin fractions, and the
-saddle's stable manifold Ws.
+"""Phase portraits (Fig. 11): the fate of many initial states, basin fractions, the
+saddle's stable manifold Ws, and the save times to draw their trajectories.
 
 The trajectories are integrated by an integration method given as a value
 (`remus_jax.Lanes` by default, with linear tails), chunk by chunk, the chunks split
@@ -13,7 +13,6 @@ import dataclasses
 import functools
 from typing import Callable
 
-import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,7 +21,7 @@ from ._current import CalmWater
 from ._equilibria import Equilibrium, equilibria_of
 from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
-from ._integrate._simulate import integrate_trajectories
+from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
 from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
@@ -30,7 +29,8 @@ from ._sharding import check_devices, device_map, gather, put
 from ._stability import jacobian_x0_of
 from ._vehicle import Vehicle, check_single
 
-__all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
+__all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
+           "portrait_times"]
 
 #: The default box of initial states, non-dimensional (nu / U0): u/U0, v/U0, r/U0 (1/m);
 #: symmetric in v and r.
@@ -283,54 +283,87 @@ def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None):
     )
 
 
-def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e-4, t_back: float = 4.0,
-                    n_times: int = 200, box=None):
-    """The stable manifold Ws of the saddle x0 (2-D here), by backward integration.
+def portrait_times(t1: float, n: int = 600) -> np.ndarray:
+    """Save times for drawing trajectories of a portrait over [0, t1].
 
-    Starts on a circle of `radius` (per unit U0) around x0 in its stable eigenspace (the
-    span of the eigenvectors of Eq. 14 with negative eigenvalues) and integrates `t_back`
-    s backwards in time, saving `n_times` states each. Backwards, the surge drag makes u
-    blow up in finite time, so trajectories that fail are kept up to their last finite
-    state. (This covers Ws near x0; `remus_jax.reproduce.stable_manifold_sheet` traces the
-    whole sheet from the straight-running line, which lies on Ws.)
+    Geometric from 0.01 s (the fast sway-yaw transients last about a second) merged with a
+    uniform grid (the slow spirals into the turning equilibria), about `n` times in all.
+
+    **Arguments:** `t1` the horizon (s, > 0); `n` about how many times (>= 4; default 600).
+
+    **Returns:** a numpy array of times (s), strictly increasing from 0 to `t1`.
+    """
+    if not (np.isfinite(t1) and t1 > 0):
+        raise ParameterError("t1", "must be > 0 (s)", t1)
+    if int(n) < 4:
+        raise ParameterError("n", "must be >= 4", n)
+    early = np.geomspace(min(0.01, t1 / 10), t1, int(n) // 2)
+    return np.unique(np.concatenate([[0.0], early, np.linspace(0.0, t1, int(n) - int(n) // 2)]))
+
+
+def stable_manifold(vehicle: Vehicle, thrust, box=None, *, seeds: int = 31, eps: float = 1e-5, t_back: float = 8.0,
+                    n_s: int = 48) -> np.ndarray:
+    """Points spread over the stable manifold Ws of the saddle x0 (2-D here) inside `box`,
+    by backward integration, to draw it as a surface.
+
+    Ws holds the straight-running line v = r = 0 (every straight run settles to U0), and
+    along that line its tangent is the fast stable eigenvector e1 of x0 (the sway-yaw
+    block of the Jacobian at (u, 0, 0) is u/U0 times that of Eq. 14, so it has the same
+    eigenvectors). Starting at (U0 + d, 0, 0) +- `eps` e1 for `seeds` offsets d in
+    [-0.2, 0.19] U0 and integrating `t_back` s backwards (`remus_jax.simulate`, which
+    contracts any error across Ws) traces Ws over the box: starting on a small circle
+    around x0 instead would cover only a strip near u = U0, the backward flow stretching
+    far more along e1 than along the slow surge direction. Each path, until it first
+    leaves the box, is resampled at `n_s` even steps of its distance along e1.
 
     **Arguments:**
 
-    - `vehicle`, `thrust`: the model; x0 must be a saddle with a 2-D stable manifold.
-    - `n`: starting points on the circle (>= 3); `radius`: its radius per unit U0.
-    - `t_back`: how far back in time (s); `n_times`: states saved per trajectory.
-    - `box`: ((min, max) per u, v, r, in m/s and rad/s): keep only the points inside it.
+    - `vehicle`, `thrust`: one vehicle and T (N); x0 must be a saddle with a 2-D stable
+      manifold (one unstable eigenvalue, real eigenvalues).
+    - `box`: ((min, max) of u, v, r, in m/s and rad/s); default `DEFAULT_BOX` times U0.
+    - `seeds`: starting offsets along the straight-running line (>= 2); `eps`: the
+      distance (m/s) from the line along e1 (> 0); `t_back`: how far back in time (s,
+      > 0); `n_s`: resampled points per path (>= 2).
 
-    **Returns:** `(points, trajectories)`: points on Ws (m, 3) and the raw trajectories
-    (n, n_times, 3), NaN after a trajectory stops.
+    **Returns:** the points (m, 3) on Ws inside `box` (m/s, m/s, rad/s).
+
+    **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `box`, `seeds`,
+    `eps`, `t_back`, `n_s`).
     """
-    n = check_count("n", n, 3)
-    n_times = check_count("n_times", n_times, 2)
-    if not (np.isfinite(radius) and radius > 0):
-        raise ParameterError("radius", "must be > 0", radius)
+    seeds = check_count("seeds", seeds, 2)
+    n_s = check_count("n_s", n_s, 2)
+    if not (np.isfinite(eps) and eps > 0):
+        raise ParameterError("eps", "must be > 0 (m/s)", eps)
     if not (np.isfinite(t_back) and t_back > 0):
         raise ParameterError("t_back", "must be > 0 (s)", t_back)
     check_single(vehicle, "stable_manifold")
     model = compile_model(vehicle, thrust)
     U0 = float(model.U0)
-    jac = np.asarray(jacobian_x0_of(model))
-    w, vecs = np.linalg.eig(jac)
-    stable = np.nonzero(w.real < 0)[0]
-    if stable.size != 2 or np.any(np.abs(w.imag) > 0) or np.sum(w.real > 0) != 1:
+    b = _check_box(DEFAULT_BOX) * U0 if box is None else _check_box(box)
+    w, vecs = np.linalg.eig(np.asarray(jacobian_x0_of(model)))
+    if np.sum(w.real > 0) != 1 or np.sum(w.real < 0) != 2 or np.any(np.abs(w.imag) > 0):
         raise ParameterError("vehicle", "x0 must be a saddle with a 2-D stable manifold (one unstable eigenvalue)")
-    e1, e2 = (np.real(vecs[:, i]) / np.linalg.norm(vecs[:, i]) for i in stable)
-    theta = np.linspace(0.0, 2 * np.pi, int(n), endpoint=False)
-    x0 = np.array([U0, 0.0, 0.0])
-    starts = x0 + radius * U0 * (np.cos(theta)[:, None] * e1 + np.sin(theta)[:, None] * e2)
-    ts = np.linspace(0.0, -float(t_back), int(n_times))
-    dtype = jnp.result_type(float)
-    ys, _ = integrate_trajectories(model, jnp.asarray(starts, dtype=dtype), jnp.asarray(ts, dtype=dtype), CalmWater(),
-                                   None, diffrax.Tsit5(), 1e-8, 1e-10, 20_000, None)
-    ys = np.array(ys)
-    ys[~np.isfinite(ys).all(axis=-1)] = np.nan
-    pts = ys.reshape(-1, 3)
-    keep = np.isfinite(pts).all(axis=1)
-    if box is not None:
-        b = _check_box(box)
-        keep &= np.all((pts >= b[:, 0]) & (pts <= b[:, 1]), axis=1)
-    return pts[keep], ys
+    e1 = np.real(vecs[:, int(np.argmin(w.real))])
+    e1 = e1 / np.linalg.norm(e1)
+    d = np.linspace(-0.2, 0.19, int(seeds)) * U0
+    axis = np.stack([U0 + d, np.zeros_like(d), np.zeros_like(d)], axis=1)
+    starts = np.concatenate([axis + eps * e1, axis - eps * e1])
+    ts = np.linspace(0.0, -float(t_back), 400)
+    ys = np.array(simulate(vehicle, thrust, starts, ts, max_steps=4096).ys)
+    inside = np.isfinite(ys).all(axis=-1) & np.all((ys >= b[:, 0]) & (ys <= b[:, 1]), axis=-1)
+    sign = np.repeat([1.0, -1.0], len(d))
+    along = np.einsum("ktj,j->kt", ys[..., 1:], e1[1:]) / np.dot(e1[1:], e1[1:]) * sign[:, None]
+    reach = float(np.min(np.abs(b[1:]).max(axis=1) / np.maximum(np.abs(e1[1:]), 1e-12)))  # leaves the box there
+    grid = np.linspace(0.0, reach, int(n_s))
+    points = []
+    for k in range(len(starts)):
+        # The path until it first leaves the box, where its distance along e1 grows.
+        stop = np.argmin(inside[k]) if not inside[k].all() else len(ts)
+        s, y = along[k, :stop], ys[k, :stop]
+        if len(s) < 2:
+            continue
+        keep = np.r_[True, np.diff(np.maximum.accumulate(s)) > 0]
+        s, y = s[keep], y[keep]
+        g = grid[(grid >= s[0]) & (grid <= s[-1])]
+        points.append(np.stack([np.interp(g, s, y[:, i]) for i in range(3)], axis=1))
+    return np.concatenate(points) if points else np.zeros((0, 3))

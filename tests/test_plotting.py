@@ -1,8 +1,6 @@
 """Figures as a reader sees them: every mark drawn has a legend entry that looks like it,
 and nothing in a legend is missing from the plot."""
 
-import math
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -11,12 +9,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 import remus_jax as rj  # noqa: E402
-from remus_jax import plotting, reproduce  # noqa: E402
+from remus_jax import plotting  # noqa: E402
 
-import reference as ref  # noqa: E402
 
 U0 = 1.5
 
@@ -33,7 +29,7 @@ def portrait(cfd_portrait):
 
 @pytest.fixture(scope="module")
 def sheet(cfd, T):
-    return reproduce.stable_manifold_sheet(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+    return rj.stable_manifold(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
 
 
 @pytest.fixture(scope="module")
@@ -49,41 +45,6 @@ def is_at(line, x, y):
 
 def legend_entries(legend):
     return dict(zip((t.get_text() for t in legend.get_texts()), legend.legend_handles))
-
-
-def test_portrait_times_resolve_the_fastest_transient(cfd, T):
-    fastest = max(abs(z.real) for e in rj.find_equilibria(cfd, T) for z in e.eigenvalues)
-    ts = reproduce.portrait_times(100.0)
-    assert ts[0] == 0.0 and ts[-1] == 100.0 and np.all(np.diff(ts) > 0)
-    early = ts[ts <= 3.0 / fastest]  # three time constants of the fastest mode
-    assert np.max(np.diff(early)) <= 0.1 / fastest
-    assert np.max(np.diff(ts)) <= 100.0 / 250  # and the slow spirals are not cut into chords
-    with pytest.raises(rj.ParameterError, match="t1"):
-        reproduce.portrait_times(0.0)
-
-
-def _final_yaw_rate(y0, p, thrust, t1=60.0):
-    sol = solve_ivp(lambda t, y: ref.eq10_rates(y, p, thrust), (0.0, t1), y0, rtol=1e-9, atol=1e-11)
-    return sol.y[2, -1]
-
-
-def test_ws_sheet_is_the_basin_boundary_by_an_independent_scipy_model(sheet):
-    # Ws spans the sampled box, not only a strip at u = U0 ...
-    assert np.ptp(sheet[:, 0]) > 1.0 * U0 and np.max(np.abs(sheet[:, 2])) > 0.4 * U0
-    # ... and states just either side of it (along x0's unstable eigenvector, from a
-    # finite-difference Jacobian of the numpy model) turn opposite ways.
-    p = ref.totals("cfd")
-    thrust = -p["Xuu"] * U0**2
-    x0 = np.array([U0, 0.0, 0.0])
-    jac = np.stack([(ref.eq10_rates(x0 + h, p, thrust) - ref.eq10_rates(x0 - h, p, thrust)) / 2e-6
-                    for h in np.eye(3) * 1e-6], axis=1)
-    w, vecs = np.linalg.eig(jac)
-    unstable = np.real(vecs[:, np.argmax(w.real)])
-    rng = np.random.default_rng(0)
-    for point in sheet[rng.choice(len(sheet), 10, replace=False)]:
-        a = _final_yaw_rate(point + 0.01 * unstable, p, thrust)
-        b = _final_yaw_rate(point - 0.01 * unstable, p, thrust)
-        assert abs(a) > 0.3 and abs(b) > 0.3 and math.copysign(1, a) != math.copysign(1, b), point
 
 
 def test_portrait_legend_lists_what_is_drawn(portrait, trajectories, sheet):

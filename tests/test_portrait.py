@@ -44,18 +44,50 @@ def test_mirror_states_have_mirror_fates(cfd, portrait):
     np.testing.assert_array_equal(labels[q.fate], [swap[x] for x in labels[portrait.fate]])
 
 
-def test_stable_manifold_separates_the_basins(cfd):
-    # As `remus-jax portrait` draws it (96 trajectories, 4 s back, 200 times): one compiled solve.
-    pts, ys = pp.stable_manifold(cfd, T, n=96)
-    assert pts.shape[1] == 3 and len(pts) > 50
-    w, vecs = np.linalg.eig(np.asarray(rj.jacobian_x0(cfd, T)))
+def _final_yaw_rate(y0, p, thrust, t1=60.0):
+    sol = scipy.integrate.solve_ivp(lambda t, y: eq10_rates(y, p, thrust), (0.0, t1), y0, rtol=1e-9, atol=1e-11)
+    return sol.y[2, -1]
+
+
+def test_stable_manifold_spans_the_box_and_is_the_basin_boundary_by_an_independent_scipy_model(cfd):
+    U0 = 1.5
+    sheet = pp.stable_manifold(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+    box = np.array(rj.DEFAULT_BOX) * U0
+    assert sheet.shape[1] == 3 and np.all((sheet >= box[:, 0]) & (sheet <= box[:, 1]))
+    # Ws spans the sampled box, not only a strip at u = U0 ...
+    assert np.ptp(sheet[:, 0]) > 1.0 * U0 and np.max(np.abs(sheet[:, 2])) > 0.4 * U0
+    # ... and states just either side of it (along x0's unstable eigenvector, from a
+    # finite-difference Jacobian of the numpy model) turn opposite ways.
+    p = totals("cfd")
+    thrust = -p["Xuu"] * U0**2
+    x0 = np.array([U0, 0.0, 0.0])
+    jac = np.stack([(eq10_rates(x0 + h, p, thrust) - eq10_rates(x0 - h, p, thrust)) / 2e-6
+                    for h in np.eye(3) * 1e-6], axis=1)
+    w, vecs = np.linalg.eig(jac)
     unstable = np.real(vecs[:, np.argmax(w.real)])
-    two_s_back = int(np.argmin(np.abs(np.linspace(0.0, -4.0, 200) + 2.0)))
-    for traj in ys[[12, 36, 72]]:
-        p = traj[two_s_back]  # a point far from x0 on Ws
-        assert np.all(np.isfinite(p))
-        fates = pp.phase_portrait(cfd, T, np.stack([p + 1e-6 * unstable, p - 1e-6 * unstable]), chunk=2)
-        assert sorted(fates.labels[i] for i in fates.fate) == ["port turn", "starboard turn"]
+    rng = np.random.default_rng(0)
+    for point in sheet[rng.choice(len(sheet), 10, replace=False)]:
+        a = _final_yaw_rate(point + 0.01 * unstable, p, thrust)
+        b = _final_yaw_rate(point - 0.01 * unstable, p, thrust)
+        assert abs(a) > 0.3 and abs(b) > 0.3 and math.copysign(1, a) != math.copysign(1, b), point
+
+
+def test_stable_manifold_needs_a_saddle(cfd):
+    # The straight-line-stable design (arm x2.2): x0 is a stable node, no 2-D Ws to trace.
+    with pytest.raises(rj.ParameterError, match="saddle") as e:
+        pp.stable_manifold(rj.scale_rudder(cfd, arm_scale=2.2), T)
+    assert e.value.field == "vehicle"
+
+
+def test_portrait_times_resolve_the_fastest_transient(cfd):
+    fastest = max(abs(z.real) for e in rj.find_equilibria(cfd, T) for z in e.eigenvalues)
+    ts = rj.portrait_times(100.0)
+    assert ts[0] == 0.0 and ts[-1] == 100.0 and np.all(np.diff(ts) > 0)
+    early = ts[ts <= 3.0 / fastest]  # three time constants of the fastest mode
+    assert np.max(np.diff(early)) <= 0.1 / fastest
+    assert np.max(np.diff(ts)) <= 100.0 / 250  # and the slow spirals are not cut into chords
+    with pytest.raises(rj.ParameterError, match="t1"):
+        rj.portrait_times(0.0)
 
 
 def test_portrait_counts_failed_trajectories_instead_of_aborting(cfd):

@@ -163,7 +163,7 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, capti
         _common.progress("stable manifold of x0")
         box = np.array(rj.DEFAULT_BOX) * U0
         box[0] = (0.0, 2.0 * U0)
-        manifold, _ = rj.stable_manifold(vehicle, thrust, n=96, box=box)
+        manifold = rj.stable_manifold(vehicle, thrust, box)
     except rj.ParameterError:
         manifold = None  # x0 is not a saddle with a 2-D stable manifold
     n = len(result.fate)
