@@ -309,7 +309,7 @@ def block_spiral(docs) -> str:
     s, r = d["sizes"], d["results"]
     rows = []
     for name, label in [("remus_jax_spiral_curve", "remus_jax `spiral_curve` (continuation, folds located)"),
-                        ("remus_jax_spiral_curve_batch", f"remus_jax `spiral_curve_batch`, {s['batch']} designs a call"),
+                        ("remus_jax_spiral_curve_batch", f"remus_jax `spiral_curve` of a batch, {s['batch']} designs a call"),
                         ("scipy_grid", f"scipy `fsolve` grid: {s['grid']} rudder angles x {s['starts_per_angle']} "
                                        "starts, one process")]:
         t = timing(d, name)

@@ -4,7 +4,7 @@
 
 (a) `remus_jax.spiral_curve` of the nominal CFD vehicle at U0 = 1.5 m/s over +-13.6 deg:
 the continuation of every steady turn through x0, both folds located to 1e-10, and the
-equilibria at the two rudder bounds; (b) `remus_jax.spiral_curve_batch` of `--batch`
+equilibria at the two rudder bounds; (b) `remus_jax.spiral_curve` of a batch of `--batch`
 designs (the CFD vehicle's hydrodynamic coefficients perturbed by +-10 %); (c) what one
 does without continuation: at each of `--grid` rudder angles evenly inside the same range,
 `scipy.optimize.fsolve` from a grid of 24 starts on the independent numpy Eq. 10 model
@@ -62,7 +62,7 @@ def scipy_grid(p, T, angles):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--grid", type=int, default=101, help="rudder angles of the scipy grid inside +-13.6 deg")
-    ap.add_argument("--batch", type=int, default=64, help="designs in the spiral_curve_batch call")
+    ap.add_argument("--batch", type=int, default=64, help="designs in the batched spiral_curve call")
     ap.add_argument("--repeat", type=int, default=5, help="timed calls of each method")
     add_output_args(ap)
     args = ap.parse_args(argv)
@@ -80,9 +80,9 @@ def main(argv=None):
 
     batch = rj.perturbed_vehicles(v, jax.random.key(0), args.batch, percent=10.0)
     curves, timings["remus_jax_spiral_curve_batch"] = repeat_timing(
-        lambda: rj.spiral_curve_batch(batch, T), k, items=args.batch)
+        lambda: rj.spiral_curve(batch, T), k, items=args.batch)
     t = timings["remus_jax_spiral_curve_batch"]
-    log(f"spiral_curve_batch: median {t['median_s']:.3f} s for {args.batch} designs "
+    log(f"spiral_curve of a batch: median {t['median_s']:.3f} s for {args.batch} designs "
         f"({t['per_s']['median']:.1f} curves/s), first call {t['first_call_s']:.1f} s")
 
     angles = np.linspace(-md, md, args.grid + 2)[1:-1]  # inside the range: the curve's ends lie on its bounds

@@ -61,13 +61,11 @@ _EXPORTS = {
     "DESIGN_METHODS": ("._design", "DESIGN_METHODS"),
     "OBJECTIVES": ("._design", "OBJECTIVES"),
     "DesignResult": ("._design", "DesignResult"),
-    "Sweep": ("._design", "Sweep"),
     "critical_scale": ("._design", "critical_scale"),
     "eigenvalue_gradients": ("._design", "eigenvalue_gradients"),
     "optimise_rudder": ("._design", "optimise_rudder"),
     "optimise_rudder_batch": ("._design", "optimise_rudder_batch"),
     "robust_rudder": ("._design", "robust_rudder"),
-    "rudder_sweep": ("._design", "rudder_sweep"),
     "stability_map": ("._design", "stability_map"),
     "FRONT_FAMILIES": ("._design", "FRONT_FAMILIES"),
     "DesignFront": ("._design", "DesignFront"),
@@ -159,7 +157,6 @@ _EXPORTS = {
     "SpiralFold": ("._spiral", "SpiralFold"),
     "bifurcation_diagram": ("._spiral", "bifurcation_diagram"),
     "spiral_curve": ("._spiral", "spiral_curve"),
-    "spiral_curve_batch": ("._spiral", "spiral_curve_batch"),
     "StabilityCriteria": ("._stability", "StabilityCriteria"),
     "eigenvalues": ("._stability", "eigenvalues"),
     "forward_speed": ("._stability", "forward_speed"),
@@ -239,13 +236,11 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         DESIGN_METHODS,
         OBJECTIVES,
         DesignResult,
-        Sweep,
         critical_scale,
         eigenvalue_gradients,
         optimise_rudder,
         optimise_rudder_batch,
         robust_rudder,
-        rudder_sweep,
         stability_map,
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
@@ -322,7 +317,6 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         SpiralFold,
         bifurcation_diagram,
         spiral_curve,
-        spiral_curve_batch,
     )
     from ._stability import (
         StabilityCriteria,
@@ -406,11 +400,11 @@ __all__ = [
     "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
     "CONTINUATION_STATUS_NAMES",
     # manoeuvres: the spiral curve and Fig. 14 by continuation
-    "spiral_curve", "spiral_curve_batch", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",
+    "spiral_curve", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",
     "BifurcationDiagram", "DiagramBranch",
     # design
-    "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "Sweep", "critical_scale", "eigenvalue_gradients",
-    "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+    "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "critical_scale", "eigenvalue_gradients",
+    "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
     # design for turning: the steady turn at a rudder angle, the design's constraints
     "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
     # the trade-off front of stability against turning; movable rudders (Fig. 13)

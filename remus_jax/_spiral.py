@@ -20,9 +20,9 @@ march serves the spiral curve and Fig. 14.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,7 +38,6 @@ __all__ = [
     "SpiralBranch",
     "SpiralCurve",
     "spiral_curve",
-    "spiral_curve_batch",
     "DiagramBranch",
     "BifurcationDiagram",
     "bifurcation_diagram",
@@ -79,8 +78,7 @@ def _deg(x):
 # Results
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class SpiralFold:
+class SpiralFold(eqx.Module):
     """A fold of the spiral curve: a steady turn where dr(r) turns back (a saddle-node).
 
     `rudder` the rudder angle (rad; `rudder_deg` in degrees); `state` (u, v, r) there
@@ -122,8 +120,7 @@ class SpiralFold:
                 f"r={self.r:.10g}, residual={self.residual:.1e}, converged={self.converged})")
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class SpiralBranch:
+class SpiralBranch(eqx.Module):
     """A part of the spiral curve of one stability: `rudder` (m,) rad, `state` (m, 3)
     (u, v, r), `stable` whether its steady turns are stable. A part that ends at a fold
     ends on the located fold point, which the next part starts from."""
@@ -148,9 +145,10 @@ class SpiralBranch:
                 f"{self.rudder_deg[-1]:.6g}, r {self.r[0]:.6g} -> {self.r[-1]:.6g})")
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class SpiralCurve:
-    """The spiral curve of a vehicle at a thrust: its steady turns against the rudder angle.
+class SpiralCurve(eqx.Module):
+    """The spiral curve of a vehicle at a thrust: its steady turns against the rudder angle;
+    or the curves of a batch of vehicles (`spiral_curve` of a batch), `curves[i]` the
+    curve of vehicle i (`len(curves)` of them; iterating gives each).
 
     The points: `rudder` (m,) the rudder angle dr (rad; `rudder_deg`), `state` (m, 3) the
     steady (u, v, r) (m/s, m/s, rad/s), `stable` (m,) whether each is stable (every
@@ -175,6 +173,13 @@ class SpiralCurve:
     decreasing dr (None where a bound is 0), then one per further piece; `status` their
     statuses (`remus_jax.CONTINUATION_STATUS_NAMES`; "skipped" for None). `ok` is true
     when every march ended on a rudder bound, so the curve spans the bounds.
+
+    A batch holds the same fields with a leading axis: the points padded to the longest
+    curve (`piece` -1 on padding, NaN values), `thrust` and `U0` arrays (B,), and `folds`,
+    `marches`, `status` one tuple per curve; `curves[i]` takes item i of every field and
+    drops the padding, giving the curve `spiral_curve` gives that vehicle alone. The
+    properties and methods of one curve (`ok`, `loop_width_deg`, `bistable()`,
+    `branches()`, `to_dict()`) ask for one: index the batch first.
     """
 
     rudder: np.ndarray
@@ -188,6 +193,41 @@ class SpiralCurve:
     U0: float
     marches: tuple[Branch | None, ...]
     status: tuple[str, ...]
+
+    @property
+    def batched(self) -> bool:
+        """Whether this holds the curves of a batch of vehicles (leading axis of the points)."""
+        return np.ndim(self.rudder) == 2
+
+    @property
+    def shape(self) -> tuple:
+        """The batch's shape: () for one curve, (B,) for a batch."""
+        return np.shape(self.rudder)[:-1]
+
+    def _one(self, what: str):
+        if self.batched:
+            raise ParameterError("curve", f"{what} is of one curve: this is a batch of {len(self)}, index it "
+                                 "first (curves[i])")
+
+    def __getitem__(self, index) -> SpiralCurve:
+        if not self.batched:
+            raise ParameterError("index", "one curve is not a batch: only a batch of curves is indexed")
+        n = len(self)
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)) or not -n <= index < n:
+            raise ParameterError("index", f"must be a whole number in [-{n}, {n})", index)
+        i = int(index) % n
+        keep = np.asarray(self.piece[i]) >= 0
+        points = jax.tree.map(lambda a: np.asarray(a[i])[keep], (self.rudder, self.state, self.stable, self.radius,
+                                                                 self.piece))
+        rudder, state, stable, radius, piece = points
+        return SpiralCurve(rudder=rudder, state=state, stable=stable, radius=radius, piece=piece, folds=self.folds[i],
+                           rudder_bounds=self.rudder_bounds, thrust=float(self.thrust[i]), U0=float(self.U0[i]),
+                           marches=self.marches[i], status=self.status[i])
+
+    def __iter__(self):
+        if not self.batched:
+            raise ParameterError("curve", "one curve is not a batch: only a batch of curves is iterated")
+        return (self[i] for i in range(len(self)))
 
     @property
     def rudder_deg(self) -> np.ndarray:
@@ -207,6 +247,7 @@ class SpiralCurve:
 
     @property
     def ok(self) -> bool:
+        self._one("ok")
         return all(s in ("p_bound", "skipped") for s in self.status)
 
     @property
@@ -214,22 +255,26 @@ class SpiralCurve:
         """The width (degrees) of the rudder range within the bounds over which two stable
         steady turns coexist: the spiral test's hysteresis loop, between the two folds of
         an unstable vehicle's curve; 0 for a single-valued curve."""
+        self._one("loop_width_deg")
         return float(_deg(_measure(self.bistable())))
 
     def bistable(self) -> list[tuple[float, float]]:
         """The rudder intervals (rad) where two stable steady turns coexist: the union of the
         overlaps, in rudder angle, of the curve's stable parts (`branches()`)."""
+        self._one("bistable()")
         spans = [(float(b.rudder.min()), float(b.rudder.max())) for b in self.branches() if b.stable]
         overlaps = [(max(a[0], b[0]), min(a[1], b[1])) for i, a in enumerate(spans) for b in spans[i + 1:]]
         return _union([o for o in overlaps if o[1] > o[0]])
 
     def __len__(self) -> int:
-        return int(self.rudder.shape[0])
+        """The number of points of one curve; of curves in a batch."""
+        return int(np.shape(self.rudder)[0])
 
     def branches(self) -> tuple[SpiralBranch, ...]:
         """The curve cut into its pieces and where its stability changes; at a fold both
         parts share the located fold point (stability changing without a fold between two
         points, at a Hopf point, say, leaves a gap between them)."""
+        self._one("branches()")
         if len(self) == 0:
             return ()
         y = np.column_stack([self.state / self.U0, self.rudder])  # the continuation's variables
@@ -262,6 +307,7 @@ class SpiralCurve:
     def to_dict(self, points: bool = False) -> dict:
         """JSON-ready: the folds, the loop width, the bounds (degrees) and the statuses;
         with `points`, also the curve (rudder_deg, u, v, r, stable, piece)."""
+        self._one("to_dict()")
         out = {
             "folds": [f.to_dict() for f in self.folds],
             "loop_width_deg": self.loop_width_deg,
@@ -276,6 +322,9 @@ class SpiralCurve:
         return out
 
     def __repr__(self) -> str:
+        if self.batched:
+            return (f"SpiralCurve(batch of {len(self)} curves, loop_width_deg="
+                    f"{[round(c.loop_width_deg, 10) for c in self]}, ok={[c.ok for c in self]})")
         lines = [f"SpiralCurve(points={len(self)}, pieces={len(set(self.piece.tolist()))}, "
                  f"loop_width_deg={self.loop_width_deg:.10g}, status={self.status}, U0={self.U0:.6g}"]
         if len(self):
@@ -329,6 +378,18 @@ def _model_and_stall(vehicle, thrust):
     return model, model.stall is not None
 
 
+def _batch_size(vehicle) -> int | None:
+    """None for one vehicle (every leaf a scalar), B for a batch (every leaf (B,))."""
+    if not isinstance(vehicle, Vehicle):
+        raise ParameterError("vehicle", "must be a remus_jax.Vehicle (one or a batch)", type(vehicle).__name__)
+    leaves = jax.tree.leaves(vehicle)
+    if all(np.ndim(x) == 0 for x in leaves):
+        return None
+    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
+        raise ParameterError("vehicle", "must be one vehicle or a batch: every leaf with the same single leading axis")
+    return int(np.shape(leaves[0])[0])
+
+
 def spiral_curve(
     vehicle: Vehicle,
     thrust,
@@ -337,9 +398,10 @@ def spiral_curve(
     ds_max: float = 0.02,
     max_points: int = 400,
 ) -> SpiralCurve:
-    """The spiral curve of `vehicle` at `thrust`: every steady turn connected to straight
-    running, against the rudder angle, with its stability and folds, by pseudo-arclength
-    continuation (`remus_jax.continuation`) from x0 at dr = 0 in both directions.
+    """The spiral curve of `vehicle` at `thrust` (or of each vehicle of a batch): every
+    steady turn connected to straight running, against the rudder angle, with its
+    stability and folds, by pseudo-arclength continuation (`remus_jax.continuation`) from
+    x0 at dr = 0 in both directions.
 
     The residual is Eq. 11 with the rudder term (docs/theory.md, "Rudder deflection") in
     x = nu/U0 over U0^2, as for `find_equilibria(vehicle, thrust, rudder=dr)`; the folds
@@ -352,25 +414,37 @@ def spiral_curve(
     the march once; later calls, for any vehicle, thrust and bounds, reuse it
     (as does `bifurcation_diagram`).
 
+    A batch of vehicles (leaves with one leading axis, e.g. `remus_jax.stack_vehicles`)
+    is continued in two vmapped compiled calls (`continuation_batch`), one per direction,
+    each vehicle with its own step control and status, and the equilibria at the bounds
+    in one call per bound (`find_equilibria_batch`); a further piece of a curve, where one
+    starts at a bound, is one more (unbatched) march. Item i of the result is the curve
+    `spiral_curve` gives vehicle i alone, at the batch's shared rudder bounds.
+
     **Arguments:**
 
-    - `vehicle`: one `Vehicle`.
-    - `thrust`: T (N), > 0 (`remus_jax.thrust_for_speed` for a speed).
+    - `vehicle`: one `Vehicle` or a batch.
+    - `thrust`: T (N), > 0 (`remus_jax.thrust_for_speed` for a speed); for a batch a
+      number or one per vehicle.
     - `rudder_bounds`: `(lo, hi)` the rudder angles (rad) to continue over, lo <= 0 <= hi,
       lo < hi, within +-`rudder.max_deflection` (default: +-max_deflection, 13.6 deg for
-      REMUS).
+      REMUS; for a batch the smallest of the batch).
     - `ds_max`: the largest continuation step (in x = nu/U0 and dr together, in
       [1e-6, 1]; default 0.02; the first step is the smaller of it and 0.01); the points
       lie closer where the curve bends.
     - `max_points`: the most points of each march (>= 2; default 400).
 
-    **Returns:** a `SpiralCurve`. A march that fails or leaves the forward-running box
-    (u > 0, |v|, |r| / U0 <= 5 per metre) is a status of the curve (`SpiralCurve.status`,
-    `SpiralCurve.ok`), not an exception.
+    **Returns:** a `SpiralCurve` (for a batch, one holding every curve: `curves[i]`). A
+    march that fails or leaves the forward-running box (u > 0, |v|, |r| / U0 <= 5 per
+    metre) is a status of the curve (`SpiralCurve.status`, `SpiralCurve.ok`), not an
+    exception.
 
     **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
     `rudder_bounds`, `ds_max`, `max_points`, `jax_enable_x64`).
     """
+    b = _batch_size(vehicle)
+    if b is not None:
+        return _spiral_curves(vehicle, b, thrust, rudder_bounds, ds_max, max_points)
     check_single(vehicle, "spiral_curve")
     model, stall = _model_and_stall(vehicle, thrust)
     lo, hi = _check_bounds(rudder_bounds, vehicle.rudder.max_deflection)
@@ -383,42 +457,9 @@ def spiral_curve(
     return _curve(F, args, opts, halves, at_bounds, float(model.thrust), float(model.U0))
 
 
-def spiral_curve_batch(
-    vehicles: Vehicle,
-    thrust,
-    *,
-    rudder_bounds=None,
-    ds_max: float = 0.02,
-    max_points: int = 400,
-) -> list[SpiralCurve]:
-    """`spiral_curve` for a batch of vehicles (leaves with one leading axis, e.g.
-    `remus_jax.stack_vehicles`): the marches from x0 in two vmapped compiled calls
-    (`continuation_batch`), one per direction, each vehicle with its own step control and
-    status, and the equilibria at the bounds in one call per bound
-    (`find_equilibria_batch`); a further piece of a curve, where one starts at a bound,
-    is one more (unbatched) march. The curves are those `spiral_curve` gives each
-    vehicle alone, at shared rudder bounds.
-
-    **Arguments:**
-
-    - `vehicles`: a batch of `Vehicle`s (every leaf with the same single leading axis).
-    - `thrust`: T (N, > 0), a number or one per vehicle.
-    - `rudder_bounds`: as for `spiral_curve`, shared by the batch; default +- the smallest
-      `rudder.max_deflection` of the batch.
-    - `ds_max`, `max_points`: as for `spiral_curve` (defaults 0.02 and 400).
-
-    **Returns:** a list of one `SpiralCurve` per vehicle, in the batch's order, each with
-    its own statuses (a failed march is a status, not an exception).
-
-    **Raises:** `remus_jax.ParameterError` naming the field (`vehicles`, `thrust`,
-    `rudder_bounds`, `ds_max`, `max_points`).
-    """
-    if not isinstance(vehicles, Vehicle):
-        raise ParameterError("vehicles", "must be a remus_jax.Vehicle batch", type(vehicles).__name__)
-    leaves = jax.tree.leaves(vehicles)
-    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
-        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
-    b = int(np.shape(leaves[0])[0])
+def _spiral_curves(vehicles, b, thrust, rudder_bounds, ds_max, max_points) -> SpiralCurve:
+    """`spiral_curve` of a batch of `b` vehicles: the marches from x0 vmapped, the curves
+    stacked into one `SpiralCurve`."""
     try:
         thrusts = np.broadcast_to(np.asarray(thrust, dtype=float), (b,))
     except (TypeError, ValueError):
@@ -433,12 +474,22 @@ def spiral_curve_batch(
             for d, live in ((1, hi > 0), (-1, lo < 0))]
     at_bounds = {bd: find_equilibria_batch(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
     T, U0 = np.asarray(models.thrust), np.asarray(models.U0)
-    out = []
+    curves = []
     for k in range(b):
         args_k = jax.tree.map(lambda a: a[k], args)
-        out.append(_curve(F, args_k, opts, [runs[0][k], runs[1][k]], {bd: e[k] for bd, e in at_bounds.items()},
-                          float(T[k]), float(U0[k])))
-    return out
+        curves.append(_curve(F, args_k, opts, [runs[0][k], runs[1][k]], {bd: e[k] for bd, e in at_bounds.items()},
+                             float(T[k]), float(U0[k])))
+    m = max(len(c) for c in curves)
+
+    def pad(c, name, fill):
+        a = getattr(c, name)
+        return np.concatenate([a, np.full((m - len(a),) + a.shape[1:], fill, dtype=a.dtype)])
+
+    fills = dict(rudder=np.nan, state=np.nan, stable=False, radius=np.nan, piece=-1)
+    points = {name: np.stack([pad(c, name, fill) for c in curves]) for name, fill in fills.items()}
+    return SpiralCurve(**points, folds=tuple(c.folds for c in curves), rudder_bounds=(lo, hi),
+                       thrust=np.array([c.thrust for c in curves]), U0=np.array([c.U0 for c in curves]),
+                       marches=tuple(c.marches for c in curves), status=tuple(c.status for c in curves))
 
 
 def _on(x, p, marches) -> bool:
@@ -509,8 +560,7 @@ def _radius(state) -> float:
 # Fig. 14: equilibria against the rudder arm or area scale
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class DiagramBranch:
+class DiagramBranch(eqx.Module):
     """A branch of a `BifurcationDiagram`: `scale` (m,) the rudder scale, `state` (m, 3)
     the equilibria (u, v, r) (m/s, m/s, rad/s), `stable` (m,), `label` "straight" (x0),
     "starboard" (r > 0), "port" (r < 0) or "turn" (both), `status` the continuation's
@@ -533,8 +583,7 @@ class DiagramBranch:
                 f"{self.scale.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class BifurcationDiagram:
+class BifurcationDiagram(eqx.Module):
     """Fig. 14: the forward equilibria against the rudder arm or area scale, by
     continuation through the pitchfork.
 

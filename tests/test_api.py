@@ -38,7 +38,7 @@ def test_every_public_name_has_a_docstring():
 # Results the library builds (their docstrings list their fields) and abstract bases.
 _NOT_ENTRY_POINTS = {
     "Model", "Coefficients", "FinStall", "StabilityCriteria", "Equilibrium", "TurningCircle", "Analysis",
-    "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult", "Sweep",
+    "Trajectory", "LinearTails", "PhasePortrait", "Branch", "BranchPoint", "Fold", "DesignResult",
     "MonteCarloResult", "AbstractCurrent", "CalmWater", "AbstractBatchMethod",
     "AbstractController", "ClosedLoopResult", "LinearClosedLoop", "HeadingMargins", "SteadyTurn", "DesignFront",
     "MovableDesign", "ClosedLoopCost", "CodesignRun", "CodesignResult",

@@ -234,22 +234,6 @@ def test_perturbed_vehicles_stay_within_the_percentages(cfd):
     np.testing.assert_array_equal(np.asarray(b.rudder.area), RUDDER["area"])
 
 
-def test_sweep_pitchfork_turning_branches_vanish_at_the_critical_arm(cfd):
-    kc = rj.critical_scale(cfd, "arm")
-    ks = np.array([1.0, 1.5, kc - 0.04, kc - 0.01, kc + 0.01, 2.3])
-    s = rj.rudder_sweep(cfd, float(rj.thrust_for_speed(cfd, 1.5)), ks, "arm")
-    b = s.branches()
-    assert s.critical == kc
-    np.testing.assert_array_equal(s.straight_line_stable, [False, False, False, False, True, True])
-    assert np.all(np.isfinite(b["port_r"][:4])) and np.all(np.isnan(b["port_r"][4:]))
-    np.testing.assert_allclose(b["starboard_r"][:4], -b["port_r"][:4], rtol=1e-10)
-    # The drag terms are odd and quadratic (v|v|, r|r|), not cubic, so the branches meet x0
-    # linearly: |r| grows like (kc - k), not like sqrt(kc - k) as in a smooth pitchfork.
-    ratio = b["starboard_r"][2] / b["starboard_r"][3]
-    assert ratio == pytest.approx(4.0, rel=0.02)
-    np.testing.assert_allclose(s.margin, [margin(scaled_totals("cfd", 1.0, k)) for k in ks], atol=1e-10)
-
-
 def test_stability_map_matches_numpy(cfd):
     a, k = np.array([1.0, 2.0, 3.0]), np.array([1.0, 2.5])
     grid = rj.stability_map(cfd, a, k)
@@ -286,7 +270,7 @@ def test_bad_design_input_is_refused(cfd, kwargs, field):
 
 def test_sweeps_and_maps_refuse_a_batch_of_vehicles(cfd, prestero):
     batch = rj.stack_vehicles([cfd, prestero])
-    for call in (lambda: rj.critical_scale(batch, "arm"), lambda: rj.rudder_sweep(batch, 8.8, [1.0, 2.0]),
+    for call in (lambda: rj.critical_scale(batch, "arm"),
                  lambda: rj.stability_map(batch, [1.0, 2.0], [1.0, 2.0])):
         with pytest.raises(rj.ParameterError, match="single vehicle"):
             call()

@@ -68,7 +68,6 @@ calls = {
     "optimise_rudder": lambda: rj.optimise_rudder(v, margin=0.05),
     "optimise_rudder_batch": lambda: rj.optimise_rudder_batch(batch, margin=0.05),
     "robust_rudder": lambda: rj.robust_rudder(batch, margin=0.05),
-    "rudder_sweep": lambda: rj.rudder_sweep(v, T, [1.0, 2.0]),
     "stability_map": lambda: rj.stability_map(v, [1.0, 2.0], [1.0, 2.0]),
     "eigenvalue_gradients": lambda: rj.eigenvalue_gradients(v, T),
     "find_equilibria": lambda: rj.find_equilibria(v, T),

@@ -117,18 +117,6 @@ def _overlaps(legend, ax) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
-def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
-    sweep = rj.rudder_sweep(cfd, T, np.linspace(0.5, 3.0, 12), "arm")
-    fig = plotting.plot_bifurcation(sweep)
-    for ax in fig.axes:
-        xs = {round(float(ln.get_xdata()[0]), 6) for ln in ax.lines if len(set(ln.get_xdata())) == 1}
-        assert {1.0, round(sweep.critical, 6)} <= xs
-    entries = legend_entries(fig.axes[0].get_legend())
-    assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
-    assert entries[f"critical scale {sweep.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
-    plt.close(fig)
-
-
 def test_bifurcation_diagram_draws_its_branches_as_lines_through_the_pitchfork(cfd, T):
     d = rj.bifurcation_diagram(cfd, T, "arm", (0.5, 3.0))
     fig = plotting.plot_bifurcation(d)
@@ -138,7 +126,12 @@ def test_bifurcation_diagram_draws_its_branches_as_lines_through_the_pitchfork(c
         drawn = [ln for ln in ax.lines if len(set(ln.get_xdata())) > 1]
         assert sum(len(ln.get_xdata()) for ln in drawn) >= sum(len(b) for b in d.branches)
         assert {to_rgba(ln.get_color()) for ln in drawn} == {to_rgba("tab:blue"), to_rgba("tab:red")}
-        assert any(len(set(ln.get_xdata())) == 1 and ln.get_xdata()[0] == d.critical for ln in ax.lines)
+        xs = {round(float(ln.get_xdata()[0]), 6) for ln in ax.lines if len(set(ln.get_xdata())) == 1}
+        assert {1.0, round(d.critical, 6)} <= xs  # the nominal rudder and the critical scale marked
+    assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
+    assert entries[f"critical scale {d.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
+    with pytest.raises(TypeError, match="BifurcationDiagram"):
+        plotting.plot_bifurcation(rj.critical_scale(cfd, "arm"))
     plt.close(fig)
 
 

@@ -169,12 +169,18 @@ def test_the_curve_agrees_with_find_equilibria_at_fixed_rudder_angles(fine, thru
 
 def test_a_batch_of_designs_gives_the_curves_of_separate_calls(curves, thrust):
     batch = rj.stack_vehicles([design(1.0)[0], design(2.0)[0]])
-    for c, one in zip(rj.spiral_curve_batch(batch, thrust), (curves[1.0], curves[2.0])):
+    both = rj.spiral_curve(batch, thrust)
+    assert both.batched and both.shape == (2,) and len(both) == 2 and both.rudder.shape[0] == 2
+    for c, one in zip(both, (curves[1.0], curves[2.0])):
         assert c.status == one.status and len(c) == len(one) and len(c.folds) == len(one.folds)
         np.testing.assert_allclose(c.state, one.state, atol=1e-12)
         np.testing.assert_allclose(c.rudder, one.rudder, atol=1e-12)
         for f, g in zip(c.folds, one.folds):
             assert abs(f.rudder - g.rudder) < 1e-12
+    assert both[-1].status == both[1].status and both[1].to_dict() == both[1].to_dict()
+    for bad in (lambda: both[2], lambda: both[0.5], lambda: both.ok, lambda: both.to_dict(), lambda: curves[1.0][0]):
+        with pytest.raises(rj.ParameterError):
+            bad()
 
 
 # --------------------------------------------------------------------------------------
@@ -216,6 +222,18 @@ def test_fig14_turns_pass_through_a_grid_of_fsolve_roots(diagrams, thrust):
         np.testing.assert_allclose(x, nu / U0, atol=1e-8, rtol=0)
 
 
+def test_fig14_turns_meet_x0_linearly_not_like_a_square_root(diagrams):
+    # The drag terms are odd and quadratic (v|v|, r|r|), not cubic, so the turns meet x0
+    # linearly: |r| grows like (kc - k), not like sqrt(kc - k) as in a smooth pitchfork.
+    d = diagrams["arm"]
+    port, starboard = (next(b for b in d.branches if b.label == side) for side in ("port", "starboard"))
+    (far,), (near,) = (hermite_at(starboard.branch, d.critical - dk) for dk in (0.04, 0.01))
+    assert far[2] / near[2] == pytest.approx(4.0, rel=0.02)
+    (mirror,) = hermite_at(port.branch, d.critical - 0.04)  # the port turn mirrors it
+    np.testing.assert_allclose(mirror[1:], -far[1:], atol=1e-8, rtol=0)
+    np.testing.assert_allclose(mirror[0], far[0], atol=1e-8, rtol=0)
+
+
 def test_fig14_without_the_pitchfork_in_the_bounds(thrust):
     v = rj.preset("cfd")
     below = rj.bifurcation_diagram(v, thrust, "arm", (0.6, 1.5))
@@ -255,10 +273,10 @@ def test_bad_spiral_input_is_refused_naming_the_field(thrust, kwargs, field, rul
 def test_bad_batch_and_diagram_input_is_refused_naming_the_field(thrust):
     v = rj.preset("cfd")
     cases = [
-        (lambda: rj.spiral_curve(rj.stack_vehicles([v, v]), thrust), "vehicle"),
-        (lambda: rj.spiral_curve_batch(v, thrust), "vehicles"),
-        (lambda: rj.spiral_curve_batch(rj.stack_vehicles([v, v]), [1.0, 2.0, 3.0]), "thrust"),
-        (lambda: rj.spiral_curve_batch(rj.stack_vehicles([v, v]), thrust, rudder_bounds=(-1.0, 1.0)), "rudder_bounds"),
+        (lambda: rj.spiral_curve(rj.stack_vehicles([rj.stack_vehicles([v, v])] * 2), thrust), "vehicle"),
+        (lambda: rj.spiral_curve("cfd", thrust), "vehicle"),
+        (lambda: rj.spiral_curve(rj.stack_vehicles([v, v]), [1.0, 2.0, 3.0]), "thrust"),
+        (lambda: rj.spiral_curve(rj.stack_vehicles([v, v]), thrust, rudder_bounds=(-1.0, 1.0)), "rudder_bounds"),
         (lambda: rj.bifurcation_diagram(v, thrust, "tail"), "which"),
         (lambda: rj.bifurcation_diagram(v, thrust, "arm", (0.0, 2.0)), "bounds"),
         (lambda: rj.bifurcation_diagram(v, thrust, "arm", (2.0, 1.0)), "bounds"),

@@ -3,13 +3,13 @@ sweeps, maps, eigenvalue gradients), a generic constrained optimiser, and the mi
 rudder change for straight-line stability; the trade-off front against turning and
 movable rudders."""
 
-from ._critical import Sweep, critical_scale, eigenvalue_gradients, rudder_sweep, stability_map
+from ._critical import critical_scale, eigenvalue_gradients, stability_map
 from ._rudder import (DESIGN_CONSTRAINTS, DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder,
                       optimise_rudder_batch, robust_rudder)
 from ._front import FRONT_FAMILIES, DesignFront, design_front
 from ._movable import MOVABLE_CONSTRAINTS, MovableDesign, movable_rudder
 
-__all__ = ["Sweep", "critical_scale", "eigenvalue_gradients", "rudder_sweep", "stability_map", "DESIGN_CONSTRAINTS",
+__all__ = ["critical_scale", "eigenvalue_gradients", "stability_map", "DESIGN_CONSTRAINTS",
            "DESIGN_METHODS",
            "OBJECTIVES", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
            "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder"]

@@ -1,5 +1,6 @@
-"""Critical rudder scales, sweeps of a rudder scale (Fig. 14), stability maps and
-eigenvalue gradients: the design measure as a function of the rudder.
+"""Critical rudder scales, stability maps and eigenvalue gradients: the design measure as a
+function of the rudder. (Fig. 14, the equilibria against a rudder scale, is
+`remus_jax.bifurcation_diagram`, by continuation.)
 
 The design variables are the scales on the nominal rudder area Sfin and arm xfin
 (`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
@@ -7,7 +8,6 @@ The design variables are the scales on the nominal rudder area Sfin and arm xfin
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import equinox as eqx
@@ -16,13 +16,12 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._equilibria import Equilibrium, check_starts, default_starts, find_equilibria_batch
 from .._misc import check_count
 from .._errors import ParameterError
 from .._stability import stability_criteria, stability_margin, sway_yaw_eigenvalues
 from .._vehicle import Vehicle, check_single, scale_rudder
 
-__all__ = ["eigenvalue_gradients", "critical_scale", "Sweep", "rudder_sweep", "stability_map", "check_bounds_pair"]
+__all__ = ["eigenvalue_gradients", "critical_scale", "stability_map", "check_bounds_pair"]
 
 
 def check_bounds_pair(name, pair):
@@ -124,96 +123,6 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     if not bool(ok):
         return None
     return float(k)
-
-
-@dataclasses.dataclass(frozen=True)
-class Sweep:
-    """Equilibria and stability against a rudder scale (Fig. 14).
-
-    `scales` (n,); `G_plus_J`, `GJ_minus_HI` (Eq. 15) and `margin`
-    (`stability_margin`) per scale; `straight_line_stable` (n,) bool;
-    `equilibria` one list of `remus_jax.Equilibrium` per scale (None when not
-    computed); `critical` the critical scale (`critical_scale`) or None.
-    """
-
-    which: str
-    scales: np.ndarray
-    G_plus_J: np.ndarray
-    GJ_minus_HI: np.ndarray
-    margin: np.ndarray
-    straight_line_stable: np.ndarray
-    equilibria: list[list[Equilibrium]] | None
-    critical: float | None
-
-    def branches(self) -> dict[str, np.ndarray]:
-        """Arrays (n,) for plotting: u, v, r of the stable forward turning equilibria to port
-        and starboard (NaN where the branch does not exist) and the number of equilibria."""
-        if self.equilibria is None:
-            raise ParameterError("equilibria", "were not computed (rudder_sweep(..., equilibria=True))")
-        out = {f"{side}_{c}": np.full(self.scales.shape, np.nan) for side in ("port", "starboard") for c in "uvr"}
-        out["count"] = np.array([len(e) for e in self.equilibria])
-        for i, eqs in enumerate(self.equilibria):
-            for e in eqs:
-                if e.turning_circle is None or not e.stable or e.u <= 0:
-                    continue
-                side = e.turning_circle.direction
-                out[f"{side}_u"][i], out[f"{side}_v"][i], out[f"{side}_r"][i] = e.u, e.v, e.r
-        return out
-
-
-@eqx.filter_jit
-def _sweep_arrays(vehicle, which, ks):
-    vs = jax.vmap(lambda k: _scaled(vehicle, which, k))(ks)
-    crit = stability_criteria(vs)
-    return vs, crit.G_plus_J, crit.GJ_minus_HI, stability_margin(vs)
-
-
-def rudder_sweep(
-    vehicle: Vehicle,
-    thrust,
-    scales,
-    which: str = "arm",
-    *,
-    equilibria: bool = True,
-    starts=None,
-) -> Sweep:
-    """Sweep a rudder scale: Eq. 15, the margin and (optionally) every equilibrium per factor.
-
-    All factors are computed in one vmapped call each (criteria, margins, and a batched
-    Newton solve from `starts` for the equilibria).
-
-    **Arguments:** `vehicle` a single vehicle (its rudder is scale 1); `thrust` T (N,
-    > 0); `scales` the factors, a non-empty 1-D array (>= 0 for the area); `which`
-    "arm" (default) or "area", the factor swept; `equilibria` whether to find every
-    equilibrium per factor (default True; the slow part); `starts` their Newton starts
-    (nu/U0, shape (n, 3); default `remus_jax.default_starts(3)`).
-
-    **Returns:** a `Sweep` (numpy arrays of shape (len(scales),), the equilibria per
-    factor, and the critical scale within the default bounds).
-    """
-    check_single(vehicle, "rudder_sweep")
-    _check_which(which)
-    ks = np.asarray(scales, dtype=float)
-    if ks.ndim != 1 or ks.size < 1 or not np.all(np.isfinite(ks)):
-        raise ParameterError("scales", "must be a non-empty 1-D array of finite numbers")
-    if which == "area" and np.any(ks < 0):
-        raise ParameterError("scales", "an area scale must be >= 0")
-    dtype = jnp.result_type(float)
-    vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
-    eqs = None
-    if equilibria:
-        eqs = find_equilibria_batch(vs, thrust, starts=default_starts(3) if starts is None else check_starts(starts))
-    gpj, det = np.asarray(gpj), np.asarray(det)
-    return Sweep(
-        which=which,
-        scales=ks,
-        G_plus_J=gpj,
-        GJ_minus_HI=det,
-        margin=np.asarray(margin),
-        straight_line_stable=(gpj < 0) & (det > 0),
-        equilibria=eqs,
-        critical=critical_scale(vehicle, which),
-    )
 
 
 @eqx.filter_jit

@@ -1,6 +1,6 @@
 """`remus-jax design`: the critical rudder scales, the minimal rudder change, robust
-designs and the Fig. 14 sweeps, from `rj.critical_scale`, `rj.optimise_rudder`,
-`rj.robust_rudder` and `rj.rudder_sweep`."""
+designs and Fig. 14, from `rj.critical_scale`, `rj.optimise_rudder`,
+`rj.robust_rudder` and `rj.bifurcation_diagram`."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": 
 def add_parser(subparsers) -> None:
     d = subparsers.add_parser(
         "design",
-        help="minimal rudder change for straight-line stability; Fig. 14 sweeps",
+        help="minimal rudder change for straight-line stability; Fig. 14",
         description="The critical rudder arm and area scales (where G J - H I = 0, the pitchfork "
         "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
         "straight-running equilibrium stable with a margin: -max Re(lambda) L / U0 >= MARGIN for the "
@@ -76,7 +76,8 @@ def add_parser(subparsers) -> None:
     _design_modes.add_options(d)  # --pareto, --margins, --max-turning-diameters, --movable
     o = d.add_argument_group("output")
     o.add_argument("--sweep-points", type=_common.at_least(2), default=400, metavar="N",
-                   help="factors per Fig. 14 sweep when --out is given (>= 2). Default 400.")
+                   help="about N points per branch of each Fig. 14 diagram when --out is given (the continuation's "
+                   "largest step is 2.5/(N-1)) (>= 2). Default 400.")
     o.add_argument("--out", metavar="DIR", help="write " + ", ".join(OUTPUTS) + " here (a new or empty folder, "
                    "or a previous output of remus-jax design)")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a summary")
@@ -136,13 +137,15 @@ def run(args) -> int:
 
         figures, captions = [], {}
         for which in ("arm", "area"):
-            _common.progress(f"sweeping the {which} factor ({args.sweep_points} factors)")
-            sweep = rj.rudder_sweep(vehicle, thrust, np.linspace(0.5, 3.0, args.sweep_points), which)
+            _common.progress(f"continuing the equilibria along the {which} factor")
+            n = args.sweep_points
+            diagram = rj.bifurcation_diagram(vehicle, thrust, which, (0.5, 3.0), ds_max=min(1.0, 2.5 / (n - 1)),
+                                             max_points=4 * n)
             critical = out[f"critical_{which}_scale"]
             figures += _common.save_figure(
-                plotting.plot_bifurcation(sweep), out_dir / f"fig14_{which}",
-                f"Fig. 14, the rudder {which} scale: the equilibria (u, v, r) at {args.sweep_points} {which} factors "
-                f"from 0.5 to 3 (stable blue, unstable red); "
+                plotting.plot_bifurcation(diagram), out_dir / f"fig14_{which}",
+                f"Fig. 14, the rudder {which} scale: the forward equilibria (u, v, r) by continuation from 0.5 to 3 "
+                f"(stable blue, unstable red); "
                 + ("no critical scale in that range." if critical is None else
                    f"the turning circles merge into x0 at the critical scale {critical:.4f} (G J - H I = 0), "
                    "the pitchfork."), captions)

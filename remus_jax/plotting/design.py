@@ -5,79 +5,58 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import _plt, _short, _STATE_NAMES
+from ._common import _plt, _STATE_NAMES
 
 # --- Fig. 14 and the design map --------------------------------------------------------------
 
-def plot_bifurcation(sweep, *, title: str | None = None):
-    """Fig. 14: the equilibria (u, v, r) against the rudder scale, of a `remus_jax.Sweep`
-    (`rudder_sweep`: equilibria at each scale, drawn as dots) or of a
-    `remus_jax.BifurcationDiagram` (`bifurcation_diagram`: the branches by continuation,
-    drawn as lines).
+def plot_bifurcation(diagram, *, title: str | None = None):
+    """Fig. 14: the forward equilibria (u, v, r) against the rudder scale, the branches of a
+    `remus_jax.BifurcationDiagram` (`bifurcation_diagram`, by continuation) drawn as lines.
 
-    Stable equilibria are drawn blue, unstable red; only forward (u > 0) equilibria are
-    drawn. The grey dashed line marks the nominal rudder (factor 1), the black dotted
-    one the critical scale where G J - H I = 0 (Eq. 15): the pitchfork.
+    Stable equilibria are drawn blue, unstable red. The grey dashed line marks the nominal
+    rudder (factor 1), the black dotted one the critical scale where G J - H I = 0
+    (Eq. 15): the pitchfork.
+
+    **Arguments:** `diagram` a `BifurcationDiagram`; `title` replaces the default title.
+
     **Returns:** the figure.
     """
     plt = _plt()
     from matplotlib.lines import Line2D
 
-    from .. import BifurcationDiagram, equilibrium_label
+    from .. import BifurcationDiagram
 
-    diagram = isinstance(sweep, BifurcationDiagram)
-    if not diagram and sweep.equilibria is None:
-        raise ValueError("the sweep has no equilibria: rudder_sweep(..., equilibria=True)")
+    if not isinstance(diagram, BifurcationDiagram):
+        raise TypeError(f"plot_bifurcation draws a remus_jax.BifurcationDiagram, not {type(diagram).__name__}")
     fig, axes = plt.subplots(3, 1, figsize=(6.6, 7.6), sharex=True, constrained_layout=True)
-    handles = []
     colours = {True: "tab:blue", False: "tab:red"}
-    if diagram:
-        lo, hi = sweep.bounds
-        for b in sweep.branches:
-            cut = np.flatnonzero(np.diff(b.stable.astype(int))) + 1  # where the stability changes
-            for k0, k1 in zip(np.r_[0, cut], np.r_[cut, len(b)]):
-                k1 = min(k1 + 1, len(b))  # each part joins the next
-                for i, ax in enumerate(axes):
-                    ax.plot(b.scale[k0:k1], b.state[k0:k1, i], color=colours[bool(b.stable[k0])], lw=1.6)
-            at_lo = int(np.argmin(b.scale))  # name each branch once, at its left end of the sway panel
-            axes[1].annotate(b.label if b.label != "straight" else "straight (x0)", (b.scale[at_lo], b.state[at_lo, 1]),
-                             xytext=(4, -11 if b.state[at_lo, 1] > 0 else 5), textcoords="offset points", fontsize=8)
-        handles += [Line2D([], [], color=colours[s], lw=1.6, label=f"{'stable' if s else 'unstable'} equilibrium")
-                    for s in (True, False)]
-    else:
-        for stable, label in ((True, "stable equilibrium"), (False, "unstable equilibrium")):
-            pts = [
-                (k, e.u, e.v, e.r)
-                for k, eqs in zip(sweep.scales, sweep.equilibria)
-                for e in eqs
-                if e.stable == stable and e.u > 0
-            ]
-            if not pts:
-                continue
-            pts = np.array(pts)
+    lo, hi = diagram.bounds
+    for b in diagram.branches:
+        cut = np.flatnonzero(np.diff(b.stable.astype(int))) + 1  # where the stability changes
+        for k0, k1 in zip(np.r_[0, cut], np.r_[cut, len(b)]):
+            k1 = min(k1 + 1, len(b))  # each part joins the next
             for i, ax in enumerate(axes):
-                ax.plot(pts[:, 0], pts[:, i + 1], ".", ms=2.5, color=colours[stable])
-            handles.append(Line2D([], [], ls="", marker=".", ms=8, color=colours[stable], label=label))
-        lo, hi = float(np.min(sweep.scales)), float(np.max(sweep.scales))
-        for e in sweep.equilibria[int(np.argmin(sweep.scales))]:
-            if e.u > 0:  # name each branch once, at the left end of the sway panel
-                axes[1].annotate(_short(equilibrium_label(e)), (lo, e.v), xytext=(4, -11 if e.v > 0 else 5),
-                                 textcoords="offset points", fontsize=8)
+                ax.plot(b.scale[k0:k1], b.state[k0:k1, i], color=colours[bool(b.stable[k0])], lw=1.6)
+        at_lo = int(np.argmin(b.scale))  # name each branch once, at its left end of the sway panel
+        axes[1].annotate(b.label if b.label != "straight" else "straight (x0)", (b.scale[at_lo], b.state[at_lo, 1]),
+                         xytext=(4, -11 if b.state[at_lo, 1] > 0 else 5), textcoords="offset points", fontsize=8)
+    handles = [Line2D([], [], color=colours[s], lw=1.6, label=f"{'stable' if s else 'unstable'} equilibrium")
+               for s in (True, False)]
     for ax, name in zip(axes, _STATE_NAMES):
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
         if lo <= 1.0 <= hi:
             ax.axvline(1.0, color="0.4", ls="--", lw=1)
-        if sweep.critical is not None:
-            ax.axvline(sweep.critical, color="k", ls=":", lw=1.2)
+        if diagram.critical is not None:
+            ax.axvline(diagram.critical, color="k", ls=":", lw=1.2)
     if lo <= 1.0 <= hi:
         handles.append(Line2D([], [], color="0.4", ls="--", lw=1, label="nominal rudder (factor 1)"))
-    if sweep.critical is not None:
-        handles.append(Line2D([], [], color="k", ls=":", lw=1.2, label=f"critical scale {sweep.critical:.4f} (G J - H I = 0)"))
-    which = "rudder arm scale kappa (xfin / xfin0)" if sweep.which == "arm" else "rudder area scale (Sfin / Sfin0)"
+    if diagram.critical is not None:
+        handles.append(Line2D([], [], color="k", ls=":", lw=1.2, label=f"critical scale {diagram.critical:.4f} (G J - H I = 0)"))
+    which = "rudder arm scale kappa (xfin / xfin0)" if diagram.which == "arm" else "rudder area scale (Sfin / Sfin0)"
     axes[-1].set_xlabel(which)
     axes[0].legend(handles=handles, loc="lower right", fontsize=8, framealpha=0.9)
-    axes[0].set_title(title or f"Fig. 14: equilibria against the {sweep.which} factor (calm water, rudder at zero)",
+    axes[0].set_title(title or f"Fig. 14: equilibria against the {diagram.which} factor (calm water, rudder at zero)",
                       fontsize=10)
     return fig
 
