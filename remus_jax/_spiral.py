@@ -14,7 +14,7 @@ single-valued.
 Both curves here come from `remus_jax.continuation` (docs/continuation.md) on one
 residual, Eq. 11 in the non-dimensional state x = nu/U0 divided by U0^2 (as
 `find_equilibria` solves it), whose parameter p is the rudder angle dr (rad), the rudder
-arm scale or the rudder area scale (docs/theory.md, "Rudders"): the same compiled
+arm scale or the rudder area scale (docs/theory.md, "The rudder split"): the same compiled
 march serves the spiral curve and Fig. 14.
 """
 
@@ -629,7 +629,7 @@ def bifurcation_diagram(
 ) -> BifurcationDiagram:
     """Fig. 14 by continuation: the forward equilibria of `vehicle` (rudders fixed at
     dr = 0) against the rudder arm scale (`which="arm"`: xfin scaled) or area scale
-    (`"area"`: Sfin scaled), hull share kept (docs/theory.md, "Rudders").
+    (`"area"`: Sfin scaled), hull share kept (docs/theory.md, "The rudder split").
 
     x0 = (U0, 0, 0) is an equilibrium at every scale; its branch is continued from the
     lower bound, its branch points located (the pitchfork where the turns meet x0), and
