@@ -68,7 +68,6 @@ calls = {
     "optimise_rudder": lambda: rj.optimise_rudder(v, margin=0.05),
     "optimise_rudder_batch": lambda: rj.optimise_rudder_batch(batch, margin=0.05),
     "robust_rudder": lambda: rj.robust_rudder(batch, margin=0.05),
-    "rudder_sweep": lambda: rj.rudder_sweep(v, T, [1.0, 2.0]),
     "stability_map": lambda: rj.stability_map(v, [1.0, 2.0], [1.0, 2.0]),
     "eigenvalue_gradients": lambda: rj.eigenvalue_gradients(v, T),
     "find_equilibria": lambda: rj.find_equilibria(v, T),
@@ -94,7 +93,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     out = strict_json(p.stdout.strip().splitlines()[-1])
-    assert len(out) == 27
+    assert len(out) == 26
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)
         assert field == "jax_enable_x64", (name, message)
@@ -487,8 +486,8 @@ _FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
         (lambda v, T: rj.run_montecarlo(v, T, 8, method=rj.Lanes(max_steps=1e3 + 0.5), **_FAST), "method.max_steps"),
         (lambda v, T: rj.sample_box(10.5, 1.5), "n"),
         (lambda v, T: rj.sample_box(10, 1.5, seed=0.5), "seed"),
-        (lambda v, T: rj.stable_manifold(v, T, n=8.5), "n"),
-        (lambda v, T: rj.stable_manifold(v, T, n_times=20.5), "n_times"),
+        (lambda v, T: rj.stable_manifold(v, T, seeds=8.5), "seeds"),
+        (lambda v, T: rj.stable_manifold(v, T, n_s=20.5), "n_s"),
         (lambda v, T: rj.default_starts(3.5), "n_per_axis"),
         (lambda v, T: rj.find_equilibria(v, T, max_steps=1.5), "max_steps"),
         (lambda v, T: rj.critical_scale(v, "arm", n_grid=100.5), "n_grid"),

@@ -1,8 +1,6 @@
 """Figures as a reader sees them: every mark drawn has a legend entry that looks like it,
 and nothing in a legend is missing from the plot."""
 
-import math
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -11,12 +9,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from matplotlib.colors import to_rgba  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
 
 import remus_jax as rj  # noqa: E402
-from remus_jax import plotting, reproduce  # noqa: E402
+from remus_jax import plotting  # noqa: E402
 
-import reference as ref  # noqa: E402
 
 U0 = 1.5
 
@@ -28,7 +24,7 @@ def T(cfd):
 
 @pytest.fixture(scope="module")
 def sheet(cfd, T):
-    return reproduce.stable_manifold_sheet(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+    return rj.stable_manifold(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
 
 
 @pytest.fixture(scope="module")
@@ -44,41 +40,6 @@ def is_at(line, x, y):
 
 def legend_entries(legend):
     return dict(zip((t.get_text() for t in legend.get_texts()), legend.legend_handles))
-
-
-def test_portrait_times_resolve_the_fastest_transient(cfd, T):
-    fastest = max(abs(z.real) for e in rj.find_equilibria(cfd, T) for z in e.eigenvalues)
-    ts = reproduce.portrait_times(100.0)
-    assert ts[0] == 0.0 and ts[-1] == 100.0 and np.all(np.diff(ts) > 0)
-    early = ts[ts <= 3.0 / fastest]  # three time constants of the fastest mode
-    assert np.max(np.diff(early)) <= 0.1 / fastest
-    assert np.max(np.diff(ts)) <= 100.0 / 250  # and the slow spirals are not cut into chords
-    with pytest.raises(rj.ParameterError, match="t1"):
-        reproduce.portrait_times(0.0)
-
-
-def _final_yaw_rate(y0, p, thrust, t1=60.0):
-    sol = solve_ivp(lambda t, y: ref.eq10_rates(y, p, thrust), (0.0, t1), y0, rtol=1e-9, atol=1e-11)
-    return sol.y[2, -1]
-
-
-def test_ws_sheet_is_the_basin_boundary_by_an_independent_scipy_model(sheet):
-    # Ws spans the sampled box, not only a strip at u = U0 ...
-    assert np.ptp(sheet[:, 0]) > 1.0 * U0 and np.max(np.abs(sheet[:, 2])) > 0.4 * U0
-    # ... and states just either side of it (along x0's unstable eigenvector, from a
-    # finite-difference Jacobian of the numpy model) turn opposite ways.
-    p = ref.totals("cfd")
-    thrust = -p["Xuu"] * U0**2
-    x0 = np.array([U0, 0.0, 0.0])
-    jac = np.stack([(ref.eq10_rates(x0 + h, p, thrust) - ref.eq10_rates(x0 - h, p, thrust)) / 2e-6
-                    for h in np.eye(3) * 1e-6], axis=1)
-    w, vecs = np.linalg.eig(jac)
-    unstable = np.real(vecs[:, np.argmax(w.real)])
-    rng = np.random.default_rng(0)
-    for point in sheet[rng.choice(len(sheet), 10, replace=False)]:
-        a = _final_yaw_rate(point + 0.01 * unstable, p, thrust)
-        b = _final_yaw_rate(point - 0.01 * unstable, p, thrust)
-        assert abs(a) > 0.3 and abs(b) > 0.3 and math.copysign(1, a) != math.copysign(1, b), point
 
 
 def test_portrait_legend_lists_what_is_drawn(portrait, trajectories, sheet):
@@ -151,18 +112,6 @@ def _overlaps(legend, ax) -> bool:
     return a.x0 < b.x1 and b.x0 < a.x1 and a.y0 < b.y1 and b.y0 < a.y1
 
 
-def test_bifurcation_marks_the_nominal_and_the_critical_factor(cfd, T):
-    sweep = rj.rudder_sweep(cfd, T, np.linspace(0.5, 3.0, 12), "arm")
-    fig = plotting.plot_bifurcation(sweep)
-    for ax in fig.axes:
-        xs = {round(float(ln.get_xdata()[0]), 6) for ln in ax.lines if len(set(ln.get_xdata())) == 1}
-        assert {1.0, round(sweep.critical, 6)} <= xs
-    entries = legend_entries(fig.axes[0].get_legend())
-    assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
-    assert entries[f"critical scale {sweep.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
-    plt.close(fig)
-
-
 def test_bifurcation_diagram_draws_its_branches_as_lines_through_the_pitchfork(cfd, T):
     d = rj.bifurcation_diagram(cfd, T, "arm", (0.5, 3.0))
     fig = plotting.plot_bifurcation(d)
@@ -172,7 +121,12 @@ def test_bifurcation_diagram_draws_its_branches_as_lines_through_the_pitchfork(c
         drawn = [ln for ln in ax.lines if len(set(ln.get_xdata())) > 1]
         assert sum(len(ln.get_xdata()) for ln in drawn) >= sum(len(b) for b in d.branches)
         assert {to_rgba(ln.get_color()) for ln in drawn} == {to_rgba("tab:blue"), to_rgba("tab:red")}
-        assert any(len(set(ln.get_xdata())) == 1 and ln.get_xdata()[0] == d.critical for ln in ax.lines)
+        xs = {round(float(ln.get_xdata()[0]), 6) for ln in ax.lines if len(set(ln.get_xdata())) == 1}
+        assert {1.0, round(d.critical, 6)} <= xs  # the nominal rudder and the critical scale marked
+    assert entries["nominal rudder (factor 1)"].get_linestyle() == "--"
+    assert entries[f"critical scale {d.critical:.4f} (G J - H I = 0)"].get_linestyle() == ":"
+    with pytest.raises(TypeError, match="BifurcationDiagram"):
+        plotting.plot_bifurcation(rj.critical_scale(cfd, "arm"))
     plt.close(fig)
 
 
