@@ -29,7 +29,7 @@ _EXPORTS = {
     "BranchPoint": ("._continuation", "BranchPoint"),
     "Fold": ("._continuation", "Fold"),
     "continuation": ("._continuation", "continuation"),
-    "continuation_batch": ("._continuation", "continuation_batch"),
+    "PseudoArclength": ("._continuation", "PseudoArclength"),
     "switch_branch": ("._continuation", "switch_branch"),
     "AbstractController": ("._control", "AbstractController"),
     "ClosedLoopResult": ("._control", "ClosedLoopResult"),
@@ -205,7 +205,7 @@ _SUBMODULES = ("plotting", "reproduce", "cli")
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse
     from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
-    from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
+    from ._continuation import Branch, BranchPoint, Fold, PseudoArclength, continuation, switch_branch
     from ._control import (
         AbstractController,
         ClosedLoopResult,
@@ -393,7 +393,7 @@ __all__ = [
     # portraits
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
     # continuation
-    "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
+    "continuation", "PseudoArclength", "switch_branch", "Branch", "BranchPoint", "Fold",
     "CONTINUATION_STATUS_NAMES",
     # manoeuvres: the spiral curve and Fig. 14 by continuation
     "spiral_curve", "spiral_curve_batch", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",

@@ -15,7 +15,8 @@ caller writes F, every derivative comes from `jax.jacfwd`) the solution set of
   most `fast_steps` iterations. A rejected step halves `ds`; below `ds_min` the march stops.
 
 The whole march is one `jax.lax.while_loop` over a preallocated (max_points, n+1) buffer:
-a curve is one compiled call, and `continuation_batch` vmaps it over a batch of `args`.
+a curve is one compiled call, and `continuation` vmaps it over a batch of starts and `args`.
+The method's settings (steps, tolerances, buffer sizes) are one value, `PseudoArclength(...)`.
 
 Each point carries the eigenvalues of `F_x` (stable iff every real part is < 0) and two
 test functions (Allgower & Georg 1990, ch. 8; Kuznetsov 2004, ch. 10):
@@ -48,7 +49,7 @@ locator and the branch-point refinement use F_xx, with JAX's one-sided conventio
 
 from __future__ import annotations
 
-import dataclasses
+import functools
 import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -60,14 +61,15 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import ParameterError
+from ._misc import check_count
 
 __all__ = [
     "STATUS_NAMES",
     "Fold",
     "BranchPoint",
     "Branch",
+    "PseudoArclength",
     "continuation",
-    "continuation_batch",
     "switch_branch",
 ]
 
@@ -94,8 +96,7 @@ def _fmt(a) -> str:
     return np.array2string(np.asarray(a), precision=10, separator=", ", max_line_width=200)
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class Fold:
+class Fold(eqx.Module):
     """A fold (limit point, saddle-node) of a branch: F(x, p) = 0 with F_x singular.
 
     `x` (n,), `p`: the located point; `residual` the max-norm of F there; `sigma_min` the
@@ -118,8 +119,7 @@ class Fold:
         )
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class BranchPoint:
+class BranchPoint(eqx.Module):
     """A branch point: F(x, p) = 0 with the augmented Jacobian [F_x | F_p] of rank n-1.
 
     `kind` is "simple" (found by a sign change of det [A; t^T], located by bisection along
@@ -143,7 +143,7 @@ class BranchPoint:
     direction: np.ndarray
     converged: bool
     index: int
-    kind: str = "simple"
+    kind: str = eqx.field(default="simple", static=True)
 
     def __repr__(self) -> str:
         return (
@@ -153,8 +153,7 @@ class BranchPoint:
         )
 
 
-@dataclasses.dataclass(frozen=True, repr=False)
-class Branch:
+class Branch(eqx.Module):
     """A continued branch of equilibria: m points (x_i, p_i), in the order of the march.
 
     `x` (m, n), `p` (m,); `tangent` (m, n+1) the unit tangents (oriented along the march);
@@ -176,7 +175,7 @@ class Branch:
     bp_test: np.ndarray
     folds: tuple[Fold, ...]
     branch_points: tuple[BranchPoint, ...]
-    status: str
+    status: str = eqx.field(static=True)
     status_code: int
     n_attempts: int
     events_truncated: bool
@@ -624,43 +623,17 @@ def _finite_scalar(field, value, rule="must be a finite number"):
     return v
 
 
-def _positive_int(field, value, minimum):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise ParameterError(field, f"must be an integer >= {minimum}", value)
-    return int(value)
-
-
-def _options(
-    n, x0, *, p_bounds, ds, ds_min, ds_max, max_points, max_steps, tol, max_angle, corrector_steps,
-    fast_steps, max_events, x_bounds,
-):  # fmt: skip
-    """Check every option, name the first bad one, and split them into static and traced."""
+def _options(solver, n, x0, *, p_bounds, x_bounds):
+    """Check the problem's bounds (the solver checked itself when it was built), name the
+    first bad one, and split the settings into static and traced."""
+    if not isinstance(solver, PseudoArclength):
+        raise ParameterError("solver", "must be a remus_jax.PseudoArclength(...)", type(solver).__name__)
     if not isinstance(p_bounds, (tuple, list, np.ndarray)) or len(p_bounds) != 2:
         raise ParameterError("p_bounds", "must be a pair (lo, hi)", p_bounds)
     lo = _finite_scalar("p_bounds", p_bounds[0], "must be two finite numbers (lo, hi)")
     hi = _finite_scalar("p_bounds", p_bounds[1], "must be two finite numbers (lo, hi)")
     if not lo < hi:
         raise ParameterError("p_bounds", "must have lo < hi", (lo, hi))
-    ds = _finite_scalar("ds", ds)
-    if not ds > 0:
-        raise ParameterError("ds", "must be > 0", ds)
-    ds_min = _finite_scalar("ds_min", ds_min)
-    if not 0 < ds_min <= ds:
-        raise ParameterError("ds_min", "must be > 0 and <= ds", ds_min)
-    ds_max = _finite_scalar("ds_max", ds_max)
-    if not ds_max >= ds:
-        raise ParameterError("ds_max", "must be >= ds", ds_max)
-    max_points = _positive_int("max_points", max_points, 2)
-    max_steps = max_points * 20 if max_steps is None else _positive_int("max_steps", max_steps, max_points)
-    tol = _finite_scalar("tol", tol)
-    if not 0 < tol < 1:
-        raise ParameterError("tol", "must be in (0, 1)", tol)
-    max_angle = _finite_scalar("max_angle", max_angle)
-    if not 0 < max_angle <= math.pi / 2:
-        raise ParameterError("max_angle", "must be in (0, pi/2] (radians)", max_angle)
-    corrector_steps = _positive_int("corrector_steps", corrector_steps, 2)
-    fast_steps = _positive_int("fast_steps", fast_steps, 1)
-    max_events = _positive_int("max_events", max_events, 1)
     if x_bounds is None:
         x_lo, x_hi = np.full(n, -np.inf), np.full(n, np.inf)
     else:
@@ -675,12 +648,15 @@ def _options(
             raise ParameterError("x_bounds", "must have lo < hi in every component", x_bounds)
         if x0 is not None and not np.all((x0 >= x_lo) & (x0 <= x_hi)):
             raise ParameterError("x0", "must lie within x_bounds", x0.tolist())
+    s = solver
     cfg = _Config(
-        max_points=max_points, max_steps=max_steps, corrector_steps=corrector_steps, fast_steps=fast_steps,
-        tol=tol, cos_max_angle=math.cos(max_angle), max_events=max_events,
+        max_points=s.max_points, max_steps=s.max_points * 20 if s.max_steps is None else s.max_steps,
+        corrector_steps=s.corrector_steps, fast_steps=s.fast_steps, tol=s.tol,
+        cos_max_angle=math.cos(s.max_angle), max_events=s.max_events,
     )  # fmt: skip
     f = lambda v: jnp.asarray(v, dtype=jnp.float64)  # noqa: E731
-    dyn = _Dyn(ds=f(ds), ds_min=f(ds_min), ds_max=f(ds_max), p_lo=f(lo), p_hi=f(hi), x_lo=f(x_lo), x_hi=f(x_hi))
+    dyn = _Dyn(ds=f(s.ds), ds_min=f(s.ds_min), ds_max=f(s.ds_max), p_lo=f(lo), p_hi=f(hi), x_lo=f(x_lo),
+               x_hi=f(x_hi))
     return cfg, dyn, (lo, hi)
 
 
@@ -763,6 +739,55 @@ def _e_p(n):
 # Public functions
 
 
+class PseudoArclength(eqx.Module):
+    """The pseudo-arclength method of `continuation` and `switch_branch`, as a value: its
+    step control, tolerances and buffer sizes (module docstring). Checked when built
+    (a bad setting is a `remus_jax.ParameterError` naming it).
+
+    **Arguments:**
+
+    - `ds`: the first pseudo-arclength step, in the norm of y = (x, p); `ds_min`, `ds_max`
+        its range under step control (`0 < ds_min <= ds <= ds_max`).
+    - `max_points`: the size of the buffer, first point included (>= 2).
+    - `max_steps`: the most step attempts, accepted or not (>= `max_points`; default None:
+        20 `max_points`).
+    - `tol`: the Newton tolerance (`rtol` and `atol` of `optimistix.Newton`) of the corrector
+        and of the fold locator: points are equilibria with max |F| < tol.
+    - `max_angle`: the largest angle (rad, in (0, pi/2]) the tangent may turn in one step; a
+        larger turn rejects the step (it guards against jumping to another branch).
+    - `corrector_steps`: the most Newton iterations per corrector solve (>= 2); `fast_steps`:
+        a step that converged in at most this many grows `ds` by 1.5 (>= 1).
+    - `max_events`: how many folds and how many branch points per branch are located (>= 1).
+
+    `ds`, `ds_min` and `ds_max` are traced (a new value reuses the compiled march); the
+    others are static (a new value recompiles).
+    """
+
+    ds: float = eqx.field(default=0.01, converter=functools.partial(_finite_scalar, "ds"))
+    ds_min: float = eqx.field(default=1e-8, converter=functools.partial(_finite_scalar, "ds_min"))
+    ds_max: float = eqx.field(default=0.1, converter=functools.partial(_finite_scalar, "ds_max"))
+    max_points: int = eqx.field(default=400, converter=functools.partial(check_count, "max_points", minimum=2))
+    max_steps: int | None = eqx.field(default=None, converter=lambda v: v if v is None else check_count("max_steps", v))
+    tol: float = eqx.field(default=1e-10, converter=functools.partial(_finite_scalar, "tol"))
+    max_angle: float = eqx.field(default=0.3, converter=functools.partial(_finite_scalar, "max_angle"))
+    corrector_steps: int = eqx.field(default=12, converter=functools.partial(check_count, "corrector_steps",
+                                                                             minimum=2))
+    fast_steps: int = eqx.field(default=3, converter=functools.partial(check_count, "fast_steps"))
+    max_events: int = eqx.field(default=8, converter=functools.partial(check_count, "max_events"))
+
+    def __check_init__(self):
+        if not self.ds > 0:
+            raise ParameterError("ds", "must be > 0", self.ds)
+        if not 0 < self.ds_min <= self.ds:
+            raise ParameterError("ds_min", "must be > 0 and <= ds", self.ds_min)
+        if not self.ds_max >= self.ds:
+            raise ParameterError("ds_max", "must be >= ds", self.ds_max)
+        if self.max_steps is not None and self.max_steps < self.max_points:
+            raise ParameterError("max_steps", f"must be >= max_points ({self.max_points})", self.max_steps)
+        if not 0 < self.tol < 1:
+            raise ParameterError("tol", "must be in (0, 1)", self.tol)
+        if not 0 < self.max_angle <= math.pi / 2:
+            raise ParameterError("max_angle", "must be in (0, pi/2] (radians)", self.max_angle)
 
 
 def continuation(
@@ -773,55 +798,38 @@ def continuation(
     *,
     p_bounds,
     direction: int = 1,
-    ds: float = 0.01,
-    ds_min: float = 1e-8,
-    ds_max: float = 0.1,
-    max_points: int = 400,
-    max_steps: int | None = None,
-    tol: float = 1e-10,
-    max_angle: float = 0.3,
-    corrector_steps: int = 12,
-    fast_steps: int = 3,
-    max_events: int = 8,
     x_bounds=None,
-) -> Branch:
+    solver: PseudoArclength = PseudoArclength(),
+) -> Branch | list[Branch]:
     """Follow the branch of equilibria F(x, p, args) = 0 through (x0, p0) by pseudo-arclength
-    continuation, with the stability of each point, its folds and its branch points.
+    continuation, with the stability of each point, its folds and its branch points; or,
+    for a batch of starts, each of their branches in one vmapped call.
 
     `x0` is first corrected at fixed p0 by `optimistix.Newton`; the march leaves it in the
     direction of increasing p (`direction=+1`) or decreasing p (`-1`). The march is one
-    jitted `lax.while_loop`: a second call with the same F, static options (`max_points`,
-    `max_steps`, `tol`, `max_angle`, `corrector_steps`, `fast_steps`, `max_events`) and
-    shapes reuses the compiled code, whatever x0, p0, the arrays in args, bounds and steps
-    (define F once, not as a new lambda per call, and pass numbers in `args` as arrays:
-    a Python number or bool there is static and recompiles when it changes). A failure
-    inside the march is a status (`Branch.status`), never an exception.
+    jitted `lax.while_loop`: a second call with the same F, static settings of `solver`
+    and shapes reuses the compiled code, whatever x0, p0, the arrays in args, bounds and
+    steps (define F once, not as a new lambda per call, and pass numbers in `args` as
+    arrays: a Python number or bool there is static and recompiles when it changes). A
+    failure inside the march is a status (`Branch.status`), never an exception.
 
     **Arguments:**
 
     - `F`: the residual, `F(x, p, args) -> array like x`, written with `jax.numpy`; it
         must be differentiable once (twice for the fold locator).
-    - `x0`: (n,) a state at or near an equilibrium at p0.
-    - `p0`: the parameter at the start, within `p_bounds`.
-    - `args`: any pytree passed to F (e.g. a vehicle).
+    - `x0`: (n,) a state at or near an equilibrium at p0; or (b, n), a batch of b starts.
+    - `p0`: the parameter at the start, within `p_bounds` (for a batch a number or (b,)).
+    - `args`: any pytree passed to F (e.g. a vehicle); for a batch every array leaf has
+        the leading axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`).
     - `direction`: +1 or -1, the sign of dp at the start.
     - `p_bounds`: `(lo, hi)`, the range of p; a march that crosses a bound puts its last
         point on the bound (status `"p_bound"`).
-    - `ds`: the first pseudo-arclength step, in the norm of y = (x, p); `ds_min`, `ds_max` its
-        range under step control.
-    - `max_points`: the size of the buffer, first point included (>= 2).
-    - `max_steps`: the most step attempts, accepted or not (default 20 `max_points`).
-    - `tol`: the Newton tolerance (`rtol` and `atol` of `optimistix.Newton`) of the corrector
-        and of the fold locator: points are equilibria with max |F| < tol.
-    - `max_angle`: the largest angle (rad) the tangent may turn in one step; a larger turn
-        rejects the step (it guards against jumping to another branch).
-    - `corrector_steps`: the most Newton iterations per corrector solve; `fast_steps`: a
-        step that converged in at most this many grows `ds` by 1.5.
-    - `max_events`: how many folds and how many branch points per branch are located.
     - `x_bounds`: None or `(lo, hi)` (numbers or arrays of shape (n,)): a box for x; the
         march stops before the first point outside it (status `"x_bound"`).
+    - `solver`: a `PseudoArclength(...)`, the method's steps and tolerances.
 
-    **Returns:** a `Branch`.
+    **Returns:** a `Branch`; for a batch a list of b `Branch`es, each with its own step
+    control and status, equal to b separate calls (to rounding).
 
     **Raises:** `remus_jax.ParameterError` naming the field, for a bad input (before any
     tracing), and when float64 is not enabled.
@@ -836,14 +844,16 @@ def continuation(
         Springer, ch. 10.
     """
     _require_x64()
+    try:
+        batched = np.ndim(np.asarray(x0, dtype=float)) == 2
+    except (TypeError, ValueError):
+        raise ParameterError("x0", "must be an array of numbers of shape (n,) or (b, n)", x0) from None
+    if batched:
+        return _continuation_batch(F, x0, p0, args, p_bounds, direction, x_bounds, solver)
     x0 = _check_state(x0)
     p0 = _finite_scalar("p0", p0)
     direction = _check_direction(direction)
-    cfg, dyn, (lo, hi) = _options(
-        x0.shape[0], x0, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
-        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
-        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
-    )  # fmt: skip
+    cfg, dyn, (lo, hi) = _options(solver, x0.shape[0], x0, p_bounds=p_bounds, x_bounds=x_bounds)
     if not lo <= p0 <= hi:
         raise ParameterError("p0", f"must lie within p_bounds [{lo}, {hi}]", p0)
     _check_residual(F, x0, p0, args)
@@ -854,44 +864,9 @@ def continuation(
     return _to_branch(raw)
 
 
-def continuation_batch(
-    F: Residual,
-    x0,
-    p0,
-    args: Any = None,
-    *,
-    p_bounds,
-    direction: int = 1,
-    ds: float = 0.01,
-    ds_min: float = 1e-8,
-    ds_max: float = 0.1,
-    max_points: int = 400,
-    max_steps: int | None = None,
-    tol: float = 1e-10,
-    max_angle: float = 0.3,
-    corrector_steps: int = 12,
-    fast_steps: int = 3,
-    max_events: int = 8,
-    x_bounds=None,
-) -> list[Branch]:
-    """`continuation` for a batch of problems in one jitted, vmapped call.
-
-    Each problem has its own step control and status; the result equals b separate
-    `continuation` calls (to rounding).
-
-    **Arguments:** `F`, `p_bounds` and the options (`direction` ... `x_bounds`) as for
-    `continuation`, shared by the batch; `x0` the b starting points, shape (b, n); `p0`
-    the starting parameter, a number or shape (b,); `args` a pytree whose every array
-    leaf has the leading axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`).
-
-    **Returns:** a list of b `Branch`es.
-    """
-    _require_x64()
-    try:
-        x0 = np.asarray(x0, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError("x0", "must be an array of shape (b, n)", x0) from None
-    if x0.ndim != 2 or x0.shape[0] < 1 or x0.shape[1] < 1:
+def _continuation_batch(F, x0, p0, args, p_bounds, direction, x_bounds, solver) -> list[Branch]:
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape[0] < 1 or x0.shape[1] < 1:
         raise ParameterError("x0", "must have shape (b, n) with b, n >= 1", x0.shape)
     if not np.all(np.isfinite(x0)):
         raise ParameterError("x0", "must be finite")
@@ -906,11 +881,7 @@ def continuation_batch(
     leaves = [x for x in jax.tree.leaves(args) if eqx.is_array_like(x)]
     if any(np.ndim(x) < 1 or np.shape(x)[0] != b for x in leaves):
         raise ParameterError("args", f"every array leaf must have the leading batch axis of size {b}")
-    cfg, dyn, (lo, hi) = _options(
-        n, None, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
-        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
-        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
-    )  # fmt: skip
+    cfg, dyn, (lo, hi) = _options(solver, n, None, p_bounds=p_bounds, x_bounds=x_bounds)
     if not np.all((p0 >= lo) & (p0 <= hi)):
         raise ParameterError("p0", f"must lie within p_bounds [{lo}, {hi}]", p0.tolist())
     if x_bounds is not None and not np.all((x0 >= np.asarray(dyn.x_lo)) & (x0 <= np.asarray(dyn.x_hi))):
@@ -929,17 +900,8 @@ def switch_branch(
     *,
     p_bounds,
     eps: float = 1e-3,
-    ds: float = 0.01,
-    ds_min: float = 1e-8,
-    ds_max: float = 0.1,
-    max_points: int = 400,
-    max_steps: int | None = None,
-    tol: float = 1e-10,
-    max_angle: float = 0.3,
-    corrector_steps: int = 12,
-    fast_steps: int = 3,
-    max_events: int = 8,
     x_bounds=None,
+    solver: PseudoArclength = PseudoArclength(),
 ) -> tuple[Branch, Branch]:
     """The other branch through a branch point, followed away from it in both directions.
 
@@ -956,7 +918,7 @@ def switch_branch(
     - `F`, `args`: as for `continuation`, the same as for the branch `bp` came from.
     - `bp`: a `BranchPoint` of a `Branch`.
     - `eps`: the distance from the branch point along t2 of the first point (> 0).
-    - the remaining options as for `continuation`; `p_bounds` must contain `bp.p`.
+    - `p_bounds` (it must contain `bp.p`), `x_bounds` and `solver`: as for `continuation`.
 
     **Returns:** `(plus, minus)`, the branches started along +t2 and -t2.
     """
@@ -967,11 +929,7 @@ def switch_branch(
     if not eps > 0:
         raise ParameterError("eps", "must be > 0", eps)
     x_bp = _check_state(bp.x)
-    cfg, dyn, (lo, hi) = _options(
-        x_bp.shape[0], None, p_bounds=p_bounds, ds=ds, ds_min=ds_min, ds_max=ds_max, max_points=max_points,
-        max_steps=max_steps, tol=tol, max_angle=max_angle, corrector_steps=corrector_steps,
-        fast_steps=fast_steps, max_events=max_events, x_bounds=x_bounds,
-    )  # fmt: skip
+    cfg, dyn, (lo, hi) = _options(solver, x_bp.shape[0], None, p_bounds=p_bounds, x_bounds=x_bounds)
     if not lo <= bp.p <= hi:
         raise ParameterError("p_bounds", f"must contain the branch point's p = {bp.p}", (lo, hi))
     _check_residual(F, x_bp, bp.p, args)
@@ -983,5 +941,3 @@ def switch_branch(
         d = jnp.asarray(s * t2)
         out.append(_to_branch(_march_jit(F, guess, d, d, args, dyn, cfg)))
     return out[0], out[1]
-
-

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._continuation import Branch, continuation, continuation_batch, switch_branch
+from ._continuation import Branch, PseudoArclength, continuation, switch_branch
 from ._equilibria import _scaled_rates, equilibria_of, find_equilibria, find_equilibria_batch, turning_circle
 from ._errors import ParameterError
 from ._model import _compile, compile_model
@@ -374,7 +374,7 @@ def spiral_curve(
     check_single(vehicle, "spiral_curve")
     model, stall = _model_and_stall(vehicle, thrust)
     lo, hi = _check_bounds(rudder_bounds, vehicle.rudder.max_deflection)
-    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    opts = dict(p_bounds=(lo, hi), x_bounds=_X_BOUNDS, solver=PseudoArclength(max_points=max_points, **_check_steps(ds_max)))
     F = _RESIDUALS[stall]
     args = (vehicle, model.thrust, jnp.asarray(_RUDDER))
     halves = [continuation(F, np.array([1.0, 0.0, 0.0]), 0.0, args, direction=d, **opts) if live else None
@@ -393,7 +393,7 @@ def spiral_curve_batch(
 ) -> list[SpiralCurve]:
     """`spiral_curve` for a batch of vehicles (leaves with one leading axis, e.g.
     `remus_jax.stack_vehicles`): the marches from x0 in two vmapped compiled calls
-    (`continuation_batch`), one per direction, each vehicle with its own step control and
+    (`continuation` of a batch), one per direction, each vehicle with its own step control and
     status, and the equilibria at the bounds in one call per bound
     (`find_equilibria_batch`); a further piece of a curve, where one starts at a bound,
     is one more (unbatched) march. The curves are those `spiral_curve` gives each
@@ -425,11 +425,11 @@ def spiral_curve_batch(
         raise ParameterError("thrust", f"must be a number or one per vehicle ({b},)", thrust) from None
     models, stall = _model_and_stall(vehicles, jnp.asarray(thrusts))
     lo, hi = _check_bounds(rudder_bounds, float(np.min(np.asarray(vehicles.rudder.max_deflection))))
-    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    opts = dict(p_bounds=(lo, hi), x_bounds=_X_BOUNDS, solver=PseudoArclength(max_points=max_points, **_check_steps(ds_max)))
     F = _RESIDUALS[stall]
     args = (vehicles, models.thrust, jnp.full(b, _RUDDER))
     x0 = np.tile([1.0, 0.0, 0.0], (b, 1))
-    runs = [continuation_batch(F, x0, 0.0, args, direction=d, **opts) if live else [None] * b
+    runs = [continuation(F, x0, 0.0, args, direction=d, **opts) if live else [None] * b
             for d, live in ((1, hi > 0), (-1, lo < 0))]
     at_bounds = {bd: find_equilibria_batch(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
     T, U0 = np.asarray(models.thrust), np.asarray(models.U0)
@@ -619,7 +619,7 @@ def bifurcation_diagram(
     F = _RESIDUALS[stall]
     args = (vehicle, model.thrust, jnp.asarray(_FACTORS[which]))
     U0 = float(model.U0)
-    opts = dict(p_bounds=(lo, hi), max_points=max_points, x_bounds=_X_BOUNDS, **_check_steps(ds_max))
+    opts = dict(p_bounds=(lo, hi), x_bounds=_X_BOUNDS, solver=PseudoArclength(max_points=max_points, **_check_steps(ds_max)))
     straight = continuation(F, np.array([1.0, 0.0, 0.0]), lo, args, **opts)
     found = [("straight", straight, None)]
     simple = [bp for bp in straight.branch_points if bp.kind == "simple"]

@@ -13,7 +13,7 @@ from remus_jax._continuation import (
     Branch,
     BranchPoint,
     continuation,
-    continuation_batch,
+    PseudoArclength,
     switch_branch,
 )
 from reference import eq10_rates, hermite_at, scaled_totals, sway_yaw_matrix
@@ -69,7 +69,7 @@ def remus(x, k, args):
 # --------------------------------------------------------------------------------------
 # Fixtures: every march of a residual shares one compiled function.
 
-P1 = dict(p_bounds=(-1.0, 1.0), ds_max=0.05)
+P1 = dict(p_bounds=(-1.0, 1.0), solver=PseudoArclength(ds_max=0.05))
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +89,8 @@ def parabola():
 
 @pytest.fixture(scope="module")
 def s_branch():
-    return continuation(s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1, ds_max=0.02, max_points=600)
+    return continuation(s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1,
+                        solver=PseudoArclength(ds_max=0.02, max_points=600))
 
 
 @pytest.fixture(scope="module")
@@ -101,7 +102,7 @@ def cfd_problem():
     return v, T, turns[0].state / U0
 
 
-R_OPTS = dict(p_bounds=(1.0, 3.0), ds_max=0.02)
+R_OPTS = dict(p_bounds=(1.0, 3.0), solver=PseudoArclength(ds_max=0.02))
 
 
 @pytest.fixture(scope="module")
@@ -182,7 +183,7 @@ def test_transcritical_exchange_of_stability_and_switching_finds_x_equal_p():
 
 
 def test_a_circle_is_followed_round_to_its_start_with_two_folds():
-    b = continuation(poly, [1.0], 0.0, CIRCLE, p_bounds=(-2.0, 2.0), ds_max=0.05)
+    b = continuation(poly, [1.0], 0.0, CIRCLE, p_bounds=(-2.0, 2.0), solver=PseudoArclength(ds_max=0.05))
     assert b.status == "closed"
     assert b.x[-1, 0] == b.x[0, 0] and b.p[-1] == b.p[0]  # the first point, stored again
     np.testing.assert_allclose(b.x[:, 0] ** 2 + b.p**2, 1.0, atol=1e-10)
@@ -330,7 +331,7 @@ def test_area_factor_branch_point_of_x0_is_at_critical_scale_area(cfd_problem):
 @pytest.mark.parametrize(
     "change, field",
     [
-        (dict(x0=[[1.0]]), "x0"),
+        (dict(x0=[[[1.0]]]), "x0"),
         (dict(x0=[np.nan]), "x0"),
         (dict(x0=[1.0, 2.0]), "F"),  # F returns shape (1,) for x of shape (2,)
         (dict(p0=np.inf), "p0"),
@@ -344,6 +345,8 @@ def test_area_factor_branch_point_of_x0_is_at_critical_scale_area(cfd_problem):
         (dict(ds_max=1e-3), "ds_max"),
         (dict(max_points=1), "max_points"),
         (dict(max_points=2.5), "max_points"),
+        (dict(fast_steps=0), "fast_steps"),
+        (dict(solver="pseudo-arclength"), "solver"),
         (dict(max_steps=3), "max_steps"),
         (dict(direction=0), "direction"),
         (dict(tol=0.0), "tol"),
@@ -359,11 +362,29 @@ def test_area_factor_branch_point_of_x0_is_at_critical_scale_area(cfd_problem):
     ],
 )
 def test_bad_input_is_refused_before_tracing_naming_the_field(change, field):
-    call = dict(F=poly, x0=[1.0], p0=1.0, args=FOLD, p_bounds=(-1.0, 1.0), ds=0.01)
-    call.update(change)
+    # The method's settings are refused when the PseudoArclength value is built.
+    call = dict(F=poly, x0=[1.0], p0=1.0, args=FOLD, p_bounds=(-1.0, 1.0))
+    settings = {k: v for k, v in change.items() if k in SOLVER_SETTINGS}
+    call.update({k: v for k, v in change.items() if k not in SOLVER_SETTINGS})
     with pytest.raises(rj.ParameterError) as e:
+        call.setdefault("solver", PseudoArclength(**{"ds": 0.01, **settings}))
         continuation(**call)
     assert e.value.field == field
+
+
+SOLVER_SETTINGS = ("ds", "ds_min", "ds_max", "max_points", "max_steps", "tol", "max_angle", "corrector_steps",
+                   "fast_steps", "max_events")
+
+
+def test_counts_are_whole_numbers_as_everywhere_else():
+    # The shared check_count: a float with no fraction is a count, a fraction or a bool is not.
+    s = PseudoArclength(max_points=1e3, max_steps=2e4, corrector_steps=12.0)
+    assert (s.max_points, s.max_steps, s.corrector_steps) == (1000, 20000, 12)
+    assert isinstance(s.max_points, int)
+    for bad in (True, 400.5, "400"):
+        with pytest.raises(rj.ParameterError) as e:
+            PseudoArclength(max_points=bad)
+        assert e.value.field == "max_points"
 
 
 def test_switch_branch_and_batch_refuse_bad_input(trivial_pitchfork):
@@ -377,10 +398,10 @@ def test_switch_branch_and_batch_refuse_bad_input(trivial_pitchfork):
         switch_branch(poly, bp, PITCHFORK, p_bounds=(-1, 1), eps=0.0)
     assert e.value.field == "eps"
     with pytest.raises(rj.ParameterError) as e:
-        continuation_batch(poly, [[1.0], [1.0]], 1.0, jnp.stack([FOLD] * 3), p_bounds=(-1, 1))
+        continuation(poly, [[1.0], [1.0]], 1.0, jnp.stack([FOLD] * 3), p_bounds=(-1, 1))
     assert e.value.field == "args"
     with pytest.raises(rj.ParameterError) as e:
-        continuation_batch(poly, [1.0], 1.0, FOLD, p_bounds=(-1, 1))
+        continuation(poly, [[1.0], [np.nan]], 1.0, jnp.stack([FOLD] * 2), p_bounds=(-1, 1))
     assert e.value.field == "x0"
 
 
@@ -399,7 +420,8 @@ def test_a_march_that_leaves_its_box_stops_inside_with_status_x_bound(fold_branc
 def test_a_minimum_step_too_large_for_the_fold_is_status_step_too_small():
     # Near the fold of p = x^2 (curvature 2) a step of 0.4 turns the tangent by more than
     # max_angle = 0.3 rad, and the step may not shrink.
-    b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, p_bounds=(-1.0, 1.0), ds=0.4, ds_min=0.4, ds_max=0.4)
+    b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, p_bounds=(-1.0, 1.0),
+                     solver=PseudoArclength(ds=0.4, ds_min=0.4, ds_max=0.4))
     assert b.status == "step_too_small" and not b.ok and not b.branch_points
     assert 0 < b.x[-1, 0] < 1
 
@@ -408,7 +430,8 @@ def test_a_full_buffer_is_status_max_points(s_branch):
     # The S-curve's march again (same compiled code, 600 points), with steps too short to
     # reach p = -2.
     b = continuation(
-        s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1, ds=0.005, ds_max=0.005, max_points=600
+        s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1,
+        solver=PseudoArclength(ds=0.005, ds_max=0.005, max_points=600),
     )
     assert b.status == "max_points" and len(b) == 600 and b.ok and b.p[-1] > -2.0
     np.testing.assert_allclose(b.x[:, 0] ** 3 / 3 - b.x[:, 0], b.p, atol=1e-10)
@@ -437,14 +460,15 @@ def test_results_print_their_numbers(fold_branch, trivial_pitchfork):
 
 def test_the_march_is_compiled_once_and_reused(fold_branch):
     before = TRACES["poly"]
-    b = continuation(poly, [0.7], 0.49, FOLD * 2.0, direction=1, p_bounds=(-0.5, 0.9), ds=0.02, ds_max=0.05)
+    b = continuation(poly, [0.7], 0.49, FOLD * 2.0, direction=1, p_bounds=(-0.5, 0.9),
+                     solver=PseudoArclength(ds=0.02, ds_max=0.05))
     assert TRACES["poly"] == before  # new numbers, bounds and steps: no new trace
     assert b.status == "p_bound" and b.p[-1] == 0.9
 
 
 def test_a_vmapped_batch_equals_separate_runs(fold_branch, parabola):
     # Two parameter sets with different events (a fold; a branch point) in one call.
-    batch = continuation_batch(poly, [[1.0], [1.0]], 1.0, jnp.stack([FOLD, PITCHFORK]), direction=-1, **P1)
+    batch = continuation(poly, [[1.0], [1.0]], 1.0, jnp.stack([FOLD, PITCHFORK]), direction=-1, **P1)
     for got, want in zip(batch, [fold_branch, parabola]):
         assert isinstance(got, Branch) and got.status == want.status and len(got) == len(want)
         np.testing.assert_allclose(got.x, want.x, atol=1e-13, rtol=0)
