@@ -36,11 +36,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from reference import scale_params as scaled  # noqa: E402
 from reference import sway_yaw_matrix  # noqa: E402
 
-# How each design solver is selected: the one place to change when the API takes
-# solver objects instead of strings.
+# The design solvers timed, as values (`solver=`).
 METHODS = {
-    "remus_jax_batch": {},  # the default: KKT Newton, augmented Lagrangian as the fallback
-    "remus_jax_batch_augmented_lagrangian": {"method": "augmented_lagrangian"},
+    "remus_jax_batch": {},  # the default: KKTNewton(), augmented Lagrangian as the fallback
+    "remus_jax_batch_augmented_lagrangian": {"solver": rj.AugmentedLagrangian()},
 }
 
 
@@ -85,7 +84,7 @@ def main(argv=None):
     res = {}
     for name, kw in METHODS.items():
         res[name], timings[name] = repeat_timing(
-            lambda: rj.optimise_rudder_batch(batch, args.margin, devices=devices, **kw), k, items=args.n, devices=D)
+            lambda: rj.optimise_rudder(batch, args.margin, devices=devices, **kw), k, items=args.n, devices=D)
         t = timings[name]
         log(f"{name}: median {t['median_s']:.3f} s for {args.n} ({t['per_s']['median']:.0f} designs/s), "
             f"first call {t['first_call_s']:.2f} s")

@@ -6,7 +6,7 @@ call, against a loop of scipy SLSQP with the same constraints.
 The batch is `--n` design problems (minimal relative change with margin `--margin` and the
 steady turning diameter at full rudder at most `--diameter` body lengths) over random
 +-10% perturbations of the CFD preset's hydrodynamic coefficients. remus_jax solves them
-in one call of `optimise_rudder_batch` (its default KKT Newton solver, with the steady
+in one call of `optimise_rudder` (its default KKT Newton solver, with the steady
 turn solved jointly with the KKT conditions, each design verified by the nested
 steady-turn solve). scipy SLSQP solves a subset one by one in one process, on the
 independent numpy model of the tests (tests/reference.py: Eq. 10 with the fin force),
@@ -87,7 +87,7 @@ def main(argv=None):
     batch = rj.perturbed_vehicles(v, jax.random.key(0), args.n, percent=10.0)
     timings = {}
     res, timings["remus_jax_batch"] = repeat_timing(
-        lambda: rj.optimise_rudder_batch(batch, args.margin, max_turning_diameter=args.diameter), k, items=args.n)
+        lambda: rj.optimise_rudder(batch, args.margin, max_turning_diameter=args.diameter), k, items=args.n)
     t = timings["remus_jax_batch"]
     log(f"remus_jax: median {t['median_s']:.3f} s for {args.n} ({t['per_s']['median']:.0f} designs/s), "
         f"first call {t['first_call_s']:.1f} s")

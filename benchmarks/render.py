@@ -222,8 +222,8 @@ def block_portrait_memory(docs) -> str:
 def block_design(docs) -> str:
     d = _doc(docs, "design")
     rows = []
-    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder_batch` (default: KKT Newton)"),
-                        ("remus_jax_batch_augmented_lagrangian", 'the same, `method="augmented_lagrangian"` alone'),
+    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder` of a batch (default: KKT Newton)"),
+                        ("remus_jax_batch_augmented_lagrangian", 'the same, `solver=rj.AugmentedLagrangian()` alone'),
                         ("scipy_slsqp_loop", "scipy SLSQP loop, one process"),
                         ("remus_jax_one", "remus_jax `optimise_rudder`, one problem")]:
         t = timing(d, name)
@@ -362,7 +362,7 @@ def block_design_turning(docs) -> str:
     d = _doc(docs, "design_turning")
     s, r = d["sizes"], d["results"]
     rows = []
-    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder_batch` with `max_turning_diameter` (KKT Newton)"),
+    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder` of a batch with `max_turning_diameter` (KKT Newton)"),
                         ("scipy_slsqp_loop", "scipy SLSQP loop (fsolve for the turn, central differences), one process")]:
         t = timing(d, name)
         first = secs(t["first_call_s"]) if "first_call_s" in t else ""

@@ -65,8 +65,8 @@ _EXPORTS = {
     "critical_scale": ("._design", "critical_scale"),
     "eigenvalue_gradients": ("._design", "eigenvalue_gradients"),
     "optimise_rudder": ("._design", "optimise_rudder"),
-    "optimise_rudder_batch": ("._design", "optimise_rudder_batch"),
-    "robust_rudder": ("._design", "robust_rudder"),
+    "KKTNewton": ("._design", "KKTNewton"),
+    "AugmentedLagrangian": ("._design", "AugmentedLagrangian"),
     "rudder_sweep": ("._design", "rudder_sweep"),
     "stability_map": ("._design", "stability_map"),
     "FRONT_FAMILIES": ("._design", "FRONT_FAMILIES"),
@@ -242,8 +242,8 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         critical_scale,
         eigenvalue_gradients,
         optimise_rudder,
-        optimise_rudder_batch,
-        robust_rudder,
+        KKTNewton,
+        AugmentedLagrangian,
         rudder_sweep,
         stability_map,
     )
@@ -400,7 +400,7 @@ __all__ = [
     "BifurcationDiagram", "DiagramBranch",
     # design
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "Sweep", "critical_scale", "eigenvalue_gradients",
-    "rudder_sweep", "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+    "rudder_sweep", "stability_map", "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
     # design for turning: the steady turn at a rudder angle, the design's constraints
     "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
     # the trade-off front of stability against turning; movable rudders (Fig. 13)

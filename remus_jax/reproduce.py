@@ -36,7 +36,7 @@ from . import (
     straight_equilibrium,
     thrust_for_speed,
 )
-from . import bifurcation_diagram, critical_scale, optimise_rudder, robust_rudder, stability_map
+from . import bifurcation_diagram, critical_scale, optimise_rudder, stability_map
 from . import (
     imo_criteria,
     manoeuvre_history,
@@ -358,7 +358,7 @@ def minimal_change(out: Path) -> dict:
 
 def robust_design(out: Path) -> dict:
     """Beyond the paper: one rudder change stable for both coefficient sets."""
-    r = robust_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05).to_dict()
+    r = optimise_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05, robust=True).to_dict()
     return {"design": r, "statements": [_statement(
         "(beyond the paper) one design for both the CFD and the Prestero coefficients",
         f"area x{r['area_scale']:.4f}, arm x{r['arm_scale']:.4f}, worst margin {r['margin_achieved']:.4f}",

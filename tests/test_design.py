@@ -172,9 +172,11 @@ def test_infeasible_bounds_give_an_infeasible_result_with_the_best_margin(cfd):
 
 
 def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
-    batch = rj.optimise_rudder_batch(rj.stack_vehicles([cfd, prestero]), 0.05)
+    batch = rj.optimise_rudder(rj.stack_vehicles([cfd, prestero]), 0.05)
+    assert np.shape(batch.area_scale) == (2,)
     for i, v in enumerate((cfd, prestero)):
         one = rj.optimise_rudder(v, 0.05)
+        assert batch[i].to_dict() == one.to_dict()  # a batch of two equals one at a time
         assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
         assert float(batch.arm_scale[i]) == pytest.approx(float(one.arm_scale), abs=1e-8)
     assert np.all(np.asarray(batch.feasible))
@@ -186,7 +188,7 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
 def test_kkt_newton_and_augmented_lagrangian_agree(name, objective, m):
     v = rj.preset(name)
     a = rj.optimise_rudder(v, m, objective=objective)
-    b = rj.optimise_rudder(v, m, objective=objective, method="augmented_lagrangian")
+    b = rj.optimise_rudder(v, m, objective=objective, solver=rj.AugmentedLagrangian())
     assert int(a.method) == 0 and int(b.method) == 1  # the Newton design was verified
     np.testing.assert_allclose([float(a.area_scale), float(a.arm_scale)], [float(b.area_scale), float(b.arm_scale)],
                                atol=1e-10)
@@ -209,7 +211,7 @@ def test_a_batch_mixing_newton_and_fallback_designs_equals_one_at_a_time(cfd, pr
     # puts the CFD optimum on the bound (the fallback) and leaves Prestero's to Newton. (A
     # batch of the two presets, as in the other batch tests: one compiled Newton batch.)
     vs = rj.stack_vehicles([cfd, prestero])
-    batch = rj.optimise_rudder_batch(vs, 0.3, arm_bounds=(0.25, 1.45))
+    batch = rj.optimise_rudder(vs, 0.3, arm_bounds=(0.25, 1.45))
     for i, v in enumerate((cfd, prestero)):
         one = rj.optimise_rudder(v, 0.3, arm_bounds=(0.25, 1.45))
         assert int(batch.method[i]) == int(one.method)
@@ -219,7 +221,7 @@ def test_a_batch_mixing_newton_and_fallback_designs_equals_one_at_a_time(cfd, pr
 
 
 def test_robust_design_satisfies_every_vehicle_and_matches_slsqp(cfd, prestero):
-    r = rj.robust_rudder(rj.stack_vehicles([cfd, prestero]), 0.05)
+    r = rj.optimise_rudder(rj.stack_vehicles([cfd, prestero]), 0.05, robust=True)
     np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)], _slsqp(["cfd", "prestero"], 0.05), atol=1e-4)
     for name in ("cfd", "prestero"):
         assert margin(scaled_totals(name, float(r.area_scale), float(r.arm_scale))) >= 0.05
@@ -274,7 +276,10 @@ def test_stability_map_matches_numpy(cfd):
         (dict(objective="weighted"), "weights"),
         (dict(objective="weighted", weights=(-1.0, 1.0)), "weights"),
         (dict(objective="area", arm_bounds=(1.5, 2.0)), "arm_bounds"),
-        (dict(method="newton"), "method"),
+        (dict(solver="kkt_newton"), "solver"),
+        (dict(solver=rj.KKTNewton(), robust="yes"), "robust"),
+        (dict(robust=True), "vehicles"),  # one vehicle: a robust design needs a batch
+        (dict(margin=[[0.0, 0.1]]), "margin"),
     ],
 )
 def test_bad_design_input_is_refused(cfd, kwargs, field):

@@ -97,13 +97,19 @@ def test_front_points_are_the_single_designs_and_scipys(cfd, front):
             # The diameter reported is that of the design, by an independent steady-turn solve.
             assert float(front.turning_diameter[f, i]) == pytest.approx(turn_diameter(*x)[0], rel=1e-9)
             assert float(front.change[f, i]) == pytest.approx(float(np.sum((x - 1) ** 2)), rel=1e-12)
-    # The batch is the single design, point by point (the middle margin).
-    for name, objective in (("area", "area"), ("arm", "arm"), ("combined", "relative")):
-        one = rj.optimise_rudder(cfd, float(MARGINS[1]), objective=objective)
-        d = front.family(name)
-        assert float(d.area_scale[1]) == pytest.approx(float(one.area_scale), abs=1e-10)
-        assert float(d.arm_scale[1]) == pytest.approx(float(one.arm_scale), abs=1e-10)
-        assert float(d.turning_diameter[1]) == pytest.approx(float(one.turning_diameter), rel=1e-10)
+
+
+def test_the_front_of_the_other_solver_is_the_same_front(cfd, front):
+    # The augmented Lagrangian alone (a different method from the KKT Newton designs of
+    # `front`) finds every point to 1e-10 in the factors, the agreement the module states.
+    al = rj.design_front(cfd, MARGINS, solver=rj.AugmentedLagrangian())
+    assert np.all(np.asarray(al.converged)) and all(np.all(np.asarray(d.method) == 1) for d in al.designs)
+    assert all(np.all(np.asarray(d.method) == 0) for d in front.designs)
+    np.testing.assert_allclose(np.asarray(al.area_scale), np.asarray(front.area_scale), atol=1e-10)
+    np.testing.assert_allclose(np.asarray(al.arm_scale), np.asarray(front.arm_scale), atol=1e-10)
+    # A point of a family is item i of its batch (`result[i]`), and prints as the batch holds it.
+    point = front.family("combined")[1]
+    assert np.ndim(point.area_scale) == 0 and point.to_dict()["area_scale"] == float(front.area_scale[2, 1])
 
 
 def test_the_front_is_a_front_and_enlarging_turns_tighter_than_moving_aft(front):

@@ -166,7 +166,7 @@ _CASES = [(0.0, 4.5, FULL), (0.05, 4.5, FULL), (0.2, 4.5, FULL), (0.05, 4.0, FUL
 def grid(cfd):
     """The cases as one batch of problems of one vehicle (arrays of margins, diameters, rudders)."""
     m, D, dr = (np.array(c) for c in zip(*_CASES))
-    return rj.optimise_rudder_batch(cfd, m, max_turning_diameter=D, turning_rudder=dr)
+    return rj.optimise_rudder(cfd, m, max_turning_diameter=D, turning_rudder=dr)
 
 
 @pytest.mark.parametrize("i", range(len(_CASES)))
@@ -204,14 +204,14 @@ def test_the_turning_constraint_trades_arm_for_area(grid):
 
 def test_augmented_lagrangian_agrees_with_the_newton_designs(grid, cfd):
     m, D, dr = (np.array(c) for c in zip(*_CASES))
-    al = rj.optimise_rudder_batch(cfd, m, max_turning_diameter=D, turning_rudder=dr, method="augmented_lagrangian")
+    al = rj.optimise_rudder(cfd, m, max_turning_diameter=D, turning_rudder=dr, solver=rj.AugmentedLagrangian())
     assert np.all(np.asarray(al.method) == 1) and np.all(np.asarray(al.converged))
     np.testing.assert_allclose(np.asarray(al.area_scale), np.asarray(grid.area_scale), atol=1e-8)
     np.testing.assert_allclose(np.asarray(al.arm_scale), np.asarray(grid.arm_scale), atol=1e-8)
 
 
 def test_robust_turning_design_matches_slsqp_over_both_presets(cfd, prestero):
-    r = rj.robust_rudder(rj.stack_vehicles([cfd, prestero]), 0.05, max_turning_diameter=4.5)
+    r = rj.optimise_rudder(rj.stack_vehicles([cfd, prestero]), 0.05, max_turning_diameter=4.5, robust=True)
     x = np.array([float(r.area_scale), float(r.arm_scale)])
     np.testing.assert_allclose(x, _slsqp(["cfd", "prestero"], 0.05, 4.5), atol=1e-6)
     worst = max(reference_diameter(n, *x) for n in ("cfd", "prestero"))
@@ -270,7 +270,7 @@ def test_a_diameter_no_design_reaches_gives_the_tightest_turn(cfd):
         (dict(max_turning_diameter=4.0, turning_rudder=0.0), "turning_rudder", "> 0"),
         (dict(max_turning_diameter=4.0, turning_rudder=-0.1), "turning_rudder", "> 0"),
         (dict(max_turning_diameter=4.0, turning_rudder=13.6), "turning_rudder", "rad, not degrees"),
-        (dict(max_turning_diameter=[4.0, 5.0]), "max_turning_diameter", "one number"),
+        (dict(max_turning_diameter=[[4.0, 5.0]]), "max_turning_diameter", "one number"),
     ],
 )
 def test_bad_turning_input_is_refused(cfd, kwargs, field, rule):
@@ -281,4 +281,4 @@ def test_bad_turning_input_is_refused(cfd, kwargs, field, rule):
 
 def test_a_batch_refuses_arrays_of_different_lengths(cfd):
     with pytest.raises(rj.ParameterError, match="agree on the number of problems"):
-        rj.optimise_rudder_batch(cfd, [0.0, 0.1], max_turning_diameter=[4.0, 4.5, 5.0])
+        rj.optimise_rudder(cfd, [0.0, 0.1], max_turning_diameter=[4.0, 4.5, 5.0])

@@ -66,8 +66,7 @@ calls = {
     "margin_constraints": lambda: rj.margin_constraints(v, 0.05),
     "critical_scale": lambda: rj.critical_scale(v, "arm"),
     "optimise_rudder": lambda: rj.optimise_rudder(v, margin=0.05),
-    "optimise_rudder_batch": lambda: rj.optimise_rudder_batch(batch, margin=0.05),
-    "robust_rudder": lambda: rj.robust_rudder(batch, margin=0.05),
+    "optimise_rudder(robust=True)": lambda: rj.optimise_rudder(batch, margin=0.05, robust=True),
     "rudder_sweep": lambda: rj.rudder_sweep(v, T, [1.0, 2.0]),
     "stability_map": lambda: rj.stability_map(v, [1.0, 2.0], [1.0, 2.0]),
     "eigenvalue_gradients": lambda: rj.eigenvalue_gradients(v, T),
@@ -94,7 +93,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     out = strict_json(p.stdout.strip().splitlines()[-1])
-    assert len(out) == 27
+    assert len(out) == 26
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)
         assert field == "jax_enable_x64", (name, message)
@@ -347,14 +346,14 @@ def test_an_infeasible_problem_returns_the_design_of_largest_margin(infeasible_c
 
 
 def test_infeasible_problems_of_a_batch_equal_one_at_a_time(cfd, prestero, infeasible_cfd):
-    batch = rj.optimise_rudder_batch(rj.stack_vehicles([cfd, prestero]), 100.0)
+    batch = rj.optimise_rudder(rj.stack_vehicles([cfd, prestero]), 100.0)
     assert np.all(np.asarray(batch.method) == 2) and not np.any(np.asarray(batch.feasible))
     assert float(batch.arm_scale[0]) == pytest.approx(float(infeasible_cfd.arm_scale), abs=1e-10)
     assert float(batch.margin_achieved[1]) >= _reference_max_margin(["prestero"]) - 1e-10
 
 
 def test_an_infeasible_robust_design_maximises_the_smallest_margin(cfd, prestero):
-    r = rj.robust_rudder(rj.stack_vehicles([cfd, prestero]), 5.0)
+    r = rj.optimise_rudder(rj.stack_vehicles([cfd, prestero]), 5.0, robust=True)
     assert not bool(r.feasible) and int(r.method) == 2
     a, k = float(r.area_scale), float(r.arm_scale)
     worst = min(margin(scaled_totals(name, a, k)) for name in ("cfd", "prestero"))
@@ -494,8 +493,8 @@ _FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
         (lambda v, T: rj.critical_scale(v, "arm", n_grid=100.5), "n_grid"),
         (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), 2.5), "n"),
         (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), "2"), "n"),
-        (lambda v, T: rj.optimise_rudder(v, 0.05, max_outer=1.5), "max_outer"),
-        (lambda v, T: rj.optimise_rudder(v, 0.05, method="augmented_lagrangian", max_inner=10.5), "max_inner"),
+        (lambda v, T: rj.AugmentedLagrangian(max_outer=1.5), "max_outer"),
+        (lambda v, T: rj.AugmentedLagrangian(max_inner=10.5), "max_inner"),
         (lambda v, T: rj.sample_currents(0, 2.5, rj.parse_distribution("rayleigh:0.5", "speed"),
                                          rj.parse_distribution("uniform:0,360", "direction")), "n"),
         (lambda v, T: rj.sample_disturbances(0, float("nan"), 1.5), "n"),

@@ -4,12 +4,12 @@ rudder change for straight-line stability; the trade-off front against turning a
 movable rudders."""
 
 from ._critical import Sweep, critical_scale, eigenvalue_gradients, rudder_sweep, stability_map
-from ._rudder import (DESIGN_CONSTRAINTS, DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder,
-                      optimise_rudder_batch, robust_rudder)
+from ._optimiser import AugmentedLagrangian, KKTNewton
+from ._rudder import DESIGN_CONSTRAINTS, DESIGN_METHODS, OBJECTIVES, DesignResult, optimise_rudder
 from ._front import FRONT_FAMILIES, DesignFront, design_front
 from ._movable import MOVABLE_CONSTRAINTS, MovableDesign, movable_rudder
 
 __all__ = ["Sweep", "critical_scale", "eigenvalue_gradients", "rudder_sweep", "stability_map", "DESIGN_CONSTRAINTS",
            "DESIGN_METHODS",
-           "OBJECTIVES", "DesignResult", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+           "OBJECTIVES", "DesignResult", "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
            "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder"]

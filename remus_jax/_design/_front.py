@@ -1,6 +1,6 @@
 """The trade-off front between straight-line stability and turning: the least rudder
 change over a grid of margins (or of turning-diameter limits), for three design
-families on the same grid, each family one vmapped batch (`optimise_rudder_batch`).
+families on the same grid, each family one vmapped batch (`optimise_rudder` of a grid).
 
 ## What is swept, and why that is the front
 
@@ -46,10 +46,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
-from .._misc import module_repr
+from .._misc import module_repr, number_array
 from .._turning import STEADY_TURN_STATUS_NAMES
 from .._vehicle import Vehicle, check_single
-from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder_batch
+from ._optimiser import AugmentedLagrangian, KKTNewton
+from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder
 
 __all__ = ["FRONT_FAMILIES", "DesignFront", "design_front"]
 
@@ -139,10 +140,7 @@ class DesignFront(eqx.Module):
 
 
 def _grid(name, values):
-    try:
-        g = np.asarray(values, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "must be a 1-D array of numbers", values) from None
+    g = number_array(name, values)  # the shared check: text, bools and float32 are refused
     if g.ndim != 1 or g.size < 1:
         raise ParameterError(name, "must be a 1-D array of at least one number (the grid)", np.shape(g))
     if not np.all(np.isfinite(g)):
@@ -157,12 +155,12 @@ def _scalar(name, value):
 
 def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, margin=None,
                  max_turning_diameter=None, turning_rudder=None, families=FRONT_FAMILIES, objective="relative",
-                 weights=None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom=None, max_outer: int = 40,
-                 max_inner: int = 200) -> DesignFront:
+                 weights=None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom=None,
+                 solver: KKTNewton | AugmentedLagrangian = KKTNewton()) -> DesignFront:
     """The trade-off front of stability against turning: the least rudder change at each
     point of a grid, for the area alone, the arm alone and both (the module docstring
     says what is swept and why it is a front). Each family is one
-    `optimise_rudder_batch` call over the grid (one vmapped, jitted call; the families
+    `optimise_rudder` call over the grid (one vmapped, jitted call; the families
     share its compiled program).
 
     **Arguments:**
@@ -178,8 +176,7 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
     - `families`: a non-empty subset of `FRONT_FAMILIES` ("area", "arm", "combined").
     - `objective` ("relative", "log" or "weighted" with `weights=(w_area, w_arm)`): the
       measure of change of the combined family, and of `change` for every family.
-    - `area_bounds`, `arm_bounds`, `max_boom`, `max_outer`, `max_inner`: as for
-      `optimise_rudder`.
+    - `area_bounds`, `arm_bounds`, `max_boom`, `solver`: as for `optimise_rudder`.
 
     **Returns:** a `DesignFront`.
     """
@@ -212,11 +209,11 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
     # The measure of change, checked as optimise_rudder checks it (its kind and weights).
     _, _, _, _, w, kind = _prepare(problem["margin"], objective, weights, area_bounds, arm_bounds)
     common = dict(turning_rudder=turning_rudder, area_bounds=area_bounds, arm_bounds=arm_bounds, max_boom=max_boom,
-                  max_outer=max_outer, max_inner=max_inner, **problem)
+                  solver=solver, **problem)
     designs = []
     for f in fams:
         kw = dict(objective=objective, weights=weights) if f == "combined" else dict(objective=f)
-        designs.append(optimise_rudder_batch(vehicle, **kw, **common))
+        designs.append(optimise_rudder(vehicle, **kw, **common))
     measure = jax.vmap(_objective_fn(kind, w))
     change = jnp.stack([measure(jnp.stack([d.area_scale, d.arm_scale], axis=-1)) for d in designs])
     return DesignFront(designs=tuple(designs), change=change, families=fams, swept=swept, objective=objective)

@@ -68,7 +68,7 @@ from .._misc import module_repr
 from .._stability import margin_constraints, stability_margin
 from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_single, scale_rudder
-from ._optimiser import augmented_lagrangian
+from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._rudder import DESIGN_METHODS, _arm_upper, _check_margin, _turn
 from ._critical import check_bounds_pair
 
@@ -368,7 +368,7 @@ def _al_design(p: _Problem, max_boom, max_outer, max_inner):
 
 def movable_rudder(vehicle: Vehicle, margin: float = 0.0, *, max_turning_diameter: float,
                    turning_rudder: float | None = None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0),
-                   max_boom: float | None = None, max_outer: int = 40, max_inner: int = 200) -> MovableDesign:
+                   max_boom: float | None = None, solver: KKTNewton = KKTNewton()) -> MovableDesign:
     """Movable rudders (the paper's Fig. 13): the least total change of one rudder area
     and two arm positions such that the cruise position is straight-line stable with
     `margin` and the manoeuvring position turns within `max_turning_diameter` (the module
@@ -384,12 +384,15 @@ def movable_rudder(vehicle: Vehicle, margin: float = 0.0, *, max_turning_diamete
       turn; default the maximum deflection (full rudder).
     - `area_bounds`, `arm_bounds`: (lower, upper) on the area scale and on both arm
       scales; `max_boom` (m or None) bounds both arms by geometry, as in
-      `optimise_rudder`; `max_outer`, `max_inner` bound the augmented Lagrangian.
+      `optimise_rudder`; `solver` as for `optimise_rudder`: `KKTNewton()` (the default:
+      the KKT candidates, then its `fallback` where none verifies) or
+      `AugmentedLagrangian(...)` alone.
 
     **Returns:** a `MovableDesign`, both modes recomputed (`feasible` False where no
     design was found that meets both requirements).
     """
     check_single(vehicle, "movable_rudder")
+    general = general_solver(solver)
     if np.ndim(margin) != 0:
         raise ParameterError("margin", "must be one number", np.shape(margin))
     m = float(_check_margin(margin))
@@ -408,7 +411,8 @@ def movable_rudder(vehicle: Vehicle, margin: float = 0.0, *, max_turning_diamete
     lo = jnp.asarray([alo, klo, klo], dtype)
     hi = jnp.asarray([ahi, upper, upper], dtype)
     p = _Problem(vehicle=vehicle, margin=jnp.asarray(m, dtype), turn=turn, lo=lo, hi=hi)
-    result, verified = _kkt_design(p, boom)
-    if bool(verified):
-        return result
-    return _al_design(p, boom, int(max_outer), int(max_inner))
+    if isinstance(solver, KKTNewton):
+        result, verified = _kkt_design(p, boom)
+        if bool(verified):
+            return result
+    return _al_design(p, boom, general.max_outer, general.max_inner)

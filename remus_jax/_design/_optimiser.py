@@ -2,16 +2,24 @@
 augmented Lagrangian whose subproblems are solved by `optax.lbfgs`, the bounds enforced
 by the smooth change of variables `x = lo + (hi - lo) sigmoid(z)`. Used by the rudder
 design where its KKT Newton path cannot verify a design (`remus_jax._design._rudder`).
+The design solvers are values: `KKTNewton(...)` and `AugmentedLagrangian(...)`.
 """
 
 from __future__ import annotations
 
+import functools
+from typing import ClassVar
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optax
 import optax.tree_utils as otu
 
-__all__ = ["augmented_lagrangian"]
+from .._errors import ParameterError
+from .._misc import check_count
+
+__all__ = ["augmented_lagrangian", "AugmentedLagrangian", "KKTNewton", "general_solver"]
 
 
 def _lbfgs_minimise(fun, z0, max_iter, tol):
@@ -92,3 +100,48 @@ def augmented_lagrangian(f, cons, lo, hi, free, x_start, *, max_outer, max_inner
     return x_of(z), k, done, inner, path
 
 
+
+
+class AugmentedLagrangian(eqx.Module):
+    """The general design solver, as a value: an augmented Lagrangian whose subproblems are
+    solved by `optax.lbfgs`, the bounds enforced by the smooth change of variables
+    `factor = lo + (hi - lo) sigmoid(z)` (`remus_jax._design._rudder`, module docstring).
+
+    **Arguments:** `max_outer` the most outer iterations (a whole number >= 1, default 40;
+    also the rows of a design's `path`), `max_inner` the most L-BFGS iterations per
+    subproblem (>= 1, default 200).
+    """
+
+    max_outer: int = eqx.field(default=40, converter=functools.partial(check_count, "max_outer"))
+    max_inner: int = eqx.field(default=200, converter=functools.partial(check_count, "max_inner"))
+    #: The code of a design this solver gave (`DesignResult.method`, `DESIGN_METHODS`).
+    code: ClassVar[int] = 1
+
+
+class KKTNewton(eqx.Module):
+    """The default design solver, as a value: Newton (`optimistix.Newton`) on each KKT
+    system of the few candidate active sets, each candidate verified (module docstring of
+    `remus_jax._design._rudder`); where none verifies, `fallback` solves the problem.
+
+    **Arguments:** `fallback` an `AugmentedLagrangian(...)` (default `AugmentedLagrangian()`);
+    its `max_outer` also sets the rows of a design's `path`.
+    """
+
+    fallback: AugmentedLagrangian = eqx.field(default_factory=AugmentedLagrangian)
+    code: ClassVar[int] = 0
+
+    def __check_init__(self):
+        if not isinstance(self.fallback, AugmentedLagrangian):
+            raise ParameterError("solver.fallback", "must be a remus_jax.AugmentedLagrangian(...)",
+                                 type(self.fallback).__name__)
+
+
+def general_solver(solver) -> AugmentedLagrangian:
+    """The augmented Lagrangian of a design solver (itself, or a `KKTNewton`'s fallback);
+    anything else is a ParameterError naming `solver`."""
+    if isinstance(solver, AugmentedLagrangian):
+        return solver
+    if isinstance(solver, KKTNewton):
+        return solver.fallback
+    raise ParameterError("solver", "must be remus_jax.KKTNewton(...) or remus_jax.AugmentedLagrangian(...)",
+                         type(solver).__name__)

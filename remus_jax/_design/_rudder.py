@@ -28,16 +28,19 @@ and determinant d + m t + m^2. For m = 0 these are the two criteria of Eq. 15.
 The constrained problem `min f(factors) s.t. c1 >= eps, c2 >= eps, lo <= factors <= hi`
 has two variables and two smooth constraints, so its solution is one of a few KKT
 points: the nominal design (if it already has the margin), a point where c1 or c2 alone
-is active, or one where both are. The default solver (`method="kkt_newton"`) solves each
+is active, or one where both are. The default solver (`solver=KKTNewton()`) solves each
 of these KKT systems, `grad f = mu grad c_j, c_j = 0`, by `optimistix.Newton` from the
 projection of the start onto `c_j = 0`, keeps the candidates it can verify (converged,
 multipliers >= 0, feasible, inside the bounds, positive curvature of the Lagrangian along
 the constraint) and returns the one of least objective. Where no candidate passes (an
 optimum on a bound, or no feasible design), the problem is solved again by the general
-method: an augmented Lagrangian, each subproblem by `optax.lbfgs`, with the bounds
-enforced by the smooth change of variables `factor = lo + (hi - lo) sigmoid(z)`. The
-Newton path is much the faster in a batch (docs/performance.md); both agree to 1e-12
-(tested). Everything is pure JAX, so one design is a jitted call and a
+method (`KKTNewton.fallback`, or `solver=AugmentedLagrangian(...)` alone): an augmented
+Lagrangian, each subproblem by `optax.lbfgs`, with the bounds enforced by the smooth
+change of variables `factor = lo + (hi - lo) sigmoid(z)`. The Newton path is much the
+faster in a batch (docs/performance.md); the two agree to 1e-10 in the factors (the
+augmented Lagrangian's step tolerance `xtol`), and to 1e-8 with a turning constraint,
+whose nested solve the augmented Lagrangian differentiates (tested:
+tests/test_design.py, tests/test_design_turning.py). Everything is pure JAX, so one design is a jitted call and a
 batch of design problems is a vmapped call. `eps` (1e-10) keeps the returned design strictly inside the feasible set;
 the margin of the returned design is always recomputed from its eigenvalues
 (`jnp.linalg.eigvals`) and reported, never assumed.
@@ -89,25 +92,26 @@ import numpy as np
 import optimistix as optx
 
 from .._errors import ParameterError
-from .._misc import check_count, module_repr, pad_to_multiple
+from .._misc import module_repr, pad_to_multiple
+from .._results_h4 import BatchedResult, fields_dict
 from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
 from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, has_stall, turn_ratios, turn_rows
-from .._vehicle import Vehicle, check_single, check_vehicle, scale_rudder
+from .._vehicle import Vehicle, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
 from ._max_margin import max_margin_factors
-from ._optimiser import augmented_lagrangian
+from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._turn import TurnConstraint
 
-__all__ = ["OBJECTIVES", "DESIGN_METHODS", "DESIGN_CONSTRAINTS", "DesignResult", "optimise_rudder",
-           "optimise_rudder_batch", "robust_rudder"]
+__all__ = ["OBJECTIVES", "DESIGN_METHODS", "DESIGN_CONSTRAINTS", "DesignResult", "optimise_rudder", "KKTNewton",
+           "AugmentedLagrangian"]
 
 #: Measures of rudder change: the objective f of the design problem.
 OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
 
-#: Solvers of `optimise_rudder`, by the code in `DesignResult.method`: "kkt_newton" (the
-#: default; it falls back to the augmented Lagrangian wherever it cannot verify its
-#: design) or "augmented_lagrangian".
+#: The names of the solvers' codes in `DesignResult.method` (`KKTNewton.code` 0: "kkt_newton",
+#: the default, which falls back to the augmented Lagrangian wherever it cannot verify
+#: its design; `AugmentedLagrangian.code` 1: "augmented_lagrangian").
 DESIGN_METHODS = ("kkt_newton", "augmented_lagrangian")
 
 #: The constraints of a design problem, in the order of `DesignResult.active`: the
@@ -117,7 +121,7 @@ DESIGN_CONSTRAINTS = ("margin", "turning_diameter", "area_lower", "area_upper", 
 
 # What `DesignResult.method` can say: a solver, or "max_margin" (an infeasible problem's
 # design of largest margin within the bounds, or with a turning constraint that no design
-# meets, of smallest diameter; never a `method=` argument).
+# meets, of smallest diameter; never a solver).
 _RESULT_METHODS = DESIGN_METHODS + ("max_margin",)
 
 _EPS = 1e-10
@@ -126,8 +130,9 @@ _EPS = 1e-10
 _ACTIVE_MARGIN, _ACTIVE_DIAMETER, _ACTIVE_BOUND = 1e-7, 1e-7, 1e-8
 
 
-class DesignResult(eqx.Module):
-    """A rudder design from `optimise_rudder` (arrays; a leading axis for a batch).
+class DesignResult(BatchedResult):
+    """A rudder design from `optimise_rudder` (arrays; a leading axis for a batch of
+    problems, whose item i is `result[i]`).
 
     `area_scale`, `arm_scale` (scales on the nominal Sfin, xfin); `area` (m^2), `arm`
     (m); `objective` the value of the measure of change; `margin_achieved` the margin
@@ -172,6 +177,7 @@ class DesignResult(eqx.Module):
     converged: Any
     iterations: Any
     inner_iterations: Any
+    method: Any
     path: Any
     tail: Any
     aft_of_tail: Any
@@ -182,14 +188,14 @@ class DesignResult(eqx.Module):
     turning_rudder: Any
     max_turning_diameter: Any
     active: Any
-    method: Any = 1
 
     def __repr__(self):
         return module_repr(self)
 
     def to_dict(self) -> dict:
-        if np.ndim(self.area_scale) != 0:
-            raise ParameterError("result", "to_dict takes a single design, not a batch")
+        """JSON-ready (one design): the fields, codes as their names, the rudder angle in
+        degrees, a diameter that was not solved and an absent bound as null, the path's
+        rows that were used, the active constraints by name and the violated ones."""
         n = int(self.iterations)
         # A max-margin design's path has three rows: the start, the best grid point, the design.
         rows = 3 if int(self.method) == 2 else n + 1
@@ -199,31 +205,17 @@ class DesignResult(eqx.Module):
         violated = [] if float(self.margin_achieved) >= float(self.margin) else ["margin"]
         if math.isfinite(dmax) and not (turned and diameter <= dmax * (1 + _ACTIVE_DIAMETER)):
             violated.append("turning_diameter")
-        return {
-            "area_scale": float(self.area_scale),
-            "arm_scale": float(self.arm_scale),
-            "area": float(self.area),
-            "arm": float(self.arm),
-            "objective": float(self.objective),
-            "margin": float(self.margin),
-            "margin_achieved": float(self.margin_achieved),
-            "feasible": bool(self.feasible),
-            "converged": bool(self.converged),
-            "iterations": n,
-            "inner_iterations": int(self.inner_iterations),
-            "method": _RESULT_METHODS[int(self.method)],
-            "path": np.asarray(self.path)[:rows].tolist(),
-            "tail": float(self.tail),
-            "aft_of_tail": float(self.aft_of_tail),
-            "arm_scale_upper": float(self.arm_scale_upper),
-            "max_boom": None if math.isinf(float(self.max_boom)) else float(self.max_boom),
-            "turning_diameter": diameter if turned else None,
-            "turning_status": STEADY_TURN_STATUS_NAMES[int(self.turning_status)],
-            "turning_rudder_deg": math.degrees(float(self.turning_rudder)),
-            "max_turning_diameter": dmax if math.isfinite(dmax) else None,
-            "active_constraints": [c for c, a in zip(DESIGN_CONSTRAINTS, np.asarray(self.active)) if a],
-            "violated_constraints": violated,
-        }
+        finite = lambda name: lambda v: {name: float(v) if math.isfinite(float(v)) else None}  # noqa: E731
+        return fields_dict(self, {
+            "method": lambda v: {"method": _RESULT_METHODS[int(v)]},
+            "path": lambda v: {"path": np.asarray(v)[:rows].tolist()},
+            "max_boom": finite("max_boom"),
+            "turning_diameter": lambda v: {"turning_diameter": diameter if turned else None},
+            "turning_status": lambda v: {"turning_status": STEADY_TURN_STATUS_NAMES[int(v)]},
+            "turning_rudder": lambda v: {"turning_rudder_deg": math.degrees(float(v))},
+            "max_turning_diameter": finite("max_turning_diameter"),
+            "active": lambda v: {"active_constraints": [c for c, a in zip(DESIGN_CONSTRAINTS, np.asarray(v)) if a]},
+        }, {"violated_constraints": violated})
 
 
 def _objective_fn(kind: str, weights):
@@ -522,11 +514,6 @@ def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer
         vehicles, margins, his, turns)
 
 
-def _check_method(method):
-    if method not in DESIGN_METHODS:
-        raise ParameterError("method", f"must be one of {', '.join(DESIGN_METHODS)}", method)
-
-
 def _check_margin(margin):
     """The margin(s): finite and >= 0; a float, or for a batch an array (numpy)."""
     try:
@@ -645,28 +632,31 @@ def _with_arm_upper(hi, upper):
 
 
 def optimise_rudder(
-    vehicle: Vehicle,
-    margin: float = 0.0,
+    vehicles: Vehicle,
+    margin=0.0,
     *,
     objective: str = "relative",
     weights=None,
     area_bounds=(0.25, 4.0),
     arm_bounds=(0.25, 4.0),
     max_boom: float | None = None,
-    max_turning_diameter: float | None = None,
-    turning_rudder: float | None = None,
-    max_outer: int = 40,
-    max_inner: int = 200,
-    method: str = "kkt_newton",
+    max_turning_diameter=None,
+    turning_rudder=None,
+    solver: KKTNewton | AugmentedLagrangian = KKTNewton(),
+    robust: bool = False,
+    devices=None,
 ) -> DesignResult:
     """The minimal rudder change that gives straight-line stability with `margin` (and,
-    optionally, still turns within a given steady diameter).
+    optionally, still turns within a given steady diameter): for one problem, a batch of
+    problems (one vmapped, jitted call), or one robust design for a batch of vehicles.
 
     **Arguments:**
 
-    - `vehicle`: one vehicle; its rudder is the nominal design (factors 1, 1).
+    - `vehicles`: one vehicle (its rudder is the nominal design, factors 1, 1); or a batch
+      (every leaf with one leading axis, `remus_jax.stack_vehicles`): a problem per
+      vehicle, or with `robust=True` one design for all of them.
     - `margin` (>= 0): required `-max Re(lambda) L / U0` of the sway-yaw eigenvalues
-      (0 is the stability boundary itself).
+      (0 is the stability boundary itself); one number, or a 1-D array of one per problem.
     - `objective`: the measure of change, of the factors a (area) and k (arm):
       `"relative"` (a - 1)^2 + (k - 1)^2 (default); `"log"` log(a)^2 + log(k)^2;
       `"area"` (a - 1)^2 with k = 1; `"arm"` (k - 1)^2 with a = 1; `"weighted"`
@@ -674,41 +664,59 @@ def optimise_rudder(
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
     - `max_boom` (m, >= 0, or None): how far aft of the hull's tail (`Hull.tail`) the
       rudders may sit (on a boom); the arm scale's upper bound becomes
-      `min(upper, (tail - max_boom) / arm)`. None (default): no geometric bound.
+      `min(upper, (tail - max_boom) / arm)` (per problem; for a robust design the
+      smallest over the batch). None (default): no geometric bound.
     - `max_turning_diameter` (body lengths, > 0, or None): the largest steady turning
       diameter allowed at `turning_rudder` (`remus_jax.steady_turning_diameter`,
-      differentiated by the implicit function theorem). None (default): no turning
-      constraint (the design's diameter is still reported).
+      differentiated by the implicit function theorem); one number or one per problem.
+      None (default): no turning constraint (the design's diameter is still reported).
     - `turning_rudder` (rad, in (0, `Rudder.max_deflection`]): the rudder angle of that
-      turn; default the maximum deflection (full rudder).
-    - `method`: `"kkt_newton"` (default: Newton on the KKT systems, with the augmented
-      Lagrangian where it cannot verify a design) or `"augmented_lagrangian"`; see the
-      module docstring. Both take the turning constraint. `max_outer`, `max_inner`
-      bound the augmented Lagrangian.
+      turn, one number or one per problem; default the maximum deflection (full rudder).
+    - `solver`: `remus_jax.KKTNewton()` (default: Newton on the KKT systems, with its
+      `fallback`, an `AugmentedLagrangian`, where it cannot verify a design) or
+      `remus_jax.AugmentedLagrangian(max_outer=..., max_inner=...)`; see the module
+      docstring. Both take the turning constraint.
+    - `robust`: False (default), or True for one rudder change that gives every vehicle
+      of the batch `vehicles` the margin (and, with `max_turning_diameter`, a steady
+      turning diameter within it): the constraints of all vehicles imposed together
+      (evaluated vmapped) and solved by the augmented Lagrangian (`solver`, or a
+      `KKTNewton`'s `fallback`); `margin`, `max_turning_diameter` and `turning_rudder`
+      are then one number each (`turning_rudder` default each vehicle's maximum
+      deflection).
+    - `devices` (a batch of problems only): a list of JAX devices to split the batch across
+      (`remus_jax._sharding.shard_batch`; see its caution for CPUs); by default it runs on
+      the default device.
 
-    **Returns:** a `DesignResult`. When no design within the bounds meets the
-    constraints, the design of largest margin within the bounds (with a turning
-    constraint: among those that turn within the diameter; if none does, the one of
-    smallest diameter), with `feasible=False` and `method` "max_margin".
+    A batch of problems is a batch of vehicles, or one vehicle with `margin`,
+    `max_turning_diameter` or `turning_rudder` given as 1-D arrays (a grid of margins or
+    diameters is one call); arrays and the batch must agree in length. Each problem gets
+    its own design (and its own geometric arm bound with `max_boom`). With `KKTNewton` the
+    problems whose Newton design cannot be verified are solved again, together, by the
+    augmented Lagrangian.
+
+    **Returns:** a `DesignResult`: scalar fields for one problem or a robust design (then
+    `margin_achieved` is the smallest margin over the batch, `turning_diameter` the
+    largest, `area`, `arm` and the geometry those of the first vehicle); for a batch of
+    problems fields with the batch's leading axis (`result[i]` is problem i). When no
+    design within the bounds meets the constraints, the design of largest margin within
+    the bounds (with a turning constraint: among those that turn within the diameter; if
+    none does, the one of smallest diameter), with `feasible=False` and `method`
+    "max_margin".
     """
-    check_single(vehicle, "optimise_rudder")
     m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
-    if m.ndim != 0:
-        raise ParameterError("margin", "must be one number (optimise_rudder_batch takes one per problem)",
-                             np.shape(m))
-    _check_method(method)
-    for name, value in (("max_turning_diameter", max_turning_diameter), ("turning_rudder", turning_rudder)):
-        if value is not None and np.ndim(value) != 0:
-            raise ParameterError(name, "must be one number (optimise_rudder_batch takes one per problem)",
-                                 np.shape(value))
-    # One problem is a batch of one: the same compiled programs as optimise_rudder_batch.
-    one = _batch_of_one(vehicle)
-    turns = _turn(one, max_turning_diameter, turning_rudder, (1,))
-    upper, boom = _arm_upper(one, lo, hi, free, max_boom)
-    result = _solve(one, jnp.reshape(m, (1,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, int(max_outer),
-                    int(max_inner), boom, None, method)
-    return _gather(result, 0)
+    general = general_solver(solver)
+    if robust is not False and robust is not True:
+        raise ParameterError("robust", "must be True or False", robust)
+    if robust:
+        if devices is not None:
+            raise ParameterError("devices", "splits a batch of problems; a robust design is one problem", devices)
+        return _robust(vehicles, m, lo, hi, free, w, kind, general, max_boom, max_turning_diameter, turning_rudder)
+    vehicles, n, one = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder")
+    turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
+    upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
+    result = _solve(vehicles, jnp.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, boom,
+                    devices, solver)
+    return _gather(result, 0) if one else result
 
 
 # Batches are padded to at least this many problems (repeating the last): one problem
@@ -720,11 +728,6 @@ _MIN_BATCH = 8
 def _gather(tree, idx):
     # One compiled gather: item by item, eagerly, it would cost a dispatch per leaf.
     return jax.tree.map(lambda x: jnp.asarray(x)[idx], tree)
-
-
-@eqx.filter_jit
-def _batch_of_one(tree):
-    return jax.tree.map(lambda x: jnp.reshape(x, (1,)), tree)
 
 
 def _first(result, n: int):
@@ -751,13 +754,14 @@ def _put(result, idx, sub):
 
 def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
     """The batch of problems: the vehicles (one vehicle broadcast when only the margins
-    or diameters vary) and the number of problems."""
+    or diameters vary, or when there is one problem), their number, and whether there is
+    one problem (one vehicle and every input one number)."""
     check_vehicle(vehicles, where)
     shapes = [np.shape(x) for x in jax.tree.leaves(vehicles)]
     single = all(s == () for s in shapes)
     if not single and (any(len(s) != 1 for s in shapes) or len(set(shapes)) != 1):
-        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis "
-                             "(or one vehicle, with one margin or diameter per problem)")
+        raise ParameterError("vehicles", "must be one vehicle or a batch: every leaf with the same single leading "
+                             "axis")
     sizes = {} if single else {"vehicles": shapes[0][0]}
     for name, value in (("margin", margins), ("max_turning_diameter", max_turning_diameter),
                         ("turning_rudder", turning_rudder)):
@@ -768,61 +772,28 @@ def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
             sizes[name] = np.shape(value)[0]
     if len(set(sizes.values())) > 1:
         raise ParameterError(", ".join(sizes), "must agree on the number of problems", sizes)
-    if not sizes:
-        raise ParameterError("vehicles", "must be a batch (or give one margin or diameter per problem)")
-    n = next(iter(sizes.values()))
+    one = not sizes
+    n = 1 if one else next(iter(sizes.values()))
     if n < 1:
         raise ParameterError(next(iter(sizes)), "must hold at least one problem", n)
     if single:
         vehicles = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), vehicles)
-    return vehicles, n
+    return vehicles, n, one
 
 
-def optimise_rudder_batch(vehicles: Vehicle, margin=0.0, *, objective="relative", weights=None,
-                          area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
-                          max_turning_diameter=None, turning_rudder=None, max_outer: int = 40,
-                          max_inner: int = 200, devices=None, method: str = "kkt_newton") -> DesignResult:
-    """`optimise_rudder` for a batch of design problems at once (one vmapped, jitted call).
-
-    A problem per vehicle of a batch, or per item of `margin`, `max_turning_diameter`
-    or `turning_rudder` given as 1-D arrays (one vehicle is then shared by every problem:
-    a grid of margins or diameters is one call); arrays and the batch must agree in
-    length. Each problem gets its own design (and its own geometric arm bound with
-    `max_boom`); the result's fields have the batch's leading axis. With
-    `method="kkt_newton"` (default) the problems whose Newton design cannot be verified
-    are solved again, together, by the augmented Lagrangian, and those still without a
-    design that meets the constraints get their design of largest margin (of smallest
-    diameter where no design turns within it; `result.method` tells which). With `devices` (a list of JAX devices) the batch is split across them
-    (`remus_jax._sharding.shard_batch`; see its caution for CPUs); by default it runs on
-    the default device.
-
-    **Arguments:** `vehicles`, a batch (every leaf with one leading axis) or one vehicle;
-    `margin`, `max_turning_diameter`, `turning_rudder` one number or one per problem;
-    the rest as for `optimise_rudder`, and `devices`.
-
-    **Returns:** a `DesignResult` whose fields have the batch's leading axis.
-    """
-    vehicles, n = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder_batch")
-    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
-    _check_method(method)
-    turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
-    upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
-    return _solve(vehicles, jnp.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind,
-                  int(max_outer), int(max_inner), boom, devices, method)
-
-
-def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inner, boom, devices, method):
+def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solver):
     """A batch of checked problems: KKT Newton (or the augmented Lagrangian) for all, the
     augmented Lagrangian for those Newton cannot verify, the design of largest margin (or
     of smallest diameter) for those still without a design that meets the constraints."""
     free_static = tuple(bool(b) for b in np.asarray(free))
+    general = general_solver(solver)
+    max_outer, max_inner = general.max_outer, general.max_inner
     n = int(margins.shape[0])
     if n % _MIN_BATCH:  # a multiple of _MIN_BATCH: one problem compiles what a small batch does
         vehicles, margins, his, turns = _take((vehicles, margins, his, turns), np.arange(n))
     (sharded, sh_margins, sh_his, sh_turns), _ = shard_batch((vehicles, margins, his, turns), devices)
     statics = (free, w, kind, max_outer)
-    if method == "augmented_lagrangian":
+    if isinstance(solver, AugmentedLagrangian):
         result = _first(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
         result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
@@ -840,32 +811,10 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, max_outer, max_inne
     return result
 
 
-def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative", weights=None,
-                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom: float | None = None,
-                  max_turning_diameter: float | None = None, turning_rudder: float | None = None,
-                  max_outer: int = 40, max_inner: int = 200) -> DesignResult:
-    """One rudder change that gives every vehicle of a batch the margin (a robust design),
-    and with `max_turning_diameter` a steady turning diameter within it for every one.
-
-    The factors apply to each vehicle's own nominal rudder; the constraints of all
-    vehicles are imposed together (evaluated vmapped), by the augmented Lagrangian.
-    `margin_achieved` is the smallest margin over the batch, `turning_diameter` the
-    largest diameter; `area` and `arm` are those of the first vehicle. With `max_boom`
-    the arm bound is the smallest over the batch. When no factors within the bounds meet
-    every vehicle's constraints, the factors of largest smallest margin (among those
-    that turn every vehicle within the diameter, where there are any; where none do, the
-    factors of smallest largest diameter), with `feasible=False` and `method`
-    "max_margin".
-
-    **Arguments:** `vehicles`, a batch (every leaf with one leading axis); the rest as for
-    `optimise_rudder` (`turning_rudder` one angle for every vehicle; default each
-    vehicle's maximum deflection).
-
-    **Returns:** one `DesignResult` (scalar fields) for the whole batch.
-    """
-    _check_batch(vehicles, "robust_rudder")
-    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
-    max_outer, max_inner = check_count("max_outer", max_outer), check_count("max_inner", max_inner)
+def _robust(vehicles, m, lo, hi, free, w, kind, general: AugmentedLagrangian, max_boom, max_turning_diameter,
+            turning_rudder):
+    """One design for every vehicle of a batch (`optimise_rudder(..., robust=True)`)."""
+    _check_batch(vehicles, "optimise_rudder(robust=True)")
     if m.ndim != 0:
         raise ParameterError("margin", "must be one number for a robust design", np.shape(m))
     if max_turning_diameter is not None and np.ndim(max_turning_diameter) != 0:
@@ -876,11 +825,11 @@ def robust_rudder(vehicles: Vehicle, margin: float = 0.0, *, objective="relative
     turn = _turn(vehicles, max_turning_diameter, turning_rudder)
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, np.min(upper))
-    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, int(max_outer), int(max_inner), boom, turn)
+    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, general.max_outer, general.max_inner, boom, turn)
     if bool(result.feasible):
         return result
     free_static = tuple(bool(b) for b in np.asarray(free))
-    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, int(max_outer), boom, turn)
+    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, general.max_outer, boom, turn)
 
 
 def _check_batch(vehicles, where):

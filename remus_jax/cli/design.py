@@ -1,6 +1,6 @@
 """`remus-jax design`: the critical rudder scales, the minimal rudder change, robust
 designs and the Fig. 14 sweeps, from `rj.critical_scale`, `rj.optimise_rudder`,
-`rj.robust_rudder` and `rj.rudder_sweep`."""
+`rj.optimise_rudder(..., robust=True)` and `rj.rudder_sweep`."""
 
 from __future__ import annotations
 
@@ -119,8 +119,8 @@ def run(args) -> int:
                optimum=result.to_dict())
     if batch is not None:
         _common.progress(f"robust design over {what}")
-        robust = rj.robust_rudder(batch, args.margin, **kwargs)
-        each = rj.optimise_rudder_batch(batch, args.margin, **kwargs)
+        robust = rj.optimise_rudder(batch, args.margin, robust=True, **kwargs)
+        each = rj.optimise_rudder(batch, args.margin, **kwargs)
         out["robust"] = {
             "vehicles": what,
             "n": int(np.shape(batch.hull.m)[0]),
