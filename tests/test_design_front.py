@@ -163,6 +163,9 @@ def test_front_json_is_plain(front):
     (dict(margins=[0.1], families=()), "families"),
     (dict(margins=[0.1], objective="area"), "objective"),
     (dict(margins=[-0.1]), "margin"),
+    (dict(margins=["0.1"]), "margins"),
+    (dict(margins=[True, False]), "margins"),
+    (dict(margins=[0.1], solver="kkt_newton"), "solver"),
 ])
 def test_bad_front_input_is_refused(cfd, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
@@ -189,6 +192,11 @@ def test_movable_rudders_match_slsqp_and_each_mode_is_recomputed(cfd, m, dmax):
     assert out["active_constraints"] == ["cruise_margin", "manoeuvre_turning_diameter"]
     assert out["cruise"]["straight_line_stable"] and not out["manoeuvre"]["straight_line_stable"]
     assert out["change"] == pytest.approx(float(np.sum((x - 1) ** 2)))
+    # The augmented Lagrangian alone (then polished) finds the same design: the solver is a value.
+    al = rj.movable_rudder(cfd, m, max_turning_diameter=dmax, solver=rj.AugmentedLagrangian())
+    assert int(al.method) == 1 and bool(al.converged)
+    np.testing.assert_allclose([float(al.area_scale), float(al.cruise_arm_scale), float(al.manoeuvre_arm_scale)], x,
+                               atol=1e-8)
 
 
 def test_a_wide_enough_limit_leaves_the_manoeuvring_arm_nominal(cfd):
@@ -225,6 +233,7 @@ def test_movable_rudders_on_a_bound_and_infeasible_are_reported(cfd):
     (dict(max_turning_diameter=3.5, margin=-0.1), "margin"),
     (dict(max_turning_diameter=3.5, turning_rudder=1.0), "turning_rudder"),
     (dict(max_turning_diameter=3.5, arm_bounds=(2.0, 1.0)), "arm_bounds"),
+    (dict(max_turning_diameter=3.5, solver="augmented_lagrangian"), "solver"),
 ])
 def test_bad_movable_input_is_refused(cfd, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:

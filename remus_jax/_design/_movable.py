@@ -32,7 +32,7 @@ of the inequalities g = (c1, c2, c3) and lambda of F, and an active set A,
     g_j = 0 (j in A),   mu_j = 0 (j not in A)
 
 (10 equations, 10 unknowns; a factor held at a bound replaces its stationarity row by
-x_i = bound). The default solver (`method` "kkt_newton") solves this system by
+x_i = bound). The default solver (`KKTNewton()`; `method` "kkt_newton") solves this system by
 `optimistix.Newton` for every active set of (c1, c2, c3) at once (one vmapped solve over
 the 8 sets), each from the nominal design and its steady turn, multipliers 0. A candidate is **verified**
 when Newton converged, its multipliers are >= 0, it lies in the bounds, its margin
@@ -368,7 +368,8 @@ def _al_design(p: _Problem, max_boom, max_outer, max_inner):
 
 def movable_rudder(vehicle: Vehicle, margin: float = 0.0, *, max_turning_diameter: float,
                    turning_rudder: float | None = None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0),
-                   max_boom: float | None = None, solver: KKTNewton = KKTNewton()) -> MovableDesign:
+                   max_boom: float | None = None,
+                   solver: KKTNewton | AugmentedLagrangian = KKTNewton()) -> MovableDesign:
     """Movable rudders (the paper's Fig. 13): the least total change of one rudder area
     and two arm positions such that the cruise position is straight-line stable with
     `margin` and the manoeuvring position turns within `max_turning_diameter` (the module
@@ -386,7 +387,8 @@ def movable_rudder(vehicle: Vehicle, margin: float = 0.0, *, max_turning_diamete
       scales; `max_boom` (m or None) bounds both arms by geometry, as in
       `optimise_rudder`; `solver` as for `optimise_rudder`: `KKTNewton()` (the default:
       the KKT candidates, then its `fallback` where none verifies) or
-      `AugmentedLagrangian(...)` alone.
+      `AugmentedLagrangian(...)`: its design (polished as the module docstring says)
+      without the KKT candidates first.
 
     **Returns:** a `MovableDesign`, both modes recomputed (`feasible` False where no
     design was found that meets both requirements).
