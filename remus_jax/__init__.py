@@ -32,7 +32,7 @@ _EXPORTS = {
     "BranchPoint": ("._continuation", "BranchPoint"),
     "Fold": ("._continuation", "Fold"),
     "continuation": ("._continuation", "continuation"),
-    "continuation_batch": ("._continuation", "continuation_batch"),
+    "PseudoArclength": ("._continuation", "PseudoArclength"),
     "switch_branch": ("._continuation", "switch_branch"),
     "AbstractController": ("._control", "AbstractController"),
     "ClosedLoopResult": ("._control", "ClosedLoopResult"),
@@ -67,8 +67,8 @@ _EXPORTS = {
     "critical_scale": ("._design", "critical_scale"),
     "eigenvalue_gradients": ("._design", "eigenvalue_gradients"),
     "optimise_rudder": ("._design", "optimise_rudder"),
-    "optimise_rudder_batch": ("._design", "optimise_rudder_batch"),
-    "robust_rudder": ("._design", "robust_rudder"),
+    "KKTNewton": ("._design", "KKTNewton"),
+    "AugmentedLagrangian": ("._design", "AugmentedLagrangian"),
     "stability_map": ("._design", "stability_map"),
     "FRONT_FAMILIES": ("._design", "FRONT_FAMILIES"),
     "DesignFront": ("._design", "DesignFront"),
@@ -202,7 +202,7 @@ _SUBMODULES = ("plotting", "reproduce", "cli")
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse
     from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
-    from ._continuation import Branch, BranchPoint, Fold, continuation, continuation_batch, switch_branch
+    from ._continuation import Branch, BranchPoint, Fold, PseudoArclength, continuation, switch_branch
     from ._control import (
         AbstractController,
         ClosedLoopResult,
@@ -238,8 +238,8 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         critical_scale,
         eigenvalue_gradients,
         optimise_rudder,
-        optimise_rudder_batch,
-        robust_rudder,
+        KKTNewton,
+        AugmentedLagrangian,
         stability_map,
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
@@ -392,14 +392,14 @@ __all__ = [
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
     "portrait_times",
     # continuation
-    "continuation", "continuation_batch", "switch_branch", "Branch", "BranchPoint", "Fold",
+    "continuation", "PseudoArclength", "switch_branch", "Branch", "BranchPoint", "Fold",
     "CONTINUATION_STATUS_NAMES",
     # manoeuvres: the spiral curve and Fig. 14 by continuation
     "spiral_curve", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",
     "BifurcationDiagram", "DiagramBranch",
     # design
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "critical_scale", "eigenvalue_gradients",
-    "stability_map", "optimise_rudder", "optimise_rudder_batch", "robust_rudder",
+    "stability_map", "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
     # design for turning: the steady turn at a rudder angle, the design's constraints
     "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
     # the trade-off front of stability against turning; movable rudders (Fig. 13)

@@ -1,6 +1,6 @@
 """`remus-jax design`: the critical rudder scales, the minimal rudder change, robust
-designs and Fig. 14, from `rj.critical_scale`, `rj.optimise_rudder`,
-`rj.robust_rudder` and `rj.bifurcation_diagram`."""
+designs and Fig. 14, from `rj.critical_scale`, `rj.optimise_rudder` (also with
+`robust=True`) and `rj.bifurcation_diagram`."""
 
 from __future__ import annotations
 
@@ -120,8 +120,8 @@ def run(args) -> int:
                optimum=result.to_dict())
     if batch is not None:
         _common.progress(f"robust design over {what}")
-        robust = rj.robust_rudder(batch, args.margin, **kwargs)
-        each = rj.optimise_rudder_batch(batch, args.margin, **kwargs)
+        robust = rj.optimise_rudder(batch, args.margin, robust=True, **kwargs)
+        each = rj.optimise_rudder(batch, args.margin, **kwargs)
         out["robust"] = {
             "vehicles": what,
             "n": int(np.shape(batch.hull.m)[0]),

@@ -19,7 +19,6 @@ from .. import (
     plotting,
     preset,
     pullout_test,
-    robust_rudder,
     scale_rudder,
     spiral_curve,
     stability_map,
@@ -58,7 +57,7 @@ def minimal_change(out: Path) -> dict:
 
 def robust_design(out: Path) -> dict:
     """Beyond the paper: one rudder change stable for both coefficient sets."""
-    r = robust_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05).to_dict()
+    r = optimise_rudder(stack_vehicles([preset("cfd"), preset("prestero")]), 0.05, robust=True).to_dict()
     return {"design": r, "statements": [_statement(
         "(beyond the paper) one design for both the CFD and the Prestero coefficients",
         f"area x{r['area_scale']:.4f}, arm x{r['arm_scale']:.4f}, worst margin {r['margin_achieved']:.4f}",
