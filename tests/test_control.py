@@ -106,7 +106,7 @@ def test_simulate_closed_loop_refuses_bad_inputs(vehicle, thrust):
         simulate_closed_loop(vehicle, thrust, "pid", np.zeros(6), 10.0)
     assert e.value.field == "controller"
     with pytest.raises(rj.ParameterError) as e:
-        simulate_closed_loop(vehicle, thrust, ap, np.zeros(6), 10.0, method="one_system")
+        simulate_closed_loop(vehicle, thrust, ap, np.zeros(6), 10.0, method="rk4")
     assert e.value.field == "method"
 
 
@@ -237,10 +237,11 @@ def test_los_matches_an_independent_scipy_closed_loop(vehicle, los_runs):
     assert rms[1] < rms[0] and rms[0] == pytest.approx(math.sqrt(float(r.cross_track_sq[0]) / 200.0))
 
 
-def test_lanes_step_onto_a_current_paths_nodes_and_agree_with_vmap(vehicle, thrust):
+def test_lanes_step_onto_a_current_paths_nodes_and_agree_with_vmap_and_one_system(vehicle, thrust):
     # A batch of time-varying currents (one CurrentPath per trajectory, as the Monte Carlo
-    # samples them): the lanes take the path's nodes into their grid, as Vmap's step-size
-    # controller does; the two agree to the tolerance.
+    # samples them): the lanes take the path's nodes into their grid, as Vmap's and
+    # OneSystem's step-size controllers do (OneSystem's one step onto every trajectory's
+    # nodes); the three agree to the tolerance.
     rng = np.random.default_rng(3)
     cx = 0.05 * rng.standard_normal((3, 11))
     cy = 0.3 + 0.05 * rng.standard_normal((3, 11))
@@ -249,9 +250,15 @@ def test_lanes_step_onto_a_current_paths_nodes_and_agree_with_vmap(vehicle, thru
     los = LineOfSight(ki=0.4)
     a = simulate_closed_loop(vehicle, thrust, los, y0, 100.0, ts=[100.0], current=path, method=LANES)
     b = simulate_closed_loop(vehicle, thrust, los, y0, 100.0, ts=[100.0], current=path, method=VMAP)
-    assert np.all(np.asarray(a.status) == 0) and np.all(np.asarray(b.status) == 0)
+    c = simulate_closed_loop(vehicle, thrust, los, y0, 100.0, ts=[100.0], current=path,
+                             method=rj.OneSystem(rtol=1e-10, atol=1e-12))
+    assert all(np.all(np.asarray(r.status) == 0) for r in (a, b, c))
     # (the total variation, whose integrand |delta'| has kinks, agrees to 5e-8)
     np.testing.assert_allclose(np.asarray(a.final), np.asarray(b.final), rtol=1e-7, atol=1e-8)
+    # (OneSystem's one step crosses the kinks of every trajectory's |delta'|: the total
+    # variation, the last component, to 1e-6)
+    np.testing.assert_allclose(np.asarray(c.final[:, :12]), np.asarray(b.final[:, :12]), rtol=1e-7, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(c.rudder_variation), np.asarray(b.rudder_variation), rtol=1e-6)
 
 
 def item(tree, i):

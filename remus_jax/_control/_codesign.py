@@ -63,12 +63,12 @@ import optax
 
 from .._current import Current
 from .._errors import ParameterError
-from .._integrate._methods import Vmap
+from .._integrate._methods import AbstractBatchMethod, Vmap
 from .._integrate._status import STATUS_NAMES
 from .._misc import concrete, float_array, module_repr, show
 from .._stability import forward_speed, stability_margin
 from .._vehicle import Vehicle, check_single, scale_rudder
-from ._controllers import AbstractController, HeadingAutopilot, LineOfSight
+from ._controllers import AbstractController, LineOfSight
 from ._simulate import simulate_closed_loop
 
 __all__ = [
@@ -86,10 +86,8 @@ __all__ = [
 #: The parameters `closed_loop_cost` and `codesign` know, by name: the rudder's area and
 #: arm scales on the given vehicle's rudder, the heading autopilot's gains, and a line of
 #: sight's lookahead (m) and integral gain sigma (m/s).
-CODESIGN_PARAMETERS = ("area_scale", "arm_scale", "kp", "ki", "kd", "lookahead", "los_ki")
 _RUDDER = ("area_scale", "arm_scale")
-_GAINS = ("kp", "ki", "kd")
-_LOS = ("lookahead", "los_ki")
+CODESIGN_PARAMETERS = _RUDDER + LineOfSight.gain_names
 
 #: Default bounds of the optimised parameters (lower, upper), all > 0 (log scale). The
 #: rudder scales as `remus_jax.optimise_rudder`'s.
@@ -125,11 +123,8 @@ def codesign_parameters(vehicle: Vehicle, controller: AbstractController) -> dic
     **Returns:** a dict of parameter name (`CODESIGN_PARAMETERS`) -> float, the start of
     `remus_jax.codesign`."""
     _check_controller(controller)
-    pilot = controller.pilot
     out = {"area_scale": 1.0, "arm_scale": 1.0}
-    out.update({name: float(getattr(pilot, name)) for name in _GAINS})
-    if isinstance(controller, LineOfSight):
-        out.update(lookahead=float(controller.lookahead), los_ki=float(controller.ki))
+    out.update({name: float(v) for name, v in controller.gains().items()})
     return out
 
 
@@ -154,29 +149,18 @@ def apply_codesign(params: dict, vehicle: Vehicle, controller: AbstractControlle
 
 
 def _names_for(controller) -> tuple:
-    return _RUDDER + _GAINS + (_LOS if isinstance(controller, LineOfSight) else ())
+    return _RUDDER + controller.gain_names
 
 
 def _apply(params: dict, vehicle: Vehicle, controller: AbstractController):
     """`vehicle` with its rudder scaled and `controller` with the gains of `params` (any
     leaf may carry a batch axis)."""
     vehicle = scale_rudder(vehicle, params.get("area_scale", 1.0), params.get("arm_scale", 1.0))
-    pilot = controller.pilot
-    for name in _GAINS:
-        if name in params:
-            pilot = eqx.tree_at(lambda p, name=name: getattr(p, name), pilot, float_array(params[name]))
-    if isinstance(controller, LineOfSight):
-        controller = eqx.tree_at(lambda c: c.autopilot, controller, pilot)
-        if "lookahead" in params:
-            controller = eqx.tree_at(lambda c: c.lookahead, controller, float_array(params["lookahead"]))
-        if "los_ki" in params:
-            controller = eqx.tree_at(lambda c: c.ki, controller, float_array(params["los_ki"]))
-        return vehicle, controller
-    return vehicle, pilot
+    return vehicle, controller.with_gains(params)
 
 
 def _check_controller(controller):
-    if not isinstance(controller, (HeadingAutopilot, LineOfSight)):
+    if not isinstance(controller, AbstractController):
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
                              type(controller).__name__)
     shapes = {np.shape(x) for x in jax.tree.leaves(controller)}
@@ -263,7 +247,7 @@ def _samples(theta, vehicle, thrust, controller, currents, y0, t1, ts, method, b
     batch, ctrl = _apply(theta, batch, controller)
     r = simulate_closed_loop(batch, thrust, ctrl, y0, t1, ts=np.asarray(ts), current=currents, method=method,
                              bound=bound)
-    err = r.cross_track if isinstance(controller, LineOfSight) else r.heading_error
+    err = controller.tracking_error(r.heading_error, r.cross_track)
     ok = r.status == 0
     # The double where: a failed sample's inf or NaN must not reach its cotangent.
     err = jnp.where(ok[:, None], err, 0.0)
@@ -352,9 +336,9 @@ def _prepare(vehicle, thrust, controller, currents, disturbances, t1, ts, method
     if ts[0] < 0 or ts[-1] > t1:
         raise ParameterError("ts", f"must lie within [0, t1] = [0, {t1:g}] s", (float(ts[0]), float(ts[-1])))
     method = _DEFAULT_METHOD if method is None else method
-    if not isinstance(method, Vmap):
-        raise ParameterError("method", "the cost is differentiated through diffrax: a remus_jax.Vmap()",
-                             type(method).__name__)
+    if not (isinstance(method, AbstractBatchMethod) and method.supports_reverse_mode):
+        raise ParameterError("method", "the cost is differentiated in reverse mode: a method that supports it, "
+                             "remus_jax.Vmap()", type(method).__name__)
     d = jnp.zeros((n, 3))
     if disturbances is not None:
         d = float_array(disturbances)
@@ -363,10 +347,7 @@ def _prepare(vehicle, thrust, controller, currents, disturbances, t1, ts, method
             raise ParameterError("disturbances", f"must be finite, of shape (n, 3) = ({n}, 3): (dv_r, dr, dpsi), "
                                  "e.g. from remus_jax.sample_disturbances", tuple(d.shape))
     # Straight running at U0, on the path heading along it (or at the set heading), disturbed.
-    if isinstance(controller, LineOfSight):
-        x0, y0_, psi0 = controller.x0, controller.y0, controller.course
-    else:
-        x0, y0_, psi0 = 0.0, 0.0, controller.heading
+    x0, y0_, psi0 = controller.intended_track()
     one = jnp.ones((n,))
     y0 = jnp.stack([forward_speed(vehicle, thrust) * one, d[:, 0], d[:, 1], x0 * one, y0_ * one, psi0 + d[:, 2]],
                    axis=1)

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -88,10 +88,59 @@ def wrap_angle(a):
 
 class AbstractController(eqx.Module):
     """What a closed loop needs of a controller: the heading autopilot that drives the
-    rudder (`pilot`) and the guidance that sets its heading (`guidance`).
+    rudder (`pilot`), the guidance that sets its heading (`guidance`), its intended track
+    and its state layout (`n_states`, `initial_state`, `linear_states`), so that callers
+    ask the controller instead of its type.
 
     Final subclasses: `HeadingAutopilot` (a set heading), `LineOfSight` (path following).
     """
+
+    #: The closed loop's number of components (module docstring: the vehicle's 6, the
+    #: rudder, the heading integral, the LOS integral and the 4 running costs).
+    n_states: ClassVar[int] = N_CLOSED_LOOP
+    #: The names of the tunable gains (`gains`, `with_gains`).
+    gain_names: ClassVar[tuple[str, ...]] = ()
+    #: The field that sets the intended track, for error messages.
+    track_field: ClassVar[str] = "controller"
+
+    def initial_state(self, y0):
+        """The closed loop's initial state(s) (..., `n_states`) from the vehicle's (..., 6):
+        the rudder, the integrals and the running costs at 0."""
+        zeros = jnp.zeros(jnp.shape(y0)[:-1] + (self.n_states - 6,), jnp.result_type(y0))
+        return jnp.concatenate([y0, zeros], axis=-1)
+
+    @abc.abstractmethod
+    def intended_track(self):
+        """`(x0, y0, course)`: a point (m) and the direction (rad) of the track the
+        controller holds the vehicle to (a heading autopilot's: through the origin, or
+        the trajectory's start, along its set heading)."""
+
+    @abc.abstractmethod
+    def linear_states(self, plain: bool) -> tuple[int, ...]:
+        """The components the closed loop linearised at straight running keeps (the
+        position as along-track s (3) and cross-track e (4); remus_jax._control._linear):
+        those that feed back; `plain` (a plain line of sight) drops the LOS integral."""
+
+    def is_plain(self) -> bool | None:
+        """Whether the LOS integral never feeds back (concretely; None when traced)."""
+        return True
+
+    @abc.abstractmethod
+    def tracking_error(self, heading_error, cross_track):
+        """What the controller holds at zero, of a closed loop's heading error and
+        cross-track error (the co-design's tracking cost)."""
+
+    def gains(self) -> dict:
+        """The tunable gains by name (`gain_names`)."""
+        return {name: self._gain(name) for name in self.gain_names}
+
+    @abc.abstractmethod
+    def with_gains(self, gains: dict) -> "AbstractController":
+        """This controller with the gains of `gains` (names from `gain_names`; missing
+        names kept; any value may carry a batch axis)."""
+
+    def _gain(self, name):
+        return getattr(self.pilot, name)
 
     @property
     @abc.abstractmethod
@@ -173,6 +222,28 @@ class HeadingAutopilot(AbstractController):
         """The unsaturated rudder command c (rad)."""
         return self.kp * heading_error + self.kd * r + self.kv * v + integral
 
+    gain_names: ClassVar[tuple[str, ...]] = ("kp", "ki", "kd")
+    track_field: ClassVar[str] = "controller.heading"
+
+    def intended_track(self):
+        zero = jnp.zeros_like(self.heading)
+        return zero, zero, self.heading
+
+    def linear_states(self, plain: bool) -> tuple[int, ...]:
+        # The cross-track position does not feed back under a set heading; nor does the
+        # LOS integral.
+        return (1, 2, 5, RUDDER, INTEGRAL)
+
+    def tracking_error(self, heading_error, cross_track):
+        return heading_error
+
+    def with_gains(self, gains: dict) -> "HeadingAutopilot":
+        out = self
+        for name in self.gain_names:
+            if name in gains:
+                out = eqx.tree_at(lambda p, name=name: getattr(p, name), out, float_array(gains[name]))
+        return out
+
 
 class LineOfSight(AbstractController):
     """Line-of-sight path following along a straight line, with a `HeadingAutopilot`
@@ -243,6 +314,33 @@ class LineOfSight(AbstractController):
         """The distance along the path from (x0, y0) (m)."""
         return (x - self.x0) * jnp.cos(self.course) + (y - self.y0) * jnp.sin(self.course)
 
+    gain_names: ClassVar[tuple[str, ...]] = HeadingAutopilot.gain_names + ("lookahead", "los_ki")
+    _OWN: ClassVar[dict] = {"lookahead": "lookahead", "los_ki": "ki"}
+
+    def intended_track(self):
+        return self.x0, self.y0, self.course
+
+    def linear_states(self, plain: bool) -> tuple[int, ...]:
+        keep = (1, 2, 4, 5, RUDDER, INTEGRAL, LOS_INTEGRAL)
+        return keep[:-1] if plain else keep
+
+    def is_plain(self) -> bool | None:
+        v = concrete(self.ki)
+        return None if v is None else bool(np.all(v == 0))
+
+    def tracking_error(self, heading_error, cross_track):
+        return cross_track
+
+    def _gain(self, name):
+        return getattr(self, self._OWN[name]) if name in self._OWN else getattr(self.autopilot, name)
+
+    def with_gains(self, gains: dict) -> "LineOfSight":
+        out = eqx.tree_at(lambda c: c.autopilot, self, self.autopilot.with_gains(gains))
+        for name, field in self._OWN.items():
+            if name in gains:
+                out = eqx.tree_at(lambda c, field=field: getattr(c, field), out, float_array(gains[name]))
+        return out
+
     def guidance(self, x, y, los_integral, start_x=0.0, start_y=0.0):
         e = self.cross_track(x, y)
         delta = self.lookahead
@@ -301,10 +399,3 @@ def controller_batch_shape(controller: AbstractController) -> tuple:
         raise ParameterError("controller", "a batch of controllers has one leading axis", shape)
     return shape
 
-
-def is_plain(controller: AbstractController) -> bool | None:
-    """Whether a LineOfSight is plain (ki concretely 0 everywhere); None when traced."""
-    if not isinstance(controller, LineOfSight):
-        return True
-    v = concrete(controller.ki)
-    return None if v is None else bool(np.all(v == 0))

@@ -33,12 +33,9 @@ from .._vehicle import Vehicle, check_single
 from ._controllers import (
     DEFAULT_ACTUATOR_TIME,
     DEFAULT_TRACKING_TIME,
-    N_CLOSED_LOOP,
     AbstractController,
     HeadingAutopilot,
-    LineOfSight,
     closed_loop_components,
-    is_plain,
     rudder_command,
 )
 
@@ -80,18 +77,15 @@ class LinearClosedLoop(eqx.Module):
 def _straight_state(model: Model, controller: AbstractController):
     """The closed loop's components at straight running, and the rotation of (x, y)
     into (along, cross) of the run's direction."""
-    if isinstance(controller, LineOfSight):
-        psi, px, py = controller.course, controller.x0, controller.y0
-    else:
-        psi, px, py = controller.heading, jnp.zeros(()), jnp.zeros(())
+    px, py, psi = controller.intended_track()
     z = jnp.zeros_like(model.U0)
-    y = jnp.stack([model.U0, z, z, px + z, py + z, psi + z] + [z] * (N_CLOSED_LOOP - 6))
+    y = controller.initial_state(jnp.stack([model.U0, z, z, px + z, py + z, psi + z]))
     return y, psi
 
 
 def _field(model, controller, current, limit, rate, command=None):
     def f(y, c_in=None):
-        comps = tuple(y[i] for i in range(N_CLOSED_LOOP))
+        comps = tuple(y[i] for i in range(controller.n_states))
         return jnp.stack(closed_loop_components(model, controller, 0.0, comps, current, limit, rate,
                                                 command=c_in))
 
@@ -112,12 +106,10 @@ def linearise(model: Model, controller: AbstractController, limit, rate, plain: 
     k_gain = jax.grad(lambda y: rudder_command(controller, y))(y_eq)
     # (x, y) -> (s, e): along and across the run's direction (an orthogonal change).
     c, s = jnp.cos(psi), jnp.sin(psi)
-    R = jnp.eye(N_CLOSED_LOOP).at[3, 3].set(c).at[3, 4].set(s).at[4, 3].set(-s).at[4, 4].set(c)
+    R = jnp.eye(controller.n_states).at[3, 3].set(c).at[3, 4].set(s).at[4, 3].set(-s).at[4, 4].set(c)
     A_cl, A_open = R @ A_cl @ R.T, R @ A_open @ R.T
     b, k_gain = R @ b, R @ k_gain
-    keep = [1, 2, 5, 6, 7] if isinstance(controller, HeadingAutopilot) else [1, 2, 4, 5, 6, 7, 8]
-    if isinstance(controller, LineOfSight) and plain:
-        keep = keep[:-1]
+    keep = controller.linear_states(plain)
     idx = jnp.asarray(keep)
     return LinearClosedLoop(A=A_cl[idx][:, idx], A_open=A_open[idx][:, idx], b=b[idx], k_gain=k_gain[idx],
                             states=tuple(_NAMES[i] for i in keep))
@@ -146,7 +138,7 @@ def closed_loop_linearisation(vehicle: Vehicle, thrust, controller: AbstractCont
     **Returns:** a `LinearClosedLoop` (`A`, `A_open`, `b`, `k_gain`, `states`)."""
     model = _setup(vehicle, thrust, controller, "closed_loop_linearisation")
     return _linearise_jit(model, controller, vehicle.rudder.max_deflection, vehicle.rudder.rate_limit,
-                          bool(is_plain(controller)))
+                          bool(controller.is_plain()))
 
 
 _linearise_jit = eqx.filter_jit(linearise)

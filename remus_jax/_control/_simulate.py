@@ -1,11 +1,13 @@
 """The closed loop integrated for a batch: `simulate_closed_loop`.
 
 The batch (leading axis n) may vary the initial states, the currents, the vehicles and
-the controllers' gains together; what is shared is broadcast. Two of the package's
-methods integrate it (`remus_jax.Lanes`, the default: every trajectory with its own
-adaptive Tsit5 step in one structure-of-arrays loop; `remus_jax.Vmap`: a vmapped
-`diffrax.diffeqsolve`, any solver, differentiable in reverse mode through diffrax's
-checkpointed adjoint), each with a status per trajectory from the one status table
+the controllers' gains together; what is shared is broadcast. Any of the package's
+methods integrates it through `AbstractBatchMethod.solve`, the closed loop's vector
+field (`closed_loop_field`) given to it like any other (`remus_jax.Lanes`, the default:
+every trajectory with its own adaptive Tsit5 step in one structure-of-arrays loop;
+`remus_jax.Vmap`: a vmapped `diffrax.diffeqsolve`, any solver, differentiable in reverse
+mode through diffrax's checkpointed adjoint; `remus_jax.OneSystem`: the batch as one
+system with one step), each with a status per trajectory from the one status table
 (`remus_jax.STATUS_NAMES`).
 """
 
@@ -13,7 +15,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -21,9 +22,7 @@ import numpy as np
 
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
-from .._integrate._lanes import lanes_final
-from .._integrate._methods import Lanes, OneSystem, Vmap, check_method, step_controller
-from .._integrate._status import final_status, from_diffrax
+from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import batch_shape, concrete, float_array, pad_to_multiple, pad_tree_to_multiple, show
 from .._model import compile_model
 from .._vehicle import Vehicle, check_vehicle
@@ -34,7 +33,6 @@ from ._controllers import (
     COST_VARIATION,
     INTEGRAL,
     LOS_INTEGRAL,
-    N_CLOSED_LOOP,
     RUDDER,
     AbstractController,
     closed_loop_components,
@@ -106,56 +104,35 @@ class ClosedLoopResult(eqx.Module):
         return jnp.sqrt(self.rudder_sq / self.t1)
 
 
-def _lanes_solve(method: Lanes, model, controller, y0, grid, current, limit, rate, start, bound):
-    def field(t, y, a):
-        return closed_loop_components(a["model"], a["controller"], t, y, a["current"], a["limit"], a["rate"],
-                                      a["start"][:, 0], a["start"][:, 1])
-
-    cur = current  # one per lane (simulate_closed_loop broadcasts a shared one)
-    lane_args = {"model": model, "controller": controller, "current": cur, "limit": limit, "rate": rate,
-                 "start": start}
-    # t1 traced (grid[-1]): one compiled program serves every horizon.
-    final, status, _, _, saved = lanes_final(model, y0, 0.0, grid[-1], cur, None, bound, method.rtol, method.atol,
-                                             method.max_steps, None, 0, grid, tuple(range(N_CLOSED_LOOP)),
-                                             lane_args=lane_args, field=field, compaction=method.compaction)
-    return saved, final, status
+def closed_loop_field(t, y, a):
+    """The closed loop's vector field on components (`closed_loop_components`), its
+    arguments `a` a dict of the model, controller, current, rudder limits and start."""
+    return closed_loop_components(a["model"], a["controller"], t, y, a["current"], a["limit"], a["rate"],
+                                  a["start"][..., 0], a["start"][..., 1])
 
 
-def _vmap_solve(method: Vmap, model, controller, y0, grid, current, limit, rate, start, bound):
-    def vf(t, y, a):
-        d = closed_loop_components(a["model"], a["controller"], t, tuple(y[i] for i in range(N_CLOSED_LOOP)),
-                                   a["current"], a["limit"], a["rate"], a["start"][0], a["start"][1])
-        return jnp.stack(d)
-
-    def one(y, a):
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), method.solver, t0=grid[0], t1=grid[-1], dt0=None, y0=y,
-                                  args=a, saveat=diffrax.SaveAt(ts=grid),
-                                  stepsize_controller=step_controller(method.rtol, method.atol, a["current"]),
-                                  max_steps=method.max_steps, throw=False)
-        saved = sol.ys
-        start_ok = jnp.all(jnp.isfinite(vf(grid[0], y, a)))
-        return saved, saved[-1], from_diffrax(sol.result, jnp.all(jnp.isfinite(saved)), start_ok)
-
-    args = {"model": model, "controller": controller, "current": current, "limit": limit, "rate": rate,
-            "start": start}
-    axes = {"model": 0, "controller": 0, "current": current.batch_axes(), "limit": 0, "rate": 0, "start": 0}
-    saved, final, status = jax.vmap(one, in_axes=(0, axes))(y0, args)
-    return saved, final, jnp.where(status == 0, final_status(final, bound), status)
+def _kinks(a):
+    return a["current"].step_ts()
 
 
 def closed_loop_solve(method, model, controller, y0, grid, current, limit, rate, start, bound):
     """The traceable core of `simulate_closed_loop`: the batch `y0` (n, 13) integrated from
-    `grid[0]` = 0 to `grid[-1]` = t1, saved at the times `grid` (m,), every leaf of
-    `model`, `controller`, `limit`, `rate` (n,) and `start` (n, 2) per trajectory,
-    `current` shared or batched with leading axis n.
+    0 to `grid[-1]` = t1 by `method.solve`, saved at the times `grid` (m,), every leaf of
+    `model`, `controller`, `current`, `limit`, `rate` (n,) and `start` (n, 2) one per
+    trajectory (`grid` holds a `CurrentPath`'s nodes for a method that does not step onto
+    them).
 
-    **Returns:** `(saved (n, m, 13), final (n, 13), status (n,))`. With `Vmap` it is
-    differentiable (reverse mode) in every floating leaf of `model`, `controller`, `y0`
-    and `current`, through diffrax's `RecursiveCheckpointAdjoint`.
+    **Returns:** `(saved (n, m, 13), final (n, 13), status (n,))`. With a method that
+    `supports_reverse_mode` (`Vmap`) it is differentiable in every floating leaf of
+    `model`, `controller`, `y0` and `current`, through diffrax's
+    `RecursiveCheckpointAdjoint`.
     """
-    if isinstance(method, Lanes):
-        return _lanes_solve(method, model, controller, y0, grid, current, limit, rate, start, bound)
-    return _vmap_solve(method, model, controller, y0, grid, current, limit, rate, start, bound)
+    args = {"model": model, "controller": controller, "current": current, "limit": limit, "rate": rate,
+            "start": start}
+    # t1 traced (grid[-1]): one compiled program serves every horizon.
+    sol = method.solve(closed_loop_field, y0, 0.0, grid[-1], args, ts=grid, components=tuple(range(y0.shape[1])),
+                       bound=bound, step_ts=_kinks if method.supports_current_path else None)
+    return sol.saved, sol.final, sol.status
 
 
 _solve_jit = eqx.filter_jit(closed_loop_solve)
@@ -232,7 +209,7 @@ def simulate_closed_loop(
     *,
     ts=None,
     current=None,
-    method: Lanes | Vmap | str | None = None,
+    method: AbstractBatchMethod | str | None = None,
     bound=None,
 ) -> ClosedLoopResult:
     """A batch of closed-loop trajectories: the vehicle under a heading autopilot or line
@@ -250,8 +227,9 @@ def simulate_closed_loop(
     - `current`: a `Current` or `CurrentPath`, shared or one per trajectory (leading axis
       n); None: calm water. (The lanes step onto a `CurrentPath`'s nodes: they join the
       integration's grid.)
-    - `method`: `remus_jax.Lanes()` (default) or `remus_jax.Vmap()` (diffrax; the one to
-      differentiate through), or their names; the tolerances are the method's.
+    - `method`: `remus_jax.Lanes()` (default), `remus_jax.Vmap()` (diffrax; the one to
+      differentiate through) or `remus_jax.OneSystem()`, or their names; the tolerances
+      are the method's.
     - `bound`: trajectories whose velocities leave it (m/s, rad/s; default 100 U0) are
       stopped with status 4.
 
@@ -270,11 +248,10 @@ def simulate_closed_loop(
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
                              type(controller).__name__)
     current = as_current(current)
-    # The lanes step onto a CurrentPath's nodes as onto save times (they join the grid).
     method = check_method(Lanes() if method is None else method)
-    if isinstance(method, OneSystem):
-        raise ParameterError("method", "the closed loop is integrated by Lanes() or Vmap(), not OneSystem()")
-    _, ts, grid, keep = _save_grid(t1, ts, _nodes(current) if isinstance(method, Lanes) else None)
+    # A method that does not step onto a CurrentPath's nodes steps onto them as onto save
+    # times (they join the grid).
+    _, ts, grid, keep = _save_grid(t1, ts, None if method.supports_current_path else _nodes(current))
 
     y = concrete(y0)
     if y is not None:
@@ -306,10 +283,9 @@ def simulate_closed_loop(
     bv = concrete(b)
     if bv is not None and not (np.isfinite(bv) and bv > 0):
         raise ParameterError("bound", "must be > 0", show(bv))
-    lanes = isinstance(method, Lanes)
     model, controller, current, limit, rate, y0_full, start = _prepare(
         model, controller, vehicle.rudder.max_deflection, vehicle.rudder.rate_limit, current, y0, n,
-        8 if lanes else 1, bool(cshape), lanes)
+        method.batch_multiple, bool(cshape))
     saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
                                       start, b)
     return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), float_array(grid[-1]),
@@ -317,27 +293,28 @@ def simulate_closed_loop(
 
 
 @eqx.filter_jit
-def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batched_current: bool, lanes: bool):
+def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batched_current: bool):
     """Every input one per trajectory (n), padded to a multiple of `k` (copies of the last
-    trajectory, dropped at the end): for the lanes k = 8, so that batches of 1 to 8 share a
-    compiled program (lanes_final pads so anyway); Vmap is not padded (a gradient would pay
-    for the copies). One compiled call instead of dozens of eager ones.
+    trajectory, dropped at the end), the method's `batch_multiple`: for the lanes k = 8, so
+    that batches of 1 to 8 share a compiled program (they pad so anyway); Vmap is not
+    padded (a gradient would pay for the copies). One compiled call instead of dozens of
+    eager ones.
     **Returns:** `(model, controller, current, limit, rate, y0 (n_pad, 13), start (n_pad, 2))`."""
     pad = lambda tree: pad_tree_to_multiple(_broadcast_tree(tree, n), k)  # noqa: E731
     model, controller, limit, rate = pad(model), pad(controller), pad(limit), pad(rate)
     if batched_current:
         current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
-    if lanes:  # the lanes take every leaf of the current one per lane
-        m = model.U0.shape[0]
-        if isinstance(current, CurrentPath):
-            k_nodes = current.cx.shape[-1]
-            current = CurrentPath(t0=jnp.broadcast_to(current.t0, (m,)), dt=jnp.broadcast_to(current.dt, (m,)),
-                                  cx=jnp.broadcast_to(current.cx, (m, k_nodes)),
-                                  cy=jnp.broadcast_to(current.cy, (m, k_nodes)))
-        else:
-            current = jax.tree.map(lambda a: jnp.broadcast_to(a, (m,)), current)
+    # `AbstractBatchMethod.solve` takes every leaf of its arguments one per trajectory.
+    m = model.U0.shape[0]
+    if isinstance(current, CurrentPath):
+        k_nodes = current.cx.shape[-1]
+        current = CurrentPath(t0=jnp.broadcast_to(current.t0, (m,)), dt=jnp.broadcast_to(current.dt, (m,)),
+                              cx=jnp.broadcast_to(current.cx, (m, k_nodes)),
+                              cy=jnp.broadcast_to(current.cy, (m, k_nodes)))
+    else:
+        current = jax.tree.map(lambda a: jnp.broadcast_to(a, (m,)), current)
     y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
-    y0_full = jnp.concatenate([y0, jnp.zeros((y0.shape[0], N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
+    y0_full = controller.initial_state(y0)
     return model, controller, current, limit, rate, y0_full, y0[:, 3:5]
 
 

@@ -10,7 +10,7 @@ and sharded code, and one status table (`remus_jax.STATUS_NAMES`).
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import diffrax
 import equinox as eqx
@@ -18,14 +18,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import AbstractCurrent
+from .._current import AbstractCurrent, CalmWater
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._model import Model
 from ._lanes import lanes_final
 from ._status import final_status, from_diffrax
 
-__all__ = ["AbstractBatchMethod", "Lanes", "OneSystem", "Vmap", "step_controller", "METHODS"]
+__all__ = ["AbstractBatchMethod", "BatchSolution", "Lanes", "OneSystem", "Vmap", "step_controller", "METHODS"]
 
 
 def max_norm(y):
@@ -33,19 +33,41 @@ def max_norm(y):
     return jnp.max(jnp.stack([jnp.max(jnp.abs(leaf)) for leaf in jax.tree.leaves(y)]))
 
 
-def step_controller(rtol, atol, current: AbstractCurrent, norm=None):
+def kink_step_controller(rtol, atol, nodes, norm=None):
     """diffrax's PID controller at `rtol`, `atol` (RMS norm unless `norm`), stepping exactly
-    onto the current's kinks (`AbstractCurrent.step_ts`) where it has any."""
+    onto the times `nodes` (a field's kinks) unless None."""
     pid = diffrax.PIDController(rtol=rtol, atol=atol, **({} if norm is None else {"norm": norm}))
-    nodes = current.step_ts()
     return pid if nodes is None else diffrax.ClipStepSizeController(pid, step_ts=nodes)
 
 
+def step_controller(rtol, atol, current: AbstractCurrent, norm=None):
+    """`kink_step_controller` onto the current's kinks (`AbstractCurrent.step_ts`)."""
+    return kink_step_controller(rtol, atol, current.step_ts(), norm)
+
+
+class BatchSolution(eqx.Module):
+    """What `AbstractBatchMethod.solve` returns for a batch of n trajectories (jax arrays).
+
+    - `final` (n, k): each trajectory's state at `t1` (at its event, where one stopped it).
+    - `status` (n,): `remus_jax.STATUS_NAMES`.
+    - `saved` (n, m, c): the saved components at the save times, or None (none asked for).
+    - `t_event` (n,): the time of each trajectory's event (NaN where none), or None (no
+      event asked for).
+    """
+
+    final: Any
+    status: Any
+    saved: Any = None
+    t_event: Any = None
+
+
 class AbstractBatchMethod(eqx.Module):
-    """How a batch of trajectories is integrated to its final states.
+    """How a batch of trajectories is integrated.
 
     Subclasses hold their tolerances `rtol`, `atol` and step budget `max_steps`, and
-    implement `final_states`.
+    implement `solve` (any vector field) and `final_states`, `saved_states` (the
+    horizontal model's field, with its linear tails). What a method offers beyond `solve`
+    it says by its class flags, which callers ask instead of its type.
     """
 
     rtol: eqx.AbstractVar[float]
@@ -53,10 +75,18 @@ class AbstractBatchMethod(eqx.Module):
     max_steps: eqx.AbstractVar[int]
     #: Whether the method can finish trajectories by linear tails.
     supports_tails: ClassVar[bool] = False
-    #: Whether the method steps exactly onto a time-varying current's nodes.
+    #: Whether the method steps exactly onto a field's kinks (`solve`'s `step_ts`, a
+    #: time-varying current's nodes); where not, the caller makes them save times.
     supports_current_path: ClassVar[bool] = True
     #: Whether the method integrates in single precision when given float32 states.
     supports_float32: ClassVar[bool] = False
+    #: Whether `solve` stops trajectories at an `event`.
+    supports_events: ClassVar[bool] = False
+    #: Whether `solve` can be differentiated in reverse mode (`jax.grad`).
+    supports_reverse_mode: ClassVar[bool] = False
+    #: The multiple of trajectories the method's compiled programs are sized for (a
+    #: caller pads its batch to it, so that nearby batch sizes share one program).
+    batch_multiple: ClassVar[int] = 1
 
     def __check_init__(self):
         # Checked when the value is built (`Lanes(rtol="1e-6")` is refused here, not when used).
@@ -68,9 +98,39 @@ class AbstractBatchMethod(eqx.Module):
             raise ParameterError("method.compaction", "must be True or False", self.compaction)
 
     @abc.abstractmethod
+    def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
+              step_ts=None) -> BatchSolution:
+        """The batch `y0` (n, k) integrated by the vector field `field` from `t0` to `t1`.
+
+        **Arguments:**
+
+        - `field(t, y, args) -> dy`: any vector field, written on components: `y` a tuple
+          of the k components, `dy` a tuple of their rates, elementwise (so that it takes
+          one trajectory's scalars or a batch's (n,) arrays alike; `args` then holds that
+          trajectory's or that batch's leaves).
+        - `y0` (n, k): the initial states.
+        - `t0`, `t1` (s): Python floats (forward or backward in time), or `t1` a traced
+          scalar (forward), so that one compiled program serves every horizon.
+        - `args`: a pytree whose every leaf has the batch's leading axis n (one per
+          trajectory).
+        - `ts` (m,), increasing within [t0, t1] (forward in time), with `components` (a
+          tuple of component indices): those components saved at the save times.
+        - `event(t, y, args)` (elementwise too; `supports_events` methods only): a
+          trajectory stops at the first sign change of its event.
+        - `bound`: a trajectory whose first three components (the velocities) leave it
+          in size is stopped (status 4).
+        - `step_ts(args) -> times or None`: the times where one trajectory's field has
+          kinks, for the step-size controller to step onto (`supports_current_path`
+          methods only; the others take them as save times).
+
+        **Returns:** a `BatchSolution`.
+        """
+
+    @abc.abstractmethod
     def final_states(self, model: Model, y0, t0: float, t1: float, current: AbstractCurrent, rudder, bound,
                      tails=None):
-        """The final states of the batch `y0` (n, k) from `t0` to `t1`.
+        """The final states of the batch `y0` (n, k) under the horizontal model's field
+        (`remus_jax.rates`) from `t0` to `t1`.
 
         **Arguments:** `model` a `remus_jax.Model`; `y0` (n, 3) relative or (n, 6) full
         states; `t0`, `t1` Python floats; `current` an `AbstractCurrent`; `rudder` None, a
@@ -84,8 +144,9 @@ class AbstractBatchMethod(eqx.Module):
     @abc.abstractmethod
     def saved_states(self, model: Model, y0, ts, current: AbstractCurrent, rudder, bound, tails=None,
                      components=(3, 4, 5)):
-        """The batch `y0` (n, k) integrated from `ts[0]` to `ts[-1]` (forward in time;
-        `ts` a traced array is fine) with the `components` of every state saved at `ts`.
+        """The batch `y0` (n, k) under the horizontal model's field integrated from
+        `ts[0]` to `ts[-1]` (forward in time; `ts` a traced array is fine) with the
+        `components` of every state saved at `ts`.
 
         **Returns:** `(final (n, k), saved (n, len(ts), len(components)), status (n,))`.
         """
@@ -96,7 +157,7 @@ class Lanes(AbstractBatchMethod):
     `PIDController`), all trajectories advanced together in a structure-of-arrays loop;
     optionally finished by linear tails (the default of `remus_jax.phase_portrait`).
     The fastest method here for portraits (docs/performance.md). Tsit5 only; it does not
-    step onto a `CurrentPath`'s nodes (use `OneSystem` or `Vmap` for one).
+    step onto a `CurrentPath`'s nodes (a caller makes them save times).
 
     **Arguments:** `rtol`, `atol` the step controller's tolerances (default 1e-8, 1e-10;
     error measured in the RMS norm per trajectory, as diffrax's); `max_steps` each
@@ -115,6 +176,18 @@ class Lanes(AbstractBatchMethod):
     supports_tails: ClassVar[bool] = True
     supports_current_path: ClassVar[bool] = False
     supports_float32: ClassVar[bool] = True
+    supports_events: ClassVar[bool] = True
+    batch_multiple: ClassVar[int] = 8
+
+    def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
+              step_ts=None) -> BatchSolution:
+        if step_ts is not None:
+            raise ValueError("Lanes does not step onto a field's kinks: make them save times")
+        out = lanes_final(None, y0, t0, t1, CalmWater(), None, bound, self.rtol, self.atol, self.max_steps, None, 0,
+                          ts, None if ts is None else tuple(components), lane_args=args, event=event, field=field,
+                          compaction=self.compaction)
+        return BatchSolution(final=out[0], status=out[1], saved=None if ts is None else out[4],
+                             t_event=None if event is None else out[-1])
 
     def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
         final, status, which, t_settled = lanes_final(model, y0, t0, t1, current, rudder, bound, self.rtol,
@@ -131,44 +204,55 @@ class Lanes(AbstractBatchMethod):
         return final, saved, status
 
 
-def _vmap_saved(solver, rtol, atol, max_steps, model, y0, ts, current, rudder, bound, components):
-    saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: y[jnp.asarray(components)]),
-                                  diffrax.SubSaveAt(t1=True)])
+def _no_event(method, event):
+    if event is not None:
+        raise ValueError(f"{type(method).__name__} does not locate events (Lanes does)")
 
-    def one(y, cur):
-        ctrl = step_controller(rtol, atol, cur)
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), solver, t0=ts[0], t1=ts[-1], dt0=None, y0=y,
-                                  args=(model, cur, rudder), saveat=saveat, stepsize_controller=ctrl,
-                                  max_steps=max_steps, throw=False)
-        saved, final = sol.ys
-        final = final[-1]
-        start = jnp.all(jnp.isfinite(vector_field(ts[0], y, (model, cur, rudder))))
+
+def vmap_solve(solver, rtol, atol, max_steps, vf, y0, t0, t1, args, axes, ts, components, step_ts,
+               bound) -> BatchSolution:
+    """The one vmapped `diffrax.diffeqsolve` of the package: `vf(t, y, a)` a diffrax vector
+    field on one trajectory's array state, `args` mapped with `jax.vmap` axes `axes` (a
+    prefix of `args`), saved at `ts` (the `components`) when given, stepping onto
+    `step_ts(a)` (or None)."""
+    if ts is None:
+        saveat = diffrax.SaveAt(t1=True)
+    else:
+        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: y[jnp.asarray(components)]),
+                                      diffrax.SubSaveAt(t1=True)])
+
+    def one(y, a):
+        nodes = None if step_ts is None else step_ts(a)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(vf), solver, t0=t0, t1=t1, dt0=None, y0=y, args=a, saveat=saveat,
+                                  stepsize_controller=kink_step_controller(rtol, atol, nodes), max_steps=max_steps,
+                                  throw=False)
+        if ts is None:
+            saved, final = None, sol.ys[-1]
+        else:
+            saved, final = sol.ys
+            final = final[-1]
+        start = jnp.all(jnp.isfinite(vf(t0, y, a)))
         return final, saved, from_diffrax(sol.result, jnp.all(jnp.isfinite(final)), start)
 
-    # A batch of currents (one per trajectory) is mapped with the trajectories.
-    final, saved, status = jax.vmap(one, in_axes=(0, current.batch_axes()))(y0, current)
-    return final, saved, jnp.where(status == 0, final_status(final, bound), status)
+    final, saved, status = jax.vmap(one, in_axes=(0, axes))(y0, args)
+    return BatchSolution(final=final, status=jnp.where(status == 0, final_status(final, bound), status), saved=saved)
 
 
-def _vmap_final(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudder, bound):
-    def one(y, cur):
-        sol = diffrax.diffeqsolve(diffrax.ODETerm(vector_field), solver, t0=t0, t1=t1, dt0=None, y0=y,
-                                  args=(model, cur, rudder), saveat=diffrax.SaveAt(t1=True),
-                                  stepsize_controller=step_controller(rtol, atol, cur), max_steps=max_steps,
-                                  throw=False)
-        final = sol.ys[-1]
-        start = jnp.all(jnp.isfinite(vector_field(t0, y, (model, cur, rudder))))
-        return final, from_diffrax(sol.result, jnp.all(jnp.isfinite(final)), start)
+def _array_field(field, k):
+    """A field on components as a diffrax vector field on one trajectory's (k,) array."""
+    return lambda t, y, a: jnp.stack(field(t, tuple(y[i] for i in range(k)), a))
 
-    # A batch of currents (one per trajectory) is mapped with the trajectories.
-    final, status = jax.vmap(one, in_axes=(0, current.batch_axes()))(y0, current)
-    status = jnp.where(status == 0, final_status(final, bound), status)
-    return final, status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
+
+def _model_vmap(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudder, bound, ts=None,
+                components=None) -> BatchSolution:
+    """`vmap_solve` of the model's field (a batch of currents mapped with the trajectories)."""
+    return vmap_solve(solver, rtol, atol, max_steps, vector_field, y0, t0, t1, (model, current, rudder),
+                      (None, current.batch_axes(), None), ts, components, lambda a: a[1].step_ts(), bound)
 
 
 class Vmap(AbstractBatchMethod):
     """A plain `jax.vmap` of `diffrax.diffeqsolve`: each trajectory with its own step and
-    diffrax's status.
+    diffrax's status; differentiable in reverse mode (diffrax's checkpointed adjoint).
 
     **Arguments:** `solver` any diffrax solver (default `diffrax.Tsit5()`); `rtol`, `atol`
     the `PIDController`'s tolerances (default 1e-8, 1e-10); `max_steps` each
@@ -179,14 +263,23 @@ class Vmap(AbstractBatchMethod):
     rtol: float = eqx.field(default=1e-8, static=True)
     atol: float = eqx.field(default=1e-10, static=True)
     max_steps: int = eqx.field(default=100_000, static=True)
+    supports_reverse_mode: ClassVar[bool] = True
+
+    def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
+              step_ts=None) -> BatchSolution:
+        _no_event(self, event)
+        return vmap_solve(self.solver, self.rtol, self.atol, self.max_steps, _array_field(field, y0.shape[1]), y0,
+                          t0, t1, args, 0, ts, None if ts is None else tuple(components), step_ts, bound)
 
     def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
-        return _vmap_final(self.solver, self.rtol, self.atol, self.max_steps, model, y0, t0, t1, current, rudder,
-                           bound)
+        sol = _model_vmap(self.solver, self.rtol, self.atol, self.max_steps, model, y0, t0, t1, current, rudder,
+                          bound)
+        return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
 
     def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
-        return _vmap_saved(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts, current, rudder, bound,
-                           tuple(components))
+        sol = _model_vmap(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts[0], ts[-1], current,
+                          rudder, bound, ts, tuple(components))
+        return sol.final, sol.saved, sol.status
 
 
 class OneSystem(AbstractBatchMethod):
@@ -207,60 +300,78 @@ class OneSystem(AbstractBatchMethod):
     atol: float = eqx.field(default=1e-10, static=True)
     max_steps: int = eqx.field(default=1_000_000, static=True)
 
+    def _fallback(self):
+        """The `Vmap` that integrates the batch again when the shared solve fails."""
+        return Vmap(solver=self.solver, rtol=self.rtol, atol=self.atol, max_steps=min(self.max_steps, 100_000))
+
+    def _shared(self, field, y0, t0, t1, args, bound, nodes, ts, components, fallback) -> BatchSolution:
+        comps = None if ts is None else tuple(components)
+        saveat = None if ts is None else diffrax.SaveAt(subs=[
+            diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: tuple(y[c] for c in comps)), diffrax.SubSaveAt(t1=True)])
+        sol = one_system_solve(self.solver, self.rtol, self.atol, self.max_steps, field, y0, t0, t1, args, bound,
+                               nodes, saveat)
+        if ts is None:
+            saved, final = None, sol.ys
+        else:
+            saved, final = sol.ys
+            saved = jnp.stack(saved, axis=-1).transpose(1, 0, 2)  # (n, m, c)
+        final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
+        ok = sol.result == diffrax.RESULTS.successful
+        # The shared solve failed: every trajectory on its own.
+        return jax.lax.cond(ok, lambda _: BatchSolution(final=final, status=final_status(final, bound), saved=saved),
+                            lambda _: fallback(), None)
+
+    def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
+              step_ts=None) -> BatchSolution:
+        _no_event(self, event)
+        # One step for the batch: it steps onto every trajectory's kinks.
+        nodes = None if step_ts is None else jax.vmap(step_ts)(args)
+        nodes = None if nodes is None else jnp.sort(jnp.ravel(nodes))
+        return self._shared(field, y0, t0, t1, args, bound, nodes, ts, components, lambda: self._fallback().solve(
+            field, y0, t0, t1, args, ts=ts, components=components, bound=bound, step_ts=step_ts))
+
     def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
-        final, ok = one_system_solve(self.solver, self.rtol, self.atol, self.max_steps, model, y0, t0, t1, current,
-                                     rudder, bound)
-
-        def fallback(_):
-            f, s, _t = _vmap_final(self.solver, self.rtol, self.atol, min(self.max_steps, 100_000), model, y0, t0,
-                                   t1, current, rudder, bound)
-            return f, s
-
-        final, status = jax.lax.cond(ok, lambda _: (final, final_status(final, bound)), fallback, None)
-        return final, status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
+        v = self._fallback()
+        sol = self._shared(vector_field, y0, t0, t1, (model, current, rudder), bound, current.step_ts(), None, None,
+                           lambda: _model_vmap(v.solver, v.rtol, v.atol, v.max_steps, model, y0, t0, t1, current,
+                                               rudder, bound))
+        return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
 
     def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
-        comps = tuple(components)
-        saveat = diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, fn=lambda t, y, a: tuple(y[c] for c in comps)),
-                                      diffrax.SubSaveAt(t1=True)])
-        sol = one_system_solve(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts[0], ts[-1], current,
-                               rudder, bound, saveat=saveat)
-        saved, final = sol.ys
-        saved = jnp.stack(saved, axis=-1).transpose(1, 0, 2)  # (n, m, c)
-        final = jnp.stack([leaf[-1] for leaf in final], axis=-1)
-
-        def fallback(_):  # the shared solve failed: every trajectory on its own
-            return _vmap_saved(self.solver, self.rtol, self.atol, min(self.max_steps, 100_000), model, y0, ts, current,
-                               rudder, bound, comps)
-
-        ok = sol.result == diffrax.RESULTS.successful
-        return jax.lax.cond(ok, lambda _: (final, saved, final_status(final, bound)), fallback, None)
+        v = self._fallback()
+        sol = self._shared(vector_field, y0, ts[0], ts[-1], (model, current, rudder), bound, current.step_ts(), ts,
+                           components, lambda: _model_vmap(v.solver, v.rtol, v.atol, v.max_steps, model, y0, ts[0],
+                                                           ts[-1], current, rudder, bound, ts, tuple(components)))
+        return sol.final, sol.saved, sol.status
 
 
-def frozen_field(t, y, args):
-    """The structure-of-arrays vector field of a batch, with trajectories beyond the
-    velocity bound (or non-finite) frozen, so they cannot drive a shared step to zero."""
-    model, current, rudder, bound = args
-    d = vector_field(t, y, (model, current, rudder))
-    nu = jnp.stack(y[:3], axis=-1)
-    outside = jnp.any(~jnp.isfinite(nu) | (jnp.abs(nu) > bound), axis=-1)
-    return tuple(jnp.where(outside, 0.0, x) for x in d)
+def frozen_field(field):
+    """The structure-of-arrays field of a batch, `field(t, y, args)` on components, with
+    trajectories beyond the velocity bound (or non-finite) frozen, so they cannot drive a
+    shared step to zero: a diffrax field of `(args, bound)`."""
+
+    def frozen(t, y, args_bound):
+        args, bound = args_bound
+        d = field(t, y, args)
+        nu = jnp.stack(y[:3], axis=-1)
+        outside = jnp.any(~jnp.isfinite(nu) | (jnp.abs(nu) > bound), axis=-1)
+        return tuple(jnp.where(outside, 0.0, x) for x in d)
+
+    return frozen
 
 
-def one_system_solve(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudder, bound, saveat=None):
-    """The batch `y0` (n, k) as one system: `(final (n, k), ok)`, or with `saveat` the
-    diffrax solution itself."""
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(frozen_field), solver, t0=t0, t1=t1, dt0=None,
-        y0=tuple(y0[:, i] for i in range(y0.shape[1])), args=(model, current, rudder, bound),
+def one_system_solve(solver, rtol, atol, max_steps, field, y0, t0, t1, args, bound, nodes, saveat=None):
+    """The batch `y0` (n, k) as one system of the field on components `field(t, y, args)`
+    (`args` the batch's), one step size for the whole batch stepping onto `nodes` (or
+    None): the diffrax solution (saved at t1 unless `saveat`)."""
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(frozen_field(field)), solver, t0=t0, t1=t1, dt0=None,
+        y0=tuple(y0[:, i] for i in range(y0.shape[1])), args=(args, bound),
         saveat=diffrax.SaveAt(t1=True) if saveat is None else saveat,
         # One step size for the whole batch, set by the worst component of any trajectory.
-        stepsize_controller=step_controller(rtol, atol, current, norm=max_norm),
+        stepsize_controller=kink_step_controller(rtol, atol, nodes, norm=max_norm),
         max_steps=max_steps, throw=False,
     )
-    if saveat is not None:
-        return sol
-    return jnp.stack([leaf[-1] for leaf in sol.ys], axis=-1), sol.result == diffrax.RESULTS.successful
 
 
 #: The methods by name (the CLI's and the benchmarks' names).
@@ -276,12 +387,7 @@ def check_method(method, *, tails=False, current=None, float32=False, tails_fiel
     if not isinstance(method, AbstractBatchMethod):
         raise ParameterError("method", "must be remus_jax.Lanes(), OneSystem() or Vmap() (or its name)",
                              type(method).__name__)
-    from .._misc import check_count, check_tolerances
-
-    check_tolerances(method.rtol, method.atol)
-    check_count("method.max_steps", method.max_steps)
-    if not isinstance(getattr(method, "compaction", True), (bool, np.bool_)):
-        raise ParameterError("method.compaction", "must be True or False", method.compaction)
+    # (its tolerances and step budget were checked when it was built: `__check_init__`)
     if tails and not method.supports_tails:
         raise ParameterError(tails_field, f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if current is not None and current.step_ts() is not None and not method.supports_current_path:

@@ -2,17 +2,18 @@
 in a group and reduced to its statistics.
 
 A group of samples is integrated by `remus_jax._control._simulate.closed_loop_solve`
-(the closed-loop vector field `closed_loop_components`, never restated here), every
-sample with its own step (`Lanes`, stepping onto every save time) or a vmapped diffrax
-solve (`Vmap`). The saved states of the group (G, n_times, 9) live only inside the
-compiled call: what leaves it is the open-loop run's statistics (`track_statistics`),
-the profiles, the kept tracks and four signals at the save times (`closed_loop_series`),
-which the runner reduces chunk by chunk on the host (`closed_loop_statistics`) and drops,
-so 10^5 samples fit in memory.
+(the closed-loop vector field `closed_loop_components`, never restated here) with the
+run's method (`AbstractBatchMethod.solve`): every sample with its own step (`Lanes`,
+stepping onto every save time), a vmapped diffrax solve (`Vmap`) or the group as one
+system (`OneSystem`, one step for the group). The saved states of the group (G,
+n_times, 13) live only inside the compiled call: what leaves it is the open-loop run's
+statistics (`track_statistics`), the profiles, the kept tracks and four signals at the
+save times (`closed_loop_series`), which the runner reduces chunk by chunk on the host
+(`closed_loop_statistics`) and drops, so 10^5 samples fit in memory.
 
 A slowly varying current (`GaussMarkov`) is a `CurrentPath` whose nodes are the run's
-save times: the lanes step onto each, so `Lanes` takes it as `Vmap` does (the lanes
-carry the path's t0 and dt one per lane).
+save times: the lanes step onto each, so `Lanes` takes it as `Vmap` does (the path's
+t0 and dt one per sample, as every argument of `AbstractBatchMethod.solve`).
 """
 
 from __future__ import annotations
@@ -24,18 +25,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._control._controllers import (
-    N_CLOSED_LOOP,
-    RUDDER,
-    AbstractController,
-    HeadingAutopilot,
-    LineOfSight,
-    controller_outputs,
-)
+from .._control._controllers import RUDDER, AbstractController, controller_outputs
 from .._control._simulate import closed_loop_solve
 from .._current import Current, CurrentPath
 from .._errors import ParameterError
-from .._integrate._methods import Lanes, OneSystem, Vmap
 from .._misc import concrete, pad_to_multiple
 from ._statistics import track_statistics
 
@@ -47,7 +40,7 @@ def check_controller(controller) -> AbstractController:
     """A controller for a Monte Carlo run, validated: a `HeadingAutopilot` or a
     `LineOfSight` with unbatched (scalar) fields whose track is the run's intended track,
     the earth x axis through the start (heading 0; a path through y = 0 with course 0)."""
-    if not isinstance(controller, (HeadingAutopilot, LineOfSight)):
+    if not isinstance(controller, AbstractController):
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight (or None)",
                              type(controller).__name__)
     for leaf in jax.tree.leaves(controller):
@@ -56,13 +49,11 @@ def check_controller(controller) -> AbstractController:
                                  "(run several designs, not a batch of gains)", np.shape(leaf))
         if concrete(leaf) is None:
             raise ParameterError("controller", "must hold numbers, not traced values (a run is not differentiable)")
-    pilot = controller.pilot
-    if float(pilot.heading) != 0.0 and isinstance(controller, HeadingAutopilot):
-        raise ParameterError("controller.heading", "must be 0: the intended track of a Monte Carlo run is the earth "
-                             "x axis, along which every sample starts", float(pilot.heading))
-    if isinstance(controller, LineOfSight) and (float(controller.y0) != 0.0 or float(controller.course) != 0.0):
-        raise ParameterError("controller", "the path must be the earth x axis (y0 = 0, course = 0): the intended "
-                             "track of a Monte Carlo run", (float(controller.y0), float(controller.course)))
+    _, y0, course = (float(a) for a in controller.intended_track())
+    if y0 != 0.0 or course != 0.0:
+        raise ParameterError(controller.track_field, "the intended track of a Monte Carlo run is the earth x axis, "
+                             "along which every sample starts: its track must pass through y = 0 with course 0 "
+                             "(a heading autopilot's heading 0)", (y0, course))
     return controller
 
 
@@ -150,13 +141,14 @@ def closed_loop_statistics(ts, series: dict) -> dict:
     }
 
 
-def _currents(path, lanes, cs, cd, cx, cy, ts):
+def _currents(path, per_sample, cs, cd, cx, cy, ts):
     """The samples' currents (one per sample): steady, or the Gauss-Markov path on the
-    save times (t0 and dt one per lane for the lanes, shared for a vmapped solve)."""
+    save times (its t0 and dt one per sample with `per_sample`, as
+    `AbstractBatchMethod.solve` takes its arguments, else shared)."""
     if not path:
         return Current(speed=cs, direction=cd)
     t0, dt = ts[0], ts[1] - ts[0]
-    if lanes:
+    if per_sample:
         t0, dt = jnp.full(cx.shape[:1], t0), jnp.full(cx.shape[:1], dt)
     return CurrentPath(t0=t0, dt=dt, cx=cx, cy=cy)
 
@@ -171,9 +163,9 @@ def _solve_group(consts, b, *, method, keep, path):
     y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
     n = y0.shape[0]
     per_lane = lambda tree: jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)  # noqa: E731
-    current = _currents(path, isinstance(method, Lanes), cs, cd, cx, cy, ts)
+    current = _currents(path, True, cs, cd, cx, cy, ts)
     # The controller's states and the running costs start at 0.
-    y0 = jnp.concatenate([y0, jnp.zeros((n, N_CLOSED_LOOP - 6), y0.dtype)], axis=1)
+    y0 = controller.initial_state(y0)
     saved, final, status = closed_loop_solve(method, per_lane(model), per_lane(controller), y0, ts, current,
                                              per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound)
     saved, final, status = saved[:g], final[:g], status[:g]
@@ -189,7 +181,4 @@ def _solve_group(consts, b, *, method, keep, path):
 @functools.lru_cache(maxsize=None)
 def closed_loop_group_solver(method, keep: int, path: bool):
     """The group solver of a run under control (hashable and stable, for `device_map`)."""
-    if isinstance(method, OneSystem) or not isinstance(method, (Lanes, Vmap)):
-        raise ParameterError("method", "a run under control is integrated by Lanes() or Vmap(), not "
-                             f"{type(method).__name__}()")
     return functools.partial(_solve_group, method=method, keep=keep, path=path)

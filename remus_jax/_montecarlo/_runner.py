@@ -241,7 +241,6 @@ def run_montecarlo(
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
-        closed_loop_group_solver(method, 0, False)  # refuses a method the closed loop is not integrated by
         if linear_tail:
             raise ParameterError("linear_tail", "the linear tails are the open loop's attractors: not under control")
         linear_tail = False
