@@ -151,7 +151,8 @@ def main(argv=None):
     finals.update({name: p.final for name, p in ports.items()})
 
     # (c) plain vmap over diffeqsolve, sharded over the same devices, and on one
-    term = diffrax.ODETerm(lambda t, y, a: rj.relative_rates(y, v, T))
+    model = rj.compile_model(v, T)
+    term = diffrax.ODETerm(lambda t, y, a: rj.rates(model, y))
 
     def solve(solver, rt, at):
         return lambda y: diffrax.diffeqsolve(

@@ -89,15 +89,14 @@ _EXPORTS = {
     "VehicleFileError": ("._errors", "VehicleFileError"),
     "body_current": ("._fields", "body_current"),
     "eq11": ("._fields", "eq11"),
-    "full_rates": ("._fields", "full_rates"),
     "ground_velocity": ("._fields", "ground_velocity"),
     "kinematics": ("._fields", "kinematics"),
     "rates": ("._fields", "rates"),
-    "relative_rates": ("._fields", "relative_rates"),
     "relative_velocity": ("._fields", "relative_velocity"),
     "METHODS": ("._integrate", "METHODS"),
     "STATUS_NAMES": ("._integrate", "STATUS_NAMES"),
     "AbstractBatchMethod": ("._integrate", "AbstractBatchMethod"),
+    "BatchSolution": ("._integrate", "BatchSolution"),
     "Lanes": ("._integrate", "Lanes"),
     "LinearTails": ("._integrate", "LinearTails"),
     "OneSystem": ("._integrate", "OneSystem"),
@@ -251,11 +250,12 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
     from ._compilation_cache import enable_compilation_cache
     from ._errors import ParameterError, PhysicsWarning, StoreError, VehicleFileError
-    from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
+    from ._fields import body_current, eq11, ground_velocity, kinematics, rates, relative_velocity
     from ._integrate import (
         METHODS,
         STATUS_NAMES,
         AbstractBatchMethod,
+        BatchSolution,
         Lanes,
         LinearTails,
         OneSystem,
@@ -378,8 +378,8 @@ __all__ = [
     "REMUS_LENGTH", "REMUS_TAIL", "INERTIA_FIELDS", "HYDRO_FIELDS", "RUDDER_FIELDS", "VEHICLE_FORMAT", "load_vehicle",
     "save_vehicle", "vehicle_from_toml", "vehicle_to_toml",
     # the compiled model and the vector fields
-    "Model", "compile_model", "Coefficients", "FinStall", "reduced_coefficients", "rates", "eq11", "relative_rates",
-    "full_rates", "kinematics", "body_current", "ground_velocity", "relative_velocity",
+    "Model", "compile_model", "Coefficients", "FinStall", "reduced_coefficients", "rates", "eq11",
+    "kinematics", "body_current", "ground_velocity", "relative_velocity",
     # currents
     "AbstractCurrent", "CalmWater", "Current", "CurrentPath",
     # stability and equilibria
@@ -388,7 +388,7 @@ __all__ = [
     "stability_margin", "margin_constraints", "Equilibrium", "TurningCircle", "turning_circle", "classify",
     "default_starts", "find_equilibria", "find_equilibria_batch", "Analysis", "analyse",
     # integration
-    "AbstractBatchMethod", "Lanes", "OneSystem", "Vmap", "METHODS", "STATUS_NAMES", "Trajectory", "simulate",
+    "AbstractBatchMethod", "BatchSolution", "Lanes", "OneSystem", "Vmap", "METHODS", "STATUS_NAMES", "Trajectory", "simulate",
     "simulate_final", "LinearTails", "linear_tails",
     # portraits
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",

@@ -18,7 +18,9 @@ enters through `rudder`: None (the rudders at zero), a number, or a function
 `rudder(t, y) -> dr` of the time and the state of one trajectory (for example an
 autopilot or a manoeuvre's rudder schedule). `eq11_components` is the one place the
 equations of motion are written; every other function here, and every other module,
-calls it.
+calls it. The model's vector field has one public name, `rates` (of a compiled model;
+`eq11` is Eq. 11 alone on reduced coefficients), and one as a field of the integration
+methods, `vector_field`.
 """
 
 from __future__ import annotations
@@ -29,21 +31,21 @@ import jax.numpy as jnp
 
 from ._current import AbstractCurrent, as_current
 from ._errors import ParameterError
-from ._model import Coefficients, FinStall, Model, compile_model
-from ._vehicle import Vehicle
+from ._model import Coefficients, FinStall, Model
 
 __all__ = [
     "eq11",
     "kinematics",
     "rates",
-    "relative_rates",
-    "full_rates",
     "body_current",
     "ground_velocity",
     "relative_velocity",
 ]
 
-Rudder = Callable[[Any, Any], Any] | Any | None
+#: What the model's field takes as its rudder deflection: None (zero), an angle (rad) or a
+#: function `rudder(t, y) -> dr` of one trajectory's time and state (not the fin pair,
+#: `remus_jax.Rudder`).
+Deflection = Callable[[Any, Any], Any] | Any | None
 
 
 def eq11_components(u, v, r, c: Coefficients, thrust, dr=None, stall: FinStall | None = None):
@@ -102,7 +104,7 @@ def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=Non
     return d + kinematics_components(u, v, r, y[5], current, t)
 
 
-def rudder_angle(rudder: Rudder, t, y):
+def rudder_angle(rudder: Deflection, t, y):
     """The deflection `rudder` asks for at (t, y): None, a number, or `rudder(t, y)`."""
     if rudder is None:
         return None
@@ -111,7 +113,7 @@ def rudder_angle(rudder: Rudder, t, y):
     return rudder
 
 
-def rates(model: Model, y, t=0.0, current: AbstractCurrent | None = None, rudder: Rudder = None):
+def rates(model: Model, y, t=0.0, current: AbstractCurrent | None = None, rudder: Deflection = None):
     """The time derivative of the state `y` (..., 3) or (..., 6) under `model`.
 
     **Arguments:**
@@ -173,37 +175,6 @@ def _check_heading(psi, nu):
     except ValueError:
         raise ParameterError("psi", f"shape must broadcast with the states' leading axes {tuple(jnp.shape(nu)[:-1])}",
                              tuple(jnp.shape(psi))) from None
-
-
-def relative_rates(nu_r, vehicle: Vehicle, thrust, rudder: Rudder = None):
-    """Time derivative of the relative state: Eq. 11 with Eq. 12. Independent of the
-    current (steady uniform current, docs/theory.md).
-
-    **Arguments:** `nu_r` relative state(s) (u_r, v_r, r) (m/s, m/s, rad/s), shape
-    (..., 3); `vehicle` one vehicle or a batch; `thrust` T (N, > 0); `rudder` the
-    deflection (rad) as in `rates` (None, a number, or `rudder(t, y)`).
-
-    **Returns:** (u_r', v_r', r'), a jax array shaped like `nu_r`.
-    """
-    nu_r = jnp.asarray(nu_r)
-    _check_last_axis("nu_r", nu_r, 3)
-    return rates(compile_model(vehicle, thrust), nu_r, rudder=rudder)
-
-
-def full_rates(state, vehicle: Vehicle, thrust, current: AbstractCurrent | None = None, t=0.0, rudder: Rudder = None):
-    """Time derivative of the full state: the relative dynamics of Eq. 11 and the
-    kinematics of Eq. 16 plus the current's drift.
-
-    **Arguments:** `state` full state(s) (u_r, v_r, r, x, y, psi) (m/s, m/s, rad/s, m, m,
-    rad), shape (..., 6); `vehicle`, `thrust` T (N); `current` a `Current`, `CurrentPath`
-    or None (calm water, default); `t` the time (s, default 0; matters for a
-    `CurrentPath` or a rudder function); `rudder` the deflection (rad) as in `rates`.
-
-    **Returns:** the six rates, a jax array shaped like `state`.
-    """
-    state = jnp.asarray(state)
-    _check_last_axis("state", state, 6)
-    return rates(compile_model(vehicle, thrust), state, t, current, rudder)
 
 
 def kinematics(nu_r, psi, current: AbstractCurrent | None = None, t=None):

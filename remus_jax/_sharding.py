@@ -11,11 +11,9 @@ Two ways, for two kinds of batch:
   `remus_jax.run_montecarlo`, `remus_jax.phase_portrait` and the manoeuvre batches
   (`turning_tests`, `zigzag_tests`) use.
 - `shard_batch(tree, devices)`: pad and place a vmapped batch across devices, letting
-  XLA partition the vmapped program (opt-in for the design batch). **Caution on CPU:**
-  with two CPU devices on this project's 2-core machine (jaxlib 0.10.2), sharded batches
-  of the design optimiser (nested vmapped `lax.while_loop`s, whose loop condition then
-  needs all devices) were seen to hang in XLA, with or without
-  `XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`. So it is never used by default.
+  XLA partition the vmapped program (opt-in for the design batch, never the default: a
+  vmapped `lax.while_loop` partitioned so, the design optimiser's, makes every loop
+  condition a reduction over all devices, and on CPU devices XLA has hung there).
 
 On a CPU, JAX shows one device unless asked for more before it starts
 (`jax.config.update("jax_num_cpu_devices", 2)`).

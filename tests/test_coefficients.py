@@ -8,7 +8,7 @@ import remus_jax as rj
 from helpers import vehicle_from_params
 from reference import eq10_rates, random_params, totals
 
-_rates = jax.jit(rj.relative_rates)
+_rates = jax.jit(lambda nu, v, T, rudder=None: rj.rates(rj.compile_model(v, T), nu, rudder=rudder))
 
 
 @pytest.mark.parametrize("name", ["cfd", "prestero"])
@@ -25,7 +25,7 @@ def test_presets_at_random_states(any_preset, rng):
     name, v = any_preset
     p = totals(name)
     nus = rng.uniform(-2, 2, size=(50, 3))
-    got = np.asarray(jax.vmap(rj.relative_rates, in_axes=(0, None, None))(nus, v, 8.8))
+    got = np.asarray(jax.vmap(_rates, in_axes=(0, None, None))(nus, v, 8.8))
     want = np.stack([eq10_rates(nu, p, 8.8) for nu in nus])
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-13)
 
@@ -56,7 +56,7 @@ def test_rudder_input_coefficients_P_Q_solve_eq10_with_the_fin_force(any_preset,
         force = rho * cla * area * u * abs(u) * dr * np.array([0.0, 1.0, arm])
         want = np.linalg.solve(mass, force)
         nu = np.array([u, 0.1, -0.05])
-        got = np.asarray(rj.relative_rates(nu, v, 8.8, rudder=dr) - rj.relative_rates(nu, v, 8.8))
+        got = np.asarray(_rates(nu, v, 8.8, rudder=dr) - _rates(nu, v, 8.8))
         np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-15)
     assert float(rj.reduced_coefficients(v).Q) < 0
 

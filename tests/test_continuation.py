@@ -63,7 +63,7 @@ def remus(x, k, args):
     """Eq. 11 in x = nu/U0, divided by U0^2, with the rudder arm (or area) scaled by k."""
     vehicle, thrust, on_arm = args
     scaled = rj.scale_rudder(vehicle, area_scale=jnp.where(on_arm, 1.0, k), arm_scale=jnp.where(on_arm, k, 1.0))
-    return rj.relative_rates(x * U0, scaled, thrust) / U0**2
+    return rj.rates(rj.compile_model(scaled, thrust), x * U0) / U0**2
 
 
 # --------------------------------------------------------------------------------------

@@ -13,15 +13,15 @@ import remus_jax as rj
 from reference import full_rates as ref_full_rates
 from reference import totals
 
-_full = jax.jit(rj.full_rates)
-_rel = jax.jit(rj.relative_rates)
+_full = jax.jit(lambda y, v, T, cur: rj.rates(rj.compile_model(v, T), y, 0.0, cur))
+_rel = jax.jit(lambda nu, v, T: rj.rates(rj.compile_model(v, T), nu))
 
 speed = st.floats(0.0, 2.0)
 angle = st.floats(-math.pi, math.pi)
 comp = st.floats(-2.0, 2.0)
 
 
-def test_full_rates_match_independent_numpy_with_current(any_preset, rng):
+def test_rates_of_full_states_match_independent_numpy_with_current(any_preset, rng):
     name, v = any_preset
     p = totals(name)
     for _ in range(20):
@@ -90,27 +90,30 @@ def test_from_degrees_and_velocity():
 
 def test_vmap_over_states_and_over_vehicles(cfd, prestero):
     states = jnp.array([[1.5, 0.1, -0.2], [1.0, -0.3, 0.4], [0.2, 0.0, 0.0]])
-    per_state = jax.vmap(rj.relative_rates, in_axes=(0, None, None))(states, cfd, 8.8)
-    np.testing.assert_allclose(per_state[1], rj.relative_rates(states[1], cfd, 8.8), rtol=1e-15)
+    def rel(nu, v, T):
+        return rj.rates(rj.compile_model(v, T), nu)
+
+    per_state = jax.vmap(rel, in_axes=(0, None, None))(states, cfd, 8.8)
+    np.testing.assert_allclose(per_state[1], rel(states[1], cfd, 8.8), rtol=1e-15)
     batch = rj.stack_vehicles([cfd, prestero])
-    per_vehicle = jax.vmap(rj.relative_rates, in_axes=(None, 0, None))(states[0], batch, 8.8)
-    np.testing.assert_allclose(per_vehicle[1], rj.relative_rates(states[0], prestero, 8.8), rtol=1e-15)
+    per_vehicle = jax.vmap(rel, in_axes=(None, 0, None))(states[0], batch, 8.8)
+    np.testing.assert_allclose(per_vehicle[1], rel(states[0], prestero, 8.8), rtol=1e-15)
     # Batched leading axes also broadcast without vmap.
-    np.testing.assert_allclose(rj.relative_rates(states, cfd, 8.8), per_state, rtol=1e-15)
+    np.testing.assert_allclose(rel(states, cfd, 8.8), per_state, rtol=1e-15)
 
 
 def test_grad_with_respect_to_a_vehicle_field_matches_finite_differences(cfd):
     nu = jnp.array([1.2, 0.2, -0.3])
 
     def yaw_accel(area):
-        return rj.relative_rates(nu, rj.with_rudder(cfd, area=area), 8.8)[2]
+        return rj.rates(rj.compile_model(rj.with_rudder(cfd, area=area), 8.8), nu)[2]
 
     g = float(jax.grad(yaw_accel)(0.00665))
     h = 1e-7
     fd = (float(yaw_accel(0.00665 + h)) - float(yaw_accel(0.00665 - h))) / (2 * h)
     assert g == pytest.approx(fd, rel=1e-7)
     # A gradient with respect to the whole vehicle pytree.
-    gv = jax.grad(lambda v: rj.relative_rates(nu, v, 8.8)[1])(cfd)
+    gv = jax.grad(lambda v: rj.rates(rj.compile_model(v, 8.8), nu)[1])(cfd)
     # v' depends on Yv|v| through K = (b1 - E g1)/(1 - EF) only, b1 = Yv|v|/(m + a22).
     c = rj.reduced_coefficients(cfd)
     expected = float(nu[1] * abs(nu[1])) / (float(cfd.hull.m + cfd.hull.a22) * float(1 - c.E * c.F))

@@ -279,12 +279,21 @@ def test_a_gauss_markov_current_on_two_devices_is_followed_as_scipy_integrates_i
             np.testing.assert_allclose(r[name][i], want[name], rtol=1e-6, atol=1e-7, err_msg=name)
 
 
+def test_a_run_under_control_by_one_system_agrees_with_the_lanes(vehicle, thrust, steady):
+    # Any method integrates the closed loop (AbstractBatchMethod.solve): each group as one
+    # system with one step agrees with every sample's own step to the tolerance.
+    r = rj.run_montecarlo(vehicle, thrust, N, seed=3, method=rj.OneSystem(rtol=1e-8, atol=1e-10), **KW)
+    assert np.all(np.asarray(r.status) == 0)
+    np.testing.assert_allclose(r.tracks, steady.tracks, rtol=0, atol=1e-5)
+    for name in STATS:
+        np.testing.assert_allclose(getattr(r, name), getattr(steady, name), rtol=1e-5, atol=1e-6, err_msg=name)
+
+
 @pytest.mark.parametrize("kwargs, field", [
     (dict(controller="los"), "controller"),
     (dict(controller=rj.HeadingAutopilot(heading=0.3)), "controller.heading"),
     (dict(controller=rj.LineOfSight(course=0.5)), "controller"),
     (dict(controller=rj.HeadingAutopilot(kp=jnp.array([1.0, 2.0]))), "controller"),
-    (dict(controller=LOS, method=rj.OneSystem()), "method"),
     (dict(controller=LOS, linear_tail=True), "linear_tail"),
 ])
 def test_bad_control_input_is_refused_by_name(kwargs, field):

@@ -387,8 +387,6 @@ _FOUR = [1.4, 0.1, 0.05, 2.0]
 @pytest.mark.parametrize(
     "call, field",
     [
-        (lambda v, T, m, c: rj.full_rates(jnp.array(_FIVE), v, T, None), "state"),
-        (lambda v, T, m, c: rj.relative_rates(jnp.array(_FOUR), v, T), "nu_r"),
         (lambda v, T, m, c: rj.rates(m, jnp.array(_FIVE)), "y"),
         (lambda v, T, m, c: rj.rates(m, 1.5), "y"),
         (lambda v, T, m, c: rj.eq11(jnp.array(_FOUR), c, T), "nu"),

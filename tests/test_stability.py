@@ -31,7 +31,7 @@ def test_U0_and_thrust_are_inverse_eq13(any_preset):
     T = rj.thrust_for_speed(v, 1.5)
     assert float(T) == pytest.approx(-float(v.Xuu) * 1.5**2, rel=1e-15)
     assert float(rj.forward_speed(v, T)) == pytest.approx(1.5, rel=1e-15)
-    np.testing.assert_allclose(np.asarray(rj.relative_rates(rj.straight_equilibrium(v, T), v, T)), 0, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(rj.rates(rj.compile_model(v, T), rj.straight_equilibrium(v, T))), 0, atol=1e-15)
 
 
 def test_closed_form_jacobian_eq14_agrees_with_jacfwd_to_1e10(any_preset):

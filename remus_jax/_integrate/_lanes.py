@@ -277,13 +277,14 @@ def _compacting_loop(running, body, carry, lane, lane_mask, n, compaction=True):
     return results
 
 
-def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: float, atol: float, max_steps: int,
-                attractors=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
+def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, atol: float, max_steps: int,
+                tails=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
                 event=None, field=None, compaction: bool = True):
-    """Final states of a batch `y0` (n, k) from `t0` to `t1` (Python floats), each
-    trajectory with its own step (see the module docstring).
+    """Final states of a batch `y0` (n, k) from `t0` (a Python float) to `t1` (a Python
+    float, a traced scalar or an (n,) array: below), each trajectory with its own step
+    (see the module docstring).
 
-    `attractors`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
+    `tails`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
     `record`: keep the first `record` accepted step end times of each trajectory (for
     tests), NaN-padded.
     `save_ts` (m,), increasing, from `t0` to `t1` (forward in time only), with
@@ -299,12 +300,12 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     `which` the index of the attractor whose tail finished the trajectory (-1 for none),
     `t_settled` when (t1 for none).
 
-    Per trajectory (forward in time only; not with `attractors` or `save_ts`):
-    `lane_args` a pytree whose leaves have the batch's leading axis; a callable `rudder`
-    is then called as `rudder(t, y, lane_args)` on the whole batch at once (`t` (n,), `y`
-    a tuple of (n,) components; elementwise), and so is `field(t, y, lane_args)`, a
-    structure-of-arrays vector field that replaces the model's when given (its caller
-    builds it from `remus_jax._fields.rates_components`). `t1` may be an (n,) array, each
+    Per trajectory (forward in time only; not with `tails` or `save_ts`):
+    `lane_args` a pytree whose leaves have the batch's leading axis, the arguments of
+    `field(t, y, lane_args)`, a structure-of-arrays vector field that replaces the
+    model's when given (`AbstractBatchMethod.solve`'s field: called on the whole batch at
+    once, `t` (n,), `y` a tuple of (n,) components, elementwise). A callable `rudder`
+    of the model's field is `rudder(t, y)` of one trajectory, as everywhere. `t1` may be an (n,) array, each
     trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
     also takes one trajectory's scalars): a trajectory stops at the first sign change of
     its event along an accepted step, located on the step's dense output
@@ -314,8 +315,8 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     (the same results, to rounding: module docstring).
     """
     n_in = y0.shape[0]
-    # Lanes in multiples of 8 (copies of the last state, dropped at the end): with an
-    # odd count XLA's CPU code for the loop ran 2-3 times slower per lane.
+    # Lanes in multiples of 8 (copies of the last state, dropped at the end): whole vector
+    # widths for the loop's elementwise code, and nearby batch sizes share one program.
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype
@@ -339,9 +340,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
             d = custom(t, y, la)
             return d if direction > 0 else tuple(-x for x in d)
         dr = None
-        if rudder is not None and la is not None and callable(rudder):
-            dr = rudder(t, y, la)
-        elif rudder is not None:
+        if rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
         d = rates_components(model, t, y, cur, dr)
@@ -381,7 +380,7 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
     else:
         saved, k_next = jnp.zeros((n, 1, 1), dtype), jnp.zeros((n,), jnp.int32)
     if event is not None:
-        if direction < 0 or attractors is not None or saving:
+        if direction < 0 or tails is not None or saving:
             raise ValueError("lanes_final locates events forward in time only, without tails or saves")
         # (event value at the last accepted step, hit, and the hit step: t_a, h, y_a; its
         # stages are recomputed after the loop, the same arithmetic as in it)
@@ -436,8 +435,8 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
             saved = saved.at[jnp.arange(tprev.shape[0]), jnp.where(landed, k_next, m)].set(vals, mode="drop")
             k_next = k_next + landed
             tnext_n = jnp.where(active, jnp.minimum(tnext_n, save_ts[jnp.minimum(k_next, m - 1)]), tnext_n)
-        if attractors is not None:  # the first attractor whose ball the relative state is in
-            centre, rho_max, rho0, decay, path_radius = attractors[:5]
+        if tails is not None:  # the first attractor whose ball the relative state is in
+            centre, rho_max, rho0, decay, path_radius = tails[:5]
             for a in range(centre.shape[0] - 1, -1, -1):
                 dist2 = sum((new_y[d] - centre[a, d]) ** 2 for d in range(3))
                 radius = ball(rho_max[a], rho0[a], decay[a], s1 - tprev_n)
@@ -475,14 +474,14 @@ def lanes_final(model, y0, t0: float, t1: float, current, rudder, bound, rtol: f
         final = jnp.where(hit[:, None], jnp.stack(y_hit, axis=-1), final)
         t_event = jnp.where(hit, t_hit, jnp.nan)
     settled = which >= 0
-    if attractors is not None and k == 3:
-        final = jnp.where(settled[:, None], linear_tail(attractors, which, final, s1 - tprev), final)
-    elif attractors is not None:
+    if tails is not None and k == 3:
+        final = jnp.where(settled[:, None], linear_tail(tails, which, final, s1 - tprev), final)
+    elif tails is not None:
         # The rest of the path in closed form: the final state, and every save time left.
         when = jnp.full((n, 1), s1, dtype) if not saving else jnp.concatenate(
             [jnp.broadcast_to(save_ts, (n, m)), jnp.full((n, 1), s1, dtype)], axis=1)
         when = jnp.maximum(when, tprev[:, None])
-        rel, px, py, ppsi = path_tail(attractors, which, final, tprev, when, current)
+        rel, px, py, ppsi = path_tail(tails, which, final, tprev, when, current)
         tail = jnp.concatenate([rel, px[..., None], py[..., None], ppsi[..., None]], axis=-1)  # (n, m[+1], 6)
         final = jnp.where(settled[:, None], tail[:, -1], final)
         if saving:

@@ -48,6 +48,8 @@ def step_controller(rtol, atol, current: AbstractCurrent, norm=None):
 class BatchSolution(eqx.Module):
     """What `AbstractBatchMethod.solve` returns for a batch of n trajectories (jax arrays).
 
+    **Arguments** (its fields):
+
     - `final` (n, k): each trajectory's state at `t1` (at its event, where one stopped it).
     - `status` (n,): `remus_jax.STATUS_NAMES`.
     - `saved` (n, m, c): the saved components at the save times, or None (none asked for).

@@ -183,9 +183,9 @@ def tails_of(model: Model, equilibria, *, rtol: float, atol: float, fraction: fl
     return LinearTails(*(np.stack([r[i] for r in rows]) for i in range(8)))
 
 
-def linear_tail(attractors, which, y, tau):
+def linear_tail(tails, which, y, tau):
     """y* + V exp(Lambda tau) V^-1 (y - y*), per lane, for the attractor `which`."""
-    centre, _, _, _, _, lam, vec, vinv = attractors
+    centre, _, _, _, _, lam, vec, vinv = tails
     k = jnp.maximum(which, 0)
     delta = (y - centre[k]).astype(vec.dtype)
     modal = jnp.einsum("nij,nj->ni", vinv[k], delta) * jnp.exp(lam[k] * tau[:, None].astype(lam.dtype))
@@ -200,7 +200,7 @@ def _integral_exp(a, tau):
     return tau * jnp.where(small, 1.0 + x / 2 + x * x / 6, (jnp.exp(safe) - 1.0) / safe)
 
 
-def path_tail(attractors, which, y, t_settled, times, current):
+def path_tail(tails, which, y, t_settled, times, current):
     """The full state at `times` (n, m) (each >= its lane's `t_settled`), in closed form,
     for trajectories inside an attractor's path radius at `t_settled` with full state `y`
     (n, 6) = (u_r, v_r, r, x, y, psi).
@@ -217,7 +217,7 @@ def path_tail(attractors, which, y, t_settled, times, current):
 
     **Returns:** `(rel (n, m, 3), x (n, m), y (n, m), psi (n, m))`.
     """
-    centre, _, _, _, _, lam, vec, vinv = attractors
+    centre, _, _, _, _, lam, vec, vinv = tails
     k = jnp.maximum(which, 0)
     lam_k, vec_k, ystar = lam[k], vec[k], centre[k]  # (n, 3), (n, 3, 3), (n, 3)
     cdt = lam.dtype
