@@ -304,8 +304,10 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
     `lane_args` a pytree whose leaves have the batch's leading axis, the arguments of
     `field(t, y, lane_args)`, a structure-of-arrays vector field that replaces the
     model's when given (`AbstractBatchMethod.solve`'s field: called on the whole batch at
-    once, `t` (n,), `y` a tuple of (n,) components, elementwise). A callable `rudder`
-    of the model's field is `rudder(t, y)` of one trajectory, as everywhere. `t1` may be an (n,) array, each
+    once, `t` (n,), `y` a tuple of (n,) components, elementwise). Without `field`, a
+    callable `rudder` is then called as `rudder(t, y, lane_args)` on the whole batch at
+    once, elementwise (without `lane_args`: `rudder(t, y)` of one trajectory, as the
+    model's field takes it everywhere else). `t1` may be an (n,) array, each
     trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
     also takes one trajectory's scalars): a trajectory stops at the first sign change of
     its event along an accepted step, located on the step's dense output
@@ -340,7 +342,9 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
             d = custom(t, y, la)
             return d if direction > 0 else tuple(-x for x in d)
         dr = None
-        if rudder is not None:
+        if rudder is not None and la is not None and callable(rudder):
+            dr = rudder(t, y, la)
+        elif rudder is not None:
             dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
                 rudder) else rudder
         d = rates_components(model, t, y, cur, dr)
