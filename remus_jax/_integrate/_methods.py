@@ -112,7 +112,8 @@ class AbstractBatchMethod(eqx.Module):
           trajectory's or that batch's leaves).
         - `y0` (n, k): the initial states.
         - `t0`, `t1` (s): Python floats (forward or backward in time), or `t1` a traced
-          scalar (forward), so that one compiled program serves every horizon.
+          scalar (forward), so that one compiled program serves every horizon (`Lanes`
+          also takes an (n,) `t1`, each trajectory its own end).
         - `args`: a pytree whose every leaf has the batch's leading axis n (one per
           trajectory).
         - `ts` (m,), increasing within [t0, t1] (forward in time), with `components` (a
