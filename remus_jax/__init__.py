@@ -369,7 +369,7 @@ def __dir__():
     return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
 
 
-__version__ = "0.2.0"
+from ._version import __version__  # noqa: E402  (one place: remus_jax/_version.py)
 
 __all__ = [
     # vehicles and files

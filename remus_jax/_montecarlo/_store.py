@@ -61,6 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import ParameterError, StoreError
+from .._version import __version__
 from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
 from ._statistics import CONTROL_FIELD_INFO, fields_of
 
@@ -354,8 +355,6 @@ class MonteCarloStore:
         two files), whatever the store's size; `check` verifies the finished chunks."""
         import zarr
 
-        from .. import __version__
-
         path = Path(path)
         config = json.loads(json.dumps(config))
         if path.exists() and not path.is_dir():
@@ -446,7 +445,7 @@ class MonteCarloStore:
         else:
             root["checksum"].resize((g["n_chunks"],) + root["checksum"].shape[1:])
         _create_done(root, g["n_chunks"], flags)  # (in blocks, whatever the old store used)
-        root.attrs.update({**_config_attrs(config), "package_version": _version()})
+        root.attrs.update({**_config_attrs(config), "package_version": __version__})
         return kept
 
     @classmethod
@@ -597,12 +596,6 @@ class MonteCarloStore:
         if problems:
             return None, None, problems
         return out, tracks, {}
-
-
-def _version() -> str:
-    from .. import __version__
-
-    return __version__
 
 
 def load_montecarlo(path) -> MonteCarloResult:
