@@ -80,7 +80,6 @@ _EXPORTS = {
     "classify": ("._equilibria", "classify"),
     "default_starts": ("._equilibria", "default_starts"),
     "find_equilibria": ("._equilibria", "find_equilibria"),
-    "find_equilibria_batch": ("._equilibria", "find_equilibria_batch"),
     "turning_circle": ("._equilibria", "turning_circle"),
     "ParameterError": ("._errors", "ParameterError"),
     "PhysicsWarning": ("._errors", "PhysicsWarning"),
@@ -248,7 +247,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         stability_map,
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
-    from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
+    from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, turning_circle
     from ._compilation_cache import enable_compilation_cache
     from ._errors import ParameterError, PhysicsWarning, StoreError, VehicleFileError
     from ._fields import body_current, eq11, full_rates, ground_velocity, kinematics, rates, relative_rates, relative_velocity
@@ -386,7 +385,7 @@ __all__ = [
     "thrust_for_speed", "forward_speed", "straight_equilibrium", "jacobian", "jacobian_x0", "eigenvalues",
     "StabilityCriteria", "stability_criteria", "is_straight_line_stable", "sway_yaw_eigenvalues",
     "stability_margin", "margin_constraints", "Equilibrium", "TurningCircle", "turning_circle", "classify",
-    "default_starts", "find_equilibria", "find_equilibria_batch", "Analysis", "analyse",
+    "default_starts", "find_equilibria", "Analysis", "analyse",
     # integration
     "AbstractBatchMethod", "Lanes", "OneSystem", "Vmap", "METHODS", "STATUS_NAMES", "Trajectory", "simulate",
     "simulate_final", "LinearTails", "linear_tails",

@@ -10,10 +10,10 @@ import jax
 import numpy as np
 
 from ._current import Current, check_steady_current
-from ._equilibria import Equilibrium, equilibria_of
+from ._equilibria import Equilibrium, find_equilibria
 from ._misc import module_repr
 from ._model import compile_model
-from ._stability import criteria_of, eigenvalues, jacobian_x0_of
+from ._stability import criteria_of, eigenvalues, jacobian_x0
 from ._vehicle import Vehicle, check_single
 
 __all__ = ["Analysis", "analyse"]
@@ -94,7 +94,7 @@ class Analysis:
 @eqx.filter_jit
 def _x0_verdict(model):
     # Eq. 14's eigenvalues and Eq. 15 in one compiled program (not one per operation).
-    return eigenvalues(jacobian_x0_of(model)), criteria_of(model.coefficients)
+    return eigenvalues(jacobian_x0(model)), criteria_of(model.coefficients)
 
 
 def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=None) -> Analysis:
@@ -121,7 +121,7 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
         straight_line_stable=bool(crit.stable),
         G_plus_J=float(crit.G_plus_J),
         GJ_minus_HI=float(crit.GJ_minus_HI),
-        equilibria=tuple(equilibria_of(model, starts=starts)),
+        equilibria=tuple(find_equilibria(model, starts=starts)),
         current=current,
         rudder_area=float(vehicle.rudder.area),
         rudder_arm=float(vehicle.rudder.arm),

@@ -18,13 +18,12 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import check, check_count, module_repr
-from ._model import Model, compile_model
-from ._stability import jacobian_of
-from ._vehicle import Vehicle, check_deflection, check_single, check_vehicle
+from ._misc import batch_length, check, check_count, module_repr
+from ._model import Model
+from ._stability import as_model, jacobian
+from ._vehicle import Vehicle, check_deflection, check_vehicle
 
-__all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria",
-           "find_equilibria_batch"]
+__all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,7 +149,7 @@ def _solve_starts(model: Model, starts, rudder, rtol, atol, max_steps):
         nu = s * model.U0
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(s))
         residual = jnp.max(jnp.abs(rates(model, nu, rudder=rudder)))
-        return nu, ok, residual, jnp.linalg.eigvals(jacobian_of(model, nu, rudder))
+        return nu, ok, residual, jnp.linalg.eigvals(jacobian(model, nu=nu, rudder=rudder))
 
     return jax.vmap(one)(starts)
 
@@ -182,8 +181,8 @@ def default_starts(n_per_axis: int = 9) -> np.ndarray:
 
 
 def find_equilibria(
-    vehicle: Vehicle,
-    thrust,
+    system: Vehicle | Model,
+    thrust=None,
     *,
     rudder=None,
     starts=None,
@@ -191,41 +190,46 @@ def find_equilibria(
     atol: float = 1e-12,
     max_steps: int = 100,
     dedup_tol: float = 1e-7,
-) -> list[Equilibrium]:
+) -> list[Equilibrium] | list[list[Equilibrium]]:
     """Every equilibrium of the 3-state relative dynamics reached from many starting points.
 
     Newton's method (`optimistix.Newton`) runs from each of `starts` (non-dimensional
     states nu/U0, shape (n, 3); default `default_starts`) as one vmapped, jitted
-    solve. Converged roots are deduplicated (max-norm distance in nu/U0 below
-    `dedup_tol`), linearised and classified. Sorted by r, so mirror pairs sit either side of x0.
+    solve (for a batch, one call for every vehicle). Converged roots are deduplicated
+    (max-norm distance in nu/U0 below `dedup_tol`), linearised and classified. Sorted by
+    r, so mirror pairs sit either side of x0.
 
     **Arguments:**
 
-    - `vehicle`: a single vehicle (no batch axis); `thrust`: T (N, > 0).
+    - `system`: one vehicle, or a batch (every leaf with the same single leading axis n,
+      `stack_vehicles`), with `thrust` T (N, > 0; for a batch one value or one per
+      vehicle, shape (n,)); or a compiled `Model` (one or a batch; `thrust` None).
     - `rudder`: a fixed rudder deflection (rad, within `Rudder.max_deflection`); default
       none, the paper's fixed rudders.
     - `starts`: (n, 3) starting points nu/U0 (default `default_starts()`).
     - `rtol`, `atol`, `max_steps`: Newton's tolerances and step budget.
     - `dedup_tol`: roots closer than this (max norm, per unit U0) are one equilibrium.
 
-    **Returns:** a list of `Equilibrium`, sorted by r.
+    **Returns:** for one vehicle a list of `Equilibrium`, sorted by r; for a batch one
+    such list per vehicle (n lists).
     """
-    check_single(vehicle, "find_equilibria")
-    check_deflection(rudder, vehicle)
-    model = compile_model(vehicle, thrust)
-    return equilibria_of(model, rudder=rudder, starts=starts, rtol=rtol, atol=atol, max_steps=max_steps,
-                         dedup_tol=dedup_tol)
-
-
-def equilibria_of(model: Model, *, rudder=None, starts=None, rtol=1e-12, atol=1e-12, max_steps=100,
-                  dedup_tol=1e-7) -> list[Equilibrium]:
-    """`find_equilibria` for a compiled single model."""
-    starts = check_starts(starts)
+    if isinstance(system, Vehicle):
+        check_vehicle(system, "find_equilibria")
+        n = batch_length(system, "vehicle", single=True)
+        check_deflection(rudder, system)
+        if n is not None and thrust is not None:
+            thrust = jnp.broadcast_to(jnp.asarray(thrust, dtype=jnp.result_type(float)), (n,))
+    model = as_model(system, thrust, "find_equilibria")
+    n = batch_length(model.U0, "model", single=True)
+    starts = jnp.asarray(check_starts(starts), dtype=jnp.result_type(float))
     rudder = _check_rudder(rudder)
-    dtype = jnp.result_type(float)
-    arrays = _solve_from_starts(model, jnp.asarray(starts, dtype=dtype), rudder, rtol, atol,
-                                check_count("max_steps", max_steps))
-    return _collect(model, *(np.asarray(a) for a in arrays), dedup_tol=dedup_tol)
+    max_steps = check_count("max_steps", max_steps)
+    if n is None:
+        arrays = _solve_from_starts(model, starts, rudder, rtol, atol, max_steps)
+        return _collect(model, *(np.asarray(a) for a in arrays), dedup_tol=dedup_tol)
+    arrays = [np.asarray(a) for a in _solve_from_starts_batch(model, starts, rudder, rtol, atol, max_steps)]
+    return [_collect(jax.tree.map(lambda x: x[i], model), *(a[i] for a in arrays), dedup_tol=dedup_tol)
+            for i in range(n)]
 
 
 def _check_rudder(rudder):
@@ -269,45 +273,6 @@ def _collect(model: Model, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilib
             )
         )
     return result
-
-
-def find_equilibria_batch(
-    vehicles: Vehicle,
-    thrust,
-    *,
-    rudder=None,
-    starts=None,
-    rtol: float = 1e-12,
-    atol: float = 1e-12,
-    max_steps: int = 100,
-    dedup_tol: float = 1e-7,
-) -> list[list[Equilibrium]]:
-    """`find_equilibria` for a batch of vehicles, in one jitted, vmapped call.
-
-    **Arguments:** `vehicles` a batch (every leaf with the same single leading axis n);
-    `thrust` T (N, > 0; one value, or one per vehicle, shape (n,)); `rudder`, `starts`,
-    `rtol`, `atol`, `max_steps`, `dedup_tol` as for `find_equilibria` (shared by the
-    batch).
-
-    **Returns:** one list of `Equilibrium` per vehicle (n lists), each sorted by r.
-    """
-    check_vehicle(vehicles, "find_equilibria_batch")
-    leaves = jax.tree.leaves(vehicles)
-    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
-        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
-    check_deflection(rudder, vehicles)
-    models = compile_model(vehicles, jnp.broadcast_to(jnp.asarray(thrust, dtype=jnp.result_type(float)),
-                                                      np.shape(leaves[0])))
-    starts = check_starts(starts)
-    rudder = _check_rudder(rudder)
-    dtype = jnp.result_type(float)
-    arrays = [np.asarray(a) for a in _solve_from_starts_batch(models, jnp.asarray(starts, dtype=dtype), rudder,
-                                                               rtol, atol, check_count("max_steps", max_steps))]
-    out = []
-    for i in range(np.shape(leaves[0])[0]):
-        m_i = jax.tree.map(lambda x: x[i], models)
-        out.append(_collect(m_i, *(a[i] for a in arrays), dedup_tol=dedup_tol))
-    return out
 
 
 def check_starts(starts):

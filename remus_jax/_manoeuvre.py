@@ -61,7 +61,7 @@ from ._misc import batch_shape, check_count, check_float64_leaves, number_array,
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import hurwitz_stable as _hurwitz_stable
-from ._stability import jacobian_of
+from ._stability import jacobian
 from ._vehicle import Vehicle, check_vehicle
 
 __all__ = [
@@ -325,7 +325,7 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     sol = optx.root_find(_scaled_rates, optx.Newton(rtol=rtol, atol=atol), nu / model.U0, args=(model, rudder),
                          max_steps=max_steps, throw=False)
     eq = sol.value * model.U0
-    stable = _hurwitz_stable(jacobian_of(model, eq, rudder))
+    stable = _hurwitz_stable(jacobian(model, nu=eq, rudder=rudder))
     close = jnp.max(jnp.abs(nu - eq)) <= SETTLE_REACH * settle_tol * model.U0
     ok = (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(eq)) & stable & close
     return eq, ok

@@ -197,6 +197,19 @@ def batch_shape(tree) -> tuple:
     return shapes.pop()
 
 
+def batch_length(tree, field: str, *, single: bool = False) -> int | None:
+    """The length n of a batch: every leaf of `tree` with the same single leading axis n.
+    With `single=True` one item (every leaf a scalar) is allowed too and gives None.
+    Anything else raises a ParameterError naming `field`. The one test of "is a batch"."""
+    shapes = {np.shape(x) for x in jax.tree.leaves(tree)}
+    if single and shapes <= {()}:
+        return None
+    if len(shapes) == 1 and len(shape := next(iter(shapes))) == 1:
+        return shape[0]
+    rule = f"must be one {field} or a batch" if single else "must be a batch"
+    raise ParameterError(field, f"{rule}: every leaf with the same single leading axis", sorted(shapes))
+
+
 def pad_to_multiple(x, k: int, axis: int = 0):
     """`x` (numpy or jax) padded along `axis` to a multiple of `k` by repeating its last
     item; the one padding helper of the package (a repeated item changes no shared step

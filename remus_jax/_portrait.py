@@ -19,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._current import CalmWater
-from ._equilibria import Equilibrium, equilibria_of
+from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import integrate_trajectories
@@ -27,7 +27,7 @@ from ._integrate._tails import tails_of
 from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
-from ._stability import jacobian_x0_of
+from ._stability import jacobian_x0
 from ._vehicle import Vehicle, check_single
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label"]
@@ -222,7 +222,7 @@ def phase_portrait(
     if dtype == "float32" and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
-    eqs = tuple(equilibria_of(model))
+    eqs = tuple(find_equilibria(model))
     tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if linear_tail else None
     final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,
                                                dtype, tails)
@@ -313,7 +313,7 @@ def stable_manifold(vehicle: Vehicle, thrust, *, n: int = 64, radius: float = 1e
     check_single(vehicle, "stable_manifold")
     model = compile_model(vehicle, thrust)
     U0 = float(model.U0)
-    jac = np.asarray(jacobian_x0_of(model))
+    jac = np.asarray(jacobian_x0(model))
     w, vecs = np.linalg.eig(jac)
     stable = np.nonzero(w.real < 0)[0]
     if stable.size != 2 or np.any(np.abs(w.imag) > 0) or np.sum(w.real > 0) != 1:

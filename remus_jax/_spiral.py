@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._continuation import Branch, continuation, continuation_batch, switch_branch
-from ._equilibria import _scaled_rates, equilibria_of, find_equilibria, find_equilibria_batch, turning_circle
+from ._equilibria import _scaled_rates, find_equilibria, turning_circle
 from ._errors import ParameterError
 from ._model import _compile, compile_model
 from ._vehicle import Vehicle, check_single, scale_rudder
@@ -379,7 +379,7 @@ def spiral_curve(
     args = (vehicle, model.thrust, jnp.asarray(_RUDDER))
     halves = [continuation(F, np.array([1.0, 0.0, 0.0]), 0.0, args, direction=d, **opts) if live else None
               for d, live in ((1, hi > 0), (-1, lo < 0))]
-    at_bounds = {b: equilibria_of(model, rudder=b) for b in (lo, hi)}
+    at_bounds = {b: find_equilibria(model, rudder=b) for b in (lo, hi)}
     return _curve(F, args, opts, halves, at_bounds, float(model.thrust), float(model.U0))
 
 
@@ -395,7 +395,7 @@ def spiral_curve_batch(
     `remus_jax.stack_vehicles`): the marches from x0 in two vmapped compiled calls
     (`continuation_batch`), one per direction, each vehicle with its own step control and
     status, and the equilibria at the bounds in one call per bound
-    (`find_equilibria_batch`); a further piece of a curve, where one starts at a bound,
+    (`find_equilibria` of the batch); a further piece of a curve, where one starts at a bound,
     is one more (unbatched) march. The curves are those `spiral_curve` gives each
     vehicle alone, at shared rudder bounds.
 
@@ -431,7 +431,7 @@ def spiral_curve_batch(
     x0 = np.tile([1.0, 0.0, 0.0], (b, 1))
     runs = [continuation_batch(F, x0, 0.0, args, direction=d, **opts) if live else [None] * b
             for d, live in ((1, hi > 0), (-1, lo < 0))]
-    at_bounds = {bd: find_equilibria_batch(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
+    at_bounds = {bd: find_equilibria(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
     T, U0 = np.asarray(models.thrust), np.asarray(models.U0)
     out = []
     for k in range(b):

@@ -22,7 +22,7 @@ from ._errors import ParameterError
 from ._fields import rates
 from ._misc import check, module_repr
 from ._model import Coefficients, Model, compile_model, reduced_coefficients
-from ._vehicle import Vehicle, check_vehicle
+from ._vehicle import Vehicle, check_deflection, check_vehicle
 
 __all__ = [
     "thrust_for_speed",
@@ -63,25 +63,33 @@ def forward_speed(vehicle: Vehicle, thrust):
     return compile_model(vehicle, thrust).U0
 
 
-def x0_of(model: Model):
-    """x0 = (U0, 0, 0) of a model (Eq. 13)."""
-    z = jnp.zeros_like(model.U0)
-    return jnp.stack([model.U0, z, z], axis=-1)
+def as_model(system, thrust, where: str) -> Model:
+    """The compiled model of `system`: a `Model` as it is (it carries its thrust, so
+    `thrust` must be None), or a vehicle (one or a batch) compiled at `thrust` (N, > 0).
+    The one dispatch of the functions that take a vehicle or a model."""
+    if isinstance(system, Model):
+        if thrust is not None:
+            raise ParameterError("thrust", f"{where}: a compiled Model carries its thrust; give none", thrust)
+        return system
+    if not isinstance(system, Vehicle):
+        raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle (or a compiled Model)",
+                             type(system).__name__)
+    if thrust is None:
+        raise ParameterError("thrust", f"{where} of a vehicle needs the thrust T (N, > 0)")
+    return compile_model(system, thrust)
 
 
-def straight_equilibrium(vehicle: Vehicle, thrust):
+def straight_equilibrium(system: Vehicle | Model, thrust=None):
     """x0 = (U0, 0, 0), the straight-running equilibrium (Eq. 13).
 
-    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
+    **Arguments:** `system` one vehicle or a batch, with `thrust` T (N, > 0); or a
+    compiled `Model` (which carries its thrust; `thrust` None).
 
     **Returns:** x0 (m/s, m/s, rad/s), a jax array of shape (..., 3).
     """
-    return x0_of(compile_model(vehicle, thrust))
-
-
-def jacobian_of(model: Model, nu, rudder=None):
-    """The 3x3 Jacobian of the relative dynamics of `model` at `nu`, by `jax.jacfwd`."""
-    return jax.jacfwd(lambda y: rates(model, y, rudder=rudder))(nu)
+    model = as_model(system, thrust, "straight_equilibrium")
+    z = jnp.zeros_like(model.U0)
+    return jnp.stack([model.U0, z, z], axis=-1)
 
 
 def hurwitz_stable(A):
@@ -95,27 +103,44 @@ def hurwitz_stable(A):
     return (a2 > 0) & (a0 > 0) & (a2 * a1 > a0)
 
 
-def jacobian(vehicle: Vehicle, thrust, nu=None):
+def jacobian(system: Vehicle | Model, thrust=None, nu=None, *, rudder=None):
     """The 3x3 Jacobian of the relative dynamics at `nu` (default x0), by `jax.jacfwd`.
 
-    **Arguments:** `vehicle` a single vehicle; `thrust` T (N, > 0); `nu` a relative
-    state (u_r, v_r, r) (m/s, m/s, rad/s), or states (..., 3); None (default): x0.
+    **Arguments:** `system` a single vehicle, with `thrust` T (N, > 0); or a compiled
+    single `Model` (`thrust` None); `nu` a relative state (u_r, v_r, r) (m/s, m/s,
+    rad/s), or states (..., 3); None (default): x0; `rudder` a fixed rudder deflection
+    (rad, within `Rudder.max_deflection`; default none, the paper's fixed rudders).
 
     **Returns:** d(u', v', r')/d(u_r, v_r, r) (1/s and the mixed units of the state), a
     jax array of shape (3, 3), or (..., 3, 3) for states (..., 3).
     """
-    model = compile_model(vehicle, thrust)
+    model = as_model(system, thrust, "jacobian")
+    if isinstance(system, Vehicle):
+        check_deflection(rudder, system)
+
+    def one(y):
+        return jax.jacfwd(lambda y: rates(model, y, rudder=rudder))(y)
+
     if nu is None:
-        return jacobian_of(model, x0_of(model))
+        return one(straight_equilibrium(model))
     nu = jnp.asarray(nu)
     if nu.ndim < 1 or nu.shape[-1] != 3:
         raise ParameterError("nu", "must be a relative state (u_r, v_r, r): last axis of 3 components",
                              tuple(nu.shape))
-    return jnp.vectorize(lambda y: jacobian_of(model, y), signature="(3)->(3,3)")(nu)
+    if nu.ndim == 1:
+        return one(nu)
+    return jnp.vectorize(one, signature="(3)->(3,3)")(nu)
 
 
-def jacobian_x0_of(model: Model):
-    """Eq. 14 for a model: [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]]."""
+def jacobian_x0(system: Vehicle | Model, thrust=None):
+    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]].
+
+    **Arguments:** `system` one vehicle or a batch, with `thrust` T (N, > 0); or a
+    compiled `Model` (`thrust` None).
+
+    **Returns:** a jax array of shape (..., 3, 3) (equal to `jacobian(vehicle, thrust)`).
+    """
+    model = as_model(system, thrust, "jacobian_x0")
     c, U0 = model.coefficients, model.U0
     z = jnp.zeros_like(U0)
     return jnp.stack(
@@ -126,16 +151,6 @@ def jacobian_x0_of(model: Model):
         ],
         axis=-2,
     )
-
-
-def jacobian_x0(vehicle: Vehicle, thrust):
-    """Eq. 14: the Jacobian at x0 in closed form, [[2 alpha U0, 0, 0], [0, G U0, H U0], [0, I U0, J U0]].
-
-    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
-
-    **Returns:** a jax array of shape (..., 3, 3) (equal to `jacobian(vehicle, thrust)`).
-    """
-    return jacobian_x0_of(compile_model(vehicle, thrust))
 
 
 def eigenvalues(matrix):
@@ -209,24 +224,20 @@ def is_straight_line_stable(vehicle: Vehicle):
     return stability_criteria(vehicle).stable
 
 
-def sway_yaw_eigenvalues_of(model: Model):
-    """The two sway-yaw eigenvalues at x0 of a model (complex, 1/s): U0 times the roots
-    of s^2 - (G + J) s + (G J - H I)."""
-    t, d = sway_yaw_trace_det(model.coefficients)
-    return model.U0[..., None] * _quadratic_roots(t, d)
-
-
-def sway_yaw_eigenvalues(vehicle: Vehicle, thrust):
+def sway_yaw_eigenvalues(system: Vehicle | Model, thrust=None):
     """The two eigenvalues of the sway-yaw block of Eq. 14, in closed form (complex, 1/s).
 
     U0 times the roots of s^2 - (G + J) s + (G J - H I). The surge eigenvalue is
     2 alpha U0 < 0. Ordered so that the first has the larger real part.
 
-    **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0).
+    **Arguments:** `system` one vehicle or a batch, with `thrust` T (N, > 0); or a
+    compiled `Model` (`thrust` None).
 
     **Returns:** a complex jax array of shape (..., 2).
     """
-    return sway_yaw_eigenvalues_of(compile_model(vehicle, thrust))
+    model = as_model(system, thrust, "sway_yaw_eigenvalues")
+    t, d = sway_yaw_trace_det(model.coefficients)
+    return model.U0[..., None] * _quadratic_roots(t, d)
 
 
 def per_length_trace_det(c: Coefficients, length):

@@ -49,7 +49,7 @@ from ._errors import ParameterError
 from ._fields import rates
 from ._misc import batch_shape, check, concrete, float_array, module_repr, show
 from ._model import Model, _compile, compile_model
-from ._stability import hurwitz_stable, jacobian_of
+from ._stability import hurwitz_stable, jacobian
 from ._vehicle import DEFAULT_SPEED, Vehicle, check_deflection, check_vehicle
 
 __all__ = ["STEADY_TURN_STATUS_NAMES", "SteadyTurn", "steady_turning_diameter", "steady_turn_of",
@@ -108,7 +108,7 @@ def steady_turn_of(model: Model, rudder):
     nu, forward = _state(model, y)
     converged = converged & forward
     with_rudder = (jnp.sign(y[1]) == s) & (s != 0)
-    stable = hurwitz_stable(jacobian_of(model, jax.lax.stop_gradient(nu), rudder))
+    stable = hurwitz_stable(jacobian(model, nu=jax.lax.stop_gradient(nu), rudder=rudder))
     status = jnp.where(~converged, _NOT_CONVERGED,
                        jnp.where(~with_rudder, _NOT_WITH_RUDDER, jnp.where(stable, _SUCCESS, _UNSTABLE)))
     return nu, status.astype(jnp.int32)

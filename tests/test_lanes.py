@@ -19,7 +19,7 @@ import pytest
 import remus_jax as rj
 from remus_jax._current import CalmWater, Current
 from remus_jax._fields import rates_components
-from remus_jax._equilibria import equilibria_of
+from remus_jax._equilibria import find_equilibria
 from remus_jax._integrate import _lanes
 from remus_jax._integrate._lanes import adapt_step, lanes_final, tsit5_step
 from remus_jax._integrate._tails import tails_of
@@ -191,7 +191,7 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
     bound = jnp.asarray(150.0)
     if case == "linear_tails":
         y0 = jnp.asarray(rj.sample_box(n, 1.5, seed=3))
-        tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol).astuple(jnp.float64)
+        tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol).astuple(jnp.float64)
 
         def fn(compaction):
             return lanes_final(model, y0, 0.0, 60.0, CalmWater(), None, bound, rtol, atol, 100_000, tails, 64,
@@ -212,7 +212,7 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         # Each trajectory in its own current (the current's leaves go with the lanes).
         cur = Current.from_degrees(jnp.asarray(rng.uniform(0.0, 0.5, n)), jnp.asarray(rng.uniform(0, 360, n)))
         ts = jnp.linspace(0.0, 80.0, 9)
-        tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
+        tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
 
         def fn(compaction):
             return lanes_final(model, y0, 0.0, 80.0, cur, None, bound, rtol, atol, 100_000, tails, 0, ts, (3, 4, 5),
@@ -248,7 +248,7 @@ def test_compaction_at_the_real_widths_changes_no_settling_time(cfd):
     model = rj.compile_model(cfd, T)
     y0 = jnp.asarray(rj.sample_box(2048, 1.5, seed=3))
     rtol, atol = 1e-8, 1e-10
-    tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol).astuple(jnp.float64)
+    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol).astuple(jnp.float64)
 
     def fn(compaction):
         return lanes_final(model, y0, 0.0, 100.0, CalmWater(), None, jnp.asarray(150.0), rtol, atol, 100_000, tails,

@@ -72,7 +72,7 @@ calls = {
     "stability_map": lambda: rj.stability_map(v, [1.0, 2.0], [1.0, 2.0]),
     "eigenvalue_gradients": lambda: rj.eigenvalue_gradients(v, T),
     "find_equilibria": lambda: rj.find_equilibria(v, T),
-    "find_equilibria_batch": lambda: rj.find_equilibria_batch(batch, T),
+    "find_equilibria of a batch": lambda: rj.find_equilibria(batch, T),
     "analyse": lambda: rj.analyse(v, T),
     "compile_model": lambda: rj.compile_model(v, T),
     "thrust_for_speed": lambda: rj.thrust_for_speed(v, 1.5),

@@ -169,5 +169,37 @@ def test_find_equilibria_refuses_bad_starts_and_batches(cfd, prestero):
         rj.find_equilibria(cfd, 8.8, starts=np.zeros((4, 2)))
     with pytest.raises(rj.ParameterError, match="starts"):
         rj.find_equilibria(cfd, 8.8, starts=np.full((4, 3), np.nan))
-    with pytest.raises(rj.ParameterError, match="single vehicle"):
-        rj.find_equilibria(rj.stack_vehicles([cfd, prestero]), 8.8)
+    grid = rj.stack_vehicles([rj.stack_vehicles([cfd, prestero])] * 2)  # two leading axes
+    with pytest.raises(rj.ParameterError, match="one vehicle or a batch"):
+        rj.find_equilibria(grid, 8.8)
+    with pytest.raises(rj.ParameterError, match="carries its thrust"):
+        rj.find_equilibria(rj.compile_model(cfd, 8.8), 8.8)
+    with pytest.raises(rj.ParameterError, match="Vehicle"):
+        rj.jacobian("cfd", 8.8)
+
+
+def test_find_equilibria_of_a_batch_is_each_vehicle_alone(cfd, prestero):
+    # One vmapped call for the batch (a thrust per vehicle); each list as the vehicle alone
+    # gives, to Newton's tolerance (1e-12, relative to U0).
+    starts = rj.default_starts(3)
+    T = np.array([8.8, 5.0])
+    both = rj.find_equilibria(rj.stack_vehicles([cfd, prestero]), T, starts=starts)
+    assert len(both) == 2
+    for v, t, eqs in zip((cfd, prestero), T, both):
+        alone = rj.find_equilibria(v, float(t), starts=starts)
+        assert [e.kind for e in eqs] == [e.kind for e in alone] and len(alone) >= 1
+        U0 = float(rj.forward_speed(v, float(t)))
+        np.testing.assert_allclose([e.state for e in eqs], [e.state for e in alone], rtol=0, atol=1e-10 * U0)
+
+
+def test_a_compiled_model_gives_what_its_vehicle_gives(cfd):
+    # The vehicle-or-model functions dispatch once at the edge: the same program after it.
+    m = rj.compile_model(cfd, 8.8)
+    nu = np.array([1.4, 0.05, -0.1])
+    for f, args in ((rj.straight_equilibrium, ()), (rj.jacobian_x0, ()), (rj.sway_yaw_eigenvalues, ()),
+                    (rj.jacobian, (None,)), (rj.jacobian, (nu,))):
+        np.testing.assert_array_equal(np.asarray(f(m, None, *args)), np.asarray(f(cfd, 8.8, *args)))
+    np.testing.assert_array_equal(np.asarray(rj.jacobian(m, nu=nu, rudder=0.1)),
+                                  np.asarray(rj.jacobian(cfd, 8.8, nu, rudder=0.1)))
+    assert ([e.to_dict() for e in rj.find_equilibria(m, starts=rj.default_starts(3))]
+            == [e.to_dict() for e in rj.find_equilibria(cfd, 8.8, starts=rj.default_starts(3))])

@@ -28,7 +28,7 @@ from .._errors import ParameterError
 from .._fields import rates
 from .._misc import concrete, float_array, module_repr
 from .._model import Model, compile_model
-from .._stability import x0_of
+from .._stability import straight_equilibrium
 from .._vehicle import Vehicle, check_single
 from ._controllers import (
     DEFAULT_ACTUATOR_TIME,
@@ -330,7 +330,7 @@ def design_model_of(model: Model):
     """The heading design model at straight running: x = (v_r, r, e, z), e the heading
     error, z its integral (z' = e), the rudder angle as the input (an ideal actuator):
     x' = A x + B dr. The sway-yaw rows are the Jacobian of the one vector field (`rates`)."""
-    x0 = x0_of(model)
+    x0 = straight_equilibrium(model)
     J = jax.jacfwd(lambda nu: rates(model, nu, rudder=0.0))(x0)
     Bnu = jax.jacfwd(lambda d: rates(model, x0, rudder=d))(jnp.zeros_like(model.U0))
     z = jnp.zeros((), J.dtype)

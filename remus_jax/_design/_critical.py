@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._equilibria import Equilibrium, check_starts, default_starts, find_equilibria_batch
+from .._equilibria import Equilibrium, check_starts, default_starts, find_equilibria
 from .._misc import check_count
 from .._errors import ParameterError
 from .._stability import stability_criteria, stability_margin, sway_yaw_eigenvalues
@@ -202,7 +202,7 @@ def rudder_sweep(
     vs, gpj, det, margin = _sweep_arrays(vehicle, which, jnp.asarray(ks, dtype=dtype))
     eqs = None
     if equilibria:
-        eqs = find_equilibria_batch(vs, thrust, starts=default_starts(3) if starts is None else check_starts(starts))
+        eqs = find_equilibria(vs, thrust, starts=default_starts(3) if starts is None else check_starts(starts))
     gpj, det = np.asarray(gpj), np.asarray(det)
     return Sweep(
         which=which,

@@ -46,7 +46,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._current import Current, CurrentPath
-from .._equilibria import equilibria_of
+from .._equilibria import find_equilibria
 from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
@@ -316,7 +316,7 @@ def run_montecarlo(
                 config = stored_config(store) or config
 
     dtype = jnp.result_type(float)
-    tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
+    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
     if controller is None:
