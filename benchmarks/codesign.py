@@ -44,8 +44,7 @@ def main(argv=None):
 
     v = rj.preset("cfd")
     T = rj.thrust_for_speed(v, 1.5)
-    currents = rj.sample_currents(0, args.n, rj.parse_distribution("rayleigh:0.3", "speed"),
-                                  rj.parse_distribution("uniform:0,360", "direction"))
+    currents = rj.sample_currents(0, args.n, rj.Rayleigh(0.3), rj.Uniform(0, 360))
     disturbances = rj.sample_disturbances(0, args.n, 1.5)
     los = rj.LineOfSight(ki=0.3)
     params = {k: jax.numpy.asarray(x) for k, x in rj.codesign_parameters(v, los).items()}

@@ -47,10 +47,12 @@ def worker(args) -> dict:
 
     import remus_jax as rj
     from _common import device_info
+    from remus_jax.cli._distributions import parse_distribution  # SETTINGS keeps the text (the record's form)
 
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
-    kw = dict(speed=SETTINGS["speed"], direction=SETTINGS["direction"], horizon=args.horizon, group=args.group,
+    kw = dict(speed=parse_distribution(SETTINGS["speed"], "speed"),
+              direction=parse_distribution(SETTINGS["direction"], "direction"), horizon=args.horizon, group=args.group,
               chunk=args.chunk, controller=rj.LineOfSight(ki=0.4),
               method=rj.Lanes(rtol=SETTINGS["rtol"], atol=SETTINGS["atol"], max_steps=100_000))
     r, timing = time_montecarlo(lambda n, seed: rj.run_montecarlo(v, T, n, **kw, seed=seed), args.samples,

@@ -378,10 +378,10 @@ def _designs():
 
 def montecarlo_designs(out: Path, samples: int = 4096) -> dict:
     """Beyond the paper: Monte Carlo of currents, the nominal rudder against straight-line-stable ones."""
-    from . import run_montecarlo
+    from . import Rayleigh, Uniform, run_montecarlo
 
     v, T, best, opt, vehicles = _designs()
-    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", disturbance="default", horizon=300.0, seed=0,
+    kw = dict(speed=Rayleigh(0.5), direction=Uniform(0, 360), disturbance="default", horizon=300.0, seed=0,
               group=2048, chunk=4096, keep_tracks=100)
     runs = {k: run_montecarlo(veh, T, samples, **kw) for k, veh in vehicles.items()}
     figs = plotting.save(plotting.plot_track_fans(runs), out / "montecarlo_tracks", formats=_FORMATS)
@@ -609,12 +609,11 @@ def codesign_stability(out: Path, samples: int = 16, steps: int = 20, horizon: f
     """
     import optax
 
-    from . import LineOfSight, codesign, parse_distribution, sample_currents, sample_disturbances
+    from . import LineOfSight, Rayleigh, Uniform, codesign, sample_currents, sample_disturbances
 
     v = preset("cfd")
     T = thrust_for_speed(v, DEFAULT_SPEED)
-    currents = sample_currents(0, samples, parse_distribution("rayleigh:0.3", "speed"),
-                               parse_distribution("uniform:0,360", "direction"))
+    currents = sample_currents(0, samples, Rayleigh(0.3), Uniform(0, 360))
     disturbances = sample_disturbances(0, samples, DEFAULT_SPEED)
     r = codesign(v, T, LineOfSight(ki=0.3), currents, t1=horizon, weight=100.0, steps=steps,
                  optimiser=optax.adam(0.15), disturbances=disturbances)

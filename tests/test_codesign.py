@@ -18,8 +18,8 @@ from remus_jax.cli import main
 U0 = 1.5
 VEHICLE = rj.preset("cfd")
 THRUST = rj.thrust_for_speed(VEHICLE, U0)
-SPEED = rj.parse_distribution("rayleigh:0.3", "speed")
-DIRECTION = rj.parse_distribution("uniform:0,360", "direction")
+SPEED = rj.Rayleigh(0.3)
+DIRECTION = rj.Uniform(0, 360)
 # One small problem for the gradient tests (each compiles once): 8 currents, 20 s, the
 # solver tight enough for central differences to check the adjoint to 1e-5.
 N, T1 = 8, 20.0

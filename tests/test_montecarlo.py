@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import remus_jax as rj
+from remus_jax.cli._distributions import parse_current_variation, parse_distribution
 mc = rj  # the Monte Carlo API is flat in remus_jax
 
 T = 3.91 * 1.5**2
@@ -19,8 +20,10 @@ T = 3.91 * 1.5**2
      ("vonmises:90,4", "direction", "vonmises", (90.0, 4.0)), ("uniform:0,360", "direction", "uniform", (0.0, 360.0))],
 )
 def test_parse_distribution(text, quantity, kind, params):
-    d = mc.parse_distribution(text, quantity)
-    assert (d.kind, d.params) == (kind, params)
+    # The command line's text into the value; to_text() is its inverse.
+    d = parse_distribution(text, quantity)
+    assert isinstance(d, rj.Distribution) and (d.kind, d.params) == (kind, params)
+    assert parse_distribution(d.to_text(), quantity) == d
 
 
 @pytest.mark.parametrize(
@@ -31,22 +34,41 @@ def test_parse_distribution(text, quantity, kind, params):
 )
 def test_malformed_distributions_are_refused(text, quantity):
     with pytest.raises(rj.ParameterError, match=f"current {quantity} distribution"):
-        mc.parse_distribution(text, quantity)
+        parse_distribution(text, quantity)
+
+
+@pytest.mark.parametrize("make, field, rule", [
+    (lambda: rj.Rayleigh(0.0), "Rayleigh.mean", "> 0"), (lambda: rj.Rayleigh("0.5"), "Rayleigh.mean", "number"),
+    (lambda: rj.Uniform(1.0, 0.0), "Uniform", "low <= high"), (lambda: rj.LogNormal(0.4, -1.0), "LogNormal.sigma", ">= 0"),
+    (lambda: rj.VonMises(90.0, -1.0), "VonMises.kappa", ">= 0"), (lambda: rj.Fixed(float("nan")), "Fixed.value", "finite"),
+    (lambda: rj.Fixed(True), "Fixed.value", "a number (got True)"), (lambda: rj.Uniform([0.0, 1.0], 2.0), "Uniform.low", "one real number"),
+    (lambda: rj.GaussMarkov(-1.0, 0.1, 1.0), "GaussMarkov.tau", "> 0"),
+    (lambda: rj.GaussMarkov("20", 0.1, 1.0), "GaussMarkov.tau", "number"),
+])
+def test_distributions_are_checked_when_built(make, field, rule):
+    with pytest.raises(rj.ParameterError) as e:
+        make()
+    assert e.value.field == field and rule in str(e.value), str(e.value)
 
 
 def test_samples_have_the_stated_statistics():
     key = jax.random.key(1)
     n = 40_000
-    ray = np.asarray(mc.parse_distribution("rayleigh:0.5", "speed").sample(key, n))
+    ray = np.asarray(rj.Rayleigh(0.5).sample(key, n))
     assert ray.mean() == pytest.approx(0.5, rel=0.02) and ray.min() >= 0
-    uni = np.asarray(mc.parse_distribution("uniform:0.2,0.4", "speed").sample(key, n))
+    uni = np.asarray(rj.Uniform(0.2, 0.4).sample(key, n))
     assert uni.min() >= 0.2 and uni.max() <= 0.4
-    logn = np.asarray(mc.parse_distribution("lognormal:0.4,0.3", "speed").sample(key, n))
+    logn = np.asarray(rj.LogNormal(0.4, 0.3).sample(key, n))
     assert np.median(logn) == pytest.approx(0.4, rel=0.02)
-    vm = np.asarray(mc.parse_distribution("vonmises:90,4", "direction").sample(key, n))
+    vm = np.radians(np.asarray(rj.VonMises(90, 4).sample(key, (200, n // 200))))  # in degrees, any shape
+    assert vm.shape == (200, n // 200)
     assert math.degrees(math.atan2(np.mean(np.sin(vm)), np.mean(np.cos(vm)))) == pytest.approx(90.0, abs=1.0)
-    fixed = np.asarray(mc.parse_distribution("fixed:45", "direction").sample(key, 3))
-    np.testing.assert_allclose(fixed, math.radians(45.0))
+    np.testing.assert_array_equal(np.asarray(rj.Fixed(45).sample(key, 3)), 45.0)
+    # Pure jax: a vmap over the parameters draws what each value alone draws.
+    means = np.array([0.3, 0.9])
+    batched = jax.vmap(lambda m: rj.Rayleigh(m).sample(key, 4))(means)
+    for m, row in zip(means, np.asarray(batched)):
+        np.testing.assert_allclose(row, np.asarray(rj.Rayleigh(float(m)).sample(key, 4)), rtol=1e-15)
 
 
 # The runner tests share their compiled group solvers (and tests/test_plotting.py's):
@@ -59,7 +81,7 @@ def straight_runner(cfd):
     """A straight-line-stable vehicle (arm x2.2), undisturbed, in a 0.5 m/s current
     across its track, for 100 s (11 profile times)."""
     stable = rj.scale_rudder(cfd, arm_scale=2.2)
-    return mc.run_montecarlo(stable, T, 8, speed="fixed:0.5", direction="fixed:90", disturbance="none",
+    return mc.run_montecarlo(stable, T, 8, speed=rj.Fixed(0.5), direction=rj.Fixed(90.0), disturbance="none",
                              horizon=100.0, n_profile=11, **KEEP)
 
 
@@ -91,7 +113,7 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
     # Currents in every direction: the endpoints scatter around the start, so the vector
     # mean of the final positions is short, while each sample ends about Uc T away. The
     # water-relative position removes the drift Uc T (cos beta, sin beta), here in numpy.
-    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0.5", direction="uniform:0,360", horizon=100.0, seed=4, **KEEP)
+    r = mc.run_montecarlo(cfd, T, 8, speed=rj.Fixed(0.5), direction=rj.Uniform(0, 360), horizon=100.0, seed=4, **KEEP)
     drift = 0.5 * 100.0 * np.stack([np.cos(r.current_direction), np.sin(r.current_direction)])
     np.testing.assert_allclose(r.water_x, r.final_x - drift[0], rtol=1e-12, atol=1e-9)
     np.testing.assert_allclose(r.water_y, r.final_y - drift[1], rtol=1e-12, atol=1e-9)
@@ -118,7 +140,7 @@ def test_distances_from_the_start_do_not_cancel_as_the_vector_mean_does(cfd):
 
 
 def test_the_nominal_vehicle_circles_near_the_start_in_calm_water(cfd):
-    r = mc.run_montecarlo(cfd, T, 8, speed="fixed:0", direction="fixed:0", horizon=150.0, seed=3, corridor=6.5,
+    r = mc.run_montecarlo(cfd, T, 8, speed=rj.Fixed(0.0), direction=rj.Fixed(0.0), horizon=150.0, seed=3, corridor=6.5,
                           **KEEP)
     R = 2.9374
     assert np.all(np.hypot(r.final_x, r.final_y) < 2 * R + 15)  # the transient, then a circle
@@ -153,7 +175,7 @@ def test_same_seed_same_results_other_seed_other_results(cfd):
 @pytest.mark.parametrize(
     "kwargs, field",
     [(dict(samples=0), "samples"), (dict(horizon=0.0), "horizon"), (dict(horizon=-1.0), "horizon"),
-     (dict(corridor=0.0), "corridor"), (dict(speed="fixed:-1"), "current speed distribution"),
+     (dict(corridor=0.0), "corridor"), (dict(speed=rj.Fixed(-1.0)), "current speed distribution"),
      (dict(disturbance="large"), "disturbance")],
 )
 def test_bad_montecarlo_input_is_refused(cfd, kwargs, field):
@@ -173,17 +195,18 @@ def test_a_plain_number_is_a_fixed_distribution(straight_runner, cfd):
 
 
 @pytest.mark.parametrize("kwargs, field, rule", [
-    (dict(speed=True), "current speed distribution", "a remus_jax.Distribution, its text"),
+    (dict(speed=True), "current speed distribution", "a remus_jax.Distribution (for example"),
     (dict(speed=None), "current speed distribution", "or a number (a fixed value, m/s)"),
-    (dict(speed=[0.5]), "current speed distribution", "a remus_jax.Distribution, its text"),
+    (dict(speed=[0.5]), "current speed distribution", "a remus_jax.Distribution (for example"),
+    (dict(speed="rayleigh:0.5"), "current speed distribution", "the command line's form"),
     (dict(speed=-0.5), "current speed distribution", "speed must be >= 0"),
+    (dict(speed=rj.Uniform(-0.5, 1.0)), "current speed distribution", "0 <= low"),
     (dict(speed=float("nan")), "current speed distribution", "finite"),
     (dict(direction=None), "current direction distribution", "degrees towards"),
-    (dict(speed=rj.Distribution("direction", "fixed", (0.0,))), "current speed distribution", "not of speed"),
-    (dict(speed=rj.Distribution("speed", "rayleigh", (-1.0,))), "current speed distribution", "mean must be > 0"),
-    (dict(variation=5.0), "current variation", "a remus_jax.GaussMarkov or its text"),
-    (dict(variation=rj.GaussMarkov(-1.0, 0.1, 1.0)), "current variation", "TAU"),
-    (dict(variation=rj.GaussMarkov("20", 0.1, 1.0)), "current variation", "fields must be numbers"),
+    (dict(speed=rj.VonMises(0.0, 1.0)), "current speed distribution", "not of speed"),
+    (dict(direction=rj.Rayleigh(0.5)), "current direction distribution", "not of direction"),
+    (dict(variation=5.0), "current variation", "a remus_jax.GaussMarkov"),
+    (dict(variation="gauss-markov:20,0.1,1"), "current variation", "the command line's form"),
     (dict(disturbance=None), "disturbance", '"default" or "none"'),
     (dict(horizon="300"), "horizon", "must be a number > 0 (s), not str"),
     (dict(horizon=True), "horizon", "not bool"),
@@ -214,12 +237,12 @@ def test_other_parameters_of_the_same_distributions_reuse_the_compiled_draw():
     from remus_jax._montecarlo._sampling import _draw
 
     def draw(speed, direction):
-        return mc.sample_inputs(3, 0, 5, speed=mc.parse_distribution(speed, "speed"),
-                                direction=mc.parse_distribution(direction, "direction"), U0=1.5)
+        return mc.sample_inputs(3, 0, 5, speed=speed, direction=direction, U0=1.5)
 
-    a = draw("rayleigh:0.3", "vonmises:10,2")
+    a = draw(rj.Rayleigh(0.3), rj.VonMises(10, 2))
     compiled = _draw._cache_size()
-    b = draw("rayleigh:0.9", "vonmises:250,7")
+    b = draw(rj.Rayleigh(0.9), rj.VonMises(250, 7))
+    draw(rj.Rayleigh(0.5), rj.VonMises(90, 0))  # concentration 0 too
     assert _draw._cache_size() == compiled
     np.testing.assert_allclose(b["current_speed"], 3.0 * a["current_speed"], rtol=1e-15)  # sigma scales the draw
 
@@ -227,7 +250,7 @@ def test_other_parameters_of_the_same_distributions_reuse_the_compiled_draw():
 def test_von_mises_samples_match_scipy():
     import scipy.stats
 
-    x = np.asarray(mc.parse_distribution("vonmises:0,4", "direction").sample(jax.random.key(2), 20_000))
+    x = np.radians(np.asarray(rj.VonMises(0, 4).sample(jax.random.key(2), 20_000)))
     assert scipy.stats.kstest(x, scipy.stats.vonmises(4.0).cdf).pvalue > 0.01
 
 
@@ -246,16 +269,16 @@ import reference  # noqa: E402
 )
 def test_malformed_current_variation_is_refused(text, rule):
     with pytest.raises(rj.ParameterError, match=rule) as e:
-        mc.parse_current_variation(text)
+        parse_current_variation(text)
     assert e.value.field == "current variation"
 
 
 def test_gauss_markov_paths_have_the_stated_statistics():
-    gm = mc.parse_current_variation("gauss-markov:50,0.1,10")
-    assert mc.parse_current_variation("steady") is None and mc.parse_current_variation(gm.to_text()) == gm
+    gm = rj.GaussMarkov(50, 0.1, 10)
+    assert parse_current_variation("steady") is None and parse_current_variation(gm.to_text()) == gm
+    assert parse_current_variation("gauss-markov:50,0.1,10") == gm
     ts = np.linspace(0.0, 400.0, 401)
-    x = mc.sample_inputs(4, 0, 4000, speed=mc.parse_distribution("fixed:1.0", "speed"),
-                         direction=mc.parse_distribution("fixed:0", "direction"), U0=1.5, variation=gm, ts=ts)
+    x = mc.sample_inputs(4, 0, 4000, speed=rj.Fixed(1.0), direction=rj.Fixed(0.0), U0=1.5, variation=gm, ts=ts)
     speed = np.hypot(x["path_cx"], x["path_cy"])
     direction = np.arctan2(x["path_cy"], x["path_cx"])
     np.testing.assert_allclose(speed[:, 0], 1.0, rtol=1e-12)  # starts at the sample's own current
@@ -268,8 +291,7 @@ def test_gauss_markov_paths_have_the_stated_statistics():
 
 
 def test_sample_i_depends_on_the_seed_and_i_only():
-    kw = dict(speed=mc.parse_distribution("rayleigh:0.5", "speed"),
-              direction=mc.parse_distribution("vonmises:90,4", "direction"), U0=1.5)
+    kw = dict(speed=rj.Rayleigh(0.5), direction=rj.VonMises(90, 4), U0=1.5)
     whole = mc.sample_inputs(7, 0, 10, **kw)
     part = mc.sample_inputs(7, 6, 10, **kw)
     for k in whole:
@@ -282,13 +304,12 @@ def test_a_varying_current_moves_the_vehicle_as_scipy_integrates_it(cfd):
     # same piecewise linear current velocity.
     import scipy.integrate
 
-    kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9,
-              variation="gauss-markov:20,0.2,30")
+    kw = dict(speed=rj.Fixed(0.4), direction=rj.Fixed(60.0), horizon=60.0, n_times=31, seed=9,
+              variation=rj.GaussMarkov(20, 0.2, 30))
     r = mc.run_montecarlo(cfd, T, 8, **kw)
     ts = r.ts
-    x = mc.sample_inputs(9, 0, 8, speed=mc.parse_distribution("fixed:0.4", "speed"),
-                         direction=mc.parse_distribution("fixed:60", "direction"), U0=1.5,
-                         variation=mc.parse_current_variation("gauss-markov:20,0.2,30"), ts=ts)
+    x = mc.sample_inputs(9, 0, 8, speed=kw["speed"], direction=kw["direction"], U0=1.5, variation=kw["variation"],
+                         ts=ts)
     p = reference.totals("cfd")
     for i in (0, 5):
         cx = lambda t: np.interp(t, ts, x["path_cx"][i])  # noqa: E731
@@ -324,7 +345,7 @@ def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
     # After settling the path is computed in closed form; stepping on gives the same
     # positions, headings and statistics to far below the tolerance.
     v = rj.scale_rudder(cfd, arm_scale=arm)
-    kw = dict(horizon=150.0, n_times=31, seed=2, variation="gauss-markov:30,0.1,20")
+    kw = dict(horizon=150.0, n_times=31, seed=2, variation=rj.GaussMarkov(30, 0.1, 20))
     a = mc.run_montecarlo(v, T, 8, **kw)
     b = mc.run_montecarlo(v, T, 8, linear_tail=False, **kw)
     assert np.all(a.status == 0) and np.all(b.status == 0)
@@ -334,9 +355,9 @@ def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
 
 
 def test_no_variation_and_a_zero_sigma_variation_agree(cfd):
-    kw = dict(speed="fixed:0.4", direction="fixed:60", horizon=60.0, n_times=31, seed=9)
+    kw = dict(speed=rj.Fixed(0.4), direction=rj.Fixed(60.0), horizon=60.0, n_times=31, seed=9)
     a = mc.run_montecarlo(cfd, T, 8, keep_tracks=8, **kw)
-    b = mc.run_montecarlo(cfd, T, 8, variation="gauss-markov:20,0,0", **kw)
+    b = mc.run_montecarlo(cfd, T, 8, variation=rj.GaussMarkov(20, 0, 0), **kw)
     np.testing.assert_allclose(b.final_x, a.final_x, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(b.final_y, a.final_y, rtol=1e-9, atol=1e-9)
 
@@ -417,7 +438,8 @@ def test_unwritable_store_is_refused_before_computing(cfd):
 
 @pytest.mark.parametrize("kwargs, field", [(dict(group=0), "group"), (dict(group=4, chunk=6), "chunk"),
                                            (dict(keep_tracks=9), "keep_tracks"), (dict(n_profile=1), "n_profile"),
-                                           (dict(variation="gauss-markov:0,1,1"), "current variation")])
+                                           (dict(variation="gauss-markov:0,1,1"), "current variation"),
+                                           (dict(variation="steady"), "current variation")])
 def test_bad_run_settings_are_refused(cfd, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
         mc.run_montecarlo(cfd, T, 8, horizon=10.0, **kwargs)

@@ -61,9 +61,9 @@ def numpy_statistics(ts, cross, heading_error, rudder, command, limit):
 
 
 def sample_inputs(seed, n, ts, variation=None):
-    return rj.sample_inputs(seed, 0, n, speed=rj.parse_distribution("rayleigh:0.5", "speed"),
-                            direction=rj.parse_distribution("uniform:0,360", "direction"), U0=U0,
-                            variation=None if variation is None else rj.parse_current_variation(variation), ts=ts)
+    # variation: the GaussMarkov's (tau, speed sigma, direction sigma), or None.
+    return rj.sample_inputs(seed, 0, n, speed=rj.Rayleigh(0.5), direction=rj.Uniform(0, 360), U0=U0,
+                            variation=None if variation is None else rj.GaussMarkov(*variation), ts=ts)
 
 
 def initial_states(x):
@@ -236,6 +236,8 @@ v = rj.preset("cfd")
 v = eqx.tree_at(lambda v: (v.rudder.max_deflection, v.rudder.rate_limit), v,
                 (jnp.asarray(math.radians(5.0)), jnp.asarray(math.radians(20.0))))
 kw = json.loads(sys.argv[1])
+if "variation" in kw:
+    kw["variation"] = rj.GaussMarkov(*kw["variation"])
 kw.update(controller=rj.LineOfSight(ki=0.4), group=4, keep_tracks=4)
 one = rj.run_montecarlo(v, float(rj.thrust_for_speed(v, 1.5)), 16, devices=jax.devices()[:1], **kw)
 two = rj.run_montecarlo(v, float(rj.thrust_for_speed(v, 1.5)), 16, devices=jax.devices(), **kw)
@@ -257,7 +259,7 @@ def test_a_gauss_markov_current_on_two_devices_is_followed_as_scipy_integrates_i
     import subprocess
     import sys
 
-    variation = "gauss-markov:20,0.2,30"
+    variation = (20.0, 0.2, 30.0)  # the GaussMarkov (its fields through JSON)
     kw = dict(KW, controller=None, seed=4, variation=variation)
     p = subprocess.run([sys.executable, "-c", _TWO_DEVICES, json.dumps({k: v for k, v in kw.items() if v is not None})],
                        capture_output=True, text=True, timeout=300)

@@ -80,7 +80,7 @@ def test_a_changed_configuration_or_fewer_samples_are_refused_naming_why(cfd, tm
     with pytest.raises(rj.StoreError, match=r"another configuration \(differs in: seed\)"):
         rj.run_montecarlo(cfd, T, 16, store=path, **dict(kw, seed=6))
     with pytest.raises(rj.StoreError, match=r"another configuration \(differs in: current_speed_dist\)"):
-        rj.run_montecarlo(cfd, T, 16, store=path, speed="rayleigh:0.4", **kw)
+        rj.run_montecarlo(cfd, T, 16, store=path, speed=rj.Rayleigh(0.4), **kw)
     with pytest.raises(rj.StoreError, match=r"differs in: group"):  # (the samples would be grouped otherwise)
         rj.run_montecarlo(cfd, T, 16, store=path, **dict(kw, group=8, chunk=8))
     with pytest.raises(rj.StoreError, match=r"holds a Monte Carlo run of 8 samples, more than the 4 asked for"):

@@ -450,11 +450,16 @@ def test_save_vehicle_to_an_unwritable_path_names_the_path(cfd, tmp_path):
 
 
 def test_an_inverted_uniform_direction_gets_a_message_of_its_own():
+    from remus_jax.cli._distributions import parse_distribution
+
     with pytest.raises(rj.ParameterError) as e:
-        rj.parse_distribution("uniform:360,0", "direction")
+        parse_distribution("uniform:360,0", "direction")
     assert "speed" not in e.value.rule and "degrees" in e.value.rule and "A <= B" in e.value.rule
     with pytest.raises(rj.ParameterError, match=r"0 <= A <= B \(m/s\)"):
-        rj.parse_distribution("uniform:-1,2", "speed")
+        parse_distribution("uniform:-1,2", "speed")
+    with pytest.raises(rj.ParameterError, match="Uniform: needs low <= high") as e:
+        rj.Uniform(360, 0)
+    assert "Uniform(-10, 10)" in e.value.rule
 
 
 def test_negative_inertia_is_refused_even_when_the_sum_is_positive():
@@ -496,8 +501,7 @@ _FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
         (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), "2"), "n"),
         (lambda v, T: rj.optimise_rudder(v, 0.05, max_outer=1.5), "max_outer"),
         (lambda v, T: rj.optimise_rudder(v, 0.05, method="augmented_lagrangian", max_inner=10.5), "max_inner"),
-        (lambda v, T: rj.sample_currents(0, 2.5, rj.parse_distribution("rayleigh:0.5", "speed"),
-                                         rj.parse_distribution("uniform:0,360", "direction")), "n"),
+        (lambda v, T: rj.sample_currents(0, 2.5, rj.Rayleigh(0.5), rj.Uniform(0, 360)), "n"),
         (lambda v, T: rj.sample_disturbances(0, float("nan"), 1.5), "n"),
     ],
 )

@@ -223,7 +223,7 @@ def test_stability_map_legend_and_path(cfd, method, step):
 def runs(cfd, T):
     # The settings of tests/test_montecarlo.py's runs (8 samples, 31 save times, 8 tracks;
     # 11 profile times for the stable rudder): their compiled solvers serve these too.
-    kw = dict(speed="rayleigh:0.5", direction="uniform:0,360", horizon=30.0, seed=0, n_times=31, keep_tracks=8)
+    kw = dict(speed=rj.Rayleigh(0.5), direction=rj.Uniform(0, 360), horizon=30.0, seed=0, n_times=31, keep_tracks=8)
     return {"nominal": rj.run_montecarlo(cfd, T, 8, **kw),
             "arm x2.2": rj.run_montecarlo(rj.scale_rudder(cfd, arm_scale=2.2), T, 8, n_profile=11, **kw)}
 

@@ -5,9 +5,12 @@ from ._runner import run_montecarlo
 from ._sampling import (
     DEFAULT_DISTURBANCE,
     Distribution,
+    Fixed,
     GaussMarkov,
-    parse_current_variation,
-    parse_distribution,
+    LogNormal,
+    Rayleigh,
+    Uniform,
+    VonMises,
     sample_currents,
     sample_disturbances,
     sample_inputs,
@@ -15,6 +18,6 @@ from ._sampling import (
 from ._statistics import MonteCarloResult
 from ._store import STORE_FORMAT, MonteCarloStore, load_montecarlo, stored_config
 
-__all__ = ["run_montecarlo", "DEFAULT_DISTURBANCE", "Distribution", "GaussMarkov", "parse_current_variation",
-           "parse_distribution", "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult",
+__all__ = ["run_montecarlo", "DEFAULT_DISTURBANCE", "Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal",
+           "VonMises", "GaussMarkov", "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult",
            "STORE_FORMAT", "MonteCarloStore", "load_montecarlo", "stored_config"]

@@ -63,7 +63,8 @@ from ._closed_loop import (
     controller_config,
     device_order,
 )
-from ._sampling import Distribution, GaussMarkov, as_distribution, as_variation, disturbance_sigma, sample_inputs
+from ._sampling import (Distribution, GaussMarkov, Rayleigh, Uniform, as_distribution, as_variation, disturbance_sigma,
+                        sample_inputs)
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 from ._store import (
     MonteCarloStore,
@@ -125,10 +126,10 @@ def run_montecarlo(
     thrust,
     samples: int,
     *,
-    speed: Distribution | str = "rayleigh:0.5",
-    direction: Distribution | str = "uniform:0,360",
+    speed: Distribution | float = Rayleigh(0.5),
+    direction: Distribution | float = Uniform(0.0, 360.0),
     disturbance: str = "default",
-    variation: GaussMarkov | str | None = None,
+    variation: GaussMarkov | None = None,
     horizon: float = 300.0,
     corridor: float = 10.0,
     seed: int = 0,
@@ -154,11 +155,10 @@ def run_montecarlo(
 
     - `vehicle` a single vehicle; `thrust` T (N, > 0); `samples` the number of samples
       (a whole number >= 1).
-    - `speed`, `direction` the current's distributions (`Distribution` or its text;
-      default `"rayleigh:0.5"` m/s towards `"uniform:0,360"` degrees), or a plain number
-      meaning that fixed value (`speed=0.5` is `"fixed:0.5"`); `variation` a
-      `GaussMarkov` (or its text) for a slowly varying current, None (default) or
-      "steady" for a steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`)
+    - `speed`, `direction` the current's distributions (values: default `Rayleigh(0.5)`
+      m/s towards `Uniform(0, 360)` degrees), or a plain number meaning that fixed value
+      (`speed=0.5` is `Fixed(0.5)`); `variation` a `GaussMarkov` for a slowly varying
+      current, None (default) for a steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`)
       or "none".
     - `horizon` (s, > 0, default 300) the time integrated; `corridor` (m, > 0, default
       10) the half-width of the corridor about the intended track; `seed` (default 0).

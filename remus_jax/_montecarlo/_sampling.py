@@ -1,5 +1,7 @@
-"""Sampling the inputs of a Monte Carlo run: current speed and direction distributions,
-the Gauss-Markov variation of a current, and the initial disturbances.
+"""Sampling the inputs of a Monte Carlo run: current speed and direction distributions
+(values: `Rayleigh(0.5)`, `Uniform(0, 360)`, ...), the Gauss-Markov variation of a
+current, and the initial disturbances. Text forms (`rayleigh:0.5`) are the command line's:
+`remus_jax.cli._distributions` parses them; `to_text()` writes them (a run's configuration).
 
 **Randomness.** Sample `i` draws from `fold_in(key(seed), i)`: its current and
 disturbance depend on the seed and on `i` only, not on the chunking or the devices.
@@ -7,104 +9,189 @@ disturbance depend on the seed and on `i` only, not on the chunking or the devic
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import functools
 import math
+from typing import ClassVar
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from .._current import Current
 from .._errors import ParameterError
-from .._misc import check_count
+from .._misc import check, check_count, concrete, module_repr, number_array, show
 
-__all__ = ["Distribution", "GaussMarkov", "parse_distribution", "parse_current_variation", "sample_currents",
+__all__ = ["Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
-           "as_variation"]
+           "as_variation", "KINDS"]
 
 
-_SPEED_KINDS = {"fixed": 1, "uniform": 2, "rayleigh": 1, "lognormal": 2}
-_DIRECTION_KINDS = {"fixed": 1, "uniform": 2, "vonmises": 2}
+def _number(name: str):
+    """The converter of a distribution's parameter: one real number, kept as a Python
+    float (a traced value is kept as it is); text, a bool, None, an array or float32 are a
+    ParameterError naming `name`."""
+
+    def convert(x):
+        if isinstance(x, jax.core.Tracer):
+            return x
+        a = number_array(name, x)
+        if a.ndim != 0 or a.dtype.kind == "c":
+            raise ParameterError(name, "must be one real number", show(a) if a.dtype.kind != "c" else str(x))
+        return float(a)
+
+    return convert
 
 
-@dataclasses.dataclass(frozen=True)
-class Distribution:
-    """A distribution of current speed (m/s) or direction (degrees), parsed from text.
+def _param(name: str):
+    return eqx.field(converter=_number(name))
 
-    Speeds: `fixed:S`, `uniform:A,B` (0 <= A <= B), `rayleigh:MEAN` (MEAN > 0),
-    `lognormal:MEDIAN,SIGMA` (of log speed; MEDIAN > 0, SIGMA >= 0). Directions (the
-    direction the water flows towards, degrees from the earth x axis): `fixed:D`,
-    `uniform:A,B` (A <= B), `vonmises:MEAN,KAPPA` (KAPPA >= 0, the concentration).
 
-    **Arguments:** `quantity` "speed" or "direction"; `kind` one of the kinds above;
-    `params` its parameters (m/s or degrees). Build it from text with
-    `parse_distribution`, which checks them; `sample(key, n)` draws n values (m/s, or
-    rad for a direction).
+class Distribution(eqx.Module):
+    """A distribution of a current's speed (m/s) or direction (degrees towards: the
+    direction the water flows towards, from the earth x axis): a value, such as
+    `Rayleigh(0.5)` or `Uniform(0, 360)`.
+
+    Speeds: `Fixed`, `Uniform` (0 <= low), `Rayleigh`, `LogNormal`; directions: `Fixed`,
+    `Uniform`, `VonMises`. `sample(key, shape)` draws samples (pure jax: `jit` and `vmap`
+    apply; the parameters are leaves, so one compilation serves every value);
+    `to_text()` is the command line's form of it (`rayleigh:0.5`).
     """
 
-    quantity: str
-    kind: str
-    params: tuple[float, ...]
+    #: The command line's name of the kind, and the quantities it may describe.
+    kind: ClassVar[str]
+    quantities: ClassVar[tuple[str, ...]] = ("speed", "direction")
 
-    def to_text(self) -> str:
-        """The `KIND:P1[,P2]` text this distribution parses from (exact floats)."""
-        return f"{self.kind}:{','.join(repr(float(p)) for p in self.params)}"
+    @abc.abstractmethod
+    def sample(self, key, shape=()):
+        """Samples of the given `shape` (an int or a tuple), in the distribution's own
+        units (m/s for a speed, degrees for a direction)."""
+
+    def _radians(self, key, shape):
+        # A direction's samples in radians (the runner's unit); von Mises draws radians.
+        return jnp.deg2rad(self.sample(key, shape))
 
     @property
-    def form(self) -> tuple:
-        """What a compiled draw depends on: the quantity, the kind, and for von Mises
-        whether the concentration is 0 (uniform on the circle). The parameters are not:
-        they enter as values (`constants`), so one compilation serves them all."""
-        return self.quantity, self.kind, self.kind == "vonmises" and self.params[1] == 0
+    def params(self) -> tuple[float, ...]:
+        """The parameters, in order (floats)."""
+        return tuple(float(getattr(self, f.name)) for f in dataclasses.fields(self))
 
-    def constants(self) -> np.ndarray:
-        """The sampler's constants, computed on the host from the parameters: the values
-        `sample` uses (the Rayleigh sigma, the von Mises mean in radians, kappa and Best and
-        Fisher's r; otherwise the parameters themselves)."""
-        p = self.params
-        if self.kind == "rayleigh":
-            return np.array([p[0] / math.sqrt(math.pi / 2)])  # the Rayleigh mean is sigma sqrt(pi/2)
-        if self.kind == "vonmises":
-            kappa = p[1]
-            if kappa == 0:
-                return np.zeros(3)
-            tau = 1.0 + math.sqrt(1.0 + 4.0 * kappa**2)
-            rho = (tau - math.sqrt(2.0 * tau)) / (2.0 * kappa)
-            return np.array([math.radians(p[0]), kappa, (1.0 + rho**2) / (2.0 * rho)])
-        return np.array(p, dtype=float)
+    def to_text(self) -> str:
+        """The `KIND:P1[,P2]` text of the command line (exact floats)."""
+        return f"{self.kind}:{','.join(repr(p) for p in self.params)}"
 
-    def sample(self, key, n: int):
-        """`n` samples; directions in radians, speeds in m/s."""
-        return _sample(self.form, jnp.asarray(self.constants(), dtype=jnp.result_type(float)), key, n)
+    def __repr__(self):
+        return module_repr(self)
 
 
-def _sample(form, c, key, n: int):
-    """`n` samples of a distribution of this `form` and `constants` `c` (traced)."""
-    quantity, kind, circle = form
-    dtype = jnp.result_type(float)
-    if kind == "fixed":
-        x = jnp.full((n,), c[0], dtype=dtype)
-    elif kind == "uniform":
-        x = jax.random.uniform(key, (n,), minval=c[0], maxval=c[1], dtype=dtype)
-    elif kind == "rayleigh":
-        x = c[0] * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, (n,), dtype=dtype)))
-    elif kind == "lognormal":
-        x = c[0] * jnp.exp(c[1] * jax.random.normal(key, (n,), dtype=dtype))
-    else:  # vonmises about the mean direction; concentration 0 is uniform on the circle
-        if circle:
-            return jax.random.uniform(key, (n,), minval=-math.pi, maxval=math.pi, dtype=dtype)
-        return c[0] + _von_mises(key, c[1], c[2], n, dtype)
-    return jnp.deg2rad(x) if quantity == "direction" else x
+def _shape(shape) -> tuple:
+    return (shape,) if isinstance(shape, int) else tuple(shape)
 
 
-def _von_mises(key, kappa, r, n: int, dtype, rounds: int = 40):
+class Fixed(Distribution):
+    """One value, always: `Fixed(value)` (m/s, >= 0 for a speed; degrees for a direction)."""
+
+    kind: ClassVar[str] = "fixed"
+    value: float = _param("Fixed.value")
+
+    def __check_init__(self):
+        check("Fixed.value", self.value, "", None)
+
+    def sample(self, key, shape=()):
+        return jnp.full(_shape(shape), self.value, dtype=jnp.result_type(float))
+
+
+class Uniform(Distribution):
+    """Uniform on [low, high] (low <= high; m/s with 0 <= low for a speed, degrees for a
+    direction: an interval across 0 is written like `Uniform(-10, 10)`)."""
+
+    kind: ClassVar[str] = "uniform"
+    low: float = _param("Uniform.low")
+    high: float = _param("Uniform.high")
+
+    def __check_init__(self):
+        check("Uniform.low", self.low, "", None)
+        check("Uniform.high", self.high, "", None)
+        lo, hi = concrete(self.low), concrete(self.high)
+        if lo is not None and hi is not None and not lo <= hi:
+            raise ParameterError("Uniform", "needs low <= high (an interval of directions across 0 is written like "
+                                 "Uniform(-10, 10))", [float(lo), float(hi)])
+
+    def sample(self, key, shape=()):
+        return jax.random.uniform(key, _shape(shape), minval=self.low, maxval=self.high, dtype=jnp.result_type(float))
+
+
+class Rayleigh(Distribution):
+    """Rayleigh of the given `mean` (m/s, > 0; sigma = mean / sqrt(pi/2)); speeds only."""
+
+    kind: ClassVar[str] = "rayleigh"
+    quantities: ClassVar[tuple[str, ...]] = ("speed",)
+    mean: float = _param("Rayleigh.mean")
+
+    def __check_init__(self):
+        check("Rayleigh.mean", self.mean, "must be > 0 (m/s)", lambda v: v > 0)
+
+    def sample(self, key, shape=()):
+        sigma = self.mean / math.sqrt(math.pi / 2)  # the Rayleigh mean is sigma sqrt(pi/2)
+        return sigma * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, _shape(shape), dtype=jnp.result_type(float))))
+
+
+class LogNormal(Distribution):
+    """Log-normal: the log of the speed normal, of median `median` (m/s, > 0) and standard
+    deviation `sigma` (of the log, >= 0); speeds only."""
+
+    kind: ClassVar[str] = "lognormal"
+    quantities: ClassVar[tuple[str, ...]] = ("speed",)
+    median: float = _param("LogNormal.median")
+    sigma: float = _param("LogNormal.sigma")
+
+    def __check_init__(self):
+        check("LogNormal.median", self.median, "must be > 0 (m/s)", lambda v: v > 0)
+        check("LogNormal.sigma", self.sigma, "must be >= 0", lambda v: v >= 0)
+
+    def sample(self, key, shape=()):
+        return self.median * jnp.exp(self.sigma * jax.random.normal(key, _shape(shape), dtype=jnp.result_type(float)))
+
+
+class VonMises(Distribution):
+    """Von Mises about the mean direction `mean` (degrees towards) with concentration
+    `kappa` (>= 0; 0 is uniform on the circle); directions only. Drawn by Best and
+    Fisher's (1979) rejection method."""
+
+    kind: ClassVar[str] = "vonmises"
+    quantities: ClassVar[tuple[str, ...]] = ("direction",)
+    mean: float = _param("VonMises.mean")
+    kappa: float = _param("VonMises.kappa")
+
+    def __check_init__(self):
+        check("VonMises.mean", self.mean, "", None)
+        check("VonMises.kappa", self.kappa, "must be >= 0 (the concentration)", lambda v: v >= 0)
+
+    def sample(self, key, shape=()):
+        return jnp.rad2deg(self._radians(key, shape))
+
+    def _radians(self, key, shape):
+        shape, dtype = _shape(shape), jnp.result_type(float)
+        kappa = jnp.asarray(self.kappa, dtype=dtype)
+        circle = kappa == 0
+        k = jnp.where(circle, 1.0, kappa)  # kappa 0: uniform on the circle (no rejection constants)
+        tau = 1.0 + jnp.sqrt(1.0 + 4.0 * k**2)
+        rho = (tau - jnp.sqrt(2.0 * tau)) / (2.0 * k)
+        r = (1.0 + rho**2) / (2.0 * rho)
+        about_mean = jnp.deg2rad(jnp.asarray(self.mean, dtype=dtype)) + _von_mises(key, k, r, shape, dtype)
+        return jnp.where(circle, jax.random.uniform(key, shape, minval=-math.pi, maxval=math.pi, dtype=dtype),
+                         about_mean)
+
+
+def _von_mises(key, kappa, r, shape: tuple, dtype, rounds: int = 40):
     """Von Mises samples about 0 by Best and Fisher's (1979) rejection method, vectorised:
     `rounds` proposals per sample, the first accepted kept (`r` from kappa as in
-    `Distribution.constants`). Each proposal is accepted with probability >= 0.65 for
-    every kappa, so all 40 fail with probability < 1e-18 (such a sample would take the
-    last proposal)."""
-    u = jax.random.uniform(key, (3, rounds, n), dtype=dtype, minval=1e-300)
+    `VonMises._radians`). Each proposal is accepted with probability >= 0.65 for every
+    kappa, so all 40 fail with probability < 1e-18 (such a sample would take the last
+    proposal)."""
+    u = jax.random.uniform(key, (3, rounds, *shape), dtype=dtype, minval=1e-300)
     z = jnp.cos(math.pi * u[0])
     f = (1.0 + r * z) / (r + z)
     c = kappa * (r - f)
@@ -114,51 +201,35 @@ def _von_mises(key, kappa, r, n: int, dtype, rounds: int = 40):
     return jnp.take_along_axis(theta, first[None], axis=0)[0]
 
 
-def parse_distribution(text: str, quantity: str) -> Distribution:
-    """Parse a distribution's text, `KIND:P1[,P2]` (kinds and rules in `Distribution`).
+#: The distributions by their command-line kind.
+KINDS = {cls.kind: cls for cls in (Fixed, Uniform, Rayleigh, LogNormal, VonMises)}
 
-    **Arguments:** `text` for example "rayleigh:0.5" (m/s) or "uniform:0,360" (degrees);
-    `quantity` "speed" or "direction".
 
-    **Returns:** a `Distribution`; a `ParameterError` naming the rule broken otherwise.
-    """
-    if quantity not in ("speed", "direction"):
-        raise ParameterError("quantity", 'must be "speed" or "direction"', quantity)
+def as_distribution(value, quantity: str) -> Distribution:
+    """A run's `speed` or `direction` argument as a `Distribution` checked for the
+    quantity: a `Distribution` of a kind this quantity takes (a speed >= 0), or a plain
+    number, meaning that fixed value (m/s, or degrees towards: `Fixed(value)`). Anything
+    else (text, a bool, None, a list, ...) raises a `ParameterError` naming the
+    distribution and the types accepted."""
     field = f"current {quantity} distribution"
-    kinds = _SPEED_KINDS if quantity == "speed" else _DIRECTION_KINDS
-    if not isinstance(text, str) or ":" not in text:
-        raise ParameterError(field, f"must look like KIND:PARAMS with KIND one of {', '.join(kinds)}", text)
-    kind, _, rest = text.partition(":")
-    kind = kind.strip().lower()
-    if kind not in kinds:
-        raise ParameterError(field, f"unknown kind {kind!r} (expected one of {', '.join(kinds)})", text)
-    try:
-        params = tuple(float(x) for x in rest.split(","))
-    except ValueError:
-        raise ParameterError(field, "parameters must be numbers", text) from None
-    if len(params) != kinds[kind]:
-        raise ParameterError(field, f"{kind} takes {kinds[kind]} parameter(s)", text)
-    if not all(math.isfinite(x) for x in params):
-        raise ParameterError(field, "parameters must be finite", text)
-    ok = {
-        ("speed", "fixed"): params[0] >= 0,
-        ("speed", "uniform"): 0 <= params[0] <= params[-1],
-        ("speed", "rayleigh"): params[0] > 0,
-        ("speed", "lognormal"): params[0] > 0 and params[-1] >= 0,
-        ("direction", "fixed"): True,
-        ("direction", "uniform"): params[0] <= params[-1],
-        ("direction", "vonmises"): params[-1] >= 0,
-    }[(quantity, kind)]
-    if not ok:
-        rules = {
-            "fixed": "speed must be >= 0",
-            "uniform": "needs 0 <= A <= B (m/s)" if quantity == "speed"
-            else "needs A <= B (degrees; an interval across 0 is written like uniform:-10,10)",
-            "rayleigh": "mean must be > 0", "lognormal": "needs MEDIAN > 0 and SIGMA >= 0",
-            "vonmises": "concentration must be >= 0",
-        }
-        raise ParameterError(field, rules[kind], text)
-    return Distribution(quantity=quantity, kind=kind, params=params)
+    unit = "m/s" if quantity == "speed" else "degrees towards"
+    if _is_number(value):
+        check(field, value, "", None)
+        value = Fixed(float(value))
+    if not isinstance(value, Distribution):
+        example = "remus_jax.Rayleigh(0.5)" if quantity == "speed" else "remus_jax.Uniform(0, 360)"
+        also = (f"; text such as {value!r} is the command line's form of it" if isinstance(value, str) else "")
+        raise ParameterError(field, f"must be a remus_jax.Distribution (for example {example}) or a number (a fixed "
+                             f"value, {unit}){also}", value if isinstance(value, str) else type(value).__name__)
+    if quantity not in value.quantities:
+        raise ParameterError(field, f"{type(value).__name__} is a distribution of current "
+                             f"{' or '.join(value.quantities)}, not of {quantity}", value.to_text())
+    if quantity == "speed":
+        low = value.value if isinstance(value, Fixed) else value.low if isinstance(value, Uniform) else None
+        if low is not None and concrete(low) is not None and not low >= 0:
+            rule = "speed must be >= 0" if isinstance(value, Fixed) else "needs 0 <= low <= high (m/s)"
+            raise ParameterError(field, rule, value.to_text())
+    return value
 
 
 def _is_number(value) -> bool:
@@ -168,101 +239,45 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def as_distribution(value, quantity: str) -> Distribution:
-    """A run's `speed` or `direction` argument as a checked `Distribution`: a
-    `Distribution` (its quantity and parameters checked as `parse_distribution` checks
-    text), its text (`parse_distribution`), or a plain number, meaning that fixed value
-    (m/s, or degrees towards: `fixed:VALUE`). Anything else (a bool, None, a list, ...)
-    raises a `ParameterError` naming the distribution and the types accepted."""
-    field = f"current {quantity} distribution"
-    unit = "m/s" if quantity == "speed" else "degrees towards"
-    if isinstance(value, Distribution):
-        if value.quantity != quantity:
-            raise ParameterError(field, f"is a distribution of current {value.quantity}, not of {quantity}", value)
-        params = value.params if isinstance(value.params, (tuple, list)) else (value.params,)
-        if not all(_is_number(p) for p in params):
-            raise ParameterError(field, "a Distribution's params must be numbers", value.params)
-        return parse_distribution(f"{value.kind}:{','.join(repr(float(p)) for p in params)}", quantity)
-    if isinstance(value, str):
-        return parse_distribution(value, quantity)
-    if _is_number(value):
-        return parse_distribution(f"fixed:{float(value)!r}", quantity)
-    raise ParameterError(field, f"must be a remus_jax.Distribution, its text (for example "
-                         f"{'rayleigh:0.5' if quantity == 'speed' else 'uniform:0,360'!r}) or a number (a fixed "
-                         f"value, {unit})", type(value).__name__)
-
-
 def as_variation(value) -> GaussMarkov | None:
-    """A run's `variation` argument as a checked `GaussMarkov`, or None for a steady
-    current: None, "steady", a `GaussMarkov` (its fields checked as its text is) or its
-    text; anything else raises a `ParameterError` naming `current variation`."""
-    if value is None:
-        return None
-    if isinstance(value, GaussMarkov):
-        fields = (value.tau, value.speed_sigma, value.direction_sigma_deg)
-        if not all(_is_number(x) for x in fields):
-            raise ParameterError("current variation", "a GaussMarkov's fields must be numbers", fields)
-        return parse_current_variation("gauss-markov:" + ",".join(repr(float(x)) for x in fields))
-    if isinstance(value, str):
-        return parse_current_variation(value)
-    raise ParameterError("current variation", 'must be None, "steady", a remus_jax.GaussMarkov or its text '
-                         '"gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', type(value).__name__)
+    """A run's `variation` argument: None (a steady current) or a `GaussMarkov`; anything
+    else raises a `ParameterError` naming `current variation`."""
+    if value is None or isinstance(value, GaussMarkov):
+        return value
+    also = f"; text such as {value!r} is the command line's form of it" if isinstance(value, str) else ""
+    raise ParameterError("current variation", "must be None (a steady current) or a remus_jax.GaussMarkov" + also,
+                         value if isinstance(value, str) else type(value).__name__)
 
 
-@dataclasses.dataclass(frozen=True)
-class GaussMarkov:
+class GaussMarkov(eqx.Module):
     """A slowly varying current: speed and direction each follow a first-order
     Gauss-Markov (Ornstein-Uhlenbeck) process about the sample's own values.
 
     **Arguments:** `tau` (s, > 0) the correlation time; `speed_sigma` (m/s, >= 0) and
-    `direction_sigma_deg` (degrees, >= 0) the stationary standard deviations (checked by
-    `parse_current_variation`, which builds it from its text). The
+    `direction_sigma_deg` (degrees, >= 0) the stationary standard deviations. The
     process is sampled exactly on the run's save grid (step dt):
     `x[k+1] = m + (x[k] - m) a + sigma sqrt(1 - a^2) xi`, `a = exp(-dt / tau)`,
     starting at the mean `m`; the speed is reflected at 0. Between the nodes the
     earth-frame current velocity is interpolated linearly (`remus_jax.CurrentPath`).
-    Text form: `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`.
+    `to_text()` is the command line's form, `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`.
     """
 
-    tau: float
-    speed_sigma: float
-    direction_sigma_deg: float
+    tau: float = _param("GaussMarkov.tau")
+    speed_sigma: float = _param("GaussMarkov.speed_sigma")
+    direction_sigma_deg: float = _param("GaussMarkov.direction_sigma_deg")
+
+    def __check_init__(self):
+        check("GaussMarkov.tau", self.tau, "must be > 0 (the correlation time, s)", lambda v: v > 0)
+        check("GaussMarkov.speed_sigma", self.speed_sigma, "must be >= 0 (a standard deviation, m/s)",
+              lambda v: v >= 0)
+        check("GaussMarkov.direction_sigma_deg", self.direction_sigma_deg,
+              "must be >= 0 (a standard deviation, degrees)", lambda v: v >= 0)
 
     def to_text(self) -> str:
         return f"gauss-markov:{self.tau!r},{self.speed_sigma!r},{self.direction_sigma_deg!r}"
 
-
-def parse_current_variation(text: str) -> GaussMarkov | None:
-    """Parse the text of a current's variation in time.
-
-    **Arguments:** `text` "steady" or `gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG`
-    (TAU s > 0; the standard deviations in m/s and degrees, >= 0).
-
-    **Returns:** None for "steady", else a `GaussMarkov`; a `ParameterError` naming the
-    rule for any other text.
-    """
-    field = "current variation"
-    if not isinstance(text, str):
-        raise ParameterError(field, 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', text)
-    if text.strip().lower() == "steady":
-        return None
-    kind, _, rest = text.partition(":")
-    if kind.strip().lower() != "gauss-markov":
-        raise ParameterError(field, 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"', text)
-    try:
-        params = tuple(float(x) for x in rest.split(","))
-    except ValueError:
-        raise ParameterError(field, "parameters must be numbers", text) from None
-    if len(params) != 3:
-        raise ParameterError(field, "gauss-markov takes 3 parameters: TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG", text)
-    tau, ss, ds = params
-    if not all(math.isfinite(x) for x in params):
-        raise ParameterError(field, "parameters must be finite", text)
-    if not tau > 0:
-        raise ParameterError(field, "TAU (the correlation time, s) must be > 0", text)
-    if ss < 0 or ds < 0:
-        raise ParameterError(field, "the standard deviations must be >= 0", text)
-    return GaussMarkov(tau=tau, speed_sigma=ss, direction_sigma_deg=ds)
+    def __repr__(self):
+        return module_repr(self)
 
 
 #: Standard deviations of the default disturbance: v_r and r per unit U0 (r in 1/m), psi in degrees.
@@ -280,14 +295,14 @@ def disturbance_sigma(U0: float, disturbance: str) -> np.ndarray:
                      math.radians(DEFAULT_DISTURBANCE["psi_deg"])])
 
 
-# The distributions' forms are static and their constants traced: one compilation per
-# form (and number of samples), whatever the parameters.
-@functools.partial(jax.jit, static_argnames=("speed", "direction", "varying", "n_grid"))
-def _draw(key, index, sigma, dt, speed_c, direction_c, gm_c, *, speed, direction, varying, n_grid):
+# The distributions are arguments (pytrees): their kinds are compiled, their parameters
+# traced, so one compilation per pair of kinds (and number of samples) serves every value.
+@functools.partial(jax.jit, static_argnames=("varying", "n_grid"))
+def _draw(key, index, sigma, dt, speed, direction, gm_c, *, varying, n_grid):
     def one(i):
         ks, kd, kn, kg = jax.random.split(jax.random.fold_in(key, i), 4)
-        s = _sample(speed, speed_c, ks, 1)[0]
-        d = _sample(direction, direction_c, kd, 1)[0]
+        s = speed.sample(ks, (1,))[0]
+        d = direction._radians(kd, (1,))[0]
         dist = jax.random.normal(kn, (3,), dtype=sigma.dtype) * sigma
         if not varying:
             return s, d, dist, None, None
@@ -314,7 +329,8 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     depends on (seed, i) only.
 
     **Arguments:** `seed` the run's seed; `start`, `stop` the sample indices; `speed`,
-    `direction` the current's `Distribution`s; `U0` (m/s) scales the disturbance;
+    `direction` the current's `Distribution`s (m/s, degrees towards; a number is that
+    fixed value); `U0` (m/s) scales the disturbance;
     `disturbance` "default" or "none"; `variation` a `GaussMarkov` or None; `ts` the
     uniform save grid (s) the Gauss-Markov path is sampled on.
 
@@ -322,6 +338,8 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     `disturbance` (n, 3) = (dv_r, dr, dpsi), and with a `variation`, the current velocity
     `path_cx`, `path_cy` (n, len(ts)) on `ts`.
     """
+    speed, direction = as_distribution(speed, "speed"), as_distribution(direction, "direction")
+    variation = as_variation(variation)
     sigma = jnp.asarray(disturbance_sigma(U0, disturbance), dtype=jnp.result_type(float))
     index = jnp.arange(check_count("start", start, 0), check_count("stop", stop, 0))
     n_grid = 0 if variation is None else len(ts)
@@ -329,10 +347,8 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     dtype = jnp.result_type(float)
     gm_c = np.zeros(3) if variation is None else np.array([variation.tau, variation.speed_sigma,
                                                            math.radians(variation.direction_sigma_deg)])
-    s, d, dist, cx, cy = _draw(jax.random.key(check_count("seed", seed, None)), index, sigma, dt,
-                               jnp.asarray(speed.constants(), dtype=dtype), jnp.asarray(direction.constants(), dtype=dtype),
-                               jnp.asarray(gm_c, dtype=dtype), speed=speed.form, direction=direction.form,
-                               varying=variation is not None, n_grid=n_grid)
+    s, d, dist, cx, cy = _draw(jax.random.key(check_count("seed", seed, None)), index, sigma, dt, speed, direction,
+                               jnp.asarray(gm_c, dtype=dtype), varying=variation is not None, n_grid=n_grid)
     out = {"current_speed": np.asarray(s), "current_direction": np.asarray(d), "disturbance": np.asarray(dist)}
     if variation is not None:
         out["path_cx"], out["path_cy"] = np.asarray(cx), np.asarray(cy)
@@ -344,7 +360,8 @@ def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distrib
     `run_montecarlo` makes.
 
     **Arguments:** `key_or_seed` the run's seed (an integer); `n` the number of samples
-    (>= 1); `speed`, `direction` the `Distribution`s.
+    (>= 1); `speed`, `direction` the `Distribution`s (for example `Rayleigh(0.5)` m/s
+    and `Uniform(0, 360)` degrees towards; a number is that fixed value).
 
     **Returns:** a `Current` with leaves of shape (n,) (m/s, rad).
     """
@@ -364,9 +381,8 @@ def sample_disturbances(key_or_seed, n: int, U0: float, disturbance: str = "defa
 
     **Returns:** a numpy array of shape (n, 3): (dv_r m/s, dr rad/s, dpsi rad).
     """
-    fixed = Distribution("speed", "fixed", (0.0,))
-    x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=fixed, direction=Distribution("direction", "fixed", (0.0,)),
-                      U0=U0, disturbance=disturbance)
+    x = sample_inputs(_seed(key_or_seed), 0, check_count("n", n), speed=Fixed(0.0), direction=Fixed(0.0), U0=U0,
+                      disturbance=disturbance)
     return x["disturbance"]
 
 

@@ -91,12 +91,13 @@ def run(args) -> int:
     import optax
 
     import remus_jax as rj
+    from remus_jax.cli._distributions import parse_distribution
 
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
     thrust = _common.thrust(args, vehicle)
-    speed = rj.parse_distribution(args.current_speed_dist, "speed")
-    direction = rj.parse_distribution(args.current_direction_dist, "direction")
+    speed = parse_distribution(args.current_speed_dist, "speed")
+    direction = parse_distribution(args.current_direction_dist, "direction")
     gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k) is not None}
     pilot = rj.HeadingAutopilot(**gains)
     if args.autopilot == "los":

@@ -112,15 +112,16 @@ def run(args) -> int:
 
     import remus_jax as rj
     from remus_jax._montecarlo import stored_config
+    from remus_jax.cli._distributions import parse_current_variation, parse_distribution
 
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
     base, label = _common.base_vehicle(args)
     thrust = _common.thrust(args, base)
-    speed = rj.parse_distribution(args.current_speed_dist, "speed")
-    direction = rj.parse_distribution(args.current_direction_dist, "direction")
-    variation = rj.parse_current_variation(args.current_variation)
+    speed = parse_distribution(args.current_speed_dist, "speed")
+    direction = parse_distribution(args.current_direction_dist, "direction")
+    variation = parse_current_variation(args.current_variation)
     controller = _controller(args)
     devices = _common.devices(args.devices, every_process=True)
     designs = {"nominal": base}
