@@ -58,6 +58,9 @@ class Distribution(eqx.Module):
     `Uniform`, `VonMises`. `sample(key, shape)` draws samples (pure jax: `jit` and `vmap`
     apply; the parameters are leaves, so one compilation serves every value);
     `to_text()` is the command line's form of it (`rayleigh:0.5`).
+
+    **Arguments:** those of the subclass built (each a real number, checked when built;
+    a `ParameterError` names the field, for example `Rayleigh.mean`).
     """
 
     #: The command line's name of the kind, and the quantities it may describe.
@@ -91,7 +94,10 @@ def _shape(shape) -> tuple:
 
 
 class Fixed(Distribution):
-    """One value, always: `Fixed(value)` (m/s, >= 0 for a speed; degrees for a direction)."""
+    """One value, always.
+
+    **Arguments:** `value` (m/s, >= 0 for a speed; degrees for a direction; finite).
+    """
 
     kind: ClassVar[str] = "fixed"
     value: float = _param("Fixed.value")
@@ -104,8 +110,11 @@ class Fixed(Distribution):
 
 
 class Uniform(Distribution):
-    """Uniform on [low, high] (low <= high; m/s with 0 <= low for a speed, degrees for a
-    direction: an interval across 0 is written like `Uniform(-10, 10)`)."""
+    """Uniform on [low, high].
+
+    **Arguments:** `low`, `high` (low <= high; m/s with 0 <= low for a speed, degrees for
+    a direction: an interval across 0 is written like `Uniform(-10, 10)`).
+    """
 
     kind: ClassVar[str] = "uniform"
     low: float = _param("Uniform.low")
@@ -124,7 +133,10 @@ class Uniform(Distribution):
 
 
 class Rayleigh(Distribution):
-    """Rayleigh of the given `mean` (m/s, > 0; sigma = mean / sqrt(pi/2)); speeds only."""
+    """Rayleigh, speeds only: sigma = mean / sqrt(pi/2).
+
+    **Arguments:** `mean` (m/s, > 0).
+    """
 
     kind: ClassVar[str] = "rayleigh"
     quantities: ClassVar[tuple[str, ...]] = ("speed",)
@@ -139,8 +151,10 @@ class Rayleigh(Distribution):
 
 
 class LogNormal(Distribution):
-    """Log-normal: the log of the speed normal, of median `median` (m/s, > 0) and standard
-    deviation `sigma` (of the log, >= 0); speeds only."""
+    """Log-normal, speeds only: the log of the speed is normal.
+
+    **Arguments:** `median` (m/s, > 0) and `sigma` (the standard deviation of the log, >= 0).
+    """
 
     kind: ClassVar[str] = "lognormal"
     quantities: ClassVar[tuple[str, ...]] = ("speed",)
@@ -156,9 +170,11 @@ class LogNormal(Distribution):
 
 
 class VonMises(Distribution):
-    """Von Mises about the mean direction `mean` (degrees towards) with concentration
-    `kappa` (>= 0; 0 is uniform on the circle); directions only. Drawn by Best and
-    Fisher's (1979) rejection method."""
+    """Von Mises, directions only, drawn by Best and Fisher's (1979) rejection method.
+
+    **Arguments:** `mean` the mean direction (degrees towards); `kappa` the concentration
+    (>= 0; 0 is uniform on the circle).
+    """
 
     kind: ClassVar[str] = "vonmises"
     quantities: ClassVar[tuple[str, ...]] = ("direction",)
