@@ -102,7 +102,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
         # The message names what was called (a LineOfSight, not the autopilot it builds).
         classes = {"Rudder": "a Rudder", "Current.from_degrees": "a Current", "Current": "a Current",
                    "HeadingAutopilot": "a HeadingAutopilot", "LineOfSight": "a LineOfSight"}
-        where = classes.get(name, name)
+        where = classes.get(name, name.removesuffix(" of a batch"))
         assert message.startswith(f"jax_enable_x64: {where} needs float64"), message
 
 
