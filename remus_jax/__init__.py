@@ -81,7 +81,6 @@ _EXPORTS = {
     "classify": ("._equilibria", "classify"),
     "default_starts": ("._equilibria", "default_starts"),
     "find_equilibria": ("._equilibria", "find_equilibria"),
-    "find_equilibria_batch": ("._equilibria", "find_equilibria_batch"),
     "turning_circle": ("._equilibria", "turning_circle"),
     "ParameterError": ("._errors", "ParameterError"),
     "PhysicsWarning": ("._errors", "PhysicsWarning"),
@@ -133,10 +132,13 @@ _EXPORTS = {
     "STORE_FORMAT": ("._montecarlo", "STORE_FORMAT"),
     "Distribution": ("._montecarlo", "Distribution"),
     "GaussMarkov": ("._montecarlo", "GaussMarkov"),
+    "Fixed": ("._montecarlo", "Fixed"),
+    "Uniform": ("._montecarlo", "Uniform"),
+    "Rayleigh": ("._montecarlo", "Rayleigh"),
+    "LogNormal": ("._montecarlo", "LogNormal"),
+    "VonMises": ("._montecarlo", "VonMises"),
     "MonteCarloResult": ("._montecarlo", "MonteCarloResult"),
     "load_montecarlo": ("._montecarlo", "load_montecarlo"),
-    "parse_current_variation": ("._montecarlo", "parse_current_variation"),
-    "parse_distribution": ("._montecarlo", "parse_distribution"),
     "run_montecarlo": ("._montecarlo", "run_montecarlo"),
     "sample_currents": ("._montecarlo", "sample_currents"),
     "sample_disturbances": ("._montecarlo", "sample_disturbances"),
@@ -242,7 +244,7 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         stability_map,
     )
     from ._design import FRONT_FAMILIES, MOVABLE_CONSTRAINTS, DesignFront, MovableDesign, design_front, movable_rudder
-    from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, find_equilibria_batch, turning_circle
+    from ._equilibria import Equilibrium, TurningCircle, classify, default_starts, find_equilibria, turning_circle
     from ._compilation_cache import enable_compilation_cache
     from ._errors import ParameterError, PhysicsWarning, StoreError, VehicleFileError
     from ._fields import body_current, eq11, ground_velocity, kinematics, rates, relative_velocity
@@ -285,11 +287,14 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         DEFAULT_DISTURBANCE,
         STORE_FORMAT,
         Distribution,
+        Fixed,
         GaussMarkov,
+        LogNormal,
         MonteCarloResult,
+        Rayleigh,
+        Uniform,
+        VonMises,
         load_montecarlo,
-        parse_current_variation,
-        parse_distribution,
         run_montecarlo,
         sample_currents,
         sample_disturbances,
@@ -367,7 +372,7 @@ def __dir__():
     return sorted(set(globals()) | set(__all__) | set(_SUBMODULES))
 
 
-__version__ = "0.2.0"
+from ._version import __version__  # noqa: E402  (one place: remus_jax/_version.py)
 
 __all__ = [
     # vehicles and files
@@ -384,7 +389,7 @@ __all__ = [
     "thrust_for_speed", "forward_speed", "straight_equilibrium", "jacobian", "jacobian_x0", "eigenvalues",
     "StabilityCriteria", "stability_criteria", "is_straight_line_stable", "sway_yaw_eigenvalues",
     "stability_margin", "margin_constraints", "Equilibrium", "TurningCircle", "turning_circle", "classify",
-    "default_starts", "find_equilibria", "find_equilibria_batch", "Analysis", "analyse",
+    "default_starts", "find_equilibria", "Analysis", "analyse",
     # integration
     "AbstractBatchMethod", "BatchSolution", "Lanes", "OneSystem", "Vmap", "METHODS", "STATUS_NAMES", "Trajectory", "simulate",
     "simulate_final", "LinearTails", "linear_tails",
@@ -417,7 +422,7 @@ __all__ = [
     "CODESIGN_PARAMETERS", "DEFAULT_CODESIGN_BOUNDS", "closed_loop_cost", "ClosedLoopCost", "codesign",
     "codesign_parameters", "apply_codesign", "CodesignRun", "CodesignResult",
     # Monte Carlo
-    "Distribution", "GaussMarkov", "DEFAULT_DISTURBANCE", "parse_distribution", "parse_current_variation",
+    "Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "DEFAULT_DISTURBANCE",
     "sample_currents", "sample_disturbances", "sample_inputs", "MonteCarloResult", "run_montecarlo",
     "STORE_FORMAT", "load_montecarlo",
     # errors and settings

@@ -18,7 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._current import CalmWater
-from ._equilibria import Equilibrium, equilibria_of
+from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import simulate
@@ -26,7 +26,7 @@ from ._integrate._tails import tails_of
 from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
 from ._sharding import check_devices, device_map, gather, put
-from ._stability import jacobian_x0_of
+from ._stability import jacobian_x0
 from ._vehicle import Vehicle, check_single
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
@@ -222,7 +222,7 @@ def phase_portrait(
     if dtype == "float32" and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
-    eqs = tuple(equilibria_of(model))
+    eqs = tuple(find_equilibria(model))
     tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if linear_tail else None
     final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,
                                                dtype, tails)
@@ -340,7 +340,7 @@ def stable_manifold(vehicle: Vehicle, thrust, box=None, *, seeds: int = 31, eps:
     model = compile_model(vehicle, thrust)
     U0 = float(model.U0)
     b = _check_box(DEFAULT_BOX) * U0 if box is None else _check_box(box)
-    w, vecs = np.linalg.eig(np.asarray(jacobian_x0_of(model)))
+    w, vecs = np.linalg.eig(np.asarray(jacobian_x0(model)))
     if np.sum(w.real > 0) != 1 or np.sum(w.real < 0) != 2 or np.any(np.abs(w.imag) > 0):
         raise ParameterError("vehicle", "x0 must be a saddle with a 2-D stable manifold (one unstable eigenvalue)")
     e1 = np.real(vecs[:, int(np.argmin(w.real))])

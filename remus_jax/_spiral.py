@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._continuation import Branch, PseudoArclength, continuation, switch_branch
-from ._equilibria import _scaled_rates, equilibria_of, find_equilibria, find_equilibria_batch, turning_circle
+from ._equilibria import _scaled_rates, find_equilibria, turning_circle
 from ._errors import ParameterError
 from ._model import _compile, compile_model
 from ._vehicle import Vehicle, check_single, scale_rudder
@@ -417,7 +417,7 @@ def spiral_curve(
     A batch of vehicles (leaves with one leading axis, e.g. `remus_jax.stack_vehicles`)
     is continued in two vmapped compiled calls (`continuation` of a batch), one per direction,
     each vehicle with its own step control and status, and the equilibria at the bounds
-    in one call per bound (`find_equilibria_batch`); a further piece of a curve, where one
+    in one call per bound (`find_equilibria` of the batch); a further piece of a curve, where one
     starts at a bound, is one more (unbatched) march. Item i of the result is the curve
     `spiral_curve` gives vehicle i alone, at the batch's shared rudder bounds.
 
@@ -453,7 +453,7 @@ def spiral_curve(
     args = (vehicle, model.thrust, jnp.asarray(_RUDDER))
     halves = [continuation(F, np.array([1.0, 0.0, 0.0]), 0.0, args, direction=d, **opts) if live else None
               for d, live in ((1, hi > 0), (-1, lo < 0))]
-    at_bounds = {b: equilibria_of(model, rudder=b) for b in (lo, hi)}
+    at_bounds = {b: find_equilibria(model, rudder=b) for b in (lo, hi)}
     return _curve(F, args, opts, halves, at_bounds, float(model.thrust), float(model.U0))
 
 
@@ -472,7 +472,7 @@ def _spiral_curves(vehicles, b, thrust, rudder_bounds, ds_max, max_points) -> Sp
     x0 = np.tile([1.0, 0.0, 0.0], (b, 1))
     runs = [continuation(F, x0, 0.0, args, direction=d, **opts) if live else [None] * b
             for d, live in ((1, hi > 0), (-1, lo < 0))]
-    at_bounds = {bd: find_equilibria_batch(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
+    at_bounds = {bd: find_equilibria(vehicles, models.thrust, rudder=bd) for bd in (lo, hi)}
     T, U0 = np.asarray(models.thrust), np.asarray(models.U0)
     curves = []
     for k in range(b):

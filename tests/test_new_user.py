@@ -70,7 +70,7 @@ calls = {
     "stability_map": lambda: rj.stability_map(v, [1.0, 2.0], [1.0, 2.0]),
     "eigenvalue_gradients": lambda: rj.eigenvalue_gradients(v, T),
     "find_equilibria": lambda: rj.find_equilibria(v, T),
-    "find_equilibria_batch": lambda: rj.find_equilibria_batch(batch, T),
+    "find_equilibria of a batch": lambda: rj.find_equilibria(batch, T),
     "analyse": lambda: rj.analyse(v, T),
     "compile_model": lambda: rj.compile_model(v, T),
     "thrust_for_speed": lambda: rj.thrust_for_speed(v, 1.5),
@@ -100,7 +100,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
         # The message names what was called (a LineOfSight, not the autopilot it builds).
         classes = {"Rudder": "a Rudder", "Current.from_degrees": "a Current", "Current": "a Current",
                    "HeadingAutopilot": "a HeadingAutopilot", "LineOfSight": "a LineOfSight"}
-        where = classes.get(name, name)
+        where = classes.get(name, name.removesuffix(" of a batch"))
         assert message.startswith(f"jax_enable_x64: {where} needs float64"), message
 
 
@@ -446,11 +446,16 @@ def test_save_vehicle_to_an_unwritable_path_names_the_path(cfd, tmp_path):
 
 
 def test_an_inverted_uniform_direction_gets_a_message_of_its_own():
+    from remus_jax.cli._distributions import parse_distribution
+
     with pytest.raises(rj.ParameterError) as e:
-        rj.parse_distribution("uniform:360,0", "direction")
+        parse_distribution("uniform:360,0", "direction")
     assert "speed" not in e.value.rule and "degrees" in e.value.rule and "A <= B" in e.value.rule
     with pytest.raises(rj.ParameterError, match=r"0 <= A <= B \(m/s\)"):
-        rj.parse_distribution("uniform:-1,2", "speed")
+        parse_distribution("uniform:-1,2", "speed")
+    with pytest.raises(rj.ParameterError, match="Uniform: needs low <= high") as e:
+        rj.Uniform(360, 0)
+    assert "Uniform(-10, 10)" in e.value.rule
 
 
 def test_negative_inertia_is_refused_even_when_the_sum_is_positive():
@@ -492,8 +497,7 @@ _FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
         (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), "2"), "n"),
         (lambda v, T: rj.AugmentedLagrangian(max_outer=1.5), "max_outer"),
         (lambda v, T: rj.AugmentedLagrangian(max_inner=10.5), "max_inner"),
-        (lambda v, T: rj.sample_currents(0, 2.5, rj.parse_distribution("rayleigh:0.5", "speed"),
-                                         rj.parse_distribution("uniform:0,360", "direction")), "n"),
+        (lambda v, T: rj.sample_currents(0, 2.5, rj.Rayleigh(0.5), rj.Uniform(0, 360)), "n"),
         (lambda v, T: rj.sample_disturbances(0, float("nan"), 1.5), "n"),
     ],
 )

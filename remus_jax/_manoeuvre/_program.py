@@ -20,7 +20,7 @@ from .._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAIL
 from .._misc import pad_to_multiple
 from .._model import Model
 from .._sharding import device_map, gather, put
-from .._stability import hurwitz_stable, jacobian_of
+from .._stability import hurwitz_stable, jacobian
 from ._setup import _Setup
 
 NOT_REACHED, NOT_SETTLED = 5, 6
@@ -226,7 +226,7 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
     (`remus_jax._equilibria.equilibrium_from`, as `remus_jax.find_equilibria`). **Returns:** `(equilibrium (3,), settled)`, settled
     when Newton converged, `nu` is within `SETTLE_REACH` settle_tol U0 of it and it is stable."""
     eq, converged = equilibrium_from(model, nu / model.U0, rudder, rtol, atol, max_steps)
-    stable = hurwitz_stable(jacobian_of(model, eq, rudder))
+    stable = hurwitz_stable(jacobian(model, nu=eq, rudder=rudder))
     close = jnp.max(jnp.abs(nu - eq)) <= SETTLE_REACH * settle_tol * model.U0
     return eq, converged & stable & close
 

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._current import Current, CurrentPath
-from .._equilibria import equilibria_of
+from .._equilibria import find_equilibria
 from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
@@ -65,7 +65,8 @@ from ._closed_loop import (
     controller_config,
     device_order,
 )
-from ._sampling import Distribution, GaussMarkov, as_distribution, as_variation, disturbance_sigma, sample_inputs
+from ._sampling import (Distribution, GaussMarkov, Rayleigh, Uniform, as_distribution, as_variation, disturbance_sigma,
+                        sample_inputs)
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 from ._store import (
     MonteCarloStore,
@@ -127,10 +128,10 @@ def run_montecarlo(
     thrust,
     samples: int,
     *,
-    speed: Distribution | str = "rayleigh:0.5",
-    direction: Distribution | str = "uniform:0,360",
+    speed: Distribution | float = Rayleigh(0.5),
+    direction: Distribution | float = Uniform(0.0, 360.0),
     disturbance: str = "default",
-    variation: GaussMarkov | str | None = None,
+    variation: GaussMarkov | None = None,
     horizon: float = 300.0,
     corridor: float = 10.0,
     seed: int = 0,
@@ -156,11 +157,10 @@ def run_montecarlo(
 
     - `vehicle` a single vehicle; `thrust` T (N, > 0); `samples` the number of samples
       (a whole number >= 1).
-    - `speed`, `direction` the current's distributions (`Distribution` or its text;
-      default `"rayleigh:0.5"` m/s towards `"uniform:0,360"` degrees), or a plain number
-      meaning that fixed value (`speed=0.5` is `"fixed:0.5"`); `variation` a
-      `GaussMarkov` (or its text) for a slowly varying current, None (default) or
-      "steady" for a steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`)
+    - `speed`, `direction` the current's distributions (values: default `Rayleigh(0.5)`
+      m/s towards `Uniform(0, 360)` degrees), or a plain number meaning that fixed value
+      (`speed=0.5` is `Fixed(0.5)`); `variation` a `GaussMarkov` for a slowly varying
+      current, None (default) for a steady one; `disturbance` "default" (normal, `DEFAULT_DISTURBANCE`)
       or "none".
     - `horizon` (s, > 0, default 300) the time integrated; `corridor` (m, > 0, default
       10) the half-width of the corridor about the intended track; `seed` (default 0).
@@ -317,7 +317,7 @@ def run_montecarlo(
                 config = stored_config(store) or config
 
     dtype = jnp.result_type(float)
-    tails = tails_of(model, equilibria_of(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
+    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
     if controller is None:
