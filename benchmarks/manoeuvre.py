@@ -220,7 +220,7 @@ def main(argv=None):
         "reference": f"scipy DOP853 rtol 1e-12 on {m} items spread evenly over the grid",
         "quantities": list(QUANTITIES),
         "failed": int(np.sum(~res.ok)),
-        "status_counts": {rj.MANOEUVRE_STATUS_NAMES[int(s)]: int(c) for s, c in
+        "status_counts": {rj.Status(int(s)).name: int(c) for s, c in
                           zip(*np.unique(res.status, return_counts=True))},
         "tactical_diameter_m_range": [float(np.nanmin(res.tactical_diameter)), float(np.nanmax(res.tactical_diameter))],
     }

@@ -27,7 +27,6 @@ from typing import TYPE_CHECKING
 _EXPORTS = {
     "Analysis": ("._analysis", "Analysis"),
     "analyse": ("._analysis", "analyse"),
-    "CONTINUATION_STATUS_NAMES": ("._continuation", "STATUS_NAMES"),
     "Branch": ("._continuation", "Branch"),
     "BranchPoint": ("._continuation", "BranchPoint"),
     "Fold": ("._continuation", "Fold"),
@@ -95,7 +94,6 @@ _EXPORTS = {
     "rates": ("._fields", "rates"),
     "relative_velocity": ("._fields", "relative_velocity"),
     "METHODS": ("._integrate", "METHODS"),
-    "STATUS_NAMES": ("._integrate", "STATUS_NAMES"),
     "AbstractBatchMethod": ("._integrate", "AbstractBatchMethod"),
     "BatchSolution": ("._integrate", "BatchSolution"),
     "Lanes": ("._integrate", "Lanes"),
@@ -106,7 +104,6 @@ _EXPORTS = {
     "linear_tails": ("._integrate", "linear_tails"),
     "simulate": ("._integrate", "simulate"),
     "simulate_final": ("._integrate", "simulate_final"),
-    "MANOEUVRE_STATUS_NAMES": ("._manoeuvre", "MANOEUVRE_STATUS_NAMES"),
     "RudderRamp": ("._manoeuvre", "RudderRamp"),
     "TurningTest": ("._manoeuvre", "TurningTest"),
     "turning_test": ("._manoeuvre", "turning_test"),
@@ -167,7 +164,7 @@ _EXPORTS = {
     "straight_equilibrium": ("._stability", "straight_equilibrium"),
     "sway_yaw_eigenvalues": ("._stability", "sway_yaw_eigenvalues"),
     "thrust_for_speed": ("._stability", "thrust_for_speed"),
-    "STEADY_TURN_STATUS_NAMES": ("._turning", "STEADY_TURN_STATUS_NAMES"),
+    "Status": ("._status", "Status"),
     "SteadyTurn": ("._turning", "SteadyTurn"),
     "steady_turning_diameter": ("._turning", "steady_turning_diameter"),
     "DEFAULT_SPEED": ("._vehicle", "DEFAULT_SPEED"),
@@ -200,7 +197,6 @@ _SUBMODULES = ("plotting", "reproduce", "cli")
 
 if TYPE_CHECKING:  # for type checkers and documentation tools, which read imports statically
     from ._analysis import Analysis, analyse
-    from ._continuation import STATUS_NAMES as CONTINUATION_STATUS_NAMES
     from ._continuation import Branch, BranchPoint, Fold, PseudoArclength, continuation, switch_branch
     from ._control import (
         AbstractController,
@@ -248,7 +244,6 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
     from ._fields import body_current, eq11, ground_velocity, kinematics, rates, relative_velocity
     from ._integrate import (
         METHODS,
-        STATUS_NAMES,
         AbstractBatchMethod,
         BatchSolution,
         Lanes,
@@ -261,7 +256,6 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         simulate_final,
     )
     from ._manoeuvre import (
-        MANOEUVRE_STATUS_NAMES,
         Criterion,
         NomotoModel,
         PullOutTest,
@@ -327,7 +321,8 @@ if TYPE_CHECKING:  # for type checkers and documentation tools, which read impor
         sway_yaw_eigenvalues,
         thrust_for_speed,
     )
-    from ._turning import STEADY_TURN_STATUS_NAMES, SteadyTurn, steady_turning_diameter
+    from ._status import Status
+    from ._turning import SteadyTurn, steady_turning_diameter
     from ._vehicle import (
         DEFAULT_SPEED,
         HYDRO_FIELDS,
@@ -386,14 +381,13 @@ __all__ = [
     "stability_margin", "margin_constraints", "Equilibrium", "TurningCircle", "turning_circle", "classify",
     "default_starts", "find_equilibria", "find_equilibria_batch", "Analysis", "analyse",
     # integration
-    "AbstractBatchMethod", "BatchSolution", "Lanes", "OneSystem", "Vmap", "METHODS", "STATUS_NAMES", "Trajectory", "simulate",
+    "AbstractBatchMethod", "BatchSolution", "Lanes", "OneSystem", "Vmap", "METHODS", "Status", "Trajectory", "simulate",
     "simulate_final", "LinearTails", "linear_tails",
     # portraits
     "DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
     "portrait_times",
     # continuation
     "continuation", "PseudoArclength", "switch_branch", "Branch", "BranchPoint", "Fold",
-    "CONTINUATION_STATUS_NAMES",
     # manoeuvres: the spiral curve and Fig. 14 by continuation
     "spiral_curve", "SpiralCurve", "SpiralBranch", "SpiralFold", "bifurcation_diagram",
     "BifurcationDiagram", "DiagramBranch",
@@ -401,11 +395,11 @@ __all__ = [
     "OBJECTIVES", "DESIGN_METHODS", "DesignResult", "critical_scale", "eigenvalue_gradients",
     "stability_map", "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
     # design for turning: the steady turn at a rudder angle, the design's constraints
-    "SteadyTurn", "steady_turning_diameter", "STEADY_TURN_STATUS_NAMES", "DESIGN_CONSTRAINTS",
+    "SteadyTurn", "steady_turning_diameter", "DESIGN_CONSTRAINTS",
     # the trade-off front of stability against turning; movable rudders (Fig. 13)
     "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder",
     # manoeuvres (simulated)
-    "MANOEUVRE_STATUS_NAMES", "RudderRamp", "TurningTest", "turning_test",
+    "RudderRamp", "TurningTest", "turning_test",
     "ZigZagTest", "zigzag_test", "manoeuvre_history", "PullOutTest", "pullout_test",
     "SpiralTest", "spiral_test", "reverse_spiral_test", "NomotoModel", "nomoto", "fit_nomoto", "Criterion",
     "imo_criteria",

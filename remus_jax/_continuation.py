@@ -62,9 +62,9 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from ._misc import check_count
+from ._status import Status
 
 __all__ = [
-    "STATUS_NAMES",
     "Fold",
     "BranchPoint",
     "Branch",
@@ -73,16 +73,14 @@ __all__ = [
     "switch_branch",
 ]
 
-#: How a march ended (`Branch.status`; the codes are `Branch.status_code`).
-STATUS_NAMES = {
-    0: "p_bound",  # reached a bound of p; the last point lies on it
-    1: "max_points",  # the buffer of `max_points` points is full
-    2: "x_bound",  # the next point left the box `x_bounds` (it is not stored)
-    3: "step_too_small",  # the corrector failed (or the tangent turned too far) at ds_min
-    4: "start_failed",  # no equilibrium found at the start (or no tangent there)
-    5: "max_steps",  # `max_steps` step attempts, accepted or rejected, were used
-    6: "closed",  # the curve came back to its first point (a closed branch)
-}
+# How a march ends (`remus_jax.Status` codes; `Branch.status` the name, `Branch.status_code`
+# the code): `p_bound` reached a bound of p (the last point lies on it); `max_points` the
+# buffer of `max_points` points is full; `x_bound` the next point left the box `x_bounds`
+# (it is not stored); `step_too_small` the corrector failed (or the tangent turned too far)
+# at ds_min; `start_failed` no equilibrium found at the start (or no tangent there);
+# `max_steps_reached` `max_steps` step attempts, accepted or rejected, were used; `closed`
+# the curve came back to its first point (a closed branch). -1 while the march runs.
+_ENDS = (Status.p_bound, Status.max_points, Status.closed)  # the normal ends (`Branch.ok`)
 _RUNNING = -1
 
 Residual = Callable[[jax.Array, jax.Array, Any], jax.Array]
@@ -160,8 +158,8 @@ class Branch(eqx.Module):
     `eigenvalues` (m, n) of F_x (complex); `stable` (m,) whether every real part is < 0;
     `fold_test` (m,) the p-component of the tangent and `bp_test` (m,) det [F_x F_p; t^T]
     (the test functions whose sign changes mark folds and branch points); `folds` and
-    `branch_points` the located singular points; `status` how the march ended (a name of
-    `STATUS_NAMES`, code `status_code`); `n_attempts` the number of steps tried;
+    `branch_points` the located singular points; `status` how the march ended (a
+    `remus_jax.Status` name, its code `status_code`); `n_attempts` the number of steps tried;
     `events_truncated` whether more folds or branch points were detected than
     `max_events` and only the first were located.
     """
@@ -186,7 +184,7 @@ class Branch(eqx.Module):
     @property
     def ok(self) -> bool:
         """Whether the march ended normally: on a p bound, a full buffer or a closed curve."""
-        return self.status in ("p_bound", "max_points", "closed")
+        return self.status_code in _ENDS
 
     def __repr__(self) -> str:
         m = len(self)
@@ -430,7 +428,8 @@ def _march(F, guess, plane, orient, args, dyn: _Dyn, cfg: _Config) -> _Raw:
                 rejected & (ds_next < dyn.ds_min),
                 attempts >= cfg.max_steps,
             ],
-            [4, 2, 6, 0, 1, 3, 5],
+            [Status.start_failed, Status.x_bound, Status.closed, Status.p_bound, Status.max_points,
+             Status.step_too_small, Status.max_steps_reached],
             _RUNNING,
         )
         kappa = jnp.where(step & store & ~corner, angle / ds, kappa)
@@ -726,7 +725,7 @@ def _to_branch(raw: _Raw) -> Branch:
     return Branch(
         x=r.ys[:m, :-1].copy(), p=r.ys[:m, -1].copy(), tangent=r.ts[:m].copy(), eigenvalues=eigs.copy(),
         stable=np.all(eigs.real < 0, axis=-1), fold_test=r.fold_test[:m].copy(), bp_test=r.bp_test[:m].copy(),
-        folds=folds, branch_points=bps, status=STATUS_NAMES[code], status_code=code,
+        folds=folds, branch_points=bps, status=Status(code).name, status_code=code,
         n_attempts=int(r.attempts), events_truncated=bool(r.truncated),
     )  # fmt: skip
 

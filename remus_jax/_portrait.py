@@ -110,7 +110,7 @@ class PhasePortrait:
     """The fates of a batch of initial states (see `phase_portrait`).
 
     `initial`, `final` (n, 3) relative states; `status` (n,) per trajectory
-    (`remus_jax.STATUS_NAMES`); `fate` (n,) the index into `equilibria` of the
+    (`remus_jax.Status`); `fate` (n,) the index into `equilibria` of the
     equilibrium reached, -1 for none within the horizon, -2 for a failed trajectory;
     `labels` the names of `equilibria`; `t1` the horizon (s); `t_settled` (n,) the time
     (s) at which a trajectory came close enough to its stable equilibrium for the linear

@@ -4,8 +4,8 @@ the batch's leading axes (none for one item), indexed `result[i]` by a tree map,
 
 A field's metadata (`result_field`) says how `to_dict` writes it: under which keys
 (default its name), each the value as it is or in degrees; none (`result_field(None)`)
-leaves it out (the pieces of a run, say); `names=` a code-to-name table (a status code
-becomes its name). A class lists in `_DERIVED` the properties `to_dict` writes after
+leaves it out (the pieces of a run, say); `status=True` a `remus_jax.Status` code
+(written as its name). A class lists in `_DERIVED` the properties `to_dict` writes after
 the fields.
 """
 
@@ -21,15 +21,17 @@ import numpy as np
 
 from ._errors import ParameterError
 from ._misc import module_repr
+from ._status import Status
 
 
-def result_field(*keys, names=None, **kwargs):
+def result_field(*keys, status=False, **kwargs):
     """A field of a `Result` that `to_dict` writes under `keys` (none given: its name),
     each a key (the value as it is) or `(key, "deg")` (the value, in rad or rad/s, in
-    degrees); `result_field(None)` leaves it out. `names` a code-to-name table for the
-    value (a status code written as its name); `kwargs` go to `equinox.field`."""
+    degrees); `result_field(None)` leaves it out. `status=True`: the value is a
+    `remus_jax.Status` code (or an array of them), written as its name; `kwargs` go to
+    `equinox.field`."""
     keys = () if keys == (None,) else (keys or None)
-    return eqx.field(metadata=dict(keys=keys, names=names), **kwargs)
+    return eqx.field(metadata=dict(keys=keys, status=status), **kwargs)
 
 
 def _plain(x):
@@ -77,9 +79,8 @@ class Result(eqx.Module):
             if keys == ():
                 continue
             value = _plain(getattr(self, f.name))
-            names = f.metadata.get("names")
-            if names is not None:
-                value = _map(lambda c: names[int(c)], value)
+            if f.metadata.get("status"):
+                value = _map(lambda c: Status(c).name, value)
             for key in (f.name,) if keys is None else keys:
                 if isinstance(key, str):
                     d[key] = value

@@ -171,7 +171,7 @@ class SpiralCurve(eqx.Module):
     the operating point; `marches` the continuation `Branch`es, in the continuation's
     variables (x = nu/U0, p = dr): first the two from x0 towards increasing and
     decreasing dr (None where a bound is 0), then one per further piece; `status` their
-    statuses (`remus_jax.CONTINUATION_STATUS_NAMES`; "skipped" for None). `ok` is true
+    statuses (`remus_jax.Status` names; "skipped" for None). `ok` is true
     when every march ended on a rudder bound, so the curve spans the bounds.
 
     A batch holds the same fields with a leading axis: the points padded to the longest

@@ -6,7 +6,8 @@ through `jit`, `vmap` and the Monte Carlo store). A code is read back with `Stat
 its `.name` is the one spelling used in JSON and reports, `Status.message(code)` says what
 it means. In diffrax's style (`diffrax.RESULTS`): one table, every module's outcomes in it,
 each with its message; the codes 0-4 are the integration's, unchanged since version 0.1,
-because stored Monte Carlo runs hold them.
+because stored Monte Carlo runs hold them. docs/usage.md, "Status codes" lists them (a
+test checks that table against this module).
 """
 
 from __future__ import annotations
@@ -21,8 +22,13 @@ __all__ = ["Status", "status_names", "status_counts"]
 class Status(enum.IntEnum):
     """What became of one item (a trajectory, a manoeuvre, a steady turn, a branch, a
     design). `success` (0) is the only code whose numbers mean what they say; the others
-    name why not. The continuation's endings (`p_bound`, `max_points`, `x_bound`, `closed`)
-    are normal ends of a march; its failures are `step_too_small` and `start_failed`."""
+    name why not. The continuation's endings (`p_bound`, `max_points`, `closed`) are
+    normal ends of a march; `x_bound` a stop at the state box; its failures are
+    `step_too_small`, `start_failed` and `max_steps_reached`.
+
+    **Arguments:** `Status(code)` the member of an integer code (a Python int or an array's
+    element); `Status.message(code)` what it means; `.name` its one spelling (in JSON).
+    """
 
     # integration (every method; codes fixed: stored runs hold them)
     success = 0
@@ -58,14 +64,14 @@ _MESSAGES = {
     Status.solver_failed: "the solver failed (step size underflow or another diffrax failure)",
     Status.left_bounds: "the trajectory left the velocity bound and was stopped there",
     Status.not_reached: "a condition of the manoeuvre was not met within its maximum time",
-    Status.not_settled: "no steady state was reached within the hold time",
-    Status.not_converged: "Newton's method did not converge",
+    Status.not_settled: "no stable steady state was reached within the hold time",
+    Status.not_converged: "Newton's method did not converge (or found no steady forward speed)",
     Status.not_with_rudder: "no steady turn at this rudder angle (it turns the other way or not at all)",
     Status.unstable: "the steady state found is not stable",
     Status.p_bound: "the branch reached a bound of the parameter (its last point lies on it)",
     Status.max_points: "the buffer of points is full",
     Status.x_bound: "the next point left the state box (it is not stored)",
-    Status.step_too_small: "the corrector failed at the smallest step",
+    Status.step_too_small: "the corrector failed (or the tangent turned too far) at the smallest step",
     Status.start_failed: "no equilibrium (or no tangent) at the start",
     Status.closed: "the branch came back to its first point (a closed branch)",
 }

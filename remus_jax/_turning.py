@@ -50,18 +50,20 @@ from ._fields import rates
 from ._misc import batch_shape, check, concrete, float_array, module_repr, show
 from ._model import Model, _compile, compile_model
 from ._stability import hurwitz_stable, jacobian_of
+from ._status import Status
 from ._vehicle import DEFAULT_SPEED, Vehicle, check_deflection, check_vehicle
 
-__all__ = ["STEADY_TURN_STATUS_NAMES", "SteadyTurn", "steady_turning_diameter", "steady_turn_of",
+__all__ = ["SteadyTurn", "steady_turning_diameter", "steady_turn_of",
            "turning_diameter_over_length", "turn_ratios", "turn_rows", "diameter_of_ratios", "has_stall"]
 
-#: What `SteadyTurn.status` can say, by code: "successful" (a stable steady turn with the
-#: rudder), "not_converged" (Newton did not converge, or gave no finite forward turn:
-#: no steady forward speed, q >= 0), "not_with_rudder" (Newton converged on a steady
-#: state that does not turn with the rudder: a turn against it, or none, as for a rudder
-#: without authority), "unstable" (the turn with the rudder is not stable: it is not run).
-STEADY_TURN_STATUS_NAMES = ("successful", "not_converged", "not_with_rudder", "unstable")
-_SUCCESS, _NOT_CONVERGED, _NOT_WITH_RUDDER, _UNSTABLE = range(4)
+#: What `SteadyTurn.status` can say (`remus_jax.Status` codes): `success` (a stable steady
+#: turn with the rudder), `not_converged` (Newton did not converge, or gave no finite
+#: forward turn: no steady forward speed, q >= 0), `not_with_rudder` (Newton converged on a
+#: steady state that does not turn with the rudder: a turn against it, or none, as for a
+#: rudder without authority), `unstable` (the turn with the rudder is not stable: it is
+#: not run). The design takes the worst over several turns as the largest code.
+_SUCCESS, _NOT_CONVERGED, _NOT_WITH_RUDDER, _UNSTABLE = (
+    Status.success, Status.not_converged, Status.not_with_rudder, Status.unstable)
 
 _START = (-0.3, 0.6)  # (beta, rho) times s = sign(Q dr): see the module docstring
 _TOL = 1e-13  # Newton's rtol and atol
@@ -101,7 +103,7 @@ def steady_turn_of(model: Model, rudder):
     differentiable (implicit function theorem), vmappable.
 
     **Returns:** `(nu, status)`: the steady (u, v, r) (m/s, m/s, rad/s) at the model's
-    thrust and a `STEADY_TURN_STATUS_NAMES` code.
+    thrust and a `remus_jax.Status` code.
     """
     y, s, converged = _solve_ratios(model, rudder)
     nu, forward = _state(model, y)
@@ -162,8 +164,8 @@ class SteadyTurn(eqx.Module):
     `rudder` the rudder angle (rad); `state` (..., 3) the steady (u, v, r) (m/s, m/s,
     rad/s) at the thrust given; `diameter` the steady turning diameter 2 sqrt(u^2 +
     v^2)/|r| (m, Eq. 17), `diameter_over_length` the same in body lengths (both
-    independent of the thrust); `status` a `STEADY_TURN_STATUS_NAMES` code per item
-    (the numbers of an item whose status is not "successful" mean nothing).
+    independent of the thrust); `status` a `remus_jax.Status` code per item
+    (the numbers of an item whose status is not `success` mean nothing).
     """
 
     rudder: Any
@@ -189,7 +191,7 @@ class SteadyTurn(eqx.Module):
             "u": u, "v": v, "r": r,
             "diameter": float(self.diameter) if ok else None,
             "diameter_over_length": float(self.diameter_over_length) if ok else None,
-            "status": STEADY_TURN_STATUS_NAMES[int(self.status)],
+            "status": Status(int(self.status)).name,
         }
 
 

@@ -138,7 +138,7 @@ def test_a_failed_sample_is_left_out_of_the_cost_and_its_gradient_and_counted():
     d = DISTURBANCES.copy()
     d[2] = (5.0, 20.0, 0.0)
     c = cost(PARAMS, d)
-    assert [rj.STATUS_NAMES[int(s)] for s in c.status].count("max_steps_reached") == 1
+    assert [rj.Status(int(s)).name for s in c.status].count("max_steps_reached") == 1
     assert int(c.status[2]) == 1 and int(c.failed) == 1
     assert math.isnan(float(c.sample_tracking[2])) and math.isnan(float(c.sample_effort[2]))
     ok = np.arange(N) != 2

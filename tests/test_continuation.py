@@ -9,7 +9,6 @@ import scipy.optimize
 
 import remus_jax as rj
 from remus_jax._continuation import (
-    STATUS_NAMES,
     Branch,
     BranchPoint,
     continuation,
@@ -437,6 +436,24 @@ def test_a_full_buffer_is_status_max_points(s_branch):
     np.testing.assert_allclose(b.x[:, 0] ** 3 / 3 - b.x[:, 0], b.p, atol=1e-10)
 
 
+def test_a_march_out_of_attempts_is_status_max_steps_reached():
+    # The fold's march at ds = 0.4 takes 20 attempts (4 rejected near the fold) to reach
+    # p = -1; 16 attempts end it first, with 12 points stored and a buffer not yet full.
+    b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, p_bounds=(-1.0, 1.0),
+                     solver=PseudoArclength(ds=0.4, ds_max=0.4, max_points=16, max_steps=16))
+    assert b.status == "max_steps_reached" and b.status_code == rj.Status.max_steps_reached and not b.ok
+    assert b.n_attempts == 16 and len(b) < 16
+
+
+def test_every_end_of_a_march_is_a_status_code(fold_branch, s_branch):
+    # The branch's name and code are one Status member, for the ends met in this file.
+    ends = [fold_branch, s_branch, continuation(poly, [0.5], -0.5, FOLD, **P1),
+            continuation(poly, [1.0], 1.0, FOLD, direction=-1, x_bounds=(0.25, 2.0), **P1)]
+    assert [b.status for b in ends] == ["p_bound", "p_bound", "start_failed", "x_bound"]
+    for b in ends:
+        assert isinstance(b.status_code, int) and rj.Status(b.status_code).name == b.status
+
+
 def test_float32_is_refused_naming_jax_enable_x64():
     jax.config.update("jax_enable_x64", False)
     try:
@@ -451,7 +468,6 @@ def test_results_print_their_numbers(fold_branch, trivial_pitchfork):
     text = repr(fold_branch)
     assert "status='p_bound'" in text and "Fold(p=" in text and "points=" in text
     assert "BranchPoint(kind='simple', p=" in repr(trivial_pitchfork)
-    assert set(STATUS_NAMES.values()) >= {"p_bound", "max_points", "x_bound", "step_too_small", "start_failed"}
 
 
 # --------------------------------------------------------------------------------------

@@ -286,11 +286,11 @@ def test_each_trajectory_has_its_own_status(vehicle, thrust):
     y0 = np.array([[U0, 0, 0, 0, 0, 0.0], [3.0, 0, 0, 0, 0, 0.0]])
     ts = np.linspace(0.0, 60.0, 41)
     r = simulate_closed_loop(vehicle, thrust, HeadingAutopilot(), y0, 60.0, ts=ts, bound=2.0, method=LANES)
-    assert [rj.STATUS_NAMES[int(s)] for s in r.status] == ["success", "left_bounds"]
+    assert [rj.Status(int(s)).name for s in r.status] == ["success", "left_bounds"]
     assert float(r.final[1, 0]) > 2.0
     r = simulate_closed_loop(vehicle, thrust, HeadingAutopilot(), y0, 0.05, ts=np.linspace(0.0, 0.05, 41), bound=2.0,
                              method=VMAP)
-    assert [rj.STATUS_NAMES[int(s)] for s in r.status] == ["success", "left_bounds"]
+    assert [rj.Status(int(s)).name for s in r.status] == ["success", "left_bounds"]
 
 
 def test_the_vmap_path_is_differentiable_in_the_rudder_and_the_gains(vehicle, heading_runs, thrust):

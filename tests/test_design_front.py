@@ -146,7 +146,7 @@ def test_front_json_is_plain(front):
     d = json.loads(json.dumps(front.to_dict()))
     pts = d["families"]["arm"]
     assert d["swept"] == "margin" and len(pts) == MARGINS.size and pts[0]["max_turning_diameter"] is None
-    assert pts[2]["turning_status"] == "successful" and pts[2]["method"] == "kkt_newton"
+    assert pts[2]["turning_status"] == "success" and pts[2]["method"] == "kkt_newton"
     assert pts[2]["arm_scale"] == pytest.approx(float(front.arm_scale[1, 2]))
 
 

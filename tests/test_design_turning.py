@@ -83,7 +83,7 @@ def test_the_turn_taken_is_the_one_with_the_rudder_where_three_coexist(cfd):
     assert sorted(e.r < 0 for e in forward) == [False, False, True]
     port = [e for e in forward if e.r < 0][0]
     t = rj.steady_turning_diameter(cfd, dr, thrust=T)
-    assert t.to_dict()["status"] == "successful" and port.stable
+    assert t.to_dict()["status"] == "success" and port.stable
     np.testing.assert_allclose(np.asarray(t.state), port.state, rtol=1e-10)
     # The mirror rudder gives the mirror turn, of the same diameter.
     m = rj.steady_turning_diameter(cfd, -dr, thrust=T)
@@ -116,7 +116,7 @@ def test_diameter_gradient_matches_finite_differences_and_fsolve(cfd):
 
 def test_a_rudder_without_authority_is_reported_not_raised(cfd):
     t = rj.steady_turning_diameter(rj.stack_vehicles([cfd, rj.scale_rudder(cfd, area_scale=0.0)]))
-    assert [rj.STEADY_TURN_STATUS_NAMES[s] for s in np.asarray(t.status)] == ["successful", "not_with_rudder"]
+    assert [rj.Status(s) for s in np.asarray(t.status)] == [rj.Status.success, rj.Status.not_with_rudder]
     assert not np.any(np.isnan(np.asarray(t.diameter)))
 
 

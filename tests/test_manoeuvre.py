@@ -712,9 +712,12 @@ def test_bad_input_is_a_parameter_error_naming_the_field(cfd, T, call, field):
     assert e.value.field == field
 
 
-def test_the_status_names_extend_the_integrators():
-    assert {k: rj.MANOEUVRE_STATUS_NAMES[k] for k in rj.STATUS_NAMES} == rj.STATUS_NAMES
-    assert rj.MANOEUVRE_STATUS_NAMES[5] == "not_reached" and rj.MANOEUVRE_STATUS_NAMES[6] == "not_settled"
+def test_the_manoeuvres_own_status_codes_are_status_members():
+    from remus_jax._integrate._status import INTEGRATION_CODES
+    from remus_jax._manoeuvre._program import NOT_REACHED, NOT_SETTLED
+
+    assert (NOT_REACHED, NOT_SETTLED) == (rj.Status.not_reached, rj.Status.not_settled)
+    assert {NOT_REACHED, NOT_SETTLED}.isdisjoint(INTEGRATION_CODES)  # the integration's codes pass through
 
 
 def test_rudder_ramp_is_a_rudder_for_the_vector_field(cfd, T):

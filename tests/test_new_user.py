@@ -424,7 +424,7 @@ def test_simulate_refuses_zero_steps_and_reports_a_blow_up_as_non_finite(setup):
         rj.simulate(v, T, [1.5, 0.0, 0.0], [0.0, 1.0], max_steps=0)
     assert e.value.field == "max_steps"
     traj = rj.simulate(v, T, [1e200, 0.1, 0.0], [0.0, 1.0])
-    assert rj.STATUS_NAMES[int(traj.status)] == "non_finite"
+    assert rj.Status(int(traj.status)) == rj.Status.non_finite
 
 
 def test_a_speed_whose_thrust_is_not_representable_is_named(cfd):

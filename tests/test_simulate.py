@@ -48,7 +48,7 @@ def test_batch_reports_per_trajectory_status_and_never_a_silent_nan(cfd):
     assert status.shape == (3,)
     assert status[0] == 0
     assert status[2] != 0
-    assert rj.STATUS_NAMES[int(status[2])] in ("max_steps_reached", "non_finite")
+    assert rj.Status(int(status[2])) in (rj.Status.max_steps_reached, rj.Status.non_finite)
     # A successful trajectory's states are all finite.
     assert np.all(np.isfinite(np.asarray(traj.ys[0])))
 

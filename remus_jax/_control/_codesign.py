@@ -28,7 +28,7 @@ in them by `jax.grad`: reverse mode through diffrax's `RecursiveCheckpointAdjoin
 (discretise-then-optimise: the exact derivative of the discrete solution, which agrees
 with the derivative of the exact solution to about the solver's tolerance).
 
-A sample whose trajectory failed (status != 0, `remus_jax.STATUS_NAMES`) is left out:
+A sample whose trajectory failed (status != 0, `remus_jax.Status`) is left out:
 of the means and of the gradient, each sample's share of which is masked apart (the
 parameters are given one copy per sample, so a failed sample's NaN or inf cannot reach
 the others'), and counted in `failed`. Where every sample failed, the cost is inf and
@@ -64,9 +64,9 @@ import optax
 from .._current import Current
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Vmap
-from .._integrate._status import STATUS_NAMES
 from .._misc import concrete, float_array, module_repr, show
 from .._stability import forward_speed, stability_margin
+from .._status import status_counts
 from .._vehicle import Vehicle, check_single, scale_rudder
 from ._controllers import AbstractController, LineOfSight
 from ._simulate import simulate_closed_loop
@@ -204,7 +204,7 @@ class ClosedLoopCost(eqx.Module):
     - `effort`: the same mean of the squared rudder angle (rad^2).
     - `size`: (a - 1)^2 + (k - 1)^2 of the rudder scales.
     - `sample_tracking`, `sample_effort` (n,): per sample (NaN where it failed).
-    - `status` (n,): per sample, `remus_jax.STATUS_NAMES`.
+    - `status` (n,): per sample, `remus_jax.Status`.
     - `failed`: the number of samples left out (status != 0).
     """
 
@@ -230,7 +230,7 @@ class ClosedLoopCost(eqx.Module):
             "size": float(self.size),
             "samples": int(status.size),
             "failed": int(self.failed),
-            "failures": {STATUS_NAMES[int(s)]: int(np.sum(status == s)) for s in np.unique(status) if s != 0},
+            "failures": {k: c for k, c in status_counts(status).items() if k != "success"},
         }
 
 

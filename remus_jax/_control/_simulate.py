@@ -8,7 +8,7 @@ every trajectory with its own adaptive Tsit5 step in one structure-of-arrays loo
 `remus_jax.Vmap`: a vmapped `diffrax.diffeqsolve`, any solver, differentiable in reverse
 mode through diffrax's checkpointed adjoint; `remus_jax.OneSystem`: the batch as one
 system with one step), each with a status per trajectory from the one status table
-(`remus_jax.STATUS_NAMES`).
+(`remus_jax.Status`).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class ClosedLoopResult(eqx.Module):
       `heading_error_rms`, `rudder_rms` divide by `t1`).
     - `t1` (s): the end time.
     - `final` (n, 13): the closed loop's state at t1 (`remus_jax._control` order).
-    - `status` (n,): per trajectory, `remus_jax.STATUS_NAMES`.
+    - `status` (n,): per trajectory, `remus_jax.Status`.
     """
 
     ts: Any

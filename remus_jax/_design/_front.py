@@ -47,7 +47,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._misc import module_repr, number_array
-from .._turning import STEADY_TURN_STATUS_NAMES
+from .._status import Status
 from .._vehicle import Vehicle, check_single
 from ._optimiser import AugmentedLagrangian, KKTNewton
 from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder
@@ -130,7 +130,7 @@ class DesignFront(eqx.Module):
                 "change": float(change[i]),
                 "margin_achieved": float(a["margin_achieved"][i]),
                 "turning_diameter": float(a["turning_diameter"][i]) if int(a["turning_status"][i]) == 0 else None,
-                "turning_status": STEADY_TURN_STATUS_NAMES[int(a["turning_status"][i])],
+                "turning_status": Status(int(a["turning_status"][i])).name,
                 "feasible": bool(a["feasible"][i]),
                 "converged": bool(a["converged"][i]),
                 "method": _RESULT_METHODS[int(a["method"][i])],

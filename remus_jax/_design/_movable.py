@@ -66,7 +66,8 @@ import optimistix as optx
 from .._errors import ParameterError
 from .._misc import module_repr
 from .._stability import margin_constraints, stability_margin
-from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, turn_ratios, turn_rows
+from .._status import Status
+from .._turning import diameter_of_ratios, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_single, scale_rudder
 from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._rudder import DESIGN_METHODS, _arm_upper, _check_margin, _turn
@@ -95,7 +96,7 @@ class MovableDesign(eqx.Module):
     Each mode recomputed: `cruise_margin`, `manoeuvre_margin` (-max Re(lambda) L / U0
     from the eigenvalues; > 0 straight-line stable), `cruise_turning_diameter`,
     `manoeuvre_turning_diameter` (steady, at `turning_rudder`, body lengths) and their
-    `STEADY_TURN_STATUS_NAMES` codes `cruise_turning_status`, `manoeuvre_turning_status`
+    `remus_jax.Status` codes `cruise_turning_status`, `manoeuvre_turning_status`
     (a diameter means nothing unless 0). `feasible`: the cruise margin at least `margin`
     and the manoeuvring turn solved and within `max_turning_diameter`; `converged`: the
     design was verified as a KKT point (module docstring) and is feasible. `method` 0
@@ -159,7 +160,7 @@ class MovableDesign(eqx.Module):
                 "margin": m,
                 "straight_line_stable": m > 0,
                 "turning_diameter": float(getattr(self, f"{name}_turning_diameter")) if status == 0 else None,
-                "turning_status": STEADY_TURN_STATUS_NAMES[status],
+                "turning_status": Status(status).name,
             }
 
         boom = float(self.max_boom)

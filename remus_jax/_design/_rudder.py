@@ -96,7 +96,8 @@ from .._misc import module_repr, pad_to_multiple
 from .._results_h4 import BatchedResult, fields_dict
 from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
-from .._turning import STEADY_TURN_STATUS_NAMES, diameter_of_ratios, has_stall, turn_ratios, turn_rows
+from .._status import Status
+from .._turning import diameter_of_ratios, has_stall, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
 from ._max_margin import max_margin_factors
@@ -153,7 +154,7 @@ class DesignResult(BatchedResult):
     Turning: `turning_diameter` the steady turning diameter of the returned design at
     `turning_rudder` (rad; `remus_jax.steady_turning_diameter`), in body lengths,
     recomputed (for a robust design the largest over the batch), whether or not it was
-    constrained; `turning_status` its `STEADY_TURN_STATUS_NAMES` code (the worst over a
+    constrained; `turning_status` its `remus_jax.Status` code (the worst over a
     robust batch; the diameter means nothing unless 0); `max_turning_diameter` (body
     lengths; inf when the diameter was not constrained). `active` (..., 6) which of
     `DESIGN_CONSTRAINTS` the design meets with equality (to 1e-7; bounds to 1e-8 of the
@@ -211,7 +212,7 @@ class DesignResult(BatchedResult):
             "path": lambda v: {"path": np.asarray(v)[:rows].tolist()},
             "max_boom": finite("max_boom"),
             "turning_diameter": lambda v: {"turning_diameter": diameter if turned else None},
-            "turning_status": lambda v: {"turning_status": STEADY_TURN_STATUS_NAMES[int(v)]},
+            "turning_status": lambda v: {"turning_status": Status(int(v)).name},
             "turning_rudder": lambda v: {"turning_rudder_deg": math.degrees(float(v))},
             "max_turning_diameter": finite("max_turning_diameter"),
             "active": lambda v: {"active_constraints": [c for c, a in zip(DESIGN_CONSTRAINTS, np.asarray(v)) if a]},

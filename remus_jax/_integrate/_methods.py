@@ -4,7 +4,7 @@ A method is a value you pass, the diffrax way (as solvers and step-size controll
 are): `Lanes()`, `OneSystem()`, `Vmap()`, each holding its tolerances. All share one
 interface, `final_states`, a pure, traceable function of a compiled model, so the
 portraits, the Monte Carlo runner and the manoeuvres call them inside their own jitted
-and sharded code, and one status table (`remus_jax.STATUS_NAMES`).
+and sharded code, and one status enumeration (`remus_jax.Status`).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ class BatchSolution(eqx.Module):
     **Arguments** (its fields):
 
     - `final` (n, k): each trajectory's state at `t1` (at its event, where one stopped it).
-    - `status` (n,): `remus_jax.STATUS_NAMES`.
+    - `status` (n,): `remus_jax.Status`.
     - `saved` (n, m, c): the saved components at the save times, or None (none asked for).
     - `t_event` (n,): the time of each trajectory's event (NaN where none), or None (no
       event asked for).

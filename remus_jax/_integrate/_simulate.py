@@ -29,7 +29,7 @@ __all__ = ["Trajectory", "simulate", "simulate_final", "integrate_trajectories",
 class Trajectory(eqx.Module):
     """The result of `simulate` (jax arrays): times `ts` (n_t,), states `ys`
     (..., n_t, n_state) (or the structure of `save_fn`'s result) and an integer `status`
-    (...) per trajectory (see `remus_jax.STATUS_NAMES`)."""
+    (...) per trajectory (see `remus_jax.Status`)."""
 
     ts: Any
     ys: Any
@@ -176,7 +176,7 @@ def simulate_final(
       V^-1 (y - y*), within 1 % of the tolerance of the exact flow (docs/portraits.md).
 
     **Returns:** `(final, status)` as numpy arrays: (n, n_state) states at `t1` and (n,)
-    status codes (`remus_jax.STATUS_NAMES`).
+    status codes (`remus_jax.Status`).
     """
     check_single(vehicle, "simulate_final")
     model = compile_model(vehicle, thrust)

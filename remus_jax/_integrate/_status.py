@@ -1,25 +1,24 @@
-"""The per-trajectory status codes shared by every integration method."""
+"""The integration's status codes (`remus_jax.Status`, codes 0-4), from diffrax's results
+or from final states alone, the same for every integration method."""
 
 from __future__ import annotations
 
 import diffrax
 import jax.numpy as jnp
 
-__all__ = ["STATUS_NAMES", "SUCCESS", "MAX_STEPS", "NON_FINITE", "SOLVER_FAILED", "LEFT_BOUNDS"]
+from .._status import Status
 
-SUCCESS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, LEFT_BOUNDS = 0, 1, 2, 3, 4
+__all__ = ["SUCCESS", "MAX_STEPS", "NON_FINITE", "SOLVER_FAILED", "LEFT_BOUNDS", "INTEGRATION_CODES", "from_diffrax",
+           "final_status"]
 
-#: Per-trajectory status codes, the same for every method: 0 the trajectory reached t1;
-#: 1 it ran out of steps; 2 its state stopped being finite; 3 the solver failed otherwise
-#: (its step size underflowed, or diffrax reported another failure); 4 it left the
-#: velocity bound and was stopped there (with "lanes" and "one_system").
-STATUS_NAMES = {
-    SUCCESS: "success",
-    MAX_STEPS: "max_steps_reached",
-    NON_FINITE: "non_finite",
-    SOLVER_FAILED: "solver_failed",
-    LEFT_BOUNDS: "left_bounds",
-}
+#: The integration's codes: the trajectory reached t1; it ran out of steps; its state
+#: stopped being finite; the solver failed otherwise (its step size underflowed, or diffrax
+#: reported another failure); it left the velocity bound and was stopped there (with
+#: "lanes" and "one_system").
+SUCCESS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, LEFT_BOUNDS = (
+    Status.success, Status.max_steps_reached, Status.non_finite, Status.solver_failed, Status.left_bounds)
+#: Every code an integration can end with (a Monte Carlo store's `status` holds these).
+INTEGRATION_CODES = (SUCCESS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, LEFT_BOUNDS)
 
 
 def from_diffrax(result, finite, start_finite=True):
@@ -33,7 +32,8 @@ def from_diffrax(result, finite, start_finite=True):
 
 
 def final_status(final, bound):
-    """Status codes from final states alone: 2 non-finite, 4 beyond the velocity bound."""
+    """Status codes from final states alone: `non_finite` or `left_bounds` (beyond the
+    velocity bound), else `success`."""
     finite = jnp.all(jnp.isfinite(final), axis=-1)
     outside = jnp.any(jnp.abs(final[..., :3]) > bound, axis=-1)
     return jnp.where(finite, jnp.where(outside, LEFT_BOUNDS, SUCCESS), NON_FINITE).astype(jnp.int32)

@@ -49,13 +49,11 @@ from ._imo import Criterion, imo_criteria
 from ._imo import distance_travelled, overshoot_limits  # noqa: F401 - for the tests
 from ._nomoto import NomotoModel, fit_nomoto, nomoto
 from ._nomoto import _quadrature_samples, fit_first_order  # noqa: F401 - for the tests
-from ._program import MANOEUVRE_STATUS_NAMES
 from ._pullout import PullOutTest, SpiralTest, pullout_test, reverse_spiral_test, spiral_test
 from ._turning_circle import TurningTest, turning_test
 from ._zigzag import ZigZagTest, zigzag_test
 
 __all__ = [
-    "MANOEUVRE_STATUS_NAMES",
     "RudderRamp",
     "TurningTest",
     "turning_test",

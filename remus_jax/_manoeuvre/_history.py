@@ -17,8 +17,9 @@ from .._fields import vector_field
 from .._integrate._status import SUCCESS
 from .._misc import check_count
 from .._results import Result, _map, _plain
+from .._status import Status
 from ._actuator import RudderRamp
-from ._program import _SHORT_PIECES, MANOEUVRE_STATUS_NAMES, Run
+from ._program import _SHORT_PIECES, Run
 from ._setup import _seconds
 
 __all__ = ["Pieces", "manoeuvre_history"]
@@ -26,7 +27,7 @@ __all__ = ["Pieces", "manoeuvre_history"]
 
 class ManoeuvreResult(Result):
     """The base of `TurningTest` and `ZigZagTest`: `ok` whether each item's `status` code
-    is 0 ("success"), `status_name` its `MANOEUVRE_STATUS_NAMES` name (a nested list for
+    is `success` (0), `status_name` its `remus_jax.Status` name (a nested list for
     a batch)."""
 
     @property
@@ -35,7 +36,7 @@ class ManoeuvreResult(Result):
 
     @property
     def status_name(self):
-        return _map(MANOEUVRE_STATUS_NAMES.__getitem__, _plain(self.status))
+        return _map(lambda c: Status(c).name, _plain(self.status))
 
 
 class Pieces(eqx.Module):

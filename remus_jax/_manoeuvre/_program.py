@@ -16,14 +16,19 @@ from .._current import CalmWater
 from .._equilibria import equilibrium_from
 from .._fields import eq11_components, heading_kinematics
 from .._integrate._lanes import lanes_final
-from .._integrate._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
+from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
 from .._model import Model
 from .._sharding import device_map, gather, put
 from .._stability import hurwitz_stable, jacobian_of
+from .._status import Status
 from ._setup import _Setup
 
-NOT_REACHED, NOT_SETTLED = 5, 6
+#: A manoeuvre's own codes (`remus_jax.Status`), next to the integration's: a condition of
+#: the program (a heading, a yaw check) was not met within `max_time` of the previous one;
+#: a steady state was not reached within the hold time (or the state reached is not a
+#: stable equilibrium).
+NOT_REACHED, NOT_SETTLED = Status.not_reached, Status.not_settled
 # A hold for a steady state ends once the relative state changes by less than
 # SETTLE_RATE settle_tol U0 per L/U0: it is then within SETTLE_RATE / lambda settle_tol U0
 # of the equilibrium, lambda the slowest decay rate in U0/L (at x0 of a straight-line-stable
@@ -34,19 +39,6 @@ NOT_REACHED, NOT_SETTLED = 5, 6
 SETTLE_RATE = 0.1
 SETTLE_REACH = 10.0
 
-#: Per-item status of a manoeuvre: the integration's codes (`remus_jax.STATUS_NAMES`)
-#: and two of the manoeuvre's own: 5 a condition of the program (a heading, a yaw
-#: check) was not met within `max_time` of the previous one; 6 a steady state was not
-#: reached within the hold time (or the state reached is not a stable equilibrium).
-MANOEUVRE_STATUS_NAMES = {
-    SUCCESS: "success",
-    MAX_STEPS: "max_steps_reached",
-    NON_FINITE: "non_finite",
-    SOLVER_FAILED: "solver_failed",
-    LEFT_BOUNDS: "left_bounds",
-    NOT_REACHED: "not_reached",
-    NOT_SETTLED: "not_settled",
-}
 
 # The kinds of target of a program. SETTLE: a hold in which only the relative state is
 # integrated (the position and heading are left where they were), for steady states: a

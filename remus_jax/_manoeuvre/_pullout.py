@@ -17,9 +17,10 @@ from .._errors import ParameterError
 from .._fields import rates
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
+from .._status import Status
 from .._vehicle import Vehicle
 from ._nomoto import nomoto
-from ._program import (MANOEUVRE_STATUS_NAMES, NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
+from ._program import (NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
                        _short_program, n_pieces)
 from ._setup import _check_angles, _lanes_of, _positive, _scalar, _setup, _single, _times
 from ._turning_circle import turning_test
@@ -36,7 +37,7 @@ class PullOutTest:
     0 for a straight-line-stable vehicle, otherwise that of the turning equilibrium at
     zero rudder (the same side as the turn); `residual_state` that equilibrium (u, v, r)
     (m/s, m/s, rad/s; components below 1e-13 U0 set to 0); `status` a
-    `MANOEUVRE_STATUS_NAMES` name ("not_settled" where either hold did not reach a
+    `remus_jax.Status` name ("not_settled" where either hold did not reach a
     stable equilibrium). `straight` says whether it succeeded with no residual yaw rate
     (|r| <= 1e-9 rad/s)."""
 
@@ -104,7 +105,7 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     residual = np.where(np.abs(eq[1]) < 1e-13 * setup.U0[0], 0.0, eq[1])
     return PullOutTest(rudder=rudder, rudder_rate=float(setup.rate[0]), turn_r=float(eq[0, 2]),
                        residual_r=float(residual[2]), residual_state=tuple(float(x) for x in residual),
-                       status=MANOEUVRE_STATUS_NAMES[status])
+                       status=Status(status).name)
 
 
 @dataclasses.dataclass(frozen=True)

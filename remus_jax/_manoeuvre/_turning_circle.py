@@ -15,7 +15,7 @@ from .._misc import pad_to_multiple
 from .._results import _map, _plain, result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
-from ._program import (ABS_HEADING, MANOEUVRE_STATUS_NAMES, NOT_SETTLED, SETTLE, SETTLE_RATE, Run, _chunked_program,
+from ._program import (ABS_HEADING, NOT_SETTLED, SETTLE, SETTLE_RATE, Run, _chunked_program,
                        _polish, _short_program, n_pieces)
 from ._setup import _check_angles, _check_chunking, _positive, _setup, _times
 
@@ -44,7 +44,7 @@ class TurningTest(ManoeuvreResult):
     yaw rate (rad/s); `time_90`, `time_180` the times the heading change reaches 90 and
     180 deg (s, from the start of the rudder's motion). `rudder` (rad) and `rudder_rate`
     (rad/s, `inf`: a step) as run; `length` L (m) and `speed` U0 (m/s); `status` a
-    `MANOEUVRE_STATUS_NAMES` code (`status_name` its name, `ok` whether it is 0,
+    `remus_jax.Status` code (`status_name` its name, `ok` whether it is 0,
     "success"): the steady-turn numbers are NaN unless it is "success", a heading-change
     number NaN where that heading change was not reached. `direction` "port" or
     "starboard", the side of the steady turn (the sign of `steady_r`). `pieces` the
@@ -66,7 +66,7 @@ class TurningTest(ManoeuvreResult):
     time_180: Any
     length: Any
     speed: Any
-    status: Any = result_field(names=MANOEUVRE_STATUS_NAMES)
+    status: Any = result_field(status=True)
     pieces: Any = result_field(None, default=None, repr=False)
 
     _DERIVED = ("direction", "advance_L", "transfer_L", "tactical_diameter_L", "steady_diameter_L")

@@ -17,7 +17,7 @@ from .._misc import check, pad_to_multiple
 from .._results import result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
-from ._program import (_SHORT_PIECES, HEADING, MANOEUVRE_STATUS_NAMES, YAW_EXTREMUM, _chunked_program,
+from ._program import (_SHORT_PIECES, HEADING, YAW_EXTREMUM, _chunked_program,
                        _short_program)
 from ._setup import _check_angles, _check_chunking, _lanes_of, _setup, _times
 
@@ -39,7 +39,7 @@ class ZigZagTest(ManoeuvreResult):
     to the third (one full cycle); `switch_times` (..., 3) (s) the three reversals;
     `extremum_times` (..., 2) (s) the two extrema; `time_to_first_switch` (s).
     `rudder_rate` (rad/s, `inf`: a step) as run; `length` L (m), `speed` U0 (m/s);
-    `status` a `MANOEUVRE_STATUS_NAMES` code (`status_name` its name, `ok` whether it is
+    `status` a `remus_jax.Status` code (`status_name` its name, `ok` whether it is
     0, "success"; the numbers are NaN unless it is). `pieces` holds the run's pieces
     (`manoeuvre_history`, `fit_nomoto`). `name` is "rudder/heading" in degrees
     ("10/10"); `to_dict()` the fields (without `pieces`; the status as its name), the
@@ -60,7 +60,7 @@ class ZigZagTest(ManoeuvreResult):
     extremum_times: Any = result_field("extremum_times_s")
     length: Any
     speed: Any
-    status: Any = result_field(names=MANOEUVRE_STATUS_NAMES)
+    status: Any = result_field(status=True)
     pieces: Any = result_field(None, default=None, repr=False)
 
     @property

@@ -10,7 +10,8 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from .._integrate._status import LEFT_BOUNDS, NON_FINITE, STATUS_NAMES, SUCCESS
+from .._integrate._status import INTEGRATION_CODES, LEFT_BOUNDS, NON_FINITE, SUCCESS
+from .._status import status_counts
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
            "result_from_arrays", "CONTROL_FIELDS", "CONTROL_FIELD_INFO", "fields_of"]
@@ -30,7 +31,7 @@ FIELD_INFO = {
     "line_deviation": (("sample",), "m", "largest distance of the track from its best straight line "
                        "(for a circling track: the loops' size, not a departure from a course)"),
     "cross_track": (("sample",), "m", "largest distance |y| from the intended track"),
-    "status": (("sample",), "1", "solver status (0 success; remus_jax.STATUS_NAMES)"),
+    "status": (("sample",), "1", "solver status (0 success; remus_jax.Status)"),
     "current_speed": (("sample",), "m/s", "current speed (the initial value for a varying current)"),
     "current_direction": (("sample",), "rad",
                           "current direction, towards which the water flows, from the earth x axis"),
@@ -83,7 +84,7 @@ class MonteCarloResult:
     departure from a course;
     `cross_track` the largest |y| (m), the drift from the intended track (the earth x
     axis); both taken over the `n_times` save times of the run; `in_corridor` whether |y|
-    stayed within the corridor half-width; `status` (`remus_jax.STATUS_NAMES`); the
+    stayed within the corridor half-width; `status` (`remus_jax.Status` codes); the
     samples `current_speed` (m/s, the initial value for a varying current),
     `current_direction` (rad) and `disturbance` (n, 3); `profile_ts` (P,) and
     `profile_xy` (n, P, 2), the earth-frame position of every sample at P times (for
@@ -200,7 +201,7 @@ class MonteCarloResult:
         out = {
             "samples": int(len(self.status)),
             "failed": int(np.sum(~ok)),
-            "status_counts": {STATUS_NAMES[int(k)]: int(c) for k, c in zip(*np.unique(self.status, return_counts=True))},
+            "status_counts": status_counts(self.status),
             "horizon": self.horizon,
             "corridor_half_width": self.corridor,
             "mean_final_position": [stat(self.final_x)["mean"], stat(self.final_y)["mean"]],
@@ -321,7 +322,8 @@ class MonteCarloResult:
         if self.tracks is not None:
             dims, u, name = TRACKS_INFO
             data["tracks"] = (dims, np.asarray(self.tracks), {"units": u, "long_name": name})
-        data["status"][2].update(flag_values=list(STATUS_NAMES), flag_meanings=" ".join(STATUS_NAMES.values()))
+        data["status"][2].update(flag_values=[int(s) for s in INTEGRATION_CODES],
+                                 flag_meanings=" ".join(s.name for s in INTEGRATION_CODES))
         coords = {"sample": np.arange(len(self.status)),
                   "disturbance_component": list(COORD_INFO["disturbance_component"]),
                   "position_component": list(COORD_INFO["position_component"])}

@@ -17,7 +17,7 @@ STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/
                  ("fate", "index into the JSON's equilibria; -1 none, -2 failed"),
                  ("label", "the equilibrium's label, none or failed"),
                  ("t_settled", "s; nan where the trajectory did not settle"),
-                 ("status", "remus_jax.STATUS_NAMES code"), ("status_name", "its name"))
+                 ("status", "remus_jax.Status code"), ("status_name", "its name"))
 
 
 def add_parser(subparsers) -> None:
@@ -132,7 +132,7 @@ def write_states(result, path):
                                          np.asarray(result.fate).tolist(), settled.tolist(),
                                          np.asarray(result.status).tolist()):
             w.writerow([*map(repr, a), *map(repr, b), fate, names[fate], repr(t), status,
-                        rj.STATUS_NAMES.get(status, str(status))])
+                        rj.Status(status).name])
             if buf.tell() > 1 << 16:
                 yield buf.getvalue()
                 buf.seek(0)

@@ -168,9 +168,9 @@ def run(args) -> int:
         _common.write_file(out_path, csv_chunks(table))
     complete = status == 0 and len(table) == len(ts)
     if not complete:
-        name = rj.STATUS_NAMES.get(status, str(status))
+        name = rj.Status(status).name
         stop = f"t = {table[-1, 0]:g} s" if len(table) else "the start"
-        hint = " (give a larger --max-steps or a looser --rtol)" if status == 1 else ""
+        hint = " (give a larger --max-steps or a looser --rtol)" if status == rj.Status.max_steps_reached else ""
         print(f"remus-jax: warning: the integration stopped at {stop}: {name}{hint}; {len(table)} of {len(ts)} rows "
               "written", file=sys.stderr)
     if out_path is not None:
@@ -182,7 +182,7 @@ def run(args) -> int:
             current=None if current is None else {"speed": args.current_speed, "direction_deg": args.current_direction},
             initial=dict(zip(("u_water", "v_water", "r", "x", "y", "psi"), map(float, y0))),
             t1=args.t1, dt=args.dt, rows=len(table), expected_rows=len(ts), rtol=args.rtol, atol=args.atol,
-            max_steps=budget, status=status, status_name=rj.STATUS_NAMES.get(status, str(status)),
+            max_steps=budget, status=status, status_name=rj.Status(status).name,
             columns=[c for c, _ in COLUMNS], units=dict(COLUMNS),
             final=dict(zip((c for c, _ in COLUMNS), map(float, table[-1]))) if len(table) else None,
         )
