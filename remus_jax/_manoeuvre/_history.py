@@ -56,7 +56,7 @@ class Pieces(eqx.Module):
         """The pieces of the first `n` lanes of `run`, lane k of design `idx[k]`, shaped
         `shape` (the result's batch shape)."""
         a = [np.asarray(x)[:n] for x in (run.piece_t, run.piece_y, run.piece_rudder, run.piece_rate)]
-        model = jax.tree.map(lambda m: m[jnp.asarray(idx)], setup.model)
+        model = jax.tree.map(lambda m: np.asarray(m)[idx], setup.model)
         return cls(*jax.tree.map(lambda x: x.reshape(shape + x.shape[1:]), (model, *a)))
 
 
@@ -75,19 +75,22 @@ def check_single_test(test, field: str = "test", what: str = "a TurningTest or Z
 _HISTORY_PIECES = _SHORT_PIECES + 1
 
 
+# Samples per piece padded to a multiple of this (the padding saved at the piece's end and
+# dropped): the history of `imo_criteria` (201 per piece) and the quadrature of
+# `fit_nomoto` (200) share one compiled program.
+_SAMPLES_MULTIPLE = 16
+
+
 @eqx.filter_jit
-def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_piece, rtol, atol, nodes=None):
+def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, fractions, even, rtol, atol):
     # Each piece again, on its own, from its recorded start: a smooth problem (the rudder
-    # linear in time), saved at n_per_piece evenly spaced times, or with `nodes` (fractions
-    # of the piece in (0, 1)) at those.
+    # linear in time), saved at the `fractions` (m,) of the piece in [0, 1]: with `even`,
+    # evenly spaced, t0 (1 - f) + t1 f (as `jnp.linspace`), otherwise at t0 + (t1 - t0) f.
     def one(t0, t1, y0, angle, rate):
         ok = jnp.isfinite(t0) & jnp.isfinite(t1) & (t1 > t0)
         t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
         t1s = jnp.where(ok, t1, 1.0)
-        if nodes is None:
-            ts = jnp.linspace(t0, t1s, n_per_piece)
-        else:
-            ts = jnp.minimum(t0 + (t1s - t0) * nodes, t1s)
+        ts = jnp.where(even, t0 * (1 - fractions) + t1s * fractions, jnp.minimum(t0 + (t1s - t0) * fractions, t1s))
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
             args=(model, CalmWater(), RudderRamp(t0, angle, rate)), saveat=diffrax.SaveAt(ts=ts),
@@ -97,6 +100,18 @@ def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, n_per_pie
 
     return jax.vmap(one)(piece_t[:-1], piece_t[1:], jnp.nan_to_num(piece_y[:-1]), jnp.nan_to_num(piece_rudder[:-1]),
                          piece_rate)
+
+
+def history_samples(test, fractions, even: bool, rtol: float, atol: float, t1=None):
+    """A test's pieces integrated again (`_pieces_history`) and saved at `fractions` of each
+    piece (numpy (m,), non-decreasing in [0, 1]; `even`: see `_pieces_history`), to `t1`.
+    **Returns:** `(t, states, rudder)` of shapes (pieces, m), (pieces, m, 6), (pieces, m),
+    NaN for the pieces that are not there."""
+    m = len(fractions)
+    padded = np.concatenate([fractions, np.ones((-m) % _SAMPLES_MULTIPLE)])
+    model, pt, py, pr, prate = _padded_pieces(test, t1)
+    ts, ys, drs = _pieces_history(model, pt, py, pr, prate, padded, np.asarray(even), float(rtol), float(atol))
+    return np.asarray(ts)[:, :m], np.asarray(ys)[:, :m], np.asarray(drs)[:, :m]
 
 
 def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e-10, atol: float = 1e-12):
@@ -122,11 +137,10 @@ def manoeuvre_history(test, n_per_piece: int = 200, *, t1=None, rtol: float = 1e
     """
     check_single_test(test)
     n_per_piece = check_count("n_per_piece", n_per_piece, 2)
-    model, pt, py, pr, prate = _padded_pieces(test, t1)
-    dtype = jnp.result_type(float)
-    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
-                                  jnp.asarray(prate, dtype), int(n_per_piece), float(rtol), float(atol))
-    ts, ys, drs = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs))
+    n = int(n_per_piece)
+    # Evenly spaced: the fractions k / (n - 1) of `jnp.linspace`, its end exactly 1.
+    ts, ys, drs = history_samples(test, np.append(np.arange(n - 1) / (n - 1), 1.0), True, rtol, atol, t1)
+    ts, ys, drs = (a.reshape(-1, *a.shape[2:]) for a in (ts, ys, drs))
     keep = np.isfinite(ts)
     return ts[keep], ys[keep], drs[keep]
 

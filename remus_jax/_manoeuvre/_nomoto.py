@@ -15,7 +15,7 @@ from .._fields import rates
 from .._misc import check_count
 from .._model import Model, compile_model
 from .._vehicle import Vehicle, check_vehicle
-from ._history import _padded_pieces, _pieces_history, check_single_test
+from ._history import _padded_pieces, check_single_test, history_samples
 from ._setup import _single
 from ._zigzag import ZigZagTest
 
@@ -66,9 +66,10 @@ jax.tree_util.register_dataclass(NomotoModel, data_fields=["K", "T", "T1", "T2",
                                  meta_fields=["source", "samples"])
 
 
+@eqx.filter_jit
 def _nomoto_terms(model: Model):
     """(K, T, T1, T2, T3, det A, a21 b1 - a11 b2) of the linearisation at x0, in jnp
-    (differentiable; see `nomoto`)."""
+    (differentiable; see `nomoto`), one compiled program."""
     c, U0 = model.coefficients, model.U0
     a11, a12, a21, a22 = U0 * c.G, U0 * c.H, U0 * c.I, U0 * c.J
     b1, b2 = U0**2 * c.P, U0**2 * c.Q
@@ -158,9 +159,8 @@ def fit_nomoto(test: ZigZagTest, n_per_piece: int = 200) -> NomotoModel:
         raise ParameterError("test", "the zig-zag did not complete", test.status_name)
     t, y, dr, w = _quadrature_samples(test, n_per_piece)
     model = test.pieces.model
-    dtype = jnp.result_type(float)
-    r_dot = np.asarray(_yaw_acceleration(model, jnp.asarray(y, dtype), jnp.asarray(dr, dtype)))
-    K, T, rms = fit_first_order(dr, y[:, 2], r_dot, w)
+    r_dot, a, b = (np.asarray(x) for x in _fit_program(model, y, dr, w))
+    K, T, rms = _first_order_result(a, b, dr, y[:, 2], r_dot, w)
     mean = np.sum(w * r_dot) / np.sum(w)
     return NomotoModel(K=K, T=T, source=f"zig-zag {test.name} fit", rms_residual=rms,
                        r_squared=float(1 - rms**2 * np.sum(w) / np.sum(w * (r_dot - mean) ** 2)), samples=int(t.size))
@@ -172,20 +172,37 @@ def _quadrature_samples(test, n_per_piece: int):
     of f over the run, to the quadrature's accuracy."""
     n_per_piece = check_count("n_per_piece", n_per_piece, 2)
     x, wx = np.polynomial.legendre.leggauss(int(n_per_piece))
-    model, pt, py, pr, prate = _padded_pieces(test)
-    dtype = jnp.result_type(float)
-    ts, ys, drs = _pieces_history(model, jnp.asarray(pt, dtype), jnp.asarray(py, dtype), jnp.asarray(pr, dtype),
-                                  jnp.asarray(prate, dtype), int(n_per_piece), 1e-10, 1e-12,
-                                  nodes=jnp.asarray((x + 1) / 2, dtype))
+    ts, ys, drs = history_samples(test, (x + 1) / 2, False, 1e-10, 1e-12)
+    pt = _padded_pieces(test)[1]
     w = np.diff(pt)[:, None] * (wx / 2)
     ts, ys, drs, w = (np.asarray(a).reshape(-1, *np.shape(a)[2:]) for a in (ts, ys, drs, w))
     keep = np.isfinite(ts)
     return ts[keep], ys[keep], drs[keep], w[keep]
 
 
+def _first_order_ab(dr, r, r_dot, w):
+    """(a, b) = (K/T, -1/T) of the weighted least squares of r' = a dr + b r (traceable)."""
+    sw = jnp.sqrt(w)
+    (a, b), *_ = jnp.linalg.lstsq(jnp.stack([sw * dr, sw * r], axis=-1), sw * r_dot)
+    return a, b
+
+
 @eqx.filter_jit
-def _yaw_acceleration(model, y, dr):
-    return jax.vmap(lambda yy, d: rates(model, yy, rudder=d)[2])(y, dr)
+def _fit_program(model, y, dr, w):
+    # fit_nomoto's arithmetic in one compiled program: r' from the vector field at the
+    # samples, and the least squares.
+    r_dot = jax.vmap(lambda yy, d: rates(model, yy, rudder=d)[2])(y, dr)
+    return (r_dot, *_first_order_ab(dr, y[:, 2], r_dot, w))
+
+
+_first_order_jit = jax.jit(_first_order_ab)
+
+
+def _first_order_result(a, b, dr, r, r_dot, w):
+    """`(K, T, rms residual of r')` of the least squares' (a, b), the rms weighted by `w`."""
+    a, b = float(a), float(b)
+    res = r_dot - (a * dr + b * r)
+    return -a / b, -1 / b, float(np.sqrt(np.sum(w * res**2) / np.sum(w)))
 
 
 def fit_first_order(dr, r, r_dot, weights=None):
@@ -195,9 +212,4 @@ def fit_first_order(dr, r, r_dot, weights=None):
     so solved exactly."""
     dr, r, r_dot = (np.asarray(a, float) for a in (dr, r, r_dot))
     w = np.ones_like(r_dot) if weights is None else np.asarray(weights, float)
-    sw = np.sqrt(w)
-    X = jnp.stack([jnp.asarray(sw * dr), jnp.asarray(sw * r)], axis=-1)
-    (a, b), *_ = jnp.linalg.lstsq(X, jnp.asarray(sw * r_dot))
-    a, b = float(a), float(b)
-    res = r_dot - (a * dr + b * r)
-    return -a / b, -1 / b, float(np.sqrt(np.sum(w * res**2) / np.sum(w)))
+    return _first_order_result(*_first_order_jit(dr, r, r_dot, w), dr, r, r_dot, w)

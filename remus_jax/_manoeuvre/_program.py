@@ -260,15 +260,17 @@ def _polish(model, at_y, at_rudder, settle_tol):
 
 def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
     """Run a program of at most _SHORT targets (padded with zero holds) on the lanes."""
+    # The arguments assembled in numpy (concrete: no XLA program per operation).
+    levels, commands = np.asarray(levels, float), np.asarray(commands, float)
     n, J = levels.shape
-    dtype = levels.dtype
     pad = _SHORT - J
-    kinds = jnp.asarray(tuple(kinds) + (HOLD,) * pad, jnp.int32)
-    levels = jnp.concatenate([levels, jnp.zeros((n, pad), dtype)], axis=1)
-    commands = jnp.concatenate([commands, jnp.full((n, pad), jnp.nan, dtype)], axis=1)
+    kinds = np.asarray(tuple(kinds) + (HOLD,) * pad, np.int32)
+    levels = np.concatenate([levels, np.zeros((n, pad))], axis=1)
+    commands = np.concatenate([commands, np.full((n, pad), np.nan)], axis=1)
     meth = setup.method
-    return _program(model, command0, rates, kinds, levels, commands, jnp.asarray(max_time, dtype), _bound(setup),
-                    meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES, jnp.asarray(settle_rate, dtype), (True, True))
+    return _program(model, np.asarray(command0, float), np.asarray(rates, float), kinds, levels, commands,
+                    np.asarray(max_time, float), _bound(setup), meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES,
+                    np.asarray(settle_rate, float), (True, True))
 
 
 def _start_states(model: Model):
@@ -277,7 +279,7 @@ def _start_states(model: Model):
 
 
 def _bound(setup: _Setup):
-    return jnp.asarray(100.0 * float(np.max(setup.U0)), jnp.result_type(float))
+    return np.asarray(100.0 * float(np.max(setup.U0)))
 
 
 def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):

@@ -89,13 +89,11 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     settle_time, _ = _times(setup, settle_time, None)
     settle_tol = _positive("settle_tol", settle_tol)
     model, _, _, padded = _lanes_of(setup, 1)
-    dtype = jnp.result_type(float)
     n = padded.size
-    levels = jnp.full((n, 2), settle_time, dtype)
-    commands = jnp.stack([jnp.zeros(n, dtype), jnp.full(n, jnp.nan, dtype)], axis=-1)
-    rates = jnp.asarray(setup.rate[padded], dtype)
-    run = _short_program(setup, model, jnp.full(n, rudder, dtype), rates, (SETTLE, SETTLE), levels, commands,
-                         jnp.inf, SETTLE_RATE * settle_tol)
+    levels = np.full((n, 2), settle_time)
+    commands = np.stack([np.zeros(n), np.full(n, np.nan)], axis=-1)
+    run = _short_program(setup, model, np.full(n, rudder), setup.rate[padded], (SETTLE, SETTLE), levels, commands,
+                         np.inf, SETTLE_RATE * settle_tol)
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
     status = int(np.asarray(run.status)[0])
     eq, settled = np.asarray(eq)[0, :2], np.asarray(settled)[0, :2]

@@ -7,7 +7,6 @@ import dataclasses
 import math
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
@@ -45,9 +44,10 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
     thrust = np.asarray(thrust, dtype=float)
     if thrust.ndim > 1 or (thrust.ndim == 1 and thrust.shape != (n,)):
         raise ParameterError("thrust", f"must be a number or one per vehicle ({n})", thrust.shape)
-    dtype = jnp.result_type(float)
-    model = compile_model(vehicle, jnp.broadcast_to(jnp.asarray(thrust, dtype), shape))
-    model = jax.tree.map(lambda a: jnp.broadcast_to(a, (n,)), model)
+    # The model's leaves as numpy arrays, one per design: the lanes are gathered from them
+    # in numpy (no XLA program per indexing), and passed to the compiled programs as they are.
+    model = compile_model(vehicle, np.broadcast_to(thrust, shape))
+    model = jax.tree.map(lambda a: np.broadcast_to(np.asarray(a), (n,)), model)
     rate = np.broadcast_to(np.asarray(vehicle.rudder.rate_limit, float), (n,))
     if rudder_rate is not None:
         number_array("rudder_rate", rudder_rate)  # a number: not text or a bool
@@ -123,7 +123,7 @@ def _lanes_of(setup: _Setup, n_per_design: int):
     idx = np.repeat(np.arange(setup.n_designs), n_per_design)
     n = idx.size
     padded = pad_to_multiple(idx, 8)
-    model = jax.tree.map(lambda a: a[jnp.asarray(padded)], setup.model)
+    model = jax.tree.map(lambda a: a[padded], setup.model)
     return model, idx, n, padded
 
 

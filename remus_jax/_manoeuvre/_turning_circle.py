@@ -151,26 +151,25 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     n = idx.size
     chunk = min(int(chunk), -(-n // 8) * 8)
     padded = pad_to_multiple(idx, chunk)
-    model = jax.tree.map(lambda a: a[jnp.asarray(padded)], setup.model)
-    dtype = jnp.result_type(float)
-    dr = jnp.asarray(pad_to_multiple(np.tile(rudders, setup.n_designs), chunk), dtype)
-    rates = jnp.asarray(setup.rate[padded], dtype)
+    # The lanes assembled in numpy (concrete: no XLA program per operation).
+    model = jax.tree.map(lambda a: a[padded], setup.model)
+    dr = pad_to_multiple(np.tile(rudders, setup.n_designs), chunk)
+    rates = setup.rate[padded]
+    levels = np.stack([np.full(dr.shape, np.pi / 2), np.full(dr.shape, np.pi), np.full(dr.shape, settle_time)],
+                      axis=-1)
+    no_commands = np.full(levels.shape, np.nan)
     if padded.size == chunk:
         # One chunk: 90 and 180 deg, then the steady turn settled from there, as a short
         # program (the zig-zag's and the pull-out's compiled program serves it too).
-        nan = jnp.full(chunk, jnp.nan, dtype)
-        levels = jnp.stack([jnp.full(chunk, jnp.pi / 2, dtype), jnp.full(chunk, jnp.pi, dtype),
-                            jnp.full(chunk, settle_time, dtype)], axis=-1)
-        run = _short_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels,
-                             jnp.stack([nan, nan, nan], axis=-1), max_time, SETTLE_RATE * settle_tol)
+        run = _short_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels, no_commands,
+                             max_time, SETTLE_RATE * settle_tol)
         eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)  # every target: the pull-out's shape
         eq, settled, status = np.asarray(eq)[:n, 2], np.asarray(settled)[:n, 2], np.asarray(run.status)[:n]
     else:
-        levels = jnp.stack([jnp.full(dr.shape, jnp.pi / 2, dtype), jnp.full(dr.shape, jnp.pi, dtype),
-                            jnp.full(dr.shape, settle_time, dtype)], axis=-1)
-        run = _chunked_program(setup, model, dr, rates, (ABS_HEADING, ABS_HEADING, SETTLE), levels,
-                               jnp.full(levels.shape, jnp.nan, dtype), max_time, n_pieces(3, 0, True), chunk, devices,
-                               SETTLE_RATE * settle_tol)
+        dtype = jnp.result_type(float)
+        run = _chunked_program(setup, model, jnp.asarray(dr, dtype), jnp.asarray(rates, dtype), (ABS_HEADING,
+                               ABS_HEADING, SETTLE), jnp.asarray(levels, dtype), jnp.asarray(no_commands, dtype),
+                               max_time, n_pieces(3, 0, True), chunk, devices, SETTLE_RATE * settle_tol)
         # The steady turn: the settled state (the third target) polished by Newton's method.
         eq, settled = _polish(model, run.at_y[:, 2:3], run.at_rudder[:, 2:3], settle_tol)
         eq, settled, status = np.asarray(eq)[:n, 0], np.asarray(settled)[:n, 0], run.status[:n]

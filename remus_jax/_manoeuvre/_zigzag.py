@@ -118,22 +118,24 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     model, idx, n, padded = _lanes_of(setup, m)
-    dtype = jnp.result_type(float)
-    tile = lambda a: jnp.asarray(pad_to_multiple(np.tile(a, setup.n_designs), 8), dtype)  # noqa: E731
+    # The lanes assembled in numpy (concrete: no XLA program per operation).
+    tile = lambda a: pad_to_multiple(np.tile(np.asarray(a, float), setup.n_designs), 8)  # noqa: E731
     dr, hd = tile(rudders), tile(headings)
     # The side the first rudder turns the vehicle to: the sign of its yaw acceleration Q dr.
-    sides = jnp.asarray(np.sign(setup.Q[padded] * np.asarray(dr)), dtype)
-    rates = jnp.asarray(setup.rate[padded], dtype)
-    nan, zero = jnp.full_like(dr, jnp.nan), jnp.zeros_like(dr)
+    sides = np.sign(setup.Q[padded] * dr)
+    rates = setup.rate[padded]
+    nan, zero = np.full_like(dr, np.nan), np.zeros_like(dr)
     # Rudder to +rudder; at +-heading (the side the rudder turns the vehicle to, then the
     # other) the rudder is reversed; between reversals the heading's extremum (r = 0).
-    levels = jnp.stack([sides * hd, zero, -sides * hd, zero, sides * hd], axis=-1)
-    commands = jnp.stack([-dr, nan, dr, nan, -dr], axis=-1)
+    levels = np.stack([sides * hd, zero, -sides * hd, zero, sides * hd], axis=-1)
+    commands = np.stack([-dr, nan, dr, nan, -dr], axis=-1)
     kinds = (HEADING, YAW_EXTREMUM, HEADING, YAW_EXTREMUM, HEADING)
     if padded.size <= chunk:  # the short program, compiled once for the zig-zag and the pull-out
         run = _short_program(setup, model, dr, rates, kinds, levels, commands, max_time)
     else:
-        run = _chunked_program(setup, model, dr, rates, kinds, levels, commands, max_time, _SHORT_PIECES, chunk,
+        dtype = jnp.result_type(float)
+        run = _chunked_program(setup, model, *(jnp.asarray(a, dtype) for a in (dr, rates)), kinds,
+                               *(jnp.asarray(a, dtype) for a in (levels, commands)), max_time, _SHORT_PIECES, chunk,
                                devices)
     at_t, at_y = np.asarray(run.at_t)[:n], np.asarray(run.at_y)[:n]
     side, hdn = np.asarray(sides)[:n], np.asarray(hd)[:n]
