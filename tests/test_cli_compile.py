@@ -96,3 +96,22 @@ def test_analyse_traces_and_compiles_a_few_programs_not_one_per_operation():
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     assert "jit(_solve_starts)" in compiled
     assert len(compiled) <= 8, compiled
+
+
+def test_manoeuvre_traces_and_compiles_a_few_programs_not_one_per_operation():
+    # As for analyse: every program lowered is logged once. The manoeuvre command is the
+    # model; one short rudder program (the turning circles, both zig-zags and the
+    # pull-out share it: the same shapes); the Newton polish of its steady states (and
+    # what optimistix's Newton traces inside it); the spiral curve's continuation march
+    # and its equilibria at the bounds (with the few conversions of remus_jax._spiral and
+    # remus_jax._continuation); the Nomoto terms; one re-integration of a run's pieces
+    # (the IMO table's history and the zig-zag fit's quadrature share it) and the fit.
+    # The lanes' arguments are assembled in numpy: no XLA program per operation.
+    p = subprocess.run([sys.executable, "-m", "remus_jax", "manoeuvre", "--preset", "cfd", "--json"],
+                       capture_output=True, text=True, timeout=900,
+                       env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+    assert p.returncode == 0, p.stderr
+    compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
+    for name in ("jit(_program)", "jit(_polish_program)", "jit(_pieces_history)", "jit(_fit_program)"):
+        assert compiled.count(name) == 1, (name, compiled)
+    assert len(compiled) <= 20, compiled

@@ -245,8 +245,15 @@ def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bo
                        rtol, atol, max_steps, n_iter, settle_rate, uses)
 
 
-@eqx.filter_jit
 def _polish(model, at_y, at_rudder, settle_tol):
+    """Every target's state (n, J) polished to the equilibrium at its rudder angle
+    (`steady_state`): `(equilibria (n, J, 3), settled (n, J))`. `settle_tol` is passed as
+    an array, traced: one compiled program for every `settle_tol`."""
+    return _polish_program(model, at_y, at_rudder, np.asarray(settle_tol, float))
+
+
+@eqx.filter_jit
+def _polish_program(model, at_y, at_rudder, settle_tol):
     # Every target's state (n, J) polished to the equilibrium at its rudder angle. A target
     # not reached (NaN) starts from x0 at zero rudder, converged at once: Newton's loop,
     # vmapped, would otherwise run all its steps for every lane.
