@@ -5,8 +5,10 @@ the batch's leading axes (none for one item), indexed `result[i]` by a tree map,
 A field's metadata (`result_field`) says how `to_dict` writes it: under which keys
 (default its name), each the value as it is or in degrees; none (`result_field(None)`)
 leaves it out (the pieces of a run, say); `names=` a code-to-name table (a status code
-becomes its name). A class lists in `_DERIVED` the properties `to_dict` writes after
-the fields.
+becomes its name); `optional=True` leaves it out where it is None (a field one kind of
+result has and another not). A complex number is written as its real part where it is
+real, else as [real, imag]. A class lists in `_DERIVED` the properties `to_dict` writes
+after the fields.
 """
 
 from __future__ import annotations
@@ -23,19 +25,30 @@ from ._errors import ParameterError
 from ._misc import module_repr
 
 
-def result_field(*keys, names=None, **kwargs):
+def result_field(*keys, names=None, optional=False, **kwargs):
     """A field of a `Result` that `to_dict` writes under `keys` (none given: its name),
     each a key (the value as it is) or `(key, "deg")` (the value, in rad or rad/s, in
     degrees); `result_field(None)` leaves it out. `names` a code-to-name table for the
-    value (a status code written as its name); `kwargs` go to `equinox.field`."""
+    value (a status code written as its name); `optional` leaves it out where it is None;
+    `kwargs` go to `equinox.field`."""
     keys = () if keys == (None,) else (keys or None)
-    return eqx.field(metadata=dict(keys=keys, names=names), **kwargs)
+    return eqx.field(metadata=dict(keys=keys, names=names, optional=optional), **kwargs)
+
+
+def _real_or_pair(z):
+    """A complex number as JSON-ready Python: its real part where it is real, else [real, imag]."""
+    return z.real if z.imag == 0 else [z.real, z.imag]
 
 
 def _plain(x):
-    """A value as JSON-ready Python: numbers as float/int/bool, arrays as (nested) lists."""
+    """A value as JSON-ready Python: numbers as float/int/bool (a complex one by
+    `_real_or_pair`), arrays as (nested) lists."""
     if isinstance(x, (np.ndarray, np.generic, jax.Array)):
-        return np.asarray(x).tolist()
+        x = np.asarray(x)
+        value = x.tolist()
+        return _map(_real_or_pair, value) if np.iscomplexobj(x) else value
+    if isinstance(x, complex):
+        return _real_or_pair(x)
     if isinstance(x, tuple):
         return [_plain(v) for v in x]
     return x
@@ -74,9 +87,10 @@ class Result(eqx.Module):
         d = {}
         for f in dataclasses.fields(self):
             keys = f.metadata.get("keys")
-            if keys == ():
+            raw = getattr(self, f.name)
+            if keys == () or (raw is None and f.metadata.get("optional")):
                 continue
-            value = _plain(getattr(self, f.name))
+            value = _plain(raw)
             names = f.metadata.get("names")
             if names is not None:
                 value = _map(lambda c: names[int(c)], value)

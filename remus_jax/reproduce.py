@@ -470,7 +470,7 @@ def manoeuvres(out: Path) -> dict:
     # The pull-out's residual turn against the stable turning equilibria at zero rudder.
     zero_turns = {k: [e.r for e in find_equilibria(d, T) if e.stable and e.turning_circle is not None]
                   for k, d in designs.items()}
-    pull_ok = all(p.status == "success" for p in pulls.values()) and all(
+    pull_ok = all(p.ok for p in pulls.values()) and all(
         (not zero_turns[k] and p.residual_r == 0.0) or any(abs(p.residual_r - r) < 1e-9 for r in zero_turns[k])
         for k, p in pulls.items())
     all_ok = all(t.ok for t in turns.values()) and all(z.ok for z in zigzags.values())

@@ -435,7 +435,7 @@ def test_a_rate_limited_rudder_keeps_the_reverse_spirals_steady_angles_and_may_l
 def test_pullout_residual_yaw_rate_is_the_zero_rudder_turn_or_zero(cfd, T, arm, side):
     v = rj.scale_rudder(cfd, arm_scale=arm)
     p = rj.pullout_test(v, T)
-    assert p.status == "success" and p.turn_r < 0
+    assert p.status_name == "success" and p.turn_r < 0
     turns = [e.r for e in rj.find_equilibria(v, T) if e.stable and e.r != 0]
     if side:
         assert p.residual_r == pytest.approx(min(turns), rel=1e-12) and not p.straight
@@ -449,7 +449,7 @@ def test_a_design_of_margin_005_settles_to_straight_running_in_the_pullout(cfd, 
     v = rj.scale_rudder(cfd, area_scale=1.4108, arm_scale=1.4101)
     assert 0.045 < float(rj.stability_margin(v)) < 0.055
     p = rj.pullout_test(v, T)
-    assert p.status == "success" and p.straight and p.residual_r == 0.0 and p.turn_r < 0
+    assert p.status_name == "success" and p.straight and p.residual_r == 0.0 and p.turn_r < 0
 
 
 def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
@@ -457,6 +457,39 @@ def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
     p = rj.pullout_test(cfd, T, math.radians(8.0), rudder_rate=math.radians(5.0))
     out = ref.program(math.radians(8.0), math.radians(5.0), [("hold", hold, 0.0), ("hold", hold, None)])
     assert p.residual_r == pytest.approx(ref.steady(out[1][1][:3], 0.0)[2], rel=1e-10)
+
+
+def test_the_pullout_takes_a_batch_of_designs_and_rudders_with_each_items_numbers(cfd, T):
+    vehicles = [cfd, rj.scale_rudder(cfd, arm_scale=2.2)]  # a residual turn, and straight running
+    angles = np.radians([8.0, -13.6])
+    batch = rj.pullout_test(rj.stack_vehicles(vehicles), T, angles)  # 4 lanes: the single run's program
+    assert isinstance(batch, rj.PullOutTest) and batch.shape == (2, 2)
+    for i, v in enumerate(vehicles):
+        for j, a in enumerate(angles):
+            one, item = rj.pullout_test(v, T, a), batch[i, j]
+            assert item.shape == () and item.status_name == one.status_name == "success"
+            assert bool(item.straight) == bool(one.straight) == (i == 1)
+            assert item.turn_r == pytest.approx(one.turn_r, rel=1e-12) and np.sign(one.turn_r) == -np.sign(a)
+            np.testing.assert_allclose(item.residual_state, one.residual_state, rtol=1e-12, atol=1e-14)
+    d = batch.to_dict()  # the single item's keys, in its order, every value a nested list
+    assert list(d) == ["rudder_deg", "rudder_rate", "turn_r", "residual_r", "residual_state", "straight", "status"]
+    assert np.shape(d["residual_state"]) == (2, 2, 3) and d["straight"] == [[False, False], [True, True]]
+    assert d["rudder_deg"][0] == pytest.approx([8.0, -13.6], rel=1e-14) and d["status"] == [["success"] * 2] * 2
+
+
+def test_the_direct_spiral_takes_a_batch_of_designs_one_lane_each(cfd, T):
+    vehicles = [cfd, rj.scale_rudder(cfd, arm_scale=2.2)]
+    angles = np.radians([13.6, 8, 3, 0, -3, -8, -13.6, -8, -3, 0, 3, 8, 13.6])
+    batch = rj.spiral_test(rj.stack_vehicles(vehicles), T, angles, hold_time=50.0)
+    assert batch.shape == (2,) and batch.r.shape == (2, angles.size)
+    for i, v in enumerate(vehicles):
+        one = rj.spiral_test(v, T, angles, hold_time=50.0)
+        assert one.shape == () and batch[i].settled.tolist() == one.settled.tolist()
+        np.testing.assert_allclose(batch[i].r, one.r, rtol=1e-10)
+        assert batch.to_dict()["points"][i] == one.to_dict()["points"]
+    # The nominal design traces the loop (two turns at zero rudder), the stable one a single curve.
+    assert batch.r[0, 3] == pytest.approx(-batch.r[0, 9], rel=1e-9) and abs(batch.r[1, 3]) < 1e-9
+    assert list(one.to_dict()) == ["kind", "points"] and one.to_dict()["kind"] == "direct"
 
 
 # --------------------------------------------------------------------------------------

@@ -3,12 +3,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from typing import ClassVar
 
 import numpy as np
 
 from .._errors import ParameterError
+from .._results import Result
 from ._history import check_single_test, manoeuvre_history
 from ._turning_circle import TurningTest
 from ._zigzag import ZigZagTest
@@ -16,12 +17,14 @@ from ._zigzag import ZigZagTest
 __all__ = ["Criterion", "imo_criteria", "overshoot_limits", "distance_travelled"]
 
 
-@dataclasses.dataclass(frozen=True)
-class Criterion:
-    """One line of the manoeuvring standards (`imo_criteria`): `name`, the `value` and
-    its `limit` (in `unit`: "L" body lengths or "deg"), whether it `passed` (value <=
-    limit; None, with `value` None: not computed, with the reason in `note`); `note`
-    says what the line was computed from. `to_dict()` gives the fields."""
+class Criterion(Result):
+    """One line of the manoeuvring standards (`imo_criteria`), an equinox Module: `name`,
+    the `value` and its `limit` (in `unit`: "L" body lengths or "deg"), whether it
+    `passed` (value <= limit; None, with `value` None: not computed, with the reason in
+    `note`); `note` says what the line was computed from. `to_dict()` gives the fields
+    (`remus_jax._results.Result`)."""
+
+    _SHAPE_FIELD: ClassVar[str] = "limit"
 
     name: str
     value: float | None
@@ -29,9 +32,6 @@ class Criterion:
     unit: str
     passed: bool | None
     note: str = ""
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 def overshoot_limits(length_over_speed: float) -> tuple[float, float]:

@@ -3,7 +3,7 @@ fitted to a simulated zig-zag (docs/manoeuvres.md, "The Nomoto model")."""
 
 from __future__ import annotations
 
-import dataclasses
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -14,6 +14,7 @@ from .._errors import ParameterError
 from .._fields import rates
 from .._misc import check_count
 from .._model import Model, compile_model
+from .._results import Result, result_field
 from .._vehicle import Vehicle, check_vehicle
 from ._history import _padded_pieces, check_single_test, history_samples
 from ._setup import _single
@@ -22,8 +23,7 @@ from ._zigzag import ZigZagTest
 __all__ = ["NomotoModel", "nomoto", "fit_nomoto", "fit_first_order"]
 
 
-@dataclasses.dataclass(frozen=True)
-class NomotoModel:
+class NomotoModel(Result):
     """The first-order Nomoto model of the yaw response, T r' + r = K dr (docs/manoeuvres.md,
     "The Nomoto model"), as `nomoto` and `fit_nomoto` return it.
 
@@ -38,32 +38,22 @@ class NomotoModel:
     convention of the package: positive dr turns to port, so
     K < 0 for a stable vehicle with stern rudders (and K > 0 on the unstable branch
     through x0 of an unstable one). The fields a source does not give are None;
-    `to_dict()` gives those it does (a complex time constant as [real, imag]). A pytree
-    (`source` and `samples` static), so `jax.jit` and `jax.vmap` of `nomoto` return one.
+    `to_dict()` gives those it does (a complex time constant as [real, imag];
+    `remus_jax._results.Result`). An equinox Module (`source` and `samples` static), so
+    `jax.jit` and `jax.vmap` of `nomoto` return one.
     """
 
-    K: float
-    T: float
-    source: str
-    T1: complex | None = None
-    T2: complex | None = None
-    T3: float | None = None
-    rms_residual: float | None = None
-    r_squared: float | None = None
-    samples: int | None = None
+    _SHAPE_FIELD: ClassVar[str] = "K"
 
-    def to_dict(self) -> dict:
-        c = lambda z: None if z is None else (z.real if z.imag == 0 else [z.real, z.imag])  # noqa: E731
-        d = {"K": self.K, "T": self.T, "source": self.source}
-        if self.source == "linearisation":
-            d.update(T1=c(self.T1), T2=c(self.T2), T3=self.T3)
-        else:
-            d.update(rms_residual=self.rms_residual, r_squared=self.r_squared, samples=self.samples)
-        return d
-
-
-jax.tree_util.register_dataclass(NomotoModel, data_fields=["K", "T", "T1", "T2", "T3", "rms_residual", "r_squared"],
-                                 meta_fields=["source", "samples"])
+    K: Any
+    T: Any
+    source: str = eqx.field(static=True)
+    T1: Any = result_field(optional=True, default=None)
+    T2: Any = result_field(optional=True, default=None)
+    T3: Any = result_field(optional=True, default=None)
+    rms_residual: Any = result_field(optional=True, default=None)
+    r_squared: Any = result_field(optional=True, default=None)
+    samples: Any = result_field(optional=True, default=None, static=True)
 
 
 @eqx.filter_jit

@@ -3,8 +3,8 @@ and pull-out")."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from typing import Any, ClassVar
 
 import diffrax
 import equinox as eqx
@@ -17,98 +17,102 @@ from .._errors import ParameterError
 from .._fields import rates
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
+from .._misc import pad_to_multiple
+from .._results import Result, result_field
 from .._vehicle import Vehicle
+from ._history import ManoeuvreResult
 from ._nomoto import nomoto
 from ._program import (MANOEUVRE_STATUS_NAMES, NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
                        _short_program, n_pieces)
-from ._setup import _check_angles, _lanes_of, _positive, _scalar, _setup, _single, _times
+from ._setup import _check_angles, _lanes_of, _positive, _setup, _single, _times
 from ._turning_circle import turning_test
 
 __all__ = ["PullOutTest", "pullout_test", "SpiralTest", "spiral_test", "reverse_spiral_test", "default_spiral_rudders"]
 
 
-@dataclasses.dataclass(frozen=True)
-class PullOutTest:
-    """A pull-out test (`pullout_test`; docs/manoeuvres.md, "Spiral tests and
-    pull-out"): a steady turn at `rudder` (rad), then the rudder back to 0 (at
-    `rudder_rate`, rad/s; `inf`: a step) and held. `turn_r` the yaw rate of the steady
-    turn (rad/s); `residual_r` the yaw rate the vehicle settles to with the rudder at 0:
-    0 for a straight-line-stable vehicle, otherwise that of the turning equilibrium at
-    zero rudder (the same side as the turn); `residual_state` that equilibrium (u, v, r)
-    (m/s, m/s, rad/s; components below 1e-13 U0 set to 0); `status` a
-    `MANOEUVRE_STATUS_NAMES` name ("not_settled" where either hold did not reach a
-    stable equilibrium). `straight` says whether it succeeded with no residual yaw rate
-    (|r| <= 1e-9 rad/s)."""
+class PullOutTest(ManoeuvreResult):
+    """Pull-out tests (`pullout_test`; docs/manoeuvres.md, "Spiral tests and pull-out"), an
+    equinox Module: one item, or a batch of shape (n_designs, n_rudders) (or (n_rudders,),
+    or (n_designs,), by what was given), every field an array with that leading shape
+    (numpy; for one item numpy scalars); `result[i]` is item (or sub-batch) `i`. A steady
+    turn at `rudder` (rad), then the rudder back to 0 (at `rudder_rate`, rad/s; `inf`: a
+    step) and held. `turn_r` the yaw rate of the steady turn (rad/s); `residual_r` the
+    yaw rate the vehicle settles to with the rudder at 0: 0 for a straight-line-stable
+    vehicle, otherwise that of the turning equilibrium at zero rudder (the same side as
+    the turn); `residual_state` (..., 3) that equilibrium (u, v, r) (m/s, m/s, rad/s;
+    components below 1e-13 U0 set to 0); `straight` whether it succeeded with no residual
+    yaw rate (|r| <= 1e-9 rad/s); `status` a `MANOEUVRE_STATUS_NAMES` code (`status_name`
+    its name, `ok` whether it is 0, "success"; "not_settled" where either hold did not
+    reach a stable equilibrium). `to_dict()` gives the fields (`rudder_deg` in degrees, the
+    status as its name; `remus_jax._results.Result`)."""
 
-    rudder: float
-    rudder_rate: float
-    turn_r: float
-    residual_r: float
-    residual_state: tuple
-    status: str
-
-    @property
-    def straight(self) -> bool:
-        """Whether the vehicle ends running straight (no residual yaw rate)."""
-        return self.status == "success" and abs(self.residual_r) <= 1e-9
-
-    def to_dict(self) -> dict:
-        return {"rudder_deg": math.degrees(self.rudder), "rudder_rate": self.rudder_rate, "turn_r": self.turn_r,
-                "residual_r": self.residual_r, "residual_state": list(self.residual_state),
-                "straight": self.straight, "status": self.status}
+    rudder: Any = result_field(("rudder_deg", "deg"))
+    rudder_rate: Any
+    turn_r: Any
+    residual_r: Any
+    residual_state: Any
+    straight: Any
+    status: Any = result_field(names=MANOEUVRE_STATUS_NAMES)
 
 
 def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
-    """A pull-out test of one vehicle: from x0 the rudder goes to `rudder` and is held
+    """Pull-out tests of one vehicle or a batch of designs, at one rudder angle or several,
+    in one compiled call: from x0 the rudder goes to `rudder` and is held
     until the turn has settled, then goes back to 0 (a step, or at the rate limit) and is
     held again; both held states are polished by Newton's method to their equilibria
     (docs/manoeuvres.md, "Spiral tests and pull-out").
 
     **Arguments:**
 
-    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
-    - `rudder`: the rudder angle of the turn (rad), one nonzero number within the maximum
-      deflection; default `vehicle.rudder.max_deflection`.
+    - `vehicle`: one `Vehicle` or a batch (leaves with one leading axis, `stack_vehicles`).
+    - `thrust`: T (N), one number or one per design.
+    - `rudder`: the rudder angle of the turn (rad), one nonzero number or a 1-D array of
+      them, within every design's maximum deflection; default the maximum deflection (the
+      smallest of a batch's).
     - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
       `rudder.rate_limit`.
     - `settle_time`: the longest each hold lasts (s; default 400 L/U0; a hold ends once
       settled).
     - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
 
-    **Returns:** a `PullOutTest`, with a status instead of an exception.
+    **Returns:** a `PullOutTest` of shape (n_designs, n_rudders) (the vehicle's batch axis,
+    none for one vehicle, then the rudder's, none for one angle), with a status per item
+    instead of an exception.
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
-    _single(vehicle, "pullout_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
     if rudder is None:
-        rudder = float(setup.max_deflection[0])
-    _scalar("rudder", rudder)
-    rudder = float(_check_angles("rudder", rudder, setup)[0])
+        rudder = float(np.min(setup.max_deflection))
+    rudders = _check_angles("rudder", rudder, setup)
     settle_time, _ = _times(setup, settle_time, None)
     settle_tol = _positive("settle_tol", settle_tol)
-    model, _, _, padded = _lanes_of(setup, 1)
-    n = padded.size
-    levels = np.full((n, 2), settle_time)
-    commands = np.stack([np.zeros(n), np.full(n, np.nan)], axis=-1)
-    run = _short_program(setup, model, np.full(n, rudder), setup.rate[padded], (SETTLE, SETTLE), levels, commands,
-                         np.inf, SETTLE_RATE * settle_tol)
+    model, idx, n, padded = _lanes_of(setup, rudders.size)
+    N = padded.size
+    levels = np.full((N, 2), settle_time)
+    commands = np.stack([np.zeros(N), np.full(N, np.nan)], axis=-1)
+    dr = pad_to_multiple(np.tile(rudders, setup.n_designs), 8)
+    run = _short_program(setup, model, dr, setup.rate[padded], (SETTLE, SETTLE), levels, commands, np.inf,
+                         SETTLE_RATE * settle_tol)
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
-    status = int(np.asarray(run.status)[0])
-    eq, settled = np.asarray(eq)[0, :2], np.asarray(settled)[0, :2]
-    if status == SUCCESS and not np.all(settled):
-        status = NOT_SETTLED
-    residual = np.where(np.abs(eq[1]) < 1e-13 * setup.U0[0], 0.0, eq[1])
-    return PullOutTest(rudder=rudder, rudder_rate=float(setup.rate[0]), turn_r=float(eq[0, 2]),
-                       residual_r=float(residual[2]), residual_state=tuple(float(x) for x in residual),
-                       status=MANOEUVRE_STATUS_NAMES[status])
+    status = np.asarray(run.status)[:n]
+    eq, settled = np.asarray(eq)[:n, :2], np.asarray(settled)[:n, :2]
+    status = np.where((status == SUCCESS) & ~np.all(settled, axis=1), NOT_SETTLED, status)
+    residual = np.where(np.abs(eq[:, 1]) < 1e-13 * setup.U0[idx, None], 0.0, eq[:, 1])
+    shape = ((setup.n_designs,) if setup.batched else ()) + np.shape(rudder)
+    each = lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:])[()]  # noqa: E731
+    return PullOutTest(rudder=each(dr[:n]), rudder_rate=each(setup.rate[idx]), turn_r=each(eq[:, 0, 2]),
+                       residual_r=each(residual[:, 2]), residual_state=each(residual),
+                       straight=each((status == SUCCESS) & (np.abs(residual[:, 2]) <= 1e-9)),
+                       status=each(status.astype(int)))
 
 
-@dataclasses.dataclass(frozen=True)
-class SpiralTest:
-    """A spiral test (`spiral_test`, `reverse_spiral_test`; docs/manoeuvres.md, "Spiral
-    tests and pull-out"): numpy arrays, one entry per step, in the order run.
+class SpiralTest(Result):
+    """Spiral tests (`spiral_test`, `reverse_spiral_test`; docs/manoeuvres.md, "Spiral
+    tests and pull-out"), an equinox Module: numpy arrays, one entry per step (the last
+    axis), in the order run; a batch of direct spirals (`spiral_test` of a batch of
+    vehicles) has the vehicles' axis first (`shape`, `result[i]`).
 
     Direct (`spiral_test`): `rudder` (rad) the angle of each step and `r` (rad/s) the
     steady yaw rate the vehicle settled to; reverse (`reverse_spiral_test`): `r` the
@@ -117,19 +121,30 @@ class SpiralTest:
     (direct: within the hold time, a stable equilibrium; reverse: the controller held
     the yaw rate within the rudder's deflection); where a step did not settle its `u`,
     `v` and the value read off (direct: `r`; reverse: `rudder`) are NaN; `kind`
-    "direct" or "reverse"."""
+    "direct" or "reverse". `to_dict()` gives the `kind` and the `points` (`rudder_deg`,
+    `r`, `settled` of each step; `remus_jax._results.Result`)."""
 
-    kind: str
-    rudder: np.ndarray
-    r: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-    settled: np.ndarray
+    _DERIVED: ClassVar[tuple] = ("points",)
 
-    def to_dict(self) -> dict:
-        return {"kind": self.kind,
-                "points": [{"rudder_deg": math.degrees(float(a)), "r": float(b), "settled": bool(s)}
-                           for a, b, s in zip(self.rudder, self.r, self.settled)]}
+    kind: str = eqx.field(static=True)
+    rudder: Any = result_field(None)
+    r: Any = result_field(None)
+    u: Any = result_field(None)
+    v: Any = result_field(None)
+    settled: Any = result_field(None)
+
+    @property
+    def shape(self) -> tuple:
+        """The batch's shape: that of `r` without its last axis (the steps)."""
+        return np.shape(self.r)[:-1]
+
+    @property
+    def points(self) -> list:
+        """Each step as `{"rudder_deg", "r", "settled"}` (a list per item of a batch)."""
+        if self.shape:
+            return [self[i].points for i in range(self.shape[0])]
+        return [{"rudder_deg": math.degrees(float(a)), "r": float(b), "settled": bool(s)}
+                for a, b, s in zip(self.rudder, self.r, self.settled)]
 
 
 def default_spiral_rudders(max_deflection: float, n: int = 12) -> np.ndarray:
@@ -142,7 +157,7 @@ def default_spiral_rudders(max_deflection: float, n: int = 12) -> np.ndarray:
 
 def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hold_time=None,
                 settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
-    """The direct (Dieudonne) spiral test of one vehicle: from x0 the rudder is put to
+    """The direct (Dieudonne) spiral test of one vehicle or a batch: from x0 the rudder is put to
     each angle of `rudders` in turn and held until the turn is steady; the steady yaw
     rate at each step is the held state polished by Newton's method to its equilibrium.
     Each step starts from where the last one ended, so for a vehicle without
@@ -151,7 +166,9 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
 
     **Arguments:**
 
-    - `vehicle`: one `Vehicle`; `thrust`: T (N), a number.
+    - `vehicle`: one `Vehicle` or a batch (leaves with one leading axis, `stack_vehicles`:
+      one lane each, every vehicle through the same steps); `thrust`: T (N), one number or
+      one per design.
     - `rudders`: the rudder angles (rad), a 1-D sequence within the maximum deflection (0
       allowed), in the order run; default 49 angles from the maximum deflection down to
       minus it and back, finer near 0 (where the loop of an unstable vehicle sits).
@@ -162,33 +179,32 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
     - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
 
     **Returns:** a `SpiralTest` of kind "direct" (a step that did not settle: `settled`
-    False, its numbers NaN).
+    False, its numbers NaN); for a batch every array has the vehicles' axis first.
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
-    _single(vehicle, "spiral_test")
     setup = _setup(vehicle, thrust, rudder_rate, method, "spiral_test")
     if rudders is None:
-        rudders = default_spiral_rudders(float(setup.max_deflection[0]))
+        rudders = default_spiral_rudders(float(np.min(setup.max_deflection)))
     rudders = _check_angles("rudders", rudders, setup, allow_zero=True)
     hold, _ = _times(setup, hold_time, None, "hold_time")
     settle_tol = _positive("settle_tol", settle_tol)
-    model, _, _, padded = _lanes_of(setup, 1)
-    dtype = jnp.result_type(float)
-    n, J = padded.size, rudders.size
-    levels = jnp.full((n, J), hold, dtype)
-    commands = jnp.broadcast_to(jnp.asarray(np.append(rudders[1:], np.nan), dtype), (n, J))
-    rates = jnp.asarray(setup.rate[padded], dtype)
+    model, _, n, padded = _lanes_of(setup, 1)  # one lane per vehicle
+    N, J = padded.size, rudders.size
+    levels = np.full((N, J), hold)
+    commands = np.broadcast_to(np.append(rudders[1:], np.nan), (N, J))
     meth = setup.method
-    run = _program(model, jnp.full(n, rudders[0], dtype), rates, jnp.full(J, SETTLE, jnp.int32), levels, commands,
-                   jnp.asarray(jnp.inf, dtype), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
-                   n_pieces(J, J - 1, bool(np.isfinite(setup.rate[0]))), jnp.asarray(SETTLE_RATE * settle_tol, dtype),
+    run = _program(model, np.full(N, rudders[0]), setup.rate[padded], np.full(J, SETTLE, np.int32), levels, commands,
+                   np.asarray(np.inf), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
+                   n_pieces(J, J - 1, bool(np.any(np.isfinite(setup.rate)))), np.asarray(SETTLE_RATE * settle_tol),
                    (False, True))
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
-    eq = np.asarray(eq)[0]
-    ok = np.asarray(settled)[0] & (np.asarray(run.status)[0] == SUCCESS)
-    return SpiralTest(kind="direct", rudder=rudders, r=np.where(ok, eq[:, 2], np.nan), u=np.where(ok, eq[:, 0], np.nan),
-                      v=np.where(ok, eq[:, 1], np.nan), settled=ok)
+    eq = np.asarray(eq)[:n]
+    ok = np.asarray(settled)[:n] & (np.asarray(run.status)[:n, None] == SUCCESS)
+    each = (lambda a: a) if setup.batched else (lambda a: a[0])  # noqa: E731
+    steady = lambda k: each(np.where(ok, eq[..., k], np.nan))  # noqa: E731
+    return SpiralTest(kind="direct", rudder=each(np.broadcast_to(rudders, (n, J))), r=steady(2), u=steady(0),
+                      v=steady(1), settled=each(ok))
 
 
 @eqx.filter_jit

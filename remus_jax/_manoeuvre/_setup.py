@@ -138,8 +138,3 @@ def _check_chunking(chunk, devices):
 def _single(vehicle, where):
     if isinstance(vehicle, Vehicle) and batch_shape(vehicle) != ():
         raise ParameterError("vehicle", f"{where} takes a single vehicle, not a batch")
-
-
-def _scalar(field, value):
-    if np.ndim(value) != 0:
-        raise ParameterError(field, "must be one angle (rad), a number", np.shape(value))
