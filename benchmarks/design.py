@@ -93,9 +93,9 @@ def main(argv=None):
                         np.max(np.abs(np.asarray(kkt.arm_scale - al.arm_scale)))))
 
     # scipy loop over the first scipy_n problems, on the same perturbed coefficients.
-    hull_fields = rj.INERTIA_FIELDS + rj.HYDRO_FIELDS
-    tot = {f: np.asarray(getattr(batch, f)) for f in rj.HYDRO_FIELDS}
-    tot.update({f: np.asarray(getattr(batch.hull, f)) for f in rj.INERTIA_FIELDS})
+    hull_fields = rj.tables.INERTIA_FIELDS + rj.tables.HYDRO_FIELDS
+    tot = {f: np.asarray(getattr(batch, f)) for f in rj.tables.HYDRO_FIELDS}
+    tot.update({f: np.asarray(getattr(batch.hull, f)) for f in rj.tables.INERTIA_FIELDS})
     n_s = min(args.scipy_n, args.n)
     problems = [{f: float(tot[f][i]) for f in hull_fields} for i in range(n_s)]
     walls = []

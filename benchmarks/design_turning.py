@@ -92,10 +92,10 @@ def main(argv=None):
     log(f"remus_jax: median {t['median_s']:.3f} s for {args.n} ({t['per_s']['median']:.0f} designs/s), "
         f"first call {t['first_call_s']:.1f} s")
 
-    tot = {f: np.asarray(getattr(batch, f)) for f in rj.HYDRO_FIELDS}
-    tot.update({f: np.asarray(getattr(batch.hull, f)) for f in rj.INERTIA_FIELDS})
+    tot = {f: np.asarray(getattr(batch, f)) for f in rj.tables.HYDRO_FIELDS}
+    tot.update({f: np.asarray(getattr(batch.hull, f)) for f in rj.tables.INERTIA_FIELDS})
     n_s = min(args.scipy_n, args.n)
-    problems = [{f: float(tot[f][i]) for f in rj.INERTIA_FIELDS + rj.HYDRO_FIELDS} for i in range(n_s)]
+    problems = [{f: float(tot[f][i]) for f in rj.tables.INERTIA_FIELDS + rj.tables.HYDRO_FIELDS} for i in range(n_s)]
     walls = []
     for _ in range(k):
         t0 = time.perf_counter()
@@ -110,12 +110,12 @@ def main(argv=None):
         f"({n_s} solved, {int(np.sum(ok))} successful), max |design diff| {diff:.2e}")
 
     active = np.asarray(res.active)
-    turning = rj.DESIGN_CONSTRAINTS.index("turning_diameter")
+    turning = rj.tables.DESIGN_CONSTRAINTS.index("turning_diameter")
     results = {
         "ratios": {"remus_jax_batch_vs_scipy_slsqp_loop":
                    timings["remus_jax_batch"]["per_s"]["median"] / timings["scipy_slsqp_loop"]["per_s"]["median"]},
         "batch_methods": {name: int(np.sum(np.asarray(res.method) == i))
-                          for i, name in enumerate(rj.DESIGN_METHODS + ("max_margin",))},
+                          for i, name in enumerate(rj.tables.DESIGN_METHODS + ("max_margin",))},
         "batch_converged_fraction": float(np.mean(np.asarray(res.converged))),
         "batch_turning_active_fraction": float(np.mean(active[:, turning])),
         "max_turning_diameter_achieved": float(np.max(np.asarray(res.turning_diameter))),

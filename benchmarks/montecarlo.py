@@ -28,7 +28,7 @@ from _common import (add_output_args, device_ratios, emit, metadata, payload, ru
 HERE = Path(__file__).resolve().parent
 # The run's settings, in one place (remus_jax.run_montecarlo's keywords).
 SETTINGS = {"speed": "rayleigh:0.5", "direction": "uniform:0,360", "rtol": 1e-8, "atol": 1e-10}
-# The integration method by name (remus_jax.METHODS), at SETTINGS' tolerances.
+# The integration method by name (remus_jax.tables.METHODS), at SETTINGS' tolerances.
 METHOD = "lanes"
 
 
@@ -47,7 +47,7 @@ def worker(args) -> dict:
     T = float(rj.thrust_for_speed(v, 1.5))
     kw = dict(speed=parse_distribution(SETTINGS["speed"], "speed"),
               direction=parse_distribution(SETTINGS["direction"], "direction"), horizon=args.horizon, group=args.group,
-              chunk=args.chunk, method=rj.METHODS[args.method](rtol=SETTINGS["rtol"], atol=SETTINGS["atol"],
+              chunk=args.chunk, method=rj.tables.METHODS[args.method](rtol=SETTINGS["rtol"], atol=SETTINGS["atol"],
                                                                max_steps=100_000))
     r, timing = time_montecarlo(lambda n, seed: rj.run_montecarlo(v, T, n, **kw, seed=seed), args.samples,
                                 args.chunk, args.repeat, len(jax.devices()))

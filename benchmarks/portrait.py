@@ -42,6 +42,7 @@ import scipy.integrate  # noqa: E402
 from jax.sharding import Mesh, NamedSharding, PartitionSpec  # noqa: E402
 
 import remus_jax as rj  # noqa: E402
+from remus_jax._fields import eq11  # noqa: E402
 from _common import add_output_args, emit, payload, repeat_timing, summarise  # noqa: E402
 
 # How each remus_jax variant is selected: the integration method is a value holding its
@@ -62,7 +63,7 @@ def with_method(kw, rtol, atol):
     """`kw` with its method name (default "lanes") made a method value at rtol, atol."""
     kw = dict(kw)
     extra = {"compaction": kw.pop("compaction")} if "compaction" in kw else {}
-    kw["method"] = rj.METHODS[kw.get("method", "lanes")](rtol=rtol, atol=atol, **extra)
+    kw["method"] = rj.tables.METHODS[kw.get("method", "lanes")](rtol=rtol, atol=atol, **extra)
     return kw
 
 
@@ -173,7 +174,7 @@ def main(argv=None):
     c = rj.reduced_coefficients(v)
 
     def soa(t, y, a):
-        d = rj.eq11(jnp.stack(y, axis=-1), c, T)
+        d = eq11(jnp.stack(y, axis=-1), c, T)
         return (d[:, 0], d[:, 1], d[:, 2])
 
     @jax.jit

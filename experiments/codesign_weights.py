@@ -21,9 +21,9 @@ WEIGHTS = {"line of sight": (0.0, 10.0, 100.0, 1000.0), "heading": (0.1, 1.0, 10
 
 def main():
     v = rj.preset("cfd")
-    T = rj.thrust_for_speed(v, rj.DEFAULT_SPEED)
+    T = rj.thrust_for_speed(v, rj.tables.DEFAULT_SPEED)
     currents = rj.sample_currents(0, 16, rj.Rayleigh(0.3), rj.Uniform(0, 360))
-    disturbances = rj.sample_disturbances(0, 16, rj.DEFAULT_SPEED)
+    disturbances = rj.sample_disturbances(0, 16, rj.tables.DEFAULT_SPEED)
     for name, weights in WEIGHTS.items():
         controller = rj.LineOfSight(ki=0.3) if name == "line of sight" else rj.HeadingAutopilot()
         for w in weights:

@@ -159,7 +159,7 @@ def eq11(nu, c: Coefficients, thrust, dr=None):
     nu = jnp.asarray(nu)
     _check_last_axis("nu", nu, 3)
     if not isinstance(c, Coefficients):
-        raise ParameterError("c", "must be remus_jax.Coefficients (remus_jax.reduced_coefficients)", type(c).__name__)
+        raise ParameterError("c", "must be remus_jax.results.Coefficients (remus_jax.reduced_coefficients)", type(c).__name__)
     return jnp.stack(eq11_components(nu[..., 0], nu[..., 1], nu[..., 2], c, thrust, dr), axis=-1)
 
 

@@ -181,14 +181,6 @@ def check_float64_leaves(tree, field: str) -> None:
             )
 
 
-def is_float64() -> bool:
-    """Whether JAX computes in float64 (`jax.config.update("jax_enable_x64", True)`).
-
-    **Returns:** a bool; every computation of the package refuses to run while it is False.
-    """
-    return bool(jax.config.jax_enable_x64)
-
-
 def batch_shape(tree) -> tuple:
     """The common shape of the leaves of a pytree of scalars-or-batches ((): one item)."""
     shapes = {np.shape(x) for x in jax.tree.leaves(tree)}

@@ -33,7 +33,6 @@ __all__ = [
     "eigenvalues",
     "StabilityCriteria",
     "stability_criteria",
-    "is_straight_line_stable",
     "sway_yaw_eigenvalues",
     "stability_margin",
     "margin_constraints",
@@ -211,17 +210,6 @@ def stability_criteria(vehicle: Vehicle) -> StabilityCriteria:
     """
     check_vehicle(vehicle, "stability_criteria")
     return criteria_of(reduced_coefficients(vehicle))
-
-
-def is_straight_line_stable(vehicle: Vehicle):
-    """Whether x0 is asymptotically stable (Eq. 15).
-
-    **Arguments:** `vehicle` one vehicle or a batch.
-
-    **Returns:** a boolean jax array of the batch shape (() for one vehicle).
-    """
-    check_vehicle(vehicle, "is_straight_line_stable")
-    return stability_criteria(vehicle).stable
 
 
 def sway_yaw_eigenvalues(system: Vehicle | Model, thrust=None):

@@ -52,8 +52,6 @@ __all__ = [
     "REMUS_LENGTH",
     "REMUS_TAIL",
     "preset",
-    "cfd",
-    "prestero",
     "stack_vehicles",
     "scale_rudder",
     "with_rudder",
@@ -182,7 +180,7 @@ class Rudder(eqx.Module):
     **Arguments** (the fields; floats, or arrays of one batch shape): `rho` water density
     (kg/m^3), `cl_alpha` slope of the rudder lift coefficient (per rad), `area` planform
     area Sfin (m^2, >= 0), `arm` axial position xfin of the rudders relative to the centre
-    of buoyancy (m, negative at the stern); `nominal_rudder()` is Prestero's REMUS pair.
+    of buoyancy (m, negative at the stern); `preset(name).rudder` is Prestero's REMUS pair.
 
     As a control surface (docs/theory.md, "Rudder deflection"): `max_deflection` the
     largest rudder angle |dr| (rad; default 13.6 deg, Prestero's REMUS value) and
@@ -376,22 +374,6 @@ def preset(name: str) -> Vehicle:
     )
 
 
-def cfd() -> Vehicle:
-    """The `"cfd"` preset: Li & Su's CFD drag and lift (Table 5) with Table 6.
-
-    **Returns:** `preset("cfd")`, a single `Vehicle`.
-    """
-    return preset("cfd")
-
-
-def prestero() -> Vehicle:
-    """The `"prestero"` preset: Prestero's (2001b) coefficients (Table 5) with Table 6.
-
-    **Returns:** `preset("prestero")`, a single `Vehicle`.
-    """
-    return preset("prestero")
-
-
 def paper_table_values(name: str) -> dict[str, float]:
     """The paper's total coefficients (Tables 5 and 6, a22 corrected) of a preset.
 
@@ -404,16 +386,6 @@ def paper_table_values(name: str) -> dict[str, float]:
     if name not in _TABLE5:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
     return {**_TABLE6, **_TABLE5[name]}
-
-
-def nominal_rudder() -> Rudder:
-    """Prestero's REMUS 100 rudder pair, the nominal design of both presets.
-
-    **Returns:** a `Rudder`: rho 1030 kg/m^3, cl_alpha 3.12 /rad, area 0.00665 m^2, arm
-    -0.638 m, the default maximum deflection (13.6 deg), no rate limit, no stall.
-    """
-    _require_float64("nominal_rudder")
-    return Rudder(**_NOMINAL_RUDDER)
 
 
 def stack_vehicles(vehicles) -> Vehicle:

@@ -10,7 +10,7 @@ from remus_jax.cli import main
 
 def vehicle_from_params(p, rudder=None):
     """A package vehicle with the totals `p` (a dict as in tests/reference.py)."""
-    return rj.Vehicle.from_totals(rudder=rudder or rj.nominal_rudder(), **p)
+    return rj.Vehicle.from_totals(rudder=rudder or rj.preset("cfd").rudder, **p)
 
 
 def assert_trees_close(a, b, *, rtol=0.0, atol=0.0):

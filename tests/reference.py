@@ -152,7 +152,7 @@ def hermite_at(branch, p_target):
     """The states x where a continuation branch's piecewise cubic Hermite curve (its points
     and unit tangents, in the chord length of each step) crosses p = p_target: one x per
     crossing, by scipy's brentq on each step (a point exactly at p_target counts once).
-    `branch` has `x` (m, n), `p` (m,) and `tangent` (m, n + 1), as `remus_jax.Branch`."""
+    `branch` has `x` (m, n), `p` (m,) and `tangent` (m, n + 1), as `remus_jax.results.Branch`."""
     y = np.concatenate([branch.x, branch.p[:, None]], axis=1)
     out = []
     for i in range(len(branch) - 1):

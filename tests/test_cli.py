@@ -162,7 +162,7 @@ def test_montecarlo_help_explains_horizon_disturbance_and_devices(capsys):
     horizon = out[out.index("--horizon SECONDS") :]
     assert "how long each sample is integrated" in horizon and "Default 300." in horizon
     disturbance = out[out.index("--disturbance KIND") :]
-    d = rj.DEFAULT_DISTURBANCE  # the help states the library's standard deviations
+    d = rj.tables.DEFAULT_DISTURBANCE  # the help states the library's standard deviations
     assert f"{d['v']:g} U0 (v_r), {d['r']:g} U0 (r, 1/m) and {d['psi_deg']:g} degrees (psi)" in disturbance
     assert "'none', every sample starts exactly at x0" in disturbance
     assert "On a CPU any N: JAX starts with N CPU devices" in out[out.index("--devices N") :]

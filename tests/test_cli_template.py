@@ -61,7 +61,7 @@ def test_the_template_reads_back_as_the_preset_leaf_by_leaf(capsys, tmp_path, na
 def test_every_key_has_its_unit_and_a_meaning(capsys):
     rc, text, _ = run_cli(capsys, "template", "--preset", "cfd")  # to stdout
     assert rc == 0
-    assert_same_vehicle(rj.vehicle_from_toml(text), rj.cfd())
+    assert_same_vehicle(rj.vehicle_from_toml(text), rj.preset("cfd"))
     section, seen = None, {}
     lines = text.splitlines()
     for i, line in enumerate(lines):
@@ -93,7 +93,7 @@ def test_the_template_covers_the_example_file(capsys, tmp_path):
 
 
 def test_a_changed_rudder_and_a_vehicle_file(capsys, tmp_path):
-    want = rj.scale_rudder(rj.prestero(), area_scale=1.3, arm_scale=2.2)
+    want = rj.scale_rudder(rj.preset("prestero"), area_scale=1.3, arm_scale=2.2)
     f = tmp_path / "hull.toml"
     assert run_cli(capsys, "template", "--preset", "prestero", "--area-scale", "1.3", "--arm-scale", "2.2",
                    "--basis", "hull", "--out", str(f))[0] == 0
@@ -127,7 +127,7 @@ def test_refuses_to_overwrite_without_force(capsys, tmp_path):
     assert f.read_text() == "mine" and out == ""
     rc, _, _ = run_cli(capsys, "template", "--preset", "prestero", "--out", str(f), "--force")
     assert rc == 0
-    assert_same_vehicle(rj.load_vehicle(f), rj.prestero())
+    assert_same_vehicle(rj.load_vehicle(f), rj.preset("prestero"))
     for argv, needle in ((["--out", str(tmp_path)], "is a folder: give a file name"),
                          (["--json"], "--json: needs --out FILE.toml"),
                          (["--name", "two\nlines"], "--name: must be one line of printable text"),

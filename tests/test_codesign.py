@@ -102,7 +102,7 @@ def test_apply_codesign_scales_the_rudder_and_sets_the_gains():
     _, h = rj.apply_codesign({"kd": 3.0}, VEHICLE, rj.HeadingAutopilot())
     assert isinstance(h, rj.HeadingAutopilot) and float(h.kd) == 3.0 and float(h.kp) == 2.0
     assert set(rj.codesign_parameters(VEHICLE, h)) == {"area_scale", "arm_scale", "kp", "ki", "kd"}
-    assert set(rj.CODESIGN_PARAMETERS) == set(rj.DEFAULT_CODESIGN_BOUNDS)
+    assert set(rj.tables.CODESIGN_PARAMETERS) == set(rj.tables.DEFAULT_CODESIGN_BOUNDS)
 
 
 # ---------------------------------------------------------------------------------------

@@ -115,7 +115,7 @@ def test_simulate_closed_loop_refuses_bad_inputs(vehicle, thrust):
 
 
 def test_the_nominal_vehicle_is_straight_line_unstable(vehicle):
-    assert not bool(rj.is_straight_line_stable(vehicle))
+    assert not bool(rj.stability_criteria(vehicle).stable)
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ import scipy.optimize
 import scipy.signal
 
 import remus_jax as rj
+from remus_jax._control import heading_design_model
 from helpers import vehicle_from_params
 
 import reference as ref
@@ -107,7 +108,7 @@ def test_los_eigenvalues_match_numpy(cfd, cfd_thrust):
 
 
 def test_the_defaults_stabilise_the_unstable_nominal_vehicle(cfd, cfd_thrust):
-    assert not bool(rj.is_straight_line_stable(cfd))
+    assert not bool(rj.stability_criteria(cfd).stable)
     for c in (rj.HeadingAutopilot(), rj.LineOfSight(), rj.LineOfSight(ki=0.4)):
         assert float(jnp.max(rj.closed_loop_eigenvalues(cfd, cfd_thrust, c).real)) < -0.05
 
@@ -168,7 +169,7 @@ def test_pole_placement_places_the_design_models_poles_as_scipy_does(cfd, cfd_th
     B = np.array([[bu[0]], [bu[1]], [0.0], [0.0]])
     K = scipy.signal.place_poles(A, B, poles).gain_matrix[0]
     np.testing.assert_allclose([-float(ap.kv), -float(ap.kd), -float(ap.kp), -float(ap.ki)], K, rtol=1e-9)
-    A_j, B_j = rj.heading_design_model(cfd, cfd_thrust)
+    A_j, B_j = heading_design_model(cfd, cfd_thrust)
     np.testing.assert_allclose(np.asarray(A_j), A, atol=1e-12)
     np.testing.assert_allclose(np.asarray(B_j), B[:, 0], atol=1e-12)
     # The actuator lag (T_a) moves the poles by O(T_a): all four come back as it vanishes.

@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import remus_jax as rj
+from remus_jax._stability import margin_constraints
 from reference import RUDDER, margin, scaled_totals, sway_yaw_matrix
 
 
@@ -101,7 +102,7 @@ def test_routh_hurwitz_constraints_are_exactly_the_margin(cfd, a, k, m):
         assert bool(np.all(c > 0)) == (mar > m)
 
 
-_constraints = jax.jit(rj.margin_constraints)
+_constraints = jax.jit(margin_constraints)
 _margin = jax.jit(rj.stability_margin)
 
 

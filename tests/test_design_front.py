@@ -84,7 +84,7 @@ def front(cfd):
 
 
 def test_front_points_are_the_single_designs_and_scipys(cfd, front):
-    assert front.families == rj.FRONT_FAMILIES and front.swept == "margin"
+    assert front.families == rj.tables.FRONT_FAMILIES and front.swept == "margin"
     assert front.area_scale.shape == (3, MARGINS.size) and bool(np.all(front.converged))
     for i, m in enumerate(MARGINS):
         a_ref = scipy.optimize.brentq(lambda a: margin(scaled_totals("cfd", a, 1.0)) - m, 1.0, 4.0, xtol=1e-14)
@@ -133,7 +133,7 @@ def test_a_front_over_turning_diameters_trades_change_for_turning(cfd):
     # A tighter limit costs more change, down to the unconstrained design's own turn (4.65 L).
     assert np.all(np.diff(change[:5]) < 0) and change[4] == pytest.approx(change[5], abs=1e-12)
     assert np.all(np.asarray(d.turning_diameter) <= limits * (1 + 1e-12))
-    active = np.asarray(d.active)[:, rj.DESIGN_CONSTRAINTS.index("turning_diameter")]
+    active = np.asarray(d.active)[:, rj.tables.DESIGN_CONSTRAINTS.index("turning_diameter")]
     assert active.tolist() == [True] * 4 + [False] * 2
     np.testing.assert_allclose([float(d.area_scale[0]), float(d.arm_scale[0])], reference_fixed(0.05, 4.3),
                                atol=1e-6)
@@ -214,7 +214,7 @@ def test_movable_rudders_on_a_bound_and_infeasible_are_reported(cfd):
     r = rj.movable_rudder(cfd, 0.05, max_turning_diameter=3.0, arm_bounds=(0.5, 4.0))
     x = [float(r.area_scale), float(r.cruise_arm_scale), float(r.manoeuvre_arm_scale)]
     np.testing.assert_allclose(x, reference_movable(0.05, 3.0, (0.5, 4.0)), atol=1e-6)
-    assert bool(r.converged) and rj.DESIGN_METHODS[int(r.method)] == "augmented_lagrangian"
+    assert bool(r.converged) and rj.tables.DESIGN_METHODS[int(r.method)] == "augmented_lagrangian"
     assert "manoeuvre_arm_lower" in r.to_dict()["active_constraints"] and x[2] == 0.5
     # Below the smallest diameter any rudder in the bounds reaches with a stable cruise: infeasible.
     bad = rj.movable_rudder(cfd, 0.05, max_turning_diameter=2.5)

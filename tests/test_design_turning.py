@@ -182,7 +182,7 @@ def test_turning_constrained_design_matches_slsqp(grid, i):
 
 
 def test_active_constraints_say_what_binds(grid):
-    names = [[c for c, a in zip(rj.DESIGN_CONSTRAINTS, row) if a] for row in np.asarray(grid.active)]
+    names = [[c for c, a in zip(rj.tables.DESIGN_CONSTRAINTS, row) if a] for row in np.asarray(grid.active)]
     assert names[:4] + names[5:] == [["margin", "turning_diameter"]] * 5
     assert names[4] == ["margin"]  # D = 5 L: the margin-only design turns in 4.65 L
     one = rj.optimise_rudder(rj.preset("cfd"), 0.05, max_turning_diameter=4.5).to_dict()
@@ -224,7 +224,7 @@ def test_a_boom_bound_with_the_turning_constraint_is_reported(cfd):
     # 0.2 within 4.5 L the design wants the arm at 1.17: the bound holds it at 1.127, the
     # area makes up the margin, and the turn is then 4.45 L, within the limit.
     d = rj.optimise_rudder(cfd, 0.2, max_turning_diameter=4.5, max_boom=0.0).to_dict()
-    upper = rj.REMUS_TAIL / RUDDER["arm"]
+    upper = rj.tables.REMUS_TAIL / RUDDER["arm"]
     assert d["arm_scale_upper"] == pytest.approx(upper, rel=1e-14) and d["max_boom"] == 0.0
     assert d["arm_scale"] == pytest.approx(upper, abs=1e-9) and d["aft_of_tail"] == pytest.approx(0.0, abs=1e-9)
     assert d["active_constraints"] == ["margin", "arm_upper"] and d["converged"]

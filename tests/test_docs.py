@@ -203,8 +203,10 @@ def test_every_cited_name_exists(page):
     assert "MODEL.md" not in text
     stale = []
     for m in re.finditer(r"(?<![\w.])rj\.([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)", text):
-        # `rj.` is `import remus_jax as rj`: its first name must be in the flat API.
-        if m.group(1).split(".")[0] not in rj.__all__ or not resolves("remus_jax." + m.group(1)):
+        # `rj.` is `import remus_jax as rj`: its first name must be in the flat API or one of
+        # its public submodules (`rj.results`, `rj.tables`, ...).
+        first = m.group(1).split(".")[0]
+        if (first not in rj.__all__ and first not in rj._SUBMODULES) or not resolves("remus_jax." + m.group(1)):
             stale.append("rj." + m.group(1))
     for m in re.finditer(r"(?<![\w.])remus_jax(?:\.[A-Za-z_]\w*)+(?![\w/*-])", text):
         if not resolves(m.group(0)):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import remus_jax as rj
+from remus_jax._stability import sway_yaw_eigenvalues
 
 
 def test_the_default_autopilot_poles_are_those_the_controllers_module_states(cfd, cfd_thrust):
@@ -13,7 +14,7 @@ def test_the_default_autopilot_poles_are_those_the_controllers_module_states(cfd
     # autopilot its closed loop has eigenvalues about -3.8 +- 3.3j, -2.0 +- 1.9j, -0.10 /s.
     autopilot = rj.HeadingAutopilot()
     assert (float(autopilot.kp), float(autopilot.ki), float(autopilot.kd)) == (2.0, 0.2, 1.5)
-    assert float(np.max(np.asarray(rj.sway_yaw_eigenvalues(cfd, cfd_thrust)).real)) == pytest.approx(1.70, abs=0.005)
+    assert float(np.max(np.asarray(sway_yaw_eigenvalues(cfd, cfd_thrust)).real)) == pytest.approx(1.70, abs=0.005)
     ev = np.sort_complex(np.asarray(rj.closed_loop_eigenvalues(cfd, cfd_thrust, autopilot)))
     stated = np.array([-3.8 - 3.3j, -3.8 + 3.3j, -2.0 - 1.9j, -2.0 + 1.9j])
     assert ev.shape == (5,)
@@ -27,7 +28,7 @@ def test_from_totals_gives_back_the_totals_to_rounding(cfd):
     # equal `values` exactly (to rounding)". The hull share is one subtraction and the
     # total one addition, each rounded once: within 2 ulp of the larger of the value and
     # the rudder share; the fields without a rudder share are the values themselves.
-    values = rj.paper_table_values("cfd")
+    values = rj.tables.paper_table_values("cfd")
     rudder = rj.scale_rudder(cfd, area_scale=1.37, arm_scale=2.11).rudder
     v = rj.Vehicle.from_totals(rudder=rudder, **values)
     share = {k: float(s) for k, s in rudder.share().items()}

@@ -10,6 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import remus_jax as rj
+from remus_jax._fields import body_current, relative_velocity
 from reference import full_rates as ref_full_rates
 from reference import totals
 
@@ -55,17 +56,17 @@ def test_zero_current_ground_and_relative_velocities_agree(u, v, r, psi):
     nu = jnp.array([u, v, r])
     for cur in (None, rj.Current(speed=0.0, direction=1.0)):
         np.testing.assert_array_equal(np.asarray(rj.ground_velocity(nu, psi, cur)), np.asarray(nu))
-        np.testing.assert_array_equal(np.asarray(rj.relative_velocity(nu, psi, cur)), np.asarray(nu))
+        np.testing.assert_array_equal(np.asarray(relative_velocity(nu, psi, cur)), np.asarray(nu))
 
 
 @given(u=comp, v=comp, r=comp, psi=angle, uc=speed, beta=angle)
 def test_ground_and_relative_velocity_are_inverse(u, v, r, psi, uc, beta):
     nu_r = jnp.array([u, v, r])
     cur = rj.Current(speed=uc, direction=beta)
-    back = rj.relative_velocity(rj.ground_velocity(nu_r, psi, cur), psi, cur)
+    back = relative_velocity(rj.ground_velocity(nu_r, psi, cur), psi, cur)
     np.testing.assert_allclose(np.asarray(back), np.asarray(nu_r), atol=1e-14)
     # Eq. 8: the body-frame current has the current's speed.
-    uc_b, vc_b = rj.body_current(psi, cur)
+    uc_b, vc_b = body_current(psi, cur)
     assert math.hypot(float(uc_b), float(vc_b)) == pytest.approx(uc, abs=1e-14)
 
 

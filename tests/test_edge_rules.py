@@ -120,7 +120,7 @@ def test_a_rudder_at_zero_area_is_the_bare_hull(cfd):
 # ---------------------------------------------------------------- physically odd but legal: a warning naming the field
 
 def _hull(cfd, **change):
-    values = {k: float(getattr(cfd.hull, k)) for k in rj.INERTIA_FIELDS + rj.HYDRO_FIELDS}
+    values = {k: float(getattr(cfd.hull, k)) for k in rj.tables.INERTIA_FIELDS + rj.tables.HYDRO_FIELDS}
     return rj.Hull(**{**values, **change})
 
 

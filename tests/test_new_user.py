@@ -16,6 +16,8 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
+from remus_jax._equilibria import default_starts
+from remus_jax._fields import eq11, relative_velocity
 from reference import RUDDER, margin, scaled_totals, sway_yaw_matrix
 from helpers import strict_json
 from test_vehicle_file import EXAMPLE, GOOD
@@ -44,7 +46,6 @@ def attempt(name, f):
 
 # Built without float64: refused at construction.
 attempt("preset", lambda: rj.preset("cfd"))
-attempt("nominal_rudder", lambda: rj.nominal_rudder())
 attempt("Rudder", lambda: rj.Rudder(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638))
 attempt("load_vehicle", lambda: rj.load_vehicle(EXAMPLE))
 # A current or controller built before float64 would keep float32 leaves when used later.
@@ -63,7 +64,6 @@ calls = {
     "reduced_coefficients": lambda: rj.reduced_coefficients(v),
     "stability_criteria": lambda: rj.stability_criteria(v),
     "stability_margin": lambda: rj.stability_margin(v),
-    "margin_constraints": lambda: rj.margin_constraints(v, 0.05),
     "critical_scale": lambda: rj.critical_scale(v, "arm"),
     "optimise_rudder": lambda: rj.optimise_rudder(v, margin=0.05),
     "optimise_rudder(robust=True)": lambda: rj.optimise_rudder(batch, margin=0.05, robust=True),
@@ -92,7 +92,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     out = strict_json(p.stdout.strip().splitlines()[-1])
-    assert len(out) == 25
+    assert len(out) == 23
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)
         assert field == "jax_enable_x64", (name, message)
@@ -127,9 +127,9 @@ def _numbers(text, name):
 
 def test_reprs_show_the_values(cfd):
     text = repr(cfd)
-    for name in rj.INERTIA_FIELDS + rj.HYDRO_FIELDS + ("length", "tail"):
+    for name in rj.tables.INERTIA_FIELDS + rj.tables.HYDRO_FIELDS + ("length", "tail"):
         assert _numbers(text, name) == pytest.approx(float(getattr(cfd.hull, name)), rel=1e-9)
-    for name in rj.RUDDER_FIELDS:
+    for name in rj.tables.RUDDER_FIELDS:
         assert _numbers(text, name) == pytest.approx(float(getattr(cfd.rudder, name)), rel=1e-9)
     assert "f64[]" not in text
     crit = rj.stability_criteria(cfd)
@@ -189,7 +189,7 @@ def test_editing_the_rudder_arm_in_a_totals_file_moves_the_rudders_on_the_same_h
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-14)
     # So the dynamics change as the paper says: at x2.2 the CFD vehicle is straight-line
     # stable (the independent numpy model agrees).
-    assert bool(rj.is_straight_line_stable(v)) and not bool(rj.is_straight_line_stable(cfd))
+    assert bool(rj.stability_criteria(v).stable) and not bool(rj.stability_criteria(cfd).stable)
     assert float(rj.stability_margin(v)) == pytest.approx(margin(scaled_totals("cfd", 1.0, 2.2)), abs=1e-12)
 
 
@@ -247,15 +247,15 @@ def test_format_1_files_are_still_read_with_a_warning(cfd):
 
 def test_the_remus_tail_is_the_hull_length_aft_of_the_nose_less_the_centre_of_buoyancy(cfd):
     # Table 1: 1.33 m hull; Prestero: centre of buoyancy 0.611 m aft of the nose.
-    assert rj.REMUS_TAIL == pytest.approx(-(1.33 - 0.611), abs=1e-15)
-    assert float(cfd.hull.tail) == rj.REMUS_TAIL == float(rj.preset("prestero").hull.tail)
+    assert rj.tables.REMUS_TAIL == pytest.approx(-(1.33 - 0.611), abs=1e-15)
+    assert float(cfd.hull.tail) == rj.tables.REMUS_TAIL == float(rj.preset("prestero").hull.tail)
     # The nominal rudders sit on the tail cone, 0.081 m forward of the tail.
     assert float(cfd.aft_of_tail) == pytest.approx(-0.081, abs=1e-12)
 
 
 def test_analysis_reports_where_the_rudders_sit(cfd):
     v = rj.scale_rudder(cfd, arm_scale=2.2)
-    d = rj.analyse(v, float(rj.thrust_for_speed(v, 1.5)), starts=rj.default_starts(3)).to_dict()
+    d = rj.analyse(v, float(rj.thrust_for_speed(v, 1.5)), starts=default_starts(3)).to_dict()
     assert d["rudder"] == pytest.approx(
         {"area": RUDDER["area"], "arm": 2.2 * RUDDER["arm"], "tail": -0.719,
          "aft_of_tail": -0.719 - 2.2 * RUDDER["arm"]}, rel=1e-14)
@@ -387,12 +387,12 @@ _FOUR = [1.4, 0.1, 0.05, 2.0]
     [
         (lambda v, T, m, c: rj.rates(m, jnp.array(_FIVE)), "y"),
         (lambda v, T, m, c: rj.rates(m, 1.5), "y"),
-        (lambda v, T, m, c: rj.eq11(jnp.array(_FOUR), c, T), "nu"),
+        (lambda v, T, m, c: eq11(jnp.array(_FOUR), c, T), "nu"),
         (lambda v, T, m, c: rj.kinematics(jnp.array(_FOUR), 0.0), "nu_r"),
         (lambda v, T, m, c: rj.kinematics(jnp.ones((2, 3)), jnp.zeros(5)), "psi"),
         (lambda v, T, m, c: rj.ground_velocity(jnp.array(_FOUR), 0.0, None), "nu_r"),
         (lambda v, T, m, c: rj.ground_velocity(jnp.ones((2, 3)), jnp.zeros(3), None), "psi"),
-        (lambda v, T, m, c: rj.relative_velocity(jnp.array(_FOUR), 0.0, None), "nu"),
+        (lambda v, T, m, c: relative_velocity(jnp.array(_FOUR), 0.0, None), "nu"),
         (lambda v, T, m, c: rj.jacobian(v, T, jnp.ones(6)), "nu"),
         (lambda v, T, m, c: rj.simulate(v, T, jnp.array(_FIVE), [0.0, 1.0]), "y0"),
         (lambda v, T, m, c: rj.simulate_final(v, T, jnp.array([_FOUR]), 1.0), "y0"),
@@ -459,9 +459,9 @@ def test_an_inverted_uniform_direction_gets_a_message_of_its_own():
 
 
 def test_negative_inertia_is_refused_even_when_the_sum_is_positive():
-    kw = {**rj.paper_table_values("cfd"), "Izz": -4.0, "a66": 10.0}  # Izz + a66 > 0
+    kw = {**rj.tables.paper_table_values("cfd"), "Izz": -4.0, "a66": 10.0}  # Izz + a66 > 0
     with pytest.raises(rj.ParameterError) as e:
-        rj.Vehicle.from_totals(rudder=rj.nominal_rudder(), **kw)
+        rj.Vehicle.from_totals(rudder=rj.preset("cfd").rudder, **kw)
     assert e.value.field == "hull.Izz"
 
 
@@ -490,7 +490,7 @@ _FAST = dict(horizon=10.0, n_times=11, n_profile=5, group=4, chunk=4)
         (lambda v, T: rj.sample_box(10, 1.5, seed=0.5), "seed"),
         (lambda v, T: rj.stable_manifold(v, T, seeds=8.5), "seeds"),
         (lambda v, T: rj.stable_manifold(v, T, n_s=20.5), "n_s"),
-        (lambda v, T: rj.default_starts(3.5), "n_per_axis"),
+        (lambda v, T: default_starts(3.5), "n_per_axis"),
         (lambda v, T: rj.find_equilibria(v, T, max_steps=1.5), "max_steps"),
         (lambda v, T: rj.critical_scale(v, "arm", n_grid=100.5), "n_grid"),
         (lambda v, T: rj.perturbed_vehicles(v, jax.random.key(0), 2.5), "n"),
@@ -511,4 +511,4 @@ def test_a_count_with_a_fraction_is_refused_naming_the_field(setup, call, field)
 def test_a_count_written_as_a_whole_float_is_taken(setup):
     v, T, _, _ = setup
     assert rj.sample_box(1e2, 1.5).shape == (100, 3)  # 1e2 is a whole number: no rounding happens
-    assert rj.default_starts(np.int32(3)).shape == rj.default_starts(3).shape
+    assert default_starts(np.int32(3)).shape == default_starts(3).shape

@@ -24,7 +24,7 @@ def T(cfd):
 
 @pytest.fixture(scope="module")
 def sheet(cfd, T):
-    return rj.stable_manifold(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+    return rj.stable_manifold(cfd, T, np.array(rj.tables.DEFAULT_BOX) * U0, seeds=7, n_s=10)
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,7 @@ import pytest
 import scipy.integrate
 
 import remus_jax as rj
+from remus_jax._portrait import portrait_times
 pp = rj  # the portrait API is flat in remus_jax
 from reference import eq10_rates, full_rates as ref_full_rates, totals
 
@@ -46,8 +47,8 @@ def _final_yaw_rate(y0, p, thrust, t1=60.0):
 
 def test_stable_manifold_spans_the_box_and_is_the_basin_boundary_by_an_independent_scipy_model(cfd):
     U0 = 1.5
-    sheet = pp.stable_manifold(cfd, T, np.array(rj.DEFAULT_BOX) * U0, seeds=7, n_s=10)
-    box = np.array(rj.DEFAULT_BOX) * U0
+    sheet = pp.stable_manifold(cfd, T, np.array(rj.tables.DEFAULT_BOX) * U0, seeds=7, n_s=10)
+    box = np.array(rj.tables.DEFAULT_BOX) * U0
     assert sheet.shape[1] == 3 and np.all((sheet >= box[:, 0]) & (sheet <= box[:, 1]))
     # Ws spans the sampled box, not only a strip at u = U0 ...
     assert np.ptp(sheet[:, 0]) > 1.0 * U0 and np.max(np.abs(sheet[:, 2])) > 0.4 * U0
@@ -76,13 +77,13 @@ def test_stable_manifold_needs_a_saddle(cfd):
 
 def test_portrait_times_resolve_the_fastest_transient(cfd):
     fastest = max(abs(z.real) for e in rj.find_equilibria(cfd, T) for z in e.eigenvalues)
-    ts = rj.portrait_times(100.0)
+    ts = portrait_times(100.0)
     assert ts[0] == 0.0 and ts[-1] == 100.0 and np.all(np.diff(ts) > 0)
     early = ts[ts <= 3.0 / fastest]  # three time constants of the fastest mode
     assert np.max(np.diff(early)) <= 0.1 / fastest
     assert np.max(np.diff(ts)) <= 100.0 / 250  # and the slow spirals are not cut into chords
     with pytest.raises(rj.ParameterError, match="t1"):
-        rj.portrait_times(0.0)
+        portrait_times(0.0)
 
 
 def test_portrait_counts_failed_trajectories_instead_of_aborting(cfd):

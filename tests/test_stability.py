@@ -8,6 +8,8 @@ import pytest
 import scipy.optimize
 
 import remus_jax as rj
+from remus_jax._equilibria import classify, default_starts
+from remus_jax._stability import jacobian_x0, sway_yaw_eigenvalues
 from reference import eq10_rates, scaled_totals, totals
 
 
@@ -38,7 +40,7 @@ def test_closed_form_jacobian_eq14_agrees_with_jacfwd_to_1e10(any_preset):
     _, v = any_preset
     for U0 in (0.5, 1.5, 2.5):
         T = rj.thrust_for_speed(v, U0)
-        np.testing.assert_allclose(np.asarray(rj.jacobian_x0(v, T)), np.asarray(rj.jacobian(v, T)), atol=1e-10, rtol=0)
+        np.testing.assert_allclose(np.asarray(jacobian_x0(v, T)), np.asarray(rj.jacobian(v, T)), atol=1e-10, rtol=0)
 
 
 def test_jacobian_matches_finite_differences_of_independent_eq10(any_preset):
@@ -65,7 +67,7 @@ def test_x0_is_a_saddle_with_two_mirror_stable_turning_equilibria(name):
     assert starboard.v == pytest.approx(-port.v, rel=1e-12)
     assert starboard.r == pytest.approx(-port.r, rel=1e-12)
     assert len(eqs) == 3
-    assert not rj.is_straight_line_stable(v)
+    assert not rj.stability_criteria(v).stable
 
 
 def test_equilibria_match_scipy_fsolve_of_independent_eq10(any_preset):
@@ -104,10 +106,10 @@ def test_criteria_eq15_agree_with_the_eigenvalues(rng):
     for area, arm in rng.uniform([0.2, 0.2], [4.0, 3.5], size=(40, 2)):
         v = rj.scale_rudder(rj.preset("cfd"), area_scale=area, arm_scale=arm)
         T = rj.thrust_for_speed(v, 1.5)
-        ev = np.linalg.eigvals(np.asarray(rj.jacobian_x0(v, T)))
-        assert bool(rj.is_straight_line_stable(v)) == bool(np.all(ev.real < 0))
-        sy = np.sort_complex(np.asarray(rj.sway_yaw_eigenvalues(v, T)))
-        np.testing.assert_allclose(sy, np.sort_complex(np.linalg.eigvals(np.asarray(rj.jacobian_x0(v, T))[1:, 1:])), atol=1e-12)
+        ev = np.linalg.eigvals(np.asarray(jacobian_x0(v, T)))
+        assert bool(rj.stability_criteria(v).stable) == bool(np.all(ev.real < 0))
+        sy = np.sort_complex(np.asarray(sway_yaw_eigenvalues(v, T)))
+        np.testing.assert_allclose(sy, np.sort_complex(np.linalg.eigvals(np.asarray(jacobian_x0(v, T))[1:, 1:])), atol=1e-12)
 
 
 def test_criteria_match_the_independent_jacobian(any_preset):
@@ -120,9 +122,9 @@ def test_criteria_match_the_independent_jacobian(any_preset):
 
 def test_a_larger_rudder_arm_gives_straight_line_stability(cfd):
     # Paper: an arm scale of about 2 (about 1.94 with docs/theory.md's numbers) stabilises x0.
-    assert not rj.is_straight_line_stable(rj.scale_rudder(cfd, arm_scale=1.9))
+    assert not rj.stability_criteria(rj.scale_rudder(cfd, arm_scale=1.9)).stable
     stable = rj.scale_rudder(cfd, arm_scale=2.1)
-    assert rj.is_straight_line_stable(stable)
+    assert rj.stability_criteria(stable).stable
     p = scaled_totals("cfd", 1.0, 2.1)
     eqs = rj.find_equilibria(stable, 8.8)
     assert len(eqs) == 1 and eqs[0].stable and eqs[0].turning_circle is None
@@ -131,19 +133,19 @@ def test_a_larger_rudder_arm_gives_straight_line_stability(cfd):
 
 
 def test_classify():
-    assert rj.classify([-1, -2, -3]) == ("stable node", True)
-    assert rj.classify([-1 + 1j, -1 - 1j, -3]) == ("stable focus", True)
-    assert rj.classify([1, -2, -3]) == ("saddle", False)
-    assert rj.classify([1 + 1j, 1 - 1j, -3]) == ("saddle-focus", False)
-    assert rj.classify([1, 2, 3]) == ("unstable node", False)
-    assert rj.classify([0, -2, -3]) == ("non-hyperbolic", False)
+    assert classify([-1, -2, -3]) == ("stable node", True)
+    assert classify([-1 + 1j, -1 - 1j, -3]) == ("stable focus", True)
+    assert classify([1, -2, -3]) == ("saddle", False)
+    assert classify([1 + 1j, 1 - 1j, -3]) == ("saddle-focus", False)
+    assert classify([1, 2, 3]) == ("unstable node", False)
+    assert classify([0, -2, -3]) == ("non-hyperbolic", False)
 
 
 def test_stability_is_jittable_vmappable_and_differentiable(cfd, prestero):
     batch = rj.stack_vehicles([cfd, prestero])
     crit = jax.jit(jax.vmap(rj.stability_criteria))(batch)
     assert float(crit.GJ_minus_HI[1]) == pytest.approx(float(rj.stability_criteria(prestero).GJ_minus_HI), rel=1e-14)
-    ev = jax.vmap(rj.sway_yaw_eigenvalues, in_axes=(0, None))(batch, 8.8)
+    ev = jax.vmap(sway_yaw_eigenvalues, in_axes=(0, None))(batch, 8.8)
     assert ev.shape == (2, 2)
     g = jax.grad(lambda k: rj.stability_criteria(rj.scale_rudder(cfd, arm_scale=k)).GJ_minus_HI)(1.0)
     h = 1e-6
@@ -151,7 +153,7 @@ def test_stability_is_jittable_vmappable_and_differentiable(cfd, prestero):
           - float(rj.stability_criteria(rj.scale_rudder(cfd, arm_scale=1 - h)).GJ_minus_HI)) / (2 * h)
     assert float(g) == pytest.approx(fd, rel=1e-7)
     jac = jax.jit(jax.vmap(rj.jacobian, in_axes=(0, None)))(batch, 8.8)
-    np.testing.assert_allclose(np.asarray(jac[0]), np.asarray(rj.jacobian_x0(cfd, 8.8)), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(jac[0]), np.asarray(jacobian_x0(cfd, 8.8)), atol=1e-12)
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
@@ -181,7 +183,7 @@ def test_find_equilibria_refuses_bad_starts_and_batches(cfd, prestero):
 def test_find_equilibria_of_a_batch_is_each_vehicle_alone(cfd, prestero):
     # One vmapped call for the batch (a thrust per vehicle); each list as the vehicle alone
     # gives, to Newton's tolerance (1e-12, relative to U0).
-    starts = rj.default_starts(3)
+    starts = default_starts(3)
     T = np.array([8.8, 5.0])
     both = rj.find_equilibria(rj.stack_vehicles([cfd, prestero]), T, starts=starts)
     assert len(both) == 2
@@ -196,10 +198,10 @@ def test_a_compiled_model_gives_what_its_vehicle_gives(cfd):
     # The vehicle-or-model functions dispatch once at the edge: the same program after it.
     m = rj.compile_model(cfd, 8.8)
     nu = np.array([1.4, 0.05, -0.1])
-    for f, args in ((rj.straight_equilibrium, ()), (rj.jacobian_x0, ()), (rj.sway_yaw_eigenvalues, ()),
+    for f, args in ((rj.straight_equilibrium, ()), (jacobian_x0, ()), (sway_yaw_eigenvalues, ()),
                     (rj.jacobian, (None,)), (rj.jacobian, (nu,))):
         np.testing.assert_array_equal(np.asarray(f(m, None, *args)), np.asarray(f(cfd, 8.8, *args)))
     np.testing.assert_array_equal(np.asarray(rj.jacobian(m, nu=nu, rudder=0.1)),
                                   np.asarray(rj.jacobian(cfd, 8.8, nu, rudder=0.1)))
-    assert ([e.to_dict() for e in rj.find_equilibria(m, starts=rj.default_starts(3))]
-            == [e.to_dict() for e in rj.find_equilibria(cfd, 8.8, starts=rj.default_starts(3))])
+    assert ([e.to_dict() for e in rj.find_equilibria(m, starts=default_starts(3))]
+            == [e.to_dict() for e in rj.find_equilibria(cfd, 8.8, starts=default_starts(3))])

@@ -57,7 +57,7 @@ def test_xarray_opens_the_store_with_dimensions_units_and_the_configuration(fres
     np.testing.assert_array_equal(ds["time"].values, fresh.ts)
     assert ds["time"].attrs["units"] == "s"
     # (The stored configuration is Python's JSON: an infinite rudder rate is written Infinity.)
-    assert ds.attrs["format"] == rj.STORE_FORMAT and json.loads(ds.attrs["config"]) == r.config
+    assert ds.attrs["format"] == rj.tables.STORE_FORMAT and json.loads(ds.attrs["config"]) == r.config
     config = json.loads(ds.attrs["config"])
     assert config["seed"] == 5 and config["vehicle"]["hull"]["Yvv"] == float(rj.preset("cfd").hull.Yvv)
 

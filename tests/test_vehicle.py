@@ -15,9 +15,9 @@ from reference import RUDDER, TABLE5, TABLE6, rudder_share, scaled_totals, total
 def test_preset_totals_equal_tables_5_and_6(name):
     v = rj.preset(name)
     expected = totals(name)
-    for k in rj.HYDRO_FIELDS:
+    for k in rj.tables.HYDRO_FIELDS:
         assert float(getattr(v, k)) == pytest.approx(expected[k], rel=1e-14, abs=1e-14), k
-    for k in rj.INERTIA_FIELDS:
+    for k in rj.tables.INERTIA_FIELDS:
         assert float(getattr(v.hull, k)) == expected[k], k
     assert float(v.hull.length) == 1.33
 
@@ -40,7 +40,7 @@ def test_hull_share_is_total_minus_nominal_rudder_share(cfd):
 def test_scale_rudder_changes_totals_by_the_rudder_shares(cfd, area_scale, arm_scale):
     v = rj.scale_rudder(cfd, area_scale=area_scale, arm_scale=arm_scale)
     ref = scaled_totals("cfd", area_scale, arm_scale)
-    for k in rj.HYDRO_FIELDS:
+    for k in rj.tables.HYDRO_FIELDS:
         assert float(getattr(v, k)) == pytest.approx(ref[k], rel=1e-13, abs=1e-13), k
     assert float(v.rudder.area) == pytest.approx(RUDDER["area"] * area_scale)
     assert float(v.rudder.arm) == pytest.approx(RUDDER["arm"] * arm_scale)
@@ -49,7 +49,7 @@ def test_scale_rudder_changes_totals_by_the_rudder_shares(cfd, area_scale, arm_s
 def test_with_rudder_sets_absolute_values(cfd):
     v = rj.with_rudder(cfd, area=0.01, arm=-0.9)
     ref = rj.scale_rudder(cfd, area_scale=0.01 / RUDDER["area"], arm_scale=-0.9 / RUDDER["arm"])
-    for k in rj.HYDRO_FIELDS:
+    for k in rj.tables.HYDRO_FIELDS:
         assert float(getattr(v, k)) == pytest.approx(float(getattr(ref, k)), rel=1e-12)
 
 
@@ -137,9 +137,9 @@ def test_from_totals_names_missing_and_unknown_fields():
     kw = _hull_kwargs()
     del kw["Nur"]
     with pytest.raises(rj.ParameterError, match="Nur"):
-        rj.Vehicle.from_totals(rudder=rj.nominal_rudder(), **kw)
+        rj.Vehicle.from_totals(rudder=rj.preset("cfd").rudder, **kw)
     with pytest.raises(rj.ParameterError, match="Zww"):
-        rj.Vehicle.from_totals(rudder=rj.nominal_rudder(), Zww=1.0, **_hull_kwargs())
+        rj.Vehicle.from_totals(rudder=rj.preset("cfd").rudder, Zww=1.0, **_hull_kwargs())
 
 
 def test_validation_is_skipped_for_traced_values_and_does_not_break_jit(cfd):
@@ -147,6 +147,6 @@ def test_validation_is_skipped_for_traced_values_and_does_not_break_jit(cfd):
     @jax.jit
     def build(m):
         h = cfd.hull
-        return rj.Hull(**{**{k: getattr(h, k) for k in rj.INERTIA_FIELDS + rj.HYDRO_FIELDS}, "m": m}).m * 2
+        return rj.Hull(**{**{k: getattr(h, k) for k in rj.tables.INERTIA_FIELDS + rj.tables.HYDRO_FIELDS}, "m": m}).m * 2
 
     assert float(build(30.5)) == 61.0

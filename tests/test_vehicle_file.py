@@ -84,7 +84,7 @@ def test_missing_table_and_missing_file(tmp_path):
 
 def test_a_batch_cannot_be_written():
     with pytest.raises(rj.ParameterError, match="single vehicle"):
-        rj.vehicle_to_toml(rj.stack_vehicles([rj.cfd(), rj.prestero()]))
+        rj.vehicle_to_toml(rj.stack_vehicles([rj.preset("cfd"), rj.preset("prestero")]))
 
 
 # The rudder as a control surface: optional [rudder] keys in degrees.

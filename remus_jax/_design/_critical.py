@@ -49,7 +49,7 @@ def eigenvalue_gradients(vehicle: Vehicle, thrust):
     taken); `thrust` T (N, > 0).
 
     **Returns:** a complex jax array of shape (2, 2): row i is eigenvalue i (ordered as
-    `remus_jax.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
+    `remus_jax._stability.sway_yaw_eigenvalues`), columns are d/d area (1/(s m^2)) and d/d arm
     (1/(s m)).
     """
     check_single(vehicle, "eigenvalue_gradients")

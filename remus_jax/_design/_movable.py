@@ -15,7 +15,7 @@ the manoeuvring positions. With V(a, k) the vehicle of `remus_jax.scale_rudder`,
 
 The measure is the design's "relative" measure of change (`remus_jax.optimise_rudder`)
 of the area plus that of both arms. The margin constraint is the shifted Routh-Hurwitz
-pair (c1, c2) of `remus_jax.margin_constraints` (exact and smooth); the diameter is the
+pair (c1, c2) of `remus_jax._stability.margin_constraints` (exact and smooth); the diameter is the
 steady turning diameter at the rudder angle `turning_rudder` (body lengths,
 `remus_jax.steady_turning_diameter`). The manoeuvring position need not be straight-line
 stable: a vehicle that turns is steered.

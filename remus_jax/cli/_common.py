@@ -212,24 +212,24 @@ def vehicle(args):
 
 
 def thrust(args, vehicle) -> float:
-    """--thrust, or the thrust of --speed (default `rj.DEFAULT_SPEED`)."""
+    """--thrust, or the thrust of --speed (default `rj.tables.DEFAULT_SPEED`)."""
     import remus_jax as rj
 
     if args.thrust is not None:
         return args.thrust
-    return float(rj.thrust_for_speed(vehicle, rj.DEFAULT_SPEED if args.speed is None else args.speed))
+    return float(rj.thrust_for_speed(vehicle, rj.tables.DEFAULT_SPEED if args.speed is None else args.speed))
 
 
 def speed(args, vehicle, thrust) -> float:
     """The straight-running speed U0 to report: the speed asked for (--speed, default
-    `rj.DEFAULT_SPEED`), of which the thrust is T = -Xu|u| U0^2 (the model's
+    `rj.tables.DEFAULT_SPEED`), of which the thrust is T = -Xu|u| U0^2 (the model's
     sqrt(-T/Xu|u|) returns it only to rounding: 1.4999999999999998); with --thrust, the
     straight-running speed of that thrust."""
     import remus_jax as rj
 
     if args.thrust is not None:
         return float(rj.forward_speed(vehicle, thrust))
-    return float(rj.DEFAULT_SPEED if args.speed is None else args.speed)
+    return float(rj.tables.DEFAULT_SPEED if args.speed is None else args.speed)
 
 
 def current(args):

@@ -104,7 +104,7 @@ def run(args) -> int:
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
     batch = None
     if args.robust == "presets":
-        batch, what = rj.stack_vehicles([rj.preset(n) for n in rj.PRESETS]), "presets " + " and ".join(rj.PRESETS)
+        batch, what = rj.stack_vehicles([rj.preset(n) for n in rj.tables.PRESETS]), "presets " + " and ".join(rj.tables.PRESETS)
     elif args.robust == "random":
         batch = rj.perturbed_vehicles(vehicle, _common.prng_key(args.seed), args.samples, args.perturbation)
         what = f"{args.samples} perturbations of +-{args.perturbation:g}% (seed {args.seed})"

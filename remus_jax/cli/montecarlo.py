@@ -54,7 +54,7 @@ def add_parser(subparsers) -> None:
     g.add_argument("--disturbance", default="default", metavar="KIND",
                    help="the initial disturbance of (v_r, r, psi) around x0 of each sample: 'default', normal with "
                    "standard deviations 0.02 U0 (v_r), 0.02 U0 (r, 1/m) and 2 degrees (psi) "
-                   "(remus_jax.DEFAULT_DISTURBANCE); 'none', every sample starts exactly at x0. Default: default")
+                   "(remus_jax.tables.DEFAULT_DISTURBANCE); 'none', every sample starts exactly at x0. Default: default")
     g.add_argument("--horizon", type=_common.positive_float, default=300.0, metavar="SECONDS",
                    help="how long each sample is integrated (s, > 0): the final position, the time inside the "
                    "corridor and the deviations are of its track over [0, SECONDS]. Default 300.")

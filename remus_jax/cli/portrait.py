@@ -75,7 +75,7 @@ def run(args) -> int:
     thrust = _common.thrust(args, vehicle)
     current = _common.current(args)
     U0 = float(rj.forward_speed(vehicle, thrust))
-    initial = rj.sample_box(args.n, U0, rj.DEFAULT_BOX if args.box is None else args.box, seed=args.seed,
+    initial = rj.sample_box(args.n, U0, rj.tables.DEFAULT_BOX if args.box is None else args.box, seed=args.seed,
                             grid=args.grid)
     devices = _common.devices(args.devices)
     out_dir = _common.output_folder(args.out, "portrait", OUTPUTS) if args.out else None
@@ -161,7 +161,7 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, capti
         trajs = np.asarray(rj.simulate(vehicle, thrust, initial[:k], np.linspace(0, args.t1, 400)).ys)
     try:
         _common.progress("stable manifold of x0")
-        box = np.array(rj.DEFAULT_BOX) * U0
+        box = np.array(rj.tables.DEFAULT_BOX) * U0
         box[0] = (0.0, 2.0 * U0)
         manifold = rj.stable_manifold(vehicle, thrust, box)
     except rj.ParameterError:

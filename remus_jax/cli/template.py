@@ -188,7 +188,7 @@ def run(args) -> int:
         return 0
     _common.write_file(out_path, [text])
     out = _common.identity(args, label)
-    out.update(file=str(out_path), basis=args.basis, name=name, format=rj.VEHICLE_FORMAT,
+    out.update(file=str(out_path), basis=args.basis, name=name, format=rj.tables.VEHICLE_FORMAT,
                rudder={"area_scale": args.area_scale, "arm_scale": args.arm_scale})
     if args.json:
         _common.emit_json(out)

@@ -29,7 +29,7 @@ def plot_closed_loop_tracks(results: dict, *, title=None):
     axis is stretched (the tracks run hundreds of metres along a corridor metres wide):
     `plot_track_fans` keeps the aspect ratio, which suits the open loop's circles.
 
-    `results` maps a name to a `remus_jax.MonteCarloResult` run with `keep_tracks` and a
+    `results` maps a name to a `remus_jax.results.MonteCarloResult` run with `keep_tracks` and a
     controller; the dashed lines are the corridor around the intended track (the x axis).
     **Returns:** the figure.
     """
@@ -147,7 +147,7 @@ def plot_codesign_history(result, *, title: str | None = None):
 
     **Arguments:**
 
-    - `result`: a `remus_jax.CodesignResult` (`remus_jax.codesign`).
+    - `result`: a `remus_jax.results.CodesignResult` (`remus_jax.codesign`).
     - `title`: the axes' title; default one that says what is drawn.
 
     **Returns:** the matplotlib figure.
@@ -176,7 +176,7 @@ def plot_codesign_tracks(runs: dict, *, cross_track: bool = True, title: str | N
 
     **Arguments:**
 
-    - `runs`: a dict label -> `remus_jax.ClosedLoopResult` (`remus_jax.simulate_closed_loop`,
+    - `runs`: a dict label -> `remus_jax.results.ClosedLoopResult` (`remus_jax.simulate_closed_loop`,
       the same samples for each).
     - `cross_track`: True for a line of sight's cross-track error (m), False for a
       heading autopilot's heading error (deg).

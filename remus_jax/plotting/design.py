@@ -11,7 +11,7 @@ from ._common import _plt, _STATE_NAMES
 
 def plot_bifurcation(diagram, *, title: str | None = None):
     """Fig. 14: the forward equilibria (u, v, r) against the rudder scale, the branches of a
-    `remus_jax.BifurcationDiagram` (`bifurcation_diagram`, by continuation) drawn as lines.
+    `remus_jax.results.BifurcationDiagram` (`bifurcation_diagram`, by continuation) drawn as lines.
 
     Stable equilibria are drawn blue, unstable red. The grey dashed line marks the nominal
     rudder (factor 1), the black dotted one the critical scale where G J - H I = 0
@@ -24,10 +24,10 @@ def plot_bifurcation(diagram, *, title: str | None = None):
     plt = _plt()
     from matplotlib.lines import Line2D
 
-    from .. import BifurcationDiagram
+    from ..results import BifurcationDiagram
 
     if not isinstance(diagram, BifurcationDiagram):
-        raise TypeError(f"plot_bifurcation draws a remus_jax.BifurcationDiagram, not {type(diagram).__name__}")
+        raise TypeError(f"plot_bifurcation draws a remus_jax.results.BifurcationDiagram, not {type(diagram).__name__}")
     fig, axes = plt.subplots(3, 1, figsize=(6.6, 7.6), sharex=True, constrained_layout=True)
     colours = {True: "tab:blue", False: "tab:red"}
     lo, hi = diagram.bounds
@@ -69,7 +69,7 @@ def plot_stability_map(area_scales, arm_scales, margins, *, margin=None, result=
     - `area_scales` (na,), `arm_scales` (nk,), `margins` (nk, na) from
       `remus_jax.stability_map`.
     - `margin`: the required margin, drawn as the dashed contour.
-    - `result`: a single `remus_jax.DesignResult`; draws how the optimiser got there,
+    - `result`: a single `remus_jax.results.DesignResult`; draws how the optimiser got there,
       as what its path is: for the KKT Newton method (`result.method == 0`) the start,
       its projection onto the active constraint (Newton's starting point) and the Newton
       solution; for the augmented Lagrangian one point per outer iteration. The dotted
@@ -158,7 +158,7 @@ _FAMILY_STYLE = {  # marker and label of each design family of a front
 def plot_design_front(front, *, nominal_diameter=None, nominal_margin=None, title=None):
     """The trade-off front: the straight-line stability margin against the steady turning
     diameter at full rudder (body lengths), one curve per design family of a
-    `remus_jax.DesignFront`, each design coloured by its change from the nominal rudder.
+    `remus_jax.results.DesignFront`, each design coloured by its change from the nominal rudder.
 
     **Arguments:** `front` a `DesignFront`; `nominal_diameter` (body lengths) and
     `nominal_margin` of the nominal rudder, drawn as a dotted line when given. Infeasible
@@ -221,7 +221,7 @@ def plot_design_front(front, *, nominal_diameter=None, nominal_margin=None, titl
 def plot_movable_rudder(design, curves, circles, *, title=None):
     """Movable rudders: the spiral curves (steady yaw rate against the rudder angle) and
     the turning circles of the cruise and the manoeuvring position of a
-    `remus_jax.MovableDesign`.
+    `remus_jax.results.MovableDesign`.
 
     **Arguments:** `design` a `MovableDesign`; `curves` the pair of `SpiralCurve`s
     (`remus_jax.spiral_curve` of `design.vehicles(v)`), cruise first; `circles` the pair

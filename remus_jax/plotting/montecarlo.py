@@ -16,7 +16,7 @@ def plot_track_fans(results: dict, *, title=None):
     """Earth-frame tracks of Monte Carlo runs side by side, one panel per design, all on
     one scale, each track coloured by the direction its current flows towards.
 
-    `results` maps a name to a `remus_jax.MonteCarloResult` run with `keep_tracks`.
+    `results` maps a name to a `remus_jax.results.MonteCarloResult` run with `keep_tracks`.
     The dashed lines are the corridor around the intended track (the x axis).
     **Returns:** the figure.
     """
@@ -62,7 +62,7 @@ def plot_deviation_profile(results: dict, *, title=None):
     """Distance from the intended track |y(t)| against time for Monte Carlo runs, one
     panel per design on one scale: the median and the 5-95 % band over the successful
     samples, with the other designs' medians in grey for comparison (`results` maps a
-    name to a `remus_jax.MonteCarloResult`). **Returns:** the figure."""
+    name to a `remus_jax.results.MonteCarloResult`). **Returns:** the figure."""
     plt = _plt()
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch

@@ -40,7 +40,7 @@ def plot_portrait(portrait, *, trajectories=None, manifold=None, title=None):
 
     **Arguments:**
 
-    - `portrait`: a `remus_jax.PhasePortrait`.
+    - `portrait`: a `remus_jax.results.PhasePortrait`.
     - `trajectories` (k, n_t, 3): the paths of `portrait`'s first k initial states (save
       them densely early: the fast transients last about a second), drawn in the colour
       of their fate, each starting at a ring.

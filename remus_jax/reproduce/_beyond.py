@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import (
-    DEFAULT_SPEED,
     critical_scale,
     find_equilibria,
     imo_criteria,
@@ -27,6 +26,7 @@ from .. import (
     turning_test,
     zigzag_test,
 )
+from ..tables import DEFAULT_SPEED
 from ._common import _FORMATS, _statement
 
 

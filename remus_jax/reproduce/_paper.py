@@ -11,16 +11,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import (
-    DEFAULT_BOX,
-    DEFAULT_SPEED,
     Current,
     bifurcation_diagram,
     critical_scale,
     find_equilibria,
-    jacobian_x0,
     phase_portrait,
     plotting,
-    portrait_times,
     preset,
     sample_box,
     simulate,
@@ -28,6 +24,9 @@ from .. import (
     stable_manifold,
     thrust_for_speed,
 )
+from .._portrait import portrait_times
+from .._stability import jacobian_x0
+from ..tables import DEFAULT_BOX, DEFAULT_SPEED
 from ._common import _FORMATS, _statement
 
 _CURRENT_SPEED = 0.5  # m/s; the paper does not state the speed used for Fig. 12
