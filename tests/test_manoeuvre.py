@@ -463,7 +463,7 @@ def test_the_pullout_takes_a_batch_of_designs_and_rudders_with_each_items_number
     vehicles = [cfd, rj.scale_rudder(cfd, arm_scale=2.2)]  # a residual turn, and straight running
     angles = np.radians([8.0, -13.6])
     batch = rj.pullout_test(rj.stack_vehicles(vehicles), T, angles)  # 4 lanes: the single run's program
-    assert isinstance(batch, rj.PullOutTest) and batch.shape == (2, 2)
+    assert isinstance(batch, rj.results.PullOutTest) and batch.shape == (2, 2)
     for i, v in enumerate(vehicles):
         for j, a in enumerate(angles):
             one, item = rj.pullout_test(v, T, a), batch[i, j]

@@ -145,12 +145,12 @@ def test_spiral_curves_legend_names_each_design_loop_and_mark(cfd, T):
     plt.close(fig)
 
 
-@pytest.mark.parametrize("method, step", [("kkt_newton", "projection of the start onto the constraint"),
-                                          ("augmented_lagrangian", "one point per outer iteration")])
-def test_stability_map_legend_and_path(cfd, method, step):
+@pytest.mark.parametrize("solver, step", [("KKTNewton", "projection of the start onto the constraint"),
+                                          ("AugmentedLagrangian", "one point per outer iteration")])
+def test_stability_map_legend_and_path(cfd, solver, step):
     a = np.linspace(0.5, 3.0, 12)
     grid = rj.stability_map(cfd, a, a)
-    best = rj.optimise_rudder(cfd, 0.05, method=method)
+    best = rj.optimise_rudder(cfd, 0.05, solver=getattr(rj, solver)())
     fig = plotting.plot_stability_map(a, a, grid, margin=0.05, result=best)
     ax = fig.axes[0]
     assert "$" in fig.axes[1].get_ylabel()  # the colour bar's label is mathtext
