@@ -66,30 +66,44 @@ def eigenvalue_gradients(vehicle: Vehicle, thrust):
 # Critical factors and sweeps
 
 
-def _scaled(vehicle, which, k):
-    return scale_rudder(vehicle, arm_scale=k) if which == "arm" else scale_rudder(vehicle, area_scale=k)
+_WHICH = ("arm", "area")  # the codes of `which` in the one compiled program of both
+
+
+def _scaled(vehicle, code, k):
+    """The vehicle with the arm (code 0) or the area (code 1) scaled by k; `code` traced, so
+    both scales are one program (the other factor is 1, exactly as if not given)."""
+    return scale_rudder(vehicle, area_scale=jnp.where(code == 1, k, 1.0), arm_scale=jnp.where(code == 0, k, 1.0))
 
 
 def _check_which(which):
-    if which not in ("arm", "area"):
+    if which not in _WHICH:
         raise ParameterError("which", 'must be "arm" or "area"', which)
 
 
 @eqx.filter_jit
-def _det_on_grid(vehicle, which, ks):
-    return jax.vmap(lambda k: stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI)(ks)
+def _critical(vehicle, code, ks):
+    """G J - H I on the grid `ks`, the sign change nearest to the scale 1 and the crossing
+    in it by bisection: one compiled program for either scale (`code` traced). Returns
+    (found, exact, the grid point of the bracket, the bisection's root, its success)."""
 
+    def det(k):
+        return stability_criteria(_scaled(vehicle, code, k)).GJ_minus_HI
 
-@eqx.filter_jit
-def _bisect(vehicle, which, lower, upper):
-    def fn(k, _):
-        return stability_criteria(_scaled(vehicle, which, k)).GJ_minus_HI
+    d = jax.vmap(det)(ks)
+    change = jnp.sign(d[:-1]) * jnp.sign(d[1:]) <= 0
+    i = jnp.argmin(jnp.where(change, jnp.abs(ks[:-1] - 1.0), jnp.inf))  # the first of the nearest, as np.argmin
+    found, exact = jnp.any(change), d[i] == 0.0
+    lower, upper = ks[i], ks[i + 1]
 
-    solver = optx.Bisection(rtol=1e-14, atol=1e-14)
-    sol = optx.root_find(
-        fn, solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper), max_steps=200, throw=False
-    )
-    return sol.value, sol.result == optx.RESULTS.successful
+    def bisect(_):
+        solver = optx.Bisection(rtol=1e-14, atol=1e-14)
+        sol = optx.root_find(lambda k, _: det(k), solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper),
+                             max_steps=200, throw=False)
+        return sol.value, sol.result == optx.RESULTS.successful
+
+    # Bisection needs a bracket: it runs only where there is one (and no grid point is the root).
+    k, ok = jax.lax.cond(found & ~exact, bisect, lambda _: (lower, jnp.asarray(True)), None)
+    return found, exact, lower, k, ok
 
 
 def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
@@ -98,7 +112,8 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     `which` is "arm" (the paper's kappa on xfin) or "area" (on Sfin). The crossing nearest
     to the nominal scale 1 within `bounds` is bracketed on a vmapped grid of `n_grid`
     factors and located by bisection (`optimistix.Bisection`, tolerances 1e-14; within
-    1e-10 of scipy's root of the numpy model in tests/test_design.py).
+    1e-10 of scipy's root of the numpy model in tests/test_design.py), both in one
+    compiled program, the same for either scale.
     At the returned scale the trace G + J is negative for the REMUS presets, so it is the
     straight-line stability boundary (check with `remus_jax.stability_criteria`).
 
@@ -111,16 +126,12 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     check_single(vehicle, "critical_scale")
     _check_which(which)
     lo, hi = check_bounds_pair("bounds", bounds)
-    ks = np.linspace(lo, hi, check_count("n_grid", n_grid, 3))
-    dtype = jnp.result_type(float)
-    det = np.asarray(_det_on_grid(vehicle, which, jnp.asarray(ks, dtype=dtype)))
-    sign_change = np.nonzero(np.sign(det[:-1]) * np.sign(det[1:]) <= 0)[0]
-    if sign_change.size == 0:
+    ks = np.linspace(lo, hi, check_count("n_grid", n_grid, 3)).astype(jnp.result_type(float))
+    found, exact, at, k, ok = _critical(vehicle, np.int32(_WHICH.index(which)), ks)
+    if not bool(found):
         return None
-    i = sign_change[np.argmin(np.abs(ks[sign_change] - 1.0))]
-    if det[i] == 0.0:
-        return float(ks[i])
-    k, ok = _bisect(vehicle, which, jnp.asarray(ks[i], dtype=dtype), jnp.asarray(ks[i + 1], dtype=dtype))
+    if bool(exact):
+        return float(at)
     if not bool(ok):
         return None
     return float(k)

@@ -510,8 +510,11 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
 
 @eqx.filter_jit
 def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_boom, turns):
-    return jax.vmap(lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, weights, kind, max_outer, max_boom, t))(
+    # The whole padded batch: slicing it here would change the fusion of the designs (and their last bits).
+    result, verified = jax.vmap(
+        lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, weights, kind, max_outer, max_boom, t))(
         vehicles, margins, his, turns)
+    return result, verified
 
 
 def _check_margin(margin):
@@ -550,8 +553,8 @@ def _prepare(margin, objective, weights, area_bounds, arm_bounds):
             raise ParameterError(name, "must contain 1 (the fixed nominal scale)", (lo, hi))
     kind = "log" if objective == "log" else "quadratic"
     dtype = jnp.result_type(float)
-    arr = lambda x: jnp.asarray(x, dtype=dtype)  # noqa: E731
-    return arr(m), arr([alo, klo]), arr([ahi, khi]), jnp.asarray(free), arr(w), kind
+    arr = lambda x: np.asarray(x, dtype=dtype)  # noqa: E731  (numpy: concrete, so no eager program each)
+    return arr(m), arr([alo, klo]), arr([ahi, khi]), free, arr(w), kind
 
 
 def _turn(vehicles, max_turning_diameter, turning_rudder, shape=()):
@@ -591,7 +594,7 @@ def _turn(vehicles, max_turning_diameter, turning_rudder, shape=()):
     except ValueError:
         raise ParameterError("max_turning_diameter, turning_rudder", f"must be one number or one per problem {shape}",
                              (np.shape(dmax), np.shape(rudder))) from None
-    return TurnConstraint(max_diameter=jnp.asarray(dmax, dtype=dtype), rudder=jnp.asarray(rudder, dtype=dtype),
+    return TurnConstraint(max_diameter=np.asarray(dmax, dtype=dtype), rudder=np.asarray(rudder, dtype=dtype),
                           constrained=constrained, stall=has_stall(vehicles))
 
 
@@ -604,7 +607,7 @@ def _arm_upper(vehicles, lo, hi, free, max_boom):
     arm = np.asarray(vehicles.rudder.arm, dtype=float)
     dtype = jnp.result_type(float)
     if max_boom is None:
-        return np.full(arm.shape, khi), jnp.asarray(math.inf, dtype=dtype)
+        return np.full(arm.shape, khi), np.asarray(math.inf, dtype=dtype)
     try:
         boom = float(max_boom)
     except (TypeError, ValueError):
@@ -622,13 +625,13 @@ def _arm_upper(vehicles, lo, hi, free, max_boom):
             f"more than {boom:g} m aft of the tail", boom)
     if not bool(free[1]) and np.any(upper < 1.0):
         raise ParameterError("max_boom", "puts the fixed nominal arm (factor 1) out of bounds", boom)
-    return upper, jnp.asarray(boom, dtype=dtype)  # an array: a new boom compiles nothing new
+    return upper, np.asarray(boom, dtype=dtype)  # an array: a new boom compiles nothing new
 
 
 def _with_arm_upper(hi, upper):
-    """`hi` (2,) with its arm entry replaced: (2,) for one vehicle, (n, 2) for a batch."""
-    upper = jnp.asarray(upper, dtype=hi.dtype)
-    return jnp.stack([jnp.broadcast_to(hi[0], upper.shape), upper], axis=-1)
+    """`hi` (2,) with its arm entry replaced: (2,) for one vehicle, (n, 2) for a batch (numpy)."""
+    upper = np.asarray(upper, dtype=hi.dtype)
+    return np.stack([np.broadcast_to(hi[0], upper.shape), upper], axis=-1)
 
 
 def optimise_rudder(
@@ -714,9 +717,8 @@ def optimise_rudder(
     vehicles, n, one = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder")
     turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
-    result = _solve(vehicles, jnp.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, boom,
-                    devices, solver)
-    return _gather(result, 0) if one else result
+    return _solve(vehicles, np.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, boom,
+                  devices, solver, one)
 
 
 # Batches are padded to at least this many problems (repeating the last): one problem
@@ -732,7 +734,7 @@ def _gather(tree, idx):
 
 def _first(result, n: int):
     """The first `n` items of a padded batch result (one compiled gather)."""
-    return result if int(result.area_scale.shape[0]) == n else _gather(result, jnp.arange(n))
+    return result if int(result.area_scale.shape[0]) == n else _gather(result, np.arange(n))
 
 
 @eqx.filter_jit
@@ -741,10 +743,10 @@ def _scatter(result, idx, sub):
 
 
 def _take(tree, idx):
-    """Items `idx` of a batch, padded to a power of two of at least `_MIN_BATCH`
+    """Items `idx` of a batch (numpy), padded to a power of two of at least `_MIN_BATCH`
     (repeating the last) so that few batch shapes compile."""
     full = pad_to_multiple(np.asarray(idx), max(_MIN_BATCH, 1 << int(idx.size - 1).bit_length()))
-    return _gather(tree, jnp.asarray(full))
+    return jax.tree.map(lambda x: np.asarray(x)[full], tree)
 
 
 def _put(result, idx, sub):
@@ -776,15 +778,16 @@ def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
     n = 1 if one else next(iter(sizes.values()))
     if n < 1:
         raise ParameterError(next(iter(sizes)), "must hold at least one problem", n)
-    if single:
-        vehicles = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), vehicles)
+    # numpy: the batch is padded and taken from concretely, no eager program per leaf
+    vehicles = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), (n,)) if single else np.asarray(x), vehicles)
     return vehicles, n, one
 
 
-def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solver):
-    """A batch of checked problems: KKT Newton (or the augmented Lagrangian) for all, the
+def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solver, one=False):
+    """A batch of checked problems (numpy): KKT Newton (or the augmented Lagrangian) for all, the
     augmented Lagrangian for those Newton cannot verify, the design of largest margin (or
-    of smallest diameter) for those still without a design that meets the constraints."""
+    of smallest diameter) for those still without a design that meets the constraints.
+    `one`: the batch is one problem, whose design is returned (scalar fields)."""
     free_static = tuple(bool(b) for b in np.asarray(free))
     general = general_solver(solver)
     max_outer, max_inner = general.max_outer, general.max_inner
@@ -797,8 +800,12 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
         result = _first(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
         result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
-        result = _first(result, n)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
+        if one and not redo.size:  # the usual problem of one: a verified design, taken from the batch at once
+            head = _gather(result, 0)
+            if bool(head.feasible):
+                return head
+        result = _first(result, n)
         if redo.size:  # solved again, together, by the augmented Lagrangian
             sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), redo)
             again = _design_batch(sub_v, sub_m, lo, sub_h, *statics, max_inner, boom, sub_t)
@@ -808,7 +815,7 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
         sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), bad)
         result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, max_outer,
                                                      boom, sub_t))
-    return result
+    return _gather(result, 0) if one else result
 
 
 def _robust(vehicles, m, lo, hi, free, w, kind, general: AugmentedLagrangian, max_boom, max_turning_diameter,
