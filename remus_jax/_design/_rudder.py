@@ -732,9 +732,12 @@ def _gather(tree, idx):
     return jax.tree.map(lambda x: jnp.asarray(x)[idx], tree)
 
 
-def _first(result, n: int):
-    """The first `n` items of a padded batch result (one compiled gather)."""
-    return result if int(result.area_scale.shape[0]) == n else _gather(result, np.arange(n))
+def _first(result, n: int, one: bool = False):
+    """The first `n` items of a padded batch result, or with `one` its first item alone: taken
+    on the host and put back (no program compiles for it)."""
+    if not one and int(result.area_scale.shape[0]) == n:
+        return result
+    return jax.tree.map(lambda a: jax.device_put(a[0] if one else a[:n]), jax.device_get(result))
 
 
 @eqx.filter_jit
@@ -802,7 +805,7 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
         result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
         if one and not redo.size:  # the usual problem of one: a verified design, taken from the batch at once
-            head = _gather(result, 0)
+            head = _first(result, 1, one=True)
             if bool(head.feasible):
                 return head
         result = _first(result, n)

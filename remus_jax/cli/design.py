@@ -93,7 +93,11 @@ def run(args) -> int:
 
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    # The thrust matters only to the figures and the other modes (the design's eigenvalues do not
+    # depend on it): computed, and a --speed or --thrust checked, where given or needed; no model
+    # is compiled for it otherwise.
+    given = args.speed is not None or args.thrust is not None
+    thrust = _common.thrust(args, vehicle) if given or args.pareto or args.movable or args.out else None
     if args.pareto or args.movable:
         return _design_modes.run(args, vehicle, label, thrust, OUTPUTS)
     max_dr = float(vehicle.rudder.max_deflection)
