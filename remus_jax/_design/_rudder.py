@@ -358,7 +358,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
     def margin_c(x):
         return margin_constraints(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
 
-    def one_active(j):
+    def one_active(j):  # j traced: both margin constraints in one vmapped (compiled) solve
         cj = lambda x: margin_c(x)[j]  # noqa: E731
         x = x_start
         for _ in range(3):  # Gauss-Newton projection of the start onto c_j = 0 (free components)
@@ -390,7 +390,8 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
         return xx, ok, sol.stats["num_steps"], x_init
 
-    ones = [one_active(0), one_active(1)]
+    pair = jax.vmap(one_active)(jnp.arange(2))
+    ones = [tuple(a[j] for a in pair) for j in range(2)]
     candidates = ones + [both_active(0.5 * (ones[0][0] + ones[1][0]))]
     turning = ()  # the full-space candidates' steady turns (beta, rho), checked against the nested solve
     if turn.constrained:
@@ -407,7 +408,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
 
     def verified(x, y):
         inside = jnp.all(jnp.where(free, (x >= lo) & (x <= hi), x == x_start))
-        c, d, status = checked(x)
+        c, d, status = checked(x)  # d, status: None without a turning constraint
         ok = inside & jnp.all(c >= -1e-12) & jnp.all(jnp.isfinite(x))
         if turn.constrained:
             # The nested solve's turn is the one the full-space Newton solved for (where it did).
@@ -427,15 +428,16 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
 
 def _checked_constraints(vehicle, margin, turn: TurnConstraint):
     """(cons(x), diameter, status) of one vehicle, the diameter by the nested solve with
-    its checks of branch and stability: what a candidate is verified with."""
+    its checks of branch and stability: what a candidate is verified with (without a turning
+    constraint the diameter is not solved here, and is None with its status)."""
 
     def fn(x):
         v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
         c = margin_constraints(v, margin) - _EPS
+        if not turn.constrained:
+            return c, None, None
         d, status = turn.diameters(v, False)
-        if turn.constrained:
-            c = jnp.concatenate([c, (turn.max_diameter - d - _EPS)[None]])
-        return c, d, status
+        return jnp.concatenate([c, (turn.max_diameter - d - _EPS)[None]]), d, status
 
     return fn
 
