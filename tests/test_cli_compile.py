@@ -96,3 +96,19 @@ def test_analyse_traces_and_compiles_a_few_programs_not_one_per_operation():
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     assert "jit(_solve_starts)" in compiled
     assert len(compiled) <= 8, compiled
+
+
+def test_design_traces_and_compiles_a_few_programs_not_one_per_operation():
+    # Counted, not timed (JAX_LOG_COMPILES logs every program lowered once): the design
+    # command's set-up is numpy, its design one KKT Newton program (the problem of one
+    # taken from its padded batch on the host), both critical scales one program (grid,
+    # bracket and bisection), and the rest optimistix's few eager enum operations while
+    # the KKT program traces. No model is compiled for a thrust the design does not use.
+    p = subprocess.run([sys.executable, "-m", "remus_jax", "design", "--preset", "cfd", "--margin", "0.05", "--json"],
+                       capture_output=True, text=True, timeout=900,
+                       env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+    assert p.returncode == 0, p.stderr
+    compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
+    assert compiled.count("jit(_design_kkt_batch)") == 1 and compiled.count("jit(_critical)") == 1, compiled
+    assert "jit(_compile)" not in compiled, compiled
+    assert len(compiled) <= 6, compiled
