@@ -358,7 +358,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
     def margin_c(x):
         return margin_constraints(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
 
-    def one_active(j):  # j traced: both margin constraints in one vmapped (compiled) solve
+    def one_active(j):
         cj = lambda x: margin_c(x)[j]  # noqa: E731
         x = x_start
         for _ in range(3):  # Gauss-Newton projection of the start onto c_j = 0 (free components)
@@ -390,8 +390,8 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
         ok = (sol.result == optx.RESULTS.successful) & jnp.all(mu >= 0) & jnp.all(free)
         return xx, ok, sol.stats["num_steps"], x_init
 
-    pair = jax.vmap(one_active)(jnp.arange(2))
-    ones = [tuple(a[j] for a in pair) for j in range(2)]
+    # Each margin constraint's own solve: vmapped over the two, XLA rounds some of them differently (1e-16).
+    ones = [one_active(0), one_active(1)]
     candidates = ones + [both_active(0.5 * (ones[0][0] + ones[1][0]))]
     turning = ()  # the full-space candidates' steady turns (beta, rho), checked against the nested solve
     if turn.constrained:
