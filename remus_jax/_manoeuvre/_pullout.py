@@ -24,7 +24,7 @@ from ._history import ManoeuvreResult
 from ._nomoto import nomoto
 from ._program import (NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
                        _short_program, n_pieces)
-from ._setup import _check_angles, _lanes_of, _positive, _setup, _single, _times
+from ._setup import _check_angles, _lanes_of, _positive, _setup, _single, _times, _turn_setup
 from ._turning_circle import turning_test
 
 __all__ = ["PullOutTest", "pullout_test", "SpiralTest", "spiral_test", "reverse_spiral_test", "default_spiral_rudders"]
@@ -82,12 +82,8 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
-    setup = _setup(vehicle, thrust, rudder_rate, method, "pullout_test")
-    if rudder is None:
-        rudder = float(np.min(setup.max_deflection))
-    rudders = _check_angles("rudder", rudder, setup)
-    settle_time, _ = _times(setup, settle_time, None)
-    settle_tol = _positive("settle_tol", settle_tol)
+    setup, rudder, rudders, settle_time, _, settle_tol = _turn_setup(
+        vehicle, thrust, rudder, rudder_rate, method, "pullout_test", settle_time, None, settle_tol)
     model, idx, n, padded = _lanes_of(setup, rudders.size)
     N = padded.size
     levels = np.full((N, 2), settle_time)

@@ -118,6 +118,18 @@ def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", set
             _seconds("max_time", max_time, 400.0 * scale))
 
 
+def _turn_setup(vehicle, thrust, rudder, rudder_rate, method, where, settle_time, max_time, settle_tol):
+    """The prologue of a test that starts with a turn at `rudder` (the turning circle, the
+    pull-out): the set-up, the rudder angles (default the smallest maximum deflection of
+    the batch), the hold and time limits, and the settle tolerance, each checked."""
+    setup = _setup(vehicle, thrust, rudder_rate, method, where)
+    if rudder is None:
+        rudder = float(np.min(setup.max_deflection))
+    rudders = _check_angles("rudder", rudder, setup)
+    settle_time, max_time = _times(setup, settle_time, max_time)
+    return setup, rudder, rudders, settle_time, max_time, _positive("settle_tol", settle_tol)
+
+
 def _lanes_of(setup: _Setup, n_per_design: int):
     """(model with one leaf per lane, design index per lane, lane count padded to 8)."""
     idx = np.repeat(np.arange(setup.n_designs), n_per_design)

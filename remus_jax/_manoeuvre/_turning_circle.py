@@ -17,7 +17,7 @@ from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
 from ._program import (ABS_HEADING, NOT_SETTLED, SETTLE, SETTLE_RATE, Run, _chunked_program,
                        _polish, _short_program, n_pieces)
-from ._setup import _check_angles, _check_chunking, _positive, _setup, _times
+from ._setup import _check_chunking, _turn_setup
 
 __all__ = ["TurningTest", "turning_test"]
 
@@ -139,12 +139,8 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
     `rudder`, `rudder_rate`, ...).
     """
-    setup = _setup(vehicle, thrust, rudder_rate, method, "turning_test")
-    if rudder is None:
-        rudder = float(np.min(setup.max_deflection))
-    rudders = _check_angles("rudder", rudder, setup)
-    settle_time, max_time = _times(setup, settle_time, max_time)
-    settle_tol = _positive("settle_tol", settle_tol)
+    setup, rudder, rudders, settle_time, max_time, settle_tol = _turn_setup(
+        vehicle, thrust, rudder, rudder_rate, method, "turning_test", settle_time, max_time, settle_tol)
     chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     idx = np.repeat(np.arange(setup.n_designs), m)
