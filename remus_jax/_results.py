@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Mapping
 from typing import ClassVar
 
 import equinox as eqx
@@ -76,6 +77,12 @@ class Result(eqx.Module):
     def shape(self) -> tuple:
         return np.shape(getattr(self, self._SHAPE_FIELD))
 
+    def check_single(self):
+        """Refuse a batch where one item is needed (`to_dict` of a result that writes its
+        own keys): a ParameterError that says to index it first."""
+        if self.shape != ():
+            raise ParameterError("result", f"is a batch of shape {self.shape}: take one item first (result[i])")
+
     def __getitem__(self, index):
         shape = self.shape
         try:
@@ -102,3 +109,22 @@ class Result(eqx.Module):
         for name in self._DERIVED:
             d[name] = _plain(getattr(self, name))
         return d
+
+
+def fields_dict(result, convert: Mapping[str, Callable] | None = None, extra: Mapping | None = None) -> dict:
+    """The JSON-ready dict of one (unbatched) result whose keys do not follow its fields one
+    for one (`DesignResult`): each field, in order, becomes `name: value` (JSON-ready, as
+    `Result.to_dict` writes it) unless `convert[name]` is given, which returns the
+    `(key, value)` pairs that stand for it (none: left out); `extra` entries (derived
+    values) follow. A batch is a ParameterError: index it first (`result[i]`)."""
+    convert = convert or {}
+    result.check_single()
+    out: dict = {}
+    for f in dataclasses.fields(result):
+        value = getattr(result, f.name)
+        if f.name in convert:
+            out.update(convert[f.name](value))
+        else:
+            out[f.name] = _plain(value)
+    out.update(extra or {})
+    return out

@@ -181,6 +181,12 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
         assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
         assert float(batch.arm_scale[i]) == pytest.approx(float(one.arm_scale), abs=1e-8)
     assert np.all(np.asarray(batch.feasible))
+    # The batch itself has a shape, is indexed within it, and writes JSON one item at a time.
+    assert batch.shape == (2,) and batch[1:].shape == (1,)
+    with pytest.raises(rj.ParameterError, match="result"):
+        batch.to_dict()
+    with pytest.raises(rj.ParameterError, match="index"):
+        batch[2]
 
 
 @pytest.mark.parametrize("name", ["cfd", "prestero"])

@@ -83,7 +83,7 @@ or without the turning constraint (for a robust design, the first vehicle's).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -93,7 +93,7 @@ import optimistix as optx
 
 from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
-from .._results_h4 import BatchedResult, fields_dict
+from .._results import Result, fields_dict
 from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
 from .._status import Status
@@ -131,7 +131,7 @@ _EPS = 1e-10
 _ACTIVE_MARGIN, _ACTIVE_DIAMETER, _ACTIVE_BOUND = 1e-7, 1e-7, 1e-8
 
 
-class DesignResult(BatchedResult):
+class DesignResult(Result):
     """A rudder design from `optimise_rudder` (arrays; a leading axis for a batch of
     problems, whose item i is `result[i]`).
 
@@ -167,6 +167,8 @@ class DesignResult(BatchedResult):
     was no geometric bound). For a robust design the geometry is the first vehicle's.
     """
 
+    _SHAPE_FIELD: ClassVar[str] = "area_scale"
+
     area_scale: Any
     arm_scale: Any
     area: Any
@@ -197,6 +199,7 @@ class DesignResult(BatchedResult):
         """JSON-ready (one design): the fields, codes as their names, the rudder angle in
         degrees, a diameter that was not solved and an absent bound as null, the path's
         rows that were used, the active constraints by name and the violated ones."""
+        self.check_single()
         n = int(self.iterations)
         # A max-margin design's path has three rows: the start, the best grid point, the design.
         rows = 3 if int(self.method) == 2 else n + 1
