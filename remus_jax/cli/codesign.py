@@ -165,10 +165,8 @@ def _starts(rj, vehicle, thrust, controller, disturbances):
     y0 = np.zeros((d.shape[0], 6))
     y0[:, 0] = float(rj.forward_speed(vehicle, thrust))
     y0[:, 1], y0[:, 2] = d[:, 0], d[:, 1]
-    if isinstance(controller, rj.LineOfSight):
-        y0[:, 3], y0[:, 4], y0[:, 5] = float(controller.x0), float(controller.y0), float(controller.course) + d[:, 2]
-    else:
-        y0[:, 5] = float(controller.heading) + d[:, 2]
+    x0, y0_track, course = controller.intended_track()  # the controller's own track (a heading's: the origin)
+    y0[:, 3], y0[:, 4], y0[:, 5] = float(x0), float(y0_track), float(course) + d[:, 2]
     return y0
 
 
