@@ -241,7 +241,7 @@ def format_summary(d: dict) -> str:
         f"objective             {d['objective']}, margin {d['margin']:g}",
         f"optimum               area x{o['area_scale']:.6f} ({o['area']:.6g} m^2), arm x{o['arm_scale']:.6f} ({o['arm']:.6g} m)",
         f"                      objective {o['objective']:.6g}, margin achieved {o['margin_achieved']:.6g}",
-        f"                      " + (f"feasible, {'converged' if o['converged'] else 'not converged'}: {_how(o)}"
+        "                      " + (f"feasible, {'converged' if o['converged'] else 'not converged'}: {_how(o)}"
                                      if o["feasible"] else f"INFEASIBLE: {infeasible_what(o)} ({_how(o)})"),
     ]
     if o.get("turning_status") is not None:
