@@ -61,7 +61,7 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import ParameterError
-from ._misc import check_count
+from ._misc import check_count, check_scalar
 from ._status import Status
 
 __all__ = [
@@ -612,16 +612,6 @@ def _require_x64():
         )
 
 
-def _finite_scalar(field, value, rule="must be a finite number"):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(field, rule, value) from None
-    if not np.isfinite(v):
-        raise ParameterError(field, rule, value)
-    return v
-
-
 def _options(solver, n, x0, *, p_bounds, x_bounds):
     """Check the problem's bounds (the solver checked itself when it was built), name the
     first bad one, and split the settings into static and traced."""
@@ -629,8 +619,8 @@ def _options(solver, n, x0, *, p_bounds, x_bounds):
         raise ParameterError("solver", "must be a remus_jax.PseudoArclength(...)", type(solver).__name__)
     if not isinstance(p_bounds, (tuple, list, np.ndarray)) or len(p_bounds) != 2:
         raise ParameterError("p_bounds", "must be a pair (lo, hi)", p_bounds)
-    lo = _finite_scalar("p_bounds", p_bounds[0], "must be two finite numbers (lo, hi)")
-    hi = _finite_scalar("p_bounds", p_bounds[1], "must be two finite numbers (lo, hi)")
+    lo = check_scalar("p_bounds", p_bounds[0], "must be two finite numbers (lo, hi)")
+    hi = check_scalar("p_bounds", p_bounds[1], "must be two finite numbers (lo, hi)")
     if not lo < hi:
         raise ParameterError("p_bounds", "must have lo < hi", (lo, hi))
     if x_bounds is None:
@@ -762,13 +752,13 @@ class PseudoArclength(eqx.Module):
     others are static (a new value recompiles).
     """
 
-    ds: float = eqx.field(default=0.01, converter=functools.partial(_finite_scalar, "ds"))
-    ds_min: float = eqx.field(default=1e-8, converter=functools.partial(_finite_scalar, "ds_min"))
-    ds_max: float = eqx.field(default=0.1, converter=functools.partial(_finite_scalar, "ds_max"))
+    ds: float = eqx.field(default=0.01, converter=functools.partial(check_scalar, "ds"))
+    ds_min: float = eqx.field(default=1e-8, converter=functools.partial(check_scalar, "ds_min"))
+    ds_max: float = eqx.field(default=0.1, converter=functools.partial(check_scalar, "ds_max"))
     max_points: int = eqx.field(default=400, converter=functools.partial(check_count, "max_points", minimum=2))
     max_steps: int | None = eqx.field(default=None, converter=lambda v: v if v is None else check_count("max_steps", v))
-    tol: float = eqx.field(default=1e-10, converter=functools.partial(_finite_scalar, "tol"))
-    max_angle: float = eqx.field(default=0.3, converter=functools.partial(_finite_scalar, "max_angle"))
+    tol: float = eqx.field(default=1e-10, converter=functools.partial(check_scalar, "tol"))
+    max_angle: float = eqx.field(default=0.3, converter=functools.partial(check_scalar, "max_angle"))
     corrector_steps: int = eqx.field(default=12, converter=functools.partial(check_count, "corrector_steps",
                                                                              minimum=2))
     fast_steps: int = eqx.field(default=3, converter=functools.partial(check_count, "fast_steps"))
@@ -850,7 +840,7 @@ def continuation(
     if batched:
         return _continuation_batch(F, x0, p0, args, p_bounds, direction, x_bounds, solver)
     x0 = _check_state(x0)
-    p0 = _finite_scalar("p0", p0)
+    p0 = check_scalar("p0", p0)
     direction = _check_direction(direction)
     cfg, dyn, (lo, hi) = _options(solver, x0.shape[0], x0, p_bounds=p_bounds, x_bounds=x_bounds)
     if not lo <= p0 <= hi:
@@ -924,7 +914,7 @@ def switch_branch(
     _require_x64()
     if not isinstance(bp, BranchPoint):
         raise ParameterError("bp", "must be a BranchPoint (from Branch.branch_points)", type(bp).__name__)
-    eps = _finite_scalar("eps", eps)
+    eps = check_scalar("eps", eps)
     if not eps > 0:
         raise ParameterError("eps", "must be > 0", eps)
     x_bp = _check_state(bp.x)

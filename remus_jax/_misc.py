@@ -95,6 +95,18 @@ def check(field: str, value, rule: str, ok) -> None:
         raise ParameterError(field, rule, show(v))
 
 
+def check_scalar(field: str, value, rule: str = "must be a finite number", ok=None) -> float:
+    """One concrete, finite real number (not an array, text, a bool or a traced value) for
+    which `ok` (if given) holds, as a float; otherwise a ParameterError naming `field` with
+    `rule`."""
+    v = number_array(field, value)
+    if v is None:
+        raise ParameterError(field, rule + " (a concrete number, not a traced value)", type(value).__name__)
+    if v.ndim != 0 or v.dtype.kind == "c" or not np.isfinite(v) or (ok is not None and not ok(v)):
+        raise ParameterError(field, rule, show(v))
+    return float(v)
+
+
 def check_positive(field: str, value) -> None:
     check(field, value, "must be > 0", lambda v: v > 0)
 

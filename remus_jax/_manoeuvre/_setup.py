@@ -11,7 +11,7 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._integrate._methods import Lanes, check_method
-from .._misc import batch_shape, check, check_count, check_float64_leaves, number_array, pad_to_multiple, \
+from .._misc import batch_shape, check_count, check_float64_leaves, check_scalar, number_array, pad_to_multiple, \
     require_float64
 from .._model import Model, compile_model
 from .._sharding import check_devices
@@ -99,9 +99,8 @@ def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudde
 
 
 def _positive(field, value) -> float:
-    """A number > 0 and finite (`remus_jax._misc.check`), as a float."""
-    check(field, value, "must be a number > 0", lambda v: (np.ndim(v) == 0) & (v > 0))
-    return float(value)
+    """A number > 0 and finite, as a float (`remus_jax._misc.check_scalar`)."""
+    return check_scalar(field, value, "must be a number > 0", lambda v: v > 0)
 
 
 def _seconds(field, value, default) -> float:
