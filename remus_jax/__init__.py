@@ -96,7 +96,7 @@ _EXPORTS = {
     "design_front": ("._design", "design_front"),
     "movable_rudder": ("._design", "movable_rudder"),
     # manoeuvres (simulated)
-    "RudderRamp": ("._manoeuvre", "RudderRamp"),
+    "RudderRamp": ("._actuator", "RudderRamp"),
     "turning_test": ("._manoeuvre", "turning_test"),
     "zigzag_test": ("._manoeuvre", "zigzag_test"),
     "manoeuvre_history": ("._manoeuvre", "manoeuvre_history"),

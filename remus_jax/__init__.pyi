@@ -58,7 +58,7 @@ from ._design import AugmentedLagrangian as AugmentedLagrangian
 from ._turning import steady_turning_diameter as steady_turning_diameter
 from ._design import design_front as design_front
 from ._design import movable_rudder as movable_rudder
-from ._manoeuvre import RudderRamp as RudderRamp
+from ._actuator import RudderRamp as RudderRamp
 from ._manoeuvre import turning_test as turning_test
 from ._manoeuvre import zigzag_test as zigzag_test
 from ._manoeuvre import manoeuvre_history as manoeuvre_history

@@ -78,7 +78,7 @@ def test_float64_and_integer_inputs_are_accepted_exactly():
     (lambda v: rj.simulate_final(v, T, [[1.5, 0.0, 0.0]], "60"), "t1"),
     (lambda v: rj.turning_test(v, T, "0.1"), "rudder"),
     (lambda v: rj.turning_test(v, T, True), "rudder"),
-    (lambda v: rj.turning_test(v, T, 0.1, rudder_rate="10"), "rudder_rate"),
+    (lambda v: rj.turning_test(v, T, 0.1, rate_limit="10"), "rate_limit"),
     (lambda v: rj.zigzag_test(v, T, "0.1"), "rudder"),
     (lambda v: rj.load_montecarlo(5), "path"),
     (lambda v: rj.save_vehicle(v, 5), "path"),

@@ -147,9 +147,9 @@ def nominal_turn(cfd, T):
 @pytest.mark.parametrize("rate_deg", [math.inf, 10.0])
 def test_turning_circle_equals_an_independent_scipy_simulation(cfd, T, ref, rate_deg, nominal_turn):
     rate = math.radians(rate_deg)
-    tc = nominal_turn if math.isinf(rate) else rj.turning_test(cfd, T, MAX, rudder_rate=rate, method=TIGHT)
+    tc = nominal_turn if math.isinf(rate) else rj.turning_test(cfd, T, MAX, rate_limit=rate, method=TIGHT)
     want = scipy_turning(ref, MAX, rate)
-    assert tc.status_name == "success" and tc.direction == "port" and tc.rudder_rate == rate
+    assert tc.status_name == "success" and tc.direction == "port" and tc.rate_limit == rate
     for key, value in want.items():
         assert getattr(tc, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
 
@@ -319,7 +319,7 @@ def test_zigzag_equals_an_independent_scipy_simulation(cfd, stable, T, ref, stab
         "stable 10/10 rate 5": (10.0, 10.0, 5.0, stable, stable_ref),
     }[case]
     dr, hd, rate = math.radians(dr), math.radians(hd), math.radians(rate)
-    z = rj.zigzag_test(v, T, dr, hd, rudder_rate=rate, method=TIGHT)
+    z = rj.zigzag_test(v, T, dr, hd, rate_limit=rate, method=TIGHT)
     assert z.ok and z.status_name == "success"
     for key, value in scipy_zigzag(r, dr, hd, rate).items():
         assert getattr(z, key) == pytest.approx(value, rel=1e-8, abs=1e-9), key
@@ -329,16 +329,16 @@ def test_a_batch_of_zigzags_in_chunks_equals_single_runs(cfd, stable, T):
     angles = np.radians([10.0, -8.0, 6.0, 13.0, -12.0])
     # 10 items in chunks of 8: two chunks (the singles run as one short program each),
     # with a rate-limited rudder.
-    z = rj.zigzag_test(rj.stack_vehicles([cfd, stable]), T, angles, chunk=8, rudder_rate=math.radians(10.0))
+    z = rj.zigzag_test(rj.stack_vehicles([cfd, stable]), T, angles, chunk=8, rate_limit=math.radians(10.0))
     assert z.first_overshoot.shape == (2, 5) and np.all(z.ok)
     for i, v in enumerate([cfd, stable]):
         for j, a in enumerate(angles):
-            one = rj.zigzag_test(v, T, a, rudder_rate=math.radians(10.0))
+            one = rj.zigzag_test(v, T, a, rate_limit=math.radians(10.0))
             for key in ("first_overshoot", "second_overshoot", "period", "time_to_first_switch"):
                 assert getattr(z, key)[i, j] == pytest.approx(getattr(one, key), rel=1e-10), (i, j, key)
     assert z[1, 4].name == "-12/12" and z.name[0][:2] == ["10/10", "-8/8"]
     t, y, _ = rj.manoeuvre_history(z[1, 4])  # the batch's pieces give the item's history
-    t1, y1, _ = rj.manoeuvre_history(rj.zigzag_test(stable, T, angles[4], rudder_rate=math.radians(10.0)))
+    t1, y1, _ = rj.manoeuvre_history(rj.zigzag_test(stable, T, angles[4], rate_limit=math.radians(10.0)))
     np.testing.assert_allclose(y, y1, rtol=0, atol=1e-9)
 
 
@@ -356,7 +356,7 @@ def test_a_rudder_below_the_fold_cannot_check_the_unstable_vehicles_yaw(cfd, T):
 
 
 def test_the_zigzag_history_passes_through_its_switching_headings(cfd, T):
-    z = rj.zigzag_test(cfd, T, rudder_rate=math.radians(10.0))
+    z = rj.zigzag_test(cfd, T, rate_limit=math.radians(10.0))
     t, y, dr = rj.manoeuvre_history(z)
     assert np.all(np.diff(t) >= 0) and np.max(np.abs(dr)) == pytest.approx(math.radians(10.0), rel=1e-12)
     for ts, level in zip(z.switch_times, (-1, 1, -1)):
@@ -416,12 +416,12 @@ def scipy_reverse_loop(ref, nm, r_c, rate, hold=100 * L / U0, limit=MAX):
 def test_a_rate_limited_rudder_keeps_the_reverse_spirals_steady_angles_and_may_lose_the_loop(cfd, T, ref):
     targets = np.array([-0.33, -0.2, -1e-4, 0.0, 0.1, 0.3])
     step = rj.reverse_spiral_test(cfd, T, targets)
-    fast = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(20.0))
+    fast = rj.reverse_spiral_test(cfd, T, targets, rate_limit=math.radians(20.0))
     assert step.settled.all() and fast.settled.all()
     np.testing.assert_allclose(fast.rudder, step.rudder, rtol=0, atol=1e-12)  # dr = command at a steady state
     # At 5 deg/s the rudder is too slow for the loop on the unstable branch near the folds:
     # those yaw rates are not held (an oscillation), as scipy's loop shows.
-    slow = rj.reverse_spiral_test(cfd, T, targets, rudder_rate=math.radians(5.0))
+    slow = rj.reverse_spiral_test(cfd, T, targets, rate_limit=math.radians(5.0))
     nm = rj.nomoto(cfd, T)
     held = []
     for r_c in targets:
@@ -454,7 +454,7 @@ def test_a_design_of_margin_005_settles_to_straight_running_in_the_pullout(cfd, 
 
 def test_pullout_matches_scipy_with_a_rate_limited_rudder(cfd, T, ref):
     hold = 100 * L / U0
-    p = rj.pullout_test(cfd, T, math.radians(8.0), rudder_rate=math.radians(5.0))
+    p = rj.pullout_test(cfd, T, math.radians(8.0), rate_limit=math.radians(5.0))
     out = ref.program(math.radians(8.0), math.radians(5.0), [("hold", hold, 0.0), ("hold", hold, None)])
     assert p.residual_r == pytest.approx(ref.steady(out[1][1][:3], 0.0)[2], rel=1e-10)
 
@@ -702,9 +702,9 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
 @pytest.mark.parametrize("call, field", [
     (lambda v, T: rj.turning_test(v, T, math.radians(14.0)), "rudder"),
     (lambda v, T: rj.turning_test(v, T, 0.0), "rudder"),
-    (lambda v, T: rj.turning_test(v, T, rudder_rate=0.0), "rudder_rate"),
-    (lambda v, T: rj.turning_test(v, T, rudder_rate=-1.0), "rudder_rate"),
-    (lambda v, T: rj.turning_test(v, T, rudder_rate=float("nan")), "rudder_rate"),
+    (lambda v, T: rj.turning_test(v, T, rate_limit=0.0), "rate_limit"),
+    (lambda v, T: rj.turning_test(v, T, rate_limit=-1.0), "rate_limit"),
+    (lambda v, T: rj.turning_test(v, T, rate_limit=float("nan")), "rate_limit"),
     (lambda v, T: rj.turning_test(v, T, [0.1, 0.3]), "rudder"),
     (lambda v, T: rj.turning_test(v, T, [[0.1, 0.2]]), "rudder"),
     (lambda v, T: rj.turning_test(v, T, [0.1, 0.2], devices=()), "devices"),
@@ -726,7 +726,7 @@ def test_criteria_table_for_the_nominal_and_the_stable_vehicle(cfd, stable, T, n
     (lambda v, T: rj.zigzag_test(v, T, [0.1, 0.2], [0.1, 0.2, 0.3]), "heading"),
     (lambda v, T: rj.zigzag_test(v, T, math.radians(20.0)), "rudder"),
     (lambda v, T: rj.zigzag_test(v, T, 0.1, 0.0), "heading"),
-    (lambda v, T: rj.zigzag_test(v, T, rudder_rate=0.0), "rudder_rate"),
+    (lambda v, T: rj.zigzag_test(v, T, rate_limit=0.0), "rate_limit"),
     (lambda v, T: rj.turning_test(v, T, method=rj.Vmap()), "method"),
     (lambda v, T: rj.turning_test(v, T, method=rj.Lanes(max_steps=0)), "method.max_steps"),
     (lambda v, T: rj.turning_test(rj.stack_vehicles([rj.stack_vehicles([v, v])] * 2), T), "vehicle"),
@@ -785,7 +785,7 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     assert round(turning["turn"].tactical_diameter, 2) == 4.37 and round(turning["turn"].tactical_diameter_L, 2) == 3.28
     assert round(turning["wide"].tactical_diameter, 2) == 8.03 and round(turning["wide"].tactical_diameter_L, 2) == 6.04
     assert round(turning["turn"].advance, 2) == 3.70
-    slow = rj.turning_test(turning["nominal"], turning["thrust"], rudder_rate=math.radians(10))
+    slow = rj.turning_test(turning["nominal"], turning["thrust"], rate_limit=math.radians(10))
     assert round(slow.advance, 2) == 4.49
     assert grid["grid"].tactical_diameter.shape == (4, 3) and grid["grid"].ok.all()
     # "21.4 deg, then 68.5 deg; with a 10 deg/s rudder the first overshoot is 94 deg"; "+-5.4 deg"

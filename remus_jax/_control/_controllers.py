@@ -6,12 +6,14 @@ three controller states and four running costs (`N_CLOSED_LOOP` = 13 components)
 
     (u_r, v_r, r, x, y, psi,  delta, integral, los_integral,  J_e, J_psi, J_delta, J_tv)
 
-- `delta` (rad): the rudder angle, the actuator's state. It follows the saturated command
+- `delta` (rad): the rudder angle, the actuator's state, moved by the package's one
+  actuator model (`remus_jax._actuator.Actuator.rate`): it follows the saturated command
   as a first-order lag of time constant `actuator_time` whose rate is held within the
   rudder's `rate_limit`: delta' = clip((sat(c) - delta) / T_a, -rate_limit, rate_limit),
   sat the clip at +-`max_deflection` (`remus_jax.Rudder`). Far from its command it moves
-  at the rate limit, as `remus_jax.RudderRamp`'s ideal actuator does (the limit T_a -> 0
-  is that actuator); near it the lag keeps the vector field Lipschitz.
+  at the rate limit, as the manoeuvres' ideal actuator does (the limit T_a -> 0, whose
+  exact pieces are `remus_jax.RudderRamp`); near it the lag keeps the vector field
+  Lipschitz.
 - `integral` (rad of rudder): the heading PID's integral term, with anti-windup by
   back-calculation (Astrom & Hagglund): integral' = ki e + (sat(c) - c) / T_t. While
   the command is within the maximum deflection the second term is zero (so the linear
@@ -46,6 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._actuator import Actuator
 from .._errors import ParameterError
 from .._fields import rates_components
 from .._misc import check, concrete, float_array, float_field, module_repr, require_float64, show
@@ -181,7 +184,8 @@ class HeadingAutopilot(AbstractController):
       placement may use it, `remus_jax.tune_heading_lqr`): the gains, finite (positive
       for a stabilising autopilot with the rudders at the stern, module docstring).
     - `heading` (rad): the set heading psi_d (a `LineOfSight` replaces it by its own).
-    - `actuator_time` T_a (s, > 0): the rudder's time constant (default 0.1 s).
+    - `actuator_time` T_a (s, > 0): the rudder actuator's time constant, its first-order
+      lag (`remus_jax._actuator.Actuator`; default 0.1 s).
     - `tracking_time` T_t (s, > 0): the back-calculation's time constant (default 1 s).
 
     Defaults (kp 2, ki 0.2 /s, kd 1.5 s) keep the nominal CFD vehicle, which is
@@ -366,8 +370,9 @@ def closed_loop_components(model, controller: AbstractController, t, y: tuple, c
     pilot = controller.pilot
     e = wrap_angle(psi - psi_d)
     c = pilot.command(e, v, r, integral) if command is None else command
-    c_sat = jnp.clip(c, -max_deflection, max_deflection)
-    d_delta = jnp.clip((c_sat - delta) / pilot.actuator_time, -rate_limit, rate_limit)
+    actuator = Actuator(max_deflection, rate_limit, pilot.actuator_time)
+    c_sat = actuator.saturate(c)
+    d_delta = actuator.rate(c, delta)
     d_integral = pilot.ki * e + (c_sat - c) / pilot.tracking_time
     costs = (e_cross**2, e**2, delta**2, jnp.abs(d_delta))
     return tuple(vehicle) + (d_delta, d_integral, dz) + costs
@@ -379,7 +384,7 @@ def controller_outputs(controller: AbstractController, y, max_deflection, start_
     psi_d, e_cross, _ = controller.guidance(y[..., 3], y[..., 4], y[..., LOS_INTEGRAL], start_x, start_y)
     e = wrap_angle(y[..., 5] - psi_d)
     c = controller.pilot.command(e, y[..., 1], y[..., 2], y[..., INTEGRAL])
-    return e, e_cross, jnp.clip(c, -max_deflection, max_deflection)
+    return e, e_cross, Actuator(max_deflection).saturate(c)
 
 
 def rudder_command(controller: AbstractController, y):

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._actuator import RudderRamp
 from .._current import CalmWater
 from .._errors import ParameterError
 from .._fields import vector_field
@@ -18,7 +19,6 @@ from .._integrate._status import SUCCESS
 from .._misc import check_count
 from .._results import Result, _map, _plain
 from .._status import Status
-from ._actuator import RudderRamp
 from ._program import _SHORT_PIECES, Run
 from ._setup import _seconds
 
@@ -92,12 +92,12 @@ def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, fractions
         t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
         t1s = jnp.where(ok, t1, 1.0)
         ts = jnp.where(even, t0 * (1 - fractions) + t1s * fractions, jnp.minimum(t0 + (t1s - t0) * fractions, t1s))
+        ramp = RudderRamp(t0, angle, rate)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
-            args=(model, CalmWater(), RudderRamp(t0, angle, rate)), saveat=diffrax.SaveAt(ts=ts),
+            args=(model, CalmWater(), ramp), saveat=diffrax.SaveAt(ts=ts),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), max_steps=100_000, throw=False)
-        return jnp.where(ok, ts, jnp.nan), jnp.where(ok, sol.ys.T, jnp.nan).T, jnp.where(ok, angle + rate * (ts - t0),
-                                                                                       jnp.nan)
+        return jnp.where(ok, ts, jnp.nan), jnp.where(ok, sol.ys.T, jnp.nan).T, jnp.where(ok, ramp(ts), jnp.nan)
 
     return jax.vmap(one)(piece_t[:-1], piece_t[1:], jnp.nan_to_num(piece_y[:-1]), jnp.nan_to_num(piece_rudder[:-1]),
                          piece_rate)

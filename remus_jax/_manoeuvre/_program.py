@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._actuator import Actuator, RudderRamp
 from .._current import CalmWater
 from .._equilibria import equilibrium_from
 from .._fields import eq11_components, heading_kinematics
@@ -56,7 +57,7 @@ def _piece_field(t, y, a):
     Each lane's model rides in its arguments `a` (with the lanes, which the integrator
     gathers when it compacts them)."""
     m = a["model"]
-    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, RudderRamp(0.0, a["angle"], a["rate"])(t))
     if len(y) == 3:
         return d
     c, s = y[6], y[7]
@@ -68,7 +69,7 @@ def _settled(t, y, a):
     below `settle_rate`, the rudder at rest (elementwise; the lane's model rides in its
     arguments)."""
     m = a["model"]
-    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
+    d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, RudderRamp(0.0, a["angle"], a["rate"])(t))
     scale = m.length / m.U0**2
     g = (d[0] ** 2 + d[1] ** 2 + (d[2] * m.length) ** 2) * scale**2 - a["settle_rate"] ** 2
     return jnp.where(a["rate"] == 0, g, 1.0)
@@ -109,14 +110,15 @@ def n_pieces(n_targets: int, n_commands: int, ramps: bool) -> int:
     return n_targets + (n_commands + 1 if ramps else 0)
 
 
-def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol,
+def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands, max_time, bound, rtol, atol,
                 max_steps, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
     """Run a rudder program for a batch of lanes (traceable).
 
     **Arguments:** `model` with leaves of shape (n,) (one model per lane); `y0` (n, 6)
     initial states; `command0` (n,) the first rudder command (the rudder starts at 0 and
-    moves to it at `rudder_rate` (n,), rad/s, `inf` for a step); `kinds` (J,) the kind
-    of each target (`ABS_HEADING`: |psi| reaches `level`; `HEADING`: psi crosses
+    moves to it at `rate_limit` (n,), rad/s, `inf` for a step: the ideal actuator,
+    `remus_jax._actuator.Actuator` with no lag, each piece its `RudderRamp`); `kinds`
+    (J,) the kind of each target (`ABS_HEADING`: |psi| reaches `level`; `HEADING`: psi crosses
     `level`; `YAW_EXTREMUM`: r crosses 0; `HOLD`: `level` seconds pass; `SETTLE`: the
     relative state alone integrated, the position and heading left as they were, for
     `level` seconds or until it has stopped changing, |(u', v', r' L)| L/U0^2 <
@@ -134,7 +136,8 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     dtype = y0.dtype
     lanes = jnp.arange(n)
     kinds = jnp.asarray(kinds, jnp.int32)
-    instant = jnp.isinf(rudder_rate)
+    actuator = Actuator(rate_limit=rate_limit)  # the ideal one (T = 0): ramps, or steps
+    instant = actuator.steps
     start = jnp.where(instant, command0, jnp.zeros_like(command0))
     nan = jnp.nan
     carry = dict(
@@ -151,9 +154,9 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         done = (c["j"] >= J) | (c["status"] != SUCCESS)
         jj = jnp.minimum(c["j"], J - 1)
         kind, level, new_command = kinds[jj], levels[lanes, jj], commands[lanes, jj]
-        ramping = (c["angle"] != c["command"]) & ~done
-        rate = jnp.where(ramping, jnp.sign(c["command"] - c["angle"]) * rudder_rate, 0.0)
-        ramp_left = jnp.where(ramping, jnp.abs(c["command"] - c["angle"]) / rudder_rate, jnp.inf)
+        ramp, ramp_left = actuator.ramp(0.0, c["angle"], c["command"])  # local time from 0
+        rate = jnp.where(done, 0.0, ramp.rate)
+        ramp_left = jnp.where(done, jnp.inf, ramp_left)
         timed = (kind == HOLD) | (kind == SETTLE)
         hold_left = jnp.where(timed, level - (c["t"] - c["t_active"]), jnp.inf)
         budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
@@ -185,7 +188,7 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         dt = jnp.where(hit, t_hit, length)
         t = c["t"] + dt
         ramp_end = ~hit & ~done & (length == ramp_left)
-        angle = jnp.where(ramp_end, c["command"], c["angle"] + rate * dt)
+        angle = jnp.where(ramp_end, c["command"], RudderRamp(0.0, c["angle"], rate)(dt))
         met = ~done & (status == SUCCESS) & (hit | (~hit & (length == hold_left)))
         out_of_time = ~done & (status == SUCCESS) & ~hit & (length == budget_left) & ~(length == ramp_left)
         at = (lanes, jnp.where(met, jj, J))  # index J: dropped
@@ -231,9 +234,9 @@ _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
 
 @eqx.filter_jit
-def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
+def _program(model, command0, rate_limit, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
              settle_rate, uses):
-    return run_program(model, _start_states(model), command0, rudder_rate, kinds, levels, commands, max_time, bound,
+    return run_program(model, _start_states(model), command0, rate_limit, kinds, levels, commands, max_time, bound,
                        rtol, atol, max_steps, n_iter, settle_rate, uses)
 
 

@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._actuator import Actuator
 from .._equilibria import newton_root
 from .._errors import ParameterError
 from .._fields import rates
@@ -35,7 +36,7 @@ class PullOutTest(ManoeuvreResult):
     equinox Module: one item, or a batch of shape (n_designs, n_rudders) (or (n_rudders,),
     or (n_designs,), by what was given), every field an array with that leading shape
     (numpy; for one item numpy scalars); `result[i]` is item (or sub-batch) `i`. A steady
-    turn at `rudder` (rad), then the rudder back to 0 (at `rudder_rate`, rad/s; `inf`: a
+    turn at `rudder` (rad), then the rudder back to 0 (at `rate_limit`, rad/s; `inf`: a
     step) and held. `turn_r` the yaw rate of the steady turn (rad/s); `residual_r` the
     yaw rate the vehicle settles to with the rudder at 0: 0 for a straight-line-stable
     vehicle, otherwise that of the turning equilibrium at zero rudder (the same side as
@@ -43,11 +44,12 @@ class PullOutTest(ManoeuvreResult):
     components below 1e-13 U0 set to 0); `straight` whether it succeeded with no residual
     yaw rate (|r| <= 1e-9 rad/s); `status` a `remus_jax.Status` code (`status_name`
     its name, `ok` whether it is 0, "success"; "not_settled" where either hold did not
-    reach a stable equilibrium). `to_dict()` gives the fields (`rudder_deg` in degrees, the
-    status as its name; `remus_jax._results.Result`)."""
+    reach a stable equilibrium). `to_dict()` gives the fields (`rudder_deg` in degrees,
+    `rate_limit` under its JSON key `rudder_rate`, the status as its name;
+    `remus_jax._results.Result`)."""
 
     rudder: Any = result_field(("rudder_deg", "deg"))
-    rudder_rate: Any
+    rate_limit: Any = result_field("rudder_rate")
     turn_r: Any
     residual_r: Any
     residual_state: Any
@@ -55,7 +57,7 @@ class PullOutTest(ManoeuvreResult):
     status: Any = result_field(status=True)
 
 
-def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None,
+def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, settle_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None) -> PullOutTest:
     """Pull-out tests of one vehicle or a batch of designs, at one rudder angle or several,
     in one compiled call: from x0 the rudder goes to `rudder` and is held
@@ -70,8 +72,8 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     - `rudder`: the rudder angle of the turn (rad), one nonzero number or a 1-D array of
       them, within every design's maximum deflection; default the maximum deflection (the
       smallest of a batch's).
-    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
-      `rudder.rate_limit`.
+    - `rate_limit`: the rudder's rate limit (rad/s, > 0; `inf` a step); default the
+      vehicle's `rudder.rate_limit`.
     - `settle_time`: the longest each hold lasts (s; default 400 L/U0; a hold ends once
       settled).
     - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
@@ -83,7 +85,7 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
     setup, rudder, rudders, settle_time, _, settle_tol = _turn_setup(
-        vehicle, thrust, rudder, rudder_rate, method, "pullout_test", settle_time, None, settle_tol)
+        vehicle, thrust, rudder, rate_limit, method, "pullout_test", settle_time, None, settle_tol)
     model, idx, n, padded = _lanes_of(setup, rudders.size)
     N = padded.size
     levels = np.full((N, 2), settle_time)
@@ -98,7 +100,7 @@ def pullout_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     residual = np.where(np.abs(eq[:, 1]) < 1e-13 * setup.U0[idx, None], 0.0, eq[:, 1])
     shape = ((setup.n_designs,) if setup.batched else ()) + np.shape(rudder)
     each = lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:])[()]  # noqa: E731
-    return PullOutTest(rudder=each(dr[:n]), rudder_rate=each(setup.rate[idx]), turn_r=each(eq[:, 0, 2]),
+    return PullOutTest(rudder=each(dr[:n]), rate_limit=each(setup.rate[idx]), turn_r=each(eq[:, 0, 2]),
                        residual_r=each(residual[:, 2]), residual_state=each(residual),
                        straight=each((status == SUCCESS) & (np.abs(residual[:, 2]) <= 1e-9)),
                        status=each(status.astype(int)))
@@ -151,7 +153,7 @@ def default_spiral_rudders(max_deflection: float, n: int = 12) -> np.ndarray:
     return np.concatenate([down, down[::-1][1:]])
 
 
-def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hold_time=None,
+def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rate_limit=None, hold_time=None,
                 settle_tol: float = 1e-6, method: Lanes | None = None) -> SpiralTest:
     """The direct (Dieudonne) spiral test of one vehicle or a batch: from x0 the rudder is put to
     each angle of `rudders` in turn and held until the turn is steady; the steady yaw
@@ -168,8 +170,8 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
     - `rudders`: the rudder angles (rad), a 1-D sequence within the maximum deflection (0
       allowed), in the order run; default 49 angles from the maximum deflection down to
       minus it and back, finer near 0 (where the loop of an unstable vehicle sits).
-    - `rudder_rate`: the rate limit (rad/s, > 0; `inf` a step); default the vehicle's
-      `rudder.rate_limit`.
+    - `rate_limit`: the rudder's rate limit (rad/s, > 0; `inf` a step); default the
+      vehicle's `rudder.rate_limit`.
     - `hold_time`: the longest each step is held (s; default 400 L/U0; a step ends once
       settled).
     - `settle_tol`, `method`: as for `turning_test` (defaults 1e-6, `remus_jax.Lanes()`).
@@ -179,7 +181,7 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
-    setup = _setup(vehicle, thrust, rudder_rate, method, "spiral_test")
+    setup = _setup(vehicle, thrust, rate_limit, method, "spiral_test")
     if rudders is None:
         rudders = default_spiral_rudders(float(np.min(setup.max_deflection)))
     rudders = _check_angles("rudders", rudders, setup, allow_zero=True)
@@ -203,19 +205,27 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
                       v=steady(1), settled=each(ok))
 
 
-@eqx.filter_jit
-def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
-    # A PI yaw-rate controller, command = clip(kp (r - r_c) + ki z), z' = r - r_c, and the
-    # rudder following it (rate-limited: dr' = clip(gain (command - dr), +-rate); a step:
-    # dr = command): the relative state, the integral and the rudder as one system.
-    instant = jnp.isinf(rate)
+def _reverse_field(model, kp, ki, actuator: Actuator):
+    """The reverse spiral's closed loop, `field(t, y, r_c)` on y = (u, v, r, z, dr): a PI
+    yaw-rate controller, command = sat(kp (r - r_c) + ki z), z' = r - r_c, and the rudder
+    following it by the one actuator model (`remus_jax._actuator.Actuator`: a lag with the
+    rate clip; one that steps: the rudder is the command, dr unused)."""
 
-    def field(t, y, args):
-        r_c = args
-        command = jnp.clip(kp * (y[2] - r_c) + ki * y[3], -limit, limit)
-        dr = jnp.where(instant, command, y[4])
-        follow = jnp.where(instant, 0.0, jnp.clip(gain * (command - y[4]), -rate, rate))
+    def field(t, y, r_c):
+        command = actuator.saturate(kp * (y[2] - r_c) + ki * y[3])
+        dr = actuator.angle(command, y[4])
+        follow = actuator.rate(command, y[4])
         return jnp.concatenate([rates(model, y[:3], t, None, dr), jnp.stack([y[2] - r_c, follow])])
+
+    return field
+
+
+@eqx.filter_jit
+def _reverse_run(model, targets, kp, ki, limit, rate, lag, hold, rtol, atol):
+    # The closed loop (`_reverse_field`, the actuator's time constant `lag`) held at each
+    # target yaw rate, then polished to the steady turn at that yaw rate.
+    actuator = Actuator(limit, rate, lag)
+    field = _reverse_field(model, kp, ki, actuator)
 
     def one(r_c):
         z = jnp.zeros_like(model.U0)
@@ -225,7 +235,7 @@ def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
                                       rtol=rtol, atol=atol), max_steps=200_000, throw=False)
         y = sol.ys[-1]
         command = kp * (y[2] - r_c) + ki * y[3]
-        dr = jnp.where(instant, command, y[4])
+        dr = actuator.angle(command, y[4])  # saturated where it steps: held needs |command| < limit
         held = (sol.result == diffrax.RESULTS.successful) & (jnp.abs(command) < limit) & (
             jnp.abs(dr - command) <= 1e-6 * limit) & (jnp.abs(y[2] - r_c) <= 1e-6 * (jnp.abs(r_c) + model.U0 / model.length))
 
@@ -240,7 +250,7 @@ def _reverse_run(model, targets, kp, ki, limit, rate, gain, hold, rtol, atol):
     return jax.vmap(one)(targets)
 
 
-def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate=None, bandwidth=None,
+def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rate_limit=None, bandwidth=None,
                         hold_time=None) -> SpiralTest:
     """The reverse (Bech) spiral test of one vehicle: a yaw-rate controller holds each
     yaw rate of `yaw_rates` (rad/s; default 25 rates across the steady turns the
@@ -251,12 +261,14 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
     The controller is PI on the yaw rate, command = clip(kp (r - r_c) + ki z, +-max
     deflection), z' = r - r_c, its gains set from the linear Nomoto model at x0 (`nomoto`)
     for a closed loop of natural frequency `bandwidth` w (rad/s; default 2 U0/L) and
-    damping 1. The rudder follows the command at its rate limit `rudder_rate` (rad/s;
-    default the vehicle's `rudder.rate_limit`; `inf`: at once): dr' = clip(10 w (command -
-    dr), +-rudder_rate), the ideal rate-limited actuator of the other manoeuvres with a
-    linear zone ten times faster than the loop. At a steady state dr equals the command,
-    so the rate limit leaves the steady angles as they are; what it changes is whether
-    the loop reaches them: a rudder too slow for the loop (on the unstable branch of a
+    damping 1. The rudder follows the command by the package's actuator model
+    (`remus_jax._actuator.Actuator`) at its rate limit `rate_limit` (rad/s; default the
+    vehicle's `rudder.rate_limit`; `inf`: at once, dr = command): dr' = clip((command -
+    dr) / T, +-rate_limit) with the time constant T = 1/(10 w): far from the command it
+    moves at the rate limit, as the other manoeuvres' ideal actuator does, and its linear
+    zone is ten times faster than the loop. At a steady state dr equals the command, so
+    the rate limit leaves the steady angles as they are; what it changes is whether the
+    loop reaches them: a rudder too slow for the loop (on the unstable branch of a
     vehicle without straight-line stability) leaves it oscillating, and those yaw rates
     are reported not settled. Each run lasts `hold_time`; the held state is polished to
     the steady turn at that yaw rate (Newton on (u, v, rudder)). The runs are integrated
@@ -269,8 +281,8 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
     - `yaw_rates`: the commanded yaw rates (rad/s), a finite 1-D sequence; default 25
       evenly spaced over +-0.95 |r| of the steady turn at the maximum deflection
       (`turning_test`).
-    - `rudder_rate`: the rate limit (rad/s, > 0; `inf`: the rudder follows the command at
-      once); default the vehicle's `rudder.rate_limit`.
+    - `rate_limit`: the rudder's rate limit (rad/s, > 0; `inf`: the rudder follows the
+      command at once); default the vehicle's `rudder.rate_limit`.
     - `bandwidth`: the closed loop's natural frequency w (rad/s, > 0); default 2 U0/L.
     - `hold_time`: how long each yaw rate is held (s, > 0); default 100 L/U0.
 
@@ -281,7 +293,7 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
     Nomoto model at x0 has no finite time constant.
     """
     _single(vehicle, "reverse_spiral_test")
-    setup = _setup(vehicle, thrust, rudder_rate, None, "reverse_spiral_test")
+    setup = _setup(vehicle, thrust, rate_limit, None, "reverse_spiral_test")
     hold, _ = _times(setup, hold_time, None, "hold_time", 100.0)
     U0, L = float(setup.U0[0]), float(setup.length[0])
     nm = nomoto(vehicle, thrust)
@@ -303,7 +315,9 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
     kp = (1 - 2 * w * nm.T) / nm.K
     ki = -w**2 * nm.T / nm.K
     dtype = jnp.result_type(float)
-    arrays = (jnp.asarray(a, dtype) for a in (kp, ki, limit, setup.rate[0], 10 * w, hold))  # traced: compiled once
+    rate = setup.rate[0]
+    lag = 0.0 if np.isinf(rate) else 1 / (10 * w)  # no rate limit: the rudder is the command
+    arrays = (jnp.asarray(a, dtype) for a in (kp, ki, limit, rate, lag, hold))  # traced: compiled once
     x, ok = _reverse_run(jax.tree.map(lambda a: a[0], setup.model), jnp.asarray(yaw_rates, dtype), *arrays, 1e-10,
                          1e-12)
     x, ok = np.asarray(x), np.asarray(ok)

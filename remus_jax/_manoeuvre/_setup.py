@@ -31,7 +31,7 @@ class _Setup:
     method: Lanes
 
 
-def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
+def _setup(vehicle, thrust, rate_limit, method, where: str) -> _Setup:
     require_float64("remus_jax")
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
@@ -49,15 +49,15 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
     model = compile_model(vehicle, np.broadcast_to(thrust, shape))
     model = jax.tree.map(lambda a: np.broadcast_to(np.asarray(a), (n,)), model)
     rate = np.broadcast_to(np.asarray(vehicle.rudder.rate_limit, float), (n,))
-    if rudder_rate is not None:
-        number_array("rudder_rate", rudder_rate)  # a number: not text or a bool
+    if rate_limit is not None:
+        number_array("rate_limit", rate_limit)  # a number: not text or a bool
         try:
-            r = float(rudder_rate)
+            r = float(rate_limit)
         except (TypeError, ValueError):
-            raise ParameterError("rudder_rate", "must be a number (rad/s) or None", type(rudder_rate).__name__) \
+            raise ParameterError("rate_limit", "must be a number (rad/s) or None", type(rate_limit).__name__) \
                 from None
         if not r > 0:  # NaN too
-            raise ParameterError("rudder_rate", "must be > 0 (rad/s; inf: the rudder steps instantaneously)", r)
+            raise ParameterError("rate_limit", "must be > 0 (rad/s; inf: the rudder steps instantaneously)", r)
         rate = np.full((n,), r)
     if method is None:
         method = Lanes()
@@ -117,11 +117,11 @@ def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", set
             _seconds("max_time", max_time, 400.0 * scale))
 
 
-def _turn_setup(vehicle, thrust, rudder, rudder_rate, method, where, settle_time, max_time, settle_tol):
+def _turn_setup(vehicle, thrust, rudder, rate_limit, method, where, settle_time, max_time, settle_tol):
     """The prologue of a test that starts with a turn at `rudder` (the turning circle, the
     pull-out): the set-up, the rudder angles (default the smallest maximum deflection of
     the batch), the hold and time limits, and the settle tolerance, each checked."""
-    setup = _setup(vehicle, thrust, rudder_rate, method, where)
+    setup = _setup(vehicle, thrust, rate_limit, method, where)
     if rudder is None:
         rudder = float(np.min(setup.max_deflection))
     rudders = _check_angles("rudder", rudder, setup)

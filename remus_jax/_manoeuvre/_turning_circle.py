@@ -42,19 +42,20 @@ class TurningTest(ManoeuvreResult):
     17). `drift_angle` atan2(v, u) of the steady turn (rad, positive to starboard);
     `speed_loss` 1 - sqrt(u^2 + v^2)/U0 of the steady turn (a fraction); `steady_r` its
     yaw rate (rad/s); `time_90`, `time_180` the times the heading change reaches 90 and
-    180 deg (s, from the start of the rudder's motion). `rudder` (rad) and `rudder_rate`
+    180 deg (s, from the start of the rudder's motion). `rudder` (rad) and `rate_limit`
     (rad/s, `inf`: a step) as run; `length` L (m) and `speed` U0 (m/s); `status` a
     `remus_jax.Status` code (`status_name` its name, `ok` whether it is 0,
     "success"): the steady-turn numbers are NaN unless it is "success", a heading-change
     number NaN where that heading change was not reached. `direction` "port" or
     "starboard", the side of the steady turn (the sign of `steady_r`). `pieces` the
     run's pieces up to 180 deg, for `manoeuvre_history`. `to_dict()` gives the fields
-    (without `pieces`; the status as its name), the angles also in degrees (`rudder_deg`,
-    `drift_angle_deg`), the direction and the `_L` numbers.
+    (without `pieces`; the status as its name; `rate_limit` under its JSON key
+    `rudder_rate`), the angles also in degrees (`rudder_deg`, `drift_angle_deg`), the
+    direction and the `_L` numbers.
     """
 
     rudder: Any = result_field("rudder", ("rudder_deg", "deg"))
-    rudder_rate: Any
+    rate_limit: Any = result_field("rudder_rate")
     advance: Any
     transfer: Any
     tactical_diameter: Any
@@ -94,7 +95,7 @@ def _until_180(run: Run) -> Run:
                         piece_rate=np.where(keep[:, 1:], run.piece_rate, 0.0))
 
 
-def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, settle_time=None, max_time=None,
+def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, settle_time=None, max_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024,
                  devices=None) -> TurningTest:
     """Turning circles of one vehicle or a batch of designs, at one rudder angle or
@@ -115,7 +116,7 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     - `rudder`: the rudder angle (rad), one number or a 1-D array of them, nonzero, within
       every design's maximum deflection (`rudder.max_deflection`); positive turns to port
       for stern rudders. Default: the maximum deflection (the smallest of a batch's).
-    - `rudder_rate`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
+    - `rate_limit`: the rudder's rate limit (rad/s, > 0; `inf` a step); default each
       design's `rudder.rate_limit`.
     - `settle_time`: the longest time from 180 deg of heading change to the steady turn
       (s; default 400 L/U0; the hold ends once the turn has settled).
@@ -137,10 +138,10 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     item instead of an exception where the turn is not completed or not settled.
 
     **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
-    `rudder`, `rudder_rate`, ...).
+    `rudder`, `rate_limit`, ...).
     """
     setup, rudder, rudders, settle_time, max_time, settle_tol = _turn_setup(
-        vehicle, thrust, rudder, rudder_rate, method, "turning_test", settle_time, max_time, settle_tol)
+        vehicle, thrust, rudder, rate_limit, method, "turning_test", settle_time, max_time, settle_tol)
     chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     idx = np.repeat(np.arange(setup.n_designs), m)
@@ -180,7 +181,7 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rudder_rate=None, set
     steady = lambda a: r(np.where(ok, a, np.nan))  # noqa: E731
     reached = np.asarray(run.at_t)[:n]
     return TurningTest(
-        rudder=r(np.tile(rudders, setup.n_designs)), rudder_rate=r(setup.rate[idx]),
+        rudder=r(np.tile(rudders, setup.n_designs)), rate_limit=r(setup.rate[idx]),
         advance=r(at_y[:, 0, 3]), transfer=r(np.abs(at_y[:, 0, 4])), tactical_diameter=r(np.abs(at_y[:, 1, 4])),
         steady_diameter=steady(2 * speed / np.abs(eq[:, 2])), drift_angle=steady(np.arctan2(eq[:, 1], eq[:, 0])),
         speed_loss=steady(1 - speed / U0), steady_r=steady(eq[:, 2]), time_90=r(reached[:, 0]),

@@ -38,20 +38,21 @@ class ZigZagTest(ManoeuvreResult):
     and second reversal (at its extremum, r = 0); `period` (s): from the first reversal
     to the third (one full cycle); `switch_times` (..., 3) (s) the three reversals;
     `extremum_times` (..., 2) (s) the two extrema; `time_to_first_switch` (s).
-    `rudder_rate` (rad/s, `inf`: a step) as run; `length` L (m), `speed` U0 (m/s);
+    `rate_limit` (rad/s, `inf`: a step) as run; `length` L (m), `speed` U0 (m/s);
     `status` a `remus_jax.Status` code (`status_name` its name, `ok` whether it is
     0, "success"; the numbers are NaN unless it is). `pieces` holds the run's pieces
     (`manoeuvre_history`, `fit_nomoto`). `name` is "rudder/heading" in degrees
     ("10/10"); `to_dict()` the fields (without `pieces`; the status as its name), the
     angles in degrees (`rudder_deg`, `heading_deg`, `first_overshoot_deg`,
-    `second_overshoot_deg`; the rate in rad/s and `rudder_rate_deg_per_s`), the times in
-    s with `_s` (`period_s`, `time_to_first_switch_s`, `switch_times_s`,
-    `extremum_times_s`), then `length`, `speed` and `status`.
+    `second_overshoot_deg`; the rate limit under its JSON keys `rudder_rate`, rad/s, and
+    `rudder_rate_deg_per_s`), the times in s with `_s` (`period_s`,
+    `time_to_first_switch_s`, `switch_times_s`, `extremum_times_s`), then `length`,
+    `speed` and `status`.
     """
 
     rudder: Any = result_field(("rudder_deg", "deg"))
     heading: Any = result_field(("heading_deg", "deg"))
-    rudder_rate: Any = result_field("rudder_rate", ("rudder_rate_deg_per_s", "deg"))
+    rate_limit: Any = result_field("rudder_rate", ("rudder_rate_deg_per_s", "deg"))
     first_overshoot: Any = result_field(("first_overshoot_deg", "deg"))
     second_overshoot: Any = result_field(("second_overshoot_deg", "deg"))
     period: Any = result_field("period_s")
@@ -74,7 +75,7 @@ class ZigZagTest(ManoeuvreResult):
         return np.vectorize(one, otypes=[object])(self.rudder, self.heading).tolist()
 
 
-def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=None, *, rudder_rate=None,
+def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=None, *, rate_limit=None,
                 max_time=None, method: Lanes | None = None, chunk: int = 1024, devices=None) -> ZigZagTest:
     """Zig-zag tests of one vehicle or a batch of designs, at one (rudder, heading) pair or
     several, in one compiled call (docs/manoeuvres.md, "Zig-zag").
@@ -88,7 +89,8 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     - `heading`: the heading change at which the rudder is reversed (rad, in (0, 90
       deg)), one per rudder angle (or one for all); default |`rudder`|, so 10/10 by
       default (20/20, ... for other angles).
-    - `rudder_rate`: the rate limit (rad/s, > 0); default each design's `rudder.rate_limit`.
+    - `rate_limit`: the rudder's rate limit (rad/s, > 0); default each design's
+      `rudder.rate_limit`.
     - `max_time`: the time allowed for each reversal and each extremum (s; default 400 L/U0).
     - `method`: a `remus_jax.Lanes` (default `remus_jax.Lanes()`).
     - `chunk`, `devices`: as for `turning_test` (a batch larger than one chunk runs in
@@ -102,7 +104,7 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     **Raises:** `remus_jax.ParameterError` naming the field (`vehicle`, `thrust`,
     `rudder`, `heading`, ...).
     """
-    setup = _setup(vehicle, thrust, rudder_rate, method, "zigzag_test")
+    setup = _setup(vehicle, thrust, rate_limit, method, "zigzag_test")
     rudders = _check_angles("rudder", rudder, setup, what="zig-zag rudder angle")
     if heading is None:
         headings = np.abs(rudders)
@@ -146,7 +148,7 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     r = lambda a: each(np.where(ok.reshape(-1, *([1] * (np.ndim(a) - 1))), a, np.nan))  # noqa: E731
     return ZigZagTest(
         rudder=each(np.tile(rudders, setup.n_designs)), heading=each(np.tile(headings, setup.n_designs)),
-        rudder_rate=each(setup.rate[idx]),
+        rate_limit=each(setup.rate[idx]),
         first_overshoot=r(side * at_y[:, 1, 5] - hdn), second_overshoot=r(-side * at_y[:, 3, 5] - hdn),
         period=r(at_t[:, 4] - at_t[:, 0]), time_to_first_switch=r(at_t[:, 0]),
         switch_times=r(at_t[:, [0, 2, 4]]), extremum_times=r(at_t[:, [1, 3]]),

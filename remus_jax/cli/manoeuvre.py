@@ -69,15 +69,15 @@ def run(args) -> int:
 
     _common.progress("turning circles")
     angles = [rudder] if rudder == max_dr else [rudder, max_dr]
-    circles = rj.turning_test(vehicle, thrust, angles, rudder_rate=rate)
+    circles = rj.turning_test(vehicle, thrust, angles, rate_limit=rate)
     turn, at_max = circles[0], circles[len(angles) - 1]
     _common.progress("zig-zag")
-    zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rudder_rate=rate)
+    zz = rj.zigzag_test(vehicle, thrust, math.radians(args.zigzag), rate_limit=rate)
     zz10 = zz if args.zigzag == 10.0 else (
-        rj.zigzag_test(vehicle, thrust, math.radians(10.0), rudder_rate=rate) if max_deg >= 10 else None)
-    zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rudder_rate=rate) if max_deg >= 20 else None
+        rj.zigzag_test(vehicle, thrust, math.radians(10.0), rate_limit=rate) if max_deg >= 10 else None)
+    zz20 = rj.zigzag_test(vehicle, thrust, math.radians(20.0), rate_limit=rate) if max_deg >= 20 else None
     _common.progress("pull-out")
-    pull = rj.pullout_test(vehicle, thrust, rudder, rudder_rate=rate)
+    pull = rj.pullout_test(vehicle, thrust, rudder, rate_limit=rate)
     _common.progress("spiral curve (continuation)")
     curve = rj.spiral_curve(vehicle, thrust)
     linear = rj.nomoto(vehicle, thrust)
@@ -100,7 +100,7 @@ def run(args) -> int:
     out["zigzag"] = {"name": zz.name, **{k: v for k, v in zz.to_dict().items()
                                          if k not in ("rudder_rate", "length", "speed")}}
     out["pullout"] = {k: v for k, v in pull.to_dict().items() if k != "rudder_rate"}
-    out["pullout"]["rudder_rate_deg_per_s"] = math.degrees(pull.rudder_rate)
+    out["pullout"]["rudder_rate_deg_per_s"] = math.degrees(pull.rate_limit)
     out["nomoto"] = linear.to_dict()
     out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status_name}
     out["criteria"] = {"note": CRITERIA_NOTE,

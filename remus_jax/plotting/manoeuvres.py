@@ -125,8 +125,8 @@ def plot_zigzag(test, history, *, title: str | None = None):
                         textcoords="offset points", xytext=(6, 4), fontsize=8, color="tab:red")
     ax.set_xlabel("time since the first rudder order (s)")
     ax.set_ylabel("angle (deg)")
-    rate = "the rudder as a step" if math.isinf(test.rudder_rate) else \
-        f"rudder rate {math.degrees(test.rudder_rate):g} deg/s"
+    rate = "the rudder as a step" if math.isinf(test.rate_limit) else \
+        f"rudder rate {math.degrees(test.rate_limit):g} deg/s"
     ax.set_title(title or f"Zig-zag {test.name} ({rate}; period {test.period:.2f} s)")
     ax.legend(loc="best", fontsize=8)
     return fig
