@@ -20,6 +20,14 @@ from remus_jax._model import compile_model
 MAX = math.radians(13.6)
 
 
+def assert_ulp(got, want):
+    """Equal to rounding: XLA may divide by a broadcast number as a multiplication by its
+    reciprocal (the two roundings differ by up to 1 ulp of the quotient, 2.2e-16 of it), so
+    a value of the lag is within 2 ulp of numpy's correctly rounded one; exact values (0,
+    +-R) are equal."""
+    np.testing.assert_allclose(np.asarray(got), np.asarray(want), rtol=4.5e-16, atol=0)
+
+
 def numpy_rate(c, d, T, R, M):
     """delta' written again from docs/manoeuvres.md, "The rudder: an actuator and a
     program": the command saturated at +-M, then the lag (sat(c) - d)/T clipped at +-R; for
@@ -48,13 +56,10 @@ def cases(seed=0, n=400):
 def test_the_rate_is_the_lag_clipped_at_the_rate_limit_of_the_saturated_command():
     c, d, T, R = cases()
     want = np.array([numpy_rate(*a, MAX) for a in zip(c, d, T, R)])
-    got = np.asarray(Actuator(MAX, R, T).rate(c, d))
-    # The same IEEE operations (a subtraction, a division, comparisons) in the same order:
-    # equal to the last bit.
-    np.testing.assert_array_equal(got, want)
+    assert_ulp(Actuator(MAX, R, T).rate(c, d), want)
     # jit and vmap see the same function.
     one = jax.jit(jax.vmap(lambda c, d, T, R: Actuator(MAX, R, T).rate(c, d)))
-    np.testing.assert_array_equal(np.asarray(one(c, d, T, R)), want)
+    assert_ulp(one(c, d, T, R), want)
 
 
 def test_saturation_and_the_step_without_a_rate_limit():
@@ -70,8 +75,7 @@ def test_saturation_and_the_step_without_a_rate_limit():
         assert not bool(other.steps)
         np.testing.assert_array_equal(np.asarray(other.angle(c, d)), d)
     # No rate limit with a lag: the pure lag, unclipped.
-    np.testing.assert_array_equal(np.asarray(Actuator(MAX, math.inf, 0.1).rate(c, d)),
-                                  (np.clip(c, -MAX, MAX) - d) / 0.1)
+    assert_ulp(Actuator(MAX, math.inf, 0.1).rate(c, d), (np.clip(c, -MAX, MAX) - d) / 0.1)
     # The ramp of a step takes no time; of a rudder at its command, it holds (no end).
     ramp, duration = a.ramp(0.0, np.array([0.0, 0.1]), np.array([0.2, 0.1]))
     np.testing.assert_array_equal(np.asarray(duration), [0.0, np.inf])
@@ -86,10 +90,11 @@ def test_the_ideal_ramp_is_the_rate_limit_towards_the_command():
     ramp, duration = a.ramp(2.0, delta, command)
     target = np.clip(command, -MAX, MAX)
     np.testing.assert_array_equal(np.asarray(ramp.rate), [R, -R, 0.0, -R])
-    np.testing.assert_array_equal(np.asarray(duration), np.where(target == delta, np.inf, np.abs(target - delta) / R))
-    # At its end the ramp is at the command (to rounding: angle + rate |gap|/rate).
+    assert_ulp(duration, np.where(target == delta, np.inf, np.abs(target - delta) / R))
+    # At its end the ramp is at the command (to rounding: angle + rate |gap|/rate, a few
+    # ulp of the angles).
     end = np.asarray(ramp(2.0 + np.where(np.isfinite(duration), duration, 0.0)))
-    np.testing.assert_allclose(end, target, rtol=0, atol=1e-16)
+    np.testing.assert_allclose(end, target, rtol=0, atol=2e-16)
     # RudderRamp is angle + rate (t - t0).
     t = np.linspace(2.0, 5.0, 7)
     np.testing.assert_array_equal(np.asarray(RudderRamp(2.0, 0.1, -0.2)(t)), 0.1 + -0.2 * (t - 2.0))
@@ -113,13 +118,16 @@ def test_the_lag_tends_to_the_ramp_as_its_time_constant_goes_to_zero(T):
     delta = np.asarray(sol.ys)
     ideal = np.where(ts < float(duration), np.asarray(ramp(ts)), s)
     gap = np.abs(delta - ideal)
-    # To the integration's tolerance (rtol 1e-10 of 0.17 rad, 2e-11; allowed 1e-9).
-    assert np.max(gap) == pytest.approx(R * T / math.e, rel=0, abs=1e-9)
+    # To the integration's tolerance: rtol 1e-10 of 0.17 rad is 2e-11 a step, and the
+    # step across the kink at t1 (where the clip lets go) errs by up to about 1e-10 in
+    # the dense output: allowed 1e-9.
+    allow = 1e-9
+    assert np.max(gap) == pytest.approx(R * T / math.e, rel=0, abs=allow)
     assert ts[np.argmax(gap)] == pytest.approx(float(duration), abs=1e-12)
     # Never beyond the command, and at the rate limit before t1.
-    assert np.all(delta <= s + 1e-12)
+    assert np.all(delta <= s + allow)
     before = ts <= (s - R * T) / R
-    np.testing.assert_allclose(delta[before], R * ts[before], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(delta[before], R * ts[before], rtol=0, atol=allow)
 
 
 def test_the_closed_loop_moves_its_rudder_by_the_actuator(cfd, cfd_thrust):
@@ -133,7 +141,7 @@ def test_the_closed_loop_moves_its_rudder_by_the_actuator(cfd, cfd_thrust):
         # The loop broken at the command (`command=`): the rudder's rate is the actuator's.
         out = closed_loop_components(model, pilot, 0.0, y, rj.CalmWater(), MAX, R, command=c)
         want = [numpy_rate(ci, di, 0.1, R, MAX) for ci, di in zip(c, d)]
-        np.testing.assert_array_equal(np.asarray(out[RUDDER]), want)
+        assert_ulp(out[RUDDER], want)
         np.testing.assert_array_equal(np.asarray(out[RUDDER]), np.asarray(Actuator(MAX, R, 0.1).rate(c, d)))
 
 
@@ -147,7 +155,7 @@ def test_the_reverse_spirals_loop_moves_its_rudder_by_the_actuator(cfd, cfd_thru
         y = np.array([1.5, rng.normal(0, 0.05), rng.normal(0, 0.2), rng.normal(0, 0.3), rng.uniform(-MAX, MAX)])
         dy = np.asarray(field(0.0, jnp.asarray(y), r_c))
         command = min(max(kp * (y[2] - r_c) + ki * y[3], -MAX), MAX)
-        assert dy[4] == numpy_rate(command, y[4], lag, rate, MAX)
+        assert_ulp(dy[4], numpy_rate(command, y[4], lag, rate, MAX))
         assert dy[3] == y[2] - r_c
         # The vehicle sees the state's angle, or the command where the rudder steps.
         dr = command if math.isinf(rate) else y[4]
