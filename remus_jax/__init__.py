@@ -37,8 +37,6 @@ _EXPORTS = {
     "perturbed_vehicles": ("._vehicle", "perturbed_vehicles"),
     "load_vehicle": ("._vehicle_file", "load_vehicle"),
     "save_vehicle": ("._vehicle_file", "save_vehicle"),
-    "vehicle_from_toml": ("._vehicle_file", "vehicle_from_toml"),
-    "vehicle_to_toml": ("._vehicle_file", "vehicle_to_toml"),
     # the compiled model and the vector fields
     "Model": ("._model", "Model"),
     "compile_model": ("._model", "compile_model"),
@@ -142,7 +140,7 @@ _EXPORTS = {
     "enable_compilation_cache": ("._compilation_cache", "enable_compilation_cache"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("results", "tables", "plotting", "reproduce", "cli")
+_SUBMODULES = ("results", "tables", "objectives", "plotting", "reproduce", "cli")
 
 __all__ = list(_EXPORTS)
 

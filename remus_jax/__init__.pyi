@@ -11,8 +11,6 @@ from ._vehicle import with_rudder as with_rudder
 from ._vehicle import perturbed_vehicles as perturbed_vehicles
 from ._vehicle_file import load_vehicle as load_vehicle
 from ._vehicle_file import save_vehicle as save_vehicle
-from ._vehicle_file import vehicle_from_toml as vehicle_from_toml
-from ._vehicle_file import vehicle_to_toml as vehicle_to_toml
 from ._model import Model as Model
 from ._model import compile_model as compile_model
 from ._model import reduced_coefficients as reduced_coefficients
@@ -100,6 +98,7 @@ from ._errors import VehicleFileError as VehicleFileError
 from ._compilation_cache import enable_compilation_cache as enable_compilation_cache
 from . import results as results
 from . import tables as tables
+from . import objectives as objectives
 from . import plotting as plotting
 from . import reproduce as reproduce
 from . import cli as cli

@@ -334,6 +334,30 @@ class Vehicle(eqx.Module):
         """Every total hydrodynamic coefficient, by field name."""
         return {k: self._total(k) for k in HYDRO_FIELDS}
 
+    @classmethod
+    def from_toml(cls, text: str, source: str = "<string>") -> "Vehicle":
+        """A vehicle from the text of a vehicle file (`remus_jax.load_vehicle` reads the file).
+
+        **Arguments:** `text` the TOML text (the format of docs/usage.md, "Vehicle files");
+        `source` the name errors give for it (default "<string>").
+
+        **Returns:** a single `Vehicle`; a `VehicleFileError` naming `source` and the key.
+        """
+        from ._vehicle_file import from_toml
+
+        return from_toml(text, source)
+
+    def to_toml(self, *, name: str = "", basis: str = "totals") -> str:
+        """The text of a vehicle file for this single vehicle (`remus_jax.save_vehicle` writes the file).
+
+        **Arguments:** `name` an optional description; `basis` "totals" (default) or "hull".
+
+        **Returns:** the TOML text (str), read back by `Vehicle.from_toml` as the same vehicle.
+        """
+        from ._vehicle_file import to_toml
+
+        return to_toml(self, name=name, basis=basis)
+
 
 # Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "The rudder split").
 _NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)

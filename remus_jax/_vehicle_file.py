@@ -58,7 +58,7 @@ from ._vehicle import (
     check_vehicle,
 )
 
-__all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "vehicle_to_toml", "vehicle_from_toml"]
+__all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "to_toml", "from_toml"]
 
 VEHICLE_FORMAT = "remus_jax.vehicle/2"
 _FORMAT_1 = "remus_jax.vehicle/1"
@@ -161,8 +161,9 @@ def _table(doc, source, section, keys, *, required=True, degrees=False):
     return out
 
 
-def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
-    """Parse a vehicle from TOML text (the format of this module's docstring).
+def from_toml(text: str, source: str = "<string>") -> Vehicle:
+    """Parse a vehicle from TOML text (the format of this module's docstring; public as
+    `Vehicle.from_toml`).
 
     **Arguments:** `text` the TOML text; `source` the name errors give for it (default
     "<string>"; `load_vehicle` passes the path).
@@ -173,7 +174,7 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
     (`inertia.Izz`) for a syntax error, an unknown or missing key or table, a value that
     is not a number, or a value the vehicle refuses.
     """
-    require_float64("vehicle_from_toml")
+    require_float64("Vehicle.from_toml")
     try:
         # Floats as Decimal, so that degrees convert to radians from their decimal text.
         doc = tomllib.loads(text, parse_float=Decimal)
@@ -269,7 +270,7 @@ def load_vehicle(path) -> Vehicle:
     **Arguments:** `path` the file (str or `Path`, UTF-8 text).
 
     **Returns:** a single `Vehicle`; `VehicleFileError` naming the path and the key as
-    for `vehicle_from_toml`, or when the file cannot be read.
+    for `Vehicle.from_toml`, or when the file cannot be read.
     """
     require_float64("load_vehicle")
     if not isinstance(path, (str, os.PathLike)):
@@ -281,7 +282,7 @@ def load_vehicle(path) -> Vehicle:
         raise VehicleFileError(p, None, f"cannot read: {e.strerror or e}") from None
     except UnicodeDecodeError:
         raise VehicleFileError(p, None, "not UTF-8 text") from None
-    return vehicle_from_toml(text, source=str(p))
+    return from_toml(text, source=str(p))
 
 
 def _fmt(x) -> str:
@@ -294,8 +295,9 @@ def _fmt(x) -> str:
     return repr(x)
 
 
-def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
-    """TOML text for a single vehicle; `basis` "totals" (as the paper's tables) or "hull".
+def to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
+    """TOML text for a single vehicle; `basis` "totals" (as the paper's tables) or "hull"
+    (public as `Vehicle.to_toml`).
 
     With "totals" the hydrodynamic values are the vehicle's totals, which contain its own
     rudder: `[totals_rudder]` is written equal to `[rudder]` (edit `[rudder]` alone to
@@ -309,7 +311,7 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
 
     **Returns:** the text (str), format `VEHICLE_FORMAT`.
     """
-    check_vehicle(vehicle, "vehicle_to_toml")
+    check_vehicle(vehicle, "Vehicle.to_toml")
     if basis not in _BASES:
         raise ParameterError("basis", 'must be "totals" or "hull"', basis)
     hydro = vehicle.totals() if basis == "totals" else {k: getattr(vehicle.hull, k) for k in HYDRO_FIELDS}
@@ -336,10 +338,10 @@ def vehicle_to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") 
 
 
 def save_vehicle(vehicle: Vehicle, path, *, name: str = "", basis: str = "totals") -> Path:
-    """Write a vehicle to a TOML file (`vehicle_to_toml`).
+    """Write a vehicle to a TOML file (its text is `Vehicle.to_toml`).
 
     **Arguments:** `vehicle` a single vehicle; `path` the file to write (str or `Path`;
-    an existing file is replaced); `name`, `basis` as for `vehicle_to_toml`.
+    an existing file is replaced); `name`, `basis` as for `Vehicle.to_toml`.
 
     **Returns:** the `Path` written. A path that cannot be written raises a
     `VehicleFileError` naming it.
@@ -347,7 +349,7 @@ def save_vehicle(vehicle: Vehicle, path, *, name: str = "", basis: str = "totals
     if not isinstance(path, (str, os.PathLike)):
         raise ParameterError("path", "must be a file path (a str or a pathlib.Path)", type(path).__name__)
     p = Path(path)
-    text = vehicle_to_toml(vehicle, name=name, basis=basis)
+    text = to_toml(vehicle, name=name, basis=basis)
     try:
         p.write_text(text, encoding="utf-8")
     except OSError as e:

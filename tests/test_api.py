@@ -63,7 +63,7 @@ def test_the_stub_is_generated_from_the_table():
     assert STUB.read_text() == stub_text(), "remus_jax/__init__.pyi is stale: run python tests/test_api.py"
 
 
-@pytest.mark.parametrize("namespace", ["results", "tables"])
+@pytest.mark.parametrize("namespace", ["results", "tables", "objectives"])
 def test_each_namespace_lists_each_name_once(namespace):
     """`remus_jax.results` (what functions return) and `remus_jax.tables` (constants):
     each name imported once, none of them also at the top level."""
@@ -73,7 +73,7 @@ def test_each_namespace_lists_each_name_once(namespace):
     assert module.__all__ == sorted(names)
     assert not set(names) & set(rj.__all__)
     assert getattr(rj, namespace) is module
-    if namespace == "results":  # the result types: classes, each documenting its fields
+    if namespace in ("results", "objectives"):  # classes, each documenting its fields
         assert all(isinstance(getattr(module, n), type) and (getattr(module, n).__doc__ or "").strip() for n in names)
 
 

@@ -61,7 +61,7 @@ def test_the_template_reads_back_as_the_preset_leaf_by_leaf(capsys, tmp_path, na
 def test_every_key_has_its_unit_and_a_meaning(capsys):
     rc, text, _ = run_cli(capsys, "template", "--preset", "cfd")  # to stdout
     assert rc == 0
-    assert_same_vehicle(rj.vehicle_from_toml(text), rj.preset("cfd"))
+    assert_same_vehicle(rj.Vehicle.from_toml(text), rj.preset("cfd"))
     section, seen = None, {}
     lines = text.splitlines()
     for i, line in enumerate(lines):

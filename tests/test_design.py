@@ -145,22 +145,46 @@ def test_optimum_matches_scipy_slsqp(name, m):
 
 
 def test_log_objective_matches_slsqp(cfd):
-    r = rj.optimise_rudder(cfd, 0.1, objective="log")
+    r = rj.optimise_rudder(cfd, 0.1, objective=rj.objectives.Log())
     np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)], _slsqp(["cfd"], 0.1, "log"), atol=1e-4)
 
 
 @pytest.mark.parametrize("which", ["area", "arm"])
 def test_single_factor_objective_is_the_critical_factor(cfd, which):
-    r = rj.optimise_rudder(cfd, 0.0, objective=which)
+    r = rj.optimise_rudder(cfd, 0.0, objective=rj.tables.OBJECTIVES[which]())
     other = "arm" if which == "area" else "area"
     assert float(getattr(r, f"{other}_scale")) == 1.0
     assert float(getattr(r, f"{which}_scale")) == pytest.approx(rj.critical_scale(cfd, which), abs=1e-8)
 
 
 def test_weighted_objective_moves_the_cheaper_factor_more(cfd):
-    r = rj.optimise_rudder(cfd, 0.0, objective="weighted", weights=(10.0, 1.0))
+    r = rj.optimise_rudder(cfd, 0.0, objective=rj.objectives.Weighted(10.0, 1.0))
     assert float(r.arm_scale) - 1 > 3 * (float(r.area_scale) - 1) > 0
     assert bool(r.feasible)
+    assert float(r.objective) == pytest.approx(10 * (float(r.area_scale) - 1) ** 2 + (float(r.arm_scale) - 1) ** 2,
+                                               rel=1e-14)
+
+
+def test_objectives_are_values_with_their_formulas():
+    # Each measure against its formula written out here (docs/design.md), by its name.
+    a, k = 1.7, 0.6
+    expected = {"relative": (a - 1) ** 2 + (k - 1) ** 2, "log": math.log(a) ** 2 + math.log(k) ** 2,
+                "area": (a - 1) ** 2, "arm": (k - 1) ** 2, "weighted": 2.5 * (a - 1) ** 2 + 0.5 * (k - 1) ** 2}
+    for name, cls in rj.tables.OBJECTIVES.items():
+        objective = cls(2.5, 0.5) if name == "weighted" else cls()
+        assert objective.name == name
+        assert float(objective(np.array([a, k]))) == pytest.approx(expected[name], rel=1e-14)
+    for w in [(-1.0, 1.0), (0.0, 0.0), (np.nan, 1.0), ("a", 1.0)]:
+        with pytest.raises(rj.ParameterError, match="w_area, w_arm"):
+            rj.objectives.Weighted(*w)
+
+
+@pytest.mark.parametrize("text, value", [("relative", "Relative()"), ("weighted", "Weighted(w_area, w_arm)"),
+                                         ("cheapest", "Log()")])
+def test_an_objective_given_as_text_names_the_value_to_use(cfd, text, value):
+    with pytest.raises(rj.ParameterError, match="not a string") as e:
+        rj.optimise_rudder(cfd, 0.0, objective=text)
+    assert e.value.field == "objective" and value in str(e.value)
 
 
 def test_infeasible_bounds_give_an_infeasible_result_with_the_best_margin(cfd):
@@ -194,8 +218,8 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
                                           ("arm", 0.3)])
 def test_kkt_newton_and_augmented_lagrangian_agree(name, objective, m):
     v = rj.preset(name)
-    a = rj.optimise_rudder(v, m, objective=objective)
-    b = rj.optimise_rudder(v, m, objective=objective, solver=rj.AugmentedLagrangian())
+    a = rj.optimise_rudder(v, m, objective=rj.tables.OBJECTIVES[objective]())
+    b = rj.optimise_rudder(v, m, objective=rj.tables.OBJECTIVES[objective](), solver=rj.AugmentedLagrangian())
     assert int(a.method) == 0 and int(b.method) == 1  # the Newton design was verified
     np.testing.assert_allclose([float(a.area_scale), float(a.arm_scale)], [float(b.area_scale), float(b.arm_scale)],
                                atol=1e-10)
@@ -264,9 +288,8 @@ def test_stability_map_matches_numpy(cfd):
         (dict(area_bounds=(-1.0, 2.0)), "area_bounds"),
         (dict(area_bounds=(1.0, float("inf"))), "area_bounds"),
         (dict(objective="cheapest"), "objective"),
-        (dict(objective="weighted"), "weights"),
-        (dict(objective="weighted", weights=(-1.0, 1.0)), "weights"),
-        (dict(objective="area", arm_bounds=(1.5, 2.0)), "arm_bounds"),
+        (dict(objective=rj.KKTNewton()), "objective"),
+        (dict(objective=rj.objectives.Area(), arm_bounds=(1.5, 2.0)), "arm_bounds"),
         (dict(solver="kkt_newton"), "solver"),
         (dict(solver=rj.KKTNewton(), robust="yes"), "robust"),
         (dict(robust=True), "vehicles"),  # one vehicle: a robust design needs a batch

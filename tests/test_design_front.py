@@ -124,6 +124,19 @@ def test_the_front_is_a_front_and_enlarging_turns_tighter_than_moving_aft(front)
     assert np.all(c[both] < c[area]) and np.all(c[both] < c[arm])
 
 
+def test_a_front_measures_change_by_its_objective(cfd):
+    w = rj.objectives.Weighted(1.0, 3.0)
+    f = rj.design_front(cfd, [0.1], families=("area", "combined"), objective=w)
+    assert f.objective == "weighted" and f.to_dict()["objective"] == "weighted"
+    single = rj.optimise_rudder(cfd, 0.1, objective=w)
+    np.testing.assert_allclose([float(f.area_scale[1, 0]), float(f.arm_scale[1, 0])],
+                               [float(single.area_scale), float(single.arm_scale)], rtol=1e-12)
+    for i in range(2):  # every family's change by the one measure, written out here
+        a, k = float(f.area_scale[i, 0]), float(f.arm_scale[i, 0])
+        assert float(f.change[i, 0]) == pytest.approx((a - 1) ** 2 + 3 * (k - 1) ** 2, rel=1e-12)
+    assert float(f.arm_scale[0, 0]) == 1.0
+
+
 def test_a_front_over_turning_diameters_trades_change_for_turning(cfd):
     limits = np.array([4.3, 4.4, 4.5, 4.6, 5.0, 6.0])
     f = rj.design_front(cfd, max_turning_diameters=limits, margin=0.05, families=("combined",))
@@ -161,7 +174,8 @@ def test_front_json_is_plain(front):
     (dict(max_turning_diameters=[4.0], max_turning_diameter=4.0), "max_turning_diameter"),
     (dict(margins=[0.1], families=("area", "hull")), "families"),
     (dict(margins=[0.1], families=()), "families"),
-    (dict(margins=[0.1], objective="area"), "objective"),
+    (dict(margins=[0.1], objective=rj.objectives.Area()), "objective"),
+    (dict(margins=[0.1], objective="relative"), "objective"),
     (dict(margins=[-0.1]), "margin"),
     (dict(margins=["0.1"]), "margins"),
     (dict(margins=[True, False]), "margins"),

@@ -150,7 +150,7 @@ def test_the_presets_and_their_usual_designs_do_not_warn(cfd, prestero):
 
 
 def test_the_cli_says_the_warning_in_one_line_and_goes_on(capsys, tmp_path, cfd):
-    text = rj.vehicle_to_toml(cfd).replace("Yvv = -100.0", "Yvv = 100.0")
+    text = cfd.to_toml().replace("Yvv = -100.0", "Yvv = 100.0")
     assert "Yvv = 100.0" in text
     path = tmp_path / "pushing.toml"
     path.write_text(text)

@@ -76,7 +76,7 @@ calls = {
     "thrust_for_speed": lambda: rj.thrust_for_speed(v, 1.5),
     "simulate": lambda: rj.simulate(v, T, [1.5, 0.0, 0.0], [0.0, 1.0]),
     "scale_rudder": lambda: rj.scale_rudder(v, 1.0, 2.0),
-    "vehicle_to_toml": lambda: rj.vehicle_to_toml(v),
+    "Vehicle.to_toml": lambda: v.to_toml(),
 }
 for name, f in calls.items():
     attempt(name, f)
@@ -182,7 +182,7 @@ def test_editing_the_rudder_arm_in_a_totals_file_moves_the_rudders_on_the_same_h
     edited = GOOD.replace("[rudder]\nrho = 1030.0\ncl_alpha = 3.12\narea = 0.00665\narm = -0.638",
                           "[rudder]\nrho = 1030.0\ncl_alpha = 3.12\narea = 0.00665\narm = -1.4036")
     assert edited != GOOD
-    v = rj.vehicle_from_toml(edited)
+    v = rj.Vehicle.from_toml(edited)
     # The hull is the file's totals less Prestero's rudder; the rudders sit at x2.2.
     expected = rj.scale_rudder(cfd, arm_scale=1.4036 / 0.638)
     for a, b in zip(jax.tree.leaves(v), jax.tree.leaves(expected)):
@@ -195,7 +195,7 @@ def test_editing_the_rudder_arm_in_a_totals_file_moves_the_rudders_on_the_same_h
 
 def test_editing_both_rudders_keeps_the_totals_of_the_file(cfd):
     moved = GOOD.replace("arm = -0.638", "arm = -1.4036")  # in [rudder] and in [totals_rudder]
-    v = rj.vehicle_from_toml(moved)
+    v = rj.Vehicle.from_toml(moved)
     for k, value in v.totals().items():
         assert float(value) == pytest.approx(float(getattr(cfd, k)), rel=1e-13, abs=1e-13)
     assert float(v.rudder.arm) == -1.4036
@@ -204,12 +204,12 @@ def test_editing_both_rudders_keeps_the_totals_of_the_file(cfd):
 
 def test_saved_totals_files_say_which_rudder_the_totals_contain(tmp_path):
     v = rj.scale_rudder(rj.preset("prestero"), area_scale=1.3, arm_scale=1.7)
-    text = rj.vehicle_to_toml(v)
+    text = v.to_toml()
     assert '[totals_rudder]' in text and "tail = -0.719" in text
-    back = rj.vehicle_from_toml(text)
+    back = rj.Vehicle.from_toml(text)
     for a, b in zip(jax.tree.leaves(back), jax.tree.leaves(v)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13)
-    assert "[totals_rudder]" not in rj.vehicle_to_toml(v, basis="hull")
+    assert "[totals_rudder]" not in v.to_toml(basis="hull")
 
 
 @pytest.mark.parametrize(
@@ -228,7 +228,7 @@ def test_saved_totals_files_say_which_rudder_the_totals_contain(tmp_path):
 )
 def test_bad_rudder_and_geometry_entries_name_the_key(text, field, rule):
     with pytest.raises(rj.VehicleFileError) as e:
-        rj.vehicle_from_toml(text, source="v.toml")
+        rj.Vehicle.from_toml(text, source="v.toml")
     assert e.value.field == field
     assert rule in str(e.value) and "v.toml" in str(e.value)
 
@@ -237,7 +237,7 @@ def test_format_1_files_are_still_read_with_a_warning(cfd):
     old = (GOOD[: GOOD.index("\n[totals_rudder]")].replace("remus_jax.vehicle/2", "remus_jax.vehicle/1")
            .replace("tail = -0.719\n", ""))
     with pytest.warns(UserWarning, match=r"does not change the dynamics.*save_vehicle"):
-        v = rj.vehicle_from_toml(old)
+        v = rj.Vehicle.from_toml(old)
     for a, b in zip(jax.tree.leaves(v), jax.tree.leaves(cfd)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-15)
 
@@ -361,7 +361,7 @@ def test_an_infeasible_robust_design_maximises_the_smallest_margin(cfd, prestero
 
 
 def test_an_infeasible_one_factor_problem_keeps_the_other_factor(cfd):
-    r = rj.optimise_rudder(cfd, 100.0, objective="arm")
+    r = rj.optimise_rudder(cfd, 100.0, objective=rj.objectives.Arm())
     assert float(r.area_scale) == 1.0 and int(r.method) == 2
     ref = scipy.optimize.minimize_scalar(lambda k: -margin(scaled_totals("cfd", 1.0, k)), bounds=(0.25, 4.0),
                                          method="bounded", options=dict(xatol=1e-10))

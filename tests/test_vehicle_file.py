@@ -26,8 +26,8 @@ def test_round_trip(tmp_path, basis):
 
 def test_hull_basis_takes_values_as_the_hull_share(tmp_path):
     v = rj.preset("cfd")
-    text = rj.vehicle_to_toml(v, basis="hull")
-    back = rj.vehicle_from_toml(text)
+    text = v.to_toml(basis="hull")
+    back = rj.Vehicle.from_toml(text)
     assert float(back.hull.Yuv) == float(v.hull.Yuv)
     assert float(back.Yuv) == pytest.approx(-17.9, rel=1e-14)
 
@@ -68,23 +68,23 @@ def test_bad_files_name_the_field_and_the_rule(tmp_path, text, field, rule):
 
 
 def test_a_hull_basis_file_names_its_keys_as_written():
-    text = rj.vehicle_to_toml(rj.preset("cfd"), basis="hull").replace("Izz = 3.45", "Izz = -4.0")
+    text = rj.preset("cfd").to_toml(basis="hull").replace("Izz = 3.45", "Izz = -4.0")
     with pytest.raises(rj.VehicleFileError) as e:
-        rj.vehicle_from_toml(text, source="h.toml")
+        rj.Vehicle.from_toml(text, source="h.toml")
     assert e.value.field == "inertia.Izz" and "hull.Izz" not in str(e.value)
 
 
 def test_missing_table_and_missing_file(tmp_path):
     text = GOOD[: GOOD.index("\n[rudder]\n")]
     with pytest.raises(rj.VehicleFileError, match=r"\[rudder\]: missing table"):
-        rj.vehicle_from_toml(text)
+        rj.Vehicle.from_toml(text)
     with pytest.raises(rj.VehicleFileError, match="cannot read"):
         rj.load_vehicle(tmp_path / "nope.toml")
 
 
 def test_a_batch_cannot_be_written():
     with pytest.raises(rj.ParameterError, match="single vehicle"):
-        rj.vehicle_to_toml(rj.stack_vehicles([rj.preset("cfd"), rj.preset("prestero")]))
+        rj.stack_vehicles([rj.preset("cfd"), rj.preset("prestero")]).to_toml()
 
 
 # The rudder as a control surface: optional [rudder] keys in degrees.
@@ -102,11 +102,11 @@ def test_control_surface_keys_are_written_in_degrees_and_read_back_to_the_last_b
         md, rate, stall = rng.uniform(1e-3, 1.5), rng.uniform(1e-3, 5.0), rng.uniform(1e-3, 1.5)
         rudder = rj.Rudder(**REF_RUDDER, max_deflection=md, rate_limit=rate, stall_angle=stall)
         v = rj.Vehicle(hull=rj.preset("cfd").hull, rudder=rudder)
-        back = rj.vehicle_from_toml(rj.vehicle_to_toml(v, basis="hull"))
+        back = rj.Vehicle.from_toml(v.to_toml(basis="hull"))
         assert float(back.rudder.max_deflection) == md
         assert float(back.rudder.rate_limit) == rate
         assert float(back.rudder.stall_angle) == stall
-    text = rj.vehicle_to_toml(rj.preset("cfd"))
+    text = rj.preset("cfd").to_toml()
     assert "max_deflection_deg = 13.6\n" in text and "rate_limit_deg_s = inf\n" in text
     assert "stall_angle_deg = inf\n" in text
     path = rj.save_vehicle(v, tmp_path / "v.toml")
@@ -116,7 +116,7 @@ def test_control_surface_keys_are_written_in_degrees_and_read_back_to_the_last_b
 def test_degrees_convert_to_radians_as_numpy_does_for_plain_values():
     text = GOOD.replace("arm = -0.638", "arm = -0.638\nmax_deflection_deg = 20\nrate_limit_deg_s = 30.0\n"
                         "stall_angle_deg = 15.5", 1)  # [rudder], not [totals_rudder]
-    r = rj.vehicle_from_toml(text).rudder
+    r = rj.Vehicle.from_toml(text).rudder
     assert float(r.max_deflection) == float(np.deg2rad(20.0))
     assert float(r.rate_limit) == pytest.approx(np.deg2rad(30.0), rel=1e-16)
     assert float(r.stall_angle) == float(np.deg2rad(15.5))
@@ -139,12 +139,12 @@ def test_degrees_convert_to_radians_as_numpy_does_for_plain_values():
 )
 def test_bad_control_surface_keys_name_the_key(line, rule):
     with pytest.raises(rj.VehicleFileError) as e:
-        rj.vehicle_from_toml(GOOD.replace("arm = -0.638", f"arm = -0.638\n{line}", 1), source="f.toml")
+        rj.Vehicle.from_toml(GOOD.replace("arm = -0.638", f"arm = -0.638\n{line}", 1), source="f.toml")
     assert e.value.field == "rudder." + line.split(" =")[0]
     assert rule in str(e.value) and "f.toml" in str(e.value)
 
 
 def test_control_surface_keys_belong_to_rudder_not_to_totals_rudder():
     with pytest.raises(rj.VehicleFileError) as e:
-        rj.vehicle_from_toml(GOOD.rstrip("\n") + "\nmax_deflection_deg = 10\n")  # the last table: [totals_rudder]
+        rj.Vehicle.from_toml(GOOD.rstrip("\n") + "\nmax_deflection_deg = 10\n")  # the last table: [totals_rudder]
     assert e.value.field == "totals_rudder.max_deflection_deg" and "unknown key" in str(e.value)

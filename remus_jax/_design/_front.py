@@ -25,8 +25,8 @@ damping, which gives the margin, also resists the turn.
 ## The families
 
 `"area"` scales the rudder area only (the arm kept), `"arm"` the arm only (the paper's
-kappa), `"combined"` both, with the measure `objective` (default "relative",
-(a - 1)^2 + (k - 1)^2). `change` is that one measure at every family's design, so the
+kappa), `"combined"` both, with the measure `objective` (default
+`remus_jax.objectives.Relative()`, (a - 1)^2 + (k - 1)^2). `change` is that one measure at every family's design, so the
 colours of a figure compare like with like (for one free factor the least change is the
 same design under any of the measures).
 
@@ -50,13 +50,15 @@ from .._misc import module_repr, number_array
 from .._status import Status
 from .._vehicle import Vehicle, check_single
 from ._optimiser import AugmentedLagrangian, KKTNewton
-from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder
+from ._objective import AbstractObjective, Area, Arm, Relative, check_objective
+from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _prepare, optimise_rudder
 
 __all__ = ["FRONT_FAMILIES", "DesignFront", "design_front"]
 
 #: The design families of a front: the area alone, the arm alone, both.
 FRONT_FAMILIES = ("area", "arm", "combined")
 _SWEPT = ("margin", "max_turning_diameter")
+# The measures of the combined family (the single-factor families are "area" and "arm").
 _COMBINED_OBJECTIVES = ("relative", "log", "weighted")
 
 
@@ -65,7 +67,7 @@ class DesignFront(eqx.Module):
 
     `designs` one batched `DesignResult` per family (`families`, in that order), each
     with the grid's leading axis; `swept` "margin" or "max_turning_diameter" (which
-    input is the grid); `objective` the measure of `change`. The arrays below stack the
+    input is the grid); `objective` the name of the measure of `change`. The arrays below stack the
     families: shape (n_families, n_points).
 
     - `margin` (n,) the required margins; `max_turning_diameter` (n,) the diameter limits
@@ -154,9 +156,9 @@ def _scalar(name, value):
 
 
 def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, margin=None,
-                 max_turning_diameter=None, turning_rudder=None, families=FRONT_FAMILIES, objective="relative",
-                 weights=None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom=None,
-                 solver: KKTNewton | AugmentedLagrangian = KKTNewton()) -> DesignFront:
+                 max_turning_diameter=None, turning_rudder=None, families=FRONT_FAMILIES,
+                 objective: AbstractObjective = Relative(), area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0),
+                 max_boom=None, solver: KKTNewton | AugmentedLagrangian = KKTNewton()) -> DesignFront:
     """The trade-off front of stability against turning: the least rudder change at each
     point of a grid, for the area alone, the arm alone and both (the module docstring
     says what is swept and why it is a front). Each family is one
@@ -174,8 +176,8 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
       diameter is only reported).
     - `turning_rudder` (rad): the rudder angle of the turn; default the maximum deflection.
     - `families`: a non-empty subset of `FRONT_FAMILIES` ("area", "arm", "combined").
-    - `objective` ("relative", "log" or "weighted" with `weights=(w_area, w_arm)`): the
-      measure of change of the combined family, and of `change` for every family.
+    - `objective` (`remus_jax.objectives.Relative()`, `Log()` or `Weighted(w_area, w_arm)`):
+      the measure of change of the combined family, and of `change` for every family.
     - `area_bounds`, `arm_bounds`, `max_boom`, `solver`: as for `optimise_rudder`.
 
     **Returns:** a `DesignFront`.
@@ -190,9 +192,7 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
     if not fams or len(set(fams)) != len(fams) or any(f not in FRONT_FAMILIES for f in fams):
         raise ParameterError("families", f"must be distinct names among {', '.join(FRONT_FAMILIES)}, at least one",
                              families)
-    if objective not in _COMBINED_OBJECTIVES:
-        raise ParameterError("objective", f"must be one of {', '.join(_COMBINED_OBJECTIVES)} (the combined "
-                             "family's measure; the single-factor families are 'area' and 'arm')", objective)
+    objective = check_objective(objective, _COMBINED_OBJECTIVES)  # the combined family's measure
     _scalar("margin", margin)
     _scalar("max_turning_diameter", max_turning_diameter)
     _scalar("turning_rudder", turning_rudder)
@@ -206,14 +206,14 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
             raise ParameterError("max_turning_diameter", "is the grid `max_turning_diameters` here")
         swept, grid = "max_turning_diameter", _grid("max_turning_diameters", max_turning_diameters)
         problem = dict(margin=0.0 if margin is None else margin, max_turning_diameter=grid)
-    # The measure of change, checked as optimise_rudder checks it (its kind and weights).
-    _, _, _, _, w, kind = _prepare(problem["margin"], objective, weights, area_bounds, arm_bounds)
+    # The problem, checked as optimise_rudder checks it (with the measure's fixed factors).
+    _prepare(problem["margin"], objective, area_bounds, arm_bounds)
     common = dict(turning_rudder=turning_rudder, area_bounds=area_bounds, arm_bounds=arm_bounds, max_boom=max_boom,
                   solver=solver, **problem)
     designs = []
     for f in fams:
-        kw = dict(objective=objective, weights=weights) if f == "combined" else dict(objective=f)
-        designs.append(optimise_rudder(vehicle, **kw, **common))
-    measure = jax.vmap(_objective_fn(kind, w))
+        family = {"area": Area(), "arm": Arm(), "combined": objective}[f]
+        designs.append(optimise_rudder(vehicle, objective=family, **common))
+    measure = jax.vmap(objective)
     change = jnp.stack([measure(jnp.stack([d.area_scale, d.arm_scale], axis=-1)) for d in designs])
-    return DesignFront(designs=tuple(designs), change=change, families=fams, swept=swept, objective=objective)
+    return DesignFront(designs=tuple(designs), change=change, families=fams, swept=swept, objective=objective.name)

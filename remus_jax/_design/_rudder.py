@@ -101,14 +101,12 @@ from .._turning import diameter_of_ratios, has_stall, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_vehicle, scale_rudder
 from ._critical import check_bounds_pair
 from ._max_margin import max_margin_factors
+from ._objective import OBJECTIVES, AbstractObjective, Relative, check_objective, program_form
 from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._turn import TurnConstraint
 
 __all__ = ["OBJECTIVES", "DESIGN_METHODS", "DESIGN_CONSTRAINTS", "DesignResult", "optimise_rudder", "KKTNewton",
            "AugmentedLagrangian"]
-
-#: Measures of rudder change: the objective f of the design problem.
-OBJECTIVES = ("relative", "log", "area", "arm", "weighted")
 
 #: The names of the solvers' codes in `DesignResult.method` (`KKTNewton.code` 0: "kkt_newton",
 #: the default, which falls back to the augmented Lagrangian wherever it cannot verify
@@ -222,17 +220,6 @@ class DesignResult(Result):
         }, {"violated_constraints": violated})
 
 
-def _objective_fn(kind: str, weights):
-    w = weights
-
-    def f(x):
-        if kind == "log":
-            return w[0] * jnp.log(x[0]) ** 2 + w[1] * jnp.log(x[1]) ** 2
-        return w[0] * (x[0] - 1.0) ** 2 + w[1] * (x[1] - 1.0) ** 2
-
-    return f
-
-
 def _constraints(vehicle, margin, turn: TurnConstraint, robust: bool):
     """cons(x) >= 0: the shifted Routh-Hurwitz pair (c1, c2) of each vehicle, then with a
     turning constraint `max_diameter - diameter` of each (its Newton solve differentiated
@@ -260,8 +247,7 @@ def _turns(vehicle, turn: TurnConstraint, robust: bool):
     return ok
 
 
-def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max_inner, max_boom, turn):
-    f = _objective_fn(kind, weights)
+def _design(vehicle, margin, lo, hi, free, f, robust, max_outer, max_inner, max_boom, turn):
     cons = _constraints(vehicle, margin, turn, robust)
     x_start = jnp.ones(2)
     x, k, done, inner, path = augmented_lagrangian(
@@ -272,11 +258,10 @@ def _design(vehicle, margin, lo, hi, free, weights, kind, robust, max_outer, max
     return result
 
 
-def _max_margin(vehicle, margin, lo, hi, free_static, weights, kind, robust, max_outer, max_boom, turn):
+def _max_margin(vehicle, margin, lo, hi, free_static, f, robust, max_outer, max_boom, turn):
     """The design of largest margin within the bounds, among those that turn within the
     diameter where there are any, else the one of smallest diameter (an infeasible
     problem's answer)."""
-    f = _objective_fn(kind, weights)
     x, steps, x_grid = max_margin_factors(vehicle, lo, hi, free_static, robust, turn)
     rows = jnp.arange(max_outer + 1)[:, None]
     path = jnp.where(rows == 0, jnp.ones(2, dtype=lo.dtype), jnp.where(rows == 1, x_grid, x))
@@ -331,16 +316,16 @@ _max_margin_jit = eqx.filter_jit(_max_margin)
 
 
 @eqx.filter_jit
-def _design_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_inner, max_boom, turns):
+def _design_batch(vehicles, margins, lo, his, free, f, max_outer, max_inner, max_boom, turns):
     return jax.vmap(
-        lambda v, m, hi, t: _design(v, m, lo, hi, free, weights, kind, False, max_outer, max_inner, max_boom, t)
+        lambda v, m, hi, t: _design(v, m, lo, hi, free, f, False, max_outer, max_inner, max_boom, t)
     )(vehicles, margins, his, turns)
 
 
 @eqx.filter_jit
-def _max_margin_batch(vehicles, margins, lo, his, free_static, weights, kind, max_outer, max_boom, turns):
+def _max_margin_batch(vehicles, margins, lo, his, free_static, f, max_outer, max_boom, turns):
     return jax.vmap(
-        lambda v, m, hi, t: _max_margin(v, m, lo, hi, free_static, weights, kind, False, max_outer, max_boom, t)
+        lambda v, m, hi, t: _max_margin(v, m, lo, hi, free_static, f, False, max_outer, max_boom, t)
     )(vehicles, margins, his, turns)
 
 
@@ -352,9 +337,9 @@ def _max_margin_batch(vehicles, margins, lo, his, free_static, weights, kind, ma
 _CORNER_STEPS = {False: 10, True: 15}
 
 
-def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boom, turn):
-    """The KKT Newton solve (see the module docstring). Returns (result, verified)."""
-    f = _objective_fn(kind, weights)
+def _design_kkt(vehicle, margin, lo, hi, free, f, max_outer, max_boom, turn):
+    """The KKT Newton solve (see the module docstring); `f` the objective (`program_form`).
+    Returns (result, verified)."""
     x_start = jnp.ones(2, dtype=lo.dtype)
     mask = free.astype(lo.dtype)
     newton = optx.Newton(rtol=1e-13, atol=1e-13)
@@ -515,10 +500,10 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
 
 
 @eqx.filter_jit
-def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer, max_boom, turns):
+def _design_kkt_batch(vehicles, margins, lo, his, free, f, max_outer, max_boom, turns):
     # The whole padded batch: slicing it here would change the fusion of the designs (and their last bits).
     result, verified = jax.vmap(
-        lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, weights, kind, max_outer, max_boom, t))(
+        lambda v, m, hi, t: _design_kkt(v, m, lo, hi, free, f, max_outer, max_boom, t))(
         vehicles, margins, his, turns)
     return result, verified
 
@@ -536,31 +521,21 @@ def _check_margin(margin):
     return m
 
 
-def _prepare(margin, objective, weights, area_bounds, arm_bounds):
+def _prepare(margin, objective, area_bounds, arm_bounds):
+    """The checked problem (numpy): margins, lower and upper bounds on the factors, which
+    factors are free (weight > 0), and the objective in its `program_form`."""
     m = _check_margin(margin)
-    if objective not in OBJECTIVES:
-        raise ParameterError("objective", f"must be one of {', '.join(OBJECTIVES)}", objective)
+    objective = check_objective(objective)
     alo, ahi = check_bounds_pair("area_bounds", area_bounds)
     klo, khi = check_bounds_pair("arm_bounds", arm_bounds)
-    if objective == "weighted":
-        if weights is None:
-            raise ParameterError("weights", 'required with objective="weighted": (w_area, w_arm)')
-        w = np.asarray(weights, dtype=float)
-        if w.shape != (2,) or not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
-            raise ParameterError("weights", "must be two finite numbers >= 0, not both 0", weights)
-    elif weights is not None:
-        raise ParameterError("weights", 'only with objective="weighted"', weights)
-    else:
-        w = {"relative": (1.0, 1.0), "log": (1.0, 1.0), "area": (1.0, 0.0), "arm": (0.0, 1.0)}[objective]
-        w = np.asarray(w)
+    w = objective.weights
     free = np.array([w[0] > 0, w[1] > 0])
     for i, (lo, hi, name) in enumerate(((alo, ahi, "area_bounds"), (klo, khi, "arm_bounds"))):
         if not free[i] and not lo <= 1.0 <= hi:
             raise ParameterError(name, "must contain 1 (the fixed nominal scale)", (lo, hi))
-    kind = "log" if objective == "log" else "quadratic"
     dtype = jnp.result_type(float)
     arr = lambda x: np.asarray(x, dtype=dtype)  # noqa: E731  (numpy: concrete, so no eager program each)
-    return arr(m), arr([alo, klo]), arr([ahi, khi]), free, arr(w), kind
+    return arr(m), arr([alo, klo]), arr([ahi, khi]), free, program_form(objective)
 
 
 def _turn(vehicles, max_turning_diameter, turning_rudder, shape=()):
@@ -644,8 +619,7 @@ def optimise_rudder(
     vehicles: Vehicle,
     margin=0.0,
     *,
-    objective: str = "relative",
-    weights=None,
+    objective: AbstractObjective = Relative(),
     area_bounds=(0.25, 4.0),
     arm_bounds=(0.25, 4.0),
     max_boom: float | None = None,
@@ -666,10 +640,10 @@ def optimise_rudder(
       vehicle, or with `robust=True` one design for all of them.
     - `margin` (>= 0): required `-max Re(lambda) L / U0` of the sway-yaw eigenvalues
       (0 is the stability boundary itself); one number, or a 1-D array of one per problem.
-    - `objective`: the measure of change, of the factors a (area) and k (arm):
-      `"relative"` (a - 1)^2 + (k - 1)^2 (default); `"log"` log(a)^2 + log(k)^2;
-      `"area"` (a - 1)^2 with k = 1; `"arm"` (k - 1)^2 with a = 1; `"weighted"`
-      w_a (a - 1)^2 + w_k (k - 1)^2 with `weights=(w_a, w_k)`.
+    - `objective`: the measure of change of the factors a (area) and k (arm), a value of
+      `remus_jax.objectives`: `Relative()` (a - 1)^2 + (k - 1)^2 (default); `Log()`
+      log(a)^2 + log(k)^2; `Area()` (a - 1)^2 with k = 1; `Arm()` (k - 1)^2 with a = 1;
+      `Weighted(w_a, w_k)` w_a (a - 1)^2 + w_k (k - 1)^2.
     - `area_bounds`, `arm_bounds`: (lower, upper) on the factors, 0 < lower < upper.
     - `max_boom` (m, >= 0, or None): how far aft of the hull's tail (`Hull.tail`) the
       rudders may sit (on a boom); the arm scale's upper bound becomes
@@ -712,19 +686,19 @@ def optimise_rudder(
     none does, the one of smallest diameter), with `feasible=False` and `method`
     "max_margin".
     """
-    m, lo, hi, free, w, kind = _prepare(margin, objective, weights, area_bounds, arm_bounds)
+    m, lo, hi, free, f = _prepare(margin, objective, area_bounds, arm_bounds)
     general = general_solver(solver)
     if robust is not False and robust is not True:
         raise ParameterError("robust", "must be True or False", robust)
     if robust:
         if devices is not None:
             raise ParameterError("devices", "splits a batch of problems; a robust design is one problem", devices)
-        return _robust(vehicles, m, lo, hi, free, w, kind, general, max_boom, max_turning_diameter, turning_rudder)
+        return _robust(vehicles, m, lo, hi, free, f, general, max_boom, max_turning_diameter, turning_rudder)
     vehicles, n, one = _problems(vehicles, margin, max_turning_diameter, turning_rudder, "optimise_rudder")
     turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
-    return _solve(vehicles, np.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, w, kind, boom,
-                  devices, solver, one)
+    return _solve(vehicles, np.broadcast_to(m, (n,)), lo, _with_arm_upper(hi, upper), turns, free, f, boom, devices,
+                  solver, one)
 
 
 # Batches are padded to at least this many problems (repeating the last): one problem
@@ -792,7 +766,7 @@ def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
     return vehicles, n, one
 
 
-def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solver, one=False):
+def _solve(vehicles, margins, lo, his, turns, free, f, boom, devices, solver, one=False):
     """A batch of checked problems (numpy): KKT Newton (or the augmented Lagrangian) for all, the
     augmented Lagrangian for those Newton cannot verify, the design of largest margin (or
     of smallest diameter) for those still without a design that meets the constraints.
@@ -804,7 +778,7 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
     if n % _MIN_BATCH:  # a multiple of _MIN_BATCH: one problem compiles what a small batch does
         vehicles, margins, his, turns = _take((vehicles, margins, his, turns), np.arange(n))
     (sharded, sh_margins, sh_his, sh_turns), _ = shard_batch((vehicles, margins, his, turns), devices)
-    statics = (free, w, kind, max_outer)
+    statics = (free, f, max_outer)
     if isinstance(solver, AugmentedLagrangian):
         result = _first(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
@@ -822,12 +796,12 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
     bad = np.flatnonzero(~np.asarray(result.feasible))
     if bad.size:  # no design found that meets the constraints: the design of largest margin (or smallest diameter)
         sub_v, sub_m, sub_h, sub_t = _take((vehicles, margins, his, turns), bad)
-        result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, w, kind, max_outer,
-                                                     boom, sub_t))
+        result = _put(result, bad, _max_margin_batch(sub_v, sub_m, lo, sub_h, free_static, f, max_outer, boom,
+                                                     sub_t))
     return _gather(result, 0) if one else result
 
 
-def _robust(vehicles, m, lo, hi, free, w, kind, general: AugmentedLagrangian, max_boom, max_turning_diameter,
+def _robust(vehicles, m, lo, hi, free, f, general: AugmentedLagrangian, max_boom, max_turning_diameter,
             turning_rudder):
     """One design for every vehicle of a batch (`optimise_rudder(..., robust=True)`)."""
     _check_batch(vehicles, "optimise_rudder(robust=True)")
@@ -841,11 +815,11 @@ def _robust(vehicles, m, lo, hi, free, w, kind, general: AugmentedLagrangian, ma
     turn = _turn(vehicles, max_turning_diameter, turning_rudder)
     upper, boom = _arm_upper(vehicles, lo, hi, free, max_boom)
     hi = _with_arm_upper(hi, np.min(upper))
-    result = _design_jit(vehicles, m, lo, hi, free, w, kind, True, general.max_outer, general.max_inner, boom, turn)
+    result = _design_jit(vehicles, m, lo, hi, free, f, True, general.max_outer, general.max_inner, boom, turn)
     if bool(result.feasible):
         return result
     free_static = tuple(bool(b) for b in np.asarray(free))
-    return _max_margin_jit(vehicles, m, lo, hi, free_static, w, kind, True, general.max_outer, boom, turn)
+    return _max_margin_jit(vehicles, m, lo, hi, free_static, f, True, general.max_outer, boom, turn)
 
 
 def _check_batch(vehicles, where):

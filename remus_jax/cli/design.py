@@ -102,7 +102,7 @@ def run(args) -> int:
         return _design_modes.run(args, vehicle, label, thrust, OUTPUTS)
     max_dr = float(vehicle.rudder.max_deflection)
     turning_rudder = _design_modes.turning_rudder(args, vehicle)  # rad; None: full rudder
-    kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
+    kwargs = dict(objective=_design_modes.objective(args), area_bounds=args.area_bounds,
                   arm_bounds=args.arm_bounds, max_boom=args.max_boom, max_turning_diameter=args.max_turning_diameter,
                   turning_rudder=turning_rudder)
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
@@ -117,7 +117,7 @@ def run(args) -> int:
     result = rj.optimise_rudder(vehicle, args.margin, **kwargs)  # validates the design problem first
     _common.progress("critical scales")
     out = _common.identity(args, label)
-    out.update(margin=args.margin, objective=args.objective, max_turning_diameter=args.max_turning_diameter,
+    out.update(margin=args.margin, objective=kwargs["objective"].name, max_turning_diameter=args.max_turning_diameter,
                turning_rudder_deg=math.degrees(max_dr if turning_rudder is None else turning_rudder),
                critical_arm_scale=rj.critical_scale(vehicle, "arm"),
                critical_area_scale=rj.critical_scale(vehicle, "area"),

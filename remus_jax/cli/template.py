@@ -1,7 +1,7 @@
 """`remus-jax template`: a preset (or a vehicle file) written as a vehicle TOML file to
 edit, every key with a comment giving its unit and meaning.
 
-The text is the library's `rj.vehicle_to_toml` (so it reads back with `rj.load_vehicle`
+The text is the library's `rj.Vehicle.to_toml` (so it reads back with `rj.load_vehicle`
 as the same vehicle, leaf for leaf) with comments added: a header saying how the file
 works, one line above each table and one after each key. `remus-jax template --preset
 cfd` writes the vehicle the repository's examples/remus100_cfd.toml holds, so a pip-installed
@@ -122,7 +122,7 @@ def add_parser(subparsers) -> None:
 
 
 def annotate(text: str) -> str:
-    """`vehicle_to_toml`'s text with the header, a comment above each table and one after
+    """`Vehicle.to_toml`'s text with the header, a comment above each table and one after
     each key (aligned). A key without a comment in `KEYS` is refused (a field added to the
     format must be described here)."""
     lines, section = [HEADER.rstrip("\n"), ""], ""
@@ -182,7 +182,7 @@ def run(args) -> int:
     name = default_name(args) if args.name is None else args.name
     if not name.isprintable():  # (a TOML basic string holds no line break or control character)
         raise rj.ParameterError("--name", "must be one line of printable text", name)
-    text = annotate(rj.vehicle_to_toml(vehicle, name=name, basis=args.basis))
+    text = annotate(vehicle.to_toml(name=name, basis=args.basis))
     if out_path is None:
         _common.emit(text.rstrip("\n"))
         return 0
