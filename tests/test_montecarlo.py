@@ -477,3 +477,21 @@ def test_two_cpu_devices_give_bitwise_the_results_of_one(cfd, tmp_path):
     assert one.summary()["failed"] == 0
     for f in _FIELDS:
         np.testing.assert_array_equal(two[f], getattr(one, f), err_msg=f)  # bitwise
+
+
+def test_track_statistics_status_is_the_integrations_of_the_final_states_and_the_track():
+    # Four samples: a track with a NaN, a final state with a NaN, a final velocity beyond
+    # the bound, and a plain one; the codes written out here (remus_jax.Status).
+    from remus_jax._montecarlo._statistics import track_statistics
+
+    g, n_t = 4, 5
+    ts = np.linspace(0.0, 1.0, n_t)
+    x = np.tile(ts, (g, 1))
+    y = np.zeros((g, n_t))
+    x[0, 2] = np.nan
+    final = np.ones((g, 6))
+    final[1, 4] = np.nan
+    final[2, 1] = 50.0
+    out = track_statistics(ts, x, y, np.zeros((g, n_t)), final, 10.0, np.array([0, n_t - 1]), 1, (np.zeros(g),) * 2)
+    expected = [rj.Status.non_finite, rj.Status.non_finite, rj.Status.left_bounds, rj.Status.success]
+    assert np.asarray(out["status"]).tolist() == [int(s) for s in expected]

@@ -10,7 +10,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from .._integrate._status import INTEGRATION_CODES, LEFT_BOUNDS, NON_FINITE, SUCCESS
+from .._integrate._status import INTEGRATION_CODES, final_status
 from .._status import status_counts
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
@@ -394,9 +394,10 @@ def track_statistics(ts, x, y, psi, final, bound, profile_idx, keep, drift):
     _, vecs = jnp.linalg.eigh(cov)
     normal = vecs[:, :, 0]  # the direction of least spread: normal to the best straight line
     line_dev = jnp.max(jnp.abs(jnp.einsum("gti,gi->gt", centred, normal)), axis=1)
-    finite = jnp.all(jnp.isfinite(final), axis=1) & jnp.all(jnp.isfinite(xy), axis=(1, 2))
-    outside = jnp.any(jnp.abs(final[:, :3]) > bound, axis=1)
-    status = jnp.where(finite, jnp.where(outside, LEFT_BOUNDS, SUCCESS), NON_FINITE).astype(jnp.int32)
+    # The integration's own status of the final states; a track that is not finite makes
+    # its sample non-finite, as a final state would.
+    track_finite = jnp.all(jnp.isfinite(xy), axis=(1, 2))
+    status = final_status(jnp.where(track_finite[:, None], final, jnp.nan), bound)
     return {
         "final_x": x[:, -1], "final_y": y[:, -1], "water_x": x[:, -1] - drift[0], "water_y": y[:, -1] - drift[1],
         "heading_change": psi[:, -1] - psi[:, 0],
