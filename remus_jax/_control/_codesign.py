@@ -69,7 +69,7 @@ from .._stability import forward_speed, stability_margin
 from .._status import status_counts
 from .._vehicle import Vehicle, check_single, scale_rudder
 from ._controllers import AbstractController, LineOfSight
-from ._simulate import simulate_closed_loop
+from ._simulate import check_horizon, simulate_closed_loop
 
 __all__ = [
     "CODESIGN_PARAMETERS",
@@ -323,12 +323,7 @@ def _prepare(vehicle, thrust, controller, currents, disturbances, t1, ts, method
         v = concrete(value)
         if v is not None and (np.ndim(v) != 0 or not np.isfinite(v) or v < 0):
             raise ParameterError(name, "must be a finite number >= 0", show(v))
-    try:
-        t1 = float(t1)
-    except (TypeError, ValueError):
-        raise ParameterError("t1", "must be a number of seconds > 0", type(t1).__name__) from None
-    if not (math.isfinite(t1) and t1 > 0):
-        raise ParameterError("t1", "must be > 0 (s) and finite", t1)
+    t1 = check_horizon(t1)
     # The default save times are simulate_closed_loop's: one compiled closed loop serves both.
     ts = np.linspace(0.0, t1, 201) if ts is None else np.asarray(ts, dtype=float)
     if ts.ndim != 1 or ts.size < 2 or not np.all(np.isfinite(ts)) or np.any(np.diff(ts) <= 0):

@@ -174,13 +174,19 @@ def _nodes(current):
     return np.asarray(v, dtype=float).reshape(-1)
 
 
-def _save_grid(t1, ts, nodes=None):
+def check_horizon(t1) -> float:
+    """The horizon `t1` (s) as a float: a finite number > 0 (the closed loop's and the co-design's)."""
     try:
         t1 = float(t1)
     except (TypeError, ValueError):
         raise ParameterError("t1", "must be a number of seconds > 0", type(t1).__name__) from None
     if not (np.isfinite(t1) and t1 > 0):
         raise ParameterError("t1", "must be > 0 (s) and finite", t1)
+    return t1
+
+
+def _save_grid(t1, ts, nodes=None):
+    t1 = check_horizon(t1)
     if ts is None:
         ts = np.linspace(0.0, t1, 201)
     try:

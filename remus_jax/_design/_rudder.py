@@ -92,7 +92,7 @@ import numpy as np
 import optimistix as optx
 
 from .._errors import ParameterError
-from .._misc import module_repr, pad_to_multiple
+from .._misc import pad_to_multiple
 from .._results import Result, fields_dict
 from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
@@ -189,9 +189,6 @@ class DesignResult(Result):
     turning_rudder: Any
     max_turning_diameter: Any
     active: Any
-
-    def __repr__(self):
-        return module_repr(self)
 
     def to_dict(self) -> dict:
         """JSON-ready (one design): the fields, codes as their names, the rudder angle in

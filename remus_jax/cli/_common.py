@@ -151,6 +151,16 @@ def join_negative_values(argv: list[str]) -> list[str]:
 # ---------------------------------------------------------------- vehicle and operating point
 
 
+def add_command(subparsers, name: str, *, vehicle: dict | None = None, **options) -> argparse.ArgumentParser:
+    """A subcommand's parser: `options` (help, description, aliases) with the common
+    epilog, and with `vehicle` (`add_vehicle_options`'s keywords, {} for its defaults) the
+    vehicle options first."""
+    p = subparsers.add_parser(name, epilog=EPILOG, **options)
+    if vehicle is not None:
+        add_vehicle_options(p, **vehicle)
+    return p
+
+
 def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True,
                         operating_point: bool = True) -> None:
     """--preset or --vehicle; with `rudder_scaling` --area-scale and --arm-scale; with
@@ -184,6 +194,22 @@ def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = Tr
                         help="speed of a steady uniform current (m/s, >= 0). Default 0 (calm water).")
         op.add_argument("--current-direction", type=finite_float, default=0.0, metavar="DEG",
                         help="direction the current flows towards, degrees from the earth x axis. Default 0.")
+
+
+def start(args, *, cpu_devices: int | None = None):
+    """JAX started (`start_jax`), then the vehicle of the options, its label and the
+    thrust of --speed or --thrust: (vehicle, label, thrust)."""
+    start_jax(cpu_devices=cpu_devices)
+    v, label = vehicle(args)
+    return v, label, thrust(args, v)
+
+
+def json_needs_out(args, out: str, what: str) -> None:
+    """A command that writes `what` to stdout without --out prints JSON only with --out `out`."""
+    if args.json and args.out is None:
+        from remus_jax import ParameterError
+
+        raise ParameterError("--json", f"needs --out {out} (without --out the {what} itself goes to stdout)")
 
 
 def base_vehicle(args):

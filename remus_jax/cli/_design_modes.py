@@ -66,13 +66,13 @@ def turning_rudder(args, vehicle=None):
     return math.radians(args.rudder)
 
 
-def objective(args, names=("relative", "log", "area", "arm", "weighted")):
-    """--objective (one of `names`) with --weights as the library's value, a measure of
-    `remus_jax.objectives` (`remus_jax.tables.OBJECTIVES` by name)."""
+def objective(args, names=("relative", "log", "area", "arm", "weighted"), why=""):
+    """--objective (one of `names`, `why` said where it is not) with --weights as the
+    library's value, a measure of `remus_jax.objectives` (`remus_jax.tables.OBJECTIVES` by name)."""
     import remus_jax as rj
 
     if args.objective not in names:
-        raise rj.ParameterError("objective", f"must be one of {', '.join(names)}", args.objective)
+        raise rj.ParameterError("objective", f"must be one of {', '.join(names)}{why}", args.objective)
     if args.objective == "weighted":
         if args.weights is None:
             raise rj.ParameterError("weights", 'required with objective="weighted": (w_area, w_arm)')
@@ -110,7 +110,9 @@ def _front(args, vehicle, label, out_dir) -> int:
 
     if args.margins is not None and args.max_turning_diameters is not None:
         raise rj.ParameterError("--margins, --max-turning-diameters", "give one of the two grids")
-    common = dict(objective=objective(args, ("relative", "log", "weighted")), area_bounds=args.area_bounds,
+    combined = objective(args, ("relative", "log", "weighted"),
+                         " (the combined family's measure; the single-factor families are 'area' and 'arm')")
+    common = dict(objective=combined, area_bounds=args.area_bounds,
                   arm_bounds=args.arm_bounds, max_boom=args.max_boom, turning_rudder=turning_rudder(args, vehicle))
     if args.max_turning_diameters is not None:
         if args.max_turning_diameter is not None:

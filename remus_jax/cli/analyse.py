@@ -6,17 +6,15 @@ from . import _common
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "analyse",
+    p = _common.add_command(
+        subparsers, "analyse", vehicle={},
         aliases=["analyze"],  # the American spelling runs the same command
         help="equilibria and straight-line stability of a vehicle (Eq. 13-17)",
         description="Straight-running equilibrium x0, its Jacobian eigenvalues (Eq. 14), the criteria "
         "of Eq. 15, every equilibrium of the horizontal-plane system found by Newton's method from "
         "many starting points, and the steady turning circles (Eq. 17); with a current, how far each "
         "stable turning circle drifts per turn and the crab angle of a stable straight run.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(p)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(run=run)
 
@@ -24,9 +22,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import remus_jax as rj
 
-    _common.start_jax()
-    vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    vehicle, label, thrust = _common.start(args)
     result = rj.analyse(vehicle, thrust, current=_common.current(args))
     out = _common.identity(args, label)
     out.update(result.to_dict())

@@ -15,8 +15,8 @@ DEFAULT_WEIGHT = {"los": 100.0, "heading": 1.0}
 
 
 def add_parser(subparsers) -> None:
-    d = subparsers.add_parser(
-        "codesign",
+    d = _common.add_command(
+        subparsers, "codesign", vehicle=dict(rudder_scaling=False, current=False),
         help="rudder and autopilot gains designed together; does straight-line stability pay?",
         description="Minimise the expected closed-loop cost J = mean <e^2> + W mean <delta^2> "
         "(+ S ((a-1)^2 + (k-1)^2)) over sampled currents, e the cross-track error of line-of-sight path "
@@ -25,9 +25,7 @@ def add_parser(subparsers) -> None:
         "logarithms, projected onto their bounds, the gradient through diffrax's checkpointed adjoint. "
         "Compared with tuning the gains alone for the nominal rudder and for the passive-stability design "
         "(remus-jax design --margin M).",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(d, rudder_scaling=False, current=False)
     g = d.add_argument_group("control and cost")
     g.add_argument("--autopilot", choices=("los", "heading"), default="los",
                    help="los: integral line-of-sight path following along the x axis (cost: cross-track error); "
@@ -93,9 +91,7 @@ def run(args) -> int:
     import remus_jax as rj
     from remus_jax.cli._distributions import parse_distribution
 
-    _common.start_jax()
-    vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    vehicle, label, thrust = _common.start(args)
     speed = parse_distribution(args.current_speed_dist, "speed")
     direction = parse_distribution(args.current_direction_dist, "direction")
     gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k) is not None}

@@ -26,8 +26,8 @@ FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": 
 
 
 def add_parser(subparsers) -> None:
-    d = subparsers.add_parser(
-        "design",
+    d = _common.add_command(
+        subparsers, "design", vehicle=dict(rudder_scaling=False, current=False),
         help="minimal rudder change for straight-line stability; Fig. 14",
         description="The critical rudder arm and area scales (where G J - H I = 0, the pitchfork "
         "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
@@ -37,9 +37,7 @@ def add_parser(subparsers) -> None:
         "cannot be verified; the margin of the returned design is recomputed from its eigenvalues. With "
         "--max-turning-diameter the design must also turn within that steady diameter (body lengths) at "
         "--rudder (default full rudder); the diameter is recomputed and reported with the active constraints.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(d, rudder_scaling=False, current=False)
     g = d.add_argument_group("design problem")
     g.add_argument("--margin", type=_common.finite_float, default=0.0, metavar="M",
                    help="required non-dimensional margin (>= 0; 0 is the stability boundary). Default 0.")

@@ -18,8 +18,8 @@ CRITERIA_NOTE = ("IMO MSC.137(76) manoeuvring standards for ships, applied to th
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "manoeuvre",
+    p = _common.add_command(
+        subparsers, "manoeuvre", vehicle=dict(current=False),
         help="turning circle, zig-zag, pull-out, spiral folds, Nomoto model and the IMO table",
         description="Simulates the standard manoeuvres from straight running at x0: a turning circle with "
         "a rudder step (advance and transfer at 90 deg of heading change, tactical diameter at 180 deg, "
@@ -28,9 +28,7 @@ def add_parser(subparsers) -> None:
         "first-order Nomoto model (from the linearisation at x0, and fitted to the zig-zag) and the IMO "
         "MSC.137(76) standards (ship criteria, used by analogy). Calm water; positive rudder angles turn "
         "the vehicle to port.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(p, current=False)
     g = p.add_argument_group("manoeuvres")
     g.add_argument("--rudder", type=_common.finite_float, default=None, metavar="DEG",
                    help="rudder angle of the turning circle and the pull-out (deg, nonzero, within the maximum "
@@ -51,9 +49,7 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import remus_jax as rj
 
-    _common.start_jax()
-    vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    vehicle, label, thrust = _common.start(args)
     max_dr = float(vehicle.rudder.max_deflection)
     max_deg = math.degrees(max_dr)
     rudder = max_dr if args.rudder is None else math.radians(args.rudder)

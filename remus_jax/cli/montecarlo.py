@@ -28,8 +28,8 @@ CONTROL_PROFILE = 151
 
 
 def add_parser(subparsers) -> None:
-    mcp = subparsers.add_parser(
-        "montecarlo",
+    mcp = _common.add_command(
+        subparsers, "montecarlo", vehicle=dict(current=False),
         help="Monte Carlo of currents: path keeping of the nominal rudder and of a changed one",
         description="Samples currents (steady, or slowly varying by a Gauss-Markov process) and initial "
         "disturbances of (v_r, r, psi) around x0, integrates each sample (6 states) from the origin heading "
@@ -40,9 +40,7 @@ def add_parser(subparsers) -> None:
         "holding a run of another configuration is refused. --json prints the run's settings and, under "
         "'designs', one summary per design ({name: summary}); the top level also keeps the statistics of the "
         "design named by 'design' (the last one run), as earlier versions printed them.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(mcp, current=False)
     g = mcp.add_argument_group("samples")
     g.add_argument("--samples", type=_common.at_least(1), default=10_000,
                    help="number of samples (>= 1; more than the run stored in --out holds extend it: its samples "

@@ -21,17 +21,15 @@ STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/
 
 
 def add_parser(subparsers) -> None:
-    pp = subparsers.add_parser(
-        "portrait",
+    pp = _common.add_command(
+        subparsers, "portrait", vehicle={},
         help="phase portrait over many initial states: basins, the stable manifold, currents (Fig. 11, 12)",
         description="Integrates N initial relative states (u, v, r), uniform in a box symmetric in v and "
         "r (u/U0 in [0.1, 1.5], v/U0 and r/U0 in [-0.5, 0.5]), over T1 seconds, classifies which "
         "equilibrium each reaches, and reports the basin fractions. With --out, draws the portrait "
         "in three projections and in 3-D with the saddle's stable manifold Ws, and with a current "
         "the ground-referenced velocities and the drifting paths (Fig. 12).",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(pp)
     g = pp.add_argument_group("portrait")
     g.add_argument("--n", "--samples", dest="n", type=_common.at_least(1), default=10_000, metavar="N",
                    help="number of initial states (>= 1; --samples is the same, as in remus-jax montecarlo). "
@@ -70,9 +68,7 @@ def run(args) -> int:
 
     import remus_jax as rj
 
-    _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
-    vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    vehicle, label, thrust = _common.start(args, cpu_devices=args.devices or _common.default_cpu_devices())
     current = _common.current(args)
     U0 = float(rj.forward_speed(vehicle, thrust))
     initial = rj.sample_box(args.n, U0, rj.tables.DEFAULT_BOX if args.box is None else args.box, seed=args.seed,

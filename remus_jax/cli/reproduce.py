@@ -10,15 +10,14 @@ OUTPUTS = ("cache", "results.json", "report.md", "results.json.tmp", "report.md.
 
 
 def add_parser(subparsers) -> None:
-    rp = subparsers.add_parser(
-        "reproduce",
+    rp = _common.add_command(
+        subparsers, "reproduce",
         help="reproduce the paper's results: figures, results.json and a report",
         description="Runs every result of the paper (Table 5 verdicts, Eq. 15, Fig. 11, Fig. 12 with "
         "Eq. 17 and 18, Fig. 14) and the results beyond it (the minimal combined rudder change, a "
         "robust design) on the built-in REMUS presets, and writes the figures (PNG and SVG), "
         "results.json and report.md, which sets each statement of the paper beside the computed "
         "value. Results already in DIR/cache/ are reused: a rerun redoes only what is missing.",
-        epilog=_common.EPILOG,
     )
     rp.add_argument("--out", metavar="DIR", required=True,
                     help="output folder (created if needed; a previous output of remus-jax reproduce is reused, "

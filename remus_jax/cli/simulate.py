@@ -35,8 +35,8 @@ def triple(text: str) -> tuple[float, float, float]:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "simulate",
+    p = _common.add_command(
+        subparsers, "simulate", vehicle={},
         help="one run of the vehicle: its time series (t, x, y, psi, u, v, r, rudder) as CSV",
         description="Integrates the full horizontal-plane model (Eq. 11 with the rudder, Eq. 16, and a steady "
         "current) from an initial state, by default straight running at x0 from the origin along the earth x "
@@ -45,9 +45,7 @@ def add_parser(subparsers) -> None:
         "frame), psi (rad, heading, not wrapped), u, v (m/s, body frame, over ground), r (rad/s), rudder_deg "
         "(deg; positive turns to port), u_water, v_water (m/s, body frame, relative to the water; equal to u, v "
         "in calm water). Without --out the CSV goes to stdout.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(p)
     g = p.add_argument_group("run")
     g.add_argument("--rudder", type=_common.finite_float, default=0.0, metavar="DEG",
                    help="rudder angle (deg, within the maximum deflection; positive turns to port). Default 0.")
@@ -106,11 +104,8 @@ def run(args) -> int:
 
     import remus_jax as rj
 
-    if args.json and args.out is None:
-        raise rj.ParameterError("--json", "needs --out FILE.csv (without --out the CSV itself goes to stdout)")
-    _common.start_jax()
-    vehicle, label = _common.vehicle(args)
-    thrust = _common.thrust(args, vehicle)
+    _common.json_needs_out(args, "FILE.csv", "CSV")
+    vehicle, label, thrust = _common.start(args)
     current = _common.current(args)
     ts = sample_times(args.t1, args.dt)
     step = args.rudder_step

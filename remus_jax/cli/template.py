@@ -95,16 +95,14 @@ _KEY = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*) = ")
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "template",
+    p = _common.add_command(
+        subparsers, "template", vehicle=dict(operating_point=False),
         help="write a preset as a vehicle TOML file to edit (units and meanings in comments)",
         description="Writes the vehicle of --preset (or --vehicle, with --area-scale and --arm-scale applied) "
         "as a vehicle TOML file, every key with a comment giving its unit and meaning; edit it and give it to "
         "any command as --vehicle FILE.toml. It reads back as the same vehicle. `remus-jax template --preset "
         "cfd` holds the vehicle of the repository's examples/remus100_cfd.toml. Without --out the text goes to stdout.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(p, operating_point=False)
     g = p.add_argument_group("file")
     g.add_argument("--basis", choices=("totals", "hull"), default="totals",
                    help="totals: [hydrodynamics] as the paper's tables, hull and rudders together, with "
@@ -174,8 +172,7 @@ def default_name(args) -> str:
 def run(args) -> int:
     import remus_jax as rj
 
-    if args.json and args.out is None:
-        raise rj.ParameterError("--json", "needs --out FILE.toml (without --out the file itself goes to stdout)")
+    _common.json_needs_out(args, "FILE.toml", "file")
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
     out_path = _common.output_file(args.out, force=args.force, suffix=".toml") if args.out else None
