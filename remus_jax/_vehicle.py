@@ -338,7 +338,7 @@ class Vehicle(eqx.Module):
     def from_toml(cls, text: str, source: str = "<string>") -> "Vehicle":
         """A vehicle from the text of a vehicle file (`remus_jax.load_vehicle` reads the file).
 
-        **Arguments:** `text` the TOML text (the format of docs/usage.md, "Vehicle files");
+        **Arguments:** `text` the TOML text (the format of docs/usage.md, "Vehicle files (TOML)");
         `source` the name errors give for it (default "<string>").
 
         **Returns:** a single `Vehicle`; a `VehicleFileError` naming `source` and the key.

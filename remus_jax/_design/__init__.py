@@ -12,5 +12,6 @@ from ._movable import MOVABLE_CONSTRAINTS, MovableDesign, movable_rudder
 
 __all__ = ["critical_scale", "eigenvalue_gradients", "stability_map", "DESIGN_CONSTRAINTS",
            "DESIGN_METHODS",
-           "OBJECTIVES", "AbstractObjective", "Relative", "Log", "Area", "Arm", "Weighted", "DesignResult", "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
+           "OBJECTIVES", "AbstractObjective", "Relative", "Log", "Area", "Arm", "Weighted", "DesignResult",
+           "optimise_rudder", "KKTNewton", "AugmentedLagrangian",
            "FRONT_FAMILIES", "DesignFront", "design_front", "MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder"]

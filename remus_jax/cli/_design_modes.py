@@ -66,11 +66,13 @@ def turning_rudder(args, vehicle=None):
     return math.radians(args.rudder)
 
 
-def objective(args, names=("relative", "log", "area", "arm", "weighted"), why=""):
-    """--objective (one of `names`, `why` said where it is not) with --weights as the
-    library's value, a measure of `remus_jax.objectives` (`remus_jax.tables.OBJECTIVES` by name)."""
+def objective(args, names=None, why=""):
+    """--objective (one of `names`, default every name of `remus_jax.tables.OBJECTIVES`;
+    `why` said where it is not) with --weights as the library's value, a measure of
+    `remus_jax.objectives`."""
     import remus_jax as rj
 
+    names = tuple(rj.tables.OBJECTIVES) if names is None else names
     if args.objective not in names:
         raise rj.ParameterError("objective", f"must be one of {', '.join(names)}{why}", args.objective)
     if args.objective == "weighted":
