@@ -26,8 +26,8 @@ FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": 
 
 
 def add_parser(subparsers) -> None:
-    d = subparsers.add_parser(
-        "design",
+    d = _common.add_command(
+        subparsers, "design", vehicle=dict(rudder_scaling=False, current=False),
         help="minimal rudder change for straight-line stability; Fig. 14",
         description="The critical rudder arm and area scales (where G J - H I = 0, the pitchfork "
         "of Fig. 14), and the smallest change of rudder area and arm together that makes the "
@@ -37,9 +37,7 @@ def add_parser(subparsers) -> None:
         "cannot be verified; the margin of the returned design is recomputed from its eigenvalues. With "
         "--max-turning-diameter the design must also turn within that steady diameter (body lengths) at "
         "--rudder (default full rudder); the diameter is recomputed and reported with the active constraints.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(d, rudder_scaling=False, current=False)
     g = d.add_argument_group("design problem")
     g.add_argument("--margin", type=_common.finite_float, default=0.0, metavar="M",
                    help="required non-dimensional margin (>= 0; 0 is the stability boundary). Default 0.")
@@ -102,7 +100,7 @@ def run(args) -> int:
         return _design_modes.run(args, vehicle, label, thrust, OUTPUTS)
     max_dr = float(vehicle.rudder.max_deflection)
     turning_rudder = _design_modes.turning_rudder(args, vehicle)  # rad; None: full rudder
-    kwargs = dict(objective=args.objective, weights=args.weights, area_bounds=args.area_bounds,
+    kwargs = dict(objective=_design_modes.objective(args), area_bounds=args.area_bounds,
                   arm_bounds=args.arm_bounds, max_boom=args.max_boom, max_turning_diameter=args.max_turning_diameter,
                   turning_rudder=turning_rudder)
     # The robust batch first: the library checks --samples and --perturbation before any optimisation.
@@ -117,7 +115,7 @@ def run(args) -> int:
     result = rj.optimise_rudder(vehicle, args.margin, **kwargs)  # validates the design problem first
     _common.progress("critical scales")
     out = _common.identity(args, label)
-    out.update(margin=args.margin, objective=args.objective, max_turning_diameter=args.max_turning_diameter,
+    out.update(margin=args.margin, objective=kwargs["objective"].name, max_turning_diameter=args.max_turning_diameter,
                turning_rudder_deg=math.degrees(max_dr if turning_rudder is None else turning_rudder),
                critical_arm_scale=rj.critical_scale(vehicle, "arm"),
                critical_area_scale=rj.critical_scale(vehicle, "area"),

@@ -1,7 +1,7 @@
 """`remus-jax template`: a preset (or a vehicle file) written as a vehicle TOML file to
 edit, every key with a comment giving its unit and meaning.
 
-The text is the library's `rj.vehicle_to_toml` (so it reads back with `rj.load_vehicle`
+The text is the library's `rj.Vehicle.to_toml` (so it reads back with `rj.load_vehicle`
 as the same vehicle, leaf for leaf) with comments added: a header saying how the file
 works, one line above each table and one after each key. `remus-jax template --preset
 cfd` writes the vehicle the repository's examples/remus100_cfd.toml holds, so a pip-installed
@@ -95,16 +95,14 @@ _KEY = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*) = ")
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser(
-        "template",
+    p = _common.add_command(
+        subparsers, "template", vehicle=dict(operating_point=False),
         help="write a preset as a vehicle TOML file to edit (units and meanings in comments)",
         description="Writes the vehicle of --preset (or --vehicle, with --area-scale and --arm-scale applied) "
         "as a vehicle TOML file, every key with a comment giving its unit and meaning; edit it and give it to "
         "any command as --vehicle FILE.toml. It reads back as the same vehicle. `remus-jax template --preset "
         "cfd` holds the vehicle of the repository's examples/remus100_cfd.toml. Without --out the text goes to stdout.",
-        epilog=_common.EPILOG,
     )
-    _common.add_vehicle_options(p, operating_point=False)
     g = p.add_argument_group("file")
     g.add_argument("--basis", choices=("totals", "hull"), default="totals",
                    help="totals: [hydrodynamics] as the paper's tables, hull and rudders together, with "
@@ -122,7 +120,7 @@ def add_parser(subparsers) -> None:
 
 
 def annotate(text: str) -> str:
-    """`vehicle_to_toml`'s text with the header, a comment above each table and one after
+    """`Vehicle.to_toml`'s text with the header, a comment above each table and one after
     each key (aligned). A key without a comment in `KEYS` is refused (a field added to the
     format must be described here)."""
     lines, section = [HEADER.rstrip("\n"), ""], ""
@@ -174,15 +172,14 @@ def default_name(args) -> str:
 def run(args) -> int:
     import remus_jax as rj
 
-    if args.json and args.out is None:
-        raise rj.ParameterError("--json", "needs --out FILE.toml (without --out the file itself goes to stdout)")
+    _common.json_needs_out(args, "FILE.toml", "file")
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
     out_path = _common.output_file(args.out, force=args.force, suffix=".toml") if args.out else None
     name = default_name(args) if args.name is None else args.name
     if not name.isprintable():  # (a TOML basic string holds no line break or control character)
         raise rj.ParameterError("--name", "must be one line of printable text", name)
-    text = annotate(rj.vehicle_to_toml(vehicle, name=name, basis=args.basis))
+    text = annotate(vehicle.to_toml(name=name, basis=args.basis))
     if out_path is None:
         _common.emit(text.rstrip("\n"))
         return 0
