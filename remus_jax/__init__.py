@@ -66,6 +66,7 @@ _EXPORTS = {
     "Status": ("._status", "Status"),
     # integration
     "AbstractBatchMethod": ("._integrate", "AbstractBatchMethod"),
+    "ModelField": ("._integrate", "ModelField"),
     "Lanes": ("._integrate", "Lanes"),
     "OneSystem": ("._integrate", "OneSystem"),
     "Vmap": ("._integrate", "Vmap"),

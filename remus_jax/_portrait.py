@@ -17,9 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._current import CalmWater
 from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
+from ._integrate._field import ModelField
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
@@ -230,8 +230,12 @@ def phase_portrait(
 
 
 def _solve_chunk(consts, y0, *, method, t1):
+    """One chunk of initial states by `method.solve` of the model's field (`ModelField`):
+    `(final, status, t_settled)`, `t_settled` NaN where no linear tail finished one."""
     model, bound, tails = consts
-    return method.final_states(model, y0, 0.0, t1, CalmWater(), None, bound, tails)
+    sol = method.solve(ModelField(model), y0, 0.0, t1, None, bound=bound, tails=tails)
+    return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype) if sol.t_settled is None else \
+        sol.t_settled
 
 
 @functools.lru_cache(maxsize=None)

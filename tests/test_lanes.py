@@ -21,6 +21,7 @@ from remus_jax._current import CalmWater, Current
 from remus_jax._fields import rates_components
 from remus_jax._equilibria import find_equilibria
 from remus_jax._integrate import _lanes
+from remus_jax._integrate._field import ModelField
 from remus_jax._integrate._lanes import adapt_step, lanes_final, tsit5_step
 from remus_jax._integrate._tails import tails_of
 
@@ -36,8 +37,8 @@ def _lanes_jitted(model, y0, t0, t1, current, rtol, atol, record):
     # Compiled as one program, as every caller of lanes_final compiles it. (Called
     # eagerly, its first vector-field evaluation runs op by op outside the loop, rounds
     # differently from a fused program, and the error estimate amplifies that.)
-    run = jax.jit(lambda m, y, c: lanes_final(m, y, t0, t1, c, None, jnp.asarray(150.0), rtol, atol, 100_000, None,
-                                              record))
+    run = jax.jit(lambda m, y, c: lanes_final(ModelField(m, c), y, t0, t1, None, jnp.asarray(150.0), rtol, atol,
+                                              100_000, None, record))
     return run(model, y0, current)
 
 
@@ -194,7 +195,7 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol).astuple(jnp.float64)
 
         def fn(compaction):
-            return lanes_final(model, y0, 0.0, 60.0, CalmWater(), None, bound, rtol, atol, 100_000, tails, 64,
+            return lanes_final(ModelField(model), y0, 0.0, 60.0, None, bound, rtol, atol, 100_000, tails, 64,
                                compaction=compaction)
     elif case == "events_and_lane_args":
         # Each trajectory its own rudder, end time and heading to reach (an event).
@@ -202,11 +203,10 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         la = {"dr": jnp.asarray(rng.uniform(-0.2, 0.2, n)), "target": jnp.asarray(rng.uniform(0.3, 3.0, n))}
         t1 = jnp.asarray(rng.uniform(5.0, 40.0, n))
         event = lambda t, y, a: jnp.abs(y[5]) - a["target"]  # noqa: E731
-        rudder = lambda t, y, a: a["dr"]  # noqa: E731
+        field = lambda t, y, a: rates_components(model, t, y, CalmWater(), a["dr"])  # noqa: E731
 
         def fn(compaction):
-            return lanes_final(model, y0, 0.0, t1, CalmWater(), rudder, bound, rtol, atol, 100_000, lane_args=la,
-                               event=event, compaction=compaction)
+            return lanes_final(field, y0, 0.0, t1, la, bound, rtol, atol, 100_000, event=event, compaction=compaction)
     else:
         y0 = jnp.asarray(np.column_stack([rj.sample_box(n, 1.5, seed=4), rng.normal(size=(n, 3))]))
         # Each trajectory in its own current (the current's leaves go with the lanes).
@@ -215,8 +215,8 @@ def test_compaction_gives_bitwise_the_results_of_one_loop_over_all_lanes(cfd, mo
         tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=80.0).astuple(jnp.float64)
 
         def fn(compaction):
-            return lanes_final(model, y0, 0.0, 80.0, cur, None, bound, rtol, atol, 100_000, tails, 0, ts, (3, 4, 5),
-                               compaction=compaction)
+            return lanes_final(ModelField(model, cur), y0, 0.0, 80.0, None, bound, rtol, atol, 100_000, tails, 0, ts,
+                               (3, 4, 5), compaction=compaction)
     compacted = _compiled(fn, True)
     one_loop = _compiled(fn, False)
     for a, b in zip(jax.tree.leaves(compacted), jax.tree.leaves(one_loop)):
@@ -251,7 +251,7 @@ def test_compaction_at_the_real_widths_changes_no_settling_time(cfd):
     tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol).astuple(jnp.float64)
 
     def fn(compaction):
-        return lanes_final(model, y0, 0.0, 100.0, CalmWater(), None, jnp.asarray(150.0), rtol, atol, 100_000, tails,
+        return lanes_final(ModelField(model), y0, 0.0, 100.0, None, jnp.asarray(150.0), rtol, atol, 100_000, tails,
                            compaction=compaction)
 
     compacted, one_loop = _compiled(fn, True), _compiled(fn, False)

@@ -269,7 +269,7 @@ def test_lanes_events_are_diffraxs_event_with_a_root_finder(cfd, T):
     import optimistix as optx
 
     from remus_jax._current import CalmWater
-    from remus_jax._fields import vector_field
+    from remus_jax._fields import rates_components, vector_field
     from remus_jax._integrate._lanes import lanes_final
 
     model = rj.compile_model(cfd, T)
@@ -279,8 +279,8 @@ def test_lanes_events_are_diffraxs_event_with_a_root_finder(cfd, T):
     t1 = jnp.where(jnp.arange(n) == 3, 0.5, 200.0)  # lane 3 ends before its event
     y0 = jnp.tile(jnp.array([U0, 0.0, 0.0, 0.0, 0.0, 0.0]), (n, 1))
     final, status, _, _, t_event = lanes_final(
-        model, y0, 0.0, t1, CalmWater(), lambda t, y, a: a[0], jnp.asarray(150.0), 1e-10, 1e-12, 100_000,
-        lane_args=(dr, level), event=lambda t, y, a: jnp.abs(y[5]) - a[1])
+        lambda t, y, a: rates_components(model, t, y, CalmWater(), a[0]), y0, 0.0, t1, (dr, level),
+        jnp.asarray(150.0), 1e-10, 1e-12, 100_000, event=lambda t, y, a: jnp.abs(y[5]) - a[1])
     assert np.all(np.asarray(status) == 0) and np.isnan(t_event[3])
     @jax.jit
     @jax.vmap

@@ -46,7 +46,7 @@ underflows (no progress possible) is stopped (status 3), and with linear tails a
 trajectory that enters the ball of a stable equilibrium is finished in closed form.
 
 For manoeuvres (remus_jax._manoeuvre): each trajectory may carry its own arguments
-(`lane_args`, for example its rudder program) and vector field, its own end time `t1`,
+(`args`, for example its rudder program) and vector field, its own end time `t1`,
 and a terminal event, a function of the state whose first sign change stops the
 trajectory there; the crossing is located after the loop by Newton's method
 (bisection where it fails) on the step's own dense output
@@ -63,8 +63,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._fields import rates_components, rudder_angle
+from .._current import CalmWater
 from .._misc import pad_to_multiple, pad_tree_to_multiple
+from ._field import ModelField
 from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
 from ._tails import ball, linear_tail, path_tail
 
@@ -277,13 +278,19 @@ def _compacting_loop(running, body, carry, lane, lane_mask, n, compaction=True):
     return results
 
 
-def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, atol: float, max_steps: int,
-                tails=None, record: int = 0, save_ts=None, save_components=None, *, lane_args=None,
-                event=None, field=None, compaction: bool = True):
-    """Final states of a batch `y0` (n, k) from `t0` (a Python float) to `t1` (a Python
-    float, a traced scalar or an (n,) array: below), each trajectory with its own step
-    (see the module docstring).
+def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float, max_steps: int, tails=None,
+                record: int = 0, save_ts=None, save_components=None, *, event=None, compaction: bool = True):
+    """Final states of a batch `y0` (n, k) under the vector field `field` from `t0` (a
+    Python float) to `t1` (a Python float, a traced scalar or an (n,) array: below), each
+    trajectory with its own step (see the module docstring).
 
+    `field(t, y, args)`: a structure-of-arrays vector field (`AbstractBatchMethod.solve`'s
+    field: called on the whole batch at once, `t` (n,), `y` a tuple of (n,) components,
+    elementwise), `args` a pytree whose leaves have the batch's leading axis (gathered
+    with the lanes when they are compacted), or None. A `ModelField` is the model's own
+    field: its current's per-trajectory leaves go with the lanes, its rudder is
+    `rudder(t, y)` of each trajectory, and it alone takes `tails`.
+    `bound`: a trajectory whose first three components leave it in size stops (status 4).
     `tails`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
     `record`: keep the first `record` accepted step end times of each trajectory (for
     tests), NaN-padded.
@@ -300,15 +307,8 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
     `which` the index of the attractor whose tail finished the trajectory (-1 for none),
     `t_settled` when (t1 for none).
 
-    Per trajectory (forward in time only; not with `tails` or `save_ts`):
-    `lane_args` a pytree whose leaves have the batch's leading axis, the arguments of
-    `field(t, y, lane_args)`, a structure-of-arrays vector field that replaces the
-    model's when given (`AbstractBatchMethod.solve`'s field: called on the whole batch at
-    once, `t` (n,), `y` a tuple of (n,) components, elementwise). Without `field`, a
-    callable `rudder` is then called as `rudder(t, y, lane_args)` on the whole batch at
-    once, elementwise (without `lane_args`: `rudder(t, y)` of one trajectory, as the
-    model's field takes it everywhere else). `t1` may be an (n,) array, each
-    trajectory's own end. `event(t, y, lane_args) -> (n,)` (elementwise too, so that it
+    Per trajectory (forward in time only; not with `tails` or `save_ts`): `t1` may be an
+    (n,) array, each trajectory's own end. `event(t, y, args) -> (n,)` (elementwise too, so that it
     also takes one trajectory's scalars): a trajectory stops at the first sign change of
     its event along an accepted step, located on the step's dense output
     (`locate_event`); the returns then end with `t_event` (n,) (NaN where none), and
@@ -322,8 +322,7 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
     y0 = pad_to_multiple(y0, 8)
     n, k = y0.shape
     dtype = y0.dtype
-    if lane_args is not None:
-        lane_args = pad_tree_to_multiple(lane_args, 8)
+    lane_args = None if args is None else pad_tree_to_multiple(args, 8)
     if jnp.ndim(t1) == 1:  # each trajectory its own end
         t1 = pad_to_multiple(jnp.asarray(t1, dtype), 8)
     # t0, t1: Python floats, or (forward in time only) t1 a traced scalar, so one compiled
@@ -334,20 +333,17 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
     s0, s1 = direction * t0, direction * t1
     floor = _clip_floor_traced(s1) if traced else _clip_floor(s1)
 
+    # The model's own field: its current (whose per-trajectory leaves go with the lanes)
+    # given to it lane by lane; any other field takes its lanes' arguments.
+    model_field = field if isinstance(field, ModelField) else None
+    current = CalmWater() if model_field is None else model_field.current
+    if tails is not None and model_field is None:
+        raise ValueError("lanes_final's linear tails are the model's: give a ModelField")
     custom = field
 
     def field(s, y, la, cur=current):
         t = direction * s
-        if custom is not None:
-            d = custom(t, y, la)
-            return d if direction > 0 else tuple(-x for x in d)
-        dr = None
-        if rudder is not None and la is not None and callable(rudder):
-            dr = rudder(t, y, la)
-        elif rudder is not None:
-            dr = jax.vmap(lambda tt, yy: rudder_angle(rudder, tt, yy))(t, jnp.stack(y, axis=-1)) if callable(
-                rudder) else rudder
-        d = rates_components(model, t, y, cur, dr)
+        d = custom(t, y, la) if model_field is None else model_field.rates(t, y, cur)
         return d if direction > 0 else tuple(-x for x in d)
 
     y = tuple(y0[:, i] for i in range(k))
@@ -413,7 +409,9 @@ def lanes_final(model, y0, t0: float, t1, current, rudder, bound, rtol: float, a
         tprev_n = jnp.where(active, next_t0, tprev)
         tnext_n = jnp.where(active, next_t1, tnext)
         steps = steps + active
-        outside = (jnp.abs(new_y[0]) > bound) | (jnp.abs(new_y[1]) > bound) | (jnp.abs(new_y[2]) > bound)
+        outside = jnp.abs(new_y[0]) > bound  # the first three components (a field may have fewer)
+        for comp in new_y[1:3]:
+            outside = outside | (jnp.abs(comp) > bound)
         not_finite = accept & ~jnp.all(jnp.stack([jnp.isfinite(c) for c in new_k1]), axis=0)
         stuck = active & ~keep & (tnext_n <= tprev_n)
         exhausted = active & (steps >= max_steps) & (tprev_n < s1)

@@ -2,9 +2,10 @@
 
 A method is a value you pass, the diffrax way (as solvers and step-size controllers
 are): `Lanes()`, `OneSystem()`, `Vmap()`, each holding its tolerances. All share one
-interface, `final_states`, a pure, traceable function of a compiled model, so the
-portraits, the Monte Carlo runner and the manoeuvres call them inside their own jitted
-and sharded code, and one status enumeration (`remus_jax.Status`).
+interface, `solve`, a pure, traceable function of any vector field (the model's is a
+`ModelField`), so the portraits, the Monte Carlo runner, the manoeuvres, the closed loop
+and the co-design call it inside their own jitted and sharded code, and one status
+enumeration (`remus_jax.Status`).
 """
 
 from __future__ import annotations
@@ -18,10 +19,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import AbstractCurrent, CalmWater
+from .._current import AbstractCurrent
 from .._errors import ParameterError
 from .._fields import vector_field
-from .._model import Model
+from ._field import ModelField
 from ._lanes import lanes_final
 from ._status import final_status, from_diffrax
 
@@ -55,21 +56,24 @@ class BatchSolution(eqx.Module):
     - `saved` (n, m, c): the saved components at the save times, or None (none asked for).
     - `t_event` (n,): the time of each trajectory's event (NaN where none), or None (no
       event asked for).
+    - `t_settled` (n,): when a linear tail finished each trajectory (NaN where none), or
+      None (no tails asked for).
     """
 
     final: Any
     status: Any
     saved: Any = None
     t_event: Any = None
+    t_settled: Any = None
 
 
 class AbstractBatchMethod(eqx.Module):
     """How a batch of trajectories is integrated.
 
-    Subclasses hold their tolerances `rtol`, `atol` and step budget `max_steps`, and
-    implement `solve` (any vector field) and `final_states`, `saved_states` (the
-    horizontal model's field, with its linear tails). What a method offers beyond `solve`
-    it says by its class flags, which callers ask instead of its type.
+    A new method is a subclass: it holds its tolerances `rtol`, `atol` and step budget
+    `max_steps`, implements `solve` (any vector field, the model's `ModelField` among
+    them) and sets the class flags below for what it offers beyond a plain solve, which
+    callers ask instead of its type.
     """
 
     rtol: eqx.AbstractVar[float]
@@ -84,6 +88,8 @@ class AbstractBatchMethod(eqx.Module):
     supports_float32: ClassVar[bool] = False
     #: Whether `solve` stops trajectories at an `event`.
     supports_events: ClassVar[bool] = False
+    #: Whether `solve` takes an (n,) `t1`, each trajectory its own end.
+    supports_own_t1: ClassVar[bool] = False
     #: Whether `solve` can be differentiated in reverse mode (`jax.grad`).
     supports_reverse_mode: ClassVar[bool] = False
     #: The multiple of trajectories the method's compiled programs are sized for (a
@@ -101,7 +107,7 @@ class AbstractBatchMethod(eqx.Module):
 
     @abc.abstractmethod
     def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
-              step_ts=None) -> BatchSolution:
+              step_ts=None, tails=None) -> BatchSolution:
         """The batch `y0` (n, k) integrated by the vector field `field` from `t0` to `t1`.
 
         **Arguments:**
@@ -109,13 +115,14 @@ class AbstractBatchMethod(eqx.Module):
         - `field(t, y, args) -> dy`: any vector field, written on components: `y` a tuple
           of the k components, `dy` a tuple of their rates, elementwise (so that it takes
           one trajectory's scalars or a batch's (n,) arrays alike; `args` then holds that
-          trajectory's or that batch's leaves).
+          trajectory's or that batch's leaves). The horizontal model's field is a
+          `ModelField(model, current, rudder)` (with `args` None).
         - `y0` (n, k): the initial states.
         - `t0`, `t1` (s): Python floats (forward or backward in time), or `t1` a traced
-          scalar (forward), so that one compiled program serves every horizon (`Lanes`
-          also takes an (n,) `t1`, each trajectory its own end).
+          scalar (forward), so that one compiled program serves every horizon (or, for
+          `supports_own_t1` methods, an (n,) `t1`, each trajectory its own end).
         - `args`: a pytree whose every leaf has the batch's leading axis n (one per
-          trajectory).
+          trajectory), or None.
         - `ts` (m,), increasing within [t0, t1] (forward in time), with `components` (a
           tuple of component indices): those components saved at the save times.
         - `event(t, y, args)` (elementwise too; `supports_events` methods only): a
@@ -125,33 +132,12 @@ class AbstractBatchMethod(eqx.Module):
         - `step_ts(args) -> times or None`: the times where one trajectory's field has
           kinks, for the step-size controller to step onto (`supports_current_path`
           methods only; the others take them as save times).
+        - `tails` (`supports_tails` methods only, with a `ModelField`, forward in time):
+          the tuple of a `LinearTails` (`LinearTails.astuple`): a trajectory that enters
+          the ball of one of its stable equilibria is finished in closed form (the
+          solution's `t_settled` says when).
 
         **Returns:** a `BatchSolution`.
-        """
-
-    @abc.abstractmethod
-    def final_states(self, model: Model, y0, t0: float, t1: float, current: AbstractCurrent, rudder, bound,
-                     tails=None):
-        """The final states of the batch `y0` (n, k) under the horizontal model's field
-        (`remus_jax.rates`) from `t0` to `t1`.
-
-        **Arguments:** `model` a `remus_jax.Model`; `y0` (n, 3) relative or (n, 6) full
-        states; `t0`, `t1` Python floats; `current` an `AbstractCurrent`; `rudder` None, a
-        number or `rudder(t, y) -> dr`; `bound` the velocity bound beyond which a
-        trajectory is stopped (status 4); `tails` a `LinearTails` tuple or None.
-
-        **Returns:** `(final (n, k), status (n,), t_settled (n,))`, `t_settled` NaN where
-        no linear tail finished the trajectory.
-        """
-
-    @abc.abstractmethod
-    def saved_states(self, model: Model, y0, ts, current: AbstractCurrent, rudder, bound, tails=None,
-                     components=(3, 4, 5)):
-        """The batch `y0` (n, k) under the horizontal model's field integrated from
-        `ts[0]` to `ts[-1]` (forward in time; `ts` a traced array is fine) with the
-        `components` of every state saved at `ts`.
-
-        **Returns:** `(final (n, k), saved (n, len(ts), len(components)), status (n,))`.
         """
 
 
@@ -180,36 +166,30 @@ class Lanes(AbstractBatchMethod):
     supports_current_path: ClassVar[bool] = False
     supports_float32: ClassVar[bool] = True
     supports_events: ClassVar[bool] = True
+    supports_own_t1: ClassVar[bool] = True
     batch_multiple: ClassVar[int] = 8
 
     def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
-              step_ts=None) -> BatchSolution:
+              step_ts=None, tails=None) -> BatchSolution:
         if step_ts is not None:
             raise ValueError("Lanes does not step onto a field's kinks: make them save times")
-        out = lanes_final(None, y0, t0, t1, CalmWater(), None, bound, self.rtol, self.atol, self.max_steps, None, 0,
-                          ts, None if ts is None else tuple(components), lane_args=args, event=event, field=field,
-                          compaction=self.compaction)
-        return BatchSolution(final=out[0], status=out[1], saved=None if ts is None else out[4],
-                             t_event=None if event is None else out[-1])
-
-    def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
-        final, status, which, t_settled = lanes_final(model, y0, t0, t1, current, rudder, bound, self.rtol,
-                                                      self.atol, self.max_steps, tails, compaction=self.compaction)
-        return final, status, jnp.where(which >= 0, t_settled, jnp.nan)
-
-    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
         # Every trajectory steps onto every save time (and so onto a CurrentPath's nodes,
-        # when they are the save times); with tails, a settled trajectory's path is
-        # finished in closed form (`path_tail`).
-        final, status, _, _, saved = lanes_final(model, y0, ts[0], ts[-1], current, rudder, bound, self.rtol,
-                                                 self.atol, self.max_steps, tails, 0, ts, tuple(components),
-                                                 compaction=self.compaction)
-        return final, saved, status
+        # when they are the save times); with tails, a settled trajectory (and its path)
+        # is finished in closed form (`linear_tail`, `path_tail`).
+        out = lanes_final(field, y0, t0, t1, args, bound, self.rtol, self.atol, self.max_steps, tails, 0, ts,
+                          None if ts is None else tuple(components), event=event, compaction=self.compaction)
+        which, t_settled = out[2], out[3]
+        return BatchSolution(final=out[0], status=out[1], saved=None if ts is None else out[4],
+                             t_event=None if event is None else out[-1],
+                             t_settled=None if tails is None else jnp.where(which >= 0, t_settled, jnp.nan))
 
 
-def _no_event(method, event):
+def _refuse(method, event, tails):
+    """What only `Lanes` offers, refused by the other methods."""
     if event is not None:
         raise ValueError(f"{type(method).__name__} does not locate events (Lanes does)")
+    if tails is not None:
+        raise ValueError(f"{type(method).__name__} offers no linear tails (Lanes does)")
 
 
 def vmap_solve(solver, rtol, atol, max_steps, vf, y0, t0, t1, args, axes, ts, components, step_ts,
@@ -246,11 +226,6 @@ def _array_field(field, k):
     return lambda t, y, a: jnp.stack(field(t, tuple(y[i] for i in range(k)), a))
 
 
-def _model_vmap(solver, rtol, atol, max_steps, model, y0, t0, t1, current, rudder, bound, ts=None,
-                components=None) -> BatchSolution:
-    """`vmap_solve` of the model's field (a batch of currents mapped with the trajectories)."""
-    return vmap_solve(solver, rtol, atol, max_steps, vector_field, y0, t0, t1, (model, current, rudder),
-                      (None, current.batch_axes(), None), ts, components, lambda a: a[1].step_ts(), bound)
 
 
 class Vmap(AbstractBatchMethod):
@@ -269,20 +244,18 @@ class Vmap(AbstractBatchMethod):
     supports_reverse_mode: ClassVar[bool] = True
 
     def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
-              step_ts=None) -> BatchSolution:
-        _no_event(self, event)
+              step_ts=None, tails=None) -> BatchSolution:
+        _refuse(self, event, tails)
+        comps = None if ts is None else tuple(components)
+        if isinstance(field, ModelField):
+            # The model's field on one trajectory's array state, its current's batch axes
+            # mapped with the trajectories, stepping onto the current's kinks.
+            cur = field.current
+            return vmap_solve(self.solver, self.rtol, self.atol, self.max_steps, vector_field, y0, t0, t1,
+                              (field.model, cur, field.rudder), (None, cur.batch_axes(), None), ts, comps,
+                              lambda a: a[1].step_ts(), bound)
         return vmap_solve(self.solver, self.rtol, self.atol, self.max_steps, _array_field(field, y0.shape[1]), y0,
-                          t0, t1, args, 0, ts, None if ts is None else tuple(components), step_ts, bound)
-
-    def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
-        sol = _model_vmap(self.solver, self.rtol, self.atol, self.max_steps, model, y0, t0, t1, current, rudder,
-                          bound)
-        return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
-
-    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
-        sol = _model_vmap(self.solver, self.rtol, self.atol, self.max_steps, model, y0, ts[0], ts[-1], current,
-                          rudder, bound, ts, tuple(components))
-        return sol.final, sol.saved, sol.status
+                          t0, t1, args, 0, ts, comps, step_ts, bound)
 
 
 class OneSystem(AbstractBatchMethod):
@@ -325,27 +298,24 @@ class OneSystem(AbstractBatchMethod):
                             lambda _: fallback(), None)
 
     def solve(self, field, y0, t0, t1, args, *, ts=None, components=None, event=None, bound=jnp.inf,
-              step_ts=None) -> BatchSolution:
-        _no_event(self, event)
+              step_ts=None, tails=None) -> BatchSolution:
+        _refuse(self, event, tails)
+        fallback = lambda: self._fallback().solve(field, y0, t0, t1, args, ts=ts, components=components,  # noqa: E731
+                                                  bound=bound, step_ts=step_ts)
+        if isinstance(field, ModelField):
+            # The model's field (its leaves the solve's arguments): one step onto its
+            # current's kinks.
+            return self._shared(_model_field, y0, t0, t1, field, bound, field.current.step_ts(), ts, components,
+                                fallback)
         # One step for the batch: it steps onto every trajectory's kinks.
         nodes = None if step_ts is None else jax.vmap(step_ts)(args)
         nodes = None if nodes is None else jnp.sort(jnp.ravel(nodes))
-        return self._shared(field, y0, t0, t1, args, bound, nodes, ts, components, lambda: self._fallback().solve(
-            field, y0, t0, t1, args, ts=ts, components=components, bound=bound, step_ts=step_ts))
+        return self._shared(field, y0, t0, t1, args, bound, nodes, ts, components, fallback)
 
-    def final_states(self, model, y0, t0, t1, current, rudder, bound, tails=None):
-        v = self._fallback()
-        sol = self._shared(vector_field, y0, t0, t1, (model, current, rudder), bound, current.step_ts(), None, None,
-                           lambda: _model_vmap(v.solver, v.rtol, v.atol, v.max_steps, model, y0, t0, t1, current,
-                                               rudder, bound))
-        return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype)
 
-    def saved_states(self, model, y0, ts, current, rudder, bound, tails=None, components=(3, 4, 5)):
-        v = self._fallback()
-        sol = self._shared(vector_field, y0, ts[0], ts[-1], (model, current, rudder), bound, current.step_ts(), ts,
-                           components, lambda: _model_vmap(v.solver, v.rtol, v.atol, v.max_steps, model, y0, ts[0],
-                                                           ts[-1], current, rudder, bound, ts, tuple(components)))
-        return sol.final, sol.saved, sol.status
+def _model_field(t, y, field: ModelField):
+    """A `ModelField` given as the arguments of a field."""
+    return field(t, y)
 
 
 def frozen_field(field):

@@ -19,11 +19,12 @@ from .._fields import vector_field
 from .._misc import as_states, check, check_count, check_tolerances
 from .._model import Model, compile_model
 from .._vehicle import Vehicle, check_deflection, check_single
+from ._field import ModelField
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
 from ._status import from_diffrax
 from ._tails import LinearTails
 
-__all__ = ["Trajectory", "simulate", "simulate_final", "integrate_trajectories", "final_states_of"]
+__all__ = ["Trajectory", "simulate", "simulate_final", "integrate_trajectories"]
 
 
 class Trajectory(eqx.Module):
@@ -138,10 +139,11 @@ def simulate(
 
 
 @eqx.filter_jit
-def final_states_of(method: AbstractBatchMethod, model: Model, y0, t0: float, t1: float, current, rudder, bound,
-                    tails):
-    """`simulate_final`'s compiled core (traceable; `t0`, `t1` static)."""
-    return method.final_states(model, y0, t0, t1, current, rudder, bound, tails)
+def _final_states(method: AbstractBatchMethod, field: ModelField, y0, t0: float, t1: float, bound, tails):
+    """`simulate_final`'s compiled core: `method.solve` of the model's field (`t0`, `t1`
+    static)."""
+    sol = method.solve(field, y0, t0, t1, None, bound=bound, tails=tails)
+    return sol.final, sol.status
 
 
 def simulate_final(
@@ -200,7 +202,7 @@ def simulate_final(
     b = 100.0 * float(model.U0) if bound is None else float(bound)
     if not (np.isfinite(b) and b > 0):
         raise ParameterError("bound", "must be > 0", bound)
-    final, status, _ = final_states_of(method, model, jnp.asarray(y0, dtype=dtype), t0, t1, current,
-                                       _check_rudder_input(rudder, vehicle), jnp.asarray(b, dtype=dtype),
-                                       None if tails is None else tails.astuple(dtype))
+    field = ModelField(model, current, _check_rudder_input(rudder, vehicle))
+    final, status = _final_states(method, field, jnp.asarray(y0, dtype=dtype), t0, t1, jnp.asarray(b, dtype=dtype),
+                                  None if tails is None else tails.astuple(dtype))
     return np.asarray(final), np.asarray(status)

@@ -1,6 +1,8 @@
-"""The program runner: a manoeuvre as a short rudder program run for a batch of lanes on
-the lanes integrator, its conditions located on the dense output, and the steady states
-polished by Newton's method (the package docstring, `remus_jax._manoeuvre`)."""
+"""The program runner: a manoeuvre as a short rudder program run for a batch of lanes by
+the setup's integration method (`AbstractBatchMethod.solve`, one that locates events and
+takes each lane's own end time: `Lanes`), its conditions located on the dense output, and
+the steady states polished by Newton's method (the package docstring,
+`remus_jax._manoeuvre`)."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import numpy as np
 from .._current import CalmWater
 from .._equilibria import equilibrium_from
 from .._fields import eq11_components, heading_kinematics
-from .._integrate._lanes import lanes_final
+from .._integrate._methods import AbstractBatchMethod
 from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
 from .._model import Model
@@ -48,13 +50,13 @@ ABS_HEADING, HEADING, YAW_EXTREMUM, HOLD, SETTLE = 0, 1, 2, 3, 4
 
 
 def _piece_field(t, y, a):
-    """The lanes integrator's per-lane vector field of a piece (local time from 0), with
+    """The per-lane vector field of a piece (local time from 0), with
     the piece's rudder, linear in time: Eq. 11 (`eq11_components`) on the relative state
     (3 states), and with Eq. 16 (`heading_kinematics`) on (u, v, r, x, y, psi, cos psi,
     sin psi) (8 states): the heading's cosine and sine carried as states, c' = -r s,
     s' = r c, so that no step evaluates a cosine or sine (they were most of its work).
-    Each lane's model rides in its arguments `a` (with the lanes, which the integrator
-    gathers when it compacts them)."""
+    Each lane's model rides in its arguments `a` (one per lane, as `solve` takes them;
+    the lanes integrator gathers them when it compacts its lanes)."""
     m = a["model"]
     d = eq11_components(y[0], y[1], y[2], m.coefficients, m.thrust, a["angle"] + a["rate"] * t)
     if len(y) == 3:
@@ -104,13 +106,13 @@ class Run(NamedTuple):
 
 
 def n_pieces(n_targets: int, n_commands: int, ramps: bool) -> int:
-    """How many pieces (lanes calls) a program needs at most: one per target, plus one per
+    """How many pieces (solves) a program needs at most: one per target, plus one per
     ramp end (the first command and each new one) with a finite rudder rate."""
     return n_targets + (n_commands + 1 if ramps else 0)
 
 
-def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol,
-                max_steps, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
+def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands, max_time, bound,
+                method: AbstractBatchMethod, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
     """Run a rudder program for a batch of lanes (traceable).
 
     **Arguments:** `model` with leaves of shape (n,) (one model per lane); `y0` (n, 6)
@@ -123,10 +125,11 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
     `settle_rate`, whichever comes first); `levels`,
     `commands` (n, J): the level of each target and the command given when it is met
     (NaN: none); `max_time` the seconds each condition may take; `bound` the velocity
-    bound; `rtol`, `atol`, `max_steps` the lanes integrator's; `n_iter` (static) the
-    number of pieces (`n_pieces`); `settle_rate` (see `SETTLE`); `uses` (static): whether
-    the program has targets other than `SETTLE`, and `SETTLE` targets (the lanes loop of
-    each is compiled only where used). `n` must be a multiple of 8 (the lanes' padding).
+    bound; `method` the integration method (`supports_events` and `supports_own_t1`,
+    static); `n_iter` (static) the number of pieces (`n_pieces`); `settle_rate` (see
+    `SETTLE`); `uses` (static): whether the program has targets other than `SETTLE`, and
+    `SETTLE` targets (the solve of each is compiled only where used). `n` must be a
+    multiple of 8 (the lanes' padding).
 
     **Returns:** a `Run`.
     """
@@ -164,22 +167,21 @@ def run_program(model: Model, y0, command0, rudder_rate, kinds, levels, commands
         at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, k] for k in range(3)), rest) <= 0)
         length = jnp.where(at_rest, 0.0, length)
         hold_left = jnp.where(at_rest, 0.0, hold_left)
-        # Two lanes calls, each idle (length 0) for the lanes of the other: the full state
-        # with the events, and the relative state alone while settling (each only where
-        # the program has targets for it: `uses`, static).
+        # Two solves, each idle (length 0) for the lanes of the other: the full state with
+        # the events, and the relative state alone while settling (each only where the
+        # program has targets for it: `uses`, static); each lane its own end time.
         settle = (kind == SETTLE) & ~done
         y8, status, t_hit = c["y"], jnp.zeros(n, jnp.int32), jnp.full(n, jnp.nan, dtype)
         if uses[0]:
-            y8, status, _, _, t_hit = lanes_final(model, c["y"], 0.0, jnp.where(settle, 0.0, length), CalmWater(),
-                                                  None, bound, rtol, atol, max_steps, lane_args=args, event=_condition,
-                                                  field=_piece_field)
+            sol = method.solve(_piece_field, c["y"], 0.0, jnp.where(settle, 0.0, length), args, event=_condition,
+                               bound=bound)
+            y8, status, t_hit = sol.final, sol.status, sol.t_event
         if uses[1]:
-            y3, status3, _, _, t_rest = lanes_final(model, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0),
-                                                    CalmWater(), None, bound, rtol, atol, max_steps, lane_args=rest,
-                                                    event=_settled, field=_piece_field)
-            y8 = jnp.where(settle[:, None], jnp.concatenate([y3, c["y"][:, 3:]], axis=1), y8)
-            status = jnp.where(settle, status3, status)
-            t_hit = jnp.where(settle, t_rest, t_hit)
+            sol = method.solve(_piece_field, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0), rest,
+                               event=_settled, bound=bound)
+            y8 = jnp.where(settle[:, None], jnp.concatenate([sol.final, c["y"][:, 3:]], axis=1), y8)
+            status = jnp.where(settle, sol.status, status)
+            t_hit = jnp.where(settle, sol.t_event, t_hit)
         y1 = y8[:, :6]
         hit = jnp.isfinite(t_hit) & ~done
         dt = jnp.where(hit, t_hit, length)
@@ -224,17 +226,17 @@ def steady_state(model: Model, nu, rudder, settle_tol, rtol=1e-12, atol=1e-12, m
 
 
 # The short programs (zig-zag, pull-out) are padded to _SHORT targets with holds of
-# length 0, which are met at once, and compile both lanes loops, so that the zig-zag and
+# length 0, which are met at once, and compile both solves, so that the zig-zag and
 # the pull-out share one compiled program (an idle loop costs nothing at run time).
 _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
 
 @eqx.filter_jit
-def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
-             settle_rate, uses):
+def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, method, n_iter, settle_rate,
+             uses):
     return run_program(model, _start_states(model), command0, rudder_rate, kinds, levels, commands, max_time, bound,
-                       rtol, atol, max_steps, n_iter, settle_rate, uses)
+                       method, n_iter, settle_rate, uses)
 
 
 def _polish(model, at_y, at_rudder, settle_tol):
@@ -258,7 +260,7 @@ def _polish_program(model, at_y, at_rudder, settle_tol):
 
 
 def _short_program(setup, model, command0, rates, kinds, levels, commands, max_time, settle_rate=0.0):
-    """Run a program of at most _SHORT targets (padded with zero holds) on the lanes."""
+    """Run a program of at most _SHORT targets (padded with zero holds) by the setup's method."""
     # The arguments assembled in numpy (concrete: no XLA program per operation).
     levels, commands = np.asarray(levels, float), np.asarray(commands, float)
     n, J = levels.shape
@@ -266,9 +268,8 @@ def _short_program(setup, model, command0, rates, kinds, levels, commands, max_t
     kinds = np.asarray(tuple(kinds) + (HOLD,) * pad, np.int32)
     levels = np.concatenate([levels, np.zeros((n, pad))], axis=1)
     commands = np.concatenate([commands, np.full((n, pad), np.nan)], axis=1)
-    meth = setup.method
     return _program(model, np.asarray(command0, float), np.asarray(rates, float), kinds, levels, commands,
-                    np.asarray(max_time, float), _bound(setup), meth.rtol, meth.atol, meth.max_steps, _SHORT_PIECES,
+                    np.asarray(max_time, float), _bound(setup), setup.method, _SHORT_PIECES,
                     np.asarray(settle_rate, float), (True, True))
 
 
@@ -281,7 +282,7 @@ def _bound(setup: _Setup):
     return np.asarray(100.0 * float(np.max(setup.U0)))
 
 
-def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):
+def _program_chunk(consts, item, *, kinds, n_iter, method):
     """`run_program` on one chunk of lanes, from straight running at x0: `consts` =
     (max_time, bound, settle_rate), `item` = (model, command0, rates, levels, commands),
     one lane each; `kinds` (a tuple) and `n_iter` as for `run_program`."""
@@ -289,12 +290,12 @@ def _program_chunk(consts, item, *, kinds, n_iter, rtol, atol, max_steps):
     model, command0, rates, levels, commands = item
     uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
     return run_program(model, _start_states(model), command0, rates, jnp.asarray(kinds, jnp.int32), levels, commands,
-                       max_time, bound, rtol, atol, max_steps, n_iter, settle_rate, uses)
+                       max_time, bound, method, n_iter, settle_rate, uses)
 
 
 @functools.lru_cache(maxsize=None)
-def _chunk_solver(kinds: tuple, n_iter: int, rtol: float, atol: float, max_steps: int):
-    return functools.partial(_program_chunk, kinds=kinds, n_iter=n_iter, rtol=rtol, atol=atol, max_steps=max_steps)
+def _chunk_solver(kinds: tuple, n_iter: int, method: AbstractBatchMethod):
+    return functools.partial(_program_chunk, kinds=kinds, n_iter=n_iter, method=method)
 
 
 def _chunked_program(setup: _Setup, model, command0, rates, kinds, levels, commands, max_time, n_iter: int,
@@ -314,8 +315,6 @@ def _chunked_program(setup: _Setup, model, command0, rates, kinds, levels, comma
     items = jax.tree.map(lambda a: a.reshape((per // chunk, chunk) + a.shape[1:]), lanes)
     dtype = command0.dtype
     consts = (jnp.asarray(max_time, dtype), _bound(setup), jnp.asarray(settle_rate, dtype))
-    meth = setup.method
-    solve, mesh = device_map(_chunk_solver(tuple(int(x) for x in kinds), int(n_iter), float(meth.rtol),
-                                           float(meth.atol), int(meth.max_steps)), devices)
+    solve, mesh = device_map(_chunk_solver(tuple(int(x) for x in kinds), int(n_iter), setup.method), devices)
     run = gather(solve(put(consts, mesh, split=False), put(items, mesh, split=True)))
     return jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:])[:n], run)

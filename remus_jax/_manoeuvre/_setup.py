@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from .._errors import ParameterError
-from .._integrate._methods import Lanes, check_method
+from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import batch_shape, check_count, check_float64_leaves, check_scalar, number_array, pad_to_multiple, \
     require_float64
 from .._model import Model, compile_model
@@ -28,7 +28,7 @@ class _Setup:
     length: np.ndarray
     U0: np.ndarray
     Q: np.ndarray
-    method: Lanes
+    method: AbstractBatchMethod
 
 
 def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
@@ -61,11 +61,13 @@ def _setup(vehicle, thrust, rudder_rate, method, where: str) -> _Setup:
         rate = np.full((n,), r)
     if method is None:
         method = Lanes()
-    if not isinstance(method, Lanes):
+    # By what the method offers, not its type: each lane ends at its own event or time.
+    if not (isinstance(method, AbstractBatchMethod) and method.supports_events and method.supports_own_t1):
         raise ParameterError("method", "manoeuvres locate their events on the lanes integrator: give "
-                             "remus_jax.Lanes(rtol, atol, max_steps)", type(method).__name__)
+                             "remus_jax.Lanes(rtol, atol, max_steps) (a method that supports events and each "
+                             "lane's own end time)", type(method).__name__)
     check_method(method)  # tolerances, max_steps, compaction a bool
-    if not method.compaction:
+    if not getattr(method, "compaction", True):
         raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
                              "event); leave it True", method.compaction)
     return _Setup(model=model, n_designs=n, batched=batched,

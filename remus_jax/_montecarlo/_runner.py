@@ -50,6 +50,7 @@ import numpy as np
 from .._current import Current, CurrentPath
 from .._equilibria import find_equilibria
 from .._errors import ParameterError, StoreError
+from .._integrate._field import ModelField
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
 from .._misc import check_count, check_memory, pad_to_multiple
@@ -99,7 +100,8 @@ def _drift(path, cs, cd, cx, cy, ts):
 
 
 def _solve_group(consts, b, *, method, keep, path):
-    """One group of samples by the run's method (`AbstractBatchMethod.saved_states`): with
+    """One group of samples by the run's method (`AbstractBatchMethod.solve` of the model's
+    field, `ModelField`, saving the position and heading at the save times): with
     `Lanes` each sample steps onto every save time and a settled sample's path is
     finished in closed form; with `OneSystem` the group shares one step (redone sample by
     sample, inside the same call, if the shared solve fails). `remus_jax._sharding.device_map`
@@ -110,8 +112,9 @@ def _solve_group(consts, b, *, method, keep, path):
     # currents with them; a repeated sample changes no other sample's steps.
     y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
     current = _current(path, cs, cd, cx, cy, ts)
-    final, saved, status = method.saved_states(model, y0, ts, current, None, bound, tails, (3, 4, 5))
-    final, saved, status = final[:g], saved[:g], status[:g]
+    sol = method.solve(ModelField(model, current), y0, ts[0], ts[-1], None, ts=ts, components=(3, 4, 5), bound=bound,
+                       tails=tails)
+    final, saved, status = sol.final[:g], sol.saved[:g], sol.status[:g]
     out = track_statistics(ts, saved[..., 0], saved[..., 1], saved[..., 2], final, bound, profile_idx, keep,
                            _drift(path, *b[1:], ts))
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
