@@ -35,8 +35,8 @@ from ._equilibria import find_equilibria as find_equilibria
 from ._analysis import analyse as analyse
 from ._status import Status as Status
 from ._integrate import AbstractBatchMethod as AbstractBatchMethod
-from ._integrate import Lanes as Lanes
 from ._integrate import ModelField as ModelField
+from ._integrate import Lanes as Lanes
 from ._integrate import OneSystem as OneSystem
 from ._integrate import Vmap as Vmap
 from ._integrate import simulate as simulate
