@@ -73,13 +73,16 @@ class AbstractBatchMethod(eqx.Module):
     A new method is a subclass: it holds its tolerances `rtol`, `atol` and step budget
     `max_steps`, implements `solve` (any vector field, the model's `ModelField` among
     them) and sets the class flags below for what it offers beyond a plain solve, which
-    callers ask instead of its type.
+    callers ask instead of its type. Every caller (`simulate_final`, the portraits, the
+    Monte Carlo runner, the manoeuvres, the closed loop, the co-design) integrates
+    through `solve` alone.
     """
 
     rtol: eqx.AbstractVar[float]
     atol: eqx.AbstractVar[float]
     max_steps: eqx.AbstractVar[int]
-    #: Whether the method can finish trajectories by linear tails.
+    #: Whether the method can finish trajectories by linear tails (`solve`'s `tails`,
+    #: with a `ModelField`).
     supports_tails: ClassVar[bool] = False
     #: Whether the method steps exactly onto a field's kinks (`solve`'s `step_ts`, a
     #: time-varying current's nodes); where not, the caller makes them save times.
