@@ -189,9 +189,8 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
     N, J = padded.size, rudders.size
     levels = np.full((N, J), hold)
     commands = np.broadcast_to(np.append(rudders[1:], np.nan), (N, J))
-    meth = setup.method
     run = _program(model, np.full(N, rudders[0]), setup.rate[padded], np.full(J, SETTLE, np.int32), levels, commands,
-                   np.asarray(np.inf), _bound(setup), meth.rtol, meth.atol, meth.max_steps,
+                   np.asarray(np.inf), _bound(setup), setup.method,
                    n_pieces(J, J - 1, bool(np.any(np.isfinite(setup.rate)))), np.asarray(SETTLE_RATE * settle_tol),
                    (False, True))
     eq, settled = _polish(model, run.at_y, run.at_rudder, settle_tol)
