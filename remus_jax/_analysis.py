@@ -9,12 +9,13 @@ import equinox as eqx
 import jax
 import numpy as np
 
-from ._current import Current, check_steady_current
+from ._current import Current
+from ._validate import check_single, check_steady_current
 from ._equilibria import Equilibrium, find_equilibria
 from ._misc import module_repr
-from ._model import compile_model
+from ._model import compile_checked
 from ._stability import criteria_of, eigenvalues, jacobian_x0
-from ._vehicle import Vehicle, check_single
+from ._vehicle import Vehicle
 
 __all__ = ["Analysis", "analyse"]
 
@@ -111,7 +112,7 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
     """
     check_single(vehicle, "analyse")
     check_steady_current(current)
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     ev, crit = jax.device_get(_x0_verdict(model))
     ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))
     return Analysis(

@@ -61,7 +61,7 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import ParameterError
-from ._misc import check_count, check_scalar
+from ._validate import as_states, check_count, check_scalar, require_float64
 from ._status import Status
 
 __all__ = [
@@ -602,16 +602,6 @@ def _march_batch(F, guess, plane, orient, args, dyn, cfg):
 # Validation at the edge and conversion of results
 
 
-def _require_x64():
-    if not jax.config.jax_enable_x64:
-        raise ParameterError(
-            "jax_enable_x64",
-            "continuation needs float64: call jax.config.update('jax_enable_x64', True) at the "
-            "start of the program (tolerances of 1e-10 are out of reach in float32)",
-            False,
-        )
-
-
 def _options(solver, n, x0, *, p_bounds, x_bounds):
     """Check the problem's bounds (the solver checked itself when it was built), name the
     first bad one, and split the settings into static and traced."""
@@ -647,18 +637,6 @@ def _options(solver, n, x0, *, p_bounds, x_bounds):
     dyn = _Dyn(ds=f(s.ds), ds_min=f(s.ds_min), ds_max=f(s.ds_max), p_lo=f(lo), p_hi=f(hi), x_lo=f(x_lo),
                x_hi=f(x_hi))
     return cfg, dyn, (lo, hi)
-
-
-def _check_state(x0):
-    try:
-        x0 = np.asarray(x0, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError("x0", "must be a 1-D array of numbers", x0) from None
-    if x0.ndim != 1 or x0.shape[0] < 1:
-        raise ParameterError("x0", "must be a 1-D array with at least one state", x0.shape)
-    if not np.all(np.isfinite(x0)):
-        raise ParameterError("x0", "must be finite", x0.tolist())
-    return x0
 
 
 def _check_residual(F, x0, p0, args):
@@ -832,14 +810,14 @@ def continuation(
         SIAM. Yu. A. Kuznetsov (2004), *Elements of Applied Bifurcation Theory*, 3rd ed.,
         Springer, ch. 10.
     """
-    _require_x64()
+    require_float64("continuation")
     try:
         batched = np.ndim(np.asarray(x0, dtype=float)) == 2
     except (TypeError, ValueError):
         raise ParameterError("x0", "must be an array of numbers of shape (n,) or (b, n)", x0) from None
     if batched:
         return _continuation_batch(F, x0, p0, args, p_bounds, direction, x_bounds, solver)
-    x0 = _check_state(x0)
+    x0 = as_states(x0, "x0", None, batch=False)
     p0 = check_scalar("p0", p0)
     direction = _check_direction(direction)
     cfg, dyn, (lo, hi) = _options(solver, x0.shape[0], x0, p_bounds=p_bounds, x_bounds=x_bounds)
@@ -911,13 +889,13 @@ def switch_branch(
 
     **Returns:** `(plus, minus)`, the branches started along +t2 and -t2.
     """
-    _require_x64()
+    require_float64("continuation")
     if not isinstance(bp, BranchPoint):
         raise ParameterError("bp", "must be a BranchPoint (from Branch.branch_points)", type(bp).__name__)
     eps = check_scalar("eps", eps)
     if not eps > 0:
         raise ParameterError("eps", "must be > 0", eps)
-    x_bp = _check_state(bp.x)
+    x_bp = as_states(bp.x, "x0", None, batch=False)
     cfg, dyn, (lo, hi) = _options(solver, x_bp.shape[0], None, p_bounds=p_bounds, x_bounds=x_bounds)
     if not lo <= bp.p <= hi:
         raise ParameterError("p_bounds", f"must contain the branch point's p = {bp.p}", (lo, hi))

@@ -16,7 +16,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._misc import check, concrete, float_array, float_field, module_repr, require_float64, show
+from ._misc import module_repr
+from ._validate import check, concrete, float_array, float_field, require_float64, show
 
 __all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
 
@@ -216,22 +217,6 @@ def as_current(current) -> AbstractCurrent:
 
         raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
     return current
-
-
-def check_steady_current(current, field: str = "current") -> None:
-    """None or one steady uniform `Current` (not a batch, built in float64), else a
-    ParameterError naming `field`."""
-    from ._errors import ParameterError
-    from ._misc import check_float64_leaves
-
-    if current is None:
-        return
-    if not isinstance(current, Current):
-        raise ParameterError(field, "must be a steady uniform remus_jax.Current (e.g. "
-                             "rj.Current.from_degrees(0.5, 90)) or None", type(current).__name__)
-    check_float64_leaves(current, field)
-    if jnp.ndim(current.speed) != 0 or jnp.ndim(current.direction) != 0:
-        raise ParameterError(field, "must be one current, not a batch", tuple(jnp.shape(current.speed)))
 
 
 def _trailing(a, t):

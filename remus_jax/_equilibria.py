@@ -16,12 +16,12 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from ._errors import ParameterError
 from ._fields import rates
-from ._misc import batch_length, check, check_count, module_repr
+from ._misc import module_repr
+from ._validate import as_states, batch_length, check_count, check_deflection, check_scalar, check_vehicle
 from ._model import Model
 from ._stability import as_model, jacobian
-from ._vehicle import Vehicle, check_deflection, check_vehicle
+from ._vehicle import Vehicle
 
 __all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria"]
 
@@ -237,7 +237,7 @@ def find_equilibria(
         check_deflection(rudder, system)
         if n is not None and thrust is not None:
             thrust = jnp.broadcast_to(jnp.asarray(thrust, dtype=jnp.result_type(float)), (n,))
-    model = as_model(system, thrust, "find_equilibria")
+    model = as_model(system, thrust, "find_equilibria", checked=True)
     n = batch_length(model.U0, "model", single=True)
     starts = jnp.asarray(check_starts(starts), dtype=jnp.result_type(float))
     rudder = _check_rudder(rudder)
@@ -253,10 +253,8 @@ def find_equilibria(
 def _check_rudder(rudder):
     if rudder is None:
         return None
-    check("rudder", rudder, "must be a rudder deflection in rad", None)
-    if np.ndim(rudder) != 0:
-        raise ParameterError("rudder", "must be one deflection (rad), a number", np.shape(rudder))
-    return jnp.asarray(rudder, dtype=jnp.result_type(float))
+    return jnp.asarray(check_scalar("rudder", rudder, "must be one rudder deflection (rad), a finite number"),
+                       dtype=jnp.result_type(float))
 
 
 def _collect(model: Model, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilibrium]:
@@ -294,10 +292,5 @@ def _collect(model: Model, nu, ok, residual, eigs, *, dedup_tol) -> list[Equilib
 
 
 def check_starts(starts):
-    starts = default_starts() if starts is None else np.asarray(starts, dtype=float)
-    if starts.ndim != 2 or starts.shape[1] != 3 or starts.shape[0] < 1:
-        raise ParameterError("starts", "must have shape (n, 3) with n >= 1", starts.shape)
-    if not np.all(np.isfinite(starts)):
-        raise ParameterError("starts", "must be finite")
-    return starts
+    return default_starts() if starts is None else as_states(starts, "starts", (3,), batch=True)
 

@@ -27,8 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError
-from ._misc import check, concrete, float_array, module_repr, show
-from ._vehicle import Vehicle, check_vehicle
+from ._misc import module_repr
+from ._validate import check, check_model, check_vehicle, concrete, float_array, show
+from ._vehicle import Vehicle
 
 __all__ = ["Coefficients", "reduced_coefficients", "FinStall", "Model", "compile_model"]
 
@@ -210,6 +211,13 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
     reduced coefficients, `thrust`, `U0`, `length` and the rudder's `stall`.
     """
     check_vehicle(vehicle, "compile_model")
+    return compile_checked(vehicle, thrust, speed=speed)
+
+
+def compile_checked(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
+    """`compile_model` of a vehicle its caller has checked already (`check_vehicle`: the
+    vehicle is checked once per public call): the thrust or speed checked, the model
+    compiled and checked."""
     if (thrust is None) == (speed is None):
         raise ParameterError("thrust, speed", "give exactly one of the two")
     if speed is not None:
@@ -220,13 +228,13 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
                   else -vehicle.Xuu * float_array(speed, "speed") ** 2)
         _check_thrust_of_speed(thrust, speed)
     else:
-        check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)
+        thrust = check("thrust", thrust, "must be > 0 (N)", lambda v: v > 0)
     # A rudder that cannot stall keeps the linear fin model's vector field, op for op; a
     # traced stall angle may be finite, so it keeps the stall (which is exact at inf too).
     angle = concrete(vehicle.rudder.stall_angle)
     stall = angle is None or not bool(np.all(np.isinf(angle)))
     model = _compile(vehicle, float_array(thrust, "thrust"), stall)
-    _check_model(model, "speed" if speed is not None else "thrust")
+    check_model(model, "speed" if speed is not None else "thrust")
     return model
 
 
@@ -238,27 +246,3 @@ _COEFFICIENT_NAMES = tuple(f.name for f in dataclasses.fields(Coefficients))
 #: The straight-running speed (m/s) beyond which `compile_model` warns: the REMUS 100's
 #: coefficients were identified near 1.5 m/s, and it tops out at about 2.6 m/s.
 PLAUSIBLE_SPEED = 5.0
-
-
-def _check_model(model: Model, field: str) -> None:
-    """The reduced coefficients and U0 finite (a coefficient or rudder scale beyond
-    float64's range overflows here, and every result would be NaN); a `PhysicsWarning`
-    for a speed far beyond the coefficients' range. Skipped for traced values."""
-    from ._errors import physics_warning
-
-    leaves = {name: concrete(getattr(model.coefficients, name)) for name in _COEFFICIENT_NAMES}
-    if any(v is None for v in leaves.values()):
-        return
-    bad = [name for name, v in leaves.items() if not np.all(np.isfinite(v))]
-    if bad:
-        raise ParameterError("coefficients", f"the reduced coefficients of Eq. 12 are not finite ({', '.join(bad)}): a "
-                             "coefficient or rudder scale is beyond float64's range")
-    u0 = concrete(model.U0)
-    if u0 is not None and np.any(u0 > SOUND_SPEED):
-        raise ParameterError(field, f"gives a straight-running speed U0 = {float(np.max(u0)):.4g} m/s, beyond the "
-                             f"speed of sound in sea water ({SOUND_SPEED:g} m/s), where a model of incompressible "
-                             "flow means nothing", show(concrete(model.thrust) if field == "thrust" else u0))
-    if u0 is not None and np.any(u0 > PLAUSIBLE_SPEED):
-        physics_warning(f"U0 = {float(np.max(u0)):.4g} m/s: the straight-running speed is beyond {PLAUSIBLE_SPEED:g} "
-                        "m/s, far outside the range the coefficients describe (the REMUS 100 runs at up to about "
-                        "2.6 m/s); computing on")

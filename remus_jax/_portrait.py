@@ -23,11 +23,12 @@ from ._errors import ParameterError
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
-from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
-from ._model import Model, compile_model
-from ._sharding import check_devices, device_map, gather, put
+from ._misc import pad_to_multiple
+from ._validate import as_states, check, check_bounds_pair, check_count, check_devices, check_memory, check_single
+from ._model import Model, compile_checked
+from ._sharding import device_map, gather, put
 from ._stability import jacobian_x0
-from ._vehicle import Vehicle, check_single
+from ._vehicle import Vehicle
 
 __all__ = ["DEFAULT_BOX", "sample_box", "PhasePortrait", "phase_portrait", "stable_manifold", "equilibrium_label",
            "portrait_times"]
@@ -44,11 +45,9 @@ def _check_box(box):
         raise ParameterError("box", "must be three (min, max) pairs for u, v, r") from None
     if b.shape != (3, 2):
         raise ParameterError("box", "must be three (min, max) pairs for u, v, r", b.shape)
-    if not np.all(np.isfinite(b)):
-        raise ParameterError("box", "must be finite")
-    for name, (lo, hi) in zip("uvr", b):
-        if lo > hi:
-            raise ParameterError(f"box.{name}", "min must be <= max", (float(lo), float(hi)))
+    check("box", b, "", None)
+    for name, pair in zip("uvr", b):
+        check_bounds_pair(f"box.{name}", pair, positive=False, strict=False)
     return b
 
 
@@ -208,7 +207,7 @@ def phase_portrait(
     **Returns:** a `PhasePortrait`.
     """
     check_single(vehicle, "phase_portrait")
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     initial = as_states(initial, "initial", (3,), batch=True)
     check_memory("initial", initial.shape[0], PORTRAIT_BYTES, "states")
     check("t1", t1, "must be > 0 (s)", lambda v: v > 0)
@@ -337,7 +336,7 @@ def stable_manifold(vehicle: Vehicle, thrust, box=None, *, seeds: int = 31, eps:
     if not (np.isfinite(t_back) and t_back > 0):
         raise ParameterError("t_back", "must be > 0 (s)", t_back)
     check_single(vehicle, "stable_manifold")
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     U0 = float(model.U0)
     b = _check_box(DEFAULT_BOX) * U0 if box is None else _check_box(box)
     w, vecs = np.linalg.eig(np.asarray(jacobian_x0(model)))

@@ -30,29 +30,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from ._errors import ParameterError
 from ._misc import pad_to_multiple
 
-__all__ = ["batch_size", "check_devices", "device_map", "put", "gather", "shard_batch", "unpad"]
-
-
-def check_devices(devices) -> tuple:
-    """The devices a batch is split across, as a tuple: all of JAX's for None, else a
-    non-empty sequence of distinct `jax.Device`s (a `ParameterError` naming `devices`
-    otherwise; a single device is a sequence of one, `[device]`)."""
-    if devices is None:
-        return tuple(jax.devices())
-    try:
-        devices = tuple(devices)
-    except TypeError:
-        raise ParameterError("devices", "must be a sequence of jax devices (jax.devices())",
-                             type(devices).__name__) from None
-    if not devices or not all(isinstance(d, jax.Device) for d in devices):
-        raise ParameterError("devices", "must be a non-empty sequence of jax devices (jax.devices())",
-                             [type(d).__name__ for d in devices])
-    if len(set(devices)) < len(devices):
-        raise ParameterError("devices", "must not name a device twice", [str(d) for d in devices])
-    return devices
+__all__ = ["batch_size", "device_map", "put", "gather", "shard_batch", "unpad"]
 
 
 @functools.lru_cache(maxsize=None)

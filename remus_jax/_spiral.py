@@ -31,7 +31,8 @@ from ._continuation import Branch, PseudoArclength, continuation, switch_branch
 from ._equilibria import _scaled_rates, find_equilibria, turning_circle
 from ._errors import ParameterError
 from ._model import _compile, compile_model
-from ._vehicle import Vehicle, check_single, scale_rudder
+from ._vehicle import Vehicle, scaled_rudder
+from ._validate import check_bounds_pair, check_scalar, check_single
 
 __all__ = [
     "SpiralFold",
@@ -60,7 +61,7 @@ def _make_residual(stall: bool):
         area = jnp.where(which == _AREA, p, 1.0)
         dr = jnp.where(which == _RUDDER, p, 0.0)
         # The model as compile_model builds it (validated at the edge, here traced).
-        model = _compile(scale_rudder(vehicle, area_scale=area, arm_scale=arm), thrust, stall)
+        model = _compile(scaled_rudder(vehicle, area_scale=area, arm_scale=arm), thrust, stall)
         return _scaled_rates(x, (model, dr))
 
     return residual
@@ -342,14 +343,8 @@ def _check_bounds(rudder_bounds, max_deflection: float):
     md = float(max_deflection)
     if rudder_bounds is None:
         return -md, md
-    if not isinstance(rudder_bounds, (tuple, list, np.ndarray)) or len(rudder_bounds) != 2:
-        raise ParameterError("rudder_bounds", "must be a pair (lo, hi) of rudder angles in rad", rudder_bounds)
-    try:
-        lo, hi = float(rudder_bounds[0]), float(rudder_bounds[1])
-    except (TypeError, ValueError):
-        raise ParameterError("rudder_bounds", "must be two numbers (rad)", rudder_bounds) from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ParameterError("rudder_bounds", "must be finite", (lo, hi))
+    lo, hi = check_bounds_pair("rudder_bounds", rudder_bounds, positive=False, strict=False,
+                               what="rudder angles in rad")
     if not (lo < hi and lo <= 0.0 <= hi):
         raise ParameterError("rudder_bounds", "must have lo <= 0 <= hi and lo < hi (the curve is continued from "
                              "straight running at dr = 0)", (lo, hi))
@@ -364,12 +359,7 @@ def _check_bounds(rudder_bounds, max_deflection: float):
 
 
 def _check_steps(ds_max):
-    try:
-        ds_max = float(ds_max)
-    except (TypeError, ValueError):
-        raise ParameterError("ds_max", "must be a number in [1e-6, 1]", ds_max) from None
-    if not 1e-6 <= ds_max <= 1.0:
-        raise ParameterError("ds_max", "must be in [1e-6, 1]", ds_max)
+    ds_max = check_scalar("ds_max", ds_max, "must be in [1e-6, 1]", lambda v: 1e-6 <= v <= 1.0)
     return dict(ds=min(0.01, ds_max), ds_max=ds_max)  # traced: any value reuses the compiled march
 
 
@@ -656,14 +646,7 @@ def bifurcation_diagram(
     check_single(vehicle, "bifurcation_diagram")
     if which not in _FACTORS:
         raise ParameterError("which", 'must be "arm" or "area"', which)
-    if not isinstance(bounds, (tuple, list, np.ndarray)) or len(bounds) != 2:
-        raise ParameterError("bounds", "must be a pair (lo, hi) of rudder scales", bounds)
-    try:
-        lo, hi = float(bounds[0]), float(bounds[1])
-    except (TypeError, ValueError):
-        raise ParameterError("bounds", "must be two numbers", bounds) from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-        raise ParameterError("bounds", "must be finite with 0 < lo < hi", (lo, hi))
+    lo, hi = check_bounds_pair("bounds", bounds, what="rudder scales")
     model, stall = _model_and_stall(vehicle, thrust)
     F = _RESIDUALS[stall]
     args = (vehicle, model.thrust, jnp.asarray(_FACTORS[which]))
@@ -675,7 +658,7 @@ def bifurcation_diagram(
     for bp in simple:
         found += [(None, b, bp) for b in switch_branch(F, bp, args, **opts)]
     # Turns whose pitchfork is outside the bounds: start from the equilibria at lo.
-    others = [e for e in find_equilibria(scale_rudder(vehicle, **{f"{which}_scale": lo}), model.thrust)
+    others = [e for e in find_equilibria(scaled_rudder(vehicle, **{f"{which}_scale": lo}), model.thrust)
               if e.u > 0 and e.turning_circle is not None]
     for e in others:
         x = e.state / U0

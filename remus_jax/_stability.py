@@ -20,9 +20,10 @@ import jax.numpy as jnp
 
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import check, module_repr
-from ._model import Coefficients, Model, compile_model, reduced_coefficients
-from ._vehicle import Vehicle, check_deflection, check_vehicle
+from ._misc import module_repr
+from ._validate import check, check_deflection, check_vehicle
+from ._model import Coefficients, Model, _reduced_coefficients, compile_checked, compile_model, reduced_coefficients
+from ._vehicle import Vehicle
 
 __all__ = [
     "thrust_for_speed",
@@ -49,7 +50,7 @@ def thrust_for_speed(vehicle: Vehicle, speed):
     **Returns:** T (N), a jax array of the batch shape.
     """
     check_vehicle(vehicle, "thrust_for_speed")
-    return compile_model(vehicle, speed=speed).thrust
+    return compile_checked(vehicle, speed=speed).thrust
 
 
 def forward_speed(vehicle: Vehicle, thrust):
@@ -62,10 +63,11 @@ def forward_speed(vehicle: Vehicle, thrust):
     return compile_model(vehicle, thrust).U0
 
 
-def as_model(system, thrust, where: str) -> Model:
+def as_model(system, thrust, where: str, *, checked: bool = False) -> Model:
     """The compiled model of `system`: a `Model` as it is (it carries its thrust, so
     `thrust` must be None), or a vehicle (one or a batch) compiled at `thrust` (N, > 0).
-    The one dispatch of the functions that take a vehicle or a model."""
+    The one dispatch of the functions that take a vehicle or a model; `checked`: the
+    caller has checked the vehicle (`check_vehicle`) already."""
     if isinstance(system, Model):
         if thrust is not None:
             raise ParameterError("thrust", f"{where}: a compiled Model carries its thrust; give none", thrust)
@@ -75,7 +77,7 @@ def as_model(system, thrust, where: str) -> Model:
                              type(system).__name__)
     if thrust is None:
         raise ParameterError("thrust", f"{where} of a vehicle needs the thrust T (N, > 0)")
-    return compile_model(system, thrust)
+    return compile_checked(system, thrust) if checked else compile_model(system, thrust)
 
 
 def straight_equilibrium(system: Vehicle | Model, thrust=None):
@@ -250,7 +252,12 @@ def stability_margin(vehicle: Vehicle):
     **Returns:** the margin (dimensionless), a jax array of the batch shape.
     """
     check_vehicle(vehicle, "stability_margin")
-    return margin_of(reduced_coefficients(vehicle), vehicle.hull.length)
+    return vehicle_margin(vehicle)
+
+
+def vehicle_margin(vehicle: Vehicle):
+    """`stability_margin` of a checked vehicle (the package's inner calls)."""
+    return margin_of(_reduced_coefficients(vehicle), vehicle.hull.length)
 
 
 def margin_constraints_of(c: Coefficients, length, margin):
@@ -273,5 +280,9 @@ def margin_constraints(vehicle: Vehicle, margin):
     **Returns:** (c1, c2), a jax array of shape (..., 2).
     """
     check_vehicle(vehicle, "margin_constraints")
-    check("margin", margin, "", None)
-    return margin_constraints_of(reduced_coefficients(vehicle), vehicle.hull.length, margin)
+    return vehicle_margin_constraints(vehicle, check("margin", margin, "", None))
+
+
+def vehicle_margin_constraints(vehicle: Vehicle, margin):
+    """`margin_constraints` of a checked vehicle and margin (the package's inner calls)."""
+    return margin_constraints_of(_reduced_coefficients(vehicle), vehicle.hull.length, margin)

@@ -47,11 +47,12 @@ import numpy as np
 from ._equilibria import newton_root
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import batch_shape, check, concrete, float_array, module_repr, show
-from ._model import Model, _compile, compile_model
+from ._misc import module_repr
+from ._validate import batch_shape, check, check_deflection, check_vehicle, concrete, float_array, show
+from ._model import Model, _compile, compile_checked
 from ._stability import hurwitz_stable, jacobian
 from ._status import Status
-from ._vehicle import DEFAULT_SPEED, Vehicle, check_deflection, check_vehicle
+from ._vehicle import DEFAULT_SPEED, Vehicle
 
 __all__ = ["SteadyTurn", "steady_turning_diameter", "steady_turn_of",
            "turning_diameter_over_length", "turn_ratios", "turn_rows", "diameter_of_ratios", "has_stall"]
@@ -227,7 +228,7 @@ def steady_turning_diameter(vehicle: Vehicle, rudder=None, *, thrust=None) -> St
     """
     check_vehicle(vehicle, "steady_turning_diameter")
     shape = batch_shape(vehicle)
-    model = compile_model(vehicle, speed=DEFAULT_SPEED) if thrust is None else compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, speed=DEFAULT_SPEED) if thrust is None else compile_checked(vehicle, thrust)
     if rudder is None:
         rudder = vehicle.rudder.max_deflection
     else:

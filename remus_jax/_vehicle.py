@@ -30,15 +30,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._errors import ParameterError, physics_warning
-from ._misc import check as _check
-from ._misc import check_count as _check_count
-from ._misc import check_float64_leaves as _check_float64_leaves
-from ._misc import concrete as _concrete
-from ._misc import float_array as _float_array
-from ._misc import float_field as _float_field
+from ._validate import check as _check
+from ._validate import check_count as _check_count
+from ._validate import check_fields as _check_fields
+from ._validate import check_vehicle as _check_vehicle
+from ._validate import concrete as _concrete
+from ._validate import float_array as _float_array
+from ._validate import float_field as _float_field
 from ._misc import module_repr as _module_repr
-from ._misc import require_float64 as _require_float64
-from ._misc import show as _show
+from ._validate import require_float64 as _require_float64
+from ._validate import show as _show
 
 __all__ = [
     "Hull",
@@ -93,6 +94,9 @@ PAPER_NAMES = {
 }
 
 
+_ADDED_MASS = "must be >= 0 (an added mass of a body in water)"
+
+
 class Hull(eqx.Module):
     """Inertia, added masses and the hull's share of the hydrodynamic coefficients.
 
@@ -114,36 +118,30 @@ class Hull(eqx.Module):
     `-length < tail < 0`.
     """
 
-    m: Any = _float_field("hull.m")
-    Izz: Any = _float_field("hull.Izz")
-    a11: Any = _float_field("hull.a11")
-    a22: Any = _float_field("hull.a22")
-    a26: Any = _float_field("hull.a26")
-    a66: Any = _float_field("hull.a66")
-    xg: Any = _float_field("hull.xg")
-    Xuu: Any = _float_field("hull.Xuu")
-    Yvv: Any = _float_field("hull.Yvv")
-    Yrr: Any = _float_field("hull.Yrr")
-    Yuv: Any = _float_field("hull.Yuv")
-    Yur: Any = _float_field("hull.Yur")
-    Nvv: Any = _float_field("hull.Nvv")
-    Nrr: Any = _float_field("hull.Nrr")
-    Nuv: Any = _float_field("hull.Nuv")
-    Nur: Any = _float_field("hull.Nur")
-    length: Any = _float_field("hull.length", default=REMUS_LENGTH)
-    tail: Any = _float_field("hull.tail", default=REMUS_TAIL)
+    m: Any = _float_field("hull.m", "must be > 0", lambda v: v > 0)
+    Izz: Any = _float_field("hull.Izz", "must be > 0 (a moment of inertia)", lambda v: v > 0)
+    a11: Any = _float_field("hull.a11", _ADDED_MASS, lambda v: v >= 0)
+    a22: Any = _float_field("hull.a22", _ADDED_MASS, lambda v: v >= 0)
+    a26: Any = _float_field("hull.a26", "must be finite")
+    a66: Any = _float_field("hull.a66", _ADDED_MASS, lambda v: v >= 0)
+    xg: Any = _float_field("hull.xg", "must be finite")
+    Xuu: Any = _float_field("hull.Xuu", "Xu|u| must be < 0 (axial drag; otherwise there is no forward equilibrium)",
+                              lambda v: v < 0)
+    Yvv: Any = _float_field("hull.Yvv", "must be finite")
+    Yrr: Any = _float_field("hull.Yrr", "must be finite")
+    Yuv: Any = _float_field("hull.Yuv", "must be finite")
+    Yur: Any = _float_field("hull.Yur", "must be finite")
+    Nvv: Any = _float_field("hull.Nvv", "must be finite")
+    Nrr: Any = _float_field("hull.Nrr", "must be finite")
+    Nuv: Any = _float_field("hull.Nuv", "must be finite")
+    Nur: Any = _float_field("hull.Nur", "must be finite")
+    length: Any = _float_field("hull.length", "must be > 0", lambda v: v > 0, default=REMUS_LENGTH)
+    tail: Any = _float_field("hull.tail", "must be < 0 (the tail is aft of the centre of buoyancy)", lambda v: v < 0,
+                               default=REMUS_TAIL)
 
     def __check_init__(self):
         _require_float64("a Hull")
-        for name in INERTIA_FIELDS + HYDRO_FIELDS:
-            _check(f"hull.{name}", getattr(self, name), "", None)
-        _check("hull.m", self.m, "must be > 0", lambda v: v > 0)
-        _check("hull.Izz", self.Izz, "must be > 0 (a moment of inertia)", lambda v: v > 0)
-        for name in ("a11", "a22", "a66"):
-            _check(f"hull.{name}", getattr(self, name), "must be >= 0 (an added mass of a body in water)",
-                   lambda v: v >= 0)
-        _check("hull.length", self.length, "must be > 0", lambda v: v > 0)
-        _check("hull.tail", self.tail, "must be < 0 (the tail is aft of the centre of buoyancy)", lambda v: v < 0)
+        _check_fields(self)
         tail, length = _concrete(self.tail), _concrete(self.length)
         if tail is not None and length is not None and np.any(tail <= -length):
             raise ParameterError("hull.tail", "must be > -length (the centre of buoyancy lies within the hull)",
@@ -159,12 +157,6 @@ class Hull(eqx.Module):
                     "(the sway-yaw mass matrix is singular)",
                     _show(np.asarray(1.0 - ef)),
                 )
-        _check(
-            "hull.Xuu",
-            self.Xuu,
-            "Xu|u| must be < 0 (axial drag; otherwise there is no forward equilibrium)",
-            lambda v: v < 0,
-        )
         _warn_if("hull.Yvv", self.Yvv, lambda v: v > 0,
                  "Yv|v| > 0 is a cross-flow drag that pushes the hull sideways (a drag is < 0)")
         _warn_if("hull.Nrr", self.Nrr, lambda v: v > 0,
@@ -190,28 +182,20 @@ class Rudder(eqx.Module):
     dr - (v + xfin r)/u gives no more lift (docs/manoeuvres.md, "Fin stall").
     """
 
-    rho: Any = _float_field("rudder.rho")
-    cl_alpha: Any = _float_field("rudder.cl_alpha")
-    area: Any = _float_field("rudder.area")
-    arm: Any = _float_field("rudder.arm")
-    max_deflection: Any = _float_field("rudder.max_deflection", default=DEFAULT_MAX_DEFLECTION)
-    rate_limit: Any = _float_field("rudder.rate_limit", default=float("inf"))
-    stall_angle: Any = _float_field("rudder.stall_angle", default=float("inf"))
+    rho: Any = _float_field("rudder.rho", "must be > 0", lambda v: v > 0)
+    cl_alpha: Any = _float_field("rudder.cl_alpha", "must be >= 0", lambda v: v >= 0)
+    area: Any = _float_field("rudder.area", "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
+    arm: Any = _float_field("rudder.arm", "must be finite")
+    max_deflection: Any = _float_field("rudder.max_deflection", "must be in (0, pi/2) rad",
+                                        lambda v: (v > 0) & (v < np.pi / 2), default=DEFAULT_MAX_DEFLECTION)
+    rate_limit: Any = _float_field("rudder.rate_limit", "must be > 0 (rad/s; inf: no limit)", lambda v: v > 0,
+                                    finite=False, default=float("inf"))
+    stall_angle: Any = _float_field("rudder.stall_angle", "must be > 0 (rad; inf: no stall)", lambda v: v > 0,
+                                     finite=False, default=float("inf"))
 
     def __check_init__(self):
         _require_float64("a Rudder")
-        _check("rudder.rho", self.rho, "must be > 0", lambda v: v > 0)
-        _check("rudder.cl_alpha", self.cl_alpha, "must be >= 0", lambda v: v >= 0)
-        _check("rudder.area", self.area, "must be >= 0 (a rudder area cannot be negative)", lambda v: v >= 0)
-        _check("rudder.arm", self.arm, "", None)
-        _check("rudder.max_deflection", self.max_deflection, "must be in (0, pi/2) rad",
-               lambda v: (v > 0) & (v < np.pi / 2))
-        v = _concrete(self.rate_limit)
-        if v is not None and not np.all((v > 0) & ~np.isnan(v)):
-            raise ParameterError("rudder.rate_limit", "must be > 0 (rad/s; inf: no limit)", _show(v))
-        v = _concrete(self.stall_angle)
-        if v is not None and not np.all((v > 0) & ~np.isnan(v)):
-            raise ParameterError("rudder.stall_angle", "must be > 0 (rad; inf: no stall)", _show(v))
+        _check_fields(self)
         _warn_arm(self.arm)
 
     def share(self) -> dict[str, Any]:
@@ -403,7 +387,7 @@ def stack_vehicles(vehicles) -> Vehicle:
     if not vehicles:
         raise ParameterError("vehicles", "must contain at least one vehicle")
     for v in vehicles:
-        check_vehicle(v, "stack_vehicles")
+        _check_vehicle(v, "stack_vehicles")
     return jax.tree.map(lambda *xs: jnp.stack(xs), *vehicles)
 
 
@@ -421,10 +405,16 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
 
     **Returns:** the `Vehicle` with the scaled rudder.
     """
-    check_vehicle(vehicle, "scale_rudder")
-    _check("area_scale", area_scale, "must be >= 0 (0: no rudder area)", lambda v: v >= 0)
-    _check("arm_scale", arm_scale, "must be > 0 (a factor on the rudders' distance aft; "
-           "with_rudder(arm=...) sets an absolute position)", lambda v: v > 0)
+    _check_vehicle(vehicle, "scale_rudder")
+    area_scale = _check("area_scale", area_scale, "must be >= 0 (0: no rudder area)", lambda v: v >= 0)
+    arm_scale = _check("arm_scale", arm_scale, "must be > 0 (a factor on the rudders' distance aft; "
+                       "with_rudder(arm=...) sets an absolute position)", lambda v: v > 0)
+    return scaled_rudder(vehicle, area_scale, arm_scale)
+
+
+def scaled_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
+    """`scale_rudder` of a checked vehicle and factors: the package's inner calls, inside
+    its traced programs, where the factors are the unknowns of a solver."""
     rudder = vehicle.rudder
     return eqx.tree_at(
         lambda v: (v.rudder.area, v.rudder.arm),
@@ -442,7 +432,7 @@ def with_rudder(vehicle: Vehicle, *, area=None, arm=None) -> Vehicle:
 
     **Returns:** the `Vehicle` with that rudder.
     """
-    check_vehicle(vehicle, "with_rudder")
+    _check_vehicle(vehicle, "with_rudder")
     rudder = vehicle.rudder
     new_area = rudder.area if area is None else _float_array(area, "area")
     new_arm = rudder.arm if arm is None else _float_array(arm, "arm")
@@ -467,31 +457,6 @@ def _warn_arm(arm, field: str = "rudder.arm") -> None:
              "where they destabilise instead of damping")
 
 
-def check_vehicle(vehicle: Vehicle, where: str) -> None:
-    """The edge check of every public function of a vehicle: float64 on, a `Vehicle`,
-    its leaves float64 (not built before float64 was switched on)."""
-    _require_float64(where)
-    if not isinstance(vehicle, Vehicle):
-        raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
-    _check_float64_leaves(vehicle, "vehicle")
-    arm, length = _concrete(vehicle.rudder.arm), _concrete(vehicle.hull.length)
-    if arm is not None and length is not None and np.any(np.abs(arm) > ARM_LENGTHS * length):
-        physics_warning(f"rudder.arm = {_show(arm)} m: the rudders sit more than {ARM_LENGTHS:g} hull lengths from "
-                        "the centre of buoyancy, far beyond any tail; computing on")
-
-
-#: How many hull lengths from the centre of buoyancy a rudder may sit before a warning.
-ARM_LENGTHS = 5.0
-
-
-def check_single(vehicle: Vehicle, where: str) -> None:
-    """`check_vehicle`, and raise a ParameterError unless `vehicle` is one vehicle (every
-    leaf a scalar)."""
-    check_vehicle(vehicle, where)
-    if any(np.ndim(x) != 0 for x in jax.tree.leaves(vehicle)):
-        raise ParameterError("vehicle", f"{where} takes a single vehicle, not a batch")
-
-
 def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fields=HYDRO_FIELDS) -> Vehicle:
     """A batch of `n` vehicles whose hull coefficients `fields` are each multiplied by an
     independent factor uniform in [1 - percent/100, 1 + percent/100] (the rudder is kept).
@@ -504,7 +469,7 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     **Returns:** a batch `Vehicle` with leaves of shape (n,) (checked: every perturbed
     vehicle must still be valid, e.g. Xu|u| < 0).
     """
-    check_vehicle(vehicle, "perturbed_vehicles")
+    _check_vehicle(vehicle, "perturbed_vehicles")
     n = _check_count("n", n)
     p = float(percent)
     if not (np.isfinite(p) and 0 <= p < 100):
@@ -525,18 +490,3 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     new_hull = Hull(**values, **rest)
     rudder = jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), vehicle.rudder)
     return Vehicle(hull=new_hull, rudder=rudder)
-
-
-def check_deflection(angle, vehicle: "Vehicle", field: str = "rudder") -> None:
-    """Refuse a fixed rudder deflection (rad) beyond the vehicle's maximum deflection
-    (`Rudder.max_deflection`; the smallest over a batch). Skipped for traced values and
-    for a rudder given as a function (which must saturate itself)."""
-    if angle is None or callable(angle):
-        return
-    v = _concrete(angle)
-    if v is None:
-        return
-    limit = float(np.min(np.asarray(vehicle.rudder.max_deflection)))
-    if np.any(np.isfinite(v)) and np.any(np.abs(v) > limit * (1 + 1e-12)):
-        raise ParameterError(field, f"must be within the rudder's maximum deflection of +-{np.degrees(limit):.4g} deg "
-                             f"(+-{limit:.6g} rad; Rudder.max_deflection)", _show(v))

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ._errors import ParameterError, VehicleFileError
-from ._misc import require_float64
+from ._validate import check_vehicle, require_float64
 from ._vehicle import (
     GEOMETRY_FIELDS,
     HYDRO_FIELDS,
@@ -55,7 +55,6 @@ from ._vehicle import (
     Hull,
     Rudder,
     Vehicle,
-    check_vehicle,
 )
 
 __all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "vehicle_to_toml", "vehicle_from_toml"]

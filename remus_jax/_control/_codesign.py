@@ -64,10 +64,11 @@ import optax
 from .._current import Current
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Vmap
-from .._misc import concrete, float_array, module_repr, show
+from .._misc import module_repr
+from .._validate import check_bounds_pair, check_single, concrete, float_array, show
 from .._stability import forward_speed, stability_margin
 from .._status import status_counts
-from .._vehicle import Vehicle, check_single, scale_rudder
+from .._vehicle import Vehicle, scale_rudder
 from ._controllers import AbstractController, LineOfSight
 from ._simulate import simulate_closed_loop
 
@@ -557,15 +558,8 @@ def _check_bounds(bounds, names):
         if name not in names:
             raise ParameterError("bounds", f"unknown parameter {name!r} (known: {', '.join(names)})", name)
     for name in names:
-        pair = bounds.get(name, DEFAULT_CODESIGN_BOUNDS[name])
-        try:
-            lo, hi = (float(x) for x in pair)
-        except (TypeError, ValueError):
-            raise ParameterError(f"bounds.{name}", "must be a pair (lower, upper) of numbers", pair) from None
-        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ParameterError(f"bounds.{name}", "must satisfy 0 < lower < upper, finite (the parameters are "
-                                 "optimised on a log scale)", (lo, hi))
-        out[name] = (lo, hi)
+        # (0 < lower: the parameters are optimised on a log scale)
+        out[name] = check_bounds_pair(f"bounds.{name}", bounds.get(name, DEFAULT_CODESIGN_BOUNDS[name]))
     return out
 
 

@@ -48,7 +48,8 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._fields import rates_components
-from .._misc import check, concrete, float_array, float_field, module_repr, require_float64, show
+from .._misc import module_repr
+from .._validate import check, concrete, float_array, float_field, require_float64, show
 
 __all__ = [
     "AbstractController",
@@ -153,11 +154,6 @@ class AbstractController(eqx.Module):
         """`(psi_d, cross_track, los_integral')` at the earth-frame position (x, y)
         (elementwise). `start_x`, `start_y` the trajectory's start, the track of a
         heading autopilot."""
-
-
-def _number_field(field, value, rule, ok):
-    check(field, value, rule, ok)
-    return float_array(value)
 
 
 def _default_autopilot(where: str) -> "HeadingAutopilot":

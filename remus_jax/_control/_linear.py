@@ -26,10 +26,11 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._fields import rates
-from .._misc import concrete, float_array, module_repr
-from .._model import Model, compile_model
+from .._misc import module_repr
+from .._validate import check_single, concrete, float_array
+from .._model import Model, compile_checked
 from .._stability import straight_equilibrium
-from .._vehicle import Vehicle, check_single
+from .._vehicle import Vehicle
 from ._controllers import (
     DEFAULT_ACTUATOR_TIME,
     DEFAULT_TRACKING_TIME,
@@ -122,7 +123,7 @@ def _setup(vehicle, thrust, controller, where):
                              type(controller).__name__)
     if any(np.ndim(x) != 0 for x in jax.tree.leaves(controller)):
         raise ParameterError("controller", f"{where} takes one controller, not a batch (jax.vmap it)")
-    return compile_model(vehicle, thrust)
+    return compile_checked(vehicle, thrust)
 
 
 def closed_loop_linearisation(vehicle: Vehicle, thrust, controller: AbstractController) -> LinearClosedLoop:
@@ -348,7 +349,7 @@ def heading_design_model(vehicle: Vehicle, thrust):
 
     **Returns:** `(A, B)`, jax arrays of shapes (4, 4) and (4,)."""
     check_single(vehicle, "heading_design_model")
-    return design_model_of(compile_model(vehicle, thrust))
+    return design_model_of(compile_checked(vehicle, thrust))
 
 
 def _autopilot_of_gain(K, heading, actuator_time, tracking_time) -> HeadingAutopilot:
@@ -401,7 +402,7 @@ def tune_heading_pole_placement(vehicle: Vehicle, thrust, poles, *, heading=0.0,
     **Returns:** a `HeadingAutopilot`."""
     check_single(vehicle, "tune_heading_pole_placement")
     p = _check_poles(poles)
-    return _autopilot_of_gain(_placed(compile_model(vehicle, thrust), p), heading, actuator_time, tracking_time)
+    return _autopilot_of_gain(_placed(compile_checked(vehicle, thrust), p), heading, actuator_time, tracking_time)
 
 
 @eqx.filter_jit
@@ -463,7 +464,7 @@ def tune_heading_lqr(vehicle: Vehicle, thrust, *, sway_weight=0.0, yaw_weight=0.
     if hw is not None and iw is not None and not (hw > 0 and iw > 0):
         raise ParameterError("heading_weight, integral_weight", "must both be > 0 (the heading and its integral "
                              "are observed through them only; LQR needs them)", (float(hw), float(iw)))
-    K = _lqr(compile_model(vehicle, thrust), jnp.stack([float_array(w) for w in weights]), float_array(rudder_weight))
+    K = _lqr(compile_checked(vehicle, thrust), jnp.stack([float_array(w) for w in weights]), float_array(rudder_weight))
     return _autopilot_of_gain(K, heading, actuator_time, tracking_time)
 
 

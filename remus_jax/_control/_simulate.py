@@ -23,9 +23,10 @@ import numpy as np
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
-from .._misc import batch_shape, concrete, float_array, pad_to_multiple, pad_tree_to_multiple, show
-from .._model import compile_model
-from .._vehicle import Vehicle, check_vehicle
+from .._misc import pad_to_multiple, pad_tree_to_multiple
+from .._validate import batch_shape, check_vehicle, concrete, float_array, show
+from .._model import compile_checked
+from .._vehicle import Vehicle
 from ._controllers import (
     COST_CROSS_TRACK,
     COST_HEADING,
@@ -278,7 +279,7 @@ def simulate_closed_loop(
     if cshape and cshape[0] != n:
         raise ParameterError("current", f"a batch of currents must have one per trajectory ({n})", cshape)
 
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     b = 100.0 * jnp.max(model.U0) if bound is None else float_array(bound)
     bv = concrete(b)
     if bv is not None and not (np.isfinite(bv) and bv > 0):

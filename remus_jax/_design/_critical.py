@@ -8,35 +8,18 @@ The design variables are the scales on the nominal rudder area Sfin and arm xfin
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._misc import check_count
+from .._validate import check_bounds_pair, check_count, check_single
 from .._errors import ParameterError
-from .._stability import stability_criteria, stability_margin, sway_yaw_eigenvalues
-from .._vehicle import Vehicle, check_single, scale_rudder
+from .._stability import stability_criteria, sway_yaw_eigenvalues, vehicle_margin
+from .._vehicle import Vehicle, scaled_rudder
 
-__all__ = ["eigenvalue_gradients", "critical_scale", "stability_map", "check_bounds_pair"]
-
-
-def check_bounds_pair(name, pair):
-    """(lower, upper) of positive factors: finite, 0 < lower < upper."""
-    try:
-        lo, hi = (float(x) for x in pair)
-    except (TypeError, ValueError):
-        raise ParameterError(name, "must be a pair (lower, upper) of numbers", pair) from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ParameterError(name, "must be finite", (lo, hi))
-    if lo <= 0:
-        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", (lo, hi))
-    if not lo < hi:
-        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)", (lo, hi))
-    return lo, hi
+__all__ = ["eigenvalue_gradients", "critical_scale", "stability_map"]
 
 
 def eigenvalue_gradients(vehicle: Vehicle, thrust):
@@ -72,7 +55,7 @@ _WHICH = ("arm", "area")  # the codes of `which` in the one compiled program of 
 def _scaled(vehicle, code, k):
     """The vehicle with the arm (code 0) or the area (code 1) scaled by k; `code` traced, so
     both scales are one program (the other factor is 1, exactly as if not given)."""
-    return scale_rudder(vehicle, area_scale=jnp.where(code == 1, k, 1.0), arm_scale=jnp.where(code == 0, k, 1.0))
+    return scaled_rudder(vehicle, area_scale=jnp.where(code == 1, k, 1.0), arm_scale=jnp.where(code == 0, k, 1.0))
 
 
 def _check_which(which):
@@ -139,7 +122,7 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
 
 @eqx.filter_jit
 def _map(vehicle, A, K):
-    return jax.vmap(lambda a, k: stability_margin(scale_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
+    return jax.vmap(lambda a, k: vehicle_margin(scaled_rudder(vehicle, area_scale=a, arm_scale=k)))(A, K)
 
 
 def stability_map(vehicle: Vehicle, area_scales, arm_scales) -> np.ndarray:

@@ -46,9 +46,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
-from .._misc import module_repr, number_array
+from .._misc import module_repr
+from .._validate import check_scalar, check_single, number_array
 from .._status import Status
-from .._vehicle import Vehicle, check_single
+from .._vehicle import Vehicle
 from ._optimiser import AugmentedLagrangian, KKTNewton
 from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder
 
@@ -148,11 +149,6 @@ def _grid(name, values):
     return g
 
 
-def _scalar(name, value):
-    if value is not None and np.ndim(value) != 0:
-        raise ParameterError(name, "must be one number here (the other input is the grid)", np.shape(value))
-
-
 def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, margin=None,
                  max_turning_diameter=None, turning_rudder=None, families=FRONT_FAMILIES, objective="relative",
                  weights=None, area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), max_boom=None,
@@ -193,9 +189,10 @@ def design_front(vehicle: Vehicle, margins=None, *, max_turning_diameters=None, 
     if objective not in _COMBINED_OBJECTIVES:
         raise ParameterError("objective", f"must be one of {', '.join(_COMBINED_OBJECTIVES)} (the combined "
                              "family's measure; the single-factor families are 'area' and 'arm')", objective)
-    _scalar("margin", margin)
-    _scalar("max_turning_diameter", max_turning_diameter)
-    _scalar("turning_rudder", turning_rudder)
+    for name, value in (("margin", margin), ("max_turning_diameter", max_turning_diameter),
+                        ("turning_rudder", turning_rudder)):
+        if value is not None:
+            check_scalar(name, value, "must be one number here (the other input is the grid)")
     if margins is not None:
         if margin is not None:
             raise ParameterError("margin", "is the grid `margins` here (margin goes with max_turning_diameters)")

@@ -45,10 +45,10 @@ import jax
 import jax.numpy as jnp
 import optimistix as optx
 
-from .._model import reduced_coefficients
-from .._stability import per_length_trace_det, stability_margin
+from .._model import _reduced_coefficients
+from .._stability import per_length_trace_det, vehicle_margin
 from .._turning import diameter_of_ratios, turn_ratios, turn_rows
-from .._vehicle import scale_rudder
+from .._vehicle import scaled_rudder
 
 __all__ = ["max_margin_factors"]
 
@@ -57,14 +57,14 @@ _PENALTY = 1e3  # margin per body length of excess diameter (see the module docs
 
 
 def _margin(vehicle, x, robust):
-    m = stability_margin(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]))
+    m = vehicle_margin(scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1]))
     return jnp.min(m) if robust else m
 
 
 def _slack(vehicle, x, robust, turn):
     """The smallest `max_diameter - diameter` (body lengths) over the batch; -inf where a
     steady turn was not solved."""
-    return jnp.min(turn.slack(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), robust))
+    return jnp.min(turn.slack(scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), robust))
 
 
 def _judge(vehicle, robust, turn, within):
@@ -137,8 +137,8 @@ def max_margin_factors(vehicle, lo, hi, free: tuple[bool, bool], robust: bool, t
 
 
 def _trace_det(vehicle, x):
-    v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-    return per_length_trace_det(reduced_coefficients(v), v.hull.length)
+    v = scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+    return per_length_trace_det(_reduced_coefficients(v), v.hull.length)
 
 
 def _polish(batch, x0, lo, hi, free, robust, turn, within, judge):
@@ -149,7 +149,7 @@ def _polish(batch, x0, lo, hi, free, robust, turn, within, judge):
     `judge`'s score and (with a turn, where some design turns `within` the diameter) turns
     within the diameter to 1e-9 of it."""
     if robust:
-        order = jnp.argsort(stability_margin(scale_rudder(batch, area_scale=x0[0], arm_scale=x0[1])))
+        order = jnp.argsort(vehicle_margin(scaled_rudder(batch, area_scale=x0[0], arm_scale=x0[1])))
         vehicle = jax.tree.map(lambda a: a[order[0]], batch)
         other = jax.tree.map(lambda a: a[order[jnp.minimum(1, order.size - 1)]], batch)
     else:
@@ -221,19 +221,19 @@ def _at_the_diameter_limit(batch, vehicle, x0, lo, hi, off_bounds, robust, turn,
     or where it is) with the other where the limit is (unknowns x, y: a maximum along the
     limit that lies on a bound). s = max_diameter - diameter(y)."""
     if robust:
-        worst = jnp.argmax(turn.diameters(scale_rudder(batch, area_scale=x0[0], arm_scale=x0[1]), True)[0])
+        worst = jnp.argmax(turn.diameters(scaled_rudder(batch, area_scale=x0[0], arm_scale=x0[1]), True)[0])
         turner = jax.tree.map(lambda a: a[worst], batch)
         rudder = jnp.broadcast_to(turn.rudder, jnp.shape(batch.hull.m))[worst]
     else:
         turner, rudder = batch, turn.rudder
 
     def rows(x, y):
-        return turn_rows(scale_rudder(turner, area_scale=x[0], arm_scale=x[1]), y, rudder, turn.stall)
+        return turn_rows(scaled_rudder(turner, area_scale=x[0], arm_scale=x[1]), y, rudder, turn.stall)
 
     def s(y):
         return turn.max_diameter - diameter_of_ratios(y)
 
-    y0 = turn_ratios(scale_rudder(turner, area_scale=x0[0], arm_scale=x0[1]), rudder, turn.stall)
+    y0 = turn_ratios(scaled_rudder(turner, area_scale=x0[0], arm_scale=x0[1]), rudder, turn.stall)
     dtype = x0.dtype
 
     def lagrangian(x, y, mu, lam):

@@ -65,13 +65,13 @@ import optimistix as optx
 
 from .._errors import ParameterError
 from .._misc import module_repr
-from .._stability import margin_constraints, stability_margin
+from .._stability import vehicle_margin, vehicle_margin_constraints
 from .._status import Status
 from .._turning import diameter_of_ratios, turn_ratios, turn_rows
-from .._vehicle import Vehicle, check_single, scale_rudder
+from .._vehicle import Vehicle, scaled_rudder
+from .._validate import check_bounds_pair, check_single
 from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._rudder import DESIGN_METHODS, _arm_upper, _check_margin, _turn
-from ._critical import check_bounds_pair
 
 __all__ = ["MOVABLE_CONSTRAINTS", "MovableDesign", "movable_rudder"]
 
@@ -143,8 +143,8 @@ class MovableDesign(eqx.Module):
         """`(cruise, manoeuvre)`: `vehicle` with its rudder in each position (its nominal
         rudder scaled by this design), for simulations of either mode."""
         a = float(self.area_scale)
-        return (scale_rudder(vehicle, area_scale=a, arm_scale=float(self.cruise_arm_scale)),
-                scale_rudder(vehicle, area_scale=a, arm_scale=float(self.manoeuvre_arm_scale)))
+        return (scaled_rudder(vehicle, area_scale=a, arm_scale=float(self.cruise_arm_scale)),
+                scaled_rudder(vehicle, area_scale=a, arm_scale=float(self.manoeuvre_arm_scale)))
 
     def to_dict(self) -> dict:
         if np.ndim(self.area_scale) != 0:
@@ -195,8 +195,8 @@ class _Problem(eqx.Module):
     hi: Any
 
     def modes(self, x):
-        return (scale_rudder(self.vehicle, area_scale=x[0], arm_scale=x[1]),
-                scale_rudder(self.vehicle, area_scale=x[0], arm_scale=x[2]))
+        return (scaled_rudder(self.vehicle, area_scale=x[0], arm_scale=x[1]),
+                scaled_rudder(self.vehicle, area_scale=x[0], arm_scale=x[2]))
 
     @staticmethod
     def f(x):
@@ -205,7 +205,7 @@ class _Problem(eqx.Module):
     def g(self, x, y):
         """(c1, c2, c3) >= 0: the cruise margin's Routh-Hurwitz pair, the diameter's slack."""
         cruise, _ = self.modes(x)
-        c = margin_constraints(cruise, self.margin) - _EPS
+        c = vehicle_margin_constraints(cruise, self.margin) - _EPS
         return jnp.concatenate([c, (self.turn.max_diameter - diameter_of_ratios(y) - _EPS)[None]])
 
     def F(self, x, y):
@@ -275,7 +275,7 @@ def _verified(p: _Problem, z, ok, mask, fixed):
                         & jnp.where(fixed, at_lo | at_hi, True))
     multipliers_ok = jnp.all(jnp.where(mask, mu >= 0, True))
     cruise, manoeuvre = p.modes(x)
-    margin_ok = jnp.all(margin_constraints(cruise, p.margin) - _EPS >= -1e-12)
+    margin_ok = jnp.all(vehicle_margin_constraints(cruise, p.margin) - _EPS >= -1e-12)
     d, status = p.turn.diameters(manoeuvre, False)
     same = jnp.abs(diameter_of_ratios(y) - d) <= 1e-8 * (1 + d)
     turn_ok = (status == 0) & same & (p.turn.max_diameter - d - _EPS >= -1e-12)
@@ -329,7 +329,7 @@ def _fallback(p: _Problem, max_outer, max_inner):
 
 def _result(p: _Problem, x, verified, method, iterations, max_boom):
     cruise, manoeuvre = p.modes(x)
-    mc, mm = stability_margin(cruise), stability_margin(manoeuvre)
+    mc, mm = vehicle_margin(cruise), vehicle_margin(manoeuvre)
     dc, sc = p.turn.diameters(cruise, False)
     dm, sm = p.turn.diameters(manoeuvre, False)
     feasible = (mc >= p.margin) & (sm == 0) & (dm <= p.turn.max_diameter)

@@ -17,7 +17,7 @@ import optax
 import optax.tree_utils as otu
 
 from .._errors import ParameterError
-from .._misc import check_count
+from .._validate import check_count
 
 __all__ = ["augmented_lagrangian", "AugmentedLagrangian", "KKTNewton", "general_solver"]
 

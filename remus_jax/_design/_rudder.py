@@ -95,11 +95,11 @@ from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
 from .._results import Result, fields_dict
 from .._sharding import shard_batch
-from .._stability import margin_constraints, stability_margin
+from .._stability import vehicle_margin, vehicle_margin_constraints
 from .._status import Status
 from .._turning import diameter_of_ratios, has_stall, turn_ratios, turn_rows
-from .._vehicle import Vehicle, check_vehicle, scale_rudder
-from ._critical import check_bounds_pair
+from .._vehicle import Vehicle, scaled_rudder
+from .._validate import batch_length, check, check_bounds_pair, check_vehicle
 from ._max_margin import max_margin_factors
 from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
 from ._turn import TurnConstraint
@@ -239,8 +239,8 @@ def _constraints(vehicle, margin, turn: TurnConstraint, robust: bool):
     by the implicit function theorem), each less `_EPS`."""
 
     def cons(x):
-        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-        c = (margin_constraints(v, margin) - _EPS).reshape(-1)  # (2,) or, robust over n vehicles, (2 n,)
+        v = scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        c = (vehicle_margin_constraints(v, margin) - _EPS).reshape(-1)  # (2,) or, robust over n vehicles, (2 n,)
         if turn.constrained:
             c = jnp.concatenate([c, jnp.reshape(turn.max_diameter - turn.values(v, robust), (-1,)) - _EPS])
         return c
@@ -254,7 +254,7 @@ def _turns(vehicle, turn: TurnConstraint, robust: bool):
     def ok(x):
         if not turn.constrained:
             return jnp.asarray(True)
-        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        v = scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
         return turn.worst(v, robust)[1] == 0
 
     return ok
@@ -292,8 +292,8 @@ def _result(vehicle, x, f, margin, verified, iterations, inner, path, method, ro
     eigenvalues (the smallest over a robust batch) and its steady turning diameter (the
     largest), feasibility, convergence, the active constraints and where the rudders sit.
     Returns (result, converged)."""
-    designed = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-    achieved = jnp.min(stability_margin(designed)) if robust else stability_margin(designed)
+    designed = scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+    achieved = jnp.min(vehicle_margin(designed)) if robust else vehicle_margin(designed)
     diameter, status = turn.worst(designed, robust)
     feasible = achieved >= margin
     if turn.constrained:
@@ -360,7 +360,7 @@ def _design_kkt(vehicle, margin, lo, hi, free, weights, kind, max_outer, max_boo
     newton = optx.Newton(rtol=1e-13, atol=1e-13)
 
     def margin_c(x):
-        return margin_constraints(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
+        return vehicle_margin_constraints(scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), margin) - _EPS
 
     def one_active(j):
         cj = lambda x: margin_c(x)[j]  # noqa: E731
@@ -436,8 +436,8 @@ def _checked_constraints(vehicle, margin, turn: TurnConstraint):
     constraint the diameter is not solved here, and is None with its status)."""
 
     def fn(x):
-        v = scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
-        c = margin_constraints(v, margin) - _EPS
+        v = scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1])
+        c = vehicle_margin_constraints(v, margin) - _EPS
         if not turn.constrained:
             return c, None, None
         d, status = turn.diameters(v, False)
@@ -462,7 +462,7 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
     c3 = max_diameter - diameter(y) - eps. **Returns:** a list of (x, ok, steps, x_init, y).
     """
     def rows(x, y):
-        return turn_rows(scale_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), y, turn.rudder, turn.stall)
+        return turn_rows(scaled_rudder(vehicle, area_scale=x[0], arm_scale=x[1]), y, turn.rudder, turn.stall)
 
     def c3(y):
         return turn.max_diameter - diameter_of_ratios(y) - _EPS
@@ -499,7 +499,7 @@ def _turning_candidates(vehicle, f, margin_c, free, x_start, margin_optima, newt
 
         # The start's own steady turn: from the nominal one, Newton can leave for a spurious
         # root (negative factors) when the corner is near the start.
-        y_init = turn_ratios(scale_rudder(vehicle, area_scale=x_init[0], arm_scale=x_init[1]), turn.rudder, turn.stall)
+        y_init = turn_ratios(scaled_rudder(vehicle, area_scale=x_init[0], arm_scale=x_init[1]), turn.rudder, turn.stall)
         sol = optx.root_find(residual, newton, jnp.concatenate([x_init, y_init]), max_steps=_CORNER_STEPS[True],
                              throw=False)
         x, y = sol.value[:2], sol.value[2:]
@@ -525,15 +525,8 @@ def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer
 
 def _check_margin(margin):
     """The margin(s): finite and >= 0; a float, or for a batch an array (numpy)."""
-    try:
-        m = np.asarray(margin, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError("margin", "must be a number (or, for a batch, an array of numbers)", margin) from None
-    if not np.all(np.isfinite(m)):
-        raise ParameterError("margin", "must be finite", margin)
-    if np.any(m < 0):
-        raise ParameterError("margin", "must be >= 0 (0 is the stability boundary)", m.tolist())
-    return m
+    check("margin", margin, "must be >= 0 (0 is the stability boundary)", lambda v: v >= 0)
+    return np.asarray(margin, dtype=float)
 
 
 def _prepare(margin, objective, weights, area_bounds, arm_bounds):
@@ -768,12 +761,9 @@ def _problems(vehicles, margins, max_turning_diameter, turning_rudder, where):
     or diameters vary, or when there is one problem), their number, and whether there is
     one problem (one vehicle and every input one number)."""
     check_vehicle(vehicles, where)
-    shapes = [np.shape(x) for x in jax.tree.leaves(vehicles)]
-    single = all(s == () for s in shapes)
-    if not single and (any(len(s) != 1 for s in shapes) or len(set(shapes)) != 1):
-        raise ParameterError("vehicles", "must be one vehicle or a batch: every leaf with the same single leading "
-                             "axis")
-    sizes = {} if single else {"vehicles": shapes[0][0]}
+    count = batch_length(vehicles, "vehicles", single=True)
+    single = count is None
+    sizes = {} if single else {"vehicles": count}
     for name, value in (("margin", margins), ("max_turning_diameter", max_turning_diameter),
                         ("turning_rudder", turning_rudder)):
         nd = np.ndim(value) if value is not None else 0
@@ -850,6 +840,4 @@ def _robust(vehicles, m, lo, hi, free, w, kind, general: AugmentedLagrangian, ma
 
 def _check_batch(vehicles, where):
     check_vehicle(vehicles, where)
-    leaves = jax.tree.leaves(vehicles)
-    if any(np.ndim(x) != 1 for x in leaves) or len({np.shape(x)[0] for x in leaves}) != 1:
-        raise ParameterError("vehicles", "must be a batch: every leaf with the same single leading axis")
+    batch_length(vehicles, "vehicles")

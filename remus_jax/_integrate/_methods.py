@@ -92,7 +92,7 @@ class AbstractBatchMethod(eqx.Module):
 
     def __check_init__(self):
         # Checked when the value is built (`Lanes(rtol="1e-6")` is refused here, not when used).
-        from .._misc import check_count, check_tolerances
+        from .._validate import check_count, check_tolerances
 
         check_tolerances(self.rtol, self.atol, "method.")
         check_count("method.max_steps", self.max_steps)

@@ -16,9 +16,9 @@ import numpy as np
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
-from .._misc import as_states, check, check_count, check_tolerances
-from .._model import Model, compile_model
-from .._vehicle import Vehicle, check_deflection, check_single
+from .._validate import as_states, check, check_count, check_deflection, check_single, check_tolerances
+from .._model import Model, compile_checked
+from .._vehicle import Vehicle
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
 from ._status import from_diffrax
 from ._tails import LinearTails
@@ -114,7 +114,7 @@ def simulate(
     if np.ndim(thrust) != 0:
         raise ParameterError("thrust", "simulate takes one thrust (a number); for one per trajectory use "
                              "jax.vmap over simulate's arguments, or simulate_final", np.shape(thrust))
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     y0 = as_states(y0, "y0")
     check("ts", ts, "must be finite", None)  # numbers, not text or bools
     ts = np.asarray(ts, dtype=float)
@@ -179,7 +179,7 @@ def simulate_final(
     status codes (`remus_jax.Status`).
     """
     check_single(vehicle, "simulate_final")
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     y0 = as_states(y0, "y0", batch=True)
     check("t0", t0, "must be finite (s)", None)
     check("t1", t1, "must be finite (s)", None)

@@ -18,7 +18,7 @@ import numpy as np
 from .._equilibria import Equilibrium
 from .._errors import ParameterError
 from .._fields import rates
-from .._misc import check_tolerances
+from .._validate import check_tolerances
 from .._model import Model
 
 __all__ = ["LinearTails", "linear_tails", "tails_of", "linear_tail", "ball", "TAIL_FRACTION"]
@@ -123,11 +123,11 @@ def linear_tails(vehicle, thrust, equilibria, *, rtol: float, atol: float,
     covers the 1 / (1 - 0.2). Equilibria that are not stable or whose eigenvectors are
     degenerate are left out. Returns None when none is left.
     """
-    from .._model import compile_model
-    from .._vehicle import check_single
+    from .._model import compile_checked
+    from .._validate import check_single
 
     check_single(vehicle, "linear_tails")
-    return tails_of(compile_model(vehicle, thrust), equilibria, rtol=rtol, atol=atol, fraction=fraction)
+    return tails_of(compile_checked(vehicle, thrust), equilibria, rtol=rtol, atol=atol, fraction=fraction)
 
 
 def tails_of(model: Model, equilibria, *, rtol: float, atol: float, fraction: float = TAIL_FRACTION,

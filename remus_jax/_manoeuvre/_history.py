@@ -15,7 +15,7 @@ from .._current import CalmWater
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._integrate._status import SUCCESS
-from .._misc import check_count
+from .._validate import check_count
 from .._results import Result, _map, _plain
 from .._status import Status
 from ._actuator import RudderRamp

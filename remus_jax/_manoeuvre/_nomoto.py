@@ -12,10 +12,10 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._fields import rates
-from .._misc import check_count
-from .._model import Model, compile_model
+from .._validate import check_count, check_vehicle
+from .._model import Model, compile_checked
 from .._results import Result, result_field
-from .._vehicle import Vehicle, check_vehicle
+from .._vehicle import Vehicle
 from ._history import _padded_pieces, check_single_test, history_samples
 from ._setup import _single
 from ._zigzag import ZigZagTest
@@ -104,7 +104,7 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     _single(vehicle, "nomoto")
     if np.ndim(thrust) != 0:
         raise ParameterError("thrust", "must be a number (N)", np.shape(thrust))
-    K, T, T1, T2, T3, det, num0 = _nomoto_terms(compile_model(vehicle, thrust))
+    K, T, T1, T2, T3, det, num0 = _nomoto_terms(compile_checked(vehicle, thrust))
     if any(isinstance(x, jax.core.Tracer) for x in (K, T, T1, T2, T3)):
         return NomotoModel(K=K, T=T, source="linearisation", T1=T1, T2=T2, T3=T3)
     if float(det) == 0 or float(num0) == 0:

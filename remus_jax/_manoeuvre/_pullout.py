@@ -18,13 +18,14 @@ from .._fields import rates
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
+from .._validate import check_positive_scalar
 from .._results import Result, result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult
 from ._nomoto import nomoto
 from ._program import (NOT_SETTLED, SETTLE, SETTLE_RATE, _bound, _polish, _program,
                        _short_program, n_pieces)
-from ._setup import _check_angles, _lanes_of, _positive, _setup, _single, _times, _turn_setup
+from ._setup import _check_angles, _lanes_of, _setup, _single, _times, _turn_setup
 from ._turning_circle import turning_test
 
 __all__ = ["PullOutTest", "pullout_test", "SpiralTest", "spiral_test", "reverse_spiral_test", "default_spiral_rudders"]
@@ -184,7 +185,7 @@ def spiral_test(vehicle: Vehicle, thrust, rudders=None, *, rudder_rate=None, hol
         rudders = default_spiral_rudders(float(np.min(setup.max_deflection)))
     rudders = _check_angles("rudders", rudders, setup, allow_zero=True)
     hold, _ = _times(setup, hold_time, None, "hold_time")
-    settle_tol = _positive("settle_tol", settle_tol)
+    settle_tol = check_positive_scalar("settle_tol", settle_tol)
     model, _, n, padded = _lanes_of(setup, 1)  # one lane per vehicle
     N, J = padded.size, rudders.size
     levels = np.full((N, J), hold)
@@ -295,7 +296,7 @@ def reverse_spiral_test(vehicle: Vehicle, thrust, yaw_rates=None, *, rudder_rate
         raise ParameterError("yaw_rates", "must be yaw rates in rad/s") from None
     if yaw_rates.ndim != 1 or not np.all(np.isfinite(yaw_rates)):
         raise ParameterError("yaw_rates", "must be a finite 1-D array (rad/s)", yaw_rates.shape)
-    w = 2 * U0 / L if bandwidth is None else _positive("bandwidth", bandwidth)
+    w = 2 * U0 / L if bandwidth is None else check_positive_scalar("bandwidth", bandwidth)
     if not np.isfinite(nm.T) or nm.K == 0:
         raise ParameterError("vehicle", "its Nomoto model at x0 has no finite time constant; give a vehicle whose "
                              "rudder turns it")

@@ -11,10 +11,10 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._integrate._methods import Lanes, check_method
-from .._misc import batch_shape, check_count, check_float64_leaves, check_scalar, number_array, pad_to_multiple, \
-    require_float64
+from .._misc import pad_to_multiple
 from .._model import Model, compile_model
-from .._sharding import check_devices
+from .._validate import batch_shape, check_count, check_devices, check_float64_leaves, check_positive_scalar, \
+    number_array, require_float64
 from .._vehicle import Vehicle
 
 
@@ -98,14 +98,9 @@ def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudde
     return a
 
 
-def _positive(field, value) -> float:
-    """A number > 0 and finite, as a float (`remus_jax._misc.check_scalar`)."""
-    return check_scalar(field, value, "must be a number > 0", lambda v: v > 0)
-
-
 def _seconds(field, value, default) -> float:
     """A time (s): a number > 0 and finite, or `default` for None."""
-    return default if value is None else _positive(field, value)
+    return default if value is None else check_positive_scalar(field, value)
 
 
 def _times(setup: _Setup, settle_time, max_time, settle_field="settle_time", settle_default=400.0):
@@ -126,7 +121,7 @@ def _turn_setup(vehicle, thrust, rudder, rudder_rate, method, where, settle_time
         rudder = float(np.min(setup.max_deflection))
     rudders = _check_angles("rudder", rudder, setup)
     settle_time, max_time = _times(setup, settle_time, max_time)
-    return setup, rudder, rudders, settle_time, max_time, _positive("settle_tol", settle_tol)
+    return setup, rudder, rudders, settle_time, max_time, check_positive_scalar("settle_tol", settle_tol)
 
 
 def _lanes_of(setup: _Setup, n_per_design: int):

@@ -13,7 +13,8 @@ import numpy as np
 from .._errors import ParameterError
 from .._integrate._methods import Lanes
 from .._integrate._status import SUCCESS
-from .._misc import check, pad_to_multiple
+from .._misc import pad_to_multiple
+from .._validate import check
 from .._results import result_field
 from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces

@@ -29,7 +29,8 @@ from .._control._controllers import RUDDER, AbstractController, controller_outpu
 from .._control._simulate import closed_loop_solve
 from .._current import Current, CurrentPath
 from .._errors import ParameterError
-from .._misc import concrete, pad_to_multiple
+from .._misc import pad_to_multiple
+from .._validate import concrete
 from ._statistics import track_statistics
 
 __all__ = ["check_controller", "controller_config", "closed_loop_series", "closed_loop_statistics",

@@ -52,10 +52,11 @@ from .._equilibria import find_equilibria
 from .._errors import ParameterError, StoreError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
-from .._misc import check_count, check_memory, pad_to_multiple
-from .._model import compile_model
-from .._sharding import check_devices, device_map, gather, put
-from .._vehicle import Vehicle, check_single
+from .._misc import pad_to_multiple
+from .._validate import check_count, check_devices, check_memory, check_single
+from .._model import compile_checked
+from .._sharding import device_map, gather, put
+from .._vehicle import Vehicle
 from ._closed_loop import (
     SERIES,
     balanced_order,
@@ -224,7 +225,7 @@ def run_montecarlo(
     check_single(vehicle, "run_montecarlo")
     if not isinstance(thrust, (str, bytes)) and np.ndim(thrust) != 0:
         raise ParameterError("thrust", "run_montecarlo takes one thrust (N), not a batch", np.shape(thrust))
-    model = compile_model(vehicle, _real("thrust", thrust, "", "N"))
+    model = compile_checked(vehicle, _real("thrust", thrust, "", "N"))
     n = check_count("samples", samples)
     seed = check_count("seed", seed, None)
     horizon = _real("horizon", horizon, "", "s")

@@ -22,7 +22,8 @@ import numpy as np
 
 from .._current import Current
 from .._errors import ParameterError
-from .._misc import check, check_count, concrete, module_repr, number_array, show
+from .._misc import module_repr
+from .._validate import check, check_count, concrete, number_array, show
 
 __all__ = ["Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
