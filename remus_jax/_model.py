@@ -221,7 +221,7 @@ def compile_checked(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
     if (thrust is None) == (speed is None):
         raise ParameterError("thrust, speed", "give exactly one of the two")
     if speed is not None:
-        check("speed", speed, "must be > 0 (m/s)", lambda v: v > 0)
+        speed = check("speed", speed, "must be > 0 (m/s)", lambda v: v > 0)
         xuu, u0 = concrete(vehicle.Xuu), concrete(speed)
         # Concrete values in numpy (the same float64 arithmetic, no XLA program per operation).
         thrust = (-xuu * np.asarray(u0, dtype=np.float64) ** 2 if xuu is not None and u0 is not None

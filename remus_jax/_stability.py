@@ -117,7 +117,7 @@ def jacobian(system: Vehicle | Model, thrust=None, nu=None, *, rudder=None):
     """
     model = as_model(system, thrust, "jacobian")
     if isinstance(system, Vehicle):
-        check_deflection(rudder, system)
+        rudder = check_deflection(rudder, system)  # traced: checked when the program runs
 
     def one(y):
         return jax.jacfwd(lambda y: rates(model, y, rudder=rudder))(y)

@@ -43,7 +43,7 @@ def concrete(x) -> np.ndarray | None:
 def show(v: np.ndarray):
     """A value for an error message: a float, or a list for an array."""
     v = np.asarray(v)
-    return float(v) if v.ndim == 0 else v.tolist()
+    return v.tolist() if v.ndim or v.dtype.kind == "c" else float(v)
 
 
 def _check_dtype(field: str, dt) -> None:

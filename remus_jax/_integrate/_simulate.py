@@ -66,15 +66,11 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
 def _check_rudder_input(rudder, vehicle):
     if rudder is None or callable(rudder):
         return rudder
-    try:
-        x = float(rudder)
-    except (TypeError, ValueError):
+    if isinstance(rudder, (str, bytes)) or np.ndim(rudder) != 0:
         raise ParameterError("rudder", "must be None, a deflection in rad, or a function rudder(t, y)",
-                             type(rudder).__name__) from None
-    if not np.isfinite(x):
-        raise ParameterError("rudder", "must be finite (rad)", x)
-    check_deflection(x, vehicle)
-    return jnp.asarray(x, dtype=jnp.result_type(float))
+                             type(rudder).__name__)
+    x = check("rudder", rudder, "must be finite (rad)", None)  # traced: checked when the program runs
+    return jnp.asarray(check_deflection(x, vehicle), dtype=jnp.result_type(float))
 
 
 def simulate(
