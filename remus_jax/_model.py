@@ -201,8 +201,9 @@ def compile_model(vehicle: Vehicle, thrust=None, *, speed=None) -> Model:
 
     Validates at the edge, before any tracing: float64 must be on, the vehicle must be a
     `Vehicle` built in float64, the thrust or speed finite and positive. Inside a traced
-    function (for example under `jax.grad` with respect to a rudder scale) the checks
-    on traced values are skipped and the model is built from the tracers.
+    function (for example under `jax.jit`, or `jax.grad` with respect to a rudder scale)
+    a traced thrust or speed carries its rule into the program (`eqx.error_if`: a wrong
+    value raises when it runs) and the model is built from the tracers.
 
     **Arguments:** `vehicle` one vehicle or a batch; `thrust` T (N, > 0; a scalar or an
     array broadcasting against the batch) or, by keyword, `speed` U0 (m/s, > 0).

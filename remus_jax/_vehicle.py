@@ -406,9 +406,12 @@ def scale_rudder(vehicle: Vehicle, area_scale=1.0, arm_scale=1.0) -> Vehicle:
     **Returns:** the `Vehicle` with the scaled rudder.
     """
     _check_vehicle(vehicle, "scale_rudder")
-    area_scale = _check("area_scale", area_scale, "must be >= 0 (0: no rudder area)", lambda v: v >= 0)
-    arm_scale = _check("arm_scale", arm_scale, "must be > 0 (a factor on the rudders' distance aft; "
-                       "with_rudder(arm=...) sets an absolute position)", lambda v: v > 0)
+    # A traced factor is the unknown of a solver (a continuation in the arm scale, a
+    # design), which may try values outside the rule while it searches: its rule is not
+    # carried into the program (the check's traced result is left unused).
+    _check("area_scale", area_scale, "must be >= 0 (0: no rudder area)", lambda v: v >= 0)
+    _check("arm_scale", arm_scale, "must be > 0 (a factor on the rudders' distance aft; "
+           "with_rudder(arm=...) sets an absolute position)", lambda v: v > 0)
     return scaled_rudder(vehicle, area_scale, arm_scale)
 
 

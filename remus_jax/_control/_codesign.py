@@ -68,7 +68,7 @@ from .._misc import module_repr
 from .._validate import check_bounds_pair, check_single, concrete, float_array, show
 from .._stability import forward_speed, stability_margin
 from .._status import status_counts
-from .._vehicle import Vehicle, scale_rudder
+from .._vehicle import Vehicle, scale_rudder, scaled_rudder
 from ._controllers import AbstractController, LineOfSight
 from ._simulate import simulate_closed_loop
 
@@ -156,7 +156,7 @@ def _names_for(controller) -> tuple:
 def _apply(params: dict, vehicle: Vehicle, controller: AbstractController):
     """`vehicle` with its rudder scaled and `controller` with the gains of `params` (any
     leaf may carry a batch axis)."""
-    vehicle = scale_rudder(vehicle, params.get("area_scale", 1.0), params.get("arm_scale", 1.0))
+    vehicle = scaled_rudder(vehicle, params.get("area_scale", 1.0), params.get("arm_scale", 1.0))
     return vehicle, controller.with_gains(params)
 
 
