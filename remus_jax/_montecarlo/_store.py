@@ -116,7 +116,7 @@ def sample_bytes(config: dict) -> int:
 
 def format_bytes(n: float) -> str:
     """A byte count for a message, in binary units as the package's other memory checks
-    (`remus_jax._misc.check_memory`): '555.1 GiB', '3.1 MiB'."""
+    (`remus_jax._validate.check_memory`): '555.1 GiB', '3.1 MiB'."""
     for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
         if n >= size:
             return f"{n / size:,.1f} {unit}"
