@@ -16,9 +16,9 @@ import numpy as np
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
-from .._misc import as_states, check, check_count, check_tolerances
-from .._model import Model, compile_model
-from .._vehicle import Vehicle, check_deflection, check_single
+from .._validate import as_states, check, check_count, check_deflection, check_single, check_tolerances
+from .._model import Model, compile_checked
+from .._vehicle import Vehicle
 from ._field import ModelField
 from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
 from ._status import from_diffrax
@@ -67,15 +67,11 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
 def _check_rudder_input(rudder, vehicle):
     if rudder is None or callable(rudder):
         return rudder
-    try:
-        x = float(rudder)
-    except (TypeError, ValueError):
+    if isinstance(rudder, (str, bytes)) or np.ndim(rudder) != 0:
         raise ParameterError("rudder", "must be None, a deflection in rad, or a function rudder(t, y)",
-                             type(rudder).__name__) from None
-    if not np.isfinite(x):
-        raise ParameterError("rudder", "must be finite (rad)", x)
-    check_deflection(x, vehicle)
-    return jnp.asarray(x, dtype=jnp.result_type(float))
+                             type(rudder).__name__)
+    x = check("rudder", rudder, "must be finite (rad)", None)  # traced: checked when the program runs
+    return jnp.asarray(check_deflection(x, vehicle), dtype=jnp.result_type(float))
 
 
 def simulate(
@@ -115,7 +111,7 @@ def simulate(
     if np.ndim(thrust) != 0:
         raise ParameterError("thrust", "simulate takes one thrust (a number); for one per trajectory use "
                              "jax.vmap over simulate's arguments, or simulate_final", np.shape(thrust))
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     y0 = as_states(y0, "y0")
     check("ts", ts, "must be finite", None)  # numbers, not text or bools
     ts = np.asarray(ts, dtype=float)
@@ -181,7 +177,7 @@ def simulate_final(
     status codes (`remus_jax.Status`).
     """
     check_single(vehicle, "simulate_final")
-    model = compile_model(vehicle, thrust)
+    model = compile_checked(vehicle, thrust)
     y0 = as_states(y0, "y0", batch=True)
     check("t0", t0, "must be finite (s)", None)
     check("t1", t1, "must be finite (s)", None)
