@@ -100,8 +100,11 @@ def run(args) -> int:
         controller = rj.LineOfSight(lookahead=args.lookahead, ki=args.los_ki, autopilot=pilot)
     else:
         controller = pilot
-    free = tuple(rj.codesign_parameters(vehicle, controller)) if args.free is None else \
-        tuple(n.strip() for n in args.free.split(",") if n.strip())
+    from remus_jax._control._codesign import _check_free
+
+    names = tuple(rj.codesign_parameters(vehicle, controller))
+    # checked here, before the currents are sampled (a compiled program): a wrong name is one line at once
+    free = names if args.free is None else _check_free([n.strip() for n in args.free.split(",") if n.strip()], names)
     weight = DEFAULT_WEIGHT[args.autopilot] if args.weight is None else args.weight
     out_dir = _common.output_folder(args.out, "codesign", OUTPUTS) if args.out else None
 
