@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -11,16 +11,15 @@ import numpy as np
 
 from ._current import Current, check_steady_current
 from ._equilibria import Equilibrium, find_equilibria
-from ._misc import module_repr
 from ._model import compile_model
+from ._results import Record, complex_pairs, derived, result_field
 from ._stability import criteria_of, eigenvalues, jacobian_x0
 from ._vehicle import Vehicle, check_single
 
 __all__ = ["Analysis", "analyse"]
 
 
-@dataclasses.dataclass(frozen=True)
-class Analysis:
+class Analysis(Record):
     """The stability analysis of one vehicle at one thrust (see `analyse`).
 
     `U0` (m/s) and `thrust` (N) of x0; `x0_eigenvalues` of Eq. 14 (1/s); `criteria`
@@ -29,20 +28,22 @@ class Analysis:
     `rudder_area` (m^2), `rudder_arm` (m), `tail` (m, the hull's tail, `Hull.tail`).
     """
 
+    _DERIVED: ClassVar[tuple] = ("turning_radius", derived("rudder/aft_of_tail", lambda a: a.aft_of_tail),
+                                 derived("current", lambda a: a._current_effects(), optional=True))
+    _ORDER: ClassVar[tuple] = ("U0", "thrust", "x0_eigenvalues", "straight_line_stable", "criteria", "equilibria",
+                               "turning_radius", "rudder", "current")
+
     U0: float
     thrust: float
-    x0_eigenvalues: tuple[complex, ...]
+    x0_eigenvalues: tuple[complex, ...] = result_field(("x0_eigenvalues", complex_pairs))
     straight_line_stable: bool
-    G_plus_J: float
-    GJ_minus_HI: float
+    G_plus_J: float = result_field("criteria/G_plus_J")
+    GJ_minus_HI: float = result_field("criteria/GJ_minus_HI")
     equilibria: tuple[Equilibrium, ...]
-    current: Current | None
-    rudder_area: float
-    rudder_arm: float
-    tail: float
-
-    def __repr__(self):
-        return module_repr(self)  # 10 significant digits (U0=1.5); to_dict keeps every digit
+    current: Current | None = result_field(None)
+    rudder_area: float = result_field("rudder/area")
+    rudder_arm: float = result_field("rudder/arm")
+    tail: float = result_field("rudder/tail")
 
     @property
     def aft_of_tail(self) -> float:
@@ -60,35 +61,25 @@ class Analysis:
         radii = [e.turning_circle.radius for e in self.stable_turns]
         return float(np.mean(radii)) if radii else None
 
-    def to_dict(self) -> dict:
-        out = {
-            "U0": self.U0,
-            "thrust": self.thrust,
-            "x0_eigenvalues": [[float(e.real), float(e.imag)] for e in self.x0_eigenvalues],
-            "straight_line_stable": self.straight_line_stable,
-            "criteria": {"G_plus_J": self.G_plus_J, "GJ_minus_HI": self.GJ_minus_HI},
-            "equilibria": [e.to_dict() for e in self.equilibria],
-            "turning_radius": self.turning_radius,
-            "rudder": {"area": self.rudder_area, "arm": self.rudder_arm, "tail": self.tail,
-                       "aft_of_tail": self.aft_of_tail},
-        }
-        if self.current is not None:
-            uc = float(self.current.speed)
-            beta = float(self.current.direction)
-            cur = {"speed": uc, "direction_deg": math.degrees(beta)}
-            # Steady uniform current (Eq. 18): each stable turning circle drifts with the
-            # water, by Uc times its period per turn.
-            cur["drift_per_turn"] = [uc * e.turning_circle.period for e in self.stable_turns]
-            if self.straight_line_stable:
-                # Heading psi = 0: ground-referenced body velocity (U0 + Uc cos beta_c, Uc sin beta_c).
-                u = self.U0 + uc * math.cos(beta)
-                v = uc * math.sin(beta)
-                cur["straight_run_at_heading_0"] = {
-                    "ground_speed": math.hypot(u, v),
-                    "crab_angle_deg": math.degrees(math.atan2(v, u)),
-                }
-            out["current"] = cur
-        return out
+    def _current_effects(self) -> dict | None:
+        """What the current does to the paths (`to_dict`'s "current"), None without one."""
+        if self.current is None:
+            return None
+        uc = float(self.current.speed)
+        beta = float(self.current.direction)
+        cur = {"speed": uc, "direction_deg": math.degrees(beta)}
+        # Steady uniform current (Eq. 18): each stable turning circle drifts with the
+        # water, by Uc times its period per turn.
+        cur["drift_per_turn"] = [uc * e.turning_circle.period for e in self.stable_turns]
+        if self.straight_line_stable:
+            # Heading psi = 0: ground-referenced body velocity (U0 + Uc cos beta_c, Uc sin beta_c).
+            u = self.U0 + uc * math.cos(beta)
+            v = uc * math.sin(beta)
+            cur["straight_run_at_heading_0"] = {
+                "ground_speed": math.hypot(u, v),
+                "crab_angle_deg": math.degrees(math.atan2(v, u)),
+            }
+        return cur
 
 
 @eqx.filter_jit

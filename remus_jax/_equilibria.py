@@ -7,8 +7,8 @@ compiled `Model`; none restates the equations of motion.
 
 from __future__ import annotations
 
-import dataclasses
 import math
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -18,16 +18,16 @@ import optimistix as optx
 
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import batch_length, check, check_count, module_repr
+from ._misc import batch_length, check, check_count
 from ._model import Model
+from ._results import Record, complex_pairs, result_field
 from ._stability import as_model, jacobian
 from ._vehicle import Vehicle, check_deflection, check_vehicle
 
 __all__ = ["TurningCircle", "turning_circle", "classify", "Equilibrium", "default_starts", "find_equilibria"]
 
 
-@dataclasses.dataclass(frozen=True)
-class TurningCircle:
+class TurningCircle(Record):
     """The steady path of a turning equilibrium (Eq. 17).
 
     `radius` R = sqrt(us^2 + vs^2)/|rs| (m); `period` 2 pi/|rs| (s); `drift_angle`
@@ -38,13 +38,7 @@ class TurningCircle:
     radius: float
     period: float
     drift_angle: float
-    direction: str
-
-    def __repr__(self):
-        return module_repr(self)  # 10 significant digits; to_dict keeps them all
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+    direction: str = eqx.field(static=True)
 
 
 def turning_circle(state) -> TurningCircle | None:
@@ -93,8 +87,7 @@ def classify(eigs) -> tuple[str, bool]:
     return ("saddle-focus" if complex_pair else "saddle"), False
 
 
-@dataclasses.dataclass(frozen=True)
-class Equilibrium:
+class Equilibrium(Record):
     """An equilibrium (u, v, r) of the relative dynamics, with its linearisation.
 
     `eigenvalues` of the Jacobian (complex, 1/s); `kind` and `stable` from
@@ -102,33 +95,20 @@ class Equilibrium:
     the vector field there (m/s^2, rad/s^2).
     """
 
+    _ORDER: ClassVar[tuple] = ("u", "v", "r", "stable", "kind", "eigenvalues", "turning_circle", "residual")
+
     u: float
     v: float
     r: float
-    eigenvalues: tuple[complex, ...]
-    kind: str
+    eigenvalues: tuple[complex, ...] = result_field(("eigenvalues", complex_pairs))
+    kind: str = eqx.field(static=True)
     stable: bool
     turning_circle: TurningCircle | None
     residual: float
 
-    def __repr__(self):
-        return module_repr(self)
-
     @property
     def state(self) -> np.ndarray:
         return np.array([self.u, self.v, self.r])
-
-    def to_dict(self) -> dict:
-        return {
-            "u": self.u,
-            "v": self.v,
-            "r": self.r,
-            "stable": self.stable,
-            "kind": self.kind,
-            "eigenvalues": [[float(e.real), float(e.imag)] for e in self.eigenvalues],
-            "turning_circle": None if self.turning_circle is None else self.turning_circle.to_dict(),
-            "residual": self.residual,
-        }
 
 
 def _scaled_rates(s, args):

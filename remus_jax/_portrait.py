@@ -9,10 +9,10 @@ never hidden and never aborts the batch.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -25,6 +25,7 @@ from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
 from ._misc import as_states, check, check_count, check_memory, pad_to_multiple
 from ._model import Model, compile_model
+from ._results import Record, result_field
 from ._sharding import check_devices, device_map, gather, put
 from ._stability import jacobian_x0
 from ._vehicle import Vehicle, check_single
@@ -105,8 +106,7 @@ def equilibrium_label(e: Equilibrium) -> str:
     return f"({e.u:.3g}, {e.v:.3g}, {e.r:.3g}) {e.kind}"
 
 
-@dataclasses.dataclass(frozen=True)
-class PhasePortrait:
+class PhasePortrait(Record):
     """The fates of a batch of initial states (see `phase_portrait`).
 
     `initial`, `final` (n, 3) relative states; `status` (n,) per trajectory
@@ -119,12 +119,12 @@ class PhasePortrait:
 
     initial: np.ndarray
     final: np.ndarray
-    status: np.ndarray
+    status: np.ndarray = result_field(status=True)
     fate: np.ndarray
     equilibria: tuple[Equilibrium, ...]
-    labels: tuple[str, ...]
+    labels: tuple[str, ...] = eqx.field(static=True)
     t1: float
-    t_settled: np.ndarray | None = None
+    t_settled: np.ndarray | None = result_field(optional=True, default=None)
 
     @property
     def failed(self) -> int:

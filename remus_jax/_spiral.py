@@ -21,6 +21,7 @@ march serves the spiral curve and Fig. 14.
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import equinox as eqx
 import jax
@@ -31,6 +32,7 @@ from ._continuation import Branch, PseudoArclength, continuation, switch_branch
 from ._equilibria import _scaled_rates, find_equilibria, turning_circle
 from ._errors import ParameterError
 from ._model import _compile, compile_model
+from ._results import Record, derived, result_field
 from ._vehicle import Vehicle, check_single, scale_rudder
 
 __all__ = [
@@ -78,7 +80,7 @@ def _deg(x):
 # Results
 
 
-class SpiralFold(eqx.Module):
+class SpiralFold(Record):
     """A fold of the spiral curve: a steady turn where dr(r) turns back (a saddle-node).
 
     `rudder` the rudder angle (rad; `rudder_deg` in degrees); `state` (u, v, r) there
@@ -89,10 +91,10 @@ class SpiralFold(eqx.Module):
     `to_dict()` the fold with its angle in degrees.
     """
 
-    rudder: float
-    state: np.ndarray
-    residual: float
-    sigma_min: float
+    rudder: float = result_field(("rudder_deg", "deg"))
+    state: np.ndarray = result_field(("r", lambda s: s[2]), ("u", lambda s: s[0]), ("v", lambda s: s[1]))
+    residual: float = result_field(None)
+    sigma_min: float = result_field(None)
     converged: bool
 
     @property
@@ -110,10 +112,6 @@ class SpiralFold(eqx.Module):
     @property
     def r(self) -> float:
         return float(self.state[2])
-
-    def to_dict(self) -> dict:
-        return {"rudder_deg": self.rudder_deg, "r": self.r, "u": self.u, "v": self.v,
-                "converged": self.converged}
 
     def __repr__(self) -> str:
         return (f"SpiralFold(rudder_deg={self.rudder_deg:.10g}, u={self.u:.10g}, v={self.v:.10g}, "
@@ -145,7 +143,7 @@ class SpiralBranch(eqx.Module):
                 f"{self.rudder_deg[-1]:.6g}, r {self.r[0]:.6g} -> {self.r[-1]:.6g})")
 
 
-class SpiralCurve(eqx.Module):
+class SpiralCurve(Record):
     """The spiral curve of a vehicle at a thrust: its steady turns against the rudder angle;
     or the curves of a batch of vehicles (`spiral_curve` of a batch), `curves[i]` the
     curve of vehicle i (`len(curves)` of them; iterating gives each).
@@ -182,16 +180,20 @@ class SpiralCurve(eqx.Module):
     `branches()`, `to_dict()`) ask for one: index the batch first.
     """
 
-    rudder: np.ndarray
-    state: np.ndarray
-    stable: np.ndarray
-    radius: np.ndarray
-    piece: np.ndarray
+    _DERIVED: ClassVar[tuple] = ("loop_width_deg", "ok")
+    _ORDER: ClassVar[tuple] = ("folds", "loop_width_deg", "rudder_bounds_deg", "U0", "status", "ok", "curve")
+
+    rudder: np.ndarray = result_field(("curve/rudder_deg", "deg"))
+    state: np.ndarray = result_field(("curve/u", lambda s: s[:, 0]), ("curve/v", lambda s: s[:, 1]),
+                                     ("curve/r", lambda s: s[:, 2]))
+    stable: np.ndarray = result_field("curve/stable")
+    radius: np.ndarray = result_field(None)
+    piece: np.ndarray = result_field("curve/piece")
     folds: tuple[SpiralFold, ...]
-    rudder_bounds: tuple[float, float]
-    thrust: float
+    rudder_bounds: tuple[float, float] = result_field(("rudder_bounds_deg", "deg"))
+    thrust: float = result_field(None)
     U0: float
-    marches: tuple[Branch | None, ...]
+    marches: tuple[Branch | None, ...] = result_field(None)
     status: tuple[str, ...]
 
     @property
@@ -308,17 +310,9 @@ class SpiralCurve(eqx.Module):
         """JSON-ready: the folds, the loop width, the bounds (degrees) and the statuses;
         with `points`, also the curve (rudder_deg, u, v, r, stable, piece)."""
         self._one("to_dict()")
-        out = {
-            "folds": [f.to_dict() for f in self.folds],
-            "loop_width_deg": self.loop_width_deg,
-            "rudder_bounds_deg": [float(_deg(b)) for b in self.rudder_bounds],
-            "U0": self.U0,
-            "status": list(self.status),
-            "ok": self.ok,
-        }
-        if points:
-            out["curve"] = {"rudder_deg": self.rudder_deg.tolist(), "u": self.u.tolist(), "v": self.v.tolist(),
-                            "r": self.r.tolist(), "stable": self.stable.tolist(), "piece": self.piece.tolist()}
+        out = super().to_dict()
+        if not points:
+            del out["curve"]
         return out
 
     def __repr__(self) -> str:
@@ -560,20 +554,23 @@ def _radius(state) -> float:
 # Fig. 14: equilibria against the rudder arm or area scale
 
 
-class DiagramBranch(eqx.Module):
+class DiagramBranch(Record):
     """A branch of a `BifurcationDiagram`: `scale` (m,) the rudder scale, `state` (m, 3)
     the equilibria (u, v, r) (m/s, m/s, rad/s), `stable` (m,), `label` "straight" (x0),
     "starboard" (r > 0), "port" (r < 0) or "turn" (both), `status` the continuation's
     status and `branch` its `Branch` (x = nu/U0, p the scale). A branch switched onto
     at a branch point starts at that point (marked not stable: F_x is singular there),
-    then follows `branch`, which starts a step `eps` away from it."""
+    then follows `branch`, which starts a step `eps` away from it. `to_dict()`: the
+    label, the status and the numbers of points and of stable points."""
 
-    scale: np.ndarray
-    state: np.ndarray
-    stable: np.ndarray
+    _DERIVED: ClassVar[tuple] = (derived("points", len), derived("stable_points", lambda b: int(b.stable.sum())))
+
+    scale: np.ndarray = result_field(None)
+    state: np.ndarray = result_field(None)
+    stable: np.ndarray = result_field(None)
     label: str
     status: str
-    branch: Branch
+    branch: Branch = result_field(None)
 
     def __len__(self) -> int:
         return int(self.scale.shape[0])
@@ -583,7 +580,7 @@ class DiagramBranch(eqx.Module):
                 f"{self.scale.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
 
 
-class BifurcationDiagram(eqx.Module):
+class BifurcationDiagram(Record):
     """Fig. 14: the forward equilibria against the rudder arm or area scale, by
     continuation through the pitchfork.
 
@@ -596,21 +593,19 @@ class BifurcationDiagram(eqx.Module):
     on a bound of the scale.
     """
 
+    _DERIVED: ClassVar[tuple] = ("ok",)
+    _ORDER: ClassVar[tuple] = ("which", "bounds", "critical", "branches", "ok")
+
     which: str
     bounds: tuple[float, float]
     branches: tuple[DiagramBranch, ...]
     critical: float | None
-    critical_state: np.ndarray | None
-    U0: float
+    critical_state: np.ndarray | None = result_field(None)
+    U0: float = result_field(None)
 
     @property
     def ok(self) -> bool:
         return all(b.status == "p_bound" for b in self.branches)
-
-    def to_dict(self) -> dict:
-        return {"which": self.which, "bounds": list(self.bounds), "critical": self.critical,
-                "branches": [{"label": b.label, "status": b.status, "points": len(b),
-                              "stable_points": int(b.stable.sum())} for b in self.branches], "ok": self.ok}
 
     def __repr__(self) -> str:
         crit = "None" if self.critical is None else f"{self.critical:.12g}"

@@ -36,8 +36,7 @@ uses `turn_rows` and `diameter_of_ratios` from here for that.
 
 from __future__ import annotations
 
-import math
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -47,8 +46,9 @@ import numpy as np
 from ._equilibria import newton_root
 from ._errors import ParameterError
 from ._fields import rates
-from ._misc import batch_shape, check, concrete, float_array, module_repr, show
+from ._misc import batch_shape, check, concrete, float_array, show
 from ._model import Model, _compile, compile_model
+from ._results import Result, result_field
 from ._stability import hurwitz_stable, jacobian
 from ._status import Status
 from ._vehicle import DEFAULT_SPEED, Vehicle, check_deflection, check_vehicle
@@ -158,7 +158,7 @@ def turn_rows(vehicle: Vehicle, y, rudder, stall: bool):
     return _rows(y, (_design_model(vehicle, stall), rudder))
 
 
-class SteadyTurn(eqx.Module):
+class SteadyTurn(Result):
     """The steady turn at a fixed rudder angle (arrays; a leading axis for a batch).
 
     `rudder` the rudder angle (rad); `state` (..., 3) the steady (u, v, r) (m/s, m/s,
@@ -168,31 +168,17 @@ class SteadyTurn(eqx.Module):
     (the numbers of an item whose status is not `success` mean nothing).
     """
 
-    rudder: Any
-    state: Any
-    diameter: Any
-    diameter_over_length: Any
-    status: Any
+    _SINGLE: ClassVar[bool] = True
 
-    def __repr__(self):
-        return module_repr(self)
+    rudder: Any = result_field(("rudder_deg", "deg"))
+    state: Any = result_field(("u", lambda s: s[0]), ("v", lambda s: s[1]), ("r", lambda s: s[2]))
+    diameter: Any = result_field(valid="status")
+    diameter_over_length: Any = result_field(valid="status")
+    status: Any = result_field(status=True)
 
     @property
     def ok(self):
         return self.status == _SUCCESS
-
-    def to_dict(self) -> dict:
-        if np.ndim(self.diameter) != 0:
-            raise ParameterError("turn", "to_dict takes a single steady turn, not a batch")
-        ok = bool(self.ok)
-        u, v, r = (float(x) for x in np.asarray(self.state))
-        return {
-            "rudder_deg": math.degrees(float(self.rudder)),
-            "u": u, "v": v, "r": r,
-            "diameter": float(self.diameter) if ok else None,
-            "diameter_over_length": float(self.diameter_over_length) if ok else None,
-            "status": Status(int(self.status)).name,
-        }
 
 
 @eqx.filter_jit

@@ -50,10 +50,9 @@ margin), and reports all three, with whether each vehicle is straight-line stabl
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
-from typing import Any, Callable
+from typing import Any, Callable, ClassVar
 
 import equinox as eqx
 import jax
@@ -64,7 +63,8 @@ import optax
 from .._current import Current
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Vmap
-from .._misc import concrete, float_array, module_repr, show
+from .._misc import concrete, float_array, show
+from .._results import Record, Result, derived, result_field
 from .._stability import forward_speed, stability_margin
 from .._status import status_counts
 from .._vehicle import Vehicle, check_single, scale_rudder
@@ -194,7 +194,12 @@ def _check_params(params, controller) -> None:
 # The cost
 
 
-class ClosedLoopCost(eqx.Module):
+def _failures(status) -> dict:
+    """The failed samples by status name (the counts of every code but success)."""
+    return {k: c for k, c in status_counts(status).items() if k != "success"}
+
+
+class ClosedLoopCost(Result):
     """What `closed_loop_cost` returns (jax arrays; n samples).
 
     - `cost`: J = `tracking` + weight `effort` + size_weight `size` (module docstring).
@@ -208,30 +213,18 @@ class ClosedLoopCost(eqx.Module):
     - `failed`: the number of samples left out (status != 0).
     """
 
+    _SHAPE_FIELD: ClassVar[str] = "cost"
+    _SINGLE: ClassVar[bool] = True
+    _ORDER: ClassVar[tuple] = ("cost", "tracking", "effort", "size", "samples", "failed", "failures")
+
     cost: Any
     tracking: Any
     effort: Any
     size: Any
-    sample_tracking: Any
-    sample_effort: Any
-    status: Any
+    sample_tracking: Any = result_field(None)
+    sample_effort: Any = result_field(None)
+    status: Any = result_field(("samples", np.size), ("failures", _failures))
     failed: Any
-
-    def __repr__(self):
-        return module_repr(self)
-
-    def to_dict(self) -> dict:
-        """The scalars as floats and the failures by status name (JSON-able)."""
-        status = np.asarray(self.status)
-        return {
-            "cost": float(self.cost),
-            "tracking": float(self.tracking),
-            "effort": float(self.effort),
-            "size": float(self.size),
-            "samples": int(status.size),
-            "failed": int(self.failed),
-            "failures": {k: c for k, c in status_counts(status).items() if k != "success"},
-        }
 
 
 def _time_mean(x, ts):
@@ -436,8 +429,7 @@ def _value_and_grad(z, free, fixed, vehicle, thrust, controller, currents, y0, t
 _value_and_grad_jit = eqx.filter_jit(_value_and_grad)
 
 
-@dataclasses.dataclass(frozen=True)
-class CodesignRun:
+class CodesignRun(Record):
     """One optimisation of `codesign` (numpy arrays and floats).
 
     - `name`: "codesign" (rudder and gains together), "gains_only" (the gains alone at the
@@ -455,38 +447,22 @@ class CodesignRun:
     - `wall_s`: the run's wall time (s).
     """
 
-    name: str
-    free: tuple
-    param_names: tuple
+    name: str = eqx.field(static=True)
+    free: tuple = eqx.field(static=True)
+    param_names: tuple = result_field(None, static=True)
     params: dict
     cost: ClosedLoopCost
     start_cost: ClosedLoopCost
     history: Any
     history_failed: Any
-    history_params: Any
+    history_params: Any = result_field(None)
     best_step: int
     stability_margin: float
     straight_line_stable: bool
     wall_s: float
 
-    def to_dict(self) -> dict:
-        return {
-            "name": self.name,
-            "free": list(self.free),
-            "params": {k: float(v) for k, v in self.params.items()},
-            "cost": self.cost.to_dict(),
-            "start_cost": self.start_cost.to_dict(),
-            "history": [float(x) for x in np.asarray(self.history)],
-            "history_failed": [int(x) for x in np.asarray(self.history_failed)],
-            "best_step": int(self.best_step),
-            "stability_margin": float(self.stability_margin),
-            "straight_line_stable": bool(self.straight_line_stable),
-            "wall_s": float(self.wall_s),
-        }
 
-
-@dataclasses.dataclass(frozen=True)
-class CodesignResult:
+class CodesignResult(Record):
     """What `codesign` returns: the co-design and the two comparisons, each a `CodesignRun`.
 
     - `codesign`: the rudder (area, arm) and the gains optimised together, from the
@@ -501,9 +477,19 @@ class CodesignResult:
     the latter's cost (negative: stability costs).
     """
 
-    codesign: CodesignRun
-    gains_only: CodesignRun
-    passive_stable: CodesignRun
+    _DERIVED: ClassVar[tuple] = (
+        derived("runs", lambda r: r.runs()),
+        derived("answer/stability_pays", lambda r: r.stability_pays),
+        derived("answer/saving_passive_vs_gains_only", lambda r: r.saving),
+        derived("answer/codesign_vs_gains_only", lambda r: r._codesign_saving()),
+        derived("answer/codesign_straight_line_stable", lambda r: bool(r.codesign.straight_line_stable)),
+        derived("answer/codesign_stability_margin", lambda r: float(r.codesign.stability_margin)),
+    )
+    _ORDER: ClassVar[tuple] = ("settings", "passive_design", "runs", "answer")
+
+    codesign: CodesignRun = result_field(None)
+    gains_only: CodesignRun = result_field(None)
+    passive_stable: CodesignRun = result_field(None)
     passive_design: Any
     settings: dict
 
@@ -531,21 +517,10 @@ class CodesignResult:
     def runs(self) -> dict:
         return {r.name: r for r in (self.codesign, self.gains_only, self.passive_stable)}
 
-    def to_dict(self) -> dict:
-        """A JSON-able summary: the settings, each run, and the answer."""
-        cd = float(self.codesign.cost.cost)
-        return {
-            "settings": self.settings,
-            "passive_design": self.passive_design.to_dict(),
-            "runs": {name: r.to_dict() for name, r in self.runs().items()},
-            "answer": {
-                "stability_pays": self.stability_pays,
-                "saving_passive_vs_gains_only": self.saving,
-                "codesign_vs_gains_only": (float(self.gains_only.cost.cost) - cd) / float(self.gains_only.cost.cost),
-                "codesign_straight_line_stable": bool(self.codesign.straight_line_stable),
-                "codesign_stability_margin": float(self.codesign.stability_margin),
-            },
-        }
+    def _codesign_saving(self) -> float:
+        """The co-design's saving over the gains alone, as a fraction of the latter's cost."""
+        g = float(self.gains_only.cost.cost)
+        return (g - float(self.codesign.cost.cost)) / g
 
 
 def _check_bounds(bounds, names):

@@ -38,7 +38,7 @@ diameter comes from the ratios v/u and r L/u (`remus_jax._turning`), so there is
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -46,11 +46,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
-from .._misc import module_repr, number_array
-from .._status import Status
+from .._misc import number_array
+from .._results import Record, derived, result_field
 from .._vehicle import Vehicle, check_single
 from ._optimiser import AugmentedLagrangian, KKTNewton
-from ._rudder import _RESULT_METHODS, DESIGN_CONSTRAINTS, DesignResult, _objective_fn, _prepare, optimise_rudder
+from ._rudder import DesignResult, _objective_fn, _prepare, optimise_rudder
 
 __all__ = ["FRONT_FAMILIES", "DesignFront", "design_front"]
 
@@ -58,9 +58,12 @@ __all__ = ["FRONT_FAMILIES", "DesignFront", "design_front"]
 FRONT_FAMILIES = ("area", "arm", "combined")
 _SWEPT = ("margin", "max_turning_diameter")
 _COMBINED_OBJECTIVES = ("relative", "log", "weighted")
+# What `DesignFront.to_dict` writes of each point, in this order.
+_POINT_KEYS = ("margin", "max_turning_diameter", "area_scale", "arm_scale", "change", "margin_achieved",
+               "turning_diameter", "turning_status", "feasible", "converged", "method", "active_constraints")
 
 
-class DesignFront(eqx.Module):
+class DesignFront(Record):
     """The least-change designs of `design_front` on one grid, per family.
 
     `designs` one batched `DesignResult` per family (`families`, in that order), each
@@ -76,14 +79,16 @@ class DesignFront(eqx.Module):
       0), `feasible`, `converged`.
     """
 
-    designs: tuple
-    change: Any
-    families: tuple = eqx.field(static=True)
+    _DERIVED: ClassVar[tuple] = (
+        derived("turning_rudder_deg", lambda f: math.degrees(float(np.reshape(np.asarray(f.turning_rudder), (-1,))[0]))),
+        derived("families", lambda f: f._points()),
+    )
+
+    designs: tuple = result_field(None)
+    change: Any = result_field(None)
+    families: tuple = result_field(None, static=True)
     swept: str = eqx.field(static=True)
     objective: str = eqx.field(static=True)
-
-    def __repr__(self):
-        return module_repr(self)
 
     def family(self, name: str) -> DesignResult:
         """The batched `DesignResult` of family `name`."""
@@ -105,37 +110,17 @@ class DesignFront(eqx.Module):
     feasible = property(lambda self: self._stack("feasible"))
     converged = property(lambda self: self._stack("converged"))
 
-    def to_dict(self) -> dict:
-        """JSON-ready: per family, one entry per point (margins and diameters in body
-        lengths; a diameter whose steady turn was not solved, or an unconstrained
-        limit, is null)."""
-
-        def number(x):
-            x = float(x)
-            return x if math.isfinite(x) else None
-
-        out = {"swept": self.swept, "objective": self.objective,
-               "turning_rudder_deg": math.degrees(float(np.reshape(np.asarray(self.turning_rudder), (-1,))[0])),
-               "families": {}}
-        for f, (name, d) in enumerate(zip(self.families, self.designs)):
-            a = {k: np.asarray(getattr(d, k)) for k in ("margin", "max_turning_diameter", "area_scale", "arm_scale",
-                                                         "margin_achieved", "turning_diameter", "turning_status",
-                                                         "feasible", "converged", "method", "active")}
-            change = np.asarray(self.change[f])
-            out["families"][name] = [{
-                "margin": float(a["margin"][i]),
-                "max_turning_diameter": number(a["max_turning_diameter"][i]),
-                "area_scale": float(a["area_scale"][i]),
-                "arm_scale": float(a["arm_scale"][i]),
-                "change": float(change[i]),
-                "margin_achieved": float(a["margin_achieved"][i]),
-                "turning_diameter": float(a["turning_diameter"][i]) if int(a["turning_status"][i]) == 0 else None,
-                "turning_status": Status(int(a["turning_status"][i])).name,
-                "feasible": bool(a["feasible"][i]),
-                "converged": bool(a["converged"][i]),
-                "method": _RESULT_METHODS[int(a["method"][i])],
-                "active_constraints": [c for c, on in zip(DESIGN_CONSTRAINTS, a["active"][i]) if on],
-            } for i in range(a["margin"].shape[0])]
+    def _points(self) -> dict:
+        """`to_dict`'s "families": per family, one entry per point, the keys of `_POINT_KEYS`
+        as `DesignResult.to_dict` writes them (a diameter whose steady turn was not solved,
+        or an unconstrained limit, null) and the front's `change`."""
+        out = {}
+        for name, d, change in zip(self.families, jax.device_get(self.designs), np.asarray(self.change)):
+            points = []
+            for i in range(change.shape[0]):
+                p = dict(d[i].to_dict(), change=float(change[i]))
+                points.append({k: p[k] for k in _POINT_KEYS})
+            out[name] = points
         return out
 
 

@@ -54,8 +54,7 @@ returned with `feasible` and `converged` False.
 
 from __future__ import annotations
 
-import math
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -64,9 +63,8 @@ import numpy as np
 import optimistix as optx
 
 from .._errors import ParameterError
-from .._misc import module_repr
+from .._results import Result, finite_or_none, result_field
 from .._stability import margin_constraints, stability_margin
-from .._status import Status
 from .._turning import diameter_of_ratios, turn_ratios, turn_rows
 from .._vehicle import Vehicle, check_single, scale_rudder
 from ._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
@@ -84,7 +82,7 @@ _ACTIVE = 1e-7  # a constraint (relative to D for the diameter) or bound (of the
 _MASKS = np.array([[(j >> b) & 1 for b in range(3)] for j in range(8)], dtype=bool)  # every active set of g
 
 
-class MovableDesign(eqx.Module):
+class MovableDesign(Result):
     """A movable-rudder design from `movable_rudder` (scalar arrays).
 
     `area_scale` (one area for both positions), `cruise_arm_scale`,
@@ -109,35 +107,36 @@ class MovableDesign(eqx.Module):
     bound in force (`max_boom`), `max_boom` (m; inf without a geometric bound).
     """
 
+    _SHAPE_FIELD: ClassVar[str] = "area_scale"
+    _SINGLE: ClassVar[bool] = True
+
     area_scale: Any
-    cruise_arm_scale: Any
-    manoeuvre_arm_scale: Any
     area: Any
-    cruise_arm: Any
-    manoeuvre_arm: Any
     change: Any
     margin: Any
     max_turning_diameter: Any
-    turning_rudder: Any
-    cruise_margin: Any
-    manoeuvre_margin: Any
-    cruise_turning_diameter: Any
-    manoeuvre_turning_diameter: Any
-    cruise_turning_status: Any
-    manoeuvre_turning_status: Any
+    turning_rudder: Any = result_field(("turning_rudder_deg", "deg"))
+    cruise_arm_scale: Any = result_field("cruise/arm_scale")
+    cruise_arm: Any = result_field("cruise/arm")
+    cruise_aft_of_tail: Any = result_field("cruise/aft_of_tail")
+    cruise_margin: Any = result_field("cruise/margin", ("cruise/straight_line_stable", lambda m: m > 0))
+    cruise_turning_diameter: Any = result_field("cruise/turning_diameter", valid="cruise_turning_status")
+    cruise_turning_status: Any = result_field("cruise/turning_status", status=True)
+    manoeuvre_arm_scale: Any = result_field("manoeuvre/arm_scale")
+    manoeuvre_arm: Any = result_field("manoeuvre/arm")
+    manoeuvre_aft_of_tail: Any = result_field("manoeuvre/aft_of_tail")
+    manoeuvre_margin: Any = result_field("manoeuvre/margin", ("manoeuvre/straight_line_stable", lambda m: m > 0))
+    manoeuvre_turning_diameter: Any = result_field("manoeuvre/turning_diameter", valid="manoeuvre_turning_status")
+    manoeuvre_turning_status: Any = result_field("manoeuvre/turning_status", status=True)
     feasible: Any
     converged: Any
-    method: Any
+    method: Any = result_field(("method", lambda m: DESIGN_METHODS[int(m)]))
     iterations: Any
-    active: Any
+    active: Any = result_field(("active_constraints", lambda a: [c for c, on in zip(MOVABLE_CONSTRAINTS, np.asarray(a))
+                                                                 if on]))
     tail: Any
-    cruise_aft_of_tail: Any
-    manoeuvre_aft_of_tail: Any
     arm_scale_upper: Any
-    max_boom: Any
-
-    def __repr__(self):
-        return module_repr(self)
+    max_boom: Any = result_field(("max_boom", finite_or_none))
 
     def vehicles(self, vehicle: Vehicle):
         """`(cruise, manoeuvre)`: `vehicle` with its rudder in each position (its nominal
@@ -145,43 +144,6 @@ class MovableDesign(eqx.Module):
         a = float(self.area_scale)
         return (scale_rudder(vehicle, area_scale=a, arm_scale=float(self.cruise_arm_scale)),
                 scale_rudder(vehicle, area_scale=a, arm_scale=float(self.manoeuvre_arm_scale)))
-
-    def to_dict(self) -> dict:
-        if np.ndim(self.area_scale) != 0:
-            raise ParameterError("result", "to_dict takes a single design")
-
-        def mode(name):
-            status = int(getattr(self, f"{name}_turning_status"))
-            m = float(getattr(self, f"{name}_margin"))
-            return {
-                "arm_scale": float(getattr(self, f"{name}_arm_scale")),
-                "arm": float(getattr(self, f"{name}_arm")),
-                "aft_of_tail": float(getattr(self, f"{name}_aft_of_tail")),
-                "margin": m,
-                "straight_line_stable": m > 0,
-                "turning_diameter": float(getattr(self, f"{name}_turning_diameter")) if status == 0 else None,
-                "turning_status": Status(status).name,
-            }
-
-        boom = float(self.max_boom)
-        return {
-            "area_scale": float(self.area_scale),
-            "area": float(self.area),
-            "change": float(self.change),
-            "margin": float(self.margin),
-            "max_turning_diameter": float(self.max_turning_diameter),
-            "turning_rudder_deg": math.degrees(float(self.turning_rudder)),
-            "cruise": mode("cruise"),
-            "manoeuvre": mode("manoeuvre"),
-            "feasible": bool(self.feasible),
-            "converged": bool(self.converged),
-            "method": DESIGN_METHODS[int(self.method)],
-            "iterations": int(self.iterations),
-            "active_constraints": [c for c, on in zip(MOVABLE_CONSTRAINTS, np.asarray(self.active)) if on],
-            "tail": float(self.tail),
-            "arm_scale_upper": float(self.arm_scale_upper),
-            "max_boom": boom if math.isfinite(boom) else None,
-        }
 
 
 class _Problem(eqx.Module):

@@ -93,7 +93,7 @@ import optimistix as optx
 
 from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
-from .._results import Result, fields_dict
+from .._results import Result, fields_dict, finite_or_none
 from .._sharding import shard_batch
 from .._stability import margin_constraints, stability_margin
 from .._status import Status
@@ -209,7 +209,7 @@ class DesignResult(Result):
         violated = [] if float(self.margin_achieved) >= float(self.margin) else ["margin"]
         if math.isfinite(dmax) and not (turned and diameter <= dmax * (1 + _ACTIVE_DIAMETER)):
             violated.append("turning_diameter")
-        finite = lambda name: lambda v: {name: float(v) if math.isfinite(float(v)) else None}  # noqa: E731
+        finite = lambda name: lambda v: {name: finite_or_none(v)}  # noqa: E731
         return fields_dict(self, {
             "method": lambda v: {"method": _RESULT_METHODS[int(v)]},
             "path": lambda v: {"path": np.asarray(v)[:rows].tolist()},

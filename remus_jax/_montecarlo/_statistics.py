@@ -3,7 +3,6 @@ track (computed inside the compiled run) and the run's summary with confidence i
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 
@@ -11,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._integrate._status import INTEGRATION_CODES, LEFT_BOUNDS, NON_FINITE, SUCCESS
+from .._results import Record, result_field
 from .._status import status_counts
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
@@ -69,8 +69,7 @@ def fields_of(config: dict) -> tuple:
     return FIELDS + CONTROL_FIELDS if config.get("controller") else FIELDS
 
 
-@dataclasses.dataclass(frozen=True)
-class MonteCarloResult:
+class MonteCarloResult(Record):
     """Per-sample statistics of a Monte Carlo run (arrays of shape (n,)) and their summary.
 
     `final_x`, `final_y` (m) the final earth-frame position (every sample starts at the
@@ -112,7 +111,7 @@ class MonteCarloResult:
     line_deviation: np.ndarray
     cross_track: np.ndarray
     in_corridor: np.ndarray
-    status: np.ndarray
+    status: np.ndarray = result_field(status=True)
     current_speed: np.ndarray
     current_direction: np.ndarray
     corridor: float
