@@ -9,6 +9,7 @@ import equinox as eqx
 import jax
 import numpy as np
 
+from . import _aot
 from ._current import Current, check_steady_current
 from ._equilibria import Equilibrium, find_equilibria
 from ._misc import module_repr
@@ -93,8 +94,10 @@ class Analysis:
 
 @eqx.filter_jit
 def _x0_verdict(model):
-    # Eq. 14's eigenvalues and Eq. 15 in one compiled program (not one per operation).
-    return eigenvalues(jacobian_x0(model)), criteria_of(model.coefficients)
+    # Eq. 14's eigenvalues and Eq. 15 in one compiled program (not one per operation), as
+    # a tuple of arrays (what an exported program returns: remus_jax._aot).
+    crit = criteria_of(model.coefficients)
+    return eigenvalues(jacobian_x0(model)), crit.G_plus_J, crit.GJ_minus_HI, crit.stable
 
 
 def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=None) -> Analysis:
@@ -112,15 +115,15 @@ def analyse(vehicle: Vehicle, thrust, *, current: Current | None = None, starts=
     check_single(vehicle, "analyse")
     check_steady_current(current)
     model = compile_model(vehicle, thrust)
-    ev, crit = jax.device_get(_x0_verdict(model))
+    ev, G_plus_J, GJ_minus_HI, stable = jax.device_get(_aot.call("x0_verdict", _x0_verdict, model))
     ev = tuple(sorted((complex(e) for e in ev), key=lambda e: (-e.real, -e.imag)))
     return Analysis(
         U0=float(model.U0),
         thrust=float(model.thrust),
         x0_eigenvalues=ev,
-        straight_line_stable=bool(crit.stable),
-        G_plus_J=float(crit.G_plus_J),
-        GJ_minus_HI=float(crit.GJ_minus_HI),
+        straight_line_stable=bool(stable),
+        G_plus_J=float(G_plus_J),
+        GJ_minus_HI=float(GJ_minus_HI),
         equilibria=tuple(find_equilibria(model, starts=starts)),
         current=current,
         rudder_area=float(vehicle.rudder.area),

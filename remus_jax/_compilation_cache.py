@@ -11,7 +11,10 @@ back instead of compiling it again (docs/usage.md, "Compilation and its cache"):
 
 The cache is JAX's (`jax_compilation_cache_dir`): keyed by the program, the JAX and XLA
 versions and the machine, so a stale entry is never used; deleting the folder is always
-safe. `remus-jax` enables it for every command.
+safe. `remus-jax` enables it for every command. Beside JAX's entries, its `aot/` folder
+keeps the main programs exported (`remus_jax._aot`: a later process calls them without
+tracing their Python again), keyed by remus_jax's source, the libraries' versions and the
+arguments' shapes; switched on and off with the cache.
 """
 
 from __future__ import annotations
@@ -86,4 +89,9 @@ def enable_compilation_cache(path=None, *, progress=None) -> str | None:
     # and reading one back costs less than compiling it.
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # The command's main programs exported beside it (remus_jax._aot): a warm run calls
+    # them without tracing their Python again.
+    from . import _aot
+
+    _aot.enable(d)
     return str(d)

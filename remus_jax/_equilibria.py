@@ -14,8 +14,8 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
+from . import _aot
 from ._errors import ParameterError
 from ._fields import rates
 from ._misc import batch_length, check, check_count, module_repr
@@ -147,6 +147,8 @@ def newton_root(fn, y0, args, rtol, atol, max_steps):
 
     **Returns:** `(root, converged)`, converged when Newton succeeded with a finite root.
     """
+    import optimistix as optx  # here, not at the top: a program read back (remus_jax._aot) needs none of it
+
     sol = optx.root_find(fn, optx.Newton(rtol=rtol, atol=atol), y0, args=args, max_steps=max_steps, throw=False)
     return sol.value, (sol.result == optx.RESULTS.successful) & jnp.all(jnp.isfinite(sol.value))
 
@@ -243,7 +245,7 @@ def find_equilibria(
     rudder = _check_rudder(rudder)
     max_steps = check_count("max_steps", max_steps)
     if n is None:
-        arrays = _solve_from_starts(model, starts, rudder, rtol, atol, max_steps)
+        arrays = _aot.call("solve_starts", _solve_from_starts, model, starts, rudder, rtol, atol, max_steps)
         return _collect(model, *(np.asarray(a) for a in arrays), dedup_tol=dedup_tol)
     arrays = [np.asarray(a) for a in _solve_from_starts_batch(model, starts, rudder, rtol, atol, max_steps)]
     return [_collect(jax.tree.map(lambda x: x[i], model), *(a[i] for a in arrays), dedup_tol=dedup_tol)

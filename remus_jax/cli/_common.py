@@ -211,13 +211,22 @@ def vehicle(args):
     return (scaled(v, args) if hasattr(args, "arm_scale") else v), label
 
 
+def default_speed() -> float:
+    """`rj.tables.DEFAULT_SPEED`, read where it is defined: `remus_jax.tables` imports every
+    subpackage's tables (diffrax, optax and scipy with them), which a command such as
+    `analyse` does not otherwise need."""
+    from remus_jax._vehicle import DEFAULT_SPEED
+
+    return DEFAULT_SPEED
+
+
 def thrust(args, vehicle) -> float:
     """--thrust, or the thrust of --speed (default `rj.tables.DEFAULT_SPEED`)."""
     import remus_jax as rj
 
     if args.thrust is not None:
         return args.thrust
-    return float(rj.thrust_for_speed(vehicle, rj.tables.DEFAULT_SPEED if args.speed is None else args.speed))
+    return float(rj.thrust_for_speed(vehicle, default_speed() if args.speed is None else args.speed))
 
 
 def speed(args, vehicle, thrust) -> float:
@@ -229,7 +238,7 @@ def speed(args, vehicle, thrust) -> float:
 
     if args.thrust is not None:
         return float(rj.forward_speed(vehicle, thrust))
-    return float(rj.tables.DEFAULT_SPEED if args.speed is None else args.speed)
+    return float(default_speed() if args.speed is None else args.speed)
 
 
 def current(args):
