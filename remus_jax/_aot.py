@@ -83,14 +83,14 @@ def _source_stamp() -> str:
     return _stamp
 
 
-def _key(name, treedef, static, avals) -> str:
+def _key(name, treedef, static, avals, out) -> str:
     import jax
 
     config = {k: str(getattr(jax.config, k, None)) for k in
               ("jax_enable_x64", "jax_default_matmul_precision", "jax_numpy_dtype_promotion",
                "jax_numpy_rank_promotion", "jax_default_prng_impl")}
     text = json.dumps([_FORMAT, name, _source_stamp(), config, jax.default_backend(), str(treedef),
-                       [repr(s) for s in static], [_aval(a) for a in avals]])
+                       [repr(s) for s in static], [_aval(a) for a in avals], str(out)])
     if re.search(r" at 0x[0-9a-fA-F]+", text):  # an object named by its address: no stable key
         raise ValueError("no stable key")
     return hashlib.sha256(text.encode()).hexdigest()[:40]
@@ -115,24 +115,30 @@ def _is_array(x) -> bool:
     return isinstance(x, (jax.Array, np.ndarray, np.generic))
 
 
-def call(name: str, fun, *args):
-    """`fun(*args)` (an `eqx.filter_jit` function returning a tuple of arrays), through its exported
-    program when enabled: read back from the folder, or exported, saved and called.
-    Arrays among `args` (JAX or numpy) are the program's inputs; every other leaf (Python
-    numbers, None, an equinox Module's static fields) is part of the program, as `fun`'s
-    jit treats it."""
+def call(name: str, fun, *args, out=None):
+    """`fun(*args)` (an `eqx.filter_jit` function), through its exported program when
+    enabled: read back from the folder, or exported, saved and called.
+
+    Arrays among `args` (JAX or numpy, on one device) are the program's inputs; every
+    other leaf (Python numbers, None, an equinox Module's static fields) is part of the
+    program, as `fun`'s jit treats it. `fun` returns a tuple of arrays, or, with `out`
+    (the `PyTreeDef` of what it returns, known to the caller without tracing), any pytree
+    of arrays of that structure; a program whose output has another structure is not
+    exported (it runs as it is)."""
     if _folder is None:
         return fun(*args)
     import jax
 
     leaves, treedef = jax.tree.flatten(args, is_leaf=lambda x: x is None)
     dynamic = [i for i, x in enumerate(leaves) if _is_array(x)]
+    if any(len(getattr(getattr(leaves[i], "sharding", None), "device_set", ())) > 1 for i in dynamic):
+        return fun(*args)  # split across devices: an exported program is for one
     static = [x if i not in dynamic else None for i, x in enumerate(leaves)]
     inputs = [jax.numpy.asarray(leaves[i]) for i in dynamic]
     avals = [jax.core.ShapedArray(x.shape, x.dtype, weak_type=bool(getattr(leaves[i], "weak_type", False)))
              for i, x in zip(dynamic, inputs)]
     try:
-        key = _key(name, treedef, static, avals)
+        key = _key(name, treedef, static, avals, out)
     except Exception:  # a static value without a stable repr: no exported program
         return fun(*args)
     path = _folder / f"{name}-{key}.jaxprog"
@@ -140,30 +146,34 @@ def call(name: str, fun, *args):
     if exported is None:
         exported = _read(path)
     if exported is None:
-        exported = _export(fun, leaves, treedef, dynamic, avals)
+        exported = _export(fun, leaves, treedef, dynamic, avals, out)
         if exported is None:
             return fun(*args)
         _write(path, exported)
     try:
-        out = tuple(exported.call(*inputs))
+        results = tuple(exported.call(*inputs))
     except Exception:  # a program read back that this process cannot run: trace it as usual
         _loaded.pop(path.name, None)
         return fun(*args)
     _loaded[path.name] = exported
-    return out
+    return results if out is None else jax.tree.unflatten(out, results)
 
 
-def _export(fun, leaves, treedef, dynamic, avals):
+def _export(fun, leaves, treedef, dynamic, avals, out):
     import jax
 
     def flat(*arrays):
         full = list(leaves)
         for i, x in zip(dynamic, arrays):
             full[i] = x
-        out = fun(*jax.tree.unflatten(treedef, full))
-        if not isinstance(out, tuple):
-            raise TypeError("an exported program returns a tuple of arrays")
-        return out
+        result = fun(*jax.tree.unflatten(treedef, full))
+        if out is None:
+            if not isinstance(result, tuple):
+                raise TypeError("an exported program returns a tuple of arrays")
+            return result
+        if jax.tree.structure(result) != out:
+            raise TypeError("the program's output is not of the structure given")
+        return tuple(jax.tree.leaves(result))
 
     try:
         exported = jax.export.export(jax.jit(flat))(*avals)

@@ -82,6 +82,7 @@ or without the turning constraint (for a robust design, the first vehicle's).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, ClassVar
 
@@ -91,6 +92,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .. import _aot
 from .._errors import ParameterError
 from .._misc import module_repr, pad_to_multiple
 from .._results import Result, fields_dict
@@ -523,6 +525,11 @@ def _design_kkt_batch(vehicles, margins, lo, his, free, weights, kind, max_outer
     return result, verified
 
 
+#: What `_design_kkt_batch` returns, (DesignResult, verified), as a tree structure: its
+#: exported program (remus_jax._aot) returns the leaves.
+_KKT_OUT = jax.tree.structure((DesignResult(**{f.name: 0 for f in dataclasses.fields(DesignResult)}), 0))
+
+
 def _check_margin(margin):
     """The margin(s): finite and >= 0; a float, or for a batch an array (numpy)."""
     try:
@@ -808,7 +815,8 @@ def _solve(vehicles, margins, lo, his, turns, free, w, kind, boom, devices, solv
     if isinstance(solver, AugmentedLagrangian):
         result = _first(_design_batch(sharded, sh_margins, lo, sh_his, *statics, max_inner, boom, sh_turns), n)
     else:
-        result, verified = _design_kkt_batch(sharded, sh_margins, lo, sh_his, *statics, boom, sh_turns)
+        result, verified = _aot.call("design_kkt", _design_kkt_batch, sharded, sh_margins, lo, sh_his, *statics, boom,
+                                     sh_turns, out=_KKT_OUT)
         redo = np.flatnonzero(~np.asarray(verified)[:n])
         if one and not redo.size:  # the usual problem of one: a verified design, taken from the batch at once
             head = _first(result, 1, one=True)
