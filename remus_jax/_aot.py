@@ -130,6 +130,8 @@ def call(name: str, fun, *args, out=None):
     import jax
 
     leaves, treedef = jax.tree.flatten(args, is_leaf=lambda x: x is None)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        return fun(*args)  # called inside a traced function: part of that program
     dynamic = [i for i, x in enumerate(leaves) if _is_array(x)]
     if any(len(getattr(getattr(leaves[i], "sharding", None), "device_set", ())) > 1 for i in dynamic):
         return fun(*args)  # split across devices: an exported program is for one

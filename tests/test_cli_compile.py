@@ -112,7 +112,7 @@ def test_manoeuvre_traces_and_compiles_a_few_programs_not_one_per_operation():
                        env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
     assert p.returncode == 0, p.stderr
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
-    for name in ("jit(_program)", "jit(_polish_program)", "jit(_pieces_history)", "jit(_fit_program)"):
+    for name in ("jit(_program_jit)", "jit(_polish_program)", "jit(_pieces_history)", "jit(_fit_program)"):
         assert compiled.count(name) == 1, (name, compiled)
     assert len(compiled) <= 20, compiled
 

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._errors import ParameterError
 from .._fields import rates
 from .._misc import check_count
@@ -104,7 +105,7 @@ def nomoto(vehicle: Vehicle, thrust) -> NomotoModel:
     _single(vehicle, "nomoto")
     if np.ndim(thrust) != 0:
         raise ParameterError("thrust", "must be a number (N)", np.shape(thrust))
-    K, T, T1, T2, T3, det, num0 = _nomoto_terms(compile_model(vehicle, thrust))
+    K, T, T1, T2, T3, det, num0 = _aot.call("nomoto_terms", _nomoto_terms, compile_model(vehicle, thrust))
     if any(isinstance(x, jax.core.Tracer) for x in (K, T, T1, T2, T3)):
         return NomotoModel(K=K, T=T, source="linearisation", T1=T1, T2=T2, T3=T3)
     if float(det) == 0 or float(num0) == 0:
@@ -149,7 +150,7 @@ def fit_nomoto(test: ZigZagTest, n_per_piece: int = 200) -> NomotoModel:
         raise ParameterError("test", "the zig-zag did not complete", test.status_name)
     t, y, dr, w = _quadrature_samples(test, n_per_piece)
     model = test.pieces.model
-    r_dot, a, b = (np.asarray(x) for x in _fit_program(model, y, dr, w))
+    r_dot, a, b = (np.asarray(x) for x in _aot.call("fit", _fit_program, model, y, dr, w))
     K, T, rms = _first_order_result(a, b, dr, y[:, 2], r_dot, w)
     mean = np.sum(w * r_dot) / np.sum(w)
     return NomotoModel(K=K, T=T, source=f"zig-zag {test.name} fit", rms_residual=rms,

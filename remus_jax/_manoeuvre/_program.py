@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._current import CalmWater
 from .._equilibria import equilibrium_from
 from .._fields import eq11_components, heading_kinematics
@@ -230,9 +231,17 @@ _SHORT = 5
 _SHORT_PIECES = n_pieces(_SHORT, _SHORT, True)
 
 
+def _program(*args) -> Run:
+    """`_program_jit(*args)`, exported ahead of time where the cache is on (remus_jax._aot)."""
+    return _aot.call("program", _program_jit, *args, out=_RUN)
+
+
+_RUN = jax.tree.structure(Run(*range(len(Run._fields))))
+
+
 @eqx.filter_jit
-def _program(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps, n_iter,
-             settle_rate, uses):
+def _program_jit(model, command0, rudder_rate, kinds, levels, commands, max_time, bound, rtol, atol, max_steps,
+                 n_iter, settle_rate, uses):
     return run_program(model, _start_states(model), command0, rudder_rate, kinds, levels, commands, max_time, bound,
                        rtol, atol, max_steps, n_iter, settle_rate, uses)
 
@@ -241,7 +250,7 @@ def _polish(model, at_y, at_rudder, settle_tol):
     """Every target's state (n, J) polished to the equilibrium at its rudder angle
     (`steady_state`): `(equilibria (n, J, 3), settled (n, J))`. `settle_tol` is passed as
     an array, traced: one compiled program for every `settle_tol`."""
-    return _polish_program(model, at_y, at_rudder, np.asarray(settle_tol, float))
+    return _aot.call("polish", _polish_program, model, at_y, at_rudder, np.asarray(settle_tol, float))
 
 
 @eqx.filter_jit
