@@ -41,7 +41,8 @@ _FORMAT = 1
 _MAGIC = b"remus_jax-aot\n"
 _folder: Path | None = None
 _stamp: str | None = None
-#: The exported programs read or made in this process, by file name (a program called twice is read once).
+#: The exported programs read or made in this process (jitted calls), by file name: a
+#: program called twice is read once.
 _loaded: dict = {}
 
 
@@ -128,6 +129,7 @@ def call(name: str, fun, *args, out=None):
     if _folder is None:
         return fun(*args)
     import jax
+    import numpy as np
 
     leaves, treedef = jax.tree.flatten(args, is_leaf=lambda x: x is None)
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
@@ -136,29 +138,43 @@ def call(name: str, fun, *args, out=None):
     if any(len(getattr(getattr(leaves[i], "sharding", None), "device_set", ())) > 1 for i in dynamic):
         return fun(*args)  # split across devices: an exported program is for one
     static = [x if i not in dynamic else None for i, x in enumerate(leaves)]
-    inputs = [jax.numpy.asarray(leaves[i]) for i in dynamic]
-    avals = [jax.core.ShapedArray(x.shape, x.dtype, weak_type=bool(getattr(leaves[i], "weak_type", False)))
-             for i, x in zip(dynamic, inputs)]
+    # As they are (numpy arrays too): converting them here would be an eager program each.
+    inputs = [leaves[i] for i in dynamic]
+    avals = [jax.core.ShapedArray(np.shape(x), jax.dtypes.canonicalize_dtype(x.dtype),
+                                  weak_type=bool(getattr(x, "weak_type", False))) for x in inputs]
     try:
         key = _key(name, treedef, static, avals, out)
     except Exception:  # a static value without a stable repr: no exported program
         return fun(*args)
     path = _folder / f"{name}-{key}.jaxprog"
-    exported = _loaded.get(path.name)
-    if exported is None:
+    program = _loaded.get(path.name)
+    if program is None:
         exported = _read(path)
-    if exported is None:
-        exported = _export(fun, leaves, treedef, dynamic, avals, out)
         if exported is None:
-            return fun(*args)
-        _write(path, exported)
+            exported = _export(fun, leaves, treedef, dynamic, avals, out)
+            if exported is None:
+                return fun(*args)
+            _write(path, exported)
+        program = _named(exported, getattr(fun, "__name__", name))
     try:
-        results = tuple(exported.call(*inputs))
+        results = tuple(program(*inputs))
     except Exception:  # a program read back that this process cannot run: trace it as usual
         _loaded.pop(path.name, None)
         return fun(*args)
-    _loaded[path.name] = exported
+    _loaded[path.name] = program
     return results if out is None else jax.tree.unflatten(out, results)
+
+
+def _named(exported, name: str):
+    """The exported program's call, jitted under the function's own name (what
+    `JAX_LOG_COMPILES` and the CLI's notice of a long compilation name)."""
+    import jax
+
+    def run(*arrays):
+        return exported.call(*arrays)
+
+    run.__name__ = run.__qualname__ = name
+    return jax.jit(run)
 
 
 def _export(fun, leaves, treedef, dynamic, avals, out):
@@ -177,6 +193,7 @@ def _export(fun, leaves, treedef, dynamic, avals, out):
             raise TypeError("the program's output is not of the structure given")
         return tuple(jax.tree.leaves(result))
 
+    flat.__name__ = flat.__qualname__ = getattr(fun, "__name__", "program")
     try:
         exported = jax.export.export(jax.jit(flat))(*avals)
     except Exception:  # host callbacks, or anything else export refuses: trace as usual

@@ -131,3 +131,21 @@ def test_design_traces_and_compiles_a_few_programs_not_one_per_operation():
     assert compiled.count("jit(_design_kkt_batch)") == 1 and compiled.count("jit(_critical)") == 1, compiled
     assert "jit(_compile)" not in compiled, compiled
     assert len(compiled) <= 6, compiled
+
+
+def test_a_warm_analyse_calls_its_exported_programs_without_tracing_them(tmp_path):
+    # Counted, not timed: with the cache folder reused, the equilibrium search and x0's
+    # verdict are read back from its aot/ folder (remus_jax/_aot.py) and called under
+    # their own names; only the model is traced, so none of the eager operations that
+    # optimistix's Newton lowers while it traces is left. JAX_LOG_COMPILES logs every
+    # program lowered, read back or not.
+    env = _env(REMUS_JAX_CACHE_DIR=str(tmp_path / "xla"), JAX_LOG_COMPILES="1")
+    first = _analyse(env)
+    assert first.returncode == 0, first.stderr
+    assert sorted(p.name.split("-")[0] for p in (tmp_path / "xla" / "aot").iterdir()) == ["solve_starts", "x0_verdict"]
+    cold = [line.split("Compiling ", 1)[1].split()[0] for line in first.stderr.splitlines() if "Compiling " in line]
+    assert "jit(convert_element_type)" in cold, cold  # traced once, to be exported
+    second = _analyse(env)
+    assert second.returncode == 0 and second.stdout == first.stdout
+    compiled = [line.split("Compiling ", 1)[1].split()[0] for line in second.stderr.splitlines() if "Compiling " in line]
+    assert sorted(compiled) == ["jit(_compile)", "jit(_solve_starts)", "jit(_x0_verdict)"], compiled
