@@ -95,7 +95,7 @@ def test_analyse_traces_and_compiles_a_few_programs_not_one_per_operation():
     assert p.returncode == 0, p.stderr
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     assert "jit(_solve_starts)" in compiled
-    assert len(compiled) <= 8, compiled
+    assert len(compiled) <= 7, compiled
 
 
 def test_manoeuvre_traces_and_compiles_a_few_programs_not_one_per_operation():
@@ -114,7 +114,7 @@ def test_manoeuvre_traces_and_compiles_a_few_programs_not_one_per_operation():
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     for name in ("jit(_program_jit)", "jit(_polish_program)", "jit(_pieces_history)", "jit(_fit_program)"):
         assert compiled.count(name) == 1, (name, compiled)
-    assert len(compiled) <= 20, compiled
+    assert len(compiled) <= 18, compiled
 
 
 def test_design_traces_and_compiles_a_few_programs_not_one_per_operation():
