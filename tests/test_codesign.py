@@ -29,6 +29,7 @@ DISTURBANCES = np.asarray(rj.sample_disturbances(1, N, U0))
 LOS = rj.LineOfSight(ki=0.3)
 PARAMS = {"area_scale": 1.2, "arm_scale": 1.1, "kp": 2.0, "ki": 0.2, "kd": 1.5, "lookahead": 6.0, "los_ki": 0.3}
 WEIGHT, SIZE_WEIGHT = 100.0, 0.01
+STEPS = 4  # Adam steps per run of the reproduce entry's co-design (its default 20)
 
 
 def cost(params, disturbances=DISTURBANCES):
@@ -185,13 +186,15 @@ def test_a_rudder_that_cannot_stall_has_a_finite_gradient_when_traced(cfd):
 
 
 # ---------------------------------------------------------------------------------------
-# The optimiser, the comparisons and the answer (the reproduce entry's sizes)
+# The optimiser, the comparisons and the answer (the reproduce entry's samples and
+# horizon, so its compiled value and gradient; fewer Adam steps than its 20: each step
+# is one more call of the same program, and what is checked holds after any number)
 
 
 @pytest.fixture(scope="module")
 def answer(tmp_path_factory):
     out = tmp_path_factory.mktemp("codesign")
-    return reproduce.codesign_stability(out), out
+    return reproduce.codesign_stability(out, steps=STEPS), out
 
 
 def test_codesign_reports_three_runs_each_no_worse_than_its_start(answer):
@@ -200,7 +203,7 @@ def test_codesign_reports_three_runs_each_no_worse_than_its_start(answer):
     assert set(d["runs"]) == {"codesign", "gains_only", "passive_stable"}
     passive = rj.optimise_rudder(VEHICLE, 0.05)
     for name, r in d["runs"].items():
-        assert len(r["history"]) == d["settings"]["steps"] + 1
+        assert len(r["history"]) == d["settings"]["steps"] + 1 == STEPS + 1
         assert r["cost"]["cost"] == min(r["history"]) == r["history"][r["best_step"]]
         assert r["cost"]["cost"] <= r["start_cost"]["cost"]
         assert r["cost"]["failed"] == 0
