@@ -74,12 +74,13 @@ def initial_states(x):
 
 
 def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1, tt=1.0, lookahead=6.0, sigma=0.4,
-                      limit=LIMIT, rate=RATE):
+                      limit=LIMIT, rate=RATE, nodes=()):
     """The closed loop under integral LOS along the x axis, written again from
     docs/control.md on the reference model (Eq. 10 with the rudder, Eq. 16), `current(t)`
     the earth-frame current velocity, the rudder within +-`limit` (rad) and its rate
-    within `rate` (rad/s). **Returns:** the 9 states at `ts` (benchmarks/montecarlo_control.py
-    uses it too)."""
+    within `rate` (rad/s); `nodes` the times where `current(t)` kinks (a current path's
+    nodes), where the integration stops and starts again. **Returns:** the 9 states at
+    `ts` (benchmarks/montecarlo_control.py uses it too)."""
     p = ref.totals("cfd")
 
     def f(t, s):
@@ -94,11 +95,18 @@ def scipy_closed_loop(y0, ts, current, thrust, *, kp=2.0, ki=0.2, kd=1.5, ta=0.1
                 u * math.sin(psi) + v * math.cos(psi) + cy, r, min(max((c_sat - d) / ta, -rate), rate),
                 ki * e + (c_sat - c) / tt, lookahead * y / (lookahead**2 + w**2)]
 
-    # max_step: the saturation and rate limit's kinks, and a current path's nodes (1 s).
-    sol = solve_ivp(f, (0.0, ts[-1]), list(y0) + [0.0, 0.0, 0.0], t_eval=ts, method="DOP853", rtol=1e-11,
-                    atol=1e-12, max_step=0.5)
-    assert sol.success
-    return sol.y.T
+    # max_step: the saturation and rate limit's kinks. From node to node the current is
+    # smooth: each piece is integrated on its own, from where the last one ended.
+    ts = np.asarray(ts, dtype=float)
+    edges = np.unique(np.concatenate([[0.0, ts[-1]], [t for t in nodes if 0.0 < t < ts[-1]]]))
+    state, at = list(y0) + [0.0, 0.0, 0.0], {}
+    for a, b in zip(edges[:-1], edges[1:]):
+        t_eval = np.union1d(ts[(ts >= a) & (ts <= b)], [b])
+        sol = solve_ivp(f, (a, b), state, t_eval=t_eval, method="DOP853", rtol=1e-11, atol=1e-12, max_step=0.5)
+        assert sol.success
+        at.update(zip(t_eval.tolist(), sol.y.T))
+        state = sol.y[:, -1]
+    return np.stack([at[t] for t in ts.tolist()])
 
 
 def scipy_statistics(s, ts, sigma=0.4, lookahead=6.0, kp=2.0, kd=1.5):
@@ -274,7 +282,7 @@ def test_a_gauss_markov_current_on_two_devices_is_followed_as_scipy_integrates_i
         def current(t, i=i):
             return np.interp(t, ts, x["path_cx"][i]), np.interp(t, ts, x["path_cy"][i])
 
-        s = scipy_closed_loop(initial_states(x)[i], ts, current, thrust)
+        s = scipy_closed_loop(initial_states(x)[i], ts, current, thrust, nodes=ts)
         np.testing.assert_allclose(np.asarray(r["tracks"][i]), s[:, 3:5], rtol=0, atol=1e-6)
         want = scipy_statistics(s, ts)
         for name in ("cross_track_rms", "rudder_rms", "rudder_total_variation", "heading_error_max"):
