@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .. import _aot
 from .._validate import check_bounds_pair, check_count, check_single
 from .._errors import ParameterError
 from .._stability import stability_criteria, sway_yaw_eigenvalues, vehicle_margin
@@ -79,9 +80,14 @@ def _critical(vehicle, code, ks):
     lower, upper = ks[i], ks[i + 1]
 
     def bisect(_):
-        solver = optx.Bisection(rtol=1e-14, atol=1e-14)
-        sol = optx.root_find(lambda k, _: det(k), solver, (lower + upper) / 2, options=dict(lower=lower, upper=upper),
-                             max_steps=200, throw=False)
+        # The bracket's orientation decided here, as optimistix's flip="detect" decides it, and
+        # the function turned to rise across it: Bisection(flip=False) then takes the same
+        # steps, without "detect"'s bracket check, an eqx.error_if host callback that keeps the
+        # program out of JAX's persistent cache (compiled again in every process).
+        falls = det(lower) > det(upper)
+        solver = optx.Bisection(rtol=1e-14, atol=1e-14, flip=False)
+        sol = optx.root_find(lambda k, _: jnp.where(falls, -det(k), det(k)), solver, (lower + upper) / 2,
+                             options=dict(lower=lower, upper=upper), max_steps=200, throw=False)
         return sol.value, sol.result == optx.RESULTS.successful
 
     # Bisection needs a bracket: it runs only where there is one (and no grid point is the root).
@@ -110,7 +116,7 @@ def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), 
     _check_which(which)
     lo, hi = check_bounds_pair("bounds", bounds)
     ks = np.linspace(lo, hi, check_count("n_grid", n_grid, 3)).astype(jnp.result_type(float))
-    found, exact, at, k, ok = _critical(vehicle, np.int32(_WHICH.index(which)), ks)
+    found, exact, at, k, ok = _aot.call("critical", _critical, vehicle, np.int32(_WHICH.index(which)), ks)
     if not bool(found):
         return None
     if bool(exact):
