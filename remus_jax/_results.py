@@ -166,6 +166,16 @@ class Result(Record):
         if self.shape != ():
             raise ParameterError("result", f"is a batch of shape {self.shape}: take one item first (result[i])")
 
+    def __len__(self) -> int:
+        """The length of the batch's first axis (a TypeError for one item, as numpy's)."""
+        if self.shape == ():
+            raise TypeError(f"len() of one {type(self).__name__}: it is not a batch")
+        return self.shape[0]
+
+    def __iter__(self):
+        """The items along the batch's first axis, `result[0]`, `result[1]`, ..."""
+        return (self[i] for i in range(len(self)))
+
     def __getitem__(self, index):
         shape = self.shape
         try:

@@ -146,3 +146,14 @@ def test_the_callers_integrate_through_solve(cfd):
     _CALLS.clear()
     rj.pullout_test(cfd, T, 0.2, method=method)
     assert _CALLS == ["function", "function"]  # the program's two solves (full state, settling)
+
+
+def test_lanes_take_numpy_save_times_and_arguments_as_the_other_methods_do():
+    # numpy ts and args (the lanes index them with traced lane indices inside their loop).
+    def decay(t, y, k):
+        return (-k * y[0], -2.0 * k * y[1])
+
+    y0, k, ts = np.ones((4, 2)), np.full(4, 0.5), np.array([1.0, 2.0])
+    for method in (rj.Lanes(rtol=1e-10, atol=1e-12), rj.Vmap(rtol=1e-10, atol=1e-12)):
+        sol = method.solve(decay, y0, 0.0, 2.0, k, ts=ts, components=(0,))
+        np.testing.assert_allclose(np.asarray(sol.saved)[:, :, 0], np.exp(-0.5 * ts)[None].repeat(4, 0), rtol=1e-8)

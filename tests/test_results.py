@@ -130,3 +130,17 @@ def test_a_batch_of_steady_turns_is_indexed_and_its_to_dict_asks_for_one(cfd):
     assert d == {"rudder_deg": math.degrees(float(one.rudder)), "u": u, "v": v, "r": r,
                  "diameter": float(one.diameter), "diameter_over_length": float(one.diameter_over_length),
                  "status": "success"}
+
+
+def test_a_batch_result_has_a_length_and_iterates_over_its_first_axis():
+    class _Batch(Result):
+        status: Any
+        x: Any
+
+    b = _Batch(status=jnp.zeros((3, 2), int), x=jnp.arange(6.0).reshape(3, 2))
+    assert len(b) == 3
+    items = list(b)
+    assert len(items) == 3 and all(i.shape == (2,) for i in items)
+    np.testing.assert_array_equal(np.stack([np.asarray(i.x) for i in items]), np.arange(6.0).reshape(3, 2))
+    with pytest.raises(TypeError):
+        len(b[0, 0])

@@ -307,3 +307,10 @@ def test_error_if_is_the_runtime_check():
     # (the mechanism the traced rules rely on raises at run time, naming the message)
     with pytest.raises(Exception, match="x: bad"):
         jax.block_until_ready(jax.jit(lambda x: eqx.error_if(x, x < 0, "x: bad"))(-1.0))
+
+
+@pytest.mark.parametrize("bad", ["1", True, np.float32(0.1), float("nan"), -1.0, [1.0]])
+def test_the_weighted_objectives_weights_follow_the_scalar_rule(bad):
+    with pytest.raises(rj.ParameterError, match="w_area"):
+        rj.objectives.Weighted(bad, 2.0)
+    np.testing.assert_array_equal(rj.objectives.Weighted(1, 3.0).weights, [1.0, 3.0])

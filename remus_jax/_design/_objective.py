@@ -18,16 +18,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._errors import ParameterError
+from .._validate import check_scalar
 
 __all__ = ["AbstractObjective", "Relative", "Log", "Area", "Arm", "Weighted", "OBJECTIVES", "check_objective",
            "program_form"]
 
 
 def _weights(w_area, w_arm) -> np.ndarray:
-    try:
-        w = np.asarray([w_area, w_arm], dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ParameterError("w_area, w_arm", "must be two finite numbers >= 0, not both 0", (w_area, w_arm)) from None
+    # Each a concrete finite number by the one scalar rule (text, bools, float32 refused).
+    w = np.asarray([check_scalar(name, value, "must be a finite number >= 0 (w_area, w_arm not both 0)")
+                    for name, value in (("w_area", w_area), ("w_arm", w_arm))], dtype=np.float64)
     if not np.all(np.isfinite(w)) or np.any(w < 0) or not np.any(w > 0):
         raise ParameterError("w_area, w_arm", "must be two finite numbers >= 0, not both 0", (w_area, w_arm))
     return w

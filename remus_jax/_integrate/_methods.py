@@ -178,7 +178,10 @@ class Lanes(AbstractBatchMethod):
             raise ValueError("Lanes does not step onto a field's kinks: make them save times")
         # Every trajectory steps onto every save time (and so onto a CurrentPath's nodes,
         # when they are the save times); with tails, a settled trajectory (and its path)
-        # is finished in closed form (`linear_tail`, `path_tail`).
+        # is finished in closed form (`linear_tail`, `path_tail`). numpy save times and
+        # arguments become jax arrays: the loop indexes them with traced lane indices.
+        ts = None if ts is None else jnp.asarray(ts)
+        args = jax.tree.map(lambda a: jnp.asarray(a) if isinstance(a, (np.ndarray, np.generic)) else a, args)
         out = lanes_final(field, y0, t0, t1, args, bound, self.rtol, self.atol, self.max_steps, tails, 0, ts,
                           None if ts is None else tuple(components), event=event, compaction=self.compaction)
         which, t_settled = out[2], out[3]

@@ -15,7 +15,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._equilibria import Equilibrium
 from .._errors import ParameterError
 from .._fields import rates
 from .._validate import check_tolerances
@@ -138,7 +137,9 @@ def tails_of(model: Model, equilibria, *, rtol: float, atol: float, fraction: fl
     if not (np.isfinite(fraction) and 0 < fraction <= 1):
         raise ParameterError("fraction", "must be in (0, 1]", fraction)
     equilibria = tuple(equilibria)
-    if not all(isinstance(e, Equilibrium) for e in equilibria):
+    # An equilibrium is what remus_jax.find_equilibria returns, read by its `state` (u, v, r)
+    # (this layer does not import the equilibria module above it).
+    if not all(np.shape(getattr(e, "state", None)) == (3,) for e in equilibria):
         raise ParameterError("equilibria", "must be Equilibrium objects (remus_jax.find_equilibria)")
     U0 = float(model.U0)
     rows = []
