@@ -465,3 +465,16 @@ def test_montecarlo_on_two_processes_with_jax_distributed(capsys, tmp_path):
     assert strict_json((folder / "summary.json").read_text())["processes"] == 2  # written again, by process 0
     assert rj.load_montecarlo(folder / "nominal.zarr").summary()["mean_final_position"] == \
         one["designs"]["nominal"]["mean_final_position"]
+
+
+@pytest.mark.parametrize("text, expected", [("100", 100), ("1e2", 100), ("100.0", 100)])
+def test_a_count_on_the_command_line_follows_the_librarys_rule(text, expected):
+    # A whole number however it is written (as remus_jax's counts take 1e5); a fraction is refused.
+    import argparse
+
+    from remus_jax.cli._common import integer
+
+    assert integer(text) == expected
+    for bad in ("1.5", "abc", "inf", "nan"):
+        with pytest.raises(argparse.ArgumentTypeError, match="whole number"):
+            integer(bad)

@@ -94,10 +94,19 @@ def nonnegative_float(text: str) -> float:
 
 
 def integer(text: str) -> int:
+    """A whole number, as the library's counts take it (`remus_jax._validate.check_count`):
+    `100000`, `1e5` or `100000.0`; a fraction (`1.5`) is refused, never rounded."""
     try:
         return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer (got {text!r})") from None
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number (got {text!r})") from None
+    if not (math.isfinite(x) and x.is_integer()):
+        raise argparse.ArgumentTypeError(f"not a whole number (a count is not rounded; got {text!r})")
+    return int(x)
 
 
 def at_least(minimum: int):
