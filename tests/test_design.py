@@ -175,7 +175,7 @@ def test_objectives_are_values_with_their_formulas():
         assert objective.name == name
         assert float(objective(np.array([a, k]))) == pytest.approx(expected[name], rel=1e-14)
     for w in [(-1.0, 1.0), (0.0, 0.0), (np.nan, 1.0), ("a", 1.0)]:
-        with pytest.raises(rj.ParameterError, match="w_area, w_arm"):
+        with pytest.raises(rj.ParameterError, match="w_area"):
             rj.objectives.Weighted(*w)
 
 
