@@ -294,7 +294,9 @@ def tau_prestero(nu, phi, theta, dr, ds, p):
     """tau of S2 as Prestero writes his six equations (x_g = y_g = 0), with the lumped
     coefficients of `lumped`, the hydro-only |.| and Y_uv, Z_uw terms of `p`, and his
     rigid-body parts ((X_wq - m) w q, (Y_ur - m) u r, ...). The fin terms use u|u| for his
-    u^2 (equal for u > 0). Arguments and return as `tau_scalar`."""
+    u^2 (equal for u > 0). His roll equation has no added-mass velocity products: S5's K_A
+    vanishes only for a22 = a33, a26 = -a35, a55 = a66 (table B), so this writing holds for
+    such added masses. Arguments and return as `tau_scalar`."""
     u, v, w, pr, q, r = (float(c) for c in nu)
     c = lumped(p)
     m, zg, W, B = p["m"], p["z_g"], p["W"], p["B"]

@@ -16,8 +16,11 @@ import sixdof_reference as ref
 PRESETS = ("cfd", "prestero")
 #: The integrators' rtol = atol for the trajectory comparisons at 1e-9: two DOP853 runs
 #: of these unstable vehicles at 1e-12 differ by up to about 4e-9 in r after 10 s (their
-#: step sequences differ), at 1e-13 by about 1e-10.
+#: step sequences differ), at 1e-13 by about 1e-10 in the plane.
 TOL = 1e-13
+#: The same for the full 3-D run (roll, pitch, yaw): at 1e-13 the relative and ground runs
+#: differ by up to 4e-10 (in p) over 10 s, at 3e-14 (near DOP853's floor of 100 eps) by 1.3e-10.
+TOL_ROLL = 3e-14
 
 # S3 as printed.
 PRINTED_M = np.array([
@@ -48,6 +51,28 @@ def test_mass_matrix_is_the_printed_S3():
     np.testing.assert_allclose(ref.mass_matrix(p), PRINTED_M, rtol=0, atol=1e-13)
     np.testing.assert_allclose(ref.mass_matrix_generic(p), PRINTED_M, rtol=0, atol=1e-13)
     assert np.array_equal(ref.mass_matrix(p), ref.mass_matrix(p).T)
+
+
+def test_kinematics_are_the_printed_S10_S11(rng):
+    for _ in range(20):
+        phi, theta, psi = rng.uniform(-math.pi, math.pi), rng.uniform(-1.5, 1.5), rng.uniform(-math.pi, math.pi)
+        sf, cf, st, ct, ss, cs = (math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta),
+                                  math.sin(psi), math.cos(psi))
+        printed = np.array([
+            [cs * ct, cs * st * sf - ss * cf, ss * sf + cs * cf * st],
+            [ss * ct, cs * cf + sf * st * ss, st * ss * cf - cs * sf],
+            [-st, ct * sf, ct * cf],
+        ])
+        R = ref.rotation(phi, theta, psi)
+        np.testing.assert_allclose(R, printed, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-15)
+        pqr = rng.uniform(-1, 1, 3)
+        T = ref.euler_rates_matrix(phi, theta)
+        np.testing.assert_allclose(T @ pqr, [
+            pqr[0] + sf * math.tan(theta) * pqr[1] + cf * math.tan(theta) * pqr[2],
+            cf * pqr[1] - sf * pqr[2],
+            (sf * pqr[1] + cf * pqr[2]) / ct,
+        ], rtol=1e-14, atol=1e-14)
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -168,9 +193,9 @@ def test_relative_and_ground_forms_give_the_same_track_in_a_3d_current(preset):
     x0[9:12] = 0.05, 0.1, 0.7
     ts = np.linspace(0.0, 10.0, 11)
     dr = lambda t, x: 0.08 * math.cos(0.7 * t)  # noqa: E731  (a function of t: the same in both forms)
-    rel = ref.simulate(x0, 10.0, p, dr, -0.02, current, t_eval=ts, rtol=TOL, atol=TOL)
+    rel = ref.simulate(x0, 10.0, p, dr, -0.02, current, t_eval=ts, rtol=TOL_ROLL, atol=TOL_ROLL)
     gnd = ref.simulate(ref.ground_state(x0, current), 10.0, p, dr, -0.02, current, t_eval=ts, ground=True,
-                       rtol=TOL, atol=TOL)
+                       rtol=TOL_ROLL, atol=TOL_ROLL)
     assert rel.success and gnd.success
     back = np.array([ref.ground_state(x, current) for x in rel.y.T]).T
     # The track (position, attitude) and the ground velocities.
