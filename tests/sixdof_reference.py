@@ -68,8 +68,9 @@ def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=
     **Returns:** a dict with m, Ixx, Iyy, Izz, z_g, W, B, rho, a11, a22, a33, a44, a55, a66,
     a26, a35, X_uu, Y_vv, N_vv, Y_uv, N_uv, Y_rr, Y_ur, N_rr, N_ur, Z_ww, Z_qq, Z_uw, Z_uq,
     M_ww, M_qq, M_uw, M_uq, K_pp, c_La, S_fin, x_fin (the nominal fin), G_r, x_r (rudder
-    deflection gain and arm), G_s, x_s (stern planes), T (thrust, default -X_uu 1.5^2) and
-    K_prop (SI units).
+    deflection gain and arm), G_s, x_s (stern planes), GL_r, GL_s (the pairs' lift gains
+    rho c_La S_fin x area, whose shares are inside the totals; equal to G_r, G_s unless
+    `fin_gain` is given), T (thrust, default -X_uu 1.5^2) and K_prop (SI units).
     """
     p = dict(_COMMON, **_HORIZONTAL[preset])
     if neutral:
@@ -90,7 +91,7 @@ def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=
         p[key] = p[key] - old + new
     for key, old, new in zip(("Z_uw", "Z_uq", "M_uw", "M_uq"), _vertical_share(g0, x0), _vertical_share(g_s, x_s)):
         p[key] = p[key] - old + new
-    p.update(G_r=gain * rudder_area, x_r=x_r, G_s=gain * stern_area, x_s=x_s)
+    p.update(G_r=gain * rudder_area, x_r=x_r, G_s=gain * stern_area, x_s=x_s, GL_r=g_r, GL_s=g_s)
     p.update({k: float(v) for k, v in fins.items()})
     p["T"] = -p["X_uu"] * U0_DEFAULT**2 if thrust is None else float(thrust)
     return p
@@ -477,3 +478,348 @@ def straight_state(p, U0=U0_DEFAULT, psi=0.0):
     x = np.zeros(12)
     x[0], x[9], x[11] = U0, math.asin(p["K_prop"] / (p["z_g"] * p["W"])), psi
     return x
+
+
+# --- trim: level flight at constant depth (issue items 3-5) --------------------------------
+
+#: The stern planes' (and rudders') maximum deflection (rad), table E.
+DS_MAX = math.radians(13.6)
+#: Indices of the vertical-plane states (u, w, q, theta, z_D) and of the heave-pitch block
+#: (w, q, theta) in the 12-state vector.
+VERTICAL = (0, 2, 4, 10, 8)
+HEAVE_PITCH = (2, 4, 10)
+#: Velocity states whose terms carry |.| (S7, S8): a kink at 0.
+_KINK = (0, 1, 2, 3, 4, 5)
+
+
+class NoTrim(ValueError):
+    """No level trim: the solver did not converge, or the stern planes would exceed their
+    maximum deflection. `max_buoyancy` (a dict, or None) says what the planes can hold."""
+
+    def __init__(self, message, max_buoyancy=None):
+        super().__init__(message)
+        self.max_buoyancy = max_buoyancy
+
+
+def trim_state(u, v, w, phi, theta, psi=0.0):
+    """The 12-state vector of a trim: body velocities (u, v, w), p = q = r = 0, at the origin,
+    attitude (phi, theta, psi)."""
+    x = np.zeros(12)
+    x[[0, 1, 2, 9, 10, 11]] = u, v, w, phi, theta, psi
+    return x
+
+
+def _trim_equations(z, p, U0, hold_speed, unknown):
+    """Residuals of level straight running: tau = 0 (6 rows, S2 with nu' = 0 and p = q = r = 0,
+    so the Euler rates S11 vanish), z_D' = 0 (S10), and with `hold_speed` the horizontal ground
+    speed minus U0. z = (u, v, w, phi, theta, dr, X) [+ T], X the `unknown` ("ds" or "B")."""
+    u, v, w, phi, theta, dr, other = z[:7]
+    q = dict(p)
+    if hold_speed:
+        q["T"] = z[7]
+    ds = other
+    if unknown == "B":
+        q["B"], ds = other, p["_ds"]
+    tau = tau_scalar([u, v, w, 0.0, 0.0, 0.0], phi, theta, dr, ds, q)
+    vel = rotation(phi, theta, 0.0) @ np.array([u, v, w])
+    res = list(tau) + [vel[2]]
+    if hold_speed:
+        res.append(math.hypot(vel[0], vel[1]) - U0)
+    return np.array(res)
+
+
+def _solve_trim(p, U0, hold_speed, thrust, unknown, guess_other):
+    q = dict(p)
+    if not hold_speed:
+        q["T"] = -p["X_uu"] * U0**2 if thrust is None else float(thrust)
+    s = max(-1.0, min(1.0, p["K_prop"] / (p["z_g"] * p["W"]))) if p["z_g"] * p["W"] != 0 else 0.0
+    z0 = [U0, 0.0, 0.0, math.asin(s), 0.0, 0.0, guess_other]
+    if hold_speed:
+        z0.append(-p["X_uu"] * U0**2)
+    sol = scipy.optimize.root(_trim_equations, np.array(z0), args=(q, U0, hold_speed, unknown), method="hybr",
+                              options=dict(xtol=1e-14, maxfev=4000))
+    return sol, q
+
+
+def trim(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
+    """Level straight running at constant depth (S2 with nu' = 0, S10 with z_D' = 0), calm water.
+
+    p = q = r = 0 (straight, no turn, attitude constant); the free unknowns are
+    (u, v, w, phi, theta, dr, ds), and T with `hold_speed`. Seven equations: the six rows of
+    tau = 0 and z_D' = 0; with `hold_speed` also horizontal ground speed = U0. phi comes from
+    the roll balance (K_prop against z_g W cos(theta) sin(phi), S6); with W != B and phi != 0
+    the weight has a body-y component (W - B) cos(theta) sin(phi), which v and the rudder
+    angle dr balance in Y and N (dr must be free: with dr = 0 the Y and N rows cannot both
+    vanish with r = 0). psi is arbitrary (taken 0). scipy's hybr (MINPACK) with xtol 1e-14.
+
+    **Arguments:**
+
+    - `p`: from `params`.
+    - `U0`: the speed (m/s): of the default thrust T = -X_uu U0^2, or the horizontal ground
+      speed held with `hold_speed`.
+    - `hold_speed`: solve T so that the horizontal ground speed is U0.
+    - `thrust`: the fixed thrust (N) instead of -X_uu U0^2 (ignored with `hold_speed`);
+      p["T"] is not used.
+    - `ds_max`: the planes' limit (rad); a trim with |ds| > ds_max raises `NoTrim` (None: no
+      limit).
+
+    **Returns:** a dict with u, v, w (m/s), phi, theta, ds, dr (rad), T (N), speed (the
+    horizontal ground speed, m/s), x (the 12-state vector, psi = 0) and residual (the largest
+    |component| of `rhs` at x over every state but x_N, y_E: nu', z_D', the Euler rates).
+
+    **Raises:** `NoTrim` when the solver does not converge to a residual below 1e-9 or the
+    planes exceed `ds_max` (the message gives `max_buoyancy` at U0).
+    """
+    sol, q = _solve_trim(p, U0, hold_speed, thrust, "ds", 0.0)
+    u, v, w, phi, theta, dr, ds = sol.x[:7]
+    if hold_speed:
+        q["T"] = sol.x[7]
+    x = trim_state(u, v, w, phi, theta)
+    f = rhs(0.0, x, q, dr, ds)
+    residual = float(np.abs(np.delete(f, [6, 7])).max())
+    out = dict(u=u, v=v, w=w, phi=phi, theta=theta, ds=ds, dr=dr, T=q["T"],
+               speed=float(math.hypot(*(rotation(phi, theta, 0.0) @ x[:3])[:2])), x=x, residual=residual)
+    # (hybr often ends with 'xtol too small' at a root: the residual decides.)
+    bad = not residual < 1e-9
+    if bad or (ds_max is not None and abs(ds) > ds_max):
+        held = max_buoyancy(p, U0, hold_speed=hold_speed, thrust=thrust, ds_max=DS_MAX if ds_max is None else ds_max)
+        why = "the solver did not converge" if bad else f"the stern planes need {math.degrees(ds):.3f} deg"
+        raise NoTrim(f"no trim at U0 = {U0} m/s with B - W = {p['B'] - p['W']} N: {why}; at "
+                     f"{math.degrees(held['ds_max']):.1f} deg the planes hold B - W from {-held['down']:.6g} "
+                     f"to {held['up']:.6g} N", held)
+    return out
+
+
+def max_buoyancy(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
+    """The largest net buoyancy the stern planes hold in level trim at U0 (`trim`'s
+    conditions) at full deflection: the trim equations with ds fixed at -+ds_max and B unknown
+    (W fixed at p["W"]).
+
+    **Returns:** a dict with up (the largest B - W > 0 held, N), down (the largest W - B > 0
+    held, N), ds_up, ds_down (the deflections they need, rad, of opposite signs), ds_max.
+    Raises `NoTrim` if either solve fails.
+    """
+    out = dict(ds_max=ds_max)
+    for ds in (ds_max, -ds_max):
+        q = dict(p, _ds=ds)
+        sol, _ = _solve_trim(q, U0, hold_speed, thrust, "B", p["W"])
+        res = np.abs(_trim_equations(sol.x, dict(q, T=-p["X_uu"] * U0**2 if thrust is None else float(thrust)),
+                                     U0, hold_speed, "B")).max()
+        if not res < 1e-9:
+            raise NoTrim(f"max_buoyancy: no trim at ds = {math.degrees(ds):.2f} deg, U0 = {U0} m/s")
+        key = "up" if sol.x[6] > p["W"] else "down"
+        out[key], out["ds_" + key] = abs(sol.x[6] - p["W"]), ds
+    if "up" not in out or "down" not in out:
+        raise NoTrim("max_buoyancy: both deflections hold a buoyancy of the same sign")
+    return out
+
+
+# --- linearisation and the vertical-plane modes --------------------------------------------
+
+#: The base step of `jacobian_fd` (in the state's units, scaled by max(1, |x_i|)).
+FD_STEP = 1e-4
+
+
+def jacobian_fd(p, x, dr, ds, step=FD_STEP, columns=None):
+    """The 12x12 Jacobian d rhs / d x (calm water, constant dr, ds) by central differences
+    combined as J = 3 D(h) - 3 D(2h) + D(3h), D(h) = (f(x + h e_i) - f(x - h e_i)) / (2h).
+
+    The combination removes the h^2 error of the smooth terms and also, at a velocity state
+    exactly 0, the error c h that a central difference of a kink term c v|v| makes (S7, S8;
+    section 9 of the transcription: the derivative of v|v| at 0 is 0, and D(kh) = c k h there).
+    So the truncation error is O(h^4) wherever every velocity state is either exactly 0 or at
+    least 3h from it; a velocity within 3 h_i of 0 (but not 0) gets the step |x_i| / 4 instead.
+    With h_i = `step` max(1, |x_i|) = 1e-4 the rounding error is about
+    7 eps |f| / h, below 1e-10 of the largest rate: compare at 1e-8 relative to the largest entry.
+
+    **Returns:** J (12x12), J[i, j] = d x_i' / d x_j; with `columns` (state indices) only
+    those columns are computed, the others are 0.
+    """
+    return _fd_columns(lambda y: rhs(0.0, y, p, dr, ds), x, range(12) if columns is None else columns, step)
+
+
+def _fd_columns(f, x, columns, step=FD_STEP):
+    """The columns `columns` of d f / d x (12 wide, the others 0) by `jacobian_fd`'s rule."""
+    x = np.asarray(x, dtype=float)
+    J = None
+    for j in columns:
+        h = step * max(1.0, abs(x[j]))
+        if j in _KINK and x[j] != 0.0:
+            h = min(h, abs(x[j]) / 4.0)
+        e = np.zeros(12)
+        e[j] = 1.0
+
+        def d(k):
+            return (f(x + k * h * e) - f(x - k * h * e)) / (2 * k * h)
+
+        col = 3.0 * d(1) - 3.0 * d(2) + d(3)
+        if J is None:
+            J = np.zeros((col.size, 12))
+        J[:, j] = col
+    return J
+
+
+def routh_hurwitz(A):
+    """The characteristic polynomial s^3 + a2 s^2 + a1 s + a0 of a 3x3 matrix A (a2 = -trace,
+    a1 = the sum of the principal 2x2 minors, a0 = -det) and its Routh-Hurwitz verdict:
+    all roots in the open left half-plane iff a2 > 0, a0 > 0 and a2 a1 > a0.
+
+    **Returns:** a dict with a2, a1, a0, hopf (a2 a1 - a0: it changes sign where a complex pair
+    crosses the imaginary axis), margin (min(a2, a0, a2 a1 - a0): > 0 iff stable, continuous)
+    and stable.
+    """
+    A = np.asarray(A, dtype=float)
+    a2 = -np.trace(A)
+    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0] + A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+          + A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
+    a0 = -np.linalg.det(A)
+    hopf = a2 * a1 - a0
+    margin = min(a2, a0, hopf)
+    return dict(a2=a2, a1=a1, a0=a0, hopf=hopf, margin=margin, stable=bool(margin > 0))
+
+
+def vertical_modes(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None):
+    """The vertical-plane modes at `trim(p, U0, hold_speed=..., thrust=...)` (no deflection
+    limit): the full Jacobian by `jacobian_fd`, its (u, w, q, theta, z_D) block (`VERTICAL`;
+    z_D is a pure integrator: one eigenvalue 0) and its (w, q, theta) heave-pitch block
+    (`HEAVE_PITCH`) with that cubic's `routh_hurwitz` coefficients.
+
+    The heave-pitch block is the sub-block of the full Jacobian: u is free in it only through
+    the mass matrix's m z_g coupling (S3), so at W = B, K_prop = 0 it is close to, but not
+    exactly, section 6's u-held model (`vertical_linear`); `held` gives that model's cubic
+    generalised to the trim: the Z, M rows of d tau / d(w, q, theta) solved with the 2x2
+    mass block [[m + a33, a35], [a35, Iyy + a55]], theta' = q (exactly `vertical_linear`'s A
+    at W = B, K_prop = 0).
+
+    **Returns:** a dict with trim (the trim dict), J (12x12), eigenvalues (the 5-block's,
+    sorted by decreasing real part), block (3x3), block_eigenvalues, rh (routh_hurwitz of
+    block), held (3x3), held_eigenvalues, rh_held, max_real (the largest real part of the
+    5-block's eigenvalues other than z_D's 0: of the (u, w, q, theta) block).
+    """
+    tr = trim(p, U0, hold_speed=hold_speed, thrust=thrust, ds_max=None)
+    q = dict(p, T=tr["T"])
+    J = jacobian_fd(q, tr["x"], tr["dr"], tr["ds"])
+    V = J[np.ix_(VERTICAL, VERTICAL)]
+    eig = np.linalg.eigvals(V)
+    eig = eig[np.argsort(-eig.real)]
+    block = J[np.ix_(HEAVE_PITCH, HEAVE_PITCH)]
+    held = _held_block(q, tr)
+    return dict(trim=tr, J=J, eigenvalues=eig, block=block, block_eigenvalues=np.linalg.eigvals(block),
+                rh=routh_hurwitz(block), held=held, held_eigenvalues=np.linalg.eigvals(held),
+                rh_held=routh_hurwitz(held),
+                max_real=float(np.linalg.eigvals(V[:4, :4]).real.max()))
+
+
+def _held_block(p, tr):
+    """The u-held heave-pitch matrix at a trim (see `vertical_modes`): central differences
+    (`jacobian_fd`'s rule) of tau's Z and M rows in (w, q, theta)."""
+    dr, ds = tr["dr"], tr["ds"]
+    F = _fd_columns(lambda y: tau_scalar(y[:6], y[9], y[10], dr, ds, p)[[2, 4]], tr["x"], HEAVE_PITCH)
+    Mv = mass_matrix(p)[np.ix_((2, 4), (2, 4))]
+    return np.vstack([np.linalg.solve(Mv, F[:, list(HEAVE_PITCH)]), [0.0, 1.0, 0.0]])
+
+
+# --- stern-plane design ---------------------------------------------------------------------
+
+def scale_stern_planes(p, area=1.0, arm=1.0):
+    """`p` with its stern planes' area times `area` and arm times `arm` (S8's share rule, the
+    hull share fixed): (Z_uw, Z_uq, M_uw, M_uq) lose the share (-G, +G x, +G x, -G x^2) of the
+    present planes (G = GL_s, x = x_s) and gain that of the new ones; G_s, GL_s scale with
+    `area`, x_s with `arm` (so `scale_stern_planes(params(), a, b)` is `params(stern_area=a,
+    stern_arm=b)`). **Returns:** a new dict."""
+    q = dict(p)
+    g, x = p["GL_s"], p["x_s"]
+    for key, old, new in zip(("Z_uw", "Z_uq", "M_uw", "M_uq"), _vertical_share(g, x),
+                             _vertical_share(g * area, x * arm)):
+        q[key] = p[key] - old + new
+    q.update(G_s=p["G_s"] * area, GL_s=g * area, x_s=x * arm)
+    return q
+
+
+def _margin(p, U0, cubic):
+    vm = vertical_modes(p, U0)
+    return vm["rh" if cubic == "block" else "rh_held"]["margin"]
+
+
+def hopf_speed(p, *, cubic="block", lo=0.1, hi=3.0):
+    """The speed (m/s) where the heave-pitch cubic at `trim(p, U)` loses stability: scipy
+    brentq (xtol 1e-13) on `routh_hurwitz`'s margin in U over [lo, hi]. `cubic`: "block" (the
+    (w, q, theta) sub-block of the full Jacobian) or "held" (the u-held model, `vertical_modes`).
+    Needs a trim at every speed tried (W = B, or a small W - B). **Returns:** the speed, or
+    None when the margin has one sign over [lo, hi]."""
+    f = lambda U: _margin(p, U, cubic)  # noqa: E731
+    flo, fhi = f(lo), f(hi)
+    if flo * fhi > 0:
+        return None
+    return scipy.optimize.brentq(f, lo, hi, xtol=1e-13, rtol=1e-14)
+
+
+def critical_plane_scales(p, U0=U0_DEFAULT, *, cubic="block", area_range=(1.0, 20.0), arm_range=(1.0, 5.0)):
+    """The stern-plane area scale (arm fixed) and the arm scale (area fixed) at which the
+    heave-pitch cubic at `trim` at U0 becomes stable: brentq (xtol 1e-13) on the Routh-Hurwitz
+    margin of `scale_stern_planes(p, s, 1)` and `scale_stern_planes(p, 1, s)` over the ranges
+    (the planes of `p` are scale 1). `cubic` as in `hopf_speed`.
+
+    **Returns:** a dict with area and arm (the scales, or None where the margin has one sign
+    over the range, i.e. no crossing in it) and the ranges searched.
+    """
+    out = dict(area_range=area_range, arm_range=arm_range)
+    for key, rng, scaled in (("area", area_range, lambda s: scale_stern_planes(p, s, 1.0)),
+                             ("arm", arm_range, lambda s: scale_stern_planes(p, 1.0, s))):
+        f = lambda s: _margin(scaled(s), U0, cubic)  # noqa: E731
+        flo, fhi = f(rng[0]), f(rng[1])
+        out[key] = None if flo * fhi > 0 else scipy.optimize.brentq(f, *rng, xtol=1e-13, rtol=1e-14)
+    return out
+
+
+def critical_speed_vs_scale(p, scales, *, cubic="block", lo=0.1, hi=3.0):
+    """`hopf_speed` of `scale_stern_planes(p, s, 1)` for each area scale s in `scales`.
+    **Returns:** a numpy array of speeds (m/s): inf where the cubic is stable at both lo and
+    hi (no loss of stability in the range), NaN where it is unstable at both."""
+    out = []
+    for s in scales:
+        q = scale_stern_planes(p, float(s), 1.0)
+        U = hopf_speed(q, cubic=cubic, lo=lo, hi=hi)
+        if U is None:
+            U = np.inf if _margin(q, lo, cubic) > 0 else np.nan
+        out.append(U)
+    return np.array(out)
+
+
+def heave_pitch_max_real(p, U0):
+    """The largest real part (1/s) of the heave-pitch block's eigenvalues (`vertical_modes`'s
+    block_eigenvalues) at `trim(p, U0)`."""
+    tr = trim(p, U0, ds_max=None)
+    J = jacobian_fd(dict(p, T=tr["T"]), tr["x"], tr["dr"], tr["ds"], columns=HEAVE_PITCH)
+    return float(np.linalg.eigvals(J[np.ix_(HEAVE_PITCH, HEAVE_PITCH)]).real.max())
+
+
+def minimal_plane_change(p, margin, U_max, *, U_min=0.5, n=8):
+    """The smallest change of the stern planes (area scale a, arm scale b, the planes of `p`
+    being (1, 1)) that gives the heave-pitch block a stability margin at every speed of the grid
+    linspace(U_min, U_max, n): largest real part <= -margin (1/s) at each.
+
+    Objective (a - 1)^2 + (b - 1)^2: the relative changes of area and arm weighted alike (the
+    paper's rudder design measures a change relative to the nominal fin the same way). The
+    constraint is on the (w, q, theta) modes, which the planes set: the surge mode
+    2 X_uu U / (m + a11) and the heave-pitch damping both vanish as U -> 0, so a margin can hold
+    only from some speed on; hence U_min. scipy SLSQP (ftol 1e-12, finite-difference step
+    1e-6 for the gradients, bounds a, b in [0.2, 10]) from (1.5, 1.5).
+
+    **Returns:** a dict with area, arm (the scales), objective, max_real (the largest real part
+    at each grid speed at the optimum), speeds, success (SLSQP's flag and every constraint met
+    within 1e-8).
+    """
+    speeds = np.linspace(U_min, U_max, n)
+
+    def cons(z):
+        q = scale_stern_planes(p, z[0], z[1])
+        return np.array([-heave_pitch_max_real(q, U) - margin for U in speeds])
+
+    sol = scipy.optimize.minimize(lambda z: (z[0] - 1.0) ** 2 + (z[1] - 1.0) ** 2, np.array([1.5, 1.5]),
+                                  method="SLSQP", bounds=[(0.2, 10.0), (0.2, 10.0)],
+                                  constraints=[dict(type="ineq", fun=cons)],
+                                  options=dict(ftol=1e-12, eps=1e-6, maxiter=200))
+    c = cons(sol.x)
+    return dict(area=float(sol.x[0]), arm=float(sol.x[1]), objective=float(sol.fun), max_real=-(c + margin),
+                speeds=speeds, success=bool(sol.success and c.min() > -1e-8))

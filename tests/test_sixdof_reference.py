@@ -259,3 +259,191 @@ def test_critical_pitch_speed_is_about_0_59():
     crossing = ref.vertical_linear(p, U)[2]
     k = np.argmax(crossing.real)
     assert abs(crossing[k].imag) > 0.1 and abs(crossing[k].real) < 1e-10
+
+
+# --- trim, linearisation, vertical-plane stability and the stern-plane design ---------------
+
+#: trim's residual bound: hybr at xtol 1e-14 ends at a few eps of the largest force (about 9 N).
+TRIM_TOL = 1e-12
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("hold_speed", (False, True))
+def test_trim_is_an_equilibrium_at_constant_depth(preset, hold_speed):
+    p = ref.params(preset)  # W = 299 N, B = 306 N, K_prop = -0.543 N m
+    tr = ref.trim(p, 1.5, hold_speed=hold_speed)
+    assert tr["residual"] < TRIM_TOL
+    f = ref.rhs(0.0, tr["x"], dict(p, T=tr["T"]), tr["dr"], tr["ds"])
+    np.testing.assert_allclose(np.delete(f, [6, 7]), 0.0, atol=TRIM_TOL)  # nu', depth, attitude held
+    u, v, w, phi, theta = (tr[k] for k in ("u", "v", "w", "phi", "theta"))
+    # The X row at p = q = r = 0 is X_uu u|u| + T - (W - B) sin(theta) (S4-S9), the K row
+    # K_prop - z_g W cos(theta) sin(phi) (a22 = a33: S5's K_A vanishes), z_D' = 0 is S10's third row.
+    assert p["X_uu"] * u * abs(u) + tr["T"] - (p["W"] - p["B"]) * math.sin(theta) == pytest.approx(0.0, abs=TRIM_TOL)
+    assert math.sin(phi) == pytest.approx(p["K_prop"] / (p["z_g"] * p["W"] * math.cos(theta)), rel=1e-12)
+    assert -math.sin(theta) * u + math.cos(theta) * (math.sin(phi) * v + math.cos(phi) * w) == pytest.approx(
+        0.0, abs=TRIM_TOL)
+    ground = ref.rotation(phi, theta, 0.0) @ np.array([u, v, w])
+    assert tr["speed"] == pytest.approx(math.hypot(ground[0], ground[1]), rel=1e-15)
+    if hold_speed:
+        assert tr["speed"] == pytest.approx(1.5, rel=1e-12)
+    else:
+        assert tr["T"] == -p["X_uu"] * 1.5**2
+    # (and a trim is not trivially met: the level state with the planes at 0 is no equilibrium)
+    assert np.abs(ref.rhs(0.0, ref.straight_state(p), p, 0.0, 0.0)[:6]).max() > 0.05
+
+
+def test_neutral_trim_is_level_with_the_planes_at_zero():
+    for kw, phi0 in ((dict(K_prop=0.0), 0.0), (dict(), math.asin(-0.543 / (0.0196 * 299.0)))):
+        p = ref.params(neutral=True, **kw)
+        for hold_speed in (False, True):
+            tr = ref.trim(p, 1.5, hold_speed=hold_speed)
+            for k in ("v", "w", "theta", "ds", "dr"):
+                assert abs(tr[k]) < 1e-13, (kw, k)
+            assert tr["phi"] == pytest.approx(phi0, abs=1e-13)
+            assert tr["u"] == pytest.approx(1.5, rel=1e-14) and tr["T"] == pytest.approx(3.91 * 2.25, rel=1e-14)
+
+
+def test_a_buoyant_vehicle_trims_nose_down():
+    p = ref.params()  # B - W = 7 N
+    tr = ref.trim(p, 1.5)
+    # B > W: the vehicle holds its depth nose down (theta < 0, S1) with the planes at ds < 0,
+    # which by S1's convention is the nose-up deflection: the planes' force pushes the tail
+    # down (Z_f > 0, adding to the hull's downward lift, together 7 N) and their moment
+    # (M_f > 0) balances the nose-down Munk moment (a33 - a11) u w of the attitude.
+    assert math.degrees(tr["theta"]) == pytest.approx(-2.6935, abs=1e-3)
+    assert math.degrees(tr["ds"]) == pytest.approx(-4.2369, abs=1e-3)
+    assert tr["w"] == pytest.approx(-0.06919, abs=1e-4)
+    u, w, ds = tr["u"], tr["w"], tr["ds"]
+    Z_f, M_f = -p["G_s"] * u * u * ds, p["G_s"] * p["x_s"] * u * u * ds
+    munk = (p["a33"] - p["a11"]) * u * w
+    assert Z_f > 0 and M_f > 0 and munk < 0
+    # W > B by the same 7 N mirrors it (the trim equations are odd in (v, w, theta, dr, ds, W - B)).
+    heavy = ref.trim(ref.params(B=292.0), 1.5)
+    for k in ("v", "w", "theta", "ds", "dr"):
+        assert heavy[k] == pytest.approx(-tr[k], rel=1e-10), k
+    assert heavy["u"] == pytest.approx(tr["u"], rel=1e-13) and heavy["phi"] == pytest.approx(tr["phi"], rel=1e-12)
+
+
+def test_max_buoyancy_is_where_the_planes_saturate():
+    p = ref.params()
+    held = ref.max_buoyancy(p, 1.5)
+    assert held["up"] == pytest.approx(19.300, abs=1e-3) and held["down"] == pytest.approx(held["up"], rel=1e-10)
+    assert held["ds_up"] == -ref.DS_MAX and held["ds_down"] == ref.DS_MAX
+    edge = ref.trim(ref.params(B=299.0 + held["up"]), 1.5, ds_max=None)
+    assert edge["ds"] == pytest.approx(-ref.DS_MAX, rel=1e-9)
+    assert abs(ref.trim(ref.params(B=299.0 + 0.99 * held["up"]), 1.5)["ds"]) < ref.DS_MAX
+    with pytest.raises(ref.NoTrim, match="planes need") as err:
+        ref.trim(ref.params(B=299.0 + 1.01 * held["up"]), 1.5)
+    assert err.value.max_buoyancy["up"] == pytest.approx(held["up"], rel=1e-12)
+    # The planes' force goes as U^2: at 0.5 m/s they hold under 2 N, so B - W = 7 N has no trim.
+    assert ref.max_buoyancy(p, 0.5)["up"] < 2.0
+    with pytest.raises(ref.NoTrim):
+        ref.trim(p, 0.5)
+
+
+def straight_running_tau_jacobian(p, U):
+    """d tau / d(nu, phi, theta) at u = U, every other state 0, W = B, K_prop = 0, by hand from
+    S4-S9 (the |.| terms have zero derivative at 0): columns (u, v, w, p, q, r, phi, theta)."""
+    m, zg, W = p["m"], p["z_g"], p["W"]
+    D = np.zeros((6, 8))
+    D[0, 0] = 2 * p["X_uu"] * U
+    D[1, 1], D[1, 5] = p["Y_uv"] * U, (p["Y_ur"] - m - p["a11"]) * U
+    D[2, 2], D[2, 4] = p["Z_uw"] * U, (p["Z_uq"] + p["a11"] + m) * U
+    D[3, 5], D[3, 6] = m * zg * U, -zg * W
+    D[4, 2], D[4, 4], D[4, 7] = (p["M_uw"] + p["a33"] - p["a11"]) * U, (p["M_uq"] + p["a35"]) * U, -zg * W
+    D[5, 1], D[5, 5] = (p["N_uv"] - (p["a22"] - p["a11"])) * U, (p["N_ur"] - p["a26"]) * U
+    return D
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_fd_jacobian_is_the_hand_linearisation(preset):
+    for U, area, arm in ((1.5, 1.0, 1.0), (0.8, 1.6, 0.7)):
+        p = ref.params(preset, neutral=True, K_prop=0.0, stern_area=area, rudder_arm=arm)
+        x = np.zeros(12)
+        x[0], x[11] = U, 0.6  # straight running on heading 0.6 rad: velocity states at the |.| kinks
+        J = ref.jacobian_fd(p, x, 0.0, 0.0)
+        scale = np.abs(J).max()
+        D = straight_running_tau_jacobian(p, U)
+        # Dynamics rows: M J = d tau / dx (no dependence on position or psi).
+        MJ = ref.mass_matrix(p) @ J[:6]
+        np.testing.assert_allclose(MJ[:, [0, 1, 2, 3, 4, 5, 9, 10]], D, rtol=0, atol=1e-8 * scale)
+        np.testing.assert_allclose(MJ[:, [6, 7, 8, 11]], 0.0, atol=1e-8 * scale)
+        # Kinematics rows: d(pos')/d(u, v, w) = R, d(pos')/d(theta, psi), and the Euler rates = (p, q, r).
+        c, s = math.cos(0.6), math.sin(0.6)
+        kin = np.zeros((6, 12))
+        kin[:3, :3] = ref.rotation(0.0, 0.0, 0.6)
+        kin[2, 10] = -U  # d/d theta of R (U, 0, 0) = U (-c_psi s_theta, -s_psi s_theta, -c_theta)
+        kin[:2, 11] = -U * s, U * c
+        kin[3:, 3:6] = np.eye(3)
+        np.testing.assert_allclose(J[6:], kin, rtol=0, atol=1e-8 * scale)
+        # The vertical rows are section 6's model (u held, `vertical_linear`) up to the m z_g coupling to u.
+        A = ref.vertical_linear(p, U)[0]
+        Mv = ref.mass_matrix(p)[np.ix_((2, 4), (2, 4))]
+        np.testing.assert_allclose(Mv @ A[:2], MJ[np.ix_((2, 4), ref.HEAVE_PITCH)], rtol=0, atol=1e-8 * scale)
+
+
+def test_routh_hurwitz_verdict_is_the_eigenvalue_verdict(rng):
+    cases = [(ref.params(neutral=True), 0.1, 3.0), (ref.params(), 1.2, 3.0),
+             (ref.params(neutral=True, stern_area=1.5), 0.1, 3.0)]
+    verdicts = set()
+    for p, lo, hi in cases:
+        for U in rng.uniform(lo, hi, 6):
+            vm = ref.vertical_modes(p, U)
+            rh, block = vm["rh"], vm["block"]
+            np.testing.assert_allclose([1.0, rh["a2"], rh["a1"], rh["a0"]], np.poly(block), rtol=1e-12, atol=1e-12)
+            assert rh["stable"] == (vm["block_eigenvalues"].real.max() < 0), U
+            assert vm["rh_held"]["stable"] == (vm["held_eigenvalues"].real.max() < 0), U
+            assert np.abs(vm["eigenvalues"]).min() < 1e-12  # z_D: a pure integrator
+            verdicts.add(rh["stable"])
+    assert verdicts == {True, False}
+
+
+def test_hopf_speed_matches_critical_pitch_speed():
+    p = ref.params(neutral=True, K_prop=0.0)
+    # The u-held cubic at W = B, K_prop = 0 is section 6's model: the same crossing.
+    vm = ref.vertical_modes(p, 1.5)
+    np.testing.assert_allclose(vm["held"], ref.vertical_linear(p, 1.5)[0], rtol=0, atol=1e-9)
+    assert ref.hopf_speed(p, cubic="held") == pytest.approx(ref.critical_pitch_speed(p), abs=1e-10)
+    # The full Jacobian's (w, q, theta) block lets u move through M's m z_g: a little lower.
+    U = ref.hopf_speed(ref.params(neutral=True))
+    assert U == pytest.approx(0.5871, abs=1e-4)
+    assert abs(ref.heave_pitch_max_real(ref.params(neutral=True), U)) < 1e-9
+
+
+def test_critical_plane_scales_put_the_heave_pitch_mode_on_the_axis():
+    p = ref.params(neutral=True)
+    c = ref.critical_plane_scales(p, 1.5)
+    assert c["area"] == pytest.approx(1.4643, abs=1e-4) and c["arm"] == pytest.approx(1.3542, abs=1e-4)
+    for area, arm in ((c["area"], 1.0), (1.0, c["arm"])):
+        assert abs(ref.heave_pitch_max_real(ref.scale_stern_planes(p, area, arm), 1.5)) < 1e-9
+    assert ref.heave_pitch_max_real(ref.scale_stern_planes(p, 1.02 * c["area"], 1.0), 1.5) < 0
+    assert ref.heave_pitch_max_real(ref.scale_stern_planes(p, 0.98 * c["area"], 1.0), 1.5) > 0
+    # scale_stern_planes is params' own fin rule
+    a, b = ref.scale_stern_planes(ref.params(), 1.7, 1.3), ref.params(stern_area=1.7, stern_arm=1.3)
+    assert all(a[k] == pytest.approx(b[k], rel=1e-14, abs=1e-15) for k in b)
+    # Planes that are large enough are stable over the whole range: no crossing, said so.
+    assert ref.critical_plane_scales(ref.scale_stern_planes(p, 3.0, 1.0), 1.5)["area"] is None
+
+
+def test_critical_speed_grows_with_the_plane_area():
+    p = ref.params(neutral=True)
+    U = ref.critical_speed_vs_scale(p, [0.5, 1.0, 1.3, 1.45, 2.0])
+    assert math.isnan(U[0]) and U[-1] == math.inf  # unstable at every speed / stable at every speed
+    assert U[1] == pytest.approx(ref.hopf_speed(p), rel=1e-12)
+    assert np.all(np.diff(U[1:4]) > 0)
+    for s, u in zip((1.3, 1.45), U[2:4]):
+        assert abs(ref.heave_pitch_max_real(ref.scale_stern_planes(p, s, 1.0), u)) < 1e-9
+
+
+def test_minimal_plane_change_meets_the_margin_and_is_minimal():
+    p = ref.params(neutral=True)
+    margin = 0.05
+    r = ref.minimal_plane_change(p, margin, 2.0, n=4)
+    assert r["success"]
+    assert r["area"] > 1 and r["arm"] > 1
+    assert r["max_real"].max() == pytest.approx(-margin, abs=1e-7)  # the constraint is active
+    # Every change that is 1 % smaller (in the objective's norm) misses the margin somewhere.
+    rad = 0.99 * math.sqrt(r["objective"])
+    for ang in np.linspace(0.0, 2 * math.pi, 8, endpoint=False):
+        q = ref.scale_stern_planes(p, 1 + rad * math.cos(ang), 1 + rad * math.sin(ang))
+        assert max(ref.heave_pitch_max_real(q, U) for U in r["speeds"]) > -margin, ang
