@@ -659,6 +659,33 @@ def _fd_columns(f, x, columns, step=FD_STEP):
     return J
 
 
+def jacobian_analytic(p, U, psi=0.0):
+    """The 12x12 Jacobian d rhs / d x by hand at straight level running: u = U, heading `psi`,
+    every other state 0, dr = ds = 0 (any W, B, z_g, K_prop; an equilibrium only for W = B,
+    K_prop = 0). d tau / dx from S4-S9 (the |.| terms have zero derivative at 0; T, K_prop
+    are constant), then nu' = M^-1 d tau / dx; the kinematic rows from S10, S11.
+    The (w, q, theta) part of d tau / dx is section 6's matrix.
+
+    **Returns:** J (12x12).
+    """
+    m, zg, W, B = p["m"], p["z_g"], p["W"], p["B"]
+    D = np.zeros((6, 12))
+    D[0, 0], D[0, 10] = 2 * p["X_uu"] * U, -(W - B)
+    D[1, 1], D[1, 5], D[1, 9] = p["Y_uv"] * U, (p["Y_ur"] - m - p["a11"]) * U, W - B
+    D[2, 2], D[2, 4] = p["Z_uw"] * U, (p["Z_uq"] + p["a11"] + m) * U
+    D[3, 5], D[3, 9] = m * zg * U, -zg * W
+    D[4, 2], D[4, 4], D[4, 10] = (p["M_uw"] + p["a33"] - p["a11"]) * U, (p["M_uq"] + p["a35"]) * U, -zg * W
+    D[5, 1], D[5, 5] = (p["N_uv"] - (p["a22"] - p["a11"])) * U, (p["N_ur"] - p["a26"]) * U
+    J = np.zeros((12, 12))
+    J[:6] = np.linalg.solve(mass_matrix(p), D)
+    c, s = math.cos(psi), math.sin(psi)
+    J[6:9, :3] = rotation(0.0, 0.0, psi)
+    J[8, 10] = -U  # d/d theta of R (U, 0, 0) = U (-c_psi s_theta, -s_psi s_theta, -c_theta)
+    J[6, 11], J[7, 11] = -U * s, U * c
+    J[9:12, 3:6] = np.eye(3)
+    return J
+
+
 def routh_hurwitz(A):
     """The characteristic polynomial s^3 + a2 s^2 + a1 s + a0 of a 3x3 matrix A (a2 = -trace,
     a1 = the sum of the principal 2x2 minors, a0 = -det) and its Routh-Hurwitz verdict:

@@ -341,45 +341,35 @@ def test_max_buoyancy_is_where_the_planes_saturate():
         ref.trim(p, 0.5)
 
 
-def straight_running_tau_jacobian(p, U):
-    """d tau / d(nu, phi, theta) at u = U, every other state 0, W = B, K_prop = 0, by hand from
-    S4-S9 (the |.| terms have zero derivative at 0): columns (u, v, w, p, q, r, phi, theta)."""
-    m, zg, W = p["m"], p["z_g"], p["W"]
-    D = np.zeros((6, 8))
-    D[0, 0] = 2 * p["X_uu"] * U
-    D[1, 1], D[1, 5] = p["Y_uv"] * U, (p["Y_ur"] - m - p["a11"]) * U
-    D[2, 2], D[2, 4] = p["Z_uw"] * U, (p["Z_uq"] + p["a11"] + m) * U
-    D[3, 5], D[3, 6] = m * zg * U, -zg * W
-    D[4, 2], D[4, 4], D[4, 7] = (p["M_uw"] + p["a33"] - p["a11"]) * U, (p["M_uq"] + p["a35"]) * U, -zg * W
-    D[5, 1], D[5, 5] = (p["N_uv"] - (p["a22"] - p["a11"])) * U, (p["N_ur"] - p["a26"]) * U
-    return D
-
-
 @pytest.mark.parametrize("preset", PRESETS)
 def test_fd_jacobian_is_the_hand_linearisation(preset):
-    for U, area, arm in ((1.5, 1.0, 1.0), (0.8, 1.6, 0.7)):
-        p = ref.params(preset, neutral=True, K_prop=0.0, stern_area=area, rudder_arm=arm)
+    for U, psi, kw in ((1.5, 0.6, dict(neutral=True, K_prop=0.0)),
+                       (0.8, -2.0, dict(stern_area=1.6, rudder_arm=0.7, Mqq=-9.40))):
+        p = ref.params(preset, **kw)
         x = np.zeros(12)
-        x[0], x[11] = U, 0.6  # straight running on heading 0.6 rad: velocity states at the |.| kinks
+        x[0], x[11] = U, psi  # straight level running: the velocity states at the |.| kinks
         J = ref.jacobian_fd(p, x, 0.0, 0.0)
         scale = np.abs(J).max()
-        D = straight_running_tau_jacobian(p, U)
-        # Dynamics rows: M J = d tau / dx (no dependence on position or psi).
-        MJ = ref.mass_matrix(p) @ J[:6]
-        np.testing.assert_allclose(MJ[:, [0, 1, 2, 3, 4, 5, 9, 10]], D, rtol=0, atol=1e-8 * scale)
-        np.testing.assert_allclose(MJ[:, [6, 7, 8, 11]], 0.0, atol=1e-8 * scale)
-        # Kinematics rows: d(pos')/d(u, v, w) = R, d(pos')/d(theta, psi), and the Euler rates = (p, q, r).
-        c, s = math.cos(0.6), math.sin(0.6)
-        kin = np.zeros((6, 12))
-        kin[:3, :3] = ref.rotation(0.0, 0.0, 0.6)
-        kin[2, 10] = -U  # d/d theta of R (U, 0, 0) = U (-c_psi s_theta, -s_psi s_theta, -c_theta)
-        kin[:2, 11] = -U * s, U * c
-        kin[3:, 3:6] = np.eye(3)
-        np.testing.assert_allclose(J[6:], kin, rtol=0, atol=1e-8 * scale)
-        # The vertical rows are section 6's model (u held, `vertical_linear`) up to the m z_g coupling to u.
+        np.testing.assert_allclose(J, ref.jacobian_analytic(p, U, psi), rtol=0, atol=1e-8 * scale)
+        # Its vertical rows are section 6's model (`vertical_linear`, u held) times the mass block:
+        # d tau / d(w, q, theta) of the Z and M rows.
         A = ref.vertical_linear(p, U)[0]
         Mv = ref.mass_matrix(p)[np.ix_((2, 4), (2, 4))]
+        MJ = ref.mass_matrix(p) @ J[:6]
         np.testing.assert_allclose(Mv @ A[:2], MJ[np.ix_((2, 4), ref.HEAVE_PITCH)], rtol=0, atol=1e-8 * scale)
+    # At a trim (v, w, theta, dr, ds away from 0; p = q = r = 0 at the kinks of K_pp, M_qq,
+    # N_rr, ...) against the other kink-exact combination 2 D(h) - D(2 h) of step 1e-6 (its
+    # error: h^2 times a third derivative, about 1e-12, plus rounding eps |f| / h, about 1e-9).
+    p = ref.params(preset)
+    tr = ref.trim(p, 1.5)
+    J = ref.jacobian_fd(p, tr["x"], tr["dr"], tr["ds"])
+
+    def central(e, h):
+        f = [ref.rhs(0, tr["x"] + k * h * e, p, tr["dr"], tr["ds"]) for k in (1, -1)]
+        return (f[0] - f[1]) / (2 * h)
+
+    other = np.array([2 * central(e, 1e-6) - central(e, 2e-6) for e in np.eye(12)]).T
+    np.testing.assert_allclose(J, other, rtol=0, atol=1e-7 * np.abs(J).max())
 
 
 def test_routh_hurwitz_verdict_is_the_eigenvalue_verdict(rng):
