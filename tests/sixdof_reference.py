@@ -512,7 +512,8 @@ def trim_state(u, v, w, phi, theta, psi=0.0):
 def _trim_equations(z, p, U0, hold_speed, unknown):
     """Residuals of level straight running: tau = 0 (6 rows, S2 with nu' = 0 and p = q = r = 0,
     so the Euler rates S11 vanish), z_D' = 0 (S10), and with `hold_speed` the horizontal ground
-    speed minus U0. z = (u, v, w, phi, theta, dr, X) [+ T], X the `unknown` ("ds" or "B")."""
+    speed minus U0. z = (u, v, w, phi, theta, dr, X) [+ T], X the `unknown`: "ds" (B given),
+    "B" (ds = p["_ds"] given) or "theta" (theta = p["_theta"] given: z[4] is ds, X is B)."""
     u, v, w, phi, theta, dr, other = z[:7]
     q = dict(p)
     if hold_speed:
@@ -520,6 +521,8 @@ def _trim_equations(z, p, U0, hold_speed, unknown):
     ds = other
     if unknown == "B":
         q["B"], ds = other, p["_ds"]
+    elif unknown == "theta":
+        q["B"], ds, theta = other, theta, p["_theta"]
     tau = tau_scalar([u, v, w, 0.0, 0.0, 0.0], phi, theta, dr, ds, q)
     vel = rotation(phi, theta, 0.0) @ np.array([u, v, w])
     res = list(tau) + [vel[2]]
@@ -528,17 +531,51 @@ def _trim_equations(z, p, U0, hold_speed, unknown):
     return np.array(res)
 
 
-def _solve_trim(p, U0, hold_speed, thrust, unknown, guess_other):
-    q = dict(p)
-    if not hold_speed:
-        q["T"] = -p["X_uu"] * U0**2 if thrust is None else float(thrust)
+def _trim_thrust(p, U0, hold_speed, thrust):
+    """`p` with the fixed thrust of a trim (-X_uu U0^2 or `thrust`); with `hold_speed` T is an unknown."""
+    return dict(p) if hold_speed else dict(p, T=-p["X_uu"] * U0**2 if thrust is None else float(thrust))
+
+
+def _trim_guess(p, U0, hold_speed, other):
+    """The neutral trim as a first guess: u = U0, phi from the roll balance, the rest 0."""
     s = max(-1.0, min(1.0, p["K_prop"] / (p["z_g"] * p["W"]))) if p["z_g"] * p["W"] != 0 else 0.0
-    z0 = [U0, 0.0, 0.0, math.asin(s), 0.0, 0.0, guess_other]
-    if hold_speed:
-        z0.append(-p["X_uu"] * U0**2)
-    sol = scipy.optimize.root(_trim_equations, np.array(z0), args=(q, U0, hold_speed, unknown), method="hybr",
-                              options=dict(xtol=1e-14, maxfev=4000))
-    return sol, q
+    z0 = [U0, 0.0, 0.0, math.asin(s), 0.0, 0.0, other]
+    return np.array(z0 + ([-p["X_uu"] * U0**2] if hold_speed else []))
+
+
+def _solve_trim(q, U0, hold_speed, unknown, z0):
+    """hybr (xtol 1e-14) from z0. **Returns:** (z, the largest |residual|)."""
+    # The Jacobian by central differences of absolute step 1e-7 max(1, |z_i|): MINPACK's own
+    # relative step fails from a start whose entries are tiny but not 0.
+    def jac(z, *args):
+        h = 1e-7 * np.maximum(1.0, np.abs(z))
+        return np.array([(_trim_equations(z + hi * e, *args) - _trim_equations(z - hi * e, *args)) / (2 * hi)
+                         for hi, e in zip(h, np.eye(len(z)))]).T
+
+    sol = scipy.optimize.root(_trim_equations, np.asarray(z0, dtype=float), args=(q, U0, hold_speed, unknown),
+                              jac=jac, method="hybr", options=dict(xtol=1e-14, maxfev=4000))
+    # (hybr often ends with 'xtol too small' at a root: the residual decides.)
+    return sol.x, float(np.abs(_trim_equations(sol.x, q, U0, hold_speed, unknown)).max())
+
+
+def _continue(q, U0, hold_speed, unknown, key, values, z0):
+    """Solve along `values` of q[key] from the solution z0 at values[0], each step from the
+    last solution, halving a failed step (down to 1/64 of it). **Returns:** the list of
+    solutions at `values` (z0 first), or None if a step cannot be made."""
+    path = [z0]
+    for a, b in zip(values[:-1], values[1:]):
+        z, lo, step = path[-1], a, b - a
+        while lo != b:
+            hi = b if abs(b - lo) <= abs(step) else lo + step
+            znew, res = _solve_trim(dict(q, **{key: hi}), U0, hold_speed, unknown, z)
+            if res < 1e-9:
+                z, lo = znew, hi
+            elif abs(step) > abs(b - a) / 64:
+                step /= 2
+            else:
+                return None
+        path.append(z)
+    return path
 
 
 def trim(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
@@ -550,7 +587,9 @@ def trim(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
     the roll balance (K_prop against z_g W cos(theta) sin(phi), S6); with W != B and phi != 0
     the weight has a body-y component (W - B) cos(theta) sin(phi), which v and the rudder
     angle dr balance in Y and N (dr must be free: with dr = 0 the Y and N rows cannot both
-    vanish with r = 0). psi is arbitrary (taken 0). scipy's hybr (MINPACK) with xtol 1e-14.
+    vanish with r = 0). psi is arbitrary (taken 0). scipy's hybr (MINPACK) with xtol 1e-14
+    from the neutral trim; if that fails, continued in B from B = W (the branch through the
+    neutral trim). Beyond the branch's fold in B (`max_buoyancy`) there is no trim at all.
 
     **Arguments:**
 
@@ -568,18 +607,24 @@ def trim(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
     |component| of `rhs` at x over every state but x_N, y_E: nu', z_D', the Euler rates).
 
     **Raises:** `NoTrim` when the solver does not converge to a residual below 1e-9 or the
-    planes exceed `ds_max` (the message gives `max_buoyancy` at U0).
+    planes exceed `ds_max` (the message gives `max_buoyancy` at U0; the exception carries it
+    as `max_buoyancy`).
     """
-    sol, q = _solve_trim(p, U0, hold_speed, thrust, "ds", 0.0)
-    u, v, w, phi, theta, dr, ds = sol.x[:7]
+    q = _trim_thrust(p, U0, hold_speed, thrust)
+    z, res = _solve_trim(q, U0, hold_speed, "ds", _trim_guess(p, U0, hold_speed, 0.0))
+    if not res < 1e-9:  # continuation in B from the neutral trim (B = W)
+        path = _continue(q, U0, hold_speed, "ds", "B", list(np.linspace(p["W"], p["B"], 9)),
+                         _trim_guess(p, U0, hold_speed, 0.0))
+        if path is not None:
+            z = path[-1]
+    u, v, w, phi, theta, dr, ds = z[:7]
     if hold_speed:
-        q["T"] = sol.x[7]
+        q["T"] = z[7]
     x = trim_state(u, v, w, phi, theta)
     f = rhs(0.0, x, q, dr, ds)
     residual = float(np.abs(np.delete(f, [6, 7])).max())
     out = dict(u=u, v=v, w=w, phi=phi, theta=theta, ds=ds, dr=dr, T=q["T"],
                speed=float(math.hypot(*(rotation(phi, theta, 0.0) @ x[:3])[:2])), x=x, residual=residual)
-    # (hybr often ends with 'xtol too small' at a root: the residual decides.)
     bad = not residual < 1e-9
     if bad or (ds_max is not None and abs(ds) > ds_max):
         held = max_buoyancy(p, U0, hold_speed=hold_speed, thrust=thrust, ds_max=DS_MAX if ds_max is None else ds_max)
@@ -590,27 +635,64 @@ def trim(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
     return out
 
 
-def max_buoyancy(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX):
+def max_buoyancy(p, U0=U0_DEFAULT, *, hold_speed=False, thrust=None, ds_max=DS_MAX, step_deg=0.5, theta_max_deg=80.0):
     """The largest net buoyancy the stern planes hold in level trim at U0 (`trim`'s
-    conditions) at full deflection: the trim equations with ds fixed at -+ds_max and B unknown
-    (W fixed at p["W"]).
+    conditions) with |ds| <= ds_max, on the trim branch through the neutral trim (B = W).
+
+    The branch is followed in pitch: the trim equations with theta given and (u, v, w, phi, dr,
+    ds, B) [+ T] unknown, theta stepped from 0 by `step_deg` (each solve from the last). On it
+    B - W rises with |theta| to a fold (at a fixed thrust about theta = -15 deg: the thrust's
+    vertical component and the slowing vehicle) and ds grows to the limit; the answer is the
+    largest |B - W| before |ds| first reaches ds_max (located by brentq, xtol 1e-13), or at the
+    fold if that comes first (bounded minimize_scalar, xatol 1e-12). The trim equations are odd
+    in (v, w, theta, dr, ds, W - B) (u, phi, T even), so "up" and "down" agree; both are solved.
 
     **Returns:** a dict with up (the largest B - W > 0 held, N), down (the largest W - B > 0
-    held, N), ds_up, ds_down (the deflections they need, rad, of opposite signs), ds_max.
-    Raises `NoTrim` if either solve fails.
+    held, N), ds_up, ds_down, theta_up, theta_down (rad, where they are reached), limit_up,
+    limit_down ("planes": |ds| = ds_max there; "fold": the branch turns first), ds_max.
+    **Raises:** `NoTrim` if the branch cannot be followed to either end.
     """
+    q = _trim_thrust(p, U0, hold_speed, thrust)
+
+    def solve(theta, z):
+        return _solve_trim(dict(q, _theta=theta), U0, hold_speed, "theta", z)
+
     out = dict(ds_max=ds_max)
-    for ds in (ds_max, -ds_max):
-        q = dict(p, _ds=ds)
-        sol, _ = _solve_trim(q, U0, hold_speed, thrust, "B", p["W"])
-        res = np.abs(_trim_equations(sol.x, dict(q, T=-p["X_uu"] * U0**2 if thrust is None else float(thrust)),
-                                     U0, hold_speed, "B")).max()
-        if not res < 1e-9:
-            raise NoTrim(f"max_buoyancy: no trim at ds = {math.degrees(ds):.2f} deg, U0 = {U0} m/s")
-        key = "up" if sol.x[6] > p["W"] else "down"
-        out[key], out["ds_" + key] = abs(sol.x[6] - p["W"]), ds
+    z0 = _trim_guess(dict(p, B=p["W"]), U0, hold_speed, p["W"])
+    h = math.radians(step_deg)
+    for sign in (-1.0, 1.0):
+        zs, thetas = [solve(0.0, z0)[0]], [0.0]
+        while True:
+            th = thetas[-1] + sign * h
+            z, res = solve(th, zs[-1])
+            if not res < 1e-9 or abs(th) > math.radians(theta_max_deg):
+                raise NoTrim(f"max_buoyancy: the trim branch at U0 = {U0} m/s cannot be followed past theta = "
+                             f"{math.degrees(thetas[-1]):.2f} deg")
+            held = [abs(zz[6] - p["W"]) for zz in zs]
+            if abs(z[4]) >= ds_max:  # the planes saturate between thetas[-1] and th
+                sgn = math.copysign(1.0, z[4])
+                prev = zs[-1]
+                t_lim = scipy.optimize.brentq(lambda t: solve(t, prev)[0][4] - sgn * ds_max, thetas[-1], th,
+                                              xtol=1e-13, rtol=1e-14)
+                z_lim = solve(t_lim, prev)[0]
+                best = (abs(z_lim[6] - p["W"]), t_lim, z_lim, "planes")
+                break
+            if len(zs) >= 2 and abs(z[6] - p["W"]) < held[-1]:  # past the fold: refine it
+                a, b = sorted((thetas[-2], th))
+                near = zs[-1]
+                r = scipy.optimize.minimize_scalar(lambda t: -abs(solve(t, near)[0][6] - p["W"]), bounds=(a, b),
+                                                   method="bounded", options=dict(xatol=1e-12))
+                zf = solve(r.x, near)[0]
+                best = (abs(zf[6] - p["W"]), r.x, zf, "fold")
+                break
+            zs.append(z)
+            thetas.append(th)
+        value, theta_at, z_at, limit = best
+        key = "up" if z_at[6] > p["W"] else "down"
+        out.update({key: float(value), "ds_" + key: float(z_at[4]), "theta_" + key: float(theta_at),
+                    "limit_" + key: limit})
     if "up" not in out or "down" not in out:
-        raise NoTrim("max_buoyancy: both deflections hold a buoyancy of the same sign")
+        raise NoTrim("max_buoyancy: both pitch directions hold a buoyancy of the same sign")
     return out
 
 

@@ -324,17 +324,29 @@ def test_a_buoyant_vehicle_trims_nose_down():
     assert heavy["u"] == pytest.approx(tr["u"], rel=1e-13) and heavy["phi"] == pytest.approx(tr["phi"], rel=1e-12)
 
 
-def test_max_buoyancy_is_where_the_planes_saturate():
+def test_max_buoyancy_is_where_the_planes_saturate_or_the_branch_folds():
     p = ref.params()
     held = ref.max_buoyancy(p, 1.5)
     assert held["up"] == pytest.approx(19.300, abs=1e-3) and held["down"] == pytest.approx(held["up"], rel=1e-10)
-    assert held["ds_up"] == -ref.DS_MAX and held["ds_down"] == ref.DS_MAX
+    assert held["limit_up"] == held["limit_down"] == "planes"
+    assert held["ds_up"] == pytest.approx(-ref.DS_MAX, abs=1e-12)
+    assert held["ds_down"] == pytest.approx(ref.DS_MAX, abs=1e-12)
     edge = ref.trim(ref.params(B=299.0 + held["up"]), 1.5, ds_max=None)
     assert edge["ds"] == pytest.approx(-ref.DS_MAX, rel=1e-9)
+    assert edge["theta"] == pytest.approx(held["theta_up"], rel=1e-9)
     assert abs(ref.trim(ref.params(B=299.0 + 0.99 * held["up"]), 1.5)["ds"]) < ref.DS_MAX
     with pytest.raises(ref.NoTrim, match="planes need") as err:
-        ref.trim(ref.params(B=299.0 + 1.01 * held["up"]), 1.5)
+        ref.trim(ref.params(B=299.0 + 1.01 * held["up"]), 1.5)  # a trim, but beyond 13.6 deg
     assert err.value.max_buoyancy["up"] == pytest.approx(held["up"], rel=1e-12)
+    # At 1.0 m/s and the fixed thrust the branch folds (theta about -14 deg) before the planes
+    # saturate: a little more buoyancy and there is no trim at any deflection.
+    slow = ref.max_buoyancy(p, 1.0)
+    assert slow["limit_up"] == "fold" and abs(slow["ds_up"]) < ref.DS_MAX
+    assert slow["up"] == pytest.approx(9.0500, abs=1e-3)
+    near = ref.trim(ref.params(B=299.0 + 0.99 * slow["up"]), 1.0)
+    assert abs(near["ds"]) < ref.DS_MAX and abs(near["theta"]) < abs(slow["theta_up"])
+    with pytest.raises(ref.NoTrim, match="did not converge"):
+        ref.trim(ref.params(B=299.0 + 1.01 * slow["up"]), 1.0)
     # The planes' force goes as U^2: at 0.5 m/s they hold under 2 N, so B - W = 7 N has no trim.
     assert ref.max_buoyancy(p, 0.5)["up"] < 2.0
     with pytest.raises(ref.NoTrim):
