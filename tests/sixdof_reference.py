@@ -17,6 +17,13 @@ tau, the right-hand side of M nu' = tau (S2), is written three independent ways:
   momenta of M_RB and M_A by general cross-product code, the restoring vector from the
   gravity and buoyancy vectors, the fin moments as r_fin x F;
 - `tau_prestero`: Prestero's written-out equations with the lumped coefficients (`lumped`).
+
+On top of the vector field: level trim at constant depth (`trim`, `max_buoyancy`), the
+Jacobian by finite differences (`jacobian_fd`) and by hand at straight running
+(`jacobian_analytic`), the vertical-plane modes and the heave-pitch cubic's Routh-Hurwitz
+coefficients (`vertical_modes`, `routh_hurwitz`, `hopf_speed`), and the stern-plane design
+(`scale_stern_planes`, `critical_plane_scales`, `critical_speed_vs_scale`,
+`minimal_plane_change`), with scipy.optimize's root finders and SLSQP.
 """
 
 import math
