@@ -22,7 +22,7 @@ On top of the vector field: level trim at constant depth (`trim`, `max_buoyancy`
 Jacobian by finite differences (`jacobian_fd`) and by hand at straight running
 (`jacobian_analytic`), the vertical-plane modes and the heave-pitch cubic's Routh-Hurwitz
 coefficients (`vertical_modes`, `routh_hurwitz`, `hopf_speed`), and the stern-plane design
-(`scale_stern_planes`, `critical_plane_scales`, `critical_speed_vs_scale`,
+(`scale_stern_planes`, `heave_pitch_gradient`, `critical_plane_scales`, `critical_speed_vs_scale`,
 `minimal_plane_change`), with scipy.optimize's root finders and SLSQP.
 """
 
@@ -939,3 +939,35 @@ def minimal_plane_change(p, margin, U_max, *, U_min=0.5, n=8):
     c = cons(sol.x)
     return dict(area=float(sol.x[0]), arm=float(sol.x[1]), objective=float(sol.fun), max_real=-(c + margin),
                 speeds=speeds, success=bool(sol.success and c.min() > -1e-8))
+
+
+def heave_pitch_gradient(p, U0=U0_DEFAULT, h=1e-4):
+    """The heave-pitch eigenvalue of largest real part at `trim(p, U0)` and its derivatives
+    with respect to the stern-plane area and arm scales (`scale_stern_planes`, the planes of
+    `p` at (1, 1)), by the Richardson central difference (4 D(h) - D(2h)) / 3: truncation
+    O(h^4), rounding about 1e-11 / h from `jacobian_fd`, so good to about 1e-6 at h = 1e-4.
+    (Followed as the eigenvalue nearest to the unperturbed one; away from a crossing of two
+    eigenvalues.)
+
+    **Returns:** a dict with eigenvalue (complex, 1/s), d_area and d_arm (complex, 1/s per
+    unit scale).
+    """
+    def lam(a, b, near=None):
+        q = scale_stern_planes(p, a, b)
+        tr = trim(q, U0, ds_max=None)
+        J = jacobian_fd(dict(q, T=tr["T"]), tr["x"], tr["dr"], tr["ds"], columns=HEAVE_PITCH)
+        ev = np.linalg.eigvals(J[np.ix_(HEAVE_PITCH, HEAVE_PITCH)])
+        return ev[np.argmax(ev.real)] if near is None else ev[np.argmin(np.abs(ev - near))]
+
+    lam0 = lam(1.0, 1.0)
+    # (the pair's member with Im >= 0)
+    lam0 = complex(lam0.real, abs(lam0.imag))
+    out = dict(eigenvalue=lam0)
+    for key, e in (("d_area", (1.0, 0.0)), ("d_arm", (0.0, 1.0))):
+        def D(k):
+            up = lam(1.0 + k * h * e[0], 1.0 + k * h * e[1], lam0)
+            dn = lam(1.0 - k * h * e[0], 1.0 - k * h * e[1], lam0)
+            return (up - dn) / (2 * k * h)
+
+        out[key] = complex((4.0 * D(1) - D(2)) / 3.0)
+    return out

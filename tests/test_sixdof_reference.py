@@ -449,3 +449,26 @@ def test_minimal_plane_change_meets_the_margin_and_is_minimal():
     for ang in np.linspace(0.0, 2 * math.pi, 8, endpoint=False):
         q = ref.scale_stern_planes(p, 1 + rad * math.cos(ang), 1 + rad * math.sin(ang))
         assert max(ref.heave_pitch_max_real(q, U) for U in r["speeds"]) > -margin, ang
+
+
+def test_heave_pitch_gradient_is_the_eigenvalue_perturbation_formula():
+    # At W = B, K_prop = 0 the trim is straight running for every plane size, and
+    # `jacobian_analytic` is affine in the area scale and quadratic in the arm scale (S8's
+    # shares G, G x, G x^2): its exact derivative dA, with the left and right eigenvectors
+    # y, x of the heave-pitch block, gives d lambda = y^H dA x / (y^H x).
+    p = ref.params(neutral=True, K_prop=0.0)
+    U, hp = 1.5, np.ix_(ref.HEAVE_PITCH, ref.HEAVE_PITCH)
+    g = ref.heave_pitch_gradient(p, U)
+    A = ref.jacobian_analytic(p, U)[hp]
+    ev, X = np.linalg.eig(A)
+    k = np.argmin(np.abs(ev - g["eigenvalue"]))
+    assert abs(ev[k] - g["eigenvalue"]) < 1e-9
+    evl, Y = np.linalg.eig(A.T)
+    y, x = Y[:, np.argmin(np.abs(evl - ev[k]))], X[:, k]
+    for key, (da, db) in (("d_area", (1.0, 0.0)), ("d_arm", (0.0, 1.0))):
+        dA = (ref.jacobian_analytic(ref.scale_stern_planes(p, 1 + da, 1 + db), U)[hp]
+              - ref.jacobian_analytic(ref.scale_stern_planes(p, 1 - da, 1 - db), U)[hp]) / 2.0
+        expected = (y @ dA @ x) / (y @ x)
+        assert abs(g[key] - expected) < 1e-6 * abs(expected), key
+    # Both enlargements stabilise the unstable pair.
+    assert g["eigenvalue"].real > 0 and g["d_area"].real < 0 and g["d_arm"].real < 0
