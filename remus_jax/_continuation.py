@@ -49,6 +49,7 @@ locator and the branch-point refinement use F_xx, with JAX's one-sided conventio
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Callable
@@ -60,6 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from . import _aot
 from ._errors import ParameterError
 from ._validate import as_states, check_count, check_scalar, require_float64
 from ._status import Status
@@ -591,6 +593,7 @@ def _null_space_info(F, y, t_a, args):
 
 
 _march_jit = eqx.filter_jit(_march)
+_RAW = jax.tree.structure(_Raw(*range(len(dataclasses.fields(_Raw)))))
 
 
 @eqx.filter_jit
@@ -827,7 +830,9 @@ def continuation(
     n = x0.shape[0]
     guess = jnp.asarray(np.append(x0, p0))
     e_p = jnp.asarray(_e_p(n))
-    raw = _march_jit(F, guess, e_p, direction * e_p, args, dyn, cfg)
+    # Through its exported program where F has a stable repr (a module-level value, as the
+    # spiral curve's; a closure or lambda is traced as usual): remus_jax/_aot.py.
+    raw = _aot.call("march", _march_jit, F, guess, e_p, direction * e_p, args, dyn, cfg, out=_RAW)
     return _to_branch(raw)
 
 

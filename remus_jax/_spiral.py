@@ -55,22 +55,26 @@ _FACTORS = {"arm": _ARM, "area": _AREA}
 _X_BOUNDS = ((0.0, -5.0, -5.0), (5.0, 5.0, 5.0))
 
 
-def _make_residual(stall: bool):
-    def residual(x, p, args):
-        """Eq. 11 at x = nu/U0, over U0^2, with p the rudder angle, arm or area scale."""
+class _Residual(eqx.Module):
+    """Eq. 11 at x = nu/U0, over U0^2, with p the rudder angle, arm or area scale: the
+    continuation's residual `F(x, p, args)`, `args = (vehicle, thrust, which)`. A value
+    with a stable repr (not a closure), so the march it is traced into is one program
+    kept ahead of time (remus_jax/_aot.py) as well as in JAX's caches."""
+
+    stall: bool = eqx.field(static=True)
+
+    def __call__(self, x, p, args):
         vehicle, thrust, which = args
         arm = jnp.where(which == _ARM, p, 1.0)
         area = jnp.where(which == _AREA, p, 1.0)
         dr = jnp.where(which == _RUDDER, p, 0.0)
         # The model as compile_model builds it (validated at the edge, here traced).
-        model = _compile(scaled_rudder(vehicle, area_scale=area, arm_scale=arm), thrust, stall)
+        model = _compile(scaled_rudder(vehicle, area_scale=area, arm_scale=arm), thrust, self.stall)
         return _scaled_rates(x, (model, dr))
-
-    return residual
 
 
 # One residual per kind of fin model, defined once, so each march is compiled once.
-_RESIDUALS = {False: _make_residual(False), True: _make_residual(True)}
+_RESIDUALS = {False: _Residual(False), True: _Residual(True)}
 
 
 def _deg(x):
