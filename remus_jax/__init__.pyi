@@ -103,4 +103,5 @@ from . import objectives as objectives
 from . import plotting as plotting
 from . import reproduce as reproduce
 from . import cli as cli
+from . import sixdof as sixdof
 from ._version import __version__ as __version__

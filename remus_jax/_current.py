@@ -19,7 +19,8 @@ import numpy as np
 from ._misc import module_repr
 from ._validate import check, concrete, float_array, float_field, require_float64, show
 
-__all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "as_current"]
+__all__ = ["AbstractCurrent", "CalmWater", "Current", "CurrentPath", "Current3D", "as_current", "as_current3",
+           "earth_velocity3"]
 
 
 #: The current speed (m/s) beyond which a `Current` warns: the fastest tidal races.
@@ -230,3 +231,80 @@ def _axes_path(path, axis):
     # A CurrentPath of per-trajectory velocities: t0 and dt shared, cx and cy mapped.
     return eqx.tree_at(lambda p: (p.t0, p.dt, p.cx, p.cy), path, (None, None, axis, axis),
                        is_leaf=lambda x: x is None)
+
+
+class Current3D(eqx.Module):
+    """A steady, spatially uniform, irrotational current in 3-D, for the 6-DOF model
+    (docs/sixdof.md, "Current in 3-D"): V_c = Uc (cos a cos b, cos a sin b, sin a) in the
+    earth frame (north, east, down).
+
+    **Arguments:** `speed` Uc (m/s, >= 0); `direction` b (rad), the horizontal direction
+    the water flows towards, measured like the heading psi; `vertical_angle` a (rad, in
+    [-pi/2, pi/2]; default 0, a horizontal current), positive when the water flows
+    downward. `Current3D.from_degrees` takes the angles in degrees. Not a horizontal
+    current: the 3-DOF functions refuse it (a plain `Current` is the 6-DOF model's
+    horizontal current too).
+    """
+
+    speed: Any = float_field("current.speed", "must be >= 0 (m/s)", lambda v: v >= 0)
+    direction: Any = float_field("current.direction", "must be finite")
+    vertical_angle: Any = float_field("current.vertical_angle", "must be in [-pi/2, pi/2] (rad)",
+                                      lambda v: np.abs(v) <= np.pi / 2, default=0.0)
+
+    def __check_init__(self):
+        require_float64("a Current3D")
+        from ._validate import check_fields
+
+        check_fields(self)
+        speed = concrete(self.speed)
+        if speed is not None and np.any(speed > PLAUSIBLE_CURRENT):
+            from ._errors import physics_warning
+
+            physics_warning(f"current.speed = {show(speed)} m/s: faster than any ocean current (the strongest, in "
+                            f"tidal races, reach about {PLAUSIBLE_CURRENT:g} m/s); computing on")
+
+    def __repr__(self):
+        return module_repr(self)
+
+    @classmethod
+    def from_degrees(cls, speed, direction_deg, vertical_angle_deg=0.0) -> "Current3D":
+        """A current of `speed` m/s flowing towards `direction_deg` degrees, `vertical_angle_deg`
+        degrees below the horizontal."""
+        require_float64("a Current3D")
+        return cls(speed=speed, direction=jnp.deg2rad(float_array(direction_deg, "direction_deg")),
+                   vertical_angle=jnp.deg2rad(float_array(vertical_angle_deg, "vertical_angle_deg")))
+
+    def velocity3(self):
+        """Earth-frame velocity (V_N, V_E, V_D) (m/s)."""
+        horizontal = self.speed * jnp.cos(self.vertical_angle)
+        return (horizontal * jnp.cos(self.direction), horizontal * jnp.sin(self.direction),
+                self.speed * jnp.sin(self.vertical_angle))
+
+
+def as_current3(current):
+    """The current of the 6-DOF model: None (calm water), a `CalmWater`, one steady
+    `Current` (horizontal) or one `Current3D`; anything else (a `CurrentPath`, a batch of
+    currents) a ParameterError naming `current`."""
+    from ._errors import ParameterError
+
+    if current is None:
+        return CalmWater()
+    if not isinstance(current, (CalmWater, Current, Current3D)):
+        raise ParameterError("current", "must be None, a steady remus_jax.Current or a remus_jax.sixdof.Current3D "
+                             "(the 6-DOF model takes steady uniform currents)", type(current).__name__)
+    from ._validate import check_float64_leaves
+
+    check_float64_leaves(current, "current")
+    if any(jnp.ndim(leaf) != 0 for leaf in jax.tree.leaves(current)):
+        raise ParameterError("current", "must be one current, not a batch",
+                             [tuple(jnp.shape(leaf)) for leaf in jax.tree.leaves(current)])
+    return current
+
+
+def earth_velocity3(current, t=None):
+    """Earth-frame current velocity (V_N, V_E, V_D) of a `Current3D`, or of a horizontal
+    current (an `AbstractCurrent`, V_D = 0)."""
+    if isinstance(current, Current3D):
+        return current.velocity3()
+    cx, cy = current.velocity_at(t)
+    return cx, cy, jnp.zeros_like(cx)

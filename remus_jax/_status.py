@@ -50,6 +50,8 @@ class Status(enum.IntEnum):
     step_too_small = 13
     start_failed = 14
     closed = 15
+    # the 6-DOF model (docs/sixdof.md, "The Euler singularity")
+    euler_singular = 16
 
     @classmethod
     def message(cls, code) -> str:
@@ -74,6 +76,8 @@ _MESSAGES = {
     Status.step_too_small: "the corrector failed (or the tangent turned too far) at the smallest step",
     Status.start_failed: "no equilibrium (or no tangent) at the start",
     Status.closed: "the branch came back to its first point (a closed branch)",
+    Status.euler_singular: "the pitch came within 0.1 deg of +-90 deg, where the Euler angles are singular "
+                           "(stopped there)",
 }
 assert set(_MESSAGES) == set(Status)
 

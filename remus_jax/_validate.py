@@ -323,23 +323,27 @@ def check_bounds_pair(name, pair, *, positive: bool = True, strict: bool = True,
     return lo, hi
 
 
-def check_deflection(angle, vehicle, field: str = "rudder"):
-    """`angle`, a fixed rudder deflection (rad), refused beyond the vehicle's maximum
-    deflection (`Rudder.max_deflection`; the smallest over a batch); nothing to check for
-    a rudder given as a function (which must saturate itself). A traced angle (or
-    vehicle) is returned carrying the rule (`eqx.error_if`)."""
+def check_deflection(angle, vehicle, field: str = "rudder", fin: str = "rudder"):
+    """`angle`, a fixed fin deflection (rad), refused beyond the vehicle's maximum
+    deflection (`Rudder.max_deflection` of its fin pair `fin`, "rudder" or "planes" (the
+    stern planes); the smallest over a batch); nothing to check for a fin angle given as
+    a function (which must saturate itself). A traced angle (or vehicle) is returned
+    carrying the rule (`eqx.error_if`)."""
     if angle is None or callable(angle):
         return angle
-    v, limit = concrete(angle), concrete(vehicle.rudder.max_deflection)
+    pair = getattr(vehicle, fin)
+    what = "the rudder's" if fin == "rudder" else "the stern planes'"
+    where = "Rudder.max_deflection" if fin == "rudder" else "vehicle.planes.max_deflection"
+    v, limit = concrete(angle), concrete(pair.max_deflection)
     if v is None or limit is None:
-        lim = jnp.min(jnp.asarray(vehicle.rudder.max_deflection))
+        lim = jnp.min(jnp.asarray(pair.max_deflection))
         a = jnp.asarray(angle)
         return eqx.error_if(angle, jnp.any(jnp.isfinite(a)) & jnp.any(jnp.abs(a) > lim * (1 + 1e-12)),
-                            f"{field}: must be within the rudder's maximum deflection (Rudder.max_deflection)")
+                            f"{field}: must be within {what} maximum deflection ({where})")
     limit = float(np.min(limit))
     if np.any(np.isfinite(v)) and np.any(np.abs(v) > limit * (1 + 1e-12)):
-        raise ParameterError(field, f"must be within the rudder's maximum deflection of +-{np.degrees(limit):.4g} deg "
-                             f"(+-{limit:.6g} rad; Rudder.max_deflection)", show(v))
+        raise ParameterError(field, f"must be within {what} maximum deflection of +-{np.degrees(limit):.4g} deg "
+                             f"(+-{limit:.6g} rad; {where})", show(v))
     return angle
 
 

@@ -32,6 +32,7 @@ import numpy as np
 from ._errors import ParameterError, physics_warning
 from ._validate import check as _check
 from ._validate import check_count as _check_count
+from ._validate import check_scalar as _check_scalar
 from ._validate import check_fields as _check_fields
 from ._validate import check_vehicle as _check_vehicle
 from ._validate import concrete as _concrete
@@ -44,6 +45,7 @@ from ._validate import show as _show
 __all__ = [
     "Hull",
     "Rudder",
+    "VerticalHull",
     "Vehicle",
     "HYDRO_FIELDS",
     "INERTIA_FIELDS",
@@ -69,6 +71,12 @@ INERTIA_FIELDS = ("m", "Izz", "a11", "a22", "a26", "a66", "xg")
 HYDRO_FIELDS = ("Xuu", "Yvv", "Yrr", "Yuv", "Yur", "Nvv", "Nrr", "Nuv", "Nur")
 RUDDER_FIELDS = ("rho", "cl_alpha", "area", "arm")
 GEOMETRY_FIELDS = ("length", "tail")
+#: The 6-DOF parts of a vehicle (`VerticalHull`, docs/sixdof.md): rigid body and
+#: hydrostatics, added masses, and the hull's share of the vertical-plane and roll
+#: coefficients.
+VERTICAL_INERTIA_FIELDS = ("Ixx", "Iyy", "a33", "a44", "a55", "a35", "zg", "W", "B", "K_prop")
+VERTICAL_HYDRO_FIELDS = ("Zww", "Zqq", "Zuw", "Zuq", "Mww", "Mqq", "Muw", "Muq", "Kpp")
+VERTICAL_FIELDS = VERTICAL_INERTIA_FIELDS + VERTICAL_HYDRO_FIELDS
 
 #: Hull length of the REMUS 100 (Table 1), m.
 REMUS_LENGTH = 1.33
@@ -200,13 +208,22 @@ class Rudder(eqx.Module):
 
     def share(self) -> dict[str, Any]:
         """The rudder pair's share of the coefficients (docs/theory.md, "The rudder split")."""
+        return self._fin_share(RUDDER_SHARE_FIELDS, -1.0)
+
+    def plane_share(self) -> dict[str, Any]:
+        """This fin pair's share of the vertical-plane coefficients as stern planes
+        (docs/sixdof.md, "Control fins"): -G, +G xfin, +G xfin, -G xfin^2 in Zuw, Zuq,
+        Muw, Muq, G = rho cLa Sfin."""
+        return self._fin_share(PLANE_SHARE_FIELDS, 1.0)
+
+    def _fin_share(self, names, cross: float) -> dict[str, Any]:
+        # One fin model for both pairs: a lift G = rho cLa Sfin at xfin gives -G in the
+        # force-velocity term, cross G xfin in the force-rate and moment-velocity terms
+        # (-1 for the rudders, +1 for the stern planes, whose z axis points down) and
+        # -G xfin^2 in the moment-rate term.
         lift = self.rho * self.cl_alpha * self.area
-        return {
-            "Yuv": -lift,
-            "Yur": -lift * self.arm,
-            "Nuv": -lift * self.arm,
-            "Nur": -lift * self.arm**2,
-        }
+        arm_term = -lift * self.arm if cross < 0 else lift * self.arm
+        return dict(zip(names, (-lift, arm_term, arm_term, -lift * self.arm**2)))
 
     def __repr__(self):
         return _module_repr(self)
@@ -214,26 +231,107 @@ class Rudder(eqx.Module):
 
 #: The coefficients that hold a rudder share (`Rudder.share`).
 RUDDER_SHARE_FIELDS = ("Yuv", "Yur", "Nuv", "Nur")
+#: The coefficients that hold a stern-plane share (`Rudder.plane_share`).
+PLANE_SHARE_FIELDS = ("Zuw", "Zuq", "Muw", "Muq")
+
+
+class VerticalHull(eqx.Module):
+    """The 6-DOF parts of a hull (docs/sixdof.md, "Data"): rigid body, hydrostatics,
+    added masses and the hull's share of the vertical-plane and roll coefficients.
+
+    **Arguments** (the fields; floats, or arrays of one batch shape): `Ixx`, `Iyy` the
+    roll and pitch moments of inertia (kg m^2, > 0; `Izz` is the `Hull`'s); the added
+    masses `a33` = -Z_wdot (kg), `a44` = -K_pdot, `a55` = -M_qdot (kg m^2/rad), all >= 0,
+    and the signed coupling `a35` = -Z_qdot = -M_wdot (kg m/rad); `zg` the centre of
+    gravity below the centre of buoyancy (m, signed); `W` the weight and `B` the buoyancy
+    (N, > 0); `K_prop` the propeller's constant roll torque (N m, signed). The
+    hydrodynamic coefficients are "hydro-only" (added-mass Coriolis and Munk terms written
+    out, as Li & Su's Eq. 10 does in the horizontal plane) and the hull's share, without the
+    stern planes (`Rudder.plane_share`): `Zww` = Zw|w| kg/m, `Zqq` = Zq|q| kg m/rad^2,
+    `Zuw` kg/m, `Zuq` kg/rad, `Mww` = Mw|w| kg, `Mqq` = Mq|q| kg m^2/rad^2, `Muw` kg,
+    `Muq` kg m/rad, `Kpp` = Kp|p| kg m^2/rad^2.
+    """
+
+    Ixx: Any = _float_field("vertical.Ixx", "must be > 0 (a moment of inertia)", lambda v: v > 0)
+    Iyy: Any = _float_field("vertical.Iyy", "must be > 0 (a moment of inertia)", lambda v: v > 0)
+    a33: Any = _float_field("vertical.a33", _ADDED_MASS, lambda v: v >= 0)
+    a44: Any = _float_field("vertical.a44", _ADDED_MASS, lambda v: v >= 0)
+    a55: Any = _float_field("vertical.a55", _ADDED_MASS, lambda v: v >= 0)
+    a35: Any = _float_field("vertical.a35", "must be finite")
+    zg: Any = _float_field("vertical.zg", "must be finite")
+    W: Any = _float_field("vertical.W", "must be > 0 (N, the weight)", lambda v: v > 0)
+    B: Any = _float_field("vertical.B", "must be > 0 (N, the buoyancy)", lambda v: v > 0)
+    K_prop: Any = _float_field("vertical.K_prop", "must be finite")
+    Zww: Any = _float_field("vertical.Zww", "must be finite")
+    Zqq: Any = _float_field("vertical.Zqq", "must be finite")
+    Zuw: Any = _float_field("vertical.Zuw", "must be finite")
+    Zuq: Any = _float_field("vertical.Zuq", "must be finite")
+    Mww: Any = _float_field("vertical.Mww", "must be finite")
+    Mqq: Any = _float_field("vertical.Mqq", "must be finite")
+    Muw: Any = _float_field("vertical.Muw", "must be finite")
+    Muq: Any = _float_field("vertical.Muq", "must be finite")
+    Kpp: Any = _float_field("vertical.Kpp", "must be finite")
+
+    def __check_init__(self):
+        _require_float64("a VerticalHull")
+        _check_fields(self)
+        _warn_if("vertical.Zww", self.Zww, lambda v: v > 0,
+                 "Zw|w| > 0 is a cross-flow drag that pushes the hull down (a drag is < 0)")
+        _warn_if("vertical.Mqq", self.Mqq, lambda v: v > 0,
+                 "Mq|q| > 0 is a pitch drag that drives the rotation instead of damping it (a drag is < 0)")
+        _warn_if("vertical.Kpp", self.Kpp, lambda v: v > 0,
+                 "Kp|p| > 0 is a roll drag that drives the rotation instead of damping it (a drag is < 0)")
+
+    def __repr__(self):
+        return _module_repr(self)
+
+
+#: What a 3-DOF vehicle lacks for the 6-DOF model: the message of its refusal.
+MISSING_6DOF = ("missing: a 3-DOF vehicle; use preset(name, dof=6) or add [vertical] and [planes] to the "
+                "vehicle file")
 
 
 class Vehicle(eqx.Module):
-    """A REMUS-like vehicle: a `Hull` and a `Rudder` pair.
+    """A REMUS-like vehicle: a `Hull` and a `Rudder` pair, and for the 6-DOF model
+    (docs/sixdof.md) a `VerticalHull` and the stern planes.
 
     **Arguments:** `hull` a `Hull` (inertia, geometry and the hull's share of the
-    coefficients), `rudder` a `Rudder`; their leaves share one batch shape (() for one
-    vehicle; a batch of vehicles is a vehicle with a leading axis, `stack_vehicles`). From
-    the paper's total coefficients, `Vehicle.from_totals`.
+    coefficients), `rudder` a `Rudder`; `vertical` a `VerticalHull` or None (default: a
+    3-DOF vehicle, the horizontal plane only), `planes` the stern-plane pair, a `Rudder`
+    (the same fin model as the rudders), or None; both or neither. Their leaves share one
+    batch shape (() for one vehicle; a batch of vehicles is a vehicle with a leading axis,
+    `stack_vehicles`). From the paper's total coefficients, `Vehicle.from_totals`.
 
     The total coefficients that enter the equations of motion are available as
     attributes named as in `Hull` (`vehicle.Yuv`, `vehicle.Nur`, ...): hull share plus
-    rudder share. Inertia is read from `vehicle.hull`.
+    rudder share; likewise the vertical ones (`vehicle.Zuw`, ..., `vehicle.Kpp`): the
+    `VerticalHull`'s share plus the stern planes' (`Rudder.plane_share`). Inertia is read
+    from `vehicle.hull` (and `vehicle.vertical`).
     """
 
     hull: Hull
     rudder: Rudder
+    vertical: VerticalHull | None = None
+    planes: Rudder | None = None
+
+    def __check_init__(self):
+        if (self.vertical is None) != (self.planes is None):
+            raise ParameterError("vehicle.vertical, vehicle.planes",
+                                 "give both (a 6-DOF vehicle) or neither (a 3-DOF vehicle)")
+        if self.vertical is not None and not isinstance(self.vertical, VerticalHull):
+            raise ParameterError("vehicle.vertical", "must be a remus_jax.VerticalHull or None",
+                                 type(self.vertical).__name__)
+        if self.planes is not None and not isinstance(self.planes, Rudder):
+            raise ParameterError("vehicle.planes", "must be a remus_jax.Rudder (the stern-plane pair) or None",
+                                 type(self.planes).__name__)
 
     def __repr__(self):
         return _module_repr(self)
+
+    @property
+    def six_dof(self) -> bool:
+        """Whether the vehicle has the 6-DOF parts (`vertical` and `planes`)."""
+        return self.vertical is not None
 
     @property
     def aft_of_tail(self):
@@ -242,15 +340,20 @@ class Vehicle(eqx.Module):
         return self.hull.tail - self.rudder.arm
 
     @classmethod
-    def from_totals(cls, *, rudder: Rudder, length=REMUS_LENGTH, tail=REMUS_TAIL, **values) -> "Vehicle":
+    def from_totals(cls, *, rudder: Rudder, length=REMUS_LENGTH, tail=REMUS_TAIL, planes: Rudder | None = None,
+                    vertical: dict | None = None, **values) -> "Vehicle":
         """Build a vehicle from total coefficients (hull and rudders together).
 
         The hull's share is the total minus the rudder share of `rudder`, so the totals
-        of the returned vehicle equal `values` exactly (to rounding).
+        of the returned vehicle equal `values` exactly (to rounding); likewise the
+        vertical totals less the share of the stern planes `planes`.
 
         **Arguments:** the inertia fields (`m`, `Izz`, `a11`, `a22`, `a26`, `a66`,
         `xg`), the total hydrodynamic coefficients (`Xuu`, ..., `Nur`), the `rudder`
         that is part of those totals, and optionally the hull `length` and `tail` (m).
+        For a 6-DOF vehicle also `vertical`, a dict of every `VerticalHull` field with the
+        vertical coefficients as totals, and the stern planes `planes` (a `Rudder`) those
+        totals contain (both or neither).
         To give the vehicle another rudder than the one the totals contain, build it and
         then change the rudder (`with_rudder`, `scale_rudder`): the hull share is kept.
 
@@ -262,21 +365,49 @@ class Vehicle(eqx.Module):
         unknown = [k for k in values if k not in INERTIA_FIELDS + HYDRO_FIELDS]
         if unknown:
             raise ParameterError(", ".join(unknown), "unknown field")
-        # Concrete values in numpy (the same IEEE float64 arithmetic, without compiling an XLA
-        # program per operation); traced ones in jax.
-        concrete = all(_concrete(x) is not None for x in jax.tree.leaves(rudder))
-        share = (jax.tree.map(np.asarray, rudder) if concrete else rudder).share()
-        hull_values = dict(values)
-        for k, s in share.items():
-            total = _float_array(values[k], k)
-            hull_values[k] = np.asarray(total) - s if concrete and _concrete(total) is not None else total - s
-        return cls(hull=Hull(length=length, tail=tail, **hull_values), rudder=rudder)
+        if (vertical is None) != (planes is None):
+            raise ParameterError("vertical, planes", "give both (a 6-DOF vehicle) or neither (a 3-DOF vehicle)")
+        hull = Hull(length=length, tail=tail, **_less_share(values, rudder, Rudder.share))
+        if vertical is None:
+            return cls(hull=hull, rudder=rudder)
+        missing = [k for k in VERTICAL_FIELDS if k not in vertical]
+        if missing:
+            raise ParameterError(", ".join(f"vertical.{k}" for k in missing), "missing")
+        unknown = [k for k in vertical if k not in VERTICAL_FIELDS]
+        if unknown:
+            raise ParameterError(", ".join(f"vertical.{k}" for k in unknown), "unknown field")
+        return cls(hull=hull, rudder=rudder, vertical=VerticalHull(**_less_share(vertical, planes, Rudder.plane_share)),
+                   planes=planes)
 
     def _total(self, name: str):
         value = getattr(self.hull, name)
         if name not in RUDDER_SHARE_FIELDS:  # no rudder share: nothing to compute
             return value
         return value + self.rudder.share()[name]
+
+    def _vertical_total(self, name: str):
+        if self.vertical is None:
+            raise ParameterError("vehicle.vertical", MISSING_6DOF)
+        value = getattr(self.vertical, name)
+        if name not in PLANE_SHARE_FIELDS:
+            return value
+        return value + self.planes.plane_share()[name]
+
+    def vertical_totals(self) -> dict[str, Any]:
+        """Every total vertical-plane and roll coefficient (`VERTICAL_HYDRO_FIELDS`), by
+        field name: the `VerticalHull`'s share plus the stern planes'
+        (docs/sixdof.md, "Control fins"). A 3-DOF vehicle: a `ParameterError`."""
+        return {k: self._vertical_total(k) for k in VERTICAL_HYDRO_FIELDS}
+
+    Zww = property(lambda self: self._vertical_total("Zww"), doc="Total Zw|w| (kg/m).")
+    Zqq = property(lambda self: self._vertical_total("Zqq"), doc="Total Zq|q| (kg m/rad^2).")
+    Zuw = property(lambda self: self._vertical_total("Zuw"), doc="Total Zuw (kg/m), stern planes included.")
+    Zuq = property(lambda self: self._vertical_total("Zuq"), doc="Total Zuq (kg/rad), stern planes included.")
+    Mww = property(lambda self: self._vertical_total("Mww"), doc="Total Mw|w| (kg).")
+    Mqq = property(lambda self: self._vertical_total("Mqq"), doc="Total Mq|q| (kg m^2/rad^2).")
+    Muw = property(lambda self: self._vertical_total("Muw"), doc="Total Muw (kg), stern planes included.")
+    Muq = property(lambda self: self._vertical_total("Muq"), doc="Total Muq (kg m/rad), stern planes included.")
+    Kpp = property(lambda self: self._vertical_total("Kpp"), doc="Total Kp|p| (kg m^2/rad^2).")
 
     @property
     def Xuu(self):
@@ -343,6 +474,19 @@ class Vehicle(eqx.Module):
         return to_toml(self, name=name, basis=basis)
 
 
+def _less_share(values: dict, fin: Rudder, share) -> dict:
+    """`values` (totals) less the fin pair's `share` (`Rudder.share` or `Rudder.plane_share`)."""
+    # Concrete values in numpy (the same IEEE float64 arithmetic, without compiling an XLA
+    # program per operation); traced ones in jax.
+    concrete = all(_concrete(x) is not None for x in jax.tree.leaves(fin))
+    shares = share(jax.tree.map(np.asarray, fin) if concrete else fin)
+    out = dict(values)
+    for k, s in shares.items():
+        total = _float_array(values[k], k)
+        out[k] = np.asarray(total) - s if concrete and _concrete(total) is not None else total - s
+    return out
+
+
 # Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "The rudder split").
 _NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
 
@@ -361,8 +505,16 @@ _TABLE5 = {
 #: Names of the built-in presets.
 PRESETS = tuple(_TABLE5)
 
+# The 6-DOF parts, the same for both presets (docs/sixdof.md, "Data": tables A, B, D, F):
+# rigid body and hydrostatics, added masses, and Prestero's vertical totals converted to
+# hydro-only (Zuq = -5.22 - a11, Muw = 24.0 - (a33 - a11), Muq = -2.00 - a35).
+_VERTICAL_TOTALS = dict(
+    Ixx=0.177, Iyy=3.45, a33=35.5, a44=0.0704, a55=4.88, a35=1.93, zg=0.0196, W=299.0, B=306.0, K_prop=-0.543,
+    Zww=-131.0, Zqq=-0.632, Zuw=-28.6, Zuq=-6.15, Mww=3.18, Mqq=-188.0, Muw=-10.57, Muq=-3.93, Kpp=-0.130,
+)
 
-def preset(name: str) -> Vehicle:
+
+def preset(name: str, *, dof: int = 3, neutral: bool = False, Mqq=None, fin_gain=None) -> Vehicle:
     """A built-in REMUS 100 vehicle: `"cfd"` (Table 5 CFD column) or `"prestero"`.
 
     Both use Table 6 for inertia and the remaining coefficients, with a22 = 35.5 kg
@@ -370,16 +522,48 @@ def preset(name: str) -> Vehicle:
     Prestero's nominal rudder pair (rho 1030 kg/m^3, cLa 3.12 /rad, Sfin 0.00665 m^2,
     xfin -0.638 m); hull length 1.33 m (Table 1), tail at `REMUS_TAIL` (-0.719 m).
 
-    **Arguments:** `name` one of `PRESETS` ("cfd", "prestero").
+    With `dof=6` the vehicle also has the 6-DOF parts of docs/sixdof.md, "Data" (the
+    horizontal numbers exactly those of `dof=3`): Ixx 0.177, Iyy 3.45 kg m^2, the
+    vertical added masses, W = 299 N, B = 306 N, zg = 0.0196 m, K_prop = -0.543 N m,
+    Prestero's vertical and roll coefficients (hydro-only; Mq|q| = -188), and the stern
+    planes: a `Rudder` equal to the rudders (the REMUS 100's cruciform tail: both pairs
+    share one area, arm and fin model by default).
+
+    **Arguments:** `name` one of `PRESETS` ("cfd", "prestero"); `dof` 3 (default: the
+    horizontal-plane vehicle of the paper) or 6; with `dof=6` only: `neutral` True for
+    B = W (neutral buoyancy), `Mqq` another total Mq|q| (kg m^2/rad^2; -9.40 is the
+    formula value, docs/sixdof.md, "Sources and disputed values"), `fin_gain` G = rho cLa
+    Sfin (kg/m, > 0) of both fin pairs, set by their `cl_alpha` with the totals kept as
+    tabulated (9.64 gives Prestero's tabulated Yuudr, Nuudr, Zuuds, Muuds;
+    docs/sixdof.md, "The fin gain").
 
     **Returns:** a single `Vehicle` (float64 scalars; needs `jax_enable_x64`).
     """
     _require_float64("preset")
     if name not in _TABLE5:
         raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
-    return Vehicle.from_totals(
-        rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name]
-    )
+    if isinstance(dof, bool) or dof not in (3, 6):
+        raise ParameterError("dof", "must be 3 (the horizontal plane) or 6", dof)
+    if not isinstance(neutral, (bool, np.bool_)):
+        raise ParameterError("neutral", "must be True or False", neutral)
+    if dof == 3:
+        for option, value in (("neutral", neutral or None), ("Mqq", Mqq), ("fin_gain", fin_gain)):
+            if value is not None:
+                raise ParameterError(option, "is a 6-DOF option: give dof=6 with it", value)
+        return Vehicle.from_totals(
+            rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name]
+        )
+    fin = dict(_NOMINAL_RUDDER)
+    if fin_gain is not None:
+        gain = _check_scalar("fin_gain", fin_gain, "must be a number > 0 (kg/m)", lambda v: v > 0)
+        fin["cl_alpha"] = gain / (fin["rho"] * fin["area"])
+    vertical = dict(_VERTICAL_TOTALS)
+    if neutral:
+        vertical["B"] = vertical["W"]
+    if Mqq is not None:
+        vertical["Mqq"] = _check_scalar("Mqq", Mqq)
+    return Vehicle.from_totals(rudder=Rudder(**fin), planes=Rudder(**fin), vertical=vertical, length=REMUS_LENGTH,
+                               tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name])
 
 
 def paper_table_values(name: str) -> dict[str, float]:
@@ -515,5 +699,7 @@ def perturbed_vehicles(vehicle: Vehicle, key, n: int, percent: float = 10.0, fie
     kept = [name for name in INERTIA_FIELDS + HYDRO_FIELDS + GEOMETRY_FIELDS if name not in values]
     rest = {name: jnp.broadcast_to(getattr(hull, name), (int(n),)) for name in kept}
     new_hull = Hull(**values, **rest)
-    rudder = jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), vehicle.rudder)
-    return Vehicle(hull=new_hull, rudder=rudder)
+    spread = lambda part: jax.tree.map(lambda x: jnp.broadcast_to(x, (int(n),)), part)  # noqa: E731
+    # (a 6-DOF vehicle keeps its vertical parts and stern planes, spread over the batch)
+    return Vehicle(hull=new_hull, rudder=spread(vehicle.rudder), vertical=spread(vehicle.vertical),
+                   planes=spread(vehicle.planes))

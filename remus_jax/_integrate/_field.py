@@ -13,7 +13,19 @@ from .._current import AbstractCurrent, CalmWater
 from .._fields import rates_components
 from .._model import Model
 
-__all__ = ["ModelField"]
+__all__ = ["ModelField", "fin_angle"]
+
+
+def fin_angle(angle, t, y: tuple):
+    """A fin angle input at `t`, `y` (a tuple of components): `angle(t, y)` of each
+    trajectory (mapped over a batch's (n,) components, and over `t` where it is (n,)
+    too), or the angle given, or None: the one calling convention of a fin angle, a
+    function of one trajectory's time and (k,) state."""
+    if angle is None or not callable(angle):
+        return angle
+    if jnp.ndim(y[0]) == 0:
+        return angle(t, jnp.stack(y))
+    return jax.vmap(angle, in_axes=(0 if jnp.ndim(t) else None, 0))(t, jnp.stack(y, axis=-1))
 
 
 class ModelField(eqx.Module):
@@ -43,12 +55,7 @@ class ModelField(eqx.Module):
         """The rudder angle at `t`, `y` (a tuple of components): `rudder(t, y)` of each
         trajectory (mapped over a batch's (n,) components, and over `t` where it is (n,)
         too), or the angle given, or None."""
-        rudder = self.rudder
-        if rudder is None or not callable(rudder):
-            return rudder
-        if jnp.ndim(y[0]) == 0:
-            return rudder(t, jnp.stack(y))
-        return jax.vmap(rudder, in_axes=(0 if jnp.ndim(t) else None, 0))(t, jnp.stack(y, axis=-1))
+        return fin_angle(self.rudder, t, y)
 
     def rates(self, t, y: tuple, current: AbstractCurrent) -> tuple:
         """The field in the current `current` (the lanes pass each lane's own)."""

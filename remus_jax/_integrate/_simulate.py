@@ -64,14 +64,16 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
     return jax.tree.map(lambda a: a.reshape(lead + a.shape[1:]), ys), status.reshape(lead)
 
 
-def _check_rudder_input(rudder, vehicle):
+def _check_rudder_input(rudder, vehicle, field: str = "rudder", fin: str = "rudder"):
+    """A fin angle input (the rudders', or with `fin="planes"` the stern planes'): None, a
+    deflection (rad) within the fin's maximum deflection, or a function `(t, y) -> angle`."""
     if rudder is None or callable(rudder):
         return rudder
     if isinstance(rudder, (str, bytes)) or np.ndim(rudder) != 0:
-        raise ParameterError("rudder", "must be None, a deflection in rad, or a function rudder(t, y)",
+        raise ParameterError(field, f"must be None, a deflection in rad, or a function {field}(t, y)",
                              type(rudder).__name__)
-    x = check("rudder", rudder, "must be finite (rad)", None)  # traced: checked when the program runs
-    return jnp.asarray(check_deflection(x, vehicle), dtype=jnp.result_type(float))
+    x = check(field, rudder, "must be finite (rad)", None)  # traced: checked when the program runs
+    return jnp.asarray(check_deflection(x, vehicle, field, fin), dtype=jnp.result_type(float))
 
 
 def simulate(

@@ -1,0 +1,46 @@
+"""The six-degree-of-freedom model of the REMUS 100 (docs/sixdof.md): Prestero's 2001
+equations arranged so that they reduce exactly to Li & Su's horizontal model.
+
+A 6-DOF vehicle is `remus_jax.preset(name, dof=6)` (or a vehicle file with `[vertical]`
+and `[planes]`); `compile_model6` compiles it, `rates6` is its vector field on the 12
+components, `SixDofField` that field for the integration methods and `simulate6`
+integrates it.
+"""
+
+from ._current import Current3D
+from ._sixdof._field import (
+    COS_LIMIT,
+    N_STATES,
+    SixDofField,
+    accelerations,
+    forces,
+    kinematics6,
+    matrix_forces,
+    rates6,
+)
+from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
+from ._sixdof._simulate import Simulation6, simulate6, straight_state
+from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
+
+__all__ = sorted([
+    "COS_LIMIT",
+    "Current3D",
+    "Model6",
+    "N_STATES",
+    "Simulation6",
+    "SixDofField",
+    "VERTICAL_FIELDS",
+    "VERTICAL_HYDRO_FIELDS",
+    "VERTICAL_INERTIA_FIELDS",
+    "VerticalHull",
+    "accelerations",
+    "compile_model6",
+    "forces",
+    "kinematics6",
+    "lumped_coefficients",
+    "mass_matrix",
+    "matrix_forces",
+    "rates6",
+    "simulate6",
+    "straight_state",
+])
