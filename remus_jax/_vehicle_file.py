@@ -12,6 +12,10 @@ The format (see `examples/remus100_cfd.toml` and docs/usage.md):
     [rudder]         rho, cl_alpha, area, arm       the vehicle's rudder pair
                      optional: max_deflection_deg, rate_limit_deg_s, stall_angle_deg
     [totals_rudder]  rho, cl_alpha, area, arm       basis = "totals" only (required there)
+    [vertical]       Ixx, Iyy, a33, a44, a55, a35, zg, W, B, K_prop,
+                     Zww, Zqq, Zuw, Zuq, Mww, Mqq, Muw, Muq, Kpp   optional: a 6-DOF vehicle
+    [planes]         as [rudder]: the stern planes  with [vertical] (both or neither)
+    [totals_planes]  rho, cl_alpha, area, arm       with [planes] and basis = "totals" only
 
 `[rudder]` is always the rudder pair the vehicle has. With `basis = "totals"` the
 hydrodynamic values are totals of hull and rudders as the paper's tables give them, and
@@ -27,6 +31,11 @@ other key is accepted; values are numbers (integers or floats). An error names t
 as the file spells it (`inertia.Izz`, not the `Hull` field `hull.Izz`). Degrees are converted to
 radians correctly rounded from the decimal text, and written as the shortest decimal
 that converts back to the same radians, so a file round trip is exact.
+
+The 6-DOF tables (docs/sixdof.md) follow the same convention: with `basis = "totals"` the
+vertical coefficients of `[vertical]` are totals that contain the stern planes of
+`[totals_planes]`, and the vehicle has the planes of `[planes]`; with `basis = "hull"`
+they are the hull's share. A file without them is a 3-DOF vehicle, as before.
 
 Files of the earlier format "remus_jax.vehicle/1" (no `tail`, no `[totals_rudder]`) are
 still read, with a warning: their totals are taken to contain `[rudder]` (so there an
@@ -52,9 +61,14 @@ from ._vehicle import (
     INERTIA_FIELDS,
     REMUS_TAIL,
     RUDDER_FIELDS,
+    VERTICAL_FIELDS,
+    VERTICAL_HYDRO_FIELDS,
+    VERTICAL_INERTIA_FIELDS,
     Hull,
     Rudder,
     Vehicle,
+    VerticalHull,
+    _less_share,
 )
 
 __all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "to_toml", "from_toml"]
@@ -67,7 +81,12 @@ _SECTIONS = {
     "hydrodynamics": HYDRO_FIELDS,
     "rudder": RUDDER_FIELDS,
     "totals_rudder": RUDDER_FIELDS,
+    "vertical": VERTICAL_FIELDS,
+    "planes": RUDDER_FIELDS,
+    "totals_planes": RUDDER_FIELDS,
 }
+#: The optional tables of a 6-DOF vehicle (docs/sixdof.md).
+_SIX_DOF_SECTIONS = ("vertical", "planes", "totals_planes")
 _TOP = ("format", "name", "basis")
 _BASES = ("totals", "hull")
 # The rudder as a control surface: optional keys of [rudder] in degrees, and the Rudder
@@ -105,9 +124,9 @@ def _rad_to_deg_text(x: float) -> str:
     raise AssertionError(f"no decimal of degrees converts back to {x!r}")  # 40 digits always do
 
 
-def _rudder_degrees(source, key: str, x) -> float:
-    """An optional [rudder] key in degrees, checked, as radians."""
-    field = f"rudder.{key}"
+def _rudder_degrees(source, key: str, x, section: str = "rudder") -> float:
+    """An optional [rudder] (or [planes]) key in degrees, checked, as radians."""
+    field = f"{section}.{key}"
     if isinstance(x, bool) or not isinstance(x, (int, Decimal)):
         raise VehicleFileError(source, field, f"must be a number (got {type(x).__name__})")
     rule, ok = _RUDDER_DEGREE_RULES[key]
@@ -149,7 +168,7 @@ def _table(doc, source, section, keys, *, required=True, degrees=False):
     out = {}
     for k in _RUDDER_DEGREES if degrees else ():
         if k in table:
-            out[_RUDDER_DEGREES[k]] = _rudder_degrees(source, k, table[k])
+            out[_RUDDER_DEGREES[k]] = _rudder_degrees(source, k, table[k], section)
     for k in keys:
         if k not in table:
             raise VehicleFileError(source, f"{section}.{k}", "missing")
@@ -195,6 +214,9 @@ def from_toml(text: str, source: str = "<string>") -> Vehicle:
     if basis not in _BASES:
         raise VehicleFileError(source, "basis", f'must be "totals" or "hull" (got {basis!r})')
     legacy = fmt == _FORMAT_1
+    if legacy and any(k in doc for k in _SIX_DOF_SECTIONS):
+        raise VehicleFileError(source, next(k for k in _SIX_DOF_SECTIONS if k in doc),
+                               f'unknown key in format "{_FORMAT_1}"')
     inertia = _table(doc, source, "inertia", INERTIA_FIELDS)
     geometry = _table(doc, source, "geometry", ("length",) if legacy else GEOMETRY_FIELDS)
     hydro = _table(doc, source, "hydrodynamics", HYDRO_FIELDS)
@@ -230,7 +252,36 @@ def from_toml(text: str, source: str = "<string>") -> Vehicle:
     else:
         contained = _built(source, "totals_rudder", lambda: Rudder(**totals_values))
         hull = _built(source, None, lambda: Vehicle.from_totals(rudder=contained, **geometry, **inertia, **hydro).hull)
-    return Vehicle(hull=hull, rudder=rudder)
+    vertical, planes = _six_dof_parts(doc, source, basis)
+    return Vehicle(hull=hull, rudder=rudder, vertical=vertical, planes=planes)
+
+
+def _six_dof_parts(doc, source, basis):
+    """The `VerticalHull` and stern planes of a file's [vertical], [planes] and
+    [totals_planes] tables (module docstring), or (None, None) for a 3-DOF file."""
+    vertical_values = _table(doc, source, "vertical", VERTICAL_FIELDS, required=False)
+    plane_values = _table(doc, source, "planes", RUDDER_FIELDS, required=False, degrees=True)
+    totals_values = _table(doc, source, "totals_planes", RUDDER_FIELDS, required=False)
+    if vertical_values is None and plane_values is None:
+        if totals_values is not None:
+            raise VehicleFileError(source, "totals_planes", "only with [vertical] and [planes] (a 6-DOF vehicle)")
+        return None, None
+    if vertical_values is None or plane_values is None:
+        missing = "[vertical]" if vertical_values is None else "[planes]"
+        raise VehicleFileError(source, missing, "missing table: a 6-DOF vehicle has both [vertical] and [planes]")
+    if basis == "totals" and totals_values is None:
+        raise VehicleFileError(source, "[totals_planes]",
+                               'missing table: with basis = "totals" say which stern planes the [vertical] totals '
+                               "contain (the same values as [planes] if the vehicle keeps them)")
+    if basis == "hull" and totals_values is not None:
+        raise VehicleFileError(source, "totals_planes", 'only with basis = "totals" (hull values contain no planes)')
+    planes = _built(source, "planes", lambda: Rudder(**plane_values))
+    if basis == "hull":
+        return _built(source, None, lambda: VerticalHull(**vertical_values)), planes
+    contained = _built(source, "totals_planes", lambda: Rudder(**totals_values))
+    # The hull's share: the totals less the contained planes' share, as Vehicle.from_totals takes it.
+    return _built(source, None, lambda: VerticalHull(**_less_share(vertical_values, contained,
+                                                                   Rudder.plane_share))), planes
 
 
 # The table of the file that holds each Hull field: errors name the key as the file spells it.
@@ -327,12 +378,21 @@ def to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
     }
     if basis == "totals":
         sections["totals_rudder"] = sections["rudder"]
+    if vehicle.vertical is not None:
+        vertical = {k: getattr(vehicle.vertical, k) for k in VERTICAL_INERTIA_FIELDS}
+        vertical.update(vehicle.vertical_totals() if basis == "totals"
+                        else {k: getattr(vehicle.vertical, k) for k in VERTICAL_HYDRO_FIELDS})
+        sections["vertical"] = vertical
+        sections["planes"] = {k: getattr(vehicle.planes, k) for k in RUDDER_FIELDS}
+        if basis == "totals":
+            sections["totals_planes"] = sections["planes"]
+    fins = {"rudder": vehicle.rudder, "planes": vehicle.planes}
     for section, table in sections.items():
         lines.append("")
         lines.append(f"[{section}]")
         lines.extend(f"{k} = {_fmt(v)}" for k, v in table.items())
-        if section == "rudder":
-            lines.extend(_rudder_degree_lines(vehicle.rudder))
+        if section in fins:
+            lines.extend(_rudder_degree_lines(fins[section]))
     return "\n".join(lines) + "\n"
 
 
