@@ -19,6 +19,7 @@ nav:
   - Monte Carlo of currents: montecarlo.md
   - Autopilot and path following: control.md
   - Co-design of rudder and autopilot: codesign.md
+  - Six degrees of freedom: sixdof.md
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md
@@ -35,6 +36,7 @@ nav:
       - Monte Carlo of currents: api/montecarlo.md
       - Autopilot and path following: api/control.md
       - Co-design of rudder and autopilot: api/codesign.md
+      - Six degrees of freedom: api/sixdof.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md
 plugins:
