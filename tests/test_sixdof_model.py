@@ -297,9 +297,10 @@ def test_bad_input_is_refused_by_name(v6):
     with pytest.raises(rj.ParameterError) as e:
         s6.simulate6(v6, 1.0, current=rj.Current(speed=np.ones(2), direction=np.zeros(2)))
     assert e.value.field == "current"
-    for field, value in (("W", 0.0), ("B", -1.0), ("Ixx", 0.0), ("a33", -1.0)):
+    fields = {k: float(getattr(v6.vertical, k)) for k in s6.VERTICAL_FIELDS}
+    for field, value in (("W", 0.0), ("B", -1.0), ("Ixx", 0.0), ("a33", -1.0), ("zg", float("nan"))):
         with pytest.raises(rj.ParameterError) as e:
-            eqx.tree_at(lambda v: getattr(v.vertical, field), v6, value).vertical.__check_init__()
+            s6.VerticalHull(**{**fields, field: value})
         assert e.value.field == f"vertical.{field}"
     with pytest.raises(rj.ParameterError) as e:
         rj.Vehicle(hull=v6.hull, rudder=v6.rudder, vertical=v6.vertical)
@@ -341,3 +342,31 @@ def test_vehicle_files_round_trip_the_6dof_parts(v6, tmp_path):
     with pytest.raises(rj.VehicleFileError) as e:
         rj.Vehicle.from_toml(text.replace("[planes]\nrho = 1030.0", "[planes]\nrho = -1.0"))
     assert e.value.field == "planes.rho"
+
+
+def test_a_horizontal_current_is_a_current3d_of_vertical_angle_zero(m6):
+    # Today's Current (and calm water) work in the 6-DOF field as horizontal currents.
+    nu, angles, _ = random_states(3, seed=4)
+    for i in range(3):
+        y = tuple(nu[i]) + (0.0, 0.0, 0.0, angles[i, 0], angles[i, 1], 0.7)
+        flat = np.asarray(s6.rates6(m6, 0.0, y, rj.Current.from_degrees(0.3, 40.0)))
+        three = np.asarray(s6.rates6(m6, 0.0, y, s6.Current3D.from_degrees(0.3, 40.0, 0.0)))
+        calm = np.asarray(s6.rates6(m6, 0.0, y, rj.CalmWater()))
+        np.testing.assert_allclose(flat, three, rtol=1e-15, atol=1e-16)
+        np.testing.assert_array_equal(calm, np.asarray(s6.rates6(m6, 0.0, y)))
+        assert np.array_equal(flat[:6], calm[:6])  # only the kinematics feel the current
+    down = np.asarray(s6.rates6(m6, 0.0, (0.0,) * 12, s6.Current3D.from_degrees(0.3, 0.0, 90.0)))
+    assert down[8] == pytest.approx(0.3, rel=1e-15)  # a current straight down carries it down
+    with pytest.raises(rj.ParameterError) as e:
+        s6.Current3D(speed=0.3, direction=0.0, vertical_angle=2.0)
+    assert e.value.field == "current.vertical_angle"
+    with pytest.raises(rj.ParameterError):
+        rj.simulate(rj.preset("cfd"), 8.8, [1.5, 0, 0, 0, 0, 0], [0.0, 1.0], current=s6.Current3D(speed=0.1, direction=0.0))
+
+
+def test_the_sixdof_namespace_lists_its_names_once():
+    assert s6.__all__ == sorted(set(s6.__all__))
+    assert not set(s6.__all__) & set(rj.__all__)
+    assert rj.sixdof is s6
+    undocumented = [n for n in s6.__all__ if callable(getattr(s6, n)) and not (getattr(s6, n).__doc__ or "").strip()]
+    assert not undocumented
