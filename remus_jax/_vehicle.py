@@ -188,6 +188,10 @@ class Rudder(eqx.Module):
     instantaneously unless a rate is set); `stall_angle` the fin's stall angle (rad;
     default infinite: no stall): beyond it the fin's effective angle of attack
     dr - (v + xfin r)/u gives no more lift (docs/manoeuvres.md, "Fin stall").
+
+    The stern planes of a 6-DOF vehicle (`Vehicle.planes`) are a `Rudder` too: one fin
+    model for both pairs (docs/sixdof.md, "Control fins"); built in Python, their errors
+    name the fields `rudder.*` (a vehicle file names them `planes.*`).
     """
 
     rho: Any = _float_field("rudder.rho", "must be > 0", lambda v: v > 0)
@@ -311,8 +315,9 @@ class Vehicle(eqx.Module):
 
     hull: Hull
     rudder: Rudder
-    vertical: VerticalHull | None = None
-    planes: Rudder | None = None
+    # (shown by the repr only when present: a 3-DOF vehicle prints as before)
+    vertical: VerticalHull | None = eqx.field(default=None, repr=False)
+    planes: Rudder | None = eqx.field(default=None, repr=False)
 
     def __check_init__(self):
         if (self.vertical is None) != (self.planes is None):
@@ -326,7 +331,8 @@ class Vehicle(eqx.Module):
                                  type(self.planes).__name__)
 
     def __repr__(self):
-        return _module_repr(self)
+        six = {} if self.vertical is None else {"vertical": self.vertical, "planes": self.planes}
+        return _module_repr(self, six)
 
     @property
     def six_dof(self) -> bool:
