@@ -19,7 +19,7 @@ from ._sixdof._field import (
     rates6,
 )
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
-from ._sixdof._simulate import Simulation6, simulate6, straight_state
+from ._sixdof._simulate import Simulation6, initial_state, simulate6
 from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
 
 __all__ = sorted([
@@ -36,11 +36,11 @@ __all__ = sorted([
     "accelerations",
     "compile_model6",
     "forces",
+    "initial_state",
     "kinematics6",
     "lumped_coefficients",
     "mass_matrix",
     "matrix_forces",
     "rates6",
     "simulate6",
-    "straight_state",
 ])

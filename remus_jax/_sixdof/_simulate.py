@@ -21,7 +21,7 @@ from .._vehicle import Vehicle
 from ._field import COS_LIMIT, N_STATES, SixDofField
 from ._model import Model6, compile_model6
 
-__all__ = ["Simulation6", "simulate6", "straight_state"]
+__all__ = ["Simulation6", "initial_state", "simulate6"]
 
 
 class Simulation6(Result):
@@ -46,10 +46,11 @@ class Simulation6(Result):
         return self.status == Status.success
 
 
-def straight_state(model: Model6) -> np.ndarray:
-    """Straight running at the model's U0 (docs/sixdof.md, "Using it"): u = U0, every
-    other component 0 (a (12,) numpy array; a single model). With K_prop != 0 it starts
-    a roll transient (the exact equilibrium has a roll offset).
+def initial_state(model: Model6) -> np.ndarray:
+    """`simulate6`'s default start (docs/sixdof.md, "Using it"): running straight at the
+    model's U0, u = U0 and every other component 0 (a (12,) numpy array; a single model).
+    Not an equilibrium where K_prop != 0 (the straight-running equilibrium of a neutral
+    vehicle has a roll offset, asin(K_prop / (zg W))) or W != B: it starts a transient.
 
     **Arguments:** `model` a single `Model6`.
 
@@ -81,7 +82,7 @@ def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=
     - `t1` (s): the end, after `t0` (default 0).
     - `y0`: (12,) one state or (n, 12) a batch, (u, v, w, p, q, r, x_N, y_E, z_D, phi,
       theta, psi) with the velocities relative to the water; default straight running at
-      U0 (`straight_state`).
+      U0 (`initial_state`).
     - `rudder`, `planes`: the rudder and stern-plane angles (rad): None (0), a number
       within the fin pair's `max_deflection`, or a function `(t, y) -> angle` of one
       trajectory's time and (12,) state (which must keep within it itself).
@@ -101,7 +102,7 @@ def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=
     t0 = check_scalar("t0", t0, "must be a finite number (s)")
     t1 = check_scalar("t1", t1, "must be a finite number (s) after t0", lambda v: v > t0)
     single = y0 is None or np.ndim(y0) == 1
-    y0 = straight_state(model) if y0 is None else as_states(y0, "y0", (N_STATES,))
+    y0 = initial_state(model) if y0 is None else as_states(y0, "y0", (N_STATES,))
     y0 = np.atleast_2d(y0)
     if y0.ndim != 2 or y0.shape[0] < 1:
         raise ParameterError("y0", f"must have shape ({N_STATES},) or (n, {N_STATES}) with n >= 1", y0.shape)
