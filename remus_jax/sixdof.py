@@ -22,7 +22,7 @@ from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_ma
 from ._sixdof._simulate import Simulation6, initial_state, simulate6
 from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
 
-__all__ = sorted([
+__all__ = [
     "COS_LIMIT",
     "Current3D",
     "Model6",
@@ -43,4 +43,4 @@ __all__ = sorted([
     "matrix_forces",
     "rates6",
     "simulate6",
-])
+]

@@ -174,6 +174,11 @@ def test_a_stern_plane_step_pitches_the_nose_up_and_the_singularity_stops_with_i
     assert rj.Status.message(rj.Status.euler_singular).startswith("the pitch came within 0.1 deg")
 
 
+def matmul(a, b):
+    """The product of two 3x3 matrices given as nested lists (of scalars or arrays)."""
+    return [[sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)]
+
+
 def ground_field(model, current):
     """S12's other form: the state carries the ground-referenced velocities nu; nu_r = nu -
     nu_c in S2, nu' = nu_r' - omega x v_c, and the kinematics R nu (without the current)."""
@@ -182,9 +187,11 @@ def ground_field(model, current):
     def field(t, y, args=None):
         phi, theta, psi = y[9], y[10], y[11]
         c, s = jnp.cos, jnp.sin
-        Rm = [[c(psi) * c(theta), c(psi) * s(theta) * s(phi) - s(psi) * c(phi), s(psi) * s(phi) + c(psi) * c(phi) * s(theta)],
-              [s(psi) * c(theta), c(psi) * c(phi) + s(phi) * s(theta) * s(psi), s(theta) * s(psi) * c(phi) - c(psi) * s(phi)],
-              [-s(theta), c(theta) * s(phi), c(theta) * c(phi)]]
+        # R = Rz(psi) Ry(theta) Rx(phi) as a product of the three rotations (S10)
+        Rz = [[c(psi), -s(psi), 0.0], [s(psi), c(psi), 0.0], [0.0, 0.0, 1.0]]
+        Ry = [[c(theta), 0.0, s(theta)], [0.0, 1.0, 0.0], [-s(theta), 0.0, c(theta)]]
+        Rx = [[1.0, 0.0, 0.0], [0.0, c(phi), -s(phi)], [0.0, s(phi), c(phi)]]
+        Rm = matmul(matmul(Rz, Ry), Rx)
         vc = [Rm[0][i] * cN + Rm[1][i] * cE + Rm[2][i] * cD for i in range(3)]  # R^T V_c
         u, v, w, p, q, r = y[:6]
         nu_r = (u - vc[0], v - vc[1], w - vc[2], p, q, r)
@@ -263,7 +270,8 @@ def test_the_preset_options():
     gained = s6.compile_model6(rj.preset("cfd", dof=6, fin_gain=9.64))
     assert [float(gained.Gr), float(gained.Gr * gained.xr), -float(gained.Gs), float(gained.Gs * gained.xs)] == \
         pytest.approx([9.64, -6.15, -9.64, -6.15], abs=5e-3)
-    assert float(gained.Yuv) == pytest.approx(-17.9, abs=1e-12) and float(gained.Muw) == pytest.approx(-10.57, abs=1e-12)
+    assert float(gained.Yuv) == pytest.approx(-17.9, abs=1e-12)
+    assert float(gained.Muw) == pytest.approx(-10.57, abs=1e-12)
     # the 6-DOF options are refused with dof=3, by name
     for option, value in (("neutral", True), ("Mqq", -9.4), ("fin_gain", 9.64)):
         with pytest.raises(rj.ParameterError) as e:
@@ -361,7 +369,8 @@ def test_a_horizontal_current_is_a_current3d_of_vertical_angle_zero(m6):
         s6.Current3D(speed=0.3, direction=0.0, vertical_angle=2.0)
     assert e.value.field == "current.vertical_angle"
     with pytest.raises(rj.ParameterError):
-        rj.simulate(rj.preset("cfd"), 8.8, [1.5, 0, 0, 0, 0, 0], [0.0, 1.0], current=s6.Current3D(speed=0.1, direction=0.0))
+        rj.simulate(rj.preset("cfd"), 8.8, [1.5, 0, 0, 0, 0, 0], [0.0, 1.0],
+                    current=s6.Current3D(speed=0.1, direction=0.0))
 
 
 def test_the_sixdof_namespace_lists_its_names_once():
