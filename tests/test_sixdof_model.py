@@ -379,3 +379,20 @@ def test_the_sixdof_namespace_lists_its_names_once():
     assert rj.sixdof is s6
     undocumented = [n for n in s6.__all__ if callable(getattr(s6, n)) and not (getattr(s6, n).__doc__ or "").strip()]
     assert not undocumented
+
+
+def test_fin_angles_as_functions_of_time_and_state(m6):
+    # The one calling convention of a fin angle: (t, y) of one trajectory, y its (12,)
+    # state; over a batch's (n,) components the function is mapped trajectory by trajectory.
+    nu, angles, _ = random_states(3, seed=5)
+    ys = np.concatenate([nu, np.zeros((3, 3)), angles, np.zeros((3, 1))], axis=1)
+    planes = lambda t, y: -0.05 * y[0] + 0.01 * t  # noqa: E731
+    rudder = lambda t, y: 0.02 * y[11] - 0.03  # noqa: E731
+    field = s6.SixDofField(m6, rudder=rudder, planes=planes)
+    t = jnp.array([0.0, 1.0, 2.0])
+    batch = np.stack(field(t, tuple(jnp.asarray(ys.T))), axis=-1)
+    for i in range(3):
+        ds, dr = -0.05 * ys[i, 0] + 0.01 * float(t[i]), 0.02 * ys[i, 11] - 0.03
+        one = np.asarray(s6.rates6(m6, float(t[i]), tuple(ys[i]), None, dr, ds))
+        np.testing.assert_allclose(batch[i], one, rtol=1e-14, atol=1e-15)
+        np.testing.assert_allclose(np.asarray(field(float(t[i]), tuple(ys[i]))), one, rtol=1e-14, atol=1e-15)
