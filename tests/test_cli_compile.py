@@ -26,6 +26,15 @@ def _env(**extra):
     return {**env, **extra}
 
 
+def _counted(**extra):
+    # Counting what a command lowers needs no empty cache: JAX logs every program it lowers
+    # (compiled, or read back from its persistent cache) once. So the counting runs share the
+    # suite's XLA cache (tests/conftest.py; remus_jax then keeps it, without its own folder or
+    # exported programs, remus_jax/_compilation_cache.py), and compile only what no other test
+    # has compiled yet.
+    return {**os.environ, "REMUS_JAX_CACHE_DIR": "off", "JAX_LOG_COMPILES": "1", **extra}
+
+
 def _analyse(env):
     return subprocess.run([sys.executable, "-m", "remus_jax", "analyse", "--preset", "cfd"], env=env,
                           capture_output=True, text=True, timeout=600)
@@ -91,7 +100,7 @@ def test_analyse_traces_and_compiles_a_few_programs_not_one_per_operation():
     # model, Eq. 14-15 at x0, the equilibrium search (and what optimistix's Newton
     # traces inside it).
     p = subprocess.run([sys.executable, "-m", "remus_jax", "analyse", "--preset", "cfd"], capture_output=True,
-                       text=True, timeout=600, env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+                       text=True, timeout=600, env=_counted())
     assert p.returncode == 0, p.stderr
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     assert "jit(_solve_starts)" in compiled
@@ -109,7 +118,7 @@ def test_manoeuvre_traces_and_compiles_a_few_programs_not_one_per_operation():
     # The lanes' arguments are assembled in numpy: no XLA program per operation.
     p = subprocess.run([sys.executable, "-m", "remus_jax", "manoeuvre", "--preset", "cfd", "--json"],
                        capture_output=True, text=True, timeout=900,
-                       env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+                       env=_counted())
     assert p.returncode == 0, p.stderr
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     for name in ("jit(_program_jit)", "jit(_polish_program)", "jit(_pieces_history)", "jit(_fit_program)"):
@@ -125,7 +134,7 @@ def test_design_traces_and_compiles_a_few_programs_not_one_per_operation():
     # the KKT program traces. No model is compiled for a thrust the design does not use.
     p = subprocess.run([sys.executable, "-m", "remus_jax", "design", "--preset", "cfd", "--margin", "0.05", "--json"],
                        capture_output=True, text=True, timeout=900,
-                       env=_env(REMUS_JAX_CACHE_DIR="off", JAX_LOG_COMPILES="1"))
+                       env=_counted())
     assert p.returncode == 0, p.stderr
     compiled = [line.split("Compiling ", 1)[1].split()[0] for line in p.stderr.splitlines() if "Compiling " in line]
     assert compiled.count("jit(_design_kkt_batch)") == 1 and compiled.count("jit(_critical)") == 1, compiled
