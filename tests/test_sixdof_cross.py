@@ -16,14 +16,16 @@ Trajectory tolerances. The package integrates with `Vmap(diffrax.Dopri8(), rtol 
 1e-13)` (`PACKAGE`): against the same at 1e-14 it moves by about 3e-11 (relative to
 max(1, |x|), per component) over these runs. The reference integrates with scipy's DOP853 at
 rtol = atol = 5e-14 (`REFERENCE`, near DOP853's floor of 100 eps): there its own runs at
-neighbouring tolerances (1e-13 ... 1e-14) differ by up to about 1e-9, and at 1e-12 by 3e-8
-(the vehicle is open-loop unstable in both planes, docs/sixdof.md, "The Euler singularity",
-so every local error grows; the roll of the default preset is the most sensitive). The gap
+neighbouring tolerances (1e-13 ... 1e-14) differ by up to about 1e-9, and at 1e-12 it is
+3e-8 from the package's run (the vehicle is open-loop unstable in both planes,
+docs/sixdof.md, "The Euler singularity", so every local error grows; the default preset's
+stern-plane step is the most sensitive run). The gap
 between the two, max |x_pkg - x_ref| / max(1, |x_ref|) over every component and save time,
-is between 7e-12 and 2.3e-10 in the runs here, and it follows the reference's tolerance, not
+is between 6e-12 and 2.3e-10 in the runs here, and it follows the reference's tolerance, not
 the package's: it is the reference integrator's error. `TRAJ` = 1e-9 is that bound with a
-margin of at least 4. The runs end at t <= 20 s, before any run nears the Euler singularity
-(the stern-plane steps are compared up to 10 s, docs/sixdof.md, "The Euler singularity").
+margin of at least 4. The runs end at t <= 20 s, far from the Euler singularity (the stern-plane
+steps, which reach 69 deg of pitch at 10 s with W = B and K_prop = 0, are compared up to
+10 s, docs/sixdof.md, "The Euler singularity").
 The batch through `Lanes` (Tsit5) is compared at a tolerance derived from its own rtol
 (`LANES_RTOL`, `LANES_GAIN`).
 """
@@ -32,7 +34,6 @@ import math
 
 import diffrax
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -131,11 +132,11 @@ def test_every_coefficient_and_the_mass_matrix_are_the_references(models, key):
 
 
 def test_a_fin_gain_with_scaled_fins_is_one_fin_model():
-    # docs/sixdof.md, "The fin gain": fin_gain sets G through c_La, so the scaled fins'
-    # share in the totals is the 9.64-based one, and the deflection gain too: the
+    # docs/sixdof.md, "The fin gain": fin_gain sets G through c_La, one fin model for the
+    # deflection and the angle of attack (docs/sixdof.md, "Control fins"), so a scaled
+    # fin's share in the totals is the 9.64-based one, as its deflection gain: the
     # reference's params with c_La = 9.64 / (rho S_fin). (The reference's own fin_gain
-    # option keeps the share of rho c_La S_fin = 21.37 when a fin is scaled: see the
-    # report of this test's file.)
+    # option reads it otherwise: it scales the share of rho c_La S_fin = 21.37 kg/m.)
     v = scaled(rj.preset("cfd", dof=6, fin_gain=9.64), **SCALES)
     numbers, M = model_numbers(s6.compile_model6(v))
     p = ref.params("cfd", c_La=9.64 / (1030.0 * 0.00665), **SCALES)
