@@ -62,8 +62,9 @@ def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=
     - `preset`: "cfd" or "prestero", the horizontal columns (table C).
     - `neutral`: B = W (299 N) instead of 306 N.
     - `Mqq`: M_qq instead of -188 (the formula value is -9.40).
-    - `fin_gain`: the deflection gain G (kg/m) of both fin pairs instead of rho c_La S_fin
-      (Prestero's 9.64); the angle-of-attack shares inside the totals are unchanged.
+    - `fin_gain`: the gain G = rho c_La S_fin (kg/m) of both fin pairs (Prestero's 9.64), one
+      fin model (S8: one G for the deflection and the angle-of-attack share): at the nominal
+      fins the totals stay as tabulated, and a scaled fin's shares are taken with this G.
     - `rudder_area`, `rudder_arm`, `stern_area`, `stern_arm`: factors on S_fin and x_fin of
       the rudder pair or the stern-plane pair. The totals change by the difference of the fin
       shares (S8; the hull share is fixed): horizontal (Y_uv, Y_ur, N_uv, N_ur) share
@@ -76,8 +77,7 @@ def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=
     a26, a35, X_uu, Y_vv, N_vv, Y_uv, N_uv, Y_rr, Y_ur, N_rr, N_ur, Z_ww, Z_qq, Z_uw, Z_uq,
     M_ww, M_qq, M_uw, M_uq, K_pp, c_La, S_fin, x_fin (the nominal fin), G_r, x_r (rudder
     deflection gain and arm), G_s, x_s (stern planes), GL_r, GL_s (the pairs' lift gains
-    rho c_La S_fin x area, whose shares are inside the totals; equal to G_r, G_s unless
-    `fin_gain` is given), T (thrust, default -X_uu 1.5^2) and K_prop (SI units).
+    whose shares are inside the totals; equal to G_r, G_s), T (thrust, default -X_uu 1.5^2) and K_prop (SI units).
     """
     p = dict(_COMMON, **_HORIZONTAL[preset])
     if neutral:
@@ -90,8 +90,8 @@ def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=
     if unknown:
         raise KeyError(f"unknown parameters {sorted(unknown)}")
     p.update({k: float(v) for k, v in overrides.items()})
-    g0, x0 = p["rho"] * p["c_La"] * p["S_fin"], p["x_fin"]
-    gain = g0 if fin_gain is None else float(fin_gain)
+    g0 = p["rho"] * p["c_La"] * p["S_fin"] if fin_gain is None else float(fin_gain)
+    x0, gain = p["x_fin"], g0
     g_r, x_r = g0 * rudder_area, x0 * rudder_arm
     g_s, x_s = g0 * stern_area, x0 * stern_arm
     for key, old, new in zip(("Y_uv", "Y_ur", "N_uv", "N_ur"), _horizontal_share(g0, x0), _horizontal_share(g_r, x_r)):

@@ -135,15 +135,18 @@ def test_a_fin_gain_with_scaled_fins_is_one_fin_model():
     # docs/sixdof.md, "The fin gain": fin_gain sets G through c_La, one fin model for the
     # deflection and the angle of attack (docs/sixdof.md, "Control fins"), so a scaled
     # fin's share in the totals is the 9.64-based one, as its deflection gain: the
-    # reference's params with c_La = 9.64 / (rho S_fin). (The reference's own fin_gain
-    # option reads it otherwise: it scales the share of rho c_La S_fin = 21.37 kg/m.)
+    # reference's params with c_La = 9.64 / (rho S_fin), and its fin_gain option, which
+    # reads the option the same way.
     v = scaled(rj.preset("cfd", dof=6, fin_gain=9.64), **SCALES)
     numbers, M = model_numbers(s6.compile_model6(v))
     p = ref.params("cfd", c_La=9.64 / (1030.0 * 0.00665), **SCALES)
     for sym, value in numbers.items():
         assert value == pytest.approx(p[sym], rel=1e-13, abs=1e-13), sym
     np.testing.assert_allclose(M, ref.mass_matrix(p), rtol=1e-15, atol=1e-15)
-    # at the nominal fins the two readings are one: Prestero's tabulated totals
+    q = ref.params("cfd", fin_gain=9.64, **SCALES)
+    for sym, value in numbers.items():
+        assert value == pytest.approx(q[sym], rel=1e-13, abs=1e-13), sym
+    # at the nominal fins: Prestero's tabulated totals: Prestero's tabulated totals
     nominal = model_numbers(s6.compile_model6(rj.preset("cfd", dof=6, fin_gain=9.64)))[0]
     gained = ref.params("cfd", fin_gain=9.64)
     assert all(nominal[s] == pytest.approx(gained[s], rel=1e-14, abs=1e-14) for s in nominal)

@@ -106,7 +106,9 @@ def test_params_options_and_the_fin_share_rule():
     assert ref.params(Mqq=-9.40)["M_qq"] == -9.40
     g = ref.params(fin_gain=9.64)
     assert (g["G_r"], g["G_s"]) == (9.64, 9.64)
-    assert all(g[k] == p[k] for k in ("Y_uv", "Y_ur", "N_uv", "N_ur", "Z_uw", "Z_uq", "M_uw", "M_uq"))
+    # At the nominal fins the totals stay as tabulated (the share taken away and put back).
+    for k in ("Y_uv", "Y_ur", "N_uv", "N_ur", "Z_uw", "Z_uq", "M_uw", "M_uq"):
+        assert g[k] == pytest.approx(p[k], rel=1e-14, abs=1e-14), k
     with pytest.raises(KeyError):
         ref.params(zg=0.0)
     # Horizontal: the same rule as the 3-DOF reference's rudder split (tests/reference.py).
