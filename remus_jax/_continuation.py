@@ -61,7 +61,7 @@ import numpy as np
 import optimistix as optx
 
 from ._errors import ParameterError
-from ._validate import as_states, check_count, check_scalar, require_float64
+from ._validate import as_states, check_bounds_pair, check_count, check_scalar, require_float64
 from ._status import Status
 
 __all__ = [
@@ -607,24 +607,11 @@ def _options(solver, n, x0, *, p_bounds, x_bounds):
     first bad one, and split the settings into static and traced."""
     if not isinstance(solver, PseudoArclength):
         raise ParameterError("solver", "must be a remus_jax.PseudoArclength(...)", type(solver).__name__)
-    if not isinstance(p_bounds, (tuple, list, np.ndarray)) or len(p_bounds) != 2:
-        raise ParameterError("p_bounds", "must be a pair (lo, hi)", p_bounds)
-    lo = check_scalar("p_bounds", p_bounds[0], "must be two finite numbers (lo, hi)")
-    hi = check_scalar("p_bounds", p_bounds[1], "must be two finite numbers (lo, hi)")
-    if not lo < hi:
-        raise ParameterError("p_bounds", "must have lo < hi", (lo, hi))
+    lo, hi = check_bounds_pair("p_bounds", p_bounds, positive=False)
     if x_bounds is None:
         x_lo, x_hi = np.full(n, -np.inf), np.full(n, np.inf)
     else:
-        if not isinstance(x_bounds, (tuple, list)) or len(x_bounds) != 2:
-            raise ParameterError("x_bounds", "must be a pair (lo, hi) of numbers or arrays of shape (n,)", x_bounds)
-        try:
-            x_lo = np.broadcast_to(np.asarray(x_bounds[0], dtype=float), (n,)).copy()
-            x_hi = np.broadcast_to(np.asarray(x_bounds[1], dtype=float), (n,)).copy()
-        except (TypeError, ValueError):
-            raise ParameterError("x_bounds", f"must be a pair of numbers or arrays of shape ({n},)", x_bounds) from None
-        if np.any(np.isnan(x_lo)) or np.any(np.isnan(x_hi)) or not np.all(x_lo < x_hi):
-            raise ParameterError("x_bounds", "must have lo < hi in every component", x_bounds)
+        x_lo, x_hi = check_bounds_pair("x_bounds", x_bounds, positive=False, shape=(n,), finite=False)
         if x0 is not None and not np.all((x0 >= x_lo) & (x0 <= x_hi)):
             raise ParameterError("x0", "must lie within x_bounds", x0.tolist())
     s = solver

@@ -302,25 +302,46 @@ def check_devices(devices) -> tuple:
     return devices
 
 
-def check_bounds_pair(name, pair, *, positive: bool = True, strict: bool = True, what: str = "numbers"):
+def check_bounds_pair(name, pair, *, positive: bool = True, strict: bool = True, what: str = "numbers",
+                      shape: tuple | None = None, finite: bool = True):
     """(lower, upper) as two floats: a pair of finite numbers (`what` names them in the
-    message), lower < upper (`strict=False`: lower <= upper) and, with `positive` (scale
-    factors, bounds on a log scale), 0 < lower; else a ParameterError naming `name`."""
-    try:
-        if any(isinstance(x, (str, bytes, bool, np.bool_)) for x in pair):
-            raise TypeError
-        lo, hi = (float(x) for x in pair)
-    except (TypeError, ValueError):
-        raise ParameterError(name, f"must be a pair (lower, upper) of {what}", pair) from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ParameterError(name, "must be finite", (lo, hi))
-    if positive and lo <= 0:
-        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", (lo, hi))
-    if strict and not lo < hi:
-        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)", (lo, hi))
-    if not strict and not lo <= hi:
-        raise ParameterError(name, "min must be <= max", (lo, hi))
-    return lo, hi
+    message; text, bools and float32 refused as `number_array` refuses them), lower <
+    upper (`strict=False`: lower <= upper) and, with `positive` (scale factors, bounds on
+    a log scale), 0 < lower; else a ParameterError naming `name`.
+
+    With `shape` (a box, e.g. `(n,)`) each bound is a number or an array broadcast to
+    `shape`, the order holds in every component, and the pair is returned as two float
+    numpy arrays; `finite=False` lets a bound be infinite (an open side; NaN is refused
+    all the same)."""
+    def refuse():
+        many = "" if shape is None else f" or arrays of shape {tuple(shape)}"
+        raise ParameterError(name, f"must be a pair (lower, upper) of {what}{many}",
+                             pair if isinstance(pair, (str, bytes, tuple, list, float, int)) else type(pair).__name__)
+
+    if isinstance(pair, (str, bytes)) or not hasattr(pair, "__len__") or len(pair) != 2:
+        refuse()
+    lo, hi = (number_array(name, x) for x in pair)
+    if lo is None or hi is None:
+        raise ParameterError(name, f"must be a pair (lower, upper) of concrete {what}, not traced values")
+    if lo.dtype.kind == "c" or hi.dtype.kind == "c" or (shape is None and (lo.ndim or hi.ndim)):
+        refuse()
+    if shape is not None:
+        try:
+            lo, hi = (np.broadcast_to(b, tuple(shape)).copy() for b in (lo, hi))
+        except ValueError:
+            refuse()
+    shown = (show(lo), show(hi))
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or (finite and not (np.all(np.isfinite(lo))
+                                                                        and np.all(np.isfinite(hi)))):
+        raise ParameterError(name, "must be finite" if finite else "must not be NaN", shown)
+    if positive and np.any(lo <= 0):
+        raise ParameterError(name, "lower bound must be > 0 (factors are positive)", shown)
+    if strict and not np.all(lo < hi):
+        raise ParameterError(name, "must satisfy lower < upper (empty or inverted bounds)"
+                             + ("" if shape is None else " in every component"), shown)
+    if not strict and not np.all(lo <= hi):
+        raise ParameterError(name, "min must be <= max", shown)
+    return (float(lo), float(hi)) if shape is None else (lo, hi)
 
 
 def check_deflection(angle, vehicle, field: str = "rudder"):

@@ -338,6 +338,9 @@ def test_area_factor_branch_point_of_x0_is_at_critical_scale_area(cfd_problem):
         (dict(p_bounds=(1.0, -1.0)), "p_bounds"),
         (dict(p_bounds=(0.0,)), "p_bounds"),
         (dict(p_bounds=(-np.inf, 1.0)), "p_bounds"),
+        (dict(p_bounds=(np.float32(-1.0), 1.0)), "p_bounds"),  # float32 has lost digits: the one bounds rule
+        (dict(p_bounds=("-1", "1")), "p_bounds"),
+        (dict(p_bounds=(True, 2.0)), "p_bounds"),
         (dict(ds=0.0), "ds"),
         (dict(ds=-0.1), "ds"),
         (dict(ds_min=1.0), "ds_min"),
@@ -353,6 +356,10 @@ def test_area_factor_branch_point_of_x0_is_at_critical_scale_area(cfd_problem):
         (dict(corrector_steps=1), "corrector_steps"),
         (dict(max_events=0), "max_events"),
         (dict(x_bounds=(1.0, -1.0)), "x_bounds"),
+        (dict(x_bounds=(0.0, np.nan)), "x_bounds"),
+        (dict(x_bounds=(np.float32(0.0), 2.0)), "x_bounds"),
+        (dict(x_bounds=([0.0, 0.0], 2.0)), "x_bounds"),  # a box of two components for x of one
+        (dict(x_bounds=("0", 2.0)), "x_bounds"),
         (dict(x_bounds=(2.0, 3.0)), "x0"),  # x0 = 1 outside the box
         (dict(F=lambda x, p, a: x[0]), "F"),  # a scalar, not an array like x
         (dict(F=lambda x, p, a: x.astype(jnp.int32)), "F"),

@@ -145,6 +145,19 @@ def test_a_bounds_pair():
     for bad in ((2.0, 0.5), (1.0, 1.0), (0.0, 1.0), (np.nan, 1.0), (1.0,), "ab", ("1", "2"), (True, 2.0), 3.0):
         _refused("b", V.check_bounds_pair, "b", bad)
     _refused("b", V.check_bounds_pair, "b", (1.0, 0.0), positive=False, strict=False)
+    _refused("b", V.check_bounds_pair, "b", (np.float32(0.5), 2.0))  # float32, as every number is refused
+    _refused("b", V.check_bounds_pair, "b", ([0.5, 1.0], 2.0))  # a pair of numbers, not arrays
+
+
+def test_a_box_of_bounds():
+    # With a shape: numbers or arrays broadcast to it, the order in every component;
+    # finite=False lets a side be open (inf), never NaN.
+    lo, hi = V.check_bounds_pair("x", (0.0, [1.0, np.inf]), positive=False, shape=(2,), finite=False)
+    np.testing.assert_array_equal(lo, [0.0, 0.0])
+    np.testing.assert_array_equal(hi, [1.0, np.inf])
+    _refused("x", V.check_bounds_pair, "x", (0.0, [1.0, np.inf]), positive=False, shape=(2,))  # finite by default
+    for bad in ((0.0, [1.0, np.nan]), ([0.0, 2.0], 1.0), ([0.0, 0.0, 0.0], 1.0), (0.0, "1"), (0.0,)):
+        _refused("x", V.check_bounds_pair, "x", bad, positive=False, shape=(2,), finite=False)
 
 
 def test_devices():
