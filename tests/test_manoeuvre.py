@@ -824,3 +824,20 @@ def test_the_docs_examples_run_as_written_and_their_numbers_hold(capsys):
     wide = {c.name: c for c in rj.imo_criteria(turning["wide"], rj.zigzag_test(nomoto["stable"], nomoto["thrust"]))}
     assert round(wide["initial turning (10 deg rudder)"].value, 2) == 1.09 and wide["tactical diameter"].passed is False
     assert not lines["10/10 zig-zag first overshoot"].passed and not lines["10/10 zig-zag second overshoot"].passed
+
+
+@pytest.mark.parametrize("call", [lambda v, T, a: rj.turning_test(v, T, a),
+                                  lambda v, T, a: rj.zigzag_test(v, T, [0.1, a]),
+                                  lambda v, T, a: rj.pullout_test(v, T, a),
+                                  lambda v, T, a: rj.spiral_test(v, T, rudders=[0.0, -a])])
+def test_a_rudder_angle_beyond_the_fin_is_refused_by_the_one_rule(cfd, T, call):
+    # The manoeuvres' angles are checked by _validate.check_deflection: the same refusal,
+    # word for word, as every other entry point that takes an angle.
+    from remus_jax._validate import check_deflection
+
+    angle = 1.01 * float(cfd.rudder.max_deflection)
+    with pytest.raises(rj.ParameterError) as want:
+        check_deflection(angle, cfd, "x")
+    with pytest.raises(rj.ParameterError) as e:
+        call(cfd, T, angle)
+    assert e.value.rule == want.value.rule, (e.value.rule, want.value.rule)

@@ -4,7 +4,6 @@ integration method, rudder angles and times, checked once before anything is tra
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import jax
 import numpy as np
@@ -13,8 +12,8 @@ from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import pad_to_multiple
 from .._model import Model, compile_model
-from .._validate import batch_shape, check_count, check_devices, check_float64_leaves, check_positive_scalar, \
-    number_array, require_float64
+from .._validate import batch_shape, check_count, check_deflection, check_devices, check_float64_leaves, \
+    check_positive_scalar, number_array, require_float64
 from .._vehicle import Vehicle
 
 
@@ -23,6 +22,7 @@ class _Setup:
     model: Model  # leaves (n_designs,)
     n_designs: int
     batched: bool
+    vehicle: Vehicle  # as given (checked): its rudder's maximum deflection bounds the angles
     max_deflection: np.ndarray  # (n_designs,)
     rate: np.ndarray  # (n_designs,)
     length: np.ndarray
@@ -70,15 +70,15 @@ def _setup(vehicle, thrust, rate_limit, method, where: str) -> _Setup:
     if not getattr(method, "compaction", True):
         raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
                              "event); leave it True", method.compaction)
-    return _Setup(model=model, n_designs=n, batched=batched,
+    return _Setup(model=model, n_designs=n, batched=batched, vehicle=vehicle,
                   max_deflection=np.broadcast_to(np.asarray(vehicle.rudder.max_deflection, float), (n,)),
                   rate=rate, length=np.broadcast_to(np.asarray(vehicle.hull.length, float), (n,)),
                   U0=np.asarray(model.U0), Q=np.asarray(model.coefficients.Q), method=method)
 
 
 def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudder angle"):
-    """Rudder angles (rad): finite, within every design's maximum deflection, nonzero
-    unless `allow_zero`. Returns a 1-D numpy array."""
+    """Rudder angles (rad): finite, within every design's maximum deflection (the one
+    rule, `check_deflection`), nonzero unless `allow_zero`. Returns a 1-D numpy array."""
     number_array(field, angles)  # numbers: not text, bools or float32
     try:
         a = np.asarray(angles, dtype=float)
@@ -90,11 +90,7 @@ def _check_angles(field, angles, setup: _Setup, *, allow_zero=False, what="rudde
         raise ParameterError(field, f"must be a {what} in rad or a 1-D array of them", a.shape)
     if not np.all(np.isfinite(a)):
         raise ParameterError(field, "must be finite (rad)", a.tolist() if not scalar else float(a[0]))
-    limit = float(np.min(setup.max_deflection))
-    bad = np.abs(a) > limit * (1 + 1e-12)
-    if np.any(bad):
-        raise ParameterError(field, f"must be within the maximum deflection +-{math.degrees(limit):g} deg "
-                             f"(rudder.max_deflection = {limit:g} rad)", float(a[np.argmax(bad)]))
+    check_deflection(a, setup.vehicle, field)
     if not allow_zero and np.any(a == 0):
         raise ParameterError(field, f"must be nonzero (a {what} of 0 gives no manoeuvre)", 0.0)
     return a
