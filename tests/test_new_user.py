@@ -53,6 +53,9 @@ attempt("Current.from_degrees", lambda: rj.Current.from_degrees(0.5, 90))
 attempt("Current", lambda: rj.Current(speed=0.5, direction=1.0))
 attempt("HeadingAutopilot", lambda: rj.HeadingAutopilot())
 attempt("LineOfSight", lambda: rj.LineOfSight())
+# A distribution holds Python floats (built at any time): its samples would be float32.
+attempt("Rayleigh.sample", lambda: rj.Rayleigh(0.5).sample(jax.random.key(0), 3))
+attempt("VonMises.sample", lambda: rj.VonMises(90.0, 2.0).sample(jax.random.key(0), (2,)))
 
 # A vehicle built in float64, then float64 switched off: every function refuses.
 jax.config.update("jax_enable_x64", True)
@@ -92,7 +95,7 @@ def test_without_float64_every_entry_point_refuses_naming_the_fix():
     p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
     assert p.returncode == 0, p.stderr[-2000:]
     out = strict_json(p.stdout.strip().splitlines()[-1])
-    assert len(out) == 23
+    assert len(out) == 25
     for name, (kind, field, message) in out.items():
         assert kind == "ParameterError", (name, kind, message)
         assert field == "jax_enable_x64", (name, message)

@@ -23,7 +23,7 @@ import numpy as np
 from .._current import Current
 from .._errors import ParameterError
 from .._misc import module_repr
-from .._validate import check, check_count, concrete, number_array, show
+from .._validate import check, check_count, concrete, number_array, require_float64, show
 
 __all__ = ["Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
@@ -68,10 +68,17 @@ class Distribution(eqx.Module):
     kind: ClassVar[str]
     quantities: ClassVar[tuple[str, ...]] = ("speed", "direction")
 
-    @abc.abstractmethod
     def sample(self, key, shape=()):
         """Samples of the given `shape` (an int or a tuple), in the distribution's own
-        units (m/s for a speed, degrees for a direction)."""
+        units (m/s for a speed, degrees for a direction), in float64 (without
+        `jax_enable_x64` a `ParameterError` names it, as every entry point does:
+        float32 samples would be silently coarser)."""
+        require_float64(f"{type(self).__name__}.sample")
+        return self._draw(key, _shape(shape))
+
+    @abc.abstractmethod
+    def _draw(self, key, shape: tuple):
+        """The samples, float64 checked and `shape` a tuple."""
 
     def _radians(self, key, shape):
         # A direction's samples in radians (the runner's unit); von Mises draws radians.
@@ -106,8 +113,8 @@ class Fixed(Distribution):
     def __check_init__(self):
         check("Fixed.value", self.value, "", None)
 
-    def sample(self, key, shape=()):
-        return jnp.full(_shape(shape), self.value, dtype=jnp.result_type(float))
+    def _draw(self, key, shape):
+        return jnp.full(shape, self.value, dtype=jnp.result_type(float))
 
 
 class Uniform(Distribution):
@@ -129,8 +136,8 @@ class Uniform(Distribution):
             raise ParameterError("Uniform", "needs low <= high (an interval of directions across 0 is written like "
                                  "Uniform(-10, 10))", [float(lo), float(hi)])
 
-    def sample(self, key, shape=()):
-        return jax.random.uniform(key, _shape(shape), minval=self.low, maxval=self.high, dtype=jnp.result_type(float))
+    def _draw(self, key, shape):
+        return jax.random.uniform(key, shape, minval=self.low, maxval=self.high, dtype=jnp.result_type(float))
 
 
 class Rayleigh(Distribution):
@@ -146,9 +153,9 @@ class Rayleigh(Distribution):
     def __check_init__(self):
         check("Rayleigh.mean", self.mean, "must be > 0 (m/s)", lambda v: v > 0)
 
-    def sample(self, key, shape=()):
+    def _draw(self, key, shape):
         sigma = self.mean / math.sqrt(math.pi / 2)  # the Rayleigh mean is sigma sqrt(pi/2)
-        return sigma * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, _shape(shape), dtype=jnp.result_type(float))))
+        return sigma * jnp.sqrt(-2.0 * jnp.log1p(-jax.random.uniform(key, shape, dtype=jnp.result_type(float))))
 
 
 class LogNormal(Distribution):
@@ -166,8 +173,8 @@ class LogNormal(Distribution):
         check("LogNormal.median", self.median, "must be > 0 (m/s)", lambda v: v > 0)
         check("LogNormal.sigma", self.sigma, "must be >= 0", lambda v: v >= 0)
 
-    def sample(self, key, shape=()):
-        return self.median * jnp.exp(self.sigma * jax.random.normal(key, _shape(shape), dtype=jnp.result_type(float)))
+    def _draw(self, key, shape):
+        return self.median * jnp.exp(self.sigma * jax.random.normal(key, shape, dtype=jnp.result_type(float)))
 
 
 class VonMises(Distribution):
@@ -186,7 +193,7 @@ class VonMises(Distribution):
         check("VonMises.mean", self.mean, "", None)
         check("VonMises.kappa", self.kappa, "must be >= 0 (the concentration)", lambda v: v >= 0)
 
-    def sample(self, key, shape=()):
+    def _draw(self, key, shape):
         return jnp.rad2deg(self._radians(key, shape))
 
     def _radians(self, key, shape):
