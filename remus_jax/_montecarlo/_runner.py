@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import os
 import shutil
 import warnings
@@ -54,7 +53,7 @@ from .._integrate._field import ModelField
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
 from .._misc import pad_to_multiple
-from .._validate import check_count, check_devices, check_memory, check_single
+from .._validate import check_count, check_devices, check_memory, check_positive_scalar, check_single
 from .._model import compile_checked
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle
@@ -228,11 +227,11 @@ def run_montecarlo(
     check_single(vehicle, "run_montecarlo")
     if not isinstance(thrust, (str, bytes)) and np.ndim(thrust) != 0:
         raise ParameterError("thrust", "run_montecarlo takes one thrust (N), not a batch", np.shape(thrust))
-    model = compile_checked(vehicle, _real("thrust", thrust, "", "N"))
+    model = compile_checked(vehicle, check_positive_scalar("thrust", thrust, "must be one number > 0 (N)"))
     n = check_count("samples", samples)
     seed = check_count("seed", seed, None)
-    horizon = _real("horizon", horizon, "", "s")
-    corridor = _real("corridor", corridor, "half-width ", "m")
+    horizon = check_positive_scalar("horizon", horizon, "must be one number > 0 (s)")
+    corridor = check_positive_scalar("corridor", corridor, "half-width must be one number > 0 (m)")
     n_times = check_count("n_times", n_times, 3)
     n_profile = check_count("n_profile", n_profile, 2)
     if n_profile > n_times:
@@ -417,18 +416,6 @@ def run_montecarlo(
         cat = {k: cat[k] for k in fields_of(config)}
     return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
                               recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
-
-
-def _real(field: str, value, what: str, unit: str) -> float:
-    """A positive, finite real number (not a bool, text or an array): a `ParameterError`
-    naming `field` and the rule (`what` must be a number > 0 `unit`) otherwise."""
-    x = value.item() if isinstance(value, (np.ndarray, np.generic, jax.Array)) and np.ndim(value) == 0 else value
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        shown = x if isinstance(x, (str, bool, np.bool_)) else None
-        raise ParameterError(field, f"{what}must be a number > 0 ({unit}), not {type(x).__name__}", shown)
-    if not (math.isfinite(x) and x > 0):
-        raise ParameterError(field, f"{what}must be > 0 ({unit})", value)
-    return float(x)
 
 
 def _check_disk(st, per_sample: int) -> None:

@@ -23,31 +23,19 @@ import numpy as np
 from .._current import Current
 from .._errors import ParameterError
 from .._misc import module_repr
-from .._validate import check, check_count, concrete, number_array, require_float64, show
+from .._validate import check, check_count, check_scalar, concrete, require_float64
 
 __all__ = ["Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
            "as_variation", "KINDS"]
 
 
-def _number(name: str):
-    """The converter of a distribution's parameter: one real number, kept as a Python
-    float (a traced value is kept as it is); text, a bool, None, an array or float32 are a
-    ParameterError naming `name`."""
-
-    def convert(x):
-        if isinstance(x, jax.core.Tracer):
-            return x
-        a = number_array(name, x)
-        if a.ndim != 0 or a.dtype.kind == "c":
-            raise ParameterError(name, "must be one real number", show(a) if a.dtype.kind != "c" else str(x))
-        return float(a)
-
-    return convert
-
-
 def _param(name: str):
-    return eqx.field(converter=_number(name))
+    """A distribution's parameter: one finite real number (`check_scalar`), kept as a
+    Python float; a traced value (a distribution built inside `jax.vmap` or `jax.jit`) is
+    kept as it is, its rule checked by `__check_init__`."""
+    return eqx.field(converter=lambda x: x if isinstance(x, jax.core.Tracer)
+                     else check_scalar(name, x, "must be one finite real number"))
 
 
 class Distribution(eqx.Module):
