@@ -3,7 +3,10 @@
 `Record` is the base of every result: its `to_dict()` writes the fields as JSON-ready
 Python. `Result` adds the batch: one item or a batch, an equinox Module whose fields are
 arrays with the batch's leading axes (none for one item), indexed `result[i]` by a tree
-map (`_SINGLE`: its `to_dict` writes one item, a batch refused: index it first).
+map. The `to_dict` of a batch, of every kind of result, has one item's keys, each value
+the items' values as lists nested by the batch: `d[key][i]` is `result[i].to_dict()[key]`
+(the items' dicts stacked key by key, `stack_dicts`; what the metadata below says is
+said of one item).
 
 A field's metadata (`result_field`) says how `to_dict` writes it: under which keys
 (default its name), each the value as it is, in degrees (`(key, "deg")`) or transformed
@@ -154,7 +157,6 @@ class Result(Record):
     docstring)."""
 
     _SHAPE_FIELD: ClassVar[str] = "status"
-    _SINGLE: ClassVar[bool] = False  # to_dict writes keys of one item: a batch is refused (check_single)
 
     @property
     def shape(self) -> tuple:
@@ -185,9 +187,29 @@ class Result(Record):
         return jax.tree.map(lambda a: a[index], self)
 
     def to_dict(self) -> dict:
-        if self._SINGLE:
-            self.check_single()
-        return super().to_dict()
+        """JSON-ready Python: one item's keys; for a batch each value the items' values
+        as lists nested by the batch (`d[key][i]` is `result[i].to_dict()[key]`)."""
+        if self.shape != ():
+            return stack_dicts([item.to_dict() for item in jax.device_get(self)])
+        return self._item_dict()
+
+    def _item_dict(self) -> dict:
+        """`to_dict` of one item: the generic writer (`Record.to_dict`); a result whose
+        keys do not follow its fields one for one overrides this."""
+        return Record.to_dict(self)
+
+
+def stack_dicts(items: list) -> dict:
+    """The JSON-ready dicts of a batch's items stacked: the keys of the items (in order),
+    each value the list of the items' values, dicts stacked key by key in turn (a key an
+    item lacks, an optional one, is null there). An empty batch is `{}`."""
+    def stack(values):
+        if values and all(isinstance(v, dict) for v in values):
+            keys = dict.fromkeys(k for v in values for k in v)
+            return {k: stack([v.get(k) for v in values]) for k in keys}
+        return list(values)
+
+    return stack(items) if items else {}
 
 
 def fields_dict(result, convert: Mapping[str, Callable] | None = None, extra: Mapping | None = None) -> dict:
@@ -195,7 +217,8 @@ def fields_dict(result, convert: Mapping[str, Callable] | None = None, extra: Ma
     for one (`DesignResult`): each field, in order, becomes `name: value` (JSON-ready, as
     `Result.to_dict` writes it) unless `convert[name]` is given, which returns the
     `(key, value)` pairs that stand for it (none: left out); `extra` entries (derived
-    values) follow. A batch is a ParameterError: index it first (`result[i]`)."""
+    values) follow. For one item (`Result.to_dict` stacks a batch's items); a batch is a
+    ParameterError: index it first (`result[i]`)."""
     convert = convert or {}
     result.check_single()
     out: dict = {}

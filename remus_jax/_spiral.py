@@ -34,7 +34,7 @@ from ._errors import ParameterError
 from ._model import _compile, compile_model
 from ._vehicle import Vehicle, scaled_rudder
 from ._validate import check_bounds_pair, check_scalar, check_single
-from ._results import Record, derived, result_field
+from ._results import Record, derived, result_field, stack_dicts
 
 __all__ = [
     "SpiralFold",
@@ -178,7 +178,8 @@ class SpiralCurve(Record):
     `marches`, `status` one tuple per curve; `curves[i]` takes item i of every field and
     drops the padding, giving the curve `spiral_curve` gives that vehicle alone. The
     properties and methods of one curve (`ok`, `loop_width_deg`, `bistable()`,
-    `branches()`, `to_dict()`) ask for one: index the batch first.
+    `branches()`) ask for one: index the batch first; `to_dict()` of a batch stacks the
+    curves' dicts key by key (as every batch result does).
     """
 
     _DERIVED: ClassVar[tuple] = ("loop_width_deg", "ok")
@@ -309,8 +310,10 @@ class SpiralCurve(Record):
 
     def to_dict(self, points: bool = False) -> dict:
         """JSON-ready: the folds, the loop width, the bounds (degrees) and the statuses;
-        with `points`, also the curve (rudder_deg, u, v, r, stable, piece)."""
-        self._one("to_dict()")
+        with `points`, also the curve (rudder_deg, u, v, r, stable, piece). For a batch
+        each value is the list of the curves' values (`stack_dicts`, as for every batch)."""
+        if self.batched:
+            return stack_dicts([c.to_dict(points) for c in self])
         out = super().to_dict()
         if not points:
             del out["curve"]

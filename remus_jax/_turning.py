@@ -36,7 +36,7 @@ uses `turn_rows` and `diameter_of_ratios` from here for that.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -167,8 +167,6 @@ class SteadyTurn(Result):
     independent of the thrust); `status` a `remus_jax.Status` code per item
     (the numbers of an item whose status is not `success` mean nothing).
     """
-
-    _SINGLE: ClassVar[bool] = True
 
     rudder: Any = result_field(("rudder_deg", "deg"))
     state: Any = result_field(("u", lambda s: s[0]), ("v", lambda s: s[1]), ("r", lambda s: s[2]))

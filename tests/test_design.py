@@ -205,10 +205,12 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
         assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
         assert float(batch.arm_scale[i]) == pytest.approx(float(one.arm_scale), abs=1e-8)
     assert np.all(np.asarray(batch.feasible))
-    # The batch itself has a shape, is indexed within it, and writes JSON one item at a time.
+    # The batch itself has a shape, is indexed within it, and writes its items' JSON stacked
+    # key by key (as every batch result does).
     assert batch.shape == (2,) and batch[1:].shape == (1,)
-    with pytest.raises(rj.ParameterError, match="result"):
-        batch.to_dict()
+    d = batch.to_dict()
+    assert d["area_scale"] == [batch[0].to_dict()["area_scale"], batch[1].to_dict()["area_scale"]]
+    assert d["active_constraints"] == [batch[i].to_dict()["active_constraints"] for i in range(2)]
     with pytest.raises(rj.ParameterError, match="index"):
         batch[2]
 

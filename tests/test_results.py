@@ -83,14 +83,35 @@ def test_a_batch_is_indexed_by_a_tree_map_and_a_single_item_result_refuses_a_bat
     with pytest.raises(rj.ParameterError, match="index"):
         batch[2]
 
-    class SingleToy(Toy):
-        _SINGLE: ClassVar[bool] = True
+    # Written item by item and stacked: a static field and a common value too.
+    d = batch.to_dict()
+    assert d == _stacked(batch) and d["group"] == {"c": [3.0, 4.0], "sum": [4.0, 6.0]}
+    assert d["leaves"] == [[], []] and d["null"] == [None, None] and list(d) == list(batch[0].to_dict())
 
-    single = SingleToy(**{f: getattr(batch, f) for f in ("a", "angle", "c", "hidden", "status", "diameter",
-                                                         "leaves")})
-    with pytest.raises(rj.ParameterError, match="result"):
-        single.to_dict()
-    assert single[0].to_dict()["a"] == 1.0
+
+def _item(d, i):
+    """Item i of a batch's to_dict: every list taken at i, dicts key by key."""
+    return {k: _item(v, i) for k, v in d.items()} if isinstance(d, dict) else d[i]
+
+
+def _stacked(batch):
+    from remus_jax._results import stack_dicts
+
+    return stack_dicts([batch[i].to_dict() for i in range(len(batch))])
+
+
+def test_a_batch_writes_null_and_names_item_by_item():
+    b = Toy(a=np.array([1.0, 2.0]), angle=np.array([0.1, 0.2]), c=np.array([3.0, 4.0]),
+            hidden=np.zeros((2, 4)), status=np.array([0, int(rj.Status.not_converged)]),
+            diameter=np.array([4.0, 5.0]), leaves=(), extra=np.array([1, 2]))
+    d = b.to_dict()
+    assert d["diameter"] == [4.0, None] and d["status"] == ["success", "not_converged"]
+    assert d["extra"] == [1, 2] and list(d)[:2] == ["group", "a"]
+    for i in range(2):
+        assert _item(d, i) == b[i].to_dict()
+    nested = Toy(**{f: np.stack([getattr(b, f)] * 3) for f in ("a", "angle", "c", "hidden", "status", "diameter")},
+                 leaves=())
+    assert np.shape(nested.to_dict()["diameter"]) == (3, 2) and nested.to_dict()["diameter"][2] == [4.0, None]
 
 
 def test_complex_numbers_and_bounds():
@@ -120,10 +141,10 @@ def test_the_equilibria_and_the_analysis_write_their_keys_in_order(cfd, cfd_thru
     assert "current" not in rj.analyse(cfd, cfd_thrust).to_dict()
 
 
-def test_a_batch_of_steady_turns_is_indexed_and_its_to_dict_asks_for_one(cfd):
+def test_a_batch_of_steady_turns_is_indexed_and_its_to_dict_gives_lists(cfd):
     batch = rj.steady_turning_diameter(rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=1.5)]))
-    with pytest.raises(rj.ParameterError, match="result"):
-        batch.to_dict()
+    d = batch.to_dict()
+    assert list(d) == list(batch[0].to_dict()) and _item(d, 1) == batch[1].to_dict()
     one = batch[1]
     d = one.to_dict()
     u, v, r = (float(x) for x in np.asarray(one.state))
@@ -144,3 +165,22 @@ def test_a_batch_result_has_a_length_and_iterates_over_its_first_axis():
     np.testing.assert_array_equal(np.stack([np.asarray(i.x) for i in items]), np.arange(6.0).reshape(3, 2))
     with pytest.raises(TypeError):
         len(b[0, 0])
+
+
+def test_every_batch_result_writes_lists_nested_by_the_batch(cfd, cfd_thrust):
+    # One behaviour across the result types: a batch's to_dict has one item's keys, and
+    # item i of every list is what result[i].to_dict() writes (fields written as arrays,
+    # per-item keys stacked, nested dicts key by key).
+    two = rj.stack_vehicles([cfd, rj.scale_rudder(cfd, arm_scale=1.5)])
+    batches = {
+        "TurningTest": rj.turning_test(cfd, cfd_thrust, [0.1, -0.2]),
+        "SteadyTurn": rj.steady_turning_diameter(two),
+        "DesignResult": rj.optimise_rudder(two, 0.05),
+        "ZigZagTest": rj.zigzag_test(cfd, cfd_thrust, [0.1, -0.2]),
+    }
+    for name, batch in batches.items():
+        assert batch.shape == (2,), name
+        d = json.loads(json.dumps(batch.to_dict()))
+        for i in range(2):
+            one = json.loads(json.dumps(batch[i].to_dict()))
+            assert list(d) == list(one) and _item(d, i) == one, (name, i)

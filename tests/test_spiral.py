@@ -178,7 +178,12 @@ def test_a_batch_of_designs_gives_the_curves_of_separate_calls(curves, thrust):
         for f, g in zip(c.folds, one.folds):
             assert abs(f.rudder - g.rudder) < 1e-12
     assert both[-1].status == both[1].status and both[1].to_dict() == both[1].to_dict()
-    for bad in (lambda: both[2], lambda: both[0.5], lambda: both.ok, lambda: both.to_dict(), lambda: curves[1.0][0]):
+    d = both.to_dict(points=True)  # the items' dicts stacked key by key, as for every batch
+    assert list(d) == list(both[0].to_dict(points=True))
+    for i in range(2):
+        assert {k: v[i] for k, v in d.items() if not isinstance(v, dict)} == \
+            {k: v for k, v in both[i].to_dict(points=True).items() if not isinstance(v, dict)}
+    for bad in (lambda: both[2], lambda: both[0.5], lambda: both.ok, lambda: curves[1.0][0]):
         with pytest.raises(rj.ParameterError):
             bad()
 

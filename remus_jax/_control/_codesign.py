@@ -214,7 +214,6 @@ class ClosedLoopCost(Result):
     """
 
     _SHAPE_FIELD: ClassVar[str] = "cost"
-    _SINGLE: ClassVar[bool] = True
     _ORDER: ClassVar[tuple] = ("cost", "tracking", "effort", "size", "samples", "failed", "failures")
 
     cost: Any

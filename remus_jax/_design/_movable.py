@@ -108,7 +108,6 @@ class MovableDesign(Result):
     """
 
     _SHAPE_FIELD: ClassVar[str] = "area_scale"
-    _SINGLE: ClassVar[bool] = True
 
     area_scale: Any
     area: Any

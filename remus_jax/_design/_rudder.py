@@ -192,11 +192,11 @@ class DesignResult(Result):
     max_turning_diameter: Any
     active: Any
 
-    def to_dict(self) -> dict:
-        """JSON-ready (one design): the fields, codes as their names, the rudder angle in
-        degrees, a diameter that was not solved and an absent bound as null, the path's
-        rows that were used, the active constraints by name and the violated ones."""
-        self.check_single()
+    def _item_dict(self) -> dict:
+        """`to_dict` of one design (a batch's are stacked: `Result.to_dict`): the fields,
+        codes as their names, the rudder angle in degrees, a diameter that was not solved
+        and an absent bound as null, the path's rows that were used, the active
+        constraints by name and the violated ones."""
         n = int(self.iterations)
         # A max-margin design's path has three rows: the start, the best grid point, the design.
         rows = 3 if int(self.method) == 2 else n + 1
