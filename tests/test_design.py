@@ -311,3 +311,16 @@ def test_sweeps_and_maps_refuse_a_batch_of_vehicles(cfd, prestero):
                  lambda: rj.stability_map(batch, [1.0, 2.0], [1.0, 2.0])):
         with pytest.raises(rj.ParameterError, match="single vehicle"):
             call()
+
+
+@pytest.mark.parametrize("call", [lambda v: rj.optimise_rudder(v, 8.8, margin=0.05),
+                                  lambda v: rj.optimise_rudder(v, 8.8, 0.05)])
+def test_a_thrust_given_to_the_design_is_refused_saying_how_to_call_it(cfd, call):
+    # The design is independent of the speed: a thrust after the vehicle (a habit from
+    # analyse or turning_test) was Python's bare TypeError about `margin`.
+    with pytest.raises(rj.ParameterError) as e:
+        call(cfd)
+    assert e.value.field == "thrust" and "optimise_rudder(vehicles, margin, ...)" in str(e.value)
+    import inspect
+
+    assert list(inspect.signature(rj.optimise_rudder).parameters)[:2] == ["vehicles", "margin"]

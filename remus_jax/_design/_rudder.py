@@ -83,6 +83,7 @@ or without the turning constraint (for a robust design, the first vehicle's).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, ClassVar
 
@@ -612,6 +613,24 @@ def _with_arm_upper(hi, upper):
     return np.stack([np.broadcast_to(hi[0], upper.shape), upper], axis=-1)
 
 
+def _no_thrust(f):
+    """`f`, refusing a thrust or speed given after the vehicles (`optimise_rudder(v, T,
+    margin=0.05)`, `optimise_rudder(v, T, 0.05)`) with a ParameterError that says how to
+    call it, where Python would raise a bare TypeError about `margin`."""
+    @functools.wraps(f)
+    def wrapper(*args, **kwargs):
+        if len(args) > 2 or (len(args) == 2 and "margin" in kwargs):
+            raise ParameterError("thrust", f"{f.__name__} takes no thrust or speed: the margin (-max Re(lambda) L/U0) "
+                                 "and the steady turning diameter (in body lengths) do not depend on the speed "
+                                 "(docs/theory.md, \"Solved for the accelerations (Eq. 11, Eq. 12)\"); call "
+                                 f"{f.__name__}(vehicles, margin, ...), the margin second or as margin=...",
+                                 args[1] if len(args) > 2 else None)
+        return f(*args, **kwargs)
+
+    return wrapper
+
+
+@_no_thrust
 def optimise_rudder(
     vehicles: Vehicle,
     margin=0.0,
@@ -682,6 +701,10 @@ def optimise_rudder(
     the bounds (with a turning constraint: among those that turn within the diameter; if
     none does, the one of smallest diameter), with `feasible=False` and `method`
     "max_margin".
+
+    **Raises:** `remus_jax.ParameterError` naming the field; a thrust or speed given after
+    the vehicles (`optimise_rudder(v, T, margin=0.05)`) names `thrust`: the design takes
+    none (the margin and the diameter in body lengths do not depend on the speed).
     """
     m, lo, hi, free, f = _prepare(margin, objective, area_bounds, arm_bounds)
     general = general_solver(solver)
