@@ -256,6 +256,19 @@ def test_design_bad_input_exits_2_with_one_line(capsys, argv, needle):
     assert_one_line_error(rc, err, needle)
 
 
+def test_a_wrong_objective_is_refused_before_jax_starts():
+    # The name is read with the command line: one line, exit 2, and JAX never imported.
+    code = ("import sys\nfrom remus_jax.cli import main\ntry:\n    rc = main(['design', '--objective', 'weird'])\n"
+            "except SystemExit as e:\n    rc = e.code\nprint('EXIT', rc, 'jax' in sys.modules)\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.stdout.strip().endswith("EXIT 2 False"), (p.stdout, p.stderr[-2000:])
+    assert p.stderr.strip().splitlines() == ["remus-jax: error: --objective: must be one of relative, log, area, "
+                                             "arm, weighted (got 'weird')"]
+    from remus_jax.cli.design import OBJECTIVE_NAMES
+
+    assert OBJECTIVE_NAMES == tuple(rj.tables.OBJECTIVES)  # the library's names, one for one
+
+
 def test_design_quotes_the_paper_for_the_presets_only(capsys):
     rc, out, _ = run(capsys, "design", "--preset", "cfd")
     assert rc == 0 and "(G J - H I = 0; the paper: about 2)" in out

@@ -122,6 +122,19 @@ def at_least(minimum: int):
     return parse
 
 
+def one_of(names: tuple[str, ...]):
+    """A word among `names` (the library's names of the values a flag picks), refused as
+    the command line is read (before JAX starts)."""
+
+    def parse(text: str) -> str:
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"must be one of {', '.join(names)} (got {text!r})")
+        return text
+
+    parse.__name__ = f"one of {', '.join(names)}"
+    return parse
+
+
 def pair(text: str) -> tuple[float, float]:
     parts = text.split(",")
     if len(parts) != 2:

@@ -24,6 +24,10 @@ def _percent(text: str) -> float:
 
 FIELD_FLAGS = {"percent": "--perturbation", "n": "--samples", "turning_rudder": "--rudder"}
 
+#: The names of --objective: those of `remus_jax.tables.OBJECTIVES` (tests/test_cli.py checks
+#: they agree), written here so that a wrong name is refused before JAX starts.
+OBJECTIVE_NAMES = ("relative", "log", "area", "arm", "weighted")
+
 
 def add_parser(subparsers) -> None:
     d = _common.add_command(
@@ -41,7 +45,7 @@ def add_parser(subparsers) -> None:
     g = d.add_argument_group("design problem")
     g.add_argument("--margin", type=_common.finite_float, default=0.0, metavar="M",
                    help="required non-dimensional margin (>= 0; 0 is the stability boundary). Default 0.")
-    g.add_argument("--objective", default="relative", metavar="NAME",
+    g.add_argument("--objective", type=_common.one_of(OBJECTIVE_NAMES), default="relative", metavar="NAME",
                    help="measure of change of the factors a (area), k (arm): relative (a-1)^2+(k-1)^2 "
                    "(default); log log(a)^2+log(k)^2; area (a-1)^2 with k=1; arm (k-1)^2 with a=1; "
                    "weighted wa(a-1)^2+wk(k-1)^2 with --weights")
