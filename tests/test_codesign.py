@@ -281,7 +281,7 @@ def test_cli_codesign_json_and_figures(capsys, tmp_path):
     (["--samples", "0"], "--samples: must be >= 1"),
     (["--weight", "-1"], "--weight: must be >= 0"),
     (["--free", "kp,nope"], "free: unknown parameter 'nope'"),
-    (["--current-speed-dist", "gauss:1"], "current speed distribution: unknown kind"),
+    (["--current-speed-dist", "gauss:1"], "--current-speed-dist: unknown kind"),
     (["--autopilot", "pid"], "--autopilot: invalid choice"),
 ])
 def test_cli_codesign_refuses_bad_values_in_one_line(capsys, argv, message):

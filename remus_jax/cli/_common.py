@@ -69,6 +69,13 @@ class Version(argparse.Action):
 # the physics are the library's, whose ParameterError reaches the same one-line error.
 
 
+#: The flags whose text is a current's distribution or variation, by the field the parsers
+#: (`remus_jax.cli._distributions`) name in their errors: a command's `FIELD_FLAGS`.
+DISTRIBUTION_FLAGS = {"current speed distribution": "--current-speed-dist",
+                      "current direction distribution": "--current-direction-dist",
+                      "current variation": "--current-variation"}
+
+
 def finite_float(text: str) -> float:
     try:
         x = float(text)

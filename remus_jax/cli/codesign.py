@@ -9,6 +9,9 @@ from . import _common
 #: each figure as PNG and SVG).
 OUTPUTS = ("codesign.json", "codesign_history.png", "codesign_tracks.png")
 
+#: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`).
+FIELD_FLAGS = _common.DISTRIBUTION_FLAGS
+
 #: The default price of the rudder effort, per autopilot: m^2/rad^2 against a line of
 #: sight's squared cross-track error, dimensionless against a heading autopilot's heading error.
 DEFAULT_WEIGHT = {"los": 100.0, "heading": 1.0}

@@ -18,6 +18,10 @@ from . import _common
 #: What `--out` receives (a folder holding only these is a previous output, reused;
 #: the library's store check refuses a store of another configuration).
 OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png")
+
+#: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`).
+FIELD_FLAGS = _common.DISTRIBUTION_FLAGS
+
 #: The integral gain of `--autopilot los` (m/s): integral line of sight, which removes the
 #: steady cross-track offset a cross current leaves; near U0/4, the critically damped
 #: value at 1.5 m/s (docs/control.md). The library's `LineOfSight` defaults to plain LOS.
