@@ -50,12 +50,12 @@ from _common import add_output_args, emit, payload, repeat_timing, summarise  # 
 # DEFAULT: phase_portrait's defaults; each variant is applied on top of it (and of --chunk).
 DEFAULT = {}
 VARIANTS = {
-    "remus_jax_no_tail": {"linear_tail": False},
+    "remus_jax_no_tail": {"tails": False},
     "remus_jax_no_compaction": {"compaction": False},
     "remus_jax_one_system": {"method": "one_system"},
     "remus_jax_vmap_method": {"method": "vmap"},
     "remus_jax_float32": {"dtype": "float32"},
-    "remus_jax_float32_no_tail": {"dtype": "float32", "linear_tail": False},
+    "remus_jax_float32_no_tail": {"dtype": "float32", "tails": False},
 }
 
 

@@ -160,7 +160,7 @@ def table(header, rows) -> str:
 PORTRAIT_ROWS = {
     "remus_jax": 'remus_jax `phase_portrait` (`rj.Lanes` at the tolerances above, its other defaults: linear tails, compaction, float64)',
     "remus_jax_1_device": "the same, on one device",
-    "remus_jax_no_tail": "remus_jax, linear tails off (`linear_tail=False`)",
+    "remus_jax_no_tail": "remus_jax, linear tails off (`tails=False`)",
     "remus_jax_no_compaction": "remus_jax, compaction off (`rj.Lanes(compaction=False)`)",
     "remus_jax_float32": 'remus_jax, `dtype="float32"`',
     "remus_jax_float32_no_tail": 'remus_jax, `dtype="float32"`, linear tails off',

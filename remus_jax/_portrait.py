@@ -174,7 +174,7 @@ def phase_portrait(
     method: AbstractBatchMethod | str | None = None,
     devices=None,
     dtype: str = "float64",
-    linear_tail: bool | None = None,
+    tails: bool | None = None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
@@ -199,7 +199,7 @@ def phase_portrait(
     - `dtype`: `"float32"` (with `Lanes` only, rtol >= 1e-6) integrates in single
       precision: enough to classify fates, not for results that need float64. The
       returned arrays are float64 either way.
-    - `linear_tail` (default: on with `Lanes`, which alone offers it): a trajectory that
+    - `tails`, the linear tails (default: on with `Lanes`, which alone offers them): a trajectory that
       comes within `remus_jax.linear_tails`' radius of a stable equilibrium is finished
       in closed form by the linearisation there, within 1 % of the tolerance of the
       exact flow; `t_settled` records when. Off, every trajectory is stepped to `t1`.
@@ -215,14 +215,14 @@ def phase_portrait(
     if dtype not in ("float64", "float32"):
         raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
     method = check_method(Lanes() if method is None else method, float32=dtype == "float32")
-    linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
-    if linear_tail and not method.supports_tails:
-        raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
+    use_tails = method.supports_tails if tails is None else bool(tails)
+    if use_tails and not method.supports_tails:
+        raise ParameterError("tails", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     if dtype == "float32" and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
     eqs = tuple(find_equilibria(model))
-    tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if linear_tail else None
+    tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if use_tails else None
     final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,
                                                dtype, tails)
     return _classify(initial, final, status, eqs, float(model.U0), tol, float(t1), t_settled)

@@ -223,7 +223,7 @@ def test_a_plain_number_is_a_fixed_distribution(straight_runner, cfd):
     (dict(samples=-1), "samples", ">= 1"), (dict(seed=True), "seed", "whole number"),
     (dict(seed="0"), "seed", "whole number"), (dict(n_times=31.5), "n_times", "not rounded"),
     (dict(keep_tracks=-1), "keep_tracks", "between 0"), (dict(chunk=-8), "chunk", "positive multiple"),
-    (dict(group=True), "group", "whole number"), (dict(linear_tail="no"), "linear_tail", "True, False or None"),
+    (dict(group=True), "group", "whole number"), (dict(tails="no"), "tails", "True, False or None"),
     (dict(store=5), "store", "a folder's path"), (dict(progress=5), "progress", "callable"),
     (dict(thrust=[7.0, 8.0]), "thrust", "not a batch"), (dict(thrust="7"), "thrust", "number"),
     (dict(devices=1), "devices", "sequence of jax devices"), (dict(method=5), "method", "Lanes"),
@@ -352,7 +352,7 @@ def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
     v = rj.scale_rudder(cfd, arm_scale=arm)
     kw = dict(horizon=150.0, n_times=31, seed=2, variation=rj.GaussMarkov(30, 0.1, 20))
     a = mc.run_montecarlo(v, T, 8, **kw)
-    b = mc.run_montecarlo(v, T, 8, linear_tail=False, **kw)
+    b = mc.run_montecarlo(v, T, 8, tails=False, **kw)
     assert np.all(a.status == 0) and np.all(b.status == 0)
     for name in ("final_x", "final_y", "heading_change", "cross_track", "line_deviation"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-8)

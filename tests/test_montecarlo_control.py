@@ -304,7 +304,7 @@ def test_a_run_under_control_by_one_system_agrees_with_the_lanes(vehicle, thrust
     (dict(controller=rj.HeadingAutopilot(heading=0.3)), "controller.heading"),
     (dict(controller=rj.LineOfSight(course=0.5)), "controller"),
     (dict(controller=rj.HeadingAutopilot(kp=jnp.array([1.0, 2.0]))), "controller"),
-    (dict(controller=LOS, linear_tail=True), "linear_tail"),
+    (dict(controller=LOS, tails=True), "tails"),
 ])
 def test_bad_control_input_is_refused_by_name(kwargs, field):
     with pytest.raises(rj.ParameterError) as e:

@@ -209,9 +209,9 @@ def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
     assert b.final.dtype == np.float64
     np.testing.assert_array_equal(a.fate, b.fate)
     assert np.max(np.abs(a.final - b.final)) < 2e-8  # docs/portraits.md: within 2e-8 with the linear tails
-    c = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), linear_tail=False)
+    c = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), tails=False)
     d = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32",
-                          linear_tail=False)
+                          tails=False)
     np.testing.assert_array_equal(c.fate, d.fate)
     assert np.max(np.abs(c.final - d.final)) < 2e-6  # docs/portraits.md: within 2e-6 without them
     for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method=rj.Vmap()), "dtype"),

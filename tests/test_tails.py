@@ -86,7 +86,7 @@ def test_tails_are_more_accurate_than_stepping_to_the_horizon(cfd, cfd_tails, st
 
 def test_portrait_records_when_each_trajectory_settled(cfd, states):
     p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
-    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, linear_tail=False)
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, tails=False)
     np.testing.assert_array_equal(p.fate, q.fate)
     assert np.all(np.isfinite(p.t_settled)) and np.all((p.t_settled > 0) & (p.t_settled < 100.0))
     assert q.t_settled is not None and np.all(np.isnan(q.t_settled))
@@ -116,8 +116,8 @@ def test_tails_are_refused_where_they_do_not_apply(cfd, cfd_tails):
         rj.simulate_final(cfd, T, y3, -10.0, tails=cfd_tails)
     with pytest.raises(rj.ParameterError, match="tails"):
         rj.simulate_final(cfd, T, y3, 10.0, tails="linear")
-    with pytest.raises(rj.ParameterError, match="linear_tail"):
-        rj.phase_portrait(cfd, T, y3, method=rj.Vmap(), linear_tail=True)
+    with pytest.raises(rj.ParameterError, match="tails"):
+        rj.phase_portrait(cfd, T, y3, method=rj.Vmap(), tails=True)
 
 
 def test_no_stable_equilibrium_means_no_tails(cfd):
@@ -131,7 +131,7 @@ def test_settling_figure_needs_settling_times(cfd, states):
     p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
     fig = plotting.plot_settling(p)
     assert len(fig.axes) == 4  # two projections, the colour bar, the histogram
-    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, linear_tail=False)
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, tails=False)
     with pytest.raises(ValueError, match="settling"):
         plotting.plot_settling(q)
 

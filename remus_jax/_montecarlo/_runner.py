@@ -143,7 +143,7 @@ def run_montecarlo(
     group: int | None = None,
     chunk: int = 8192,
     method: AbstractBatchMethod | str | None = None,
-    linear_tail: bool | None = None,
+    tails: bool | None = None,
     devices=None,
     store=None,
     progress=None,
@@ -173,7 +173,7 @@ def run_montecarlo(
     - `method` the integration method, a value: `remus_jax.Lanes(rtol=1e-8,
       atol=1e-10, max_steps=100_000)` (the default: each sample with its own step,
       stepping onto every save time) or `remus_jax.OneSystem(...)` (each group as one
-      system with one max-norm step); `linear_tail` (default: on with `Lanes`): a sample
+      system with one max-norm step); `tails` (the linear tails; default: on with `Lanes`): a sample
       whose relative state has settled close enough to a stable equilibrium is finished
       in closed form, its path too (docs/montecarlo.md).
     - `group` (default 2048, and `CONTROL_GROUP` = 512 under control, where the groups
@@ -241,17 +241,17 @@ def run_montecarlo(
     chunk = check_count("chunk", chunk, 1, rule)
     if chunk % group:
         raise ParameterError("chunk", rule, chunk)
-    if linear_tail is not None and not isinstance(linear_tail, (bool, np.bool_)):
-        raise ParameterError("linear_tail", "must be True, False or None (the method's default)", linear_tail)
+    if tails is not None and not isinstance(tails, (bool, np.bool_)):
+        raise ParameterError("tails", "must be True, False or None (the method's default)", tails)
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
-        if linear_tail:
-            raise ParameterError("linear_tail", "the linear tails are the open loop's attractors: not under control")
-        linear_tail = False
-    linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
-    if linear_tail and not method.supports_tails:
-        raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
+        if tails:
+            raise ParameterError("tails", "the linear tails are the open loop's attractors: not under control")
+        tails = False
+    use_tails = method.supports_tails if tails is None else bool(tails)
+    if use_tails and not method.supports_tails:
+        raise ParameterError("tails", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     rtol, atol, max_steps = method.rtol, method.atol, method.max_steps
     keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and min(group, samples)")
     if keep_tracks > min(group, n):
@@ -279,7 +279,7 @@ def run_montecarlo(
         "disturbance": disturbance, "horizon": float(horizon), "corridor": float(corridor),
         "n_times": int(n_times), "n_profile": int(n_profile), "group": G, "chunk": C, "rtol": float(rtol),
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
-        "method": type(method).__name__, "linear_tail": bool(linear_tail),
+        "method": type(method).__name__, "linear_tail": bool(use_tails),
     }
     if controller is not None:
         config["controller"] = controller_config(controller)
@@ -320,7 +320,7 @@ def run_montecarlo(
                 config = stored_config(store) or config
 
     dtype = jnp.result_type(float)
-    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
+    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if use_tails else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
     if controller is None:

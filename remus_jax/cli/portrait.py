@@ -82,7 +82,7 @@ def run(args) -> int:
 
     precision = dict(dtype="float32", method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
     result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
-                               linear_tail=args.linear_tail, **precision)
+                               tails=args.linear_tail, **precision)
     out = _common.identity(args, label)
     out.update(U0=_common.speed(args, vehicle, thrust), thrust=float(thrust))  # the speed asked for
     out.update(result.summary())

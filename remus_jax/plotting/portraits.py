@@ -152,7 +152,7 @@ def plot_settling(portrait, *, title=None):
 
     t = portrait.t_settled
     if t is None or not np.any(np.isfinite(t)):
-        raise ValueError("the portrait has no settling times: phase_portrait(..., linear_tail=True)")
+        raise ValueError("the portrait has no settling times: phase_portrait(..., tails=True)")
     done = np.isfinite(t)
     x = portrait.initial
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.6), constrained_layout=True)
