@@ -73,8 +73,8 @@ __all__ = [
     "switch_branch",
 ]
 
-# How a march ends (`remus_jax.Status` codes; `Branch.status` the name, `Branch.status_code`
-# the code): `p_bound` reached a bound of p (the last point lies on it); `max_points` the
+# How a march ends (`remus_jax.Status` codes; `Branch.status` the code, `Branch.status_name`
+# its name): `p_bound` reached a bound of p (the last point lies on it); `max_points` the
 # buffer of `max_points` points is full; `x_bound` the next point left the box `x_bounds`
 # (it is not stored); `step_too_small` the corrector failed (or the tangent turned too far)
 # at ds_min; `start_failed` no equilibrium found at the start (or no tangent there);
@@ -159,7 +159,8 @@ class Branch(eqx.Module):
     `fold_test` (m,) the p-component of the tangent and `bp_test` (m,) det [F_x F_p; t^T]
     (the test functions whose sign changes mark folds and branch points); `folds` and
     `branch_points` the located singular points; `status` how the march ended (a
-    `remus_jax.Status` name, its code `status_code`); `n_attempts` the number of steps tried;
+    `remus_jax.Status` code, an int, as every result holds it; `status_name` its name);
+    `n_attempts` the number of steps tried;
     `events_truncated` whether more folds or branch points were detected than
     `max_events` and only the first were located.
     """
@@ -173,8 +174,7 @@ class Branch(eqx.Module):
     bp_test: np.ndarray
     folds: tuple[Fold, ...]
     branch_points: tuple[BranchPoint, ...]
-    status: str = eqx.field(static=True)
-    status_code: int
+    status: int
     n_attempts: int
     events_truncated: bool
 
@@ -184,11 +184,16 @@ class Branch(eqx.Module):
     @property
     def ok(self) -> bool:
         """Whether the march ended normally: on a p bound, a full buffer or a closed curve."""
-        return self.status_code in _ENDS
+        return self.status in _ENDS
+
+    @property
+    def status_name(self) -> str:
+        """The name of `status` (`remus_jax.Status`), e.g. "p_bound"."""
+        return Status(self.status).name
 
     def __repr__(self) -> str:
         m = len(self)
-        lines = [f"Branch(status={self.status!r}, points={m}, attempts={self.n_attempts}"]
+        lines = [f"Branch(status={self.status_name!r}, points={m}, attempts={self.n_attempts}"]
         if m:
             lines.append(
                 f"  p: {self.p[0]:.10g} -> {self.p[-1]:.10g} (range {self.p.min():.10g} .. {self.p.max():.10g})"
@@ -680,7 +685,7 @@ def _to_branch(raw: _Raw) -> Branch:
     return Branch(
         x=r.ys[:m, :-1].copy(), p=r.ys[:m, -1].copy(), tangent=r.ts[:m].copy(), eigenvalues=eigs.copy(),
         stable=np.all(eigs.real < 0, axis=-1), fold_test=r.fold_test[:m].copy(), bp_test=r.bp_test[:m].copy(),
-        folds=folds, branch_points=bps, status=Status(code).name, status_code=code,
+        folds=folds, branch_points=bps, status=code,
         n_attempts=int(r.attempts), events_truncated=bool(r.truncated),
     )  # fmt: skip
 
@@ -765,7 +770,7 @@ def continuation(
     and shapes reuses the compiled code, whatever x0, p0, the arrays in args, bounds and
     steps (define F once, not as a new lambda per call, and pass numbers in `args` as
     arrays: a Python number or bool there is static and recompiles when it changes). A
-    failure inside the march is a status (`Branch.status`), never an exception.
+    failure inside the march is a status (`Branch.status`, a code), never an exception.
 
     **Arguments:**
 
@@ -777,9 +782,9 @@ def continuation(
         the leading axis b (e.g. a batch of vehicles, `remus_jax.stack_vehicles`).
     - `direction`: +1 or -1, the sign of dp at the start.
     - `p_bounds`: `(lo, hi)`, the range of p; a march that crosses a bound puts its last
-        point on the bound (status `"p_bound"`).
+        point on the bound (status `Status.p_bound`).
     - `x_bounds`: None or `(lo, hi)` (numbers or arrays of shape (n,)): a box for x; the
-        march stops before the first point outside it (status `"x_bound"`).
+        march stops before the first point outside it (status `Status.x_bound`).
     - `solver`: a `PseudoArclength(...)`, the method's steps and tolerances.
 
     **Returns:** a `Branch`; for a batch a list of b `Branch`es, each with its own step

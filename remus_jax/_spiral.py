@@ -35,6 +35,7 @@ from ._model import _compile, compile_model
 from ._vehicle import Vehicle, scaled_rudder
 from ._validate import check_bounds_pair, check_scalar, check_single
 from ._results import Record, derived, result_field, stack_dicts
+from ._status import Status
 
 __all__ = [
     "SpiralFold",
@@ -79,6 +80,12 @@ def _deg(x):
 
 # --------------------------------------------------------------------------------------
 # Results
+
+
+def _status_names(codes):
+    """`remus_jax.Status` names of march codes, "skipped" for None (nested tuples for a batch)."""
+    return tuple(_status_names(c) if isinstance(c, tuple) else "skipped" if c is None else Status(c).name
+                 for c in codes)
 
 
 class SpiralFold(Record):
@@ -170,7 +177,9 @@ class SpiralCurve(Record):
     the operating point; `marches` the continuation `Branch`es, in the continuation's
     variables (x = nu/U0, p = dr): first the two from x0 towards increasing and
     decreasing dr (None where a bound is 0), then one per further piece; `status` their
-    statuses (`remus_jax.Status` names; "skipped" for None). `ok` is true
+    statuses (`remus_jax.Status` codes, as every result holds them; None for a march
+    skipped), `status_name` their names ("skipped" for None; what `to_dict` writes).
+    `ok` is true
     when every march ended on a rudder bound, so the curve spans the bounds.
 
     A batch holds the same fields with a leading axis: the points padded to the longest
@@ -196,7 +205,12 @@ class SpiralCurve(Record):
     thrust: float = result_field(None)
     U0: float
     marches: tuple[Branch | None, ...] = result_field(None)
-    status: tuple[str, ...]
+    status: tuple[int | None, ...] = result_field(("status", lambda codes: _status_names(codes)))
+
+    @property
+    def status_name(self) -> tuple:
+        """The names of `status` ("skipped" for a march skipped; a tuple per curve for a batch)."""
+        return _status_names(self.status)
 
     @property
     def batched(self) -> bool:
@@ -252,7 +266,7 @@ class SpiralCurve(Record):
     @property
     def ok(self) -> bool:
         self._one("ok")
-        return all(s in ("p_bound", "skipped") for s in self.status)
+        return all(s is None or s == Status.p_bound for s in self.status)
 
     @property
     def loop_width_deg(self) -> float:
@@ -324,7 +338,7 @@ class SpiralCurve(Record):
             return (f"SpiralCurve(batch of {len(self)} curves, loop_width_deg="
                     f"{[round(c.loop_width_deg, 10) for c in self]}, ok={[c.ok for c in self]})")
         lines = [f"SpiralCurve(points={len(self)}, pieces={len(set(self.piece.tolist()))}, "
-                 f"loop_width_deg={self.loop_width_deg:.10g}, status={self.status}, U0={self.U0:.6g}"]
+                 f"loop_width_deg={self.loop_width_deg:.10g}, status={self.status_name}, U0={self.U0:.6g}"]
         if len(self):
             lines.append(f"  rudder_deg {self.rudder_deg.min():.6g} .. {self.rudder_deg.max():.6g}, "
                          f"r {self.r.min():.6g} .. {self.r.max():.6g} rad/s, stable points {int(self.stable.sum())}")
@@ -518,7 +532,7 @@ def _curve(F, args, opts, halves, at_bounds, thrust: float, U0: float) -> Spiral
          for m in marches if m is not None for f in m.folds),
         key=lambda f: f.rudder,
     )
-    status = tuple("skipped" if m is None else m.status for m in marches)
+    status = tuple(None if m is None else m.status for m in marches)
     return SpiralCurve(rudder=p.copy(), state=state, stable=stable.copy(), radius=np.array([_radius(s) for s in state]),
                        piece=piece, folds=tuple(folds), rudder_bounds=(lo, hi), thrust=thrust, U0=U0,
                        marches=tuple(marches), status=status)
@@ -551,7 +565,8 @@ class DiagramBranch(Record):
     """A branch of a `BifurcationDiagram`: `scale` (m,) the rudder scale, `state` (m, 3)
     the equilibria (u, v, r) (m/s, m/s, rad/s), `stable` (m,), `label` "straight" (x0),
     "starboard" (r > 0), "port" (r < 0) or "turn" (both), `status` the continuation's
-    status and `branch` its `Branch` (x = nu/U0, p the scale). A branch switched onto
+    status (a `remus_jax.Status` code; `status_name` its name) and `branch` its `Branch`
+    (x = nu/U0, p the scale). A branch switched onto
     at a branch point starts at that point (marked not stable: F_x is singular there),
     then follows `branch`, which starts a step `eps` away from it. `to_dict()`: the
     label, the status and the numbers of points and of stable points."""
@@ -562,15 +577,19 @@ class DiagramBranch(Record):
     state: np.ndarray = result_field(None)
     stable: np.ndarray = result_field(None)
     label: str
-    status: str
+    status: int = result_field(status=True)
     branch: Branch = result_field(None)
+
+    @property
+    def status_name(self) -> str:
+        return Status(self.status).name
 
     def __len__(self) -> int:
         return int(self.scale.shape[0])
 
     def __repr__(self) -> str:
         return (f"DiagramBranch({self.label!r}, points={len(self)}, scale {self.scale.min():.6g} .. "
-                f"{self.scale.max():.6g}, stable points {int(self.stable.sum())}, status={self.status!r})")
+                f"{self.scale.max():.6g}, stable points {int(self.stable.sum())}, status={self.status_name!r})")
 
 
 class BifurcationDiagram(Record):
@@ -598,7 +617,7 @@ class BifurcationDiagram(Record):
 
     @property
     def ok(self) -> bool:
-        return all(b.status == "p_bound" for b in self.branches)
+        return all(b.status == Status.p_bound for b in self.branches)
 
     def __repr__(self) -> str:
         crit = "None" if self.critical is None else f"{self.critical:.12g}"

@@ -131,7 +131,7 @@ def k_arm_numpy():
 
 def test_fold_of_p_minus_x2_is_located_at_the_origin_to_1e10(fold_branch):
     b = fold_branch
-    assert b.status == "p_bound" and b.p[0] == 1.0 and b.p[-1] == 1.0 and not b.branch_points
+    assert b.status_name == "p_bound" and b.p[0] == 1.0 and b.p[-1] == 1.0 and not b.branch_points
     assert len(b.folds) == 1
     f = b.folds[0]
     assert f.converged and abs(f.p) < 1e-10 and abs(f.x[0]) < 1e-10 and f.sigma_min < 1e-10
@@ -144,7 +144,7 @@ def test_fold_of_p_minus_x2_is_located_at_the_origin_to_1e10(fold_branch):
 
 def test_pitchfork_branch_point_at_the_origin_and_switching_finds_x_equal_pm_sqrt_p(trivial_pitchfork):
     b = trivial_pitchfork
-    assert b.status == "p_bound" and not b.folds and len(b.branch_points) == 1
+    assert b.status_name == "p_bound" and not b.folds and len(b.branch_points) == 1
     np.testing.assert_array_equal(b.x, 0.0)
     bp = b.branch_points[0]
     assert bp.kind == "simple" and bp.converged and abs(bp.p) < 1e-10 and abs(bp.x[0]) < 1e-10
@@ -153,7 +153,7 @@ def test_pitchfork_branch_point_at_the_origin_and_switching_finds_x_equal_pm_sqr
     plus, minus = switch_branch(poly, bp, PITCHFORK, **P1)
     signs = set()
     for side in (plus, minus):
-        assert side.status == "p_bound" and side.p[-1] == 1.0
+        assert side.status_name == "p_bound" and side.p[-1] == 1.0
         np.testing.assert_allclose(side.x[:, 0] ** 2, side.p, atol=1e-10)
         assert side.stable.all()  # supercritical: both new branches are stable
         signs.add(float(np.sign(side.x[-1, 0])))
@@ -163,7 +163,7 @@ def test_pitchfork_branch_point_at_the_origin_and_switching_finds_x_equal_pm_sqr
 
 def test_the_parabola_of_the_pitchfork_passes_its_branch_point_and_is_not_reported_as_a_fold(parabola):
     b = parabola
-    assert b.status == "p_bound" and not b.folds and len(b.branch_points) == 1
+    assert b.status_name == "p_bound" and not b.folds and len(b.branch_points) == 1
     assert abs(b.branch_points[0].p) < 1e-10 and abs(b.branch_points[0].x[0]) < 1e-10
     assert b.x[-1, 0] == pytest.approx(-1.0)  # through (0, 0) to the other half
     np.testing.assert_allclose(b.x[:, 0] ** 2, b.p, atol=1e-10)
@@ -183,7 +183,7 @@ def test_transcritical_exchange_of_stability_and_switching_finds_x_equal_p():
 
 def test_a_circle_is_followed_round_to_its_start_with_two_folds():
     b = continuation(poly, [1.0], 0.0, CIRCLE, p_bounds=(-2.0, 2.0), solver=PseudoArclength(ds_max=0.05))
-    assert b.status == "closed"
+    assert b.status_name == "closed"
     assert b.x[-1, 0] == b.x[0, 0] and b.p[-1] == b.p[0]  # the first point, stored again
     np.testing.assert_allclose(b.x[:, 0] ** 2 + b.p**2, 1.0, atol=1e-10)
     assert sorted(round(f.p, 12) for f in b.folds) == [-1.0, 1.0]
@@ -192,7 +192,7 @@ def test_a_circle_is_followed_round_to_its_start_with_two_folds():
 
 def test_s_curve_two_folds_to_1e10_and_hysteresis(s_branch):
     b = s_branch
-    assert b.status == "p_bound" and b.p[0] == 2.0 and b.p[-1] == -2.0 and not b.branch_points
+    assert b.status_name == "p_bound" and b.p[0] == 2.0 and b.p[-1] == -2.0 and not b.branch_points
     assert len(b.folds) == 2
     lower, upper = b.folds  # in the order of the march: first the fold at x = 1
     assert lower.p == pytest.approx(-2 / 3, abs=1e-10) and lower.x == pytest.approx([1.0, 0.0], abs=1e-10)
@@ -240,7 +240,7 @@ def test_cfd_turn_continued_in_the_arm_meets_x0_at_the_critical_factor_and_goes_
     remus_turn, k_arm_numpy
 ):
     b = remus_turn
-    assert b.status == "p_bound" and b.p[0] == 1.0 and b.p[-1] == 3.0 and not b.folds
+    assert b.status_name == "p_bound" and b.p[0] == 1.0 and b.p[-1] == 3.0 and not b.folds
     # The turn shrinks into x0 and the march turns the corner onto x0's branch there.
     (corner,) = b.branch_points
     assert corner.kind == "corner"
@@ -271,7 +271,7 @@ def test_near_the_critical_factor_the_turn_shrinks_linearly_in_kc_minus_k_not_as
 
 def test_x0_branch_has_a_simple_branch_point_at_the_critical_arm_factor_to_1e10(remus_x0, k_arm_numpy):
     b = remus_x0
-    assert b.status == "p_bound" and not b.folds
+    assert b.status_name == "p_bound" and not b.folds
     np.testing.assert_allclose(b.x, np.broadcast_to([1.0, 0.0, 0.0], b.x.shape), atol=1e-14)
     (bp,) = b.branch_points
     assert bp.kind == "simple" and bp.converged and abs(bp.p - k_arm_numpy) < 1e-10
@@ -283,7 +283,7 @@ def test_switching_at_the_arm_pitchfork_gives_the_two_mirror_turns_of_find_equil
     (bp,) = remus_x0.branch_points
     plus, minus = switch_branch(remus, bp, (v, T, ARM), **R_OPTS)
     for side in (plus, minus):
-        assert side.status == "p_bound" and side.p[-1] == 1.0 and side.stable.all() and not side.folds
+        assert side.status_name == "p_bound" and side.p[-1] == 1.0 and side.stable.all() and not side.folds
         assert np.all(side.p < bp.p)  # the turns exist only below the critical scale
     np.testing.assert_allclose(plus.x[:, 1:], -minus.x[:, 1:], atol=1e-12)  # mirror pairs (v, r) -> -(v, r)
     np.testing.assert_allclose(plus.x[:, 0], minus.x[:, 0], atol=1e-12)
@@ -413,12 +413,12 @@ def test_switch_branch_and_batch_refuse_bad_input(trivial_pitchfork):
 
 def test_a_start_without_an_equilibrium_is_status_start_failed_not_an_exception():
     b = continuation(poly, [0.5], -0.5, FOLD, **P1)  # p - x^2 = 0 has no real root at p < 0
-    assert b.status == "start_failed" and len(b) == 0 and not b.ok
+    assert b.status_name == "start_failed" and len(b) == 0 and not b.ok
 
 
 def test_a_march_that_leaves_its_box_stops_inside_with_status_x_bound(fold_branch):
     b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, x_bounds=(0.25, 2.0), **P1)
-    assert b.status == "x_bound" and not b.ok
+    assert b.status_name == "x_bound" and not b.ok
     assert np.all(b.x >= 0.25) and b.x[-1, 0] < 0.3
     np.testing.assert_allclose(b.x, fold_branch.x[: len(b)])  # the same march, cut short
 
@@ -428,7 +428,7 @@ def test_a_minimum_step_too_large_for_the_fold_is_status_step_too_small():
     # max_angle = 0.3 rad, and the step may not shrink.
     b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, p_bounds=(-1.0, 1.0),
                      solver=PseudoArclength(ds=0.4, ds_min=0.4, ds_max=0.4))
-    assert b.status == "step_too_small" and not b.ok and not b.branch_points
+    assert b.status_name == "step_too_small" and not b.ok and not b.branch_points
     assert 0 < b.x[-1, 0] < 1
 
 
@@ -439,7 +439,7 @@ def test_a_full_buffer_is_status_max_points(s_branch):
         s_curve, [2.3, 0.0], 2.0, p_bounds=(-2.0, 2.0), direction=-1,
         solver=PseudoArclength(ds=0.005, ds_max=0.005, max_points=600),
     )
-    assert b.status == "max_points" and len(b) == 600 and b.ok and b.p[-1] > -2.0
+    assert b.status_name == "max_points" and len(b) == 600 and b.ok and b.p[-1] > -2.0
     np.testing.assert_allclose(b.x[:, 0] ** 3 / 3 - b.x[:, 0], b.p, atol=1e-10)
 
 
@@ -448,7 +448,7 @@ def test_a_march_out_of_attempts_is_status_max_steps_reached():
     # p = -1; 16 attempts end it first, with 12 points stored and a buffer not yet full.
     b = continuation(poly, [1.0], 1.0, FOLD, direction=-1, p_bounds=(-1.0, 1.0),
                      solver=PseudoArclength(ds=0.4, ds_max=0.4, max_points=16, max_steps=16))
-    assert b.status == "max_steps_reached" and b.status_code == rj.Status.max_steps_reached and not b.ok
+    assert b.status == rj.Status.max_steps_reached and b.status_name == "max_steps_reached" and not b.ok
     assert b.n_attempts == 16 and len(b) < 16
 
 
@@ -456,9 +456,9 @@ def test_every_end_of_a_march_is_a_status_code(fold_branch, s_branch):
     # The branch's name and code are one Status member, for the ends met in this file.
     ends = [fold_branch, s_branch, continuation(poly, [0.5], -0.5, FOLD, **P1),
             continuation(poly, [1.0], 1.0, FOLD, direction=-1, x_bounds=(0.25, 2.0), **P1)]
-    assert [b.status for b in ends] == ["p_bound", "p_bound", "start_failed", "x_bound"]
+    assert [b.status_name for b in ends] == ["p_bound", "p_bound", "start_failed", "x_bound"]
     for b in ends:
-        assert isinstance(b.status_code, int) and rj.Status(b.status_code).name == b.status
+        assert type(b.status) is int and rj.Status(b.status).name == b.status_name  # a code, as every result
 
 
 def test_float32_is_refused_naming_jax_enable_x64():
@@ -486,7 +486,7 @@ def test_the_march_is_compiled_once_and_reused(fold_branch):
     b = continuation(poly, [0.7], 0.49, FOLD * 2.0, direction=1, p_bounds=(-0.5, 0.9),
                      solver=PseudoArclength(ds=0.02, ds_max=0.05))
     assert TRACES["poly"] == before  # new numbers, bounds and steps: no new trace
-    assert b.status == "p_bound" and b.p[-1] == 0.9
+    assert b.status_name == "p_bound" and b.p[-1] == 0.9
 
 
 def test_a_vmapped_batch_equals_separate_runs(fold_branch, parabola):

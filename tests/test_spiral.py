@@ -68,7 +68,7 @@ def diagrams(thrust):
 
 def test_the_nominal_cfd_curve_folds_near_5_degrees_and_three_turns_coexist_between(curves):
     c = curves[1.0]
-    assert c.ok and c.status == ("p_bound", "p_bound")
+    assert c.ok and c.status == (rj.Status.p_bound,) * 2 and c.status_name == ("p_bound", "p_bound")
     md = float(rj.preset("cfd").rudder.max_deflection)
     assert sorted((c.rudder[0], c.rudder[-1])) == [-md, md]  # the curve spans +-13.6 deg
     lo, hi = c.folds
@@ -296,7 +296,7 @@ def test_bad_batch_and_diagram_input_is_refused_naming_the_field(thrust):
 def test_a_curve_that_does_not_reach_its_bounds_is_a_status_not_an_exception(thrust):
     # Steps of at most 1e-3 fill the 400 points of each march before a rudder bound.
     c = rj.spiral_curve(rj.preset("cfd"), thrust, ds_max=1e-3)
-    assert c.status[:2] == ("max_points", "max_points") and not c.ok
+    assert c.status_name[:2] == ("max_points", "max_points") and not c.ok
     assert np.abs(c.rudder[c.piece == 0]).max() < float(rj.preset("cfd").rudder.max_deflection)
 
 
@@ -317,7 +317,8 @@ def test_narrow_bounds_keep_every_steady_turn_within_them(thrust):
         np.testing.assert_allclose(on_curve, found, atol=1e-6, rtol=0)  # ds_max 0.02: Hermite to ~1e-7
     # A bound at 0: one march from x0 (it folds back to dr = 0), the port turns from the other bound.
     half = rj.spiral_curve(v, thrust, rudder_bounds=(0.0, 0.2))
-    assert half.status[:2] == ("p_bound", "skipped") and half.ok and len(half.status) == 3
+    assert half.status[:2] == (rj.Status.p_bound, None) and half.status_name[:2] == ("p_bound", "skipped")
+    assert half.ok and len(half.status) == 3 and half.to_dict()["status"][:2] == ["p_bound", "skipped"]
     assert half.rudder.min() == 0.0 and half.rudder.max() == 0.2 and len(half.folds) == 1
     for dr in (0.02, 0.15):
         assert len(crossings(half, dr)) == (3 if dr < half.folds[0].rudder else 1)
@@ -329,4 +330,9 @@ def test_json_shape(curves):
     assert [set(f) >= {"rudder_deg", "r"} for f in d["folds"]] == [True, True]
     assert "curve" in curves[2.0].to_dict(points=True)
     json.dumps(curves[2.0].to_dict(points=True))  # plain numbers only
-    json.dumps(rj.bifurcation_diagram(rj.preset("cfd"), 8.7975, "arm", (2.2, 3.0)).to_dict())
+    # Results hold codes; the JSON writes their names, as before.
+    assert d["status"] == ["p_bound", "p_bound"] and all(type(c) is int for c in curves[1.0].status)
+    diagram = rj.bifurcation_diagram(rj.preset("cfd"), 8.7975, "arm", (2.2, 3.0))
+    dd = json.loads(json.dumps(diagram.to_dict()))
+    assert [b["status"] for b in dd["branches"]] == [b.status_name for b in diagram.branches]
+    assert all(type(b.status) is int and b.branch.status == b.status for b in diagram.branches)
