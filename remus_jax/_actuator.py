@@ -21,7 +21,6 @@ the reverse spiral's yaw-rate loop (T = 1/(10 w), w its bandwidth; 0 with no rat
 limit) and the manoeuvres' program (T = 0: the ramps).
 """
 
-from __future__ import annotations
 
 import math
 from typing import Any

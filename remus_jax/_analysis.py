@@ -1,6 +1,5 @@
 """One call that gathers the stability analysis of a vehicle: what `remus-jax analyse` prints."""
 
-from __future__ import annotations
 
 import math
 from typing import ClassVar

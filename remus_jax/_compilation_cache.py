@@ -17,7 +17,6 @@ tracing their Python again), keyed by remus_jax's source, the libraries' version
 arguments' shapes; switched on and off with the cache.
 """
 
-from __future__ import annotations
 
 import os
 import sys

@@ -47,7 +47,6 @@ locator and the branch-point refinement use F_xx, with JAX's one-sided conventio
 (d|v|/dv = 0 at v = 0), and are exact only where F is smooth.
 """
 
-from __future__ import annotations
 
 import functools
 import math

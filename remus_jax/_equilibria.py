@@ -5,7 +5,6 @@ Every function here calls the one vector field (`remus_jax._fields.rates`) over 
 compiled `Model`; none restates the equations of motion.
 """
 
-from __future__ import annotations
 
 import math
 from typing import ClassVar

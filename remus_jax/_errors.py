@@ -1,6 +1,5 @@
 """Errors raised at the edge of the library, before any tracing."""
 
-from __future__ import annotations
 
 
 class ParameterError(ValueError):

@@ -17,7 +17,6 @@ and the thrust there; the vector fields, equilibria, integrators, linear tails, 
 measure and Monte Carlo take the model and never reduce a vehicle again.
 """
 
-from __future__ import annotations
 
 import dataclasses
 from typing import Any

@@ -7,7 +7,6 @@ across devices, each trajectory with its own status: a failing trajectory is cou
 never hidden and never aborts the batch.
 """
 
-from __future__ import annotations
 
 import functools
 from typing import Callable

@@ -18,7 +18,6 @@ arm scale or the rudder area scale (docs/theory.md, "The rudder split"): the sam
 march serves the spiral curve and Fig. 14.
 """
 
-from __future__ import annotations
 
 import math
 from typing import ClassVar
@@ -227,7 +226,7 @@ class SpiralCurve(Record):
             raise ParameterError("curve", f"{what} is of one curve: this is a batch of {len(self)}, index it "
                                  "first (curves[i])")
 
-    def __getitem__(self, index) -> SpiralCurve:
+    def __getitem__(self, index) -> "SpiralCurve":
         if not self.batched:
             raise ParameterError("index", "one curve is not a batch: only a batch of curves is indexed")
         n = len(self)

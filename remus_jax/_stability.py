@@ -10,7 +10,6 @@ margin call `_quadratic_roots`, and the smooth margin constraints of the design 
 same t and d.
 """
 
-from __future__ import annotations
 
 from typing import Any
 

@@ -34,7 +34,6 @@ conditions and the steady-turn equations together (`remus_jax._design._rudder`),
 uses `turn_rows` and `diameter_of_ratios` from here for that.
 """
 
-from __future__ import annotations
 
 from typing import Any
 

@@ -108,6 +108,32 @@ def test_public_entry_points_document_their_arguments_and_returns():
     assert not missing, missing
 
 
+#: Modules still under `from __future__ import annotations` (their annotations are strings):
+#: rewritten in parallel (issue 21), each to drop it as the others have.
+_STRING_ANNOTATIONS_LEFT = {"remus_jax._current", "remus_jax._fields", "remus_jax._integrate._field",
+                            "remus_jax._integrate._methods", "remus_jax._integrate._simulate",
+                            "remus_jax._integrate._tails", "remus_jax._vehicle", "remus_jax._vehicle_file"}
+
+
+def test_public_signatures_show_types_not_strings():
+    # inspect.signature (and help()) shows the types themselves: `method: Lanes | None`,
+    # not the text 'Lanes | None' that `from __future__ import annotations` leaves.
+    found = []
+    for name in rj.__all__:
+        obj = getattr(rj, name)
+        if not callable(obj) or getattr(obj, "__module__", "") in _STRING_ANNOTATIONS_LEFT:
+            continue
+        try:
+            sig = inspect.signature(obj)
+        except (TypeError, ValueError):
+            continue
+        found += [f"{name}({p})" for p, v in sig.parameters.items() if isinstance(v.annotation, str)]
+        found += [f"{name} -> " for _ in [0] if isinstance(sig.return_annotation, str)]
+    assert not found, found
+    method = inspect.signature(rj.turning_test).parameters["method"].annotation
+    assert method == (rj.Lanes | None)
+
+
 def test_methods_are_values_with_their_tolerances():
     m = rj.Lanes(rtol=1e-6, atol=1e-8)
     assert (m.rtol, m.atol) == (1e-6, 1e-8) and isinstance(m, rj.AbstractBatchMethod)

@@ -48,7 +48,6 @@ margin), and reports all three, with whether each vehicle is straight-line stabl
 (`remus_jax.stability_margin`).
 """
 
-from __future__ import annotations
 
 import math
 import time

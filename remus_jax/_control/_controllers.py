@@ -37,7 +37,6 @@ The vehicle's physics is the one vector field, `remus_jax._fields.rates_componen
 with the rudder angle `delta` as its deflection: this module never restates it.
 """
 
-from __future__ import annotations
 
 import abc
 import math

@@ -15,7 +15,6 @@ cross-track position under a heading autopilot (it does not feed back: 0), and t
 integral of a plain LOS.
 """
 
-from __future__ import annotations
 
 from typing import Any
 

@@ -11,7 +11,6 @@ system with one step), each with a status per trajectory from the one status tab
 (`remus_jax.Status`).
 """
 
-from __future__ import annotations
 
 from typing import Any
 

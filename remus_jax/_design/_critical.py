@@ -6,7 +6,6 @@ The design variables are the scales on the nominal rudder area Sfin and arm xfin
 (`remus_jax.scale_rudder`); the hull's share of the coefficients is kept.
 """
 
-from __future__ import annotations
 
 import equinox as eqx
 import jax

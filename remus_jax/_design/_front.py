@@ -35,7 +35,6 @@ diameter comes from the ratios v/u and r L/u (`remus_jax._turning`), so there is
 `thrust` argument.
 """
 
-from __future__ import annotations
 
 import math
 from typing import Any, ClassVar

@@ -52,7 +52,6 @@ when no design is found that meets them the augmented Lagrangian's last iterate 
 returned with `feasible` and `converged` False.
 """
 
-from __future__ import annotations
 
 from typing import Any, ClassVar
 

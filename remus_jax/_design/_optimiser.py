@@ -5,7 +5,6 @@ design where its KKT Newton path cannot verify a design (`remus_jax._design._rud
 The design solvers are values: `KKTNewton(...)` and `AugmentedLagrangian(...)`.
 """
 
-from __future__ import annotations
 
 import functools
 from typing import ClassVar

@@ -80,7 +80,6 @@ reports that bound (`arm_scale_upper`) and where its rudders sit (`aft_of_tail`)
 or without the turning constraint (for a robust design, the first vehicle's).
 """
 
-from __future__ import annotations
 
 import dataclasses
 import functools

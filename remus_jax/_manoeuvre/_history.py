@@ -1,7 +1,6 @@
 """The pieces of a manoeuvre's run and its time history: each piece integrated again from
 its recorded start (docs/manoeuvres.md, "Manoeuvres by simulation")."""
 
-from __future__ import annotations
 
 from typing import Any
 

@@ -1,7 +1,6 @@
 """The IMO MSC.137(76) manoeuvring standards, used by analogy for an AUV: a pass/fail table
 (docs/manoeuvres.md, "IMO MSC.137(76), by analogy")."""
 
-from __future__ import annotations
 
 import math
 from typing import ClassVar

@@ -1,7 +1,6 @@
 """The first-order Nomoto model of the yaw response: from the linearisation at x0, and
 fitted to a simulated zig-zag (docs/manoeuvres.md, "The Nomoto model")."""
 
-from __future__ import annotations
 
 from typing import Any, ClassVar
 

@@ -1,7 +1,6 @@
 """The pull-out and the direct and reverse spiral tests (docs/manoeuvres.md, "Spiral tests
 and pull-out")."""
 
-from __future__ import annotations
 
 import math
 from typing import Any, ClassVar

@@ -1,7 +1,6 @@
 """The turning circle from straight running (ship practice; docs/manoeuvres.md, "Turning
 circle"): one vehicle or a batch, one rudder angle or several, in one compiled call."""
 
-from __future__ import annotations
 
 from typing import Any
 

@@ -2,7 +2,6 @@
 one (rudder, heading) pair or several, in one compiled call; the switching memory is the
 program's position."""
 
-from __future__ import annotations
 
 import math
 from typing import Any

@@ -34,7 +34,6 @@ those of the open-loop run and the closed loop's (cross-track error, heading err
 rudder activity and saturation), stored, resumed and verified the same way.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import functools

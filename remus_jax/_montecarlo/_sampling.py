@@ -7,7 +7,6 @@ current, and the initial disturbances. Text forms (`rayleigh:0.5`) are the comma
 disturbance depend on the seed and on `i` only, not on the chunking or the devices.
 """
 
-from __future__ import annotations
 
 import abc
 import dataclasses
@@ -251,7 +250,7 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def as_variation(value) -> GaussMarkov | None:
+def as_variation(value) -> "GaussMarkov | None":
     """A run's `variation` argument: None (a steady current) or a `GaussMarkov`; anything
     else raises a `ParameterError` naming `current variation`."""
     if value is None or isinstance(value, GaussMarkov):

@@ -50,7 +50,6 @@ configuration a nested attribute that netCDF cannot hold) is still read by
 `load_montecarlo`; a run refuses to resume into it.
 """
 
-from __future__ import annotations
 
 import hashlib
 import json
