@@ -6,7 +6,7 @@ on the same devices.
 
 (a) `remus_jax.phase_portrait` (its defaults: "lanes", linear tails, float64), its chunks
 split across `--devices` CPU devices, and the same on one device; on all devices also
-without the linear tails, with method="one_system", with dtype="float32" and with
+without the linear tails, with method="one_system", with dtype=jnp.float32 and with
 float32 and no tails (the variants are in VARIANTS below); (b) a loop of scipy.integrate.solve_ivp (RK45) over the
 first `--scipy-n` states, one process; (c) a plain
 `jax.vmap(lambda y0: diffrax.diffeqsolve(...))`, sharded with `jax.shard_map` over the
@@ -54,8 +54,8 @@ VARIANTS = {
     "remus_jax_no_compaction": {"compaction": False},
     "remus_jax_one_system": {"method": "one_system"},
     "remus_jax_vmap_method": {"method": "vmap"},
-    "remus_jax_float32": {"dtype": "float32"},
-    "remus_jax_float32_no_tail": {"dtype": "float32", "tails": False},
+    "remus_jax_float32": {"dtype": jnp.float32},
+    "remus_jax_float32_no_tail": {"dtype": jnp.float32, "tails": False},
 }
 
 

@@ -4,7 +4,7 @@ A vehicle is an `equinox.Module` (a pytree), so every function of a vehicle can 
 jit-compiled, vmapped over states or vehicles, and differentiated. Without float64
 every public function raises `ParameterError`, and float32 input is refused too
 (docs/usage.md, "Float64"); the one single precision on offer is asked for by name, with
-float64 on: `phase_portrait(..., dtype="float32")` integrates a portrait's trajectories
+float64 on: `phase_portrait(..., dtype=jnp.float32)` integrates a portrait's trajectories
 in float32 (with `Lanes`, rtol >= 1e-6) and returns float64 arrays. So enable float64
 once, at the start of your program, before creating arrays:
 

@@ -172,7 +172,7 @@ def phase_portrait(
     progress: Callable[[int, int], None] | None = None,
     method: AbstractBatchMethod | str | None = None,
     devices=None,
-    dtype: str = "float64",
+    dtype=jnp.float64,
     tails: bool | None = None,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
@@ -195,7 +195,8 @@ def phase_portrait(
       round of one chunk per device. The result does not depend on the number of
       devices (bitwise for `OneSystem` and `Vmap`; to rounding for `Lanes`,
       whose compiled programs XLA may round differently).
-    - `dtype`: `"float32"` (with `Lanes` only, rtol >= 1e-6) integrates in single
+    - `dtype`: a dtype value, `jnp.float64` (default) or `jnp.float32` (with `Lanes`
+      only, rtol >= 1e-6), which integrates in single
       precision: enough to classify fates, not for results that need float64. The
       returned arrays are float64 either way.
     - `tails`, the linear tails (default: on with `Lanes`, which alone offers them): a trajectory that
@@ -211,13 +212,12 @@ def phase_portrait(
     check_memory("initial", initial.shape[0], PORTRAIT_BYTES, "states")
     check("t1", t1, "must be > 0 (s)", lambda v: v > 0)
     chunk = check_count("chunk", chunk)
-    if dtype not in ("float64", "float32"):
-        raise ParameterError("dtype", 'must be "float64" or "float32"', dtype)
-    method = check_method(Lanes() if method is None else method, float32=dtype == "float32")
+    dtype = _portrait_dtype(dtype)
+    method = check_method(Lanes() if method is None else method, float32=dtype == np.float32)
     use_tails = method.supports_tails if tails is None else bool(tails)
     if use_tails and not method.supports_tails:
         raise ParameterError("tails", f"linear tails are offered by Lanes only, not {type(method).__name__}")
-    if dtype == "float32" and method.rtol < 1e-6:
+    if dtype == np.float32 and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
     eqs = tuple(find_equilibria(model))
@@ -241,14 +241,32 @@ def _chunk_solver(method: AbstractBatchMethod, t1: float):
     return functools.partial(_solve_chunk, method=method, t1=t1)
 
 
-def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress, dtype="float64", tails=None):
+def _portrait_dtype(dtype) -> np.dtype:
+    """`phase_portrait`'s dtype: a value, float64 or float32 (`jnp.float32`, `np.float32`);
+    text is the command line's form (`--float32`), anything else a ParameterError."""
+    rule = "must be jnp.float64 or jnp.float32 (a dtype value"
+    if isinstance(dtype, str):
+        raise ParameterError("dtype", rule + f"; text such as {dtype!r} is the command line's form: --float32)", dtype)
+    try:
+        if dtype is None:  # (np.dtype(None) would be float64)
+            raise TypeError
+        dt = np.dtype(dtype)
+    except TypeError:
+        raise ParameterError("dtype", rule + ")", type(dtype).__name__) from None
+    if dt not in (np.float64, np.float32):
+        raise ParameterError("dtype", rule + ")", dt.name)
+    return dt
+
+
+def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress, dtype=np.dtype(np.float64),
+                    tails=None):
     """The chunks of `initial` split across `devices`, `len(devices)` chunks per round."""
     n = initial.shape[0]
     n_chunks = -(-n // chunk)
     size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     k = len(devices)
     rounds = -(-n_chunks // k)
-    dt = jnp.float32 if dtype == "float32" else jnp.result_type(float)
+    dt = jnp.float32 if dtype == np.float32 else jnp.result_type(float)
     padded = pad_to_multiple(initial, rounds * k * size)
     blocks = padded.reshape(rounds, k, size, 3).astype(dt)
     cast = lambda x: jnp.asarray(x, dtype=dt)  # noqa: E731

@@ -2,6 +2,7 @@
 
 import math
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
@@ -205,17 +206,18 @@ def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
     y0 = rj.sample_box(400, 1.5, seed=6)
     T = 3.91 * 1.5**2
     a = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8))
-    b = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32")
+    b = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype=jnp.float32)
     assert b.final.dtype == np.float64
     np.testing.assert_array_equal(a.fate, b.fate)
     assert np.max(np.abs(a.final - b.final)) < 2e-8  # docs/portraits.md: within 2e-8 with the linear tails
     c = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), tails=False)
-    d = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype="float32",
+    d = rj.phase_portrait(cfd, T, y0, t1=60.0, method=rj.Lanes(rtol=1e-6, atol=1e-8), dtype=jnp.float32,
                           tails=False)
     np.testing.assert_array_equal(c.fate, d.fate)
     assert np.max(np.abs(c.final - d.final)) < 2e-6  # docs/portraits.md: within 2e-6 without them
-    for kwargs, field in [(dict(dtype="float16"), "dtype"), (dict(dtype="float32", method=rj.Vmap()), "dtype"),
-                          (dict(dtype="float32"), "rtol")]:
+    for kwargs, field in [(dict(dtype=jnp.float16), "dtype"), (dict(dtype=jnp.float32, method=rj.Vmap()), "dtype"),
+                          (dict(dtype="float32"), "dtype"), (dict(dtype=None), "dtype"), (dict(dtype=jnp.int32), "dtype"),
+                          (dict(dtype=np.float32), "rtol")]:
         with pytest.raises(rj.ParameterError) as e:
             rj.phase_portrait(cfd, T, y0[:4], **kwargs)
         assert e.value.field == field

@@ -5,6 +5,7 @@ Eq. 10 of tests/reference.py, its Jacobian by central differences, scipy's expm 
 tight scipy integration.
 """
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.integrate
@@ -101,7 +102,7 @@ def test_portrait_records_when_each_trajectory_settled(cfd, states):
 
 def test_float32_portrait_with_tails_keeps_the_fates(cfd, states):
     p = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32)
-    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, dtype="float32")
+    q = rj.phase_portrait(cfd, T, states, method=rj.Lanes(rtol=RTOL, atol=ATOL), chunk=32, dtype=jnp.float32)
     np.testing.assert_array_equal(p.fate, q.fate)
     assert np.max(np.abs(p.final - q.final)) < 2e-6
 

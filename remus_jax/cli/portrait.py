@@ -66,6 +66,8 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import time
 
+    import jax.numpy as jnp
+
     import remus_jax as rj
 
     vehicle, label, thrust = _common.start(args, cpu_devices=args.devices or _common.default_cpu_devices())
@@ -80,7 +82,7 @@ def run(args) -> int:
     def progress(done, total):
         _common.progress(f"integrated {done}/{total} initial states")
 
-    precision = dict(dtype="float32", method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
+    precision = dict(dtype=jnp.float32, method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
     result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
                                tails=args.linear_tail, **precision)
     out = _common.identity(args, label)
