@@ -205,10 +205,12 @@ def test_batch_of_design_problems_equals_one_at_a_time(cfd, prestero):
         assert float(batch.area_scale[i]) == pytest.approx(float(one.area_scale), abs=1e-8)
         assert float(batch.arm_scale[i]) == pytest.approx(float(one.arm_scale), abs=1e-8)
     assert np.all(np.asarray(batch.feasible))
-    # The batch itself has a shape, is indexed within it, and writes JSON one item at a time.
+    # The batch itself has a shape, is indexed within it, and writes its items' JSON stacked
+    # key by key (as every batch result does).
     assert batch.shape == (2,) and batch[1:].shape == (1,)
-    with pytest.raises(rj.ParameterError, match="result"):
-        batch.to_dict()
+    d = batch.to_dict()
+    assert d["area_scale"] == [batch[0].to_dict()["area_scale"], batch[1].to_dict()["area_scale"]]
+    assert d["active_constraints"] == [batch[i].to_dict()["active_constraints"] for i in range(2)]
     with pytest.raises(rj.ParameterError, match="index"):
         batch[2]
 
@@ -309,3 +311,16 @@ def test_sweeps_and_maps_refuse_a_batch_of_vehicles(cfd, prestero):
                  lambda: rj.stability_map(batch, [1.0, 2.0], [1.0, 2.0])):
         with pytest.raises(rj.ParameterError, match="single vehicle"):
             call()
+
+
+@pytest.mark.parametrize("call", [lambda v: rj.optimise_rudder(v, 8.8, margin=0.05),
+                                  lambda v: rj.optimise_rudder(v, 8.8, 0.05)])
+def test_a_thrust_given_to_the_design_is_refused_saying_how_to_call_it(cfd, call):
+    # The design is independent of the speed: a thrust after the vehicle (a habit from
+    # analyse or turning_test) was Python's bare TypeError about `margin`.
+    with pytest.raises(rj.ParameterError) as e:
+        call(cfd)
+    assert e.value.field == "thrust" and "optimise_rudder(vehicles, margin, ...)" in str(e.value)
+    import inspect
+
+    assert list(inspect.signature(rj.optimise_rudder).parameters)[:2] == ["vehicles", "margin"]

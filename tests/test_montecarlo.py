@@ -41,7 +41,8 @@ def test_malformed_distributions_are_refused(text, quantity):
     (lambda: rj.Rayleigh(0.0), "Rayleigh.mean", "> 0"), (lambda: rj.Rayleigh("0.5"), "Rayleigh.mean", "number"),
     (lambda: rj.Uniform(1.0, 0.0), "Uniform", "low <= high"), (lambda: rj.LogNormal(0.4, -1.0), "LogNormal.sigma", ">= 0"),
     (lambda: rj.VonMises(90.0, -1.0), "VonMises.kappa", ">= 0"), (lambda: rj.Fixed(float("nan")), "Fixed.value", "finite"),
-    (lambda: rj.Fixed(True), "Fixed.value", "a number (got True)"), (lambda: rj.Uniform([0.0, 1.0], 2.0), "Uniform.low", "one real number"),
+    (lambda: rj.Fixed(True), "Fixed.value", "a number (got True)"), (lambda: rj.Uniform([0.0, 1.0], 2.0), "Uniform.low", "one finite real number"),
+    (lambda: rj.Rayleigh(np.float32(0.5)), "Rayleigh.mean", "float32"), (lambda: rj.Fixed(1 + 2j), "Fixed.value", "one finite"),
     (lambda: rj.GaussMarkov(-1.0, 0.1, 1.0), "GaussMarkov.tau", "> 0"),
     (lambda: rj.GaussMarkov("20", 0.1, 1.0), "GaussMarkov.tau", "number"),
 ])
@@ -208,17 +209,21 @@ def test_a_plain_number_is_a_fixed_distribution(straight_runner, cfd):
     (dict(variation=5.0), "current variation", "a remus_jax.GaussMarkov"),
     (dict(variation="gauss-markov:20,0.1,1"), "current variation", "the command line's form"),
     (dict(disturbance=None), "disturbance", '"default" or "none"'),
-    (dict(horizon="300"), "horizon", "must be a number > 0 (s), not str"),
-    (dict(horizon=True), "horizon", "not bool"),
-    (dict(horizon=None), "horizon", "not NoneType"),
-    (dict(horizon=np.array([1.0, 2.0])), "horizon", "not ndarray"),
-    (dict(corridor="10"), "corridor", "half-width must be a number > 0 (m)"),
-    (dict(corridor=True), "corridor", "not bool"),
+    (dict(horizon="300"), "horizon", "must be a number (got '300')"),
+    (dict(horizon=True), "horizon", "must be a number (got True)"),
+    (dict(horizon=None), "horizon", "must be a number"),
+    (dict(horizon=np.array([1.0, 2.0])), "horizon", "must be one number > 0 (s)"),
+    (dict(horizon=np.float32(300.0)), "horizon", "float32"),  # the one scalar rule refuses float32 too
+    (dict(horizon=float("inf")), "horizon", "must be one number > 0 (s)"),
+    (dict(corridor="10"), "corridor", "must be a number (got '10')"),
+    (dict(corridor=-10.0), "corridor", "half-width must be one number > 0 (m)"),
+    (dict(corridor=True), "corridor", "must be a number (got True)"),
+    (dict(thrust=np.float32(7.0)), "thrust", "float32"),
     (dict(samples="4"), "samples", "whole number"), (dict(samples=True), "samples", "whole number"),
     (dict(samples=-1), "samples", ">= 1"), (dict(seed=True), "seed", "whole number"),
     (dict(seed="0"), "seed", "whole number"), (dict(n_times=31.5), "n_times", "not rounded"),
     (dict(keep_tracks=-1), "keep_tracks", "between 0"), (dict(chunk=-8), "chunk", "positive multiple"),
-    (dict(group=True), "group", "whole number"), (dict(linear_tail="no"), "linear_tail", "True, False or None"),
+    (dict(group=True), "group", "whole number"), (dict(tails="no"), "tails", "True, False or None"),
     (dict(store=5), "store", "a folder's path"), (dict(progress=5), "progress", "callable"),
     (dict(thrust=[7.0, 8.0]), "thrust", "not a batch"), (dict(thrust="7"), "thrust", "number"),
     (dict(devices=1), "devices", "sequence of jax devices"), (dict(method=5), "method", "Lanes"),
@@ -347,7 +352,7 @@ def test_closed_form_path_tails_match_stepping_to_the_horizon(cfd, arm):
     v = rj.scale_rudder(cfd, arm_scale=arm)
     kw = dict(horizon=150.0, n_times=31, seed=2, variation=rj.GaussMarkov(30, 0.1, 20))
     a = mc.run_montecarlo(v, T, 8, **kw)
-    b = mc.run_montecarlo(v, T, 8, linear_tail=False, **kw)
+    b = mc.run_montecarlo(v, T, 8, tails=False, **kw)
     assert np.all(a.status == 0) and np.all(b.status == 0)
     for name in ("final_x", "final_y", "heading_change", "cross_track", "line_deviation"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-8)

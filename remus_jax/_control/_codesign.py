@@ -48,7 +48,6 @@ margin), and reports all three, with whether each vehicle is straight-line stabl
 (`remus_jax.stability_margin`).
 """
 
-from __future__ import annotations
 
 import math
 import time
@@ -214,7 +213,6 @@ class ClosedLoopCost(Result):
     """
 
     _SHAPE_FIELD: ClassVar[str] = "cost"
-    _SINGLE: ClassVar[bool] = True
     _ORDER: ClassVar[tuple] = ("cost", "tracking", "effort", "size", "samples", "failed", "failures")
 
     cost: Any

@@ -52,7 +52,6 @@ when no design is found that meets them the augmented Lagrangian's last iterate 
 returned with `feasible` and `converged` False.
 """
 
-from __future__ import annotations
 
 from typing import Any, ClassVar
 
@@ -108,7 +107,6 @@ class MovableDesign(Result):
     """
 
     _SHAPE_FIELD: ClassVar[str] = "area_scale"
-    _SINGLE: ClassVar[bool] = True
 
     area_scale: Any
     area: Any

@@ -34,11 +34,9 @@ those of the open-loop run and the closed loop's (cross-track error, heading err
 rudder activity and saturation), stored, resumed and verified the same way.
 """
 
-from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import os
 import shutil
 import warnings
@@ -54,7 +52,7 @@ from .._integrate._field import ModelField
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._tails import tails_of
 from .._misc import pad_to_multiple
-from .._validate import check_count, check_devices, check_memory, check_single
+from .._validate import check_count, check_devices, check_memory, check_positive_scalar, check_single
 from .._model import compile_checked
 from .._sharding import device_map, gather, put
 from .._vehicle import Vehicle
@@ -144,7 +142,7 @@ def run_montecarlo(
     group: int | None = None,
     chunk: int = 8192,
     method: AbstractBatchMethod | str | None = None,
-    linear_tail: bool | None = None,
+    tails: bool | None = None,
     devices=None,
     store=None,
     progress=None,
@@ -174,7 +172,7 @@ def run_montecarlo(
     - `method` the integration method, a value: `remus_jax.Lanes(rtol=1e-8,
       atol=1e-10, max_steps=100_000)` (the default: each sample with its own step,
       stepping onto every save time) or `remus_jax.OneSystem(...)` (each group as one
-      system with one max-norm step); `linear_tail` (default: on with `Lanes`): a sample
+      system with one max-norm step); `tails` (the linear tails; default: on with `Lanes`): a sample
       whose relative state has settled close enough to a stable equilibrium is finished
       in closed form, its path too (docs/montecarlo.md).
     - `group` (default 2048, and `CONTROL_GROUP` = 512 under control, where the groups
@@ -228,11 +226,11 @@ def run_montecarlo(
     check_single(vehicle, "run_montecarlo")
     if not isinstance(thrust, (str, bytes)) and np.ndim(thrust) != 0:
         raise ParameterError("thrust", "run_montecarlo takes one thrust (N), not a batch", np.shape(thrust))
-    model = compile_checked(vehicle, _real("thrust", thrust, "", "N"))
+    model = compile_checked(vehicle, check_positive_scalar("thrust", thrust, "must be one number > 0 (N)"))
     n = check_count("samples", samples)
     seed = check_count("seed", seed, None)
-    horizon = _real("horizon", horizon, "", "s")
-    corridor = _real("corridor", corridor, "half-width ", "m")
+    horizon = check_positive_scalar("horizon", horizon, "must be one number > 0 (s)")
+    corridor = check_positive_scalar("corridor", corridor, "half-width must be one number > 0 (m)")
     n_times = check_count("n_times", n_times, 3)
     n_profile = check_count("n_profile", n_profile, 2)
     if n_profile > n_times:
@@ -242,17 +240,17 @@ def run_montecarlo(
     chunk = check_count("chunk", chunk, 1, rule)
     if chunk % group:
         raise ParameterError("chunk", rule, chunk)
-    if linear_tail is not None and not isinstance(linear_tail, (bool, np.bool_)):
-        raise ParameterError("linear_tail", "must be True, False or None (the method's default)", linear_tail)
+    if tails is not None and not isinstance(tails, (bool, np.bool_)):
+        raise ParameterError("tails", "must be True, False or None (the method's default)", tails)
     method = check_method(Lanes(max_steps=100_000) if method is None else method)
     if controller is not None:
         controller = check_controller(controller)
-        if linear_tail:
-            raise ParameterError("linear_tail", "the linear tails are the open loop's attractors: not under control")
-        linear_tail = False
-    linear_tail = method.supports_tails if linear_tail is None else bool(linear_tail)
-    if linear_tail and not method.supports_tails:
-        raise ParameterError("linear_tail", f"linear tails are offered by Lanes only, not {type(method).__name__}")
+        if tails:
+            raise ParameterError("tails", "the linear tails are the open loop's attractors: not under control")
+        tails = False
+    use_tails = method.supports_tails if tails is None else bool(tails)
+    if use_tails and not method.supports_tails:
+        raise ParameterError("tails", f"linear tails are offered by Lanes only, not {type(method).__name__}")
     rtol, atol, max_steps = method.rtol, method.atol, method.max_steps
     keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and min(group, samples)")
     if keep_tracks > min(group, n):
@@ -280,7 +278,7 @@ def run_montecarlo(
         "disturbance": disturbance, "horizon": float(horizon), "corridor": float(corridor),
         "n_times": int(n_times), "n_profile": int(n_profile), "group": G, "chunk": C, "rtol": float(rtol),
         "atol": float(atol), "max_steps": int(max_steps), "keep_tracks": keep,
-        "method": type(method).__name__, "linear_tail": bool(linear_tail),
+        "method": type(method).__name__, "linear_tail": bool(use_tails),
     }
     if controller is not None:
         config["controller"] = controller_config(controller)
@@ -321,7 +319,7 @@ def run_montecarlo(
                 config = stored_config(store) or config
 
     dtype = jnp.result_type(float)
-    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if linear_tail else None
+    tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if use_tails else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
     if controller is None:
@@ -417,18 +415,6 @@ def run_montecarlo(
         cat = {k: cat[k] for k in fields_of(config)}
     return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
                               recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
-
-
-def _real(field: str, value, what: str, unit: str) -> float:
-    """A positive, finite real number (not a bool, text or an array): a `ParameterError`
-    naming `field` and the rule (`what` must be a number > 0 `unit`) otherwise."""
-    x = value.item() if isinstance(value, (np.ndarray, np.generic, jax.Array)) and np.ndim(value) == 0 else value
-    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
-        shown = x if isinstance(x, (str, bool, np.bool_)) else None
-        raise ParameterError(field, f"{what}must be a number > 0 ({unit}), not {type(x).__name__}", shown)
-    if not (math.isfinite(x) and x > 0):
-        raise ParameterError(field, f"{what}must be > 0 ({unit})", value)
-    return float(x)
 
 
 def _check_disk(st, per_sample: int) -> None:

@@ -69,6 +69,13 @@ class Version(argparse.Action):
 # the physics are the library's, whose ParameterError reaches the same one-line error.
 
 
+#: The flags whose text is a current's distribution or variation, by the field the parsers
+#: (`remus_jax.cli._distributions`) name in their errors: a command's `FIELD_FLAGS`.
+DISTRIBUTION_FLAGS = {"current speed distribution": "--current-speed-dist",
+                      "current direction distribution": "--current-direction-dist",
+                      "current variation": "--current-variation"}
+
+
 def finite_float(text: str) -> float:
     try:
         x = float(text)
@@ -119,6 +126,19 @@ def at_least(minimum: int):
         return n
 
     parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def one_of(names: tuple[str, ...]):
+    """A word among `names` (the library's names of the values a flag picks), refused as
+    the command line is read (before JAX starts)."""
+
+    def parse(text: str) -> str:
+        if text not in names:
+            raise argparse.ArgumentTypeError(f"must be one of {', '.join(names)} (got {text!r})")
+        return text
+
+    parse.__name__ = f"one of {', '.join(names)}"
     return parse
 
 
