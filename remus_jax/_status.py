@@ -52,6 +52,8 @@ class Status(enum.IntEnum):
     closed = 15
     # the 6-DOF model (docs/sixdof.md, "The Euler singularity")
     euler_singular = 16
+    # the 6-DOF trim (docs/sixdof.md, "Trim")
+    planes_saturated = 17
 
     @classmethod
     def message(cls, code) -> str:
@@ -78,6 +80,7 @@ _MESSAGES = {
     Status.closed: "the branch came back to its first point (a closed branch)",
     Status.euler_singular: "the pitch came within 0.1 deg of +-90 deg, where the Euler angles are singular "
                            "(stopped there)",
+    Status.planes_saturated: "the trim needs a stern-plane angle beyond the planes' maximum deflection",
 }
 assert set(_MESSAGES) == set(Status)
 
