@@ -93,15 +93,26 @@ def straight_equilibrium(system: Vehicle | Model, thrust=None):
     return jnp.stack([model.U0, z, z], axis=-1)
 
 
+def hurwitz_terms(A):
+    """The Routh-Hurwitz terms (a2, a0, a2 a1 - a0) of the characteristic polynomial
+    s^3 + a2 s^2 + a1 s + a0 of 3x3 matrices `A` (..., 3, 3): a2 = -trace, a1 the sum of the
+    principal 2x2 minors, a0 = -det. Every eigenvalue has a negative real part exactly when
+    all three are > 0 (`hurwitz_stable`); a2 a1 - a0 changes sign where a complex pair
+    crosses the imaginary axis (a Hopf point). The one place the cubic's criteria are written."""
+    a2 = -jnp.trace(A, axis1=-2, axis2=-1)
+    a1 = (A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]) + (
+        A[..., 0, 0] * A[..., 2, 2] - A[..., 0, 2] * A[..., 2, 0]) + (
+        A[..., 1, 1] * A[..., 2, 2] - A[..., 1, 2] * A[..., 2, 1])
+    a0 = -jnp.linalg.det(A)
+    return a2, a0, a2 * a1 - a0
+
+
 def hurwitz_stable(A):
     """Whether every eigenvalue of the 3x3 matrix `A` has a negative real part: the
     Routh-Hurwitz conditions on its characteristic polynomial s^3 + a2 s^2 + a1 s + a0
-    (a2 > 0, a0 > 0, a2 a1 > a0), in closed form (no eigenvalue solver in a batch)."""
-    a2 = -jnp.trace(A)
-    a1 = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) + (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) + (
-        A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1])
-    a0 = -jnp.linalg.det(A)
-    return (a2 > 0) & (a0 > 0) & (a2 * a1 > a0)
+    (a2 > 0, a0 > 0, a2 a1 > a0; `hurwitz_terms`), in closed form (no eigenvalue solver in a batch)."""
+    a2, a0, hopf = hurwitz_terms(A)
+    return (a2 > 0) & (a0 > 0) & (hopf > 0)
 
 
 def jacobian(system: Vehicle | Model, thrust=None, nu=None, *, rudder=None):

@@ -20,10 +20,41 @@ from ._sixdof._field import (
 )
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, simulate6, straight_state
+from ._sixdof._stability import (
+    HEAVE_PITCH,
+    ROLL,
+    VERTICAL,
+    HopfPoint,
+    VerticalStability,
+    critical_plane_scale,
+    critical_speed_vs_scale,
+    hopf_speed,
+    jacobian6,
+    plane_eigenvalue_gradients,
+    scale_planes,
+    vertical_stability,
+)
+from ._sixdof._trim import MaxBuoyancy, Trim, max_buoyancy, trim
 from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
 
 __all__ = sorted([
     "COS_LIMIT",
+    "HEAVE_PITCH",
+    "HopfPoint",
+    "MaxBuoyancy",
+    "ROLL",
+    "Trim",
+    "VERTICAL",
+    "VerticalStability",
+    "critical_plane_scale",
+    "critical_speed_vs_scale",
+    "hopf_speed",
+    "jacobian6",
+    "max_buoyancy",
+    "plane_eigenvalue_gradients",
+    "scale_planes",
+    "trim",
+    "vertical_stability",
     "Current3D",
     "Model6",
     "N_STATES",

@@ -53,10 +53,11 @@ def eigenvalue_gradients(vehicle: Vehicle, thrust):
 _WHICH = ("arm", "area")  # the codes of `which` in the one compiled program of both
 
 
-def _scaled(vehicle, code, k):
-    """The vehicle with the arm (code 0) or the area (code 1) scaled by k; `code` traced, so
-    both scales are one program (the other factor is 1, exactly as if not given)."""
-    return scaled_rudder(vehicle, area_scale=jnp.where(code == 1, k, 1.0), arm_scale=jnp.where(code == 0, k, 1.0))
+def _scaled(vehicle, code, k, scale=scaled_rudder):
+    """The vehicle with the arm (code 0) or the area (code 1) of its rudders (or of the fin
+    pair `scale` scales: `scale(vehicle, area_scale, arm_scale)`) scaled by k; `code` traced,
+    so both scales are one program (the other factor is 1, exactly as if not given)."""
+    return scale(vehicle, area_scale=jnp.where(code == 1, k, 1.0), arm_scale=jnp.where(code == 0, k, 1.0))
 
 
 def _check_which(which):
@@ -64,18 +65,14 @@ def _check_which(which):
         raise ParameterError("which", 'must be "arm" or "area"', which)
 
 
-@eqx.filter_jit
-def _critical(vehicle, code, ks):
-    """G J - H I on the grid `ks`, the sign change nearest to the scale 1 and the crossing
-    in it by bisection: one compiled program for either scale (`code` traced). Returns
-    (found, exact, the grid point of the bracket, the bisection's root, its success)."""
-
-    def det(k):
-        return stability_criteria(_scaled(vehicle, code, k)).GJ_minus_HI
-
-    d = jax.vmap(det)(ks)
+def nearest_crossing(f, ks, centre=1.0):
+    """The sign change of the scalar function `f` on the grid `ks` nearest to `centre`, and
+    the crossing in it by bisection (traced: one compiled program). Returns (found, exact,
+    the grid point of the bracket, the bisection's root, its success); a NaN value of `f`
+    brackets nothing."""
+    d = jax.vmap(f)(ks)
     change = jnp.sign(d[:-1]) * jnp.sign(d[1:]) <= 0
-    i = jnp.argmin(jnp.where(change, jnp.abs(ks[:-1] - 1.0), jnp.inf))  # the first of the nearest, as np.argmin
+    i = jnp.argmin(jnp.where(change, jnp.abs(ks[:-1] - centre), jnp.inf))  # the first of the nearest, as np.argmin
     found, exact = jnp.any(change), d[i] == 0.0
     lower, upper = ks[i], ks[i + 1]
 
@@ -84,15 +81,28 @@ def _critical(vehicle, code, ks):
         # the function turned to rise across it: Bisection(flip=False) then takes the same
         # steps, without "detect"'s bracket check, an eqx.error_if host callback that keeps the
         # program out of JAX's persistent cache (compiled again in every process).
-        falls = det(lower) > det(upper)
+        falls = f(lower) > f(upper)
         solver = optx.Bisection(rtol=1e-14, atol=1e-14, flip=False)
-        sol = optx.root_find(lambda k, _: jnp.where(falls, -det(k), det(k)), solver, (lower + upper) / 2,
+        sol = optx.root_find(lambda k, _: jnp.where(falls, -f(k), f(k)), solver, (lower + upper) / 2,
                              options=dict(lower=lower, upper=upper), max_steps=200, throw=False)
         return sol.value, sol.result == optx.RESULTS.successful
 
     # Bisection needs a bracket: it runs only where there is one (and no grid point is the root).
     k, ok = jax.lax.cond(found & ~exact, bisect, lambda _: (lower, jnp.asarray(True)), None)
     return found, exact, lower, k, ok
+
+
+@eqx.filter_jit
+def _critical(vehicle, code, ks):
+    """G J - H I on the grid `ks`, the sign change nearest to the scale 1 and the crossing
+    in it by bisection (`nearest_crossing`): one compiled program for either scale (`code`
+    traced). Returns (found, exact, the grid point of the bracket, the bisection's root, its
+    success)."""
+
+    def det(k):
+        return stability_criteria(_scaled(vehicle, code, k)).GJ_minus_HI
+
+    return nearest_crossing(det, ks)
 
 
 def critical_scale(vehicle: Vehicle, which: str = "arm", *, bounds=(0.05, 8.0), n_grid: int = 2001):
