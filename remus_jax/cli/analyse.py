@@ -15,20 +15,73 @@ def add_parser(subparsers) -> None:
         "many starting points, and the steady turning circles (Eq. 17); with a current, how far each "
         "stable turning circle drifts per turn and the crab angle of a stable straight run.",
     )
+    six = p.add_argument_group("six degrees of freedom (docs/sixdof.md)")
+    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
+                     help="6: also the level trim and the vertical-plane stability of the 6-DOF model (the "
+                     "preset's 6-DOF parts, or a vehicle file with [vertical] and [planes]). Default 3.")
+    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    six.add_argument("--hold-speed", action="store_true",
+                     help="with --dof 6: trim at the horizontal speed U0 (the thrust solved) instead of at the "
+                     "fixed thrust T = -Xu|u| U0^2")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(run=run)
+
+
+def vehicle6(args, vehicle):
+    """The 6-DOF vehicle of --dof 6: the preset's 6-DOF version (with --neutral), or the
+    vehicle file's, which must have the [vertical] and [planes] tables; the rudder scaled
+    as the command's --area-scale and --arm-scale say."""
+    import equinox as eqx
+
+    import remus_jax as rj
+
+    if args.vehicle is None:
+        v = rj.preset(args.preset or "cfd", dof=6, neutral=args.neutral)
+    else:
+        v = vehicle  # (the file's vehicle, rudder already scaled)
+        if not v.six_dof:
+            raise rj.ParameterError("--vehicle", f"{args.vehicle}: --dof 6 needs the [vertical] table (and "
+                                    "[planes]); this is a 3-DOF vehicle file")
+        if args.neutral:
+            v = eqx.tree_at(lambda x: x.vertical.B, v, v.vertical.W)
+        return v
+    return _common.scaled(v, args)
+
+
+def six_dof(args, vehicle) -> dict:
+    """The "trim" and "vertical" blocks of --dof 6 (docs/sixdof.md, "Trim",
+    "Linearisation and vertical stability")."""
+    from remus_jax import sixdof
+    from remus_jax._results import complex_pairs
+
+    v = vehicle6(args, vehicle)
+    speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
+    st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
+    tr = st.trim.to_dict()
+    hopf = sixdof.hopf_speed(v, hold_speed=args.hold_speed)
+    return {
+        "trim": {k: tr[k] for k in ("stern_plane_deg", "pitch_deg", "thrust", "speed", "roll_deg")},
+        "vertical": {"eigenvalues": complex_pairs(st.vertical_eigenvalues), "critical_speed": hopf.speed,
+                     "stable": bool(st.stable)},
+    }
 
 
 def run(args) -> int:
     import remus_jax as rj
 
+    if args.dof != 6:
+        for flag, on in (("--neutral", args.neutral), ("--hold-speed", args.hold_speed)):
+            if on:
+                raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
     vehicle, label, thrust = _common.start(args)
+    extra = six_dof(args, vehicle) if args.dof == 6 else {}
     result = rj.analyse(vehicle, thrust, current=_common.current(args))
     out = _common.identity(args, label)
     out.update(result.to_dict())
     out["U0"] = _common.speed(args, vehicle, thrust)  # the speed asked for (1.5, not 1.4999999999999998)
     # The library's rudder block (area, arm, tail, aft_of_tail) with the command's factors.
     out["rudder"] = {"area_scale": args.area_scale, "arm_scale": args.arm_scale, **out.get("rudder", {})}
+    out.update(extra)
     if args.json:
         _common.emit_json(out)
     else:
@@ -85,4 +138,15 @@ def format_table(d: dict) -> str:
                  else f"{r['aft_of_tail']:.3f} m aft of the tail (on an extension)" if r["aft_of_tail"] > 0
                  else f"{-r['aft_of_tail']:.3f} m forward of the tail")
         lines.append(f"rudders at xfin = {r['arm']:.4f} m, {where} (tail at {r['tail']:.3f} m)")
+    if "trim" in d:
+        t, v = d["trim"], d["vertical"]
+        crit = "none in 0.1-3 m/s" if v["critical_speed"] is None else f"{v['critical_speed']:.6f} m/s"
+        lines += [
+            "",
+            f"6-DOF trim           stern planes {t['stern_plane_deg']:+.6f} deg, pitch {t['pitch_deg']:+.6f} deg, "
+            f"roll {t['roll_deg']:+.6f} deg",
+            f"                     thrust {t['thrust']:.6f} N, horizontal speed {t['speed']:.6f} m/s",
+            f"vertical eigenvalues {', '.join(_c(z) for z in v['eigenvalues'])}  (1/s; u, w, q, theta, z)",
+            f"heave-pitch stable   {'yes' if v['stable'] else 'no'}; loses stability at {crit}",
+        ]
     return "\n".join(lines)
