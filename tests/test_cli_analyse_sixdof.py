@@ -11,6 +11,8 @@ from helpers import assert_one_line_error, run_cli as run
 from helpers import strict_json
 from remus_jax import sixdof as s6
 
+import sixdof_reference as ref
+
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 
 
@@ -29,7 +31,7 @@ def test_analyse_dof6_json_adds_trim_and_vertical(capsys):
         assert trim[k] == st.trim.to_dict()[k]
     assert vertical["eigenvalues"] == [[float(z.real), float(z.imag)] for z in st.vertical_eigenvalues]
     assert vertical["stable"] is False
-    assert vertical["critical_speed"] == s6.hopf_speed(v).speed
+    assert vertical["critical_speed"] == s6.hopf_speed(v, sensitivities=False).speed
     assert round(vertical["critical_speed"], 6) == 0.587120
     # Without --dof 6 nothing changes: --dof 3 is today's output.
     rc, out, _ = run(capsys, "analyse", "--preset", "cfd", "--dof", "3", "--json")
@@ -53,4 +55,5 @@ def test_analyse_dof6_refusals(capsys):
     # (a first run also reports on stderr what it compiles: those progress lines are not the error)
     err = "".join(line for line in err.splitlines(True) if not line.startswith("remus-jax: compiling"))
     assert_one_line_error(rc, err, "vertical.B: no level trim at 0.5 m/s")
-    assert "the largest |B - W| they hold at 0.5 m/s is 1.604373 N" in err
+    held = ref.max_buoyancy(ref.params("cfd"), 0.5)["up"]  # the independent calculation: 1.604373 N
+    assert f"the largest |B - W| they hold at 0.5 m/s is {held:.6f} N" in err

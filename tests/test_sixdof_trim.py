@@ -99,6 +99,7 @@ def test_max_buoyancy_planes_and_fold_against_the_reference(v6):
     slow = s6.max_buoyancy(v6, 1.0)
     rs = ref.max_buoyancy(p, 1.0)
     assert slow.limit_up == rs["limit_up"] == "fold"
+    assert round(slow.up, 2) == 9.05
     np.testing.assert_allclose([slow.up, slow.down], [rs["up"], rs["down"]], rtol=1e-8)
 
 

@@ -214,10 +214,10 @@ def _margin(vehicle: Vehicle, U, hold: bool):
     return jnp.where(status == Status.success, heave_pitch_margin(J), jnp.nan)
 
 
-def _hopf(vehicle, speeds, zg, hold: bool):
-    """The Hopf speed on the grid `speeds` (the first loss of stability from its low end) and
-    its derivatives in the planes' area and arm scales and in zg (implicit function theorem
-    on the margin). Traced."""
+def _hopf(vehicle, speeds, zg, hold: bool, sensitivities: bool):
+    """The Hopf speed on the grid `speeds` (the first loss of stability from its low end) and,
+    with `sensitivities`, its derivatives in the planes' area and arm scales and in zg
+    (implicit function theorem on the margin; else NaN). Traced."""
     def m(U, a, k, z):
         v = eqx.tree_at(lambda v: v.vertical.zg, scaled_planes(vehicle, a, k), z)
         return _margin(v, U, hold)
@@ -225,14 +225,16 @@ def _hopf(vehicle, speeds, zg, hold: bool):
     one = jnp.ones_like(zg)
     found, exact, at, U, ok = nearest_crossing(lambda U: m(U, one, one, zg), speeds, centre=speeds[0])
     U = jnp.where(exact, at, U)
+    if not sensitivities:
+        return U, found & ok, jnp.full((3,), jnp.nan)
     g = jax.grad(m, argnums=(0, 1, 2, 3))(U, one, one, zg)
     sens = jnp.stack([-gi / g[0] for gi in g[1:]])
     return U, found & ok, sens
 
 
 @eqx.filter_jit
-def _hopf_program(vehicle, speeds, area, arm, hold: bool):
-    return _hopf(scaled_planes(vehicle, area, arm), speeds, vehicle.vertical.zg, hold)
+def _hopf_program(vehicle, speeds, area, arm, hold: bool, sensitivities: bool):
+    return _hopf(scaled_planes(vehicle, area, arm), speeds, vehicle.vertical.zg, hold, sensitivities)
 
 
 class HopfPoint(Record):
@@ -255,7 +257,8 @@ def _speeds(bounds, n_grid):
     return np.linspace(lo, hi, check_count("n_grid", n_grid, 3)).astype(jnp.result_type(float))
 
 
-def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_speed: bool = False) -> HopfPoint:
+def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_speed: bool = False,
+               sensitivities: bool = True) -> HopfPoint:
     """The speed at which the heave-pitch block at the level trim loses stability (a complex
     pair crosses the imaginary axis: the Hopf point; docs/sixdof.md, "Linearisation and
     vertical stability"): the first sign change of the Routh-Hurwitz margin on a grid of
@@ -264,7 +267,8 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
     needs a trim at every speed (W = B, or a small W - B).
 
     **Arguments:** `vehicle` a single 6-DOF vehicle; `bounds` the (lower, upper) speeds
-    (m/s); `n_grid` the grid's size (>= 3); `hold_speed` as `trim`.
+    (m/s); `n_grid` the grid's size (>= 3); `hold_speed` as `trim`; `sensitivities`
+    False leaves the derivatives out (None; a smaller program, compiled faster).
 
     **Returns:** a `HopfPoint`.
     """
@@ -272,9 +276,13 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
     check_single(vehicle, "hopf_speed")
     speeds = _speeds(bounds, n_grid)
     one = jnp.ones((), jnp.result_type(float))
-    U, ok, sens = _hopf_program(vehicle, jnp.asarray(speeds), one, one, bool(hold_speed))
+    if not isinstance(sensitivities, (bool, np.bool_)):
+        raise ParameterError("sensitivities", "must be True or False", sensitivities)
+    U, ok, sens = _hopf_program(vehicle, jnp.asarray(speeds), one, one, bool(hold_speed), bool(sensitivities))
     if not bool(ok):
         return HopfPoint(speed=None)
+    if not sensitivities:
+        return HopfPoint(speed=float(U))
     d = np.asarray(sens)
     return HopfPoint(speed=float(U), d_area=float(d[0]), d_arm=float(d[1]), d_zg=float(d[2]))
 
@@ -282,7 +290,8 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
 def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, bounds=(0.1, 3.0), n_grid: int = 30,
                             hold_speed: bool = False) -> np.ndarray:
     """`hopf_speed` of the vehicle with its stern planes scaled (`scale_planes`), for each
-    pair of scales (the one compiled program of `hopf_speed`, called per pair).
+    pair of scales (the one compiled program of `hopf_speed(..., sensitivities=False)`,
+    called per pair).
 
     **Arguments:** `vehicle` a single 6-DOF vehicle; `area_scales` (n,) factors on the
     planes' area; `arm_scales` (n,) factors on their arm (default 1); `bounds`, `n_grid`,
@@ -301,7 +310,8 @@ def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, b
     speeds, f64 = jnp.asarray(_speeds(bounds, n_grid)), jnp.result_type(float)
     out = []
     for ai, ki in zip(a, k):  # one compiled program (hopf_speed's), called per pair of scales
-        U, ok, _ = _hopf_program(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64), bool(hold_speed))
+        U, ok, _ = _hopf_program(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64), bool(hold_speed),
+                                 False)
         out.append(float(U) if bool(ok) else np.nan)
     return np.array(out)
 

@@ -58,7 +58,7 @@ def six_dof(args, vehicle) -> dict:
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
     st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
     tr = st.trim.to_dict()
-    hopf = sixdof.hopf_speed(v, hold_speed=args.hold_speed)
+    hopf = sixdof.hopf_speed(v, hold_speed=args.hold_speed, sensitivities=False)
     return {
         "trim": {k: tr[k] for k in ("stern_plane_deg", "pitch_deg", "thrust", "speed", "roll_deg")},
         "vertical": {"eigenvalues": complex_pairs(st.vertical_eigenvalues), "critical_speed": hopf.speed,
