@@ -42,6 +42,10 @@ def test_analyse_dof6_table(capsys):
     rc, out, _ = run(capsys, "analyse", "--preset", "cfd", "--dof", "6", "--neutral")
     assert rc == 0
     assert "6-DOF trim" in out and "heave-pitch stable   no; loses stability at 0.5871" in out
+    # With B = 306 N the planes cannot hold the buoyancy at low speed: no trims there, no Hopf point found.
+    rc, out, _ = run(capsys, "analyse", "--preset", "cfd", "--dof", "6", "--json")
+    assert rc == 0 and strict_json(out)["vertical"]["critical_speed"] is None
+    assert s6.hopf_speed(rj.preset("cfd", dof=6), sensitivities=False).speed is None
 
 
 def test_analyse_dof6_refusals(capsys):

@@ -140,7 +140,8 @@ def format_table(d: dict) -> str:
         lines.append(f"rudders at xfin = {r['arm']:.4f} m, {where} (tail at {r['tail']:.3f} m)")
     if "trim" in d:
         t, v = d["trim"], d["vertical"]
-        crit = "none in 0.1-3 m/s" if v["critical_speed"] is None else f"{v['critical_speed']:.6f} m/s"
+        crit = ("no speed found in 0.1-3 m/s (it needs a level trim at each speed; with B != W there is none at "
+                "low speed: try --neutral)" if v["critical_speed"] is None else f"{v['critical_speed']:.6f} m/s")
         lines += [
             "",
             f"6-DOF trim           stern planes {t['stern_plane_deg']:+.6f} deg, pitch {t['pitch_deg']:+.6f} deg, "
