@@ -20,27 +20,58 @@ from ._sixdof._field import (
 )
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, initial_state, simulate6
+from ._sixdof._stability import (
+    HEAVE_PITCH,
+    ROLL,
+    VERTICAL,
+    HopfPoint,
+    VerticalStability,
+    critical_plane_scale,
+    critical_speed_vs_scale,
+    hopf_speed,
+    jacobian6,
+    plane_eigenvalue_gradients,
+    scale_planes,
+    vertical_stability,
+)
+from ._sixdof._trim import MaxBuoyancy, Trim, max_buoyancy, trim
 from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
 
 __all__ = [
     "COS_LIMIT",
     "Current3D",
+    "HEAVE_PITCH",
+    "HopfPoint",
+    "MaxBuoyancy",
     "Model6",
     "N_STATES",
+    "ROLL",
     "Simulation6",
     "SixDofField",
+    "Trim",
+    "VERTICAL",
     "VERTICAL_FIELDS",
     "VERTICAL_HYDRO_FIELDS",
     "VERTICAL_INERTIA_FIELDS",
     "VerticalHull",
+    "VerticalStability",
     "accelerations",
     "compile_model6",
+    "critical_plane_scale",
+    "critical_speed_vs_scale",
     "forces",
+    "hopf_speed",
     "initial_state",
+    "jacobian6",
     "kinematics6",
     "lumped_coefficients",
     "mass_matrix",
     "matrix_forces",
+    "max_buoyancy",
+    "plane_eigenvalue_gradients",
     "rates6",
+    "scale_planes",
     "simulate6",
+    "trim",
+    "vertical_stability",
 ]
