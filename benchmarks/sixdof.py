@@ -1,8 +1,8 @@
 """Benchmark: a batch of 6-DOF turning circles (12 states, docs/sixdof.md) against a loop
 of scipy over the same model, with the 3-DOF batch of the same size beside it.
 
-    python benchmarks/sixdof.py [--devices D] [--n 10000] [--t1 10] [--rudder-deg 13.6] [--compare-n 1000]
-                                [--scipy-n 20] [--check-n 5] [--repeat 3] [--simulate6]
+    python benchmarks/sixdof.py [--devices D] [--n 10000] [--t1 10] [--rudder-deg 13.6] [--chunk 1024]
+                                [--compare-n 1000] [--scipy-n 20] [--check-n 5] [--repeat 3] [--simulate6]
 
 The batch: `--n` runs of the CFD preset's 6-DOF vehicle (`preset("cfd", dof=6)`, thrust
 -X_uu U0^2 for 1.5 m/s) with the rudder held at `--rudder-deg` (its maximum deflection)
@@ -14,7 +14,8 @@ with the range of heading changes of the batch).
 
 (a) The package's `Lanes` (rtol `--rtol`, atol rtol/100), the batch split across the
 `--devices` CPU devices (default: one per core) as remus_jax splits its own batches
-(`remus_jax._sharding.device_map`, one share a device): each share through the lanes
+(`remus_jax._sharding.device_map`: equal chunks of at most `--chunk` runs, as many
+a device, each device integrating its chunks one after another): each chunk through the lanes
 loop of the `SixDofField` (`lanes_final`, which is what `Lanes.solve` runs, asked to
 return its step counter too). (b) The 3-DOF batch of the same size (`preset("cfd")`,
 the same starts' u, v, r, the same rudder and horizon) through `Lanes` split the same
@@ -102,13 +103,16 @@ def _solve_share(consts, item, *, method, t1):
     return sol.final, sol.status, jnp.full(sol.status.shape, -1, jnp.int32)
 
 
-def split_solver(method, field, y0, t1, bound, devices):
-    """`run()` -> (final, status, steps) of the batch `y0` split across `devices` (one
-    share each, padded with copies of the last state), as remus_jax splits its batches."""
+def split_solver(method, field, y0, t1, bound, devices, chunk):
+    """`run()` -> (final, status, steps) of the batch `y0` split across `devices` as
+    remus_jax splits its batches: into equal chunks of at most `chunk` runs (padded with
+    copies of the last state), as many a device, each device integrating its chunks one
+    after another."""
     k = len(devices)
     n = y0.shape[0]
-    size = -(-n // (8 * k)) * 8
-    padded = np.concatenate([y0, np.repeat(y0[-1:], k * size - n, axis=0)]).reshape(k, size, y0.shape[1])
+    items = -(-max(-(-n // chunk), 1) // k) * k
+    size = -(-n // (8 * items)) * 8
+    padded = np.concatenate([y0, np.repeat(y0[-1:], items * size - n, axis=0)]).reshape(items, size, y0.shape[1])
     solve, mesh = device_map(functools.partial(_solve_share, method=method, t1=float(t1)), tuple(devices))
     consts = put((field, jnp.asarray(bound)), mesh, split=False)
     batch = put(padded, mesh, split=True)
@@ -147,6 +151,8 @@ def main(argv=None):
     ap.add_argument("--n", type=int, default=10_000, help="runs in the batch")
     ap.add_argument("--t1", type=float, default=10.0, help="horizon (s)")
     ap.add_argument("--rudder-deg", type=float, default=13.6, help="rudder angle (deg)")
+    ap.add_argument("--chunk", type=int, default=1024,
+                    help="most runs a chunk (the batch is split into equal chunks, as many a device)")
     ap.add_argument("--rtol", type=float, default=1e-8)
     ap.add_argument("--scipy-n", type=int, default=20, help="runs of the batch in the scipy loop")
     ap.add_argument("--scipy-repeat", type=int, default=1, help="timed passes of the scipy loop")
@@ -188,9 +194,10 @@ def main(argv=None):
 
     # (a) the 6-DOF batch through the package's Lanes, split across the devices
     lanes = rj.Lanes(rtol=rtol, atol=atol)
-    finals["lanes"] = record("sixdof_lanes", split_solver(lanes, field6, y0, t1, bound, devs), D)
+    split = functools.partial(split_solver, t1=t1, bound=bound, devices=devs, chunk=args.chunk)
+    finals["lanes"] = record("sixdof_lanes", split(lanes, field6, y0), D)
     # (b) the 3-DOF batch, the same way
-    final3, status3, steps3 = record("threedof_lanes", split_solver(lanes, field3, y0_3, t1, bound, devs), D)
+    final3, status3, steps3 = record("threedof_lanes", split(lanes, field3, y0_3), D)
     steps6 = int(np.sum(finals["lanes"][2], dtype=np.int64))
     steps3 = int(np.sum(steps3, dtype=np.int64))
     # Vmap and OneSystem beside Lanes on the first --compare-n runs, the same devices
@@ -198,9 +205,9 @@ def main(argv=None):
     compared = {}
     if m:
         sub = y0[:m]
-        compared["lanes"] = split_solver(lanes, field6, sub, t1, bound, devs)
-        compared["vmap"] = split_solver(rj.Vmap(rtol=rtol, atol=atol), field6, sub, t1, bound, devs)
-        compared["one_system"] = split_solver(rj.OneSystem(rtol=rtol, atol=atol), field6, sub, t1, bound, devs)
+        compared["lanes"] = split(lanes, field6, sub)
+        compared["vmap"] = split(rj.Vmap(rtol=rtol, atol=atol), field6, sub)
+        compared["one_system"] = split(rj.OneSystem(rtol=rtol, atol=atol), field6, sub)
         for key, run in compared.items():
             finals[f"{key}_{m}"] = record(f"sixdof_{key}_{m}", run, D, items=m)
     if args.simulate6:
@@ -288,7 +295,8 @@ def main(argv=None):
     meta = metadata()
     meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then
     doc = payload("sixdof", sizes={"n": n, "t1": t1, "rudder_deg": args.rudder_deg, "rtol": rtol, "atol": atol,
-                                   "compare_n": m, "scipy_n": int(picks.size), "check_n": int(check.size),
+                                   "chunk": args.chunk, "compare_n": m, "scipy_n": int(picks.size),
+                                   "check_n": int(check.size),
                                    "scipy_repeat": args.scipy_repeat, "repeat": k,
                                    "devices": D}, timings=timings, results=results, meta=meta)
     emit("sixdof", doc, args, log)
