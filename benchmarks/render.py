@@ -399,6 +399,70 @@ def block_codesign(docs) -> str:
     return f"{caption(d)}\n\n{main}\n\n{facts}"
 
 
+def _sixdof_rows(d):
+    """(timing name, label, error key) of the 6-DOF benchmark's table, those in the file."""
+    m = d["sizes"]["compare_n"]
+    rows = [("sixdof_lanes", "remus_jax `Lanes`, 6-DOF (`SixDofField`), the batch split across the devices", "lanes"),
+            ("threedof_lanes", "remus_jax `Lanes`, 3-DOF (Eq. 11), the same batch's u, v, r, split the same way",
+             None)]
+    for key, label in (("lanes", "`Lanes`"), ("vmap", "`Vmap`"), ("one_system", "`OneSystem`")):
+        rows.append((f"sixdof_{key}_{m}", f"remus_jax {label}, 6-DOF, the first {m:,} runs", f"{key}_{m}"))
+    rows += [("sixdof_simulate6_1_device", "remus_jax `simulate6` (`Lanes`), 6-DOF, one device", "simulate6"),
+             ("scipy_loop", "scipy `solve_ivp` RK45 loop on tests/sixdof_reference.py's `rhs`, one process",
+              "scipy_loop")]
+    return [r for r in rows if r[0] in d["timings"]]
+
+
+SIXDOF_RATIOS = {
+    "sixdof_lanes_vs_scipy_loop": "6-DOF `Lanes` on {D} devices / scipy loop in one process ({D} cores against one)",
+    "sixdof_lanes_{m}_vs_vmap_{m}": "6-DOF `Lanes` / `Vmap` ({m:,} runs, same devices)",
+    "sixdof_lanes_{m}_vs_one_system_{m}": "6-DOF `Lanes` / `OneSystem` ({m:,} runs, same devices)",
+    "sixdof_simulate6_1_device_vs_scipy_loop": "`simulate6` on one device / scipy loop in one process",
+    "sixdof_lanes_vs_threedof_lanes": "6-DOF / 3-DOF runs per second (`Lanes`, same devices)",
+    "sixdof_lane_steps_vs_threedof": "6-DOF / 3-DOF lane-steps per second per core",
+}
+
+
+def block_sixdof(docs) -> str:
+    d = _doc(docs, "sixdof")
+    s, r = d["sizes"], d["results"]
+    errs = r["agreement"]["errors"]
+    rows = []
+    for name, label, ekey in _sixdof_rows(d):
+        t = d["timings"][name]
+        if name == "scipy_loop":
+            label += f" ({t['items']} runs)"
+        first = secs(t["first_call_s"]) if "first_call_s" in t else ""
+        each = secs_range(t["median_s"] / t["items"], t["min_s"] / t["items"], t["max_s"] / t["items"])
+        e = f"{errs[ekey]['max_err_over_tolerance']:.3g}" if ekey in errs else ""
+        rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), each, first, e])
+    main = table(["method", "devices", "runs a call", "runs/s", "time a run", "first call",
+                  "largest error / (atol + rtol abs(y))"], rows)
+    n = s["n"]
+    steps = table(["model", "lane-steps a run (mean)", "lane-steps/s per core"],
+                  [[f"{dof}, {n:,} runs on {timing(d, key)['devices']} devices", f"{r['lane_steps'][short] / n:.0f}",
+                    per_s(r["lane_steps_per_s_per_core"][key])]
+                   for dof, key, short in (("6-DOF", "sixdof_lanes", "sixdof"), ("3-DOF", "threedof_lanes", "threedof"))])
+    fmt = {"D": s["devices"], "m": s["compare_n"]}
+    ratios = table(["ratio of median rates", ""],
+                   [[label.format(**fmt), times(r["ratios"][key.format(**fmt)])] for key, label in SIXDOF_RATIOS.items()
+                    if key.format(**fmt) in r["ratios"]])
+    a, sc = r["agreement"], r["scipy"]
+    statuses = ", ".join(f"{k} {v:,}" for k, v in r["status_counts"].items())
+    lo, hi = r["heading_change_deg_range"]
+    load = d["meta"].get("load_average_at_start")
+    facts = (f"Rudder {s['rudder_deg']:g} deg for {_size(s['t1'])} s: the nominal run turns 180 deg at "
+             f"{r['nominal_time_to_180_deg_s']:.2f} s (tight scipy reference); the batch's heading changes "
+             f"{lo:.0f} to {hi:.0f} deg; 6-DOF statuses: {statuses}; 3-DOF runs that did not finish: "
+             f"{r['threedof_failed']}. Final states against {a['reference']}: "
+             f"{'agree' if a['agree'] else '**do not agree**'} (every component within {a['factor']:g} (atol + rtol "
+             f"abs(y)); the largest ratio in the table's last column). The scipy loop: {sc['rhs_calls_per_run']:.0f} "
+             f"`rhs` calls a run at {sc['rhs_call_us']:.0f} µs each."
+             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}, on "
+                f"{d['meta']['cpu_count']} cores: a loaded machine, every rate here is low." if load else ""))
+    return f"{caption(d)}\n\n{main}\n\n{steps}\n\n{ratios}\n\n{facts}"
+
+
 # Issue 21's latency goals, as ratios to the floor: (warm, cold); None where none is set.
 LATENCY_GOALS = {"analyse": (1.5, 2.0), "design": (2.0, 4.0), "manoeuvre": (3.0, 10.0), "reproduce": (None, 50.0)}
 
@@ -439,6 +503,7 @@ BLOCKS = {
     "spiral": block_spiral,
     "manoeuvre": block_manoeuvre,
     "codesign": block_codesign,
+    "sixdof": block_sixdof,
 }
 
 # ---------------------------------------------------------------------------- inline
@@ -461,6 +526,7 @@ SOURCE_SIZES = {
     "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
     "codesign": lambda s: f"{s['n']:,} sampled currents over {_size(s['t1'])} s",
+    "sixdof": lambda s: f"{s['n']:,} 6-DOF turning circles over {_size(s['t1'])} s",
 }
 
 
@@ -594,6 +660,9 @@ INLINE = {
         f"{secs(timing(_doc(docs, 'codesign'), 'value_and_grad')['median_s'])} for "
         f"{timing(_doc(docs, 'codesign'), 'value_and_grad')['items']:,} sampled currents"),
     "codesign.source": lambda docs: _source(docs, "codesign"),
+    "sixdof.vs_scipy": lambda docs: _ratio(docs, "sixdof", "sixdof_lanes_vs_scipy_loop"),
+    "sixdof.lane_steps_vs_threedof": lambda docs: _ratio(docs, "sixdof", "sixdof_lane_steps_vs_threedof"),
+    "sixdof.source": lambda docs: _source(docs, "sixdof"),
 }
 
 # ---------------------------------------------------------------------------- driver
