@@ -423,6 +423,16 @@ SIXDOF_RATIOS = {
 }
 
 
+# Issue 22's goal for the 6-DOF batch against the scipy loop (median rates).
+SIXDOF_TARGET_VS_SCIPY = 500.0
+
+
+def _sixdof_goal(docs) -> str:
+    """The goal, met or not in the file (so that the verdict cannot go stale)."""
+    r = _doc(docs, "sixdof")["results"]["ratios"]["sixdof_lanes_vs_scipy_loop"]
+    return f"{times(SIXDOF_TARGET_VS_SCIPY)}: {'met' if r >= SIXDOF_TARGET_VS_SCIPY else 'not met'} ({times(r)})"
+
+
 def block_sixdof(docs) -> str:
     d = _doc(docs, "sixdof")
     s, r = d["sizes"], d["results"]
@@ -661,6 +671,7 @@ INLINE = {
         f"{timing(_doc(docs, 'codesign'), 'value_and_grad')['items']:,} sampled currents"),
     "codesign.source": lambda docs: _source(docs, "codesign"),
     "sixdof.vs_scipy": lambda docs: _ratio(docs, "sixdof", "sixdof_lanes_vs_scipy_loop"),
+    "sixdof.goal": _sixdof_goal,
     "sixdof.lane_steps_vs_threedof": lambda docs: _ratio(docs, "sixdof", "sixdof_lane_steps_vs_threedof"),
     "sixdof.source": lambda docs: _source(docs, "sixdof"),
 }

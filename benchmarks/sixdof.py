@@ -281,8 +281,8 @@ def main(argv=None):
         "lane_steps": {"sixdof": steps6, "threedof": steps3},
         "lane_steps_per_s_per_core": lane_rate,
         "agreement": {
-            "reference": f"scipy DOP853 rtol = atol = 1e-12 on the model of tests/sixdof_reference.py, "
-                         f"{check.size} runs of the scipy loop's",
+            "reference": f"scipy DOP853 rtol = atol = 1e-12 on the model of tests/sixdof_reference.py, the first "
+                         f"{check.size} runs of the scipy loop",
             "errors": errors, "factor": AGREE_FACTOR, "agree": bool(agree)},
         "scipy": {"rhs": "tests/sixdof_reference.py rhs (numpy, numpy.linalg.solve of the mass matrix each call)",
                   "method": "RK45", "rhs_calls_per_run": nfev / picks.size, "rhs_call_us": rhs_us,
