@@ -469,8 +469,17 @@ def block_sixdof(docs) -> str:
              f"abs(y)); the largest ratio in the table's last column). The scipy loop: {sc['rhs_calls_per_run']:.0f} "
              f"`rhs` calls a run at {sc['rhs_call_us']:.0f} µs each."
              + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}, on "
-                f"{d['meta']['cpu_count']} cores: a loaded machine, every rate here is low." if load else ""))
+                f"{d['meta']['cpu_count']} cores: a loaded machine, every rate here is low." if load else "")
+             + _sixdof_loads(r))
     return f"{caption(d)}\n\n{main}\n\n{steps}\n\n{ratios}\n\n{facts}"
+
+
+def _sixdof_loads(r) -> str:
+    loads = r.get("load_average_1_min_at_each_timing")
+    if not loads:
+        return ""
+    each = ", ".join(f"{k} {v:g}" for k, v in loads.items())
+    return f" The 1-minute load average as each timing started: {each}."
 
 
 # Issue 21's latency goals, as ratios to the floor: (warm, cold); None where none is set.

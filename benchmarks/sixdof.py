@@ -183,9 +183,10 @@ def main(argv=None):
     bound = 100.0 * U0
     field6 = s6.SixDofField(model6, rj.CalmWater(), dr)
     field3 = ModelField(model3, rj.CalmWater(), dr)
-    timings, finals = {}, {}
+    timings, finals, loads = {}, {}, {}
 
     def record(name, fn, devices, items=n):
+        loads[name] = round(os.getloadavg()[0], 2)  # the machine is shared: its load as each timing starts
         out, timings[name] = repeat_timing(fn, k, items=items, devices=devices)
         t = timings[name]
         log(f"{name} on {devices} device(s): median {t['median_s']:.2f} s, {t['per_s']['median']:.0f} runs/s "
@@ -229,6 +230,7 @@ def main(argv=None):
     span = m or n
     picks = np.unique(np.linspace(0, span - 1, min(args.scipy_n, span)).round().astype(int))
     walls, nfev = [], 0
+    loads["scipy_loop"] = round(os.getloadavg()[0], 2)
     for i in range(args.scipy_repeat):
         log(f"scipy loop, pass {i + 1} of {args.scipy_repeat}: {picks.size} runs ...")
         t0 = time.perf_counter()
@@ -291,6 +293,7 @@ def main(argv=None):
         "heading_change_deg_range": [float(np.degrees(heading.min())), float(np.degrees(heading.max()))],
         "status_counts": {rj.Status(int(s)).name: int(c) for s, c in zip(*np.unique(status6, return_counts=True))},
         "threedof_failed": int(np.sum(status3 != rj.Status.success)),
+        "load_average_1_min_at_each_timing": loads,
     }
     meta = metadata()
     meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then
