@@ -18,6 +18,7 @@ from ._sixdof._field import (
     matrix_forces,
     rates6,
 )
+from ._sixdof._manoeuvre import SternPlaneStep, TurningCircle6, along_across, stern_plane_step, turning_circle6
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, simulate6, straight_state
 from ._sixdof._stability import (
@@ -39,6 +40,11 @@ from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_F
 
 __all__ = sorted([
     "COS_LIMIT",
+    "SternPlaneStep",
+    "TurningCircle6",
+    "along_across",
+    "stern_plane_step",
+    "turning_circle6",
     "HEAVE_PITCH",
     "HopfPoint",
     "MaxBuoyancy",

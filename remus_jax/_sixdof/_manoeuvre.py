@@ -1,0 +1,283 @@
+"""3-D manoeuvres of the 6-DOF model (docs/sixdof.md, "3-D manoeuvres"), each from the
+level trim (`trim`: straight running with the propeller torque's roll offset) unless
+told otherwise: the turning circle with its roll and depth change (`turning_circle6`,
+heading measured by the Euler angle psi, the 3-DOF definitions of advance, transfer and
+tactical diameter: docs/manoeuvres.md, "Turning circle") and the open-loop stern-plane
+step (`stern_plane_step`)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._errors import ParameterError
+from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
+from .._misc import pad_to_multiple
+from .._results import Result, result_field
+from .._status import Status
+from .._validate import as_states, batch_shape, check_deflection, check_scalar, number_array
+from .._vehicle import Vehicle
+from ._field import COS_LIMIT, SixDofField
+from ._model import compile_model6
+from ._simulate import simulate6
+from ._trim import trim
+
+__all__ = ["TurningCircle6", "turning_circle6", "SternPlaneStep", "stern_plane_step", "along_across"]
+
+#: Component indices of the 12-state vector used here (x_N, y_E, z_D, phi, theta, psi).
+_X, _Y, _Z, _PHI, _THETA, _PSI = 6, 7, 8, 9, 10, 11
+
+
+def along_across(x, y, x0, y0, psi0):
+    """The distances along and across the original heading `psi0` (rad) from (`x0`, `y0`)
+    to the earth positions (`x`, `y`) (m): advance and transfer at 90 deg of heading
+    change, the tactical diameter (the size across) at 180 deg (docs/manoeuvres.md,
+    "Turning circle"; at psi0 = 0 from the origin: x and |y|).
+
+    **Arguments:** positions and the start's position and heading (arrays, broadcast).
+
+    **Returns:** `(along, |across|)`.
+    """
+    dx, dy = x - x0, y - y0
+    return dx * np.cos(psi0) + dy * np.sin(psi0), np.abs(-dx * np.sin(psi0) + dy * np.cos(psi0))
+
+
+class _LaneField(eqx.Module):
+    """`SixDofField` with the model and the fin angles of each lane in `args` (gathered with
+    the lanes): `args = (model, rudder, planes, psi0, target)`."""
+
+    def __call__(self, t, y, args):
+        model, dr, ds = args[:3]
+        return SixDofField(model, rudder=dr, planes=ds)(t, y)
+
+
+def _heading_event(t, y, args):
+    """The heading change |psi - psi0| reaching the lane's target (rad)."""
+    return jnp.abs(y[_PSI] - args[3]) - args[4]
+
+
+@eqx.filter_jit
+def _to_heading(method: AbstractBatchMethod, y0, t1, args, bound):
+    """Each lane from `y0` until its heading change reaches its target (or `t1`): the state
+    there, its time and status (`not_reached` where the target was not reached by `t1`,
+    `euler_singular` where the pitch came within 0.1 deg of +-90 deg)."""
+    sol = method.solve(_LaneField(), y0, 0.0, t1, args, event=_heading_event, bound=bound)
+    singular = jnp.cos(sol.final[:, _THETA]) < COS_LIMIT
+    ok = sol.status == Status.success
+    status = jnp.where(ok & singular, Status.euler_singular,
+                       jnp.where(ok & jnp.isnan(sol.t_event), Status.not_reached, sol.status))
+    return sol.final, sol.t_event, status.astype(jnp.int32)
+
+
+class TurningCircle6(Result):
+    """6-DOF turning circles (`turning_circle6`; docs/sixdof.md, "3-D manoeuvres"): one
+    item or a batch of shape (n_vehicles, n_rudders) (or either alone, by what was given),
+    every field an array of that shape (numpy).
+
+    **Arguments** (its fields): `rudder` (rad) the rudder angle stepped to at t = 0;
+    `stern_plane` (rad) the stern-plane angle held (the trim's, or as given); `advance` and `transfer`
+    (m) the distances along and across the original heading when the heading change
+    (the Euler angle psi) reaches 90 deg, `tactical_diameter` (m) the distance across it
+    at 180 deg (the 3-DOF definitions, `along_across`); `roll` (rad) the roll at 180 deg
+    (the turn's steady heel by then); `depth_change` (m) z_D at 180 deg less at the start
+    (positive: deeper); `time_90`, `time_180` (s); `length` L (m); `status` a
+    `remus_jax.Status` code (`not_reached` where 180 deg was not reached within the time
+    allowed; a 90-deg number is kept where that one was reached, the others are NaN).
+    `to_dict()` writes `rudder_deg`, `stern_plane_deg`, `advance`, `transfer`,
+    `tactical_diameter`, `roll_deg`, `depth_change`, `time_90`, `time_180`, `length`,
+    `status`.
+    """
+
+    rudder: Any = result_field(("rudder_deg", "deg"))
+    stern_plane: Any = result_field(("stern_plane_deg", "deg"))
+    advance: Any
+    transfer: Any
+    tactical_diameter: Any
+    roll: Any = result_field(("roll_deg", "deg"))
+    depth_change: Any
+    time_90: Any
+    time_180: Any
+    length: Any
+    status: Any = result_field(status=True)
+
+    @property
+    def ok(self):
+        """Whether each item's status is `success`."""
+        return self.status == Status.success
+
+
+def _check_lanes(method) -> Lanes:
+    method = check_method(Lanes() if method is None else method)
+    if not (method.supports_events and method.supports_own_t1):
+        raise ParameterError("method", "the 6-DOF manoeuvres locate their events on the lanes integrator: give "
+                             "remus_jax.Lanes(rtol, atol, max_steps)", type(method).__name__)
+    if not getattr(method, "compaction", True):
+        raise ParameterError("method.compaction", "manoeuvres always compact their lanes (each ends at its own "
+                             "event); leave it True", method.compaction)
+    return method
+
+
+def _rudders(rudder, vehicle) -> np.ndarray:
+    """The turning circle's rudder angles (rad): a number or a 1-D array, finite, nonzero,
+    within the rudders' maximum deflection."""
+    number_array("rudder", rudder)
+    a = np.asarray(rudder, dtype=float)
+    if a.ndim > 1 or a.size < 1 or not np.all(np.isfinite(a)):
+        raise ParameterError("rudder", "must be a finite rudder angle in rad or a 1-D array of them",
+                             a.tolist())
+    check_deflection(a, vehicle, "rudder", "rudder")
+    if np.any(a == 0):
+        raise ParameterError("rudder", "must be nonzero (a rudder angle of 0 gives no turn)", 0.0)
+    return a
+
+
+def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, start=None, planes=None,
+                    method: AbstractBatchMethod | None = None, max_time=None) -> TurningCircle6:
+    """6-DOF turning circles of one vehicle or a batch, at one rudder angle or several, in
+    one compiled program per heading target (docs/sixdof.md, "3-D manoeuvres").
+
+    Each item starts from the level trim at the speed (`trim`: straight running at
+    constant depth with the propeller torque's roll offset, the stern planes and rudders
+    at their trim angles), at the origin with psi = 0, or from `start`; at t = 0 the
+    rudder steps to its angle, the stern planes stay at the trim's (or at `planes`). The heading change
+    |psi - psi0| (the Euler angle, continuous, not wrapped) is followed to 90 and then 180
+    deg, each located on the integrator's dense output (an event of `remus_jax.Lanes`).
+
+    **Arguments:**
+
+    - `vehicle`: one 6-DOF vehicle (`preset(name, dof=6)`) or a batch with one leading axis.
+    - `rudder`: the rudder angle (rad), a number or a 1-D array, nonzero, within the
+      rudders' maximum deflection (positive turns to port). Default: the maximum
+      deflection (the smallest of a batch's).
+    - `thrust`, `speed`: as `trim` (at most one; neither: U = 1.5 m/s, T = -Xu|u| U^2).
+    - `start`: None (the trim) or a (12,) state (velocities relative to the water) to start
+      every item from.
+    - `planes`: the stern-plane angle held (rad, within the planes' maximum deflection);
+      default the trim's. With both `start` and `planes` given no trim is computed.
+    - `method`: a `remus_jax.Lanes` (its tolerances and step budget; default `Lanes()`).
+    - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
+
+    **Returns:** a `TurningCircle6` of shape (n_vehicles, n_rudders) (the vehicle's batch
+    axis, none for one vehicle; the rudder's, none for one angle), a status per item. A
+    trim that does not exist is `trim`'s `ParameterError` for one vehicle, and the item's
+    status (`planes_saturated`, `not_converged`) in a batch.
+    """
+    if not isinstance(vehicle, Vehicle):
+        raise ParameterError("vehicle", "turning_circle6 takes a remus_jax.Vehicle", type(vehicle).__name__)
+    method = _check_lanes(method)
+    shape_v = batch_shape(vehicle)
+    if len(shape_v) > 1:
+        raise ParameterError("vehicle", "must be one vehicle or a batch with one leading axis", shape_v)
+    model = compile_model6(vehicle, thrust, speed=speed)
+    rudder = float(np.min(np.asarray(vehicle.rudder.max_deflection))) if rudder is None else rudder
+    rudders = _rudders(rudder, vehicle)
+    if planes is not None:
+        planes = check_deflection(check_scalar("planes", planes, "must be a finite stern-plane angle (rad)"),
+                                  vehicle, "planes", "planes")
+    nv = shape_v[0] if shape_v else 1
+    nr = rudders.size
+    idx = np.repeat(np.arange(nv), nr)
+    n = idx.size
+    per = lambda a: np.broadcast_to(np.asarray(a), (nv,) + np.shape(a)[len(shape_v):])[idx]  # noqa: E731
+    lanes_model = jax.tree.map(per, model)
+    if start is None or planes is None:
+        tr = trim(vehicle, speed, thrust=thrust)
+        y0, ds, trim_status = per(tr.state), per(tr.stern_plane), per(tr.status)
+    else:  # nothing taken from the trim
+        trim_status = np.full(n, Status.success)
+    if start is not None:
+        y0 = np.broadcast_to(as_states(start, "start", (12,)), (n, 12)).copy()
+    if planes is not None:
+        ds = np.full(n, planes)
+    dr = np.tile(rudders, nv)
+    U0 = per(model.U0)
+    length = per(model.length)
+    t1 = (400.0 * length / U0) if max_time is None else np.full(n, check_scalar(
+        "max_time", max_time, "must be > 0 (s)", lambda v: v > 0))
+    bound = 100.0 * float(np.max(U0))
+    psi0 = y0[:, _PSI]
+    dtype = jnp.result_type(float)
+    f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
+    # The lanes padded to the method's multiple (nearby batch sizes share one program).
+    pad = lambda a: f(pad_to_multiple(np.asarray(a), method.batch_multiple))  # noqa: E731
+    args = (jax.tree.map(pad, lanes_model), pad(dr), pad(ds), pad(psi0), pad(np.full(n, math.pi / 2)))
+    y90, t90, s90 = (np.asarray(a)[:n] for a in _to_heading(method, pad(y0), pad(t1), args, f(bound)))
+    args = args[:4] + (pad(np.full(n, math.pi)),)
+    y180, t180, s180 = (np.asarray(a)[:n] for a in _to_heading(method, pad(y90), pad(t1), args, f(bound)))
+    status = np.where(trim_status != Status.success, trim_status, np.where(s90 != Status.success, s90, s180))
+    ok90 = (trim_status == Status.success) & (s90 == Status.success)
+    ok = status == Status.success
+    advance, transfer = along_across(y90[:, _X], y90[:, _Y], y0[:, _X], y0[:, _Y], psi0)
+    _, tactical = along_across(y180[:, _X], y180[:, _Y], y0[:, _X], y0[:, _Y], psi0)
+    shape = shape_v + np.shape(rudder)
+    r = lambda a, good=ok: np.where(good, a, np.nan).reshape(shape)[()]  # noqa: E731
+    return TurningCircle6(
+        rudder=dr.reshape(shape)[()], stern_plane=ds.reshape(shape)[()], advance=r(advance, ok90),
+        transfer=r(transfer, ok90), tactical_diameter=r(tactical), roll=r(y180[:, _PHI]),
+        depth_change=r(y180[:, _Z] - y0[:, _Z]), time_90=r(t90, ok90), time_180=r(t90 + t180),
+        length=length.reshape(shape)[()], status=status.astype(int).reshape(shape)[()])
+
+
+class SternPlaneStep(Result):
+    """An open-loop stern-plane step from the trim (`stern_plane_step`; docs/sixdof.md,
+    "3-D manoeuvres"), one vehicle.
+
+    **Arguments** (its fields, numpy): `stern_plane` (rad) the stern-plane angle during
+    the step (the trim's plus the step); `ts` (m,) the save times (s); `pitch`, `roll`
+    (m,) theta and phi there (rad) and `depth` (m,) z_D there (m, positive down), held
+    where the run stopped; `max_pitch` (rad) the largest |theta| at the save times (its
+    sign kept); `status` a `remus_jax.Status` code (`euler_singular` where the pitch came
+    within 0.1 deg of +-90 deg). `to_dict()` writes `stern_plane_deg`, `ts`, `pitch_deg`,
+    `depth`, `roll_deg`, `max_pitch_deg`, `status`.
+    """
+
+    stern_plane: Any = result_field(("stern_plane_deg", "deg"))
+    ts: Any
+    pitch: Any = result_field(("pitch_deg", "deg"))
+    depth: Any
+    roll: Any = result_field(("roll_deg", "deg"))
+    max_pitch: Any = result_field(("max_pitch_deg", "deg"))
+    status: Any = result_field(status=True)
+
+    @property
+    def ok(self):
+        """Whether the step's status is `success`."""
+        return self.status == Status.success
+
+
+def stern_plane_step(vehicle: Vehicle, angle=math.radians(-5.0), duration=10.0, *, thrust=None, speed=None,
+                     ts=None, method: AbstractBatchMethod | str | None = None) -> SternPlaneStep:
+    """The open-loop stern-plane step (docs/sixdof.md, "3-D manoeuvres"): from the level
+    trim (`trim`) the stern planes step by `angle` at t = 0 (to the trim's angle plus
+    `angle`), the rudders stay at the trim's; the pitch, depth and roll are reported up to
+    `duration`. The model is open-loop unstable in pitch at cruise speed: a -5 deg step
+    (nose up) pitches the vehicle up by tens of degrees within seconds; past theta near
+    +-90 deg the run stops (`euler_singular`, docs/sixdof.md, "The Euler singularity").
+
+    **Arguments:** `vehicle` one 6-DOF vehicle; `angle` the step (rad, nonzero; default
+    -5 deg; the planes' angle must stay within their maximum deflection); `duration` (s,
+    > 0, default 10); `thrust`, `speed` as `trim`; `ts` the save times (default 101 from
+    0 to `duration`); `method` as `simulate6`.
+
+    **Returns:** a `SternPlaneStep`.
+    """
+    angle = check_scalar("angle", angle, "must be a nonzero stern-plane step (rad)", lambda v: v != 0)
+    duration = check_scalar("duration", duration, "must be > 0 (s)", lambda v: v > 0)
+    tr = trim(vehicle, speed, thrust=thrust)
+    if tr.shape != ():
+        raise ParameterError("vehicle", "stern_plane_step takes a single vehicle, not a batch")
+    ds = float(tr.stern_plane) + angle
+    check_deflection(ds, vehicle, "angle", "planes")
+    ts = np.linspace(0.0, duration, 101) if ts is None else ts
+    sim = simulate6(vehicle, duration, np.asarray(tr.state), thrust=thrust, speed=speed, rudder=float(tr.rudder),
+                    planes=ds, ts=ts, method=method)
+    ys = np.asarray(sim.ys)
+    pitch = ys[:, _THETA]
+    k = int(np.nanargmax(np.abs(pitch)))
+    return SternPlaneStep(stern_plane=np.float64(ds), ts=np.asarray(sim.ts), pitch=pitch, depth=ys[:, _Z],
+                          roll=ys[:, _PHI], max_pitch=np.float64(pitch[k]), status=int(sim.status))
