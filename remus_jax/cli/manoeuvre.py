@@ -39,6 +39,13 @@ def add_parser(subparsers) -> None:
     g.add_argument("--rudder-rate", type=_common.positive_float, default=None, metavar="DEG_PER_S",
                    help="the rudder's rate limit (deg/s, > 0) for every manoeuvre. Default: the vehicle's "
                    "rudder.rate_limit (inf for the presets: the rudder steps instantaneously).")
+    six = p.add_argument_group("six degrees of freedom (docs/sixdof.md)")
+    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
+                     help="6: also the 6-DOF turning circle (from the level trim, the rudder stepped to the "
+                     "turning circle's angle: roll and depth change beside advance, transfer and tactical "
+                     "diameter) and the open-loop stern-plane step of -5 deg for 10 s (the preset's 6-DOF "
+                     "parts, or a vehicle file with [vertical] and [planes]). Default 3.")
+    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write " + " and ".join(OUTPUTS) + " here (a new or empty folder, "
                    "or a previous output of remus-jax manoeuvre)")
@@ -49,7 +56,10 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import remus_jax as rj
 
+    if args.dof != 6 and args.neutral:
+        raise rj.ParameterError("--neutral", "is a 6-DOF option: give --dof 6 with it")
     vehicle, label, thrust = _common.start(args)
+    v6 = _vehicle6(args, vehicle) if args.dof == 6 else None  # (a 3-DOF vehicle file refused first)
     max_dr = float(vehicle.rudder.max_deflection)
     max_deg = math.degrees(max_dr)
     rudder = max_dr if args.rudder is None else math.radians(args.rudder)
@@ -101,6 +111,8 @@ def run(args) -> int:
     out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status_name}
     out["criteria"] = {"note": CRITERIA_NOTE,
                        "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
+    if args.dof == 6:
+        out.update(six_dof(args, v6, rudder))
     if out_dir is not None:
         out["captions"] = {}
         out["figures"] = _figures(vehicle, thrust, label, turn, zz, curve, out_dir, out["captions"])
@@ -109,6 +121,33 @@ def run(args) -> int:
     else:
         _common.emit("\n".join([format_table(out)] + _common.figure_lines(out)))
     return 0
+
+
+#: The keys of the "turning_circle_6dof" block (docs/sixdof.md, "3-D manoeuvres").
+TURN6_KEYS = ("advance", "transfer", "tactical_diameter", "roll_deg", "depth_change", "rudder_deg", "stern_plane_deg",
+              "time_90", "time_180", "status")
+
+
+def _vehicle6(args, vehicle):
+    """The 6-DOF vehicle of --dof 6, as `remus-jax analyse --dof 6` takes it."""
+    from .analyse import vehicle6
+
+    return vehicle6(args, vehicle)
+
+
+def six_dof(args, v, rudder) -> dict:
+    """The "turning_circle_6dof" and "stern_plane_step" blocks of --dof 6 (docs/sixdof.md,
+    "3-D manoeuvres") for the 6-DOF vehicle `v`: the 6-DOF turning circle at the turning
+    circle's rudder angle and the -5 deg stern-plane step for 10 s, both from the level trim."""
+    from remus_jax import sixdof
+
+    speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
+    _common.progress("6-DOF turning circle")
+    tc = sixdof.turning_circle6(v, rudder, thrust=args.thrust, speed=speed).to_dict()
+    _common.progress("6-DOF stern-plane step")
+    step = sixdof.stern_plane_step(v, thrust=args.thrust, speed=speed).to_dict()
+    return {"turning_circle_6dof": {k: tc[k] for k in TURN6_KEYS},
+            "stern_plane_step": {"step_deg": -5.0, "duration": 10.0, **step}}
 
 
 def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list[str]:
@@ -184,6 +223,18 @@ def format_table(d: dict) -> str:
     if "K" in fit:
         lines.append(f"Nomoto (zig-zag fit) K = {fit['K']:+.5f} 1/s, T = {fit['T']:+.5f} s "
                      f"(R^2 of r' {fit['r_squared']:.3f})")
+    if "turning_circle_6dof" in d:
+        t6, st = d["turning_circle_6dof"], d["stern_plane_step"]
+        lines += [
+            f"6-DOF turning circle rudder {t6['rudder_deg']:g} deg from the trim (stern planes "
+            f"{t6['stern_plane_deg']:.3f} deg): {t6['status']}",
+            f"  advance {_num(t6['advance'])} m, transfer {_num(t6['transfer'])} m, tactical diameter "
+            f"{_num(t6['tactical_diameter'])} m",
+            f"  at 180 deg: roll {_num(t6['roll_deg'], '{:.3f}')} deg, depth change {_num(t6['depth_change'])} m",
+            f"stern-plane step     {st['step_deg']:g} deg for {st['duration']:g} s (planes at "
+            f"{st['stern_plane_deg']:.3f} deg): largest pitch {st['max_pitch_deg']:.3f} deg, depth change "
+            f"{st['depth'][-1] - st['depth'][0]:+.4f} m: {st['status']}",
+        ]
     lines += ["", d["criteria"]["note"] + ":"]
     for c in d["criteria"]["table"]:
         verdict = {True: "pass", False: "FAIL", None: "n/a"}[c["passed"]]
