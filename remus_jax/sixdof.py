@@ -18,7 +18,15 @@ from ._sixdof._field import (
     matrix_forces,
     rates6,
 )
-from ._sixdof._manoeuvre import SternPlaneStep, TurningCircle6, along_across, stern_plane_step, turning_circle6
+from ._sixdof._manoeuvre import (
+    PitchZigzag,
+    SternPlaneStep,
+    TurningCircle6,
+    along_across,
+    pitch_zigzag,
+    stern_plane_step,
+    turning_circle6,
+)
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, simulate6, straight_state
 from ._sixdof._stability import (
@@ -40,7 +48,9 @@ from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_F
 
 __all__ = sorted([
     "COS_LIMIT",
+    "PitchZigzag",
     "SternPlaneStep",
+    "pitch_zigzag",
     "TurningCircle6",
     "along_across",
     "stern_plane_step",

@@ -136,3 +136,35 @@ def test_rules(v6):
         s6.stern_plane_step(v6, math.radians(-20.0))
     with pytest.raises(rj.ParameterError, match="duration"):
         s6.stern_plane_step(v6, duration=0.0)
+
+
+def test_pitch_zigzag_against_the_reference(v6):
+    # The reference: the same five stages (reversals at +-a of pitch change, the extrema
+    # where the reference's own theta' passes 0), each a terminal event of solve_ivp.
+    p = ref.params("cfd")
+    a = math.radians(5.0)
+    z = s6.pitch_zigzag(v6, a, method=METHOD)
+    assert z.ok
+    tr = ref.trim(p)
+    x, theta0, t = tr["x"], tr["x"][10], 0.0
+    marks = []
+    for change, target, mode in ((-1, 1, 0), (1, 1, 1), (1, -1, 0), (-1, -1, 1), (-1, 1, 0)):
+        ds = tr["ds"] + change * a
+        if mode == 0:
+            ev = lambda t, y, *args, s=target: s * (y[10] - theta0) - a  # noqa: E731
+        else:
+            ev = lambda t, y, *args, ds=ds: ref.rhs(t, y, p, tr["dr"], ds)[10]  # noqa: E731
+        ev.terminal = True
+        sol = scipy.integrate.solve_ivp(ref.rhs, (0.0, 100.0), x, method="DOP853", rtol=1e-12, atol=1e-12,
+                                        events=ev, args=(p, tr["dr"], ds))
+        assert sol.status == 1
+        x = sol.y_events[0][0]
+        t += sol.t_events[0][0]
+        marks.append((x[10] - theta0, t))
+    np.testing.assert_allclose([z.first_overshoot, z.second_overshoot, z.period, z.time_first],
+                               [marks[1][0] - a, -marks[3][0] - a, marks[4][1] - marks[0][1], marks[0][1]],
+                               rtol=0, atol=TOL)
+    d = z.to_dict()
+    assert [round(d[k], 3) for k in ("first_overshoot_deg", "second_overshoot_deg", "period")] == [1.905, 2.709, 4.860]
+    with pytest.raises(rj.ParameterError, match="angle"):
+        s6.pitch_zigzag(v6, 0.0)

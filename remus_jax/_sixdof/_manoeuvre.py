@@ -27,7 +27,8 @@ from ._model import compile_model6
 from ._simulate import simulate6
 from ._trim import trim
 
-__all__ = ["TurningCircle6", "turning_circle6", "SternPlaneStep", "stern_plane_step", "along_across"]
+__all__ = ["TurningCircle6", "turning_circle6", "SternPlaneStep", "stern_plane_step", "PitchZigzag", "pitch_zigzag",
+           "along_across"]
 
 #: Component indices of the 12-state vector used here (x_N, y_E, z_D, phi, theta, psi).
 _X, _Y, _Z, _PHI, _THETA, _PSI = 6, 7, 8, 9, 10, 11
@@ -49,7 +50,7 @@ def along_across(x, y, x0, y0, psi0):
 
 class _LaneField(eqx.Module):
     """`SixDofField` with the model and the fin angles of each lane in `args` (gathered with
-    the lanes): `args = (model, rudder, planes, psi0, target)`."""
+    the lanes): `args = (model, rudder, planes, reference, target, ...)`."""
 
     def __call__(self, t, y, args):
         model, dr, ds = args[:3]
@@ -61,12 +62,20 @@ def _heading_event(t, y, args):
     return jnp.abs(y[_PSI] - args[3]) - args[4]
 
 
+def _pitch_event(t, y, args):
+    """`args[5]` 0: the pitch change theta - theta0 reaching the signed target `args[4]`
+    (rad); 1: the pitch rate theta' (S11) passing 0 (an extremum of the pitch)."""
+    cross = jnp.sign(args[4]) * (y[_THETA] - args[3]) - jnp.abs(args[4])
+    rate = jnp.cos(y[_PHI]) * y[4] - jnp.sin(y[_PHI]) * y[5]
+    return jnp.where(args[5] == 0, cross, rate)
+
+
 @eqx.filter_jit
-def _to_heading(method: AbstractBatchMethod, y0, t1, args, bound):
-    """Each lane from `y0` until its heading change reaches its target (or `t1`): the state
-    there, its time and status (`not_reached` where the target was not reached by `t1`,
-    `euler_singular` where the pitch came within 0.1 deg of +-90 deg)."""
-    sol = method.solve(_LaneField(), y0, 0.0, t1, args, event=_heading_event, bound=bound)
+def _to_event(method: AbstractBatchMethod, y0, t1, args, bound, event=_heading_event):
+    """Each lane from `y0` until its `event` (or `t1`): the state there, its time and
+    status (`not_reached` where the event did not come by `t1`, `euler_singular` where the
+    pitch came within 0.1 deg of +-90 deg)."""
+    sol = method.solve(_LaneField(), y0, 0.0, t1, args, event=event, bound=bound)
     singular = jnp.cos(sol.final[:, _THETA]) < COS_LIMIT
     ok = sol.status == Status.success
     status = jnp.where(ok & singular, Status.euler_singular,
@@ -206,9 +215,9 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
     # The lanes padded to the method's multiple (nearby batch sizes share one program).
     pad = lambda a: f(pad_to_multiple(np.asarray(a), method.batch_multiple))  # noqa: E731
     args = (jax.tree.map(pad, lanes_model), pad(dr), pad(ds), pad(psi0), pad(np.full(n, math.pi / 2)))
-    y90, t90, s90 = (np.asarray(a)[:n] for a in _to_heading(method, pad(y0), pad(t1), args, f(bound)))
+    y90, t90, s90 = (np.asarray(a)[:n] for a in _to_event(method, pad(y0), pad(t1), args, f(bound)))
     args = args[:4] + (pad(np.full(n, math.pi)),)
-    y180, t180, s180 = (np.asarray(a)[:n] for a in _to_heading(method, pad(y90), pad(t1), args, f(bound)))
+    y180, t180, s180 = (np.asarray(a)[:n] for a in _to_event(method, pad(y90), pad(t1), args, f(bound)))
     status = np.where(trim_status != Status.success, trim_status, np.where(s90 != Status.success, s90, s180))
     ok90 = (trim_status == Status.success) & (s90 == Status.success)
     ok = status == Status.success
@@ -281,3 +290,91 @@ def stern_plane_step(vehicle: Vehicle, angle=math.radians(-5.0), duration=10.0, 
     k = int(np.nanargmax(np.abs(pitch)))
     return SternPlaneStep(stern_plane=np.float64(ds), ts=np.asarray(sim.ts), pitch=pitch, depth=ys[:, _Z],
                           roll=ys[:, _PHI], max_pitch=np.float64(pitch[k]), status=int(sim.status))
+
+
+class PitchZigzag(Result):
+    """Pitch zig-zags (`pitch_zigzag`; docs/sixdof.md, "3-D manoeuvres"), one or a batch
+    of angles (numpy; shape of `angle`).
+
+    **Arguments** (its fields): `angle` (rad) the stern-plane change and the pitch change
+    at which it is reversed; `stern_plane` (rad) the trim's stern-plane angle, about
+    which the planes switch; `first_overshoot`, `second_overshoot` (rad) how far the pitch
+    change goes beyond +angle after the first reversal and beyond -angle after the second;
+    `period` (s) the time from the first reversal to the third; `time_first` (s) the time
+    of the first reversal; `status` a `remus_jax.Status` code (`not_reached` where a
+    reversal or an extremum did not come within the time allowed; the numbers then NaN).
+    `to_dict()` writes `angle_deg`, `stern_plane_deg`, `first_overshoot_deg`,
+    `second_overshoot_deg`, `period`, `time_first`, `status`.
+    """
+
+    angle: Any = result_field(("angle_deg", "deg"))
+    stern_plane: Any = result_field(("stern_plane_deg", "deg"))
+    first_overshoot: Any = result_field(("first_overshoot_deg", "deg"))
+    second_overshoot: Any = result_field(("second_overshoot_deg", "deg"))
+    period: Any
+    time_first: Any
+    status: Any = result_field(status=True)
+
+    @property
+    def ok(self):
+        """Whether each item's status is `success`."""
+        return self.status == Status.success
+
+
+def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, speed=None,
+                 method: AbstractBatchMethod | None = None, max_time=None) -> PitchZigzag:
+    """The pitch zig-zag (docs/sixdof.md, "3-D manoeuvres"), the 3-DOF zig-zag's rule on
+    the pitch: from the level trim (`trim`) the stern planes step to the trim's angle less
+    `angle` (nose up); when the pitch change theta - theta0 reaches +`angle` they switch to
+    the trim's plus `angle`, when it reaches -`angle` back, and so on, the rudders at the
+    trim's. Each reversal and each extremum of the pitch (theta' = 0) is an event on the
+    lanes integrator's dense output.
+
+    **Arguments:** `vehicle` one 6-DOF vehicle; `angle` (rad, > 0; a number or a 1-D
+    array) the planes' change and the pitch change of the reversals (the planes must stay
+    within their maximum deflection); `thrust`, `speed` as `trim`; `method` a
+    `remus_jax.Lanes` (default `Lanes()`); `max_time` the time allowed for each stage (s;
+    default 400 L/U0).
+
+    **Returns:** a `PitchZigzag` of the shape of `angle`.
+    """
+    method = _check_lanes(method)
+    number_array("angle", angle)
+    a = np.atleast_1d(np.asarray(angle, dtype=float))
+    if a.ndim != 1 or not np.all(np.isfinite(a) & (a > 0)):
+        raise ParameterError("angle", "must be > 0 (rad), a number or a 1-D array", np.asarray(angle).tolist())
+    model = compile_model6(vehicle, thrust, speed=speed)
+    tr = trim(vehicle, speed, thrust=thrust)
+    if tr.shape != ():
+        raise ParameterError("vehicle", "pitch_zigzag takes a single vehicle, not a batch")
+    ds0 = float(tr.stern_plane)
+    for sign in (-1.0, 1.0):
+        check_deflection(ds0 + sign * a, vehicle, "angle", "planes")
+    n = a.size
+    y = np.broadcast_to(np.asarray(tr.state), (n, 12)).copy()
+    theta0 = y[:, _THETA].copy()
+    length, U0 = float(model.length), float(model.U0)
+    t1 = np.full(n, 400.0 * length / U0 if max_time is None else check_scalar(
+        "max_time", max_time, "must be > 0 (s)", lambda v: v > 0))
+    dtype = jnp.result_type(float)
+    pad = lambda x: jnp.asarray(pad_to_multiple(np.asarray(x), method.batch_multiple), dtype)  # noqa: E731
+    lanes_model = jax.tree.map(lambda x: pad(np.broadcast_to(np.asarray(x), (n,) + np.shape(x))), model)
+    dr = pad(np.full(n, float(tr.rudder)))
+    # The stages: (planes' change, the event's signed target, 0 a reversal / 1 an extremum).
+    stages = ((-1.0, 1.0, 0), (1.0, 1.0, 1), (1.0, -1.0, 0), (-1.0, -1.0, 1), (-1.0, 1.0, 0))
+    status = np.full(n, Status.success)
+    t = np.zeros(n)
+    out = []
+    for change, target, mode in stages:
+        args = (lanes_model, dr, pad(ds0 + change * a), pad(theta0), pad(target * a), pad(np.full(n, mode)))
+        y_, te, st = (np.asarray(x)[:n] for x in _to_event(method, pad(y), pad(t1), args,
+                                                             jnp.asarray(100.0 * U0, dtype), _pitch_event))
+        status = np.where(status == Status.success, st, status)
+        y, t = y_, t + te
+        out.append((y[:, _THETA] - theta0, t.copy()))
+    ok = status == Status.success
+    shape = np.shape(angle)
+    r = lambda x: np.where(ok, x, np.nan).reshape(shape)[()]  # noqa: E731
+    return PitchZigzag(angle=a.reshape(shape)[()], stern_plane=np.float64(ds0), first_overshoot=r(out[1][0] - a),
+                       second_overshoot=r(-out[3][0] - a), period=r(out[4][1] - out[0][1]),
+                       time_first=r(out[0][1]), status=status.astype(int).reshape(shape)[()])
