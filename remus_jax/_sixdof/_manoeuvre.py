@@ -153,9 +153,10 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
     Each item starts from the level trim at the speed (`trim`: straight running at
     constant depth with the propeller torque's roll offset, the stern planes and rudders
     at their trim angles), at the origin with psi = 0, or from `start`; at t = 0 the
-    rudder steps to its angle, the stern planes stay at the trim's (or at `planes`). The heading change
-    |psi - psi0| (the Euler angle, continuous, not wrapped) is followed to 90 and then 180
-    deg, each located on the integrator's dense output (an event of `remus_jax.Lanes`).
+    rudder steps to its angle, the stern planes stay at the trim's (or at `planes`). The
+    heading change |psi - psi0| (the Euler angle, continuous, not wrapped) is followed to
+    90 and then 180 deg, each located on the integrator's dense output (an event of
+    `remus_jax.Lanes`).
 
     **Arguments:**
 

@@ -43,7 +43,7 @@ def add_parser(subparsers) -> None:
     six.add_argument("--dof", type=int, choices=(3, 6), default=3,
                      help="6: also the 6-DOF turning circle (from the level trim, the rudder stepped to the "
                      "turning circle's angle: roll and depth change beside advance, transfer and tactical "
-                     "diameter) and the open-loop stern-plane step of -5 deg for 10 s (the preset's 6-DOF "
+                     "diameter), the open-loop stern-plane step of -5 deg for 10 s and the 5/5 pitch zig-zag (the preset's 6-DOF "
                      "parts, or a vehicle file with [vertical] and [planes]). Default 3.")
     six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
     o = p.add_argument_group("output")
@@ -136,9 +136,10 @@ def _vehicle6(args, vehicle):
 
 
 def six_dof(args, v, rudder) -> dict:
-    """The "turning_circle_6dof" and "stern_plane_step" blocks of --dof 6 (docs/sixdof.md,
+    """The "turning_circle_6dof", "stern_plane_step" and "pitch_zigzag" blocks of --dof 6 (docs/sixdof.md,
     "3-D manoeuvres") for the 6-DOF vehicle `v`: the 6-DOF turning circle at the turning
-    circle's rudder angle and the -5 deg stern-plane step for 10 s, both from the level trim."""
+    circle's rudder angle, the -5 deg stern-plane step for 10 s and the 5/5 pitch zig-zag,
+    each from the level trim."""
     from remus_jax import sixdof
 
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
@@ -146,8 +147,10 @@ def six_dof(args, v, rudder) -> dict:
     tc = sixdof.turning_circle6(v, rudder, thrust=args.thrust, speed=speed).to_dict()
     _common.progress("6-DOF stern-plane step")
     step = sixdof.stern_plane_step(v, thrust=args.thrust, speed=speed).to_dict()
+    _common.progress("6-DOF pitch zig-zag")
+    zz = sixdof.pitch_zigzag(v, math.radians(5.0), thrust=args.thrust, speed=speed).to_dict()
     return {"turning_circle_6dof": {k: tc[k] for k in TURN6_KEYS},
-            "stern_plane_step": {"step_deg": -5.0, "duration": 10.0, **step}}
+            "stern_plane_step": {"step_deg": -5.0, "duration": 10.0, **step}, "pitch_zigzag": zz}
 
 
 def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list[str]:
@@ -224,7 +227,7 @@ def format_table(d: dict) -> str:
         lines.append(f"Nomoto (zig-zag fit) K = {fit['K']:+.5f} 1/s, T = {fit['T']:+.5f} s "
                      f"(R^2 of r' {fit['r_squared']:.3f})")
     if "turning_circle_6dof" in d:
-        t6, st = d["turning_circle_6dof"], d["stern_plane_step"]
+        t6, st, zz = d["turning_circle_6dof"], d["stern_plane_step"], d["pitch_zigzag"]
         lines += [
             f"6-DOF turning circle rudder {t6['rudder_deg']:g} deg from the trim (stern planes "
             f"{t6['stern_plane_deg']:.3f} deg): {t6['status']}",
@@ -234,6 +237,9 @@ def format_table(d: dict) -> str:
             f"stern-plane step     {st['step_deg']:g} deg for {st['duration']:g} s (planes at "
             f"{st['stern_plane_deg']:.3f} deg): largest pitch {st['max_pitch_deg']:.3f} deg, depth change "
             f"{st['depth'][-1] - st['depth'][0]:+.4f} m: {st['status']}",
+            f"pitch zig-zag {zz['angle_deg']:g}/{zz['angle_deg']:g}  first overshoot "
+            f"{_num(zz['first_overshoot_deg'], '{:.3f}')} deg, second {_num(zz['second_overshoot_deg'], '{:.3f}')} deg, "
+            f"period {_num(zz['period'], '{:.3f}')} s: {zz['status']}",
         ]
     lines += ["", d["criteria"]["note"] + ":"]
     for c in d["criteria"]["table"]:
