@@ -83,7 +83,16 @@ def _to_event(method: AbstractBatchMethod, y0, t1, args, bound, event=_heading_e
     return sol.final, sol.t_event, status.astype(jnp.int32)
 
 
-class TurningCircle6(Result):
+class _Outcome(Result):
+    """A manoeuvre's result with a `status` field: `ok` whether each item's is `success`."""
+
+    @property
+    def ok(self):
+        """Whether each item's status is `success`."""
+        return self.status == Status.success
+
+
+class TurningCircle6(_Outcome):
     """6-DOF turning circles (`turning_circle6`; docs/sixdof.md, "3-D manoeuvres"): one
     item or a batch of shape (n_vehicles, n_rudders) (or either alone, by what was given),
     every field an array of that shape (numpy).
@@ -113,11 +122,6 @@ class TurningCircle6(Result):
     time_180: Any
     length: Any
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether each item's status is `success`."""
-        return self.status == Status.success
 
 
 def _check_lanes(method) -> Lanes:
@@ -233,7 +237,7 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
         length=length.reshape(shape)[()], status=status.astype(int).reshape(shape)[()])
 
 
-class SternPlaneStep(Result):
+class SternPlaneStep(_Outcome):
     """An open-loop stern-plane step from the trim (`stern_plane_step`; docs/sixdof.md,
     "3-D manoeuvres"), one vehicle.
 
@@ -253,11 +257,6 @@ class SternPlaneStep(Result):
     roll: Any = result_field(("roll_deg", "deg"))
     max_pitch: Any = result_field(("max_pitch_deg", "deg"))
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether the step's status is `success`."""
-        return self.status == Status.success
 
 
 def stern_plane_step(vehicle: Vehicle, angle=math.radians(-5.0), duration=10.0, *, thrust=None, speed=None,
@@ -293,7 +292,7 @@ def stern_plane_step(vehicle: Vehicle, angle=math.radians(-5.0), duration=10.0, 
                           roll=ys[:, _PHI], max_pitch=np.float64(pitch[k]), status=int(sim.status))
 
 
-class PitchZigzag(Result):
+class PitchZigzag(_Outcome):
     """Pitch zig-zags (`pitch_zigzag`; docs/sixdof.md, "3-D manoeuvres"), one or a batch
     of angles (numpy; shape of `angle`).
 
@@ -315,11 +314,6 @@ class PitchZigzag(Result):
     period: Any
     time_first: Any
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether each item's status is `success`."""
-        return self.status == Status.success
 
 
 def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, speed=None,
