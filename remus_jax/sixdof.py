@@ -18,6 +18,15 @@ from ._sixdof._field import (
     matrix_forces,
     rates6,
 )
+from ._sixdof._manoeuvre import (
+    PitchZigzag,
+    SternPlaneStep,
+    TurningCircle6,
+    along_across,
+    pitch_zigzag,
+    stern_plane_step,
+    turning_circle6,
+)
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, initial_state, simulate6
 from ._sixdof._stability import (
@@ -45,10 +54,13 @@ __all__ = [
     "MaxBuoyancy",
     "Model6",
     "N_STATES",
+    "PitchZigzag",
     "ROLL",
     "Simulation6",
     "SixDofField",
+    "SternPlaneStep",
     "Trim",
+    "TurningCircle6",
     "VERTICAL",
     "VERTICAL_FIELDS",
     "VERTICAL_HYDRO_FIELDS",
@@ -56,6 +68,7 @@ __all__ = [
     "VerticalHull",
     "VerticalStability",
     "accelerations",
+    "along_across",
     "compile_model6",
     "critical_plane_scale",
     "critical_speed_vs_scale",
@@ -68,10 +81,13 @@ __all__ = [
     "mass_matrix",
     "matrix_forces",
     "max_buoyancy",
+    "pitch_zigzag",
     "plane_eigenvalue_gradients",
     "rates6",
     "scale_planes",
     "simulate6",
+    "stern_plane_step",
     "trim",
+    "turning_circle6",
     "vertical_stability",
 ]
