@@ -77,7 +77,7 @@ def test_the_planar_vehicle_turns_as_the_3dof_turning_circle(v6):
     # equilibrium, and the 6-DOF turn from it is the 3-DOF one (the integrators'
     # tolerances: 1e-6 m).
     v = planar(v6)
-    tc = s6.turning_circle6(v, start=s6.straight_state(s6.compile_model6(v)), planes=0.0, method=METHOD)
+    tc = s6.turning_circle6(v, start=s6.initial_state(s6.compile_model6(v)), planes=0.0, method=METHOD)
     v3 = rj.preset("cfd")
     tt = rj.turning_test(v3, rj.thrust_for_speed(v3, 1.5), method=METHOD)
     assert tc.ok and tt.ok
