@@ -128,3 +128,31 @@ def test_trim_of_a_3dof_vehicle_is_refused():
     with pytest.raises(rj.ParameterError) as e:
         s6.trim(rj.preset("cfd"))
     assert e.value.field == "vehicle.vertical"
+
+
+def test_a_batch_gives_no_numbers_for_a_trim_that_does_not_exist(v6):
+    # At 1.5 m/s the planes hold 19.30 N and the trim branch folds at about 21.5 N: at
+    # B - W = 21.4 N a trim exists with |ds| past the maximum (the reference finds it with
+    # no limit), at 23 and 31 N none exists at any deflection (the reference's NoTrim).
+    p = ref.params("cfd")
+    r = ref.trim(dict(p, B=320.4), ds_max=None)
+    assert abs(r["ds"]) > float(v6.planes.max_deflection)
+    with pytest.raises(ref.NoTrim):
+        ref.trim(dict(p, B=322.0), ds_max=None)
+    batch = rj.stack_vehicles([eqx.tree_at(lambda v: v.vertical.B, v6, b) for b in (306.0, 320.4, 322.0, 330.0)])
+    for U in (1.5, 0.5):
+        tr = s6.trim(batch, U)
+        codes = [rj.Status(int(c)) for c in tr.status]
+        if U == 1.5:
+            assert codes == [rj.Status.success, rj.Status.planes_saturated] + [rj.Status.not_converged] * 2
+        else:  # at 0.5 m/s the branch folds below 2 N: none of them trims
+            assert codes[1:] == [rj.Status.not_converged] * 3
+        bad = np.asarray(tr.status) != rj.Status.success
+        for x in (tr.stern_plane, tr.pitch, tr.thrust, tr.speed, tr.roll, tr.rudder):
+            assert np.all(np.isnan(np.asarray(x)[bad])) and np.all(np.isfinite(np.asarray(x)[~bad]))
+        assert np.all(np.isnan(np.asarray(tr.state)[bad]))
+    st = s6.vertical_stability(batch, 1.5)
+    np.testing.assert_array_equal(np.asarray(st.status), np.asarray(s6.trim(batch, 1.5).status))
+    assert bool(st.stable[1:].any()) is False
+    assert np.all(np.isnan(np.asarray(st.margin)[1:])) and np.all(np.isnan(np.asarray(st.heave_pitch_eigenvalues)[1:]))
+    assert np.isfinite(float(st.margin[0]))

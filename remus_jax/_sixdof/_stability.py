@@ -27,7 +27,7 @@ from .._validate import as_states, check, check_bounds_pair, check_count, check_
 from .._vehicle import MISSING_6DOF, Vehicle
 from ._field import N_STATES, rates6
 from ._model import Model6, _compile6, check_six_dof, compile_model6
-from ._trim import (_DR, _DS, Trim, _compile, _horizontal_speed, _is_concrete, _no_trim, _result, _state,
+from ._trim import (_DR, _DS, Trim, _compile, _horizontal_speed, _is_concrete, _masked, _no_trim, _result, _state,
                     _trim_one, map_models, trim_model)
 
 __all__ = ["VERTICAL", "HEAVE_PITCH", "ROLL", "jacobian6", "VerticalStability", "vertical_stability",
@@ -114,9 +114,11 @@ def _block(J, idx):
 
 
 def _modes_one(model: Model6, speed, limit, hold: bool):
-    """The trim of one model and the Jacobian there: (trim vector, status, J)."""
+    """The trim of one model and the Jacobian there: (raw trim vector, status, J); J is
+    NaN where the status is not `success` (no trim, no linearisation)."""
     full, status = _trim_one(model, speed, limit, hold)
-    J = _jac(trim_model(model, full), jnp.stack(_state(full)), full[_DR], full[_DS])
+    at = _masked(full, status)
+    J = _jac(trim_model(model, at), jnp.stack(_state(at)), at[_DR], at[_DS])
     return full, status, J
 
 
@@ -138,7 +140,9 @@ class VerticalStability(Result):
     heave-pitch block (w, q, theta); `roll_eigenvalues` (..., 2) those of the roll block
     (p, phi); `hurwitz` (..., 3) the Routh-Hurwitz terms (a2, a0, a2 a1 - a0) of the
     heave-pitch cubic s^3 + a2 s^2 + a1 s + a0; `margin` their smallest (> 0: the block is
-    stable); `status` the trim's. `stable` is margin > 0.
+    stable); `status` the trim's. `stable` is margin > 0. An item whose trim is not
+    `success` (`planes_saturated`, `not_converged`) has no verdict: its trim, Jacobian,
+    eigenvalues and margin are NaN and `stable` is False; read `status`.
     """
 
     trim: Trim
@@ -187,10 +191,10 @@ def vertical_stability(vehicle: Vehicle, speed=None, *, hold_speed: bool = False
     model, speed_arg = _compile(vehicle, speed, hold_speed, thrust, "vertical_stability")
     out = _stability_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
     full, status, J, ev, ev_v, ev_hp, ev_roll, hw, margin = out
-    tr = _result(full, status, _horizontal_speed(full))
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
-        raise _no_trim(vehicle, speed, hold_speed, thrust, tr)
+        raise _no_trim(vehicle, speed, hold_speed, thrust, full, status)
+    tr = _result(full, status)
     return VerticalStability(trim=tr, jacobian=J, eigenvalues=ev, vertical_eigenvalues=ev_v,
                              heave_pitch_eigenvalues=ev_hp, roll_eigenvalues=ev_roll, hurwitz=hw, margin=margin,
                              status=status)

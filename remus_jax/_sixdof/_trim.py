@@ -138,7 +138,9 @@ class Trim(Result):
     `stern_plane` ds and `rudder` dr (rad); `pitch` theta and `roll` phi (rad); `thrust`
     T (N); `speed` the horizontal ground speed (m/s); `status` a `remus_jax.Status` code:
     `success`, `planes_saturated` (the trim needs |ds| beyond the planes' maximum
-    deflection; its numbers are that trim's) or `not_converged` (no trim found).
+    deflection) or `not_converged` (no trim found: beyond the fold of the trim branch no
+    level trim exists whatever the deflection); every number of an item that is not
+    `success` is NaN.
     `to_dict()` writes `stern_plane_deg`, `pitch_deg`, `thrust`, `speed`, `roll_deg`,
     `rudder_deg`, `state` and `status`.
     """
@@ -160,7 +162,16 @@ class Trim(Result):
         return self.status == Status.success
 
 
-def _result(full, status, speed_of) -> Trim:
+def _masked(full, status):
+    """The trim vectors `full` where `status` is `success`, NaN elsewhere (a trim that does
+    not exist has no numbers: Newton's last iterate is not one)."""
+    return jnp.where((status == Status.success)[..., None], full, jnp.nan)
+
+
+def _result(full, status) -> Trim:
+    """The `Trim` of raw trim vectors `full` (..., 9): NaN where `status` is not `success`."""
+    full = _masked(full, status)
+    speed_of = _horizontal_speed(full)
     state = jnp.stack(_state(tuple(jnp.moveaxis(full, -1, 0))), axis=-1)
     return Trim(state=state, stern_plane=full[..., _DS], pitch=full[..., _THETA], thrust=full[..., _T],
                 speed=speed_of, roll=full[..., _PHI], rudder=full[..., _DR], status=status)
@@ -214,27 +225,28 @@ def trim(vehicle: Vehicle, speed=None, *, hold_speed: bool = False, thrust=None)
     """
     model, speed_arg = _compile(vehicle, speed, hold_speed, thrust, "trim")
     full, status = _trim_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
-    out = _result(full, status, _horizontal_speed(full))
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
-        raise _no_trim(vehicle, speed, hold_speed, thrust, out)
-    return out
+        raise _no_trim(vehicle, speed, hold_speed, thrust, full, status)
+    return _result(full, status)
 
 
 def _is_concrete(tree) -> bool:
     return all(concrete(x) is not None for x in jax.tree.leaves(tree))
 
 
-def _no_trim(vehicle, speed, hold_speed, thrust, out: Trim) -> ParameterError:
-    """The refusal of a trim that does not exist, with the largest buoyancy the planes hold."""
+def _no_trim(vehicle, speed, hold_speed, thrust, full, status) -> ParameterError:
+    """The refusal of a trim that does not exist (`full`, `status` the raw trim vector of
+    one vehicle and its code), with the largest buoyancy the planes hold."""
     v = vehicle.vertical
     excess = float(v.B) - float(v.W)
-    U = float(out.speed) if speed is None and thrust is not None else (DEFAULT_SPEED if speed is None else
+    U = float(_horizontal_speed(full)) if speed is None and thrust is not None else (DEFAULT_SPEED if speed is None else
                                                                         float(speed))
     at = f"at {U:.6g} m/s" + (f" (thrust {float(thrust):.6g} N)" if thrust is not None else "")
-    why = (f"they would need {math.degrees(float(out.stern_plane)):.3f} deg, beyond their maximum "
+    why = (f"they would need {math.degrees(float(full[_DS])):.3f} deg, beyond their maximum "
            f"{math.degrees(float(vehicle.planes.max_deflection)):.3f} deg"
-           if int(out.status) == Status.planes_saturated else "no trim was found")
+           if int(status) == Status.planes_saturated else "no trim was found; past the fold of the trim branch "
+           "none exists at any deflection")
     try:
         mb = max_buoyancy(vehicle, speed, hold_speed=hold_speed, thrust=thrust)
         held = mb.up if excess > 0 else mb.down
