@@ -133,3 +133,13 @@ def test_scale_planes_changes_the_vertical_totals_by_the_share(v6):
     assert e.value.field == "area_scale"
     with pytest.raises(rj.ParameterError):
         s6.scale_planes(rj.preset("cfd"), 1.0, 1.0)
+
+
+def test_hopf_speed_is_none_where_the_trim_branch_folds(v6):
+    # B = 306 N: at 0.5 m/s no level trim exists at any deflection (the reference's NoTrim
+    # with no plane limit), so the margin has no sign change to find: None, derivatives too.
+    with pytest.raises(ref.NoTrim):
+        ref.trim(ref.params("cfd"), 0.5, ds_max=None)
+    for sens in (True, False):
+        h = s6.hopf_speed(v6, sensitivities=sens)
+        assert h.speed is None and h.d_area is None and h.d_arm is None and h.d_zg is None

@@ -231,8 +231,13 @@ def _hopf(vehicle, speeds, zg, hold: bool, sensitivities: bool):
     U = jnp.where(exact, at, U)
     if not sensitivities:
         return U, found & ok, jnp.full((3,), jnp.nan)
-    g = jax.grad(m, argnums=(0, 1, 2, 3))(U, one, one, zg)
-    sens = jnp.stack([-gi / g[0] for gi in g[1:]])
+    def derivatives(U):
+        g = jax.grad(m, argnums=(0, 1, 2, 3))(U, one, one, zg)
+        return jnp.stack([-gi / g[0] for gi in g[1:]])
+
+    # only at a Hopf point found: elsewhere the trim (and its implicit derivative) may not
+    # exist, and the adjoint's linear solve would refuse its non-finite input
+    sens = jax.lax.cond(found & ok, derivatives, lambda U: jnp.full((3,), jnp.nan, U.dtype), U)
     return U, found & ok, sens
 
 
@@ -268,13 +273,16 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
     vertical stability"): the first sign change of the Routh-Hurwitz margin on a grid of
     speeds, located by bisection (optimistix, 1e-14), the thrust -Xu|u| U^2 at each speed
     (or the horizontal speed held, `hold_speed`), the planes' deflection unlimited. It
-    needs a trim at every speed (W = B, or a small W - B).
+    needs a trim at every speed (W = B, or a small W - B): with B != W the trim branch
+    folds at low speed (`max_buoyancy`'s `limit_up == "fold"`: no level trim whatever the
+    deflection), and where the grid's low end has no trim the speed is None.
 
     **Arguments:** `vehicle` a single 6-DOF vehicle; `bounds` the (lower, upper) speeds
     (m/s); `n_grid` the grid's size (>= 3); `hold_speed` as `trim`; `sensitivities`
     False leaves the derivatives out (None; a smaller program, compiled faster).
 
-    **Returns:** a `HopfPoint`.
+    **Returns:** a `HopfPoint`; where no sign change is found (or no trim), `speed` and
+    the derivatives are None.
     """
     check_six_dof(vehicle, "hopf_speed")
     check_single(vehicle, "hopf_speed")
