@@ -117,6 +117,8 @@ def test_a_trim_that_does_not_exist_is_refused_with_the_largest_buoyancy(v6):
     (dict(speed=1.0, thrust=9.0), "thrust, speed"),
     (dict(hold_speed=1), "hold_speed"),
     (dict(speed=-1.0), "speed"),
+    (dict(speed=[1.0, 1.5]), "speed"),
+    (dict(thrust=[8.0, 9.0]), "thrust"),
 ])
 def test_trim_refusals(v6, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
