@@ -58,6 +58,13 @@ def test_analyse_dof6_refusals(capsys):
     rc, _, err = run(capsys, "analyse", "--preset", "cfd", "--dof", "6", "--speed", "0.5", "--json")
     # (a first run also reports on stderr what it compiles: those progress lines are not the error)
     err = "".join(line for line in err.splitlines(True) if not line.startswith("remus-jax: compiling"))
-    assert_one_line_error(rc, err, "vertical.B: no level trim at 0.5 m/s")
+    assert_one_line_error(rc, err, "B = 306 N of preset cfd: no level trim at 0.5 m/s")
+    assert "vertical.B" not in err and err.rstrip().endswith("try --neutral (B = W)")
     held = ref.max_buoyancy(ref.params("cfd"), 0.5)["up"]  # the independent calculation: 1.604373 N
     assert f"the largest |B - W| they hold at 0.5 m/s is {held:.6f} N" in err
+
+
+def test_analyse_dof6_thrust_with_hold_speed_is_refused(capsys):
+    rc, _, err = run(capsys, "analyse", "--preset", "cfd", "--dof", "6", "--hold-speed", "--thrust", "9")
+    assert_one_line_error(rc, err, "--thrust and --hold-speed: cannot be combined (with --hold-speed the thrust "
+                          "is solved)")

@@ -51,12 +51,20 @@ def vehicle6(args, vehicle):
 def six_dof(args, vehicle) -> dict:
     """The "trim" and "vertical" blocks of --dof 6 (docs/sixdof.md, "Trim",
     "Linearisation and vertical stability")."""
+    import remus_jax as rj
     from remus_jax import sixdof
     from remus_jax._results import complex_pairs
 
     v = vehicle6(args, vehicle)
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
-    st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
+    try:
+        st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
+    except rj.ParameterError as e:
+        if e.field != "vertical.B":
+            raise
+        whose = f"preset {args.preset or 'cfd'}" if args.vehicle is None else f"[vertical] of {args.vehicle}"
+        raise rj.ParameterError(f"B = {float(v.vertical.B):.6g} N of {whose}",
+                                f"{e.rule}; try --neutral (B = W)") from None
     tr = st.trim.to_dict()
     hopf = sixdof.hopf_speed(v, hold_speed=args.hold_speed, sensitivities=False)
     return {
@@ -73,6 +81,9 @@ def run(args) -> int:
         for flag, on in (("--neutral", args.neutral), ("--hold-speed", args.hold_speed)):
             if on:
                 raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
+    if args.hold_speed and args.thrust is not None:
+        raise rj.ParameterError("--thrust and --hold-speed", "cannot be combined (with --hold-speed the thrust "
+                                "is solved)")
     vehicle, label, thrust = _common.start(args)
     extra = six_dof(args, vehicle) if args.dof == 6 else {}
     result = rj.analyse(vehicle, thrust, current=_common.current(args))
