@@ -143,3 +143,16 @@ def test_hopf_speed_is_none_where_the_trim_branch_folds(v6):
     for sens in (True, False):
         h = s6.hopf_speed(v6, sensitivities=sens)
         assert h.speed is None and h.d_area is None and h.d_arm is None and h.d_zg is None
+
+
+def test_critical_speed_vs_scale_tells_stable_throughout_from_no_answer(neutral, v6):
+    # The reference: inf for a scale stable at both ends of the range (8: the Hopf point
+    # lies above 3 m/s), NaN for one unstable at both (0.05: below 0.1 m/s).
+    pn = ref.params("cfd", neutral=True)
+    r = ref.critical_speed_vs_scale(pn, [0.05, 8.0])
+    assert np.isnan(r[0]) and r[1] == np.inf
+    out = s6.critical_speed_vs_scale(neutral, [0.05, 8.0, 1.0])
+    assert np.isnan(out[0]) and out[1] == np.inf
+    np.testing.assert_allclose(out[2], ref.hopf_speed(pn), rtol=0, atol=ROOT_TOL)
+    # B = 306 N: no level trim at the low speeds (the trim branch folds): no answer, NaN.
+    assert np.isnan(s6.critical_speed_vs_scale(v6, [8.0])[0])

@@ -309,8 +309,10 @@ def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, b
     planes' area; `arm_scales` (n,) factors on their arm (default 1); `bounds`, `n_grid`,
     `hold_speed` as `hopf_speed`.
 
-    **Returns:** a numpy array (n,) of speeds (m/s), NaN where the margin does not change
-    sign within the bounds.
+    **Returns:** a numpy array (n,) of speeds (m/s): `inf` where the heave-pitch block is
+    stable (margin > 0) at every speed of the grid (no loss of stability within the
+    bounds), NaN where there is no answer (the margin does not change sign and is not
+    positive throughout: unstable throughout, or no level trim at some speed of the grid).
     """
     check_six_dof(vehicle, "critical_speed_vs_scale")
     check_single(vehicle, "critical_speed_vs_scale")
@@ -324,8 +326,20 @@ def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, b
     for ai, ki in zip(a, k):  # one compiled program (hopf_speed's), called per pair of scales
         U, ok, _ = _hopf_program(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64), bool(hold_speed),
                                  False)
-        out.append(float(U) if bool(ok) else np.nan)
+        if bool(ok):
+            out.append(float(U))
+        else:
+            m = np.asarray(_grid_margins(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64),
+                                         bool(hold_speed)))
+            out.append(np.inf if np.all(m > 0) else np.nan)  # NaN margins (no trim) are not > 0
     return np.array(out)
+
+
+@eqx.filter_jit
+def _grid_margins(vehicle, speeds, area, arm, hold: bool):
+    """The heave-pitch margin at each speed of `speeds` of the vehicle with its planes scaled."""
+    v = scaled_planes(vehicle, area, arm)
+    return jax.vmap(lambda U: _margin(v, U, hold))(speeds)
 
 
 @eqx.filter_jit
