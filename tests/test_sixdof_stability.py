@@ -156,3 +156,16 @@ def test_critical_speed_vs_scale_tells_stable_throughout_from_no_answer(neutral,
     np.testing.assert_allclose(out[2], ref.hopf_speed(pn), rtol=0, atol=ROOT_TOL)
     # B = 306 N: no level trim at the low speeds (the trim branch folds): no answer, NaN.
     assert np.isnan(s6.critical_speed_vs_scale(v6, [8.0])[0])
+
+
+def test_the_roll_block_is_undamped_to_first_order(v6):
+    # docs/sixdof.md: only Kpp p|p| damps roll, so the linearised roll pair is imaginary
+    # (about +-4.935j at 1.5 m/s); the reference's finite-difference Jacobian at its trim.
+    p = ref.params("cfd")
+    tr = ref.trim(p, 1.5)
+    roll = [3, 9]  # p, phi
+    J = ref.jacobian_fd(dict(p, T=tr["T"]), tr["x"], tr["dr"], tr["ds"], columns=roll)
+    r = np.linalg.eigvals(J[np.ix_(roll, roll)])
+    ev = np.asarray(s6.vertical_stability(v6, 1.5).roll_eigenvalues)
+    np.testing.assert_allclose(np.sort(ev.imag), np.sort(r.imag), rtol=1e-6)
+    assert np.all(np.abs(ev.real) < 1e-9) and round(float(np.abs(ev.imag).max()), 3) == 4.935
