@@ -189,9 +189,10 @@ def _compile(vehicle, speed, hold_speed, thrust, where):
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", f"{where} takes a remus_jax.Vehicle", type(vehicle).__name__)
     for name, value in (("speed", speed), ("thrust", thrust)):
-        if value is not None and not isinstance(value, str) and jnp.ndim(value) != 0:
+        shape = value.shape if isinstance(value, jax.Array) else np.shape(value)
+        if value is not None and not isinstance(value, str) and shape != ():
             raise ParameterError(name, f"{where}: must be a single number (one {name} per call; a batch of "
-                                 f"vehicles is batched, not the {name})", f"shape {jnp.shape(value)}")
+                                 f"vehicles is batched, not the {name})", f"shape {shape}")
     model = compile_model6(vehicle, thrust, speed=None if thrust is not None else
                            (DEFAULT_SPEED if speed is None else speed))
     return model, (model.U0 if speed is None else jnp.asarray(speed, jnp.result_type(float)))
