@@ -133,3 +133,39 @@ def test_scale_planes_changes_the_vertical_totals_by_the_share(v6):
     assert e.value.field == "area_scale"
     with pytest.raises(rj.ParameterError):
         s6.scale_planes(rj.preset("cfd"), 1.0, 1.0)
+
+
+def test_hopf_speed_is_none_where_the_trim_branch_folds(v6):
+    # B = 306 N: at 0.5 m/s no level trim exists at any deflection (the reference's NoTrim
+    # with no plane limit), so the margin has no sign change to find: None, derivatives too.
+    with pytest.raises(ref.NoTrim):
+        ref.trim(ref.params("cfd"), 0.5, ds_max=None)
+    for sens in (True, False):
+        h = s6.hopf_speed(v6, sensitivities=sens)
+        assert h.speed is None and h.d_area is None and h.d_arm is None and h.d_zg is None
+
+
+def test_critical_speed_vs_scale_tells_stable_throughout_from_no_answer(neutral, v6):
+    # The reference: inf for a scale stable at both ends of the range (8: the Hopf point
+    # lies above 3 m/s), NaN for one unstable at both (0.05: below 0.1 m/s).
+    pn = ref.params("cfd", neutral=True)
+    r = ref.critical_speed_vs_scale(pn, [0.05, 8.0])
+    assert np.isnan(r[0]) and r[1] == np.inf
+    out = s6.critical_speed_vs_scale(neutral, [0.05, 8.0, 1.0])
+    assert np.isnan(out[0]) and out[1] == np.inf
+    np.testing.assert_allclose(out[2], ref.hopf_speed(pn), rtol=0, atol=ROOT_TOL)
+    # B = 306 N: no level trim at the low speeds (the trim branch folds): no answer, NaN.
+    assert np.isnan(s6.critical_speed_vs_scale(v6, [8.0])[0])
+
+
+def test_the_roll_block_is_undamped_to_first_order(v6):
+    # docs/sixdof.md: only Kpp p|p| damps roll, so the linearised roll pair is imaginary
+    # (about +-4.935j at 1.5 m/s); the reference's finite-difference Jacobian at its trim.
+    p = ref.params("cfd")
+    tr = ref.trim(p, 1.5)
+    roll = [3, 9]  # p, phi
+    J = ref.jacobian_fd(dict(p, T=tr["T"]), tr["x"], tr["dr"], tr["ds"], columns=roll)
+    r = np.linalg.eigvals(J[np.ix_(roll, roll)])
+    ev = np.asarray(s6.vertical_stability(v6, 1.5).roll_eigenvalues)
+    np.testing.assert_allclose(np.sort(ev.imag), np.sort(r.imag), rtol=1e-6)
+    assert np.all(np.abs(ev.real) < 1e-9) and round(float(np.abs(ev.imag).max()), 3) == 4.935

@@ -27,7 +27,7 @@ from .._validate import as_states, check, check_bounds_pair, check_count, check_
 from .._vehicle import MISSING_6DOF, Vehicle
 from ._field import N_STATES, rates6
 from ._model import Model6, _compile6, check_six_dof, compile_model6
-from ._trim import (_DR, _DS, Trim, _compile, _horizontal_speed, _is_concrete, _no_trim, _result, _state,
+from ._trim import (_DR, _DS, Trim, _compile, _horizontal_speed, _is_concrete, _masked, _no_trim, _result, _state,
                     _trim_one, map_models, trim_model)
 
 __all__ = ["VERTICAL", "HEAVE_PITCH", "ROLL", "jacobian6", "VerticalStability", "vertical_stability",
@@ -114,9 +114,11 @@ def _block(J, idx):
 
 
 def _modes_one(model: Model6, speed, limit, hold: bool):
-    """The trim of one model and the Jacobian there: (trim vector, status, J)."""
+    """The trim of one model and the Jacobian there: (raw trim vector, status, J); J is
+    NaN where the status is not `success` (no trim, no linearisation)."""
     full, status = _trim_one(model, speed, limit, hold)
-    J = _jac(trim_model(model, full), jnp.stack(_state(full)), full[_DR], full[_DS])
+    at = _masked(full, status)
+    J = _jac(trim_model(model, at), jnp.stack(_state(at)), at[_DR], at[_DS])
     return full, status, J
 
 
@@ -138,7 +140,9 @@ class VerticalStability(Result):
     heave-pitch block (w, q, theta); `roll_eigenvalues` (..., 2) those of the roll block
     (p, phi); `hurwitz` (..., 3) the Routh-Hurwitz terms (a2, a0, a2 a1 - a0) of the
     heave-pitch cubic s^3 + a2 s^2 + a1 s + a0; `margin` their smallest (> 0: the block is
-    stable); `status` the trim's. `stable` is margin > 0.
+    stable); `status` the trim's. `stable` is margin > 0. An item whose trim is not
+    `success` (`planes_saturated`, `not_converged`) has no verdict: its trim, Jacobian,
+    eigenvalues and margin are NaN and `stable` is False; read `status`.
     """
 
     trim: Trim
@@ -187,10 +191,10 @@ def vertical_stability(vehicle: Vehicle, speed=None, *, hold_speed: bool = False
     model, speed_arg = _compile(vehicle, speed, hold_speed, thrust, "vertical_stability")
     out = _stability_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
     full, status, J, ev, ev_v, ev_hp, ev_roll, hw, margin = out
-    tr = _result(full, status, _horizontal_speed(full))
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
-        raise _no_trim(vehicle, speed, hold_speed, thrust, tr)
+        raise _no_trim(vehicle, speed, hold_speed, thrust, full, status)
+    tr = _result(full, status)
     return VerticalStability(trim=tr, jacobian=J, eigenvalues=ev, vertical_eigenvalues=ev_v,
                              heave_pitch_eigenvalues=ev_hp, roll_eigenvalues=ev_roll, hurwitz=hw, margin=margin,
                              status=status)
@@ -227,8 +231,13 @@ def _hopf(vehicle, speeds, zg, hold: bool, sensitivities: bool):
     U = jnp.where(exact, at, U)
     if not sensitivities:
         return U, found & ok, jnp.full((3,), jnp.nan)
-    g = jax.grad(m, argnums=(0, 1, 2, 3))(U, one, one, zg)
-    sens = jnp.stack([-gi / g[0] for gi in g[1:]])
+    def derivatives(U):
+        g = jax.grad(m, argnums=(0, 1, 2, 3))(U, one, one, zg)
+        return jnp.stack([-gi / g[0] for gi in g[1:]])
+
+    # only at a Hopf point found: elsewhere the trim (and its implicit derivative) may not
+    # exist, and the adjoint's linear solve would refuse its non-finite input
+    sens = jax.lax.cond(found & ok, derivatives, lambda U: jnp.full((3,), jnp.nan, U.dtype), U)
     return U, found & ok, sens
 
 
@@ -264,13 +273,16 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
     vertical stability"): the first sign change of the Routh-Hurwitz margin on a grid of
     speeds, located by bisection (optimistix, 1e-14), the thrust -Xu|u| U^2 at each speed
     (or the horizontal speed held, `hold_speed`), the planes' deflection unlimited. It
-    needs a trim at every speed (W = B, or a small W - B).
+    needs a trim at every speed (W = B, or a small W - B): with B != W the trim branch
+    folds at low speed (`max_buoyancy`'s `limit_up == "fold"`: no level trim whatever the
+    deflection), and where the grid's low end has no trim the speed is None.
 
     **Arguments:** `vehicle` a single 6-DOF vehicle; `bounds` the (lower, upper) speeds
     (m/s); `n_grid` the grid's size (>= 3); `hold_speed` as `trim`; `sensitivities`
     False leaves the derivatives out (None; a smaller program, compiled faster).
 
-    **Returns:** a `HopfPoint`.
+    **Returns:** a `HopfPoint`; where no sign change is found (or no trim), `speed` and
+    the derivatives are None.
     """
     check_six_dof(vehicle, "hopf_speed")
     check_single(vehicle, "hopf_speed")
@@ -297,8 +309,10 @@ def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, b
     planes' area; `arm_scales` (n,) factors on their arm (default 1); `bounds`, `n_grid`,
     `hold_speed` as `hopf_speed`.
 
-    **Returns:** a numpy array (n,) of speeds (m/s), NaN where the margin does not change
-    sign within the bounds.
+    **Returns:** a numpy array (n,) of speeds (m/s): `inf` where the heave-pitch block is
+    stable (margin > 0) at every speed of the grid (no loss of stability within the
+    bounds), NaN where there is no answer (the margin does not change sign and is not
+    positive throughout: unstable throughout, or no level trim at some speed of the grid).
     """
     check_six_dof(vehicle, "critical_speed_vs_scale")
     check_single(vehicle, "critical_speed_vs_scale")
@@ -312,8 +326,20 @@ def critical_speed_vs_scale(vehicle: Vehicle, area_scales, arm_scales=None, *, b
     for ai, ki in zip(a, k):  # one compiled program (hopf_speed's), called per pair of scales
         U, ok, _ = _hopf_program(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64), bool(hold_speed),
                                  False)
-        out.append(float(U) if bool(ok) else np.nan)
+        if bool(ok):
+            out.append(float(U))
+        else:
+            m = np.asarray(_grid_margins(vehicle, speeds, jnp.asarray(ai, f64), jnp.asarray(ki, f64),
+                                         bool(hold_speed)))
+            out.append(np.inf if np.all(m > 0) else np.nan)  # NaN margins (no trim) are not > 0
     return np.array(out)
+
+
+@eqx.filter_jit
+def _grid_margins(vehicle, speeds, area, arm, hold: bool):
+    """The heave-pitch margin at each speed of `speeds` of the vehicle with its planes scaled."""
+    v = scaled_planes(vehicle, area, arm)
+    return jax.vmap(lambda U: _margin(v, U, hold))(speeds)
 
 
 @eqx.filter_jit
