@@ -158,3 +158,13 @@ def test_a_batch_gives_no_numbers_for_a_trim_that_does_not_exist(v6):
     assert bool(st.stable[1:].any()) is False
     assert np.all(np.isnan(np.asarray(st.margin)[1:])) and np.all(np.isnan(np.asarray(st.heave_pitch_eigenvalues)[1:]))
     assert np.isfinite(float(st.margin[0]))
+
+
+def test_a_vehicle_without_righting_moment_is_refused_naming_zg():
+    # zg = 0, K_prop = 0, W = B: the CG at the CB, so nothing rights the roll and no unique
+    # trim exists (any roll angle balances); the Newton start must not be 0/0 either.
+    v = rj.preset("cfd", dof=6, neutral=True)
+    v = eqx.tree_at(lambda x: (x.vertical.zg, x.vertical.K_prop), v, (jnp.asarray(0.0), jnp.asarray(0.0)))
+    with pytest.raises(rj.ParameterError) as e:
+        s6.trim(v)
+    assert e.value.field == "vertical.zg" and "rights the roll" in str(e.value)

@@ -89,7 +89,9 @@ def _solve(model: Model6, speed, known, z0, free: tuple, hold: bool):
 def _guess(model: Model6, speed, hold: bool):
     """The neutral trim as the start: u = U (the speed held, or the thrust's U0), phi from
     the roll balance K_prop = zg W sin(phi) (S6), every other unknown 0; B and T the model's."""
-    s = jnp.clip(model.K_prop / (model.zg * model.W), -1.0, 1.0)
+    # zg W = 0 (the CG at the CB) has no righting moment: start level (0/0 would be NaN).
+    den = model.zg * model.W
+    s = jnp.where(den != 0, jnp.clip(model.K_prop / jnp.where(den != 0, den, 1.0), -1.0, 1.0), 0.0)
     u = speed if hold else model.U0
     z = 0.0 * u
     return jnp.stack([u, z, z, jnp.arcsin(s), z, z, z, model.B + z, model.thrust + z])
@@ -232,6 +234,11 @@ def trim(vehicle: Vehicle, speed=None, *, hold_speed: bool = False, thrust=None)
     full, status = _trim_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
+        zg_w = np.asarray(vehicle.vertical.zg) * np.asarray(vehicle.vertical.W)
+        if zg_w == 0:  # no righting moment: the roll (and, with W = B, the pitch) is neutral
+            raise ParameterError("vertical.zg", "must be != 0 for a level trim: with the centre of gravity at "
+                                 "the centre of buoyancy nothing rights the roll, so no unique trim exists "
+                                 "(give the start state yourself, e.g. sixdof.initial_state)", 0.0)
         raise _no_trim(vehicle, speed, hold_speed, thrust, full, status)
     return _result(full, status)
 
