@@ -27,6 +27,7 @@ from ._sixdof._manoeuvre import (
     stern_plane_step,
     turning_circle6,
 )
+from ._sixdof._map import VerticalStabilityMap, vertical_stability_map
 from ._sixdof._model import Model6, compile_model6, lumped_coefficients, mass_matrix
 from ._sixdof._simulate import Simulation6, initial_state, simulate6
 from ._sixdof._stability import (
@@ -67,6 +68,7 @@ __all__ = [
     "VERTICAL_INERTIA_FIELDS",
     "VerticalHull",
     "VerticalStability",
+    "VerticalStabilityMap",
     "accelerations",
     "along_across",
     "compile_model6",
@@ -90,4 +92,5 @@ __all__ = [
     "trim",
     "turning_circle6",
     "vertical_stability",
+    "vertical_stability_map",
 ]
