@@ -176,24 +176,24 @@ def plot_depth_pitch(runs, *, title: str | None = None):
                   color="0.4")
     for a in (ax_z, ax_t, ax_s):
         a.grid(alpha=0.3)
-    ax_z.legend(loc="best", fontsize=8)
-    if any_planes:
-        ax_s.legend(loc="best", fontsize=8)
+    ax_z.legend(loc="best", fontsize=8)  # one legend: the runs' colours are the same in every panel
     ax_z.set_title(title or "Depth, pitch and stern-plane angle (6-DOF, open loop)", fontsize=10)
     return fig
 
 
 def plot_vertical_stability_map(smap, critical_speeds=None, *, title: str | None = None):
     """The vertical stability map (docs/sixdof.md, "Figures"): the heave-pitch margin at
-    the level trim over speed (x) and stern-plane area scale (y), red unstable, blue
-    stable (a symmetric log scale), its zero contour the stability boundary, with the
-    Hopf curve (the critical speed of each scale) drawn over it.
+    the level trim over speed (x) and stern-plane scale (y: the area scale, or the arm
+    scale of a map whose area scales are all one), red unstable, blue stable (a symmetric
+    log scale), its zero contour the stability boundary, with the Hopf curve (the
+    critical speed of each scale) drawn over it.
 
     **Arguments:** `smap` a `remus_jax.sixdof.VerticalStabilityMap`
-    (`vertical_stability_map`); `critical_speeds` optionally the (n,) Hopf speeds of its
-    scales (`critical_speed_vs_scale(vehicle, smap.area_scales, smap.arm_scales)`: `inf`
-    drawn as a triangle at the right edge, stable at every speed, NaN left out);
-    `title` replaces the default title.
+    (`vertical_stability_map`; its speeds and the scales of its y axis strictly
+    monotone); `critical_speeds` optionally the (n,) Hopf speeds of its scales
+    (`critical_speed_vs_scale(vehicle, smap.area_scales, smap.arm_scales)`: `inf` drawn as
+    a triangle at the right edge, stable at every speed, NaN left out); `title` replaces
+    the default title.
 
     **Returns:** the matplotlib figure; cells without a level trim are grey.
     """
@@ -203,12 +203,20 @@ def plot_vertical_stability_map(smap, critical_speeds=None, *, title: str | None
     from matplotlib.patches import Patch
 
     U = np.asarray(smap.speeds)
-    a = np.asarray(smap.area_scales)
-    k = np.asarray(smap.arm_scales)
+    area, arm = np.asarray(smap.area_scales), np.asarray(smap.arm_scales)
     z = np.asarray(smap.margin)
+    monotone = lambda x: x.size > 1 and (np.all(np.diff(x) > 0) or np.all(np.diff(x) < 0))  # noqa: E731
+    if not monotone(U):
+        raise ParameterError("smap.speeds", "must be strictly monotone (the map's x axis)", U.shape)
+    if monotone(area):
+        a, k, which, other = area, arm, "area", "arm"
+    elif monotone(arm):
+        a, k, which, other = arm, area, "arm", "area"
+    else:
+        raise ParameterError("smap.area_scales", "the map's y axis: the area or the arm scales must be strictly "
+                             "monotone (a map over one of them)", area.shape)
     fig, ax = plt.subplots(figsize=(7.6, 6.0), constrained_layout=True)
-    cmap = plt.get_cmap("RdBu").copy()
-    cmap.set_bad("0.75")
+    cmap = plt.get_cmap("RdBu").with_extremes(bad="0.75")
     finite = z[np.isfinite(z)]
     lim = float(np.max(np.abs(finite))) if finite.size else 1.0
     lim = lim if lim > 0 else 1.0
@@ -236,11 +244,12 @@ def plot_vertical_stability_map(smap, critical_speeds=None, *, title: str | None
                                   label="stable at every speed of the Hopf grid"))
     if a.min() <= 1.0 <= a.max():
         ax.axhline(1.0, color="0.2", lw=1.0, ls=":")
-        handles.append(Line2D([], [], color="0.2", lw=1.0, ls=":", label="nominal stern-plane area (scale 1)"))
+        handles.append(Line2D([], [], color="0.2", lw=1.0, ls=":", label=f"nominal stern-plane {which} (scale 1)"))
     ax.set_xlabel("speed U (m/s; thrust -Xu|u| U^2)")
-    ax.set_ylabel("stern-plane area scale (x nominal Sfin)")
-    arm = "" if np.all(k == 1.0) else f"; arm scales {k.min():g}-{k.max():g}"
-    ax.set_title(title or f"Vertical (heave-pitch) stability at the level trim{arm}", fontsize=10)
+    ax.set_ylabel(f"stern-plane {which} scale (x nominal {'Sfin' if which == 'area' else 'xfin'})")
+    held = "" if np.all(k == 1.0) else (f"; {other} scale {k[0]:g}" if np.all(k == k[0])
+                                        else f"; {other} scales {k.min():g}-{k.max():g}")
+    ax.set_title(title or f"Vertical (heave-pitch) stability at the level trim{held}", fontsize=10)
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
     return fig
 
