@@ -32,7 +32,8 @@ def main(argv=None):
                     help="output folder (default: docs/figures)")
     out = Path(ap.parse_args(argv).out)
     out.mkdir(parents=True, exist_ok=True)
-    vehicles = {"cfd, B = 306 N": rj.preset("cfd", dof=6), "cfd, neutral (B = W)": rj.preset("cfd", dof=6, neutral=True)}
+    vehicles = {"cfd, B = 306 N": rj.preset("cfd", dof=6),
+                "cfd, neutral (B = W)": rj.preset("cfd", dof=6, neutral=True)}
     neutral = vehicles["cfd, neutral (B = W)"]
 
     # The map needs a level trim at every speed: the neutral vehicle (with B = 306 N the

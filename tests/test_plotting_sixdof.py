@@ -77,6 +77,14 @@ def test_the_map_is_vertical_stability_cell_by_cell(smap, neutral):
     assert d["status"][0][0] == "success" and len(d["margin"]) == AREAS.size and len(d["stable"][0]) == SPEEDS.size
 
 
+def test_the_map_with_the_speed_held_is_vertical_stability_with_it(neutral):
+    m = s6.vertical_stability_map(neutral, SPEEDS[2:4], AREAS[1:3], hold_speed=True)
+    for i, j in ((0, 0), (1, 1)):
+        st = s6.vertical_stability(s6.scale_planes(neutral, AREAS[1 + i], 1.0), SPEEDS[2 + j], hold_speed=True)
+        np.testing.assert_allclose(m.margin[i, j], float(st.margin), rtol=SAME_TOL)
+    assert m.status.shape == (2, 2) and np.all(m.status == rj.Status.success)
+
+
 def test_the_map_against_the_reference(smap):
     p = ref.params("cfd", neutral=True)
     for i, j in ((1, 1), (2, 4), (4, 2)):
