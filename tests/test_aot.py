@@ -7,6 +7,7 @@ import pytest
 
 import remus_jax as rj
 from remus_jax import _aot, _analysis, _equilibria
+from remus_jax._manoeuvre import _history
 from remus_jax._model import compile_model
 
 
@@ -115,3 +116,53 @@ def test_analyse_gives_the_same_answer_with_and_without(aot):
     _aot._loaded.clear()
     assert rj.analyse(v, 11.0).to_dict() == plain  # read back
     assert {p.name.split("-")[0] for p in aot.iterdir()} == {"solve_starts", "x0_verdict"}
+
+
+@pytest.fixture(scope="module")
+def zigzag(cfd, cfd_thrust):
+    return rj.zigzag_test(cfd, cfd_thrust, np.radians(10.0))
+
+
+def _history_cases(zigzag):
+    # (fractions, even, t1): manoeuvre_history's evenly spaced samples, fit_nomoto's
+    # Gauss-Legendre nodes, and a history run on past the end of the run (one piece more).
+    x, _ = np.polynomial.legendre.leggauss(200)
+    even = np.append(np.arange(200) / 200, 1.0)
+    return [(even, True, None), ((x + 1) / 2, False, None), (even, True, 1.3 * float(np.nanmax(zigzag.pieces.t)))]
+
+
+def _saved_at_times(test, fractions, even, t1):
+    """The history as diffrax saves at given times (`SaveAt(ts=...)`), the form that is not exported."""
+    m = len(fractions)
+    padded = np.concatenate([fractions, np.ones((-m) % _history._SAMPLES_MULTIPLE)])
+    out = _history._pieces_history(*_history._padded_pieces(test, t1), padded, np.asarray(even), 1e-10, 1e-12, None)
+    return tuple(np.asarray(a)[:, :m] for a in out[:3])
+
+
+def test_the_manoeuvre_history_is_exported_and_gives_the_bits_of_saving_at_times(aot, zigzag, monkeypatch):
+    # The exported history evaluates the solver's dense output at the sample times: the same
+    # steps and the same interpolation as diffrax's SaveAt(ts=...), so the same bits.
+    assert zigzag.ok
+    cases = _history_cases(zigzag)
+    expected = [_saved_at_times(zigzag, *case) for case in cases]
+    for case, want in zip(cases, expected):
+        _same(_history.history_samples(zigzag, case[0], case[1], 1e-10, 1e-12, case[2]), want)
+    files = sorted(p.name for p in aot.iterdir())
+    assert [f.split("-")[0] for f in files] == ["history"]  # one program for all three (padded to one shape)
+    # A later process reads it back: the history is never traced.
+    _aot._loaded.clear()
+    monkeypatch.setattr(_aot, "_export", lambda *a: pytest.fail("exported again"))
+    monkeypatch.setattr(_history, "_pieces_history", lambda *a: pytest.fail("traced"))
+    for case, want in zip(cases, expected):
+        _same(_history.history_samples(zigzag, case[0], case[1], 1e-10, 1e-12, case[2]), want)
+
+
+def test_a_piece_longer_than_the_dense_output_is_saved_at_times_as_before(aot, zigzag, monkeypatch):
+    # The zig-zag's pieces take tens to hundreds of steps: with room for 30, some do not
+    # reach their end, and the history falls back to saving at the times (the bits of before).
+    monkeypatch.setattr(_history, "_DENSE_STEPS", 30)
+    for case in _history_cases(zigzag)[:2]:
+        short = _history._pieces_history(*_history._padded_pieces(zigzag), np.concatenate([case[0], np.ones(
+            (-len(case[0])) % _history._SAMPLES_MULTIPLE)]), np.asarray(case[1]), 1e-10, 1e-12, 30)
+        assert not np.asarray(short[3]).all()  # the dense output alone would not do
+        _same(_history.history_samples(zigzag, case[0], case[1], 1e-10, 1e-12), _saved_at_times(zigzag, *case))

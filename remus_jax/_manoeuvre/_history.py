@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._actuator import RudderRamp
 from .._current import CalmWater
 from .._errors import ParameterError
@@ -81,22 +82,38 @@ _HISTORY_PIECES = _SHORT_PIECES + 1
 _SAMPLES_MULTIPLE = 16
 
 
+# The steps of each piece the exported history keeps (its dense output, Tsit5's stages per
+# step): far more than a manoeuvre's piece takes (a few hundred); a piece that needs more
+# is integrated again as diffrax saves at given times (`history_samples`).
+_DENSE_STEPS = 4096
+
+
 @eqx.filter_jit
-def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, fractions, even, rtol, atol):
+def _pieces_history(model, piece_t, piece_y, piece_rudder, piece_rate, fractions, even, rtol, atol, dense_steps):
     # Each piece again, on its own, from its recorded start: a smooth problem (the rudder
     # linear in time), saved at the `fractions` (m,) of the piece in [0, 1]: with `even`,
     # evenly spaced, t0 (1 - f) + t1 f (as `jnp.linspace`), otherwise at t0 + (t1 - t0) f.
+    # With `dense_steps` (at most that many steps) the solver's dense output is evaluated
+    # at those times: the same steps and the same interpolation, so the same bits, as
+    # `SaveAt(ts=...)` (`dense_steps` None, 100,000 steps), whose check of the times is a
+    # host callback that an exported program cannot hold (remus_jax/_aot.py). **Returns:**
+    # `(t, states, rudder, complete)`, complete (pieces,) where the piece's integration
+    # reached its end.
     def one(t0, t1, y0, angle, rate):
         ok = jnp.isfinite(t0) & jnp.isfinite(t1) & (t1 > t0)
         t0 = jnp.where(ok, t0, 0.0)  # a piece that is not there: a short dummy, dropped
         t1s = jnp.where(ok, t1, 1.0)
         ts = jnp.where(even, t0 * (1 - fractions) + t1s * fractions, jnp.minimum(t0 + (t1s - t0) * fractions, t1s))
         ramp = RudderRamp(t0, angle, rate)
+        dense = dense_steps is not None
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0, t1s, None, y0,
-            args=(model, CalmWater(), ramp), saveat=diffrax.SaveAt(ts=ts),
-            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), max_steps=100_000, throw=False)
-        return jnp.where(ok, ts, jnp.nan), jnp.where(ok, sol.ys.T, jnp.nan).T, jnp.where(ok, ramp(ts), jnp.nan)
+            args=(model, CalmWater(), ramp), saveat=diffrax.SaveAt(dense=True) if dense else diffrax.SaveAt(ts=ts),
+            stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol),
+            max_steps=dense_steps if dense else 100_000, throw=False)
+        ys = jax.vmap(sol.evaluate)(ts) if dense else sol.ys
+        return (jnp.where(ok, ts, jnp.nan), jnp.where(ok, ys.T, jnp.nan).T, jnp.where(ok, ramp(ts), jnp.nan),
+                sol.result == diffrax.RESULTS.successful)
 
     return jax.vmap(one)(piece_t[:-1], piece_t[1:], jnp.nan_to_num(piece_y[:-1]), jnp.nan_to_num(piece_rudder[:-1]),
                          piece_rate)
@@ -109,8 +126,11 @@ def history_samples(test, fractions, even: bool, rtol: float, atol: float, t1=No
     NaN for the pieces that are not there."""
     m = len(fractions)
     padded = np.concatenate([fractions, np.ones((-m) % _SAMPLES_MULTIPLE)])
-    model, pt, py, pr, prate = _padded_pieces(test, t1)
-    ts, ys, drs = _pieces_history(model, pt, py, pr, prate, padded, np.asarray(even), float(rtol), float(atol))
+    args = (*_padded_pieces(test, t1), padded, np.asarray(even), float(rtol), float(atol))
+    # Exported ahead of time where the cache is on (remus_jax/_aot.py): a warm run traces none of it.
+    ts, ys, drs, complete = _aot.call("history", _pieces_history, *args, _DENSE_STEPS)
+    if not np.asarray(complete).all():  # a piece past _DENSE_STEPS steps (or failed): saved as diffrax saves at times
+        ts, ys, drs, _ = _pieces_history(*args, None)
     return np.asarray(ts)[:, :m], np.asarray(ys)[:, :m], np.asarray(drs)[:, :m]
 
 
