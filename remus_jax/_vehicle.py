@@ -39,6 +39,11 @@ from ._validate import concrete as _concrete
 from ._validate import float_array as _float_array
 from ._validate import float_field as _float_field
 from ._misc import module_repr as _module_repr
+# The numbers of the presets and the field names, kept without JAX (remus_jax/_presets.py).
+from ._presets import (DEFAULT_MAX_DEFLECTION, GEOMETRY_FIELDS, HYDRO_FIELDS, INERTIA_FIELDS,  # noqa: F401
+                       NOMINAL_RUDDER, PLANE_SHARE_FIELDS, PRESETS, REMUS_LENGTH, REMUS_TAIL, RUDDER_FIELDS,
+                       RUDDER_SHARE_FIELDS, TABLE5, TABLE6, VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS,
+                       VERTICAL_INERTIA_FIELDS, VERTICAL_TOTALS, check_preset, fin_share)
 from ._validate import require_float64 as _require_float64
 from ._validate import show as _show
 
@@ -63,30 +68,6 @@ __all__ = [
 
 #: REMUS cruise speed used by the paper's CFD runs (m/s); the default U0.
 DEFAULT_SPEED = 1.5
-
-#: Prestero's (2001b) maximum rudder deflection of the REMUS 100: 13.6 deg, in rad.
-DEFAULT_MAX_DEFLECTION = float(np.deg2rad(13.6))
-
-INERTIA_FIELDS = ("m", "Izz", "a11", "a22", "a26", "a66", "xg")
-HYDRO_FIELDS = ("Xuu", "Yvv", "Yrr", "Yuv", "Yur", "Nvv", "Nrr", "Nuv", "Nur")
-RUDDER_FIELDS = ("rho", "cl_alpha", "area", "arm")
-GEOMETRY_FIELDS = ("length", "tail")
-#: The 6-DOF parts of a vehicle (`VerticalHull`, docs/sixdof.md): rigid body and
-#: hydrostatics, added masses, and the hull's share of the vertical-plane and roll
-#: coefficients.
-VERTICAL_INERTIA_FIELDS = ("Ixx", "Iyy", "a33", "a44", "a55", "a35", "zg", "W", "B", "K_prop")
-VERTICAL_HYDRO_FIELDS = ("Zww", "Zqq", "Zuw", "Zuq", "Mww", "Mqq", "Muw", "Muq", "Kpp")
-VERTICAL_FIELDS = VERTICAL_INERTIA_FIELDS + VERTICAL_HYDRO_FIELDS
-
-#: Hull length of the REMUS 100 (Table 1), m.
-REMUS_LENGTH = 1.33
-
-#: Axial position of the REMUS 100's tail relative to the centre of buoyancy (m, negative:
-#: aft). The hull is 1.33 m long (Table 1) and its centre of buoyancy lies about 0.611 m
-#: aft of the nose (Prestero 2001b, hull profile), so the tail is at -(1.33 - 0.611) m.
-#: The nominal rudders (xfin = -0.638 m) then sit 0.081 m forward of the tail, on the
-#: tail cone; an arm beyond the tail puts them on an extension (a boom).
-REMUS_TAIL = -0.719  # -(1.33 - 0.611)
 
 #: Plain-text names of the coefficients as the paper writes them.
 PAPER_NAMES = {
@@ -221,22 +202,10 @@ class Rudder(eqx.Module):
         return self._fin_share(PLANE_SHARE_FIELDS, 1.0)
 
     def _fin_share(self, names, cross: float) -> dict[str, Any]:
-        # One fin model for both pairs: a lift G = rho cLa Sfin at xfin gives -G in the
-        # force-velocity term, cross G xfin in the force-rate and moment-velocity terms
-        # (-1 for the rudders, +1 for the stern planes, whose z axis points down) and
-        # -G xfin^2 in the moment-rate term.
-        lift = self.rho * self.cl_alpha * self.area
-        arm_term = -lift * self.arm if cross < 0 else lift * self.arm
-        return dict(zip(names, (-lift, arm_term, arm_term, -lift * self.arm**2)))
+        return fin_share(self.rho, self.cl_alpha, self.area, self.arm, names, cross)
 
     def __repr__(self):
         return _module_repr(self)
-
-
-#: The coefficients that hold a rudder share (`Rudder.share`).
-RUDDER_SHARE_FIELDS = ("Yuv", "Yur", "Nuv", "Nur")
-#: The coefficients that hold a stern-plane share (`Rudder.plane_share`).
-PLANE_SHARE_FIELDS = ("Zuw", "Zuq", "Muw", "Muq")
 
 
 class VerticalHull(eqx.Module):
@@ -493,33 +462,6 @@ def _less_share(values: dict, fin: Rudder, share) -> dict:
     return out
 
 
-# Prestero (2001b) rudder pair of the REMUS 100 (docs/theory.md, "The rudder split").
-_NOMINAL_RUDDER = dict(rho=1030.0, cl_alpha=3.12, area=0.00665, arm=-0.638)
-
-# Table 6 (a22 corrected from the extracted text's -17.9 to Prestero's 35.5; docs/theory.md).
-_TABLE6 = dict(
-    m=30.5, Izz=3.45, a11=0.93, a22=35.5, a26=-1.93, a66=4.88, xg=0.0,
-    Yrr=0.632, Yur=8.62, Nrr=-94.0, Nur=-6.40,
-)
-
-# Table 5: the CFD (Li & Su) and Prestero (2001b) columns.
-_TABLE5 = {
-    "cfd": dict(Xuu=-3.91, Yvv=-100.0, Nvv=7.38, Yuv=-17.9, Nuv=-30.0),
-    "prestero": dict(Xuu=-3.87, Yvv=-131.0, Nvv=-3.18, Yuv=-28.6, Nuv=-16.9),
-}
-
-#: Names of the built-in presets.
-PRESETS = tuple(_TABLE5)
-
-# The 6-DOF parts, the same for both presets (docs/sixdof.md, "Data": tables A, B, D, F):
-# rigid body and hydrostatics, added masses, and Prestero's vertical totals converted to
-# hydro-only (Zuq = -5.22 - a11, Muw = 24.0 - (a33 - a11), Muq = -2.00 - a35).
-_VERTICAL_TOTALS = dict(
-    Ixx=0.177, Iyy=3.45, a33=35.5, a44=0.0704, a55=4.88, a35=1.93, zg=0.0196, W=299.0, B=306.0, K_prop=-0.543,
-    Zww=-131.0, Zqq=-0.632, Zuw=-28.6, Zuq=-6.15, Mww=3.18, Mqq=-188.0, Muw=-10.57, Muq=-3.93, Kpp=-0.130,
-)
-
-
 def preset(name: str, *, dof: int = 3, neutral: bool = False, Mqq=None, fin_gain=None) -> Vehicle:
     """A built-in REMUS 100 vehicle: `"cfd"` (Table 5 CFD column) or `"prestero"`.
 
@@ -546,8 +488,7 @@ def preset(name: str, *, dof: int = 3, neutral: bool = False, Mqq=None, fin_gain
     **Returns:** a single `Vehicle` (float64 scalars; needs `jax_enable_x64`).
     """
     _require_float64("preset")
-    if name not in _TABLE5:
-        raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
+    check_preset(name)
     if isinstance(dof, bool) or dof not in (3, 6):
         raise ParameterError("dof", "must be 3 (the horizontal plane) or 6", dof)
     if not isinstance(neutral, (bool, np.bool_)):
@@ -557,19 +498,19 @@ def preset(name: str, *, dof: int = 3, neutral: bool = False, Mqq=None, fin_gain
             if value is not None:
                 raise ParameterError(option, "is a 6-DOF option: give dof=6 with it", value)
         return Vehicle.from_totals(
-            rudder=Rudder(**_NOMINAL_RUDDER), length=REMUS_LENGTH, tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name]
+            rudder=Rudder(**NOMINAL_RUDDER), length=REMUS_LENGTH, tail=REMUS_TAIL, **TABLE6, **TABLE5[name]
         )
-    fin = dict(_NOMINAL_RUDDER)
+    fin = dict(NOMINAL_RUDDER)
     if fin_gain is not None:
         gain = _check_scalar("fin_gain", fin_gain, "must be a number > 0 (kg/m)", lambda v: v > 0)
         fin["cl_alpha"] = gain / (fin["rho"] * fin["area"])
-    vertical = dict(_VERTICAL_TOTALS)
+    vertical = dict(VERTICAL_TOTALS)
     if neutral:
         vertical["B"] = vertical["W"]
     if Mqq is not None:
         vertical["Mqq"] = _check_scalar("Mqq", Mqq)
     return Vehicle.from_totals(rudder=Rudder(**fin), planes=Rudder(**fin), vertical=vertical, length=REMUS_LENGTH,
-                               tail=REMUS_TAIL, **_TABLE6, **_TABLE5[name])
+                               tail=REMUS_TAIL, **TABLE6, **TABLE5[name])
 
 
 def paper_table_values(name: str) -> dict[str, float]:
@@ -581,9 +522,8 @@ def paper_table_values(name: str) -> dict[str, float]:
     kg m^2, `a11`, `a22`, `a26`, `a66`, `xg`) and the nine total hydrodynamic
     coefficients, the keyword arguments of `Vehicle.from_totals` with the nominal rudder.
     """
-    if name not in _TABLE5:
-        raise ParameterError("preset", f"must be one of {', '.join(PRESETS)}", name)
-    return {**_TABLE6, **_TABLE5[name]}
+    check_preset(name)
+    return {**TABLE6, **TABLE5[name]}
 
 
 def stack_vehicles(vehicles) -> Vehicle:

@@ -53,9 +53,10 @@ from pathlib import Path
 
 import numpy as np
 
+# Without JAX at import: the writer serves `remus-jax template --preset` (`preset_toml`),
+# which starts no JAX; reading a file, or writing a `Vehicle`, imports the vehicle modules.
 from ._errors import ParameterError, VehicleFileError
-from ._validate import check_vehicle, require_float64
-from ._vehicle import (
+from ._presets import (
     GEOMETRY_FIELDS,
     HYDRO_FIELDS,
     INERTIA_FIELDS,
@@ -64,14 +65,10 @@ from ._vehicle import (
     VERTICAL_FIELDS,
     VERTICAL_HYDRO_FIELDS,
     VERTICAL_INERTIA_FIELDS,
-    Hull,
-    Rudder,
-    Vehicle,
-    VerticalHull,
-    _less_share,
+    preset_tables,
 )
 
-__all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "to_toml", "from_toml"]
+__all__ = ["VEHICLE_FORMAT", "load_vehicle", "save_vehicle", "to_toml", "from_toml", "preset_toml"]
 
 VEHICLE_FORMAT = "remus_jax.vehicle/2"
 _FORMAT_1 = "remus_jax.vehicle/1"
@@ -139,17 +136,6 @@ def _rudder_degrees(source, key: str, x, section: str = "rudder") -> float:
     return rad
 
 
-def _rudder_degree_lines(rudder: Rudder) -> list[str]:
-    """The rudder's control-surface keys, in degrees (exact: `_rad_to_deg_text`)."""
-    lines = []
-    for key, attr in _RUDDER_DEGREES.items():
-        a = np.asarray(getattr(rudder, attr))
-        if a.ndim != 0:
-            raise ParameterError("vehicle", "must be a single vehicle (not a batch) to be written", a.shape)
-        lines.append(f"{key} = {_rad_to_deg_text(float(a))}")  # inf (no limit, no stall) is valid TOML
-    return lines
-
-
 def _table(doc, source, section, keys, *, required=True, degrees=False):
     """The numbers of one table, checked: every key of `keys`, no other; None if absent
     and not `required`. With `degrees`, also the optional control-surface keys of
@@ -179,7 +165,7 @@ def _table(doc, source, section, keys, *, required=True, degrees=False):
     return out
 
 
-def from_toml(text: str, source: str = "<string>") -> Vehicle:
+def from_toml(text: str, source: str = "<string>"):
     """Parse a vehicle from TOML text (the format of this module's docstring; public as
     `Vehicle.from_toml`).
 
@@ -192,6 +178,9 @@ def from_toml(text: str, source: str = "<string>") -> Vehicle:
     (`inertia.Izz`) for a syntax error, an unknown or missing key or table, a value that
     is not a number, or a value the vehicle refuses.
     """
+    from ._validate import require_float64
+    from ._vehicle import Hull, Rudder, Vehicle
+
     require_float64("Vehicle.from_toml")
     try:
         # Floats as Decimal, so that degrees convert to radians from their decimal text.
@@ -259,6 +248,8 @@ def from_toml(text: str, source: str = "<string>") -> Vehicle:
 def _six_dof_parts(doc, source, basis):
     """The `VerticalHull` and stern planes of a file's [vertical], [planes] and
     [totals_planes] tables (module docstring), or (None, None) for a 3-DOF file."""
+    from ._vehicle import Rudder, VerticalHull, _less_share
+
     vertical_values = _table(doc, source, "vertical", VERTICAL_FIELDS, required=False)
     plane_values = _table(doc, source, "planes", RUDDER_FIELDS, required=False, degrees=True)
     totals_values = _table(doc, source, "totals_planes", RUDDER_FIELDS, required=False)
@@ -314,7 +305,7 @@ def _built(source, section, build):
                                e.rule + (f" (got {e.value!r})" if e.value is not None else "")) from None
 
 
-def load_vehicle(path) -> Vehicle:
+def load_vehicle(path):
     """Read a vehicle from a TOML file (format in this module's docstring).
 
     **Arguments:** `path` the file (str or `Path`, UTF-8 text).
@@ -322,6 +313,8 @@ def load_vehicle(path) -> Vehicle:
     **Returns:** a single `Vehicle`; `VehicleFileError` naming the path and the key as
     for `Vehicle.from_toml`, or when the file cannot be read.
     """
+    from ._validate import require_float64
+
     require_float64("load_vehicle")
     if not isinstance(path, (str, os.PathLike)):
         raise ParameterError("path", "must be a file path (a str or a pathlib.Path)", type(path).__name__)
@@ -335,17 +328,54 @@ def load_vehicle(path) -> Vehicle:
     return from_toml(text, source=str(p))
 
 
-def _fmt(x) -> str:
+def _number(x) -> float:
+    """A single value as a float (a batch refused)."""
     a = np.asarray(x)
     if a.ndim != 0:
         raise ParameterError("vehicle", "must be a single vehicle (not a batch) to be written", a.shape)
-    x = float(a)
+    return float(a)
+
+
+def _fmt(x) -> str:
+    x = _number(x)
     if not math.isfinite(x):
         raise ParameterError("value", "must be finite to be written", x)
     return repr(x)
 
 
-def to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
+# The control-surface fields of a fin pair, written in degrees under these keys.
+_DEGREE_KEYS = {field: key for key, field in _RUDDER_DEGREES.items()}
+
+
+def _fins(fin, degrees: bool = True) -> dict:
+    """A fin pair's table (`RUDDER_FIELDS`, with `degrees` its control-surface fields too)."""
+    return {k: getattr(fin, k) for k in RUDDER_FIELDS + (tuple(_DEGREE_KEYS) if degrees else ())}
+
+
+def _text(tables: dict, *, name: str, basis: str) -> str:
+    """The vehicle file's text: the top-level keys, then each table of `tables` (a dict
+    of values by key, in order; a fin pair's control-surface fields written in degrees,
+    exactly, `_rad_to_deg_text`)."""
+    lines = [f'format = "{VEHICLE_FORMAT}"']
+    if name:
+        escaped = name.replace("\\", "\\\\").replace('"', '\\"')
+        lines.append(f'name = "{escaped}"')
+    lines.append(f'basis = "{basis}"')
+    for section, table in tables.items():
+        lines.append("")
+        lines.append(f"[{section}]")
+        # inf (no limit, no stall) is valid TOML in degrees
+        lines.extend(f"{k} = {_fmt(v)}" if k not in _DEGREE_KEYS else f"{_DEGREE_KEYS[k]} = {_rad_to_deg_text(_number(v))}"
+                     for k, v in table.items())
+    return "\n".join(lines) + "\n"
+
+
+def _check_basis(basis) -> None:
+    if basis not in _BASES:
+        raise ParameterError("basis", 'must be "totals" or "hull"', basis)
+
+
+def to_toml(vehicle, *, name: str = "", basis: str = "totals") -> str:
     """TOML text for a single vehicle; `basis` "totals" (as the paper's tables) or "hull"
     (public as `Vehicle.to_toml`).
 
@@ -361,42 +391,46 @@ def to_toml(vehicle: Vehicle, *, name: str = "", basis: str = "totals") -> str:
 
     **Returns:** the text (str), format `VEHICLE_FORMAT`.
     """
+    from ._validate import check_vehicle
+
     check_vehicle(vehicle, "Vehicle.to_toml")
-    if basis not in _BASES:
-        raise ParameterError("basis", 'must be "totals" or "hull"', basis)
+    _check_basis(basis)
     hydro = vehicle.totals() if basis == "totals" else {k: getattr(vehicle.hull, k) for k in HYDRO_FIELDS}
-    lines = [f'format = "{VEHICLE_FORMAT}"']
-    if name:
-        escaped = name.replace("\\", "\\\\").replace('"', '\\"')
-        lines.append(f'name = "{escaped}"')
-    lines.append(f'basis = "{basis}"')
-    sections = {
+    tables = {
         "inertia": {k: getattr(vehicle.hull, k) for k in INERTIA_FIELDS},
         "geometry": {k: getattr(vehicle.hull, k) for k in GEOMETRY_FIELDS},
         "hydrodynamics": hydro,
-        "rudder": {k: getattr(vehicle.rudder, k) for k in RUDDER_FIELDS},
+        "rudder": _fins(vehicle.rudder),
     }
     if basis == "totals":
-        sections["totals_rudder"] = sections["rudder"]
+        tables["totals_rudder"] = _fins(vehicle.rudder, degrees=False)
     if vehicle.vertical is not None:
         vertical = {k: getattr(vehicle.vertical, k) for k in VERTICAL_INERTIA_FIELDS}
         vertical.update(vehicle.vertical_totals() if basis == "totals"
                         else {k: getattr(vehicle.vertical, k) for k in VERTICAL_HYDRO_FIELDS})
-        sections["vertical"] = vertical
-        sections["planes"] = {k: getattr(vehicle.planes, k) for k in RUDDER_FIELDS}
+        tables["vertical"] = vertical
+        tables["planes"] = _fins(vehicle.planes)
         if basis == "totals":
-            sections["totals_planes"] = sections["planes"]
-    fins = {"rudder": vehicle.rudder, "planes": vehicle.planes}
-    for section, table in sections.items():
-        lines.append("")
-        lines.append(f"[{section}]")
-        lines.extend(f"{k} = {_fmt(v)}" for k, v in table.items())
-        if section in fins:
-            lines.extend(_rudder_degree_lines(fins[section]))
-    return "\n".join(lines) + "\n"
+            tables["totals_planes"] = _fins(vehicle.planes, degrees=False)
+    return _text(tables, name=name, basis=basis)
 
 
-def save_vehicle(vehicle: Vehicle, path, *, name: str = "", basis: str = "totals") -> Path:
+def preset_toml(preset: str, *, name: str = "", basis: str = "totals") -> str:
+    """`to_toml(remus_jax.preset(preset), name=name, basis=basis)`, the same text, computed
+    without JAX (`remus_jax._presets.preset_tables`): what `remus-jax template --preset`
+    writes.
+
+    **Arguments:** `preset` one of the 3-DOF presets' names ("cfd", "prestero"); `name`,
+    `basis` as for `to_toml`.
+
+    **Returns:** the text (str), format `VEHICLE_FORMAT`.
+    """
+    tables = preset_tables(preset, basis)
+    _check_basis(basis)
+    return _text(tables, name=name, basis=basis)
+
+
+def save_vehicle(vehicle, path, *, name: str = "", basis: str = "totals") -> Path:
     """Write a vehicle to a TOML file (its text is `Vehicle.to_toml`).
 
     **Arguments:** `vehicle` a single vehicle; `path` the file to write (str or `Path`;

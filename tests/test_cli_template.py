@@ -4,6 +4,8 @@ repository's examples/ file, and refuses to overwrite without --force."""
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import jax
@@ -12,6 +14,7 @@ import pytest
 
 import remus_jax as rj
 from helpers import assert_one_line_error, run_cli
+from remus_jax.cli import template
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -135,3 +138,30 @@ def test_refuses_to_overwrite_without_force(capsys, tmp_path):
                          (["--speed", "1.5"], "unrecognized arguments: --speed")):
         rc, _, err = run_cli(capsys, "template", *argv)
         assert_one_line_error(rc, err, needle)
+
+
+# `remus-jax ARGV` in a fresh process, saying on stderr's last line whether JAX was imported.
+_RUNNER = ("import sys; from remus_jax.cli import main; rc = main(sys.argv[1:]); "
+           "print('jax imported' if 'jax' in sys.modules else 'no jax', rc, file=sys.stderr)")
+
+
+@pytest.mark.parametrize("name", ["cfd", "prestero"])
+@pytest.mark.parametrize("basis", ["totals", "hull"])
+def test_a_preset_is_written_without_jax_and_as_the_vehicle_writes_it(name, basis):
+    # `remus-jax template --preset` writes from remus_jax._presets' numbers and never imports
+    # JAX (seconds); its text is the library's Vehicle.to_toml of rj.preset, to the last digit.
+    p = subprocess.run([sys.executable, "-c", _RUNNER, "template", "--preset", name, "--basis", basis],
+                       capture_output=True, text=True, timeout=300)
+    assert p.stderr.splitlines()[-1:] == ["no jax 0"], p.stderr
+    want = template.annotate(rj.preset(name).to_toml(name=template.PRESET_NAMES[name], basis=basis))
+    assert p.stdout == want
+
+
+def test_a_scaled_rudder_is_built_by_the_library():
+    # The preset's numbers alone serve only the preset as it is: a scaled rudder (or a
+    # vehicle file) is the library's vehicle, with JAX.
+    p = subprocess.run([sys.executable, "-c", _RUNNER, "template", "--preset", "cfd", "--area-scale", "1.5"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.stderr.splitlines()[-1:] == ["jax imported 0"], p.stderr
+    want = rj.scale_rudder(rj.preset("cfd"), area_scale=1.5)
+    assert p.stdout == template.annotate(want.to_toml(name=template.PRESET_NAMES["cfd"] + ", rudder area x1.5, arm x1"))

@@ -162,10 +162,13 @@ def _run_command(argv: list[str]) -> int:
         args = build_parser().parse_args(_common.join_negative_values(argv))
     except _common.UsageError as e:  # already reported in one line
         return e.code
-    # Every command starts JAX: imported here with Ctrl-C held back to its end (see
-    # `_interrupt_deferred`); its backends start later, in the command (`_common.start_jax`).
+    # Every command starts JAX (but one whose parser says, with a `needs_jax(args)` default,
+    # that these arguments need none: `template --preset`): imported here with Ctrl-C held
+    # back to its end (see `_interrupt_deferred`); its backends start later, in the command
+    # (`_common.start_jax`).
     with _interrupt_deferred():
-        import jax  # noqa: F401
+        if getattr(args, "needs_jax", lambda a: True)(args):
+            import jax  # noqa: F401
 
         from remus_jax import ParameterError, StoreError, VehicleFileError
 

@@ -2,7 +2,8 @@
 edit, every key with a comment giving its unit and meaning.
 
 The text is the library's `rj.Vehicle.to_toml` (so it reads back with `rj.load_vehicle`
-as the same vehicle, leaf for leaf) with comments added: a header saying how the file
+as the same vehicle, leaf for leaf; for a preset as it is, the same text written without
+starting JAX, `remus_jax._vehicle_file.preset_toml`) with comments added: a header saying how the file
 works, one line above each table and one after each key. `remus-jax template --preset
 cfd` writes the vehicle the repository's examples/remus100_cfd.toml holds, so a pip-installed
 package needs no examples folder.
@@ -116,7 +117,7 @@ def add_parser(subparsers) -> None:
     o.add_argument("--force", action="store_true", help="replace an existing --out file")
     o.add_argument("--json", action="store_true", help="with --out: print one JSON object (the file, the vehicle, "
                    "the basis and the name)")
-    p.set_defaults(run=run)
+    p.set_defaults(run=run, needs_jax=needs_jax)
 
 
 def annotate(text: str) -> str:
@@ -169,23 +170,37 @@ def default_name(args) -> str:
     return base
 
 
+def needs_jax(args) -> bool:
+    """Whether the file needs JAX: a preset as it is does not (its numbers are
+    remus_jax._presets'); a vehicle file, or a preset with its rudder scaled, is built as
+    every command builds it."""
+    return args.vehicle is not None or args.area_scale != 1.0 or args.arm_scale != 1.0
+
+
 def run(args) -> int:
-    import remus_jax as rj
+    from remus_jax import ParameterError
+    from remus_jax._presets import check_preset
+    from remus_jax._vehicle_file import VEHICLE_FORMAT, preset_toml
 
     _common.json_needs_out(args, "FILE.toml", "file")
-    _common.start_jax()
-    vehicle, label = _common.vehicle(args)
+    plain = not needs_jax(args)
+    if plain:
+        label = check_preset(args.preset or "cfd")
+    else:
+        _common.start_jax()
+        vehicle, label = _common.vehicle(args)
     out_path = _common.output_file(args.out, force=args.force, suffix=".toml") if args.out else None
     name = default_name(args) if args.name is None else args.name
     if not name.isprintable():  # (a TOML basic string holds no line break or control character)
-        raise rj.ParameterError("--name", "must be one line of printable text", name)
-    text = annotate(vehicle.to_toml(name=name, basis=args.basis))
+        raise ParameterError("--name", "must be one line of printable text", name)
+    text = annotate(preset_toml(label, name=name, basis=args.basis) if plain
+                    else vehicle.to_toml(name=name, basis=args.basis))
     if out_path is None:
         _common.emit(text.rstrip("\n"))
         return 0
     _common.write_file(out_path, [text])
     out = _common.identity(args, label)
-    out.update(file=str(out_path), basis=args.basis, name=name, format=rj.tables.VEHICLE_FORMAT,
+    out.update(file=str(out_path), basis=args.basis, name=name, format=VEHICLE_FORMAT,
                rudder={"area_scale": args.area_scale, "arm_scale": args.arm_scale})
     if args.json:
         _common.emit_json(out)
