@@ -2,14 +2,17 @@
 
     python benchmarks/latency.py [--repeat 3] [--commands analyse design manoeuvre ...] [--reproduce]
 
-Each command is the README's example, run as a user runs it: a fresh `remus-jax` process,
-one at a time. Cold: the compilation cache folder (`REMUS_JAX_CACHE_DIR`) is new and
-empty, so every XLA program is compiled; warm: the same folder again, so the programs are
-read back. The floor is what any JAX program costs to start,
+Each command is the README's example of a subcommand (`COMMANDS`), run as a user runs it:
+a fresh `remus-jax` process, one at a time, what it writes (`--out`) going to a new
+temporary path each run. Cold: the compilation cache folder (`REMUS_JAX_CACHE_DIR`) is new
+and empty, so every XLA program is compiled; warm: the same folder again, so the programs
+are read back. The floor is what any JAX program costs to start,
 `python -c "import jax; jax.numpy.zeros(1)"`, measured in the same run; every time is
 also given as a ratio to the floor's median. Each command also runs once with
 `JAX_LOG_COMPILES=1` to count the programs it traces and compiles (or reads back):
-`compilations`. `--reproduce` adds `remus-jax reproduce` (cold only, minutes).
+`compilations`. `--commands` picks the commands (default: all but `reproduce`);
+`reproduce` (`--commands reproduce`, or `--reproduce` beside the others) is timed cold
+only, once (minutes).
 
 Writes docs/benchmarks/latency.json (`--out DIR`), with `--json` also prints it.
 `python benchmarks/render.py` puts it in the docs. The machine is noisy: the JSON keeps
@@ -31,7 +34,12 @@ from pathlib import Path
 
 from _common import add_output_args, emit, metadata, payload, summarise
 
-#: The README's examples (figures written into a temporary folder where the example has --out).
+class Out(str):
+    """Where the README's example writes (its --out, named as the README names it): a new
+    path in the run's temporary folder for each run."""
+
+
+#: The README's example of each subcommand.
 COMMANDS = {
     "analyse": ["analyse", "--preset", "cfd"],
     "design": ["design", "--preset", "cfd", "--margin", "0.05"],
@@ -39,9 +47,21 @@ COMMANDS = {
     "portrait": ["portrait", "--preset", "cfd", "--n", "10000", "--current-speed", "0.5"],
     "montecarlo": ["montecarlo", "--preset", "cfd", "--samples", "100000", "--current-speed-dist", "rayleigh:0.5",
                    "--current-direction-dist", "uniform:0,360", "--horizon", "300", "--arm-scale", "2.2", "--json"],
+    "codesign": ["codesign", "--samples", "256", "--steps", "60", "--out", Out("codesign_out")],
+    "simulate": ["simulate", "--preset", "cfd", "--rudder", "10", "--t1", "60", "--dt", "0.1", "--out", Out("run.csv")],
+    "template": ["template", "--preset", "cfd", "--out", Out("my_remus.toml")],
+    "reproduce": ["reproduce", "--out", Out("results")],
 }
+#: Timed cold only, once: minutes of work.
+COLD_ONLY = ("reproduce",)
 FLOOR = [sys.executable, "-c", "import jax; jax.numpy.zeros(1)"]
 COMPILING = re.compile(r"^.*Compiling (\S+)", flags=re.M)
+
+
+def command_line(cmd, folder: Path) -> list[str]:
+    """`remus-jax` and `cmd`, each `Out` a path in `folder` (new: the folder made here)."""
+    folder.mkdir(parents=True)
+    return remus_jax() + [str(folder / a) if isinstance(a, Out) else a for a in cmd]
 
 
 def remus_jax() -> list[str]:
@@ -61,7 +81,8 @@ def timed(argv, env) -> tuple[float, subprocess.CompletedProcess]:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3, help="runs of each kind (cold, warm, floor); default 3")
-    ap.add_argument("--commands", nargs="+", default=list(COMMANDS), choices=list(COMMANDS))
+    ap.add_argument("--commands", nargs="+", default=[k for k in COMMANDS if k not in COLD_ONLY],
+                    choices=list(COMMANDS), help="the commands to time (default: all but reproduce)")
     ap.add_argument("--reproduce", action="store_true", help="also time `remus-jax reproduce` cold, once")
     add_output_args(ap)
     args = ap.parse_args(argv)
@@ -74,22 +95,19 @@ def main(argv=None) -> None:
         floor = [timed(FLOOR, base)[0] for _ in range(args.repeat)]
         timings["floor"] = summarise(floor, items=1, devices=1)
         log(f"floor: median {statistics.median(floor):.2f} s")
-        todo = dict((k, COMMANDS[k]) for k in args.commands)
-        if args.reproduce:
-            todo["reproduce"] = ["reproduce", "--out"]
+        todo = {k: COMMANDS[k] for k in args.commands + (["reproduce"] if args.reproduce else [])}
         for name, cmd in todo.items():
             cold, warm, compiles = [], [], None
-            for i in range(args.repeat if name != "reproduce" else 1):
+            for i in range(1 if name in COLD_ONLY else args.repeat):
                 cache = work / f"cache_{name}_{i}"  # new and empty: cold
-                out = work / f"out_{name}_{i}"
-                full = remus_jax() + cmd + ([str(out)] if name == "reproduce" else [])
                 env = {**base, "REMUS_JAX_CACHE_DIR": str(cache)}
-                cold.append(timed(full, env)[0])
-                if name == "reproduce":
+                cold.append(timed(command_line(cmd, work / f"out_{name}_{i}_cold"), env)[0])
+                if name in COLD_ONLY:
                     continue
-                warm.append(timed(full, env)[0])  # the same folder, now filled
+                # The same cache folder, now filled.
+                warm.append(timed(command_line(cmd, work / f"out_{name}_{i}_warm"), env)[0])
                 if compiles is None:
-                    _, p = timed(full, {**env, "JAX_LOG_COMPILES": "1"})
+                    _, p = timed(command_line(cmd, work / f"out_{name}_{i}_count"), {**env, "JAX_LOG_COMPILES": "1"})
                     names = COMPILING.findall(p.stderr)
                     compiles = {"count": len(names), "programs": sorted(set(names))}
             timings[f"{name}_cold"] = summarise(cold, items=1, devices=1)
@@ -97,7 +115,7 @@ def main(argv=None) -> None:
                 timings[f"{name}_warm"] = summarise(warm, items=1, devices=1)
             f = timings["floor"]["median_s"]
             results[name] = {
-                "command": "remus-jax " + " ".join(cmd + (["results"] if name == "reproduce" else [])),
+                "command": "remus-jax " + " ".join(cmd),
                 "cold_vs_floor": statistics.median(cold) / f,
                 **({"warm_vs_floor": statistics.median(warm) / f} if warm else {}),
                 **({"compilations": compiles} if compiles else {}),
