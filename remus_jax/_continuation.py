@@ -820,10 +820,11 @@ def continuation(
     _check_residual(F, x0, p0, args)
     n = x0.shape[0]
     guess = jnp.asarray(np.append(x0, p0))
-    e_p = jnp.asarray(_e_p(n))
+    e_p = _e_p(n)
     # Through its exported program where F has a stable repr (a module-level value, as the
     # spiral curve's; a closure or lambda is traced as usual): remus_jax/_aot.py.
-    raw = _aot.call("march", _march_jit, F, guess, e_p, direction * e_p, args, dyn, cfg, out=_RAW)
+    raw = _aot.call("march", _march_jit, F, guess, jnp.asarray(e_p), jnp.asarray(direction * e_p), args, dyn, cfg,
+                    out=_RAW)
     return _to_branch(raw)
 
 
