@@ -8,6 +8,19 @@ integrates it.
 """
 
 from ._current import Current3D
+from ._sixdof._control import (
+    N_CLOSED_LOOP6,
+    AbstractController6,
+    ClosedLoop6,
+    DepthAutopilot,
+    DepthHold,
+    DepthStep,
+    LineOfSight3D,
+    PathFollowing,
+    depth_step,
+    follow_path,
+    simulate_closed_loop6,
+)
 from ._sixdof._field import (
     COS_LIMIT,
     N_STATES,
@@ -47,13 +60,21 @@ from ._sixdof._trim import MaxBuoyancy, Trim, max_buoyancy, trim
 from ._vehicle import VERTICAL_FIELDS, VERTICAL_HYDRO_FIELDS, VERTICAL_INERTIA_FIELDS, VerticalHull
 
 __all__ = [
+    "AbstractController6",
     "COS_LIMIT",
+    "ClosedLoop6",
     "Current3D",
+    "DepthAutopilot",
+    "DepthHold",
+    "DepthStep",
     "HEAVE_PITCH",
     "HopfPoint",
+    "LineOfSight3D",
     "MaxBuoyancy",
     "Model6",
+    "N_CLOSED_LOOP6",
     "N_STATES",
+    "PathFollowing",
     "PitchZigzag",
     "ROLL",
     "Simulation6",
@@ -72,6 +93,8 @@ __all__ = [
     "compile_model6",
     "critical_plane_scale",
     "critical_speed_vs_scale",
+    "depth_step",
+    "follow_path",
     "forces",
     "hopf_speed",
     "initial_state",
@@ -86,6 +109,7 @@ __all__ = [
     "rates6",
     "scale_planes",
     "simulate6",
+    "simulate_closed_loop6",
     "stern_plane_step",
     "trim",
     "turning_circle6",

@@ -222,6 +222,11 @@ class HeadingAutopilot(AbstractController):
         """The unsaturated rudder command c (rad)."""
         return self.kp * heading_error + self.kd * r + self.kv * v + integral
 
+    def integral_rate(self, heading_error, command, saturated):
+        """The integral's rate (rad/s of rudder): ki e + (sat(c) - c) / T_t, the back-calculation
+        anti-windup (module docstring), of the heading error, the command and its saturated value."""
+        return self.ki * heading_error + (saturated - command) / self.tracking_time
+
     gain_names: ClassVar[tuple[str, ...]] = ("kp", "ki", "kd")
     track_field: ClassVar[str] = "controller.heading"
 
@@ -368,7 +373,7 @@ def closed_loop_components(model, controller: AbstractController, t, y: tuple, c
     actuator = Actuator(max_deflection, rate_limit, pilot.actuator_time)
     c_sat = actuator.saturate(c)
     d_delta = actuator.rate(c, delta)
-    d_integral = pilot.ki * e + (c_sat - c) / pilot.tracking_time
+    d_integral = pilot.integral_rate(e, c, c_sat)
     costs = (e_cross**2, e**2, delta**2, jnp.abs(d_delta))
     return tuple(vehicle) + (d_delta, d_integral, dz) + costs
 
