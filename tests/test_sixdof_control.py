@@ -82,7 +82,7 @@ def reference_loop(p, depth, t1, t_eval, gains=GAINS, current=(0.0, 0.0, 0.0)):
 def step_run(v6, trim6):
     """A 5 m depth step: the closed loop's trajectory and depth_step's report (one compiled program)."""
     sim = s6.simulate_closed_loop6(v6, pilot(trim6, depth=5.0), DURATION, ts=TS, method=METHOD)
-    report = s6.depth_step(v6, 5.0, duration=DURATION, autopilot=pilot(trim6), method=METHOD)
+    report = s6.depth_step(v6, [5.0, -5.0], duration=DURATION, autopilot=pilot(trim6), method=METHOD)
     return sim, report
 
 
@@ -106,6 +106,14 @@ def test_the_trim_is_a_stable_equilibrium_of_the_closed_loop(v6, trim6):
     J = np.asarray(jax.jacfwd(f)(jnp.asarray(y)))[np.ix_(idx, idx)]
     ev = np.linalg.eigvals(J)
     assert np.all(ev.real < -0.05), ev
+    # The numbers of docs/sixdof.md ("Depth control"): the slowest mode, the roll mode, the
+    # open loop's unstable heave-pitch pair.
+    assert round(float(ev.real.max()), 3) == -0.105
+    roll = ev[np.argmax(np.abs(ev.imag))]
+    assert (round(float(roll.real), 3), round(abs(float(roll.imag)), 3)) == (-0.149, 4.905)
+    J6 = np.asarray(s6.jacobian6(v6, trim6.state, float(trim6.rudder), float(trim6.stern_plane)))
+    hp = np.linalg.eigvals(J6[np.ix_([0, 2, 4, 10], [0, 2, 4, 10])])
+    assert np.round(np.sort(hp[hp.imag > 0]).real, 2).tolist() == [0.32]
     # The inner loop alone (the pitch command held: kz = ki = 0) on (u, w, q, theta, ds).
     inner = s6.DepthHold(eqx.tree_at(lambda a: (a.kz, a.ki), ctl.autopilot, (0.0, 0.0)))
     g = lambda y: jnp.stack(C.closed_loop6_components(model, inner, 0.0, tuple(y), CalmWater(), rudder,  # noqa: E731
@@ -113,10 +121,12 @@ def test_the_trim_is_a_stable_equilibrium_of_the_closed_loop(v6, trim6):
     k = np.asarray([0, 2, 4, 10, C.PLANES6])
     ev_inner = np.linalg.eigvals(np.asarray(jax.jacfwd(g)(jnp.asarray(y)))[np.ix_(k, k)])
     assert np.all(ev_inner.real < 0), ev_inner
+    assert np.round(np.sort_complex(ev_inner), 2).tolist() == [-6.38, -2.41, -1.38 - 2.58j, -1.38 + 2.58j, -0.36]
 
 
 def test_depth_step_against_the_reference(step_run, trim6):
-    sim, report = step_run
+    sim, steps = step_run
+    report = steps[0]
     p = ref.params("cfd")
     assert abs(float(trim6.stern_plane) - ref.trim(p)["ds"]) < 1e-9
     x = reference_loop(p, 5.0, DURATION, TS)
@@ -149,14 +159,18 @@ def test_depth_step_against_the_reference(step_run, trim6):
     d = report.to_dict()
     assert d["status"] == "success" and set(d) >= {"rise_time", "overshoot", "settling_time", "max_pitch_deg",
                                                    "max_stern_plane_deg", "steady_error"}
+    # The numbers of docs/sixdof.md ("Depth control").
+    table = [[round(x, 2) for x in (r["rise_time"], r["overshoot"], r["settling_time"], r["max_pitch_deg"],
+                                    r["max_stern_plane_deg"])] for r in (steps[0].to_dict(), steps[1].to_dict())]
+    assert table == [[16.25, 0.0, 24.55, -13.2, 11.37], [11.07, 0.0, 20.05, 19.07, -13.6]]
 
 
 def test_the_integral_removes_the_steady_depth_error(v6, trim6, step_run):
     # The default preset has W != B: level running needs the trim's pitch (about -2.7 deg),
     # which at the set depth only the pitch integral can supply.
-    sim, report = step_run
+    sim, steps = step_run
     assert abs(float(trim6.pitch)) > math.radians(1.0)
-    assert abs(report.steady_error) < 1e-4
+    assert np.all(np.abs(steps.steady_error) < 1e-4)
     assert sim.final[C.DEPTH_INTEGRAL6] == pytest.approx(float(sim.states[-1, 10]), abs=1e-4)
     # Without it (ki = 0) the depth settles where kz e_z + I_z equals the trim's pitch, I_z
     # frozen where the pitch command left its limit: a steady error of (theta_trim - I_z) / kz.
