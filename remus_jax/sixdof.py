@@ -16,9 +16,11 @@ from ._sixdof._control import (
     DepthHold,
     DepthStep,
     LineOfSight3D,
+    MonteCarlo6,
     PathFollowing,
     depth_step,
     follow_path,
+    montecarlo6,
     simulate_closed_loop6,
 )
 from ._sixdof._field import (
@@ -71,6 +73,7 @@ __all__ = [
     "HopfPoint",
     "LineOfSight3D",
     "MaxBuoyancy",
+    "MonteCarlo6",
     "Model6",
     "N_CLOSED_LOOP6",
     "N_STATES",
@@ -104,6 +107,7 @@ __all__ = [
     "mass_matrix",
     "matrix_forces",
     "max_buoyancy",
+    "montecarlo6",
     "pitch_zigzag",
     "plane_eigenvalue_gradients",
     "rates6",

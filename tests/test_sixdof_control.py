@@ -252,3 +252,32 @@ def test_rules():
     with pytest.raises(rj.ParameterError, match="current"):
         s6.simulate_closed_loop6(v, s6.DepthAutopilot(depth=np.zeros(2)), 1.0,
                                  current=s6.Current3D(speed=np.zeros(3), direction=np.zeros(3)))
+
+
+def test_montecarlo_in_3d_currents(v6, trim6):
+    # Random currents with a vertical component, W != B: every run keeps its depth, each is
+    # the single run in its current, and the summary is the runs' statistics.
+    mc = s6.montecarlo6(v6, 8, speed=rj.Rayleigh(0.3), seed=3, duration=DURATION, ts=TS, method=METHOD)
+    assert mc.shape == (8,) and np.all(mc.ok)
+    assert np.all(np.abs(mc.current_vertical) <= math.radians(10.0)) and np.ptp(mc.current_vertical) > 0
+    i = int(np.argmax(np.abs(mc.current_vertical)))
+    cur = s6.Current3D(speed=mc.current_speed[i], direction=mc.current_direction[i],
+                       vertical_angle=mc.current_vertical[i])
+    one = s6.simulate_closed_loop6(v6, s6.DepthAutopilot.from_trim(trim6), DURATION, current=cur, ts=TS,
+                                   method=METHOD)
+    assert mc.final_depth_error[i] == pytest.approx(one.depth_error[-1], abs=1e-9)
+    assert mc.depth_error_rms[i] == pytest.approx(math.sqrt(one.depth_error_sq / DURATION), rel=1e-9)
+    late = TS >= 30.0
+    assert mc.depth_error_max[i] == pytest.approx(np.max(np.abs(one.depth_error[late])), abs=1e-12)
+    # A downward current needs the nose up to hold the depth (z' = 0): the pitch grows with it.
+    k = np.argsort(mc.current_speed * np.sin(mc.current_vertical))
+    assert np.all(np.diff(mc.final_pitch[k]) > 0)
+    assert np.all(np.abs(mc.final_depth_error) < 1e-3)
+    s = mc.summary()
+    assert s["n"] == s["n_success"] == 8
+    assert s["depth_error_rms"]["mean"] == pytest.approx(np.mean(mc.depth_error_rms), rel=1e-12)
+    assert s["depth_error_rms"]["std"] == pytest.approx(np.std(mc.depth_error_rms), rel=1e-12)
+    assert s["final_depth_error"]["max"] == pytest.approx(np.max(np.abs(mc.final_depth_error)), rel=1e-12)
+    assert mc.to_dict()["status"] == ["success"] * 8
+    with pytest.raises(rj.ParameterError, match="vertical"):
+        s6.montecarlo6(v6, 2, vertical=95.0)

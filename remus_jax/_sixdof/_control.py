@@ -36,7 +36,7 @@ from .._current import CalmWater, Current, Current3D
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import module_repr, pad_to_multiple, pad_tree_to_multiple
-from .._results import Result, result_field
+from .._results import result_field
 from .._status import Status
 from .._validate import (
     as_states,
@@ -51,6 +51,7 @@ from .._validate import (
 )
 from .._vehicle import Vehicle
 from ._field import COS_LIMIT, N_STATES, SixDofField
+from ._manoeuvre import _Outcome
 from ._model import compile_model6
 from ._trim import Trim, trim
 
@@ -66,6 +67,8 @@ __all__ = [
     "depth_step",
     "PathFollowing",
     "follow_path",
+    "MonteCarlo6",
+    "montecarlo6",
     "closed_loop6_components",
 ]
 
@@ -347,7 +350,7 @@ def _solve(method: AbstractBatchMethod, model, controller, current, rudder, plan
     return sol.saved, sol.final, status, outputs
 
 
-class ClosedLoop6(Result):
+class ClosedLoop6(_Outcome):
     """What `simulate_closed_loop6` returns (numpy arrays; leading axis n, none for one
     trajectory; m save times).
 
@@ -374,11 +377,6 @@ class ClosedLoop6(Result):
     cross_track_sq: Any
     final: Any
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether each trajectory's status is `success`."""
-        return self.status == Status.success
 
 
 def _as_controller(controller, where):
@@ -500,7 +498,7 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     return out[0] if single else out
 
 
-class DepthStep(Result):
+class DepthStep(_Outcome):
     """A closed-loop depth step (`depth_step`; docs/sixdof.md, "Depth control"): one step
     or a batch (numpy; the shape of `step`).
 
@@ -525,11 +523,6 @@ class DepthStep(Result):
     steady_error: Any
     band: Any
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether each item's status is `success`."""
-        return self.status == Status.success
 
 
 def _crossing(ts, x, level):
@@ -602,7 +595,7 @@ def depth_step(vehicle: Vehicle, step=5.0, *, duration=60.0, autopilot: DepthAut
                      status=status.astype(int).reshape(shape)[()], **{k: r(v) for k, v in out.items()})
 
 
-class PathFollowing(Result):
+class PathFollowing(_Outcome):
     """3-D path following between two waypoints (`follow_path`; docs/sixdof.md, "Depth
     control"): one run or a batch (numpy; leading axis n, one per current).
 
@@ -625,11 +618,6 @@ class PathFollowing(Result):
     cross_track_rms: Any
     vertical_track_rms: Any
     status: Any = result_field(status=True)
-
-    @property
-    def ok(self):
-        """Whether each run's status is `success`."""
-        return self.status == Status.success
 
 
 def follow_path(vehicle: Vehicle, start, end, *, duration=None, lookahead=6.0, ki=0.0,
@@ -666,3 +654,96 @@ def follow_path(vehicle: Vehicle, start, end, *, duration=None, lookahead=6.0, k
         cross_track=sim.cross_track, vertical_track=sim.depth_error, final_cross_track=sim.cross_track[..., -1],
         final_vertical_track=sim.depth_error[..., -1], cross_track_rms=np.sqrt(sim.cross_track_sq / duration),
         vertical_track_rms=np.sqrt(sim.depth_error_sq / duration), status=sim.status)
+
+
+class MonteCarlo6(_Outcome):
+    """A closed-loop Monte Carlo run in 3-D currents (`montecarlo6`; docs/sixdof.md,
+    "Depth control"): n runs (numpy; leading axis n).
+
+    **Arguments** (its fields): `current_speed` (m/s), `current_direction` (rad, towards,
+    as psi) and `current_vertical` (rad, positive downward) of each run's `Current3D`;
+    `depth_error_rms` (m) the root mean square of the depth error over the run (from its
+    integrated square); `depth_error_max` (m) the largest |e_z| at the save times after
+    `settle` s; `final_depth_error` (m) e_z at the end; `cross_track_rms` (m) the root mean
+    square cross-track error from the line through the start along the set heading;
+    `final_pitch` (rad) the pitch at the end (what the vertical current and W - B ask for);
+    `status` a `remus_jax.Status` code per run. `to_dict()` writes every field; `summary()`
+    the statistics of the runs that succeeded.
+    """
+
+    current_speed: Any
+    current_direction: Any = result_field(("current_direction_deg", "deg"))
+    current_vertical: Any = result_field(("current_vertical_deg", "deg"))
+    depth_error_rms: Any
+    depth_error_max: Any
+    final_depth_error: Any
+    cross_track_rms: Any
+    final_pitch: Any = result_field(("final_pitch_deg", "deg"))
+    status: Any = result_field(status=True)
+
+    def summary(self) -> dict:
+        """Per statistic of the successful runs (`depth_error_rms`, `depth_error_max`,
+        `final_depth_error`, `cross_track_rms`): its mean, standard deviation (ddof 0),
+        95th percentile and maximum (of |value| for the final error), and the counts `n`,
+        `n_success`."""
+        ok = np.asarray(self.status) == Status.success
+        out = {"n": int(ok.size), "n_success": int(ok.sum())}
+        for name in ("depth_error_rms", "depth_error_max", "final_depth_error", "cross_track_rms"):
+            x = np.asarray(getattr(self, name))[ok]
+            a = np.abs(x) if name == "final_depth_error" else x
+            out[name] = ({"mean": float(np.mean(x)), "std": float(np.std(x)), "p95": float(np.percentile(a, 95)),
+                          "max": float(np.max(a))} if x.size else None)
+        return out
+
+
+def montecarlo6(vehicle: Vehicle, n: int = 64, *, speed=0.2, direction=None, vertical=None, seed: int = 0,
+                depth=0.0, duration=60.0, settle=30.0, autopilot: DepthAutopilot | None = None, thrust=None,
+                speed_of_vehicle=None, ts=None, method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
+    """Closed-loop depth keeping in random 3-D currents (docs/sixdof.md, "Depth control"):
+    n runs from the level trim under a `DepthAutopilot` (set depth `depth`, heading 0), each
+    in a steady `Current3D` drawn from the distributions, in one batch of
+    `simulate_closed_loop6`; W != B as the vehicle has it.
+
+    **Arguments:** `vehicle` one 6-DOF vehicle; `n` (>= 1) the number of runs; `speed`
+    (m/s), `direction` (degrees towards; default `Uniform(0, 360)`) and `vertical` (degrees
+    below the horizontal, within +-90; default `Uniform(-10, 10)`) the current's
+    `remus_jax.Distribution`s or fixed numbers; `seed` (an integer) the draws' seed;
+    `depth` (m) the set depth; `duration` (s, > 0); `settle` (s, >= 0) the time after which
+    `depth_error_max` is taken; `autopilot` (default `DepthAutopilot.from_trim`; its depth
+    is replaced by `depth`); `thrust`, `speed_of_vehicle` the vehicle's thrust or speed (as
+    `trim`'s `thrust`, `speed`); `ts`, `method` as `simulate_closed_loop6`.
+
+    **Returns:** a `MonteCarlo6` of n runs.
+    """
+    from .._montecarlo._sampling import Uniform, as_distribution
+    from .._validate import check_count
+
+    n = check_count("n", n)
+    if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
+        raise ParameterError("seed", "must be an integer", seed)
+    speed = as_distribution(speed, "speed")
+    direction = as_distribution(Uniform(0.0, 360.0) if direction is None else direction, "direction")
+    vertical = as_distribution(Uniform(-10.0, 10.0) if vertical is None else vertical, "direction")
+    duration = check_scalar("duration", duration, "must be > 0 (s)", lambda v: v > 0)
+    settle = check_scalar("settle", settle, "must be >= 0 (s) and below the duration",
+                          lambda v: 0 <= v < duration)
+    depth = check_scalar("depth", depth, "must be a finite set depth (m)")
+    keys = jax.random.split(jax.random.PRNGKey(int(seed)), 3)
+    cs = np.asarray(speed.sample(keys[0], n))
+    cd = np.deg2rad(np.asarray(direction.sample(keys[1], n)))
+    ca = np.deg2rad(np.asarray(vertical.sample(keys[2], n)))
+    if not np.all(np.abs(ca) <= math.pi / 2):
+        raise ParameterError("vertical", "must draw angles within +-90 degrees", vertical.to_text())
+    if autopilot is None:
+        autopilot = DepthAutopilot.from_trim(trim(vehicle, speed_of_vehicle, thrust=thrust))
+    elif not isinstance(autopilot, DepthAutopilot):
+        raise ParameterError("autopilot", "must be a remus_jax.sixdof.DepthAutopilot", type(autopilot).__name__)
+    pilot = eqx.tree_at(lambda p: p.depth, autopilot, float_array(np.full(n, depth)))
+    sim = simulate_closed_loop6(vehicle, pilot, duration, thrust=thrust, speed=speed_of_vehicle,
+                                current=Current3D(speed=cs, direction=cd, vertical_angle=ca), ts=ts, method=method)
+    late = sim.ts[0] >= settle
+    return MonteCarlo6(current_speed=cs, current_direction=cd, current_vertical=ca,
+                       depth_error_rms=np.sqrt(sim.depth_error_sq / duration),
+                       depth_error_max=np.max(np.abs(sim.depth_error[:, late]), axis=1),
+                       final_depth_error=sim.depth_error[:, -1], cross_track_rms=np.sqrt(sim.cross_track_sq / duration),
+                       final_pitch=sim.states[:, -1, _THETA], status=np.asarray(sim.status))
