@@ -257,7 +257,7 @@ def test_rules():
 def test_montecarlo_in_3d_currents(v6, trim6):
     # Random currents with a vertical component, W != B: every run keeps its depth, each is
     # the single run in its current, and the summary is the runs' statistics.
-    mc = s6.montecarlo6(v6, 8, speed=rj.Rayleigh(0.3), seed=3, duration=DURATION, ts=TS, method=METHOD)
+    mc = s6.montecarlo6(v6, 8, current_speed=rj.Rayleigh(0.3), seed=3, duration=DURATION, ts=TS, method=METHOD)
     assert mc.shape == (8,) and np.all(mc.ok)
     assert np.all(np.abs(mc.current_vertical) <= math.radians(10.0)) and np.ptp(mc.current_vertical) > 0
     i = int(np.argmax(np.abs(mc.current_vertical)))
@@ -279,5 +279,5 @@ def test_montecarlo_in_3d_currents(v6, trim6):
     assert s["depth_error_rms"]["std"] == pytest.approx(np.std(mc.depth_error_rms), rel=1e-12)
     assert s["final_depth_error"]["max"] == pytest.approx(np.max(np.abs(mc.final_depth_error)), rel=1e-12)
     assert mc.to_dict()["status"] == ["success"] * 8
-    with pytest.raises(rj.ParameterError, match="vertical"):
-        s6.montecarlo6(v6, 2, vertical=95.0)
+    with pytest.raises(rj.ParameterError, match="current_vertical"):
+        s6.montecarlo6(v6, 2, current_vertical=95.0)

@@ -696,22 +696,22 @@ class MonteCarlo6(_Outcome):
         return out
 
 
-def montecarlo6(vehicle: Vehicle, n: int = 64, *, speed=0.2, direction=None, vertical=None, seed: int = 0,
-                depth=0.0, duration=60.0, settle=30.0, autopilot: DepthAutopilot | None = None, thrust=None,
-                speed_of_vehicle=None, ts=None, method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
+def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_direction=None, current_vertical=None,
+                seed: int = 0, depth=0.0, duration=60.0, settle=30.0, autopilot: DepthAutopilot | None = None,
+                thrust=None, speed=None, ts=None, method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
     """Closed-loop depth keeping in random 3-D currents (docs/sixdof.md, "Depth control"):
     n runs from the level trim under a `DepthAutopilot` (set depth `depth`, heading 0), each
     in a steady `Current3D` drawn from the distributions, in one batch of
     `simulate_closed_loop6`; W != B as the vehicle has it.
 
-    **Arguments:** `vehicle` one 6-DOF vehicle; `n` (>= 1) the number of runs; `speed`
-    (m/s), `direction` (degrees towards; default `Uniform(0, 360)`) and `vertical` (degrees
-    below the horizontal, within +-90; default `Uniform(-10, 10)`) the current's
-    `remus_jax.Distribution`s or fixed numbers; `seed` (an integer) the draws' seed;
+    **Arguments:** `vehicle` one 6-DOF vehicle; `n` (>= 1) the number of runs;
+    `current_speed` (m/s; default 0.2), `current_direction` (degrees towards; default
+    `Uniform(0, 360)`) and `current_vertical` (degrees below the horizontal, within +-90;
+    default `Uniform(-10, 10)`) the current's `remus_jax.Distribution`s or fixed numbers; `seed` (an integer) the draws' seed;
     `depth` (m) the set depth; `duration` (s, > 0); `settle` (s, >= 0) the time after which
     `depth_error_max` is taken; `autopilot` (default `DepthAutopilot.from_trim`; its depth
-    is replaced by `depth`); `thrust`, `speed_of_vehicle` the vehicle's thrust or speed (as
-    `trim`'s `thrust`, `speed`); `ts`, `method` as `simulate_closed_loop6`.
+    is replaced by `depth`); `thrust`, `speed` the vehicle's (as `trim`); `ts`, `method` as
+    `simulate_closed_loop6`.
 
     **Returns:** a `MonteCarlo6` of n runs.
     """
@@ -721,25 +721,25 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, speed=0.2, direction=None, ver
     n = check_count("n", n)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
         raise ParameterError("seed", "must be an integer", seed)
-    speed = as_distribution(speed, "speed")
-    direction = as_distribution(Uniform(0.0, 360.0) if direction is None else direction, "direction")
-    vertical = as_distribution(Uniform(-10.0, 10.0) if vertical is None else vertical, "direction")
+    speed_d = as_distribution(current_speed, "speed")
+    direction = as_distribution(Uniform(0.0, 360.0) if current_direction is None else current_direction, "direction")
+    vertical = as_distribution(Uniform(-10.0, 10.0) if current_vertical is None else current_vertical, "direction")
     duration = check_scalar("duration", duration, "must be > 0 (s)", lambda v: v > 0)
     settle = check_scalar("settle", settle, "must be >= 0 (s) and below the duration",
                           lambda v: 0 <= v < duration)
     depth = check_scalar("depth", depth, "must be a finite set depth (m)")
     keys = jax.random.split(jax.random.PRNGKey(int(seed)), 3)
-    cs = np.asarray(speed.sample(keys[0], n))
+    cs = np.asarray(speed_d.sample(keys[0], n))
     cd = np.deg2rad(np.asarray(direction.sample(keys[1], n)))
     ca = np.deg2rad(np.asarray(vertical.sample(keys[2], n)))
     if not np.all(np.abs(ca) <= math.pi / 2):
-        raise ParameterError("vertical", "must draw angles within +-90 degrees", vertical.to_text())
+        raise ParameterError("current_vertical", "must draw angles within +-90 degrees", vertical.to_text())
     if autopilot is None:
-        autopilot = DepthAutopilot.from_trim(trim(vehicle, speed_of_vehicle, thrust=thrust))
+        autopilot = DepthAutopilot.from_trim(trim(vehicle, speed, thrust=thrust))
     elif not isinstance(autopilot, DepthAutopilot):
         raise ParameterError("autopilot", "must be a remus_jax.sixdof.DepthAutopilot", type(autopilot).__name__)
     pilot = eqx.tree_at(lambda p: p.depth, autopilot, float_array(np.full(n, depth)))
-    sim = simulate_closed_loop6(vehicle, pilot, duration, thrust=thrust, speed=speed_of_vehicle,
+    sim = simulate_closed_loop6(vehicle, pilot, duration, thrust=thrust, speed=speed,
                                 current=Current3D(speed=cs, direction=cd, vertical_angle=ca), ts=ts, method=method)
     late = sim.ts[0] >= settle
     return MonteCarlo6(current_speed=cs, current_direction=cd, current_vertical=ca,

@@ -98,6 +98,21 @@ def add_parser(subparsers) -> None:
     c.add_argument("--los-ki", type=_common.nonnegative_float, default=None, metavar="SIGMA",
                    help=f"with --autopilot los: the integral LOS gain (m/s, >= 0; 0 is plain LOS, which keeps a "
                    f"steady offset in a cross current). Default {LOS_KI:g}.")
+    six = mcp.add_argument_group("six degrees of freedom (docs/sixdof.md, 'Depth control')")
+    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
+                     help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
+                     "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
+                     "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
+                     "the stern planes) with --autopilot heading on the rudder (needed), in one batch; --json prints "
+                     "'summary' (the depth-error statistics) and 'runs' (per sample). --out, --area-scale, "
+                     "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, --devices and "
+                     "--distributed are 3-DOF options. Default 3.")
+    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    six.add_argument("--current-vertical-dist", default=None, metavar="DIST",
+                     help="with --dof 6: the current's angle below the horizontal (degrees, positive flowing down, "
+                     "within +-90): fixed:A, uniform:A,B or vonmises:MEAN,KAPPA. Default uniform:-10,10")
+    six.add_argument("--depth", type=_common.finite_float, default=None, metavar="M",
+                     help="with --dof 6: the set depth (m, positive down; the trim starts at 0). Default 0.")
     o = mcp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="store the samples (DIR/<design>.zarr, resumable) and write "
                    "summary.json (what --json prints), tracks.png, histograms.png, deviation.png and, with --autopilot, "
@@ -116,6 +131,12 @@ def run(args) -> int:
     from remus_jax._montecarlo import stored_config
     from remus_jax.cli._distributions import parse_current_variation, parse_distribution
 
+    if args.dof == 6:
+        return run6(args)
+    for flag, name in (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
+                       ("--depth", "depth")):
+        if getattr(args, name) not in (None, False):
+            raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
@@ -264,3 +285,70 @@ def _controller(args):
         return pilot
     extra = {"lookahead": given["--lookahead"]} if "--lookahead" in given else {}  # else the library's 6 m
     return rj.LineOfSight(ki=given.get("--los-ki", LOS_KI), autopilot=pilot, **extra)
+
+
+#: The 3-DOF options --dof 6 refuses when given other than their defaults (flag, name, default).
+_THREE_DOF_ONLY = (("--out", "out", None), ("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
+                   ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
+                   ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
+                   ("--devices", "devices", None), ("--distributed", "distributed", False),
+                   ("--lookahead", "lookahead", None), ("--los-ki", "los_ki", None))
+
+
+def run6(args) -> int:
+    """`--dof 6`: `sixdof.montecarlo6` for the 6-DOF vehicle under the depth autopilot and the
+    heading autopilot of --kp, --ki, --kd; its summary and runs (docs/sixdof.md, "Depth control")."""
+    import time
+
+    from remus_jax import ParameterError
+
+    for flag, name, default in _THREE_DOF_ONLY:
+        if getattr(args, name) != default:
+            raise ParameterError(flag, "is not an option of --dof 6 (a 3-DOF Monte Carlo option)", getattr(args, name))
+    if args.autopilot != "heading":
+        raise ParameterError("--autopilot", "--dof 6 needs --autopilot heading (the depth autopilot on the stern "
+                            "planes, the heading autopilot on the rudder)", args.autopilot)
+    from remus_jax import HeadingAutopilot, sixdof
+    from remus_jax.cli._distributions import parse_distribution
+
+    from .analyse import vehicle6
+
+    _common.start_jax()
+    base, label = _common.base_vehicle(args)
+    v = vehicle6(args, base)
+    speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
+    dists = {name: parse_distribution(text, quantity) for name, text, quantity in (
+        ("current_speed", args.current_speed_dist, "speed"), ("current_direction", args.current_direction_dist,
+                                                               "direction"),
+        ("current_vertical", args.current_vertical_dist or VERTICAL_DIST, "direction"))}
+    gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k) is not None}
+    tr = sixdof.trim(v, speed, thrust=args.thrust)
+    pilot = sixdof.DepthAutopilot.from_trim(tr, heading=HeadingAutopilot(**gains))
+    start = time.perf_counter()
+    _common.progress(f"{args.samples} samples of the 6-DOF closed loop: compiling, then integrating")
+    mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=args.depth or 0.0,
+                            duration=args.horizon, settle=0.5 * args.horizon, autopilot=pilot, thrust=args.thrust,
+                            speed=speed)
+    out = _common.identity(args, label)
+    out.update(dof=6, neutral=args.neutral, samples=args.samples, seed=args.seed,
+               current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
+               current_vertical_dist=args.current_vertical_dist or VERTICAL_DIST, horizon=args.horizon,
+               depth=args.depth or 0.0, autopilot=args.autopilot, summary=mc.summary(), runs=mc.to_dict(),
+               wall_s=time.perf_counter() - start)
+    if args.json:
+        _common.emit_json(out)
+    else:
+        s = out["summary"]
+        num = lambda d, key, spec: "n/a" if d is None else format(d[key], spec)  # noqa: E731
+        _common.emit(f"6-DOF depth keeping: {s['n']} samples ({s['n'] - s['n_success']} failed) over "
+                     f"{args.horizon:g} s in 3-D currents; depth error RMS "
+                     f"{num(s['depth_error_rms'], 'mean', '.4f')} m on average (95 % of runs below "
+                     f"{num(s['depth_error_rms'], 'p95', '.4f')} m); largest after {0.5 * args.horizon:g} s "
+                     f"{num(s['depth_error_max'], 'max', '.2e')} m; final |error| at most "
+                     f"{num(s['final_depth_error'], 'max', '.2e')} m; cross-track RMS "
+                     f"{num(s['cross_track_rms'], 'mean', '.2f')} m (a heading autopilot holds the heading)")
+    return 0
+
+
+#: The default of --current-vertical-dist (degrees below the horizontal).
+VERTICAL_DIST = "uniform:-10,10"
