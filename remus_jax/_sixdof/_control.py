@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import abc
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import equinox as eqx
 import jax
@@ -81,8 +81,9 @@ FEEDBACK6 = (0, 1, 2, 3, 4, 5, 8, 9, 10, 11, RUDDER6, HEADING_INTEGRAL6, PLANES6
 _Z, _THETA, _PHI, _PSI = 8, 10, 9, 11
 
 # Defaults (docs/sixdof.md, "Depth control"): for the cfd vehicle at its 1.5 m/s trim the
-# inner pitch loop's poles are about -1.3 +- 2.0j /s, the depth loop's about -0.42, -0.35 and
-# -0.084 /s; every eigenvalue of the closed loop has a negative real part there
+# inner pitch loop (the pitch command held, the planes' lag included) has poles -6.38, -2.41,
+# -1.38 +- 2.58j and -0.36 /s; the outer loop is critically damped at ki = U kz^2 / 4; every
+# eigenvalue of the whole closed loop has a negative real part there, the slowest -0.105 /s
 # (tests/test_sixdof_control.py).
 DEFAULT_KZ, DEFAULT_KI_Z = 0.5, 0.09
 DEFAULT_K_THETA, DEFAULT_K_Q = 2.0, 1.0
@@ -429,9 +430,9 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     Each trajectory starts at `y0` (default the level trim at the speed, `trim`: at the
     origin, psi = 0) with the actuators and integrals at the trim's values: the rudder at
     the trim's angle dr, the heading integral dr - kv v (the rudder command at zero
-    heading error and yaw rate, v the trim's sway velocity), the planes at the trim's ds and the pitch integral the trim's pitch (the
-    pitch command at zero depth error): at the set depth and heading, the trim is the closed
-    loop's equilibrium.
+    heading error and yaw rate, v the trim's sway velocity), the planes at the trim's ds
+    and the pitch integral the trim's pitch (the pitch command at zero depth error): at
+    the set depth and heading, the trim is the closed loop's equilibrium.
 
     **Arguments:**
 
@@ -478,8 +479,10 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     b = 100.0 * float(model.U0) if bound is None else check_scalar("bound", bound, "must be > 0", lambda v: v > 0)
     k = method.batch_multiple
     dtype = jnp.result_type(float)
-    per = lambda tree: pad_tree_to_multiple(jax.tree.map(lambda a: jnp.broadcast_to(jnp.asarray(a, dtype), (n,)),  # noqa: E731
-                                                         tree), k)
+
+    def per(tree):  # every leaf one per trajectory, padded
+        return pad_tree_to_multiple(jax.tree.map(lambda a: jnp.broadcast_to(jnp.asarray(a, dtype), (n,)), tree), k)
+
     model_n = pad_tree_to_multiple(jax.tree.map(
         lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), model), k)
     rudder = Actuator(vehicle.rudder.max_deflection, vehicle.rudder.rate_limit)
@@ -707,11 +710,11 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     **Arguments:** `vehicle` one 6-DOF vehicle; `n` (>= 1) the number of runs;
     `current_speed` (m/s; default 0.2), `current_direction` (degrees towards; default
     `Uniform(0, 360)`) and `current_vertical` (degrees below the horizontal, within +-90;
-    default `Uniform(-10, 10)`) the current's `remus_jax.Distribution`s or fixed numbers; `seed` (an integer) the draws' seed;
-    `depth` (m) the set depth; `duration` (s, > 0); `settle` (s, >= 0) the time after which
-    `depth_error_max` is taken; `autopilot` (default `DepthAutopilot.from_trim`; its depth
-    is replaced by `depth`); `thrust`, `speed` the vehicle's (as `trim`); `ts`, `method` as
-    `simulate_closed_loop6`.
+    default `Uniform(-10, 10)`) the current's `remus_jax.Distribution`s or fixed numbers;
+    `seed` (an integer) the draws' seed; `depth` (m) the set depth; `duration` (s, > 0);
+    `settle` (s, >= 0) the time after which `depth_error_max` is taken; `autopilot`
+    (default `DepthAutopilot.from_trim`; its depth is replaced by `depth`); `thrust`,
+    `speed` the vehicle's (as `trim`); `ts`, `method` as `simulate_closed_loop6`.
 
     **Returns:** a `MonteCarlo6` of n runs.
     """
