@@ -281,3 +281,15 @@ def test_montecarlo_in_3d_currents(v6, trim6):
     assert mc.to_dict()["status"] == ["success"] * 8
     with pytest.raises(rj.ParameterError, match="current_vertical"):
         s6.montecarlo6(v6, 2, current_vertical=95.0)
+
+
+def test_every_method_integrates_the_closed_loop(v6, trim6):
+    # The closed loop is a field like any other: Vmap and OneSystem agree with the lanes
+    # (all at rtol 1e-10 over 3 s: to 1e-8).
+    ap = pilot(trim6, depth=np.array([1.0, 2.0]))
+    ts = np.linspace(0.0, 3.0, 4)
+    want = s6.simulate_closed_loop6(v6, ap, 3.0, ts=ts, method=METHOD)
+    for method in (rj.Vmap(rtol=1e-10, atol=1e-12), rj.OneSystem(rtol=1e-10, atol=1e-12)):
+        got = s6.simulate_closed_loop6(v6, ap, 3.0, ts=ts, method=method)
+        assert np.all(got.ok)
+        np.testing.assert_allclose(got.states, want.states, rtol=0, atol=1e-8)
