@@ -192,9 +192,10 @@ class AbstractController6(eqx.Module):
         """The heading autopilot that drives the rudder."""
 
     @property
-    @abc.abstractmethod
     def plane_pilot(self) -> DepthAutopilot:
-        """The depth autopilot that drives the stern planes."""
+        """The depth autopilot that drives the stern planes (its field `autopilot`: its
+        vertical law and gains)."""
+        return self.autopilot
 
     @abc.abstractmethod
     def guidance6(self, x, y, z, los_integral, start_x=0.0, start_y=0.0):
@@ -212,10 +213,6 @@ class DepthHold(AbstractController6):
     @property
     def rudder_pilot(self) -> HeadingAutopilot:
         return self.autopilot.heading
-
-    @property
-    def plane_pilot(self) -> DepthAutopilot:
-        return self.autopilot
 
     def guidance6(self, x, y, z, los_integral, start_x=0.0, start_y=0.0):
         psi_d, e, dz = self.autopilot.heading.guidance(x, y, los_integral, start_x, start_y)
@@ -276,10 +273,6 @@ class LineOfSight3D(AbstractController6):
     @property
     def rudder_pilot(self) -> HeadingAutopilot:
         return self.horizontal.autopilot
-
-    @property
-    def plane_pilot(self) -> DepthAutopilot:
-        return self.autopilot
 
     def vertical_track(self, x, y, z):
         """The vertical-track error e_v (m, positive below the path)."""
@@ -573,9 +566,8 @@ def depth_step(vehicle: Vehicle, step=5.0, *, duration=60.0, autopilot: DepthAut
     steps = np.atleast_1d(a)
     ts = np.linspace(0.0, duration, int(round(duration / 0.05)) + 1) if ts is None else ts
     pilot = eqx.tree_at(lambda p: p.depth, autopilot, float_array(steps))
+    # (the set depths carry a batch axis, so the run has one too, a single step included)
     sim = simulate_closed_loop6(vehicle, pilot, duration, thrust=thrust, speed=speed, ts=ts, method=method)
-    if steps.size == 1 and np.ndim(sim.status) == 0:
-        sim = jax.tree.map(lambda x: x[None], sim)
     out = {k: np.full(steps.size, np.nan) for k in ("rise_time", "overshoot", "settling_time", "max_pitch",
                                                      "max_stern_plane", "steady_error")}
     for i, s in enumerate(steps):
