@@ -2,8 +2,8 @@
 (`DepthAutopilot`: a cascade of PI on depth and PD on pitch through the stern planes, with
 the heading autopilot `remus_jax.HeadingAutopilot` on the rudder), 3-D line-of-sight path
 following (`LineOfSight3D`), the closed loop integrated for a batch
-(`simulate_closed_loop6`), the depth step (`depth_step`) and the path following between two
-waypoints (`follow_path`).
+(`simulate_closed_loop6`), the depth step (`depth_step`), the path following between two
+waypoints (`follow_path`) and depth keeping in random 3-D currents (`montecarlo6`).
 
 The closed loop's state, for one trajectory, has `N_CLOSED_LOOP6` = 19 components:
 
