@@ -1,15 +1,20 @@
-"""Currents: spatially uniform and irrotational (Eq. 8), steady or varying in time.
+"""Currents: the one interface, and today's spatially uniform currents (Eq. 8), steady or
+varying in time.
 
-`AbstractCurrent` is the one interface the vector fields use: the earth-frame velocity
-at a time, and the times at which it has kinks (where a step-size controller should
-step exactly). Under the relative-velocity formulation (docs/theory.md, "Steady uniform current") the
-relative dynamics are those of calm water and the current enters the kinematics only.
+`AbstractCurrent` is the one interface of every current: its earth-frame velocity at a
+time and a position (`velocity`), its time derivative and spatial gradient
+(`time_derivative`, `gradient`), whether it is `uniform` and `steady`, and the times at
+which it has kinks (where a step-size controller should step exactly). The vector fields
+use `velocity_at(t)`, the velocity of a uniform current. Under the relative-velocity
+formulation (docs/theory.md, "Steady uniform current") the relative dynamics are those of
+calm water and the current enters the kinematics only. The currents that vary in space
+(remus_jax.currents) are described in docs/currents.md.
 """
 
 from __future__ import annotations
 
 import abc
-from typing import Any
+from typing import Any, ClassVar
 
 import equinox as eqx
 import jax
@@ -28,19 +33,84 @@ PLAUSIBLE_CURRENT = 5.0
 
 
 class AbstractCurrent(eqx.Module):
-    """A spatially uniform, irrotational current: subclasses give its earth-frame
-    velocity as a function of time."""
+    """A current: its earth-frame velocity as a function of time and position
+    (docs/currents.md, "The interface").
+
+    Subclasses give `velocity(t, position)`. `uniform` (the velocity does not depend on
+    the position) and `steady` (nor on the time) say which terms of the dynamics vanish;
+    `gradient` and `time_derivative` are by forward-mode AD of `velocity` unless a
+    subclass gives them exactly. A uniform current also has `velocity_at(t)`, the form the
+    vector fields use today, and `displacement`.
+    """
+
+    #: The velocity does not depend on the position (class-level: a property of the kind of current).
+    uniform: ClassVar[bool] = True
+    #: The velocity does not depend on the time.
+    steady: ClassVar[bool] = False
 
     @abc.abstractmethod
+    def velocity(self, t, position):
+        """Earth-frame velocity (m/s) at time `t` (s) and earth-frame position `position`
+        (m), a 2-D position `(x_N, y_E)` or a 3-D one `(x_N, y_E, z_D)` on the last axis.
+
+        **Arguments:** `t` a time (s), a scalar or broadcastable against the position's
+        leading axes; `position` an array of shape (..., 2) or (..., 3).
+
+        **Returns:** an array of the position's shape: (north, east) velocity for a 2-D
+        position, (north, east, down) for a 3-D one."""
+
     def velocity_at(self, t) -> tuple[Any, Any]:
-        """Earth-frame velocity (cx, cy) (m/s) at time `t` (s)."""
+        """Earth-frame velocity (cx, cy) (m/s) of a uniform current at time `t` (s); a
+        current that varies in space has none (a ParameterError: use `velocity`)."""
+        _require_uniform(self, "velocity_at(t)")
+        c = self.velocity(t, jnp.zeros((2,), dtype=jnp.result_type(float)))
+        return c[..., 0], c[..., 1]
 
-    @abc.abstractmethod
     def displacement(self, t_a, t_b) -> tuple[Any, Any]:
         """The water's displacement (m) from `t_a` to `t_b`: the integral of the velocity,
         exact (for the drift of a path, and for the closed-form tails of a path). The
         times have the current's batch shape, optionally followed by more axes (several
-        times per current)."""
+        times per current). Defined for the uniform currents that give it in closed form;
+        others raise a ParameterError."""
+        from ._errors import ParameterError
+
+        raise ParameterError("current", f"{type(self).__name__} has no closed-form displacement (only uniform "
+                             "currents with a closed-form integral do)", type(self).__name__)
+
+    def gradient(self, t, position):
+        """Spatial gradient G_ij = d c_i / d x_j (1/s) at one point (docs/currents.md,
+        "The interface"): forward-mode AD of `velocity` unless a subclass gives it exactly.
+
+        **Arguments:** `t` a time (s); `position` (..., k), k = 2 or 3 (leading axes
+        broadcast against `t`).
+
+        **Returns:** an array (..., k, k)."""
+        if self.uniform:
+            position = jnp.asarray(position)
+            k = position.shape[-1]
+            shape = jnp.broadcast_shapes(jnp.shape(t), position.shape[:-1]) + (k, k)
+            return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
+        return _pointwise(lambda t, x: jax.jacfwd(lambda p: self.velocity(t, p))(x), "(k,k)")(t, position)
+
+    def time_derivative(self, t, position):
+        """Partial time derivative d_t c (m/s^2) at fixed position: forward-mode AD of
+        `velocity` unless a subclass gives it exactly (zero for a steady current).
+
+        **Arguments:** `t` a time (s); `position` (..., k).
+
+        **Returns:** an array (..., k)."""
+        if self.steady:
+            position = jnp.asarray(position)
+            shape = jnp.broadcast_shapes(jnp.shape(t), position.shape)
+            return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
+        return _pointwise(lambda t, x: jax.jacfwd(lambda s: self.velocity(s, x))(t), "(k)")(t, position)
+
+    def __add__(self, other):
+        from ._flows import SumCurrent
+
+        if not isinstance(other, AbstractCurrent):
+            return NotImplemented
+        return SumCurrent((self, other))
 
     def step_ts(self):
         """Times (s) where the velocity has kinks, for the step-size controller to step
@@ -66,6 +136,11 @@ class AbstractCurrent(eqx.Module):
 class CalmWater(AbstractCurrent):
     """No current (what `current=None` means)."""
 
+    steady: ClassVar[bool] = True
+
+    def velocity(self, t, position):
+        return _uniform_velocity(self.velocity_at(t), t, position)
+
     def velocity_at(self, t):
         z = jnp.zeros((), dtype=jnp.result_type(float))
         return z, z
@@ -86,6 +161,8 @@ class Current(AbstractCurrent):
 
     speed: Any = float_field("current.speed")
     direction: Any = float_field("current.direction")
+
+    steady: ClassVar[bool] = True
 
     def __check_init__(self):
         # Built before float64 is on, its leaves would stay float32 when used later.
@@ -116,6 +193,11 @@ class Current(AbstractCurrent):
 
     def velocity_at(self, t):
         return self.speed * jnp.cos(self.direction), self.speed * jnp.sin(self.direction)
+
+    def velocity(self, t, position):
+        """The same velocity everywhere and at every time (`velocity_at`), as an array of
+        the position's shape (zero down component for a 3-D position)."""
+        return _uniform_velocity(self.velocity_at(t), t, position)
 
     def displacement(self, t_a, t_b):
         dt = jnp.asarray(t_b) - jnp.asarray(t_a)
@@ -164,6 +246,11 @@ class CurrentPath(AbstractCurrent):
 
         return take(self.cx), take(self.cy)
 
+    def velocity(self, t, position):
+        """`velocity_at(t)` at every position, as an array of the position's shape (zero
+        down component for a 3-D position)."""
+        return _uniform_velocity(self.velocity_at(t), t, position)
+
     def batch_axes(self):
         axis = 0 if jnp.ndim(self.cx) >= 2 else None
         return jax.tree.map(lambda _: None, self) if axis is None else _axes_path(self, axis)
@@ -209,15 +296,59 @@ class CurrentPath(AbstractCurrent):
         return self.t0 + self.dt * jnp.arange(self.cx.shape[-1], dtype=jnp.result_type(self.dt))
 
 
+#: The currents the vector fields take today (the relative-velocity formulation, uniform currents).
+FIELD_CURRENTS = (CalmWater, Current, CurrentPath)
+
+
 def as_current(current) -> AbstractCurrent:
-    """`None` is calm water; any `AbstractCurrent` is returned as it is."""
+    """`None` is calm water; a `CalmWater`, `Current` or `CurrentPath` is returned as it
+    is. Any other current (a tide, a shear, a vortex, a gridded field, a sum:
+    remus_jax.currents) is refused with a ParameterError naming it: the vector field does
+    not take those yet (docs/currents.md, "What the vector field takes today")."""
+    from ._errors import ParameterError
+
     if current is None:
         return CalmWater()
     if not isinstance(current, AbstractCurrent):
+        raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
+    if not isinstance(current, FIELD_CURRENTS):
+        kind = "varies in space" if not current.uniform else "is not a Current or CurrentPath"
+        raise ParameterError("current", f"{type(current).__name__} {kind}: the vector field takes a remus_jax.Current, "
+                             "CurrentPath or None today; currents of remus_jax.currents enter the dynamics with "
+                             "Eq. 2's terms later (docs/currents.md, \"What the vector field takes today\")",
+                             type(current).__name__)
+    return current
+
+
+def _require_uniform(current, what: str) -> None:
+    """A ParameterError naming `current` when it varies in space (it has no `what`)."""
+    if not current.uniform:
         from ._errors import ParameterError
 
-        raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
-    return current
+        raise ParameterError("current", f"{type(current).__name__} varies in space: it has no {what}; "
+                             "use velocity(t, position)", type(current).__name__)
+
+
+def _uniform_velocity(c, t, position):
+    """The earth-frame velocity `c = (cx, cy)` of a uniform current as an array of the
+    shape of `position` (..., 2) or (..., 3), with a zero down component."""
+    position = jnp.asarray(position)
+    k = position.shape[-1] if position.ndim else 0
+    if k not in (2, 3):
+        from ._errors import ParameterError
+
+        raise ParameterError("position", "must have 2 (x_N, y_E) or 3 (x_N, y_E, z_D) components on its last axis",
+                             tuple(position.shape))
+    cx, cy = c
+    parts = [cx, cy] + ([jnp.zeros_like(cx)] if k == 3 else [])
+    shape = jnp.broadcast_shapes(*(jnp.shape(p) for p in parts), position.shape[:-1])
+    return jnp.stack([jnp.broadcast_to(p, shape) for p in parts], axis=-1)
+
+
+def _pointwise(f, out: str):
+    """`f(t, x)` of one time and one point (x of k components) broadcast over leading
+    axes of `t` and `position` (`jnp.vectorize` with signature `(),(k)->out`)."""
+    return jnp.vectorize(f, signature=f"(),(k)->{out}")
 
 
 def _trailing(a, t):

@@ -1,0 +1,640 @@
+"""Currents that vary in time and space (docs/currents.md): tidal harmonics, a linear
+shear, a vortex, their sums, and gridded fields interpolated multilinearly.
+
+Every one is an `AbstractCurrent` (remus_jax/_current.py): `velocity(t, position)` with
+the earth-frame position (x_N, y_E[, z_D]) on the last axis, its `gradient` and
+`time_derivative`; pure JAX, so `jit`, `vmap` and `grad` apply (over positions, times and
+the currents' own numbers). The vector field does not take them yet (`as_current` refuses
+them, docs/currents.md, "What the vector field takes today").
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any, ClassVar
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._current import AbstractCurrent, Current, _require_uniform
+from ._errors import ParameterError
+from ._validate import check_fields, float_array, float_field, number_array, require_float64
+
+__all__ = ["TIDAL_PERIODS", "TidalCurrent", "ShearCurrent", "Vortex", "SumCurrent", "GriddedCurrent", "local_metres"]
+
+#: Periods (s) of the principal tidal constituents (Doodson's astronomical arguments:
+#: M2 12.4206012 h, S2 12 h, N2 12.65834751 h, K1 23.93447213 h, O1 25.81934171 h).
+TIDAL_PERIODS = {
+    "M2": 12.4206012 * 3600.0,
+    "S2": 12.0 * 3600.0,
+    "N2": 12.65834751 * 3600.0,
+    "K1": 23.93447213 * 3600.0,
+    "O1": 25.81934171 * 3600.0,
+}
+
+
+def _components(position):
+    """`position` as an array (..., k), k = 2 or 3, else a ParameterError."""
+    position = jnp.asarray(position)
+    if position.ndim == 0 or position.shape[-1] not in (2, 3):
+        raise ParameterError("position", "must have 2 (x_N, y_E) or 3 (x_N, y_E, z_D) components on its last axis",
+                             tuple(position.shape))
+    return position
+
+
+def _unit(angle):
+    return jnp.cos(angle), jnp.sin(angle)
+
+
+class TidalCurrent(AbstractCurrent):
+    """A spatially uniform tidal current: a sum of harmonic constituents, each a tidal
+    ellipse, plus a steady mean current (docs/currents.md, "Tidal current").
+
+    c(t) = mean + sum_k [ a_k cos(w_k t - g_k) e(theta_k) + b_k sin(w_k t - g_k) e(theta_k - pi/2) ],
+    w_k = 2 pi / T_k, e(angle) = (cos angle, sin angle) in (north, east).
+
+    **Arguments:** one value per constituent (arrays of one length): `period` T (s, > 0;
+    `TIDAL_PERIODS` by name through `TidalCurrent.from_constituents`), `major` a (m/s,
+    >= 0), `minor` b (m/s, |b| <= a; b > 0 turns the velocity counterclockwise seen from
+    above, as in tidal analysis), `phase` g (rad, the phase lag after t = 0), `direction`
+    theta (rad, the major axis's direction, measured like the heading from north towards
+    east); `mean` a steady uniform `Current` (default none).
+    """
+
+    period: Any = float_field("tide.period", "must be > 0 (s)", lambda v: v > 0)
+    major: Any = float_field("tide.major", "must be >= 0 (m/s)", lambda v: v >= 0)
+    minor: Any = float_field("tide.minor", "must be finite (m/s)", default=0.0)
+    phase: Any = float_field("tide.phase", "must be finite (rad)", default=0.0)
+    direction: Any = float_field("tide.direction", "must be finite (rad)", default=0.0)
+    mean: Current = eqx.field(default_factory=lambda: Current(speed=0.0, direction=0.0))
+
+    uniform: ClassVar[bool] = True
+    steady: ClassVar[bool] = False
+
+    def __check_init__(self):
+        require_float64("a TidalCurrent")
+        check_fields(self)
+        shapes = {f: jnp.shape(getattr(self, f)) for f in ("period", "major", "minor", "phase", "direction")}
+        try:
+            jnp.broadcast_shapes(*shapes.values())
+        except ValueError:
+            raise ParameterError("tide", "period, major, minor, phase and direction must have one value per "
+                                 "constituent (arrays of one shape)", shapes) from None
+        minor, major = number_array("tide.minor", self.minor), number_array("tide.major", self.major)
+        if minor is not None and major is not None and not np.all(np.abs(minor) <= major):
+            raise ParameterError("tide.minor", "must satisfy |minor| <= major (m/s)", minor.tolist())
+        if not isinstance(self.mean, Current):
+            raise ParameterError("tide.mean", "must be a steady uniform remus_jax.Current", type(self.mean).__name__)
+
+    @classmethod
+    def from_constituents(cls, constituents: dict, mean: Current | None = None) -> "TidalCurrent":
+        """A tide from constituents by name (`TIDAL_PERIODS`: M2, S2, N2, K1, O1) or by
+        period (s, a number as the key).
+
+        **Arguments:** `constituents` {name or period: {"major": a, "minor": b,
+        "phase": g, "direction": theta}} (minor, phase and direction default to 0);
+        `mean` a steady `Current` or None.
+
+        **Returns:** a `TidalCurrent`."""
+        require_float64("a TidalCurrent")
+        if not isinstance(constituents, dict) or not constituents:
+            raise ParameterError("constituents", "must be a non-empty dict {name or period: {major, minor, phase, "
+                                 "direction}}", type(constituents).__name__)
+        cols = {"period": [], "major": [], "minor": [], "phase": [], "direction": []}
+        for key, spec in constituents.items():
+            if isinstance(key, str):
+                if key not in TIDAL_PERIODS:
+                    raise ParameterError("constituents", f"unknown constituent {key!r}: one of "
+                                         f"{', '.join(TIDAL_PERIODS)}, or a period (s)", key)
+                cols["period"].append(TIDAL_PERIODS[key])
+            else:
+                cols["period"].append(key)
+            unknown = set(spec) - {"major", "minor", "phase", "direction"}
+            if unknown or "major" not in spec:
+                raise ParameterError(f"constituents[{key!r}]", "takes major (required), minor, phase, direction",
+                                     sorted(spec))
+            for f in ("major", "minor", "phase", "direction"):
+                cols[f].append(float_array(spec.get(f, 0.0), f"constituents[{key!r}].{f}"))
+        kw = {f: jnp.stack([jnp.asarray(v, dtype=jnp.result_type(float)) for v in vals]) for f, vals in cols.items()}
+        return cls(**kw, **({} if mean is None else {"mean": mean}))
+
+    def _phase(self, t):
+        return 2.0 * jnp.pi / self.period * jnp.asarray(t)[..., None] - self.phase
+
+    def velocity(self, t, position):
+        position = _components(position)
+        arg = self._phase(t)
+        a, b = self.major * jnp.cos(arg), self.minor * jnp.sin(arg)
+        ct, st = _unit(self.direction)
+        # e(theta - pi/2) = (sin theta, -cos theta)
+        cn = jnp.sum(a * ct + b * st, axis=-1)
+        ce = jnp.sum(a * st - b * ct, axis=-1)
+        mn, me = self.mean.velocity_at(t)
+        return _stack_horizontal(cn + mn, ce + me, position)
+
+    def time_derivative(self, t, position):
+        """Exact: the derivative of each harmonic."""
+        position = _components(position)
+        arg = self._phase(t)
+        w = 2.0 * jnp.pi / self.period
+        a, b = -self.major * w * jnp.sin(arg), self.minor * w * jnp.cos(arg)
+        ct, st = _unit(self.direction)
+        return _stack_horizontal(jnp.sum(a * ct + b * st, axis=-1), jnp.sum(a * st - b * ct, axis=-1), position)
+
+    def displacement(self, t_a, t_b):
+        """Exact: the integral of each harmonic and of the mean."""
+        def prim(t):
+            arg = self._phase(t)
+            w = 2.0 * jnp.pi / self.period
+            a, b = self.major * jnp.sin(arg) / w, -self.minor * jnp.cos(arg) / w
+            ct, st = _unit(self.direction)
+            return jnp.sum(a * ct + b * st, axis=-1), jnp.sum(a * st - b * ct, axis=-1)
+
+        (na, ea), (nb, eb) = prim(t_a), prim(t_b)
+        mx, my = self.mean.displacement(t_a, t_b)
+        return nb - na + mx, eb - ea + my
+
+
+def _stack_horizontal(cn, ce, position):
+    """(north, east[, 0]) broadcast against the position's leading axes."""
+    k = position.shape[-1]
+    shape = jnp.broadcast_shapes(jnp.shape(cn), jnp.shape(ce), position.shape[:-1])
+    parts = [cn, ce] + ([jnp.zeros(())] if k == 3 else [])
+    return jnp.stack([jnp.broadcast_to(p, shape) for p in parts], axis=-1)
+
+
+class ShearCurrent(AbstractCurrent):
+    """A steady current of one direction whose speed varies linearly across the flow and
+    with depth (docs/currents.md, "Linear shear").
+
+    c(x) = (speed + shear * n + vertical_shear * (z_D - z0)) e(direction),
+    n = -(x_N - x0) sin(direction) + (y_E - y0) cos(direction),
+
+    the coordinate across the flow (positive to the right of the flow looking along it).
+    A 2-D position has z_D = z0.
+
+    **Arguments:** `speed` (m/s) at the reference point; `direction` (rad, towards which
+    the water flows, measured like the heading); `shear` the horizontal rate (1/s);
+    `vertical_shear` the rate with depth (1/s, positive: faster deeper); `origin`
+    (x0, y0, z0) the reference point (m, default 0).
+    """
+
+    speed: Any = float_field("shear.speed", "must be finite")
+    direction: Any = float_field("shear.direction", "must be finite")
+    shear: Any = float_field("shear.shear", "must be finite (1/s)", default=0.0)
+    vertical_shear: Any = float_field("shear.vertical_shear", "must be finite (1/s)", default=0.0)
+    origin: Any = float_field("shear.origin", "must be finite (m)", default=(0.0, 0.0, 0.0))
+
+    uniform: ClassVar[bool] = False
+    steady: ClassVar[bool] = True
+
+    def __check_init__(self):
+        require_float64("a ShearCurrent")
+        check_fields(self)
+        if jnp.shape(self.origin)[-1:] != (3,):
+            raise ParameterError("shear.origin", "must be (x0, y0, z0) (m)", tuple(jnp.shape(self.origin)))
+
+    def _across(self):
+        c, s = _unit(self.direction)
+        return jnp.stack([-s, c])  # the unit vector across the flow, (north, east)
+
+    def velocity(self, t, position):
+        position = _components(position)
+        c, s = _unit(self.direction)
+        d = position[..., :2] - self.origin[:2]
+        n = d @ self._across()
+        speed = self.speed + self.shear * n
+        if position.shape[-1] == 3:
+            speed = speed + self.vertical_shear * (position[..., 2] - self.origin[2])
+        shape = jnp.broadcast_shapes(jnp.shape(t), speed.shape)
+        return _stack_horizontal(jnp.broadcast_to(speed * c, shape), jnp.broadcast_to(speed * s, shape), position)
+
+    def gradient(self, t, position):
+        """Exact: G = e(direction) (shear e_across + vertical_shear e_down)^T."""
+        position = _components(position)
+        c, s = _unit(self.direction)
+        k = position.shape[-1]
+        e = jnp.stack([c, s] + ([jnp.zeros(())] if k == 3 else []))
+        across = jnp.concatenate([self.shear * self._across()] + ([self.vertical_shear[None]] if k == 3 else []))
+        g = e[:, None] * across[None, :]
+        return jnp.broadcast_to(g, jnp.broadcast_shapes(jnp.shape(t), position.shape[:-1]) + (k, k))
+
+
+class Vortex(AbstractCurrent):
+    """A steady columnar vortex (docs/currents.md, "Vortex"): Lamb-Oseen or Rankine.
+
+    Tangential speed at distance r from the centre:
+    Lamb-Oseen v(r) = circulation / (2 pi r) (1 - exp(-r^2 / core^2));
+    Rankine v(r) = circulation r / (2 pi core^2) inside the core, circulation / (2 pi r)
+    outside. Circulation > 0 turns the way a positive yaw rate does (from north towards
+    east: clockwise seen from above). Depth does not enter (a 3-D position's down
+    component is zero).
+
+    **Arguments:** `centre` (x_N, y_E) (m); `circulation` Gamma (m^2/s); `core` the core
+    radius (m, > 0); `kind` "lamb-oseen" (default) or "rankine".
+    """
+
+    centre: Any = float_field("vortex.centre", "must be finite (m)")
+    circulation: Any = float_field("vortex.circulation", "must be finite (m^2/s)")
+    core: Any = float_field("vortex.core", "must be > 0 (m)", lambda v: v > 0)
+    kind: str = eqx.field(static=True, default="lamb-oseen")
+
+    uniform: ClassVar[bool] = False
+    steady: ClassVar[bool] = True
+
+    def __check_init__(self):
+        require_float64("a Vortex")
+        check_fields(self)
+        if jnp.shape(self.centre)[-1:] != (2,):
+            raise ParameterError("vortex.centre", "must be (x_N, y_E) (m)", tuple(jnp.shape(self.centre)))
+        if self.kind not in ("lamb-oseen", "rankine"):
+            raise ParameterError("vortex.kind", 'must be "lamb-oseen" or "rankine"', self.kind)
+
+    def angular_speed(self, r2):
+        """v(r) / r (1/s) at squared distance `r2` (m^2): finite and smooth at the centre."""
+        q = r2 / self.core**2
+        k = self.circulation / (2.0 * jnp.pi * self.core**2)
+        if self.kind == "rankine":
+            return k * jnp.where(q <= 1.0, 1.0, 1.0 / jnp.where(q <= 1.0, 1.0, q))
+        small = q < 1e-6
+        qs = jnp.where(small, 1.0, q)  # the double where keeps the gradient finite at the centre
+        return k * jnp.where(small, 1.0 - q / 2.0 + q**2 / 6.0, -jnp.expm1(-qs) / qs)
+
+    def velocity(self, t, position):
+        position = _components(position)
+        d = position[..., :2] - self.centre
+        om = self.angular_speed(jnp.sum(d**2, axis=-1))
+        om = jnp.broadcast_to(om, jnp.broadcast_shapes(jnp.shape(t), om.shape))
+        # rotation from north towards east: (dx, dy) -> (-dy, dx)
+        return _stack_horizontal(-om * d[..., 1], om * d[..., 0], position)
+
+
+class SumCurrent(AbstractCurrent):
+    """The sum of currents (also `a + b`): velocities, gradients and time derivatives add
+    (docs/currents.md, "Sums").
+
+    **Arguments:** `terms` a tuple of `AbstractCurrent`.
+    """
+
+    terms: tuple
+
+    def __check_init__(self):
+        if not isinstance(self.terms, tuple) or not self.terms or \
+                not all(isinstance(c, AbstractCurrent) for c in self.terms):
+            raise ParameterError("terms", "must be a non-empty tuple of currents",
+                                 type(self.terms).__name__)
+
+    @property
+    def uniform(self):
+        return all(c.uniform for c in self.terms)
+
+    @property
+    def steady(self):
+        return all(c.steady for c in self.terms)
+
+    def __add__(self, other):
+        if not isinstance(other, AbstractCurrent):
+            return NotImplemented
+        return SumCurrent(self.terms + (other.terms if isinstance(other, SumCurrent) else (other,)))
+
+    def velocity(self, t, position):
+        return sum(c.velocity(t, position) for c in self.terms)
+
+    def gradient(self, t, position):
+        return sum(c.gradient(t, position) for c in self.terms)
+
+    def time_derivative(self, t, position):
+        return sum(c.time_derivative(t, position) for c in self.terms)
+
+    def displacement(self, t_a, t_b):
+        _require_uniform(self, "displacement")
+        parts = [c.displacement(t_a, t_b) for c in self.terms]
+        return sum(p[0] for p in parts), sum(p[1] for p in parts)
+
+    def step_ts(self):
+        ts = [s for s in (c.step_ts() for c in self.terms) if s is not None]
+        return jnp.sort(jnp.concatenate([jnp.ravel(s) for s in ts])) if ts else None
+
+
+# ---------------------------------------------------------------------------------------------- gridded fields
+
+#: WGS84 semi-major axis (m) and first eccentricity squared.
+WGS84_A = 6378137.0
+WGS84_E2 = 6.69437999014e-3
+
+
+def local_metres(lat, lon, lat0, lon0):
+    """The local metric projection of docs/currents.md, "Longitude and latitude": north
+    and east distances (m) from (lat0, lon0) (degrees) on the WGS84 ellipsoid's radii of
+    curvature at lat0, x_N = M (lat - lat0), y_E = N cos(lat0) (lon - lon0).
+
+    **Arguments:** `lat`, `lon` (degrees, arrays); `lat0`, `lon0` the origin (degrees).
+
+    **Returns:** `(x_N, y_E)` (m)."""
+    p0 = np.deg2rad(lat0)
+    w = 1.0 - WGS84_E2 * np.sin(p0) ** 2
+    m = WGS84_A * (1.0 - WGS84_E2) / w**1.5  # meridional radius of curvature
+    n = WGS84_A / np.sqrt(w)  # prime-vertical radius
+    dlon = (np.asarray(lon, float) - lon0 + 180.0) % 360.0 - 180.0
+    return m * np.deg2rad(np.asarray(lat, float) - lat0), n * np.cos(p0) * np.deg2rad(dlon)
+
+
+#: Velocity units read from a variable's `units` attribute and their factor to m/s
+#: (knots converted: 1 kn = 1852 m / 3600 s).
+VELOCITY_UNITS = {**dict.fromkeys(("m/s", "m s-1", "m s^-1", "m s**-1", "m.s-1", "meter second-1", "meters/second",
+                                   "metre/second", "metres/second", "meter/second", "meters second-1",
+                                   "metres second-1", "m/sec"), 1.0),
+                  **dict.fromkeys(("cm/s", "cm s-1", "cm s^-1", "cm s**-1", "cm.s-1", "centimeter/second",
+                                   "centimeters/second"), 0.01),
+                  **dict.fromkeys(("knot", "knots", "kt", "kn", "kts"), 1852.0 / 3600.0)}
+#: Length units of the x, y and depth coordinates (m).
+LENGTH_UNITS = {**dict.fromkeys(("m", "meter", "meters", "metre", "metres"), 1.0),
+                **dict.fromkeys(("km", "kilometer", "kilometers", "kilometre", "kilometres"), 1000.0)}
+TIME_UNITS = {**dict.fromkeys(("s", "sec", "second", "seconds"), 1.0),
+              **dict.fromkeys(("min", "minute", "minutes"), 60.0), **dict.fromkeys(("h", "hour", "hours"), 3600.0)}
+#: The names of the dataset's variables and coordinates, first match used.
+_EAST = ("u", "eastward_sea_water_velocity")
+_NORTH = ("v", "northward_sea_water_velocity")
+_UP = ("w", "upward_sea_water_velocity")
+_X, _Y = ("x",), ("y",)
+_LON, _LAT = ("lon", "longitude"), ("lat", "latitude")
+_DEPTH, _Z, _TIME = ("depth",), ("z",), ("time", "t")
+
+
+class GriddedCurrent(AbstractCurrent):
+    """A current interpolated multilinearly on a rectilinear grid in (time, depth, north,
+    east), time and depth optional (docs/currents.md, "Gridded fields").
+
+    The velocity at a point is the multilinear interpolation of the nodes' values, so it
+    is differentiable in the position, the time and the grid values. A grid axis of one
+    node is constant along that axis.
+
+    **Arguments:** `north`, `east` the node coordinates (m, strictly increasing, 1-D);
+    `depth` (m, positive down) and `time` (s) likewise, or None; `values` the velocity at
+    the nodes, shape (n_time?, n_depth?, n_north, n_east, n_comp), n_comp = 2 (north,
+    east) or 3 (north, east, down), with no NaN (land is `dry`); `dry` a boolean mask of
+    the nodes on land (n_time?, n_depth?, n_north, n_east), or None; `edge` "refuse" (a
+    point outside the grid has a NaN velocity, never an extrapolated one) or "clamp" (the
+    value at the nearest edge). `origin` (lat0, lon0) of a lon/lat grid's projection and
+    `time_origin` (the dataset's time at t = 0) are recorded by `from_dataset`. A point whose interpolation weighs a dry node has a NaN
+    velocity. `inside` and `wet` say which points are which. `GriddedCurrent.from_dataset`
+    reads an xarray Dataset.
+    """
+
+    north: Any
+    east: Any
+    depth: Any
+    time: Any
+    values: Any
+    dry: Any
+    edge: str = eqx.field(static=True, default="refuse")
+    origin: tuple | None = eqx.field(static=True, default=None)
+    time_origin: Any = eqx.field(static=True, default=None)
+
+    uniform: ClassVar[bool] = False
+
+    def __check_init__(self):
+        require_float64("a GriddedCurrent")
+        axes = self._axes()
+        for name, a in axes:
+            v = number_array(f"grid.{name}", a)
+            if jnp.ndim(a) != 1 or jnp.shape(a)[0] < 1:
+                raise ParameterError(f"grid.{name}", "must be a 1-D array of coordinates", tuple(jnp.shape(a)))
+            if v is not None and (not np.all(np.isfinite(v)) or not np.all(np.diff(v) > 0)):
+                raise ParameterError(f"grid.{name}", "must be finite and strictly increasing", v.tolist()[:8])
+        shape = tuple(jnp.shape(a)[0] for _, a in axes)
+        vshape = tuple(jnp.shape(self.values))
+        if vshape[:-1] != shape or vshape[-1] not in (2, 3):
+            raise ParameterError("grid.values", f"must have shape {shape} + (2 or 3,) (the axes "
+                                 f"{', '.join(n for n, _ in axes)}, then the components)", vshape)
+        vals = number_array("grid.values", self.values)
+        if vals is not None and not np.all(np.isfinite(vals)):
+            raise ParameterError("grid.values", "must be finite (mark land cells in `dry`, with any value)",
+                                 int(np.sum(~np.isfinite(vals))))
+        if self.dry is not None and tuple(jnp.shape(self.dry)) != shape:
+            raise ParameterError("grid.dry", f"must have shape {shape}", tuple(jnp.shape(self.dry)))
+        if self.edge not in ("refuse", "clamp"):
+            raise ParameterError("grid.edge", 'must be "refuse" or "clamp"', self.edge)
+
+    @property
+    def steady(self):
+        return self.time is None
+
+    def _axes(self):
+        return [(n, a) for n, a in (("time", self.time), ("depth", self.depth), ("north", self.north),
+                                    ("east", self.east)) if a is not None]
+
+    def _query(self, t, position):
+        """The coordinates of the point along each grid axis (one array each, broadcast)."""
+        position = _components(position)
+        z = position[..., 2] if position.shape[-1] == 3 else jnp.zeros(position.shape[:-1], position.dtype)
+        coords = {"time": jnp.asarray(t, dtype=position.dtype), "depth": z,
+                  "north": position[..., 0], "east": position[..., 1]}
+        q = [coords[n] for n, _ in self._axes()]
+        shape = jnp.broadcast_shapes(*(jnp.shape(c) for c in q))
+        return position, [jnp.broadcast_to(c, shape) for c in q]
+
+    def _stencil(self, q):
+        """Per axis: the lower node's index, the weight of the upper node, inside."""
+        out = []
+        for (_, a), x in zip(self._axes(), q):
+            n = a.shape[0]
+            if n == 1:  # constant along this axis, everywhere
+                out.append((jnp.zeros(x.shape, jnp.int32), None, jnp.ones(x.shape, bool)))
+                continue
+            i = jnp.clip(jnp.searchsorted(a, x, side="right") - 1, 0, n - 2)
+            w = (x - a[i]) / (a[i + 1] - a[i])
+            out.append((i, jnp.clip(w, 0.0, 1.0), (x >= a[0]) & (x <= a[-1])))
+        return out
+
+    def _interpolate(self, grid, stencil):
+        """sum over the 2^d corners of the product of weights times the grid value."""
+        total = 0.0
+        ones = jnp.ones(stencil[0][0].shape, grid.dtype)
+        for corner in itertools.product((0, 1), repeat=len(stencil)):
+            idx, weight = [], ones
+            for (i, w, _), c in zip(stencil, corner):
+                if w is None:
+                    if c:
+                        break
+                    idx.append(i)
+                    continue
+                idx.append(i + c)
+                weight = weight * (w if c else 1.0 - w)
+            else:
+                g = grid[tuple(idx)]
+                total = total + (weight[..., None] * g if g.ndim > weight.ndim else weight * g)
+        return total
+
+    def inside(self, t, position):
+        """Whether the point lies within the grid along every axis (time included).
+
+        **Arguments:** `t` (s), `position` (..., 2 or 3) (m).
+
+        **Returns:** a boolean array of the broadcast leading shape."""
+        _, q = self._query(t, position)
+        return jnp.all(jnp.stack([s[2] for s in self._stencil(q)]), axis=0)
+
+    def wet(self, t, position):
+        """Whether the point's interpolation weighs no dry (land) node (edge rule applied).
+
+        **Arguments:** `t` (s), `position` (..., 2 or 3) (m).
+
+        **Returns:** a boolean array of the broadcast leading shape."""
+        _, q = self._query(t, position)
+        if self.dry is None:
+            return jnp.ones(q[0].shape, bool)
+        return self._interpolate(jnp.asarray(self.dry, jnp.result_type(float)), self._stencil(q)) == 0.0
+
+    def velocity(self, t, position):
+        position, q = self._query(t, position)
+        stencil = self._stencil(q)
+        c = self._interpolate(self.values, stencil)
+        bad = jnp.zeros(q[0].shape, bool)
+        if self.edge == "refuse":
+            bad = bad | ~jnp.all(jnp.stack([s[2] for s in stencil]), axis=0)
+        if self.dry is not None:
+            bad = bad | (self._interpolate(jnp.asarray(self.dry, c.dtype), stencil) != 0.0)
+        c = jnp.where(bad[..., None], jnp.nan, c)
+        k = position.shape[-1]
+        if c.shape[-1] < k:
+            c = jnp.concatenate([c, jnp.zeros(c.shape[:-1] + (1,), c.dtype)], axis=-1)
+        return c[..., :k]
+
+    @classmethod
+    def from_dataset(cls, ds, *, origin=None, time_origin=None, edge: str = "refuse") -> "GriddedCurrent":
+        """A gridded current from an xarray Dataset (docs/currents.md, "Reading a dataset").
+
+        The velocity variables are read by CF name: `u` or standard_name
+        eastward_sea_water_velocity, `v` (northward), optional `w` (upward, so the down
+        component is -w); their `units` must be m/s, cm/s or knots (converted). The
+        coordinates: `x` (east) and `y` (north) in m or km, or `lon`/`longitude` and
+        `lat`/`latitude` in degrees, projected by `local_metres` about `origin`;
+        optional `depth` (positive down, unless its attribute positive="up") or `z`
+        (positive up, unless positive="down"), in m or km; optional `time`, datetime64
+        or numeric in s, min or h, as seconds after `time_origin`. Decreasing coordinates
+        are reversed; non-monotonic ones refused. NaN values are land: those nodes are
+        `dry` (their count is `dry.sum()`).
+
+        **Arguments:** `ds` an xarray Dataset; `origin` (lat0, lon0) (degrees) for a
+        lon/lat grid (default: the grid's centre); `time_origin` the time t = 0 (a
+        datetime64 for a datetime axis, a number in the axis's units else; default its
+        first time); `edge` "refuse" or "clamp".
+
+        **Returns:** a `GriddedCurrent`."""
+        require_float64("a GriddedCurrent")
+
+        def find(names, where):
+            for name in names:
+                if name in where:
+                    return name
+            for name in where:
+                if where[name].attrs.get("standard_name") in names:
+                    return name
+            return None
+
+        east_name, north_name = find(_EAST, ds.data_vars), find(_NORTH, ds.data_vars)
+        if east_name is None or north_name is None:
+            raise ParameterError("dataset", "must have the velocity variables u (eastward) and v (northward), by name "
+                                 "or CF standard_name", sorted(map(str, ds.data_vars)))
+        up_name = find(_UP, ds.data_vars)
+        names = [n for n in (east_name, north_name, up_name) if n is not None]
+        dims = ds[east_name].dims
+        for n in names:
+            if ds[n].dims != dims:
+                raise ParameterError(n, f"must have the dimensions of {east_name} {dims}", ds[n].dims)
+
+        def dim(options):
+            found = [d for d in dims if d in options]
+            return found[0] if found else None
+
+        xd, yd, lond, latd = dim(_X), dim(_Y), dim(_LON), dim(_LAT)
+        zd, depthd, td = dim(_Z), dim(_DEPTH), dim(_TIME)
+        horizontal = (yd, xd) if xd and yd else (latd, lond) if lond and latd else None
+        if horizontal is None:
+            raise ParameterError(east_name, "must be on the dimensions (x, y) or (lon, lat)", dims)
+        vertical = depthd or zd
+        order = [d for d in (td, vertical) if d] + list(horizontal)
+        if set(order) != set(dims):
+            raise ParameterError(east_name, f"has dimensions other than time, depth/z and (x, y) or (lon, lat): "
+                                 f"{sorted(set(dims) - set(order))}", dims)
+
+        def coord(d):
+            if d not in ds.coords:
+                raise ParameterError(d, "the dimension needs a coordinate variable", d)
+            return ds[d]
+
+        def factor(d, table, what):
+            units = coord(d).attrs.get("units")
+            if units is None:
+                return 1.0
+            if units not in table:
+                raise ParameterError(d, f"unknown units {units!r} for {what}: one of {', '.join(sorted(table))}", units)
+            return table[units]
+
+        axes, flips = {}, []
+        if horizontal == (yd, xd):
+            axes["north"] = np.asarray(coord(yd).values, float) * factor(yd, LENGTH_UNITS, "a length")
+            axes["east"] = np.asarray(coord(xd).values, float) * factor(xd, LENGTH_UNITS, "a length")
+        else:
+            lat, lon = np.asarray(coord(latd).values, float), np.asarray(coord(lond).values, float)
+            _monotonic(latd, lat)
+            _monotonic(lond, lon)
+            if origin is None:
+                origin = (float(0.5 * (lat.min() + lat.max())), float(0.5 * (lon.min() + lon.max())))
+            lat0, lon0 = (float(v) for v in origin)
+            if not (np.isfinite(lat0) and np.isfinite(lon0) and abs(lat0) < 90.0):
+                raise ParameterError("origin", "must be (lat0, lon0) in degrees, |lat0| < 90", origin)
+            axes["north"], _ = local_metres(lat, lon0, lat0, lon0)
+            _, axes["east"] = local_metres(lat0, lon, lat0, lon0)
+            origin = (lat0, lon0)
+        if vertical is not None:
+            zc = coord(vertical)
+            down = zc.attrs.get("positive", "down" if vertical == depthd else "up") == "down"
+            axes["depth"] = np.asarray(zc.values, float) * factor(vertical, LENGTH_UNITS, "a length") * \
+                (1.0 if down else -1.0)
+        if td is not None:
+            tv = coord(td).values
+            if np.issubdtype(tv.dtype, np.datetime64):
+                ref = tv[0] if time_origin is None else np.datetime64(time_origin)
+                axes["time"] = (tv - ref) / np.timedelta64(1, "s")
+                time_origin = str(ref)
+            else:
+                tv = np.asarray(tv, float) * factor(td, TIME_UNITS, "a time")
+                ref = tv[0] if time_origin is None else float(time_origin) * factor(td, TIME_UNITS, "a time")
+                axes["time"] = tv - ref
+                time_origin = float(ref)
+        comps = []
+        for n, sign in ((north_name, 1.0), (east_name, 1.0), (up_name, -1.0)):
+            if n is None:
+                continue
+            units = ds[n].attrs.get("units")
+            if units not in VELOCITY_UNITS:
+                raise ParameterError(n, f"unknown velocity units {units!r}: m/s, cm/s or knots (converted)", units)
+            comps.append(np.asarray(ds[n].transpose(*order).values, float) * VELOCITY_UNITS[units] * sign)
+        values = np.stack(comps, axis=-1)
+        key = {td: "time", vertical: "depth", horizontal[0]: "north", horizontal[1]: "east"}
+        for ax, d in enumerate(order):
+            a = axes[key[d]]
+            if a.size > 1 and np.all(np.diff(a) < 0):
+                axes[key[d]] = a[::-1]
+                flips.append(ax)
+            else:
+                _monotonic(d, a)
+        values = np.flip(values, axis=tuple(flips)) if flips else values
+        wet_nodes = np.all(np.isfinite(values), axis=-1)
+        dry = None if wet_nodes.all() else ~wet_nodes
+        values = np.where(np.isfinite(values), values, 0.0)
+        as_jnp = lambda a: None if a is None else jnp.asarray(a, dtype=jnp.result_type(float))  # noqa: E731
+        return cls(north=as_jnp(axes["north"]), east=as_jnp(axes["east"]), depth=as_jnp(axes.get("depth")),
+                   time=as_jnp(axes.get("time")), values=as_jnp(values),
+                   dry=None if dry is None else jnp.asarray(dry), edge=edge,
+                   origin=None if origin is None else tuple(origin), time_origin=time_origin)
+
+
+def _monotonic(name, a):
+    a = np.asarray(a, float)
+    if not np.all(np.isfinite(a)) or (a.size > 1 and not (np.all(np.diff(a) > 0) or np.all(np.diff(a) < 0))):
+        raise ParameterError(name, "coordinates must be finite and strictly monotonic", a.tolist()[:8])
