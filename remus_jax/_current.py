@@ -101,7 +101,7 @@ class AbstractCurrent(eqx.Module):
         **Returns:** an array (..., k)."""
         if self.steady:
             position = jnp.asarray(position)
-            shape = jnp.broadcast_shapes(jnp.shape(t), position.shape)
+            shape = jnp.broadcast_shapes(jnp.shape(t), position.shape[:-1]) + position.shape[-1:]
             return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
         return _pointwise(lambda t, x: jax.jacfwd(lambda s: self.velocity(s, x))(t), "(k)")(t, position)
 
