@@ -16,6 +16,7 @@ nav:
   - Continuation: continuation.md
   - Manoeuvres: manoeuvres.md
   - Phase portraits and currents: portraits.md
+  - Currents in time and space: currents.md
   - Monte Carlo of currents: montecarlo.md
   - Autopilot and path following: control.md
   - Co-design of rudder and autopilot: codesign.md
