@@ -2,7 +2,7 @@
 varying in time.
 
 `AbstractCurrent` is the one interface of every current: its earth-frame velocity at a
-time and a position (`velocity`), its time derivative and spatial gradient
+time and a position (`earth_velocity`), its time derivative and spatial gradient
 (`time_derivative`, `gradient`), whether it is `uniform` and `steady`, and the times at
 which it has kinks (where a step-size controller should step exactly). The vector fields
 use `velocity_at(t)`, the velocity of a uniform current. Under the relative-velocity
@@ -36,9 +36,9 @@ class AbstractCurrent(eqx.Module):
     """A current: its earth-frame velocity as a function of time and position
     (docs/currents.md, "The interface").
 
-    Subclasses give `velocity(t, position)`. `uniform` (the velocity does not depend on
+    Subclasses give `earth_velocity(t, position)`. `uniform` (the velocity does not depend on
     the position) and `steady` (nor on the time) say which terms of the dynamics vanish;
-    `gradient` and `time_derivative` are by forward-mode AD of `velocity` unless a
+    `gradient` and `time_derivative` are by forward-mode AD of `earth_velocity` unless a
     subclass gives them exactly. A uniform current also has `velocity_at(t)`, the form the
     vector fields use today, and `displacement`.
     """
@@ -49,7 +49,7 @@ class AbstractCurrent(eqx.Module):
     steady: ClassVar[bool] = False
 
     @abc.abstractmethod
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         """Earth-frame velocity (m/s) at time `t` (s) and earth-frame position `position`
         (m), a 2-D position `(x_N, y_E)` or a 3-D one `(x_N, y_E, z_D)` on the last axis.
 
@@ -61,9 +61,9 @@ class AbstractCurrent(eqx.Module):
 
     def velocity_at(self, t) -> tuple[Any, Any]:
         """Earth-frame velocity (cx, cy) (m/s) of a uniform current at time `t` (s); a
-        current that varies in space has none (a ParameterError: use `velocity`)."""
+        current that varies in space has none (a ParameterError: use `earth_velocity`)."""
         _require_uniform(self, "velocity_at(t)")
-        c = self.velocity(t, jnp.zeros((2,), dtype=jnp.result_type(float)))
+        c = self.earth_velocity(t, jnp.zeros((2,), dtype=jnp.result_type(float)))
         return c[..., 0], c[..., 1]
 
     def displacement(self, t_a, t_b) -> tuple[Any, Any]:
@@ -79,7 +79,7 @@ class AbstractCurrent(eqx.Module):
 
     def gradient(self, t, position):
         """Spatial gradient G_ij = d c_i / d x_j (1/s) at one point (docs/currents.md,
-        "The interface"): forward-mode AD of `velocity` unless a subclass gives it exactly.
+        "The interface"): forward-mode AD of `earth_velocity` unless a subclass gives it exactly.
 
         **Arguments:** `t` a time (s); `position` (..., k), k = 2 or 3 (leading axes
         broadcast against `t`).
@@ -90,11 +90,11 @@ class AbstractCurrent(eqx.Module):
             k = position.shape[-1]
             shape = jnp.broadcast_shapes(jnp.shape(t), position.shape[:-1]) + (k, k)
             return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
-        return _pointwise(lambda t, x: jax.jacfwd(lambda p: self.velocity(t, p))(x), "(k,k)")(t, position)
+        return _pointwise(lambda t, x: jax.jacfwd(lambda p: self.earth_velocity(t, p))(x), "(k,k)")(t, position)
 
     def time_derivative(self, t, position):
         """Partial time derivative d_t c (m/s^2) at fixed position: forward-mode AD of
-        `velocity` unless a subclass gives it exactly (zero for a steady current).
+        `earth_velocity` unless a subclass gives it exactly (zero for a steady current).
 
         **Arguments:** `t` a time (s); `position` (..., k).
 
@@ -103,7 +103,7 @@ class AbstractCurrent(eqx.Module):
             position = jnp.asarray(position)
             shape = jnp.broadcast_shapes(jnp.shape(t), position.shape[:-1]) + position.shape[-1:]
             return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
-        return _pointwise(lambda t, x: jax.jacfwd(lambda s: self.velocity(s, x))(t), "(k)")(t, position)
+        return _pointwise(lambda t, x: jax.jacfwd(lambda s: self.earth_velocity(s, x))(t), "(k)")(t, position)
 
     def __add__(self, other):
         from ._flows import SumCurrent
@@ -138,7 +138,7 @@ class CalmWater(AbstractCurrent):
 
     steady: ClassVar[bool] = True
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         return _uniform_velocity(self.velocity_at(t), t, position)
 
     def velocity_at(self, t):
@@ -194,7 +194,7 @@ class Current(AbstractCurrent):
     def velocity_at(self, t):
         return self.speed * jnp.cos(self.direction), self.speed * jnp.sin(self.direction)
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         """The same velocity everywhere and at every time (`velocity_at`), as an array of
         the position's shape (zero down component for a 3-D position)."""
         return _uniform_velocity(self.velocity_at(t), t, position)
@@ -246,7 +246,7 @@ class CurrentPath(AbstractCurrent):
 
         return take(self.cx), take(self.cy)
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         """`velocity_at(t)` at every position, as an array of the position's shape (zero
         down component for a 3-D position)."""
         return _uniform_velocity(self.velocity_at(t), t, position)
@@ -326,7 +326,7 @@ def _require_uniform(current, what: str) -> None:
         from ._errors import ParameterError
 
         raise ParameterError("current", f"{type(current).__name__} varies in space: it has no {what}; "
-                             "use velocity(t, position)", type(current).__name__)
+                             "use earth_velocity(t, position)", type(current).__name__)
 
 
 def _uniform_velocity(c, t, position):

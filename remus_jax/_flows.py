@@ -1,7 +1,7 @@
 """Currents that vary in time and space (docs/currents.md): tidal harmonics, a linear
 shear, a vortex, their sums, and gridded fields interpolated multilinearly.
 
-Every one is an `AbstractCurrent` (remus_jax/_current.py): `velocity(t, position)` with
+Every one is an `AbstractCurrent` (remus_jax/_current.py): `earth_velocity(t, position)` with
 the earth-frame position (x_N, y_E[, z_D]) on the last axis, its `gradient` and
 `time_derivative`; pure JAX, so `jit`, `vmap` and `grad` apply (over positions, times and
 the currents' own numbers). The vector field does not take them yet (`as_current` refuses
@@ -123,7 +123,7 @@ class TidalCurrent(AbstractCurrent):
     def _phase(self, t):
         return 2.0 * jnp.pi / self.period * jnp.asarray(t)[..., None] - self.phase
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         position = _components(position)
         arg = self._phase(t)
         a, b = self.major * jnp.cos(arg), self.minor * jnp.sin(arg)
@@ -200,7 +200,7 @@ class ShearCurrent(AbstractCurrent):
         c, s = _unit(self.direction)
         return jnp.stack([-s, c])  # the unit vector across the flow, (north, east)
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         position = _components(position)
         c, s = _unit(self.direction)
         d = position[..., :2] - self.origin[:2]
@@ -262,7 +262,7 @@ class Vortex(AbstractCurrent):
         qs = jnp.where(small, 1.0, q)  # the double where keeps the gradient finite at the centre
         return k * jnp.where(small, 1.0 - q / 2.0 + q**2 / 6.0, -jnp.expm1(-qs) / qs)
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         position = _components(position)
         d = position[..., :2] - self.centre
         om = self.angular_speed(jnp.sum(d**2, axis=-1))
@@ -299,8 +299,8 @@ class SumCurrent(AbstractCurrent):
             return NotImplemented
         return SumCurrent(self.terms + (other.terms if isinstance(other, SumCurrent) else (other,)))
 
-    def velocity(self, t, position):
-        return sum(c.velocity(t, position) for c in self.terms)
+    def earth_velocity(self, t, position):
+        return sum(c.earth_velocity(t, position) for c in self.terms)
 
     def gradient(self, t, position):
         return sum(c.gradient(t, position) for c in self.terms)
@@ -488,7 +488,7 @@ class GriddedCurrent(AbstractCurrent):
             return jnp.ones(q[0].shape, bool)
         return self._interpolate(jnp.asarray(self.dry, jnp.result_type(float)), self._stencil(q)) == 0.0
 
-    def velocity(self, t, position):
+    def earth_velocity(self, t, position):
         position, q = self._query(t, position)
         stencil = self._stencil(q)
         c = self._interpolate(self.values, stencil)

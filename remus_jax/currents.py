@@ -1,5 +1,5 @@
 """Currents that vary in time and space (docs/currents.md): the one interface
-(`AbstractCurrent`: `velocity(t, position)`, `gradient`, `time_derivative`, `uniform`,
+(`AbstractCurrent`: `earth_velocity(t, position)`, `gradient`, `time_derivative`, `uniform`,
 `steady`), tidal harmonics, a linear shear, a vortex, their sums and gridded fields read
 from an xarray Dataset. Not in the top-level namespace: `from remus_jax import currents`.
 

@@ -39,16 +39,16 @@ def central(f, x, h):
 def test_todays_currents_answer_the_new_interface_bitwise():
     c = rj.Current.from_degrees(0.7, 33.0)
     pos = RNG.normal(size=(5, 2)) * 100
-    v = np.asarray(c.velocity(3.0, pos))
+    v = np.asarray(c.earth_velocity(3.0, pos))
     cx, cy = c.velocity_at(3.0)
     assert np.array_equal(v, np.broadcast_to(np.array([cx, cy]), (5, 2)))
-    v3 = np.asarray(c.velocity(3.0, np.zeros((4, 3))))
+    v3 = np.asarray(c.earth_velocity(3.0, np.zeros((4, 3))))
     assert np.array_equal(v3[:, :2], np.broadcast_to(np.array([cx, cy]), (4, 2))) and np.all(v3[:, 2] == 0)
     assert c.uniform and c.steady and np.all(np.asarray(c.gradient(0.0, pos)) == 0)
     assert np.all(np.asarray(c.time_derivative(0.0, pos)) == 0)
     path = rj.CurrentPath(t0=0.0, dt=2.0, cx=jnp.array([0.1, 0.4, -0.2]), cy=jnp.array([0.0, 0.3, 0.1]))
     ts = np.array([0.5, 2.5, 3.9])
-    vp = np.asarray(path.velocity(ts, np.zeros((3, 2))))
+    vp = np.asarray(path.earth_velocity(ts, np.zeros((3, 2))))
     px, py = path.velocity_at(ts)
     assert np.array_equal(vp, np.stack([px, py], axis=-1))
     assert path.uniform and not path.steady
@@ -56,7 +56,7 @@ def test_todays_currents_answer_the_new_interface_bitwise():
     np.testing.assert_allclose(path.time_derivative(ts, np.zeros((3, 2))), [[0.15, 0.15], [-0.3, -0.1], [-0.3, -0.1]],
                                rtol=1e-14)
     calm = rj.CalmWater()
-    assert calm.steady and np.all(np.asarray(calm.velocity(0.0, pos)) == 0)
+    assert calm.steady and np.all(np.asarray(calm.earth_velocity(0.0, pos)) == 0)
 
 
 def test_the_vector_field_refuses_the_currents_it_does_not_take_yet():
@@ -96,7 +96,7 @@ def test_tide_against_numpy_with_derivative_and_displacement():
     m = np.array(mean.velocity_at(None))
     ts = RNG.uniform(0, 3e5, 7)
     pos = RNG.normal(size=(7, 3)) * 500
-    got = np.asarray(tide.velocity(ts, pos))
+    got = np.asarray(tide.earth_velocity(ts, pos))
     want = np.stack([tide_numpy(t, *args, m) for t in ts])
     np.testing.assert_allclose(got[:, :2], want, rtol=1e-13, atol=1e-15)
     assert np.all(got[:, 2] == 0) and tide.uniform and not tide.steady
@@ -105,7 +105,7 @@ def test_tide_against_numpy_with_derivative_and_displacement():
     fd = np.stack([central(lambda s: tide_numpy(s[0], *args, m), [t], 1.0)[:, 0] for t in ts])
     np.testing.assert_allclose(dt, fd, rtol=FD_RTOL, atol=1e-13)
     # AD of the velocity agrees with the exact derivative
-    ad = jax.vmap(jax.jacfwd(lambda s, p: tide.velocity(s, p)))(jnp.asarray(ts), jnp.asarray(pos))
+    ad = jax.vmap(jax.jacfwd(lambda s, p: tide.earth_velocity(s, p)))(jnp.asarray(ts), jnp.asarray(pos))
     np.testing.assert_allclose(ad, tide.time_derivative(ts, pos), rtol=1e-12, atol=1e-16)
     # the displacement is the integral of the velocity
     for ta, tb in [(0.0, 5000.0), (1234.0, 98765.0)]:
@@ -122,19 +122,19 @@ def test_tidal_periods_and_ellipse():
         assert C.TIDAL_PERIODS[name] == pytest.approx(h * 3600.0, rel=1e-15)
         tide = C.TidalCurrent.from_constituents({name: {"major": 0.5, "minor": 0.2, "phase": 0.4}})
         ts = RNG.uniform(0, 1e5, 5)
-        np.testing.assert_allclose(tide.velocity(ts + h * 3600.0, np.zeros(2)), tide.velocity(ts, np.zeros(2)),
+        np.testing.assert_allclose(tide.earth_velocity(ts + h * 3600.0, np.zeros(2)), tide.earth_velocity(ts, np.zeros(2)),
                                    rtol=1e-9, atol=1e-12)
     # the ellipse: speed a along the major axis at phi = 0, |b| a quarter period later,
     # turning counterclockwise seen from above (north -> west) for b > 0
     th = 0.3
     tide = C.TidalCurrent(period=1000.0, major=0.5, minor=0.2, phase=0.0, direction=th)
-    v0, v1 = np.asarray(tide.velocity(0.0, np.zeros(2))), np.asarray(tide.velocity(250.0, np.zeros(2)))
+    v0, v1 = np.asarray(tide.earth_velocity(0.0, np.zeros(2))), np.asarray(tide.earth_velocity(250.0, np.zeros(2)))
     np.testing.assert_allclose(v0, 0.5 * np.array([np.cos(th), np.sin(th)]), rtol=1e-14)
     np.testing.assert_allclose(v1, 0.2 * np.array([np.cos(th - np.pi / 2), np.sin(th - np.pi / 2)]), atol=1e-14)
     # a period by a number works as a named one
     a = C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})
     b = C.TidalCurrent.from_constituents({12.4206012 * 3600.0: {"major": 0.3}})
-    assert np.array_equal(np.asarray(a.velocity(77.0, np.zeros(2))), np.asarray(b.velocity(77.0, np.zeros(2))))
+    assert np.array_equal(np.asarray(a.earth_velocity(77.0, np.zeros(2))), np.asarray(b.earth_velocity(77.0, np.zeros(2))))
 
 
 def test_tide_bad_input():
@@ -167,18 +167,18 @@ def test_shear_against_numpy_and_its_gradient():
     assert not cur.uniform and cur.steady
     for k in (2, 3):
         pos = RNG.normal(size=(6, k)) * 100
-        got = np.asarray(cur.velocity(1.0, pos))
+        got = np.asarray(cur.earth_velocity(1.0, pos))
         want = np.stack([shear_numpy(p, U, beta, s, sz, origin) for p in pos])
         np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-16)
         g = np.asarray(cur.gradient(1.0, pos))
         fd = np.stack([central(lambda x: shear_numpy(x, U, beta, s, sz, origin), p, 1e-2) for p in pos])
         np.testing.assert_allclose(g, fd, rtol=FD_RTOL, atol=1e-12)
-        ad = jax.vmap(jax.jacfwd(lambda p: cur.velocity(1.0, p)))(jnp.asarray(pos))
+        ad = jax.vmap(jax.jacfwd(lambda p: cur.earth_velocity(1.0, p)))(jnp.asarray(pos))
         np.testing.assert_allclose(ad, g, rtol=1e-14, atol=1e-18)
         assert np.all(np.abs(np.trace(g, axis1=-2, axis2=-1)) < 1e-18)  # divergence-free
     # the speed is U on the line through the origin along the flow
     along = np.array(origin[:2]) + 50.0 * np.array([np.cos(beta), np.sin(beta)])
-    assert np.linalg.norm(cur.velocity(0.0, along)) == pytest.approx(U, rel=1e-14)
+    assert np.linalg.norm(cur.earth_velocity(0.0, along)) == pytest.approx(U, rel=1e-14)
 
 
 # ------------------------------------------------------------------------------------- vortex
@@ -191,7 +191,7 @@ def test_vortex_profile_sense_divergence_and_gradient(kind):
     r = np.concatenate([RNG.uniform(0.1, 3 * core, 20), [core]])
     ang = RNG.uniform(0, 2 * np.pi, r.size)
     d = np.stack([r * np.cos(ang), r * np.sin(ang)], axis=-1)
-    v = np.asarray(vx.velocity(0.0, centre + d))
+    v = np.asarray(vx.earth_velocity(0.0, centre + d))
     if kind == "lamb-oseen":
         vt = gamma / (2 * np.pi * r) * (1 - np.exp(-(r**2) / core**2))
     else:
@@ -203,7 +203,7 @@ def test_vortex_profile_sense_divergence_and_gradient(kind):
     big = 10 * core
     th = np.linspace(0, 2 * np.pi, 257)[:-1]
     pts = centre + big * np.stack([np.cos(th), np.sin(th)], axis=-1)
-    vel = np.asarray(vx.velocity(0.0, pts))
+    vel = np.asarray(vx.earth_velocity(0.0, pts))
     circ = np.mean(np.sum(vel * np.stack([-np.sin(th), np.cos(th)], axis=-1), axis=-1)) * 2 * np.pi * big
     expected = gamma * (1 - np.exp(-100.0)) if kind == "lamb-oseen" else gamma
     assert circ == pytest.approx(expected, rel=1e-12)
@@ -211,12 +211,12 @@ def test_vortex_profile_sense_divergence_and_gradient(kind):
     # central differences, zero divergence, rigid rotation at the centre
     ok = np.abs(r - core) > 0.05 * core
     g = np.asarray(vx.gradient(0.0, centre + d[ok]))
-    fd = np.stack([central(lambda x: np.asarray(vx.velocity(0.0, x)), centre + p, 1e-3) for p in d[ok]])
+    fd = np.stack([central(lambda x: np.asarray(vx.earth_velocity(0.0, x)), centre + p, 1e-3) for p in d[ok]])
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-10)
     assert np.all(np.abs(np.trace(g, axis1=-2, axis2=-1)) < 1e-15)
     om = gamma / (2 * np.pi * core**2)
     np.testing.assert_allclose(vx.gradient(0.0, centre), [[0.0, -om], [om, 0.0]], atol=1e-17)
-    assert np.all(np.isfinite(np.asarray(jax.grad(lambda p: vx.velocity(0.0, p)[1])(jnp.asarray(centre)))))
+    assert np.all(np.isfinite(np.asarray(jax.grad(lambda p: vx.earth_velocity(0.0, p)[1])(jnp.asarray(centre)))))
 
 
 def test_vortex_bad_input():
@@ -241,7 +241,7 @@ def test_sum_of_currents():
     assert (tide + rj.Current.from_degrees(0.1, 0.0)).uniform
     pos = RNG.normal(size=(4, 2)) * 10
     ts = RNG.uniform(0, 1e4, 4)
-    for method in ("velocity", "gradient", "time_derivative"):
+    for method in ("earth_velocity", "gradient", "time_derivative"):
         got = np.asarray(getattr(total, method)(ts, pos))
         want = sum(np.asarray(getattr(c, method)(ts, pos)) for c in (tide, vx, sh))
         np.testing.assert_allclose(got, want, rtol=1e-15, atol=1e-18)
@@ -290,7 +290,7 @@ def test_gridded_reproduces_a_multilinear_field_exactly():
     k = 9
     q = np.stack([RNG.uniform(-500, 500, k), RNG.uniform(0, 800, k), RNG.uniform(0, 50, k)], axis=-1)
     tq = RNG.uniform(0, 3600, k)
-    got = np.asarray(g.velocity(tq, q))
+    got = np.asarray(g.earth_velocity(tq, q))
     want = np.stack([0.5 * field(tq, q[:, 2], q[:, 1], q[:, 0]), field(tq, q[:, 2], q[:, 0], q[:, 1]),
                      -0.01 * field(q[:, 2], tq, q[:, 0], q[:, 1])], axis=-1)
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-16)
@@ -312,18 +312,18 @@ def test_gridded_agrees_with_scipy_on_a_random_grid():
                          values=jnp.asarray(vals), dry=None)
     q = np.stack([RNG.uniform(0, 1000, 20), RNG.uniform(-300, 300, 20), RNG.uniform(0, 30, 20)], axis=-1)
     q[0] = [ns[2], es[1], zs[3]]  # a node
-    got = np.asarray(g.velocity(0.0, q))
+    got = np.asarray(g.earth_velocity(0.0, q))
     for c in range(2):
         ref = RegularGridInterpolator((zs, ns, es), vals[..., c], method="linear")(q[:, [2, 0, 1]])
         np.testing.assert_allclose(got[:, c], ref, rtol=1e-13, atol=1e-15)
     assert np.all(got[:, 2] == 0)
     # vmap over positions is the batch call; grad over a grid value is its interpolation weight
-    one = jax.vmap(lambda p: g.velocity(0.0, p))(jnp.asarray(q))
+    one = jax.vmap(lambda p: g.earth_velocity(0.0, p))(jnp.asarray(q))
     np.testing.assert_allclose(one, got, rtol=1e-15, atol=1e-18)
     p = q[5]
 
     def first(values):
-        return eqx_replace(g, values).velocity(0.0, p)[0]
+        return eqx_replace(g, values).earth_velocity(0.0, p)[0]
 
     dv = np.asarray(jax.grad(first)(jnp.asarray(vals)))[..., 0]
     e = np.zeros_like(vals[..., 0])
@@ -349,10 +349,10 @@ def test_gridded_edges_refuse_or_clamp():
     refuse, clamp = C.GriddedCurrent(**kw), C.GriddedCurrent(**kw, edge="clamp")
     q = np.array([[50.0, 100.0], [150.0, 100.0], [-1.0, -1.0], [100.0, 200.0]])
     assert np.array_equal(np.asarray(refuse.inside(0.0, q)), [True, False, False, True])
-    v = np.asarray(refuse.velocity(0.0, q))
+    v = np.asarray(refuse.earth_velocity(0.0, q))
     assert np.all(np.isnan(v[1:3])) and np.all(np.isfinite(v[[0, 3]]))
-    vc = np.asarray(clamp.velocity(0.0, q))
-    np.testing.assert_allclose(vc[1], clamp.velocity(0.0, np.array([100.0, 100.0])), rtol=1e-15)
+    vc = np.asarray(clamp.earth_velocity(0.0, q))
+    np.testing.assert_allclose(vc[1], clamp.earth_velocity(0.0, np.array([100.0, 100.0])), rtol=1e-15)
     np.testing.assert_allclose(vc[2], vals[0, 0], rtol=1e-15)
     np.testing.assert_allclose(vc[3], vals[-1, -1], rtol=1e-15)
     assert not bool(clamp.inside(0.0, q[1]))
@@ -371,7 +371,7 @@ def test_gridded_land_cells_are_dry():
     assert int(np.sum(np.asarray(g.dry))) == 1
     q = np.array([[90.0, 90.0], [10.0, 10.0], [75.0, 100.0]])
     assert np.array_equal(np.asarray(g.wet(0.0, q)), [False, True, True])  # a node next to land, weight 0: wet
-    vel = np.asarray(g.velocity(0.0, q))
+    vel = np.asarray(g.earth_velocity(0.0, q))
     assert np.all(np.isnan(vel[0])) and np.all(np.isfinite(vel[1:]))
 
 
@@ -380,22 +380,22 @@ def test_gridded_conventions_units_and_flips():
     u, v = RNG.normal(size=(3, 4)), RNG.normal(size=(3, 4))
     ref = C.GriddedCurrent.from_dataset(grid_dataset(es, ns, u, v))
     q = np.array([[30.0, 20.0], [70.0, 45.0]])
-    base = np.asarray(ref.velocity(0.0, q))
+    base = np.asarray(ref.earth_velocity(0.0, q))
     # u is eastward, v northward: the package's (north, east) is (v, u)
     np.testing.assert_allclose(ref.values[..., 0], v, rtol=0)
     np.testing.assert_allclose(ref.values[..., 1], u, rtol=0)
     # cm/s and knots converted
     cms = C.GriddedCurrent.from_dataset(grid_dataset(es, ns, 100 * u, 100 * v, units="cm/s"))
-    np.testing.assert_allclose(cms.velocity(0.0, q), base, rtol=1e-14)
+    np.testing.assert_allclose(cms.earth_velocity(0.0, q), base, rtol=1e-14)
     kn = C.GriddedCurrent.from_dataset(grid_dataset(es, ns, u * 3600 / 1852, v * 3600 / 1852, units="knots"))
-    np.testing.assert_allclose(kn.velocity(0.0, q), base, rtol=1e-14)
+    np.testing.assert_allclose(kn.earth_velocity(0.0, q), base, rtol=1e-14)
     # decreasing coordinates are reversed: the same field
     flipped = C.GriddedCurrent.from_dataset(grid_dataset(es, ns[::-1], u[::-1], v[::-1]))
-    np.testing.assert_allclose(flipped.velocity(0.0, q), base, rtol=1e-15)
+    np.testing.assert_allclose(flipped.earth_velocity(0.0, q), base, rtol=1e-15)
     # km coordinates
     km = grid_dataset(es / 1000, ns / 1000, u, v)
     km["x"].attrs["units"] = km["y"].attrs["units"] = "km"
-    np.testing.assert_allclose(C.GriddedCurrent.from_dataset(km).velocity(0.0, q), base, rtol=1e-14)
+    np.testing.assert_allclose(C.GriddedCurrent.from_dataset(km).earth_velocity(0.0, q), base, rtol=1e-14)
     # w upward is the down component's opposite; z positive up is depth's opposite
     zs = np.array([-20.0, -10.0, 0.0])
     w = RNG.normal(size=(3, 3, 4))
@@ -405,7 +405,7 @@ def test_gridded_conventions_units_and_flips():
                     coords={"z": ("z", zs, {"units": "m"}), "x": ("x", es), "y": ("y", ns)})
     g = C.GriddedCurrent.from_dataset(ds)
     np.testing.assert_allclose(g.depth, [0.0, 10.0, 20.0])
-    np.testing.assert_allclose(g.velocity(0.0, np.array([ns[1], es[2], 10.0]))[2], -w[1, 1, 2], rtol=1e-15)
+    np.testing.assert_allclose(g.earth_velocity(0.0, np.array([ns[1], es[2], 10.0]))[2], -w[1, 1, 2], rtol=1e-15)
     # a datetime time axis: seconds after the first time
     times = np.array(["2026-01-01T00:00", "2026-01-01T01:00"], dtype="datetime64[ns]")
     dst = xr.Dataset({"u": (("time", "y", "x"), np.stack([u, 3 * u]), {"units": "m/s"}),
@@ -413,7 +413,7 @@ def test_gridded_conventions_units_and_flips():
                      coords={"time": ("time", times), "x": ("x", es), "y": ("y", ns)})
     gt = C.GriddedCurrent.from_dataset(dst)
     np.testing.assert_allclose(gt.time, [0.0, 3600.0])
-    np.testing.assert_allclose(gt.velocity(1800.0, q), 2 * base, rtol=1e-14)
+    np.testing.assert_allclose(gt.earth_velocity(1800.0, q), 2 * base, rtol=1e-14)
 
 
 def test_lon_lat_projection():
@@ -436,7 +436,7 @@ def test_lon_lat_projection():
     np.testing.assert_allclose(g.north, xn, rtol=1e-15)
     np.testing.assert_allclose(g.east, ye, rtol=1e-15)
     node = np.array([xn[1], ye[2]])
-    np.testing.assert_allclose(g.velocity(0.0, node), [v[1, 2], u[1, 2]], rtol=1e-14)
+    np.testing.assert_allclose(g.earth_velocity(0.0, node), [v[1, 2], u[1, 2]], rtol=1e-14)
 
 
 def test_bad_datasets():
