@@ -422,6 +422,10 @@ class GriddedCurrent(AbstractCurrent):
     def steady(self):
         return self.time is None
 
+    def step_ts(self):
+        """The time nodes: the interpolated velocity has kinks there (None without time)."""
+        return self.time
+
     def _axes(self):
         return [(n, a) for n, a in (("time", self.time), ("depth", self.depth), ("north", self.north),
                                     ("east", self.east)) if a is not None]

@@ -465,3 +465,30 @@ def test_bad_datasets():
         C.GriddedCurrent(north=jnp.asarray(ns), east=jnp.asarray(es), depth=None, time=None,
                          values=jnp.full((3, 4, 2), jnp.nan), dry=None)
     assert err.value.field == "grid.values"
+
+
+def test_jit_vmap_grad_over_positions_and_parameters_and_float32_refused():
+    import equinox as eqx
+
+    vx = C.Vortex(centre=(1.0, 2.0), circulation=5.0, core=3.0)
+    pos = jnp.asarray(RNG.normal(size=(6, 2)) * 4)
+    batch = vx.earth_velocity(0.0, pos)
+    np.testing.assert_allclose(jax.vmap(lambda p: vx.earth_velocity(0.0, p))(pos), batch, rtol=1e-15)
+    np.testing.assert_allclose(eqx.filter_jit(lambda c, p: c.earth_velocity(0.0, p))(vx, pos), batch, rtol=1e-14)
+    # the velocity is linear in the circulation: its derivative is the velocity per unit circulation
+    d = jax.grad(lambda g: eqx.tree_at(lambda c: c.circulation, vx, g).earth_velocity(0.0, pos[0])[1])(5.0)
+    assert float(d) == pytest.approx(float(batch[0, 1]) / 5.0, rel=1e-14)
+    tide = C.TidalCurrent(period=jnp.array([1000.0]), major=jnp.array([0.4]))
+    da = jax.grad(lambda a: eqx.tree_at(lambda c: c.major, tide, a).earth_velocity(100.0, jnp.zeros(2))[0])(
+        jnp.array([0.4]))
+    assert float(da[0]) == pytest.approx(np.cos(2 * np.pi * 100.0 / 1000.0), rel=1e-14)
+    with pytest.raises(rj.ParameterError, match="float32|double") as err:
+        C.Vortex(centre=(0.0, 0.0), circulation=np.float32(1.0), core=1.0)
+    assert err.value.field == "vortex.circulation"
+    with pytest.raises(rj.ParameterError, match="float32|double") as err:
+        C.GriddedCurrent(north=jnp.arange(3.0), east=jnp.arange(2.0), depth=None, time=None,
+                         values=np.zeros((3, 2, 2), np.float32), dry=None)
+    assert err.value.field == "grid.values"
+    g = C.GriddedCurrent(north=jnp.arange(3.0), east=jnp.arange(2.0), depth=None, time=jnp.array([0.0, 60.0]),
+                         values=jnp.zeros((2, 3, 2, 2)), dry=None)
+    assert np.array_equal(np.asarray(g.step_ts()), [0.0, 60.0]) and not g.steady
