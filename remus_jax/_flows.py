@@ -14,7 +14,6 @@ import itertools
 from typing import Any, ClassVar
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -378,9 +377,9 @@ class GriddedCurrent(AbstractCurrent):
     the nodes on land (n_time?, n_depth?, n_north, n_east), or None; `edge` "refuse" (a
     point outside the grid has a NaN velocity, never an extrapolated one) or "clamp" (the
     value at the nearest edge). `origin` (lat0, lon0) of a lon/lat grid's projection and
-    `time_origin` (the dataset's time at t = 0) are recorded by `from_dataset`. A point whose interpolation weighs a dry node has a NaN
-    velocity. `inside` and `wet` say which points are which. `GriddedCurrent.from_dataset`
-    reads an xarray Dataset.
+    `time_origin` (the dataset's time at t = 0) are recorded by `from_dataset`. A point
+    whose interpolation weighs a dry node has a NaN velocity. `inside` and `wet` say
+    which points are which. `GriddedCurrent.from_dataset` reads an xarray Dataset.
     """
 
     north: Any

@@ -122,8 +122,8 @@ def test_tidal_periods_and_ellipse():
         assert C.TIDAL_PERIODS[name] == pytest.approx(h * 3600.0, rel=1e-15)
         tide = C.TidalCurrent.from_constituents({name: {"major": 0.5, "minor": 0.2, "phase": 0.4}})
         ts = RNG.uniform(0, 1e5, 5)
-        np.testing.assert_allclose(tide.earth_velocity(ts + h * 3600.0, np.zeros(2)), tide.earth_velocity(ts, np.zeros(2)),
-                                   rtol=1e-9, atol=1e-12)
+        later, now = tide.earth_velocity(ts + h * 3600.0, np.zeros(2)), tide.earth_velocity(ts, np.zeros(2))
+        np.testing.assert_allclose(later, now, rtol=1e-9, atol=1e-12)
     # the ellipse: speed a along the major axis at phi = 0, |b| a quarter period later,
     # turning counterclockwise seen from above (north -> west) for b > 0
     th = 0.3
@@ -134,7 +134,8 @@ def test_tidal_periods_and_ellipse():
     # a period by a number works as a named one
     a = C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})
     b = C.TidalCurrent.from_constituents({12.4206012 * 3600.0: {"major": 0.3}})
-    assert np.array_equal(np.asarray(a.earth_velocity(77.0, np.zeros(2))), np.asarray(b.earth_velocity(77.0, np.zeros(2))))
+    assert np.array_equal(np.asarray(a.earth_velocity(77.0, np.zeros(2))),
+                          np.asarray(b.earth_velocity(77.0, np.zeros(2))))
 
 
 def test_tide_bad_input():
