@@ -329,19 +329,30 @@ def _require_uniform(current, what: str) -> None:
                              "use earth_velocity(t, position)", type(current).__name__)
 
 
-def _uniform_velocity(c, t, position):
-    """The earth-frame velocity `c = (cx, cy)` of a uniform current as an array of the
-    shape of `position` (..., 2) or (..., 3), with a zero down component."""
+def as_position(position):
+    """`position` as an array (..., k) of earth-frame positions, k = 2 (x_N, y_E) or 3
+    (x_N, y_E, z_D); else a ParameterError naming `position`."""
     position = jnp.asarray(position)
-    k = position.shape[-1] if position.ndim else 0
-    if k not in (2, 3):
+    if position.ndim == 0 or position.shape[-1] not in (2, 3):
         from ._errors import ParameterError
 
         raise ParameterError("position", "must have 2 (x_N, y_E) or 3 (x_N, y_E, z_D) components on its last axis",
                              tuple(position.shape))
-    cx, cy = c
-    parts = [cx, cy] + ([jnp.zeros_like(cx)] if k == 3 else [])
-    shape = jnp.broadcast_shapes(*(jnp.shape(p) for p in parts), position.shape[:-1])
+    return position
+
+
+def _uniform_velocity(c, t, position):
+    """The earth-frame velocity `c = (cx, cy)` of a uniform current as an array of the
+    shape of `position` (..., 2) or (..., 3), with a zero down component."""
+    return stack_horizontal(c[0], c[1], as_position(position))
+
+
+def stack_horizontal(cn, ce, position):
+    """A horizontal velocity (north `cn`, east `ce`) as an array (..., k) like `position`
+    (k = 3: a zero down component), broadcast against the position's leading axes."""
+    k = position.shape[-1]
+    shape = jnp.broadcast_shapes(jnp.shape(cn), jnp.shape(ce), position.shape[:-1])
+    parts = [cn, ce] + ([jnp.zeros((), jnp.result_type(cn, ce))] if k == 3 else [])
     return jnp.stack([jnp.broadcast_to(p, shape) for p in parts], axis=-1)
 
 

@@ -17,7 +17,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from ._current import AbstractCurrent, Current, _require_uniform
+from ._current import AbstractCurrent, Current, _require_uniform, as_position, stack_horizontal
 from ._errors import ParameterError
 from ._validate import check_fields, float_array, float_field, number_array, require_float64
 
@@ -32,15 +32,6 @@ TIDAL_PERIODS = {
     "K1": 23.93447213 * 3600.0,
     "O1": 25.81934171 * 3600.0,
 }
-
-
-def _components(position):
-    """`position` as an array (..., k), k = 2 or 3, else a ParameterError."""
-    position = jnp.asarray(position)
-    if position.ndim == 0 or position.shape[-1] not in (2, 3):
-        raise ParameterError("position", "must have 2 (x_N, y_E) or 3 (x_N, y_E, z_D) components on its last axis",
-                             tuple(position.shape))
-    return position
 
 
 def _unit(angle):
@@ -123,7 +114,7 @@ class TidalCurrent(AbstractCurrent):
         return 2.0 * jnp.pi / self.period * jnp.asarray(t)[..., None] - self.phase
 
     def earth_velocity(self, t, position):
-        position = _components(position)
+        position = as_position(position)
         arg = self._phase(t)
         a, b = self.major * jnp.cos(arg), self.minor * jnp.sin(arg)
         ct, st = _unit(self.direction)
@@ -131,16 +122,16 @@ class TidalCurrent(AbstractCurrent):
         cn = jnp.sum(a * ct + b * st, axis=-1)
         ce = jnp.sum(a * st - b * ct, axis=-1)
         mn, me = self.mean.velocity_at(t)
-        return _stack_horizontal(cn + mn, ce + me, position)
+        return stack_horizontal(cn + mn, ce + me, position)
 
     def time_derivative(self, t, position):
         """Exact: the derivative of each harmonic."""
-        position = _components(position)
+        position = as_position(position)
         arg = self._phase(t)
         w = 2.0 * jnp.pi / self.period
         a, b = -self.major * w * jnp.sin(arg), self.minor * w * jnp.cos(arg)
         ct, st = _unit(self.direction)
-        return _stack_horizontal(jnp.sum(a * ct + b * st, axis=-1), jnp.sum(a * st - b * ct, axis=-1), position)
+        return stack_horizontal(jnp.sum(a * ct + b * st, axis=-1), jnp.sum(a * st - b * ct, axis=-1), position)
 
     def displacement(self, t_a, t_b):
         """Exact: the integral of each harmonic and of the mean."""
@@ -154,14 +145,6 @@ class TidalCurrent(AbstractCurrent):
         (na, ea), (nb, eb) = prim(t_a), prim(t_b)
         mx, my = self.mean.displacement(t_a, t_b)
         return nb - na + mx, eb - ea + my
-
-
-def _stack_horizontal(cn, ce, position):
-    """(north, east[, 0]) broadcast against the position's leading axes."""
-    k = position.shape[-1]
-    shape = jnp.broadcast_shapes(jnp.shape(cn), jnp.shape(ce), position.shape[:-1])
-    parts = [cn, ce] + ([jnp.zeros(())] if k == 3 else [])
-    return jnp.stack([jnp.broadcast_to(p, shape) for p in parts], axis=-1)
 
 
 class ShearCurrent(AbstractCurrent):
@@ -200,7 +183,7 @@ class ShearCurrent(AbstractCurrent):
         return jnp.stack([-s, c])  # the unit vector across the flow, (north, east)
 
     def earth_velocity(self, t, position):
-        position = _components(position)
+        position = as_position(position)
         c, s = _unit(self.direction)
         d = position[..., :2] - self.origin[:2]
         n = d @ self._across()
@@ -208,11 +191,11 @@ class ShearCurrent(AbstractCurrent):
         if position.shape[-1] == 3:
             speed = speed + self.vertical_shear * (position[..., 2] - self.origin[2])
         shape = jnp.broadcast_shapes(jnp.shape(t), speed.shape)
-        return _stack_horizontal(jnp.broadcast_to(speed * c, shape), jnp.broadcast_to(speed * s, shape), position)
+        return stack_horizontal(jnp.broadcast_to(speed * c, shape), jnp.broadcast_to(speed * s, shape), position)
 
     def gradient(self, t, position):
         """Exact: G = e(direction) (shear e_across + vertical_shear e_down)^T."""
-        position = _components(position)
+        position = as_position(position)
         c, s = _unit(self.direction)
         k = position.shape[-1]
         e = jnp.stack([c, s] + ([jnp.zeros(())] if k == 3 else []))
@@ -262,12 +245,12 @@ class Vortex(AbstractCurrent):
         return k * jnp.where(small, 1.0 - q / 2.0 + q**2 / 6.0, -jnp.expm1(-qs) / qs)
 
     def earth_velocity(self, t, position):
-        position = _components(position)
+        position = as_position(position)
         d = position[..., :2] - self.centre
         om = self.angular_speed(jnp.sum(d**2, axis=-1))
         om = jnp.broadcast_to(om, jnp.broadcast_shapes(jnp.shape(t), om.shape))
         # rotation from north towards east: (dx, dy) -> (-dy, dx)
-        return _stack_horizontal(-om * d[..., 1], om * d[..., 0], position)
+        return stack_horizontal(-om * d[..., 1], om * d[..., 0], position)
 
 
 class SumCurrent(AbstractCurrent):
@@ -431,7 +414,7 @@ class GriddedCurrent(AbstractCurrent):
 
     def _query(self, t, position):
         """The coordinates of the point along each grid axis (one array each, broadcast)."""
-        position = _components(position)
+        position = as_position(position)
         z = position[..., 2] if position.shape[-1] == 3 else jnp.zeros(position.shape[:-1], position.dtype)
         coords = {"time": jnp.asarray(t, dtype=position.dtype), "depth": z,
                   "north": position[..., 0], "east": position[..., 1]}
