@@ -67,6 +67,22 @@ def test_the_vector_field_refuses_the_currents_it_does_not_take_yet():
         with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
             rj.simulate(vehicle, 30.0, [1.5, 0, 0, 0, 0, 0], np.array([0.0, 1.0]), current=cur)
         assert err.value.field == "current" and err.value.value == type(cur).__name__
+    vx = C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0)
+    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
+        rj.simulate_final(vehicle, 30.0, np.array([[1.5, 0.0, 0.0]]), 10.0, current=vx)
+    assert err.value.field == "current"
+    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
+        rj.simulate_closed_loop(vehicle, 30.0, rj.HeadingAutopilot(), np.zeros((1, 13)), 10.0, current=vx)
+    assert err.value.field == "current"
+    for cur in (vx, C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})):
+        with pytest.raises(rj.ParameterError) as err:
+            rj.analyse(vehicle, 30.0, current=cur)
+        assert err.value.field == "current"
+    from remus_jax import sixdof
+
+    with pytest.raises(rj.ParameterError) as err:
+        sixdof.simulate6(rj.preset("cfd", dof=6), 30.0, current=vx)
+    assert err.value.field == "current"
     with pytest.raises(rj.ParameterError, match="velocity_at"):
         C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0).velocity_at(0.0)
 
