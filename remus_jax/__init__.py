@@ -141,7 +141,7 @@ _EXPORTS = {
     "enable_compilation_cache": ("._compilation_cache", "enable_compilation_cache"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("results", "tables", "objectives", "plotting", "reproduce", "cli", "sixdof")
+_SUBMODULES = ("results", "tables", "objectives", "plotting", "reproduce", "cli", "sixdof", "currents")
 
 __all__ = list(_EXPORTS)
 

@@ -104,4 +104,5 @@ from . import plotting as plotting
 from . import reproduce as reproduce
 from . import cli as cli
 from . import sixdof as sixdof
+from . import currents as currents
 from ._version import __version__ as __version__
