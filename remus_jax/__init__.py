@@ -133,6 +133,9 @@ _EXPORTS = {
     "sample_inputs": ("._montecarlo", "sample_inputs"),
     "run_montecarlo": ("._montecarlo", "run_montecarlo"),
     "load_montecarlo": ("._montecarlo", "load_montecarlo"),
+    # identification from logged runs
+    "read_run": ("._identify", "read_run"),
+    "identify": ("._identify", "identify"),
     # errors and settings
     "ParameterError": ("._errors", "ParameterError"),
     "PhysicsWarning": ("._errors", "PhysicsWarning"),

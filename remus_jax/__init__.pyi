@@ -92,6 +92,8 @@ from ._montecarlo import sample_disturbances as sample_disturbances
 from ._montecarlo import sample_inputs as sample_inputs
 from ._montecarlo import run_montecarlo as run_montecarlo
 from ._montecarlo import load_montecarlo as load_montecarlo
+from ._identify import read_run as read_run
+from ._identify import identify as identify
 from ._errors import ParameterError as ParameterError
 from ._errors import PhysicsWarning as PhysicsWarning
 from ._errors import StoreError as StoreError

@@ -18,6 +18,8 @@ from ._design import DesignFront as DesignFront
 from ._design import MovableDesign as MovableDesign
 from ._equilibria import Equilibrium as Equilibrium
 from ._equilibria import TurningCircle as TurningCircle
+from ._identify import Identification as Identification
+from ._identify import Run as Run
 from ._integrate import BatchSolution as BatchSolution
 from ._integrate import Trajectory as Trajectory
 from ._integrate import LinearTails as LinearTails

@@ -1,0 +1,216 @@
+"""Logged runs in: a CSV file, a NetCDF file, an xarray Dataset or a mapping of columns,
+checked and turned into a `Run` (docs/identification.md, "Data").
+
+The columns (named in a header line): `t` (s), `x`, `y` (m, earth frame), `psi` (rad)
+required; `u`, `v` (m/s, the body-frame velocity over ground, as a DVL in bottom lock
+gives it), `r` (rad/s) and `rudder_deg` (the rudder angle, deg, positive turning to
+port) optional. Bad data is refused with a `ParameterError` naming the column and the
+rule, or repaired and counted (a row with NaN in `t`, `x`, `y`, `psi` or `rudder_deg` is
+dropped; NaN in `u`, `v` or `r` leaves that sample out of its channel), never silently.
+"""
+
+import csv
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import numpy as np
+
+from .._errors import ParameterError
+from .._results import Record
+
+__all__ = ["Run", "read_run", "as_runs", "REQUIRED", "OPTIONAL", "MIN_ROWS", "TURNED_DEG"]
+
+#: The columns a run must have, and those it may have.
+REQUIRED = ("t", "x", "y", "psi")
+OPTIONAL = ("u", "v", "r", "rudder_deg")
+#: The fewest rows (after NaN rows are dropped) a run may have.
+MIN_ROWS = 10
+#: A run without a rudder column whose heading spans more than this (deg) turned: refused.
+TURNED_DEG = 10.0
+#: A heading range beyond this (rad: three turns) is taken for degrees and refused.
+DEGREES_RANGE = 6.0 * np.pi
+
+
+class Run(Record):
+    """One logged run, checked (`remus_jax.read_run`; docs/identification.md, "Data").
+
+    **Arguments** (its fields): `t` (n,) times (s, strictly increasing); `x`, `y` (n,)
+    earth-frame position (m); `psi` (n,) heading (rad, unwrapped: continuous across
+    +-pi); `u`, `v` (n,) body-frame velocity over ground (m/s) and `r` (n,) yaw rate
+    (rad/s), each None where the log has no such column and NaN at a sample the log
+    lacks; `rudder` (n,) the rudder angle (rad; zeros for a straight run logged without
+    one); `source` where it came from; `dropped` the number of rows dropped for NaN;
+    `notes` what was repaired or assumed, in sentences.
+    """
+
+    t: Any
+    x: Any
+    y: Any
+    psi: Any
+    u: Any
+    v: Any
+    r: Any
+    rudder: Any
+    source: str = eqx.field(static=True, default="<data>")
+    dropped: int = eqx.field(static=True, default=0)
+    notes: tuple = eqx.field(static=True, default=())
+
+    @property
+    def duration(self) -> float:
+        """The run's length in time (s)."""
+        return float(self.t[-1] - self.t[0])
+
+
+def read_run(source, *, name: str | None = None) -> Run:
+    """A logged run, read and checked (docs/identification.md, "Data").
+
+    **Arguments:** `source` a path to a CSV file (a header line naming the columns, then
+    one row per sample) or a NetCDF file (`.nc`, read with xarray), an `xarray.Dataset`,
+    or a mapping of column name to a 1-D array; the columns `t` (s), `x`, `y` (m), `psi`
+    (rad) required, `u`, `v` (m/s, body-frame velocity over ground), `r` (rad/s),
+    `rudder_deg` (deg) optional, others ignored (named in `notes`); `name` what errors
+    and notes call it (default the path, or "<data>").
+
+    **Returns:** a `Run` (numpy float64 arrays). Refused with a `ParameterError` naming
+    the column: a required column missing; columns of unequal length or not numbers;
+    fewer than 10 rows; times not strictly increasing (unsorted or repeated); a heading
+    whose range exceeds 6 pi (it looks like degrees); a rudder beyond +-90 deg; no
+    rudder column although the heading spans more than 10 deg. Rows with NaN in `t`,
+    `x`, `y`, `psi` or `rudder_deg` are dropped and counted (`Run.dropped`).
+    """
+    columns, label = _columns(source)
+    return _checked(columns, name or label)
+
+
+def as_runs(runs) -> list[Run]:
+    """`runs` (one run or a list of them, each a `Run` or what `read_run` reads) as a
+    list of `Run`s, at least one."""
+    if isinstance(runs, (Run, str, Path, Mapping)) or hasattr(runs, "data_vars"):
+        runs = [runs]
+    try:
+        runs = list(runs)
+    except TypeError:
+        raise ParameterError("runs", "must be a run (remus_jax.read_run, a path, an xarray Dataset or a mapping of "
+                             "columns) or a list of them", type(runs).__name__) from None
+    if not runs:
+        raise ParameterError("runs", "must hold at least one run")
+    return [r if isinstance(r, Run) else read_run(r) for r in runs]
+
+
+def _columns(source) -> tuple[dict, str]:
+    """The columns of `source` as numpy arrays, and a label for messages."""
+    if isinstance(source, (str, Path)):
+        path = Path(source)
+        if not path.is_file():
+            raise ParameterError("path", "no such file", str(path))
+        if path.suffix.lower() == ".csv":
+            return _read_csv(path), str(path)
+        if path.suffix.lower() in (".nc", ".nc4", ".netcdf"):
+            import xarray
+
+            with xarray.open_dataset(path) as ds:
+                return _from_dataset(ds.load()), str(path)
+        raise ParameterError("path", "must be a .csv file or a NetCDF (.nc) file", str(path))
+    if hasattr(source, "data_vars"):  # an xarray Dataset
+        return _from_dataset(source), "<dataset>"
+    if isinstance(source, Mapping):
+        return {str(k): v for k, v in source.items()}, "<data>"
+    raise ParameterError("run", "must be a path, an xarray Dataset or a mapping of columns", type(source).__name__)
+
+
+def _from_dataset(ds) -> dict:
+    names = list(ds.data_vars) + [c for c in ds.coords if c not in ds.data_vars]
+    return {str(k): np.asarray(ds[k].values) for k in names}
+
+
+def _read_csv(path: Path) -> dict:
+    with open(path, newline="") as f:
+        rows = [row for row in csv.reader(f) if row and any(cell.strip() for cell in row)]
+    if not rows:
+        raise ParameterError("path", "is empty: a header line naming the columns (t, x, y, psi, ...) is needed",
+                             str(path))
+    header = [h.strip() for h in rows[0]]
+    data = rows[1:]
+    values = np.full((len(data), len(header)), np.nan)
+    for i, row in enumerate(data):
+        if len(row) != len(header):
+            raise ParameterError("path", f"row {i + 1} has {len(row)} values and the header {len(header)} columns",
+                                 str(path))
+        for j, cell in enumerate(row):
+            cell = cell.strip()
+            if cell == "" or cell.lower() in ("nan", "na"):
+                continue
+            try:
+                values[i, j] = float(cell)
+            except ValueError:
+                raise ParameterError(header[j], f"must be numbers (row {i + 1} holds {cell!r})") from None
+    return {h: values[:, j] for j, h in enumerate(header)}
+
+
+def _numbers(name: str, value) -> np.ndarray:
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiu" or a.ndim != 1:
+        raise ParameterError(name, "must be a 1-D column of numbers", f"{a.dtype.name} of shape {a.shape}")
+    return a.astype(np.float64)
+
+
+def _checked(columns: dict, label: str) -> Run:
+    missing = [c for c in REQUIRED if c not in columns]
+    if missing:
+        raise ParameterError(", ".join(missing), f"missing in {label}: a run needs the columns t (s), x, y (m), "
+                             "psi (rad)")
+    present = [c for c in REQUIRED + OPTIONAL if c in columns]
+    cols = {c: _numbers(c, columns[c]) for c in present}
+    lengths = {c: len(a) for c, a in cols.items()}
+    if len(set(lengths.values())) != 1:
+        raise ParameterError(", ".join(present), "must all have the same length", lengths)
+    notes = []
+    ignored = [c for c in columns if c not in present]
+    if ignored:
+        notes.append(f"{label}: columns ignored: {', '.join(ignored)}")
+    keyed = [c for c in REQUIRED + ("rudder_deg",) if c in cols]
+    bad = np.zeros(lengths["t"], dtype=bool)
+    for c in keyed:
+        bad |= ~np.isfinite(cols[c])
+    rows = np.flatnonzero(~bad)
+    dropped = int(bad.sum())
+    if dropped:
+        notes.append(f"{label}: {dropped} row(s) with NaN in {', '.join(keyed)} dropped")
+    cols = {c: a[rows] for c, a in cols.items()}
+    if rows.size < MIN_ROWS:
+        raise ParameterError("t", f"{label} has {rows.size} usable rows: a run needs at least {MIN_ROWS}")
+    t = cols["t"]
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0])
+        what = "repeated" if steps[i] == 0 else "unsorted"
+        raise ParameterError("t", f"must be strictly increasing ({what} in {label}: row {rows[i + 1] + 1} has t = "
+                             f"{t[i + 1]:g} after {t[i]:g}); sort the log and drop repeated times")
+    psi = cols["psi"]
+    span = float(np.max(psi) - np.min(psi))
+    if span > DEGREES_RANGE:
+        raise ParameterError("psi", f"looks like degrees: its range in {label} is {span:.4g}, more than 6 pi rad "
+                             "(three turns); give psi in rad (numpy.deg2rad), wrapped into (-pi, pi] for a run of "
+                             "more turns")
+    psi = np.unwrap(psi)
+    for c in ("u", "v", "r"):
+        n_nan = int(np.sum(~np.isfinite(cols[c]))) if c in cols else 0
+        if n_nan:
+            notes.append(f"{label}: {n_nan} sample(s) of {c} missing (left out of that channel)")
+    if "rudder_deg" in cols:
+        dr = cols["rudder_deg"]
+        if np.any(np.abs(dr) > 90.0):
+            raise ParameterError("rudder_deg", f"must be within +-90 deg (a rudder angle in deg; {label})",
+                                 float(np.max(np.abs(dr))))
+        rudder = np.deg2rad(dr)
+    else:
+        turned = float(np.degrees(np.max(psi) - np.min(psi)))
+        if turned > TURNED_DEG:
+            raise ParameterError("rudder_deg", f"missing in {label}: the heading spans {turned:.3g} deg, so the run "
+                                 "turned, and the rudder angle that turned it is the model's input")
+        rudder = np.zeros_like(t)
+        notes.append(f"{label}: no rudder column; the run is straight, rudder taken as 0")
+    return Run(t=t, x=cols["x"], y=cols["y"], psi=psi, u=cols.get("u"), v=cols.get("v"), r=cols.get("r"),
+               rudder=rudder, source=label, dropped=dropped, notes=tuple(notes))

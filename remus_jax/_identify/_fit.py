@@ -1,0 +1,548 @@
+"""System identification from logged runs: total coefficients, a steady current, a heading
+bias and the segments' initial states fitted to navigation data by multiple shooting
+(docs/identification.md, "Method").
+
+Every segment of every run is integrated with the model's one vector field
+(`remus_jax.rates`, through diffrax) from its own free initial state, with the logged
+rudder angle as the input (piecewise linear between the samples; the integrator steps onto
+every sample, the input's kinks). The residuals are the predicted measurements less the
+logged ones, each divided by its channel's noise, and the continuity of the segments, the
+end of one less the start of the next, weighted heavily. Levenberg-Marquardt
+(optimistix) minimises their sum of squares with the Jacobian by forward-mode AD through
+the integration. The parameters enter scaled: a coefficient as a fraction of its start
+value, the current in units of 0.1 m/s, the heading bias in degrees, a state component
+in units of its channel's noise.
+"""
+
+import math
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+from .._current import Current, CurrentPath
+from .._errors import ParameterError
+from .._fields import vector_field
+from .._integrate._methods import kink_step_controller
+from .._integrate._status import from_diffrax
+from .._model import compile_checked
+from .._results import Record, result_field
+from .._status import Status
+from .._validate import (check_count, check_deflection, check_positive_scalar, check_single, check_steady_current,
+                         check_tolerances)
+from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
+from ._data import Run, as_runs
+
+__all__ = ["Identification", "identify", "DEFAULT_NOISE", "CHANNELS"]
+
+#: The measured channels, in the order of the residuals: position (m), heading (rad),
+#: body-frame velocity over ground (m/s), yaw rate (rad/s).
+CHANNELS = ("x", "y", "psi", "u", "v", "r")
+#: A REMUS's navigation accuracy, one standard deviation per channel (SI units): position
+#: 0.05 m, heading 0.2 deg, DVL 0.01 m/s, yaw rate 0.2 deg/s.
+DEFAULT_NOISE = dict(x=0.05, y=0.05, psi=math.radians(0.2), u=0.01, v=0.01, r=math.radians(0.2))
+#: The state (u_r, v_r, r, x, y, psi) component by component: the channel whose noise
+#: scales it.
+_STATE_CHANNELS = ("u", "v", "r", "x", "y", "psi")
+#: The continuity residuals' weight relative to a measurement's: the segments join to
+#: 1/1000 of a channel's noise, so the fit is that of one trajectory per run.
+CONTINUITY_WEIGHT = 1e3
+#: The scale of the current's components (m/s) and of the heading bias (rad).
+CURRENT_SCALE = 0.1
+BIAS_SCALE = math.radians(1.0)
+#: A combination of the scaled parameters whose standard error exceeds this is flagged
+#: as not identifiable (0.1: 10 % of a coefficient, 0.01 m/s of current, 0.1 deg of bias).
+IDENTIFIABLE = 0.1
+
+
+class Identification(Record):
+    """What `remus_jax.identify` found (docs/identification.md, "The result").
+
+    **Arguments** (its fields): `fit` the coefficients fitted (their names); `value`,
+    `std`, `start` (n_fit,) their total values (Table 5/6 units), standard errors
+    (Gauss-Newton covariance scaled by the residual variance) and start values;
+    `current_velocity` (2,) the fitted steady current's earth-frame velocity (m/s) and
+    `current_covariance` (2, 2) its covariance, or None (no current fitted);
+    `heading_bias` (rad) and `heading_bias_std`, or None; `parameters` the names of the
+    identified parameters (the coefficients, then `current_x`, `current_y`,
+    `heading_bias` where fitted), over which `correlation` (their correlation matrix),
+    `singular_values` (of the weighted Jacobian in the scaled parameters, the segments'
+    states eliminated) and `condition_number` (the largest over the smallest) are given;
+    `residual_rms` (6,) the RMS of the residuals per channel in `CHANNELS` (x, y m, psi
+    rad, u, v m/s, r rad/s; NaN for a channel no run logs); `noise_scale` the residuals'
+    RMS in units of the stated noise (about 1 when the noise was stated right);
+    `n_measurements`, `n_segments`, `iterations`; `status` a `remus_jax.Status` code
+    (`success`, `not_converged`, or the integration's); `warnings` sentences naming what
+    the data do not determine, and what was repaired in them; `vehicle` the fitted
+    `Vehicle` (its hull shares changed by the fitted changes of the totals, the rudder
+    kept); `states` (n_segments, 6) the segments' fitted initial states.
+    """
+
+    fit: tuple = result_field(None, static=True)
+    value: Any = result_field(None)
+    std: Any = result_field(None)
+    start: Any = result_field(None)
+    current_velocity: Any = result_field(None)
+    current_covariance: Any = result_field(None)
+    heading_bias: Any = result_field(None)
+    heading_bias_std: Any = result_field(None)
+    parameters: tuple = result_field(None, static=True)
+    correlation: Any = result_field(None)
+    singular_values: Any = result_field(None)
+    condition_number: Any = result_field(None)
+    residual_rms: Any = result_field(None)
+    noise_scale: Any = result_field(None)
+    n_measurements: Any = result_field(None)
+    n_segments: Any = result_field(None)
+    iterations: Any = result_field(None)
+    status: Any = result_field(None)
+    warnings: tuple = result_field(None, static=True)
+    vehicle: Vehicle = result_field(None)
+    states: Any = result_field(None)
+
+    @property
+    def converged(self) -> bool:
+        """Whether the fit ended as asked (`status` is `success`)."""
+        return int(self.status) == Status.success
+
+    @property
+    def coefficients(self) -> dict:
+        """`{name: {"value", "std", "start"}}` of the fitted coefficients (floats)."""
+        return {k: {"value": float(v), "std": float(s), "start": float(s0)}
+                for k, v, s, s0 in zip(self.fit, self.value, self.std, self.start)}
+
+    @property
+    def current(self) -> dict | None:
+        """The fitted current: `speed` (m/s), `direction_deg` (towards which the water
+        flows, from the x axis), their standard errors `speed_std`, `direction_std_deg`
+        (first order); None where no current was fitted."""
+        if self.current_velocity is None:
+            return None
+        c = np.asarray(self.current_velocity, dtype=float)
+        cov = np.asarray(self.current_covariance, dtype=float)
+        speed = float(np.hypot(*c))
+        g_speed = c / speed if speed > 0 else np.zeros(2)
+        g_dir = np.array([-c[1], c[0]]) / speed**2 if speed > 0 else np.zeros(2)
+        return {"speed": speed, "direction_deg": math.degrees(math.atan2(c[1], c[0])),
+                "speed_std": float(np.sqrt(g_speed @ cov @ g_speed)),
+                "direction_std_deg": math.degrees(float(np.sqrt(g_dir @ cov @ g_dir))) if speed > 0 else None}
+
+    def to_dict(self) -> dict:
+        """JSON-ready Python: `coefficients` (`{name: {value, std, start}}`), `current`
+        (with a fitted current), `heading_bias_deg`, `heading_bias_std_deg` (with a fitted
+        bias), `residual_rms` (by channel, the channels logged), `noise_scale`,
+        `condition_number`, `singular_values`, `correlation` (`{"parameters", "matrix"}`),
+        `n_measurements`, `n_segments`, `iterations`, `status` (its name), `warnings`,
+        `converged`."""
+        d: dict = {"coefficients": self.coefficients}
+        if self.current_velocity is not None:
+            d["current"] = self.current
+        if self.heading_bias is not None:
+            d["heading_bias_deg"] = math.degrees(float(self.heading_bias))
+            d["heading_bias_std_deg"] = math.degrees(float(self.heading_bias_std))
+        d["residual_rms"] = {c: float(v) for c, v in zip(CHANNELS, np.asarray(self.residual_rms)) if np.isfinite(v)}
+        d["noise_scale"] = float(self.noise_scale)
+        d["condition_number"] = float(self.condition_number)
+        d["singular_values"] = np.asarray(self.singular_values, dtype=float).tolist()
+        d["correlation"] = {"parameters": list(self.parameters),
+                            "matrix": np.asarray(self.correlation, dtype=float).tolist()}
+        d["n_measurements"] = int(self.n_measurements)
+        d["n_segments"] = int(self.n_segments)
+        d["iterations"] = int(self.iterations)
+        d["status"] = Status(int(self.status)).name
+        d["warnings"] = list(self.warnings)
+        d["converged"] = self.converged
+        return d
+
+
+class _Problem(eqx.Module):
+    """The data of a fit, segment by segment (jax arrays; K segments of W samples, the
+    shorter ones padded with unweighted samples): times `ts` (K, W), the rudder `rudder`
+    (K, W) (rad), the measurements `z` (K, W, 6) in `CHANNELS` order, their weights
+    `w` (K, W, 6) (1/noise, 0 where not measured), the index `end` (K,) of the sample
+    at which segment k meets segment k+1, `joined` (K,) 1 where it does (0 at a run's
+    end), the start states `s0` (K, 6) and the state components' noise `state_noise` (6,)."""
+
+    ts: Any
+    rudder: Any
+    z: Any
+    w: Any
+    end: Any
+    joined: Any
+    s0: Any
+    state_noise: Any
+
+
+class _Setup(eqx.Module):
+    """The static part of a fit: the vehicle at the start, its thrust, what is fitted and
+    the integration's settings."""
+
+    vehicle: Vehicle
+    thrust: Any
+    current: Any  # a fixed Current, or None
+    fit: tuple = eqx.field(static=True)
+    fit_current: bool = eqx.field(static=True)
+    fit_bias: bool = eqx.field(static=True)
+    rtol: float = eqx.field(static=True)
+    atol: float = eqx.field(static=True)
+    max_steps: int = eqx.field(static=True)
+
+
+def _starts(setup: _Setup):
+    return jnp.stack([jnp.asarray(getattr(setup.vehicle, k)) for k in setup.fit])
+
+
+def _scales(setup: _Setup):
+    s = jnp.abs(_starts(setup))
+    return jnp.where(s > 0, s, 1.0)
+
+
+def _unpack(zvec, setup: _Setup, n_seg: int):
+    """The scaled parameter vector as (coefficient totals, current (cx, cy) or None,
+    heading bias, segment state steps (K, 6) in noise units)."""
+    n = len(setup.fit)
+    coeffs = _starts(setup) + _scales(setup) * zvec[:n]
+    i = n
+    current = None
+    if setup.fit_current:
+        current = CURRENT_SCALE * zvec[i:i + 2]
+        i += 2
+    bias = jnp.zeros((), zvec.dtype)
+    if setup.fit_bias:
+        bias = BIAS_SCALE * zvec[i]
+        i += 1
+    return coeffs, current, bias, zvec[i:].reshape(n_seg, 6)
+
+
+def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
+    """`vehicle` with the total coefficients `names` set to `totals`: each hull share
+    changed by the change of its total, the rudder kept (docs/theory.md, "The rudder
+    split")."""
+    hull = vehicle.hull
+    new = [getattr(hull, k) + (t - getattr(vehicle, k)) for k, t in zip(names, totals)]
+    return eqx.tree_at(lambda v: [getattr(v.hull, k) for k in names], vehicle, new)
+
+
+def _measure(ys, current, bias):
+    """The measurements (..., 6) in `CHANNELS` order predicted from states (..., 6)."""
+    u, v, r, x, y, psi = (ys[..., i] for i in range(6))
+    uc, vc = current.body(psi)
+    return jnp.stack([x, y, psi + bias, u + uc, v + vc, r], axis=-1)
+
+
+def _segments(setup: _Setup, data: _Problem, coeffs, current, states):
+    """Every segment integrated from its state: (K, W, 6) states and (K,) integration
+    statuses."""
+    vehicle = with_totals(setup.vehicle, setup.fit, coeffs)
+    model = compile_checked(vehicle, setup.thrust)
+
+    def one(y0, ts, dr):
+        rudder = lambda t, y: jnp.interp(t, ts, dr)  # noqa: E731 - the logged input, piecewise linear
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=ts[0], t1=ts[-1], dt0=None, y0=y0,
+            args=(model, current, rudder), saveat=diffrax.SaveAt(ts=ts),
+            stepsize_controller=kink_step_controller(setup.rtol, setup.atol, ts),
+            adjoint=diffrax.ForwardMode(), max_steps=setup.max_steps, throw=False,
+        )
+        return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
+
+    return jax.vmap(one)(states, data.ts, data.rudder)
+
+
+def _current_of(setup: _Setup, current_xy):
+    """The current the model integrates in: the fitted (cx, cy) as a constant path, the
+    fixed current given, or calm water."""
+    if current_xy is not None:
+        c = jnp.stack([current_xy, current_xy], axis=-1)  # constant: two equal nodes
+        return CurrentPath(t0=jnp.zeros((), c.dtype), dt=jnp.ones((), c.dtype), cx=c[0], cy=c[1])
+    from .._current import as_current
+
+    return as_current(setup.current)
+
+
+def _residuals(zvec, args):
+    setup, data = args
+    n_seg = data.s0.shape[0]
+    coeffs, current_xy, bias, dz = _unpack(zvec, setup, n_seg)
+    current = _current_of(setup, current_xy)
+    states = data.s0 + data.state_noise * dz
+    ys, _ = _segments(setup, data, coeffs, current, states)
+    meas = (_measure(ys, current, bias) - data.z) * data.w
+    ends = jnp.take_along_axis(ys, data.end[:, None, None], axis=1)[:, 0, :]
+    gap = (ends[:-1] - states[1:]) * (data.joined[:-1, None] * CONTINUITY_WEIGHT / data.state_noise)
+    return jnp.concatenate([meas.reshape(-1), gap.reshape(-1)])
+
+
+@eqx.filter_jit
+def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
+    """The fit's compiled core: Levenberg-Marquardt from zero steps, then the Jacobian at
+    the solution and what it says (covariance, singular values)."""
+    n_seg = data.s0.shape[0]
+    n_int = len(setup.fit) + 2 * setup.fit_current + setup.fit_bias
+    z0 = jnp.zeros(n_int + 6 * n_seg, data.s0.dtype)
+    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    sol = optx.least_squares(_residuals, solver, z0, args=(setup, data), max_steps=max_iterations, throw=False,
+                             options=dict(jac="fwd"))
+    z = sol.value
+    args = (setup, data)
+    res = _residuals(z, args)
+    jac = jax.jacfwd(_residuals)(z, args)
+    coeffs, current_xy, bias, dz = _unpack(z, setup, n_seg)
+    current = _current_of(setup, current_xy)
+    states = data.s0 + data.state_noise * dz
+    ys, integration = _segments(setup, data, coeffs, current, states)
+
+    mask = data.w > 0
+    n_meas = jnp.sum(mask)
+    n_joins = jnp.sum(data.joined[:-1])
+    dof = jnp.maximum(n_meas - (z.size - 6 * n_joins), 1)
+    s2 = jnp.sum(res**2) / dof
+    # The covariance of the scaled parameters from the SVD of the weighted Jacobian
+    # (a singular value below rounding is taken at the rounding level: a huge variance), then the block of the
+    # identified parameters: its inverse is their information with the segments' states
+    # eliminated (a Schur complement), whose square roots are the singular values.
+    _, sv, vt = jnp.linalg.svd(jac, full_matrices=False)
+    floor = sv[0] * jnp.finfo(sv.dtype).eps * jac.shape[0]  # below it a singular value is rounding
+    inv2 = 1.0 / jnp.maximum(sv, floor) ** 2
+    cov_all = (vt.T * inv2) @ vt
+    cov = cov_all[:n_int, :n_int]
+    lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
+    reduced_sv = 1.0 / jnp.sqrt(lam)  # descending
+    pred = _measure(ys, current, bias)
+    diff = jnp.where(mask, pred - data.z, 0.0)
+    counts = jnp.sum(mask, axis=(0, 1))
+    rms = jnp.where(counts > 0, jnp.sqrt(jnp.sum(diff**2, axis=(0, 1)) / jnp.maximum(counts, 1)), jnp.nan)
+    ok = sol.result == optx.RESULTS.successful
+    worst = jnp.max(jnp.where(integration != Status.success, integration, 0))
+    status = jnp.where(worst != 0, worst, jnp.where(ok, Status.success, Status.not_converged)).astype(jnp.int32)
+    return dict(z=z, coeffs=coeffs, current=current_xy, bias=bias, states=states, cov=cov * s2, s2=s2,
+                singular=reduced_sv, vectors=vec, rms=rms, n_meas=n_meas, status=status,
+                iterations=sol.stats["num_steps"])
+
+
+def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
+             noise: dict | None = None, segment: float = 10.0, speed=None, thrust=None, rtol: float = 1e-8,
+             atol: float = 1e-10, max_iterations: int = 100, tol: float = 1e-8,
+             max_steps: int = 100_000) -> Identification:
+    """Fit total coefficients of `vehicle` (and a steady current, a heading bias) to logged
+    runs by multiple shooting (docs/identification.md).
+
+    **Arguments:**
+
+    - `vehicle`: one 3-DOF `Vehicle`: the start of the fit, and everything not fitted.
+    - `runs`: one run or a list of them, each a `Run` (`remus_jax.read_run`) or what
+      `read_run` reads (a CSV or NetCDF path, an xarray Dataset, a mapping of columns).
+    - `fit`: the total coefficients fitted, names of Table 5/6 (`Xuu`, `Yvv`, `Yrr`,
+      `Yuv`, `Yur`, `Nvv`, `Nrr`, `Nuv`, `Nur`); default the sway-yaw four. A total's
+      change goes to the hull's share; the rudder is kept (docs/theory.md, "The rudder
+      split").
+    - `current`: False (default: calm water), True (fit a steady uniform current, from
+      calm water) or a `remus_jax.Current` (known, held fixed).
+    - `heading_bias`: fit a constant offset of the logged heading (rad; default False).
+    - `noise`: the channels' standard deviations, a dict over `x`, `y` (m), `psi` (rad),
+      `u`, `v` (m/s), `r` (rad/s); the channels not given keep `DEFAULT_NOISE` (a REMUS's
+      navigation: 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s).
+    - `segment`: the length of a shooting segment (s, > 0; default 10); each starts from
+      a free state, joined to the next by the fit.
+    - `speed` (U0, m/s) or `thrust` (N): the propeller's constant thrust, at most one;
+      default the thrust of `vehicle` at 1.5 m/s. The thrust is held fixed.
+    - `rtol`, `atol`, `max_steps`: the integration (Tsit5, default 1e-8, 1e-10);
+      `max_iterations` (default 100) and `tol` (default 1e-8, on the scaled
+      parameters) Levenberg-Marquardt's.
+
+    **Returns:** an `Identification`: values, standard errors, correlations, singular
+    values and condition number, residual RMS per channel, warnings, status, the fitted
+    vehicle.
+    """
+    check_single(vehicle, "identify")
+    if vehicle.six_dof:
+        raise ParameterError("vehicle", "identify fits the 3-DOF model: give a 3-DOF vehicle (preset(name))")
+    names = _check_fit(fit)
+    runs = as_runs(runs)
+    fixed_current = None
+    if not isinstance(current, (bool, np.bool_)):
+        check_steady_current(current)
+        fixed_current = current
+    if not isinstance(heading_bias, (bool, np.bool_)):
+        raise ParameterError("heading_bias", "must be True or False", heading_bias)
+    sigma = _check_noise(noise)
+    segment = check_positive_scalar("segment", segment, "must be a number > 0 (s)")
+    check_tolerances(rtol, atol)
+    tol = check_positive_scalar("tol", tol)
+    max_iterations = check_count("max_iterations", max_iterations)
+    max_steps = check_count("max_steps", max_steps)
+    if speed is not None and thrust is not None:
+        raise ParameterError("thrust, speed", "give at most one of the two")
+    for run in runs:
+        check_deflection(run.rudder, vehicle, "rudder_deg")
+    model = compile_checked(vehicle, thrust, speed=speed) if (speed, thrust) != (None, None) else \
+        compile_checked(vehicle, speed=DEFAULT_SPEED)
+    data, n_seg = _problem(runs, sigma, segment)
+    n_int = len(names) + 2 * (current is True) + heading_bias
+    n_meas = int(np.sum(np.asarray(data.w) > 0))
+    if n_meas <= n_int + 6 * len(runs):
+        raise ParameterError("runs", f"hold {n_meas} measurements, too few for {n_int} parameters and each run's "
+                             "initial state")
+    setup = _Setup(vehicle=vehicle, thrust=model.thrust, current=fixed_current, fit=names,
+                   fit_current=current is True, fit_bias=bool(heading_bias), rtol=float(rtol), atol=float(atol),
+                   max_steps=max_steps)
+    out = jax.device_get(_fit(setup, data, max_iterations, tol))
+    return _result(setup, out, runs, n_seg)
+
+
+def _check_fit(fit) -> tuple:
+    if isinstance(fit, str):
+        fit = tuple(s.strip() for s in fit.split(","))
+    try:
+        names = tuple(fit)
+    except TypeError:
+        raise ParameterError("fit", "must be names of coefficients", type(fit).__name__) from None
+    unknown = [k for k in names if k not in HYDRO_FIELDS]
+    if unknown or not names:
+        raise ParameterError("fit", f"must name coefficients among {', '.join(HYDRO_FIELDS)}", list(names))
+    if len(set(names)) != len(names):
+        raise ParameterError("fit", "names a coefficient twice", list(names))
+    return names
+
+
+def _check_noise(noise) -> dict:
+    sigma = dict(DEFAULT_NOISE)
+    if noise is None:
+        return sigma
+    if not isinstance(noise, dict):
+        raise ParameterError("noise", f"must be a dict over {', '.join(CHANNELS)}", type(noise).__name__)
+    unknown = [k for k in noise if k not in CHANNELS]
+    if unknown:
+        raise ParameterError("noise", f"unknown channel(s) {', '.join(map(str, unknown))}: the channels are "
+                             f"{', '.join(CHANNELS)}")
+    for k, v in noise.items():
+        sigma[k] = check_positive_scalar(f"noise.{k}", v, "must be a number > 0 (the channel's standard deviation, "
+                                         "SI units)")
+    return sigma
+
+
+def _problem(runs: list[Run], sigma: dict, segment: float) -> tuple[_Problem, int]:
+    """The runs cut into segments of about `segment` seconds, padded to one width."""
+    pieces = []
+    for run in runs:
+        n = run.t.size
+        dt = float(np.median(np.diff(run.t)))
+        k = max(1, int(round(run.duration / segment)))
+        bounds = np.unique(np.round(np.linspace(0, n - 1, k + 1)).astype(int))
+        if bounds.size < 2 or np.min(np.diff(bounds)) < 2:
+            raise ParameterError("segment", f"is too short for {run.source}: a segment needs at least two samples "
+                                 f"(the samples are {dt:g} s apart)", segment)
+        z = np.stack([run.x, run.y, run.psi] + [np.full(n, np.nan) if getattr(run, c) is None else getattr(run, c)
+                                                 for c in ("u", "v", "r")], axis=-1)
+        s0 = _start_states(run)
+        for j, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
+            last = j == bounds.size - 2
+            pieces.append((run, dt, a, b, last, z, s0))
+    width = max(b - a + 1 for _, _, a, b, _, _, _ in pieces)
+    noise = np.array([sigma[c] for c in CHANNELS])
+    K = len(pieces)
+    ts = np.zeros((K, width))
+    dr = np.zeros((K, width))
+    zz = np.zeros((K, width, 6))
+    ww = np.zeros((K, width, 6))
+    end = np.zeros(K, dtype=np.int32)
+    joined = np.zeros(K)
+    s0s = np.zeros((K, 6))
+    for i, (run, dt, a, b, last, z, s0) in enumerate(pieces):
+        m = b - a + 1
+        ts[i, :m] = run.t[a:b + 1]
+        ts[i, m:] = run.t[b] + dt * np.arange(1, width - m + 1)
+        dr[i, :m] = run.rudder[a:b + 1]
+        dr[i, m:] = run.rudder[b]
+        stop = m if last else m - 1  # the shared sample b is measured by the next segment
+        zi = z[a:a + stop]
+        ok = np.isfinite(zi)
+        zz[i, :stop] = np.where(ok, zi, 0.0)
+        ww[i, :stop] = np.where(ok, 1.0 / noise, 0.0)
+        end[i] = m - 1
+        joined[i] = 0.0 if last else 1.0
+        s0s[i] = s0[a]
+    state_noise = np.array([sigma[c] for c in _STATE_CHANNELS])
+    as_j = lambda a: jnp.asarray(a)  # noqa: E731
+    return _Problem(ts=as_j(ts), rudder=as_j(dr), z=as_j(zz), w=as_j(ww), end=jnp.asarray(end), joined=as_j(joined),
+                    s0=as_j(s0s), state_noise=as_j(state_noise)), K
+
+
+def _start_states(run: Run) -> np.ndarray:
+    """Start states (n, 6) (u_r, v_r, r, x, y, psi) at every sample: the logged velocities
+    where there are, else the derivatives of the logged track (the current taken as 0)."""
+    t = run.t
+    dx, dy = np.gradient(run.x, t), np.gradient(run.y, t)
+    c, s = np.cos(run.psi), np.sin(run.psi)
+    u_track, v_track = c * dx + s * dy, -s * dx + c * dy
+    r_track = np.gradient(run.psi, t)
+
+    def logged(value, fallback):
+        if value is None:
+            return fallback
+        return np.where(np.isfinite(value), value, fallback)
+
+    return np.stack([logged(run.u, u_track), logged(run.v, v_track), logged(run.r, r_track), run.x, run.y, run.psi],
+                    axis=-1)
+
+
+def _result(setup: _Setup, out: dict, runs: list[Run], n_seg: int) -> Identification:
+    names = setup.fit
+    params = list(names) + (["current_x", "current_y"] if setup.fit_current else []) + \
+        (["heading_bias"] if setup.fit_bias else [])
+    cov = np.asarray(out["cov"])
+    scale = np.concatenate([np.asarray(_scales(setup)), np.full(2 * setup.fit_current, CURRENT_SCALE),
+                            np.full(int(setup.fit_bias), BIAS_SCALE)])
+    cov_phys = cov * np.outer(scale, scale)
+    sd = np.sqrt(np.diag(cov_phys))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov_phys / np.outer(sd, sd)
+    n = len(names)
+    sv = np.asarray(out["singular"])
+    warnings = _warnings(params, np.sqrt(np.diag(cov)), sv, np.asarray(out["vectors"]), float(np.sqrt(out["s2"])))
+    warnings += [note for run in runs for note in run.notes]
+    fitted = with_totals(setup.vehicle, names, jnp.asarray(out["coeffs"]))
+    i = n
+    current_xy = current_cov = bias = bias_std = None
+    if setup.fit_current:
+        current_xy, current_cov = np.asarray(out["current"]), cov_phys[i:i + 2, i:i + 2]
+        i += 2
+    if setup.fit_bias:
+        bias, bias_std = np.asarray(out["bias"]), np.asarray(sd[i])
+    return Identification(
+        fit=names, value=np.asarray(out["coeffs"]), std=sd[:n], start=np.asarray(_starts(setup)),
+        current_velocity=current_xy, current_covariance=current_cov, heading_bias=bias, heading_bias_std=bias_std,
+        parameters=tuple(params), correlation=corr, singular_values=sv,
+        condition_number=np.asarray(sv[0] / sv[-1]), residual_rms=np.asarray(out["rms"]),
+        noise_scale=np.asarray(np.sqrt(out["s2"])), n_measurements=np.asarray(out["n_meas"]),
+        n_segments=np.asarray(n_seg), iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
+        warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]),
+    )
+
+
+def _warnings(params, sd_scaled, sv, vectors, noise_scale) -> list[str]:
+    """Sentences naming what the data do not determine: a parameter whose scaled standard
+    error exceeds `IDENTIFIABLE`, and the least determined combination where it does."""
+    out = []
+    worst = noise_scale / sv[-1] if sv[-1] > 0 else math.inf
+    if worst > IDENTIFIABLE:
+        v = vectors[:, -1]
+        v = v / v[np.argmax(np.abs(v))]
+        parts = [(p, c) for p, c in zip(params, v) if abs(c) >= 0.2]
+        combo = " ".join(f"{'+' if c > 0 else '-'} {abs(c):.2g} {p}" for p, c in parts).lstrip("+ ")
+        who = " and ".join(p for p, _ in parts)
+        out.append(f"not identifiable from these data: {who} (the combination {combo}, scaled, has a standard "
+                   f"error of {_percent(worst)}); fit fewer of them, or add a run that excites them (another "
+                   "manoeuvre, a larger rudder)")
+    for p, s in zip(params, sd_scaled):
+        if s * 1.0 > IDENTIFIABLE and (not out or p not in out[0].split("(")[0]):
+            out.append(f"{p} is poorly determined: standard error {_percent(s)} of its scale")
+    return out
+
+
+def _percent(x: float) -> str:
+    return "inf" if not math.isfinite(x) else f"{100 * x:.3g} %"
