@@ -20,6 +20,7 @@ nav:
   - Autopilot and path following: control.md
   - Co-design of rudder and autopilot: codesign.md
   - Six degrees of freedom: sixdof.md
+  - Identification from logged runs: identification.md
   - Reproducing the paper: reproduce.md
   - Validation report: validation.md
   - Performance: performance.md
@@ -37,6 +38,7 @@ nav:
       - Autopilot and path following: api/control.md
       - Co-design of rudder and autopilot: api/codesign.md
       - Six degrees of freedom: api/sixdof.md
+      - Identification: api/identification.md
       - Errors and settings: api/errors.md
       - Figures and reproduction: api/figures.md
 plugins:

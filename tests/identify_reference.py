@@ -36,17 +36,19 @@ def _rates(y, p, T, dr, current):
 
 
 def zigzag(p, *, duration=60.0, rate=10.0, amplitude_deg=13.6, switch_deg=20.0, rudder_rate_deg=None,
-           current=(0.0, 0.0), speed=1.5):
+           current=(0.0, 0.0), speed=1.5, rudder_deg=None, y0=None, rtol=1e-12):
     """The true samples of a digital zig-zag: dict of t, x, y, psi, u, v (over ground, body
-    frame), r, rudder_deg (numpy arrays), from straight running at `speed` along x."""
+    frame), r, rudder_deg (numpy arrays), from straight running at `speed` along x (or
+    from the state `y0`, relative to the water). With `rudder_deg` (one angle per
+    sample) that schedule is played instead of the controller's."""
     T = -p["Xuu"] * speed**2
     dt = 1.0 / rate
     n = int(round(duration * rate)) + 1
     t = np.arange(n) * dt
     amp, switch = math.radians(amplitude_deg), math.radians(switch_deg)
     step = math.inf if rudder_rate_deg is None else math.radians(rudder_rate_deg) * dt
-    y = np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0])
-    ys, drs = [y], [0.0]
+    y = np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0] if y0 is None else y0, dtype=float)
+    ys, drs = [y], [0.0 if rudder_deg is None else math.radians(rudder_deg[0])]
     target = amp  # a positive rudder turns the heading negative (docs/theory.md)
     for k in range(n - 1):
         psi = y[5]
@@ -55,10 +57,10 @@ def zigzag(p, *, duration=60.0, rate=10.0, amplitude_deg=13.6, switch_deg=20.0, 
         elif target < 0 and psi > switch:
             target = amp
         d0 = drs[-1]
-        d1 = d0 + max(-step, min(step, target - d0))
+        d1 = d0 + max(-step, min(step, target - d0)) if rudder_deg is None else math.radians(rudder_deg[k + 1])
         rud = lambda s, d0=d0, d1=d1, t0=t[k]: d0 + (d1 - d0) * (s - t0) / dt  # noqa: E731
         sol = solve_ivp(lambda s, yy: _rates(yy, p, T, rud(s), current), (t[k], t[k + 1]), y, method="DOP853",
-                        rtol=1e-12, atol=1e-12)
+                        rtol=rtol, atol=rtol)
         y = sol.y[:, -1]
         ys.append(y)
         drs.append(d1)

@@ -124,31 +124,32 @@ def test_the_json_has_the_issues_keys(noisy_fit):
     np.testing.assert_allclose(m, m.T, atol=1e-12)
 
 
-def test_the_standard_errors_are_the_gauss_newton_covariance(noisy_fit, truth, cfd, clean_run):
-    """An independent check of the stated errors: the covariance of the four from a
-    finite-difference sensitivity of the scipy reference's noiseless measurements,
-    (S^T W S)^-1 with the segments' states held at the truth, can only be smaller than
-    the fit's (which also pays for the current and the free states); and the same order."""
-    names = FOUR
-    base = ir.zigzag(truth, duration=60.0)
+def test_the_standard_errors_are_the_gauss_newton_covariance(clean_fit, truth, clean_run):
+    """The stated errors against an independent calculation: the sensitivities of the
+    noiseless measurements (each divided by its channel's noise) to the four coefficients,
+    the current's two components and the run's initial state, by forward differences (step 1e-6) of
+    the scipy reference (rtol 1e-10) with the logged rudder played back; sqrt(diag((S^T S)^-1)) of the
+    four is what the fit's multiple shooting states per unit residual scale (its segments
+    are joined to 1/1000 of the noise: one trajectory)."""
     chans = ("x", "y", "psi", "u", "v", "r")
+    y0 = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
 
-    def meas(p):
-        run = ir.zigzag(p, duration=60.0)
+    def meas(p, current=(0.0, 0.0), start=y0):
+        run = ir.zigzag(p, current=current, rudder_deg=clean_run["rudder_deg"], y0=start, rtol=1e-10)
         return np.concatenate([run[c] / ir.NOISE[c] for c in chans])
 
+    base = meas(truth)
     cols = []
-    for k in names:
-        h = 1e-4 * abs(truth[k])
-        up, down = dict(truth), dict(truth)
-        up[k] += h
-        down[k] -= h
-        cols.append((meas(up) - meas(down)) / (2 * h))
+    for k in FOUR:
+        h = 1e-6 * abs(truth[k])
+        cols.append((meas({**truth, k: truth[k] + h}) - base) / h)
+    for e in np.eye(2) * 1e-6:
+        cols.append((meas(truth, current=tuple(e)) - base) / 1e-6)
+    for e in np.eye(6) * 1e-6:
+        cols.append((meas(truth, start=y0 + e) - base) / 1e-6)
     S = np.stack(cols, axis=1)
-    std_known = np.sqrt(np.diag(np.linalg.inv(S.T @ S)))
-    ratio = noisy_fit.std / std_known
-    assert np.all(ratio > 0.9) and np.all(ratio < 30), ratio
-    assert base["t"].size == clean_run["t"].size
+    expected = np.sqrt(np.diag(np.linalg.inv(S.T @ S)))[:4]
+    np.testing.assert_allclose(clean_fit.std / float(clean_fit.noise_scale), expected, rtol=0.01)
 
 
 # --- the data in -----------------------------------------------------------------------
@@ -257,3 +258,60 @@ def test_identify_refuses_bad_arguments(cfd):
     with pytest.raises(rj.ParameterError, match="rudder_deg"):
         rj.identify(cfd, rj.read_run(big))
     assert jnp.result_type(float) == jnp.float64
+
+
+# --- the command -----------------------------------------------------------------------
+
+
+def _csv(path, run):
+    cols = list(run)
+    _write(path, cols, zip(*(np.asarray(run[c]) for c in cols)))
+    return path
+
+
+def test_the_command_fits_a_csv_and_writes_a_loadable_vehicle(capsys, tmp_path, clean_run, truth):
+    from helpers import run_cli, strict_json
+
+    csv_path = _csv(tmp_path / "zigzag.csv", {k: np.round(v, 12) for k, v in ir.noisy(clean_run, seed=1).items()})
+    rc, out, err = run_cli(capsys, "identify", str(csv_path), "--preset", "cfd", "--fit", "Yuv,Nuv,Yur,Nur",
+                           "--current", "--out", str(tmp_path / "fit"), "--json")
+    assert rc == 0, err
+    d = strict_json(out)
+    assert d["converged"] is True and d["runs"] == [str(csv_path)]
+    for k in FOUR:
+        c = d["coefficients"][k]
+        assert set(c) == {"value", "std", "start"} and abs(c["value"] - truth[k]) < 3 * c["std"]
+    assert {"speed", "direction_deg", "speed_std"} <= set(d["current"])
+    assert {"residual_rms", "condition_number", "warnings"} <= set(d)
+    fitted = rj.load_vehicle(tmp_path / "fit" / "vehicle.toml")
+    np.testing.assert_allclose([float(getattr(fitted, k)) for k in FOUR], [d["coefficients"][k]["value"] for k in FOUR],
+                               rtol=1e-12)
+    assert strict_json((tmp_path / "fit" / "identification.json").read_text())["coefficients"] == d["coefficients"]
+    rc, out, _ = run_cli(capsys, "analyse", "--vehicle", str(tmp_path / "fit" / "vehicle.toml"), "--json")
+    assert rc == 0 and "x0_eigenvalues" in strict_json(out)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--fit", "Yuv,Zqq"], "--fit: must name coefficients among"),
+    (["--fit", "Yuv;Nuv"], "--fit: expected coefficient names"),
+    (["--noise", "q=1"], "--noise: expected CHANNEL=SIGMA"),
+    (["--noise", "x=-1"], "--noise"),
+    (["--segment", "0"], "--segment"),
+])
+def test_the_command_refuses_bad_flags_in_one_line(capsys, tmp_path, argv, needle):
+    from helpers import assert_one_line_error, run_cli
+
+    path = _csv(tmp_path / "run.csv", _columns())
+    rc, _, err = run_cli(capsys, "identify", str(path), *argv)
+    assert_one_line_error(rc, err, needle)
+
+
+def test_the_command_refuses_bad_data_in_one_line(capsys, tmp_path):
+    from helpers import assert_one_line_error, run_cli
+
+    c = _columns()
+    c["psi"] = np.linspace(-170.0, 170.0, 40)
+    rc, _, err = run_cli(capsys, "identify", str(_csv(tmp_path / "deg.csv", c)))
+    assert_one_line_error(rc, err, "psi: looks like degrees")
+    rc, _, err = run_cli(capsys, "identify", str(tmp_path / "absent.csv"))
+    assert_one_line_error(rc, err, "no such file")

@@ -175,6 +175,7 @@ class _Problem(eqx.Module):
     joined: Any
     s0: Any
     state_noise: Any
+    current0: Any
 
 
 class _Setup(eqx.Module):
@@ -201,7 +202,7 @@ def _scales(setup: _Setup):
     return jnp.where(s > 0, s, 1.0)
 
 
-def _unpack(zvec, setup: _Setup, n_seg: int):
+def _unpack(zvec, setup: _Setup, data: "_Problem"):
     """The scaled parameter vector as (coefficient totals, current (cx, cy) or None,
     heading bias, segment state steps (K, 6) in noise units)."""
     n = len(setup.fit)
@@ -209,13 +210,13 @@ def _unpack(zvec, setup: _Setup, n_seg: int):
     i = n
     current = None
     if setup.fit_current:
-        current = CURRENT_SCALE * zvec[i:i + 2]
+        current = data.current0 + CURRENT_SCALE * zvec[i:i + 2]
         i += 2
     bias = jnp.zeros((), zvec.dtype)
     if setup.fit_bias:
         bias = BIAS_SCALE * zvec[i]
         i += 1
-    return coeffs, current, bias, zvec[i:].reshape(n_seg, 6)
+    return coeffs, current, bias, zvec[i:].reshape(data.s0.shape[0], 6)
 
 
 def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
@@ -227,10 +228,11 @@ def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
     return eqx.tree_at(lambda v: [getattr(v.hull, k) for k in names], vehicle, new)
 
 
-def _measure(ys, current, bias):
-    """The measurements (..., 6) in `CHANNELS` order predicted from states (..., 6)."""
+def _measure(ys, ts, current, bias):
+    """The measurements (..., 6) in `CHANNELS` order predicted from states (..., 6) at
+    times `ts` (...)."""
     u, v, r, x, y, psi = (ys[..., i] for i in range(6))
-    uc, vc = current.body(psi)
+    uc, vc = current.body(psi, ts)
     return jnp.stack([x, y, psi + bias, u + uc, v + vc, r], axis=-1)
 
 
@@ -266,12 +268,11 @@ def _current_of(setup: _Setup, current_xy):
 
 def _residuals(zvec, args):
     setup, data = args
-    n_seg = data.s0.shape[0]
-    coeffs, current_xy, bias, dz = _unpack(zvec, setup, n_seg)
+    coeffs, current_xy, bias, dz = _unpack(zvec, setup, data)
     current = _current_of(setup, current_xy)
     states = data.s0 + data.state_noise * dz
     ys, _ = _segments(setup, data, coeffs, current, states)
-    meas = (_measure(ys, current, bias) - data.z) * data.w
+    meas = (_measure(ys, data.ts, current, bias) - data.z) * data.w
     ends = jnp.take_along_axis(ys, data.end[:, None, None], axis=1)[:, 0, :]
     gap = (ends[:-1] - states[1:]) * (data.joined[:-1, None] * CONTINUITY_WEIGHT / data.state_noise)
     return jnp.concatenate([meas.reshape(-1), gap.reshape(-1)])
@@ -291,7 +292,7 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     args = (setup, data)
     res = _residuals(z, args)
     jac = jax.jacfwd(_residuals)(z, args)
-    coeffs, current_xy, bias, dz = _unpack(z, setup, n_seg)
+    coeffs, current_xy, bias, dz = _unpack(z, setup, data)
     current = _current_of(setup, current_xy)
     states = data.s0 + data.state_noise * dz
     ys, integration = _segments(setup, data, coeffs, current, states)
@@ -312,7 +313,7 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     cov = cov_all[:n_int, :n_int]
     lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
     reduced_sv = 1.0 / jnp.sqrt(lam)  # descending
-    pred = _measure(ys, current, bias)
+    pred = _measure(ys, data.ts, current, bias)
     diff = jnp.where(mask, pred - data.z, 0.0)
     counts = jnp.sum(mask, axis=(0, 1))
     rms = jnp.where(counts > 0, jnp.sqrt(jnp.sum(diff**2, axis=(0, 1)) / jnp.maximum(counts, 1)), jnp.nan)
@@ -381,7 +382,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
         check_deflection(run.rudder, vehicle, "rudder_deg")
     model = compile_checked(vehicle, thrust, speed=speed) if (speed, thrust) != (None, None) else \
         compile_checked(vehicle, speed=DEFAULT_SPEED)
-    data, n_seg = _problem(runs, sigma, segment)
+    data, n_seg = _problem(runs, sigma, segment, float(model.U0) if current is True else None)
     n_int = len(names) + 2 * (current is True) + heading_bias
     n_meas = int(np.sum(np.asarray(data.w) > 0))
     if n_meas <= n_int + 6 * len(runs):
@@ -425,8 +426,11 @@ def _check_noise(noise) -> dict:
     return sigma
 
 
-def _problem(runs: list[Run], sigma: dict, segment: float) -> tuple[_Problem, int]:
-    """The runs cut into segments of about `segment` seconds, padded to one width."""
+def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) -> tuple[_Problem, int]:
+    """The runs cut into segments of about `segment` seconds, padded to one width; with
+    `speed` (U0, m/s) a fitted current's start estimated from the runs (`_current_start`),
+    else calm water."""
+    c0 = np.zeros(2) if speed is None else _current_start(runs, speed)
     pieces = []
     for run in runs:
         n = run.t.size
@@ -438,7 +442,7 @@ def _problem(runs: list[Run], sigma: dict, segment: float) -> tuple[_Problem, in
                                  f"(the samples are {dt:g} s apart)", segment)
         z = np.stack([run.x, run.y, run.psi] + [np.full(n, np.nan) if getattr(run, c) is None else getattr(run, c)
                                                  for c in ("u", "v", "r")], axis=-1)
-        s0 = _start_states(run)
+        s0 = _start_states(run, c0)
         for j, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
             last = j == bounds.size - 2
             pieces.append((run, dt, a, b, last, z, s0))
@@ -469,25 +473,45 @@ def _problem(runs: list[Run], sigma: dict, segment: float) -> tuple[_Problem, in
     state_noise = np.array([sigma[c] for c in _STATE_CHANNELS])
     as_j = lambda a: jnp.asarray(a)  # noqa: E731
     return _Problem(ts=as_j(ts), rudder=as_j(dr), z=as_j(zz), w=as_j(ww), end=jnp.asarray(end), joined=as_j(joined),
-                    s0=as_j(s0s), state_noise=as_j(state_noise)), K
+                    s0=as_j(s0s), state_noise=as_j(state_noise), current0=as_j(c0)), K
 
 
-def _start_states(run: Run) -> np.ndarray:
-    """Start states (n, 6) (u_r, v_r, r, x, y, psi) at every sample: the logged velocities
-    where there are, else the derivatives of the logged track (the current taken as 0)."""
+def _ground_velocity(run: Run):
+    """The body-frame velocity over ground (u, v) at every sample: the logged one where
+    there is, else the derivative of the logged track."""
     t = run.t
     dx, dy = np.gradient(run.x, t), np.gradient(run.y, t)
     c, s = np.cos(run.psi), np.sin(run.psi)
-    u_track, v_track = c * dx + s * dy, -s * dx + c * dy
-    r_track = np.gradient(run.psi, t)
+    track = (c * dx + s * dy, -s * dx + c * dy)
+    return tuple(fb if value is None else np.where(np.isfinite(value), value, fb)
+                 for value, fb in zip((run.u, run.v), track))
 
-    def logged(value, fallback):
-        if value is None:
-            return fallback
-        return np.where(np.isfinite(value), value, fallback)
 
-    return np.stack([logged(run.u, u_track), logged(run.v, v_track), logged(run.r, r_track), run.x, run.y, run.psi],
-                    axis=-1)
+def _current_start(runs: list[Run], speed: float) -> np.ndarray:
+    """A fitted current's start (cx, cy) (m/s), by linear least squares over every sample
+    of the runs: the body-frame velocity over ground is the current's body components plus
+    the relative velocity, taken as (`speed`, 0); the sway equations (no drift through the
+    water) weigh 1, the surge ones (a straight-running speed, which a turn lowers) 0.1."""
+    rows, rhs = [], []
+    for run in runs:
+        u, v = _ground_velocity(run)
+        c, s = np.cos(run.psi), np.sin(run.psi)
+        rows += [np.stack([-s, c], axis=-1), 0.1 * np.stack([c, s], axis=-1)]
+        rhs += [v, 0.1 * (u - speed)]
+    return np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
+
+
+def _start_states(run: Run, current) -> np.ndarray:
+    """Start states (n, 6) (u_r, v_r, r, x, y, psi) at every sample: the velocity over
+    ground (`_ground_velocity`) less the start current `current` (cx, cy) in the body
+    frame, the logged yaw rate (else the heading's derivative), the logged position and
+    heading."""
+    u, v = _ground_velocity(run)
+    c, s = np.cos(run.psi), np.sin(run.psi)
+    r_track = np.gradient(run.psi, run.t)
+    r = r_track if run.r is None else np.where(np.isfinite(run.r), run.r, r_track)
+    uc, vc = current[0] * c + current[1] * s, -current[0] * s + current[1] * c
+    return np.stack([u - uc, v - vc, r, run.x, run.y, run.psi], axis=-1)
 
 
 def _result(setup: _Setup, out: dict, runs: list[Run], n_seg: int) -> Identification:

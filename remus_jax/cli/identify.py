@@ -1,0 +1,116 @@
+"""`remus-jax identify`: total coefficients (and a current) fitted to logged runs
+(`rj.identify`; docs/identification.md), as JSON or a table; `--out` writes the fitted
+vehicle as a TOML file every other command loads (`--vehicle`) and the result as JSON.
+"""
+
+import argparse
+import re
+
+from . import _common
+
+#: The channels `--noise` sets (the library's `CHANNELS`, checked again there).
+NOISE_KEYS = ("x", "y", "psi", "u", "v", "r")
+#: What --out writes.
+OUTPUTS = ("vehicle.toml", "identification.json")
+#: The library's names of the fields, as this command's flags.
+FIELD_FLAGS = {"fit": "--fit", "noise": "--noise", "segment": "--segment", "runs": "RUN"}
+
+
+def names(text: str) -> tuple[str, ...]:
+    """`--fit`: coefficient names separated by commas (the library checks each name)."""
+    parts = tuple(p.strip() for p in text.split(","))
+    if not parts or any(not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", p) for p in parts):
+        raise argparse.ArgumentTypeError(f"expected coefficient names separated by commas, e.g. Yuv,Nuv,Yur,Nur "
+                                         f"(got {text!r})")
+    return parts
+
+
+def noise(text: str) -> dict:
+    """`--noise`: CHANNEL=SIGMA pairs separated by commas, SI units."""
+    out = {}
+    for part in text.split(","):
+        key, sep, value = part.partition("=")
+        key = key.strip()
+        if not sep or key not in NOISE_KEYS:
+            raise argparse.ArgumentTypeError(f"expected CHANNEL=SIGMA pairs separated by commas, the channels "
+                                             f"{', '.join(NOISE_KEYS)} (got {part!r})")
+        out[key] = _common.positive_float(value)
+    return out
+
+
+def add_parser(subparsers) -> None:
+    p = _common.add_command(
+        subparsers, "identify", vehicle=dict(rudder_scaling=False, current=False),
+        help="fit coefficients (and a current) to logged runs: values, standard errors, identifiability",
+        description="Fits total hydrodynamic coefficients (Table 5/6 names) of the vehicle, optionally a steady "
+        "current and a heading bias, to logged runs by multiple shooting: each --segment seconds of a run "
+        "starts from a free state, the segments are joined by the fit, and the residuals are weighted by each "
+        "channel's noise (docs/identification.md). A run is a CSV file with a header line: t (s), x, y (m), psi "
+        "(rad) required; u, v (m/s, body-frame velocity over ground, a DVL's), r (rad/s), rudder_deg (deg, "
+        "positive turns to port) optional; `remus-jax simulate` writes this format. The vehicle given is the "
+        "start of the fit and holds everything not fitted; the thrust (of --speed or --thrust) is held fixed.",
+    )
+    p.add_argument("runs", nargs="+", metavar="RUN.csv", help="logged runs (CSV, or NetCDF .nc)")
+    g = p.add_argument_group("fit")
+    g.add_argument("--fit", type=names, default=("Yuv", "Nuv", "Yur", "Nur"), metavar="NAMES",
+                   help="the total coefficients to fit, separated by commas, among Xuu, Yvv, Yrr, Yuv, Yur, Nvv, "
+                   "Nrr, Nuv, Nur. Default Yuv,Nuv,Yur,Nur.")
+    g.add_argument("--current", action="store_true", help="also fit a steady uniform current (speed, direction)")
+    g.add_argument("--heading-bias", action="store_true", help="also fit a constant offset of the logged heading")
+    g.add_argument("--noise", type=noise, default=None, metavar="CH=SIGMA,...",
+                   help="the channels' noise (standard deviations, SI units: x, y m; psi rad; u, v m/s; r rad/s); "
+                   "channels not given keep the defaults 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s.")
+    g.add_argument("--segment", type=_common.positive_float, default=10.0, metavar="SECONDS",
+                   help="length of a shooting segment (s, > 0). Default 10.")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="DIR", help="write vehicle.toml (the fitted vehicle, totals basis: loadable by "
+                   "--vehicle) and identification.json into this folder")
+    o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    folder = _common.output_folder(args.out, "identify", OUTPUTS) if args.out else None
+    _common.start_jax()
+    import remus_jax as rj
+
+    vehicle, label = _common.base_vehicle(args)
+    runs = [rj.read_run(path) for path in args.runs]
+    _common.progress(f"fitting {', '.join(args.fit)}{' and a current' if args.current else ''} to "
+                     f"{len(runs)} run(s)")
+    result = rj.identify(vehicle, runs, args.fit, current=args.current, heading_bias=args.heading_bias,
+                         noise=args.noise, segment=args.segment, speed=args.speed, thrust=args.thrust)
+    out = _common.identity(args, label)
+    out["runs"] = list(args.runs)
+    out.update(result.to_dict())
+    if folder is not None:
+        toml = folder / "vehicle.toml"
+        toml.write_text(result.vehicle.to_toml(name=f"identified from {', '.join(args.runs)} (start: {label})"))
+        (folder / "identification.json").write_text(_common.json_text(out) + "\n")
+        out["files"] = [str(toml), str(folder / "identification.json")]
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(format_table(out))
+    return 0 if result.converged else 1
+
+
+def format_table(d: dict) -> str:
+    lines = [f"vehicle (start)  {d['vehicle']}", f"runs             {', '.join(d['runs'])}", "",
+             f"{'coefficient':<12} {'value':>14} {'std':>12} {'std %':>7} {'start':>12}"]
+    for k, c in d["coefficients"].items():
+        rel = 100 * c["std"] / abs(c["value"]) if c["value"] else float("inf")
+        lines.append(f"{k:<12} {c['value']:14.6g} {c['std']:12.4g} {rel:7.3g} {c['start']:12.6g}")
+    cur = d.get("current")
+    if cur:
+        lines.append(f"current          {cur['speed']:.4f} +- {cur['speed_std']:.4f} m/s towards "
+                     f"{cur['direction_deg']:.2f} deg")
+    if "heading_bias_deg" in d:
+        lines.append(f"heading bias     {d['heading_bias_deg']:+.4f} +- {d['heading_bias_std_deg']:.4f} deg")
+    rms = ", ".join(f"{k} {v:.4g}" for k, v in d["residual_rms"].items())
+    lines += ["", f"residual RMS     {rms}  (SI units)", f"noise scale      {d['noise_scale']:.4g}  (1: the noise "
+              "as stated)", f"condition number {d['condition_number']:.4g}",
+              f"status           {d['status']} after {d['iterations']} iterations"]
+    lines += [f"warning: {w}" for w in d["warnings"]]
+    lines += [f"wrote {f}" for f in d.get("files", [])]
+    return "\n".join(lines)
