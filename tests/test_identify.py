@@ -88,14 +88,22 @@ def test_an_unknown_current_is_recovered(cfd, truth):
 
 
 def test_the_ill_posed_case_is_flagged(cfd, truth):
-    """Yv|v| from a gentle zig-zag (3 deg, switched at +-3 deg): the sway velocity stays
-    small, so v|v| hardly acts, and the fit says so instead of answering with confidence."""
-    run = ir.noisy(ir.zigzag(truth, amplitude_deg=3.0, switch_deg=3.0, duration=30.0), seed=3)
-    fit = rj.identify(cfd, run, FOUR + ("Yvv",))
-    assert any("Yvv" in w and "not identifiable" in w for w in fit.warnings), fit.warnings
-    i = fit.fit.index("Yvv")
-    assert fit.std[i] > 0.1 * abs(fit.value[i])
-    assert fit.condition_number > 10
+    """Yv|v| with the four from a gentle zig-zag (3 deg, switched at +-3 deg, 30 s): the
+    sway velocity stays small, v|v| hardly acts, and the five are not separable; the fit
+    says so (naming them) and its stated errors cover the truth instead of answering with
+    false confidence. The same five from a full-rudder zig-zag of the same length are
+    identified, without a warning."""
+    names = FOUR + ("Yvv",)
+    gentle = rj.identify(cfd, ir.noisy(ir.zigzag(truth, amplitude_deg=3.0, switch_deg=3.0, duration=30.0), seed=3),
+                         names)
+    flagged = [w for w in gentle.warnings if "not identifiable" in w]
+    assert len(flagged) == 1 and "Yvv" in flagged[0], gentle.warnings
+    assert np.all(np.abs(gentle.value - _true(truth, names)) < 3 * gentle.std)
+    full = rj.identify(cfd, ir.noisy(ir.zigzag(truth, duration=30.0), seed=3), names)
+    assert full.converged and full.warnings == (), full.warnings
+    assert np.all(np.abs(full.value - _true(truth, names)) < 3 * full.std)
+    assert full.condition_number < gentle.condition_number
+    assert np.all(full.std / np.abs(full.value) < 0.05)
 
 
 def test_the_fitted_vehicle_holds_the_fitted_totals(noisy_fit, cfd):
@@ -125,28 +133,26 @@ def test_the_json_has_the_issues_keys(noisy_fit):
 
 
 def test_the_standard_errors_are_the_gauss_newton_covariance(clean_fit, truth, clean_run):
-    """The stated errors against an independent calculation: the sensitivities of the
+    """The stated errors against an independent calculation: the sensitivities S of the
     noiseless measurements (each divided by its channel's noise) to the four coefficients,
-    the current's two components and the run's initial state, by forward differences (step 1e-6) of
-    the scipy reference (rtol 1e-10) with the logged rudder played back; sqrt(diag((S^T S)^-1)) of the
-    four is what the fit's multiple shooting states per unit residual scale (its segments
-    are joined to 1/1000 of the noise: one trajectory)."""
+    the current's two components and the run's initial state, by forward differences of
+    the scipy reference (step 1e-5, relative for a coefficient; rtol 1e-12, so the
+    integration's error is 1e-6 of a difference) with the logged rudder played back.
+    sqrt(diag((S^T S)^-1)) of the four is what the fit states per unit residual scale. The
+    fit's segments are joined by a penalty (to 1/1000 of the noise), which widens its errors
+    by about 0.2 % here, and the differences err by about 0.03 %: 1 % is the margin."""
     chans = ("x", "y", "psi", "u", "v", "r")
     y0 = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
 
     def meas(p, current=(0.0, 0.0), start=y0):
-        run = ir.zigzag(p, current=current, rudder_deg=clean_run["rudder_deg"], y0=start, rtol=1e-10)
+        run = ir.zigzag(p, current=current, rudder_deg=clean_run["rudder_deg"], y0=start)
         return np.concatenate([run[c] / ir.NOISE[c] for c in chans])
 
+    h = 1e-5
     base = meas(truth)
-    cols = []
-    for k in FOUR:
-        h = 1e-6 * abs(truth[k])
-        cols.append((meas({**truth, k: truth[k] + h}) - base) / h)
-    for e in np.eye(2) * 1e-6:
-        cols.append((meas(truth, current=tuple(e)) - base) / 1e-6)
-    for e in np.eye(6) * 1e-6:
-        cols.append((meas(truth, start=y0 + e) - base) / 1e-6)
+    cols = [(meas({**truth, k: truth[k] * (1 + h)}) - base) / (h * truth[k]) for k in FOUR]
+    cols += [(meas(truth, current=tuple(e)) - base) / h for e in np.eye(2) * h]
+    cols += [(meas(truth, start=y0 + e) - base) / h for e in np.eye(6) * h]
     S = np.stack(cols, axis=1)
     expected = np.sqrt(np.diag(np.linalg.inv(S.T @ S)))[:4]
     np.testing.assert_allclose(clean_fit.std / float(clean_fit.noise_scale), expected, rtol=0.01)
@@ -287,6 +293,7 @@ def test_the_command_fits_a_csv_and_writes_a_loadable_vehicle(capsys, tmp_path, 
     np.testing.assert_allclose([float(getattr(fitted, k)) for k in FOUR], [d["coefficients"][k]["value"] for k in FOUR],
                                rtol=1e-12)
     assert strict_json((tmp_path / "fit" / "identification.json").read_text())["coefficients"] == d["coefficients"]
+    assert (tmp_path / "fit" / "fit.png").stat().st_size > 10_000 and "fit.png" in " ".join(d["figures"])
     rc, out, _ = run_cli(capsys, "analyse", "--vehicle", str(tmp_path / "fit" / "vehicle.toml"), "--json")
     assert rc == 0 and "x0_eigenvalues" in strict_json(out)
 

@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._current import Current, CurrentPath
+from .._current import CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._integrate._methods import kink_step_controller
@@ -37,7 +37,7 @@ from .._validate import (check_count, check_deflection, check_positive_scalar, c
 from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
 from ._data import Run, as_runs
 
-__all__ = ["Identification", "identify", "DEFAULT_NOISE", "CHANNELS"]
+__all__ = ["Identification", "identify", "prepare", "residuals", "DEFAULT_NOISE", "CHANNELS"]
 
 #: The measured channels, in the order of the residuals: position (m), heading (rad),
 #: body-frame velocity over ground (m/s), yaw rate (rad/s).
@@ -79,7 +79,11 @@ class Identification(Record):
     (`success`, `not_converged`, or the integration's); `warnings` sentences naming what
     the data do not determine, and what was repaired in them; `vehicle` the fitted
     `Vehicle` (its hull shares changed by the fitted changes of the totals, the rudder
-    kept); `states` (n_segments, 6) the segments' fitted initial states.
+    kept); `states` (n_segments, 6) the segments' fitted initial states; `times`
+    (n_segments, W), `measured` and `predicted` (n_segments, W, 6) and `logged`
+    (n_segments, W, 6) the samples of each segment (padded to one width W), the logged
+    and the fitted model's measurements in `CHANNELS` order, and where a sample is
+    logged (the figure of `remus-jax identify --out`).
     """
 
     fit: tuple = result_field(None, static=True)
@@ -103,6 +107,10 @@ class Identification(Record):
     warnings: tuple = result_field(None, static=True)
     vehicle: Vehicle = result_field(None)
     states: Any = result_field(None)
+    times: Any = result_field(None)
+    measured: Any = result_field(None)
+    predicted: Any = result_field(None)
+    logged: Any = result_field(None)
 
     @property
     def converged(self) -> bool:
@@ -261,12 +269,12 @@ def _current_of(setup: _Setup, current_xy):
     if current_xy is not None:
         c = jnp.stack([current_xy, current_xy], axis=-1)  # constant: two equal nodes
         return CurrentPath(t0=jnp.zeros((), c.dtype), dt=jnp.ones((), c.dtype), cx=c[0], cy=c[1])
-    from .._current import as_current
-
     return as_current(setup.current)
 
 
-def _residuals(zvec, args):
+def residuals(zvec, args):
+    """The weighted residuals (measurements, then continuity) at the scaled parameters
+    `zvec` (zero: the start) of the problem `args = (setup, data)` (`prepare`)."""
     setup, data = args
     coeffs, current_xy, bias, dz = _unpack(zvec, setup, data)
     current = _current_of(setup, current_xy)
@@ -286,12 +294,12 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     n_int = len(setup.fit) + 2 * setup.fit_current + setup.fit_bias
     z0 = jnp.zeros(n_int + 6 * n_seg, data.s0.dtype)
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
-    sol = optx.least_squares(_residuals, solver, z0, args=(setup, data), max_steps=max_iterations, throw=False,
+    sol = optx.least_squares(residuals, solver, z0, args=(setup, data), max_steps=max_iterations, throw=False,
                              options=dict(jac="fwd"))
     z = sol.value
     args = (setup, data)
-    res = _residuals(z, args)
-    jac = jax.jacfwd(_residuals)(z, args)
+    res = residuals(z, args)
+    jac = jax.jacfwd(residuals)(z, args)
     coeffs, current_xy, bias, dz = _unpack(z, setup, data)
     current = _current_of(setup, current_xy)
     states = data.s0 + data.state_noise * dz
@@ -321,7 +329,7 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     worst = jnp.max(jnp.where(integration != Status.success, integration, 0))
     status = jnp.where(worst != 0, worst, jnp.where(ok, Status.success, Status.not_converged)).astype(jnp.int32)
     return dict(z=z, coeffs=coeffs, current=current_xy, bias=bias, states=states, cov=cov * s2, s2=s2,
-                singular=reduced_sv, vectors=vec, rms=rms, n_meas=n_meas, status=status,
+                singular=reduced_sv, vectors=vec, rms=rms, n_meas=n_meas, status=status, predicted=pred,
                 iterations=sol.stats["num_steps"])
 
 
@@ -359,6 +367,18 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     values and condition number, residual RMS per channel, warnings, status, the fitted
     vehicle.
     """
+    tol = check_positive_scalar("tol", tol)
+    max_iterations = check_count("max_iterations", max_iterations)
+    setup, data, runs = prepare(vehicle, runs, fit, current=current, heading_bias=heading_bias, noise=noise,
+                                segment=segment, speed=speed, thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps)
+    out = jax.device_get(_fit(setup, data, max_iterations, tol))
+    return _result(setup, data, out, runs)
+
+
+def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
+            max_steps) -> tuple[_Setup, _Problem, list[Run]]:
+    """`identify`'s arguments checked and its problem built: the static setup, the
+    segments' data and the runs (the arguments as `identify` takes them)."""
     check_single(vehicle, "identify")
     if vehicle.six_dof:
         raise ParameterError("vehicle", "identify fits the 3-DOF model: give a 3-DOF vehicle (preset(name))")
@@ -373,8 +393,6 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     sigma = _check_noise(noise)
     segment = check_positive_scalar("segment", segment, "must be a number > 0 (s)")
     check_tolerances(rtol, atol)
-    tol = check_positive_scalar("tol", tol)
-    max_iterations = check_count("max_iterations", max_iterations)
     max_steps = check_count("max_steps", max_steps)
     if speed is not None and thrust is not None:
         raise ParameterError("thrust, speed", "give at most one of the two")
@@ -382,7 +400,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
         check_deflection(run.rudder, vehicle, "rudder_deg")
     model = compile_checked(vehicle, thrust, speed=speed) if (speed, thrust) != (None, None) else \
         compile_checked(vehicle, speed=DEFAULT_SPEED)
-    data, n_seg = _problem(runs, sigma, segment, float(model.U0) if current is True else None)
+    data = _problem(runs, sigma, segment, float(model.U0) if current is True else None)
     n_int = len(names) + 2 * (current is True) + heading_bias
     n_meas = int(np.sum(np.asarray(data.w) > 0))
     if n_meas <= n_int + 6 * len(runs):
@@ -391,8 +409,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     setup = _Setup(vehicle=vehicle, thrust=model.thrust, current=fixed_current, fit=names,
                    fit_current=current is True, fit_bias=bool(heading_bias), rtol=float(rtol), atol=float(atol),
                    max_steps=max_steps)
-    out = jax.device_get(_fit(setup, data, max_iterations, tol))
-    return _result(setup, out, runs, n_seg)
+    return setup, data, runs
 
 
 def _check_fit(fit) -> tuple:
@@ -426,7 +443,7 @@ def _check_noise(noise) -> dict:
     return sigma
 
 
-def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) -> tuple[_Problem, int]:
+def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) -> _Problem:
     """The runs cut into segments of about `segment` seconds, padded to one width; with
     `speed` (U0, m/s) a fitted current's start estimated from the runs (`_current_start`),
     else calm water."""
@@ -473,7 +490,7 @@ def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) 
     state_noise = np.array([sigma[c] for c in _STATE_CHANNELS])
     as_j = lambda a: jnp.asarray(a)  # noqa: E731
     return _Problem(ts=as_j(ts), rudder=as_j(dr), z=as_j(zz), w=as_j(ww), end=jnp.asarray(end), joined=as_j(joined),
-                    s0=as_j(s0s), state_noise=as_j(state_noise), current0=as_j(c0)), K
+                    s0=as_j(s0s), state_noise=as_j(state_noise), current0=as_j(c0))
 
 
 def _ground_velocity(run: Run):
@@ -514,7 +531,7 @@ def _start_states(run: Run, current) -> np.ndarray:
     return np.stack([u - uc, v - vc, r, run.x, run.y, run.psi], axis=-1)
 
 
-def _result(setup: _Setup, out: dict, runs: list[Run], n_seg: int) -> Identification:
+def _result(setup: _Setup, data: _Problem, out: dict, runs: list[Run]) -> Identification:
     names = setup.fit
     params = list(names) + (["current_x", "current_y"] if setup.fit_current else []) + \
         (["heading_bias"] if setup.fit_bias else [])
@@ -543,28 +560,29 @@ def _result(setup: _Setup, out: dict, runs: list[Run], n_seg: int) -> Identifica
         parameters=tuple(params), correlation=corr, singular_values=sv,
         condition_number=np.asarray(sv[0] / sv[-1]), residual_rms=np.asarray(out["rms"]),
         noise_scale=np.asarray(np.sqrt(out["s2"])), n_measurements=np.asarray(out["n_meas"]),
-        n_segments=np.asarray(n_seg), iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
-        warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]),
+        n_segments=np.asarray(data.s0.shape[0]), iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
+        warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]), times=np.asarray(data.ts),
+        measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]), logged=np.asarray(data.w) > 0,
     )
 
 
 def _warnings(params, sd_scaled, sv, vectors, noise_scale) -> list[str]:
-    """Sentences naming what the data do not determine: a parameter whose scaled standard
-    error exceeds `IDENTIFIABLE`, and the least determined combination where it does."""
-    out = []
+    """Sentences naming what the data do not determine: the least determined combination
+    of the scaled parameters where its standard error exceeds `IDENTIFIABLE` (the
+    parameters that make it up), and each other parameter whose own does."""
+    out, named = [], set()
     worst = noise_scale / sv[-1] if sv[-1] > 0 else math.inf
     if worst > IDENTIFIABLE:
         v = vectors[:, -1]
         v = v / v[np.argmax(np.abs(v))]
         parts = [(p, c) for p, c in zip(params, v) if abs(c) >= 0.2]
+        named = {p for p, _ in parts}
         combo = " ".join(f"{'+' if c > 0 else '-'} {abs(c):.2g} {p}" for p, c in parts).lstrip("+ ")
-        who = " and ".join(p for p, _ in parts)
-        out.append(f"not identifiable from these data: {who} (the combination {combo}, scaled, has a standard "
-                   f"error of {_percent(worst)}); fit fewer of them, or add a run that excites them (another "
-                   "manoeuvre, a larger rudder)")
-    for p, s in zip(params, sd_scaled):
-        if s * 1.0 > IDENTIFIABLE and (not out or p not in out[0].split("(")[0]):
-            out.append(f"{p} is poorly determined: standard error {_percent(s)} of its scale")
+        out.append(f"not identifiable from these data: {' and '.join(p for p, _ in parts)} (the combination "
+                   f"{combo}, scaled, has a standard error of {_percent(worst)}); fit fewer of them, or add a run "
+                   "that excites them (another manoeuvre, a larger rudder)")
+    out += [f"{p} is poorly determined: standard error {_percent(s)} of its scale"
+            for p, s in zip(params, sd_scaled) if s > IDENTIFIABLE and p not in named]
     return out
 
 

@@ -11,7 +11,7 @@ from . import _common
 #: The channels `--noise` sets (the library's `CHANNELS`, checked again there).
 NOISE_KEYS = ("x", "y", "psi", "u", "v", "r")
 #: What --out writes.
-OUTPUTS = ("vehicle.toml", "identification.json")
+OUTPUTS = ("vehicle.toml", "identification.json", "fit.png")
 #: The library's names of the fields, as this command's flags.
 FIELD_FLAGS = {"fit": "--fit", "noise": "--noise", "segment": "--segment", "runs": "RUN"}
 
@@ -64,7 +64,8 @@ def add_parser(subparsers) -> None:
                    help="length of a shooting segment (s, > 0). Default 10.")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write vehicle.toml (the fitted vehicle, totals basis: loadable by "
-                   "--vehicle) and identification.json into this folder")
+                   "--vehicle), identification.json and the figure fit.png (and .svg: the logged track, heading and "
+                   "yaw rate against the fitted model's) into this folder")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(run=run)
 
@@ -76,8 +77,6 @@ def run(args) -> int:
 
     vehicle, label = _common.base_vehicle(args)
     runs = [rj.read_run(path) for path in args.runs]
-    _common.progress(f"fitting {', '.join(args.fit)}{' and a current' if args.current else ''} to "
-                     f"{len(runs)} run(s)")
     result = rj.identify(vehicle, runs, args.fit, current=args.current, heading_bias=args.heading_bias,
                          noise=args.noise, segment=args.segment, speed=args.speed, thrust=args.thrust)
     out = _common.identity(args, label)
@@ -86,8 +85,12 @@ def run(args) -> int:
     if folder is not None:
         toml = folder / "vehicle.toml"
         toml.write_text(result.vehicle.to_toml(name=f"identified from {', '.join(args.runs)} (start: {label})"))
-        (folder / "identification.json").write_text(_common.json_text(out) + "\n")
+        captions: dict = {}
+        figures = _common.save_figure(figure(result), folder / "fit", "the logged track, heading and yaw rate "
+                                      "(dots) against the fitted model's, segment by segment (lines)", captions)
         out["files"] = [str(toml), str(folder / "identification.json")]
+        out["figures"], out["captions"] = figures, captions
+        (folder / "identification.json").write_text(_common.json_text(out) + "\n")
     if args.json:
         _common.emit_json(out)
     else:
@@ -113,4 +116,34 @@ def format_table(d: dict) -> str:
               f"status           {d['status']} after {d['iterations']} iterations"]
     lines += [f"warning: {w}" for w in d["warnings"]]
     lines += [f"wrote {f}" for f in d.get("files", [])]
+    lines += _common.figure_lines(d)
     return "\n".join(lines)
+
+
+def figure(result):
+    """The logged track, heading and yaw rate (dots) against the fitted model's (a line
+    per segment)."""
+    import math
+
+    import numpy as np
+
+    from remus_jax.plotting import _plt
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    t, z, p, ok = result.times, result.measured, result.predicted, result.logged
+    for k in range(t.shape[0]):
+        m = ok[k, :, 0]
+        axes[0].plot(z[k, m, 1], z[k, m, 0], ".", color="0.6", ms=2)
+        axes[0].plot(p[k, m, 1], p[k, m, 0], "-", color="C0", lw=1)
+        for ax, i, scale in ((axes[1], 2, math.degrees(1)), (axes[2], 5, math.degrees(1))):
+            mi = ok[k, :, i]
+            ax.plot(t[k, mi], scale * z[k, mi, i], ".", color="0.6", ms=2)
+            ax.plot(t[k, mi], scale * p[k, mi, i], "-", color="C0", lw=1)
+    axes[0].set(xlabel="y (m)", ylabel="x (m)", title="track", aspect="equal")
+    axes[1].set(xlabel="t (s)", ylabel="psi (deg)", title="heading")
+    axes[2].set(xlabel="t (s)", ylabel="r (deg/s)", title="yaw rate")
+    if not np.any(ok[..., 5]):
+        axes[2].set_title("yaw rate (not logged)")
+    fig.tight_layout()
+    return fig
