@@ -286,6 +286,24 @@ def residuals(zvec, args):
     return jnp.concatenate([meas.reshape(-1), gap.reshape(-1)])
 
 
+def _with_jacobian(args):
+    """`residuals` of the problem `args` as the solver's function `fn(z, _)`, whose JVP
+    materialises the Jacobian once (`jax.jacfwd`: the tangents of every parameter through
+    one integration) and applies it: the solver's linearisation then costs one Jacobian,
+    not an integration per product with it."""
+
+    @jax.custom_jvp
+    def f(z):
+        return residuals(z, args)
+
+    @f.defjvp
+    def f_jvp(primals, tangents):
+        (z,), (dz,) = primals, tangents
+        return residuals(z, args), jax.jacfwd(residuals)(z, args) @ dz
+
+    return lambda z, _: f(z)
+
+
 @eqx.filter_jit
 def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     """The fit's compiled core: Levenberg-Marquardt from zero steps, then the Jacobian at
@@ -293,11 +311,11 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     n_seg = data.s0.shape[0]
     n_int = len(setup.fit) + 2 * setup.fit_current + setup.fit_bias
     z0 = jnp.zeros(n_int + 6 * n_seg, data.s0.dtype)
+    args = (setup, data)
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
-    sol = optx.least_squares(residuals, solver, z0, args=(setup, data), max_steps=max_iterations, throw=False,
+    sol = optx.least_squares(_with_jacobian(args), solver, z0, max_steps=max_iterations, throw=False,
                              options=dict(jac="fwd"))
     z = sol.value
-    args = (setup, data)
     res = residuals(z, args)
     jac = jax.jacfwd(residuals)(z, args)
     coeffs, current_xy, bias, dz = _unpack(z, setup, data)
