@@ -87,6 +87,21 @@ def test_an_unknown_current_is_recovered(cfd, truth):
     assert abs(c["direction_deg"] - 60.0) < 3 * c["direction_std_deg"] + 1e-9
 
 
+def test_a_heading_bias_is_recovered(cfd, truth, clean_run):
+    """A compass offset of 0.5 deg on the logged heading: the track (and the DVL's body
+    velocities) say where the vehicle points, so the offset is separated from the heading."""
+    run = ir.noisy(clean_run, seed=4)
+    run["psi"] = run["psi"] + math.radians(0.5)
+    fit = rj.identify(cfd, run, FOUR, heading_bias=True)
+    assert fit.converged
+    bias = float(fit.heading_bias)
+    assert abs(bias - math.radians(0.5)) < 3 * float(fit.heading_bias_std), (bias, fit.heading_bias_std)
+    assert float(fit.heading_bias_std) < math.radians(0.1)
+    assert np.all(np.abs(fit.value - _true(truth, FOUR)) < 3 * fit.std)
+    d = fit.to_dict()
+    assert d["heading_bias_deg"] == pytest.approx(math.degrees(bias)) and "current" not in d
+
+
 def test_the_ill_posed_case_is_flagged(cfd, truth):
     """Yv|v| with the four from a gentle zig-zag (3 deg, switched at +-3 deg, 30 s): the
     sway velocity stays small, v|v| hardly acts, and the five are not separable; the fit
