@@ -2,6 +2,9 @@
 (docs/sixdof.md, "Depth control"): the JSON against `sixdof.montecarlo6`, the text line, and
 the refusals (one line naming the flag)."""
 
+import re
+from pathlib import Path
+
 import pytest
 
 import remus_jax as rj
@@ -28,8 +31,34 @@ def test_montecarlo_dof6_json_is_the_librarys_run(capsys):
     assert d["summary"]["n_success"] == 8
     assert d["summary"]["depth_error_rms"]["mean"] == pytest.approx(mc.summary()["depth_error_rms"]["mean"],
                                                                     rel=1e-12)
+    assert_documented_keys(d)
     rc, text, _ = run(capsys, *ARGV)
     assert rc == 0 and text.startswith("6-DOF depth keeping: 8 samples (0 failed) over 40 s")
+
+
+USAGE = Path(__file__).resolve().parents[1] / "docs" / "usage.md"
+
+
+def documented_keys() -> dict:
+    """The keys docs/usage.md lists for `montecarlo --dof 6 --json`: {"top": set, "summary":
+    set, "runs": set}, each the backticked names of its sentence."""
+    text = USAGE.read_text()
+    start = text.index("`montecarlo --dof 6 --json` prints")
+    paragraph = text[start:text.index("\n\n", start)]
+    parts = re.split(r"Top-level keys:|Keys of `summary`|Keys of `runs`", paragraph)
+    assert len(parts) == 4, "docs/usage.md: the --dof 6 paragraph names its three key lists"
+    names = [set(re.findall(r"`([a-z_0-9]+)`", part)) for part in parts[1:]]
+    return {"top": names[0], "summary": names[1] - {"mean", "std", "p95", "max"}, "runs": names[2]}
+
+
+def assert_documented_keys(d: dict, optional=()):
+    """The JSON's keys are those docs/usage.md lists (less the `optional` ones this run has not)."""
+    doc = documented_keys()
+    assert set(d) == doc["top"] - set(optional)
+    assert set(d["summary"]) == doc["summary"]
+    for stats in (v for v in d["summary"].values() if isinstance(v, dict)):
+        assert set(stats) == {"mean", "std", "p95", "max"}
+    assert set(d["runs"]) == doc["runs"]
 
 
 @pytest.mark.parametrize("extra, needle", [
