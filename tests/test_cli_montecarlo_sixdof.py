@@ -31,7 +31,7 @@ def test_montecarlo_dof6_json_is_the_librarys_run(capsys):
     assert d["summary"]["n_success"] == 8
     assert d["summary"]["depth_error_rms"]["mean"] == pytest.approx(mc.summary()["depth_error_rms"]["mean"],
                                                                     rel=1e-12)
-    assert_documented_keys(d)
+    assert_documented_keys(d, optional=("lookahead", "los_ki"))
     rc, text, _ = run(capsys, *ARGV)
     assert rc == 0 and text.startswith("6-DOF depth keeping: 8 samples (0 failed) over 40 s")
 
@@ -61,19 +61,48 @@ def assert_documented_keys(d: dict, optional=()):
     assert set(d["runs"]) == doc["runs"]
 
 
+def test_montecarlo_dof6_los_follows_the_x_axis_at_the_set_depth(capsys):
+    # --autopilot los: the 3-DOF path (the earth x axis) at --depth, its --lookahead and --los-ki.
+    argv = [*ARGV, "--depth", "2", "--lookahead", "8", "--los-ki", "0.3"]
+    argv[argv.index("heading")] = "los"
+    rc, out, _ = run(capsys, *argv, "--json")
+    assert rc == 0
+    d = strict_json(out)
+    assert (d["autopilot"], d["depth"], d["lookahead"], d["los_ki"]) == ("los", 2.0, 8.0, 0.3)
+    assert_documented_keys(d)
+    v = rj.preset("cfd", dof=6)
+    pilot = s6.DepthAutopilot.from_trim(s6.trim(v, 1.5))
+    path = s6.LineOfSight3D.from_waypoints((0.0, 0.0, 2.0), (100.0, 0.0, 2.0), lookahead=8.0, ki=0.3,
+                                           heading=rj.HeadingAutopilot(), autopilot=pilot)
+    mc = s6.montecarlo6(v, 8, current_speed=rj.Rayleigh(0.3), seed=3, duration=40.0, settle=20.0, autopilot=path)
+    want = mc.to_dict()
+    for key in ("depth_error_rms", "depth_error_max", "final_depth_error", "cross_track_rms", "final_pitch_deg"):
+        assert d["runs"][key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), key
+    # The line of sight holds the track the heading autopilot lets the current carry it off.
+    rc, out, _ = run(capsys, *ARGV, "--depth", "2", "--json")
+    held = strict_json(out)
+    assert d["summary"]["cross_track_rms"]["mean"] < held["summary"]["cross_track_rms"]["mean"]
+    rc, text, _ = run(capsys, *argv)
+    assert rc == 0 and "line of sight along the x axis" in text
+
+
 @pytest.mark.parametrize("extra, needle", [
-    (("--autopilot", "los"), "--autopilot"),
+    (("--lookahead", "8"), "--lookahead"),
     (("--out", "somewhere"), "--out"),
     (("--area-scale", "2"), "--area-scale"),
 ])
 def test_montecarlo_dof6_refusals(capsys, extra, needle):
     argv = list(ARGV)
-    if extra[0] == "--autopilot":
-        argv[argv.index("heading")] = extra[1]
-    else:
-        argv += list(extra)
+    argv += list(extra)
     rc, _, err = run(capsys, *argv)
     assert_one_line_error(rc, err, needle)
+
+
+def test_montecarlo_dof6_needs_an_autopilot(capsys):
+    argv = list(ARGV)
+    del argv[argv.index("--autopilot"):argv.index("--autopilot") + 2]
+    rc, _, err = run(capsys, *argv)
+    assert_one_line_error(rc, err, "--autopilot: --dof 6 needs --autopilot heading or los")
 
 
 def test_the_6dof_flags_need_dof_6(capsys):

@@ -692,8 +692,9 @@ class MonteCarlo6(_Outcome):
 
 
 def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_direction=None, current_vertical=None,
-                seed: int = 0, depth=0.0, duration=60.0, settle=30.0, autopilot: DepthAutopilot | None = None,
-                thrust=None, speed=None, ts=None, method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
+                seed: int = 0, depth=0.0, duration=60.0, settle=30.0,
+                autopilot: DepthAutopilot | LineOfSight3D | None = None, thrust=None, speed=None, ts=None,
+                method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
     """Closed-loop depth keeping in random 3-D currents (docs/sixdof.md, "Depth control"):
     n runs from the level trim under a `DepthAutopilot` (set depth `depth`, heading 0), each
     in a steady `Current3D` drawn from the distributions, in one batch of
@@ -704,8 +705,11 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     `Uniform(0, 360)`) and `current_vertical` (degrees below the horizontal, within +-90;
     default `Uniform(-10, 10)`) the current's `remus_jax.Distribution`s or fixed numbers;
     `seed` (an integer) the draws' seed; `depth` (m) the set depth; `duration` (s, > 0);
-    `settle` (s, >= 0) the time after which `depth_error_max` is taken; `autopilot`
-    (default `DepthAutopilot.from_trim`; its depth is replaced by `depth`); `thrust`,
+    `settle` (s, >= 0) the time after which `depth_error_max` is taken; `autopilot` a
+    `DepthAutopilot` (default `DepthAutopilot.from_trim`; its depth is replaced by `depth`)
+    or a `LineOfSight3D`, whose path is followed: the depth error is then its
+    vertical-track error and the cross-track error its path's (`depth` is the path's: leave
+    it at 0); `thrust`,
     `speed` the vehicle's (as `trim`); `ts`, `method` as `simulate_closed_loop6`.
 
     **Returns:** a `MonteCarlo6` of n runs.
@@ -731,9 +735,14 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
         raise ParameterError("current_vertical", "must draw angles within +-90 degrees", vertical.to_text())
     if autopilot is None:
         autopilot = DepthAutopilot.from_trim(trim(vehicle, speed, thrust=thrust))
+    elif isinstance(autopilot, LineOfSight3D):
+        if depth != 0.0:
+            raise ParameterError("depth", "is the path's with a LineOfSight3D autopilot: leave it at 0", depth)
     elif not isinstance(autopilot, DepthAutopilot):
-        raise ParameterError("autopilot", "must be a remus_jax.sixdof.DepthAutopilot", type(autopilot).__name__)
-    pilot = eqx.tree_at(lambda p: p.depth, autopilot, float_array(np.full(n, depth)))
+        raise ParameterError("autopilot", "must be a remus_jax.sixdof.DepthAutopilot or LineOfSight3D",
+                             type(autopilot).__name__)
+    pilot = (autopilot if isinstance(autopilot, LineOfSight3D) else
+             eqx.tree_at(lambda p: p.depth, autopilot, float_array(np.full(n, depth))))
     sim = simulate_closed_loop6(vehicle, pilot, duration, thrust=thrust, speed=speed,
                                 current=Current3D(speed=cs, direction=cd, vertical_angle=ca), ts=ts, method=method)
     late = sim.ts[0] >= settle

@@ -103,10 +103,11 @@ def add_parser(subparsers) -> None:
                      help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
                      "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
                      "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
-                     "the stern planes) with --autopilot heading on the rudder (needed), in one batch; --json prints "
-                     "'summary' (the depth-error statistics) and 'runs' (per sample). --out, --area-scale, "
-                     "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, --devices and "
-                     "--distributed are 3-DOF options. Default 3.")
+                     "the stern planes) with --autopilot heading on the rudder, or --autopilot los (a 3-D line of sight "
+                     "along the earth x axis at --depth, with --lookahead and --los-ki; one of them needed), in one "
+                     "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample). --out, "
+                     "--area-scale, --arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
+                     "--devices and --distributed are 3-DOF options. Default 3.")
     six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
     six.add_argument("--current-vertical-dist", default=None, metavar="DIST",
                      help="with --dof 6: the current's angle below the horizontal (degrees, positive flowing down, "
@@ -291,13 +292,14 @@ def _controller(args):
 _THREE_DOF_ONLY = (("--out", "out", None), ("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
                    ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
-                   ("--devices", "devices", None), ("--distributed", "distributed", False),
-                   ("--lookahead", "lookahead", None), ("--los-ki", "los_ki", None))
+                   ("--devices", "devices", None), ("--distributed", "distributed", False))
 
 
 def run6(args) -> int:
     """`--dof 6`: `sixdof.montecarlo6` for the 6-DOF vehicle under the depth autopilot and the
-    heading autopilot of --kp, --ki, --kd; its summary and runs (docs/sixdof.md, "Depth control")."""
+    heading autopilot of --kp, --ki, --kd (`--autopilot heading`), or a `sixdof.LineOfSight3D`
+    along the earth x axis at the set depth (`--autopilot los`: the 3-DOF path and its
+    --lookahead, --los-ki); its summary and runs (docs/sixdof.md, "Depth control")."""
     import time
 
     from remus_jax import ParameterError
@@ -305,10 +307,10 @@ def run6(args) -> int:
     for flag, name, default in _THREE_DOF_ONLY:
         if getattr(args, name) != default:
             raise ParameterError(flag, "is not an option of --dof 6 (a 3-DOF Monte Carlo option)", getattr(args, name))
-    if args.autopilot != "heading":
-        raise ParameterError("--autopilot", "--dof 6 needs --autopilot heading (the depth autopilot on the stern "
-                            "planes, the heading autopilot on the rudder)", args.autopilot)
-    from remus_jax import HeadingAutopilot, sixdof
+    if args.autopilot is None:
+        raise ParameterError("--autopilot", "--dof 6 needs --autopilot heading or los (the depth autopilot on the "
+                             "stern planes, the heading autopilot or line of sight on the rudder)")
+    from remus_jax import sixdof
     from remus_jax.cli._distributions import parse_distribution
 
     from .analyse import vehicle6
@@ -321,20 +323,26 @@ def run6(args) -> int:
         ("current_speed", args.current_speed_dist, "speed"), ("current_direction", args.current_direction_dist,
                                                                "direction"),
         ("current_vertical", args.current_vertical_dist or VERTICAL_DIST, "direction"))}
-    gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k) is not None}
+    horizontal = _controller(args)  # the heading autopilot, or the line of sight along the earth x axis
+    los = args.autopilot == "los"
+    depth = args.depth or 0.0
     tr = sixdof.trim(v, speed, thrust=args.thrust)
-    pilot = sixdof.DepthAutopilot.from_trim(tr, heading=HeadingAutopilot(**gains))
+    pilot = sixdof.DepthAutopilot.from_trim(tr, heading=horizontal.autopilot if los else horizontal)
+    if los:  # the 3-DOF path (the earth x axis) at the set depth
+        pilot = sixdof.LineOfSight3D(horizontal=horizontal, z0=depth, gamma=0.0, autopilot=pilot)
     start = time.perf_counter()
     _common.progress(f"{args.samples} samples of the 6-DOF closed loop: compiling, then integrating")
-    mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=args.depth or 0.0,
+    mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=0.0 if los else depth,
                             duration=args.horizon, settle=0.5 * args.horizon, autopilot=pilot, thrust=args.thrust,
                             speed=speed)
     out = _common.identity(args, label)
     out.update(dof=6, neutral=args.neutral, samples=args.samples, seed=args.seed,
                current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
                current_vertical_dist=args.current_vertical_dist or VERTICAL_DIST, horizon=args.horizon,
-               depth=args.depth or 0.0, autopilot=args.autopilot, summary=mc.summary(), runs=mc.to_dict(),
-               wall_s=time.perf_counter() - start)
+               depth=depth, autopilot=args.autopilot)
+    if los:
+        out.update(lookahead=float(horizontal.lookahead), los_ki=float(horizontal.ki))
+    out.update(summary=mc.summary(), runs=mc.to_dict(), wall_s=time.perf_counter() - start)
     if args.json:
         _common.emit_json(out)
     else:
@@ -346,7 +354,9 @@ def run6(args) -> int:
                      f"{num(s['depth_error_rms'], 'p95', '.4f')} m); largest after {0.5 * args.horizon:g} s "
                      f"{num(s['depth_error_max'], 'max', '.2e')} m; final |error| at most "
                      f"{num(s['final_depth_error'], 'max', '.2e')} m; cross-track RMS "
-                     f"{num(s['cross_track_rms'], 'mean', '.2f')} m (a heading autopilot holds the heading)")
+                     f"{num(s['cross_track_rms'], 'mean', '.2f')} m ("
+                     + ("line of sight along the x axis at the set depth)" if los else
+                        "a heading autopilot holds the heading)"))
     return 0
 
 
