@@ -5,11 +5,13 @@ the refusals (one line naming the flag)."""
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import remus_jax as rj
 from helpers import assert_one_line_error, run_cli as run
 from helpers import strict_json
+from remus_jax import plotting
 from remus_jax import sixdof as s6
 
 ARGV = ("montecarlo", "--preset", "cfd", "--dof", "6", "--autopilot", "heading", "--samples", "8", "--horizon", "40",
@@ -31,7 +33,7 @@ def test_montecarlo_dof6_json_is_the_librarys_run(capsys):
     assert d["summary"]["n_success"] == 8
     assert d["summary"]["depth_error_rms"]["mean"] == pytest.approx(mc.summary()["depth_error_rms"]["mean"],
                                                                     rel=1e-12)
-    assert_documented_keys(d, optional=("lookahead", "los_ki"))
+    assert_documented_keys(d, optional=("lookahead", "los_ki", "figures", "captions"))
     rc, text, _ = run(capsys, *ARGV)
     assert rc == 0 and text.startswith("6-DOF depth keeping: 8 samples (0 failed) over 40 s")
 
@@ -43,7 +45,7 @@ def documented_keys() -> dict:
     """The keys docs/usage.md lists for `montecarlo --dof 6 --json`: {"top": set, "summary":
     set, "runs": set}, each the backticked names of its sentence."""
     text = USAGE.read_text()
-    start = text.index("`montecarlo --dof 6 --json` prints")
+    start = text.index("`montecarlo --dof 6 --json` (and")
     paragraph = text[start:text.index("\n\n", start)]
     parts = re.split(r"Top-level keys:|Keys of `summary`|Keys of `runs`", paragraph)
     assert len(parts) == 4, "docs/usage.md: the --dof 6 paragraph names its three key lists"
@@ -61,21 +63,39 @@ def assert_documented_keys(d: dict, optional=()):
     assert set(d["runs"]) == doc["runs"]
 
 
-def test_montecarlo_dof6_los_follows_the_x_axis_at_the_set_depth(capsys):
+def test_montecarlo_dof6_los_follows_the_x_axis_at_the_set_depth(capsys, tmp_path):
     # --autopilot los: the 3-DOF path (the earth x axis) at --depth, its --lookahead and --los-ki.
     argv = [*ARGV, "--depth", "2", "--lookahead", "8", "--los-ki", "0.3"]
     argv[argv.index("heading")] = "los"
-    rc, out, _ = run(capsys, *argv, "--json")
+    rc, out, _ = run(capsys, *argv, "--json", "--out", str(tmp_path / "mc"))
     assert rc == 0
     d = strict_json(out)
     assert (d["autopilot"], d["depth"], d["lookahead"], d["los_ki"]) == ("los", 2.0, 8.0, 0.3)
     assert_documented_keys(d)
+    # --out: summary.json is what --json prints; the two figures of the first runs.
+    assert strict_json((tmp_path / "mc" / "summary.json").read_text()) == d
+    assert set(d["captions"]) == {"tracks", "depth_keeping"}
+    for name in ("tracks.png", "depth_keeping.png"):
+        assert (tmp_path / "mc" / name).stat().st_size > 10_000
     v = rj.preset("cfd", dof=6)
     pilot = s6.DepthAutopilot.from_trim(s6.trim(v, 1.5))
     path = s6.LineOfSight3D.from_waypoints((0.0, 0.0, 2.0), (100.0, 0.0, 2.0), lookahead=8.0, ki=0.3,
                                            heading=rj.HeadingAutopilot(), autopilot=pilot)
-    mc = s6.montecarlo6(v, 8, current_speed=rj.Rayleigh(0.3), seed=3, duration=40.0, settle=20.0, autopilot=path)
+    mc = s6.montecarlo6(v, 8, current_speed=rj.Rayleigh(0.3), seed=3, duration=40.0, settle=20.0, autopilot=path,
+                        keep_tracks=3)
     want = mc.to_dict()
+    # The kept histories are the first runs': their sampled depth errors against the
+    # integrated squares (trapezoid over 201 save times: a quadrature error well below 2 %)
+    # and their final pitch; an item has none, and the figure refuses a result without them.
+    k = mc.tracks
+    assert k.states.shape == (3, 201, 12) and len(mc[0:2].current_speed) == 2 and mc[0].tracks is None
+    quad = np.trapezoid(k.depth_error**2, k.ts, axis=1)
+    assert np.sqrt(quad / 40.0) == pytest.approx(mc.depth_error_rms[:3], rel=2e-2)
+    assert k.states[:, -1, 10] == pytest.approx(mc.final_pitch[:3], rel=1e-12)
+    with pytest.raises(rj.ParameterError, match="kept tracks"):
+        plotting.plot_depth_keeping(mc[0])
+    with pytest.raises(rj.ParameterError, match="keep_tracks: must be between 0 and n"):
+        s6.montecarlo6(v, 2, keep_tracks=3)
     for key in ("depth_error_rms", "depth_error_max", "final_depth_error", "cross_track_rms", "final_pitch_deg"):
         assert d["runs"][key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), key
     # The line of sight holds the track the heading autopilot lets the current carry it off.
@@ -88,7 +108,6 @@ def test_montecarlo_dof6_los_follows_the_x_axis_at_the_set_depth(capsys):
 
 @pytest.mark.parametrize("extra, needle", [
     (("--lookahead", "8"), "--lookahead"),
-    (("--out", "somewhere"), "--out"),
     (("--area-scale", "2"), "--area-scale"),
 ])
 def test_montecarlo_dof6_refusals(capsys, extra, needle):

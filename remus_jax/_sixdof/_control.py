@@ -22,6 +22,7 @@ cross-track error squared, m^2). Both fin pairs move by the package's one actuat
 from __future__ import annotations
 
 import abc
+import dataclasses
 import math
 from typing import Any
 
@@ -662,8 +663,10 @@ class MonteCarlo6(_Outcome):
     `settle` s; `final_depth_error` (m) e_z at the end; `cross_track_rms` (m) the root mean
     square cross-track error from the line through the start along the set heading;
     `final_pitch` (rad) the pitch at the end (what the vertical current and W - B ask for);
-    `status` a `remus_jax.Status` code per run. `to_dict()` writes every field; `summary()`
-    the statistics of the runs that succeeded.
+    `status` a `remus_jax.Status` code per run; `tracks` the `ClosedLoop6` of the first
+    `keep_tracks` runs (their saved histories; None when none were kept). `to_dict()`
+    writes every field but `tracks`; `summary()` the statistics of the runs that succeeded;
+    an item `mc[i]` holds no tracks.
     """
 
     current_speed: Any
@@ -675,6 +678,11 @@ class MonteCarlo6(_Outcome):
     cross_track_rms: Any
     final_pitch: Any = result_field(("final_pitch_deg", "deg"))
     status: Any = result_field(status=True)
+    tracks: ClosedLoop6 | None = result_field(None, default=None)
+
+    def __getitem__(self, index):
+        # (the kept tracks are of the first runs only: not indexed with the runs)
+        return super(MonteCarlo6, dataclasses.replace(self, tracks=None)).__getitem__(index)
 
     def summary(self) -> dict:
         """Per statistic of the successful runs (`depth_error_rms`, `depth_error_max`,
@@ -694,7 +702,7 @@ class MonteCarlo6(_Outcome):
 def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_direction=None, current_vertical=None,
                 seed: int = 0, depth=0.0, duration=60.0, settle=30.0,
                 autopilot: DepthAutopilot | LineOfSight3D | None = None, thrust=None, speed=None, ts=None,
-                method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
+                keep_tracks: int = 0, method: AbstractBatchMethod | str | None = None) -> MonteCarlo6:
     """Closed-loop depth keeping in random 3-D currents (docs/sixdof.md, "Depth control"):
     n runs from the level trim under a `DepthAutopilot` (set depth `depth`, heading 0), each
     in a steady `Current3D` drawn from the distributions, in one batch of
@@ -710,7 +718,9 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     or a `LineOfSight3D`, whose path is followed: the depth error is then its
     vertical-track error and the cross-track error its path's (`depth` is the path's: leave
     it at 0); `thrust`,
-    `speed` the vehicle's (as `trim`); `ts`, `method` as `simulate_closed_loop6`.
+    `speed` the vehicle's (as `trim`); `ts`, `method` as `simulate_closed_loop6`;
+    `keep_tracks` (0 <= K <= n, default 0) how many runs, the first, keep their histories
+    (`MonteCarlo6.tracks`, a `ClosedLoop6` at the save times).
 
     **Returns:** a `MonteCarlo6` of n runs.
     """
@@ -718,6 +728,9 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     from .._validate import check_count
 
     n = check_count("n", n)
+    keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and n")
+    if keep_tracks > n:
+        raise ParameterError("keep_tracks", "must be between 0 and n", keep_tracks)
     if not isinstance(seed, (int, np.integer)) or isinstance(seed, bool):
         raise ParameterError("seed", "must be an integer", seed)
     speed_d = as_distribution(current_speed, "speed")
@@ -750,4 +763,5 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
                        depth_error_rms=np.sqrt(sim.depth_error_sq / duration),
                        depth_error_max=np.max(np.abs(sim.depth_error[:, late]), axis=1),
                        final_depth_error=sim.depth_error[:, -1], cross_track_rms=np.sqrt(sim.cross_track_sq / duration),
-                       final_pitch=sim.states[:, -1, _THETA], status=np.asarray(sim.status))
+                       final_pitch=sim.states[:, -1, _THETA], status=np.asarray(sim.status),
+                       tracks=jax.tree.map(lambda a: a[:keep_tracks], sim) if keep_tracks else None)

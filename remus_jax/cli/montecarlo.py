@@ -17,7 +17,8 @@ from . import _common
 
 #: What `--out` receives (a folder holding only these is a previous output, reused;
 #: the library's store check refuses a store of another configuration).
-OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png")
+OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png",
+           "depth_keeping.png")
 
 #: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`).
 FIELD_FLAGS = _common.DISTRIBUTION_FLAGS
@@ -29,6 +30,9 @@ LOS_KI = 0.4
 #: Profile times of a run under control (every 2 s over the default 300 s): the rudder's
 #: transients show in control.png.
 CONTROL_PROFILE = 151
+#: How many runs of `--dof 6 --out` keep their histories for the figures (the first ones;
+#: one colour each in the figures' palette).
+KEEP6 = 5
 
 
 def add_parser(subparsers) -> None:
@@ -105,8 +109,9 @@ def add_parser(subparsers) -> None:
                      "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
                      "the stern planes) with --autopilot heading on the rudder, or --autopilot los (a 3-D line of sight "
                      "along the earth x axis at --depth, with --lookahead and --los-ki; one of them needed), in one "
-                     "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample). --out, "
-                     "--area-scale, --arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
+                     "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample); --out writes "
+                     "summary.json, tracks.png and depth_keeping.png (the first runs' histories). --area-scale, "
+                     "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
                      "--devices and --distributed are 3-DOF options. Default 3.")
     six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
     six.add_argument("--current-vertical-dist", default=None, metavar="DIST",
@@ -289,7 +294,7 @@ def _controller(args):
 
 
 #: The 3-DOF options --dof 6 refuses when given other than their defaults (flag, name, default).
-_THREE_DOF_ONLY = (("--out", "out", None), ("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
+_THREE_DOF_ONLY = (("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
                    ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
                    ("--devices", "devices", None), ("--distributed", "distributed", False))
@@ -315,6 +320,7 @@ def run6(args) -> int:
 
     from .analyse import vehicle6
 
+    out_dir = _common.output_folder(args.out, "montecarlo", OUTPUTS) if args.out else None
     _common.start_jax()
     base, label = _common.base_vehicle(args)
     v = vehicle6(args, base)
@@ -334,7 +340,7 @@ def run6(args) -> int:
     _common.progress(f"{args.samples} samples of the 6-DOF closed loop: compiling, then integrating")
     mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=0.0 if los else depth,
                             duration=args.horizon, settle=0.5 * args.horizon, autopilot=pilot, thrust=args.thrust,
-                            speed=speed)
+                            speed=speed, keep_tracks=0 if out_dir is None else min(KEEP6, args.samples))
     out = _common.identity(args, label)
     out.update(dof=6, neutral=args.neutral, samples=args.samples, seed=args.seed,
                current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
@@ -343,6 +349,10 @@ def run6(args) -> int:
     if los:
         out.update(lookahead=float(horizontal.lookahead), los_ki=float(horizontal.ki))
     out.update(summary=mc.summary(), runs=mc.to_dict(), wall_s=time.perf_counter() - start)
+    if out_dir is not None:
+        out.update(_figures6(mc, out_dir, args.horizon, "a line of sight along the x axis" if los else
+                             "the heading autopilot"))
+        (out_dir / "summary.json").write_text(_common.json_text(out))
     if args.json:
         _common.emit_json(out)
     else:
@@ -356,8 +366,29 @@ def run6(args) -> int:
                      f"{num(s['final_depth_error'], 'max', '.2e')} m; cross-track RMS "
                      f"{num(s['cross_track_rms'], 'mean', '.2f')} m ("
                      + ("line of sight along the x axis at the set depth)" if los else
-                        "a heading autopilot holds the heading)"))
+                        "a heading autopilot holds the heading)")
+                     + "".join("\n" + line for line in _common.figure_lines(out)))
     return 0
+
+
+def _figures6(mc, out_dir, horizon: float, steering: str) -> dict:
+    """tracks.png and depth_keeping.png of the kept runs of `--dof 6 --out`: the JSON's
+    `figures` and `captions`."""
+    from remus_jax import plotting, sixdof
+
+    kept = mc.tracks
+    k = len(kept.status)
+    runs = [(f"run {i + 1}", sixdof.Simulation6(final=kept.states[i, -1], status=kept.status[i], ts=kept.ts[i],
+                                                ys=kept.states[i])) for i in range(k)]
+    captions: dict = {}
+    figs = _common.save_figure(plotting.plot_track3d(runs, title=f"6-DOF tracks over {horizon:g} s in sampled 3-D "
+                                                     f"currents, under the depth autopilot and {steering}"),
+                               out_dir / "tracks", f"Earth-frame tracks of the first {k} of {len(mc.status)} samples "
+                               "(x_N, y_E, depth positive down), each from the level trim at the origin.", captions)
+    figs += _common.save_figure(plotting.plot_depth_keeping(mc), out_dir / "depth_keeping",
+                                f"The depth error, cross-track error and stern-plane angle against time of the first "
+                                f"{k} samples, each labelled by its current.", captions)
+    return {"figures": figs, "captions": captions}
 
 
 #: The default of --current-vertical-dist (degrees below the horizontal).

@@ -10,8 +10,9 @@ one module per family of figures:
 - `montecarlo`: Monte Carlo runs without control;
 - `control`: Monte Carlo runs under control, and the co-design of the rudder and the
   gains (its cost history and the tracks before and after);
-- `sixdof`: the 6-DOF model's tracks in 3-D, depth and pitch histories, and the vertical
-  stability map over speed and stern-plane scale.
+- `sixdof`: the 6-DOF model's tracks in 3-D, depth and pitch histories, the kept runs of
+  a closed-loop Monte Carlo in 3-D currents, and the vertical stability map over speed and
+  stern-plane scale.
 
 Every public function is also `remus_jax.plotting.NAME`. matplotlib is imported lazily with
 the non-interactive Agg backend unless one is set. Every figure says what it shows in its
@@ -33,7 +34,7 @@ from .design import plot_bifurcation, plot_design_front, plot_movable_rudder, pl
 from .manoeuvres import plot_spiral_curves, plot_spiral_tests, plot_turning_circles, plot_zigzag
 from .montecarlo import plot_deviation_profile, plot_montecarlo_histograms, plot_track_fans
 from .portraits import plot_current, plot_portrait, plot_portrait_3d, plot_settling
-from .sixdof import plot_depth_pitch, plot_track3d, plot_vertical_stability_map
+from .sixdof import plot_depth_keeping, plot_depth_pitch, plot_track3d, plot_vertical_stability_map
 
 __all__ = [
     "save", "NO_CONTROL",
@@ -43,5 +44,5 @@ __all__ = [
     "plot_track_fans", "plot_montecarlo_histograms", "plot_deviation_profile",
     "controller_label", "plot_closed_loop_tracks", "plot_closed_loop_profiles",
     "plot_codesign_history", "plot_codesign_tracks",
-    "plot_track3d", "plot_depth_pitch", "plot_vertical_stability_map",
+    "plot_track3d", "plot_depth_pitch", "plot_vertical_stability_map", "plot_depth_keeping",
 ]

@@ -1,5 +1,6 @@
 """The 6-DOF model's figures (docs/sixdof.md, "Figures"): tracks in 3-D, depth and pitch
-histories, and the vertical stability map over speed and stern-plane scale."""
+histories, the kept runs of a closed-loop Monte Carlo in 3-D currents, and the vertical
+stability map over speed and stern-plane scale."""
 
 from __future__ import annotations
 
@@ -253,3 +254,42 @@ def plot_vertical_stability_map(smap, critical_speeds=None, *, title: str | None
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=2, fontsize=8)
     return fig
 
+
+
+def plot_depth_keeping(mc, *, title: str | None = None):
+    """The kept runs of a closed-loop Monte Carlo in 3-D currents (`sixdof.montecarlo6(...,
+    keep_tracks=K)`; docs/sixdof.md, "Depth control") against time, one panel each: the
+    depth error e_z (m, positive below the set depth or the path), the cross-track error
+    (m, positive to starboard) and the stern-plane angle (deg).
+
+    **Arguments:** `mc` a `remus_jax.sixdof.MonteCarlo6` with kept tracks; `title` replaces
+    the default title.
+
+    **Returns:** the matplotlib figure; each run's legend entry names its current (speed,
+    direction towards, angle below the horizontal), a run that stopped early says so.
+    """
+    tracks = getattr(mc, "tracks", None)
+    if tracks is None:
+        raise ParameterError("mc", "must be a montecarlo6 result with kept tracks (montecarlo6(..., keep_tracks=K))",
+                             type(mc).__name__)
+    plt = _plt()
+    fig, (ax_z, ax_y, ax_s) = plt.subplots(3, 1, figsize=(7.2, 7.6), sharex=True, constrained_layout=True)
+    for i in range(np.shape(tracks.status)[0]):
+        colour = _DESIGN_COLOURS[i % len(_DESIGN_COLOURS)]
+        label = (f"run {i + 1}: {float(mc.current_speed[i]):.2f} m/s towards "
+                 f"{np.degrees(float(mc.current_direction[i])) % 360:.0f} deg, "
+                 f"{np.degrees(float(mc.current_vertical[i])):+.1f} deg down" + _stopped(tracks.status[i]))
+        ts = np.asarray(tracks.ts[i])
+        ax_z.plot(ts, np.asarray(tracks.depth_error[i]), color=colour, lw=1.3, label=label)
+        ax_y.plot(ts, np.asarray(tracks.cross_track[i]), color=colour, lw=1.3)
+        ax_s.plot(ts, np.degrees(np.asarray(tracks.planes[i])), color=colour, lw=1.3)
+    for a, text in ((ax_z, "depth error e_z (m, + below)"), (ax_y, "cross-track error (m, + starboard)"),
+                    (ax_s, "stern planes ds (deg, + dives)")):
+        a.axhline(0.0, color="0.7", lw=0.8)
+        a.set_ylabel(text)
+        a.grid(alpha=0.3)
+    ax_s.set_xlabel("time (s)")
+    ax_z.legend(loc="best", fontsize=7)  # one legend: the runs' colours are the same in every panel
+    ax_z.set_title(title or f"Closed-loop depth keeping in 3-D currents: {np.shape(tracks.status)[0]} of "
+                   f"{np.shape(mc.status)[0]} runs", fontsize=10)
+    return fig
