@@ -129,3 +129,10 @@ def test_the_6dof_flags_need_dof_6(capsys):
                           (("--current-vertical-dist", "fixed:5"), "--current-vertical-dist")):
         rc, _, err = run(capsys, "montecarlo", "--preset", "cfd", "--samples", "8", *extra)
         assert_one_line_error(rc, err, f"{needle}: is a 6-DOF option")
+
+
+def test_vehicle6_is_the_one_in_common():
+    # moved to remus_jax.cli._common; remus_jax.cli.analyse keeps the name for its importers
+    from remus_jax.cli import _common, analyse
+
+    assert analyse.vehicle6 is _common.vehicle6

@@ -190,6 +190,49 @@ def add_command(subparsers, name: str, *, vehicle: dict | None = None, **options
     return p
 
 
+def add_six_dof_options(p: argparse.ArgumentParser, dof_help: str,
+                        title: str = "six degrees of freedom (docs/sixdof.md)") -> argparse._ArgumentGroup:
+    """The 6-DOF group of a command: --dof (3 or 6, default 3; `dof_help` says what 6 does
+    there) and --neutral; returns the group, for the command's further 6-DOF options."""
+    six = p.add_argument_group(title)
+    six.add_argument("--dof", type=int, choices=(3, 6), default=3, help=dof_help)
+    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    return six
+
+
+def refuse_six_dof_options(args, options) -> None:
+    """Without --dof 6, a ParameterError naming the first of `options` ((flag, attribute)
+    pairs, the command's 6-DOF options) that was given (not None, not False)."""
+    from remus_jax import ParameterError
+
+    if args.dof == 6:
+        return
+    for flag, name in options:
+        if getattr(args, name) not in (None, False):
+            raise ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
+
+
+def vehicle6(args, vehicle):
+    """The 6-DOF vehicle of --dof 6: the preset's 6-DOF version (with --neutral), or the
+    vehicle file's, which must have the [vertical] and [planes] tables; the rudder scaled
+    as the command's --area-scale and --arm-scale say."""
+    import equinox as eqx
+
+    import remus_jax as rj
+
+    if args.vehicle is None:
+        v = rj.preset(args.preset or "cfd", dof=6, neutral=args.neutral)
+    else:
+        v = vehicle  # (the file's vehicle, rudder already scaled)
+        if not v.six_dof:
+            raise rj.ParameterError("--vehicle", f"{args.vehicle}: --dof 6 needs the [vertical] table (and "
+                                    "[planes]); this is a 3-DOF vehicle file")
+        if args.neutral:
+            v = eqx.tree_at(lambda x: x.vertical.B, v, v.vertical.W)
+        return v
+    return scaled(v, args)
+
+
 def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True,
                         operating_point: bool = True) -> None:
     """--preset or --vehicle; with `rudder_scaling` --area-scale and --arm-scale; with

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from . import _common
+from ._common import vehicle6  # noqa: F401  (here before it moved to _common: importers keep working)
 
 
 def add_parser(subparsers) -> None:
@@ -15,37 +16,14 @@ def add_parser(subparsers) -> None:
         "many starting points, and the steady turning circles (Eq. 17); with a current, how far each "
         "stable turning circle drifts per turn and the crab angle of a stable straight run.",
     )
-    six = p.add_argument_group("six degrees of freedom (docs/sixdof.md)")
-    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
-                     help="6: also the level trim and the vertical-plane stability of the 6-DOF model (the "
-                     "preset's 6-DOF parts, or a vehicle file with [vertical] and [planes]). Default 3.")
-    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    six = _common.add_six_dof_options(
+        p, "6: also the level trim and the vertical-plane stability of the 6-DOF model (the "
+        "preset's 6-DOF parts, or a vehicle file with [vertical] and [planes]). Default 3.")
     six.add_argument("--hold-speed", action="store_true",
                      help="with --dof 6: trim at the horizontal speed U0 (the thrust solved) instead of at the "
                      "fixed thrust T = -Xu|u| U0^2")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.set_defaults(run=run)
-
-
-def vehicle6(args, vehicle):
-    """The 6-DOF vehicle of --dof 6: the preset's 6-DOF version (with --neutral), or the
-    vehicle file's, which must have the [vertical] and [planes] tables; the rudder scaled
-    as the command's --area-scale and --arm-scale say."""
-    import equinox as eqx
-
-    import remus_jax as rj
-
-    if args.vehicle is None:
-        v = rj.preset(args.preset or "cfd", dof=6, neutral=args.neutral)
-    else:
-        v = vehicle  # (the file's vehicle, rudder already scaled)
-        if not v.six_dof:
-            raise rj.ParameterError("--vehicle", f"{args.vehicle}: --dof 6 needs the [vertical] table (and "
-                                    "[planes]); this is a 3-DOF vehicle file")
-        if args.neutral:
-            v = eqx.tree_at(lambda x: x.vertical.B, v, v.vertical.W)
-        return v
-    return _common.scaled(v, args)
 
 
 def six_dof(args, vehicle) -> dict:
@@ -55,7 +33,7 @@ def six_dof(args, vehicle) -> dict:
     from remus_jax import sixdof
     from remus_jax._results import complex_pairs
 
-    v = vehicle6(args, vehicle)
+    v = _common.vehicle6(args, vehicle)
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
     try:
         st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
@@ -77,10 +55,7 @@ def six_dof(args, vehicle) -> dict:
 def run(args) -> int:
     import remus_jax as rj
 
-    if args.dof != 6:
-        for flag, on in (("--neutral", args.neutral), ("--hold-speed", args.hold_speed)):
-            if on:
-                raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"), ("--hold-speed", "hold_speed")))
     if args.hold_speed and args.thrust is not None:
         raise rj.ParameterError("--thrust and --hold-speed", "cannot be combined (with --hold-speed the thrust "
                                 "is solved)")

@@ -39,13 +39,11 @@ def add_parser(subparsers) -> None:
     g.add_argument("--rudder-rate", type=_common.positive_float, default=None, metavar="DEG_PER_S",
                    help="the rudder's rate limit (deg/s, > 0) for every manoeuvre. Default: the vehicle's "
                    "rudder.rate_limit (inf for the presets: the rudder steps instantaneously).")
-    six = p.add_argument_group("six degrees of freedom (docs/sixdof.md)")
-    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
-                     help="6: also the 6-DOF turning circle (from the level trim, the rudder stepped to the "
-                     "turning circle's angle: roll and depth change beside advance, transfer and tactical "
-                     "diameter), the open-loop stern-plane step of -5 deg for 10 s and the 5/5 pitch zig-zag (the preset's 6-DOF "
-                     "parts, or a vehicle file with [vertical] and [planes]). Default 3.")
-    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    _common.add_six_dof_options(
+        p, "6: also the 6-DOF turning circle (from the level trim, the rudder stepped to the "
+        "turning circle's angle: roll and depth change beside advance, transfer and tactical "
+        "diameter), the open-loop stern-plane step of -5 deg for 10 s and the 5/5 pitch zig-zag (the preset's 6-DOF "
+        "parts, or a vehicle file with [vertical] and [planes]). Default 3.")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write " + " and ".join(OUTPUTS) + " here (a new or empty folder, "
                    "or a previous output of remus-jax manoeuvre)")
@@ -56,10 +54,9 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import remus_jax as rj
 
-    if args.dof != 6 and args.neutral:
-        raise rj.ParameterError("--neutral", "is a 6-DOF option: give --dof 6 with it")
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"),))
     vehicle, label, thrust = _common.start(args)
-    v6 = _vehicle6(args, vehicle) if args.dof == 6 else None  # (a 3-DOF vehicle file refused first)
+    v6 = _common.vehicle6(args, vehicle) if args.dof == 6 else None  # (a 3-DOF vehicle file refused first)
     max_dr = float(vehicle.rudder.max_deflection)
     max_deg = math.degrees(max_dr)
     rudder = max_dr if args.rudder is None else math.radians(args.rudder)
@@ -126,13 +123,6 @@ def run(args) -> int:
 #: The keys of the "turning_circle_6dof" block (docs/sixdof.md, "3-D manoeuvres").
 TURN6_KEYS = ("advance", "transfer", "tactical_diameter", "roll_deg", "depth_change", "rudder_deg", "stern_plane_deg",
               "time_90", "time_180", "status")
-
-
-def _vehicle6(args, vehicle):
-    """The 6-DOF vehicle of --dof 6, as `remus-jax analyse --dof 6` takes it."""
-    from .analyse import vehicle6
-
-    return vehicle6(args, vehicle)
 
 
 def six_dof(args, v, rudder) -> dict:

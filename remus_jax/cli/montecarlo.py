@@ -9,6 +9,10 @@ statistics of the design named by `design` (the last one run). docs/usage.md lis
 `rj.LineOfSight` with it), with the gains of `--kp`, `--ki`, `--kd`, `--lookahead` and
 `--los-ki`; each summary then adds the closed-loop statistics, and `--out` adds
 control.png (docs/montecarlo.md, "Monte Carlo under control").
+
+`--dof 6` runs `sixdof.montecarlo6` instead (`run6`: the depth autopilot with
+`--autopilot heading` or a 3-D line of sight, `--autopilot los`; docs/sixdof.md, "Depth
+control"); docs/usage.md lists its JSON's keys.
 """
 
 from __future__ import annotations
@@ -102,18 +106,17 @@ def add_parser(subparsers) -> None:
     c.add_argument("--los-ki", type=_common.nonnegative_float, default=None, metavar="SIGMA",
                    help=f"with --autopilot los: the integral LOS gain (m/s, >= 0; 0 is plain LOS, which keeps a "
                    f"steady offset in a cross current). Default {LOS_KI:g}.")
-    six = mcp.add_argument_group("six degrees of freedom (docs/sixdof.md, 'Depth control')")
-    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
-                     help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
-                     "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
-                     "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
-                     "the stern planes) with --autopilot heading on the rudder, or --autopilot los (a 3-D line of sight "
-                     "along the earth x axis at --depth, with --lookahead and --los-ki; one of them needed), in one "
-                     "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample); --out writes "
-                     "summary.json, tracks.png and depth_keeping.png (the first runs' histories). --area-scale, "
-                     "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
-                     "--devices and --distributed are 3-DOF options. Default 3.")
-    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    six = _common.add_six_dof_options(
+        mcp, title="six degrees of freedom (docs/sixdof.md, 'Depth control')",
+        dof_help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
+                 "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
+                 "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
+                 "the stern planes) with --autopilot heading on the rudder, or --autopilot los (a 3-D line of sight "
+                 "along the earth x axis at --depth, with --lookahead and --los-ki; one of them needed), in one "
+                 "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample); --out writes "
+                 "summary.json, tracks.png and depth_keeping.png (the first runs' histories). --area-scale, "
+                 "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
+                 "--devices and --distributed are 3-DOF options. Default 3.")
     six.add_argument("--current-vertical-dist", default=None, metavar="DIST",
                      help="with --dof 6: the current's angle below the horizontal (degrees, positive flowing down, "
                      "within +-90): fixed:A, uniform:A,B or vonmises:MEAN,KAPPA. Default uniform:-10,10")
@@ -139,10 +142,8 @@ def run(args) -> int:
 
     if args.dof == 6:
         return run6(args)
-    for flag, name in (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
-                       ("--depth", "depth")):
-        if getattr(args, name) not in (None, False):
-            raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
+                                          ("--depth", "depth")))
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
@@ -318,12 +319,10 @@ def run6(args) -> int:
     from remus_jax import sixdof
     from remus_jax.cli._distributions import parse_distribution
 
-    from .analyse import vehicle6
-
     out_dir = _common.output_folder(args.out, "montecarlo", OUTPUTS) if args.out else None
     _common.start_jax()
     base, label = _common.base_vehicle(args)
-    v = vehicle6(args, base)
+    v = _common.vehicle6(args, base)
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
     dists = {name: parse_distribution(text, quantity) for name, text, quantity in (
         ("current_speed", args.current_speed_dist, "speed"), ("current_direction", args.current_direction_dist,
