@@ -9,6 +9,10 @@ statistics of the design named by `design` (the last one run). docs/usage.md lis
 `rj.LineOfSight` with it), with the gains of `--kp`, `--ki`, `--kd`, `--lookahead` and
 `--los-ki`; each summary then adds the closed-loop statistics, and `--out` adds
 control.png (docs/montecarlo.md, "Monte Carlo under control").
+
+`--dof 6` runs `sixdof.montecarlo6` instead (`run6`: the depth autopilot with
+`--autopilot heading` or a 3-D line of sight, `--autopilot los`; docs/sixdof.md, "Depth
+control"); docs/usage.md lists its JSON's keys.
 """
 
 from __future__ import annotations
@@ -17,7 +21,8 @@ from . import _common
 
 #: What `--out` receives (a folder holding only these is a previous output, reused;
 #: the library's store check refuses a store of another configuration).
-OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png")
+OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.png", "control.png",
+           "depth_keeping.png")
 
 #: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`).
 FIELD_FLAGS = _common.DISTRIBUTION_FLAGS
@@ -29,6 +34,9 @@ LOS_KI = 0.4
 #: Profile times of a run under control (every 2 s over the default 300 s): the rudder's
 #: transients show in control.png.
 CONTROL_PROFILE = 151
+#: How many runs of `--dof 6 --out` keep their histories for the figures (the first ones;
+#: one colour each in the figures' palette).
+KEEP6 = 5
 
 
 def add_parser(subparsers) -> None:
@@ -98,16 +106,17 @@ def add_parser(subparsers) -> None:
     c.add_argument("--los-ki", type=_common.nonnegative_float, default=None, metavar="SIGMA",
                    help=f"with --autopilot los: the integral LOS gain (m/s, >= 0; 0 is plain LOS, which keeps a "
                    f"steady offset in a cross current). Default {LOS_KI:g}.")
-    six = mcp.add_argument_group("six degrees of freedom (docs/sixdof.md, 'Depth control')")
-    six.add_argument("--dof", type=int, choices=(3, 6), default=3,
-                     help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
-                     "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
-                     "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
-                     "the stern planes) with --autopilot heading on the rudder (needed), in one batch; --json prints "
-                     "'summary' (the depth-error statistics) and 'runs' (per sample). --out, --area-scale, "
-                     "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, --devices and "
-                     "--distributed are 3-DOF options. Default 3.")
-    six.add_argument("--neutral", action="store_true", help="with --dof 6: neutral buoyancy, B = W")
+    six = _common.add_six_dof_options(
+        mcp, title="six degrees of freedom (docs/sixdof.md, 'Depth control')",
+        dof_help="6: closed-loop depth keeping of the 6-DOF vehicle (the preset's 6-DOF parts, or a vehicle "
+                 "file with [vertical] and [planes]) in steady 3-D currents, with W != B as the vehicle has it: "
+                 "every sample from the level trim under the depth autopilot (PI on depth, PD on pitch through "
+                 "the stern planes) with --autopilot heading on the rudder, or --autopilot los (a 3-D line of sight "
+                 "along the earth x axis at --depth, with --lookahead and --los-ki; one of them needed), in one "
+                 "batch; --json prints 'summary' (the depth-error statistics) and 'runs' (per sample); --out writes "
+                 "summary.json, tracks.png and depth_keeping.png (the first runs' histories). --area-scale, "
+                 "--arm-scale, --current-variation, --disturbance, --corridor, --group, --chunk, "
+                 "--devices and --distributed are 3-DOF options. Default 3.")
     six.add_argument("--current-vertical-dist", default=None, metavar="DIST",
                      help="with --dof 6: the current's angle below the horizontal (degrees, positive flowing down, "
                      "within +-90): fixed:A, uniform:A,B or vonmises:MEAN,KAPPA. Default uniform:-10,10")
@@ -133,10 +142,8 @@ def run(args) -> int:
 
     if args.dof == 6:
         return run6(args)
-    for flag, name in (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
-                       ("--depth", "depth")):
-        if getattr(args, name) not in (None, False):
-            raise rj.ParameterError(flag, "is a 6-DOF option: give --dof 6 with it")
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
+                                          ("--depth", "depth")))
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
@@ -288,16 +295,17 @@ def _controller(args):
 
 
 #: The 3-DOF options --dof 6 refuses when given other than their defaults (flag, name, default).
-_THREE_DOF_ONLY = (("--out", "out", None), ("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
+_THREE_DOF_ONLY = (("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
                    ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
-                   ("--devices", "devices", None), ("--distributed", "distributed", False),
-                   ("--lookahead", "lookahead", None), ("--los-ki", "los_ki", None))
+                   ("--devices", "devices", None), ("--distributed", "distributed", False))
 
 
 def run6(args) -> int:
     """`--dof 6`: `sixdof.montecarlo6` for the 6-DOF vehicle under the depth autopilot and the
-    heading autopilot of --kp, --ki, --kd; its summary and runs (docs/sixdof.md, "Depth control")."""
+    heading autopilot of --kp, --ki, --kd (`--autopilot heading`), or a `sixdof.LineOfSight3D`
+    along the earth x axis at the set depth (`--autopilot los`: the 3-DOF path and its
+    --lookahead, --los-ki); its summary and runs (docs/sixdof.md, "Depth control")."""
     import time
 
     from remus_jax import ParameterError
@@ -305,36 +313,45 @@ def run6(args) -> int:
     for flag, name, default in _THREE_DOF_ONLY:
         if getattr(args, name) != default:
             raise ParameterError(flag, "is not an option of --dof 6 (a 3-DOF Monte Carlo option)", getattr(args, name))
-    if args.autopilot != "heading":
-        raise ParameterError("--autopilot", "--dof 6 needs --autopilot heading (the depth autopilot on the stern "
-                            "planes, the heading autopilot on the rudder)", args.autopilot)
-    from remus_jax import HeadingAutopilot, sixdof
+    if args.autopilot is None:
+        raise ParameterError("--autopilot", "--dof 6 needs --autopilot heading or los (the depth autopilot on the "
+                             "stern planes, the heading autopilot or line of sight on the rudder)")
+    from remus_jax import sixdof
     from remus_jax.cli._distributions import parse_distribution
 
-    from .analyse import vehicle6
-
+    out_dir = _common.output_folder(args.out, "montecarlo", OUTPUTS) if args.out else None
     _common.start_jax()
     base, label = _common.base_vehicle(args)
-    v = vehicle6(args, base)
+    v = _common.vehicle6(args, base)
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
     dists = {name: parse_distribution(text, quantity) for name, text, quantity in (
         ("current_speed", args.current_speed_dist, "speed"), ("current_direction", args.current_direction_dist,
                                                                "direction"),
         ("current_vertical", args.current_vertical_dist or VERTICAL_DIST, "direction"))}
-    gains = {k: getattr(args, k) for k in ("kp", "ki", "kd") if getattr(args, k) is not None}
+    horizontal = _controller(args)  # the heading autopilot, or the line of sight along the earth x axis
+    los = args.autopilot == "los"
+    depth = args.depth or 0.0
     tr = sixdof.trim(v, speed, thrust=args.thrust)
-    pilot = sixdof.DepthAutopilot.from_trim(tr, heading=HeadingAutopilot(**gains))
+    pilot = sixdof.DepthAutopilot.from_trim(tr, heading=horizontal.autopilot if los else horizontal)
+    if los:  # the 3-DOF path (the earth x axis) at the set depth
+        pilot = sixdof.LineOfSight3D(horizontal=horizontal, z0=depth, gamma=0.0, autopilot=pilot)
     start = time.perf_counter()
     _common.progress(f"{args.samples} samples of the 6-DOF closed loop: compiling, then integrating")
-    mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=args.depth or 0.0,
+    mc = sixdof.montecarlo6(v, args.samples, **dists, seed=args.seed, depth=0.0 if los else depth,
                             duration=args.horizon, settle=0.5 * args.horizon, autopilot=pilot, thrust=args.thrust,
-                            speed=speed)
+                            speed=speed, keep_tracks=0 if out_dir is None else min(KEEP6, args.samples))
     out = _common.identity(args, label)
     out.update(dof=6, neutral=args.neutral, samples=args.samples, seed=args.seed,
                current_speed_dist=args.current_speed_dist, current_direction_dist=args.current_direction_dist,
                current_vertical_dist=args.current_vertical_dist or VERTICAL_DIST, horizon=args.horizon,
-               depth=args.depth or 0.0, autopilot=args.autopilot, summary=mc.summary(), runs=mc.to_dict(),
-               wall_s=time.perf_counter() - start)
+               depth=depth, autopilot=args.autopilot)
+    if los:
+        out.update(lookahead=float(horizontal.lookahead), los_ki=float(horizontal.ki))
+    out.update(summary=mc.summary(), runs=mc.to_dict(), wall_s=time.perf_counter() - start)
+    if out_dir is not None:
+        out.update(_figures6(mc, out_dir, args.horizon, "a line of sight along the x axis" if los else
+                             "the heading autopilot"))
+        (out_dir / "summary.json").write_text(_common.json_text(out))
     if args.json:
         _common.emit_json(out)
     else:
@@ -346,8 +363,31 @@ def run6(args) -> int:
                      f"{num(s['depth_error_rms'], 'p95', '.4f')} m); largest after {0.5 * args.horizon:g} s "
                      f"{num(s['depth_error_max'], 'max', '.2e')} m; final |error| at most "
                      f"{num(s['final_depth_error'], 'max', '.2e')} m; cross-track RMS "
-                     f"{num(s['cross_track_rms'], 'mean', '.2f')} m (a heading autopilot holds the heading)")
+                     f"{num(s['cross_track_rms'], 'mean', '.2f')} m ("
+                     + ("line of sight along the x axis at the set depth)" if los else
+                        "a heading autopilot holds the heading)")
+                     + "".join("\n" + line for line in _common.figure_lines(out)))
     return 0
+
+
+def _figures6(mc, out_dir, horizon: float, steering: str) -> dict:
+    """tracks.png and depth_keeping.png of the kept runs of `--dof 6 --out`: the JSON's
+    `figures` and `captions`."""
+    from remus_jax import plotting, sixdof
+
+    kept = mc.tracks
+    k = len(kept.status)
+    runs = [(f"run {i + 1}", sixdof.Simulation6(final=kept.states[i, -1], status=kept.status[i], ts=kept.ts[i],
+                                                ys=kept.states[i])) for i in range(k)]
+    captions: dict = {}
+    figs = _common.save_figure(plotting.plot_track3d(runs, title=f"6-DOF tracks over {horizon:g} s in sampled 3-D "
+                                                     f"currents, under the depth autopilot and {steering}"),
+                               out_dir / "tracks", f"Earth-frame tracks of the first {k} of {len(mc.status)} samples "
+                               "(x_N, y_E, depth positive down), each from the level trim at the origin.", captions)
+    figs += _common.save_figure(plotting.plot_depth_keeping(mc), out_dir / "depth_keeping",
+                                f"The depth error, cross-track error and stern-plane angle against time of the first "
+                                f"{k} samples, each labelled by its current.", captions)
+    return {"figures": figs, "captions": captions}
 
 
 #: The default of --current-vertical-dist (degrees below the horizontal).
