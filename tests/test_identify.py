@@ -207,6 +207,19 @@ def test_nan_rows_are_dropped_and_counted(tmp_path):
     assert any("2 row(s) with NaN" in n for n in run.notes)
 
 
+def test_degrees_are_told_from_a_long_turn_by_the_yaw_rate():
+    # A 60 s turn at 0.37 rad/s spans 22 rad (beyond the 6 pi of the rule without r): with
+    # its r column it is radians; the same heading in degrees is 57.3 times r: refused.
+    c = _columns(n=600, turn=0.37)
+    c["r"] = np.full(600, 0.37)
+    c["rudder_deg"] = np.full(600, 10.0)
+    assert rj.read_run(c).t.size == 600
+    with pytest.raises(rj.ParameterError, match="psi.*57.3 times the yaw rate r"):
+        rj.read_run(dict(c, psi=np.degrees(c["psi"])))
+    with pytest.raises(rj.ParameterError, match="psi.*no r column"):
+        rj.read_run({k: v for k, v in c.items() if k != "r"})
+
+
 @pytest.mark.parametrize("case, field, words", [
     ("unsorted", "t", "unsorted"),
     ("repeated", "t", "repeated"),

@@ -88,16 +88,37 @@ def _blocks(path):
     return found
 
 
+def _writes(command: str) -> str | None:
+    """What `command` writes (its `--out` path), or None."""
+    argv = shlex.split(command)
+    return argv[argv.index("--out") + 1] if "--out" in argv[:-1] else None
+
+
+def _setup(command: str, earlier: list[str]) -> list[str]:
+    """The commands shown earlier on the page that write what `command` reads (a token of it
+    is their `--out` path, or a path inside it), each after its own: run first, in the same
+    folder, as a reader of the page runs them in order."""
+    for before in reversed(earlier):
+        out = _writes(before)
+        if out and any(t == out or t.startswith(out.rstrip("/") + "/") for t in shlex.split(command)[1:]):
+            i = earlier.index(before)
+            return _setup(before, earlier[:i]) + [before]
+    return []
+
+
 def _cases():
     cases = []
     for page in PAGES:
+        earlier = []
         for line, runs in _blocks(page):
             shows_output = any(out for _, out in runs)
             for command, output in runs:
                 name = f"{page.relative_to(ROOT)}:{command.split()[1]}"
                 slow = next((why for prefix, why in SLOW.items() if command.startswith(prefix)), None)
                 marks = [pytest.mark.skip(reason=f"not run here: {slow}")] if slow else []
-                cases.append(pytest.param(command, output if shows_output else None, id=name, marks=marks))
+                cases.append(pytest.param(command, output if shows_output else None, _setup(command, earlier),
+                                          id=name, marks=marks))
+                earlier.append(command)
     return cases
 
 
@@ -139,9 +160,20 @@ def test_numbers_are_compared_to_the_last_printed_digit():
     assert not _same_line("feasible, converged", "INFEASIBLE, converged", 1e-9)
 
 
-@pytest.mark.parametrize("command, expected", _cases())
-def test_the_sample_output_is_what_the_command_prints(command, expected, capsys, tmp_path, monkeypatch):
+def test_a_command_reading_what_an_earlier_one_wrote_runs_after_it():
+    earlier = ["remus-jax simulate --t1 40 --out run.csv", "remus-jax template --out my.toml",
+               "remus-jax identify run.csv --out fit"]
+    assert _setup("remus-jax analyse --vehicle fit/vehicle.toml", earlier) == [earlier[0], earlier[2]]
+    assert _setup("remus-jax analyse --vehicle my.toml", earlier) == [earlier[1]]
+    assert _setup("remus-jax analyse --preset cfd", earlier) == []
+
+
+@pytest.mark.parametrize("command, expected, setup", _cases())
+def test_the_sample_output_is_what_the_command_prints(command, expected, setup, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # `--out DIR` as the README names it, written here
+    for before in setup:  # what it reads, written by the commands shown before it
+        assert main(shlex.split(before)[1:]) == 0, f"{before} (run before {command})"
+        capsys.readouterr()
     argv = shlex.split(command)[1:]
     rc = main(argv)
     captured = capsys.readouterr()

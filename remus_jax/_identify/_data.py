@@ -29,8 +29,24 @@ OPTIONAL = ("u", "v", "r", "rudder_deg")
 MIN_ROWS = 10
 #: A run without a rudder column whose heading spans more than this (deg) turned: refused.
 TURNED_DEG = 10.0
-#: A heading range beyond this (rad: three turns) is taken for degrees and refused.
+#: Without a yaw-rate column, a heading range beyond this (rad: three turns) is taken for
+#: degrees and refused.
 DEGREES_RANGE = 6.0 * np.pi
+#: With one, the heading's rate over the logged r (least squares; 1 in rad, 57.3 in
+#: degrees) beyond this is taken for degrees and refused.
+DEGREES_RATE = 10.0
+
+
+def _rate_scale(t, psi, r):
+    """The least-squares factor k of d psi/dt = k r over the rows where both are finite, or
+    None without an r column or when the vehicle hardly turned (|r| <= 1e-3 rad/s)."""
+    if r is None:
+        return None
+    rate = np.gradient(psi, t)
+    ok = np.isfinite(rate) & np.isfinite(r)
+    if not np.any(ok) or np.max(np.abs(r[ok])) <= 1e-3:
+        return None
+    return float(np.dot(rate[ok], r[ok]) / np.dot(r[ok], r[ok]))
 
 
 class Run(Record):
@@ -76,7 +92,8 @@ def read_run(source, *, name: str | None = None) -> Run:
     **Returns:** a `Run` (numpy float64 arrays). Refused with a `ParameterError` naming
     the column: a required column missing; columns of unequal length or not numbers;
     fewer than 10 rows; times not strictly increasing (unsorted or repeated); a heading
-    whose range exceeds 6 pi (it looks like degrees); a rudder beyond +-90 deg; no
+    that looks like degrees (its rate about 57 times the logged r, or without r a range of
+    more than 6 pi); a rudder beyond +-90 deg; no
     rudder column although the heading spans more than 10 deg. Rows with NaN in `t`,
     `x`, `y`, `psi` or `rudder_deg` are dropped and counted (`Run.dropped`).
     """
@@ -189,11 +206,13 @@ def _checked(columns: dict, label: str) -> Run:
         raise ParameterError("t", f"must be strictly increasing ({what} in {label}: row {rows[i + 1] + 1} has t = "
                              f"{t[i + 1]:g} after {t[i]:g}); sort the log and drop repeated times")
     psi = cols["psi"]
+    scale = _rate_scale(t, psi, cols.get("r"))
     span = float(np.max(psi) - np.min(psi))
-    if span > DEGREES_RANGE:
-        raise ParameterError("psi", f"looks like degrees: its range in {label} is {span:.4g}, more than 6 pi rad "
-                             "(three turns); give psi in rad (numpy.deg2rad), wrapped into (-pi, pi] for a run of "
-                             "more turns")
+    if (scale is not None and scale > DEGREES_RATE) or (scale is None and span > DEGREES_RANGE):
+        why = (f"its rate is {scale:.3g} times the yaw rate r" if scale is not None else
+               f"its range in {label} is {span:.4g}, more than 6 pi rad (three turns), and there is no r column to "
+               "tell a long turn from degrees")
+        raise ParameterError("psi", f"looks like degrees: {why} ({label}); give psi in rad (numpy.deg2rad)")
     psi = np.unwrap(psi)
     for c in ("u", "v", "r"):
         n_nan = int(np.sum(~np.isfinite(cols[c]))) if c in cols else 0
