@@ -3,7 +3,7 @@ import shutil
 import tempfile
 
 # One persistent XLA compilation cache for the run, shared by the pytest-xdist workers
-# (`-n 2 --dist loadfile`) and the fresh Python processes some tests start: a program that
+# (`-n 2 --dist worksteal`) and the fresh Python processes some tests start: a program that
 # one process has compiled (in over 0.2 s) is read back by the others instead of compiled
 # again. The controlling process makes the folder before the workers start (they, and
 # their subprocesses, inherit the environment; JAX reads it when imported) and removes it
