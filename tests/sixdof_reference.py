@@ -53,6 +53,17 @@ _HORIZONTAL = {
 _FIN_KEYS = ("G_r", "x_r", "G_s", "x_s")
 
 
+#: S3 as printed (docs/sixdof.md, "Equations of motion"), to its printed digits.
+PRINTED_M = np.array([
+    [31.43, 0, 0, 0, 0.5978, 0],
+    [0, 66.0, 0, -0.5978, 0, -1.93],
+    [0, 0, 66.0, 0, 1.93, 0],
+    [0, -0.5978, 0, 0.2474, 0, 0],
+    [0.5978, 0, 1.93, 0, 8.33, 0],
+    [0, -1.93, 0, 0, 0, 8.33],
+])
+
+
 def params(preset="cfd", *, neutral=False, Mqq=None, fin_gain=None, rudder_area=1.0, rudder_arm=1.0,
            stern_area=1.0, stern_arm=1.0, **overrides):
     """Every number of the 6-DOF model by its symbol (tables A-F), as a dict.

@@ -45,16 +45,10 @@ def random_states(n, seed=0):
 
 def test_the_mass_matrix_is_the_printed_one(m6):
     # docs/sixdof.md, "Equations of motion" (S3), to the printed digits.
-    printed = np.array([
-        [31.43, 0, 0, 0, 0.5978, 0],
-        [0, 66.0, 0, -0.5978, 0, -1.93],
-        [0, 0, 66.0, 0, 1.93, 0],
-        [0, -0.5978, 0, 0.2474, 0, 0],
-        [0.5978, 0, 1.93, 0, 8.33, 0],
-        [0, -1.93, 0, 0, 0, 8.33],
-    ])
-    np.testing.assert_allclose(np.asarray(m6.M), printed, rtol=0, atol=5e-5)
-    np.testing.assert_allclose(np.asarray(m6.M_inv) @ printed, np.eye(6), atol=1e-4)
+    from sixdof_reference import PRINTED_M
+
+    np.testing.assert_allclose(np.asarray(m6.M), PRINTED_M, rtol=0, atol=5e-5)
+    np.testing.assert_allclose(np.asarray(m6.M_inv) @ PRINTED_M, np.eye(6), atol=1e-4)
     assert np.array_equal(np.asarray(m6.M), np.asarray(m6.M).T)
 
 

@@ -22,15 +22,6 @@ TOL = 1e-13
 #: differ by up to 4e-10 (in p) over 10 s, at 3e-14 (near DOP853's floor of 100 eps) by 1.3e-10.
 TOL_ROLL = 3e-14
 
-# S3 as printed.
-PRINTED_M = np.array([
-    [31.43, 0, 0, 0, 0.5978, 0],
-    [0, 66.0, 0, -0.5978, 0, -1.93],
-    [0, 0, 66.0, 0, 1.93, 0],
-    [0, -0.5978, 0, 0.2474, 0, 0],
-    [0.5978, 0, 1.93, 0, 8.33, 0],
-    [0, -1.93, 0, 0, 0, 8.33],
-])
 
 
 def planar_params(preset="cfd", **kw):
@@ -48,8 +39,8 @@ def random_fin_params(rng, preset):
 def test_mass_matrix_is_the_printed_S3():
     p = ref.params()
     # The printed numbers are exact decimal sums (30.5 + 0.93, 30.5 x 0.0196, ...): rounding only.
-    np.testing.assert_allclose(ref.mass_matrix(p), PRINTED_M, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(ref.mass_matrix_generic(p), PRINTED_M, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(ref.mass_matrix(p), ref.PRINTED_M, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(ref.mass_matrix_generic(p), ref.PRINTED_M, rtol=0, atol=1e-13)
     assert np.array_equal(ref.mass_matrix(p), ref.mass_matrix(p).T)
 
 
