@@ -70,6 +70,41 @@ def rng():
     return np.random.default_rng(20150621)
 
 
+# Where the suite's time goes (it is mostly compilation): with REMUS_JAX_COMPILE_PROFILE=DIR
+# each test process appends one JSON line per traced, lowered or compiled program to
+# DIR/compiles-<pid>.jsonl: the test, the event (trace, lower, compile, cache hit), the
+# program's name and the seconds. `python benchmarks/compile_profile.py DIR` sums them by
+# program and by test file (docs/performance.md, "The test suite's compile time").
+_PROFILE = os.environ.get("REMUS_JAX_COMPILE_PROFILE")
+_CURRENT_TEST = [""]
+if _PROFILE:
+    import json as _json
+
+    import jax.monitoring as _monitoring
+
+    _EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace",
+               "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+               "/jax/core/compile/backend_compile_duration": "compile",
+               "/jax/compilation_cache/cache_retrieval_time_sec": "cache_read"}
+    os.makedirs(_PROFILE, exist_ok=True)
+    _PROFILE_FILE = open(os.path.join(_PROFILE, f"compiles-{os.getpid()}.jsonl"), "a", buffering=1)
+
+    def _record(event, duration, **kwargs):
+        kind = _EVENTS.get(event)
+        if kind is not None:
+            _PROFILE_FILE.write(_json.dumps({"test": _CURRENT_TEST[0], "event": kind, "seconds": duration,
+                                             "program": str(kwargs.get("fun_name", ""))}) + "\n")
+
+    _monitoring.register_event_duration_secs_listener(_record)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    _CURRENT_TEST[0] = item.nodeid
+    yield
+    _CURRENT_TEST[0] = ""
+
+
 def pytest_unconfigure(config):
     if _XLA_CACHE is not None:
         shutil.rmtree(_XLA_CACHE, ignore_errors=True)
