@@ -32,7 +32,7 @@ def load(folder: str) -> list[dict]:
             for line in f:
                 line = line.strip()
                 if line:
-                    records.append(json.loads(line))
+                    records.append({"pid": os.path.basename(path), **json.loads(line)})
     return records
 
 
@@ -47,7 +47,11 @@ def summarise(records: list[dict], top: int = 30) -> dict:
     by_program = collections.defaultdict(lambda: collections.Counter())
     by_file = collections.Counter()
     by_test = collections.Counter()
+    maps = {}
     for r in records:
+        if r["event"] == "maps":  # the memory mappings of a test process after a test
+            maps[r["pid"]] = max(maps.get(r["pid"], 0), r["count"])
+            continue
         by_event[r["event"]] += r["seconds"]
         p = by_program[program_name(r["program"])]
         p[r["event"]] += r["seconds"]
@@ -67,6 +71,7 @@ def summarise(records: list[dict], top: int = 30) -> dict:
                       "cache_reads": c["cache_read_count"]} for name, c in programs],
         "files": [{"file": f, "seconds": round(s, 3)} for f, s in by_file.most_common(top)],
         "tests": [{"test": t, "seconds": round(s, 3)} for t, s in by_test.most_common(top)],
+        "max_memory_maps": maps,
     }
 
 
@@ -85,6 +90,8 @@ def main(argv=None) -> int:
     print("\nprograms (trace + lower + compile s, compiles, traces, cache reads):")
     for p in s["programs"]:
         print(f"  {p['seconds']:8.1f}  {p['compiles']:4d} {p['traces']:4d} {p['cache_reads']:4d}  {p['program']}")
+    print("\nmost memory mappings of each test process: "
+          + ", ".join(f"{k} {v}" for k, v in sorted(s["max_memory_maps"].items())))
     print("\ntest files (s):")
     for f in s["files"]:
         print(f"  {f['seconds']:8.1f}  {f['file']}")

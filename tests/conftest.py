@@ -103,6 +103,13 @@ def pytest_runtest_protocol(item, nextitem):
     _CURRENT_TEST[0] = item.nodeid
     yield
     _CURRENT_TEST[0] = ""
+    if _PROFILE and os.path.exists("/proc/self/maps"):
+        # The process's memory mappings (each compiled program keeps a few; the kernel's limit,
+        # vm.max_map_count, is often 65530): a count that climbs towards it points at
+        # executables that are never released.
+        with open("/proc/self/maps") as f:
+            maps = sum(1 for _ in f)
+        _PROFILE_FILE.write(_json.dumps({"test": item.nodeid, "event": "maps", "count": maps}) + "\n")
 
 
 def pytest_unconfigure(config):

@@ -19,7 +19,8 @@ def test_the_profile_is_summed_by_program_file_and_test(tmp_path):
         {"test": "", "event": "cache_read", "seconds": 0.25, "program": "jit(g)"},
     ]
     (tmp_path / "compiles-1.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:3]))
-    (tmp_path / "compiles-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[3:]) + "\n")
+    maps = [{"test": "test_b.py::t3", "event": "maps", "count": 700}, {"test": "test_b.py::t4", "event": "maps", "count": 650}]
+    (tmp_path / "compiles-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[3:] + maps) + "\n")
     s = compile_profile.summarise(compile_profile.load(str(tmp_path)))
     assert s["seconds"] == {"trace": 1.0, "compile": 6.0, "lower": 0.5, "cache_read": 0.25}
     f = s["programs"][0]
@@ -29,6 +30,7 @@ def test_the_profile_is_summed_by_program_file_and_test(tmp_path):
     assert s["files"][0] == {"file": "test_a.py", "seconds": 7.0}
     assert {"file": "(outside a test)", "seconds": 0.25} in s["files"]
     assert s["tests"][0] == {"test": "test_a.py::t1", "seconds": 5.0}
+    assert s["max_memory_maps"] == {"compiles-2.jsonl": 700}
 
 
 def test_an_empty_folder_is_refused(tmp_path):
