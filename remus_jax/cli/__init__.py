@@ -1,7 +1,7 @@
 """The `remus-jax` command: `main` and `build_parser`, one module per subcommand.
 
 Each subcommand module (`analyse`, `simulate`, `design`, `portrait`, `montecarlo`, `manoeuvre`, `codesign`,
-`identify`, `reproduce`, `template`) has
+`identify`, `reproduce`, `template`, `current_example`) has
 `add_parser(subparsers)` and `run(args) -> int`, and calls only the public API
 (`remus_jax`, `remus_jax.plotting`, `remus_jax.reproduce`); `_common` holds the shared
 options, argparse types, output folder, progress and printing. Building the parser
@@ -16,12 +16,13 @@ from __future__ import annotations
 
 import sys
 
-from . import _common, analyse, codesign, design, identify, manoeuvre, montecarlo, portrait, reproduce, simulate, template
+from . import _common, analyse, codesign, current_example, design, identify, manoeuvre, montecarlo, portrait, reproduce, simulate, template
 
 __all__ = ["main", "build_parser"]
 
 #: The subcommands, in the order of `remus-jax --help`.
-COMMANDS = (analyse, simulate, design, portrait, montecarlo, manoeuvre, codesign, identify, reproduce, template)
+COMMANDS = (analyse, simulate, design, portrait, montecarlo, manoeuvre, codesign, identify, reproduce, template,
+            current_example)
 
 
 def build_parser() -> _common.Parser:

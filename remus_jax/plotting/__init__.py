@@ -10,6 +10,8 @@ one module per family of figures:
 - `montecarlo`: Monte Carlo runs without control;
 - `control`: Monte Carlo runs under control, and the co-design of the rudder and the
   gains (its cost history and the tracks before and after);
+- `currents`: a current's field, the speed in colour with arrows or streamlines, and
+  paths through it;
 - `sixdof`: the 6-DOF model's tracks in 3-D, depth and pitch histories, the kept runs of
   a closed-loop Monte Carlo in 3-D currents, and the vertical stability map over speed and
   stern-plane scale.
@@ -30,6 +32,7 @@ from .control import (
     plot_codesign_history,
     plot_codesign_tracks,
 )
+from .currents import plot_current_field
 from .design import plot_bifurcation, plot_design_front, plot_movable_rudder, plot_stability_map
 from .manoeuvres import plot_spiral_curves, plot_spiral_tests, plot_turning_circles, plot_zigzag
 from .montecarlo import plot_deviation_profile, plot_montecarlo_histograms, plot_track_fans
@@ -45,4 +48,5 @@ __all__ = [
     "controller_label", "plot_closed_loop_tracks", "plot_closed_loop_profiles",
     "plot_codesign_history", "plot_codesign_tracks",
     "plot_track3d", "plot_depth_pitch", "plot_vertical_stability_map", "plot_depth_keeping",
+    "plot_current_field",
 ]
