@@ -55,11 +55,15 @@ def main(argv=None):
     fields = {kind: currents.GriddedCurrent.from_dataset(example_dataset(kind)) for kind in ("tidal", "vortex", "shear")}
 
     tide = fields["tidal"]
-    path = drift(tide, (-1000.0, 0.0), float(TIDE_TIMES[-1]))
-    print(f"tidal: the drifter from 1 km south of the centre is at ({path[-1, 0]:.0f}, {path[-1, 1]:.0f}) m after "
-          f"{TIDE_TIMES[-1] / 3600:.2f} h (the tidal excursion: 0.3 m/s / (2 pi / 12.42 h) = 2.1 km)")
+    # Over a whole period the water moves 2 a / w = 4.3 km to and fro along the major axis,
+    # more than the 4 km grid: the drifter runs for half a period, from 1 km south.
+    half = 0.5 * currents.TIDAL_PERIODS["M2"]
+    path = drift(tide, (-1000.0, 0.0), half)
+    print(f"tidal: the drifter from 1 km south of the centre is at ({path[-1, 0]:.1f}, {path[-1, 1]:.1f}) m after "
+          f"{half / 3600:.2f} h, {path[:, 0].max() + 1000:.0f} m north at most (a / w = 0.3 m/s / (2 pi / 12.42 h) "
+          "= 2.1 km)")
     fig = plotting.plot_current_field(tide, TIDE_TIMES, nodes=11,
-                                      tracks={"drifter from 1 km south, over 9.3 h": path},
+                                      tracks={"drifter from 1 km south, over half a period (6.2 h)": path},
                                       title="Example field --kind tidal: an M2 tide of 0.3 m/s (minor axis 0.075 m/s), "
                                       "a quarter period apart")
     print(plotting.save(fig, out / "currents_tidal"))
@@ -67,7 +71,7 @@ def main(argv=None):
     vortex = fields["vortex"]
     path = drift(vortex, (0.0, 800.0), 4 * 3600.0)
     r = np.hypot(path[:, 0], path[:, 1])
-    print(f"vortex: the drifter from 800 m east stays between {r.min():.1f} and {r.max():.1f} m from the centre "
+    print(f"vortex: the drifter from 800 m east stays between {r.min():.2f} and {r.max():.2f} m from the centre "
           "over 4 h (a circle in the analytic vortex; the grid's interpolation moves it)")
     fig = plotting.plot_current_field(vortex, nodes=21, tracks={"drifter from 800 m east, over 4 h": path},
                                       title="Example field --kind vortex: a Lamb-Oseen vortex, peak 0.3 m/s at 448 m "

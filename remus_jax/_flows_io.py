@@ -100,7 +100,7 @@ _VELOCITY_ATTRS = {"u": {"standard_name": "eastward_sea_water_velocity", "long_n
                    "v": {"standard_name": "northward_sea_water_velocity", "long_name": "northward velocity",
                          "units": "m s-1"}}
 #: The reference of the time axis's CF units ("seconds since ...").
-TIME_REFERENCE = "2000-01-01 00:00:00"
+TIME_REFERENCE = "2000-01-01"
 
 
 def _degrees_of(north, east, origin):
@@ -121,7 +121,8 @@ def sample_dataset(current: AbstractCurrent, north, east, *, time=None, origin=N
     (east) and `y` (north) in m, or with `origin` `lon` and `lat` in degrees_east and
     degrees_north (the inverse of `local_metres` about `origin`; the velocity is sampled
     at the nodes' projection back to metres, so a file read with that origin has its
-    nodes where they were sampled). The time axis is in seconds since `TIME_REFERENCE`.
+    nodes where they were sampled). The time axis is datetime64 (to the nanosecond), and
+    seconds since `TIME_REFERENCE` in a file written from it (its encoding).
 
     **Arguments:** `current` any current (evaluated at 2-D positions); `north`, `east` the
     nodes (m, 1-D, strictly increasing); `time` the times (s, 1-D, strictly increasing)
@@ -172,12 +173,18 @@ def sample_dataset(current: AbstractCurrent, north, east, *, time=None, origin=N
     else:
         c = evaluate(current, jnp.asarray(axes["time"])[:, None, None], position)
         c = jnp.broadcast_to(c, (axes["time"].size,) + position.shape)
-        coords["time"] = ("time", axes["time"], {"standard_name": "time", "units": f"seconds since {TIME_REFERENCE}",
-                                                 "calendar": "standard", "axis": "T"})
+        # datetime64 in memory (what xarray gives for a decoded file), seconds since the
+        # reference in the file (the encoding below)
+        stamps = np.datetime64(TIME_REFERENCE, "ns") + \
+            np.round(axes["time"] * 1e9).astype("timedelta64[ns]")
+        coords["time"] = ("time", stamps, {"standard_name": "time", "axis": "T"})
         dims = ("time",) + horizontal
     c = np.asarray(c)
     data = {"u": (dims, c[..., 1], _VELOCITY_ATTRS["u"]), "v": (dims, c[..., 0], _VELOCITY_ATTRS["v"])}
-    return xr.Dataset(data, coords=coords, attrs={**global_attrs, **(attrs or {})})
+    ds = xr.Dataset(data, coords=coords, attrs={**global_attrs, **(attrs or {})})
+    if time is not None:
+        ds["time"].encoding.update(units=f"seconds since {TIME_REFERENCE}", calendar="standard", dtype="float64")
+    return ds
 
 
 def example_dataset(kind: str, *, extent: float = 4000.0, nodes: int | None = None, speed: float = 0.3,

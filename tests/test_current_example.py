@@ -28,6 +28,8 @@ NODE_RTOL, NODE_ATOL = 1e-13, 1e-16
 #: Between nodes: the interpolation error bound (below), sampled over each cell, with a
 #: margin for the sampling of the second derivatives' maximum.
 BOUND_MARGIN = 1.5
+#: `path_report` compiled (one program per kind of current and shape).
+REPORT = jax.jit(fio.path_report)
 
 
 def multilinear_bound(hessians, h):
@@ -240,7 +242,7 @@ def test_times_outside_the_file_are_refused_at_the_edge(tmp_path):
     # inside a jitted batch the rule is the NaN velocity (refuse) and the report's flag
     v = np.asarray(fio.evaluate(g, jnp.array([1800.0, 4000.0]), jnp.zeros(2)))
     assert np.all(np.isfinite(v[0])) and np.all(np.isnan(v[1]))
-    r = fio.path_report(g, jnp.array([0.0, 1800.0, 4000.0]), jnp.zeros((3, 2)))
+    r = REPORT(g, jnp.array([0.0, 1800.0, 4000.0]), jnp.zeros((3, 2)))
     assert r.outside.tolist() == [False, False, True] and int(r.first_outside) == 2
 
 
@@ -261,7 +263,7 @@ def test_land_cells_and_leaving_the_grid_are_reported_per_path(small, tmp_path):
         np.array([[0.0, 0.0]]) + line * [[0.0, -1400.0]],  # west: out of the grid (from 1050 m, index 3)
         np.concatenate([line[:2] * [[-400.0, 0.0]], np.full((3, 2), np.nan)]),  # a path that stopped
     ])
-    report = jax.jit(lambda p: fio.path_report(g, ts, p))(jnp.asarray(paths))
+    report = REPORT(g, ts, jnp.asarray(paths))
     assert report.met_land.tolist() == [False, True, False, False]
     assert report.left_grid.tolist() == [False, False, True, False]
     assert report.first_dry.tolist() == [5, 2, 5, 5] and report.first_outside.tolist() == [5, 5, 3, 5]
@@ -271,8 +273,8 @@ def test_land_cells_and_leaving_the_grid_are_reported_per_path(small, tmp_path):
     vel = np.asarray(fio.evaluate(g, 0.0, jnp.asarray(paths[1])))
     assert np.all(np.isfinite(vel[:2])) and np.all(np.isnan(vel[2:]))  # the velocity there is NaN
     # an analytic current has no grid: nothing to report; a sum reports its grid's
-    assert not bool(jnp.any(fio.path_report(fio.example_current("vortex"), ts, paths).left_grid))
-    summed = fio.path_report(g + fio.example_current("tidal"), ts, jnp.asarray(paths))
+    assert not bool(jnp.any(REPORT(fio.example_current("vortex"), ts, jnp.asarray(paths)).left_grid))
+    summed = REPORT(g + fio.example_current("tidal"), ts, jnp.asarray(paths))
     assert summed.met_land.tolist() == report.met_land.tolist()
     with pytest.raises(rj.ParameterError) as err:
         fio.path_report(g, ts, jnp.zeros(2))

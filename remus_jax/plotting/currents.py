@@ -4,6 +4,8 @@ through it."""
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from .._errors import ParameterError
@@ -125,8 +127,7 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
     speeds = [np.hypot(*field(fine_n, fine_e, time)) for time in times]
     vmax = max([float(np.nanmax(s)) for s in speeds if np.isfinite(s).any()] or [1.0])
     vmax = vmax if vmax > 0 else 1.0
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad(_NO_DATA)
+    cmap = plt.get_cmap("viridis").with_extremes(bad=_NO_DATA)
     k = len(times)
     width = min(4.6 * k + 1.6, 17.0)
     fig, axes = plt.subplots(1, k, figsize=(width, (width - 1.6) / k + 1.4), squeeze=False, constrained_layout=True)
@@ -142,7 +143,8 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
                                      shading="nearest")
             cn, ce = field(arrow_n, arrow_e, time)
             spacing = min(n1 - n0, e1 - e0) / (nodes - 1)
-            q = ax.quiver(arrow_e, arrow_n, np.ma.masked_invalid(ce), np.ma.masked_invalid(cn), color="k", angles="xy", scale_units="xy",
+            q = ax.quiver(arrow_e, arrow_n, np.ma.masked_invalid(ce), np.ma.masked_invalid(cn), color="w",
+                          edgecolor="k", linewidth=0.6, angles="xy", scale_units="xy",
                           scale=vmax / (0.9 * spacing), width=0.004, zorder=3)
         else:
             if np.isnan(speed).any():  # grey where there is no velocity, as the colour map's "bad" colour
@@ -166,8 +168,8 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
     bar = fig.colorbar(mappable, ax=list(axes), shrink=0.9)
     bar.set_label("speed (m/s)")
     if style == "quiver":
-        axes[-1].quiverkey(q, 0.80, 1.035, key, f"{key:g} m/s", labelpos="E", coordinates="axes",
-                           fontproperties={"size": 8})
+        axes[0].quiverkey(q, 0.04, 1.035, key, f"{key:g} m/s", labelpos="E", coordinates="axes",
+                          fontproperties={"size": 8})
         handles = [Line2D([], [], ls="", marker=r"$\rightarrow$", ms=14, color="k",
                           label=f"water velocity (arrows to scale: key {key:g} m/s)")]
     else:
@@ -178,6 +180,8 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
         colour = _TRACK_COLOURS[i % len(_TRACK_COLOURS)]
         handles.append(Line2D([], [], color=colour, lw=1.6, marker="o", ms=6, mfc="none", mec=colour,
                               markevery=[0], label=f"{label} (ring: start)"))
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize=8, framealpha=0.9)
-    fig.suptitle(title if title is not None else f"Current field: {_describe(current)}", fontsize=11)
+    fig.legend(handles=handles, loc="outside lower center", ncol=1 if k == 1 else min(len(handles), 3), fontsize=8,
+               framealpha=0.9)
+    text = title if title is not None else f"Current field: {_describe(current)}"
+    fig.suptitle(textwrap.fill(text, width=int(11 * width)), fontsize=11)  # (about 11 characters an inch)
     return fig
