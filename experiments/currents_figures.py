@@ -52,7 +52,8 @@ def main(argv=None):
                     help="output folder (default: docs/figures)")
     out = Path(ap.parse_args(argv).out)
     out.mkdir(parents=True, exist_ok=True)
-    fields = {kind: currents.GriddedCurrent.from_dataset(example_dataset(kind)) for kind in ("tidal", "vortex", "shear")}
+    fields = {kind: currents.GriddedCurrent.from_dataset(example_dataset(kind))
+              for kind in ("tidal", "vortex", "shear")}
 
     tide = fields["tidal"]
     # Over a whole period the water moves 2 a / w = 4.3 km to and fro along the major axis,
@@ -79,7 +80,8 @@ def main(argv=None):
     print(plotting.save(fig, out / "currents_vortex"))
 
     shear = fields["shear"]
-    starts = {"drifter from 1 km west, over 1 h": (-1500.0, -1000.0), "drifter from 1 km east, over 1 h": (-1500.0, 1000.0)}
+    starts = {"drifter from 1 km west, over 1 h": (-1500.0, -1000.0),
+              "drifter from 1 km east, over 1 h": (-1500.0, 1000.0)}
     paths = {label: drift(shear, s, 3600.0) for label, s in starts.items()}
     for label, p in paths.items():
         print(f"shear: the {label} ran {p[-1, 0] - p[0, 0]:.0f} m north")

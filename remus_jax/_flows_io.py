@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -274,7 +275,9 @@ def open_current(path, *, origin=None, time_origin=None, edge: str = "refuse", f
         raise ParameterError(field, "no such file or Zarr store", str(p))
     zarr = p.suffix.lower() == ".zarr" or p.is_dir()
     try:
-        ds = xr.open_zarr(p, consolidated=False) if zarr else xr.open_dataset(p)
+        with warnings.catch_warnings():  # a store without consolidated metadata is read without them, quietly
+            warnings.filterwarnings("ignore", message="Failed to open Zarr store with consolidated metadata")
+            ds = xr.open_zarr(p) if zarr else xr.open_dataset(p)
     except Exception as e:  # xarray's and its engines' many kinds of error: one line
         raise ParameterError(field, f"cannot be read as {'a Zarr store' if zarr else 'NetCDF'}: "
                              f"{' '.join(str(e).split())[:300]}", str(p)) from None

@@ -6,6 +6,7 @@ multilinear interpolation bound between them), and each bad input of a file."""
 import math
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import jax
@@ -92,7 +93,8 @@ def test_vortex_round_trip_through_netcdf(capsys, tmp_path):
     s = np.linspace(0, 1, 7)
     cell = np.stack(np.meshgrid(s, s, indexing="ij"), -1).reshape(-1, 2)  # (49, 2)
     samples = np.stack([ns[i], es[j]], -1)[:, None] + cell[None] * np.array([ns[1] - ns[0], es[1] - es[0]])
-    hess = jax.jit(jax.vmap(jax.hessian(lambda x: analytic.earth_velocity(0.0, x))))(jnp.asarray(samples.reshape(-1, 2)))
+    hessian = jax.jit(jax.vmap(jax.hessian(lambda x: analytic.earth_velocity(0.0, x))))
+    hess = hessian(jnp.asarray(samples.reshape(-1, 2)))
     hess = np.asarray(hess).reshape(40, 49, 2, 2, 2)
     bound = np.stack([multilinear_bound(hh, [ns[1] - ns[0], es[1] - es[0]]) for hh in hess])  # (40, 2)
     error = np.abs(np.asarray(fio.evaluate(g, 0.0, q)) - np.asarray(fio.evaluate(analytic, 0.0, q)))
@@ -133,8 +135,8 @@ def test_shear_is_held_exactly_and_lonlat_zarr_reads_back(capsys, tmp_path):
     ds = fio.example_dataset("shear", nodes=5, extent=1000.0, direction=0.4)
     g = C.GriddedCurrent.from_dataset(ds)
     q = RNG.uniform(-500, 500, size=(20, 2))
-    np.testing.assert_allclose(fio.evaluate(g, 0.0, q), fio.evaluate(fio.example_current("shear", direction=0.4), 0.0, q),
-                               rtol=1e-12, atol=1e-15)
+    exact = fio.example_current("shear", direction=0.4)
+    np.testing.assert_allclose(fio.evaluate(g, 0.0, q), fio.evaluate(exact, 0.0, q), rtol=1e-12, atol=1e-15)
     # lon/lat in a Zarr store, read back about its centre (the default origin)
     f = tmp_path / "vortex.zarr"
     rc, out, err = run_cli(capsys, "current-example", "--kind", "vortex", "--nodes", "9", "--extent", "2000",
@@ -143,9 +145,13 @@ def test_shear_is_held_exactly_and_lonlat_zarr_reads_back(capsys, tmp_path):
     d = strict_json(out)
     assert d["format"] == "zarr" and d["coordinates"] == "lon/lat" and d["dims"] == {"lat": 9, "lon": 9}
     assert tuple(d["origin"]) == current_example.DEFAULT_ORIGIN
-    with xr.open_zarr(f, consolidated=False) as z:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # consolidated: a plain open_zarr reads it without a warning
+        z = xr.open_zarr(f)
+    with z:
         assert z["lon"].attrs["units"] == "degrees_east" and z["lat"].attrs["units"] == "degrees_north"
         g = C.GriddedCurrent.from_dataset(z)
+    np.testing.assert_array_equal(fio.open_current(f).values, g.values)
     np.testing.assert_allclose(g.origin, current_example.DEFAULT_ORIGIN, rtol=1e-14)
     np.testing.assert_allclose(g.north, np.linspace(-1000, 1000, 9), rtol=0, atol=1e-6)
     np.testing.assert_allclose(g.east, np.linspace(-1000, 1000, 9), rtol=0, atol=1e-6)
@@ -156,7 +162,7 @@ def test_shear_is_held_exactly_and_lonlat_zarr_reads_back(capsys, tmp_path):
     rc, _, err = run_cli(capsys, "current-example", "--kind", "vortex", "--nodes", "3", "--out", str(f))
     assert_one_line_error(rc, err, "--force")
     assert run_cli(capsys, "current-example", "--kind", "vortex", "--nodes", "3", "--out", str(f), "--force")[0] == 0
-    with xr.open_zarr(f, consolidated=False) as z:
+    with xr.open_zarr(f) as z:
         assert z.sizes["x"] == 3
     other = tmp_path / "notes.zarr"
     other.mkdir()

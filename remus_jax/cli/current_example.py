@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import warnings
 from pathlib import Path
 
 from . import _common
@@ -127,7 +128,9 @@ def write(ds, path: Path) -> None:
             ds.to_netcdf(tmp, engine="scipy", format="NETCDF3_64BIT")
             os.replace(tmp, path)
             return
-        ds.to_zarr(tmp, mode="w", consolidated=False)
+        with warnings.catch_warnings():  # (zarr's note that Zarr v3 has no consolidated metadata in its spec yet)
+            warnings.filterwarnings("ignore", message="Consolidated metadata is currently not part")
+            ds.to_zarr(tmp, mode="w", consolidated=True)  # so that a plain xarray.open_zarr reads it at once
         if path.exists():
             path.rename(old)
         tmp.rename(path)
