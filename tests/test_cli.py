@@ -189,7 +189,7 @@ def test_lazy_help_imports_neither_jax_nor_the_library():
         "sys.modules['remus_jax'] = pkg\n"
         "from remus_jax.cli import main\n"
         "for argv in ([], ['analyse'], ['analyze'], ['design'], ['portrait'], ['montecarlo'], ['manoeuvre'],\n"
-        "             ['codesign'], ['reproduce'], ['simulate'], ['template']):\n"
+        "             ['codesign'], ['reproduce'], ['simulate'], ['template'], ['identify'], ['current-example']):\n"
         "    try:\n"
         "        main(argv + ['--help'])\n"
         "    except SystemExit as e:\n"
