@@ -782,5 +782,50 @@ def main(argv=None) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- identification design
+
+
+def _std_cell(x) -> str:
+    """A predicted standard error (a fraction of the value) in %, 2 figures."""
+    return sig(100.0 * x, 2) if x is not None else "n/a"
+
+
+def _log_det_cell(x) -> str:
+    """log det F to one decimal (null in the JSON: singular, "-inf")."""
+    return "-inf" if x is None else f"{x:.1f}"
+
+
+def _combination(c: dict) -> str:
+    """A least determined combination, its components of at least 0.2 (the largest 1)."""
+    return " ".join(f"{'+' if v > 0 else '-'} {abs(v):.2g} {k}" for k, v in c.items() if abs(v) >= 0.2).lstrip("+ ")
+
+
+def block_identification_design(docs) -> str:
+    """The Fisher information of the candidate manoeuvres (docs/identification.md, "Which
+    manoeuvre identifies which coefficient"): each candidate's predicted standard errors
+    (% of each value), log det, condition number and least determined combination; then
+    the best experiments of one or two runs by log det, and the worst; then each
+    candidate's predicted errors with every fittable coefficient fitted at once."""
+    d = _doc(docs, "identification_design")
+    r = d["results"]
+    fit = r["fit"]
+    rows = [[c["name"], _log_det_cell(c["log_det"]), sig(c["condition_number"]),
+             *[_std_cell(c["relative_std"][k]) for k in fit],
+             f"{_combination(c['least_identifiable'])} ({_std_cell(c['least_std'])} %)"] for c in r["candidates"]]
+    t1 = table(["candidate", "log det F", "condition", *[f"{k} (%)" for k in fit], "least determined (its std)"], rows)
+    ranked = list(enumerate(r["ranking"], 1))
+    shown = ranked[:5] + ([ranked[-1]] if len(ranked) > 5 else [])
+    rows2 = [[str(i), " + ".join(e["design"]), _log_det_cell(e["log_det"]),
+              " / ".join(f"{k} {_std_cell(e['relative_std'][k])}" for k in fit)] for i, e in shown]
+    t2 = table(["rank", "experiment", "log det F", "predicted std (%)"], rows2)
+    every = r["information"]
+    names = list(next(iter(every.values()))["relative_std_all"])
+    rows3 = [[name, *[_std_cell(i["relative_std_all"][k]) for k in names]] for name, i in every.items()]
+    t3 = table(["every coefficient fitted (%)", *names], rows3)
+    return f"{t1}\n\n{t2}\n\n{t3}\n\n{caption(d)}"
+
+
+BLOCKS["identification_design"] = block_identification_design
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -144,7 +144,8 @@ _EXPORTS = {
     "enable_compilation_cache": ("._compilation_cache", "enable_compilation_cache"),
 }
 # Public submodules, also loaded on first use.
-_SUBMODULES = ("results", "tables", "objectives", "plotting", "reproduce", "cli", "sixdof", "currents")
+_SUBMODULES = ("results", "tables", "objectives", "plotting", "reproduce", "cli", "sixdof", "currents",
+               "identification")
 
 __all__ = list(_EXPORTS)
 

@@ -107,4 +107,5 @@ from . import reproduce as reproduce
 from . import cli as cli
 from . import sixdof as sixdof
 from . import currents as currents
+from . import identification as identification
 from ._version import __version__ as __version__

@@ -37,7 +37,14 @@ from .._validate import (check_count, check_deflection, check_positive_scalar, c
 from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
 from ._data import Run, as_runs
 
-__all__ = ["Identification", "identify", "prepare", "residuals", "DEFAULT_NOISE", "CHANNELS"]
+__all__ = ["Identification", "identify", "prepare", "residuals", "DEFAULT_NOISE", "CHANNELS", "FITTABLE", "GAIN",
+           "coefficient"]
+
+#: The rudder's gain: Yuudr = rho cLa Sfin, the lift per u|u| dr (kg/m per rad; Nuudr =
+#: Yuudr xfin follows with the arm; docs/theory.md, "Rudder deflection").
+GAIN = "Yuudr"
+#: The coefficients a fit may name: the totals of Table 5/6 and the rudder's gain.
+FITTABLE = HYDRO_FIELDS + (GAIN,)
 
 #: The measured channels, in the order of the residuals: position (m), heading (rad),
 #: body-frame velocity over ground (m/s), yaw rate (rad/s).
@@ -201,8 +208,16 @@ class _Setup(eqx.Module):
     max_steps: int = eqx.field(static=True)
 
 
+def coefficient(vehicle: Vehicle, name: str):
+    """The fittable coefficient `name` (`FITTABLE`) of `vehicle`: a total (`vehicle.Yuv`,
+    ...) or the rudder's gain `Yuudr` = rho cLa Sfin."""
+    if name == GAIN:
+        return vehicle.rudder.rho * vehicle.rudder.cl_alpha * vehicle.rudder.area
+    return getattr(vehicle, name)
+
+
 def _starts(setup: _Setup):
-    return jnp.stack([jnp.asarray(getattr(setup.vehicle, k)) for k in setup.fit])
+    return jnp.stack([jnp.asarray(coefficient(setup.vehicle, k)) for k in setup.fit])
 
 
 def _scales(setup: _Setup):
@@ -230,7 +245,16 @@ def _unpack(zvec, setup: _Setup, data: "_Problem"):
 def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
     """`vehicle` with the total coefficients `names` set to `totals`: each hull share
     changed by the change of its total, the rudder kept (docs/theory.md, "The rudder
-    split")."""
+    split"); the gain `Yuudr` among them sets the rudder's lift slope cLa, the totals
+    kept (the hull's shares take the change of the rudder's)."""
+    if GAIN in names:
+        i = list(names).index(GAIN)
+        rudder = vehicle.rudder
+        new_rudder = eqx.tree_at(lambda r: r.cl_alpha, rudder, totals[i] / (rudder.rho * rudder.area))
+        old, new = rudder.share(), new_rudder.share()
+        vehicle = eqx.tree_at(lambda v: [v.rudder] + [getattr(v.hull, k) for k in old], vehicle,
+                              [new_rudder] + [getattr(vehicle.hull, k) + old[k] - new[k] for k in old])
+        names, totals = [k for k in names if k != GAIN], [t for k, t in zip(names, totals) if k != GAIN]
     hull = vehicle.hull
     new = [getattr(hull, k) + (t - getattr(vehicle, k)) for k, t in zip(names, totals)]
     return eqx.tree_at(lambda v: [getattr(v.hull, k) for k in names], vehicle, new)
@@ -364,9 +388,10 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     - `runs`: one run or a list of them, each a `Run` (`remus_jax.read_run`) or what
       `read_run` reads (a CSV or NetCDF path, an xarray Dataset, a mapping of columns).
     - `fit`: the total coefficients fitted, names of Table 5/6 (`Xuu`, `Yvv`, `Yrr`,
-      `Yuv`, `Yur`, `Nvv`, `Nrr`, `Nuv`, `Nur`); default the sway-yaw four. A total's
+      `Yuv`, `Yur`, `Nvv`, `Nrr`, `Nuv`, `Nur`) and the rudder's gain `Yuudr` (rho cLa
+      Sfin, docs/theory.md, "Rudder deflection"); default the sway-yaw four. A total's
       change goes to the hull's share; the rudder is kept (docs/theory.md, "The rudder
-      split").
+      split"), except that a fitted gain sets its lift slope (the totals kept).
     - `current`: False (default: calm water), True (fit a steady uniform current, from
       calm water) or a `remus_jax.Current` (known, held fixed).
     - `heading_bias`: fit a constant offset of the logged heading (rad; default False).
@@ -437,9 +462,9 @@ def _check_fit(fit) -> tuple:
         names = tuple(fit)
     except TypeError:
         raise ParameterError("fit", "must be names of coefficients", type(fit).__name__) from None
-    unknown = [k for k in names if k not in HYDRO_FIELDS]
+    unknown = [k for k in names if k not in FITTABLE]
     if unknown or not names:
-        raise ParameterError("fit", f"must name coefficients among {', '.join(HYDRO_FIELDS)}", list(names))
+        raise ParameterError("fit", f"must name coefficients among {', '.join(FITTABLE)}", list(names))
     if len(set(names)) != len(names):
         raise ParameterError("fit", "names a coefficient twice", list(names))
     return names
