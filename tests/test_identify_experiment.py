@@ -154,7 +154,7 @@ def test_bad_combinations_are_refused_naming_the_field(cfd, full_run, full_info,
         ri.rank_designs({"a": full_info, "b": turn_info}, size=3)
     assert e.value.field == "size"
     with pytest.raises(rj.ParameterError) as e:
-        ri.rank_designs({"a": full_info}, fit=("Nope",))
+        ri.rank_designs({"a": full_info}, size=1, fit=("Nope",))
     assert e.value.field == "fit"
     with pytest.raises(rj.ParameterError) as e:
         full_info + full_info.subset(ri.FOUR)
