@@ -107,6 +107,12 @@ def test_the_predicted_errors_are_what_identify_states(cfd, full_run):
     err = np.asarray(fit.value) - predicted.value
     assert np.all(np.abs(err) < 3 * fit.std), err / fit.std
     assert fit.coefficients["Yuudr"]["std"] < 0.05 * fit.coefficients["Yuudr"]["value"]
+    # the fitted vehicle: the gain in its rudder's lift slope, the fitted totals its totals
+    v = fit.vehicle
+    assert float(v.rudder.rho * v.rudder.cl_alpha * v.rudder.area) == pytest.approx(fit.coefficients["Yuudr"]["value"],
+                                                                                    rel=1e-12)
+    for k in FIT[:-1]:
+        assert float(getattr(v, k)) == pytest.approx(fit.coefficients[k]["value"], rel=1e-12)
 
 
 def test_the_ill_posed_case_ranks_lowest(cfd, full_info):
