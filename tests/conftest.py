@@ -112,6 +112,24 @@ def pytest_runtest_protocol(item, nextitem):
         _PROFILE_FILE.write(_json.dumps({"test": item.nodeid, "event": "maps", "count": maps}) + "\n")
 
 
+def pytest_runtest_teardown(item, nextitem):
+    """At the end of each test file, let go of the programs its tests compiled.
+
+    Every compiled XLA program keeps about three memory mappings of its machine code alive
+    while JAX's caches hold it, and the kernel refuses a process more than
+    vm.max_map_count of them (65530 on most Linux systems): one file such as
+    tests/test_manoeuvre.py leaves some 10,000, and a worker that runs half the suite would
+    pass the limit, where XLA's compiler dies with a segmentation fault instead of an error.
+    `jax.clear_caches()` drops them (a later file that needs a program again reads it back
+    from the persistent cache, or compiles it); results held by session fixtures are arrays
+    and stay."""
+    if nextitem is None or nextitem.path != item.path:
+        import gc
+
+        jax.clear_caches()
+        gc.collect()
+
+
 def pytest_unconfigure(config):
     if _XLA_CACHE is not None:
         shutil.rmtree(_XLA_CACHE, ignore_errors=True)
