@@ -14,11 +14,12 @@ from __future__ import annotations
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 
 from .._current import CalmWater, earth_velocity3
 from .._integrate._field import fin_angle
-from ._model import Model6
+from ._model import BLOCKS, Model6
 
 __all__ = ["forces", "matrix_forces", "accelerations", "kinematics6", "rates6", "SixDofField", "COS_LIMIT",
            "N_STATES"]
@@ -31,8 +32,29 @@ N_STATES = 12
 COS_LIMIT = float(jnp.cos(jnp.deg2rad(89.9)))
 
 
-def _zero_if_none(x):
-    return 0.0 if x is None else x
+def _once(fn, *args) -> tuple:
+    """`fn(*args)` (a tuple of arrays) computed once per evaluation of the field and kept
+    in memory for every output that uses it. XLA fuses each of the field's outputs into a
+    loop of its own and computes in each again what they share: the sines and cosines
+    (its costliest part: about 40 evaluations of sin or cos in the compiled field instead
+    of 6) and tau. A conditional is not fused into its users, so its results are computed
+    once; both branches are `fn`, so its predicate (any runtime value) does not matter,
+    and the values are `fn`'s.
+    """
+    key = jnp.ravel(jnp.asarray(args[0]))[0]
+    return tuple(jax.lax.cond(key == key, fn, fn, *args))
+
+
+def _sincos(*angles) -> tuple:
+    """(sin a, cos a) of each of `angles`, in order."""
+    return tuple(f(a) for a in angles for f in (jnp.sin, jnp.cos))
+
+
+def _trig(*angles) -> tuple:
+    """(sin, cos) of each of the Euler angles given ((phi, theta) or (phi, theta, psi)):
+    what the hydrostatics and the kinematics share, computed once per evaluation of the
+    field (`_once`)."""
+    return _once(_sincos, *angles)
 
 
 def forces(model: Model6, nu: tuple, phi, theta, dr=None, ds=None) -> tuple:
@@ -45,47 +67,59 @@ def forces(model: Model6, nu: tuple, phi, theta, dr=None, ds=None) -> tuple:
 
     **Returns:** the tuple (X, Y, Z, K, M, N) (N, N m), shaped as the components.
     """
-    c = model
+    return _forces(model, nu, _trig(phi, theta), dr, ds)
+
+
+def _forces(c: Model6, nu: tuple, trig: tuple, dr, ds) -> tuple:
+    """`forces` with the attitude's sines and cosines given (`_trig`): the one writing of
+    tau, each product of two velocities formed once."""
     u, v, w, p, q, r = nu
+    sphi, cphi, sth, cth = trig
     m, zg = c.m, c.zg
     mzg = m * zg
+    vr, wq, pr, wp, ur, qr, uq, vp = v * r, w * q, p * r, w * p, u * r, q * r, u * q, v * p
+    uw, pq, uv = u * w, p * q, u * v
+    au, av, aw, ap, aq, ar = (jnp.abs(x) for x in nu)
+    uu = u * au
     # S4: rigid-body Coriolis and centripetal terms (CG at (0, 0, zg))
-    X = m * v * r - m * w * q - mzg * p * r
-    Y = m * w * p - m * u * r - mzg * q * r
-    Z = m * u * q - m * v * p + mzg * (p * p + q * q)
-    K = -(c.Izz - c.Iyy) * q * r + mzg * (u * r - w * p)
-    Mm = -(c.Ixx - c.Izz) * r * p + mzg * (v * r - w * q)
-    N = -(c.Iyy - c.Ixx) * p * q
+    X = m * vr - m * wq - mzg * pr
+    Y = m * wp - m * ur - mzg * qr
+    Z = m * uq - m * vp + mzg * (p * p + q * q)
+    K = -(c.Izz - c.Iyy) * qr + mzg * (ur - wp)
+    Mm = -(c.Ixx - c.Izz) * pr + mzg * (vr - wq)
+    N = -(c.Iyy - c.Ixx) * pq
     # S5: added-mass Coriolis and Munk terms, expanded
-    X = X + c.a22 * v * r + c.a26 * r * r - c.a33 * w * q - c.a35 * q * q
-    Y = Y + c.a33 * w * p + c.a35 * p * q - c.a11 * u * r
-    Z = Z + c.a11 * u * q - c.a22 * v * p - c.a26 * r * p
-    K = K + (c.a22 - c.a33) * v * w + (c.a26 + c.a35) * (w * r - v * q) + (c.a55 - c.a66) * q * r
-    Mm = Mm + (c.a33 - c.a11) * u * w + c.a35 * u * q + c.a26 * v * p + (c.a66 - c.a44) * r * p
-    N = N - (c.a22 - c.a11) * u * v - c.a26 * u * r - c.a35 * w * p + (c.a44 - c.a55) * p * q
+    X = X + c.a22 * vr + c.a26 * r * r - c.a33 * wq - c.a35 * q * q
+    Y = Y + c.a33 * wp + c.a35 * pq - c.a11 * ur
+    Z = Z + c.a11 * uq - c.a22 * vp - c.a26 * pr
+    K = K + (c.a22 - c.a33) * v * w + (c.a26 + c.a35) * (w * r - v * q) + (c.a55 - c.a66) * qr
+    Mm = Mm + (c.a33 - c.a11) * uw + c.a35 * uq + c.a26 * vp + (c.a66 - c.a44) * pr
+    N = N - (c.a22 - c.a11) * uv - c.a26 * ur - c.a35 * wp + (c.a44 - c.a55) * pq
     # S6: hydrostatics (CB at the origin)
-    sth, cth, sphi, cphi = jnp.sin(theta), jnp.cos(theta), jnp.sin(phi), jnp.cos(phi)
     wb = c.W - c.B
+    cs = cth * sphi
     X = X - wb * sth
-    Y = Y + wb * cth * sphi
-    Z = Z + wb * cth * cphi
-    K = K - zg * c.W * cth * sphi
+    Y = Y + wb * cs
+    Z = Z + wb * (cth * cphi)
+    K = K - zg * c.W * cs
     Mm = Mm - zg * c.W * sth
     # S7: hydrodynamic damping and lift (hydro-only totals, the fins' angle of attack included)
-    X = X + c.Xuu * u * jnp.abs(u)
-    Y = Y + c.Yvv * v * jnp.abs(v) + c.Yrr * r * jnp.abs(r) + c.Yuv * u * v + c.Yur * u * r
-    Z = Z + c.Zww * w * jnp.abs(w) + c.Zqq * q * jnp.abs(q) + c.Zuw * u * w + c.Zuq * u * q
-    K = K + c.Kpp * p * jnp.abs(p)
-    Mm = Mm + c.Mww * w * jnp.abs(w) + c.Mqq * q * jnp.abs(q) + c.Muw * u * w + c.Muq * u * q
-    N = N + c.Nvv * v * jnp.abs(v) + c.Nrr * r * jnp.abs(r) + c.Nuv * u * v + c.Nur * u * r
+    ww, qq = w * aw, q * aq
+    X = X + c.Xuu * uu
+    Y = Y + c.Yvv * (v * av) + c.Yrr * (r * ar) + c.Yuv * uv + c.Yur * ur
+    Z = Z + c.Zww * ww + c.Zqq * qq + c.Zuw * uw + c.Zuq * uq
+    K = K + c.Kpp * (p * ap)
+    Mm = Mm + c.Mww * ww + c.Mqq * qq + c.Muw * uw + c.Muq * uq
+    N = N + c.Nvv * (v * av) + c.Nrr * (r * ar) + c.Nuv * uv + c.Nur * ur
     # S8: the fins' deflection (Yuudr = Gr, Nuudr = Gr xr, Zuuds = -Gs, Muuds = Gs xs)
-    uu = u * jnp.abs(u)
-    fr = c.Gr * uu * _zero_if_none(dr)
-    fs = c.Gs * uu * _zero_if_none(ds)
-    Y = Y + fr
-    N = N + c.xr * fr
-    Z = Z - fs
-    Mm = Mm + c.xs * fs
+    if dr is not None:
+        fr = c.Gr * uu * dr
+        Y = Y + fr
+        N = N + c.xr * fr
+    if ds is not None:
+        fs = c.Gs * uu * ds
+        Z = Z - fs
+        Mm = Mm + c.xs * fs
     # S9: propulsion
     X = X + c.thrust
     K = K + c.K_prop
@@ -93,14 +127,22 @@ def forces(model: Model6, nu: tuple, phi, theta, dr=None, ds=None) -> tuple:
 
 
 def accelerations(model: Model6, tau: tuple) -> tuple:
-    """nu' = M^-1 tau (S2) on components: (u', v', w', p', q', r').
+    """nu' = M^-1 tau (S2) on components: (u', v', w', p', q', r'), by the two 3x3 blocks
+    of M^-1 (`remus_jax._sixdof._model.BLOCKS`: M couples (u, w, q) and (v, p, r) within
+    each block only, for every vehicle the model accepts; the entries between the blocks
+    are zero by construction, `compile_model6`).
 
     **Arguments:** `model` a `Model6`; `tau` the six components of `forces`.
 
     **Returns:** the tuple of the six accelerations (m/s^2, rad/s^2).
     """
     Mi = model.M_inv
-    return tuple(sum(Mi[..., i, j] * tau[j] for j in range(6)) for i in range(6))
+    acc = [None] * 6
+    for block in BLOCKS:
+        for i in block:
+            j, k, m = block
+            acc[i] = Mi[..., i, j] * tau[j] + Mi[..., i, k] * tau[k] + Mi[..., i, m] * tau[m]
+    return tuple(acc)
 
 
 def kinematics6(nu: tuple, phi, theta, psi, current=None, t=None) -> tuple:
@@ -113,18 +155,27 @@ def kinematics6(nu: tuple, phi, theta, psi, current=None, t=None) -> tuple:
 
     **Returns:** the tuple of six rates (m/s, rad/s).
     """
+    return _kinematics(nu, _trig(phi, theta, psi), current, t)
+
+
+def _kinematics(nu: tuple, trig: tuple, current, t) -> tuple:
+    """`kinematics6` with the Euler angles' sines and cosines given (`_trig` of phi, theta,
+    psi): the rotation S10 written as Rz(psi) applied to the pitched and rolled velocity."""
     u, v, w, p, q, r = nu
+    sphi, cphi, sth, cth, spsi, cpsi = trig
     cN, cE, cD = earth_velocity3(CalmWater() if current is None else current, t)
-    sphi, cphi = jnp.sin(phi), jnp.cos(phi)
-    sth, cth = jnp.sin(theta), jnp.cos(theta)
-    spsi, cpsi = jnp.sin(psi), jnp.cos(psi)
-    xd = cpsi * cth * u + (cpsi * sth * sphi - spsi * cphi) * v + (spsi * sphi + cpsi * cphi * sth) * w + cN
-    yd = spsi * cth * u + (cpsi * cphi + sphi * sth * spsi) * v + (sth * spsi * cphi - cpsi * sphi) * w + cE
-    zd = -sth * u + cth * sphi * v + cth * cphi * w + cD
-    tth = sth / cth
-    phid = p + sphi * tth * q + cphi * tth * r
+    # Ry(theta) Rx(phi) nu: its x component `along` and y component `side`, then Rz(psi)
+    across = sphi * v + cphi * w
+    along = cth * u + sth * across
+    side = cphi * v - sphi * w
+    xd = cpsi * along - spsi * side + cN
+    yd = spsi * along + cpsi * side + cE
+    zd = cth * across - sth * u + cD
+    # S11: psi' = (sin phi q + cos phi r) / cos theta, phi' = p + sin theta psi'
+    turn = sphi * q + cphi * r
+    psid = turn / cth
+    phid = p + sth * psid
     thd = cphi * q - sphi * r
-    psid = (sphi * q + cphi * r) / cth
     return xd, yd, zd, phid, thd, psid
 
 
@@ -139,10 +190,15 @@ def rates6(model: Model6, t, y: tuple, current=None, dr=None, ds=None) -> tuple:
 
     **Returns:** the tuple of the 12 rates.
     """
+    return _rates(model, t, y, _trig(y[9], y[10], y[11]), current, dr, ds)
+
+
+def _rates(model: Model6, t, y: tuple, trig: tuple, current, dr, ds) -> tuple:
+    """`rates6` with the Euler angles' sines and cosines given (`_trig` of phi, theta, psi);
+    tau computed once (`_once`) for the six accelerations."""
     nu = tuple(y[:6])
-    phi, theta, psi = y[9], y[10], y[11]
-    acc = accelerations(model, forces(model, nu, phi, theta, dr, ds))
-    return acc + kinematics6(nu, phi, theta, psi, current, t)
+    tau = _once(lambda *a: _forces(model, a[:6], a[6:10], a[10], a[11]), *nu, *trig[:4], dr, ds)
+    return accelerations(model, tau) + _kinematics(nu, trig, current, t)
 
 
 class SixDofField(eqx.Module):
@@ -168,8 +224,9 @@ class SixDofField(eqx.Module):
     planes: Any = None
 
     def __call__(self, t, y: tuple, args=None) -> tuple:
-        d = rates6(self.model, t, y, self.current, fin_angle(self.rudder, t, y), fin_angle(self.planes, t, y))
-        stopped = jnp.cos(y[10]) < COS_LIMIT
+        trig = _trig(y[9], y[10], y[11])
+        d = _rates(self.model, t, y, trig, self.current, fin_angle(self.rudder, t, y), fin_angle(self.planes, t, y))
+        stopped = trig[3] < COS_LIMIT  # cos theta
         return tuple(jnp.where(stopped, 0.0, x) for x in d)
 
 

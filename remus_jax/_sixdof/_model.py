@@ -21,6 +21,13 @@ from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, MISSING_6DOF, VERTICAL_HYDRO
 
 __all__ = ["Model6", "compile_model6", "mass_matrix", "lumped_coefficients"]
 
+#: The two sets of velocities that M couples (docs/sixdof.md, "Equations of motion", S3):
+#: (u, w, q) with the rows (X, Z, M) and (v, p, r) with (Y, K, N). With x_g = y_g = 0 (the
+#: model's centre of gravity at (0, 0, zg), `check_six_dof`) and the hull's added masses of
+#: S3, every entry of M between the two sets is zero for every vehicle the model accepts,
+#: so M^-1 is two 3x3 blocks (`block_inverse`).
+BLOCKS = ((0, 2, 4), (1, 3, 5))
+
 #: The scalars of a `Model6` besides its matrices: rigid body, added masses,
 #: hydrostatics and propeller torque (docs/sixdof.md, "Data").
 BODY_FIELDS = ("m", "Ixx", "Iyy", "Izz", "a11", "a22", "a33", "a44", "a55", "a66", "a26", "a35", "zg", "W", "B",
@@ -41,7 +48,8 @@ class Model6(eqx.Module):
     (horizontal) and `Zww` ... `Kpp` (vertical and roll); the fin gains `Gr`, `Gs` =
     rho cLa Sfin (kg/m) and arms `xr`, `xs` (m) of the rudders and stern planes; `thrust`
     T (N), `U0` = sqrt(-T / Xu|u|) (m/s) and the hull `length` (m). Build with
-    `compile_model6`.
+    `compile_model6` (`M_inv` by its two blocks, `block_inverse`: the field uses only
+    their entries).
     """
 
     M: Any
@@ -110,6 +118,21 @@ def mass_matrix(m, Ixx, Iyy, Izz, a11, a22, a33, a44, a55, a66, a26, a35, zg):
     return jnp.stack([jnp.stack(row, axis=-1) for row in rows], axis=-2)
 
 
+def block_inverse(M):
+    """M^-1 of a mass matrix (..., 6, 6) of `mass_matrix`'s structure, by its two 3x3
+    blocks (`BLOCKS`): the entries between the blocks exactly zero, as they are in M.
+
+    **Arguments:** `M` an array (..., 6, 6).
+
+    **Returns:** the inverse, an array of the same shape.
+    """
+    inv = jnp.zeros_like(M)
+    for block in BLOCKS:
+        rows, cols = np.array(block)[:, None], np.array(block)[None, :]
+        inv = inv.at[..., rows, cols].set(jnp.linalg.inv(M[..., rows, cols]))
+    return inv
+
+
 @eqx.filter_jit
 def _compile6(vehicle: Vehicle, thrust, U0) -> Model6:
     h, v, rud, pl = vehicle.hull, vehicle.vertical, vehicle.rudder, vehicle.planes
@@ -118,7 +141,7 @@ def _compile6(vehicle: Vehicle, thrust, U0) -> Model6:
     M = mass_matrix(**body)
     totals = {**vehicle.totals(), **vehicle.vertical_totals()}
     return Model6(
-        M=M, M_inv=jnp.linalg.inv(M), **body, W=v.W, B=v.B, K_prop=v.K_prop,
+        M=M, M_inv=block_inverse(M), **body, W=v.W, B=v.B, K_prop=v.K_prop,
         **{k: totals[k] for k in HYDRO_FIELDS + VERTICAL_HYDRO_FIELDS},
         Gr=rud.rho * rud.cl_alpha * rud.area, xr=rud.arm, Gs=pl.rho * pl.cl_alpha * pl.area, xs=pl.arm,
         thrust=thrust, U0=U0, length=h.length,
