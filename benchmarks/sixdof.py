@@ -23,7 +23,8 @@ way. The lane-steps (Tsit5 steps tried, accepted or rejected, summed over the ru
 over the median wall time and the device count give lane-steps per second per core
 for both. (c) `Lanes`, `Vmap` and `OneSystem` (`method.solve`, same tolerances) side
 by side on the batch's first `--compare-n` runs, on the same devices; with
-`--simulate6` also the public `simulate6` (`Lanes`, one device) on the whole batch.
+`--simulate6` also the public `simulate6` (`Lanes`, chunks of `--chunk`) on the whole
+batch, on one device and split across the devices (its `devices=`).
 (d) A loop of `scipy.integrate.solve_ivp` (RK45, same tolerances) in one process over
 `--scipy-n` runs spread over the first `--compare-n`, on the independent numpy model
 of tests/sixdof_reference.py (its `rhs` as it is, `numpy.linalg.solve` of the mass
@@ -213,8 +214,13 @@ def main(argv=None):
             finals[f"{key}_{m}"] = record(f"sixdof_{key}_{m}", run, D, items=m)
     if args.simulate6:
         sim = record("sixdof_simulate6_1_device",
-                     lambda: s6.simulate6(vehicle6, t1, y0, speed=U0, rudder=dr, method=lanes), 1)
+                     lambda: s6.simulate6(vehicle6, t1, y0, speed=U0, rudder=dr, method=lanes, chunk=args.chunk,
+                                          devices=devs[:1]), 1)
         finals["simulate6"] = (sim.final, sim.status)
+        sim = record("sixdof_simulate6",
+                     lambda: s6.simulate6(vehicle6, t1, y0, speed=U0, rudder=dr, method=lanes, chunk=args.chunk,
+                                          devices=devs), D)
+        finals["simulate6_devices"] = (sim.final, sim.status)
 
     def per_core(name, steps):
         return steps / timings[name]["median_s"] / timings[name]["devices"]
@@ -274,6 +280,7 @@ def main(argv=None):
             ratios[f"sixdof_lanes_{m}_vs_{key}_{m}"] = rate(f"sixdof_lanes_{m}") / rate(f"sixdof_{key}_{m}")
     if args.simulate6:
         ratios["sixdof_simulate6_1_device_vs_scipy_loop"] = rate("sixdof_simulate6_1_device") / rate("scipy_loop")
+        ratios["sixdof_simulate6_vs_scipy_loop"] = rate("sixdof_simulate6") / rate("scipy_loop")
     log(", ".join(f"{a} {r:.3g}x" for a, r in ratios.items()))
     status6 = finals["lanes"][1]
     t_half = time_to_half_turn(p, dr)

@@ -6,6 +6,7 @@ vehicle's turning circle against the 3-DOF one, per-item status in a batch, and 
 import math
 
 import equinox as eqx
+import jax
 import numpy as np
 import pytest
 import scipy.integrate
@@ -104,6 +105,21 @@ def test_a_batch_of_vehicles_and_rudders_with_per_item_status(v6):
     assert tc.tactical_diameter[1, 0] > tc.tactical_diameter[0, 0]
 
 
+def test_a_batch_in_chunks_across_the_devices_is_the_batch_in_one(v6):
+    # Nine rudder angles in chunks of 8 lanes (one compiled call, split across the devices)
+    # against the same items in one loop of 8 lanes and one of 1 (the one-chunk path):
+    # each lane's arithmetic is its own, so the numbers agree to rounding.
+    rudders = np.radians([-13.6, -12.0, -10.0, -8.0, -6.0, 6.0, 8.0, 10.0, 13.6])
+    chunked = s6.turning_circle6(v6, rudders, method=METHOD, chunk=8, devices=jax.devices())
+    alone = [s6.turning_circle6(v6, rudders[:8], method=METHOD), s6.turning_circle6(v6, rudders[8:], method=METHOD)]
+    assert chunked.shape == (9,) and np.all(chunked.ok)
+    for key in ("advance", "transfer", "tactical_diameter", "roll", "depth_change", "time_90", "time_180"):
+        want = np.concatenate([np.atleast_1d(getattr(a, key)) for a in alone])
+        np.testing.assert_allclose(getattr(chunked, key), want, rtol=1e-12, atol=1e-12, err_msg=key)
+    with pytest.raises(rj.ParameterError, match="chunk"):
+        s6.turning_circle6(v6, rudders, method=METHOD, chunk=12)
+
+
 def test_stern_plane_step_against_the_reference(v6):
     p = ref.params("cfd")
     step = s6.stern_plane_step(v6, method=METHOD)
@@ -141,14 +157,17 @@ def test_rules(v6):
 def test_pitch_zigzag_against_the_reference(v6):
     # The reference: the same five stages (reversals at +-a of pitch change, the extrema
     # where the reference's own theta' passes 0), each a terminal event of solve_ivp.
+    # With its history (each stage integrated again from its start): the pitch, depth and
+    # planes at the history's times are the reference's dense output there.
     p = ref.params("cfd")
     a = math.radians(5.0)
-    z = s6.pitch_zigzag(v6, a, method=METHOD)
+    m = 21
+    z = s6.pitch_zigzag(v6, a, method=METHOD, history=m)
     assert z.ok
     tr = ref.trim(p)
     x, theta0, t = tr["x"], tr["x"][10], 0.0
     marks = []
-    for change, target, mode in ((-1, 1, 0), (1, 1, 1), (1, -1, 0), (-1, -1, 1), (-1, 1, 0)):
+    for k, (change, target, mode) in enumerate(((-1, 1, 0), (1, 1, 1), (1, -1, 0), (-1, -1, 1), (-1, 1, 0))):
         ds = tr["ds"] + change * a
         if mode == 0:
             ev = lambda t, y, *args, s=target: s * (y[10] - theta0) - a  # noqa: E731
@@ -156,15 +175,25 @@ def test_pitch_zigzag_against_the_reference(v6):
             ev = lambda t, y, *args, ds=ds: ref.rhs(t, y, p, tr["dr"], ds)[10]  # noqa: E731
         ev.terminal = True
         sol = scipy.integrate.solve_ivp(ref.rhs, (0.0, 100.0), x, method="DOP853", rtol=1e-12, atol=1e-12,
-                                        events=ev, args=(p, tr["dr"], ds))
+                                        events=ev, args=(p, tr["dr"], ds), dense_output=True)
         assert sol.status == 1
+        stage = slice(k * m, (k + 1) * m)
+        want = sol.sol(np.clip(z.ts[stage] - t, 0.0, sol.t_events[0][0]))
+        np.testing.assert_allclose(z.pitch[stage], want[10], rtol=0, atol=TOL)
+        np.testing.assert_allclose(z.depth[stage], want[8], rtol=0, atol=TOL)
+        assert np.all(z.planes[stage] == z.stern_plane + change * a)
         x = sol.y_events[0][0]
         t += sol.t_events[0][0]
         marks.append((x[10] - theta0, t))
     np.testing.assert_allclose([z.first_overshoot, z.second_overshoot, z.period, z.time_first],
                                [marks[1][0] - a, -marks[3][0] - a, marks[4][1] - marks[0][1], marks[0][1]],
                                rtol=0, atol=TOL)
+    assert z.ts.shape == (5 * m,) and z.ts[0] == 0.0 and np.all(np.diff(z.ts) >= 0)
+    assert z.ts[-1] == pytest.approx(z.time_first + z.period, abs=1e-12)
     d = z.to_dict()
     assert [round(d[k], 3) for k in ("first_overshoot_deg", "second_overshoot_deg", "period")] == [1.905, 2.709, 4.860]
+    assert d["pitch_deg"][-1] == pytest.approx(math.degrees(z.pitch[-1]), abs=1e-12)
     with pytest.raises(rj.ParameterError, match="angle"):
         s6.pitch_zigzag(v6, 0.0)
+    with pytest.raises(rj.ParameterError, match="history"):
+        s6.pitch_zigzag(v6, a, history=1)

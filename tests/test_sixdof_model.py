@@ -52,6 +52,46 @@ def test_the_mass_matrix_is_the_printed_one(m6):
     assert np.array_equal(np.asarray(m6.M), np.asarray(m6.M).T)
 
 
+def test_the_mass_matrix_is_two_blocks_and_the_accelerations_are_its_solve():
+    # docs/sixdof.md, "Equations of motion" (S3): with x_g = y_g = 0, M couples (u, w, q)
+    # and (v, p, r) only, for any zg and added masses; M^-1 is its block inverse (the
+    # entries between the blocks exactly zero) and `accelerations` (the two blocks) is
+    # numpy's solve of the whole 6x6 system, to 1e-14 of the largest acceleration.
+    from remus_jax._sixdof._model import BLOCKS
+
+    v = rj.preset("prestero", dof=6)
+    batch = rj.stack_vehicles([v, eqx.tree_at(lambda x: (x.vertical.zg, x.vertical.a35), v,
+                                              (3.0 * v.vertical.zg, -2.5 * v.vertical.a35))])
+    model = s6.compile_model6(batch)
+    M, Mi = np.asarray(model.M), np.asarray(model.M_inv)
+    between = np.ones((6, 6), bool)
+    for b in BLOCKS:
+        between[np.ix_(b, b)] = False
+    assert np.all(M[:, between] == 0) and np.all(Mi[:, between] == 0)
+    np.testing.assert_allclose(M @ Mi, np.broadcast_to(np.eye(6), M.shape), rtol=0, atol=1e-13)
+    tau = np.random.default_rng(4).normal(size=(2, 6)) * [20, 20, 20, 1, 5, 5]
+    acc = np.stack(s6.accelerations(model, tuple(jnp.asarray(tau.T))), axis=-1)
+    want = np.linalg.solve(M, tau[..., None])[..., 0]
+    assert np.max(np.abs(acc - want)) <= 1e-14 * np.max(np.abs(want))
+
+
+def test_a_batch_in_chunks_across_the_devices_is_the_batch_in_one(v6):
+    # 12 runs (saved at 5 times) in chunks of 8 (one compiled call split across the
+    # devices) and in one loop: each lane's arithmetic is its own, so the same to rounding.
+    rng = np.random.default_rng(5)
+    y0 = np.zeros((12, 12))
+    y0[:, 0] = 1.5 + rng.uniform(-0.05, 0.05, 12)
+    y0[:, 3:6] = rng.uniform(-0.02, 0.02, (12, 3))
+    ts = np.linspace(0.0, 2.0, 5)
+    one = s6.simulate6(v6, 2.0, y0, rudder=0.2, ts=ts)
+    chunked = s6.simulate6(v6, 2.0, y0, rudder=0.2, ts=ts, chunk=8, devices=jax.devices())
+    assert np.all(one.ok) and np.all(chunked.ok)
+    np.testing.assert_allclose(chunked.final, one.final, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(chunked.ys, one.ys, rtol=1e-12, atol=1e-12)
+    with pytest.raises(rj.ParameterError, match="chunk"):
+        s6.simulate6(v6, 2.0, y0, chunk=4)
+
+
 def test_the_lumped_coefficients_are_the_printed_ones(m6):
     # docs/sixdof.md, "Added-mass convention": Prestero's names from the hydro-only model.
     printed = {"Xwq": -35.5, "Xqq": -1.93, "Xvr": 35.5, "Xrr": -1.93, "Ywp": 35.5, "Ypq": 1.93, "Zvp": -35.5,

@@ -7,6 +7,7 @@ step (`stern_plane_step`)."""
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -17,10 +18,12 @@ import numpy as np
 
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
+from .._manoeuvre._setup import _check_chunking
 from .._misc import pad_to_multiple
+from .._sharding import device_map, gather, put
 from .._results import Result, result_field
 from .._status import Status
-from .._validate import as_states, batch_shape, check_deflection, check_scalar, number_array
+from .._validate import as_states, batch_shape, check_count, check_deflection, check_scalar, number_array
 from .._vehicle import Vehicle
 from ._field import COS_LIMIT, SixDofField
 from ._model import compile_model6
@@ -81,6 +84,22 @@ def _to_event(method: AbstractBatchMethod, y0, t1, args, bound, event=_heading_e
     status = jnp.where(ok & singular, Status.euler_singular,
                        jnp.where(ok & jnp.isnan(sol.t_event), Status.not_reached, sol.status))
     return sol.final, sol.t_event, status.astype(jnp.int32)
+
+
+def _turn_chunk(consts, item, *, method):
+    """One chunk of a batch of turning circles (`turning_circle6`): `item` = (y0, t1,
+    model, dr, ds, psi0), one lane each, `consts` = the bound; 90 then 180 deg of heading
+    change, as the one-chunk path runs them. **Returns:** `(y90, t90, s90, y180, t180,
+    s180)`."""
+    y0, t1, model, dr, ds, psi0 = item
+    half = jnp.full_like(t1, math.pi / 2)
+    y90, t90, s90 = _to_event(method, y0, t1, (model, dr, ds, psi0, half), consts)
+    return (y90, t90, s90) + _to_event(method, y90, t1, (model, dr, ds, psi0, 2.0 * half), consts)
+
+
+@functools.lru_cache(maxsize=None)
+def _turn_solver(method: AbstractBatchMethod):
+    return functools.partial(_turn_chunk, method=method)
 
 
 class _Outcome(Result):
@@ -150,7 +169,8 @@ def _rudders(rudder, vehicle) -> np.ndarray:
 
 
 def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, start=None, planes=None,
-                    method: AbstractBatchMethod | None = None, max_time=None) -> TurningCircle6:
+                    method: AbstractBatchMethod | None = None, max_time=None, chunk: int = 1024,
+                    devices=None) -> TurningCircle6:
     """6-DOF turning circles of one vehicle or a batch, at one rudder angle or several, in
     one compiled program per heading target (docs/sixdof.md, "3-D manoeuvres").
 
@@ -175,6 +195,11 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
       default the trim's. With both `start` and `planes` given no trim is computed.
     - `method`: a `remus_jax.Lanes` (its tolerances and step budget; default `Lanes()`).
     - `max_time`: the time allowed for each of 90 and 180 deg (s; default 400 L/U0).
+    - `chunk`, `devices`: as for `remus_jax.turning_test`: a batch of more than `chunk`
+      items (a multiple of 8; default 1024) runs in chunks of `chunk` lanes, in one
+      compiled call, split across `devices` (default: all of JAX's), each device running
+      its chunks one after another; one chunk runs on JAX's default device. The numbers
+      do not depend on the chunk or the device count (to rounding).
 
     **Returns:** a `TurningCircle6` of shape (n_vehicles, n_rudders) (the vehicle's batch
     axis, none for one vehicle; the rudder's, none for one angle), a status per item. A
@@ -184,6 +209,7 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", "turning_circle6 takes a remus_jax.Vehicle", type(vehicle).__name__)
     method = _check_lanes(method)
+    chunk, devices = _check_chunking(chunk, devices)
     shape_v = batch_shape(vehicle)
     if len(shape_v) > 1:
         raise ParameterError("vehicle", "must be one vehicle or a batch with one leading axis", shape_v)
@@ -217,12 +243,20 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
     psi0 = y0[:, _PSI]
     dtype = jnp.result_type(float)
     f = lambda a: jnp.asarray(a, dtype)  # noqa: E731
-    # The lanes padded to the method's multiple (nearby batch sizes share one program).
-    pad = lambda a: f(pad_to_multiple(np.asarray(a), method.batch_multiple))  # noqa: E731
-    args = (jax.tree.map(pad, lanes_model), pad(dr), pad(ds), pad(psi0), pad(np.full(n, math.pi / 2)))
-    y90, t90, s90 = (np.asarray(a)[:n] for a in _to_event(method, pad(y0), pad(t1), args, f(bound)))
-    args = args[:4] + (pad(np.full(n, math.pi)),)
-    y180, t180, s180 = (np.asarray(a)[:n] for a in _to_event(method, pad(y90), pad(t1), args, f(bound)))
+    if n <= chunk:
+        # The lanes padded to the method's multiple (nearby batch sizes share one program).
+        pad = lambda a: f(pad_to_multiple(np.asarray(a), method.batch_multiple))  # noqa: E731
+        args = (jax.tree.map(pad, lanes_model), pad(dr), pad(ds), pad(psi0), pad(np.full(n, math.pi / 2)))
+        y90, t90, s90 = (np.asarray(a)[:n] for a in _to_event(method, pad(y0), pad(t1), args, f(bound)))
+        args = args[:4] + (pad(np.full(n, math.pi)),)
+        y180, t180, s180 = (np.asarray(a)[:n] for a in _to_event(method, pad(y90), pad(t1), args, f(bound)))
+    else:  # whole chunks, a multiple of the device count, split across the devices
+        per = -(-n // (chunk * len(devices))) * chunk * len(devices)
+        lanes = jax.tree.map(lambda a: np.asarray(pad_to_multiple(np.asarray(a, float), per)).reshape(
+            (per // chunk, chunk) + np.shape(a)[1:]), (y0, t1, lanes_model, dr, ds, psi0))
+        solve, mesh = device_map(_turn_solver(method), devices)
+        out = gather(solve(put(f(bound), mesh, split=False), put(lanes, mesh, split=True)))
+        y90, t90, s90, y180, t180, s180 = (a.reshape((per,) + a.shape[2:])[:n] for a in out)
     status = np.where(trim_status != Status.success, trim_status, np.where(s90 != Status.success, s90, s180))
     ok90 = (trim_status == Status.success) & (s90 == Status.success)
     ok = status == Status.success
@@ -303,8 +337,13 @@ class PitchZigzag(_Outcome):
     `period` (s) the time from the first reversal to the third; `time_first` (s) the time
     of the first reversal; `status` a `remus_jax.Status` code (`not_reached` where a
     reversal or an extremum did not come within the time allowed; the numbers then NaN).
-    `to_dict()` writes `angle_deg`, `stern_plane_deg`, `first_overshoot_deg`,
-    `second_overshoot_deg`, `period`, `time_first`, `status`.
+    With `pitch_zigzag(..., history=m)` also the time history, (..., 5 m) each, in time
+    order, m samples evenly spaced over each of the five stages (a switching time appears
+    twice, at the end of one stage and the start of the next): `ts` (s), `pitch` theta
+    (rad), `planes` the stern-plane angle (rad) and `depth` z_D (m, positive down), NaN
+    where the run stopped (else None). `to_dict()` writes `angle_deg`,
+    `stern_plane_deg`, `first_overshoot_deg`, `second_overshoot_deg`, `period`,
+    `time_first`, `status`, and with a history `ts`, `pitch_deg`, `planes_deg`, `depth`.
     """
 
     angle: Any = result_field(("angle_deg", "deg"))
@@ -314,10 +353,31 @@ class PitchZigzag(_Outcome):
     period: Any
     time_first: Any
     status: Any = result_field(status=True)
+    ts: Any = result_field(optional=True, default=None)
+    pitch: Any = result_field(("pitch_deg", "deg"), optional=True, default=None)
+    planes: Any = result_field(("planes_deg", "deg"), optional=True, default=None)
+    depth: Any = result_field(optional=True, default=None)
+
+
+class _StageField(eqx.Module):
+    """`SixDofField` on one stage of a manoeuvre in its own time tau = (t - t_a) / span in
+    [0, 1] (the field autonomous, the fins held): `args = (model, rudder, planes, t_a,
+    span)` of each lane, so that stages of different lengths share the save fractions."""
+
+    def __call__(self, tau, y, args):
+        model, dr, ds, t_a, span = args
+        return tuple(span * d for d in SixDofField(model, rudder=dr, planes=ds)(t_a + tau * span, y))
+
+
+@eqx.filter_jit
+def _stage_history(method: AbstractBatchMethod, y0, args, fractions, bound):
+    """Each lane's stage (`_StageField`) from `y0`, saved at `fractions` (m,) of it."""
+    sol = method.solve(_StageField(), y0, 0.0, 1.0, args, ts=fractions, components=tuple(range(12)), bound=bound)
+    return sol.saved, sol.status
 
 
 def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, speed=None,
-                 method: AbstractBatchMethod | None = None, max_time=None) -> PitchZigzag:
+                 method: AbstractBatchMethod | None = None, max_time=None, history: int = 0) -> PitchZigzag:
     """The pitch zig-zag (docs/sixdof.md, "3-D manoeuvres"), the 3-DOF zig-zag's rule on
     the pitch: from the level trim (`trim`) the stern planes step to the trim's angle less
     `angle` (nose up); when the pitch change theta - theta0 reaches +`angle` they switch to
@@ -329,11 +389,17 @@ def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, spee
     array) the planes' change and the pitch change of the reversals (the planes must stay
     within their maximum deflection); `thrust`, `speed` as `trim`; `method` a
     `remus_jax.Lanes` (default `Lanes()`); `max_time` the time allowed for each stage (s;
-    default 400 L/U0).
+    default 400 L/U0); `history` (an integer, 0 or >= 2; default 0, none) the samples of
+    the time history on each stage: each stage integrated again from its recorded start
+    with the planes held, by the same method, in one batch (`PitchZigzag.ts`, `pitch`,
+    `planes`, `depth`).
 
     **Returns:** a `PitchZigzag` of the shape of `angle`.
     """
     method = _check_lanes(method)
+    history = check_count("history", history, 0, "must be 0 (no history) or the samples a stage, >= 2")
+    if history == 1:
+        raise ParameterError("history", "must be 0 (no history) or the samples a stage, >= 2", history)
     number_array("angle", angle)
     a = np.atleast_1d(np.asarray(angle, dtype=float))
     if a.ndim != 1 or not np.all(np.isfinite(a) & (a > 0)):
@@ -359,17 +425,52 @@ def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, spee
     stages = ((-1.0, 1.0, 0), (1.0, 1.0, 1), (1.0, -1.0, 0), (-1.0, -1.0, 1), (-1.0, 1.0, 0))
     status = np.full(n, Status.success)
     t = np.zeros(n)
-    out = []
+    out, starts = [], []
+    bound = jnp.asarray(100.0 * U0, dtype)
     for change, target, mode in stages:
         args = (lanes_model, dr, pad(ds0 + change * a), pad(theta0), pad(target * a), pad(np.full(n, mode)))
-        y_, te, st = (np.asarray(x)[:n] for x in _to_event(method, pad(y), pad(t1), args,
-                                                             jnp.asarray(100.0 * U0, dtype), _pitch_event))
+        starts.append((y, t, ds0 + change * a))
+        y_, te, st = (np.asarray(x)[:n] for x in _to_event(method, pad(y), pad(t1), args, bound, _pitch_event))
         status = np.where(status == Status.success, st, status)
         y, t = y_, t + te
         out.append((y[:, _THETA] - theta0, t.copy()))
     ok = status == Status.success
     shape = np.shape(angle)
     r = lambda x: np.where(ok, x, np.nan).reshape(shape)[()]  # noqa: E731
+    extra = {} if not history else _zigzag_history(method, model, float(tr.rudder), starts, out, ok, history, bound,
+                                                   shape)
     return PitchZigzag(angle=a.reshape(shape)[()], stern_plane=np.float64(ds0), first_overshoot=r(out[1][0] - a),
                        second_overshoot=r(-out[3][0] - a), period=r(out[4][1] - out[0][1]),
-                       time_first=r(out[0][1]), status=status.astype(int).reshape(shape)[()])
+                       time_first=r(out[0][1]), status=status.astype(int).reshape(shape)[()], **extra)
+
+
+def _zigzag_history(method, model, dr, starts, out, ok, m: int, bound, shape) -> dict:
+    """The pitch zig-zag's time history (`pitch_zigzag(..., history=m)`): the five stages
+    of every item (their starts `starts`, their ends the times of `out`) integrated again
+    in one batch of lanes, each in its own time (`_StageField`), saved at m evenly spaced
+    fractions; NaN where the run did not succeed."""
+    n = ok.size
+    stages = len(starts)
+    y0 = np.concatenate([y for y, _, _ in starts])  # stage-major: lane k * n + i
+    t_a = np.concatenate([t for _, t, _ in starts])
+    t_b = np.concatenate([t_end for _, t_end in out])
+    span = t_b - t_a
+    ds = np.concatenate([d for _, _, d in starts])
+    good = np.tile(ok, stages) & np.isfinite(span) & (span > 0)
+    span = np.where(good, span, 1.0)  # a stage that is not there: a short dummy, dropped
+    y0 = np.where(good[:, None], y0, np.nan_to_num(y0))
+    dtype = jnp.result_type(float)
+    pad = lambda x: jnp.asarray(pad_to_multiple(np.asarray(x, float), method.batch_multiple), dtype)  # noqa: E731
+    lanes_model = jax.tree.map(lambda x: pad(np.broadcast_to(np.asarray(x), (stages * n,) + np.shape(x))), model)
+    fractions = np.append(np.arange(m - 1) / (m - 1), 1.0)  # evenly spaced, the end exactly 1
+    saved, status = _stage_history(method, pad(y0), (lanes_model, pad(np.full(stages * n, dr)), pad(ds), pad(t_a),
+                                                     pad(span)), jnp.asarray(fractions, dtype), bound)
+    good = good & (np.asarray(status)[:stages * n] == Status.success)
+    ys = np.where(good[:, None, None], np.asarray(saved)[:stages * n], np.nan)
+    # the save times as `jnp.linspace` spaces them (each stage's ends exactly its switching times)
+    ts = np.where(good[:, None], t_a[:, None] * (1.0 - fractions) + t_b[:, None] * fractions, np.nan)
+    planes = np.where(good[:, None], np.broadcast_to(ds[:, None], ts.shape), np.nan)
+    # (stages, n, m) -> (n, stages m): each item's stages in time order
+    each = lambda x: np.moveaxis(x.reshape((stages, n) + x.shape[1:]), 0, 1).reshape(  # noqa: E731
+        (n, stages * m) + x.shape[2:]).reshape(shape + (stages * m,) + x.shape[2:])
+    return dict(ts=each(ts), pitch=each(ys[..., _THETA]), planes=each(planes), depth=each(ys[..., _Z]))

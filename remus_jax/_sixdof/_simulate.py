@@ -4,6 +4,7 @@ status (docs/sixdof.md, "Using it")."""
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import equinox as eqx
@@ -14,6 +15,9 @@ from .._current import as_current3
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._integrate._simulate import _check_rudder_input
+from .._manoeuvre._setup import _check_chunking
+from .._misc import pad_to_multiple
+from .._sharding import device_map, gather, put
 from .._results import Result, result_field
 from .._status import Status
 from .._validate import as_states, check_scalar
@@ -61,8 +65,9 @@ def initial_state(model: Model6) -> np.ndarray:
     return y
 
 
-@eqx.filter_jit
-def _solve6(method: AbstractBatchMethod, field: SixDofField, y0, t0: float, t1, bound, ts):
+def _solve_lanes(method: AbstractBatchMethod, field: SixDofField, y0, t0: float, t1, bound, ts):
+    """The batch `y0` (n, 12) under `field` from `t0` to `t1`: `(final, status, saved)`,
+    `euler_singular` where the pitch came within 0.1 deg of +-90 deg."""
     sol = method.solve(field, y0, t0, t1, None, ts=ts, components=None if ts is None else tuple(range(N_STATES)),
                        bound=bound)
     singular = (sol.status == Status.success) & (jnp.cos(sol.final[:, 10]) < COS_LIMIT)
@@ -70,9 +75,40 @@ def _solve6(method: AbstractBatchMethod, field: SixDofField, y0, t0: float, t1, 
     return sol.final, status, sol.saved
 
 
+_solve6 = eqx.filter_jit(_solve_lanes)
+
+
+def _solve_chunk(consts, item, *, method, static, t0):
+    """One chunk of lanes (`item`, (chunk, 12)) of `_solve_lanes`, the field's arrays in
+    `consts` with (t1, bound, ts) and the rest of it in `static`."""
+    arrays, t1, bound, ts = consts
+    return _solve_lanes(method, eqx.combine(arrays, static), item, t0, t1, bound, ts)
+
+
+@functools.lru_cache(maxsize=None)
+def _chunk_solver(method: AbstractBatchMethod, static, t0: float):
+    return functools.partial(_solve_chunk, method=method, static=static, t0=t0)
+
+
+def _chunked(method, field, y0, t0: float, t1, bound, ts, chunk: int, devices: tuple):
+    """`_solve_lanes` of a batch larger than one chunk in one compiled call: chunks of
+    `chunk` lanes split across `devices`, each device running its chunks one after
+    another (`remus_jax._sharding.device_map`, as the 3-DOF manoeuvre batches). Each
+    lane's arithmetic does not depend on the others, so the numbers are those of one
+    loop over all lanes (to rounding). **Returns:** numpy `(final, status, saved)`."""
+    n = y0.shape[0]
+    per = -(-n // (chunk * len(devices))) * chunk * len(devices)  # whole chunks, a multiple of the device count
+    items = pad_to_multiple(y0, per).reshape(per // chunk, chunk, N_STATES)
+    arrays, static = eqx.partition(field, eqx.is_array)
+    solve, mesh = device_map(_chunk_solver(method, static, float(t0)), devices)
+    final, status, saved = gather(solve(put((arrays, t1, bound, ts), mesh, split=False), put(items, mesh, split=True)))
+    final, status = final.reshape(per, N_STATES)[:n], status.reshape(per)[:n]
+    return final, status, None if saved is None else saved.reshape((per,) + saved.shape[2:])[:n]
+
+
 def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=None, planes=None, current=None,
               ts=None, method: AbstractBatchMethod | str | None = None, t0: float = 0.0,
-              bound: float | None = None) -> Simulation6:
+              bound: float | None = None, chunk: int = 1024, devices=None) -> Simulation6:
     """Integrate one or a batch of 6-DOF trajectories (docs/sixdof.md) from `t0` to `t1`.
 
     **Arguments:**
@@ -93,6 +129,12 @@ def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=
       with its tolerances.
     - `bound`: a trajectory whose u, v or w leaves it in size stops (status
       `left_bounds`; default 100 U0).
+    - `chunk`, `devices`: as for `remus_jax.turning_test`: a batch of more than `chunk`
+      (a multiple of 8; default 1024) trajectories runs in chunks of `chunk`, inside one
+      compiled call, split across `devices` (default: all of JAX's; on a CPU one unless
+      `jax_num_cpu_devices` is set), each device running its chunks one after another;
+      a batch of one chunk runs on JAX's default device. The numbers do not depend on
+      the chunk or the device count (to rounding).
 
     **Returns:** a `Simulation6` (numpy arrays; one trajectory for a (12,) `y0`).
     """
@@ -111,13 +153,17 @@ def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=
         if not (np.all(np.diff(ts) > 0) and ts[0] >= t0 and ts[-1] <= t1):
             raise ParameterError("ts", "must be strictly increasing, within [t0, t1]", (float(ts[0]), float(ts[-1])))
     method = check_method(Lanes() if method is None else method)
+    chunk, devices = _check_chunking(chunk, devices)
     b = 100.0 * float(model.U0) if bound is None else check_scalar("bound", bound, "must be > 0", lambda v: v > 0)
     field = SixDofField(model, as_current3(current), _check_rudder_input(rudder, vehicle),
                         _check_rudder_input(planes, vehicle, "planes", "planes"))
     dtype = jnp.result_type(float)
-    final, status, saved = _solve6(method, field, jnp.asarray(y0, dtype), t0, jnp.asarray(t1, dtype),
-                                   jnp.asarray(b, dtype), None if ts is None else jnp.asarray(ts, dtype))
+    args = (jnp.asarray(t1, dtype), jnp.asarray(b, dtype), None if ts is None else jnp.asarray(ts, dtype))
     n = y0.shape[0]
+    if n <= chunk:
+        final, status, saved = _solve6(method, field, jnp.asarray(y0, dtype), t0, *args)
+    else:
+        final, status, saved = _chunked(method, field, np.asarray(y0, dtype), t0, *args, chunk, devices)
     out = Simulation6(final=np.asarray(final), status=np.asarray(status),
                       ts=None if ts is None else np.broadcast_to(ts, (n, ts.size)).copy(),
                       ys=None if saved is None else np.asarray(saved))

@@ -128,8 +128,16 @@ def _plane_angles(result, extra, ts, ys):
 
 
 def _depth_pitch_series(result, extra):
-    """(ts, depth, pitch, planes or None, status) of each trajectory of a `SternPlaneStep`
-    or a `Simulation6` with saved states."""
+    """(ts, depth, pitch, planes or None, status) of each trajectory of a `SternPlaneStep`,
+    a `PitchZigzag` with its history or a `Simulation6` with saved states."""
+    if hasattr(result, "first_overshoot"):  # a PitchZigzag: its history, one per angle
+        if getattr(result, "pitch", None) is None:
+            raise ParameterError("runs", "a PitchZigzag must carry its history (pitch_zigzag(..., history=200))")
+        ts, depth, pitch, planes = (np.asarray(getattr(result, k)) for k in ("ts", "depth", "pitch", "planes"))
+        status = np.asarray(result.status)
+        if ts.ndim == 1:
+            return [(ts, depth, pitch, planes, status)]
+        return [(ts[i], depth[i], pitch[i], planes[i], status[i]) for i in range(ts.shape[0])]
     if hasattr(result, "pitch") and hasattr(result, "depth"):  # a SternPlaneStep
         ts = np.asarray(result.ts)
         return [(ts, np.asarray(result.depth), np.asarray(result.pitch), _plane_angles(result, extra, ts, None),
@@ -142,7 +150,9 @@ def plot_depth_pitch(runs, *, title: str | None = None):
     """Depth, pitch and stern-plane angle against time, one panel each (docs/sixdof.md,
     "3-D manoeuvres", "Figures").
 
-    **Arguments:** `runs` a `remus_jax.sixdof.SternPlaneStep` or a `Simulation6` with saved
+    **Arguments:** `runs` a `remus_jax.sixdof.SternPlaneStep`, a `PitchZigzag` with its
+    history (`pitch_zigzag(..., history=200)`: the pitch zig-zag's depth, pitch and
+    planes against time, one line per angle) or a `Simulation6` with saved
     states, a dict label -> result, or a list of `(label, result)` or `(label, result,
     planes)`, `planes` the stern-plane angle of a `Simulation6` run (rad: a number, an
     array over its save times, or the function `(t, y) -> angle` given to `simulate6`;
@@ -153,7 +163,7 @@ def plot_depth_pitch(runs, *, title: str | None = None):
     """
     plt = _plt()
 
-    items = _items(runs, "SternPlaneStep or Simulation6")
+    items = _items(runs, "SternPlaneStep, PitchZigzag or Simulation6")
     fig, (ax_z, ax_t, ax_s) = plt.subplots(3, 1, figsize=(7.2, 7.6), sharex=True, constrained_layout=True)
     any_planes = False
     for i, (label, result, extra) in enumerate(items):
