@@ -209,6 +209,38 @@ def test_a_batch_in_3d_currents_has_per_item_results(v6, trim6):
     assert abs(batch.states[1, -1, 10] - batch.states[0, -1, 10]) > 1e-3
 
 
+def test_a_batch_of_vehicles_is_the_loop_over_them_with_per_item_status(v6, trim6):
+    # Three vehicles (the default, neutral, larger stern planes), each from its own trim
+    # with its own feed-forward, and a fourth whose planes cannot hold its buoyancy (no
+    # trim: its status, not a run). Each item is the vehicle alone (the same program: one
+    # lane each, independent of the others) to the rounding of the trims (1e-9).
+    vehicles = [v6, rj.preset("cfd", dof=6, neutral=True),
+                eqx.tree_at(lambda x: x.planes.area, v6, 1.3 * v6.planes.area),
+                eqx.tree_at(lambda x: x.vertical.B, v6, v6.vertical.B + 300.0)]
+    batch = rj.stack_vehicles(vehicles)
+    trims = s6.trim(batch)
+    assert list(np.asarray(trims.ok)) == [True, True, True, False]
+    sim = s6.simulate_closed_loop6(batch, pilot(trims, depth=5.0), DURATION, ts=TS, method=METHOD)
+    assert sim.shape == (4,)
+    assert list(sim.status[:3]) == [rj.Status.success] * 3 and sim.status[3] == int(trims.status[3])
+    for i, v in enumerate(vehicles[:3]):
+        one = s6.simulate_closed_loop6(v, pilot(s6.trim(v), depth=5.0), DURATION, ts=TS, method=METHOD)
+        np.testing.assert_allclose(sim.states[i], one.states, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(sim.planes[i], one.planes, rtol=0, atol=1e-9)
+        assert sim.depth_error_sq[i] == pytest.approx(one.depth_error_sq, rel=1e-9)
+    # the vehicles differ: their pitches at the end are their trims' (5 m deeper)
+    assert np.ptp(sim.states[:3, -1, 10]) > 1e-3
+    # montecarlo6 takes the batch as one vehicle per run (a fixed current here): its runs
+    # are the closed loop's items
+    mc = s6.montecarlo6(batch, 4, current_speed=0.0, current_direction=0.0, current_vertical=0.0, depth=5.0,
+                        autopilot=pilot(trims), duration=DURATION, ts=TS, method=METHOD)
+    assert list(mc.status) == list(sim.status)
+    np.testing.assert_allclose(mc.final_depth_error[:3], sim.depth_error[:3, -1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(mc.final_pitch[:3], sim.states[:3, -1, 10], rtol=0, atol=1e-9)
+    with pytest.raises(rj.ParameterError, match="vehicle"):
+        s6.montecarlo6(batch, 3, duration=DURATION, method=METHOD)
+
+
 def test_vertical_track_error_is_the_distance_to_the_path_in_its_vertical_plane():
     los = s6.LineOfSight3D.from_waypoints((1.0, 2.0, 3.0), (41.0, 32.0, -7.0))
     p0, p1 = np.array([1.0, 2.0, 3.0]), np.array([41.0, 32.0, -7.0])

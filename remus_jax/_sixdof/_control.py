@@ -41,6 +41,7 @@ from .._results import result_field
 from .._status import Status
 from .._validate import (
     as_states,
+    batch_shape,
     check,
     check_float64_leaves,
     check_scalar,
@@ -153,8 +154,13 @@ class DepthAutopilot(eqx.Module):
     @classmethod
     def from_trim(cls, trim_: Trim, **fields) -> "DepthAutopilot":
         """The autopilot with the stern-plane feed-forward of the trim `trim_` (one
-        `remus_jax.sixdof.Trim`) and the other fields as given (`fields`)."""
-        return cls(stern_plane_trim=float(np.asarray(trim_.stern_plane)), **fields)
+        `remus_jax.sixdof.Trim`, or a batch: one feed-forward per item) and the other
+        fields as given (`fields`)."""
+        ds = np.asarray(trim_.stern_plane, dtype=float)
+        if ds.ndim == 0:
+            return cls(stern_plane_trim=float(ds), **fields)
+        # an item without a trim (NaN) keeps 0: its run reports the trim's status instead
+        return cls(stern_plane_trim=float_array(np.where(np.isfinite(ds), ds, 0.0)), **fields)
 
     def pitch_command(self, depth_error, integral, theta_ref=0.0):
         """`(raw, theta_c)`: the outer loop's unlimited pitch command and its value clipped
@@ -430,8 +436,11 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
 
     **Arguments:**
 
-    - `vehicle`: one 6-DOF vehicle; its rudders' and planes' `max_deflection` and
-      `rate_limit` bound the fins; `thrust`, `speed` as `trim` (at most one).
+    - `vehicle`: one 6-DOF vehicle or a batch with one leading axis n (one per trajectory,
+      `remus_jax.stack_vehicles`), each from its own trim; its rudders' and planes'
+      `max_deflection` and `rate_limit` bound the fins; `thrust`, `speed` as `trim` (at
+      most one). A vehicle of a batch without a trim gets the trim's status
+      (`planes_saturated`, `not_converged`) instead of a run.
     - `controller`: a `DepthAutopilot` or `LineOfSight3D`; any field may carry a leading
       batch axis n (one per trajectory).
     - `t1` (s, > 0); `ts` the save times (default 201 from 0 to t1), within [0, t1].
@@ -442,7 +451,8 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     - `bound`: a trajectory whose u, v or w leaves it stops (status `left_bounds`; default
       100 U0).
 
-    **Returns:** a `ClosedLoop6` (numpy; one trajectory when nothing has a batch axis).
+    **Returns:** a `ClosedLoop6` (numpy; one trajectory when nothing has a batch axis), a
+    status per trajectory.
     """
     if not isinstance(vehicle, Vehicle):
         raise ParameterError("vehicle", "simulate_closed_loop6 takes a remus_jax.Vehicle", type(vehicle).__name__)
@@ -450,35 +460,38 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     current, nc = _current_batch(current)
     method = check_method(Lanes() if method is None else method)
     t1, ts, grid, keep = _grid(t1, ts)
-    tr = trim(vehicle, speed, thrust=thrust)
-    if tr.shape != ():
-        raise ParameterError("vehicle", "simulate_closed_loop6 takes a single vehicle, not a batch")
+    shape_v = batch_shape(vehicle)
+    if len(shape_v) > 1:
+        raise ParameterError("vehicle", "must be one vehicle or a batch with one leading axis", shape_v)
+    tr = trim(vehicle, speed, thrust=thrust)  # a batch: a status per vehicle (one vehicle: refused if none)
     model = compile_model6(vehicle, thrust, speed=speed)
     if y0 is not None:
         y0 = as_states(y0, "y0", (N_STATES,))
     shape_c = controller_batch_shape(controller)
     n = None
+    n = _merge(n, shape_v[0] if shape_v else None, "vehicle")
     n = _merge(n, None if y0 is None or y0.ndim == 1 else y0.shape[0], "y0")
     n = _merge(n, shape_c[0] if shape_c else None, "controller")
     n = _merge(n, nc, "current")
     single = n is None
     n = 1 if n is None else n
-    start = np.asarray(tr.state) if y0 is None else y0
-    start = np.broadcast_to(start, (n, N_STATES))
-    dr0 = float(tr.rudder)
-    i_psi0 = dr0 - np.broadcast_to(np.asarray(controller.rudder_pilot.kv), (n,)) * float(tr.state[1])
-    loop0 = np.broadcast_to([dr0, 0.0, 0.0, float(tr.stern_plane), float(tr.pitch), 0.0, 0.0], (n, 7)).copy()
-    loop0[:, 1] = i_psi0
+    # every vehicle's numbers one per trajectory (numpy: no XLA program per operation)
+    lane = lambda a: np.broadcast_to(np.asarray(a), (n,) + np.shape(a)[len(shape_v):])  # noqa: E731
+    start = lane(tr.state) if y0 is None else np.broadcast_to(y0, (n, N_STATES))
+    dr0 = lane(tr.rudder)
+    i_psi0 = dr0 - np.broadcast_to(np.asarray(controller.rudder_pilot.kv), (n,)) * lane(tr.state)[:, 1]
+    zero = np.zeros(n)
+    loop0 = np.stack([dr0, i_psi0, zero, lane(tr.stern_plane), lane(tr.pitch), zero, zero], axis=1)
     y_full = np.concatenate([start, loop0], axis=1)
-    b = 100.0 * float(model.U0) if bound is None else check_scalar("bound", bound, "must be > 0", lambda v: v > 0)
+    b = 100.0 * float(np.max(model.U0)) if bound is None else check_scalar("bound", bound, "must be > 0",
+                                                                         lambda v: v > 0)
     k = method.batch_multiple
     dtype = jnp.result_type(float)
 
     def per(tree):  # every leaf one per trajectory, padded
         return pad_tree_to_multiple(jax.tree.map(lambda a: jnp.broadcast_to(jnp.asarray(a, dtype), (n,)), tree), k)
 
-    model_n = pad_tree_to_multiple(jax.tree.map(
-        lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), model), k)
+    model_n = pad_tree_to_multiple(jax.tree.map(lambda a: jnp.asarray(lane(a)), model), k)
     rudder = Actuator(vehicle.rudder.max_deflection, vehicle.rudder.rate_limit)
     planes = Actuator(vehicle.planes.max_deflection, vehicle.planes.rate_limit)
     saved, final, status, (e_z, e_cross, theta_c) = _solve(
@@ -488,10 +501,12 @@ def simulate_closed_loop6(vehicle: Vehicle, controller, t1, y0=None, *, thrust=N
     saved = np.asarray(saved)[:n][:, keep]
     e_z, e_cross, theta_c = (np.asarray(a)[:n][:, keep] for a in (e_z, e_cross, theta_c))
     final = np.asarray(final)[:n]
+    trimmed = lane(tr.status)
+    status = np.where(trimmed != Status.success, trimmed, np.asarray(status)[:n])  # no trim: its status
     out = ClosedLoop6(ts=np.broadcast_to(ts, (n, ts.size)).copy(), states=saved[..., :N_STATES],
                       rudder=saved[..., RUDDER6], planes=saved[..., PLANES6], pitch_command=theta_c,
                       depth_error=e_z, cross_track=e_cross, depth_error_sq=final[:, COST_DEPTH6],
-                      cross_track_sq=final[:, COST_CROSS6], final=final, status=np.asarray(status)[:n])
+                      cross_track_sq=final[:, COST_CROSS6], final=final, status=status.astype(int))
     return out[0] if single else out
 
 
@@ -708,7 +723,9 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     in a steady `Current3D` drawn from the distributions, in one batch of
     `simulate_closed_loop6`; W != B as the vehicle has it.
 
-    **Arguments:** `vehicle` one 6-DOF vehicle; `n` (>= 1) the number of runs;
+    **Arguments:** `vehicle` one 6-DOF vehicle, or a batch of n (one per run, each from
+    its own trim, with its own feed-forward in the default autopilot; a run whose
+    vehicle has no trim gets the trim's status); `n` (>= 1) the number of runs;
     `current_speed` (m/s; default 0.2), `current_direction` (degrees towards; default
     `Uniform(0, 360)`) and `current_vertical` (degrees below the horizontal, within +-90;
     default `Uniform(-10, 10)`) the current's `remus_jax.Distribution`s or fixed numbers;
@@ -728,6 +745,9 @@ def montecarlo6(vehicle: Vehicle, n: int = 64, *, current_speed=0.2, current_dir
     from .._validate import check_count
 
     n = check_count("n", n)
+    shape_v = batch_shape(vehicle) if isinstance(vehicle, Vehicle) else ()
+    if len(shape_v) > 1 or (shape_v and shape_v[0] != n):
+        raise ParameterError("vehicle", f"must be one vehicle or a batch of one per run (n = {n})", shape_v)
     keep_tracks = check_count("keep_tracks", keep_tracks, 0, "must be between 0 and n")
     if keep_tracks > n:
         raise ParameterError("keep_tracks", "must be between 0 and n", keep_tracks)
