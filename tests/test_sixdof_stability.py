@@ -169,3 +169,31 @@ def test_the_roll_block_is_undamped_to_first_order(v6):
     ev = np.asarray(s6.vertical_stability(v6, 1.5).roll_eigenvalues)
     np.testing.assert_allclose(np.sort(ev.imag), np.sort(r.imag), rtol=1e-6)
     assert np.all(np.abs(ev.real) < 1e-9) and round(float(np.abs(ev.imag).max()), 3) == 4.935
+
+
+def test_the_cli_programs_are_exported_and_read_back_bit_for_bit(v6, tmp_path, monkeypatch):
+    # `remus-jax analyse --dof 6` calls vertical_stability and hopf_speed through
+    # remus_jax/_aot.py: a warm run reads both programs back instead of tracing them.
+    from remus_jax import _aot
+    from remus_jax._sixdof import _stability
+
+    def answers():
+        st = s6.vertical_stability(v6, 1.5)
+        return st.to_dict(), np.asarray(st.jacobian), s6.hopf_speed(v6, sensitivities=False).to_dict()
+
+    _aot.disable()
+    plain = answers()
+    _aot.enable(tmp_path)
+    try:
+        first = answers()
+        assert {p.name.split("-")[0] for p in (tmp_path / "aot").iterdir()} == {"vertical6", "hopf6"}
+        _aot._loaded.clear()  # a later process
+        monkeypatch.setattr(_aot, "_export", lambda *a: pytest.fail("exported again"))
+        monkeypatch.setattr(_stability, "_stability_batch", lambda *a: pytest.fail("traced"))
+        monkeypatch.setattr(_stability, "_hopf_program", lambda *a: pytest.fail("traced"))
+        again = answers()
+    finally:
+        _aot.disable()
+    for got in (first, again):
+        assert got[0] == plain[0] and got[2] == plain[2]
+        np.testing.assert_array_equal(got[1], plain[1])  # bitwise

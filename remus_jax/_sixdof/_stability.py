@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._design._critical import _WHICH, _check_which, _scaled, nearest_crossing
 from .._errors import ParameterError
 from .._results import Record, Result, complex_pairs, result_field
@@ -189,7 +190,7 @@ def vertical_stability(vehicle: Vehicle, speed=None, *, hold_speed: bool = False
     **Returns:** a `VerticalStability`.
     """
     model, speed_arg = _compile(vehicle, speed, hold_speed, thrust, "vertical_stability")
-    out = _stability_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
+    out = _aot.call("vertical6", _stability_batch, model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
     full, status, J, ev, ev_v, ev_hp, ev_roll, hw, margin = out
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
@@ -290,7 +291,8 @@ def hopf_speed(vehicle: Vehicle, *, bounds=(0.1, 3.0), n_grid: int = 30, hold_sp
     one = jnp.ones((), jnp.result_type(float))
     if not isinstance(sensitivities, (bool, np.bool_)):
         raise ParameterError("sensitivities", "must be True or False", sensitivities)
-    U, ok, sens = _hopf_program(vehicle, jnp.asarray(speeds), one, one, bool(hold_speed), bool(sensitivities))
+    U, ok, sens = _aot.call("hopf6", _hopf_program, vehicle, jnp.asarray(speeds), one, one, bool(hold_speed),
+                            bool(sensitivities))
     if not bool(ok):
         return HopfPoint(speed=None)
     if not sensitivities:
