@@ -3,12 +3,14 @@ varying in time.
 
 `AbstractCurrent` is the one interface of every current: its earth-frame velocity at a
 time and a position (`earth_velocity`), its time derivative and spatial gradient
-(`time_derivative`, `gradient`), whether it is `uniform` and `steady`, and the times at
-which it has kinks (where a step-size controller should step exactly). The vector fields
-use `velocity_at(t)`, the velocity of a uniform current. Under the relative-velocity
-formulation (docs/theory.md, "Steady uniform current") the relative dynamics are those of
-calm water and the current enters the kinematics only. The currents that vary in space
-(remus_jax.currents) are described in docs/currents.md.
+(`time_derivative`, `gradient`), whether it is `uniform` and `steady`, whether its Eq. 2
+terms enter the relative dynamics (`eq2_terms`), and the times at which it has kinks
+(where a step-size controller should step exactly). A steady uniform current enters the
+kinematics only (docs/theory.md, "Steady uniform current (Eq. 8, Eq. 18)"); any other
+adds Eq. 2's terms to the relative dynamics (docs/theory.md, "Non-uniform and unsteady
+current (Eq. 2, Eq. 3)"), except a `CurrentPath`, which adds them only when asked
+(`eq2=True`). The currents that vary in space (remus_jax.currents) are described in
+docs/currents.md.
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ class AbstractCurrent(eqx.Module):
     (docs/currents.md, "The interface").
 
     Subclasses give `earth_velocity(t, position)`. `uniform` (the velocity does not depend on
-    the position) and `steady` (nor on the time) say which terms of the dynamics vanish;
+    the position) and `steady` (nor on the time) say which terms of the dynamics vanish,
+    and `eq2_terms` whether the vector field adds any (docs/theory.md, "Non-uniform and
+    unsteady current (Eq. 2, Eq. 3)");
     `gradient` and `time_derivative` are by forward-mode AD of `earth_velocity` unless a
     subclass gives them exactly. A uniform current also has `velocity_at(t)`, the form the
     vector fields use today, and `displacement`.
@@ -47,6 +51,14 @@ class AbstractCurrent(eqx.Module):
     uniform: ClassVar[bool] = True
     #: The velocity does not depend on the time.
     steady: ClassVar[bool] = False
+
+    @property
+    def eq2_terms(self) -> bool:
+        """Whether the vector field adds this current's Eq. 2 terms to the relative dynamics
+        (docs/theory.md, "Non-uniform and unsteady current (Eq. 2, Eq. 3)"): every current
+        that is not both steady and uniform. Decided from the current's kind when a program
+        is traced, so a steady uniform current gives the kinematics-only field op for op."""
+        return not (self.uniform and self.steady)
 
     @abc.abstractmethod
     def earth_velocity(self, t, position):
@@ -218,33 +230,69 @@ class CurrentPath(AbstractCurrent):
     `cy` the earth-frame velocity components (m/s) at the nodes `t0 + k dt`, on their
     last axis: shape (n_nodes,) for one path, (n, n_nodes) for one path per trajectory.
 
-    Used for a slowly varying current (`remus_jax.GaussMarkov`) under the
-    relative-velocity formulation: the relative dynamics stay those of calm water and the
-    current enters the kinematics only. That neglects the terms of Eq. 2 for an unsteady
-    current (docs/montecarlo.md says when this is a fair approximation).
+    `eq2` (default False; static): whether the vector field adds the current's Eq. 2
+    term, the water's acceleration (docs/theory.md, "Non-uniform and unsteady current
+    (Eq. 2, Eq. 3)"). By default it does not: the relative dynamics stay those of calm
+    water and the current enters the kinematics only, as for the slowly varying current
+    of `remus_jax.GaussMarkov` in Monte Carlo, whose stored results depend on it
+    (docs/montecarlo.md says when neglecting the term is fair). The switch lives on the
+    path, not on the functions that integrate it, so every analysis that takes a path
+    takes the choice with it.
     """
 
     t0: Any
     dt: Any
     cx: Any
     cy: Any
+    eq2: bool = eqx.field(static=True, default=False)
+
+    @property
+    def eq2_terms(self) -> bool:
+        """`eq2`: the path's Eq. 2 term only when asked for (the class docstring)."""
+        return bool(self.eq2)
+
+    def _interval(self, t):
+        """The lower node's index and the weight of the upper node at `t`."""
+        n = self.cx.shape[-1]
+        s = jnp.clip((t - self.t0) / self.dt, 0.0, n - 1.0)
+        i = jnp.clip(jnp.floor(s), 0, n - 2).astype(jnp.int32)
+        return i, s - i
+
+    def _take(self, a, i):
+        """Component `a`'s node values at the indices `i` and `i + 1`."""
+        if a.ndim == 1:
+            return a[i], a[i + 1]
+        ib = jnp.broadcast_to(i, a.shape[:-1])[..., None]
+        at = lambda j: jnp.take_along_axis(a, j, axis=-1)[..., 0]  # noqa: E731
+        return at(ib), at(ib + 1)
 
     def velocity_at(self, t):
         """(cx, cy) at time `t`: a scalar time for every path, or one time per path (the
         per-trajectory times of the lanes integrator)."""
-        n = self.cx.shape[-1]
-        s = jnp.clip((t - self.t0) / self.dt, 0.0, n - 1.0)
-        i = jnp.clip(jnp.floor(s), 0, n - 2).astype(jnp.int32)
-        w = s - i
+        i, w = self._interval(t)
 
         def take(a):
-            if a.ndim == 1:
-                return a[i] * (1.0 - w) + a[i + 1] * w
-            ib = jnp.broadcast_to(i, a.shape[:-1])[..., None]
-            at = lambda j: jnp.take_along_axis(a, j, axis=-1)[..., 0]  # noqa: E731
-            return at(ib) * (1.0 - w) + at(ib + 1) * w
+            lo, hi = self._take(a, i)
+            return lo * (1.0 - w) + hi * w
 
         return take(self.cx), take(self.cy)
+
+    def time_derivative(self, t, position):
+        """Exact: the slope of the interval holding `t` (the later one at a node), zero
+        outside the grid (the velocity is held there). `t` a scalar or one time per path.
+
+        **Arguments:** `t` a time (s); `position` (..., k).
+
+        **Returns:** an array (..., k)."""
+        n = self.cx.shape[-1]
+        i, _ = self._interval(t)
+        inside = (t >= self.t0) & (t < self.t0 + (n - 1) * self.dt)
+
+        def slope(a):
+            lo, hi = self._take(a, i)
+            return jnp.where(inside, (hi - lo) / self.dt, 0.0)
+
+        return stack_horizontal(slope(self.cx), slope(self.cy), as_position(position))
 
     def earth_velocity(self, t, position):
         """`velocity_at(t)` at every position, as an array of the position's shape (zero
@@ -296,28 +344,32 @@ class CurrentPath(AbstractCurrent):
         return self.t0 + self.dt * jnp.arange(self.cx.shape[-1], dtype=jnp.result_type(self.dt))
 
 
-#: The currents the vector fields take today (the relative-velocity formulation, uniform currents).
-FIELD_CURRENTS = (CalmWater, Current, CurrentPath)
-
-
 def as_current(current) -> AbstractCurrent:
-    """`None` is calm water; a `CalmWater`, `Current` or `CurrentPath` is returned as it
-    is. Any other current (a tide, a shear, a vortex, a gridded field, a sum:
-    remus_jax.currents) is refused with a ParameterError naming it: the vector field does
-    not take those yet (docs/currents.md, "What the vector field takes today")."""
+    """`None` is calm water; any `AbstractCurrent` is returned as it is (docs/currents.md,
+    "What the vector field takes today"). A sum that mixes a `CurrentPath` without its
+    Eq. 2 term (`eq2=False`) with a current whose Eq. 2 terms enter the dynamics is refused:
+    the sum's acceleration would silently include the path's (build the path with
+    `eq2=True`). Anything else is a ParameterError naming `current`."""
     from ._errors import ParameterError
 
     if current is None:
         return CalmWater()
     if not isinstance(current, AbstractCurrent):
-        raise ParameterError("current", "must be a remus_jax.Current, CurrentPath or None", type(current).__name__)
-    if not isinstance(current, FIELD_CURRENTS):
-        kind = "varies in space" if not current.uniform else "is not a Current or CurrentPath"
-        raise ParameterError("current", f"{type(current).__name__} {kind}: the vector field takes a remus_jax.Current, "
-                             "CurrentPath or None today; currents of remus_jax.currents enter the dynamics with "
-                             "Eq. 2's terms later (docs/currents.md, \"What the vector field takes today\")",
-                             type(current).__name__)
+        raise ParameterError("current", "must be a current (remus_jax.Current, CurrentPath, a current of "
+                             "remus_jax.currents) or None", type(current).__name__)
+    if current.eq2_terms and _plain_paths(current):
+        raise ParameterError("current", "a sum of currents with Eq. 2 terms must not hold a CurrentPath without "
+                             "them: build the path with eq2=True (docs/theory.md, \"Non-uniform and unsteady "
+                             "current (Eq. 2, Eq. 3)\")", type(current).__name__)
     return current
+
+
+def _plain_paths(current) -> bool:
+    """Whether `current` is a sum holding a `CurrentPath` with `eq2=False`."""
+    terms = getattr(current, "terms", None)
+    if terms is None:
+        return False
+    return any((isinstance(c, CurrentPath) and not c.eq2) or _plain_paths(c) for c in terms)
 
 
 def _require_uniform(current, what: str) -> None:

@@ -11,7 +11,11 @@ States have their components on the last axis (arrays), or are tuples of compone
 
 Under the paper's assumptions (steady, spatially uniform, irrotational current) the
 relative dynamics are those of calm water (Eq. 11 with u, v replaced by u_r, v_r), and
-the current enters the kinematics only. `current=None` means calm water.
+the current enters the kinematics only. `current=None` means calm water. A current that
+varies in time or space (`AbstractCurrent.eq2_terms`) adds Eq. 2's terms to the relative
+dynamics, written once in `current_terms` (docs/theory.md, "Non-uniform and unsteady
+current (Eq. 2, Eq. 3)"); they need the position and heading, so only the full state takes
+such a current.
 
 The rudder deflection dr (rad; positive dr turns the vehicle to port, docs/theory.md)
 enters through `rudder`: None (the rudders at zero), a number, or a function
@@ -31,7 +35,7 @@ import jax.numpy as jnp
 
 from ._current import AbstractCurrent, as_current
 from ._errors import ParameterError
-from ._model import Coefficients, FinStall, Model
+from ._model import BodyInertia, Coefficients, FinStall, Model
 
 __all__ = [
     "eq11",
@@ -91,17 +95,99 @@ def heading_kinematics(u, v, r, cos_psi, sin_psi, current: AbstractCurrent, t=No
     """Eq. 16 with a current on components, the heading given by its cosine and sine (an
     integrator may carry them as states, c' = -r s, s' = r c, instead of evaluating them):
     (x', y', psi')."""
-    cx, cy = current.velocity_at(t)
+    return earth_rates(u, v, r, cos_psi, sin_psi, current.velocity_at(t))
+
+
+def earth_rates(u, v, r, cos_psi, sin_psi, water):
+    """Eq. 16 plus the water's earth-frame velocity `water = (cx, cy)` at the vehicle
+    (docs/theory.md, "Steady uniform current (Eq. 8, Eq. 18)"): (x', y', psi')."""
+    cx, cy = water
     return u * cos_psi - v * sin_psi + cx, u * sin_psi + v * cos_psi + cy, r
 
 
+def current_terms(inertia: BodyInertia, c: Coefficients, t, u, v, r, x, y, cos_psi, sin_psi,
+                  current: AbstractCurrent, ground):
+    """Eq. 2's terms of a current that varies in time or space, as additions to
+    (u_r', v_r', r') (docs/theory.md, "Non-uniform and unsteady current (Eq. 2, Eq. 3)").
+
+    The water's acceleration along the vehicle's path, a = R^T (d_t V_c + G V_g) with V_g
+    the ground velocity, and the rate of strain Sigma = R^T (G + G^T)/2 R (Eq. 3) give the
+    forces X_c = (m_F - m) a_x - (Sigma p)_x, Y_c = (m_F - m) a_y - (Sigma p)_y and the
+    moment N_c = -m xg a_y, p = ((m_F + a11) u_r, (m_F + a22) v_r + a26 r) the translational
+    impulse of the body and its displaced fluid; solved like Eq. 10 (Eq. 12's E, F). A
+    uniform current skips the gradient, a steady one the time derivative (decided when
+    the program is traced).
+
+    **Arguments:** `inertia` the model's `BodyInertia`; `c` its `Coefficients`; `t` the
+    time (s); `u`, `v`, `r` the relative state; `x`, `y` the earth-frame position (m);
+    `cos_psi`, `sin_psi` the heading's; `current` the current; `ground` the vehicle's
+    earth-frame ground velocity (x', y') (`earth_rates`).
+
+    **Returns:** the additions (du, dv, dr) to (u_r', v_r', r').
+    """
+    gn, ge = ground
+    here = jnp.stack([x, y], axis=-1)
+    an = ae = 0.0
+    if not current.steady:
+        dt = current.time_derivative(t, here)
+        an, ae = dt[..., 0], dt[..., 1]
+    mf = inertia.displaced
+    ux = vy = 0.0  # -(Sigma p), body frame
+    if not current.uniform:
+        g = current.gradient(t, here)
+        gnn, gne, gen, gee = g[..., 0, 0], g[..., 0, 1], g[..., 1, 0], g[..., 1, 1]
+        an = an + gnn * gn + gne * ge
+        ae = ae + gen * gn + gee * ge
+        sxy = 0.5 * (gne + gen)
+        cc, ss, cs = cos_psi * cos_psi, sin_psi * sin_psi, cos_psi * sin_psi
+        sig_xx = cc * gnn + 2.0 * cs * sxy + ss * gee
+        sig_yy = ss * gnn - 2.0 * cs * sxy + cc * gee
+        sig_xy = (cc - ss) * sxy + cs * (gee - gnn)
+        px = (mf + inertia.a11) * u
+        py = (mf + inertia.a22) * v + inertia.a26 * r
+        ux = -(sig_xx * px + sig_xy * py)
+        vy = -(sig_xy * px + sig_yy * py)
+    ax = cos_psi * an + sin_psi * ae  # R^T a, body frame
+    ay = -sin_psi * an + cos_psi * ae
+    excess = mf - inertia.m  # the vehicle's inertia less the Froude-Krylov force
+    xc = excess * ax + ux
+    yc = (excess * ay + vy) / (inertia.m + inertia.a22)
+    nc = -inertia.mxg * ay / inertia.i66
+    det = 1.0 - c.E * c.F
+    return xc * c.inv_m11, (yc - c.E * nc) / det, (nc - c.F * yc) / det
+
+
 def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=None) -> tuple:
-    """The time derivative of a state given as a tuple of 3 or 6 components."""
+    """The time derivative of a state given as a tuple of 3 or 6 components; a current
+    with Eq. 2 terms (`AbstractCurrent.eq2_terms`) adds `current_terms` and needs the 6."""
     u, v, r = y[0], y[1], y[2]
     d = eq11_components(u, v, r, model.coefficients, model.thrust, dr, model.stall)
+    eq2 = current.eq2_terms
+    if eq2 and len(y) != 6:
+        raise ParameterError("current", f"{type(current).__name__} varies in time or space: its Eq. 2 terms need the "
+                             "position and heading, so the state must have 6 components (u_r, v_r, r, x, y, psi)",
+                             type(current).__name__)
     if len(y) == 3:
         return d
-    return d + kinematics_components(u, v, r, y[5], current, t)
+    if not eq2:
+        return d + kinematics_components(u, v, r, y[5], current, t)
+    if model.inertia is None:
+        raise ParameterError("model", "has no BodyInertia for a current's Eq. 2 terms (build it with "
+                             "remus_jax.compile_model)", type(model).__name__)
+    x, yy, psi = y[3], y[4], y[5]
+    cos_psi, sin_psi = jnp.cos(psi), jnp.sin(psi)
+    kin = earth_rates(u, v, r, cos_psi, sin_psi, water_velocity(current, t, x, yy))
+    extra = current_terms(model.inertia, model.coefficients, t, u, v, r, x, yy, cos_psi, sin_psi, current, kin[:2])
+    return tuple(a + b for a, b in zip(d, extra)) + kin
+
+
+def water_velocity(current: AbstractCurrent, t, x, y):
+    """The current's earth-frame velocity (cx, cy) at time `t` and position (x, y) (m),
+    on components: `velocity_at(t)` for a uniform current, `earth_velocity` else."""
+    if current.uniform:
+        return current.velocity_at(t)
+    c = current.earth_velocity(t, jnp.stack([x, y], axis=-1))
+    return c[..., 0], c[..., 1]
 
 
 def rudder_angle(rudder: Deflection, t, y):
@@ -121,7 +207,10 @@ def rates(model: Model, y, t=0.0, current: AbstractCurrent | None = None, rudder
     - `model`: a `remus_jax.Model` (`remus_jax.compile_model`).
     - `y`: relative state(s) (u_r, v_r, r) or full state(s) (u_r, v_r, r, x, y, psi).
     - `t`: the time (s), for a time-varying current or rudder.
-    - `current`: a `Current`, `CurrentPath` or None (calm water); only the kinematics feel it.
+    - `current`: a current (`AbstractCurrent`) or None (calm water). A steady uniform one
+      enters the kinematics only; one that varies in time or space adds Eq. 2's terms
+      (`AbstractCurrent.eq2_terms`; docs/theory.md, "Non-uniform and unsteady current
+      (Eq. 2, Eq. 3)") and needs the 6 components.
     - `rudder`: the rudder deflection dr (rad): None, a number, or `rudder(t, y) -> dr`.
 
     **Returns:** an array shaped like `y`.

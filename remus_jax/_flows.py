@@ -4,8 +4,9 @@ shear, a vortex, their sums, and gridded fields interpolated multilinearly.
 Every one is an `AbstractCurrent` (remus_jax/_current.py): `earth_velocity(t, position)` with
 the earth-frame position (x_N, y_E[, z_D]) on the last axis, its `gradient` and
 `time_derivative`; pure JAX, so `jit`, `vmap` and `grad` apply (over positions, times and
-the currents' own numbers). The vector field does not take them yet (`as_current` refuses
-them, docs/currents.md, "What the vector field takes today").
+the currents' own numbers). The vector field takes them with Eq. 2's terms
+(docs/theory.md, "Non-uniform and unsteady current (Eq. 2, Eq. 3)"; docs/currents.md,
+"What the vector field takes today").
 """
 
 from __future__ import annotations
@@ -275,6 +276,11 @@ class SumCurrent(AbstractCurrent):
     @property
     def steady(self):
         return all(c.steady for c in self.terms)
+
+    @property
+    def eq2_terms(self):
+        """Whether any term's Eq. 2 terms enter the dynamics (`AbstractCurrent.eq2_terms`)."""
+        return any(c.eq2_terms for c in self.terms)
 
     def __add__(self, other):
         if not isinstance(other, AbstractCurrent):

@@ -30,7 +30,7 @@ from ._misc import module_repr
 from ._validate import check, check_model, check_vehicle, concrete, float_array, show
 from ._vehicle import Vehicle
 
-__all__ = ["Coefficients", "reduced_coefficients", "FinStall", "Model", "compile_model"]
+__all__ = ["Coefficients", "reduced_coefficients", "FinStall", "BodyInertia", "Model", "compile_model"]
 
 
 class Coefficients(eqx.Module):
@@ -141,6 +141,27 @@ class FinStall(eqx.Module):
         return module_repr(self)
 
 
+class BodyInertia(eqx.Module):
+    """The masses a current's Eq. 2 terms take (docs/theory.md, "Non-uniform and unsteady
+    current (Eq. 2, Eq. 3)"): `m` the vehicle's mass (kg), `mxg` = m xg (kg m), the added
+    masses `a11`, `a22` (kg) and `a26` (kg m), `i66` = Izz + a66 (kg m^2), and `displaced`
+    m_F, the displaced fluid's mass (kg). `compile_model` sets m_F = m: the horizontal-plane
+    model has no heave, so the vehicle's weight is taken to balance its buoyancy (a
+    neutrally buoyant vehicle); `eqx.tree_at(lambda mo: mo.inertia.displaced, model, mF)`
+    gives a model of another displacement."""
+
+    m: Any
+    mxg: Any
+    a11: Any
+    a22: Any
+    a26: Any
+    i66: Any
+    displaced: Any
+
+    def __repr__(self):
+        return module_repr(self)
+
+
 class Model(eqx.Module):
     """A vehicle compiled at an operating point: what every computation takes.
 
@@ -148,7 +169,8 @@ class Model(eqx.Module):
     `U0` = sqrt(-T / Xu|u|) the surge speed of the straight-running equilibrium x0
     (Eq. 13, m/s); `length` the hull length L (m), which makes rates non-dimensional;
     `stall` a `FinStall`, or None when the rudder does not stall (`Rudder.stall_angle`
-    infinite: the vector field is then exactly the linear fin model's). A batch of
+    infinite: the vector field is then exactly the linear fin model's); `inertia` the
+    `BodyInertia` that a current's Eq. 2 terms take (None: a model that takes none). A batch of
     vehicles gives a model whose leaves carry the batch's leading axis. Build with
     `compile_model`; the fields are arrays, so a model is a pytree that `jit`, `vmap`
     and `grad` see through.
@@ -159,6 +181,7 @@ class Model(eqx.Module):
     U0: Any
     length: Any
     stall: FinStall | None = None
+    inertia: BodyInertia | None = None
 
     def __repr__(self):
         return module_repr(self)
@@ -178,7 +201,14 @@ def _compile(vehicle: Vehicle, thrust, stall: bool) -> Model:
         U0=jnp.sqrt(-thrust / vehicle.Xuu),
         length=vehicle.hull.length,
         stall=FinStall(arm=vehicle.rudder.arm, angle=vehicle.rudder.stall_angle) if stall else None,
+        inertia=_inertia(vehicle),
     )
+
+
+def _inertia(vehicle: Vehicle) -> BodyInertia:
+    h = vehicle.hull
+    return BodyInertia(m=h.m, mxg=h.m * h.xg, a11=h.a11, a22=h.a22, a26=h.a26, i66=h.Izz + h.a66,
+                       displaced=h.m)
 
 
 def _check_thrust_of_speed(thrust, speed) -> None:

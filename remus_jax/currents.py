@@ -3,9 +3,11 @@
 `steady`), tidal harmonics, a linear shear, a vortex, their sums and gridded fields read
 from an xarray Dataset. Not in the top-level namespace: `from remus_jax import currents`.
 
-The vector field does not take the space-varying ones yet: `simulate`, the portraits,
-the closed loop and Monte Carlo refuse them with a ParameterError naming the current
-(docs/currents.md, "What the vector field takes today").
+The 3-DOF vector field takes every one of them in the full state (u_r, v_r, r, x, y, psi):
+`simulate`, `simulate_final` and `remus_jax.rates` add the current's Eq. 2 terms (the
+water's acceleration along the path and the rate of strain) to the relative dynamics
+(docs/theory.md, "Non-uniform and unsteady current (Eq. 2, Eq. 3)"). What still refuses
+them, and why, is in docs/currents.md, "What the vector field takes today".
 """
 
 from ._current import AbstractCurrent, CalmWater, Current, CurrentPath

@@ -29,6 +29,7 @@ from ._manoeuvre import PullOutTest as PullOutTest
 from ._manoeuvre import SpiralTest as SpiralTest
 from ._manoeuvre import NomotoModel as NomotoModel
 from ._manoeuvre import Criterion as Criterion
+from ._model import BodyInertia as BodyInertia
 from ._model import Coefficients as Coefficients
 from ._model import FinStall as FinStall
 from ._montecarlo import MonteCarloResult as MonteCarloResult

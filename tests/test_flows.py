@@ -3,7 +3,8 @@ independent numpy writing at random points, gradients and time derivatives again
 differences, the tidal periods, the vortex's profile and zero divergence, the gridded
 interpolation against exact multilinear fields and scipy, the lon/lat projection, the edge
 rule, bad datasets, and vmap/grad over positions and grid values. Today's currents answer
-the new interface with their old numbers, bit for bit."""
+the new interface with their old numbers, bit for bit, and what still refuses the new
+currents names the argument (the dynamics with them: tests/test_current_dynamics.py)."""
 
 import jax
 import jax.numpy as jnp
@@ -59,22 +60,32 @@ def test_todays_currents_answer_the_new_interface_bitwise():
     assert calm.steady and np.all(np.asarray(calm.earth_velocity(0.0, pos)) == 0)
 
 
-def test_the_vector_field_refuses_the_currents_it_does_not_take_yet():
+def test_what_still_refuses_the_currents_of_remus_jax_currents():
+    """The vector field takes them in the full state (tests/test_current_dynamics.py);
+    the 3-state system, the linear tails, the functions without a position, `analyse`
+    and the 6-DOF model refuse them, each naming the argument."""
     vehicle = rj.preset("cfd")
-    for cur in (C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0),
-                C.TidalCurrent.from_constituents({"M2": {"major": 0.3}}),
-                rj.Current.from_degrees(0.2, 0.0) + rj.Current.from_degrees(0.1, 90.0)):
-        with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
-            rj.simulate(vehicle, 30.0, [1.5, 0, 0, 0, 0, 0], np.array([0.0, 1.0]), current=cur)
-        assert err.value.field == "current" and err.value.value == type(cur).__name__
     vx = C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0)
-    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
+    tide = C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})
+    for cur in (vx, tide, rj.CurrentPath(t0=0.0, dt=1.0, cx=jnp.zeros(3), cy=jnp.zeros(3), eq2=True)):
+        with pytest.raises(rj.ParameterError, match="6 components") as err:
+            rj.simulate(vehicle, 30.0, [1.5, 0, 0], np.array([0.0, 1.0]), current=cur)
+        assert err.value.field == "current" and err.value.value == type(cur).__name__
+    with pytest.raises(rj.ParameterError, match="6 components") as err:
         rj.simulate_final(vehicle, 30.0, np.array([[1.5, 0.0, 0.0]]), 10.0, current=vx)
     assert err.value.field == "current"
-    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
-        rj.simulate_closed_loop(vehicle, 30.0, rj.HeadingAutopilot(), np.zeros((1, 13)), 10.0, current=vx)
+    with pytest.raises(rj.ParameterError, match="tails") as err:
+        rj.simulate_final(vehicle, 30.0, np.array([[1.5, 0.0, 0.0]]), 10.0, current=tide,
+                          tails=rj.linear_tails(vehicle, 30.0, rj.find_equilibria(rj.compile_model(vehicle, 30.0)),
+                                                rtol=1e-8, atol=1e-10))
+    assert err.value.field == "tails"
+    plain = rj.CurrentPath(t0=0.0, dt=1.0, cx=jnp.zeros(3), cy=jnp.zeros(3))
+    with pytest.raises(rj.ParameterError, match="eq2=True") as err:
+        rj.simulate(vehicle, 30.0, [1.5, 0, 0, 0, 0, 0], np.array([0.0, 1.0]), current=plain + vx)
     assert err.value.field == "current"
-    for cur in (vx, C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})):
+    with pytest.raises(rj.ParameterError, match="velocity_at"):
+        rj.kinematics(np.array([1.5, 0.0, 0.0]), 0.0, vx)
+    for cur in (vx, tide):
         with pytest.raises(rj.ParameterError) as err:
             rj.analyse(vehicle, 30.0, current=cur)
         assert err.value.field == "current"

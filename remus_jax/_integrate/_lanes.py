@@ -64,6 +64,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._current import CalmWater
+from .._errors import ParameterError
 from .._misc import pad_to_multiple, pad_tree_to_multiple
 from ._field import ModelField
 from ._status import LEFT_BOUNDS, MAX_STEPS, NON_FINITE, SOLVER_FAILED, SUCCESS
@@ -289,7 +290,10 @@ def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float,
     elementwise), `args` a pytree whose leaves have the batch's leading axis (gathered
     with the lanes when they are compacted), or None. A `ModelField` is the model's own
     field: its current's per-trajectory leaves go with the lanes, its rudder is
-    `rudder(t, y)` of each trajectory, and it alone takes `tails`.
+    `rudder(t, y)` of each trajectory, and it alone takes `tails` (not with a current
+    whose Eq. 2 terms enter the dynamics, `AbstractCurrent.eq2_terms`: the tails are
+    calm water's). The field is `ModelField.rates`, so such a current's terms come from
+    the one vector field (`remus_jax._fields.current_terms`).
     `bound`: a trajectory whose first three components leave it in size stops (status 4).
     `tails`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
     `record`: keep the first `record` accepted step end times of each trajectory (for
@@ -339,6 +343,10 @@ def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float,
     current = CalmWater() if model_field is None else model_field.current
     if tails is not None and model_field is None:
         raise ValueError("lanes_final's linear tails are the model's: give a ModelField")
+    if tails is not None and current.eq2_terms:
+        raise ParameterError("tails", f"linear tails finish a trajectory with the relative dynamics of calm water; "
+                             f"{type(current).__name__} adds Eq. 2's terms to them (docs/theory.md, \"Non-uniform "
+                             "and unsteady current (Eq. 2, Eq. 3)\"): integrate without tails", type(current).__name__)
     custom = field
 
     def field(s, y, la, cur=current):
