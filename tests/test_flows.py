@@ -62,8 +62,8 @@ def test_todays_currents_answer_the_new_interface_bitwise():
 
 def test_what_still_refuses_the_currents_of_remus_jax_currents():
     """The vector field takes them in the full state (tests/test_current_dynamics.py);
-    the 3-state system, the linear tails, the functions without a position, `analyse`
-    and the 6-DOF model refuse them, each naming the argument."""
+    the 3-state system, the linear tails, the functions without a position, the closed
+    loop, `analyse` and the 6-DOF model refuse them, each naming the argument."""
     vehicle = rj.preset("cfd")
     vx = C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0)
     tide = C.TidalCurrent.from_constituents({"M2": {"major": 0.3}})
@@ -85,6 +85,9 @@ def test_what_still_refuses_the_currents_of_remus_jax_currents():
     assert err.value.field == "current"
     with pytest.raises(rj.ParameterError, match="velocity_at"):
         rj.kinematics(np.array([1.5, 0.0, 0.0]), 0.0, vx)
+    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
+        rj.simulate_closed_loop(vehicle, 30.0, rj.HeadingAutopilot(), np.zeros((1, 13)), 10.0, current=tide)
+    assert err.value.field == "current"
     for cur in (vx, tide):
         with pytest.raises(rj.ParameterError) as err:
             rj.analyse(vehicle, 30.0, current=cur)

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import Current, CurrentPath, as_current
+from .._current import CalmWater, Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import pad_to_multiple, pad_tree_to_multiple
@@ -254,6 +254,11 @@ def simulate_closed_loop(
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
                              type(controller).__name__)
     current = as_current(current)
+    if not isinstance(current, (CalmWater, Current, CurrentPath)):
+        # its inputs are batched leaf by leaf, which only these currents' leaves allow
+        raise ParameterError("current", f"simulate_closed_loop takes a remus_jax.Current, CurrentPath or None, not "
+                             f"{type(current).__name__} yet (docs/currents.md, \"What the vector field takes today\")",
+                             type(current).__name__)
     method = check_method(Lanes() if method is None else method)
     # A method that does not step onto a CurrentPath's nodes steps onto them as onto save
     # times (they join the grid).
@@ -316,7 +321,7 @@ def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batche
         k_nodes = current.cx.shape[-1]
         current = CurrentPath(t0=jnp.broadcast_to(current.t0, (m,)), dt=jnp.broadcast_to(current.dt, (m,)),
                               cx=jnp.broadcast_to(current.cx, (m, k_nodes)),
-                              cy=jnp.broadcast_to(current.cy, (m, k_nodes)))
+                              cy=jnp.broadcast_to(current.cy, (m, k_nodes)), eq2=current.eq2)
     else:
         current = jax.tree.map(lambda a: jnp.broadcast_to(a, (m,)), current)
     y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
