@@ -13,8 +13,8 @@
 - In a Rankine vortex's core (solid-body rotation) such a body goes round the centre at
   the core's angular speed with its heading fixed (the model neglects the water's own
   rotation, r_c = 0).
-- Trajectories through a vortex and a tide against scipy's DOP853 (rtol 1e-12) on the
-  numpy equations, and gradients with respect to a tidal amplitude and a vortex's
+- Trajectories through a vortex and a tide (by `simulate` and by the lanes kernel)
+  against scipy's DOP853 (rtol 1e-12) on the numpy equations, and gradients with respect to a tidal amplitude and a vortex's
   circulation by AD against central differences.
 """
 
@@ -363,6 +363,10 @@ def test_trajectories_against_scipy(which):
     assert int(run.status) == 0
     ref = reference(p, THRUST, y0, ts, flow)
     assert np.max(np.abs(np.asarray(run.ys) - ref)) < 1e-8
+    # the lanes kernel (simulate_final's default method) integrates the same field
+    final, status = rj.simulate_final(VEHICLE, THRUST, y0[None], ts[-1], current=current,
+                                      method=rj.Lanes(rtol=RTOL, atol=ATOL))
+    assert status[0] == 0 and np.max(np.abs(final[0] - ref[-1])) < 1e-8
 
 
 def test_gradients_with_respect_to_a_tidal_amplitude_and_a_vortex_strength():
