@@ -19,7 +19,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from remus_jax import currents, plotting  # noqa: E402
-from remus_jax._flows_io import example_dataset  # noqa: E402
+from remus_jax.currents import example_dataset  # noqa: E402
 
 #: The tide's panels: a quarter of the M2 period apart (3.1 h).
 TIDE_TIMES = np.array([0.0, 0.25, 0.5, 0.75]) * currents.TIDAL_PERIODS["M2"]

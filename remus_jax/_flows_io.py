@@ -264,7 +264,7 @@ def open_current(path, *, origin=None, time_origin=None, edge: str = "refuse", f
 
     **Arguments:** `path` the file or store; `origin`, `time_origin` and `edge` as
     `GriddedCurrent.from_dataset` takes them; `field` the name the errors give the path
-    (default "current_file", the command line's `--current-file`).
+    (default "current_file").
 
     **Returns:** a `GriddedCurrent`."""
     import xarray as xr

@@ -1,7 +1,9 @@
 """Currents that vary in time and space (docs/currents.md): the one interface
 (`AbstractCurrent`: `earth_velocity(t, position)`, `gradient`, `time_derivative`, `uniform`,
 `steady`), tidal harmonics, a linear shear, a vortex, their sums and gridded fields read
-from an xarray Dataset. Not in the top-level namespace: `from remus_jax import currents`.
+from an xarray Dataset; files read and written (`open_current`, `example_dataset`,
+`sample_dataset`, `check_time_span`), and which points of paths leave a grid or meet land
+(`path_report`). Not in the top-level namespace: `from remus_jax import currents`.
 
 The 3-DOF vector field takes every one of them in the full state (u_r, v_r, r, x, y, psi):
 `simulate`, `simulate_final` and `remus_jax.rates` add the current's Eq. 2 terms (the
@@ -12,17 +14,27 @@ them, and why, is in docs/currents.md, "What the vector field takes today".
 
 from ._current import AbstractCurrent, CalmWater, Current, CurrentPath
 from ._flows import TIDAL_PERIODS, GriddedCurrent, ShearCurrent, SumCurrent, TidalCurrent, Vortex, local_metres
+from ._flows_io import (EXAMPLE_KINDS, PathReport, check_time_span, example_current, example_dataset, open_current,
+                        path_report, sample_dataset)
 
 __all__ = [
     "AbstractCurrent",
     "CalmWater",
     "Current",
     "CurrentPath",
+    "EXAMPLE_KINDS",
     "GriddedCurrent",
+    "PathReport",
     "ShearCurrent",
     "SumCurrent",
     "TIDAL_PERIODS",
     "TidalCurrent",
     "Vortex",
+    "check_time_span",
+    "example_current",
+    "example_dataset",
     "local_metres",
+    "open_current",
+    "path_report",
+    "sample_dataset",
 ]
