@@ -116,7 +116,7 @@ def _is_array(x) -> bool:
     return isinstance(x, (jax.Array, np.ndarray, np.generic))
 
 
-def call(name: str, fun, *args, out=None):
+def call(name: str, fun, *args, out=None, quick: bool = True):
     """`fun(*args)` (an `eqx.filter_jit` function), through its exported program when
     enabled: read back from the folder, or exported, saved and called.
 
@@ -125,7 +125,9 @@ def call(name: str, fun, *args, out=None):
     program, as `fun`'s jit treats it. `fun` returns a tuple of arrays, or, with `out`
     (the `PyTreeDef` of what it returns, known to the caller without tracing), any pytree
     of arrays of that structure; a program whose output has another structure is not
-    exported (it runs as it is)."""
+    exported (it runs as it is). With `quick` (the default) the program is compiled with
+    `CPU_COMPILER_OPTIONS` on the CPU; `quick=False` for a program that those options
+    round differently (XLA's defaults, the bits of the program traced)."""
     if _folder is None:
         return fun(*args)
     import jax
@@ -155,7 +157,7 @@ def call(name: str, fun, *args, out=None):
             if exported is None:
                 return fun(*args)
             _write(path, exported)
-        program = _named(exported, getattr(fun, "__name__", name))
+        program = _named(exported, getattr(fun, "__name__", name), quick)
     try:
         results = tuple(program(*inputs))
     except Exception:  # a program read back that this process cannot run: trace it as usual
@@ -165,16 +167,32 @@ def call(name: str, fun, *args, out=None):
     return results if out is None else jax.tree.unflatten(out, results)
 
 
-def _named(exported, name: str):
+#: XLA's compile options for the exported programs on the CPU (`call(..., quick=True)`):
+#: the commands' programs, which run for milliseconds and are compiled once per cache
+#: folder, so XLA's compile time is what a user waits for. The CPU backend's older
+#: (elemental) fusion emitters and LLVM's optimisation level 1 compile each of them in
+#: 0.4-0.8 of the time of XLA's defaults (docs/performance.md, "Latency"). Codegen
+#: options can change how a multiply and an add are fused, so the bits are compared, not
+#: assumed: every program exported with them gives the bits of the program traced and
+#: compiled with XLA's defaults (tests/test_aot.py), and one that does not (a manoeuvre's
+#: history: its dense-output interpolation rounds differently in the last bit) is
+#: exported with `quick=False`. JAX's persistent cache keys a compiled program by its
+#: options too.
+CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 1}
+
+
+def _named(exported, name: str, quick: bool = True):
     """The exported program's call, jitted under the function's own name (what
-    `JAX_LOG_COMPILES` and the CLI's notice of a long compilation name)."""
+    `JAX_LOG_COMPILES` and the CLI's notice of a long compilation name), compiled with
+    `CPU_COMPILER_OPTIONS` on the CPU where `quick`."""
     import jax
 
     def run(*arrays):
         return exported.call(*arrays)
 
     run.__name__ = run.__qualname__ = name
-    return jax.jit(run)
+    quick = quick and tuple(exported.platforms) == ("cpu",) and jax.default_backend() == "cpu"
+    return jax.jit(run, compiler_options=dict(CPU_COMPILER_OPTIONS) if quick else None)
 
 
 def _export(fun, leaves, treedef, dynamic, avals, out):

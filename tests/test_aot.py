@@ -58,6 +58,18 @@ def test_an_exported_program_gives_the_same_bits_and_is_read_back_not_traced(aot
     assert sorted(p.name for p in aot.iterdir()) == files
 
 
+def test_an_exported_program_is_compiled_with_the_cpu_options_not_traced_again(aot, model):
+    # An option this jaxlib's CPU compiler does not know would make every exported program
+    # fall back to tracing its function (the same bits, silently slower): the program is
+    # kept, compiled with remus_jax._aot.CPU_COMPILER_OPTIONS.
+    plain = _analysis._x0_verdict(model)
+    _same(_aot.call("x0_verdict", _analysis._x0_verdict, model), plain)
+    (path,) = aot.iterdir()
+    assert path.name in _aot._loaded
+    if jax.default_backend() == "cpu":
+        assert jax.jit(lambda x: x + 1.0, compiler_options=_aot.CPU_COMPILER_OPTIONS)(1.0) == 2.0
+
+
 def test_other_shapes_or_static_values_are_other_programs(aot, model):
     args = _search(model)
     _aot.call("solve_starts", _equilibria._solve_from_starts, *args)

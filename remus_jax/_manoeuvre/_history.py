@@ -128,7 +128,8 @@ def history_samples(test, fractions, even: bool, rtol: float, atol: float, t1=No
     padded = np.concatenate([fractions, np.ones((-m) % _SAMPLES_MULTIPLE)])
     args = (*_padded_pieces(test, t1), padded, np.asarray(even), float(rtol), float(atol))
     # Exported ahead of time where the cache is on (remus_jax/_aot.py): a warm run traces none of it.
-    ts, ys, drs, complete = _aot.call("history", _pieces_history, *args, _DENSE_STEPS)
+    # With XLA's default compile options: the quicker ones round its interpolation differently.
+    ts, ys, drs, complete = _aot.call("history", _pieces_history, *args, _DENSE_STEPS, quick=False)
     if not np.asarray(complete).all():  # a piece past _DENSE_STEPS steps (or failed): saved as diffrax saves at times
         ts, ys, drs, _ = _pieces_history(*args, None)
     return np.asarray(ts)[:, :m], np.asarray(ys)[:, :m], np.asarray(drs)[:, :m]
