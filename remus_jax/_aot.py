@@ -172,9 +172,10 @@ def call(name: str, fun, *args, out=None, quick: bool = True):
 #: folder, so XLA's compile time is what a user waits for. The CPU backend's older
 #: (elemental) fusion emitters and LLVM's optimisation level 1 compile each of them in
 #: 0.4-0.8 of the time of XLA's defaults (docs/performance.md, "Latency"). Codegen
-#: options can change how a multiply and an add are fused, so the bits are compared, not
-#: assumed: every program exported with them gives the bits of the program traced and
-#: compiled with XLA's defaults (tests/test_aot.py), and one that does not (a manoeuvre's
+#: options can change how a multiply and an add are fused, so the bits were compared, not
+#: assumed: on the CPU measured every program exported with them gave the bits of the
+#: program traced and compiled with XLA's defaults (on another CPU they agree to rounding:
+#: tests/test_aot.py holds them to 1e-13), and one that did not (a manoeuvre's
 #: history: its dense-output interpolation rounds differently in the last bit) is
 #: exported with `quick=False`. JAX's persistent cache keys a compiled program by its
 #: options too.

@@ -31,6 +31,38 @@ def _same(a, b):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))  # bitwise (NaN where NaN)
 
 
+def _close(a, b):
+    """An exported program (compiled with `_aot.CPU_COMPILER_OPTIONS` on the CPU) against the
+    function traced and compiled with XLA's defaults: the same bits on the CPUs measured
+    (docs/performance.md, "Latency"), but codegen options may round the last bit otherwise
+    on another CPU, so the same dtypes and NaNs and values to 1e-13 of their size."""
+    a, b = jax.device_get(a), jax.device_get(b)
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        x, y = np.asarray(x), np.asarray(y)
+        assert x.dtype == y.dtype and x.shape == y.shape
+        if x.dtype.kind in "fc":
+            np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-13 * max(1.0, float(np.nanmax(np.abs(y), initial=0))))
+        else:
+            np.testing.assert_array_equal(x, y)
+
+
+def _close_dicts(a, b):
+    """`_close` for two `to_dict()` trees of numbers."""
+    if isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for k in a:
+            _close_dicts(a[k], b[k])
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _close_dicts(x, y)
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-13, abs=1e-13, nan_ok=True)
+    else:
+        assert a == b
+
+
 def _search(model):
     return (model, np.asarray(_equilibria.default_starts(3)), None, 1e-12, 1e-12, 100)
 
@@ -45,7 +77,7 @@ def test_an_exported_program_gives_the_same_bits_and_is_read_back_not_traced(aot
     args = _search(model)
     plain = _equilibria._solve_from_starts(*args)
     first = _aot.call("solve_starts", _equilibria._solve_from_starts, *args)
-    _same(first, plain)
+    _close(first, plain)
     files = sorted(p.name for p in aot.iterdir())
     assert len(files) == 1 and files[0].startswith("solve_starts-")
     # A later process: nothing in memory; the file is read back and the function never traced.
@@ -54,7 +86,7 @@ def test_an_exported_program_gives_the_same_bits_and_is_read_back_not_traced(aot
     traced = []
     again = _aot.call("solve_starts", lambda *a: traced.append(a), *args)
     assert not traced
-    _same(again, plain)
+    _same(again, first)  # one program: the same bits
     assert sorted(p.name for p in aot.iterdir()) == files
 
 
@@ -63,7 +95,7 @@ def test_an_exported_program_is_compiled_with_the_cpu_options_not_traced_again(a
     # fall back to tracing its function (the same bits, silently slower): the program is
     # kept, compiled with remus_jax._aot.CPU_COMPILER_OPTIONS.
     plain = _analysis._x0_verdict(model)
-    _same(_aot.call("x0_verdict", _analysis._x0_verdict, model), plain)
+    _close(_aot.call("x0_verdict", _analysis._x0_verdict, model), plain)
     (path,) = aot.iterdir()
     assert path.name in _aot._loaded
     if jax.default_backend() == "cpu":
@@ -74,9 +106,9 @@ def test_other_shapes_or_static_values_are_other_programs(aot, model):
     args = _search(model)
     _aot.call("solve_starts", _equilibria._solve_from_starts, *args)
     more = (model, np.asarray(_equilibria.default_starts(4)), *args[2:])
-    _same(_aot.call("solve_starts", _equilibria._solve_from_starts, *more), _equilibria._solve_from_starts(*more))
+    _close(_aot.call("solve_starts", _equilibria._solve_from_starts, *more), _equilibria._solve_from_starts(*more))
     steps = (*args[:5], 7)  # a static argument: part of the program
-    _same(_aot.call("solve_starts", _equilibria._solve_from_starts, *steps), _equilibria._solve_from_starts(*steps))
+    _close(_aot.call("solve_starts", _equilibria._solve_from_starts, *steps), _equilibria._solve_from_starts(*steps))
     assert len(list(aot.iterdir())) == 3
 
 
@@ -91,7 +123,7 @@ def test_a_damaged_file_is_ignored_and_replaced(aot, model, damage):
                       "garbage": b"not a program at all\n" * 10,
                       "empty": b""}[damage])
     _aot._loaded.clear()
-    _same(_aot.call("x0_verdict", _analysis._x0_verdict, model), plain)
+    _close(_aot.call("x0_verdict", _analysis._x0_verdict, model), plain)
     assert _aot._read(path) is not None  # exported again and saved whole
 
 
@@ -114,7 +146,7 @@ def test_an_unwritable_folder_leaves_the_program_working(tmp_path, model):
     blocked.write_text("")
     _aot.enable(blocked)
     try:
-        _same(_aot.call("x0_verdict", _analysis._x0_verdict, model), _analysis._x0_verdict(model))
+        _close(_aot.call("x0_verdict", _analysis._x0_verdict, model), _analysis._x0_verdict(model))
     finally:
         _aot.disable()
 
@@ -124,9 +156,10 @@ def test_analyse_gives_the_same_answer_with_and_without(aot):
     _aot.disable()
     plain = rj.analyse(v, 11.0).to_dict()
     _aot.enable(aot.parent)
-    assert rj.analyse(v, 11.0).to_dict() == plain  # exported and saved
+    first = rj.analyse(v, 11.0).to_dict()  # exported and saved
+    _close_dicts(first, plain)
     _aot._loaded.clear()
-    assert rj.analyse(v, 11.0).to_dict() == plain  # read back
+    assert rj.analyse(v, 11.0).to_dict() == first  # read back: the same program, the same bits
     assert {p.name.split("-")[0] for p in aot.iterdir()} == {"solve_starts", "x0_verdict"}
 
 

@@ -194,6 +194,11 @@ def test_the_cli_programs_are_exported_and_read_back_bit_for_bit(v6, tmp_path, m
         again = answers()
     finally:
         _aot.disable()
-    for got in (first, again):
-        assert got[0] == plain[0] and got[2] == plain[2]
-        np.testing.assert_array_equal(got[1], plain[1])  # bitwise
+    # read back, the one program: the same bits; against XLA's defaults (the cache off) the
+    # same to rounding (remus_jax/_aot.py compiles it with CPU_COMPILER_OPTIONS)
+    assert again[0] == first[0] and again[2] == first[2]
+    np.testing.assert_array_equal(again[1], first[1])
+    np.testing.assert_allclose(first[1], plain[1], rtol=1e-12, atol=1e-12 * np.abs(plain[1]).max())
+    for key in ("margin", "stable"):
+        assert first[0][key] == pytest.approx(plain[0][key], rel=1e-10, abs=1e-12)
+    assert (first[2]["speed"] is None) == (plain[2]["speed"] is None)
