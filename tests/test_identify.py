@@ -9,11 +9,14 @@ and a current; one more for the ill-posed case): each costs tens of seconds on t
 import json
 import math
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import remus_jax as rj
+from remus_jax._identify import _fit
 from remus_jax._identify._data import MIN_ROWS
 import identify_reference as ir
 
@@ -171,6 +174,70 @@ def test_the_standard_errors_are_the_gauss_newton_covariance(clean_fit, truth, c
     S = np.stack(cols, axis=1)
     expected = np.sqrt(np.diag(np.linalg.inv(S.T @ S)))[:4]
     np.testing.assert_allclose(clean_fit.std / float(clean_fit.noise_scale), expected, rtol=0.01)
+
+
+def test_the_block_jacobian_is_the_dense_one(cfd, truth):
+    """`residuals_and_jacobian` carries each segment's own tangents (the identified
+    parameters and its state) and assembles the Jacobian from the blocks; `jax.jacfwd` of
+    `residuals` carries every parameter's tangent through every segment. The same
+    integration differentiated two ways: equal to rounding (1e-9 of the largest entry),
+    here on a 12 s run of three segments with a current and a heading bias, away from the
+    start. A batch's padding (a segment and samples more) adds only zero residuals and
+    the padding segment's own rows."""
+    run = ir.noisy(ir.zigzag(truth, duration=12.0), seed=5)
+    setup, data, _ = _fit.prepare(cfd, run, FOUR, current=True, heading_bias=True, noise=None, segment=4.0,
+                                  speed=None, thrust=None, rtol=1e-8, atol=1e-10, max_steps=100_000)
+    K, W = data.ts.shape
+    n = _fit.n_identified(setup)
+    z = 0.05 * np.random.default_rng(0).standard_normal(n + 6 * K)
+    both = eqx.filter_jit(_fit.residuals_and_jacobian)
+    r, jac, _, status = both(z, (setup, data))
+    dense = eqx.filter_jit(jax.jacfwd(_fit.residuals))(z, (setup, data))
+    assert np.all(np.asarray(status) == rj.Status.success)
+    np.testing.assert_allclose(jac, dense, rtol=0, atol=1e-9 * float(np.max(np.abs(dense))))
+    np.testing.assert_allclose(r, eqx.filter_jit(_fit.residuals)(z, (setup, data)), rtol=0,
+                               atol=1e-12 * float(np.max(np.abs(r))))
+
+    padded = _fit._padded(data, K + 1, W + 3, live=True)
+    r_p, jac_p, _, _ = both(np.concatenate([z, np.zeros(6)]), (setup, padded))
+    m, m_p = K * W * 6, (K + 1) * (W + 3) * 6
+    meas = lambda a, k, w: a[: k * w * 6].reshape((k, w, 6) + a.shape[1:])  # noqa: E731
+    np.testing.assert_allclose(meas(r_p, K + 1, W + 3)[:K, :W], meas(r, K, W), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(meas(r_p, K + 1, W + 3)[K], 0.0)
+    cols = np.r_[0:n + 6 * K]
+    np.testing.assert_allclose(meas(jac_p[:, cols], K + 1, W + 3)[:K, :W], meas(jac, K, W), rtol=0,
+                               atol=1e-9 * float(np.max(np.abs(dense))))
+    gaps = slice(m_p, m_p + 6 * (K - 1))
+    np.testing.assert_allclose(jac_p[gaps][:, cols], jac[m:], rtol=0, atol=1e-9 * float(np.max(np.abs(dense))))
+    np.testing.assert_array_equal(jac_p[gaps][:, n + 6 * K:], 0.0)
+    own = jac_p[m_p + 6 * K:]  # the padding segment's rows: its state step, unit weight
+    np.testing.assert_array_equal(own[6 * K:, n + 6 * K:], np.eye(6))
+    np.testing.assert_array_equal(own[:6 * K], 0.0)
+
+
+def test_a_batch_of_fits_is_the_fits_one_by_one(cfd, clean_run, noisy_fit):
+    """Two noise seeds of the zig-zag fitted in one batched call (one compiled, vmapped
+    program) and one by one: the same optimum. Levenberg-Marquardt stops where a step is
+    below `tol` (scaled parameters: fractions of the start value), so two runs of it on
+    the same data differ by a few steps of that size: 10 `tol` of each start is the margin;
+    the standard errors, from the Jacobian there, agree as closely."""
+    second = ir.noisy(clean_run, seed=6)
+    batch = rj.identify(cfd, [rj.read_run(ir.noisy(clean_run, seed=1)), second], FOUR, current=True, batch=True)
+    assert batch.shape == (2,) and len(batch) == 2
+    np.testing.assert_array_equal(batch.converged, [True, True])
+    tol = rj.identify.__kwdefaults__["tol"]
+    for item, one in zip(batch, [noisy_fit, rj.identify(cfd, second, FOUR, current=True)]):
+        assert one.converged and item.converged
+        assert np.all(np.abs(item.value - one.value) <= 10 * tol * np.abs(one.start)), item.value - one.value
+        np.testing.assert_allclose(item.std, one.std, rtol=10 * tol)
+        np.testing.assert_allclose(item.current_velocity, one.current_velocity, rtol=0, atol=10 * tol * 0.1)
+        assert item.warnings == one.warnings and int(item.n_segments) == int(one.n_segments)
+    d = batch.to_dict()
+    assert d["coefficients"]["Yuv"]["value"] == [batch[i].coefficients["Yuv"]["value"] for i in range(2)]
+    assert d["converged"] == [True, True]
+    with pytest.raises(rj.ParameterError, match="take one item first"):
+        batch.coefficients
+
 
 
 # --- the data in -----------------------------------------------------------------------

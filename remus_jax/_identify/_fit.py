@@ -14,7 +14,10 @@ value, the current in units of 0.1 m/s, the heading bias in degrees, a state com
 in units of its channel's noise.
 """
 
+import dataclasses
 import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import diffrax
@@ -29,15 +32,17 @@ from .._errors import ParameterError
 from .._fields import vector_field
 from .._integrate._methods import kink_step_controller
 from .._integrate._status import from_diffrax
+from .._misc import pad_to_multiple
 from .._model import compile_checked
-from .._results import Record, result_field
+from .._results import Result, result_field
 from .._status import Status
-from .._validate import (check_count, check_deflection, check_positive_scalar, check_single, check_steady_current,
-                         check_tolerances)
+from .._validate import (check_count, check_deflection, check_devices, check_positive_scalar, check_single,
+                         check_steady_current, check_tolerances)
 from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
 from ._data import Run, as_runs
 
-__all__ = ["Identification", "identify", "prepare", "residuals", "DEFAULT_NOISE", "CHANNELS"]
+__all__ = ["Identification", "identify", "prepare", "residuals", "residuals_and_jacobian", "n_identified",
+           "DEFAULT_NOISE", "CHANNELS", "BATCH_GROUP"]
 
 #: The measured channels, in the order of the residuals: position (m), heading (rad),
 #: body-frame velocity over ground (m/s), yaw rate (rad/s).
@@ -59,8 +64,10 @@ BIAS_SCALE = math.radians(1.0)
 IDENTIFIABLE = 0.1
 
 
-class Identification(Record):
-    """What `remus_jax.identify` found (docs/identification.md, "The result").
+class Identification(Result):
+    """What `remus_jax.identify` found (docs/identification.md, "The result"): one fit,
+    or a batch of fits (`identify(..., batch=True)`), whose array fields then carry the
+    batch's leading axis and whose item `result[i]` is fit i.
 
     **Arguments** (its fields): `fit` the coefficients fitted (their names); `value`,
     `std`, `start` (n_fit,) their total values (Table 5/6 units), standard errors
@@ -77,13 +84,14 @@ class Identification(Record):
     RMS in units of the stated noise (about 1 when the noise was stated right);
     `n_measurements`, `n_segments`, `iterations`; `status` a `remus_jax.Status` code
     (`success`, `not_converged`, or the integration's); `warnings` sentences naming what
-    the data do not determine, and what was repaired in them; `vehicle` the fitted
-    `Vehicle` (its hull shares changed by the fitted changes of the totals, the rudder
-    kept); `states` (n_segments, 6) the segments' fitted initial states; `times`
-    (n_segments, W), `measured` and `predicted` (n_segments, W, 6) and `logged`
-    (n_segments, W, 6) the samples of each segment (padded to one width W), the logged
-    and the fitted model's measurements in `CHANNELS` order, and where a sample is
-    logged (the figure of `remus-jax identify --out`).
+    the data do not determine, and what was repaired in them (of a batch: one tuple per
+    fit); `vehicle` the fitted `Vehicle` (its hull shares changed by the fitted changes
+    of the totals, the rudder kept); `states` (K, 6) the segments' fitted initial
+    states; `times` (K, W), `measured` and `predicted` (K, W, 6) and `logged` (K, W, 6)
+    the samples of each segment (padded to one width W), the logged and the fitted
+    model's measurements in `CHANNELS` order, and where a sample is logged (the figure
+    of `remus-jax identify --out`). The fits of a batch are padded to one K and W:
+    `n_segments` of the K segments are the fit's, and `logged` marks its samples.
     """
 
     fit: tuple = result_field(None, static=True)
@@ -112,14 +120,25 @@ class Identification(Record):
     predicted: Any = result_field(None)
     logged: Any = result_field(None)
 
+    def __getitem__(self, index):
+        """Fit `index` of a batch (or a sub-batch), its warnings with it."""
+        item = super().__getitem__(index)
+        picked = np.arange(len(self))[index]
+        warnings = self.warnings[int(picked)] if np.ndim(picked) == 0 else tuple(self.warnings[i] for i in picked)
+        return dataclasses.replace(item, warnings=warnings)
+
     @property
-    def converged(self) -> bool:
-        """Whether the fit ended as asked (`status` is `success`)."""
-        return int(self.status) == Status.success
+    def converged(self):
+        """Whether the fit ended as asked (`status` is `success`); of a batch, a boolean
+        array, fit by fit."""
+        ok = np.asarray(self.status) == Status.success
+        return bool(ok) if ok.ndim == 0 else ok
 
     @property
     def coefficients(self) -> dict:
-        """`{name: {"value", "std", "start"}}` of the fitted coefficients (floats)."""
+        """`{name: {"value", "std", "start"}}` of the fitted coefficients (floats; of one
+        fit: index a batch first)."""
+        self.check_single()
         return {k: {"value": float(v), "std": float(s), "start": float(s0)}
                 for k, v, s, s0 in zip(self.fit, self.value, self.std, self.start)}
 
@@ -127,7 +146,9 @@ class Identification(Record):
     def current(self) -> dict | None:
         """The fitted current: `speed` (m/s), `direction_deg` (towards which the water
         flows, from the x axis), their standard errors `speed_std`, `direction_std_deg`
-        (first order); None where no current was fitted."""
+        (first order); None where no current was fitted (of one fit: index a batch
+        first)."""
+        self.check_single()
         if self.current_velocity is None:
             return None
         c = np.asarray(self.current_velocity, dtype=float)
@@ -139,8 +160,9 @@ class Identification(Record):
                 "speed_std": float(np.sqrt(g_speed @ cov @ g_speed)),
                 "direction_std_deg": math.degrees(float(np.sqrt(g_dir @ cov @ g_dir))) if speed > 0 else None}
 
-    def to_dict(self) -> dict:
-        """JSON-ready Python: `coefficients` (`{name: {value, std, start}}`), `current`
+    def _item_dict(self) -> dict:
+        """`to_dict` of one fit (of a batch, the fits' dicts stacked key by key): JSON-ready
+        Python: `coefficients` (`{name: {value, std, start}}`), `current`
         (with a fitted current), `heading_bias_deg`, `heading_bias_std_deg` (with a fitted
         bias), `residual_rms` (by channel, the channels logged), `noise_scale`,
         `condition_number`, `singular_values`, `correlation` (`{"parameters", "matrix"}`),
@@ -173,7 +195,10 @@ class _Problem(eqx.Module):
     (K, W) (rad), the measurements `z` (K, W, 6) in `CHANNELS` order, their weights
     `w` (K, W, 6) (1/noise, 0 where not measured), the index `end` (K,) of the sample
     at which segment k meets segment k+1, `joined` (K,) 1 where it does (0 at a run's
-    end), the start states `s0` (K, 6) and the state components' noise `state_noise` (6,)."""
+    end), the start states `s0` (K, 6), the state components' noise `state_noise` (6,),
+    a fitted current's start `current0` (2,), and `live` (K,) 1 for a segment of the
+    data, 0 for one that only pads a batch's item to the batch's K (its state held at its
+    start by a residual of its own), or None (no padding)."""
 
     ts: Any
     rudder: Any
@@ -184,6 +209,7 @@ class _Problem(eqx.Module):
     s0: Any
     state_noise: Any
     current0: Any
+    live: Any = None
 
 
 class _Setup(eqx.Module):
@@ -210,21 +236,28 @@ def _scales(setup: _Setup):
     return jnp.where(s > 0, s, 1.0)
 
 
+def n_identified(setup: _Setup) -> int:
+    """The number of identified parameters (the coefficients, the current's two
+    components, the heading bias): they lead the scaled parameter vector, the segments'
+    state steps (6 each) follow."""
+    return len(setup.fit) + 2 * setup.fit_current + setup.fit_bias
+
+
+def _identified(g, setup: _Setup, data: "_Problem"):
+    """The identified parameters `g` (scaled) as (coefficient totals, current (cx, cy) or
+    None, heading bias)."""
+    n = len(setup.fit)
+    coeffs = _starts(setup) + _scales(setup) * g[:n]
+    current = data.current0 + CURRENT_SCALE * g[n:n + 2] if setup.fit_current else None
+    bias = BIAS_SCALE * g[n + 2 * setup.fit_current] if setup.fit_bias else jnp.zeros((), g.dtype)
+    return coeffs, current, bias
+
+
 def _unpack(zvec, setup: _Setup, data: "_Problem"):
     """The scaled parameter vector as (coefficient totals, current (cx, cy) or None,
     heading bias, segment state steps (K, 6) in noise units)."""
-    n = len(setup.fit)
-    coeffs = _starts(setup) + _scales(setup) * zvec[:n]
-    i = n
-    current = None
-    if setup.fit_current:
-        current = data.current0 + CURRENT_SCALE * zvec[i:i + 2]
-        i += 2
-    bias = jnp.zeros((), zvec.dtype)
-    if setup.fit_bias:
-        bias = BIAS_SCALE * zvec[i]
-        i += 1
-    return coeffs, current, bias, zvec[i:].reshape(data.s0.shape[0], 6)
+    n = n_identified(setup)
+    return *_identified(zvec[:n], setup, data), zvec[n:].reshape(data.s0.shape[0], 6)
 
 
 def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
@@ -244,23 +277,25 @@ def _measure(ys, ts, current, bias):
     return jnp.stack([x, y, psi + bias, u + uc, v + vc, r], axis=-1)
 
 
+def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
+    """One segment integrated from the state `y0` through its sample times `ts`, the
+    rudder `dr` (rad) piecewise linear between them: (W, 6) states and the integration's
+    status."""
+    rudder = lambda t, y: jnp.interp(t, ts, dr)  # noqa: E731 - the logged input, piecewise linear
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=ts[0], t1=ts[-1], dt0=None, y0=y0,
+        args=(model, current, rudder), saveat=diffrax.SaveAt(ts=ts),
+        stepsize_controller=kink_step_controller(setup.rtol, setup.atol, ts),
+        adjoint=diffrax.ForwardMode(), max_steps=setup.max_steps, throw=False,
+    )
+    return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
+
+
 def _segments(setup: _Setup, data: _Problem, coeffs, current, states):
     """Every segment integrated from its state: (K, W, 6) states and (K,) integration
     statuses."""
-    vehicle = with_totals(setup.vehicle, setup.fit, coeffs)
-    model = compile_checked(vehicle, setup.thrust)
-
-    def one(y0, ts, dr):
-        rudder = lambda t, y: jnp.interp(t, ts, dr)  # noqa: E731 - the logged input, piecewise linear
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=ts[0], t1=ts[-1], dt0=None, y0=y0,
-            args=(model, current, rudder), saveat=diffrax.SaveAt(ts=ts),
-            stepsize_controller=kink_step_controller(setup.rtol, setup.atol, ts),
-            adjoint=diffrax.ForwardMode(), max_steps=setup.max_steps, throw=False,
-        )
-        return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
-
-    return jax.vmap(one)(states, data.ts, data.rudder)
+    model = compile_checked(with_totals(setup.vehicle, setup.fit, coeffs), setup.thrust)
+    return jax.vmap(lambda y0, ts, dr: _solve_segment(setup, model, current, y0, ts, dr))(states, data.ts, data.rudder)
 
 
 def _current_of(setup: _Setup, current_xy):
@@ -272,25 +307,95 @@ def _current_of(setup: _Setup, current_xy):
     return as_current(setup.current)
 
 
+def _segment_terms(setup: _Setup, data: _Problem, g, dz, ts, dr, z, w, s0, end):
+    """One segment's part of the residuals from the identified parameters `g` and its own
+    state step `dz` (6,) (noise units), the segment's rows of `data` given (`ts`, `dr`,
+    `z`, `w`, `s0`, `end`): `(weighted measurement residuals (W * 6,), end state (6,))`,
+    and `(predicted measurements (W, 6), integration status)`."""
+    coeffs, current_xy, bias = _identified(g, setup, data)
+    current = _current_of(setup, current_xy)
+    model = compile_checked(with_totals(setup.vehicle, setup.fit, coeffs), setup.thrust)
+    ys, status = _solve_segment(setup, model, current, s0 + data.state_noise * dz, ts, dr)
+    pred = _measure(ys, ts, current, bias)
+    return (((pred - z) * w).reshape(-1), ys[end]), (pred, status)
+
+
+def _per_segment(data: _Problem, dz):
+    """What `_segment_terms` maps over, segment by segment."""
+    return dz, data.ts, data.rudder, data.z, data.w, data.s0, data.end
+
+
+def _gap_weights(data: _Problem):
+    """(K - 1, 6): the continuity residuals' weights, `CONTINUITY_WEIGHT` over the state
+    noise where segment k meets k + 1, 0 at a run's end."""
+    return data.joined[:-1, None] * CONTINUITY_WEIGHT / data.state_noise
+
+
+def _stack_residuals(data: _Problem, meas, ends, dz):
+    """The residual vector: the measurements' (K, W * 6), then the continuity of each
+    segment's end `ends` (K, 6) with the next one's start (and, where `data.live` is
+    given, the padding segments' state steps)."""
+    states = data.s0 + data.state_noise * dz
+    gap = (ends[:-1] - states[1:]) * _gap_weights(data)
+    pad = [] if data.live is None else [(dz * (1 - data.live)[:, None]).reshape(-1)]
+    return jnp.concatenate([meas.reshape(-1), gap.reshape(-1), *pad])
+
+
 def residuals(zvec, args):
     """The weighted residuals (measurements, then continuity) at the scaled parameters
     `zvec` (zero: the start) of the problem `args = (setup, data)` (`prepare`)."""
     setup, data = args
-    coeffs, current_xy, bias, dz = _unpack(zvec, setup, data)
-    current = _current_of(setup, current_xy)
-    states = data.s0 + data.state_noise * dz
-    ys, _ = _segments(setup, data, coeffs, current, states)
-    meas = (_measure(ys, data.ts, current, bias) - data.z) * data.w
-    ends = jnp.take_along_axis(ys, data.end[:, None, None], axis=1)[:, 0, :]
-    gap = (ends[:-1] - states[1:]) * (data.joined[:-1, None] * CONTINUITY_WEIGHT / data.state_noise)
-    return jnp.concatenate([meas.reshape(-1), gap.reshape(-1)])
+    n = n_identified(setup)
+    g, dz = zvec[:n], zvec[n:].reshape(data.s0.shape[0], 6)
+    (meas, ends), _ = jax.vmap(lambda *rows: _segment_terms(setup, data, g, *rows))(*_per_segment(data, dz))
+    return _stack_residuals(data, meas, ends, dz)
+
+
+def residuals_and_jacobian(zvec, args):
+    """`residuals` and their Jacobian (M, N) at `zvec` by forward-mode AD, segment by
+    segment: a segment's residuals depend on the identified parameters and its own state
+    only (a continuity residual, linearly, on the next segment's start too), so each
+    segment carries `n_identified + 6` tangents, not one per parameter of the problem,
+    and the Jacobian is assembled from these blocks (docs/identification.md, "Method").
+
+    **Returns:** `(residuals (M,), jacobian (M, N), predicted measurements (K, W, 6),
+    integration statuses (K,))`.
+    """
+    setup, data = args
+    n, K = n_identified(setup), data.s0.shape[0]
+    g, dz = zvec[:n], zvec[n:].reshape(K, 6)
+
+    def local(dzk, *rows):
+        def f(p):
+            out, aux = _segment_terms(setup, data, p[:n], p[n:], *rows)
+            return out, (out, aux)
+
+        jac, (out, aux) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, dzk]))
+        return out, jac, aux
+
+    (meas, ends), (j_meas, j_end), (pred, status) = jax.vmap(local)(*_per_segment(data, dz))
+    eye, eye6 = jnp.eye(K, dtype=zvec.dtype), jnp.eye(6, dtype=zvec.dtype)
+    m = j_meas.shape[1]
+    # the measurements: the identified parameters' columns, then a block diagonal over the segments' states
+    rows_meas = jnp.concatenate([j_meas[..., :n].reshape(K * m, n),
+                                 jnp.einsum("kmj,kl->kmlj", j_meas[..., n:], eye).reshape(K * m, 6 * K)], axis=1)
+    # the continuity of segment k with k + 1: its end (the identified parameters, its own state) less the next start
+    w = _gap_weights(data)
+    own = j_end[:-1] * w[..., None]
+    states = (jnp.einsum("kij,kl->kilj", own[..., n:], eye[:-1])
+              - jnp.einsum("ki,ij,kl->kilj", w * data.state_noise, eye6, eye[1:]))
+    rows = [rows_meas, jnp.concatenate([own[..., :n].reshape(6 * (K - 1), n), states.reshape(6 * (K - 1), 6 * K)],
+                                       axis=1)]
+    if data.live is not None:  # a padding segment's state step, its own residual
+        rows.append(jnp.concatenate([jnp.zeros((6 * K, n), zvec.dtype), jnp.diag(jnp.repeat(1 - data.live, 6))],
+                                    axis=1))
+    return _stack_residuals(data, meas, ends, dz), jnp.concatenate(rows), pred, status
 
 
 def _with_jacobian(args):
     """`residuals` of the problem `args` as the solver's function `fn(z, _)`, whose JVP
-    materialises the Jacobian once (`jax.jacfwd`: the tangents of every parameter through
-    one integration) and applies it: the solver's linearisation then costs one Jacobian,
-    not an integration per product with it."""
+    materialises the Jacobian once (`residuals_and_jacobian`) and applies it: the solver's
+    linearisation then costs one Jacobian, not an integration per product with it."""
 
     @jax.custom_jvp
     def f(z):
@@ -299,34 +404,32 @@ def _with_jacobian(args):
     @f.defjvp
     def f_jvp(primals, tangents):
         (z,), (dz,) = primals, tangents
-        return residuals(z, args), jax.jacfwd(residuals)(z, args) @ dz
+        r, jac, _, _ = residuals_and_jacobian(z, args)
+        return r, jac @ dz
 
     return lambda z, _: f(z)
 
 
-@eqx.filter_jit
-def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
-    """The fit's compiled core: Levenberg-Marquardt from zero steps, then the Jacobian at
-    the solution and what it says (covariance, singular values)."""
-    n_seg = data.s0.shape[0]
-    n_int = len(setup.fit) + 2 * setup.fit_current + setup.fit_bias
-    z0 = jnp.zeros(n_int + 6 * n_seg, data.s0.dtype)
+def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
+    """The fit's core, traceable (`jax.vmap` maps it over a batch of problems):
+    Levenberg-Marquardt from zero steps, then the Jacobian at the solution and what it
+    says (covariance, singular values)."""
+    n_int = n_identified(setup)
+    z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
     args = (setup, data)
     solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
     sol = optx.least_squares(_with_jacobian(args), solver, z0, max_steps=max_iterations, throw=False,
                              options=dict(jac="fwd"))
     z = sol.value
-    res = residuals(z, args)
-    jac = jax.jacfwd(residuals)(z, args)
+    res, jac, pred, integration = residuals_and_jacobian(z, args)
     coeffs, current_xy, bias, dz = _unpack(z, setup, data)
-    current = _current_of(setup, current_xy)
     states = data.s0 + data.state_noise * dz
-    ys, integration = _segments(setup, data, coeffs, current, states)
 
     mask = data.w > 0
     n_meas = jnp.sum(mask)
     n_joins = jnp.sum(data.joined[:-1])
-    dof = jnp.maximum(n_meas - (z.size - 6 * n_joins), 1)
+    n_padding = 0 if data.live is None else jnp.sum(1 - data.live)
+    dof = jnp.maximum(n_meas - (z.size - 6 * n_joins - 6 * n_padding), 1)
     s2 = jnp.sum(res**2) / dof
     # The covariance of the scaled parameters from the SVD of the weighted Jacobian
     # (a singular value below rounding is taken at the rounding level: a huge variance), then the block of the
@@ -339,7 +442,6 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     cov = cov_all[:n_int, :n_int]
     lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
     reduced_sv = 1.0 / jnp.sqrt(lam)  # descending
-    pred = _measure(ys, data.ts, current, bias)
     diff = jnp.where(mask, pred - data.z, 0.0)
     counts = jnp.sum(mask, axis=(0, 1))
     rms = jnp.where(counts > 0, jnp.sqrt(jnp.sum(diff**2, axis=(0, 1)) / jnp.maximum(counts, 1)), jnp.nan)
@@ -351,18 +453,31 @@ def _fit(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
                 iterations=sol.stats["num_steps"])
 
 
+#: The compiled fit of one problem (compiled once per problem's shape and setup).
+_fit = eqx.filter_jit(_fit_one)
+
+
+#: The fits of a batch are vmapped in groups of this many (the groups split across the
+#: devices, each device fitting its groups one after another): wide enough to fill a
+#: CPU's vector units, small enough that a group's Jacobians (a few MB a fit) fit in memory.
+BATCH_GROUP = 64
+
+
 def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
              noise: dict | None = None, segment: float = 10.0, speed=None, thrust=None, rtol: float = 1e-8,
-             atol: float = 1e-10, max_iterations: int = 100, tol: float = 1e-8,
-             max_steps: int = 100_000) -> Identification:
+             atol: float = 1e-10, max_iterations: int = 100, tol: float = 1e-6,
+             max_steps: int = 100_000, batch: bool = False, devices=None) -> Identification:
     """Fit total coefficients of `vehicle` (and a steady current, a heading bias) to logged
-    runs by multiple shooting (docs/identification.md).
+    runs by multiple shooting (docs/identification.md); or, with `batch=True`, many such
+    fits in one call.
 
     **Arguments:**
 
     - `vehicle`: one 3-DOF `Vehicle`: the start of the fit, and everything not fitted.
     - `runs`: one run or a list of them, each a `Run` (`remus_jax.read_run`) or what
       `read_run` reads (a CSV or NetCDF path, an xarray Dataset, a mapping of columns).
+      With `batch=True`, a list of fits' runs, each what `runs` is for one fit (noise
+      seeds or bootstrap resamples of a run, one run per vehicle of a fleet).
     - `fit`: the total coefficients fitted, names of Table 5/6 (`Xuu`, `Yvv`, `Yrr`,
       `Yuv`, `Yur`, `Nvv`, `Nrr`, `Nuv`, `Nur`); default the sway-yaw four. A total's
       change goes to the hull's share; the rudder is kept (docs/theory.md, "The rudder
@@ -378,19 +493,92 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     - `speed` (U0, m/s) or `thrust` (N): the propeller's constant thrust, at most one;
       default the thrust of `vehicle` at 1.5 m/s. The thrust is held fixed.
     - `rtol`, `atol`, `max_steps`: the integration (Tsit5, default 1e-8, 1e-10);
-      `max_iterations` (default 100) and `tol` (default 1e-8, on the scaled
-      parameters) Levenberg-Marquardt's.
+      `max_iterations` (default 100) and `tol` Levenberg-Marquardt's: it stops where a step
+      changes each scaled parameter by less than `tol` (1 + its size) and each residual by
+      less than `tol` (1 + its size). The default 1e-6 is set by what the data resolve:
+      the scaled standard errors are about 1e-3 (the current) to 1e-2 (a coefficient), so
+      the answer is within 1e-3 of a standard error of the converged one, and above the
+      residuals' rounding (docs/identification.md, "Method").
+    - `batch`: False (default: one fit) or True (`runs` a list of fits: they are fitted
+      by one compiled program, vmapped in groups of `BATCH_GROUP`, the groups split across
+      `devices`; each fit's answer is the one it gets alone, to the solver's tolerance).
+    - `devices`: the devices a batch is split across (default all of JAX's).
 
     **Returns:** an `Identification`: values, standard errors, correlations, singular
     values and condition number, residual RMS per channel, warnings, status, the fitted
-    vehicle.
+    vehicle; with `batch=True` one whose fields have the batch's leading axis, `result[i]`
+    fit i, each with its own `status` (a fit that fails does not stop the others).
     """
     tol = check_positive_scalar("tol", tol)
     max_iterations = check_count("max_iterations", max_iterations)
-    setup, data, runs = prepare(vehicle, runs, fit, current=current, heading_bias=heading_bias, noise=noise,
-                                segment=segment, speed=speed, thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps)
-    out = jax.device_get(_fit(setup, data, max_iterations, tol))
-    return _result(setup, data, out, runs)
+    if not isinstance(batch, (bool, np.bool_)):
+        raise ParameterError("batch", "must be True or False", batch)
+    options = dict(current=current, heading_bias=heading_bias, noise=noise, segment=segment, speed=speed,
+                   thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps)
+    if not batch:
+        if devices is not None:
+            raise ParameterError("devices", "split a batch of fits: give batch=True")
+        setup, data, runs = prepare(vehicle, runs, fit, **options)
+        out = jax.device_get(_fit(setup, data, max_iterations, tol))
+        return _result(setup, data, out, runs)
+    devices = check_devices(devices)
+    if isinstance(runs, (str, Path, Mapping, Run)) or hasattr(runs, "data_vars") or not isinstance(runs, Sequence) \
+            or len(runs) == 0:
+        raise ParameterError("runs", "with batch=True must be a non-empty list of fits' runs (each a run or a list "
+                             "of runs)", type(runs).__name__)
+    prepared = []
+    for i, item in enumerate(runs):
+        try:
+            prepared.append(prepare(vehicle, item, fit, **options))
+        except ParameterError as e:
+            raise ParameterError(f"runs[{i}]" + ("" if e.field == "runs" else f".{e.field}"), e.rule, e.value) from None
+    setup = prepared[0][0]
+    shapes = {tuple(data.ts.shape) for _, data, _ in prepared}
+    K, W = max(k for k, _ in shapes), max(w for _, w in shapes)
+    live = any(k != K for k, _ in shapes)
+    datas = [_padded(data, K, W, live) for _, data, _ in prepared]
+    out = _fit_batch(setup, datas, max_iterations, tol, devices)
+    return _stack([_result(setup, data, jax.tree.map(lambda a, i=i: a[i], out), item_runs)
+                   for i, (data, (_, _, item_runs)) in enumerate(zip(datas, prepared))])
+
+
+def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: float):
+    """`_fit_one` of every problem of `groups` (leaves (G, S, ...): G groups of S
+    problems): each group vmapped, the groups one after another (`lax.map`)."""
+    return jax.lax.map(lambda group: jax.vmap(lambda data: _fit_one(setup, data, max_iterations, tol))(group), groups)
+
+
+#: The compiled fit of groups of problems (compiled once per shape and setup).
+_fit_groups = eqx.filter_jit(_fit_groups_one)
+
+
+def _fit_batch(setup: _Setup, datas: list, max_iterations: int, tol: float, devices: tuple) -> dict:
+    """`_fit_one` of every problem of `datas` (one shape): vmapped in groups of
+    `BATCH_GROUP` (the batch padded by repeating its last problem), the groups dealt out
+    to `devices` in equal shares, each device's share dispatched at once (JAX runs them
+    side by side) and fitted group after group. **Returns:** the fits' outputs, each with
+    the batch's leading axis."""
+    n = len(datas)
+    size = min(BATCH_GROUP, n)
+    n_groups = -(-n // size)
+    n_groups += (-n_groups) % len(devices)
+    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *datas)
+    groups = jax.tree.map(lambda a: pad_to_multiple(a, n_groups * size).reshape((n_groups, size) + a.shape[1:]),
+                          stacked)
+    share = n_groups // len(devices)
+    # (the setup goes uncommitted: each call runs where its share was put)
+    outs = [_fit_groups(setup, jax.device_put(jax.tree.map(lambda a: a[j * share:(j + 1) * share], groups), d),
+                        max_iterations, float(tol)) for j, d in enumerate(devices)]
+    out = jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *jax.device_get(outs))
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:n], out)
+
+
+def _stack(items: list) -> Identification:
+    """A batch of fits' `Identification`s (one configuration) as one, its fields stacked
+    and its warnings one tuple per fit."""
+    bare = [dataclasses.replace(r, warnings=()) for r in items]
+    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *bare)
+    return dataclasses.replace(stacked, warnings=tuple(r.warnings for r in items))
 
 
 def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
@@ -511,6 +699,26 @@ def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) 
                     s0=as_j(s0s), state_noise=as_j(state_noise), current0=as_j(c0))
 
 
+def _padded(data: _Problem, K: int, W: int, live: bool) -> _Problem:
+    """`data` padded to `K` segments of `W` samples, a batch's common shape: a segment's
+    times go on at its last interval, its rudder holds, the samples added are unweighted;
+    the segments added repeat the last one's times and start, unweighted and joined to
+    nothing. With `live` the segments are marked (`_Problem.live`)."""
+    d = jax.tree.map(np.asarray, data)
+    k, w = d.ts.shape
+    extra = np.arange(1, W - w + 1)
+    ts = np.concatenate([d.ts, d.ts[:, -1:] + (d.ts[:, -1:] - d.ts[:, -2:-1]) * extra], axis=1)
+    rudder = np.concatenate([d.rudder, np.repeat(d.rudder[:, -1:], W - w, axis=1)], axis=1)
+    zeros = np.zeros((k, W - w, 6))
+    z, wt = np.concatenate([d.z, zeros], axis=1), np.concatenate([d.w, zeros], axis=1)
+    more = lambda a, fill=None: np.concatenate([a, np.repeat(a[-1:], K - k, axis=0) if fill is None  # noqa: E731
+                                                else np.full((K - k,) + a.shape[1:], fill, a.dtype)])
+    return _Problem(ts=jnp.asarray(more(ts)), rudder=jnp.asarray(more(rudder)), z=jnp.asarray(more(z, 0.0)),
+                    w=jnp.asarray(more(wt, 0.0)), end=jnp.asarray(more(d.end)), joined=jnp.asarray(more(d.joined, 0.0)),
+                    s0=jnp.asarray(more(d.s0)), state_noise=data.state_noise, current0=data.current0,
+                    live=jnp.asarray((np.arange(K) < k).astype(float)) if live else None)
+
+
 def _ground_velocity(run: Run):
     """The body-frame velocity over ground (u, v) at every sample: the logged one where
     there is, else the derivative of the logged track."""
@@ -578,7 +786,8 @@ def _result(setup: _Setup, data: _Problem, out: dict, runs: list[Run]) -> Identi
         parameters=tuple(params), correlation=corr, singular_values=sv,
         condition_number=np.asarray(sv[0] / sv[-1]), residual_rms=np.asarray(out["rms"]),
         noise_scale=np.asarray(np.sqrt(out["s2"])), n_measurements=np.asarray(out["n_meas"]),
-        n_segments=np.asarray(data.s0.shape[0]), iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
+        n_segments=np.asarray(data.s0.shape[0] if data.live is None else int(np.sum(data.live))),
+        iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
         warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]), times=np.asarray(data.ts),
         measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]), logged=np.asarray(data.w) > 0,
     )
