@@ -546,6 +546,7 @@ SOURCE_SIZES = {
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
     "codesign": lambda s: f"{s['n']:,} sampled currents over {_size(s['t1'])} s",
     "sixdof": lambda s: f"{s['n']:,} 6-DOF turning circles over {_size(s['t1'])} s",
+    "identify": lambda s: f"a {_size(s['duration_s'])} s run at {_size(s['rate_hz'])} Hz",
 }
 
 
@@ -603,6 +604,47 @@ def _mc_rate(docs):
         lo = timing(d, f"remus_jax_{min(ks)}_devices")
         text += f" ({per_s(lo['per_s']['median'])} on {min(ks)})"
     return text
+
+
+def _identify(docs):
+    return _doc(docs, "identify")
+
+
+def _identify_single(docs) -> str:
+    """One fit against scipy's least_squares, from identify.json."""
+    d = _identify(docs)
+    r, s = d["results"], d["sizes"]
+    t, sc = timing(d, "identify"), timing(d, "scipy_least_squares")
+    return (f"{s['parameters']} parameters and {s['residuals']:,} residuals, takes {secs(t['first_call_s'])} for the "
+            f"first call (compilation) and {secs(t['median_s'])} warm in {r['iterations']} Levenberg-Marquardt "
+            f"iterations; scipy's `least_squares` (MINPACK's Levenberg-Marquardt with 2-point finite differences) on "
+            f"the same residuals from the same start takes {secs(sc['median_s'])} "
+            f"({r['scipy']['residual_evaluations']:,} residual evaluations) and lands on the same coefficients "
+            f"(within {r['max_difference_in_std']:.2g} standard errors): {times(r['speedup_warm'])} slower")
+
+
+def _identify_coverage(docs) -> str:
+    c = _identify(docs)["results"].get("coverage")
+    if not c:
+        return "not measured in this file (`--coverage N`)"
+    return (f"over {c['fits']} noise seeds (fitted one by one), {c['within_2_std'] * 100:.1f} % of the "
+            f"{4 * c['fits']} coefficient estimates lie within 2 stated standard errors of the truth and "
+            f"{c['within_3_std'] * 100:.1f} % within 3")
+
+
+def _identify_batch(docs) -> str:
+    d = _identify(docs)
+    b = d["results"].get("batch")
+    if not b:
+        return "batch is not measured in this file (`--batch N`)"
+    t, loop = timing(d, "identify_batch"), timing(d, "identify_loop")
+    return (f"{b['fits']:,} noise seeds fitted in one call take {secs(t['median_s'])} warm "
+            f"({secs(t['first_call_s'])} the first call) on {t['devices']} CPU device(s), a loop of "
+            f"{b['loop_fits']} single fits {secs(loop['median_s'])}, {secs(b['loop_scaled_s'])} scaled to "
+            f"{b['fits']:,}: the batch is {times(b['speedup_vs_loop'])} faster. Its fits agree with the loop's "
+            f"within {b['max_difference_vs_loop_in_std']:.2g} standard errors, {b['converged']:,} of "
+            f"{b['fits']:,} converged, and {b['within_2_std'] * 100:.1f} % of the coefficients lie within 2 stated "
+            f"standard errors of the truth ({b['within_3_std'] * 100:.1f} % within 3)")
 
 
 INLINE = {
@@ -683,6 +725,10 @@ INLINE = {
     "sixdof.goal": _sixdof_goal,
     "sixdof.lane_steps_vs_threedof": lambda docs: _ratio(docs, "sixdof", "sixdof_lane_steps_vs_threedof"),
     "sixdof.source": lambda docs: _source(docs, "sixdof"),
+    "identify.single": _identify_single,
+    "identify.coverage": _identify_coverage,
+    "identify.batch": _identify_batch,
+    "identify.source": lambda docs: _source(docs, "identify"),
 }
 
 # ---------------------------------------------------------------------------- driver
