@@ -54,7 +54,8 @@ def add_parser(subparsers) -> None:
     g = p.add_argument_group("fit")
     g.add_argument("--fit", type=names, default=("Yuv", "Nuv", "Yur", "Nur"), metavar="NAMES",
                    help="the total coefficients to fit, separated by commas, among Xuu, Yvv, Yrr, Yuv, Yur, Nvv, "
-                   "Nrr, Nuv, Nur. Default Yuv,Nuv,Yur,Nur.")
+                   "Nrr, Nuv, Nur, and the rudder's gain Yuudr (rho cLa Sfin; Nuudr follows with the arm). "
+                   "Default Yuv,Nuv,Yur,Nur.")
     g.add_argument("--current", action="store_true", help="also fit a steady uniform current (speed, direction)")
     g.add_argument("--heading-bias", action="store_true", help="also fit a constant offset of the logged heading")
     g.add_argument("--noise", type=noise, default=None, metavar="CH=SIGMA,...",
