@@ -219,18 +219,24 @@ def block_portrait_memory(docs) -> str:
         ["states", "devices", "first call", "compiled call", "trajectories/s", "peak resident memory (process)"], rows)
 
 
-def block_design(docs) -> str:
-    d = _doc(docs, "design")
+def _designs_table(d, labelled) -> str:
+    """The table of design timings `labelled` ((timing name, label) pairs) of the file `d`."""
     rows = []
-    for name, label in [("remus_jax_batch", "remus_jax `optimise_rudder` of a batch (default: KKT Newton)"),
-                        ("remus_jax_batch_augmented_lagrangian", 'the same, `solver=rj.AugmentedLagrangian()` alone'),
-                        ("scipy_slsqp_loop", "scipy SLSQP loop, one process"),
-                        ("remus_jax_one", "remus_jax `optimise_rudder`, one problem")]:
+    for name, label in labelled:
         t = timing(d, name)
         first = secs(t["first_call_s"]) if "first_call_s" in t else ""
         each = secs_range(t["median_s"] / t["items"], t["min_s"] / t["items"], t["max_s"] / t["items"])
         rows.append([label, str(t["devices"]), f"{t['items']:,}", rate_cell(t), each, first])
-    main = table(["method", "devices", "problems a call", "designs/s", "time a problem", "first call"], rows)
+    return table(["method", "devices", "problems a call", "designs/s", "time a problem", "first call"], rows)
+
+
+def block_design(docs) -> str:
+    d = _doc(docs, "design")
+    main = _designs_table(d, [("remus_jax_batch", "remus_jax `optimise_rudder` of a batch (default: KKT Newton)"),
+                              ("remus_jax_batch_augmented_lagrangian",
+                               'the same, `solver=rj.AugmentedLagrangian()` alone'),
+                              ("scipy_slsqp_loop", "scipy SLSQP loop, one process"),
+                              ("remus_jax_one", "remus_jax `optimise_rudder`, one problem")])
     r = d["results"]
     labels = {"remus_jax_batch_vs_scipy_slsqp_loop": "remus_jax batch / scipy loop (one device, one process)",
               "remus_jax_batch_vs_augmented_lagrangian": "KKT Newton / augmented Lagrangian alone"}
@@ -482,6 +488,25 @@ def _sixdof_loads(r) -> str:
     return f" The 1-minute load average as each timing started: {each}."
 
 
+# Issue 22's goal for the stern-plane design batch against the SLSQP loop (median rates).
+SIXDOF_DESIGN_TARGET_VS_SCIPY = 100.0
+
+
+def block_sixdof_design(docs) -> str:
+    d = _doc(docs, "sixdof_design")
+    r = d["results"]
+    main = _designs_table(d, [("optimise_planes", "remus_jax `sixdof.optimise_planes` of a batch (KKT Newton)"),
+                              ("scipy_loop", "scipy SLSQP loop on tests/sixdof_reference.py, one process")])
+    ratio = r["speedup_vs_scipy_loop"]
+    statuses = ", ".join(f"{k} {v:,}" for k, v in r["status_counts"].items())
+    facts = (f"The SLSQP loop's time for the whole batch: {timing(d, 'scipy_loop')['scaled_from']}. Batch / loop "
+             f"(median): {times(ratio)} (goal {times(SIXDOF_DESIGN_TARGET_VS_SCIPY)}: "
+             f"{'met' if ratio >= SIXDOF_DESIGN_TARGET_VS_SCIPY else 'not met'}). Statuses: {statuses}; by KKT "
+             f"Newton: {pct(r['kkt_newton_fraction'])}; largest scale difference from SLSQP "
+             f"{err(r['max_scale_difference_vs_slsqp'])}.")
+    return f"{caption(d)}\n\n{main}\n\n{facts}"
+
+
 # Issue 21's latency goals, as ratios to the floor: (warm, cold); None where none is set.
 LATENCY_GOALS = {"analyse": (1.5, 2.0), "design": (2.0, 4.0), "manoeuvre": (3.0, 10.0), "reproduce": (None, 50.0)}
 
@@ -524,6 +549,7 @@ BLOCKS = {
     "codesign": block_codesign,
     "sixdof": block_sixdof,
 }
+# "sixdof_design": block_sixdof_design joins BLOCKS with docs/benchmarks/sixdof_design.json (not yet measured).
 
 # ---------------------------------------------------------------------------- inline
 

@@ -54,6 +54,8 @@ class Status(enum.IntEnum):
     euler_singular = 16
     # the 6-DOF trim (docs/sixdof.md, "Trim")
     planes_saturated = 17
+    # the designs (docs/sixdof.md, "Stern-plane design")
+    infeasible = 18
 
     @classmethod
     def message(cls, code) -> str:
@@ -81,6 +83,7 @@ _MESSAGES = {
     Status.euler_singular: "the pitch came within 0.1 deg of +-90 deg, where the Euler angles are singular "
                            "(stopped there)",
     Status.planes_saturated: "the trim needs a stern-plane angle beyond the planes' maximum deflection",
+    Status.infeasible: "no design within the bounds was found that meets the constraints",
 }
 assert set(_MESSAGES) == set(Status)
 

@@ -33,6 +33,7 @@ from ._sixdof._field import (
     matrix_forces,
     rates6,
 )
+from ._sixdof._design import PlaneDesign, TailDesign, optimise_planes, optimise_tail
 from ._sixdof._manoeuvre import (
     PitchZigzag,
     SternPlaneStep,
@@ -80,10 +81,12 @@ __all__ = [
     "N_STATES",
     "PathFollowing",
     "PitchZigzag",
+    "PlaneDesign",
     "ROLL",
     "Simulation6",
     "SixDofField",
     "SternPlaneStep",
+    "TailDesign",
     "Trim",
     "TurningCircle6",
     "VERTICAL",
@@ -110,6 +113,8 @@ __all__ = [
     "matrix_forces",
     "max_buoyancy",
     "montecarlo6",
+    "optimise_planes",
+    "optimise_tail",
     "pitch_zigzag",
     "plane_eigenvalue_gradients",
     "rates6",

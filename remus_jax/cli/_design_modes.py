@@ -252,3 +252,149 @@ def _movable_summary(d: dict) -> str:
         lines.append(f"violated    {'; '.join(_movable_violations(r))}")
     lines += _common.figure_lines(d)
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------
+# --plane vertical|both: the stern-plane design and the whole tail (6-DOF; docs/sixdof.md,
+# "Stern-plane design")
+
+#: The values of --plane: today's rudder design (the default), the stern planes, the whole tail.
+PLANES = ("horizontal", "vertical", "both")
+
+# The 6-DOF options (dest, flag) and the plain design's options each mode refuses (dest,
+# flag, its default).
+_PLANE_FLAGS = (("max_speed", "--max-speed"), ("min_speed", "--min-speed"), ("n_speeds", "--n-speeds"),
+                ("neutral", "--neutral"), ("vertical_margin", "--vertical-margin"),
+                ("separate_arms", "--separate-arms"))
+_NOT_WITH_PLANES = (("pareto", "--pareto", False), ("movable", "--movable", False), ("robust", "--robust", "none"),
+                    ("max_boom", "--max-boom", None), ("out", "--out", None), ("margins", "--margins", None),
+                    ("max_turning_diameters", "--max-turning-diameters", None))
+_NOT_WITH_VERTICAL = (("max_turning_diameter", "--max-turning-diameter", None), ("rudder", "--rudder", None),
+                      ("vertical_margin", "--vertical-margin", None), ("separate_arms", "--separate-arms", False))
+
+
+def add_plane_options(d) -> None:
+    """The options of --plane vertical and --plane both."""
+    g = d.add_argument_group("stern planes and the whole tail (6-DOF, docs/sixdof.md)")
+    g.add_argument("--plane", choices=PLANES, default="horizontal",
+                   help="horizontal: the rudder design above (default); vertical: the least change of the stern "
+                   "planes' area and arm that gives the heave-pitch modes at the level trim a largest real part "
+                   "<= -MARGIN (1/s) at every speed from --min-speed to --max-speed; both: the rudders and the "
+                   "stern planes together, the rudders' margin --margin (as above), the planes' --vertical-margin, "
+                   "optionally --max-turning-diameter (the preset's 6-DOF parts, or a vehicle file with [vertical] "
+                   "and [planes])")
+    g.add_argument("--max-speed", type=_common.positive_float, default=None, metavar="U",
+                   help="with --plane vertical|both (required): the highest speed of the grid (m/s)")
+    g.add_argument("--min-speed", type=_common.positive_float, default=None, metavar="U",
+                   help="with --plane vertical|both: the lowest speed of the grid (m/s). Default 0.5")
+    g.add_argument("--n-speeds", type=_common.at_least(1), default=None, metavar="N",
+                   help="with --plane vertical|both: the grid's number of speeds (>= 1). Default 8")
+    g.add_argument("--vertical-margin", type=_common.finite_float, default=None, metavar="M",
+                   help="with --plane both: the stern planes' margin (1/s, >= 0). Default 0")
+    g.add_argument("--separate-arms", action="store_true",
+                   help="with --plane both: the rudders and the stern planes each get their own arm scale "
+                   "(default: one arm scale for both pairs, as REMUS's cruciform tail)")
+    g.add_argument("--neutral", action="store_true", help="with --plane vertical|both: neutral buoyancy, B = W")
+
+
+def check_plane_flags(args) -> None:
+    """The combinations of --plane with the other options, checked before JAX starts:
+    a ParameterError naming the flag."""
+    from remus_jax._errors import ParameterError
+
+    if args.plane == "horizontal":
+        for dest, flag in _PLANE_FLAGS:
+            if getattr(args, dest) not in (None, False):
+                raise ParameterError(flag, "is a --plane vertical|both option: give --plane with it")
+        return
+    refused = _NOT_WITH_PLANES + (_NOT_WITH_VERTICAL if args.plane == "vertical" else ())
+    for dest, flag, default in refused:
+        if getattr(args, dest) != default:
+            raise ParameterError(flag, f"is not an option of --plane {args.plane}")
+    if args.max_speed is None:
+        raise ParameterError("--max-speed", f"required with --plane {args.plane} (m/s)")
+    if args.plane == "both" and args.objective != "relative":
+        raise ParameterError("--objective", "the whole tail minimises the relative change of every scale; "
+                             "no other measure", args.objective)
+
+
+def _vehicle6(args, vehicle):
+    """The 6-DOF vehicle: the preset's 6-DOF version, or the file's, which must have
+    [vertical] and [planes]; with --neutral, B = W."""
+    import equinox as eqx
+
+    import remus_jax as rj
+
+    if args.vehicle is None:
+        return rj.preset(args.preset or "cfd", dof=6, neutral=args.neutral)
+    for part in ("vertical", "planes"):
+        if getattr(vehicle, part) is None:
+            raise rj.ParameterError("--vehicle", f"{args.vehicle}: --plane {args.plane} needs the [{part}] table "
+                                    "(a 3-DOF vehicle file has none)")
+    return eqx.tree_at(lambda x: x.vertical.B, vehicle, vehicle.vertical.W) if args.neutral else vehicle
+
+
+def run_plane(args, vehicle, label) -> int:
+    """--plane vertical (`rj.sixdof.optimise_planes`) or --plane both (`rj.sixdof.optimise_tail`)."""
+    from remus_jax import sixdof
+
+    v = _vehicle6(args, vehicle)
+    grid = dict(max_speed=args.max_speed, min_speed=0.5 if args.min_speed is None else args.min_speed,
+                n_speeds=8 if args.n_speeds is None else args.n_speeds)
+    out = _common.identity(args, label)
+    if args.plane == "vertical":
+        r = sixdof.optimise_planes(v, args.margin, objective=objective(args), area_bounds=args.area_bounds,
+                                   arm_bounds=args.arm_bounds, **grid)
+        d = r.to_dict()
+        out.update(plane="vertical", margin=args.margin, objective=args.objective, **grid, planes=d)
+    else:
+        vm = 0.0 if args.vertical_margin is None else args.vertical_margin
+        r = sixdof.optimise_tail(v, args.margin, vm, shared_arm=not args.separate_arms,
+                                 max_turning_diameter=args.max_turning_diameter,
+                                 turning_rudder=turning_rudder(args, v), area_bounds=args.area_bounds,
+                                 arm_bounds=args.arm_bounds, **grid)
+        d = r.to_dict()
+        out.update(plane="both", margin=args.margin, vertical_margin=vm, shared_arm=not args.separate_arms, **grid,
+                   max_turning_diameter=args.max_turning_diameter, tail=d)
+    out["feasible"] = bool(d["feasible"])
+    if args.json:
+        _common.emit_json(out)
+    else:
+        _common.emit(_plane_summary(out))
+    if d["status"] != "success":
+        untrimmed = [U for U, m in zip(d["speeds"], d["max_real"]) if m is None or m != m]
+        if untrimmed:
+            why = (f"no level trim at {', '.join(f'{U:g}' for U in untrimmed)} m/s (the stern planes cannot hold the "
+                   "buoyancy there); try --neutral (B = W) or a higher --min-speed")
+        elif d["status"] == "infeasible":
+            why = ("no design in the bounds was found that meets the constraints; the design reported is the "
+                   "solver's last iterate")
+        else:
+            why = "the design was not verified"
+        _common.progress(f"{d['status']}: {why} (margin achieved {d['margin_achieved']:.6g} 1/s, needs >= "
+                         f"{d['margin']:g})")
+        return INFEASIBLE
+    return 0
+
+
+def _plane_summary(d: dict) -> str:
+    grid = f"{d['n_speeds']} speeds from {d['min_speed']:g} to {d['max_speed']:g} m/s"
+    if d["plane"] == "vertical":
+        p = d["planes"]
+        lines = [f"vehicle     {d['vehicle']}",
+                 f"planes      area x{p['area_scale']:.6f} ({p['area']:.6g} m^2), arm x{p['arm_scale']:.6f} "
+                 f"({p['arm']:.6g} m); objective {d['objective']} {p['objective']:.6g}"]
+        margin = p["margin_achieved"]
+    else:
+        t = d["tail"]
+        lines = [f"vehicle     {d['vehicle']}",
+                 f"rudders     area x{t['rudder_area_scale']:.6f}, arm x{t['rudder_arm_scale']:.6f}; "
+                 f"margin achieved {t['horizontal_margin_achieved']:.6g} (needs >= {d['margin']:g})",
+                 f"planes      area x{t['plane_area_scale']:.6f}, arm x{t['plane_arm_scale']:.6f}"
+                 + (" (one arm for both pairs)" if d["shared_arm"] else ""),
+                 f"            objective {t['objective']:.6g}; steady turning diameter "
+                 + ("not solved" if t["turning_diameter"] is None else f"{t['turning_diameter']:.4f} L")]
+        p, margin = t, t["margin_achieved"]
+    lines.append(f"heave-pitch largest real part <= {-margin:.6g} 1/s over {grid} (needs <= {-p['margin']:g}); "
+                 f"{p['status']} ({p['method']}, {p['iterations']} iterations)")
+    return "\n".join(lines)

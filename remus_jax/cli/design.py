@@ -76,6 +76,7 @@ def add_parser(subparsers) -> None:
                    "random. Default 10.")
     r.add_argument("--seed", type=_common.integer, default=0, help="PRNG seed for --robust random. Default 0.")
     _design_modes.add_options(d)  # --pareto, --margins, --max-turning-diameters, --movable
+    _design_modes.add_plane_options(d)  # --plane vertical|both and its speeds
     o = d.add_argument_group("output")
     o.add_argument("--sweep-points", type=_common.at_least(2), default=400, metavar="N",
                    help="about N points per branch of each Fig. 14 diagram when --out is given (the continuation's "
@@ -93,8 +94,11 @@ def run(args) -> int:
 
     import remus_jax as rj
 
+    _design_modes.check_plane_flags(args)  # before JAX starts
     _common.start_jax()
     vehicle, label = _common.vehicle(args)
+    if args.plane != "horizontal":
+        return _design_modes.run_plane(args, vehicle, label)
     # The thrust matters only to the figures and the other modes (the design's eigenvalues do not
     # depend on it): computed, and a --speed or --thrust checked, where given or needed; no model
     # is compiled for it otherwise.

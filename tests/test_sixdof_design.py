@@ -1,0 +1,113 @@
+"""The stern-plane design and the whole tail (remus_jax.sixdof.optimise_planes,
+optimise_tail; docs/sixdof.md, "Stern-plane design") against the independent scipy
+calculation (tests/sixdof_reference.py: `minimal_plane_change`, SLSQP on finite-difference
+Jacobians and numpy eigenvalues): the optimum, the active constraint, a nominal that
+already has the margin, an infeasible problem's status, and bad input. One grid (4 speeds
+from 0.5 to 2 m/s) throughout: every problem here runs the same compiled programs."""
+
+import numpy as np
+import pytest
+
+import remus_jax as rj
+from remus_jax import sixdof as s6
+
+import sixdof_reference as ref
+
+GRID = dict(max_speed=2.0, min_speed=0.5, n_speeds=4)
+# SLSQP stops where the objective changes by less than ftol = 1e-12 between iterations:
+# along the active constraint the objective is quadratic about the optimum, so its scales
+# are good to about sqrt(1e-12) = 1e-6 (its gradients are differences of step 1e-6 of a
+# constraint good to 1e-8: smaller). Ours are Newton's (1e-13). Compared at 1e-5.
+SCALE_TOL = 1e-5
+# The objective's error is second order in the scales' along the constraint: 1e-10, and
+# first order across it (the constraint's 1e-8): compared at 1e-7 relative.
+OBJECTIVE_RTOL = 1e-7
+
+
+@pytest.fixture(scope="module")
+def neutral():
+    return rj.preset("cfd", dof=6, neutral=True)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return ref.minimal_plane_change(ref.params("cfd", neutral=True), 0.05, 2.0, U_min=0.5, n=4)
+
+
+def test_minimal_plane_change_against_slsqp(neutral, reference):
+    r = s6.optimise_planes(neutral, 0.05, **GRID)
+    assert reference["success"]
+    np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)], [reference["area"], reference["arm"]],
+                               rtol=0, atol=SCALE_TOL)
+    assert (round(reference["area"], 4), round(reference["arm"], 4)) == (1.2009, 1.235)
+    np.testing.assert_allclose(float(r.objective), reference["objective"], rtol=OBJECTIVE_RTOL)
+    assert rj.Status(int(r.status)) == rj.Status.success and bool(r.feasible)
+    d = r.to_dict()
+    assert d["method"] == "kkt_newton" and d["status"] == "success"
+    # The margin binds at the top speed only; the largest real parts, recomputed from the
+    # eigenvalues, are the reference's (its FD Jacobian good to 1e-8 of its largest entry).
+    np.testing.assert_allclose(d["max_real"], reference["max_real"], rtol=0, atol=1e-6)
+    assert d["active"] == [False, False, False, True]
+    assert abs(float(r.margin_achieved) - 0.05) < 1e-9 and float(r.margin_achieved) >= 0.05 - 1e-12
+    # The designed planes, checked by the reference's own eigenvalues.
+    q = ref.scale_stern_planes(ref.params("cfd", neutral=True), float(r.area_scale), float(r.arm_scale))
+    assert ref.heave_pitch_max_real(q, 2.0) <= -0.05 + 1e-7
+    assert float(r.area) == pytest.approx(float(neutral.planes.area) * float(r.area_scale), rel=1e-14)
+
+
+def test_a_batch_with_a_nominal_that_meets_the_margin_and_an_infeasible_problem(neutral):
+    # Planes a little beyond the least change for 0.05 (area x1.2009, arm x1.2350) in both.
+    big = s6.scale_planes(neutral, 1.25, 1.28)
+    batch = rj.stack_vehicles([neutral, big, neutral])
+    r = s6.optimise_planes(batch, np.array([0.05, 0.05, 5.0]), **GRID)
+    assert r.shape == (3,)
+    one = s6.optimise_planes(neutral, 0.05, **GRID)
+    np.testing.assert_allclose([float(r.area_scale[0]), float(r.arm_scale[0])],
+                               [float(one.area_scale), float(one.arm_scale)], rtol=0, atol=1e-12)
+    # The larger planes already have the margin: no change.
+    assert (float(r.area_scale[1]), float(r.arm_scale[1])) == (1.0, 1.0) and float(r.objective[1]) == 0.0
+    assert float(r.margin_achieved[1]) >= 0.05 and rj.Status(int(r.status[1])) == rj.Status.success
+    # 5 /s is beyond any planes in the bounds: a status, finite numbers, not NaN.
+    assert rj.Status(int(r.status[2])) == rj.Status.infeasible and not bool(r.feasible[2])
+    assert np.isfinite(float(r.area_scale[2])) and np.isfinite(float(r.margin_achieved[2]))
+    assert float(r.margin_achieved[2]) < 5.0
+    assert r.to_dict()["status"] == ["success", "success", "infeasible"]
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(margin=-0.1), "margin"),
+    (dict(max_speed=0.4), "max_speed"),
+    (dict(min_speed=0.0), "min_speed"),
+    (dict(n_speeds=0), "n_speeds"),
+    (dict(area_bounds=(2.0, 1.0)), "area_bounds"),
+    (dict(hold_speed="yes"), "hold_speed"),
+    (dict(solver="newton"), "solver"),
+])
+def test_bad_input_names_the_field(neutral, kwargs, field):
+    args = dict(GRID, margin=0.05) | kwargs
+    margin = args.pop("margin")
+    with pytest.raises(rj.ParameterError) as e:
+        s6.optimise_planes(neutral, margin, **args)
+    assert e.value.field == field
+
+
+def test_a_three_dof_vehicle_is_refused():
+    with pytest.raises(rj.ParameterError) as e:
+        s6.optimise_planes(rj.preset("cfd"), 0.05, **GRID)
+    assert "vertical" in e.value.field or "planes" in e.value.field
+
+
+def test_the_whole_tail_has_both_margins(neutral):
+    t = s6.optimise_tail(neutral, 0.05, 0.05, **GRID)
+    d = t.to_dict()
+    assert d["status"] == "success" and d["feasible"] and d["shared_arm"] is True
+    assert d["rudder_arm_scale"] == d["plane_arm_scale"]
+    # Recomputed independently: the horizontal margin by the 3-DOF library call, the
+    # vertical by the reference's eigenvalues.
+    v3 = rj.scale_rudder(rj.preset("cfd"), area_scale=d["rudder_area_scale"], arm_scale=d["rudder_arm_scale"])
+    assert float(rj.stability_margin(v3)) >= 0.05 - 1e-9
+    p = ref.params("cfd", neutral=True, rudder_area=d["rudder_area_scale"], rudder_arm=d["rudder_arm_scale"])
+    q = ref.scale_stern_planes(p, d["plane_area_scale"], d["plane_arm_scale"])
+    assert max(ref.heave_pitch_max_real(q, U) for U in np.linspace(0.5, 2.0, 4)) <= -0.05 + 1e-7
+    # At least one of the margins binds (the least change sits on the constraints).
+    assert abs(d["horizontal_margin_achieved"] - 0.05) < 1e-7 or abs(d["margin_achieved"] - 0.05) < 1e-7
