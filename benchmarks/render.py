@@ -495,14 +495,14 @@ SIXDOF_DESIGN_TARGET_VS_SCIPY = 100.0
 def block_sixdof_design(docs) -> str:
     d = _doc(docs, "sixdof_design")
     r = d["results"]
-    main = _designs_table(d, [("optimise_planes", "remus_jax `sixdof.optimise_planes` of a batch (KKT Newton)"),
+    main = _designs_table(d, [("optimise_planes", "remus_jax `sixdof.optimise_planes` of a batch (SQP)"),
                               ("scipy_loop", "scipy SLSQP loop on tests/sixdof_reference.py, one process")])
     ratio = r["speedup_vs_scipy_loop"]
     statuses = ", ".join(f"{k} {v:,}" for k, v in r["status_counts"].items())
     facts = (f"The SLSQP loop's time for the whole batch: {timing(d, 'scipy_loop')['scaled_from']}. Batch / loop "
              f"(median): {times(ratio)} (goal {times(SIXDOF_DESIGN_TARGET_VS_SCIPY)}: "
-             f"{'met' if ratio >= SIXDOF_DESIGN_TARGET_VS_SCIPY else 'not met'}). Statuses: {statuses}; by KKT "
-             f"Newton: {pct(r['kkt_newton_fraction'])}; largest scale difference from SLSQP "
+             f"{'met' if ratio >= SIXDOF_DESIGN_TARGET_VS_SCIPY else 'not met'}). Statuses: {statuses}; "
+             f"SQP iterations at most {r['sqp_iterations_max']}; largest scale difference from SLSQP "
              f"{err(r['max_scale_difference_vs_slsqp'])}.")
     return f"{caption(d)}\n\n{main}\n\n{facts}"
 

@@ -9,8 +9,8 @@ The problems: the CFD preset's neutral 6-DOF vehicle (`preset("cfd", dof=6,
 neutral=True)`), the least stern-plane change giving the heave-pitch block a largest
 real part <= -margin at each of `--n-speeds` speeds from 0.5 to `--max-speed` m/s, the
 margins a seeded uniform draw in [0.02, 0.08] 1/s (one per problem). (a) The package: one
-call of `optimise_planes` on the batch of `--n` margins (KKT Newton, the default solver,
-with its fallback where it cannot verify a design), on the default device; timed as a
+call of `optimise_planes` on the batch of `--n` margins (sequential quadratic programming,
+the max-margin solve where a design does not verify), on the default device; timed as a
 first call (compilation and a run) and then `--repeat` calls, all kept. (b) The
 reference: `tests/sixdof_reference.py` `minimal_plane_change` (scipy SLSQP, ftol 1e-12,
 finite-difference gradients, numpy trims and eigenvalues) in one process over
@@ -87,7 +87,7 @@ def main(argv=None):
         "speedup_vs_scipy_loop": scipy_batch / batch["median_s"],
         "speedup_first_call_vs_scipy_loop": scipy_batch / batch["first_call_s"],
         "status_counts": rj.status_counts(status),
-        "kkt_newton_fraction": float(np.mean(np.asarray(design.method) == 0)),
+        "sqp_iterations_max": int(np.max(design.iterations)),
         "max_scale_difference_vs_slsqp": float(np.max(np.abs(ours - theirs))),
         "slsqp_success": int(sum(r["success"] for r in refs)),
         "area_scale_range": [float(np.min(design.area_scale)), float(np.max(design.area_scale))],

@@ -83,7 +83,8 @@ _MESSAGES = {
     Status.euler_singular: "the pitch came within 0.1 deg of +-90 deg, where the Euler angles are singular "
                            "(stopped there)",
     Status.planes_saturated: "the trim needs a stern-plane angle beyond the planes' maximum deflection",
-    Status.infeasible: "no design within the bounds was found that meets the constraints",
+    Status.infeasible: "no design within the bounds meets the constraints (the largest margin reachable is below "
+                       "the one asked)",
 }
 assert set(_MESSAGES) == set(Status)
 

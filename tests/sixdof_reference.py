@@ -952,6 +952,36 @@ def minimal_plane_change(p, margin, U_max, *, U_min=0.5, n=8):
                 speeds=speeds, success=bool(sol.success and c.min() > -1e-8))
 
 
+def max_plane_margin(p, U_max, *, U_min=0.5, n=8, bounds=(0.2, 10.0), starts=((1.0, 1.0), (4.0, 4.0))):
+    """The largest heave-pitch margin the stern planes can reach within `bounds` on both
+    scales: max over (a, b) of min over the grid linspace(U_min, U_max, n) of
+    -`heave_pitch_max_real` (1/s), as scipy SLSQP on (a, b, t): max t subject to
+    -max_real(U_k) - t >= 0 (ftol 1e-12, finite-difference step 1e-6), the best of
+    `starts` (each t starting at its own margin). A margin above it has no design in the
+    bounds (up to a better local maximum elsewhere).
+
+    **Returns:** a dict with area, arm (the scales), max_margin (1/s, recomputed there),
+    success (SLSQP's flag at the best start).
+    """
+    speeds = np.linspace(U_min, U_max, n)
+
+    def margins(z):
+        q = scale_stern_planes(p, z[0], z[1])
+        return np.array([-heave_pitch_max_real(q, U) for U in speeds])
+
+    best = None
+    for a, b in starts:
+        z0 = np.array([a, b, margins((a, b)).min() - 1e-3])
+        sol = scipy.optimize.minimize(lambda z: -z[2], z0, method="SLSQP",
+                                      bounds=[bounds, bounds, (-50.0, 50.0)],
+                                      constraints=[dict(type="ineq", fun=lambda z: margins(z) - z[2])],
+                                      options=dict(ftol=1e-12, eps=1e-6, maxiter=200))
+        top = float(margins(sol.x).min())
+        if best is None or top > best["max_margin"]:
+            best = dict(area=float(sol.x[0]), arm=float(sol.x[1]), max_margin=top, success=bool(sol.success))
+    return best
+
+
 def heave_pitch_gradient(p, U0=U0_DEFAULT, h=1e-4):
     """The heave-pitch eigenvalue of largest real part at `trim(p, U0)` and its derivatives
     with respect to the stern-plane area and arm scales (`scale_stern_planes`, the planes of

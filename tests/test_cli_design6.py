@@ -12,6 +12,7 @@ import remus_jax as rj
 from remus_jax import sixdof as s6
 from helpers import assert_one_line_error, run_cli as run
 from helpers import strict_json
+from remus_jax.cli._common import json_text
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "remus100_cfd.toml"
 GRID = ("--max-speed", "2.0", "--n-speeds", "4")
@@ -30,7 +31,8 @@ def test_design_plane_vertical_json_is_the_library_design(capsys):
     assert d["plane"] == "vertical" and d["feasible"] is True and d["margin"] == 0.05
     assert (d["min_speed"], d["max_speed"], d["n_speeds"]) == (0.5, 2.0, 4)
     lib = s6.optimise_planes(rj.preset("cfd", dof=6, neutral=True), 0.05, max_speed=2.0, n_speeds=4).to_dict()
-    assert d["planes"] == lib
+    assert d["planes"] == strict_json(json_text(lib))  # (the max margin, not computed: NaN, null in JSON)
+    assert d["planes"]["max_margin"] is None
     assert d["planes"]["status"] == "success" and d["planes"]["active"][-1] is True
 
 
@@ -39,7 +41,7 @@ def test_design_plane_vertical_summary(capsys):
                      *GRID)
     assert rc == 0
     assert "planes      area x1.2009" in out and "arm x1.23498" in out
-    assert "over 4 speeds from 0.5 to 2 m/s" in out and "success (kkt_newton" in out
+    assert "over 4 speeds from 0.5 to 2 m/s" in out and "success (SQP" in out
 
 
 @pytest.mark.parametrize("argv, needle", [
@@ -69,5 +71,5 @@ def test_design_plane_both_json(capsys):
     d = strict_json(out)
     assert d["plane"] == "both" and d["shared_arm"] is True and d["feasible"] is True
     lib = s6.optimise_tail(rj.preset("cfd", dof=6, neutral=True), 0.05, 0.05, max_speed=2.0, n_speeds=4).to_dict()
-    assert d["tail"] == lib
+    assert d["tail"] == strict_json(json_text(lib))
     assert np.isclose(d["tail"]["rudder_arm_scale"], d["tail"]["plane_arm_scale"], rtol=0, atol=0)

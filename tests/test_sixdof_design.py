@@ -1,9 +1,11 @@
 """The stern-plane design and the whole tail (remus_jax.sixdof.optimise_planes,
 optimise_tail; docs/sixdof.md, "Stern-plane design") against the independent scipy
-calculation (tests/sixdof_reference.py: `minimal_plane_change`, SLSQP on finite-difference
-Jacobians and numpy eigenvalues): the optimum, the active constraint, a nominal that
-already has the margin, an infeasible problem's status, and bad input. One grid (4 speeds
-from 0.5 to 2 m/s) throughout: every problem here runs the same compiled programs."""
+calculation (tests/sixdof_reference.py: `minimal_plane_change` and `max_plane_margin`,
+SLSQP on finite-difference Jacobians and numpy eigenvalues): the optimum, the active
+constraint, a batch of margins from none to beyond reach (its infeasible problem's max
+margin against the reference's), a nominal that already has the margin, and bad input.
+One grid (4 speeds from 0.5 to 2 m/s) and one batch shape throughout: every problem here
+runs the same compiled programs."""
 
 import numpy as np
 import pytest
@@ -14,14 +16,21 @@ from remus_jax import sixdof as s6
 import sixdof_reference as ref
 
 GRID = dict(max_speed=2.0, min_speed=0.5, n_speeds=4)
+SPEEDS = np.linspace(0.5, 2.0, 4)
 # SLSQP stops where the objective changes by less than ftol = 1e-12 between iterations:
 # along the active constraint the objective is quadratic about the optimum, so its scales
 # are good to about sqrt(1e-12) = 1e-6 (its gradients are differences of step 1e-6 of a
-# constraint good to 1e-8: smaller). Ours are Newton's (1e-13). Compared at 1e-5.
+# constraint good to 1e-8: smaller). Ours are Newton's (1e-10). Compared at 1e-5.
 SCALE_TOL = 1e-5
 # The objective's error is second order in the scales' along the constraint: 1e-10, and
 # first order across it (the constraint's 1e-8): compared at 1e-7 relative.
 OBJECTIVE_RTOL = 1e-7
+# The reference's eigenvalues come from a finite-difference Jacobian (step 1e-4 of a trim
+# good to 1e-12): good to about 1e-7 of its largest entry; compared at 1e-6 1/s.
+EIG_TOL = 1e-6
+# The batch: the reference's bounds (0.2, 10) on both scales.
+WIDE = dict(area_bounds=(0.2, 10.0), arm_bounds=(0.2, 10.0))
+MARGINS = [0.0, 0.05, 0.1, 0.5, 5.0]
 
 
 @pytest.fixture(scope="module")
@@ -30,11 +39,12 @@ def neutral():
 
 
 @pytest.fixture(scope="module")
-def reference():
-    return ref.minimal_plane_change(ref.params("cfd", neutral=True), 0.05, 2.0, U_min=0.5, n=4)
+def p_neutral():
+    return ref.params("cfd", neutral=True)
 
 
-def test_minimal_plane_change_against_slsqp(neutral, reference):
+def test_minimal_plane_change_against_slsqp(neutral, p_neutral):
+    reference = ref.minimal_plane_change(p_neutral, 0.05, 2.0, U_min=0.5, n=4)
     r = s6.optimise_planes(neutral, 0.05, **GRID)
     assert reference["success"]
     np.testing.assert_allclose([float(r.area_scale), float(r.arm_scale)], [reference["area"], reference["arm"]],
@@ -43,35 +53,52 @@ def test_minimal_plane_change_against_slsqp(neutral, reference):
     np.testing.assert_allclose(float(r.objective), reference["objective"], rtol=OBJECTIVE_RTOL)
     assert rj.Status(int(r.status)) == rj.Status.success and bool(r.feasible)
     d = r.to_dict()
-    assert d["method"] == "kkt_newton" and d["status"] == "success"
+    assert d["status"] == "success" and d["max_margin"] != d["max_margin"]  # NaN: no max-margin solve needed
     # The margin binds at the top speed only; the largest real parts, recomputed from the
-    # eigenvalues, are the reference's (its FD Jacobian good to 1e-8 of its largest entry).
-    np.testing.assert_allclose(d["max_real"], reference["max_real"], rtol=0, atol=1e-6)
+    # eigenvalues, are the reference's.
+    np.testing.assert_allclose(d["max_real"], reference["max_real"], rtol=0, atol=EIG_TOL)
     assert d["active"] == [False, False, False, True]
     assert abs(float(r.margin_achieved) - 0.05) < 1e-9 and float(r.margin_achieved) >= 0.05 - 1e-12
-    # The designed planes, checked by the reference's own eigenvalues.
-    q = ref.scale_stern_planes(ref.params("cfd", neutral=True), float(r.area_scale), float(r.arm_scale))
+    q = ref.scale_stern_planes(p_neutral, float(r.area_scale), float(r.arm_scale))
     assert ref.heave_pitch_max_real(q, 2.0) <= -0.05 + 1e-7
     assert float(r.area) == pytest.approx(float(neutral.planes.area) * float(r.area_scale), rel=1e-14)
 
 
-def test_a_batch_with_a_nominal_that_meets_the_margin_and_an_infeasible_problem(neutral):
-    # Planes a little beyond the least change for 0.05 (area x1.2009, arm x1.2350) in both.
+def test_a_batch_of_margins_against_slsqp_and_the_max_margin(neutral, p_neutral):
+    # Five margins for the neutral vehicle, and planes a little beyond the least change for
+    # 0.05 (area x1.2009, arm x1.2350) that already have that margin.
     big = s6.scale_planes(neutral, 1.25, 1.28)
-    batch = rj.stack_vehicles([neutral, big, neutral])
-    r = s6.optimise_planes(batch, np.array([0.05, 0.05, 5.0]), **GRID)
-    assert r.shape == (3,)
-    one = s6.optimise_planes(neutral, 0.05, **GRID)
-    np.testing.assert_allclose([float(r.area_scale[0]), float(r.arm_scale[0])],
-                               [float(one.area_scale), float(one.arm_scale)], rtol=0, atol=1e-12)
+    r = s6.optimise_planes(rj.stack_vehicles([neutral] * len(MARGINS) + [big]), np.array(MARGINS + [0.05]),
+                           **GRID, **WIDE)
+    d = r.to_dict()
+    assert d["status"][:3] == ["success"] * 3 and d["status"][4] == "infeasible"
+    # The largest margin within the bounds, by the reference (SLSQP from two starts).
+    top = ref.max_plane_margin(p_neutral, 2.0, U_min=0.5, n=4, bounds=WIDE["area_bounds"])
+    for i, m in enumerate(MARGINS):
+        reference = ref.minimal_plane_change(p_neutral, m, 2.0, U_min=0.5, n=4)
+        if d["status"][i] == "success":
+            # A design: it has the margin by the reference's own eigenvalues, and where SLSQP
+            # finds one, it is SLSQP's.
+            assert d["margin_achieved"][i] >= m - 1e-9 and d["feasible"][i]
+            q = ref.scale_stern_planes(p_neutral, d["area_scale"][i], d["arm_scale"][i])
+            assert max(ref.heave_pitch_max_real(q, U) for U in SPEEDS) <= -m + EIG_TOL
+            if reference["success"]:
+                np.testing.assert_allclose([d["area_scale"][i], d["arm_scale"][i]],
+                                           [reference["area"], reference["arm"]], rtol=0, atol=SCALE_TOL,
+                                           err_msg=f"margin {m}")
+                np.testing.assert_allclose(d["objective"][i], reference["objective"], rtol=OBJECTIVE_RTOL)
+        else:
+            # No design, shown: SLSQP finds none either, and the max margin (ours, at the
+            # planes returned) is the reference's, below the margin asked.
+            assert d["status"][i] == "infeasible" and not reference["success"], m
+            assert not d["feasible"][i] and np.isfinite(d["area_scale"][i])
+            np.testing.assert_allclose(d["max_margin"][i], top["max_margin"], rtol=0, atol=EIG_TOL)
+            np.testing.assert_allclose(d["max_margin"][i], d["margin_achieved"][i], rtol=0, atol=1e-9)
+            assert d["max_margin"][i] < m and top["max_margin"] < m
     # The larger planes already have the margin: no change.
-    assert (float(r.area_scale[1]), float(r.arm_scale[1])) == (1.0, 1.0) and float(r.objective[1]) == 0.0
-    assert float(r.margin_achieved[1]) >= 0.05 and rj.Status(int(r.status[1])) == rj.Status.success
-    # 5 /s is beyond any planes in the bounds: a status, finite numbers, not NaN.
-    assert rj.Status(int(r.status[2])) == rj.Status.infeasible and not bool(r.feasible[2])
-    assert np.isfinite(float(r.area_scale[2])) and np.isfinite(float(r.margin_achieved[2]))
-    assert float(r.margin_achieved[2]) < 5.0
-    assert r.to_dict()["status"] == ["success", "success", "infeasible"]
+    assert d["status"][-1] == "success"
+    assert (d["area_scale"][-1], d["arm_scale"][-1]) == (1.0, 1.0) and d["objective"][-1] == 0.0
+    assert d["margin_achieved"][-1] >= 0.05
 
 
 @pytest.mark.parametrize("kwargs, field", [
@@ -81,7 +108,6 @@ def test_a_batch_with_a_nominal_that_meets_the_margin_and_an_infeasible_problem(
     (dict(n_speeds=0), "n_speeds"),
     (dict(area_bounds=(2.0, 1.0)), "area_bounds"),
     (dict(hold_speed="yes"), "hold_speed"),
-    (dict(solver="newton"), "solver"),
 ])
 def test_bad_input_names_the_field(neutral, kwargs, field):
     args = dict(GRID, margin=0.05) | kwargs
@@ -108,6 +134,6 @@ def test_the_whole_tail_has_both_margins(neutral):
     assert float(rj.stability_margin(v3)) >= 0.05 - 1e-9
     p = ref.params("cfd", neutral=True, rudder_area=d["rudder_area_scale"], rudder_arm=d["rudder_arm_scale"])
     q = ref.scale_stern_planes(p, d["plane_area_scale"], d["plane_arm_scale"])
-    assert max(ref.heave_pitch_max_real(q, U) for U in np.linspace(0.5, 2.0, 4)) <= -0.05 + 1e-7
+    assert max(ref.heave_pitch_max_real(q, U) for U in SPEEDS) <= -0.05 + 1e-7
     # At least one of the margins binds (the least change sits on the constraints).
     assert abs(d["horizontal_margin_achieved"] - 0.05) < 1e-7 or abs(d["margin_achieved"] - 0.05) < 1e-7

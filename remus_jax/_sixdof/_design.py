@@ -4,36 +4,51 @@ The rudder design's problem (`remus_jax._design._rudder`) in the vertical plane:
 smallest change of the stern planes (area scale a, arm scale b, `scale_planes`) that gives
 the heave-pitch block (w, q, theta) at the level trim a largest real part <= -margin (1/s)
 at every speed of a grid. The constraint at each speed is the Routh-Hurwitz conditions of
-the shifted cubic (`heave_pitch_terms(J, margin)`, the one writing of them): three smooth
-polynomials in the Jacobian's entries, > 0 exactly when every eigenvalue has real part
-< -margin. The trim is inside the constraint (its Newton solve differentiated by the
-implicit function theorem, `remus_jax._sixdof._trim`), the thrust -Xu|u| U^2 at each speed,
-the planes' deflection unlimited (the modes of the trim the equations have).
+the shifted cubic (`hurwitz_terms` of block + margin I, the one writing of them): three
+smooth polynomials in the Jacobian's entries, > 0 exactly when every eigenvalue has real
+part < -margin. The trim is inside the constraint: solved without derivatives, then one
+Newton step on its equations (`_residual`) from that solution carries its first
+derivatives in the scales (the implicit function theorem); the thrust -Xu|u| U^2 at
+each speed, the planes' deflection unlimited (the modes of the trim the equations have).
 
 ## The solver
 
-`KKTNewton()` (default) is an active-set Newton method: from the nominal design it takes
-the constraint most violated (by its value over its gradient's length, an estimate of the
-distance to it), solves the KKT system with it active (`optimistix.Newton`), and where
-that point violates another constraint, the KKT system with both active; then the next
-constraint alone, for a few rounds. A KKT point is kept when it is verified: converged,
-multipliers >= 0, every constraint met at every speed (every trim solved), inside the
-bounds, positive curvature of the Lagrangian along the active constraints. Where no point
-verifies, the augmented Lagrangian (`remus_jax._design._optimiser.augmented_lagrangian`,
-optax L-BFGS; `KKTNewton.fallback`, or `solver=AugmentedLagrangian(...)` alone) solves the
-problem. The margin of the returned design is always recomputed from the eigenvalues
-(`jnp.linalg.eigvals`) at each grid speed, never assumed.
+Sequential quadratic programming (`_sqp`): at each iterate the constraints and their
+gradients (`jax.jacfwd` through the trim's Newton step); the Lagrangian's Hessian the
+objective's less the multipliers times the constraints' Hessians, these by central
+differences of the exact gradients (step 1e-4, each at its own trim; error about 1e-8
+relative), made positive definite (its eigenvalues floored); the quadratic subproblem
+over the few scales solved exactly by trying every set of at most n active rows (constraints and bounds: the
+feasible candidate of least value is the optimum of a strictly convex problem), a
+violated constraint's linearisation relaxed (c + G d >= (1 - theta) c, the largest theta
+of 1, 0.5, 0.2, 0.1, 0.03, 0.01, 0 that is feasible) where the full one has no solution
+in the trust region (which grows where only theta = 0, no step, is left);
+the step kept within a trust region (a box about the iterate) and accepted where the
+l1 merit function falls by a tenth of what the quadratic model predicts (the region
+grown where it predicted well, shrunk where not). A design is verified where the steps
+have vanished with every constraint met at every speed (every trim solved), inside the
+bounds, and the Lagrangian curved upwards along the active constraints.
+
+## Infeasibility, shown
+
+Where no design verifies, the same method solves the max-margin problem: the largest
+shift t (1/s) for which the shifted terms can all be met within the bounds (variables
+(a, b, t), objective -t), from the nominal planes. A problem is `infeasible` only where
+that solve verifies and its t (`max_margin`, a local maximum from the nominal planes) is
+below the margin asked; where t reaches the margin the design is solved again from the
+max-margin planes (a feasible start).
 
 ## Status
 
-Per problem (`remus_jax.Status`): `success` a design with the margin; `infeasible` no
-design within the bounds was found with the margin (the design returned is the augmented
-Lagrangian's last, the least violation it reached); `not_converged` the design has the
-margin but the solver did not meet its tolerances, or a trim at a grid speed failed.
+Per problem (`remus_jax.Status`): `success` a verified design; `infeasible` the max
+margin within the bounds is below the margin asked (the scales returned are the
+max-margin design's); `not_converged` no design verified and infeasibility not shown,
+or a trim at a grid speed failed.
 """
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import equinox as eqx
@@ -41,91 +56,89 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._design._optimiser import AugmentedLagrangian, KKTNewton, augmented_lagrangian, general_solver
-from .._design._rudder import DESIGN_METHODS, _gather, _prepare, _problems, _put, _take, _turn
 from .._design._objective import AbstractObjective, Relative
+from .._design._rudder import _gather, _prepare, _problems, _put, _take, _turn
 from .._design._turn import TurnConstraint
 from .._errors import ParameterError
 from .._results import Result, finite_or_none, result_field
-from .._stability import vehicle_margin, vehicle_margin_constraints
+from .._stability import hurwitz_terms, vehicle_margin, vehicle_margin_constraints
 from .._status import Status
 from .._validate import check, check_count, check_scalar
 from .._vehicle import Vehicle, scaled_rudder
 from ._model import check_six_dof
-from ._stability import HEAVE_PITCH, _block, _jac, _model_at, heave_pitch_terms, scaled_planes
-from ._trim import _DR, _DS, _free, _masked, _residual, _state, _trim_one, trim_model
+from ._stability import HEAVE_PITCH, _block, _jac, _model_at, scaled_planes
+from ._trim import _B, _DR, _DS, _T, _THETA, _free, _guess, _residual, _solve, _state, trim_model
 
 __all__ = ["PlaneDesign", "optimise_planes", "TailDesign", "optimise_tail"]
 
+# Every constraint is kept this far inside (the solver meets c >= _EPS).
 _EPS = 1e-10
-# The KKT solves of the active-set Newton method (each of one working set), and Newton's
-# steps per solve.
-_ROUNDS = 6
-_STEPS = 40
-# A margin is active where the design meets it within this (1/s); a speed's terms
-# within -1e-12 count as met (the solvers keep them _EPS inside).
+# A constraint met within this counts as met (rounding of the trims).
+_MET = 1e-12
+# A margin is active where the design meets it within this (1/s).
 _ACTIVE = 1e-7
-_MIN_BATCH = 8
+# SQP iterations (one evaluation of the constraints each) at most.
+_ITERATIONS = 60
+# The relaxations of a violated constraint's linearisation, tried together (largest feasible taken).
+_THETAS = (1.0, 0.5, 0.2, 0.1, 0.03, 0.01, 0.0)
+# Converged: every step component below this, relative to 1 + |x|.
+_STEP_TOL = 1e-10
+# Central-difference step of the constraints' Hessians (per unit scale, or 1/s for the shift).
+_H = 1e-4
+# The max-margin problem's shift lies in (-_SHIFT_BOUND, _SHIFT_BOUND) (1/s).
+_SHIFT_BOUND = 50.0
 
 
 # --------------------------------------------------------------------------------------
 # The constraints
 
 
-def _modes(vehicle, U, hold: bool):
-    """(status, J) at speed U of a checked single 6-DOF vehicle: the trim (planes
-    unlimited) and the Jacobian there (NaN where no trim). The trim is solved without
-    derivatives and then followed by two Newton steps on its equations (`_residual`),
-    whose derivatives in the vehicle are the implicit function theorem's to second
-    order; where no trim converged they are NaN (never a refused linear solve)."""
+def _starts(vehicle, speeds, hold: bool):
+    """The neutral guess of each speed's trim (`_guess`, (n_speeds, 9)): where the first
+    trims start."""
+    return jax.vmap(lambda U: _guess(_model_at(vehicle, U), U, hold))(speeds)
+
+
+def _trims(vehicle, speeds, hold: bool, warm):
+    """The level trims (planes unlimited) of a checked single vehicle at each speed,
+    (n_speeds, 9) trim vectors and whether each converged: Newton (`_solve`) from `warm`
+    (n_speeds, 9; B and, unless the speed is held, T the model's)."""
+    free = _free(hold)
+    idx = jnp.asarray(free)
+
+    def one(U, w):
+        model = _model_at(vehicle, U)
+        known = w.at[_B].set(model.B) if hold else w.at[_B].set(model.B).at[_T].set(model.thrust)
+        full, ok = _solve(model, U, known, known[idx], free, hold)
+        return full, ok & (jnp.abs(full[_THETA]) < 0.5 * jnp.pi * (1 - 1e-6))
+
+    return jax.vmap(one)(speeds, warm)
+
+
+def _shifted_terms(vehicle, U, full, shift, hold: bool):
+    """The Routh-Hurwitz terms (3,) of the heave-pitch block + shift I at the trim near
+    `full` (constant, a converged trim), and the block (3, 3): one Newton step on the trim
+    equations from it, so that the terms' first derivatives in the vehicle are the implicit
+    function theorem's (exact at the trim)."""
     model = _model_at(vehicle, U)
-    still = jax.lax.stop_gradient
-    full, status = _trim_one(still(model), still(U), jnp.inf, hold)
     idx = jnp.asarray(_free(hold))
-    full = still(full)
-    for _ in range(2):
-        def fn(z, full=full):
-            return _residual(full.at[idx].set(z), model, U, hold)
+    full = jax.lax.stop_gradient(full)
 
-        z = full[idx]
-        full = full.at[idx].set(z - jnp.linalg.solve(jax.jacfwd(fn)(z), fn(z)))
-    at = _masked(full, status)
-    return status, _jac(trim_model(model, at), jnp.stack(_state(at)), at[_DR], at[_DS])
+    def fn(z):
+        return _residual(full.at[idx].set(z), model, U, hold)
 
-
-def _speed_terms(vehicle, U, margin, hold: bool):
-    """(terms (3,), status, J) at speed U of a checked single 6-DOF vehicle: the shifted
-    Routh-Hurwitz terms of its heave-pitch block at the trim (NaN where no trim)."""
-    status, J = _modes(vehicle, U, hold)
-    return heave_pitch_terms(J, margin), status, J
-
-
-def _max_real(vehicle, speeds, hold: bool):
-    """The largest real part of the heave-pitch eigenvalues (1/s, by `jnp.linalg.eigvals`)
-    and the trim's status at each speed."""
-    def one(U):
-        status, J = _modes(vehicle, U, hold)
-        top = jnp.max(jnp.real(jnp.linalg.eigvals(_block(J, HEAVE_PITCH))))
-        return jnp.where(status == Status.success, top, jnp.nan), status
-
-    return jax.vmap(one)(speeds)
-
-
-def _with_value(fn):
-    """`fn` returning its value twice, (value, value): for `jax.jacfwd(..., has_aux=True)`,
-    the derivative and the value from one trace."""
-    def both(x):
-        value = fn(x)
-        return value, value
-
-    return both
+    z = full[idx]
+    full = full.at[idx].set(z - jnp.linalg.solve(jax.jacfwd(fn)(z), fn(z)))
+    block = _block(_jac(trim_model(model, full), jnp.stack(_state(full)), full[_DR], full[_DS]), HEAVE_PITCH)
+    return jnp.stack(hurwitz_terms(block + shift * jnp.eye(3, dtype=block.dtype))), block
 
 
 class _Problem(eqx.Module):
-    """A design problem in the form the solvers take: `designed(vehicle, x)` the vehicle
-    of the scales x; the constraints, each >= 0 (less `_EPS`): first `n_fixed` that do not
-    depend on the speed (`extra(vehicle, x)`: the horizontal margin, the turning diameter),
-    then three per speed of `speeds` (the shifted heave-pitch terms)."""
+    """A design problem in the form `_sqp` takes. Its variables y: the scales x (`designed(
+    vehicle, x)` the vehicle of them), and with `free_shift` the shift t last (the max-margin
+    problem; else the shift is `margin`). Its constraints, each >= 0 (less `_EPS`): first
+    `n_fixed` that do not depend on the speed (`extra(vehicle, x)`: the rudders' margin, the
+    turning diameter), then three per speed of `speeds` (the shifted heave-pitch terms)."""
 
     vehicle: Any
     speeds: Any
@@ -134,137 +147,186 @@ class _Problem(eqx.Module):
     designed: Any = eqx.field(static=True)
     n_fixed: int = eqx.field(static=True)
     hold: bool = eqx.field(static=True)
+    free_shift: bool = eqx.field(static=True, default=False)
 
-    def _terms(self, x, U):
-        terms, status, _ = _speed_terms(self.designed(self.vehicle, x), U, self.margin, self.hold)
-        return terms, status
+    def split(self, y):
+        return (y[:-1], y[-1]) if self.free_shift else (y, self.margin)
 
-    def all(self, x):
-        """Every constraint (less `_EPS`) and whether every trim was solved."""
-        terms, status = jax.vmap(lambda U: self._terms(x, U))(self.speeds)
-        c = terms.reshape(-1)
+    def starts(self, y):
+        return _starts(self.designed(self.vehicle, self.split(y)[0]), self.speeds, self.hold)
+
+    def trims(self, y, warm):
+        return _trims(self.designed(self.vehicle, self.split(y)[0]), self.speeds, self.hold, warm)
+
+    def values(self, y, trims):
+        """Every constraint (less `_EPS`) at y, the trims near `trims` (differentiable in y),
+        and the heave-pitch blocks (n_speeds, 3, 3)."""
+        x, shift = self.split(y)
+        v = self.designed(self.vehicle, x)
+        c, blocks = jax.vmap(lambda U, full: _shifted_terms(v, U, full, shift, self.hold))(self.speeds, trims)
+        c = c.reshape(-1)
         if self.n_fixed:
             c = jnp.concatenate([self.extra(self.vehicle, x), c])
-        return c - _EPS, jnp.all(status == Status.success)
+        return c - _EPS, blocks
 
-    def local(self, x, rows):
-        """The constraints `rows` (an int array, traced), their gradients and Hessians in
-        x: (m,), (m, n), (m, n, n), each row one trim (forward-over-forward derivatives)."""
-        def one(j):
-            k = jnp.maximum(j - self.n_fixed, 0)
-            U = self.speeds[k // 3]
 
-            def value(xx):
-                term = self._terms(xx, U)[0][k % 3]
-                if self.n_fixed:
-                    term = jnp.where(j < self.n_fixed, self.extra(self.vehicle, xx)[jnp.minimum(j, self.n_fixed - 1)],
-                                     term)
-                return term - _EPS
-
-            def grad(xx):
-                g, c = jax.jacfwd(_with_value(value), has_aux=True)(xx)
-                return g, (g, c)
-
-            H, (g, c) = jax.jacfwd(grad, has_aux=True)(x)
-            return c, g, H
-
-        return jax.vmap(one)(rows)
+def _max_real(blocks, trims_ok):
+    """The largest real part of the heave-pitch eigenvalues (1/s, `jnp.linalg.eigvals` of
+    the blocks) at each speed (NaN where the trim failed), minus their largest (the margin
+    achieved), and the worst trim status (0: every trim solved)."""
+    top = jnp.where(trims_ok, jnp.max(jnp.real(jnp.linalg.eigvals(blocks)), axis=-1), jnp.nan)
+    return top, -jnp.max(top), jnp.where(trims_ok, Status.success, Status.not_converged).astype(jnp.int32)
 
 
 # --------------------------------------------------------------------------------------
-# The active-set KKT Newton method
+# Sequential quadratic programming over a few bounded variables
 
 
-def _kkt(problem: _Problem, f, lo, hi, free, x_start):
-    """The active-set Newton method (module docstring): a working set of one or two
-    constraints, its KKT system solved by Newton's method, the set changed by what the
-    design found violates (or by a negative multiplier), for `_ROUNDS` solves at most.
-    Returns (x, verified, Newton steps)."""
-    free_np = np.asarray(free)
-    dtype = x_start.dtype
-    mask = jnp.asarray(free_np, dtype=dtype)
-    n = x_start.shape[0]
-    fixed = jnp.asarray(~free_np)
+def _subsets(m: int, n: int) -> np.ndarray:
+    """Every set of at most n of m rows as a (K, n) int array padded with -1 (the first
+    row: the empty set)."""
+    sets = [c for k in range(min(n, m) + 1) for c in itertools.combinations(range(m), k)]
+    out = np.full((len(sets), n), -1, dtype=np.int32)
+    for i, s in enumerate(sets):
+        out[i, :len(s)] = s
+    return out
+
+
+def _qp(H, g, A, b, subsets):
+    """min 1/2 d'H d + g'd subject to A d >= b, H positive definite, by trying every set
+    of at most n active rows (`subsets`): each candidate the minimum on its rows' equality,
+    the feasible one of least value the optimum (the optimum is the minimum on a set of at
+    most n independent active rows, and every feasible candidate is a feasible point).
+    Returns (d, multipliers (m,), feasible)."""
+    n = H.shape[0]
+    S = jnp.asarray(subsets)
+
+    def candidate(s):
+        use = s >= 0
+        k = jnp.maximum(s, 0)
+        As = jnp.where(use[:, None], A[k], 0.0)
+        K = jnp.block([[H, -As.T], [As, jnp.diag(jnp.where(use, 0.0, 1.0))]])
+        sol = jnp.linalg.solve(K, jnp.concatenate([-g, jnp.where(use, b[k], 0.0)]))
+        return sol[:n], sol[n:]
+
+    d, lam = jax.vmap(candidate)(S)
+    slack = d @ A.T - b
+    tol = 1e-9 * (jnp.abs(b) + jnp.abs(d) @ jnp.abs(A).T) + 1e-15
+    feasible = jnp.all(slack >= -tol, axis=1) & jnp.all(jnp.isfinite(d), axis=1) & jnp.all(jnp.isfinite(lam), axis=1)
+    value = 0.5 * jnp.einsum("ki,ij,kj->k", d, H, d) + d @ g
+    i = jnp.argmin(jnp.where(feasible, value, jnp.inf))
+    use = S[i] >= 0
+    mu = jnp.zeros(A.shape[0], d.dtype).at[jnp.maximum(S[i], 0)].add(jnp.where(use, lam[i], 0.0))
+    return d[i], mu, feasible[i]
+
+
+def _sqp(problem: _Problem, f, lo, hi, y0, start):
+    """min f(y) s.t. problem.values(y) >= 0, lo <= y <= hi (module docstring, "The
+    solver"), from y0 inside the bounds, the trims first solved from `start` (n_speeds, 9).
+    One evaluation of the constraints (trims, values, gradients and Hessians) per
+    iteration, at the trial point: accepted where the l1 merit function falls by at least a
+    tenth of the quadratic model's prediction, the trust region (a box of half-width
+    `delta` about the iterate, inside the bounds) grown where the model predicted well and
+    shrunk where it did not. Returns (y, verified, iterations, the heave-pitch blocks at y
+    (n_speeds, 3, 3), trims converged)."""
+    n = y0.shape[0]
+    dtype = y0.dtype
     eye = jnp.eye(n, dtype=dtype)
-    fixed_rows = eye[np.flatnonzero(~free_np)]
+    grad_f, hess_f = jax.grad(f), jax.hessian(f)
+    thetas = jnp.asarray(_THETAS, dtype)
+    m = problem.n_fixed + 3 * problem.speeds.shape[0]
+    n_speeds = problem.speeds.shape[0]
+    subsets = _subsets(m + 2 * n, n)
 
-    def look(x):
-        """Every constraint's distance estimate c / |grad c|, the constraints, and whether
-        every trim was solved (one trace of `problem.all`)."""
-        def fn(x):
-            c, ok = problem.all(x)
-            return c, (c, ok)
+    def local(y, warm):
+        """The trims at y from `warm`, the constraints c (m,), their gradients G (m, n),
+        dG (n, m, n) (dG[j] the central difference of G along y_j: the constraints'
+        Hessians) and the heave-pitch blocks."""
+        def cg(yy):
+            trims, ok = problem.trims(yy, warm)
 
-        J, (c, ok) = jax.jacfwd(fn, has_aux=True)(x)
-        return c / jnp.maximum(jnp.linalg.norm(J * mask, axis=1), 1e-300), c, ok
+            def both(z):
+                out = problem.values(z, trims)
+                return out[0], out
 
-    def newton(rows, use, x0):
-        """Newton's method on the KKT system of the constraints `rows` (2,) where `use`
-        (2,) (an unused slot's multiplier held at 0). Returns (x, mu, ok, steps)."""
-        w = use.astype(dtype)
+            G, (c, blocks) = jax.jacfwd(both, has_aux=True)(yy)
+            return trims, jnp.all(ok), c, G, blocks
 
-        def system(x, mu, first):
-            c, G, H = problem.local(x, rows)
-            Gm = G * mask[None, :] * w[:, None]
-            gf = jax.grad(f)(x)
-            mu = jnp.where(first, jnp.linalg.lstsq(Gm.T, gf * mask)[0] * w, mu)
-            hess = jax.hessian(f)(x) - jnp.einsum("i,ijk->jk", mu * w, H)
-            r = jnp.concatenate([jnp.where(free_np, gf - Gm.T @ mu, x - x_start), jnp.where(use, c, mu)])
-            top = jnp.concatenate([jnp.where(fixed[:, None], eye, hess * mask[None, :]),
-                                   jnp.where(fixed[:, None], 0.0, -Gm.T)], axis=1)
-            bottom = jnp.concatenate([Gm, jnp.diag(1.0 - w)], axis=1)
-            return r, jnp.concatenate([top, bottom]), c, Gm, hess, mu
+        # y and y +- _H e_j, each at its own trims (solved from `warm`): one vmapped call.
+        trims, ok, c, G, blocks = jax.vmap(cg)(jnp.concatenate([y[None], y + _H * eye, y - _H * eye]))
+        return trims[0], ok[0], c[0], G[0], (G[1:n + 1] - G[n + 1:]) / (2 * _H), blocks[0]
 
-        def body(carry):
-            x, mu, k, done, bad, c, Gm, hess = carry
-            r, Jr, c, Gm, hess, mu = system(x, mu, k == 0)
-            step = jnp.linalg.solve(Jr, -r)
-            bad = ~jnp.all(jnp.isfinite(step))
-            small = jnp.max(jnp.abs(step[:n]) / (1.0 + jnp.abs(x))) <= 1e-13
-            return (jnp.where(bad, x, x + step[:n]), jnp.where(bad, mu, mu + step[n:]), k + 1, small | bad, bad, c,
-                    Gm, hess)
+    def violation(c):
+        return jnp.sum(jnp.maximum(0.0, -c))
 
-        zero = jnp.asarray(0, jnp.int32)
-        init = (x0, jnp.zeros(2, dtype), zero, jnp.asarray(False), jnp.asarray(False), jnp.zeros(2, dtype),
-                jnp.zeros((2, n), dtype), jnp.zeros((n, n), dtype))
-        x, mu, k, done, bad, c, Gm, hess = jax.lax.while_loop(lambda c: (c[2] < _STEPS) & ~c[3], body, init)
-        converged = done & ~bad & jnp.all(jnp.where(use, jnp.abs(c) <= 1e-9, True))
-        # The Lagrangian's curvature along the active constraints: the Hessian projected on
-        # their null space (and the fixed components'), the rest of the space at +1.
-        A = jnp.concatenate([Gm, fixed_rows])
-        P = eye - jnp.linalg.pinv(A) @ A
-        curved = jnp.all(jnp.linalg.eigvalsh(P @ hess @ P + (eye - P)) > 0)
-        return x, mu, converged & jnp.all(jnp.where(use, mu >= 0, True)) & curved, k
+    def step(y, c, G, dG, mu, rho, delta):
+        """The QP step at y within the trust region: (d, multipliers, feasible unrelaxed,
+        rho, the model's predicted fall of the merit)."""
+        H = hess_f(y) - jnp.einsum("i,jik->jk", mu, dG)
+        w, V = jnp.linalg.eigh(0.5 * (H + H.T))
+        Hp = (V * jnp.maximum(w, 1e-8 * jnp.maximum(1.0, jnp.max(jnp.abs(w))))) @ V.T
+        gf = grad_f(y)
+        A = jnp.concatenate([G, eye, -eye])
+        low, high = jnp.maximum(lo, y - delta), jnp.minimum(hi, y + delta)
 
-    d0, c0, trims0 = look(x_start)
-    start_ok = jnp.all(c0 >= -1e-12) & trims0
-    n_con = d0.shape[0]
+        def relaxed(theta):
+            return _qp(Hp, gf, A, jnp.concatenate([jnp.where(c < 0, -theta * c, -c), low - y, y - high]), subsets)
 
-    def body(carry):
-        r, rows, use, x_anchor, best, found, steps = carry
-        x, mu, ok, k = newton(rows, use, x_anchor)
-        d, c, trims = look(x)
-        inside = jnp.all(jnp.where(free_np, (x >= lo) & (x <= hi), x == x_start))
-        good = ok & inside & jnp.all(c >= -1e-12) & trims & jnp.all(jnp.isfinite(x))
-        # The next working set: a pair with a negative multiplier drops that constraint; a
-        # single constraint adds the one its design violates most; a pair is replaced by that one.
-        taken = (jnp.arange(n_con) == rows[0]) & use[0] | (jnp.arange(n_con) == rows[1]) & use[1]
-        worst = jnp.argmin(jnp.where(taken, jnp.inf, jnp.where(jnp.isnan(d), -jnp.inf, d))).astype(jnp.int32)
-        pair = use[0] & use[1]
-        negative = pair & jnp.any(mu < 0)
-        keep = rows[jnp.where(mu[0] < 0, 1, 0)]
-        new_rows = jnp.where(negative, jnp.stack([keep, keep]),
-                             jnp.where(pair, jnp.stack([worst, worst]), jnp.stack([rows[0], worst])))
-        new_use = jnp.stack([jnp.asarray(True), ~pair & ~negative])
-        anchor = jnp.where(jnp.all(jnp.isfinite(x)) & inside, x, x_anchor)
-        return (r + 1, new_rows, new_use, anchor, jnp.where(good, x, best), good, steps + k)
+        ds, mus, feasible = jax.vmap(relaxed)(thetas)
+        j = jnp.argmax(feasible)
+        d, mu_new = ds[j], mus[j][:m]
+        mu_new = jnp.where(jnp.all(jnp.isfinite(mu_new)), mu_new, mu)
+        rho = jnp.maximum(rho, 1.5 * jnp.max(mu_new) + 1e-12)
+        predicted = -(gf @ d + 0.5 * d @ Hp @ d) + rho * (violation(c) - violation(c + G @ d))
+        return d, mu_new, feasible[0], rho, predicted, j == thetas.shape[0] - 1
 
-    zero = jnp.asarray(0, jnp.int32)
-    j0 = jnp.argmin(d0).astype(jnp.int32)
-    init = (zero, jnp.stack([j0, j0]), jnp.array([True, False]), x_start, x_start, start_ok, zero)
-    out = jax.lax.while_loop(lambda c: (c[0] < _ROUNDS) & ~c[5], body, init)
-    return out[4], out[5], out[6]
+    zero_c = (jnp.zeros(m, dtype), jnp.zeros((m, n), dtype), jnp.zeros((n, m, n), dtype),
+              jnp.zeros((n_speeds, 3, 3), dtype))
 
+    def body(s):
+        k = s["k"]
+        first = k == 0
+        p = jnp.where(first, s["y"], s["y"] + s["d"])
+        trims, ok, c, G, dG, blocks = local(p, s["trims"])
+        finite = ok & jnp.all(jnp.isfinite(c)) & jnp.all(jnp.isfinite(G)) & jnp.all(jnp.isfinite(dG))
+        merit_p = f(p) + s["rho"] * violation(c)
+        near = jnp.max(jnp.abs(s["d"]) / (1.0 + jnp.abs(s["y"]))) <= 1e-6  # Newton's region: the full step
+        ratio = (s["merit"] - merit_p) / jnp.maximum(s["predicted"], 1e-300)
+        accept = finite & (first | (ratio >= 0.1) | near)
+        keep = lambda new, old: jnp.where(accept, new, old)  # noqa: E731
+        y = keep(p, s["y"])
+        trims, c, G, dG, blocks = (keep(trims, s["trims"]), keep(c, s["c"]), keep(G, s["G"]), keep(dG, s["dG"]),
+                                   keep(blocks, s["blocks"]))
+        size = jnp.max(jnp.abs(s["d"]))
+        # (blocked: no relaxation but the last had a solution in the region, no step: grow it)
+        delta = jnp.where(first, s["delta"], jnp.where(s["blocked"] | (accept & (ratio >= 0.75)), 2.0 * s["delta"],
+                                                      jnp.where(accept, s["delta"], 0.25 * size)))
+        delta = jnp.minimum(delta, 4.0)
+        d, mu, feasible, rho, predicted, blocked = step(y, c, G, dG, s["mu"], s["rho"], delta)
+        small = jnp.max(jnp.abs(d) / (1.0 + jnp.abs(y))) <= _STEP_TOL
+        ok_y = keep(ok, s["ok"])
+        done = feasible & small & ok_y & jnp.all(c >= -_MET)
+        return dict(k=k + 1, y=y, d=d, trims=trims, ok=ok_y, c=c, G=G, dG=dG, blocks=blocks, mu=mu, rho=rho,
+                    delta=delta, merit=f(y) + rho * violation(c), predicted=predicted, blocked=blocked, done=done,
+                    stuck=(~first & ~accept & (delta < 1e-14)) | (first & ~finite))
+
+    init = dict(k=jnp.asarray(0, jnp.int32), y=y0, d=jnp.zeros(n, dtype), trims=start, ok=jnp.asarray(False),
+                c=zero_c[0], G=zero_c[1], dG=zero_c[2], blocks=zero_c[3], mu=jnp.zeros(m, dtype),
+                rho=jnp.asarray(1.0, dtype), delta=jnp.asarray(0.25, dtype), merit=jnp.asarray(0.0, dtype),
+                predicted=jnp.asarray(0.0, dtype), blocked=jnp.asarray(False), done=jnp.asarray(False),
+                stuck=jnp.asarray(False))
+    s = jax.lax.while_loop(lambda s: (s["k"] < _ITERATIONS) & ~s["done"] & ~s["stuck"], body, init)
+    y, c, G, dG, mu = s["y"], s["c"], s["G"], s["dG"], s["mu"]
+    # Verified: converged inside the bounds, every constraint met, and the Lagrangian curved
+    # upwards along the active rows (constraints with a multiplier, bounds reached).
+    inside = jnp.all((y >= lo) & (y <= hi))
+    bound = jnp.concatenate([jnp.where((y <= lo)[:, None], eye, 0.0), jnp.where((y >= hi)[:, None], eye, 0.0)])
+    rows = jnp.concatenate([jnp.where((mu > 0)[:, None], G, 0.0), bound])
+    P = eye - jnp.linalg.pinv(rows) @ rows
+    H = hess_f(y) - jnp.einsum("i,jik->jk", mu, dG)
+    curved = jnp.all(jnp.linalg.eigvalsh(P @ (0.5 * (H + H.T)) @ P + (eye - P)) > 0)
+    verified = s["done"] & inside & jnp.all(c >= -_MET) & s["ok"] & curved & jnp.all(jnp.isfinite(y))
+    return y, verified, s["k"], s["blocks"], s["ok"]
 
 # --------------------------------------------------------------------------------------
 # Stern planes
@@ -281,9 +343,9 @@ class PlaneDesign(Result):
     grid speed (1/s, `jnp.linalg.eigvals` at the design's trim; NaN where no trim);
     `margin_achieved` minus their largest; `feasible` margin_achieved >= margin (to 1e-9
     1/s); `active` (n_speeds,) where the margin is met with equality (to 1e-7 1/s);
-    `method` "kkt_newton" or "augmented_lagrangian" (`DESIGN_METHODS`); `iterations`
-    Newton steps (total) or outer iterations; `status` (module docstring of
-    `remus_jax._sixdof._design`).
+    `max_margin` the largest margin reachable within the bounds (1/s, by the max-margin
+    solve) where it was computed (no design verified at first), else NaN; `iterations`
+    the SQP iterations; `status` (module docstring of `remus_jax._sixdof._design`).
     """
 
     area_scale: Any
@@ -297,7 +359,7 @@ class PlaneDesign(Result):
     margin_achieved: Any
     feasible: Any
     active: Any
-    method: Any = result_field(("method", lambda v: DESIGN_METHODS[int(v)]))
+    max_margin: Any
     iterations: Any = result_field()
     status: Any = result_field(status=True)
 
@@ -306,58 +368,65 @@ def _planes_of(vehicle, x):
     return scaled_planes(vehicle, x[0], x[1])
 
 
-def _al(problem: _Problem, f, lo, hi, free, x_start, general: AugmentedLagrangian):
-    """The augmented Lagrangian on every constraint: (x, outer iterations, done)."""
-    x, k, done, _, _ = augmented_lagrangian(f, lambda x: problem.all(x)[0], lo, hi, jnp.asarray(free), x_start,
-                                            max_outer=general.max_outer, max_inner=general.max_inner, feas_tol=1e-12,
-                                            xtol=1e-10)
-    return x, done, k
+def _plane_problem(vehicle, margin, speeds, hold, free_shift=False):
+    return _Problem(vehicle=vehicle, speeds=speeds, margin=margin, extra=None, designed=_planes_of, n_fixed=0,
+                    hold=hold, free_shift=free_shift)
 
 
-def _solved(problem: _Problem, f, lo, hi, free, x_start, general):
-    """The design of one problem: KKT Newton (`general` None) or the augmented Lagrangian.
-    Returns (x, converged, iterations, method code)."""
-    if general is None:
-        x, ok, k = _kkt(problem, f, lo, hi, free, x_start)
-        return x, ok, k, KKTNewton.code
-    x, ok, k = _al(problem, f, lo, hi, free, x_start, general)
-    return x, ok, k, AugmentedLagrangian.code
-
-
-def _vertical(problem: _Problem, x):
-    """The design's vehicle, the largest real part of its heave-pitch eigenvalues at each
-    grid speed (recomputed by `jnp.linalg.eigvals`), minus their largest (the margin
-    achieved), and the worst trim status (0: every trim solved)."""
-    designed = problem.designed(problem.vehicle, x)
-    top, trims = _max_real(designed, problem.speeds, problem.hold)
-    return designed, top, -jnp.max(top), jnp.max(trims)
-
-
-def _status(trims, feasible, converged):
-    """A design's status: the trims' where one failed, else `infeasible` where the design
-    misses a constraint, `not_converged` where it meets them unverified, else `success`."""
-    return jnp.where(trims != Status.success, trims,
-                     jnp.where(feasible, jnp.where(converged, Status.success, Status.not_converged),
-                               Status.infeasible)).astype(jnp.int32)
-
-
-def _plane_design(vehicle, margin, speeds, lo, hi, free, f, hold, general):
-    problem = _Problem(vehicle=vehicle, speeds=speeds, margin=margin, extra=None, designed=_planes_of, n_fixed=0,
-                       hold=hold)
-    x, ok, k, method = _solved(problem, f, lo, hi, free, jnp.ones(2, dtype=lo.dtype), general)
-    designed, top, achieved, trims = _vertical(problem, x)
+def _plane_result(vehicle, speeds, x, f, margin, iterations, max_margin, blocks, trims_ok, verified):
+    """The PlaneDesign of the scales x (status `success` where verified and feasible, else
+    the trims' failure or `not_converged`) and whether it is feasible."""
+    designed = _planes_of(vehicle, x)
+    top, achieved, trims = _max_real(blocks, trims_ok)
     feasible = (trims == Status.success) & (achieved >= margin - 1e-9)
     result = PlaneDesign(
         area_scale=x[0], arm_scale=x[1], area=designed.planes.area, arm=designed.planes.arm, objective=f(x),
-        margin=jnp.asarray(margin, x.dtype), speeds=speeds, max_real=top, margin_achieved=achieved, feasible=feasible,
-        active=jnp.abs(top + margin) <= _ACTIVE, method=jnp.asarray(method, jnp.int32),
-        iterations=jnp.asarray(k, jnp.int32), status=_status(trims, feasible, ok))
-    return result, ok & feasible
+        margin=jnp.asarray(margin, x.dtype), speeds=speeds, max_real=top, margin_achieved=achieved,
+        feasible=feasible, active=jnp.abs(top + margin) <= _ACTIVE, max_margin=jnp.asarray(max_margin, x.dtype),
+        iterations=jnp.asarray(iterations, jnp.int32), status=_status(trims, verified & feasible))
+    return result, feasible
+
+
+def _status(trims, ok):
+    """The trims' status where one failed, else `success` where `ok`, else `not_converged`."""
+    return jnp.where(trims != Status.success, trims,
+                     jnp.where(ok, Status.success, Status.not_converged)).astype(jnp.int32)
 
 
 @eqx.filter_jit
-def _plane_batch(vehicles, margins, speeds, lo, hi, free, f, hold, general):
-    return jax.vmap(lambda v, m: _plane_design(v, m, speeds, lo, hi, free, f, hold, general))(vehicles, margins)
+def _plane_batch(vehicles, margins, starts, max_margins, speeds, lo, hi, f, hold):
+    """The designs of a batch (`_sqp` from `starts`): (PlaneDesign, verified)."""
+    def one(v, m, x0, mm):
+        problem = _plane_problem(v, m, speeds, hold)
+        x, verified, k, blocks, trims_ok = _sqp(problem, f, lo, hi, x0, problem.starts(x0))
+        result, feasible = _plane_result(v, speeds, x, f, m, k, mm, blocks, trims_ok, verified)
+        return result, verified & feasible
+
+    return jax.vmap(one)(vehicles, margins, starts, max_margins)
+
+
+@eqx.filter_jit
+def _plane_max_margin_batch(vehicles, margins, speeds, lo, hi, f, hold):
+    """The max-margin designs of a batch (module docstring, "Infeasibility, shown"):
+    (PlaneDesign of the max-margin planes, `infeasible` where shown, the planes (n, 2),
+    the max margin (n,; NaN where the solve did not verify), verified (n,))."""
+    bound = jnp.asarray([_SHIFT_BOUND], lo.dtype)
+
+    def one(v, m):
+        # From the nominal planes and the shift -1 1/s (met by them unless unstable beyond it).
+        problem = _plane_problem(v, m, speeds, hold, free_shift=True)
+        y0 = jnp.asarray([1.0, 1.0, -1.0], lo.dtype)
+        start = problem.starts(y0)
+        y, verified, k, blocks, trims_ok = _sqp(problem, lambda y: -y[-1], jnp.concatenate([lo, -bound]),
+                                                jnp.concatenate([hi, bound]), y0, start)
+        x = y[:-1]
+        result, _ = _plane_result(v, speeds, x, f, m, k, jnp.nan, blocks, trims_ok, jnp.asarray(False))
+        top = jnp.where(verified, result.margin_achieved, jnp.nan)
+        shown = verified & trims_ok & (result.margin_achieved < m - 1e-9)
+        status = jnp.where(shown, Status.infeasible, result.status).astype(jnp.int32)
+        return eqx.tree_at(lambda r: (r.max_margin, r.status), result, (top, status)), x, top, verified
+
+    return jax.vmap(one)(vehicles, margins)
 
 
 # --------------------------------------------------------------------------------------
@@ -409,8 +478,9 @@ class TailDesign(Result):
     the design's, recomputed; `margin` the planes' margin asked (1/s), `speeds`,
     `max_real`, `margin_achieved` as `PlaneDesign`; `turning_diameter` (body lengths) and
     `turning_status` the design's steady turn at `turning_rudder` (rad), recomputed;
-    `max_turning_diameter` (inf: not constrained); `feasible`; `method`; `iterations`;
-    `status` (module docstring of `remus_jax._sixdof._design`).
+    `max_turning_diameter` (inf: not constrained); `feasible`; `iterations` the SQP
+    iterations; `status` `success` (a verified design), `not_converged` (none verified:
+    no max-margin solve here, so never `infeasible`) or a trim's failure.
     """
 
     rudder_area_scale: Any
@@ -434,19 +504,19 @@ class TailDesign(Result):
     turning_rudder: Any = result_field(("turning_rudder_deg", "deg"))
     max_turning_diameter: Any = result_field(("max_turning_diameter", lambda v: finite_or_none(v)))
     feasible: Any = result_field()
-    method: Any = result_field(("method", lambda v: DESIGN_METHODS[int(v)]))
     iterations: Any = result_field()
     status: Any = result_field(status=True)
 
 
-def _tail_design(vehicle, margin, vertical_margin, turn, speeds, lo, hi, shared, hold, general):
+def _tail_design(vehicle, margin, vertical_margin, turn, speeds, lo, hi, shared, hold):
     designed = _tail_shared if shared else _tail_separate
     extra = _TailConstraints(margin=margin, turn=turn, designed=designed)
     problem = _Problem(vehicle=vehicle, speeds=speeds, margin=vertical_margin, extra=extra, designed=designed,
                        n_fixed=2 + int(turn.constrained), hold=hold)
-    free = (True,) * lo.shape[0]
-    x, ok, k, method = _solved(problem, _relative, lo, hi, free, jnp.ones(lo.shape[0], dtype=lo.dtype), general)
-    v, top, achieved, trims = _vertical(problem, x)
+    x0 = jnp.ones(lo.shape[0], dtype=lo.dtype)
+    x, verified, k, blocks, trims_ok = _sqp(problem, _relative, lo, hi, x0, problem.starts(x0))
+    v = designed(vehicle, x)
+    top, achieved, trims = _max_real(blocks, trims_ok)
     horizontal = vehicle_margin(v)
     diameter, turn_status = turn.diameters(v, False)
     feasible = (trims == Status.success) & (achieved >= vertical_margin - 1e-9) & (horizontal >= margin - 1e-12)
@@ -462,15 +532,14 @@ def _tail_design(vehicle, margin, vertical_margin, turn, speeds, lo, hi, shared,
         margin=jnp.asarray(vertical_margin, dtype), speeds=speeds, max_real=top, margin_achieved=achieved,
         turning_diameter=diameter, turning_status=jnp.asarray(turn_status, jnp.int32), turning_rudder=turn.rudder,
         max_turning_diameter=jnp.asarray(turn.max_diameter, dtype), feasible=feasible,
-        method=jnp.asarray(method, jnp.int32), iterations=jnp.asarray(k, jnp.int32),
-        status=_status(trims, feasible, ok))
-    return result, ok & feasible
+        iterations=jnp.asarray(k, jnp.int32), status=_status(trims, verified & feasible))
+    return result, verified & feasible
 
 
 @eqx.filter_jit
-def _tail_batch(vehicles, per_problem, speeds, lo, hi, shared, hold, general):
+def _tail_batch(vehicles, per_problem, speeds, lo, hi, shared, hold):
     margins, vertical_margins, turns = per_problem
-    return jax.vmap(lambda v, m, vm, t: _tail_design(v, m, vm, t, speeds, lo, hi, shared, hold, general))(
+    return jax.vmap(lambda v, m, vm, t: _tail_design(v, m, vm, t, speeds, lo, hi, shared, hold))(
         vehicles, margins, vertical_margins, turns)
 
 
@@ -490,37 +559,21 @@ def _check_hold(hold_speed):
     return bool(hold_speed)
 
 
-def _head(result, n: int):
-    """The first `n` problems of a padded batch's result."""
-    return result if result.shape[0] == n else jax.tree.map(lambda a: a[:n], result)
-
-
-def _run(batch, vehicles, per_problem, n, one, solver, *args):
-    """A batch of problems (numpy, padded to a power of two >= 8 so that few shapes
-    compile): KKT Newton for all (unless `solver` is an AugmentedLagrangian), the augmented
-    Lagrangian for those it cannot verify, together. `per_problem` a tuple of (n,) arrays
-    (the margins, the turning constraint)."""
-    general = general_solver(solver)
-    padded = _take((vehicles, per_problem), np.arange(n))
-    result, ok = batch(*padded, *args, general if isinstance(solver, AugmentedLagrangian) else None)
-    result = _head(result, n)
-    redo = np.flatnonzero(~np.asarray(ok)[:n]) if isinstance(solver, KKTNewton) else np.zeros(0, int)
-    if redo.size:
-        again, _ = batch(*_take((vehicles, per_problem), redo), *args, general)
-        result = _put(result, redo, again)
-    return _gather(result, 0) if one else result
+def _head(tree, n: int):
+    """The first `n` problems of a padded batch's outputs."""
+    return jax.tree.map(lambda a: a[:n], tree)
 
 
 def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5, n_speeds: int = 8,
                     objective: AbstractObjective = Relative(), area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0),
-                    solver: KKTNewton | AugmentedLagrangian = KKTNewton(), hold_speed: bool = False) -> PlaneDesign:
+                    hold_speed: bool = False) -> PlaneDesign:
     """The minimal stern-plane change (area scale a, arm scale b, `scale_planes`) that gives
     the heave-pitch block (w, q, theta) at the level trim a largest real part <= -margin
     (1/s) at every speed of linspace(min_speed, max_speed, n_speeds) (docs/sixdof.md,
     "Stern-plane design"): the Routh-Hurwitz conditions of the shifted cubic at each speed,
-    the trim inside them (implicit function theorem), solved by `solver` (module
-    docstring of `remus_jax._sixdof._design`); for one problem or a batch (one vmapped,
-    jitted call).
+    the trim inside them (implicit function theorem), solved by sequential quadratic
+    programming (module docstring of `remus_jax._sixdof._design`); for one problem or a
+    batch (one vmapped, jitted call).
 
     **Arguments:**
 
@@ -533,36 +586,52 @@ def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5,
     - `objective`: the measure of change of (a, b), a value of `remus_jax.objectives` as
       for `remus_jax.optimise_rudder` (default `Relative()`, (a - 1)^2 + (b - 1)^2).
     - `area_bounds`, `arm_bounds`: (lower, upper) on the scales, 0 < lower < upper.
-    - `solver`: `remus_jax.KKTNewton()` (default) or `remus_jax.AugmentedLagrangian(...)`.
 
     **Returns:** a `PlaneDesign` (scalar fields for one problem; a leading axis for a
-    batch). A problem with no design of the margin within the bounds has status
-    `infeasible`, finite scales and `feasible` False.
+    batch). Where no design verifies, the max-margin solve gives `max_margin`; a problem
+    is `infeasible` only where that is below `margin` (its scales then the max-margin
+    planes', finite, `feasible` False).
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
     m, lo, hi, free, f = _prepare(margin, objective, area_bounds, arm_bounds)
+    lo, hi = np.where(free, lo, 1.0).astype(lo.dtype), np.where(free, hi, 1.0).astype(hi.dtype)
     check_six_dof(vehicles, "optimise_planes")
-    speeds = _speed_grid(min_speed, max_speed, n_speeds)
+    speeds = jnp.asarray(_speed_grid(min_speed, max_speed, n_speeds))
     hold = _check_hold(hold_speed)
-    general_solver(solver)
     vehicles, n, one = _problems(vehicles, margin, None, None, "optimise_planes")
-    margins = np.broadcast_to(m, (n,))
-    return _run(_plane_batch, vehicles, margins, n, one, solver, jnp.asarray(speeds), lo, hi,
-                tuple(bool(b) for b in free), f, hold)
+    margins = np.broadcast_to(m, (n,)).astype(lo.dtype)
+    starts = np.ones((n, 2), dtype=lo.dtype)
+    unknown = np.full(n, np.nan, dtype=lo.dtype)
+
+    def designs(idx):
+        out = _plane_batch(*_take((vehicles, margins, starts, unknown), idx), speeds, lo, hi, f, hold)
+        return _head(out, idx.size)
+
+    result, ok = designs(np.arange(n))
+    redo = np.flatnonzero(~np.asarray(ok))
+    if redo.size:
+        best, x, top, verified = _head(
+            _plane_max_margin_batch(*_take((vehicles, margins), redo), speeds, lo, hi, f, hold), redo.size)
+        result = _put(result, redo, best)
+        reach = np.asarray(verified) & (np.asarray(top) >= margins[redo])
+        again = redo[reach]
+        if again.size:  # a design exists: solved again from the max-margin planes
+            starts[again], unknown[again] = np.asarray(x)[reach], np.asarray(top)[reach]
+            result = _put(result, again, designs(again)[0])
+    return _gather(result, 0) if one else result
 
 
 def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_speed, min_speed=0.5,
                   n_speeds: int = 8, shared_arm: bool = True, max_turning_diameter=None, turning_rudder=None,
-                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0),
-                  solver: KKTNewton | AugmentedLagrangian = KKTNewton(), hold_speed: bool = False) -> TailDesign:
+                  area_bounds=(0.25, 4.0), arm_bounds=(0.25, 4.0), hold_speed: bool = False) -> TailDesign:
     """The tail designed whole (docs/sixdof.md, "Stern-plane design"): the least change of
     the rudders and the stern planes together, sum (scale - 1)^2, that gives the rudders the
     3-DOF straight-line margin `margin` (-max Re(lambda) L/U0 >= margin, the criterion of
     `remus_jax.optimise_rudder`, its Routh-Hurwitz pair), the heave-pitch block a largest
     real part <= -vertical_margin (1/s) at every speed of the grid (as `optimise_planes`),
     and optionally a steady turning diameter within `max_turning_diameter` (as
-    `optimise_rudder`); for one problem or a batch.
+    `optimise_rudder`); for one problem or a batch, by the SQP of `optimise_planes`.
 
     **Arguments:**
 
@@ -576,20 +645,18 @@ def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_sp
     - `max_turning_diameter` (body lengths, > 0, or None), `turning_rudder` (rad; default
       full rudder): the turning constraint of `optimise_rudder` (the 3-DOF steady turn).
     - `area_bounds`, `arm_bounds`: (lower, upper) on the area and the arm scales.
-    - `solver`: `remus_jax.KKTNewton()` (default) or `remus_jax.AugmentedLagrangian(...)`.
 
     **Returns:** a `TailDesign` (scalar fields for one problem; a leading axis for a batch).
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
-    m, _, _, _, _ = _prepare(margin, Relative(), area_bounds, arm_bounds)
+    m, (alo, klo), (ahi, khi), _, _ = _prepare(margin, Relative(), area_bounds, arm_bounds)
     vm = np.asarray(check("vertical_margin", vertical_margin, "must be >= 0 (1/s)", lambda v: v >= 0), dtype=float)
     check_six_dof(vehicles, "optimise_tail")
-    speeds = _speed_grid(min_speed, max_speed, n_speeds)
+    speeds = jnp.asarray(_speed_grid(min_speed, max_speed, n_speeds))
     hold = _check_hold(hold_speed)
     if not isinstance(shared_arm, (bool, np.bool_)):
         raise ParameterError("shared_arm", "must be True or False", shared_arm)
-    general_solver(solver)
     if np.ndim(vm) > 1:
         raise ParameterError("vertical_margin", "must be one number or a 1-D array of one per problem", np.shape(vm))
     per = {"margin": m} | ({"vertical_margin": vm} if np.ndim(vm) else {})
@@ -600,11 +667,11 @@ def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_sp
     vehicles, n, one = _problems(vehicles, m if first is None else np.broadcast_to(m, (first,)),
                                  max_turning_diameter, turning_rudder, "optimise_tail")
     turns = _turn(vehicles, max_turning_diameter, turning_rudder, (n,))
-    (alo, klo), (ahi, khi) = _prepare(margin, Relative(), area_bounds, arm_bounds)[1:3]
     kinds = ("area", "area", "arm") if shared_arm else ("area", "arm", "area", "arm")
     dtype = jnp.result_type(float)
     lo = np.asarray([alo if k == "area" else klo for k in kinds], dtype=dtype)
     hi = np.asarray([ahi if k == "area" else khi for k in kinds], dtype=dtype)
     per_problem = (np.broadcast_to(m, (n,)).astype(dtype), np.broadcast_to(vm, (n,)).astype(dtype), turns)
-    return _run(_tail_batch, vehicles, per_problem, n, one, solver, jnp.asarray(speeds), lo, hi, bool(shared_arm),
-                hold)
+    idx = np.arange(n)
+    result, _ = _head(_tail_batch(*_take((vehicles, per_problem), idx), speeds, lo, hi, bool(shared_arm), hold), n)
+    return _gather(result, 0) if one else result

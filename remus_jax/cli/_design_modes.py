@@ -367,10 +367,10 @@ def run_plane(args, vehicle, label) -> int:
             why = (f"no level trim at {', '.join(f'{U:g}' for U in untrimmed)} m/s (the stern planes cannot hold the "
                    "buoyancy there); try --neutral (B = W) or a higher --min-speed")
         elif d["status"] == "infeasible":
-            why = ("no design in the bounds was found that meets the constraints; the design reported is the "
-                   "solver's last iterate")
+            why = (f"the largest margin within the bounds is {d['max_margin']:.6g} 1/s (the max-margin solve); "
+                   "the design reported is its planes")
         else:
-            why = "the design was not verified"
+            why = "no design was verified (the solver did not converge)"
         _common.progress(f"{d['status']}: {why} (margin achieved {d['margin_achieved']:.6g} 1/s, needs >= "
                          f"{d['margin']:g})")
         return INFEASIBLE
@@ -396,5 +396,5 @@ def _plane_summary(d: dict) -> str:
                  + ("not solved" if t["turning_diameter"] is None else f"{t['turning_diameter']:.4f} L")]
         p, margin = t, t["margin_achieved"]
     lines.append(f"heave-pitch largest real part <= {-margin:.6g} 1/s over {grid} (needs <= {-p['margin']:g}); "
-                 f"{p['status']} ({p['method']}, {p['iterations']} iterations)")
+                 f"{p['status']} (SQP, {p['iterations']} iterations)")
     return "\n".join(lines)
