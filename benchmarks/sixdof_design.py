@@ -86,7 +86,7 @@ def main(argv=None):
     results = {
         "speedup_vs_scipy_loop": scipy_batch / batch["median_s"],
         "speedup_first_call_vs_scipy_loop": scipy_batch / batch["first_call_s"],
-        "status_counts": rj.status_counts(status),
+        "status_counts": {rj.Status(int(s)).name: int(c) for s, c in zip(*np.unique(status, return_counts=True))},
         "sqp_iterations_max": int(np.max(design.iterations)),
         "max_scale_difference_vs_slsqp": float(np.max(np.abs(ours - theirs))),
         "slsqp_success": int(sum(r["success"] for r in refs)),

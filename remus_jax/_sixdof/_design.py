@@ -31,7 +31,8 @@ bounds, and the Lagrangian curved upwards along the active constraints.
 
 ## Infeasibility, shown
 
-Where no design verifies, the same method solves the max-margin problem: the largest
+Where no design verifies (and every trim of it was solved), the same method solves the
+max-margin problem: the largest
 shift t (1/s) for which the shifted terms can all be met within the bounds (variables
 (a, b, t), objective -t), from the nominal planes. A problem is `infeasible` only where
 that solve verifies and its t (`max_margin`, a local maximum from the nominal planes) is
@@ -609,7 +610,8 @@ def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5,
         return _head(out, idx.size)
 
     result, ok = designs(np.arange(n))
-    redo = np.flatnonzero(~np.asarray(ok))
+    # (where a trim failed at the design, the trim branch is the trouble, not the margin: no max-margin solve)
+    redo = np.flatnonzero(~np.asarray(ok) & np.all(np.isfinite(np.asarray(result.max_real)), axis=-1))
     if redo.size:
         best, x, top, verified = _head(
             _plane_max_margin_batch(*_take((vehicles, margins), redo), speeds, lo, hi, f, hold), redo.size)
