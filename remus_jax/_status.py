@@ -56,6 +56,9 @@ class Status(enum.IntEnum):
     planes_saturated = 17
     # the designs (docs/sixdof.md, "Stern-plane design")
     infeasible = 18
+    # gridded currents (docs/currents.md, "Times, edges and land")
+    left_grid = 19
+    land = 20
 
     @classmethod
     def message(cls, code) -> str:
@@ -85,6 +88,8 @@ _MESSAGES = {
     Status.planes_saturated: "the trim needs a stern-plane angle beyond the planes' maximum deflection",
     Status.infeasible: "no design within the bounds meets the constraints (the largest margin reachable is below "
                        "the one asked)",
+    Status.left_grid: "the track left the area (or the time span) of the gridded current",
+    Status.land: "the track met a cell of the gridded current that has no value (land)",
 }
 assert set(_MESSAGES) == set(Status)
 
