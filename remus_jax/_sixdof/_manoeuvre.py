@@ -271,6 +271,19 @@ def turning_circle6(vehicle: Vehicle, rudder=None, *, thrust=None, speed=None, s
         length=length.reshape(shape)[()], status=status.astype(int).reshape(shape)[()])
 
 
+def _check_about_trim(ds0, changes, vehicle, what):
+    """Refuse stern-plane angles `ds0 + changes` (rad) beyond the planes' maximum
+    deflection, saying that the trim's angle `ds0` is part of them (a ParameterError
+    naming `angle`); `check_deflection` is the rule."""
+    worst = float(changes[np.argmax(np.abs(ds0 + changes))])
+    try:
+        check_deflection(ds0 + changes, vehicle, "angle", "planes")
+    except ParameterError as e:
+        raise ParameterError("angle", f"the trim's stern-plane angle {math.degrees(ds0):+.4g} deg plus the {what} "
+                             f"{math.degrees(worst):+.4g} deg is {math.degrees(ds0 + worst):+.4g} deg: {e.rule}",
+                             float(f"{math.degrees(worst):.6g}")) from None
+
+
 class SternPlaneStep(_Outcome):
     """An open-loop stern-plane step from the trim (`stern_plane_step`; docs/sixdof.md,
     "3-D manoeuvres"), one vehicle.
@@ -315,7 +328,7 @@ def stern_plane_step(vehicle: Vehicle, angle=math.radians(-5.0), duration=10.0, 
     if tr.shape != ():
         raise ParameterError("vehicle", "stern_plane_step takes a single vehicle, not a batch")
     ds = float(tr.stern_plane) + angle
-    check_deflection(ds, vehicle, "angle", "planes")
+    _check_about_trim(float(tr.stern_plane), np.asarray([angle]), vehicle, "step")
     ts = np.linspace(0.0, duration, 101) if ts is None else ts
     sim = simulate6(vehicle, duration, np.asarray(tr.state), thrust=thrust, speed=speed, rudder=float(tr.rudder),
                     planes=ds, ts=ts, method=method)
@@ -409,8 +422,7 @@ def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, spee
     if tr.shape != ():
         raise ParameterError("vehicle", "pitch_zigzag takes a single vehicle, not a batch")
     ds0 = float(tr.stern_plane)
-    for sign in (-1.0, 1.0):
-        check_deflection(ds0 + sign * a, vehicle, "angle", "planes")
+    _check_about_trim(ds0, np.concatenate([-a, a]), vehicle, "zig-zag angle")
     n = a.size
     y = np.broadcast_to(np.asarray(tr.state), (n, 12)).copy()
     theta0 = y[:, _THETA].copy()

@@ -233,6 +233,30 @@ def vehicle6(args, vehicle):
     return scaled(v, args)
 
 
+def no_trim(args, v, error):
+    """The one wording of a 6-DOF vehicle `v` with no level trim (`error`, the library's
+    ParameterError naming vertical.B): which B of which vehicle, the library's rule (with
+    the largest |B - W| the planes hold) and the way out. Other errors come back as they are."""
+    import remus_jax as rj
+
+    if error.field != "vertical.B":
+        return error
+    whose = f"preset {args.preset or 'cfd'}" if args.vehicle is None else f"[vertical] of {args.vehicle}"
+    return rj.ParameterError(f"B = {float(v.vertical.B):.6g} N of {whose}", f"{error.rule}; try --neutral (B = W)")
+
+
+def check_trim6(args, v, speed, *, hold_speed: bool = False):
+    """Refuse at once (`no_trim`'s wording) a 6-DOF vehicle with no level trim at the
+    command's operating point, before any other work."""
+    import remus_jax as rj
+    from remus_jax import sixdof
+
+    try:
+        sixdof.trim(v, speed, hold_speed=hold_speed, thrust=args.thrust)
+    except rj.ParameterError as e:
+        raise no_trim(args, v, e) from None
+
+
 def add_vehicle_options(p: argparse.ArgumentParser, *, rudder_scaling: bool = True, current: bool = True,
                         operating_point: bool = True) -> None:
     """--preset or --vehicle; with `rudder_scaling` --area-scale and --arm-scale; with

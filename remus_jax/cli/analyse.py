@@ -38,11 +38,7 @@ def six_dof(args, vehicle) -> dict:
     try:
         st = sixdof.vertical_stability(v, speed, hold_speed=args.hold_speed, thrust=args.thrust)
     except rj.ParameterError as e:
-        if e.field != "vertical.B":
-            raise
-        whose = f"preset {args.preset or 'cfd'}" if args.vehicle is None else f"[vertical] of {args.vehicle}"
-        raise rj.ParameterError(f"B = {float(v.vertical.B):.6g} N of {whose}",
-                                f"{e.rule}; try --neutral (B = W)") from None
+        raise _common.no_trim(args, v, e) from None
     tr = st.trim.to_dict()
     hopf = sixdof.hopf_speed(v, hold_speed=args.hold_speed, sensitivities=False)
     return {

@@ -39,11 +39,17 @@ def add_parser(subparsers) -> None:
     g.add_argument("--rudder-rate", type=_common.positive_float, default=None, metavar="DEG_PER_S",
                    help="the rudder's rate limit (deg/s, > 0) for every manoeuvre. Default: the vehicle's "
                    "rudder.rate_limit (inf for the presets: the rudder steps instantaneously).")
-    _common.add_six_dof_options(
+    six = _common.add_six_dof_options(
         p, "6: also the 6-DOF turning circle (from the level trim, the rudder stepped to the "
         "turning circle's angle: roll and depth change beside advance, transfer and tactical "
-        "diameter), the open-loop stern-plane step of -5 deg for 10 s and the 5/5 pitch zig-zag (the preset's 6-DOF "
-        "parts, or a vehicle file with [vertical] and [planes]). Default 3.")
+        "diameter), the open-loop stern-plane step (--plane-step, for 10 s) and the pitch zig-zag (--pitch-zigzag) "
+        "(the preset's 6-DOF parts, or a vehicle file with [vertical] and [planes]). Default 3.")
+    six.add_argument("--plane-step", type=_common.finite_float, default=None, metavar="DEG",
+                     help="with --dof 6: the stern-plane step from the trim's angle (deg, nonzero; negative: nose "
+                     "up; the trim's angle plus the step within the planes' maximum deflection). Default -5.")
+    six.add_argument("--pitch-zigzag", type=_common.positive_float, default=None, metavar="DEG",
+                     help="with --dof 6: the pitch zig-zag DEG/DEG about the trim (deg, > 0; the trim's angle "
+                     "+-DEG within the planes' maximum deflection). Default 5.")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write " + " and ".join(OUTPUTS) + " here (a new or empty folder, "
                    "or a previous output of remus-jax manoeuvre)")
@@ -54,7 +60,10 @@ def add_parser(subparsers) -> None:
 def run(args) -> int:
     import remus_jax as rj
 
-    _common.refuse_six_dof_options(args, (("--neutral", "neutral"),))
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"), ("--plane-step", "plane_step"),
+                                          ("--pitch-zigzag", "pitch_zigzag")))
+    if args.plane_step == 0:
+        raise rj.ParameterError("--plane-step", "must be nonzero (deg)", args.plane_step)
     vehicle, label, thrust = _common.start(args)
     v6 = _common.vehicle6(args, vehicle) if args.dof == 6 else None  # (a 3-DOF vehicle file refused first)
     max_dr = float(vehicle.rudder.max_deflection)
@@ -68,6 +77,7 @@ def run(args) -> int:
     # Every manoeuvre at the same rate: --rudder-rate, or the vehicle's (None: the library's default).
     rate = None if args.rudder_rate is None else math.radians(args.rudder_rate)
     rate_used = float(vehicle.rudder.rate_limit) if rate is None else rate
+    six = six_dof(args, v6, rudder) if args.dof == 6 else None  # (first: a 6-DOF refusal comes at once)
     out_dir = _common.output_folder(args.out, "manoeuvre", OUTPUTS) if args.out else None
 
     _common.progress("turning circles")
@@ -108,8 +118,8 @@ def run(args) -> int:
     out["nomoto_zigzag_fit"] = fit.to_dict() if fit is not None else {"status": zz.status_name}
     out["criteria"] = {"note": CRITERIA_NOTE,
                        "table": [c.to_dict() for c in rj.imo_criteria(at_max, zz10, zz20)]}
-    if args.dof == 6:
-        out.update(six_dof(args, v6, rudder))
+    if six is not None:
+        out.update(six)
     if out_dir is not None:
         out["captions"] = {}
         out["figures"] = _figures(vehicle, thrust, label, turn, zz, curve, out_dir, out["captions"])
@@ -128,19 +138,41 @@ TURN6_KEYS = ("advance", "transfer", "tactical_diameter", "roll_deg", "depth_cha
 def six_dof(args, v, rudder) -> dict:
     """The "turning_circle_6dof", "stern_plane_step" and "pitch_zigzag" blocks of --dof 6 (docs/sixdof.md,
     "3-D manoeuvres") for the 6-DOF vehicle `v`: the 6-DOF turning circle at the turning
-    circle's rudder angle, the -5 deg stern-plane step for 10 s and the 5/5 pitch zig-zag,
-    each from the level trim."""
+    circle's rudder angle, the --plane-step stern-plane step (default -5 deg) for 10 s and
+    the --pitch-zigzag pitch zig-zag (default 5/5), each from the level trim. Run before the
+    3-DOF manoeuvres, so that a vehicle with no trim, or a step the planes cannot make, is
+    refused at once; the library's `angle` errors name the flag."""
+    import remus_jax as rj
     from remus_jax import sixdof
 
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
+    _common.check_trim6(args, v, speed)
+    step_deg = -5.0 if args.plane_step is None else args.plane_step
+    zz_deg = 5.0 if args.pitch_zigzag is None else args.pitch_zigzag
+    try:
+        _common.progress("6-DOF stern-plane step")
+        step = sixdof.stern_plane_step(v, math.radians(step_deg), thrust=args.thrust, speed=speed).to_dict()
+    except rj.ParameterError as e:
+        raise rj.ParameterError("--plane-step", e.rule, step_deg) if e.field == "angle" else e from None
+    try:
+        _common.progress("6-DOF pitch zig-zag")
+        zz = sixdof.pitch_zigzag(v, math.radians(zz_deg), thrust=args.thrust, speed=speed).to_dict()
+    except rj.ParameterError as e:
+        raise rj.ParameterError("--pitch-zigzag", e.rule, zz_deg) if e.field == "angle" else e from None
     _common.progress("6-DOF turning circle")
     tc = sixdof.turning_circle6(v, rudder, thrust=args.thrust, speed=speed).to_dict()
-    _common.progress("6-DOF stern-plane step")
-    step = sixdof.stern_plane_step(v, thrust=args.thrust, speed=speed).to_dict()
-    _common.progress("6-DOF pitch zig-zag")
-    zz = sixdof.pitch_zigzag(v, math.radians(5.0), thrust=args.thrust, speed=speed).to_dict()
     return {"turning_circle_6dof": {k: tc[k] for k in TURN6_KEYS},
-            "stern_plane_step": {"step_deg": -5.0, "duration": 10.0, **step}, "pitch_zigzag": zz}
+            "stern_plane_step": {"step_deg": step_deg, "duration": 10.0, **step}, "pitch_zigzag": zz}
+
+
+def _pitch_at(step: dict, t: float) -> str:
+    """The stern-plane step's pitch (deg, 3 decimals) at time `t` (s), linear between the
+    saved samples; "-" where the run stopped before `t`."""
+    import numpy as np
+
+    ts, pitch = np.asarray(step["ts"], float), np.asarray(step["pitch_deg"], float)
+    ok = np.isfinite(pitch)
+    return "-" if not ok.any() or ts[ok][-1] < t else f"{float(np.interp(t, ts[ok], pitch[ok])):.3f}"
 
 
 def _figures(vehicle, thrust, label, turn, zz, curve, out_dir, captions) -> list[str]:
@@ -225,8 +257,8 @@ def format_table(d: dict) -> str:
             f"{_num(t6['tactical_diameter'])} m",
             f"  at 180 deg: roll {_num(t6['roll_deg'], '{:.3f}')} deg, depth change {_num(t6['depth_change'])} m",
             f"stern-plane step     {st['step_deg']:g} deg for {st['duration']:g} s (planes at "
-            f"{st['stern_plane_deg']:.3f} deg): largest pitch {st['max_pitch_deg']:.3f} deg, depth change "
-            f"{st['depth'][-1] - st['depth'][0]:+.4f} m: {st['status']}",
+            f"{st['stern_plane_deg']:.3f} deg): pitch {_pitch_at(st, 5.0)} deg at 5 s, largest pitch "
+            f"{st['max_pitch_deg']:.3f} deg, depth change {st['depth'][-1] - st['depth'][0]:+.4f} m: {st['status']}",
             f"pitch zig-zag {zz['angle_deg']:g}/{zz['angle_deg']:g}  first overshoot "
             f"{_num(zz['first_overshoot_deg'], '{:.3f}')} deg, second {_num(zz['second_overshoot_deg'], '{:.3f}')} deg, "
             f"period {_num(zz['period'], '{:.3f}')} s: {zz['status']}",

@@ -46,6 +46,10 @@ TABLES = {
     "hydrodynamics": "Eq. 10's coefficients (Tables 5 and 6); u, v, r relative to the water",
     "rudder": "the vehicle's rudder pair (Prestero 2001b); the last three keys are optional",
     "totals_rudder": 'basis = "totals" only: the rudder pair the [hydrodynamics] totals contain',
+    "vertical": "the 6-DOF parts: roll and pitch inertia, added masses, weight and buoyancy, the vertical-plane "
+                "and roll coefficients (docs/sixdof.md, \"Data\")",
+    "planes": "the stern planes, a second fin pair (the keys of [rudder]; the last three optional)",
+    "totals_planes": 'basis = "totals" only: the stern planes the [vertical] totals contain',
 }
 
 #: The comment after each key: its unit and its meaning. Keys of the top level under "".
@@ -91,6 +95,29 @@ KEYS = {
     },
 }
 KEYS["totals_rudder"] = {k: KEYS["rudder"][k] for k in ("rho", "cl_alpha", "area", "arm")}
+KEYS["vertical"] = {
+    "Ixx": "kg m^2: moment of inertia about the longitudinal (roll) axis (> 0)",
+    "Iyy": "kg m^2: moment of inertia about the transverse (pitch) axis (> 0)",
+    "a33": "kg: heave added mass, -Z_wdot (>= 0)",
+    "a44": "kg m^2/rad: roll added moment of inertia, -K_pdot (>= 0)",
+    "a55": "kg m^2/rad: pitch added moment of inertia, -M_qdot (>= 0)",
+    "a35": "kg m/rad: heave-pitch added mass, -Z_qdot = -M_wdot (signed)",
+    "zg": "m: the centre of gravity below the centre of buoyancy (signed)",
+    "W": "N: the weight (> 0)",
+    "B": "N: the buoyancy (> 0; B = W: neutral)",
+    "K_prop": "N m: the propeller's constant roll torque (signed)",
+    "Zww": "kg/m: heave force Zw|w| w|w| (hydro-only)",
+    "Zqq": "kg m/rad^2: heave force Zq|q| q|q|",
+    "Zuw": "kg/m: heave force Zuw u w",
+    "Zuq": "kg/rad: heave force Zuq u q",
+    "Mww": "kg: pitch moment Mw|w| w|w|",
+    "Mqq": "kg m^2/rad^2: pitch moment Mq|q| q|q|",
+    "Muw": "kg: pitch moment Muw u w (hydro-only: the Munk moment is written out)",
+    "Muq": "kg m/rad: pitch moment Muq u q",
+    "Kpp": "kg m^2/rad^2: roll moment Kp|p| p|p|",
+}
+KEYS["planes"] = {k: v.replace("rudder", "stern-plane") for k, v in KEYS["rudder"].items()}
+KEYS["totals_planes"] = {k: KEYS["planes"][k] for k in ("rho", "cl_alpha", "area", "arm")}
 
 _KEY = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*) = ")
 
@@ -111,6 +138,10 @@ def add_parser(subparsers) -> None:
     g.add_argument("--name", default=None, metavar="TEXT",
                    help="the file's description. Default: the preset's (and the rudder factors), or the "
                    "--vehicle file's.")
+    _common.add_six_dof_options(
+        p, "6: the 6-DOF vehicle, with the [vertical], [planes] (and [totals_planes]) tables (docs/sixdof.md): "
+        "the preset's, or a --vehicle file's, which must have them. Default 3 (a 6-DOF --vehicle file is "
+        "written with its tables either way).")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="FILE.toml", help="write the file here (its folder must exist; an existing "
                    "file is replaced only with --force). Default: stdout.")
@@ -165,6 +196,8 @@ def default_name(args) -> str:
         base = name if isinstance(name, str) and name else f"from {args.vehicle}"
     else:
         base = PRESET_NAMES.get(args.preset or "cfd", args.preset or "cfd")
+        if args.dof == 6:
+            base += ", 6-DOF (docs/sixdof.md)" + (", neutral (B = W)" if args.neutral else "")
     if args.area_scale != 1.0 or args.arm_scale != 1.0:
         base += f", rudder area x{args.area_scale:g}, arm x{args.arm_scale:g}"
     return base
@@ -174,7 +207,7 @@ def needs_jax(args) -> bool:
     """Whether the file needs JAX: a preset as it is does not (its numbers are
     remus_jax._presets'); a vehicle file, or a preset with its rudder scaled, is built as
     every command builds it."""
-    return args.vehicle is not None or args.area_scale != 1.0 or args.arm_scale != 1.0
+    return args.vehicle is not None or args.area_scale != 1.0 or args.arm_scale != 1.0 or args.dof == 6
 
 
 def run(args) -> int:
@@ -183,12 +216,15 @@ def run(args) -> int:
     from remus_jax._vehicle_file import VEHICLE_FORMAT, preset_toml
 
     _common.json_needs_out(args, "FILE.toml", "file")
+    _common.refuse_six_dof_options(args, (("--neutral", "neutral"),))
     plain = not needs_jax(args)
     if plain:
         label = check_preset(args.preset or "cfd")
     else:
         _common.start_jax()
         vehicle, label = _common.vehicle(args)
+        if args.dof == 6:
+            vehicle = _common.vehicle6(args, vehicle)
     out_path = _common.output_file(args.out, force=args.force, suffix=".toml") if args.out else None
     name = default_name(args) if args.name is None else args.name
     if not name.isprintable():  # (a TOML basic string holds no line break or control character)
