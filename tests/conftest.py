@@ -112,18 +112,47 @@ def pytest_runtest_protocol(item, nextitem):
         _PROFILE_FILE.write(_json.dumps({"test": item.nodeid, "event": "maps", "count": maps}) + "\n")
 
 
+def _map_limit() -> int | None:
+    """The kernel's limit on a process's memory mappings (vm.max_map_count), or None off Linux."""
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return None
+
+
+_MAP_LIMIT = _map_limit()
+
+
+def _memory_maps() -> int:
+    with open("/proc/self/maps", "rb") as f:
+        return f.read().count(b"\n")
+
+
 def pytest_runtest_teardown(item, nextitem):
-    """At the end of each test file, let go of the programs its tests compiled.
+    """At the end of a test file, let go of the compiled programs when the process holds
+    many of them.
 
     Every compiled XLA program keeps about three memory mappings of its machine code alive
     while JAX's caches hold it, and the kernel refuses a process more than
     vm.max_map_count of them (65530 on most Linux systems): one file such as
-    tests/test_manoeuvre.py leaves some 10,000, and a worker that runs half the suite would
+    tests/test_docs.py adds some 26,000, and a worker that runs half the suite would
     pass the limit, where XLA's compiler dies with a segmentation fault instead of an error.
-    `jax.clear_caches()` drops them (a later file that needs a program again reads it back
-    from the persistent cache, or compiles it); results held by session fixtures are arrays
-    and stay."""
-    if nextitem is None or nextitem.path != item.path:
+    `jax.clear_caches()` drops them (a later file that needs a program again traces it and
+    reads it back from the persistent cache, or compiles it); results held by session
+    fixtures are arrays and stay. Clearing after every file would trace again, in each
+    file, every program the files share (the same function at the same shapes): so the
+    caches are cleared at the end of a file only once the mappings pass a third of the
+    limit, which leaves room for the largest file, and after any test that takes them past
+    four fifths of it. (Without /proc, as on macOS, after every file.) A cleared cache only
+    costs time: a program traced again is the same program, with the same results."""
+    if _MAP_LIMIT is None:
+        clear = nextitem is None or nextitem.path != item.path
+    else:
+        maps = _memory_maps()
+        clear = maps > 0.8 * _MAP_LIMIT or (
+            (nextitem is None or nextitem.path != item.path) and maps > _MAP_LIMIT / 3)
+    if clear:
         import gc
 
         jax.clear_caches()
