@@ -42,8 +42,9 @@ def program_name(name: str) -> str:
 
 
 def summarise(records: list[dict], top: int = 30) -> dict:
-    """Seconds by event; by program (with its compile count); by test file; by test."""
+    """Seconds and counts by event; by program (with its compile count); by test file; by test."""
     by_event = collections.Counter()
+    events = collections.Counter()
     by_program = collections.defaultdict(lambda: collections.Counter())
     by_file = collections.Counter()
     by_test = collections.Counter()
@@ -53,6 +54,7 @@ def summarise(records: list[dict], top: int = 30) -> dict:
             maps[r["pid"]] = max(maps.get(r["pid"], 0), r["count"])
             continue
         by_event[r["event"]] += r["seconds"]
+        events[r["event"]] += 1
         p = by_program[program_name(r["program"])]
         p[r["event"]] += r["seconds"]
         p[r["event"] + "_count"] += 1
@@ -66,6 +68,7 @@ def summarise(records: list[dict], top: int = 30) -> dict:
     programs = sorted(by_program.items(), key=lambda kv: -total(kv[1]))[:top]
     return {
         "seconds": dict(by_event),
+        "counts": dict(events),
         "programs": [{"program": name, "seconds": round(total(c), 3), "compile_s": round(c["compile"], 3),
                       "compiles": c["compile_count"], "traces": c["trace_count"],
                       "cache_reads": c["cache_read_count"]} for name, c in programs],
@@ -87,6 +90,7 @@ def main(argv=None) -> int:
         print()
         return 0
     print("seconds by event: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(s["seconds"].items())))
+    print("events: " + ", ".join(f"{k} {v}" for k, v in sorted(s["counts"].items())))
     print("\nprograms (trace + lower + compile s, compiles, traces, cache reads):")
     for p in s["programs"]:
         print(f"  {p['seconds']:8.1f}  {p['compiles']:4d} {p['traces']:4d} {p['cache_reads']:4d}  {p['program']}")
