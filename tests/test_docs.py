@@ -131,9 +131,11 @@ CHECKS = {"docs/tutorial.md": check_tutorial}
 
 
 # Sections whose blocks another test runs, checking the numbers the text states: run
-# there only (each compiles several manoeuvre programs): page -> (the section's heading, the
-# next one). docs/manoeuvres.md: tests/test_manoeuvre.py.
-RUN_ELSEWHERE = {"docs/manoeuvres.md": ("\n## Manoeuvres by simulation\n", "\n## On the command line\n")}
+# there only (each compiles several manoeuvre programs, or the continuation's march):
+# page -> (the section's heading, the next one). docs/manoeuvres.md: tests/test_manoeuvre.py;
+# docs/continuation.md (its one block, under the title): tests/test_continuation.py.
+RUN_ELSEWHERE = {"docs/manoeuvres.md": ("\n## Manoeuvres by simulation\n", "\n## On the command line\n"),
+                 "docs/continuation.md": ("# Continuation of equilibria\n", "\n## The method\n")}
 
 
 def run_elsewhere(page) -> set[str]:
