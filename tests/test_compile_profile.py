@@ -23,6 +23,7 @@ def test_the_profile_is_summed_by_program_file_and_test(tmp_path):
     (tmp_path / "compiles-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[3:] + maps) + "\n")
     s = compile_profile.summarise(compile_profile.load(str(tmp_path)))
     assert s["seconds"] == {"trace": 1.0, "compile": 6.0, "lower": 0.5, "cache_read": 0.25}
+    assert s["counts"] == {"trace": 1, "compile": 2, "lower": 1, "cache_read": 1}
     f = s["programs"][0]
     assert (f["program"], f["seconds"], f["compile_s"], f["compiles"], f["traces"]) == ("f", 7.0, 6.0, 2, 1)
     g = s["programs"][1]
