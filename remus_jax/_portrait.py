@@ -4,7 +4,10 @@ saddle's stable manifold Ws, and the save times to draw their trajectories.
 The trajectories are integrated by an integration method given as a value
 (`remus_jax.Lanes` by default, with linear tails), chunk by chunk, the chunks split
 across devices, each trajectory with its own status: a failing trajectory is counted,
-never hidden and never aborts the batch.
+never hidden and never aborts the batch. In a current with Eq. 2's terms (one that varies
+in time or space) the relative state alone is not closed: each trajectory is integrated
+in the full state from a given position, heading and time (docs/currents.md, "Portraits
+and manoeuvres in a current").
 """
 
 
@@ -16,14 +19,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._current import AbstractCurrent, as_current
 from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
+from ._flows_io import check_time_span
 from ._integrate._field import ModelField
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
 from ._misc import pad_to_multiple
-from ._validate import as_states, check, check_bounds_pair, check_count, check_devices, check_memory, check_single
+from ._validate import as_states, check, check_bounds_pair, check_count, check_devices, check_memory, check_scalar, \
+    check_single
 from ._model import Model, compile_checked
 from ._sharding import device_map, gather, put
 from ._results import Record, result_field
@@ -113,6 +119,11 @@ class PhasePortrait(Record):
     `labels` the names of `equilibria`; `t1` the horizon (s); `t_settled` (n,) the time
     (s) at which a trajectory came close enough to its stable equilibrium for the linear
     tail to finish it (NaN where it did not: no linear tail, or not within the horizon).
+    `states` says what was integrated: "relative" (the 3 states (u, v, r): calm water, or a
+    current without Eq. 2's terms, which the relative dynamics do not feel) or "full" (the
+    6 states (u_r, v_r, r, x, y, psi) in a current with Eq. 2's terms, from `start` at
+    `t0`); `tails` whether the linear tails finished trajectories; `final_pose` (n, 3)
+    the final (x, y, psi) (m, m, rad) of a "full" portrait (None for "relative").
     """
 
     initial: np.ndarray
@@ -123,6 +134,9 @@ class PhasePortrait(Record):
     labels: tuple[str, ...] = eqx.field(static=True)
     t1: float
     t_settled: np.ndarray | None = result_field(optional=True, default=None)
+    states: str = eqx.field(static=True, default="relative")
+    tails: bool = eqx.field(static=True, default=False)
+    final_pose: np.ndarray | None = result_field(optional=True, default=None)
 
     @property
     def failed(self) -> int:
@@ -158,6 +172,8 @@ class PhasePortrait(Record):
             "failed": self.failed,
             "settling_s": self.settling,
             "equilibria": [dict(label=lab, **e.to_dict()) for lab, e in zip(self.labels, self.equilibria)],
+            "states": self.states,
+            "linear_tails_used": self.tails,
         }
 
 
@@ -174,6 +190,9 @@ def phase_portrait(
     devices=None,
     dtype=jnp.float64,
     tails: bool | None = None,
+    current: AbstractCurrent | None = None,
+    start=(0.0, 0.0, 0.0),
+    t0: float = 0.0,
 ) -> PhasePortrait:
     """Integrate every initial relative state over `t1` s and classify its fate.
 
@@ -203,8 +222,23 @@ def phase_portrait(
       comes within `remus_jax.linear_tails`' radius of a stable equilibrium is finished
       in closed form by the linearisation there, within 1 % of the tolerance of the
       exact flow; `t_settled` records when. Off, every trajectory is stepped to `t1`.
+    - `current`: a current (`remus_jax.currents`; default None, calm water). One without
+      Eq. 2's terms (a steady uniform `remus_jax.Current`, a `CurrentPath` without `eq2`)
+      enters the kinematics only, so the relative states, and the portrait, are calm
+      water's: today's computation, bit for bit. One with Eq. 2's terms
+      (`AbstractCurrent.eq2_terms`: a tide, a shear, a vortex, a gridded field) is
+      integrated in the 6 states (u_r, v_r, r, x, y, psi) from `start` at time `t0`, in
+      float64 and without linear tails (they are calm water's dynamics); the fate is
+      classified from the final relative state as in calm water (docs/currents.md,
+      "Portraits and manoeuvres in a current").
+    - `start`: (x0, y0, psi0) (m, m, rad), the position and heading every trajectory
+      starts from in a current with Eq. 2's terms (default the origin, heading north).
+    - `t0`: the start time (s) in the current's time (a gridded field's: seconds after
+      its `time_origin`); the run spans [`t0`, `t0` + `t1`], which a refusing grid's time
+      axis must hold (`remus_jax.currents.check_time_span`).
 
-    **Returns:** a `PhasePortrait`.
+    **Returns:** a `PhasePortrait` (its `states` says whether the relative or the full
+    state was integrated, `tails` whether linear tails were used).
     """
     check_single(vehicle, "phase_portrait")
     model = compile_checked(vehicle, thrust)
@@ -221,24 +255,61 @@ def phase_portrait(
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
     eqs = tuple(find_equilibria(model))
+    flow = _full_state_current(current, tails, dtype, start, t0, t1)
+    if flow is not None:
+        final, status, _ = _sharded_chunks(model, method, np.concatenate(
+            [initial, np.broadcast_to(flow[1], (initial.shape[0], 3))], axis=1), int(chunk), float(t1), devices,
+            progress, flow=(flow[0], flow[2]))
+        return _classify(initial, final[:, :3], status, eqs, float(model.U0), tol, float(t1), states="full",
+                         final_pose=final[:, 3:])
     tails = tails_of(model, eqs, rtol=method.rtol, atol=method.atol) if use_tails else None
     final, status, t_settled = _sharded_chunks(model, method, initial, int(chunk), float(t1), devices, progress,
                                                dtype, tails)
-    return _classify(initial, final, status, eqs, float(model.U0), tol, float(t1), t_settled)
+    return _classify(initial, final, status, eqs, float(model.U0), tol, float(t1), t_settled, tails=use_tails)
 
 
-def _solve_chunk(consts, y0, *, method, t1):
-    """One chunk of initial states by `method.solve` of the model's field (`ModelField`):
+def _full_state_current(current, tails, dtype, start, t0, t1):
+    """The portrait's current, checked: None where the relative state is closed (calm
+    water, or a current without Eq. 2's terms), else `(current, start (3,), t0)` for the
+    full-state integration, refusing what it cannot take (`phase_portrait`)."""
+    if current is None:
+        return None
+    current = as_current(current)
+    if any(a is not None for a in jax.tree.leaves(current.batch_axes(), is_leaf=lambda a: a is None)):
+        raise ParameterError("current", "a portrait takes one current for every initial state, not a batch of "
+                             "currents", type(current).__name__)
+    if not current.eq2_terms:
+        return None
+    name = type(current).__name__
+    if tails:
+        raise ParameterError("tails", f"{name} adds Eq. 2's terms to the relative dynamics, and the linear tails "
+                             "are calm water's: leave tails None or False", name)
+    if dtype == np.float32:
+        raise ParameterError("dtype", f"a portrait in a current with Eq. 2's terms ({name}) is integrated in "
+                             "float64 only", "float32")
+    start = as_states(start, "start", (3,), batch=False)
+    t0 = check_scalar("t0", t0, "must be a finite time (s)")
+    check_time_span(current, t0, t0 + float(t1), field="t0")
+    return current, start, t0
+
+
+def _solve_chunk(consts, y0, *, method, t1, t0=0.0):
+    """One chunk of initial states by `method.solve` of the model's field (`ModelField`,
+    in the current of `consts` where it holds one, from `t0` to `t0 + t1`):
     `(final, status, t_settled)`, `t_settled` NaN where no linear tail finished one."""
-    model, bound, tails = consts
-    sol = method.solve(ModelField(model), y0, 0.0, t1, None, bound=bound, tails=tails)
+    model, bound, tails = consts[:3]
+    field = ModelField(model) if len(consts) == 3 else ModelField(model, consts[3])
+    # A current's kinks inside the run (a gridded field's time nodes), for a method that
+    # does not step onto them, as save times: it steps onto every save time.
+    kinks = dict(ts=consts[4], components=(0,)) if len(consts) == 5 else {}
+    sol = method.solve(field, y0, t0, t0 + t1, None, bound=bound, tails=tails, **kinks)
     return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype) if sol.t_settled is None else \
         sol.t_settled
 
 
 @functools.lru_cache(maxsize=None)
-def _chunk_solver(method: AbstractBatchMethod, t1: float):
-    return functools.partial(_solve_chunk, method=method, t1=t1)
+def _chunk_solver(method: AbstractBatchMethod, t1: float, t0: float = 0.0):
+    return functools.partial(_solve_chunk, method=method, t1=t1, t0=t0)
 
 
 def _portrait_dtype(dtype) -> np.dtype:
@@ -259,24 +330,32 @@ def _portrait_dtype(dtype) -> np.dtype:
 
 
 def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress, dtype=np.dtype(np.float64),
-                    tails=None):
-    """The chunks of `initial` split across `devices`, `len(devices)` chunks per round."""
-    n = initial.shape[0]
+                    tails=None, flow=None):
+    """The chunks of `initial` (n, k) split across `devices`, `len(devices)` chunks per
+    round; `flow` = (current, t0) integrates the full states in that current from `t0`."""
+    n, k_states = initial.shape
     n_chunks = -(-n // chunk)
     size = -(-n // n_chunks)  # equal chunks, so the padding is less than one per chunk
     k = len(devices)
     rounds = -(-n_chunks // k)
     dt = jnp.float32 if dtype == np.float32 else jnp.result_type(float)
     padded = pad_to_multiple(initial, rounds * k * size)
-    blocks = padded.reshape(rounds, k, size, 3).astype(dt)
+    blocks = padded.reshape(rounds, k, size, k_states).astype(dt)
     cast = lambda x: jnp.asarray(x, dtype=dt)  # noqa: E731
     consts = (jax.tree.map(cast, model), cast(100.0 * model.U0), None if tails is None else tails.astuple(dt))
-    solve, mesh = device_map(_chunk_solver(method, t1), devices)
+    if flow is not None:
+        consts = consts + (flow[0],)  # the current's own leaves as they are (a grid's land mask is boolean)
+        nodes = flow[0].step_ts()
+        if nodes is not None and not method.supports_current_path:
+            nodes = np.asarray(nodes, float)
+            nodes = nodes[(nodes > flow[1]) & (nodes < flow[1] + t1)]
+            consts = consts + ((nodes,) if nodes.size else ())
+    solve, mesh = device_map(_chunk_solver(method, t1, 0.0 if flow is None else float(flow[1])), devices)
     consts = put(consts, mesh, split=False)
     finals, statuses, settled = [], [], []
     for i in range(rounds):
         final, status, t_settled = gather(solve(consts, put(blocks[i], mesh, split=True)))
-        finals.append(final.reshape(-1, 3).astype(np.float64))
+        finals.append(final.reshape(-1, k_states).astype(np.float64))
         statuses.append(status.reshape(-1))
         settled.append(t_settled.reshape(-1).astype(np.float64))
         if progress is not None:
@@ -284,7 +363,9 @@ def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress,
     return np.concatenate(finals)[:n], np.concatenate(statuses)[:n], np.concatenate(settled)[:n]
 
 
-def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None):
+def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None, **what):
+    """The fates of the final relative states (n, 3): a `PhasePortrait` (`what`: its
+    `states`, `tails` and `final_pose`)."""
     n = initial.shape[0]
     fate = np.full(n, -1, dtype=int)
     for i, e in enumerate(eqs):
@@ -300,6 +381,7 @@ def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None):
         labels=tuple(equilibrium_label(e) for e in eqs),
         t1=t1,
         t_settled=t_settled,
+        **what,
     )
 
 

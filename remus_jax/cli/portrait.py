@@ -18,6 +18,10 @@ STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/
                  ("label", "the equilibrium's label, none or failed"),
                  ("t_settled", "s; nan where the trajectory did not settle"),
                  ("status", "remus_jax.Status code"), ("status_name", "its name"))
+#: The library's names of the fields the --current-file options set (the errors name the flags).
+FIELD_FLAGS = {"t0": "--current-time-offset", "start": "--x0/--y0/--psi0"}
+#: The options that place the trajectories in a --current-file field, by attribute.
+FILE_OPTIONS = (("--current-time-offset", "current_time_offset"), ("--x0", "x0"), ("--y0", "y0"), ("--psi0", "psi0"))
 
 
 def add_parser(subparsers) -> None:
@@ -28,7 +32,9 @@ def add_parser(subparsers) -> None:
         "r (u/U0 in [0.1, 1.5], v/U0 and r/U0 in [-0.5, 0.5]), over T1 seconds, classifies which "
         "equilibrium each reaches, and reports the basin fractions. With --out, draws the portrait "
         "in three projections and in 3-D with the saddle's stable manifold Ws, and with a current "
-        "the ground-referenced velocities and the drifting paths (Fig. 12).",
+        "the ground-referenced velocities and the drifting paths (Fig. 12). With --current-file, in a gridded "
+        "field read from a NetCDF file or Zarr store: every trajectory in the full state from (--x0, --y0, --psi0) "
+        "at --current-time-offset, its fate classified from its final relative state.",
     )
     g = pp.add_argument_group("portrait")
     g.add_argument("--n", "--samples", dest="n", type=_common.at_least(1), default=10_000, metavar="N",
@@ -53,6 +59,19 @@ def add_parser(subparsers) -> None:
                    help="step every trajectory to T1 instead of finishing it in closed form once it is inside the "
                    "linear neighbourhood of a stable equilibrium (slower, and near the turning equilibria less "
                    "accurate: docs/portraits.md)")
+    c = pp.add_argument_group("current file")
+    c.add_argument("--current-file", metavar="FIELD", default=None,
+                   help="a gridded current (NetCDF .nc or Zarr .zarr, CF u/v: docs/currents.md) that every trajectory "
+                   "is integrated through, in the full state (u_r, v_r, r, x, y, psi) with Eq. 2's terms; not with "
+                   "--current-speed")
+    c.add_argument("--current-time-offset", type=_common.finite_float, default=None, metavar="S",
+                   help="the start time, seconds after the file's first time (its time origin). Default 0.")
+    c.add_argument("--x0", type=_common.finite_float, default=None, metavar="M",
+                   help="the start's north position in the field's frame (m). Default 0.")
+    c.add_argument("--y0", type=_common.finite_float, default=None, metavar="M",
+                   help="the start's east position in the field's frame (m). Default 0.")
+    c.add_argument("--psi0", type=_common.finite_float, default=None, metavar="DEG",
+                   help="the start's heading (degrees from north towards east). Default 0.")
     o = pp.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write the figures " + ", ".join(FIGURES[:3]) + " (and " + FIGURES[3] +
                    " with a current), each as PNG and SVG, and " + STATES_FILE + " (one row per initial state: "
@@ -72,6 +91,7 @@ def run(args) -> int:
 
     vehicle, label, thrust = _common.start(args, cpu_devices=args.devices or _common.default_cpu_devices())
     current = _common.current(args)
+    field, place = file_current(args, current)
     U0 = float(rj.forward_speed(vehicle, thrust))
     initial = rj.sample_box(args.n, U0, rj.tables.DEFAULT_BOX if args.box is None else args.box, seed=args.seed,
                             grid=args.grid)
@@ -83,13 +103,20 @@ def run(args) -> int:
         _common.progress(f"integrated {done}/{total} initial states")
 
     precision = dict(dtype=jnp.float32, method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
+    if field is not None:
+        precision.update(current=field, start=place["start"], t0=place["t0"])
     result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
-                               tails=args.linear_tail, **precision)
+                               tails=args.linear_tail and field is None, **precision)
     out = _common.identity(args, label)
     out.update(U0=_common.speed(args, vehicle, thrust), thrust=float(thrust))  # the speed asked for
     out.update(result.summary())
     out.update(wall_s=time.perf_counter() - start, dtype="float32" if args.float32 else "float64",
-               devices=len(devices), linear_tail=bool(args.linear_tail))
+               devices=len(devices), linear_tail=bool(result.tails))
+    if field is not None:
+        out["current_file"] = dict(path=str(args.current_file), states=result.states, x0=place["start"][0],
+                                   y0=place["start"][1], psi0_deg=args.psi0 or 0.0, t0=place["t0"],
+                                   time_origin=None if field.time_origin is None else str(field.time_origin),
+                                   edge=field.edge)
     turns = []
     if current is not None:
         # What a current does to the turning circles is the analysis's (drift per turn, Eq. 18).
@@ -100,13 +127,37 @@ def run(args) -> int:
     if out_dir is not None:
         out["states_file"] = str(write_states(result, out_dir / STATES_FILE))
         captions = {}
-        out["figures"] = _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions)
+        out["figures"] = _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions, field,
+                                  place)
         out["captions"] = captions
     if args.json:
         _common.emit_json(out)
     else:
         _common.emit(format_summary(out, args.t1, turns))
     return 0
+
+
+def file_current(args, current):
+    """The --current-file field (`remus_jax.currents.open_current`; its errors name the flag
+    and the variable) and where the trajectories start in it, `{"start": (x0, y0, psi0
+    rad), "t0": s}`; `(None, None)` without the flag, whose placing options are then
+    refused, as is the flag together with --current-speed."""
+    import math
+
+    import remus_jax as rj
+
+    if args.current_file is None:
+        for flag, attr in FILE_OPTIONS:
+            if getattr(args, attr) is not None:
+                raise rj.ParameterError(flag, "places the trajectories in a --current-file field: give --current-file")
+        return None, None
+    if current is not None:
+        raise rj.ParameterError("--current-file", "is a current of its own: give it or --current-speed, not both")
+    from remus_jax import currents
+
+    field = currents.open_current(args.current_file)
+    start = (args.x0 or 0.0, args.y0 or 0.0, math.radians(args.psi0 or 0.0))
+    return field, {"start": start, "t0": args.current_time_offset or 0.0}
 
 
 def write_states(result, path):
@@ -145,7 +196,8 @@ def _fractions(result) -> str:
     return ", ".join(f"{k} {v:.1%}" for k, v in result.basin_fractions.items() if v > 0)
 
 
-def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions) -> list[str]:
+def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, captions, field=None,
+             place=None) -> list[str]:
     import numpy as np
 
     import remus_jax as rj
@@ -156,7 +208,11 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, capti
     trajs = None
     if k:
         _common.progress(f"integrating {k} trajectories to draw")
-        trajs = np.asarray(rj.simulate(vehicle, thrust, initial[:k], np.linspace(0, args.t1, 400)).ys)
+        if field is None:
+            trajs = np.asarray(rj.simulate(vehicle, thrust, initial[:k], np.linspace(0, args.t1, 400)).ys)
+        else:  # in the field, in the full state from the start; the relative states drawn
+            paths = _field_paths(vehicle, thrust, field, place, initial[:k], args.t1)
+            trajs = paths[..., :3]
     try:
         _common.progress("stable manifold of x0")
         box = np.array(rj.tables.DEFAULT_BOX) * U0
@@ -181,6 +237,13 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, capti
             plotting.plot_settling(result), out_dir / "settling",
             f"When each trajectory came close enough to its stable equilibrium for the linear tail to finish it: "
             f"{t.size} of {n} settled, after a median {np.median(t):.1f} s (at most {np.max(t):.1f} s).", captions)
+    if field is not None and k:
+        m = min(6, k)
+        tracks = {f"initial state {i}": paths[i, :, 3:5] for i in range(m)}
+        figures += _common.save_figure(
+            plotting.plot_current_field(field, place["t0"], tracks=tracks), out_dir / "current",
+            f"The field of {args.current_file} at {place['t0']:g} s with the earth-frame paths of {m} of the "
+            f"trajectories over {args.t1:g} s from ({place['start'][0]:g} m, {place['start'][1]:g} m).", captions)
     if current is not None:
         _common.progress("trajectories in the current")
         m = min(6, args.n)
@@ -197,6 +260,18 @@ def _figures(args, vehicle, thrust, current, initial, result, U0, out_dir, capti
     return figures
 
 
+def _field_paths(vehicle, thrust, field, place, initial, t1):
+    """The trajectories of `initial` (k, 3) in `field` from the start, saved at 400 times
+    over [t0, t0 + t1]: (k, 400, 6) (NaN where a trajectory failed)."""
+    import numpy as np
+
+    import remus_jax as rj
+
+    y6 = np.concatenate([initial, np.broadcast_to(place["start"], (len(initial), 3))], axis=1)
+    return np.asarray(rj.simulate(vehicle, thrust, y6, np.linspace(place["t0"], place["t0"] + t1, 400),
+                                  current=field).ys)
+
+
 def format_summary(out: dict, t1: float, turns: list[str]) -> str:
     lines = [f"vehicle {out['vehicle']}: {out['n']} initial states over {t1:g} s in {out['wall_s']:.2f} s"]
     lines += [f"  -> {k:<16} {v:8.4f}" for k, v in out["basin_fractions"].items() if k != "failed"]
@@ -209,6 +284,10 @@ def format_summary(out: dict, t1: float, turns: list[str]) -> str:
         c = out["current"]
         lines.append(f"current {c['speed']:g} m/s: limit cycles of radius {c['limit_cycle_radius']:g} m/s; drift per turn "
                      + ", ".join(f"{d:.4f} m ({side})" for side, d in zip(turns, c["drift_per_turn"])))
+    if "current_file" in out:
+        c = out["current_file"]
+        lines.append(f"in the field of {c['path']}: the full state from ({c['x0']:g} m, {c['y0']:g} m, "
+                     f"{c['psi0_deg']:g} deg) at {c['t0']:g} s")
     if "states_file" in out:
         lines.append(f"wrote {out['states_file']}: the fate of each initial state (columns: docs/usage.md)")
     lines += _common.figure_lines(out)
