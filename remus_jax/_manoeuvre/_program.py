@@ -18,7 +18,7 @@ from .. import _aot
 from .._actuator import Actuator, RudderRamp
 from .._current import CalmWater
 from .._equilibria import equilibrium_from
-from .._fields import eq11_components, heading_kinematics
+from .._fields import eq11_components, heading_kinematics, rates_components, water_velocity
 from .._integrate._methods import AbstractBatchMethod
 from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
@@ -65,6 +65,29 @@ def _piece_field(t, y, a):
         return d
     c, s = y[6], y[7]
     return d + heading_kinematics(y[0], y[1], y[2], c, s, CalmWater(), t) + (-y[2] * s, y[2] * c)
+
+
+def _current_piece_field(t, y, a, current):
+    """`_piece_field` in a current (`run_program`'s `current`): the one vector field
+    (`remus_jax._fields.rates_components`, with Eq. 2's terms where the current has them)
+    at the absolute time `a["t_start"] + t` on the full state, the heading's cosine and sine
+    carried as in calm water, and the water's earth-frame velocity at the vehicle
+    integrated into the drift (the last two of 10 states). The relative state alone (3
+    states, a steady state's hold) has calm water's dynamics, exact in a steady uniform
+    current (docs/currents.md, "Portraits and manoeuvres in a current")."""
+    if len(y) == 3:
+        return _piece_field(t, y, a)
+    m = a["model"]
+    time = a["t_start"] + t
+    d = rates_components(m, time, y[:6], current, RudderRamp(0.0, a["angle"], a["rate"])(t))
+    c, s = y[6], y[7]
+    water = tuple(jnp.broadcast_to(w, jnp.shape(y[3])) for w in water_velocity(current, time, y[3], y[4]))
+    return d + (-y[2] * s, y[2] * c) + water
+
+
+def _current_condition(t, y, a):
+    """`_condition` with the heading measured from the start's, `a["psi0"]`."""
+    return _condition(t, y[:5] + (y[5] - a["psi0"],), a)
 
 
 def _settled(t, y, a):
@@ -114,7 +137,8 @@ def n_pieces(n_targets: int, n_commands: int, ramps: bool) -> int:
 
 
 def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands, max_time, bound,
-                method: AbstractBatchMethod, n_iter: int, settle_rate=0.0, uses=(True, True)) -> Run:
+                method: AbstractBatchMethod, n_iter: int, settle_rate=0.0, uses=(True, True), current=None,
+                t0=0.0) -> Run:
     """Run a rudder program for a batch of lanes (traceable).
 
     **Arguments:** `model` with leaves of shape (n,) (one model per lane); `y0` (n, 6)
@@ -132,7 +156,11 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
     static); `n_iter` (static) the number of pieces (`n_pieces`); `settle_rate` (see
     `SETTLE`); `uses` (static): whether the program has targets other than `SETTLE`, and
     `SETTLE` targets (the solve of each is compiled only where used). `n` must be a
-    multiple of 8 (the lanes' padding).
+    multiple of 8 (the lanes' padding). `current` (default None, calm water: the program
+    as it always was) a current for every lane, the run starting at time `t0` (s): the
+    heading conditions are measured from the start's heading `y0[:, 5]`, and `at_y`
+    gains the water's displacement along the path (north, east) since the start, so
+    (n, J, 8) (`_current_piece_field`).
 
     **Returns:** a `Run`.
     """
@@ -144,10 +172,19 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
     instant = actuator.steps
     start = jnp.where(instant, command0, jnp.zeros_like(command0))
     nan = jnp.nan
+    y_start = _with_heading_vector(y0)
+    width = 6
+    if current is not None:  # the drift: the water's displacement along the path
+        y_start = jnp.concatenate([y_start, jnp.zeros((n, 2), dtype)], axis=1)
+        width = 8
+        field = functools.partial(_current_piece_field, current=current)
+        condition = _current_condition
+    else:
+        field, condition = _piece_field, _condition
     carry = dict(
-        t=jnp.zeros(n, dtype), y=_with_heading_vector(y0), angle=start, command=command0, j=jnp.zeros(n, jnp.int32),
+        t=jnp.zeros(n, dtype), y=y_start, angle=start, command=command0, j=jnp.zeros(n, jnp.int32),
         t_active=jnp.zeros(n, dtype), status=jnp.zeros(n, jnp.int32),
-        at_t=jnp.full((n, J), nan, dtype), at_y=jnp.full((n, J, 6), nan, dtype), at_rudder=jnp.full((n, J), nan, dtype),
+        at_t=jnp.full((n, J), nan, dtype), at_y=jnp.full((n, J, width), nan, dtype), at_rudder=jnp.full((n, J), nan, dtype),
         piece_t=jnp.full((n, n_iter + 1), nan, dtype).at[:, 0].set(0.0),
         piece_y=jnp.full((n, n_iter + 1, 6), nan, dtype).at[:, 0].set(y0),
         piece_rudder=jnp.full((n, n_iter + 1), nan, dtype).at[:, 0].set(start),
@@ -166,6 +203,8 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
         budget_left = jnp.where(timed, jnp.inf, max_time - (c["t"] - c["t_active"]))
         length = jnp.where(done, 0.0, jnp.minimum(jnp.minimum(ramp_left, hold_left), budget_left))
         args = dict(kind=jnp.where(done, HOLD, kind), level=level, angle=c["angle"], rate=rate, model=model)
+        if current is not None:
+            args.update(t_start=t0 + c["t"], psi0=y0[:, 5])
         rest = dict(args, settle_rate=jnp.broadcast_to(settle_rate, (n,)))
         # A state already at rest needs no settling (its event could not change sign).
         at_rest = (kind == SETTLE) & ~done & (_settled(0.0, tuple(c["y"][:, k] for k in range(3)), rest) <= 0)
@@ -177,7 +216,7 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
         settle = (kind == SETTLE) & ~done
         y8, status, t_hit = c["y"], jnp.zeros(n, jnp.int32), jnp.full(n, jnp.nan, dtype)
         if uses[0]:
-            sol = method.solve(_piece_field, c["y"], 0.0, jnp.where(settle, 0.0, length), args, event=_condition,
+            sol = method.solve(field, c["y"], 0.0, jnp.where(settle, 0.0, length), args, event=condition,
                                bound=bound)
             y8, status, t_hit = sol.final, sol.status, sol.t_event
         if uses[1]:
@@ -187,6 +226,7 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
             status = jnp.where(settle, sol.status, status)
             t_hit = jnp.where(settle, sol.t_event, t_hit)
         y1 = y8[:, :6]
+        kept = y1 if current is None else jnp.concatenate([y1, y8[:, 8:]], axis=1)  # and the drift
         hit = jnp.isfinite(t_hit) & ~done
         dt = jnp.where(hit, t_hit, length)
         t = c["t"] + dt
@@ -196,7 +236,7 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
         out_of_time = ~done & (status == SUCCESS) & ~hit & (length == budget_left) & ~(length == ramp_left)
         at = (lanes, jnp.where(met, jj, J))  # index J: dropped
         at_t = c["at_t"].at[at].set(t, mode="drop")
-        at_y = c["at_y"].at[at].set(y1, mode="drop")
+        at_y = c["at_y"].at[at].set(kept, mode="drop")
         at_rudder = c["at_rudder"].at[at].set(angle, mode="drop")
         give = met & ~jnp.isnan(new_command)
         command = jnp.where(give, new_command, c["command"])
@@ -246,9 +286,10 @@ _RUN = jax.tree.structure(Run(*range(len(Run._fields))))
 
 @eqx.filter_jit
 def _program_jit(model, command0, rate_limit, kinds, levels, commands, max_time, bound, method, n_iter, settle_rate,
-                 uses):
-    return run_program(model, _start_states(model), command0, rate_limit, kinds, levels, commands, max_time, bound,
-                       method, n_iter, settle_rate, uses)
+                 uses, current=None, start=None, t0=0.0):
+    y0 = _start_states(model) if start is None else _start_states(model, start)
+    return run_program(model, y0, command0, rate_limit, kinds, levels, commands, max_time, bound,
+                       method, n_iter, settle_rate, uses, current, t0)
 
 
 def _polish(model, at_y, at_rudder, settle_tol):
@@ -280,14 +321,21 @@ def _short_program(setup, model, command0, rates, kinds, levels, commands, max_t
     kinds = np.asarray(tuple(kinds) + (HOLD,) * pad, np.int32)
     levels = np.concatenate([levels, np.zeros((n, pad))], axis=1)
     commands = np.concatenate([commands, np.full((n, pad), np.nan)], axis=1)
-    return _program(model, np.asarray(command0, float), np.asarray(rates, float), kinds, levels, commands,
-                    np.asarray(max_time, float), _bound(setup), setup.method, _SHORT_PIECES,
-                    np.asarray(settle_rate, float), (True, True))
+    args = (model, np.asarray(command0, float), np.asarray(rates, float), kinds, levels, commands,
+            np.asarray(max_time, float), _bound(setup), setup.method, _SHORT_PIECES, np.asarray(settle_rate, float),
+            (True, True))
+    if setup.current is None:
+        return _program(*args)
+    return _program_jit(*args, setup.current, np.asarray(setup.start, float), np.asarray(setup.t0, float))
 
 
-def _start_states(model: Model):
+def _start_states(model: Model, start=None):
+    """Straight running at x0 = (U0, 0, 0), at the origin heading north, or at `start`
+    (x0, y0, psi0) (m, m, rad): (n, 6)."""
     z = jnp.zeros_like(model.U0)
-    return jnp.stack([model.U0, z, z, z, z, z], axis=-1)
+    if start is None:
+        return jnp.stack([model.U0, z, z, z, z, z], axis=-1)
+    return jnp.stack([model.U0, z, z, z + start[0], z + start[1], z + start[2]], axis=-1)
 
 
 def _bound(setup: _Setup):
@@ -298,11 +346,15 @@ def _program_chunk(consts, item, *, kinds, n_iter, method):
     """`run_program` on one chunk of lanes, from straight running at x0: `consts` =
     (max_time, bound, settle_rate), `item` = (model, command0, rates, levels, commands),
     one lane each; `kinds` (a tuple) and `n_iter` as for `run_program`."""
-    max_time, bound, settle_rate = consts
+    max_time, bound, settle_rate = consts[:3]
     model, command0, rates, levels, commands = item
     uses = (any(k != SETTLE for k in kinds), SETTLE in kinds)
-    return run_program(model, _start_states(model), command0, rates, jnp.asarray(kinds, jnp.int32), levels, commands,
-                       max_time, bound, method, n_iter, settle_rate, uses)
+    if len(consts) == 3:
+        return run_program(model, _start_states(model), command0, rates, jnp.asarray(kinds, jnp.int32), levels,
+                           commands, max_time, bound, method, n_iter, settle_rate, uses)
+    current, start, t0 = consts[3:]  # in a current, from a start pose at a time
+    return run_program(model, _start_states(model, start), command0, rates, jnp.asarray(kinds, jnp.int32), levels,
+                       commands, max_time, bound, method, n_iter, settle_rate, uses, current, t0)
 
 
 @functools.lru_cache(maxsize=None)
@@ -327,6 +379,8 @@ def _chunked_program(setup: _Setup, model, command0, rates, kinds, levels, comma
     items = jax.tree.map(lambda a: a.reshape((per // chunk, chunk) + a.shape[1:]), lanes)
     dtype = command0.dtype
     consts = (jnp.asarray(max_time, dtype), _bound(setup), jnp.asarray(settle_rate, dtype))
+    if setup.current is not None:
+        consts = consts + (setup.current, np.asarray(setup.start, float), np.asarray(setup.t0, float))
     solve, mesh = device_map(_chunk_solver(tuple(int(x) for x in kinds), int(n_iter), setup.method), devices)
     run = gather(solve(put(consts, mesh, split=False), put(items, mesh, split=True)))
     return jax.tree.map(lambda a: a.reshape((per,) + a.shape[2:])[:n], run)

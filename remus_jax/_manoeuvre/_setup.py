@@ -4,16 +4,19 @@ integration method, rudder angles and times, checked once before anything is tra
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import jax
 import numpy as np
 
+from .._current import as_current
 from .._errors import ParameterError
+from .._flows_io import check_time_span
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import pad_to_multiple
 from .._model import Model, compile_model
-from .._validate import batch_shape, check_count, check_deflection, check_devices, check_float64_leaves, \
-    check_positive_scalar, number_array, require_float64
+from .._validate import as_states, batch_shape, check_count, check_deflection, check_devices, check_float64_leaves, \
+    check_positive_scalar, check_scalar, number_array, require_float64
 from .._vehicle import Vehicle
 
 
@@ -29,6 +32,39 @@ class _Setup:
     U0: np.ndarray
     Q: np.ndarray
     method: AbstractBatchMethod
+    current: Any = None  # None (calm water), or an AbstractCurrent for every lane
+    start: tuple = (0.0, 0.0, 0.0)  # (x0, y0, psi0) (m, m, rad), in a current
+    t0: float = 0.0  # the start time (s), in a current
+
+
+def _with_current(setup: _Setup, current, start, t0) -> _Setup:
+    """The set-up in a current (`turning_test`'s and `zigzag_test`'s `current`, `start`,
+    `t0`), checked: one current for every item; a start pose (x0, y0, psi0) and a start
+    time, which a refusing grid's time axis must hold. None: calm water, the set-up as it
+    is (and `start`, `t0` must be left at their defaults)."""
+    if current is None:
+        if tuple(np.ravel(np.asarray(start, float))) != (0.0, 0.0, 0.0) or t0 != 0.0:
+            raise ParameterError("start" if t0 == 0.0 else "t0", "places a manoeuvre in a current: give current=",
+                                 start if t0 == 0.0 else t0)
+        return setup
+    current = as_current(current)
+    if any(a is not None for a in jax.tree.leaves(current.batch_axes(), is_leaf=lambda a: a is None)):
+        raise ParameterError("current", "a manoeuvre takes one current for every item, not a batch of currents",
+                             type(current).__name__)
+    start = as_states(start, "start", (3,), batch=False)
+    t0 = check_scalar("t0", t0, "must be a finite time (s)")
+    check_time_span(current, t0, t0, field="t0")
+    return dataclasses.replace(setup, current=current, start=tuple(float(x) for x in start), t0=t0)
+
+
+def _from_start(setup: _Setup, at_y):
+    """The ground track at the targets, `at_y` (n, J, 6 or 8), in the frame of the start:
+    `(along, across, turned)` (n, J) the distance along the start's heading and across it
+    (m) and the heading change since the start (rad)."""
+    x0, y0, psi0 = setup.start
+    dx, dy = at_y[..., 3] - x0, at_y[..., 4] - y0
+    c, s = np.cos(psi0), np.sin(psi0)
+    return c * dx + s * dy, -s * dx + c * dy, at_y[..., 5] - psi0
 
 
 def _setup(vehicle, thrust, rate_limit, method, where: str) -> _Setup:

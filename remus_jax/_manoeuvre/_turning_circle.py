@@ -16,7 +16,7 @@ from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
 from ._program import (ABS_HEADING, NOT_SETTLED, SETTLE, SETTLE_RATE, Run, _chunked_program,
                        _polish, _short_program, n_pieces)
-from ._setup import _check_chunking, _turn_setup
+from ._setup import _check_chunking, _from_start, _turn_setup, _with_current
 
 __all__ = ["TurningTest", "turning_test"]
 
@@ -47,7 +47,10 @@ class TurningTest(ManoeuvreResult):
     "success"): the steady-turn numbers are NaN unless it is "success", a heading-change
     number NaN where that heading change was not reached. `direction` "port" or
     "starboard", the side of the steady turn (the sign of `steady_r`). `pieces` the
-    run's pieces up to 180 deg, for `manoeuvre_history`. `to_dict()` gives the fields
+    run's pieces up to 180 deg, for `manoeuvre_history` (None in a current). `drift`
+    (..., 2) in a current (None in calm water): the water's displacement (north, east)
+    (m) along the path from the start to 180 deg, so the track over the water is the
+    ground track less the drift. `to_dict()` gives the fields
     (without `pieces`; the status as its name; `rate_limit` under its JSON key
     `rudder_rate`), the angles also in degrees (`rudder_deg`, `drift_angle_deg`), the
     direction and the `_L` numbers.
@@ -68,6 +71,7 @@ class TurningTest(ManoeuvreResult):
     speed: Any
     status: Any = result_field(status=True)
     pieces: Any = result_field(None, default=None, repr=False)
+    drift: Any = result_field(optional=True, default=None)
 
     _DERIVED = ("direction", "advance_L", "transfer_L", "tactical_diameter_L", "steady_diameter_L")
 
@@ -96,7 +100,7 @@ def _until_180(run: Run) -> Run:
 
 def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, settle_time=None, max_time=None,
                  settle_tol: float = 1e-6, method: Lanes | None = None, chunk: int = 1024,
-                 devices=None) -> TurningTest:
+                 devices=None, current=None, start=(0.0, 0.0, 0.0), t0: float = 0.0) -> TurningTest:
     """Turning circles of one vehicle or a batch of designs, at one rudder angle or
     several: one compiled call integrates them all (split across devices), a second
     polishes the steady turns (docs/manoeuvres.md, "Turning circle").
@@ -131,6 +135,16 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, sett
       its chunks one after another; a batch of one chunk runs on JAX's default device.
       The results do not depend on the chunk or the device count (to rounding; the
       tests compare to 1e-12).
+    - `current`: a current (`remus_jax.Current`, `remus_jax.currents`; default None, calm
+      water, the results as they always were), the same for every item; each item then
+      starts at `start` = (x0, y0, psi0) (m, m, rad; default the origin, heading north)
+      at time `t0` (s, the current's time), the heading change measured from psi0. The
+      track is the ground track (with Eq. 2's terms where the current has them):
+      `advance`, `transfer` and `tactical_diameter` are its distances along and across
+      the start's heading, and `drift` the water's displacement along the path to 180
+      deg. The steady turn is the relative dynamics' without the current's Eq. 2 terms,
+      exact in a steady uniform current (docs/currents.md, "Portraits and manoeuvres in
+      a current"); `pieces` is None (no history in a current).
 
     **Returns:** a `TurningTest` of shape (n_designs, n_rudders): the vehicle's batch
     axis (none for one vehicle), then the rudder's (none for one angle); a status per
@@ -141,6 +155,7 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, sett
     """
     setup, rudder, rudders, settle_time, max_time, settle_tol = _turn_setup(
         vehicle, thrust, rudder, rate_limit, method, "turning_test", settle_time, max_time, settle_tol)
+    setup = _with_current(setup, current, start, t0)
     chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
     idx = np.repeat(np.arange(setup.n_designs), m)
@@ -179,11 +194,16 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, sett
     r = lambda a: np.asarray(a, float).reshape(shape)[()]  # noqa: E731
     steady = lambda a: r(np.where(ok, a, np.nan))  # noqa: E731
     reached = np.asarray(run.at_t)[:n]
+    if setup.current is None:
+        along, across, drift, pieces = at_y[..., 3], at_y[..., 4], None, Pieces.of(setup, idx, run, n, shape)
+    else:  # the ground track in the start's frame, and the water's displacement to 180 deg
+        along, across, _ = _from_start(setup, at_y)
+        drift, pieces = np.asarray(at_y[:, 1, 6:8], float).reshape(shape + (2,))[()], None
     return TurningTest(
         rudder=r(np.tile(rudders, setup.n_designs)), rate_limit=r(setup.rate[idx]),
-        advance=r(at_y[:, 0, 3]), transfer=r(np.abs(at_y[:, 0, 4])), tactical_diameter=r(np.abs(at_y[:, 1, 4])),
+        advance=r(along[:, 0]), transfer=r(np.abs(across[:, 0])), tactical_diameter=r(np.abs(across[:, 1])),
         steady_diameter=steady(2 * speed / np.abs(eq[:, 2])), drift_angle=steady(np.arctan2(eq[:, 1], eq[:, 0])),
         speed_loss=steady(1 - speed / U0), steady_r=steady(eq[:, 2]), time_90=r(reached[:, 0]),
         time_180=r(reached[:, 1]), length=r(setup.length[idx]), speed=r(U0),
-        status=np.asarray(status).astype(int).reshape(shape)[()], pieces=Pieces.of(setup, idx, run, n, shape),
+        status=np.asarray(status).astype(int).reshape(shape)[()], pieces=pieces, drift=drift,
     )

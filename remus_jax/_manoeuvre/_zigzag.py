@@ -19,7 +19,7 @@ from .._vehicle import Vehicle
 from ._history import ManoeuvreResult, Pieces
 from ._program import (_SHORT_PIECES, HEADING, YAW_EXTREMUM, _chunked_program,
                        _short_program)
-from ._setup import _check_angles, _check_chunking, _lanes_of, _setup, _times
+from ._setup import _check_angles, _check_chunking, _from_start, _lanes_of, _setup, _times, _with_current
 
 __all__ = ["ZigZagTest", "zigzag_test"]
 
@@ -41,7 +41,9 @@ class ZigZagTest(ManoeuvreResult):
     `rate_limit` (rad/s, `inf`: a step) as run; `length` L (m), `speed` U0 (m/s);
     `status` a `remus_jax.Status` code (`status_name` its name, `ok` whether it is
     0, "success"; the numbers are NaN unless it is). `pieces` holds the run's pieces
-    (`manoeuvre_history`, `fit_nomoto`). `name` is "rudder/heading" in degrees
+    (`manoeuvre_history`, `fit_nomoto`; None in a current); `drift` (..., 2) in a current
+    (None in calm water) the water's displacement (north, east) (m) along the path from
+    the start to the third reversal. `name` is "rudder/heading" in degrees
     ("10/10"); `to_dict()` the fields (without `pieces`; the status as its name), the
     angles in degrees (`rudder_deg`, `heading_deg`, `first_overshoot_deg`,
     `second_overshoot_deg`; the rate limit under its JSON keys `rudder_rate`, rad/s, and
@@ -63,6 +65,7 @@ class ZigZagTest(ManoeuvreResult):
     speed: Any
     status: Any = result_field(status=True)
     pieces: Any = result_field(None, default=None, repr=False)
+    drift: Any = result_field(optional=True, default=None)
 
     @property
     def name(self):
@@ -76,7 +79,8 @@ class ZigZagTest(ManoeuvreResult):
 
 
 def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=None, *, rate_limit=None,
-                max_time=None, method: Lanes | None = None, chunk: int = 1024, devices=None) -> ZigZagTest:
+                max_time=None, method: Lanes | None = None, chunk: int = 1024, devices=None, current=None,
+                start=(0.0, 0.0, 0.0), t0: float = 0.0) -> ZigZagTest:
     """Zig-zag tests of one vehicle or a batch of designs, at one (rudder, heading) pair or
     several, in one compiled call (docs/manoeuvres.md, "Zig-zag").
 
@@ -95,6 +99,11 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     - `method`: a `remus_jax.Lanes` (default `remus_jax.Lanes()`).
     - `chunk`, `devices`: as for `turning_test` (a batch larger than one chunk runs in
       chunks split across the devices; the same numbers).
+    - `current`, `start`, `t0`: a current for every item (default None, calm water, the
+      results as they always were), each item starting at `start` = (x0, y0, psi0) (m,
+      m, rad) at time `t0` (s), the heading change measured from psi0, as for
+      `turning_test`; `drift` is then the water's displacement along the path to the
+      third reversal (docs/currents.md, "Portraits and manoeuvres in a current").
 
     **Returns:** a `ZigZagTest` of shape (n_designs, n_angles): the vehicle's batch axis
     (none for one vehicle), then the rudder's (none for one angle); its `pieces` feed
@@ -116,6 +125,7 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
             raise ParameterError("heading", "must be one heading per rudder angle", np.shape(heading)) from None
     if np.any(setup.Q == 0):
         raise ParameterError("vehicle", "the rudder exerts no yaw moment (Q = 0: no rudder area, or no arm)")
+    setup = _with_current(setup, current, start, t0)
     _, max_time = _times(setup, None, max_time)
     chunk, devices = _check_chunking(chunk, devices)
     m = rudders.size
@@ -146,12 +156,16 @@ def zigzag_test(vehicle: Vehicle, thrust, rudder=math.radians(10.0), heading=Non
     shape = ((setup.n_designs,) if setup.batched else ()) + np.shape(rudder)
     each = lambda a: np.asarray(a).reshape(shape + np.shape(a)[1:])[()]  # noqa: E731
     r = lambda a: each(np.where(ok.reshape(-1, *([1] * (np.ndim(a) - 1))), a, np.nan))  # noqa: E731
+    if setup.current is None:
+        psi, drift, pieces = at_y[..., 5], None, Pieces.of(setup, idx, run, n, shape)
+    else:  # the heading change from the start's; the water's displacement to the third reversal
+        psi, drift, pieces = _from_start(setup, at_y)[2], r(at_y[:, 4, 6:8]), None
     return ZigZagTest(
         rudder=each(np.tile(rudders, setup.n_designs)), heading=each(np.tile(headings, setup.n_designs)),
         rate_limit=each(setup.rate[idx]),
-        first_overshoot=r(side * at_y[:, 1, 5] - hdn), second_overshoot=r(-side * at_y[:, 3, 5] - hdn),
+        first_overshoot=r(side * psi[:, 1] - hdn), second_overshoot=r(-side * psi[:, 3] - hdn),
         period=r(at_t[:, 4] - at_t[:, 0]), time_to_first_switch=r(at_t[:, 0]),
         switch_times=r(at_t[:, [0, 2, 4]]), extremum_times=r(at_t[:, [1, 3]]),
         length=each(setup.length[idx]), speed=each(setup.U0[idx]),
-        status=each(status.astype(int)), pieces=Pieces.of(setup, idx, run, n, shape),
+        status=each(status.astype(int)), pieces=pieces, drift=drift,
     )

@@ -1,0 +1,210 @@
+"""Portraits and manoeuvres in a current, and gradients with respect to a current's
+numbers (docs/currents.md, "Portraits and manoeuvres in a current").
+
+- A portrait in a current with Eq. 2's terms integrates the full state from the start
+  pose and time: its final states are `simulate_final`'s through the same lanes solve,
+  bit for bit, and its fates are classified from the final relative state; in a current
+  without Eq. 2's terms it is calm water's portrait, bit for bit.
+- A turning circle and a zig-zag in a current (one compiled program for both) against
+  `rj.simulate` with the same rudder program from the same start; the drift against the
+  tide's closed-form displacement; `current=None` is calm water's test.
+- The gradient of a trajectory's end position with respect to a gridded field's values,
+  by AD through the solve, against central differences.
+- `remus-jax portrait --current-file` through a file written by `current-example`.
+"""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import remus_jax as rj
+from remus_jax import currents as C
+
+VEHICLE = rj.preset("cfd")
+THRUST = 30.0
+# The package's and the reference's tolerances for the comparisons: the manoeuvre's lanes
+# and simulate's diffrax solve each err by about rtol |x| over the run (|x| ~ 10 m here),
+# so a comparison holds to about 1e-6 m at rtol 1e-8 and to 1e-8 at 1e-11 (margin x 100).
+RTOL, ATOL = 1e-11, 1e-12
+
+
+def field_current(circulation=3.0):
+    """A vortex plus a tide: not uniform, not steady (Eq. 2's terms from both); one pytree
+    for every value, so one compiled program serves every test of it."""
+    return (C.Vortex(centre=(5.0, 8.0), circulation=circulation, core=4.0)
+            + C.TidalCurrent(period=60.0, major=0.2, minor=0.05, phase=0.3, direction=0.4))
+
+
+START, T0 = (1.0, -2.0, 0.5), 3.0
+
+
+# ------------------------------------------------------------------------- portraits
+
+
+def test_portrait_in_a_current_is_the_full_state_solve_classified():
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    initial = rj.sample_box(8, U0, seed=3)
+    current = field_current()
+    method = rj.Lanes(rtol=1e-8, atol=1e-10)
+    p = rj.phase_portrait(VEHICLE, THRUST, initial, t1=20.0, chunk=8, current=current, start=START, method=method)
+    assert p.states == "full" and not p.tails and p.t_settled is None
+    assert p.summary()["states"] == "full" and p.summary()["linear_tails_used"] is False
+    y6 = np.concatenate([initial, np.tile(START, (8, 1))], axis=1)
+    final, status = rj.simulate_final(VEHICLE, THRUST, y6, 20.0, current=current, method=method)
+    # the same field through the same lanes solve: bit for bit
+    assert np.array_equal(status, p.status) and np.all(status == 0)
+    assert np.array_equal(p.final, final[:, :3]) and np.array_equal(p.final_pose, final[:, 3:])
+    # classified from the final relative state, as in calm water
+    eqs = p.equilibria
+    for i in range(8):
+        near = [k for k, e in enumerate(eqs) if np.max(np.abs(p.final[i] - e.state)) / U0 < 1e-4]
+        assert p.fate[i] == (near[0] if near else -1)
+    # refused: linear tails and float32 in such a current, a start of the wrong shape
+    float32 = dict(dtype=jnp.float32, method=rj.Lanes(rtol=1e-6, atol=1e-8))
+    for kw, field in ((dict(tails=True), "tails"), (float32, "dtype"), (dict(start=(1.0, 2.0)), "start")):
+        with pytest.raises(rj.ParameterError) as e:
+            rj.phase_portrait(VEHICLE, THRUST, initial, t1=20.0, chunk=8, current=current, **kw)
+        assert e.value.field == field
+
+
+def test_portrait_in_a_current_without_eq2_terms_is_calm_waters_bitwise():
+    initial = np.array([[1.2, 0.1, 0.05], [0.8, -0.2, -0.1], [1.5, 0.0, 0.2], [0.3, 0.1, 0.0]] * 2)
+    calm = rj.phase_portrait(VEHICLE, THRUST, initial, t1=20.0, chunk=8)
+    path = rj.CurrentPath(t0=0.0, dt=5.0, cx=jnp.asarray([0.0, 0.3, 0.1, -0.2, 0.0]),
+                          cy=jnp.asarray([0.1, 0.0, 0.4, 0.2, 0.1]))
+    for current in (rj.Current.from_degrees(0.5, 120.0), path):
+        p = rj.phase_portrait(VEHICLE, THRUST, initial, t1=20.0, chunk=8, current=current)
+        assert p.states == "relative" and p.tails and p.final_pose is None
+        for name in ("final", "status", "fate", "t_settled"):
+            assert np.array_equal(getattr(p, name), getattr(calm, name), equal_nan=True), name
+
+
+# ------------------------------------------------------------------------- manoeuvres
+
+
+@pytest.fixture(scope="module")
+def manoeuvres():
+    """A turning circle and a zig-zag in the vortex and tide, and in the tide alone (the
+    vortex's circulation 0): one compiled program (the short program) for all four."""
+    method = rj.Lanes(rtol=RTOL, atol=ATOL)
+    kw = dict(start=START, t0=T0, method=method, rate_limit=np.inf)
+    out = {}
+    for name, current in (("field", field_current()), ("tide", field_current(0.0))):
+        out[name] = (rj.turning_test(VEHICLE, THRUST, 0.2, current=current, **kw),
+                     rj.zigzag_test(VEHICLE, THRUST, current=current, **kw))
+    return out
+
+
+def test_turning_circle_in_a_current_against_simulate(manoeuvres):
+    turn, _ = manoeuvres["field"]
+    assert turn.status == 0 and turn.pieces is None
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    y0 = np.array([U0, 0.0, 0.0, *START])
+    ts = T0 + np.array([0.0, turn.time_90, turn.time_180])
+    ys = np.asarray(rj.simulate(VEHICLE, THRUST, y0, ts, current=field_current(), rudder=0.2, rtol=RTOL,
+                                atol=ATOL).ys)
+    # the heading change from the start's is 90 and 180 deg at those times
+    np.testing.assert_allclose(np.abs(ys[1:, 5] - START[2]), [np.pi / 2, np.pi], rtol=0, atol=1e-8)
+    c, s = np.cos(START[2]), np.sin(START[2])
+    d = ys[:, 3:5] - np.asarray(START[:2])
+    along, across = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]
+    np.testing.assert_allclose([turn.advance, turn.transfer, turn.tactical_diameter],
+                               [along[1], abs(across[1]), abs(across[2])], rtol=0, atol=1e-7)
+    assert "drift" in turn.to_dict()
+
+
+def test_zigzag_in_a_current_against_simulate(manoeuvres):
+    _, zz = manoeuvres["field"]
+    assert zz.status == 0
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    y0 = np.array([U0, 0.0, 0.0, *START])
+    t = np.concatenate([[0.0], zz.switch_times[:1]])
+    # the first leg at +rudder: at the first switch the heading change is the zig-zag's heading
+    ys = np.asarray(rj.simulate(VEHICLE, THRUST, y0, T0 + t, current=field_current(), rudder=float(zz.rudder),
+                                rtol=RTOL, atol=ATOL).ys)
+    side = np.sign(ys[-1, 5] - START[2])
+    np.testing.assert_allclose(side * (ys[-1, 5] - START[2]), zz.heading, rtol=0, atol=1e-8)
+
+
+def test_drift_is_the_waters_displacement(manoeuvres):
+    """In the tide alone (uniform in space) the water's displacement along any path is the
+    tide's closed-form displacement over the run."""
+    turn, zz = manoeuvres["tide"]
+    tide = field_current(0.0).terms[1]
+    for drift, t_end in ((turn.drift, turn.time_180), (zz.drift, zz.switch_times[2])):
+        want = np.asarray(tide.displacement(T0, T0 + t_end), float)
+        np.testing.assert_allclose(drift, want, rtol=0, atol=1e-8)
+        assert np.max(np.abs(want)) > 0.1
+
+
+def test_calm_water_is_the_default_and_a_start_needs_a_current():
+    with pytest.raises(rj.ParameterError) as e:
+        rj.zigzag_test(VEHICLE, THRUST, start=(1.0, 0.0, 0.0))
+    assert e.value.field == "start"
+    with pytest.raises(rj.ParameterError) as e:
+        rj.turning_test(VEHICLE, THRUST, 0.2, t0=5.0)
+    assert e.value.field == "t0"
+
+
+# ------------------------------------------------------------------------- gradients
+
+
+def test_gradient_with_respect_to_grid_values():
+    north = jnp.asarray([-20.0, 0.0, 20.0, 40.0])
+    east = jnp.asarray([-20.0, 0.0, 20.0, 40.0])
+    rng = np.random.default_rng(5)
+    base = jnp.asarray(rng.uniform(-0.2, 0.2, size=(4, 4, 2)))
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    y0 = np.array([U0, 0.0, 0.02, 0.0, 0.0, 0.3])
+    ts = np.array([0.0, 8.0])
+    tol = 1e-10
+    node = (1, 1, 1)  # the east velocity at the node (0, 0), which the path starts in
+
+    def final_position(params):
+        values = base * (1.0 + params[0]) + jnp.zeros_like(base).at[node].set(params[1])
+        grid = C.GriddedCurrent(north=north, east=east, depth=None, time=None, values=values, dry=None)
+        return rj.simulate(VEHICLE, THRUST, y0, ts, current=grid, rtol=tol, atol=tol).ys[-1, 3:5]
+
+    x = jnp.asarray([0.0, 0.0])
+    jac = np.asarray(jax.jacrev(final_position)(x))
+    h = 1e-3
+    for j in range(2):
+        e = np.zeros(2)
+        e[j] = h
+        fd = (np.asarray(final_position(x + e)) - np.asarray(final_position(x - e))) / (2 * h)
+        assert np.max(np.abs(fd)) > 1e-2
+        # central differences: truncation ~h^2 times the third derivative, and the solves'
+        # error ~tol |x| / h (~1e-8 m per unit), far below 1e-4 of the derivative
+        np.testing.assert_allclose(jac[:, j], fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)))
+
+
+# ------------------------------------------------------------------------- the command line
+
+
+def test_cli_portrait_through_a_current_file(tmp_path, capsys):
+    from remus_jax.cli import main
+
+    path = tmp_path / "vortex.nc"
+    assert main(["current-example", "--kind", "vortex", "--out", str(path), "--json"]) == 0
+    capsys.readouterr()
+    argv = ["portrait", "--n", "8", "--t1", "5", "--current-file", str(path), "--x0", "300", "--psi0", "45",
+            "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["states"] == "full" and out["linear_tail"] is False and out["failed"] == 0
+    assert out["current_file"]["x0"] == 300.0 and out["current_file"]["psi0_deg"] == 45.0
+    assert abs(sum(out["basin_fractions"].values()) - 1.0) < 1e-12
+    for bad, flag in ((["--current-file", str(tmp_path / "none.nc")], "--current-file"), (["--x0", "3"], "--x0")):
+        assert _exit_code(main, ["portrait", "--n", "8", "--t1", "5", *bad]) == 2
+        assert capsys.readouterr().err.strip().startswith(f"remus-jax: error: {flag}:")
+
+
+def _exit_code(main, argv) -> int:
+    """The command's exit status, whether it returns it or exits with it."""
+    try:
+        return main(argv)
+    except SystemExit as e:
+        return e.code
