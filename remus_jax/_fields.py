@@ -190,6 +190,46 @@ def water_velocity(current: AbstractCurrent, t, x, y):
     return c[..., 0], c[..., 1]
 
 
+#: How far ahead along the ground track (m) `edge_status` looks for a grid's edge or land.
+EDGE_PROBE = 1e-6
+
+
+def edge_status(current: AbstractCurrent, t, y: tuple, status):
+    """A trajectory's status with the gridded fields' edge rule (docs/currents.md,
+    "Portraits and manoeuvres in a current"): a trajectory stopped by its integration
+    (`max_steps_reached`, `non_finite` or `solver_failed`) where the field has no velocity
+    gets `Status.land` (20) if it stopped on land (the interpolation weighs a NaN cell)
+    and `Status.left_grid` (19) if it stopped at a refusing grid's edge. The integration
+    cannot step past the first point without a velocity, so such a trajectory stops just
+    before it: the state itself and the point `EDGE_PROBE` m ahead along its ground
+    velocity are looked at (`remus_jax.currents.path_report`). Pure JAX, elementwise: it
+    runs inside the jitted batch. A current without grids leaves every status as it is.
+
+    **Arguments:** `current` the current; `t` the time (s) at which the grids are looked
+    at (a steady grid: any); `y` the final full states as a tuple of 6 components, each
+    (n,); `status` (n,) the integration's codes.
+
+    **Returns:** the codes (n,), int32.
+    """
+    from ._flows_io import _grids, path_report
+    from ._status import Status
+
+    if not _grids(current):
+        return status
+    u, v, psi = y[0], y[1], y[5]
+    here = jnp.stack([y[3], y[4]], axis=-1)
+    cx, cy = (jnp.nan_to_num(w) for w in water_velocity(current, t, y[3], y[4]))
+    gn = u * jnp.cos(psi) - v * jnp.sin(psi) + cx
+    ge = u * jnp.sin(psi) + v * jnp.cos(psi) + cy
+    speed = jnp.hypot(gn, ge)
+    step = EDGE_PROBE / jnp.where(speed > 0, speed, 1.0)
+    ahead = here + jnp.stack([gn, ge], axis=-1) * step[..., None]
+    report = path_report(current, jnp.broadcast_to(t, speed.shape)[..., None], jnp.stack([here, ahead], axis=-2))
+    stopped = (status == Status.max_steps_reached) | (status == Status.non_finite) | (status == Status.solver_failed)
+    return jnp.where(stopped & report.met_land, Status.land,
+                     jnp.where(stopped & report.left_grid, Status.left_grid, status)).astype(jnp.int32)
+
+
 def rudder_angle(rudder: Deflection, t, y):
     """The deflection `rudder` asks for at (t, y): None, a number, or `rudder(t, y)`."""
     if rudder is None:

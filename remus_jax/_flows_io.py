@@ -348,6 +348,16 @@ class PathReport(Result):
 
     _SHAPE_FIELD: ClassVar[str] = "left_grid"
 
+    @property
+    def status(self):
+        """Per path, a `remus_jax.Status` code: `land` (20) where it met land first (or at
+        the same point), `left_grid` (19) where it left a grid first, `success` (0) else."""
+        from ._status import Status
+
+        land = self.met_land & (self.first_dry <= self.first_outside)
+        return jnp.where(land, Status.land, jnp.where(self.left_grid, Status.left_grid, Status.success)).astype(
+            jnp.int32)
+
 
 def path_report(current, t, positions) -> PathReport:
     """Which points of paths leave the grids of `current` or meet land (NaN cells) and

@@ -22,6 +22,7 @@ import numpy as np
 from ._current import AbstractCurrent, as_current
 from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
+from ._fields import edge_status
 from ._flows_io import check_time_span
 from ._integrate._field import ModelField
 from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
@@ -230,7 +231,9 @@ def phase_portrait(
       integrated in the 6 states (u_r, v_r, r, x, y, psi) from `start` at time `t0`, in
       float64 and without linear tails (they are calm water's dynamics); the fate is
       classified from the final relative state as in calm water (docs/currents.md,
-      "Portraits and manoeuvres in a current").
+      "Portraits and manoeuvres in a current"). A trajectory that stops at a refusing
+      grid's edge or on land has the status `left_grid` (19) or `land` (20), its fate
+      -2 (failed).
     - `start`: (x0, y0, psi0) (m, m, rad), the position and heading every trajectory
       starts from in a current with Eq. 2's terms (default the origin, heading north).
     - `t0`: the start time (s) in the current's time (a gridded field's: seconds after
@@ -303,7 +306,10 @@ def _solve_chunk(consts, y0, *, method, t1, t0=0.0):
     # does not step onto them, as save times: it steps onto every save time.
     kinks = dict(ts=consts[4], components=(0,)) if len(consts) == 5 else {}
     sol = method.solve(field, y0, t0, t0 + t1, None, bound=bound, tails=tails, **kinks)
-    return sol.final, sol.status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype) if sol.t_settled is None else \
+    status = sol.status
+    if len(consts) > 3:  # a trajectory stopped at a grid's edge or on land: its own code
+        status = edge_status(consts[3], t0 + t1, tuple(sol.final[:, i] for i in range(6)), status)
+    return sol.final, status, jnp.full(y0.shape[:1], jnp.nan, y0.dtype) if sol.t_settled is None else \
         sol.t_settled
 
 

@@ -82,6 +82,34 @@ def test_portrait_in_a_current_without_eq2_terms_is_calm_waters_bitwise():
             assert np.array_equal(getattr(p, name), getattr(calm, name), equal_nan=True), name
 
 
+def test_a_track_that_leaves_a_grid_or_meets_land_has_its_status():
+    """A refusing grid 40 m square with a land node at its north-west corner: a track
+    north-west meets land, one south-east leaves the grid, one that turns inside stays."""
+    axis = jnp.linspace(-20.0, 20.0, 5)
+    dry = np.zeros((5, 5), bool)
+    dry[4, 0] = True  # north 20 m, east -20 m
+    grid = C.GriddedCurrent(north=axis, east=axis, depth=None, time=None, values=jnp.full((5, 5, 2), 0.1),
+                            dry=jnp.asarray(dry))
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    turn = [e for e in rj.find_equilibria(rj.compile_model(VEHICLE, THRUST)) if e.kind == "stable focus"][0]
+    initial = np.array([[U0, 0.0, 0.0]] * 2 + [list(turn.state)] + [[U0, 0.0, 0.0]] * 5)
+    headings = np.array([-np.pi / 4, 0.75 * np.pi, 0.0] + [0.75 * np.pi] * 5)
+    # one start heading per portrait: the first two trajectories in two portraits
+    codes = []
+    for psi in headings[:3]:
+        p = rj.phase_portrait(VEHICLE, THRUST, initial, t1=30.0, chunk=8, current=grid, start=(0.0, 0.0, psi))
+        codes.append(p.status)
+    assert codes[0][0] == rj.Status.land and codes[1][0] == rj.Status.left_grid
+    assert codes[2][2] == rj.Status.success and p.fate[2] >= 0
+    assert np.all(p.fate[p.status != 0] == -2)
+    # the saved paths' report, as codes
+    t = np.linspace(0.0, 1.0, 3)
+    paths = np.array([[[0.0, 0.0], [15.0, -15.0], [30.0, -30.0]], [[0.0, 0.0], [-10.0, 10.0], [-30.0, 30.0]],
+                      [[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]]])
+    report = C.path_report(grid, t, paths)
+    assert np.array_equal(np.asarray(report.status), [rj.Status.land, rj.Status.left_grid, rj.Status.success])
+
+
 # ------------------------------------------------------------------------- manoeuvres
 
 

@@ -18,7 +18,7 @@ from .. import _aot
 from .._actuator import Actuator, RudderRamp
 from .._current import CalmWater
 from .._equilibria import equilibrium_from
-from .._fields import eq11_components, heading_kinematics, rates_components, water_velocity
+from .._fields import edge_status, eq11_components, heading_kinematics, rates_components, water_velocity
 from .._integrate._methods import AbstractBatchMethod
 from .._integrate._status import SUCCESS
 from .._misc import pad_to_multiple
@@ -219,6 +219,8 @@ def run_program(model: Model, y0, command0, rate_limit, kinds, levels, commands,
             sol = method.solve(field, c["y"], 0.0, jnp.where(settle, 0.0, length), args, event=condition,
                                bound=bound)
             y8, status, t_hit = sol.final, sol.status, sol.t_event
+            if current is not None:  # stopped at a grid's edge or on land: its own code
+                status = edge_status(current, t0 + c["t"] + length, tuple(y8[:, k] for k in range(6)), status)
         if uses[1]:
             sol = method.solve(_piece_field, c["y"][:, :3], 0.0, jnp.where(settle, length, 0.0), rest,
                                event=_settled, bound=bound)

@@ -144,7 +144,8 @@ def turning_test(vehicle: Vehicle, thrust, rudder=None, *, rate_limit=None, sett
       the start's heading, and `drift` the water's displacement along the path to 180
       deg. The steady turn is the relative dynamics' without the current's Eq. 2 terms,
       exact in a steady uniform current (docs/currents.md, "Portraits and manoeuvres in
-      a current"); `pieces` is None (no history in a current).
+      a current"); `pieces` is None (no history in a current). An item that stops at a
+      refusing grid's edge or on land has the status `left_grid` (19) or `land` (20).
 
     **Returns:** a `TurningTest` of shape (n_designs, n_rudders): the vehicle's batch
     axis (none for one vehicle), then the rudder's (none for one angle); a status per
