@@ -8,14 +8,11 @@ numbers (docs/currents.md, "Portraits and manoeuvres in a current").
 - A turning circle and a zig-zag in a current (one compiled program for both) against
   `rj.simulate` with the same rudder program from the same start; the drift against the
   tide's closed-form displacement; `current=None` is calm water's test.
-- The gradient of a trajectory's end position with respect to a gridded field's values,
-  by AD through the solve, against central differences.
 - `remus-jax portrait --current-file` through a file written by `current-example`.
 """
 
 import json
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -175,38 +172,6 @@ def test_calm_water_is_the_default_and_a_start_needs_a_current():
     with pytest.raises(rj.ParameterError) as e:
         rj.turning_test(VEHICLE, THRUST, 0.2, t0=5.0)
     assert e.value.field == "t0"
-
-
-# ------------------------------------------------------------------------- gradients
-
-
-def test_gradient_with_respect_to_grid_values():
-    north = jnp.asarray([-20.0, 0.0, 20.0, 40.0])
-    east = jnp.asarray([-20.0, 0.0, 20.0, 40.0])
-    rng = np.random.default_rng(5)
-    base = jnp.asarray(rng.uniform(-0.2, 0.2, size=(4, 4, 2)))
-    U0 = float(rj.forward_speed(VEHICLE, THRUST))
-    y0 = np.array([U0, 0.0, 0.02, 0.0, 0.0, 0.3])
-    ts = np.array([0.0, 8.0])
-    tol = 1e-10
-    node = (1, 1, 1)  # the east velocity at the node (0, 0), which the path starts in
-
-    def final_position(params):
-        values = base * (1.0 + params[0]) + jnp.zeros_like(base).at[node].set(params[1])
-        grid = C.GriddedCurrent(north=north, east=east, depth=None, time=None, values=values, dry=None)
-        return rj.simulate(VEHICLE, THRUST, y0, ts, current=grid, rtol=tol, atol=tol).ys[-1, 3:5]
-
-    x = jnp.asarray([0.0, 0.0])
-    jac = np.asarray(jax.jacrev(final_position)(x))
-    h = 1e-3
-    for j in range(2):
-        e = np.zeros(2)
-        e[j] = h
-        fd = (np.asarray(final_position(x + e)) - np.asarray(final_position(x - e))) / (2 * h)
-        assert np.max(np.abs(fd)) > 1e-2
-        # central differences: truncation ~h^2 times the third derivative, and the solves'
-        # error ~tol |x| / h (~1e-8 m per unit), far below 1e-4 of the derivative
-        np.testing.assert_allclose(jac[:, j], fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)))
 
 
 # ------------------------------------------------------------------------- the command line

@@ -15,7 +15,7 @@
   rotation, r_c = 0).
 - Trajectories through a vortex and a tide (by `simulate` and by the lanes kernel)
   against scipy's DOP853 (rtol 1e-12) on the numpy equations, and gradients with respect to a tidal amplitude and a vortex's
-  circulation by AD against central differences.
+  circulation, and to a gridded field's values, by AD against central differences.
 """
 
 import diffrax
@@ -380,14 +380,38 @@ def test_gradients_with_respect_to_a_tidal_amplitude_and_a_vortex_strength():
             C.Vortex(centre=(1.5, 1.0), circulation=circulation, core=2.5)
         return rj.simulate(VEHICLE, THRUST, y0, ts, current=current, rtol=tol, atol=tol).ys[-1, 3:5]
 
-    x = jnp.asarray([0.3, 2.0])
+    central_differences_agree(final_position, jnp.asarray([0.3, 2.0]))
+
+
+def central_differences_agree(final_position, x, h=1e-3):
+    """The Jacobian of `final_position` at `x` by reverse-mode AD through the solve equals
+    central differences of step `h`, column by column (each column nonzero)."""
     jac = np.asarray(jax.jacrev(final_position)(x))
-    h = 1e-3
-    for j in range(2):
-        e = np.zeros(2)
+    for j in range(x.shape[0]):
+        e = np.zeros(x.shape[0])
         e[j] = h
         fd = (np.asarray(final_position(x + e)) - np.asarray(final_position(x - e))) / (2 * h)
         assert np.max(np.abs(fd)) > 1e-2
         # central differences: truncation ~h^2 times the third derivative, and the adaptive
         # solves' error ~tol |x| / h (a few metres: ~1e-8), far below 1e-4 of the derivative
         np.testing.assert_allclose(jac[:, j], fd, rtol=1e-4, atol=1e-6 * np.max(np.abs(fd)))
+
+
+def test_gradient_with_respect_to_a_gridded_fields_values():
+    """A steady 4 x 4 grid: a scale of all its values and one node's east value, at rtol =
+    atol = 1e-10. The path stays in one cell, the one whose corner it starts on: across a
+    cell's side the field's gradient jumps, which the adaptive steps do not step onto."""
+    axis = jnp.asarray([-20.0, 0.0, 20.0, 40.0])
+    base = jnp.asarray(np.random.default_rng(5).uniform(-0.2, 0.2, size=(4, 4, 2)))
+    y0 = np.array([float(rj.forward_speed(VEHICLE, THRUST)), 0.0, 0.02, 0.0, 0.0, 0.3])
+    ts = np.array([0.0, 8.0])
+    tol = 1e-10
+
+    def final_position(params):
+        values = base * (1.0 + params[0]) + jnp.zeros_like(base).at[1, 1, 1].set(params[1])
+        grid = C.GriddedCurrent(north=axis, east=axis, depth=None, time=None, values=values, dry=None)
+        return rj.simulate(VEHICLE, THRUST, y0, ts, current=grid, rtol=tol, atol=tol).ys[-1, 3:5]
+
+    end = np.asarray(final_position(jnp.zeros(2)))
+    assert np.all((end > 0.0) & (end < 20.0))  # it ends inside the cell [0, 20] x [0, 20] too
+    central_differences_agree(final_position, jnp.asarray([0.0, 0.0]))
