@@ -364,6 +364,19 @@ def as_current(current) -> AbstractCurrent:
     return current
 
 
+def as_one_current(current, what: str) -> AbstractCurrent:
+    """`as_current`, refusing a batch of currents (leaves with one value per trajectory,
+    `AbstractCurrent.batch_axes`): `what` (a portrait, a manoeuvre) takes one current
+    for every item. A ParameterError naming `current`."""
+    from ._errors import ParameterError
+
+    current = as_current(current)
+    if any(a is not None for a in jax.tree.leaves(current.batch_axes(), is_leaf=lambda a: a is None)):
+        raise ParameterError("current", f"{what} takes one current for every item, not a batch of currents",
+                             type(current).__name__)
+    return current
+
+
 def _plain_paths(current) -> bool:
     """Whether `current` is a sum holding a `CurrentPath` with `eq2=False`."""
     terms = getattr(current, "terms", None)

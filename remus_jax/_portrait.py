@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._current import AbstractCurrent, as_current
+from ._current import AbstractCurrent, as_one_current
 from ._equilibria import Equilibrium, find_equilibria
 from ._errors import ParameterError
 from ._fields import edge_status
@@ -277,10 +277,7 @@ def _full_state_current(current, tails, dtype, start, t0, t1):
     full-state integration, refusing what it cannot take (`phase_portrait`)."""
     if current is None:
         return None
-    current = as_current(current)
-    if any(a is not None for a in jax.tree.leaves(current.batch_axes(), is_leaf=lambda a: a is None)):
-        raise ParameterError("current", "a portrait takes one current for every initial state, not a batch of "
-                             "currents", type(current).__name__)
+    current = as_one_current(current, "a portrait")
     if not current.eq2_terms:
         return None
     name = type(current).__name__

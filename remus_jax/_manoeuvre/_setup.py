@@ -9,7 +9,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from .._current import as_current
+from .._current import as_one_current
 from .._errors import ParameterError
 from .._flows_io import check_time_span
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
@@ -43,14 +43,12 @@ def _with_current(setup: _Setup, current, start, t0) -> _Setup:
     time, which a refusing grid's time axis must hold. None: calm water, the set-up as it
     is (and `start`, `t0` must be left at their defaults)."""
     if current is None:
-        if tuple(np.ravel(np.asarray(start, float))) != (0.0, 0.0, 0.0) or t0 != 0.0:
-            raise ParameterError("start" if t0 == 0.0 else "t0", "places a manoeuvre in a current: give current=",
-                                 start if t0 == 0.0 else t0)
+        if np.any(as_states(start, "start", (3,), batch=False) != 0):
+            raise ParameterError("start", "places a manoeuvre in a current: give current=", start)
+        if t0 != 0.0:
+            raise ParameterError("t0", "places a manoeuvre in a current: give current=", t0)
         return setup
-    current = as_current(current)
-    if any(a is not None for a in jax.tree.leaves(current.batch_axes(), is_leaf=lambda a: a is None)):
-        raise ParameterError("current", "a manoeuvre takes one current for every item, not a batch of currents",
-                             type(current).__name__)
+    current = as_one_current(current, "a manoeuvre")
     start = as_states(start, "start", (3,), batch=False)
     t0 = check_scalar("t0", t0, "must be a finite time (s)")
     check_time_span(current, t0, t0, field="t0")
