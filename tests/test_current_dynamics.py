@@ -13,7 +13,7 @@
 - In a Rankine vortex's core (solid-body rotation) such a body goes round the centre at
   the core's angular speed with its heading fixed (the model neglects the water's own
   rotation, r_c = 0).
-- Trajectories through a vortex and a tide (by `simulate` and by the lanes kernel)
+- Trajectories through a vortex and a tide (by `simulate`, the lanes kernel and `Vmap`)
   against scipy's DOP853 (rtol 1e-12) on the numpy equations, and gradients with respect to a tidal amplitude and a vortex's
   circulation, and to a gridded field's values, by AD against central differences.
 """
@@ -363,10 +363,11 @@ def test_trajectories_against_scipy(which):
     assert int(run.status) == 0
     ref = reference(p, THRUST, y0, ts, flow)
     assert np.max(np.abs(np.asarray(run.ys) - ref)) < 1e-8
-    # the lanes kernel (simulate_final's default method) integrates the same field
-    final, status = rj.simulate_final(VEHICLE, THRUST, y0[None], ts[-1], current=current,
-                                      method=rj.Lanes(rtol=RTOL, atol=ATOL))
-    assert status[0] == 0 and np.max(np.abs(final[0] - ref[-1])) < 1e-8
+    # the batch methods (the lanes kernel, simulate_final's default, and the vmapped
+    # diffrax solve) integrate the same field
+    for method in (rj.Lanes(rtol=RTOL, atol=ATOL), rj.Vmap(rtol=RTOL, atol=ATOL)):
+        final, status = rj.simulate_final(VEHICLE, THRUST, y0[None], ts[-1], current=current, method=method)
+        assert status[0] == 0 and np.max(np.abs(final[0] - ref[-1])) < 1e-8, type(method).__name__
 
 
 def test_gradients_with_respect_to_a_tidal_amplitude_and_a_vortex_strength():
