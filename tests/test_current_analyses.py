@@ -107,6 +107,28 @@ def test_a_track_that_leaves_a_grid_or_meets_land_has_its_status():
     assert np.array_equal(np.asarray(report.status), [rj.Status.land, rj.Status.left_grid, rj.Status.success])
 
 
+def test_simulate_and_simulate_final_report_the_grid_statuses_per_item():
+    """The same grid through `rj.simulate` (one batch: land, left the grid, inside) and
+    `rj.simulate_final` (the same codes); a grid-free current's program is untouched."""
+    axis = jnp.linspace(-20.0, 20.0, 5)
+    dry = np.zeros((5, 5), bool)
+    dry[4, 0] = True
+    grid = C.GriddedCurrent(north=axis, east=axis, depth=None, time=None, values=jnp.full((5, 5, 2), 0.1),
+                            dry=jnp.asarray(dry))
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    turn = [e for e in rj.find_equilibria(rj.compile_model(VEHICLE, THRUST)) if e.kind == "stable focus"][0]
+    y0 = np.array([[U0, 0.0, 0.0, 0.0, 0.0, -np.pi / 4], [U0, 0.0, 0.0, 0.0, 0.0, 0.75 * np.pi],
+                   [*turn.state, 0.0, 0.0, 0.0]])
+    run = rj.simulate(VEHICLE, THRUST, y0, np.linspace(0.0, 30.0, 31), current=grid)
+    expect = [rj.Status.land, rj.Status.left_grid, rj.Status.success]
+    assert np.array_equal(np.asarray(run.status), expect)
+    final, status = rj.simulate_final(VEHICLE, THRUST, y0, 30.0, current=grid)
+    assert np.array_equal(status, expect)
+    # where it stopped: just short of the land cell's weight / the edge (|x| or |y| near 20 m,
+    # or inside the cell next to the dry node), never past the grid
+    assert np.all(np.abs(final[:2, 3:5]) <= 20.0 + 1e-9)
+
+
 # ------------------------------------------------------------------------- manoeuvres
 
 

@@ -15,7 +15,8 @@ import numpy as np
 
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
-from .._fields import vector_field
+from .._fields import edge_status, vector_field
+from .._flows_io import _grids
 from .._validate import as_states, check, check_count, check_deflection, check_single, check_tolerances
 from .._model import Model, compile_checked
 from .._vehicle import Vehicle
@@ -30,7 +31,8 @@ __all__ = ["Trajectory", "simulate", "simulate_final", "integrate_trajectories"]
 class Trajectory(eqx.Module):
     """The result of `simulate` (jax arrays): times `ts` (n_t,), states `ys`
     (..., n_t, n_state) (or the structure of `save_fn`'s result) and an integer `status`
-    (...) per trajectory (see `remus_jax.Status`)."""
+    (...) per trajectory (see `remus_jax.Status`; in a gridded current also `left_grid`
+    and `land`, docs/currents.md, "Portraits and manoeuvres in a current")."""
 
     ts: Any
     ys: Any
@@ -46,7 +48,14 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
     """`simulate`'s compiled core: a vmapped `diffrax.diffeqsolve` over the leading axes of
     `y0`, saving at `ts` (optionally the reduction `save_fn(t, y)`)."""
     controller = step_controller(rtol, atol, current)
-    saveat = diffrax.SaveAt(ts=ts) if save_fn is None else diffrax.SaveAt(ts=ts, fn=lambda t, y, a: save_fn(t, y))
+    fn = None if save_fn is None else (lambda t, y, a: save_fn(t, y))
+    # A gridded current (6 states): the state where the integration stopped is saved too
+    # (diffrax's t1 save holds it), for the grids' edge rule (`edge_status`); other
+    # currents compile the program they always did.
+    edges = bool(_grids(current)) and y0.shape[-1] == 6
+    saveat = (diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts, **({} if fn is None else {"fn": fn})),
+                                         diffrax.SubSaveAt(t1=True)]) if edges
+              else diffrax.SaveAt(ts=ts) if fn is None else diffrax.SaveAt(ts=ts, fn=fn))
 
     def one(y):
         sol = diffrax.diffeqsolve(
@@ -54,9 +63,14 @@ def integrate_trajectories(model: Model, y0, ts, current, rudder, solver, rtol, 
             args=(model, current, rudder), saveat=saveat,
             stepsize_controller=controller, max_steps=max_steps, throw=False,
         )
-        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(sol.ys)]))
+        ys = sol.ys[0] if edges else sol.ys
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in jax.tree.leaves(ys)]))
         start = jnp.all(jnp.isfinite(vector_field(ts[0], y, (model, current, rudder))))
-        return sol.ys, from_diffrax(sol.result, finite, start)
+        status = from_diffrax(sol.result, finite, start)
+        if edges:
+            stop = sol.ys[1][-1]
+            status = edge_status(current, ts[-1], tuple(stop[..., None, i] for i in range(6)), status[None])[0]
+        return ys, status
 
     flat = y0.reshape(-1, y0.shape[-1])
     ys, status = jax.vmap(one)(flat)
@@ -176,7 +190,8 @@ def simulate_final(
       V^-1 (y - y*), within 1 % of the tolerance of the exact flow (docs/portraits.md).
 
     **Returns:** `(final, status)` as numpy arrays: (n, n_state) states at `t1` and (n,)
-    status codes (`remus_jax.Status`).
+    status codes (`remus_jax.Status`; in a gridded current also `left_grid` and `land`,
+    where a trajectory stopped at the grid's edge or on land).
     """
     check_single(vehicle, "simulate_final")
     model = compile_checked(vehicle, thrust)
@@ -203,4 +218,6 @@ def simulate_final(
     field = ModelField(model, current, _check_rudder_input(rudder, vehicle))
     final, status = _final_states(method, field, jnp.asarray(y0, dtype=dtype), t0, t1, jnp.asarray(b, dtype=dtype),
                                   None if tails is None else tails.astuple(dtype))
+    if y0.shape[1] == 6 and _grids(current):  # the grids' edge rule on where each stopped (docs/currents.md)
+        status = edge_status(current, t1, tuple(final[:, i] for i in range(6)), status)
     return np.asarray(final), np.asarray(status)
