@@ -25,7 +25,11 @@ of 1, 0.5, 0.2, 0.1, 0.03, 0.01, 0 that is feasible) where the full one has no s
 in the trust region (which grows where only theta = 0, no step, is left);
 the step kept within a trust region (a box about the iterate) and accepted where the
 l1 merit function falls by a tenth of what the quadratic model predicts (the region
-grown where it predicted well, shrunk where not). A design is verified where the steps
+grown where it predicted well, shrunk where not). A rejected step is first tried again
+with its second-order correction (the least-norm move back onto the linearisations of the
+subproblem's active constraints, from their values at the rejected point; Nocedal and
+Wright, section 15.6): along a curved active constraint the plain steps are rejected (the
+Maratos effect) and the region would shrink to a crawl. A design is verified where the steps
 have vanished with every constraint met at every speed (every trim solved), inside the
 bounds, and the Lagrangian curved upwards along the active constraints.
 
@@ -88,6 +92,7 @@ _STEP_TOL = 1e-10
 _H = 1e-4
 # The max-margin problem's shift lies in (-_SHIFT_BOUND, _SHIFT_BOUND) (1/s).
 _SHIFT_BOUND = 50.0
+_SOC = True
 
 
 # --------------------------------------------------------------------------------------
@@ -193,12 +198,14 @@ def _subsets(m: int, n: int) -> np.ndarray:
     return out
 
 
-def _qp(H, g, A, b, subsets):
-    """min 1/2 d'H d + g'd subject to A d >= b, H positive definite, by trying every set
-    of at most n active rows (`subsets`): each candidate the minimum on its rows' equality,
-    the feasible one of least value the optimum (the optimum is the minimum on a set of at
-    most n independent active rows, and every feasible candidate is a feasible point).
-    Returns (d, multipliers (m,), feasible)."""
+def _qp(H, g, A, bs, subsets):
+    """min 1/2 d'H d + g'd subject to A d >= b, H positive definite, for each row b of
+    `bs` (T, m) (the relaxations: one matrix, several right-hand sides), by trying every
+    set of at most n active rows (`subsets`): each candidate the minimum on its rows'
+    equality (its KKT system, one factorisation for every b), the feasible one of least
+    value the optimum (the optimum is the minimum on a set of at most n independent active
+    rows, and every feasible candidate is a feasible point). Returns (d (T, n),
+    multipliers (T, m), feasible (T,))."""
     n = H.shape[0]
     S = jnp.asarray(subsets)
 
@@ -207,18 +214,23 @@ def _qp(H, g, A, b, subsets):
         k = jnp.maximum(s, 0)
         As = jnp.where(use[:, None], A[k], 0.0)
         K = jnp.block([[H, -As.T], [As, jnp.diag(jnp.where(use, 0.0, 1.0))]])
-        sol = jnp.linalg.solve(K, jnp.concatenate([-g, jnp.where(use, b[k], 0.0)]))
-        return sol[:n], sol[n:]
+        rhs = jnp.concatenate([jnp.broadcast_to(-g[:, None], (n, bs.shape[0])),
+                               jnp.where(use[:, None], bs[:, k].T, 0.0)])
+        sol = jnp.linalg.solve(K, rhs)
+        return sol[:n].T, sol[n:].T
 
-    d, lam = jax.vmap(candidate)(S)
-    slack = d @ A.T - b
-    tol = 1e-9 * (jnp.abs(b) + jnp.abs(d) @ jnp.abs(A).T) + 1e-15
-    feasible = jnp.all(slack >= -tol, axis=1) & jnp.all(jnp.isfinite(d), axis=1) & jnp.all(jnp.isfinite(lam), axis=1)
-    value = 0.5 * jnp.einsum("ki,ij,kj->k", d, H, d) + d @ g
-    i = jnp.argmin(jnp.where(feasible, value, jnp.inf))
+    d, lam = jax.vmap(candidate)(S)  # (K, T, n), (K, T, n)
+    slack = d @ A.T - bs[None]
+    tol = 1e-9 * (jnp.abs(bs)[None] + jnp.abs(d) @ jnp.abs(A).T) + 1e-15
+    feasible = (jnp.all(slack >= -tol, axis=-1) & jnp.all(jnp.isfinite(d), axis=-1)
+                & jnp.all(jnp.isfinite(lam), axis=-1))
+    value = 0.5 * jnp.einsum("kti,ij,ktj->kt", d, H, d) + d @ g
+    i = jnp.argmin(jnp.where(feasible, value, jnp.inf), axis=0)  # (T,)
+    t = jnp.arange(bs.shape[0])
     use = S[i] >= 0
-    mu = jnp.zeros(A.shape[0], d.dtype).at[jnp.maximum(S[i], 0)].add(jnp.where(use, lam[i], 0.0))
-    return d[i], mu, feasible[i]
+    mu = jax.vmap(lambda si, li, ui: jnp.zeros(A.shape[0], d.dtype).at[jnp.maximum(si, 0)].add(
+        jnp.where(ui, li, 0.0)))(S[i], lam[i, t], use)
+    return d[i, t], mu, feasible[i, t]
 
 
 def _sqp(problem: _Problem, f, lo, hi, y0, start):
@@ -270,10 +282,8 @@ def _sqp(problem: _Problem, f, lo, hi, y0, start):
         A = jnp.concatenate([G, eye, -eye])
         low, high = jnp.maximum(lo, y - delta), jnp.minimum(hi, y + delta)
 
-        def relaxed(theta):
-            return _qp(Hp, gf, A, jnp.concatenate([jnp.where(c < 0, -theta * c, -c), low - y, y - high]), subsets)
-
-        ds, mus, feasible = jax.vmap(relaxed)(thetas)
+        bs = jax.vmap(lambda theta: jnp.concatenate([jnp.where(c < 0, -theta * c, -c), low - y, y - high]))(thetas)
+        ds, mus, feasible = _qp(Hp, gf, A, bs, subsets)
         j = jnp.argmax(feasible)
         d, mu_new = ds[j], mus[j][:m]
         mu_new = jnp.where(jnp.all(jnp.isfinite(mu_new)), mu_new, mu)
@@ -295,27 +305,41 @@ def _sqp(problem: _Problem, f, lo, hi, y0, start):
         ratio = (s["merit"] - merit_p) / jnp.maximum(s["predicted"], 1e-300)
         accept = finite & (first | (ratio >= 0.1) | near)
         keep = lambda new, old: jnp.where(accept, new, old)  # noqa: E731
-        y = keep(p, s["y"])
+        y, c_trial = keep(p, s["y"]), c
         trims, c, G, dG, blocks = (keep(trims, s["trims"]), keep(c, s["c"]), keep(G, s["G"]), keep(dG, s["dG"]),
                                    keep(blocks, s["blocks"]))
         size = jnp.max(jnp.abs(s["d"]))
+        # A rejected step (not itself corrected) is tried once more with its second-order
+        # correction: the least-norm move back onto the linearisations of the constraints
+        # active in its quadratic subproblem (multiplier > 0), from their values at the
+        # trial point; the trust region and the predicted fall stay those of the step.
+        soc = ~first & ~accept & finite & ~s["soc"] & _SOC
+        active = s["mu"] > 0
+        second = jnp.where(active, c_trial - (s["c"] + s["G"] @ s["d"]), 0.0)
+        corrected = jnp.clip(y + s["d"] - jnp.linalg.pinv(jnp.where(active[:, None], s["G"], 0.0)) @ second,
+                             lo, hi) - y
+        corrected = jnp.where(jnp.all(jnp.isfinite(corrected)), corrected, s["d"])
         # (blocked: no relaxation but the last had a solution in the region, no step: grow it)
-        delta = jnp.where(first, s["delta"], jnp.where(s["blocked"] | (accept & (ratio >= 0.75)), 2.0 * s["delta"],
-                                                      jnp.where(accept, s["delta"], 0.25 * size)))
+        delta = jnp.where(first | soc, s["delta"],
+                          jnp.where(s["blocked"] | (accept & (ratio >= 0.75)), 2.0 * s["delta"],
+                                    jnp.where(accept, s["delta"], 0.25 * size)))
         delta = jnp.minimum(delta, 4.0)
         d, mu, feasible, rho, predicted, blocked = step(y, c, G, dG, s["mu"], s["rho"], delta)
-        small = jnp.max(jnp.abs(d) / (1.0 + jnp.abs(y))) <= _STEP_TOL
+        d = jnp.where(soc, corrected, d)
+        mu, rho, predicted = (jnp.where(soc, s["mu"], mu), jnp.where(soc, s["rho"], rho),
+                              jnp.where(soc, s["predicted"], predicted))
+        small = ~soc & (jnp.max(jnp.abs(d) / (1.0 + jnp.abs(y))) <= _STEP_TOL)
         ok_y = keep(ok, s["ok"])
         done = feasible & small & ok_y & jnp.all(c >= -_MET)
         return dict(k=k + 1, y=y, d=d, trims=trims, ok=ok_y, c=c, G=G, dG=dG, blocks=blocks, mu=mu, rho=rho,
                     delta=delta, merit=f(y) + rho * violation(c), predicted=predicted, blocked=blocked, done=done,
-                    stuck=(~first & ~accept & (delta < 1e-14)) | (first & ~finite))
+                    stuck=(~first & ~accept & ~soc & (delta < 1e-14)) | (first & ~finite), soc=soc)
 
     init = dict(k=jnp.asarray(0, jnp.int32), y=y0, d=jnp.zeros(n, dtype), trims=start, ok=jnp.asarray(False),
                 c=zero_c[0], G=zero_c[1], dG=zero_c[2], blocks=zero_c[3], mu=jnp.zeros(m, dtype),
                 rho=jnp.asarray(1.0, dtype), delta=jnp.asarray(0.25, dtype), merit=jnp.asarray(0.0, dtype),
                 predicted=jnp.asarray(0.0, dtype), blocked=jnp.asarray(False), done=jnp.asarray(False),
-                stuck=jnp.asarray(False))
+                stuck=jnp.asarray(False), soc=jnp.asarray(False))
     s = jax.lax.while_loop(lambda s: (s["k"] < _ITERATIONS) & ~s["done"] & ~s["stuck"], body, init)
     y, c, G, dG, mu = s["y"], s["c"], s["G"], s["dG"], s["mu"]
     # Verified: converged inside the bounds, every constraint met, and the Lagrangian curved
