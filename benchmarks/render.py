@@ -502,8 +502,15 @@ def block_sixdof_design(docs) -> str:
     facts = (f"The SLSQP loop's time for the whole batch: {timing(d, 'scipy_loop')['scaled_from']}. Batch / loop "
              f"(median): {times(ratio)} (goal {times(SIXDOF_DESIGN_TARGET_VS_SCIPY)}: "
              f"{'met' if ratio >= SIXDOF_DESIGN_TARGET_VS_SCIPY else 'not met'}). Statuses: {statuses}; "
-             f"SQP iterations at most {r['sqp_iterations_max']}; largest scale difference from SLSQP "
-             f"{err(r['max_scale_difference_vs_slsqp'])}.")
+             f"SQP iterations at most {r['sqp_iterations_max']}"
+             + (f" (median {r['sqp_iterations_median']:g})" if "sqp_iterations_median" in r else "")
+             + f"; largest scale difference from SLSQP {err(r['max_scale_difference_vs_slsqp'])}.")
+    m = d["meta"]
+    if "load_average_at_start" in m:
+        loads = " and ".join(f"{when} {', '.join(f'{x:g}' for x in m[key])}"
+                             for when, key in (("at the start", "load_average_at_start"),
+                                               ("at the end", "load_average_at_end")) if key in m)
+        facts += f" Load averages (1, 5, 15 min) {loads}" + (f": {m['note']}." if m.get("note") else ".")
     return f"{caption(d)}\n\n{main}\n\n{facts}"
 
 
@@ -548,8 +555,8 @@ BLOCKS = {
     "manoeuvre": block_manoeuvre,
     "codesign": block_codesign,
     "sixdof": block_sixdof,
+    "sixdof_design": block_sixdof_design,
 }
-# "sixdof_design": block_sixdof_design joins BLOCKS with docs/benchmarks/sixdof_design.json (not yet measured).
 
 # ---------------------------------------------------------------------------- inline
 

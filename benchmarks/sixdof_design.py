@@ -53,6 +53,7 @@ def main(argv=None):
     ap.add_argument("--max-speed", type=float, default=2.0, help="the grid's highest speed (m/s)")
     ap.add_argument("--repeat", type=int, default=3, help="timed calls after the first")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--note", default="", help="a remark kept in the JSON (say, that the machine was shared)")
     add_output_args(ap)
     args = ap.parse_args(argv)
     log = (lambda *a: print(*a, file=sys.stderr, flush=True)) if args.json else print
@@ -88,6 +89,7 @@ def main(argv=None):
         "speedup_first_call_vs_scipy_loop": scipy_batch / batch["first_call_s"],
         "status_counts": {rj.Status(int(s)).name: int(c) for s, c in zip(*np.unique(status, return_counts=True))},
         "sqp_iterations_max": int(np.max(design.iterations)),
+        "sqp_iterations_median": float(np.median(design.iterations)),
         "max_scale_difference_vs_slsqp": float(np.max(np.abs(ours - theirs))),
         "slsqp_success": int(sum(r["success"] for r in refs)),
         "area_scale_range": [float(np.min(design.area_scale)), float(np.max(design.area_scale))],
@@ -95,6 +97,9 @@ def main(argv=None):
     }
     meta = metadata()
     meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then
+    meta["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
+    if args.note:
+        meta["note"] = args.note
     doc = payload("sixdof_design", sizes={"n": n, "scipy_n": int(picks.size), "n_speeds": args.n_speeds,
                                           "min_speed": MIN_SPEED, "max_speed": args.max_speed,
                                           "margins": list(MARGINS), "repeat": args.repeat, "seed": args.seed,

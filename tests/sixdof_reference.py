@@ -1012,3 +1012,82 @@ def heave_pitch_gradient(p, U0=U0_DEFAULT, h=1e-4):
 
         out[key] = complex((4.0 * D(1) - D(2)) / 3.0)
     return out
+
+
+# --- the tail designed whole (rudders and stern planes) ------------------------------------
+
+def horizontal_margin(p, length=1.33):
+    """The rudders' straight-line margin of the 3-DOF criterion: -max Re(lambda) L/U0 of
+    the sway-yaw block L [[G, H], [I, J]] of Eq. 12 (`eq12_coefficients`: the dict's
+    horizontal numbers and rudder fin), numpy eigenvalues; L the REMUS's length (m)."""
+    c = eq12_coefficients(p)
+    return float(-np.linalg.eigvals(length * np.array([[c["G"], c["H"]], [c["I"], c["J"]]])).real.max())
+
+
+def _tail_params(preset, neutral, z):
+    """`params` of the shared-arm tail z = (rudder area, plane area, arm) scales."""
+    return params(preset, neutral=neutral, rudder_area=z[0], rudder_arm=z[2], stern_area=z[1], stern_arm=z[2])
+
+
+def _tail_margins(preset, neutral, z, speeds):
+    p = _tail_params(preset, neutral, z)
+    return horizontal_margin(p), np.array([-heave_pitch_max_real(p, U) for U in speeds])
+
+
+def minimal_tail_change(margin, vertical_margin, U_max, *, preset="cfd", neutral=True, U_min=0.5, n=8,
+                        bounds=(0.25, 4.0), start=(1.5, 1.5, 1.5)):
+    """The least change of the tail with one arm for both pairs, z = (rudder area, plane
+    area, arm) scales, sum (z_i - 1)^2, that gives the rudders the horizontal margin
+    `margin` (`horizontal_margin` >= margin) and the heave-pitch block a largest real
+    part <= -vertical_margin (1/s) at every speed of linspace(U_min, U_max, n): scipy
+    SLSQP (ftol 1e-12, finite-difference step 1e-6, `bounds` on every scale) from `start`.
+
+    **Returns:** a dict with z (the three scales), objective, horizontal (the rudders'
+    margin there), max_real (at each speed), success (SLSQP's flag and every constraint
+    met within 1e-8).
+    """
+    speeds = np.linspace(U_min, U_max, n)
+
+    def cons(z):
+        h, v = _tail_margins(preset, neutral, z, speeds)
+        return np.concatenate([[h - margin], v - vertical_margin])
+
+    sol = scipy.optimize.minimize(lambda z: float(np.sum((z - 1.0) ** 2)), np.array(start, dtype=float),
+                                  method="SLSQP", bounds=[bounds] * 3, constraints=[dict(type="ineq", fun=cons)],
+                                  options=dict(ftol=1e-12, eps=1e-6, maxiter=200))
+    c = cons(sol.x)
+    return dict(z=sol.x.copy(), objective=float(sol.fun), horizontal=float(c[0] + margin),
+                max_real=-(c[1:] + vertical_margin), success=bool(sol.success and c.min() > -1e-8))
+
+
+def max_tail_margin(margin, U_max, *, preset="cfd", neutral=True, U_min=0.5, n=8, bounds=(0.25, 4.0),
+                    starts=((1.0, 1.0, 1.0), (4.0, 4.0, 2.0))):
+    """The largest heave-pitch margin (1/s) the shared-arm tail reaches within `bounds`
+    with the rudders' horizontal margin >= `margin`: max over z of min over the grid of
+    -`heave_pitch_max_real`, as scipy SLSQP on (z, t): max t - 1e-4 sum (z_i - 1)^2
+    subject to the horizontal margin and -max_real(U_k) - t >= 0 (ftol 1e-12,
+    finite-difference step 1e-6), the best of `starts` whose solution meets the horizontal
+    margin. (The rudder area hardly moves the heave-pitch modes: the small pull to the
+    nominal tail makes the maximum a point, not a ridge along it.)
+
+    **Returns:** a dict with z, max_margin (recomputed there), horizontal, success.
+    """
+    speeds = np.linspace(U_min, U_max, n)
+    best = None
+    for z0 in starts:
+        h0, v0 = _tail_margins(preset, neutral, z0, speeds)
+
+        def cons(y):
+            h, v = _tail_margins(preset, neutral, y[:3], speeds)
+            return np.concatenate([[h - margin], v - y[3]])
+
+        sol = scipy.optimize.minimize(lambda y: 1e-4 * float(np.sum((y[:3] - 1.0) ** 2)) - y[3],
+                                      np.array([*z0, v0.min() - 1e-3]), method="SLSQP",
+                                      bounds=[bounds] * 3 + [(-50.0, 50.0)], constraints=[dict(type="ineq", fun=cons)],
+                                      options=dict(ftol=1e-12, eps=1e-6, maxiter=200))
+        h, v = _tail_margins(preset, neutral, sol.x[:3], speeds)
+        if h < margin - 1e-8:
+            continue
+        if best is None or v.min() > best["max_margin"]:
+            best = dict(z=sol.x[:3].copy(), max_margin=float(v.min()), horizontal=h, success=bool(sol.success))
+    return best

@@ -73,3 +73,15 @@ def test_design_plane_both_json(capsys):
     lib = s6.optimise_tail(rj.preset("cfd", dof=6, neutral=True), 0.05, 0.05, max_speed=2.0, n_speeds=4).to_dict()
     assert d["tail"] == strict_json(json_text(lib))
     assert np.isclose(d["tail"]["rudder_arm_scale"], d["tail"]["plane_arm_scale"], rtol=0, atol=0)
+
+
+def test_design_plane_both_beyond_reach_reports_the_max_margin(capsys):
+    rc, out, err = run(capsys, "design", "--preset", "cfd", "--plane", "both", "--neutral", "--margin", "0.05",
+                       "--vertical-margin", "5", *GRID, "--json")
+    assert rc != 0
+    d = strict_json(out)
+    t = d["tail"]
+    assert d["feasible"] is False and t["status"] == "infeasible"
+    # (the number itself is checked against SLSQP in tests/test_sixdof_design.py)
+    assert 0 < t["max_margin"] < 5 and abs(t["max_margin"] - t["margin_achieved"]) < 1e-9
+    assert "the largest margin within the bounds is" in err

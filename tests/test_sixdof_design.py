@@ -3,7 +3,8 @@ optimise_tail; docs/sixdof.md, "Stern-plane design") against the independent sci
 calculation (tests/sixdof_reference.py: `minimal_plane_change` and `max_plane_margin`,
 SLSQP on finite-difference Jacobians and numpy eigenvalues): the optimum, the active
 constraint, a batch of margins from none to beyond reach (its infeasible problem's max
-margin against the reference's), a nominal that already has the margin, and bad input.
+margin against the reference's), a nominal that already has the margin, bad input, and the
+whole tail (`minimal_tail_change`, `max_tail_margin`): a design and a margin beyond reach.
 One grid (4 speeds from 0.5 to 2 m/s) and one batch shape throughout: every problem here
 runs the same compiled programs."""
 
@@ -123,17 +124,37 @@ def test_a_three_dof_vehicle_is_refused():
     assert "vertical" in e.value.field or "planes" in e.value.field
 
 
-def test_the_whole_tail_has_both_margins(neutral):
-    t = s6.optimise_tail(neutral, 0.05, 0.05, **GRID)
+def test_the_whole_tail_against_slsqp_and_its_max_margin(neutral):
+    # Two problems in one batch: the rudders' margin 0.05 with the vertical margin 0.05 (a
+    # design) and 5 1/s (beyond what the planes can reach within the bounds).
+    t = s6.optimise_tail(rj.stack_vehicles([neutral, neutral]), 0.05, np.array([0.05, 5.0]), **GRID)
     d = t.to_dict()
-    assert d["status"] == "success" and d["feasible"] and d["shared_arm"] is True
-    assert d["rudder_arm_scale"] == d["plane_arm_scale"]
-    # Recomputed independently: the horizontal margin by the 3-DOF library call, the
-    # vertical by the reference's eigenvalues.
-    v3 = rj.scale_rudder(rj.preset("cfd"), area_scale=d["rudder_area_scale"], arm_scale=d["rudder_arm_scale"])
+    assert d["status"] == ["success", "infeasible"] and d["feasible"] == [True, False]
+    assert d["shared_arm"] == [True, True] and d["rudder_arm_scale"] == d["plane_arm_scale"]
+    ours = [d["rudder_area_scale"][0], d["plane_area_scale"][0], d["plane_arm_scale"][0]]
+    reference = ref.minimal_tail_change(0.05, 0.05, 2.0, U_min=0.5, n=4)
+    assert reference["success"]
+    np.testing.assert_allclose(ours, reference["z"], rtol=0, atol=SCALE_TOL)
+    np.testing.assert_allclose(d["objective"][0], reference["objective"], rtol=OBJECTIVE_RTOL)
+    assert d["max_margin"][0] != d["max_margin"][0]  # NaN: a design verified, no max-margin solve
+    # Recomputed independently: the horizontal margin by the 3-DOF library call and by the
+    # reference's Eq. 12, the vertical by the reference's eigenvalues.
+    v3 = rj.scale_rudder(rj.preset("cfd"), area_scale=d["rudder_area_scale"][0], arm_scale=d["rudder_arm_scale"][0])
     assert float(rj.stability_margin(v3)) >= 0.05 - 1e-9
-    p = ref.params("cfd", neutral=True, rudder_area=d["rudder_area_scale"], rudder_arm=d["rudder_arm_scale"])
-    q = ref.scale_stern_planes(p, d["plane_area_scale"], d["plane_arm_scale"])
+    p = ref.params("cfd", neutral=True, rudder_area=ours[0], rudder_arm=ours[2])
+    assert ref.horizontal_margin(p) >= 0.05 - 1e-9
+    q = ref.scale_stern_planes(p, ours[1], ours[2])
     assert max(ref.heave_pitch_max_real(q, U) for U in SPEEDS) <= -0.05 + 1e-7
     # At least one of the margins binds (the least change sits on the constraints).
-    assert abs(d["horizontal_margin_achieved"] - 0.05) < 1e-7 or abs(d["margin_achieved"] - 0.05) < 1e-7
+    assert abs(d["horizontal_margin_achieved"][0] - 0.05) < 1e-7 or abs(d["margin_achieved"][0] - 0.05) < 1e-7
+    # No design for 5 1/s, shown: the largest vertical margin with the rudders' margin met
+    # (ours, at the tail returned) is the reference's SLSQP maximum, far below 5.
+    top = ref.max_tail_margin(0.05, 2.0, U_min=0.5, n=4, starts=((1.0, 1.0, 1.0),))
+    assert top["success"] and top["max_margin"] < 5.0
+    np.testing.assert_allclose(d["max_margin"][1], top["max_margin"], rtol=0, atol=EIG_TOL)
+    np.testing.assert_allclose(d["max_margin"][1], d["margin_achieved"][1], rtol=0, atol=1e-9)
+    z = [d["rudder_area_scale"][1], d["plane_area_scale"][1], d["plane_arm_scale"][1]]
+    p = ref.params("cfd", neutral=True, rudder_area=z[0], rudder_arm=z[2], stern_area=z[1], stern_arm=z[2])
+    assert ref.horizontal_margin(p) >= 0.05 - 1e-7
+    np.testing.assert_allclose(-max(ref.heave_pitch_max_real(p, U) for U in SPEEDS), d["max_margin"][1], rtol=0,
+                               atol=EIG_TOL)

@@ -41,7 +41,12 @@ shift t (1/s) for which the shifted terms can all be met within the bounds (vari
 (a, b, t), objective -t), from the nominal planes. A problem is `infeasible` only where
 that solve verifies and its t (`max_margin`, a local maximum from the nominal planes) is
 below the margin asked; where t reaches the margin the design is solved again from the
-max-margin planes (a feasible start).
+max-margin planes (a feasible start). The whole tail the same way: variables (its scales,
+t), the rudders' margin and the turning constraint kept as they are (not shifted), so its
+`max_margin` is the largest vertical margin with those met; where they cannot be met the
+solve does not verify, and nothing is shown. Its objective is -t + 1e-4 sum (x_i - 1)^2
+(`_FLAT`): the rudders hardly move the heave-pitch modes, and without the small pull to
+the nominal tail the maximum would be a ridge along the rudder area, not a point.
 
 ## Status
 
@@ -92,7 +97,12 @@ _STEP_TOL = 1e-10
 _H = 1e-4
 # The max-margin problem's shift lies in (-_SHIFT_BOUND, _SHIFT_BOUND) (1/s).
 _SHIFT_BOUND = 50.0
-_SOC = True
+# The whole tail's max-margin objective -t + _FLAT sum (x_i - 1)^2: the rudder area hardly
+# moves the heave-pitch modes, and the small pull to the nominal tail makes the maximum
+# unique (t changes by O(_FLAT^2) at a smooth maximum, not at all where constraints bind).
+_FLAT = 1e-4
+# Batches above this many problems are solved in chunks of it (`_chunked`).
+_LARGE = 1024
 
 
 # --------------------------------------------------------------------------------------
@@ -313,7 +323,7 @@ def _sqp(problem: _Problem, f, lo, hi, y0, start):
         # correction: the least-norm move back onto the linearisations of the constraints
         # active in its quadratic subproblem (multiplier > 0), from their values at the
         # trial point; the trust region and the predicted fall stay those of the step.
-        soc = ~first & ~accept & finite & ~s["soc"] & _SOC
+        soc = ~first & ~accept & finite & ~s["soc"]
         active = s["mu"] > 0
         second = jnp.where(active, c_trial - (s["c"] + s["G"] @ s["d"]), 0.0)
         corrected = jnp.clip(y + s["d"] - jnp.linalg.pinv(jnp.where(active[:, None], s["G"], 0.0)) @ second,
@@ -430,26 +440,37 @@ def _plane_batch(vehicles, margins, starts, max_margins, speeds, lo, hi, f, hold
     return jax.vmap(one)(vehicles, margins, starts, max_margins)
 
 
+def _max_margin(problem: _Problem, objective, lo, hi):
+    """The max-margin problem's solve (module docstring, "Infeasibility, shown") from the
+    nominal scales and the shift -1 1/s (met by them unless unstable beyond it), the shift
+    within +-`_SHIFT_BOUND`: (the scales, verified, iterations, blocks, trims converged)."""
+    bound = jnp.asarray([_SHIFT_BOUND], lo.dtype)
+    y0 = jnp.concatenate([jnp.ones_like(lo), -jnp.ones(1, lo.dtype)])
+    y, verified, k, blocks, trims_ok = _sqp(problem, objective, jnp.concatenate([lo, -bound]),
+                                            jnp.concatenate([hi, bound]), y0, problem.starts(y0))
+    return y[:-1], verified, k, blocks, trims_ok
+
+
+def _shown(result, margin, verified, trims_ok):
+    """The max-margin design's result with its `max_margin` (NaN where the solve did not
+    verify) and `infeasible` where that is below `margin`; and the max margin."""
+    top = jnp.where(verified, result.margin_achieved, jnp.nan)
+    shown = verified & trims_ok & (result.margin_achieved < margin - 1e-9)
+    status = jnp.where(shown, Status.infeasible, result.status).astype(jnp.int32)
+    return eqx.tree_at(lambda r: (r.max_margin, r.status), result, (top, status)), top
+
+
 @eqx.filter_jit
 def _plane_max_margin_batch(vehicles, margins, speeds, lo, hi, f, hold):
     """The max-margin designs of a batch (module docstring, "Infeasibility, shown"):
     (PlaneDesign of the max-margin planes, `infeasible` where shown, the planes (n, 2),
     the max margin (n,; NaN where the solve did not verify), verified (n,))."""
-    bound = jnp.asarray([_SHIFT_BOUND], lo.dtype)
-
     def one(v, m):
-        # From the nominal planes and the shift -1 1/s (met by them unless unstable beyond it).
-        problem = _plane_problem(v, m, speeds, hold, free_shift=True)
-        y0 = jnp.asarray([1.0, 1.0, -1.0], lo.dtype)
-        start = problem.starts(y0)
-        y, verified, k, blocks, trims_ok = _sqp(problem, lambda y: -y[-1], jnp.concatenate([lo, -bound]),
-                                                jnp.concatenate([hi, bound]), y0, start)
-        x = y[:-1]
+        x, verified, k, blocks, trims_ok = _max_margin(_plane_problem(v, m, speeds, hold, free_shift=True),
+                                                       lambda y: -y[-1], lo, hi)
         result, _ = _plane_result(v, speeds, x, f, m, k, jnp.nan, blocks, trims_ok, jnp.asarray(False))
-        top = jnp.where(verified, result.margin_achieved, jnp.nan)
-        shown = verified & trims_ok & (result.margin_achieved < m - 1e-9)
-        status = jnp.where(shown, Status.infeasible, result.status).astype(jnp.int32)
-        return eqx.tree_at(lambda r: (r.max_margin, r.status), result, (top, status)), x, top, verified
+        result, top = _shown(result, m, verified, trims_ok)
+        return result, x, top, verified
 
     return jax.vmap(one)(vehicles, margins)
 
@@ -503,9 +524,13 @@ class TailDesign(Result):
     the design's, recomputed; `margin` the planes' margin asked (1/s), `speeds`,
     `max_real`, `margin_achieved` as `PlaneDesign`; `turning_diameter` (body lengths) and
     `turning_status` the design's steady turn at `turning_rudder` (rad), recomputed;
-    `max_turning_diameter` (inf: not constrained); `feasible`; `iterations` the SQP
-    iterations; `status` `success` (a verified design), `not_converged` (none verified:
-    no max-margin solve here, so never `infeasible`) or a trim's failure.
+    `max_turning_diameter` (inf: not constrained); `feasible`; `max_margin` the largest
+    vertical margin (1/s) reachable within the bounds with the rudders' margin and the
+    turning constraint met (the max-margin solve, module docstring "Infeasibility, shown")
+    where it was computed (no design verified at first), else NaN; `iterations` the SQP
+    iterations; `status` `success` (a verified design), `infeasible` (`max_margin` below
+    the vertical margin asked: the scales returned are the max-margin design's),
+    `not_converged` (none verified and infeasibility not shown) or a trim's failure.
     """
 
     rudder_area_scale: Any
@@ -529,17 +554,22 @@ class TailDesign(Result):
     turning_rudder: Any = result_field(("turning_rudder_deg", "deg"))
     max_turning_diameter: Any = result_field(("max_turning_diameter", lambda v: finite_or_none(v)))
     feasible: Any = result_field()
+    max_margin: Any = result_field()
     iterations: Any = result_field()
     status: Any = result_field(status=True)
 
 
-def _tail_design(vehicle, margin, vertical_margin, turn, speeds, lo, hi, shared, hold):
+def _tail_problem(vehicle, margin, vertical_margin, turn, speeds, shared, hold, free_shift=False):
     designed = _tail_shared if shared else _tail_separate
     extra = _TailConstraints(margin=margin, turn=turn, designed=designed)
-    problem = _Problem(vehicle=vehicle, speeds=speeds, margin=vertical_margin, extra=extra, designed=designed,
-                       n_fixed=2 + int(turn.constrained), hold=hold)
-    x0 = jnp.ones(lo.shape[0], dtype=lo.dtype)
-    x, verified, k, blocks, trims_ok = _sqp(problem, _relative, lo, hi, x0, problem.starts(x0))
+    return _Problem(vehicle=vehicle, speeds=speeds, margin=vertical_margin, extra=extra, designed=designed,
+                    n_fixed=2 + int(turn.constrained), hold=hold, free_shift=free_shift)
+
+
+def _tail_result(vehicle, x, margin, vertical_margin, turn, speeds, shared, iterations, max_margin, blocks, trims_ok,
+                 verified):
+    """The TailDesign of the scales x (status as `_plane_result`'s) and whether it is feasible."""
+    designed = _tail_shared if shared else _tail_separate
     v = designed(vehicle, x)
     top, achieved, trims = _max_real(blocks, trims_ok)
     horizontal = vehicle_margin(v)
@@ -557,15 +587,45 @@ def _tail_design(vehicle, margin, vertical_margin, turn, speeds, lo, hi, shared,
         margin=jnp.asarray(vertical_margin, dtype), speeds=speeds, max_real=top, margin_achieved=achieved,
         turning_diameter=diameter, turning_status=jnp.asarray(turn_status, jnp.int32), turning_rudder=turn.rudder,
         max_turning_diameter=jnp.asarray(turn.max_diameter, dtype), feasible=feasible,
-        iterations=jnp.asarray(k, jnp.int32), status=_status(trims, verified & feasible))
+        max_margin=jnp.asarray(max_margin, dtype), iterations=jnp.asarray(iterations, jnp.int32),
+        status=_status(trims, verified & feasible))
+    return result, feasible
+
+
+def _tail_design(vehicle, margin, vertical_margin, turn, x0, max_margin, speeds, lo, hi, shared, hold):
+    problem = _tail_problem(vehicle, margin, vertical_margin, turn, speeds, shared, hold)
+    x, verified, k, blocks, trims_ok = _sqp(problem, _relative, lo, hi, x0, problem.starts(x0))
+    result, feasible = _tail_result(vehicle, x, margin, vertical_margin, turn, speeds, shared, k, max_margin, blocks,
+                                    trims_ok, verified)
     return result, verified & feasible
 
 
 @eqx.filter_jit
-def _tail_batch(vehicles, per_problem, speeds, lo, hi, shared, hold):
+def _tail_batch(vehicles, per_problem, starts, max_margins, speeds, lo, hi, shared, hold):
+    """The whole-tail designs of a batch (`_sqp` from `starts`): (TailDesign, verified)."""
     margins, vertical_margins, turns = per_problem
-    return jax.vmap(lambda v, m, vm, t: _tail_design(v, m, vm, t, speeds, lo, hi, shared, hold))(
-        vehicles, margins, vertical_margins, turns)
+    return jax.vmap(lambda v, m, vm, t, x0, mm: _tail_design(v, m, vm, t, x0, mm, speeds, lo, hi, shared, hold))(
+        vehicles, margins, vertical_margins, turns, starts, max_margins)
+
+
+@eqx.filter_jit
+def _tail_max_margin_batch(vehicles, per_problem, speeds, lo, hi, shared, hold):
+    """The max-margin whole tails of a batch (module docstring, "Infeasibility, shown"):
+    the largest shift t of the heave-pitch terms with the rudders' margin and the turning
+    constraint met, within the bounds. (TailDesign of the max-margin tail, `infeasible`
+    where shown, its scales (n, n_scales), the max margin (n,; NaN where the solve did not
+    verify), verified (n,))."""
+    margins, vertical_margins, turns = per_problem
+
+    def one(v, m, vm, t):
+        x, verified, k, blocks, trims_ok = _max_margin(
+            _tail_problem(v, m, vm, t, speeds, shared, hold, free_shift=True),
+            lambda y: _FLAT * _relative(y[:-1]) - y[-1], lo, hi)
+        result, _ = _tail_result(v, x, m, vm, t, speeds, shared, k, jnp.nan, blocks, trims_ok, jnp.asarray(False))
+        result, top = _shown(result, vm, verified, trims_ok)
+        return result, x, top, verified
+
+    return jax.vmap(one)(vehicles, margins, vertical_margins, turns)
 
 
 def _speed_grid(min_speed, max_speed, n_speeds):
@@ -584,9 +644,43 @@ def _check_hold(hold_speed):
     return bool(hold_speed)
 
 
+def _chunked(run, tree, idx):
+    """`run(*items)` of items `idx` of a batch (numpy), in chunks of at most `_LARGE`
+    problems, each padded as `_take` (a power of two: few shapes compile), the outputs
+    joined: one program for every chunk of a large batch, whose vmapped loops then run as
+    long as each chunk's slowest problem rather than the whole batch's."""
+    outs = [_head(run(*_take(tree, part)), part.size) for part in np.split(idx, range(_LARGE, idx.size, _LARGE))]
+    return outs[0] if len(outs) == 1 else jax.tree.map(lambda *a: jnp.concatenate(a), *outs)
+
+
 def _head(tree, n: int):
     """The first `n` problems of a padded batch's outputs."""
     return jax.tree.map(lambda a: a[:n], tree)
+
+
+def _design_all(batch, max_margin_batch, problems, margins, n: int, n_scales: int, statics):
+    """Every problem of a batch designed (`batch(*problems, starts, max_margins, *statics)`
+    from the nominal scales), the max-margin solve (`max_margin_batch(*problems,
+    *statics)`) where none verified, and the design solved again from the max-margin
+    scales where those reach `margins` (module docstring, "Infeasibility, shown")."""
+    dtype = margins.dtype
+    starts, unknown = np.ones((n, n_scales), dtype=dtype), np.full(n, np.nan, dtype=dtype)
+
+    def designs(idx):
+        return _chunked(lambda *items: batch(*items, *statics), (*problems, starts, unknown), idx)
+
+    result, ok = designs(np.arange(n))
+    # (where a trim failed at the design, the trim branch is the trouble, not the margin: no max-margin solve)
+    redo = np.flatnonzero(~np.asarray(ok) & np.all(np.isfinite(np.asarray(result.max_real)), axis=-1))
+    if redo.size:
+        best, x, top, verified = _chunked(lambda *items: max_margin_batch(*items, *statics), problems, redo)
+        result = _put(result, redo, best)
+        reach = np.asarray(verified) & (np.asarray(top) >= margins[redo])
+        again = redo[reach]
+        if again.size:  # a design exists: solved again from the max-margin scales (a feasible start)
+            starts[again], unknown[again] = np.asarray(x)[reach], np.asarray(top)[reach]
+            result = _put(result, again, designs(again)[0])
+    return result
 
 
 def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5, n_speeds: int = 8,
@@ -626,25 +720,9 @@ def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5,
     hold = _check_hold(hold_speed)
     vehicles, n, one = _problems(vehicles, margin, None, None, "optimise_planes")
     margins = np.broadcast_to(m, (n,)).astype(lo.dtype)
-    starts = np.ones((n, 2), dtype=lo.dtype)
-    unknown = np.full(n, np.nan, dtype=lo.dtype)
 
-    def designs(idx):
-        out = _plane_batch(*_take((vehicles, margins, starts, unknown), idx), speeds, lo, hi, f, hold)
-        return _head(out, idx.size)
-
-    result, ok = designs(np.arange(n))
-    # (where a trim failed at the design, the trim branch is the trouble, not the margin: no max-margin solve)
-    redo = np.flatnonzero(~np.asarray(ok) & np.all(np.isfinite(np.asarray(result.max_real)), axis=-1))
-    if redo.size:
-        best, x, top, verified = _head(
-            _plane_max_margin_batch(*_take((vehicles, margins), redo), speeds, lo, hi, f, hold), redo.size)
-        result = _put(result, redo, best)
-        reach = np.asarray(verified) & (np.asarray(top) >= margins[redo])
-        again = redo[reach]
-        if again.size:  # a design exists: solved again from the max-margin planes
-            starts[again], unknown[again] = np.asarray(x)[reach], np.asarray(top)[reach]
-            result = _put(result, again, designs(again)[0])
+    result = _design_all(_plane_batch, _plane_max_margin_batch, (vehicles, margins), margins, n, 2,
+                         (speeds, lo, hi, f, hold))
     return _gather(result, 0) if one else result
 
 
@@ -673,6 +751,10 @@ def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_sp
     - `area_bounds`, `arm_bounds`: (lower, upper) on the area and the arm scales.
 
     **Returns:** a `TailDesign` (scalar fields for one problem; a leading axis for a batch).
+    Where no design verifies, the max-margin solve (the largest vertical margin with the
+    rudders' margin and the turning constraint met, within the bounds) gives `max_margin`;
+    a problem is `infeasible` only where that is below `vertical_margin` (its scales then
+    the max-margin tail's), and a solve that does not verify leaves it `not_converged`.
 
     **Raises:** `remus_jax.ParameterError` naming the field.
     """
@@ -697,7 +779,8 @@ def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_sp
     dtype = jnp.result_type(float)
     lo = np.asarray([alo if k == "area" else klo for k in kinds], dtype=dtype)
     hi = np.asarray([ahi if k == "area" else khi for k in kinds], dtype=dtype)
-    per_problem = (np.broadcast_to(m, (n,)).astype(dtype), np.broadcast_to(vm, (n,)).astype(dtype), turns)
-    idx = np.arange(n)
-    result, _ = _head(_tail_batch(*_take((vehicles, per_problem), idx), speeds, lo, hi, bool(shared_arm), hold), n)
+    vms = np.broadcast_to(vm, (n,)).astype(dtype)
+    per_problem = (np.broadcast_to(m, (n,)).astype(dtype), vms, turns)
+    result = _design_all(_tail_batch, _tail_max_margin_batch, (vehicles, per_problem), vms, n, lo.shape[0],
+                         (speeds, lo, hi, bool(shared_arm), hold))
     return _gather(result, 0) if one else result

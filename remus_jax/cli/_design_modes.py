@@ -368,7 +368,7 @@ def run_plane(args, vehicle, label) -> int:
                    "buoyancy there); try --neutral (B = W) or a higher --min-speed")
         elif d["status"] == "infeasible":
             why = (f"the largest margin within the bounds is {d['max_margin']:.6g} 1/s (the max-margin solve); "
-                   "the design reported is its planes")
+                   f"the design reported is its {'planes' if args.plane == 'vertical' else 'tail'}")
         else:
             why = "no design was verified (the solver did not converge)"
         _common.progress(f"{d['status']}: {why} (margin achieved {d['margin_achieved']:.6g} 1/s, needs >= "
