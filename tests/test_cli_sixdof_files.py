@@ -80,3 +80,19 @@ def test_a_stern_plane_step_beyond_the_planes_names_its_flag_and_the_trim(capsys
     rc, _, err = run_cli(capsys, "manoeuvre", "--preset", "cfd", "--plane-step", "-3")
     assert_one_line_error(rc, _last(err), "--plane-step: is a 6-DOF option")
     assert np.isfinite(float(tr.pitch)) and jax.config.jax_enable_x64
+
+
+def test_a_plane_design_without_trims_names_the_speeds_that_have_none(capsys):
+    # B - W = 7 N: the planes hold it from about 0.8 m/s up, not at 0.5 and 0.714 m/s
+    # (the grid 0.5-2 m/s, 8 speeds); the message names those two, checked against the
+    # largest buoyancy the planes hold at each speed (`max_buoyancy`).
+    rc, out, err = run_cli(capsys, "design", "--preset", "cfd", "--plane", "vertical", "--margin", "0.05",
+                           "--max-speed", "2.0")
+    assert rc == 1 and "not_converged" in out
+    line = _last(err)
+    assert "no level trim at 0.5, 0.714286 m/s with the vehicle's stern planes" in line
+    assert "(--min-speed 0.928571)" in line
+    v = rj.preset("cfd", dof=6)
+    excess = float(v.vertical.B - v.vertical.W)
+    held = [rj.sixdof.max_buoyancy(v, U).up for U in np.linspace(0.5, 2.0, 8)]
+    assert [h < excess for h in held] == [True, True] + [False] * 6

@@ -362,10 +362,12 @@ def run_plane(args, vehicle, label) -> int:
     else:
         _common.emit(_plane_summary(out))
     if d["status"] != "success":
-        untrimmed = [U for U, m in zip(d["speeds"], d["max_real"]) if m is None or m != m]
+        untrimmed = _untrimmed(v, d["speeds"]) if any(m is None or m != m for m in d["max_real"]) else []
         if untrimmed:
-            why = (f"no level trim at {', '.join(f'{U:g}' for U in untrimmed)} m/s (the stern planes cannot hold the "
-                   "buoyancy there); try --neutral (B = W) or a higher --min-speed")
+            trimmed = [U for U in d["speeds"] if U not in untrimmed]
+            higher = f" (--min-speed {min(trimmed):g})" if trimmed and max(untrimmed) < min(trimmed) else ""
+            why = (f"no level trim at {', '.join(f'{U:g}' for U in untrimmed)} m/s with the vehicle's stern planes (they "
+                   f"cannot hold the buoyancy there); try --neutral (B = W) or a higher --min-speed{higher}")
         elif d["status"] == "infeasible":
             why = (f"the largest margin within the bounds is {d['max_margin']:.6g} 1/s (the max-margin solve); "
                    f"the design reported is its {'planes' if args.plane == 'vertical' else 'tail'}")
@@ -375,6 +377,23 @@ def run_plane(args, vehicle, label) -> int:
                          f"{d['margin']:g})")
         return INFEASIBLE
     return 0
+
+
+def _untrimmed(v, speeds) -> list:
+    """The speeds of the design's grid at which the 6-DOF vehicle `v`, as given, has no
+    level trim (`sixdof.trim` refuses it, naming vertical.B)."""
+    import remus_jax as rj
+    from remus_jax import sixdof
+
+    out = []
+    for U in speeds:
+        try:
+            sixdof.trim(v, U)
+        except rj.ParameterError as e:
+            if e.field != "vertical.B":
+                raise
+            out.append(U)
+    return out
 
 
 def _plane_summary(d: dict) -> str:
