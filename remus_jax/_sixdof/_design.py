@@ -58,6 +58,7 @@ or a trim at a grid speed failed.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from typing import Any
 
@@ -66,6 +67,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._design._objective import AbstractObjective, Relative
 from .._design._rudder import _gather, _prepare, _problems, _put, _take, _turn
 from .._design._turn import TurnConstraint
@@ -658,22 +660,34 @@ def _head(tree, n: int):
     return jax.tree.map(lambda a: a[:n], tree)
 
 
-def _design_all(batch, max_margin_batch, problems, margins, n: int, n_scales: int, statics):
+def _outs(kind):
+    """The output structures of a kind's design and max-margin programs (for `_aot.call`,
+    known without tracing): (result, verified) and (result, scales, max margin, verified)."""
+    blank = kind(**{f.name: 0 for f in dataclasses.fields(kind)})
+    return jax.tree.structure((blank, 0)), jax.tree.structure((blank, 0, 0, 0))
+
+
+def _design_all(name, batch, max_margin_batch, problems, margins, n: int, n_scales: int, statics):
     """Every problem of a batch designed (`batch(*problems, starts, max_margins, *statics)`
     from the nominal scales), the max-margin solve (`max_margin_batch(*problems,
     *statics)`) where none verified, and the design solved again from the max-margin
-    scales where those reach `margins` (module docstring, "Infeasibility, shown")."""
+    scales where those reach `margins` (module docstring, "Infeasibility, shown"). Both
+    programs run through `remus_jax._aot` (exported once where the CLI's cache is on, as
+    `name` and `name + "_max"`)."""
     dtype = margins.dtype
     starts, unknown = np.ones((n, n_scales), dtype=dtype), np.full(n, np.nan, dtype=dtype)
+    out, out_max = _outs(PlaneDesign if name == "plane6" else TailDesign)
 
     def designs(idx):
-        return _chunked(lambda *items: batch(*items, *statics), (*problems, starts, unknown), idx)
+        return _chunked(lambda *items: _aot.call(name, batch, *items, *statics, out=out),
+                        (*problems, starts, unknown), idx)
 
     result, ok = designs(np.arange(n))
     # (where a trim failed at the design, the trim branch is the trouble, not the margin: no max-margin solve)
     redo = np.flatnonzero(~np.asarray(ok) & np.all(np.isfinite(np.asarray(result.max_real)), axis=-1))
     if redo.size:
-        best, x, top, verified = _chunked(lambda *items: max_margin_batch(*items, *statics), problems, redo)
+        best, x, top, verified = _chunked(
+            lambda *items: _aot.call(name + "_max", max_margin_batch, *items, *statics, out=out_max), problems, redo)
         result = _put(result, redo, best)
         reach = np.asarray(verified) & (np.asarray(top) >= margins[redo])
         again = redo[reach]
@@ -721,7 +735,7 @@ def optimise_planes(vehicles: Vehicle, margin=0.05, *, max_speed, min_speed=0.5,
     vehicles, n, one = _problems(vehicles, margin, None, None, "optimise_planes")
     margins = np.broadcast_to(m, (n,)).astype(lo.dtype)
 
-    result = _design_all(_plane_batch, _plane_max_margin_batch, (vehicles, margins), margins, n, 2,
+    result = _design_all("plane6", _plane_batch, _plane_max_margin_batch, (vehicles, margins), margins, n, 2,
                          (speeds, lo, hi, f, hold))
     return _gather(result, 0) if one else result
 
@@ -781,6 +795,6 @@ def optimise_tail(vehicles: Vehicle, margin=0.0, vertical_margin=0.05, *, max_sp
     hi = np.asarray([ahi if k == "area" else khi for k in kinds], dtype=dtype)
     vms = np.broadcast_to(vm, (n,)).astype(dtype)
     per_problem = (np.broadcast_to(m, (n,)).astype(dtype), vms, turns)
-    result = _design_all(_tail_batch, _tail_max_margin_batch, (vehicles, per_problem), vms, n, lo.shape[0],
+    result = _design_all("tail6", _tail_batch, _tail_max_margin_batch, (vehicles, per_problem), vms, n, lo.shape[0],
                          (speeds, lo, hi, bool(shared_arm), hold))
     return _gather(result, 0) if one else result
