@@ -95,7 +95,7 @@ def main(argv=None):
 
     setup, data, _ = _fit.prepare(vehicle, run, FIT, current=True, heading_bias=False, noise=None,
                                   segment=args.segment, speed=None, thrust=None, rtol=1e-8, atol=1e-10,
-                                  max_steps=100_000)
+                                  max_steps=100_000, step=_fit.STEP)
     res = jax.jit(lambda z: _fit.residuals(z, (setup, data)))
     n = _fit.n_identified(setup) + 6 * int(data.s0.shape[0])
     z0 = np.zeros(n)

@@ -36,7 +36,9 @@ def clean_run(truth):
 
 @pytest.fixture(scope="module")
 def clean_fit(cfd, clean_run):
-    return rj.identify(cfd, rj.read_run(clean_run), FOUR, current=True)
+    """The noiseless run fitted with adaptive steps (rtol 1e-8): what remains is the
+    solver's tolerance."""
+    return rj.identify(cfd, rj.read_run(clean_run), FOUR, current=True, step=None)
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +60,25 @@ def test_noiseless_run_recovers_the_coefficients_exactly(clean_fit, truth):
     np.testing.assert_allclose(clean_fit.value, _true(truth, FOUR), rtol=1e-6)
     assert clean_fit.current["speed"] < 1e-6
     assert np.all(np.asarray(clean_fit.residual_rms) < 1e-6)
+
+
+def test_fixed_steps_move_the_fit_by_a_small_fraction_of_a_standard_error(cfd, clean_run, clean_fit, noisy_fit):
+    """The default integration (`STEP`: one fixed Tsit5 step per 0.1 s sample interval)
+    against the adaptive one (rtol 1e-8) on the same noiseless run: the fits differ by
+    the fixed steps' integration error carried into the estimate, measured at about 1.5 %
+    of a standard error (the noisy fit's, the errors a run at the stated noise has) for
+    the coefficients and 1 % for the current; 5 % is the bound (the integration error is
+    the method's, the same on any CPU; the margin covers the solver's stopping within
+    `tol`)."""
+    fixed = rj.identify(cfd, rj.read_run(clean_run), FOUR, current=True)
+    assert fixed.converged and _fit.substeps_for(_fit.prepare(
+        cfd, clean_run, FOUR, current=True, heading_bias=False, noise=None, segment=10.0, speed=None, thrust=None,
+        rtol=1e-8, atol=1e-10, max_steps=10, step=_fit.STEP)[1], _fit.STEP) == 1
+    shift = (fixed.value - clean_fit.value) / noisy_fit.std
+    assert np.all(np.abs(shift) < 0.05), shift
+    cov = np.asarray(noisy_fit.current_covariance)
+    dc = np.asarray(fixed.current_velocity) - np.asarray(clean_fit.current_velocity)
+    assert np.all(np.abs(dc) < 0.05 * np.sqrt(np.diag(cov))), dc / np.sqrt(np.diag(cov))
 
 
 def test_noisy_run_within_5_percent_and_3_standard_errors(noisy_fit, truth):
@@ -176,17 +197,18 @@ def test_the_standard_errors_are_the_gauss_newton_covariance(clean_fit, truth, c
     np.testing.assert_allclose(clean_fit.std / float(clean_fit.noise_scale), expected, rtol=0.01)
 
 
-def test_the_block_jacobian_is_the_dense_one(cfd, truth):
+@pytest.mark.parametrize("step", [None, _fit.STEP], ids=["adaptive", "fixed"])
+def test_the_block_jacobian_is_the_dense_one(cfd, truth, step):
     """`residuals_and_jacobian` carries each segment's own tangents (the identified
     parameters and its state) and assembles the Jacobian from the blocks; `jax.jacfwd` of
     `residuals` carries every parameter's tangent through every segment. The same
     integration differentiated two ways: equal to rounding (1e-9 of the largest entry),
     here on a 12 s run of three segments with a current and a heading bias, away from the
-    start. A batch's padding (a segment and samples more) adds only zero residuals and
-    the padding segment's own rows."""
+    start, with adaptive and with fixed steps. A batch's padding (a segment and samples
+    more) adds only zero residuals and the padding segment's own rows."""
     run = ir.noisy(ir.zigzag(truth, duration=12.0), seed=5)
     setup, data, _ = _fit.prepare(cfd, run, FOUR, current=True, heading_bias=True, noise=None, segment=4.0,
-                                  speed=None, thrust=None, rtol=1e-8, atol=1e-10, max_steps=100_000)
+                                  speed=None, thrust=None, rtol=1e-8, atol=1e-10, max_steps=100_000, step=step)
     K, W = data.ts.shape
     n = _fit.n_identified(setup)
     z = 0.05 * np.random.default_rng(0).standard_normal(n + 6 * K)

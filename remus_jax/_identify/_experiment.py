@@ -319,7 +319,7 @@ def information(vehicle: Vehicle, runs, fit=FOUR, *, current=False, heading_bias
     segment = 2.0 * max(run.duration for run in runs)  # one shooting segment per run
     setup, data, runs = prepare(vehicle, runs, fit, current=False if current is True else current,
                                 heading_bias=heading_bias, noise=noise, segment=segment, speed=speed, thrust=thrust,
-                                rtol=rtol, atol=atol, max_steps=max_steps)
+                                rtol=rtol, atol=atol, max_steps=max_steps, step=None)
     setup = dataclasses.replace(setup, fit_current=current is True)
     full, status = jax.device_get(_information(setup, data))
     status = np.asarray(status)

@@ -30,6 +30,7 @@ import optimistix as optx
 from .._current import CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
+from .._integrate._lanes import tsit5_step
 from .._integrate._methods import kink_step_controller
 from .._integrate._status import from_diffrax
 from .._misc import pad_to_multiple
@@ -42,7 +43,7 @@ from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
 from ._data import Run, as_runs
 
 __all__ = ["Identification", "identify", "prepare", "residuals", "residuals_and_jacobian", "n_identified",
-           "DEFAULT_NOISE", "CHANNELS", "BATCH_GROUP", "FITTABLE", "GAIN", "coefficient"]
+           "DEFAULT_NOISE", "CHANNELS", "BATCH_GROUP", "FITTABLE", "GAIN", "STEP", "coefficient", "substeps_for"]
 
 #: The rudder's gain: Yuudr = rho cLa Sfin, the lift per u|u| dr (kg/m per rad; Nuudr =
 #: Yuudr xfin follows with the arm; docs/theory.md, "Rudder deflection").
@@ -231,6 +232,7 @@ class _Setup(eqx.Module):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    substeps: int | None = eqx.field(static=True, default=None)
 
 
 def coefficient(vehicle: Vehicle, name: str):
@@ -303,7 +305,11 @@ def _measure(ys, ts, current, bias):
 def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
     """One segment integrated from the state `y0` through its sample times `ts`, the
     rudder `dr` (rad) piecewise linear between them: (W, 6) states and the integration's
-    status."""
+    status. With `setup.substeps` a number, by that many fixed Tsit5 steps per sample
+    interval (`_fixed_segment`); with None, by diffrax's adaptive Tsit5 at `setup.rtol`,
+    `setup.atol` (docs/identification.md, "Method")."""
+    if setup.substeps is not None:
+        return _fixed_segment(setup.substeps, model, current, y0, ts, dr)
     rudder = lambda t, y: jnp.interp(t, ts, dr)  # noqa: E731 - the logged input, piecewise linear
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=ts[0], t1=ts[-1], dt0=None, y0=y0,
@@ -312,6 +318,42 @@ def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
         adjoint=diffrax.ForwardMode(), max_steps=setup.max_steps, throw=False,
     )
     return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
+
+
+def _fixed_segment(substeps: int, model, current, y0, ts, dr):
+    """`_solve_segment` by `substeps` equal Tsit5 steps in each interval between samples
+    (diffrax's tableau, `tsit5_step`): inside an interval the logged rudder is linear, the
+    vector field smooth, so the method keeps its fifth order, and the states at the
+    samples come from the steps themselves (no interpolation). The steps are fixed, so
+    every segment, every iteration and every fit of a batch costs the same: no step-size
+    control, no rejected steps (docs/identification.md, "Method").
+
+    **Returns:** (W, 6) states at `ts` and the status (`non_finite` where a state is not
+    finite, else `success`).
+    """
+
+    def interval(carry, piece):
+        ta, tb, da, db = piece
+        h = (tb - ta) / substeps
+        field = _interval_field(model, current, ta, tb, da, db)
+        step = lambda j, yf: tsit5_step(field, ta + j * h, h, *yf)[::2]  # noqa: E731 - (y1, f1)
+        y, f = step(0, carry) if substeps == 1 else jax.lax.fori_loop(0, substeps, step, carry)
+        return (y, f), jnp.stack(y)
+
+    y = tuple(y0[i] for i in range(6))
+    f0 = _interval_field(model, current, ts[0], ts[1], dr[0], dr[1])(ts[0], y)
+    _, ys = jax.lax.scan(interval, (y, f0), (ts[:-1], ts[1:], dr[:-1], dr[1:]))
+    ys = jnp.concatenate([y0[None], ys])
+    finite = jnp.all(jnp.isfinite(ys))
+    return ys, jnp.where(finite, Status.success, Status.non_finite).astype(jnp.int32)
+
+
+def _interval_field(model, current, ta, tb, da, db):
+    """The model's vector field (structure-of-arrays form) with the rudder linear from `da`
+    at `ta` to `db` at `tb` (the logged input between two samples)."""
+    slope = (db - da) / (tb - ta)
+    args = (model, current, lambda t, y: da + slope * (t - ta))
+    return lambda t, y: vector_field(t, y, args)
 
 
 def _segments(setup: _Setup, data: _Problem, coeffs, current, states):
@@ -476,6 +518,11 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
                 iterations=sol.stats["num_steps"])
 
 
+#: The longest fixed integration step by default (s): one step per sample interval at
+#: 10 Hz, which moves a fit by about 1 % of its standard errors (docs/identification.md,
+#: "Method"; tests/test_identify.py checks it against the adaptive integration).
+STEP = 0.1
+
 #: The compiled fit of one problem (compiled once per problem's shape and setup).
 _fit = eqx.filter_jit(_fit_one)
 
@@ -489,7 +536,8 @@ BATCH_GROUP = 64
 def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
              noise: dict | None = None, segment: float = 10.0, speed=None, thrust=None, rtol: float = 1e-8,
              atol: float = 1e-10, max_iterations: int = 100, tol: float = 1e-6,
-             max_steps: int = 100_000, batch: bool = False, devices=None) -> Identification:
+             max_steps: int = 100_000, step: float | None = STEP, batch: bool = False,
+             devices=None) -> Identification:
     """Fit total coefficients of `vehicle` (and a steady current, a heading bias) to logged
     runs by multiple shooting (docs/identification.md); or, with `batch=True`, many such
     fits in one call.
@@ -516,8 +564,12 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
       a free state, joined to the next by the fit.
     - `speed` (U0, m/s) or `thrust` (N): the propeller's constant thrust, at most one;
       default the thrust of `vehicle` at 1.5 m/s. The thrust is held fixed.
-    - `rtol`, `atol`, `max_steps`: the integration (Tsit5, default 1e-8, 1e-10);
-      `max_iterations` (default 100) and `tol` Levenberg-Marquardt's: it stops where a step
+    - `step`: the integration's step (s; default `STEP`, 0.1 s): each interval between
+      two samples is crossed by the fewest equal fixed Tsit5 steps no longer than `step`
+      (one at 10 Hz); None: adaptive Tsit5 steps at `rtol`, `atol` (docs/identification.md,
+      "Method": at 0.1 s the fit moves by about 1 % of a standard error).
+    - `rtol`, `atol`, `max_steps`: the adaptive integration (`step=None`; Tsit5, default
+      1e-8, 1e-10); `max_iterations` (default 100) and `tol` Levenberg-Marquardt's: it stops where a step
       changes each scaled parameter by less than `tol` (1 + its size) and each residual by
       less than `tol` (1 + its size). The default 1e-6 is set by what the data resolve:
       the scaled standard errors are about 1e-3 (the current) to 1e-2 (a coefficient), so
@@ -538,7 +590,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     if not isinstance(batch, (bool, np.bool_)):
         raise ParameterError("batch", "must be True or False", batch)
     options = dict(current=current, heading_bias=heading_bias, noise=noise, segment=segment, speed=speed,
-                   thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps)
+                   thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps, step=step)
     if not batch:
         if devices is not None:
             raise ParameterError("devices", "split a batch of fits: give batch=True")
@@ -557,6 +609,8 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
         except ParameterError as e:
             raise ParameterError(f"runs[{i}]" + ("" if e.field == "runs" else f".{e.field}"), e.rule, e.value) from None
     setup = prepared[0][0]
+    if setup.substeps is not None:  # one program: every fit at the finest of their step counts
+        setup = dataclasses.replace(setup, substeps=max(s.substeps for s, _, _ in prepared))
     shapes = {tuple(data.ts.shape) for _, data, _ in prepared}
     K, W = max(k for k, _ in shapes), max(w for _, w in shapes)
     live = any(k != K for k, _ in shapes)
@@ -606,7 +660,7 @@ def _stack(items: list) -> Identification:
 
 
 def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
-            max_steps) -> tuple[_Setup, _Problem, list[Run]]:
+            max_steps, step) -> tuple[_Setup, _Problem, list[Run]]:
     """`identify`'s arguments checked and its problem built: the static setup, the
     segments' data and the runs (the arguments as `identify` takes them)."""
     check_single(vehicle, "identify")
@@ -624,6 +678,8 @@ def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed,
     segment = check_positive_scalar("segment", segment, "must be a number > 0 (s)")
     check_tolerances(rtol, atol)
     max_steps = check_count("max_steps", max_steps)
+    if step is not None:
+        step = check_positive_scalar("step", step, "must be a number > 0 (s), or None (adaptive steps)")
     if speed is not None and thrust is not None:
         raise ParameterError("thrust, speed", "give at most one of the two")
     for run in runs:
@@ -638,8 +694,15 @@ def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed,
                              "initial state")
     setup = _Setup(vehicle=vehicle, thrust=model.thrust, current=fixed_current, fit=names,
                    fit_current=current is True, fit_bias=bool(heading_bias), rtol=float(rtol), atol=float(atol),
-                   max_steps=max_steps)
+                   max_steps=max_steps, substeps=None if step is None else substeps_for(data, step))
     return setup, data, runs
+
+
+def substeps_for(data: _Problem, step: float) -> int:
+    """The fixed steps per sample interval that keep every step of `data`'s segments
+    within `step` (s): the longest interval over the step, rounded up."""
+    longest = float(np.max(np.diff(np.asarray(data.ts), axis=1)))
+    return max(1, math.ceil(longest / step * (1 - 1e-12)))
 
 
 def _check_fit(fit) -> tuple:
