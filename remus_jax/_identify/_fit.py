@@ -25,6 +25,7 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import lineax as lx
 import optimistix as optx
 
 from .._current import CurrentPath, as_current
@@ -482,7 +483,9 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     n_int = n_identified(setup)
     z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
     args = (setup, data)
-    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    # The damped step by the normal equations (Cholesky of the n x n J^T J + lambda I): a
+    # dense QR of the tall Jacobian costs far more than the Jacobian itself.
+    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol, linear_solver=lx.Normal(lx.Cholesky()))
     sol = optx.least_squares(_with_jacobian(args), solver, z0, max_steps=max_iterations, throw=False,
                              options=dict(jac="fwd"))
     z = sol.value
@@ -496,14 +499,14 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     n_padding = 0 if data.live is None else jnp.sum(1 - data.live)
     dof = jnp.maximum(n_meas - (z.size - 6 * n_joins - 6 * n_padding), 1)
     s2 = jnp.sum(res**2) / dof
-    # The covariance of the scaled parameters from the SVD of the weighted Jacobian
-    # (a singular value below rounding is taken at the rounding level: a huge variance), then the block of the
-    # identified parameters: its inverse is their information with the segments' states
-    # eliminated (a Schur complement), whose square roots are the singular values.
-    _, sv, vt = jnp.linalg.svd(jac, full_matrices=False)
-    floor = sv[0] * jnp.finfo(sv.dtype).eps * jac.shape[0]  # below it a singular value is rounding
-    inv2 = 1.0 / jnp.maximum(sv, floor) ** 2
-    cov_all = (vt.T * inv2) @ vt
+    # The covariance of the scaled parameters from the eigenvalues of J^T J, J the
+    # weighted Jacobian (the squared singular values of J; one below the rounding of
+    # J^T J is taken at that level: a huge variance), then the block of the identified
+    # parameters: its inverse is their information with the segments' states eliminated
+    # (a Schur complement), whose square roots are the singular values.
+    lam_all, vec_all = jnp.linalg.eigh(jac.T @ jac)  # ascending
+    floor = lam_all[-1] * jnp.finfo(lam_all.dtype).eps * jac.shape[0]  # below it an eigenvalue is rounding
+    cov_all = (vec_all / jnp.maximum(lam_all, floor)) @ vec_all.T
     cov = cov_all[:n_int, :n_int]
     lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
     reduced_sv = 1.0 / jnp.sqrt(lam)  # descending
@@ -615,9 +618,9 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     K, W = max(k for k, _ in shapes), max(w for _, w in shapes)
     live = any(k != K for k, _ in shapes)
     datas = [_padded(data, K, W, live) for _, data, _ in prepared]
-    out = _fit_batch(setup, datas, max_iterations, tol, devices)
-    return _stack([_result(setup, data, jax.tree.map(lambda a, i=i: a[i], out), item_runs)
-                   for i, (data, (_, _, item_runs)) in enumerate(zip(datas, prepared))])
+    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *datas)
+    out = _fit_batch(setup, stacked, max_iterations, tol, devices)
+    return _result(setup, stacked, out, [item_runs for _, _, item_runs in prepared])
 
 
 def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: float):
@@ -630,17 +633,17 @@ def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: f
 _fit_groups = eqx.filter_jit(_fit_groups_one)
 
 
-def _fit_batch(setup: _Setup, datas: list, max_iterations: int, tol: float, devices: tuple) -> dict:
-    """`_fit_one` of every problem of `datas` (one shape): vmapped in groups of
+def _fit_batch(setup: _Setup, stacked: _Problem, max_iterations: int, tol: float, devices: tuple) -> dict:
+    """`_fit_one` of every problem of `stacked` (one shape, stacked on a leading axis):
+    vmapped in groups of
     `BATCH_GROUP` (the batch padded by repeating its last problem), the groups dealt out
     to `devices` in equal shares, each device's share dispatched at once (JAX runs them
     side by side) and fitted group after group. **Returns:** the fits' outputs, each with
     the batch's leading axis."""
-    n = len(datas)
+    n = stacked.ts.shape[0]
     size = min(BATCH_GROUP, n)
     n_groups = -(-n // size)
     n_groups += (-n_groups) % len(devices)
-    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *datas)
     groups = jax.tree.map(lambda a: pad_to_multiple(a, n_groups * size).reshape((n_groups, size) + a.shape[1:]),
                           stacked)
     share = n_groups // len(devices)
@@ -649,14 +652,6 @@ def _fit_batch(setup: _Setup, datas: list, max_iterations: int, tol: float, devi
                         max_iterations, float(tol)) for j, d in enumerate(devices)]
     out = jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *jax.device_get(outs))
     return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:n], out)
-
-
-def _stack(items: list) -> Identification:
-    """A batch of fits' `Identification`s (one configuration) as one, its fields stacked
-    and its warnings one tuple per fit."""
-    bare = [dataclasses.replace(r, warnings=()) for r in items]
-    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *bare)
-    return dataclasses.replace(stacked, warnings=tuple(r.warnings for r in items))
 
 
 def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
@@ -844,39 +839,55 @@ def _start_states(run: Run, current) -> np.ndarray:
     return np.stack([u - uc, v - vc, r, run.x, run.y, run.psi], axis=-1)
 
 
-def _result(setup: _Setup, data: _Problem, out: dict, runs: list[Run]) -> Identification:
+def _result(setup: _Setup, data: _Problem, out: dict, runs: list) -> Identification:
+    """The `Identification` of the fit's outputs `out` on `data`: of one fit (`runs` its
+    runs), or of a batch at once (`data` and `out` with the batch's leading axis, `runs`
+    a list of each fit's runs): the arithmetic on the whole batch, only the warnings
+    fit by fit."""
     names = setup.fit
+    batch = np.shape(out["status"])  # () for one fit, (B,) for a batch
+    items = [runs] if not batch else runs
     params = list(names) + (["current_x", "current_y"] if setup.fit_current else []) + \
         (["heading_bias"] if setup.fit_bias else [])
     cov = np.asarray(out["cov"])
     scale = np.concatenate([np.asarray(_scales(setup)), np.full(2 * setup.fit_current, CURRENT_SCALE),
                             np.full(int(setup.fit_bias), BIAS_SCALE)])
     cov_phys = cov * np.outer(scale, scale)
-    sd = np.sqrt(np.diag(cov_phys))
+    sd_scaled = np.sqrt(np.diagonal(cov, axis1=-2, axis2=-1))
+    sd = sd_scaled * scale
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov_phys / np.outer(sd, sd)
+        corr = cov_phys / (sd[..., :, None] * sd[..., None, :])
     n = len(names)
     sv = np.asarray(out["singular"])
-    warnings = _warnings(params, np.sqrt(np.diag(cov)), sv, np.asarray(out["vectors"]), float(np.sqrt(out["s2"])))
-    warnings += [note for run in runs for note in run.notes]
-    fitted = with_totals(setup.vehicle, names, jnp.asarray(out["coeffs"]))
+    noise_scale = np.sqrt(np.asarray(out["s2"]))
+    pick = (lambda a, j: a[j]) if batch else (lambda a, j: a)  # noqa: E731
+    warnings = tuple(tuple(_warnings(params, pick(sd_scaled, j), pick(sv, j), pick(np.asarray(out["vectors"]), j),
+                                     float(pick(noise_scale, j))) + [note for run in item for note in run.notes])
+                     for j, item in enumerate(items))
+    coeffs = np.asarray(out["coeffs"])
+    start = _starts(setup)
+    base = setup.vehicle if not batch else jax.tree.map(lambda a: jnp.broadcast_to(a, batch + jnp.shape(a)),
+                                                        setup.vehicle)
+    fitted = with_totals(base, names, jnp.moveaxis(jnp.asarray(coeffs), -1, 0))
     i = n
     current_xy = current_cov = bias = bias_std = None
     if setup.fit_current:
-        current_xy, current_cov = np.asarray(out["current"]), cov_phys[i:i + 2, i:i + 2]
+        current_xy, current_cov = np.asarray(out["current"]), cov_phys[..., i:i + 2, i:i + 2]
         i += 2
     if setup.fit_bias:
-        bias, bias_std = np.asarray(out["bias"]), np.asarray(sd[i])
+        bias, bias_std = np.asarray(out["bias"]), np.asarray(sd[..., i])
+    K = np.shape(data.s0)[-2]
     return Identification(
-        fit=names, value=np.asarray(out["coeffs"]), std=sd[:n], start=np.asarray(_starts(setup)),
+        fit=names, value=coeffs, std=sd[..., :n], start=np.broadcast_to(np.asarray(start), coeffs.shape),
         current_velocity=current_xy, current_covariance=current_cov, heading_bias=bias, heading_bias_std=bias_std,
         parameters=tuple(params), correlation=corr, singular_values=sv,
-        condition_number=np.asarray(sv[0] / sv[-1]), residual_rms=np.asarray(out["rms"]),
-        noise_scale=np.asarray(np.sqrt(out["s2"])), n_measurements=np.asarray(out["n_meas"]),
-        n_segments=np.asarray(data.s0.shape[0] if data.live is None else int(np.sum(data.live))),
+        condition_number=np.asarray(sv[..., 0] / sv[..., -1]), residual_rms=np.asarray(out["rms"]),
+        noise_scale=np.asarray(noise_scale), n_measurements=np.asarray(out["n_meas"]),
+        n_segments=np.asarray(np.full(batch, K) if data.live is None else np.sum(np.asarray(data.live), axis=-1)),
         iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
-        warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]), times=np.asarray(data.ts),
-        measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]), logged=np.asarray(data.w) > 0,
+        warnings=warnings[0] if not batch else warnings, vehicle=fitted, states=np.asarray(out["states"]),
+        times=np.asarray(data.ts), measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]),
+        logged=np.asarray(data.w) > 0,
     )
 
 
