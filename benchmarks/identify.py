@@ -13,10 +13,11 @@ reference of tests/identify_reference.py with seeded noise at a REMUS's navigati
 from the CFD preset and the default start, multiple shooting with `--segment` s segments.
 
 (a) `rj.identify` (Levenberg-Marquardt of optimistix, the Jacobian by forward-mode AD
-through diffrax): a first call (compilation and a run), then `--repeat` warm calls.
+through the fixed-step Tsit5 integration of its default `step`, 0.1 s): a first call
+(compilation and a run), then `--repeat` warm calls.
 (b) `scipy.optimize.least_squares` (its "lm", MINPACK, with 2-point finite differences)
-on the same residuals (the package's own residual function, jitted, called with numpy
-arrays) from the same start, to the same tolerance on the parameters (`xtol`, `ftol` the
+on the same residuals (the package's own residual function at the same `step`, jitted,
+called with numpy arrays) from the same start, to the same tolerance on the parameters (`xtol`, `ftol` the
 package's `tol`): `--scipy-repeat` calls after one warm-up of the residual function. The
 two solutions' coefficients are compared (`agree`: within 1 % of a standard error), and
 the ratio of the warm medians recorded. (c) With `--coverage N`, N more fits of the same
@@ -170,6 +171,9 @@ def main(argv=None):
         "scipy": {"status": int(sol.status), "residual_evaluations": int(evals[0]), "cost": float(sol.cost)},
         "agree": agree, "max_difference_in_std": float(np.max(diff)), "speedup_warm": speedup,
         "coverage": coverage, "batch": batch, "load_average": [round(x, 2) for x in load],
+        "machine": (f"shared: load average {load[0]:.1f} on {os.cpu_count()} cores at the start (other jobs ran "
+                    "alongside; the timings are slower than on a quiet machine, the ratios measured in one run)")
+        if load[0] > 0.5 * (os.cpu_count() or 1) else "quiet",
     }
     sizes = {"duration_s": args.duration, "rate_hz": args.rate, "segment_s": args.segment,
              "samples": int(run["t"].size), "parameters": n, "residuals": int(np.asarray(res(z0)).size),

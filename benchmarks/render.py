@@ -646,7 +646,8 @@ def _identify_single(docs) -> str:
             f"iterations; scipy's `least_squares` (MINPACK's Levenberg-Marquardt with 2-point finite differences) on "
             f"the same residuals from the same start takes {secs(sc['median_s'])} "
             f"({r['scipy']['residual_evaluations']:,} residual evaluations) and lands on the same coefficients "
-            f"(within {r['max_difference_in_std']:.2g} standard errors): {times(r['speedup_warm'])} slower")
+            f"(within {r['max_difference_in_std']:.2g} standard errors): {times(r['speedup_warm'])} slower"
+            + ("" if r.get("machine", "quiet") == "quiet" else f"; the machine was {r['machine']}"))
 
 
 def _identify_coverage(docs) -> str:
