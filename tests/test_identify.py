@@ -237,15 +237,19 @@ def test_the_block_jacobian_is_the_dense_one(cfd, truth, step):
     np.testing.assert_array_equal(own[:6 * K], 0.0)
 
 
-def test_a_batch_of_fits_is_the_fits_one_by_one(cfd, clean_run, noisy_fit):
+def test_a_batch_of_fits_is_the_fits_one_by_one(cfd, clean_run, noisy_fit, monkeypatch):
     """Two noise seeds of the zig-zag fitted in one batched call (one compiled, vmapped
-    program) and one by one: the same optimum. Levenberg-Marquardt stops where a step is
-    below `tol` (scaled parameters: fractions of the start value), so two runs of it on
-    the same data differ by a few steps of that size: 10 `tol` of each start is the margin;
-    the standard errors, from the Jacobian there, agree as closely."""
+    program, here for 3 iterations: `BATCH_ITERATIONS` lowered so that both fits go on
+    alone from there, by the single fit's program) and one by one: the same optimum.
+    Levenberg-Marquardt stops where a step is below `tol` (scaled parameters: fractions of
+    the start value), so two runs of it on the same data differ by a few steps of that
+    size: 10 `tol` of each start is the margin; the standard errors, from the Jacobian
+    there, agree as closely."""
     second = ir.noisy(clean_run, seed=6)
+    monkeypatch.setattr(_fit, "BATCH_ITERATIONS", 3)
     batch = rj.identify(cfd, [rj.read_run(ir.noisy(clean_run, seed=1)), second], FOUR, current=True, batch=True)
     assert batch.shape == (2,) and len(batch) == 2
+    assert np.all(np.asarray(batch.iterations) > 3)
     np.testing.assert_array_equal(batch.converged, [True, True])
     tol = rj.identify.__kwdefaults__["tol"]
     for item, one in zip(batch, [noisy_fit, rj.identify(cfd, second, FOUR, current=True)]):

@@ -476,12 +476,13 @@ def _with_jacobian(args):
     return lambda z, _: f(z)
 
 
-def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
+def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=None):
     """The fit's core, traceable (`jax.vmap` maps it over a batch of problems):
     Levenberg-Marquardt from zero steps, then the Jacobian at the solution and what it
     says (covariance, singular values)."""
     n_int = n_identified(setup)
-    z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
+    if z0 is None:  # the start: zero steps
+        z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
     args = (setup, data)
     # The damped step by the normal equations (Cholesky of the n x n J^T J + lambda I): a
     # dense QR of the tall Jacobian costs far more than the Jacobian itself.
@@ -534,6 +535,15 @@ _fit = eqx.filter_jit(_fit_one)
 #: devices, each device fitting its groups one after another): wide enough to fill a
 #: CPU's vector units, small enough that a group's Jacobians (a few MB a fit) fit in memory.
 BATCH_GROUP = 64
+#: A batch's fits run this many iterations together (vmapped: a group costs its slowest
+#: fit's iterations); the few that have not converged by then go on one by one from where
+#: they stopped, by the single fit's program (docs/identification.md, "Batches").
+BATCH_ITERATIONS = 14
+
+
+def _start(setup: _Setup, data: _Problem):
+    """The scaled parameters' start: zero steps (every fit starts there)."""
+    return np.zeros(n_identified(setup) + 6 * data.s0.shape[-2])
 
 
 def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
@@ -598,7 +608,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
         if devices is not None:
             raise ParameterError("devices", "split a batch of fits: give batch=True")
         setup, data, runs = prepare(vehicle, runs, fit, **options)
-        out = jax.device_get(_fit(setup, data, max_iterations, tol))
+        out = jax.device_get(_fit(setup, data, max_iterations, tol, _start(setup, data)))
         return _result(setup, data, out, runs)
     devices = check_devices(devices)
     if isinstance(runs, (str, Path, Mapping, Run)) or hasattr(runs, "data_vars") or not isinstance(runs, Sequence) \
@@ -635,11 +645,12 @@ _fit_groups = eqx.filter_jit(_fit_groups_one)
 
 def _fit_batch(setup: _Setup, stacked: _Problem, max_iterations: int, tol: float, devices: tuple) -> dict:
     """`_fit_one` of every problem of `stacked` (one shape, stacked on a leading axis):
-    vmapped in groups of
-    `BATCH_GROUP` (the batch padded by repeating its last problem), the groups dealt out
-    to `devices` in equal shares, each device's share dispatched at once (JAX runs them
-    side by side) and fitted group after group. **Returns:** the fits' outputs, each with
-    the batch's leading axis."""
+    vmapped in groups of `BATCH_GROUP` (the batch padded by repeating its last problem),
+    the groups dealt out to `devices` in equal shares, each device's share dispatched at
+    once (JAX runs them side by side) and fitted group after group, for at most
+    `BATCH_ITERATIONS` iterations; a fit not converged by then goes on alone from where it
+    stopped (`_fit`, up to `max_iterations` in all). **Returns:** the fits' outputs, each
+    with the batch's leading axis."""
     n = stacked.ts.shape[0]
     size = min(BATCH_GROUP, n)
     n_groups = -(-n // size)
@@ -648,10 +659,19 @@ def _fit_batch(setup: _Setup, stacked: _Problem, max_iterations: int, tol: float
                           stacked)
     share = n_groups // len(devices)
     # (the setup goes uncommitted: each call runs where its share was put)
+    cap = min(max_iterations, BATCH_ITERATIONS)
     outs = [_fit_groups(setup, jax.device_put(jax.tree.map(lambda a: a[j * share:(j + 1) * share], groups), d),
-                        max_iterations, float(tol)) for j, d in enumerate(devices)]
+                        cap, float(tol)) for j, d in enumerate(devices)]
     out = jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *jax.device_get(outs))
-    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:n], out)
+    out = jax.tree.map(lambda a: np.array(a.reshape((-1,) + a.shape[2:])[:n]), out)
+    if cap < max_iterations:
+        for j in np.flatnonzero((out["status"] == Status.not_converged) & (out["iterations"] >= cap)):
+            one = jax.device_get(_fit(setup, jax.tree.map(lambda a: a[j], stacked), max_iterations - cap, float(tol),
+                                      out["z"][j]))
+            for key, value in one.items():
+                if value is not None:
+                    out[key][j] = value + (cap if key == "iterations" else 0)
+    return out
 
 
 def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
