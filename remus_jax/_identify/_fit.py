@@ -25,11 +25,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+import lineax as lx
 import optimistix as optx
 
 from .._current import CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import vector_field
+from .._integrate._lanes import tsit5_step
 from .._integrate._methods import kink_step_controller
 from .._integrate._status import from_diffrax
 from .._misc import pad_to_multiple
@@ -42,7 +44,7 @@ from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
 from ._data import Run, as_runs
 
 __all__ = ["Identification", "identify", "prepare", "residuals", "residuals_and_jacobian", "n_identified",
-           "DEFAULT_NOISE", "CHANNELS", "BATCH_GROUP", "FITTABLE", "GAIN", "coefficient"]
+           "DEFAULT_NOISE", "CHANNELS", "BATCH_GROUP", "FITTABLE", "GAIN", "STEP", "coefficient", "substeps_for"]
 
 #: The rudder's gain: Yuudr = rho cLa Sfin, the lift per u|u| dr (kg/m per rad; Nuudr =
 #: Yuudr xfin follows with the arm; docs/theory.md, "Rudder deflection").
@@ -231,6 +233,7 @@ class _Setup(eqx.Module):
     rtol: float = eqx.field(static=True)
     atol: float = eqx.field(static=True)
     max_steps: int = eqx.field(static=True)
+    substeps: int | None = eqx.field(static=True, default=None)
 
 
 def coefficient(vehicle: Vehicle, name: str):
@@ -303,7 +306,11 @@ def _measure(ys, ts, current, bias):
 def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
     """One segment integrated from the state `y0` through its sample times `ts`, the
     rudder `dr` (rad) piecewise linear between them: (W, 6) states and the integration's
-    status."""
+    status. With `setup.substeps` a number, by that many fixed Tsit5 steps per sample
+    interval (`_fixed_segment`); with None, by diffrax's adaptive Tsit5 at `setup.rtol`,
+    `setup.atol` (docs/identification.md, "Method")."""
+    if setup.substeps is not None:
+        return _fixed_segment(setup.substeps, model, current, y0, ts, dr)
     rudder = lambda t, y: jnp.interp(t, ts, dr)  # noqa: E731 - the logged input, piecewise linear
     sol = diffrax.diffeqsolve(
         diffrax.ODETerm(vector_field), diffrax.Tsit5(), t0=ts[0], t1=ts[-1], dt0=None, y0=y0,
@@ -312,6 +319,42 @@ def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
         adjoint=diffrax.ForwardMode(), max_steps=setup.max_steps, throw=False,
     )
     return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
+
+
+def _fixed_segment(substeps: int, model, current, y0, ts, dr):
+    """`_solve_segment` by `substeps` equal Tsit5 steps in each interval between samples
+    (diffrax's tableau, `tsit5_step`): inside an interval the logged rudder is linear, the
+    vector field smooth, so the method keeps its fifth order, and the states at the
+    samples come from the steps themselves (no interpolation). The steps are fixed, so
+    every segment, every iteration and every fit of a batch costs the same: no step-size
+    control, no rejected steps (docs/identification.md, "Method").
+
+    **Returns:** (W, 6) states at `ts` and the status (`non_finite` where a state is not
+    finite, else `success`).
+    """
+
+    def interval(carry, piece):
+        ta, tb, da, db = piece
+        h = (tb - ta) / substeps
+        field = _interval_field(model, current, ta, tb, da, db)
+        step = lambda j, yf: tsit5_step(field, ta + j * h, h, *yf)[::2]  # noqa: E731 - (y1, f1)
+        y, f = step(0, carry) if substeps == 1 else jax.lax.fori_loop(0, substeps, step, carry)
+        return (y, f), jnp.stack(y)
+
+    y = tuple(y0[i] for i in range(6))
+    f0 = _interval_field(model, current, ts[0], ts[1], dr[0], dr[1])(ts[0], y)
+    _, ys = jax.lax.scan(interval, (y, f0), (ts[:-1], ts[1:], dr[:-1], dr[1:]))
+    ys = jnp.concatenate([y0[None], ys])
+    finite = jnp.all(jnp.isfinite(ys))
+    return ys, jnp.where(finite, Status.success, Status.non_finite).astype(jnp.int32)
+
+
+def _interval_field(model, current, ta, tb, da, db):
+    """The model's vector field (structure-of-arrays form) with the rudder linear from `da`
+    at `ta` to `db` at `tb` (the logged input between two samples)."""
+    slope = (db - da) / (tb - ta)
+    args = (model, current, lambda t, y: da + slope * (t - ta))
+    return lambda t, y: vector_field(t, y, args)
 
 
 def _segments(setup: _Setup, data: _Problem, coeffs, current, states):
@@ -433,14 +476,17 @@ def _with_jacobian(args):
     return lambda z, _: f(z)
 
 
-def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
+def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=None):
     """The fit's core, traceable (`jax.vmap` maps it over a batch of problems):
     Levenberg-Marquardt from zero steps, then the Jacobian at the solution and what it
     says (covariance, singular values)."""
     n_int = n_identified(setup)
-    z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
+    if z0 is None:  # the start: zero steps
+        z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
     args = (setup, data)
-    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol)
+    # The damped step by the normal equations (Cholesky of the n x n J^T J + lambda I): a
+    # dense QR of the tall Jacobian costs far more than the Jacobian itself.
+    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol, linear_solver=lx.Normal(lx.Cholesky()))
     sol = optx.least_squares(_with_jacobian(args), solver, z0, max_steps=max_iterations, throw=False,
                              options=dict(jac="fwd"))
     z = sol.value
@@ -454,14 +500,14 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
     n_padding = 0 if data.live is None else jnp.sum(1 - data.live)
     dof = jnp.maximum(n_meas - (z.size - 6 * n_joins - 6 * n_padding), 1)
     s2 = jnp.sum(res**2) / dof
-    # The covariance of the scaled parameters from the SVD of the weighted Jacobian
-    # (a singular value below rounding is taken at the rounding level: a huge variance), then the block of the
-    # identified parameters: its inverse is their information with the segments' states
-    # eliminated (a Schur complement), whose square roots are the singular values.
-    _, sv, vt = jnp.linalg.svd(jac, full_matrices=False)
-    floor = sv[0] * jnp.finfo(sv.dtype).eps * jac.shape[0]  # below it a singular value is rounding
-    inv2 = 1.0 / jnp.maximum(sv, floor) ** 2
-    cov_all = (vt.T * inv2) @ vt
+    # The covariance of the scaled parameters from the eigenvalues of J^T J, J the
+    # weighted Jacobian (the squared singular values of J; one below the rounding of
+    # J^T J is taken at that level: a huge variance), then the block of the identified
+    # parameters: its inverse is their information with the segments' states eliminated
+    # (a Schur complement), whose square roots are the singular values.
+    lam_all, vec_all = jnp.linalg.eigh(jac.T @ jac)  # ascending
+    floor = lam_all[-1] * jnp.finfo(lam_all.dtype).eps * jac.shape[0]  # below it an eigenvalue is rounding
+    cov_all = (vec_all / jnp.maximum(lam_all, floor)) @ vec_all.T
     cov = cov_all[:n_int, :n_int]
     lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
     reduced_sv = 1.0 / jnp.sqrt(lam)  # descending
@@ -476,6 +522,11 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float):
                 iterations=sol.stats["num_steps"])
 
 
+#: The longest fixed integration step by default (s): one step per sample interval at
+#: 10 Hz, which moves a fit by about 1 % of its standard errors (docs/identification.md,
+#: "Method"; tests/test_identify.py checks it against the adaptive integration).
+STEP = 0.1
+
 #: The compiled fit of one problem (compiled once per problem's shape and setup).
 _fit = eqx.filter_jit(_fit_one)
 
@@ -484,12 +535,22 @@ _fit = eqx.filter_jit(_fit_one)
 #: devices, each device fitting its groups one after another): wide enough to fill a
 #: CPU's vector units, small enough that a group's Jacobians (a few MB a fit) fit in memory.
 BATCH_GROUP = 64
+#: A batch's fits run this many iterations together (vmapped: a group costs its slowest
+#: fit's iterations); the few that have not converged by then go on one by one from where
+#: they stopped, by the single fit's program (docs/identification.md, "Batches").
+BATCH_ITERATIONS = 14
+
+
+def _start(setup: _Setup, data: _Problem):
+    """The scaled parameters' start: zero steps (every fit starts there)."""
+    return np.zeros(n_identified(setup) + 6 * data.s0.shape[-2])
 
 
 def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
              noise: dict | None = None, segment: float = 10.0, speed=None, thrust=None, rtol: float = 1e-8,
              atol: float = 1e-10, max_iterations: int = 100, tol: float = 1e-6,
-             max_steps: int = 100_000, batch: bool = False, devices=None) -> Identification:
+             max_steps: int = 100_000, step: float | None = STEP, batch: bool = False,
+             devices=None) -> Identification:
     """Fit total coefficients of `vehicle` (and a steady current, a heading bias) to logged
     runs by multiple shooting (docs/identification.md); or, with `batch=True`, many such
     fits in one call.
@@ -516,8 +577,12 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
       a free state, joined to the next by the fit.
     - `speed` (U0, m/s) or `thrust` (N): the propeller's constant thrust, at most one;
       default the thrust of `vehicle` at 1.5 m/s. The thrust is held fixed.
-    - `rtol`, `atol`, `max_steps`: the integration (Tsit5, default 1e-8, 1e-10);
-      `max_iterations` (default 100) and `tol` Levenberg-Marquardt's: it stops where a step
+    - `step`: the integration's step (s; default `STEP`, 0.1 s): each interval between
+      two samples is crossed by the fewest equal fixed Tsit5 steps no longer than `step`
+      (one at 10 Hz); None: adaptive Tsit5 steps at `rtol`, `atol` (docs/identification.md,
+      "Method": at 0.1 s the fit moves by about 1 % of a standard error).
+    - `rtol`, `atol`, `max_steps`: the adaptive integration (`step=None`; Tsit5, default
+      1e-8, 1e-10); `max_iterations` (default 100) and `tol` Levenberg-Marquardt's: it stops where a step
       changes each scaled parameter by less than `tol` (1 + its size) and each residual by
       less than `tol` (1 + its size). The default 1e-6 is set by what the data resolve:
       the scaled standard errors are about 1e-3 (the current) to 1e-2 (a coefficient), so
@@ -538,12 +603,12 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
     if not isinstance(batch, (bool, np.bool_)):
         raise ParameterError("batch", "must be True or False", batch)
     options = dict(current=current, heading_bias=heading_bias, noise=noise, segment=segment, speed=speed,
-                   thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps)
+                   thrust=thrust, rtol=rtol, atol=atol, max_steps=max_steps, step=step)
     if not batch:
         if devices is not None:
             raise ParameterError("devices", "split a batch of fits: give batch=True")
         setup, data, runs = prepare(vehicle, runs, fit, **options)
-        out = jax.device_get(_fit(setup, data, max_iterations, tol))
+        out = jax.device_get(_fit(setup, data, max_iterations, tol, _start(setup, data)))
         return _result(setup, data, out, runs)
     devices = check_devices(devices)
     if isinstance(runs, (str, Path, Mapping, Run)) or hasattr(runs, "data_vars") or not isinstance(runs, Sequence) \
@@ -557,13 +622,15 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
         except ParameterError as e:
             raise ParameterError(f"runs[{i}]" + ("" if e.field == "runs" else f".{e.field}"), e.rule, e.value) from None
     setup = prepared[0][0]
+    if setup.substeps is not None:  # one program: every fit at the finest of their step counts
+        setup = dataclasses.replace(setup, substeps=max(s.substeps for s, _, _ in prepared))
     shapes = {tuple(data.ts.shape) for _, data, _ in prepared}
     K, W = max(k for k, _ in shapes), max(w for _, w in shapes)
     live = any(k != K for k, _ in shapes)
     datas = [_padded(data, K, W, live) for _, data, _ in prepared]
-    out = _fit_batch(setup, datas, max_iterations, tol, devices)
-    return _stack([_result(setup, data, jax.tree.map(lambda a, i=i: a[i], out), item_runs)
-                   for i, (data, (_, _, item_runs)) in enumerate(zip(datas, prepared))])
+    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *datas)
+    out = _fit_batch(setup, stacked, max_iterations, tol, devices)
+    return _result(setup, stacked, out, [item_runs for _, _, item_runs in prepared])
 
 
 def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: float):
@@ -576,37 +643,39 @@ def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: f
 _fit_groups = eqx.filter_jit(_fit_groups_one)
 
 
-def _fit_batch(setup: _Setup, datas: list, max_iterations: int, tol: float, devices: tuple) -> dict:
-    """`_fit_one` of every problem of `datas` (one shape): vmapped in groups of
-    `BATCH_GROUP` (the batch padded by repeating its last problem), the groups dealt out
-    to `devices` in equal shares, each device's share dispatched at once (JAX runs them
-    side by side) and fitted group after group. **Returns:** the fits' outputs, each with
-    the batch's leading axis."""
-    n = len(datas)
+def _fit_batch(setup: _Setup, stacked: _Problem, max_iterations: int, tol: float, devices: tuple) -> dict:
+    """`_fit_one` of every problem of `stacked` (one shape, stacked on a leading axis):
+    vmapped in groups of `BATCH_GROUP` (the batch padded by repeating its last problem),
+    the groups dealt out to `devices` in equal shares, each device's share dispatched at
+    once (JAX runs them side by side) and fitted group after group, for at most
+    `BATCH_ITERATIONS` iterations; a fit not converged by then goes on alone from where it
+    stopped (`_fit`, up to `max_iterations` in all). **Returns:** the fits' outputs, each
+    with the batch's leading axis."""
+    n = stacked.ts.shape[0]
     size = min(BATCH_GROUP, n)
     n_groups = -(-n // size)
     n_groups += (-n_groups) % len(devices)
-    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *datas)
     groups = jax.tree.map(lambda a: pad_to_multiple(a, n_groups * size).reshape((n_groups, size) + a.shape[1:]),
                           stacked)
     share = n_groups // len(devices)
     # (the setup goes uncommitted: each call runs where its share was put)
+    cap = min(max_iterations, BATCH_ITERATIONS)
     outs = [_fit_groups(setup, jax.device_put(jax.tree.map(lambda a: a[j * share:(j + 1) * share], groups), d),
-                        max_iterations, float(tol)) for j, d in enumerate(devices)]
+                        cap, float(tol)) for j, d in enumerate(devices)]
     out = jax.tree.map(lambda *a: np.concatenate([np.asarray(x) for x in a]), *jax.device_get(outs))
-    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[:n], out)
-
-
-def _stack(items: list) -> Identification:
-    """A batch of fits' `Identification`s (one configuration) as one, its fields stacked
-    and its warnings one tuple per fit."""
-    bare = [dataclasses.replace(r, warnings=()) for r in items]
-    stacked = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *bare)
-    return dataclasses.replace(stacked, warnings=tuple(r.warnings for r in items))
+    out = jax.tree.map(lambda a: np.array(a.reshape((-1,) + a.shape[2:])[:n]), out)
+    if cap < max_iterations:
+        for j in np.flatnonzero((out["status"] == Status.not_converged) & (out["iterations"] >= cap)):
+            one = jax.device_get(_fit(setup, jax.tree.map(lambda a: a[j], stacked), max_iterations - cap, float(tol),
+                                      out["z"][j]))
+            for key, value in one.items():
+                if value is not None:
+                    out[key][j] = value + (cap if key == "iterations" else 0)
+    return out
 
 
 def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed, thrust, rtol, atol,
-            max_steps) -> tuple[_Setup, _Problem, list[Run]]:
+            max_steps, step) -> tuple[_Setup, _Problem, list[Run]]:
     """`identify`'s arguments checked and its problem built: the static setup, the
     segments' data and the runs (the arguments as `identify` takes them)."""
     check_single(vehicle, "identify")
@@ -624,6 +693,8 @@ def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed,
     segment = check_positive_scalar("segment", segment, "must be a number > 0 (s)")
     check_tolerances(rtol, atol)
     max_steps = check_count("max_steps", max_steps)
+    if step is not None:
+        step = check_positive_scalar("step", step, "must be a number > 0 (s), or None (adaptive steps)")
     if speed is not None and thrust is not None:
         raise ParameterError("thrust, speed", "give at most one of the two")
     for run in runs:
@@ -638,8 +709,15 @@ def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed,
                              "initial state")
     setup = _Setup(vehicle=vehicle, thrust=model.thrust, current=fixed_current, fit=names,
                    fit_current=current is True, fit_bias=bool(heading_bias), rtol=float(rtol), atol=float(atol),
-                   max_steps=max_steps)
+                   max_steps=max_steps, substeps=None if step is None else substeps_for(data, step))
     return setup, data, runs
+
+
+def substeps_for(data: _Problem, step: float) -> int:
+    """The fixed steps per sample interval that keep every step of `data`'s segments
+    within `step` (s): the longest interval over the step, rounded up."""
+    longest = float(np.max(np.diff(np.asarray(data.ts), axis=1)))
+    return max(1, math.ceil(longest / step * (1 - 1e-12)))
 
 
 def _check_fit(fit) -> tuple:
@@ -781,39 +859,55 @@ def _start_states(run: Run, current) -> np.ndarray:
     return np.stack([u - uc, v - vc, r, run.x, run.y, run.psi], axis=-1)
 
 
-def _result(setup: _Setup, data: _Problem, out: dict, runs: list[Run]) -> Identification:
+def _result(setup: _Setup, data: _Problem, out: dict, runs: list) -> Identification:
+    """The `Identification` of the fit's outputs `out` on `data`: of one fit (`runs` its
+    runs), or of a batch at once (`data` and `out` with the batch's leading axis, `runs`
+    a list of each fit's runs): the arithmetic on the whole batch, only the warnings
+    fit by fit."""
     names = setup.fit
+    batch = np.shape(out["status"])  # () for one fit, (B,) for a batch
+    items = [runs] if not batch else runs
     params = list(names) + (["current_x", "current_y"] if setup.fit_current else []) + \
         (["heading_bias"] if setup.fit_bias else [])
     cov = np.asarray(out["cov"])
     scale = np.concatenate([np.asarray(_scales(setup)), np.full(2 * setup.fit_current, CURRENT_SCALE),
                             np.full(int(setup.fit_bias), BIAS_SCALE)])
     cov_phys = cov * np.outer(scale, scale)
-    sd = np.sqrt(np.diag(cov_phys))
+    sd_scaled = np.sqrt(np.diagonal(cov, axis1=-2, axis2=-1))
+    sd = sd_scaled * scale
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov_phys / np.outer(sd, sd)
+        corr = cov_phys / (sd[..., :, None] * sd[..., None, :])
     n = len(names)
     sv = np.asarray(out["singular"])
-    warnings = _warnings(params, np.sqrt(np.diag(cov)), sv, np.asarray(out["vectors"]), float(np.sqrt(out["s2"])))
-    warnings += [note for run in runs for note in run.notes]
-    fitted = with_totals(setup.vehicle, names, jnp.asarray(out["coeffs"]))
+    noise_scale = np.sqrt(np.asarray(out["s2"]))
+    pick = (lambda a, j: a[j]) if batch else (lambda a, j: a)  # noqa: E731
+    warnings = tuple(tuple(_warnings(params, pick(sd_scaled, j), pick(sv, j), pick(np.asarray(out["vectors"]), j),
+                                     float(pick(noise_scale, j))) + [note for run in item for note in run.notes])
+                     for j, item in enumerate(items))
+    coeffs = np.asarray(out["coeffs"])
+    start = _starts(setup)
+    base = setup.vehicle if not batch else jax.tree.map(lambda a: jnp.broadcast_to(a, batch + jnp.shape(a)),
+                                                        setup.vehicle)
+    fitted = with_totals(base, names, jnp.moveaxis(jnp.asarray(coeffs), -1, 0))
     i = n
     current_xy = current_cov = bias = bias_std = None
     if setup.fit_current:
-        current_xy, current_cov = np.asarray(out["current"]), cov_phys[i:i + 2, i:i + 2]
+        current_xy, current_cov = np.asarray(out["current"]), cov_phys[..., i:i + 2, i:i + 2]
         i += 2
     if setup.fit_bias:
-        bias, bias_std = np.asarray(out["bias"]), np.asarray(sd[i])
+        bias, bias_std = np.asarray(out["bias"]), np.asarray(sd[..., i])
+    K = np.shape(data.s0)[-2]
     return Identification(
-        fit=names, value=np.asarray(out["coeffs"]), std=sd[:n], start=np.asarray(_starts(setup)),
+        fit=names, value=coeffs, std=sd[..., :n], start=np.broadcast_to(np.asarray(start), coeffs.shape),
         current_velocity=current_xy, current_covariance=current_cov, heading_bias=bias, heading_bias_std=bias_std,
         parameters=tuple(params), correlation=corr, singular_values=sv,
-        condition_number=np.asarray(sv[0] / sv[-1]), residual_rms=np.asarray(out["rms"]),
-        noise_scale=np.asarray(np.sqrt(out["s2"])), n_measurements=np.asarray(out["n_meas"]),
-        n_segments=np.asarray(data.s0.shape[0] if data.live is None else int(np.sum(data.live))),
+        condition_number=np.asarray(sv[..., 0] / sv[..., -1]), residual_rms=np.asarray(out["rms"]),
+        noise_scale=np.asarray(noise_scale), n_measurements=np.asarray(out["n_meas"]),
+        n_segments=np.asarray(np.full(batch, K) if data.live is None else np.sum(np.asarray(data.live), axis=-1)),
         iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
-        warnings=tuple(warnings), vehicle=fitted, states=np.asarray(out["states"]), times=np.asarray(data.ts),
-        measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]), logged=np.asarray(data.w) > 0,
+        warnings=warnings[0] if not batch else warnings, vehicle=fitted, states=np.asarray(out["states"]),
+        times=np.asarray(data.ts), measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]),
+        logged=np.asarray(data.w) > 0,
     )
 
 
