@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._current import CalmWater, Current, CurrentPath, as_current
+from .._current_batch import CurrentBatch, LaneCurrent, batch_of, item_ndim, split
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._misc import pad_to_multiple, pad_tree_to_multiple
@@ -115,24 +116,47 @@ def _kinks(a):
     return a["current"].step_ts()
 
 
-def closed_loop_solve(method, model, controller, y0, grid, current, limit, rate, start, bound):
+def closed_loop_solve(method, model, controller, y0, grid, current, limit, rate, start, bound, current_axes=None):
     """The traceable core of `simulate_closed_loop`: the batch `y0` (n, 13) integrated from
     0 to `grid[-1]` = t1 by `method.solve`, saved at the times `grid` (m,), every leaf of
     `model`, `controller`, `current`, `limit`, `rate` (n,) and `start` (n, 2) one per
     trajectory (`grid` holds a `CurrentPath`'s nodes for a method that does not step onto
-    them).
+    them). With `current_axes` (the `jax.vmap` axes of any current, `batch_of`) only the
+    current's leaves marked 0 are one per trajectory; the others are shared, held once,
+    and the current is evaluated one trajectory at a time (`LaneCurrent`).
 
     **Returns:** `(saved (n, m, 13), final (n, 13), status (n,))`. With a method that
     `supports_reverse_mode` (`Vmap`) it is differentiable in every floating leaf of
     `model`, `controller`, `y0` and `current`, through diffrax's
     `RecursiveCheckpointAdjoint`.
     """
+    field, kinks = closed_loop_field, _kinks
+    if current_axes is not None:
+        field, kinks, current = _any_current_field(current, current_axes)
     args = {"model": model, "controller": controller, "current": current, "limit": limit, "rate": rate,
             "start": start}
     # t1 traced (grid[-1]): one compiled program serves every horizon.
-    sol = method.solve(closed_loop_field, y0, 0.0, grid[-1], args, ts=grid, components=tuple(range(y0.shape[1])),
-                       bound=bound, step_ts=_kinks if method.supports_current_path else None)
+    sol = method.solve(field, y0, 0.0, grid[-1], args, ts=grid, components=tuple(range(y0.shape[1])),
+                       bound=bound, step_ts=kinks if method.supports_current_path else None)
     return sol.saved, sol.final, sol.status
+
+
+def _any_current_field(current, axes):
+    """The closed loop's field and kinks for any current (`closed_loop_solve` with
+    `current_axes`): the batched leaves travel with the trajectories (the method's
+    arguments), the shared ones are closed over, held once.
+    **Returns:** `(field, kinks, batched)`."""
+    batched, shared = split(current, axes)
+    if not jax.tree.leaves(batched):
+        # one current for every trajectory: evaluated on the batch's arrays as it is
+        return (lambda t, y, a: closed_loop_field(t, y, {**a, "current": shared}),
+                lambda a: shared.step_ts(), batched)
+    rank = item_ndim(current, axes)
+
+    def field(t, y, a):
+        return closed_loop_field(t, y, {**a, "current": LaneCurrent(eqx.combine(a["current"], shared), axes, rank)})
+
+    return field, lambda a: eqx.combine(a["current"], shared).step_ts(), batched
 
 
 _solve_jit = eqx.filter_jit(closed_loop_solve)
@@ -163,15 +187,39 @@ def _broadcast_tree(tree, n):
     return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), tree)
 
 
-def _nodes(current):
-    """A CurrentPath's nodes (where its velocity has kinks), concrete, or None."""
+def _nodes(current, axes=None):
+    """A CurrentPath's nodes (where its velocity has kinks), concrete, or None; for any
+    other current (`axes` given) the kinks of a current shared by every trajectory, when
+    concrete (a batch's own kinks, or traced ones, are stepped across)."""
+    if axes is not None and jax.tree.leaves(split(current, axes)[0]):
+        return None
     nodes = current.step_ts()
     if nodes is None:
         return None
     v = concrete(nodes)
     if v is None:
+        if axes is not None:
+            return None
         raise ParameterError("current", "a traced CurrentPath needs Vmap(), which steps onto its nodes itself")
     return np.asarray(v, dtype=float).reshape(-1)
+
+
+def closed_loop_current(current, field: str = "current"):
+    """The closed loop's `current` argument checked at the edge: None, any current, or a
+    batch of currents (`remus_jax.currents.stack`, or a current whose `batch_axes` mark
+    leaves one per trajectory; docs/currents.md, "Monte Carlo and the closed loop in a
+    current").
+
+    **Returns:** `(current, axes, shape)`: `axes` None for calm water, a `Current` and a
+    `CurrentPath` (batched leaf by leaf, as they always were), else the current's `jax.vmap`
+    axes (`batch_of`); `shape` () or (n,), the current's batch shape."""
+    if not isinstance(current, CurrentBatch):
+        current = as_current(current)
+        if isinstance(current, (CalmWater, Current, CurrentPath)):
+            return current, None, _current_shape(current)
+    current, axes, n = batch_of(current, field)
+    as_current(current)  # a sum that mixes a plain CurrentPath with Eq. 2 terms is refused
+    return current, axes, () if n is None else (n,)
 
 
 def check_horizon(t1) -> float:
@@ -253,16 +301,11 @@ def simulate_closed_loop(
     if not isinstance(controller, AbstractController):
         raise ParameterError("controller", "must be a remus_jax.HeadingAutopilot or remus_jax.LineOfSight",
                              type(controller).__name__)
-    current = as_current(current)
-    if not isinstance(current, (CalmWater, Current, CurrentPath)):
-        # its inputs are batched leaf by leaf, which only these currents' leaves allow
-        raise ParameterError("current", f"simulate_closed_loop takes a remus_jax.Current, CurrentPath or None, not "
-                             f"{type(current).__name__} yet (docs/currents.md, \"What the vector field takes today\")",
-                             type(current).__name__)
+    current, axes, cshape = closed_loop_current(current)
     method = check_method(Lanes() if method is None else method)
     # A method that does not step onto a CurrentPath's nodes steps onto them as onto save
-    # times (they join the grid).
-    _, ts, grid, keep = _save_grid(t1, ts, None if method.supports_current_path else _nodes(current))
+    # times (they join the grid); so onto a shared field's time nodes.
+    _, ts, grid, keep = _save_grid(t1, ts, None if method.supports_current_path else _nodes(current, axes))
 
     y = concrete(y0)
     if y is not None:
@@ -283,7 +326,6 @@ def simulate_closed_loop(
     n = _size(batch_shape(vehicle), "vehicle", n)
     n = _size(np.shape(thrust), "thrust", n)
     n = _size(controller_batch_shape(controller), "controller", n)
-    cshape = _current_shape(current)
     n = _size(cshape, "current", n)
     n = 1 if n is None else n
     if cshape and cshape[0] != n:
@@ -296,15 +338,15 @@ def simulate_closed_loop(
         raise ParameterError("bound", "must be > 0", show(bv))
     model, controller, current, limit, rate, y0_full, start = _prepare(
         model, controller, vehicle.rudder.max_deflection, vehicle.rudder.rate_limit, current, y0, n,
-        method.batch_multiple, bool(cshape))
+        method.batch_multiple, bool(cshape), axes)
     saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
-                                      start, b)
+                                      start, b, axes)
     return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), float_array(grid[-1]),
                    jnp.asarray(keep), n)
 
 
 @eqx.filter_jit
-def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batched_current: bool):
+def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batched_current: bool, axes=None):
     """Every input one per trajectory (n), padded to a multiple of `k` (copies of the last
     trajectory, dropped at the end), the method's `batch_multiple`: for the lanes k = 8, so
     that batches of 1 to 8 share a compiled program (they pad so anyway); Vmap is not
@@ -313,16 +355,20 @@ def _prepare(model, controller, limit, rate, current, y0, n: int, k: int, batche
     **Returns:** `(model, controller, current, limit, rate, y0 (n_pad, 13), start (n_pad, 2))`."""
     pad = lambda tree: pad_tree_to_multiple(_broadcast_tree(tree, n), k)  # noqa: E731
     model, controller, limit, rate = pad(model), pad(controller), pad(limit), pad(rate)
-    if batched_current:
-        current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
-    # `AbstractBatchMethod.solve` takes every leaf of its arguments one per trajectory.
     m = model.U0.shape[0]
-    if isinstance(current, CurrentPath):
+    if axes is not None:  # any current: its batched leaves padded, its shared ones held once
+        batched, shared = split(current, axes)
+        current = eqx.combine(pad_tree_to_multiple(batched, k), shared)
+    elif batched_current:
+        current = pad_tree_to_multiple(current, k) if isinstance(current, Current) else _pad_path(current, k)
+    # `AbstractBatchMethod.solve` takes every leaf of its arguments one per trajectory
+    # (any other current: those of its batched leaves, the rest closed over).
+    if isinstance(current, CurrentPath) and axes is None:
         k_nodes = current.cx.shape[-1]
         current = CurrentPath(t0=jnp.broadcast_to(current.t0, (m,)), dt=jnp.broadcast_to(current.dt, (m,)),
                               cx=jnp.broadcast_to(current.cx, (m, k_nodes)),
                               cy=jnp.broadcast_to(current.cy, (m, k_nodes)), eq2=current.eq2)
-    else:
+    elif axes is None:
         current = jax.tree.map(lambda a: jnp.broadcast_to(a, (m,)), current)
     y0 = pad_to_multiple(jnp.broadcast_to(y0, (n, 6)), k)
     y0_full = controller.initial_state(y0)
