@@ -12,9 +12,9 @@ A batch of n currents is given one of two ways:
   trajectory over a shared field (the cheap batch of a gridded field: the grid is held
   once).
 
-`PerturbedCurrent` moves a current in time and space and scales it,
-c'(t, p) = scale c(t + time_offset, p - shift): the one way a Monte Carlo run varies a
-field (docs/currents.md, "Monte Carlo and the closed loop in a current").
+`PerturbedCurrent` moves a current in time and space, scales it and adds a steady
+uniform current, c'(t, p) = scale c(t + time_offset, p - shift) + mean: the one way a
+Monte Carlo run varies a field (docs/currents.md, "Monte Carlo and the closed loop in a current").
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._current import AbstractCurrent, as_position
+from ._current import AbstractCurrent, Current, as_position
 from ._errors import ParameterError
 from ._validate import check_fields, float_field, require_float64
 
@@ -34,27 +34,33 @@ __all__ = ["CurrentBatch", "PerturbedCurrent", "stack", "batch_of", "LaneCurrent
 
 
 class PerturbedCurrent(AbstractCurrent):
-    """A current moved in time and space and scaled: c'(t, p) = scale c(t + time_offset,
-    p - shift) (docs/currents.md, "Monte Carlo and the closed loop in a current").
+    """A current moved in time and space, scaled, and a steady uniform current added:
+    c'(t, p) = scale c(t + time_offset, p - shift) + mean (docs/currents.md, "Monte Carlo
+    and the closed loop in a current").
 
     A time offset is a tide's phase (a constituent of period T lags by 2 pi time_offset / T
     less), a shift moves a vortex's centre or a whole gridded field, and a scale
     strengthens or weakens any field (a tide's amplitudes, a vortex's circulation).
 
     **Arguments:** `base` any current; `time_offset` (s); `shift` (north, east) (m);
-    `scale` (dimensionless). Each may hold one value per trajectory (a leading axis n:
-    `time_offset` and `scale` (n,), `shift` (n, 2)); `batch_axes` marks those.
+    `scale` (dimensionless); `mean` a steady uniform `Current` (default none). Each may
+    hold one value per trajectory (a leading axis n: `time_offset`, `scale` and the
+    mean's leaves (n,), `shift` (n, 2)); `batch_axes` marks those.
     """
 
     base: AbstractCurrent
     time_offset: Any = float_field("perturbed.time_offset", "must be finite (s)", default=0.0)
     shift: Any = float_field("perturbed.shift", "must be finite (m)", default=(0.0, 0.0))
     scale: Any = float_field("perturbed.scale", "must be finite", default=1.0)
+    mean: Current = eqx.field(default_factory=lambda: Current(speed=0.0, direction=0.0))
 
     def __check_init__(self):
         require_float64("a PerturbedCurrent")
         if not isinstance(self.base, AbstractCurrent) or isinstance(self.base, LaneCurrent):
             raise ParameterError("perturbed.base", "must be a current", type(self.base).__name__)
+        if not isinstance(self.mean, Current):
+            raise ParameterError("perturbed.mean", "must be a steady uniform remus_jax.Current",
+                                 type(self.mean).__name__)
         check_fields(self)
         if jnp.shape(self.shift)[-1:] != (2,):
             raise ParameterError("perturbed.shift", "must be (north, east) (m), shape (2,) or (n, 2)",
@@ -83,11 +89,13 @@ class PerturbedCurrent(AbstractCurrent):
         return jnp.reshape(self.scale, jnp.shape(self.scale) + (1,) * extra) * c
 
     def earth_velocity(self, t, position):
-        return self._scaled(self.base.earth_velocity(*self._where(t, position)), 1)
+        c = self._scaled(self.base.earth_velocity(*self._where(t, position)), 1)
+        return c + self.mean.earth_velocity(t, position)
 
     def velocity_at(self, t):
         cx, cy = self.base.velocity_at(jnp.asarray(t) + self.time_offset)
-        return self.scale * cx, self.scale * cy
+        mx, my = self.mean.velocity_at(t)
+        return self.scale * cx + mx, self.scale * cy + my
 
     def gradient(self, t, position):
         return self._scaled(self.base.gradient(*self._where(t, position)), 2)
@@ -97,7 +105,8 @@ class PerturbedCurrent(AbstractCurrent):
 
     def displacement(self, t_a, t_b):
         dx, dy = self.base.displacement(jnp.asarray(t_a) + self.time_offset, jnp.asarray(t_b) + self.time_offset)
-        return self.scale * dx, self.scale * dy
+        mx, my = self.mean.displacement(t_a, t_b)
+        return self.scale * dx + mx, self.scale * dy + my
 
     def step_ts(self):
         nodes = self.base.step_ts()
@@ -106,6 +115,7 @@ class PerturbedCurrent(AbstractCurrent):
     def batch_axes(self):
         axes = eqx.tree_at(lambda p: p.base, jax.tree.map(lambda _: None, self), self.base.batch_axes(),
                            is_leaf=lambda x: x is None)
+        axes = eqx.tree_at(lambda p: p.mean, axes, self.mean.batch_axes(), is_leaf=lambda x: x is None)
         return eqx.tree_at(lambda p: (p.time_offset, p.shift, p.scale), axes,
                            (0 if jnp.ndim(self.time_offset) >= 1 else None, 0 if jnp.ndim(self.shift) >= 2 else None,
                             0 if jnp.ndim(self.scale) >= 1 else None), is_leaf=lambda x: x is None)

@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._current import AbstractCurrent
+from ._current_batch import PerturbedCurrent
 from ._errors import ParameterError
 from ._flows import WGS84_A, WGS84_E2, GriddedCurrent, ShearCurrent, SumCurrent, TidalCurrent, Vortex, local_metres
 from ._results import Result, result_field
@@ -290,6 +291,27 @@ def open_current(path, *, origin=None, time_origin=None, edge: str = "refuse", f
         return GriddedCurrent.from_dataset(ds, origin=origin, time_origin=time_origin, edge=edge)
 
 
+def _grid_flags(current, t, positions, shape, finite):
+    """`(outside, dry)` per point for the grids of `current` (`path_report`): a
+    `GriddedCurrent`'s own, a sum's terms' together, and a `PerturbedCurrent`'s base's at
+    the moved time and place."""
+    outside = jnp.zeros(shape, bool)
+    dry = jnp.zeros(shape, bool)
+    if isinstance(current, PerturbedCurrent):
+        t, positions = current._where(t, positions)
+        return _grid_flags(current.base, t, positions, shape, finite)
+    if isinstance(current, SumCurrent):
+        for c in current.terms:
+            o, d = _grid_flags(c, t, positions, shape, finite)
+            outside, dry = outside | o, dry | d
+    elif isinstance(current, GriddedCurrent):
+        inside = current.inside(t, positions)
+        outside = finite & ~inside
+        used = inside if current.edge == "refuse" else jnp.ones(shape, bool)
+        dry = finite & used & ~current.wet(t, positions)
+    return outside, dry
+
+
 def _grids(current) -> list:
     """The `GriddedCurrent`s of a current: itself, or the terms of a sum."""
     if isinstance(current, GriddedCurrent):
@@ -368,13 +390,7 @@ def path_report(current, t, positions) -> PathReport:
     t = jnp.asarray(t, positions.dtype)
     shape = jnp.broadcast_shapes(jnp.shape(t), positions.shape[:-1])
     finite = jnp.broadcast_to(jnp.all(jnp.isfinite(positions), axis=-1) & jnp.isfinite(t), shape)
-    outside = jnp.zeros(shape, bool)
-    dry = jnp.zeros(shape, bool)
-    for g in _grids(current):
-        inside = g.inside(t, positions)
-        outside = outside | (finite & ~inside)
-        used = inside if g.edge == "refuse" else jnp.ones(shape, bool)
-        dry = dry | (finite & used & ~g.wet(t, positions))
+    outside, dry = _grid_flags(current, t, positions, shape, finite)
     n = shape[-1]
 
     def first(flag):
@@ -383,3 +399,46 @@ def path_report(current, t, positions) -> PathReport:
     return PathReport(outside=outside, dry=dry, left_grid=jnp.any(outside, axis=-1), met_land=jnp.any(dry, axis=-1),
                       first_outside=first(outside), first_dry=first(dry))
 
+
+
+#: How far beyond a stopped trajectory's last point (m, along its ground velocity) the
+#: field is probed: with edge="refuse" the NaN beyond a grid's edge or a land cell stops
+#: the integrator's steps at the edge, to rounding.
+PROBE = 1e-3
+
+
+def grid_status(current, ts, positions, final, status):
+    """One trajectory's status after a run through `current` (docs/currents.md, "Monte
+    Carlo and the closed loop in a current"): `Status.land` (20) if its path met land,
+    `Status.left_grid` (19) if it left a grid (whichever came first), else `status`.
+
+    The path is its saved points (`path_report`), and, for a trajectory the integrator
+    stopped (`status` 1, 2 or 3: out of steps, not finite, failed), a probe `PROBE` m
+    beyond its final position along its ground velocity (the relative velocity turned to
+    the earth frame, plus the water's where it is finite): a refusing grid's NaN
+    velocity stops the steps right at the edge. Statuses 4 and above are kept. Pure JAX: `jax.vmap` it
+    over a batch (its current with it).
+
+    **Arguments:** `current` one trajectory's current; `ts` (m,) the save times (s);
+    `positions` (m, 2) the saved positions (m; NaN where not reached); `final` its final
+    state (u_r, v_r, r, x, y, psi, ...); `status` its status code.
+
+    **Returns:** the status code (int32)."""
+    from ._fields import earth_rates
+    from ._status import Status
+
+    reached = jnp.all(jnp.isfinite(positions), axis=-1)
+    t_last = jnp.max(jnp.where(reached, ts, ts[0]))
+    stopped = (status >= 1) & (status <= 3)
+    last, (u, v, psi) = final[3:5], (final[0], final[1], final[5])
+    water = current.earth_velocity(t_last, last)
+    water = jnp.where(jnp.isfinite(water), water, 0.0)
+    ground = jnp.stack(earth_rates(u, v, 0.0, jnp.cos(psi), jnp.sin(psi), (water[0], water[1]))[:2])
+    speed = jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(ground), ground, 0.0)**2))
+    probe = last + PROBE * ground / jnp.where(speed > 0, speed, 1.0)
+    probe = jnp.where(stopped & (speed > 0), probe, jnp.nan)
+    report = path_report(current, jnp.concatenate([ts, t_last[None]]), jnp.concatenate([positions, probe[None]]))
+    land = report.met_land & (report.first_dry <= report.first_outside)
+    out = jnp.where(report.left_grid, int(Status.left_grid), status)
+    out = jnp.where(land, int(Status.land), out)
+    return jnp.where(status <= 3, out, status).astype(jnp.int32)

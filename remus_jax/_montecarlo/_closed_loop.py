@@ -28,13 +28,15 @@ import numpy as np
 from .._control._controllers import RUDDER, AbstractController, controller_outputs
 from .._control._simulate import closed_loop_solve
 from .._current import Current, CurrentPath
+from .._current_batch import PerturbedCurrent
+from .._flows_io import grid_status
 from .._errors import ParameterError
 from .._misc import pad_to_multiple
 from .._validate import concrete
 from ._statistics import track_statistics
 
 __all__ = ["check_controller", "controller_config", "closed_loop_series", "closed_loop_statistics",
-           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES"]
+           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES", "field_currents", "field_statuses"]
 
 
 def check_controller(controller) -> AbstractController:
@@ -154,32 +156,59 @@ def _currents(path, per_sample, cs, cd, cx, cy, ts):
     return CurrentPath(t0=t0, dt=dt, cx=cx, cy=cy)
 
 
-def _solve_group(consts, b, *, method, keep, path):
+def field_currents(field, cs, cd, tau, shift, scale):
+    """The samples' currents in a field (one per sample, `run_montecarlo`'s
+    `current_field`): the field moved by each sample's time offset `tau` and `shift`,
+    scaled by its `scale`, plus its steady uniform current (`cs`, `cd`), a
+    `PerturbedCurrent` whose leaves but the field's are one per sample."""
+    return PerturbedCurrent(field, time_offset=tau, shift=shift, scale=scale, mean=Current(speed=cs, direction=cd))
+
+
+def field_statuses(current, ts, xy, final, status):
+    """Each sample's status in a field (`remus_jax._flows_io.grid_status`, mapped over the
+    samples with their currents): `Status.left_grid` or `Status.land` for a sample whose
+    path left the field's grid or met land."""
+    return jax.vmap(grid_status, in_axes=(current.batch_axes(), None, 0, 0, 0))(current, ts, xy, final, status)
+
+
+def _solve_group(consts, b, *, method, keep, path, field=False):
     """One group of samples under control: `closed_loop_solve`, then the statistics.
-    `remus_jax._sharding.device_map` maps it over the groups."""
-    model, bound, ts, profile_idx, _, controller, limit, rate = consts  # (no linear tails)
+    `remus_jax._sharding.device_map` maps it over the groups. With `field` the samples
+    run in the field (the last constant), moved and scaled by their own parameters (the
+    last three columns: `field_currents`)."""
+    model, bound, ts, profile_idx, _, controller, limit, rate = consts[:8]  # (no linear tails)
     g = b[0].shape[0]
     # Groups in multiples of 8 lanes, as the lanes integrator pads (a repeated sample
     # changes no other sample's steps).
-    y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
+    cols = [pad_to_multiple(x, 8) for x in b]
+    y0, cs, cd, cx, cy = cols[:5]
     n = y0.shape[0]
     per_lane = lambda tree: jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)  # noqa: E731
-    current = _currents(path, True, cs, cd, cx, cy, ts)
+    if field:
+        current = field_currents(consts[8], cs, cd, *cols[5:])
+        axes = current.batch_axes()
+    else:
+        current, axes = _currents(path, True, cs, cd, cx, cy, ts), None
     # The controller's states and the running costs start at 0.
     y0 = controller.initial_state(y0)
     saved, final, status = closed_loop_solve(method, per_lane(model), per_lane(controller), y0, ts, current,
-                                             per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound)
+                                             per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound,
+                                             axes)
     saved, final, status = saved[:g], final[:g], status[:g]
-    drift = _currents(path, False, *b[1:], ts).displacement(ts[0], ts[-1])
+    # The water's drift: the samples' uniform current's (in a field, its mean's).
+    drift = _currents(path, False, *b[1:5], ts).displacement(ts[0], ts[-1])
     out = track_statistics(ts, saved[..., 3], saved[..., 4], saved[..., 5], final[:, :6], bound, profile_idx, keep,
                            drift)
     out.update(closed_loop_series(saved, controller, limit))
     out["profile_rudder"] = saved[:, profile_idx, RUDDER]
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
+    if field:
+        mine = field_currents(consts[8], *b[1:3], *b[5:])
+        out["status"] = field_statuses(mine, ts, saved[..., 3:5], final, out["status"])
     return out
 
 
 @functools.lru_cache(maxsize=None)
-def closed_loop_group_solver(method, keep: int, path: bool):
+def closed_loop_group_solver(method, keep: int, path: bool, field: bool = False):
     """The group solver of a run under control (hashable and stable, for `device_map`)."""
-    return functools.partial(_solve_group, method=method, keep=keep, path=path)
+    return functools.partial(_solve_group, method=method, keep=keep, path=path, field=field)

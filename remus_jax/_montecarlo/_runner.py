@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import Current, CurrentPath
+from .._current import AbstractCurrent, Current, CurrentPath
 from .._equilibria import find_equilibria
 from .._errors import ParameterError, StoreError
 from .._integrate._field import ModelField
@@ -64,9 +64,11 @@ from ._closed_loop import (
     closed_loop_statistics,
     controller_config,
     device_order,
+    field_currents,
+    field_statuses,
 )
-from ._sampling import (Distribution, GaussMarkov, Rayleigh, Uniform, as_distribution, as_variation, disturbance_sigma,
-                        sample_inputs)
+from ._sampling import (Distribution, GaussMarkov, Rayleigh, Uniform, as_distribution, as_field_variation, as_variation,
+                        disturbance_sigma, sample_field, sample_inputs)
 from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
 from ._store import (
     MonteCarloStore,
@@ -98,31 +100,37 @@ def _drift(path, cs, cd, cx, cy, ts):
     return _current(path, cs, cd, cx, cy, ts).displacement(ts[0], ts[-1])
 
 
-def _solve_group(consts, b, *, method, keep, path):
+def _solve_group(consts, b, *, method, keep, path, field=False):
     """One group of samples by the run's method (`AbstractBatchMethod.solve` of the model's
     field, `ModelField`, saving the position and heading at the save times): with
     `Lanes` each sample steps onto every save time and a settled sample's path is
     finished in closed form; with `OneSystem` the group shares one step (redone sample by
     sample, inside the same call, if the shared solve fails). `remus_jax._sharding.device_map`
-    maps it over the groups."""
-    model, bound, ts, profile_idx, tails = consts
+    maps it over the groups. With `field` the samples run in the field (the last
+    constant), moved and scaled by their own parameters (the last three columns:
+    `field_currents`), and no tails."""
+    model, bound, ts, profile_idx, tails = consts[:5]
     g = b[0].shape[0]
     # Groups in multiples of 8 lanes (the lanes integrator's padding), the per-sample
     # currents with them; a repeated sample changes no other sample's steps.
-    y0, cs, cd, cx, cy = (pad_to_multiple(x, 8) for x in b)
-    current = _current(path, cs, cd, cx, cy, ts)
+    cols = [pad_to_multiple(x, 8) for x in b]
+    y0, cs, cd, cx, cy = cols[:5]
+    current = field_currents(consts[5], cs, cd, *cols[5:]) if field else _current(path, cs, cd, cx, cy, ts)
     sol = method.solve(ModelField(model, current), y0, ts[0], ts[-1], None, ts=ts, components=(3, 4, 5), bound=bound,
                        tails=tails)
     final, saved, status = sol.final[:g], sol.saved[:g], sol.status[:g]
     out = track_statistics(ts, saved[..., 0], saved[..., 1], saved[..., 2], final, bound, profile_idx, keep,
-                           _drift(path, *b[1:], ts))
+                           _drift(path, *b[1:5], ts))
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
+    if field:
+        out["status"] = field_statuses(field_currents(consts[5], *b[1:3], *b[5:]), ts, saved[..., :2], final,
+                                       out["status"])
     return out
 
 
 @functools.lru_cache(maxsize=None)
-def _group_solver(method, keep: int, path: bool):
-    return functools.partial(_solve_group, method=method, keep=keep, path=path)
+def _group_solver(method, keep: int, path: bool, field: bool = False):
+    return functools.partial(_solve_group, method=method, keep=keep, path=path, field=field)
 
 
 def run_montecarlo(
@@ -148,6 +156,8 @@ def run_montecarlo(
     progress=None,
     keep_tracks: int = 0,
     controller=None,
+    current_field=None,
+    field_variation: dict | None = None,
 ) -> MonteCarloResult:
     """Integrate `samples` vehicles in sampled currents and measure how they keep the track.
 
@@ -218,6 +228,18 @@ def run_montecarlo(
     more a chunk (the default does, on up to 8 devices): a device given a single group
     is compiled differently by XLA and differs in the last bits.
 
+    `current_field` (default None): any current (`remus_jax.currents`: a tide, a vortex, a
+    gridded field read by `remus_jax.currents.open_current`, ...) that every sample runs
+    in, with its Eq. 2 terms, added to the sample's steady uniform current (`speed`,
+    `direction`; `speed=0` for the field alone); `field_variation` {parameter:
+    distribution or number} moves and scales it per sample (`time_offset` s, `shift_north`,
+    `shift_east` m, `scale`; `remus_jax.currents.PerturbedCurrent`): tidal phases, vortex
+    positions and strengths, perturbed gridded fields (docs/currents.md, "Monte Carlo and
+    the closed loop in a current"). No linear tails, and no `variation`. A sample whose
+    path leaves the field's grid or meets land gets the status `Status.left_grid` or
+    `Status.land`; its statistics are left out of `summary()` as every failed sample's.
+    `water_x`, `water_y` remove the uniform current's drift only.
+
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.
     """
@@ -248,6 +270,14 @@ def run_montecarlo(
         if tails:
             raise ParameterError("tails", "the linear tails are the open loop's attractors: not under control")
         tails = False
+    if current_field is not None:
+        current_field = check_field(current_field, variation)
+        if tails:
+            raise ParameterError("tails", "the linear tails are calm water's: not in a current field (its Eq. 2 terms)")
+        tails = False
+    field_dists = as_field_variation(field_variation)
+    if current_field is None and field_variation is not None:
+        raise ParameterError("field_variation", "varies a current_field: give one")
     use_tails = method.supports_tails if tails is None else bool(tails)
     if use_tails and not method.supports_tails:
         raise ParameterError("tails", f"linear tails are offered by Lanes only, not {type(method).__name__}")
@@ -282,6 +312,9 @@ def run_montecarlo(
     }
     if controller is not None:
         config["controller"] = controller_config(controller)
+    if current_field is not None:
+        config["current_field"] = field_config(current_field)
+        config["field_variation"] = {k: d.to_text() for k, d in field_dists.items()}
     # Before anything is allocated: the results of every sample are held in memory (once:
     # each array is allocated whole and filled chunk by chunk).
     per_sample = sample_bytes(config)
@@ -322,12 +355,14 @@ def run_montecarlo(
     tails = tails_of(model, find_equilibria(model), rtol=rtol, atol=atol, horizon=float(horizon)) if use_tails else None
     consts = (model, jnp.asarray(100.0 * U0, dtype=dtype), jnp.asarray(ts, dtype=dtype), jnp.asarray(profile_idx),
               None if tails is None else tails.astuple(dtype))
+    in_field = current_field is not None
     if controller is None:
-        solver, mesh = device_map(_group_solver(method, keep, variation is not None), devices)
+        consts = consts + ((current_field,) if in_field else ())
+        solver, mesh = device_map(_group_solver(method, keep, variation is not None, in_field), devices)
     else:  # the controller and the rudder's limits join the replicated constants
         consts = consts + (controller, jnp.asarray(vehicle.rudder.max_deflection, dtype=dtype),
-                           jnp.asarray(vehicle.rudder.rate_limit, dtype=dtype))
-        solver, mesh = device_map(closed_loop_group_solver(method, keep, variation is not None), devices)
+                           jnp.asarray(vehicle.rudder.rate_limit, dtype=dtype)) + ((current_field,) if in_field else ())
+        solver, mesh = device_map(closed_loop_group_solver(method, keep, variation is not None, in_field), devices)
     consts_rep = put(consts, mesh, split=False)
 
     def compute(a, b, g):
@@ -344,6 +379,9 @@ def run_montecarlo(
         else:
             cx, cy = inp["path_cx"], inp["path_cy"]
         cols = [y0, inp["current_speed"], inp["current_direction"], cx, cy]
+        if in_field:  # each sample's own time offset, shift and scale of the field
+            drawn = sample_field(seed, a, b, field_dists)
+            cols += [drawn["field_time_offset"], drawn["field_shift"], drawn["field_scale"]]
         # Under control the groups take samples of similar cross currents (`balanced_order`).
         order = None if controller is None else balanced_order(inp, keep if a == 0 else 0)
         if order is not None:
@@ -415,6 +453,38 @@ def run_montecarlo(
         cat = {k: cat[k] for k in fields_of(config)}
     return result_from_arrays(cat, tracks, config, resumed_chunks=resumed,
                               recomputed_chunks=tuple(int(j) for j in np.flatnonzero(damaged)))
+
+
+def check_field(current, variation):
+    """A run's `current_field`: one current (not a batch), with no Gauss-Markov
+    `variation` beside it; a `ParameterError` naming `current_field` else."""
+    from .._current_batch import batch_of
+    from .._current import as_current
+
+    if current is None or not isinstance(current, AbstractCurrent):
+        raise ParameterError("current_field", "must be a current (remus_jax.currents: a tide, a vortex, a gridded "
+                             "field, ...)", type(current).__name__)
+    as_current(current)
+    if batch_of(current, "current_field")[2] is not None:
+        raise ParameterError("current_field", "must be one field, shared by the samples (field_variation varies it)")
+    if variation is not None:
+        raise ParameterError("current variation", "a Gauss-Markov current and a current_field are not combined: "
+                             "give one or the other")
+    return current
+
+
+def field_config(current) -> dict:
+    """The field of a run, for its configuration: its kind, its static fields and a
+    checksum of its numbers (a store of another field is another run)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for leaf in jax.tree.leaves(current):
+        a = np.ascontiguousarray(np.asarray(leaf))
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    static = {k: str(getattr(current, k)) for k in ("edge", "origin", "time_origin", "kind") if hasattr(current, k)}
+    return {"type": type(current).__name__, **static, "sha256": h.hexdigest()}
 
 
 def _check_disk(st, per_sample: int) -> None:

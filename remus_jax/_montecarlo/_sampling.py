@@ -26,7 +26,16 @@ from .._validate import check, check_count, check_scalar, concrete, require_floa
 
 __all__ = ["Distribution", "Fixed", "Uniform", "Rayleigh", "LogNormal", "VonMises", "GaussMarkov", "sample_currents",
            "sample_disturbances", "sample_inputs", "DEFAULT_DISTURBANCE", "disturbance_sigma", "as_distribution",
-           "as_variation", "KINDS"]
+           "as_variation", "KINDS", "FIELD_PARAMETERS", "as_field_variation", "sample_field"]
+
+
+#: The parameters of a field that a Monte Carlo run may vary per sample (`field_variation`;
+#: `remus_jax.currents.PerturbedCurrent`): a time offset (s), a shift north and east (m)
+#: and a scale of the field's velocity.
+FIELD_PARAMETERS = ("time_offset", "shift_north", "shift_east", "scale")
+#: Their units, in errors.
+_UNITS = {"speed": "m/s", "direction": "degrees towards", "time_offset": "s", "shift_north": "m", "shift_east": "m",
+          "scale": "dimensionless"}
 
 
 def _param(name: str):
@@ -53,7 +62,7 @@ class Distribution(eqx.Module):
 
     #: The command line's name of the kind, and the quantities it may describe.
     kind: ClassVar[str]
-    quantities: ClassVar[tuple[str, ...]] = ("speed", "direction")
+    quantities: ClassVar[tuple[str, ...]] = ("speed", "direction") + FIELD_PARAMETERS
 
     def sample(self, key, shape=()):
         """Samples of the given `shape` (an int or a tuple), in the distribution's own
@@ -152,7 +161,7 @@ class LogNormal(Distribution):
     """
 
     kind: ClassVar[str] = "lognormal"
-    quantities: ClassVar[tuple[str, ...]] = ("speed",)
+    quantities: ClassVar[tuple[str, ...]] = ("speed", "scale")
     median: float = _param("LogNormal.median")
     sigma: float = _param("LogNormal.sigma")
 
@@ -216,14 +225,15 @@ def _von_mises(key, kappa, r, shape: tuple, dtype, rounds: int = 40):
 KINDS = {cls.kind: cls for cls in (Fixed, Uniform, Rayleigh, LogNormal, VonMises)}
 
 
-def as_distribution(value, quantity: str) -> Distribution:
-    """A run's `speed` or `direction` argument as a `Distribution` checked for the
-    quantity: a `Distribution` of a kind this quantity takes (a speed >= 0), or a plain
-    number, meaning that fixed value (m/s, or degrees towards: `Fixed(value)`). Anything
-    else (text, a bool, None, a list, ...) raises a `ParameterError` naming the
-    distribution and the types accepted."""
-    field = f"current {quantity} distribution"
-    unit = "m/s" if quantity == "speed" else "degrees towards"
+def as_distribution(value, quantity: str, field: str | None = None) -> Distribution:
+    """A run's `speed` or `direction` argument (or a field parameter's, `FIELD_PARAMETERS`)
+    as a `Distribution` checked for the quantity: a `Distribution` of a kind this quantity
+    takes (a speed >= 0), or a plain number, meaning that fixed value (m/s, degrees
+    towards, ...: `Fixed(value)`). Anything else (text, a bool, None, a list, ...) raises
+    a `ParameterError` naming `field` (default "current QUANTITY distribution") and the
+    types accepted."""
+    field = f"current {quantity} distribution" if field is None else field
+    unit = _UNITS[quantity]
     if _is_number(value):
         check(field, value, "", None)
         value = Fixed(float(value))
@@ -364,6 +374,55 @@ def sample_inputs(seed: int, start: int, stop: int, *, speed: Distribution, dire
     if variation is not None:
         out["path_cx"], out["path_cy"] = np.asarray(cx), np.asarray(cy)
     return out
+
+
+#: The tag folded into a sample's key for its field parameters (so the draws of runs
+#: without a field stay what they were).
+_FIELD_TAG = 0x6669656C
+
+
+@jax.jit
+def _draw_field(key, index, dists):
+    def one(i):
+        k = jax.random.fold_in(jax.random.fold_in(key, i), _FIELD_TAG)
+        keys = jax.random.split(k, len(FIELD_PARAMETERS))
+        return tuple(d.sample(kk, (1,))[0] for d, kk in zip(dists, keys))
+
+    return jax.vmap(one)(index)
+
+
+def as_field_variation(value) -> dict:
+    """A run's `field_variation` argument: None (the field as it is) or a dict
+    {parameter: distribution or number} over `FIELD_PARAMETERS`; every parameter not given
+    is fixed (time offset and shifts 0, scale 1). **Returns:** the full dict of
+    `Distribution`s, in the order of `FIELD_PARAMETERS`."""
+    out = {"time_offset": Fixed(0.0), "shift_north": Fixed(0.0), "shift_east": Fixed(0.0), "scale": Fixed(1.0)}
+    if value is None:
+        return out
+    if not isinstance(value, dict):
+        raise ParameterError("field_variation", f"must be None or a dict {{parameter: distribution}} over "
+                             f"{', '.join(FIELD_PARAMETERS)}", type(value).__name__)
+    for k, v in value.items():
+        if k not in FIELD_PARAMETERS:
+            raise ParameterError("field_variation", f"unknown parameter {k!r}: one of {', '.join(FIELD_PARAMETERS)}",
+                                 k)
+        out[k] = as_distribution(v, k, f"field_variation[{k!r}]")
+    return out
+
+
+def sample_field(seed: int, start: int, stop: int, variation: dict) -> dict:
+    """The field parameters of samples `start <= i < stop` of a run with `seed`
+    (`as_field_variation`'s dict): sample `i` depends on (seed, i) only, from a key of its
+    own (the speed, direction and disturbance draws are unchanged).
+
+    **Returns:** a dict of numpy arrays: `field_time_offset` (s), `field_shift` (n, 2)
+    (north, east; m), `field_scale`."""
+    variation = as_field_variation(variation)
+    index = jnp.arange(check_count("start", start, 0), check_count("stop", stop, 0))
+    tau, sn, se, k = _draw_field(jax.random.key(check_count("seed", seed, None)), index,
+                                 tuple(variation[p] for p in FIELD_PARAMETERS))
+    return {"field_time_offset": np.asarray(tau), "field_shift": np.stack([np.asarray(sn), np.asarray(se)], axis=-1),
+            "field_scale": np.asarray(k)}
 
 
 def sample_currents(key_or_seed, n: int, speed: Distribution, direction: Distribution) -> Current:

@@ -11,7 +11,7 @@ import numpy as np
 
 from .._integrate._status import INTEGRATION_CODES, final_status
 from .._results import Record, result_field
-from .._status import status_counts
+from .._status import Status, status_counts
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
            "result_from_arrays", "CONTROL_FIELDS", "CONTROL_FIELD_INFO", "fields_of"]
@@ -321,8 +321,10 @@ class MonteCarloResult(Record):
         if self.tracks is not None:
             dims, u, name = TRACKS_INFO
             data["tracks"] = (dims, np.asarray(self.tracks), {"units": u, "long_name": name})
-        data["status"][2].update(flag_values=[int(s) for s in INTEGRATION_CODES],
-                                 flag_meanings=" ".join(s.name for s in INTEGRATION_CODES))
+        # a run in a current field adds the grid's statuses (docs/currents.md)
+        codes = INTEGRATION_CODES + ((Status.left_grid, Status.land) if (self.config or {}).get("current_field")
+                                     else ())
+        data["status"][2].update(flag_values=[int(s) for s in codes], flag_meanings=" ".join(s.name for s in codes))
         coords = {"sample": np.arange(len(self.status)),
                   "disturbance_component": list(COORD_INFO["disturbance_component"]),
                   "position_component": list(COORD_INFO["position_component"])}

@@ -57,8 +57,9 @@ def add_parser(subparsers) -> None:
     g.add_argument("--samples", type=_common.at_least(1), default=10_000,
                    help="number of samples (>= 1; more than the run stored in --out holds extend it: its samples "
                    "are kept). Default 10000.")
-    g.add_argument("--current-speed-dist", default="rayleigh:0.5", metavar="DIST",
-                   help="fixed:S, uniform:A,B, rayleigh:MEAN or lognormal:MEDIAN,SIGMA (m/s). Default rayleigh:0.5")
+    g.add_argument("--current-speed-dist", default=None, metavar="DIST",
+                   help="fixed:S, uniform:A,B, rayleigh:MEAN or lognormal:MEDIAN,SIGMA (m/s). Default rayleigh:0.5 "
+                   "(with --current-file: fixed:0, the field alone)")
     g.add_argument("--current-direction-dist", default="uniform:0,360", metavar="DIST",
                    help="fixed:D, uniform:A,B or vonmises:MEAN,KAPPA (degrees towards). Default uniform:0,360")
     g.add_argument("--disturbance", default="default", metavar="KIND",
@@ -74,6 +75,16 @@ def add_parser(subparsers) -> None:
                    help="steady, or gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG (a slowly varying current; "
                    "see docs/montecarlo.md for what it neglects). Default steady.")
     g.add_argument("--seed", type=_common.integer, default=0, help="PRNG seed. Default 0.")
+    g.add_argument("--current-file", metavar="FIELD.nc", default=None,
+                   help="a gridded current (NetCDF, or a Zarr store; remus-jax current-example writes one) that every "
+                   "sample runs in, with its Eq. 2 terms, read by remus_jax.currents.open_current, the vehicle "
+                   "starting at the grid's (x, y) = (0, 0) (a lon/lat grid: its centre); the sampled uniform current "
+                   "is added (--current-speed-dist, default fixed:0). A sample whose path leaves the grid or meets "
+                   "land (NaN cells) gets the status left_grid or land (docs/currents.md, 'Monte Carlo and the closed "
+                   "loop in a current').")
+    g.add_argument("--current-time-offset", type=_common.finite_float, default=None, metavar="S",
+                   help="with --current-file: the field's time (s after its first time) at the samples' t = 0; the "
+                   "run's times must lie within the file's. Default 0.")
     r = mcp.add_argument_group("run")
     r.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
                    help=_common.devices_help("each chunk") + " With --distributed: per process.")
@@ -140,6 +151,8 @@ def run(args) -> int:
     from remus_jax._montecarlo import stored_config
     from remus_jax.cli._distributions import parse_current_variation, parse_distribution
 
+    if args.current_speed_dist is None:  # the field alone, unless a uniform current is asked for
+        args.current_speed_dist = "rayleigh:0.5" if args.current_file is None else "fixed:0"
     if args.dof == 6:
         return run6(args)
     _common.refuse_six_dof_options(args, (("--neutral", "neutral"), ("--current-vertical-dist", "current_vertical_dist"),
@@ -147,6 +160,9 @@ def run(args) -> int:
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
+    if args.current_time_offset is not None and args.current_file is None:
+        raise rj.ParameterError("current_time_offset", "needs --current-file", args.current_time_offset)
+    field, field_variation = _field(args)
     base, label = _common.base_vehicle(args)
     thrust = _common.thrust(args, base)
     speed = parse_distribution(args.current_speed_dist, "speed")
@@ -193,6 +209,7 @@ def run(args) -> int:
             chunk=args.chunk, devices=devices, store=store, progress=report,
             keep_tracks=keep,
             **({} if controller is None else {"controller": controller, "n_profile": CONTROL_PROFILE}),
+            **({} if field is None else {"current_field": field, "field_variation": field_variation}),
         )
         if r.resumed_chunks:
             _common.progress(f"{name}: {r.resumed_chunks} finished chunk(s) read back from {store}")
@@ -209,6 +226,8 @@ def run(args) -> int:
                processes=processes)
     if controller is not None:
         out["autopilot"] = args.autopilot
+    if field is not None:
+        out.update(current_file=str(args.current_file), current_time_offset=float(args.current_time_offset or 0.0))
     # Kept for the scripts that read them: the statistics of the design named by `design`
     # (the last one run: the changed rudder when one is given) at the top level, as before.
     last = list(summaries)[-1]
@@ -246,6 +265,20 @@ def run(args) -> int:
     else:
         _common.emit("\n".join([format_design(name, s) for name, s in summaries.items()] + _common.figure_lines(out)))
     return 0
+
+
+def _field(args):
+    """The field of --current-file (None without it) and its time offset as a
+    `field_variation`, checked at the edge: a file that cannot be read, or that lacks u
+    or v, or whose times do not cover the run's, is a one-line error naming the variable."""
+    if args.current_file is None:
+        return None, None
+    from remus_jax import currents
+
+    field = currents.open_current(args.current_file, field="current_file")
+    offset = float(args.current_time_offset or 0.0)
+    currents.check_time_span(field, offset, offset + args.horizon, field="current_time_offset")
+    return field, {"time_offset": offset}
 
 
 def format_design(name: str, s: dict) -> str:
@@ -298,7 +331,8 @@ def _controller(args):
 _THREE_DOF_ONLY = (("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_scale", 1.0),
                    ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
-                   ("--devices", "devices", None), ("--distributed", "distributed", False))
+                   ("--devices", "devices", None), ("--distributed", "distributed", False),
+                   ("--current-file", "current_file", None), ("--current-time-offset", "current_time_offset", None))
 
 
 def run6(args) -> int:
@@ -320,7 +354,6 @@ def run6(args) -> int:
     from remus_jax.cli._distributions import parse_distribution
 
     out_dir = _common.output_folder(args.out, "montecarlo", OUTPUTS) if args.out else None
-    _common.start_jax()
     base, label = _common.base_vehicle(args)
     v = _common.vehicle6(args, base)
     speed = None if args.thrust is not None else (_common.default_speed() if args.speed is None else args.speed)
