@@ -59,7 +59,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .._current import Current
+from .._current import AbstractCurrent, Current
+from .._current_batch import CurrentBatch
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Vmap
 from .._validate import check_bounds_pair, check_single, concrete, float_array, show
@@ -68,7 +69,7 @@ from .._stability import forward_speed, stability_margin
 from .._status import status_counts
 from .._vehicle import Vehicle, scale_rudder, scaled_rudder
 from ._controllers import AbstractController, LineOfSight
-from ._simulate import check_horizon, simulate_closed_loop
+from ._simulate import check_horizon, closed_loop_current, simulate_closed_loop
 
 __all__ = [
     "CODESIGN_PARAMETERS",
@@ -303,13 +304,19 @@ def _prepare(vehicle, thrust, controller, currents, disturbances, t1, ts, method
     """Validate the inputs of the cost at the edge; returns (y0 (n, 6), t1, ts tuple, method)."""
     check_single(vehicle, where)
     _check_controller(controller)
-    if not isinstance(currents, Current):
+    if isinstance(currents, Current):
+        shape = tuple(np.shape(currents.speed))
+        if len(shape) != 1 or shape[0] < 1:
+            raise ParameterError("currents", "must hold a batch of n >= 1 currents (leaves of shape (n,))", shape)
+    elif currents is None or not isinstance(currents, (AbstractCurrent, CurrentBatch)):
         raise ParameterError("currents", "must be a remus_jax.Current with one current per sample (leading axis n), "
-                             "e.g. from remus_jax.sample_currents", type(currents).__name__)
-    shape = tuple(np.shape(currents.speed))
-    if len(shape) != 1 or shape[0] < 1:
-        raise ParameterError("currents", "must hold a batch of n >= 1 currents (leaves of shape (n,))", shape)
-    n = shape[0]
+                             "e.g. from remus_jax.sample_currents, or any current of remus_jax.currents, shared or "
+                             "one per sample (remus_jax.currents.stack)", type(currents).__name__)
+    else:  # any current: one per sample, or one field for every sample (n from the disturbances)
+        shape = closed_loop_current(currents, "currents")[2]
+        if not shape and disturbances is not None:
+            shape = tuple(np.shape(disturbances))[:1]
+    n = shape[0] if shape else 1
     for name, value in (("weight", weight), ("size_weight", size_weight)):
         v = concrete(value)
         if v is not None and (np.ndim(v) != 0 or not np.isfinite(v) or v < 0):
@@ -374,7 +381,12 @@ def closed_loop_cost(
     - `controller`: one `remus_jax.LineOfSight` (tracking error: cross-track, m) or
       `remus_jax.HeadingAutopilot` (tracking error: heading error, rad).
     - `currents`: a `remus_jax.Current` of n steady currents (one per sample, e.g.
-      `remus_jax.sample_currents`).
+      `remus_jax.sample_currents`), or any current (a tide, a vortex, a gridded field:
+      the expected cost over a field), shared by the samples (their number is that of
+      `disturbances`, else 1) or one per sample (`remus_jax.currents.stack`, or a
+      `remus_jax.currents.PerturbedCurrent` of per-sample offsets; docs/currents.md,
+      "Monte Carlo and the closed loop in a current"). The gradient with respect to a
+      current's own numbers is `simulate_closed_loop`'s (differentiate it with `Vmap`).
     - `t1` (s, > 0): the horizon; `ts` the save times of the time means (default 201
       times from 0 to t1, as `remus_jax.simulate_closed_loop`'s).
     - `weight` (>= 0; m^2/rad^2 for a line of sight, dimensionless for a heading

@@ -1,0 +1,235 @@
+"""The closed loop, Monte Carlo and the co-design in any current (docs/currents.md, "Monte
+Carlo and the closed loop in a current"): batches of currents, the per-sample field
+parameters, the grid statuses and `remus-jax montecarlo --current-file`."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import remus_jax as rj
+from helpers import assert_one_line_error, run_cli, strict_json
+from remus_jax import currents
+from remus_jax._control._simulate import _solve_jit
+from remus_jax._montecarlo._sampling import sample_field
+
+# Short runs, few save times: the compiled programs are shared between the tests.
+T1, TS = 30.0, np.linspace(0.0, 30.0, 7)
+VORTEX = dict(circulation=4.0, core=10.0)
+# The rtol of the default methods (Lanes, Vmap) is 1e-8 and atol 1e-10; two integrations
+# of the same equations by different code paths (or step sequences) agree to about
+# rtol * |x| ~ 1e-8 * 60 m: 1e-6 m leaves margin for rounding on another CPU.
+POSITION_TOL = 1e-6
+
+
+def _y0(n, U0=1.5):
+    y = np.zeros((n, 6))
+    y[:, 0] = U0
+    y[:, 5] = np.linspace(-0.2, 0.2, n)
+    return y
+
+
+@pytest.fixture(scope="module")
+def thrust(cfd_thrust):
+    return cfd_thrust
+
+
+@pytest.fixture(scope="module")
+def shared_vortex_run(cfd, thrust):
+    """Two trajectories in one shared vortex, under a line of sight (Lanes)."""
+    vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
+    return vortex, rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), _y0(2), T1, ts=TS, current=vortex)
+
+
+def test_perturbed_current_is_the_moved_and_scaled_field(rng):
+    """time_offset is a tide's phase, shift a vortex's centre, scale its circulation, mean
+    a uniform current added: against the analytic currents built so (independent
+    formulas), with the gradient and the time derivative."""
+    tide = currents.TidalCurrent.from_constituents({"M2": {"major": 0.3, "minor": 0.1, "phase": 0.4}})
+    tau = 1234.5
+    w = 2.0 * math.pi / currents.TIDAL_PERIODS["M2"]
+    shifted = currents.TidalCurrent.from_constituents({"M2": {"major": 0.3, "minor": 0.1, "phase": 0.4 - w * tau}})
+    mean = rj.Current(speed=0.2, direction=1.0)
+    p = rng.normal(size=(5, 2)) * 30.0
+    t = rng.uniform(0, 3600, size=5)
+    got = currents.PerturbedCurrent(tide, time_offset=tau, mean=mean)
+    want = shifted.earth_velocity(t, p) + mean.velocity
+    np.testing.assert_allclose(got.earth_velocity(t, p), want, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(got.time_derivative(t, p), shifted.time_derivative(t, p), rtol=1e-10, atol=1e-16)
+    vortex = currents.Vortex(centre=(3.0, -2.0), **VORTEX)
+    moved = currents.PerturbedCurrent(vortex, shift=(10.0, 5.0), scale=1.5)
+    other = currents.Vortex(centre=(13.0, 3.0), circulation=1.5 * VORTEX["circulation"], core=VORTEX["core"])
+    np.testing.assert_allclose(moved.earth_velocity(0.0, p), other.earth_velocity(0.0, p), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(moved.gradient(0.0, p), other.gradient(0.0, p), rtol=1e-10, atol=1e-15)
+    assert not moved.uniform and moved.steady and moved.eq2_terms
+
+
+def test_closed_loop_without_gains_is_simulate_in_a_vortex(cfd, thrust):
+    """With every gain zero the rudder stays at 0: the closed loop is `rj.simulate` (the
+    model's own field, another code path) with the vortex's Eq. 2 terms."""
+    vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
+    idle = rj.HeadingAutopilot(kp=0.0, ki=0.0, kd=0.0, kv=0.0)
+    y0 = _y0(2)
+    r = rj.simulate_closed_loop(cfd, thrust, idle, y0, T1, ts=TS, current=vortex)
+    assert np.all(np.asarray(r.status) == 0)
+    np.testing.assert_array_equal(np.asarray(r.rudder), 0.0)
+    for i in range(2):
+        ref = rj.simulate(cfd, thrust, y0[i], TS, current=vortex)
+        np.testing.assert_allclose(np.asarray(r.states[i]), np.asarray(ref.ys), rtol=0, atol=POSITION_TOL)
+    # the vortex turns the track: not the calm water's straight line
+    assert np.max(np.abs(np.asarray(r.states[:, :, 5] - y0[:, 5:6]))) > 1e-2
+
+
+def test_a_batch_of_currents_is_each_trajectory_its_own(cfd, thrust, shared_vortex_run):
+    """`currents.stack` of two vortices: each trajectory as in its vortex shared (the shared
+    run for the first; the mirrored vortex gives the mirrored track for the second)."""
+    vortex, shared = shared_vortex_run
+    mirror = currents.Vortex(centre=(25.0, -4.0), circulation=-VORTEX["circulation"], core=VORTEX["core"])
+    y0 = _y0(2)
+    y0[1, 5] = -y0[0, 5]  # the mirror image of the first start
+    both = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, T1, ts=TS,
+                                   current=currents.stack([vortex, mirror]))
+    assert np.all(np.asarray(both.status) == 0)
+    np.testing.assert_allclose(np.asarray(both.states[0]), np.asarray(shared.states[0]), rtol=0, atol=POSITION_TOL)
+    # mirrored about the x axis: (u, -v, -r, x, -y, -psi)
+    flip = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
+    np.testing.assert_allclose(np.asarray(both.states[1]), np.asarray(both.states[0]) * flip, rtol=0,
+                               atol=POSITION_TOL)
+    # the same by per-trajectory leaves over a field held once: a PerturbedCurrent
+    base = currents.Vortex(centre=(0.0, 0.0), **VORTEX)
+    moved = currents.PerturbedCurrent(base, shift=np.array([[25.0, 4.0], [25.0, -4.0]]), scale=np.array([1.0, -1.0]))
+    again = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, T1, ts=TS, current=moved)
+    np.testing.assert_allclose(np.asarray(again.states), np.asarray(both.states), rtol=0, atol=POSITION_TOL)
+
+
+def test_steady_uniform_currents_take_todays_path_bit_for_bit(cfd, thrust):
+    """A `Current` (a batch, leaf by leaf) and calm water go through today's closed-loop
+    field unchanged: the same bits as its compiled core called as before any current
+    could be given (no current axes), and a stack of the same currents, evaluated one
+    trajectory at a time, agrees to rounding."""
+    c = rj.Current(speed=np.array([0.3, 0.5]), direction=np.array([1.0, -2.0]))
+    ctrl = rj.LineOfSight()
+    y0 = _y0(2)
+    r = rj.simulate_closed_loop(cfd, thrust, ctrl, y0, T1, ts=TS, current=c)
+    model = rj.compile_model(cfd, thrust)
+    per = lambda tree, n=8: jax.tree.map(lambda a: jnp.broadcast_to(a, (n,) + jnp.shape(a)), tree)  # noqa: E731
+    pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], 6, axis=0)])  # noqa: E731
+    cur = rj.Current(speed=pad(c.speed), direction=pad(c.direction))
+    start = pad(jnp.asarray(y0)[:, 3:5])
+    saved, final, status = _solve_jit(rj.Lanes(), per(model), per(ctrl), ctrl.initial_state(pad(jnp.asarray(y0))),
+                                             jnp.asarray(TS), cur, per(jnp.asarray(cfd.rudder.max_deflection)),
+                                             per(jnp.asarray(cfd.rudder.rate_limit)), start, 100.0 * model.U0)
+    np.testing.assert_array_equal(np.asarray(r.final), np.asarray(final[:2]))
+    stacked = rj.simulate_closed_loop(cfd, thrust, ctrl, y0, T1, ts=TS,
+                                      current=currents.stack([rj.Current(speed=0.3, direction=1.0),
+                                                              rj.Current(speed=0.5, direction=-2.0)]))
+    np.testing.assert_allclose(np.asarray(stacked.states), np.asarray(r.states), rtol=0, atol=POSITION_TOL)
+
+
+def test_batches_of_currents_are_checked_at_the_edge(cfd, thrust):
+    vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
+    tide = currents.TidalCurrent.from_constituents({"M2": {"major": 0.3}})
+    with pytest.raises(rj.ParameterError, match="currents\\[1\\]"):
+        currents.stack([vortex, tide])
+    with pytest.raises(rj.ParameterError, match="currents"):
+        currents.stack([])
+    three = currents.stack([vortex, vortex, vortex])
+    with pytest.raises(rj.ParameterError) as e:
+        rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), _y0(2), T1, ts=TS, current=three)
+    assert e.value.field == "current"
+    # a vortex of two centres not given as a batch: the error says how to give one
+    two = currents.Vortex(centre=np.array([[25.0, 4.0], [25.0, -4.0]]), circulation=4.0, core=10.0)
+    with pytest.raises(rj.ParameterError, match="stack") as e:
+        rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), _y0(2), T1, ts=TS, current=two)
+    assert e.value.field == "current"
+    with pytest.raises(rj.ParameterError, match="perturbed.shift"):
+        currents.PerturbedCurrent(vortex, shift=(1.0, 2.0, 3.0))
+
+
+def _strip_field(dry_row=None):
+    """A uniform 0.2 m/s eastward water on a 600 m x 300 m grid, 20 m cells, land at one
+    row of nodes east of the track."""
+    north, east = np.linspace(-300.0, 300.0, 31), np.linspace(-100.0, 200.0, 16)
+    values = np.zeros((31, 16, 2))
+    values[..., 1] = 0.2
+    dry = None
+    if dry_row is not None:
+        dry = np.zeros((31, 16), bool)
+        dry[dry_row, 7:] = True  # east >= 40 m
+    return currents.GriddedCurrent(north=north, east=east, depth=None, time=None, values=values, dry=dry)
+
+
+def test_montecarlo_in_a_field_reports_left_grid_and_land_per_sample(cfd, thrust):
+    """Samples in a gridded field moved north by their own shifts: a sample's status is
+    what its track in the same water, uniform and without the grid (another run), says
+    of that sample's moved grid (`path_report`): left_grid when the track leaves the grid,
+    land when it meets the row of land first, success else; the statistics of the
+    successful samples only, and no NaN among them."""
+    field = _strip_field(dry_row=25)  # land at north 200 m (plus the shift)
+    variation = {"shift_north": rj.Uniform(-160.0, 60.0)}
+    kw = dict(speed=0.0, horizon=120.0, n_times=61, n_profile=5, controller=rj.HeadingAutopilot(), group=8, chunk=8,
+              disturbance="none")
+    r = rj.run_montecarlo(cfd, thrust, 8, current_field=field, field_variation=variation, **kw)
+    ref = rj.run_montecarlo(cfd, thrust, 8, **{**kw, "speed": 0.2, "direction": 90.0}, keep_tracks=8)
+    shift = sample_field(0, 0, 8, variation)["field_shift"]
+    ts = np.linspace(0.0, 120.0, 61)
+    want = []
+    for i in range(8):
+        moved = currents.PerturbedCurrent(field, shift=shift[i])
+        rep = currents.path_report(moved, ts, ref.tracks[i])
+        land = bool(rep.met_land) and int(rep.first_dry) <= int(rep.first_outside)
+        want.append(int(rj.Status.land) if land else int(rj.Status.left_grid) if bool(rep.left_grid) else 0)
+    assert list(np.asarray(r.status)) == want
+    assert {0, int(rj.Status.land), int(rj.Status.left_grid)} <= set(want)  # every case met
+    ok = np.asarray(r.status) == 0
+    np.testing.assert_allclose(r.final_x[ok], ref.final_x[ok], rtol=0, atol=POSITION_TOL * 10)
+    s = r.summary()
+    assert s["status_counts"]["land"] == want.count(20) and s["status_counts"]["left_grid"] == want.count(19)
+    assert np.isfinite(s["cross_track_rms"]["mean"])
+
+
+def test_gradient_of_the_closed_loop_cost_wrt_a_vortex_circulation(cfd, thrust):
+    """d/dGamma of the closed loop's cross-track cost in a vortex, by AD through `Vmap`
+    (the shared field closed over) against central differences; and the co-design's
+    expected cost over the field, finite, each sample counted."""
+    method = rj.Vmap(rtol=1e-10, atol=1e-12)
+    y0 = _y0(2)
+
+    def cost(gamma):
+        vortex = currents.Vortex(centre=(25.0, 4.0), circulation=gamma, core=10.0)
+        r = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, T1, ts=TS, current=vortex, method=method)
+        return jnp.sum(r.cross_track_sq)
+
+    g = float(jax.grad(cost)(4.0))
+    h = 1e-3  # central differences: truncation ~ h^2 |f'''| and noise ~ rtol |f| / h, both far below 1e-5
+    fd = (float(cost(4.0 + h)) - float(cost(4.0 - h))) / (2 * h)
+    assert g != 0.0
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
+    vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
+    c = rj.closed_loop_cost({}, cfd, thrust, rj.LineOfSight(), vortex, t1=T1, ts=TS,
+                            disturbances=np.array([[0.0, 0.0, 0.1], [0.0, 0.0, -0.1]]))
+    assert np.isfinite(float(c.cost)) and int(c.failed) == 0 and np.shape(c.sample_tracking) == (2,)
+
+
+def test_cli_montecarlo_current_file(capsys, tmp_path):
+    """`montecarlo --current-file` through a freshly written example tide: JSON of the
+    run with the file and the offset, the statuses counted; bad files and a run outside
+    the file's times are one-line errors naming the option."""
+    tide = tmp_path / "tide.nc"
+    rc, _, _ = run_cli(capsys, "current-example", "--kind", "tidal", "--out", str(tide))
+    assert rc == 0
+    rc, out, err = run_cli(capsys, "montecarlo", "--samples", "8", "--group", "8", "--chunk", "8", "--horizon", "20",
+                           "--current-file", str(tide), "--current-time-offset", "600", "--json")
+    assert rc == 0, err
+    d = strict_json(out)
+    assert d["current_file"] == str(tide) and d["current_time_offset"] == 600.0
+    assert d["current_speed_dist"] == "fixed:0" and d["status_counts"] == {"success": 8}
+    rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tmp_path / "none.nc"))
+    assert_one_line_error(rc, err, "--current-file")
+    rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tide),
+                         "--current-time-offset", "44990")
+    assert_one_line_error(rc, err, "--current-time-offset")
+    rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-time-offset", "10")
+    assert_one_line_error(rc, err, "--current-time-offset")
