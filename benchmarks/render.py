@@ -310,6 +310,29 @@ def _mc_control_corridor(docs) -> str:
     return text
 
 
+MC_CURRENT_RUNS = {"uniform": "a uniform current (0.3 m/s, any direction)",
+                   "field": "the gridded example tide (time and space, Eq. 2 terms), each sample its own phase"}
+
+
+def block_montecarlo_current(docs) -> str:
+    d = _doc(docs, "montecarlo_current")
+    rows = []
+    for name, label in MC_CURRENT_RUNS.items():
+        t = timing(d, name)
+        rows.append([label, secs_range(t["median_s"], t["min_s"], t["max_s"]), rate_cell(t),
+                     secs(t["first_call_s"])])
+    r = d["results"]
+    ratio, goal = r["field_over_uniform"], r["goal_at_most"]
+    load = d["meta"].get("load_average_at_start")
+    counts = "; ".join(f"{name}: " + ", ".join(f"{k} {v:,}" for k, v in c.items()) for name, c in
+                       r["status_counts"].items())
+    facts = (f"Time in the field / time in the uniform current: **{ratio:.2f}** (goal at most {goal:g}: "
+             f"{'met' if ratio <= goal else 'not met'}). Statuses: {counts}. Mean cross-track RMS: "
+             + ", ".join(f"{name} {v:.3g} m" for name, v in r["cross_track_rms_mean_m"].items()) + "."
+             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else ""))
+    return (f"{caption(d)}\n\n{table(['run', 'wall time', 'samples/s', 'first call'], rows)}\n\n{facts}")
+
+
 def block_spiral(docs) -> str:
     d = _doc(docs, "spiral")
     s, r = d["sizes"], d["results"]
@@ -544,6 +567,7 @@ BLOCKS = {
     "design_turning": block_design_turning,
     "montecarlo": block_montecarlo,
     "montecarlo_control": block_montecarlo_control,
+    "montecarlo_current": block_montecarlo_current,
     "spiral": block_spiral,
     "manoeuvre": block_manoeuvre,
     "codesign": block_codesign,
@@ -568,6 +592,8 @@ SOURCE_SIZES = {
     "design_turning": lambda s: f"{s['n']:,} turning-constrained problems",
     "montecarlo": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s",
     "montecarlo_control": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s under control",
+    "montecarlo_current": lambda s: f"{s['samples']:,} samples over {_size(s['horizon'])} s under control in a "
+                                    "gridded tide",
     "spiral": lambda s: f"a grid of {s['grid']} rudder angles",
     "manoeuvre": lambda s: f"{s['n']:,} turning circles ({s['designs']} designs x {s['angles']} rudder angles)",
     "codesign": lambda s: f"{s['n']:,} sampled currents over {_size(s['t1'])} s",

@@ -85,9 +85,6 @@ def test_what_still_refuses_the_currents_of_remus_jax_currents():
     assert err.value.field == "current"
     with pytest.raises(rj.ParameterError, match="velocity_at"):
         rj.kinematics(np.array([1.5, 0.0, 0.0]), 0.0, vx)
-    with pytest.raises(rj.ParameterError, match="What the vector field takes today") as err:
-        rj.simulate_closed_loop(vehicle, 30.0, rj.HeadingAutopilot(), np.zeros((1, 13)), 10.0, current=tide)
-    assert err.value.field == "current"
     for cur in (vx, tide):
         with pytest.raises(rj.ParameterError) as err:
             rj.analyse(vehicle, 30.0, current=cur)
