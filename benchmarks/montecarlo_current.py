@@ -13,7 +13,8 @@ sigma 0.4 m/s, with the PID heading autopilot), the default disturbance, Lanes (
 - **field**: the example tide of `remus-jax current-example --kind tidal` (an M2 ellipse
   of 0.3 m/s by 0.075 m/s on an 11 x 11 x 51 grid over 4 km and 12.5 h), read back as a
   `GriddedCurrent` (multilinear in time and space, with its Eq. 2 terms), each sample
-  at its own time offset (its tidal phase) uniform on [0, 12.4 h].
+  at its own time offset (its tidal phase) uniform on [0, 45000 s - horizon] (the
+  file's 12.5 h less the horizon: one M2 period, 12.42 h, and a little).
 
 Each is run once on one chunk (compilation), then `--repeat` times alternately, every
 wall time kept; the ratio is of the medians. Writes docs/benchmarks/montecarlo_current.json
@@ -31,7 +32,7 @@ import time
 from _common import add_output_args, device_info, emit, metadata, payload, summarise
 
 SETTINGS = {"uniform": "fixed:0.3 towards uniform:0,360", "field": "remus-jax current-example --kind tidal",
-            "time_offset": "uniform:0,44715 s", "rtol": 1e-8, "atol": 1e-10,
+            "time_offset": "uniform:0,45000-horizon s", "rtol": 1e-8, "atol": 1e-10,
             "controller": "LineOfSight(ki=0.4) with HeadingAutopilot()"}
 
 
@@ -59,14 +60,15 @@ def main(argv=None):
     v = rj.preset("cfd")
     T = float(rj.thrust_for_speed(v, 1.5))
     field = currents.GriddedCurrent.from_dataset(currents.example_dataset("tidal"))
-    period = currents.TIDAL_PERIODS["M2"]
+    # each sample's phase: its run within the file's 12.5 h (0 to 45000 s), so none leaves it
+    latest = float(field.time[-1]) - args.horizon
     common = dict(horizon=args.horizon, chunk=args.chunk, controller=rj.LineOfSight(ki=0.4),
                   method=rj.Lanes(rtol=SETTINGS["rtol"], atol=SETTINGS["atol"], max_steps=100_000))
     runs = {
         "uniform": lambda n, seed: rj.run_montecarlo(v, T, n, speed=0.3, direction=rj.Uniform(0.0, 360.0), seed=seed,
                                                      **common),
         "field": lambda n, seed: rj.run_montecarlo(v, T, n, speed=0.0, current_field=field, seed=seed,
-                                                   field_variation={"time_offset": rj.Uniform(0.0, period)}, **common),
+                                                   field_variation={"time_offset": rj.Uniform(0.0, latest)}, **common),
     }
     first, walls, last = {}, {k: [] for k in runs}, {}
     for name, run in runs.items():

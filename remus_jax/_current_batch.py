@@ -145,10 +145,10 @@ def stack(items) -> CurrentBatch:
 
     **Returns:** a `CurrentBatch` of `len(items)` currents (every array leaf stacked).
     """
+    given = items
     items = list(items) if isinstance(items, (list, tuple)) else None
-    if not items or not all(isinstance(c, AbstractCurrent) for c in items) or \
-            any(isinstance(c, (LaneCurrent,)) for c in items):
-        raise ParameterError("currents", "must be a non-empty list of currents", type(items).__name__)
+    if not items or not all(isinstance(c, AbstractCurrent) and not isinstance(c, LaneCurrent) for c in items):
+        raise ParameterError("currents", "must be a non-empty list of currents", type(given).__name__)
     structure = jax.tree.structure(items[0])
     for i, c in enumerate(items):
         if jax.tree.structure(c) != structure:

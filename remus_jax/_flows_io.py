@@ -415,8 +415,9 @@ def grid_status(current, ts, positions, final, status):
     The path is its saved points (`path_report`), and, for a trajectory the integrator
     stopped (`status` 1, 2 or 3: out of steps, not finite, failed), a probe `PROBE` m
     beyond its final position along its ground velocity (the relative velocity turned to
-    the earth frame, plus the water's where it is finite): a refusing grid's NaN
-    velocity stops the steps right at the edge. Statuses 4 and above are kept. Pure JAX: `jax.vmap` it
+    the earth frame, plus the water's where it is finite), at the last save time it
+    reached, and its final position at the next save time: a refusing grid's NaN
+    velocity stops the steps right at the edge, in space or in time. Statuses 4 and above are kept. Pure JAX: `jax.vmap` it
     over a batch (its current with it).
 
     **Arguments:** `current` one trajectory's current; `ts` (m,) the save times (s);
@@ -429,6 +430,7 @@ def grid_status(current, ts, positions, final, status):
 
     reached = jnp.all(jnp.isfinite(positions), axis=-1)
     t_last = jnp.max(jnp.where(reached, ts, ts[0]))
+    t_next = jnp.min(jnp.where(ts > t_last, ts, ts[-1]))  # it stopped before this save time
     stopped = (status >= 1) & (status <= 3)
     last, (u, v, psi) = final[3:5], (final[0], final[1], final[5])
     water = current.earth_velocity(t_last, last)
@@ -437,7 +439,11 @@ def grid_status(current, ts, positions, final, status):
     speed = jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(ground), ground, 0.0)**2))
     probe = last + PROBE * ground / jnp.where(speed > 0, speed, 1.0)
     probe = jnp.where(stopped & (speed > 0), probe, jnp.nan)
-    report = path_report(current, jnp.concatenate([ts, t_last[None]]), jnp.concatenate([positions, probe[None]]))
+    # the probe in space at the last save time reached, and the final position at the next
+    # save time (a run that left the time axis between the two)
+    late = jnp.where(stopped, last, jnp.nan)
+    report = path_report(current, jnp.concatenate([ts, t_last[None], t_next[None]]),
+                         jnp.concatenate([positions, probe[None], late[None]]))
     land = report.met_land & (report.first_dry <= report.first_outside)
     out = jnp.where(report.left_grid, int(Status.left_grid), status)
     out = jnp.where(land, int(Status.land), out)

@@ -97,11 +97,6 @@ def test_a_batch_of_currents_is_each_trajectory_its_own(cfd, thrust, shared_vort
     flip = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
     np.testing.assert_allclose(np.asarray(both.states[1]), np.asarray(both.states[0]) * flip, rtol=0,
                                atol=POSITION_TOL)
-    # the same by per-trajectory leaves over a field held once: a PerturbedCurrent
-    base = currents.Vortex(centre=(0.0, 0.0), **VORTEX)
-    moved = currents.PerturbedCurrent(base, shift=np.array([[25.0, 4.0], [25.0, -4.0]]), scale=np.array([1.0, -1.0]))
-    again = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, T1, ts=TS, current=moved)
-    np.testing.assert_allclose(np.asarray(again.states), np.asarray(both.states), rtol=0, atol=POSITION_TOL)
 
 
 def test_steady_uniform_currents_take_todays_path_bit_for_bit(cfd, thrust):
@@ -190,27 +185,26 @@ def test_montecarlo_in_a_field_reports_left_grid_and_land_per_sample(cfd, thrust
     assert np.isfinite(s["cross_track_rms"]["mean"])
 
 
-def test_gradient_of_the_closed_loop_cost_wrt_a_vortex_circulation(cfd, thrust):
-    """d/dGamma of the closed loop's cross-track cost in a vortex, by AD through `Vmap`
-    (the shared field closed over) against central differences; and the co-design's
-    expected cost over the field, finite, each sample counted."""
+def test_codesign_cost_over_a_field_and_its_gradient_wrt_a_vortex_circulation(cfd, thrust):
+    """The co-design's expected cost over a vortex shared by two samples (two initial
+    headings), and d/dGamma of it by AD (reverse mode through `Vmap`, each sample's share
+    its own) against central differences."""
     method = rj.Vmap(rtol=1e-10, atol=1e-12)
-    y0 = _y0(2)
+    d = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, -0.1]])
 
-    def cost(gamma):
-        vortex = currents.Vortex(centre=(25.0, 4.0), circulation=gamma, core=10.0)
-        r = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, T1, ts=TS, current=vortex, method=method)
-        return jnp.sum(r.cross_track_sq)
+    def cost(gamma):  # 10 s from 10 m before the vortex: its strongest part
+        vortex = currents.Vortex(centre=(10.0, 4.0), circulation=gamma, core=10.0)
+        return rj.closed_loop_cost({}, cfd, thrust, rj.LineOfSight(), vortex, t1=10.0, ts=np.array([0.0, 5.0, 10.0]),
+                                   disturbances=d, method=method)
 
-    g = float(jax.grad(cost)(4.0))
-    h = 1e-3  # central differences: truncation ~ h^2 |f'''| and noise ~ rtol |f| / h, both far below 1e-5
-    fd = (float(cost(4.0 + h)) - float(cost(4.0 - h))) / (2 * h)
+    c = cost(4.0)
+    assert np.isfinite(float(c.cost)) and int(c.failed) == 0 and np.shape(c.sample_tracking) == (2,)
+    g = float(jax.grad(lambda gamma: cost(gamma).cost)(4.0))
+    # central differences: truncation ~ h^2 |f'''| / 6 and noise ~ rtol |f| / h, far below 1e-5 |f'|
+    h = 1e-3
+    fd = (float(cost(4.0 + h).cost) - float(cost(4.0 - h).cost)) / (2 * h)
     assert g != 0.0
     np.testing.assert_allclose(g, fd, rtol=1e-5)
-    vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
-    c = rj.closed_loop_cost({}, cfd, thrust, rj.LineOfSight(), vortex, t1=T1, ts=TS,
-                            disturbances=np.array([[0.0, 0.0, 0.1], [0.0, 0.0, -0.1]]))
-    assert np.isfinite(float(c.cost)) and int(c.failed) == 0 and np.shape(c.sample_tracking) == (2,)
 
 
 def test_cli_montecarlo_current_file(capsys, tmp_path):

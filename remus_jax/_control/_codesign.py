@@ -3,8 +3,10 @@
 ## The cost
 
 For one vehicle, thrust and controller, a batch of n sampled conditions (steady currents,
-and optionally initial disturbances) is run in closed loop from straight running to
-`t1`. Per sample i the tracking error e_i(t) is the controller's own error: the
+or any current of `remus_jax.currents`, one per sample or one field for all: the
+expected cost over a field, docs/currents.md, "Monte Carlo and the closed loop in a
+current"; and optionally initial disturbances) is run in closed loop from straight
+running to `t1`. Per sample i the tracking error e_i(t) is the controller's own error: the
 cross-track error (m) of a `LineOfSight`, the heading error (rad) of a
 `HeadingAutopilot` (whose set heading the current does not disturb: the relative
 dynamics in a steady uniform current are those of calm water, docs/theory.md, so there
@@ -60,7 +62,7 @@ import numpy as np
 import optax
 
 from .._current import AbstractCurrent, Current
-from .._current_batch import CurrentBatch
+from .._current_batch import CurrentBatch, batch_of
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Vmap
 from .._validate import check_bounds_pair, check_single, concrete, float_array, show
@@ -233,7 +235,10 @@ def _time_mean(x, ts):
 
 def _samples(theta, vehicle, thrust, controller, currents, y0, t1, ts, method, bound):
     """(tracking (n,), effort (n,), status (n,)) of the batch, the parameters `theta`
-    one copy per sample (leaves (n,))."""
+    one copy per sample (leaves (n,)); `theta` may be `(parameters, currents)`, the
+    currents then one copy per sample too (`_per_sample`)."""
+    if isinstance(theta, tuple):
+        theta, currents = theta
     n = y0.shape[0]
     batch = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,)), vehicle)
     batch, ctrl = _apply(theta, batch, controller)
@@ -274,7 +279,8 @@ def _masked_bwd(residuals, grad_obj, perturbed, theta, *args):
     status_ct = np.zeros(ok.shape, jax.dtypes.float0)
     (g,) = vjp((masked(ct_track), masked(ct_effort), status_ct))
     # Each sample's own gradient: a failed sample's NaN (0 * inf in its adjoint) is dropped here.
-    return jax.tree.map(lambda leaf: None if leaf is None else jnp.where(ok, leaf, 0.0), g)
+    return jax.tree.map(lambda leaf: None if leaf is None or leaf.dtype == jax.dtypes.float0 else
+                        jnp.where(ok.reshape(ok.shape + (1,) * (jnp.ndim(leaf) - 1)), leaf, 0.0), g)
 
 
 def _cost_of_samples(track, effort, status, params, weight, size_weight):
@@ -292,9 +298,21 @@ def _cost_of_samples(track, effort, status, params, weight, size_weight):
                           sample_effort=effort, status=status, failed=jnp.sum(~ok))
 
 
+def _per_sample(currents, n: int) -> CurrentBatch:
+    """A current of `remus_jax.currents` (shared, or a batch) as n currents, one per sample,
+    every leaf with a leading axis n: so that each sample's share of the gradient with
+    respect to the current's numbers is its own, and a failed sample's is dropped (the
+    copies' gradients are summed back into a shared leaf's)."""
+    current, axes, _ = batch_of(currents, "currents")
+    one = lambda a, x: x if x is None or a == 0 else jnp.broadcast_to(x, (n,) + jnp.shape(x))  # noqa: E731
+    return CurrentBatch(current=jax.tree.map(one, axes, current, is_leaf=lambda a: a is None), size=n)
+
+
 def _cost(params, vehicle, thrust, controller, currents, y0, t1, ts, method, bound, weight, size_weight):
     n = y0.shape[0]
     theta = {k: jnp.broadcast_to(float_array(v), (n,)) for k, v in params.items()}
+    if not isinstance(currents, Current):  # differentiable in the field's numbers too, sample by sample
+        theta, currents = (theta, _per_sample(currents, n)), None
     track, effort, status = _masked_samples(theta, vehicle, thrust, controller, currents, y0, t1, ts, method,
                                             bound)
     return _cost_of_samples(track, effort, status, params, weight, size_weight)
@@ -375,8 +393,10 @@ def closed_loop_cost(
       `kd`, and a line of sight's `lookahead` and `los_ki`. Missing names keep the
       vehicle's and the controller's values (`codesign_parameters`). The cost is
       differentiable in these values (`jax.grad`, through diffrax's checkpointed adjoint),
-      and in them only: the other inputs get a zero gradient here (differentiate
-      `remus_jax.simulate_closed_loop` for those).
+      and in the numbers of a current of `remus_jax.currents` (a tidal amplitude, a
+      vortex's circulation, a grid's values); the other inputs (a `Current`'s among
+      them) get a zero gradient here (differentiate `remus_jax.simulate_closed_loop` for
+      those).
     - `vehicle`, `thrust` (N, > 0): one vehicle and its thrust.
     - `controller`: one `remus_jax.LineOfSight` (tracking error: cross-track, m) or
       `remus_jax.HeadingAutopilot` (tracking error: heading error, rad).
@@ -385,8 +405,7 @@ def closed_loop_cost(
       the expected cost over a field), shared by the samples (their number is that of
       `disturbances`, else 1) or one per sample (`remus_jax.currents.stack`, or a
       `remus_jax.currents.PerturbedCurrent` of per-sample offsets; docs/currents.md,
-      "Monte Carlo and the closed loop in a current"). The gradient with respect to a
-      current's own numbers is `simulate_closed_loop`'s (differentiate it with `Vmap`).
+      "Monte Carlo and the closed loop in a current").
     - `t1` (s, > 0): the horizon; `ts` the save times of the time means (default 201
       times from 0 to t1, as `remus_jax.simulate_closed_loop`'s).
     - `weight` (>= 0; m^2/rad^2 for a line of sight, dimensionless for a heading

@@ -1,7 +1,8 @@
 """The closed loop integrated for a batch: `simulate_closed_loop`.
 
 The batch (leading axis n) may vary the initial states, the currents, the vehicles and
-the controllers' gains together; what is shared is broadcast. Any of the package's
+the controllers' gains together; what is shared is broadcast (a current's shared leaves,
+a gridded field's say, are held once and closed over). Any of the package's
 methods integrates it through `AbstractBatchMethod.solve`, the closed loop's vector
 field (`closed_loop_field`) given to it like any other (`remus_jax.Lanes`, the default:
 every trajectory with its own adaptive Tsit5 step in one structure-of-arrays loop;
@@ -278,9 +279,13 @@ def simulate_closed_loop(
       and the controller's integrals start at 0.
     - `t1` (s, > 0): the end time.
     - `ts`: save times (s), increasing, within [0, t1] (default 201 times from 0 to t1).
-    - `current`: a `Current` or `CurrentPath`, shared or one per trajectory (leading axis
-      n); None: calm water. (The lanes step onto a `CurrentPath`'s nodes: they join the
-      integration's grid.)
+    - `current`: any current (`remus_jax.Current`, `CurrentPath`, a current of
+      `remus_jax.currents`, with its Eq. 2 terms), shared or one per trajectory (leading
+      axis n): a `Current` or `CurrentPath` of batched leaves, `remus_jax.currents.stack`
+      of n currents, or a `remus_jax.currents.PerturbedCurrent` of per-trajectory offsets
+      over one field (docs/currents.md, "Monte Carlo and the closed loop in a current");
+      None: calm water. (The lanes step onto a `CurrentPath`'s nodes, and a shared
+      field's time nodes: they join the integration's grid.)
     - `method`: `remus_jax.Lanes()` (default), `remus_jax.Vmap()` (diffrax; the one to
       differentiate through) or `remus_jax.OneSystem()`, or their names; the tolerances
       are the method's.
