@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+import jax
 import jax.numpy as jnp
 
 from ._current import AbstractCurrent, as_current
@@ -190,44 +191,29 @@ def water_velocity(current: AbstractCurrent, t, x, y):
     return c[..., 0], c[..., 1]
 
 
-#: How far ahead along the ground track (m) `edge_status` looks for a grid's edge or land.
-EDGE_PROBE = 1e-6
-
-
 def edge_status(current: AbstractCurrent, t, y: tuple, status):
-    """A trajectory's status with the gridded fields' edge rule (docs/currents.md,
-    "Portraits and manoeuvres in a current"): a trajectory stopped by its integration
-    (`max_steps_reached`, `non_finite` or `solver_failed`) where the field has no velocity
-    gets `Status.land` (20) if it stopped on land (the interpolation weighs a NaN cell)
-    and `Status.left_grid` (19) if it stopped at a refusing grid's edge. The integration
-    cannot step past the first point without a velocity, so such a trajectory stops just
-    before it: the state itself and the point `EDGE_PROBE` m ahead along its ground
-    velocity are looked at (`remus_jax.currents.path_report`). Pure JAX, elementwise: it
-    runs inside the jitted batch. A current without grids leaves every status as it is.
+    """A batch of trajectories' statuses with the gridded fields' edge rule (docs/currents.md,
+    "Portraits and manoeuvres in a current"): `remus_jax.currents.grid_status`, the one
+    rule, applied to each trajectory's final state alone (where a method keeps no saved
+    path): a trajectory stopped by its integration (`max_steps_reached`, `non_finite` or
+    `solver_failed`) where the field has no velocity gets `Status.land` (20) if it stopped
+    on land and `Status.left_grid` (19) if it stopped at a refusing grid's edge (the state
+    and a probe just ahead along its ground velocity are looked at). Pure JAX: it runs
+    inside the jitted batch. A current without grids leaves every status as it is.
 
-    **Arguments:** `current` the current; `t` the time (s) at which the grids are looked
-    at (a steady grid: any); `y` the final full states as a tuple of 6 components, each
-    (n,); `status` (n,) the integration's codes.
+    **Arguments:** `current` the current (one, shared by the batch); `t` the time (s) at
+    which the grids are looked at (a steady grid: any); `y` the final full states as a
+    tuple of 6 components, each (n,); `status` (n,) the integration's codes.
 
     **Returns:** the codes (n,), int32.
     """
-    from ._flows_io import _grids, path_report
-    from ._status import Status
+    from ._flows_io import _grids, grid_status
 
     if not _grids(current):
         return status
-    u, v, psi = y[0], y[1], y[5]
-    here = jnp.stack([y[3], y[4]], axis=-1)
-    cx, cy = (jnp.nan_to_num(w) for w in water_velocity(current, t, y[3], y[4]))
-    gn = u * jnp.cos(psi) - v * jnp.sin(psi) + cx
-    ge = u * jnp.sin(psi) + v * jnp.cos(psi) + cy
-    speed = jnp.hypot(gn, ge)
-    step = EDGE_PROBE / jnp.where(speed > 0, speed, 1.0)
-    ahead = here + jnp.stack([gn, ge], axis=-1) * step[..., None]
-    report = path_report(current, jnp.broadcast_to(t, speed.shape)[..., None], jnp.stack([here, ahead], axis=-2))
-    stopped = (status == Status.max_steps_reached) | (status == Status.non_finite) | (status == Status.solver_failed)
-    return jnp.where(stopped & report.met_land, Status.land,
-                     jnp.where(stopped & report.left_grid, Status.left_grid, status)).astype(jnp.int32)
+    finals = jnp.stack(y, axis=-1)
+    ts = jnp.reshape(jnp.asarray(t, finals.dtype), (1,))
+    return jax.vmap(lambda f, s: grid_status(current, ts, f[None, 3:5], f, s))(finals, status).astype(jnp.int32)
 
 
 def rudder_angle(rudder: Deflection, t, y):

@@ -50,13 +50,13 @@ def _heavy(tmp_path, B=340.0):
 def test_no_trim_is_refused_in_one_wording_by_every_command(capsys, tmp_path):
     path = _heavy(tmp_path)
     errors = {}
-    for command in ("analyse", "manoeuvre"):
-        rc, out, err = run_cli(capsys, command, "--vehicle", path, "--dof", "6", "--json")
+    for command, extra in (("analyse", ()), ("manoeuvre", ()), ("montecarlo", ("--autopilot", "heading"))):
+        rc, out, err = run_cli(capsys, command, "--vehicle", path, "--dof", "6", *extra, "--json")
         err = _last(err)
         assert_one_line_error(rc, err, f"B = 340 N of [vertical] of {path}: no level trim at 1.5 m/s")
         assert out == ""
         errors[command] = err
-    assert errors["analyse"] == errors["manoeuvre"]
+    assert errors["analyse"] == errors["manoeuvre"] == errors["montecarlo"]
     assert "try --neutral (B = W)" in errors["analyse"] and "the largest |B - W| they hold" in errors["analyse"]
 
 

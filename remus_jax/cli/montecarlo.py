@@ -364,7 +364,10 @@ def run6(args) -> int:
     horizontal = _controller(args)  # the heading autopilot, or the line of sight along the earth x axis
     los = args.autopilot == "los"
     depth = args.depth or 0.0
-    tr = sixdof.trim(v, speed, thrust=args.thrust)
+    try:
+        tr = sixdof.trim(v, speed, thrust=args.thrust)
+    except ParameterError as e:
+        raise _common.no_trim(args, v, e) from None
     pilot = sixdof.DepthAutopilot.from_trim(tr, heading=horizontal.autopilot if los else horizontal)
     if los:  # the 3-DOF path (the earth x axis) at the set depth
         pilot = sixdof.LineOfSight3D(horizontal=horizontal, z0=depth, gamma=0.0, autopilot=pilot)
