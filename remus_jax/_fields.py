@@ -202,7 +202,7 @@ def edge_status(current: AbstractCurrent, t, y: tuple, status):
     inside the jitted batch. A current without grids leaves every status as it is.
 
     **Arguments:** `current` the current (one, shared by the batch); `t` the time (s) at
-    which the grids are looked at (a steady grid: any); `y` the final full states as a
+    which the grids are looked at, one or (n,) (a steady grid: any); `y` the final full states as a
     tuple of 6 components, each (n,); `status` (n,) the integration's codes.
 
     **Returns:** the codes (n,), int32.
@@ -212,8 +212,9 @@ def edge_status(current: AbstractCurrent, t, y: tuple, status):
     if not _grids(current):
         return status
     finals = jnp.stack(y, axis=-1)
-    ts = jnp.reshape(jnp.asarray(t, finals.dtype), (1,))
-    return jax.vmap(lambda f, s: grid_status(current, ts, f[None, 3:5], f, s))(finals, status).astype(jnp.int32)
+    ts = jnp.broadcast_to(jnp.asarray(t, finals.dtype), jnp.shape(status))  # one time, or one per trajectory
+    return jax.vmap(lambda f, s, t1: grid_status(current, t1[None], f[None, 3:5], f, s))(
+        finals, status, ts).astype(jnp.int32)
 
 
 def rudder_angle(rudder: Deflection, t, y):

@@ -145,6 +145,23 @@ def manoeuvres():
     return out
 
 
+def test_manoeuvres_in_a_gridded_current_report_land_per_item():
+    """A turning circle and a zig-zag through a steady gridded field (nodes 20 m apart): a
+    batch of two rudder angles from east -37 m heading north, the circles
+    about 4.4 m across: the one turning west enters the cells next to the dry node at east
+    -60 m (`land`), the other stays clear (`success`); the zig-zag, far from it, succeeds."""
+    axis = jnp.linspace(-100.0, 100.0, 11)
+    dry = np.zeros((11, 11), bool)
+    dry[5, 2] = True  # north 0 m, east -60 m: its cells reach east -40 m
+    grid = C.GriddedCurrent(north=axis, east=axis, depth=None, time=None, values=jnp.full((11, 11, 2), 0.05),
+                            dry=jnp.asarray(dry))
+    turn = rj.turning_test(VEHICLE, THRUST, np.array([-0.2, 0.2]), current=grid, start=(0.0, -37.0, 0.0),
+                           rate_limit=np.inf)
+    assert sorted(int(c) for c in turn.status) == [rj.Status.success, rj.Status.land]
+    zz = rj.zigzag_test(VEHICLE, THRUST, current=grid, start=(0.0, 30.0, 0.0), rate_limit=np.inf)
+    assert zz.status == rj.Status.success
+
+
 def test_turning_circle_in_a_current_against_simulate(manoeuvres):
     turn, _ = manoeuvres["field"]
     assert turn.status == 0 and turn.pieces is None
