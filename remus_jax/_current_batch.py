@@ -165,6 +165,15 @@ def _mask(axes):
     return jax.tree.map(lambda a: a == 0, axes, is_leaf=lambda a: a is None)
 
 
+def _marked(current, axes):
+    """(leaf, one per trajectory?) for every leaf of `current`, paired with its axis: both
+    flattened with their None fields kept (a grid without time or depth axis holds None
+    there, which `jax.tree.leaves` drops), so the pairs stay aligned."""
+    none = lambda x: x is None  # noqa: E731
+    return [(a, m) for a, m in zip(jax.tree.leaves(current, is_leaf=none), jax.tree.leaves(_mask(axes), is_leaf=none),
+                                   strict=True) if a is not None]
+
+
 def batch_of(current, field: str = "current"):
     """A current, or a batch of them, as `(current, axes, n)`: `axes` its `jax.vmap` axes
     (0 for leaves one per trajectory), `n` the batch size (None: one current shared by
@@ -179,9 +188,9 @@ def batch_of(current, field: str = "current"):
         current, axes = current.current, current.batch_axes()
     else:
         axes = current.batch_axes()
-    leaves, marks = jax.tree.leaves(current), jax.tree.leaves(_mask(axes))
-    sizes = {int(jnp.shape(a)[0]) for a, m in zip(leaves, marks) if m and jnp.ndim(a) >= 1}
-    if any(m and jnp.ndim(a) == 0 for a, m in zip(leaves, marks)) or len(sizes) > 1:
+    pairs = _marked(current, axes)
+    sizes = {int(jnp.shape(a)[0]) for a, m in pairs if m and jnp.ndim(a) >= 1}
+    if any(m and jnp.ndim(a) == 0 for a, m in pairs) or len(sizes) > 1:
         raise ParameterError(field, "a batch of currents must hold one value per trajectory in every batched leaf "
                              "(one leading size)", sorted(sizes))
     n = sizes.pop() if sizes else None
@@ -233,7 +242,7 @@ class LaneCurrent(AbstractCurrent):
 
     def _batch(self):
         """The batch's size when the batched leaves carry it, else None (one trajectory)."""
-        first = next(a for a, m in zip(jax.tree.leaves(self.current), jax.tree.leaves(_mask(self.axes))) if m)
+        first = next(a for a, m in _marked(self.current, self.axes) if m)
         return first.shape[0] if jnp.ndim(first) > self.item_ndim else None
 
     def _map(self, f, t, position=None):
@@ -264,5 +273,5 @@ class LaneCurrent(AbstractCurrent):
 
 def item_ndim(current, axes) -> int:
     """The rank of one trajectory's value of the first batched leaf."""
-    first = next(a for a, m in zip(jax.tree.leaves(current), jax.tree.leaves(_mask(axes))) if m)
+    first = next(a for a, m in _marked(current, axes) if m)
     return int(np.ndim(first)) - 1

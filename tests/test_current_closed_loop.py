@@ -227,3 +227,23 @@ def test_cli_montecarlo_current_file(capsys, tmp_path):
     assert_one_line_error(rc, err, "--current-time-offset")
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-time-offset", "10")
     assert_one_line_error(rc, err, "--current-time-offset")
+
+
+def test_a_perturbed_grid_without_time_or_depth_axis_is_one_current_per_trajectory(cfd, thrust):
+    # A grid without time and depth axes holds None there: its batched leaves (the
+    # perturbation's scale, one per trajectory) are told from the shared ones all the same;
+    # scaling the field by k is the field whose values are k times (stacked).
+    axis = jnp.linspace(-200.0, 200.0, 5)
+    values = jnp.stack([jnp.full((5, 5), 0.1), jnp.linspace(-0.1, 0.1, 25).reshape(5, 5)], axis=-1)
+    grid = lambda vals: currents.GriddedCurrent(north=axis, east=axis, depth=None, time=None,  # noqa: E731
+                                                values=vals, dry=None)
+    k = np.array([0.5, 1.0, 2.0])
+    ts = np.linspace(0.0, 10.0, 3)
+    y0 = np.array([[1.5, 0.0, 0.0, 0.0, 0.0, 0.0]] * 3)
+    scaled = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, 10.0, ts=ts,
+                                     current=currents.PerturbedCurrent(grid(values), scale=k))
+    stacked = rj.simulate_closed_loop(cfd, thrust, rj.LineOfSight(), y0, 10.0, ts=ts,
+                                      current=currents.stack([grid(values * ki) for ki in k]))
+    assert np.all(np.asarray(scaled.status) == 0)
+    np.testing.assert_allclose(np.asarray(scaled.states), np.asarray(stacked.states), rtol=0, atol=POSITION_TOL)
+    assert not np.allclose(np.asarray(scaled.states)[0, -1, 3:5], np.asarray(scaled.states)[2, -1, 3:5])
