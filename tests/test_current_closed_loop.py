@@ -220,6 +220,12 @@ def test_cli_montecarlo_current_file(capsys, tmp_path):
     d = strict_json(out)
     assert d["current_file"] == str(tide) and d["current_time_offset"] == 600.0
     assert d["current_speed_dist"] == "fixed:0" and d["status_counts"] == {"success": 8}
+    # the text says why samples failed (here two made to have met land)
+    from remus_jax.cli.montecarlo import format_design
+
+    assert "(0 failed)" in format_design("nominal", d)
+    d.update(failed=2, status_counts={"success": 6, "land": 2})
+    assert "(2 failed: land 2)" in format_design("nominal", d)
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tmp_path / "none.nc"))
     assert_one_line_error(rc, err, "--current-file")
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tide),

@@ -287,7 +287,9 @@ def format_design(name: str, s: dict) -> str:
         return "n/a" if x is None else format(x, spec)  # None: no successful sample
 
     fx, fy = s["mean_final_position"]
-    line = (f"{name}: {s['samples']} samples ({s['failed']} failed) in {s['wall_s']:.1f} s; "
+    why = ", ".join(f"{k} {v}" for k, v in s.get("status_counts", {}).items() if k != "success")
+    failed = f"{s['failed']} failed" + (f": {why}" if s["failed"] and why else "")
+    line = (f"{name}: {s['samples']} samples ({failed}) in {s['wall_s']:.1f} s; "
             f"distance from the start {num(s['distance_from_start']['mean'], '.2f')} m on average, "
             f"{num(s['water_distance']['mean'], '.2f')} m through the water (mean final position "
             f"({num(fx, '.2f')}, {num(fy, '.2f')}) m: directions cancel in it); inside the +-{s['corridor_half_width']:g} m "
