@@ -34,6 +34,7 @@ from ._validate import as_states, check, check_bounds_pair, check_count, check_d
 from ._model import Model, compile_checked
 from ._sharding import device_map, gather, put
 from ._results import Record, result_field
+from ._status import status_counts
 from ._stability import jacobian_x0
 from ._vehicle import Vehicle
 
@@ -171,6 +172,7 @@ class PhasePortrait(Record):
             "t1": self.t1,
             "basin_fractions": self.basin_fractions,
             "failed": self.failed,
+            "status_counts": status_counts(self.status),
             "settling_s": self.settling,
             "equilibria": [dict(label=lab, **e.to_dict()) for lab, e in zip(self.labels, self.equilibria)],
             "states": self.states,

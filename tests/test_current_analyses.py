@@ -98,6 +98,8 @@ def test_a_track_that_leaves_a_grid_or_meets_land_has_its_status():
         codes.append(p.status)
     assert codes[0][0] == rj.Status.land and codes[1][0] == rj.Status.left_grid
     assert codes[2][2] == rj.Status.success and p.fate[2] >= 0
+    assert sum(p.summary()["status_counts"].values()) == len(p.fate)
+    assert p.summary()["status_counts"].get("success") == int(np.sum(p.status == 0))
     assert np.all(p.fate[p.status != 0] == -2)
     # the saved paths' report, as codes
     t = np.linspace(0.0, 1.0, 3)
