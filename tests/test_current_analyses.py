@@ -131,6 +131,21 @@ def test_simulate_and_simulate_final_report_the_grid_statuses_per_item():
     assert np.all(np.abs(final[:2, 3:5]) <= 20.0 + 1e-9)
 
 
+def test_times_outside_a_grids_time_axis_are_refused_at_the_edge():
+    """`simulate` and `simulate_final` through a refusing grid with a time axis [0, 100] s:
+    a run that leaves it is a ParameterError naming the times, before any integration."""
+    axis = jnp.linspace(-50.0, 50.0, 3)
+    grid = C.GriddedCurrent(north=axis, east=axis, depth=None, time=jnp.asarray([0.0, 100.0]),
+                            values=jnp.full((2, 3, 3, 2), 0.1), dry=None)
+    y0 = np.array([1.5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    with pytest.raises(rj.ParameterError) as e:
+        rj.simulate(VEHICLE, THRUST, y0, np.linspace(90.0, 130.0, 5), current=grid)
+    assert e.value.field == "ts" and "time axis" in e.value.rule
+    with pytest.raises(rj.ParameterError) as e:
+        rj.simulate_final(VEHICLE, THRUST, y0[None], 20.0, t0=-10.0, current=grid)
+    assert e.value.field == "t1"
+
+
 # ------------------------------------------------------------------------- manoeuvres
 
 

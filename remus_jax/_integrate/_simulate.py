@@ -16,7 +16,7 @@ import numpy as np
 from .._current import Current, CurrentPath, as_current
 from .._errors import ParameterError
 from .._fields import edge_status, vector_field
-from .._flows_io import _grids
+from .._flows_io import _grids, check_time_span
 from .._validate import as_states, check, check_count, check_deflection, check_single, check_tolerances
 from .._model import Model, compile_checked
 from .._vehicle import Vehicle
@@ -143,6 +143,7 @@ def simulate(
     if batched:
         raise ParameterError("current", "simulate takes one current for every trajectory, not a batch of currents "
                              "(run_montecarlo and simulate_final take one per trajectory)")
+    check_time_span(current, float(np.min(ts)), float(np.max(ts)), field="ts")  # a gridded field's time axis
     dtype = jnp.result_type(float)
     ys, status = integrate_trajectories(model, jnp.asarray(y0, dtype=dtype), jnp.asarray(ts, dtype=dtype), current,
                                         _check_rudder_input(rudder, vehicle), diffrax.Tsit5() if solver is None else solver,
@@ -205,6 +206,7 @@ def simulate_final(
     if not (np.isfinite(t0) and np.isfinite(t1)) or t1 == t0:
         raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
     current = as_current(current)
+    check_time_span(current, min(t0, t1), max(t0, t1), field="t1")  # a gridded field's time axis
     method = check_method(Lanes() if method is None else method, tails=tails is not None, current=current)
     if tails is not None:
         if not isinstance(tails, LinearTails):
