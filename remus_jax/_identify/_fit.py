@@ -537,7 +537,7 @@ _fit = eqx.filter_jit(_fit_one)
 BATCH_GROUP = 64
 #: A batch's fits run this many iterations together (vmapped: a group costs its slowest
 #: fit's iterations); the few that have not converged by then go on one by one from where
-#: they stopped, by the single fit's program (docs/identification.md, "Batches").
+#: they stopped, by the single fit's program (docs/identification.md, "Method", its paragraph on batches).
 BATCH_ITERATIONS = 14
 
 
