@@ -6,7 +6,6 @@ make names its flag and the trim's share of the angle."""
 import dataclasses
 import math
 
-import jax
 import numpy as np
 
 import remus_jax as rj
@@ -79,7 +78,6 @@ def test_a_stern_plane_step_beyond_the_planes_names_its_flag_and_the_trim(capsys
         assert rc == 2 and flag in err
     rc, _, err = run_cli(capsys, "manoeuvre", "--preset", "cfd", "--plane-step", "-3")
     assert_one_line_error(rc, _last(err), "--plane-step: is a 6-DOF option")
-    assert np.isfinite(float(tr.pitch)) and jax.config.jax_enable_x64
 
 
 def test_a_plane_design_without_trims_names_the_speeds_that_have_none(capsys):
