@@ -321,7 +321,7 @@ def _grids(current) -> list:
     return []
 
 
-def check_time_span(current, t_start, t_end, *, field: str = "time") -> None:
+def check_time_span(current, t_start, t_end, *, field: str = "time", clamp: str = 'edge="clamp"') -> None:
     """The rule for times outside a gridded field's time axis, at the edge (docs/currents.md,
     "Times, edges and land"): a run over [t_start, t_end] in a `GriddedCurrent` (or a sum
     holding one) with a time axis and `edge="refuse"` must lie within that axis, else a
@@ -331,7 +331,9 @@ def check_time_span(current, t_start, t_end, *, field: str = "time") -> None:
 
     **Arguments:** `current` a current; `t_start`, `t_end` (s, finite, t_start <= t_end,
     in the current's time, seconds after its `time_origin`); `field` the name of the
-    times in the errors.
+    times in the errors; `clamp` how the error tells the reader to switch to the
+    clamping rule (default `edge="clamp"`, the library's argument; the command line
+    names its flag).
 
     **Returns:** None."""
     a = check_scalar(field, t_start)
@@ -346,7 +348,7 @@ def check_time_span(current, t_start, t_end, *, field: str = "time") -> None:
             since = "" if g.time_origin is None else f" after {g.time_origin}"
             raise ParameterError(field, f"the run's times [{a:g}, {b:g}] s lie outside the field's time axis "
                                  f"[{lo:g}, {hi:g}] s{since}: start later or run shorter (or read the field with "
-                                 "edge=\"clamp\", which holds the first and last times' velocity)", (a, b))
+                                 f"{clamp}, which holds the first and last times' velocity)", (a, b))
 
 
 class PathReport(Result):

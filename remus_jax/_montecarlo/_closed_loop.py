@@ -33,10 +33,11 @@ from .._flows_io import grid_status
 from .._errors import ParameterError
 from .._misc import pad_to_multiple
 from .._validate import concrete
-from ._statistics import track_statistics
+from ._statistics import track_statistics, trapezoid_weights
 
 __all__ = ["check_controller", "controller_config", "closed_loop_series", "closed_loop_statistics",
-           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES", "field_currents", "field_statuses"]
+           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES", "field_currents", "field_statuses",
+           "field_water_velocity"]
 
 
 def check_controller(controller) -> AbstractController:
@@ -129,8 +130,7 @@ def closed_loop_statistics(ts, series: dict) -> dict:
     those of any device count, as the trajectories are.
     """
     ts = np.asarray(ts, dtype=float)
-    dt = np.diff(ts)
-    w = np.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0  # the trapezoid rule's weights
+    w = trapezoid_weights(ts)
     horizon = ts[-1] - ts[0]
     mean = lambda a: np.sum(w * a, axis=1) / horizon  # noqa: E731
     e, he, d = (np.asarray(series[k], dtype=float) for k in SERIES[:3])
@@ -171,6 +171,15 @@ def field_statuses(current, ts, xy, final, status):
     return jax.vmap(grid_status, in_axes=(current.batch_axes(), None, 0, 0, 0))(current, ts, xy, final, status)
 
 
+def field_water_velocity(current, ts, xy):
+    """The water's earth-frame velocity (m/s) at each sample's saved positions `xy`
+    (G, m, 2) at the save times `ts` (m,), in its own current (`field_currents`): (G, m, 2),
+    which the runner integrates on the host into the water's displacement along the track
+    (`remus_jax._montecarlo._statistics.water_displacement`)."""
+    along = lambda c, p: jax.vmap(c.earth_velocity)(ts, p)  # noqa: E731
+    return jax.vmap(along, in_axes=(current.batch_axes(), 0))(current, xy)
+
+
 def _solve_group(consts, b, *, method, keep, path, field=False):
     """One group of samples under control: `closed_loop_solve`, then the statistics.
     `remus_jax._sharding.device_map` maps it over the groups. With `field` the samples
@@ -205,6 +214,7 @@ def _solve_group(consts, b, *, method, keep, path, field=False):
     if field:
         mine = field_currents(consts[8], *b[1:3], *b[5:])
         out["status"] = field_statuses(mine, ts, saved[..., 3:5], final, out["status"])
+        out["series_water"] = field_water_velocity(mine, ts, saved[..., 3:5])
     return out
 
 

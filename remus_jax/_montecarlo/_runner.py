@@ -66,10 +66,12 @@ from ._closed_loop import (
     device_order,
     field_currents,
     field_statuses,
+    field_water_velocity,
 )
 from ._sampling import (Distribution, GaussMarkov, Rayleigh, Uniform, as_distribution, as_field_variation, as_variation,
                         disturbance_sigma, sample_field, sample_inputs)
-from ._statistics import MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics
+from ._statistics import (MonteCarloResult, fields_of, result_from_arrays, save_grid, track_statistics,
+                          water_displacement)
 from ._store import (
     MonteCarloStore,
     describe_damage,
@@ -86,6 +88,10 @@ __all__ = ["run_montecarlo", "CONTROL_GROUP"]
 #: (`balanced_order`), smaller groups finish sooner (docs/montecarlo.md, "Monte Carlo
 #: under control", says what was measured).
 CONTROL_GROUP = 512
+#: What `water_x`, `water_y` remove in a current field (the run's configuration says so):
+#: the water's displacement along the sample's saved track, the current at the vehicle's
+#: position integrated by the trapezoid rule over the save times.
+WATER_RULE = "along the saved track, trapezoid rule over the save times"
 
 
 def _current(path, cs, cd, cx, cy, ts):
@@ -123,8 +129,9 @@ def _solve_group(consts, b, *, method, keep, path, field=False):
                            _drift(path, *b[1:5], ts))
     out["status"] = jnp.where(status == 0, out["status"], status).astype(jnp.int32)
     if field:
-        out["status"] = field_statuses(field_currents(consts[5], *b[1:3], *b[5:]), ts, saved[..., :2], final,
-                                       out["status"])
+        mine = field_currents(consts[5], *b[1:3], *b[5:])
+        out["status"] = field_statuses(mine, ts, saved[..., :2], final, out["status"])
+        out["series_water"] = field_water_velocity(mine, ts, saved[..., :2])
     return out
 
 
@@ -238,7 +245,11 @@ def run_montecarlo(
     the closed loop in a current"). No linear tails, and no `variation`. A sample whose
     path leaves the field's grid or meets land gets the status `Status.left_grid` or
     `Status.land`; its statistics are left out of `summary()` as every failed sample's.
-    `water_x`, `water_y` remove the uniform current's drift only.
+    `water_x`, `water_y` remove the water's displacement along each sample's own track
+    (the field and its uniform current at the vehicle's saved positions, integrated by the
+    trapezoid rule over the `n_times` save times: `WATER_RULE`), and the result holds
+    each sample's draws (`field_time_offset`, `field_shift_north`, `field_shift_east`,
+    `field_scale`), stored and checked with the rest.
 
     The same configuration and `seed` give bitwise the same results, on any number of
     devices, fresh or resumed.
@@ -315,6 +326,9 @@ def run_montecarlo(
     if current_field is not None:
         config["current_field"] = field_config(current_field)
         config["field_variation"] = {k: d.to_text() for k, d in field_dists.items()}
+        # What `water_x`, `water_y` remove (a store of the earlier rule, the uniform part's
+        # drift alone, is another run).
+        config["water_displacement"] = WATER_RULE
     # Before anything is allocated: the results of every sample are held in memory (once:
     # each array is allocated whole and filled chunk by chunk).
     per_sample = sample_bytes(config)
@@ -401,6 +415,11 @@ def run_montecarlo(
         if order is not None:  # back into the order of the samples, the signals reduced
             res = {k: v[np.argsort(order)] for k, v in res.items()}
             res.update(closed_loop_statistics(ts, {k: res.pop(k) for k in SERIES}))
+        if in_field:  # relative to the water: its displacement along each sample's own track
+            water = water_displacement(ts, res.pop("series_water"))
+            res["water_x"], res["water_y"] = res["final_x"] - water[:, 0], res["final_y"] - water[:, 1]
+            res["field_time_offset"], res["field_scale"] = drawn["field_time_offset"], drawn["field_scale"]
+            res["field_shift_north"], res["field_shift_east"] = drawn["field_shift"][:, 0], drawn["field_shift"][:, 1]
         res["current_speed"], res["current_direction"] = inp["current_speed"], inp["current_direction"]
         res["disturbance"] = inp["disturbance"]
         return res, (out["tracks"][0] if a == 0 and keep else None)

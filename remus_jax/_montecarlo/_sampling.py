@@ -48,8 +48,10 @@ def _param(name: str):
 
 class Distribution(eqx.Module):
     """A distribution of a current's speed (m/s) or direction (degrees towards: the
-    direction the water flows towards, from the earth x axis): a value, such as
-    `Rayleigh(0.5)` or `Uniform(0, 360)`.
+    direction the water flows towards, from the earth x axis), or of a field parameter
+    (`FIELD_PARAMETERS`: a time offset in s, a shift in m, a scale without unit): a value,
+    such as `Rayleigh(0.5)` or `Uniform(0, 360)`. Its numbers are in the unit of the
+    quantity it describes (none for a scale).
 
     Speeds: `Fixed`, `Uniform` (0 <= low), `Rayleigh`, `LogNormal`; directions: `Fixed`,
     `Uniform`, `VonMises`. `sample(key, shape)` draws samples (pure jax: `jit` and `vmap`
@@ -66,7 +68,7 @@ class Distribution(eqx.Module):
 
     def sample(self, key, shape=()):
         """Samples of the given `shape` (an int or a tuple), in the distribution's own
-        units (m/s for a speed, degrees for a direction), in float64 (without
+        units (m/s for a speed, degrees for a direction, none for a scale), in float64 (without
         `jax_enable_x64` a `ParameterError` names it, as every entry point does:
         float32 samples would be silently coarser)."""
         require_float64(f"{type(self).__name__}.sample")
@@ -155,9 +157,10 @@ class Rayleigh(Distribution):
 
 
 class LogNormal(Distribution):
-    """Log-normal, speeds only: the log of the speed is normal.
+    """Log-normal, of a speed or a field's scale: the log of the value is normal.
 
-    **Arguments:** `median` (m/s, > 0) and `sigma` (the standard deviation of the log, >= 0).
+    **Arguments:** `median` (> 0; m/s for a speed, without unit for a scale) and `sigma`
+    (the standard deviation of the log, >= 0, without unit).
     """
 
     kind: ClassVar[str] = "lognormal"
@@ -166,7 +169,8 @@ class LogNormal(Distribution):
     sigma: float = _param("LogNormal.sigma")
 
     def __check_init__(self):
-        check("LogNormal.median", self.median, "must be > 0 (m/s)", lambda v: v > 0)
+        check("LogNormal.median", self.median, "must be > 0 (m/s for a speed, no unit for a scale)",
+              lambda v: v > 0)
         check("LogNormal.sigma", self.sigma, "must be >= 0", lambda v: v >= 0)
 
     def _draw(self, key, shape):

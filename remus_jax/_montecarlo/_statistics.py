@@ -14,7 +14,8 @@ from .._results import Record, result_field
 from .._status import Status, status_counts
 
 __all__ = ["MonteCarloResult", "track_statistics", "FIELDS", "FIELD_INFO", "TRACKS_INFO", "COORD_INFO", "save_grid",
-           "result_from_arrays", "CONTROL_FIELDS", "CONTROL_FIELD_INFO", "fields_of"]
+           "result_from_arrays", "CONTROL_FIELDS", "CONTROL_FIELD_INFO", "fields_of",
+           "FIELD_DRAW_INFO", "FIELD_DRAWS", "water_displacement", "trapezoid_weights"]
 
 #: The per-sample arrays of a run (and of its store).
 FIELDS = ("final_x", "final_y", "water_x", "water_y", "heading_change", "line_deviation", "cross_track", "status",
@@ -62,11 +63,24 @@ CONTROL_FIELD_INFO = {
 }
 CONTROL_FIELDS = tuple(CONTROL_FIELD_INFO)
 
+#: The per-sample draws a run in a current field adds (`run_montecarlo(...,
+#: current_field=...)`: each sample's `PerturbedCurrent` of the field, drawn from
+#: `field_variation`), so that a stored run says what field each sample met.
+FIELD_DRAW_INFO = {
+    "field_time_offset": (("sample",), "s", "time offset of the field (the field's time at the sample's t = 0)"),
+    "field_shift_north": (("sample",), "m", "shift of the field north"),
+    "field_shift_east": (("sample",), "m", "shift of the field east"),
+    "field_scale": (("sample",), "1", "scale of the field's velocity (no unit)"),
+}
+FIELD_DRAWS = tuple(FIELD_DRAW_INFO)
+
 
 def fields_of(config: dict) -> tuple:
-    """The per-sample arrays of a run of `config` (and of its store): `FIELDS`, and
-    `CONTROL_FIELDS` for a run under control."""
-    return FIELDS + CONTROL_FIELDS if config.get("controller") else FIELDS
+    """The per-sample arrays of a run of `config` (and of its store): `FIELDS`,
+    `CONTROL_FIELDS` for a run under control, and `FIELD_DRAWS` for a run in a current
+    field."""
+    return (FIELDS + (CONTROL_FIELDS if config.get("controller") else ())
+            + (FIELD_DRAWS if config.get("current_field") else ()))
 
 
 class MonteCarloResult(Record):
@@ -101,6 +115,14 @@ class MonteCarloResult(Record):
     `saturation_fraction` (the fraction of the horizon with the rudder command at the
     maximum deflection), each over the save times (`CONTROL_FIELD_INFO`), and
     `profile_rudder` (n, P) the rudder angle at the profile times.
+
+    In a current field (`run_montecarlo(..., current_field=...)`; else None): each
+    sample's draws of `field_variation`, `field_time_offset` (s), `field_shift_north`,
+    `field_shift_east` (m) and `field_scale` (no unit) (`FIELD_DRAW_INFO`); `water_x`,
+    `water_y` are then the final position less the water's displacement along the
+    sample's own saved track (`water_displacement`: the current at the vehicle's position,
+    integrated by the trapezoid rule over the save times; docs/currents.md, "Monte Carlo
+    and the closed loop in a current").
     """
 
     final_x: np.ndarray
@@ -132,6 +154,10 @@ class MonteCarloResult(Record):
     rudder_total_variation: np.ndarray | None = None
     saturation_fraction: np.ndarray | None = None
     profile_rudder: np.ndarray | None = None
+    field_time_offset: np.ndarray | None = None
+    field_shift_north: np.ndarray | None = None
+    field_shift_east: np.ndarray | None = None
+    field_scale: np.ndarray | None = None
 
     @property
     def distance_from_start(self) -> np.ndarray:
@@ -256,7 +282,7 @@ class MonteCarloResult(Record):
 
     def _columns(self) -> dict:
         """The scalar per-sample fields, the derived distances and the disturbance's components."""
-        cols = {k: getattr(self, k) for k in FIELDS + CONTROL_FIELDS
+        cols = {k: getattr(self, k) for k in FIELDS + CONTROL_FIELDS + FIELD_DRAWS
                 if getattr(self, k) is not None and np.ndim(getattr(self, k)) == 1}
         cols["distance_from_start"], cols["water_distance"] = self.distance_from_start, self.water_distance
         cols["turns"], cols["circling"] = self.turns, self.circling
@@ -267,7 +293,7 @@ class MonteCarloResult(Record):
         return cols
 
     def _units(self) -> dict:
-        units = {k: (u, name) for k, (_, u, name) in {**FIELD_INFO, **CONTROL_FIELD_INFO}.items()}
+        units = {k: (u, name) for k, (_, u, name) in {**FIELD_INFO, **CONTROL_FIELD_INFO, **FIELD_DRAW_INFO}.items()}
         units["distance_from_start"] = ("m", "final distance from the start")
         units["water_distance"] = ("m", "final distance from the start relative to the water (drift removed)")
         units["in_corridor"] = ("1", "whether |y| stayed within the corridor half-width")
@@ -383,6 +409,7 @@ def result_from_arrays(cat: dict, tracks, config: dict, *, resumed_chunks: int =
         recomputed_chunks=tuple(recomputed_chunks),
         **({"controller": config["controller"], **{k: cat[k] for k in CONTROL_FIELDS}} if config.get("controller")
            else {}),
+        **({k: cat[k] for k in FIELD_DRAWS} if config.get("current_field") else {}),
     )
 
 
@@ -407,3 +434,27 @@ def track_statistics(ts, x, y, psi, final, bound, profile_idx, keep, drift):
     }
 
 
+
+
+def water_displacement(ts, velocity) -> np.ndarray:
+    """The water's displacement along each sample's saved track, (n, 2) (m): the current's
+    earth-frame velocity at the vehicle's saved positions `velocity` (n, m, 2) (m/s, at
+    the save times `ts` (m,)) integrated by the trapezoid rule (docs/currents.md, "Monte
+    Carlo and the closed loop in a current"). Exact for a steady uniform current (to
+    rounding); else its error is about horizon dt^2 / 12 times the second time derivative
+    of the current met along the track.
+
+    On the host, in numpy, as `closed_loop_statistics` reduces its series: the sums are
+    then bitwise those of any device count.
+
+    **Arguments:** `ts` the save times (s); `velocity` (n, m, 2) the velocities there.
+
+    **Returns:** (n, 2) numpy array (north, east) (m); NaN where a velocity is (a track
+    that left a refusing grid)."""
+    return np.einsum("t,ntk->nk", trapezoid_weights(ts), np.asarray(velocity, dtype=float))
+
+
+def trapezoid_weights(ts) -> np.ndarray:
+    """The trapezoid rule's weights on the save times `ts` (m,) (s): sum(w f) integrates f."""
+    dt = np.diff(np.asarray(ts, dtype=float))
+    return np.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0

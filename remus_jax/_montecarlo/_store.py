@@ -62,7 +62,7 @@ import numpy as np
 from .._errors import ParameterError, StoreError
 from .._version import __version__
 from ._statistics import COORD_INFO, FIELD_INFO, FIELDS, TRACKS_INFO, MonteCarloResult, result_from_arrays, save_grid
-from ._statistics import CONTROL_FIELD_INFO, fields_of
+from ._statistics import CONTROL_FIELD_INFO, FIELD_DRAW_INFO, fields_of
 
 __all__ = ["MonteCarloStore", "STORE_FORMAT", "load_montecarlo", "run_layout", "sample_bytes", "stored_config",
            "segments", "format_bytes"]
@@ -141,7 +141,7 @@ def _layout(g: dict) -> dict:
     sizes = {"sample": n, "disturbance_component": 3, "position_component": 2, "profile_time": P, "time": nt,
              "tracked_sample": g["keep"]}
     out = {}
-    for name, (dims, units, long_name) in {**FIELD_INFO, **CONTROL_FIELD_INFO, "tracks": TRACKS_INFO}.items():
+    for name, (dims, units, long_name) in {**FIELD_INFO, **CONTROL_FIELD_INFO, **FIELD_DRAW_INFO, "tracks": TRACKS_INFO}.items():
         if name not in g["checked"]:
             continue
         shape = tuple(sizes[d] for d in dims)

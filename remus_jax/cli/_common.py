@@ -622,3 +622,64 @@ def silence_stdout() -> None:
         os.dup2(devnull, sys.stdout.fileno())
     except (AttributeError, OSError, ValueError):  # stdout is no file (e.g. captured in-process)
         pass
+
+
+#: The gridded field's edge rules `--edge` offers (`remus_jax.currents.GriddedCurrent`'s `edge`).
+EDGE_RULES = ("refuse", "clamp")
+#: How a command's error tells the reader to switch to the clamping rule.
+EDGE_CLAMP = "--edge clamp"
+
+
+def add_edge_option(group) -> None:
+    """`--edge refuse|clamp`, the --current-file field's edge rule (docs/currents.md, "Times,
+    edges and land")."""
+    group.add_argument("--edge", choices=EDGE_RULES, default=None,
+                       help="with --current-file: the grid's edge rule, in space and time: 'refuse' (a point outside "
+                       "the grid has no velocity: a track stops at the edge with the status left_grid, and the run's "
+                       "times must lie within the file's) or 'clamp' (the velocity at the nearest edge, the first and "
+                       "last times' before and after the file's times). Default refuse.")
+
+
+def open_field(args, *, time_field: str, t_start: float, t_end: float):
+    """The --current-file field read with the --edge rule (`remus_jax.currents.open_current`),
+    its times checked against the run's [t_start, t_end] (`check_time_span`, the error
+    naming `time_field` and --edge); --edge without --current-file is refused."""
+    import remus_jax as rj
+    from remus_jax import currents
+
+    if args.current_file is None:
+        if args.edge is not None:
+            raise rj.ParameterError("--edge", "sets the edge rule of a --current-file field: give --current-file",
+                                    args.edge)
+        return None
+    field = currents.open_current(args.current_file, edge=args.edge or "refuse", field="current_file")
+    currents.check_time_span(field, t_start, t_end, field=time_field, clamp=EDGE_CLAMP)
+    return field
+
+
+def file_identity(path) -> dict:
+    """What identifies a --current-file field's file in a command's JSON: its path, its
+    format, its data variables and dimensions, its title and kind where it says them
+    (`remus-jax current-example` writes `title` and `example_kind`) and a SHA-256 of its bytes (a Zarr store's:
+    of every file's relative path and bytes, in sorted order)."""
+    import hashlib
+
+    import xarray as xr
+
+    p = Path(path)
+    h = hashlib.sha256()
+    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    for f in files:
+        if p.is_dir():
+            h.update(str(f.relative_to(p)).encode() + b"\0")
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    zarr = p.suffix.lower() == ".zarr" or p.is_dir()
+    with (xr.open_zarr(p) if zarr else xr.open_dataset(p)) as ds:
+        variables = sorted(str(v) for v in ds.data_vars)
+        dims = {str(k): int(v) for k, v in ds.sizes.items()}
+        title, kind = ds.attrs.get("title"), ds.attrs.get("example_kind")
+    return {"path": str(p), "format": "zarr" if zarr else "netcdf", "variables": variables, "dims": dims,
+            "title": None if title is None else str(title), "kind": None if kind is None else str(kind),
+            "sha256": h.hexdigest()}

@@ -84,7 +84,8 @@ def add_parser(subparsers) -> None:
                    "loop in a current').")
     g.add_argument("--current-time-offset", type=_common.finite_float, default=None, metavar="S",
                    help="with --current-file: the field's time (s after its first time) at the samples' t = 0; the "
-                   "run's times must lie within the file's. Default 0.")
+                   "run's times must lie within the file's (with --edge refuse). Default 0.")
+    _common.add_edge_option(g)
     r = mcp.add_argument_group("run")
     r.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
                    help=_common.devices_help("each chunk") + " With --distributed: per process.")
@@ -228,6 +229,14 @@ def run(args) -> int:
         out["autopilot"] = args.autopilot
     if field is not None:
         out.update(current_file=str(args.current_file), current_time_offset=float(args.current_time_offset or 0.0))
+        r0 = next(iter(results.values()))
+        # What identifies the field: the file (its bytes' SHA-256), the edge rule, the
+        # time offset and the variation; each sample's draws are in the result (and store).
+        out["current_field"] = dict(_common.file_identity(args.current_file), edge=field.edge,
+                                    time_offset=float(args.current_time_offset or 0.0),
+                                    field_variation=r0.config["field_variation"],
+                                    numbers_sha256=r0.config["current_field"]["sha256"],
+                                    water_displacement=r0.config["water_displacement"])
     # Kept for the scripts that read them: the statistics of the design named by `design`
     # (the last one run: the changed rudder when one is given) at the top level, as before.
     last = list(summaries)[-1]
@@ -268,17 +277,13 @@ def run(args) -> int:
 
 
 def _field(args):
-    """The field of --current-file (None without it) and its time offset as a
-    `field_variation`, checked at the edge: a file that cannot be read, or that lacks u
-    or v, or whose times do not cover the run's, is a one-line error naming the variable."""
-    if args.current_file is None:
-        return None, None
-    from remus_jax import currents
-
-    field = currents.open_current(args.current_file, field="current_file")
+    """The field of --current-file (None without it), read with the --edge rule, and its
+    time offset as a `field_variation`, checked at the edge: a file that cannot be read,
+    or that lacks u or v, or whose times do not cover the run's (with --edge refuse), is a
+    one-line error naming the variable or the flag."""
     offset = float(args.current_time_offset or 0.0)
-    currents.check_time_span(field, offset, offset + args.horizon, field="current_time_offset")
-    return field, {"time_offset": offset}
+    field = _common.open_field(args, time_field="current_time_offset", t_start=offset, t_end=offset + args.horizon)
+    return (None, None) if field is None else (field, {"time_offset": offset})
 
 
 def format_design(name: str, s: dict) -> str:
@@ -334,7 +339,8 @@ _THREE_DOF_ONLY = (("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_sca
                    ("--current-variation", "current_variation", "steady"), ("--disturbance", "disturbance", "default"),
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
                    ("--devices", "devices", None), ("--distributed", "distributed", False),
-                   ("--current-file", "current_file", None), ("--current-time-offset", "current_time_offset", None))
+                   ("--current-file", "current_file", None), ("--current-time-offset", "current_time_offset", None),
+                   ("--edge", "edge", None))
 
 
 def run6(args) -> int:

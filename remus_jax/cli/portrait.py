@@ -66,6 +66,7 @@ def add_parser(subparsers) -> None:
                    "--current-speed")
     c.add_argument("--current-time-offset", type=_common.finite_float, default=None, metavar="S",
                    help="the start time, seconds after the file's first time (its time origin). Default 0.")
+    _common.add_edge_option(c)
     c.add_argument("--x0", type=_common.finite_float, default=None, metavar="M",
                    help="the start's north position in the field's frame (m). Default 0.")
     c.add_argument("--y0", type=_common.finite_float, default=None, metavar="M",
@@ -150,14 +151,14 @@ def file_current(args, current):
         for flag, attr in FILE_OPTIONS:
             if getattr(args, attr) is not None:
                 raise rj.ParameterError(flag, "places the trajectories in a --current-file field: give --current-file")
+        _common.open_field(args, time_field="t0", t_start=0.0, t_end=0.0)  # --edge refused without the file
         return None, None
     if current is not None:
         raise rj.ParameterError("--current-file", "is a current of its own: give it or --current-speed, not both")
-    from remus_jax import currents
-
-    field = currents.open_current(args.current_file)
+    t0 = args.current_time_offset or 0.0
+    field = _common.open_field(args, time_field="t0", t_start=t0, t_end=t0 + args.t1)
     start = (args.x0 or 0.0, args.y0 or 0.0, math.radians(args.psi0 or 0.0))
-    return field, {"start": start, "t0": args.current_time_offset or 0.0}
+    return field, {"start": start, "t0": t0}
 
 
 def write_states(result, path):

@@ -1,0 +1,134 @@
+"""A Monte Carlo run in a gridded field, as a new user makes one (`remus-jax current-example`
+then `remus-jax montecarlo --current-file`; docs/currents.md, "Monte Carlo and the closed
+loop in a current"):
+
+- the JSON's `current_field` identifies the file (its bytes' SHA-256), the edge rule,
+  the time offset and the variation; each sample's draws are in the result, its
+  `to_xarray()` (with units) and its store, whose checksums cover them;
+- `water_x`, `water_y` remove the water's displacement along each sample's own track:
+  against a numpy bilinear interpolation of the file's u, v at the saved track's
+  positions, integrated by the trapezoid rule;
+- `--edge refuse|clamp` on `montecarlo` and `portrait`: the errors name the flag;
+- a `LogNormal` scale of a field is described without the speed's unit.
+
+One compiled program serves both runs (the same shapes: 8 samples, 20 s).
+"""
+
+import hashlib
+
+import numpy as np
+import pytest
+import xarray as xr
+
+import remus_jax as rj
+from helpers import assert_one_line_error, run_cli, strict_json
+from remus_jax import currents
+
+RUN = ("--samples", "8", "--group", "8", "--chunk", "8", "--horizon", "20")
+# The library's and numpy's bilinear interpolation and trapezoid sums of the same numbers
+# differ by rounding (~1e-16 m/s of 0.3 m/s, summed over 301 terms): 1e-9 m is margin.
+WATER_TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def vortex(tmp_path_factory):
+    path = tmp_path_factory.mktemp("field") / "vortex.nc"
+    from remus_jax.cli import main
+
+    assert main(["current-example", "--kind", "vortex", "--out", str(path)]) == 0
+    return path
+
+
+def _numpy_water(path, tracks, ts):
+    """The water's displacement (north, east) along each track: the file's u (east) and
+    v (north) interpolated bilinearly in numpy at the saved positions, integrated by the
+    trapezoid rule over the save times."""
+    with xr.open_dataset(path) as ds:
+        north, east, u, v = (ds[k].values for k in ("y", "x", "u", "v"))
+    n, e = tracks[..., 0], tracks[..., 1]
+    i = np.clip(np.searchsorted(north, n) - 1, 0, len(north) - 2)
+    j = np.clip(np.searchsorted(east, e) - 1, 0, len(east) - 2)
+    fy, fx = (n - north[i]) / (north[i + 1] - north[i]), (e - east[j]) / (east[j + 1] - east[j])
+
+    def at(a):
+        return (a[i, j] * (1 - fy) * (1 - fx) + a[i + 1, j] * fy * (1 - fx) + a[i, j + 1] * (1 - fy) * fx
+                + a[i + 1, j + 1] * fy * fx)
+
+    return np.trapezoid(at(v), ts, axis=1), np.trapezoid(at(u), ts, axis=1)
+
+
+def test_cli_montecarlo_identifies_its_field_and_keeps_the_draws(capsys, tmp_path, vortex, cfd):
+    out = tmp_path / "mc"
+    rc, text, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), "--edge", "clamp",
+                            "--out", str(out), "--json")
+    assert rc == 0, err
+    d = strict_json(text)
+    f = d["current_field"]
+    assert f["sha256"] == hashlib.sha256(vortex.read_bytes()).hexdigest()
+    assert (f["path"], f["format"], f["variables"], f["kind"], f["edge"], f["time_offset"]) == (
+        str(vortex), "netcdf", ["u", "v"], "vortex", "clamp", 0.0)
+    assert f["field_variation"]["scale"] == "fixed:1.0" and f["dims"] == {"y": 101, "x": 101}
+    assert d["current_file"] == str(vortex) and d["current_time_offset"] == 0.0  # the keys of before, kept
+    r = rj.load_montecarlo(out / "nominal.zarr")
+    np.testing.assert_array_equal(r.field_time_offset, np.zeros(8))
+    np.testing.assert_array_equal(r.field_scale, np.ones(8))
+    ds = r.to_xarray()
+    for name, unit in (("field_time_offset", "s"), ("field_shift_north", "m"), ("field_shift_east", "m"),
+                       ("field_scale", "1")):
+        assert ds[name].attrs["units"] == unit and ds[name].dims == ("sample",)
+    # the water's displacement along each track, as numpy computes it from the file
+    wn, we = _numpy_water(vortex, r.tracks, r.ts)
+    np.testing.assert_allclose(r.water_x, r.final_x - wn, rtol=0, atol=WATER_TOL)
+    np.testing.assert_allclose(r.water_y, r.final_y - we, rtol=0, atol=WATER_TOL)
+    # the draws are checked on read-back as every stored array is
+    import zarr
+
+    arr = zarr.open_group(str(out / "nominal.zarr"), mode="r+")["field_scale"]
+    arr[0] = 2.0
+    with pytest.raises(rj.StoreError, match="field_scale altered"):
+        rj.load_montecarlo(out / "nominal.zarr")
+
+
+def test_water_is_removed_along_the_track_in_a_moved_and_scaled_field(vortex, cfd, cfd_thrust):
+    """The vortex moved 400-500 m west of the start (its fastest ring) and scaled per
+    sample: each sample's draws are kept, and its water displacement is the moved and
+    scaled field's along its own track, not the start's velocity times the horizon."""
+    field = currents.open_current(vortex, edge="clamp")
+    variation = {"shift_east": rj.Uniform(-500.0, -400.0), "scale": rj.LogNormal(1.0, 0.2)}
+    r = rj.run_montecarlo(cfd, cfd_thrust, 8, speed=0.0, horizon=20.0, group=8, chunk=8, keep_tracks=8,
+                          current_field=field, field_variation=variation)
+    assert np.all(r.status == 0) and np.all(np.abs(r.field_shift_east + 450.0) <= 50.0)
+    assert np.all(r.field_shift_north == 0.0) and len(set(r.field_scale)) == 8
+    moved = r.tracks - np.stack([r.field_shift_north, r.field_shift_east], axis=-1)[:, None, :]
+    wn, we = _numpy_water(vortex, moved, r.ts)
+    wn, we = r.field_scale * wn, r.field_scale * we
+    np.testing.assert_allclose(r.water_x, r.final_x - wn, rtol=0, atol=WATER_TOL)
+    np.testing.assert_allclose(r.water_y, r.final_y - we, rtol=0, atol=WATER_TOL)
+    # the water moved about 0.3 m/s x 20 s, and not as the start's velocity would have it
+    assert np.all(np.hypot(wn, we) > 3.0)
+    start = np.array([_numpy_water(vortex, m[:1].repeat(2, 0)[None], np.array([0.0, 20.0])) for m in moved])
+    assert np.max(np.abs(start[:, :, 0] * r.field_scale[:, None] - np.stack([wn, we], axis=-1))) > 1e-3
+
+
+def test_edge_flags_and_their_errors(capsys, tmp_path):
+    tide = tmp_path / "tide.nc"
+    assert run_cli(capsys, "current-example", "--kind", "tidal", "--out", str(tide))[0] == 0
+    for command in (("montecarlo", *RUN), ("portrait", "--n", "8", "--t1", "20")):
+        rc, _, err = run_cli(capsys, *command, "--current-file", str(tide), "--current-time-offset", "44990")
+        assert_one_line_error(rc, err, "--current-time-offset")
+        assert "--edge clamp" in err and 'edge="clamp"' not in err
+        rc, _, err = run_cli(capsys, *command, "--edge", "clamp")
+        assert_one_line_error(rc, err, "--edge")
+    with pytest.raises(rj.ParameterError, match='edge="clamp"'):  # the library names its argument
+        currents.check_time_span(currents.open_current(tide), 44990.0, 45010.0)
+
+
+def test_a_lognormal_scale_is_described_without_a_speeds_unit():
+    from remus_jax._montecarlo._sampling import as_distribution
+
+    d = as_distribution(rj.LogNormal(1.0, 0.1), "scale")
+    assert d.to_text() == "lognormal:1.0,0.1"
+    with pytest.raises(rj.ParameterError) as e:
+        rj.LogNormal(0.0, 0.1)
+    assert "no unit for a scale" in str(e.value)
+    assert "m/s, > 0" not in rj.LogNormal.__doc__ and "without unit for a scale" in rj.LogNormal.__doc__
