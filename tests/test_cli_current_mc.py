@@ -89,14 +89,33 @@ def test_cli_montecarlo_identifies_its_field_and_keeps_the_draws(capsys, tmp_pat
         rj.load_montecarlo(out / "nominal.zarr")
 
 
-def test_water_is_removed_along_the_track_in_a_moved_and_scaled_field(vortex, cfd, cfd_thrust):
+def test_water_is_removed_along_the_track_in_a_moved_and_scaled_field(vortex, cfd, cfd_thrust, monkeypatch):
     """The vortex moved 400-500 m west of the start (its fastest ring) and scaled per
     sample: each sample's draws are kept, and its water displacement is the moved and
-    scaled field's along its own track, not the start's velocity times the horizon."""
+    scaled field's along its own track, not the start's velocity times the horizon.
+
+    The run's compiled program holds no host callback (an `eqx.error_if` would be one):
+    JAX never writes such a program to its persistent cache, so a warm command would
+    compile it again."""
+    from remus_jax._montecarlo import _runner
+
+    programs, device_map = [], _runner.device_map
+
+    def spy(fn, devices):
+        jitted, mesh = device_map(fn, devices)
+
+        def call(consts, batch):
+            programs.append(jitted.lower(consts, batch).as_text())
+            return jitted(consts, batch)
+
+        return call, mesh
+
+    monkeypatch.setattr(_runner, "device_map", spy)
     field = currents.open_current(vortex, edge="clamp")
     variation = {"shift_east": rj.Uniform(-500.0, -400.0), "scale": rj.LogNormal(1.0, 0.2)}
     r = rj.run_montecarlo(cfd, cfd_thrust, 8, speed=0.0, horizon=20.0, group=8, chunk=8, keep_tracks=8,
                           current_field=field, field_variation=variation)
+    assert len(programs) == 1 and "custom_call" in programs[0] and "callback" not in programs[0]
     assert np.all(r.status == 0) and np.all(np.abs(r.field_shift_east + 450.0) <= 50.0)
     assert np.all(r.field_shift_north == 0.0) and len(set(r.field_scale)) == 8
     moved = r.tracks - np.stack([r.field_shift_north, r.field_shift_east], axis=-1)[:, None, :]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -160,8 +161,15 @@ def field_currents(field, cs, cd, tau, shift, scale):
     """The samples' currents in a field (one per sample, `run_montecarlo`'s
     `current_field`): the field moved by each sample's time offset `tau` and `shift`,
     scaled by its `scale`, plus its steady uniform current (`cs`, `cd`), a
-    `PerturbedCurrent` whose leaves but the field's are one per sample."""
-    return PerturbedCurrent(field, time_offset=tau, shift=shift, scale=scale, mean=Current(speed=cs, direction=cd))
+    `PerturbedCurrent` whose leaves but the field's are one per sample.
+
+    Built inside the compiled group, so the draws are put into a `PerturbedCurrent` of
+    the field (`eqx.tree_at`) rather than passed to its constructor, which would add its
+    finiteness rules to the program as `eqx.error_if`, a host callback: a program with
+    one is never written to JAX's persistent compilation cache, so every run compiled it
+    again. The draws are checked on the host instead (`sample_field`)."""
+    return eqx.tree_at(lambda p: (p.time_offset, p.shift, p.scale, p.mean), PerturbedCurrent(field),
+                       (tau, shift, scale, Current(speed=cs, direction=cd)))
 
 
 def field_statuses(current, ts, xy, final, status):

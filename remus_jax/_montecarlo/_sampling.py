@@ -425,6 +425,11 @@ def sample_field(seed: int, start: int, stop: int, variation: dict) -> dict:
     index = jnp.arange(check_count("start", start, 0), check_count("stop", stop, 0))
     tau, sn, se, k = _draw_field(jax.random.key(check_count("seed", seed, None)), index,
                                  tuple(variation[p] for p in FIELD_PARAMETERS))
+    for name, drawn in zip(FIELD_PARAMETERS, (tau, sn, se, k)):  # (a log-normal of a huge sigma overflows)
+        bad = ~np.isfinite(np.asarray(drawn))
+        if bad.any():
+            raise ParameterError(f"field_variation[{name!r}]", "drew a value that is not finite (its distribution's "
+                                 "parameters are too large)", int(np.asarray(index)[bad][0]))
     return {"field_time_offset": np.asarray(tau), "field_shift": np.stack([np.asarray(sn), np.asarray(se)], axis=-1),
             "field_scale": np.asarray(k)}
 
