@@ -7,12 +7,14 @@ numbers (docs/currents.md, "Portraits and manoeuvres in a current").
   without Eq. 2's terms it is calm water's portrait, bit for bit.
 - A turning circle and a zig-zag in a current (one compiled program for both) against
   `rj.simulate` with the same rudder program from the same start; the drift against the
-  tide's closed-form displacement; `current=None` is calm water's test.
+  tide's closed-form displacement, and in the vortex and tide against the current along
+  `rj.simulate`'s track integrated in numpy; `current=None` is calm water's test.
 - `remus-jax portrait --current-file` through a file written by `current-example`.
 """
 
 import json
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -219,6 +221,28 @@ def test_drift_is_the_waters_displacement(manoeuvres):
         want = np.asarray(tide.displacement(T0, T0 + t_end), float)
         np.testing.assert_allclose(drift, want, rtol=0, atol=1e-8)
         assert np.max(np.abs(want)) > 0.1
+
+
+def test_drift_in_a_non_uniform_field_is_the_waters_displacement_along_the_track(manoeuvres):
+    """In the vortex and the tide (not uniform, not steady) the turning circle's drift is
+    the current at the vehicle's position integrated along its track: `rj.simulate`'s
+    track from the same start saved at 201 times to 180 deg, the current there
+    integrated by Simpson's rule in numpy (its error, about dt^4 T / 180 times the fourth
+    time derivative of the current met, with dt ~ 0.1 s and the vortex's time scale
+    core / U0 ~ 3 s, is below 1e-8 m; the integrations' own errors ~1e-9 m at rtol
+    1e-11), and not the start's velocity times the time."""
+    from scipy.integrate import simpson
+
+    turn, _ = manoeuvres["field"]
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    ts = T0 + np.linspace(0.0, float(turn.time_180), 201)
+    ys = np.asarray(rj.simulate(VEHICLE, THRUST, np.array([U0, 0.0, 0.0, *START]), ts, current=field_current(),
+                                rudder=0.2, rtol=RTOL, atol=ATOL).ys)
+    c = np.asarray(jax.vmap(field_current().earth_velocity)(ts, ys[:, 3:5]), float)
+    want = simpson(c, x=ts, axis=0)
+    np.testing.assert_allclose(turn.drift, want, rtol=0, atol=1e-7)
+    start = c[0] * (ts[-1] - ts[0])
+    assert np.max(np.abs(want - start)) > 1e-3  # (0.014 m here: 10^5 times the tolerance)
 
 
 def test_calm_water_is_the_default_and_a_start_needs_a_current():
