@@ -212,7 +212,8 @@ def _solve_group(consts, b, *, method, keep, path, field=False):
                                              per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound,
                                              axes)
     saved, final, status = saved[:g], final[:g], status[:g]
-    # The water's drift: the samples' uniform current's (in a field, its mean's).
+    # The water's drift: the samples' uniform current's (in a field the runner replaces
+    # it on the host by the water's displacement along each track: "series_water").
     drift = _currents(path, False, *b[1:5], ts).displacement(ts[0], ts[-1])
     out = track_statistics(ts, saved[..., 3], saved[..., 4], saved[..., 5], final[:, :6], bound, profile_idx, keep,
                            drift)
