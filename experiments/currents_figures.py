@@ -1,6 +1,9 @@
 """The example current fields of docs/currents.md ("Example fields"): the three kinds of
 `remus-jax current-example` (a tide, a vortex, a shear) as the files hold them, read
-back as `GriddedCurrent`s, with drifters (water particles) through them.
+back as `GriddedCurrent`s: the tide with closed-loop vehicle tracks through it (a few
+samples of a Monte Carlo run over tidal phases, `rj.run_montecarlo(...,
+current_field=...)` under line of sight), the vortex and the shear with drifters (water
+particles).
 
     python experiments/currents_figures.py [--out DIR]
 
@@ -18,11 +21,61 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+import remus_jax as rj  # noqa: E402
 from remus_jax import currents, plotting  # noqa: E402
 from remus_jax.currents import example_dataset  # noqa: E402
 
-#: The tide's panels: a quarter of the M2 period apart (3.1 h).
-TIDE_TIMES = np.array([0.0, 0.25, 0.5, 0.75]) * currents.TIDAL_PERIODS["M2"]
+#: The tide's Monte Carlo: samples, horizon (s), and the seed; the figure draws the
+#: `TIDE_PANELS` samples whose tidal phases lie nearest a quarter period apart.
+TIDE_SAMPLES, TIDE_HORIZON, TIDE_SEED, TIDE_PANELS = 8, 600.0, 0, 4
+#: The area drawn around the tracks ((north), (east)) (m).
+TIDE_EXTENT = ((-200.0, 1300.0), (-500.0, 500.0))
+
+
+def tide_tracks(tide):
+    """A closed-loop Monte Carlo in the example tide (the CLI's `--autopilot los`: integral
+    line of sight along the earth x axis, north, with the heading autopilot) from the
+    grid's centre, each sample at its own tidal phase (a time offset uniform over one M2
+    period): the result, with every sample's track kept."""
+    v = rj.preset("cfd")
+    los = rj.LineOfSight(ki=0.4, autopilot=rj.HeadingAutopilot())
+    return rj.run_montecarlo(v, rj.thrust_for_speed(v, 1.5), TIDE_SAMPLES, speed=0.0, horizon=TIDE_HORIZON,
+                             seed=TIDE_SEED, controller=los, current_field=tide, keep_tracks=TIDE_SAMPLES,
+                             field_variation={"time_offset": rj.Uniform(0.0, currents.TIDAL_PERIODS["M2"])})
+
+
+def tide_panels(r) -> np.ndarray:
+    """The samples drawn: for each of `TIDE_PANELS` phases a quarter period apart, the
+    sample whose time offset lies nearest it (each sample once), in time order."""
+    period = currents.TIDAL_PERIODS["M2"]
+    left, chosen = list(range(len(r.field_time_offset))), []
+    for target in np.arange(TIDE_PANELS) * period / TIDE_PANELS:
+        gap = [abs((r.field_time_offset[i] - target + period / 2) % period - period / 2) for i in left]
+        chosen.append(left.pop(int(np.argmin(gap))))
+    return np.array(sorted(chosen, key=lambda i: r.field_time_offset[i]))
+
+
+def tide_figure(tide, r):
+    """One panel per drawn sample (`tide_panels`): the tide at that sample's start (its
+    time offset) and its earth-frame track over the horizon, the intended track (the x
+    axis) dashed."""
+    order = tide_panels(r)
+    starts = r.field_time_offset[order]
+    fig = plotting.plot_current_field(tide, starts, nodes=6, extent=TIDE_EXTENT,
+                                      title=f"Example field --kind tidal (M2, 0.3 m/s): {len(order)} of "
+                                      f"{TIDE_SAMPLES} closed-loop Monte Carlo samples over {TIDE_HORIZON:g} s "
+                                      "(line of sight along north), each at its own tidal phase")
+    panels = fig.axes[:len(order)]  # (the panels first, then the colour bar)
+    for ax, i, t0 in zip(panels, order, starts):
+        track = r.tracks[i]
+        c = np.asarray(tide.earth_velocity(t0, np.zeros(2)))
+        ax.axvline(0.0, color="white", lw=1, ls="--", label="intended track")
+        ax.plot(track[:, 1], track[:, 0], color="tab:red", lw=2, label=f"vehicle: {track[-1, 0]:.0f} m north")
+        ax.plot(track[:1, 1], track[:1, 0], "o", color="tab:red", mfc="none")
+        ax.set_title(f"start t0 = {t0 / 3600:.2f} h\ntide ({c[0]:+.2f}, {c[1]:+.2f}) m/s (north, east)", fontsize=9,
+                     pad=16)
+        ax.legend(loc="upper center", fontsize=7, framealpha=0.85)
+    return fig
 
 
 def drift(current, start, t1, dt=10.0):
@@ -56,18 +109,12 @@ def main(argv=None):
               for kind in ("tidal", "vortex", "shear")}
 
     tide = fields["tidal"]
-    # Over a whole period the water moves 2 a / w = 4.3 km to and fro along the major axis,
-    # more than the 4 km grid: the drifter runs for half a period, from 1 km south.
-    half = 0.5 * currents.TIDAL_PERIODS["M2"]
-    path = drift(tide, (-1000.0, 0.0), half)
-    print(f"tidal: the drifter from 1 km south of the centre is at ({path[-1, 0]:.1f}, {path[-1, 1]:.1f}) m after "
-          f"{half / 3600:.2f} h, {path[:, 0].max() + 1000:.0f} m north at most (a / w = 0.3 m/s / (2 pi / 12.42 h) "
-          "= 2.1 km)")
-    fig = plotting.plot_current_field(tide, TIDE_TIMES, nodes=11,
-                                      tracks={"drifter from 1 km south, over half a period (6.2 h)": path},
-                                      title="Example field --kind tidal: an M2 tide of 0.3 m/s (minor axis 0.075 m/s), "
-                                      "a quarter period apart")
-    print(plotting.save(fig, out / "currents_tidal"))
+    r = tide_tracks(tide)
+    for i in tide_panels(r):
+        print(f"tidal: sample {i} from t0 = {r.field_time_offset[i] / 3600:.2f} h: {r.final_x[i]:.1f} m north, "
+              f"{r.water_x[i]:.1f} m through the water, largest |cross-track| {r.cross_track[i]:.3f} m "
+              f"(status {rj.Status(int(r.status[i])).name})")
+    print(plotting.save(tide_figure(tide, r), out / "currents_tidal"))
 
     vortex = fields["vortex"]
     path = drift(vortex, (0.0, 800.0), 4 * 3600.0)
