@@ -8,10 +8,12 @@ particles).
     python experiments/currents_figures.py [--out DIR]
 
 Writes DIR/currents_tidal.png, DIR/currents_vortex.png and DIR/currents_shear.png
-(default DIR: docs/figures) and prints what each drifter did.
+(default DIR: docs/figures), DIR/currents_tidal.json (the drawn samples' numbers, which
+the caption in docs/currents.md quotes) and prints what each vehicle and drifter did.
 """
 
 import argparse
+import json
 from pathlib import Path
 
 import jax
@@ -110,10 +112,19 @@ def main(argv=None):
 
     tide = fields["tidal"]
     r = tide_tracks(tide)
+    rows = []
     for i in tide_panels(r):
-        print(f"tidal: sample {i} from t0 = {r.field_time_offset[i] / 3600:.2f} h: {r.final_x[i]:.1f} m north, "
+        c = np.asarray(tide.earth_velocity(r.field_time_offset[i], np.zeros(2)), float)
+        rows.append({"sample": int(i), "time_offset_h": float(r.field_time_offset[i] / 3600),
+                     "tide_north_m_s": float(c[0]), "tide_east_m_s": float(c[1]), "final_x_m": float(r.final_x[i]),
+                     "water_x_m": float(r.water_x[i]), "cross_track_max_m": float(r.cross_track[i]),
+                     "status": rj.Status(int(r.status[i])).name})
+        print(f"tidal: sample {i} from t0 = {rows[-1]['time_offset_h']:.2f} h: {r.final_x[i]:.1f} m north, "
               f"{r.water_x[i]:.1f} m through the water, largest |cross-track| {r.cross_track[i]:.3f} m "
-              f"(status {rj.Status(int(r.status[i])).name})")
+              f"(status {rows[-1]['status']})")
+    (out / "currents_tidal.json").write_text(json.dumps(
+        {"samples": TIDE_SAMPLES, "horizon_s": TIDE_HORIZON, "seed": TIDE_SEED, "controller": r.controller,
+         "drawn": rows}, indent=1) + "\n")
     print(plotting.save(tide_figure(tide, r), out / "currents_tidal"))
 
     vortex = fields["vortex"]
