@@ -138,6 +138,8 @@ def test_edge_flags_and_their_errors(capsys, tmp_path):
         assert "--edge clamp" in err and 'edge="clamp"' not in err
         rc, _, err = run_cli(capsys, *command, "--edge", "clamp")
         assert_one_line_error(rc, err, "--edge")
+    rc, _, err = run_cli(capsys, "montecarlo", "--dof", "6", "--autopilot", "heading", "--edge", "clamp")
+    assert_one_line_error(rc, err, "--edge")  # a 3-DOF option
     with pytest.raises(rj.ParameterError, match='edge="clamp"'):  # the library names its argument
         currents.check_time_span(currents.open_current(tide), 44990.0, 45010.0)
 
