@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -33,10 +34,11 @@ from .._flows_io import grid_status
 from .._errors import ParameterError
 from .._misc import pad_to_multiple
 from .._validate import concrete
-from ._statistics import track_statistics
+from ._statistics import track_statistics, trapezoid_weights
 
 __all__ = ["check_controller", "controller_config", "closed_loop_series", "closed_loop_statistics",
-           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES", "field_currents", "field_statuses"]
+           "closed_loop_group_solver", "balanced_order", "device_order", "SERIES", "field_currents", "field_statuses",
+           "field_water_velocity"]
 
 
 def check_controller(controller) -> AbstractController:
@@ -129,8 +131,7 @@ def closed_loop_statistics(ts, series: dict) -> dict:
     those of any device count, as the trajectories are.
     """
     ts = np.asarray(ts, dtype=float)
-    dt = np.diff(ts)
-    w = np.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0  # the trapezoid rule's weights
+    w = trapezoid_weights(ts)
     horizon = ts[-1] - ts[0]
     mean = lambda a: np.sum(w * a, axis=1) / horizon  # noqa: E731
     e, he, d = (np.asarray(series[k], dtype=float) for k in SERIES[:3])
@@ -160,8 +161,15 @@ def field_currents(field, cs, cd, tau, shift, scale):
     """The samples' currents in a field (one per sample, `run_montecarlo`'s
     `current_field`): the field moved by each sample's time offset `tau` and `shift`,
     scaled by its `scale`, plus its steady uniform current (`cs`, `cd`), a
-    `PerturbedCurrent` whose leaves but the field's are one per sample."""
-    return PerturbedCurrent(field, time_offset=tau, shift=shift, scale=scale, mean=Current(speed=cs, direction=cd))
+    `PerturbedCurrent` whose leaves but the field's are one per sample.
+
+    Built inside the compiled group, so the draws are put into a `PerturbedCurrent` of
+    the field (`eqx.tree_at`) rather than passed to its constructor, which would add its
+    finiteness rules to the program as `eqx.error_if`, a host callback: a program with
+    one is never written to JAX's persistent compilation cache, so every run compiled it
+    again. The draws are checked on the host instead (`sample_field`)."""
+    return eqx.tree_at(lambda p: (p.time_offset, p.shift, p.scale, p.mean), PerturbedCurrent(field),
+                       (tau, shift, scale, Current(speed=cs, direction=cd)))
 
 
 def field_statuses(current, ts, xy, final, status):
@@ -169,6 +177,15 @@ def field_statuses(current, ts, xy, final, status):
     samples with their currents): `Status.left_grid` or `Status.land` for a sample whose
     path left the field's grid or met land."""
     return jax.vmap(grid_status, in_axes=(current.batch_axes(), None, 0, 0, 0))(current, ts, xy, final, status)
+
+
+def field_water_velocity(current, ts, xy):
+    """The water's earth-frame velocity (m/s) at each sample's saved positions `xy`
+    (G, m, 2) at the save times `ts` (m,), in its own current (`field_currents`): (G, m, 2),
+    which the runner integrates on the host into the water's displacement along the track
+    (`remus_jax._montecarlo._statistics.water_displacement`)."""
+    along = lambda c, p: jax.vmap(c.earth_velocity)(ts, p)  # noqa: E731
+    return jax.vmap(along, in_axes=(current.batch_axes(), 0))(current, xy)
 
 
 def _solve_group(consts, b, *, method, keep, path, field=False):
@@ -195,7 +212,8 @@ def _solve_group(consts, b, *, method, keep, path, field=False):
                                              per_lane(limit), per_lane(rate), jnp.zeros((n, 2), y0.dtype), bound,
                                              axes)
     saved, final, status = saved[:g], final[:g], status[:g]
-    # The water's drift: the samples' uniform current's (in a field, its mean's).
+    # The water's drift: the samples' uniform current's (in a field the runner replaces
+    # it on the host by the water's displacement along each track: "series_water").
     drift = _currents(path, False, *b[1:5], ts).displacement(ts[0], ts[-1])
     out = track_statistics(ts, saved[..., 3], saved[..., 4], saved[..., 5], final[:, :6], bound, profile_idx, keep,
                            drift)
@@ -205,6 +223,7 @@ def _solve_group(consts, b, *, method, keep, path, field=False):
     if field:
         mine = field_currents(consts[8], *b[1:3], *b[5:])
         out["status"] = field_statuses(mine, ts, saved[..., 3:5], final, out["status"])
+        out["series_water"] = field_water_velocity(mine, ts, saved[..., 3:5])
     return out
 
 
