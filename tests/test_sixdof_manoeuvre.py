@@ -139,6 +139,41 @@ def test_stern_plane_step_against_the_reference(v6):
     assert 38.0 < math.degrees(neutral.pitch[50]) < 44.0
 
 
+def test_the_cli_programs_are_exported_and_read_back_bit_for_bit(v6, tmp_path, monkeypatch):
+    # `remus-jax manoeuvre --dof 6` runs the trim, the event-located turn and the stern-plane
+    # step through remus_jax/_aot.py: a warm run reads them back instead of tracing them, and
+    # the two integrations are exported with XLA's defaults (quick=False): the bits of the
+    # program traced as usual.
+    from remus_jax import _aot
+    from remus_jax._sixdof import _manoeuvre, _simulate, _trim
+
+    def answers():
+        tc = s6.turning_circle6(v6, [math.radians(13.6)], method=METHOD)
+        step = s6.stern_plane_step(v6, method=METHOD)
+        return np.asarray(tc.tactical_diameter), np.asarray(tc.time_180), np.asarray(step.pitch), \
+            np.asarray(step.stern_plane)
+
+    _aot.disable()
+    plain = answers()
+    _aot.enable(tmp_path)
+    try:
+        first = answers()
+        assert {p.name.split("-")[0] for p in (tmp_path / "aot").iterdir()} == {"to_event6", "trim6", "solve6"}
+        _aot._loaded.clear()  # a later process
+        monkeypatch.setattr(_aot, "_export", lambda *a: pytest.fail("exported again"))
+        for module, name in ((_manoeuvre, "_to_event_program"), (_trim, "_trim_batch"), (_simulate, "_solve6")):
+            monkeypatch.setattr(module, name, lambda *a, **k: pytest.fail("traced"))
+        again = answers()
+    finally:
+        _aot.disable()
+    for a, b in zip(again, first):
+        np.testing.assert_array_equal(a, b)
+    # the trim is compiled with CPU_COMPILER_OPTIONS (its bits may differ in the last place
+    # on another CPU), and everything after starts from it: to rounding against the plain run
+    for a, b in zip(first, plain):
+        np.testing.assert_allclose(a, b, rtol=1e-11, atol=1e-13)
+
+
 def test_rules(v6):
     with pytest.raises(rj.ParameterError, match="rudder"):
         s6.turning_circle6(v6, 0.0)

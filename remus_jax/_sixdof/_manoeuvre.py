@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
 from .._manoeuvre._setup import _check_chunking
@@ -73,17 +74,28 @@ def _pitch_event(t, y, args):
     return jnp.where(args[5] == 0, cross, rate)
 
 
+_EVENTS = {"heading": _heading_event, "pitch": _pitch_event}
+
+
 @eqx.filter_jit
-def _to_event(method: AbstractBatchMethod, y0, t1, args, bound, event=_heading_event):
-    """Each lane from `y0` until its `event` (or `t1`): the state there, its time and
-    status (`not_reached` where the event did not come by `t1`, `euler_singular` where the
-    pitch came within 0.1 deg of +-90 deg)."""
-    sol = method.solve(_LaneField(), y0, 0.0, t1, args, event=event, bound=bound)
+def _to_event_program(method: AbstractBatchMethod, y0, t1, args, bound, event: str = "heading"):
+    """Each lane from `y0` until its `event` (`"heading"`: `_heading_event`, `"pitch"`:
+    `_pitch_event`) or `t1`: the state there, its time and status (`not_reached` where the
+    event did not come by `t1`, `euler_singular` where the pitch came within 0.1 deg of
+    +-90 deg). The event goes by name, so that the program has a stable key
+    (remus_jax/_aot.py)."""
+    sol = method.solve(_LaneField(), y0, 0.0, t1, args, event=_EVENTS[event], bound=bound)
     singular = jnp.cos(sol.final[:, _THETA]) < COS_LIMIT
     ok = sol.status == Status.success
     status = jnp.where(ok & singular, Status.euler_singular,
                        jnp.where(ok & jnp.isnan(sol.t_event), Status.not_reached, sol.status))
     return sol.final, sol.t_event, status.astype(jnp.int32)
+
+
+def _to_event(method: AbstractBatchMethod, y0, t1, args, bound, event: str = "heading"):
+    """`_to_event_program`, through its exported program where the CLI's cache is on (a
+    warm command traces none of it; remus_jax/_aot.py)."""
+    return _aot.call("to_event6", _to_event_program, method, y0, t1, args, bound, event, quick=False)
 
 
 def _turn_chunk(consts, item, *, method):
@@ -442,7 +454,7 @@ def pitch_zigzag(vehicle: Vehicle, angle=math.radians(5.0), *, thrust=None, spee
     for change, target, mode in stages:
         args = (lanes_model, dr, pad(ds0 + change * a), pad(theta0), pad(target * a), pad(np.full(n, mode)))
         starts.append((y, t, ds0 + change * a))
-        y_, te, st = (np.asarray(x)[:n] for x in _to_event(method, pad(y), pad(t1), args, bound, _pitch_event))
+        y_, te, st = (np.asarray(x)[:n] for x in _to_event(method, pad(y), pad(t1), args, bound, "pitch"))
         status = np.where(status == Status.success, st, status)
         y, t = y_, t + te
         out.append((y[:, _THETA] - theta0, t.copy()))

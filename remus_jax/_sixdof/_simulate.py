@@ -8,9 +8,11 @@ import functools
 from typing import Any
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .. import _aot
 from .._current import as_current3
 from .._errors import ParameterError
 from .._integrate._methods import AbstractBatchMethod, Lanes, check_method
@@ -161,7 +163,10 @@ def simulate6(vehicle: Vehicle, t1, y0=None, *, thrust=None, speed=None, rudder=
     args = (jnp.asarray(t1, dtype), jnp.asarray(b, dtype), None if ts is None else jnp.asarray(ts, dtype))
     n = y0.shape[0]
     if n <= chunk:
-        final, status, saved = _solve6(method, field, jnp.asarray(y0, dtype), t0, *args)
+        # Exported ahead of time where the CLI's cache is on (remus_jax/_aot.py); a field
+        # holding a Python function (a callable rudder) has no stable key and is traced as usual.
+        final, status, saved = _aot.call("solve6", _solve6, method, field, jnp.asarray(y0, dtype), t0, *args,
+                                         out=jax.tree.structure((0, 0, None if ts is None else 0)), quick=False)
     else:
         final, status, saved = _chunked(method, field, np.asarray(y0, dtype), t0, *args, chunk, devices)
     out = Simulation6(final=np.asarray(final), status=np.asarray(status),

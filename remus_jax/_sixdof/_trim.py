@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .. import _aot
 from .._errors import ParameterError
 from .._results import Record, Result, result_field
 from .._status import Status
@@ -231,7 +232,8 @@ def trim(vehicle: Vehicle, speed=None, *, hold_speed: bool = False, thrust=None)
     vehicle) reports it per item in `status` (`planes_saturated`, `not_converged`).
     """
     model, speed_arg = _compile(vehicle, speed, hold_speed, thrust, "trim")
-    full, status = _trim_batch(model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
+    # Exported ahead of time where the CLI's cache is on: a warm command traces none of it (remus_jax/_aot.py).
+    full, status = _aot.call("trim6", _trim_batch, model, speed_arg, vehicle.planes.max_deflection, bool(hold_speed))
     code = concrete(status)
     if code is not None and code.shape == () and int(code) != Status.success and _is_concrete(vehicle):
         zg_w = np.asarray(vehicle.vertical.zg) * np.asarray(vehicle.vertical.W)
