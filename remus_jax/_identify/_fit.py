@@ -25,10 +25,10 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import lineax as lx
-import optimistix as optx
 
-from .._current import CurrentPath, as_current
+from typing import ClassVar
+
+from .._current import AbstractCurrent, as_current, stack_horizontal, as_position
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._integrate._lanes import tsit5_step
@@ -364,12 +364,28 @@ def _segments(setup: _Setup, data: _Problem, coeffs, current, states):
     return jax.vmap(lambda y0, ts, dr: _solve_segment(setup, model, current, y0, ts, dr))(states, data.ts, data.rudder)
 
 
+class _FittedCurrent(AbstractCurrent):
+    """A fitted steady uniform current by its earth-frame components `cx`, `cy` (m/s):
+    smooth through zero speed, where `remus_jax.Current`'s direction is not (a fit starts
+    there), and a constant in the vector field (no lookup per evaluation)."""
+
+    cx: Any
+    cy: Any
+
+    steady: ClassVar[bool] = True
+
+    def velocity_at(self, t):
+        return self.cx, self.cy
+
+    def earth_velocity(self, t, position):
+        return stack_horizontal(self.cx, self.cy, as_position(position))
+
+
 def _current_of(setup: _Setup, current_xy):
-    """The current the model integrates in: the fitted (cx, cy) as a constant path, the
+    """The current the model integrates in: the fitted (cx, cy) (`_FittedCurrent`), the
     fixed current given, or calm water."""
     if current_xy is not None:
-        c = jnp.stack([current_xy, current_xy], axis=-1)  # constant: two equal nodes
-        return CurrentPath(t0=jnp.zeros((), c.dtype), dt=jnp.ones((), c.dtype), cx=c[0], cy=c[1])
+        return _FittedCurrent(cx=current_xy[0], cy=current_xy[1])
     return as_current(setup.current)
 
 
@@ -392,42 +408,66 @@ def _per_segment(data: _Problem, dz):
 
 
 def _gap_weights(data: _Problem):
-    """(K - 1, 6): the continuity residuals' weights, `CONTINUITY_WEIGHT` over the state
-    noise where segment k meets k + 1, 0 at a run's end."""
-    return data.joined[:-1, None] * CONTINUITY_WEIGHT / data.state_noise
+    """(K, 6): the continuity residuals' weights, `CONTINUITY_WEIGHT` over the state
+    noise where segment k meets k + 1, 0 at a run's end (the last segment's among them)."""
+    return data.joined[:, None] * CONTINUITY_WEIGHT / data.state_noise
 
 
-def _stack_residuals(data: _Problem, meas, ends, dz):
-    """The residual vector: the measurements' (K, W * 6), then the continuity of each
-    segment's end `ends` (K, 6) with the next one's start (and, where `data.live` is
-    given, the padding segments' state steps)."""
+def _blocks_of(data: _Problem, meas, ends, dz):
+    """The residuals segment by segment, (K, W * 6 + 12): segment k's measurements, the
+    continuity of its end `ends[k]` with the next segment's start (zero weight at a run's
+    end), and its padding residual (its state step, where `data.live` marks it padding;
+    zero where `data.live` is None)."""
     states = data.s0 + data.state_noise * dz
-    gap = (ends[:-1] - states[1:]) * _gap_weights(data)
-    pad = [] if data.live is None else [(dz * (1 - data.live)[:, None]).reshape(-1)]
-    return jnp.concatenate([meas.reshape(-1), gap.reshape(-1), *pad])
+    gap = (ends - jnp.roll(states, -1, axis=0)) * _gap_weights(data)
+    pad = jnp.zeros_like(dz) if data.live is None else dz * (1 - data.live)[:, None]
+    return jnp.concatenate([meas, gap, pad], axis=1)
+
+
+def _dense(data: _Problem, blocks):
+    """The residual vector (or the Jacobian's rows) from the blocks (K, W * 6 + 12, ...):
+    the measurements' (K * W * 6), then the continuity rows of the K - 1 joins, then, where
+    `data.live` is given, the padding segments' state steps (6 K)."""
+    m = blocks.shape[1] - 12
+    flat = lambda a: a.reshape((-1,) + blocks.shape[2:])  # noqa: E731
+    parts = [flat(blocks[:, :m]), flat(blocks[:-1, m:m + 6])]
+    return jnp.concatenate(parts + ([] if data.live is None else [flat(blocks[:, m + 6:])]))
+
+
+def _n_rows(data: _Problem) -> int:
+    """The length of the residual vector (`_dense`)."""
+    K, W = data.ts.shape[-2:]
+    return K * W * 6 + 6 * (K - 1) + (0 if data.live is None else 6 * K)
+
+
+def _residual_blocks(zvec, setup: _Setup, data: _Problem):
+    """The residual blocks (`_blocks_of`) at the scaled parameters `zvec`, the predicted
+    measurements (K, W, 6) and the integration statuses (K,)."""
+    n = n_identified(setup)
+    g, dz = zvec[:n], zvec[n:].reshape(data.s0.shape[0], 6)
+    (meas, ends), (pred, status) = jax.vmap(lambda *rows: _segment_terms(setup, data, g, *rows))(
+        *_per_segment(data, dz))
+    return _blocks_of(data, meas, ends, dz), pred, status
 
 
 def residuals(zvec, args):
     """The weighted residuals (measurements, then continuity) at the scaled parameters
     `zvec` (zero: the start) of the problem `args = (setup, data)` (`prepare`)."""
     setup, data = args
-    n = n_identified(setup)
-    g, dz = zvec[:n], zvec[n:].reshape(data.s0.shape[0], 6)
-    (meas, ends), _ = jax.vmap(lambda *rows: _segment_terms(setup, data, g, *rows))(*_per_segment(data, dz))
-    return _stack_residuals(data, meas, ends, dz)
+    return _dense(data, _residual_blocks(zvec, setup, data)[0])
 
 
-def residuals_and_jacobian(zvec, args):
-    """`residuals` and their Jacobian (M, N) at `zvec` by forward-mode AD, segment by
-    segment: a segment's residuals depend on the identified parameters and its own state
-    only (a continuity residual, linearly, on the next segment's start too), so each
-    segment carries `n_identified + 6` tangents, not one per parameter of the problem,
-    and the Jacobian is assembled from these blocks (docs/identification.md, "Method").
+def _jacobian_blocks(zvec, setup: _Setup, data: _Problem):
+    """The residual blocks (`_blocks_of`) and their Jacobian block by block by forward-mode
+    AD: segment k's rows depend on the identified parameters and its own state, its
+    continuity rows on the next segment's start too (linearly), so each segment carries
+    `n_identified + 6` tangents, not one per parameter of the problem
+    (docs/identification.md, "Method").
 
-    **Returns:** `(residuals (M,), jacobian (M, N), predicted measurements (K, W, 6),
-    integration statuses (K,))`.
+    **Returns:** `(blocks (K, R), local Jacobians (K, R, n + 12) over the columns
+    (identified parameters, state k, state k + 1), predicted measurements (K, W, 6),
+    integration statuses (K,))`, R = W * 6 + 12; `_columns` places the local columns.
     """
-    setup, data = args
     n, K = n_identified(setup), data.s0.shape[0]
     g, dz = zvec[:n], zvec[n:].reshape(K, 6)
 
@@ -440,73 +480,162 @@ def residuals_and_jacobian(zvec, args):
         return out, jac, aux
 
     (meas, ends), (j_meas, j_end), (pred, status) = jax.vmap(local)(*_per_segment(data, dz))
-    eye, eye6 = jnp.eye(K, dtype=zvec.dtype), jnp.eye(6, dtype=zvec.dtype)
-    m = j_meas.shape[1]
-    # the measurements: the identified parameters' columns, then a block diagonal over the segments' states
-    rows_meas = jnp.concatenate([j_meas[..., :n].reshape(K * m, n),
-                                 jnp.einsum("kmj,kl->kmlj", j_meas[..., n:], eye).reshape(K * m, 6 * K)], axis=1)
-    # the continuity of segment k with k + 1: its end (the identified parameters, its own state) less the next start
+    zeros = lambda *shape: jnp.zeros(shape, zvec.dtype)  # noqa: E731
+    eye6 = jnp.eye(6, dtype=zvec.dtype)
     w = _gap_weights(data)
-    own = j_end[:-1] * w[..., None]
-    states = (jnp.einsum("kij,kl->kilj", own[..., n:], eye[:-1])
-              - jnp.einsum("ki,ij,kl->kilj", w * data.state_noise, eye6, eye[1:]))
-    rows = [rows_meas, jnp.concatenate([own[..., :n].reshape(6 * (K - 1), n), states.reshape(6 * (K - 1), 6 * K)],
-                                       axis=1)]
-    if data.live is not None:  # a padding segment's state step, its own residual
-        rows.append(jnp.concatenate([jnp.zeros((6 * K, n), zvec.dtype), jnp.diag(jnp.repeat(1 - data.live, 6))],
-                                    axis=1))
-    return _stack_residuals(data, meas, ends, dz), jnp.concatenate(rows), pred, status
+    pad = zeros(K) if data.live is None else 1 - data.live
+    local_jac = jnp.concatenate([
+        jnp.concatenate([j_meas, zeros(K, j_meas.shape[1], 6)], axis=2),  # the measurements: no next state
+        jnp.concatenate([j_end * w[..., None], -(w * data.state_noise)[..., None] * eye6], axis=2),  # continuity
+        jnp.concatenate([zeros(K, 6, n), pad[:, None, None] * eye6, zeros(K, 6, 6)], axis=2),  # padding
+    ], axis=1)
+    return _blocks_of(data, meas, ends, dz), local_jac, pred, status
 
 
-def _with_jacobian(args):
-    """`residuals` of the problem `args` as the solver's function `fn(z, _)`, whose JVP
-    materialises the Jacobian once (`residuals_and_jacobian`) and applies it: the solver's
-    linearisation then costs one Jacobian, not an integration per product with it."""
-
-    @jax.custom_jvp
-    def f(z):
-        return residuals(z, args)
-
-    @f.defjvp
-    def f_jvp(primals, tangents):
-        (z,), (dz,) = primals, tangents
-        r, jac, _, _ = residuals_and_jacobian(z, args)
-        return r, jac @ dz
-
-    return lambda z, _: f(z)
+def _columns(n: int, K: int, dtype):
+    """(K, n + 12, n + 6 K): where segment k's local columns (`_jacobian_blocks`) sit among
+    the problem's, one-hot (the last segment has no next state: zeros)."""
+    P = np.zeros((K, n + 12, n + 6 * K))
+    for k in range(K):
+        P[k, :n, :n] = np.eye(n)
+        P[k, n:n + 6, n + 6 * k:n + 6 * k + 6] = np.eye(6)
+        if k + 1 < K:
+            P[k, n + 6:, n + 6 * k + 6:n + 6 * k + 12] = np.eye(6)
+    return jnp.asarray(P, dtype)
 
 
-def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=None):
-    """The fit's core, traceable (`jax.vmap` maps it over a batch of problems):
-    Levenberg-Marquardt from zero steps, then the Jacobian at the solution and what it
-    says (covariance, singular values)."""
-    n_int = n_identified(setup)
+def residuals_and_jacobian(zvec, args):
+    """`residuals` and their Jacobian (M, N) at `zvec` by forward-mode AD, segment by
+    segment (`_jacobian_blocks`), the Jacobian assembled from the blocks
+    (docs/identification.md, "Method").
+
+    **Returns:** `(residuals (M,), jacobian (M, N), predicted measurements (K, W, 6),
+    integration statuses (K,))`.
+    """
+    setup, data = args
+    blocks, local_jac, pred, status = _jacobian_blocks(zvec, setup, data)
+    P = _columns(n_identified(setup), data.s0.shape[0], zvec.dtype)
+    return _dense(data, blocks), _dense(data, jnp.einsum("kra,kaj->krj", local_jac, P)), pred, status
+
+
+def _normal_equations(blocks, local_jac, P):
+    """J^T J (N, N) and J^T r (N,) of the residuals `blocks` and their local Jacobians
+    (`_jacobian_blocks`), block by block: K products of (n + 12)-column blocks, never the
+    dense (M, N) Jacobian."""
+    gram = jnp.einsum("kra,krb->kab", local_jac, local_jac)
+    grad = jnp.einsum("kra,kr->ka", local_jac, blocks)
+    return jnp.einsum("kai,kab,kbj->ij", P, gram, P), jnp.einsum("kai,ka->i", P, grad)
+
+
+#: Levenberg-Marquardt's trust region (optimistix's `ClassicalTrustRegion`, the damping
+#: lam = 1 / its step size, from 1): a step is accepted where the cost falls by at least
+#: `ACCEPT` of the reduction the linearisation predicts, the damping divided by `GROW`
+#: where by `GOOD` of it, multiplied by `SHRINK` where a step is refused.
+ACCEPT, GOOD, GROW, SHRINK = 0.01, 0.99, 3.5, 4.0
+
+
+class _Lanes(eqx.Module):
+    """Levenberg-Marquardt's state for S fits side by side (leaves with the leading axis
+    S): the point `z`, its residual blocks `r`, J^T J `hess` and J^T r `grad` there, the
+    cost, the predicted measurements `pred` and the integration statuses `integration`
+    there, the damping `lam` (`ACCEPT`), `done`, and the `steps` taken."""
+
+    z: Any
+    r: Any
+    hess: Any
+    grad: Any
+    cost: Any
+    pred: Any
+    integration: Any
+    lam: Any
+    done: Any
+    steps: Any
+
+
+def _levenberg_marquardt(setup: _Setup, data: _Problem, z0, max_iterations: int, tol: float) -> _Lanes:
+    """Levenberg-Marquardt on S fits at once (`data`, `z0` with the leading axis S), as
+    optimistix's `LevenbergMarquardt` steps (docs/identification.md, "Method"): every
+    iteration one damped Gauss-Newton step per fit, (J^T J + lam I) dz = -J^T r by
+    Cholesky of the normal equations (assembled block by block, `_normal_equations`),
+    accepted and the damping changed by the trust-region rule (`ACCEPT`); a fit stops
+    where a step changes each scaled parameter by less than `tol` (1 + its size) and each
+    residual by less than `tol` (1 + its size) (optimistix's Cauchy termination). One
+    loop for all S fits, not one per fit: a fit that has stopped is held (`done`), the
+    loop ends when every fit has stopped or at `max_iterations`.
+
+    **Returns:** the final `_Lanes`: at its point `z` the residuals, J^T J and the
+    predicted measurements of the Jacobian's evaluation there (no evaluation more).
+    """
+    P = _columns(n_identified(setup), data.s0.shape[-2], z0.dtype)
+
+    def evaluate(z):
+        r, local_jac, pred, integration = jax.vmap(lambda zi, d: _jacobian_blocks(zi, setup, d))(z, data)
+        hess, grad = jax.vmap(lambda ri, ji: _normal_equations(ri, ji, P))(r, local_jac)
+        return r, hess, grad, 0.5 * jnp.sum(r**2, axis=(1, 2)), pred, integration
+
+    S, N = z0.shape
+    r, hess, grad, cost, pred, integration = evaluate(z0)
+    state = _Lanes(z=z0, r=r, hess=hess, grad=grad, cost=cost, pred=pred, integration=integration,
+                   lam=jnp.ones(S, z0.dtype), done=jnp.zeros(S, bool), steps=jnp.zeros(S, jnp.int32))
+    eye = jnp.eye(N, dtype=z0.dtype)
+
+    def step(s: _Lanes) -> _Lanes:
+        active = ~s.done
+        chol = jnp.linalg.cholesky(s.hess + s.lam[:, None, None] * eye)
+        dz = -jax.vmap(lambda c, b: jax.scipy.linalg.cho_solve((c, True), b))(chol, s.grad)
+        dz = jnp.where(active[:, None] & jnp.all(jnp.isfinite(dz), axis=1, keepdims=True), dz, 0.0)
+        z = s.z + dz
+        new = evaluate(z)
+        r, cost = new[0], new[3]
+        predicted = -jnp.sum(dz * s.grad, axis=1) - 0.5 * jnp.einsum("si,sij,sj->s", dz, s.hess, dz)
+        accept = active & jnp.isfinite(cost) & (s.cost - cost >= ACCEPT * predicted)
+        good = accept & (predicted > 0) & (s.cost - cost > GOOD * predicted)
+        small = (jnp.all(jnp.abs(dz) < tol * (1 + jnp.abs(z)), axis=1)
+                 & jnp.all(jnp.abs(r - s.r) < tol * (1 + jnp.abs(s.r)), axis=(1, 2)))
+        keep = lambda a, b: jnp.where(accept.reshape((S,) + (1,) * (a.ndim - 1)), a, b)  # noqa: E731
+        kept = [keep(a, b) for a, b in zip((z,) + new, (s.z, s.r, s.hess, s.grad, s.cost, s.pred, s.integration))]
+        lam = jnp.where(good, s.lam / GROW, jnp.where(active & ~accept, s.lam * SHRINK, s.lam))
+        return _Lanes(*kept, lam=lam, done=s.done | (active & small), steps=s.steps + active.astype(jnp.int32))
+
+    def going(s: _Lanes):
+        return jnp.any(~s.done) & (jnp.max(s.steps) < max_iterations)
+
+    return jax.lax.while_loop(going, step, state)
+
+
+def _fit_lanes(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=None):
+    """The fits of S problems side by side (`data` with the leading axis S; `z0` (S, N)
+    their starts, default zero steps): `_levenberg_marquardt`, and what the Jacobian at
+    each solution says (covariance, singular values: `_summary`). **Returns:**
+    `_fit_one`'s outputs, each with the leading axis S."""
+    S, K = data.s0.shape[:2]
     if z0 is None:  # the start: zero steps
-        z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
-    args = (setup, data)
-    # The damped step by the normal equations (Cholesky of the n x n J^T J + lambda I): a
-    # dense QR of the tall Jacobian costs far more than the Jacobian itself.
-    solver = optx.LevenbergMarquardt(rtol=tol, atol=tol, linear_solver=lx.Normal(lx.Cholesky()))
-    sol = optx.least_squares(_with_jacobian(args), solver, z0, max_steps=max_iterations, throw=False,
-                             options=dict(jac="fwd"))
-    z = sol.value
-    res, jac, pred, integration = residuals_and_jacobian(z, args)
+        z0 = jnp.zeros((S, n_identified(setup) + 6 * K), data.s0.dtype)
+    lm = _levenberg_marquardt(setup, data, z0, max_iterations, tol)
+    rows = _n_rows(jax.tree.map(lambda a: a[0], data))
+    return jax.vmap(lambda *a: _summary(setup, rows, *a))(data, lm.z, lm.r, lm.hess, lm.pred, lm.integration,
+                                                           lm.done, lm.steps)
+
+
+def _summary(setup: _Setup, rows: int, data: _Problem, z, blocks, hess, pred, integration, converged, steps):
+    """One fit's outputs at its solution `z` (residual `blocks`, J^T J `hess`, predicted
+    measurements, integration statuses; whether it `converged`, in how many `steps`)."""
+    n_int = n_identified(setup)
     coeffs, current_xy, bias, dz = _unpack(z, setup, data)
     states = data.s0 + data.state_noise * dz
-
     mask = data.w > 0
     n_meas = jnp.sum(mask)
     n_joins = jnp.sum(data.joined[:-1])
     n_padding = 0 if data.live is None else jnp.sum(1 - data.live)
     dof = jnp.maximum(n_meas - (z.size - 6 * n_joins - 6 * n_padding), 1)
-    s2 = jnp.sum(res**2) / dof
+    s2 = jnp.sum(blocks**2) / dof
     # The covariance of the scaled parameters from the eigenvalues of J^T J, J the
     # weighted Jacobian (the squared singular values of J; one below the rounding of
     # J^T J is taken at that level: a huge variance), then the block of the identified
     # parameters: its inverse is their information with the segments' states eliminated
     # (a Schur complement), whose square roots are the singular values.
-    lam_all, vec_all = jnp.linalg.eigh(jac.T @ jac)  # ascending
-    floor = lam_all[-1] * jnp.finfo(lam_all.dtype).eps * jac.shape[0]  # below it an eigenvalue is rounding
+    lam_all, vec_all = jnp.linalg.eigh(hess)  # ascending
+    floor = lam_all[-1] * jnp.finfo(lam_all.dtype).eps * rows  # below it an eigenvalue is rounding
     cov_all = (vec_all / jnp.maximum(lam_all, floor)) @ vec_all.T
     cov = cov_all[:n_int, :n_int]
     lam, vec = jnp.linalg.eigh(cov)  # ascending: the last is the least determined combination
@@ -514,12 +643,19 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=
     diff = jnp.where(mask, pred - data.z, 0.0)
     counts = jnp.sum(mask, axis=(0, 1))
     rms = jnp.where(counts > 0, jnp.sqrt(jnp.sum(diff**2, axis=(0, 1)) / jnp.maximum(counts, 1)), jnp.nan)
-    ok = sol.result == optx.RESULTS.successful
     worst = jnp.max(jnp.where(integration != Status.success, integration, 0))
-    status = jnp.where(worst != 0, worst, jnp.where(ok, Status.success, Status.not_converged)).astype(jnp.int32)
+    status = jnp.where(worst != 0, worst, jnp.where(converged, Status.success, Status.not_converged)).astype(jnp.int32)
     return dict(z=z, coeffs=coeffs, current=current_xy, bias=bias, states=states, cov=cov * s2, s2=s2,
                 singular=reduced_sv, vectors=vec, rms=rms, n_meas=n_meas, status=status, predicted=pred,
-                iterations=sol.stats["num_steps"])
+                iterations=steps)
+
+
+def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=None):
+    """The fit's core, traceable: `_fit_lanes` of the one problem `data` (`z0` its start,
+    default zero steps). **Returns:** a dict of the fit's outputs (`_result` reads them)."""
+    out = _fit_lanes(setup, jax.tree.map(lambda a: a[None], data), max_iterations, tol,
+                     None if z0 is None else jnp.asarray(z0)[None])
+    return jax.tree.map(lambda a: a[0], out)
 
 
 #: The longest fixed integration step by default (s): one step per sample interval at
@@ -634,9 +770,9 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
 
 
 def _fit_groups_one(setup: _Setup, groups: _Problem, max_iterations: int, tol: float):
-    """`_fit_one` of every problem of `groups` (leaves (G, S, ...): G groups of S
-    problems): each group vmapped, the groups one after another (`lax.map`)."""
-    return jax.lax.map(lambda group: jax.vmap(lambda data: _fit_one(setup, data, max_iterations, tol))(group), groups)
+    """`_fit_lanes` of every problem of `groups` (leaves (G, S, ...): G groups of S
+    problems): each group's S fits side by side, the groups one after another (`lax.map`)."""
+    return jax.lax.map(lambda group: _fit_lanes(setup, group, max_iterations, tol), groups)
 
 
 #: The compiled fit of groups of problems (compiled once per shape and setup).
