@@ -8,8 +8,9 @@ rudder angle as the input (piecewise linear between the samples; the integrator 
 every sample, the input's kinks). The residuals are the predicted measurements less the
 logged ones, each divided by its channel's noise, and the continuity of the segments, the
 end of one less the start of the next, weighted heavily. Levenberg-Marquardt
-(optimistix) minimises their sum of squares with the Jacobian by forward-mode AD through
-the integration. The parameters enter scaled: a coefficient as a fraction of its start
+(optimistix's steps, written out so that a batch's fits share one loop) minimises their sum
+of squares with the Jacobian by forward-mode AD through the integration, the normal
+equations summed segment by segment. The parameters enter scaled: a coefficient as a fraction of its start
 value, the current in units of 0.1 m/s, the heading bias in degrees, a state component
 in units of its channel's noise.
 """
@@ -667,11 +668,11 @@ STEP = 0.1
 _fit = eqx.filter_jit(_fit_one)
 
 
-#: The fits of a batch are vmapped in groups of this many (the groups split across the
+#: The fits of a batch run side by side in groups of this many (the groups split across the
 #: devices, each device fitting its groups one after another): wide enough to fill a
 #: CPU's vector units, small enough that a group's Jacobians (a few MB a fit) fit in memory.
 BATCH_GROUP = 64
-#: A batch's fits run this many iterations together (vmapped: a group costs its slowest
+#: A batch's fits run this many iterations together (one loop: a group costs its slowest
 #: fit's iterations); the few that have not converged by then go on one by one from where
 #: they stopped, by the single fit's program (docs/identification.md, "Method", its paragraph on batches).
 BATCH_ITERATIONS = 14
@@ -725,7 +726,7 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
       the answer is within 1e-3 of a standard error of the converged one, and above the
       residuals' rounding (docs/identification.md, "Method").
     - `batch`: False (default: one fit) or True (`runs` a list of fits: they are fitted
-      by one compiled program, vmapped in groups of `BATCH_GROUP`, the groups split across
+      by one compiled program, side by side in groups of `BATCH_GROUP`, the groups split across
       `devices`; each fit's answer is the one it gets alone, to the solver's tolerance).
     - `devices`: the devices a batch is split across (default all of JAX's).
 
@@ -781,7 +782,7 @@ _fit_groups = eqx.filter_jit(_fit_groups_one)
 
 def _fit_batch(setup: _Setup, stacked: _Problem, max_iterations: int, tol: float, devices: tuple) -> dict:
     """`_fit_one` of every problem of `stacked` (one shape, stacked on a leading axis):
-    vmapped in groups of `BATCH_GROUP` (the batch padded by repeating its last problem),
+    side by side in groups of `BATCH_GROUP` (`_fit_lanes`) (the batch padded by repeating its last problem),
     the groups dealt out to `devices` in equal shares, each device's share dispatched at
     once (JAX runs them side by side) and fitted group after group, for at most
     `BATCH_ITERATIONS` iterations; a fit not converged by then goes on alone from where it
