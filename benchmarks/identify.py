@@ -12,7 +12,7 @@ reference of tests/identify_reference.py with seeded noise at a REMUS's navigati
 (0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s). The fit: the four coefficients and the current
 from the CFD preset and the default start, multiple shooting with `--segment` s segments.
 
-(a) `rj.identify` (Levenberg-Marquardt of optimistix, the Jacobian by forward-mode AD
+(a) `rj.identify` (Levenberg-Marquardt, optimistix's steps, the Jacobian by forward-mode AD
 through the fixed-step Tsit5 integration of its default `step`, 0.1 s): a first call
 (compilation and a run), then `--repeat` warm calls.
 (b) `scipy.optimize.least_squares` (its "lm", MINPACK, with 2-point finite differences)

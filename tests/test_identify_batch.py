@@ -32,9 +32,12 @@ def test_the_block_normal_equations_are_the_dense_ones(small):
     setup, data = small
     n, K = _fit.n_identified(setup), data.s0.shape[0]
     z = jnp.asarray(0.05 * np.random.default_rng(1).standard_normal(n + 6 * K))
-    r, jac, _, _ = eqx.filter_jit(_fit.residuals_and_jacobian)(z, (setup, data))
     blocks, local, _, _ = eqx.filter_jit(_fit._jacobian_blocks)(z, setup, data)
-    hess, grad = _fit._normal_equations(blocks, local, _fit._columns(n, K, z.dtype))
+    P = _fit._columns(n, K, z.dtype)
+    hess, grad = _fit._normal_equations(blocks, local, P)
+    # the dense residuals and Jacobian as `residuals_and_jacobian` assembles them (its own
+    # check against jax.jacfwd is in tests/test_identify.py)
+    r, jac = np.asarray(_fit._dense(data, blocks)), np.asarray(_fit._dense(data, jnp.einsum("kra,kaj->krj", local, P)))
     scale = float(np.max(np.abs(jac)))
     np.testing.assert_allclose(hess, jac.T @ jac, rtol=0, atol=1e-12 * scale**2 * jac.shape[0])
     np.testing.assert_allclose(grad, jac.T @ r, rtol=0, atol=1e-12 * scale * float(np.max(np.abs(r))) * r.size)
