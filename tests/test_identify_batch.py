@@ -4,7 +4,6 @@ optimistix's on one small problem, and the normal equations it assembles block b
 against the dense Jacobian's (docs/identification.md, "Method")."""
 
 import equinox as eqx
-import jax
 import jax.numpy as jnp
 import lineax as lx
 import numpy as np
