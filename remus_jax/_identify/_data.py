@@ -4,9 +4,14 @@ checked and turned into a `Run` (docs/identification.md, "Data").
 The columns (named in a header line): `t` (s), `x`, `y` (m, earth frame), `psi` (rad)
 required; `u`, `v` (m/s, the body-frame velocity over ground, as a DVL in bottom lock
 gives it), `r` (rad/s) and `rudder_deg` (the rudder angle, deg, positive turning to
-port) optional. Bad data is refused with a `ParameterError` naming the column and the
-rule, or repaired and counted (a row with NaN in `t`, `x`, `y`, `psi` or `rudder_deg` is
-dropped; NaN in `u`, `v` or `r` leaves that sample out of its channel), never silently.
+port) optional; a 6-DOF log adds `z` (m, depth, positive down), `phi`, `theta` (rad),
+`w` (m/s, over ground, body frame), `p`, `q` (rad/s) and `plane_deg` (the stern-plane
+angle, deg), all optional here (a 6-DOF fit needs `z` and `theta`:
+docs/identification.md, "The vertical plane (6-DOF)"). Bad data is refused with a
+`ParameterError` naming the column and the rule, or repaired and counted (a row with NaN
+in `t`, `x`, `y`, `psi`, `rudder_deg`, `z`, `phi`, `theta` or `plane_deg` is dropped;
+NaN in `u`, `v`, `w`, `p`, `q` or `r` leaves that sample out of its channel), never
+silently.
 """
 
 import csv
@@ -20,11 +25,22 @@ import numpy as np
 from .._errors import ParameterError
 from .._results import Record
 
-__all__ = ["Run", "read_run", "as_runs", "REQUIRED", "OPTIONAL", "MIN_ROWS", "TURNED_DEG"]
+__all__ = ["Run", "read_run", "as_runs", "REQUIRED", "OPTIONAL", "OPTIONAL6", "MIN_ROWS", "TURNED_DEG"]
 
 #: The columns a run must have, and those it may have.
 REQUIRED = ("t", "x", "y", "psi")
 OPTIONAL = ("u", "v", "r", "rudder_deg")
+#: The 6-DOF columns a run may have: depth (m, positive down), roll and pitch (rad), the
+#: heave velocity over ground (m/s, body frame), roll and pitch rates (rad/s) and the
+#: stern-plane angle (deg).
+OPTIONAL6 = ("z", "phi", "theta", "w", "p", "q", "plane_deg")
+#: The columns whose NaN drops the row (the rest leave the sample out of their channel).
+KEYED = REQUIRED + ("rudder_deg", "z", "phi", "theta", "plane_deg")
+#: The largest |phi| and |theta| (rad) a log in radians can hold: pi (a roll angle) and
+#: pi/2 (a pitch angle, zyx Euler angles); beyond them the column is in degrees.
+ANGLE_LIMITS = {"phi": np.pi, "theta": np.pi / 2}
+#: The rate of each 6-DOF angle that tells degrees from radians (`_rate_scale`).
+ANGLE_RATES = {"phi": "p", "theta": "q"}
 #: The fewest rows (after NaN rows are dropped) a run may have.
 MIN_ROWS = 10
 #: A run without a rudder column whose heading spans more than this (deg) turned: refused.
@@ -57,7 +73,10 @@ class Run(Record):
     +-pi); `u`, `v` (n,) body-frame velocity over ground (m/s) and `r` (n,) yaw rate
     (rad/s), each None where the log has no such column and NaN at a sample the log
     lacks; `rudder` (n,) the rudder angle (rad; zeros for a straight run logged without
-    one); `source` where it came from; `dropped` the number of rows dropped for NaN;
+    one); the 6-DOF channels, each None where the log has no such column: `z` depth (m,
+    positive down), `phi`, `theta` roll and pitch (rad), `w` heave velocity over ground
+    (m/s, body frame; NaN at a sample the log lacks), `p`, `q` roll and pitch rates
+    (rad/s; likewise), `planes` the stern-plane angle (rad); `source` where it came from; `dropped` the number of rows dropped for NaN;
     `notes` what was repaired or assumed, in sentences.
     """
 
@@ -69,6 +88,13 @@ class Run(Record):
     v: Any
     r: Any
     rudder: Any
+    z: Any = None
+    phi: Any = None
+    theta: Any = None
+    w: Any = None
+    p: Any = None
+    q: Any = None
+    planes: Any = None
     source: str = eqx.field(static=True, default="<data>")
     dropped: int = eqx.field(static=True, default=0)
     notes: tuple = eqx.field(static=True, default=())
@@ -86,16 +112,19 @@ def read_run(source, *, name: str | None = None) -> Run:
     one row per sample) or a NetCDF file (`.nc`, read with xarray), an `xarray.Dataset`,
     or a mapping of column name to a 1-D array; the columns `t` (s), `x`, `y` (m), `psi`
     (rad) required, `u`, `v` (m/s, body-frame velocity over ground), `r` (rad/s),
-    `rudder_deg` (deg) optional, others ignored (named in `notes`); `name` what errors
-    and notes call it (default the path, or "<data>").
+    `rudder_deg` (deg) optional, and the 6-DOF ones `z` (m, depth), `phi`, `theta` (rad),
+    `w` (m/s), `p`, `q` (rad/s), `plane_deg` (deg) optional; others ignored (named in
+    `notes`); `name` what errors and notes call it (default the path, or "<data>").
 
     **Returns:** a `Run` (numpy float64 arrays). Refused with a `ParameterError` naming
     the column: a required column missing; columns of unequal length or not numbers;
     fewer than 10 rows; times not strictly increasing (unsorted or repeated); a heading
     that looks like degrees (its rate about 57 times the logged r, or without r a range of
-    more than 6 pi); a rudder beyond +-90 deg; no
+    more than 6 pi); a roll or pitch that looks like degrees (beyond +-pi, +-pi/2 rad, or
+    its rate about 57 times the logged p, q); a rudder or stern plane beyond +-90 deg; no
     rudder column although the heading spans more than 10 deg. Rows with NaN in `t`,
-    `x`, `y`, `psi` or `rudder_deg` are dropped and counted (`Run.dropped`).
+    `x`, `y`, `psi`, `rudder_deg`, `z`, `phi`, `theta` or `plane_deg` are dropped and
+    counted (`Run.dropped`).
     """
     columns, label = _columns(source)
     return _checked(columns, name or label)
@@ -178,7 +207,7 @@ def _checked(columns: dict, label: str) -> Run:
     if missing:
         raise ParameterError(", ".join(missing), f"missing in {label}: a run needs the columns t (s), x, y (m), "
                              "psi (rad)")
-    present = [c for c in REQUIRED + OPTIONAL if c in columns]
+    present = [c for c in REQUIRED + OPTIONAL + OPTIONAL6 if c in columns]
     cols = {c: _numbers(c, columns[c]) for c in present}
     lengths = {c: len(a) for c, a in cols.items()}
     if len(set(lengths.values())) != 1:
@@ -187,7 +216,7 @@ def _checked(columns: dict, label: str) -> Run:
     ignored = [c for c in columns if c not in present]
     if ignored:
         notes.append(f"{label}: columns ignored: {', '.join(ignored)}")
-    keyed = [c for c in REQUIRED + ("rudder_deg",) if c in cols]
+    keyed = [c for c in KEYED if c in cols]
     bad = np.zeros(lengths["t"], dtype=bool)
     for c in keyed:
         bad |= ~np.isfinite(cols[c])
@@ -214,16 +243,28 @@ def _checked(columns: dict, label: str) -> Run:
                "tell a long turn from degrees")
         raise ParameterError("psi", f"looks like degrees: {why} ({label}); give psi in rad (numpy.deg2rad)")
     psi = np.unwrap(psi)
-    for c in ("u", "v", "r"):
+    for c, limit in ANGLE_LIMITS.items():
+        if c not in cols:
+            continue
+        scale = _rate_scale(t, cols[c], cols.get(ANGLE_RATES[c]))
+        largest = float(np.max(np.abs(cols[c])))
+        if (scale is not None and scale > DEGREES_RATE) or largest > limit:
+            why = (f"its rate is {scale:.3g} times the rate {ANGLE_RATES[c]}" if scale is not None and
+                   scale > DEGREES_RATE else f"it reaches {largest:.4g}, beyond {limit:.4g} rad")
+            raise ParameterError(c, f"looks like degrees: {why} ({label}); give {c} in rad (numpy.deg2rad)")
+    for c in ("u", "v", "r", "w", "p", "q"):
         n_nan = int(np.sum(~np.isfinite(cols[c]))) if c in cols else 0
         if n_nan:
             notes.append(f"{label}: {n_nan} sample(s) of {c} missing (left out of that channel)")
+    fins = {}
+    for c, what in (("rudder_deg", "a rudder angle"), ("plane_deg", "a stern-plane angle")):
+        if c in cols:
+            if np.any(np.abs(cols[c]) > 90.0):
+                raise ParameterError(c, f"must be within +-90 deg ({what} in deg; {label})",
+                                     float(np.max(np.abs(cols[c]))))
+            fins[c] = np.deg2rad(cols[c])
     if "rudder_deg" in cols:
-        dr = cols["rudder_deg"]
-        if np.any(np.abs(dr) > 90.0):
-            raise ParameterError("rudder_deg", f"must be within +-90 deg (a rudder angle in deg; {label})",
-                                 float(np.max(np.abs(dr))))
-        rudder = np.deg2rad(dr)
+        rudder = fins["rudder_deg"]
     else:
         turned = float(np.degrees(np.max(psi) - np.min(psi)))
         if turned > TURNED_DEG:
@@ -232,4 +273,6 @@ def _checked(columns: dict, label: str) -> Run:
         rudder = np.zeros_like(t)
         notes.append(f"{label}: no rudder column; the run is straight, rudder taken as 0")
     return Run(t=t, x=cols["x"], y=cols["y"], psi=psi, u=cols.get("u"), v=cols.get("v"), r=cols.get("r"),
-               rudder=rudder, source=label, dropped=dropped, notes=tuple(notes))
+               rudder=rudder, z=cols.get("z"), phi=cols.get("phi"), theta=cols.get("theta"), w=cols.get("w"),
+               p=cols.get("p"), q=cols.get("q"), planes=fins.get("plane_deg"), source=label, dropped=dropped,
+               notes=tuple(notes))

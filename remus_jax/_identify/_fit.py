@@ -41,6 +41,7 @@ from .._status import Status
 from .._validate import (check_count, check_deflection, check_devices, check_positive_scalar, check_single,
                          check_steady_current, check_tolerances)
 from .._vehicle import DEFAULT_SPEED, HYDRO_FIELDS, Vehicle
+from . import _fit6
 from ._data import Run, as_runs
 
 __all__ = ["Identification", "identify", "prepare", "residuals", "residuals_and_jacobian", "n_identified",
@@ -87,8 +88,10 @@ class Identification(Result):
     `heading_bias` where fitted), over which `correlation` (their correlation matrix),
     `singular_values` (of the weighted Jacobian in the scaled parameters, the segments'
     states eliminated) and `condition_number` (the largest over the smallest) are given;
-    `residual_rms` (6,) the RMS of the residuals per channel in `CHANNELS` (x, y m, psi
-    rad, u, v m/s, r rad/s; NaN for a channel no run logs); `noise_scale` the residuals'
+    `residual_rms` (6,) the RMS of the residuals per channel in `channels` (x, y m, psi
+    rad, u, v m/s, r rad/s; NaN for a channel no run logs); `channels` the measured
+    channels: `CHANNELS`, or a 6-DOF fit's 12 (`_fit6.CHANNELS6`, docs/identification.md,
+    "The vertical plane (6-DOF)"), which then replace the 6 in the shapes here; `noise_scale` the residuals'
     RMS in units of the stated noise (about 1 when the noise was stated right);
     `n_measurements`, `n_segments`, `iterations`; `status` a `remus_jax.Status` code
     (`success`, `not_converged`, or the integration's); `warnings` sentences naming what
@@ -127,6 +130,7 @@ class Identification(Result):
     measured: Any = result_field(None)
     predicted: Any = result_field(None)
     logged: Any = result_field(None)
+    channels: tuple = result_field(None, static=True, default=CHANNELS)
 
     def __getitem__(self, index):
         """Fit `index` of a batch (or a sub-batch), its warnings with it."""
@@ -182,7 +186,7 @@ class Identification(Result):
         if self.heading_bias is not None:
             d["heading_bias_deg"] = math.degrees(float(self.heading_bias))
             d["heading_bias_std_deg"] = math.degrees(float(self.heading_bias_std))
-        d["residual_rms"] = {c: float(v) for c, v in zip(CHANNELS, np.asarray(self.residual_rms)) if np.isfinite(v)}
+        d["residual_rms"] = {c: float(v) for c, v in zip(self.channels, np.asarray(self.residual_rms)) if np.isfinite(v)}
         d["noise_scale"] = float(self.noise_scale)
         d["condition_number"] = float(self.condition_number)
         d["singular_values"] = np.asarray(self.singular_values, dtype=float).tolist()
@@ -241,6 +245,8 @@ def coefficient(vehicle: Vehicle, name: str):
     ...) or the rudder's gain `Yuudr` = rho cLa Sfin."""
     if name == GAIN:
         return vehicle.rudder.rho * vehicle.rudder.cl_alpha * vehicle.rudder.area
+    if name == _fit6.PLANE_GAIN:
+        return _fit6.plane_gain(vehicle)
     return getattr(vehicle, name)
 
 
@@ -274,14 +280,19 @@ def _unpack(zvec, setup: _Setup, data: "_Problem"):
     """The scaled parameter vector as (coefficient totals, current (cx, cy) or None,
     heading bias, segment state steps (K, 6) in noise units)."""
     n = n_identified(setup)
-    return *_identified(zvec[:n], setup, data), zvec[n:].reshape(data.s0.shape[0], 6)
+    return *_identified(zvec[:n], setup, data), zvec[n:].reshape(data.s0.shape)
 
 
 def with_totals(vehicle: Vehicle, names, totals) -> Vehicle:
     """`vehicle` with the total coefficients `names` set to `totals`: each hull share
     changed by the change of its total, the rudder kept (docs/theory.md, "The rudder
     split"); the gain `Yuudr` among them sets the rudder's lift slope cLa, the totals
-    kept (the hull's shares take the change of the rudder's)."""
+    kept (the hull's shares take the change of the rudder's). A 6-DOF vehicle's vertical
+    totals and planes' gain: `_fit6.with_vertical_totals`."""
+    if vehicle.six_dof:
+        vehicle, names, totals = _fit6.with_vertical_totals(vehicle, names, totals)
+        if not names:
+            return vehicle
     if GAIN in names:
         i = list(names).index(GAIN)
         rudder = vehicle.rudder
@@ -321,28 +332,32 @@ def _solve_segment(setup: _Setup, model, current, y0, ts, dr):
     return sol.ys, from_diffrax(sol.result, jnp.all(jnp.isfinite(sol.ys)))
 
 
-def _fixed_segment(substeps: int, model, current, y0, ts, dr):
+def _fixed_segment(substeps: int, model, current, y0, ts, dr, interval_field=None):
     """`_solve_segment` by `substeps` equal Tsit5 steps in each interval between samples
     (diffrax's tableau, `tsit5_step`): inside an interval the logged rudder is linear, the
     vector field smooth, so the method keeps its fifth order, and the states at the
     samples come from the steps themselves (no interpolation). The steps are fixed, so
     every segment, every iteration and every fit of a batch costs the same: no step-size
-    control, no rejected steps (docs/identification.md, "Method").
+    control, no rejected steps (docs/identification.md, "Method"). `interval_field` the
+    field of an interval (`_interval_field`'s arguments; default it: a 6-DOF fit gives
+    its own, `dr` then (W, 2) the rudder and the planes).
 
     **Returns:** (W, 6) states at `ts` and the status (`non_finite` where a state is not
     finite, else `success`).
     """
 
+    interval_field = _interval_field if interval_field is None else interval_field
+
     def interval(carry, piece):
         ta, tb, da, db = piece
         h = (tb - ta) / substeps
-        field = _interval_field(model, current, ta, tb, da, db)
+        field = interval_field(model, current, ta, tb, da, db)
         step = lambda j, yf: tsit5_step(field, ta + j * h, h, *yf)[::2]  # noqa: E731 - (y1, f1)
         y, f = step(0, carry) if substeps == 1 else jax.lax.fori_loop(0, substeps, step, carry)
         return (y, f), jnp.stack(y)
 
-    y = tuple(y0[i] for i in range(6))
-    f0 = _interval_field(model, current, ts[0], ts[1], dr[0], dr[1])(ts[0], y)
+    y = tuple(y0[i] for i in range(y0.shape[0]))
+    f0 = interval_field(model, current, ts[0], ts[1], dr[0], dr[1])(ts[0], y)
     _, ys = jax.lax.scan(interval, (y, f0), (ts[:-1], ts[1:], dr[:-1], dr[1:]))
     ys = jnp.concatenate([y0[None], ys])
     finite = jnp.all(jnp.isfinite(ys))
@@ -377,7 +392,10 @@ def _segment_terms(setup: _Setup, data: _Problem, g, dz, ts, dr, z, w, s0, end):
     """One segment's part of the residuals from the identified parameters `g` and its own
     state step `dz` (6,) (noise units), the segment's rows of `data` given (`ts`, `dr`,
     `z`, `w`, `s0`, `end`): `(weighted measurement residuals (W * 6,), end state (6,))`,
-    and `(predicted measurements (W, 6), integration status)`."""
+    and `(predicted measurements (W, 6), integration status)`. A 6-DOF fit's:
+    `_fit6.segment_terms`."""
+    if setup.vehicle.six_dof:
+        return _fit6.segment_terms(setup, data, g, dz, ts, dr, z, w, s0, end)
     coeffs, current_xy, bias = _identified(g, setup, data)
     current = _current_of(setup, current_xy)
     model = compile_checked(with_totals(setup.vehicle, setup.fit, coeffs), setup.thrust)
@@ -412,7 +430,7 @@ def residuals(zvec, args):
     `zvec` (zero: the start) of the problem `args = (setup, data)` (`prepare`)."""
     setup, data = args
     n = n_identified(setup)
-    g, dz = zvec[:n], zvec[n:].reshape(data.s0.shape[0], 6)
+    g, dz = zvec[:n], zvec[n:].reshape(data.s0.shape)
     (meas, ends), _ = jax.vmap(lambda *rows: _segment_terms(setup, data, g, *rows))(*_per_segment(data, dz))
     return _stack_residuals(data, meas, ends, dz)
 
@@ -428,8 +446,8 @@ def residuals_and_jacobian(zvec, args):
     integration statuses (K,))`.
     """
     setup, data = args
-    n, K = n_identified(setup), data.s0.shape[0]
-    g, dz = zvec[:n], zvec[n:].reshape(K, 6)
+    n, (K, S) = n_identified(setup), data.s0.shape  # S states a segment
+    g, dz = zvec[:n], zvec[n:].reshape(K, S)
 
     def local(dzk, *rows):
         def f(p):
@@ -440,20 +458,20 @@ def residuals_and_jacobian(zvec, args):
         return out, jac, aux
 
     (meas, ends), (j_meas, j_end), (pred, status) = jax.vmap(local)(*_per_segment(data, dz))
-    eye, eye6 = jnp.eye(K, dtype=zvec.dtype), jnp.eye(6, dtype=zvec.dtype)
+    eye, eye6 = jnp.eye(K, dtype=zvec.dtype), jnp.eye(S, dtype=zvec.dtype)
     m = j_meas.shape[1]
     # the measurements: the identified parameters' columns, then a block diagonal over the segments' states
     rows_meas = jnp.concatenate([j_meas[..., :n].reshape(K * m, n),
-                                 jnp.einsum("kmj,kl->kmlj", j_meas[..., n:], eye).reshape(K * m, 6 * K)], axis=1)
+                                 jnp.einsum("kmj,kl->kmlj", j_meas[..., n:], eye).reshape(K * m, S * K)], axis=1)
     # the continuity of segment k with k + 1: its end (the identified parameters, its own state) less the next start
     w = _gap_weights(data)
     own = j_end[:-1] * w[..., None]
     states = (jnp.einsum("kij,kl->kilj", own[..., n:], eye[:-1])
               - jnp.einsum("ki,ij,kl->kilj", w * data.state_noise, eye6, eye[1:]))
-    rows = [rows_meas, jnp.concatenate([own[..., :n].reshape(6 * (K - 1), n), states.reshape(6 * (K - 1), 6 * K)],
+    rows = [rows_meas, jnp.concatenate([own[..., :n].reshape(S * (K - 1), n), states.reshape(S * (K - 1), S * K)],
                                        axis=1)]
     if data.live is not None:  # a padding segment's state step, its own residual
-        rows.append(jnp.concatenate([jnp.zeros((6 * K, n), zvec.dtype), jnp.diag(jnp.repeat(1 - data.live, 6))],
+        rows.append(jnp.concatenate([jnp.zeros((S * K, n), zvec.dtype), jnp.diag(jnp.repeat(1 - data.live, S))],
                                     axis=1))
     return _stack_residuals(data, meas, ends, dz), jnp.concatenate(rows), pred, status
 
@@ -482,7 +500,7 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=
     says (covariance, singular values)."""
     n_int = n_identified(setup)
     if z0 is None:  # the start: zero steps
-        z0 = jnp.zeros(n_int + 6 * data.s0.shape[0], data.s0.dtype)
+        z0 = jnp.zeros(n_int + data.s0.size, data.s0.dtype)
     args = (setup, data)
     # The damped step by the normal equations (Cholesky of the n x n J^T J + lambda I): a
     # dense QR of the tall Jacobian costs far more than the Jacobian itself.
@@ -498,7 +516,8 @@ def _fit_one(setup: _Setup, data: _Problem, max_iterations: int, tol: float, z0=
     n_meas = jnp.sum(mask)
     n_joins = jnp.sum(data.joined[:-1])
     n_padding = 0 if data.live is None else jnp.sum(1 - data.live)
-    dof = jnp.maximum(n_meas - (z.size - 6 * n_joins - 6 * n_padding), 1)
+    S = data.s0.shape[-1]  # states a segment
+    dof = jnp.maximum(n_meas - (z.size - S * n_joins - S * n_padding), 1)
     s2 = jnp.sum(res**2) / dof
     # The covariance of the scaled parameters from the eigenvalues of J^T J, J the
     # weighted Jacobian (the squared singular values of J; one below the rounding of
@@ -543,7 +562,7 @@ BATCH_ITERATIONS = 14
 
 def _start(setup: _Setup, data: _Problem):
     """The scaled parameters' start: zero steps (every fit starts there)."""
-    return np.zeros(n_identified(setup) + 6 * data.s0.shape[-2])
+    return np.zeros(n_identified(setup) + math.prod(data.s0.shape[-2:]))
 
 
 def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, current=False, heading_bias: bool = False,
@@ -557,22 +576,29 @@ def identify(vehicle: Vehicle, runs, fit=("Yuv", "Nuv", "Yur", "Nur"), *, curren
 
     **Arguments:**
 
-    - `vehicle`: one 3-DOF `Vehicle`: the start of the fit, and everything not fitted.
+    - `vehicle`: one `Vehicle`: the start of the fit, and everything not fitted. A 6-DOF
+      vehicle (`preset(name, dof=6)`) is fitted by the 6-DOF model to runs that log the
+      depth and the pitch (docs/identification.md, "The vertical plane (6-DOF)").
     - `runs`: one run or a list of them, each a `Run` (`remus_jax.read_run`) or what
       `read_run` reads (a CSV or NetCDF path, an xarray Dataset, a mapping of columns).
       With `batch=True`, a list of fits' runs, each what `runs` is for one fit (noise
       seeds or bootstrap resamples of a run, one run per vehicle of a fleet).
     - `fit`: the total coefficients fitted, names of Table 5/6 (`Xuu`, `Yvv`, `Yrr`,
       `Yuv`, `Yur`, `Nvv`, `Nrr`, `Nuv`, `Nur`) and the rudder's gain `Yuudr` (rho cLa
-      Sfin, docs/theory.md, "Rudder deflection"); default the sway-yaw four. A total's
+      Sfin, docs/theory.md, "Rudder deflection"); of a 6-DOF vehicle also the vertical
+      totals `Zww`, `Zqq`, `Zuw`, `Zuq`, `Mww`, `Mqq`, `Muw`, `Muq`, `Kpp` and the stern
+      planes' gain `Zuuds` (-rho cLa Sfin); default the sway-yaw four. A total's
       change goes to the hull's share; the rudder is kept (docs/theory.md, "The rudder
       split"), except that a fitted gain sets its lift slope (the totals kept).
     - `current`: False (default: calm water), True (fit a steady uniform current, from
-      calm water) or a `remus_jax.Current` (known, held fixed).
+      calm water; of a 6-DOF fit a horizontal one) or a `remus_jax.Current` (known, held
+      fixed; of a 6-DOF fit also a `remus_jax.sixdof.Current3D`).
     - `heading_bias`: fit a constant offset of the logged heading (rad; default False).
     - `noise`: the channels' standard deviations, a dict over `x`, `y` (m), `psi` (rad),
-      `u`, `v` (m/s), `r` (rad/s); the channels not given keep `DEFAULT_NOISE` (a REMUS's
-      navigation: 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s).
+      `u`, `v` (m/s), `r` (rad/s) (of a 6-DOF fit also `z` (m), `phi`, `theta` (rad), `w`
+      (m/s), `p`, `q` (rad/s)); the channels not given keep `DEFAULT_NOISE` (a REMUS's
+      navigation: 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s; the 6-DOF ones alike, depth
+      0.05 m).
     - `segment`: the length of a shooting segment (s, > 0; default 10); each starts from
       a free state, joined to the next by the fit.
     - `speed` (U0, m/s) or `thrust` (N): the propeller's constant thrust, at most one;
@@ -679,32 +705,37 @@ def prepare(vehicle, runs, fit, *, current, heading_bias, noise, segment, speed,
     """`identify`'s arguments checked and its problem built: the static setup, the
     segments' data and the runs (the arguments as `identify` takes them)."""
     check_single(vehicle, "identify")
-    if vehicle.six_dof:
-        raise ParameterError("vehicle", "identify fits the 3-DOF model: give a 3-DOF vehicle (preset(name))")
-    names = _check_fit(fit)
+    six = vehicle.six_dof  # the 6-DOF fit: docs/identification.md, "The vertical plane (6-DOF)"
+    names = _check_fit(fit, FITTABLE + _fit6.VERTICAL_FITTABLE if six else FITTABLE)
     runs = as_runs(runs)
     fixed_current = None
     if not isinstance(current, (bool, np.bool_)):
-        check_steady_current(current)
-        fixed_current = current
+        fixed_current = _fit6.fixed_current(current) if six else current
+        if not six:
+            check_steady_current(current)
     if not isinstance(heading_bias, (bool, np.bool_)):
         raise ParameterError("heading_bias", "must be True or False", heading_bias)
-    sigma = _check_noise(noise)
+    sigma = _check_noise(noise, {**DEFAULT_NOISE, **_fit6.DEFAULT_NOISE6} if six else DEFAULT_NOISE)
     segment = check_positive_scalar("segment", segment, "must be a number > 0 (s)")
     check_tolerances(rtol, atol)
     max_steps = check_count("max_steps", max_steps)
     if step is not None:
         step = check_positive_scalar("step", step, "must be a number > 0 (s), or None (adaptive steps)")
+    elif six:
+        raise ParameterError("step", "must be a number > 0 (s): a 6-DOF fit integrates by fixed steps", step)
     if speed is not None and thrust is not None:
         raise ParameterError("thrust, speed", "give at most one of the two")
     for run in runs:
         check_deflection(run.rudder, vehicle, "rudder_deg")
-    model = compile_checked(vehicle, thrust, speed=speed) if (speed, thrust) != (None, None) else \
-        compile_checked(vehicle, speed=DEFAULT_SPEED)
-    data = _problem(runs, sigma, segment, float(model.U0) if current is True else None)
+    if six:
+        runs = _fit6.check_runs(runs, vehicle)
+    compile_ = _fit6.compile_model6 if six else compile_checked
+    model = compile_(vehicle, thrust, speed=speed) if (speed, thrust) != (None, None) else \
+        compile_(vehicle, speed=DEFAULT_SPEED)
+    data = _problem(runs, sigma, segment, float(model.U0) if current is True else None, six)
     n_int = len(names) + 2 * (current is True) + heading_bias
     n_meas = int(np.sum(np.asarray(data.w) > 0))
-    if n_meas <= n_int + 6 * len(runs):
+    if n_meas <= n_int + data.s0.shape[-1] * len(runs):
         raise ParameterError("runs", f"hold {n_meas} measurements, too few for {n_int} parameters and each run's "
                              "initial state")
     setup = _Setup(vehicle=vehicle, thrust=model.thrust, current=fixed_current, fit=names,
@@ -720,41 +751,42 @@ def substeps_for(data: _Problem, step: float) -> int:
     return max(1, math.ceil(longest / step * (1 - 1e-12)))
 
 
-def _check_fit(fit) -> tuple:
+def _check_fit(fit, fittable=FITTABLE) -> tuple:
     if isinstance(fit, str):
         fit = tuple(s.strip() for s in fit.split(","))
     try:
         names = tuple(fit)
     except TypeError:
         raise ParameterError("fit", "must be names of coefficients", type(fit).__name__) from None
-    unknown = [k for k in names if k not in FITTABLE]
+    unknown = [k for k in names if k not in fittable]
     if unknown or not names:
-        raise ParameterError("fit", f"must name coefficients among {', '.join(FITTABLE)}", list(names))
+        raise ParameterError("fit", f"must name coefficients among {', '.join(fittable)}", list(names))
     if len(set(names)) != len(names):
         raise ParameterError("fit", "names a coefficient twice", list(names))
     return names
 
 
-def _check_noise(noise) -> dict:
-    sigma = dict(DEFAULT_NOISE)
+def _check_noise(noise, defaults=DEFAULT_NOISE) -> dict:
+    sigma = dict(defaults)
     if noise is None:
         return sigma
     if not isinstance(noise, dict):
-        raise ParameterError("noise", f"must be a dict over {', '.join(CHANNELS)}", type(noise).__name__)
-    unknown = [k for k in noise if k not in CHANNELS]
+        raise ParameterError("noise", f"must be a dict over {', '.join(defaults)}", type(noise).__name__)
+    unknown = [k for k in noise if k not in defaults]
     if unknown:
         raise ParameterError("noise", f"unknown channel(s) {', '.join(map(str, unknown))}: the channels are "
-                             f"{', '.join(CHANNELS)}")
+                             f"{', '.join(defaults)}")
     for k, v in noise.items():
         sigma[k] = check_positive_scalar(f"noise.{k}", v, "must be a number > 0 (the channel's standard deviation, "
                                          "SI units)")
     return sigma
 
 
-def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) -> _Problem:
+def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None, six: bool = False) -> _Problem:
     """The runs cut into segments of about `segment` seconds, padded to one width; with
     `speed` (U0, m/s) a fitted current's start estimated from the runs (`_current_start`),
-    else calm water."""
+    else calm water. With `six` a 6-DOF fit's: 12 channels and states, the rudder and
+    the planes as inputs (`_fit6`)."""
     c0 = np.zeros(2) if speed is None else _current_start(runs, speed)
     pieces = []
     for run in runs:
@@ -765,28 +797,31 @@ def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) 
         if bounds.size < 2 or np.min(np.diff(bounds)) < 2:
             raise ParameterError("segment", f"is too short for {run.source}: a segment needs at least two samples "
                                  f"(the samples are {dt:g} s apart)", segment)
-        z = np.stack([run.x, run.y, run.psi] + [np.full(n, np.nan) if getattr(run, c) is None else getattr(run, c)
-                                                 for c in ("u", "v", "r")], axis=-1)
-        s0 = _start_states(run, c0)
+        z = _fit6.measured(run) if six else \
+            np.stack([run.x, run.y, run.psi] + [np.full(n, np.nan) if getattr(run, c) is None else getattr(run, c)
+                                                for c in ("u", "v", "r")], axis=-1)
+        s0 = _fit6.start_states(run, _ground_velocity(run), c0) if six else _start_states(run, c0)
+        inputs = _fit6.fins(run) if six else run.rudder
         for j, (a, b) in enumerate(zip(bounds[:-1], bounds[1:])):
             last = j == bounds.size - 2
-            pieces.append((run, dt, a, b, last, z, s0))
-    width = max(b - a + 1 for _, _, a, b, _, _, _ in pieces)
-    noise = np.array([sigma[c] for c in CHANNELS])
+            pieces.append((run, dt, a, b, last, z, s0, inputs))
+    width = max(b - a + 1 for _, _, a, b, _, _, _, _ in pieces)
+    channels, state_channels = (_fit6.CHANNELS6, _fit6.STATE_CHANNELS6) if six else (CHANNELS, _STATE_CHANNELS)
+    noise = np.array([sigma[c] for c in channels])
     K = len(pieces)
     ts = np.zeros((K, width))
-    dr = np.zeros((K, width))
-    zz = np.zeros((K, width, 6))
-    ww = np.zeros((K, width, 6))
+    dr = np.zeros((K, width) + pieces[0][7].shape[1:])
+    zz = np.zeros((K, width, len(channels)))
+    ww = np.zeros((K, width, len(channels)))
     end = np.zeros(K, dtype=np.int32)
     joined = np.zeros(K)
-    s0s = np.zeros((K, 6))
-    for i, (run, dt, a, b, last, z, s0) in enumerate(pieces):
+    s0s = np.zeros((K, len(state_channels)))
+    for i, (run, dt, a, b, last, z, s0, inputs) in enumerate(pieces):
         m = b - a + 1
         ts[i, :m] = run.t[a:b + 1]
         ts[i, m:] = run.t[b] + dt * np.arange(1, width - m + 1)
-        dr[i, :m] = run.rudder[a:b + 1]
-        dr[i, m:] = run.rudder[b]
+        dr[i, :m] = inputs[a:b + 1]
+        dr[i, m:] = inputs[b]
         stop = m if last else m - 1  # the shared sample b is measured by the next segment
         zi = z[a:a + stop]
         ok = np.isfinite(zi)
@@ -795,7 +830,7 @@ def _problem(runs: list[Run], sigma: dict, segment: float, speed: float | None) 
         end[i] = m - 1
         joined[i] = 0.0 if last else 1.0
         s0s[i] = s0[a]
-    state_noise = np.array([sigma[c] for c in _STATE_CHANNELS])
+    state_noise = np.array([sigma[c] for c in state_channels])
     as_j = lambda a: jnp.asarray(a)  # noqa: E731
     return _Problem(ts=as_j(ts), rudder=as_j(dr), z=as_j(zz), w=as_j(ww), end=jnp.asarray(end), joined=as_j(joined),
                     s0=as_j(s0s), state_noise=as_j(state_noise), current0=as_j(c0))
@@ -811,7 +846,7 @@ def _padded(data: _Problem, K: int, W: int, live: bool) -> _Problem:
     extra = np.arange(1, W - w + 1)
     ts = np.concatenate([d.ts, d.ts[:, -1:] + (d.ts[:, -1:] - d.ts[:, -2:-1]) * extra], axis=1)
     rudder = np.concatenate([d.rudder, np.repeat(d.rudder[:, -1:], W - w, axis=1)], axis=1)
-    zeros = np.zeros((k, W - w, 6))
+    zeros = np.zeros((k, W - w, d.z.shape[-1]))
     z, wt = np.concatenate([d.z, zeros], axis=1), np.concatenate([d.w, zeros], axis=1)
     more = lambda a, fill=None: np.concatenate([a, np.repeat(a[-1:], K - k, axis=0) if fill is None  # noqa: E731
                                                 else np.full((K - k,) + a.shape[1:], fill, a.dtype)])
@@ -907,7 +942,7 @@ def _result(setup: _Setup, data: _Problem, out: dict, runs: list) -> Identificat
         iterations=np.asarray(out["iterations"]), status=np.asarray(out["status"]),
         warnings=warnings[0] if not batch else warnings, vehicle=fitted, states=np.asarray(out["states"]),
         times=np.asarray(data.ts), measured=np.asarray(data.z), predicted=np.asarray(out["predicted"]),
-        logged=np.asarray(data.w) > 0,
+        logged=np.asarray(data.w) > 0, channels=_fit6.CHANNELS6 if setup.vehicle.six_dof else CHANNELS,
     )
 
 

@@ -1,6 +1,8 @@
 """`remus-jax identify`: total coefficients (and a current) fitted to logged runs
 (`rj.identify`; docs/identification.md), as JSON or a table; `--out` writes the fitted
 vehicle as a TOML file every other command loads (`--vehicle`) and the result as JSON.
+With `--dof 6` the 6-DOF vehicle's coefficients, the vertical-plane ones among them, are
+fitted to 6-DOF logs (docs/identification.md, "The vertical plane (6-DOF)").
 """
 
 import argparse
@@ -8,8 +10,10 @@ import re
 
 from . import _common
 
-#: The channels `--noise` sets (the library's `CHANNELS`, checked again there).
+#: The channels `--noise` sets (the library's `CHANNELS`, checked again there), and
+#: those of a 6-DOF fit besides (`--dof 6`; the library refuses them in a 3-DOF fit).
 NOISE_KEYS = ("x", "y", "psi", "u", "v", "r")
+NOISE_KEYS6 = ("z", "phi", "theta", "w", "p", "q")
 #: What --out writes.
 OUTPUTS = ("vehicle.toml", "identification.json", "fit.png")
 #: The library's names of the fields, as this command's flags.
@@ -31,9 +35,10 @@ def noise(text: str) -> dict:
     for part in text.split(","):
         key, sep, value = part.partition("=")
         key = key.strip()
-        if not sep or key not in NOISE_KEYS:
+        if not sep or key not in NOISE_KEYS + NOISE_KEYS6:
             raise argparse.ArgumentTypeError(f"expected CHANNEL=SIGMA pairs separated by commas, the channels "
-                                             f"{', '.join(NOISE_KEYS)} (got {part!r})")
+                                             f"{', '.join(NOISE_KEYS)} (with --dof 6 also "
+                                             f"{', '.join(NOISE_KEYS6)}) (got {part!r})")
         out[key] = _common.positive_float(value)
     return out
 
@@ -47,28 +52,36 @@ def add_parser(subparsers) -> None:
         "starts from a free state, the segments are joined by the fit, and the residuals are weighted by each "
         "channel's noise (docs/identification.md). A run is a CSV file with a header line: t (s), x, y (m), psi "
         "(rad) required; u, v (m/s, body-frame velocity over ground, a DVL's), r (rad/s), rudder_deg (deg, "
-        "positive turns to port) optional; `remus-jax simulate` writes this format. The vehicle given is the "
-        "start of the fit and holds everything not fitted; the thrust (of --speed or --thrust) is held fixed.",
+        "positive turns to port) optional; `remus-jax simulate` writes this format. With --dof 6 a 6-DOF log: z (m, "
+        "depth) and theta (rad) required, phi (rad), w (m/s), p, q (rad/s), plane_deg (deg, the stern planes) "
+        "optional. The vehicle given is the start of the fit and holds everything not fitted; the thrust (of "
+        "--speed or --thrust) is held fixed.",
     )
     p.add_argument("runs", nargs="+", metavar="RUN.csv", help="logged runs (CSV, or NetCDF .nc)")
     g = p.add_argument_group("fit")
     g.add_argument("--fit", type=names, default=("Yuv", "Nuv", "Yur", "Nur"), metavar="NAMES",
                    help="the total coefficients to fit, separated by commas, among Xuu, Yvv, Yrr, Yuv, Yur, Nvv, "
-                   "Nrr, Nuv, Nur, and the rudder's gain Yuudr (rho cLa Sfin; Nuudr follows with the arm). "
-                   "Default Yuv,Nuv,Yur,Nur.")
+                   "Nrr, Nuv, Nur, and the rudder's gain Yuudr (rho cLa Sfin; Nuudr follows with the arm); "
+                   "with --dof 6 also Zww, Zqq, Zuw, Zuq, Mww, Mqq, Muw, Muq, Kpp and the stern planes' gain "
+                   "Zuuds (-rho cLa Sfin). Default Yuv,Nuv,Yur,Nur.")
     g.add_argument("--current", action="store_true", help="also fit a steady uniform current (speed, direction)")
     g.add_argument("--heading-bias", action="store_true", help="also fit a constant offset of the logged heading")
     g.add_argument("--noise", type=noise, default=None, metavar="CH=SIGMA,...",
                    help="the channels' noise (standard deviations, SI units: x, y m; psi rad; u, v m/s; r rad/s); "
-                   "channels not given keep the defaults 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s.")
+                   "with --dof 6 also z m; phi, theta rad; w m/s; p, q rad/s); channels not given keep the "
+                   "defaults 0.05 m, 0.2 deg, 0.01 m/s, 0.2 deg/s.")
     g.add_argument("--segment", type=_common.positive_float, default=10.0, metavar="SECONDS",
                    help="length of a shooting segment (s, > 0). Default 10.")
+    _common.add_six_dof_options(p, "6: fit the 6-DOF model (the preset's 6-DOF vehicle, or a vehicle file with "
+                                "[vertical] and [planes]) to 6-DOF logs: the vertical-plane coefficients "
+                                "become fittable (docs/identification.md, \"The vertical plane (6-DOF)\")")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="write vehicle.toml (the fitted vehicle, totals basis: loadable by "
                    "--vehicle), identification.json and the figure fit.png (and .svg: the logged track, heading and "
-                   "yaw rate against the fitted model's) into this folder")
+                   "yaw rate, with --dof 6 also depth and pitch, against the fitted model's) into this folder")
     o.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
-    p.set_defaults(run=run)
+    # (no rudder scaling here: `_common.vehicle6` finds the scales at 1)
+    p.set_defaults(run=run, area_scale=1.0, arm_scale=1.0)
 
 
 def run(args) -> int:
@@ -77,6 +90,9 @@ def run(args) -> int:
     import remus_jax as rj
 
     vehicle, label = _common.base_vehicle(args)
+    _common.refuse_six_dof_options(args, [("--neutral", "neutral")])
+    if args.dof == 6:
+        vehicle = _common.vehicle6(args, vehicle)
     runs = [rj.read_run(path) for path in args.runs]
     result = rj.identify(vehicle, runs, args.fit, current=args.current, heading_bias=args.heading_bias,
                          noise=args.noise, segment=args.segment, speed=args.speed, thrust=args.thrust)
@@ -87,8 +103,9 @@ def run(args) -> int:
         toml = folder / "vehicle.toml"
         toml.write_text(result.vehicle.to_toml(name=f"identified from {', '.join(args.runs)} (start: {label})"))
         captions: dict = {}
-        figures = _common.save_figure(figure(result), folder / "fit", "the logged track, heading and yaw rate "
-                                      "(dots) against the fitted model's, segment by segment (lines)", captions)
+        what = "heading, yaw rate, depth and pitch" if args.dof == 6 else "heading and yaw rate"
+        figures = _common.save_figure(figure(result), folder / "fit", f"the logged track, {what} (dots) against the "
+                                      "fitted model's, segment by segment (lines)", captions)
         out["files"] = [str(toml), str(folder / "identification.json")]
         out["figures"], out["captions"] = figures, captions
         (folder / "identification.json").write_text(_common.json_text(out) + "\n")
@@ -121,9 +138,16 @@ def format_table(d: dict) -> str:
     return "\n".join(lines)
 
 
+#: The time-series panels of the figure: (channel, axis label, title, unit shown: "deg" for
+#: an angle or rate logged in rad, else the factor).
+PANELS = (("psi", "psi (deg)", "heading", "deg"), ("r", "r (deg/s)", "yaw rate", "deg"))
+#: A 6-DOF fit's further panels.
+PANELS6 = (("z", "z (m, down)", "depth", 1.0), ("theta", "theta (deg)", "pitch", "deg"))
+
+
 def figure(result):
-    """The logged track, heading and yaw rate (dots) against the fitted model's (a line
-    per segment)."""
+    """The logged track, heading and yaw rate (and, of a 6-DOF fit, depth and pitch)
+    (dots) against the fitted model's (a line per segment)."""
     import math
 
     import numpy as np
@@ -131,20 +155,25 @@ def figure(result):
     from remus_jax.plotting import _plt
 
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    panels = PANELS + (PANELS6 if "theta" in result.channels else ())
+    fig, axes = plt.subplots(1, 1 + len(panels), figsize=(4.7 * (1 + len(panels)), 4.2))
     t, z, p, ok = result.times, result.measured, result.predicted, result.logged
+    ix, iy = result.channels.index("x"), result.channels.index("y")
     for k in range(t.shape[0]):
-        m = ok[k, :, 0]
-        axes[0].plot(z[k, m, 1], z[k, m, 0], ".", color="0.6", ms=2)
-        axes[0].plot(p[k, m, 1], p[k, m, 0], "-", color="C0", lw=1)
-        for ax, i, scale in ((axes[1], 2, math.degrees(1)), (axes[2], 5, math.degrees(1))):
+        m = ok[k, :, ix]
+        axes[0].plot(z[k, m, iy], z[k, m, ix], ".", color="0.6", ms=2)
+        axes[0].plot(p[k, m, iy], p[k, m, ix], "-", color="C0", lw=1)
+        for ax, (channel, _, _, unit) in zip(axes[1:], panels):
+            i = result.channels.index(channel)
+            scale = math.degrees(1) if unit == "deg" else unit
             mi = ok[k, :, i]
             ax.plot(t[k, mi], scale * z[k, mi, i], ".", color="0.6", ms=2)
             ax.plot(t[k, mi], scale * p[k, mi, i], "-", color="C0", lw=1)
     axes[0].set(xlabel="y (m)", ylabel="x (m)", title="track", aspect="equal")
-    axes[1].set(xlabel="t (s)", ylabel="psi (deg)", title="heading")
-    axes[2].set(xlabel="t (s)", ylabel="r (deg/s)", title="yaw rate")
-    if not np.any(ok[..., 5]):
-        axes[2].set_title("yaw rate (not logged)")
+    for ax, (channel, label, title, _) in zip(axes[1:], panels):
+        logged = np.any(ok[..., result.channels.index(channel)])
+        ax.set(xlabel="t (s)", ylabel=label, title=title if logged else f"{title} (not logged)")
+        if channel == "z":
+            ax.invert_yaxis()
     fig.tight_layout()
     return fig

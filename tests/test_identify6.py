@@ -1,0 +1,179 @@
+"""Identification of a 6-DOF vehicle (docs/identification.md, "The vertical plane
+(6-DOF)"): `read_run`'s 6-DOF columns and `identify` of the vertical-plane totals against
+a synthetic pitch zig-zag made by the independent numpy 6-DOF reference
+(tests/sixdof_reference.py, integrated by scipy from sample to sample), not by remus_jax.
+
+The fits share one compiled program (the vertical four Zuw, Muw, Zuq, Muq fitted to one
+30 s run at 5 Hz), and one more for the ill-posed case.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import remus_jax as rj
+from remus_jax import identification
+from remus_jax._identify import _fit6
+import sixdof_reference as sr
+
+VERTICAL4 = ("Zuw", "Muw", "Zuq", "Muq")
+#: The truth's vertical totals over the preset's (as the reference names them).
+CHANGES = {"Z_uw": 1.15, "M_uw": 0.88, "Z_uq": 1.12, "M_uq": 0.85}
+#: The noise of the seeded run: the defaults (SI units), by the run's column names.
+NOISE = {**identification.DEFAULT_NOISE, **_fit6.DEFAULT_NOISE6}
+#: The steady current of the runs (north, east, down; m/s): horizontal, as the fit takes it.
+CURRENT = (0.15, -0.1, 0.0)
+
+
+def pitch_zigzag(p, *, duration=30.0, rate=5.0, amplitude_deg=10.0, switch_deg=5.0, rudder_deg=3.0,
+                 current=CURRENT):
+    """The true samples of a digital pitch zig-zag of the 6-DOF reference: at each sample
+    the controller reads the pitch and picks the stern planes' target (+-amplitude,
+    switched where the pitch passes +-switch; a positive plane pitches the nose down), the
+    planes move linearly to the next sample's angle, the rudder held at `rudder_deg`; from
+    straight running at 1.5 m/s with the roll offset, in the steady `current`.
+    **Returns:** a dict of the columns (t, x, y, z, phi, theta, psi, u, v, w (over
+    ground, body frame), p, q, r, rudder_deg, plane_deg)."""
+    dt = 1.0 / rate
+    n = int(round(duration * rate)) + 1
+    t = np.arange(n) * dt
+    amp, switch = math.radians(amplitude_deg), math.radians(switch_deg)
+    dr = math.radians(rudder_deg)
+    x = sr.straight_state(p)
+    xs, ds = [x], [0.0]
+    target = amp
+    for k in range(n - 1):
+        theta = x[10]
+        if target > 0 and theta < -switch:
+            target = -amp
+        elif target < 0 and theta > switch:
+            target = amp
+        d0, d1 = ds[-1], target
+        plane = lambda s, y, d0=d0, d1=d1, t0=t[k]: d0 + (d1 - d0) * (s - t0) / dt  # noqa: E731
+        sol = solve_ivp(sr.rhs, (t[k], t[k + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
+                        args=(p, dr, plane, current))
+        x = sol.y[:, -1]
+        xs.append(x)
+        ds.append(d1)
+    xs = np.array([sr.ground_state(x, current) for x in xs])
+    names = ("u", "v", "w", "p", "q", "r", "x", "y", "z", "phi", "theta", "psi")
+    run = {k: xs[:, i] for i, k in enumerate(names)}
+    return dict(t=t, **run, rudder_deg=np.full(n, rudder_deg), plane_deg=np.degrees(np.array(ds)))
+
+
+def noisy(run, seed):
+    """`run` with seeded Gaussian noise of `NOISE` on every measured channel."""
+    rng = np.random.default_rng(seed)
+    return {k: a + NOISE[k] * rng.standard_normal(a.shape) if k in NOISE else a for k, a in run.items()}
+
+
+@pytest.fixture(scope="module")
+def truth():
+    p = sr.params("cfd")
+    for k, f in CHANGES.items():
+        p[k] *= f
+    return p
+
+
+@pytest.fixture(scope="module")
+def vehicle6():
+    return rj.preset("cfd", dof=6)
+
+
+@pytest.fixture(scope="module")
+def clean_run(truth):
+    return pitch_zigzag(truth)
+
+
+@pytest.fixture(scope="module")
+def noisy_run(clean_run):
+    return noisy(clean_run, seed=5)
+
+
+def fit6(vehicle, run):
+    """The one fit of this file (one compiled program): the vertical four and the current,
+    at the default fixed step (0.1 s)."""
+    return rj.identify(vehicle, run, VERTICAL4, current=True)
+
+
+@pytest.fixture(scope="module")
+def clean_fit(vehicle6, clean_run):
+    return fit6(vehicle6, clean_run)
+
+
+@pytest.fixture(scope="module")
+def noisy_fit(vehicle6, noisy_run):
+    return fit6(vehicle6, noisy_run)
+
+
+def true_values(truth):
+    return np.array([truth["Z_uw"], truth["M_uw"], truth["Z_uq"], truth["M_uq"]])
+
+
+def test_the_noiseless_run_gives_the_truth(clean_fit, noisy_fit, truth):
+    """What remains is the fixed step's error: at 0.1 s about 1 % of a standard error
+    (docs/identification.md, "Method"), here of the noisy run's; and the solver's
+    tolerance (1e-6 of the scaled parameters)."""
+    fit = clean_fit
+    assert fit.converged, fit.status
+    assert fit.channels == _fit6.CHANNELS6 and fit.states.shape == (3, 12) and fit.measured.shape[-1] == 12
+    assert np.all(np.abs(fit.value - true_values(truth)) < 0.01 * noisy_fit.std)
+    np.testing.assert_allclose(fit.value, true_values(truth), rtol=1e-4)
+    np.testing.assert_allclose(fit.current_velocity, CURRENT[:2], atol=0.01 * np.sqrt(
+        np.diagonal(noisy_fit.current_covariance)).max())
+    assert fit.warnings == ()
+    # the fitted vehicle carries the fitted totals (the hull's shares changed, the planes kept)
+    for name, value in zip(VERTICAL4, fit.value):
+        assert float(getattr(fit.vehicle, name)) == pytest.approx(value, rel=1e-12)
+    assert float(fit.vehicle.planes.cl_alpha) == float(rj.preset("cfd", dof=6).planes.cl_alpha)
+
+
+def test_the_noisy_run_is_inside_its_standard_errors(noisy_fit, truth):
+    fit = noisy_fit
+    assert fit.converged, fit.status
+    z = (fit.value - true_values(truth)) / fit.std
+    assert np.all(np.abs(z) < 3), z
+    c = (np.asarray(fit.current_velocity) - CURRENT[:2]) / np.sqrt(np.diagonal(fit.current_covariance))
+    assert np.all(np.abs(c) < 3), c
+    assert 0.8 < fit.noise_scale < 1.2  # the noise as stated
+    assert fit.warnings == ()
+    d = fit.to_dict()
+    assert set(d["residual_rms"]) == set(_fit6.CHANNELS6)
+    assert d["residual_rms"]["theta"] == pytest.approx(NOISE["theta"], rel=0.2)
+
+
+def test_a_gentle_run_is_flagged(vehicle6, truth):
+    """Planes of 0.5 deg and a 3 deg rudder move the pitch too little to fix the pitch-rate
+    terms Zuq, Muq: the fit says so."""
+    run = noisy(pitch_zigzag(truth, amplitude_deg=0.5, switch_deg=0.5), seed=6)
+    fit = fit6(vehicle6, run)
+    assert fit.warnings and any("Zuq" in w for w in fit.warnings), fit.warnings
+
+
+def test_6dof_data_are_checked(vehicle6, clean_run):
+    run = dict(clean_run)
+    for column, bad in (("theta", np.degrees(run["theta"])), ("phi", np.degrees(run["phi"]) * 20),
+                        ("plane_deg", run["plane_deg"] * 10)):
+        with pytest.raises(rj.ParameterError) as e:
+            rj.read_run({**run, column: bad})
+        assert e.value.field == column
+    # a NaN depth drops its row, counted; a NaN heave velocity leaves the sample out
+    z, w = run["z"].copy(), run["w"].copy()
+    z[3], w[7] = np.nan, np.nan
+    r = rj.read_run({**run, "z": z, "w": w})
+    assert r.dropped == 1 and r.t.size == run["t"].size - 1 and np.isnan(r.w).sum() == 1
+    for missing in ("z", "theta", "plane_deg"):
+        with pytest.raises(rj.ParameterError) as e:
+            rj.identify(vehicle6, {k: a for k, a in run.items() if k != missing}, VERTICAL4)
+        assert e.value.field == missing
+    with pytest.raises(rj.ParameterError) as e:
+        rj.identify(vehicle6, run, VERTICAL4, step=None)
+    assert e.value.field == "step"
+    with pytest.raises(rj.ParameterError) as e:
+        rj.identify(rj.preset("cfd"), run, VERTICAL4)
+    assert e.value.field == "fit"
+    with pytest.raises(rj.ParameterError) as e:
+        rj.identify(vehicle6, run, VERTICAL4, noise={"depth": 0.1})
+    assert e.value.field == "noise"
