@@ -144,12 +144,17 @@ def test_the_noisy_run_is_inside_its_standard_errors(noisy_fit, truth):
     assert d["residual_rms"]["theta"] == pytest.approx(NOISE["theta"], rel=0.2)
 
 
-def test_a_gentle_run_is_flagged(vehicle6, truth):
-    """Planes of 0.5 deg and a 3 deg rudder move the pitch too little to fix the pitch-rate
-    terms Zuq, Muq: the fit says so."""
-    run = noisy(pitch_zigzag(truth, amplitude_deg=0.5, switch_deg=0.5), seed=6)
-    fit = fit6(vehicle6, run)
-    assert fit.warnings and any("Zuq" in w for w in fit.warnings), fit.warnings
+def test_a_run_that_excites_nothing_is_flagged():
+    """Straight level running of the neutral vehicle (its equilibrium: the planes and the
+    rudder at 0) holds w = q = 0, where none of the vertical four acts: the fit names them
+    as not identifiable instead of answering with confidence."""
+    p = sr.params("cfd", neutral=True)
+    run = noisy(pitch_zigzag(p, amplitude_deg=0.0, rudder_deg=0.0), seed=6)
+    assert np.ptp(run["plane_deg"]) == 0 and np.ptp(run["theta"]) < math.radians(2)
+    fit = fit6(rj.preset("cfd", dof=6, neutral=True), run)
+    flagged = [w for w in fit.warnings if w.startswith("not identifiable")]
+    assert flagged and all(name in flagged[0] for name in VERTICAL4), fit.warnings
+    assert np.all(fit.std / np.abs(fit.value) > 0.1)
 
 
 def test_6dof_data_are_checked(vehicle6, clean_run):
