@@ -182,3 +182,46 @@ def test_6dof_data_are_checked(vehicle6, clean_run):
     with pytest.raises(rj.ParameterError) as e:
         rj.identify(vehicle6, run, VERTICAL4, noise={"depth": 0.1})
     assert e.value.field == "noise"
+
+
+# --- the command -----------------------------------------------------------------------
+
+
+def _csv(path, run):
+    cols = list(run)
+    rows = zip(*(np.round(np.asarray(run[c]), 12) for c in cols))
+    path.write_text(",".join(cols) + "\n" + "".join(",".join(repr(float(v)) for v in row) + "\n" for row in rows))
+    return path
+
+
+def test_the_command_fits_a_6dof_csv_and_writes_a_6dof_vehicle(capsys, tmp_path, noisy_run, noisy_fit):
+    from helpers import run_cli, strict_json
+
+    csv_path = _csv(tmp_path / "pitch.csv", noisy_run)
+    rc, out, err = run_cli(capsys, "identify", str(csv_path), "--preset", "cfd", "--dof", "6", "--fit",
+                           ",".join(VERTICAL4), "--current", "--out", str(tmp_path / "fit"), "--json")
+    assert rc == 0, err
+    d = strict_json(out)
+    assert d["converged"] is True and d["runs"] == [str(csv_path)]
+    assert {"coefficients", "current", "residual_rms", "condition_number", "warnings", "converged"} <= set(d)
+    assert set(d["residual_rms"]) == set(_fit6.CHANNELS6)
+    for k, value, std in zip(VERTICAL4, noisy_fit.value, noisy_fit.std):  # the library's answer, to the solver's tol
+        assert set(d["coefficients"][k]) == {"value", "std", "start"}
+        assert abs(d["coefficients"][k]["value"] - value) < 0.01 * std
+    fitted = rj.load_vehicle(tmp_path / "fit" / "vehicle.toml")
+    assert fitted.six_dof
+    np.testing.assert_allclose([float(getattr(fitted, k)) for k in VERTICAL4],
+                               [d["coefficients"][k]["value"] for k in VERTICAL4], rtol=1e-12)
+    assert (tmp_path / "fit" / "fit.png").stat().st_size > 10_000
+
+
+def test_the_command_refuses_6dof_mistakes_in_one_line(capsys, tmp_path, clean_run):
+    from helpers import assert_one_line_error, run_cli
+
+    path = _csv(tmp_path / "flat.csv", {k: a for k, a in clean_run.items() if k != "z"})
+    rc, _, err = run_cli(capsys, "identify", str(path), "--dof", "6", "--fit", "Zuw")
+    assert_one_line_error(rc, err, "z: missing in")
+    rc, _, err = run_cli(capsys, "identify", str(path), "--noise", "q=0.01")
+    assert_one_line_error(rc, err, "--noise: expected CHANNEL=SIGMA")
+    rc, _, err = run_cli(capsys, "identify", str(path), "--fit", "Zuw")
+    assert_one_line_error(rc, err, "--fit: must name coefficients among")

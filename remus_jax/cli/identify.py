@@ -91,6 +91,10 @@ def run(args) -> int:
 
     vehicle, label = _common.base_vehicle(args)
     _common.refuse_six_dof_options(args, [("--neutral", "neutral")])
+    six_only = [k for k in (args.noise or {}) if k in NOISE_KEYS6]
+    if args.dof != 6 and six_only:
+        raise rj.ParameterError("--noise", f"expected CHANNEL=SIGMA pairs separated by commas, the channels "
+                                f"{', '.join(NOISE_KEYS)}: {', '.join(six_only)} only with --dof 6")
     if args.dof == 6:
         vehicle = _common.vehicle6(args, vehicle)
     runs = [rj.read_run(path) for path in args.runs]
