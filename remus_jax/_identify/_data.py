@@ -76,8 +76,8 @@ class Run(Record):
     one); the 6-DOF channels, each None where the log has no such column: `z` depth (m,
     positive down), `phi`, `theta` roll and pitch (rad), `w` heave velocity over ground
     (m/s, body frame; NaN at a sample the log lacks), `p`, `q` roll and pitch rates
-    (rad/s; likewise), `planes` the stern-plane angle (rad); `source` where it came from; `dropped` the number of rows dropped for NaN;
-    `notes` what was repaired or assumed, in sentences.
+    (rad/s; likewise), `planes` the stern-plane angle (rad); `source` where it came
+    from; `dropped` the number of rows dropped for NaN; `notes` what was repaired or assumed, in sentences.
     """
 
     t: Any

@@ -91,8 +91,8 @@ class Identification(Result):
     `residual_rms` (6,) the RMS of the residuals per channel in `channels` (x, y m, psi
     rad, u, v m/s, r rad/s; NaN for a channel no run logs); `channels` the measured
     channels: `CHANNELS`, or a 6-DOF fit's 12 (`_fit6.CHANNELS6`, docs/identification.md,
-    "The vertical plane (6-DOF)"), which then replace the 6 in the shapes here; `noise_scale` the residuals'
-    RMS in units of the stated noise (about 1 when the noise was stated right);
+    "The vertical plane (6-DOF)"), which then replace the 6 in the shapes here;
+    `noise_scale` the residuals' RMS in units of the stated noise (about 1 when the noise was stated right);
     `n_measurements`, `n_segments`, `iterations`; `status` a `remus_jax.Status` code
     (`success`, `not_converged`, or the integration's); `warnings` sentences naming what
     the data do not determine, and what was repaired in them (of a batch: one tuple per
@@ -186,7 +186,8 @@ class Identification(Result):
         if self.heading_bias is not None:
             d["heading_bias_deg"] = math.degrees(float(self.heading_bias))
             d["heading_bias_std_deg"] = math.degrees(float(self.heading_bias_std))
-        d["residual_rms"] = {c: float(v) for c, v in zip(self.channels, np.asarray(self.residual_rms)) if np.isfinite(v)}
+        d["residual_rms"] = {c: float(v) for c, v in zip(self.channels, np.asarray(self.residual_rms))
+                             if np.isfinite(v)}
         d["noise_scale"] = float(self.noise_scale)
         d["condition_number"] = float(self.condition_number)
         d["singular_values"] = np.asarray(self.singular_values, dtype=float).tolist()
