@@ -45,11 +45,8 @@ def pitch_zigzag(p, *, duration=30.0, rate=5.0, amplitude_deg=10.0, switch_deg=5
     xs, ds = [x], [0.0]
     target = amp
     for k in range(n - 1):
-        theta = x[10]
-        if target > 0 and theta < -switch:
-            target = -amp
-        elif target < 0 and theta > switch:
-            target = amp
+        if target * x[10] < 0 and abs(x[10]) > switch:  # the pitch passed the switch the planes push it to
+            target = -target
         d0, d1 = ds[-1], target
         plane = lambda s, y, d0=d0, d1=d1, t0=t[k]: d0 + (d1 - d0) * (s - t0) / dt  # noqa: E731
         sol = solve_ivp(sr.rhs, (t[k], t[k + 1]), x, method="DOP853", rtol=1e-12, atol=1e-12,
