@@ -378,7 +378,7 @@ def test_identify_refuses_bad_arguments(cfd):
         rj.identify(cfd, run, noise={"q": 1.0})
     with pytest.raises(rj.ParameterError, match="segment"):
         rj.identify(cfd, run, segment=-1.0)
-    with pytest.raises(rj.ParameterError, match="3-DOF"):
+    with pytest.raises(rj.ParameterError, match="z: missing"):  # a 6-DOF fit needs a 6-DOF log (test_identify6)
         rj.identify(rj.preset("cfd", dof=6), run)
     big = _columns()
     big["rudder_deg"][:] = 20.0
