@@ -32,7 +32,7 @@ def test_the_block_normal_equations_are_the_dense_ones(small):
     n, K = _fit.n_identified(setup), data.s0.shape[0]
     z = jnp.asarray(0.05 * np.random.default_rng(1).standard_normal(n + 6 * K))
     blocks, local, _, _ = eqx.filter_jit(_fit._jacobian_blocks)(z, setup, data)
-    P = _fit._columns(n, K, z.dtype)
+    P = _fit._columns(n, K, 6, z.dtype)
     hess, grad = _fit._normal_equations(blocks, local, P)
     # the dense residuals and Jacobian as `residuals_and_jacobian` assembles them (its own
     # check against jax.jacfwd is in tests/test_identify.py)
