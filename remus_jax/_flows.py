@@ -11,16 +11,16 @@ the currents' own numbers). The vector field takes them with Eq. 2's terms
 
 from __future__ import annotations
 
-import itertools
 from typing import Any, ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ._current import AbstractCurrent, Current, _require_uniform, as_position, stack_horizontal
 from ._errors import ParameterError
-from ._validate import check_fields, float_array, float_field, number_array, require_float64
+from ._validate import check_fields, concrete, float_array, float_field, number_array, require_float64
 
 __all__ = ["TIDAL_PERIODS", "TidalCurrent", "ShearCurrent", "Vortex", "SumCurrent", "GriddedCurrent", "local_metres"]
 
@@ -380,8 +380,14 @@ class GriddedCurrent(AbstractCurrent):
     edge: str = eqx.field(static=True, default="refuse")
     origin: tuple | None = eqx.field(static=True, default=None)
     time_origin: Any = eqx.field(static=True, default=None)
+    #: Per axis (`_axes`): whether its nodes are uniformly spaced (`_uniformly_spaced`),
+    #: decided once at construction from the concrete coordinates (False while traced).
+    _regular: tuple = eqx.field(static=True, init=False, repr=False)
 
     uniform: ClassVar[bool] = False
+
+    def __post_init__(self):
+        self._regular = tuple(_uniformly_spaced(a) for _, a in self._axes())
 
     def __check_init__(self):
         require_float64("a GriddedCurrent")
@@ -390,8 +396,9 @@ class GriddedCurrent(AbstractCurrent):
             v = number_array(f"grid.{name}", a)
             if jnp.ndim(a) != 1 or jnp.shape(a)[0] < 1:
                 raise ParameterError(f"grid.{name}", "must be a 1-D array of coordinates", tuple(jnp.shape(a)))
-            if v is not None and (not np.all(np.isfinite(v)) or not np.all(np.diff(v) > 0)):
-                raise ParameterError(f"grid.{name}", "must be finite and strictly increasing", v.tolist()[:8])
+            where = None if v is None else _order_break(v, decreasing=False)
+            if where is not None:
+                raise ParameterError(f"grid.{name}", f"must be finite and strictly increasing: {where[0]}", where[1])
         shape = tuple(jnp.shape(a)[0] for _, a in axes)
         vshape = tuple(jnp.shape(self.values))
         if vshape[:-1] != shape or vshape[-1] not in (2, 3):
@@ -429,36 +436,80 @@ class GriddedCurrent(AbstractCurrent):
         return position, [jnp.broadcast_to(c, shape) for c in q]
 
     def _stencil(self, q):
-        """Per axis: the lower node's index, the weight of the upper node, inside."""
+        """Per axis: the lower node's index (int32), the weight of the upper node (clipped
+        to [0, 1]), the derivative of that weight along the axis (1 / the cell's length
+        within the axis's range, 0 beyond it, where the clamped field is constant), and
+        whether the point is within the range. An axis of one node has no weight (None).
+
+        A uniformly spaced axis (`_regular`, decided at construction) finds its cell by
+        arithmetic, an irregular one by a binary search; both give the cell above a node
+        (the last cell at the last node)."""
         out = []
-        for (_, a), x in zip(self._axes(), q):
+        for (_, a), x, regular in zip(self._axes(), q, self._regular):
             n = a.shape[0]
             if n == 1:  # constant along this axis, everywhere
-                out.append((jnp.zeros(x.shape, jnp.int32), None, jnp.ones(x.shape, bool)))
+                out.append((jnp.zeros(x.shape, jnp.int32), None, None, jnp.ones(x.shape, bool)))
                 continue
-            i = jnp.clip(jnp.searchsorted(a, x, side="right") - 1, 0, n - 2)
-            w = (x - a[i]) / (a[i + 1] - a[i])
-            out.append((i, jnp.clip(w, 0.0, 1.0), (x >= a[0]) & (x <= a[-1])))
+            inside = (x >= a[0]) & (x <= a[-1])
+            if regular:
+                slope = (n - 1) / (a[-1] - a[0])  # 1 / the spacing
+                s = (x - a[0]) * slope
+                lower = jnp.minimum(jnp.floor(jnp.where(s > 0.0, s, 0.0)), n - 2.0)  # NaN: cell 0
+                raw, i = s - lower, lower.astype(jnp.int32)
+            else:
+                i = jnp.clip(jnp.searchsorted(a, x, side="right") - 1, 0, n - 2).astype(jnp.int32)
+                lo, hi = a[i], a[i + 1]
+                slope = 1.0 / (hi - lo)
+                raw = (x - lo) * slope
+            out.append((i, jnp.clip(raw, 0.0, 1.0), jnp.where(inside, slope, 0.0), inside))
         return out
 
-    def _interpolate(self, grid, stencil):
-        """sum over the 2^d corners of the product of weights times the grid value."""
-        total = 0.0
-        ones = jnp.ones(stencil[0][0].shape, grid.dtype)
-        for corner in itertools.product((0, 1), repeat=len(stencil)):
-            idx, weight = [], ones
-            for (i, w, _), c in zip(stencil, corner):
-                if w is None:
-                    if c:
-                        break
-                    idx.append(i)
-                    continue
-                idx.append(i + c)
-                weight = weight * (w if c else 1.0 - w)
-            else:
-                g = grid[tuple(idx)]
-                total = total + (weight[..., None] * g if g.ndim > weight.ndim else weight * g)
-        return total
+    def _corners(self, grid, stencil):
+        """The grid's nodes around each point in one gather: (m, 2 or 1 per axis, ...rest),
+        m the points' count (flattened), rest the grid's trailing axes (the components)."""
+        lower = [jnp.ravel(i) for i, _, _, _ in stencil]
+        sizes = tuple(1 if w is None else 2 for _, w, _, _ in stencil) + grid.shape[len(stencil):]
+        tail = (jnp.zeros((), jnp.int32),) * (grid.ndim - len(stencil))
+        return jax.vmap(lambda *i: jax.lax.dynamic_slice(grid, i + tail, sizes))(*lower)
+
+    def _evaluate(self, t, position):
+        """The interpolated velocity, its derivative along each axis (analytic: the
+        multilinear interpolant's derivative is the interpolation of its cells' edge
+        differences over their lengths) and whether the point has no velocity (outside a
+        refusing grid, or weighing a dry node), from one stencil and one gather.
+
+        **Returns:** `(position, value (..., n_comp), {axis name: derivative (..., n_comp)},
+        bad (...))`, the derivatives only along the axes of two or more nodes."""
+        position, q = self._query(t, position)
+        stencil = self._stencil(q)
+        shape = q[0].shape
+        value, derivs = self._corners(self.values, stencil), {}
+        for (name, _), (_, w, slope, _) in zip(self._axes(), stencil):
+            derivs = {k: d[:, 0] if w is None else _lerp(d, w) for k, d in derivs.items()}
+            if w is None:
+                value = value[:, 0]
+                continue
+            derivs[name] = (value[:, 1] - value[:, 0]) * _per_point(slope, value.ndim - 1)
+            value = _lerp(value, w)
+        bad = jnp.zeros(shape, bool)
+        if self.edge == "refuse":
+            bad = ~jnp.all(jnp.stack([s[3] for s in stencil]), axis=0)
+        if self.dry is not None:
+            bad = bad | self._dry(stencil)
+        back = lambda a: a.reshape(shape + a.shape[1:])  # noqa: E731
+        return position, back(value), {k: back(d) for k, d in derivs.items()}, bad
+
+    def _dry(self, stencil):
+        """Whether the interpolation weighs a dry node: a corner counts where its weight is
+        not zero (the lower node where w < 1, the upper where w > 0)."""
+        d = self._corners(jnp.asarray(self.dry, bool), stencil)
+        for _, w, _, _ in stencil:
+            if w is None:
+                d = d[:, 0]
+                continue
+            w = _per_point(w, d.ndim - 1)
+            d = (d[:, 0] & (w < 1.0)) | (d[:, 1] & (w > 0.0))
+        return d.reshape(stencil[0][0].shape)
 
     def inside(self, t, position):
         """Whether the point lies within the grid along every axis (time included).
@@ -467,7 +518,7 @@ class GriddedCurrent(AbstractCurrent):
 
         **Returns:** a boolean array of the broadcast leading shape."""
         _, q = self._query(t, position)
-        return jnp.all(jnp.stack([s[2] for s in self._stencil(q)]), axis=0)
+        return jnp.all(jnp.stack([s[3] for s in self._stencil(q)]), axis=0)
 
     def wet(self, t, position):
         """Whether the point's interpolation weighs no dry (land) node (edge rule applied).
@@ -478,22 +529,40 @@ class GriddedCurrent(AbstractCurrent):
         _, q = self._query(t, position)
         if self.dry is None:
             return jnp.ones(q[0].shape, bool)
-        return self._interpolate(jnp.asarray(self.dry, jnp.result_type(float)), self._stencil(q)) == 0.0
+        return ~self._dry(self._stencil(q))
 
     def earth_velocity(self, t, position):
-        position, q = self._query(t, position)
-        stencil = self._stencil(q)
-        c = self._interpolate(self.values, stencil)
-        bad = jnp.zeros(q[0].shape, bool)
-        if self.edge == "refuse":
-            bad = bad | ~jnp.all(jnp.stack([s[2] for s in stencil]), axis=0)
-        if self.dry is not None:
-            bad = bad | (self._interpolate(jnp.asarray(self.dry, c.dtype), stencil) != 0.0)
-        c = jnp.where(bad[..., None], jnp.nan, c)
+        position, value, _, bad = self._evaluate(t, position)
+        return _components(jnp.where(bad[..., None], jnp.nan, value), position.shape[-1])
+
+    def gradient(self, t, position):
+        """Exact for the multilinear interpolant (`_evaluate`): G_ij = d c_i / d x_j, the
+        columns along north, east (and down for a 3-D position); on a node, the cell above's
+        (the last cell's at the last node); zero along an axis beyond a clamping grid's
+        edge; NaN where the velocity is.
+
+        **Arguments:** `t` a time (s); `position` (..., k), k = 2 or 3.
+
+        **Returns:** an array (..., k, k)."""
+        position, value, derivs, bad = self._evaluate(t, position)
         k = position.shape[-1]
-        if c.shape[-1] < k:
-            c = jnp.concatenate([c, jnp.zeros(c.shape[:-1] + (1,), c.dtype)], axis=-1)
-        return c[..., :k]
+        zero = jnp.zeros_like(value)
+        cols = [_components(derivs.get(a, zero), k) for a in ("north", "east", "depth")[:k]]
+        return jnp.where(bad[..., None, None], jnp.nan, jnp.stack(cols, axis=-1))
+
+    def time_derivative(self, t, position):
+        """Exact for the multilinear interpolant: the partial time derivative, on a time
+        node the later interval's; zero for a steady grid and beyond a clamping grid's last
+        time; NaN where the velocity is.
+
+        **Arguments:** `t` a time (s); `position` (..., k).
+
+        **Returns:** an array (..., k)."""
+        if self.steady:
+            return super().time_derivative(t, position)
+        position, value, derivs, bad = self._evaluate(t, position)
+        return _components(jnp.where(bad[..., None], jnp.nan, derivs.get("time", jnp.zeros_like(value))),
+                           position.shape[-1])
 
     @classmethod
     def from_dataset(cls, ds, *, origin=None, time_origin=None, edge: str = "refuse") -> "GriddedCurrent":
@@ -626,7 +695,64 @@ class GriddedCurrent(AbstractCurrent):
                    origin=None if origin is None else tuple(origin), time_origin=time_origin)
 
 
+def _uniformly_spaced(a) -> bool:
+    """Whether the concrete 1-D coordinates `a` are uniformly spaced, a_k = a_0 + k h with
+    h = (a_last - a_0) / (n - 1), to within their own rounding (4 ulps of the largest), so
+    that the cell found by arithmetic is the binary search's up to rounding; False while
+    traced. (A lon/lat grid's projected axes are off by more, and are searched.)"""
+    v = concrete(a)
+    if v is None or v.ndim != 1 or v.size < 2 or v.dtype.kind not in "fiu" or not np.all(np.isfinite(v)):
+        return False
+    v = v.astype(float)
+    h = (v[-1] - v[0]) / (v.size - 1)
+    err = np.max(np.abs(v - (v[0] + h * np.arange(v.size))))
+    return bool(h > 0 and err <= 4 * np.finfo(float).eps * np.max(np.abs(v)))
+
+
+def _lerp(block, w):
+    """Linear interpolation along axis 1 of `block` (m, 2, ...) at the weights `w` (m
+    values, any shape): (1 - w) block[:, 0] + w block[:, 1], exact on the nodes."""
+    w = _per_point(w, block.ndim - 1)
+    return (1.0 - w) * block[:, 0] + w * block[:, 1]
+
+
+def _per_point(a, ndim):
+    """`a` (one value per point, any shape) flattened to (m,) and given trailing axes to `ndim`."""
+    return jnp.ravel(a).reshape((-1,) + (1,) * (ndim - 1))
+
+
+def _components(c, k):
+    """Velocity components (..., 2 or 3) as k of them: a zero down component added, or dropped."""
+    if c.shape[-1] < k:
+        c = jnp.concatenate([c, jnp.zeros(c.shape[:-1] + (1,), c.dtype)], axis=-1)
+    return c[..., :k]
+
+
 def _monotonic(name, a):
-    a = np.asarray(a, float)
-    if not np.all(np.isfinite(a)) or (a.size > 1 and not (np.all(np.diff(a) > 0) or np.all(np.diff(a) < 0))):
-        raise ParameterError(name, "coordinates must be finite and strictly monotonic", a.tolist()[:8])
+    """A ParameterError naming `name` unless the coordinates `a` are finite and strictly
+    monotonic (`_order_break` says where they are not)."""
+    where = _order_break(a, decreasing=True)
+    if where is not None:
+        raise ParameterError(name, f"coordinates must be finite and strictly monotonic: {where[0]}", where[1])
+
+
+def _order_break(a, *, decreasing: bool):
+    """Where the 1-D coordinates `a` stop being finite and strictly increasing (or, with
+    `decreasing`, strictly monotonic in the direction of their first step): None if they
+    do not, else (a phrase naming the index, the value there and the one before it, the
+    coordinates around it, from two before to one after, as {"index": i, "values": [...]})."""
+    a = np.asarray(a, float).ravel()
+    bad = np.flatnonzero(~np.isfinite(a))
+    if bad.size:
+        i = int(bad[0])
+        return f"coordinate {i} is {float(a[i])!r}", {"index": i, "values": a[max(i - 2, 0):i + 2].tolist()}
+    d = np.diff(a)
+    sign = -1.0 if decreasing and d.size and d[0] < 0 else 1.0
+    breaks = np.flatnonzero(~(sign * d > 0))
+    if not breaks.size:
+        return None
+    i = int(breaks[0]) + 1
+    order = "decreasing" if sign < 0 else "increasing"
+    return (f"the order breaks at index {i}: {float(a[i])!r} after {float(a[i - 1])!r} (the coordinates before "
+            f"were {order})",
+            {"index": i, "values": a[max(i - 2, 0):i + 2].tolist()})
