@@ -357,18 +357,21 @@ class GriddedCurrent(AbstractCurrent):
 
     The velocity at a point is the multilinear interpolation of the nodes' values, so it
     is differentiable in the position, the time and the grid values. A grid axis of one
-    node is constant along that axis.
+    node is constant along that axis. `gradient` and `time_derivative` are exact and come
+    with the velocity from one lookup of the cell's corners; a uniformly spaced axis finds
+    the cell by arithmetic, an uneven one by a binary search (decided at construction).
 
     **Arguments:** `north`, `east` the node coordinates (m, strictly increasing, 1-D);
     `depth` (m, positive down) and `time` (s) likewise, or None; `values` the velocity at
     the nodes, shape (n_time?, n_depth?, n_north, n_east, n_comp), n_comp = 2 (north,
-    east) or 3 (north, east, down), with no NaN (land is `dry`); `dry` a boolean mask of
-    the nodes on land (n_time?, n_depth?, n_north, n_east), or None; `edge` "refuse" (a
-    point outside the grid has a NaN velocity, never an extrapolated one) or "clamp" (the
-    value at the nearest edge). `origin` (lat0, lon0) of a lon/lat grid's projection and
-    `time_origin` (the dataset's time at t = 0) are recorded by `from_dataset`. A point
-    whose interpolation weighs a dry node has a NaN velocity. `inside` and `wet` say
-    which points are which. `GriddedCurrent.from_dataset` reads an xarray Dataset.
+    east) or 3 (north, east, down: positive down), with no NaN (land is `dry`); `dry` a
+    boolean mask of the nodes on land (n_time?, n_depth?, n_north, n_east), or None;
+    `edge` "refuse" (a point outside the grid has a NaN velocity, never an extrapolated
+    one) or "clamp" (the value at the nearest edge). `origin` (lat0, lon0) of a lon/lat
+    grid's projection and `time_origin` (the dataset's time at t = 0) are recorded by
+    `from_dataset`. A point whose interpolation weighs a dry node has a NaN velocity.
+    `inside` and `wet` say which points are which. `GriddedCurrent.from_dataset` reads an
+    xarray Dataset.
     """
 
     north: Any
@@ -478,8 +481,10 @@ class GriddedCurrent(AbstractCurrent):
         differences over their lengths) and whether the point has no velocity (outside a
         refusing grid, or weighing a dry node), from one stencil and one gather.
 
-        **Returns:** `(position, value (..., n_comp), {axis name: derivative (..., n_comp)},
-        bad (...))`, the derivatives only along the axes of two or more nodes."""
+        **Returns:** `(position, packed, at)`: `packed` (..., 1 + n_d, n_comp) the value then
+        the derivatives along the axes of two or more nodes, NaN where the point has no
+        velocity, `at` {axis name: its row in `packed`}. (One array: the vector field's
+        consumers read it rather than each computing the interpolation again.)"""
         position, q = self._query(t, position)
         stencil = self._stencil(q)
         shape = q[0].shape
@@ -496,8 +501,9 @@ class GriddedCurrent(AbstractCurrent):
             bad = ~jnp.all(jnp.stack([s[3] for s in stencil]), axis=0)
         if self.dry is not None:
             bad = bad | self._dry(stencil)
-        back = lambda a: a.reshape(shape + a.shape[1:])  # noqa: E731
-        return position, back(value), {k: back(d) for k, d in derivs.items()}, bad
+        packed = jnp.stack([value] + list(derivs.values()), axis=1)
+        packed = jnp.where(_per_point(bad, packed.ndim), jnp.nan, packed)
+        return position, packed.reshape(shape + packed.shape[1:]), {k: 1 + i for i, k in enumerate(derivs)}
 
     def _dry(self, stencil):
         """Whether the interpolation weighs a dry node: a corner counts where its weight is
@@ -532,8 +538,8 @@ class GriddedCurrent(AbstractCurrent):
         return ~self._dry(self._stencil(q))
 
     def earth_velocity(self, t, position):
-        position, value, _, bad = self._evaluate(t, position)
-        return _components(jnp.where(bad[..., None], jnp.nan, value), position.shape[-1])
+        position, packed, _ = self._evaluate(t, position)
+        return _components(packed[..., 0, :], position.shape[-1])
 
     def gradient(self, t, position):
         """Exact for the multilinear interpolant (`_evaluate`): G_ij = d c_i / d x_j, the
@@ -544,11 +550,9 @@ class GriddedCurrent(AbstractCurrent):
         **Arguments:** `t` a time (s); `position` (..., k), k = 2 or 3.
 
         **Returns:** an array (..., k, k)."""
-        position, value, derivs, bad = self._evaluate(t, position)
-        k = position.shape[-1]
-        zero = jnp.zeros_like(value)
-        cols = [_components(derivs.get(a, zero), k) for a in ("north", "east", "depth")[:k]]
-        return jnp.where(bad[..., None, None], jnp.nan, jnp.stack(cols, axis=-1))
+        position, packed, at = self._evaluate(t, position)
+        return jnp.stack([_components(_row(packed, at, a), position.shape[-1])
+                          for a in ("north", "east", "depth")[:position.shape[-1]]], axis=-1)
 
     def time_derivative(self, t, position):
         """Exact for the multilinear interpolant: the partial time derivative, on a time
@@ -560,9 +564,8 @@ class GriddedCurrent(AbstractCurrent):
         **Returns:** an array (..., k)."""
         if self.steady:
             return super().time_derivative(t, position)
-        position, value, derivs, bad = self._evaluate(t, position)
-        return _components(jnp.where(bad[..., None], jnp.nan, derivs.get("time", jnp.zeros_like(value))),
-                           position.shape[-1])
+        position, packed, at = self._evaluate(t, position)
+        return _components(_row(packed, at, "time"), position.shape[-1])
 
     @classmethod
     def from_dataset(cls, ds, *, origin=None, time_origin=None, edge: str = "refuse") -> "GriddedCurrent":
@@ -714,6 +717,14 @@ def _lerp(block, w):
     values, any shape): (1 - w) block[:, 0] + w block[:, 1], exact on the nodes."""
     w = _per_point(w, block.ndim - 1)
     return (1.0 - w) * block[:, 0] + w * block[:, 1]
+
+
+def _row(packed, at, axis):
+    """The derivative along `axis` from `GriddedCurrent._evaluate`'s `packed` (zero, or NaN
+    where the velocity is, along an axis of one node or none)."""
+    if axis in at:
+        return packed[..., at[axis], :]
+    return 0.0 * packed[..., 0, :]
 
 
 def _per_point(a, ndim):
