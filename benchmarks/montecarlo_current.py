@@ -17,7 +17,7 @@ sigma 0.4 m/s, with the PID heading autopilot), the default disturbance, Lanes (
   file's 12.5 h less the horizon: one M2 period, 12.42 h, and a little).
 
 Each is run once on one chunk (compilation), then `--repeat` times alternately, every
-wall time kept; the ratio is of the medians. Writes docs/benchmarks/montecarlo_current.json
+wall time (and the process's CPU time) kept; the ratio is of the medians. Writes docs/benchmarks/montecarlo_current.json
 (`--out DIR`), with `--json` also prints it. `python benchmarks/render.py` puts it in the
 docs.
 """
@@ -70,7 +70,7 @@ def main(argv=None):
         "field": lambda n, seed: rj.run_montecarlo(v, T, n, speed=0.0, current_field=field, seed=seed,
                                                    field_variation={"time_offset": rj.Uniform(0.0, latest)}, **common),
     }
-    first, walls, last = {}, {k: [] for k in runs}, {}
+    first, walls, cpus, last = {}, {k: [] for k in runs}, {k: [] for k in runs}, {}
     for name, run in runs.items():
         log(f"{name}: compiling on one chunk ...")
         t0 = time.perf_counter()
@@ -78,16 +78,21 @@ def main(argv=None):
         first[name] = time.perf_counter() - t0
     for i in range(args.repeat):
         for name, run in runs.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             last[name] = run(args.samples, 0)
             walls[name].append(time.perf_counter() - t0)
+            cpus[name].append(time.process_time() - c0)  # this process's CPU time: less moved by other jobs
             log(f"{name}: run {i + 1}: {walls[name][-1]:.1f} s")
     timings = {name: summarise(walls[name], items=args.samples, devices=args.devices, first_call_s=first[name])
                for name in runs}
+    for name in runs:
+        timings[name]["cpu_s"] = cpus[name]
     ratio = timings["field"]["median_s"] / timings["uniform"]["median_s"]
-    log(f"field / uniform: {ratio:.2f} (goal <= 2)")
+    cpu_ratio = float(np.median(cpus["field"]) / np.median(cpus["uniform"]))
+    log(f"field / uniform: {ratio:.2f} (goal <= 2); in CPU time {cpu_ratio:.2f}")
     results = {
         "field_over_uniform": ratio,
+        "field_over_uniform_cpu": cpu_ratio,
         "goal_at_most": 2.0,
         "failed": {name: int(np.sum(r.status != 0)) for name, r in last.items()},
         "status_counts": {name: r.summary()["status_counts"] for name, r in last.items()},
@@ -95,7 +100,10 @@ def main(argv=None):
     }
     meta = metadata(devices=device_info())
     meta["load_average_at_start"] = [round(x, 2) for x in load]  # the machine is shared: its load then
-    meta["note"] = "one process, the two runs alternated; the machine was shared with other jobs (its load above)"
+    meta["note"] = ("one process, the two runs alternated; the machine was shared with other jobs (its load above, "
+                    "at the start and the end): the wall-time ratio moves with their load, the ratio of this "
+                    "process's CPU times (field_over_uniform_cpu) less")
+    meta["load_average_at_end"] = [round(x, 2) for x in os.getloadavg()]
     sizes = {"samples": args.samples, "horizon": args.horizon, "devices": args.devices, "chunk": args.chunk,
              "group": last["field"].config["group"], "repeat": args.repeat} | SETTINGS
     emit("montecarlo_current", payload("montecarlo_current", sizes=sizes, timings=timings, results=results, meta=meta),

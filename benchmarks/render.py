@@ -292,7 +292,9 @@ def block_montecarlo_control(docs) -> str:
     facts = (f"{_mc_agreement(r)} Under control: "
              f"{_mc_control_corridor(docs)}; mean cross-track RMS {c['cross_track_rms_mean_m']:.3g} m, mean rudder "
              f"RMS {c['rudder_rms_deg_mean']:.3g} deg."
-             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else ""))
+             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else "")
+             + (f" At the end: {', '.join(f'{x:g}' for x in end)}." if (end := d['meta'].get('load_average_at_end'))
+                else ""))
     return f"{caption(d)}\n\n{tables}\n\n{facts}"
 
 
@@ -326,10 +328,15 @@ def block_montecarlo_current(docs) -> str:
     load = d["meta"].get("load_average_at_start")
     counts = "; ".join(f"{name}: " + ", ".join(f"{k} {v:,}" for k, v in c.items()) for name, c in
                        r["status_counts"].items())
+    cpu = r.get("field_over_uniform_cpu")
     facts = (f"Time in the field / time in the uniform current: **{ratio:.2f}** (goal at most {goal:g}: "
-             f"{'met' if ratio <= goal else 'not met'}). Statuses: {counts}. Mean cross-track RMS: "
+             f"{'met' if ratio <= goal else 'not met'})"
+             + (f"; in this process's CPU time, less moved by the machine's other jobs: {cpu:.2f}" if cpu else "")
+             + f". Statuses: {counts}. Mean cross-track RMS: "
              + ", ".join(f"{name} {v:.3g} m" for name, v in r["cross_track_rms_mean_m"].items()) + "."
-             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else ""))
+             + (f" Load average at the start (1, 5, 15 min): {', '.join(f'{x:g}' for x in load)}." if load else "")
+             + (f" At the end: {', '.join(f'{x:g}' for x in end)}." if (end := d['meta'].get('load_average_at_end'))
+                else ""))
     return (f"{caption(d)}\n\n{table(['run', 'wall time', 'samples/s', 'first call'], rows)}\n\n{facts}")
 
 
