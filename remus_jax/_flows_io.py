@@ -291,22 +291,23 @@ def open_current(path, *, origin=None, time_origin=None, edge: str = "refuse", f
         return GriddedCurrent.from_dataset(ds, origin=origin, time_origin=time_origin, edge=edge)
 
 
-def _grid_flags(current, t, positions, shape, finite):
+def _grid_flags(current, t, positions, shape, finite, refusing_only=False):
     """`(outside, dry)` per point for the grids of `current` (`path_report`): a
     `GriddedCurrent`'s own, a sum's terms' together, and a `PerturbedCurrent`'s base's at
-    the moved time and place."""
+    the moved time and place; with `refusing_only` outside only a refusing grid (a
+    clamping grid holds its edge values there: no status, `grid_status`)."""
     outside = jnp.zeros(shape, bool)
     dry = jnp.zeros(shape, bool)
     if isinstance(current, PerturbedCurrent):
         t, positions = current._where(t, positions)
-        return _grid_flags(current.base, t, positions, shape, finite)
+        return _grid_flags(current.base, t, positions, shape, finite, refusing_only)
     if isinstance(current, SumCurrent):
         for c in current.terms:
-            o, d = _grid_flags(c, t, positions, shape, finite)
+            o, d = _grid_flags(c, t, positions, shape, finite, refusing_only)
             outside, dry = outside | o, dry | d
     elif isinstance(current, GriddedCurrent):
         inside = current.inside(t, positions)
-        outside = finite & ~inside
+        outside = finite & ~inside & (not refusing_only or current.edge == "refuse")
         used = inside if current.edge == "refuse" else jnp.ones(shape, bool)
         dry = finite & used & ~current.wet(t, positions)
     return outside, dry
@@ -383,7 +384,7 @@ class PathReport(Result):
             jnp.int32)
 
 
-def path_report(current, t, positions) -> PathReport:
+def path_report(current, t, positions, *, refusing_only: bool = False) -> PathReport:
     """Which points of paths leave the grids of `current` or meet land (NaN cells) and
     which paths do (docs/currents.md, "Times, edges and land"): pure JAX, so it runs
     under `jit` and `vmap`, for a status per sample. The grids are the current itself
@@ -394,6 +395,10 @@ def path_report(current, t, positions) -> PathReport:
     against the positions' leading axes; `positions` (..., n, 2 or 3) (m), the earth
     frame's (x_N, y_E[, z_D]).
 
+    - `refusing_only`: count a point as outside only for a grid that refuses there
+      (`edge="refuse"`); a clamping grid holds its edge values beyond its edges, which
+      `grid_status` does not count as leaving it (default False: every grid's edges).
+
     **Returns:** a `PathReport`."""
     positions = jnp.asarray(positions)
     if positions.ndim < 2 or positions.shape[-1] not in (2, 3):
@@ -402,7 +407,7 @@ def path_report(current, t, positions) -> PathReport:
     t = jnp.asarray(t, positions.dtype)
     shape = jnp.broadcast_shapes(jnp.shape(t), positions.shape[:-1])
     finite = jnp.broadcast_to(jnp.all(jnp.isfinite(positions), axis=-1) & jnp.isfinite(t), shape)
-    outside, dry = _grid_flags(current, t, positions, shape, finite)
+    outside, dry = _grid_flags(current, t, positions, shape, finite, refusing_only)
     n = shape[-1]
 
     def first(flag):
@@ -422,7 +427,9 @@ PROBE = 1e-3
 def grid_status(current, ts, positions, final, status):
     """One trajectory's status after a run through `current` (docs/currents.md, "Monte
     Carlo and the closed loop in a current"): `Status.land` (20) if its path met land,
-    `Status.left_grid` (19) if it left a grid (whichever came first), else `status`.
+    `Status.left_grid` (19) if it left a refusing grid (whichever came first), else
+    `status`; beyond a clamping grid's edges (`edge="clamp"`) the field holds its edge
+    values, which is no failure.
 
     The path is its saved points (`path_report`), and, for a trajectory the integrator
     stopped (`status` 1, 2 or 3: out of steps, not finite, failed), a probe `PROBE` m
@@ -455,7 +462,7 @@ def grid_status(current, ts, positions, final, status):
     # save time (a run that left the time axis between the two)
     late = jnp.where(stopped, last, jnp.nan)
     report = path_report(current, jnp.concatenate([ts, t_last[None], t_next[None]]),
-                         jnp.concatenate([positions, probe[None], late[None]]))
+                         jnp.concatenate([positions, probe[None], late[None]]), refusing_only=True)
     land = report.met_land & (report.first_dry <= report.first_outside)
     out = jnp.where(report.left_grid, int(Status.left_grid), status)
     out = jnp.where(land, int(Status.land), out)

@@ -153,3 +153,29 @@ def test_a_lognormal_scale_is_described_without_a_speeds_unit():
         rj.LogNormal(0.0, 0.1)
     assert "no unit for a scale" in str(e.value)
     assert "m/s, > 0" not in rj.LogNormal.__doc__ and "without unit for a scale" in rj.LogNormal.__doc__
+
+
+def test_a_run_whose_samples_all_failed_has_empty_profiles_not_an_error():
+    """The outside tester's `montecarlo --out` crashed (np.quantile of no sample) where every
+    sample left the grid or met land: the profiles are NaN (null in JSON), the figure draws
+    nothing for them."""
+    from types import SimpleNamespace
+
+    from remus_jax import plotting
+    from remus_jax._montecarlo._statistics import MonteCarloResult
+    from remus_jax.cli import _common
+
+    class Failed(SimpleNamespace):
+        deviation_profile = MonteCarloResult.deviation_profile
+        rudder_profile = MonteCarloResult.rudder_profile
+
+    ts = np.linspace(0.0, 20.0, 5)
+    failed = Failed(status=np.full(3, int(rj.Status.left_grid)), profile_xy=np.zeros((3, 5, 2)), profile_ts=ts,
+                    profile_rudder=np.zeros((3, 5)), corridor=5.0)
+    for p in (failed.deviation_profile(), failed.rudder_profile()):
+        assert p["t"] == ts.tolist() and np.all(np.isnan(p["mean"]))
+        assert all(np.all(np.isnan(v)) for v in p["quantiles"].values())
+    assert strict_json(_common.json_text(failed.deviation_profile()))["mean"] == [None] * 5
+    ok = Failed(**{**vars(failed), "status": np.array([0, 19, 19])})
+    np.testing.assert_array_equal(ok.deviation_profile()["mean"], 0.0)  # the one that succeeded
+    plotting.plot_deviation_profile({"a": failed, "b": ok}).clf()

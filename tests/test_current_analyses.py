@@ -131,6 +131,16 @@ def test_simulate_and_simulate_final_report_the_grid_statuses_per_item():
     # where it stopped: just short of the land cell's weight / the edge (|x| or |y| near 20 m,
     # or inside the cell next to the dry node), never past the grid
     assert np.all(np.abs(final[:2, 3:5]) <= 20.0 + 1e-9)
+    # A clamping grid holds its edge values beyond its edges: leaving it is no failure
+    # (the outside tester's `--edge clamp` runs were all `left_grid`); land is still land.
+    clamp = C.GriddedCurrent(north=axis, east=axis, depth=None, time=None, values=jnp.full((5, 5, 2), 0.1),
+                             dry=jnp.asarray(dry), edge="clamp")
+    run = rj.simulate(VEHICLE, THRUST, y0, np.linspace(0.0, 30.0, 31), current=clamp)
+    assert np.array_equal(np.asarray(run.status), [rj.Status.land, rj.Status.success, rj.Status.success])
+    assert np.max(np.abs(np.asarray(run.ys)[1, -1, 3:5])) > 20.0  # it did go beyond the edge
+    report = C.path_report(clamp, run.ts[1], np.asarray(run.ys)[1, :, 3:5])
+    assert bool(report.left_grid) and not bool(C.path_report(clamp, run.ts[1], np.asarray(run.ys)[1, :, 3:5],
+                                                               refusing_only=True).left_grid)
 
 
 def test_times_outside_a_grids_time_axis_are_refused_at_the_edge():

@@ -265,18 +265,20 @@ class MonteCarloResult(Record):
 
     def rudder_profile(self, quantiles=(0.05, 0.5, 0.95)) -> dict:
         """|rudder angle(t)| (degrees) over the successful samples of a run under control,
-        at `profile_ts`: its mean, the given quantiles and the largest value at each time."""
+        at `profile_ts`: its mean, the given quantiles and the largest value at each time
+        (NaN at every time where no sample succeeded)."""
         if self.profile_rudder is None:
             raise ValueError("rudder_profile: a run under control only (run_montecarlo(..., controller=...))")
-        d = np.degrees(np.abs(self.profile_rudder[self.status == 0]))
+        d = _or_nan(np.degrees(np.abs(self.profile_rudder[self.status == 0])))
         return {"t": self.profile_ts.tolist(), "mean": np.mean(d, axis=0).tolist(), "max": np.max(d, axis=0).tolist(),
                 "quantiles": {str(q): np.quantile(d, q, axis=0).tolist() for q in quantiles}}
 
     def deviation_profile(self, quantiles=(0.05, 0.5, 0.95)) -> dict:
         """|y(t)|, the distance from the intended track, over the successful samples at
-        `profile_ts`: its mean and the given quantiles at each time."""
+        `profile_ts`: its mean and the given quantiles at each time (NaN at every time
+        where no sample succeeded)."""
         ok = self.status == 0
-        y = np.abs(self.profile_xy[ok, :, 1])
+        y = _or_nan(np.abs(self.profile_xy[ok, :, 1]))
         return {"t": self.profile_ts.tolist(), "mean": np.mean(y, axis=0).tolist(),
                 "quantiles": {str(q): np.quantile(y, q, axis=0).tolist() for q in quantiles}}
 
@@ -458,3 +460,9 @@ def trapezoid_weights(ts) -> np.ndarray:
     """The trapezoid rule's weights on the save times `ts` (m,) (s): sum(w f) integrates f."""
     dt = np.diff(np.asarray(ts, dtype=float))
     return np.concatenate([dt[:1], dt[1:] + dt[:-1], dt[-1:]]) / 2.0
+
+
+def _or_nan(a):
+    """The (samples, times) profile `a`, or one row of NaN where it holds no sample (a run
+    whose samples all failed: its profiles are not computed, not an error)."""
+    return a if a.shape[0] else np.full((1,) + a.shape[1:], np.nan)
