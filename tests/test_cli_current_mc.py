@@ -179,3 +179,29 @@ def test_a_run_whose_samples_all_failed_has_empty_profiles_not_an_error():
     ok = Failed(**{**vars(failed), "status": np.array([0, 19, 19])})
     np.testing.assert_array_equal(ok.deviation_profile()["mean"], 0.0)  # the one that succeeded
     plotting.plot_deviation_profile({"a": failed, "b": ok}).clf()
+
+
+def test_a_start_outside_the_grid_or_on_land_is_refused_before_compiling(capsys, tmp_path):
+    """Every Monte Carlo sample starts at the origin (the portrait at --x0, --y0): a grid in
+    projected metres that does not hold it, or a land cell there, is a one-line error
+    naming the flag before anything compiles (the outside tester waited 20-30 s for every
+    sample to fail)."""
+    x = np.linspace(1000.0, 2000.0, 3)
+    u = np.full((3, 3), 0.1)
+    far = tmp_path / "far.nc"
+    xr.Dataset({"u": (("y", "x"), u, {"units": "m/s"}), "v": (("y", "x"), u, {"units": "m/s"})},
+               coords={"x": ("x", x, {"units": "m"}), "y": ("y", x, {"units": "m"})}).to_netcdf(far)
+    rc, _, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(far))
+    assert_one_line_error(rc, err, "--current-file")
+    assert "outside the field's grid" in err and "north 1000 to 2000 m" in err
+    rc, _, err = run_cli(capsys, "portrait", "--n", "8", "--t1", "20", "--current-file", str(far), "--x0", "10")
+    assert_one_line_error(rc, err, "--x0, --y0")
+    wet = np.full((3, 3), 0.1)
+    wet[1, 1] = np.nan  # land at the origin
+    land = tmp_path / "land.nc"
+    x0 = np.linspace(-100.0, 100.0, 3)
+    xr.Dataset({"u": (("y", "x"), wet, {"units": "m/s"}), "v": (("y", "x"), wet, {"units": "m/s"})},
+               coords={"x": ("x", x0, {"units": "m"}), "y": ("y", x0, {"units": "m"})}).to_netcdf(land)
+    rc, _, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(land), "--edge", "clamp")
+    assert_one_line_error(rc, err, "--current-file")
+    assert "on land" in err

@@ -640,10 +640,12 @@ def add_edge_option(group) -> None:
                        "last times' before and after the file's times). Default refuse.")
 
 
-def open_field(args, *, time_field: str, t_start: float, t_end: float):
+def open_field(args, *, time_field: str, t_start: float, t_end: float, start=None, start_field: str = "--current-file"):
     """The --current-file field read with the --edge rule (`remus_jax.currents.open_current`),
     its times checked against the run's [t_start, t_end] (`check_time_span`, the error
-    naming `time_field` and --edge); --edge without --current-file is refused."""
+    naming `time_field` and --edge); --edge without --current-file is refused. With
+    `start` (north, east) (m), a start outside a refusing grid or on land is refused before
+    anything compiles (the error naming `start_field` and the grid's extent)."""
     import remus_jax as rj
     from remus_jax import currents
 
@@ -654,6 +656,20 @@ def open_field(args, *, time_field: str, t_start: float, t_end: float):
         return None
     field = currents.open_current(args.current_file, edge=args.edge or "refuse", field="current_file")
     currents.check_time_span(field, t_start, t_end, field=time_field, clamp=EDGE_CLAMP)
+    if start is not None:
+        import numpy as np
+
+        at = np.asarray(start, dtype=float)
+        where = f"({at[0]:g}, {at[1]:g}) m (north, east)"
+        extent = (f"the grid spans north {float(field.north[0]):g} to {float(field.north[-1]):g} m, east "
+                  f"{float(field.east[0]):g} to {float(field.east[-1]):g} m")
+        if field.edge == "refuse" and not bool(field.inside(t_start, at)):
+            raise rj.ParameterError(start_field, f"every sample starts at {where}, outside the field's grid ({extent}"
+                                    "): give a field whose grid holds the start (north, east measured from its "
+                                    f"origin), or {EDGE_CLAMP}", str(args.current_file))
+        if not bool(field.wet(t_start, at)):
+            raise rj.ParameterError(start_field, f"every sample starts at {where}, on land (a NaN cell of the field; "
+                                    f"{extent})", str(args.current_file))
     return field
 
 

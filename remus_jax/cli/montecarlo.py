@@ -282,7 +282,9 @@ def _field(args):
     or that lacks u or v, or whose times do not cover the run's (with --edge refuse), is a
     one-line error naming the variable or the flag."""
     offset = float(args.current_time_offset or 0.0)
-    field = _common.open_field(args, time_field="current_time_offset", t_start=offset, t_end=offset + args.horizon)
+    # every sample starts at the origin, heading north (docs/currents.md, "Monte Carlo and the closed loop in a current")
+    field = _common.open_field(args, time_field="current_time_offset", t_start=offset, t_end=offset + args.horizon,
+                               start=(0.0, 0.0) if args.current_file is not None else None)
     return (None, None) if field is None else (field, {"time_offset": offset})
 
 

@@ -156,7 +156,8 @@ def file_current(args, current):
     if current is not None:
         raise rj.ParameterError("--current-file", "is a current of its own: give it or --current-speed, not both")
     t0 = args.current_time_offset or 0.0
-    field = _common.open_field(args, time_field="t0", t_start=t0, t_end=t0 + args.t1)
+    field = _common.open_field(args, time_field="t0", t_start=t0, t_end=t0 + args.t1,
+                               start=(args.x0 or 0.0, args.y0 or 0.0), start_field="--x0, --y0")
     start = (args.x0 or 0.0, args.y0 or 0.0, math.radians(args.psi0 or 0.0))
     return field, {"start": start, "t0": t0}
 
