@@ -102,6 +102,19 @@ def test_vortex_round_trip_through_netcdf(capsys, tmp_path):
     assert error.max() > 1e-2 * bound.max()  # the interpolation is not accidentally exact here
 
 
+def test_a_netcdf4_file_reads_as_the_netcdf3_one(capsys, tmp_path):
+    """Ocean models publish NetCDF4 (HDF5): the example vortex written again as NetCDF4 (the
+    h5netcdf engine, a dependency) opens as the same field, node for node."""
+    f3, f4 = tmp_path / "vortex3.nc", tmp_path / "vortex4.nc"
+    assert run_cli(capsys, "current-example", "--kind", "vortex", "--nodes", "11", "--out", str(f3))[0] == 0
+    with xr.open_dataset(f3) as ds:
+        ds.load().to_netcdf(f4, engine="h5netcdf")
+    assert f4.read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"  # an HDF5 file, not NetCDF3
+    g3, g4 = fio.open_current(f3), fio.open_current(f4)
+    for a, b in zip(jax.tree.leaves(g3), jax.tree.leaves(g4)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_tide_round_trip_with_its_time_axis(capsys, tmp_path):
     f = tmp_path / "tide.nc"
     rc, out, err = run_cli(capsys, "current-example", "--kind", "tidal", "--nodes", "3", "--duration", "2",
