@@ -253,3 +253,18 @@ def test_a_perturbed_grid_without_time_or_depth_axis_is_one_current_per_trajecto
     assert np.all(np.asarray(scaled.status) == 0)
     np.testing.assert_allclose(np.asarray(scaled.states), np.asarray(stacked.states), rtol=0, atol=POSITION_TOL)
     assert not np.allclose(np.asarray(scaled.states)[0, -1, 3:5], np.asarray(scaled.states)[2, -1, 3:5])
+
+
+def test_simulate_closed_loop_reports_land_and_left_grid_per_trajectory(cfd, thrust):
+    """`simulate_closed_loop` in a refusing grid (the outside tester's runs said
+    `solver_failed`): a trajectory held northwards (heading 0) east of the track meets a row
+    of land at north 100 m, one west of it leaves the grid at north 150 m; each gets its
+    own status (`currents.grid_status`, as the Monte Carlo's samples)."""
+    north, east = np.linspace(-50.0, 150.0, 21), np.linspace(-30.0, 30.0, 7)
+    dry = np.zeros((21, 7), bool)
+    dry[15, 4:] = True  # north 100 m, east >= 10 m
+    field = currents.GriddedCurrent(north=north, east=east, depth=None, time=None, values=np.zeros((21, 7, 2)),
+                                    dry=dry)
+    y0 = np.array([[1.5, 0.0, 0.0, 0.0, 15.0, 0.0], [1.5, 0.0, 0.0, 0.0, -15.0, 0.0]])
+    out = rj.simulate_closed_loop(cfd, thrust, rj.HeadingAutopilot(), y0, 120.0, current=field)
+    assert list(np.asarray(out.status)) == [int(rj.Status.land), int(rj.Status.left_grid)]

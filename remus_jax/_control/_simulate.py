@@ -346,8 +346,25 @@ def simulate_closed_loop(
         method.batch_multiple, bool(cshape), axes)
     saved, final, status = _solve_jit(method, model, controller, y0_full, float_array(grid), current, limit, rate,
                                       start, b, axes)
+    status = _grid_statuses(current, axes, float_array(grid), saved, final, status)
     return _finish(controller, limit, y0_full, saved, final, status, float_array(ts), float_array(grid[-1]),
                    jnp.asarray(keep), n)
+
+
+@eqx.filter_jit
+def _grid_statuses(current, axes, grid, saved, final, status):
+    """Each trajectory's status with the gridded fields' edge rule
+    (`remus_jax.currents.grid_status` on its saved path, as the Monte Carlo's): `land` or
+    `left_grid` where a trajectory that the field's NaN stopped met land or left a refusing
+    grid. A current without grids leaves the statuses as they are (the same program)."""
+    from .._flows import GriddedCurrent
+    from .._flows_io import grid_status
+
+    if not any(isinstance(x, GriddedCurrent) for x in
+               jax.tree.leaves(current, is_leaf=lambda x: isinstance(x, GriddedCurrent))):
+        return status
+    return jax.vmap(grid_status, in_axes=(axes, None, 0, 0, 0))(current, grid, saved[..., 3:5], final,
+                                                               status).astype(status.dtype)
 
 
 @eqx.filter_jit
