@@ -351,18 +351,23 @@ def simulate_closed_loop(
                    jnp.asarray(keep), n)
 
 
-@eqx.filter_jit
 def _grid_statuses(current, axes, grid, saved, final, status):
     """Each trajectory's status with the gridded fields' edge rule
     (`remus_jax.currents.grid_status` on its saved path, as the Monte Carlo's): `land` or
     `left_grid` where a trajectory that the field's NaN stopped met land or left a refusing
-    grid. A current without grids leaves the statuses as they are (the same program)."""
+    grid. A current without grids leaves the statuses as they are (no program)."""
     from .._flows import GriddedCurrent
-    from .._flows_io import grid_status
 
     if not any(isinstance(x, GriddedCurrent) for x in
                jax.tree.leaves(current, is_leaf=lambda x: isinstance(x, GriddedCurrent))):
         return status
+    return _grid_statuses_jit(current, axes, grid, saved, final, status)
+
+
+@eqx.filter_jit
+def _grid_statuses_jit(current, axes, grid, saved, final, status):
+    from .._flows_io import grid_status
+
     return jax.vmap(grid_status, in_axes=(axes, None, 0, 0, 0))(current, grid, saved[..., 3:5], final,
                                                                status).astype(status.dtype)
 
