@@ -6,7 +6,8 @@ output. A block that shows output is compared with the command's stdout, run in-
 (`remus_jax.cli.main`) in an empty folder (so `--out DIR` writes where the README says):
 line for line, the text exactly and each number within a stated tolerance (below). A
 block of commands alone shows how to call them, not what they print: each command must
-run and exit with status 0. Commands too long for the test suite are skipped, each with
+run and exit with status 0. A command that reads a file an earlier ```python block of
+the page writes runs after that block (run as it is written). Commands too long for the test suite are skipped, each with
 its reason (`SLOW`); smaller runs of them are tested elsewhere.
 
 Numbers: a printed number stands for the exact value rounded to its last printed digit,
@@ -106,6 +107,32 @@ def _setup(command: str, earlier: list[str]) -> list[str]:
     return []
 
 
+def _python_blocks(path) -> list[tuple[int, str]]:
+    """The ```python blocks of `path`: (first line number, code)."""
+    out, lines, i = [], path.read_text().splitlines(), 0
+    while i < len(lines):
+        if lines[i].strip() == "```python":
+            start, i, body = i + 2, i + 1, []
+            while i < len(lines) and lines[i].strip() != "```":
+                body.append(lines[i])
+                i += 1
+            out.append((start, "\n".join(body)))
+        i += 1
+    return out
+
+
+def _python_setup(command: str, page, line: int) -> list[tuple[str, str]]:
+    """The ```python blocks shown before `line` on `page` that write a file `command`
+    reads (they name it as a string literal and write it: `savetxt`, `to_csv`,
+    `to_netcdf`, ...): `("python", code)`, run first, as a reader of the page runs them."""
+    out = []
+    for start, code in _python_blocks(page):
+        if start < line and any(f'"{t}"' in code and re.search(r"savetxt|to_csv|to_netcdf|to_zarr|write", code)
+                                for t in shlex.split(command)[1:]):
+            out.append(("python", code))
+    return out
+
+
 def _cases():
     cases = []
     for page in PAGES:
@@ -116,7 +143,8 @@ def _cases():
                 name = f"{page.relative_to(ROOT)}:{command.split()[1]}"
                 slow = next((why for prefix, why in SLOW.items() if command.startswith(prefix)), None)
                 marks = [pytest.mark.skip(reason=f"not run here: {slow}")] if slow else []
-                cases.append(pytest.param(command, output if shows_output else None, _setup(command, earlier),
+                cases.append(pytest.param(command, output if shows_output else None,
+                                          _python_setup(command, page, line) + _setup(command, earlier),
                                           id=name, marks=marks))
                 earlier.append(command)
     return cases
@@ -160,6 +188,16 @@ def test_numbers_are_compared_to_the_last_printed_digit():
     assert not _same_line("feasible, converged", "INFEASIBLE, converged", 1e-9)
 
 
+def test_a_file_an_earlier_python_block_writes_is_made_by_it_first(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text('```python\nimport numpy as np\nnp.savetxt("run6.csv", [1.0])\n```\n\n```python\nx = 1\n```\n'
+                    "\n```text\n$ remus-jax identify run6.csv\n```\n")
+    assert _python_setup("remus-jax identify run6.csv", page, 10) == [
+        ("python", 'import numpy as np\nnp.savetxt("run6.csv", [1.0])')]
+    assert _python_setup("remus-jax identify run6.csv", page, 2) == []  # only blocks shown before it
+    assert _python_setup("remus-jax identify other.csv", page, 10) == []
+
+
 def test_a_command_reading_what_an_earlier_one_wrote_runs_after_it():
     earlier = ["remus-jax simulate --t1 40 --out run.csv", "remus-jax template --out my.toml",
                "remus-jax identify run.csv --out fit"]
@@ -171,8 +209,11 @@ def test_a_command_reading_what_an_earlier_one_wrote_runs_after_it():
 @pytest.mark.parametrize("command, expected, setup", _cases())
 def test_the_sample_output_is_what_the_command_prints(command, expected, setup, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # `--out DIR` as the README names it, written here
-    for before in setup:  # what it reads, written by the commands shown before it
-        assert main(shlex.split(before)[1:]) == 0, f"{before} (run before {command})"
+    for before in setup:  # what it reads, written by the commands (or Python) shown before it
+        if isinstance(before, tuple):  # a page's ```python block that writes it
+            exec(compile(before[1], f"<{command}: the page's Python before it>", "exec"), {})
+        else:
+            assert main(shlex.split(before)[1:]) == 0, f"{before} (run before {command})"
         capsys.readouterr()
     argv = shlex.split(command)[1:]
     rc = main(argv)
