@@ -226,6 +226,9 @@ def test_cli_montecarlo_current_file(capsys, tmp_path):
     assert "(0 failed)" in format_design("nominal", d)
     d.update(failed=2, status_counts={"success": 6, "land": 2})
     assert "(2 failed: land 2)" in format_design("nominal", d)
+    # no drawn current directions (fixed:0 in a field): nothing cancels in the mean position
+    assert "directions cancel" in format_design("nominal", d) and "directions cancel" not in format_design(
+        "nominal", d, random_directions=False)
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tmp_path / "none.nc"))
     assert_one_line_error(rc, err, "--current-file")
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tide),

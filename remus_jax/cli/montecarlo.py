@@ -272,7 +272,9 @@ def run(args) -> int:
     if args.json:
         _common.emit_json(out)
     else:
-        _common.emit("\n".join([format_design(name, s) for name, s in summaries.items()] + _common.figure_lines(out)))
+        drawn = not (args.current_direction_dist.startswith("fixed") or args.current_speed_dist == "fixed:0")
+        _common.emit("\n".join([format_design(name, s, drawn) for name, s in summaries.items()]
+                                + _common.figure_lines(out)))
     return 0
 
 
@@ -288,8 +290,10 @@ def _field(args):
     return (None, None) if field is None else (field, {"time_offset": offset})
 
 
-def format_design(name: str, s: dict) -> str:
-    """One line per design from its summary (`MonteCarloResult.summary()` and the run's keys)."""
+def format_design(name: str, s: dict, random_directions: bool = True) -> str:
+    """One line per design from its summary (`MonteCarloResult.summary()` and the run's
+    keys); `random_directions` whether the samples' current directions are drawn (then
+    they cancel in the mean final position, which the line says)."""
     def num(x, spec):
         return "n/a" if x is None else format(x, spec)  # None: no successful sample
 
@@ -299,7 +303,7 @@ def format_design(name: str, s: dict) -> str:
     line = (f"{name}: {s['samples']} samples ({failed}) in {s['wall_s']:.1f} s; "
             f"distance from the start {num(s['distance_from_start']['mean'], '.2f')} m on average, "
             f"{num(s['water_distance']['mean'], '.2f')} m through the water (mean final position "
-            f"({num(fx, '.2f')}, {num(fy, '.2f')}) m: directions cancel in it); inside the +-{s['corridor_half_width']:g} m "
+            f"({num(fx, '.2f')}, {num(fy, '.2f')}) m{': directions cancel in it' if random_directions else ''}); inside the +-{s['corridor_half_width']:g} m "
             f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; circling (a full turn or more) "
             f"{num(s['circling_fraction']['mean'], '.1%')}, {num(s['turns']['mean'], '.1f')} turns on average; "
             f"deviation from a straight line {num(s['line_deviation']['mean'], '.2f')} m "
