@@ -663,14 +663,29 @@ def open_field(args, *, time_field: str, t_start: float, t_end: float, start=Non
         where = f"({at[0]:g}, {at[1]:g}) m (north, east)"
         extent = (f"the grid spans north {float(field.north[0]):g} to {float(field.north[-1]):g} m, east "
                   f"{float(field.east[0]):g} to {float(field.east[-1]):g} m")
-        if field.edge == "refuse" and not bool(field.inside(t_start, at)):
+        inside, wet = (bool(b) for b in _start_flags(field, float(t_start), at))
+        if field.edge == "refuse" and not inside:
             raise rj.ParameterError(start_field, f"every sample starts at {where}, outside the field's grid ({extent}"
                                     "): give a field whose grid holds the start (north, east measured from its "
                                     f"origin), or {EDGE_CLAMP}", str(args.current_file))
-        if not bool(field.wet(t_start, at)):
+        if not wet:
             raise rj.ParameterError(start_field, f"every sample starts at {where}, on land (a NaN cell of the field; "
                                     f"{extent})", str(args.current_file))
     return field
+
+
+def _start_flags(field, t, at):
+    """Whether the point `at` lies inside `field`'s grid at time `t`, and whether it is wet:
+    one compiled program, not the eager operations of the two calls."""
+    import jax
+
+    global _START_FLAGS
+    if _START_FLAGS is None:
+        _START_FLAGS = jax.jit(lambda f, t, p: (f.inside(t, p), f.wet(t, p)))
+    return _START_FLAGS(field, t, at)
+
+
+_START_FLAGS = None
 
 
 def file_identity(path) -> dict:
