@@ -71,7 +71,12 @@ def test_the_store_opened_by_xarray_writes_to_netcdf_and_reads_back_the_same(fre
         assert json.loads(ds.attrs["config"]) == r.config
         for name in FIELDS:
             np.testing.assert_array_equal(ds[name].values, getattr(fresh, name), err_msg=name)
-    fresh.to_xarray().to_netcdf(tmp_path / "result.nc")
+    for engine in ("h5netcdf", "scipy"):  # netCDF-4 and -3: attributes only strings and numbers
+        out = tmp_path / f"result_{engine}.nc"
+        fresh.to_xarray().to_netcdf(out, engine=engine)
+        with xr.open_dataset(out, engine=engine) as ds:
+            np.testing.assert_array_equal(ds["final_x"].values, fresh.final_x)
+            assert all(isinstance(v, (str, int, float, np.integer, np.floating)) for v in ds.attrs.values())
 
 
 def test_an_altered_configuration_attribute_is_refused(cfd, stored):

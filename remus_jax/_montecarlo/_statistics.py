@@ -330,7 +330,8 @@ class MonteCarloResult(Record):
         `position_component` (x, y), with coordinates; every variable with `units` and
         `long_name` (angles in radians); the derived distances and `in_corridor`; the
         run's configuration as attributes (flat: `seed`, `vehicle.hull.Yvv` and so on;
-        its `format` as `config_format`). Needs xarray (a dependency of remus_jax).
+        its `format` as `config_format`; netCDF's attribute types only, so a flag is 1 or 0
+        and an absent value the text "none"), so `to_netcdf` works with every engine. Needs xarray (a dependency of remus_jax).
 
         **Returns:** an `xarray.Dataset`; an `ImportError` saying what to install when
         xarray is missing.
@@ -386,6 +387,10 @@ def _flatten(d: dict, prefix: str = "") -> dict:
             out.update(_flatten(v, f"{prefix}{k}."))
         elif isinstance(v, (list, tuple)):  # (an extended store's history): JSON text, which netCDF holds
             out[f"{prefix}{k}"] = json.dumps(v)
+        elif isinstance(v, (bool, np.bool_)):  # netCDF attributes are strings and numbers: 1 or 0
+            out[f"{prefix}{k}"] = int(v)
+        elif v is None:  # (netCDF has no null)
+            out[f"{prefix}{k}"] = "none"
         else:
             out[f"{prefix}{k}"] = v
     return out
