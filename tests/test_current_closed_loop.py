@@ -68,9 +68,11 @@ def test_perturbed_current_is_the_moved_and_scaled_field(rng):
 
 def test_closed_loop_without_gains_is_simulate_in_a_vortex(cfd, thrust):
     """With every gain zero the rudder stays at 0: the closed loop is `rj.simulate` (the
-    model's own field, another code path) with the vortex's Eq. 2 terms."""
+    model's own field, another code path) with the vortex's Eq. 2 terms. (The line of
+    sight of `shared_vortex_run` over an idle autopilot: the gains are leaves of the
+    controller, so this is that fixture's compiled program, with other numbers.)"""
     vortex = currents.Vortex(centre=(25.0, 4.0), **VORTEX)
-    idle = rj.HeadingAutopilot(kp=0.0, ki=0.0, kd=0.0, kv=0.0)
+    idle = rj.LineOfSight(autopilot=rj.HeadingAutopilot(kp=0.0, ki=0.0, kd=0.0, kv=0.0))
     y0 = _y0(2)
     r = rj.simulate_closed_loop(cfd, thrust, idle, y0, T1, ts=TS, current=vortex)
     assert np.all(np.asarray(r.status) == 0)
