@@ -964,10 +964,16 @@ def max_plane_margin(p, U_max, *, U_min=0.5, n=8, bounds=(0.2, 10.0), starts=((1
     success (SLSQP's flag at the best start).
     """
     speeds = np.linspace(U_min, U_max, n)
+    seen = {}
 
     def margins(z):
-        q = scale_stern_planes(p, z[0], z[1])
-        return np.array([-heave_pitch_max_real(q, U) for U in speeds])
+        # SLSQP's difference quotients in t ask again for the (a, b) they have: each pair's
+        # margins computed once (the same numbers, a sixth fewer trims)
+        key = (float(z[0]), float(z[1]))
+        if key not in seen:
+            q = scale_stern_planes(p, *key)
+            seen[key] = np.array([-heave_pitch_max_real(q, U) for U in speeds])
+        return seen[key].copy()
 
     best = None
     for a, b in starts:
