@@ -75,7 +75,8 @@ def test_a_batch_of_margins_against_slsqp_and_the_max_margin(neutral, p_neutral)
     assert d["status"][:3] == ["success"] * 3 and d["status"][4] == "infeasible"
     # The largest margin within the bounds, by the reference (SLSQP from the nominal planes;
     # from (4, 4), its other default start, it reaches the same maximum to 2e-7 1/s, below
-    # EIG_TOL, in as long again: changes/suite22.md).
+    # EIG_TOL, in as long again: docs/performance.md, "Test files made cheaper without
+    # changing their claims").
     top = ref.max_plane_margin(p_neutral, 2.0, U_min=0.5, n=4, bounds=WIDE["area_bounds"], starts=((1.0, 1.0),))
     for i, m in enumerate(MARGINS):
         reference = ref.minimal_plane_change(p_neutral, m, 2.0, U_min=0.5, n=4)
