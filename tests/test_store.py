@@ -273,3 +273,17 @@ def test_memory_and_disk_are_checked_before_a_store_is_read_or_filled(cfd, store
     monkeypatch.setattr(_runner.shutil, "disk_usage", lambda p: usage(10**6, 10**6 - 100, 100))
     with pytest.warns(UserWarning, match=r"may need up to 4.7 KiB of disk \(uncompressed\), more than the 100 bytes"):
         rj.run_montecarlo(cfd, T, N, store=tmp_path / "other.zarr", **KW)
+
+
+def test_a_refused_store_names_its_path_and_each_differing_setting_old_and_new(cfd, stored):
+    path, _ = stored
+    with pytest.raises(rj.StoreError) as e:
+        rj.run_montecarlo(cfd, T, N, store=path, speed=rj.Uniform(0.1, 0.3), **dict(KW, seed=6))
+    text = str(e.value)
+    assert e.value.path == str(path) and text.startswith(f"{path}: ")
+    assert "(differs in: current_speed_dist, seed)" in text, text
+    # Each setting with its stored value and the one asked for (the configuration's own texts).
+    assert "seed: stored 5, asked 6" in text, text
+    assert "current_speed_dist: stored \"rayleigh:0.5\", asked \"uniform:0.1,0.3\"" in text, text
+    with pytest.raises(rj.StoreError, match=r"group: stored 4, asked 8; chunk: stored 4, asked 8\]"):
+        rj.run_montecarlo(cfd, T, N, store=path, **dict(KW, group=8, chunk=8))

@@ -199,15 +199,35 @@ def _read_config(root, path: Path, fmt: str) -> dict:
 _CONFIG_KEYS = ("samples", "chunk", "horizon", "n_times", "n_profile", "keep_tracks", "corridor")
 
 
-def _differences(a: dict, b: dict, prefix="") -> list[str]:
+def _differences(a: dict, b: dict, prefix="") -> list[tuple[str, object, object]]:
+    """The settings in which configuration `a` (stored) and `b` (asked for) differ, as
+    (dotted name, stored value, asked value), nested dicts compared entry by entry; a
+    setting one of them lacks is shown as `_ABSENT`."""
     keys = sorted(set(a) | set(b))
     out = []
     for k in keys:
         if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
             out += _differences(a[k], b[k], f"{prefix}{k}.")
-        elif a.get(k) != b.get(k):
-            out.append(f"{prefix}{k}")
+        elif a.get(k) != b.get(k):  # (a setting absent equals one of None, as before)
+            out.append((f"{prefix}{k}", a.get(k, _ABSENT), b.get(k, _ABSENT)))
     return out
+
+
+#: A setting that one of two configurations lacks (`_differences`).
+_ABSENT = object()
+#: The longest text of one value in a refusal (a longer one is cut, ending in "...").
+_VALUE_TEXT = 80
+
+
+def _value_text(value) -> str:
+    """A configuration value as the refusal shows it: JSON-like text, cut at `_VALUE_TEXT`."""
+    if value is _ABSENT:
+        return "(absent)"
+    try:
+        text = json.dumps(value, sort_keys=True, default=str)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= _VALUE_TEXT else text[:_VALUE_TEXT - 3] + "..."
 
 
 def describe_damage(damage: dict) -> str:
@@ -261,10 +281,13 @@ def _reconcile(path: Path, stored: dict, config: dict, requested) -> tuple[dict,
     # holds the layout of its latest count, which the same request gives too.
     group, chunk = requested if requested is not None else (config["group"], config["chunk"])
     G, C = run_layout(group, chunk, n_s)
-    diff += [k for k, want in (("group", G), ("chunk", C)) if int(stored.get(k, -1)) != want]
+    diff += [(k, stored.get(k, _ABSENT), want) for k, want in (("group", G), ("chunk", C))
+             if int(stored.get(k, -1)) != want]
     if diff:
-        raise StoreError(path, f"holds a Monte Carlo run of another configuration (differs in: {', '.join(diff)}); "
-                               "refusing to overwrite it (choose another folder or remove it)")
+        values = "; ".join(f"{k}: stored {_value_text(old)}, asked {_value_text(new)}" for k, old, new in diff)
+        raise StoreError(path, f"holds a Monte Carlo run of another configuration (differs in: "
+                               f"{', '.join(k for k, _, _ in diff)}) [{values}]; refusing to overwrite it (choose "
+                               "another folder or remove it)")
     if n < n_s:
         raise StoreError(path, f"holds a Monte Carlo run of {n_s} samples, more than the {n} asked for: a run extends "
                                f"a store, never shrinks it; ask for {n_s} samples or more (the same configuration), "
