@@ -93,3 +93,53 @@ def test_bad_input_is_refused():
     with pytest.raises(rj.ParameterError) as err:
         plotting.plot_current_field(fio.example_current("vortex"), extent=((0, 1), (0, 1)), tracks={"x": [1.0, 2.0]})
     assert err.value.field == "tracks"
+
+
+def _luminance(colour) -> float:
+    from matplotlib.colors import to_rgb
+
+    r, g, b = to_rgb(colour)
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+
+def test_every_track_shows_in_the_legend_the_white_one_by_a_dark_edge(vortex_grid):
+    # Six tracks use every colour of the palette, white among them: on the legend's white
+    # ground each entry's ring must have a dark edge, and a white line a dark outline.
+    from matplotlib.lines import Line2D
+    from matplotlib.patheffects import Stroke
+
+    from remus_jax.plotting.currents import _TRACK_COLOURS
+
+    tracks = {f"track {i}": np.array([[0.0, 100.0 * i], [300.0, 100.0 * i + 50.0]]) for i in range(6)}
+    fig = plotting.plot_current_field(vortex_grid, nodes=6, tracks=tracks)
+    handles = {h.get_label(): h for leg in fig.legends for h in leg.legend_handles if isinstance(h, Line2D)}
+    assert "w" in _TRACK_COLOURS  # (else this test shows nothing)
+    for i, colour in enumerate(_TRACK_COLOURS):
+        h = handles[f"track {i} (ring: start)"]
+        assert _luminance(h.get_markeredgecolor()) < 0.9, (colour, h.get_markeredgecolor())
+        if _luminance(h.get_color()) > 0.9:  # a white line: drawn over a dark stroke
+            strokes = [e for e in h.get_path_effects() if isinstance(e, Stroke)]
+            assert strokes and _luminance(strokes[0]._gc["foreground"]) < 0.5, h.get_path_effects()
+    white = [ln for ln in fig.axes[0].lines if ln.get_marker() == "o" and ln.get_markerfacecolor() in ("w", (1, 1, 1, 1))]
+    assert len(white) == 1 and _luminance(white[0].get_markeredgecolor()) < 0.5  # the ring on the field too
+    plt.close(fig)
+
+
+def test_a_figure_of_several_times_has_one_quiver_key_above_the_first_panel():
+    # The key measures the first panel's arrows and sits in that panel (a key is placed in
+    # its arrows' axes: the last panel's put it over that panel's title).
+    from matplotlib.quiver import QuiverKey
+
+    tide = fio.example_current("tidal")
+    fig = plotting.plot_current_field(tide, [0.0, 3600.0, 7200.0, 10800.0], extent=((-500, 500), (-800, 800)),
+                                      nodes=3)
+    fig.canvas.draw()
+    keys = [a for ax in fig.axes for a in ax.get_children() if isinstance(a, QuiverKey)]
+    keys += [a for a in fig.get_children() if isinstance(a, QuiverKey)]
+    assert len(keys) == 1
+    panels = [a for a in fig.axes if a.get_title()]
+    assert keys[0].Q.axes is panels[0] and keys[0].U == 0.2
+    # Drawn inside the first panel's columns, left of the second panel.
+    x_key = panels[0].transAxes.transform((keys[0].X, keys[0].Y))[0]
+    assert panels[0].get_window_extent().x0 <= x_key < panels[1].get_window_extent().x0
+    plt.close(fig)

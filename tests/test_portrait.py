@@ -221,3 +221,35 @@ def test_float32_portrait_reaches_the_same_fates_within_its_stated_error(cfd):
         with pytest.raises(rj.ParameterError) as e:
             rj.phase_portrait(cfd, T, y0[:4], **kwargs)
         assert e.value.field == field
+
+
+def test_the_portrait_draws_each_fate_in_the_colour_its_legend_entry_shows(portrait):
+    # States of no equilibrium (fate -1) and failed ones (-2, black crosses) among the rest:
+    # each scatter dot has the colour of its fate's legend entry.
+    import equinox as eqx
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgb
+
+    from remus_jax import plotting
+
+    fate = np.asarray(portrait.fate).copy()
+    fate[:20], fate[20:25] = -1, -2
+    status = np.asarray(portrait.status).copy()
+    status[20:25] = 1
+    p = eqx.tree_at(lambda q: (q.fate, q.status), portrait, (fate, status))
+    fig = plotting.plot_portrait(p)
+    entries = {h.get_label(): to_rgb(h.get_color()) for h in fig.legends[0].legend_handles
+               if h.get_label().startswith(("initial state", "no equilibrium"))}
+    none = next(c for label, c in entries.items() if label.startswith("no equilibrium"))
+    dots = fig.axes[0].collections[0].get_facecolors()[:, :3]  # the states not failed, in order
+    drawn = fate[fate != -2]
+    np.testing.assert_allclose(dots[drawn == -1], np.broadcast_to(none, (20, 3)))
+    for i, label in enumerate(p.labels):
+        mine = [c for name, c in entries.items() if name.startswith(f"initial state -> {label} ")]
+        if np.any(drawn == i):
+            np.testing.assert_allclose(dots[drawn == i], np.broadcast_to(mine[0], (int(np.sum(drawn == i)), 3)))
+    assert none != (0.0, 0.0, 0.0)  # grey, not the failed states' black
+    plt.close(fig)

@@ -16,6 +16,18 @@ _TRACK_COLOURS = ("tab:red", "magenta", "tab:orange", "w", "tab:cyan", "tab:pink
 _NO_DATA = "0.8"  # the colour of the points with no velocity: land, or outside the grid
 
 
+def _track_style(colour: str) -> dict:
+    """How a path of this colour is drawn (over the field and in the legend): a white one
+    gets a dark outline and its start ring a dark edge, so that it shows on the legend's
+    white ground (and on the light end of the colour map)."""
+    from matplotlib import patheffects
+
+    if colour != "w":
+        return dict(line={}, ring=dict(mfc="none", mec=colour))
+    outline = [patheffects.Stroke(linewidth=2.8, foreground="k"), patheffects.Normal()]
+    return dict(line=dict(path_effects=outline), ring=dict(mfc="w", mec="k"))
+
+
 def _grid_extent(current):
     """((north_min, north_max), (east_min, east_max)) of a current's grid (a sum: its first
     gridded term's), or None."""
@@ -136,6 +148,7 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
     missing = False
     mappable = None
     key = _key_speed(vmax)
+    first = None  # the first panel's arrows: the one key measures them (every panel has their scale)
     for ax, time, speed in zip(axes, times, speeds):
         missing |= bool(np.isnan(speed).any())
         if style == "quiver":
@@ -146,6 +159,7 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
             q = ax.quiver(arrow_e, arrow_n, np.ma.masked_invalid(ce), np.ma.masked_invalid(cn), color="w",
                           edgecolor="k", linewidth=0.6, angles="xy", scale_units="xy",
                           scale=vmax / (0.9 * spacing), width=0.004, zorder=3)
+            first = q if first is None else first
         else:
             if np.isnan(speed).any():  # grey where there is no velocity, as the colour map's "bad" colour
                 ax.pcolormesh(fine_e, fine_n, np.ma.masked_where(~np.isnan(speed), np.zeros_like(speed)),
@@ -157,8 +171,9 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
             mappable = sp.lines
         for i, (label, p) in enumerate(paths.items()):
             colour = _TRACK_COLOURS[i % len(_TRACK_COLOURS)]
-            ax.plot(p[:, 1], p[:, 0], color=colour, lw=1.6, zorder=4)
-            ax.plot(p[0, 1], p[0, 0], "o", ms=6, mfc="none", mec=colour, mew=1.5, zorder=5)
+            style = _track_style(colour)
+            ax.plot(p[:, 1], p[:, 0], color=colour, lw=1.6, zorder=4, **style["line"])
+            ax.plot(p[0, 1], p[0, 0], "o", ms=6, mew=1.5, zorder=5, **style["ring"])
         ax.set_xlim(e0, e1)
         ax.set_ylim(n0, n1)
         ax.set_aspect("equal")
@@ -168,7 +183,9 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
     bar = fig.colorbar(mappable, ax=list(axes), shrink=0.9)
     bar.set_label("speed (m/s)")
     if style == "quiver":
-        axes[0].quiverkey(q, 0.04, 1.035, key, f"{key:g} m/s", labelpos="E", coordinates="axes",
+        # One key, above the first panel: a key is placed in the axes of the arrows it is
+        # given, so the last panel's (q) put it over that panel's title.
+        axes[0].quiverkey(first, 0.04, 1.035, key, f"{key:g} m/s", labelpos="E", coordinates="axes",
                           fontproperties={"size": 8})
         handles = [Line2D([], [], ls="", marker=r"$\rightarrow$", ms=14, color="k",
                           label=f"water velocity (arrows to scale: key {key:g} m/s)")]
@@ -178,8 +195,9 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
         handles.append(Patch(fc=_NO_DATA, ec="0.5", label="no velocity: land or outside the grid"))
     for i, label in enumerate(paths):
         colour = _TRACK_COLOURS[i % len(_TRACK_COLOURS)]
-        handles.append(Line2D([], [], color=colour, lw=1.6, marker="o", ms=6, mfc="none", mec=colour,
-                              markevery=[0], label=f"{label} (ring: start)"))
+        style = _track_style(colour)
+        handles.append(Line2D([], [], color=colour, lw=1.6, marker="o", ms=6, markevery=[0],
+                              label=f"{label} (ring: start)", **style["line"], **style["ring"]))
     fig.legend(handles=handles, loc="outside lower center", ncol=1 if k == 1 else min(len(handles), 3), fontsize=8,
                framealpha=0.9)
     text = title if title is not None else f"Current field: {_describe(current)}"

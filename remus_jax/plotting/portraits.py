@@ -12,8 +12,8 @@ _WS_COLOUR = "0.45"
 
 
 def _fate_colours(portrait):
-    cols = np.array([_FATE_COLOURS[i % len(_FATE_COLOURS)] for i in range(len(portrait.labels))] + ["0.6", "k"])
-    return cols  # index -1: none (grey), -2: failed (black)
+    cols = np.array([_FATE_COLOURS[i % len(_FATE_COLOURS)] for i in range(len(portrait.labels))] + ["k", "0.6"])
+    return cols  # index -1: none (grey), -2: failed (black), as the legend names them
 
 
 def _sheet_triangles(points):
@@ -80,7 +80,7 @@ def plot_portrait(portrait, *, trajectories=None, manifold=None, title=None):
     handles = [Line2D([], [], ls="", marker="o", ms=5, color=cols[i], label=f"initial state -> {lab} ({fractions[lab]:.1%})")
                for i, lab in enumerate(portrait.labels) if np.any(portrait.fate == i)]
     if np.any(portrait.fate == -1):
-        handles.append(Line2D([], [], ls="", marker="o", ms=5, color=cols[-2], label=f"no equilibrium within {portrait.t1:g} s"))
+        handles.append(Line2D([], [], ls="", marker="o", ms=5, color=cols[-1], label=f"no equilibrium within {portrait.t1:g} s"))
     if trajectories is not None:
         handles.append(Line2D([], [], color="0.3", lw=1, marker="o", ms=3.5, mfc="w", mec="0.3", markevery=[0],
                               label=f"{len(trajectories)} trajectories from their start (ring), in their fate's colour"))
