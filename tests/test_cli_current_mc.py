@@ -205,3 +205,94 @@ def test_a_start_outside_the_grid_or_on_land_is_refused_before_compiling(capsys,
     rc, _, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(land), "--edge", "clamp")
     assert_one_line_error(rc, err, "--current-file")
     assert "on land" in err
+
+
+def _moved_file(src, dst, north: float, east: float):
+    """The file at `src` written again with its grid (and so its field's centre) moved by
+    (north, east) m: the same values, at coordinates plus the move."""
+    with xr.open_dataset(src) as ds:
+        ds = ds.load()
+    ds = ds.assign_coords(y=ds["y"].copy(data=ds["y"].values + north), x=ds["x"].copy(data=ds["x"].values + east))
+    ds.to_netcdf(dst)
+    return dst
+
+
+def test_cli_shift_flags_equal_a_field_written_with_its_centre_moved(capsys, tmp_path, vortex):
+    # --current-shift-north/-east fixed: every sample in the vortex moved 300 m north and
+    # 200 m west, against the same run in the file written with its grid moved so.
+    moved = _moved_file(vortex, tmp_path / "moved.nc", 300.0, -200.0)
+    rc, text, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), "--current-shift-north",
+                            "fixed:300", "--current-shift-east", "fixed:-200", "--json", "--out", str(tmp_path / "a"))
+    assert rc == 0, err
+    shifted = rj.load_montecarlo(tmp_path / "a" / "nominal.zarr")
+    rc, text2, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(moved), "--json", "--out",
+                             str(tmp_path / "b"))
+    assert rc == 0, err
+    written = rj.load_montecarlo(tmp_path / "b" / "nominal.zarr")
+    np.testing.assert_array_equal(shifted.field_shift_north, np.full(8, 300.0))
+    np.testing.assert_array_equal(shifted.field_shift_east, np.full(8, -200.0))
+    np.testing.assert_array_equal(written.field_shift_north, np.zeros(8))
+    assert np.all(shifted.status == 0) and np.all(written.status == 0)
+    # The same field at the same points, up to the rounding of p - shift against the grid's
+    # coordinates + shift (~1e-13 m): far inside the integrator's own tolerance, which
+    # bounds the difference (the step sizes may differ by rounding too).
+    rtol, atol = shifted.config["rtol"], shifted.config["atol"]
+    for name in ("final_x", "final_y", "water_x", "water_y", "cross_track", "line_deviation"):
+        a, b = getattr(shifted, name), getattr(written, name)
+        np.testing.assert_allclose(a, b, rtol=rtol, atol=atol * max(1.0, float(np.max(np.abs(b)))), err_msg=name)
+    # and the vortex moved indeed changes the run (the test would see a shift ignored)
+    rc, text3, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), "--json")
+    plain = strict_json(text3)["designs"]["nominal"]
+    assert abs(plain["mean_final_position"][1] - strict_json(text)["designs"]["nominal"]["mean_final_position"][1]) > 0.1
+    f = strict_json(text)["current_field"]
+    assert f["field_variation"]["shift_north"] == "fixed:300.0" and f["field_variation"]["shift_east"] == "fixed:-200.0"
+    assert f["field_variation"]["scale"] == "fixed:1.0" and f["kind"] == "vortex"
+    assert f["sha256"] == hashlib.sha256(vortex.read_bytes()).hexdigest()
+
+
+def test_cli_field_variation_flags_need_a_current_file_and_their_kinds(capsys, vortex):
+    for flag, value in (("--current-shift-north", "uniform:-10,10"), ("--current-shift-east", "fixed:5"),
+                        ("--current-scale", "lognormal:1,0.1")):
+        rc, _, err = run_cli(capsys, "montecarlo", *RUN, flag, value)
+        assert_one_line_error(rc, err, f"{flag}: needs --current-file")
+        rc, _, err = run_cli(capsys, "montecarlo", "--dof", "6", "--autopilot", "heading", flag, value)
+        assert_one_line_error(rc, err, flag)  # a 3-DOF option
+    for flag, value, rule in (("--current-shift-north", "rayleigh:3", "unknown kind 'rayleigh'"),
+                              ("--current-shift-east", "uniform:5,1", "needs A <= B (m)"),
+                              ("--current-scale", "vonmises:0,1", "unknown kind 'vonmises'"),
+                              ("--current-scale", "lognormal:0,1", "needs MEDIAN > 0"),
+                              ("--current-scale", "fixed:x", "parameters must be numbers")):
+        rc, _, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), flag, value)
+        assert_one_line_error(rc, err, f"{flag}: {rule}")
+
+
+def test_cli_field_variation_draws_round_trip_through_the_store(capsys, tmp_path, vortex):
+    from remus_jax._montecarlo._sampling import sample_field
+
+    out = tmp_path / "mc"
+    flags = ("--current-shift-north", "uniform:-100,100", "--current-shift-east", "uniform:-50,0",
+             "--current-scale", "lognormal:1,0.1", "--current-time-offset", "30", "--seed", "3")
+    rc, text, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), *flags, "--edge", "clamp",
+                            "--out", str(out), "--json")
+    assert rc == 0, err
+    want = {"time_offset": 30.0, "shift_north": rj.Uniform(-100.0, 100.0), "shift_east": rj.Uniform(-50.0, 0.0),
+            "scale": rj.LogNormal(1.0, 0.1)}
+    drawn = sample_field(3, 0, 8, want)  # the library's draws for (seed, sample index)
+    r = rj.load_montecarlo(out / "nominal.zarr")
+    texts = {"time_offset": "fixed:30.0", "shift_north": "uniform:-100.0,100.0", "shift_east": "uniform:-50.0,0.0",
+             "scale": "lognormal:1.0,0.1"}
+    assert r.config["field_variation"] == texts == strict_json(text)["current_field"]["field_variation"]
+    ds = r.to_xarray()
+    for name, expect in (("field_time_offset", drawn["field_time_offset"]), ("field_shift_north",
+                         drawn["field_shift"][:, 0]), ("field_shift_east", drawn["field_shift"][:, 1]),
+                         ("field_scale", drawn["field_scale"])):
+        np.testing.assert_array_equal(getattr(r, name), expect, err_msg=name)
+        np.testing.assert_array_equal(ds[name].values, expect, err_msg=name)
+        assert ds[name].dims == ("sample",)
+    assert len(set(r.field_shift_north)) == 8 and np.all((-100 <= r.field_shift_north) & (r.field_shift_north <= 100))
+    assert np.all((-50 <= r.field_shift_east) & (r.field_shift_east <= 0)) and len(set(r.field_scale)) == 8
+    # Another variation into the same folder: refused, naming the setting and both values.
+    rc, _, err = run_cli(capsys, "montecarlo", *RUN, "--current-file", str(vortex), *flags[:4], *flags[6:], "--edge",
+                         "clamp", "--current-scale", "fixed:1", "--out", str(out))
+    assert_one_line_error(rc, err, "field_variation.scale: stored \"lognormal:1.0,0.1\", asked \"fixed:1.0\"")
+    assert str(out / "nominal.zarr") in err

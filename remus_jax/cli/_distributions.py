@@ -12,9 +12,13 @@ import math
 from remus_jax._errors import ParameterError
 from remus_jax._montecarlo._sampling import KINDS, Distribution, GaussMarkov, as_distribution
 
-#: The kinds each quantity takes, with their parameters' text.
+#: The kinds each quantity takes, with their parameters' text: a current's speed and
+#: direction, and the field parameters a run varies (`FIELD_PARAMETERS`: the shifts of a
+#: --current-file field, m, and the scale of its velocity, no unit).
 _FORMS = {"speed": "fixed:S, uniform:A,B, rayleigh:MEAN or lognormal:MEDIAN,SIGMA (m/s)",
-          "direction": "fixed:D, uniform:A,B or vonmises:MEAN,KAPPA (degrees towards)"}
+          "direction": "fixed:D, uniform:A,B or vonmises:MEAN,KAPPA (degrees towards)",
+          "shift_north": "fixed:M or uniform:A,B (m)", "shift_east": "fixed:M or uniform:A,B (m)",
+          "scale": "fixed:K, uniform:A,B or lognormal:MEDIAN,SIGMA (no unit)"}
 _VARIATION = 'must be "steady" or "gauss-markov:TAU,SPEED_SIGMA,DIRECTION_SIGMA_DEG"'
 
 
@@ -28,16 +32,19 @@ def _numbers(text: str, field: str, rest: str) -> tuple[float, ...]:
     return params
 
 
-def parse_distribution(text: str, quantity: str) -> Distribution:
-    """A current distribution's text, `KIND:P1[,P2]`, as a `Distribution` checked for the
-    `quantity` ("speed", m/s, or "direction", degrees towards). Speeds: `fixed:S`,
+def parse_distribution(text: str, quantity: str, field: str | None = None) -> Distribution:
+    """A distribution's text, `KIND:P1[,P2]`, as a `Distribution` checked for the
+    `quantity` ("speed", m/s, "direction", degrees towards, or a field parameter:
+    "shift_north", "shift_east", m, "scale", no unit). Speeds: `fixed:S`,
     `uniform:A,B` (0 <= A <= B), `rayleigh:MEAN` (> 0), `lognormal:MEDIAN,SIGMA` (of log
     speed; MEDIAN > 0, SIGMA >= 0); directions: `fixed:D`, `uniform:A,B` (A <= B),
-    `vonmises:MEAN,KAPPA` (KAPPA >= 0). Any other text is a `ParameterError` naming
-    `current QUANTITY distribution` and the rule broken."""
+    `vonmises:MEAN,KAPPA` (KAPPA >= 0); shifts: `fixed:M`, `uniform:A,B` (A <= B); a
+    scale: `fixed:K`, `uniform:A,B` (A <= B), `lognormal:MEDIAN,SIGMA`. Any other text is
+    a `ParameterError` naming `field` (default `current QUANTITY distribution`) and the
+    rule broken."""
     if quantity not in _FORMS:
-        raise ParameterError("quantity", 'must be "speed" or "direction"', quantity)
-    field = f"current {quantity} distribution"
+        raise ParameterError("quantity", f"must be one of {', '.join(_FORMS)}", quantity)
+    field = f"current {quantity} distribution" if field is None else field
     kinds = [k for k, cls in KINDS.items() if quantity in cls.quantities]
     if not isinstance(text, str) or ":" not in text:
         raise ParameterError(field, f"must look like KIND:PARAMS with KIND one of {', '.join(kinds)}", text)
@@ -53,7 +60,8 @@ def parse_distribution(text: str, quantity: str) -> Distribution:
     rules = {"fixed": "speed must be >= 0", "rayleigh": "mean must be > 0",
              "lognormal": "needs MEDIAN > 0 and SIGMA >= 0", "vonmises": "concentration must be >= 0",
              "uniform": "needs 0 <= A <= B (m/s)" if quantity == "speed"
-             else "needs A <= B (degrees; an interval across 0 is written like uniform:-10,10)"}
+             else "needs A <= B (degrees; an interval across 0 is written like uniform:-10,10)"
+             if quantity == "direction" else f"needs A <= B ({_FORMS[quantity].rpartition('(')[2]}"}
     try:
         return as_distribution(cls(*params), quantity)
     except ParameterError:

@@ -27,6 +27,11 @@ OUTPUTS = ("*.zarr", "summary.json", "tracks.png", "histograms.png", "deviation.
 #: The library's names of fields that a flag of a different name sets (`remus_jax.cli._as_flag`).
 FIELD_FLAGS = _common.DISTRIBUTION_FLAGS
 
+#: The options that vary the --current-file field per sample, by attribute, and the
+#: parameter of `rj.run_montecarlo`'s `field_variation` each sets.
+FIELD_VARIATION_FLAGS = (("current_shift_north", "shift_north"), ("current_shift_east", "shift_east"),
+                         ("current_scale", "scale"))
+
 #: The integral gain of `--autopilot los` (m/s): integral line of sight, which removes the
 #: steady cross-track offset a cross current leaves; near U0/4, the critically damped
 #: value at 1.5 m/s (docs/control.md). The library's `LineOfSight` defaults to plain LOS.
@@ -85,6 +90,17 @@ def add_parser(subparsers) -> None:
     g.add_argument("--current-time-offset", type=_common.finite_float, default=None, metavar="S",
                    help="with --current-file: the field's time (s after its first time) at the samples' t = 0; the "
                    "run's times must lie within the file's (with --edge refuse). Default 0.")
+    for flag, what in (("--current-shift-north", "moves the field north (m; the vehicle then starts at (-M, 0) in the "
+                        "file's frame)"),
+                       ("--current-shift-east", "moves the field east (m)")):
+        g.add_argument(flag, default=None, metavar="DIST",
+                       help=f"with --current-file: each sample's shift of the field, which {what}: fixed:M or "
+                       "uniform:A,B (m), drawn per sample (rj.run_montecarlo's field_variation; the draws are stored "
+                       "per sample). Default fixed:0.")
+    g.add_argument("--current-scale", default=None, metavar="DIST",
+                   help="with --current-file: each sample's factor on the field's velocity (no unit): fixed:K, "
+                   "uniform:A,B or lognormal:MEDIAN,SIGMA, drawn per sample (field_variation; stored per sample). "
+                   "Default fixed:1.")
     _common.add_edge_option(g)
     r = mcp.add_argument_group("run")
     r.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
@@ -161,8 +177,11 @@ def run(args) -> int:
     if args.distributed:
         _common.start_distributed(args)  # before anything else starts JAX's backends
     _common.start_jax(cpu_devices=args.devices or _common.default_cpu_devices())
-    if args.current_time_offset is not None and args.current_file is None:
-        raise rj.ParameterError("current_time_offset", "needs --current-file", args.current_time_offset)
+    if args.current_file is None:
+        for name, value in [("current_time_offset", args.current_time_offset)] + [
+                (name, getattr(args, name)) for name, _ in FIELD_VARIATION_FLAGS]:
+            if value is not None:
+                raise rj.ParameterError(name, "needs --current-file (it varies the field of that file)", value)
     field, field_variation = _field(args)
     base, label = _common.base_vehicle(args)
     thrust = _common.thrust(args, base)
@@ -280,14 +299,22 @@ def run(args) -> int:
 
 def _field(args):
     """The field of --current-file (None without it), read with the --edge rule, and its
-    time offset as a `field_variation`, checked at the edge: a file that cannot be read,
-    or that lacks u or v, or whose times do not cover the run's (with --edge refuse), is a
-    one-line error naming the variable or the flag."""
+    `field_variation`: the time offset, and the shifts and scale of --current-shift-north,
+    --current-shift-east and --current-scale (distributions drawn per sample), checked at
+    the edge: a file that cannot be read, or that lacks u or v, or whose times do not
+    cover the run's (with --edge refuse), or a distribution's text that is not one of its
+    kinds, is a one-line error naming the variable or the flag."""
+    from remus_jax.cli._distributions import parse_distribution
+
     offset = float(args.current_time_offset or 0.0)
+    variation = {"time_offset": offset}
+    for name, parameter in FIELD_VARIATION_FLAGS:  # before the file is read: a typo costs nothing
+        if getattr(args, name) is not None:
+            variation[parameter] = parse_distribution(getattr(args, name), parameter, field=name)
     # every sample starts at the origin, heading north (docs/currents.md, "Monte Carlo and the closed loop in a current")
     field = _common.open_field(args, time_field="current_time_offset", t_start=offset, t_end=offset + args.horizon,
                                start=(0.0, 0.0) if args.current_file is not None else None)
-    return (None, None) if field is None else (field, {"time_offset": offset})
+    return (None, None) if field is None else (field, variation)
 
 
 def format_design(name: str, s: dict, random_directions: bool = True) -> str:
@@ -346,6 +373,8 @@ _THREE_DOF_ONLY = (("--area-scale", "area_scale", 1.0), ("--arm-scale", "arm_sca
                    ("--corridor", "corridor", 10.0), ("--group", "group", None), ("--chunk", "chunk", 8192),
                    ("--devices", "devices", None), ("--distributed", "distributed", False),
                    ("--current-file", "current_file", None), ("--current-time-offset", "current_time_offset", None),
+                   ("--current-shift-north", "current_shift_north", None),
+                   ("--current-shift-east", "current_shift_east", None), ("--current-scale", "current_scale", None),
                    ("--edge", "edge", None))
 
 
