@@ -296,3 +296,54 @@ def test_cli_field_variation_draws_round_trip_through_the_store(capsys, tmp_path
                          "clamp", "--current-scale", "fixed:1", "--out", str(out))
     assert_one_line_error(rc, err, "field_variation.scale: stored \"lognormal:1.0,0.1\", asked \"fixed:1.0\"")
     assert str(out / "nominal.zarr") in err
+
+
+def _numpy_fates(final, equilibria, U0, tol):
+    """The fates by the stated rule, in numpy: the equilibrium within `tol` (max norm, per
+    unit U0) of the final relative state, else -1."""
+    d = np.stack([np.max(np.abs(final - np.asarray(e)), axis=1) / U0 for e in equilibria], axis=1)
+    return np.where(d.min(axis=1) < tol, d.argmin(axis=1), -1), d
+
+
+def test_cli_portrait_in_a_vortex_classifies_by_the_stated_tolerance(capsys, tmp_path, vortex):
+    # 448 m from the vortex's centre the turns' relative states lie off calm water's by
+    # more than the library's 1e-4 (the outside tester's "none" for every state); the
+    # field's default --tol 1e-2 classifies each, as numpy does from the written states.
+    import csv
+
+    common = ("portrait", "--current-file", str(vortex), "--n", "16", "--y0", "448", "--trajectories", "0")
+    rc, text, err = run_cli(capsys, *common, "--out", str(tmp_path / "a"), "--json")
+    assert rc == 0, err
+    d = strict_json(text)
+    rows = list(csv.DictReader(open(tmp_path / "a" / "states.csv")))
+    final = np.array([[float(r[k]) for k in ("u_final", "v_final", "r_final")] for r in rows])
+    fate = np.array([int(r["fate"]) for r in rows])
+    eqs = [(e["u"], e["v"], e["r"]) for e in d["equilibria"]]
+    labels = [e["label"] for e in d["equilibria"]]
+    U0 = d["U0"]
+    assert d["tol"] == 1e-2 and d["basin_fractions"]["none"] == 0.0 and d["failed"] == 0
+    want, dist = _numpy_fates(final, eqs, U0, 1e-2)
+    np.testing.assert_array_equal(fate, want)
+    for i, label in enumerate(labels):
+        mine = dist[fate == i, i]
+        got = d["offset_from_equilibria"][label]  # (the same numbers; the division's rounding)
+        assert got is None if not len(mine) else got == pytest.approx(float(mine.max()), rel=1e-12, abs=0)
+    # the turns are off their calm-water states by more than 1e-4 here, not by rounding
+    assert all(v is None or 1e-4 < v < 1e-2 for v in d["offset_from_equilibria"].values())
+    assert np.all(_numpy_fates(final, eqs, U0, 1e-4)[0] != want)  # calm water's tol: "none"
+    # --tol governs: at 3e-4 some states are classified and some are not, as numpy says
+    rc, text, err = run_cli(capsys, *common, "--tol", "3e-4", "--json")
+    assert rc == 0, err
+    d3 = strict_json(text)
+    want3, _ = _numpy_fates(final, eqs, U0, 3e-4)
+    assert d3["tol"] == 3e-4 and 0 < np.sum(want3 == -1) < 16, want3
+    assert d3["basin_fractions"]["none"] == np.mean(want3 == -1)
+    for i, label in enumerate(labels):
+        assert d3["basin_fractions"][label] == np.mean(want3 == i)
+
+
+def test_cli_portrait_tol_is_checked(capsys, vortex):
+    for value, rule in (("0", "must be > 0"), ("-1", "must be > 0"), ("nan", "must be finite"),
+                        ("0.2", "below half the smallest distance between the equilibria, 0.1674")):
+        rc, _, err = run_cli(capsys, "portrait", "--n", "8", "--t1", "20", "--tol", value)
+        assert rc == 2 and "--tol" in err and rule in err and err.count("\n") == 1, err

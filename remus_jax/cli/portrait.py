@@ -20,6 +20,14 @@ STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/
                  ("status", "remus_jax.Status code"), ("status_name", "its name"))
 #: The library's names of the fields the --current-file options set (the errors name the flags).
 FIELD_FLAGS = {"t0": "--current-time-offset", "start": "--x0/--y0/--psi0"}
+#: The default --tol (per unit U0) of a --current-file portrait. In a field that varies
+#: in space the turns are no fixed points of the relative state (u, v, r): the field's
+#: gradient along the turn moves them by about the gradient times the turn's size (in the
+#: example vortex at 448 m from its centre, |grad c| 6.7e-4 1/s, by up to 5.5e-4 U0), past
+#: the library's calm-water 1e-4, while the equilibria lie about 0.33 U0 apart. 1e-2 holds
+#: gradients some ten times the example's and stays far below half that distance
+#: (docs/currents.md, "Portraits and manoeuvres in a current").
+FIELD_TOL = 1e-2
 #: The options that place the trajectories in a --current-file field, by attribute.
 FILE_OPTIONS = (("--current-time-offset", "current_time_offset"), ("--x0", "x0"), ("--y0", "y0"), ("--psi0", "psi0"))
 
@@ -47,6 +55,11 @@ def add_parser(subparsers) -> None:
                    help="box of initial states per unit U0 (r in 1/m); a negative first value works as "
                    "'--box -0.2,...' or '--box=-0.2,...'. Default 0.1,1.5,-0.5,0.5,-0.5,0.5")
     g.add_argument("--seed", type=_common.integer, default=0, help="seed of the random sample. Default 0.")
+    g.add_argument("--tol", type=_common.positive_float, default=None, metavar="TOL",
+                   help="a trajectory has reached an equilibrium when its final relative state (u, v, r) is within "
+                   "TOL of it (max norm, per unit U0; r in 1/m): > 0 and below half the smallest distance between "
+                   f"the equilibria. Default 1e-4 (calm water's fixed points), {FIELD_TOL:g} with --current-file (in "
+                   "a field varying in space the turns drift about their calm-water states; docs/currents.md)")
     g.add_argument("--trajectories", type=_common.at_least(0), default=120, metavar="K",
                    help="trajectories drawn with --out (>= 0). Default 120.")
     g.add_argument("--devices", type=_common.at_least(1), default=None, metavar="N",
@@ -106,13 +119,15 @@ def run(args) -> int:
     precision = dict(dtype=jnp.float32, method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
     if field is not None:
         precision.update(current=field, start=place["start"], t0=place["t0"])
-    result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, progress=progress, devices=devices,
+    tol = check_tol(args, vehicle, thrust, field)
+    result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, tol=tol, progress=progress, devices=devices,
                                tails=args.linear_tail and field is None, **precision)
     out = _common.identity(args, label)
     out.update(U0=_common.speed(args, vehicle, thrust), thrust=float(thrust))  # the speed asked for
     out.update(result.summary())
     out.update(wall_s=time.perf_counter() - start, dtype="float32" if args.float32 else "float64",
-               devices=len(devices), linear_tail=bool(result.tails))
+               devices=len(devices), linear_tail=bool(result.tails), tol=tol,
+               offset_from_equilibria=offsets(result, U0))
     if field is not None:
         out["current_file"] = dict(path=str(args.current_file), states=result.states, x0=place["start"][0],
                                    y0=place["start"][1], psi0_deg=args.psi0 or 0.0, t0=place["t0"],
@@ -136,6 +151,44 @@ def run(args) -> int:
     else:
         _common.emit(format_summary(out, args.t1, turns))
     return 0
+
+
+def check_tol(args, vehicle, thrust, field) -> float:
+    """The classification's tolerance (per unit U0): --tol, else the library's 1e-4, or
+    `FIELD_TOL` with --current-file; refused (naming --tol) unless below half the smallest
+    distance (max norm, per unit U0) between the vehicle's equilibria, where a state could
+    be near two of them."""
+    import itertools
+
+    import numpy as np
+
+    import remus_jax as rj
+
+    tol = args.tol if args.tol is not None else FIELD_TOL if field is not None else 1e-4
+    if args.tol is None:
+        return tol
+    U0 = float(rj.forward_speed(vehicle, thrust))
+    states = [np.asarray(e.state) for e in rj.find_equilibria(vehicle, thrust)]
+    gaps = [float(np.max(np.abs(a - b))) / U0 for a, b in itertools.combinations(states, 2)]
+    if gaps and not tol < 0.5 * min(gaps):
+        raise rj.ParameterError("--tol", f"must be below half the smallest distance between the equilibria, "
+                                f"{0.5 * min(gaps):.4g} (per unit U0), or a state could be near two of them", tol)
+    return tol
+
+
+def offsets(result, U0: float) -> dict:
+    """For each equilibrium, the largest distance (max norm, per unit U0) of the final
+    relative states classified as reaching it (None where none did): 0 to rounding at a
+    fixed point the trajectories converge to, larger in a field where the turn drifts about
+    its calm-water state."""
+    import numpy as np
+
+    final, fate = np.asarray(result.final), np.asarray(result.fate)
+    out = {}
+    for i, (label, e) in enumerate(zip(result.labels, result.equilibria)):
+        mine = final[fate == i]
+        out[label] = None if not len(mine) else float(np.max(np.abs(mine - np.asarray(e.state))) / U0)
+    return out
 
 
 def file_current(args, current):
@@ -290,6 +343,10 @@ def format_summary(out: dict, t1: float, turns: list[str]) -> str:
         c = out["current_file"]
         lines.append(f"in the field of {c['path']}: the full state from ({c['x0']:g} m, {c['y0']:g} m, "
                      f"{c['psi0_deg']:g} deg) at {c['t0']:g} s")
+        reached = {k: v for k, v in out["offset_from_equilibria"].items() if v is not None}
+        lines.append(f"  fates: final relative state within --tol {out['tol']:g} (per unit U0) of an equilibrium; "
+                     + ("in the field they lie up to " + ", ".join(f"{v:.2g} from {k}" for k, v in reached.items())
+                        + " (the turns drift about their calm-water states)" if reached else "none reached one"))
     if "states_file" in out:
         lines.append(f"wrote {out['states_file']}: the fate of each initial state (columns: docs/usage.md)")
     lines += _common.figure_lines(out)
