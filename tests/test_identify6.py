@@ -226,3 +226,28 @@ def test_the_command_refuses_6dof_mistakes_in_one_line(capsys, tmp_path, clean_r
     assert_one_line_error(rc, err, "--noise: expected CHANNEL=SIGMA")
     rc, _, err = run_cli(capsys, "identify", str(path), "--fit", "Zuw")
     assert_one_line_error(rc, err, "--fit: must name coefficients among")
+
+
+def test_the_measured_ground_velocity_is_the_relative_one_plus_the_rotated_current():
+    """`_fit6._measure`'s body-frame velocity over ground, nu + R^T V_c (the rotation taken
+    from the kinematics S10), against the rotation matrix Rz(psi) Ry(theta) Rx(phi) written
+    here in numpy, at random attitudes; a heading bias moves only psi."""
+    import jax.numpy as jnp
+
+    from remus_jax._identify._fit import _FittedCurrent
+
+    rng = np.random.default_rng(3)
+    ys = rng.standard_normal((7, 12))
+    ys[:, 9:12] = rng.uniform(-1.2, 1.2, (7, 3))
+    cx, cy = 0.2, -0.15
+    got = np.asarray(_fit6._measure(jnp.asarray(ys), jnp.zeros(7), _FittedCurrent(cx=jnp.asarray(cx),
+                                                                                  cy=jnp.asarray(cy)), 0.01))
+    for y, g in zip(ys, got):
+        phi, th, psi = y[9:12]
+        rx = np.array([[1, 0, 0], [0, np.cos(phi), -np.sin(phi)], [0, np.sin(phi), np.cos(phi)]])
+        ry = np.array([[np.cos(th), 0, np.sin(th)], [0, 1, 0], [-np.sin(th), 0, np.cos(th)]])
+        rz = np.array([[np.cos(psi), -np.sin(psi), 0], [np.sin(psi), np.cos(psi), 0], [0, 0, 1]])
+        body = y[:3] + (rz @ ry @ rx).T @ np.array([cx, cy, 0.0])
+        np.testing.assert_allclose(g[6:9], body, rtol=0, atol=1e-14)  # a few roundings of O(1) terms
+        np.testing.assert_array_equal(g[[0, 1, 2, 3, 4, 9, 10, 11]], y[[6, 7, 8, 9, 10, 3, 4, 5]])
+        assert g[5] == y[11] + 0.01

@@ -17,9 +17,9 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._current import CurrentPath, as_current3, earth_velocity3
+from .._current import as_current3, earth_velocity3
 from .._errors import ParameterError
-from .._sixdof._field import N_STATES, SixDofField
+from .._sixdof._field import N_STATES, SixDofField, _kinematics, _sincos
 from .._sixdof._model import compile_model6
 from .._validate import check_deflection
 from .._vehicle import VERTICAL_HYDRO_FIELDS, Vehicle
@@ -152,11 +152,13 @@ def model_of(setup, totals):
 
 
 def _current(setup, current_xy):
-    """The current the 6-DOF model integrates in: the fitted (cx, cy) as a constant path,
-    or the fixed one given (`Current3D`, `Current` or calm water)."""
+    """The current the 6-DOF model integrates in: the fitted (cx, cy) (`_fit._FittedCurrent`,
+    the 3-DOF fit's representation), or the fixed one given (`Current3D`, `Current` or calm
+    water)."""
+    from ._fit import _FittedCurrent
+
     if current_xy is not None:
-        c = jnp.stack([current_xy, current_xy], axis=-1)  # constant: two equal nodes
-        return CurrentPath(t0=jnp.zeros((), c.dtype), dt=jnp.ones((), c.dtype), cx=c[0], cy=c[1])
+        return _FittedCurrent(cx=current_xy[0], cy=current_xy[1])
     return as_current3(setup.current)
 
 
@@ -172,14 +174,20 @@ def _interval_field(model, current, ta, tb, da, db):
 def _measure(ys, ts, current, bias):
     """The measurements (..., 12) in `CHANNELS6` order predicted from 12-states (..., 12)
     at times `ts` (...): the body-frame velocity over ground is the relative one plus
-    R^T V_c (docs/sixdof.md, "Current in 3-D")."""
+    R^T V_c (docs/sixdof.md, "Current in 3-D"), R the rotation of the kinematics S10
+    (`remus_jax._sixdof._field._kinematics`, the one writing of it): component i of R^T V_c
+    is (R e_i) . V_c, R e_i the earth-frame rate of a unit body velocity in calm water."""
     u, v, w, p, q, r, x, y, z, phi, theta, psi = (ys[..., i] for i in range(N_STATES))
     cN, cE, cD = earth_velocity3(current, ts)
-    sphi, cphi, sth, cth, spsi, cpsi = (f(a) for a in (phi, theta, psi) for f in (jnp.sin, jnp.cos))
-    # R^T = Rx(phi)^T Ry(theta)^T Rz(psi)^T, applied right to left
-    a, b = cpsi * cN + spsi * cE, -spsi * cN + cpsi * cE
-    e, f = cth * a - sth * cD, sth * a + cth * cD
-    uc, vc, wc = e, cphi * b + sphi * f, -sphi * b + cphi * f
+    trig = _sincos(phi, theta, psi)
+    one, zero = jnp.ones_like(u), jnp.zeros_like(u)
+
+    def body(i):  # (R e_i) . V_c
+        nu = tuple(one if j == i else zero for j in range(3)) + (zero, zero, zero)
+        e = _kinematics(nu, trig, None, ts)[:3]
+        return e[0] * cN + e[1] * cE + e[2] * cD
+
+    uc, vc, wc = (body(i) for i in range(3))
     return jnp.stack([x, y, z, phi, theta, psi + bias, u + uc, v + vc, w + wc, p, q, r], axis=-1)
 
 
