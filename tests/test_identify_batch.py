@@ -4,6 +4,7 @@ optimistix's on one small problem, and the normal equations it assembles block b
 against the dense Jacobian's (docs/identification.md, "Method")."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import lineax as lx
 import numpy as np
@@ -60,3 +61,25 @@ def test_the_lanes_levenberg_marquardt_is_optimistix(small):
     np.testing.assert_array_less(np.abs(z - np.asarray(ref.value)), 10 * TOL * (1 + np.abs(z)))
     # the iterations: each takes optimistix's step (its count includes its first evaluation)
     assert abs(int(out["iterations"]) + 1 - int(ref.stats["num_steps"])) <= 2, (out["iterations"], ref.stats)
+
+
+@pytest.mark.parametrize("padded", [False, True], ids=["one", "padded"])
+def test_the_solvers_normal_equations_are_the_dense_jacobians(small, padded):
+    """`_normal_blocks` (the solver's J^T J and J^T r, each segment's block formed from its
+    pieces, the closed-form tangents of the current and x, y, psi among them) against the
+    products of the dense Jacobian of `jax.jacfwd` of `residuals` (every parameter's
+    tangent through the direct integration): equal to rounding, also for a batch's padded
+    problem (a segment and samples more)."""
+    setup, data = small
+    assert _fit._closed_form(setup)
+    n, K = _fit.n_identified(setup), data.s0.shape[0]
+    if padded:
+        data = _fit._padded(data, K + 1, data.ts.shape[1] + 3, True)
+        K += 1
+    z = jnp.asarray(0.05 * np.random.default_rng(2).standard_normal(n + 6 * K))
+    _, hess, grad, _, _ = eqx.filter_jit(_fit._normal_blocks)(z, setup, data)
+    r = np.asarray(eqx.filter_jit(_fit.residuals)(z, (setup, data)))
+    jac = np.asarray(eqx.filter_jit(jax.jacfwd(_fit.residuals))(z, (setup, data)))
+    scale = float(np.max(np.abs(jac)))
+    np.testing.assert_allclose(hess, jac.T @ jac, rtol=0, atol=1e-12 * scale**2 * jac.shape[0])
+    np.testing.assert_allclose(grad, jac.T @ r, rtol=0, atol=1e-12 * scale * float(np.max(np.abs(r))) * r.size)

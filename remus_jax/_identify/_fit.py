@@ -29,7 +29,7 @@ import numpy as np
 
 from typing import ClassVar
 
-from .._current import AbstractCurrent, as_current, stack_horizontal, as_position
+from .._current import AbstractCurrent, CalmWater, as_current, stack_horizontal, as_position
 from .._errors import ParameterError
 from .._fields import vector_field
 from .._integrate._lanes import tsit5_step
@@ -493,17 +493,7 @@ def _jacobian_blocks(zvec, setup: _Setup, data: _Problem):
     local columns.
     """
     n, (K, S) = n_identified(setup), data.s0.shape[-2:]  # S states a segment
-    g, dz = zvec[:n], zvec[n:].reshape(K, S)
-
-    def local(dzk, *rows):
-        def f(p):
-            out, aux = _segment_terms(setup, data, p[:n], p[n:], *rows)
-            return out, (out, aux)
-
-        jac, (out, aux) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, dzk]))
-        return out, jac, aux
-
-    (meas, ends), (j_meas, j_end), (pred, status) = jax.vmap(local)(*_per_segment(data, dz))
+    meas, ends, j_meas, j_end, pred, status, dz = _local_terms(zvec, setup, data)
     zeros = lambda *shape: jnp.zeros(shape, zvec.dtype)  # noqa: E731
     eye = jnp.eye(S, dtype=zvec.dtype)
     w = _gap_weights(data)
@@ -514,6 +504,119 @@ def _jacobian_blocks(zvec, setup: _Setup, data: _Problem):
         jnp.concatenate([zeros(K, S, n), pad[:, None, None] * eye, zeros(K, S, S)], axis=2),  # padding
     ], axis=1)
     return _blocks_of(data, meas, ends, dz), local_jac, pred, status
+
+
+def _local_terms(zvec, setup: _Setup, data: _Problem):
+    """Each segment's residuals and their Jacobian over its local columns (the identified
+    parameters and its own state) by forward-mode AD (`_segment_jacobian` where
+    `_closed_form` holds): `(measurement residuals (K, W * C), end states (K, S), their
+    Jacobians (K, W * C, n + S), (K, S, n + S), predicted measurements, integration
+    statuses, the state steps dz (K, S))`."""
+    n, (K, S) = n_identified(setup), data.s0.shape[-2:]
+    g, dz = zvec[:n], zvec[n:].reshape(K, S)
+
+    def local(dzk, *rows):
+        if _closed_form(setup):
+            return _segment_jacobian(setup, data, g, dzk, *rows)
+
+        def f(p):
+            out, aux = _segment_terms(setup, data, p[:n], p[n:], *rows)
+            return out, (out, aux)
+
+        jac, (out, aux) = jax.jacfwd(f, has_aux=True)(jnp.concatenate([g, dzk]))
+        return out, jac, aux
+
+    (meas, ends), (j_meas, j_end), (pred, status) = jax.vmap(local)(*_per_segment(data, dz))
+    return meas, ends, j_meas, j_end, pred, status, dz
+
+
+def _normal_blocks(zvec, setup: _Setup, data: _Problem):
+    """The residual blocks (`_blocks_of`), J^T J (N, N) and J^T r (N,) at `zvec`: what
+    `_normal_equations` makes of `_jacobian_blocks`, each segment's (n + 2 S)-square
+    block formed from its pieces (the measurements' Jacobian, the continuity's, the
+    padding's identity) without the local Jacobian (K, R, n + 2 S) in memory, the part of
+    a batch's iteration that its size made slow (docs/identification.md, "Method").
+
+    **Returns:** `(blocks (K, R), J^T J, J^T r, predicted measurements, integration
+    statuses)`.
+    """
+    n, (K, S) = n_identified(setup), data.s0.shape[-2:]
+    meas, ends, j_meas, j_end, pred, status, dz = _local_terms(zvec, setup, data)
+    blocks = _blocks_of(data, meas, ends, dz)
+    m = meas.shape[1]
+    gap, padres = blocks[:, m:m + S], blocks[:, m + S:]
+    a = j_end * _gap_weights(data)[..., None]  # continuity rows over (g, state k)
+    b = -(_gap_weights(data) * data.state_noise)  # ... over state k + 1 (a diagonal)
+    pad = jnp.zeros(K, zvec.dtype) if data.live is None else 1 - data.live
+    eye = jnp.eye(S, dtype=zvec.dtype)
+    own = jnp.einsum("kra,krb->kab", j_meas, j_meas) + jnp.einsum("kra,krb->kab", a, a)
+    own = own.at[:, n:, n:].add((pad**2)[:, None, None] * eye)
+    cross = a * b[..., None]  # (K, S, n + S): the rows' products with state k + 1's columns
+    gram = jnp.concatenate([jnp.concatenate([own, jnp.swapaxes(cross, 1, 2)], axis=2),
+                            jnp.concatenate([cross, b[..., None] ** 2 * eye], axis=2)], axis=1)
+    grad_own = jnp.einsum("kra,kr->ka", j_meas, meas) + jnp.einsum("kra,kr->ka", a, gap)
+    grad_own = grad_own.at[:, n:].add(pad[:, None] * padres)
+    grad = jnp.concatenate([grad_own, b * gap], axis=1)
+    P = _columns(n, K, S, zvec.dtype)
+    return blocks, jnp.einsum("kai,kab,kbj->ij", P, gram, P), jnp.einsum("kai,ka->i", P, grad), pred, status
+
+
+def _closed_form(setup: _Setup) -> bool:
+    """Whether a segment's sensitivities to the current, the heading bias and its start's
+    x, y, psi are taken in closed form (`_segment_jacobian`): a 3-DOF fit by fixed steps in
+    a steady uniform current (fitted, fixed or calm water), where the relative velocities
+    (u_r, v_r, r) do not feel the current, the position or the heading (docs/theory.md,
+    "Steady uniform current (Eq. 8, Eq. 18)")."""
+    current = None if setup.fit_current else as_current(setup.current)
+    return (not setup.vehicle.six_dof and setup.substeps is not None
+            and (current is None or not current.eq2_terms))
+
+
+def _segment_jacobian(setup: _Setup, data: _Problem, g, dz, ts, dr, z, w, s0, end):
+    """`_segment_terms`' outputs and their Jacobian (W * 6 + 6, n + 6) over (`g`, `dz`),
+    where `_closed_form` holds: the segment integrated once, in calm water from (u_r, v_r, r)
+    and x = y = psi = 0, with forward tangents for the coefficients and the start's u_r,
+    v_r, r only (n_fit + 3, not n + 6); the start's x, y, psi and the current enter in
+    closed form, Eq. 16's position and heading being quadratures of the relative
+    velocities: psi = psi0 + psi~, (x, y) = (x0, y0) + Rot(psi0) (x~, y~) + c (t - t0).
+    The fixed Tsit5 steps commute with that rotation and shift, so the states are those
+    of `_segment_terms`' integration to rounding (docs/identification.md, "Method").
+
+    **Returns:** `((residuals (W * 6,), end state (6,)), (their Jacobians (W * 6, n + 6),
+    (6, n + 6)), (predicted (W, 6), integration status))`, as `jax.jacfwd` of
+    `_segment_terms` gives them.
+    """
+    nf, n = len(setup.fit), n_identified(setup)
+    starts, scales = _starts(setup), _scales(setup)
+
+    def relative(q):  # the calm-water trajectory from (u_r, v_r, r), x = y = psi = 0
+        model = compile_checked(with_totals(setup.vehicle, setup.fit, starts + scales * q[:nf]), setup.thrust)
+        y0 = jnp.concatenate([s0[:3] + data.state_noise[:3] * q[nf:], jnp.zeros(3, s0.dtype)])
+        ys, status = _fixed_segment(setup.substeps, model, CalmWater(), y0, ts, dr)
+        return ys, (ys, status)
+
+    q = jnp.concatenate([g[:nf], dz[:3]])
+    d_rel, (rel, status) = jax.jacfwd(relative, has_aux=True)(q)  # (W, 6, nf + 3)
+
+    def placed(rel, p):  # the segment's outputs from the relative trajectory and (g, dz)
+        _, current_xy, bias = _identified(p[:n], setup, data)
+        current = _current_of(setup, current_xy)
+        x0, y0, psi0 = s0[3:] + data.state_noise[3:] * p[n + 3:]
+        cx, cy = current.velocity_at(ts)
+        c, s = jnp.cos(psi0), jnp.sin(psi0)
+        since = ts - ts[0]
+        ys = jnp.stack([rel[:, 0], rel[:, 1], rel[:, 2], x0 + c * rel[:, 3] - s * rel[:, 4] + cx * since,
+                        y0 + s * rel[:, 3] + c * rel[:, 4] + cy * since, psi0 + rel[:, 5]], axis=-1)
+        pred = _measure(ys, ts, current, bias)
+        return jnp.concatenate([((pred - z) * w).reshape(-1), ys[end]]), pred
+
+    p = jnp.concatenate([g, dz])
+    out, pred = placed(rel, p)
+    direct = jax.jacfwd(lambda p: placed(rel, p)[0])(p)  # x0, y0, psi0, the current, the bias: closed form
+    through = jax.vmap(lambda t: jax.jvp(lambda r: placed(r, p)[0], (rel,), (t,))[1], in_axes=-1, out_axes=-1)(d_rel)
+    jac = direct.at[:, :nf].add(through[:, :nf]).at[:, n:n + 3].add(through[:, nf:])
+    m = out.size - s0.shape[-1]
+    return (out[:m], out[m:]), (jac[:m], jac[m:]), (pred, status)
 
 
 def _columns(n: int, K: int, S: int, dtype):
@@ -581,7 +684,7 @@ def _levenberg_marquardt(setup: _Setup, data: _Problem, z0, max_iterations: int,
     """Levenberg-Marquardt on S fits at once (`data`, `z0` with the leading axis S), as
     optimistix's `LevenbergMarquardt` steps (docs/identification.md, "Method"): every
     iteration one damped Gauss-Newton step per fit, (J^T J + lam I) dz = -J^T r by
-    Cholesky of the normal equations (assembled block by block, `_normal_equations`),
+    Cholesky of the normal equations (assembled block by block, `_normal_blocks`),
     accepted and the damping changed by the trust-region rule (`ACCEPT`); a fit stops
     where a step changes each scaled parameter by less than `tol` (1 + its size) and each
     residual by less than `tol` (1 + its size) (optimistix's Cauchy termination). One
@@ -591,11 +694,9 @@ def _levenberg_marquardt(setup: _Setup, data: _Problem, z0, max_iterations: int,
     **Returns:** the final `_Lanes`: at its point `z` the residuals, J^T J and the
     predicted measurements of the Jacobian's evaluation there (no evaluation more).
     """
-    P = _columns(n_identified(setup), *data.s0.shape[-2:], z0.dtype)
 
     def evaluate(z):
-        r, local_jac, pred, integration = jax.vmap(lambda zi, d: _jacobian_blocks(zi, setup, d))(z, data)
-        hess, grad = jax.vmap(lambda ri, ji: _normal_equations(ri, ji, P))(r, local_jac)
+        r, hess, grad, pred, integration = jax.vmap(lambda zi, d: _normal_blocks(zi, setup, d))(z, data)
         return r, hess, grad, 0.5 * jnp.sum(r**2, axis=(1, 2)), pred, integration
 
     S, N = z0.shape
