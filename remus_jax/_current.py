@@ -117,6 +117,20 @@ class AbstractCurrent(eqx.Module):
             return jnp.zeros(shape, dtype=jnp.result_type(position.dtype, float))
         return _pointwise(lambda t, x: jax.jacfwd(lambda s: self.earth_velocity(s, x))(t), "(k)")(t, position)
 
+    def velocity_and_derivatives(self, t, position):
+        """The velocity, its time derivative and its gradient at one point together, as
+        the vector field's Eq. 2 terms take them (docs/currents.md, "The interface"):
+        `earth_velocity`, `time_derivative` (None for a steady current) and `gradient`,
+        unless a subclass evaluates them at once (a `GriddedCurrent`, from one lookup of
+        its cell: docs/performance.md,
+        "Monte Carlo in a gridded current (`benchmarks/montecarlo_current.py`)").
+
+        **Arguments:** `t` a time (s); `position` (..., k), k = 2 or 3.
+
+        **Returns:** `(velocity (..., k), time derivative (..., k) or None, gradient (..., k, k))`."""
+        return (self.earth_velocity(t, position), None if self.steady else self.time_derivative(t, position),
+                self.gradient(t, position))
+
     def __add__(self, other):
         from ._flows import SumCurrent
 

@@ -103,6 +103,12 @@ class PerturbedCurrent(AbstractCurrent):
     def time_derivative(self, t, position):
         return self._scaled(self.base.time_derivative(*self._where(t, position)), 1)
 
+    def velocity_and_derivatives(self, t, position):
+        """`earth_velocity`, `time_derivative` and `gradient` from one call of the base's."""
+        c, dt, g = self.base.velocity_and_derivatives(*self._where(t, position))
+        return (self._scaled(c, 1) + self.mean.earth_velocity(t, position),
+                None if dt is None else self._scaled(dt, 1), self._scaled(g, 2))
+
     def displacement(self, t_a, t_b):
         dx, dy = self.base.displacement(jnp.asarray(t_a) + self.time_offset, jnp.asarray(t_b) + self.time_offset)
         mx, my = self.mean.displacement(t_a, t_b)
@@ -266,6 +272,9 @@ class LaneCurrent(AbstractCurrent):
 
     def time_derivative(self, t, position):
         return self._map(lambda c, s, p: c.time_derivative(s, p), t, position)
+
+    def velocity_and_derivatives(self, t, position):
+        return self._map(lambda c, s, p: c.velocity_and_derivatives(s, p), t, position)
 
     def step_ts(self):
         return None

@@ -107,7 +107,7 @@ def earth_rates(u, v, r, cos_psi, sin_psi, water):
 
 
 def current_terms(inertia: BodyInertia, c: Coefficients, t, u, v, r, x, y, cos_psi, sin_psi,
-                  current: AbstractCurrent, ground):
+                  current: AbstractCurrent, ground, local=None):
     """Eq. 2's terms of a current that varies in time or space, as additions to
     (u_r', v_r', r') (docs/theory.md, "Non-uniform and unsteady current (Eq. 2, Eq. 3)").
 
@@ -122,7 +122,9 @@ def current_terms(inertia: BodyInertia, c: Coefficients, t, u, v, r, x, y, cos_p
     **Arguments:** `inertia` the model's `BodyInertia`; `c` its `Coefficients`; `t` the
     time (s); `u`, `v`, `r` the relative state; `x`, `y` the earth-frame position (m);
     `cos_psi`, `sin_psi` the heading's; `current` the current; `ground` the vehicle's
-    earth-frame ground velocity (x', y') (`earth_rates`).
+    earth-frame ground velocity (x', y') (`earth_rates`); `local` the current's time
+    derivative and gradient at (t, x, y) when already evaluated (the last two of
+    `AbstractCurrent.velocity_and_derivatives`), or None.
 
     **Returns:** the additions (du, dv, dr) to (u_r', v_r', r').
     """
@@ -130,12 +132,12 @@ def current_terms(inertia: BodyInertia, c: Coefficients, t, u, v, r, x, y, cos_p
     here = jnp.stack([x, y], axis=-1)
     an = ae = 0.0
     if not current.steady:
-        dt = current.time_derivative(t, here)
+        dt = current.time_derivative(t, here) if local is None else local[0]
         an, ae = dt[..., 0], dt[..., 1]
     mf = inertia.displaced
     ux = vy = 0.0  # -(Sigma p), body frame
     if not current.uniform:
-        g = current.gradient(t, here)
+        g = current.gradient(t, here) if local is None else local[1]
         gnn, gne, gen, gee = g[..., 0, 0], g[..., 0, 1], g[..., 1, 0], g[..., 1, 1]
         an = an + gnn * gn + gne * ge
         ae = ae + gen * gn + gee * ge
@@ -177,8 +179,15 @@ def rates_components(model: Model, t, y: tuple, current: AbstractCurrent, dr=Non
                              "remus_jax.compile_model)", type(model).__name__)
     x, yy, psi = y[3], y[4], y[5]
     cos_psi, sin_psi = jnp.cos(psi), jnp.sin(psi)
-    kin = earth_rates(u, v, r, cos_psi, sin_psi, water_velocity(current, t, x, yy))
-    extra = current_terms(model.inertia, model.coefficients, t, u, v, r, x, yy, cos_psi, sin_psi, current, kin[:2])
+    local = None
+    if current.uniform:
+        water = water_velocity(current, t, x, yy)
+    else:  # the velocity and its derivatives in one call (one lookup of a grid's cell)
+        water, *local = current.velocity_and_derivatives(t, jnp.stack([x, yy], axis=-1))
+        water = (water[..., 0], water[..., 1])
+    kin = earth_rates(u, v, r, cos_psi, sin_psi, water)
+    extra = current_terms(model.inertia, model.coefficients, t, u, v, r, x, yy, cos_psi, sin_psi, current, kin[:2],
+                          local)
     return tuple(a + b for a, b in zip(d, extra)) + kin
 
 

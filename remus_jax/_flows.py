@@ -551,8 +551,7 @@ class GriddedCurrent(AbstractCurrent):
 
         **Returns:** an array (..., k, k)."""
         position, packed, at = self._evaluate(t, position)
-        return jnp.stack([_components(_row(packed, at, a), position.shape[-1])
-                          for a in ("north", "east", "depth")[:position.shape[-1]]], axis=-1)
+        return _gradient(packed, at, position.shape[-1])
 
     def time_derivative(self, t, position):
         """Exact for the multilinear interpolant: the partial time derivative, on a time
@@ -566,6 +565,16 @@ class GriddedCurrent(AbstractCurrent):
             return super().time_derivative(t, position)
         position, packed, at = self._evaluate(t, position)
         return _components(_row(packed, at, "time"), position.shape[-1])
+
+    def velocity_and_derivatives(self, t, position):
+        """`earth_velocity`, `time_derivative` (None for a steady grid) and `gradient` from
+        one `_evaluate`: one stencil and one gather for the three (the vector field's Eq. 2
+        terms take them together; three calls were three gathers in a compiled loop:
+        docs/performance.md, "Monte Carlo in a gridded current (`benchmarks/montecarlo_current.py`)")."""
+        position, packed, at = self._evaluate(t, position)
+        k = position.shape[-1]
+        return (_components(packed[..., 0, :], k), None if self.steady else _components(_row(packed, at, "time"), k),
+                _gradient(packed, at, k))
 
     @classmethod
     def from_dataset(cls, ds, *, origin=None, time_origin=None, edge: str = "refuse") -> "GriddedCurrent":
@@ -725,6 +734,12 @@ def _row(packed, at, axis):
     if axis in at:
         return packed[..., at[axis], :]
     return 0.0 * packed[..., 0, :]
+
+
+def _gradient(packed, at, k):
+    """G_ij = d c_i / d x_j (..., k, k) from `GriddedCurrent._evaluate`'s `packed`: the
+    columns along north, east (and down for k = 3)."""
+    return jnp.stack([_components(_row(packed, at, a), k) for a in ("north", "east", "depth")[:k]], axis=-1)
 
 
 def _per_point(a, ndim):

@@ -217,3 +217,81 @@ def test_non_monotonic_coordinates_name_where_the_order_breaks():
         C.GriddedCurrent(north=jnp.asarray([0.0, 2.0, 1.0]), east=jnp.arange(2.0), depth=None, time=None,
                          values=jnp.zeros((3, 2, 2)), dry=None)
     assert err.value.field == "grid.north"
+
+
+@eqx.filter_jit
+def together(c, t, p):
+    """`velocity_and_derivatives` at (t, p), compiled (the vector field's one call)."""
+    return c.velocity_and_derivatives(t, p)
+
+
+@pytest.mark.parametrize("case", ["regular", "uneven", "one depth node, clamped", "dry", "2-D position"])
+def test_the_velocity_and_its_derivatives_together_are_the_three_methods_bitwise(case):
+    # One `_evaluate` for the three (the vector field's Eq. 2 terms): the same arithmetic on
+    # the same packed array as earth_velocity, time_derivative and gradient, so equal bit for
+    # bit, NaN where the point has no velocity included; and the reference's (AD) values.
+    dry = np.zeros((4, 3, 5, 6), bool)
+    dry[:, :, 3, 3] = True
+    g, axes, values = grid(case != "uneven", depth_nodes=1 if case.startswith("one") else 3,
+                           edge="clamp" if case.endswith("clamped") else "refuse", dry=dry if case == "dry" else None)
+    t, p = points(axes)
+    t = np.concatenate([t, [axes[0][-1] + 60.0]])  # beyond the last time: refused, or clamped
+    p = np.concatenate([p, p[:1]])
+    if case == "2-D position":
+        p = p[:, :2]
+    got = together(g, jnp.asarray(t), jnp.asarray(p))
+    three = field(g, jnp.asarray(t), jnp.asarray(p))
+    for a, b in zip(got, three):
+        assert a.shape == b.shape and np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    if case in ("regular", "uneven"):
+        assert np.all(np.isnan(np.asarray(got[0])[-1]))  # refused beyond the grid
+        check(g, axes, values, t[:-1], p[:-1])
+    # a steady grid has no time derivative (None), as the default for a steady current
+    steady = C.GriddedCurrent(time=None, depth=g.depth, north=g.north, east=g.east, values=g.values[0], dry=None)
+    v, dt, gr = together(steady, 0.0, jnp.asarray(p))
+    assert dt is None
+    v3, _, gr3 = field(steady, 0.0, jnp.asarray(p))
+    assert np.array_equal(np.asarray(v), np.asarray(v3), equal_nan=True)
+    assert np.array_equal(np.asarray(gr), np.asarray(gr3), equal_nan=True)
+
+
+def test_a_perturbed_field_per_trajectory_gives_the_three_methods_together_bitwise():
+    # PerturbedCurrent moves and scales the base's three together; LaneCurrent maps them
+    # over the trajectories (the closed loop's path in a field: one call per evaluation).
+    from remus_jax._current_batch import LaneCurrent
+
+    g, axes, _ = grid(True)
+    n = 5
+    pert = C.PerturbedCurrent(g, time_offset=jnp.asarray(RNG.uniform(0.0, 1800.0, n)),
+                              shift=jnp.asarray(RNG.normal(0.0, 50.0, (n, 2))),
+                              scale=jnp.asarray(RNG.uniform(0.5, 2.0, n)),
+                              mean=rj.Current(speed=jnp.full(n, 0.2), direction=jnp.asarray(RNG.uniform(0, 6, n))))
+    axes_ = pert.batch_axes()
+    t = jnp.asarray(RNG.uniform(0.0, 1800.0, n))
+    p = jnp.asarray(np.stack([RNG.uniform(-400, 400, n), RNG.uniform(100, 700, n)], -1))
+
+    @eqx.filter_jit
+    def both(c, t, p):
+        lane = LaneCurrent(c, axes_, 0)
+        return lane.velocity_and_derivatives(t, p), (lane.earth_velocity(t, p), lane.time_derivative(t, p),
+                                                     lane.gradient(t, p))
+
+    got, three = both(pert, t, p)
+    for a, b in zip(got, three):
+        assert a.shape == b.shape and np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    # one trajectory's against the formula c' = scale c(t + offset, p - shift) + mean
+    i = 2
+    one = eqx.tree_at(lambda q: (q.time_offset, q.shift, q.scale, q.mean), pert,
+                      (pert.time_offset[i], pert.shift[i], pert.scale[i],
+                       rj.Current(speed=pert.mean.speed[i], direction=pert.mean.direction[i])))
+    v, dt, gr = together(g, t[i] + one.time_offset, p[i] - one.shift)
+    mean = np.array([0.2 * np.cos(one.mean.direction), 0.2 * np.sin(one.mean.direction)])
+    np.testing.assert_allclose(got[0][i], one.scale * np.asarray(v) + mean, rtol=1e-14, atol=1e-16)
+    np.testing.assert_allclose(got[1][i], one.scale * np.asarray(dt), rtol=1e-14, atol=0)
+    np.testing.assert_allclose(got[2][i], one.scale * np.asarray(gr), rtol=1e-14, atol=0)
+    # a current that does not override it: its three methods (a vortex, steady: no time derivative)
+    vx = C.Vortex(centre=(0.0, 0.0), circulation=1.0, core=1.0)
+    v, dt, gr = together(vx, 0.0, p)
+    v3, _, gr3 = field(vx, 0.0, p)
+    assert dt is None
+    assert np.array_equal(np.asarray(v), np.asarray(v3)) and np.array_equal(np.asarray(gr), np.asarray(gr3))
