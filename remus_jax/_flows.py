@@ -684,6 +684,9 @@ class GriddedCurrent(AbstractCurrent):
             if n is None:
                 continue
             units = ds[n].attrs.get("units")
+            if units is None:
+                raise ParameterError(n, "has no 'units' attribute, so its velocity units are unknown: give m/s, "
+                                     "cm/s or knots (converted)", units)
             if units not in VELOCITY_UNITS:
                 raise ParameterError(n, f"unknown velocity units {units!r}: m/s, cm/s or knots (converted)", units)
             comps.append(np.asarray(ds[n].transpose(*order).values, float) * VELOCITY_UNITS[units] * sign)

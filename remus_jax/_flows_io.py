@@ -348,8 +348,18 @@ def check_time_span(current, t_start, t_end, *, field: str = "time", clamp: str 
         if a < lo or b > hi:
             since = "" if g.time_origin is None else f" after {g.time_origin}"
             raise ParameterError(field, f"the run's times [{a:g}, {b:g}] s lie outside the field's time axis "
-                                 f"[{lo:g}, {hi:g}] s{since}: start later or run shorter (or read the field with "
-                                 f"{clamp}, which holds the first and last times' velocity)", (a, b))
+                                 f"[{lo:g}, {hi:g}] s{since}: {_time_advice(a, b, lo, hi)} (or read the field "
+                                 f"with {clamp}, which holds the first and last times' velocity)", (a, b))
+
+
+def _time_advice(a, b, lo, hi) -> str:
+    """What moves a run over [a, b] s into a field's time axis [lo, hi] s: a run longer
+    than the axis must be shorter; otherwise it must start within [lo, hi - (b - a)]."""
+    if b - a > hi - lo:
+        return f"run at most {hi - lo:g} s (the axis's length)"
+    if a < lo:
+        return f"start at {lo:g} s or later"
+    return f"start at {hi - (b - a):g} s or earlier (or run shorter)"
 
 
 class PathReport(Result):

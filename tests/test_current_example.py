@@ -254,6 +254,13 @@ def test_times_outside_the_file_are_refused_at_the_edge(tmp_path):
     with pytest.raises(rj.ParameterError, match="outside the field's time axis \\[0, 3600\\] s after") as err:
         fio.check_time_span(g, 600.0, 4000.0, field="current_time_offset")
     assert err.value.field == "current_time_offset" and err.value.value == (600.0, 4000.0)
+    # the advice moves the run into [0, 3600] s (outside tester of issue 24, finding 4: it
+    # said "start later" for a run past the last time)
+    assert "start at 200 s or earlier" in str(err.value)
+    for (a, b), advice in (((-100.0, 100.0), "start at 0 s or later"), ((0.0, 5000.0), "run at most 3600 s"),
+                           ((-10.0, 3600.0), "run at most 3600 s")):
+        with pytest.raises(rj.ParameterError, match=advice):
+            fio.check_time_span(g, a, b)
     with pytest.raises(rj.ParameterError, match="a span") as err:
         fio.check_time_span(g, 10.0, 5.0)
     fio.check_time_span(fio.open_current(path, edge="clamp"), -100.0, 1e5)  # clamp: the end times' velocity

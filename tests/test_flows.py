@@ -480,7 +480,7 @@ def test_bad_datasets():
     assert err.value.field == "u"
     ds = grid_dataset(es, ns, u, v)
     del ds["v"].attrs["units"]
-    with pytest.raises(rj.ParameterError, match="unknown velocity units") as err:
+    with pytest.raises(rj.ParameterError, match="has no 'units' attribute, so its velocity units are unknown") as err:
         C.GriddedCurrent.from_dataset(ds)
     assert err.value.field == "v"
     with pytest.raises(rj.ParameterError, match="strictly monotonic") as err:

@@ -361,3 +361,30 @@ def test_the_cli_defaults_keep_the_nominal_vehicle_on_its_track_in_the_default_c
 def test_bad_control_options_exit_2_with_one_line_naming_the_flag(capsys, argv, needle):
     rc, out, err = run_cli(capsys, "montecarlo", "--samples", "4", *argv)
     assert rc == 2 and needle in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_the_control_figure_of_a_design_with_no_successful_sample_says_so(steady):
+    """A design whose every sample failed (e.g. all on land in a gridded field) gets panels
+    that say so, not a traceback (outside tester of issue 24, finding 1: `--out` lost the
+    whole run's JSON); the other design's statistics are drawn as before."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from remus_jax import plotting
+    from remus_jax.plotting.control import NO_SUCCESS
+
+    failed = eqx.tree_at(lambda r: r.status, steady, np.full_like(np.asarray(steady.status), 20))
+    fig = plotting.plot_closed_loop_profiles({"nominal": steady, "all on land": failed})
+    try:
+        axes = np.asarray(fig.axes[:4]).reshape(2, 2)
+        message = NO_SUCCESS.format(n=N)
+        for ax in axes[:, 1]:
+            assert [t.get_text() for t in ax.texts] == [message]
+            assert not ax.collections  # no band
+        for ax in axes[:, 0]:
+            assert not ax.texts and len(ax.collections) == 1  # the 5-95 % band
+            assert len([ln for ln in ax.lines if ln.get_linestyle() == "-" and ln.get_linewidth() == 2]) == 1
+    finally:
+        plt.close(fig)

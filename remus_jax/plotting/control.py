@@ -67,6 +67,10 @@ def plot_closed_loop_tracks(results: dict, *, title=None):
     return fig
 
 
+#: The text of a design's panels where no sample succeeded (nothing to take statistics over).
+NO_SUCCESS = "no sample of {n} succeeded:\nno statistics to draw"
+
+
 def plot_closed_loop_profiles(results: dict, *, title=None, tracks: int = 5):
     """Cross-track error and rudder angle against time for Monte Carlo runs under control
     (`run_montecarlo(..., controller=...)`), one column per design on one scale.
@@ -99,16 +103,21 @@ def plot_closed_loop_profiles(results: dict, *, title=None, tracks: int = 5):
         if r.tracks is not None and tracks:
             for tr in r.tracks[:tracks]:
                 top.plot(r.ts, np.abs(tr[:, 1]), color="0.55", lw=0.6)
-        top.fill_between(t, q["0.05"], q["0.95"], color=c, alpha=0.25, lw=0)
-        top.plot(t, q["0.5"], color=c, lw=2)
-        top.plot(t, np.max(np.abs(r.profile_xy[ok, :, 1]), axis=0), color=c, lw=1, ls=":")
+        if np.any(ok):
+            top.fill_between(t, q["0.05"], q["0.95"], color=c, alpha=0.25, lw=0)
+            top.plot(t, q["0.5"], color=c, lw=2)
+            top.plot(t, np.max(np.abs(r.profile_xy[ok, :, 1]), axis=0), color=c, lw=1, ls=":")
+            rud = r.rudder_profile((0.05, 0.5, 0.95))
+            bottom.fill_between(t, rud["quantiles"]["0.05"], rud["quantiles"]["0.95"], color=c, alpha=0.25, lw=0)
+            bottom.plot(t, rud["quantiles"]["0.5"], color=c, lw=2)
+            bottom.plot(t, rud["max"], color=c, lw=1, ls=":")
+        else:  # no statistics over no sample: say so in both panels
+            for ax in (top, bottom):
+                ax.text(0.5, 0.5, NO_SUCCESS.format(n=len(r.status)), transform=ax.transAxes, ha="center",
+                        va="center", fontsize=9)
         top.axhline(r.corridor, color="k", ls="--", lw=1)
         top.set_title(name, fontsize=10)
         top.grid(alpha=0.3)
-        rud = r.rudder_profile((0.05, 0.5, 0.95))
-        bottom.fill_between(t, rud["quantiles"]["0.05"], rud["quantiles"]["0.95"], color=c, alpha=0.25, lw=0)
-        bottom.plot(t, rud["quantiles"]["0.5"], color=c, lw=2)
-        bottom.plot(t, rud["max"], color=c, lw=1, ls=":")
         limit = np.degrees(r.config["vehicle"]["rudder"]["max_deflection"])
         bottom.axhline(limit, color="k", ls="--", lw=1)
         bottom.set_xlabel("t (s)")
