@@ -228,9 +228,15 @@ def test_cli_montecarlo_current_file(capsys, tmp_path):
     assert "(0 failed)" in format_design("nominal", d)
     d.update(failed=2, status_counts={"success": 6, "land": 2})
     assert "(2 failed: land 2)" in format_design("nominal", d)
-    # no drawn current directions (fixed:0 in a field): nothing cancels in the mean position
-    assert "directions cancel" in format_design("nominal", d) and "directions cancel" not in format_design(
-        "nominal", d, random_directions=False)
+    # no drawn current directions (fixed:0 in a field): nothing cancels in the mean position;
+    # drawn directions cancel only where the mean position is visibly nearer than the mean
+    # distance (outside tester of issue 24, finding 7: 107.09 m both, "directions cancel")
+    dist = d["distance_from_start"]["mean"]
+    spread = dict(d, mean_final_position=[0.2 * dist, 0.1 * dist])
+    assert "directions cancel" in format_design("nominal", spread) and "directions cancel" not in format_design(
+        "nominal", spread, random_directions=False)
+    aligned = dict(d, mean_final_position=[dist, 0.0])
+    assert "directions cancel" not in format_design("nominal", aligned)
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tmp_path / "none.nc"))
     assert_one_line_error(rc, err, "--current-file")
     rc, _, err = run_cli(capsys, "montecarlo", "--samples", "8", "--current-file", str(tide),

@@ -17,6 +17,8 @@ control"); docs/usage.md lists its JSON's keys.
 
 from __future__ import annotations
 
+import math
+
 from . import _common
 
 #: What `--out` receives (a folder holding only these is a previous output, reused;
@@ -317,20 +319,31 @@ def _field(args):
     return (None, None) if field is None else (field, variation)
 
 
+#: The line says the current's directions cancel in the mean final position where that
+#: position lies closer to the start than this fraction of the mean distance from it.
+CANCEL_FRACTION = 0.9
+
+
 def format_design(name: str, s: dict, random_directions: bool = True) -> str:
     """One line per design from its summary (`MonteCarloResult.summary()` and the run's
-    keys); `random_directions` whether the samples' current directions are drawn (then
-    they cancel in the mean final position, which the line says)."""
+    keys); `random_directions` whether the samples' current directions are drawn (then,
+    where the mean final position is closer to the start than `CANCEL_FRACTION` of the
+    mean distance, the line says that they cancel in it)."""
     def num(x, spec):
         return "n/a" if x is None else format(x, spec)  # None: no successful sample
 
     fx, fy = s["mean_final_position"]
+    mean_distance = s["distance_from_start"]["mean"]
+    # the directions cancel where they are drawn and the mean final position is visibly
+    # (by a tenth or more) closer to the start than the samples are on average
+    cancel = (random_directions and None not in (fx, fy, mean_distance)
+              and math.hypot(fx, fy) < CANCEL_FRACTION * mean_distance)
     why = ", ".join(f"{k} {v}" for k, v in s.get("status_counts", {}).items() if k != "success")
     failed = f"{s['failed']} failed" + (f": {why}" if s["failed"] and why else "")
     line = (f"{name}: {s['samples']} samples ({failed}) in {s['wall_s']:.1f} s; "
             f"distance from the start {num(s['distance_from_start']['mean'], '.2f')} m on average, "
             f"{num(s['water_distance']['mean'], '.2f')} m through the water (mean final position "
-            f"({num(fx, '.2f')}, {num(fy, '.2f')}) m{': directions cancel in it' if random_directions else ''}); inside the +-{s['corridor_half_width']:g} m "
+            f"({num(fx, '.2f')}, {num(fy, '.2f')}) m{': directions cancel in it' if cancel else ''}); inside the +-{s['corridor_half_width']:g} m "
             f"corridor {num(s['corridor_fraction']['mean'], '.1%')}; circling (a full turn or more) "
             f"{num(s['circling_fraction']['mean'], '.1%')}, {num(s['turns']['mean'], '.1f')} turns on average; "
             f"deviation from a straight line {num(s['line_deviation']['mean'], '.2f')} m "
