@@ -143,3 +143,25 @@ def test_a_figure_of_several_times_has_one_quiver_key_above_the_first_panel():
     x_key = panels[0].transAxes.transform((keys[0].X, keys[0].Y))[0]
     assert panels[0].get_window_extent().x0 <= x_key < panels[1].get_window_extent().x0
     plt.close(fig)
+
+
+def test_tracks_do_not_turn_the_arrows_into_streamlines(vortex_grid):
+    # A track's style once overwrote the `style` argument: the panels after the first drew
+    # streamlines, and the legend named streamlines under arrows (outside tester of issue
+    # 24, finding 8). Every panel has its arrows, the legend the arrows' entry, one key.
+    from matplotlib.quiver import QuiverKey
+
+    track = np.array([[0.0, 0.0], [200.0, 100.0], [400.0, 300.0]])
+    tide = fio.example_current("tidal")
+    fig = plotting.plot_current_field(tide, [0.0, 3600.0, 7200.0], extent=((-500, 500), (-800, 800)), nodes=3,
+                                      tracks={"a run": track})
+    panels = [a for a in fig.axes if a.get_title()]
+    assert len(panels) == 3
+    for ax in panels:
+        assert sum(isinstance(c, Quiver) for c in ax.collections) == 1
+        assert not any(isinstance(c, LineCollection) for c in ax.collections)
+    texts = legend_texts(fig)
+    assert any(t.startswith("water velocity (arrows to scale") for t in texts)
+    assert not any(t.startswith("streamline") for t in texts) and "a run (ring: start)" in texts
+    assert len([a for ax in fig.axes for a in ax.get_children() if isinstance(a, QuiverKey)]) == 1
+    plt.close(fig)

@@ -171,9 +171,9 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
             mappable = sp.lines
         for i, (label, p) in enumerate(paths.items()):
             colour = _TRACK_COLOURS[i % len(_TRACK_COLOURS)]
-            style = _track_style(colour)
-            ax.plot(p[:, 1], p[:, 0], color=colour, lw=1.6, zorder=4, **style["line"])
-            ax.plot(p[0, 1], p[0, 0], "o", ms=6, mew=1.5, zorder=5, **style["ring"])
+            look = _track_style(colour)  # not `style`: that is the field's (quiver or stream)
+            ax.plot(p[:, 1], p[:, 0], color=colour, lw=1.6, zorder=4, **look["line"])
+            ax.plot(p[0, 1], p[0, 0], "o", ms=6, mew=1.5, zorder=5, **look["ring"])
         ax.set_xlim(e0, e1)
         ax.set_ylim(n0, n1)
         ax.set_aspect("equal")
@@ -195,9 +195,9 @@ def plot_current_field(current, t=0.0, *, extent=None, nodes: int = 21, style: s
         handles.append(Patch(fc=_NO_DATA, ec="0.5", label="no velocity: land or outside the grid"))
     for i, label in enumerate(paths):
         colour = _TRACK_COLOURS[i % len(_TRACK_COLOURS)]
-        style = _track_style(colour)
+        look = _track_style(colour)
         handles.append(Line2D([], [], color=colour, lw=1.6, marker="o", ms=6, markevery=[0],
-                              label=f"{label} (ring: start)", **style["line"], **style["ring"]))
+                              label=f"{label} (ring: start)", **look["line"], **look["ring"]))
     fig.legend(handles=handles, loc="outside lower center", ncol=1 if k == 1 else min(len(handles), 3), fontsize=8,
                framealpha=0.9)
     text = title if title is not None else f"Current field: {_describe(current)}"
