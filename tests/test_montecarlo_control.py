@@ -388,3 +388,35 @@ def test_the_control_figure_of_a_design_with_no_successful_sample_says_so(steady
             assert len([ln for ln in ax.lines if ln.get_linestyle() == "-" and ln.get_linewidth() == 2]) == 1
     finally:
         plt.close(fig)
+
+
+def test_tracks_are_coloured_by_direction_only_where_a_uniform_current_was_drawn(steady):
+    """In a field alone (the uniform current fixed:0) the drawn directions belong to no
+    current: the tracks are one colour with no colour bar (outside tester of issue 24,
+    finding 6); with currents drawn, by direction with the colour bar, as before."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+
+    from remus_jax import plotting
+    from remus_jax.plotting._common import TRACK_COLOUR
+
+    still = eqx.tree_at(lambda r: r.current_speed, steady, np.zeros_like(np.asarray(steady.current_speed)))
+    assert np.any(np.asarray(steady.current_speed) != 0)
+    for draw in (plotting.plot_closed_loop_tracks, plotting.plot_track_fans):
+        fig = draw({"nominal": steady})
+        try:
+            assert len(fig.axes) == 2 and fig.axes[1].get_ylabel().startswith("current flows towards")
+            colours = {to_rgba(ln.get_color()) for ln in fig.axes[0].lines[:N]}
+            assert len(colours) > 1
+        finally:
+            plt.close(fig)
+        fig = draw({"in a field": still})
+        try:
+            assert len(fig.axes) == 1  # no colour bar
+            tracks = [ln for ln in fig.axes[0].lines if len(ln.get_xdata()) > 2]
+            assert len(tracks) == N and {to_rgba(ln.get_color()) for ln in tracks} == {to_rgba(TRACK_COLOUR)}
+        finally:
+            plt.close(fig)

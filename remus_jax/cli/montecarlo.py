@@ -264,6 +264,7 @@ def run(args) -> int:
     out.update({k: v for k, v in summaries[last].items() if k not in out}, design=last, designs=summaries)
     if out_dir is not None and index == 0:  # several processes: process 0 writes
         from remus_jax import plotting
+        from remus_jax.plotting._common import uniform_current_drawn
 
         # Under control the figures say which controller acted (not the open loop's note).
         under = None if controller is None else plotting.controller_label(next(iter(results.values())).controller)
@@ -272,10 +273,12 @@ def run(args) -> int:
         # Under control the tracks run along a narrow corridor: a stretched cross-track axis.
         fans = plotting.plot_track_fans if controller is None else plotting.plot_closed_loop_tracks
         captions, each = {}, f"{len(r0.status)} samples per design ({', '.join(results)})"
+        coloured = ("each coloured by the direction its current flows towards" if uniform_current_drawn(results)
+                    else "in the field alone (no uniform current drawn: one colour)")
         figs = _common.save_figure(fans(results, title=titled(f"Tracks over {r0.horizon:g} s in sampled currents")),
                                    out_dir / "tracks", f"Earth-frame tracks over {r0.horizon:g} s of the kept samples "
-                                   f"of {each}, each coloured by the direction its current flows towards; the corridor "
-                                   "about the intended track (the x axis) dashed.", captions)
+                                   f"of {each}, {coloured}; the corridor about the intended track (the x axis) "
+                                   "dashed.", captions)
         figs += _common.save_figure(plotting.plot_montecarlo_histograms(results, title=titled(
             f"Path keeping over {r0.horizon:g} s, {len(r0.status)} samples per design")), out_dir / "histograms",
             f"Histograms of {each}: the largest distance from the best straight line, the largest cross-track "

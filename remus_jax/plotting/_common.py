@@ -80,3 +80,23 @@ def _fit_to_data(ax, pad: float = 0.04) -> float:
     return float(np.clip(dx / dy, 0.5, 4.0))
 
 
+
+
+#: A kept track's colour where no uniform current was drawn (a run in a field alone).
+TRACK_COLOUR = "tab:blue"
+
+
+def uniform_current_drawn(results: dict) -> bool:
+    """Whether any kept track of the Monte Carlo runs `results` (name -> result) had a
+    uniform current of nonzero speed, so that its direction means something: in a field
+    run with the uniform current `fixed:0` the drawn directions belong to no current."""
+    return any(np.any(np.asarray(r.current_speed)[: len(r.tracks)] != 0.0) for r in results.values())
+
+
+def draw_tracks(ax, r, colour_by_direction: bool, cmap, norm, *, lw, alpha):
+    """The kept tracks of the Monte Carlo result `r` on `ax`: coloured by the direction
+    their uniform current flows towards (`cmap(norm(deg))`), or all `TRACK_COLOUR` where
+    no uniform current was drawn (`uniform_current_drawn`)."""
+    deg = np.degrees(np.asarray(r.current_direction)[: len(r.tracks)]) % 360.0
+    for tr, d in zip(r.tracks, deg):
+        ax.plot(tr[:, 0], tr[:, 1], lw=lw, alpha=alpha, color=cmap(norm(d)) if colour_by_direction else TRACK_COLOUR)

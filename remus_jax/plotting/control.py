@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import _plt
+from ._common import _plt, draw_tracks, uniform_current_drawn
 
 # --- Monte Carlo under control --------------------------------------------------------------
 
@@ -25,7 +25,8 @@ def controller_label(config: dict) -> str:
 
 def plot_closed_loop_tracks(results: dict, *, title=None):
     """Earth-frame tracks of Monte Carlo runs under control, one row per design on one
-    scale, each track coloured by the direction its current flows towards. The cross-track
+    scale, each track coloured by the direction its current flows towards (all one colour,
+    without a colour bar, where no sample had a uniform current: a field alone). The cross-track
     axis is stretched (the tracks run hundreds of metres along a corridor metres wide):
     `plot_track_fans` keeps the aspect ratio, which suits the open loop's circles.
 
@@ -44,11 +45,10 @@ def plot_closed_loop_tracks(results: dict, *, title=None):
     fig, axes = plt.subplots(n, 1, figsize=(11, 2.6 * n + 1.4), sharex=True, sharey=True, squeeze=False,
                              layout="constrained")
     cmap, norm = plt.get_cmap("twilight_shifted"), Normalize(0.0, 360.0)
+    by_direction = uniform_current_drawn(results)
     r0 = next(iter(results.values()))
     for ax, (name, r) in zip(axes[:, 0], results.items()):
-        deg = np.degrees(np.asarray(r.current_direction)[: len(r.tracks)]) % 360.0
-        for tr, d in zip(r.tracks, deg):
-            ax.plot(tr[:, 0], tr[:, 1], lw=0.7, alpha=0.85, color=cmap(norm(d)))
+        draw_tracks(ax, r, by_direction, cmap, norm, lw=0.7, alpha=0.85)
         for side in (1, -1):
             ax.axhline(side * r.corridor, color="k", ls="--", lw=1)
         ax.plot(0, 0, "o", ms=5, mfc="w", mec="k", zorder=5)
@@ -59,9 +59,10 @@ def plot_closed_loop_tracks(results: dict, *, title=None):
     axes[0, 0].legend(handles=[Line2D([], [], color="k", ls="--", lw=1, label=f"corridor |y| = {r0.corridor:g} m"),
                                Line2D([], [], ls="", marker="o", ms=5, mfc="w", mec="k", label="start")],
                       loc="upper right", fontsize=8, framealpha=0.9)
-    cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[:, 0].tolist(), shrink=0.9,
-                      label="current flows towards (deg; 0 = +x, 90 = +y)")
-    cb.set_ticks([0, 90, 180, 270, 360])
+    if by_direction:
+        cb = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=axes[:, 0].tolist(), shrink=0.9,
+                          label="current flows towards (deg; 0 = +x, 90 = +y)")
+        cb.set_ticks([0, 90, 180, 270, 360])
     fig.suptitle(title or f"Tracks over {r0.horizon:g} s in sampled currents under control", fontsize=11)
     fig.supxlabel(f"Controller: {controller_label(r0.controller)}. The cross-track axis is stretched.", fontsize=8)
     return fig

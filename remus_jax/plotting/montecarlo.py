@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import NO_CONTROL, _plt
+from ._common import NO_CONTROL, _plt, draw_tracks, uniform_current_drawn
 
 # --- Monte Carlo --------------------------------------------------------------------------
 
@@ -14,7 +14,8 @@ def _mc_title(title, text):
 
 def plot_track_fans(results: dict, *, title=None):
     """Earth-frame tracks of Monte Carlo runs side by side, one panel per design, all on
-    one scale, each track coloured by the direction its current flows towards.
+    one scale, each track coloured by the direction its current flows towards (all one
+    colour, without a colour bar, where no sample had a uniform current: a field alone).
 
     `results` maps a name to a `remus_jax.results.MonteCarloResult` run with `keep_tracks`.
     The dashed lines are the corridor around the intended track (the x axis).
@@ -33,10 +34,9 @@ def plot_track_fans(results: dict, *, title=None):
     xlim, ylim = (allxy[:, 0].min() - pad[0], allxy[:, 0].max() + pad[0]), (allxy[:, 1].min() - pad[1], allxy[:, 1].max() + pad[1])
     fig, axes = plt.subplots(1, len(results), figsize=(5.2 * len(results) + 1.2, 5.6), constrained_layout=True, squeeze=False)
     cmap, norm = plt.get_cmap("twilight_shifted"), Normalize(0.0, 360.0)
+    by_direction = uniform_current_drawn(results)
     for ax, (name, r) in zip(axes[0], results.items()):
-        deg = np.degrees(np.asarray(r.current_direction)[: len(r.tracks)]) % 360.0
-        for tr, d in zip(r.tracks, deg):
-            ax.plot(tr[:, 0], tr[:, 1], lw=0.6, alpha=0.8, color=cmap(norm(d)))
+        draw_tracks(ax, r, by_direction, cmap, norm, lw=0.6, alpha=0.8)
         ax.axhline(r.corridor, color="k", ls="--", lw=1)
         ax.axhline(-r.corridor, color="k", ls="--", lw=1)
         ax.plot(0, 0, "o", ms=5, mfc="w", mec="k", zorder=5)
@@ -51,9 +51,10 @@ def plot_track_fans(results: dict, *, title=None):
     axes[0, 0].legend(handles=[Line2D([], [], color="k", ls="--", lw=1, label=f"corridor |y| = {r0.corridor:g} m"),
                                Line2D([], [], ls="", marker="o", ms=5, mfc="w", mec="k", label="start")],
                       loc="lower left", fontsize=8, framealpha=0.9)
-    sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
-    cb = fig.colorbar(sm, ax=axes[0].tolist(), shrink=0.8, label="current flows towards (deg; 0 = +x, 90 = +y)")
-    cb.set_ticks([0, 90, 180, 270, 360])
+    if by_direction:
+        sm = plt.cm.ScalarMappable(norm=norm, cmap=cmap)
+        cb = fig.colorbar(sm, ax=axes[0].tolist(), shrink=0.8, label="current flows towards (deg; 0 = +x, 90 = +y)")
+        cb.set_ticks([0, 90, 180, 270, 360])
     fig.suptitle(_mc_title(title, f"Tracks over {r0.horizon:g} s in sampled steady currents"), fontsize=11)
     return fig
 
