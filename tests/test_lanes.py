@@ -139,6 +139,35 @@ def test_accepted_step_times_equal_diffraxs_backwards_and_with_a_current(cfd):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("save_ts", [(7.5, 15.0), (0.0,)])
+def test_steps_after_the_last_save_time_are_diffraxs_up_to_t1(cfd, save_ts):
+    """Save times that end before t1 (a field's last kink inside the run; only t0): past
+    the last one the lanes step on to t1, taking diffrax's steps with
+    `ClipStepSizeController(step_ts=save_ts)` (before, the step was clipped back onto
+    the last save time, zero-length steps until max_steps)."""
+    model = rj.compile_model(cfd, T)
+    y0 = np.array([[1.3, 0.1, -0.05], [0.9, -0.2, 0.3]])
+    ts = jnp.asarray(save_ts)
+    run = jax.jit(lambda m, y: lanes_final(ModelField(m, CalmWater()), y, 0.0, 30.0, None, jnp.asarray(150.0), 1e-8,
+                                           1e-10, 100_000, None, 2048, ts, (0,)))
+    _, status, _, _, (times, steps), saved = run(model, jnp.asarray(y0))
+    assert np.all(np.asarray(status) == 0)
+    for i in range(2):
+        controller = diffrax.ClipStepSizeController(diffrax.PIDController(rtol=1e-8, atol=1e-10), step_ts=ts)
+        sol = diffrax.diffeqsolve(diffrax.ODETerm(_field), diffrax.Tsit5(), 0.0, 30.0, None, jnp.asarray(y0[i]),
+                                  args=(model, CalmWater()), stepsize_controller=controller,
+                                  saveat=diffrax.SaveAt(steps=True), max_steps=4096)
+        want = np.asarray(sol.ts)
+        want = want[np.isfinite(want)]
+        assert int(steps[i]) == int(sol.stats["num_steps"])
+        got = np.asarray(times[i])
+        got = got[np.isfinite(got)]
+        assert got.size == want.size and got[-1] == 30.0
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        assert np.all(np.isin(np.asarray(save_ts)[np.asarray(save_ts) > 0], got))  # stepped onto each
+    assert np.all(np.isfinite(np.asarray(saved)))
+
+
 def test_final_states_equal_diffraxs_to_rounding(cfd):
     rng = np.random.default_rng(12)
     y0 = rng.uniform([0.2, -0.7, -0.7], [2.2, 0.7, 0.7], size=(16, 3))

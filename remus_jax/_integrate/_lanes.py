@@ -298,11 +298,12 @@ def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float,
     `tails`: the tuple of a `LinearTails` (`LinearTails.astuple`), or None.
     `record`: keep the first `record` accepted step end times of each trajectory (for
     tests), NaN-padded.
-    `save_ts` (m,), increasing, from `t0` to `t1` (forward in time only), with
+    `save_ts` (m,), strictly increasing, within [`t0`, `t1`] (forward in time only), with
     `save_components` (a tuple of component indices): every trajectory steps exactly
     onto each save time (its step is clipped there, as diffrax's
     `ClipStepSizeController(step_ts=save_ts)` does) and those components are saved.
-    Save times are where a time-varying current has its kinks, too.
+    Save times are where a time-varying current has its kinks, too; the last may lie
+    before `t1` (a field's last kink inside the run), and after it the steps run free.
 
     **Returns:** `(final (n, k), status (n,), which (n,), t_settled (n,))`, plus
     `(times (n, record), steps (n,))` when `record` > 0 (the accepted step end times and
@@ -383,8 +384,9 @@ def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float,
         at_start = save_ts[0] <= s0
         saved = saved.at[:, 0].set(jnp.where(at_start, jnp.stack([y[c] for c in comps], axis=-1), jnp.nan))
         k_next = jnp.full((n,), jnp.where(at_start, 1, 0), jnp.int32)
-        # Never step across the next save time.
-        tnext = jnp.minimum(tnext, save_ts[jnp.minimum(k_next, m - 1)])
+        # Never step across the next save time (none is left once the last is saved: the
+        # last save time may lie before t1, a field's last kink inside the run).
+        tnext = jnp.where(k_next < m, jnp.minimum(tnext, save_ts[jnp.minimum(k_next, m - 1)]), tnext)
     else:
         saved, k_next = jnp.zeros((n, 1, 1), dtype), jnp.zeros((n,), jnp.int32)
     if event is not None:
@@ -444,7 +446,10 @@ def lanes_final(field, y0, t0: float, t1, args, bound, rtol: float, atol: float,
             vals = jnp.stack([new_y[c] for c in comps], axis=-1)
             saved = saved.at[jnp.arange(tprev.shape[0]), jnp.where(landed, k_next, m)].set(vals, mode="drop")
             k_next = k_next + landed
-            tnext_n = jnp.where(active, jnp.minimum(tnext_n, save_ts[jnp.minimum(k_next, m - 1)]), tnext_n)
+            # Past the last save time nothing clips the step: clipping it onto that time again
+            # (<= the step's start) made zero-length steps until max_steps.
+            tnext_n = jnp.where(active & (k_next < m), jnp.minimum(tnext_n, save_ts[jnp.minimum(k_next, m - 1)]),
+                                tnext_n)
         if tails is not None:  # the first attractor whose ball the relative state is in
             centre, rho_max, rho0, decay, path_radius = tails[:5]
             for a in range(centre.shape[0] - 1, -1, -1):
