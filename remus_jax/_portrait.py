@@ -25,7 +25,7 @@ from ._errors import ParameterError
 from ._fields import edge_status
 from ._flows_io import check_time_span
 from ._integrate._field import ModelField
-from ._integrate._methods import AbstractBatchMethod, Lanes, check_method
+from ._integrate._methods import AbstractBatchMethod, Lanes, check_method, kinks_as_save_times
 from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
 from ._misc import pad_to_multiple
@@ -350,11 +350,8 @@ def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress,
     consts = (jax.tree.map(cast, model), cast(100.0 * model.U0), None if tails is None else tails.astuple(dt))
     if flow is not None:
         consts = consts + (flow[0],)  # the current's own leaves as they are (a grid's land mask is boolean)
-        nodes = flow[0].step_ts()
-        if nodes is not None and not method.supports_current_path:
-            nodes = np.asarray(nodes, float)
-            nodes = nodes[(nodes > flow[1]) & (nodes < flow[1] + t1)]
-            consts = consts + ((nodes,) if nodes.size else ())
+        nodes = kinks_as_save_times(method, flow[0], flow[1], flow[1] + t1)
+        consts = consts + (() if nodes is None else (nodes,))
     solve, mesh = device_map(_chunk_solver(method, t1, 0.0 if flow is None else float(flow[1])), devices)
     consts = put(consts, mesh, split=False)
     finals, statuses, settled = [], [], []

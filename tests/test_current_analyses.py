@@ -10,6 +10,9 @@ numbers (docs/currents.md, "Portraits and manoeuvres in a current").
   tide's closed-form displacement, and in the vortex and tide against the current along
   `rj.simulate`'s track integrated in numpy; `current=None` is calm water's test.
 - `remus-jax portrait --current-file` through a file written by `current-example`.
+- A `Lanes` portrait and `simulate_final` in a gridded field with a time axis step onto
+  the time nodes inside the run, the last one included where the run goes on past it
+  (a clamping field), and end where a tight `Vmap` solve ends.
 """
 
 import json
@@ -79,6 +82,47 @@ def test_portrait_in_a_current_without_eq2_terms_is_calm_waters_bitwise():
         assert p.states == "relative" and p.tails and p.final_pose is None
         for name in ("final", "status", "fate", "t_settled"):
             assert np.array_equal(getattr(p, name), getattr(calm, name), equal_nan=True), name
+
+
+def _timed_grid(times, edge):
+    """A 800 m square grid whose velocity varies in time and space, with time nodes `times`."""
+    t = np.asarray(times, float)
+    axis = np.linspace(-400.0, 400.0, 5)
+    tt, nn, ee = np.meshgrid(t, axis, axis, indexing="ij")
+    values = np.stack([0.2 + 0.1 * np.sin(tt / 30.0) + 2e-4 * ee, -0.1 + 0.1 * np.cos(tt / 25.0) + 1e-4 * nn], -1)
+    return C.GriddedCurrent(north=jnp.asarray(axis), east=jnp.asarray(axis), depth=None, time=jnp.asarray(t),
+                            values=jnp.asarray(values), dry=None, edge=edge)
+
+
+@pytest.mark.parametrize("times, edge, t0", [([0.0, 40.0, 80.0], "clamp", 50.0),  # past the last node
+                                              ([0.0, 40.0, 80.0, 200.0], "refuse", 20.0)])  # two inside
+def test_lanes_step_across_a_grids_time_nodes_to_the_end_of_the_run(times, edge, t0):
+    """The outside tester's clamped tide: a portrait whose run [t0, t0 + 100] held a time
+    node of the grid, with no save time after it, stepped zero-length steps there until
+    max_steps (every trajectory). Now the portrait ends where `simulate_final` by the same
+    `Lanes` ends (bit for bit: both give the nodes inside the run as save times; before,
+    `simulate_final` refused `Lanes`) and where a `Vmap` solve at rtol 1e-13 ends: the
+    lanes err by about rtol |y| over the run (rtol 1e-10), compared with margin x 100."""
+    grid = _timed_grid(times, edge)
+    U0 = float(rj.forward_speed(VEHICLE, THRUST))
+    initial = rj.sample_box(8, U0, seed=3)
+    rtol = 1e-10
+    lanes = rj.Lanes(rtol=rtol, atol=1e-12, max_steps=100_000)
+    p = rj.phase_portrait(VEHICLE, THRUST, initial, t1=100.0, chunk=8, current=grid, t0=t0, method=lanes)
+    assert np.all(p.status == rj.Status.success), p.summary()["status_counts"]
+    y6 = np.concatenate([initial, np.zeros((8, 3))], axis=1)
+    final, status = rj.simulate_final(VEHICLE, THRUST, y6, t0 + 100.0, t0=t0, current=grid, method=lanes)
+    assert np.all(status == 0)
+    assert np.array_equal(p.final, final[:, :3]) and np.array_equal(p.final_pose, final[:, 3:])
+    tight = rj.Vmap(rtol=1e-13, atol=1e-15, max_steps=100_000)
+    ref, ref_status = rj.simulate_final(VEHICLE, THRUST, y6, t0 + 100.0, t0=t0, current=grid, method=tight)
+    assert np.all(ref_status == 0)
+    err = np.max(np.abs(final - ref), axis=0)  # per component: u, v, r, x, y, psi
+    assert np.all(err <= 100 * rtol * np.max(np.abs(ref), axis=0)), err
+    # backwards the lanes cannot save: refused at the edge, naming the method and the current
+    with pytest.raises(rj.ParameterError) as e:
+        rj.simulate_final(VEHICLE, THRUST, y6, t0, t0=t0 + 100.0, current=grid, method=lanes)
+    assert e.value.field == "method" and "GriddedCurrent" in e.value.rule and "backwards" in e.value.rule
 
 
 def test_a_track_that_leaves_a_grid_or_meets_land_has_its_status():

@@ -357,7 +357,7 @@ def one_system_solve(solver, rtol, atol, max_steps, field, y0, t0, t1, args, bou
 METHODS = {"lanes": Lanes, "one_system": OneSystem, "vmap": Vmap}
 
 
-def check_method(method, *, tails=False, current=None, float32=False, tails_field="tails") -> AbstractBatchMethod:
+def check_method(method, *, tails=False, float32=False, tails_field="tails") -> AbstractBatchMethod:
     """Validate a method value (or its name from `METHODS`) against what it is asked to do."""
     if isinstance(method, str):
         if method not in METHODS:
@@ -369,9 +369,27 @@ def check_method(method, *, tails=False, current=None, float32=False, tails_fiel
     # (its tolerances and step budget were checked when it was built: `__check_init__`)
     if tails and not method.supports_tails:
         raise ParameterError(tails_field, f"linear tails are offered by Lanes only, not {type(method).__name__}")
-    if current is not None and current.step_ts() is not None and not method.supports_current_path:
-        raise ParameterError("method", f"{type(method).__name__} does not step onto a CurrentPath's nodes; use "
-                             "OneSystem() or Vmap() with a time-varying current")
     if float32 and not method.supports_float32:
         raise ParameterError("dtype", f"float32 is offered with Lanes only, not {type(method).__name__}")
     return method
+
+
+def kinks_as_save_times(method: AbstractBatchMethod, current: AbstractCurrent, t0: float, t1: float):
+    """The current's kinks strictly inside the run from `t0` to `t1` (a `CurrentPath`'s or
+    a gridded field's time nodes, `AbstractCurrent.step_ts`) as save times, for a method
+    that does not step onto them itself (`supports_current_path` False: `Lanes`, which
+    steps onto every save time): a sorted numpy array, or None (none inside, or the method
+    steps onto them). Such a method saves forward in time only: backwards, kinks inside
+    the run are a ParameterError naming `method`."""
+    nodes = current.step_ts()
+    if nodes is None or method.supports_current_path:
+        return None
+    nodes = np.unique(np.asarray(nodes, float).reshape(-1))
+    nodes = nodes[(nodes > min(t0, t1)) & (nodes < max(t0, t1))]
+    if nodes.size == 0:
+        return None
+    if t1 < t0:
+        raise ParameterError("method", f"{type(method).__name__} steps onto the time nodes of "
+                             f"{type(current).__name__} (where its velocity has kinks) as save times, forward in "
+                             "time only; use OneSystem() or Vmap() backwards", type(method).__name__)
+    return nodes

@@ -21,7 +21,7 @@ from .._validate import as_states, check, check_count, check_deflection, check_s
 from .._model import Model, compile_checked
 from .._vehicle import Vehicle
 from ._field import ModelField
-from ._methods import AbstractBatchMethod, Lanes, check_method, step_controller
+from ._methods import AbstractBatchMethod, Lanes, check_method, kinks_as_save_times, step_controller
 from ._status import from_diffrax
 from ._tails import LinearTails
 
@@ -152,10 +152,13 @@ def simulate(
 
 
 @eqx.filter_jit
-def _final_states(method: AbstractBatchMethod, field: ModelField, y0, t0: float, t1: float, bound, tails):
+def _final_states(method: AbstractBatchMethod, field: ModelField, y0, t0: float, t1: float, bound, tails,
+                  kinks=None):
     """`simulate_final`'s compiled core: `method.solve` of the model's field (`t0`, `t1`
-    static)."""
-    sol = method.solve(field, y0, t0, t1, None, bound=bound, tails=tails)
+    static), stepping onto the current's `kinks` as save times where given
+    (`kinks_as_save_times`, as the portraits do)."""
+    saves = {} if kinks is None else dict(ts=kinks, components=(0,))
+    sol = method.solve(field, y0, t0, t1, None, bound=bound, tails=tails, **saves)
     return sol.final, sol.status
 
 
@@ -207,7 +210,11 @@ def simulate_final(
         raise ParameterError("t1", "must be finite and differ from t0", (t0, t1))
     current = as_current(current)
     check_time_span(current, min(t0, t1), max(t0, t1), field="t1")  # a gridded field's time axis
-    method = check_method(Lanes() if method is None else method, tails=tails is not None, current=current)
+    method = check_method(Lanes() if method is None else method, tails=tails is not None)
+    # A time-varying current's nodes inside the run, for a method that does not step onto
+    # them (Lanes): save times, which it steps onto (where the current enters the dynamics).
+    enters = y0.shape[1] == 6 or current.eq2_terms
+    kinks = kinks_as_save_times(method, current, t0, t1) if enters else None
     if tails is not None:
         if not isinstance(tails, LinearTails):
             raise ParameterError("tails", "must be a LinearTails (remus_jax.linear_tails) or None", type(tails).__name__)
@@ -219,7 +226,8 @@ def simulate_final(
         raise ParameterError("bound", "must be > 0", bound)
     field = ModelField(model, current, _check_rudder_input(rudder, vehicle))
     final, status = _final_states(method, field, jnp.asarray(y0, dtype=dtype), t0, t1, jnp.asarray(b, dtype=dtype),
-                                  None if tails is None else tails.astuple(dtype))
+                                  None if tails is None else tails.astuple(dtype),
+                                  None if kinks is None else jnp.asarray(kinks, dtype=dtype))
     if y0.shape[1] == 6 and _grids(current):  # the grids' edge rule on where each stopped (docs/currents.md)
         status = edge_status(current, t1, tuple(final[:, i] for i in range(6)), status)
     return np.asarray(final), np.asarray(status)
