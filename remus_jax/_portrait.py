@@ -29,8 +29,8 @@ from ._integrate._methods import AbstractBatchMethod, Lanes, check_method, kinks
 from ._integrate._simulate import simulate
 from ._integrate._tails import tails_of
 from ._misc import pad_to_multiple
-from ._validate import as_states, check, check_bounds_pair, check_count, check_devices, check_memory, check_scalar, \
-    check_single
+from ._validate import as_states, check, check_bounds_pair, check_count, check_devices, check_memory, check_positive_scalar, \
+    check_scalar, check_single
 from ._model import Model, compile_checked
 from ._sharding import device_map, gather, put
 from ._results import Record, result_field
@@ -205,7 +205,8 @@ def phase_portrait(
     - `t1`: the horizon (s).
     - `tol`: a trajectory has reached an equilibrium when its final state is within `tol`
       (max norm, per unit U0) of it; every equilibrium found by
-      `remus_jax.find_equilibria` is a candidate.
+      `remus_jax.find_equilibria` is a candidate. `tol` must be > 0 and below half the
+      smallest such distance between two equilibria (a ParameterError naming `tol`).
     - `method`: the integration method, a value (`remus_jax.Lanes()`, the default,
       `OneSystem()`, `Vmap()`, each with its tolerances; default rtol 1e-8, atol 1e-10)
       or its name.
@@ -259,7 +260,9 @@ def phase_portrait(
     if dtype == np.float32 and method.rtol < 1e-6:
         raise ParameterError("rtol", "must be >= 1e-6 in float32 (its rounding is about 6e-8)", method.rtol)
     devices = check_devices(devices)
+    tol = check_positive_scalar("tol", tol, "must be a number > 0 (per unit U0)")
     eqs = tuple(find_equilibria(model))
+    _check_tol(tol, eqs, float(model.U0))
     flow = _full_state_current(current, tails, dtype, start, t0, t1)
     if flow is not None:
         final, status, _ = _sharded_chunks(model, method, np.concatenate(
@@ -363,6 +366,17 @@ def _sharded_chunks(model: Model, method, initial, chunk, t1, devices, progress,
         if progress is not None:
             progress(min((i + 1) * k * size, n), n)
     return np.concatenate(finals)[:n], np.concatenate(statuses)[:n], np.concatenate(settled)[:n]
+
+
+def _check_tol(tol: float, eqs, U0: float) -> None:
+    """The classification's rule for `tol`: below half the smallest distance (max norm,
+    per unit U0) between two of the equilibria `eqs`, or a final state could be near two
+    of them (a ParameterError naming `tol`)."""
+    states = [np.asarray(e.state, float) for e in eqs]
+    gaps = [float(np.max(np.abs(a - b))) / U0 for i, a in enumerate(states) for b in states[i + 1:]]
+    if gaps and not tol < 0.5 * min(gaps):
+        raise ParameterError("tol", f"must be below half the smallest distance between the equilibria, "
+                             f"{0.5 * min(gaps):.4g} (per unit U0), or a state could be near two of them", tol)
 
 
 def _classify(initial, final, status, eqs, U0, tol, t1, t_settled=None, **what):

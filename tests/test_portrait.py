@@ -108,7 +108,8 @@ def test_bad_box_is_refused(box, field):
 @pytest.mark.parametrize(
     "kwargs, field",
     [(dict(t1=0.0), "t1"), (dict(t1=-5.0), "t1"), (dict(initial=np.full((2, 3), np.nan)), "initial"),
-     (dict(initial=np.zeros((0, 3))), "initial")],
+     (dict(initial=np.zeros((0, 3))), "initial"), (dict(tol=0.0), "tol"), (dict(tol=float("nan")), "tol"),
+     (dict(tol=-1e-4), "tol"), (dict(tol=0.2), "tol")],
 )
 def test_bad_portrait_input_is_refused(cfd, kwargs, field):
     args = dict(initial=np.array([[1.5, 0.1, 0.0]]), t1=10.0)
@@ -116,6 +117,8 @@ def test_bad_portrait_input_is_refused(cfd, kwargs, field):
     with pytest.raises(rj.ParameterError) as e:
         pp.phase_portrait(cfd, T, args.pop("initial"), **args)
     assert e.value.field == field
+    if kwargs.get("tol") == 0.2:  # above half the distance between two equilibria (0.1674 U0 for cfd)
+        assert "below half the smallest distance between the equilibria" in e.value.rule
     with pytest.raises(rj.ParameterError, match="n"):
         pp.sample_box(0, 1.5)
 

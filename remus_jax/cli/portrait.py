@@ -19,7 +19,7 @@ STATE_COLUMNS = (("u_initial", "m/s"), ("v_initial", "m/s"), ("r_initial", "rad/
                  ("t_settled", "s; nan where the trajectory did not settle"),
                  ("status", "remus_jax.Status code"), ("status_name", "its name"))
 #: The library's names of the fields the --current-file options set (the errors name the flags).
-FIELD_FLAGS = {"t0": "--current-time-offset", "start": "--x0/--y0/--psi0"}
+FIELD_FLAGS = {"t0": "--current-time-offset", "start": "--x0/--y0/--psi0", "tol": "--tol"}
 #: The default --tol (per unit U0) of a --current-file portrait. In a field that varies
 #: in space the turns are no fixed points of the relative state (u, v, r): the field's
 #: gradient along the turn moves them by about the gradient times the turn's size (in the
@@ -119,7 +119,7 @@ def run(args) -> int:
     precision = dict(dtype=jnp.float32, method=rj.Lanes(rtol=1e-6, atol=1e-8)) if args.float32 else {}
     if field is not None:
         precision.update(current=field, start=place["start"], t0=place["t0"])
-    tol = check_tol(args, vehicle, thrust, field)
+    tol = check_tol(args, field)
     result = rj.phase_portrait(vehicle, thrust, initial, t1=args.t1, tol=tol, progress=progress, devices=devices,
                                tails=args.linear_tail and field is None, **precision)
     out = _common.identity(args, label)
@@ -153,27 +153,11 @@ def run(args) -> int:
     return 0
 
 
-def check_tol(args, vehicle, thrust, field) -> float:
+def check_tol(args, field) -> float:
     """The classification's tolerance (per unit U0): --tol, else the library's 1e-4, or
-    `FIELD_TOL` with --current-file; refused (naming --tol) unless below half the smallest
-    distance (max norm, per unit U0) between the vehicle's equilibria, where a state could
-    be near two of them."""
-    import itertools
-
-    import numpy as np
-
-    import remus_jax as rj
-
-    tol = args.tol if args.tol is not None else FIELD_TOL if field is not None else 1e-4
-    if args.tol is None:
-        return tol
-    U0 = float(rj.forward_speed(vehicle, thrust))
-    states = [np.asarray(e.state) for e in rj.find_equilibria(vehicle, thrust)]
-    gaps = [float(np.max(np.abs(a - b))) / U0 for a, b in itertools.combinations(states, 2)]
-    if gaps and not tol < 0.5 * min(gaps):
-        raise rj.ParameterError("--tol", f"must be below half the smallest distance between the equilibria, "
-                                f"{0.5 * min(gaps):.4g} (per unit U0), or a state could be near two of them", tol)
-    return tol
+    `FIELD_TOL` with --current-file. `rj.phase_portrait` checks its rule (below half the
+    smallest distance between the equilibria; the error names --tol: `FIELD_FLAGS`)."""
+    return args.tol if args.tol is not None else FIELD_TOL if field is not None else 1e-4
 
 
 def offsets(result, U0: float) -> dict:
